@@ -1,0 +1,398 @@
+"""Frozen parameter and gain dataclasses, their vector layouts and TOML I/O.
+
+Every symbolic ``casadi.Function`` of the toolkit takes gains and model parameters as
+*inputs* (parameter vectors), never as baked-in numbers. The vector layout of each dataclass
+is its field order (:meth:`ParamBlock.layout`), so the simulator, the verifier, the tuner
+and the generated C all read the same vector the same way.
+
+A gain file (``gains/NAME.toml``) has the tables ``[pursuit]``, ``[module]``,
+``[admittance]``, ``[model]`` (the nominal module model the controller uses) and ``[plant]``
+(how the simulated plant differs from it), plus an optional ``[provenance]`` table. Missing
+tables or keys take the defaults below, which are the paper's values where the paper gives
+them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import os
+import tempfile
+from dataclasses import dataclass, field, fields
+from pathlib import Path as FsPath
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+__all__ = [
+    "ParamError",
+    "ParamBlock",
+    "PursuitGains",
+    "ModuleGains",
+    "AdmittanceParams",
+    "ModelParams",
+    "PlantParams",
+    "GainSet",
+    "load_gains",
+    "save_gains",
+    "resolve_gains_path",
+    "atomic_write_text",
+    "REPO_ROOT",
+]
+
+#: Root of the source checkout (the folder that holds ``gains/``, ``reports/`` ...).
+REPO_ROOT = FsPath(__file__).resolve().parent.parent
+
+
+class ParamError(ValueError):
+    """A parameter, gain or configuration value is invalid."""
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
+    path = FsPath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@dataclass(frozen=True)
+class ParamBlock:
+    """Base of the frozen parameter blocks: checks, vector layout, dict round trip.
+
+    Subclasses declare float fields (the vector, in field order) and may declare
+    ``_positive`` / ``_nonnegative`` name sets that ``__post_init__`` enforces.
+    """
+
+    _positive: ClassVar[frozenset[str]] = frozenset()
+    _nonnegative: ClassVar[frozenset[str]] = frozenset()
+    _table: ClassVar[str] = ""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ParamError(
+                    f"{type(self).__name__}.{f.name}: expected a real number, got {value!r}"
+                )
+            value = float(value)
+            if not math.isfinite(value):
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got {value!r}")
+            if f.name in self._positive and value <= 0.0:
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected > 0, got {value!r}")
+            if f.name in self._nonnegative and value < 0.0:
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected >= 0, got {value!r}")
+            object.__setattr__(self, f.name, value)
+
+    @classmethod
+    def layout(cls) -> tuple[str, ...]:
+        """Names of the parameter vector's entries, in order."""
+        return tuple(f.name for f in fields(cls))
+
+    @classmethod
+    def size(cls) -> int:
+        """Length of the parameter vector."""
+        return len(fields(cls))
+
+    def to_vector(self) -> np.ndarray:
+        """The parameter vector, in :meth:`layout` order."""
+        return np.array([getattr(self, n) for n in self.layout()], dtype=float)
+
+    @classmethod
+    def from_vector(cls, vector) -> "ParamBlock":
+        """Inverse of :meth:`to_vector`."""
+        vector = np.asarray(vector, dtype=float).ravel()
+        if vector.size != cls.size():
+            raise ParamError(
+                f"{cls.__name__}.from_vector: expected {cls.size()} values {cls.layout()}, got {vector.size}"
+            )
+        return cls(**dict(zip(cls.layout(), vector.tolist())))
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any] | None, *, where: str = "") -> "ParamBlock":
+        """Build from a TOML table; unknown keys are an error that lists the known ones."""
+        data = dict(data or {})
+        known = set(cls.layout())
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ParamError(
+                f"{where or cls.__name__}: unknown key(s) {unknown}; known keys: {sorted(known)}"
+            )
+        return cls(**data)
+
+    def to_dict(self) -> dict[str, float]:
+        return {n: getattr(self, n) for n in self.layout()}
+
+    def replace(self, **changes: float) -> "ParamBlock":
+        """Copy with some fields changed (checked like the constructor)."""
+        unknown = sorted(set(changes) - set(self.layout()))
+        if unknown:
+            raise ParamError(f"{type(self).__name__}: unknown field(s) {unknown}; known: {list(self.layout())}")
+        return dataclasses.replace(self, **changes)
+
+
+@dataclass(frozen=True)
+class PursuitGains(ParamBlock):
+    """VRS path follower: dynamic look-ahead eq (5), pure pursuit eqs (3)-(4), eq (6), PID.
+
+    ``v_max`` and ``v_min`` are the speed set-point limits of eq (6); scenarios set
+    ``v_max`` (the desired straight-line speed).
+    """
+
+    L0: float = 2.0  # base look-ahead distance, m (paper, Sec. 4.1)
+    k_v: float = 0.12  # look-ahead speed coefficient, s (paper)
+    k_kappa: float = 0.9  # look-ahead curvature coefficient (paper)
+    k_delta: float = 1.0  # speed reduction with steering, 1/rad (paper)
+    k_p: float = 1.9  # speed PID proportional gain, 1/s (paper)
+    k_i: float = 0.01  # speed PID integral gain, 1/s^2 (paper)
+    k_d: float = 0.0  # speed PID derivative gain (paper: not given, 0)
+    v_max: float = 5.0  # eq (6) v_F^d max, m/s (paper, Fig. 6)
+    v_min: float = 0.5  # eq (6) v_F^d min, m/s (paper: not given; chosen)
+    L_min: float = 0.5  # look-ahead clamp, m (chosen)
+    L_max: float = 20.0  # look-ahead clamp, m (chosen)
+    L_static: float = 1.0  # static look-ahead of ref. [19] when lookahead = "static", m
+    a_max: float = 3.0  # PID output (VRS acceleration) limit; anti-windup, m/s^2 (chosen)
+    a_stop: float = 1.0  # braking deceleration used to stop at the end of an open path, m/s^2
+
+    _positive: ClassVar[frozenset[str]] = frozenset(
+        {"L0", "v_max", "L_min", "L_max", "L_static", "a_max", "a_stop"}
+    )
+    _nonnegative: ClassVar[frozenset[str]] = frozenset({"k_v", "k_kappa", "k_delta", "k_p", "k_i", "k_d", "v_min"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.L_min >= self.L_max:
+            raise ParamError(f"PursuitGains: L_min ({self.L_min}) must be < L_max ({self.L_max})")
+        if self.v_min > self.v_max:
+            raise ParamError(f"PursuitGains: v_min ({self.v_min}) must be <= v_max ({self.v_max})")
+
+
+@dataclass(frozen=True)
+class ModuleGains(ParamBlock):
+    """Module controller: kinematic law eq (21) and adaptive integral sliding mode eqs (22)-(27)."""
+
+    K_x: float = 0.6  # eq (21), 1/s (paper)
+    K_y: float = 3.2  # eq (21), 1/m^2 (paper)
+    K_th: float = 0.8  # eq (21), 1/m (paper)
+    k_s0: float = 0.1  # eq (22) fixed part of K_s, 1/s (paper)
+    k_s1: float = 0.01  # eq (22) adaptive part of K_s (paper)
+    gamma: float = 2.1  # eq (26) switching gain, m/s^2 resp. rad/s^2 (paper)
+    eps_v: float = 0.2  # eq (26) boundary layer on s_v (paper: "small"; chosen so gamma*T/eps < 2 at 10 Hz)
+    eps_w: float = 0.2  # eq (26) boundary layer on s_omega (chosen, as eps_v)
+
+    _positive: ClassVar[frozenset[str]] = frozenset({"K_y", "eps_v", "eps_w"})
+    _nonnegative: ClassVar[frozenset[str]] = frozenset({"k_s0", "k_s1", "gamma"})
+
+    @property
+    def kinematic(self) -> np.ndarray:
+        """(K_x, K_y, K_th): the ``gains[3]`` input of ``kinematic_law``."""
+        return np.array([self.K_x, self.K_y, self.K_th])
+
+
+@dataclass(frozen=True)
+class AdmittanceParams(ParamBlock):
+    """Admittance velocity compensation eq (9): M_a dv_a/dt + B_a v_a = F_ext."""
+
+    M_a: float = 20.0  # virtual mass, kg (paper: not given; chosen)
+    B_a: float = 40.0  # virtual damping, N s/m (chosen)
+
+    _positive: ClassVar[frozenset[str]] = frozenset({"M_a"})
+    _nonnegative: ClassVar[frozenset[str]] = frozenset({"B_a"})
+
+
+@dataclass(frozen=True)
+class ModelParams(ParamBlock):
+    """Tracked differential-drive module, eq (16), with track-soil resistance.
+
+    The paper gives no numbers; these are a 30 kg tracked module (READING.md). Resistance:
+    force f_v = mu_roll m g tanh(v / v_smooth) + c_v v, moment
+    f_w = mu_turn m g L_track / 4 tanh(omega / w_smooth) + c_w omega.
+    """
+
+    m: float = 30.0  # mass, kg
+    I: float = 2.0  # yaw inertia, kg m^2
+    r: float = 0.1  # sprocket radius, m
+    b: float = 0.25  # half track width, m
+    L_track: float = 0.5  # track contact length, m
+    mu_roll: float = 0.05  # rolling resistance coefficient
+    mu_turn: float = 0.3  # lateral (turning) resistance coefficient
+    c_v: float = 2.0  # viscous linear resistance, N s/m
+    c_w: float = 1.0  # viscous turning resistance, N m s/rad
+    v_smooth: float = 0.05  # Coulomb smoothing speed, m/s
+    w_smooth: float = 0.05  # Coulomb smoothing yaw rate, rad/s
+    tau_max: float = 20.0  # torque limit per track, N m
+    g: float = 9.81  # gravity, m/s^2
+
+    _positive: ClassVar[frozenset[str]] = frozenset(
+        {"m", "I", "r", "b", "L_track", "v_smooth", "w_smooth", "tau_max", "g"}
+    )
+    _nonnegative: ClassVar[frozenset[str]] = frozenset({"mu_roll", "mu_turn", "c_v", "c_w"})
+
+    def scaled(self, *, mass: float = 1.0, inertia: float = 1.0, friction: float = 1.0) -> "ModelParams":
+        """Model with mass, inertia and all resistance coefficients multiplied by factors."""
+        return dataclasses.replace(
+            self,
+            m=self.m * mass,
+            I=self.I * inertia,
+            mu_roll=self.mu_roll * friction,
+            mu_turn=self.mu_turn * friction,
+            c_v=self.c_v * friction,
+            c_w=self.c_w * friction,
+        )
+
+
+@dataclass(frozen=True)
+class PlantParams(ParamBlock):
+    """How the simulated plant differs from the nominal model the controller uses."""
+
+    mass_scale: float = 1.2  # plant mass / nominal mass
+    inertia_scale: float = 1.2  # plant inertia / nominal inertia
+    friction_scale: float = 1.2  # plant resistance coefficients / nominal
+
+    _positive: ClassVar[frozenset[str]] = frozenset({"mass_scale", "inertia_scale", "friction_scale"})
+
+    def apply(self, nominal: ModelParams) -> ModelParams:
+        return nominal.scaled(mass=self.mass_scale, inertia=self.inertia_scale, friction=self.friction_scale)
+
+
+@dataclass(frozen=True)
+class GainSet:
+    """Everything a gain file holds: gains, nominal model, plant mismatch, provenance."""
+
+    pursuit: PursuitGains = field(default_factory=PursuitGains)
+    module: ModuleGains = field(default_factory=ModuleGains)
+    admittance: AdmittanceParams = field(default_factory=AdmittanceParams)
+    model: ModelParams = field(default_factory=ModelParams)
+    plant: PlantParams = field(default_factory=PlantParams)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
+    source: str = "defaults"
+
+    _blocks: ClassVar[dict[str, type[ParamBlock]]] = {
+        "pursuit": PursuitGains,
+        "module": ModuleGains,
+        "admittance": AdmittanceParams,
+        "model": ModelParams,
+        "plant": PlantParams,
+    }
+
+    @property
+    def plant_model(self) -> ModelParams:
+        """The model the simulator integrates (nominal with the plant mismatch applied)."""
+        return self.plant.apply(self.model)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "GainSet":
+        unknown = sorted(set(data) - set(cls._blocks) - {"provenance"})
+        if unknown:
+            raise ParamError(
+                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance']}"
+            )
+        kwargs: dict[str, Any] = {
+            name: block.from_dict(data.get(name), where=f"{source} [{name}]")
+            for name, block in cls._blocks.items()
+        }
+        return cls(**kwargs, provenance=dict(data.get("provenance", {})), source=source)
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.provenance:
+            out["provenance"] = dict(self.provenance)
+        for name in self._blocks:
+            out[name] = getattr(self, name).to_dict()
+        return out
+
+    def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":
+        """Copy with some values changed, e.g. ``{"pursuit": {"v_max": 1.0}}`` (checked)."""
+        if not overrides:
+            return self
+        changes: dict[str, Any] = {}
+        for table, values in overrides.items():
+            if table not in self._blocks:
+                raise ParamError(f"override: unknown table {table!r}; known: {sorted(self._blocks)}")
+            changes[table] = getattr(self, table).replace(**dict(values))
+        return dataclasses.replace(self, **changes)
+
+    def with_module_gains(self, **values: float) -> "GainSet":
+        return dataclasses.replace(self, module=self.module.replace(**values))
+
+    def digest(self) -> str:
+        """Short hash of all numeric values (for provenance)."""
+        blob = repr(sorted((k, sorted(v.items())) for k, v in self.to_dict().items() if k != "provenance"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def resolve_gains_path(name_or_path: str | os.PathLike) -> FsPath:
+    """Find a gain file: an existing path, else ``gains/NAME.toml`` in the cwd or the checkout."""
+    candidate = FsPath(name_or_path)
+    if candidate.suffix == ".toml" and candidate.exists():
+        return candidate
+    if candidate.exists() and candidate.is_file():
+        return candidate
+    stem = candidate.stem if candidate.suffix == ".toml" else str(name_or_path)
+    for base in (FsPath.cwd() / "gains", REPO_ROOT / "gains"):
+        path = base / f"{stem}.toml"
+        if path.exists():
+            return path
+    known = sorted({p.stem for base in (FsPath.cwd() / "gains", REPO_ROOT / "gains") if base.is_dir() for p in base.glob("*.toml")})
+    raise ParamError(f"gains: no gain file {str(name_or_path)!r}; known gain sets: {known}")
+
+
+def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
+    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path."""
+    path = resolve_gains_path(name_or_path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamError(f"gains: {path} is not valid TOML: {exc}") from exc
+    return GainSet.from_dict(data, source=str(path))
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float, np.floating, np.integer)):
+        return repr(float(value)) if isinstance(value, (float, np.floating)) else str(int(value))
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ParamError(f"save_gains: cannot write value {value!r} of type {type(value).__name__} to TOML")
+
+
+def dumps_toml(data: Mapping[str, Mapping[str, Any]]) -> str:
+    """Minimal TOML writer for tables of scalars, strings and flat lists (and one nesting level)."""
+    lines: list[str] = []
+    for table, values in data.items():
+        lines.append(f"[{table}]")
+        nested = {}
+        for key, value in values.items():
+            if isinstance(value, Mapping):
+                nested[key] = value
+                continue
+            lines.append(f"{key} = {_toml_value(value)}")
+        for key, sub in nested.items():
+            lines.append("")
+            lines.append(f"[{table}.{key}]")
+            for k2, v2 in sub.items():
+                lines.append(f"{k2} = {_toml_value(v2)}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def save_gains(gains: GainSet, path: str | os.PathLike) -> None:
+    """Write a gain file atomically (round-trips with :func:`load_gains`)."""
+    atomic_write_text(path, dumps_toml(gains.to_dict()))

@@ -1,0 +1,36 @@
+"""The module controller: kinematic law eq (21) cascaded with the ASMC eqs (22)-(27)."""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from vrs_symbolic.params import ModelParams, ModuleGains
+from vrs_symbolic.symbolic._util import sym, unpack
+from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
+from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_expressions
+
+
+def module_step_function(resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+    """``module_step``: one control period of one module's controller, all state explicit.
+
+    Inputs: ``q[3]`` measured pose, ``V[2]`` measured (v, omega), ``q_r[3]``, ``V_r[2]``
+    (reference from ``module_reference``), ``ctrl_state[7]`` (see :mod:`.smc`),
+    ``gains[8]`` (ModuleGains), ``model[13]`` (nominal ModelParams), ``dt`` (control period).
+    Outputs: ``tau[2]`` (N m, saturated), ``ctrl_state_next[7]``, ``V_c[2]``, ``e[3]``
+    (eq (17) error), ``s[2]`` (eq (22)), ``tau_cmd[2]`` (before saturation).
+    """
+    q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
+    cs, gv = sym("ctrl_state", CTRL_STATE_SIZE), sym("gains", ModuleGains.size())
+    mv, dt = sym("model", ModelParams.size()), sym("dt")
+    g = unpack(gv, ModuleGains)
+    e = pose_error(q, q_r)
+    V_c = kinematic_law(e, V_r, g.K_x, g.K_y, g.K_th)
+    tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gv, mv, dt, resolution=resolution,
+                                                     mapping=mapping, sign_width=sign_width)
+    return ca.Function(
+        "module_step",
+        [q, V, q_r, V_r, cs, gv, mv, dt],
+        [tau, cs_next, V_c, e, s, tau_cmd],
+        ["q", "V", "q_r", "V_r", "ctrl_state", "gains", "model", "dt"],
+        ["tau", "ctrl_state_next", "V_c", "e", "s", "tau_cmd"],
+    )

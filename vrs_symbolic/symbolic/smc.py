@@ -1,0 +1,143 @@
+"""Adaptive integral sliding mode: eqs (22)-(27) and L2 eq (30).
+
+Velocity error e_c = V - V_c = (e_v, e_omega). Controller state, in order:
+``ctrl_state = (z_v, z_omega, Vc_prev_v, Vc_prev_omega, ec_prev_v, ec_prev_omega, started)``
+with z = integral of e_c (rectangle rule at the control rate), the previous V_c (for the
+backward difference that gives Vdot_c) and the previous e_c (for the "previous" resolution).
+``started`` is 0 on the first call (no previous sample: Vdot_c and edot_c taken as 0).
+
+Two choices the paper leaves open, explicit here:
+
+* ``resolution``: eq (25) contains edot_c, which depends on the very torque being computed.
+  ``"exact"`` (default) solves it: eq (23) is elementwise, sdot = D edot_c + K_s e_c with
+  D = 1 + k_s1 sgn(e_c) z, so sdot = 0 gives edot_c = -K_s e_c / D and
+  tau_eq = Bbar^-1 (Mbar (Vdot_c - K_s e_c / D) + Cbar V + fbar).
+  ``"previous"`` evaluates eq (25) as printed with edot_c from the previous step's backward
+  difference.
+* ``mapping`` of the switching term eq (26): ``"model"`` (default) tau_sw = -gamma Bbar^-1 Mbar
+  sat(s, eps), which on the nominal model gives sdot = -gamma D sat(s, eps), so
+  s^T sdot < 0 outside the boundary layer whenever D > 0. ``"direct"`` is eq (26) as printed,
+  tau_sw = -gamma sat(s, eps) in torque units (no guarantee). ``"swapped_tracks"`` maps
+  through the Bbar of the opposite track order: it exists to show that a wrong mapping breaks
+  s^T sdot < 0, and must never be used to control anything.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+
+from vrs_symbolic.params import ModelParams, ModuleGains
+from vrs_symbolic.symbolic._util import sat, smooth_sign, sym, unpack
+from vrs_symbolic.symbolic.module import coriolis_matrix, inertia_matrix, input_matrix, saturate_torque, track_soil_resistance
+
+RESOLUTIONS = ("exact", "previous")
+MAPPINGS = ("model", "direct", "swapped_tracks")
+CTRL_STATE_SIZE = 7
+
+
+def adaptive_gain(e_c, k_s0, k_s1):
+    # eq (22): K_s(t) = k_s0 + k_s1 |e_c|, elementwise
+    return k_s0 + k_s1 * ca.fabs(e_c)
+
+
+def sliding_surface(e_c, z, k_s0, k_s1):
+    # eq (22): s = e_c + K_s(t) * integral(e_c dt), z = integral(e_c dt)
+    return e_c + adaptive_gain(e_c, k_s0, k_s1) * z
+
+
+def sliding_surface_rate(e_c, e_c_dot, z, k_s0, k_s1, sign=ca.sign):
+    # eq (23): sdot = edot_c + K_s e_c + k_s1 sgn(e_c) edot_c integral(e_c)
+    return e_c_dot + adaptive_gain(e_c, k_s0, k_s1) * e_c + k_s1 * sign(e_c) * e_c_dot * z
+
+
+def surface_rate_factor(e_c, z, k_s1, sign=ca.sign):
+    """D = 1 + k_s1 sgn(e_c) z: the factor of edot_c in eq (23)."""
+    return 1 + k_s1 * sign(e_c) * z
+
+
+def nominal_torque_for(Vdot, V, mp):
+    """Bbar^-1 (Mbar Vdot + Cbar V + fbar): torque that gives acceleration Vdot on the nominal model."""
+    rhs = ca.mtimes(inertia_matrix(mp), Vdot) + ca.mtimes(coriolis_matrix(mp, V), V) + track_soil_resistance(V, mp)
+    return ca.solve(input_matrix(mp), rhs)
+
+
+def equivalent_torque(e_c, z, Vdot_c, V, mp, k_s0, k_s1, resolution="exact", e_c_dot_prev=None, sign=ca.sign):
+    # eq (25): torque with sdot = 0 on the nominal model (edot_c resolved as `resolution` says)
+    K_s = adaptive_gain(e_c, k_s0, k_s1)
+    if resolution == "exact":
+        D = surface_rate_factor(e_c, z, k_s1, sign)
+        Vdot_des = Vdot_c - K_s * e_c / D
+    elif resolution == "previous":
+        if e_c_dot_prev is None:
+            raise ValueError("equivalent_torque: resolution='previous' needs e_c_dot_prev")
+        Vdot_des = Vdot_c - K_s * e_c - k_s1 * sign(e_c) * e_c_dot_prev * z
+    else:
+        raise ValueError(f"resolution: expected one of {RESOLUTIONS}, got {resolution!r}")
+    return nominal_torque_for(Vdot_des, V, mp)
+
+
+def switching_torque(s, gamma, eps, mp, mapping="model"):
+    # eq (26): tau_sw = -gamma Bbar^-1 Mbar sat(s, eps)  (mapping "model"; see module doc)
+    sat_s = sat(s, eps)
+    if mapping == "model":
+        return -gamma * ca.solve(input_matrix(mp), ca.mtimes(inertia_matrix(mp), sat_s))
+    if mapping == "direct":
+        return -gamma * sat_s
+    if mapping == "swapped_tracks":
+        wrong_B = ca.vertcat(ca.horzcat(1, 1), ca.horzcat(mp.b, -mp.b)) / mp.r
+        return -gamma * ca.solve(wrong_B, ca.mtimes(inertia_matrix(mp), sat_s))
+    raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
+
+
+def asmc_torque(tau_eq, tau_sw):
+    # eq (27): tau = tau_eq + tau_sw
+    return tau_eq + tau_sw
+
+
+def lyapunov_L2(s):
+    # eq (30): L2 = s^T s / 2
+    return ca.dot(s, s) / 2
+
+
+def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resolution="exact", mapping="model",
+                          sign_width=None):
+    """Symbolic body of ``asmc_step`` (shared by ``asmc_step`` and ``module_step``).
+
+    ``sign_width``: None for the exact sgn, or a width for the smooth surrogate tanh(x/width)
+    (used by the tuner for gradients only).
+    """
+    g = unpack(gains_vec, ModuleGains)
+    mp = unpack(model_vec, ModelParams)
+    sign = ca.sign if sign_width is None else (lambda x: smooth_sign(x, sign_width))
+    z, Vc_prev, ec_prev, started = ctrl_state[0:2], ctrl_state[2:4], ctrl_state[4:6], ctrl_state[6]
+    e_c = V - V_c
+    s = sliding_surface(e_c, z, g.k_s0, g.k_s1)
+    Vdot_c = started * (V_c - Vc_prev) / dt
+    e_c_dot_prev = started * (e_c - ec_prev) / dt
+    tau_eq = equivalent_torque(e_c, z, Vdot_c, V, mp, g.k_s0, g.k_s1, resolution, e_c_dot_prev, sign)
+    eps = ca.vertcat(g.eps_v, g.eps_w)
+    tau_sw = switching_torque(s, g.gamma, eps, mp, mapping)
+    tau_cmd = asmc_torque(tau_eq, tau_sw)
+    tau = saturate_torque(tau_cmd, mp.tau_max)
+    ctrl_next = ca.vertcat(z + e_c * dt, V_c, e_c, 1)
+    return tau, ctrl_next, s, tau_cmd
+
+
+def asmc_step_function(resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+    """``asmc_step(V[2], V_c[2], ctrl_state[7], gains[8], model[13], dt)``.
+
+    Outputs ``tau[2]`` (saturated to +-tau_max), ``ctrl_state_next[7]``, ``s[2]``,
+    ``tau_cmd[2]`` (before saturation).
+    """
+    if resolution not in RESOLUTIONS:
+        raise ValueError(f"resolution: expected one of {RESOLUTIONS}, got {resolution!r}")
+    if mapping not in MAPPINGS:
+        raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
+    V, V_c, cs = sym("V", 2), sym("V_c", 2), sym("ctrl_state", CTRL_STATE_SIZE)
+    gv, mv, dt = sym("gains", ModuleGains.size()), sym("model", ModelParams.size()), sym("dt")
+    tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gv, mv, dt, resolution=resolution,
+                                                     mapping=mapping, sign_width=sign_width)
+    return ca.Function(
+        "asmc_step", [V, V_c, cs, gv, mv, dt], [tau, cs_next, s, tau_cmd],
+        ["V", "V_c", "ctrl_state", "gains", "model", "dt"], ["tau", "ctrl_state_next", "s", "tau_cmd"],
+    )
