@@ -61,9 +61,15 @@ def speed_setpoint(delta_F, g):
     return ca.fmax(g.v_min, g.v_max * ca.exp(-g.k_delta * ca.fabs(delta_F)))
 
 
-def end_of_path_speed_cap(s_remaining, a_stop):
-    """Largest speed from which the VRS stops within ``s_remaining`` at deceleration ``a_stop``."""
-    return ca.sqrt(2 * a_stop * ca.fmax(s_remaining, 0))
+def end_of_path_speed_cap(s_remaining, a_stop, k_p):
+    """Speed set-point cap that stops the VRS at the end of an open path.
+
+    sqrt(2 a_stop s_remaining) is the speed from which the VRS stops within s_remaining at
+    deceleration a_stop; a P speed loop lags a ramp of slope a_stop by a_stop / k_p, so the
+    cap is lowered by that lag (without it the VRS overshoots the end by ~0.5 m).
+    """
+    lag = a_stop / ca.fmax(k_p, 1e-3)
+    return ca.fmax(0, ca.sqrt(2 * a_stop * ca.fmax(s_remaining, 0)) - lag)
 
 
 def pid_speed_step(e, integral, e_prev, dt, g):
@@ -114,7 +120,7 @@ def ppc_pid_step_function() -> ca.Function:
     alpha = ca.atan2(local_y, local_x)
     kappa_pp = pure_pursuit_curvature(alpha, chord)
     delta = steering_angle(kappa_pp)
-    v_set = ca.fmin(speed_setpoint(delta, g), end_of_path_speed_cap(s_rem, g.a_stop))
+    v_set = ca.fmin(speed_setpoint(delta, g), end_of_path_speed_cap(s_rem, g.a_stop, g.k_p))
     e = v_set - v_F
     accel, integral_next = pid_speed_step(e, pid_state[0], pid_state[1], dt, g)
     omega_F = vrs_angular_rate(v_F, delta)

@@ -1,0 +1,91 @@
+"""Figures of merit of a simulation, under the keys of the ``metrics.json`` contract (SI units)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vrs_symbolic import __version__
+
+SETTLE_S = 5.0
+METRIC_KEYS = (
+    "scenario", "duration_s", "n_modules", "mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m",
+    "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps",
+    "vrs_mean_cross_track_m", "vrs_max_cross_track_m", "vrs_mean_cross_track_after_5s_m",
+    "steering_total_variation_rad", "torque_saturation_fraction", "diverged", "wall_time_s", "per_module", "config",
+)
+
+
+def _f(x) -> float | None:
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def _module_figures(pos_err, speed_err, sat, after):
+    return {
+        "mean_pos_err_m": _f(np.mean(pos_err)),
+        "max_pos_err_m": _f(np.max(pos_err)),
+        "rms_pos_err_m": _f(np.sqrt(np.mean(pos_err**2))),
+        "mean_pos_err_after_5s_m": _f(np.mean(pos_err[after])) if after.any() else None,
+        "max_pos_err_after_5s_m": _f(np.max(pos_err[after])) if after.any() else None,
+        "mean_speed_err_mps": _f(np.mean(speed_err)),
+        "mean_abs_speed_err_after_5s_mps": _f(np.mean(np.abs(speed_err[after]))) if after.any() else None,
+        "torque_saturation_fraction": _f(np.mean(sat)),
+    }
+
+
+def compute_metrics(result) -> dict:
+    """``metrics.json`` content for a :class:`vrs_symbolic.sim.SimResult`."""
+    sc, vrs, mods = result.scenario, result.vrs, result.modules
+    n = result.n_steps
+    t = vrs["t"][:n]
+    after = t >= SETTLE_S
+    cross = np.abs(vrs["cross_track"][:n])
+    delta = vrs["delta"][:n]
+    out: dict = {
+        "scenario": sc.name,
+        "duration_s": _f(t[-1]) if len(t) else 0.0,
+        "n_modules": result.formation.n_modules if result.formation is not None else 0,
+        "vrs_mean_cross_track_m": _f(np.mean(cross)),
+        "vrs_max_cross_track_m": _f(np.max(cross)),
+        "vrs_mean_cross_track_after_5s_m": _f(np.mean(cross[after])) if after.any() else None,
+        "vrs_max_cross_track_after_5s_m": _f(np.max(cross[after])) if after.any() else None,
+        "steering_total_variation_rad": _f(np.sum(np.abs(np.diff(delta)))),
+        "vrs_mean_speed_m_s": _f(np.mean(vrs["v"][:n])),
+        "vrs_reached_end": bool(vrs.reached_end),
+        "diverged": bool(result.diverged),
+        "wall_time_s": float(result.wall_time_s),
+    }
+    module_keys = ("mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m", "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m",
+                   "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction")
+    if mods is None:
+        out.update({k: None for k in module_keys})
+        out["per_module"] = []
+    else:
+        pos_err, speed_err = mods.position_error, mods.speed_error
+        tau_max = result.gains.plant_model.tau_max
+        sat = np.any(np.abs(mods.logs["tau_cmd"]) > tau_max * (1 + 1e-9), axis=2)
+        out.update(_module_figures(pos_err, speed_err, sat, after))
+        out["per_module"] = [
+            {"name": name, **_module_figures(pos_err[:, i], speed_err[:, i], sat[:, i], after)}
+            for i, name in enumerate(result.formation.names)
+        ]
+        out["vrs_mean_cross_track_after_5s_m"] = out["vrs_mean_cross_track_after_5s_m"]
+    gs = result.gains
+    out["config"] = {
+        "toolkit_version": __version__,
+        "gains_source": gs.source,
+        "gains_digest": gs.digest(),
+        "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
+        "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
+                     "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping, "controller": sc.controller},
+        "seed": sc.seed,
+        "speed_noise_mps": sc.speed_noise_mps,
+        "control_rate_hz": sc.control_rate_hz,
+        "plant_rate_hz": sc.plant_rate_hz,
+        "path": getattr(result.path, "name", "path"),
+        "path_length_m": _f(result.path.length),
+        "formation": result.formation.name if result.formation is not None else None,
+    }
+    return {k: out[k] for k in METRIC_KEYS} | {k: v for k, v in out.items() if k not in METRIC_KEYS}

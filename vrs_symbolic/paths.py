@@ -1,0 +1,1213 @@
+"""Path geometry for the pure-pursuit path follower (numeric, pure numpy).
+
+A :class:`Path` is a planar polyline resampled at a uniform arc-length spacing ``ds``. It
+provides what the VRS follower needs at every control step:
+
+* :meth:`Path.project` -- the foot of the perpendicular with *monotone progress*: after the
+  first (global) call the search is restricted to a window around the previous arc length,
+  so a vehicle crossing the centre of a figure eight keeps the arc length of its own branch,
+  and on closed paths the arc length is unwrapped (it keeps growing lap after lap);
+* :meth:`Path.lookahead_point` -- the first point ahead on the path at Euclidean distance
+  ``L_d`` from the vehicle, interpolated inside its segment (not snapped to a sample);
+* :meth:`Path.curvature_ahead` -- the Menger curvature of three path points ahead, the
+  ``kappa`` of the dynamic look-ahead distance (eq. (5) of Wei et al. 2024).
+
+Conventions
+-----------
+* ``s`` is the arc length along the *source* curve (the waypoint polyline, or the densely
+  sampled parametric curve): sample ``k`` sits at ``s[k] = k * ds``; the last spacing of an
+  open path (and the closing segment of a closed path) may be shorter than ``ds``. Between
+  two samples the path is the straight chord, parametrised linearly in ``s``.
+* Closed paths do not repeat their first point at the end; ``length`` includes the closing
+  segment from the last sample back to the first.
+* Every invalid argument raises :class:`PathError` (a :class:`ValueError`) whose message
+  names the argument, the offending value and what was expected. NaN and infinity are
+  rejected on input and never propagate silently.
+
+Path constructors: :meth:`Path.from_waypoints`, :meth:`Path.from_parametric`,
+:meth:`Path.from_csv` (plain waypoint files and the racetrack-database format) and
+:meth:`Path.from_spec` (a scenario TOML table, see :data:`PATH_KINDS`).
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+import numbers
+import os
+import pathlib
+import tempfile
+from fractions import Fraction
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+__all__ = [
+    "PathError",
+    "Path",
+    "PATH_KINDS",
+    "menger_curvature",
+]
+
+#: The ``kind`` values understood by :meth:`Path.from_spec`.
+PATH_KINDS = ("paper32", "figure_eight", "line", "circle", "lemniscate", "csv")
+
+# Keys accepted by Path.from_spec, per kind (besides "kind", "ds" and "name").
+_SPEC_KEYS: dict[str, tuple[str, ...]] = {
+    "paper32": ("t_start", "t_end"),
+    "figure_eight": ("A", "a", "B", "b", "t_start", "t_end", "closed"),
+    "line": ("start", "heading", "length"),
+    "circle": ("center", "radius", "start_angle", "ccw", "laps", "closed"),
+    "lemniscate": ("a",),
+    "csv": ("file", "scale", "closed"),
+}
+_SPEC_COMMON_KEYS = ("kind", "ds", "name")
+
+# Parametric curves are sampled with max(_PARAM_MIN_SAMPLES, _PARAM_OVERSAMPLE * L / ds)
+# points before the arc-length resampling (chord sag ~ kappa (ds/20)^2 / 8, i.e. micrometres
+# for ds = 0.25 m and kappa <= 1 1/m); at most _PARAM_MAX_SAMPLES points are used.
+_PARAM_MIN_SAMPLES = 2000
+_PARAM_OVERSAMPLE = 20
+_PARAM_MAX_SAMPLES = 4_000_000
+
+
+class PathError(ValueError):
+    """A path, a path argument or a path file is invalid."""
+
+
+# --------------------------------------------------------------------------------------
+# argument checks
+# --------------------------------------------------------------------------------------
+
+
+def _real(value: Any, name: str) -> float:
+    """``value`` as a finite float, else :class:`PathError` naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
+        raise PathError(f"{name}: expected a finite real number, got {value!r} ({type(value).__name__})")
+    x = float(value)
+    if not math.isfinite(x):
+        raise PathError(f"{name}: expected a finite real number, got {x!r}")
+    return x
+
+
+def _positive(value: Any, name: str) -> float:
+    x = _real(value, name)
+    if x <= 0.0:
+        raise PathError(f"{name}: expected a finite number > 0, got {x!r}")
+    return x
+
+
+def _nonnegative(value: Any, name: str) -> float:
+    x = _real(value, name)
+    if x < 0.0:
+        raise PathError(f"{name}: expected a finite number >= 0, got {x!r}")
+    return x
+
+
+def _bool(value: Any, name: str) -> bool:
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    raise PathError(f"{name}: expected true or false, got {value!r} ({type(value).__name__})")
+
+
+def _name(value: Any, name: str = "name") -> str:
+    if not isinstance(value, str):
+        raise PathError(f"{name}: expected a string, got {value!r} ({type(value).__name__})")
+    return value
+
+
+def _point(p: Any, name: str = "p") -> tuple[float, float]:
+    """A planar point as two finite floats (fast path for tuples, lists and arrays)."""
+    try:
+        n = len(p)
+    except TypeError:
+        raise PathError(f"{name}: expected a point [x, y], got {p!r}") from None
+    if n != 2:
+        raise PathError(f"{name}: expected a point [x, y] of length 2, got length {n}: {p!r}")
+    try:
+        x = float(p[0])
+        y = float(p[1])
+    except (TypeError, ValueError):
+        raise PathError(f"{name}: expected a point [x, y] of two real numbers, got {p!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PathError(f"{name}: expected finite coordinates, got [{x!r}, {y!r}]")
+    return x, y
+
+
+def menger_curvature(a: Any, b: Any, c: Any) -> float:
+    """Menger curvature of three planar points.
+
+    Parameters
+    ----------
+    a, b, c : array_like, shape (2,)
+        The three points.
+
+    Returns
+    -------
+    float
+        ``kappa = 2 |cross(b - a, c - a)| / (|b - a| |c - b| |c - a|) >= 0``, the inverse
+        radius of the circle through the points; ``0.0`` when they are collinear or two of
+        them coincide.
+    """
+    ax, ay = _point(a, "a")
+    bx, by = _point(b, "b")
+    cx, cy = _point(c, "c")
+    return _menger(ax, ay, bx, by, cx, cy)
+
+
+def _menger(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) -> float:
+    abx, aby = bx - ax, by - ay
+    acx, acy = cx - ax, cy - ay
+    bcx, bcy = cx - bx, cy - by
+    denom = math.hypot(abx, aby) * math.hypot(bcx, bcy) * math.hypot(acx, acy)
+    if denom == 0.0:
+        return 0.0
+    cross = abx * acy - aby * acx
+    kappa = 2.0 * abs(cross) / denom
+    # cross-product round-off on (numerically) collinear points is not curvature
+    scale = max(abs(abx * acy), abs(aby * acx))
+    if abs(cross) <= 1e-14 * scale:
+        return 0.0
+    return kappa
+
+
+# --------------------------------------------------------------------------------------
+# the Path class
+# --------------------------------------------------------------------------------------
+
+
+class Path:
+    """Planar path as an arc-length-resampled polyline.
+
+    Build paths with :meth:`from_waypoints`, :meth:`from_parametric`, :meth:`from_csv` or
+    :meth:`from_spec`; the constructor takes an already resampled polyline.
+
+    Parameters
+    ----------
+    points : array_like, shape (n, 2)
+        Samples of the path (metres). Closed paths do not repeat the first point at the end.
+    s : array_like, shape (n,)
+        Arc length of each sample, strictly increasing, ``s[0] == 0``.
+    length : float
+        Total length. Open paths: ``length == s[-1]``. Closed paths: ``length > s[-1]``
+        (the closing segment from ``points[-1]`` back to ``points[0]`` has arc length
+        ``length - s[-1]``).
+    closed : bool, default False
+        Whether the path is a loop.
+    name : str, default "path"
+        Label for reports and plots.
+    ds : float, optional
+        Nominal sample spacing; default: the largest spacing of ``s``.
+
+    Attributes
+    ----------
+    points : ndarray, shape (n, 2)
+        Read-only samples.
+    s : ndarray, shape (n,)
+        Read-only cumulative arc length, ``s[0] = 0``.
+    length : float
+        Total length (closed paths include the closing segment).
+    closed : bool
+    name : str
+    ds : float
+        Nominal sample spacing.
+
+    Notes
+    -----
+    Arc lengths passed to the query methods are clamped to ``[0, length]`` on open paths and
+    taken modulo ``length`` on closed paths, where progress is *unwrapped*:
+    :meth:`project` with ``s_prev`` returns values that keep growing past ``length``.
+    """
+
+    def __init__(
+        self,
+        points: Any,
+        s: Any,
+        length: float,
+        closed: bool = False,
+        name: str = "path",
+        ds: float | None = None,
+    ) -> None:
+        closed = _bool(closed, "closed")
+        name = _name(name)
+        length = _positive(length, "length")
+        try:
+            pts = np.array(points, dtype=float)
+            sv = np.array(s, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise PathError(f"points/s: expected numeric arrays ({exc})") from None
+        if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] < 2:
+            raise PathError(f"points: expected an array of shape (n, 2) with n >= 2, got shape {pts.shape}")
+        n = pts.shape[0]
+        if sv.shape != (n,):
+            raise PathError(f"s: expected shape ({n},) to match points, got {sv.shape}")
+        bad = np.flatnonzero(~np.isfinite(pts).all(axis=1))
+        if bad.size:
+            raise PathError(f"points[{bad[0]}] = {pts[bad[0]].tolist()} is not finite")
+        bad = np.flatnonzero(~np.isfinite(sv))
+        if bad.size:
+            raise PathError(f"s[{bad[0]}] = {sv[bad[0]]!r} is not finite")
+        if sv[0] != 0.0:
+            raise PathError(f"s[0]: expected 0.0, got {sv[0]!r}")
+        steps = np.diff(sv)
+        bad = np.flatnonzero(steps <= 0.0)
+        if bad.size:
+            i = bad[0]
+            raise PathError(f"s: expected strictly increasing values, got s[{i}] = {sv[i]!r} >= s[{i + 1}] = {sv[i + 1]!r}")
+        tol = 1e-9 * max(length, 1.0)
+        if closed:
+            if length <= sv[-1]:
+                raise PathError(f"length: a closed path needs length > s[-1] = {sv[-1]!r}, got {length!r}")
+            if n < 3:
+                raise PathError(f"points: a closed path needs at least 3 samples, got {n}")
+        elif abs(length - sv[-1]) > tol:
+            raise PathError(f"length: an open path needs length == s[-1] = {sv[-1]!r}, got {length!r}")
+        else:
+            length = float(sv[-1])
+        spacing = np.append(steps, length - sv[-1]) if closed else steps
+        ds = float(spacing.max()) if ds is None else _positive(ds, "ds")
+
+        pts.setflags(write=False)
+        sv.setflags(write=False)
+        self._points = pts
+        self._s = sv
+        self._length = float(length)
+        self._closed = closed
+        self._name = name
+        self._ds = ds
+        self._build_segments()
+
+    # ---------------------------------------------------------------- internals
+    def _build_segments(self) -> None:
+        """Precompute the segment arrays used by the vectorised queries.
+
+        Open paths have ``m = n - 1`` segments. Closed paths have ``m = n`` segments (the
+        last one closes the loop); their arrays are stored twice (the second copy shifted
+        by ``length`` in arc length), so that any window of at most one lap starting in
+        the first lap is a contiguous slice.
+        """
+        pts, sv, L = self._points, self._s, self._length
+        if self._closed:
+            P = np.vstack([pts, pts[:1]])
+            S = np.append(sv, L)
+        else:
+            P, S = pts, sv
+        a = P[:-1]
+        d = P[1:] - P[:-1]
+        s0 = S[:-1]
+        dS = S[1:] - S[:-1]
+        l2 = np.einsum("ij,ij->i", d, d)
+        il2 = np.zeros_like(l2)
+        np.divide(1.0, l2, out=il2, where=l2 > 0.0)
+        seglen = np.sqrt(l2)
+        tang = np.zeros_like(d)
+        np.divide(d, seglen[:, None], out=tang, where=seglen[:, None] > 0.0)
+        # a (rare) zero-length chord takes the tangent of the previous non-degenerate one
+        zero = np.flatnonzero(seglen == 0.0)
+        for i in zero:  # pragma: no cover - only for hairpins sampled exactly on the fold
+            j = i - 1
+            while j >= 0 and seglen[j] == 0.0:
+                j -= 1
+            tang[i] = tang[j] if j >= 0 else (1.0, 0.0)
+        self._m = a.shape[0]
+        if self._closed:
+            a = np.vstack([a, a])
+            d = np.vstack([d, d])
+            s0 = np.append(s0, s0 + L)
+            dS = np.append(dS, dS)
+            il2 = np.append(il2, il2)
+            l2 = np.append(l2, l2)
+        self._ax = np.ascontiguousarray(a[:, 0])
+        self._ay = np.ascontiguousarray(a[:, 1])
+        self._dx = np.ascontiguousarray(d[:, 0])
+        self._dy = np.ascontiguousarray(d[:, 1])
+        self._bx = self._ax + self._dx
+        self._by = self._ay + self._dy
+        self._l2 = l2
+        self._il2 = il2
+        self._s0 = s0
+        self._dS = dS
+        self._s0_list = s0.tolist()
+        self._tang = tang
+        # scalar look-ups (point_at) on Python lists are faster than numpy indexing
+        self._S_list = S.tolist()
+        self._Px = P[:, 0].tolist()
+        self._Py = P[:, 1].tolist()
+
+    def _wrap(self, s: float) -> tuple[float, float]:
+        """``(s_local, offset)``: local arc length in [0, length] and the lap offset."""
+        if self._closed:
+            L = self._length
+            off = math.floor(s / L) * L
+            loc = s - off
+            if loc >= L:  # round-off of floor
+                loc -= L
+                off += L
+            elif loc < 0.0:
+                loc += L
+                off -= L
+            return loc, off
+        return min(max(s, 0.0), self._length), 0.0
+
+    def _seg_index(self, s_local: float) -> int:
+        """Index of the (first-lap) segment containing local arc length ``s_local``."""
+        j = bisect.bisect_right(self._s0_list, s_local, 0, self._m) - 1
+        return 0 if j < 0 else j
+
+    def _xy_local(self, s_local: float) -> tuple[float, float]:
+        S = self._S_list
+        i = bisect.bisect_right(S, s_local) - 1
+        i = min(max(i, 0), len(S) - 2)
+        u = (s_local - S[i]) / (S[i + 1] - S[i])
+        x0, y0 = self._Px[i], self._Py[i]
+        return x0 + u * (self._Px[i + 1] - x0), y0 + u * (self._Py[i + 1] - y0)
+
+    def _xy(self, s: float) -> tuple[float, float]:
+        return self._xy_local(self._wrap(s)[0])
+
+    def _points_at(self, s: np.ndarray) -> np.ndarray:
+        """Vectorised :meth:`point_at` for a finite 1-D array."""
+        S = np.asarray(self._S_list)
+        if self._closed:
+            s = np.mod(s, self._length)
+        else:
+            s = np.clip(s, 0.0, self._length)
+        P = np.column_stack([self._Px, self._Py])
+        return np.column_stack([np.interp(s, S, P[:, 0]), np.interp(s, S, P[:, 1])])
+
+    def __reduce__(self):
+        return (Path, (np.array(self._points), np.array(self._s), self._length, self._closed, self._name, self._ds))
+
+    def __repr__(self) -> str:
+        kind = "closed" if self._closed else "open"
+        return f"Path(name={self._name!r}, {kind}, length={self._length:.6g} m, n={self.n}, ds={self._ds:.6g})"
+
+    # ---------------------------------------------------------------- properties
+    @property
+    def points(self) -> np.ndarray:
+        """ndarray, shape (n, 2): the read-only samples."""
+        return self._points
+
+    @property
+    def s(self) -> np.ndarray:
+        """ndarray, shape (n,): the read-only cumulative arc length of the samples."""
+        return self._s
+
+    @property
+    def length(self) -> float:
+        """float: total length (closed paths include the closing segment)."""
+        return self._length
+
+    @property
+    def closed(self) -> bool:
+        """bool: whether the path is a loop."""
+        return self._closed
+
+    @property
+    def name(self) -> str:
+        """str: label of the path."""
+        return self._name
+
+    @property
+    def ds(self) -> float:
+        """float: nominal sample spacing."""
+        return self._ds
+
+    @property
+    def n(self) -> int:
+        """int: number of samples."""
+        return self._points.shape[0]
+
+    @property
+    def start(self) -> np.ndarray:
+        """ndarray, shape (2,): the first point."""
+        return self._points[0].copy()
+
+    @property
+    def end(self) -> np.ndarray:
+        """ndarray, shape (2,): the last point of an open path (the first one if closed)."""
+        return (self._points[0] if self._closed else self._points[-1]).copy()
+
+    # ---------------------------------------------------------------- constructors
+    @classmethod
+    def from_waypoints(
+        cls,
+        xy: Any,
+        *,
+        closed: bool = False,
+        scale: float = 1.0,
+        ds: float = 0.25,
+        name: str = "waypoints",
+    ) -> "Path":
+        """Path through waypoints, resampled by arc length.
+
+        Parameters
+        ----------
+        xy : array_like, shape (k, 2)
+            Waypoints (metres before scaling). Consecutive duplicates are dropped; for a
+            closed path a last waypoint equal to the first is dropped too.
+        closed : bool, default False
+            Close the loop with a segment from the last waypoint back to the first.
+        scale : float, default 1.0
+            Factor applied to the coordinates (> 0).
+        ds : float, default 0.25
+            Arc-length spacing of the samples (> 0, metres).
+        name : str, default "waypoints"
+
+        Returns
+        -------
+        Path
+            Samples at arc lengths ``0, ds, 2 ds, ...`` along the waypoint polyline, by
+            linear interpolation along it (so dense input, e.g. a sampled parametric
+            curve, stays accurate); open paths end exactly at the last waypoint.
+
+        Raises
+        ------
+        PathError
+            Not an array of shape (k, 2); a NaN/inf waypoint (its index is named); fewer
+            than two distinct waypoints; zero length; ``ds`` or ``scale`` not finite and
+            positive; ``ds`` too large for a closed path (fewer than 3 samples).
+        """
+        closed = _bool(closed, "closed")
+        scale = _positive(scale, "scale")
+        ds = _positive(ds, "ds")
+        name = _name(name)
+        try:
+            arr = np.array(xy, dtype=float)
+        except (TypeError, ValueError) as exc:
+            raise PathError(f"xy: expected an array of waypoints of shape (k, 2), got {type(xy).__name__} ({exc})") from None
+        if arr.ndim != 2 or arr.shape[1] != 2:
+            raise PathError(f"xy: expected an array of waypoints of shape (k, 2), got shape {arr.shape}")
+        if arr.shape[0] < 2:
+            raise PathError(f"xy: a path needs at least two distinct waypoints, got {arr.shape[0]}")
+        bad = np.flatnonzero(~np.isfinite(arr).all(axis=1))
+        if bad.size:
+            raise PathError(f"xy[{bad[0]}] = {arr[bad[0]].tolist()}: waypoint is not finite (NaN or inf)")
+        arr = arr * scale
+        span = float(np.ptp(arr, axis=0).max())
+        if span == 0.0:
+            raise PathError(f"xy: the path has zero length: all {arr.shape[0]} waypoints coincide at {arr[0].tolist()} (fewer than two distinct waypoints)")
+        tol = 1e-10 * span
+        step = np.hypot(*np.diff(arr, axis=0).T)
+        keep = np.concatenate([[True], step > tol])
+        arr = arr[keep]
+        if closed and arr.shape[0] >= 2 and math.hypot(*(arr[-1] - arr[0])) <= tol:
+            arr = arr[:-1]
+        if arr.shape[0] < 2:  # pragma: no cover - span > 0 guarantees two distinct points
+            raise PathError("xy: a path needs at least two distinct waypoints")
+        poly = np.vstack([arr, arr[:1]]) if closed else arr
+        seg = np.hypot(*np.diff(poly, axis=0).T)
+        cum = np.concatenate([[0.0], np.cumsum(seg)])
+        total = float(cum[-1])
+        if not total > 0.0:  # pragma: no cover - guarded above
+            raise PathError("xy: the path has zero length")
+        k_max = math.floor(total / ds)
+        rem = total - k_max * ds
+        if rem < 1e-6 * ds:  # the last sample would (numerically) sit on the end point
+            k_max -= 1
+        s_new = np.arange(k_max + 1, dtype=float) * ds
+        if not closed:
+            s_new = np.append(s_new, total)
+        elif s_new.size < 3:
+            raise PathError(
+                f"ds: {ds!r} is too large for the closed path {name!r} of length {total:.6g}: "
+                f"expected ds <= length / 3 = {total / 3:.6g}"
+            )
+        pts = np.column_stack([np.interp(s_new, cum, poly[:, 0]), np.interp(s_new, cum, poly[:, 1])])
+        return cls(pts, s_new, total, closed=closed, name=name, ds=ds)
+
+    @classmethod
+    def from_parametric(
+        cls,
+        fx: Callable[[np.ndarray], Any],
+        fy: Callable[[np.ndarray], Any],
+        t0: float,
+        t1: float,
+        *,
+        ds: float = 0.25,
+        name: str = "parametric",
+        closed: bool = False,
+    ) -> "Path":
+        """Path of a parametric curve ``(fx(t), fy(t))``, ``t0 <= t <= t1``.
+
+        Parameters
+        ----------
+        fx, fy : callable
+            Vectorised functions of a numpy array ``t`` (metres).
+        t0, t1 : float
+            Parameter interval, ``t1 > t0``.
+        ds : float, default 0.25
+            Arc-length spacing of the samples.
+        name : str, default "parametric"
+        closed : bool, default False
+            The curve is a loop (``(fx(t1), fy(t1))`` equal to the start is then dropped).
+
+        Returns
+        -------
+        Path
+            The curve is sampled at ``max(2000, 20 * L_est / ds)`` uniform parameter values
+            (``L_est`` from a 2001-point pre-pass, at most 4e6 samples), which keeps the
+            polyline within micrometres of the curve for curvatures up to 1/m and
+            ``ds = 0.25``, then resampled by arc length (:meth:`from_waypoints`).
+
+        Raises
+        ------
+        PathError
+            ``fx``/``fy`` not callable, failing, of the wrong shape or not finite (the first
+            bad ``t`` is named); bad ``t0``/``t1``/``ds``.
+        """
+        if not callable(fx):
+            raise PathError(f"fx: expected a callable of a numpy array t, got {fx!r}")
+        if not callable(fy):
+            raise PathError(f"fy: expected a callable of a numpy array t, got {fy!r}")
+        t0 = _real(t0, "t0")
+        t1 = _real(t1, "t1")
+        if not t1 > t0:
+            raise PathError(f"t1: expected t1 > t0 = {t0!r}, got {t1!r}")
+        ds = _positive(ds, "ds")
+        closed = _bool(closed, "closed")
+        name = _name(name)
+
+        def evaluate(n: int) -> np.ndarray:
+            t = np.linspace(t0, t1, n)
+            cols = []
+            for fname, f in (("fx", fx), ("fy", fy)):
+                try:
+                    v = np.asarray(f(t), dtype=float)
+                    v = np.broadcast_to(v, t.shape)
+                except Exception as exc:  # noqa: BLE001 - report whatever the callable raised
+                    raise PathError(f"{fname}: evaluating on a numpy array t of shape {t.shape} failed: {exc!r}") from exc
+                bad = np.flatnonzero(~np.isfinite(v))
+                if bad.size:
+                    raise PathError(f"{fname}(t) is not finite at t = {t[bad[0]]!r}: {v[bad[0]]!r}")
+                cols.append(v)
+            return np.column_stack(cols)
+
+        xy = evaluate(_PARAM_MIN_SAMPLES + 1)
+        est = float(np.hypot(*np.diff(xy, axis=0).T).sum())
+        n = int(min(_PARAM_MAX_SAMPLES, max(_PARAM_MIN_SAMPLES, math.ceil(_PARAM_OVERSAMPLE * est / ds)))) + 1
+        if n > xy.shape[0]:
+            xy = evaluate(n)
+        return cls.from_waypoints(xy, closed=closed, ds=ds, name=name)
+
+    @classmethod
+    def from_csv(
+        cls,
+        file: Any,
+        *,
+        scale: float = 1.0,
+        closed: bool = False,
+        ds: float = 0.25,
+        name: str | None = None,
+    ) -> "Path":
+        """Path from a waypoint CSV file.
+
+        Parameters
+        ----------
+        file : str, os.PathLike or text stream
+            Rows of two or more columns; the first two are x and y in metres (further
+            columns, e.g. the track widths of the racetrack database, are ignored). Fields
+            are separated by commas, semicolons or whitespace. Lines starting with ``#``
+            (e.g. the racetrack-database header ``# x_m,y_m,w_tr_right_m,w_tr_left_m``)
+            and blank lines are ignored anywhere; one non-numeric header line (e.g.
+            ``x,y``) may precede the data.
+        scale : float, default 1.0
+            Factor applied to the coordinates.
+        closed : bool, default False
+            Close the loop (racetracks).
+        ds : float, default 0.25
+            Arc-length spacing of the samples.
+        name : str, optional
+            Default: the file name without extension.
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        PathError
+            Missing or unreadable file (its path is named); a non-numeric row after the
+            data started, a second header line, a row with fewer than two columns or a
+            NaN/inf coordinate (file, 1-based line number and the text are named); no data
+            rows; and everything :meth:`from_waypoints` rejects.
+        """
+        if hasattr(file, "read"):
+            label = str(getattr(file, "name", "<stream>"))
+            try:
+                text = file.read()
+            except OSError as exc:
+                raise PathError(f"{label}: cannot read the waypoint file: {exc}") from None
+            if isinstance(text, bytes):
+                text = text.decode("utf-8-sig")
+        else:
+            if not isinstance(file, (str, os.PathLike)):
+                raise PathError(f"file: expected a path or a text stream, got {file!r}")
+            fpath = pathlib.Path(file)
+            label = str(fpath)
+            if not fpath.is_file():
+                raise PathError(f"{label}: waypoint file not found" if not fpath.exists() else f"{label}: not a file")
+            try:
+                text = fpath.read_text(encoding="utf-8-sig")
+            except (OSError, UnicodeDecodeError) as exc:
+                raise PathError(f"{label}: cannot read the waypoint file: {exc}") from None
+        if name is None:
+            name = pathlib.Path(label).stem or "csv"
+        rows: list[tuple[float, float]] = []
+        header_seen = False
+        for lineno, raw in enumerate(text.splitlines(), start=1):
+            line = raw.strip()
+            if not line or line.startswith("#"):
+                continue
+            if "," in line:
+                fields = line.split(",")
+            elif ";" in line:
+                fields = line.split(";")
+            else:
+                fields = line.split()
+            fields = [f.strip() for f in fields]
+            while fields and not fields[-1]:  # a trailing delimiter
+                fields.pop()
+            try:
+                x = float(fields[0]) if fields else None
+                y = float(fields[1]) if len(fields) > 1 else None
+                numeric = True
+            except ValueError:
+                numeric = False
+            if not numeric:
+                if not rows and not header_seen:
+                    header_seen = True
+                    continue
+                where = "after the data started" if rows else "(only one header line is allowed before the data)"
+                raise PathError(f"{label}, line {lineno}: non-numeric row {where}: {raw.strip()!r}")
+            if y is None:
+                raise PathError(f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {raw.strip()!r}")
+            if not (math.isfinite(x) and math.isfinite(y)):
+                raise PathError(f"{label}, line {lineno}: waypoint is not finite (NaN or inf): {raw.strip()!r}")
+            rows.append((x, y))
+        if not rows:
+            raise PathError(f"{label}: no waypoint rows found")
+        if len(rows) < 2:
+            raise PathError(f"{label}: a path needs at least two distinct waypoints, got 1 row")
+        try:
+            return cls.from_waypoints(rows, closed=closed, scale=scale, ds=ds, name=name)
+        except PathError as exc:
+            raise PathError(f"{label}: {exc}") from None
+
+    @classmethod
+    def from_spec(cls, spec: Mapping[str, Any], *, base_dir: Any = None) -> "Path":
+        """Path from a scenario TOML table.
+
+        Parameters
+        ----------
+        spec : mapping
+            ``spec["kind"]`` is one of :data:`PATH_KINDS`; every kind accepts ``ds``
+            (default 0.25) and ``name`` (default: the kind):
+
+            * ``paper32``: ``x = t, y = (t/2) sin(t/10)`` (eq. (32)); ``t_start``
+              (default 0), ``t_end`` (required). Open.
+            * ``figure_eight``: ``x = A sin(a t), y = B sin(b t)``; ``A = 50, a = 0.05,
+              B = 20, b = 0.1, t_start = 0, t_end = t_start + 2 pi / a`` by default.
+              ``closed`` defaults to whether ``t_end - t_start`` is a whole number of
+              common periods of x and y.
+            * ``line``: ``start = [x, y]`` (default ``[0, 0]``), ``heading`` (rad, default
+              0), ``length`` (required). Open.
+            * ``circle``: ``center = [x, y]`` (default ``[0, 0]``), ``radius`` (required),
+              ``start_angle`` (rad, default 0), ``ccw`` (default true), ``laps`` (default
+              1); ``closed`` defaults to whether ``laps`` is a whole number. The samples
+              lie exactly on the circle.
+            * ``lemniscate``: Bernoulli lemniscate ``x = a cos t / (1 + sin^2 t),
+              y = a sin t cos t / (1 + sin^2 t)``, ``a`` default 20. Closed.
+            * ``csv``: ``file`` (required, relative to ``base_dir``), ``scale`` (default
+              1), ``closed`` (default false); see :meth:`from_csv`.
+        base_dir : str or os.PathLike, optional
+            Folder that relative ``csv`` file names are resolved against (default: the
+            current directory).
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        PathError
+            Unknown kind (the known kinds are listed), unknown key (the accepted keys are
+            listed), missing required key (named) or an invalid value.
+        """
+        if not isinstance(spec, Mapping):
+            raise PathError(f"path spec: expected a table (mapping), got {type(spec).__name__}: {spec!r}")
+        if "kind" not in spec:
+            raise PathError(f"path spec: missing required key 'kind' (one of {', '.join(PATH_KINDS)})")
+        kind = spec["kind"]
+        if kind not in _SPEC_KEYS:
+            raise PathError(f"path spec: unknown kind {kind!r}; known kinds: {', '.join(PATH_KINDS)}")
+        allowed = _SPEC_COMMON_KEYS + _SPEC_KEYS[kind]
+        unknown = [k for k in spec if k not in allowed]
+        if unknown:
+            raise PathError(f"path spec (kind {kind!r}): unknown key(s) {unknown}; accepted keys: {', '.join(allowed)}")
+
+        def key(k: str) -> str:
+            return f"path spec (kind {kind!r}) key {k!r}"
+
+        def req(k: str) -> Any:
+            if k not in spec:
+                raise PathError(f"path spec (kind {kind!r}): missing required key {k!r}")
+            return spec[k]
+
+        def num(k: str, default: float | None = None) -> float:
+            return _real(req(k) if default is None else spec.get(k, default), key(k))
+
+        def pos(k: str, default: float | None = None) -> float:
+            return _positive(req(k) if default is None else spec.get(k, default), key(k))
+
+        def vec2(k: str, default: tuple[float, float]) -> tuple[float, float]:
+            v = spec.get(k, default)
+            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
+                raise PathError(f"{key(k)}: expected [x, y], got {v!r}")
+            return _real(v[0], key(k) + "[0]"), _real(v[1], key(k) + "[1]")
+
+        ds = pos("ds", 0.25)
+        name = _name(spec.get("name", kind), key("name"))
+
+        if kind == "paper32":
+            t0 = num("t_start", 0.0)
+            t1 = num("t_end")
+            if not t1 > t0:
+                raise PathError(f"{key('t_end')}: expected t_end > t_start = {t0!r}, got {t1!r}")
+            return cls.from_parametric(lambda t: t, lambda t: 0.5 * t * np.sin(t / 10.0), t0, t1, ds=ds, name=name)
+
+        if kind == "figure_eight":
+            A, B = num("A", 50.0), num("B", 20.0)
+            a, b = pos("a", 0.05), pos("b", 0.1)
+            if A == 0.0 or B == 0.0:
+                raise PathError(f"path spec (kind 'figure_eight'): expected A != 0 and B != 0, got A={A!r}, B={B!r}")
+            t0 = num("t_start", 0.0)
+            t1 = num("t_end", t0 + 2.0 * math.pi / a)
+            if not t1 > t0:
+                raise PathError(f"{key('t_end')}: expected t_end > t_start = {t0!r}, got {t1!r}")
+            if "closed" in spec:
+                closed = _bool(spec["closed"], key("closed"))
+            else:
+                closed = False
+                ratio = Fraction(a / b).limit_denominator(1000)
+                if abs(float(ratio) - a / b) <= 1e-12 * (a / b):
+                    period = 2.0 * math.pi * ratio.numerator / a  # common period of x and y
+                    laps = (t1 - t0) / period
+                    closed = round(laps) >= 1 and abs(laps - round(laps)) <= 1e-9
+            return cls.from_parametric(
+                lambda t: A * np.sin(a * t), lambda t: B * np.sin(b * t), t0, t1, ds=ds, name=name, closed=closed
+            )
+
+        if kind == "line":
+            x0, y0 = vec2("start", (0.0, 0.0))
+            heading = num("heading", 0.0)
+            length = pos("length")
+            k_max = math.floor(length / ds)
+            if length - k_max * ds < 1e-6 * ds:
+                k_max -= 1
+            s = np.append(np.arange(k_max + 1, dtype=float) * ds, length)
+            pts = np.column_stack([x0 + s * math.cos(heading), y0 + s * math.sin(heading)])
+            return cls(pts, s, length, closed=False, name=name, ds=ds)
+
+        if kind == "circle":
+            cx, cy = vec2("center", (0.0, 0.0))
+            R = pos("radius")
+            th0 = num("start_angle", 0.0)
+            ccw = _bool(spec.get("ccw", True), key("ccw"))
+            laps = pos("laps", 1.0)
+            if "closed" in spec:
+                closed = _bool(spec["closed"], key("closed"))
+            else:
+                closed = abs(laps - round(laps)) <= 1e-12
+            length = 2.0 * math.pi * R * laps
+            k_max = math.floor(length / ds)
+            if length - k_max * ds < 1e-6 * ds:
+                k_max -= 1
+            s = np.arange(k_max + 1, dtype=float) * ds
+            if not closed:
+                s = np.append(s, length)
+            elif s.size < 3:
+                raise PathError(f"{key('ds')}: {ds!r} is too large for a circle of length {length:.6g}: expected ds <= length / 3")
+            th = th0 + (1.0 if ccw else -1.0) * s / R
+            pts = np.column_stack([cx + R * np.cos(th), cy + R * np.sin(th)])
+            return cls(pts, s, length, closed=closed, name=name, ds=ds)
+
+        if kind == "lemniscate":
+            a = pos("a", 20.0)
+
+            def lx(t: np.ndarray) -> np.ndarray:
+                return a * np.cos(t) / (1.0 + np.sin(t) ** 2)
+
+            def ly(t: np.ndarray) -> np.ndarray:
+                return a * np.sin(t) * np.cos(t) / (1.0 + np.sin(t) ** 2)
+
+            return cls.from_parametric(lx, ly, 0.0, 2.0 * math.pi, ds=ds, name=name, closed=True)
+
+        # kind == "csv"
+        file = req("file")
+        if not isinstance(file, (str, os.PathLike)):
+            raise PathError(f"{key('file')}: expected a file name, got {file!r}")
+        fpath = pathlib.Path(file)
+        if not fpath.is_absolute() and base_dir is not None:
+            fpath = pathlib.Path(base_dir) / fpath
+        scale = pos("scale", 1.0)
+        closed = _bool(spec.get("closed", False), key("closed"))
+        return cls.from_csv(fpath, scale=scale, closed=closed, ds=ds, name=name if "name" in spec else fpath.stem)
+
+    # ---------------------------------------------------------------- queries
+    def point_at(self, s: Any) -> np.ndarray:
+        """Point at arc length ``s`` (linear interpolation between the samples).
+
+        Parameters
+        ----------
+        s : float or array_like
+            Arc length; clamped to ``[0, length]`` on open paths, modulo ``length`` on
+            closed ones (unwrapped progress is fine).
+
+        Returns
+        -------
+        ndarray
+            Shape (2,) for a scalar ``s``, (k, 2) for an array of k values.
+        """
+        if np.ndim(s) > 0:
+            sv = np.asarray(s, dtype=float).ravel()
+            bad = np.flatnonzero(~np.isfinite(sv))
+            if bad.size:
+                raise PathError(f"s[{bad[0]}]: expected a finite arc length, got {sv[bad[0]]!r}")
+            return self._points_at(sv)
+        x, y = self._xy(_real(s, "s"))
+        return np.array([x, y])
+
+    def tangent_at(self, s: Any) -> np.ndarray:
+        """Unit tangent (direction of travel) at arc length ``s``.
+
+        At a sample the tangent of the segment that starts there is returned (of the last
+        segment at the end of an open path).
+
+        Returns
+        -------
+        ndarray, shape (2,)
+        """
+        loc, _ = self._wrap(_real(s, "s"))
+        return self._tang[self._seg_index(loc)].copy()
+
+    def heading_at(self, s: Any) -> float:
+        """Heading (rad, ``atan2`` of the unit tangent) at arc length ``s``."""
+        t = self.tangent_at(s)
+        return math.atan2(t[1], t[0])
+
+    def remaining(self, s: Any) -> float:
+        """Path length left after arc length ``s``: ``max(length - s, 0)``; ``inf`` if closed."""
+        s = _real(s, "s")
+        if self._closed:
+            return math.inf
+        return max(self._length - s, 0.0)
+
+    def sample(self, n: int) -> np.ndarray:
+        """``n`` points evenly spaced in arc length from ``0`` to ``length`` (for plotting).
+
+        Closed paths end with the first point again, so that the plotted loop closes.
+
+        Returns
+        -------
+        ndarray, shape (n, 2)
+        """
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 2:
+            raise PathError(f"n: expected an integer >= 2, got {n!r}")
+        s = np.linspace(0.0, self._length, int(n))
+        pts = self._points_at(s)
+        if self._closed:
+            pts[-1] = self._points[0]
+        return pts
+
+    def resampled(self, ds: float) -> "Path":
+        """The same path resampled at spacing ``ds`` (along the current polyline)."""
+        ds = _positive(ds, "ds")
+        return Path.from_waypoints(self._points, closed=self._closed, ds=ds, name=self._name)
+
+    def save_csv(self, file: Any) -> None:
+        """Write the samples as ``x_m,y_m`` rows (loadable by :meth:`from_csv`).
+
+        The file is written atomically (temporary file in the same folder, then
+        :func:`os.replace`); missing parent folders are created.
+        """
+        if not isinstance(file, (str, os.PathLike)):
+            raise PathError(f"file: expected a file name, got {file!r}")
+        target = pathlib.Path(file)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        lines = [f"# x_m,y_m  path {self._name!r}, {'closed' if self._closed else 'open'}, length {self._length!r} m"]
+        lines += [f"{x!r},{y!r}" for x, y in self._points.tolist()]
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
+                fh.write("\n".join(lines) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, target)
+        except BaseException:
+            try:
+                os.unlink(tmp)
+            except OSError:
+                pass
+            raise
+
+    def curvature_ahead(self, s: Any, *, spacing: Any = None) -> float:
+        """Menger curvature of the path points at ``s``, ``s + h`` and ``s + 2 h``.
+
+        Parameters
+        ----------
+        s : float
+            Arc length (unwrapped progress is fine on closed paths).
+        spacing : float, optional
+            ``h`` (> 0), default ``max(ds, 0.5)``. On an open path the triple is shifted
+            back so that it ends at ``length`` at the latest (and ``h`` shrinks to
+            ``length / 2`` if the path is shorter than ``2 h``).
+
+        Returns
+        -------
+        float
+            ``kappa >= 0`` (1/m), 0 for collinear points. See :func:`menger_curvature`.
+        """
+        s = _real(s, "s")
+        h = max(self._ds, 0.5) if spacing is None else _positive(spacing, "spacing")
+        if not self._closed:
+            L = self._length
+            if 2.0 * h > L:
+                h = 0.5 * L
+            s = min(max(s, 0.0), L - 2.0 * h)
+        ax, ay = self._xy(s)
+        bx, by = self._xy(s + h)
+        cx, cy = self._xy(s + 2.0 * h)
+        return _menger(ax, ay, bx, by, cx, cy)
+
+    def project(
+        self,
+        p: Any,
+        s_prev: Any = None,
+        *,
+        window_back: float = 2.0,
+        window_ahead: float | None = None,
+    ) -> tuple[float, float, float]:
+        """Projection of ``p`` onto the path, with monotone progress.
+
+        Parameters
+        ----------
+        p : array_like, shape (2,)
+            The point (e.g. the VRS position).
+        s_prev : float, optional
+            Previous projection. ``None``: global search over all segments (once, at the
+            start). Otherwise only the arc-length window
+            ``[s_prev - window_back, s_prev + window_ahead]`` is searched, so the result
+            never drops below ``s_prev - window_back`` and cannot jump to another branch
+            of a self-crossing path (e.g. at the centre of a figure eight) that is farther
+            away in arc length. On closed paths ``s_prev`` and the result are unwrapped.
+        window_back : float, default 2.0
+            How far the projection may move back (>= 0, metres).
+        window_ahead : float, optional
+            How far it may move ahead (> 0), default ``max(10, 40 ds)``. A window longer
+            than one lap of a closed path is cut to one lap.
+
+        Returns
+        -------
+        s_proj : float
+            Arc length of the nearest point in the window (in ``[0, length)`` for the
+            global search of a closed path, unwrapped otherwise).
+        distance : float
+            Euclidean distance from ``p`` to that point (>= 0).
+        cross_track : float
+            Signed distance, positive when ``p`` is left of the path direction.
+        """
+        px, py = _point(p)
+        if s_prev is None:
+            j_lo, j_hi, off = 0, self._m - 1, 0.0
+            lo = hi = None
+        else:
+            sp = _real(s_prev, "s_prev")
+            back = _nonnegative(window_back, "window_back")
+            ahead = max(10.0, 40.0 * self._ds) if window_ahead is None else _positive(window_ahead, "window_ahead")
+            L = self._length
+            if self._closed:
+                s_lo = sp - back
+                s_hi = min(sp + ahead, s_lo + L)  # at most one lap
+                lo, off = self._wrap(s_lo)
+                hi = s_hi - off
+            else:
+                sp = min(max(sp, 0.0), L)
+                lo = max(sp - back, 0.0)
+                hi = min(sp + ahead, L)
+                off = 0.0
+            j_lo = self._seg_index(lo)
+            j_hi = bisect.bisect_right(self._s0_list, hi) - 1
+            if j_hi < j_lo:
+                j_hi = j_lo
+        sl = slice(j_lo, j_hi + 1)
+        ax, ay, dx, dy = self._ax[sl], self._ay[sl], self._dx[sl], self._dy[sl]
+        wx = px - ax
+        wy = py - ay
+        u = (wx * dx + wy * dy) * self._il2[sl]
+        np.maximum(u, 0.0, out=u)
+        np.minimum(u, 1.0, out=u)
+        if lo is not None:
+            # restrict the end segments of the window to [lo, hi] in arc length
+            s0, dS = self._s0_list, self._dS
+            u_lo = (lo - s0[j_lo]) / dS[j_lo]
+            if u[0] < u_lo:
+                u[0] = u_lo
+            u_hi = (hi - s0[j_hi]) / dS[j_hi]
+            if u[-1] > u_hi:
+                u[-1] = u_hi
+        ex = wx - u * dx
+        ey = wy - u * dy
+        d2 = ex * ex + ey * ey
+        k = int(d2.argmin())
+        j = j_lo + k
+        s_proj = self._s0_list[j] + float(u[k]) * float(self._dS[j]) + off
+        if lo is None and self._closed and s_proj >= self._length:
+            s_proj -= self._length
+        dist = math.sqrt(float(d2[k]))
+        cross = float(dx[k]) * float(wy[k]) - float(dy[k]) * float(wx[k])
+        signed = 0.0 if (dist == 0.0 or cross == 0.0) else math.copysign(dist, cross)
+        return s_proj, dist, signed
+
+    def lookahead_point(self, p: Any, s_proj: Any, L_d: Any) -> tuple[np.ndarray, float]:
+        """Pure-pursuit look-ahead point.
+
+        Parameters
+        ----------
+        p : array_like, shape (2,)
+            Vehicle position.
+        s_proj : float
+            Its projection (e.g. from :meth:`project`); unwrapped on closed paths.
+        L_d : float
+            Look-ahead distance (> 0, metres).
+
+        Returns
+        -------
+        point : ndarray, shape (2,)
+            The first point of the path with arc length ``>= s_proj`` at Euclidean distance
+            ``L_d`` from ``p``, interpolated inside its segment (the root in ``[0, 1]`` of
+            ``|a + u (b - a) - p| = L_d``).
+        s_target : float
+            Its arc length (unwrapped on closed paths).
+
+        Notes
+        -----
+        * If the path point at ``s_proj`` is within ``L_d`` of ``p`` (the usual case), the
+          first exit from the circle of radius ``L_d`` is searched over the rest of the
+          path (one lap on closed paths). If an open path ends inside the circle, the
+          intersection would lie beyond the end: the end point is returned
+          (``s_target = length``).
+        * If ``p`` is farther than ``L_d`` from the point at ``s_proj``, the first entry
+          into the circle within the horizon ``[s_proj, s_proj + 2 L_d + 5 ds]`` is
+          returned; if there is none (``p`` too far from the path), the documented
+          fallback is the path point at ``s_proj + L_d`` (clamped to ``length`` on open
+          paths), which is then closer or farther than ``L_d``.
+        """
+        L_d = _positive(L_d, "L_d")
+        px, py = _point(p)
+        s_proj = _real(s_proj, "s_proj")
+        L2 = L_d * L_d
+        lo, off = self._wrap(s_proj)
+        if not self._closed:
+            s_proj = lo
+        qx, qy = self._xy_local(lo)
+        f0 = (qx - px) ** 2 + (qy - py) ** 2 - L2
+        j_lo = self._seg_index(lo)
+        j_max = j_lo + self._m if self._closed else self._m - 1
+        j_max = min(j_max, len(self._s0_list) - 1)
+        u_lo = (lo - self._s0_list[j_lo]) / float(self._dS[j_lo])
+
+        if f0 < 0.0:
+            # inside the circle: the first segment whose end point is outside holds the exit
+            hi1 = lo + 1.5 * L_d + 2.0 * self._ds
+            j_hi1 = min(max(bisect.bisect_right(self._s0_list, hi1) - 1, j_lo), j_max)
+            j = self._first_outside(px, py, L2, j_lo, j_hi1)
+            if j is None and j_hi1 < j_max:
+                j = self._first_outside(px, py, L2, j_hi1 + 1, j_max)
+            if j is not None:
+                u = self._root(px, py, L2, j, u_lo if j == j_lo else 0.0, larger=True)
+                if u is not None:
+                    return self._at_segment(j, u, off)
+            if not self._closed:
+                return self._points[-1].copy(), self._length
+            return self._fallback(s_proj + L_d)
+
+        # outside the circle (p farther than L_d from the point at s_proj)
+        hi2 = lo + min(2.0 * L_d + 5.0 * self._ds, self._length)
+        j_hi2 = min(max(bisect.bisect_right(self._s0_list, hi2) - 1, j_lo), j_max)
+        sl = slice(j_lo, j_hi2 + 1)
+        wx = self._ax[sl] - px
+        wy = self._ay[sl] - py
+        dx, dy, l2 = self._dx[sl], self._dy[sl], self._l2[sl]
+        B = wx * dx + wy * dy
+        C = wx * wx + wy * wy - L2
+        disc = B * B - l2 * C
+        ok = disc >= 0.0
+        sq = np.sqrt(np.where(ok, disc, 0.0))
+        il2 = self._il2[sl]
+        u1 = (-B - sq) * il2
+        u2 = (-B + sq) * il2
+        ulo = np.zeros_like(u1)
+        ulo[0] = u_lo
+        v1 = ok & (u1 >= ulo) & (u1 <= 1.0)
+        v2 = ok & (u2 >= ulo) & (u2 <= 1.0)
+        hit = v1 | v2
+        k = int(hit.argmax())
+        if hit[k]:
+            j = j_lo + k
+            u = self._root(px, py, L2, j, ulo[k], larger=not bool(v1[k]))
+            if u is not None:
+                return self._at_segment(j, u, off)
+        s_t = s_proj + L_d
+        if not self._closed:
+            s_t = min(s_t, self._length)
+        return self._fallback(s_t)
+
+    # ---------------------------------------------------------------- look-ahead helpers
+    def _first_outside(self, px: float, py: float, L2: float, ja: int, jb: int) -> int | None:
+        """First segment in ``[ja, jb]`` whose end point is at distance >= sqrt(L2) from p."""
+        ex = self._bx[ja : jb + 1] - px
+        ey = self._by[ja : jb + 1] - py
+        hit = ex * ex + ey * ey >= L2
+        k = int(hit.argmax())
+        return ja + k if hit[k] else None
+
+    def _root(self, px: float, py: float, L2: float, j: int, u_min: float, larger: bool) -> float | None:
+        """Root u in [u_min, 1] of |a_j + u d_j - p|^2 = L2 (numerically stable form)."""
+        ax, ay = float(self._ax[j]), float(self._ay[j])
+        dx, dy = float(self._dx[j]), float(self._dy[j])
+        l2 = float(self._l2[j])
+        if l2 == 0.0:
+            return None
+        wx, wy = ax - px, ay - py
+        B = wx * dx + wy * dy
+        C = wx * wx + wy * wy - L2
+        disc = B * B - l2 * C
+        if disc < 0.0:
+            disc = 0.0  # tangency lost to round-off
+        sq = math.sqrt(disc)
+        q = -(B + math.copysign(sq, B))
+        r1 = q / l2
+        r2 = C / q if q != 0.0 else r1
+        small, large = (r1, r2) if r1 <= r2 else (r2, r1)
+        tol = 1e-12
+        if larger:
+            cand = [large]
+        else:
+            cand = [small, large]
+        for u in cand:
+            if u_min - tol <= u <= 1.0 + tol:
+                return min(max(u, u_min), 1.0)
+        return None
+
+    def _at_segment(self, j: int, u: float, off: float) -> tuple[np.ndarray, float]:
+        x = float(self._ax[j]) + u * float(self._dx[j])
+        y = float(self._ay[j]) + u * float(self._dy[j])
+        s_t = self._s0_list[j] + u * float(self._dS[j]) + off
+        if not self._closed:
+            s_t = min(s_t, self._length)
+        return np.array([x, y]), s_t
+
+    def _fallback(self, s_t: float) -> tuple[np.ndarray, float]:
+        x, y = self._xy(s_t)
+        return np.array([x, y]), s_t

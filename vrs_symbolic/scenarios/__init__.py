@@ -1,0 +1,185 @@
+"""Scenarios as data: the paper's cases (and variants) as TOML files in this folder.
+
+A scenario names a path, the VRS start, the gain set (plus overrides), and for coordinated
+motion a formation, module start poses, noise and the readings of the paper it uses. See
+``fig9.toml`` for a commented example. Every field is checked when loaded; unknown keys are
+errors that list the known ones.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any, Mapping
+
+from vrs_symbolic._expr import number, vector
+from vrs_symbolic.params import ParamError
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib  # type: ignore[no-redef]
+
+SCENARIOS_DIR = FsPath(__file__).resolve().parent
+
+LOOKAHEAD_MODES = ("dynamic", "static")
+LOOKAHEAD_READINGS = ("product", "reduction")
+OMEGA_R_MODES = ("vrs", "heading_rate")
+RESOLUTIONS = ("exact", "previous")
+MAPPINGS = ("model", "direct", "swapped_tracks")
+CONTROLLERS = ("vrs_asmc", "individual_pid")
+
+_TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
+             "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
+             "controller", "path", "vrs", "modules", "noise", "overrides", "claims", "baseline"}
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A statement of the paper (or a target) about a metric, checked in the report."""
+
+    text: str
+    source: str = "paper"
+    metric: str | None = None
+    op: str | None = None
+    value: float | None = None
+    compare_to: str | None = None  # another scenario whose same metric is the reference
+
+    def holds(self, measured: float | None, reference: float | None = None) -> bool | None:
+        if self.metric is None or self.op is None or measured is None:
+            return None
+        ref = reference if self.compare_to else self.value
+        if ref is None:
+            return None
+        return {"<=": measured <= ref, "<": measured < ref, ">=": measured >= ref, ">": measured > ref}[self.op]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One simulation case, loaded from TOML (see the module doc)."""
+
+    name: str
+    path: Mapping[str, Any]
+    title: str = ""
+    paper: str = ""
+    description: str = ""
+    duration_s: float = 100.0
+    control_rate_hz: float = 10.0
+    plant_rate_hz: float = 1000.0
+    vrs_substeps: int = 10
+    gains: str = "paper"
+    formation: str | None = None
+    omega_r: str = "vrs"
+    resolution: str = "exact"
+    mapping: str = "model"
+    controller: str = "vrs_asmc"
+    divergence_bound_m: float = 50.0
+    initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    initial_speed: float = 0.0
+    lookahead: str = "dynamic"
+    reading: str = "product"
+    module_initial_poses: tuple[tuple[float, float, float], ...] | None = None
+    speed_noise_mps: float = 0.0
+    seed: int = 0
+    overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    baseline: Mapping[str, float] = field(default_factory=dict)
+    claims: tuple[Claim, ...] = ()
+    source: str = "<dict>"
+
+    def __post_init__(self) -> None:
+        def need(cond, msg):
+            if not cond:
+                raise ParamError(f"scenario {self.name!r}: {msg}")
+
+        for attr in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
+            v = getattr(self, attr)
+            need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{attr} must be a positive number, got {v!r}")
+        need(int(self.vrs_substeps) == self.vrs_substeps and self.vrs_substeps >= 1,
+             f"vrs_substeps must be a positive integer, got {self.vrs_substeps!r}")
+        ratio = self.plant_rate_hz / self.control_rate_hz
+        need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
+             f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
+        for attr, allowed in (("lookahead", LOOKAHEAD_MODES), ("reading", LOOKAHEAD_READINGS), ("omega_r", OMEGA_R_MODES),
+                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS), ("controller", CONTROLLERS)):
+            need(getattr(self, attr) in allowed, f"{attr} must be one of {allowed}, got {getattr(self, attr)!r}")
+        need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
+             f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
+        need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
+
+    @property
+    def is_formation(self) -> bool:
+        return self.formation is not None
+
+    @property
+    def plant_substeps(self) -> int:
+        return int(round(self.plant_rate_hz / self.control_rate_hz))
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.control_rate_hz
+
+    def replace(self, **changes) -> "Scenario":
+        return dataclasses.replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "Scenario":
+        unknown = sorted(set(data) - _TOP_KEYS)
+        name = str(data.get("name", FsPath(source).stem))
+        if unknown:
+            raise ParamError(f"scenario {name!r} ({source}): unknown key(s) {unknown}; known: {sorted(_TOP_KEYS)}")
+        if "path" not in data:
+            raise ParamError(f"scenario {name!r} ({source}): missing [path] table")
+        vrs = dict(data.get("vrs", {}))
+        unknown_vrs = sorted(set(vrs) - {"initial_pose", "initial_speed", "lookahead", "reading"})
+        if unknown_vrs:
+            raise ParamError(f"scenario {name!r}: unknown [vrs] key(s) {unknown_vrs}")
+        modules = dict(data.get("modules", {}))
+        poses = None
+        if "initial_poses" in modules:
+            poses = tuple(tuple(vector(p, 3, where=f"scenario {name!r} modules.initial_poses[{i}]"))
+                          for i, p in enumerate(modules["initial_poses"]))
+        noise = dict(data.get("noise", {}))
+        claims = tuple(Claim(**c) for c in data.get("claims", []))
+        kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
+                                                     "resolution", "mapping", "controller") if k in data}
+        for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
+            if k in data:
+                kwargs[k] = number(data[k], where=f"scenario {name!r} {k}")
+        if "vrs_substeps" in data:
+            kwargs["vrs_substeps"] = int(data["vrs_substeps"])
+        path_spec = dict(data["path"])
+        path_spec.setdefault("_base_dir", str(FsPath(source).parent))
+        return cls(
+            name=name, path=path_spec,
+            initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"scenario {name!r} vrs.initial_pose")),
+            initial_speed=number(vrs.get("initial_speed", 0.0), where=f"scenario {name!r} vrs.initial_speed"),
+            lookahead=vrs.get("lookahead", "dynamic"), reading=vrs.get("reading", "product"),
+            module_initial_poses=poses,
+            speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"scenario {name!r} noise.speed_uniform_mps"),
+            seed=int(noise.get("seed", 0)),
+            overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
+            baseline=dict(data.get("baseline", {})),
+            claims=claims, source=source, **kwargs,
+        )
+
+
+def known_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
+
+
+def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
+    """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path."""
+    path = FsPath(name_or_path)
+    if not (path.suffix == ".toml" and path.exists()):
+        path = SCENARIOS_DIR / f"{name_or_path}.toml"
+        if not path.exists():
+            raise ParamError(f"scenario: unknown scenario {str(name_or_path)!r}; known scenarios: {known_scenarios()}")
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamError(f"scenario: {path} is not valid TOML: {exc}") from exc
+    return Scenario.from_dict(data, source=str(path))

@@ -1,0 +1,129 @@
+"""Closed-loop simulation of a scenario: the VRS path follower, then the modules tracking it.
+
+The VRS does not depend on the modules (the admittance term enters the module references
+only), so the VRS is simulated first and its motion at the control instants drives the module
+loop. Both loops hold every command over a control period (zero-order hold) and integrate
+finer inside it.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from vrs_symbolic.formation import Formation, load_formation
+from vrs_symbolic.params import GainSet, load_gains
+from vrs_symbolic.scenarios import Scenario, load_scenario
+from vrs_symbolic.sim.modules import ModuleTrajectory, simulate_modules
+from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
+
+__all__ = ["SimResult", "simulate", "resolve_inputs", "initial_module_states"]
+
+
+@dataclass
+class SimResult:
+    scenario: Scenario
+    gains: GainSet
+    path: Any
+    vrs: VrsTrajectory
+    formation: Formation | None = None
+    modules: ModuleTrajectory | None = None
+    wall_time_s: float = 0.0
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def diverged(self) -> bool:
+        return bool(self.vrs.diverged or (self.modules is not None and self.modules.diverged))
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.vrs["t"][: self.n_steps]
+
+    @property
+    def n_steps(self) -> int:
+        return self.modules.k_end if self.modules is not None else len(self.vrs)
+
+
+def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
+    """Scenario, gain set, path and formation from names, files or objects."""
+    from vrs_symbolic.paths import Path
+
+    sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+    gs = gains if isinstance(gains, GainSet) else load_gains(gains or sc.gains)
+    gs = gs.with_overrides(sc.overrides)
+    if path is None:
+        spec = dict(sc.path)
+        base = spec.pop("_base_dir", None)
+        path_obj = Path.from_spec(spec, base_dir=base)
+    else:
+        path_obj = path
+    fm = None
+    if formation is not None:
+        fm = formation if isinstance(formation, Formation) else load_formation(formation)
+    elif sc.formation is not None:
+        fm = load_formation(sc.formation)
+    return sc, gs, path_obj, fm
+
+
+def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool = True) -> np.ndarray:
+    """(N, 5) module start: the scenario's listed poses, else in the slots; at rest."""
+    if use_listed and sc.module_initial_poses is not None:
+        poses = np.asarray(sc.module_initial_poses, float)
+        if poses.shape != (fm.n_modules, 3):
+            raise ValueError(
+                f"scenario {sc.name!r}: modules.initial_poses has {len(poses)} poses for {fm.n_modules} modules of formation {fm.name!r}"
+            )
+    else:
+        poses = fm.poses_in_slots(q_F0)
+    return np.column_stack([poses, np.zeros((fm.n_modules, 2))])
+
+
+def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
+             module_loop: str = "map", backend: str = "compiled", module_step=None,
+             control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
+    """Simulate a scenario (name, TOML path or :class:`Scenario`).
+
+    ``path`` (a :class:`vrs_symbolic.paths.Path`) replaces the scenario's path: the VRS then
+    starts on the path's first point heading along it, at rest, and the modules in their slots.
+    ``gains`` (a name, TOML path or GainSet) replaces the scenario's gain set;
+    ``formation`` its formation; ``seed`` its noise seed.
+    """
+    t0 = time.perf_counter()
+    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    if control_rate_hz is not None:
+        sc = sc.replace(control_rate_hz=float(control_rate_hz))
+    if duration_s is not None:
+        sc = sc.replace(duration_s=float(duration_s))
+    custom_start = path is not None
+    if custom_start:
+        q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
+        v0 = 0.0
+    else:
+        q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
+    vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+    result = SimResult(sc, gs, path_obj, vrs, fm)
+    if fm is not None:
+        X0 = initial_module_states(sc, fm, q_F0, use_listed=not custom_start and formation is None)
+        K = len(vrs)
+        rng = np.random.default_rng(sc.seed if seed is None else seed)
+        noise = np.zeros((K, fm.n_modules, 2))
+        if sc.speed_noise_mps > 0:
+            noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, fm.n_modules))
+        vrs_vel = np.column_stack([vrs["v"], vrs["omega"]])
+        if sc.controller == "vrs_asmc":
+            result.modules = simulate_modules(
+                vrs.pose, vrs_vel, fm.slots(), X0, gains=gs.module, model=gs.model, plant=gs.plant_model,
+                admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
+                resolution=sc.resolution, mapping=sc.mapping, noise=noise, divergence_bound_m=sc.divergence_bound_m,
+                module_loop=module_loop, backend=backend, module_step=module_step)
+        else:
+            from vrs_symbolic.sim.baseline import simulate_individual_pid
+
+            result.modules = simulate_individual_pid(
+                vrs.pose, vrs_vel, fm.slots(), X0, sc=sc, gs=gs, noise=noise, backend=backend)
+    result.wall_time_s = time.perf_counter() - t0
+    return result

@@ -1,0 +1,119 @@
+"""Evaluate casadi Functions fast: low-overhead buffers, optional compilation to C.
+
+``FastFunction(f)`` wraps any ``casadi.Function`` (SX/MX, or an external loaded from a
+shared object) with pre-bound numpy buffers, so a call from the simulation loop costs about
+a microsecond instead of tens. ``compile_function(f)`` generates C for ``f`` with casadi's
+own code generator, builds it with the host C compiler and loads it back with
+``casadi.external``: the same Function, evaluated natively. Builds are cached by a hash of
+the serialised graph.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import tempfile
+import warnings
+from pathlib import Path as FsPath
+
+import casadi as ca
+import numpy as np
+
+BACKENDS = ("compiled", "vm")
+_CFLAGS = ["-O2", "-fPIC", "-shared"]
+
+
+def cache_dir() -> FsPath:
+    """Where compiled Functions are kept (``$VRS_CACHE_DIR`` or ``~/.cache/vrs-symbolic``)."""
+    base = os.environ.get("VRS_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "vrs-symbolic")
+    path = FsPath(base)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def c_compiler() -> str | None:
+    for cc in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if cc and shutil.which(cc):
+            return cc
+    return None
+
+
+def function_digest(f: ca.Function) -> str:
+    return hashlib.sha256(f.serialize().encode() + " ".join(_CFLAGS).encode() + ca.__version__.encode()).hexdigest()[:16]
+
+
+def compile_function(f: ca.Function) -> ca.Function:
+    """``f`` generated to C, compiled and loaded as ``casadi.external`` (cached).
+
+    Raises ``RuntimeError`` when no C compiler is available or the build fails.
+    """
+    cc = c_compiler()
+    if cc is None:
+        raise RuntimeError("compile_function: no C compiler found (set CC or install gcc)")
+    name = f.name()
+    so = cache_dir() / f"{name}_{function_digest(f)}.so"
+    if not so.exists():
+        with tempfile.TemporaryDirectory(prefix="vrs_jit_") as tmp:
+            cwd = os.getcwd()
+            try:
+                os.chdir(tmp)
+                f.generate(f"{name}.c", {"with_header": False})
+            finally:
+                os.chdir(cwd)
+            tmp_so = FsPath(tmp) / f"{name}.so"
+            proc = subprocess.run([cc, *_CFLAGS, os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
+                                  capture_output=True, text=True)
+            if proc.returncode != 0:
+                raise RuntimeError(f"compile_function: {cc} failed for {name}: {proc.stderr.strip()[:2000]}")
+            part = so.with_suffix(f".{os.getpid()}.part")
+            shutil.copyfile(tmp_so, part)
+            os.replace(part, so)  # atomic: concurrent builders never see half a file
+    return ca.external(name, str(so))
+
+
+def prepare(f: ca.Function, backend: str = "compiled") -> ca.Function:
+    """``f`` on the requested backend; falls back to the VM (with a warning) without a compiler."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+    if backend == "vm":
+        return f
+    try:
+        return compile_function(f)
+    except RuntimeError as exc:
+        warnings.warn(f"{exc}; evaluating {f.name()} on the casadi virtual machine", RuntimeWarning, stacklevel=2)
+        return f
+
+
+class FastFunction:
+    """A casadi Function with pre-bound numpy argument and result buffers.
+
+    Call with positional arguments (array-likes of the input's size, column-major for
+    matrices); returns the list of result buffers (flat, column-major) which the next call
+    overwrites: copy what you keep.
+    """
+
+    def __init__(self, f: ca.Function):
+        self.function = f
+        self._buffer, self._trigger = f.buffer()
+        self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
+        self._res = [np.zeros(f.nnz_out(i)) for i in range(f.n_out())]
+        for i, a in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(a))
+        for i, r in enumerate(self._res):
+            self._buffer.set_res(i, memoryview(r))
+        for i in range(f.n_in()):
+            if f.nnz_in(i) != f.numel_in(i):
+                raise ValueError(f"FastFunction: input {f.name_in(i)} of {f.name()} is sparse; only dense inputs are supported")
+
+    def set(self, index: int, value) -> None:
+        """Set an argument that stays the same across calls (gains, parameters)."""
+        self._args[index][:] = np.asarray(value, dtype=float).ravel(order="F")
+
+    def __call__(self, *args):
+        for buf, value in zip(self._args, args):
+            if value is not None:
+                buf[:] = np.asarray(value, dtype=float).ravel(order="F") if np.ndim(value) > 1 else value
+        self._trigger()
+        return self._res

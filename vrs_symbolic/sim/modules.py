@@ -1,0 +1,184 @@
+"""The coordinated-motion loop: module references, module controllers and plants, N modules.
+
+One control period of all N modules is the casadi Function ``formation_step``: the
+``module_reference`` Function mapped over the modules (eqs (1)-(14)), the ``module_step``
+controller mapped (eqs (17)-(27)), and the plant ``module_ode`` (eqs (15)-(16), plant
+parameters) integrated over the period with the torques held, RK4 at the plant rate, mapped.
+It is compiled once per (N, substeps, readings) and called once per control period.
+
+``module_loop="python"`` evaluates the same three Functions module by module from a Python
+loop instead (the benchmark's reference, and the hook for a foreign ``module_step`` such as
+the generated C).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains
+from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.frames import module_reference_function
+from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
+from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
+
+V_HOLD = 1e-3  # below this reference speed th_r is held (atan2(0, 0) undefined), m/s
+MODULE_LOOPS = ("map", "python")
+LOG_FIELDS = {"q_r": 3, "V_r": 2, "e": 3, "V_c": 2, "s": 2, "tau": 2, "tau_cmd": 2}
+
+
+@lru_cache(maxsize=None)
+def module_functions(omega_r: str, resolution: str, mapping: str, substeps: int, sign_width: float | None = None):
+    """The three per-module Functions (reference, controller, plant over one period)."""
+    ref = module_reference_function(omega_r)
+    ctrl = module_step_function(resolution, mapping, sign_width)
+    plant = zoh_integrator_function(module_ode_function(), substeps, "plant_step")
+    return ref, ctrl, plant
+
+
+@lru_cache(maxsize=None)
+def formation_step_function(n_modules: int, omega_r: str = "vrs", resolution: str = "exact", mapping: str = "model",
+                            substeps: int = 100, sign_width: float | None = None) -> ca.Function:
+    """``formation_step``: one control period of N modules, all state explicit.
+
+    Inputs: ``X[5xN]`` plant states (x, y, th, v, omega), ``C[7xN]`` controller states,
+    ``R[2xN]`` reference states (held th_r, admittance v_a), ``q_F[3]``, ``V_F[2]``,
+    ``force[2xN]`` (F_ext, phi), ``noise[2xN]`` (added to the measured v, omega),
+    ``slots[2xN]``, ``gains[8]``, ``model[13]`` (nominal, for the controller),
+    ``plant[13]`` (plant parameters), ``admittance[2]``, ``dt``.
+    Outputs: ``X_next``, ``C_next``, ``R_next`` and the log of this period
+    ``q_r[3xN]``, ``V_r[2xN]``, ``e[3xN]``, ``V_c[2xN]``, ``s[2xN]``, ``tau[2xN]``, ``tau_cmd[2xN]``.
+    """
+    N = int(n_modules)
+    ref, ctrl, plant = module_functions(omega_r, resolution, mapping, substeps, sign_width)
+    refN, ctrlN, plantN = ref.map(N), ctrl.map(N), plant.map(N)
+    X, C, R = ca.MX.sym("X", 5, N), ca.MX.sym("C", CTRL_STATE_SIZE, N), ca.MX.sym("R", 2, N)
+    q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
+    force, noise, slots = ca.MX.sym("force", 2, N), ca.MX.sym("noise", 2, N), ca.MX.sym("slots", 2, N)
+    gains, model = ca.MX.sym("gains", ModuleGains.size()), ca.MX.sym("model", ModelParams.size())
+    plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    q_r, V_r, R_next = refN(q_F, V_F, slots, force, R, adm, dt, V_HOLD)
+    V_meas = X[3:5, :] + noise
+    tau, C_next, V_c, e, s, tau_cmd = ctrlN(X[0:3, :], V_meas, q_r, V_r, C, gains, model, dt)
+    X_next = plantN(X, tau, plant_p, dt)
+    return ca.Function(
+        f"formation_step_n{N}",
+        [X, C, R, q_F, V_F, force, noise, slots, gains, model, plant_p, adm, dt],
+        [X_next, C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd],
+        ["X", "C", "R", "q_F", "V_F", "force", "noise", "slots", "gains", "model", "plant", "admittance", "dt"],
+        ["X_next", "C_next", "R_next", *LOG_FIELDS],
+    )
+
+
+@dataclass
+class ModuleTrajectory:
+    """Module log at the control instants: arrays shaped (K, N, dim)."""
+
+    X: np.ndarray  # (K, N, 5) plant state at t_k
+    logs: dict[str, np.ndarray]  # name -> (K, N, dim), the commands and references of step k
+    diverged: bool
+    k_end: int  # number of control steps simulated
+
+    @property
+    def position_error(self) -> np.ndarray:
+        """(K, N) |p_i - p_i^d| at t_k, m."""
+        return np.hypot(*(self.X[:, :, :2] - self.logs["q_r"][:, :, :2]).transpose(2, 0, 1))
+
+    @property
+    def speed_error(self) -> np.ndarray:
+        """(K, N) v_i - v_r,i at t_k, m/s."""
+        return self.X[:, :, 3] - self.logs["V_r"][:, :, 0]
+
+
+def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, model: ModelParams, plant: ModelParams,
+                     admittance: AdmittanceParams, dt: float, substeps: int, omega_r: str = "vrs",
+                     resolution: str = "exact", mapping: str = "model", noise=None, force=None,
+                     th_r0=None, divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
+                     module_step=None) -> ModuleTrajectory:
+    """Simulate N modules tracking the VRS motion given at the control instants.
+
+    Parameters
+    ----------
+    vrs_pose : (K, 3) VRS pose q_F at t_k
+    vrs_velocity : (K, 2) VRS (v_F, omega_F) commanded over step k
+    slots : (2, N) slots (l_i, th_iF)
+    X0 : (N, 5) initial module states (x, y, th, v, omega)
+    noise : (K, N, 2) or None; added to the measured (v, omega) the controller sees
+    force : (K, N, 2) or None; measured coupling force (F_ext, phi) for the admittance eq (9)
+    th_r0 : (N,) initial held reference headings (default: the VRS heading)
+    module_loop : "map" (one mapped, compiled Function per period) or "python"
+    module_step : a callable with the signature of ``module_step`` replacing the casadi
+        controller (only with ``module_loop="python"``), e.g. the generated C.
+    """
+    if module_loop not in MODULE_LOOPS:
+        raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
+    if module_step is not None and module_loop != "python":
+        raise ValueError("module_step: a replacement controller needs module_loop='python'")
+    vrs_pose = np.asarray(vrs_pose, float)
+    vrs_velocity = np.asarray(vrs_velocity, float)
+    slots = np.asarray(slots, float)
+    K, N = len(vrs_pose), slots.shape[1]
+    X0 = np.asarray(X0, float)
+    if X0.shape != (N, 5):
+        raise ValueError(f"X0: expected shape ({N}, 5) for {N} modules, got {X0.shape}")
+    noise = np.zeros((K, N, 2)) if noise is None else np.asarray(noise, float)
+    force = np.zeros((K, N, 2)) if force is None else np.asarray(force, float)
+    X = X0.T.copy()  # (5, N)
+    C = np.zeros((CTRL_STATE_SIZE, N))
+    R = np.zeros((2, N))
+    R[0] = vrs_pose[0, 2] if th_r0 is None else np.asarray(th_r0, float)
+    X_log = np.full((K, N, 5), np.nan)
+    logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
+    names = list(LOG_FIELDS)
+    diverged = False
+    k_end = K
+    vecs = dict(gains=gains.to_vector(), model=model.to_vector(), plant=plant.to_vector(), adm=admittance.to_vector())
+    if module_loop == "map":
+        f = FastFunction(prepare(formation_step_function(N, omega_r, resolution, mapping, substeps), backend))
+        for i, v in ((7, slots), (8, vecs["gains"]), (9, vecs["model"]), (10, vecs["plant"]), (11, vecs["adm"]), (12, dt)):
+            f.set(i, v)
+
+        def period(k, X, C, R):
+            out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force[k].T, noise[k].T)
+            shaped = [o.reshape((-1, N), order="F") for o in out]
+            return shaped[0].copy(), shaped[1].copy(), shaped[2].copy(), shaped[3:]
+    else:
+        ref_f, ctrl_f, plant_f = (FastFunction(prepare(fn, backend)) for fn in module_functions(omega_r, resolution, mapping, substeps))
+        ref_f.set(5, vecs["adm"]); ref_f.set(6, dt); ref_f.set(7, V_HOLD)
+        plant_f.set(2, vecs["plant"]); plant_f.set(3, dt)
+        if module_step is None:
+            ctrl_f.set(5, vecs["gains"]); ctrl_f.set(6, vecs["model"]); ctrl_f.set(7, dt)
+
+        def period(k, X, C, R):
+            Xn, Cn, Rn = np.empty_like(X), np.empty_like(C), np.empty_like(R)
+            log = [np.empty((d, N)) for d in LOG_FIELDS.values()]
+            for i in range(N):
+                q_r, V_r, r_next = (o.copy() for o in ref_f(vrs_pose[k], vrs_velocity[k], slots[:, i], force[k, i], R[:, i]))
+                V_meas = X[3:5, i] + noise[k, i]
+                if module_step is None:
+                    tau, c_next, V_c, e, s, tau_cmd = (o.copy() for o in ctrl_f(X[0:3, i], V_meas, q_r, V_r, C[:, i]))
+                else:
+                    tau, c_next, V_c, e, s, tau_cmd = (np.asarray(o, float).ravel() for o in module_step(
+                        X[0:3, i], V_meas, q_r, V_r, C[:, i], vecs["gains"], vecs["model"], dt))
+                Xn[:, i] = plant_f(X[:, i], tau)[0]
+                Cn[:, i], Rn[:, i] = c_next, r_next
+                for j, val in enumerate((q_r, V_r, e, V_c, s, tau, tau_cmd)):
+                    log[j][:, i] = val
+            return Xn, Cn, Rn, log
+
+    for k in range(K):
+        X_log[k] = X.T
+        X_next, C, R, log = period(k, X, C, R)
+        for name, val in zip(names, log):
+            logs[name][k] = val.T
+        pos_err = np.hypot(X[0] - logs["q_r"][k, :, 0], X[1] - logs["q_r"][k, :, 1])
+        if not np.all(np.isfinite(X_next)) or np.max(pos_err) > divergence_bound_m:
+            diverged, k_end = True, k + 1
+            break
+        X = X_next
+    X_log, logs = X_log[:k_end], {k: v[:k_end] for k, v in logs.items()}
+    return ModuleTrajectory(X_log, logs, diverged, k_end)

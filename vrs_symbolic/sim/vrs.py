@@ -1,0 +1,126 @@
+"""The VRS closed loop: path geometry (numpy) + ``vrs_lookahead`` + ``ppc_pid_step`` + VRS ODE.
+
+Per control period: project the VRS on the path (monotone progress), Menger curvature of the
+three points ahead, look-ahead distance eq (5), look-ahead point on the path, pure pursuit and
+speed PID, then the VRS unicycle integrated over the period with the commands held (RK4
+substeps). The symbolic pieces are the Functions of :mod:`vrs_symbolic.symbolic.pursuit`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import PursuitGains
+from vrs_symbolic.sim.compiled import FastFunction
+from vrs_symbolic.symbolic import pursuit
+from vrs_symbolic.symbolic.module import zoh_integrator_function
+
+_S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for the C side)
+END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
+VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
+
+
+@lru_cache(maxsize=None)
+def vrs_closed_step_function(substeps: int) -> ca.Function:
+    """``vrs_closed_step``: ``ppc_pid_step`` followed by the VRS ODE over one period (ZOH)."""
+    ppc = pursuit.ppc_pid_step_function()
+    zoh = zoh_integrator_function(pursuit.vrs_ode_function(), substeps, "vrs_zoh")
+    x, target, s_rem = ca.MX.sym("x", 4), ca.MX.sym("target", 2), ca.MX.sym("s_remaining")
+    pid, p, dt = ca.MX.sym("pid_state", 2), ca.MX.sym("pursuit", PursuitGains.size()), ca.MX.sym("dt")
+    accel, delta, omega, v_set, pid_next, kpp = ppc(x[:3], x[3], target, s_rem, pid, p, dt)
+    x_next = zoh(x, ca.vertcat(accel, delta), dt)
+    return ca.Function(
+        "vrs_closed_step", [x, target, s_rem, pid, p, dt],
+        [x_next, pid_next, accel, delta, omega, v_set],
+        ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"],
+        ["x_next", "pid_state_next", "accel", "delta", "omega_F", "v_set"],
+    )
+
+
+@lru_cache(maxsize=None)
+def _lookahead(mode: str, reading: str) -> ca.Function:
+    return pursuit.lookahead_function(mode, reading)
+
+
+@dataclass
+class VrsTrajectory:
+    """VRS log at the control instants t_k (arrays of equal length K+1; commands of step k)."""
+
+    data: dict[str, np.ndarray]
+    reached_end: bool
+    diverged: bool
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.data[key]
+
+    def __len__(self) -> int:
+        return len(self.data["t"])
+
+    @property
+    def pose(self) -> np.ndarray:
+        return np.column_stack([self.data["x"], self.data["y"], self.data["th"]])
+
+
+def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
+                 duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
+                 divergence_bound_m: float = 1e3) -> VrsTrajectory:
+    """Simulate the VRS path follower.
+
+    Parameters
+    ----------
+    path : vrs_symbolic.paths.Path
+    pursuit_gains : PursuitGains
+    initial_pose : (x, y, th) of the VRS, m and rad
+    initial_speed : m/s
+    dt : control period, s
+    duration : upper bound on the simulated time, s; an open path ends earlier when the VRS
+        has stopped at its end.
+    substeps : RK4 steps per control period for the VRS ODE.
+    lookahead : "dynamic" (eq (5)) or "static" (ref. [19], ``pursuit_gains.L_static``)
+    reading : reading of eq (5), "product" (default) or "reduction"
+    divergence_bound_m : cross-track distance beyond which the run stops as diverged.
+    """
+    if not (np.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: expected a positive control period, got {dt!r}")
+    if not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f"duration: expected a positive time, got {duration!r}")
+    q0 = np.asarray(initial_pose, dtype=float)
+    if q0.shape != (3,) or not np.all(np.isfinite(q0)):
+        raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
+    look = FastFunction(_lookahead(lookahead, reading))
+    step = FastFunction(vrs_closed_step_function(int(substeps)))
+    p_vec = pursuit_gains.to_vector()
+    look.set(2, p_vec)
+    step.set(4, p_vec)
+    step.set(5, dt)
+    n_steps = int(round(duration / dt))
+    log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
+    x = np.array([*q0, float(initial_speed)])
+    pid = np.zeros(2)
+    s_prev = None
+    reached_end = diverged = False
+    k_last = n_steps
+    for k in range(n_steps + 1):
+        s_proj, _, cross = path.project(x[:2], s_prev)
+        s_prev = s_proj
+        kappa = path.curvature_ahead(s_proj)
+        L_d = float(look(x[3], kappa)[0][0])
+        target, _ = path.lookahead_point(x[:2], s_proj, L_d)
+        s_rem = path.remaining(s_proj)
+        s_rem = _S_REMAINING_CLOSED if not np.isfinite(s_rem) else s_rem
+        x_next, pid_next, accel, delta, omega, v_set = step(x, target, s_rem, pid)
+        log[k] = (k * dt, x[0], x[1], x[2], x[3], omega[0], delta[0], v_set[0], accel[0], L_d, kappa, cross, s_proj)
+        if not np.all(np.isfinite(x_next)) or abs(cross) > divergence_bound_m:
+            diverged, k_last = True, k
+            break
+        if not path.closed and s_rem < END_TOLERANCE_M and abs(x[3]) < 0.02:
+            reached_end, k_last = True, k
+            break
+        x = x_next.copy()
+        pid = pid_next.copy()
+    log = log[: k_last + 1]
+    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged)
