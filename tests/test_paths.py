@@ -71,15 +71,17 @@ def test_menger_collinear_and_degenerate_is_zero():
 def test_curvature_ahead_on_circle_path(R, spacing):
     C = circle(R, ds=0.25)
     # samples of the circle path are exact circle points: triples of samples give 1/R
-    for k in (0, 7, 100, len(C.s) - 12):
+    # (away from the shorter closing segment)
+    for k in (0, 7, 100, len(C.s) - 1 - round(2 * spacing / 0.25)):
         assert C.curvature_ahead(C.s[k], spacing=spacing) == pytest.approx(1.0 / R, rel=1e-6)
 
 
 def test_curvature_ahead_default_spacing_and_generic_s():
-    R = 20.0
+    R = 25.0 / math.pi  # half circle of length 25 m: a whole number of ds = 0.25 spacings
     arc = Path.from_spec({"kind": "circle", "radius": R, "laps": 0.5, "ds": 0.25})
-    assert not arc.closed
-    for s in np.linspace(0.0, arc.length - 1.0, 41):  # chord points, not samples
+    assert not arc.closed and arc.length == pytest.approx(25.0)
+    # chord points (not samples) at the same fraction of their chords: same sag ds^2/(8R)
+    for s in np.linspace(0.0, arc.length - 1.0, 41):
         assert arc.curvature_ahead(s) == pytest.approx(1.0 / R, rel=1e-3)
     # the triple is shifted back to fit at the end of an open path
     assert arc.curvature_ahead(arc.length) == pytest.approx(1.0 / R, rel=1e-6)
@@ -110,8 +112,12 @@ def test_lookahead_on_circle_matches_circle_intersection(r_off, L_d):
     for phi in (0.05, 1.0, 2.9, 5.5):
         r = R + r_off
         p = c + r * np.array([math.cos(phi), math.sin(phi)])
-        s_proj, _, _ = C.project(p)
+        s_proj, d, _ = C.project(p)
         q, s_t = C.lookahead_point(p, s_proj, L_d)
+        if abs(r_off) >= L_d:  # no intersection: documented fallback s_proj + L_d
+            assert s_t == pytest.approx(s_proj + L_d)
+            np.testing.assert_allclose(q, C.point_at(s_proj + L_d))
+            continue
         assert abs(np.linalg.norm(q - p) - L_d) < 1e-9
         assert dist_to_circle(q, c, R) < 1e-3
         # analytic: the first intersection ahead (ccw) of the circle |x - c| = R with |x - p| = L_d
@@ -178,6 +184,13 @@ def test_lookahead_closed_path_is_unwrapped():
     assert np.allclose(q2, q, atol=1e-9)
 
 
+def test_lookahead_closed_path_inside_the_circle_falls_back():
+    C = circle(2.0, ds=0.1)  # the whole loop is within L_d = 5 of its centre
+    q, s_t = C.lookahead_point([0.0, 0.0], 1.0, 5.0)
+    assert s_t == pytest.approx(6.0)
+    np.testing.assert_allclose(q, C.point_at(6.0))
+
+
 @pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf"), "2", None, True])
 def test_lookahead_bad_distance(bad):
     C = circle(10.0)
@@ -224,7 +237,9 @@ def test_project_circle_foot_and_sign(ccw):
             p = c + r * np.array([math.cos(phi), math.sin(phi)])
             s, d, ct = C.project(p)
             s_exact = R * phi if ccw else R * (2 * math.pi - phi)
-            assert s == pytest.approx(s_exact, abs=1e-3)
+            # on a polyline the normal of an off-path point is that of a chord: arc-length
+            # error up to about ds |r - R| / (2 R)
+            assert s == pytest.approx(s_exact, abs=1e-6 + 0.05 * abs(r - R) / (2 * R))
             assert d == pytest.approx(abs(r - R), abs=1e-4)
             inside_is_left = 1.0 if ccw else -1.0
             if r != R:
@@ -263,8 +278,8 @@ def test_figure_eight_monotone_progress_through_the_crossing():
 
     t0 = 1.0
     ts = np.arange(t0, T + 40.0, 0.1)  # through the centre at t = T/2 and t = T, into lap 2
-    S_exact = np.concatenate([[quad(fig8_speed, 0.0, t0)[0]], [quad(fig8_speed, a, b)[0] for a, b in zip(ts[:-1], ts[1:])]])
-    S_exact = np.cumsum(S_exact)
+    pieces = [quad(fig8_speed, 0.0, t0)[0]] + [quad(fig8_speed, a, b)[0] for a, b in zip(ts[:-1], ts[1:])]
+    S_exact = np.cumsum(pieces)
     s_prev = None
     got = []
     for t in ts:
@@ -277,9 +292,16 @@ def test_figure_eight_monotone_progress_through_the_crossing():
     np.testing.assert_allclose(got, S_exact, atol=5e-3)
     assert got[-1] > P.length  # unwrapped into the second lap
 
-    # at the centre a global search may pick either branch; the windowed one keeps its own
-    centre_idx = np.argmin(np.abs(ts - T / 2))
-    assert got[centre_idx] == pytest.approx(P.length / 2, abs=0.05)
+    # near the centre a point on the other branch (through t = 0, tangent (2.5, 2)) is
+    # found there by a global search, but the windowed search keeps the current branch
+    # (through t = T/2, tangent (-2.5, 2))
+    e_other = np.array([2.5, 2.0]) / math.hypot(2.5, 2.0)
+    p = 0.4 * e_other
+    s_glob, d_glob, _ = P.project(p)
+    assert min(s_glob, P.length - s_glob) < 1.0 and d_glob < 1e-2
+    s_win, d_win, _ = P.project(p, s_prev=P.length / 2 - 0.5)
+    assert s_win == pytest.approx(P.length / 2, abs=0.5)
+    assert d_win == pytest.approx(0.4 * math.sin(2 * math.atan2(2.0, 2.5)), rel=1e-2)
 
 
 def test_closed_circle_progress_unwrapped():
@@ -346,18 +368,14 @@ def test_circle_from_waypoints_dense_polyline_length():
 def test_lemniscate_length():
     a = 20.0
 
-    def speed(t):
-        den = 1 + math.sin(t) ** 2
-        x = lambda u: a * math.cos(u) / (1 + math.sin(u) ** 2)  # noqa: E731
-        y = lambda u: a * math.sin(u) * math.cos(u) / (1 + math.sin(u) ** 2)  # noqa: E731
-        h = 1e-6
-        return math.hypot((x(t + h) - x(t - h)) / (2 * h), (y(t + h) - y(t - h)) / (2 * h)) * (den / den)
+    def speed(t):  # |r'(t)| = a / sqrt(1 + sin^2 t) for this parametrisation
+        return a / math.sqrt(1.0 + math.sin(t) ** 2)
 
     P = Path.from_spec({"kind": "lemniscate", "a": a})
     assert P.closed
-    # the lemniscate of Bernoulli with half-width a has perimeter 2 * varpi * a / sqrt(2),
-    # varpi = 2.622057554292119... (lemniscate constant)
-    assert P.length == pytest.approx(2 * 2.622057554292119 * a / math.sqrt(2), rel=1e-5)
+    # the lemniscate of Bernoulli with half-width a has perimeter 2 varpi a,
+    # varpi = 2.622057554292119... (the lemniscate constant)
+    assert P.length == pytest.approx(2 * 2.622057554292119 * a, rel=1e-5)
     assert P.length == pytest.approx(quad(speed, 0, 2 * math.pi, limit=200)[0], rel=1e-5)
 
 
@@ -367,7 +385,7 @@ def test_from_parametric_validation():
     with pytest.raises(PathError, match="t1"):
         Path.from_parametric(np.cos, np.sin, 1.0, 1.0)
     with pytest.raises(PathError, match="fy"):
-        Path.from_parametric(lambda t: t, lambda t: np.log(t - 0.5), 0.0, 1.0)
+        Path.from_parametric(lambda t: t, lambda t: np.where(t > 0.5, np.nan, t), 0.0, 1.0)
     P = Path.from_parametric(lambda t: t, lambda t: 0.0, 0.0, 3.0, ds=1.0)  # scalar output broadcasts
     assert P.length == pytest.approx(3.0)
 
@@ -443,10 +461,13 @@ def test_csv_racetrack_database_format_fixture():
     assert P.length == pytest.approx(2 * 40.0 + 2 * math.pi * 10.0, rel=1e-2)  # the stadium
     Q = Path.from_csv(f, ds=0.5)
     assert not Q.closed and Q.length == pytest.approx(perim_open, rel=1e-12)
+    R = Path.from_spec({"kind": "csv", "file": f.name, "closed": True, "scale": 2.0}, base_dir=DATA)
+    assert R.closed and R.length == pytest.approx(2 * perim_closed, rel=1e-12)
 
 
 def test_csv_racetrack_format_inline(tmp_path):
-    f = write(tmp_path, "# x_m,y_m,w_tr_right_m,w_tr_left_m\n-0.31,0.01,7.5,7.5\n3.69,0.01,7.5,7.5\n3.69,3.01,7.5,7.5\n")
+    text = "# x_m,y_m,w_tr_right_m,w_tr_left_m\n-0.31,0.01,7.5,7.5\n3.69,0.01,7.5,7.5\n3.69,3.01,7.5,7.5\n"
+    f = write(tmp_path, text)
     P = Path.from_csv(f, ds=0.1)
     assert P.length == pytest.approx(7.0)
     np.testing.assert_allclose(P.points[0], [-0.31, 0.01])
@@ -579,7 +600,9 @@ def test_from_spec_figure_eight_closed_only_for_full_period():
 
 
 def test_from_spec_circle_options():
-    cw = Path.from_spec({"kind": "circle", "radius": 2.0, "center": [1.0, 1.0], "start_angle": math.pi / 2, "ccw": False})
+    cw = Path.from_spec(
+        {"kind": "circle", "radius": 2.0, "center": [1.0, 1.0], "start_angle": math.pi / 2, "ccw": False}
+    )
     np.testing.assert_allclose(cw.points[0], [1.0, 3.0], atol=1e-12)
     np.testing.assert_allclose(cw.tangent_at(0.0), [1.0, 0.0], atol=0.1)  # clockwise from the top
     two = Path.from_spec({"kind": "circle", "radius": 2.0, "laps": 2})
@@ -664,7 +687,8 @@ def test_property_global_projection_is_nearest(pts, q):
     P = Path.from_waypoints(xy, ds=0.5)
     s, d, ct = P.project(q)
     assert 0.0 <= s <= P.length
-    assert abs(abs(ct) - d) < 1e-12
+    # |cross-track| = distance, or 0 when q is on the extension of an end segment
+    assert abs(abs(ct) - d) < 1e-12 or ct == 0.0
     np.testing.assert_allclose(np.linalg.norm(P.point_at(s) - np.array(q)), d, atol=1e-9)
     # brute force over a dense sampling of the (resampled) polyline
     dense = P.point_at(np.linspace(0.0, P.length, 20001))

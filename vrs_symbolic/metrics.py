@@ -79,7 +79,7 @@ def compute_metrics(result) -> dict:
         "gains_digest": gs.digest(),
         "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
         "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
-                     "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping, "controller": sc.controller},
+                     "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping},
         "seed": sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "control_rate_hz": sc.control_rate_hz,

@@ -253,7 +253,9 @@ class Path:
         bad = np.flatnonzero(steps <= 0.0)
         if bad.size:
             i = bad[0]
-            raise PathError(f"s: expected strictly increasing values, got s[{i}] = {sv[i]!r} >= s[{i + 1}] = {sv[i + 1]!r}")
+            raise PathError(
+                f"s: expected strictly increasing values, got s[{i}] = {sv[i]!r} >= s[{i + 1}] = {sv[i + 1]!r}"
+            )
         tol = 1e-9 * max(length, 1.0)
         if closed:
             if length <= sv[-1]:
@@ -475,7 +477,9 @@ class Path:
         try:
             arr = np.array(xy, dtype=float)
         except (TypeError, ValueError) as exc:
-            raise PathError(f"xy: expected an array of waypoints of shape (k, 2), got {type(xy).__name__} ({exc})") from None
+            raise PathError(
+                f"xy: expected an array of waypoints of shape (k, 2), got {type(xy).__name__} ({exc})"
+            ) from None
         if arr.ndim != 2 or arr.shape[1] != 2:
             raise PathError(f"xy: expected an array of waypoints of shape (k, 2), got shape {arr.shape}")
         if arr.shape[0] < 2:
@@ -486,7 +490,10 @@ class Path:
         arr = arr * scale
         span = float(np.ptp(arr, axis=0).max())
         if span == 0.0:
-            raise PathError(f"xy: the path has zero length: all {arr.shape[0]} waypoints coincide at {arr[0].tolist()} (fewer than two distinct waypoints)")
+            raise PathError(
+                f"xy: the path has zero length: all {arr.shape[0]} waypoints coincide at {arr[0].tolist()} "
+                "(fewer than two distinct waypoints)"
+            )
         tol = 1e-10 * span
         step = np.hypot(*np.diff(arr, axis=0).T)
         keep = np.concatenate([[True], step > tol])
@@ -576,7 +583,9 @@ class Path:
                     v = np.asarray(f(t), dtype=float)
                     v = np.broadcast_to(v, t.shape)
                 except Exception as exc:  # noqa: BLE001 - report whatever the callable raised
-                    raise PathError(f"{fname}: evaluating on a numpy array t of shape {t.shape} failed: {exc!r}") from exc
+                    raise PathError(
+                        f"{fname}: evaluating on a numpy array t of shape {t.shape} failed: {exc!r}"
+                    ) from exc
                 bad = np.flatnonzero(~np.isfinite(v))
                 if bad.size:
                     raise PathError(f"{fname}(t) is not finite at t = {t[bad[0]]!r}: {v[bad[0]]!r}")
@@ -681,7 +690,9 @@ class Path:
                 where = "after the data started" if rows else "(only one header line is allowed before the data)"
                 raise PathError(f"{label}, line {lineno}: non-numeric row {where}: {raw.strip()!r}")
             if y is None:
-                raise PathError(f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {raw.strip()!r}")
+                raise PathError(
+                    f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {raw.strip()!r}"
+                )
             if not (math.isfinite(x) and math.isfinite(y)):
                 raise PathError(f"{label}, line {lineno}: waypoint is not finite (NaN or inf): {raw.strip()!r}")
             rows.append((x, y))
@@ -744,7 +755,9 @@ class Path:
         allowed = _SPEC_COMMON_KEYS + _SPEC_KEYS[kind]
         unknown = [k for k in spec if k not in allowed]
         if unknown:
-            raise PathError(f"path spec (kind {kind!r}): unknown key(s) {unknown}; accepted keys: {', '.join(allowed)}")
+            raise PathError(
+                f"path spec (kind {kind!r}): unknown key(s) {unknown}; accepted keys: {', '.join(allowed)}"
+            )
 
         def key(k: str) -> str:
             return f"path spec (kind {kind!r}) key {k!r}"
@@ -827,7 +840,10 @@ class Path:
             if not closed:
                 s = np.append(s, length)
             elif s.size < 3:
-                raise PathError(f"{key('ds')}: {ds!r} is too large for a circle of length {length:.6g}: expected ds <= length / 3")
+                raise PathError(
+                    f"{key('ds')}: {ds!r} is too large for a circle of length {length:.6g}: "
+                    f"expected ds <= length / 3 = {length / 3:.6g}"
+                )
             th = th0 + (1.0 if ccw else -1.0) * s / R
             pts = np.column_stack([cx + R * np.cos(th), cy + R * np.sin(th)])
             return cls(pts, s, length, closed=closed, name=name, ds=ds)
@@ -967,6 +983,14 @@ class Path:
         -------
         float
             ``kappa >= 0`` (1/m), 0 for collinear points. See :func:`menger_curvature`.
+
+        Notes
+        -----
+        Between samples the path is a chord, which sags ``ds^2 / (8 R)`` inside an arc of
+        radius ``R``. Samples of a circle give exactly ``1/R``; so do chord points when
+        ``h`` is a multiple of ``ds`` (all three sag alike). Where the three points sit at
+        different fractions of their chords (a shorter last or closing segment, ``h`` not
+        a multiple of ``ds``) the relative error is up to about ``ds^2 / (4 h^2)``.
         """
         s = _real(s, "s")
         h = max(self._ds, 0.5) if spacing is None else _positive(spacing, "spacing")
@@ -1015,7 +1039,9 @@ class Path:
         distance : float
             Euclidean distance from ``p`` to that point (>= 0).
         cross_track : float
-            Signed distance, positive when ``p`` is left of the path direction.
+            Signed distance, ``+distance`` when ``p`` is left of the path direction and
+            ``-distance`` when right; 0 when ``p`` is on the path or on the straight
+            extension of an end segment of an open path (neither left nor right).
         """
         px, py = _point(p)
         if s_prev is None:
@@ -1098,10 +1124,11 @@ class Path:
           intersection would lie beyond the end: the end point is returned
           (``s_target = length``).
         * If ``p`` is farther than ``L_d`` from the point at ``s_proj``, the first entry
-          into the circle within the horizon ``[s_proj, s_proj + 2 L_d + 5 ds]`` is
-          returned; if there is none (``p`` too far from the path), the documented
-          fallback is the path point at ``s_proj + L_d`` (clamped to ``length`` on open
-          paths), which is then closer or farther than ``L_d``.
+          into the circle within the horizon ``[s_proj, s_proj + 2 L_d + 5 ds]`` (rounded
+          up to whole segments, at most one lap) is returned; if there is none (``p`` too
+          far from the path), the documented fallback is the path point at
+          ``s_proj + L_d`` (clamped to ``length`` on open paths), which is then not at
+          distance ``L_d`` from ``p``.
         """
         L_d = _positive(L_d, "L_d")
         px, py = _point(p)

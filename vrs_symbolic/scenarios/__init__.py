@@ -25,16 +25,13 @@ except ModuleNotFoundError:  # pragma: no cover
 
 SCENARIOS_DIR = FsPath(__file__).resolve().parent
 
-LOOKAHEAD_MODES = ("dynamic", "static")
-LOOKAHEAD_READINGS = ("product", "reduction")
-OMEGA_R_MODES = ("vrs", "heading_rate")
-RESOLUTIONS = ("exact", "previous")
-MAPPINGS = ("model", "direct", "swapped_tracks")
-CONTROLLERS = ("vrs_asmc", "individual_pid")
+from vrs_symbolic.symbolic.frames import OMEGA_R_MODES
+from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
+from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "controller", "path", "vrs", "modules", "noise", "overrides", "claims", "baseline"}
+             "path", "vrs", "modules", "noise", "overrides", "claims"}
 
 
 @dataclass(frozen=True)
@@ -75,7 +72,6 @@ class Scenario:
     omega_r: str = "vrs"
     resolution: str = "exact"
     mapping: str = "model"
-    controller: str = "vrs_asmc"
     divergence_bound_m: float = 50.0
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_speed: float = 0.0
@@ -85,7 +81,6 @@ class Scenario:
     speed_noise_mps: float = 0.0
     seed: int = 0
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
-    baseline: Mapping[str, float] = field(default_factory=dict)
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
 
@@ -103,7 +98,7 @@ class Scenario:
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
         for attr, allowed in (("lookahead", LOOKAHEAD_MODES), ("reading", LOOKAHEAD_READINGS), ("omega_r", OMEGA_R_MODES),
-                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS), ("controller", CONTROLLERS)):
+                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS)):
             need(getattr(self, attr) in allowed, f"{attr} must be one of {allowed}, got {getattr(self, attr)!r}")
         need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
              f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
@@ -144,7 +139,7 @@ class Scenario:
         noise = dict(data.get("noise", {}))
         claims = tuple(Claim(**c) for c in data.get("claims", []))
         kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
-                                                     "resolution", "mapping", "controller") if k in data}
+                                                     "resolution", "mapping") if k in data}
         for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             if k in data:
                 kwargs[k] = number(data[k], where=f"scenario {name!r} {k}")
@@ -161,7 +156,6 @@ class Scenario:
             speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"scenario {name!r} noise.speed_uniform_mps"),
             seed=int(noise.get("seed", 0)),
             overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
-            baseline=dict(data.get("baseline", {})),
             claims=claims, source=source, **kwargs,
         )
 

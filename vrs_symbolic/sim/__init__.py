@@ -114,16 +114,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         if sc.speed_noise_mps > 0:
             noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, fm.n_modules))
         vrs_vel = np.column_stack([vrs["v"], vrs["omega"]])
-        if sc.controller == "vrs_asmc":
-            result.modules = simulate_modules(
-                vrs.pose, vrs_vel, fm.slots(), X0, gains=gs.module, model=gs.model, plant=gs.plant_model,
-                admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
-                resolution=sc.resolution, mapping=sc.mapping, noise=noise, divergence_bound_m=sc.divergence_bound_m,
-                module_loop=module_loop, backend=backend, module_step=module_step)
-        else:
-            from vrs_symbolic.sim.baseline import simulate_individual_pid
-
-            result.modules = simulate_individual_pid(
-                vrs.pose, vrs_vel, fm.slots(), X0, sc=sc, gs=gs, noise=noise, backend=backend)
+        result.modules = simulate_modules(
+            vrs.pose, vrs_vel, fm.slots(), X0, gains=gs.module, model=gs.model, plant=gs.plant_model,
+            admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
+            resolution=sc.resolution, mapping=sc.mapping, noise=noise, divergence_bound_m=sc.divergence_bound_m,
+            module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

@@ -1,0 +1,332 @@
+"""What the C bundle exports: the symbolic Functions, their C names and their documented layouts.
+
+The Functions are built by the symbolic layer (:mod:`vrs_symbolic.symbolic`) exactly as the
+simulator builds them; this module only chooses the variants (``resolution``, ``mapping``,
+look-ahead ``mode`` / ``reading``), gives each a C name and documents every input and output
+element with its unit. Nothing here re-types a control law.
+
+The documentation is checked against the Function itself (port names and sizes) when the
+bundle is generated, so a change in the symbolic layer cannot silently leave a stale header.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from typing import Callable
+
+import casadi as ca
+
+from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.symbolic.backstepping import kinematic_law_function
+from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS, lookahead_function, ppc_pid_step_function
+from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, RESOLUTIONS, asmc_step_function
+
+__all__ = [
+    "Element",
+    "Port",
+    "ExportedFunction",
+    "ExportOptions",
+    "CTRL_STATE_LAYOUT",
+    "PID_STATE_LAYOUT",
+    "SHIPPABLE_MAPPINGS",
+    "exported_functions",
+    "graph_digest",
+    "layout_digest",
+    "parameter_layouts",
+]
+
+#: Names of ``ctrl_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.smc`).
+CTRL_STATE_LAYOUT = ("z_v", "z_omega", "Vc_prev_v", "Vc_prev_omega", "ec_prev_v", "ec_prev_omega", "started")
+#: Names of ``pid_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.pursuit`).
+PID_STATE_LAYOUT = ("integral", "e_prev")
+
+#: ASMC switching-term mappings that may be shipped. ``swapped_tracks`` exists only to show that
+#: a wrong mapping breaks s^T sdot < 0 and "must never be used to control anything" (smc.py).
+SHIPPABLE_MAPPINGS = ("model", "direct")
+
+if len(CTRL_STATE_LAYOUT) != CTRL_STATE_SIZE:  # pragma: no cover - guards a change in smc.py
+    raise ImportError(f"codegen: CTRL_STATE_LAYOUT has {len(CTRL_STATE_LAYOUT)} names, smc.py says {CTRL_STATE_SIZE}")
+
+
+@dataclass(frozen=True)
+class Element:
+    """One scalar entry of an input or output vector."""
+
+    name: str
+    unit: str
+    meaning: str
+
+
+@dataclass(frozen=True)
+class Port:
+    """One input or output of an exported Function, as the header documents it."""
+
+    name: str
+    description: str
+    elements: tuple[Element, ...]
+
+    @property
+    def size(self) -> int:
+        return len(self.elements)
+
+
+@dataclass(frozen=True)
+class ExportedFunction:
+    """A symbolic Function with its C name suffix and its documented ports.
+
+    ``key`` is the C name without prefix (``module_step`` -> ``vrs_module_step``).
+    """
+
+    key: str
+    function: ca.Function
+    summary: str
+    inputs: tuple[Port, ...]
+    outputs: tuple[Port, ...]
+    notes: tuple[str, ...] = ()
+
+    def c_name(self, prefix: str) -> str:
+        return f"{prefix}{self.key}"
+
+    def check_against_function(self) -> None:
+        """Raise if the documented ports disagree with the Function's names and sizes."""
+        f = self.function
+        documented_in = [(p.name, p.size) for p in self.inputs]
+        actual_in = [(f.name_in(i), f.numel_in(i)) for i in range(f.n_in())]
+        documented_out = [(p.name, p.size) for p in self.outputs]
+        actual_out = [(f.name_out(i), f.numel_out(i)) for i in range(f.n_out())]
+        if documented_in != actual_in or documented_out != actual_out:
+            raise RuntimeError(
+                f"codegen: the documented layout of {self.key} no longer matches the symbolic Function "
+                f"{f.name()}: documented inputs {documented_in}, actual {actual_in}; documented outputs "
+                f"{documented_out}, actual {actual_out}. Update vrs_symbolic/codegen/functions.py."
+            )
+        for i in range(f.n_in()):
+            if not f.sparsity_in(i).is_dense() or f.size2_in(i) != 1:
+                raise RuntimeError(f"codegen: input {f.name_in(i)} of {f.name()} is not a dense column vector")
+        for i in range(f.n_out()):
+            if not f.sparsity_out(i).is_dense() or f.size2_out(i) != 1:
+                raise RuntimeError(f"codegen: output {f.name_out(i)} of {f.name()} is not a dense column vector")
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """Variants of the symbolic laws to export (the simulator's options of the same names)."""
+
+    resolution: str = "exact"
+    mapping: str = "model"
+    lookahead_mode: str = "dynamic"
+    lookahead_reading: str = "product"
+
+    def __post_init__(self) -> None:
+        for name, value, allowed in (
+            ("resolution", self.resolution, RESOLUTIONS),
+            ("mapping", self.mapping, SHIPPABLE_MAPPINGS),
+            ("lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES),
+            ("lookahead_reading", self.lookahead_reading, LOOKAHEAD_READINGS),
+        ):
+            if value not in allowed:
+                raise ValueError(f"{name}: expected one of {tuple(allowed)}, got {value!r}")
+
+    def describe(self) -> str:
+        return (f"resolution={self.resolution} mapping={self.mapping} "
+                f"lookahead={self.lookahead_mode} reading={self.lookahead_reading}")
+
+
+# --- element documentation -----------------------------------------------------------------
+# Units and meanings of the parameter-vector entries; the names and their order come from the
+# dataclasses of params.py (the single layout definition), only the prose lives here.
+_PARAM_DOCS: dict[str, dict[str, tuple[str, str]]] = {
+    "ModuleGains": {
+        "K_x": ("1/s", "eq (21) longitudinal gain"),
+        "K_y": ("1/m^2", "eq (21) lateral gain, > 0"),
+        "K_th": ("1/m", "eq (21) heading gain"),
+        "k_s0": ("1/s", "eq (22) fixed part of K_s"),
+        "k_s1": ("1/m resp. 1/rad", "eq (22) adaptive part of K_s (K_s = k_s0 + k_s1 |e_c|)"),
+        "gamma": ("m/s^2 resp. rad/s^2", "eq (26) switching gain"),
+        "eps_v": ("m/s", "eq (26) boundary layer on s_v, > 0"),
+        "eps_w": ("rad/s", "eq (26) boundary layer on s_omega, > 0"),
+    },
+    "ModelParams": {
+        "m": ("kg", "mass, > 0"),
+        "I": ("kg m^2", "yaw inertia, > 0"),
+        "r": ("m", "sprocket radius, > 0"),
+        "b": ("m", "half track width, > 0"),
+        "L_track": ("m", "track contact length, > 0"),
+        "mu_roll": ("-", "rolling resistance coefficient"),
+        "mu_turn": ("-", "lateral (turning) resistance coefficient"),
+        "c_v": ("N s/m", "viscous linear resistance"),
+        "c_w": ("N m s/rad", "viscous turning resistance"),
+        "v_smooth": ("m/s", "Coulomb smoothing speed, > 0"),
+        "w_smooth": ("rad/s", "Coulomb smoothing yaw rate, > 0"),
+        "tau_max": ("N m", "torque limit per track, > 0"),
+        "g": ("m/s^2", "gravity, > 0"),
+    },
+    "PursuitGains": {
+        "L0": ("m", "eq (5) base look-ahead distance"),
+        "k_v": ("s", "eq (5) look-ahead speed coefficient"),
+        "k_kappa": ("-", "eq (5) look-ahead curvature coefficient"),
+        "k_delta": ("1/rad", "eq (6) speed reduction with steering"),
+        "k_p": ("1/s", "speed PID proportional gain"),
+        "k_i": ("1/s^2", "speed PID integral gain"),
+        "k_d": ("-", "speed PID derivative gain"),
+        "v_max": ("m/s", "eq (6) maximum speed set-point"),
+        "v_min": ("m/s", "eq (6) minimum speed set-point"),
+        "L_min": ("m", "look-ahead clamp, lower"),
+        "L_max": ("m", "look-ahead clamp, upper"),
+        "L_static": ("m", "static look-ahead (lookahead mode static)"),
+        "a_max": ("m/s^2", "PID output (VRS acceleration) limit, anti-windup"),
+        "a_stop": ("m/s^2", "braking deceleration at the end of an open path"),
+    },
+}
+
+
+def _param_elements(block) -> tuple[Element, ...]:
+    docs = _PARAM_DOCS.get(block.__name__, {})
+    return tuple(Element(n, *docs.get(n, ("see params.py", f"{block.__name__}.{n}"))) for n in block.layout())
+
+
+def undocumented_parameters() -> list[str]:
+    """Parameter fields without a unit in :data:`_PARAM_DOCS` (a test keeps this empty)."""
+    missing = []
+    for block in (ModuleGains, ModelParams, PursuitGains):
+        docs = _PARAM_DOCS.get(block.__name__, {})
+        missing += [f"{block.__name__}.{n}" for n in block.layout() if n not in docs]
+    return missing
+
+
+def parameter_layouts() -> dict[str, tuple[str, ...]]:
+    """Every vector layout the generated C relies on, by C macro stem."""
+    return {
+        "MODULE_GAINS": ModuleGains.layout(),
+        "KINEMATIC_GAINS": ModuleGains.layout()[:3],
+        "MODEL": ModelParams.layout(),
+        "PURSUIT": PursuitGains.layout(),
+        "CTRL_STATE": CTRL_STATE_LAYOUT,
+        "PID_STATE": PID_STATE_LAYOUT,
+    }
+
+
+def layout_digest() -> str:
+    """sha256 of the parameter and state layouts (names in order) the generated code reads."""
+    blob = ";".join(f"{k}:{','.join(v)}" for k, v in sorted(parameter_layouts().items()))
+    return hashlib.sha256(blob.encode()).hexdigest()
+
+
+def graph_digest(function: ca.Function) -> str:
+    """sha256 of a Function's serialized symbolic graph.
+
+    Compare with ``graph_digest`` of the Function a simulation used to show that the generated
+    C came from the very same graph (the header of every generated file prints it).
+    """
+    return hashlib.sha256(function.serialize().encode()).hexdigest()
+
+
+def _el(name: str, unit: str, meaning: str) -> Element:
+    return Element(name, unit, meaning)
+
+
+_POSE = (_el("x", "m", "position x, world frame"), _el("y", "m", "position y, world frame"),
+         _el("th", "rad", "heading, counter-clockwise from world x"))
+_POSE_R = (_el("x_r", "m", "reference position x"), _el("y_r", "m", "reference position y"),
+           _el("th_r", "rad", "reference heading"))
+_VEL = (_el("v", "m/s", "measured forward speed"), _el("omega", "rad/s", "measured yaw rate"))
+_VEL_R = (_el("v_r", "m/s", "reference speed, eq (11)"), _el("omega_r", "rad/s", "reference yaw rate, eq (13)"))
+_VEL_C = (_el("v_c", "m/s", "commanded speed, eq (21)"), _el("omega_c", "rad/s", "commanded yaw rate, eq (21)"))
+_TAU = (_el("tau_left", "N m", "left sprocket torque (positive drives the track forward)"),
+        _el("tau_right", "N m", "right sprocket torque"))
+_ERR = (_el("e_x", "m", "eq (17) error along the module heading"), _el("e_y", "m", "eq (17) lateral error"),
+        _el("e_th", "rad", "eq (17) heading error, wrapped to (-pi, pi]"))
+_SURF = (_el("s_v", "m/s", "eq (22) sliding variable, speed"), _el("s_omega", "rad/s", "eq (22) sliding variable, yaw rate"))
+_CTRL_STATE = (
+    _el("z_v", "m", "integral of e_v = v - v_c (rectangle rule at the control rate)"),
+    _el("z_omega", "rad", "integral of e_omega = omega - omega_c"),
+    _el("Vc_prev_v", "m/s", "previous v_c (backward difference for dv_c/dt)"),
+    _el("Vc_prev_omega", "rad/s", "previous omega_c"),
+    _el("ec_prev_v", "m/s", "previous e_v (resolution 'previous')"),
+    _el("ec_prev_omega", "rad/s", "previous e_omega"),
+    _el("started", "0/1", "0 before the first call (no previous sample), 1 after"),
+)
+_DT = (_el("dt", "s", "control period, > 0"),)
+_PID_STATE = (_el("integral", "m", "integral of the speed error (m/s * s)"),
+              _el("e_prev", "m/s", "previous speed error v_set - v_F"))
+
+_CTRL_STATE_IN = Port("ctrl_state", "ASMC state from the previous call (all zeros before the first call)", _CTRL_STATE)
+_CTRL_STATE_OUT = Port("ctrl_state_next", "ASMC state for the next call", _CTRL_STATE)
+_MODULE_GAINS = Port("gains", "ModuleGains vector (params.py field order)", _param_elements(ModuleGains))
+_MODEL = Port("model", "nominal ModelParams vector the controller inverts (params.py field order)", _param_elements(ModelParams))
+_PURSUIT = Port("pursuit", "PursuitGains vector (params.py field order)", _param_elements(PursuitGains))
+
+
+def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFunction, ...]:
+    """The five exported Functions, built by the symbolic layer with ``options``."""
+    options = options or ExportOptions()
+    kin = ExportedFunction(
+        "kinematic_law",
+        kinematic_law_function(),
+        "Kinematic backstepping: error transform eq (17) and kinematic law eq (21).",
+        (Port("q", "measured module pose", _POSE), Port("q_r", "reference pose", _POSE_R),
+         Port("V_r", "reference velocity", _VEL_R),
+         Port("gains", "kinematic gains (the first three ModuleGains entries)", _param_elements(ModuleGains)[:3])),
+        (Port("V_c", "commanded velocity", _VEL_C),),
+    )
+    asmc = ExportedFunction(
+        "asmc_step",
+        asmc_step_function(options.resolution, options.mapping),
+        f"Adaptive integral sliding-mode torque, eqs (22)-(27) (resolution '{options.resolution}', "
+        f"mapping '{options.mapping}'), integral state in and out.",
+        (Port("V", "measured velocity", _VEL), Port("V_c", "commanded velocity (from kinematic_law)", _VEL_C),
+         _CTRL_STATE_IN, _MODULE_GAINS, _MODEL, Port("dt", "control period", _DT)),
+        (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
+         Port("s", "sliding variable", _SURF), Port("tau_cmd", "track torques before saturation", _TAU)),
+    )
+    module = ExportedFunction(
+        "module_step",
+        module_step_function(options.resolution, options.mapping),
+        "One control period of one module's controller: kinematic law eq (21) cascaded with the "
+        f"ASMC eqs (22)-(27) (resolution '{options.resolution}', mapping '{options.mapping}'); "
+        "all state explicit in and out.",
+        (Port("q", "measured module pose", _POSE), Port("V", "measured velocity", _VEL),
+         Port("q_r", "reference pose", _POSE_R), Port("V_r", "reference velocity", _VEL_R),
+         _CTRL_STATE_IN, _MODULE_GAINS, _MODEL, Port("dt", "control period", _DT)),
+        (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
+         Port("V_c", "commanded velocity", _VEL_C), Port("e", "pose error in the module frame", _ERR),
+         Port("s", "sliding variable", _SURF), Port("tau_cmd", "track torques before saturation", _TAU)),
+    )
+    ppc = ExportedFunction(
+        "ppc_pid_step",
+        ppc_pid_step_function(),
+        "VRS path follower for one control period: pure pursuit eqs (3)-(4) towards the given "
+        "look-ahead point, speed set-point eq (6), speed PID with anti-windup.",
+        (Port("q_F", "VRS pose", (_el("x_F", "m", "VRS position x"), _el("y_F", "m", "VRS position y"),
+                                   _el("th_F", "rad", "VRS heading"))),
+         Port("v_F", "VRS speed", (_el("v_F", "m/s", "measured VRS speed"),)),
+         Port("target", "look-ahead point on the path (at distance L_d, see lookahead)",
+              (_el("x_t", "m", "look-ahead point x"), _el("y_t", "m", "look-ahead point y"))),
+         Port("s_remaining", "path length left", (_el("s_remaining", "m", "path length left; +inf on closed paths"),)),
+         Port("pid_state", "speed PID state from the previous call (zeros at start)", _PID_STATE),
+         _PURSUIT, Port("dt", "control period", _DT)),
+        (Port("accel", "VRS acceleration command", (_el("accel", "m/s^2", "PID output, clamped to +-a_max"),)),
+         Port("delta", "steering angle", (_el("delta", "rad", "eq (4) delta_F = atan(kappa_pp)"),)),
+         Port("omega_F", "VRS yaw rate", (_el("omega_F", "rad/s", "v_F tan(delta_F)"),)),
+         Port("v_set", "speed set-point", (_el("v_set", "m/s", "eq (6), capped to stop at the path end"),)),
+         Port("pid_state_next", "speed PID state for the next call", _PID_STATE),
+         Port("kappa_pp", "pure-pursuit curvature", (_el("kappa_pp", "1/m", "eq (3) 2 sin(alpha) / chord"),))),
+        notes=("The look-ahead point and the path curvature come from the path geometry on the "
+               "target (projection, arc length): see lookahead for L_d.",),
+    )
+    look = ExportedFunction(
+        "lookahead",
+        lookahead_function(options.lookahead_mode, options.lookahead_reading),
+        f"Look-ahead distance eq (5) (mode '{options.lookahead_mode}', reading '{options.lookahead_reading}'), "
+        "clamped to [L_min, L_max].",
+        (Port("v_F", "VRS speed", (_el("v_F", "m/s", "measured VRS speed"),)),
+         Port("kappa", "path curvature", (_el("kappa", "1/m", "path curvature ahead (sign ignored)"),)),
+         _PURSUIT),
+        (Port("L_d", "look-ahead distance", (_el("L_d", "m", "look-ahead distance"),)),),
+    )
+    exports = (kin, asmc, module, ppc, look)
+    for exported in exports:
+        exported.check_against_function()
+    return exports
