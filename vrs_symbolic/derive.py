@@ -659,7 +659,6 @@ def _item_tau_eq(rng, n) -> DerivationItem:
             ("J = d sdot / d tau (row-major: J_vl, J_vr, J_wl, J_wr)", ["J_{v,l}", "J_{v,r}", "J_{\\omega,l}", "J_{\\omega,r}"],
              ca.reshape(steps["J"].T, 4, 1)),
             ("c = sdot at tau = 0", ["c_v", "c_\\omega"], steps["c"]),
-            ("tau_eq = -J^-1 c (`casadi.solve`)", ["\\tau_{eq}"], ca.SX.zeros(0, 1)),
         ],
     )
 
@@ -752,7 +751,7 @@ def render_item(item: DerivationItem) -> str:
 
 def _plain_label(label: str) -> str:
     return (label.replace("\\dot ", "d/dt ").replace("\\theta", "th").replace("\\omega", "omega")
-            .replace("\\tau_{eq,", "tau_eq_").replace("}", "").replace("\\", ""))
+            .replace("\\tau_{eq,", "tau_eq_").replace("{", "").replace("}", "").replace("\\", ""))
 
 
 def render_index(items: Sequence[DerivationItem]) -> str:

@@ -242,13 +242,19 @@ class ModelParams(ParamBlock):
     _nonnegative: ClassVar[frozenset[str]] = frozenset({"mu_roll", "mu_turn", "c_v", "c_w"})
 
     def scaled(self, *, mass: float = 1.0, inertia: float = 1.0, friction: float = 1.0) -> "ModelParams":
-        """Model with mass, inertia and all resistance coefficients multiplied by factors."""
+        """Model with mass and inertia multiplied by factors and the resistance by ``friction``.
+
+        ``friction`` scales the resistance force and moment at a given velocity (the Coulomb
+        terms are proportional to m g, so their coefficients are scaled by friction / mass):
+        "friction 20 % away" means 20 % more resistance, not 20 % on a coefficient that the
+        heavier plant multiplies again (which would be 44 %).
+        """
         return dataclasses.replace(
             self,
             m=self.m * mass,
             I=self.I * inertia,
-            mu_roll=self.mu_roll * friction,
-            mu_turn=self.mu_turn * friction,
+            mu_roll=self.mu_roll * friction / mass,
+            mu_turn=self.mu_turn * friction / mass,
             c_v=self.c_v * friction,
             c_w=self.c_w * friction,
         )
@@ -260,7 +266,7 @@ class PlantParams(ParamBlock):
 
     mass_scale: float = 1.2  # plant mass / nominal mass
     inertia_scale: float = 1.2  # plant inertia / nominal inertia
-    friction_scale: float = 1.2  # plant resistance coefficients / nominal
+    friction_scale: float = 1.2  # plant resistance force and moment / nominal, at equal velocity
 
     _positive: ClassVar[frozenset[str]] = frozenset({"mass_scale", "inertia_scale", "friction_scale"})
 

@@ -510,7 +510,7 @@ class Path:
             raise PathError("xy: the path has zero length")
         k_max = math.floor(total / ds)
         rem = total - k_max * ds
-        if rem < 1e-6 * ds:  # the last sample would (numerically) sit on the end point
+        if rem < 1e-6 * ds and k_max >= 1:  # the last sample would (numerically) sit on the end point
             k_max -= 1
         s_new = np.arange(k_max + 1, dtype=float) * ds
         if not closed:
@@ -816,7 +816,7 @@ class Path:
             heading = num("heading", 0.0)
             length = pos("length")
             k_max = math.floor(length / ds)
-            if length - k_max * ds < 1e-6 * ds:
+            if length - k_max * ds < 1e-6 * ds and k_max >= 1:
                 k_max -= 1
             s = np.append(np.arange(k_max + 1, dtype=float) * ds, length)
             pts = np.column_stack([x0 + s * math.cos(heading), y0 + s * math.sin(heading)])
@@ -834,7 +834,7 @@ class Path:
                 closed = abs(laps - round(laps)) <= 1e-12
             length = 2.0 * math.pi * R * laps
             k_max = math.floor(length / ds)
-            if length - k_max * ds < 1e-6 * ds:
+            if length - k_max * ds < 1e-6 * ds and k_max >= 1:
                 k_max -= 1
             s = np.arange(k_max + 1, dtype=float) * ds
             if not closed:
@@ -1110,8 +1110,8 @@ class Path:
         Returns
         -------
         point : ndarray, shape (2,)
-            The first point of the path with arc length ``>= s_proj`` at Euclidean distance
-            ``L_d`` from ``p``, interpolated inside its segment (the root in ``[0, 1]`` of
+            A point of the path with arc length ``>= s_proj`` at Euclidean distance
+            ``L_d`` from ``p`` (see Notes for which one), interpolated inside its segment (the root in ``[0, 1]`` of
             ``|a + u (b - a) - p| = L_d``).
         s_target : float
             Its arc length (unwrapped on closed paths).
@@ -1119,8 +1119,10 @@ class Path:
         Notes
         -----
         * If the path point at ``s_proj`` is within ``L_d`` of ``p`` (the usual case), the
-          first exit from the circle of radius ``L_d`` is searched over the rest of the
-          path (one lap on closed paths). If an open path ends inside the circle, the
+          last exit from the circle of radius ``L_d`` within ``s_proj + 3 L_d + 2 ds`` is
+          returned (at a sharp corner a short circle can leave, re-enter and leave again;
+          the last exit lies on the outgoing leg); without one there, the first exit is
+          searched over the rest of the path (one lap on closed paths). If an open path ends inside the circle, the
           intersection would lie beyond the end: the end point is returned
           (``s_target = length``).
         * If ``p`` is farther than ``L_d`` from the point at ``s_proj``, the first entry
@@ -1145,7 +1147,28 @@ class Path:
         u_lo = (lo - self._s0_list[j_lo]) / float(self._dS[j_lo])
 
         if f0 < 0.0:
-            # inside the circle: the first segment whose end point is outside holds the exit
+            # inside the circle: take the LAST exit within a local horizon of arc length. With
+            # a short L_d at a sharp corner the circle can cross the incoming leg, re-enter and
+            # leave again on the outgoing leg; the first exit would then lie behind the corner
+            # and steer the VRS away from the path (seen on exp1 with eq (5)).
+            hor = lo + 3.0 * L_d + 2.0 * self._ds
+            j_hor = min(max(bisect.bisect_right(self._s0_list, hor) - 1, j_lo), j_max)
+            sl = slice(j_lo, j_hor + 1)
+            wx = self._ax[sl] - px
+            wy = self._ay[sl] - py
+            B = wx * self._dx[sl] + wy * self._dy[sl]
+            disc = B * B - self._l2[sl] * (wx * wx + wy * wy - L2)
+            ok = disc >= 0.0
+            u_exit = (-B + np.sqrt(np.where(ok, disc, 0.0))) * self._il2[sl]
+            ulo = np.zeros_like(u_exit)
+            ulo[0] = u_lo
+            valid = ok & (u_exit >= ulo) & (u_exit <= 1.0)
+            if valid.any():
+                k = len(valid) - 1 - int(valid[::-1].argmax())
+                u = self._root(px, py, L2, j_lo + k, ulo[k], larger=True)
+                if u is not None:
+                    return self._at_segment(j_lo + k, u, off)
+            # otherwise the first segment whose end point is outside holds the exit
             hi1 = lo + 1.5 * L_d + 2.0 * self._ds
             j_hi1 = min(max(bisect.bisect_right(self._s0_list, hi1) - 1, j_lo), j_max)
             j = self._first_outside(px, py, L2, j_lo, j_hi1)

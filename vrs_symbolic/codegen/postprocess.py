@@ -128,6 +128,22 @@ def _parameter_names(params: str) -> list[str]:
     return names
 
 
+_DECLARATION_LINE = re.compile(
+    r"[ \t]*(?:const[ \t]+)?(?:casadi_real|casadi_int|int|float|double|char)\b[^;(){}]*;[ \t]*(?=\n)")
+
+
+def _declarations_length(body: str) -> int:
+    """Length of the leading run of declaration lines of a function body (starting after '{')."""
+    pos = 0
+    if not body.startswith("\n"):
+        return 0
+    while True:
+        m = _DECLARATION_LINE.match(body, pos + 1)
+        if m is None or body[pos] != "\n":
+            return pos
+        pos = m.end()
+
+
 def silence_unused_parameters(text: str) -> str:
     """Add ``(void)name;`` at the top of each function body that never uses parameter ``name``.
 
@@ -145,10 +161,12 @@ def silence_unused_parameters(text: str) -> str:
         body_code = "".join(piece for is_code, piece in split_code(body) if is_code)
         unused = [p for p in _parameter_names(m.group("params"))
                   if not re.search(r"(?<![\w])" + re.escape(p) + r"(?![\w])", body_code)]
-        out.append(text[pos:open_brace + 1])
+        # After the leading declarations, so no statement precedes a declaration (C90 style).
+        insert_at = open_brace + 1 + _declarations_length(body)
+        out.append(text[pos:insert_at])
         if unused:
             out.append("\n  " + " ".join(f"(void){p};" for p in unused))
-        pos = open_brace + 1
+        pos = insert_at
     out.append(text[pos:])
     return "".join(out)
 

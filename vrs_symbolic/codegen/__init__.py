@@ -1,0 +1,1 @@
+"""C code generation for the module microcontrollers (``vrs codegen``)."""

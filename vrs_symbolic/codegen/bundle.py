@@ -1,0 +1,453 @@
+"""Render and write the C bundle: generated C, wrapper, layout header, Makefile, example, README.
+
+:func:`render_bundle` is pure (configuration in, ``{file name: text}`` out, byte-identical for
+the same configuration: no time stamps); :func:`write_bundle` puts the files into a folder
+without ever leaving a half-written file and without touching the folder's other files.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Mapping
+
+import casadi as ca
+
+from vrs_symbolic import __version__
+from vrs_symbolic.codegen import postprocess as pp
+from vrs_symbolic.codegen.functions import (
+    ExportedFunction,
+    ExportOptions,
+    exported_functions,
+    graph_digest,
+    layout_digest,
+    parameter_layouts,
+)
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, PursuitGains
+
+__all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
+           "validate_prefix"]
+
+PRECISIONS = ("double", "float")
+#: ``casadi_int`` of the generated code: 32 bits on the host and on Cortex-M (CasADi's default
+#: ``long long`` would double the constant sparsity tables and use 64-bit arithmetic on the MCU
+#: for nothing: the largest index of these Functions is below 100).
+CASADI_INT = "int"
+_PREFIX_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def validate_prefix(prefix: str) -> str:
+    """A C identifier prefix: a letter, then letters, digits, ``_`` (not ``casadi...``)."""
+    if not isinstance(prefix, str) or not _PREFIX_RE.match(prefix):
+        raise ValueError(
+            f"prefix: expected a C identifier prefix (a letter, then letters, digits or '_'), got {prefix!r}"
+        )
+    if prefix.lower().startswith("casadi"):
+        raise ValueError(f"prefix: {prefix!r} would clash with CasADi's internal casadi_* symbols")
+    return prefix
+
+
+@dataclass(frozen=True)
+class BundleConfig:
+    """What to generate.
+
+    Parameters
+    ----------
+    precision : "double" (host profile) or "float" (MCU profile, f-suffixed math)
+    prefix : prefix of every C symbol and file name (default ``vrs_``)
+    options : variants of the symbolic laws (the simulator's options of the same names)
+    gains : gain set whose values the example ``main.c`` uses (the build itself takes gains as
+        inputs: any tuned gain set works with the same objects)
+    dt : control period the example uses, s
+    """
+
+    precision: str = "double"
+    prefix: str = "vrs_"
+    options: ExportOptions = field(default_factory=ExportOptions)
+    gains: GainSet = field(default_factory=GainSet)
+    dt: float = 0.1
+
+    def __post_init__(self) -> None:
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"precision: expected one of {PRECISIONS}, got {self.precision!r}")
+        validate_prefix(self.prefix)
+        if not (self.dt > 0):
+            raise ValueError(f"dt: expected > 0, got {self.dt!r}")
+
+    @property
+    def real(self) -> str:
+        return "double" if self.precision == "double" else "float"
+
+    @property
+    def upper(self) -> str:
+        return self.prefix.upper()
+
+
+@dataclass
+class Bundle:
+    """A rendered bundle: files by name, the exported Functions and the provenance record."""
+
+    config: BundleConfig
+    files: dict[str, str]
+    functions: tuple[ExportedFunction, ...]
+    provenance: dict
+    directory: Path | None = None
+
+    def c_name(self, key: str) -> str:
+        return self.config.prefix + key
+
+    @property
+    def library_name(self) -> str:
+        return f"lib{self.config.prefix}bundle"
+
+    def function(self, key: str) -> ExportedFunction:
+        for f in self.functions:
+            if f.key == key:
+                return f
+        raise KeyError(f"bundle has no function {key!r}; it has {[f.key for f in self.functions]}")
+
+
+# --- provenance ------------------------------------------------------------------------------
+
+def _provenance_record(config: BundleConfig, functions) -> dict:
+    graphs = {config.prefix + f.key: graph_digest(f.function) for f in functions}
+    bundle_blob = ";".join(f"{k}:{v}" for k, v in sorted(graphs.items()))
+    import hashlib
+
+    return {
+        "toolkit": f"vrs-symbolic {__version__}",
+        "casadi": ca.__version__,
+        "precision": config.precision,
+        "casadi_real": config.real,
+        "casadi_int": CASADI_INT,
+        "prefix": config.prefix,
+        "options": config.options.describe(),
+        "graph_sha256": graphs,
+        "bundle_graph_sha256": hashlib.sha256(bundle_blob.encode()).hexdigest(),
+        "layout_sha256": layout_digest(),
+        "layouts": {k: list(v) for k, v in parameter_layouts().items()},
+        "command": _command_line(config),
+    }
+
+
+def _command_line(config: BundleConfig) -> str:
+    opts = config.options
+    parts = ["vrs codegen --out DIR", f"--precision {config.precision}", f"--prefix {config.prefix}"]
+    defaults = ExportOptions()
+    if opts.resolution != defaults.resolution:
+        parts.append(f"--resolution {opts.resolution}")
+    if opts.mapping != defaults.mapping:
+        parts.append(f"--mapping {opts.mapping}")
+    if opts.lookahead_mode != defaults.lookahead_mode:
+        parts.append(f"--lookahead {opts.lookahead_mode}")
+    if opts.lookahead_reading != defaults.lookahead_reading:
+        parts.append(f"--reading {opts.lookahead_reading}")
+    return " ".join(parts)
+
+
+def _provenance_lines(record: dict, graphs: Mapping[str, str] | None = None) -> list[str]:
+    lines = [
+        "Generated by vrs codegen -- do not edit (regenerate instead).",
+        f"toolkit: {record['toolkit']}; casadi: {record['casadi']}",
+        f"precision: {record['precision']} (casadi_real = {record['casadi_real']}, casadi_int = {record['casadi_int']}); "
+        f"prefix: {record['prefix']}",
+        f"laws: {record['options']}",
+    ]
+    if graphs:
+        for name, digest in graphs.items():
+            lines.append(f"graph sha256 ({name}): {digest}")
+    lines.append(f"bundle graph sha256: {record['bundle_graph_sha256']}")
+    lines.append(f"layout sha256: {record['layout_sha256']}")
+    lines.append(f"command: {record['command']}")
+    return lines
+
+
+# --- generated C -----------------------------------------------------------------------------
+
+def _generate_raw(function: ca.Function, file_stem: str, config: BundleConfig) -> tuple[str, str]:
+    """CasADi's own output for one Function, file ``file_stem.c`` / ``.h``."""
+    opts = {"with_header": True, "main": False, "mex": False, "casadi_int": CASADI_INT, "verbose": False}
+    if config.precision == "float":
+        opts["casadi_real"] = "float"
+    with tempfile.TemporaryDirectory(prefix="vrs_codegen_") as tmp:
+        cg = ca.CodeGenerator(f"{file_stem}.c", opts)
+        cg.add(function)
+        cg.generate(tmp + os.sep)
+        c_text = Path(tmp, f"{file_stem}.c").read_text(encoding="utf-8")
+        h_text = Path(tmp, f"{file_stem}.h").read_text(encoding="utf-8")
+    return c_text, h_text
+
+
+def _port_doc(kind: str, index: int, port) -> list[str]:
+    lines = [f"  {kind}[{index}] {port.name}[{port.size}]: {port.description}"]
+    for j, el in enumerate(port.elements):
+        lines.append(f"      [{j:2d}] {el.name:<14} {el.unit:<20} {el.meaning}")
+    return lines
+
+
+def _work_sizes(header: str, c_name: str) -> dict[str, int]:
+    """The ``{name}_SZ_ARG/RES/IW/W`` macros of a generated header (what the generated code needs)."""
+    sizes = {k: int(v) for k, v in re.findall(re.escape(c_name) + r"_SZ_(ARG|RES|IW|W) (\d+)", header)}
+    if set(sizes) != {"ARG", "RES", "IW", "W"}:  # pragma: no cover - CasADi changed its header
+        raise RuntimeError(f"codegen: cannot read the work sizes of {c_name} from CasADi's header")
+    return sizes
+
+
+def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, sizes: dict[str, int]) -> str:
+    lines = [
+        f"int {c_name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)",
+        "",
+        exported.summary,
+        "",
+        "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is",
+        f"a dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL",
+        "res[j] is skipped. Work: arg and res arrays of at least "
+        f"{c_name}_SZ_ARG = {sizes['ARG']} and {c_name}_SZ_RES = {sizes['RES']}",
+        f"pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and w of {c_name}_SZ_W = {sizes['W']} "
+        "casadi_real (may be NULL when 0).",
+        "mem: pass 0 (no memory objects, no global state: the function is reentrant). Returns 0.",
+        "",
+        "Inputs",
+    ]
+    for i, port in enumerate(exported.inputs):
+        lines += _port_doc("arg", i, port)
+    lines += ["", "Outputs"]
+    for j, port in enumerate(exported.outputs):
+        lines += _port_doc("res", j, port)
+    for note in exported.notes:
+        lines += ["", note]
+    return pp.comment_block(lines)
+
+
+def _postprocess_c(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
+    text = pp.rename_function(text, exported.function.name(), c_name)
+    text = pp.silence_unused_parameters(text)
+    text = pp.make_helpers_static(text)
+    if config.precision == "float":
+        text = pp.to_float_profile(text)
+        left = pp.double_literals(text) + pp.double_math_calls(text)
+        if left:  # pragma: no cover - a CasADi change the passes do not know
+            raise RuntimeError(f"codegen: float profile of {c_name} still has double constructs {left[:5]}")
+    return text
+
+
+def _postprocess_h(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
+    text = pp.rename_function(text, exported.function.name(), c_name)
+    doc = _header_doc(exported, c_name, config, _work_sizes(text, c_name))
+    marker = f"int {c_name}(const casadi_real** arg"
+    if marker not in text:  # pragma: no cover - CasADi changed its header layout
+        raise RuntimeError(f"codegen: cannot find the prototype of {c_name} in CasADi's header")
+    text = text.replace(marker, doc + marker, 1)
+    return pp.add_include_guard(text, f"{c_name.upper()}_H")
+
+
+# --- layout header, wrapper, Makefile, example, README ---------------------------------------
+
+def _c_literal(value: float, config: BundleConfig) -> str:
+    text = repr(float(value))
+    if "e" not in text and "." not in text and "inf" not in text and "nan" not in text:
+        text += ".0"
+    return text + ("F" if config.precision == "float" else "")
+
+
+def _layout_header(config: BundleConfig) -> str:
+    pu = config.upper
+    lines = [
+        f"/* {config.prefix}layout.h: sizes and entry indices of every parameter and state vector. */",
+        f"#ifndef {pu}LAYOUT_H",
+        f"#define {pu}LAYOUT_H",
+        "",
+    ]
+    for stem, names in parameter_layouts().items():
+        lines.append(f"#define {pu}{stem}_SIZE {len(names)}")
+        macro_names = [f"{pu}{stem}_{n.upper()}" for n in names]
+        if len(set(macro_names)) != len(macro_names):  # pragma: no cover - e.g. fields "m" and "M"
+            raise RuntimeError(f"codegen: layout {stem} has names that collide when upper-cased: {names}")
+        for i, macro in enumerate(macro_names):
+            lines.append(f"#define {macro} {i}")
+        lines.append("")
+    lines.append(f"#endif /* {pu}LAYOUT_H */")
+    return "\n".join(lines) + "\n"
+
+
+def _range_checks(block, array: str, macro_stem: str, config: BundleConfig) -> tuple[str, str]:
+    """C condition fragments ``|| !(x > 0)`` for the ranges the dataclass enforces, and prose."""
+    pu = config.upper
+    terms, doc = [], []
+    for name in block.layout():
+        idx = f"{array}[{pu}{macro_stem}_{name.upper()}]"
+        if name in block._positive:
+            terms.append(f"!({idx} > 0)")
+            doc.append(f"{name} > 0")
+        elif name in block._nonnegative:
+            terms.append(f"!({idx} >= 0)")
+            doc.append(f"{name} >= 0")
+    return terms, doc
+
+
+def _module_range_checks(config: BundleConfig) -> tuple[str, str]:
+    t1, d1 = _range_checks(ModuleGains, "config->gains", "MODULE_GAINS", config)
+    t2, d2 = _range_checks(ModelParams, "config->model", "MODEL", config)
+    return _join_terms(t1 + t2), ", ".join(d1 + d2)
+
+
+def _pursuit_range_checks(config: BundleConfig) -> tuple[str, str]:
+    pu = config.upper
+    terms, doc = _range_checks(PursuitGains, "config->pursuit", "PURSUIT", config)
+    p = "config->pursuit"
+    # PursuitGains.__post_init__ also orders the clamps and the speed limits.
+    terms += [f"!({p}[{pu}PURSUIT_L_MIN] < {p}[{pu}PURSUIT_L_MAX])",
+              f"!({p}[{pu}PURSUIT_V_MIN] <= {p}[{pu}PURSUIT_V_MAX])"]
+    doc += ["L_min < L_max", "v_min <= v_max"]
+    return _join_terms(terms), ", ".join(doc)
+
+
+def _join_terms(terms: list[str]) -> str:
+    return "".join(f" ||\n      {t}" for t in terms)
+
+
+def _template(name: str) -> str:
+    return resources.files("vrs_symbolic.codegen").joinpath("templates", name).read_text(encoding="utf-8")
+
+
+def _fill(template: str, values: Mapping[str, str], where: str) -> str:
+    for key, value in values.items():
+        template = template.replace(f"@@{key}@@", value)
+    left = sorted(set(re.findall(r"@@([A-Z_]+)@@", template)))
+    if left:  # pragma: no cover - a template and this module out of step
+        raise RuntimeError(f"codegen: template {where} has unfilled placeholders {left}")
+    return template
+
+
+def _initializer(values, config: BundleConfig) -> str:
+    return "{" + ", ".join(_c_literal(v, config) for v in values) + "}"
+
+
+def render_bundle(config: BundleConfig | None = None) -> Bundle:
+    """Generate every file of the bundle in memory.
+
+    Returns
+    -------
+    Bundle
+        ``files`` maps file names (flat folder) to their text; ``provenance`` is the record
+        the headers print (also written as ``MANIFEST.json``).
+    """
+    config = config or BundleConfig()
+    functions = exported_functions(config.options)
+    record = _provenance_record(config, functions)
+    p, pu = config.prefix, config.upper
+    files: dict[str, str] = {}
+    gen_srcs, hdrs = [], []
+    for exported in functions:
+        c_name = exported.c_name(p)
+        raw_c, raw_h = _generate_raw(exported.function, c_name, config)
+        head = _provenance_lines(record, {c_name: record["graph_sha256"][c_name]})
+        files[f"{c_name}.c"] = pp.comment_block(head) + _postprocess_c(raw_c, exported, c_name, config)
+        files[f"{c_name}.h"] = pp.comment_block(head) + _postprocess_h(raw_h, exported, c_name, config)
+        gen_srcs.append(f"{c_name}.c")
+        hdrs.append(f"{c_name}.h")
+    bundle_head = _provenance_lines(record)
+    c_prov = pp.comment_block(bundle_head).rstrip("\n")
+    files[f"{p}layout.h"] = c_prov + "\n" + _layout_header(config)
+    module_checks, module_doc = _module_range_checks(config)
+    pursuit_checks, pursuit_doc = _pursuit_range_checks(config)
+    common = {"P": p, "PU": pu, "PROVENANCE": c_prov, "REAL": config.real, "PRECISION": config.precision}
+    files[f"{p}module.h"] = _fill(_template("module.h.in"), {
+        **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc)},
+        "module.h.in")
+    files[f"{p}module.c"] = _fill(_template("module.c.in"), {
+        **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks}, "module.c.in")
+    hdrs += [f"{p}layout.h", f"{p}module.h"]
+    gs = config.gains
+    files["main.c"] = _fill(_template("main.c.in"), {
+        **common, "GAINS_SOURCE": str(gs.source), "MODULE_GAINS_INIT": _initializer(gs.module.to_vector(), config),
+        "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
+    entries = []
+    for exported in functions:
+        n = exported.c_name(p)
+        entries.append(f'  {{"{exported.key}", {n}, {n}_n_in, {n}_n_out, {n}_sparsity_in, {n}_sparsity_out, {n}_work}},')
+    files[f"{p}parity.c"] = _fill(_template("parity.c.in"), {
+        **common, "FUNCTION_LIST": ", ".join(f.key for f in functions),
+        "INCLUDES": "\n".join(f'#include "{h}"' for h in hdrs if h != f"{p}module.h" and h != f"{p}layout.h"),
+        "ENTRIES": "\n".join(entries)}, "parity.c.in")
+    files["Makefile"] = _fill(_template("Makefile.in"), {
+        **common, "PROVENANCE": pp.comment_block(bundle_head, "hash").rstrip("\n"),
+        "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs)}, "Makefile.in")
+    files["README.md"] = _fill(_template("README.md.in"), {
+        **common, "PROVENANCE": pp.comment_block(bundle_head, "html").rstrip("\n"),
+        "FUNCTION_TABLE": _function_table(functions, config), "COMMAND": record["command"],
+        "GAINS_SOURCE": str(gs.source)}, "README.md.in")
+    manifest = {"provenance": record, "files": sorted(files) + ["MANIFEST.json"]}
+    files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
+    return Bundle(config, files, functions, record)
+
+
+def _wrap_doc(text: str, width: int = 88) -> str:
+    words, lines, line = text.split(" "), [], ""
+    for word in words:
+        if line and len(line) + 1 + len(word) > width:
+            lines.append(line)
+            line = word
+        else:
+            line = f"{line} {word}" if line else word
+    lines.append(line)
+    return "\n *  ".join(lines)
+
+
+def _function_table(functions, config: BundleConfig) -> str:
+    rows = ["| C function | inputs | outputs | what |", "|---|---|---|---|"]
+    for exported in functions:
+        ins = ", ".join(f"{p.name}[{p.size}]" for p in exported.inputs)
+        outs = ", ".join(f"{p.name}[{p.size}]" for p in exported.outputs)
+        rows.append(f"| `{exported.c_name(config.prefix)}` | {ins} | {outs} | {exported.summary} |")
+    return "\n".join(rows)
+
+
+# --- writing ---------------------------------------------------------------------------------
+
+def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
+    """Write the bundle's files into ``out_dir`` without ever exposing a partial file.
+
+    All files are first written to a staging folder next to ``out_dir``; a new ``out_dir`` is
+    then created by one rename, an existing one receives the files one ``os.replace`` each (its
+    other files are left alone). On any failure before that, ``out_dir`` is unchanged.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} exists and is not a folder")
+    parent = out.resolve().parent
+    parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=parent))
+    try:
+        for name, text in bundle.files.items():
+            (staging / name).write_text(text, encoding="utf-8")
+        if not out.exists():
+            try:
+                os.rename(staging, out)
+                staging = None
+            except OSError:  # someone created it meanwhile: fall back to file by file
+                pass
+        if staging is not None:
+            for name in bundle.files:
+                target = out / name
+                if target.is_dir():
+                    raise ValueError(f"--out: {target} is a folder, cannot write the bundle file {name} there")
+                os.replace(staging / name, target)
+    finally:
+        if staging is not None and staging.exists():
+            shutil.rmtree(staging, ignore_errors=True)
+    bundle.directory = out
+    return out
+
+
+def generate_bundle(out_dir: str | os.PathLike, config: BundleConfig | None = None) -> Bundle:
+    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`)."""
+    bundle = render_bundle(config)
+    write_bundle(bundle, out_dir)
+    return bundle
