@@ -90,7 +90,8 @@ def plot_formation(result, out_dir, prefix: str) -> list[FsPath]:
     ax = axes[0, 1]
     for i, name in enumerate(names):
         ax.plot(t, pe[:, i], lw=0.8, label=name)
-    ax.set_yscale("log"); ax.set_xlabel("t (s)"); ax.set_ylabel("|p_i - p_i^d| (m)"); ax.set_title("(b) tracking errors")
+    ax.set_yscale("log"); ax.set_ylim(bottom=max(1e-4, float(np.nanmin(pe[pe > 0])) if np.any(pe > 0) else 1e-4))
+    ax.set_xlabel("t (s)"); ax.set_ylabel("|p_i - p_i^d| (m)"); ax.set_title("(b) tracking errors")
     ax = axes[1, 0]
     ax.plot(t, v["v"][:n], "k-", lw=1.4, label="VRS")
     for i, name in enumerate(names):

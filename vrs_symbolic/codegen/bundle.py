@@ -12,6 +12,7 @@ import os
 import re
 import shutil
 import tempfile
+import textwrap
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -200,18 +201,20 @@ def _work_sizes(header: str, c_name: str) -> dict[str, int]:
 
 
 def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, sizes: dict[str, int]) -> str:
+    convention = (
+        "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is a "
+        f"dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL res[j] "
+        f"is skipped. Work: arg and res arrays of at least {c_name}_SZ_ARG = {sizes['ARG']} and "
+        f"{c_name}_SZ_RES = {sizes['RES']} pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and "
+        f"w of {c_name}_SZ_W = {sizes['W']} casadi_real (NULL is fine when 0). mem: pass 0 (no memory "
+        "objects, no global state: the function is reentrant). Returns 0."
+    )
     lines = [
         f"int {c_name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)",
         "",
-        exported.summary,
+        *textwrap.wrap(exported.summary, 92),
         "",
-        "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is",
-        f"a dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL",
-        "res[j] is skipped. Work: arg and res arrays of at least "
-        f"{c_name}_SZ_ARG = {sizes['ARG']} and {c_name}_SZ_RES = {sizes['RES']}",
-        f"pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and w of {c_name}_SZ_W = {sizes['W']} "
-        "casadi_real (may be NULL when 0).",
-        "mem: pass 0 (no memory objects, no global state: the function is reentrant). Returns 0.",
+        *textwrap.wrap(convention, 92),
         "",
         "Inputs",
     ]
@@ -221,7 +224,7 @@ def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, s
     for j, port in enumerate(exported.outputs):
         lines += _port_doc("res", j, port)
     for note in exported.notes:
-        lines += ["", note]
+        lines += ["", *textwrap.wrap(note, 92)]
     return pp.comment_block(lines)
 
 

@@ -1,0 +1,298 @@
+"""Parity of the generated C with the CasADi virtual machine over random inputs.
+
+Method
+------
+* **Inputs** are drawn in a physical region (:func:`sample_inputs`): poses within +-50 m,
+  angles in (-pi, pi], the reference within a few metres and +-pi/2 of the module, speeds
+  within +-6 m/s, the gain set's gains and model each perturbed by +-20 %, ``ctrl_state`` with
+  small integrals, the previous V_c one plausible acceleration step away, ``started`` = 1 in
+  90 % of the samples, dt in [0.01, 0.1] s.
+* For the float profile the inputs are rounded to float **before** both evaluations, so the C
+  and the reference see the same numbers and the error measures the float arithmetic only.
+* **Reference**: the very Function the C was generated from, evaluated by CasADi's virtual
+  machine in double (``Function.map`` over all samples).
+* **Metric**, per output entry: ``err = |c - ref| / max(|ref|, 1)`` (relative above 1,
+  absolute below, so entries near zero do not blow up). The figure reported is the maximum
+  over all entries and samples.
+* **Tolerances**: double ``err <= 1e-12`` everywhere. Float ``err <= 1e-5`` for every
+  well-conditioned entry, i.e. one whose componentwise relative condition number with respect
+  to the inputs, ``kappa = sum_i |d y / d x_i| |x_i| / max(|y|, 1)`` (from the Jacobian of the
+  same Function), is at most ``KAPPA_WELL`` = 100: for those, rounding the inputs alone moves the
+  entry by at most 100 float ulps. Beyond that the bound scales with the conditioning,
+  ``err <= 1e-5 * kappa / KAPPA_WELL``. The torques of ``module_step`` are the ill-conditioned
+  case: ``tau_eq`` contains the backward difference (V_c - V_c,prev) / dt, which amplifies the
+  float rounding of a large V_c by M / (r dt); no float evaluation of that law can do better.
+  The report gives the worst error over well-conditioned entries and the count of the others.
+* **Discontinuities**: ``sign()`` in the ASMC (at e_c = 0), the angle wrap of e_th (at +-pi)
+  and the PID anti-windup switch (at |a_raw| = a_max, or e = 0) jump; an input within rounding
+  distance of one may take the other branch in float. Samples within a margin of a switching
+  point are left out and counted (:func:`switching_guard`). The margins are read from the
+  reference outputs (e_c is ``ctrl_state_next[4:6]``, e_th is ``e[2]``) and, for the
+  anti-windup switch, by re-evaluating the reference with a_max moved by +-1e-4 (relative):
+  nothing is re-typed. ``fmin`` / ``fmax`` / ``sat`` are continuous and need no margin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import GainSet, PursuitGains
+
+__all__ = ["TOLERANCES", "ParityResult", "sample_inputs", "reference_outputs", "switching_guard",
+           "compare", "pack_records", "unpack_records", "SWITCH_MARGIN", "KAPPA_WELL",
+           "condition_numbers", "round_to_float"]
+
+#: Maximum of |c - ref| / max(|ref|, 1) allowed, by precision profile.
+TOLERANCES = {"double": 1e-12, "float": 1e-5}
+#: Distance to a switching point below which a sample is left out (see module docstring).
+SWITCH_MARGIN = 1e-5
+#: Condition number up to which a float output entry must meet the flat 1e-5.
+KAPPA_WELL = 100.0
+
+
+@dataclass
+class ParityResult:
+    """Parity of one function on one target: worst errors, where, and how many samples counted.
+
+    ``max_error`` is the worst ``|c - ref| / max(|ref|, 1)`` over all kept samples and entries;
+    ``max_error_well_conditioned`` the same over entries with kappa <= KAPPA_WELL (all entries for
+    double); ``worst_ratio`` the worst error divided by its bound: the check passes when it is <= 1.
+    """
+
+    function: str
+    precision: str
+    n_samples: int
+    n_excluded: int
+    max_error: float
+    worst_output: str
+    worst_sample: int
+    max_error_well_conditioned: float
+    worst_ratio: float
+    n_ill_conditioned: int = 0
+    n_entries: int = 0
+    per_output: dict[str, float] = field(default_factory=dict)
+    target: str = "host"
+
+    @property
+    def tolerance(self) -> float:
+        return TOLERANCES[self.precision]
+
+    @property
+    def passed(self) -> bool:
+        return bool(np.isfinite(self.worst_ratio) and self.worst_ratio <= 1.0)
+
+    def as_dict(self) -> dict:
+        return {"function": self.function, "precision": self.precision, "target": self.target,
+                "n_samples": self.n_samples, "n_excluded": self.n_excluded, "max_error": self.max_error,
+                "max_error_well_conditioned": self.max_error_well_conditioned, "tolerance": self.tolerance,
+                "worst_ratio_to_bound": self.worst_ratio, "n_ill_conditioned_entries": self.n_ill_conditioned,
+                "n_entries": self.n_entries, "passed": self.passed, "worst_output": self.worst_output,
+                "worst_sample": self.worst_sample, "per_output": self.per_output}
+
+    def line(self) -> str:
+        verdict = "ok" if self.passed else "FAIL"
+        text = (f"{self.target:<5} {self.function:<14} {self.precision:<6} max err {self.max_error:.2e} "
+                f"({self.worst_output})")
+        if self.precision == "float":
+            text += (f", well-conditioned {self.max_error_well_conditioned:.2e} <= {self.tolerance:.0e}; "
+                     f"{self.n_ill_conditioned}/{self.n_entries} entries with kappa > {KAPPA_WELL:g} "
+                     f"held to 1e-5*kappa/{KAPPA_WELL:g}")
+        else:
+            text += f" <= {self.tolerance:.0e}"
+        return text + f"; {self.n_samples} samples, {self.n_excluded} near a switch left out: {verdict}"
+
+
+def _wrap(angle):
+    return np.arctan2(np.sin(angle), np.cos(angle))
+
+
+def _perturbed(vector: np.ndarray, n: int, rng: np.random.Generator, rel: float = 0.2) -> np.ndarray:
+    return vector[None, :] * rng.uniform(1 - rel, 1 + rel, size=(n, vector.size))
+
+
+def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Generator,
+                  gains: GainSet | None = None) -> list[np.ndarray]:
+    """Random inputs of exported function ``key``: one (n, size) array per input, in order."""
+    gains = gains or GainSet()
+    dt = rng.uniform(0.01, 0.1, size=(n, 1))
+    pose = np.column_stack([rng.uniform(-50, 50, n), rng.uniform(-50, 50, n), rng.uniform(-np.pi, np.pi, n)])
+    pose_r = np.column_stack([pose[:, 0] + rng.uniform(-2, 2, n), pose[:, 1] + rng.uniform(-2, 2, n),
+                              _wrap(pose[:, 2] + rng.uniform(-np.pi / 2, np.pi / 2, n))])
+    V = np.column_stack([rng.uniform(-6, 6, n), rng.uniform(-3, 3, n)])
+    V_r = np.column_stack([rng.uniform(0, 6, n), rng.uniform(-2, 2, n)])
+    module_gains = _perturbed(gains.module.to_vector(), n, rng)
+    model = _perturbed(gains.model.to_vector(), n, rng)
+    pursuit = _perturbed(gains.pursuit.to_vector(), n, rng)
+    pursuit[:, PursuitGains.layout().index("k_d")] = rng.uniform(0, 0.1, n)  # the paper's 0 perturbed stays 0
+
+    def ctrl_state(V_c):
+        z = rng.uniform(-0.5, 0.5, size=(n, 2))
+        accel = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
+        Vc_prev = V_c - dt * accel  # one plausible acceleration step before
+        e_c = V - V_c
+        ec_prev = e_c - dt * np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
+        started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
+        return np.column_stack([z, Vc_prev, ec_prev, started])
+
+    if key == "kinematic_law":
+        return [pose, pose_r, V_r, module_gains[:, :3]]
+    if key == "asmc_step":
+        V_c = V + np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)])
+        return [V, V_c, ctrl_state(V_c), module_gains, model, dt]
+    if key == "module_step":
+        V_c = reference_outputs(function_for_key("kinematic_law"), [pose, pose_r, V_r, module_gains[:, :3]])[0]
+        return [pose, V, pose_r, V_r, ctrl_state(V_c), module_gains, model, dt]
+    if key == "ppc_pid_step":
+        distance = rng.uniform(0.5, 20, n)
+        behind = rng.uniform(size=n) < 0.1
+        bearing = pose[:, 2] + np.where(behind, rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi / 2, np.pi / 2, n))
+        target = pose[:, :2] + distance[:, None] * np.column_stack([np.cos(bearing), np.sin(bearing)])
+        v_F = rng.uniform(-1, 6, size=(n, 1))
+        s_remaining = np.where(rng.uniform(size=n) < 0.3, np.inf, rng.uniform(0, 200, n))[:, None]
+        pid_state = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)])
+        return [pose, v_F, target, s_remaining, pid_state, pursuit, dt]
+    if key == "lookahead":
+        v_F = rng.uniform(-1, 6, size=(n, 1))
+        magnitude = 10 ** rng.uniform(-7, np.log10(2), n)
+        kappa = (np.where(rng.uniform(size=n) < 0.5, -1, 1) * magnitude)[:, None]
+        kappa[rng.uniform(size=n) < 0.02] = 0.0
+        return [v_F, kappa, pursuit]
+    raise KeyError(f"parity: no sampler for {key!r}")
+
+
+def function_for_key(key: str) -> ca.Function:
+    from vrs_symbolic.codegen.functions import exported_functions
+
+    for exported in exported_functions():
+        if exported.key == key:
+            return exported.function
+    raise KeyError(key)
+
+
+def round_to_float(inputs: list[np.ndarray]) -> list[np.ndarray]:
+    """Inputs rounded to float32 and back: what the float C will actually see."""
+    return [np.asarray(a, np.float32).astype(np.float64) for a in inputs]
+
+
+def reference_outputs(function: ca.Function, inputs: list[np.ndarray]) -> list[np.ndarray]:
+    """Evaluate ``function`` on every sample with the CasADi VM: one (n, size) array per output."""
+    n = inputs[0].shape[0]
+    mapped = function.map(n)
+    out = mapped(*[ca.DM(np.ascontiguousarray(a.T)) for a in inputs])
+    if not isinstance(out, (list, tuple)):
+        out = [out]
+    return [np.asarray(o, float).reshape(-1, n).T for o in out]
+
+
+def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], reference: list[np.ndarray],
+                    margin: float = SWITCH_MARGIN) -> np.ndarray:
+    """Boolean mask of the samples kept: those at least ``margin`` from a discontinuity."""
+    n = inputs[0].shape[0]
+    keep = np.ones(n, bool)
+    names = [function.name_out(j) for j in range(function.n_out())]
+    if key in ("asmc_step", "module_step"):
+        e_c = reference[names.index("ctrl_state_next")][:, 4:6]  # sign(e_c) in eqs (22)-(25)
+        keep &= np.all(np.abs(e_c) >= margin, axis=1)
+    if key == "module_step":
+        e_th = reference[names.index("e")][:, 2]  # wrap to (-pi, pi]
+        keep &= np.abs(e_th) <= np.pi - margin
+    if key == "ppc_pid_step":
+        pid_next = reference[names.index("pid_state_next")]
+        keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition
+        frozen = pid_next[:, 0] == inputs[4][:, 0]
+        i_a_max = PursuitGains.layout().index("a_max")
+        for factor in (1 - 10 * margin, 1 + 10 * margin):
+            moved = [a.copy() for a in inputs]
+            moved[5][:, i_a_max] *= factor
+            moved_next = reference_outputs(function, moved)[names.index("pid_state_next")]
+            keep &= (moved_next[:, 0] == moved[4][:, 0]) == frozen
+    return keep
+
+
+def pack_records(inputs: list[np.ndarray]) -> bytes:
+    """Inputs as the harness reads them: per sample, all inputs concatenated, little-endian double."""
+    return np.ascontiguousarray(np.hstack(inputs), dtype="<f8").tobytes()
+
+
+def unpack_records(data: bytes, function: ca.Function, n: int) -> list[np.ndarray]:
+    """Harness output bytes back to one (n, size) array per output."""
+    sizes = [function.numel_out(j) for j in range(function.n_out())]
+    flat = np.frombuffer(data, dtype="<f8")
+    if flat.size != n * sum(sizes):
+        raise ValueError(f"parity: harness wrote {flat.size} values, expected {n} x {sum(sizes)}")
+    table = flat.reshape(n, sum(sizes))
+    return np.split(table, np.cumsum(sizes)[:-1], axis=1)
+
+
+def condition_numbers(function: ca.Function, inputs: list[np.ndarray], outputs: list[np.ndarray]) -> list[np.ndarray]:
+    """Componentwise relative condition number of every output entry w.r.t. the inputs.
+
+    ``kappa_k = sum_i |d y_k / d x_i| |x_i| / max(|y_k|, 1)``, with the Jacobian of ``function``
+    itself (CasADi's algorithmic differentiation of the same graph), one (n, size) array per
+    output. Non-finite inputs (s_remaining = +inf) contribute nothing.
+    """
+    n = inputs[0].shape[0]
+    x = function.sx_in()
+    y = function.call(x)
+    jac = ca.Function("parity_jacobian", x, [ca.densify(ca.jacobian(ca.vertcat(*y), ca.vertcat(*x)))])
+    n_out, n_in = jac.size1_out(0), jac.size2_out(0)
+    J = np.asarray(jac.map(n)(*[ca.DM(np.ascontiguousarray(a.T)) for a in inputs]), float)
+    J = J.reshape(n_out, n, n_in).transpose(1, 0, 2)  # (n, outputs, inputs)
+    X = np.hstack(inputs)  # (n, inputs)
+    with np.errstate(invalid="ignore"):
+        contrib = np.abs(J) * np.abs(X)[:, None, :]
+    contrib[~np.isfinite(contrib)] = 0.0
+    contrib[np.broadcast_to(~np.isfinite(X)[:, None, :], contrib.shape)] = 0.0
+    Y = np.hstack(outputs)
+    with np.errstate(invalid="ignore"):
+        kappa = contrib.sum(axis=2) / np.maximum(np.abs(Y), 1.0)
+    sizes = [o.shape[1] for o in outputs]
+    return np.split(kappa, np.cumsum(sizes)[:-1], axis=1)
+
+
+def compare(key: str, function: ca.Function, precision: str, c_out: list[np.ndarray], reference: list[np.ndarray],
+            keep: np.ndarray, kappa: list[np.ndarray] | None = None, target: str = "host") -> ParityResult:
+    """Errors of the C outputs against the reference over the kept samples (see the module doc).
+
+    ``kappa`` (from :func:`condition_numbers`) is needed for the float profile only.
+    """
+    tol = TOLERANCES[precision]
+    if precision == "float" and kappa is None:
+        raise ValueError("compare: the float profile needs the condition numbers (kappa)")
+    worst, worst_name, worst_sample = -1.0, "", -1
+    worst_well, worst_ratio = 0.0, 0.0
+    n_ill, n_entries = 0, 0
+    per_output: dict[str, float] = {}
+    kept_index = np.flatnonzero(keep)
+    for j, (c, ref) in enumerate(zip(c_out, reference)):
+        with np.errstate(invalid="ignore"):
+            err = np.abs(c - ref) / np.maximum(np.abs(ref), 1.0)
+        same_special = (~np.isfinite(ref)) & ((c == ref) | (np.isnan(c) & np.isnan(ref)))
+        err = np.where(same_special, 0.0, err)
+        err = np.where(np.isnan(err), np.inf, err)[keep]
+        if precision == "float":
+            k = kappa[j][keep]
+            bound = tol * np.maximum(1.0, k / KAPPA_WELL)
+            well = k <= KAPPA_WELL
+        else:
+            bound = np.full_like(err, tol)
+            well = np.ones_like(err, bool)
+        name = function.name_out(j)
+        n_entries += err.size
+        n_ill += int((~well).sum())
+        if err.size == 0:
+            per_output[name] = 0.0
+            continue
+        flat = int(np.argmax(err))
+        per_output[name] = float(err.flat[flat])
+        if per_output[name] > worst:
+            worst, worst_name = per_output[name], f"{name}[{flat % err.shape[1]}]"
+            worst_sample = int(kept_index[flat // err.shape[1]])
+        if well.any():
+            worst_well = max(worst_well, float(err[well].max()))
+        worst_ratio = max(worst_ratio, float((err / bound).max()))
+    return ParityResult(key, precision, int(keep.size), int((~keep).sum()), max(worst, 0.0), worst_name,
+                        worst_sample, worst_well, worst_ratio, n_ill, n_entries, per_output, target)
