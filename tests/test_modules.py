@@ -141,3 +141,38 @@ def test_asmc_rejects_bad_options():
         smc.asmc_step_function(resolution="guess")
     with pytest.raises(ValueError, match="mapping"):
         smc.asmc_step_function(mapping="other")
+
+
+def test_desired_module_velocity_is_the_time_derivative_of_eq2():
+    """Eqs (7)-(8) against central differences of eq (2) along a VRS unicycle motion."""
+    from vrs_symbolic.symbolic.frames import module_reference_function
+    from vrs_symbolic.params import AdmittanceParams
+
+    f = module_reference_function()
+    v, w = 2.0, 0.4
+    qF = lambda t: np.array([v / w * math.sin(w * t), v / w * (1 - math.cos(w * t)), w * t])  # exact circle
+    slot = [1.7, 2.2]
+    adm = AdmittanceParams().to_vector()
+    pos = lambda t: np.array(f(qF(t), [v, w], slot, [0, 0], [0, 0], adm, 0.1, 1e-3)[0]).ravel()[:2]
+    for t in (0.3, 1.1, 2.9):
+        q_r, V_r, _ = (np.array(o).ravel() for o in f(qF(t), [v, w], slot, [0, 0], [0, 0], adm, 0.1, 1e-3))
+        h = 1e-5
+        fd = (pos(t + h) - pos(t - h)) / (2 * h)
+        assert V_r[0] == pytest.approx(np.linalg.norm(fd), rel=1e-8)  # eq (11)
+        assert math.atan2(fd[1], fd[0]) == pytest.approx(math.atan2(math.sin(q_r[2]), math.cos(q_r[2])), abs=1e-8)  # eq (13)
+        assert V_r[1] == w  # eq (12): omega_r = omega_F
+
+
+def test_reference_heading_is_held_at_rest_and_heading_rate_option():
+    from vrs_symbolic.symbolic.frames import module_reference_function
+    from vrs_symbolic.params import AdmittanceParams
+
+    adm = AdmittanceParams().to_vector()
+    f = module_reference_function("vrs")
+    q_r, V_r, r = (np.array(o).ravel() for o in f([0, 0, 0.3], [0.0, 0.0], [1.0, 0.5], [0, 0], [1.234, 0], adm, 0.1, 1e-3))
+    assert V_r[0] == 0.0 and q_r[2] == 1.234 and r[0] == 1.234  # held, not atan2(0, 0)
+    g = module_reference_function("heading_rate")
+    q_r, V_r, _ = (np.array(o).ravel() for o in g([0, 0, 0.0], [1.0, 0.0], [0.0, 0.0], [0, 0], [0.05, 0], adm, 0.1, 1e-3))
+    assert q_r[2] == pytest.approx(0.0) and V_r[1] == pytest.approx((0.0 - 0.05) / 0.1)  # d th_r / dt
+    with pytest.raises(ValueError, match="omega_r_mode"):
+        module_reference_function("other")

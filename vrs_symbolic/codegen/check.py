@@ -1,0 +1,442 @@
+"""``vrs codegen --check``: build the bundle, prove parity, inspect the objects, cross-compile.
+
+Steps (each recorded as ok / FAIL / skipped with a reason, see :class:`CheckReport`):
+
+1. ``host-build``: ``make`` of the bundle (strict flags) in a scratch copy; the example runs and
+   shows the NaN status code.
+2. ``symbols``: no malloc / free / printf ... among the undefined symbols of the library
+   objects and no writable data (.data / .bss and d/b/C symbols); float profile: no double
+   math function is called.
+3. ``parity-host``: each function over ``samples`` random inputs vs the CasADi VM
+   (:mod:`vrs_symbolic.codegen.parity`).
+4. ``closed-loop``: one module on a circle with the compiled C controller (ctypes) vs the
+   CasADi Function, trajectories within 1e-9 (double; float is reported, not held to it).
+5. ``m4``: with ``arm-none-eabi-gcc``: Cortex-M4F objects (-Os), .text / .data / .bss, worst stack
+   along the call graph (``-fstack-usage -fcallgraph-info=su``), undefined symbols (float: no
+   double math and no soft-double helper), and a linked image of ``module_update`` with libm.
+6. ``parity-qemu``: with ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``: the parity harness built
+   static for 32-bit ARM and run under qemu on the same inputs.
+
+The scratch copy lives in a temporary folder: the bundle folder only receives
+``check_report.json`` (written by the CLI).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from vrs_symbolic.codegen import parity as par
+from vrs_symbolic.codegen.bundle import Bundle
+from vrs_symbolic.codegen.postprocess import MATH_FUNCTIONS
+
+__all__ = ["CheckStep", "CheckReport", "run_check", "toolchains", "stack_report", "BANNED_SYMBOL",
+           "DOUBLE_SYMBOL", "M4_TEXT_TARGET", "M4_STACK_TARGET", "CLOSED_LOOP_TOLERANCE"]
+
+#: Undefined symbols the library objects must not have: heap and stdio.
+BANNED_SYMBOL = re.compile(
+    r"^_*(malloc|calloc|realloc|free|aligned_alloc|posix_memalign|memalign|valloc|"
+    r"(v|f|s|sn|as|d)?printf|puts|putchar|fputs|fputc|fwrite|fopen|_malloc_r|_free_r|_printf_r)(_r)?$"
+)
+#: Undefined symbols that betray double arithmetic in a float build.
+DOUBLE_SYMBOL = re.compile(
+    r"^(" + "|".join(MATH_FUNCTIONS) + r")$|^__aeabi_(d[a-z0-9]+|f2d|i2d|ui2d|l2d|ul2d)$|^__(extendsfdf2|truncdfsf2)$"
+)
+#: Targets of the issue for module_step with the wrapper on a Cortex-M4F.
+M4_TEXT_TARGET = 8 * 1024
+M4_STACK_TARGET = 1024
+CLOSED_LOOP_TOLERANCE = 1e-9
+M4_FLAGS = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os"
+
+
+@dataclass
+class CheckStep:
+    name: str
+    status: str  # "ok", "FAIL" or "skipped"
+    summary: str
+    details: dict = field(default_factory=dict)
+
+    def line(self) -> str:
+        return f"[{self.status:>7}] {self.name}: {self.summary}"
+
+
+@dataclass
+class CheckReport:
+    precision: str
+    prefix: str
+    steps: list[CheckStep] = field(default_factory=list)
+    provenance: dict = field(default_factory=dict)
+
+    @property
+    def passed(self) -> bool:
+        return all(s.status != "FAIL" for s in self.steps)
+
+    def add(self, step: CheckStep) -> CheckStep:
+        self.steps.append(step)
+        return step
+
+    def step(self, name: str) -> CheckStep:
+        for s in self.steps:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    def lines(self) -> list[str]:
+        out = []
+        for s in self.steps:
+            out.append(s.line())
+            for extra in s.details.get("lines", []):
+                out.append("          " + extra)
+        out.append(f"check {'passed' if self.passed else 'FAILED'} ({self.precision}, prefix {self.prefix})")
+        return out
+
+    def as_dict(self) -> dict:
+        return {"provenance": self.provenance, "precision": self.precision, "prefix": self.prefix,
+                "passed": self.passed,
+                "steps": [{"name": s.name, "status": s.status, "summary": s.summary,
+                           **{k: v for k, v in s.details.items()}} for s in self.steps]}
+
+    def to_json(self) -> str:
+        return json.dumps(self.as_dict(), indent=2, default=float) + "\n"
+
+
+class _StepFailed(Exception):
+    pass
+
+
+def toolchains() -> dict[str, str | None]:
+    """Paths of the tools the check uses (None where absent)."""
+    names = {"cc": "cc", "make": "make", "nm": "nm", "size": "size", "m4_cc": "arm-none-eabi-gcc",
+             "m4_nm": "arm-none-eabi-nm", "m4_size": "arm-none-eabi-size", "armhf_cc": "arm-linux-gnueabihf-gcc",
+             "qemu": "qemu-arm"}
+    return {k: shutil.which(v) for k, v in names.items()}
+
+
+def _run(cmd: list[str], cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
+    proc = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+    if proc.returncode != 0:
+        tail = (proc.stderr or proc.stdout).strip().splitlines()[-15:]
+        raise _StepFailed(f"`{' '.join(cmd)}` exited {proc.returncode}: " + " | ".join(tail))
+    return proc
+
+
+def _library_objects(build: Path, bundle: Bundle) -> list[Path]:
+    names = [n[:-2] for n in bundle.files if n.endswith(".c") and n not in ("main.c", f"{bundle.config.prefix}parity.c")]
+    return [build / f"{n}.o" for n in sorted(names)]
+
+
+def _symbols(nm: str, obj: Path) -> list[tuple[str, str]]:
+    """(type, name) of every symbol of an object (``nm`` POSIX format)."""
+    out = _run([nm, "-P", str(obj)]).stdout
+    rows = []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) >= 2:
+            rows.append((parts[1], parts[0]))
+    return rows
+
+
+def _undefined(nm: str, obj: Path) -> list[str]:
+    return sorted({name for kind, name in _symbols(nm, obj) if kind == "U"})
+
+
+def _writable(nm: str, obj: Path) -> list[str]:
+    return sorted(f"{name} ({kind})" for kind, name in _symbols(nm, obj) if kind in "bBdDgGsSC")
+
+
+def _section_sizes(size_tool: str, obj: Path) -> dict[str, int]:
+    """Berkeley sizes (text includes read-only data) of one object or image."""
+    out = _run([size_tool, "-B", str(obj)]).stdout.splitlines()
+    text, data, bss = (int(v) for v in out[1].split()[:3])
+    return {"text": text, "data": data, "bss": bss}
+
+
+def _symbol_check(bundle: Bundle, objects: list[Path], nm: str, float_profile: bool) -> tuple[list[str], dict]:
+    problems, undefined_all, writable_all = [], {}, {}
+    for obj in objects:
+        undefined = _undefined(nm, obj)
+        undefined_all[obj.name] = undefined
+        banned = [s for s in undefined if BANNED_SYMBOL.match(s)]
+        if banned:
+            problems.append(f"{obj.name} needs {banned}")
+        if float_profile:
+            doubles = [s for s in undefined if DOUBLE_SYMBOL.match(s)]
+            if doubles:
+                problems.append(f"{obj.name} (float profile) calls double functions {doubles}")
+        writable = _writable(nm, obj)
+        writable_all[obj.name] = writable
+        if writable:
+            problems.append(f"{obj.name} has writable data {writable}")
+    return problems, {"undefined": undefined_all, "writable": writable_all}
+
+
+# --- stack ---------------------------------------------------------------------------------
+
+_CI_NODE = re.compile(r'node: \{ title: "(?P<title>[^"]+)" label: "(?P<label>[^"]*)"')
+_CI_EDGE = re.compile(r'edge: \{ sourcename: "(?P<src>[^"]+)" targetname: "(?P<dst>[^"]+)"')
+
+
+def _read_callgraph(ci_files: list[Path]) -> tuple[dict[str, tuple[int, str]], dict[str, set[str]]]:
+    nodes: dict[str, tuple[int, str]] = {}
+    edges: dict[str, set[str]] = {}
+    for ci in ci_files:
+        text = ci.read_text()
+        for m in _CI_NODE.finditer(text):
+            label = m.group("label").replace("\\n", "\n")
+            sm = re.search(r"(\d+) bytes \(([^)]*)\)", label)
+            if sm:
+                nodes[m.group("title")] = (int(sm.group(1)), sm.group(2))
+            else:
+                nodes.setdefault(m.group("title"), (-1, "external"))
+        for m in _CI_EDGE.finditer(text):
+            edges.setdefault(m.group("src"), set()).add(m.group("dst"))
+    return nodes, edges
+
+
+def stack_report(ci_files: list[Path], root: str) -> dict:
+    """Worst stack depth from ``root`` along the call graph of ``-fcallgraph-info=su``.
+
+    Frames of functions outside the objects (libm's ``sinf`` ...) are unknown and counted as 0;
+    they are listed under ``external``. ``dynamic`` frames (VLA / alloca) are reported.
+    """
+    nodes, edges = _read_callgraph(ci_files)
+    if root not in nodes:
+        raise _StepFailed(f"stack: {root} not found in the call graph {sorted(nodes)[:10]}")
+    memo: dict[str, tuple[int, list[str]]] = {}
+    external: set[str] = set()
+    dynamic: list[str] = []
+
+    def worst(name: str, active: tuple[str, ...]) -> tuple[int, list[str]]:
+        if name in active:
+            raise _StepFailed(f"stack: recursion through {name}: the worst stack is unbounded")
+        if name in memo:
+            return memo[name]
+        own, kind = nodes.get(name, (-1, "external"))
+        if own < 0:
+            external.add(name)
+            memo[name] = (0, [f"{name} (external, not counted)"])
+            return memo[name]
+        if kind != "static":
+            dynamic.append(f"{name} ({kind})")
+        best, best_path = 0, []
+        for callee in sorted(edges.get(name, ())):
+            depth, path = worst(callee, active + (name,))
+            if depth > best or not best_path:
+                best, best_path = depth, path
+        memo[name] = (own + best, [f"{name} ({own} B)"] + best_path)
+        return memo[name]
+
+    total, path = worst(root, ())
+    return {"root": root, "bytes": total, "path": path, "external": sorted(external), "dynamic": dynamic}
+
+
+# --- the steps -------------------------------------------------------------------------------
+
+def _host_build(bundle: Bundle, work: Path, tools) -> CheckStep:
+    _run([tools["make"], "-C", str(work), "all"])
+    example = work / "build" / f"{bundle.config.prefix}example"
+    proc = subprocess.run([str(example)], capture_output=True, text=True, timeout=60)
+    if proc.returncode != 0:
+        raise _StepFailed(f"example exited {proc.returncode}: {proc.stdout.strip()[-300:]}")
+    last = proc.stdout.strip().splitlines()[-1]
+    return CheckStep("host-build", "ok", f"cc -std=c99 -O2 -Wall -Wextra -Werror -pedantic -Wdouble-promotion: "
+                     f"clean; example: {last}", {"example_output": proc.stdout})
+
+
+def _parity_inputs(bundle: Bundle, samples: int, seed: int):
+    """Per function: inputs (rounded for float), reference outputs, kept mask, kappa."""
+    prepared = {}
+    for index, exported in enumerate(bundle.functions):
+        rng = np.random.default_rng([seed, index])
+        inputs = par.sample_inputs(exported.key, exported.function, samples, rng, bundle.config.gains)
+        if bundle.config.precision == "float":
+            inputs = par.round_to_float(inputs)
+        reference = par.reference_outputs(exported.function, inputs)
+        keep = par.switching_guard(exported.key, exported.function, inputs, reference)
+        kappa = par.condition_numbers(exported.function, inputs, reference) if bundle.config.precision == "float" else None
+        prepared[exported.key] = (inputs, reference, keep, kappa)
+    return prepared
+
+
+def _run_parity(bundle: Bundle, prepared, harness: list[str], work: Path, target: str) -> CheckStep:
+    results = []
+    for exported in bundle.functions:
+        inputs, reference, keep, kappa = prepared[exported.key]
+        in_path, out_path = work / f"parity_{exported.key}.in", work / f"parity_{exported.key}_{target}.out"
+        in_path.write_bytes(par.pack_records(inputs))
+        _run(harness + [exported.key, str(in_path), str(out_path)], timeout=900)
+        c_out = par.unpack_records(out_path.read_bytes(), exported.function, inputs[0].shape[0])
+        results.append(par.compare(exported.key, exported.function, bundle.config.precision, c_out, reference,
+                                   keep, kappa, target))
+    ok = all(r.passed for r in results)
+    worst = max(results, key=lambda r: r.max_error)
+    summary = (f"{len(results)} functions x {results[0].n_samples} samples, max err {worst.max_error:.2e} "
+               f"({worst.function} {worst.worst_output})")
+    if bundle.config.precision == "float":
+        summary += f", well-conditioned max {max(r.max_error_well_conditioned for r in results):.2e}"
+    return CheckStep(f"parity-{target}", "ok" if ok else "FAIL", summary,
+                     {"results": [r.as_dict() for r in results], "lines": [r.line() for r in results]})
+
+
+def _closed_loop(bundle: Bundle, work: Path) -> CheckStep:
+    from vrs_symbolic.codegen.closed_loop import circle_closed_loop, trajectory_deviation
+    from vrs_symbolic.codegen.native import NativeBundle
+
+    library = next((work / "build-pic").glob("lib*bundle.so"))
+    native = NativeBundle(library, bundle.config.prefix, bundle.config.precision, bundle.functions)
+    exported = bundle.function("module_step")
+    loop_c = circle_closed_loop(native.function("module_step"), gains=bundle.config.gains)
+    loop_ref = circle_closed_loop(exported.function, gains=bundle.config.gains)
+    deviation = trajectory_deviation(loop_c, loop_ref)
+    gated = bundle.config.precision == "double"
+    ok = deviation <= CLOSED_LOOP_TOLERANCE or not gated
+    summary = (f"one module on a circle, {len(loop_c.torques)} periods, C (ctypes) vs CasADi: max state deviation "
+               f"{deviation:.2e}" + (f" (<= {CLOSED_LOOP_TOLERANCE:g})" if gated else " (float: reported, not held to 1e-9)"))
+    return CheckStep("closed-loop", "ok" if ok else "FAIL", summary, {"max_state_deviation": deviation})
+
+
+def _m4(bundle: Bundle, work: Path, tools) -> CheckStep:
+    _run([tools["make"], "-C", str(work), "m4"])
+    build = work / "build-m4"
+    p = bundle.config.prefix
+    objects = _library_objects(build, bundle)
+    sizes = {o.name: _section_sizes(tools["m4_size"], o) for o in objects}
+    problems, symbols = _symbol_check(bundle, objects, tools["m4_nm"], bundle.config.precision == "float")
+    module_objs = [f"{p}module_step.o", f"{p}module.o"]
+    module_text = sum(sizes[o]["text"] for o in module_objs)
+    elf = build / f"{p}module_update.elf"
+    image = _section_sizes(tools["m4_size"], elf)
+    own_names = {name for o in objects for kind, name in _symbols(tools["m4_nm"], o) if kind in "tT"}
+    own_text = 0
+    for line in _run([tools["m4_nm"], "-S", "-P", str(elf)]).stdout.splitlines():
+        parts = line.split()
+        if len(parts) >= 4 and parts[1] in "tT" and parts[0] in own_names:
+            own_text += int(parts[3], 16)
+    ci_files = sorted(build.glob("*.ci"))
+    stack_update = stack_report(ci_files, f"{p}module_update")
+    stack_pursuit = stack_report(ci_files, f"{p}pursuit_update")
+    if stack_update["dynamic"]:
+        problems.append(f"dynamic stack frames {stack_update['dynamic']}")
+    float_profile = bundle.config.precision == "float"
+    within = own_text <= M4_TEXT_TARGET and stack_update["bytes"] <= M4_STACK_TARGET
+    if float_profile and not within:
+        problems.append(f"module_step + wrapper: {own_text} B .text (target {M4_TEXT_TARGET}), "
+                        f"{stack_update['bytes']} B stack (target {M4_STACK_TARGET})")
+    math_calls = sorted({s for o in (f"{p}module_step.o", f"{p}module.o") for s in symbols["undefined"][o]})
+    lines = [
+        f"arm-none-eabi-gcc {M4_FLAGS}",
+        "objects (text incl. rodata / data / bss, bytes): "
+        + ", ".join(f"{n} {s['text']}/{s['data']}/{s['bss']}" for n, s in sizes.items()),
+        f"module_step + wrapper objects: .text {module_text} B (both wrappers in {p}module.o)",
+        f"linked image of {p}module_update (--gc-sections): .text {image['text']} B total, of which our code "
+        f"{own_text} B (target <= {M4_TEXT_TARGET}), the rest newlib libm; .data {image['data']} B, "
+        f".bss {image['bss']} B (newlib's errno/reent; ours: 0)",
+        f"worst stack {p}module_update: {stack_update['bytes']} B (target <= {M4_STACK_TARGET}) via "
+        + " -> ".join(stack_update["path"]),
+        f"worst stack {p}pursuit_update: {stack_pursuit['bytes']} B via " + " -> ".join(stack_pursuit["path"]),
+        f"undefined symbols of module_step + wrapper: {' '.join(math_calls)}",
+    ]
+    summary = (f"module_step + wrapper: .text {own_text} B linked (objects {module_text} B), .data 0, .bss 0, "
+               f"stack {stack_update['bytes']} B (+ libm frames); undefined: {' '.join(math_calls)}")
+    if problems:
+        summary += "; " + "; ".join(problems)
+    return CheckStep("m4", "FAIL" if problems else "ok", summary, {
+        "flags": M4_FLAGS, "objects": sizes, "module_step_wrapper_object_text": module_text,
+        "image": image, "image_own_text": own_text, "stack_module_update": stack_update,
+        "stack_pursuit_update": stack_pursuit, "symbols": symbols, "lines": lines})
+
+
+def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross: bool = True,
+              keep_work: str | os.PathLike | None = None, log=None) -> CheckReport:
+    """Run every step on a written bundle (``bundle.directory``); see the module docstring.
+
+    ``log`` (e.g. ``print``) receives each step's line as it completes. ``keep_work`` keeps the
+    scratch build there instead of a deleted temporary folder.
+    """
+    if bundle.directory is None:
+        raise ValueError("run_check: write the bundle first (generate_bundle / write_bundle)")
+    if samples < 1:
+        raise ValueError(f"samples: expected >= 1, got {samples}")
+    report = CheckReport(bundle.config.precision, bundle.config.prefix, provenance=bundle.provenance)
+    tools = toolchains()
+    say = log or (lambda line: None)
+
+    def record(step: CheckStep) -> None:
+        report.add(step)
+        say(step.line())
+
+    if not tools["cc"] or not tools["make"]:
+        record(CheckStep("host-build", "FAIL", "no host C compiler (cc) or make on PATH"))
+        return report
+    tmp = None
+    if keep_work is not None:
+        work = Path(keep_work)
+        work.mkdir(parents=True, exist_ok=True)
+    else:
+        tmp = tempfile.TemporaryDirectory(prefix="vrs_codegen_check_")
+        work = Path(tmp.name)
+    try:
+        for name in bundle.files:
+            shutil.copy2(Path(bundle.directory) / name, work / name)
+        try:
+            record(_host_build(bundle, work, tools))
+        except _StepFailed as exc:
+            record(CheckStep("host-build", "FAIL", str(exc)))
+            return report
+        objects = _library_objects(work / "build", bundle)
+        problems, symbols = _symbol_check(bundle, objects, tools["nm"] or "nm", bundle.config.precision == "float")
+        record(CheckStep("symbols", "FAIL" if problems else "ok",
+                         "; ".join(problems) if problems else
+                         f"{len(objects)} library objects: no malloc/free/printf, no writable data"
+                         + (", no double math calls" if bundle.config.precision == "float" else ""),
+                         {"host_symbols": symbols}))
+        t0 = time.perf_counter()
+        prepared = _parity_inputs(bundle, samples, seed)
+        harness = [str(work / "build" / f"{bundle.config.prefix}parity")]
+        try:
+            step = _run_parity(bundle, prepared, harness, work, "host")
+            step.details["seconds"] = time.perf_counter() - t0
+            record(step)
+        except _StepFailed as exc:
+            record(CheckStep("parity-host", "FAIL", str(exc)))
+        try:
+            _run([tools["make"], "-C", str(work), "shared"])
+            record(_closed_loop(bundle, work))
+        except _StepFailed as exc:
+            record(CheckStep("closed-loop", "FAIL", str(exc)))
+        if not cross:
+            record(CheckStep("m4", "skipped", "cross-compilation disabled (--no-cross)"))
+            record(CheckStep("parity-qemu", "skipped", "cross-compilation disabled (--no-cross)"))
+            return report
+        if tools["m4_cc"] and tools["m4_nm"] and tools["m4_size"]:
+            try:
+                record(_m4(bundle, work, tools))
+            except _StepFailed as exc:
+                record(CheckStep("m4", "FAIL", str(exc)))
+        else:
+            record(CheckStep("m4", "skipped", "arm-none-eabi-gcc not found (Debian: gcc-arm-none-eabi "
+                                              "libnewlib-arm-none-eabi)"))
+        if tools["armhf_cc"] and tools["qemu"]:
+            try:
+                _run([tools["make"], "-C", str(work), "armhf-parity"])
+                harness = [tools["qemu"], str(work / "build-armhf" / f"{bundle.config.prefix}parity")]
+                record(_run_parity(bundle, prepared, harness, work, "qemu"))
+            except _StepFailed as exc:
+                record(CheckStep("parity-qemu", "FAIL", str(exc)))
+        else:
+            missing = [n for n, k in (("arm-linux-gnueabihf-gcc", "armhf_cc"), ("qemu-arm", "qemu")) if not tools[k]]
+            record(CheckStep("parity-qemu", "skipped", f"{' and '.join(missing)} not found (Debian: "
+                                                       "gcc-arm-linux-gnueabihf qemu-user)"))
+        return report
+    finally:
+        if tmp is not None:
+            tmp.cleanup()

@@ -1,0 +1,74 @@
+"""``vrs codegen``: write the C bundle for the module microcontrollers, optionally check it.
+
+    vrs codegen --out DIR [--precision double|float] [--prefix PREFIX] [--check]
+
+Exit status: 0 success, 1 the check failed, 2 bad input (one-line reason on stderr).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vrs_symbolic.params import GainSet, ParamError, atomic_write_text, load_gains
+from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
+from vrs_symbolic.symbolic.smc import RESOLUTIONS
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from vrs_symbolic.codegen.bundle import PRECISIONS
+    from vrs_symbolic.codegen.functions import SHIPPABLE_MAPPINGS
+
+    parser.add_argument("--out", required=True, metavar="DIR",
+                        help="folder to write the bundle into (created if missing; other files in it are kept)")
+    parser.add_argument("--precision", choices=PRECISIONS, default="double",
+                        help="double: host profile; float: MCU profile with float math (default double)")
+    parser.add_argument("--prefix", default="vrs_", help="prefix of every C symbol and file (default vrs_)")
+    parser.add_argument("--check", action="store_true",
+                        help="build on the host, prove parity with CasADi, inspect symbols, cross-compile "
+                             "for Cortex-M4F and run the parity under qemu-arm where the toolchains exist")
+    parser.add_argument("--gains", default=None, metavar="NAME|FILE",
+                        help="gain set for the example main.c and the centre of the parity inputs (default paper)")
+    parser.add_argument("--resolution", choices=RESOLUTIONS, default="exact", help="ASMC eq (25) resolution")
+    parser.add_argument("--mapping", choices=SHIPPABLE_MAPPINGS, default="model", help="ASMC eq (26) mapping")
+    parser.add_argument("--lookahead", choices=LOOKAHEAD_MODES, default="dynamic", help="look-ahead mode")
+    parser.add_argument("--reading", choices=LOOKAHEAD_READINGS, default="product", help="eq (5) reading")
+    parser.add_argument("--samples", type=int, default=10_000, help="parity samples per function (default 10000)")
+    parser.add_argument("--seed", type=int, default=2024, help="seed of the parity inputs")
+    parser.add_argument("--no-cross", action="store_true", help="with --check: skip the ARM builds")
+
+
+def _gain_set(name: str | None) -> GainSet:
+    if name is None:
+        try:
+            return load_gains("paper")
+        except ParamError:  # no gains/ folder (installed package): the same values as defaults
+            return GainSet()
+    return load_gains(name)
+
+
+def run(args: argparse.Namespace) -> int:
+    from vrs_symbolic.codegen.bundle import BundleConfig, generate_bundle
+    from vrs_symbolic.codegen.check import run_check
+    from vrs_symbolic.codegen.functions import ExportOptions
+
+    if args.samples < 1:
+        raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
+    out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} exists and is not a folder")
+    options = ExportOptions(resolution=args.resolution, mapping=args.mapping,
+                            lookahead_mode=args.lookahead, lookahead_reading=args.reading)
+    config = BundleConfig(precision=args.precision, prefix=args.prefix, options=options, gains=_gain_set(args.gains))
+    bundle = generate_bundle(out, config)
+    print(f"vrs codegen: wrote {len(bundle.files)} files to {out} ({config.precision}, prefix {config.prefix}; "
+          f"bundle graph sha256 {bundle.provenance['bundle_graph_sha256'][:16]})")
+    if not args.check:
+        return 0
+    report = run_check(bundle, samples=args.samples, seed=args.seed, cross=not args.no_cross)
+    for line in report.lines():
+        print(line)
+    atomic_write_text(out / "check_report.json", report.to_json())
+    return 0 if report.passed else 1
