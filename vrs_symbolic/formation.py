@@ -20,12 +20,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from vrs_symbolic._expr import number
-from vrs_symbolic.params import ParamError
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
+from vrs_symbolic.params import ParamError, find_named_toml, read_toml
 
 FORMATIONS_DIR = FsPath(__file__).resolve().parent / "formations"
 
@@ -127,14 +122,5 @@ def known_formations() -> list[str]:
 
 def load_formation(name_or_path: str | os.PathLike) -> Formation:
     """Load a formation by name (``arrow3``, ``cross9``, ...) or from a TOML file."""
-    path = FsPath(name_or_path)
-    if not (path.suffix == ".toml" and path.exists()):
-        path = FORMATIONS_DIR / f"{name_or_path}.toml"
-        if not path.exists():
-            raise ParamError(f"formation: unknown formation {str(name_or_path)!r}; known: {known_formations()} (or a path to a .toml file)")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"formation: {path} is not valid TOML: {exc}") from exc
-    return Formation.from_dict(data, source=str(path))
+    path = find_named_toml(name_or_path, FORMATIONS_DIR, "formation")
+    return Formation.from_dict(read_toml(path, "formation"), source=str(path))

@@ -356,15 +356,31 @@ def resolve_gains_path(name_or_path: str | os.PathLike) -> FsPath:
     raise ParamError(f"gains: no gain file {str(name_or_path)!r}; known gain sets: {known}")
 
 
+def read_toml(path: str | os.PathLike, what: str) -> dict:
+    """Parse a TOML file; a syntax error becomes a ParamError naming ``what`` and the file."""
+    try:
+        with open(path, "rb") as fh:
+            return tomllib.load(fh)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParamError(f"{what}: {path} is not valid TOML: {exc}") from exc
+
+
+def find_named_toml(name_or_path: str | os.PathLike, folder: FsPath, what: str) -> FsPath:
+    """An existing ``.toml`` path, else ``folder/NAME.toml``; unknown names list the known ones."""
+    path = FsPath(name_or_path)
+    if path.suffix == ".toml" and path.exists():
+        return path
+    path = folder / f"{name_or_path}.toml"
+    if not path.exists():
+        known = sorted(p.stem for p in folder.glob("*.toml"))
+        raise ParamError(f"{what}: unknown {what} {str(name_or_path)!r}; known {what}s: {known} (or a path to a .toml file)")
+    return path
+
+
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
     """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path."""
     path = resolve_gains_path(name_or_path)
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"gains: {path} is not valid TOML: {exc}") from exc
-    return GainSet.from_dict(data, source=str(path))
+    return GainSet.from_dict(read_toml(path, "gains"), source=str(path))
 
 
 def _toml_value(value: Any) -> str:

@@ -16,12 +16,7 @@ from pathlib import Path as FsPath
 from typing import Any, Mapping
 
 from vrs_symbolic._expr import number, vector
-from vrs_symbolic.params import ParamError
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # pragma: no cover
-    import tomli as tomllib  # type: ignore[no-redef]
+from vrs_symbolic.params import ParamError, find_named_toml, read_toml
 
 SCENARIOS_DIR = FsPath(__file__).resolve().parent
 
@@ -166,14 +161,5 @@ def known_scenarios() -> list[str]:
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path."""
-    path = FsPath(name_or_path)
-    if not (path.suffix == ".toml" and path.exists()):
-        path = SCENARIOS_DIR / f"{name_or_path}.toml"
-        if not path.exists():
-            raise ParamError(f"scenario: unknown scenario {str(name_or_path)!r}; known scenarios: {known_scenarios()}")
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"scenario: {path} is not valid TOML: {exc}") from exc
-    return Scenario.from_dict(data, source=str(path))
+    path = find_named_toml(name_or_path, SCENARIOS_DIR, "scenario")
+    return Scenario.from_dict(read_toml(path, "scenario"), source=str(path))
