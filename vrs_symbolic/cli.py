@@ -30,33 +30,37 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_in(argv: list[str]) -> str | None:
+    """The sub-command named on the command line (first word that is not an option)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The ``vrs`` parser. Only the module of the sub-command being run is imported, so a
+    problem in one command's module never breaks the others (or ``vrs --help``)."""
     parser = _Parser(prog="vrs", description="vrs-symbolic: virtual-rigid-structure controllers as CasADi expressions")
     from vrs_symbolic import __version__
 
     parser.add_argument("--version", action="version", version=f"vrs-symbolic {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
     sub.required = True
+    chosen = _command_in(sys.argv[1:] if argv is None else argv)
     for name, (module_name, help_text) in COMMANDS.items():
         p = sub.add_parser(name, help=help_text, description=help_text)
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name != module_name:
-                raise
-            p.set_defaults(_missing=module_name)
+        if name != chosen:
             continue
+        module = importlib.import_module(module_name)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
-    if getattr(args, "_missing", None):
-        print(f"vrs {args.command}: not available in this build ({args._missing} missing)", file=sys.stderr)
-        return 2
     try:
         return int(args._run(args) or 0)
     except KeyboardInterrupt:

@@ -122,7 +122,7 @@ def error_statespace(gains, v_r: float, omega_r: float = 0.0, rate_hz: float | N
         dt = T
     return control.ss(np.array(A), np.array(B), np.eye(3), np.zeros((3, 2)), dt,
                       states=_STATES, inputs=_INPUTS, outputs=_STATES,
-                      name=f"error_{'c' if rate_hz is None else 'd'}_vr{v_r:g}_wr{omega_r:g}")
+                      name=f"error_{'continuous' if rate_hz is None else 'discrete'}")
 
 
 def open_loop_error_plant(gains, v_r: float, omega_r: float = 0.0, law=None) -> control.StateSpace:
@@ -237,10 +237,10 @@ def speed_loop_open_loop(pursuit: PursuitGains | GainSet | None = None, rate_hz:
     Ac, Bc, Cc, Dc, Ap, Bp, Ap_c, Bp_c, kp, ki, kd = (np.array(m) for m in _speed_loop_jacobians()(pursuit.to_vector(), T))
     if rate_hz is None:
         s = control.tf("s")
-        C = float(kp) + float(ki) / s
-        if abs(float(kd)) > 0:
+        C = kp.item() + ki.item() / s
+        if abs(kd.item()) > 0:
             N = 2 * np.pi * _positive_finite("derivative_filter_hz", derivative_filter_hz)
-            C = C + float(kd) * s / (1 + s / N)
+            C = C + kd.item() * s / (1 + s / N)
         P = control.ss(Ap_c, Bp_c, [[1.0]], [[0.0]])
         return control.minreal(control.tf(control.series(control.ss(C), P)), verbose=False)
     C = control.ss(Ac, Bc, Cc, Dc, T)
@@ -254,12 +254,16 @@ def speed_loop_margins(pursuit: PursuitGains | GainSet | None = None, rate_hz: f
     Returns
     -------
     dict
-        ``gain_margin`` (factor; None if infinite), ``gain_margin_db``, ``phase_margin_deg``,
+        ``gain_margin`` (upper gain margin, factor > 1; None if infinite), ``gain_margin_db``,
+        ``lower_gain_margin`` (factor < 1 from the low-frequency -180 deg crossing of a type-2
+        loop, None if none), ``python_control_gain_margin`` (as returned), ``phase_margin_deg``,
         ``stability_margin``, ``phase_crossover_radps``, ``gain_crossover_radps``,
         ``closed_loop_poles`` and ``closed_loop_stable``, ``open_loop`` (the TransferFunction).
     """
     L = speed_loop_open_loop(pursuit, rate_hz)
     gm, pm, sm, wpc, wgc, _ = control.stability_margins(L)
+    gms, pms, sms, wpcs, wgcs, wms = (np.atleast_1d(np.asarray(a, dtype=float)) for a in
+                                      control.stability_margins(L, returnall=True))
     cl = control.feedback(L, 1)
     poles = np.atleast_1d(control.poles(cl))
     stable = bool(np.all(np.abs(poles) < 1)) if L.isdtime(strict=True) else bool(np.all(np.real(poles) < 0))
@@ -268,7 +272,19 @@ def speed_loop_margins(pursuit: PursuitGains | GainSet | None = None, rate_hz: f
         v = float(v)
         return v if np.isfinite(v) else None
 
-    return dict(rate_hz=rate_hz, gain_margin=fin(gm), gain_margin_db=fin(20 * np.log10(gm)) if np.isfinite(gm) and gm > 0 else None,
+    # a type-2 loop (PI on an integrator) crosses -180 deg at low frequency too: that crossing
+    # gives a *lower* gain margin (< 1); the upper one (> 1) is the usual robustness figure
+    upper = [(g, w) for g, w in zip(gms, wpcs) if np.isfinite(g) and g > 1]
+    if L.isdtime(strict=True):  # python-control omits the Nyquist frequency, where z = -1
+        at_nyquist = complex(np.squeeze(L(-1.0 + 0j)))
+        if abs(at_nyquist.imag) <= 1e-9 * max(1.0, abs(at_nyquist)) and at_nyquist.real < 0 and -1 / at_nyquist.real > 1:
+            upper.append((-1 / at_nyquist.real, np.pi / L.dt))
+    lower = [(g, w) for g, w in zip(gms, wpcs) if np.isfinite(g) and 0 < g < 1]
+    gm_up, w_up = min(upper) if upper else (np.inf, np.nan)
+    gm_lo, w_lo = max(lower) if lower else (0.0, np.nan)
+    return dict(rate_hz=rate_hz, gain_margin=fin(gm_up), gain_margin_db=fin(20 * np.log10(gm_up)) if upper else None,
+                gain_margin_crossover_radps=fin(w_up), lower_gain_margin=fin(gm_lo) if lower else None,
+                lower_gain_margin_crossover_radps=fin(w_lo), python_control_gain_margin=fin(gm),
                 phase_margin_deg=fin(pm), stability_margin=fin(sm), phase_crossover_radps=fin(wpc),
                 gain_crossover_radps=fin(wgc), closed_loop_poles=[[float(np.real(p)), float(np.imag(p))] for p in poles],
                 closed_loop_stable=stable, open_loop=L)

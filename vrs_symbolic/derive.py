@@ -703,7 +703,13 @@ def derivation_items(seed: int = DEFAULT_SEED, n_samples: int = DEFAULT_SAMPLES)
 
 
 def _fmt(value: float) -> str:
-    return f"{value:.1e}"
+    """A decade bound ("<= 1e-13"): the committed files must not change with the last digit
+    of a round-off that another libm or CasADi build may produce."""
+    if value == 0.0:
+        return "0"
+    if not np.isfinite(value):
+        return str(value)
+    return f"<= 1e{int(np.ceil(np.log10(value)))}"
 
 
 _LONG_LATEX = 700  # characters; longer expressions are shown as plain infix in a collapsed block

@@ -189,11 +189,9 @@ def formation_findings(results) -> str:
 
 def section_verification(results, gains) -> str:
     """REPORT.md section from the verifier (continuous and sampled-data checks)."""
-    try:
-        from vrs_symbolic import verify
-    except ImportError:  # pragma: no cover - verify ships with the toolkit
-        return "_The verifier is not available in this build._"
-    return getattr(verify, 'report_section', lambda *a: '_pending_')(results, gains)
+    from vrs_symbolic import verify
+
+    return verify.report_section(results, gains)
 
 
 def section_tuning(results) -> str:

@@ -78,6 +78,8 @@ __all__ = [
     "analytic_straight_line_condition",
     "analytic_spectral_radius_straight",
     "stable_at_speeds",
+    "scenario_speed_stability",
+    "report_section",
     "discrete_w1_step_check",
     "discrete_trajectory_check",
     "smc_check",
@@ -395,15 +397,16 @@ def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, 
     Returns
     -------
     dict
-        ``max_w1dot`` and ``where``, ``fraction_positive``, ``closed_form_max_abs_dev`` (derived
-        vs eq (20); meaningful for eq (21)), ``n_samples``, ``seconds`` (and ``binned``).
+        ``max_w1dot`` and ``where``, ``fraction_positive``, ``closed_form_max_abs_dev`` and
+        ``closed_form_max_rel_dev`` (derived vs eq (20), absolute and relative to 1 + |eq (20)|;
+        meaningful for eq (21)), ``n_samples``, ``seconds`` (and ``binned``).
     """
     fn, _ = resolve_law(law)
     evaluator = _w1_dot_evaluator(derive._law_key(fn))
     rng = np.random.default_rng(seed)
     k = module.kinematic
     t0 = time.perf_counter()
-    best, best_at, positive, dev = -np.inf, None, 0, 0.0
+    best, best_at, positive, dev, dev_abs = -np.inf, None, 0, 0.0, 0.0
     binned = np.full((bins, bins), -np.inf) if bins else None
     block = 250_000
     for start in range(0, int(n_samples), block):
@@ -416,12 +419,14 @@ def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, 
             best, best_at = float(w1_dot[i]), x[:, i].copy()
         positive += int(np.count_nonzero(w1_dot > W1DOT_TOL))
         dev = max(dev, float(np.max(np.abs(w1_dot - eq20) / (1.0 + np.abs(eq20)))))
+        dev_abs = max(dev_abs, float(np.max(np.abs(w1_dot - eq20))))
         if bins:
             ix = np.clip(((x[0] + region.e_xy_max) / (2 * region.e_xy_max) * bins).astype(int), 0, bins - 1)
             it = np.clip(((x[2] + region.e_th_max) / (2 * region.e_th_max) * bins).astype(int), 0, bins - 1)
             np.maximum.at(binned, (it, ix), w1_dot)
     out = dict(max_w1dot=best, where=_point(best_at), fraction_positive=positive / int(n_samples),
-               closed_form_max_abs_dev=dev, n_samples=int(n_samples), seconds=time.perf_counter() - t0)
+               closed_form_max_abs_dev=dev_abs, closed_form_max_rel_dev=dev, n_samples=int(n_samples),
+               seconds=time.perf_counter() - t0)
     if bins:
         out["binned"] = binned
     return out
@@ -1002,8 +1007,9 @@ class VerificationResult:
             adversarial_max_w1dot_at=self.adversarial["where"],
             adversarial_starts=self.adversarial["n_starts"], adversarial_converged=self.adversarial["n_converged"],
             closed_form_max_abs_dev=self.continuous["closed_form_max_abs_dev"],
-            closed_form_note="relative deviation of the derived W1dot from eq (20), |dev|/(1+|eq20|); eq (20) "
-                             "holds for the law eq (21) only",
+            closed_form_max_rel_dev=self.continuous["closed_form_max_rel_dev"],
+            closed_form_note="largest deviation of the derived W1dot from eq (20) over the continuous samples "
+                             "(absolute, and relative to 1 + |eq (20)|); eq (20) holds for the law eq (21) only",
             semidefinite=self.definiteness["semidefinite"], definiteness=self.definiteness["definiteness"],
             null_directions=self.definiteness["null_directions"],
             null_line_max_abs_w1dot=self.definiteness["null_line_max_abs_w1dot"],
@@ -1041,7 +1047,8 @@ class VerificationResult:
             f"{r.vr_max:g}] m/s, |omega_r| <= {r.omega_r_max:g} rad/s",
             f"  continuous: max W1dot = {d['continuous_max_w1dot']:.3g} ({d['continuous_samples']} samples + "
             f"{d['adversarial_starts']} ipopt starts) at {_fmt_point(d['continuous_max_w1dot_at'])}",
-            f"  derived W1dot vs eq (20): max rel. deviation {d['closed_form_max_abs_dev']:.2g}",
+            f"  derived W1dot vs eq (20): max abs. deviation {d['closed_form_max_abs_dev']:.2g}"
+            + ("" if self.law == "paper" else " (eq (20) is for the law eq (21): a large value is expected)"),
             f"  definiteness: {d['definiteness']}"
             + (f" (W1dot = 0 along {', '.join(_fmt_dir(n) for n in d['null_directions'])})" if d["null_directions"] else ""),
             f"  at {self.rate_hz:g} Hz: stable for v_r < {d['discrete_max_stable_vr_mps']:.4g} m/s over |omega_r| <= "
@@ -1158,7 +1165,7 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         violations.append(dict(check="continuous_w1dot", value=best, where=where,
                                message=f"W1dot reaches {best:.4g} > 0 at {_fmt_point(where)} "
                                        f"({100 * cont['fraction_positive']:.3g} % of samples positive)"))
-    if law_name == "paper" and cont["closed_form_max_abs_dev"] > DEV_TOL:
+    if law_name == "paper" and cont["closed_form_max_rel_dev"] > DEV_TOL:
         violations.append(dict(check="closed_form", value=cont["closed_form_max_abs_dev"],
                                message=f"derived W1dot differs from eq (20) by {cont['closed_form_max_abs_dev']:.3g}"))
 
@@ -1247,6 +1254,118 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
 
 
 # --------------------------------------------------------------------------------------------
+# REPORT.md section (called by vrs_symbolic.report)
+# --------------------------------------------------------------------------------------------
+
+
+def scenario_speed_stability(result, *, max_points: int = 50_000) -> dict[str, Any] | None:
+    """:func:`stable_at_speeds` on the module references (v_r, omega_r) logged by a simulation.
+
+    ``result`` is a :class:`vrs_symbolic.sim.SimResult`; every control instant of every module
+    is one point (subsampled evenly to at most ``max_points``). Returns None without modules.
+    """
+    modules = getattr(result, "modules", None)
+    if modules is None or "V_r" not in modules.logs:
+        return None
+    V_r = np.asarray(modules.logs["V_r"])[: modules.k_end]
+    v, w = V_r[:, :, 0].ravel(), V_r[:, :, 1].ravel()
+    keep = np.isfinite(v) & np.isfinite(w)
+    v, w = v[keep], w[keep]
+    if v.size == 0:
+        return None
+    if v.size > max_points:
+        idx = np.linspace(0, v.size - 1, max_points).astype(int)
+        v, w = v[idx], w[idx]
+    rate = float(result.scenario.control_rate_hz)
+    s = stable_at_speeds(result.gains, rate, v, w)
+    stable = np.asarray(s["stable"])
+    moving = v > 0
+    bound = max_stable_reference_speed(result.gains.module, rate, [0.0, float(np.max(np.abs(w)))])
+    rho = np.asarray(s["spectral_radius"])
+    return dict(rate_hz=rate, vr_max_mps=float(v.max()), vr_p95_mps=float(np.percentile(v, 95)),
+                omega_r_max_radps=float(np.max(np.abs(w))), fraction_unstable=float(np.mean(~stable[moving]))
+                if moving.any() else 0.0,
+                max_spectral_radius=float(rho[moving].max()) if moving.any() else float(rho.max()),
+                all_stable=s["all_stable"], analytic_straight_bound_mps=s["analytic_straight_bound_mps"],
+                max_stable_vr_mps=bound["max_stable_vr_mps"], n_points=int(v.size),
+                diverged=bool(getattr(result, "diverged", False)))
+
+
+def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> str:
+    """Markdown for REPORT.md: the verifier's answers for the paper's gains and scenarios.
+
+    Parameters
+    ----------
+    results : mapping
+        ``{scenario name: (SimResult, metrics)}`` as :func:`vrs_symbolic.report.run_scenarios`
+        returns it.
+    gains : optional gain set (default the paper's).
+    **verify_options
+        Passed to :func:`verify` (e.g. ``n_samples``).
+    """
+    gs = resolve_gains(gains)
+    res = verify(gs, **verify_options)
+    d = res.to_dict()
+    m = gs.module
+    lines = [
+        f"Gains {gs.source}: K_x = {m.K_x:g}, K_y = {m.K_y:g}, K_th = {m.K_th:g}; region |e_x|, |e_y| <= "
+        f"{res.region.e_xy_max:g} m, |e_th| <= pi, v_r in [{res.region.vr_min:g}, {res.region.vr_max:g}] m/s, "
+        f"|omega_r| <= {res.region.omega_r_max:g} rad/s (`vrs verify`).",
+        "",
+        f"- **Continuous time.** W1dot <= 0 on {d['continuous_samples']} samples and {d['adversarial_starts']} ipopt "
+        f"starts (largest value {d['continuous_max_w1dot']:.2g}); the derived W1dot equals eq (20) to "
+        f"{d['closed_form_max_abs_dev']:.1g}. It is only negative **semi**-definite (zero on e_x = e_th = 0 for any "
+        "e_y): W1 bounds the errors and gives e_x -> 0, but e_y -> 0 needs a Barbalat argument with v_r bounded "
+        "away from 0; the paper's 'negative definite' is not what the algebra shows.",
+        f"- **At the control rate** (ZOH, ideal velocity tracking): the linearised loop about straight motion is "
+        f"stable iff {d['discrete_analytic_condition']}; the tool agrees (straight: "
+        f"{d['discrete_max_stable_vr_straight_mps']:.4g} m/s vs analytic {d['discrete_analytic_straight_vr_bound_mps']:.4g}"
+        f" m/s at {res.rate_hz:g} Hz; {d['discrete_max_stable_vr_mps']:.4g} m/s when |omega_r| <= "
+        f"{res.region.omega_r_max:g} rad/s). With the paper's gains at 10 Hz, v_r = 5 m/s is exactly the boundary.",
+    ]
+    traj = d.get("discrete_trajectories") or {}
+    if traj.get("min_failing_vr_mps") is not None:
+        lines.append(f"- **Nonlinear sampled loop.** From initial errors up to {res.region.e_xy_max:g} m, "
+                     f"{100 * traj['fraction_failing']:.3g} % of sampled-data runs do not converge (bounded erratic "
+                     f"motion: the yaw-rate command v_r K_y e_y is not rate-limited), the lowest reference speed among "
+                     f"them {traj['min_failing_vr_mps']:.3g} m/s: at {res.rate_hz:g} Hz the region of attraction "
+                     "shrinks well below the linear bound.")
+    lines.append(f"- **Sliding mode.** s^T sdot < 0 outside the boundary layer on the nominal model; gamma = "
+                 f"{m.gamma:g} tolerates an acceleration mismatch |d_i| < {d['smc_max_mismatch']:.3g} per channel; "
+                 f"the configured plant differs by up to {res.smc['plant']['max_abs_mismatch'][0]:.3g} m/s^2 and "
+                 f"{res.smc['plant']['max_abs_mismatch'][1]:.3g} rad/s^2 over the sampled set.")
+    rows = []
+    for name, value in results.items():
+        result = value[0] if isinstance(value, (tuple, list)) else value
+        info = scenario_speed_stability(result)
+        if info is None:
+            continue
+        rows.append((name, info))
+    if rows:
+        lines += ["", "Module reference speeds measured in the simulations, checked at each scenario's control rate "
+                  "(`verify.stable_at_speeds` on every module and control instant):", "",
+                  "| scenario | rate Hz | max v_r m/s | 95 % v_r m/s | max abs omega_r rad/s | stable bound m/s | "
+                  "share of instants unstable | max spectral radius (v_r > 0) | simulation diverged |",
+                  "|---|---|---|---|---|---|---|---|---|"]
+        for name, i in rows:
+            lines.append(f"| {name} | {i['rate_hz']:g} | {i['vr_max_mps']:.3g} | {i['vr_p95_mps']:.3g} | "
+                         f"{i['omega_r_max_radps']:.3g} | {i['max_stable_vr_mps']:.3g} | {100 * i['fraction_unstable']:.3g} % | "
+                         f"{i['max_spectral_radius']:.4g} | {'yes' if i['diverged'] else 'no'} |")
+        answers = []
+        for fig, key in (("Fig. 9", "fig9"), ("Fig. 10", "fig10")):
+            info = dict(rows).get(key)
+            if info is None:
+                continue
+            verdict = "yes" if info["all_stable"] else "no"
+            answers.append(f"{fig} at {info['rate_hz']:g} Hz: **{verdict}** (module v_r up to {info['vr_max_mps']:.3g} "
+                           f"m/s, stable below {info['max_stable_vr_mps']:.3g} m/s; "
+                           f"{100 * info['fraction_unstable']:.3g} % of instants outside)")
+        if answers:
+            lines += ["", "Are the paper's gains stable at the module reference speeds? " + "; ".join(answers) + "."]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------------------------
 # figure
 # --------------------------------------------------------------------------------------------
 
@@ -1283,8 +1402,9 @@ def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> 
     ax.axvline(d["discrete_analytic_straight_vr_bound_mps"], color="C3", ls="--",
                label=f"analytic straight bound {d['discrete_analytic_straight_vr_bound_mps']:.3g} m/s")
     ax.axvspan(r.vr_min, r.vr_max, color="0.9", zorder=0, label="region v_r")
+    rho_lo, rho_hi = float(np.min(fd["rho_map"])), float(np.max(fd["rho_map"]))
     ax.set(xlabel="v_r [m/s]", ylabel="spectral radius", title=f"(b) linearised sampled loop at {result.rate_hz:g} Hz",
-           ylim=(min(0.5, float(np.min(fd["rho_map"]))), min(2.0, max(1.2, float(np.max(fd["rho_map"]))))))
+           ylim=(max(0.0, rho_lo - 0.02), min(2.0, max(1.05, rho_hi + 0.02))))
     ax.legend(fontsize=8)
     ax = axes[1, 0]
     sb = fd.get("w1_step_binned")
@@ -1295,9 +1415,15 @@ def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> 
     ax.set(xlabel="e_y [m]", ylabel="e_th [rad]", title=f"(c) W1(k+1)/W1(k) - 1 at {result.rate_hz:g} Hz")
     ax = axes[1, 1]
     V, W = np.meshgrid(fd["vr_grid"], fd["omegas"])
-    cs = ax.contourf(V, W, fd["rho_map"], levels=np.linspace(0.0, 2.0, 21), cmap="coolwarm", extend="max")
+    from matplotlib.colors import TwoSlopeNorm
+
+    hi = max(1.05, min(2.0, rho_hi))
+    lo = min(0.95, rho_lo)
+    levels = np.unique(np.concatenate([np.linspace(lo, 1.0, 11), np.linspace(1.0, hi, 11)]))
+    cs = ax.contourf(V, W, np.clip(fd["rho_map"], lo, hi), levels=levels, cmap="coolwarm",
+                     norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
     ax.contour(V, W, fd["rho_map"], levels=[1.0], colors="k")
-    fig.colorbar(cs, ax=ax, label="spectral radius")
+    fig.colorbar(cs, ax=ax, label="spectral radius", format="%.2f")
     ax.add_patch(__import__("matplotlib.patches", fromlist=["Rectangle"]).Rectangle(
         (r.vr_min, -r.omega_r_max), r.vr_max - r.vr_min, 2 * r.omega_r_max, fill=False, ec="g", lw=2, label="region"))
     ax.set(xlabel="v_r [m/s]", ylabel="omega_r [rad/s]",

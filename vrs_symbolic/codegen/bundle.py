@@ -392,13 +392,15 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
 
 
 def _wrap_doc(text: str, width: int = 88) -> str:
-    words, lines, line = text.split(" "), [], ""
-    for word in words:
-        if line and len(line) + 1 + len(word) > width:
-            lines.append(line)
-            line = word
+    """Wrap a ", "-separated list for a C comment without splitting an item."""
+    lines, line = [], ""
+    for item in text.split(", "):
+        candidate = f"{line}, {item}" if line else item
+        if line and len(candidate) > width:
+            lines.append(line + ",")
+            line = item
         else:
-            line = f"{line} {word}" if line else word
+            line = candidate
     lines.append(line)
     return "\n *  ".join(lines)
 
@@ -427,6 +429,9 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=parent))
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(staging, 0o777 & ~umask)  # mkdtemp's 0700 would become the bundle folder's mode
     try:
         for name, text in bundle.files.items():
             (staging / name).write_text(text, encoding="utf-8")

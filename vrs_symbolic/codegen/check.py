@@ -40,7 +40,7 @@ from vrs_symbolic.codegen.bundle import Bundle
 from vrs_symbolic.codegen.postprocess import MATH_FUNCTIONS
 
 __all__ = ["CheckStep", "CheckReport", "run_check", "toolchains", "stack_report", "BANNED_SYMBOL",
-           "DOUBLE_SYMBOL", "M4_TEXT_TARGET", "M4_STACK_TARGET", "CLOSED_LOOP_TOLERANCE"]
+           "image_stack_report", "DOUBLE_SYMBOL", "M4_TEXT_TARGET", "M4_STACK_TARGET", "CLOSED_LOOP_TOLERANCE"]
 
 #: Undefined symbols the library objects must not have: heap and stdio.
 BANNED_SYMBOL = re.compile(
@@ -239,6 +239,106 @@ def stack_report(ci_files: list[Path], root: str) -> dict:
     return {"root": root, "bytes": total, "path": path, "external": sorted(external), "dynamic": dynamic}
 
 
+_FUNCTION_LABEL = re.compile(r"^([0-9a-f]+) <([^>]+)>:$")
+_INSN = re.compile(r"^\s*([0-9a-f]+):\s+(\S+)\s*(.*)$")
+_REG_LIST = re.compile(r"\{([^}]*)\}")
+
+
+def _register_count(reg_list: str) -> tuple[int, int]:
+    """(number of core / single registers, number of double registers) in ``{r4, r5, d8-d15}``."""
+    core, doubles = 0, 0
+    for item in (x.strip() for x in reg_list.split(",") if x.strip()):
+        m = re.match(r"([a-z]+)(\d*)(?:-([a-z]+)(\d+))?$", item)
+        if not m:
+            core += 1
+            continue
+        count = int(m.group(4)) - int(m.group(2)) + 1 if m.group(3) else 1
+        if m.group(1) == "d":
+            doubles += count
+        else:
+            core += count  # r0-r12, sl, fp, ip, lr and s-registers are 4 bytes each
+    return core, doubles
+
+
+def image_stack_report(objdump: str, image: Path, root: str) -> dict:
+    """Worst stack from ``root`` over the whole linked image, libm included, from its disassembly.
+
+    Each function's frame is the sum of its stack decrements (push / stmdb sp! / vpush /
+    sub sp, #n / str ... [sp, #-n]!), a conservative bound when a function has several paths;
+    calls are ``bl`` and tail branches to another function. An indirect call (``blx rN``) makes
+    the bound unknown and is reported.
+    """
+    listing = _run([objdump, "-d", "--no-show-raw-insn", str(image)]).stdout.splitlines()
+    frames: dict[str, int] = {}
+    calls: dict[str, set[str]] = {}
+    indirect: set[str] = set()
+    current = None
+    for line in listing:
+        m = _FUNCTION_LABEL.match(line)
+        if m:
+            current = m.group(2)
+            frames[current], calls[current] = 0, set()
+            continue
+        m = _INSN.match(line)
+        if not m or current is None:
+            continue
+        op, operands = m.group(2), m.group(3)
+        if op in ("push", "push.w", "vpush", "vpush.64", "vpush.32") or (op.startswith(("stmdb", "vstmdb")) and operands.startswith("sp!")):
+            core, doubles = _register_count(_REG_LIST.search(operands).group(1))
+            frames[current] += 4 * core + 8 * doubles
+        elif re.match(r"sub(w|s|\.w)?$", op) and re.match(r"sp, (sp, )?#\d+", operands):
+            frames[current] += int(re.search(r"#(\d+)", operands).group(1))
+        elif op.startswith("str") and re.search(r"\[sp, #-(\d+)\]!", operands):
+            frames[current] += int(re.search(r"\[sp, #-(\d+)\]!", operands).group(1))
+        elif op.startswith("bl") and not op.startswith("blx"):
+            target = re.search(r"<([^>+]+)>", operands)
+            if target:
+                calls[current].add(target.group(1))
+        elif op.startswith("blx"):
+            indirect.add(current)
+        elif re.match(r"b(\.w|\.n)?$", op):
+            target = re.search(r"<([^>+]+)>", operands)  # no "+0x": a branch to another function
+            if target and target.group(1) != current:
+                calls[current].add(target.group(1))
+    if root not in frames:
+        raise _StepFailed(f"stack: {root} not found in {image.name}")
+    memo: dict[str, tuple[int, list[str]]] = {}
+
+    def worst(name: str, active: tuple[str, ...]) -> tuple[int, list[str]]:
+        if name in active:
+            raise _StepFailed(f"stack: recursion through {name} in {image.name}")
+        if name not in memo:
+            best, best_path = 0, []
+            for callee in sorted(calls.get(name, ())):
+                depth, path = worst(callee, active + (name,))
+                if depth > best:
+                    best, best_path = depth, path
+            memo[name] = (frames.get(name, 0) + best, [f"{name} ({frames.get(name, 0)} B)"] + best_path)
+        return memo[name]
+
+    total, path = worst(root, ())
+    reachable, todo = set(), [root]
+    while todo:
+        name = todo.pop()
+        if name not in reachable:
+            reachable.add(name)
+            todo += list(calls.get(name, ()))
+    return {"root": root, "bytes": total, "path": path, "indirect_calls": sorted(indirect & reachable)}
+
+
+def _sections(size_tool: str, path: Path) -> dict[str, int]:
+    """Section sizes (System V format) summed by kind: .text*, .rodata*, .data*, .bss*."""
+    sums = {"text": 0, "rodata": 0, "data": 0, "bss": 0}
+    for line in _run([size_tool, "-A", str(path)]).stdout.splitlines():
+        parts = line.split()
+        if len(parts) < 2 or not parts[1].isdigit():
+            continue
+        for kind in sums:
+            if parts[0] == f".{kind}" or parts[0].startswith(f".{kind}."):
+                sums[kind] += int(parts[1])
+    return sums
+
+
 # --- the steps -------------------------------------------------------------------------------
 
 def _host_build(bundle: Bundle, work: Path, tools) -> CheckStep:
@@ -309,12 +409,13 @@ def _m4(bundle: Bundle, work: Path, tools) -> CheckStep:
     build = work / "build-m4"
     p = bundle.config.prefix
     objects = _library_objects(build, bundle)
-    sizes = {o.name: _section_sizes(tools["m4_size"], o) for o in objects}
+    sizes = {o.name: _sections(tools["m4_size"], o) for o in objects}
     problems, symbols = _symbol_check(bundle, objects, tools["m4_nm"], bundle.config.precision == "float")
     module_objs = [f"{p}module_step.o", f"{p}module.o"]
     module_text = sum(sizes[o]["text"] for o in module_objs)
     elf = build / f"{p}module_update.elf"
-    image = _section_sizes(tools["m4_size"], elf)
+    image = _sections(tools["m4_size"], elf)
+    # Our share of the linked image: the sizes of the functions our objects define.
     own_names = {name for o in objects for kind, name in _symbols(tools["m4_nm"], o) if kind in "tT"}
     own_text = 0
     for line in _run([tools["m4_nm"], "-S", "-P", str(elf)]).stdout.splitlines():
@@ -324,35 +425,52 @@ def _m4(bundle: Bundle, work: Path, tools) -> CheckStep:
     ci_files = sorted(build.glob("*.ci"))
     stack_update = stack_report(ci_files, f"{p}module_update")
     stack_pursuit = stack_report(ci_files, f"{p}pursuit_update")
+    objdump = shutil.which("arm-none-eabi-objdump")
+    stack_image = image_stack_report(objdump, elf, f"{p}module_update") if objdump else None
     if stack_update["dynamic"]:
         problems.append(f"dynamic stack frames {stack_update['dynamic']}")
+    if stack_image and stack_image["indirect_calls"]:
+        problems.append(f"indirect calls in {stack_image['indirect_calls']}: stack bound unknown")
+    worst_stack = stack_image["bytes"] if stack_image else stack_update["bytes"]
     float_profile = bundle.config.precision == "float"
-    within = own_text <= M4_TEXT_TARGET and stack_update["bytes"] <= M4_STACK_TARGET
-    if float_profile and not within:
-        problems.append(f"module_step + wrapper: {own_text} B .text (target {M4_TEXT_TARGET}), "
-                        f"{stack_update['bytes']} B stack (target {M4_STACK_TARGET})")
-    math_calls = sorted({s for o in (f"{p}module_step.o", f"{p}module.o") for s in symbols["undefined"][o]})
+    if float_profile and (image["text"] > M4_TEXT_TARGET or worst_stack > M4_STACK_TARGET):
+        problems.append(f"module_step + wrapper image: .text {image['text']} B (target {M4_TEXT_TARGET}), "
+                        f"stack {worst_stack} B (target {M4_STACK_TARGET})")
+    math_calls = sorted({s for o in module_objs for s in symbols["undefined"][o]})
+    text_target = f"target <= {M4_TEXT_TARGET}" if float_profile else "the 8 KiB target is for the float profile"
+    stack_target = f"target <= {M4_STACK_TARGET}" if float_profile else "the 1 KiB target is for the float profile"
     lines = [
-        f"arm-none-eabi-gcc {M4_FLAGS}",
-        "objects (text incl. rodata / data / bss, bytes): "
-        + ", ".join(f"{n} {s['text']}/{s['data']}/{s['bss']}" for n, s in sizes.items()),
-        f"module_step + wrapper objects: .text {module_text} B (both wrappers in {p}module.o)",
-        f"linked image of {p}module_update (--gc-sections): .text {image['text']} B total, of which our code "
-        f"{own_text} B (target <= {M4_TEXT_TARGET}), the rest newlib libm; .data {image['data']} B, "
-        f".bss {image['bss']} B (newlib's errno/reent; ours: 0)",
-        f"worst stack {p}module_update: {stack_update['bytes']} B (target <= {M4_STACK_TARGET}) via "
+        f"arm-none-eabi-gcc {M4_FLAGS} -ffunction-sections -fdata-sections",
+        "objects .text/.rodata/.data/.bss (B): "
+        + ", ".join(f"{n} {s['text']}/{s['rodata']}/{s['data']}/{s['bss']}" for n, s in sizes.items()),
+        f"linked image of {p}module_update (module_step + wrapper + newlib libm, --gc-sections): .text {image['text']} B "
+        f"({text_target}), .rodata {image['rodata']} B, .data {image['data']} B, .bss {image['bss']} B; "
+        f"our functions {own_text} B of it, the rest libm (.data is newlib's reent/errno: ours is 0)",
+        f"stack (gcc -fstack-usage, own frames): {p}module_update {stack_update['bytes']} B via "
         + " -> ".join(stack_update["path"]),
-        f"worst stack {p}pursuit_update: {stack_pursuit['bytes']} B via " + " -> ".join(stack_pursuit["path"]),
-        f"undefined symbols of module_step + wrapper: {' '.join(math_calls)}",
     ]
-    summary = (f"module_step + wrapper: .text {own_text} B linked (objects {module_text} B), .data 0, .bss 0, "
-               f"stack {stack_update['bytes']} B (+ libm frames); undefined: {' '.join(math_calls)}")
+    if stack_image:
+        lines.append(f"stack (whole image incl. libm, from the disassembly): {stack_image['bytes']} B "
+                     f"({stack_target}) via " + " -> ".join(stack_image["path"]))
+    lines += [f"stack (gcc -fstack-usage, own frames): {p}pursuit_update {stack_pursuit['bytes']} B",
+              f"undefined symbols of {' + '.join(module_objs)}: {' '.join(math_calls)}"]
+    summary = (f"module_step + wrapper: .text {image['text']} B linked with libm (ours {own_text} B), "
+               f".data/.bss of ours 0, worst stack {worst_stack} B; undefined: "
+               + " ".join(s for s in math_calls if not s.startswith(p)))
     if problems:
         summary += "; " + "; ".join(problems)
     return CheckStep("m4", "FAIL" if problems else "ok", summary, {
         "flags": M4_FLAGS, "objects": sizes, "module_step_wrapper_object_text": module_text,
         "image": image, "image_own_text": own_text, "stack_module_update": stack_update,
-        "stack_pursuit_update": stack_pursuit, "symbols": symbols, "lines": lines})
+        "stack_image_module_update": stack_image, "stack_pursuit_update": stack_pursuit,
+        "symbols": symbols, "lines": lines})
+
+
+def _newlib_libm(m4_cc: str) -> str | None:
+    """Path of the hard-float Cortex-M4 libm.a, or None (newlib not installed)."""
+    proc = subprocess.run([m4_cc, *M4_FLAGS.split(), "-print-file-name=libm.a"], capture_output=True, text=True)
+    path = proc.stdout.strip()
+    return path if proc.returncode == 0 and os.path.isabs(path) and os.path.exists(path) else None
 
 
 def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross: bool = True,
@@ -417,13 +535,15 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
             record(CheckStep("m4", "skipped", "cross-compilation disabled (--no-cross)"))
             record(CheckStep("parity-qemu", "skipped", "cross-compilation disabled (--no-cross)"))
             return report
-        if tools["m4_cc"] and tools["m4_nm"] and tools["m4_size"]:
+        newlib = _newlib_libm(tools["m4_cc"]) if tools["m4_cc"] else None
+        if tools["m4_cc"] and tools["m4_nm"] and tools["m4_size"] and newlib:
             try:
                 record(_m4(bundle, work, tools))
             except _StepFailed as exc:
                 record(CheckStep("m4", "FAIL", str(exc)))
         else:
-            record(CheckStep("m4", "skipped", "arm-none-eabi-gcc not found (Debian: gcc-arm-none-eabi "
+            what = "newlib's libm for arm-none-eabi" if tools["m4_cc"] else "arm-none-eabi-gcc"
+            record(CheckStep("m4", "skipped", f"{what} not found (Debian: gcc-arm-none-eabi "
                                               "libnewlib-arm-none-eabi)"))
         if tools["armhf_cc"] and tools["qemu"]:
             try:

@@ -12,8 +12,7 @@ bundle is generated, so a change in the symbolic layer cannot silently leave a s
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
-from typing import Callable
+from dataclasses import dataclass
 
 import casadi as ca
 

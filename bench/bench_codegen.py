@@ -1,0 +1,249 @@
+"""Benchmark of the generated C: host time per call, and the Cortex-M4F footprint.
+
+    python bench/bench_codegen.py [--calls N] [--repeats R] [--json FILE]
+
+Host (-O2): a C timing harness (clock_gettime, ``--calls`` calls over 1024 distinct random
+inputs, median of ``--repeats`` runs) times ``vrs_module_step`` (the generated function) and
+``vrs_module_update`` (the same through the wrapper: validation, copies) for both precision
+profiles. Next to it, per evaluation: the same Function called from Python through CasADi
+(one call at a time) and the batched path (``Function.map`` over 10^5 inputs in one call),
+printed as ratios to the C call. Targets: module_step <= 80 ns per call on the host; on the
+Cortex-M4F module_step with wrapper <= 8 KiB .text and <= 1 KiB stack (from ``vrs codegen
+--check``'s m4 step, float profile).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from vrs_symbolic.codegen import BundleConfig, generate_bundle, run_check  # noqa: E402
+from vrs_symbolic.codegen import parity as par  # noqa: E402
+
+HOST_TARGET_NS = 80.0
+N_DISTINCT = 1024
+
+TIMING_C = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "vrs_module.h"
+
+#define N_IN 39  /* q3 V2 q_r3 V_r2 ctrl7 gains8 model13 dt1 */
+
+static double now_ns(void)
+{
+  struct timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
+}
+
+static int cmp(const void *a, const void *b)
+{
+  double x = *(const double *)a, y = *(const double *)b;
+  return (x > y) - (x < y);
+}
+
+int main(int argc, char **argv)
+{
+  static casadi_real rec[%(N)d][N_IN];
+  static vrs_module_config cfg[%(N)d];
+  static vrs_module_input inp[%(N)d];
+  static vrs_module_state st[%(N)d];
+  double buf[N_IN], times[101], t0;
+  long calls = atol(argv[2]), i;
+  int repeats = atoi(argv[3]), r, k, j, bad = 0;
+  const casadi_real *arg[vrs_module_step_SZ_ARG];
+  casadi_real *res[vrs_module_step_SZ_RES];
+  casadi_real tau[2], cs[7], vc[2], e[3], s[2], tc[2];
+  vrs_module_output out;
+  vrs_module_state scratch;
+  volatile double sink = 0;
+  FILE *f = fopen(argv[1], "rb");
+  (void)argc;
+  if (f == 0 || repeats > 101) return 2;
+  for (k = 0; k < %(N)d; ++k) {
+    if (fread(buf, sizeof(double), N_IN, f) != N_IN) return 2;
+    for (j = 0; j < N_IN; ++j) rec[k][j] = (casadi_real)buf[j];
+    for (j = 0; j < 3; ++j) { inp[k].q[j] = rec[k][j]; inp[k].q_r[j] = rec[k][5 + j]; }
+    for (j = 0; j < 2; ++j) { inp[k].V[j] = rec[k][3 + j]; inp[k].V_r[j] = rec[k][8 + j]; }
+    for (j = 0; j < 7; ++j) st[k].ctrl[j] = rec[k][10 + j];
+    for (j = 0; j < 8; ++j) cfg[k].gains[j] = rec[k][17 + j];
+    for (j = 0; j < 13; ++j) cfg[k].model[j] = rec[k][25 + j];
+    cfg[k].dt = rec[k][38];
+  }
+  fclose(f);
+  res[0] = tau; res[1] = cs; res[2] = vc; res[3] = e; res[4] = s; res[5] = tc;
+  for (r = 0; r < repeats; ++r) {
+    t0 = now_ns();
+    for (i = 0; i < calls; ++i) {
+      const casadi_real *x = rec[i & (%(N)d - 1)];
+      arg[0] = x; arg[1] = x + 3; arg[2] = x + 5; arg[3] = x + 8; arg[4] = x + 10;
+      arg[5] = x + 17; arg[6] = x + 25; arg[7] = x + 38;
+      vrs_module_step(arg, res, 0, 0, 0);
+      sink += (double)tau[0];
+    }
+    times[r] = (now_ns() - t0) / (double)calls;
+  }
+  qsort(times, (size_t)repeats, sizeof(double), cmp);
+  printf("module_step %%.3f %%.3f\n", times[repeats / 2], times[0]);
+  for (r = 0; r < repeats; ++r) {
+    t0 = now_ns();
+    for (i = 0; i < calls; ++i) {
+      long m = i & (%(N)d - 1);
+      scratch = st[m];
+      bad += vrs_module_update(&cfg[m], &inp[m], &scratch, &out) != VRS_OK;
+      sink += (double)out.tau[0];
+    }
+    times[r] = (now_ns() - t0) / (double)calls;
+  }
+  qsort(times, (size_t)repeats, sizeof(double), cmp);
+  printf("module_update %%.3f %%.3f\n", times[repeats / 2], times[0]);
+  printf("rejected %%d 0\n", bad);
+  return sink == 12345.678 ? 1 : 0;
+}
+"""
+
+
+def _median_seconds(fn, repeats: int) -> float:
+    samples = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        samples.append(time.perf_counter() - t0)
+    return float(np.median(samples))
+
+
+def time_c(precision: str, inputs: list[np.ndarray], calls: int, repeats: int, work: Path) -> dict[str, float]:
+    """ns per call of vrs_module_step and vrs_module_update, C harness at -O2."""
+    bundle_dir = work / f"bundle_{precision}"
+    generate_bundle(bundle_dir, BundleConfig(precision=precision))
+    subprocess.run(["make", "-C", str(bundle_dir), "lib"], check=True, capture_output=True)
+    source = bundle_dir / "bench_main.c"
+    source.write_text(TIMING_C % {"N": N_DISTINCT})
+    exe = bundle_dir / "bench_main"
+    subprocess.run(["cc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{bundle_dir}",
+                    str(source), str(bundle_dir / "build" / "libvrs_bundle.a"), "-lm", "-o", str(exe)],
+                   check=True, capture_output=True)
+    records = work / "bench_inputs.bin"
+    records.write_bytes(par.pack_records([a[:N_DISTINCT] for a in inputs]))
+    out = subprocess.run([str(exe), str(records), str(calls), str(repeats)], check=True, capture_output=True,
+                         text=True).stdout
+    values = {parts[0]: parts[1:] for parts in (line.split() for line in out.strip().splitlines())}
+    if int(values["rejected"][0]) != 0:
+        raise RuntimeError(f"the wrapper rejected {values['rejected'][0]} benchmark inputs")
+    return {"module_step": float(values["module_step"][0]), "module_step_min": float(values["module_step"][1]),
+            "module_update": float(values["module_update"][0]), "module_update_min": float(values["module_update"][1])}
+
+
+def time_casadi(f: ca.Function, inputs: list[np.ndarray], repeats: int) -> dict[str, float]:
+    """ns per evaluation: one Python call at a time, and Function.map over 10^5 inputs."""
+    single = [[a[i % N_DISTINCT] for a in inputs] for i in range(N_DISTINCT)]
+    n_calls = 2000
+
+    def python_calls():
+        for i in range(n_calls):
+            f(*single[i % N_DISTINCT])
+
+    per_call = _median_seconds(python_calls, repeats) / n_calls
+    single_dm = [[ca.DM(x) for x in args] for args in single]
+
+    def python_calls_dm():
+        for i in range(n_calls):
+            f(*single_dm[i % N_DISTINCT])
+
+    per_call_dm = _median_seconds(python_calls_dm, repeats) / n_calls
+    n_map = 10**5
+    mapped = f.map(n_map)
+    tiled = [ca.DM(np.ascontiguousarray(np.resize(a, (n_map, a.shape[1])).T)) for a in inputs]
+    mapped(*tiled)  # warm-up
+    per_map_eval = _median_seconds(lambda: mapped(*tiled), max(3, repeats // 3)) / n_map
+    return {"python_call": per_call * 1e9, "python_call_dm": per_call_dm * 1e9, "map_1e5": per_map_eval * 1e9}
+
+
+def m4_figures() -> dict:
+    """Cortex-M4F footprint of module_step + wrapper (float profile), from the check's m4 step."""
+    with tempfile.TemporaryDirectory(prefix="vrs_bench_m4_") as tmp:
+        bundle = generate_bundle(Path(tmp) / "c", BundleConfig(precision="float"))
+        report = run_check(bundle, samples=100)
+        step = report.step("m4")
+        if step.status != "ok":
+            return {"status": step.status, "summary": step.summary}
+        d = step.details
+        return {"status": "ok", "image_text": d["image"]["text"], "image_rodata": d["image"]["rodata"],
+                "image_data": d["image"]["data"], "image_bss": d["image"]["bss"], "own_text": d["image_own_text"],
+                "stack_own": d["stack_module_update"]["bytes"],
+                "stack_image": (d["stack_image_module_update"] or {}).get("bytes"),
+                "undefined": sorted({s for o in ("vrs_module_step.o", "vrs_module.o")
+                                     for s in d["symbols"]["undefined"][o] if not s.startswith("vrs_")})}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--calls", type=int, default=200_000, help="C calls per timing run")
+    parser.add_argument("--repeats", type=int, default=21, help="timing runs (median reported)")
+    parser.add_argument("--json", type=Path, help="also write the figures here")
+    args = parser.parse_args(argv)
+    from vrs_symbolic.codegen.functions import exported_functions
+
+    module_step = next(e for e in exported_functions() if e.key == "module_step").function
+    rng = np.random.default_rng(7)
+    inputs = par.sample_inputs("module_step", module_step, N_DISTINCT, rng)
+    figures: dict = {"host": {}}
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"vrs codegen benchmark: module_step, host cc -O2, median of {args.repeats} runs of {args.calls} calls "
+          f"over {N_DISTINCT} random inputs (load average {load:.2f}: timings on a shared host vary)")
+    with tempfile.TemporaryDirectory(prefix="vrs_bench_") as tmp:
+        for precision in ("double", "float"):
+            prec_inputs = par.round_to_float(inputs) if precision == "float" else inputs
+            c = time_c(precision, prec_inputs, args.calls, args.repeats, Path(tmp))
+            figures["host"][precision] = c
+        py = time_casadi(module_step, inputs, max(5, args.repeats // 2))
+    figures["host"]["casadi"] = py
+    figures["host"]["load_average"] = load
+    c_double = figures["host"]["double"]["module_step"]
+    print(f"  {'path':<44} {'ns/eval':>10} {'/ C double':>11}   (fastest run)")
+    host = figures["host"]
+    rows = [("C vrs_module_step (double)", c_double, host["double"]["module_step_min"]),
+            ("C vrs_module_update, wrapper (double)", host["double"]["module_update"], host["double"]["module_update_min"]),
+            ("C vrs_module_step (float)", host["float"]["module_step"], host["float"]["module_step_min"]),
+            ("C vrs_module_update, wrapper (float)", host["float"]["module_update"], host["float"]["module_update_min"]),
+            ("CasADi from Python, one call, numpy args", py["python_call"], None),
+            ("CasADi from Python, one call, DM args", py["python_call_dm"], None),
+            ("CasADi Function.map(10^5), per evaluation", py["map_1e5"], None)]
+    for label, ns, fastest in rows:
+        extra = f"   ({fastest:.1f})" if fastest is not None else ""
+        print(f"  {label:<44} {ns:>10.1f} {ns / c_double:>10.1f}x{extra}")
+    verdict = "met" if c_double <= HOST_TARGET_NS else "MISSED"
+    print(f"  target module_step <= {HOST_TARGET_NS:.0f} ns per call: {verdict}")
+    m4 = m4_figures()
+    figures["m4"] = m4
+    print("Cortex-M4F (arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os), float profile:")
+    if m4["status"] != "ok":
+        print(f"  {m4['status']}: {m4['summary']}")
+    else:
+        print(f"  module_step + wrapper linked with newlib libm: .text {m4['image_text']} B (target <= 8192), "
+              f".rodata {m4['image_rodata']} B, .data {m4['image_data']} B, .bss {m4['image_bss']} B; "
+              f"our code {m4['own_text']} B")
+        print(f"  worst stack: {m4['stack_image']} B incl. libm (target <= 1024); own frames {m4['stack_own']} B")
+        print(f"  undefined symbols: {' '.join(m4['undefined'])}")
+    if args.json:
+        args.json.write_text(json.dumps(figures, indent=2) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,295 @@
+"""Lyapunov verification: wrong laws are caught, bad gains refused, the discrete boundary
+agrees with the analytic condition, the sampled-data map with an independent simulation."""
+
+from __future__ import annotations
+
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from vrs_symbolic import derive, verify as V
+from vrs_symbolic.params import GainSet, ModuleGains, ParamError, save_gains
+from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
+
+PAPER = ModuleGains()
+SMALL_REGION = V.OperatingRegion(vr_max=4.0, e_xy_max=0.3, omega_r_max=0.5)
+
+
+def _cli(argv, monkeypatch):
+    from vrs_symbolic import cli
+
+    # only this sub-command: the CLI imports every sub-command module, others may be in flux
+    monkeypatch.setattr(cli, "COMMANDS", {"verify": cli.COMMANDS["verify"]})
+    return cli.main(argv)
+
+
+# ---------------------------------------------------------------- numpy evaluation of CasADi
+
+@pytest.mark.parametrize("build", [
+    lambda: derive.w1_dot_function(),
+    lambda: V.sampled_step_function(),
+    lambda: V.linearised_step_function(),
+    lambda: V._smc_function("model"),
+])
+def test_column_evaluator_matches_casadi(build):
+    f = build()
+    rng = np.random.default_rng(3)
+    n = 50
+    ins = [np.abs(rng.normal(size=(f.numel_in(i), n))) + 0.1 for i in range(f.n_in())]
+    ours = V.ColumnEvaluator(f, chunk=16)(*ins)
+    theirs = f.map(n)(*ins)
+    theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
+    for i, (a, b) in enumerate(zip(ours, theirs)):
+        r, c = f.size1_out(i), f.size2_out(i)
+        b = np.array(b).reshape(r, n, c).transpose(1, 2, 0).reshape(n, r * c).T  # column-major per sample
+        assert np.allclose(a, b, rtol=1e-13, atol=1e-13)
+
+
+# ---------------------------------------------------------------- continuous time
+
+def test_paper_law_has_no_continuous_violation_and_matches_eq20():
+    c = V.continuous_check(PAPER, V.OperatingRegion(), n_samples=100_000)
+    assert c["max_w1dot"] <= 0 and c["fraction_positive"] == 0
+    assert c["closed_form_max_abs_dev"] < 1e-12
+    a = V.adversarial_search(PAPER, V.OperatingRegion(), n_starts=8)
+    assert a["max_w1dot"] <= V.W1DOT_TOL
+    # the maximiser sits on the zero set e_x = e_th = 0 (semi-definiteness)
+    assert abs(a["where"]["e_x"]) < 1e-5 and abs(a["where"]["e_th"]) < 1e-5
+
+
+def test_semidefiniteness_is_detected():
+    d = V.definiteness_analysis(PAPER, V.OperatingRegion(), sampled_max=0.0)
+    assert d["semidefinite"] and d["definiteness"] == "negative semidefinite"
+    assert len(d["null_directions"]) == 1
+    assert np.allclose(np.abs(d["null_directions"][0]), [0, 1, 0])
+    assert d["null_line_max_abs_w1dot"] < 1e-12
+    assert "e_y" in d["what_it_does_not_prove"]
+
+
+@pytest.mark.parametrize("law", ["kx_flipped", "ky_without_vr"])
+def test_wrong_named_laws_are_caught(law):
+    c = V.continuous_check(PAPER, V.OperatingRegion(), law, n_samples=50_000)
+    assert c["max_w1dot"] > 0.01 and c["fraction_positive"] > 0.01
+    d = V.definiteness_analysis(PAPER, V.OperatingRegion(), law, sampled_max=c["max_w1dot"])
+    assert d["definiteness"] == "indefinite" and not d["semidefinite"]
+
+
+def test_wrong_law_hook_is_caught_by_verify():
+    def another_papers_law(e, V_r, K_x, K_y, K_th):  # omega_c = omega_r + K_y e_y (no v_r, no heading term)
+        return ca.vertcat(V_r[0] * ca.cos(e[2]) + K_x * e[0], V_r[1] + K_y * e[1])
+
+    r = V.verify(PAPER, region=SMALL_REGION, law=another_papers_law, n_samples=20_000, n_starts=4,
+                 trajectories=False)
+    checks = {v["check"] for v in r.violations}
+    assert "continuous_w1dot" in checks and not r.ok
+    assert r.law == "another_papers_law"
+    # the adversarial search finds a clearly positive W1dot
+    assert r.adversarial["max_w1dot"] > 0.1
+
+
+def test_flipped_kx_sign_is_caught_by_verify_also_at_the_rate():
+    r = V.verify(PAPER, region=SMALL_REGION, law="kx_flipped", n_samples=20_000, n_starts=4, trajectories=False)
+    checks = {v["check"] for v in r.violations}
+    assert {"continuous_w1dot", "discrete_stability"} <= checks
+    assert r.discrete["max_stable"]["max_stable_vr_mps"] == 0.0  # e_x pole at 1 + K_x T > 1
+
+
+# ---------------------------------------------------------------- bad input
+
+def test_non_positive_K_y_is_refused():
+    with pytest.raises(ParamError, match="K_y.*-1"):
+        ModuleGains(K_y=-1.0)
+    with pytest.raises(ParamError, match="K_y"):
+        ModuleGains(K_y=0.0)
+
+
+@pytest.mark.parametrize("name", ["K_x", "K_th"])
+def test_non_positive_K_x_K_th_are_refused(name):
+    bad = PAPER.replace(**{name: -0.5})
+    with pytest.raises(ParamError, match=rf"{name}.*-0\.5"):
+        V.verify(bad, n_samples=10)
+    with pytest.raises(ValueError, match=name):
+        V.stable_at_speeds(bad, 10.0, [1.0])
+
+
+def test_cli_refuses_bad_gain_files(tmp_path, monkeypatch, capsys):
+    path = tmp_path / "neg.toml"
+    save_gains(GainSet().with_module_gains(K_x=-0.6), path)
+    assert _cli(["verify", "--gains", str(path), "--samples", "10"], monkeypatch) == 2
+    assert "K_x" in capsys.readouterr().err
+    path.write_text(path.read_text().replace("K_y = 3.2", "K_y = 0.0"))
+    assert _cli(["verify", "--gains", str(path), "--samples", "10"], monkeypatch) == 2
+    assert "K_y" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("args, word", [(["--rate", "0"], "--rate"), (["--rate", "nan"], "--rate"),
+                                        (["--rate", "-10"], "--rate"), (["--vr-max", "0"], "--vr-max"),
+                                        (["--vr-max", "-1"], "--vr-max"), (["--vr-max", "inf"], "--vr-max")])
+def test_cli_bad_rate_and_speed(args, word, monkeypatch, capsys):
+    assert _cli(["verify", *args, "--samples", "10"], monkeypatch) == 2
+    err = capsys.readouterr().err
+    assert word in err and len(err.strip().splitlines()) == 1
+
+
+# ---------------------------------------------------------------- at the control rate
+
+def _analytic_block(module, v_r, T):
+    a = v_r * T
+    M = np.array([[1 - a**2 * module.K_y / 2, a - a**2 * module.K_th / 2], [-a * module.K_y, 1 - a * module.K_th]])
+    return 1 - module.K_x * T, M
+
+
+@pytest.mark.parametrize("v_r", [0.5, 2.0, 4.9, 7.0])
+def test_linearised_map_equals_analytic_straight_line_matrix(v_r):
+    A = V.discrete_transition_matrices(PAPER, 10.0, [v_r], 0.0)[0]
+    ex, M = _analytic_block(PAPER, v_r, 0.1)
+    expected = np.zeros((3, 3))
+    expected[0, 0], expected[1:, 1:] = ex, M
+    assert np.allclose(A, expected, atol=1e-12)
+
+
+@pytest.mark.parametrize("gains, rate", [
+    (ModuleGains(), 10.0),  # paper: det < 1 limits, 5 m/s
+    (ModuleGains(), 20.0),
+    (ModuleGains(K_x=1.0, K_y=1.0, K_th=3.0), 10.0),  # trace condition 2/K_th limits
+    (ModuleGains(K_x=0.3, K_y=8.0, K_th=0.5), 5.0),
+])
+def test_discrete_boundary_agrees_with_analytic_condition(gains, rate):
+    analytic = V.analytic_straight_line_condition(gains, rate)
+    T = 1 / rate
+    assert analytic["vr_bound_mps"] == pytest.approx(min(2 * gains.K_th / gains.K_y, 2 / gains.K_th) / T)
+    tool = V.max_stable_reference_speed(gains, rate, [0.0])
+    assert not tool["is_lower_bound"]
+    assert tool["max_stable_vr_mps"] == pytest.approx(analytic["vr_bound_mps"], rel=1e-6)
+    grid = np.linspace(0.05, 2 * analytic["vr_bound_mps"], 60)
+    assert np.allclose(V.spectral_radius(gains, rate, grid), V.analytic_spectral_radius_straight(gains, rate, grid),
+                       atol=1e-10)
+
+
+def test_e_x_channel_condition_kx_t_below_2():
+    fast = ModuleGains(K_x=25.0)  # K_x T = 2.5 at 10 Hz
+    assert not V.analytic_straight_line_condition(fast, 10.0)["e_x_stable"]
+    assert V.max_stable_reference_speed(fast, 10.0, [0.0])["max_stable_vr_mps"] == 0.0
+
+
+def test_sampled_step_agrees_with_independent_simulation_of_poses():
+    """One period with V = V_c(e) held: integrate robot and reference (scipy) and apply eq (17)."""
+    q0, qr0 = np.array([0.2, -0.1, 0.3]), np.array([1.0, 0.4, -0.2])
+    V_r = np.array([2.0, 0.6])
+    q, qr = ca.SX.sym("q", 3), ca.SX.sym("qr", 3)
+    pe = ca.Function("pe", [q, qr], [pose_error(q, qr)])
+    e0 = np.array(pe(q0, qr0)).ravel()
+    V_c = np.array(ca.Function("vc", [q, qr], [kinematic_law(pose_error(q, qr), V_r, *PAPER.kinematic)])(q0, qr0)).ravel()
+    uni = lambda x, v: [v[0] * np.cos(x[2]), v[0] * np.sin(x[2]), v[1]]
+    sol = solve_ivp(lambda t, x: uni(x[:3], V_c) + uni(x[3:], V_r), [0, 0.1], np.concatenate([q0, qr0]),
+                    rtol=1e-12, atol=1e-13)
+    expected = np.array(pe(sol.y[:3, -1], sol.y[3:, -1])).ravel()
+    step = V.sampled_step_function()
+    got = np.array(step(e0, V_r, PAPER.kinematic, 0.1, [0, 0])).ravel()
+    assert np.allclose(got, expected, atol=1e-9)
+
+
+def test_stable_at_speeds_fig10_and_fig9_like():
+    fig10 = V.stable_at_speeds(None, 10.0, [0.8, 1.0, 1.2, 2.2], [0.05, 0.0, -0.05, 0.02])
+    assert fig10["all_stable"] and fig10["max_spectral_radius"] < 1
+    fig9 = V.stable_at_speeds(None, 10.0, [0.0, 4.0, 5.0, 6.5], [0.0, 0.0, 0.0, 0.3])
+    assert fig9["stable"] == [False, True, False, False]  # 0: marginal, 5: at the boundary
+    assert not fig9["all_stable"] and fig9["first_unstable_vr_mps"] == 5.0
+    assert fig9["analytic_straight_bound_mps"] == pytest.approx(5.0)
+
+
+def test_w1_grows_per_step_on_the_e_y_axis_as_predicted():
+    """Diagnostic: on e = (0, e_y, 0) W1 grows by about (v_r T)^4 K_y^2 / 4 per step (small e_y)."""
+    step = V.sampled_step_function()
+    for v_r in (1.0, 3.0):
+        e_y = 1e-4
+        e1 = np.array(step([0, e_y, 0], [v_r, 0], PAPER.kinematic, 0.1, [0, 0])).ravel()
+        W0 = e_y**2 / 2
+        W1 = (e1[0] ** 2 + e1[1] ** 2) / 2 + (1 - np.cos(e1[2])) / PAPER.K_y
+        assert (W1 - W0) / W0 == pytest.approx((v_r * 0.1) ** 4 * PAPER.K_y**2 / 4, rel=1e-3)
+
+
+def test_trajectories_small_errors_converge_large_ones_fail_at_high_speed():
+    small = V.discrete_trajectory_check(PAPER, V.OperatingRegion(vr_max=4.0, e_xy_max=0.3), 10.0, n_starts=200,
+                                        duration_s=40.0)
+    assert small["fraction_failing"] == 0
+    large = V.discrete_trajectory_check(PAPER, V.OperatingRegion(vr_min=3.9, vr_max=4.0, e_xy_max=2.0), 10.0,
+                                        n_starts=200, duration_s=40.0)
+    assert large["fraction_failing"] > 0.1
+
+
+# ---------------------------------------------------------------- sliding mode
+
+def test_smc_nominal_reaching_and_tolerated_mismatch():
+    r = V.smc_check(GainSet(), V.OperatingRegion(), "model", n_samples=50_000)
+    assert r["nominal_max_s_sdot"] < 0
+    assert all(v is None or v < 0 for v in r["nominal_max_channel_outside_layer"])
+    assert r["max_mismatch_per_channel"] == pytest.approx([2.1, 2.1], rel=1e-9)  # |d_i| < gamma
+    assert r["sampled_mismatch_ok"] and min(r["over_bound_violation_fraction"]) > 0
+
+
+def test_swapped_tracks_mapping_violates_reaching():
+    r = V.smc_check(GainSet(), V.OperatingRegion(), "swapped_tracks", n_samples=20_000)
+    assert r["nominal_max_channel_outside_layer"][1] > 0  # s_omega sdot_omega > 0: the turn channel diverges
+    assert r["nominal_max_s_sdot"] > 0
+    res = V.verify(PAPER, region=SMALL_REGION, mapping="swapped_tracks", n_samples=10_000, n_starts=2,
+                   trajectories=False)
+    assert {"smc_reaching", "smc_l2dot"} <= {v["check"] for v in res.violations}
+
+
+# ---------------------------------------------------------------- whole run, JSON, figure, exit codes
+
+REQUIRED_KEYS = {"continuous_max_w1dot", "closed_form_max_abs_dev", "semidefinite", "discrete_rate_hz",
+                 "discrete_max_stable_vr_mps", "smc_max_mismatch", "violations"}
+
+
+def test_cli_ok_region_exit_0_with_json_and_figure(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "v.json"
+    rc = _cli(["verify", "--vr-max", "4", "--e-max", "0.3", "--omega-max", "0.5", "--samples", "20000",
+               "--starts", "4", "--json", str(out)], monkeypatch)
+    text = capsys.readouterr().out
+    assert rc == 0, text
+    data = json.loads(out.read_text())
+    assert REQUIRED_KEYS <= set(data)
+    assert data["violations"] == [] and data["semidefinite"] is True
+    assert data["discrete_rate_hz"] == 10.0
+    assert data["discrete_analytic_straight_vr_bound_mps"] == pytest.approx(5.0)
+    assert (tmp_path / "v.png").stat().st_size > 10_000
+    assert "no violations" in text
+
+
+def test_cli_paper_speed_at_10hz_exit_1(tmp_path, monkeypatch, capsys):
+    rc = _cli(["verify", "--vr-max", "6", "--e-max", "0.3", "--samples", "20000", "--starts", "4",
+               "--json", str(tmp_path / "v.json"), "--no-figure"], monkeypatch)
+    assert rc == 1
+    data = json.loads((tmp_path / "v.json").read_text())
+    assert any(v["check"] == "discrete_stability" for v in data["violations"])
+    assert data["discrete_max_stable_vr_mps"] < 5.0
+    assert not (tmp_path / "v.png").exists()
+
+
+@pytest.mark.slow
+def test_full_default_verify_run_is_fast():
+    r = V.verify(None)
+    assert r.continuous["n_samples"] == 10**6
+    assert r.timings_s["continuous_samples"] < 3.0
+    assert r.timings_s["total"] < 30.0
+
+
+def test_report_section_answers_for_logged_speeds():
+    from types import SimpleNamespace
+
+    def fake(vr, wr):
+        K = len(vr)
+        V_r = np.stack([np.column_stack([vr, wr])] * 3, axis=1)  # (K, 3 modules, 2)
+        return SimpleNamespace(modules=SimpleNamespace(logs={"V_r": V_r}, k_end=K),
+                               scenario=SimpleNamespace(control_rate_hz=10.0), gains=GainSet(), diverged=False)
+
+    results = {"fig9": (fake(np.linspace(0, 7, 50), np.full(50, 0.3)), {}),
+               "fig10": (fake(np.linspace(0, 1.2, 50), np.full(50, 0.05)), {})}
+    text = V.report_section(results, None, n_samples=5_000, n_starts=2, trajectories=False)
+    assert "Fig. 9 at 10 Hz: **no**" in text and "Fig. 10 at 10 Hz: **yes**" in text
+    assert "semi**-definite" in text

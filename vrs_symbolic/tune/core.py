@@ -1,0 +1,709 @@
+"""The generic core of the tuner: minimise costs over bounded parameters, ipopt or CMA-ES.
+
+A :class:`Problem` is ``min_x aggregate(costs(x))`` subject to ``lower <= x <= upper`` and
+``constraints(x) >= 0``, where ``costs`` returns one value per case (scenario and noise seed)
+and ``aggregate`` is their mean or their maximum (worst case). Nothing here knows about
+robots: the gain tuner (:mod:`vrs_symbolic.tune.tuner`) and the known-optimum tests build their
+problems from casadi Functions and hand them to :func:`minimize`.
+
+* ``method="ipopt"``: interior point with exact gradients of the costs (supplied by the
+  problem, e.g. reverse-mode AD through the unrolled closed loop) and a limited-memory
+  Hessian; the worst case is handled by the epigraph form ``min t s.t. t >= cost_i``.
+* ``method="cma"``: CMA-ES (the ``cma`` package) on the same aggregated objective, the box by
+  ``cma``'s bound handling and the constraints by a penalty that ranks every infeasible point
+  behind the (feasible) start.
+
+Both keep the best *feasible* point of every evaluation, so an interrupted run (Ctrl-C, see
+:class:`StopRequest`) or a time limit still returns the best result so far.
+"""
+
+from __future__ import annotations
+
+import math
+import signal
+import sys
+import time
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import casadi as ca
+import numpy as np
+
+__all__ = [
+    "METHODS",
+    "AGGREGATES",
+    "InfeasibleBoundsError",
+    "Problem",
+    "OptimizationResult",
+    "StopRequest",
+    "Progress",
+    "interrupt_to_stop",
+    "project_into_feasible",
+    "minimize",
+]
+
+METHODS = ("ipopt", "cma")
+AGGREGATES = ("mean", "max")
+FEASIBILITY_TOL = 1e-9  # a constraint value >= -FEASIBILITY_TOL counts as satisfied
+
+
+class InfeasibleBoundsError(ValueError):
+    """No point within the bounds satisfies the constraints (raised before optimising)."""
+
+
+# --------------------------------------------------------------------------------------------
+# the problem
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class Problem:
+    """``min_x aggregate(costs(x))`` over ``lower <= x <= upper`` with ``constraints(x) >= 0``.
+
+    Parameters
+    ----------
+    names : sequence of str
+        One name per decision variable (progress line, messages).
+    lower, upper : array-like
+        Finite box bounds, ``lower < upper``.
+    costs : callable
+        ``costs(x) -> (m,)`` array, one cost per case. May return non-finite values where
+        the model breaks down; such points are never "best" and ipopt backtracks from them.
+    costs_and_jacobian : callable, optional
+        ``costs_and_jacobian(x) -> ((m,), (m, n))``: the costs and their exact Jacobian.
+        Needed by ``method="ipopt"``.
+    constraints : casadi.Function, optional
+        ``g(x[n]) -> [ng]``, feasible iff every entry is >= 0. Evaluated symbolically by
+        ipopt (exact Jacobian) and numerically elsewhere.
+    constraint_labels : sequence of str, optional
+        One label per constraint entry, for messages.
+    aggregate : {"mean", "max"}
+        How the per-case costs combine into the objective.
+    display : callable, optional
+        ``display(x) -> {name: value}`` shown on the progress line (e.g. gains from log gains).
+    case_labels : sequence of str, optional
+        One label per case.
+    """
+
+    names: Sequence[str]
+    lower: np.ndarray
+    upper: np.ndarray
+    costs: Callable[[np.ndarray], np.ndarray]
+    costs_and_jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    constraints: ca.Function | None = None
+    constraint_labels: Sequence[str] | None = None
+    aggregate: str = "mean"
+    display: Callable[[np.ndarray], dict[str, float]] | None = None
+    case_labels: Sequence[str] | None = None
+
+    def __post_init__(self) -> None:
+        self.names = tuple(self.names)
+        self.lower = np.asarray(self.lower, float).ravel()
+        self.upper = np.asarray(self.upper, float).ravel()
+        n = len(self.names)
+        if n == 0:
+            raise ValueError("problem: no decision variables")
+        if self.lower.size != n or self.upper.size != n:
+            raise ValueError(f"problem: expected {n} lower and upper bounds, got {self.lower.size} and {self.upper.size}")
+        if not (np.all(np.isfinite(self.lower)) and np.all(np.isfinite(self.upper))):
+            raise ValueError("problem: bounds must be finite")
+        bad = [nm for nm, lo, hi in zip(self.names, self.lower, self.upper) if not lo < hi]
+        if bad:
+            raise ValueError(f"problem: lower bound must be below the upper bound for {bad}")
+        if self.aggregate not in AGGREGATES:
+            raise ValueError(f"aggregate: expected one of {AGGREGATES}, got {self.aggregate!r}")
+        if self.constraints is not None:
+            if self.constraints.n_in() != 1 or self.constraints.nnz_in(0) != n:
+                raise ValueError(f"problem: constraints must be a Function of one input of size {n}")
+            if self.constraint_labels is None:
+                self.constraint_labels = [f"g[{i}]" for i in range(self.constraints.nnz_out(0))]
+        self._g_eval = None
+
+    @property
+    def n(self) -> int:
+        return len(self.names)
+
+    @classmethod
+    def from_casadi(cls, costs: ca.Function, names, lower, upper, **kwargs) -> "Problem":
+        """Problem whose costs are a casadi Function ``costs(x[n]) -> c[m]`` (Jacobian by AD)."""
+        x = ca.MX.sym("x", costs.nnz_in(0))
+        c = costs(x)
+        both = ca.Function("costs_and_jacobian", [x], [c, ca.jacobian(c, x)])
+
+        def f(xv):
+            return np.asarray(costs(xv), float).ravel()
+
+        def fj(xv):
+            cv, jv = both(xv)
+            return np.asarray(cv, float).ravel(), np.asarray(jv, float).reshape(cv.numel(), -1)
+
+        return cls(names=names, lower=lower, upper=upper, costs=f, costs_and_jacobian=fj, **kwargs)
+
+    def aggregate_value(self, costs: np.ndarray) -> float:
+        costs = np.asarray(costs, float)
+        if costs.size == 0 or not np.all(np.isfinite(costs)):
+            return math.inf
+        return float(np.mean(costs) if self.aggregate == "mean" else np.max(costs))
+
+    def constraint_values(self, x) -> np.ndarray:
+        """Numeric ``g(x)`` (empty without constraints)."""
+        if self.constraints is None:
+            return np.zeros(0)
+        return np.asarray(self.constraints(np.asarray(x, float)), float).ravel()
+
+    def violation(self, x) -> float:
+        """Sum of the constraint violations plus the bound violations (0 when feasible)."""
+        x = np.asarray(x, float)
+        g = self.constraint_values(x)
+        v = float(np.sum(np.maximum(0.0, -g[np.isfinite(g)]))) + (math.inf if not np.all(np.isfinite(g)) else 0.0)
+        v += float(np.sum(np.maximum(0.0, self.lower - x)) + np.sum(np.maximum(0.0, x - self.upper)))
+        return v
+
+    def is_feasible(self, x) -> bool:
+        x = np.asarray(x, float)
+        g = self.constraint_values(x)
+        return bool(np.all(np.isfinite(g)) and np.all(g >= -FEASIBILITY_TOL)
+                    and np.all(x >= self.lower - 1e-12) and np.all(x <= self.upper + 1e-12))
+
+    def violated_labels(self, x) -> list[str]:
+        g = self.constraint_values(x)
+        return [lab for lab, gi in zip(self.constraint_labels or [], g) if not gi >= -FEASIBILITY_TOL]
+
+    def show(self, x) -> dict[str, float]:
+        x = np.asarray(x, float)
+        return self.display(x) if self.display is not None else dict(zip(self.names, x.tolist()))
+
+
+# --------------------------------------------------------------------------------------------
+# stopping, progress
+# --------------------------------------------------------------------------------------------
+
+
+class StopRequest:
+    """A flag the optimisers poll between iterations (set by Ctrl-C via :func:`interrupt_to_stop`)."""
+
+    def __init__(self) -> None:
+        self.requested = False
+        self.reason = ""
+
+    def request(self, reason: str = "interrupted") -> None:
+        self.requested = True
+        self.reason = reason
+
+
+@contextmanager
+def interrupt_to_stop(stop: StopRequest, *, stream=None):
+    """Turn the first Ctrl-C into ``stop.request()`` (the run ends after the current iteration
+    and keeps its best point); a second Ctrl-C raises ``KeyboardInterrupt`` as usual.
+
+    Only installs the handler in the main thread (signals cannot be caught elsewhere).
+    """
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    stream = sys.stderr if stream is None else stream
+    previous = signal.getsignal(signal.SIGINT)
+
+    def handler(signum, frame):
+        if stop.requested:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
+            raise KeyboardInterrupt
+        stop.request("interrupted (Ctrl-C)")
+        print("\n[tune] Ctrl-C: stopping after this iteration, keeping the best result so far "
+              "(Ctrl-C again to abort)", file=stream, flush=True)
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+class Progress:
+    """One updating line on stderr: method, iteration, objective, best, the variables shown.
+
+    On a terminal the line is rewritten in place (carriage return); otherwise one line is
+    printed every ``every`` updates so logs stay short.
+    """
+
+    def __init__(self, method: str, *, enabled: bool = True, stream=None, every: int = 10):
+        self.method = method
+        self.enabled = enabled
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.every = max(1, int(every))
+        self.count = 0
+        self.t0 = time.perf_counter()
+        self._width = 0
+
+    def update(self, iteration: int, value: float, best: float, shown: dict[str, float], extra: str = "") -> None:
+        if not self.enabled:
+            return
+        self.count += 1
+        if not self.tty and self.count % self.every != 1 and self.every > 1:
+            return
+        gains = " ".join(f"{k}={v:.4g}" for k, v in shown.items())
+        line = (f"[{self.method}] it {iteration:4d}  J={value:.6g}  best={best:.6g}  {gains}"
+                f"  {time.perf_counter() - self.t0:6.1f} s{('  ' + extra) if extra else ''}")
+        if self.tty:
+            pad = max(0, self._width - len(line))
+            self.stream.write("\r" + line + " " * pad)
+            self._width = len(line)
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if self.enabled and self.tty and self._width:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --------------------------------------------------------------------------------------------
+# result and book-keeping
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass
+class OptimizationResult:
+    """Outcome of :func:`minimize` (everything in the problem's decision variables ``x``)."""
+
+    method: str
+    x: np.ndarray  # best feasible point evaluated
+    value: float  # aggregated objective at x
+    costs: np.ndarray  # per-case costs at x
+    x0: np.ndarray
+    value0: float
+    costs0: np.ndarray
+    status: str
+    iterations: int
+    n_evaluations: int
+    n_gradients: int
+    wall_time_s: float
+    interrupted: bool = False
+    history: list[tuple[float, int, float]] = field(default_factory=list)  # (time s, evaluations, best value)
+
+    def time_to_reach(self, target: float) -> float | None:
+        """Wall time at which the best value first reached ``target`` (None: never)."""
+        for t, _, best in self.history:
+            if best <= target:
+                return t
+        return None
+
+    def evaluations_to_reach(self, target: float) -> int | None:
+        for _, n, best in self.history:
+            if best <= target:
+                return n
+        return None
+
+
+class _Tracker:
+    """Counts evaluations and keeps the best feasible point seen (any evaluation, not only iterates)."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        self.t0 = time.perf_counter()
+        self.n_evaluations = 0
+        self.n_gradients = 0
+        self.best_x: np.ndarray | None = None
+        self.best_value = math.inf
+        self.best_costs: np.ndarray | None = None
+        self.history: list[tuple[float, int, float]] = []
+        self.last_value = math.inf
+
+    def record(self, x: np.ndarray, costs: np.ndarray) -> float:
+        self.n_evaluations += 1
+        value = self.problem.aggregate_value(costs)
+        self.last_value = value
+        if value < self.best_value and self.problem.is_feasible(x):
+            self.best_value, self.best_x, self.best_costs = value, np.array(x, float), np.array(costs, float)
+            self.history.append((time.perf_counter() - self.t0, self.n_evaluations, value))
+        return value
+
+
+# --------------------------------------------------------------------------------------------
+# feasibility
+# --------------------------------------------------------------------------------------------
+
+
+def _small_nlp_solver(problem: Problem, x, f, g_extra=None):
+    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
+            "ipopt.tol": 1e-10, "error_on_fail": False}
+    g = problem.constraints(x) if problem.constraints is not None else ca.MX(0, 1)
+    return ca.nlpsol("feasibility", "ipopt", {"x": x, "f": f, "g": g}, opts)
+
+
+def project_into_feasible(problem: Problem, x0, *, margin: Sequence[float] | float = 0.0,
+                          n_random_starts: int = 16, seed: int = 0) -> np.ndarray:
+    """The feasible point nearest to ``x0`` (Euclidean in ``x``), with ``g(x) >= margin``.
+
+    ``x0`` outside the bounds is clipped first. When no start converges to a feasible point,
+    the smallest total violation found over several starts (centre, corners, random) decides:
+    raises :class:`InfeasibleBoundsError` naming the conditions that fail there.
+
+    Returns
+    -------
+    numpy.ndarray
+        A point inside the bounds that satisfies ``g(x) >= margin`` (within ipopt's tolerance).
+    """
+    x0 = np.clip(np.asarray(x0, float).ravel(), problem.lower, problem.upper)
+    if problem.constraints is None:
+        return x0
+    ng = problem.constraints.nnz_out(0)
+    margin = np.broadcast_to(np.asarray(margin, float), (ng,)).copy()
+
+    def feasible_with_margin(x):
+        g = problem.constraint_values(x)
+        return bool(np.all(np.isfinite(g)) and np.all(g >= margin - 1e-8) and problem.is_feasible(x))
+
+    if feasible_with_margin(x0):
+        return x0
+    x = ca.MX.sym("x", problem.n)
+    scale = problem.upper - problem.lower
+    solver = _small_nlp_solver(problem, x, ca.sumsqr((x - x0) / scale))
+    rng = np.random.default_rng(seed)
+    starts = [x0, 0.5 * (problem.lower + problem.upper)]
+    if problem.n <= 4:
+        import itertools
+
+        for corner in itertools.product(*zip(problem.lower, problem.upper)):
+            starts.append(0.9 * np.array(corner) + 0.1 * starts[1])
+    starts += [problem.lower + scale * rng.random(problem.n) for _ in range(n_random_starts)]
+    best = None
+    for start in starts:
+        sol = solver(x0=start, lbx=problem.lower, ubx=problem.upper, lbg=margin, ubg=np.inf)
+        xs = np.clip(np.asarray(sol["x"], float).ravel(), problem.lower, problem.upper)
+        if feasible_with_margin(xs):
+            d = float(np.sum(((xs - x0) / scale) ** 2))
+            if best is None or d < best[0]:
+                best = (d, xs)
+            if start is x0:  # the local projection from x0 itself is the answer we want
+                break
+    if best is not None:
+        return best[1]
+    # nothing feasible: find the least violating point for the message
+    hinge = ca.sumsqr(ca.fmin(0, problem.constraints(x) - margin))
+    solver_v = ca.nlpsol("least_violation", "ipopt", {"x": x, "f": hinge},
+                         {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "error_on_fail": False})
+    least = None
+    for start in starts:
+        sol = solver_v(x0=start, lbx=problem.lower, ubx=problem.upper)
+        xs = np.clip(np.asarray(sol["x"], float).ravel(), problem.lower, problem.upper)
+        v = float(np.sum(np.maximum(0.0, margin - problem.constraint_values(xs))))
+        if least is None or v < least[0]:
+            least = (v, xs)
+    v, xs = least
+    labels = [lab for lab, gi, mi in zip(problem.constraint_labels, problem.constraint_values(xs), margin) if gi < mi - 1e-8]
+    shown = ", ".join(f"{k}={val:.4g}" for k, val in problem.show(xs).items())
+    raise InfeasibleBoundsError(
+        f"the bounds exclude every stable point: no point within the bounds satisfies the constraints; "
+        f"closest point found ({shown}) still violates {len(labels)} condition(s), e.g. "
+        f"{'; '.join(labels[:3])}")
+
+
+# --------------------------------------------------------------------------------------------
+# ipopt
+# --------------------------------------------------------------------------------------------
+
+
+class _CostsCallback(ca.Callback):
+    """casadi view of ``problem.costs`` with an exact Jacobian from ``costs_and_jacobian``."""
+
+    def __init__(self, problem: Problem, tracker: _Tracker, m: int):
+        ca.Callback.__init__(self)
+        self.problem, self.tracker, self.m = problem, tracker, m
+        self._jac = None
+        self.construct("tuning_costs", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.m)
+
+    def eval(self, arg):
+        x = np.asarray(arg[0], float).ravel()
+        costs = np.asarray(self.problem.costs(x), float).ravel()
+        self.tracker.record(x, costs)
+        return [ca.DM(costs)]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _CostsJacobianCallback(name, self.problem, self.tracker, self.m, opts)
+        return self._jac
+
+
+class _CostsJacobianCallback(ca.Callback):
+    def __init__(self, name, problem: Problem, tracker: _Tracker, m: int, opts):
+        ca.Callback.__init__(self)
+        self.problem, self.tracker, self.m = problem, tracker, m
+        self.construct(name, {})
+
+    def get_n_in(self):
+        return 2  # x and the nominal output
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.problem.n) if i == 0 else ca.Sparsity.dense(self.m)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.m, self.problem.n)
+
+    def eval(self, arg):
+        x = np.asarray(arg[0], float).ravel()
+        costs, jac = self.problem.costs_and_jacobian(x)
+        self.tracker.n_gradients += 1
+        self.tracker.record(x, np.asarray(costs, float).ravel())
+        return [ca.DM(np.asarray(jac, float).reshape(self.m, self.problem.n))]
+
+
+class _IterationCallback(ca.Callback):
+    """ipopt's per-iteration hook: progress line, stop request (returning 1 stops ipopt)."""
+
+    def __init__(self, nx: int, ng: int, on_iteration: Callable[[np.ndarray, float], int]):
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.on_iteration = nx, ng, on_iteration
+        self.construct("tuning_iteration", {})
+
+    def get_n_in(self):
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i):
+        return "ret"
+
+    def get_sparsity_in(self, i):
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        return [self.on_iteration(np.asarray(arg[0], float).ravel(), float(arg[1]))]
+
+
+def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, time_limit_s, progress, stop,
+                    target):
+    if problem.costs_and_jacobian is None:
+        raise ValueError("method 'ipopt' needs problem.costs_and_jacobian (exact gradients)")
+    n, m = problem.n, costs0.size
+    cb = _CostsCallback(problem, tracker, m)
+    x = ca.MX.sym("x", n)
+    c = cb(x)
+    g_parts, lbg = [], []
+    if problem.aggregate == "mean":
+        z, z0, lbz, ubz, f = x, x0, problem.lower, problem.upper, ca.sum1(c) / m
+    else:  # worst case as an epigraph: min t s.t. t - cost_i >= 0
+        t = ca.MX.sym("t")
+        z, f = ca.vertcat(x, t), t
+        z0 = np.append(x0, np.max(costs0) + 1e-12 * abs(np.max(costs0)))
+        lbz, ubz = np.append(problem.lower, -np.inf), np.append(problem.upper, np.inf)
+        g_parts.append(t - c)
+        lbg.append(np.zeros(m))
+    if problem.constraints is not None:
+        g_parts.append(problem.constraints(x))
+        lbg.append(np.zeros(problem.constraints.nnz_out(0)))
+    g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
+    lbg = np.concatenate(lbg) if lbg else np.zeros(0)
+    state = {"iteration": 0}
+
+    def on_iteration(zk, fk):
+        state["iteration"] += 1
+        xk = zk[:n]
+        progress.update(state["iteration"], tracker.last_value if problem.aggregate == "max" else fk,
+                        tracker.best_value, problem.show(xk))
+        if stop.requested:
+            return 1
+        if target is not None and tracker.best_value <= target:
+            stop.request("target reached")
+            return 1
+        return 0
+
+    it_cb = _IterationCallback(z.numel(), g.numel(), on_iteration)
+    opts = {
+        "ipopt.hessian_approximation": "limited-memory",
+        "ipopt.max_iter": int(max_iter),
+        "ipopt.tol": tol,
+        "ipopt.acceptable_tol": max(tol * 100, 1e-6),
+        "ipopt.acceptable_iter": 8,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.mu_strategy": "adaptive",
+        "print_time": False,
+        "error_on_fail": False,
+        "iteration_callback": it_cb,
+        # the start is strictly feasible; keep the iterates there (bounds are never relaxed)
+        "ipopt.bound_relax_factor": 0.0,
+        "ipopt.honor_original_bounds": "yes",
+    }
+    if time_limit_s is not None:
+        opts["ipopt.max_wall_time"] = float(max(time_limit_s, 1e-3))
+    solver = ca.nlpsol("tune_ipopt", "ipopt", {"x": z, "f": f, "g": g}, opts)
+    sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=lbg, ubg=np.inf)
+    stats = solver.stats()
+    # the solver's final point is also a candidate (normally the best one)
+    zf = np.asarray(sol["x"], float).ravel()
+    xf = np.clip(zf[:n], problem.lower, problem.upper)
+    if not np.array_equal(xf, tracker.best_x if tracker.best_x is not None else None):
+        tracker.record(xf, np.asarray(problem.costs(xf), float).ravel())
+    status = str(stats.get("return_status", "unknown"))
+    if stop.requested:
+        status = f"{status} ({stop.reason})"
+    return status, int(stats.get("iter_count", state["iteration"]))
+
+
+# --------------------------------------------------------------------------------------------
+# CMA-ES
+# --------------------------------------------------------------------------------------------
+
+
+def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_limit_s, progress, stop, target,
+                  sigma0, popsize, max_evaluations, seed):
+    import cma
+
+    # infeasible candidates rank behind the feasible start, and among themselves by violation
+    reject_base = (value0 if math.isfinite(value0) else 0.0) + abs(value0 if math.isfinite(value0) else 1.0) + 1.0
+
+    def penalised(x):
+        x = np.asarray(x, float)
+        v = problem.violation(x)
+        if v > FEASIBILITY_TOL:  # not simulated, so not counted as an evaluation
+            return reject_base + 1.0 + min(v, 1e6)
+        value = tracker.record(x, np.asarray(problem.costs(x), float).ravel())
+        return value if math.isfinite(value) else reject_base
+
+    opts = {
+        "bounds": [problem.lower.tolist(), problem.upper.tolist()],
+        "seed": int(seed) + 1,  # cma treats seed 0 as "random"
+        "verbose": -9,
+        "tolx": 1e-6,
+        "tolfun": tol,
+        "tolflatfitness": 10,
+        "maxiter": int(max_iter),
+    }
+    if popsize is not None:
+        opts["popsize"] = int(popsize)
+    if max_evaluations is not None:
+        opts["maxfevals"] = int(max_evaluations)
+    es = cma.CMAEvolutionStrategy(np.asarray(x0, float).tolist(), float(sigma0), opts)
+    generation = 0
+    status = "running"
+    while True:
+        stop_dict = es.stop()
+        if stop_dict:
+            status = "cma: " + ", ".join(f"{k}" for k in stop_dict)
+            break
+        candidates = es.ask()
+        values = [penalised(x) for x in candidates]
+        es.tell(candidates, values)
+        generation += 1
+        progress.update(generation, float(np.min(values)), tracker.best_value,
+                        problem.show(tracker.best_x if tracker.best_x is not None else es.result.xfavorite))
+        if stop.requested:
+            status = f"cma: stopped ({stop.reason})"
+            break
+        if target is not None and tracker.best_value <= target:
+            status = "cma: target reached"
+            break
+        if time_limit_s is not None and time.perf_counter() - tracker.t0 > time_limit_s:
+            status = "cma: time limit"
+            break
+    return status, generation
+
+
+# --------------------------------------------------------------------------------------------
+# entry point
+# --------------------------------------------------------------------------------------------
+
+
+def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100, tol: float = 1e-8,
+             time_limit_s: float | None = None, progress: Progress | bool = False, stop: StopRequest | None = None,
+             target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
+             max_evaluations: int | None = None, seed: int = 0) -> OptimizationResult:
+    """Minimise ``problem`` from the feasible start ``x0``.
+
+    Parameters
+    ----------
+    problem : Problem
+    x0 : array-like
+        Start; must be feasible (use :func:`project_into_feasible`).
+    method : {"ipopt", "cma"}
+    max_iter : int
+        ipopt iterations, or CMA-ES generations.
+    tol : float
+        ipopt convergence tolerance; CMA-ES ``tolfun``.
+    time_limit_s : float, optional
+        Wall-time limit of the optimisation (the best point so far is returned).
+    progress : Progress or bool
+        Progress line on stderr (True: a default one).
+    stop : StopRequest, optional
+        Polled between iterations (Ctrl-C with :func:`interrupt_to_stop`).
+    target : float, optional
+        Stop as soon as the best objective is <= target (benchmarks "time to a value").
+    sigma0, popsize, max_evaluations, seed
+        CMA-ES initial step (in the units of x), population, evaluation budget, seed.
+
+    Returns
+    -------
+    OptimizationResult
+        The best feasible point evaluated (never worse than the start).
+    """
+    if method not in METHODS:
+        raise ValueError(f"--method: expected one of {METHODS}, got {method!r}")
+    x0 = np.asarray(x0, float).ravel()
+    if not problem.is_feasible(x0):
+        raise InfeasibleBoundsError(
+            f"the start point is not feasible (violates: {'; '.join(problem.violated_labels(x0)[:3]) or 'the bounds'}); "
+            "project it first with project_into_feasible")
+    stop = stop or StopRequest()
+    if isinstance(progress, bool):
+        progress = Progress(method, enabled=progress)
+    tracker = _Tracker(problem)
+    costs0 = np.asarray(problem.costs(x0), float).ravel()
+    value0 = tracker.record(x0, costs0)
+    kw = dict(max_iter=max_iter, tol=tol, time_limit_s=time_limit_s, progress=progress, stop=stop, target=target)
+    try:
+        if method == "ipopt":
+            status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, **kw)
+        else:
+            status, iterations = _minimize_cma(problem, x0, tracker, value0, sigma0=sigma0, popsize=popsize,
+                                               max_evaluations=max_evaluations, seed=seed, **kw)
+    except KeyboardInterrupt:  # a second Ctrl-C: abort at once, still with the best point so far
+        stop.request("interrupted (Ctrl-C twice, aborted)")
+        status, iterations = "aborted", -1
+    except RuntimeError as exc:  # an exception inside a casadi callback arrives as RuntimeError
+        if "KeyboardInterrupt" not in str(exc) and not stop.requested:
+            raise
+        stop.request("interrupted (Ctrl-C, aborted inside the solver)")
+        status, iterations = "aborted", -1
+    finally:
+        progress.close()
+    best_x = tracker.best_x if tracker.best_x is not None else x0
+    best_costs = tracker.best_costs if tracker.best_costs is not None else costs0
+    return OptimizationResult(
+        method=method, x=best_x, value=problem.aggregate_value(best_costs), costs=best_costs, x0=x0, value0=value0,
+        costs0=costs0, status=status, iterations=iterations, n_evaluations=tracker.n_evaluations,
+        n_gradients=tracker.n_gradients, wall_time_s=time.perf_counter() - tracker.t0,
+        interrupted=stop.requested and stop.reason.startswith("interrupted"), history=list(tracker.history))

@@ -1,0 +1,253 @@
+"""Exact re-simulation of gain sets: training and held-out cases, report rows, REPORT.md section.
+
+Every figure here comes from :func:`vrs_symbolic.sim.simulate` with the exact laws and each
+scenario's own control and plant rates (never from the optimisation's surrogate).
+
+A case is a scenario name (``fig9``, ``exp1`` ...) or one of the held-out variants of
+:data:`HELDOUT_CASES`, which put a training scenario on another path or give it another
+formation, so that "held out" means a trajectory the tuner never saw.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from vrs_symbolic.params import REPO_ROOT, GainSet, load_gains
+from vrs_symbolic.scenarios import known_scenarios, load_scenario
+
+__all__ = [
+    "EvaluationCase",
+    "HELDOUT_CASES",
+    "DEFAULT_HELDOUT",
+    "resolve_case",
+    "known_cases",
+    "evaluate_case",
+    "tuning_report_rows",
+    "format_rows_markdown",
+    "report_section",
+]
+
+METRIC = "mean_pos_err_after_5s_m"
+
+
+@dataclass(frozen=True)
+class EvaluationCase:
+    """A scenario, optionally on another path or with another formation.
+
+    Parameters
+    ----------
+    label : str
+        Name used on the command line and in reports (letters, digits, ``-``, ``_``).
+    scenario : str
+        Base scenario name.
+    path_spec : mapping, optional
+        A :meth:`vrs_symbolic.paths.Path.from_spec` table replacing the scenario's path (the
+        VRS then starts on the path's first point, heading along it, at rest; modules in
+        their slots).
+    formation : str, optional
+        A formation name replacing the scenario's (modules start in their slots).
+    description : str
+    """
+
+    label: str
+    scenario: str
+    path_spec: Mapping[str, Any] | None = None
+    formation: str | None = None
+    description: str = ""
+
+    def load(self):
+        """(Scenario, Path or None, Formation or None) for :func:`vrs_symbolic.sim.simulate`."""
+        from vrs_symbolic.formation import load_formation
+        from vrs_symbolic.paths import Path
+
+        sc = load_scenario(self.scenario)
+        path = Path.from_spec(dict(self.path_spec)) if self.path_spec is not None else None
+        fm = load_formation(self.formation) if self.formation is not None else None
+        return sc, path, fm
+
+
+#: Held-out variants: another path, another formation (built from the paper's scenarios).
+HELDOUT_CASES: dict[str, EvaluationCase] = {
+    "fig10-lemniscate": EvaluationCase(
+        "fig10-lemniscate", "fig10", path_spec={"kind": "lemniscate", "a": 30.0, "name": "lemniscate30"},
+        description="fig10's cross of 9 with its speed noise, 1 m/s, on a Bernoulli lemniscate (a = 30 m): another path"),
+    "fig9-cross9": EvaluationCase(
+        "fig9-cross9", "fig9", formation="cross9",
+        description="fig9's path (32) at 5 m/s with the cross of 9 instead of the arrow: another formation"),
+    "fig10-arrow3": EvaluationCase(
+        "fig10-arrow3", "fig10", formation="arrow3",
+        description="fig10's figure eight at 1 m/s with noise, with the arrow of 3 (l = 5 m): another formation"),
+}
+
+#: Held-out cases the CLI evaluates by default (those that exist and are not trained on).
+DEFAULT_HELDOUT = ("exp1", "fig10-lemniscate", "fig9-cross9")
+
+_SAFE = re.compile(r"[^A-Za-z0-9_-]+")
+
+
+def safe_key(text: str) -> str:
+    """A TOML bare key from a label."""
+    return _SAFE.sub("_", str(text)).strip("_") or "case"
+
+
+def known_cases() -> list[str]:
+    return sorted(set(known_scenarios()) | set(HELDOUT_CASES))
+
+
+def resolve_case(name_or_case) -> EvaluationCase:
+    """An :class:`EvaluationCase` from a held-out label, a scenario name or a case.
+
+    Raises
+    ------
+    ValueError
+        Unknown name (the known scenarios and held-out cases are listed).
+    """
+    if isinstance(name_or_case, EvaluationCase):
+        return name_or_case
+    name = str(name_or_case)
+    if name in HELDOUT_CASES:
+        return HELDOUT_CASES[name]
+    if name in known_scenarios() or (name.endswith(".toml") and FsPath(name).exists()):
+        sc = load_scenario(name)
+        return EvaluationCase(safe_key(sc.name), name, description=sc.title)
+    raise ValueError(f"unknown scenario or case {name!r}; known scenarios: {known_scenarios()}; "
+                     f"held-out cases: {sorted(HELDOUT_CASES)}")
+
+
+def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str, Any]:
+    """Exact simulation of one case with one gain set: its metrics (``metrics.json`` keys)."""
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.sim import simulate
+
+    case = resolve_case(case)
+    sc, path, fm = case.load()
+    result = simulate(sc, gains=gains, path=path, formation=fm, seed=seed)
+    m = compute_metrics(result)
+    m["_result"] = result
+    return m
+
+
+def _f(x):
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, heldout: Iterable,
+                       *, metric: str = METRIC) -> list[dict[str, Any]]:
+    """Paper gains against tuned gains, exact simulation, on training and held-out cases.
+
+    Parameters
+    ----------
+    paper_gains, tuned_gains : GainSet or gain-file name/path
+    train_scenarios : iterable of str or EvaluationCase
+        The cases the gains were tuned on (role "train").
+    heldout : iterable of str or EvaluationCase
+        Cases the tuner never saw (role "held-out").
+    metric : str
+        The metrics key compared (default mean module position error after 5 s).
+
+    Returns
+    -------
+    list of dict
+        One row per case: ``case``, ``role``, ``description``, ``metric``, ``paper``,
+        ``tuned`` (None when not finite), ``paper_diverged``, ``tuned_diverged``,
+        ``paper_max_after_5s_m``, ``tuned_max_after_5s_m``, ``no_worse`` (tuned not diverged and
+        tuned <= paper, or paper diverged).
+    """
+    pg = paper_gains if isinstance(paper_gains, GainSet) else load_gains(paper_gains)
+    tg = tuned_gains if isinstance(tuned_gains, GainSet) else load_gains(tuned_gains)
+    rows = []
+    for role, cases in (("train", train_scenarios), ("held-out", heldout)):
+        for name in cases:
+            case = resolve_case(name)
+            mp, mt = evaluate_case(case, pg), evaluate_case(case, tg)
+            p, t = _f(mp[metric]), _f(mt[metric])
+            no_worse = (not mt["diverged"]) and (mp["diverged"] or (t is not None and p is not None and t <= p + 1e-12))
+            rows.append(dict(case=case.label, role=role, description=case.description, metric=metric,
+                             paper=p, tuned=t, paper_diverged=bool(mp["diverged"]), tuned_diverged=bool(mt["diverged"]),
+                             paper_max_after_5s_m=_f(mp["max_pos_err_after_5s_m"]),
+                             tuned_max_after_5s_m=_f(mt["max_pos_err_after_5s_m"]),
+                             paper_t_end_s=_f(mp["duration_s"]), tuned_t_end_s=_f(mt["duration_s"]),
+                             no_worse=bool(no_worse)))
+    return rows
+
+
+def _cell(x, diverged=False) -> str:
+    text = "-" if x is None else f"{x:.4f}"
+    return text + (" (diverged)" if diverged else "")
+
+
+def format_rows_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The rows of :func:`tuning_report_rows` as a markdown table."""
+    lines = ["| case | role | paper: mean pos err >5 s (m) | tuned: mean pos err >5 s (m) | paper max >5 s (m) | "
+             "tuned max >5 s (m) | tuned no worse |", "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['case']} | {r['role']} | {_cell(r['paper'], r['paper_diverged'])} | "
+                     f"{_cell(r['tuned'], r['tuned_diverged'])} | {_cell(r['paper_max_after_5s_m'])} | "
+                     f"{_cell(r['tuned_max_after_5s_m'])} | {'yes' if r['no_worse'] else 'no'} |")
+    return "\n".join(lines)
+
+
+def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> dict[str, Any]:
+    """``vrs verify`` on a gain set over the region a scenario needs (v_r up to its peak)."""
+    try:
+        from vrs_symbolic import verify
+    except ImportError:  # pragma: no cover
+        return {"available": False}
+    region = verify.OperatingRegion(vr_max=max(float(vr_max), 1e-3), omega_r_max=max(float(omega_r_max), 1e-3))
+    res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=False)
+    d = res.to_dict()
+    return {"available": True, "ok": bool(res.ok), "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max),
+            "omega_r_max_radps": float(omega_r_max),
+            "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]),
+            "violations": [v["message"] for v in res.violations]}
+
+
+def _tuned_files(gains_dir: FsPath) -> list[FsPath]:
+    return sorted(gains_dir.glob("tuned-*.toml"))
+
+
+def report_section(results=None, *, gains_dir: FsPath | None = None) -> str:
+    """REPORT.md section: for every ``gains/tuned-*.toml``, paper vs tuned on its training and
+    held-out cases (exact re-simulation now), the tuner's provenance and ``vrs verify`` on it."""
+    gains_dir = FsPath(gains_dir) if gains_dir is not None else REPO_ROOT / "gains"
+    files = _tuned_files(gains_dir)
+    if not files:
+        return "_No tuned gain set in `gains/` yet (run `vrs tune`)._"
+    paper = load_gains("paper")
+    out = []
+    for path in files:
+        tg = load_gains(path)
+        prov = dict(tg.provenance)
+        train = list(prov.get("cases", prov.get("scenarios", [])))
+        heldout = list(prov.get("heldout", []))
+        out.append(f"### `{path.name}`")
+        out.append("")
+        params = ", ".join(prov.get("params", []))
+        shown = ", ".join(f"{k} = {getattr(tg.module, k):.4g}" for k in prov.get("params", []))
+        out.append(f"Tuned {params} ({shown}) with `{prov.get('method', '?')}` on {', '.join(train) or '?'} "
+                   f"(seeds {prov.get('seeds', '?')}); objective {prov.get('objective', '?')}, weights "
+                   f"w_effort = {prov.get('w_effort', '?')}, w_rate = {prov.get('w_rate', '?')}. Objective (exact "
+                   f"re-simulation) {prov.get('objective_before_exact', '?')} with the start gains -> "
+                   f"{prov.get('objective_after_exact', '?')} tuned; optimisation wall time "
+                   f"{prov.get('optimisation_wall_time_s', '?')} s.")
+        out.append("")
+        try:
+            rows = tuning_report_rows(paper, tg, train, heldout)
+            out.append(format_rows_markdown(rows))
+        except Exception as exc:  # a report must not die on one stale gain file
+            out.append(f"_could not re-simulate: {exc}_")
+        out.append("")
+        checks = prov.get("verify", {})
+        if checks:
+            out.append(f"`vrs verify` on the tuned gains (at the tuning time): {checks}")
+            out.append("")
+    return "\n".join(out)

@@ -1,0 +1,197 @@
+"""Stability at the control rate as smooth constraints on the gains (what ``vrs verify`` checks).
+
+The kinematic loop sampled at period T (zero-order hold, ideal velocity tracking) is
+linearised about the reference motion by :func:`vrs_symbolic.verify.linearised_step_function`
+(exact casadi Jacobian of the one-period error map built from the derived error model and
+the law eq (21)); when the verifier is not importable, :func:`own_linearised_step_function`
+builds the same map here from ``pose_error``, ``kinematic_law`` and the module kinematics.
+Either way the law is not re-typed.
+
+The one-period map ``e+ = A_d e`` is asymptotically stable iff every root of the
+characteristic polynomial of A_d lies inside the unit circle. For the cubic
+``z^3 + a2 z^2 + a1 z + a0`` Jury's test gives the necessary and sufficient conditions
+(:func:`jury_margins`)::
+
+    P(1) = 1 + a2 + a1 + a0 > 0,    -P(-1) = 1 - a2 + a1 - a0 > 0,    1 - a0 > 0,    1 + a0 > 0,
+    1 - a0^2 - (a0 a2 - a1) > 0,    1 - a0^2 + (a0 a2 - a1) > 0,
+
+polynomials in the entries of A_d and so smooth functions of the gains: the tuner imposes them
+at a grid of reference speeds up to the scenario's largest module reference speed (plus a
+margin) and a few reference yaw rates. About straight motion they reduce to the analytic
+condition of :func:`vrs_symbolic.verify.analytic_straight_line_condition`:
+``K_x T < 2`` and ``v_r T < min(2 K_th / K_y, 2 / K_th)``.
+
+For the sliding-mode gains two discrete conditions of the nominal loop are added when those
+gains are tuned (they are not in the verifier): inside the boundary layer eq (26) gives
+``s+ = (1 - gamma T / eps) s`` (so ``gamma T / eps < 2`` per channel), and on the surface
+eq (25) gives ``e_c+ = (1 - k_s0 T) e_c`` at small errors (so ``k_s0 T < 2``).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Sequence
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import ModuleGains
+
+__all__ = [
+    "jury_margins",
+    "linearised_step",
+    "own_linearised_step_function",
+    "StabilitySpec",
+    "stability_constraints",
+    "speed_grid",
+]
+
+JURY_LABELS = ("P(1) > 0", "-P(-1) > 0", "1 - a0 > 0", "1 + a0 > 0",
+               "1 - a0^2 - (a0 a2 - a1) > 0", "1 - a0^2 + (a0 a2 - a1) > 0")
+
+
+def jury_margins(A):
+    """Jury's six smooth conditions for a 3x3 matrix: all >= 0 (> 0) iff A is Schur stable.
+
+    Parameters
+    ----------
+    A : casadi SX/MX/DM or numpy array, 3x3
+
+    Returns
+    -------
+    casadi expression (6x1), or numpy (6,) for numeric input
+    """
+    numeric = isinstance(A, np.ndarray)
+    M = ca.DM(A) if numeric else A
+    tr = ca.trace(M)
+    tr2 = ca.trace(ca.mtimes(M, M))
+    a2 = -tr
+    a1 = (tr**2 - tr2) / 2
+    a0 = -ca.det(M)
+    inner = a0 * a2 - a1
+    out = ca.vertcat(1 + a2 + a1 + a0, 1 - a2 + a1 - a0, 1 - a0, 1 + a0, 1 - a0**2 - inner, 1 - a0**2 + inner)
+    return np.asarray(out, float).ravel() if numeric else out
+
+
+@functools.lru_cache(maxsize=None)
+def own_linearised_step_function(substeps: int = 10) -> ca.Function:
+    """``(V_r[2], gains[3], T) -> A_d[3x3]``: the one-period error map linearised at e = 0.
+
+    Built from the toolkit's expressions: the module at the origin, the reference pose q_r = e
+    (so that ``pose_error(q, q_r) = e``), the law eq (21) evaluated once and held (ZOH), both
+    unicycles (eq (15)) integrated over T with RK4 substeps, and the error eq (17) at the end.
+    Used only when :mod:`vrs_symbolic.verify` is not importable.
+    """
+    from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
+    from vrs_symbolic.symbolic.module import kinematics, rk4_step_function
+
+    q, V = ca.SX.sym("q", 3), ca.SX.sym("V", 2)
+    rk4 = rk4_step_function(ca.Function("unicycle", [q, V], [kinematics(q, V)]), "unicycle_rk4")
+    e, V_r, k, T = ca.SX.sym("e", 3), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3), ca.SX.sym("T")
+    q_mod, q_ref = ca.SX.zeros(3), e
+    V_c = kinematic_law(pose_error(q_mod, q_ref, wrap=False), V_r, k[0], k[1], k[2])
+    h = T / substeps
+    for _ in range(int(substeps)):
+        q_mod = rk4(q_mod, V_c, h)
+        q_ref = rk4(q_ref, V_r, h)
+    e_next = pose_error(q_mod, q_ref, wrap=False)
+    A = ca.substitute(ca.jacobian(e_next, e), e, ca.DM.zeros(3))
+    return ca.Function("own_linearised_error_step", [V_r, k, T], [A], ["V_r", "gains", "T"], ["A_d"])
+
+
+def linearised_step():
+    """The linearised one-period map as a callable ``A_d(V_r, gains[3], T)`` and its source."""
+    try:
+        from vrs_symbolic.verify import linearised_step_function
+    except ImportError:  # pragma: no cover - the verifier ships with the toolkit
+        own = own_linearised_step_function()
+        return (lambda V_r, k, T: own(V_r, k, T)), "vrs_symbolic.tune.stability.own_linearised_step_function"
+    fn = linearised_step_function()
+    return (lambda V_r, k, T: fn(V_r, k, T)[0]), "vrs_symbolic.verify.linearised_step_function"
+
+
+def speed_grid(v_max: float, *, margin: float = 0.02, n: int = 6) -> np.ndarray:
+    """Reference speeds at which the conditions are imposed: n points on (0, v_max (1 + margin)].
+
+    The straight-motion conditions tighten monotonically with v_r, so the top speed binds;
+    the lower points guard laws or yaw rates for which that monotonicity fails.
+    """
+    top = float(v_max) * (1.0 + float(margin))
+    return np.linspace(top / n, top, n)
+
+
+@dataclass(frozen=True)
+class StabilitySpec:
+    """Where the sampled-data conditions of one scenario are imposed.
+
+    Parameters
+    ----------
+    label : str
+        Scenario label (messages).
+    dt : float
+        Control period T, s.
+    v_max : float
+        Largest module reference speed of the scenario, m/s.
+    omega_max : float
+        Largest |omega_r| at which the conditions are also imposed (0: straight motion only).
+    speed_margin : float
+        Relative margin above ``v_max`` (the conditions hold strictly at ``v_max``).
+    """
+
+    label: str
+    dt: float
+    v_max: float
+    omega_max: float = 0.0
+    speed_margin: float = 0.02
+    n_speeds: int = 6
+
+    def points(self) -> list[tuple[float, float]]:
+        omegas = [0.0] + ([self.omega_max, -self.omega_max] if self.omega_max > 0 else [])
+        return [(float(v), float(w)) for v in speed_grid(self.v_max, margin=self.speed_margin, n=self.n_speeds)
+                for w in omegas]
+
+
+def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Sequence[str]):
+    """Constraint expressions ``g(gains) >= 0`` and their labels.
+
+    Parameters
+    ----------
+    gains_full : casadi SX/MX (8x1)
+        The ModuleGains vector as a function of the decision variables.
+    specs : sequence of StabilitySpec
+    tuned : sequence of str
+        The tuned gain names: the sliding-mode conditions enter only for the gains they involve.
+
+    Returns
+    -------
+    (casadi expression, list of str, str)
+        Stacked constraints, one label per entry, and the source of the linearisation.
+    """
+    A_fn, source = linearised_step()
+    layout = ModuleGains.layout()
+    idx = {n: i for i, n in enumerate(layout)}
+    g = {n: gains_full[i] for n, i in idx.items()}
+    kin = ca.vertcat(g["K_x"], g["K_y"], g["K_th"])
+    exprs, labels = [], []
+    kinematic_tuned = bool(set(tuned) & {"K_x", "K_y", "K_th"})
+    for spec in specs:
+        if kinematic_tuned:
+            for v, w in spec.points():
+                A = A_fn(ca.DM([v, w]), kin, spec.dt)
+                margins = jury_margins(A)
+                for j, lab in enumerate(JURY_LABELS):
+                    exprs.append(margins[j])
+                    labels.append(f"{spec.label}: sampled kinematic loop at v_r={v:.4g} m/s, omega_r={w:.3g} rad/s, "
+                                  f"T={spec.dt:g} s, Jury {lab}")
+        if {"gamma", "eps_v"} & set(tuned):
+            exprs.append(2 - g["gamma"] * spec.dt / g["eps_v"])
+            labels.append(f"{spec.label}: boundary layer gamma T / eps_v < 2 (T={spec.dt:g} s)")
+        if {"gamma", "eps_w"} & set(tuned):
+            exprs.append(2 - g["gamma"] * spec.dt / g["eps_w"])
+            labels.append(f"{spec.label}: boundary layer gamma T / eps_w < 2 (T={spec.dt:g} s)")
+        if "k_s0" in tuned:
+            exprs.append(2 - g["k_s0"] * spec.dt)
+            labels.append(f"{spec.label}: sliding surface k_s0 T < 2 (T={spec.dt:g} s)")
+    expr = ca.vertcat(*exprs) if exprs else type(gains_full)(0, 1)
+    return expr, labels, source

@@ -1,0 +1,536 @@
+"""Module-gain tuning over simulated trajectories: set-up, optimisation, exact re-evaluation.
+
+:func:`prepare_tuning` turns scenario names, gain names and options into a
+:class:`TuningSetup`: the cases (scenario x noise seed), the compiled unrolled objectives, the
+stability constraints at each scenario's control rate and reference speeds, the bounds, and a
+feasible start (the initial gains projected into the stable set). :func:`run_tuning` optimises
+it with ipopt or CMA-ES (:mod:`vrs_symbolic.tune.core`) and re-simulates the result with the
+exact laws; :func:`tune` does both.
+
+Decision variables are the logarithms of the tuned gains: gains stay positive, and a step
+means the same relative change for a gain of 0.01 and one of 10.
+"""
+
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import GainSet, ModuleGains, load_gains, save_gains
+from vrs_symbolic.tune import core
+from vrs_symbolic.tune.evaluate import resolve_case, safe_key, verify_summary
+from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase, build_case, exact_case_cost
+from vrs_symbolic.tune.stability import StabilitySpec, stability_constraints
+
+__all__ = [
+    "DEFAULT_BOUNDS",
+    "parse_params",
+    "parse_bounds",
+    "parse_seeds",
+    "TuningSetup",
+    "TuneResult",
+    "prepare_tuning",
+    "run_tuning",
+    "tune",
+]
+
+#: Default search box of each ModuleGains entry (the tuner works on log gains, so > 0).
+DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
+    "K_x": (0.01, 20.0),
+    "K_y": (0.01, 50.0),
+    "K_th": (0.01, 20.0),
+    "k_s0": (1e-4, 10.0),
+    "k_s1": (1e-5, 1.0),
+    "gamma": (1e-3, 50.0),
+    "eps_v": (1e-3, 5.0),
+    "eps_w": (1e-3, 5.0),
+}
+START_MARGIN = 1e-3  # the start satisfies every constraint by this much (strictly inside)
+
+
+def parse_params(params) -> tuple[str, ...]:
+    """Tuned gain names from ``"K_x,K_y,K_th"`` or a sequence; checked against ModuleGains.
+
+    Raises
+    ------
+    ValueError
+        Empty, unknown (the known names are listed) or repeated names.
+    """
+    if isinstance(params, str):
+        names = [p.strip() for p in params.split(",") if p.strip()]
+    else:
+        names = [str(p).strip() for p in (params or [])]
+    known = ModuleGains.layout()
+    if not names:
+        raise ValueError(f"--params: no gain named; choose among the ModuleGains fields {', '.join(known)}")
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise ValueError(f"--params: unknown gain name(s) {', '.join(unknown)}; known ModuleGains fields: {', '.join(known)}")
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ValueError(f"--params: repeated gain name(s) {', '.join(dup)}")
+    return tuple(names)
+
+
+def parse_bounds(text, params: Sequence[str]) -> dict[str, tuple[float, float]]:
+    """Bounds of the tuned gains: the defaults, updated by ``"K_th=0.1:3,K_y=0.5:10"`` or a dict.
+
+    Raises
+    ------
+    ValueError
+        Malformed entry, a name not being tuned, non-positive or empty interval.
+    """
+    bounds = {p: DEFAULT_BOUNDS[p] for p in params}
+    if text is None or text == "":
+        items = {}
+    elif isinstance(text, Mapping):
+        items = dict(text)
+    else:
+        items = {}
+        for part in str(text).split(","):
+            part = part.strip()
+            if not part:
+                continue
+            if "=" not in part or ":" not in part.split("=", 1)[1]:
+                raise ValueError(f"--bounds: expected NAME=LOW:HIGH entries separated by commas, got {part!r}")
+            name, rng = part.split("=", 1)
+            lo, hi = rng.split(":", 1)
+            try:
+                items[name.strip()] = (float(lo), float(hi))
+            except ValueError:
+                raise ValueError(f"--bounds: {part!r}: LOW and HIGH must be numbers") from None
+    for name, (lo, hi) in items.items():
+        if name not in params:
+            raise ValueError(f"--bounds: {name!r} is not among the tuned gains (--params {','.join(params)})")
+        lo, hi = float(lo), float(hi)
+        if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+            raise ValueError(f"--bounds: {name}: expected 0 < LOW < HIGH (the tuner keeps gains positive), got {lo}:{hi}")
+        bounds[name] = (lo, hi)
+    return bounds
+
+
+def parse_seeds(text) -> list[int] | None:
+    """``"1,2,3"`` -> [1, 2, 3]; None or "" -> None (each scenario's own seed)."""
+    if text is None or text == "":
+        return None
+    if isinstance(text, (list, tuple)):
+        return [int(s) for s in text]
+    try:
+        return [int(s) for s in str(text).split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds: expected comma-separated integers, got {text!r}") from None
+
+
+@dataclass
+class TuningSetup:
+    """Everything :func:`run_tuning` needs, built once (the benchmark runs both methods on it)."""
+
+    params: tuple[str, ...]
+    base_gains: GainSet
+    case_names: list[str]
+    cases: list[TuningCase]
+    spec: ObjectiveSpec
+    stability: list[StabilitySpec]
+    stability_source: str
+    bounds: dict[str, tuple[float, float]]
+    problem: core.Problem
+    theta_initial: np.ndarray  # log of the initial gains (clipped into the bounds)
+    theta_start: np.ndarray  # projected into the stable set
+    evaluators: list[CaseEvaluator]
+    timings: dict[str, float] = field(default_factory=dict)
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def gains_vector(self, theta) -> np.ndarray:
+        full = self.base_gains.module.to_vector()
+        full[[ModuleGains.layout().index(p) for p in self.params]] = np.exp(np.asarray(theta, float))
+        return full
+
+    def gains_dict(self, theta) -> dict[str, float]:
+        return dict(zip(self.params, np.exp(np.asarray(theta, float)).tolist()))
+
+    def gain_set(self, theta, provenance: Mapping[str, Any] | None = None, source: str = "vrs tune") -> GainSet:
+        import dataclasses
+
+        gs = self.base_gains.with_module_gains(**self.gains_dict(theta))
+        return dataclasses.replace(gs, provenance=dict(provenance or {}), source=source)
+
+
+@dataclass
+class TuneResult:
+    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures."""
+
+    setup: TuningSetup
+    optimization: core.OptimizationResult
+    gains: GainSet  # tuned gains with provenance
+    exact: list[dict[str, Any]]  # per case: label, J and metrics for the initial, start and tuned gains
+    wall_time_s: float
+
+    @property
+    def interrupted(self) -> bool:
+        return self.optimization.interrupted
+
+
+def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_quantile: float, speed_margin: float,
+                             omega_r_max: float) -> StabilitySpec:
+    speeds = np.concatenate([c.reference_speed.ravel() for c in cases])
+    rates = np.concatenate([c.reference_yaw_rate.ravel() for c in cases])
+    v_max = float(np.quantile(speeds, speed_quantile)) if speeds.size else 0.0
+    if not v_max > 0:
+        raise ValueError(f"scenario {label!r}: the module reference speed never exceeds 0, so the sampled-data "
+                         "stability conditions cannot be imposed")
+    omega = float(min(omega_r_max, np.max(np.abs(rates)))) if rates.size else 0.0
+    return StabilitySpec(label=label, dt=cases[0].dt, v_max=v_max, omega_max=omega, speed_margin=speed_margin)
+
+
+def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bounds=None,
+                   spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
+                   omega_r_max: float = 1.0, backend: str = "compiled", gradients: bool = True,
+                   progress_stream=None) -> TuningSetup:
+    """Build the tuning problem (module doc). Checks the input before any expensive step.
+
+    Parameters
+    ----------
+    scenarios : sequence of str or EvaluationCase
+        Training cases: scenario names or held-out labels (:func:`resolve_case`).
+    params : str or sequence of str
+        Tuned ModuleGains names.
+    gains : GainSet or gain-file name, optional
+        Initial gains and everything not tuned (default: the first scenario's gain set).
+    seeds : sequence of int, optional
+        Noise seeds for scenarios with noise (default: each scenario's own).
+    bounds : str or mapping, optional
+        See :func:`parse_bounds`.
+    spec : ObjectiveSpec
+    speed_quantile : float
+        The stability conditions are imposed up to this quantile of the module reference speeds
+        (1: the largest) of each scenario.
+    speed_margin : float
+        ... times (1 + speed_margin).
+    omega_r_max : float
+        ... and at the reference yaw rates 0 and +-min(omega_r_max, the scenario's largest).
+    backend : {"compiled", "vm"}
+    gradients : bool
+        Prepare the gradient Functions (ipopt).
+
+    Raises
+    ------
+    ValueError
+        Empty scenario list, unknown names, VRS-only scenarios, bad bounds, and
+        :class:`~vrs_symbolic.tune.core.InfeasibleBoundsError` when the bounds exclude every
+        gain that keeps the loop stable.
+    """
+    t0 = time.perf_counter()
+    spec = spec or ObjectiveSpec()
+    names = list(scenarios or [])
+    if not names:
+        raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios: "
+                         "e.g. fig9, fig10)")
+    params = parse_params(params)
+    bounds = parse_bounds(bounds, params)
+    if not (0 < speed_quantile <= 1):
+        raise ValueError(f"--speed-quantile: expected a number in (0, 1], got {speed_quantile!r}")
+    if not (speed_margin >= 0 and math.isfinite(speed_margin)):
+        raise ValueError(f"--speed-margin: expected a number >= 0, got {speed_margin!r}")
+    seeds = parse_seeds(seeds)
+    eval_cases = [resolve_case(n) for n in names]
+    labels = [c.label for c in eval_cases]
+    dup = sorted({lab for lab in labels if labels.count(lab) > 1})
+    if dup:
+        raise ValueError(f"--scenario: repeated {dup}")
+    if gains is None:
+        gains = load_scenario_gains(eval_cases[0])
+    base = gains if isinstance(gains, GainSet) else load_gains(gains)
+    # cases: one per scenario, times the seeds for scenarios with noise
+    cases: list[TuningCase] = []
+    per_scenario: dict[str, list[TuningCase]] = {}
+    for ec in eval_cases:
+        sc, path, fm = ec.load()
+        if sc.formation is None and fm is None:
+            raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there are no module gains to tune "
+                             "on it; pick a coordinated-motion scenario (e.g. fig9, fig10)")
+        overridden = sorted(set(sc.overrides.get("module", {})) & set(params))
+        if overridden:
+            raise ValueError(f"scenario {sc.name!r} overrides the tuned gain(s) {overridden} itself; tuning them on it "
+                             "would have no effect")
+        case_seeds = (seeds or [sc.seed]) if sc.speed_noise_mps > 0 else [sc.seed]
+        per_scenario[ec.label] = []
+        for s in case_seeds:
+            label = ec.label + (f"-seed{s}" if sc.speed_noise_mps > 0 else "")
+            case = build_case(sc, seed=s, gains=base, path=path, formation=fm, label=label)
+            cases.append(case)
+            per_scenario[ec.label].append(case)
+    for case in cases:
+        case.weights(spec)  # fails early if the horizon has no step after the settling time
+    t_cases = time.perf_counter() - t0
+    stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
+                                     omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
+    # constraints as a casadi Function of the log gains
+    theta = ca.SX.sym("log_gains", len(params))
+    full = ca.SX(base.module.to_vector())
+    layout = ModuleGains.layout()
+    for j, p in enumerate(params):
+        full[layout.index(p)] = ca.exp(theta[j])
+    g_expr, g_labels, source = stability_constraints(full, stab, params)
+    constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
+    lower = np.log([bounds[p][0] for p in params])
+    upper = np.log([bounds[p][1] for p in params])
+    initial = np.array([getattr(base.module, p) for p in params], float)
+    theta_initial = np.clip(np.log(np.maximum(initial, bounds_lower_floor(bounds, params))), lower, upper)
+
+    def show(th):
+        return dict(zip(params, np.exp(np.asarray(th, float)).tolist()))
+
+    # the feasibility problem first: it is cheap and decides whether optimising makes sense
+    probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
+                         constraint_labels=g_labels, display=show)
+    t1 = time.perf_counter()
+    theta_start = _project_start(probe, theta_initial, stab, bounds, params)
+    t_projection = time.perf_counter() - t1
+    # the unrolled objectives (compiled; cached by graph, so a second run starts at once)
+    t2 = time.perf_counter()
+    evaluators = [CaseEvaluator(c, spec, backend=backend, gradients=gradients) for c in cases]
+    t_compile = time.perf_counter() - t2
+    idx = [layout.index(p) for p in params]
+    base_vec = base.module.to_vector()
+
+    def gains_vec(th):
+        v = base_vec.copy()
+        v[idx] = np.exp(np.asarray(th, float))
+        return v
+
+    def costs(th):
+        g = gains_vec(th)
+        return np.array([ev.cost(g) for ev in evaluators])
+
+    def costs_and_jacobian(th):
+        g = gains_vec(th)
+        values, rows = [], []
+        for ev in evaluators:
+            J, dJ = ev.cost_and_gradient(g)
+            values.append(J)
+            rows.append(dJ[idx] * g[idx])  # chain rule through gain = exp(theta)
+        return np.array(values), np.vstack(rows)
+
+    problem = core.Problem(names=params, lower=lower, upper=upper, costs=costs,
+                           costs_and_jacobian=costs_and_jacobian if gradients else None, constraints=constraints,
+                           constraint_labels=g_labels, aggregate=spec.aggregate, display=show,
+                           case_labels=[c.label for c in cases])
+    timings = dict(cases_s=t_cases, projection_s=t_projection, compile_s=t_compile, setup_s=time.perf_counter() - t0)
+    options = dict(speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max, backend=backend,
+                   seeds=seeds)
+    return TuningSetup(params=params, base_gains=base, case_names=labels, cases=cases, spec=spec, stability=stab,
+                       stability_source=source, bounds=bounds, problem=problem, theta_initial=theta_initial,
+                       theta_start=theta_start, evaluators=evaluators, timings=timings, options=options)
+
+
+def bounds_lower_floor(bounds, params) -> np.ndarray:
+    return np.array([bounds[p][0] for p in params], float)
+
+
+def load_scenario_gains(case) -> GainSet:
+    sc, _, _ = case.load()
+    return load_gains(sc.gains)
+
+
+def _project_start(probe: core.Problem, theta_initial, stab, bounds, params) -> np.ndarray:
+    """Initial log gains moved into the stable set (strictly inside if possible)."""
+    if probe.constraints is None:
+        return theta_initial
+    try:
+        return core.project_into_feasible(probe, theta_initial, margin=START_MARGIN)
+    except core.InfeasibleBoundsError:
+        pass
+    try:
+        return core.project_into_feasible(probe, theta_initial, margin=0.0)
+    except core.InfeasibleBoundsError as exc:
+        where = "; ".join(f"{s.label}: T = {s.dt:g} s, reference speeds up to {s.v_max:.4g} m/s (+{100 * s.speed_margin:g} %)"
+                          + (f", |omega_r| up to {s.omega_max:.3g} rad/s" if s.omega_max > 0 else "") for s in stab)
+        box = ", ".join(f"{p} in [{bounds[p][0]:g}, {bounds[p][1]:g}]" for p in params)
+        raise core.InfeasibleBoundsError(
+            f"the bounds exclude every stable gain: no gains with {box} keep the sampled loop stable ({where}); "
+            f"about straight motion vrs verify's condition is K_x T < 2 and v_r T < min(2 K_th / K_y, 2 / K_th). "
+            f"{str(exc).split(': ', 1)[-1]}") from None
+
+
+def _versions() -> dict[str, str]:
+    import cma
+
+    from vrs_symbolic import __version__
+
+    return {"vrs_symbolic": __version__, "casadi": ca.__version__, "numpy": np.__version__, "cma": cma.__version__,
+            "python": platform.python_version()}
+
+
+def _exact_evaluation(setup: TuningSetup, gain_sets: Mapping[str, GainSet]) -> list[dict[str, Any]]:
+    """Exact simulation of every case with each named gain set: J and the headline metrics."""
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.sim import simulate
+
+    rows = []
+    for case in setup.cases:
+        row: dict[str, Any] = {"case": case.label}
+        for key, gs in gain_sets.items():
+            res = simulate(case.scenario, gains=gs, path=case.path_override, formation=case.formation_override,
+                           seed=case.seed)
+            m = compute_metrics(res)
+            J = exact_case_cost(res, case, setup.spec)
+            row[key] = {"J": J["J"], "tracking": J["tracking"], "effort": J["effort"], "rate": J["rate"],
+                        "mean_pos_err_after_5s_m": m["mean_pos_err_after_5s_m"],
+                        "max_pos_err_after_5s_m": m["max_pos_err_after_5s_m"], "diverged": bool(m["diverged"]),
+                        "t_end_s": m["duration_s"]}
+        rows.append(row)
+    return rows
+
+
+def _aggregate(setup: TuningSetup, values: Sequence[float]) -> float:
+    values = np.asarray(values, float)
+    if not np.all(np.isfinite(values)):
+        return math.inf
+    return float(values.mean() if setup.spec.aggregate == "mean" else values.max())
+
+
+def _num(x) -> float | str:
+    if x is None:
+        return "none"
+    return float(x)
+
+
+def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: str, *, exact=None,
+                     heldout: Sequence[str] = (), verify_results: Mapping[str, Any] | None = None,
+                     started: str = "", wall_time_s: float = 0.0, command: str = "") -> dict[str, Any]:
+    """The ``[provenance]`` table of a tuned gain file (strings, numbers, flat lists, one nesting)."""
+    spec = setup.spec
+    prov: dict[str, Any] = {
+        "tool": "vrs tune",
+        "command": command,
+        "started": started,
+        "method": method,
+        "params": list(setup.params),
+        "cases": list(setup.case_names),
+        "case_runs": [c.label for c in setup.cases],
+        "seeds": sorted({c.seed for c in setup.cases}),
+        "heldout": list(heldout),
+        "base_gains": str(setup.base_gains.source),
+        "base_gains_digest": setup.base_gains.digest(),
+        "objective": spec.describe(),
+        "loss": spec.loss,
+        "error_cap_m": spec.error_cap_m,
+        "w_effort": spec.w_effort,
+        "w_rate": spec.w_rate,
+        "aggregate": spec.aggregate,
+        "settle_s": spec.settle_s,
+        "horizon_s": _num(spec.horizon_s),
+        "optimisation_plant_substeps": _num(spec.substeps),
+        "optimisation_sign_width": _num(spec.sign_width),
+        "stability_constraint": f"Jury conditions of the linearised sampled kinematic loop ({setup.stability_source}) "
+                                f"at {setup.stability[0].n_speeds} reference speeds up to the scenario's "
+                                f"{setup.options['speed_quantile']:g}-quantile module reference speed "
+                                f"x (1 + {setup.options['speed_margin']:g}), omega_r in {{0, +-min({setup.options['omega_r_max']:g}, "
+                                "scenario max)}; sliding-mode gamma T/eps < 2, k_s0 T < 2 when tuned",
+        "stability_vr_max_mps": {s.label: s.v_max for s in setup.stability},
+        "stability_omega_r_max_radps": {s.label: s.omega_max for s in setup.stability},
+        "stability_rate_hz": {s.label: 1.0 / s.dt for s in setup.stability},
+        "bounds": {p: [lo, hi] for p, (lo, hi) in setup.bounds.items()},
+        "initial_gains": {p: float(getattr(setup.base_gains.module, p)) for p in setup.params},
+        "start_gains": setup.gains_dict(setup.theta_start),
+        "objective_before": float(opt.value0),
+        "objective_after": float(opt.value),
+        "objective_note": "objective_before/after: the optimisation's unrolled model at the projected start and the "
+                          "result; *_exact: re-simulated with the exact laws and the scenarios' own rates",
+        "status": opt.status,
+        "interrupted": bool(opt.interrupted),
+        "iterations": int(opt.iterations),
+        "evaluations": int(opt.n_evaluations),
+        "gradient_evaluations": int(opt.n_gradients),
+        "optimisation_wall_time_s": round(float(opt.wall_time_s), 3),
+        "setup_wall_time_s": round(float(setup.timings.get("setup_s", 0.0)), 3),
+        "wall_time_s": round(float(wall_time_s), 3),
+        "versions": _versions(),
+    }
+    if exact is not None:
+        for key, tag in (("initial", "initial"), ("start", "start"), ("tuned", "after")):
+            js = [row[key]["J"] for row in exact]
+            prov[f"objective_{tag}_exact" if tag != "initial" else "objective_initial_gains_exact"] = _aggregate(setup, js)
+        prov["objective_before_exact"] = prov["objective_start_exact"]
+        for key in ("initial", "tuned"):
+            prov[f"mean_pos_err_after_5s_m_{key}"] = {safe_key(r["case"]): _num(r[key]["mean_pos_err_after_5s_m"])
+                                                     for r in exact}
+            prov[f"diverged_{key}"] = {safe_key(r["case"]): bool(r[key]["diverged"]) for r in exact}
+    else:
+        prov["exact_evaluation"] = "pending (interrupted before the re-simulation)"
+    if verify_results:
+        prov["verify"] = {safe_key(k): (v if isinstance(v, (bool, int, float, str)) else str(v))
+                          for k, v in verify_results.items()}
+    return prov
+
+
+def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | None = None, tol: float | None = None,
+               time_limit_s: float | None = None, progress: bool | core.Progress = True, stop: core.StopRequest | None = None,
+               target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
+               max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
+               heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
+               command: str = "") -> TuneResult:
+    """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
+
+    With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
+    the re-simulation still leaves the best gains on disk) and again with the exact figures.
+    """
+    t0 = time.perf_counter()
+    started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    if max_iter is None:
+        max_iter = 100 if method == "ipopt" else 300
+    if tol is None:
+        tol = 1e-8 if method == "ipopt" else 1e-9
+    if isinstance(progress, bool):
+        progress = core.Progress(method, enabled=progress)
+    opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
+                        time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
+                        popsize=popsize, max_evaluations=max_evaluations, seed=seed)
+    prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
+                            wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
+    tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
+    if out is not None:
+        save_gains(tuned, out)
+    exact: list[dict[str, Any]] = []
+    if evaluate_exact:
+        initial = setup.base_gains
+        start = setup.gain_set(setup.theta_start)
+        exact = _exact_evaluation(setup, {"initial": initial, "start": start, "tuned": tuned})
+        verify_results = {}
+        if run_verify:
+            for s in setup.stability:
+                v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
+                if v.get("available"):
+                    verify_results[f"{s.label}_ok"] = v["ok"]
+                    verify_results[f"{s.label}_max_stable_vr_mps"] = v["max_stable_vr_mps"]
+                    verify_results[f"{s.label}_region_vr_max_mps"] = v["vr_max_mps"]
+                    if v["violations"]:
+                        verify_results[f"{s.label}_violation"] = v["violations"][0]
+        prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
+                                started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
+                                command=command)
+        tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
+        if out is not None:
+            save_gains(tuned, out)
+    return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact,
+                      wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0))
+
+
+def tune(scenarios, params, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
+         spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
+         omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
+    """:func:`prepare_tuning` then :func:`run_tuning` (see both for the parameters)."""
+    if method not in core.METHODS:
+        raise ValueError(f"--method: expected one of {core.METHODS}, got {method!r}")
+    setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
+                           speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
+                           backend=backend, gradients=(method == "ipopt"))
+    return run_tuning(setup, method=method, **run_kwargs)
