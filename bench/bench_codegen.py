@@ -189,6 +189,21 @@ def m4_figures() -> dict:
                                      for s in d["symbols"]["undefined"][o] if not s.startswith("vrs_")})}
 
 
+def closed_loop_inputs(module_step: ca.Function, n: int) -> list[np.ndarray]:
+    """The inputs module_step sees in a closed loop (one module on a circle, 10 Hz): a smooth
+    stream like the one on the vehicle, where consecutive calls take the same branches."""
+    from vrs_symbolic.codegen.closed_loop import circle_closed_loop
+
+    log: list[list[np.ndarray]] = []
+
+    def recording_step(*args):
+        log.append([np.asarray(a, float).ravel().copy() for a in args[:7]] + [np.array([args[7]], float)])
+        return module_step(*args)
+
+    circle_closed_loop(recording_step, steps=n)
+    return [np.vstack([row[i] for row in log]) for i in range(8)]
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--calls", type=int, default=200_000, help="C calls per timing run")
@@ -205,30 +220,40 @@ def main(argv=None) -> int:
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"vrs codegen benchmark: module_step, host cc -O2, median of {args.repeats} runs of {args.calls} calls "
-          f"over {N_DISTINCT} random inputs (load average {load:.2f}: timings on a shared host vary)")
+          f"cycling over {N_DISTINCT} inputs (load average {load:.2f}: timings on a shared host vary)")
+    stream = closed_loop_inputs(module_step, N_DISTINCT)
     with tempfile.TemporaryDirectory(prefix="vrs_bench_") as tmp:
         for precision in ("double", "float"):
             prec_inputs = par.round_to_float(inputs) if precision == "float" else inputs
-            c = time_c(precision, prec_inputs, args.calls, args.repeats, Path(tmp))
-            figures["host"][precision] = c
+            figures["host"][precision] = time_c(precision, prec_inputs, args.calls, args.repeats, Path(tmp))
+            prec_stream = par.round_to_float(stream) if precision == "float" else stream
+            figures["host"][precision + "_closed_loop"] = time_c(precision, prec_stream, args.calls, args.repeats,
+                                                                 Path(tmp))
         py = time_casadi(module_step, inputs, max(5, args.repeats // 2))
     figures["host"]["casadi"] = py
     figures["host"]["load_average"] = load
-    c_double = figures["host"]["double"]["module_step"]
-    print(f"  {'path':<44} {'ns/eval':>10} {'/ C double':>11}   (fastest run)")
+    c_double = figures["host"]["double_closed_loop"]["module_step"]
+    print(f"  {'path':<48} {'ns/eval':>10} {'/ C':>8}   (fastest run)   [/ C: ratio to the first row]")
     host = figures["host"]
-    rows = [("C vrs_module_step (double)", c_double, host["double"]["module_step_min"]),
-            ("C vrs_module_update, wrapper (double)", host["double"]["module_update"], host["double"]["module_update_min"]),
-            ("C vrs_module_step (float)", host["float"]["module_step"], host["float"]["module_step_min"]),
-            ("C vrs_module_update, wrapper (float)", host["float"]["module_update"], host["float"]["module_update_min"]),
+    loop_d, loop_f = host["double_closed_loop"], host["float_closed_loop"]
+    rows = [("C vrs_module_step (double), closed-loop stream", loop_d["module_step"], loop_d["module_step_min"]),
+            ("C vrs_module_update (double), closed-loop", loop_d["module_update"], loop_d["module_update_min"]),
+            ("C vrs_module_step (float), closed-loop stream", loop_f["module_step"], loop_f["module_step_min"]),
+            ("C vrs_module_update (float), closed-loop", loop_f["module_update"], loop_f["module_update_min"]),
+            ("C vrs_module_step (double), random inputs", c_double, host["double"]["module_step_min"]),
+            ("C vrs_module_update (double), random inputs", host["double"]["module_update"], host["double"]["module_update_min"]),
+            ("C vrs_module_step (float), random inputs", host["float"]["module_step"], host["float"]["module_step_min"]),
+            ("C vrs_module_update (float), random inputs", host["float"]["module_update"], host["float"]["module_update_min"]),
             ("CasADi from Python, one call, numpy args", py["python_call"], None),
             ("CasADi from Python, one call, DM args", py["python_call_dm"], None),
             ("CasADi Function.map(10^5), per evaluation", py["map_1e5"], None)]
     for label, ns, fastest in rows:
         extra = f"   ({fastest:.1f})" if fastest is not None else ""
-        print(f"  {label:<44} {ns:>10.1f} {ns / c_double:>10.1f}x{extra}")
+        print(f"  {label:<48} {ns:>10.1f} {ns / c_double:>7.1f}x{extra}")
     verdict = "met" if c_double <= HOST_TARGET_NS else "MISSED"
-    print(f"  target module_step <= {HOST_TARGET_NS:.0f} ns per call: {verdict}")
+    worst = figures["host"]["double"]["module_step"]
+    print(f"  target module_step <= {HOST_TARGET_NS:.0f} ns per call (double, closed-loop stream): {verdict}; "
+          f"random inputs (branch mispredictions in libm and sign()): {worst:.1f} ns")
     m4 = m4_figures()
     figures["m4"] = m4
     print("Cortex-M4F (arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os), float profile:")

@@ -82,6 +82,7 @@ def compute_metrics(result) -> dict:
                      "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping},
         "seed": sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
+        "stick_slip_amplitude": sc.stick_slip_amplitude,
         "control_rate_hz": sc.control_rate_hz,
         "plant_rate_hz": sc.plant_rate_hz,
         "path": getattr(result.path, "name", "path"),

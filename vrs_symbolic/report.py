@@ -184,6 +184,23 @@ def formation_findings(results) -> str:
         out.append(f"- exp1 (simulated stand-in of experiment 1): mean position error {me['mean_pos_err_m']:.4f} m (paper: "
                    f"0.022 m measured), mean speed error {me['mean_speed_err_mps']:+.4f} m/s (paper: -0.051 m/s). The "
                    "path with sharp corners is our stand-in; the paper shows its path only as a figure.")
+    if "exp2" in results:
+        r2, m2 = results["exp2"]
+        out.append(f"- exp2 (simulated stand-in of experiment 2, stick-slip ground): mean position error "
+                   f"{m2['mean_pos_err_m']:.4f} m (paper: 0.053 m measured), mean speed error "
+                   f"{m2['mean_speed_err_mps']:+.4f} m/s (paper: -0.024 m/s). Sensitivity to the ground model "
+                   "(the paper gives none), same seed:")
+        out.append("")
+        out.append("  | resistance multiplier range | mean position error (m) | max (m) | diverged |")
+        out.append("  |---|---|---|---|")
+        for amp in (0.0, 0.25, 0.5, 1.0):
+            m = compute_metrics(simulate(r2.scenario.replace(stick_slip_amplitude=amp)))
+            out.append(f"  | [1, {1 + amp:g}] | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | {_fmt(m['diverged'])} |")
+        out.append("")
+        out.append("  The sliding-mode layer absorbs a resistance mismatch only while the acceleration it causes stays "
+                   "below gamma (see the verification section): beyond that the tracking error grows with the "
+                   "ground variation, so the paper's claim that flat and dirt ground give similar errors depends on "
+                   "ground variations small enough for gamma = 2.1.")
     return "\n".join(out)
 
 

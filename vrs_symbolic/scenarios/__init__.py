@@ -26,7 +26,7 @@ from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "path", "vrs", "modules", "noise", "overrides", "claims"}
+             "path", "vrs", "modules", "noise", "ground", "overrides", "claims"}
 
 
 @dataclass(frozen=True)
@@ -75,6 +75,8 @@ class Scenario:
     module_initial_poses: tuple[tuple[float, float, float], ...] | None = None
     speed_noise_mps: float = 0.0
     seed: int = 0
+    stick_slip_amplitude: float = 0.0  # resistance multiplier drawn uniform in [1, 1 + amplitude] ...
+    stick_slip_hold_s: float = 0.5  # ... per module, held this long (uneven ground, Sec. 4.3)
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
@@ -97,6 +99,10 @@ class Scenario:
             need(getattr(self, attr) in allowed, f"{attr} must be one of {allowed}, got {getattr(self, attr)!r}")
         need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
              f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
+        need(math.isfinite(self.stick_slip_amplitude) and self.stick_slip_amplitude >= 0,
+             f"ground.stick_slip_amplitude must be >= 0, got {self.stick_slip_amplitude!r}")
+        need(math.isfinite(self.stick_slip_hold_s) and self.stick_slip_hold_s > 0,
+             f"ground.stick_slip_hold_s must be > 0, got {self.stick_slip_hold_s!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
 
     @property
@@ -132,6 +138,10 @@ class Scenario:
             poses = tuple(tuple(vector(p, 3, where=f"scenario {name!r} modules.initial_poses[{i}]"))
                           for i, p in enumerate(modules["initial_poses"]))
         noise = dict(data.get("noise", {}))
+        ground = dict(data.get("ground", {}))
+        unknown_ground = sorted(set(ground) - {"stick_slip_amplitude", "stick_slip_hold_s"})
+        if unknown_ground:
+            raise ParamError(f"scenario {name!r}: unknown [ground] key(s) {unknown_ground}")
         claims = tuple(Claim(**c) for c in data.get("claims", []))
         kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
                                                      "resolution", "mapping") if k in data}
@@ -150,6 +160,8 @@ class Scenario:
             module_initial_poses=poses,
             speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"scenario {name!r} noise.speed_uniform_mps"),
             seed=int(noise.get("seed", 0)),
+            stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"scenario {name!r} ground.stick_slip_amplitude"),
+            stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"scenario {name!r} ground.stick_slip_hold_s"),
             overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
             claims=claims, source=source, **kwargs,
         )

@@ -114,10 +114,15 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         if sc.speed_noise_mps > 0:
             noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, fm.n_modules))
         vrs_vel = np.column_stack([vrs["v"], vrs["omega"]])
+        resistance = None
+        if sc.stick_slip_amplitude > 0:  # piecewise-constant random ground resistance per module
+            hold = max(1, int(round(sc.stick_slip_hold_s / sc.dt)))
+            draws = rng.uniform(1.0, 1.0 + sc.stick_slip_amplitude, size=(K // hold + 1, fm.n_modules))
+            resistance = np.repeat(draws, hold, axis=0)[:K]
         result.modules = simulate_modules(
             vrs.pose, vrs_vel, fm.slots(), X0, gains=gs.module, model=gs.model, plant=gs.plant_model,
             admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
             resolution=sc.resolution, mapping=sc.mapping, noise=noise, divergence_bound_m=sc.divergence_bound_m,
-            module_loop=module_loop, backend=backend, module_step=module_step)
+            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=resistance)
     result.wall_time_s = time.perf_counter() - t0
     return result

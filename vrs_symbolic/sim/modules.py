@@ -49,7 +49,8 @@ def formation_step_function(n_modules: int, omega_r: str = "vrs", resolution: st
     ``R[2xN]`` reference states (held th_r, admittance v_a), ``q_F[3]``, ``V_F[2]``,
     ``force[2xN]`` (F_ext, phi), ``noise[2xN]`` (added to the measured v, omega),
     ``slots[2xN]``, ``gains[8]``, ``model[13]`` (nominal, for the controller),
-    ``plant[13]`` (plant parameters), ``admittance[2]``, ``dt``.
+    ``plant[13xN]`` (plant parameters of each module; a single column is broadcast),
+    ``admittance[2]``, ``dt``.
     Outputs: ``X_next``, ``C_next``, ``R_next`` and the log of this period
     ``q_r[3xN]``, ``V_r[2xN]``, ``e[3xN]``, ``V_c[2xN]``, ``s[2xN]``, ``tau[2xN]``, ``tau_cmd[2xN]``.
     """
@@ -60,7 +61,7 @@ def formation_step_function(n_modules: int, omega_r: str = "vrs", resolution: st
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
     force, noise, slots = ca.MX.sym("force", 2, N), ca.MX.sym("noise", 2, N), ca.MX.sym("slots", 2, N)
     gains, model = ca.MX.sym("gains", ModuleGains.size()), ca.MX.sym("model", ModelParams.size())
-    plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size(), N), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
     q_r, V_r, R_next = refN(q_F, V_F, slots, force, R, adm, dt, V_HOLD)
     V_meas = X[3:5, :] + noise
     tau, C_next, V_c, e, s, tau_cmd = ctrlN(X[0:3, :], V_meas, q_r, V_r, C, gains, model, dt)
@@ -98,7 +99,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
                      admittance: AdmittanceParams, dt: float, substeps: int, omega_r: str = "vrs",
                      resolution: str = "exact", mapping: str = "model", noise=None, force=None,
                      th_r0=None, divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
-                     module_step=None) -> ModuleTrajectory:
+                     module_step=None, resistance_scale=None) -> ModuleTrajectory:
     """Simulate N modules tracking the VRS motion given at the control instants.
 
     Parameters
@@ -113,6 +114,8 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
     module_loop : "map" (one mapped, compiled Function per period) or "python"
     module_step : a callable with the signature of ``module_step`` replacing the casadi
         controller (only with ``module_loop="python"``), e.g. the generated C.
+    resistance_scale : (K, N) or None; multiplies each module's plant resistance (force and
+        moment) over control period k, e.g. a stick-slip ground (piecewise-constant random).
     """
     if module_loop not in MODULE_LOOPS:
         raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
@@ -136,26 +139,43 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
     names = list(LOG_FIELDS)
     diverged = False
     k_end = K
-    vecs = dict(gains=gains.to_vector(), model=model.to_vector(), plant=plant.to_vector(), adm=admittance.to_vector())
+    vecs = dict(gains=gains.to_vector(), model=model.to_vector(), adm=admittance.to_vector())
+    plant_cols = np.tile(plant.to_vector()[:, None], (1, N))  # (13, N)
+    if resistance_scale is not None:
+        resistance_scale = np.asarray(resistance_scale, float)
+        if resistance_scale.shape != (K, N) or not np.all(np.isfinite(resistance_scale)) or np.any(resistance_scale < 0):
+            raise ValueError(f"resistance_scale: expected finite values >= 0 of shape ({K}, {N}), got shape {resistance_scale.shape}")
+        friction_rows = [ModelParams.layout().index(n) for n in ("mu_roll", "mu_turn", "c_v", "c_w")]
+
+    def plant_at(k):
+        if resistance_scale is None:
+            return plant_cols
+        cols = plant_cols.copy()
+        cols[friction_rows] *= resistance_scale[k]
+        return cols
+
     if module_loop == "map":
         f = FastFunction(prepare(formation_step_function(N, omega_r, resolution, mapping, substeps), backend))
-        for i, v in ((7, slots), (8, vecs["gains"]), (9, vecs["model"]), (10, vecs["plant"]), (11, vecs["adm"]), (12, dt)):
+        for i, v in ((7, slots), (8, vecs["gains"]), (9, vecs["model"]), (10, plant_cols), (11, vecs["adm"]), (12, dt)):
             f.set(i, v)
 
         def period(k, X, C, R):
+            if resistance_scale is not None:
+                f.set(10, plant_at(k))
             out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force[k].T, noise[k].T)
             shaped = [o.reshape((-1, N), order="F") for o in out]
             return shaped[0].copy(), shaped[1].copy(), shaped[2].copy(), shaped[3:]
     else:
         ref_f, ctrl_f, plant_f = (FastFunction(prepare(fn, backend)) for fn in module_functions(omega_r, resolution, mapping, substeps))
         ref_f.set(5, vecs["adm"]); ref_f.set(6, dt); ref_f.set(7, V_HOLD)
-        plant_f.set(2, vecs["plant"]); plant_f.set(3, dt)
+        plant_f.set(3, dt)
         if module_step is None:
             ctrl_f.set(5, vecs["gains"]); ctrl_f.set(6, vecs["model"]); ctrl_f.set(7, dt)
 
         def period(k, X, C, R):
             Xn, Cn, Rn = np.empty_like(X), np.empty_like(C), np.empty_like(R)
             log = [np.empty((d, N)) for d in LOG_FIELDS.values()]
+            plant_k = plant_at(k)
             for i in range(N):
                 q_r, V_r, r_next = (o.copy() for o in ref_f(vrs_pose[k], vrs_velocity[k], slots[:, i], force[k, i], R[:, i]))
                 V_meas = X[3:5, i] + noise[k, i]
@@ -164,7 +184,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
                 else:
                     tau, c_next, V_c, e, s, tau_cmd = (np.asarray(o, float).ravel() for o in module_step(
                         X[0:3, i], V_meas, q_r, V_r, C[:, i], vecs["gains"], vecs["model"], dt))
-                Xn[:, i] = plant_f(X[:, i], tau)[0]
+                Xn[:, i] = plant_f(X[:, i], tau, plant_k[:, i])[0]
                 Cn[:, i], Rn[:, i] = c_next, r_next
                 for j, val in enumerate((q_r, V_r, e, V_c, s, tau, tau_cmd)):
                     log[j][:, i] = val
