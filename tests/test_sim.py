@@ -142,3 +142,20 @@ def test_formations_match_the_paper():
     np.testing.assert_allclose(np.array(sc.module_initial_poses)[:, :2], arrow.poses_in_slots(sc.initial_pose)[:, :2], atol=1e-12)
     cross = load_formation("cross9")
     assert cross.l == (0.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0, 1.0, 2.0)
+
+
+def test_resistance_scale_equals_a_plant_with_that_much_more_resistance():
+    from vrs_symbolic.params import load_gains
+    from vrs_symbolic.sim import initial_module_states
+    from vrs_symbolic.sim.modules import simulate_modules
+
+    base = simulate(_short(duration_s=3.0, speed_noise_mps=0.0))
+    sc, gs, fm, v = base.scenario, base.gains, base.formation, base.vrs
+    common = dict(gains=gs.module, model=gs.model, admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps)
+    args = (v.pose, np.column_stack([v["v"], v["omega"]]), fm.slots(), base.modules.X[0])
+    scaled = simulate_modules(*args, plant=gs.plant_model, resistance_scale=np.full((len(v), fm.n_modules), 1.7), **common)
+    heavier = simulate_modules(*args, plant=gs.plant_model.scaled(friction=1.7), **common)
+    np.testing.assert_allclose(scaled.X, heavier.X, atol=1e-12)
+    assert np.max(np.abs(scaled.X - base.modules.X)) > 1e-4
+    with pytest.raises(ValueError, match="resistance_scale"):
+        simulate_modules(*args, plant=gs.plant_model, resistance_scale=np.ones((2, 2)), **common)

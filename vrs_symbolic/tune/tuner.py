@@ -13,6 +13,7 @@ means the same relative change for a gain of 0.01 and one of 10.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import platform
 import sys
@@ -53,7 +54,10 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "eps_v": (1e-3, 5.0),
     "eps_w": (1e-3, 5.0),
 }
-START_MARGIN = 1e-3  # the start satisfies every constraint by this much (strictly inside)
+#: The start is projected into the set that stays stable up to (1 + START_SPEED_MARGIN) x the peak
+#: reference speed: a start on the edge of the linear stability region can still diverge in the
+#: nonlinear loop (fig9), and the optimiser may move back towards the edge if that pays.
+START_SPEED_MARGIN = 0.25
 
 
 def parse_params(params) -> tuple[str, ...]:
@@ -280,6 +284,9 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
         full[layout.index(p)] = ca.exp(theta[j])
     g_expr, g_labels, source = stability_constraints(full, stab, params)
     constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
+    robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params)
+    start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
     lower = np.log([bounds[p][0] for p in params])
     upper = np.log([bounds[p][1] for p in params])
     initial = np.array([getattr(base.module, p) for p in params], float)
@@ -291,8 +298,10 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
     # the feasibility problem first: it is cheap and decides whether optimising makes sense
     probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
                          constraint_labels=g_labels, display=show)
+    probe_robust = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1),
+                                constraints=start_constraints, constraint_labels=robust_labels, display=show)
     t1 = time.perf_counter()
-    theta_start = _project_start(probe, theta_initial, stab, bounds, params)
+    theta_start = _project_start(probe, probe_robust, theta_initial, stab, bounds, params)
     t_projection = time.perf_counter() - t1
     # the unrolled objectives (compiled; cached by graph, so a second run starts at once)
     t2 = time.perf_counter()
@@ -340,12 +349,12 @@ def load_scenario_gains(case) -> GainSet:
     return load_gains(sc.gains)
 
 
-def _project_start(probe: core.Problem, theta_initial, stab, bounds, params) -> np.ndarray:
-    """Initial log gains moved into the stable set (strictly inside if possible)."""
+def _project_start(probe: core.Problem, probe_robust: core.Problem, theta_initial, stab, bounds, params) -> np.ndarray:
+    """Initial log gains moved into the stable set: with the speed margin of the start if possible."""
     if probe.constraints is None:
         return theta_initial
     try:
-        return core.project_into_feasible(probe, theta_initial, margin=START_MARGIN)
+        return core.project_into_feasible(probe_robust, theta_initial, margin=0.0)
     except core.InfeasibleBoundsError:
         pass
     try:
