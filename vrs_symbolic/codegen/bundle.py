@@ -368,8 +368,10 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
         **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
     gs = config.gains
+    # The gain set's name, not its path: the bundle must not depend on where the checkout lives.
+    gains_name = Path(str(gs.source)).stem if str(gs.source).endswith(".toml") else str(gs.source)
     files["main.c"] = _fill(_template("main.c.in"), {
-        **common, "GAINS_SOURCE": str(gs.source), "MODULE_GAINS_INIT": _initializer(gs.module.to_vector(), config),
+        **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(gs.module.to_vector(), config),
         "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
     entries = []
     for exported in functions:
@@ -385,7 +387,7 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files["README.md"] = _fill(_template("README.md.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "html").rstrip("\n"),
         "FUNCTION_TABLE": _function_table(functions, config), "COMMAND": record["command"],
-        "GAINS_SOURCE": str(gs.source)}, "README.md.in")
+        "GAINS_SOURCE": gains_name}, "README.md.in")
     manifest = {"provenance": record, "files": sorted(files) + ["MANIFEST.json"]}
     files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
     return Bundle(config, files, functions, record)

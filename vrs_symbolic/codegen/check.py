@@ -11,9 +11,12 @@ Steps (each recorded as ok / FAIL / skipped with a reason, see :class:`CheckRepo
    (:mod:`vrs_symbolic.codegen.parity`).
 4. ``closed-loop``: one module on a circle with the compiled C controller (ctypes) vs the
    CasADi Function, trajectories within 1e-9 (double; float is reported, not held to it).
-5. ``m4``: with ``arm-none-eabi-gcc``: Cortex-M4F objects (-Os), .text / .data / .bss, worst stack
-   along the call graph (``-fstack-usage -fcallgraph-info=su``), undefined symbols (float: no
-   double math and no soft-double helper), and a linked image of ``module_update`` with libm.
+5. ``m4``: with ``arm-none-eabi-gcc`` and newlib: Cortex-M4F objects (-Os), .text / .rodata /
+   .data / .bss, undefined symbols (float: no double math and no soft-double helper), a linked
+   image of ``module_update`` (module_step + wrapper + newlib libm, ``--gc-sections``) whose
+   .text is held to 8 KiB, and the worst stack: own frames from ``-fstack-usage
+   -fcallgraph-info=su``, and over the whole image (libm included) from its disassembly, held
+   to 1 KiB (both targets for the float profile; the double profile is reported).
 6. ``parity-qemu``: with ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``: the parity harness built
    static for 32-bit ARM and run under qemu on the same inputs.
 
@@ -151,13 +154,6 @@ def _undefined(nm: str, obj: Path) -> list[str]:
 
 def _writable(nm: str, obj: Path) -> list[str]:
     return sorted(f"{name} ({kind})" for kind, name in _symbols(nm, obj) if kind in "bBdDgGsSC")
-
-
-def _section_sizes(size_tool: str, obj: Path) -> dict[str, int]:
-    """Berkeley sizes (text includes read-only data) of one object or image."""
-    out = _run([size_tool, "-B", str(obj)]).stdout.splitlines()
-    text, data, bss = (int(v) for v in out[1].split()[:3])
-    return {"text": text, "data": data, "bss": bss}
 
 
 def _symbol_check(bundle: Bundle, objects: list[Path], nm: str, float_profile: bool) -> tuple[list[str], dict]:

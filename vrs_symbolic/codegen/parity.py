@@ -23,11 +23,11 @@ Method
   case: ``tau_eq`` contains the backward difference (V_c - V_c,prev) / dt, which amplifies the
   float rounding of a large V_c by M / (r dt); no float evaluation of that law can do better.
   The report gives the worst error over well-conditioned entries and the count of the others.
-* **Discontinuities**: ``sign()`` in the ASMC (at e_c = 0), the angle wrap of e_th (at +-pi)
-  and the PID anti-windup switch (at |a_raw| = a_max, or e = 0) jump; an input within rounding
+* **Discontinuities**: ``sign()`` in the ASMC (at e_c = 0) and the PID anti-windup switch
+  (at |a_raw| = a_max, or e = 0) jump; an input within rounding
   distance of one may take the other branch in float. Samples within a margin of a switching
   point are left out and counted (:func:`switching_guard`). The margins are read from the
-  reference outputs (e_c is ``ctrl_state_next[4:6]``, e_th is ``e[2]``) and, for the
+  reference outputs (e_c is ``ctrl_state_next[4:6]``) and, for the
   anti-windup switch, by re-evaluating the reference with a_max moved by +-1e-4 (relative):
   nothing is re-typed. ``fmin`` / ``fmax`` / ``sat`` are continuous and need no margin.
 """
@@ -196,9 +196,6 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
     if key in ("asmc_step", "module_step"):
         e_c = reference[names.index("ctrl_state_next")][:, 4:6]  # sign(e_c) in eqs (22)-(25)
         keep &= np.all(np.abs(e_c) >= margin, axis=1)
-    if key == "module_step":
-        e_th = reference[names.index("e")][:, 2]  # wrap to (-pi, pi]
-        keep &= np.abs(e_th) <= np.pi - margin
     if key == "ppc_pid_step":
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition

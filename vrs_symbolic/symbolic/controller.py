@@ -17,13 +17,14 @@ def module_step_function(resolution="exact", mapping="model", sign_width=None) -
     (reference from ``module_reference``), ``ctrl_state[7]`` (see :mod:`.smc`),
     ``gains[8]`` (ModuleGains), ``model[13]`` (nominal ModelParams), ``dt`` (control period).
     Outputs: ``tau[2]`` (N m, saturated), ``ctrl_state_next[7]``, ``V_c[2]``, ``e[3]``
-    (eq (17) error), ``s[2]`` (eq (22)), ``tau_cmd[2]`` (before saturation).
+    (eq (17) error as printed: e_th = th_r - th, not wrapped; the law uses only its sin and
+    cos), ``s[2]`` (eq (22)), ``tau_cmd[2]`` (before saturation).
     """
     q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
     cs, gv = sym("ctrl_state", CTRL_STATE_SIZE), sym("gains", ModuleGains.size())
     mv, dt = sym("model", ModelParams.size()), sym("dt")
     g = unpack(gv, ModuleGains)
-    e = pose_error(q, q_r)
+    e = pose_error(q, q_r, wrap=False)  # eq (17); sin/cos in eq (21) make a wrap unnecessary
     V_c = kinematic_law(e, V_r, g.K_x, g.K_y, g.K_th)
     tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gv, mv, dt, resolution=resolution,
                                                      mapping=mapping, sign_width=sign_width)

@@ -300,6 +300,24 @@ class OptimizationResult:
         return None
 
 
+class _Stall:
+    """Stops a run whose best value has not improved by ``rel_tol`` (relative) in ``patience`` iterations."""
+
+    def __init__(self, patience: int | None, rel_tol: float):
+        self.patience, self.rel_tol = patience, rel_tol
+        self.reference = math.inf
+        self.since = 0
+
+    def stalled(self, best: float) -> bool:
+        if self.patience is None:
+            return False
+        if best < self.reference - self.rel_tol * abs(self.reference) or not math.isfinite(self.reference):
+            self.reference, self.since = best, 0
+            return False
+        self.since += 1
+        return self.since >= self.patience
+
+
 class _Tracker:
     """Counts evaluations and keeps the best feasible point seen (any evaluation, not only iterates)."""
 
@@ -505,7 +523,7 @@ class _IterationCallback(ca.Callback):
 
 
 def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, time_limit_s, progress, stop,
-                    target):
+                    target, stall):
     if problem.costs_and_jacobian is None:
         raise ValueError("method 'ipopt' needs problem.costs_and_jacobian (exact gradients)")
     n, m = problem.n, costs0.size
@@ -537,7 +555,10 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
         if stop.requested:
             return 1
         if target is not None and tracker.best_value <= target:
-            stop.request("target reached")
+            state["why"] = "target reached"
+            return 1
+        if stall.stalled(tracker.best_value):
+            state["why"] = f"no relative improvement > {stall.rel_tol:g} in {stall.patience} iterations"
             return 1
         return 0
 
@@ -557,6 +578,10 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
         # the start is strictly feasible; keep the iterates there (bounds are never relaxed)
         "ipopt.bound_relax_factor": 0.0,
         "ipopt.honor_original_bounds": "yes",
+        # costs of order 1e-3 would be swamped by the log-barrier terms (mu starts at 0.1):
+        # scale the objective to about 1 at the start
+        "ipopt.obj_scaling_factor": 1.0 / max(abs(float(np.mean(costs0) if problem.aggregate == "mean"
+                                                      else np.max(costs0))), 1e-12),
     }
     if time_limit_s is not None:
         opts["ipopt.max_wall_time"] = float(max(time_limit_s, 1e-3))
@@ -571,6 +596,8 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
     status = str(stats.get("return_status", "unknown"))
     if stop.requested:
         status = f"{status} ({stop.reason})"
+    elif "why" in state:
+        status = f"{status} ({state['why']})"
     return status, int(stats.get("iter_count", state["iteration"]))
 
 
@@ -580,7 +607,7 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
 
 
 def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_limit_s, progress, stop, target,
-                  sigma0, popsize, max_evaluations, seed):
+                  stall, sigma0, popsize, max_evaluations, seed):
     import cma
 
     # infeasible candidates rank behind the feasible start, and among themselves by violation
@@ -630,6 +657,9 @@ def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_
         if time_limit_s is not None and time.perf_counter() - tracker.t0 > time_limit_s:
             status = "cma: time limit"
             break
+        if stall.stalled(tracker.best_value):
+            status = f"cma: no relative improvement > {stall.rel_tol:g} in {stall.patience} generations"
+            break
     return status, generation
 
 
@@ -641,7 +671,8 @@ def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_
 def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100, tol: float = 1e-8,
              time_limit_s: float | None = None, progress: Progress | bool = False, stop: StopRequest | None = None,
              target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
-             max_evaluations: int | None = None, seed: int = 0) -> OptimizationResult:
+             max_evaluations: int | None = None, seed: int = 0, stall_iterations: int | None = None,
+             stall_tol: float = 1e-4) -> OptimizationResult:
     """Minimise ``problem`` from the feasible start ``x0``.
 
     Parameters
@@ -664,6 +695,10 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         Stop as soon as the best objective is <= target (benchmarks "time to a value").
     sigma0, popsize, max_evaluations, seed
         CMA-ES initial step (in the units of x), population, evaluation budget, seed.
+    stall_iterations, stall_tol
+        Stop when the best value has not improved by ``stall_tol`` (relative) for
+        ``stall_iterations`` iterations (None: never). Rough objectives (long closed-loop
+        horizons) keep ipopt's line search busy long after the useful progress.
 
     Returns
     -------
@@ -683,7 +718,8 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
     tracker = _Tracker(problem)
     costs0 = np.asarray(problem.costs(x0), float).ravel()
     value0 = tracker.record(x0, costs0)
-    kw = dict(max_iter=max_iter, tol=tol, time_limit_s=time_limit_s, progress=progress, stop=stop, target=target)
+    kw = dict(max_iter=max_iter, tol=tol, time_limit_s=time_limit_s, progress=progress, stop=stop, target=target,
+              stall=_Stall(stall_iterations, stall_tol))
     try:
         if method == "ipopt":
             status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, **kw)

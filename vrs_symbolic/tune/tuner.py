@@ -54,6 +54,8 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "eps_v": (1e-3, 5.0),
     "eps_w": (1e-3, 5.0),
 }
+#: Iterations (ipopt) or generations (CMA-ES) without a relative improvement of 1e-4 that end a run.
+STALL_ITERATIONS = {"ipopt": 10, "cma": 30}
 #: The start is projected into the set that stays stable up to (1 + START_SPEED_MARGIN) x the peak
 #: reference speed: a start on the edge of the linear stability region can still diverge in the
 #: nonlinear loop (fig9), and the optimiser may move back towards the edge if that pays.
@@ -354,11 +356,11 @@ def _project_start(probe: core.Problem, probe_robust: core.Problem, theta_initia
     if probe.constraints is None:
         return theta_initial
     try:
-        return core.project_into_feasible(probe_robust, theta_initial, margin=0.0)
+        return core.project_into_feasible(probe_robust, theta_initial, margin=1e-6)
     except core.InfeasibleBoundsError:
         pass
     try:
-        return core.project_into_feasible(probe, theta_initial, margin=0.0)
+        return core.project_into_feasible(probe, theta_initial, margin=1e-6)
     except core.InfeasibleBoundsError as exc:
         where = "; ".join(f"{s.label}: T = {s.dt:g} s, reference speeds up to {s.v_max:.4g} m/s (+{100 * s.speed_margin:g} %)"
                           + (f", |omega_r| up to {s.omega_max:.3g} rad/s" if s.omega_max > 0 else "") for s in stab)
@@ -486,7 +488,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
                max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
                heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
-               command: str = "") -> TuneResult:
+               command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4) -> TuneResult:
     """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
 
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
@@ -498,11 +500,14 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         max_iter = 100 if method == "ipopt" else 300
     if tol is None:
         tol = 1e-8 if method == "ipopt" else 1e-9
+    if stall_iterations == "default":
+        stall_iterations = STALL_ITERATIONS[method]
     if isinstance(progress, bool):
         progress = core.Progress(method, enabled=progress)
     opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
                         time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
-                        popsize=popsize, max_evaluations=max_evaluations, seed=seed)
+                        popsize=popsize, max_evaluations=max_evaluations, seed=seed,
+                        stall_iterations=stall_iterations, stall_tol=stall_tol)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
