@@ -191,11 +191,18 @@ def formation_findings(results) -> str:
                    f"{m2['mean_speed_err_mps']:+.4f} m/s (paper: -0.024 m/s). Sensitivity to the ground model "
                    "(the paper gives none), same seed:")
         out.append("")
-        out.append("  | resistance multiplier range | mean position error (m) | max (m) | diverged |")
-        out.append("  |---|---|---|---|")
+        from vrs_symbolic import verify
+
+        out.append("  | resistance multiplier range | mean position error (m) | max (m) | diverged | "
+                   "largest plant-nominal mismatch at the top of the range, m/s^2 and rad/s^2 (gamma = "
+                   f"{r2.gains.module.gamma:g}) |")
+        out.append("  |---|---|---|---|---|")
         for amp in (0.0, 0.25, 0.5, 1.0):
             m = compute_metrics(simulate(r2.scenario.replace(stick_slip_amplitude=amp)))
-            out.append(f"  | [1, {1 + amp:g}] | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | {_fmt(m['diverged'])} |")
+            worst = r2.gains.with_overrides({"plant": {"friction_scale": r2.gains.plant.friction_scale * (1 + amp)}})
+            mis = verify.smc_check(worst, verify.OperatingRegion(), n_samples=20_000)["plant"]["max_abs_mismatch"]
+            out.append(f"  | [1, {1 + amp:g}] | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | {_fmt(m['diverged'])} | "
+                       f"{mis[0]:.2f}, {mis[1]:.2f} |")
         out.append("")
         out.append("  The sliding-mode layer absorbs a resistance mismatch only while the acceleration it causes stays "
                    "below gamma (see the verification section): beyond that the tracking error grows with the "

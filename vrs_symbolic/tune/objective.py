@@ -32,7 +32,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass, field, replace
-from typing import Any
+from typing import Any, Sequence
 
 import casadi as ca
 import numpy as np
@@ -42,9 +42,8 @@ from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGa
 from vrs_symbolic.scenarios import Scenario
 from vrs_symbolic.sim import initial_module_states, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import V_HOLD, formation_step_function
+from vrs_symbolic.sim.modules import V_HOLD, module_functions
 from vrs_symbolic.sim.vrs import simulate_vrs
-from vrs_symbolic.symbolic.frames import module_reference_function
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
 
 __all__ = [
@@ -59,7 +58,7 @@ __all__ = [
 
 LOSSES = ("squared", "abs")
 ABS_SMOOTHING_M = 1e-3  # d of the smooth |e|
-STATE_ROWS = 5 + CTRL_STATE_SIZE + 2 + 2  # plant X, controller C, reference R, previous torque
+STATE_ROWS = 5 + CTRL_STATE_SIZE + 2  # plant X, controller C, previous torque
 
 
 @dataclass(frozen=True)
@@ -133,8 +132,11 @@ class ObjectiveSpec:
 class TuningCase:
     """One (scenario, seed) with the module loop's inputs precomputed (module doc).
 
-    Arrays: ``vrs_pose`` (K, 3), ``vrs_velocity`` (K, 2), ``noise`` (K, N, 2), ``X0`` (N, 5),
-    ``slots`` (2, N), ``reference_speed`` and ``reference_yaw_rate`` (K, N), ``t`` (K,).
+    Arrays (K control steps, N modules): ``vrs_pose`` (K, 3), ``vrs_velocity`` (K, 2),
+    ``noise`` (K, N, 2), ``plant`` (K, N, 13) plant parameters of each module over each period
+    (stick-slip ground varies them), ``X0`` (N, 5), ``slots`` (2, N), ``q_r`` (K, N, 3) and
+    ``V_r`` (K, N, 2) module references (eqs (7)-(14); they do not depend on the module gains),
+    ``t`` (K,).
     """
 
     label: str
@@ -146,11 +148,12 @@ class TuningCase:
     vrs_pose: np.ndarray
     vrs_velocity: np.ndarray
     noise: np.ndarray
+    plant: np.ndarray
     X0: np.ndarray
     slots: np.ndarray
     t: np.ndarray
-    reference_speed: np.ndarray
-    reference_yaw_rate: np.ndarray
+    q_r: np.ndarray
+    V_r: np.ndarray
     path_override: Any = None
     formation_override: Any = None
     extra: dict = field(default_factory=dict)
@@ -162,6 +165,16 @@ class TuningCase:
     @property
     def dt(self) -> float:
         return self.scenario.dt
+
+    @property
+    def reference_speed(self) -> np.ndarray:
+        """(K, N) module reference speed v_r, m/s."""
+        return self.V_r[:, :, 0]
+
+    @property
+    def reference_yaw_rate(self) -> np.ndarray:
+        """(K, N) module reference yaw rate omega_r, rad/s."""
+        return self.V_r[:, :, 1]
 
     def n_steps(self, spec: ObjectiveSpec) -> int:
         """Control steps in the optimisation horizon."""
@@ -182,18 +195,35 @@ class TuningCase:
         return w / w.sum(), w_rate / max(w_rate.sum(), 1.0)
 
 
-def _reference_motion(sc: Scenario, gs: GainSet, fm: Formation, vrs_pose, vrs_velocity):
-    """(K, N) module reference speed and yaw rate, from ``module_reference`` (eqs (7)-(14))."""
-    K = len(vrs_pose)
-    ref = module_reference_function(sc.omega_r).map(K)
-    speeds, rates = np.zeros((K, fm.n_modules)), np.zeros((K, fm.n_modules))
-    slots = fm.slots()
-    for i in range(fm.n_modules):
-        _, V_r, _ = ref(vrs_pose.T, vrs_velocity.T, slots[:, i], np.zeros(2), np.zeros((2, K)),
-                        gs.admittance.to_vector(), sc.dt, V_HOLD)
-        V_r = np.asarray(V_r)
-        speeds[:, i], rates[:, i] = V_r[0], V_r[1]
-    return speeds, rates
+@functools.lru_cache(maxsize=None)
+def _reference_trajectory_function(omega_r: str, n_modules: int, n_steps: int) -> ca.Function:
+    """``(R0[2xN], q_F[3xK], V_F[2xK], slots[2xN], admittance, dt) -> (q_r[3NxK], V_r[2NxK])``.
+
+    ``module_reference`` (eqs (7)-(14)) mapped over the modules and accumulated over the steps,
+    with no coupling force, exactly as ``formation_step`` computes it.
+    """
+    N = int(n_modules)
+    ref, _, _ = module_functions(omega_r, "exact", "model", 1)
+    refN = ref.map(N)
+    R = ca.MX.sym("R", 2 * N)
+    q_F, V_F, slots = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2), ca.MX.sym("slots", 2, N)
+    adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    q_r, V_r, R_next = refN(q_F, V_F, slots, ca.MX.zeros(2, N), ca.reshape(R, 2, N), adm, dt, V_HOLD)
+    step = ca.Function("reference_step", [R, q_F, V_F, slots, adm, dt], [ca.vec(R_next), ca.vec(q_r), ca.vec(V_r)])
+    acc = step.mapaccum("reference_trajectory", int(n_steps))
+    R0, qF, VF = ca.MX.sym("R0", 2 * N), ca.MX.sym("q_F", 3, n_steps), ca.MX.sym("V_F", 2, n_steps)
+    _, qr, Vr = acc(R0, qF, VF, slots, adm, dt)
+    return ca.Function("reference_trajectory", [R0, qF, VF, slots, adm, dt], [qr, Vr])
+
+
+def _stick_slip_resistance(sc: Scenario, rng, K: int, N: int):
+    """The piecewise-constant ground-resistance factors ``simulate`` draws after the noise."""
+    amplitude = float(getattr(sc, "stick_slip_amplitude", 0.0) or 0.0)
+    if amplitude <= 0:
+        return None
+    hold = max(1, int(round(getattr(sc, "stick_slip_hold_s", 0.5) / sc.dt)))
+    draws = rng.uniform(1.0, 1.0 + amplitude, size=(K // hold + 1, N))
+    return np.repeat(draws, hold, axis=0)[:K]
 
 
 def build_case(scenario, *, seed: int | None = None, gains=None, path=None, formation=None,
@@ -218,7 +248,7 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
         q_F0, v0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)]), 0.0
     else:
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
-    # mirrors vrs_symbolic.sim.simulate: same VRS run, same module start, same noise draw
+    # mirrors vrs_symbolic.sim.simulate: same VRS run, same module start, same random draws
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
     X0 = initial_module_states(sc, fm, q_F0, use_listed=not custom_start and formation is None)
@@ -228,129 +258,180 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     noise = np.zeros((K, N, 2))
     if sc.speed_noise_mps > 0:
         noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
+    plant = np.tile(gs.plant_model.to_vector(), (K, N, 1))
+    resistance = _stick_slip_resistance(sc, rng, K, N)
+    if resistance is not None:
+        rows = [ModelParams.layout().index(n) for n in ("mu_roll", "mu_turn", "c_v", "c_w")]
+        plant[:, :, rows] *= resistance[:, :, None]
     vrs_velocity = np.column_stack([vrs["v"], vrs["omega"]])
-    speeds, rates = _reference_motion(sc, gs, fm, vrs.pose, vrs_velocity)
+    R0 = np.zeros((2, N))
+    R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
+    ref = _reference_trajectory_function(sc.omega_r, N, K)
+    q_r, V_r = (np.asarray(a, float).reshape(-1, N, K, order="F").transpose(2, 1, 0)
+                for a in ref(R0.ravel(order="F"), vrs.pose.T, vrs_velocity.T, fm.slots(), gs.admittance.to_vector(), sc.dt))
     if label is None:
-        label = sc.name + (f"#seed{seed}" if sc.speed_noise_mps > 0 else "")
+        label = sc.name + (f"-seed{seed}" if sc.speed_noise_mps > 0 else "")
     return TuningCase(label=label, scenario=sc, seed=seed, gains=gs, path=path_obj, formation=fm,
-                      vrs_pose=vrs.pose, vrs_velocity=vrs_velocity, noise=noise, X0=X0, slots=fm.slots(),
-                      t=np.asarray(vrs["t"], float), reference_speed=speeds, reference_yaw_rate=rates,
-                      path_override=path, formation_override=formation)
+                      vrs_pose=vrs.pose, vrs_velocity=vrs_velocity, noise=noise, plant=plant, X0=X0, slots=fm.slots(),
+                      t=np.asarray(vrs["t"], float), q_r=q_r, V_r=V_r, path_override=path, formation_override=formation)
 
 
 @functools.lru_cache(maxsize=None)
-def trajectory_cost_function(n_modules: int, n_steps: int, omega_r: str = "vrs", resolution: str = "exact",
+def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...], resolution: str = "exact",
                              mapping: str = "model", substeps: int = 10, sign_width: float | None = 0.02,
                              loss: str = "squared") -> tuple[ca.Function, ca.Function]:
-    """The unrolled closed loop of one case as two casadi Functions of the gains.
+    """The unrolled closed loop of one case, as two casadi Functions of the tuned gains.
 
-    ``trajectory_cost(gains[8], x0[16N], q_F[3xK], V_F[2xK], noise[2NxK], w[1xK], w_rate[1xK],
-    slots[2xN], model[13], plant[13], admittance[2], dt, loss_par[3]) -> (J, terms[3])`` with
-    ``terms = (tracking, effort, rate)`` and ``trajectory_cost_grad`` with the same inputs
-    ``-> (J, dJ/dgains[8])`` (reverse-mode AD through the ``mapaccum``).
+    One control period is the toolkit's ``module_step`` (eqs (17)-(27)) and ``plant_step``
+    (eqs (15)-(16), RK4 substeps, torques held) mapped over the modules, composed as in
+    ``formation_step``; the module references, which do not depend on the gains, are inputs.
+    ``mapaccum`` unrolls it over K periods (single shooting).
 
-    ``x0`` stacks vec(X) (5xN plant states), vec(C) (7xN controller states), vec(R) (2xN
-    reference states) and vec(tau_prev) (2xN). ``noise`` rows are (v, omega) of module 0,
-    then module 1, ... ``loss_par = (error_cap_m, w_effort, w_rate)``.
+    Inputs of both: ``g[n]`` (the tuned entries of the gain vector, positions ``tuned``),
+    ``gains[8]`` (the other entries), ``x0[14N]`` (vec of plant states 5xN, controller states
+    7xN, previous torques 2xN), ``q_r[3NxK]``, ``V_r[2NxK]``, ``noise[2NxK]`` (v, omega of module
+    0, 1, ...), ``plant[13NxK]``, ``w[1xK]``, ``w_rate[1xK]``, ``model[13]``, ``dt``,
+    ``loss_par[3] = (error_cap_m, w_effort, w_rate)``.
+
+    Outputs: ``trajectory_cost -> (J, terms[3])`` with terms (tracking, effort, rate), and
+    ``trajectory_gauss_newton -> (J, grad[n], H[nxn])``: the exact gradient and the
+    Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position error, torque,
+    torque change) from one forward-mode sensitivity sweep with n directions.
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
-    N, K = int(n_modules), int(n_steps)
-    F = formation_step_function(N, omega_r, resolution, mapping, int(substeps), sign_width)
-    x = ca.MX.sym("x", STATE_ROWS * N)
-    q_F, V_F, noise = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2), ca.MX.sym("noise", 2 * N)
+    N, K, n = int(n_modules), int(n_steps), len(tuned)
+    _, ctrl, plant_step = module_functions("vrs", resolution, mapping, int(substeps), sign_width)
+    ctrlN, plantN = ctrl.map(N), plant_step.map(N)
+    ns = STATE_ROWS * N
+    x = ca.MX.sym("x", ns)
+    q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", 2 * N)
+    plant = ca.MX.sym("plant", ModelParams.size() * N)
     w, w_rate = ca.MX.sym("w"), ca.MX.sym("w_rate")
     gains = ca.MX.sym("gains", ModuleGains.size())
-    slots, model = ca.MX.sym("slots", 2, N), ca.MX.sym("model", ModelParams.size())
-    plant, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
-    loss_par = ca.MX.sym("loss_par", 3)
+    model, dt, loss_par = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)
     c_cap, w_eff, w_rt = loss_par[0], loss_par[1], loss_par[2]
-    o1, o2, o3 = 5 * N, (5 + CTRL_STATE_SIZE) * N, (7 + CTRL_STATE_SIZE) * N
+    o1, o2 = 5 * N, (5 + CTRL_STATE_SIZE) * N
     X = ca.reshape(x[0:o1], 5, N)
     C = ca.reshape(x[o1:o2], CTRL_STATE_SIZE, N)
-    R = ca.reshape(x[o2:o3], 2, N)
-    tau_prev = ca.reshape(x[o3:], 2, N)
-    X_next, C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd = F(
-        X, C, R, q_F, V_F, ca.MX.zeros(2, N), ca.reshape(noise, 2, N), slots, gains, model, plant, adm, dt)
-    err2 = ca.sum1((X[0:2, :] - q_r[0:2, :]) ** 2)  # |p_i - p_i^d|^2 at t_k, as ModuleTrajectory.position_error
+    tau_prev = ca.reshape(x[o2:], 2, N)
+    q_rm = ca.reshape(q_r, 3, N)
+    # as formation_step: measured speeds with noise, controller, plant over the period
+    V_meas = X[3:5, :] + ca.reshape(noise, 2, N)
+    tau, C_next, V_c, e, s, tau_cmd = ctrlN(X[0:3, :], V_meas, q_rm, ca.reshape(V_r, 2, N), C, gains, model, dt)
+    X_next = plantN(X, tau, ca.reshape(plant, ModelParams.size(), N), dt)
+    d = X[0:2, :] - q_rm[0:2, :]  # p_i - p_i^d at t_k, as ModuleTrajectory.position_error
+    err2 = ca.sum1(d**2)
     if loss == "squared":
         rho = c_cap**2 * ca.log1p(err2 / c_cap**2)
+        drho = 1 / (1 + err2 / c_cap**2)
     else:
-        rho = c_cap * ca.log1p((ca.sqrt(err2 + ABS_SMOOTHING_M**2) - ABS_SMOOTHING_M) / c_cap)
+        root = ca.sqrt(err2 + ABS_SMOOTHING_M**2)
+        rho = c_cap * ca.log1p((root - ABS_SMOOTHING_M) / c_cap)
+        drho = 1 / (1 + (root - ABS_SMOOTHING_M) / c_cap) / (2 * root)
     tau_max = model[ModelParams.layout().index("tau_max")]
-    effort = ca.sum1(tau**2) / (2 * tau_max**2)
-    rate = ca.sum1((tau - tau_prev) ** 2) / (2 * (tau_max / dt) ** 2)
-    tracking_k = w * ca.sum2(rho) / N
-    effort_k = w * w_eff * ca.sum2(effort) / N
-    rate_k = w_rate * w_rt * ca.sum2(rate) / N
-    x_next = ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(R_next), ca.vec(tau))
-    step = ca.Function("tuning_step", [x, q_F, V_F, noise, w, w_rate, gains, slots, model, plant, adm, dt, loss_par],
-                       [x_next, ca.vertcat(tracking_k, effort_k, rate_k)])
+    dtau = tau - tau_prev
+    terms_k = ca.vertcat(w * ca.sum2(rho) / N,
+                         w * w_eff * ca.sum2(ca.sum1(tau**2)) / (2 * tau_max**2 * N),
+                         w_rate * w_rt * ca.sum2(ca.sum1(dtau**2)) / (2 * (tau_max / dt) ** 2 * N))
+    # residuals and their weights: dJ = sum W * r * dr exactly, H_GN = sum W dr dr^T
+    residual = ca.vertcat(d, tau, dtau)  # 6 x N
+    weight = ca.vertcat(ca.repmat(2 * w * drho / N, 2, 1),
+                        ca.repmat(w * w_eff / (tau_max**2 * N), 2, N),
+                        ca.repmat(w_rate * w_rt / ((tau_max / dt) ** 2 * N), 2, N))
+    x_next = ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau))
+    step = ca.Function("tuning_step", [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par],
+                       [x_next, terms_k, ca.vec(residual), ca.vec(weight)])
     unrolled = step.mapaccum("tuning_unrolled", K)
-    ins = [ca.MX.sym("x0", STATE_ROWS * N), ca.MX.sym("q_F", 3, K), ca.MX.sym("V_F", 2, K), ca.MX.sym("noise", 2 * N, K),
-           ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
-    consts = [gains, slots, model, plant, adm, dt, loss_par]
-    _, terms_k = unrolled(*ins, gains, slots, model, plant, adm, dt, loss_par)
-    terms = ca.sum2(terms_k)
+    g_t, g_all = ca.MX.sym("g", n), ca.MX.sym("gains", ModuleGains.size())
+    parts = [g_all[i] for i in range(ModuleGains.size())]
+    for j, i in enumerate(tuned):
+        parts[i] = g_t[j]
+    gains_full = ca.vertcat(*parts)
+    ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", 2 * N, K),
+           ca.MX.sym("plant", ModelParams.size() * N, K), ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
+    consts = [ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)]
+    _, terms_all, r_all, w_all = unrolled(*ins, gains_full, *consts)
+    terms = ca.sum2(terms_all)
     J = ca.sum1(terms)
-    names = ["gains", "x0", "q_F", "V_F", "noise", "w", "w_rate", "slots", "model", "plant", "admittance", "dt", "loss_par"]
-    args = [gains, *ins, *consts[1:]]
-    tag = f"n{N}_k{K}_s{int(substeps)}_{loss}"
+    args = [g_t, g_all, *ins, *consts]
+    names = ["g", "gains", "x0", "q_r", "V_r", "noise", "plant", "w", "w_rate", "model", "dt", "loss_par"]
+    r, W = ca.vec(r_all), ca.vec(w_all)
+    D = ca.jacobian(r, g_t)  # forward mode: n directions through the unrolled loop
+    grad = ca.mtimes(D.T, W * r)
+    H = ca.mtimes(D.T, D * ca.repmat(W, 1, n))
+    tag = f"n{N}_k{K}_s{int(substeps)}_{loss}_p{''.join(str(i) for i in tuned)}"
     cost = ca.Function(f"trajectory_cost_{tag}", args, [J, terms], names, ["J", "terms"])
-    grad = ca.Function(f"trajectory_cost_grad_{tag}", args, [J, ca.gradient(J, gains)], names, ["J", "dJ_dgains"])
-    return cost, grad
+    gn = ca.Function(f"trajectory_gn_{tag}", args, [J, grad, H], names, ["J", "grad", "H"])
+    return cost, gn
 
 
 class CaseEvaluator:
-    """J(gains) and dJ/dgains of one case, on compiled Functions with the data pre-bound.
+    """J, its gradient and Gauss-Newton Hessian for one case, on compiled Functions.
 
     Parameters
     ----------
     case : TuningCase
     spec : ObjectiveSpec
+    tuned : sequence of str
+        Tuned ModuleGains names (the derivatives are with respect to these).
     backend : {"compiled", "vm"}
         ``compiled`` generates C and builds it (cached by graph); ``vm`` evaluates on casadi's
         virtual machine (no compiler needed, slower).
-    gradients : bool
-        Also prepare the gradient Function (ipopt); CMA-ES needs only J.
+    derivatives : bool
+        Also prepare the sensitivity Function (ipopt); CMA-ES needs only J.
     """
 
-    def __init__(self, case: TuningCase, spec: ObjectiveSpec, *, backend: str = "compiled", gradients: bool = True):
+    def __init__(self, case: TuningCase, spec: ObjectiveSpec, tuned: Sequence[str], *, backend: str = "compiled",
+                 derivatives: bool = True):
         self.case, self.spec = case, spec
         sc = case.scenario
+        layout = ModuleGains.layout()
+        self.tuned_index = tuple(layout.index(p) for p in tuned)
         K = case.n_steps(spec)
         self.K = K
         substeps = sc.plant_substeps if spec.substeps is None else int(spec.substeps)
-        cost, grad = trajectory_cost_function(case.n_modules, K, sc.omega_r, sc.resolution, sc.mapping, substeps,
-                                              spec.sign_width, spec.loss)
+        cost, gn = trajectory_cost_function(case.n_modules, K, self.tuned_index, sc.resolution, sc.mapping, substeps,
+                                            spec.sign_width, spec.loss)
         self._cost = FastFunction(prepare(cost, backend))
-        self._grad = FastFunction(prepare(grad, backend)) if gradients else None
+        self._gn = FastFunction(prepare(gn, backend)) if derivatives else None
         N = case.n_modules
-        R0 = np.zeros((2, N))
-        R0[0] = case.vrs_pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
-        x0 = np.concatenate([case.X0.T.ravel(order="F"), np.zeros(CTRL_STATE_SIZE * N), R0.ravel(order="F"),
-                             np.zeros(2 * N)])
+        x0 = np.concatenate([case.X0.T.ravel(order="F"), np.zeros(CTRL_STATE_SIZE * N), np.zeros(2 * N)])
         w, w_rate = case.weights(spec, K)
-        noise = case.noise[:K].transpose(1, 2, 0).reshape(2 * N, K)  # rows: (v, omega) of module 0, 1, ...
+
+        def cols(a):  # (K, N, d) -> (d N, K), module-major rows as the mapped Functions expect
+            return a[:K].transpose(1, 2, 0).reshape(-1, K)
+
         gs = case.gains
-        data = [x0, case.vrs_pose[:K].T, case.vrs_velocity[:K].T, noise, w[None, :], w_rate[None, :], case.slots,
-                gs.model.to_vector(), gs.plant_model.to_vector(), gs.admittance.to_vector(), case.dt, spec.loss_parameters]
-        for f in (self._cost, self._grad):
+        data = [gs.module.to_vector(), x0, cols(case.q_r), cols(case.V_r), cols(case.noise), cols(case.plant),
+                w[None, :], w_rate[None, :], gs.model.to_vector(), case.dt, spec.loss_parameters]
+        for f in (self._cost, self._gn):
             if f is not None:
                 for i, value in enumerate(data, start=1):
                     f.set(i, value)
 
+    def set_base_gains(self, gains_vector) -> None:
+        """The untuned gain entries (default: the case's gain set)."""
+        for f in (self._cost, self._gn):
+            if f is not None:
+                f.set(1, np.asarray(gains_vector, float))
+
+    def _tuned(self, gains_vector) -> np.ndarray:
+        return np.asarray(gains_vector, float)[list(self.tuned_index)]
+
     def cost(self, gains_vector) -> float:
-        return float(self._cost(np.asarray(gains_vector, float))[0][0])
+        return float(self._cost(self._tuned(gains_vector))[0][0])
 
     def terms(self, gains_vector) -> np.ndarray:
-        return np.array(self._cost(np.asarray(gains_vector, float))[1], float)
+        return np.array(self._cost(self._tuned(gains_vector))[1], float)
 
-    def cost_and_gradient(self, gains_vector) -> tuple[float, np.ndarray]:
-        if self._grad is None:
-            raise RuntimeError("CaseEvaluator was built without gradients")
-        J, dJ = self._grad(np.asarray(gains_vector, float))
-        return float(J[0]), np.array(dJ, float)
+    def sensitivities(self, gains_vector) -> tuple[float, np.ndarray, np.ndarray]:
+        """(J, dJ/dg, Gauss-Newton Hessian) with respect to the tuned gains g."""
+        if self._gn is None:
+            raise RuntimeError("CaseEvaluator was built without derivatives")
+        J, grad, H = self._gn(self._tuned(gains_vector))
+        n = len(self.tuned_index)
+        return float(J[0]), np.array(grad, float), np.array(H, float).reshape(n, n, order="F")
 
 
 def exact_case_cost(result, case: TuningCase, spec: ObjectiveSpec) -> dict[str, float]:
