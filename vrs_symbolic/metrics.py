@@ -71,7 +71,6 @@ def compute_metrics(result) -> dict:
             {"name": name, **_module_figures(pos_err[:, i], speed_err[:, i], sat[:, i], after)}
             for i, name in enumerate(result.formation.names)
         ]
-        out["vrs_mean_cross_track_after_5s_m"] = out["vrs_mean_cross_track_after_5s_m"]
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,

@@ -219,11 +219,9 @@ def section_verification(results, gains) -> str:
 
 
 def section_tuning(results) -> str:
-    try:
-        from vrs_symbolic import tune
-    except ImportError:  # pragma: no cover
-        return "_The tuner is not available in this build._"
-    return getattr(tune, 'report_section', lambda *a: '_pending_')(results)
+    from vrs_symbolic import tune
+
+    return tune.report_section(results)
 
 
 def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str, str]) -> FsPath:

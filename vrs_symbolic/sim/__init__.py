@@ -20,7 +20,7 @@ from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.sim.modules import ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 
-__all__ = ["SimResult", "simulate", "resolve_inputs", "initial_module_states"]
+__all__ = ["SimResult", "DriveInputs", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs"]
 
 
 @dataclass
@@ -81,6 +81,56 @@ def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool
     return np.column_stack([poses, np.zeros((fm.n_modules, 2))])
 
 
+@dataclass
+class DriveInputs:
+    """What drives the module loop of a run: the VRS motion, the module start, the random draws."""
+
+    vrs: VrsTrajectory
+    X0: np.ndarray  # (N, 5)
+    noise: np.ndarray  # (K, N, 2), added to the measured (v, omega)
+    resistance: np.ndarray | None  # (K, N) ground resistance factors, or None
+    seed: int
+
+    @property
+    def vrs_velocity(self) -> np.ndarray:
+        return np.column_stack([self.vrs["v"], self.vrs["omega"]])
+
+
+def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | None:
+    """Piecewise-constant random ground resistance factors in [1, 1 + amplitude], per module."""
+    if sc.stick_slip_amplitude <= 0:
+        return None
+    hold = max(1, int(round(sc.stick_slip_hold_s / sc.dt)))
+    draws = rng.uniform(1.0, 1.0 + sc.stick_slip_amplitude, size=(K // hold + 1, N))
+    return np.repeat(draws, hold, axis=0)[:K]
+
+
+def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
+                 custom_formation: bool = False, seed: int | None = None) -> DriveInputs:
+    """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
+
+    ``custom_path``: the VRS starts on the path's first point heading along it, at rest, and the
+    modules in their slots; ``custom_formation``: the modules start in their slots.
+    """
+    if custom_path:
+        q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
+        v0 = 0.0
+    else:
+        q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
+    vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+    seed = sc.seed if seed is None else int(seed)
+    if fm is None:
+        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
+    X0 = initial_module_states(sc, fm, q_F0, use_listed=not (custom_path or custom_formation))
+    K, N = len(vrs), fm.n_modules
+    rng = np.random.default_rng(seed)
+    noise = np.zeros((K, N, 2))
+    if sc.speed_noise_mps > 0:
+        noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
+    return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
+
+
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
@@ -97,32 +147,14 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         sc = sc.replace(control_rate_hz=float(control_rate_hz))
     if duration_s is not None:
         sc = sc.replace(duration_s=float(duration_s))
-    custom_start = path is not None
-    if custom_start:
-        q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
-        v0 = 0.0
-    else:
-        q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
-    vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
-    result = SimResult(sc, gs, path_obj, vrs, fm)
+    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
+                         seed=seed)
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm)
     if fm is not None:
-        X0 = initial_module_states(sc, fm, q_F0, use_listed=not custom_start and formation is None)
-        K = len(vrs)
-        rng = np.random.default_rng(sc.seed if seed is None else seed)
-        noise = np.zeros((K, fm.n_modules, 2))
-        if sc.speed_noise_mps > 0:
-            noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, fm.n_modules))
-        vrs_vel = np.column_stack([vrs["v"], vrs["omega"]])
-        resistance = None
-        if sc.stick_slip_amplitude > 0:  # piecewise-constant random ground resistance per module
-            hold = max(1, int(round(sc.stick_slip_hold_s / sc.dt)))
-            draws = rng.uniform(1.0, 1.0 + sc.stick_slip_amplitude, size=(K // hold + 1, fm.n_modules))
-            resistance = np.repeat(draws, hold, axis=0)[:K]
         result.modules = simulate_modules(
-            vrs.pose, vrs_vel, fm.slots(), X0, gains=gs.module, model=gs.model, plant=gs.plant_model,
-            admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
-            resolution=sc.resolution, mapping=sc.mapping, noise=noise, divergence_bound_m=sc.divergence_bound_m,
-            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=resistance)
+            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, gains=gs.module, model=gs.model,
+            plant=gs.plant_model, admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
+            resolution=sc.resolution, mapping=sc.mapping, noise=drive.noise, divergence_bound_m=sc.divergence_bound_m,
+            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=drive.resistance)
     result.wall_time_s = time.perf_counter() - t0
     return result

@@ -75,6 +75,18 @@ def formation_step_function(n_modules: int, omega_r: str = "vrs", resolution: st
     )
 
 
+def plant_parameters(plant: ModelParams, resistance_scale, K: int, N: int) -> np.ndarray:
+    """(K, N, 13) plant parameter vectors: ``plant`` with each module's resistance (force and
+    moment) multiplied by ``resistance_scale[k, i]`` over control period k."""
+    scale = np.asarray(resistance_scale, float)
+    if scale.shape != (K, N) or not np.all(np.isfinite(scale)) or np.any(scale < 0):
+        raise ValueError(f"resistance_scale: expected finite values >= 0 of shape ({K}, {N}), got shape {scale.shape}")
+    out = np.tile(plant.to_vector(), (K, N, 1))
+    rows = [ModelParams.layout().index(n) for n in ("mu_roll", "mu_turn", "c_v", "c_w")]
+    out[:, :, rows] *= scale[:, :, None]
+    return out
+
+
 @dataclass
 class ModuleTrajectory:
     """Module log at the control instants: arrays shaped (K, N, dim)."""
@@ -141,18 +153,10 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
     k_end = K
     vecs = dict(gains=gains.to_vector(), model=model.to_vector(), adm=admittance.to_vector())
     plant_cols = np.tile(plant.to_vector()[:, None], (1, N))  # (13, N)
-    if resistance_scale is not None:
-        resistance_scale = np.asarray(resistance_scale, float)
-        if resistance_scale.shape != (K, N) or not np.all(np.isfinite(resistance_scale)) or np.any(resistance_scale < 0):
-            raise ValueError(f"resistance_scale: expected finite values >= 0 of shape ({K}, {N}), got shape {resistance_scale.shape}")
-        friction_rows = [ModelParams.layout().index(n) for n in ("mu_roll", "mu_turn", "c_v", "c_w")]
+    plant_steps = None if resistance_scale is None else plant_parameters(plant, resistance_scale, K, N)
 
     def plant_at(k):
-        if resistance_scale is None:
-            return plant_cols
-        cols = plant_cols.copy()
-        cols[friction_rows] *= resistance_scale[k]
-        return cols
+        return plant_cols if plant_steps is None else plant_steps[k].T
 
     if module_loop == "map":
         f = FastFunction(prepare(formation_step_function(N, omega_r, resolution, mapping, substeps), backend))

@@ -72,7 +72,12 @@ class Problem:
         the model breaks down; such points are never "best" and ipopt backtracks from them.
     costs_and_jacobian : callable, optional
         ``costs_and_jacobian(x) -> ((m,), (m, n))``: the costs and their exact Jacobian.
-        Needed by ``method="ipopt"``.
+        ``method="ipopt"`` needs it or ``costs_sensitivities``.
+    costs_sensitivities : callable, optional
+        ``costs_sensitivities(x) -> ((m,), (m, n), (m, n, n))``: costs, exact Jacobian and a
+        positive semi-definite Hessian approximation of each cost (Gauss-Newton for costs
+        that are sums of squared residuals). With it ipopt runs with this Hessian instead of
+        a limited-memory quasi-Newton one.
     constraints : casadi.Function, optional
         ``g(x[n]) -> [ng]``, feasible iff every entry is >= 0. Evaluated symbolically by
         ipopt (exact Jacobian) and numerically elsewhere.
@@ -91,6 +96,7 @@ class Problem:
     upper: np.ndarray
     costs: Callable[[np.ndarray], np.ndarray]
     costs_and_jacobian: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
+    costs_sensitivities: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None
     constraints: ca.Function | None = None
     constraint_labels: Sequence[str] | None = None
     aggregate: str = "mean"
@@ -118,18 +124,26 @@ class Problem:
                 raise ValueError(f"problem: constraints must be a Function of one input of size {n}")
             if self.constraint_labels is None:
                 self.constraint_labels = [f"g[{i}]" for i in range(self.constraints.nnz_out(0))]
-        self._g_eval = None
+        if self.costs_and_jacobian is None and self.costs_sensitivities is not None:
+            sens = self.costs_sensitivities
+            self.costs_and_jacobian = lambda x: sens(x)[:2]
 
     @property
     def n(self) -> int:
         return len(self.names)
 
     @classmethod
-    def from_casadi(cls, costs: ca.Function, names, lower, upper, **kwargs) -> "Problem":
-        """Problem whose costs are a casadi Function ``costs(x[n]) -> c[m]`` (Jacobian by AD)."""
+    def from_casadi(cls, costs: ca.Function, names, lower, upper, *, residuals: ca.Function | None = None,
+                    **kwargs) -> "Problem":
+        """Problem whose costs are a casadi Function ``costs(x[n]) -> c[m]`` (derivatives by AD).
+
+        With ``residuals(x) -> r[m x R]`` such that ``c_i = sum_j r_ij^2``, the Gauss-Newton
+        Hessians ``2 J_i^T J_i`` are supplied too (ipopt then uses them).
+        """
         x = ca.MX.sym("x", costs.nnz_in(0))
         c = costs(x)
         both = ca.Function("costs_and_jacobian", [x], [c, ca.jacobian(c, x)])
+        n = costs.nnz_in(0)
 
         def f(xv):
             return np.asarray(costs(xv), float).ravel()
@@ -138,7 +152,19 @@ class Problem:
             cv, jv = both(xv)
             return np.asarray(cv, float).ravel(), np.asarray(jv, float).reshape(cv.numel(), -1)
 
-        return cls(names=names, lower=lower, upper=upper, costs=f, costs_and_jacobian=fj, **kwargs)
+        sens = None
+        if residuals is not None:
+            r = residuals(x)
+            rows = [ca.jacobian(r[i, :].T, x) for i in range(r.shape[0])]
+            gn = ca.Function("gauss_newton", [x], [ca.vertcat(*[2 * ca.mtimes(J.T, J) for J in rows])])
+
+            def sens(xv):
+                cv, jv = fj(xv)
+                H = np.asarray(gn(xv), float).reshape(cv.size, n, n)
+                return cv, jv, H
+
+        return cls(names=names, lower=lower, upper=upper, costs=f, costs_and_jacobian=None if sens else fj,
+                   costs_sensitivities=sens, **kwargs)
 
     def aggregate_value(self, costs: np.ndarray) -> float:
         costs = np.asarray(costs, float)
@@ -419,7 +445,7 @@ def project_into_feasible(problem: Problem, x0, *, margin: Sequence[float] | flo
     raise InfeasibleBoundsError(
         f"the bounds exclude every stable point: no point within the bounds satisfies the constraints; "
         f"closest point found ({shown}) still violates {len(labels)} condition(s), e.g. "
-        f"{'; '.join(labels[:3])}")
+        f"{'; '.join(labels[:2])}")
 
 
 # --------------------------------------------------------------------------------------------
@@ -427,12 +453,47 @@ def project_into_feasible(problem: Problem, x0, *, margin: Sequence[float] | flo
 # --------------------------------------------------------------------------------------------
 
 
-class _CostsCallback(ca.Callback):
-    """casadi view of ``problem.costs`` with an exact Jacobian from ``costs_and_jacobian``."""
+class _Evaluations:
+    """The problem's evaluations for ipopt, with the last sensitivities cached by point.
 
-    def __init__(self, problem: Problem, tracker: _Tracker, m: int):
+    ipopt asks for the gradient, the constraint Jacobian and the Hessian at the same iterate;
+    one sensitivity sweep serves them all.
+    """
+
+    def __init__(self, problem: Problem, tracker: "_Tracker"):
+        self.problem, self.tracker = problem, tracker
+        self._key = None
+        self._value = None
+
+    def costs(self, x: np.ndarray) -> np.ndarray:
+        if self._key == x.tobytes():
+            return self._value[0]
+        costs = np.asarray(self.problem.costs(x), float).ravel()
+        self.tracker.record(x, costs)
+        return costs
+
+    def sensitivities(self, x: np.ndarray):
+        if self._key != x.tobytes():
+            if self.problem.costs_sensitivities is not None:
+                c, J, H = self.problem.costs_sensitivities(x)
+            else:
+                c, J = self.problem.costs_and_jacobian(x)
+                H = None
+            c = np.asarray(c, float).ravel()
+            J = np.asarray(J, float).reshape(c.size, self.problem.n)
+            H = None if H is None else np.asarray(H, float).reshape(c.size, self.problem.n, self.problem.n)
+            self.tracker.n_gradients += 1
+            self.tracker.record(x, c)
+            self._key, self._value = x.tobytes(), (c, J, H)
+        return self._value
+
+
+class _CostsCallback(ca.Callback):
+    """casadi view of the per-case costs, with their exact Jacobian."""
+
+    def __init__(self, ev: _Evaluations, n: int, m: int):
         ca.Callback.__init__(self)
-        self.problem, self.tracker, self.m = problem, tracker, m
+        self.ev, self.n, self.m = ev, n, m
         self._jac = None
         self.construct("tuning_costs", {"enable_fd": False})
 
@@ -443,29 +504,26 @@ class _CostsCallback(ca.Callback):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.problem.n)
+        return ca.Sparsity.dense(self.n)
 
     def get_sparsity_out(self, i):
         return ca.Sparsity.dense(self.m)
 
     def eval(self, arg):
-        x = np.asarray(arg[0], float).ravel()
-        costs = np.asarray(self.problem.costs(x), float).ravel()
-        self.tracker.record(x, costs)
-        return [ca.DM(costs)]
+        return [ca.DM(self.ev.costs(np.asarray(arg[0], float).ravel()))]
 
     def has_jacobian(self):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _CostsJacobianCallback(name, self.problem, self.tracker, self.m, opts)
+        self._jac = _CostsJacobianCallback(name, self.ev, self.n, self.m)
         return self._jac
 
 
 class _CostsJacobianCallback(ca.Callback):
-    def __init__(self, name, problem: Problem, tracker: _Tracker, m: int, opts):
+    def __init__(self, name, ev: _Evaluations, n: int, m: int):
         ca.Callback.__init__(self)
-        self.problem, self.tracker, self.m = problem, tracker, m
+        self.ev, self.n, self.m = ev, n, m
         self.construct(name, {})
 
     def get_n_in(self):
@@ -475,17 +533,64 @@ class _CostsJacobianCallback(ca.Callback):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.problem.n) if i == 0 else ca.Sparsity.dense(self.m)
+        return ca.Sparsity.dense(self.n) if i == 0 else ca.Sparsity.dense(self.m)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.m, self.problem.n)
+        return ca.Sparsity.dense(self.m, self.n)
 
     def eval(self, arg):
-        x = np.asarray(arg[0], float).ravel()
-        costs, jac = self.problem.costs_and_jacobian(x)
-        self.tracker.n_gradients += 1
-        self.tracker.record(x, np.asarray(costs, float).ravel())
-        return [ca.DM(np.asarray(jac, float).reshape(self.m, self.problem.n))]
+        return [ca.DM(self.ev.sensitivities(np.asarray(arg[0], float).ravel())[1])]
+
+
+class _ObjectiveGradientCallback(ca.Callback):
+    """``(x) -> (mean cost, its gradient)`` from one sensitivity sweep (ipopt's ``grad_f``)."""
+
+    def __init__(self, ev: _Evaluations, n: int):
+        ca.Callback.__init__(self)
+        self.ev, self.n = ev, n
+        self.construct("tuning_objective_gradient", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 2
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(1) if i == 0 else ca.Sparsity.dense(self.n)
+
+    def eval(self, arg):
+        c, J, _ = self.ev.sensitivities(np.asarray(arg[0], float).ravel())
+        return [ca.DM(np.mean(c)), ca.DM(J.mean(axis=0))]
+
+
+class _CostHessianCallback(ca.Callback):
+    """``(x, weights[m]) -> sum_i weights_i H_i(x)``: the costs' Gauss-Newton Hessians, weighted."""
+
+    def __init__(self, ev: _Evaluations, n: int, m: int):
+        ca.Callback.__init__(self)
+        self.ev, self.n, self.m = ev, n, m
+        self.construct("tuning_cost_hessian", {"enable_fd": False})
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n) if i == 0 else ca.Sparsity.dense(self.m)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.n, self.n)
+
+    def eval(self, arg):
+        _, _, H = self.ev.sensitivities(np.asarray(arg[0], float).ravel())
+        weights = np.asarray(arg[1], float).ravel()
+        return [ca.DM(np.tensordot(weights, H, axes=1))]
 
 
 class _IterationCallback(ca.Callback):
@@ -523,15 +628,21 @@ class _IterationCallback(ca.Callback):
 
 
 def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, time_limit_s, progress, stop,
-                    target, stall):
+                    target, stall, hessian):
     if problem.costs_and_jacobian is None:
-        raise ValueError("method 'ipopt' needs problem.costs_and_jacobian (exact gradients)")
+        raise ValueError("method 'ipopt' needs the exact derivatives of the costs (costs_and_jacobian or "
+                         "costs_sensitivities)")
+    gauss_newton = hessian == "gauss-newton" and problem.costs_sensitivities is not None
     n, m = problem.n, costs0.size
-    cb = _CostsCallback(problem, tracker, m)
+    ev = _Evaluations(problem, tracker)
+    keep = []  # the callbacks must outlive the solver
+    cb = _CostsCallback(ev, n, m)
+    keep.append(cb)
     x = ca.MX.sym("x", n)
     c = cb(x)
     g_parts, lbg = [], []
-    if problem.aggregate == "mean":
+    epigraph = problem.aggregate == "max"
+    if not epigraph:
         z, z0, lbz, ubz, f = x, x0, problem.lower, problem.upper, ca.sum1(c) / m
     else:  # worst case as an epigraph: min t s.t. t - cost_i >= 0
         t = ca.MX.sym("t")
@@ -550,8 +661,7 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
     def on_iteration(zk, fk):
         state["iteration"] += 1
         xk = zk[:n]
-        progress.update(state["iteration"], tracker.last_value if problem.aggregate == "max" else fk,
-                        tracker.best_value, problem.show(xk))
+        progress.update(state["iteration"], tracker.last_value if epigraph else fk, tracker.best_value, problem.show(xk))
         if stop.requested:
             return 1
         if target is not None and tracker.best_value <= target:
@@ -563,8 +673,9 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
         return 0
 
     it_cb = _IterationCallback(z.numel(), g.numel(), on_iteration)
+    keep.append(it_cb)
+    scale = abs(float(np.mean(costs0) if not epigraph else np.max(costs0)))
     opts = {
-        "ipopt.hessian_approximation": "limited-memory",
         "ipopt.max_iter": int(max_iter),
         "ipopt.tol": tol,
         "ipopt.acceptable_tol": max(tol * 100, 1e-6),
@@ -580,24 +691,44 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
         "ipopt.honor_original_bounds": "yes",
         # costs of order 1e-3 would be swamped by the log-barrier terms (mu starts at 0.1):
         # scale the objective to about 1 at the start
-        "ipopt.obj_scaling_factor": 1.0 / max(abs(float(np.mean(costs0) if problem.aggregate == "mean"
-                                                      else np.max(costs0))), 1e-12),
+        "ipopt.obj_scaling_factor": 1.0 / max(scale, 1e-12) if math.isfinite(scale) and scale > 0 else 1.0,
     }
+    if gauss_newton:
+        p = ca.MX.sym("p", 0)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.numel())
+        hcb = _CostHessianCallback(ev, n, m)
+        keep.append(hcb)
+        if not epigraph:
+            gcb = _ObjectiveGradientCallback(ev, n)
+            keep.append(gcb)
+            f_val, grad = gcb(z)
+            opts["grad_f"] = ca.Function("nlp_grad_f", [z, p], [f_val, grad], ["x", "p"], ["f", "grad:f:x"])
+            H_x = lam_f * hcb(x, ca.DM.ones(m) / m)
+            lam_stab = lam_g
+        else:  # L = lam_f t + sum_i lam_i (t - c_i) + ...: the costs enter with -lam_i
+            H_x = hcb(x, -lam_g[:m])
+            lam_stab = lam_g[m:]
+        if problem.constraints is not None:
+            H_x = H_x + ca.hessian(ca.dot(lam_stab, problem.constraints(x)), x)[0]
+        H = H_x if not epigraph else ca.diagcat(H_x, ca.MX(1, 1))
+        opts["hess_lag"] = ca.Function("nlp_hess_l", [z, p, lam_f, lam_g], [ca.triu(H)],
+                                       ["x", "p", "lam:f", "lam:g"], ["triu:hess:gamma:x:x"])
+    else:
+        opts["ipopt.hessian_approximation"] = "limited-memory"
     if time_limit_s is not None:
         opts["ipopt.max_wall_time"] = float(max(time_limit_s, 1e-3))
     solver = ca.nlpsol("tune_ipopt", "ipopt", {"x": z, "f": f, "g": g}, opts)
     sol = solver(x0=z0, lbx=lbz, ubx=ubz, lbg=lbg, ubg=np.inf)
     stats = solver.stats()
     # the solver's final point is also a candidate (normally the best one)
-    zf = np.asarray(sol["x"], float).ravel()
-    xf = np.clip(zf[:n], problem.lower, problem.upper)
-    if not np.array_equal(xf, tracker.best_x if tracker.best_x is not None else None):
-        tracker.record(xf, np.asarray(problem.costs(xf), float).ravel())
+    xf = np.clip(np.asarray(sol["x"], float).ravel()[:n], problem.lower, problem.upper)
+    ev.costs(xf)
     status = str(stats.get("return_status", "unknown"))
     if stop.requested:
         status = f"{status} ({stop.reason})"
     elif "why" in state:
         status = f"{status} ({state['why']})"
+    del keep
     return status, int(stats.get("iter_count", state["iteration"]))
 
 
@@ -672,7 +803,7 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
              time_limit_s: float | None = None, progress: Progress | bool = False, stop: StopRequest | None = None,
              target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
              max_evaluations: int | None = None, seed: int = 0, stall_iterations: int | None = None,
-             stall_tol: float = 1e-4) -> OptimizationResult:
+             stall_tol: float = 1e-4, hessian: str = "gauss-newton") -> OptimizationResult:
     """Minimise ``problem`` from the feasible start ``x0``.
 
     Parameters
@@ -695,6 +826,8 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         Stop as soon as the best objective is <= target (benchmarks "time to a value").
     sigma0, popsize, max_evaluations, seed
         CMA-ES initial step (in the units of x), population, evaluation budget, seed.
+    hessian : {"gauss-newton", "limited-memory"}
+        ipopt's Hessian: the problem's ``costs_sensitivities`` (when it has them) or L-BFGS.
     stall_iterations, stall_tol
         Stop when the best value has not improved by ``stall_tol`` (relative) for
         ``stall_iterations`` iterations (None: never). Rough objectives (long closed-loop
@@ -722,7 +855,7 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
               stall=_Stall(stall_iterations, stall_tol))
     try:
         if method == "ipopt":
-            status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, **kw)
+            status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, hessian=hessian, **kw)
         else:
             status, iterations = _minimize_cma(problem, x0, tracker, value0, sigma0=sigma0, popsize=popsize,
                                                max_evaluations=max_evaluations, seed=seed, **kw)

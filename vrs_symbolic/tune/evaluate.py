@@ -12,11 +12,9 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any, Iterable, Mapping, Sequence
-
-import numpy as np
 
 from vrs_symbolic.params import REPO_ROOT, GainSet, load_gains
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
@@ -197,17 +195,24 @@ def format_rows_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
 
 
 def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> dict[str, Any]:
-    """``vrs verify`` on a gain set over the region a scenario needs (v_r up to its peak)."""
+    """``vrs verify`` on a gain set over the region a scenario needs (v_r up to its peak).
+
+    Runs every check of :func:`vrs_symbolic.verify.verify` (with fewer continuous samples than
+    the CLI's 10^6); ``linear_ok`` is the sampled-data stability of the linearised loop alone
+    (what the tuner constrains), ``ok`` all checks, including the sampled trajectories from
+    large initial errors.
+    """
     try:
         from vrs_symbolic import verify
     except ImportError:  # pragma: no cover
         return {"available": False}
     region = verify.OperatingRegion(vr_max=max(float(vr_max), 1e-3), omega_r_max=max(float(omega_r_max), 1e-3))
-    res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=False)
+    res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=True)
     d = res.to_dict()
-    return {"available": True, "ok": bool(res.ok), "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max),
-            "omega_r_max_radps": float(omega_r_max),
-            "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]),
+    checks = [v["check"] for v in res.violations]
+    return {"available": True, "ok": bool(res.ok), "linear_ok": "discrete_stability" not in checks,
+            "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max), "omega_r_max_radps": float(omega_r_max),
+            "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]), "violated_checks": checks,
             "violations": [v["message"] for v in res.violations]}
 
 
@@ -215,39 +220,70 @@ def _tuned_files(gains_dir: FsPath) -> list[FsPath]:
     return sorted(gains_dir.glob("tuned-*.toml"))
 
 
-def report_section(results=None, *, gains_dir: FsPath | None = None) -> str:
-    """REPORT.md section: for every ``gains/tuned-*.toml``, paper vs tuned on its training and
-    held-out cases (exact re-simulation now), the tuner's provenance and ``vrs verify`` on it."""
+def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify: bool = True) -> str:
+    """REPORT.md section: every ``gains/tuned-*.toml`` against the paper's gains.
+
+    For each file: what was tuned and how (its provenance), the paper-vs-tuned table on its
+    training and held-out cases (exact re-simulation, now), and ``vrs verify`` on the tuned
+    gains over each training scenario's reference speeds (now). ``results`` (the report's
+    scenario runs) is accepted for the report writer's signature and not needed.
+    """
     gains_dir = FsPath(gains_dir) if gains_dir is not None else REPO_ROOT / "gains"
     files = _tuned_files(gains_dir)
     if not files:
         return "_No tuned gain set in `gains/` yet (run `vrs tune`)._"
     paper = load_gains("paper")
-    out = []
+    out = ["Gains tuned by `vrs tune` (optimisation over the unrolled closed loop, stability at the control rate as a "
+           "constraint). Every number below is re-simulated now with the exact laws and each scenario's own rates; "
+           "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner.", ""]
     for path in files:
         tg = load_gains(path)
         prov = dict(tg.provenance)
-        train = list(prov.get("cases", prov.get("scenarios", [])))
+        train = list(prov.get("cases", []))
         heldout = list(prov.get("heldout", []))
+        params = list(prov.get("params", []))
+        shown = ", ".join(f"{k} = {getattr(tg.module, k):.4g}" for k in params)
         out.append(f"### `{path.name}`")
         out.append("")
-        params = ", ".join(prov.get("params", []))
-        shown = ", ".join(f"{k} = {getattr(tg.module, k):.4g}" for k in prov.get("params", []))
-        out.append(f"Tuned {params} ({shown}) with `{prov.get('method', '?')}` on {', '.join(train) or '?'} "
-                   f"(seeds {prov.get('seeds', '?')}); objective {prov.get('objective', '?')}, weights "
-                   f"w_effort = {prov.get('w_effort', '?')}, w_rate = {prov.get('w_rate', '?')}. Objective (exact "
-                   f"re-simulation) {prov.get('objective_before_exact', '?')} with the start gains -> "
-                   f"{prov.get('objective_after_exact', '?')} tuned; optimisation wall time "
-                   f"{prov.get('optimisation_wall_time_s', '?')} s.")
+        out.append(f"- tuned {shown} with `{prov.get('method', '?')}` on {', '.join(train) or '?'} "
+                   f"(noise seeds {prov.get('seeds', '?')}, aggregate {prov.get('aggregate', '?')}"
+                   f"{', each case normalised by its start value' if prov.get('normalize') else ''})")
+        out.append(f"- objective: {prov.get('objective', '?')}; w_effort = {prov.get('w_effort', '?')}, "
+                   f"w_rate = {prov.get('w_rate', '?')}")
+        out.append(f"- objective, exact re-simulation: {_num_text(prov.get('objective_before_exact'))} at the start "
+                   f"(initial gains projected into the stable set) -> {_num_text(prov.get('objective_after_exact'))}; "
+                   f"optimisation {prov.get('optimisation_wall_time_s', '?')} s, {prov.get('evaluations', '?')} "
+                   f"evaluations, status: {prov.get('status', '?')}")
+        out.append(f"- command: `{prov.get('command', '?')}`")
         out.append("")
         try:
-            rows = tuning_report_rows(paper, tg, train, heldout)
-            out.append(format_rows_markdown(rows))
+            out.append(format_rows_markdown(tuning_report_rows(paper, tg, train, heldout)))
         except Exception as exc:  # a report must not die on one stale gain file
             out.append(f"_could not re-simulate: {exc}_")
         out.append("")
-        checks = prov.get("verify", {})
-        if checks:
-            out.append(f"`vrs verify` on the tuned gains (at the tuning time): {checks}")
+        if run_verify:
+            rates = prov.get("stability_rate_hz", {})
+            speeds = prov.get("stability_vr_max_mps", {})
+            omegas = prov.get("stability_omega_r_max_radps", {})
+            for label, vr in speeds.items():
+                try:
+                    v = verify_summary(tg, float(rates.get(label, 10.0)), float(vr), float(omegas.get(label, 1.0)) or 1.0)
+                except Exception as exc:  # pragma: no cover
+                    out.append(f"- `vrs verify` for {label}: failed to run ({exc})")
+                    continue
+                if not v.get("available"):
+                    out.append("- `vrs verify`: not available in this build")
+                    break
+                out.append(f"- `vrs verify` on the tuned gains, {label} (v_r up to {vr:.4g} m/s, {v['rate_hz']:g} Hz): "
+                           f"linearised sampled loop {'stable' if v['linear_ok'] else 'NOT stable'} "
+                           f"(stable for v_r < {v['max_stable_vr_mps']:.4g} m/s); all checks "
+                           f"{'pass' if v['ok'] else 'do not pass: ' + ', '.join(v['violated_checks'])}")
             out.append("")
     return "\n".join(out)
+
+
+def _num_text(x) -> str:
+    try:
+        return f"{float(x):.5g}"
+    except (TypeError, ValueError):
+        return str(x)

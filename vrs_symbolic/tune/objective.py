@@ -9,29 +9,37 @@ The cost of a case (:class:`ObjectiveSpec`) over the control steps k in the wind
 ``t_k >= settle_s`` (and ``t_k < horizon_s``), averaged over steps and modules::
 
     J = mean_k,i [ rho(|p_i(t_k) - p_i^d(t_k)|) + w_effort |tau_i,k|^2 / (2 tau_max^2)
-                   + w_rate |tau_i,k - tau_i,k-1|^2 / (2 (tau_max / T)^2) ]
+                   + w_rate |(tau_i,k - tau_i,k-1) / T|^2 / (2 tau_max^2) ]
 
 ``rho`` is the guarded tracking loss: ``"squared"`` rho(e) = c^2 log(1 + e^2 / c^2) (equal to
 e^2 to within 1 % for e < 0.14 c, growing only logarithmically once a loop diverges, so the
 objective stays finite with a useful gradient), or ``"abs"`` rho(e) = c log(1 + |e|_d / c) with
 |e|_d = sqrt(e^2 + d^2) - d, d = 1 mm (the figure the metrics report, mean |e|). ``c`` is
-``error_cap_m``. tau is the applied (saturated) torque; the effort and rate terms are
-dimensionless per tau_max, so the weights are in m^2 (squared loss) or m (abs loss).
+``error_cap_m``. tau is the applied (saturated) torque, per tau_max, so the effort term is
+dimensionless and the rate term is in 1/s^2: w_effort is in m^2 and w_rate in m^2 s^2 with the
+squared loss (m and m s^2 with the abs loss). With ``normalize`` every case's cost is divided
+by its value at the start gains, so that cases of very different error levels count alike.
 
-:func:`trajectory_cost_function` unrolls ``formation_step`` (one control period of N modules,
-:func:`vrs_symbolic.sim.modules.formation_step_function`) with ``mapaccum`` over K periods:
-single shooting, all data as inputs so one compiled Function serves every case with the same
-(N, K, readings). The optimisation may use a coarser plant (``substeps``) and the smooth
-surrogate tanh(x/w) of sgn (``sign_width``); :func:`exact_case_cost` computes the same J from
-a :func:`vrs_symbolic.sim.simulate` run with the exact laws and the scenario's own rates,
-which is what every reported figure uses.
+:func:`trajectory_cost_function` unrolls one control period of the N modules -- the toolkit's
+``module_step`` controller (eqs (17)-(27)) and ``plant_step`` (eqs (15)-(16), RK4 substeps,
+torques held), mapped over the modules and composed exactly as
+:func:`vrs_symbolic.sim.modules.formation_step_function` composes them -- with ``mapaccum``
+over K periods (single shooting), the module references (``module_reference`` accumulated
+over the VRS trajectory, independent of the gains) and all other data as inputs, so one
+compiled Function serves every case with the same (N, K, readings). The same loop carries the
+forward sensitivities with respect to the tuned gains, which give the exact gradient and a
+Gauss-Newton Hessian in one pass. The optimisation may use a coarser plant (``substeps``) and
+the smooth surrogate tanh(x/w) of sgn (``sign_width``); :func:`exact_case_cost` computes the
+same J from a :func:`vrs_symbolic.sim.simulate` run with the exact laws and the scenario's own
+rates, which is what every reported figure uses. With the scenario's substeps and the exact
+sgn the unrolled J equals the simulation's to rounding (a test checks it).
 """
 
 from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import casadi as ca
@@ -40,10 +48,9 @@ import numpy as np
 from vrs_symbolic.formation import Formation
 from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains
 from vrs_symbolic.scenarios import Scenario
-from vrs_symbolic.sim import initial_module_states, resolve_inputs
+from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import V_HOLD, module_functions
-from vrs_symbolic.sim.vrs import simulate_vrs
+from vrs_symbolic.sim.modules import V_HOLD, module_functions, plant_parameters
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
 
 __all__ = [
@@ -86,6 +93,8 @@ class ObjectiveSpec:
         Width of the tanh surrogate of sgn in the optimisation (None: exact sgn).
     aggregate : {"mean", "max"}
         Mean or worst case over the cases (scenarios x seeds).
+    normalize : bool
+        Divide each case's cost by its value at the start gains.
     """
 
     loss: str = "squared"
@@ -97,6 +106,7 @@ class ObjectiveSpec:
     substeps: int | None = 10
     sign_width: float | None = 0.02
     aggregate: str = "mean"
+    normalize: bool = False
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -125,7 +135,8 @@ class ObjectiveSpec:
     def describe(self) -> str:
         rho = ("c^2 log(1 + e^2/c^2)" if self.loss == "squared" else "c log(1 + |e|/c)")
         return (f"{self.aggregate} over cases of mean_(t >= {self.settle_s:g} s, modules) [rho(e) + w_effort |tau/tau_max|^2/2 "
-                f"+ w_rate |dtau/(tau_max T)|^2/2], rho(e) = {rho}, c = {self.error_cap_m:g} m")
+                f"+ w_rate |dtau/T|^2/(2 tau_max^2)], rho(e) = {rho}, c = {self.error_cap_m:g} m"
+                + ("; each case divided by its value at the start gains" if self.normalize else ""))
 
 
 @dataclass
@@ -216,16 +227,6 @@ def _reference_trajectory_function(omega_r: str, n_modules: int, n_steps: int) -
     return ca.Function("reference_trajectory", [R0, qF, VF, slots, adm, dt], [qr, Vr])
 
 
-def _stick_slip_resistance(sc: Scenario, rng, K: int, N: int):
-    """The piecewise-constant ground-resistance factors ``simulate`` draws after the noise."""
-    amplitude = float(getattr(sc, "stick_slip_amplitude", 0.0) or 0.0)
-    if amplitude <= 0:
-        return None
-    hold = max(1, int(round(getattr(sc, "stick_slip_hold_s", 0.5) / sc.dt)))
-    draws = rng.uniform(1.0, 1.0 + amplitude, size=(K // hold + 1, N))
-    return np.repeat(draws, hold, axis=0)[:K]
-
-
 def build_case(scenario, *, seed: int | None = None, gains=None, path=None, formation=None,
                label: str | None = None) -> TuningCase:
     """The drive inputs of one case, exactly as :func:`vrs_symbolic.sim.simulate` builds them.
@@ -233,37 +234,19 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     Raises
     ------
     ValueError
-        The scenario has no formation (VRS only) or does not run the VRS controller.
+        The scenario has no formation (VRS only).
     """
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if fm is None:
         raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there are no module gains to tune on it; "
                          "pick a coordinated-motion scenario (e.g. fig9, fig10)")
-    controller = getattr(sc, "controller", "vrs_asmc")
-    if controller != "vrs_asmc":
-        raise ValueError(f"scenario {sc.name!r} runs the {controller!r} baseline, not the module controller "
-                         "whose gains are tuned")
-    custom_start = path is not None
-    if custom_start:
-        q_F0, v0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)]), 0.0
-    else:
-        q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
-    # mirrors vrs_symbolic.sim.simulate: same VRS run, same module start, same random draws
-    vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
-    X0 = initial_module_states(sc, fm, q_F0, use_listed=not custom_start and formation is None)
+    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
+                         seed=seed)
+    vrs, X0, noise, seed = drive.vrs, drive.X0, drive.noise, drive.seed
     K, N = len(vrs), fm.n_modules
-    seed = sc.seed if seed is None else int(seed)
-    rng = np.random.default_rng(seed)
-    noise = np.zeros((K, N, 2))
-    if sc.speed_noise_mps > 0:
-        noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
-    plant = np.tile(gs.plant_model.to_vector(), (K, N, 1))
-    resistance = _stick_slip_resistance(sc, rng, K, N)
-    if resistance is not None:
-        rows = [ModelParams.layout().index(n) for n in ("mu_roll", "mu_turn", "c_v", "c_w")]
-        plant[:, :, rows] *= resistance[:, :, None]
-    vrs_velocity = np.column_stack([vrs["v"], vrs["omega"]])
+    plant = (np.tile(gs.plant_model.to_vector(), (K, N, 1)) if drive.resistance is None
+             else plant_parameters(gs.plant_model, drive.resistance, K, N))
+    vrs_velocity = drive.vrs_velocity
     R0 = np.zeros((2, N))
     R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
     ref = _reference_trajectory_function(sc.omega_r, N, K)
@@ -296,7 +279,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     Outputs: ``trajectory_cost -> (J, terms[3])`` with terms (tracking, effort, rate), and
     ``trajectory_gauss_newton -> (J, grad[n], H[nxn])``: the exact gradient and the
     Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position error, torque,
-    torque change) from one forward-mode sensitivity sweep with n directions.
+    torque change) from one forward sensitivity sweep with n directions fused into the loop.
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
@@ -333,36 +316,67 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     dtau = tau - tau_prev
     terms_k = ca.vertcat(w * ca.sum2(rho) / N,
                          w * w_eff * ca.sum2(ca.sum1(tau**2)) / (2 * tau_max**2 * N),
-                         w_rate * w_rt * ca.sum2(ca.sum1(dtau**2)) / (2 * (tau_max / dt) ** 2 * N))
-    # residuals and their weights: dJ = sum W * r * dr exactly, H_GN = sum W dr dr^T
-    residual = ca.vertcat(d, tau, dtau)  # 6 x N
-    weight = ca.vertcat(ca.repmat(2 * w * drho / N, 2, 1),
-                        ca.repmat(w * w_eff / (tau_max**2 * N), 2, N),
-                        ca.repmat(w_rate * w_rt / ((tau_max / dt) ** 2 * N), 2, N))
+                         w_rate * w_rt * ca.sum2(ca.sum1(dtau**2)) / (2 * (tau_max * dt) ** 2 * N))
     x_next = ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau))
-    step = ca.Function("tuning_step", [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par],
-                       [x_next, terms_k, ca.vec(residual), ca.vec(weight)])
+    step_inputs = [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par]
+    step = ca.Function("tuning_step", step_inputs, [x_next, terms_k])
     unrolled = step.mapaccum("tuning_unrolled", K)
+
+    # the tuned entries as their own symbols, the others from the full gain vector
     g_t, g_all = ca.MX.sym("g", n), ca.MX.sym("gains", ModuleGains.size())
-    parts = [g_all[i] for i in range(ModuleGains.size())]
-    for j, i in enumerate(tuned):
-        parts[i] = g_t[j]
-    gains_full = ca.vertcat(*parts)
+
+    def merged(tuned_values, all_values):
+        parts = [all_values[i] for i in range(ModuleGains.size())]
+        for j, i in enumerate(tuned):
+            parts[i] = tuned_values[j]
+        return ca.vertcat(*parts)
+
     ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", 2 * N, K),
            ca.MX.sym("plant", ModelParams.size() * N, K), ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
     consts = [ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)]
-    _, terms_all, r_all, w_all = unrolled(*ins, gains_full, *consts)
+    _, terms_all = unrolled(*ins, merged(g_t, g_all), *consts)
     terms = ca.sum2(terms_all)
     J = ca.sum1(terms)
     args = [g_t, g_all, *ins, *consts]
     names = ["g", "gains", "x0", "q_r", "V_r", "noise", "plant", "w", "w_rate", "model", "dt", "loss_par"]
-    r, W = ca.vec(r_all), ca.vec(w_all)
-    D = ca.jacobian(r, g_t)  # forward mode: n directions through the unrolled loop
-    grad = ca.mtimes(D.T, W * r)
-    H = ca.mtimes(D.T, D * ca.repmat(W, 1, n))
+
+    # Forward sensitivities fused into the same loop: the state carries S = dx/dg (ns x n),
+    # propagated by the step's forward derivative along [S; I] (one pass, n directions), and
+    # the accumulators (J, grad, H). Residuals r_k = (p - p^d, tau, tau - tau_prev) with
+    # weights W_k give dJ = sum r^T W dr exactly and the Gauss-Newton H = sum dr^T W dr.
+    # (casadi's own forward mode of the mapaccum does the same in about twice the time.)
+    gt_step = ca.MX.sym("g", n)
+    S = ca.MX.sym("S", ns, n)
+    acc = ca.MX.sym("acc", 1 + n + n * n)
+    full_step = merged(gt_step, gains)
+    tau_s, C_s, _, _, _, _ = ctrlN(X[0:3, :], V_meas, q_rm, ca.reshape(V_r, 2, N), C, full_step, model, dt)
+    X_s = plantN(X, tau_s, ca.reshape(plant, ModelParams.size(), N), dt)
+    x_next_s = ca.vertcat(ca.vec(X_s), ca.vec(C_s), ca.vec(tau_s))
+    residual = ca.vec(ca.vertcat(d, tau_s, tau_s - tau_prev))  # 6N
+    weight = ca.vec(ca.vertcat(ca.repmat(2 * w * drho / N, 2, 1),
+                               ca.repmat(w * w_eff / (tau_max**2 * N), 2, N),
+                               ca.repmat(w_rate * w_rt / ((tau_max * dt) ** 2 * N), 2, N)))
+    terms_s = ca.vertcat(w * ca.sum2(rho) / N,
+                         w * w_eff * ca.sum2(ca.sum1(tau_s**2)) / (2 * tau_max**2 * N),
+                         w_rate * w_rt * ca.sum2(ca.sum1((tau_s - tau_prev) ** 2)) / (2 * (tau_max * dt) ** 2 * N))
+    seeds = ca.vertcat(S, ca.DM.eye(n))
+    wrt = ca.vertcat(x, gt_step)
+    S_next = ca.jtimes(x_next_s, wrt, seeds, False)
+    dr = ca.jtimes(residual, wrt, seeds, False)  # 6N x n
+    acc_next = acc + ca.vertcat(ca.sum1(terms_s), ca.mtimes(dr.T, weight * residual),
+                                ca.vec(ca.mtimes(dr.T, dr * ca.repmat(weight, 1, n))))
+    z = ca.vertcat(x, ca.vec(S), acc)
+    sens_step = ca.Function("tuning_sensitivity_step",
+                            [z, q_r, V_r, noise, plant, w, w_rate, gt_step, gains, model, dt, loss_par],
+                            [ca.vertcat(x_next_s, ca.vec(S_next), acc_next)])
+    sens_unrolled = sens_step.mapaccum("tuning_sensitivity_unrolled", K)
+    z0 = ca.vertcat(ins[0], ca.MX.zeros(ns * n), ca.MX.zeros(1 + n + n * n))  # x0 does not depend on the gains
+    z_all = sens_unrolled(z0, *ins[1:], g_t, g_all, *consts)
+    a = z_all[ns + ns * n:, -1]
     tag = f"n{N}_k{K}_s{int(substeps)}_{loss}_p{''.join(str(i) for i in tuned)}"
     cost = ca.Function(f"trajectory_cost_{tag}", args, [J, terms], names, ["J", "terms"])
-    gn = ca.Function(f"trajectory_gn_{tag}", args, [J, grad, H], names, ["J", "grad", "H"])
+    gn = ca.Function(f"trajectory_gn_{tag}", args, [a[0], a[1:1 + n], ca.reshape(a[1 + n:], n, n)], names,
+                     ["J", "grad", "H"])
     return cost, gn
 
 
@@ -455,12 +469,8 @@ def exact_case_cost(result, case: TuningCase, spec: ObjectiveSpec) -> dict[str, 
     tau_prev = np.concatenate([np.zeros((1,) + tau.shape[1:]), tau[:-1]], axis=0)
     tau_max = case.gains.model.tau_max
     effort = np.sum(tau**2, axis=2) / (2 * tau_max**2)
-    rate = np.sum((tau - tau_prev) ** 2, axis=2) / (2 * (tau_max / case.dt) ** 2)
+    rate = np.sum((tau - tau_prev) ** 2, axis=2) / (2 * (tau_max * case.dt) ** 2)
     tracking = float(np.sum(w[:, None] * rho) / case.n_modules)
     eff = float(spec.w_effort * np.sum(w[:, None] * effort) / case.n_modules)
     rt = float(spec.w_rate * np.sum(w_rate[:, None] * rate) / case.n_modules)
     return {"J": tracking + eff + rt, "tracking": tracking, "effort": eff, "rate": rt}
-
-
-def with_spec(spec: ObjectiveSpec, **changes) -> ObjectiveSpec:
-    return replace(spec, **changes)

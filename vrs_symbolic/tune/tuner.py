@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import platform
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
@@ -177,6 +176,7 @@ class TuneResult:
     optimization: core.OptimizationResult
     gains: GainSet  # tuned gains with provenance
     exact: list[dict[str, Any]]  # per case: label, J and metrics for the initial, start and tuned gains
+    heldout_rows: list[dict[str, Any]]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
     wall_time_s: float
 
     @property
@@ -307,7 +307,7 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
     t_projection = time.perf_counter() - t1
     # the unrolled objectives (compiled; cached by graph, so a second run starts at once)
     t2 = time.perf_counter()
-    evaluators = [CaseEvaluator(c, spec, backend=backend, gradients=gradients) for c in cases]
+    evaluators = [CaseEvaluator(c, spec, params, backend=backend, derivatives=gradients) for c in cases]
     t_compile = time.perf_counter() - t2
     idx = [layout.index(p) for p in params]
     base_vec = base.module.to_vector()
@@ -321,22 +321,40 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
         g = gains_vec(th)
         return np.array([ev.cost(g) for ev in evaluators])
 
-    def costs_and_jacobian(th):
+    def sensitivities(th):
         g = gains_vec(th)
-        values, rows = [], []
+        gt = g[idx]
+        values, rows, hessians = [], [], []
         for ev in evaluators:
-            J, dJ = ev.cost_and_gradient(g)
+            J, grad, H = ev.sensitivities(g)
             values.append(J)
-            rows.append(dJ[idx] * g[idx])  # chain rule through gain = exp(theta)
-        return np.array(values), np.vstack(rows)
+            # chain rule through gain = exp(theta): the residual sensitivities scale by diag(gain)
+            rows.append(grad * gt)
+            hessians.append(gt[:, None] * H * gt[None, :])
+        return np.array(values), np.vstack(rows), np.stack(hessians)
+
+    if spec.normalize:  # each case relative to its value at the start
+        scale = np.array([ev.cost(gains_vec(theta_start)) for ev in evaluators])
+        if not np.all(np.isfinite(scale) & (scale > 0)):
+            raise ValueError("--normalize: a case's cost at the start gains is not a positive finite number")
+        raw_costs, raw_sens = costs, sensitivities
+
+        def costs(th):
+            return raw_costs(th) / scale
+
+        def sensitivities(th):
+            c, J, H = raw_sens(th)
+            return c / scale, J / scale[:, None], H / scale[:, None, None]
+    else:
+        scale = np.ones(len(evaluators))
 
     problem = core.Problem(names=params, lower=lower, upper=upper, costs=costs,
-                           costs_and_jacobian=costs_and_jacobian if gradients else None, constraints=constraints,
+                           costs_sensitivities=sensitivities if gradients else None, constraints=constraints,
                            constraint_labels=g_labels, aggregate=spec.aggregate, display=show,
                            case_labels=[c.label for c in cases])
     timings = dict(cases_s=t_cases, projection_s=t_projection, compile_s=t_compile, setup_s=time.perf_counter() - t0)
     options = dict(speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max, backend=backend,
-                   seeds=seeds)
+                   seeds=seeds, case_scale=scale.tolist())
     return TuningSetup(params=params, base_gains=base, case_names=labels, cases=cases, spec=spec, stability=stab,
                        stability_source=source, bounds=bounds, problem=problem, theta_initial=theta_initial,
                        theta_start=theta_start, evaluators=evaluators, timings=timings, options=options)
@@ -352,15 +370,11 @@ def load_scenario_gains(case) -> GainSet:
 
 
 def _project_start(probe: core.Problem, probe_robust: core.Problem, theta_initial, stab, bounds, params) -> np.ndarray:
-    """Initial log gains moved into the stable set: with the speed margin of the start if possible."""
+    """Initial log gains moved into the stable set, with the start's speed margin if possible."""
     if probe.constraints is None:
         return theta_initial
     try:
-        return core.project_into_feasible(probe_robust, theta_initial, margin=1e-6)
-    except core.InfeasibleBoundsError:
-        pass
-    try:
-        return core.project_into_feasible(probe, theta_initial, margin=1e-6)
+        plain = core.project_into_feasible(probe, theta_initial, margin=1e-6, n_random_starts=8)
     except core.InfeasibleBoundsError as exc:
         where = "; ".join(f"{s.label}: T = {s.dt:g} s, reference speeds up to {s.v_max:.4g} m/s (+{100 * s.speed_margin:g} %)"
                           + (f", |omega_r| up to {s.omega_max:.3g} rad/s" if s.omega_max > 0 else "") for s in stab)
@@ -369,6 +383,10 @@ def _project_start(probe: core.Problem, probe_robust: core.Problem, theta_initia
             f"the bounds exclude every stable gain: no gains with {box} keep the sampled loop stable ({where}); "
             f"about straight motion vrs verify's condition is K_x T < 2 and v_r T < min(2 K_th / K_y, 2 / K_th). "
             f"{str(exc).split(': ', 1)[-1]}") from None
+    try:
+        return core.project_into_feasible(probe_robust, theta_initial, margin=1e-6, n_random_starts=8)
+    except core.InfeasibleBoundsError:
+        return plain
 
 
 def _versions() -> dict[str, str]:
@@ -402,7 +420,7 @@ def _exact_evaluation(setup: TuningSetup, gain_sets: Mapping[str, GainSet]) -> l
 
 
 def _aggregate(setup: TuningSetup, values: Sequence[float]) -> float:
-    values = np.asarray(values, float)
+    values = np.asarray(values, float) / np.asarray(setup.options["case_scale"], float)
     if not np.all(np.isfinite(values)):
         return math.inf
     return float(values.mean() if setup.spec.aggregate == "mean" else values.max())
@@ -416,7 +434,8 @@ def _num(x) -> float | str:
 
 def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: str, *, exact=None,
                      heldout: Sequence[str] = (), verify_results: Mapping[str, Any] | None = None,
-                     started: str = "", wall_time_s: float = 0.0, command: str = "") -> dict[str, Any]:
+                     started: str = "", wall_time_s: float = 0.0, command: str = "",
+                     heldout_rows: Sequence[Mapping[str, Any]] = ()) -> dict[str, Any]:
     """The ``[provenance]`` table of a tuned gain file (strings, numbers, flat lists, one nesting)."""
     spec = setup.spec
     prov: dict[str, Any] = {
@@ -437,9 +456,11 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "w_effort": spec.w_effort,
         "w_rate": spec.w_rate,
         "aggregate": spec.aggregate,
+        "normalize": bool(spec.normalize),
+        "case_scale": {safe_key(c.label): float(v) for c, v in zip(setup.cases, setup.options["case_scale"])},
         "settle_s": spec.settle_s,
         "horizon_s": _num(spec.horizon_s),
-        "optimisation_plant_substeps": _num(spec.substeps),
+        "optimisation_plant_substeps": int(spec.substeps) if spec.substeps else "scenario",
         "optimisation_sign_width": _num(spec.sign_width),
         "stability_constraint": f"Jury conditions of the linearised sampled kinematic loop ({setup.stability_source}) "
                                 f"at {setup.stability[0].n_speeds} reference speeds up to the scenario's "
@@ -477,6 +498,12 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
             prov[f"diverged_{key}"] = {safe_key(r["case"]): bool(r[key]["diverged"]) for r in exact}
     else:
         prov["exact_evaluation"] = "pending (interrupted before the re-simulation)"
+    if heldout_rows:
+        prov["heldout_mean_pos_err_after_5s_m"] = {safe_key(r["case"]): [_num(r["paper"]), _num(r["tuned"])]
+                                                   for r in heldout_rows}
+        prov["heldout_diverged"] = {safe_key(r["case"]): [bool(r["paper_diverged"]), bool(r["tuned_diverged"])]
+                                    for r in heldout_rows}
+        prov["heldout_note"] = "[initial gains, tuned gains], exact simulation"
     if verify_results:
         prov["verify"] = {safe_key(k): (v if isinstance(v, (bool, int, float, str)) else str(v))
                           for k, v in verify_results.items()}
@@ -488,7 +515,8 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
                max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
                heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
-               command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4) -> TuneResult:
+               command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4,
+               hessian: str = "gauss-newton") -> TuneResult:
     """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
 
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
@@ -507,13 +535,14 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
                         time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
                         popsize=popsize, max_evaluations=max_evaluations, seed=seed,
-                        stall_iterations=stall_iterations, stall_tol=stall_tol)
+                        stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
     if out is not None:
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
+    heldout_rows: list[dict[str, Any]] = []
     if evaluate_exact:
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
@@ -523,18 +552,24 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
             for s in setup.stability:
                 v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
                 if v.get("available"):
-                    verify_results[f"{s.label}_ok"] = v["ok"]
+                    verify_results[f"{s.label}_linearised_stable"] = v["linear_ok"]
+                    verify_results[f"{s.label}_all_checks_pass"] = v["ok"]
                     verify_results[f"{s.label}_max_stable_vr_mps"] = v["max_stable_vr_mps"]
                     verify_results[f"{s.label}_region_vr_max_mps"] = v["vr_max_mps"]
-                    if v["violations"]:
-                        verify_results[f"{s.label}_violation"] = v["violations"][0]
+                    verify_results[f"{s.label}_violated_checks"] = ",".join(v["violated_checks"]) or "none"
+                    for j, msg in enumerate(v["violations"][:2]):
+                        verify_results[f"{s.label}_violation_{j + 1}"] = msg
+        if heldout:
+            from vrs_symbolic.tune.evaluate import tuning_report_rows
+
+            heldout_rows = tuning_report_rows(initial, tuned, [], heldout)
         prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
                                 started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
-                                command=command)
+                                command=command, heldout_rows=heldout_rows)
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
             save_gains(tuned, out)
-    return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact,
+    return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
                       wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0))
 
 

@@ -1,0 +1,287 @@
+"""Tests of ``vrs tune``: the optimisation core on problems with a known optimum, the stability
+constraints against the analytic condition, the unrolled objective against the exact
+simulation, bad input, interruption, and (slow) an end-to-end tuning run."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vrs_symbolic.cli import main as vrs_main
+from vrs_symbolic.params import ModuleGains, load_gains
+from vrs_symbolic.tune import core
+from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, build_case, exact_case_cost
+from vrs_symbolic.tune.stability import JURY_LABELS, jury_margins, own_linearised_step_function, stability_constraints
+from vrs_symbolic.tune.tuner import parse_bounds, parse_params, prepare_tuning
+
+# --------------------------------------------------------------------------------------------
+# a problem with a known optimum: x_{k+1} = (a - b k) x_k, J = sum q x^2 + r (k x)^2
+# --------------------------------------------------------------------------------------------
+
+A, B = 1.2, 1.0
+
+
+def lqr_gain(a: float, b: float, q: float, r: float) -> float:
+    """Optimal static feedback of the scalar discrete LQR (the DARE's positive root)."""
+    c = r - q * b**2 - a**2 * r
+    P = (-c + math.sqrt(c**2 + 4 * b**2 * q * r)) / (2 * b**2)
+    return a * b * P / (r + b**2 * P)
+
+
+def scalar_loop_problem(weights=((1.0, 1.0),), *, lower=0.0, upper=5.0, aggregate="mean", horizon=200):
+    """The tuner's core on the scalar loop, unrolled with mapaccum like the real objective."""
+    x, k, q, r = ca.MX.sym("x"), ca.MX.sym("k"), ca.MX.sym("q"), ca.MX.sym("r")
+    step = ca.Function("step", [x, k, q, r], [(A - B * k) * x, ca.vertcat(ca.sqrt(q) * x, ca.sqrt(r) * k * x)])
+    acc = step.mapaccum("loop", horizon)
+    kk = ca.MX.sym("k")
+    rows, costs = [], []
+    for q_, r_ in weights:
+        _, res = acc(1.0, kk, q_, r_)  # residuals of x_0 = 1, x_1, ... x_{K-1}
+        res = ca.vec(res)
+        rows.append(res.T)
+        costs.append(ca.sumsqr(res))
+    cost_fn = ca.Function("costs", [kk], [ca.vertcat(*costs)])
+    res_fn = ca.Function("residuals", [kk], [ca.vertcat(*rows)])
+    g_fn = ca.Function("stable", [kk], [1 - (A - B * kk) ** 2])  # |closed-loop pole| < 1
+    return core.Problem.from_casadi(cost_fn, ["k"], [lower], [upper], residuals=res_fn, constraints=g_fn,
+                                    constraint_labels=["|a - b k| < 1"], aggregate=aggregate)
+
+
+@pytest.mark.parametrize("method", ["ipopt", "cma"])
+def test_known_optimum_scalar_lqr(method):
+    problem = scalar_loop_problem()
+    x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)  # k = 0 is unstable (a = 1.2)
+    assert problem.is_feasible(x0) and abs(A - B * x0[0]) < 1
+    res = core.minimize(problem, x0, method=method, max_iter=200, sigma0=0.3)
+    assert res.x[0] == pytest.approx(lqr_gain(A, B, 1.0, 1.0), abs=2e-4)
+    assert res.value <= res.value0
+
+
+def test_known_optimum_lbfgs_and_worst_case():
+    # L-BFGS instead of Gauss-Newton, same optimum
+    problem = scalar_loop_problem()
+    x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
+    res = core.minimize(problem, x0, method="ipopt", hessian="limited-memory")
+    assert res.x[0] == pytest.approx(lqr_gain(A, B, 1.0, 1.0), abs=2e-4)
+    # worst case of two weightings: the optimum lies between the two LQR gains, where the
+    # two costs are equal or at the minimiser of the larger one
+    problem = scalar_loop_problem(((1.0, 1.0), (1.0, 4.0)), aggregate="max")
+    res = core.minimize(problem, core.project_into_feasible(problem, [0.0], margin=1e-3), method="ipopt")
+    grid = np.linspace(0.25, 1.5, 5001)
+    worst = [max(problem.costs([k])) for k in grid]
+    assert res.x[0] == pytest.approx(grid[int(np.argmin(worst))], abs=1e-3)
+
+
+def test_bounds_excluding_every_stable_gain_scalar():
+    problem = scalar_loop_problem(lower=0.0, upper=0.1)  # |1.2 - k| >= 1.1 on the box
+    with pytest.raises(core.InfeasibleBoundsError, match="exclude every stable"):
+        core.project_into_feasible(problem, [0.0])
+    with pytest.raises(core.InfeasibleBoundsError):
+        core.minimize(problem, [0.05])
+
+
+def test_stop_request_keeps_best():
+    problem = scalar_loop_problem()
+    x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
+    stop = core.StopRequest()
+
+    class StopAfterTwo(core.Progress):
+        def update(self, iteration, *a, **k):
+            if iteration >= 2:
+                stop.request("interrupted (test)")
+
+    res = core.minimize(problem, x0, method="ipopt", progress=StopAfterTwo("ipopt", enabled=False), stop=stop)
+    assert res.interrupted and res.iterations <= 3
+    assert problem.is_feasible(res.x) and res.value <= res.value0
+
+
+def test_first_ctrl_c_becomes_a_stop_request():
+    stop = core.StopRequest()
+    with core.interrupt_to_stop(stop):
+        os.kill(os.getpid(), signal.SIGINT)
+        assert stop.requested  # the handler ran, no KeyboardInterrupt
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+
+
+# --------------------------------------------------------------------------------------------
+# stability constraints
+# --------------------------------------------------------------------------------------------
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.floats(-3, 3), min_size=3, max_size=3))
+def test_jury_margins_decide_schur_stability(coeffs):
+    a2, a1, a0 = coeffs
+    companion = np.array([[-a2, -a1, -a0], [1, 0, 0], [0, 1, 0]])
+    rho = max(abs(np.roots([1, a2, a1, a0])))
+    margins = jury_margins(companion)
+    if abs(rho - 1) > 1e-6:
+        assert bool(np.all(margins > 0)) == (rho < 1)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.05, 8), st.floats(0.05, 8), st.floats(0.05, 8), st.floats(0.5, 20))
+def test_constraints_match_the_analytic_straight_line_condition(K_x, K_y, K_th, v):
+    T = 0.1
+    A_d = np.array(own_linearised_step_function()([v, 0.0], [K_x, K_y, K_th], T))
+    stable = (K_x * T < 2) and (v * T < min(2 * K_th / K_y, 2 / K_th))
+    margins = jury_margins(A_d)
+    if min(abs(v * T - 2 * K_th / K_y), abs(v * T - 2 / K_th), abs(K_x * T - 2)) > 1e-3:
+        assert bool(np.all(margins > 0)) == stable
+
+
+def test_own_linearisation_matches_verify():
+    verify = pytest.importorskip("vrs_symbolic.verify")
+    f_v = verify.linearised_step_function()
+    f_o = own_linearised_step_function()
+    for V_r, k in (([5.0, 0.0], [0.6, 3.2, 0.8]), ([12.0, 0.7], [1.3, 1.4, 1.1]), ([1.0, -1.0], [9.0, 40.0, 9.0])):
+        assert np.allclose(np.array(f_v(V_r, k, 0.1)[0]), np.array(f_o(V_r, k, 0.1)), atol=1e-8)
+
+
+def test_sliding_mode_conditions_only_when_tuned():
+    g = ca.SX.sym("g", ModuleGains.size())
+    from vrs_symbolic.tune.stability import StabilitySpec
+
+    spec = [StabilitySpec("s", 0.1, 5.0)]
+    _, labels, _ = stability_constraints(g, spec, ["K_x", "K_y", "K_th"])
+    assert len(labels) == 6 * len(spec[0].points()) and all("Jury" in lab for lab in labels)
+    _, labels, _ = stability_constraints(g, spec, ["gamma", "k_s0"])
+    assert sorted(lab.split(": ")[1].split(" (")[0] for lab in labels) == [
+        "boundary layer gamma T / eps_v < 2", "boundary layer gamma T / eps_w < 2", "sliding surface k_s0 T < 2"]
+    assert len(JURY_LABELS) == 6
+
+
+# --------------------------------------------------------------------------------------------
+# bad input
+# --------------------------------------------------------------------------------------------
+
+
+def test_unknown_parameter_names_list_the_known_ones():
+    with pytest.raises(ValueError, match="K_x, K_y, K_th, k_s0, k_s1, gamma, eps_v, eps_w"):
+        parse_params("K_x,K_zz")
+    with pytest.raises(ValueError, match="repeated"):
+        parse_params("K_x,K_x")
+    with pytest.raises(ValueError, match="no gain named"):
+        parse_params("")
+    assert parse_params("K_x, K_th") == ("K_x", "K_th")
+
+
+def test_bounds_parsing():
+    b = parse_bounds("K_th=0.1:3", ("K_x", "K_th"))
+    assert b["K_th"] == (0.1, 3.0) and b["K_x"][0] > 0
+    for bad in ("K_th=3:0.1", "K_th=0:1", "K_y=1:2", "K_th:1", "K_th=a:b"):
+        with pytest.raises(ValueError):
+            parse_bounds(bad, ("K_x", "K_th"))
+
+
+def test_empty_scenario_list():
+    with pytest.raises(ValueError, match="no scenario given"):
+        prepare_tuning([], "K_x")
+
+
+def test_vrs_only_scenario_is_refused():
+    with pytest.raises(ValueError, match="no formation"):
+        prepare_tuning(["fig6"], "K_x,K_y,K_th")
+
+
+def test_bounds_excluding_every_stable_gain_fig9():
+    # K_th <= 0.1 with K_y >= 5: v_r T < 2 K_th / K_y <= 0.04 cannot hold at fig9's 13 m/s, T = 0.1 s
+    with pytest.raises(core.InfeasibleBoundsError, match="exclude every stable gain") as info:
+        prepare_tuning(["fig9"], "K_x,K_y,K_th", bounds="K_th=0.01:0.1,K_y=5:50")
+    assert "fig9" in str(info.value) and "2 K_th / K_y" in str(info.value)
+
+
+def test_cli_bad_input_exits_2(capsys):
+    assert vrs_main(["tune", "--params", "K_x"]) == 2
+    assert "no scenario given" in capsys.readouterr().err
+    assert vrs_main(["tune", "--scenario", "fig9", "--params", "K_q"]) == 2
+    assert "known ModuleGains fields" in capsys.readouterr().err
+    assert vrs_main(["tune", "--scenario", "nope", "--params", "K_x"]) == 2
+    assert "unknown scenario" in capsys.readouterr().err
+    assert vrs_main(["tune", "--scenario", "fig9", "--bounds", "K_th=0.01:0.1,K_y=5:50"]) == 2
+    assert "exclude every stable gain" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------------------------
+# the unrolled objective
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("scenario", ["fig10", "fig9"])
+def test_unrolled_objective_equals_exact_simulation(scenario):
+    """With the scenario's own plant rate and the exact sgn, the unrolled loop is the simulator."""
+    from vrs_symbolic.sim import simulate
+
+    case = build_case(scenario)
+    spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
+    ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
+    gains = load_gains("paper").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
+    result = simulate(case.scenario, gains=gains, seed=case.seed)
+    assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+
+
+def test_sensitivities_match_finite_differences():
+    case = build_case("exp1")
+    spec = ObjectiveSpec(horizon_s=8.0, settle_s=1.0, w_effort=0.1, w_rate=0.01)
+    ev = CaseEvaluator(case, spec, ("K_x", "K_y", "gamma"), backend="vm")
+    g = case.gains.module.to_vector()
+    J, grad, H = ev.sensitivities(g)
+    assert J == pytest.approx(ev.cost(g), rel=1e-12)
+    for j, i in enumerate(ev.tuned_index):
+        h = 1e-6 * g[i]
+        e = np.zeros_like(g)
+        e[i] = h
+        fd = (ev.cost(g + e) - ev.cost(g - e)) / (2 * h)
+        assert grad[j] == pytest.approx(fd, rel=1e-4, abs=1e-9)
+    assert np.allclose(H, H.T) and np.min(np.linalg.eigvalsh(H)) >= -1e-12 * np.max(np.abs(H))
+
+
+def test_start_is_projected_into_the_stable_set():
+    setup = prepare_tuning(["fig9"], "K_x,K_y,K_th", spec=ObjectiveSpec(horizon_s=10.0), backend="vm")
+    # the paper's gains sit on fig9's stability edge (2 K_th/K_y = 0.5 < v_r T = 1.33)
+    assert not setup.problem.is_feasible(setup.theta_initial)
+    assert setup.problem.is_feasible(setup.theta_start)
+    g = setup.gains_dict(setup.theta_start)
+    a = setup.stability[0].v_max * setup.stability[0].dt
+    assert a < 2 * g["K_th"] / g["K_y"] and a < 2 / g["K_th"]
+
+
+# --------------------------------------------------------------------------------------------
+# end to end
+# --------------------------------------------------------------------------------------------
+
+
+def test_report_rows():
+    from vrs_symbolic.tune.evaluate import format_rows_markdown, tuning_report_rows
+
+    paper = load_gains("paper")
+    tuned = paper.with_module_gains(K_x=1.0, K_y=1.5, K_th=1.0)
+    rows = tuning_report_rows(paper, tuned, ["exp1"], ["fig10-arrow3"])
+    assert [r["role"] for r in rows] == ["train", "held-out"]
+    assert {"case", "paper", "tuned", "paper_diverged", "tuned_diverged", "no_worse"} <= set(rows[0])
+    assert "| exp1 | train |" in format_rows_markdown(rows)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("method", ["ipopt", "cma"])
+def test_cli_tunes_and_writes_provenance(tmp_path, method, capsys):
+    out = tmp_path / "tuned.toml"
+    rc = vrs_main(["tune", "--scenario", "exp1", "--params", "K_x,K_y,K_th", "--horizon", "20", "--method", method,
+                   "--max-iter", "15", "--no-heldout", "--no-progress", "--out", str(out)])
+    assert rc == 0, capsys.readouterr().err
+    gs = load_gains(out)
+    prov = gs.provenance
+    for key in ("method", "params", "cases", "seeds", "objective", "w_effort", "w_rate", "objective_before",
+                "objective_after", "objective_before_exact", "objective_after_exact", "versions", "bounds"):
+        assert key in prov
+    assert prov["method"] == method and prov["cases"] == ["exp1"]
+    assert prov["objective_after"] <= prov["objective_before"]
+    assert prov["objective_after_exact"] <= prov["objective_before_exact"] * 1.01
+    assert gs.module.K_x != load_gains("paper").module.K_x
