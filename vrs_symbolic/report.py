@@ -54,6 +54,7 @@ READINGS = (
     ("Fig. 9 arrow", "l = (5, 5, 5), th = (0, 2pi/3, -2pi/3): fits the listed initial poses (printed geometry kept as `arrow3-printed`)", "formations/arrow3.toml"),
     ("Fig. 10 start", "heading offsets +0.1 pi for the front modules and -0.1 pi for the rear ones (signs lost in the text)", "scenarios/fig10.toml"),
     ("Fig. 10 noise", "uniform +-0.25 m/s added to each module's measured speed, seeded", "scenarios/fig10.toml"),
+    ("Fig. 11 baseline of ref. [4]", "RECONSTRUCTED (the paper gives only k_p = 0.56, k_i = 0.098, k_d = 0.005): each module steers to its own desired point, v_c = v_r + PID(e_x), omega_c = omega_r + PID(phi), phi = bearing of p_i^d blended on the unit circle into the heading error within d_0 = 0.1 m (chosen), same gains on both channels, backward-difference derivative, rectangle-rule integral; the same ASMC torque layer below it, so only the kinematic layer differs from fig10", "symbolic/baseline.py"),
 )
 
 
@@ -109,12 +110,13 @@ def claims_table(results) -> str:
                 other = results.get(claim.compare_to)
                 if other is not None:
                     ref = other[1].get(claim.metric)
-                    ref_text = f"{claim.op} {_fmt(ref)} (`{claim.compare_to}`)"
+                    scale = "" if claim.factor == 1 else f"{claim.factor:g} x "
+                    ref_text = f"{claim.op} {scale}{_fmt(ref)} (`{claim.compare_to}`)"
                 else:
                     ref_text = f"`{claim.compare_to}` not run"
             elif claim.value is not None:
                 ref = claim.value
-                ref_text = f"{claim.op} {_fmt(ref)}"
+                ref_text = f"{claim.op} {_fmt(ref)}" if claim.factor == 1 else f"{claim.op} {claim.factor:g} x {_fmt(ref)}"
             holds = claim.holds(measured, ref)
             verdict = {True: "yes", False: "**no**", None: "not measurable"}[holds]
             rows.append(f"| `{name}` | {claim.text} | {claim.source} | {_fmt(measured)} | {ref_text} | {verdict} |")
@@ -170,6 +172,19 @@ def formation_findings(results) -> str:
             out.append(f"- `{name}` (same case, faster control): diverged = {_fmt(m['diverged'])}, mean position error after "
                        f"5 s {_fmt(m['mean_pos_err_after_5s_m'])} m, max {_fmt(m['max_pos_err_after_5s_m'])} m; module "
                        f"reference speeds up to {np.nanmax(vr):.1f} m/s.")
+    spins = [(n, results[n][0]) for n in ("fig9", "fig9-20hz", "fig9-100hz") if n in results]
+    if spins:
+        parts = []
+        for name, r in spins:
+            w_c, w = np.abs(r.modules.logs["V_c"][:, :, 1]), np.abs(r.modules.X[:, :, 4])
+            k, i = np.unravel_index(np.nanargmax(w_c), w_c.shape)
+            parts.append(f"`{name}` {np.nanmax(w_c):.0f} rad/s commanded (module {r.formation.names[i]} at t = "
+                         f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, 1]):.2f} m), {np.nanmax(w):.1f} rad/s reached")
+        out.append("- The yaw-rate command of eq (21), omega_c = omega_r + v_r (K_y e_y + K_th sin e_th), grows with v_r "
+                   "and has no limit: at 5 m/s a lateral error of 3 m asks for about 50 rad/s. Largest |omega_c|: "
+                   + "; ".join(parts) + ". Where the torque limits cannot deliver it, the module spins about itself "
+                   "and the position error peaks (the large 'max' errors above); the verifier's nonlinear sampled-data "
+                   "check fails for the same reason. A rate limit on omega_c is not in the paper and not applied here.")
     if "fig10" in results:
         m10 = results["fig10"][1]
         out.append(f"- fig10 (paper gains, 10 Hz, speed noise +-0.25 m/s): mean module position error after 5 s "
@@ -179,6 +194,38 @@ def formation_findings(results) -> str:
             mn = results["fig10-nominal-plant"][1]
             out.append(f"- `fig10-nominal-plant` (no model mismatch): {mn['mean_pos_err_after_5s_m']:.4f} m: the 20 % plant "
                        "mismatch is absorbed by the sliding-mode layer; what remains is sampling and noise.")
+    if "fig11" in results:
+        # the Fig. 11 baseline of ref. [4] (reconstructed, symbolic/baseline.py) next to fig10
+        r11, m11 = results["fig11"]
+        pe11, ve11 = m11["mean_pos_err_after_5s_m"], m11["mean_abs_speed_err_after_5s_mps"]
+        line = (f"- fig11, the Fig. 11 baseline of ref. [4], is a **reconstruction** (the paper gives only the PID gains; "
+                f"`symbolic/baseline.py`; same ASMC torque layer, so only the kinematic layer differs from fig10): mean "
+                f"module position error after 5 s {_fmt(pe11)} m (max {_fmt(m11['max_pos_err_after_5s_m'])} m), mean "
+                f"|speed error| after 5 s {_fmt(ve11)} m/s, diverged = {_fmt(m11['diverged'])}.")
+        m10 = results["fig10"][1] if "fig10" in results else None
+        if m10 is None or m10["diverged"] or m11["diverged"] or not pe11 or not ve11:
+            out.append(line + " No ratio to fig10: fig10 was not run, or a run diverged.")
+        else:
+            rp, rv = m10["mean_pos_err_after_5s_m"] / pe11, m10["mean_abs_speed_err_after_5s_mps"] / ve11
+            out.append(
+                line + f" Ratio fig10 / fig11 of the mean position error after 5 s: {rp:.2f} ({100 * rp:.0f} %); of the "
+                f"mean |speed error| after 5 s: {rv:.2f}. The paper's \"approximately 10 %\" "
+                + ("**holds** for this reconstruction (ratio <= 0.1)" if rp <= 0.1 else
+                   "does **not** hold for this reconstruction (ratio > 0.1), although the baseline is worse")
+                + "; the paper's method " + ("has" if rv < 1 else "does **not** have")
+                + " smaller velocity errors than the baseline, " + ("as" if rv < 1 else "against what") + " the paper says.")
+            # d_0 is the one unpublished number of the reconstruction: show how much the verdict rests on it
+            sweep = []
+            for d0 in (0.05, 0.1, 0.2, 0.5):
+                m = (m11 if abs(d0 - r11.scenario.bearing_blend_m) < 1e-12
+                     else compute_metrics(simulate(r11.scenario.replace(bearing_blend_m=d0))))
+                pe = m["mean_pos_err_after_5s_m"]
+                ratio = "-" if m["diverged"] or not pe else f"{m10['mean_pos_err_after_5s_m'] / pe:.2f}"
+                sweep.append(f"d_0 = {d0:g} m: {_fmt(pe)} m, ratio {ratio}")
+            out.append("  The baseline weaves about its point (the bearing of a point beside the module is +-90 degrees, "
+                       "a relay in the steering loop); how much depends on d_0, the distance within which it steers on "
+                       "its heading error instead (same seed): " + "; ".join(sweep) + ". The verdict on the 10 % claim "
+                       "thus rests on a choice the paper does not make; d_0 = 0.1 m was fixed before any run.")
     if "exp1" in results:
         me = results["exp1"][1]
         out.append(f"- exp1 (simulated stand-in of experiment 1): mean position error {me['mean_pos_err_m']:.4f} m (paper: "

@@ -20,13 +20,15 @@ from vrs_symbolic.params import ParamError, find_named_toml, read_toml
 
 SCENARIOS_DIR = FsPath(__file__).resolve().parent
 
+from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, CONTROLLERS, BaselinePidGains
 from vrs_symbolic.symbolic.frames import OMEGA_R_MODES
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "path", "vrs", "modules", "noise", "ground", "overrides", "claims"}
+             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline"}
+_BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
 
 
 @dataclass(frozen=True)
@@ -39,6 +41,12 @@ class Claim:
     op: str | None = None
     value: float | None = None
     compare_to: str | None = None  # another scenario whose same metric is the reference
+    factor: float = 1.0  # the reference (value or compare_to's metric) is multiplied by this
+
+    def __post_init__(self) -> None:
+        if isinstance(self.factor, bool) or not isinstance(self.factor, (int, float)) or not math.isfinite(self.factor):
+            raise ParamError(f"claim {self.text!r}: factor must be a finite number, got {self.factor!r}")
+        object.__setattr__(self, "factor", float(self.factor))
 
     def holds(self, measured: float | None, reference: float | None = None) -> bool | None:
         if self.metric is None or self.op is None or measured is None:
@@ -46,6 +54,7 @@ class Claim:
         ref = reference if self.compare_to else self.value
         if ref is None:
             return None
+        ref = ref * self.factor
         return {"<=": measured <= ref, "<": measured < ref, ">=": measured >= ref, ">": measured > ref}[self.op]
 
 
@@ -67,6 +76,9 @@ class Scenario:
     omega_r: str = "vrs"
     resolution: str = "exact"
     mapping: str = "model"
+    controller: str = "vrs_asmc"  # module controller: the paper's, or the Fig. 11 baseline "individual_pid"
+    baseline_pid: BaselinePidGains = field(default_factory=BaselinePidGains)  # [baseline] k_p, k_i, k_d
+    bearing_blend_m: float = BEARING_BLEND_M  # [baseline] bearing_blend_m (d_0 of the baseline)
     divergence_bound_m: float = 50.0
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_speed: float = 0.0
@@ -95,7 +107,7 @@ class Scenario:
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
         for attr, allowed in (("lookahead", LOOKAHEAD_MODES), ("reading", LOOKAHEAD_READINGS), ("omega_r", OMEGA_R_MODES),
-                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS)):
+                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS), ("controller", CONTROLLERS)):
             need(getattr(self, attr) in allowed, f"{attr} must be one of {allowed}, got {getattr(self, attr)!r}")
         need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
              f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
@@ -103,6 +115,8 @@ class Scenario:
              f"ground.stick_slip_amplitude must be >= 0, got {self.stick_slip_amplitude!r}")
         need(math.isfinite(self.stick_slip_hold_s) and self.stick_slip_hold_s > 0,
              f"ground.stick_slip_hold_s must be > 0, got {self.stick_slip_hold_s!r}")
+        need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
+             and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
 
     @property
@@ -142,9 +156,29 @@ class Scenario:
         unknown_ground = sorted(set(ground) - {"stick_slip_amplitude", "stick_slip_hold_s"})
         if unknown_ground:
             raise ParamError(f"scenario {name!r}: unknown [ground] key(s) {unknown_ground}")
-        claims = tuple(Claim(**c) for c in data.get("claims", []))
+        claims = []
+        for i, c in enumerate(data.get("claims", [])):
+            unknown_claim = sorted(set(c) - {f.name for f in dataclasses.fields(Claim)})
+            if unknown_claim:
+                raise ParamError(f"scenario {name!r}: unknown key(s) {unknown_claim} in claims[{i}]; "
+                                 f"known: {sorted(f.name for f in dataclasses.fields(Claim))}")
+            claims.append(Claim(**c))
+        claims = tuple(claims)
+        baseline = dict(data.get("baseline", {}))
+        unknown_baseline = sorted(set(baseline) - _BASELINE_KEYS)
+        if unknown_baseline:
+            raise ParamError(f"scenario {name!r}: unknown [baseline] key(s) {unknown_baseline}; known: {sorted(_BASELINE_KEYS)}")
+        if baseline:
+            if data.get("controller", "vrs_asmc") != "individual_pid":
+                raise ParamError(f"scenario {name!r}: a [baseline] table needs controller = \"individual_pid\"")
+            blend = baseline.pop("bearing_blend_m", BEARING_BLEND_M)
+            kwargs_baseline = {"baseline_pid": BaselinePidGains.from_dict(baseline, where=f"scenario {name!r} [baseline]"),
+                               "bearing_blend_m": number(blend, where=f"scenario {name!r} baseline.bearing_blend_m")}
+        else:
+            kwargs_baseline = {}
         kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
-                                                     "resolution", "mapping") if k in data}
+                                                     "resolution", "mapping", "controller") if k in data}
+        kwargs.update(kwargs_baseline)
         for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             if k in data:
                 kwargs[k] = number(data[k], where=f"scenario {name!r} {k}")

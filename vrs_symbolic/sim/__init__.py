@@ -20,7 +20,8 @@ from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.sim.modules import ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 
-__all__ = ["SimResult", "DriveInputs", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs"]
+__all__ = ["SimResult", "DriveInputs", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs",
+           "controller_options"]
 
 
 @dataclass
@@ -131,6 +132,13 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
 
 
+def controller_options(sc: Scenario) -> dict:
+    """The ``simulate_modules`` keywords of the scenario's module controller (none for the paper's)."""
+    if sc.controller == "vrs_asmc":
+        return {}
+    return {"controller": sc.controller, "pid_gains": sc.baseline_pid, "bearing_blend_m": sc.bearing_blend_m}
+
+
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
@@ -139,7 +147,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     ``path`` (a :class:`vrs_symbolic.paths.Path`) replaces the scenario's path: the VRS then
     starts on the path's first point heading along it, at rest, and the modules in their slots.
     ``gains`` (a name, TOML path or GainSet) replaces the scenario's gain set;
-    ``formation`` its formation; ``seed`` its noise seed.
+    ``formation`` its formation; ``seed`` its noise seed. The module controller is the
+    scenario's ``controller`` ("vrs_asmc", the paper's, or "individual_pid", the Fig. 11
+    baseline of ref. [4], reconstructed).
     """
     t0 = time.perf_counter()
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
@@ -155,6 +165,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, gains=gs.module, model=gs.model,
             plant=gs.plant_model, admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
             resolution=sc.resolution, mapping=sc.mapping, noise=drive.noise, divergence_bound_m=sc.divergence_bound_m,
-            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=drive.resistance)
+            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=drive.resistance,
+            **controller_options(sc))
     result.wall_time_s = time.perf_counter() - t0
     return result

@@ -234,12 +234,15 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     Raises
     ------
     ValueError
-        The scenario has no formation (VRS only).
+        The scenario has no formation (VRS only) or runs the baseline controller.
     """
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if fm is None:
         raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there are no module gains to tune on it; "
                          "pick a coordinated-motion scenario (e.g. fig9, fig10)")
+    if sc.controller != "vrs_asmc":
+        raise ValueError(f"scenario {sc.name!r} runs the {sc.controller!r} baseline, not the module controller "
+                         "whose gains are tuned; pick a scenario with controller = 'vrs_asmc'")
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed)
     vrs, X0, noise, seed = drive.vrs, drive.X0, drive.noise, drive.seed
