@@ -1,7 +1,6 @@
 """CLI contract (exit codes, outputs) and parameter files."""
 
 import json
-import math
 import subprocess
 import sys
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from vrs_symbolic.params import ModelParams, ModuleGains, PlantParams, load_gains
+from vrs_symbolic.params import ModelParams, ModuleGains
 from vrs_symbolic.symbolic import backstepping as bs
 from vrs_symbolic.symbolic import smc
 from vrs_symbolic.symbolic.module import module_ode_function, velocity_dynamics, zoh_integrator_function

@@ -145,8 +145,6 @@ def test_formations_match_the_paper():
 
 
 def test_resistance_scale_equals_a_plant_with_that_much_more_resistance():
-    from vrs_symbolic.params import load_gains
-    from vrs_symbolic.sim import initial_module_states
     from vrs_symbolic.sim.modules import simulate_modules
 
     base = simulate(_short(duration_s=3.0, speed_noise_mps=0.0))

@@ -70,7 +70,6 @@ def _fmt(value) -> str:
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print) -> dict:
     """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}."""
-    from vrs_symbolic.runner import write_outputs
 
     results = {}
     for name in names:
@@ -144,8 +143,8 @@ def vrs_findings(results) -> str:
          "more, the large one steers more smoothly but tracks worse, and the dynamic look-ahead sits between."
          if tradeoff else
          "- The paper's Fig. 8 trade-off does **not** hold in this run: see the claims table."),
-        f"- The largest cross-track errors of fig6 after the start are at the tightest bends of path (32), where pure "
-        f"pursuit cuts the corner: eq (5) shortens L_d there (Fig. 7 analogue: `figures/fig6_lookahead.png`).",
+        "- The largest cross-track errors of fig6 after the start are at the tightest bends of path (32), where pure "
+        "pursuit cuts the corner: eq (5) shortens L_d there (Fig. 7 analogue: `figures/fig6_lookahead.png`).",
     ]
     return "\n".join(lines)
 

@@ -27,12 +27,11 @@ import numpy as np
 
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.symbolic.baseline import (BEARING_BLEND_M, CONTROLLERS, BaselinePidGains, baseline_module_step_function,
+from vrs_symbolic.symbolic.baseline import (BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function,
                                             check_controller, ctrl_state_size)
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.frames import module_reference_function
 from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
 
 V_HOLD = 1e-3  # below this reference speed th_r is held (atan2(0, 0) undefined), m/s
 MODULE_LOOPS = ("map", "python")
