@@ -13,6 +13,7 @@ Usage::
     python bench/bench_tune.py                       # fig9 + fig10, K_x, K_y, K_th
     python bench/bench_tune.py --scenario fig10 --scenario exp1
     python bench/bench_tune.py --json bench/tune.json
+    python bench/bench_tune.py --normalize --ipopt-starts 48   # ipopt after a 48-point start design
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ def main(argv=None) -> int:
     p.add_argument("--cma-seed", type=int, default=0)
     p.add_argument("--loss", default="squared")
     p.add_argument("--normalize", action="store_true", help="divide each case's cost by its value at the start")
+    p.add_argument("--ipopt-starts", type=int, default=0, metavar="N",
+                   help="ipopt: evaluate a deterministic design of N points about the start first and run ipopt from "
+                        "the best (its time counts; default 0: ipopt from the start only)")
+    p.add_argument("--start-radius", type=float, default=0.3, metavar="R",
+                   help="half-width of the design box in log-gain units (default 0.3, about CMA-ES's sigma0)")
     p.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
     p.add_argument("--no-exact", action="store_true", help="skip the exact re-simulation of the gains found")
     args = p.parse_args(argv)
@@ -51,7 +57,7 @@ def main(argv=None) -> int:
     print(f"start (initial gains projected into the stable set): {setup.gains_dict(setup.theta_start)}")
 
     ip = core.minimize(setup.problem, setup.theta_start, method="ipopt", max_iter=100, tol=1e-8,
-                       stall_iterations=10)
+                       stall_iterations=10, n_starts=args.ipopt_starts, start_radius=args.start_radius)
     target = ip.value * (1 + args.rel_tol)
     t_ip = ip.time_to_reach(target)
     budget = args.cma_budget if args.cma_budget is not None else max(60.0, 10 * ip.wall_time_s)
@@ -65,14 +71,15 @@ def main(argv=None) -> int:
                     iterations=r.iterations, status=r.status, gains=setup.gains_dict(r.x),
                     evaluations_to_target=r.evaluations_to_reach(target))
 
-    rows = [row("ipopt (exact sensitivities, Gauss-Newton)", ip, t_ip), row("CMA-ES (cma)", cm, t_cm)]
+    ip_name = "ipopt (exact sensitivities, Gauss-Newton)" + (f" + {args.ipopt_starts}-pt design" if args.ipopt_starts else "")
+    rows = [row(ip_name, ip, t_ip), row("CMA-ES (cma)", cm, t_cm)]
     print()
     print(f"target: ipopt's objective {ip.value:.6g} (+{args.rel_tol:g} relative) = {target:.6g}")
-    print(f"{'method':44s} {'objective':>11s} {'t->target s':>12s} {'wall s':>8s} {'evals':>6s} {'sweeps':>6s}  gains")
+    print(f"{'method':60s} {'objective':>11s} {'t->target s':>12s} {'wall s':>8s} {'evals':>6s} {'sweeps':>6s}  gains")
     for r in rows:
         tt = "not reached" if r["time_to_target_s"] is None else f"{r['time_to_target_s']:.2f}"
         gains = ", ".join(f"{k}={v:.4g}" for k, v in r["gains"].items())
-        print(f"{r['method']:44s} {r['objective']:11.6g} {tt:>12s} {r['wall_s']:8.2f} {r['evaluations']:6d} "
+        print(f"{r['method']:60s} {r['objective']:11.6g} {tt:>12s} {r['wall_s']:8.2f} {r['evaluations']:6d} "
               f"{r['sensitivity_sweeps']:6d}  {gains}")
     if t_ip and t_cm:
         ratio = t_cm / t_ip

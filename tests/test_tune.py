@@ -79,6 +79,36 @@ def test_known_optimum_lbfgs_and_worst_case():
     assert res.x[0] == pytest.approx(grid[int(np.argmin(worst))], abs=1e-3)
 
 
+def double_well_problem():
+    """f(x) = (x^2 - 1)^2 + 0.3 x on [-2, 2], |x| < 1.8: a local minimum near 0.96, the global one near -1.04."""
+    x = ca.MX.sym("x")
+    f = ca.Function("costs", [x], [(x**2 - 1) ** 2 + 0.3 * x])
+    g = ca.Function("g", [x], [1.8**2 - x**2])
+    return core.Problem.from_casadi(f, ["x"], [-2.0], [2.0], constraints=g, constraint_labels=["|x| < 1.8"])
+
+
+def test_start_design_is_deterministic_and_feasible():
+    problem = double_well_problem()
+    d1 = core.start_design(problem, [0.9], 16, 2.5)
+    d2 = core.start_design(problem, [0.9], 16, 2.5)
+    assert np.array_equal(d1, d2) and 0 < len(d1) <= 16
+    assert all(problem.is_feasible(p) for p in d1)
+    assert core.start_design(problem, [0.9], 0, 1.0).shape == (0, 1)
+    u = core._halton(4, 2)
+    assert np.allclose(u[:, 0], [0.5, 0.25, 0.75, 0.125]) and np.allclose(u[:, 1], [1 / 3, 2 / 3, 1 / 9, 4 / 9])
+
+
+def test_multistart_design_escapes_a_local_minimum():
+    problem = double_well_problem()
+    single = core.minimize(problem, [0.9], method="ipopt")
+    assert single.x[0] == pytest.approx(0.96, abs=0.02)  # the local minimum next to the start
+    multi = core.minimize(problem, [0.9], method="ipopt", n_starts=8, start_radius=2.5)
+    assert multi.x[0] == pytest.approx(-1.04, abs=0.02) and multi.value < single.value
+    assert multi.status.startswith("multi-start") and multi.n_evaluations > single.n_evaluations
+    # the design's evaluations are in the history, from the same clock
+    assert multi.history[0][1] == 1 and multi.history[-1][2] == pytest.approx(multi.value)
+
+
 def test_bounds_excluding_every_stable_gain_scalar():
     problem = scalar_loop_problem(lower=0.0, upper=0.1)  # |1.2 - k| >= 1.1 on the box
     with pytest.raises(core.InfeasibleBoundsError, match="exclude every stable"):
@@ -207,6 +237,8 @@ def test_cli_bad_input_exits_2(capsys):
     assert "unknown scenario" in capsys.readouterr().err
     assert vrs_main(["tune", "--scenario", "fig9", "--bounds", "K_th=0.01:0.1,K_y=5:50"]) == 2
     assert "exclude every stable gain" in capsys.readouterr().err
+    assert vrs_main(["tune", "--scenario", "fig9", "--starts", "-1"]) == 2
+    assert "--starts" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------------------------

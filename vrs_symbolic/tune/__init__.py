@@ -127,6 +127,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-iter", type=int, default=None, metavar="N",
                         help="ipopt iterations or CMA-ES generations (default 100 / 300)")
     parser.add_argument("--time-limit", type=float, default=None, metavar="S", help="optimisation wall-time limit, s")
+    parser.add_argument("--starts", type=int, default=0, metavar="N",
+                        help="ipopt: first evaluate a deterministic design of N points about the start (Halton, "
+                             "feasible ones only) and run ipopt from the best; for rugged objectives (default 0: "
+                             "ipopt from the start only)")
+    parser.add_argument("--start-radius", type=float, default=0.3, metavar="R",
+                        help="half-width of that design box in log-gain units (default 0.3)")
     parser.add_argument("--cma-sigma", type=float, default=0.3, metavar="S",
                         help="CMA-ES initial step in log-gain units (default 0.3)")
     parser.add_argument("--popsize", type=int, default=None, metavar="N", help="CMA-ES population (default cma's)")
@@ -163,6 +169,8 @@ def run(args) -> int:
         raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios, "
                          "e.g. fig9, fig10)")
     spec = _spec_from_args(args)
+    if args.starts < 0 or not args.start_radius > 0:
+        raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
     if not str(out).endswith(".toml"):
         raise ValueError(f"--out: expected a .toml file name, got {out!r}")
@@ -191,7 +199,8 @@ def run(args) -> int:
     with interrupt_to_stop(stop, stream=err):
         result = run_tuning(setup, method=args.method, max_iter=args.max_iter, time_limit_s=args.time_limit,
                             progress=not args.no_progress, stop=stop, sigma0=args.cma_sigma, popsize=args.popsize,
-                            seed=args.seed, out=out, heldout=heldout, command=command)
+                            seed=args.seed, out=out, heldout=heldout, command=command, n_starts=args.starts,
+                            start_radius=args.start_radius)
     opt, prov = result.optimization, result.gains.provenance
     print(f"vrs tune: {opt.status}; {opt.iterations} iterations, {opt.n_evaluations} evaluations, "
           f"{opt.wall_time_s:.1f} s", file=err)

@@ -9,6 +9,8 @@ problems from casadi Functions and hand them to :func:`minimize`.
 * ``method="ipopt"``: interior point with exact gradients of the costs (supplied by the
   problem, e.g. reverse-mode AD through the unrolled closed loop) and a limited-memory
   Hessian; the worst case is handled by the epigraph form ``min t s.t. t >= cost_i``.
+  Optionally (``n_starts``) a deterministic Halton design about the start is evaluated first
+  and ipopt runs from its best point(s); the design's time and evaluations count.
 * ``method="cma"``: CMA-ES (the ``cma`` package) on the same aggregated objective, the box by
   ``cma``'s bound handling and the constraints by a penalty that ranks every infeasible point
   behind the (feasible) start.
@@ -732,6 +734,41 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
     return status, int(stats.get("iter_count", state["iteration"]))
 
 
+def _minimize_ipopt_multistart(problem: Problem, x0, tracker, costs0, value0, *, n_starts, start_radius, n_local,
+                               max_iter, tol, time_limit_s, progress, stop, target, stall, hessian):
+    """Design evaluations, then ipopt from the best design points (see :func:`minimize`)."""
+    design = start_design(problem, x0, n_starts, start_radius)
+    scored = [(value0, -1, np.asarray(x0, float), costs0)]
+    for i, p in enumerate(design):
+        if stop.requested or (time_limit_s is not None and time.perf_counter() - tracker.t0 > time_limit_s):
+            break
+        c = np.asarray(problem.costs(p), float).ravel()
+        v = tracker.record(p, c)
+        scored.append((v if math.isfinite(v) else math.inf, i, p, c))
+        progress.update(0, v, tracker.best_value, problem.show(p), extra=f"design {i + 1}/{len(design)}")
+        if target is not None and tracker.best_value <= target:
+            return "target reached (multi-start design)", 0
+    scored.sort(key=lambda item: (item[0], item[1]))
+    chosen = scored[:max(int(n_local), 1)]  # x0 competes with the design points
+    statuses, iterations = [], 0
+    for v, i, p, c in chosen:
+        if stop.requested or (target is not None and tracker.best_value <= target):
+            break
+        remaining = None if time_limit_s is None else time_limit_s - (time.perf_counter() - tracker.t0)
+        if remaining is not None and remaining <= 0:
+            statuses.append("time limit")
+            break
+        if not math.isfinite(v):
+            continue
+        local_stall = _Stall(stall.patience, stall.rel_tol)
+        st, it = _minimize_ipopt(problem, p, tracker, c, max_iter=max_iter, tol=tol, time_limit_s=remaining,
+                                 progress=progress, stop=stop, target=target, stall=local_stall, hessian=hessian)
+        statuses.append(f"{'start' if i < 0 else f'design point {i + 1}'}: {st}")
+        iterations += it
+    return (f"multi-start ({len(design)} design points, {len(statuses)} local run(s)): " + "; ".join(statuses),
+            iterations)
+
+
 # --------------------------------------------------------------------------------------------
 # CMA-ES
 # --------------------------------------------------------------------------------------------
@@ -795,6 +832,40 @@ def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_
 
 
 # --------------------------------------------------------------------------------------------
+# multi-start design (ipopt on rugged objectives)
+# --------------------------------------------------------------------------------------------
+
+
+def _halton(n_points: int, dim: int) -> np.ndarray:
+    """The first ``n_points`` of the Halton sequence in [0, 1)^dim (deterministic)."""
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37, 41, 43, 47, 53]
+    if dim > len(primes):
+        raise ValueError(f"multi-start design: at most {len(primes)} variables, got {dim}")
+    out = np.zeros((n_points, dim))
+    for j in range(dim):
+        b = primes[j]
+        for i in range(n_points):
+            f, r, k = 1.0, 0.0, i + 1
+            while k > 0:
+                f /= b
+                r += f * (k % b)
+                k //= b
+            out[i, j] = r
+    return out
+
+
+def start_design(problem: Problem, x0, n_points: int, radius: float) -> np.ndarray:
+    """A deterministic design of ``n_points`` feasible points about ``x0`` (Halton points in the box
+    ``x0 +- radius`` clipped to the bounds; infeasible ones are dropped, so possibly fewer)."""
+    x0 = np.asarray(x0, float).ravel()
+    if n_points <= 0:
+        return np.zeros((0, problem.n))
+    u = _halton(int(n_points), problem.n)
+    pts = np.clip(x0 + radius * (2 * u - 1), problem.lower, problem.upper)
+    return np.array([p for p in pts if problem.is_feasible(p)]).reshape(-1, problem.n)
+
+
+# --------------------------------------------------------------------------------------------
 # entry point
 # --------------------------------------------------------------------------------------------
 
@@ -803,7 +874,8 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
              time_limit_s: float | None = None, progress: Progress | bool = False, stop: StopRequest | None = None,
              target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
              max_evaluations: int | None = None, seed: int = 0, stall_iterations: int | None = None,
-             stall_tol: float = 1e-4, hessian: str = "gauss-newton") -> OptimizationResult:
+             stall_tol: float = 1e-4, hessian: str = "gauss-newton", n_starts: int = 0,
+             start_radius: float = 0.5, n_local: int = 1) -> OptimizationResult:
     """Minimise ``problem`` from the feasible start ``x0``.
 
     Parameters
@@ -832,6 +904,12 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         Stop when the best value has not improved by ``stall_tol`` (relative) for
         ``stall_iterations`` iterations (None: never). Rough objectives (long closed-loop
         horizons) keep ipopt's line search busy long after the useful progress.
+    n_starts, start_radius, n_local
+        ipopt only: first evaluate the costs at a deterministic design of ``n_starts`` feasible
+        points about ``x0`` (:func:`start_design`, box ``x0 +- start_radius``), then run ipopt
+        from the ``n_local`` best of the design points and ``x0`` (best first). For rugged
+        objectives, where ipopt from ``x0`` alone settles in a poor local minimum. The design's
+        evaluations count in the wall time, the evaluations and the history like any other.
 
     Returns
     -------
@@ -854,7 +932,11 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
     kw = dict(max_iter=max_iter, tol=tol, time_limit_s=time_limit_s, progress=progress, stop=stop, target=target,
               stall=_Stall(stall_iterations, stall_tol))
     try:
-        if method == "ipopt":
+        if method == "ipopt" and n_starts > 0:
+            status, iterations = _minimize_ipopt_multistart(problem, x0, tracker, costs0, value0, hessian=hessian,
+                                                            n_starts=n_starts, start_radius=start_radius,
+                                                            n_local=n_local, **kw)
+        elif method == "ipopt":
             status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, hessian=hessian, **kw)
         else:
             status, iterations = _minimize_cma(problem, x0, tracker, value0, sigma0=sigma0, popsize=popsize,

@@ -483,6 +483,7 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "evaluations": int(opt.n_evaluations),
         "gradient_evaluations": int(opt.n_gradients),
         "optimisation_wall_time_s": round(float(opt.wall_time_s), 3),
+        "multi_start_design_points": int(setup.options.get("n_starts", 0)) if method == "ipopt" else 0,
         "setup_wall_time_s": round(float(setup.timings.get("setup_s", 0.0)), 3),
         "wall_time_s": round(float(wall_time_s), 3),
         "versions": _versions(),
@@ -516,7 +517,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
                heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
                command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4,
-               hessian: str = "gauss-newton") -> TuneResult:
+               hessian: str = "gauss-newton", n_starts: int = 0, start_radius: float = 0.3) -> TuneResult:
     """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
 
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
@@ -524,6 +525,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     """
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    setup.options["n_starts"] = int(n_starts)
     if max_iter is None:
         max_iter = 100 if method == "ipopt" else 300
     if tol is None:
@@ -535,7 +537,8 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
                         time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
                         popsize=popsize, max_evaluations=max_evaluations, seed=seed,
-                        stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian)
+                        stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian,
+                        n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
