@@ -54,12 +54,12 @@ def scalar_loop_problem(weights=((1.0, 1.0),), *, lower=0.0, upper=5.0, aggregat
                                     constraint_labels=["|a - b k| < 1"], aggregate=aggregate)
 
 
-@pytest.mark.parametrize("method", ["ipopt", "cma"])
-def test_known_optimum_scalar_lqr(method):
+@pytest.mark.parametrize("method, barrier", [("ipopt", "adaptive"), ("ipopt", "monotone"), ("cma", "adaptive")])
+def test_known_optimum_scalar_lqr(method, barrier):
     problem = scalar_loop_problem()
     x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)  # k = 0 is unstable (a = 1.2)
     assert problem.is_feasible(x0) and abs(A - B * x0[0]) < 1
-    res = core.minimize(problem, x0, method=method, max_iter=200, sigma0=0.3)
+    res = core.minimize(problem, x0, method=method, max_iter=200, sigma0=0.3, barrier=barrier)
     assert res.x[0] == pytest.approx(lqr_gain(A, B, 1.0, 1.0), abs=2e-4)
     assert res.value <= res.value0
 
@@ -239,6 +239,20 @@ def test_cli_bad_input_exits_2(capsys):
     assert "exclude every stable gain" in capsys.readouterr().err
     assert vrs_main(["tune", "--scenario", "fig9", "--starts", "-1"]) == 2
     assert "--starts" in capsys.readouterr().err
+    assert vrs_main(["tune", "--scenario", "fig9", "--sensitivity-window", "-1"]) == 2
+    assert "--sensitivity-window" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        vrs_main(["tune", "--scenario", "fig9", "--barrier", "steep"])
+    assert exc.value.code == 2 and "--barrier" in capsys.readouterr().err
+
+
+def test_minimize_rejects_bad_barrier_options():
+    problem = scalar_loop_problem()
+    x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
+    with pytest.raises(ValueError, match="--barrier"):
+        core.minimize(problem, x0, barrier="steep")
+    with pytest.raises(ValueError, match="mu_init"):
+        core.minimize(problem, x0, mu_init=0.0)
 
 
 # --------------------------------------------------------------------------------------------
@@ -261,7 +275,7 @@ def test_unrolled_objective_equals_exact_simulation(scenario):
 
 def test_sensitivities_match_finite_differences():
     case = build_case("exp1")
-    spec = ObjectiveSpec(horizon_s=8.0, settle_s=1.0, w_effort=0.1, w_rate=0.01)
+    spec = ObjectiveSpec(horizon_s=8.0, settle_s=1.0, w_effort=0.1, w_rate=0.01, sensitivity_window_s=None)
     ev = CaseEvaluator(case, spec, ("K_x", "K_y", "gamma"), backend="vm")
     g = case.gains.module.to_vector()
     J, grad, H = ev.sensitivities(g)
@@ -273,6 +287,41 @@ def test_sensitivities_match_finite_differences():
         fd = (ev.cost(g + e) - ev.cost(g - e)) / (2 * h)
         assert grad[j] == pytest.approx(fd, rel=1e-4, abs=1e-9)
     assert np.allclose(H, H.T) and np.min(np.linalg.eigvalsh(H)) >= -1e-12 * np.max(np.abs(H))
+
+
+def test_truncated_sensitivities():
+    """Windows: J stays exact; a window past the horizon is the exact gradient; windows of one
+    control step hold every state, so with no effort terms nothing depends on the gains."""
+    case = build_case("exp1")
+    params = ("K_x", "K_y", "K_th")
+    g = case.gains.module.to_vector()
+
+    def sens(**kw):
+        spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, **kw)
+        return CaseEvaluator(case, spec, params, backend="vm").sensitivities(g), CaseEvaluator(
+            case, spec, params, backend="vm", derivatives=False).cost(g)
+
+    (J0, grad0, H0), cost0 = sens(sensitivity_window_s=None)
+    (J1, grad1, H1), _ = sens(sensitivity_window_s=100.0)
+    np.testing.assert_allclose(grad1, grad0, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(H1, H0, rtol=1e-12, atol=0)
+    (J2, grad2, _), _ = sens(sensitivity_window_s=2.0)
+    assert J2 == pytest.approx(cost0, rel=1e-12) and J0 == pytest.approx(cost0, rel=1e-12)
+    assert np.linalg.norm(grad2 - grad0) > 1e-6 * np.linalg.norm(grad0)  # the window does cut something
+    ev = CaseEvaluator(case, ObjectiveSpec(horizon_s=6.0, settle_s=1.0, sensitivity_window_s=None), params, backend="vm")
+    ev.set_sensitivity_window(2.0)  # the same compiled loop with other windows
+    np.testing.assert_allclose(ev.sensitivities(g)[1], grad2, rtol=1e-12, atol=0)
+    ev.set_sensitivity_window(None)
+    np.testing.assert_allclose(ev.sensitivities(g)[1], grad0, rtol=1e-12, atol=0)
+    (J3, grad3, H3), cost3 = sens(sensitivity_window_s=case.dt, w_effort=0.0, w_rate=0.0)
+    assert J3 == pytest.approx(cost3, rel=1e-12)
+    assert np.all(grad3 == 0.0) and np.all(H3 == 0.0)
+    with pytest.raises(ValueError, match="--sensitivity-window"):
+        ObjectiveSpec(sensitivity_window_s=-1.0)
+    with pytest.raises(ValueError, match="--sensitivity-window"):
+        ObjectiveSpec(sensitivity_window_s=math.inf)
+    keep = ObjectiveSpec(sensitivity_window_s=0.3).sensitivity_keep(0.1, 7)
+    assert keep.tolist() == [[1, 1, 0, 1, 1, 0, 1]]
 
 
 def test_start_is_projected_into_the_stable_set():
@@ -302,11 +351,12 @@ def test_report_rows():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("method", ["ipopt", "cma"])
-def test_cli_tunes_and_writes_provenance(tmp_path, method, capsys):
+@pytest.mark.parametrize("method, extra", [("ipopt", ["--barrier", "monotone", "--sensitivity-window", "3"]),
+                                           ("ipopt", ["--sensitivity-window", "0"]), ("cma", [])])
+def test_cli_tunes_and_writes_provenance(tmp_path, method, extra, capsys):
     out = tmp_path / "tuned.toml"
     rc = vrs_main(["tune", "--scenario", "exp1", "--params", "K_x,K_y,K_th", "--horizon", "20", "--method", method,
-                   "--max-iter", "15", "--no-heldout", "--no-progress", "--out", str(out)])
+                   "--max-iter", "15", "--no-heldout", "--no-progress", "--out", str(out), *extra])
     assert rc == 0, capsys.readouterr().err
     gs = load_gains(out)
     prov = gs.provenance
@@ -314,6 +364,9 @@ def test_cli_tunes_and_writes_provenance(tmp_path, method, capsys):
                 "objective_after", "objective_before_exact", "objective_after_exact", "versions", "bounds"):
         assert key in prov
     assert prov["method"] == method and prov["cases"] == ["exp1"]
+    if method == "ipopt":
+        assert prov["ipopt_barrier"] == ("monotone" if "monotone" in extra else "adaptive")
+        assert prov["sensitivity_window_s"] == (3.0 if "3" in extra else "none (exact gradient)")
     assert prov["objective_after"] <= prov["objective_before"]
     assert prov["objective_after_exact"] <= prov["objective_before_exact"] * 1.01
     assert gs.module.K_x != load_gains("paper").module.K_x

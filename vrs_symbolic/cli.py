@@ -20,6 +20,7 @@ COMMANDS = {
     "verify": ("vrs_symbolic.verify", "check the Lyapunov conditions for a gain set, continuous and at the control rate"),
     "codegen": ("vrs_symbolic.codegen.cli", "generate the C bundle for the module microcontrollers"),
     "tune": ("vrs_symbolic.tune", "tune gains by optimisation over simulated trajectories"),
+    "landscape": ("vrs_symbolic.tune.landscape", "the exact metric over a grid of gains: what tuning can reach"),
 }
 
 

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from vrs_symbolic import __version__
+from vrs_symbolic.params import display_path
 
 SETTLE_S = 5.0
 METRIC_KEYS = (
@@ -74,7 +75,7 @@ def compute_metrics(result) -> dict:
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,
-        "gains_source": gs.source,
+        "gains_source": display_path(gs.source) if gs.source else gs.source,
         "gains_digest": gs.digest(),
         "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
         "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,

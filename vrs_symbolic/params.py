@@ -54,6 +54,15 @@ class ParamError(ValueError):
     """A parameter, gain or configuration value is invalid."""
 
 
+def display_path(path: str | os.PathLike) -> str:
+    """``path`` relative to the checkout when it lies inside it, else as given (stable in reports
+    and provenance across machines)."""
+    try:
+        return str(FsPath(path).resolve().relative_to(REPO_ROOT))
+    except (ValueError, OSError):
+        return str(path)
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
     path = FsPath(path)

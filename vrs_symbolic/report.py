@@ -266,8 +266,16 @@ def section_verification(results, gains) -> str:
 
 def section_tuning(results) -> str:
     from vrs_symbolic import tune
+    from vrs_symbolic.tune.landscape import evidence_section
 
-    return tune.report_section(results)
+    text = tune.report_section(results)
+    evidence = evidence_section()
+    if evidence:
+        text += ("\n\n### What the tuned gains can reach at all (`vrs landscape`)\n\n"
+                 "Exact simulations over a grid of gains, refined locally, with and without the stability constraint of "
+                 "`vrs tune`; computed by the command named under each table (minutes, so not rerun by `vrs reproduce`)."
+                 "\n\n" + evidence)
+    return text
 
 
 def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str, str]) -> FsPath:

@@ -53,7 +53,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic import derive
-from vrs_symbolic.params import REPO_ROOT, GainSet, ModelParams, ModuleGains, ParamError, atomic_write_text, load_gains
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, ParamError, atomic_write_text, display_path, load_gains
 from vrs_symbolic.symbolic._util import unpack, wrap_angle
 from vrs_symbolic.symbolic.backstepping import kinematic_law, lyapunov_W1
 from vrs_symbolic.symbolic.module import velocity_dynamics, zoh_integrator_function
@@ -1291,14 +1291,6 @@ def scenario_speed_stability(result, *, max_points: int = 50_000) -> dict[str, A
                 diverged=bool(getattr(result, "diverged", False)))
 
 
-def _display_path(source: str) -> str:
-    """A gain file's path relative to the checkout when it lies inside it (stable in reports)."""
-    try:
-        return str(Path(source).resolve().relative_to(REPO_ROOT))
-    except (ValueError, OSError):
-        return str(source)
-
-
 def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> str:
     """Markdown for REPORT.md: the verifier's answers for the paper's gains and scenarios.
 
@@ -1316,7 +1308,7 @@ def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> 
     d = res.to_dict()
     m = gs.module
     lines = [
-        f"Gains `{_display_path(gs.source)}`: K_x = {m.K_x:g}, K_y = {m.K_y:g}, K_th = {m.K_th:g}; region |e_x|, |e_y| <= "
+        f"Gains `{display_path(gs.source)}`: K_x = {m.K_x:g}, K_y = {m.K_y:g}, K_th = {m.K_th:g}; region |e_x|, |e_y| <= "
         f"{res.region.e_xy_max:g} m, |e_th| <= pi, v_r in [{res.region.vr_min:g}, {res.region.vr_max:g}] m/s, "
         f"|omega_r| <= {res.region.omega_r_max:g} rad/s (`vrs verify`).",
         "",

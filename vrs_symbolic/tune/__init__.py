@@ -13,8 +13,9 @@ How it works (details in the submodules):
   on the module gains and are data. The cost is the mean squared module position error
   (guarded so that a diverging trajectory stays finite) plus weights on torque and torque
   rate, averaged over the steps after the settling time; the cases combine by their mean or
-  their maximum. One sweep of forward sensitivities through the loop gives the exact gradient
-  and a Gauss-Newton Hessian.
+  their maximum. One sweep of forward sensitivities through the loop gives the gradient (exact,
+  or with the sensitivities restarted every few seconds: smoother on rugged horizons) and a
+  Gauss-Newton Hessian.
 * :mod:`.stability` -- the gains are constrained to keep the sampled kinematic loop stable at
   each scenario's control rate up to its largest module reference speed (Jury's conditions on
   the exact linearisation of ``vrs verify``), plus discrete sliding-mode conditions when those
@@ -27,8 +28,10 @@ How it works (details in the submodules):
   held-out cases; ``report_section`` is the REPORT.md section.
 
 The optimisation may use a coarser plant (``--substeps``, default 10 RK4 steps per control
-period instead of the scenario's) and smooth sgn (``--sign-width``); the exact re-simulation
-is the judge, and the gain file records both figures.
+period instead of the scenario's), smooth sgn (``--sign-width``) and, for ipopt, sensitivities
+restarted every ``--sensitivity-window`` seconds (default 20; 0 for the exact gradient; see
+:mod:`.objective`); the exact re-simulation is the judge, and the gain file records both
+figures. ``vrs landscape`` (:mod:`.landscape`) maps what the gains can reach at all.
 """
 
 from __future__ import annotations
@@ -118,6 +121,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plant RK4 substeps per control period in the optimisation (default 10; 0: the scenario's)")
     parser.add_argument("--sign-width", type=float, default=0.02, metavar="W",
                         help="tanh(x/W) replaces sgn in the optimisation (default 0.02; 0: exact sgn)")
+    parser.add_argument("--sensitivity-window", type=float, default=20.0, metavar="S",
+                        help="ipopt: restart the forward sensitivities every S seconds, a smoothed gradient for "
+                             "rugged long horizons (default 20, about twice the slowest time constant 1/k_s0 of the "
+                             "paper's loop; 0: the exact gradient)")
+    parser.add_argument("--barrier", default="adaptive", choices=["adaptive", "monotone"],
+                        help="ipopt's barrier strategy (default adaptive, ipopt's own)")
     parser.add_argument("--speed-quantile", type=float, default=1.0, metavar="Q",
                         help="impose stability up to this quantile of the module reference speeds (default 1: the peak)")
     parser.add_argument("--speed-margin", type=float, default=0.02, metavar="F",
@@ -150,6 +159,7 @@ def _spec_from_args(args) -> ObjectiveSpec:
                          settle_s=args.settle, horizon_s=args.horizon,
                          substeps=None if args.substeps == 0 else args.substeps,
                          sign_width=None if not args.sign_width else args.sign_width, aggregate=args.aggregate,
+                         sensitivity_window_s=None if not args.sensitivity_window else args.sensitivity_window,
                          normalize=args.normalize)
 
 
@@ -200,7 +210,7 @@ def run(args) -> int:
         result = run_tuning(setup, method=args.method, max_iter=args.max_iter, time_limit_s=args.time_limit,
                             progress=not args.no_progress, stop=stop, sigma0=args.cma_sigma, popsize=args.popsize,
                             seed=args.seed, out=out, heldout=heldout, command=command, n_starts=args.starts,
-                            start_radius=args.start_radius)
+                            start_radius=args.start_radius, barrier=args.barrier)
     opt, prov = result.optimization, result.gains.provenance
     print(f"vrs tune: {opt.status}; {opt.iterations} iterations, {opt.n_evaluations} evaluations, "
           f"{opt.wall_time_s:.1f} s", file=err)

@@ -46,6 +46,7 @@ __all__ = [
 ]
 
 METHODS = ("ipopt", "cma")
+BARRIERS = ("adaptive", "monotone")
 AGGREGATES = ("mean", "max")
 FEASIBILITY_TOL = 1e-9  # a constraint value >= -FEASIBILITY_TOL counts as satisfied
 
@@ -630,7 +631,7 @@ class _IterationCallback(ca.Callback):
 
 
 def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, time_limit_s, progress, stop,
-                    target, stall, hessian):
+                    target, stall, hessian, barrier="adaptive", mu_init=0.1):
     if problem.costs_and_jacobian is None:
         raise ValueError("method 'ipopt' needs the exact derivatives of the costs (costs_and_jacobian or "
                          "costs_sensitivities)")
@@ -684,7 +685,8 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
         "ipopt.acceptable_iter": 8,
         "ipopt.print_level": 0,
         "ipopt.sb": "yes",
-        "ipopt.mu_strategy": "adaptive",
+        "ipopt.mu_strategy": barrier,
+        "ipopt.mu_init": float(mu_init),
         "print_time": False,
         "error_on_fail": False,
         "iteration_callback": it_cb,
@@ -735,7 +737,7 @@ def _minimize_ipopt(problem: Problem, x0, tracker, costs0, *, max_iter, tol, tim
 
 
 def _minimize_ipopt_multistart(problem: Problem, x0, tracker, costs0, value0, *, n_starts, start_radius, n_local,
-                               max_iter, tol, time_limit_s, progress, stop, target, stall, hessian):
+                               max_iter, tol, time_limit_s, progress, stop, target, stall, hessian, barrier, mu_init):
     """Design evaluations, then ipopt from the best design points (see :func:`minimize`)."""
     design = start_design(problem, x0, n_starts, start_radius)
     scored = [(value0, -1, np.asarray(x0, float), costs0)]
@@ -762,7 +764,8 @@ def _minimize_ipopt_multistart(problem: Problem, x0, tracker, costs0, value0, *,
             continue
         local_stall = _Stall(stall.patience, stall.rel_tol)
         st, it = _minimize_ipopt(problem, p, tracker, c, max_iter=max_iter, tol=tol, time_limit_s=remaining,
-                                 progress=progress, stop=stop, target=target, stall=local_stall, hessian=hessian)
+                                 progress=progress, stop=stop, target=target, stall=local_stall, hessian=hessian,
+                                 barrier=barrier, mu_init=mu_init)
         statuses.append(f"{'start' if i < 0 else f'design point {i + 1}'}: {st}")
         iterations += it
     return (f"multi-start ({len(design)} design points, {len(statuses)} local run(s)): " + "; ".join(statuses),
@@ -875,7 +878,8 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
              target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
              max_evaluations: int | None = None, seed: int = 0, stall_iterations: int | None = None,
              stall_tol: float = 1e-4, hessian: str = "gauss-newton", n_starts: int = 0,
-             start_radius: float = 0.5, n_local: int = 1) -> OptimizationResult:
+             start_radius: float = 0.5, n_local: int = 1, barrier: str = "adaptive",
+             mu_init: float = 0.1) -> OptimizationResult:
     """Minimise ``problem`` from the feasible start ``x0``.
 
     Parameters
@@ -910,6 +914,12 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         from the ``n_local`` best of the design points and ``x0`` (best first). For rugged
         objectives, where ipopt from ``x0`` alone settles in a poor local minimum. The design's
         evaluations count in the wall time, the evaluations and the history like any other.
+    barrier : {"adaptive", "monotone"}
+        ipopt's barrier-parameter strategy (``mu_strategy``); the objective is scaled to about
+        1 at the start.
+    mu_init : float
+        ipopt's initial barrier parameter (default 0.1, ipopt's own). ``bench/bench_tune.py
+        --sweep`` compares the strategies on the tuning problems: neither wins everywhere.
 
     Returns
     -------
@@ -918,6 +928,10 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
     """
     if method not in METHODS:
         raise ValueError(f"--method: expected one of {METHODS}, got {method!r}")
+    if barrier not in BARRIERS:
+        raise ValueError(f"--barrier: expected one of {BARRIERS}, got {barrier!r}")
+    if not (isinstance(mu_init, (int, float)) and math.isfinite(mu_init) and mu_init > 0):
+        raise ValueError(f"mu_init: expected a positive number, got {mu_init!r}")
     x0 = np.asarray(x0, float).ravel()
     if not problem.is_feasible(x0):
         raise InfeasibleBoundsError(
@@ -935,9 +949,10 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         if method == "ipopt" and n_starts > 0:
             status, iterations = _minimize_ipopt_multistart(problem, x0, tracker, costs0, value0, hessian=hessian,
                                                             n_starts=n_starts, start_radius=start_radius,
-                                                            n_local=n_local, **kw)
+                                                            n_local=n_local, barrier=barrier, mu_init=mu_init, **kw)
         elif method == "ipopt":
-            status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, hessian=hessian, **kw)
+            status, iterations = _minimize_ipopt(problem, x0, tracker, costs0, hessian=hessian, barrier=barrier,
+                                                 mu_init=mu_init, **kw)
         else:
             status, iterations = _minimize_cma(problem, x0, tracker, value0, sigma0=sigma0, popsize=popsize,
                                                max_evaluations=max_evaluations, seed=seed, **kw)

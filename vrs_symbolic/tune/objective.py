@@ -33,10 +33,25 @@ the smooth surrogate tanh(x/w) of sgn (``sign_width``); :func:`exact_case_cost` 
 same J from a :func:`vrs_symbolic.sim.simulate` run with the exact laws and the scenario's own
 rates, which is what every reported figure uses. With the scenario's substeps and the exact
 sgn the unrolled J equals the simulation's to rounding (a test checks it).
+
+Truncated sensitivities (``sensitivity_window_s``, default 5 s). Near the edge of sampled-data
+stability (fig9 at 10 Hz: module reference speeds up to 13 m/s) the closed loop is so
+sensitive that J over the whole horizon is rugged: 0.5 % in one gain moves it by 10 % and
+more (``vrs landscape``), and the exact gradient describes that wrinkle, not the trend. The
+sensitivity S = dx/dg is therefore restarted from zero every window, as in truncated
+back-propagation through time: the gradient becomes that of the sum of the windows' costs with
+each window's initial state held at the simulated one. The trajectory and J themselves stay
+exact (the line search judges real values); a window as long as the horizon, or None, gives
+the exact gradient. The default window, 20 s, is about twice the slowest time constant of the
+paper's closed loop (on the sliding surface the integral of eq (22) decays as exp(-k_s0 t),
+1/k_s0 = 10 s), so a perturbation has mostly been forgotten by the end of a window;
+``bench/bench_tune.py --sweep`` measures the choice against the exact gradient and other
+windows on three tuning problems.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -95,6 +110,9 @@ class ObjectiveSpec:
         Mean or worst case over the cases (scenarios x seeds).
     normalize : bool
         Divide each case's cost by its value at the start gains.
+    sensitivity_window_s : float or None
+        Truncate the forward sensitivities every this many seconds (None: the exact gradient
+        of the whole horizon). Default 20 s (module doc, "Truncated sensitivities").
     """
 
     loss: str = "squared"
@@ -107,6 +125,7 @@ class ObjectiveSpec:
     sign_width: float | None = 0.02
     aggregate: str = "mean"
     normalize: bool = False
+    sensitivity_window_s: float | None = 20.0
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
@@ -127,6 +146,10 @@ class ObjectiveSpec:
             raise ValueError(f"--substeps: expected a positive integer, got {self.substeps!r}")
         if self.sign_width is not None and not (math.isfinite(self.sign_width) and self.sign_width > 0):
             raise ValueError(f"--sign-width: expected a positive number, got {self.sign_width!r}")
+        w = self.sensitivity_window_s
+        if w is not None and not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
+            raise ValueError(f"--sensitivity-window: expected a positive number of seconds (or None / 0 on the "
+                             f"command line for the exact gradient), got {w!r}")
 
     @property
     def loss_parameters(self) -> np.ndarray:
@@ -137,6 +160,14 @@ class ObjectiveSpec:
         return (f"{self.aggregate} over cases of mean_(t >= {self.settle_s:g} s, modules) [rho(e) + w_effort |tau/tau_max|^2/2 "
                 f"+ w_rate |dtau/T|^2/(2 tau_max^2)], rho(e) = {rho}, c = {self.error_cap_m:g} m"
                 + ("; each case divided by its value at the start gains" if self.normalize else ""))
+
+    def sensitivity_keep(self, dt: float, n_steps: int) -> np.ndarray:
+        """(1, K) factors of the sensitivity after each step: 0 where a window ends, else 1."""
+        keep = np.ones((1, int(n_steps)))
+        if self.sensitivity_window_s is not None:
+            steps = max(1, int(round(self.sensitivity_window_s / dt)))
+            keep[0, steps - 1::steps] = 0.0
+        return keep
 
 
 @dataclass
@@ -277,12 +308,14 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     ``gains[8]`` (the other entries), ``x0[14N]`` (vec of plant states 5xN, controller states
     7xN, previous torques 2xN), ``q_r[3NxK]``, ``V_r[2NxK]``, ``noise[2NxK]`` (v, omega of module
     0, 1, ...), ``plant[13NxK]``, ``w[1xK]``, ``w_rate[1xK]``, ``model[13]``, ``dt``,
-    ``loss_par[3] = (error_cap_m, w_effort, w_rate)``.
+    ``loss_par[3] = (error_cap_m, w_effort, w_rate)``; the second also ``keep[1xK]``, the factor
+    of the sensitivities after each step (all ones: exact; zeros end windows, module doc).
 
     Outputs: ``trajectory_cost -> (J, terms[3])`` with terms (tracking, effort, rate), and
-    ``trajectory_gauss_newton -> (J, grad[n], H[nxn])``: the exact gradient and the
-    Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position error, torque,
-    torque change) from one forward sensitivity sweep with n directions fused into the loop.
+    ``trajectory_gauss_newton -> (J, grad[n], H[nxn])``: the gradient (exact when ``keep`` is
+    all ones) and the Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position
+    error, torque, torque change) from one forward sensitivity sweep with n directions fused
+    into the loop.
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
@@ -369,17 +402,19 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     acc_next = acc + ca.vertcat(ca.sum1(terms_s), ca.mtimes(dr.T, weight * residual),
                                 ca.vec(ca.mtimes(dr.T, dr * ca.repmat(weight, 1, n))))
     z = ca.vertcat(x, ca.vec(S), acc)
+    keep = ca.MX.sym("keep")  # 0 ends a sensitivity window (truncated sensitivities), 1 carries S on
     sens_step = ca.Function("tuning_sensitivity_step",
-                            [z, q_r, V_r, noise, plant, w, w_rate, gt_step, gains, model, dt, loss_par],
-                            [ca.vertcat(x_next_s, ca.vec(S_next), acc_next)])
+                            [z, q_r, V_r, noise, plant, w, w_rate, keep, gt_step, gains, model, dt, loss_par],
+                            [ca.vertcat(x_next_s, keep * ca.vec(S_next), acc_next)])
     sens_unrolled = sens_step.mapaccum("tuning_sensitivity_unrolled", K)
     z0 = ca.vertcat(ins[0], ca.MX.zeros(ns * n), ca.MX.zeros(1 + n + n * n))  # x0 does not depend on the gains
-    z_all = sens_unrolled(z0, *ins[1:], g_t, g_all, *consts)
+    keep_all = ca.MX.sym("keep", 1, K)
+    z_all = sens_unrolled(z0, *ins[1:], keep_all, g_t, g_all, *consts)
     a = z_all[ns + ns * n:, -1]
     tag = f"n{N}_k{K}_s{int(substeps)}_{loss}_p{''.join(str(i) for i in tuned)}"
     cost = ca.Function(f"trajectory_cost_{tag}", args, [J, terms], names, ["J", "terms"])
-    gn = ca.Function(f"trajectory_gn_{tag}", args, [a[0], a[1:1 + n], ca.reshape(a[1 + n:], n, n)], names,
-                     ["J", "grad", "H"])
+    gn = ca.Function(f"trajectory_gn_{tag}", args + [keep_all], [a[0], a[1:1 + n], ca.reshape(a[1 + n:], n, n)],
+                     names + ["keep"], ["J", "grad", "H"])
     return cost, gn
 
 
@@ -426,6 +461,15 @@ class CaseEvaluator:
             if f is not None:
                 for i, value in enumerate(data, start=1):
                     f.set(i, value)
+        self._keep_index = len(data) + 1
+        if self._gn is not None:
+            self._gn.set(self._keep_index, spec.sensitivity_keep(case.dt, K))
+
+    def set_sensitivity_window(self, window_s: float | None) -> None:
+        """Another sensitivity window on the same compiled loop (None: the exact gradient)."""
+        self.spec = dataclasses.replace(self.spec, sensitivity_window_s=window_s)
+        if self._gn is not None:
+            self._gn.set(self._keep_index, self.spec.sensitivity_keep(self.case.dt, self.K))
 
     def set_base_gains(self, gains_vector) -> None:
         """The untuned gain entries (default: the case's gain set)."""

@@ -24,7 +24,7 @@ from typing import Any, Mapping, Sequence
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import GainSet, ModuleGains, load_gains, save_gains
+from vrs_symbolic.params import GainSet, ModuleGains, display_path, load_gains, save_gains
 from vrs_symbolic.tune import core
 from vrs_symbolic.tune.evaluate import resolve_case, safe_key, verify_summary
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase, build_case, exact_case_cost
@@ -448,7 +448,7 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "case_runs": [c.label for c in setup.cases],
         "seeds": sorted({c.seed for c in setup.cases}),
         "heldout": list(heldout),
-        "base_gains": str(setup.base_gains.source),
+        "base_gains": display_path(setup.base_gains.source),
         "base_gains_digest": setup.base_gains.digest(),
         "objective": spec.describe(),
         "loss": spec.loss,
@@ -462,6 +462,7 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "horizon_s": _num(spec.horizon_s),
         "optimisation_plant_substeps": int(spec.substeps) if spec.substeps else "scenario",
         "optimisation_sign_width": _num(spec.sign_width),
+        "sensitivity_window_s": _num(spec.sensitivity_window_s) if spec.sensitivity_window_s else "none (exact gradient)",
         "stability_constraint": f"Jury conditions of the linearised sampled kinematic loop ({setup.stability_source}) "
                                 f"at {setup.stability[0].n_speeds} reference speeds up to the scenario's "
                                 f"{setup.options['speed_quantile']:g}-quantile module reference speed "
@@ -484,6 +485,7 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "gradient_evaluations": int(opt.n_gradients),
         "optimisation_wall_time_s": round(float(opt.wall_time_s), 3),
         "multi_start_design_points": int(setup.options.get("n_starts", 0)) if method == "ipopt" else 0,
+        "ipopt_barrier": str(setup.options.get("barrier", "adaptive")) if method == "ipopt" else "none",
         "setup_wall_time_s": round(float(setup.timings.get("setup_s", 0.0)), 3),
         "wall_time_s": round(float(wall_time_s), 3),
         "versions": _versions(),
@@ -517,7 +519,8 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
                heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
                command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4,
-               hessian: str = "gauss-newton", n_starts: int = 0, start_radius: float = 0.3) -> TuneResult:
+               hessian: str = "gauss-newton", n_starts: int = 0, start_radius: float = 0.3,
+               barrier: str = "adaptive") -> TuneResult:
     """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
 
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
@@ -526,6 +529,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     setup.options["n_starts"] = int(n_starts)
+    setup.options["barrier"] = barrier
     if max_iter is None:
         max_iter = 100 if method == "ipopt" else 300
     if tol is None:
@@ -538,7 +542,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                         time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
                         popsize=popsize, max_evaluations=max_evaluations, seed=seed,
                         stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian,
-                        n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius)
+                        n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius, barrier=barrier)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
