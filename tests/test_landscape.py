@@ -107,13 +107,17 @@ def test_json_round_trip_and_markdown():
     assert back.grid_values == pytest.approx(res.grid_values)
     md = landscape_markdown(back, target=0.06, source="x.json")
     assert "NOT reached" in md and "| grid + CMA-ES refinement |" in md
+    # nothing feasible at all: said so, not "diverged"
+    none = run(refine_evals=10, scan_points=0, feasible=lambda th: False)
+    assert none.best_feasible["gains"] is None and none.best_any["gains"] is not None
+    assert "no such point" in landscape_markdown(none)
 
 
 @pytest.mark.parametrize("kw, name", [
     (dict(points=1), "points"), (dict(points=2.5), "points"), (dict(span=1.0), "span"),
     (dict(span=math.nan), "span"), (dict(refine_evals=-1), "refine_evals"), (dict(refine_starts=0), "refine_starts"),
     (dict(scan_points=1), "scan_points"), (dict(scan_step=0.0), "scan_step"), (dict(metric="diverged"), "metric"),
-    (dict(metric="nope"), "metric"), (dict(workers=0), "workers"),
+    (dict(metric="nope"), "metric"), (dict(metric="mean_speed_err_mps"), "metric"), (dict(workers=0), "workers"),
 ])
 def test_bad_options_name_the_argument(kw, name):
     with pytest.raises(ValueError, match=name):

@@ -36,6 +36,21 @@ def test_mapped_and_python_loop_and_vm_agree():
     np.testing.assert_allclose(c.modules.X, a.modules.X, rtol=0, atol=1e-10)
 
 
+def test_logged_controller_state_follows_eq22():
+    """The logged integral z of eq (22) obeys the rectangle rule z+ = z + (V - V_c) T and gives
+    the logged s = e_c + (k_s0 + k_s1 |e_c|) z; the Python loop logs the same states."""
+    sc = _short(duration_s=4.0, speed_noise_mps=0.0)
+    a = simulate(sc)
+    m, g, T = a.modules, a.gains.module, sc.dt
+    z = m.C[:, :, 0:2]
+    e_c = m.X[:, :, 3:5] - m.logs["V_c"]
+    np.testing.assert_allclose(z[1:], z[:-1] + e_c[:-1] * T, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m.logs["s"], e_c + (g.k_s0 + g.k_s1 * np.abs(e_c)) * z, rtol=0, atol=1e-12)
+    assert np.all(z[0] == 0) and np.all(m.C[0, :, 6] == 0) and np.all(m.C[1:, :, 6] == 1)
+    b = simulate(sc, module_loop="python")
+    np.testing.assert_allclose(b.modules.C, m.C, rtol=0, atol=1e-12)
+
+
 def test_rotating_and_translating_the_scene_leaves_errors_unchanged():
     from vrs_symbolic.paths import Path
 

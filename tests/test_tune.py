@@ -370,3 +370,21 @@ def test_cli_tunes_and_writes_provenance(tmp_path, method, extra, capsys):
     assert prov["objective_after"] <= prov["objective_before"]
     assert prov["objective_after_exact"] <= prov["objective_before_exact"] * 1.01
     assert gs.module.K_x != load_gains("paper").module.K_x
+
+
+def test_error_breakdown_agrees_with_the_metrics():
+    from vrs_symbolic.tune.evaluate import error_breakdown, error_breakdown_markdown, evaluate_case
+
+    paper = load_gains("paper")
+    b = error_breakdown("exp1", paper, window_s=10.0)
+    m = evaluate_case("exp1", paper)
+    assert b["mean_pos_err_after_5s_m"] == pytest.approx(m["mean_pos_err_after_5s_m"], rel=1e-12)
+    assert b["peak_m"] == pytest.approx(m["max_pos_err_after_5s_m"], rel=1e-12)
+    # the window's share of the error and the mean outside it recombine into the mean
+    st, se = b["window_share_of_time"], b["window_share_of_error"]
+    assert 0 < st < 1 and 0 < se < 1 and 0 <= b["saturated_fraction"] <= 1
+    assert (1 - se) * b["mean_pos_err_after_5s_m"] == pytest.approx((1 - st) * b["mean_outside_window_m"], rel=1e-9)
+    assert error_breakdown("fig9", paper) == {"diverged": True}
+    with pytest.raises(ValueError, match="window_s"):
+        error_breakdown("exp1", paper, window_s=0.0)
+    assert error_breakdown_markdown("no-such-scenario") == ""

@@ -121,6 +121,7 @@ class ModuleTrajectory:
     logs: dict[str, np.ndarray]  # name -> (K, N, dim), the commands and references of step k
     diverged: bool
     k_end: int  # number of control steps simulated
+    C: np.ndarray | None = None  # (K, N, n_ctrl) controller state at t_k, before step k (smc.py's layout)
 
     @property
     def position_error(self) -> np.ndarray:
@@ -188,6 +189,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
     R = np.zeros((2, N))
     R[0] = vrs_pose[0, 2] if th_r0 is None else np.asarray(th_r0, float)
     X_log = np.full((K, N, 5), np.nan)
+    C_log = np.full((K, N, C.shape[0]), np.nan)
     logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
     names = list(LOG_FIELDS)
     diverged = False
@@ -247,7 +249,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
             return Xn, Cn, Rn, log
 
     for k in range(K):
-        X_log[k] = X.T
+        X_log[k], C_log[k] = X.T, C.T
         X_next, C, R, log = period(k, X, C, R)
         for name, val in zip(names, log):
             logs[name][k] = val.T
@@ -257,4 +259,4 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, *, gains: ModuleGains, m
             break
         X = X_next
     X_log, logs = X_log[:k_end], {k: v[:k_end] for k, v in logs.items()}
-    return ModuleTrajectory(X_log, logs, diverged, k_end)
+    return ModuleTrajectory(X_log, logs, diverged, k_end, C_log[:k_end])

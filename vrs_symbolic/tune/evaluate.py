@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path as FsPath
 from typing import Any, Iterable, Mapping, Sequence
 
+import numpy as np
+
 from vrs_symbolic.params import REPO_ROOT, GainSet, load_gains
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 
@@ -214,6 +216,66 @@ def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: f
             "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max), "omega_r_max_radps": float(omega_r_max),
             "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]), "violated_checks": checks,
             "violations": [v["message"] for v in res.violations]}
+
+
+def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict[str, Any]:
+    """Where a scenario's mean module position error after 5 s comes from (exact simulation).
+
+    The window is ``window_s`` seconds from the largest error; ``z`` is the integral of eq (22)
+    (the logged controller state). A diverged run returns only ``diverged``.
+    """
+    from vrs_symbolic.metrics import SETTLE_S
+
+    if not (math.isfinite(window_s) and window_s > 0):
+        raise ValueError(f"window_s: expected a positive number of seconds, got {window_s!r}")
+    m = evaluate_case(scenario, gains)
+    res = m.pop("_result")
+    if m["diverged"]:
+        return {"diverged": True}
+    mods = res.modules
+    e = mods.position_error
+    t = np.arange(len(e)) * res.scenario.dt
+    after = t >= SETTLE_S - 1e-9
+    k_peak = int(np.argmax(np.where(after[:, None], e, -np.inf).max(axis=1)))
+    window = after & (t >= t[k_peak]) & (t < t[k_peak] + window_s)
+    z = mods.C[:, :, 0:2]
+    saturated = np.any(np.abs(mods.logs["tau_cmd"]) > gains.model.tau_max, axis=2)
+    return {"diverged": False, "mean_pos_err_after_5s_m": float(e[after].mean()), "peak_m": float(e[k_peak].max()),
+            "t_peak_s": float(t[k_peak]), "window_s": float(window_s),
+            "window_share_of_error": float(e[window].sum() / e[after].sum()),
+            "window_share_of_time": float(window.sum() / after.sum()),
+            "mean_outside_window_m": float(e[after & ~window].mean()),
+            "max_abs_z_v": float(np.abs(z[..., 0]).max()), "max_abs_z_omega": float(np.abs(z[..., 1]).max()),
+            "saturated_fraction": float(saturated[after].mean())}
+
+
+def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = None) -> str:
+    """REPORT.md table of :func:`error_breakdown` for every tuned gain file trained on ``scenario``."""
+    gains_dir = FsPath(gains_dir) if gains_dir is not None else REPO_ROOT / "gains"
+    rows = []
+    for path in _tuned_files(gains_dir):
+        gs = load_gains(path)
+        if scenario not in gs.provenance.get("cases", []):
+            continue
+        b = error_breakdown(scenario, gs)
+        tuned = ", ".join(gs.provenance.get("params", []))
+        if b["diverged"]:
+            rows.append(f"| `{path.name}` | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | diverged | | | | | |")
+            continue
+        rows.append(f"| `{path.name}` | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | "
+                    f"{b['mean_pos_err_after_5s_m']:.4f} | {b['peak_m']:.2f} at {b['t_peak_s']:.1f} s | "
+                    f"{b['window_share_of_error']:.0%} in {b['window_share_of_time']:.0%} of the time | "
+                    f"{b['mean_outside_window_m']:.4f} | {b['max_abs_z_v']:.3g} / {b['max_abs_z_omega']:.3g} | "
+                    f"{b['saturated_fraction']:.3f} |")
+    if not rows:
+        return ""
+    head = [f"Where the error of `{scenario}` comes from with each tuned set (exact simulation now; window: 15 s from "
+            "the largest error; z: the integral of eq (22), logged controller state; saturated: share of control "
+            "instants after 5 s at which a commanded track torque exceeds tau_max):", "",
+            "| gain file | tuned | k_s0 | gamma | mean error >5 s (m) | largest error (m) | error in the window | "
+            "mean error outside it (m) | max abs z_v (m) / z_omega (rad) | saturated |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
+    return "\n".join(head + rows) + "\n"
 
 
 def _tuned_files(gains_dir: FsPath) -> list[FsPath]:

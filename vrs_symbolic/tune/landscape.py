@@ -45,6 +45,7 @@ __all__ = ["LandscapeResult", "gain_landscape", "landscape_markdown", "add_argum
 
 DEFAULT_METRIC = "mean_pos_err_after_5s_m"
 DIVERGED_VALUE = math.inf  # ranking value of a diverged run
+SIGNED_METRICS = ("mean_speed_err_mps",)  # a signed mean: minimising it rewards a biased loop
 
 
 @dataclass
@@ -224,8 +225,8 @@ def gain_landscape(scenario: str, params="K_x,K_y,K_th", *, gains=None, points: 
     _check("scan_points", scan_points, isinstance(scan_points, int) and scan_points >= 0 and scan_points != 1,
            "0 or an integer >= 2")
     _check("scan_step", scan_step, isinstance(scan_step, (int, float)) and 0 < scan_step < 0.5, "a number in (0, 0.5)")
-    _check("metric", metric, metric in METRIC_KEYS and metric.endswith(("_m", "_mps")),
-           f"an error figure of metrics.json ({', '.join(k for k in METRIC_KEYS if k.endswith(('_m', '_mps')))})")
+    figures = [k for k in METRIC_KEYS if k.endswith(("_m", "_mps")) and k not in SIGNED_METRICS]
+    _check("metric", metric, metric in figures, f"a non-negative error figure of metrics.json ({', '.join(figures)})")
     if workers is None:
         workers = min(os.cpu_count() or 1, 8)
     _check("workers", workers, isinstance(workers, int) and workers >= 1, "an integer >= 1")
@@ -363,13 +364,16 @@ def landscape_markdown(result: LandscapeResult, *, target: float | None = None, 
     def val(v):
         return "diverged" if v is None or not math.isfinite(v) else f"{v:.4g}"
 
+    def best_text(b):
+        return "no such point" if not b["gains"] else val(b["value"])
+
     rows = [
         "| search | feasible only (stable at the control rate) | gains | unconstrained | gains |",
         "|---|---|---|---|---|",
-        f"| grid, {n_grid} points | {val(result.best_grid_feasible['value'])} | {gains_text(result.best_grid_feasible['gains'])} "
-        f"| {val(result.best_grid_any['value'])} | {gains_text(result.best_grid_any['gains'])} |",
-        f"| grid + CMA-ES refinement | **{val(result.best_feasible['value'])}** | {gains_text(result.best_feasible['gains'])} "
-        f"| **{val(result.best_any['value'])}** | {gains_text(result.best_any['gains'])} |",
+        f"| grid, {n_grid} points | {best_text(result.best_grid_feasible)} | {gains_text(result.best_grid_feasible['gains'])} "
+        f"| {best_text(result.best_grid_any)} | {gains_text(result.best_grid_any['gains'])} |",
+        f"| grid + CMA-ES refinement | **{best_text(result.best_feasible)}** | {gains_text(result.best_feasible['gains'])} "
+        f"| **{best_text(result.best_any)}** | {gains_text(result.best_any['gains'])} |",
     ]
     n_feas = sum(result.grid_feasible)
     n_div = sum(1 for v in result.grid_values if v is None or not math.isfinite(v))
