@@ -34,7 +34,7 @@ same J from a :func:`vrs_symbolic.sim.simulate` run with the exact laws and the 
 rates, which is what every reported figure uses. With the scenario's substeps and the exact
 sgn the unrolled J equals the simulation's to rounding (a test checks it).
 
-Truncated sensitivities (``sensitivity_window_s``, default 5 s). Near the edge of sampled-data
+Truncated sensitivities (``sensitivity_window_s``, default 20 s). Near the edge of sampled-data
 stability (fig9 at 10 Hz: module reference speeds up to 13 m/s) the closed loop is so
 sensitive that J over the whole horizon is rugged: 0.5 % in one gain moves it by 10 % and
 more (``vrs landscape``), and the exact gradient describes that wrinkle, not the trend. The

@@ -462,7 +462,8 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "horizon_s": _num(spec.horizon_s),
         "optimisation_plant_substeps": int(spec.substeps) if spec.substeps else "scenario",
         "optimisation_sign_width": _num(spec.sign_width),
-        "sensitivity_window_s": _num(spec.sensitivity_window_s) if spec.sensitivity_window_s else "none (exact gradient)",
+        "sensitivity_window_s": ("not used (no gradients)" if method != "ipopt" else _num(spec.sensitivity_window_s)
+                                 if spec.sensitivity_window_s else "none (exact gradient)"),
         "stability_constraint": f"Jury conditions of the linearised sampled kinematic loop ({setup.stability_source}) "
                                 f"at {setup.stability[0].n_speeds} reference speeds up to the scenario's "
                                 f"{setup.options['speed_quantile']:g}-quantile module reference speed "
