@@ -109,14 +109,25 @@ class _ExactEvaluator:
         if self._pool is None:
             import multiprocessing
 
-            self._pool = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn").Pool(self.workers)
+            ctx = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn")
+            self._pool = ctx.Pool(self.workers, initializer=_ignore_interrupts)  # Ctrl-C is the parent's
         return list(self._pool.map(_evaluate_point, jobs, chunksize=max(1, len(jobs) // (4 * self.workers))))
 
-    def close(self) -> None:
+    def close(self, *, abort: bool = False) -> None:
+        """End the worker processes (``abort``: at once, e.g. after Ctrl-C, without waiting)."""
         if self._pool is not None:
-            self._pool.close()
+            if abort:
+                self._pool.terminate()
+            else:
+                self._pool.close()
             self._pool.join()
             self._pool = None
+
+
+def _ignore_interrupts() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _evaluate_point(job) -> float:
@@ -337,9 +348,12 @@ def gain_landscape(scenario: str, params="K_x,K_y,K_th", *, gains=None, points: 
                             "min": float(np.min(v)), "max": float(np.max(v))}
             say("scans done: " + ", ".join(f"{p} max jump {s['max_jump']:.3g}, {s['local_minima']} local minima"
                                           for p, s in scans.items()))
-    finally:
+    except BaseException:
         if own:
-            evaluate.close()
+            evaluate.close(abort=True)
+        raise
+    if own:
+        evaluate.close()
 
     return LandscapeResult(
         scenario=str(scenario), params=list(params), metric=metric, base_gains=base_values,
@@ -382,8 +396,9 @@ def landscape_markdown(result: LandscapeResult, *, target: float | None = None, 
         f"`{result.metric}` of `{result.scenario}` from exact simulations over {', '.join(p)} "
         f"(others at `{s.get('gains_source', '?')}`): a {s.get('points')}^{len(p)} log grid over "
         f"[base/{s.get('span'):g}, base x {s.get('span'):g}] ({n_feas} of {n_grid} points feasible, {n_div} diverged), "
-        f"then CMA-ES from the {s.get('refine_starts')} best grid points of each kind ({s.get('refine_evals')} simulations "
-        f"each); {result.n_evaluations} simulations, {result.wall_time_s:.0f} s on {s.get('workers')} processes, "
+        + (f"then CMA-ES from the {s.get('refine_starts')} best grid points of each kind ({s.get('refine_evals')} "
+           "simulations each)" if s.get("refine_evals") else "no local refinement")
+        + f"; {result.n_evaluations} simulations, {result.wall_time_s:.0f} s on {s.get('workers')} processes, "
         f"{s.get('date', '?')}. Feasible: {result.stability}.",
         "",
         *rows,
