@@ -266,9 +266,8 @@ def section_verification(results, gains) -> str:
 
 def section_tuning(results) -> str:
     from vrs_symbolic import tune
-    from vrs_symbolic.tune.landscape import evidence_section
-
     from vrs_symbolic.tune.evaluate import error_breakdown_markdown
+    from vrs_symbolic.tune.landscape import evidence_section
 
     text = tune.report_section(results)
     breakdown = error_breakdown_markdown("fig9")

@@ -239,17 +239,17 @@ def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict
     k_peak = int(np.argmax(np.where(after[:, None], e, -np.inf).max(axis=1)))
     window = after & (t >= t[k_peak]) & (t < t[k_peak] + window_s)
     z = mods.C[:, :, 0:2]
-    saturated = np.any(np.abs(mods.logs["tau_cmd"]) > gains.model.tau_max, axis=2)
-    return {"diverged": False, "mean_pos_err_after_5s_m": float(e[after].mean()), "peak_m": float(e[k_peak].max()),
+    return {"diverged": False, "mean_pos_err_after_5s_m": m["mean_pos_err_after_5s_m"],
+            "peak_m": m["max_pos_err_after_5s_m"],
             "t_peak_s": float(t[k_peak]), "window_s": float(window_s),
             "window_share_of_error": float(e[window].sum() / e[after].sum()),
             "window_share_of_time": float(window.sum() / after.sum()),
             "mean_outside_window_m": float(e[after & ~window].mean()),
             "max_abs_z_v": float(np.abs(z[..., 0]).max()), "max_abs_z_omega": float(np.abs(z[..., 1]).max()),
-            "saturated_fraction": float(saturated[after].mean())}
+            "torque_saturation_fraction": m["torque_saturation_fraction"]}
 
 
-def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = None) -> str:
+def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = None, *, window_s: float = 15.0) -> str:
     """REPORT.md table of :func:`error_breakdown` for every tuned gain file trained on ``scenario``."""
     gains_dir = FsPath(gains_dir) if gains_dir is not None else REPO_ROOT / "gains"
     rows = []
@@ -257,7 +257,7 @@ def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = 
         gs = load_gains(path)
         if scenario not in gs.provenance.get("cases", []):
             continue
-        b = error_breakdown(scenario, gs)
+        b = error_breakdown(scenario, gs, window_s=window_s)
         tuned = ", ".join(gs.provenance.get("params", []))
         if b["diverged"]:
             rows.append(f"| `{path.name}` | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | diverged | | | | | |")
@@ -266,12 +266,12 @@ def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = 
                     f"{b['mean_pos_err_after_5s_m']:.4f} | {b['peak_m']:.2f} at {b['t_peak_s']:.1f} s | "
                     f"{b['window_share_of_error']:.0%} in {b['window_share_of_time']:.0%} of the time | "
                     f"{b['mean_outside_window_m']:.4f} | {b['max_abs_z_v']:.3g} / {b['max_abs_z_omega']:.3g} | "
-                    f"{b['saturated_fraction']:.3f} |")
+                    f"{b['torque_saturation_fraction']:.3f} |")
     if not rows:
         return ""
-    head = [f"Where the error of `{scenario}` comes from with each tuned set (exact simulation now; window: 15 s from "
-            "the largest error; z: the integral of eq (22), logged controller state; saturated: share of control "
-            "instants after 5 s at which a commanded track torque exceeds tau_max):", "",
+    head = [f"Where the error of `{scenario}` comes from with each tuned set (exact simulation now; window: {window_s:g} s "
+            "from the largest error; z: the integral of eq (22), logged controller state; saturated: the metrics' "
+            "torque_saturation_fraction):", "",
             "| gain file | tuned | k_s0 | gamma | mean error >5 s (m) | largest error (m) | error in the window | "
             "mean error outside it (m) | max abs z_v (m) / z_omega (rad) | saturated |",
             "|---|---|---|---|---|---|---|---|---|---|"]
