@@ -22,10 +22,11 @@ import time
 import control
 import numpy as np
 
-from vrs_symbolic.sim import resolve_inputs, simulate
-from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import formation_step_function
-from vrs_symbolic.sim.vrs import _lookahead, vrs_closed_step_function
+from vrs_symbolic.sim import loop_parameters, resolve_inputs, simulate
+from vrs_symbolic.sim.compiled import FastFunction
+from vrs_symbolic.sim.modules import compiled_module_period
+from vrs_symbolic.sim.vrs import _lookahead
+from vrs_symbolic.symbolic.loop import formation_step_function, vrs_step_function
 
 
 def median_time(fn, repeat):
@@ -42,9 +43,9 @@ def vrs_iosys(name="fig6"):
     """fig6's loop as a discrete python-control system: state (x, y, th, v, pid[2], s_prev)."""
     sc, gs, path, _ = resolve_inputs(name)
     look = FastFunction(_lookahead(sc.lookahead, sc.reading))
-    step = FastFunction(vrs_closed_step_function(sc.vrs_substeps))
+    step = FastFunction(vrs_step_function(sc.vrs_substeps))
     p = gs.pursuit.to_vector()
-    look.set(2, p); step.set(4, p); step.set(5, sc.dt)
+    look.set("pursuit", p); step.set("pursuit", p); step.set("dt", sc.dt)
 
     def update(t, x, u, params):
         s_prev = None if x[6] < 0 else x[6]
@@ -66,10 +67,13 @@ def formation_iosys(name="fig10"):
     res = simulate(name)
     sc, gs, fm = res.scenario, res.gains, res.formation
     N = fm.n_modules
-    f = FastFunction(prepare(formation_step_function(N, sc.omega_r, sc.resolution, sc.mapping, sc.plant_substeps)))
-    for i, v in ((7, fm.slots()), (8, gs.module.to_vector()), (9, gs.model.to_vector()), (10, gs.plant_model.to_vector()),
-                 (11, gs.admittance.to_vector()), (12, sc.dt)):
-        f.set(i, v)
+    opts = sc.law_options
+    period = compiled_module_period(opts, sc.plant_substeps)
+    f = FastFunction(formation_step_function(N, opts, sc.plant_substeps, period=period))
+    fixed = dict(slots=fm.slots(), gains=gs.module.to_vector(), model=gs.model.to_vector(),
+                 plant=np.tile(gs.plant_model.to_vector()[:, None], (1, N)), admittance=gs.admittance.to_vector(), dt=sc.dt)
+    for name, v in fixed.items():
+        f.set(name, v)
     sizes = (5 * N, 7 * N, 2 * N)
 
     def update(t, x, u, params):
@@ -94,9 +98,8 @@ def module_loop_runner(name):
     sc, gs, fm, v = res.scenario, res.gains, res.formation, res.vrs
     X0 = res.modules.X[0]
     vel = np.column_stack([v["v"], v["omega"]])
-    return lambda loop: simulate_modules(v.pose, vel, fm.slots(), X0, gains=gs.module, model=gs.model,
-                                         plant=gs.plant_model, admittance=gs.admittance, dt=sc.dt,
-                                         substeps=sc.plant_substeps, module_loop=loop)
+    return lambda loop: simulate_modules(v.pose, vel, fm.slots(), X0, loop_parameters(sc, gs), dt=sc.dt,
+                                         substeps=sc.plant_substeps, options=sc.law_options, module_loop=loop)
 
 
 PEAK_RSS = """

@@ -1,9 +1,31 @@
 import os
+import shutil
+import tempfile
 
 import pytest
 
-# compiled Functions are cached per test session in a private folder unless the user set one
-os.environ.setdefault("VRS_CACHE_DIR", os.path.join(os.path.expanduser("~"), ".cache", "vrs-symbolic"))
+_OWN_CACHE: str | None = None
+
+
+def pytest_configure(config):
+    """The test run gets its own compile cache (never the user's ~/.cache/vrs-symbolic).
+
+    ``VRS_TEST_CACHE_DIR`` names a folder to keep between runs (faster re-runs); otherwise a
+    fresh temporary folder is used and removed at the end.
+    """
+    global _OWN_CACHE
+    keep = os.environ.get("VRS_TEST_CACHE_DIR")
+    if keep:
+        os.makedirs(keep, exist_ok=True)
+        os.environ["VRS_CACHE_DIR"] = keep
+    else:
+        _OWN_CACHE = tempfile.mkdtemp(prefix="vrs-test-cache-")
+        os.environ["VRS_CACHE_DIR"] = _OWN_CACHE
+
+
+def pytest_unconfigure(config):
+    if _OWN_CACHE:
+        shutil.rmtree(_OWN_CACHE, ignore_errors=True)
 
 
 @pytest.fixture(scope="session")

@@ -9,7 +9,8 @@ from scipy.integrate import solve_ivp
 from vrs_symbolic.params import ModelParams, ModuleGains, ParamError
 from vrs_symbolic.scenarios import Claim, Scenario, load_scenario
 from vrs_symbolic.sim import simulate
-from vrs_symbolic.symbolic.baseline import (BASELINE_CTRL_STATE_SIZE, CONTROLLERS, BaselinePidGains,
+from vrs_symbolic.symbolic.controllers import CONTROLLERS
+from vrs_symbolic.symbolic.baseline import (BASELINE_CTRL_STATE_SIZE, BaselinePidGains,
                                             baseline_module_step_function, individual_pid_function)
 from vrs_symbolic.symbolic.smc import asmc_step_function
 
@@ -125,7 +126,7 @@ def test_fig11_runs_without_nan_and_mapped_equals_python_loop():
 
 
 def test_unknown_controller_is_refused_listing_the_known_ones():
-    from vrs_symbolic.sim.modules import formation_step_function, simulate_modules
+    from vrs_symbolic.symbolic.controllers import LawOptions, controller_named
 
     with pytest.raises(ValueError) as exc:
         _short11(controller="lqr")
@@ -134,10 +135,9 @@ def test_unknown_controller_is_refused_listing_the_known_ones():
     with pytest.raises(ParamError, match="individual_pid"):
         Scenario.from_dict(data)
     with pytest.raises(ValueError, match="vrs_asmc"):
-        formation_step_function(2, controller="mpc")
-    with pytest.raises(ValueError, match="individual_pid"):
-        simulate_modules(np.zeros((1, 3)), np.zeros((1, 2)), np.zeros((2, 1)), np.zeros((1, 5)), gains=ModuleGains(),
-                         model=ModelParams(), plant=ModelParams(), admittance=None, dt=DT, substeps=1, controller="x")
+        controller_named("mpc")
+    with pytest.raises(ValueError, match="controller"):
+        LawOptions(controller="individual_pid")  # a strategy object, not a name
     with pytest.raises(ParamError, match="baseline"):
         Scenario.from_dict({"name": "x", "path": {"kind": "figure_eight"}, "controller": "individual_pid",
                             "baseline": {"k_q": 1.0}})

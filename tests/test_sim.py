@@ -78,7 +78,7 @@ def test_rotating_and_translating_the_scene_leaves_errors_unchanged():
 
 def _run_with_path(sc, path):
     # keep the scenario's own start (simulate(path=...) would restart on the path)
-    from vrs_symbolic.sim import SimResult, initial_module_states
+    from vrs_symbolic.sim import LoopParameters, SimResult, initial_module_states
     from vrs_symbolic.sim.modules import simulate_modules
     from vrs_symbolic.sim.vrs import simulate_vrs
     from vrs_symbolic.params import load_gains
@@ -87,9 +87,8 @@ def _run_with_path(sc, path):
     fm = load_formation(sc.formation)
     vrs = simulate_vrs(path, gs.pursuit, initial_pose=sc.initial_pose, dt=sc.dt, duration=sc.duration_s)
     X0 = initial_module_states(sc, fm, sc.initial_pose)
-    mods = simulate_modules(vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots(), X0, gains=gs.module,
-                            model=gs.model, plant=gs.plant_model, admittance=gs.admittance, dt=sc.dt,
-                            substeps=sc.plant_substeps)
+    mods = simulate_modules(vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots(), X0,
+                            LoopParameters.from_gain_set(gs), dt=sc.dt, substeps=sc.plant_substeps)
     return SimResult(sc, gs, path, vrs, fm, mods)
 
 
@@ -160,15 +159,17 @@ def test_formations_match_the_paper():
 
 
 def test_resistance_scale_equals_a_plant_with_that_much_more_resistance():
-    from vrs_symbolic.sim.modules import simulate_modules
+    from vrs_symbolic.sim.modules import LoopParameters, simulate_modules
 
     base = simulate(_short(duration_s=3.0, speed_noise_mps=0.0))
     sc, gs, fm, v = base.scenario, base.gains, base.formation, base.vrs
-    common = dict(gains=gs.module, model=gs.model, admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps)
+    common = dict(dt=sc.dt, substeps=sc.plant_substeps)
     args = (v.pose, np.column_stack([v["v"], v["omega"]]), fm.slots(), base.modules.X[0])
-    scaled = simulate_modules(*args, plant=gs.plant_model, resistance_scale=np.full((len(v), fm.n_modules), 1.7), **common)
-    heavier = simulate_modules(*args, plant=gs.plant_model.scaled(friction=1.7), **common)
+    nominal = LoopParameters.from_gain_set(gs)
+    heavier_plant = LoopParameters(gs.module, gs.model, gs.plant_model.scaled(friction=1.7), gs.admittance)
+    scaled = simulate_modules(*args, nominal, resistance_scale=np.full((len(v), fm.n_modules), 1.7), **common)
+    heavier = simulate_modules(*args, heavier_plant, **common)
     np.testing.assert_allclose(scaled.X, heavier.X, atol=1e-12)
     assert np.max(np.abs(scaled.X - base.modules.X)) > 1e-4
     with pytest.raises(ValueError, match="resistance_scale"):
-        simulate_modules(*args, plant=gs.plant_model, resistance_scale=np.ones((2, 2)), **common)
+        simulate_modules(*args, nominal, resistance_scale=np.ones((2, 2)), **common)

@@ -4,6 +4,7 @@ simulation, bad input, interruption, and (slow) an end-to-end tuning run."""
 
 from __future__ import annotations
 
+import io
 import math
 import os
 import signal
@@ -132,12 +133,18 @@ def test_stop_request_keeps_best():
     assert problem.is_feasible(res.x) and res.value <= res.value0
 
 
-def test_first_ctrl_c_becomes_a_stop_request():
-    stop = core.StopRequest()
-    with core.interrupt_to_stop(stop):
-        os.kill(os.getpid(), signal.SIGINT)
-        assert stop.requested  # the handler ran, no KeyboardInterrupt
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+@pytest.mark.parametrize("before", [signal.default_int_handler, signal.SIG_IGN])
+def test_first_ctrl_c_becomes_a_stop_request(before):
+    # the handler in force before (default, or SIG_IGN under nohup / a background job) comes back
+    outer = signal.signal(signal.SIGINT, before)
+    try:
+        stop = core.StopRequest()
+        with core.interrupt_to_stop(stop, stream=io.StringIO()):
+            os.kill(os.getpid(), signal.SIGINT)
+            assert stop.requested  # the handler ran, no KeyboardInterrupt
+        assert signal.getsignal(signal.SIGINT) is before
+    finally:
+        signal.signal(signal.SIGINT, outer)
 
 
 # --------------------------------------------------------------------------------------------
@@ -168,7 +175,7 @@ def test_constraints_match_the_analytic_straight_line_condition(K_x, K_y, K_th, 
 
 
 def test_own_linearisation_matches_verify():
-    verify = pytest.importorskip("vrs_symbolic.verify")
+    from vrs_symbolic import verify
     f_v = verify.linearised_step_function()
     f_o = own_linearised_step_function()
     for V_r, k in (([5.0, 0.0], [0.6, 3.2, 0.8]), ([12.0, 0.7], [1.3, 1.4, 1.1]), ([1.0, -1.0], [9.0, 40.0, 9.0])):
@@ -240,7 +247,7 @@ def test_cli_bad_input_exits_2(capsys):
     assert vrs_main(["tune", "--scenario", "fig9", "--starts", "-1"]) == 2
     assert "--starts" in capsys.readouterr().err
     assert vrs_main(["tune", "--scenario", "fig9", "--sensitivity-window", "-1"]) == 2
-    assert "--sensitivity-window" in capsys.readouterr().err
+    assert "sensitivity_window_s" in capsys.readouterr().err
     with pytest.raises(SystemExit) as exc:
         vrs_main(["tune", "--scenario", "fig9", "--barrier", "steep"])
     assert exc.value.code == 2 and "--barrier" in capsys.readouterr().err
@@ -316,9 +323,9 @@ def test_truncated_sensitivities():
     (J3, grad3, H3), cost3 = sens(sensitivity_window_s=case.dt, w_effort=0.0, w_rate=0.0)
     assert J3 == pytest.approx(cost3, rel=1e-12)
     assert np.all(grad3 == 0.0) and np.all(H3 == 0.0)
-    with pytest.raises(ValueError, match="--sensitivity-window"):
+    with pytest.raises(ValueError, match="sensitivity_window_s"):
         ObjectiveSpec(sensitivity_window_s=-1.0)
-    with pytest.raises(ValueError, match="--sensitivity-window"):
+    with pytest.raises(ValueError, match="sensitivity_window_s"):
         ObjectiveSpec(sensitivity_window_s=math.inf)
     keep = ObjectiveSpec(sensitivity_window_s=0.3).sensitivity_keep(0.1, 7)
     assert keep.tolist() == [[1, 1, 0, 1, 1, 0, 1]]

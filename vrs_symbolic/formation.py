@@ -20,9 +20,10 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from vrs_symbolic._expr import number
-from vrs_symbolic.params import ParamError, find_named_toml, read_toml
+from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
+from vrs_symbolic.params import ParamError, read_toml
 
-FORMATIONS_DIR = FsPath(__file__).resolve().parent / "formations"
+FORMATIONS_DIR = shipped_folder("formation")
 
 
 @dataclass(frozen=True)
@@ -117,10 +118,10 @@ class Formation:
 
 
 def known_formations() -> list[str]:
-    return sorted(p.stem for p in FORMATIONS_DIR.glob("*.toml"))
+    return shipped("formation")
 
 
 def load_formation(name_or_path: str | os.PathLike) -> Formation:
     """Load a formation by name (``arrow3``, ``cross9``, ...) or from a TOML file."""
-    path = find_named_toml(name_or_path, FORMATIONS_DIR, "formation")
+    path = find_toml("formation", name_or_path)
     return Formation.from_dict(read_toml(path, "formation"), source=str(path))

@@ -18,6 +18,7 @@ import dataclasses
 import hashlib
 import math
 import os
+import sys
 import tempfile
 from dataclasses import dataclass, field, fields
 from pathlib import Path as FsPath
@@ -25,10 +26,10 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-try:  # Python >= 3.11
+if sys.version_info >= (3, 11):
     import tomllib
-except ModuleNotFoundError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
+else:  # pragma: no cover - Python 3.10 (tomli is a dependency there)
+    import tomli as tomllib
 
 __all__ = [
     "ParamError",
@@ -46,7 +47,8 @@ __all__ = [
     "REPO_ROOT",
 ]
 
-#: Root of the source checkout (the folder that holds ``gains/``, ``reports/`` ...).
+#: Root of the source checkout (the folder that holds ``gains/``, ``reports/`` ...); in an
+#: installed package it is the folder above the package, which holds none of them.
 REPO_ROOT = FsPath(__file__).resolve().parent.parent
 
 
@@ -350,19 +352,10 @@ class GainSet:
 
 
 def resolve_gains_path(name_or_path: str | os.PathLike) -> FsPath:
-    """Find a gain file: an existing path, else ``gains/NAME.toml`` in the cwd or the checkout."""
-    candidate = FsPath(name_or_path)
-    if candidate.suffix == ".toml" and candidate.exists():
-        return candidate
-    if candidate.exists() and candidate.is_file():
-        return candidate
-    stem = candidate.stem if candidate.suffix == ".toml" else str(name_or_path)
-    for base in (FsPath.cwd() / "gains", REPO_ROOT / "gains"):
-        path = base / f"{stem}.toml"
-        if path.exists():
-            return path
-    known = sorted({p.stem for base in (FsPath.cwd() / "gains", REPO_ROOT / "gains") if base.is_dir() for p in base.glob("*.toml")})
-    raise ParamError(f"gains: no gain file {str(name_or_path)!r}; known gain sets: {known}")
+    """Find a gain file: an existing path, else ``gains/NAME.toml`` in the cwd, else the shipped one."""
+    from vrs_symbolic.catalog import find_toml
+
+    return find_toml("gains", name_or_path)
 
 
 def read_toml(path: str | os.PathLike, what: str) -> dict:
@@ -372,18 +365,6 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
         raise ParamError(f"{what}: {path} is not valid TOML: {exc}") from exc
-
-
-def find_named_toml(name_or_path: str | os.PathLike, folder: FsPath, what: str) -> FsPath:
-    """An existing ``.toml`` path, else ``folder/NAME.toml``; unknown names list the known ones."""
-    path = FsPath(name_or_path)
-    if path.suffix == ".toml" and path.exists():
-        return path
-    path = folder / f"{name_or_path}.toml"
-    if not path.exists():
-        known = sorted(p.stem for p in folder.glob("*.toml"))
-        raise ParamError(f"{what}: unknown {what} {str(name_or_path)!r}; known {what}s: {known} (or a path to a .toml file)")
-    return path
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:

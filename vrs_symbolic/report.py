@@ -20,6 +20,7 @@ import numpy as np
 from vrs_symbolic import __version__
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import REPO_ROOT, atomic_write_text, load_gains
+from vrs_symbolic.symbolic.layouts import PLANT_STATE
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import simulate
 
@@ -71,6 +72,10 @@ def _fmt(value) -> str:
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print) -> dict:
     """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}."""
 
+    from vrs_symbolic.sim.modules import prebuild_module_periods
+
+    # the module loops the scenarios need are independent builds: compile them side by side first
+    prebuild_module_periods(load_scenario(n) for n in names)
     results = {}
     for name in names:
         t0 = time.perf_counter()
@@ -175,7 +180,7 @@ def formation_findings(results) -> str:
     if spins:
         parts = []
         for name, r in spins:
-            w_c, w = np.abs(r.modules.logs["V_c"][:, :, 1]), np.abs(r.modules.X[:, :, 4])
+            w_c, w = np.abs(r.modules.logs["V_c"][:, :, 1]), np.abs(r.modules.X[:, :, PLANT_STATE.index("omega")])
             k, i = np.unravel_index(np.nanargmax(w_c), w_c.shape)
             parts.append(f"`{name}` {np.nanmax(w_c):.0f} rad/s commanded (module {r.formation.names[i]} at t = "
                          f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, 1]):.2f} m), {np.nanmax(w):.1f} rad/s reached")

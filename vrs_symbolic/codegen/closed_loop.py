@@ -1,10 +1,14 @@
 """A small closed loop: one module following a circle, controller CasADi or compiled C.
 
-The plant is the toolkit's own ``plant_step`` (``zoh_integrator_function(module_ode_function(),
-substeps)``, the plant model being the nominal one with the gain set's plant mismatch), the
-controller any callable with the signature of ``module_step``. Running it once with the CasADi
-Function and once with the generated C (:mod:`vrs_symbolic.codegen.native`) and comparing the
-trajectories shows that the shipped C reproduces the simulation.
+It is the toolkit's own closed loop (:func:`vrs_symbolic.sim.modules.simulate_modules`, the
+module period of :mod:`vrs_symbolic.symbolic.loop`, module by module) with the controller
+replaced by any callable of the controller step's signature. The circle is not typed here:
+it is the reference ``module_reference`` gives for a slot at distance ``radius`` from a VRS
+that turns on the spot at ``speed / radius`` (eqs (1)-(14): p^d = radius (cos wt, sin wt),
+th_r = wt + pi/2, v_r = speed, omega_r = w). The plant is the gain set's (nominal model with
+the plant mismatch). Running it once with the CasADi Function and once with the generated C
+(:mod:`vrs_symbolic.codegen.native`) and comparing the trajectories shows that the shipped C
+reproduces the simulation.
 """
 
 from __future__ import annotations
@@ -14,15 +18,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from vrs_symbolic.params import GainSet
-from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
 
 __all__ = ["CircleLoop", "circle_closed_loop", "trajectory_deviation"]
 
 
 @dataclass
 class CircleLoop:
-    """Trajectory of the loop: states (K+1, 5) x, y, th, v, omega and torques (K, 2)."""
+    """Trajectory of the loop: states (K+1, 5) x, y, th, v, omega, torques (K, 2), references (K, 3)."""
 
     t: np.ndarray
     states: np.ndarray
@@ -38,31 +40,32 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
     Parameters
     ----------
     module_step : callable
-        ``module_step(q, V, q_r, V_r, ctrl_state, gains, model, dt)`` returning at least
-        ``(tau, ctrl_state_next, ...)``: the CasADi Function or the compiled C.
+        ``module_step(q, V, q_r, V_r, ctrl_state, gains, model, dt)`` returning
+        ``(tau, ctrl_state_next, V_c, e, s, tau_cmd)``: the CasADi Function or the compiled C.
     start : initial plant state (x, y, th, v, omega); off the circle, so the loop has a transient.
     """
+    from vrs_symbolic.sim.modules import LoopParameters, simulate_modules
+
+    for name, value in (("radius", radius), ("speed", speed), ("dt", dt)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    if int(steps) != steps or steps < 1:
+        raise ValueError(f"steps: expected a positive integer, got {steps!r}")
     gs = gains or GainSet()
-    plant_step = zoh_integrator_function(module_ode_function(), substeps, "plant_step")
-    gains_vec, model_vec, plant_vec = gs.module.to_vector(), gs.model.to_vector(), gs.plant_model.to_vector()
     omega = speed / radius
-    x = np.asarray(start, float)
-    ctrl = np.zeros(CTRL_STATE_SIZE)
-    states, torques, refs = [x.copy()], [], []
-    for k in range(steps):
-        t = k * dt
-        q_r = np.array([radius * np.cos(omega * t), radius * np.sin(omega * t), omega * t + np.pi / 2])
-        V_r = np.array([speed, omega])
-        out = module_step(x[:3], x[3:], q_r, V_r, ctrl, gains_vec, model_vec, dt)
-        tau = np.asarray(out[0], float).ravel()
-        ctrl = np.asarray(out[1], float).ravel()
-        x = np.asarray(plant_step(x, tau, plant_vec, dt), float).ravel()
-        states.append(x.copy())
-        torques.append(tau)
-        refs.append(q_r)
-    return CircleLoop(np.arange(steps + 1) * dt, np.array(states), np.array(torques), np.array(refs))
+    t = np.arange(int(steps)) * dt
+    vrs_pose = np.column_stack([np.zeros_like(t), np.zeros_like(t), omega * t])  # turning on the spot
+    vrs_velocity = np.tile([0.0, omega], (len(t), 1))
+    slot = np.array([[radius], [0.0]])
+    run = simulate_modules(vrs_pose, vrs_velocity, slot, np.asarray(start, float)[None, :],
+                           LoopParameters.from_gain_set(gs), dt=dt, substeps=substeps, th_r0=[np.pi / 2],
+                           divergence_bound_m=np.inf, module_loop="python", module_step=module_step)
+    states = np.vstack([run.X[:, 0], run.X_end])
+    return CircleLoop(np.arange(run.k_end + 1) * dt, states, run.logs["tau"][:, 0], run.logs["q_r"][:, 0])
 
 
 def trajectory_deviation(a: CircleLoop, b: CircleLoop) -> float:
     """Largest absolute difference between two trajectories' states (m, rad, m/s, rad/s)."""
+    if a.states.shape != b.states.shape:
+        raise ValueError(f"trajectories: shapes differ, {a.states.shape} and {b.states.shape}")
     return float(np.max(np.abs(a.states - b.states)))

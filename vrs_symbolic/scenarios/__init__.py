@@ -16,14 +16,13 @@ from pathlib import Path as FsPath
 from typing import Any, Mapping
 
 from vrs_symbolic._expr import number, vector
-from vrs_symbolic.params import ParamError, find_named_toml, read_toml
+from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
+from vrs_symbolic.params import ParamError, read_toml
 
-SCENARIOS_DIR = FsPath(__file__).resolve().parent
+from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains
+from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidController, LawOptions, controller_named
 
-from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, CONTROLLERS, BaselinePidGains
-from vrs_symbolic.symbolic.frames import OMEGA_R_MODES
-from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
-from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
+SCENARIOS_DIR = shipped_folder("scenario")
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
@@ -106,9 +105,7 @@ class Scenario:
         ratio = self.plant_rate_hz / self.control_rate_hz
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
-        for attr, allowed in (("lookahead", LOOKAHEAD_MODES), ("reading", LOOKAHEAD_READINGS), ("omega_r", OMEGA_R_MODES),
-                              ("resolution", RESOLUTIONS), ("mapping", MAPPINGS), ("controller", CONTROLLERS)):
-            need(getattr(self, attr) in allowed, f"{attr} must be one of {allowed}, got {getattr(self, attr)!r}")
+        need(self.controller in CONTROLLERS, f"controller must be one of {tuple(CONTROLLERS)}, got {self.controller!r}")
         need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
              f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
         need(math.isfinite(self.stick_slip_amplitude) and self.stick_slip_amplitude >= 0,
@@ -118,6 +115,25 @@ class Scenario:
         need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
              and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
+        # the law variants, validated once here: the rest of the toolkit takes the options object
+        strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)
+                    if self.controller == IndividualPidController.name else controller_named(self.controller))
+        try:
+            options = LawOptions(resolution=self.resolution, mapping=self.mapping, omega_r=self.omega_r,
+                                 lookahead=self.lookahead, reading=self.reading, controller=strategy)
+        except ParamError as exc:
+            raise ParamError(f"scenario {self.name!r}: {exc}") from None
+        object.__setattr__(self, "_law_options", options)
+
+    @property
+    def law_options(self) -> LawOptions:
+        """The scenario's law variants and module controller, as one validated options object."""
+        return self._law_options  # type: ignore[attr-defined]
+
+    @property
+    def controller_pid(self) -> BaselinePidGains | None:
+        """The PID gains of the baseline controller (None for the paper's controller)."""
+        return self.baseline_pid if self.controller == IndividualPidController.name else None
 
     @property
     def is_formation(self) -> bool:
@@ -202,10 +218,10 @@ class Scenario:
 
 
 def known_scenarios() -> list[str]:
-    return sorted(p.stem for p in SCENARIOS_DIR.glob("*.toml"))
+    return shipped("scenario")
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
     """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path."""
-    path = find_named_toml(name_or_path, SCENARIOS_DIR, "scenario")
+    path = find_toml("scenario", name_or_path)
     return Scenario.from_dict(read_toml(path, "scenario"), source=str(path))

@@ -17,11 +17,12 @@ import numpy as np
 from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.params import GainSet, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
-from vrs_symbolic.sim.modules import ModuleTrajectory, simulate_modules
+from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
+from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
-__all__ = ["SimResult", "DriveInputs", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs",
-           "controller_options"]
+__all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
+           "drive_inputs", "loop_parameters"]
 
 
 @dataclass
@@ -128,15 +129,13 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     rng = np.random.default_rng(seed)
     noise = np.zeros((K, N, 2))
     if sc.speed_noise_mps > 0:
-        noise[:, :, 0] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
+        noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
     return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
 
 
-def controller_options(sc: Scenario) -> dict:
-    """The ``simulate_modules`` keywords of the scenario's module controller (none for the paper's)."""
-    if sc.controller == "vrs_asmc":
-        return {}
-    return {"controller": sc.controller, "pid_gains": sc.baseline_pid, "bearing_blend_m": sc.bearing_blend_m}
+def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
+    """The numbers of a scenario's module loop: the gain set and, for the baseline, its PID gains."""
+    return LoopParameters.from_gain_set(gs, sc.controller_pid)
 
 
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
@@ -162,10 +161,8 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     result = SimResult(sc, gs, path_obj, drive.vrs, fm)
     if fm is not None:
         result.modules = simulate_modules(
-            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, gains=gs.module, model=gs.model,
-            plant=gs.plant_model, admittance=gs.admittance, dt=sc.dt, substeps=sc.plant_substeps, omega_r=sc.omega_r,
-            resolution=sc.resolution, mapping=sc.mapping, noise=drive.noise, divergence_bound_m=sc.divergence_bound_m,
-            module_loop=module_loop, backend=backend, module_step=module_step, resistance_scale=drive.resistance,
-            **controller_options(sc))
+            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
+            substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise, resistance_scale=drive.resistance,
+            divergence_bound_m=sc.divergence_bound_m, module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

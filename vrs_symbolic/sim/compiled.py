@@ -56,12 +56,10 @@ def compile_function(f: ca.Function) -> ca.Function:
     so = cache_dir() / f"{name}_{function_digest(f)}.so"
     if not so.exists():
         with tempfile.TemporaryDirectory(prefix="vrs_jit_") as tmp:
-            cwd = os.getcwd()
-            try:
-                os.chdir(tmp)
-                f.generate(f"{name}.c", {"with_header": False})
-            finally:
-                os.chdir(cwd)
+            # generate into the build folder without chdir (chdir is process-wide: not thread-safe)
+            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+            gen.add(f)
+            gen.generate(tmp + os.sep)
             tmp_so = FsPath(tmp) / f"{name}.so"
             proc = subprocess.run([cc, *_CFLAGS, os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
                                   capture_output=True, text=True)
@@ -71,6 +69,24 @@ def compile_function(f: ca.Function) -> ca.Function:
             shutil.copyfile(tmp_so, part)
             os.replace(part, so)  # atomic: concurrent builders never see half a file
     return ca.external(name, str(so))
+
+
+def compile_functions(functions, max_workers: int | None = None) -> list[ca.Function]:
+    """Compile independent Functions in parallel (each build is a C compiler process), cached.
+
+    Returns the loaded Functions in order; a Function whose build fails is returned as it is
+    (evaluated on the VM), with the warning of :func:`prepare`.
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
+    functions = list(functions)
+    if not functions:
+        return []
+    workers = max_workers or min(len(functions), os.cpu_count() or 1)
+    if isinstance(workers, bool) or int(workers) != workers or workers < 1:
+        raise ValueError(f"max_workers: expected a positive integer, got {max_workers!r}")
+    with ThreadPoolExecutor(max_workers=int(workers)) as pool:  # the compiler runs outside the GIL
+        return list(pool.map(prepare, functions))
 
 
 def prepare(f: ca.Function, backend: str = "compiled") -> ca.Function:
@@ -107,8 +123,9 @@ class FastFunction:
             if f.nnz_in(i) != f.numel_in(i):
                 raise ValueError(f"FastFunction: input {f.name_in(i)} of {f.name()} is sparse; only dense inputs are supported")
 
-    def set(self, index: int, value) -> None:
-        """Set an argument that stays the same across calls (gains, parameters)."""
+    def set(self, input: int | str, value) -> None:
+        """Set an argument that stays the same across calls (gains, parameters), by name or position."""
+        index = self.function.index_in(input) if isinstance(input, str) else input
         self._args[index][:] = np.asarray(value, dtype=float).ravel(order="F")
 
     def __call__(self, *args):

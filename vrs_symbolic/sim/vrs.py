@@ -17,28 +17,11 @@ import numpy as np
 from vrs_symbolic.params import PursuitGains
 from vrs_symbolic.sim.compiled import FastFunction
 from vrs_symbolic.symbolic import pursuit
-from vrs_symbolic.symbolic.module import zoh_integrator_function
+from vrs_symbolic.symbolic.loop import vrs_step_function
 
 _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for the C side)
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
-
-
-@lru_cache(maxsize=None)
-def vrs_closed_step_function(substeps: int) -> ca.Function:
-    """``vrs_closed_step``: ``ppc_pid_step`` followed by the VRS ODE over one period (ZOH)."""
-    ppc = pursuit.ppc_pid_step_function()
-    zoh = zoh_integrator_function(pursuit.vrs_ode_function(), substeps, "vrs_zoh")
-    x, target, s_rem = ca.MX.sym("x", 4), ca.MX.sym("target", 2), ca.MX.sym("s_remaining")
-    pid, p, dt = ca.MX.sym("pid_state", 2), ca.MX.sym("pursuit", PursuitGains.size()), ca.MX.sym("dt")
-    accel, delta, omega, v_set, pid_next, kpp = ppc(x[:3], x[3], target, s_rem, pid, p, dt)
-    x_next = zoh(x, ca.vertcat(accel, delta), dt)
-    return ca.Function(
-        "vrs_closed_step", [x, target, s_rem, pid, p, dt],
-        [x_next, pid_next, accel, delta, omega, v_set],
-        ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"],
-        ["x_next", "pid_state_next", "accel", "delta", "omega_F", "v_set"],
-    )
 
 
 @lru_cache(maxsize=None)
@@ -92,11 +75,11 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
     look = FastFunction(_lookahead(lookahead, reading))
-    step = FastFunction(vrs_closed_step_function(int(substeps)))
+    step = FastFunction(vrs_step_function(int(substeps)))  # the VRS period of the closed loop
     p_vec = pursuit_gains.to_vector()
-    look.set(2, p_vec)
-    step.set(4, p_vec)
-    step.set(5, dt)
+    look.set("pursuit", p_vec)
+    step.set("pursuit", p_vec)
+    step.set("dt", dt)
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
     x = np.array([*q0, float(initial_speed)])

@@ -57,12 +57,11 @@ import casadi as ca
 from vrs_symbolic.params import ModelParams, ModuleGains, ParamBlock, ParamError
 from vrs_symbolic.symbolic._util import sym, wrap_angle
 from vrs_symbolic.symbolic.backstepping import pose_error
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, MAPPINGS, RESOLUTIONS, asmc_step_expressions
+from vrs_symbolic.symbolic.layouts import BASELINE_STATE, PID_STATE
+from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS, asmc_step_expressions
 
-#: Module controllers the simulator knows: the paper's (eq (21) + ASMC) and this baseline.
-CONTROLLERS = ("vrs_asmc", "individual_pid")
-PID_STATE_SIZE = 5
-BASELINE_CTRL_STATE_SIZE = CTRL_STATE_SIZE + PID_STATE_SIZE  # 12
+PID_STATE_SIZE = PID_STATE.size  # 5, named in vrs_symbolic.symbolic.layouts
+BASELINE_CTRL_STATE_SIZE = BASELINE_STATE.size  # 12: the ASMC entries, then the PID entries
 BEARING_BLEND_M = 0.1  # d_0 of the bearing / heading blend, m (chosen; see the module doc)
 
 
@@ -75,18 +74,6 @@ class BaselinePidGains(ParamBlock):
     k_d: float = 0.005  # derivative (paper, Sec. 4.2): dimensionless
 
     _nonnegative: ClassVar[frozenset[str]] = frozenset({"k_p", "k_i", "k_d"})
-
-
-def check_controller(controller: str) -> str:
-    """``controller`` if known; else a ValueError that lists the known ones."""
-    if controller not in CONTROLLERS:
-        raise ParamError(f"controller: expected one of {CONTROLLERS}, got {controller!r}")
-    return controller
-
-
-def ctrl_state_size(controller: str = "vrs_asmc") -> int:
-    """Length of ``ctrl_state`` for a controller: 7 (paper) or 12 (baseline)."""
-    return CTRL_STATE_SIZE if check_controller(controller) == "vrs_asmc" else BASELINE_CTRL_STATE_SIZE
 
 
 def _check_blend(bearing_blend_m) -> float:
@@ -113,7 +100,8 @@ def individual_pid_law(q, q_r, V_r, pid_state, pid, dt, *, bearing_blend_m=BEARI
     ``pid = (k_p, k_i, k_d)``; ``pid_state = (I_x, I_phi, ex_prev, phi_prev, pid_started)``.
     """
     k_p, k_i, k_d = pid[0], pid[1], pid[2]
-    I_prev, err_prev, started = pid_state[0:2], pid_state[2:4], pid_state[4]
+    state = PID_STATE.unpack(pid_state)
+    I_prev, err_prev, started = state.I, state.err_prev, state.pid_started
     e_x = pose_error(q, q_r, wrap=False)[0]  # along-heading error, row 1 of eq (17)
     phi = steering_error(q, q_r, bearing_blend_m)
     err = ca.vertcat(e_x, phi)
@@ -122,7 +110,7 @@ def individual_pid_law(q, q_r, V_r, pid_state, pid, dt, *, bearing_blend_m=BEARI
     D = started * diff / dt  # backward difference; 0 on the first call
     u = k_p * err + k_i * I + k_d * D  # PID(e), same gains on both channels
     V_c = ca.vertcat(V_r[0], V_r[1]) + u  # v_c = v_r + PID(e_x), omega_c = omega_r + PID(phi)
-    return V_c, ca.vertcat(I, err, 1), err
+    return V_c, PID_STATE.pack(I=I, err_prev=err, pid_started=1), err
 
 
 def individual_pid_function(bearing_blend_m=BEARING_BLEND_M) -> ca.Function:
@@ -157,14 +145,15 @@ def baseline_module_step_function(resolution="exact", mapping="model", sign_widt
     q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
     cs, gv = sym("ctrl_state", BASELINE_CTRL_STATE_SIZE), sym("gains", ModuleGains.size())
     mv, dt, pid = sym("model", ModelParams.size()), sym("dt"), sym("pid", BaselinePidGains.size())
-    V_c, pid_next, _ = individual_pid_law(q, q_r, V_r, cs[CTRL_STATE_SIZE:], pid, dt, bearing_blend_m=d0)
-    tau, asmc_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs[:CTRL_STATE_SIZE], gv, mv, dt, resolution=resolution,
+    state = BASELINE_STATE.unpack(cs)
+    V_c, pid_next, _ = individual_pid_law(q, q_r, V_r, state.pid, pid, dt, bearing_blend_m=d0)
+    tau, asmc_next, s, tau_cmd = asmc_step_expressions(V, V_c, state.asmc, gv, mv, dt, resolution=resolution,
                                                        mapping=mapping, sign_width=sign_width)
     e = pose_error(q, q_r, wrap=False)  # logged like module_step's
     return ca.Function(
         "baseline_module_step",
         [q, V, q_r, V_r, cs, gv, mv, dt, pid],
-        [tau, ca.vertcat(asmc_next, pid_next), V_c, e, s, tau_cmd],
+        [tau, BASELINE_STATE.pack(asmc=asmc_next, pid=pid_next), V_c, e, s, tau_cmd],
         ["q", "V", "q_r", "V_r", "ctrl_state", "gains", "model", "dt", "pid"],
         ["tau", "ctrl_state_next", "V_c", "e", "s", "tau_cmd"],
     )

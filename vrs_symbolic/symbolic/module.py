@@ -84,17 +84,20 @@ def rk4_step_function(ode: ca.Function, name: str) -> ca.Function:
 def zoh_integrator_function(ode: ca.Function, substeps: int, name: str) -> ca.Function:
     """Integrate ``ode`` over one control period ``dt`` with the input held (zero-order hold).
 
-    ``substeps`` RK4 steps of ``dt/substeps`` each, as a ``mapaccum`` (a loop in the graph and
-    in generated C, not an unrolled expression). Signature ``(x, u[, p], dt) -> x_next``.
+    ``substeps`` RK4 steps of ``dt/substeps`` each, as a ``mapaccum`` over MX symbols: a loop
+    in the graph and in generated C, not an unrolled expression (an SX Function would inline
+    every step: 100 plant steps made a 267 KB formation step). Evaluated with SX arguments
+    (the verifier's Jacobians) it unrolls there, where that is wanted. Signature
+    ``(x, u[, p], dt) -> x_next``.
     """
-    if int(substeps) != substeps or substeps < 1:
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
     step = rk4_step_function(ode, name + "_rk4")
     has_p = ode.n_in() > 2
-    x = sym("x", ode.size1_in(0))
-    u = sym("u", ode.size1_in(1))
-    p = sym("p", ode.size1_in(2)) if has_p else None
-    dt = sym("dt")
+    x = ca.MX.sym("x", ode.size1_in(0))
+    u = ca.MX.sym("u", ode.size1_in(1))
+    p = ca.MX.sym("p", ode.size1_in(2)) if has_p else None
+    dt = ca.MX.sym("dt")
     h = dt / substeps
     acc = step.mapaccum(name + "_acc", int(substeps))
     ins_const = [u] + ([p] if has_p else []) + [h]

@@ -28,11 +28,12 @@ import casadi as ca
 
 from vrs_symbolic.params import ModelParams, ModuleGains
 from vrs_symbolic.symbolic._util import sat, smooth_sign, sym, unpack
+from vrs_symbolic.symbolic.layouts import ASMC_STATE
 from vrs_symbolic.symbolic.module import coriolis_matrix, inertia_matrix, input_matrix, saturate_torque, track_soil_resistance
 
 RESOLUTIONS = ("exact", "previous")
 MAPPINGS = ("model", "direct", "swapped_tracks")
-CTRL_STATE_SIZE = 7
+CTRL_STATE_SIZE = ASMC_STATE.size  # 7, named in vrs_symbolic.symbolic.layouts
 
 
 def adaptive_gain(e_c, k_s0, k_s1):
@@ -109,7 +110,8 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     g = unpack(gains_vec, ModuleGains)
     mp = unpack(model_vec, ModelParams)
     sign = ca.sign if sign_width is None else (lambda x: smooth_sign(x, sign_width))
-    z, Vc_prev, ec_prev, started = ctrl_state[0:2], ctrl_state[2:4], ctrl_state[4:6], ctrl_state[6]
+    state = ASMC_STATE.unpack(ctrl_state)
+    z, Vc_prev, ec_prev, started = state.z, state.Vc_prev, state.ec_prev, state.started
     e_c = V - V_c
     s = sliding_surface(e_c, z, g.k_s0, g.k_s1)
     Vdot_c = started * (V_c - Vc_prev) / dt
@@ -119,7 +121,7 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     tau_sw = switching_torque(s, g.gamma, eps, mp, mapping)
     tau_cmd = asmc_torque(tau_eq, tau_sw)
     tau = saturate_torque(tau_cmd, mp.tau_max)
-    ctrl_next = ca.vertcat(z + e_c * dt, V_c, e_c, 1)
+    ctrl_next = ASMC_STATE.pack(z=z + e_c * dt, Vc_prev=V_c, ec_prev=e_c, started=1)
     return tau, ctrl_next, s, tau_cmd
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from vrs_symbolic.params import REPO_ROOT, GainSet, load_gains
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
+from vrs_symbolic.symbolic.layouts import ASMC_STATE
 
 __all__ = [
     "EvaluationCase",
@@ -28,6 +29,7 @@ __all__ = [
     "resolve_case",
     "known_cases",
     "evaluate_case",
+    "simulate_case",
     "tuning_report_rows",
     "format_rows_markdown",
     "report_section",
@@ -120,17 +122,20 @@ def resolve_case(name_or_case) -> EvaluationCase:
                      f"held-out cases: {sorted(HELDOUT_CASES)}")
 
 
-def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str, Any]:
-    """Exact simulation of one case with one gain set: its metrics (``metrics.json`` keys)."""
-    from vrs_symbolic.metrics import compute_metrics
+def simulate_case(case, gains: GainSet, *, seed: int | None = None):
+    """Exact simulation of one case with one gain set (a :class:`vrs_symbolic.sim.SimResult`)."""
     from vrs_symbolic.sim import simulate
 
     case = resolve_case(case)
     sc, path, fm = case.load()
-    result = simulate(sc, gains=gains, path=path, formation=fm, seed=seed)
-    m = compute_metrics(result)
-    m["_result"] = result
-    return m
+    return simulate(sc, gains=gains, path=path, formation=fm, seed=seed)
+
+
+def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str, Any]:
+    """Exact simulation of one case with one gain set: its metrics (``metrics.json`` keys)."""
+    from vrs_symbolic.metrics import compute_metrics
+
+    return compute_metrics(simulate_case(case, gains, seed=seed))
 
 
 def _f(x):
@@ -204,15 +209,13 @@ def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: f
     (what the tuner constrains), ``ok`` all checks, including the sampled trajectories from
     large initial errors.
     """
-    try:
-        from vrs_symbolic import verify
-    except ImportError:  # pragma: no cover
-        return {"available": False}
+    from vrs_symbolic import verify
+
     region = verify.OperatingRegion(vr_max=max(float(vr_max), 1e-3), omega_r_max=max(float(omega_r_max), 1e-3))
     res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=True)
     d = res.to_dict()
     checks = [v["check"] for v in res.violations]
-    return {"available": True, "ok": bool(res.ok), "linear_ok": "discrete_stability" not in checks,
+    return {"ok": bool(res.ok), "linear_ok": "discrete_stability" not in checks,
             "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max), "omega_r_max_radps": float(omega_r_max),
             "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]), "violated_checks": checks,
             "violations": [v["message"] for v in res.violations]}
@@ -224,21 +227,21 @@ def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict
     The window is ``window_s`` seconds from the largest error; ``z`` is the integral of eq (22)
     (the logged controller state). A diverged run returns only ``diverged``.
     """
-    from vrs_symbolic.metrics import SETTLE_S
+    from vrs_symbolic.metrics import SETTLE_S, compute_metrics
 
     if not (math.isfinite(window_s) and window_s > 0):
         raise ValueError(f"window_s: expected a positive number of seconds, got {window_s!r}")
-    m = evaluate_case(scenario, gains)
-    res = m.pop("_result")
-    if m["diverged"]:
+    res = simulate_case(scenario, gains)
+    if res.diverged:
         return {"diverged": True}
+    m = compute_metrics(res)
     mods = res.modules
     e = mods.position_error
     t = np.arange(len(e)) * res.scenario.dt
     after = t >= SETTLE_S - 1e-9
     k_peak = int(np.argmax(np.where(after[:, None], e, -np.inf).max(axis=1)))
     window = after & (t >= t[k_peak]) & (t < t[k_peak] + window_s)
-    z = mods.C[:, :, 0:2]
+    z = mods.C[:, :, ASMC_STATE.slice("z")]  # the integral of eq (22)
     return {"diverged": False, "mean_pos_err_after_5s_m": m["mean_pos_err_after_5s_m"],
             "peak_m": m["max_pos_err_after_5s_m"],
             "t_peak_s": float(t[k_peak]), "window_s": float(window_s),
@@ -333,9 +336,6 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
                 except Exception as exc:  # pragma: no cover
                     out.append(f"- `vrs verify` for {label}: failed to run ({exc})")
                     continue
-                if not v.get("available"):
-                    out.append("- `vrs verify`: not available in this build")
-                    break
                 out.append(f"- `vrs verify` on the tuned gains, {label} (v_r up to {vr:.4g} m/s, {v['rate_hz']:g} Hz): "
                            f"linearised sampled loop {'stable' if v['linear_ok'] else 'NOT stable'} "
                            f"(stable for v_r < {v['max_stable_vr_mps']:.4g} m/s); all checks "

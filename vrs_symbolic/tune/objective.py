@@ -65,8 +65,12 @@ from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGa
 from vrs_symbolic.scenarios import Scenario
 from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import V_HOLD, module_functions, plant_parameters
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE
+from vrs_symbolic.sim.modules import plant_parameters
+from vrs_symbolic.symbolic.controllers import LawOptions
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, PLANT_STATE, TORQUES
+from vrs_symbolic.symbolic.loop import (ABS_SMOOTHING_M, LOSSES, gauss_newton_residuals, guarded_loss,
+                                        position_error_squared, reference_trajectory_function, stage_cost_function,
+                                        stage_cost_terms, tracking_period_function)
 
 __all__ = [
     "LOSSES",
@@ -78,9 +82,9 @@ __all__ = [
     "exact_case_cost",
 ]
 
-LOSSES = ("squared", "abs")
-ABS_SMOOTHING_M = 1e-3  # d of the smooth |e|
-STATE_ROWS = 5 + CTRL_STATE_SIZE + 2  # plant X, controller C, previous torque
+#: Rows per module of the unrolled state: plant X, controller C (the paper's ASMC), previous torque.
+STATE_BLOCKS = (PLANT_STATE, ASMC_STATE, TORQUES)
+STATE_ROWS = sum(b.size for b in STATE_BLOCKS)
 
 
 @dataclass(frozen=True)
@@ -129,9 +133,9 @@ class ObjectiveSpec:
 
     def __post_init__(self) -> None:
         if self.loss not in LOSSES:
-            raise ValueError(f"--loss: expected one of {LOSSES}, got {self.loss!r}")
+            raise ValueError(f"loss: expected one of {LOSSES}, got {self.loss!r}")
         if self.aggregate not in ("mean", "max"):
-            raise ValueError(f"--aggregate: expected 'mean' or 'max', got {self.aggregate!r}")
+            raise ValueError(f"aggregate: expected 'mean' or 'max', got {self.aggregate!r}")
         for name in ("error_cap_m",):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
@@ -141,15 +145,15 @@ class ObjectiveSpec:
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"{name}: expected a number >= 0, got {v!r}")
         if self.horizon_s is not None and not (math.isfinite(self.horizon_s) and self.horizon_s > self.settle_s):
-            raise ValueError(f"--horizon: expected a time > --settle ({self.settle_s} s), got {self.horizon_s!r}")
+            raise ValueError(f"horizon_s: expected a time > settle_s ({self.settle_s} s), got {self.horizon_s!r}")
         if self.substeps is not None and (int(self.substeps) != self.substeps or self.substeps < 1):
-            raise ValueError(f"--substeps: expected a positive integer, got {self.substeps!r}")
+            raise ValueError(f"substeps: expected a positive integer, got {self.substeps!r}")
         if self.sign_width is not None and not (math.isfinite(self.sign_width) and self.sign_width > 0):
-            raise ValueError(f"--sign-width: expected a positive number, got {self.sign_width!r}")
+            raise ValueError(f"sign_width: expected a positive number, got {self.sign_width!r}")
         w = self.sensitivity_window_s
         if w is not None and not (isinstance(w, (int, float)) and math.isfinite(w) and w > 0):
-            raise ValueError(f"--sensitivity-window: expected a positive number of seconds (or None / 0 on the "
-                             f"command line for the exact gradient), got {w!r}")
+            raise ValueError(f"sensitivity_window_s: expected a positive number of seconds, or None for the exact "
+                             f"gradient, got {w!r}")
 
     @property
     def loss_parameters(self) -> np.ndarray:
@@ -231,31 +235,10 @@ class TuningCase:
         t = self.t[:K]
         w = (t >= spec.settle_s - 1e-9).astype(float)
         if w.sum() == 0:
-            raise ValueError(f"case {self.label!r}: no control step after --settle {spec.settle_s} s within the horizon")
+            raise ValueError(f"case {self.label!r}: no control step after settle_s = {spec.settle_s} s within the horizon")
         w_rate = w.copy()
         w_rate[0] = 0.0  # no torque before the first step: no rate there
         return w / w.sum(), w_rate / max(w_rate.sum(), 1.0)
-
-
-@functools.lru_cache(maxsize=None)
-def _reference_trajectory_function(omega_r: str, n_modules: int, n_steps: int) -> ca.Function:
-    """``(R0[2xN], q_F[3xK], V_F[2xK], slots[2xN], admittance, dt) -> (q_r[3NxK], V_r[2NxK])``.
-
-    ``module_reference`` (eqs (7)-(14)) mapped over the modules and accumulated over the steps,
-    with no coupling force, exactly as ``formation_step`` computes it.
-    """
-    N = int(n_modules)
-    ref, _, _ = module_functions(omega_r, "exact", "model", 1)
-    refN = ref.map(N)
-    R = ca.MX.sym("R", 2 * N)
-    q_F, V_F, slots = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2), ca.MX.sym("slots", 2, N)
-    adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
-    q_r, V_r, R_next = refN(q_F, V_F, slots, ca.MX.zeros(2, N), ca.reshape(R, 2, N), adm, dt, V_HOLD)
-    step = ca.Function("reference_step", [R, q_F, V_F, slots, adm, dt], [ca.vec(R_next), ca.vec(q_r), ca.vec(V_r)])
-    acc = step.mapaccum("reference_trajectory", int(n_steps))
-    R0, qF, VF = ca.MX.sym("R0", 2 * N), ca.MX.sym("q_F", 3, n_steps), ca.MX.sym("V_F", 2, n_steps)
-    _, qr, Vr = acc(R0, qF, VF, slots, adm, dt)
-    return ca.Function("reference_trajectory", [R0, qF, VF, slots, adm, dt], [qr, Vr])
 
 
 def build_case(scenario, *, seed: int | None = None, gains=None, path=None, formation=None,
@@ -283,7 +266,7 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     vrs_velocity = drive.vrs_velocity
     R0 = np.zeros((2, N))
     R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
-    ref = _reference_trajectory_function(sc.omega_r, N, K)
+    ref = reference_trajectory_function(sc.omega_r, N, K)
     q_r, V_r = (np.asarray(a, float).reshape(-1, N, K, order="F").transpose(2, 1, 0)
                 for a in ref(R0.ravel(order="F"), vrs.pose.T, vrs_velocity.T, fm.slots(), gs.admittance.to_vector(), sc.dt))
     if label is None:
@@ -320,8 +303,9 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
     N, K, n = int(n_modules), int(n_steps), len(tuned)
-    _, ctrl, plant_step = module_functions("vrs", resolution, mapping, int(substeps), sign_width)
-    ctrlN, plantN = ctrl.map(N), plant_step.map(N)
+    # one period of the N modules: the closed loop's tracking period (references are data here)
+    options = LawOptions(resolution=resolution, mapping=mapping, sign_width=sign_width)
+    trackingN = tracking_period_function(options, int(substeps)).map(N)
     ns = STATE_ROWS * N
     x = ca.MX.sym("x", ns)
     q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", 2 * N)
@@ -329,31 +313,21 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     w, w_rate = ca.MX.sym("w"), ca.MX.sym("w_rate")
     gains = ca.MX.sym("gains", ModuleGains.size())
     model, dt, loss_par = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)
-    c_cap, w_eff, w_rt = loss_par[0], loss_par[1], loss_par[2]
-    o1, o2 = 5 * N, (5 + CTRL_STATE_SIZE) * N
-    X = ca.reshape(x[0:o1], 5, N)
-    C = ca.reshape(x[o1:o2], CTRL_STATE_SIZE, N)
-    tau_prev = ca.reshape(x[o2:], 2, N)
-    q_rm = ca.reshape(q_r, 3, N)
-    # as formation_step: measured speeds with noise, controller, plant over the period
-    V_meas = X[3:5, :] + ca.reshape(noise, 2, N)
-    tau, C_next, V_c, e, s, tau_cmd = ctrlN(X[0:3, :], V_meas, q_rm, ca.reshape(V_r, 2, N), C, gains, model, dt)
-    X_next = plantN(X, tau, ca.reshape(plant, ModelParams.size(), N), dt)
-    d = X[0:2, :] - q_rm[0:2, :]  # p_i - p_i^d at t_k, as ModuleTrajectory.position_error
-    err2 = ca.sum1(d**2)
-    if loss == "squared":
-        rho = c_cap**2 * ca.log1p(err2 / c_cap**2)
-        drho = 1 / (1 + err2 / c_cap**2)
-    else:
-        root = ca.sqrt(err2 + ABS_SMOOTHING_M**2)
-        rho = c_cap * ca.log1p((root - ABS_SMOOTHING_M) / c_cap)
-        drho = 1 / (1 + (root - ABS_SMOOTHING_M) / c_cap) / (2 * root)
+    blocks = ca.vertsplit(x, [int(o) for o in np.cumsum([0] + [b.size * N for b in STATE_BLOCKS])])
+    X, C, tau_prev = (ca.reshape(part, b.size, N) for part, b in zip(blocks, STATE_BLOCKS))
+    q_rm, V_rm = ca.reshape(q_r, 3, N), ca.reshape(V_r, 2, N)
+    noise_m, plant_m = ca.reshape(noise, 2, N), ca.reshape(plant, ModelParams.size(), N)
     tau_max = model[ModelParams.layout().index("tau_max")]
-    dtau = tau - tau_prev
-    terms_k = ca.vertcat(w * ca.sum2(rho) / N,
-                         w * w_eff * ca.sum2(ca.sum1(tau**2)) / (2 * tau_max**2 * N),
-                         w_rate * w_rt * ca.sum2(ca.sum1(dtau**2)) / (2 * (tau_max * dt) ** 2 * N))
-    x_next = ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau))
+    err2, d = position_error_squared(X, q_rm)  # p_i - p_i^d at t_k, as ModuleTrajectory.position_error
+    rho, drho = guarded_loss(err2, loss_par[0], loss)
+
+    def period(full_gains):
+        """The tracking period of the N modules with these gains: next state and the applied torque."""
+        X_next, C_next, _, _, _, tau, _ = trackingN(X, C, q_rm, V_rm, noise_m, full_gains, model, plant_m, dt)
+        return ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau)), tau
+
+    x_next, tau = period(gains)
+    terms_k = stage_cost_terms(rho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
     step_inputs = [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par]
     step = ca.Function("tuning_step", step_inputs, [x_next, terms_k])
     unrolled = step.mapaccum("tuning_unrolled", K)
@@ -384,17 +358,9 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     gt_step = ca.MX.sym("g", n)
     S = ca.MX.sym("S", ns, n)
     acc = ca.MX.sym("acc", 1 + n + n * n)
-    full_step = merged(gt_step, gains)
-    tau_s, C_s, _, _, _, _ = ctrlN(X[0:3, :], V_meas, q_rm, ca.reshape(V_r, 2, N), C, full_step, model, dt)
-    X_s = plantN(X, tau_s, ca.reshape(plant, ModelParams.size(), N), dt)
-    x_next_s = ca.vertcat(ca.vec(X_s), ca.vec(C_s), ca.vec(tau_s))
-    residual = ca.vec(ca.vertcat(d, tau_s, tau_s - tau_prev))  # 6N
-    weight = ca.vec(ca.vertcat(ca.repmat(2 * w * drho / N, 2, 1),
-                               ca.repmat(w * w_eff / (tau_max**2 * N), 2, N),
-                               ca.repmat(w_rate * w_rt / ((tau_max * dt) ** 2 * N), 2, N)))
-    terms_s = ca.vertcat(w * ca.sum2(rho) / N,
-                         w * w_eff * ca.sum2(ca.sum1(tau_s**2)) / (2 * tau_max**2 * N),
-                         w_rate * w_rt * ca.sum2(ca.sum1((tau_s - tau_prev) ** 2)) / (2 * (tau_max * dt) ** 2 * N))
+    x_next_s, tau_s = period(merged(gt_step, gains))
+    residual, weight = gauss_newton_residuals(d, drho, tau_s, tau_prev, w, w_rate, loss_par, tau_max, dt, N)  # 6N
+    terms_s = stage_cost_terms(rho, tau_s, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
     seeds = ca.vertcat(S, ca.DM.eye(n))
     wrt = ca.vertcat(x, gt_step)
     S_next = ca.jtimes(x_next_s, wrt, seeds, False)
@@ -448,7 +414,7 @@ class CaseEvaluator:
         self._cost = FastFunction(prepare(cost, backend))
         self._gn = FastFunction(prepare(gn, backend)) if derivatives else None
         N = case.n_modules
-        x0 = np.concatenate([case.X0.T.ravel(order="F"), np.zeros(CTRL_STATE_SIZE * N), np.zeros(2 * N)])
+        x0 = np.concatenate([case.X0.T.ravel(order="F"), ASMC_STATE.zeros(N).ravel(), TORQUES.zeros(N).ravel()])
         w, w_rate = case.weights(spec, K)
 
         def cols(a):  # (K, N, d) -> (d N, K), module-major rows as the mapped Functions expect
@@ -506,18 +472,16 @@ def exact_case_cost(result, case: TuningCase, spec: ObjectiveSpec) -> dict[str, 
     if result.diverged and mods.k_end < K:
         return {"J": math.inf, "tracking": math.inf, "effort": math.inf, "rate": math.inf}
     w, w_rate = case.weights(spec, K)
-    err = mods.position_error[:K]
-    c = spec.error_cap_m
-    if spec.loss == "squared":
-        rho = c**2 * np.log1p(err**2 / c**2)
-    else:
-        rho = c * np.log1p((np.sqrt(err**2 + ABS_SMOOTHING_M**2) - ABS_SMOOTHING_M) / c)
     tau = mods.logs["tau"][:K]
     tau_prev = np.concatenate([np.zeros((1,) + tau.shape[1:]), tau[:-1]], axis=0)
-    tau_max = case.gains.model.tau_max
-    effort = np.sum(tau**2, axis=2) / (2 * tau_max**2)
-    rate = np.sum((tau - tau_prev) ** 2, axis=2) / (2 * (tau_max * case.dt) ** 2)
-    tracking = float(np.sum(w[:, None] * rho) / case.n_modules)
-    eff = float(spec.w_effort * np.sum(w[:, None] * effort) / case.n_modules)
-    rt = float(spec.w_rate * np.sum(w_rate[:, None] * rate) / case.n_modules)
+    N = case.n_modules
+    # the same integrand as the unrolled loop, evaluated on the simulated run (steps as columns)
+    stage = stage_cost_function(N, spec.loss).map(K)
+
+    def cols(a):  # (K, N, d) -> (d, N K): step k's modules side by side
+        return a[:K].transpose(2, 0, 1).reshape(a.shape[2], -1)
+
+    terms = np.asarray(stage(cols(mods.X), cols(mods.logs["q_r"]), cols(tau), cols(tau_prev), w[None, :],
+                             w_rate[None, :], spec.loss_parameters, case.gains.model.tau_max, case.dt))
+    tracking, eff, rt = (float(v) for v in terms.sum(axis=1))
     return {"J": tracking + eff + rt, "tracking": tracking, "effort": eff, "rate": rt}

@@ -559,14 +559,13 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         if run_verify:
             for s in setup.stability:
                 v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
-                if v.get("available"):
-                    verify_results[f"{s.label}_linearised_stable"] = v["linear_ok"]
-                    verify_results[f"{s.label}_all_checks_pass"] = v["ok"]
-                    verify_results[f"{s.label}_max_stable_vr_mps"] = v["max_stable_vr_mps"]
-                    verify_results[f"{s.label}_region_vr_max_mps"] = v["vr_max_mps"]
-                    verify_results[f"{s.label}_violated_checks"] = ",".join(v["violated_checks"]) or "none"
-                    for j, msg in enumerate(v["violations"][:2]):
-                        verify_results[f"{s.label}_violation_{j + 1}"] = msg
+                verify_results[f"{s.label}_linearised_stable"] = v["linear_ok"]
+                verify_results[f"{s.label}_all_checks_pass"] = v["ok"]
+                verify_results[f"{s.label}_max_stable_vr_mps"] = v["max_stable_vr_mps"]
+                verify_results[f"{s.label}_region_vr_max_mps"] = v["vr_max_mps"]
+                verify_results[f"{s.label}_violated_checks"] = ",".join(v["violated_checks"]) or "none"
+                for j, msg in enumerate(v["violations"][:2]):
+                    verify_results[f"{s.label}_violation_{j + 1}"] = msg
         if heldout:
             from vrs_symbolic.tune.evaluate import tuning_report_rows
 

@@ -1,0 +1,213 @@
+"""Module controllers as strategy objects with one interface, and the law options.
+
+A module controller turns the measured module state and its reference into track torques
+over one control period. Every controller has the same Function signature, so the closed loop
+(:mod:`vrs_symbolic.symbolic.loop`), the simulator, the tuner and the C export wire it once::
+
+    step(q[3], V[2], q_r[3], V_r[2], ctrl_state[n_c], gains[n_p], model[13], dt)
+        -> (tau[2], ctrl_state_next[n_c], V_c[2], e[3], s[2], tau_cmd[2])
+
+Its controller state layout (``state``) and its parameter-vector layout (``parameters``) are
+properties of the strategy. Two strategies ship:
+
+* :class:`PaperController` -- eq (21) + the adaptive integral sliding mode eqs (22)-(27);
+* :class:`IndividualPidController` -- the Fig. 11 baseline of ref. [4], reconstructed
+  (:mod:`vrs_symbolic.symbolic.baseline`), with the same ASMC below its kinematic layer.
+
+:class:`LawOptions` is the one frozen, validated options object of the law variants
+(READING.md's readings and the controller); it is hashable and is the compile-cache key of
+the closed loop and the export options of the C bundle.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import ModelParams, ModuleGains, ParamError
+from vrs_symbolic.symbolic._util import sym
+from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
+from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.frames import OMEGA_R_MODES
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout
+from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
+from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
+
+__all__ = ["ModuleController", "PaperController", "IndividualPidController", "CONTROLLERS", "controller_named",
+           "LawOptions"]
+
+STEP_INPUTS = ("q", "V", "q_r", "V_r", "ctrl_state", "gains", "model", "dt")
+STEP_OUTPUTS = ("tau", "ctrl_state_next", "V_c", "e", "s", "tau_cmd")
+
+
+class ModuleController:
+    """Interface of a module controller strategy (see the module doc).
+
+    Subclasses are frozen dataclasses (hashable: they take part in compile-cache keys) and
+    define ``name``, ``state`` and ``parameters`` and :meth:`step_function`.
+    """
+
+    name: ClassVar[str]
+    state: ClassVar[Layout]
+    parameters: ClassVar[Layout]
+
+    def step_function(self, resolution: str = "exact", mapping: str = "model",
+                      sign_width: float | None = None) -> ca.Function:
+        """The controller over one period, with the signature of the module doc."""
+        raise NotImplementedError
+
+    def parameter_vector(self, module_gains: ModuleGains, baseline_pid: BaselinePidGains | None = None) -> np.ndarray:
+        """The ``gains`` input of :meth:`step_function` from the gain dataclasses."""
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        return self.name
+
+
+@dataclass(frozen=True)
+class PaperController(ModuleController):
+    """The paper's module controller: kinematic law eq (21) cascaded with the ASMC eqs (22)-(27)."""
+
+    name: ClassVar[str] = "vrs_asmc"
+    state: ClassVar[Layout] = ASMC_STATE
+    parameters: ClassVar[Layout] = Layout.of_block(ModuleGains)
+
+    def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+        return module_step_function(resolution, mapping, sign_width)
+
+    def parameter_vector(self, module_gains, baseline_pid=None) -> np.ndarray:
+        if baseline_pid is not None:
+            raise ParamError("baseline_pid: only the individual_pid controller takes PID gains")
+        return module_gains.to_vector()
+
+
+@dataclass(frozen=True)
+class IndividualPidController(ModuleController):
+    """The ref. [4] baseline (reconstructed): PID steering to the desired point, the ASMC below.
+
+    ``bearing_blend_m`` is d_0 of the bearing / heading blend (a structural choice, baked into
+    the graph). The parameter vector is the ModuleGains (only the ASMC entries act) followed by
+    the PID gains (k_p, k_i, k_d).
+    """
+
+    bearing_blend_m: float = BEARING_BLEND_M
+
+    name: ClassVar[str] = "individual_pid"
+    state: ClassVar[Layout] = BASELINE_STATE
+    parameters: ClassVar[Layout] = Layout("gains", ModuleGains.layout() + BaselinePidGains.layout(),
+                                          {"module": ("K_x", "eps_w"), "pid": ("k_p", "k_d")})
+
+    def __post_init__(self) -> None:
+        d0 = self.bearing_blend_m
+        if isinstance(d0, bool) or not isinstance(d0, (int, float)) or not (math.isfinite(d0) and d0 > 0):
+            raise ParamError(f"bearing_blend_m: expected a finite number > 0, got {d0!r}")
+        object.__setattr__(self, "bearing_blend_m", float(d0))
+
+    def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+        inner = baseline_module_step_function(resolution, mapping, sign_width, self.bearing_blend_m)
+        q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
+        cs, params = sym("ctrl_state", self.state.size), sym("gains", self.parameters.size)
+        mv, dt = sym("model", ModelParams.size()), sym("dt")
+        p = self.parameters.unpack(params)
+        outs = inner(q, V, q_r, V_r, cs, p.module, mv, dt, p.pid)
+        return ca.Function("individual_pid_step", [q, V, q_r, V_r, cs, params, mv, dt], outs,
+                           list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+    def parameter_vector(self, module_gains, baseline_pid=None) -> np.ndarray:
+        pid = BaselinePidGains() if baseline_pid is None else baseline_pid
+        return np.concatenate([module_gains.to_vector(), pid.to_vector()])
+
+    def describe(self) -> str:
+        return f"{self.name} (d_0 = {self.bearing_blend_m:g} m)"
+
+
+#: The controllers by name (the ``controller`` key of a scenario).
+CONTROLLERS: dict[str, type[ModuleController]] = {c.name: c for c in (PaperController, IndividualPidController)}
+
+
+def controller_named(name: str, **options) -> ModuleController:
+    """The strategy called ``name`` ("vrs_asmc" or "individual_pid") with its options."""
+    try:
+        cls = CONTROLLERS[name]
+    except (KeyError, TypeError):
+        raise ParamError(f"controller: expected one of {tuple(CONTROLLERS)}, got {name!r}") from None
+    return cls(**options)
+
+
+def _choice(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise ParamError(f"{name}: expected one of {tuple(allowed)}, got {value!r}")
+
+
+@dataclass(frozen=True)
+class LawOptions:
+    """The variants of the control law, validated once (hashable: a compile-cache key).
+
+    Parameters
+    ----------
+    resolution : {"exact", "previous"}
+        How eq (25)'s edot_c is resolved (:mod:`vrs_symbolic.symbolic.smc`).
+    mapping : {"model", "direct", "swapped_tracks"}
+        Mapping of the switching term eq (26) (``swapped_tracks`` only demonstrates a wrong one).
+    omega_r : {"vrs", "heading_rate"}
+        Reference yaw rate: eq (12) (omega_r = omega_F) or the rate of th_r.
+    lookahead : {"dynamic", "static"}
+        Look-ahead distance of the VRS follower: eq (5) or ref. [19]'s constant.
+    reading : {"product", "reduction"}
+        Reading of eq (5) (READING.md).
+    controller : ModuleController
+        The module controller strategy (:class:`PaperController` by default).
+    sign_width : float or None
+        None for the exact sgn of eqs (23)-(25); a width for the smooth surrogate tanh(x/w)
+        (the tuner's gradients only).
+    """
+
+    resolution: str = "exact"
+    mapping: str = "model"
+    omega_r: str = "vrs"
+    lookahead: str = "dynamic"
+    reading: str = "product"
+    controller: ModuleController = field(default_factory=PaperController)
+    sign_width: float | None = None
+
+    def __post_init__(self) -> None:
+        _choice("resolution", self.resolution, RESOLUTIONS)
+        _choice("mapping", self.mapping, MAPPINGS)
+        _choice("omega_r", self.omega_r, OMEGA_R_MODES)
+        _choice("lookahead", self.lookahead, LOOKAHEAD_MODES)
+        _choice("reading", self.reading, LOOKAHEAD_READINGS)
+        if not isinstance(self.controller, ModuleController):
+            raise ParamError(f"controller: expected a ModuleController (e.g. PaperController()), got {self.controller!r}")
+        w = self.sign_width
+        if w is not None:
+            if isinstance(w, bool) or not isinstance(w, (int, float)) or not (math.isfinite(w) and w > 0):
+                raise ParamError(f"sign_width: expected None or a finite number > 0, got {w!r}")
+            object.__setattr__(self, "sign_width", float(w))
+
+    def replace(self, **changes) -> "LawOptions":
+        """A copy with some options changed (validated again)."""
+        import dataclasses
+
+        return dataclasses.replace(self, **changes)
+
+    def controller_function(self) -> ca.Function:
+        """The module controller's step Function for these options."""
+        return self.controller.step_function(self.resolution, self.mapping, self.sign_width)
+
+    def tag(self) -> str:
+        """A short, file-name-safe label of the module-loop options (for Function names)."""
+        parts = [self.controller.name, self.omega_r, self.resolution, self.mapping]
+        if isinstance(self.controller, IndividualPidController):
+            parts.append(f"d{self.controller.bearing_blend_m:g}".replace(".", "p"))
+        if self.sign_width is not None:
+            parts.append(f"w{self.sign_width:g}".replace(".", "p").replace("-", "m"))
+        return "_".join(parts)
+
+    def describe(self) -> str:
+        return (f"controller={self.controller.describe()} resolution={self.resolution} mapping={self.mapping} "
+                f"omega_r={self.omega_r} lookahead={self.lookahead} reading={self.reading}"
+                + ("" if self.sign_width is None else f" sign_width={self.sign_width:g}"))

@@ -1,0 +1,311 @@
+"""The closed loop, defined once: one control period of a module, of the formation, of the VRS.
+
+Everything that runs the coordinated-motion loop -- the simulator (mapped and module by module),
+the tuner (unrolled with ``mapaccum``, plus sensitivities), the C export's closed-loop parity --
+builds it from the Functions here, so the loop is wired in one place:
+
+* :func:`vrs_step_function` -- the VRS follower over one period: ``ppc_pid_step`` (eqs (3)-(6)
+  and the speed PID) then ``vrs_ode`` integrated with the commands held (zero-order hold);
+* :func:`tracking_period_function` -- one module's controller (the strategy of
+  :class:`~vrs_symbolic.symbolic.controllers.LawOptions`) then its plant ``module_ode``
+  (eqs (15)-(16)) over the period, torques held, RK4 at the plant rate as a loop;
+* :func:`module_period_function` -- ``module_reference`` (eqs (1)-(14), the admittance eqs
+  (9)-(10) included) followed by the tracking period: one period of one module, all state
+  explicit. It does not depend on the number of modules, so one compiled copy serves every
+  formation;
+* :func:`formation_step_function` -- the module period mapped over N modules;
+* :func:`reference_trajectory_function` -- the module references accumulated over K periods
+  (the tuner's data: they do not depend on the module gains);
+* the cost integrands of the tuner (:func:`guarded_loss`, :func:`stage_cost_terms`,
+  :func:`gauss_newton_residuals`, :func:`stage_cost_function`) as expressions beside the loop.
+
+Vectors are laid out by :mod:`vrs_symbolic.symbolic.layouts` and the parameter dataclasses.
+"""
+
+from __future__ import annotations
+
+import functools
+
+import casadi as ca
+
+from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
+from vrs_symbolic.symbolic import pursuit
+from vrs_symbolic.symbolic.controllers import LawOptions
+from vrs_symbolic.symbolic.frames import module_reference_function
+from vrs_symbolic.symbolic.layouts import (FORCE, MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, SPEED_PID_STATE,
+                                           TORQUES, VRS_STATE)
+from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
+
+__all__ = [
+    "V_HOLD",
+    "LOG_FIELDS",
+    "MODULE_PERIOD_INPUTS",
+    "MODULE_PERIOD_OUTPUTS",
+    "SHARED_INPUTS",
+    "LOSSES",
+    "ABS_SMOOTHING_M",
+    "plant_step_function",
+    "vrs_step_function",
+    "tracking_period_function",
+    "module_period_function",
+    "formation_step_function",
+    "reference_trajectory_function",
+    "position_error_squared",
+    "guarded_loss",
+    "stage_cost_terms",
+    "gauss_newton_residuals",
+    "stage_cost_function",
+]
+
+V_HOLD = 1e-3  # below this reference speed th_r is held (atan2(0, 0) undefined), m/s
+#: The per-period log of the module loop: name -> rows per module.
+LOG_FIELDS = {"q_r": 3, "V_r": 2, "e": 3, "V_c": 2, "s": 2, "tau": 2, "tau_cmd": 2}
+MODULE_PERIOD_INPUTS = ("X", "C", "R", "q_F", "V_F", "force", "noise", "slots", "gains", "model", "plant",
+                        "admittance", "dt")
+MODULE_PERIOD_OUTPUTS = ("X_next", "C_next", "R_next", *LOG_FIELDS)
+LOSSES = ("squared", "abs")
+ABS_SMOOTHING_M = 1e-3  # d of the smooth |e| of the "abs" loss, m
+
+
+@functools.lru_cache(maxsize=None)
+def plant_step_function(substeps: int) -> ca.Function:
+    """``plant_step(x[5], u[2], p[13], dt) -> x_next[5]``: eqs (15)-(16) over one period, torques held."""
+    return zoh_integrator_function(module_ode_function(), int(substeps), "plant_step")
+
+
+@functools.lru_cache(maxsize=None)
+def vrs_step_function(substeps: int) -> ca.Function:
+    """``vrs_closed_step``: ``ppc_pid_step`` followed by the VRS ODE over one period (ZOH).
+
+    Inputs ``x[4]`` (VRS state), ``target[2]``, ``s_remaining``, ``pid_state[2]``,
+    ``pursuit[n]``, ``dt``; outputs ``x_next``, ``pid_state_next``, ``accel``, ``delta``,
+    ``omega_F``, ``v_set``.
+    """
+    ppc = pursuit.ppc_pid_step_function()
+    zoh = zoh_integrator_function(pursuit.vrs_ode_function(), int(substeps), "vrs_zoh")
+    x, target, s_rem = VRS_STATE.sym(ca.MX), ca.MX.sym("target", 2), ca.MX.sym("s_remaining")
+    pid, p, dt = SPEED_PID_STATE.sym(ca.MX), ca.MX.sym("pursuit", PursuitGains.size()), ca.MX.sym("dt")
+    xs = VRS_STATE.unpack(x)
+    accel, delta, omega, v_set, pid_next, _ = ppc(xs.q, xs.v, target, s_rem, pid, p, dt)
+    x_next = zoh(x, ca.vertcat(accel, delta), dt)
+    return ca.Function(
+        "vrs_closed_step", [x, target, s_rem, pid, p, dt],
+        [x_next, pid_next, accel, delta, omega, v_set],
+        ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"],
+        ["x_next", "pid_state_next", "accel", "delta", "omega_F", "v_set"],
+    )
+
+
+def _check_substeps(substeps) -> int:
+    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
+        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+    return int(substeps)
+
+
+def _check_options(options) -> LawOptions:
+    if not isinstance(options, LawOptions):
+        raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
+    return options
+
+
+def tracking_period_function(options: LawOptions = LawOptions(), substeps: int = 100,
+                             controller: ca.Function | None = None) -> ca.Function:
+    """``tracking_period``: one module's controller and plant over one control period.
+
+    Inputs: ``X[5]`` plant state (:data:`PLANT_STATE`), ``C[n_c]`` controller state (the
+    strategy's ``state`` layout), ``q_r[3]``, ``V_r[2]`` (the module reference of this period),
+    ``noise[2]`` (added to the measured v, omega), ``gains[n_p]`` (the strategy's parameter
+    vector), ``model[13]`` (nominal, the controller's), ``plant[13]`` (the plant's), ``dt``.
+    Outputs: ``X_next``, ``C_next``, ``V_c``, ``e``, ``s``, ``tau``, ``tau_cmd``.
+
+    ``controller`` replaces the strategy's step Function by another of the same signature
+    (e.g. the generated C wrapped as a ``casadi.Callback``).
+    """
+    options, substeps = _check_options(options), _check_substeps(substeps)
+    if controller is None:
+        return _tracking_period(options, substeps)
+    return _build_tracking_period(options, substeps, controller)
+
+
+@functools.lru_cache(maxsize=None)
+def _tracking_period(options: LawOptions, substeps: int) -> ca.Function:
+    return _build_tracking_period(options, substeps, options.controller_function())
+
+
+def _build_tracking_period(options: LawOptions, substeps: int, ctrl: ca.Function) -> ca.Function:
+    plant = plant_step_function(substeps)
+    ctl = options.controller
+    X, C = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX)
+    q_r, V_r, noise = ca.MX.sym("q_r", 3), ca.MX.sym("V_r", 2), MEASUREMENT_NOISE.sym(ca.MX)
+    gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
+    plant_p, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("dt")
+    x = PLANT_STATE.unpack(X)
+    V_meas = x.V + noise  # what the controller measures
+    tau, C_next, V_c, e, s, tau_cmd = ctrl(x.q, V_meas, q_r, V_r, C, gains, model, dt)
+    X_next = plant(X, tau, plant_p, dt)
+    return ca.Function(
+        f"tracking_period_{options.tag()}_s{substeps}",
+        [X, C, q_r, V_r, noise, gains, model, plant_p, dt],
+        [X_next, C_next, V_c, e, s, tau, tau_cmd],
+        ["X", "C", "q_r", "V_r", "noise", "gains", "model", "plant", "dt"],
+        ["X_next", "C_next", "V_c", "e", "s", "tau", "tau_cmd"],
+    )
+
+
+def module_period_function(options: LawOptions = LawOptions(), substeps: int = 100,
+                           controller: ca.Function | None = None) -> ca.Function:
+    """``module_period``: one control period of one module, all state explicit.
+
+    Inputs (:data:`MODULE_PERIOD_INPUTS`): ``X[5]``, ``C[n_c]``, ``R[2]`` (reference state: held
+    th_r, admittance v_a), ``q_F[3]``, ``V_F[2]`` (VRS pose and (v_F, omega_F)), ``force[2]``
+    (F_ext, phi), ``noise[2]``, ``slots[2]`` (l_i, th_iF), ``gains[n_p]``, ``model[13]``,
+    ``plant[13]``, ``admittance[2]``, ``dt``.
+    Outputs (:data:`MODULE_PERIOD_OUTPUTS`): ``X_next``, ``C_next``, ``R_next`` and the log of
+    this period ``q_r``, ``V_r``, ``e``, ``V_c``, ``s``, ``tau``, ``tau_cmd``.
+    ``controller``: as for :func:`tracking_period_function`.
+    """
+    options, substeps = _check_options(options), _check_substeps(substeps)
+    if controller is None:
+        return _module_period(options, substeps)
+    return _build_module_period(options, substeps, tracking_period_function(options, substeps, controller))
+
+
+@functools.lru_cache(maxsize=None)
+def _module_period(options: LawOptions, substeps: int) -> ca.Function:
+    return _build_module_period(options, substeps, tracking_period_function(options, substeps))
+
+
+def _build_module_period(options: LawOptions, substeps: int, tracking: ca.Function) -> ca.Function:
+    ref = module_reference_function(options.omega_r)
+    ctl = options.controller
+    X, C, R = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX), REFERENCE_STATE.sym(ca.MX)
+    q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
+    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", 2)
+    gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
+    plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, adm, dt, V_HOLD)
+    X_next, C_next, V_c, e, s, tau, tau_cmd = tracking(X, C, q_r, V_r, noise, gains, model, plant_p, dt)
+    return ca.Function(
+        f"module_period_{options.tag()}_s{substeps}",
+        [X, C, R, q_F, V_F, force, noise, slot, gains, model, plant_p, adm, dt],
+        [X_next, C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd],
+        list(MODULE_PERIOD_INPUTS), list(MODULE_PERIOD_OUTPUTS),
+    )
+
+
+#: Inputs of the module period that every module of a formation shares (one column).
+SHARED_INPUTS = ("q_F", "V_F", "gains", "model", "admittance", "dt")
+
+
+def formation_step_function(n_modules: int, options: LawOptions = LawOptions(), substeps: int = 100,
+                            period: ca.Function | None = None) -> ca.Function:
+    """``formation_step``: :func:`module_period_function` mapped over ``n_modules`` modules.
+
+    The inputs of :data:`SHARED_INPUTS` (``q_F``, ``V_F``, ``gains``, ``model``,
+    ``admittance``, ``dt``) are one column shared by the modules; every other input and every
+    output has one column per module (``X[5xN]``, ``C[n_c x N]``, ``plant[13xN]`` ...).
+    ``period`` replaces the symbolic module period, e.g. by its compiled copy, so that one
+    compiled Function serves every formation size.
+    """
+    N = int(n_modules)
+    if isinstance(n_modules, bool) or N != n_modules or N < 1:
+        raise ValueError(f"n_modules: expected a positive integer, got {n_modules!r}")
+    period = module_period_function(options, substeps) if period is None else period
+    mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
+    ins = [ca.MX.sym(name, period.size1_in(i), 1 if name in SHARED_INPUTS else N)
+           for i, name in enumerate(MODULE_PERIOD_INPUTS)]
+    return ca.Function(f"formation_step_n{N}", ins, mapped(*ins), list(MODULE_PERIOD_INPUTS),
+                       list(MODULE_PERIOD_OUTPUTS))
+
+
+@functools.lru_cache(maxsize=None)
+def reference_trajectory_function(omega_r: str, n_modules: int, n_steps: int) -> ca.Function:
+    """``(R0[2N], q_F[3xK], V_F[2xK], slots[2xN], admittance, dt) -> (q_r[3NxK], V_r[2NxK])``.
+
+    ``module_reference`` (eqs (7)-(14)) mapped over the modules and accumulated over the
+    steps, with no coupling force: the module references of a run, exactly as the module
+    period computes them (they do not depend on the module gains).
+    """
+    N = int(n_modules)
+    refN = module_reference_function(omega_r).map(N)
+    R = ca.MX.sym("R", REFERENCE_STATE.size * N)
+    q_F, V_F, slots = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2), ca.MX.sym("slots", 2, N)
+    adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    no_force = ca.MX.zeros(FORCE.size, N)
+    q_r, V_r, R_next = refN(q_F, V_F, slots, no_force, ca.reshape(R, REFERENCE_STATE.size, N), adm, dt, V_HOLD)
+    step = ca.Function("reference_step", [R, q_F, V_F, slots, adm, dt], [ca.vec(R_next), ca.vec(q_r), ca.vec(V_r)])
+    acc = step.mapaccum("reference_trajectory", int(n_steps))
+    R0, qF, VF = ca.MX.sym("R0", REFERENCE_STATE.size * N), ca.MX.sym("q_F", 3, n_steps), ca.MX.sym("V_F", 2, n_steps)
+    _, qr, Vr = acc(R0, qF, VF, slots, adm, dt)
+    return ca.Function("reference_trajectory", [R0, qF, VF, slots, adm, dt], [qr, Vr],
+                       ["R0", "q_F", "V_F", "slots", "admittance", "dt"], ["q_r", "V_r"])
+
+
+# --------------------------------------------------------------------------------------------
+# cost integrands (the tuner's objective; module doc of vrs_symbolic.tune.objective)
+# --------------------------------------------------------------------------------------------
+
+
+def position_error_squared(X, q_r):
+    """(1 x N) |p_i - p_i^d|^2 at t_k from the plant states and the references (columns)."""
+    d = X[PLANT_STATE.slice("p"), :] - q_r[0:2, :]
+    return ca.sum1(d**2), d
+
+
+def guarded_loss(err2, error_cap, loss: str):
+    """rho(e) of the tuner and d rho / d(e^2), from e^2 (elementwise).
+
+    ``"squared"``: rho = c^2 log(1 + e^2/c^2); ``"abs"``: rho = c log(1 + |e|_d / c) with the
+    smooth |e|_d = sqrt(e^2 + d^2) - d, d = :data:`ABS_SMOOTHING_M`.
+    """
+    c = error_cap
+    if loss == "squared":
+        return c**2 * ca.log1p(err2 / c**2), 1 / (1 + err2 / c**2)
+    if loss == "abs":
+        root = ca.sqrt(err2 + ABS_SMOOTHING_M**2)
+        return c * ca.log1p((root - ABS_SMOOTHING_M) / c), 1 / (1 + (root - ABS_SMOOTHING_M) / c) / (2 * root)
+    raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
+
+
+def stage_cost_terms(rho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, n_modules: int):
+    """(3x1) the tracking, effort and rate terms of one control step (``loss_par = (c, w_effort, w_rate)``).
+
+    tracking = w mean_i rho_i; effort = w w_effort mean_i |tau_i|^2 / (2 tau_max^2);
+    rate = w_rate w_rate' mean_i |tau_i - tau_prev_i|^2 / (2 (tau_max dt)^2).
+    """
+    N = n_modules
+    w_eff, w_rt = loss_par[1], loss_par[2]
+    dtau = tau - tau_prev
+    return ca.vertcat(w * ca.sum2(rho) / N,
+                      w * w_eff * ca.sum2(ca.sum1(tau**2)) / (2 * tau_max**2 * N),
+                      w_rate * w_rt * ca.sum2(ca.sum1(dtau**2)) / (2 * (tau_max * dt) ** 2 * N))
+
+
+def gauss_newton_residuals(d, drho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, n_modules: int):
+    """Residuals r = (p - p^d, tau, tau - tau_prev) (6N) and weights W with dJ = r^T W dr."""
+    N = n_modules
+    w_eff, w_rt = loss_par[1], loss_par[2]
+    residual = ca.vec(ca.vertcat(d, tau, tau - tau_prev))
+    weight = ca.vec(ca.vertcat(ca.repmat(2 * w * drho / N, 2, 1),
+                               ca.repmat(w * w_eff / (tau_max**2 * N), 2, N),
+                               ca.repmat(w_rate * w_rt / ((tau_max * dt) ** 2 * N), 2, N)))
+    return residual, weight
+
+
+@functools.lru_cache(maxsize=None)
+def stage_cost_function(n_modules: int, loss: str) -> ca.Function:
+    """``stage_cost(X[5xN], q_r[3xN], tau[2xN], tau_prev[2xN], w, w_rate, loss_par[3], tau_max, dt) -> terms[3]``.
+
+    The cost integrand of one step as a Function, for evaluating the objective on a simulated
+    run (``vrs_symbolic.tune.objective.exact_case_cost``): the same expressions as the unrolled loop.
+    """
+    N = int(n_modules)
+    X, q_r = ca.SX.sym("X", PLANT_STATE.size, N), ca.SX.sym("q_r", 3, N)
+    tau, tau_prev = ca.SX.sym("tau", TORQUES.size, N), ca.SX.sym("tau_prev", TORQUES.size, N)
+    w, w_rate, loss_par, tau_max, dt = (ca.SX.sym("w"), ca.SX.sym("w_rate"), ca.SX.sym("loss_par", 3),
+                                        ca.SX.sym("tau_max"), ca.SX.sym("dt"))
+    err2, _ = position_error_squared(X, q_r)
+    rho, _ = guarded_loss(err2, loss_par[0], loss)
+    terms = stage_cost_terms(rho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
+    return ca.Function(f"stage_cost_n{N}_{loss}", [X, q_r, tau, tau_prev, w, w_rate, loss_par, tau_max, dt], [terms],
+                       ["X", "q_r", "tau", "tau_prev", "w", "w_rate", "loss_par", "tau_max", "dt"], ["terms"])
