@@ -38,9 +38,9 @@ TABLE_KEYS = (
 
 READINGS = (
     ("eq (5) look-ahead", "L_d = k_kappa (k_v v_F + L0) tanh(kappa)/kappa, clamped to [L_min, L_max] (READING.md default; `reading = \"reduction\"` is the alternative)", "symbolic/pursuit.py lookahead_distance"),
-    ("eq (5) curvature", "Menger curvature of the path points at s, s + h, s + 2h ahead of the projection, h = max(ds, 0.5 m)", "paths.py curvature_ahead"),
+    ("eq (5) curvature", "Menger curvature of the path points at s, s + h, s + 2h ahead of the projection, h = max(ds, 0.5 m)", "paths/geometry.py curvature_ahead"),
     ("eq (3) L_d", "the chord to the look-ahead point (equal to L_d when the point is at L_d; stays geometric when the VRS is farther than L_d from the path)", "symbolic/pursuit.py ppc_pid_step_function"),
-    ("look-ahead point", "last exit of the circle of radius L_d within s + 3 L_d (at sharp corners the first exit can lie behind the corner)", "paths.py lookahead_point"),
+    ("look-ahead point", "last exit of the circle of radius L_d within s + 3 L_d (at sharp corners the first exit can lie behind the corner)", "paths/geometry.py lookahead_point"),
     ("eq (6)", "v_F^d = max(v_min, v_max exp(-k_delta |delta_F|)), v_min = 0.5 m/s (not in the paper), capped near the end of an open path so that the VRS stops there", "symbolic/pursuit.py"),
     ("PID", "on e = v_F^d - v_F, output = VRS acceleration clamped to +-a_max, conditional-integration anti-windup; k_d = 0 (not given)", "symbolic/pursuit.py pid_speed_step"),
     ("eq (9)", "M_a dv_a/dt + B_a v_a = F_ext, one Euler step per control period (F_ext = 0 in every scenario here)", "symbolic/frames.py admittance_velocity"),

@@ -24,44 +24,36 @@ Conventions
   names the argument, the offending value and what was expected. NaN and infinity are
   rejected on input and never propagate silently.
 
-Path constructors: :meth:`Path.from_waypoints`, :meth:`Path.from_parametric`,
-:meth:`Path.from_csv` (plain waypoint files and the racetrack-database format) and
-:meth:`Path.from_spec` (a scenario TOML table, see :data:`PATH_KINDS`).
+Constructors here are the geometric ones, :meth:`Path.from_waypoints` and
+:meth:`Path.from_parametric`. :meth:`Path.from_csv`, :meth:`Path.save_csv` and
+:meth:`Path.from_spec` are thin delegates to :mod:`vrs_symbolic.paths.io` (waypoint files)
+and :mod:`vrs_symbolic.paths.builders` (the path kinds of the scenario tables).
 """
 
 from __future__ import annotations
 
 import bisect
 import math
-import numbers
-import os
-import pathlib
-import tempfile
-from fractions import Fraction
 from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from vrs_symbolic.paths._checks import (
+    PathError,
+    check_bool,
+    check_nonnegative,
+    check_point,
+    check_positive,
+    check_real,
+    check_str,
+)
+
 __all__ = [
     "PathError",
     "Path",
-    "PATH_KINDS",
     "menger_curvature",
+    "uniform_stations",
 ]
-
-#: The ``kind`` values understood by :meth:`Path.from_spec`.
-PATH_KINDS = ("paper32", "figure_eight", "line", "circle", "lemniscate", "csv")
-
-# Keys accepted by Path.from_spec, per kind (besides "kind", "ds" and "name").
-_SPEC_KEYS: dict[str, tuple[str, ...]] = {
-    "paper32": ("t_start", "t_end"),
-    "figure_eight": ("A", "a", "B", "b", "t_start", "t_end", "closed"),
-    "line": ("start", "heading", "length"),
-    "circle": ("center", "radius", "start_angle", "ccw", "laps", "closed"),
-    "lemniscate": ("a",),
-    "csv": ("file", "scale", "closed"),
-}
-_SPEC_COMMON_KEYS = ("kind", "ds", "name")
 
 # Parametric curves are sampled with max(_PARAM_MIN_SAMPLES, _PARAM_OVERSAMPLE * L / ds)
 # points before the arc-length resampling (chord sag ~ kappa (ds/20)^2 / 8, i.e. micrometres
@@ -69,69 +61,6 @@ _SPEC_COMMON_KEYS = ("kind", "ds", "name")
 _PARAM_MIN_SAMPLES = 2000
 _PARAM_OVERSAMPLE = 20
 _PARAM_MAX_SAMPLES = 4_000_000
-
-
-class PathError(ValueError):
-    """A path, a path argument or a path file is invalid."""
-
-
-# --------------------------------------------------------------------------------------
-# argument checks
-# --------------------------------------------------------------------------------------
-
-
-def _real(value: Any, name: str) -> float:
-    """``value`` as a finite float, else :class:`PathError` naming ``name``."""
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
-        raise PathError(f"{name}: expected a finite real number, got {value!r} ({type(value).__name__})")
-    x = float(value)
-    if not math.isfinite(x):
-        raise PathError(f"{name}: expected a finite real number, got {x!r}")
-    return x
-
-
-def _positive(value: Any, name: str) -> float:
-    x = _real(value, name)
-    if x <= 0.0:
-        raise PathError(f"{name}: expected a finite number > 0, got {x!r}")
-    return x
-
-
-def _nonnegative(value: Any, name: str) -> float:
-    x = _real(value, name)
-    if x < 0.0:
-        raise PathError(f"{name}: expected a finite number >= 0, got {x!r}")
-    return x
-
-
-def _bool(value: Any, name: str) -> bool:
-    if isinstance(value, (bool, np.bool_)):
-        return bool(value)
-    raise PathError(f"{name}: expected true or false, got {value!r} ({type(value).__name__})")
-
-
-def _name(value: Any, name: str = "name") -> str:
-    if not isinstance(value, str):
-        raise PathError(f"{name}: expected a string, got {value!r} ({type(value).__name__})")
-    return value
-
-
-def _point(p: Any, name: str = "p") -> tuple[float, float]:
-    """A planar point as two finite floats (fast path for tuples, lists and arrays)."""
-    try:
-        n = len(p)
-    except TypeError:
-        raise PathError(f"{name}: expected a point [x, y], got {p!r}") from None
-    if n != 2:
-        raise PathError(f"{name}: expected a point [x, y] of length 2, got length {n}: {p!r}")
-    try:
-        x = float(p[0])
-        y = float(p[1])
-    except (TypeError, ValueError):
-        raise PathError(f"{name}: expected a point [x, y] of two real numbers, got {p!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise PathError(f"{name}: expected finite coordinates, got [{x!r}, {y!r}]")
-    return x, y
 
 
 def menger_curvature(a: Any, b: Any, c: Any) -> float:
@@ -149,9 +78,9 @@ def menger_curvature(a: Any, b: Any, c: Any) -> float:
         radius of the circle through the points; ``0.0`` when they are collinear or two of
         them coincide.
     """
-    ax, ay = _point(a, "a")
-    bx, by = _point(b, "b")
-    cx, cy = _point(c, "c")
+    ax, ay = check_point(a, "a")
+    bx, by = check_point(b, "b")
+    cx, cy = check_point(c, "c")
     return _menger(ax, ay, bx, by, cx, cy)
 
 
@@ -171,6 +100,30 @@ def _menger(ax: float, ay: float, bx: float, by: float, cx: float, cy: float) ->
     return kappa
 
 
+def uniform_stations(length: float, ds: float) -> np.ndarray:
+    """Arc lengths ``0, ds, 2 ds, ...`` strictly below ``length``.
+
+    Parameters
+    ----------
+    length : float
+        Length of the curve (> 0, already checked).
+    ds : float
+        Spacing (> 0, already checked).
+
+    Returns
+    -------
+    ndarray, shape (k,)
+        ``k * ds`` for ``k = 0 .. floor(length / ds)``, without a last station closer than
+        ``1e-6 ds`` to ``length`` (it would duplicate the end point of an open path or the
+        first sample of a closed one); at least ``[0.0]``. Open paths append ``length``.
+    """
+    k_max = math.floor(length / ds)
+    rem = length - k_max * ds
+    if rem < 1e-6 * ds and k_max >= 1:  # the last sample would (numerically) sit on the end point
+        k_max -= 1
+    return np.arange(k_max + 1, dtype=float) * ds
+
+
 # --------------------------------------------------------------------------------------
 # the Path class
 # --------------------------------------------------------------------------------------
@@ -180,7 +133,8 @@ class Path:
     """Planar path as an arc-length-resampled polyline.
 
     Build paths with :meth:`from_waypoints`, :meth:`from_parametric`, :meth:`from_csv` or
-    :meth:`from_spec`; the constructor takes an already resampled polyline.
+    :meth:`from_spec` (the last two delegate to :mod:`vrs_symbolic.paths.io` and
+    :mod:`vrs_symbolic.paths.builders`); the constructor takes an already resampled polyline.
 
     Parameters
     ----------
@@ -228,9 +182,9 @@ class Path:
         name: str = "path",
         ds: float | None = None,
     ) -> None:
-        closed = _bool(closed, "closed")
-        name = _name(name)
-        length = _positive(length, "length")
+        closed = check_bool(closed, "closed")
+        name = check_str(name)
+        length = check_positive(length, "length")
         try:
             pts = np.array(points, dtype=float)
             sv = np.array(s, dtype=float)
@@ -267,7 +221,7 @@ class Path:
         else:
             length = float(sv[-1])
         spacing = np.append(steps, length - sv[-1]) if closed else steps
-        ds = float(spacing.max()) if ds is None else _positive(ds, "ds")
+        ds = float(spacing.max()) if ds is None else check_positive(ds, "ds")
 
         pts.setflags(write=False)
         sv.setflags(write=False)
@@ -470,10 +424,10 @@ class Path:
             than two distinct waypoints; zero length; ``ds`` or ``scale`` not finite and
             positive; ``ds`` too large for a closed path (fewer than 3 samples).
         """
-        closed = _bool(closed, "closed")
-        scale = _positive(scale, "scale")
-        ds = _positive(ds, "ds")
-        name = _name(name)
+        closed = check_bool(closed, "closed")
+        scale = check_positive(scale, "scale")
+        ds = check_positive(ds, "ds")
+        name = check_str(name)
         try:
             arr = np.array(xy, dtype=float)
         except (TypeError, ValueError) as exc:
@@ -508,11 +462,7 @@ class Path:
         total = float(cum[-1])
         if not total > 0.0:  # pragma: no cover - guarded above
             raise PathError("xy: the path has zero length")
-        k_max = math.floor(total / ds)
-        rem = total - k_max * ds
-        if rem < 1e-6 * ds and k_max >= 1:  # the last sample would (numerically) sit on the end point
-            k_max -= 1
-        s_new = np.arange(k_max + 1, dtype=float) * ds
+        s_new = uniform_stations(total, ds)
         if not closed:
             s_new = np.append(s_new, total)
         elif s_new.size < 3:
@@ -567,13 +517,13 @@ class Path:
             raise PathError(f"fx: expected a callable of a numpy array t, got {fx!r}")
         if not callable(fy):
             raise PathError(f"fy: expected a callable of a numpy array t, got {fy!r}")
-        t0 = _real(t0, "t0")
-        t1 = _real(t1, "t1")
+        t0 = check_real(t0, "t0")
+        t1 = check_real(t1, "t1")
         if not t1 > t0:
             raise PathError(f"t1: expected t1 > t0 = {t0!r}, got {t1!r}")
-        ds = _positive(ds, "ds")
-        closed = _bool(closed, "closed")
-        name = _name(name)
+        ds = check_positive(ds, "ds")
+        closed = check_bool(closed, "closed")
+        name = check_str(name)
 
         def evaluate(n: int) -> np.ndarray:
             t = np.linspace(t0, t1, n)
@@ -609,266 +559,28 @@ class Path:
         ds: float = 0.25,
         name: str | None = None,
     ) -> "Path":
-        """Path from a waypoint CSV file.
+        """Path from a waypoint CSV file; see :func:`vrs_symbolic.paths.io.read_csv`.
 
-        Parameters
-        ----------
-        file : str, os.PathLike or text stream
-            Rows of two or more columns; the first two are x and y in metres (further
-            columns, e.g. the track widths of the racetrack database, are ignored). Fields
-            are separated by commas, semicolons or whitespace. Lines starting with ``#``
-            (e.g. the racetrack-database header ``# x_m,y_m,w_tr_right_m,w_tr_left_m``)
-            and blank lines are ignored anywhere; one non-numeric header line (e.g.
-            ``x,y``) may precede the data.
-        scale : float, default 1.0
-            Factor applied to the coordinates.
-        closed : bool, default False
-            Close the loop (racetracks).
-        ds : float, default 0.25
-            Arc-length spacing of the samples.
-        name : str, optional
-            Default: the file name without extension.
-
-        Returns
-        -------
-        Path
-
-        Raises
-        ------
-        PathError
-            Missing or unreadable file (its path is named); a non-numeric row after the
-            data started, a second header line, a row with fewer than two columns or a
-            NaN/inf coordinate (file, 1-based line number and the text are named); no data
-            rows; and everything :meth:`from_waypoints` rejects.
+        Plain ``x,y`` files and the racetrack-database format
+        (``# x_m,y_m,w_tr_right_m,w_tr_left_m``) are read; ``scale``, ``closed``, ``ds`` and
+        ``name`` are those of :meth:`from_waypoints` (``name`` defaults to the file stem).
         """
-        if hasattr(file, "read"):
-            label = str(getattr(file, "name", "<stream>"))
-            try:
-                text = file.read()
-            except OSError as exc:
-                raise PathError(f"{label}: cannot read the waypoint file: {exc}") from None
-            if isinstance(text, bytes):
-                text = text.decode("utf-8-sig")
-        else:
-            if not isinstance(file, (str, os.PathLike)):
-                raise PathError(f"file: expected a path or a text stream, got {file!r}")
-            fpath = pathlib.Path(file)
-            label = str(fpath)
-            if not fpath.is_file():
-                raise PathError(f"{label}: waypoint file not found" if not fpath.exists() else f"{label}: not a file")
-            try:
-                text = fpath.read_text(encoding="utf-8-sig")
-            except (OSError, UnicodeDecodeError) as exc:
-                raise PathError(f"{label}: cannot read the waypoint file: {exc}") from None
-        if name is None:
-            name = pathlib.Path(label).stem or "csv"
-        rows: list[tuple[float, float]] = []
-        header_seen = False
-        for lineno, raw in enumerate(text.splitlines(), start=1):
-            line = raw.strip()
-            if not line or line.startswith("#"):
-                continue
-            if "," in line:
-                fields = line.split(",")
-            elif ";" in line:
-                fields = line.split(";")
-            else:
-                fields = line.split()
-            fields = [f.strip() for f in fields]
-            while fields and not fields[-1]:  # a trailing delimiter
-                fields.pop()
-            try:
-                x = float(fields[0]) if fields else None
-                y = float(fields[1]) if len(fields) > 1 else None
-                numeric = True
-            except ValueError:
-                numeric = False
-            if not numeric:
-                if not rows and not header_seen:
-                    header_seen = True
-                    continue
-                where = "after the data started" if rows else "(only one header line is allowed before the data)"
-                raise PathError(f"{label}, line {lineno}: non-numeric row {where}: {raw.strip()!r}")
-            if y is None:
-                raise PathError(
-                    f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {raw.strip()!r}"
-                )
-            if not (math.isfinite(x) and math.isfinite(y)):
-                raise PathError(f"{label}, line {lineno}: waypoint is not finite (NaN or inf): {raw.strip()!r}")
-            rows.append((x, y))
-        if not rows:
-            raise PathError(f"{label}: no waypoint rows found")
-        if len(rows) < 2:
-            raise PathError(f"{label}: a path needs at least two distinct waypoints, got 1 row")
-        try:
-            return cls.from_waypoints(rows, closed=closed, scale=scale, ds=ds, name=name)
-        except PathError as exc:
-            raise PathError(f"{label}: {exc}") from None
+        # imported here: io builds paths with Path.from_waypoints, so it imports this module
+        from vrs_symbolic.paths.io import read_csv
+
+        return read_csv(file, scale=scale, closed=closed, ds=ds, name=name)
 
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any], *, base_dir: Any = None) -> "Path":
-        """Path from a scenario TOML table.
+        """Path from a scenario TOML table; see :func:`vrs_symbolic.paths.builders.build_path`.
 
-        Parameters
-        ----------
-        spec : mapping
-            ``spec["kind"]`` is one of :data:`PATH_KINDS`; every kind accepts ``ds``
-            (default 0.25) and ``name`` (default: the kind):
-
-            * ``paper32``: ``x = t, y = (t/2) sin(t/10)`` (eq. (32)); ``t_start``
-              (default 0), ``t_end`` (required). Open.
-            * ``figure_eight``: ``x = A sin(a t), y = B sin(b t)``; ``A = 50, a = 0.05,
-              B = 20, b = 0.1, t_start = 0, t_end = t_start + 2 pi / a`` by default.
-              ``closed`` defaults to whether ``t_end - t_start`` is a whole number of
-              common periods of x and y.
-            * ``line``: ``start = [x, y]`` (default ``[0, 0]``), ``heading`` (rad, default
-              0), ``length`` (required). Open.
-            * ``circle``: ``center = [x, y]`` (default ``[0, 0]``), ``radius`` (required),
-              ``start_angle`` (rad, default 0), ``ccw`` (default true), ``laps`` (default
-              1); ``closed`` defaults to whether ``laps`` is a whole number. The samples
-              lie exactly on the circle.
-            * ``lemniscate``: Bernoulli lemniscate ``x = a cos t / (1 + sin^2 t),
-              y = a sin t cos t / (1 + sin^2 t)``, ``a`` default 20. Closed.
-            * ``csv``: ``file`` (required, relative to ``base_dir``), ``scale`` (default
-              1), ``closed`` (default false); see :meth:`from_csv`.
-        base_dir : str or os.PathLike, optional
-            Folder that relative ``csv`` file names are resolved against (default: the
-            current directory).
-
-        Returns
-        -------
-        Path
-
-        Raises
-        ------
-        PathError
-            Unknown kind (the known kinds are listed), unknown key (the accepted keys are
-            listed), missing required key (named) or an invalid value.
+        ``spec["kind"]`` is one of :data:`vrs_symbolic.paths.PATH_KINDS`; relative ``csv``
+        file names are resolved against ``base_dir`` (default: the current directory).
         """
-        if not isinstance(spec, Mapping):
-            raise PathError(f"path spec: expected a table (mapping), got {type(spec).__name__}: {spec!r}")
-        if "kind" not in spec:
-            raise PathError(f"path spec: missing required key 'kind' (one of {', '.join(PATH_KINDS)})")
-        kind = spec["kind"]
-        if kind not in _SPEC_KEYS:
-            raise PathError(f"path spec: unknown kind {kind!r}; known kinds: {', '.join(PATH_KINDS)}")
-        allowed = _SPEC_COMMON_KEYS + _SPEC_KEYS[kind]
-        unknown = [k for k in spec if k not in allowed]
-        if unknown:
-            raise PathError(
-                f"path spec (kind {kind!r}): unknown key(s) {unknown}; accepted keys: {', '.join(allowed)}"
-            )
+        # imported here: the builders construct Path objects, so they import this module
+        from vrs_symbolic.paths.builders import build_path
 
-        def key(k: str) -> str:
-            return f"path spec (kind {kind!r}) key {k!r}"
-
-        def req(k: str) -> Any:
-            if k not in spec:
-                raise PathError(f"path spec (kind {kind!r}): missing required key {k!r}")
-            return spec[k]
-
-        def num(k: str, default: float | None = None) -> float:
-            return _real(req(k) if default is None else spec.get(k, default), key(k))
-
-        def pos(k: str, default: float | None = None) -> float:
-            return _positive(req(k) if default is None else spec.get(k, default), key(k))
-
-        def vec2(k: str, default: tuple[float, float]) -> tuple[float, float]:
-            v = spec.get(k, default)
-            if isinstance(v, (str, bytes)) or not hasattr(v, "__len__") or len(v) != 2:
-                raise PathError(f"{key(k)}: expected [x, y], got {v!r}")
-            return _real(v[0], key(k) + "[0]"), _real(v[1], key(k) + "[1]")
-
-        ds = pos("ds", 0.25)
-        name = _name(spec.get("name", kind), key("name"))
-
-        if kind == "paper32":
-            t0 = num("t_start", 0.0)
-            t1 = num("t_end")
-            if not t1 > t0:
-                raise PathError(f"{key('t_end')}: expected t_end > t_start = {t0!r}, got {t1!r}")
-            return cls.from_parametric(lambda t: t, lambda t: 0.5 * t * np.sin(t / 10.0), t0, t1, ds=ds, name=name)
-
-        if kind == "figure_eight":
-            A, B = num("A", 50.0), num("B", 20.0)
-            a, b = pos("a", 0.05), pos("b", 0.1)
-            if A == 0.0 or B == 0.0:
-                raise PathError(f"path spec (kind 'figure_eight'): expected A != 0 and B != 0, got A={A!r}, B={B!r}")
-            t0 = num("t_start", 0.0)
-            t1 = num("t_end", t0 + 2.0 * math.pi / a)
-            if not t1 > t0:
-                raise PathError(f"{key('t_end')}: expected t_end > t_start = {t0!r}, got {t1!r}")
-            if "closed" in spec:
-                closed = _bool(spec["closed"], key("closed"))
-            else:
-                closed = False
-                ratio = Fraction(a / b).limit_denominator(1000)
-                if abs(float(ratio) - a / b) <= 1e-12 * (a / b):
-                    period = 2.0 * math.pi * ratio.numerator / a  # common period of x and y
-                    laps = (t1 - t0) / period
-                    closed = round(laps) >= 1 and abs(laps - round(laps)) <= 1e-9
-            return cls.from_parametric(
-                lambda t: A * np.sin(a * t), lambda t: B * np.sin(b * t), t0, t1, ds=ds, name=name, closed=closed
-            )
-
-        if kind == "line":
-            x0, y0 = vec2("start", (0.0, 0.0))
-            heading = num("heading", 0.0)
-            length = pos("length")
-            k_max = math.floor(length / ds)
-            if length - k_max * ds < 1e-6 * ds and k_max >= 1:
-                k_max -= 1
-            s = np.append(np.arange(k_max + 1, dtype=float) * ds, length)
-            pts = np.column_stack([x0 + s * math.cos(heading), y0 + s * math.sin(heading)])
-            return cls(pts, s, length, closed=False, name=name, ds=ds)
-
-        if kind == "circle":
-            cx, cy = vec2("center", (0.0, 0.0))
-            R = pos("radius")
-            th0 = num("start_angle", 0.0)
-            ccw = _bool(spec.get("ccw", True), key("ccw"))
-            laps = pos("laps", 1.0)
-            if "closed" in spec:
-                closed = _bool(spec["closed"], key("closed"))
-            else:
-                closed = abs(laps - round(laps)) <= 1e-12
-            length = 2.0 * math.pi * R * laps
-            k_max = math.floor(length / ds)
-            if length - k_max * ds < 1e-6 * ds and k_max >= 1:
-                k_max -= 1
-            s = np.arange(k_max + 1, dtype=float) * ds
-            if not closed:
-                s = np.append(s, length)
-            elif s.size < 3:
-                raise PathError(
-                    f"{key('ds')}: {ds!r} is too large for a circle of length {length:.6g}: "
-                    f"expected ds <= length / 3 = {length / 3:.6g}"
-                )
-            th = th0 + (1.0 if ccw else -1.0) * s / R
-            pts = np.column_stack([cx + R * np.cos(th), cy + R * np.sin(th)])
-            return cls(pts, s, length, closed=closed, name=name, ds=ds)
-
-        if kind == "lemniscate":
-            a = pos("a", 20.0)
-
-            def lx(t: np.ndarray) -> np.ndarray:
-                return a * np.cos(t) / (1.0 + np.sin(t) ** 2)
-
-            def ly(t: np.ndarray) -> np.ndarray:
-                return a * np.sin(t) * np.cos(t) / (1.0 + np.sin(t) ** 2)
-
-            return cls.from_parametric(lx, ly, 0.0, 2.0 * math.pi, ds=ds, name=name, closed=True)
-
-        # kind == "csv"
-        file = req("file")
-        if not isinstance(file, (str, os.PathLike)):
-            raise PathError(f"{key('file')}: expected a file name, got {file!r}")
-        fpath = pathlib.Path(file)
-        if not fpath.is_absolute() and base_dir is not None:
-            fpath = pathlib.Path(base_dir) / fpath
-        scale = pos("scale", 1.0)
-        closed = _bool(spec.get("closed", False), key("closed"))
-        return cls.from_csv(fpath, scale=scale, closed=closed, ds=ds, name=name if "name" in spec else fpath.stem)
+        return build_path(spec, base_dir=base_dir)
 
     # ---------------------------------------------------------------- queries
     def point_at(self, s: Any) -> np.ndarray:
@@ -891,7 +603,7 @@ class Path:
             if bad.size:
                 raise PathError(f"s[{bad[0]}]: expected a finite arc length, got {sv[bad[0]]!r}")
             return self._points_at(sv)
-        x, y = self._xy(_real(s, "s"))
+        x, y = self._xy(check_real(s, "s"))
         return np.array([x, y])
 
     def tangent_at(self, s: Any) -> np.ndarray:
@@ -904,7 +616,7 @@ class Path:
         -------
         ndarray, shape (2,)
         """
-        loc, _ = self._wrap(_real(s, "s"))
+        loc, _ = self._wrap(check_real(s, "s"))
         return self._tang[self._seg_index(loc)].copy()
 
     def heading_at(self, s: Any) -> float:
@@ -914,7 +626,7 @@ class Path:
 
     def remaining(self, s: Any) -> float:
         """Path length left after arc length ``s``: ``max(length - s, 0)``; ``inf`` if closed."""
-        s = _real(s, "s")
+        s = check_real(s, "s")
         if self._closed:
             return math.inf
         return max(self._length - s, 0.0)
@@ -938,34 +650,18 @@ class Path:
 
     def resampled(self, ds: float) -> "Path":
         """The same path resampled at spacing ``ds`` (along the current polyline)."""
-        ds = _positive(ds, "ds")
+        ds = check_positive(ds, "ds")
         return Path.from_waypoints(self._points, closed=self._closed, ds=ds, name=self._name)
 
     def save_csv(self, file: Any) -> None:
         """Write the samples as ``x_m,y_m`` rows (loadable by :meth:`from_csv`).
 
-        The file is written atomically (temporary file in the same folder, then
-        :func:`os.replace`); missing parent folders are created.
+        Atomic (temporary file, then rename; missing parent folders are created), see
+        :func:`vrs_symbolic.paths.io.save_csv`.
         """
-        if not isinstance(file, (str, os.PathLike)):
-            raise PathError(f"file: expected a file name, got {file!r}")
-        target = pathlib.Path(file)
-        target.parent.mkdir(parents=True, exist_ok=True)
-        lines = [f"# x_m,y_m  path {self._name!r}, {'closed' if self._closed else 'open'}, length {self._length!r} m"]
-        lines += [f"{x!r},{y!r}" for x, y in self._points.tolist()]
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-        try:
-            with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as fh:
-                fh.write("\n".join(lines) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.replace(tmp, target)
-        except BaseException:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
-            raise
+        from vrs_symbolic.paths.io import save_csv  # here: io imports this module
+
+        save_csv(self, file)
 
     def curvature_ahead(self, s: Any, *, spacing: Any = None) -> float:
         """Menger curvature of the path points at ``s``, ``s + h`` and ``s + 2 h``.
@@ -992,8 +688,8 @@ class Path:
         different fractions of their chords (a shorter last or closing segment, ``h`` not
         a multiple of ``ds``) the relative error is up to about ``ds^2 / (4 h^2)``.
         """
-        s = _real(s, "s")
-        h = max(self._ds, 0.5) if spacing is None else _positive(spacing, "spacing")
+        s = check_real(s, "s")
+        h = max(self._ds, 0.5) if spacing is None else check_positive(spacing, "spacing")
         if not self._closed:
             L = self._length
             if 2.0 * h > L:
@@ -1043,14 +739,14 @@ class Path:
             ``-distance`` when right; 0 when ``p`` is on the path or on the straight
             extension of an end segment of an open path (neither left nor right).
         """
-        px, py = _point(p)
+        px, py = check_point(p)
         if s_prev is None:
             j_lo, j_hi, off = 0, self._m - 1, 0.0
             lo = hi = None
         else:
-            sp = _real(s_prev, "s_prev")
-            back = _nonnegative(window_back, "window_back")
-            ahead = max(10.0, 40.0 * self._ds) if window_ahead is None else _positive(window_ahead, "window_ahead")
+            sp = check_real(s_prev, "s_prev")
+            back = check_nonnegative(window_back, "window_back")
+            ahead = max(10.0, 40.0 * self._ds) if window_ahead is None else check_positive(window_ahead, "window_ahead")
             L = self._length
             if self._closed:
                 s_lo = sp - back
@@ -1132,9 +828,9 @@ class Path:
           ``s_proj + L_d`` (clamped to ``length`` on open paths), which is then not at
           distance ``L_d`` from ``p``.
         """
-        L_d = _positive(L_d, "L_d")
-        px, py = _point(p)
-        s_proj = _real(s_proj, "s_proj")
+        L_d = check_positive(L_d, "L_d")
+        px, py = check_point(p)
+        s_proj = check_real(s_proj, "s_proj")
         L2 = L_d * L_d
         lo, off = self._wrap(s_proj)
         if not self._closed:
