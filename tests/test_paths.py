@@ -13,6 +13,9 @@ from hypothesis import strategies as st
 from scipy.integrate import quad
 
 from vrs_symbolic.paths import PATH_KINDS, Path, PathError, menger_curvature
+from vrs_symbolic.paths import builders as path_builders
+from vrs_symbolic.paths import geometry as path_geometry
+from vrs_symbolic.paths import io as path_io
 
 DATA = FsPath(__file__).parent / "data"
 
@@ -694,3 +697,217 @@ def test_property_global_projection_is_nearest(pts, q):
     d_ref = np.min(np.linalg.norm(dense - np.array(q), axis=1))
     assert d <= d_ref + 1e-9
     assert d >= d_ref - P.length / 20000
+
+
+# ----------------------------------------------------------------------------- package layout
+# one minimal table per kind; a kind added to the registry without an entry here fails below
+MINIMAL_SPECS = {
+    "paper32": {"kind": "paper32", "t_end": 50.0},
+    "figure_eight": {"kind": "figure_eight"},
+    "line": {"kind": "line", "length": 12.0},
+    "circle": {"kind": "circle", "radius": 3.0},
+    "lemniscate": {"kind": "lemniscate"},
+    "csv": {"kind": "csv", "file": "track.csv"},
+}
+
+# the accepted keys per kind before the registry replaced the if-ladder (messages unchanged)
+KEYS_BEFORE_THE_REGISTRY = {
+    "paper32": ("t_start", "t_end"),
+    "figure_eight": ("A", "a", "B", "b", "t_start", "t_end", "closed"),
+    "line": ("start", "heading", "length"),
+    "circle": ("center", "radius", "start_angle", "ccw", "laps", "closed"),
+    "lemniscate": ("a",),
+    "csv": ("file", "scale", "closed"),
+}
+
+
+@pytest.fixture
+def track_dir(tmp_path):
+    (tmp_path / "track.csv").write_text("x,y\n0,0\n10,0\n10,10\n")
+    return tmp_path
+
+
+def test_public_names_import_from_the_package_and_their_modules():
+    import vrs_symbolic.paths as paths
+
+    assert paths.Path is path_geometry.Path
+    assert paths.PathError is path_geometry.PathError
+    assert paths.menger_curvature is path_geometry.menger_curvature
+    assert paths.PATH_KINDS is path_builders.PATH_KINDS
+    for name in paths.__all__:
+        assert hasattr(paths, name), name
+    assert issubclass(PathError, ValueError)
+
+
+def test_path_kinds_are_the_registry():
+    assert PATH_KINDS == tuple(path_builders.PATH_BUILDERS)
+    assert PATH_KINDS == ("paper32", "figure_eight", "line", "circle", "lemniscate", "csv")
+    assert set(MINIMAL_SPECS) == set(PATH_KINDS)
+    builds = [b.build for b in path_builders.PATH_BUILDERS.values()]
+    assert len(set(builds)) == len(builds)  # one builder function per kind
+    for kind, builder in path_builders.PATH_BUILDERS.items():
+        assert builder.kind == kind
+        assert builder.keys == KEYS_BEFORE_THE_REGISTRY[kind]
+
+
+@pytest.mark.parametrize("kind", PATH_KINDS)
+def test_each_kind_is_built_by_its_own_builder(kind, track_dir, monkeypatch):
+    calls = []
+    registry = path_builders.PATH_BUILDERS
+    for name, builder in list(registry.items()):
+
+        def spy(spec, _build=builder.build, _name=name):
+            calls.append((_name, spec.kind))
+            return _build(spec)
+
+        monkeypatch.setitem(registry, name, path_builders.PathBuilder(name, builder.keys, spy))
+    P = Path.from_spec(MINIMAL_SPECS[kind], base_dir=track_dir)
+    assert calls == [(kind, kind)]
+    assert isinstance(P, Path) and P.length > 0
+    # the classmethod and the registry function are the same thing
+    Q = path_builders.build_path(MINIMAL_SPECS[kind], base_dir=track_dir)
+    assert np.array_equal(P.points, Q.points) and np.array_equal(P.s, Q.s) and P.length == Q.length
+
+
+@pytest.mark.parametrize("kind", PATH_KINDS)
+def test_each_kind_rejects_an_unknown_key_naming_the_accepted_ones(kind, track_dir):
+    spec = {**MINIMAL_SPECS[kind], "bogus": 1}
+    accepted = ", ".join(("kind", "ds", "name") + KEYS_BEFORE_THE_REGISTRY[kind])
+    expected = f"path spec (kind {kind!r}): unknown key(s) ['bogus']; accepted keys: {accepted}"
+    with pytest.raises(PathError) as ei:
+        Path.from_spec(spec, base_dir=track_dir)
+    assert str(ei.value) == expected
+
+
+@pytest.mark.parametrize("kind", [["line"], {"k": 1}, None, 3])
+def test_a_kind_that_is_not_a_string_is_an_unknown_kind(kind):
+    with pytest.raises(PathError, match="unknown kind") as ei:
+        Path.from_spec({"kind": kind, "length": 3.0})
+    for k in PATH_KINDS:
+        assert k in str(ei.value)
+
+
+def test_registering_a_kind_twice_is_refused():
+    with pytest.raises(ValueError, match="'line'.*already registered"):
+        path_builders.path_kind("line", keys=())
+    with pytest.raises(TypeError, match="kind"):
+        path_builders.path_kind("", keys=())
+
+
+@pytest.mark.parametrize("kind", PATH_KINDS)
+def test_paths_of_every_kind_pickle(kind, track_dir):
+    P = Path.from_spec(MINIMAL_SPECS[kind], base_dir=track_dir)
+    Q = pickle.loads(pickle.dumps(P))
+    assert type(Q) is Path
+    assert np.array_equal(Q.points, P.points) and np.array_equal(Q.s, P.s)
+    assert (Q.length, Q.closed, Q.name, Q.ds) == (P.length, P.closed, P.name, P.ds)
+    p = P.point_at(0.3 * P.length) + 0.2
+    assert Q.project(p) == P.project(p)
+    s = P.project(p)[0]
+    assert Q.curvature_ahead(s) == P.curvature_ahead(s)
+    q1, s1 = P.lookahead_point(p, s, 1.5)
+    q2, s2 = Q.lookahead_point(p, s, 1.5)
+    assert np.array_equal(q1, q2) and s1 == s2
+
+
+# ----------------------------------------------------------------------------- CSV writing
+@pytest.mark.parametrize(
+    "spec",
+    [
+        {"kind": "paper32", "t_end": 30.0, "ds": 0.5},
+        {"kind": "circle", "radius": 4.0, "ds": 0.3},
+        {"kind": "line", "start": [1.0, -2.0], "heading": 0.7, "length": 9.1},
+    ],
+)
+def test_csv_written_then_read_back_round_trips(tmp_path, spec):
+    P = Path.from_spec(spec)
+    f = tmp_path / "rt.csv"
+    P.save_csv(f)
+    text = f.read_text()
+    assert text == path_io.csv_text(P)
+    assert text.startswith("# x_m,y_m")
+    # the rows are the samples bit for bit
+    assert np.array_equal(np.array(path_io.parse_waypoints(text, str(f))), P.points)
+    # read back as a path: the polyline of the samples, same closedness, same end points
+    Q = Path.from_csv(f, closed=P.closed, ds=P.ds)
+    assert Q.closed == P.closed and Q.name == "rt"
+    chords = np.hypot(*np.diff(np.vstack([P.points, P.points[:1]]) if P.closed else P.points, axis=0).T).sum()
+    assert Q.length == pytest.approx(chords, rel=1e-12)
+    assert np.array_equal(Q.points[0], P.points[0])
+    if not P.closed:
+        assert np.array_equal(Q.points[-1], P.points[-1])
+    if spec["kind"] == "line":  # collinear samples at k ds: read back at the same stations
+        np.testing.assert_allclose(Q.s, P.s, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(Q.points, P.points, rtol=0, atol=1e-12)
+    # and the module functions are what the methods call
+    g = tmp_path / "rt2.csv"
+    path_io.save_csv(P, g)
+    assert g.read_bytes() == f.read_bytes()
+    R = path_io.read_csv(g, closed=P.closed, ds=P.ds, name="rt")
+    assert np.array_equal(R.points, Q.points)
+
+
+def test_racetrack_database_file_round_trips_through_save_csv(tmp_path):
+    P = Path.from_csv(DATA / "racetrack_stadium.csv", closed=True, ds=0.5)
+    f = tmp_path / "stadium.csv"
+    P.save_csv(f)
+    assert np.array_equal(np.array(path_io.parse_waypoints(f.read_text())), P.points)
+
+
+def test_save_csv_argument_errors(tmp_path):
+    P = Path.from_spec({"kind": "line", "length": 3.0})
+    with pytest.raises(PathError, match="file: expected a file name"):
+        P.save_csv(3)
+    with pytest.raises(TypeError, match="path: expected a vrs_symbolic.paths.Path"):
+        path_io.save_csv("not a path", tmp_path / "x.csv")
+
+
+def _old_file(tmp_path):
+    f = tmp_path / "track.csv"
+    f.write_text("x,y\n0,0\n1,0\n")
+    return f
+
+
+def test_save_csv_failing_in_the_middle_of_the_write_leaves_the_old_file(tmp_path, monkeypatch):
+    f = _old_file(tmp_path)
+    before = f.read_bytes()
+    real_fdopen = path_io.os.fdopen
+
+    class HalfWriter:
+        """Writes half of what it is given, then fails like a full disk."""
+
+        def __init__(self, fh):
+            self.fh = fh
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.fh.close()
+            return False
+
+        def write(self, text):
+            self.fh.write(text[: len(text) // 2])
+            self.fh.flush()
+            raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(path_io.os, "fdopen", lambda *a, **k: HalfWriter(real_fdopen(*a, **k)))
+    P = Path.from_spec({"kind": "paper32", "t_end": 30.0})
+    with pytest.raises(OSError, match="No space left"):
+        P.save_csv(f)
+    assert f.read_bytes() == before  # not truncated, not half-written
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["track.csv"]  # temp file removed
+
+
+def test_save_csv_failing_at_the_rename_leaves_the_old_file(tmp_path, monkeypatch):
+    f = _old_file(tmp_path)
+    before = f.read_bytes()
+
+    def refuse(src, dst):
+        raise PermissionError(13, "Permission denied", str(dst))
+
+    monkeypatch.setattr(path_io.os, "replace", refuse)
+    with pytest.raises(PermissionError):
+        Path.from_spec({"kind": "line", "length": 3.0}).save_csv(f)
+    assert f.read_bytes() == before
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["track.csv"]
