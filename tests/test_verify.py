@@ -4,6 +4,10 @@ agrees with the analytic condition, the sampled-data map with an independent sim
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -13,6 +17,8 @@ from scipy.integrate import solve_ivp
 from vrs_symbolic import derive, verify as V
 from vrs_symbolic.params import GainSet, ModuleGains, ParamError, save_gains
 from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
+from vrs_symbolic.verify.sliding_mode import _smc_function
+from wrong_laws import WRONG_LAWS, kx_flipped
 
 PAPER = ModuleGains()
 SMALL_REGION = V.OperatingRegion(vr_max=4.0, e_xy_max=0.3, omega_r_max=0.5)
@@ -32,7 +38,7 @@ def _cli(argv, monkeypatch):
     lambda: derive.w1_dot_function(),
     lambda: V.sampled_step_function(),
     lambda: V.linearised_step_function(),
-    lambda: V._smc_function("model"),
+    lambda: _smc_function("model"),
 ])
 def test_column_evaluator_matches_casadi(build):
     f = build()
@@ -69,8 +75,8 @@ def test_semidefiniteness_is_detected():
     assert "e_y" in d["what_it_does_not_prove"]
 
 
-@pytest.mark.parametrize("law", ["kx_flipped", "ky_without_vr"])
-def test_wrong_named_laws_are_caught(law):
+@pytest.mark.parametrize("law", list(WRONG_LAWS.values()), ids=list(WRONG_LAWS))
+def test_wrong_laws_are_caught(law):
     c = V.continuous_check(PAPER, V.OperatingRegion(), law, n_samples=50_000)
     assert c["max_w1dot"] > 0.01 and c["fraction_positive"] > 0.01
     d = V.definiteness_analysis(PAPER, V.OperatingRegion(), law, sampled_max=c["max_w1dot"])
@@ -91,10 +97,33 @@ def test_wrong_law_hook_is_caught_by_verify():
 
 
 def test_flipped_kx_sign_is_caught_by_verify_also_at_the_rate():
-    r = V.verify(PAPER, region=SMALL_REGION, law="kx_flipped", n_samples=20_000, n_starts=4, trajectories=False)
+    r = V.verify(PAPER, region=SMALL_REGION, law=kx_flipped, n_samples=20_000, n_starts=4, trajectories=False)
     checks = {v["check"] for v in r.violations}
     assert {"continuous_w1dot", "discrete_stability"} <= checks
     assert r.discrete["max_stable"]["max_stable_vr_mps"] == 0.0  # e_x pole at 1 + K_x T > 1
+    assert r.law == "kx_flipped"
+
+
+def test_cli_offers_only_real_laws(monkeypatch, capsys):
+    """``vrs verify --law`` offers no deliberately wrong law, and every law it offers passes eq (19)."""
+    import argparse
+
+    parser = argparse.ArgumentParser()
+    V.add_arguments(parser)
+    (law_option,) = [a for a in parser._actions if "--law" in a.option_strings]
+    offered = set(law_option.choices)
+    assert offered == set(V.LAWS) and law_option.default in offered
+    assert not offered & set(WRONG_LAWS)
+    assert not {fn for fn in WRONG_LAWS.values()} & set(V.LAWS.values())
+    for name in offered:
+        c = V.continuous_check(PAPER, V.OperatingRegion(), name, n_samples=20_000)
+        assert c["max_w1dot"] <= V.W1DOT_TOL, name
+    with pytest.raises(ValueError, match="law: expected one of"):
+        V.resolve_law("kx_flipped")  # a wrong law has no name in the library
+    for name in WRONG_LAWS:
+        with pytest.raises(SystemExit) as stop:
+            _cli(["verify", "--law", name, "--samples", "10"], monkeypatch)
+        assert stop.value.code == 2 and "invalid choice" in capsys.readouterr().err
 
 
 # ---------------------------------------------------------------- bad input
@@ -132,6 +161,19 @@ def test_cli_bad_rate_and_speed(args, word, monkeypatch, capsys):
     assert _cli(["verify", *args, "--samples", "10"], monkeypatch) == 2
     err = capsys.readouterr().err
     assert word in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("call, word", [
+    (lambda: V.verify(PAPER, rate_hz=0.0, n_samples=10), "rate_hz"),
+    (lambda: V.verify(PAPER, substeps=0, n_samples=10), "substeps"),
+    (lambda: V.OperatingRegion(vr_max=-1.0), "region.vr_max"),
+    (lambda: V.spectral_radius(PAPER, float("nan"), [1.0]), "rate_hz"),
+    (lambda: V.linearised_step_function(substeps=2.5), "substeps"),
+])
+def test_library_errors_name_the_python_argument(call, word):
+    with pytest.raises(ValueError) as err:
+        call()
+    assert str(err.value).startswith(f"{word}: expected") and "--" not in str(err.value)
 
 
 # ---------------------------------------------------------------- at the control rate
@@ -293,3 +335,30 @@ def test_report_section_answers_for_logged_speeds():
     text = V.report_section(results, None, n_samples=5_000, n_starts=2, trajectories=False)
     assert "Fig. 9 at 10 Hz: **no**" in text and "Fig. 10 at 10 Hz: **yes**" in text
     assert "semi**-definite" in text
+
+
+# ---------------------------------------------------------------- one job per module
+
+# the child interpreter imports the same vrs_symbolic as this test (not another checkout's)
+_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
+    [str(Path(V.__file__).resolve().parents[2]), *filter(None, [os.environ.get("PYTHONPATH")])])}
+
+VERIFY_MODULES = ["evaluator", "inputs", "sampled_map", "continuous", "discrete", "sliding_mode", "checks",
+                  "results", "markdown", "command", "figure"]
+
+
+@pytest.mark.parametrize("name", VERIFY_MODULES)
+def test_each_module_imports_alone_and_only_the_figure_loads_matplotlib(name):
+    code = (f"import sys, vrs_symbolic.verify.{name}; "
+            "print(sorted(m for m in sys.modules if m == 'matplotlib' or m.startswith('matplotlib.')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=_ENV).stdout
+    assert (out.strip() != "[]") == (name == "figure"), out
+
+
+def test_package_keeps_every_name_and_loads_the_figure_on_demand():
+    code = ("import sys, vrs_symbolic.verify as V; assert 'matplotlib' not in sys.modules; "
+            "missing = [n for n in V.__all__ if n != 'write_region_figure' and not hasattr(V, n)]; "
+            "assert not missing, missing; "
+            "from vrs_symbolic.verify import write_region_figure; assert 'matplotlib' in sys.modules; "
+            "assert write_region_figure.__module__ == 'vrs_symbolic.verify.figure'")
+    subprocess.run([sys.executable, "-c", code], check=True, env=_ENV)

@@ -1,0 +1,203 @@
+"""Every check together: :func:`verify` runs them for a gain set and decides what is a violation.
+
+The checks themselves live by kind in :mod:`~vrs_symbolic.verify.continuous`,
+:mod:`~vrs_symbolic.verify.discrete` and :mod:`~vrs_symbolic.verify.sliding_mode`; this module
+applies the tolerances, words the violations and warnings, and gathers the answers in a
+:class:`~vrs_symbolic.verify.results.VerificationResult`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from vrs_symbolic.symbolic.smc import MAPPINGS
+from vrs_symbolic.verify.continuous import (
+    DEV_TOL,
+    W1DOT_TOL,
+    adversarial_search,
+    continuous_check,
+    definiteness_analysis,
+)
+from vrs_symbolic.verify.discrete import (
+    RHO_TOL,
+    analytic_straight_line_condition,
+    discrete_trajectory_check,
+    discrete_w1_step_check,
+    max_stable_reference_speed,
+    spectral_radius,
+)
+from vrs_symbolic.verify.inputs import (
+    POINT_NAMES,
+    OperatingRegion,
+    _positive_finite,
+    _positive_int,
+    check_kinematic_gains,
+    format_point,
+    resolve_gains,
+    resolve_law,
+)
+from vrs_symbolic.verify.results import VerificationResult
+from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS
+from vrs_symbolic.verify.sliding_mode import smc_check
+
+__all__ = ["verify"]
+
+
+def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None = None, law=None,
+           mapping: str = "model", n_samples: int = 10**6, n_starts: int = 64, seed: int = 0,
+           substeps: int = DEFAULT_SUBSTEPS, n_omega: int = 9, trajectories: bool = True,
+           figure_bins: int = 60) -> VerificationResult:
+    """Check the paper's stability claims for a gain set over an operating region.
+
+    Parameters
+    ----------
+    gains : GainSet, ModuleGains, gain-file name/path or None
+        Default the paper's gains (``gains/paper.toml``).
+    rate_hz : float
+        Control rate for the sampled-data checks (> 0).
+    region : OperatingRegion, optional
+        Default ``OperatingRegion(vr_max=gains.pursuit.v_max)``.
+    law : str or callable, optional
+        Kinematic law hook ``law(e, V_r, K_x, K_y, K_th) -> V_c`` or a name of
+        :data:`~vrs_symbolic.verify.inputs.LAWS`; default eq (21).
+    mapping : str
+        Switching-term mapping of eq (26) (``smc.MAPPINGS``).
+    n_samples : int
+        Continuous-time samples (>= 10^6 for the published check).
+    n_starts : int
+        Random ipopt starts (the best sampled point is added as one more start).
+    seed, substeps, n_omega, trajectories, figure_bins
+        Sampling seed; RK4 substeps per period; omega_r grid size of the discrete scan;
+        whether to iterate sampled trajectories; resolution of the figure's binned maps.
+
+    Returns
+    -------
+    VerificationResult
+
+    Raises
+    ------
+    ParamError, ValueError
+        Non-positive K_x, K_y or K_th; bad ``rate_hz``, ``region``, ``mapping``, ``n_samples``
+        or ``substeps`` (named in the message).
+    """
+    gs = resolve_gains(gains)
+    check_kinematic_gains(gs.module)
+    rate_hz = _positive_finite("rate_hz", rate_hz)
+    if mapping not in MAPPINGS:
+        raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
+    if int(n_samples) != n_samples or n_samples < 1:
+        raise ValueError(f"n_samples: expected a positive integer, got {n_samples!r}")
+    substeps = _positive_int("substeps", substeps)
+    region = OperatingRegion(vr_max=gs.pursuit.v_max) if region is None else region
+    fn, law_name = resolve_law(law)
+    g = gs.module
+    timings: dict[str, float] = {}
+    violations: list[dict] = []
+    warnings: list[str] = []
+
+    t = time.perf_counter()
+    cont = continuous_check(g, region, fn, n_samples=n_samples, seed=seed, bins=figure_bins)
+    timings["continuous_samples"] = time.perf_counter() - t
+    t = time.perf_counter()
+    extra = [[cont["where"][k] for k in POINT_NAMES]]
+    adv = adversarial_search(g, region, fn, n_starts=n_starts, seed=seed, extra_starts=extra)
+    timings["adversarial"] = time.perf_counter() - t
+    best = max(cont["max_w1dot"], adv["max_w1dot"])
+    t = time.perf_counter()
+    definite = definiteness_analysis(g, region, fn, sampled_max=best, seed=seed)
+    timings["definiteness"] = time.perf_counter() - t
+    if best > W1DOT_TOL:
+        where = adv["where"] if adv["max_w1dot"] >= cont["max_w1dot"] else cont["where"]
+        violations.append(dict(check="continuous_w1dot", value=best, where=where,
+                               message=f"W1dot reaches {best:.4g} > 0 at {format_point(where)} "
+                                       f"({100 * cont['fraction_positive']:.3g} % of samples positive)"))
+    if law_name == "paper" and cont["closed_form_max_rel_dev"] > DEV_TOL:
+        violations.append(dict(check="closed_form", value=cont["closed_form_max_abs_dev"],
+                               message=f"derived W1dot differs from eq (20) by {cont['closed_form_max_abs_dev']:.3g}"))
+
+    t = time.perf_counter()
+    analytic = analytic_straight_line_condition(g, rate_hz)
+    omegas = np.linspace(-region.omega_r_max, region.omega_r_max, n_omega if n_omega % 2 else n_omega + 1)
+    v_upper = max(2.0 * region.vr_max, 1.5 * analytic["vr_bound_mps"], 1.0)
+    max_stable = max_stable_reference_speed(g, rate_hz, omegas, fn, v_upper=v_upper, substeps=substeps)
+    straight = max_stable_reference_speed(g, rate_hz, [0.0], fn, v_upper=v_upper, substeps=substeps)
+    vr_grid = np.linspace(max(region.vr_min, 0.0), v_upper, 161)
+    vr_grid = vr_grid[vr_grid > 0]
+    rho_map = np.vstack([spectral_radius(g, rate_hz, vr_grid, w, fn, substeps) for w in omegas])
+    in_region = (vr_grid <= region.vr_max) & (vr_grid >= region.vr_min)
+    region_rho = rho_map[:, in_region]
+    # the region's own end points matter (the boundary may sit exactly at vr_max)
+    rho_end = spectral_radius(g, rate_hz, np.full(omegas.shape, region.vr_max), omegas, fn, substeps)
+    i_w, i_v = np.unravel_index(int(np.argmax(region_rho)), region_rho.shape) if region_rho.size else (0, 0)
+    region_max_rho = float(region_rho[i_w, i_v]) if region_rho.size else 0.0
+    region_max_at = dict(v_r=float(vr_grid[in_region][i_v]) if region_rho.size else None, omega_r=float(omegas[i_w]))
+    if float(rho_end.max()) >= region_max_rho:
+        region_max_rho = float(rho_end.max())
+        region_max_at = dict(v_r=region.vr_max, omega_r=float(omegas[int(np.argmax(rho_end))]))
+    w1_step = discrete_w1_step_check(g, region, rate_hz, fn, n_samples=200_000, seed=seed, substeps=substeps,
+                                     bins=figure_bins)
+    traj = (discrete_trajectory_check(g, region, rate_hz, fn, seed=seed, substeps=substeps) if trajectories else None)
+    timings["discrete"] = time.perf_counter() - t
+    curve_rows = [0, len(omegas) // 2, len(omegas) - 1]
+    discrete = dict(
+        analytic=analytic, max_stable=max_stable, straight=straight, region_max_rho=region_max_rho,
+        region_max_rho_at=region_max_at, substeps=int(substeps),
+        curve=dict(vr_mps=vr_grid[::4].tolist(), omega_r_radps=[float(omegas[i]) for i in curve_rows],
+                   spectral_radius=[rho_map[i, ::4].tolist() for i in curve_rows]),
+        w1_step={k: v for k, v in w1_step.items() if k != "binned_relative"}, trajectories=traj,
+    )
+    if region_max_rho >= 1.0 - RHO_TOL:
+        violations.append(dict(
+            check="discrete_stability", value=region_max_rho, where=region_max_at,
+            message=(f"at {rate_hz:g} Hz the linearised sampled loop is not asymptotically stable in the region: "
+                     f"spectral radius {region_max_rho:.6g} at v_r {region_max_at['v_r']:.4g} m/s, omega_r "
+                     f"{region_max_at['omega_r']:+.3g} rad/s; stable only for v_r < "
+                     f"{max_stable['max_stable_vr_mps']:.4g} m/s (region up to {region.vr_max:g})")))
+    if traj is not None and traj["fraction_failing"] > 0:
+        violations.append(dict(
+            check="discrete_trajectories", value=traj["fraction_failing"], where=traj["where"],
+            message=(f"at {rate_hz:g} Hz {100 * traj['fraction_failing']:.3g} % of sampled-data runs from the region end "
+                     f"with W1 larger than at the start after {traj['duration_s']:g} s (worst W1 ratio "
+                     f"{traj['max_w1_ratio']:.3g} from {format_point(traj['where'])}); failing runs from v_r = "
+                     f"{traj['min_failing_vr_mps']:.3g} m/s up")))
+    elif traj is not None and traj["fraction_not_converging"] > 0:
+        warnings.append(f"sampled-data trajectories: {100 * traj['fraction_not_converging']:.3g} % of runs from the region "
+                        f"did not shrink W1 by 10x in {traj['duration_s']:g} s (max W1 ratio {traj['max_w1_ratio']:.3g})")
+    if w1_step["fraction_increasing"] > 0:
+        warnings.append("W1 is not a Lyapunov function of the sampled loop: it grows over one period on "
+                        f"{100 * w1_step['fraction_increasing']:.3g} % of samples (largest relative growth "
+                        f"{w1_step['max_relative_increase']:.3g} at {format_point(w1_step['where_relative'])}); stability at "
+                        "the rate is decided by the spectral radius of the linearised one-period map")
+
+    t = time.perf_counter()
+    smc = smc_check(gs, region, mapping, seed=seed)
+    timings["smc"] = time.perf_counter() - t
+    for i, ch in enumerate(("v", "omega")):
+        value = smc["nominal_max_channel_outside_layer"][i]
+        if value is not None and value >= 0:
+            violations.append(dict(check="smc_reaching", value=value,
+                                   message=f"s_{ch} sdot_{ch} reaches {value:.4g} >= 0 outside the boundary layer on the "
+                                           f"nominal model (mapping {mapping!r})"))
+    if smc["nominal_max_s_sdot"] > 1e-9:
+        violations.append(dict(check="smc_l2dot", value=smc["nominal_max_s_sdot"],
+                               message=f"s^T sdot reaches {smc['nominal_max_s_sdot']:.4g} > 0 on the nominal model "
+                                       f"(mapping {mapping!r})"))
+    for i, ch in enumerate(("d_v [m/s^2]", "d_omega [rad/s^2]")):
+        if not smc["plant"]["within_tolerance"][i]:
+            warnings.append(f"configured plant mismatch {ch} up to {smc['plant']['max_abs_mismatch'][i]:.3g} exceeds what "
+                            f"gamma tolerates ({smc['max_mismatch_per_channel'][i]:.3g}): reaching fails on "
+                            f"{100 * smc['plant']['fraction_reaching_fails'][i]:.3g} % of samples outside the layer")
+    if smc["torque_saturated_fraction"] > 0:
+        warnings.append(f"{100 * smc['torque_saturated_fraction']:.3g} % of the sliding-mode samples need |tau| > tau_max "
+                        "(the reaching analysis assumes unsaturated torques)")
+    timings["total"] = sum(timings.values())
+    figure_data = dict(w1dot_binned=cont.get("binned"), w1_step_binned=w1_step.get("binned_relative"),
+                       vr_grid=vr_grid, omegas=omegas, rho_map=rho_map)
+    return VerificationResult(gains=gs, law=law_name, mapping=mapping, rate_hz=rate_hz, region=region,
+                              continuous={k: v for k, v in cont.items() if k != "binned"}, adversarial=adv,
+                              definiteness=definite, discrete=discrete, smc=smc, violations=violations,
+                              warnings=warnings, timings_s=timings, figure_data=figure_data)
+
+

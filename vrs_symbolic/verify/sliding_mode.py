@@ -1,0 +1,116 @@
+"""Checks of the sliding mode, eqs (22)-(27): reaching condition and tolerated model mismatch.
+
+s_i sdot_i on the nominal model outside the boundary layer, the largest acceleration-level
+model mismatch that gamma tolerates (confirmed on a sampled mismatch set) and the mismatch of
+the configured plant, all from the derived L2dot of :func:`vrs_symbolic.derive.derived_l2_dot`.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic import derive
+from vrs_symbolic.params import GainSet, ModelParams
+from vrs_symbolic.symbolic._util import unpack
+from vrs_symbolic.symbolic.module import velocity_dynamics
+from vrs_symbolic.symbolic.smc import MAPPINGS
+from vrs_symbolic.verify.evaluator import ColumnEvaluator
+from vrs_symbolic.verify.inputs import OperatingRegion
+
+__all__ = ["smc_check"]
+
+
+@functools.lru_cache(maxsize=8)
+def _smc_function(mapping: str) -> ca.Function:
+    ins, _, _, extra = derive.derived_l2_dot(mapping, with_mismatch=True)
+    s, s_dot, D, tau = extra["s"], extra["s_dot"], extra["D"], extra["tau"]
+    d = ins[-1]
+    products = s * s_dot
+    dprod_dd = ca.diag(ca.jacobian(products, d))
+    return ca.Function("smc_rates", ins, [s, s_dot, products, dprod_dd, D, tau],
+                       ["V", "V_c", "Vdot_c", "z", "gains", "model", "d"],
+                       ["s", "s_dot", "s_times_s_dot", "d_product_d_mismatch", "D", "tau"])
+
+
+@functools.lru_cache(maxsize=1)
+def _plant_mismatch_function() -> ca.Function:
+    V, tau = ca.SX.sym("V", 2), ca.SX.sym("tau", 2)
+    nominal, plant = ca.SX.sym("nominal", ModelParams.size()), ca.SX.sym("plant", ModelParams.size())
+    d = velocity_dynamics(V, tau, unpack(plant, ModelParams)) - velocity_dynamics(V, tau, unpack(nominal, ModelParams))
+    return ca.Function("plant_mismatch", [V, tau, nominal, plant], [d])  # eq (16), plant minus nominal
+
+
+def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *, n_samples: int = 200_000,
+              seed: int = 0) -> dict[str, Any]:
+    """Sliding-mode reaching condition and the model mismatch that gamma tolerates.
+
+    On the nominal model with tau = tau_eq + tau_sw (eqs (25)-(27)) and an additive acceleration
+    mismatch d (plant minus nominal acceleration), s_i sdot_i = D_i s_i (d_i - gamma sat(s_i)),
+    so outside the boundary layer each channel reaches it iff |d_i| < gamma (D_i > 0). The tool
+    computes, from the expressions, the smallest over samples of
+    -(s_i sdot_i at d = 0) / |d(s_i sdot_i)/d d_i| outside the layer: the tolerated |d_i|.
+
+    Returns
+    -------
+    dict
+        ``nominal_max_s_sdot`` (s^T sdot, all samples), ``nominal_max_channel_outside_layer``
+        (per channel), ``max_mismatch_per_channel`` (m/s^2, rad/s^2), ``max_mismatch`` (the
+        smaller), ``sampled_mismatch_ok`` / ``over_bound_violation_fraction`` (confirmation),
+        ``D_min``, ``z_bound`` (1/k_s1), ``plant`` (mismatch of the configured plant),
+        ``torque_saturated_fraction``.
+    """
+    if mapping not in MAPPINGS:
+        raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
+    g = gains.module
+    ev = ColumnEvaluator(_smc_function(mapping))
+    rng = np.random.default_rng(seed + 5)
+    n = int(n_samples)
+    V_c = np.vstack([rng.uniform(region.vr_min, region.vr_max, n), rng.uniform(-1, 1, n) * region.omega_r_max])
+    e_c = np.vstack([rng.uniform(-1, 1, n) * region.ec_v_max, rng.uniform(-1, 1, n) * region.ec_w_max])
+    V = V_c + e_c
+    Vdot_c = np.vstack([rng.uniform(-1, 1, n) * region.vdot_c_max, rng.uniform(-1, 1, n) * region.omegadot_c_max])
+    z = rng.uniform(-1, 1, (2, n)) * region.z_max
+    gv, mv = g.to_vector(), gains.model.to_vector()
+    zero = np.zeros(2)
+    s, s_dot, prod, dprod, D, tau = ev(V, V_c, Vdot_c, z, gv, mv, zero)
+    eps = np.array([g.eps_v, g.eps_w])[:, None]
+    outside = np.abs(s) > eps
+    total = prod.sum(axis=0)
+    nominal_max = float(total.max())
+    channel_max = [float(prod[i][outside[i]].max()) if outside[i].any() else None for i in range(2)]
+    bounds = []
+    for i in range(2):
+        mask = outside[i] & (D[i] > 0) & (np.abs(dprod[i]) > 0)
+        bounds.append(float(np.min(-prod[i][mask] / np.abs(dprod[i][mask]))) if mask.any() else 0.0)
+    bounds = [max(b, 0.0) for b in bounds]
+    # confirmation on a sampled mismatch set: |d_i| <= 0.98 bound, random signs, must keep s_i sdot_i < 0
+    d_in = rng.uniform(-0.98, 0.98, (2, n)) * np.array(bounds)[:, None]
+    _, _, prod_in, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_in)
+    ok = all(not outside[i].any() or float(prod_in[i][outside[i]].max()) < 0 for i in range(2))
+    # and just above it with the worst sign the condition fails somewhere (the bound is tight)
+    d_out = 1.02 * np.array(bounds)[:, None] * np.sign(s)
+    _, _, prod_out, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_out)
+    over = [float(np.mean(prod_out[i][outside[i]] > 0)) if outside[i].any() else 0.0 for i in range(2)]
+    # mismatch of the configured plant (mass, inertia, friction scales) for the same torques
+    plant_ev = ColumnEvaluator(_plant_mismatch_function())
+    (d_plant,) = plant_ev(V, tau, mv, gains.plant_model.to_vector())
+    _, _, prod_plant, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_plant)
+    plant_max = [float(np.max(np.abs(d_plant[i]))) for i in range(2)]
+    plant_fail = [float(np.mean(prod_plant[i][outside[i]] >= 0)) if outside[i].any() else 0.0 for i in range(2)]
+    saturated = float(np.mean(np.any(np.abs(tau) > gains.model.tau_max, axis=0)))
+    return dict(mapping=mapping, n_samples=n, nominal_max_s_sdot=nominal_max,
+                nominal_max_channel_outside_layer=channel_max,
+                max_mismatch_per_channel=bounds, max_mismatch=float(min(bounds)), gamma=g.gamma,
+                sampled_mismatch_ok=bool(ok), over_bound_violation_fraction=over,
+                D_min=float(D.min()), z_bound=(1.0 / g.k_s1) if g.k_s1 > 0 else None,
+                plant=dict(max_abs_mismatch=plant_max, within_tolerance=[plant_max[i] < bounds[i] for i in range(2)],
+                           fraction_reaching_fails=plant_fail,
+                           scales=dict(mass=gains.plant.mass_scale, inertia=gains.plant.inertia_scale,
+                                       friction=gains.plant.friction_scale)),
+                torque_saturated_fraction=saturated)
+
+
