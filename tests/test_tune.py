@@ -18,7 +18,7 @@ from vrs_symbolic.cli import main as vrs_main
 from vrs_symbolic.params import ModuleGains, load_gains
 from vrs_symbolic.tune import core
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, build_case, exact_case_cost
-from vrs_symbolic.tune.stability import JURY_LABELS, jury_margins, own_linearised_step_function, stability_constraints
+from vrs_symbolic.tune.stability import JURY_LABELS, jury_margins, linearised_step, stability_constraints
 from vrs_symbolic.tune.tuner import parse_bounds, parse_params, prepare_tuning
 
 # --------------------------------------------------------------------------------------------
@@ -160,19 +160,51 @@ def test_jury_margins_decide_schur_stability(coeffs):
 @given(st.floats(0.05, 8), st.floats(0.05, 8), st.floats(0.05, 8), st.floats(0.5, 20))
 def test_constraints_match_the_analytic_straight_line_condition(K_x, K_y, K_th, v):
     T = 0.1
-    A_d = np.array(own_linearised_step_function()([v, 0.0], [K_x, K_y, K_th], T))
+    A_fn, _ = linearised_step()
+    A_d = np.array(A_fn([v, 0.0], [K_x, K_y, K_th], T))
     stable = (K_x * T < 2) and (v * T < min(2 * K_th / K_y, 2 / K_th))
     margins = jury_margins(A_d)
     if min(abs(v * T - 2 * K_th / K_y), abs(v * T - 2 / K_th), abs(K_x * T - 2)) > 1e-3:
         assert bool(np.all(margins > 0)) == stable
 
 
-def test_own_linearisation_matches_verify():
-    verify = pytest.importorskip("vrs_symbolic.verify")
-    f_v = verify.linearised_step_function()
-    f_o = own_linearised_step_function()
+def _pose_based_linearised_step(substeps: int = 10) -> ca.Function:
+    """An independent construction of the linearised one-period map, as a reference.
+
+    Not the derived error model of the library's map: the module at the origin, the reference
+    pose q_r = e (so that ``pose_error(q, q_r) = e``), the law eq (21) evaluated once and held
+    (ZOH), both unicycles (eq (15)) integrated over T with RK4 substeps, the error eq (17) at
+    the end, and its Jacobian at e = 0.
+    """
+    from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
+    from vrs_symbolic.symbolic.module import kinematics, rk4_step_function
+
+    q, V = ca.SX.sym("q", 3), ca.SX.sym("V", 2)
+    rk4 = rk4_step_function(ca.Function("unicycle", [q, V], [kinematics(q, V)]), "unicycle_rk4")
+    e, V_r, k, T = ca.SX.sym("e", 3), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3), ca.SX.sym("T")
+    q_mod, q_ref = ca.SX.zeros(3), e
+    V_c = kinematic_law(pose_error(q_mod, q_ref, wrap=False), V_r, k[0], k[1], k[2])
+    h = T / substeps
+    for _ in range(int(substeps)):
+        q_mod = rk4(q_mod, V_c, h)
+        q_ref = rk4(q_ref, V_r, h)
+    e_next = pose_error(q_mod, q_ref, wrap=False)
+    A = ca.substitute(ca.jacobian(e_next, e), e, ca.DM.zeros(3))
+    return ca.Function("pose_based_linearised_error_step", [V_r, k, T], [A], ["V_r", "gains", "T"], ["A_d"])
+
+
+def test_tuner_linearisation_is_the_verifiers_and_matches_a_pose_based_construction():
+    from vrs_symbolic.tune.stability import LINEARISATION_SOURCE
+    from vrs_symbolic.verify import linearised_step_function
+
+    A_fn, source = linearised_step()
+    assert source == LINEARISATION_SOURCE == "vrs_symbolic.verify.linearised_step_function"
+    f_v = linearised_step_function()
+    f_ref = _pose_based_linearised_step()
     for V_r, k in (([5.0, 0.0], [0.6, 3.2, 0.8]), ([12.0, 0.7], [1.3, 1.4, 1.1]), ([1.0, -1.0], [9.0, 40.0, 9.0])):
-        assert np.allclose(np.array(f_v(V_r, k, 0.1)[0]), np.array(f_o(V_r, k, 0.1)), atol=1e-8)
+        A_tuner = np.array(A_fn(V_r, k, 0.1))
+        assert np.array_equal(A_tuner, np.array(f_v(V_r, k, 0.1)[0]))  # one map, not two
+        assert np.allclose(A_tuner, np.array(f_ref(V_r, k, 0.1)), atol=1e-8)
 
 
 def test_sliding_mode_conditions_only_when_tuned():

@@ -3,9 +3,9 @@
 The kinematic loop sampled at period T (zero-order hold, ideal velocity tracking) is
 linearised about the reference motion by :func:`vrs_symbolic.verify.linearised_step_function`
 (exact casadi Jacobian of the one-period error map built from the derived error model and
-the law eq (21)); when the verifier is not importable, :func:`own_linearised_step_function`
-builds the same map here from ``pose_error``, ``kinematic_law`` and the module kinematics.
-Either way the law is not re-typed.
+the law eq (21), in :mod:`vrs_symbolic.verify.sampled_map`): the very map whose spectral
+radius ``vrs verify`` reports, so the tuner's constraint and the verifier cannot disagree
+about it, and the law is not re-typed.
 
 The one-period map ``e+ = A_d e`` is asymptotically stable iff every root of the
 characteristic polynomial of A_d lies inside the unit circle. For the cubic
@@ -29,7 +29,6 @@ eq (25) gives ``e_c+ = (1 - k_s0 T) e_c`` at small errors (so ``k_s0 T < 2``).
 
 from __future__ import annotations
 
-import functools
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -37,11 +36,12 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import ModuleGains
+from vrs_symbolic.verify.sampled_map import linearised_step_function
 
 __all__ = [
     "jury_margins",
+    "LINEARISATION_SOURCE",
     "linearised_step",
-    "own_linearised_step_function",
     "StabilitySpec",
     "stability_constraints",
     "speed_grid",
@@ -74,41 +74,21 @@ def jury_margins(A):
     return np.asarray(out, float).ravel() if numeric else out
 
 
-@functools.lru_cache(maxsize=None)
-def own_linearised_step_function(substeps: int = 10) -> ca.Function:
-    """``(V_r[2], gains[3], T) -> A_d[3x3]``: the one-period error map linearised at e = 0.
-
-    Built from the toolkit's expressions: the module at the origin, the reference pose q_r = e
-    (so that ``pose_error(q, q_r) = e``), the law eq (21) evaluated once and held (ZOH), both
-    unicycles (eq (15)) integrated over T with RK4 substeps, and the error eq (17) at the end.
-    Used only when :mod:`vrs_symbolic.verify` is not importable.
-    """
-    from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
-    from vrs_symbolic.symbolic.module import kinematics, rk4_step_function
-
-    q, V = ca.SX.sym("q", 3), ca.SX.sym("V", 2)
-    rk4 = rk4_step_function(ca.Function("unicycle", [q, V], [kinematics(q, V)]), "unicycle_rk4")
-    e, V_r, k, T = ca.SX.sym("e", 3), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3), ca.SX.sym("T")
-    q_mod, q_ref = ca.SX.zeros(3), e
-    V_c = kinematic_law(pose_error(q_mod, q_ref, wrap=False), V_r, k[0], k[1], k[2])
-    h = T / substeps
-    for _ in range(int(substeps)):
-        q_mod = rk4(q_mod, V_c, h)
-        q_ref = rk4(q_ref, V_r, h)
-    e_next = pose_error(q_mod, q_ref, wrap=False)
-    A = ca.substitute(ca.jacobian(e_next, e), e, ca.DM.zeros(3))
-    return ca.Function("own_linearised_error_step", [V_r, k, T], [A], ["V_r", "gains", "T"], ["A_d"])
+#: where the linearised one-period map comes from (written into the tuned gains' provenance)
+LINEARISATION_SOURCE = "vrs_symbolic.verify.linearised_step_function"
 
 
 def linearised_step():
-    """The linearised one-period map as a callable ``A_d(V_r, gains[3], T)`` and its source."""
-    try:
-        from vrs_symbolic.verify import linearised_step_function
-    except ImportError:  # pragma: no cover - the verifier ships with the toolkit
-        own = own_linearised_step_function()
-        return (lambda V_r, k, T: own(V_r, k, T)), "vrs_symbolic.tune.stability.own_linearised_step_function"
+    """The linearised one-period map as a callable ``A_d(V_r, gains[3], T)`` and its source.
+
+    Returns
+    -------
+    (callable, str)
+        ``A_d`` of :func:`vrs_symbolic.verify.linearised_step_function` (eq (21), default
+        substeps), applicable to numbers or CasADi symbols, and :data:`LINEARISATION_SOURCE`.
+    """
     fn = linearised_step_function()
-    return (lambda V_r, k, T: fn(V_r, k, T)[0]), "vrs_symbolic.verify.linearised_step_function"
+    return (lambda V_r, k, T: fn(V_r, k, T)[0]), LINEARISATION_SOURCE
 
 
 def speed_grid(v_max: float, *, margin: float = 0.02, n: int = 6) -> np.ndarray:
