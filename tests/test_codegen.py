@@ -402,7 +402,7 @@ def _codegen_main(argv):
     import argparse
     import sys
 
-    from vrs_symbolic.codegen import cli
+    from vrs_symbolic.cli import codegen as cli
 
     parser = argparse.ArgumentParser(prog="vrs codegen")
     cli.add_arguments(parser)

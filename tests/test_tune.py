@@ -194,11 +194,12 @@ def test_sliding_mode_conditions_only_when_tuned():
 
 
 def test_unknown_parameter_names_list_the_known_ones():
-    with pytest.raises(ValueError, match="K_x, K_y, K_th, k_s0, k_s1, gamma, eps_v, eps_w"):
+    # the messages name the argument (params) and the offending value
+    with pytest.raises(ValueError, match="^params: unknown gain name.*K_zz.*K_x, K_y, K_th, k_s0, k_s1, gamma, eps_v, eps_w"):
         parse_params("K_x,K_zz")
-    with pytest.raises(ValueError, match="repeated"):
+    with pytest.raises(ValueError, match="^params: repeated gain name.* K_x"):
         parse_params("K_x,K_x")
-    with pytest.raises(ValueError, match="no gain named"):
+    with pytest.raises(ValueError, match="^params: no gain named in ''"):
         parse_params("")
     assert parse_params("K_x, K_th") == ("K_x", "K_th")
 
@@ -206,13 +207,15 @@ def test_unknown_parameter_names_list_the_known_ones():
 def test_bounds_parsing():
     b = parse_bounds("K_th=0.1:3", ("K_x", "K_th"))
     assert b["K_th"] == (0.1, 3.0) and b["K_x"][0] > 0
-    for bad in ("K_th=3:0.1", "K_th=0:1", "K_y=1:2", "K_th:1", "K_th=a:b"):
-        with pytest.raises(ValueError):
+    for bad, shown in (("K_th=3:0.1", "3.0:0.1"), ("K_th=0:1", "0.0:1.0"), ("K_y=1:2", "'K_y'"),
+                       ("K_th:1", "'K_th:1'"), ("K_th=a:b", "'K_th=a:b'")):
+        with pytest.raises(ValueError, match="^bounds: ") as exc:
             parse_bounds(bad, ("K_x", "K_th"))
+        assert shown in str(exc.value)
 
 
 def test_empty_scenario_list():
-    with pytest.raises(ValueError, match="no scenario given"):
+    with pytest.raises(ValueError, match=r"^scenarios: no scenario given \(got \[\]\)"):
         prepare_tuning([], "K_x")
 
 
@@ -249,7 +252,7 @@ def test_cli_bad_input_exits_2(capsys):
 def test_minimize_rejects_bad_barrier_options():
     problem = scalar_loop_problem()
     x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
-    with pytest.raises(ValueError, match="--barrier"):
+    with pytest.raises(ValueError, match="^barrier: expected .*, got 'steep'"):
         core.minimize(problem, x0, barrier="steep")
     with pytest.raises(ValueError, match="mu_init"):
         core.minimize(problem, x0, mu_init=0.0)

@@ -10,8 +10,9 @@ with the controller's torque eq (27) applied to the nominal model.
 
 Each item is checked against the closed form it should equal (READING.md; the closed forms
 live in :mod:`vrs_symbolic.symbolic`) over random samples with a fixed seed, and written to
-``derivations/`` as markdown (LaTeX and a plain infix form). ``vrs derive`` regenerates the
-folder; a test fails if the committed files differ from a fresh run.
+``derivations/`` as markdown (LaTeX and a plain infix form). :func:`write_derivations`
+(``vrs derive``) regenerates the folder; a test fails if the committed files differ from a
+fresh run.
 
 Public API
 ----------
@@ -25,7 +26,6 @@ Public API
 
 from __future__ import annotations
 
-import argparse
 import functools
 import math
 import os
@@ -77,8 +77,7 @@ __all__ = [
     "to_infix",
     "DEFAULT_SEED",
     "DEFAULT_SAMPLES",
-    "add_arguments",
-    "run",
+    "deviation_bound",
 ]
 
 #: kinematic law hook: ``law(e[3], V_r[2], K_x, K_y, K_th) -> V_c[2]`` (CasADi expressions)
@@ -702,7 +701,7 @@ def derivation_items(seed: int = DEFAULT_SEED, n_samples: int = DEFAULT_SAMPLES)
 # --------------------------------------------------------------------------------------------
 
 
-def _fmt(value: float) -> str:
+def deviation_bound(value: float) -> str:
     """A decade bound ("<= 1e-13"): the committed files must not change with the last digit
     of a round-off that another libm or CasADi build may produce."""
     if value == 0.0:
@@ -747,9 +746,9 @@ def render_item(item: DerivationItem) -> str:
     lines += ["", "## Check", "", f"Random samples: {item.n_samples} (seed fixed).", ""]
     lines += [f"- {s}" for s in item.sampling]
     lines += ["", "| quantity | value |", "|---|---|",
-              f"| largest absolute deviation, derived vs closed form | {_fmt(item.max_abs_dev)} |",
-              f"| largest relative deviation, abs(dev) / (1 + abs(closed form)) | {_fmt(item.max_rel_dev)} |"]
-    lines += [f"| {label} | {_fmt(value)} |" for label, value in item.extra_checks]
+              f"| largest absolute deviation, derived vs closed form | {deviation_bound(item.max_abs_dev)} |",
+              f"| largest relative deviation, abs(dev) / (1 + abs(closed form)) | {deviation_bound(item.max_rel_dev)} |"]
+    lines += [f"| {label} | {deviation_bound(value)} |" for label, value in item.extra_checks]
     if item.notes:
         lines += ["", "## Notes", ""] + [f"- {n}" for n in item.notes]
     return "\n".join(lines) + "\n"
@@ -767,7 +766,7 @@ def render_index(items: Sequence[DerivationItem]) -> str:
              "equations (CasADi), then checked against the closed form of READING.md over random samples.", "",
              "| item | equations | largest abs. deviation | samples |", "|---|---|---|---|"]
     for item in items:
-        lines.append(f"| [{item.title}]({item.filename}) | {item.equations} | {_fmt(item.max_abs_dev)} | {item.n_samples} |")
+        lines.append(f"| [{item.title}]({item.filename}) | {item.equations} | {deviation_bound(item.max_abs_dev)} | {item.n_samples} |")
     return "\n".join(lines) + "\n"
 
 
@@ -789,7 +788,7 @@ def write_derivations(out_dir: str | os.PathLike | None = None, *, seed: int = D
     """
     out = Path(out_dir) if out_dir is not None else REPO_ROOT / "derivations"
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a folder")
+        raise ValueError(f"out_dir: expected a folder, got {str(out)!r}, which exists and is not one")
     items = derivation_items(seed, n_samples) if items is None else items
     written = []
     for item in items:
@@ -800,29 +799,3 @@ def write_derivations(out_dir: str | os.PathLike | None = None, *, seed: int = D
     atomic_write_text(index, render_index(items))
     written.append(index)
     return written
-
-
-# --------------------------------------------------------------------------------------------
-# CLI
-# --------------------------------------------------------------------------------------------
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``vrs derive``."""
-    parser.add_argument("--out", metavar="DIR", default=None,
-                        help="output folder (default: derivations/ of the checkout)")
-    parser.add_argument("--samples", type=int, default=DEFAULT_SAMPLES,
-                        help=f"random samples per item for the deviation check (default {DEFAULT_SAMPLES})")
-    parser.add_argument("--seed", type=int, default=DEFAULT_SEED, help="sampling seed (default fixed)")
-
-
-def run(args) -> int:
-    """Run ``vrs derive``: write the derivation documents and print the deviations."""
-    if args.samples is None or args.samples < 1:
-        raise ValueError(f"--samples: expected a positive integer, got {args.samples!r}")
-    items = derivation_items(args.seed, args.samples)
-    paths = write_derivations(args.out, items=items)
-    for item in items:
-        print(f"{item.key:16s} {item.equations:34s} max |derived - closed form| = {_fmt(item.max_abs_dev)}")
-    print(f"wrote {len(paths)} files to {paths[-1].parent}")
-    return 0

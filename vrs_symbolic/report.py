@@ -1,4 +1,4 @@
-"""``vrs reproduce``: run every scenario, write figures, metrics and ``reports/REPORT.md``.
+"""Run every scenario, write figures, metrics and ``reports/REPORT.md`` (``vrs reproduce``).
 
 Every number in REPORT.md comes from this run (simulations with the exact laws, the verifier,
 the tuned gain files present in ``gains/``); the prose around them is conditional on what was
@@ -7,12 +7,13 @@ measured, so the report cannot claim what the run did not show.
 
 from __future__ import annotations
 
-import argparse
 import io
 import json
+import os
 import platform
 import time
 from pathlib import Path as FsPath
+from typing import Sequence
 
 import casadi as ca
 import numpy as np
@@ -22,6 +23,9 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import REPO_ROOT, atomic_write_text, load_gains
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import simulate
+
+#: Where :func:`reproduce` writes unless told otherwise.
+DEFAULT_REPORT_DIR = REPO_ROOT / "reports"
 
 TABLE_KEYS = (
     ("mean_pos_err_after_5s_m", "mean pos err >5 s (m)"),
@@ -343,21 +347,45 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     return path
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--out", metavar="DIR", default=str(REPO_ROOT / "reports"), help="output folder (default: reports/ of the checkout)")
-    p.add_argument("--scenario", action="append", metavar="NAME", help="run only these scenarios (repeatable); default: all")
-    p.add_argument("--no-plots", action="store_true", help="skip the figures")
+def selected_scenarios(names: Sequence[str] | None = None) -> list[str]:
+    """The scenarios a reproduction runs: ``names``, each checked, or every known one.
+
+    Raises
+    ------
+    ValueError
+        An unknown scenario (the message lists the known ones).
+    """
+    names = list(names) if names else known_scenarios()
+    for name in names:
+        load_scenario(name)  # fail before any simulation, with the list of known scenarios
+    return names
 
 
-def run(args) -> int:
+def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequence[str] | None = None, *,
+              plots: bool = True, log=print) -> FsPath:
+    """Run the scenarios and write ``metrics/``, ``figures/``, ``metrics.csv`` and ``REPORT.md``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created if missing); default ``reports/`` of the checkout.
+    scenarios : sequence of str, optional
+        Scenario names (default: every known scenario).
+    plots : bool
+        Draw the figures.
+    log : callable
+        Receives one line per scenario as it completes.
+
+    Returns
+    -------
+    Path
+        The ``REPORT.md`` written.
+    """
     t0 = time.perf_counter()
-    names = args.scenario or known_scenarios()
-    for n in names:
-        load_scenario(n)  # fail early, with the list of known scenarios
-    out = FsPath(args.out)
+    names = selected_scenarios(scenarios)
+    out = FsPath(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    print(f"vrs reproduce: {len(names)} scenarios -> {out}")
-    results = run_scenarios(names, out, plots=not args.no_plots)
+    results = run_scenarios(names, out, plots=plots, log=log)
     gains = load_gains("paper")
     sections = {
         "Stability verification (`vrs verify`)": section_verification(results, gains),
@@ -369,6 +397,4 @@ def run(args) -> int:
     for name, (_, m) in results.items():
         rows.write(name + "," + ",".join("" if m[k] is None else str(m[k]) for k in keys) + "\n")
     atomic_write_text(out / "metrics.csv", rows.getvalue())
-    path = write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections)
-    print(f"vrs reproduce: wrote {path}")
-    return 0
+    return write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections)

@@ -427,7 +427,7 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
     """
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a folder")
+        raise ValueError(f"out_dir: expected a folder, got {str(out)!r}, which exists and is not one")
     parent = out.resolve().parent
     parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=parent))
@@ -447,7 +447,8 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
             for name in bundle.files:
                 target = out / name
                 if target.is_dir():
-                    raise ValueError(f"--out: {target} is a folder, cannot write the bundle file {name} there")
+                    raise ValueError(f"out_dir: expected {str(target)!r} not to be a folder, so that the bundle file {name} "
+                                     "can be written there")
                 os.replace(staging / name, target)
     finally:
         if staging is not None and staging.exists():

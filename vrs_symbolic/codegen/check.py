@@ -528,8 +528,8 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
         except _StepFailed as exc:
             record(CheckStep("closed-loop", "FAIL", str(exc)))
         if not cross:
-            record(CheckStep("m4", "skipped", "cross-compilation disabled (--no-cross)"))
-            record(CheckStep("parity-qemu", "skipped", "cross-compilation disabled (--no-cross)"))
+            record(CheckStep("m4", "skipped", "cross-compilation disabled (cross=False)"))
+            record(CheckStep("parity-qemu", "skipped", "cross-compilation disabled (cross=False)"))
             return report
         newlib = _newlib_libm(tools["m4_cc"]) if tools["m4_cc"] else None
         if tools["m4_cc"] and tools["m4_nm"] and tools["m4_size"] and newlib:

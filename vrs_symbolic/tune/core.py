@@ -927,9 +927,9 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         The best feasible point evaluated (never worse than the start).
     """
     if method not in METHODS:
-        raise ValueError(f"--method: expected one of {METHODS}, got {method!r}")
+        raise ValueError(f"method: expected one of {METHODS}, got {method!r}")
     if barrier not in BARRIERS:
-        raise ValueError(f"--barrier: expected one of {BARRIERS}, got {barrier!r}")
+        raise ValueError(f"barrier: expected one of {BARRIERS}, got {barrier!r}")
     if not (isinstance(mu_init, (int, float)) and math.isfinite(mu_init) and mu_init > 0):
         raise ValueError(f"mu_init: expected a positive number, got {mu_init!r}")
     x0 = np.asarray(x0, float).ravel()

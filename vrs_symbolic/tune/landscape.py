@@ -1,8 +1,9 @@
-"""``vrs landscape``: the exact figure of merit over a grid of gains -- what tuning *can* reach.
+"""The exact figure of merit over a grid of gains -- what tuning *can* reach (``vrs landscape``).
 
 ::
 
-    vrs landscape --scenario fig9 --params K_x,K_y,K_th --points 12 --out reports/evidence/fig9-landscape.json
+    from vrs_symbolic.tune.landscape import gain_landscape, landscape_markdown
+    print(landscape_markdown(gain_landscape("fig9", "K_x,K_y,K_th", points=12)))
 
 ``vrs tune`` answers "which gains are best from here"; this answers the question behind a
 missed target: is there *any* gain set in the box that reaches it, with and without the
@@ -29,7 +30,6 @@ checked and extended. Points are simulated in ``workers`` processes.
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import math
@@ -41,7 +41,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-__all__ = ["LandscapeResult", "gain_landscape", "landscape_markdown", "add_arguments", "run"]
+from vrs_symbolic.tune.tuner import DEFAULT_PARAMS
+
+__all__ = ["LandscapeResult", "gain_landscape", "landscape_markdown", "evidence_section", "DEFAULT_METRIC"]
 
 DEFAULT_METRIC = "mean_pos_err_after_5s_m"
 DIVERGED_VALUE = math.inf  # ranking value of a diverged run
@@ -175,7 +177,7 @@ def _max_jump(values: Sequence[float]) -> float:
     return float(np.max(np.abs(np.diff(v)))) if v.size > 1 else 0.0
 
 
-def gain_landscape(scenario: str, params="K_x,K_y,K_th", *, gains=None, points: int = 12, span: float = 10.0,
+def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: int = 12, span: float = 10.0,
                    bounds=None, refine_evals: int = 200, refine_starts: int = 2, scan_points: int = 41,
                    scan_step: float = 0.005, metric: str = DEFAULT_METRIC, workers: int | None = None, seed: int = 0,
                    evaluate: Callable[[np.ndarray], Sequence[float]] | None = None,
@@ -186,9 +188,10 @@ def gain_landscape(scenario: str, params="K_x,K_y,K_th", *, gains=None, points: 
     Parameters
     ----------
     scenario : str
-        A coordinated-motion scenario or held-out case label (as ``vrs tune --scenario``).
+        A coordinated-motion scenario or held-out case label (as for :func:`~vrs_symbolic.tune.tuner.prepare_tuning`).
     params : str or sequence of str
-        The gains that vary (ModuleGains names); the others stay at ``gains``.
+        The gains that vary (ModuleGains names; default :data:`~vrs_symbolic.tune.tuner.DEFAULT_PARAMS`);
+        the others stay at ``gains``.
     gains : GainSet or gain-file name, optional
         The base gains (default: the scenario's gain set).
     points : int
@@ -196,7 +199,7 @@ def gain_landscape(scenario: str, params="K_x,K_y,K_th", *, gains=None, points: 
     span : float
         The grid covers ``[base / span, base * span]`` per gain (> 1), clipped to ``bounds``.
     bounds : str or mapping, optional
-        As ``vrs tune --bounds`` (default the tuner's box).
+        As for :func:`~vrs_symbolic.tune.tuner.parse_bounds` (default the tuner's box).
     refine_evals : int
         Exact simulations per local search (0: no refinement).
     refine_starts : int
@@ -425,48 +428,6 @@ def landscape_markdown(result: LandscapeResult, *, target: float | None = None, 
                      + (f" --target {s['target']:g}" if s.get("target") is not None else "") + f" --out {source}`._")
         lines.append("")
     return "\n".join(lines)
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """Options of ``vrs landscape``."""
-    parser.add_argument("--scenario", required=True, metavar="NAME", help="coordinated-motion scenario or held-out case")
-    parser.add_argument("--params", default="K_x,K_y,K_th", metavar="NAMES", help="gains that vary (default K_x,K_y,K_th)")
-    parser.add_argument("--gains", default=None, metavar="FILE", help="base gains (default: the scenario's)")
-    parser.add_argument("--points", type=int, default=12, metavar="N", help="grid values per gain (default 12)")
-    parser.add_argument("--span", type=float, default=10.0, metavar="F", help="grid over [base/F, base*F] (default 10)")
-    parser.add_argument("--bounds", default=None, metavar="SPEC", help="as vrs tune --bounds")
-    parser.add_argument("--refine-evals", type=int, default=200, metavar="N",
-                        help="exact simulations per local CMA-ES search (default 200; 0: none)")
-    parser.add_argument("--refine-starts", type=int, default=2, metavar="N",
-                        help="local searches per variant, from the best grid points (default 2)")
-    parser.add_argument("--scan-points", type=int, default=41, metavar="N",
-                        help="points per one-gain scan through the best feasible point (default 41; 0: none)")
-    parser.add_argument("--scan-step", type=float, default=0.005, metavar="R", help="relative scan step (default 0.005)")
-    parser.add_argument("--metric", default=DEFAULT_METRIC, help=f"metrics.json key to minimise (default {DEFAULT_METRIC})")
-    parser.add_argument("--target", type=float, default=None, metavar="V", help="report whether the metric reaches V")
-    parser.add_argument("--workers", type=int, default=None, metavar="N", help="simulation processes (default: CPUs)")
-    parser.add_argument("--seed", type=int, default=0, help="CMA-ES seed (default 0)")
-    parser.add_argument("--out", default=None, metavar="FILE", help="write the result as JSON (atomically)")
-    parser.add_argument("--no-progress", action="store_true")
-
-
-def run(args) -> int:
-    """Run ``vrs landscape``; prints the summary table."""
-    from vrs_symbolic.params import atomic_write_text
-
-    if args.out is not None and not str(args.out).endswith(".json"):
-        raise ValueError(f"--out: expected a .json file name, got {args.out!r}")
-    res = gain_landscape(args.scenario, args.params, gains=args.gains, points=args.points, span=args.span,
-                         bounds=args.bounds, refine_evals=args.refine_evals, refine_starts=args.refine_starts,
-                         scan_points=args.scan_points, scan_step=args.scan_step, metric=args.metric,
-                         workers=args.workers, seed=args.seed, progress=not args.no_progress)
-    if args.target is not None:
-        res.settings["target"] = float(args.target)
-    if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
-        atomic_write_text(args.out, res.to_json())
-    print(landscape_markdown(res, target=args.target, source=args.out))
-    return 0
 
 
 def evidence_section(folder=None) -> str:

@@ -31,6 +31,8 @@ from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase
 from vrs_symbolic.tune.stability import StabilitySpec, stability_constraints
 
 __all__ = [
+    "DEFAULT_PARAMS",
+    "DEFAULT_MAX_ITER",
     "DEFAULT_BOUNDS",
     "parse_params",
     "parse_bounds",
@@ -42,6 +44,10 @@ __all__ = [
     "tune",
 ]
 
+#: The gains tuned unless told otherwise: the kinematic gains of eq (21).
+DEFAULT_PARAMS = "K_x,K_y,K_th"
+#: ipopt iterations or CMA-ES generations when ``max_iter`` is None.
+DEFAULT_MAX_ITER = {"ipopt": 100, "cma": 300}
 #: Default search box of each ModuleGains entry (the tuner works on log gains, so > 0).
 DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "K_x": (0.01, 20.0),
@@ -75,13 +81,13 @@ def parse_params(params) -> tuple[str, ...]:
         names = [str(p).strip() for p in (params or [])]
     known = ModuleGains.layout()
     if not names:
-        raise ValueError(f"--params: no gain named; choose among the ModuleGains fields {', '.join(known)}")
+        raise ValueError(f"params: no gain named in {params!r}; choose among the ModuleGains fields {', '.join(known)}")
     unknown = [n for n in names if n not in known]
     if unknown:
-        raise ValueError(f"--params: unknown gain name(s) {', '.join(unknown)}; known ModuleGains fields: {', '.join(known)}")
+        raise ValueError(f"params: unknown gain name(s) {', '.join(unknown)}; known ModuleGains fields: {', '.join(known)}")
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise ValueError(f"--params: repeated gain name(s) {', '.join(dup)}")
+        raise ValueError(f"params: repeated gain name(s) {', '.join(dup)}")
     return tuple(names)
 
 
@@ -105,19 +111,19 @@ def parse_bounds(text, params: Sequence[str]) -> dict[str, tuple[float, float]]:
             if not part:
                 continue
             if "=" not in part or ":" not in part.split("=", 1)[1]:
-                raise ValueError(f"--bounds: expected NAME=LOW:HIGH entries separated by commas, got {part!r}")
+                raise ValueError(f"bounds: expected NAME=LOW:HIGH entries separated by commas, got {part!r}")
             name, rng = part.split("=", 1)
             lo, hi = rng.split(":", 1)
             try:
                 items[name.strip()] = (float(lo), float(hi))
             except ValueError:
-                raise ValueError(f"--bounds: {part!r}: LOW and HIGH must be numbers") from None
+                raise ValueError(f"bounds: expected LOW and HIGH to be numbers, got {part!r}") from None
     for name, (lo, hi) in items.items():
         if name not in params:
-            raise ValueError(f"--bounds: {name!r} is not among the tuned gains (--params {','.join(params)})")
+            raise ValueError(f"bounds: expected only tuned gains (params {','.join(params)}), got {name!r}")
         lo, hi = float(lo), float(hi)
         if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
-            raise ValueError(f"--bounds: {name}: expected 0 < LOW < HIGH (the tuner keeps gains positive), got {lo}:{hi}")
+            raise ValueError(f"bounds: {name}: expected 0 < LOW < HIGH (the tuner keeps gains positive), got {lo}:{hi}")
         bounds[name] = (lo, hi)
     return bounds
 
@@ -131,7 +137,7 @@ def parse_seeds(text) -> list[int] | None:
     try:
         return [int(s) for s in str(text).split(",") if s.strip()]
     except ValueError:
-        raise ValueError(f"--seeds: expected comma-separated integers, got {text!r}") from None
+        raise ValueError(f"seeds: expected comma-separated integers, got {text!r}") from None
 
 
 @dataclass
@@ -196,7 +202,7 @@ def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_q
     return StabilitySpec(label=label, dt=cases[0].dt, v_max=v_max, omega_max=omega, speed_margin=speed_margin)
 
 
-def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bounds=None,
+def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, seeds=None, bounds=None,
                    spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
                    omega_r_max: float = 1.0, backend: str = "compiled", gradients: bool = True,
                    progress_stream=None) -> TuningSetup:
@@ -207,7 +213,7 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
     scenarios : sequence of str or EvaluationCase
         Training cases: scenario names or held-out labels (:func:`resolve_case`).
     params : str or sequence of str
-        Tuned ModuleGains names.
+        Tuned ModuleGains names (default :data:`DEFAULT_PARAMS`).
     gains : GainSet or gain-file name, optional
         Initial gains and everything not tuned (default: the first scenario's gain set).
     seeds : sequence of int, optional
@@ -237,20 +243,20 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
     spec = spec or ObjectiveSpec()
     names = list(scenarios or [])
     if not names:
-        raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios: "
-                         "e.g. fig9, fig10)")
+        raise ValueError(f"scenarios: no scenario given (got {scenarios!r}); expected at least one "
+                         "coordinated-motion scenario, e.g. fig9, fig10")
     params = parse_params(params)
     bounds = parse_bounds(bounds, params)
     if not (0 < speed_quantile <= 1):
-        raise ValueError(f"--speed-quantile: expected a number in (0, 1], got {speed_quantile!r}")
+        raise ValueError(f"speed_quantile: expected a number in (0, 1], got {speed_quantile!r}")
     if not (speed_margin >= 0 and math.isfinite(speed_margin)):
-        raise ValueError(f"--speed-margin: expected a number >= 0, got {speed_margin!r}")
+        raise ValueError(f"speed_margin: expected a number >= 0, got {speed_margin!r}")
     seeds = parse_seeds(seeds)
     eval_cases = [resolve_case(n) for n in names]
     labels = [c.label for c in eval_cases]
     dup = sorted({lab for lab in labels if labels.count(lab) > 1})
     if dup:
-        raise ValueError(f"--scenario: repeated {dup}")
+        raise ValueError(f"scenarios: expected each case once, got {dup} repeated")
     if gains is None:
         gains = load_scenario_gains(eval_cases[0])
     base = gains if isinstance(gains, GainSet) else load_gains(gains)
@@ -336,7 +342,8 @@ def prepare_tuning(scenarios: Sequence, params, *, gains=None, seeds=None, bound
     if spec.normalize:  # each case relative to its value at the start
         scale = np.array([ev.cost(gains_vec(theta_start)) for ev in evaluators])
         if not np.all(np.isfinite(scale) & (scale > 0)):
-            raise ValueError("--normalize: a case's cost at the start gains is not a positive finite number")
+            raise ValueError(f"normalize: expected every case's cost at the start gains to be a positive finite number, "
+                             f"got {scale.tolist()}")
         raw_costs, raw_sens = costs, sensitivities
 
         def costs(th):
@@ -527,12 +534,14 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
     the re-simulation still leaves the best gains on disk) and again with the exact figures.
     """
+    if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
+        raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     setup.options["n_starts"] = int(n_starts)
     setup.options["barrier"] = barrier
     if max_iter is None:
-        max_iter = 100 if method == "ipopt" else 300
+        max_iter = DEFAULT_MAX_ITER[method]
     if tol is None:
         tol = 1e-8 if method == "ipopt" else 1e-9
     if stall_iterations == "default":
@@ -581,12 +590,12 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                       wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0))
 
 
-def tune(scenarios, params, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
+def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
          spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
          omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
     """:func:`prepare_tuning` then :func:`run_tuning` (see both for the parameters)."""
     if method not in core.METHODS:
-        raise ValueError(f"--method: expected one of {core.METHODS}, got {method!r}")
+        raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
                            speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
                            backend=backend, gradients=(method == "ipopt"))

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from vrs_symbolic.cli.defaults import defaults_for
 from vrs_symbolic.params import GainSet, ParamError, atomic_write_text, load_gains
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import RESOLUTIONS
@@ -18,42 +19,54 @@ __all__ = ["add_arguments", "run"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``vrs codegen``."""
     from vrs_symbolic.codegen.bundle import PRECISIONS
     from vrs_symbolic.codegen.functions import SHIPPABLE_MAPPINGS
 
+    default = defaults_for("codegen")
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="folder to write the bundle into (created if missing; other files in it are kept)")
-    parser.add_argument("--precision", choices=PRECISIONS, default="double",
-                        help="double: host profile; float: MCU profile with float math (default double)")
-    parser.add_argument("--prefix", default="vrs_", help="prefix of every C symbol and file (default vrs_)")
+    parser.add_argument("--precision", choices=PRECISIONS, default=default["--precision"],
+                        help="double: host profile; float: MCU profile with float math "
+                             f"(default {default['--precision']})")
+    parser.add_argument("--prefix", default=default["--prefix"],
+                        help=f"prefix of every C symbol and file (default {default['--prefix']})")
     parser.add_argument("--check", action="store_true",
                         help="build on the host, prove parity with CasADi, inspect symbols, cross-compile "
                              "for Cortex-M4F and run the parity under qemu-arm where the toolchains exist")
     parser.add_argument("--gains", default=None, metavar="NAME|FILE",
                         help="gain set for the example main.c and the centre of the parity inputs (default paper)")
-    parser.add_argument("--resolution", choices=RESOLUTIONS, default="exact", help="ASMC eq (25) resolution")
-    parser.add_argument("--mapping", choices=SHIPPABLE_MAPPINGS, default="model", help="ASMC eq (26) mapping")
-    parser.add_argument("--lookahead", choices=LOOKAHEAD_MODES, default="dynamic", help="look-ahead mode")
-    parser.add_argument("--reading", choices=LOOKAHEAD_READINGS, default="product", help="eq (5) reading")
-    parser.add_argument("--samples", type=int, default=10_000, help="parity samples per function (default 10000)")
-    parser.add_argument("--seed", type=int, default=2024, help="seed of the parity inputs")
+    parser.add_argument("--resolution", choices=RESOLUTIONS, default=default["--resolution"],
+                        help="ASMC eq (25) resolution")
+    parser.add_argument("--mapping", choices=SHIPPABLE_MAPPINGS, default=default["--mapping"],
+                        help="ASMC eq (26) mapping")
+    parser.add_argument("--lookahead", choices=LOOKAHEAD_MODES, default=default["--lookahead"],
+                        help="look-ahead mode")
+    parser.add_argument("--reading", choices=LOOKAHEAD_READINGS, default=default["--reading"], help="eq (5) reading")
+    parser.add_argument("--samples", type=int, default=default["--samples"],
+                        help=f"parity samples per function (default {default['--samples']})")
+    parser.add_argument("--seed", type=int, default=default["--seed"], help="seed of the parity inputs")
     parser.add_argument("--no-cross", action="store_true", help="with --check: skip the ARM builds")
 
 
 def _gain_set(name: str | None) -> GainSet:
+    """The named gain set; without a name the paper's, or its values as defaults when there is
+    no ``gains/`` folder (an installed package)."""
     if name is None:
         try:
             return load_gains("paper")
-        except ParamError:  # no gains/ folder (installed package): the same values as defaults
+        except ParamError:
             return GainSet()
     return load_gains(name)
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``vrs codegen``: 0 written (and checked), 1 the check failed."""
     from vrs_symbolic.codegen.bundle import BundleConfig, generate_bundle
     from vrs_symbolic.codegen.check import run_check
     from vrs_symbolic.codegen.functions import ExportOptions
 
+    # checked before writing anything: --samples is only used by the check that follows
     if args.samples < 1:
         raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
     out = Path(args.out)

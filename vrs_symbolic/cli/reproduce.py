@@ -1,0 +1,32 @@
+"""``vrs reproduce``: run every scenario, write figures, metrics and ``reports/REPORT.md``."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.report import reproduce, selected_scenarios
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``vrs reproduce``."""
+    default = defaults_for("reproduce")
+    parser.add_argument("--out", metavar="DIR", default=default["--out"],
+                        help="output folder (default: reports/ of the checkout)")
+    parser.add_argument("--scenario", action="append", metavar="NAME", default=default["--scenario"],
+                        help="run only these scenarios (repeatable); default: all")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``vrs reproduce``: every (or each named) scenario, then the report."""
+    names = selected_scenarios(args.scenario)  # an unknown name fails here, before any output
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"vrs reproduce: {len(names)} scenarios -> {out}")
+    path = reproduce(out, names, plots=not args.no_plots, log=print)
+    print(f"vrs reproduce: wrote {path}")
+    return 0

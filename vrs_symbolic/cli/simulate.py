@@ -1,0 +1,56 @@
+"""``vrs simulate``: one scenario, written as ``metrics.json``, ``trajectory.csv`` and figures."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.runner import write_outputs
+from vrs_symbolic.sim import simulate
+
+__all__ = ["add_arguments", "run"]
+
+#: the figures the one-line summary shows
+SUMMARY_KEYS = ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "vrs_mean_cross_track_after_5s_m",
+                "vrs_max_cross_track_m", "steering_total_variation_rad", "diverged", "wall_time_s")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``vrs simulate``."""
+    default = defaults_for("simulate")
+    parser.add_argument("scenario", help="scenario name (see vrs_symbolic/scenarios) or a scenario TOML file")
+    parser.add_argument("--path", metavar="FILE.csv", default=default["--path"],
+                        help="run the scenario's controller on this waypoint path instead")
+    parser.add_argument("--scale", type=float, default=default["--scale"],
+                        help=f"scale factor for --path coordinates (default {default['--scale']:g})")
+    parser.add_argument("--closed", action="store_true", help="treat --path as a closed loop")
+    parser.add_argument("--gains", metavar="FILE.toml", default=default["--gains"],
+                        help="gain set (name in gains/ or a TOML file); default: the scenario's")
+    parser.add_argument("--formation", metavar="NAME|FILE.toml", default=default["--formation"],
+                        help="formation to use instead of the scenario's")
+    parser.add_argument("--seed", type=int, default=default["--seed"], help="noise seed (default: the scenario's)")
+    parser.add_argument("--rate", type=float, metavar="HZ", default=default["--rate"],
+                        help="control rate (default: the scenario's)")
+    parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
+                        help="simulated time bound (default: the scenario's)")
+    parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``vrs simulate``: simulate, write the outputs, print a one-line summary."""
+    from vrs_symbolic.paths import Path
+
+    for name in ("scale", "rate", "duration"):
+        value = getattr(args, name)
+        if value is not None and not (math.isfinite(value) and value > 0):
+            raise ValueError(f"--{name}: expected a positive number, got {value!r}")
+    path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
+    result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
+                      control_rate_hz=args.rate, duration_s=args.duration)
+    metrics = write_outputs(result, args.out, plots=not args.no_plots)
+    summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
+                        for k in SUMMARY_KEYS)
+    print(f"{metrics['scenario']}: {summary} -> {args.out}")
+    return 0

@@ -1,0 +1,197 @@
+"""``vrs tune``: module gains by optimisation over simulated trajectories.
+
+::
+
+    vrs tune --scenario fig9 --scenario fig10 --params K_x,K_y,K_th --out gains/tuned-fig9.toml
+    vrs tune --scenario fig10 --params K_x,K_y,K_th,k_s0,gamma --method cma --seeds 1,2,3 --aggregate max
+
+The method is :mod:`vrs_symbolic.tune`; this module maps the options onto
+:class:`~vrs_symbolic.tune.objective.ObjectiveSpec`,
+:func:`~vrs_symbolic.tune.tuner.prepare_tuning` and :func:`~vrs_symbolic.tune.tuner.run_tuning`
+and prints the outcome. On the command line 0 stands for None where the library takes None
+(``--substeps``, ``--sign-width``, ``--sensitivity-window``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+
+from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.params import REPO_ROOT, ModuleGains
+from vrs_symbolic.sim.compiled import BACKENDS
+from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
+from vrs_symbolic.tune.evaluate import DEFAULT_HELDOUT, HELDOUT_CASES, resolve_case, safe_key
+from vrs_symbolic.tune.objective import LOSSES, ObjectiveSpec
+from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, prepare_tuning, run_tuning
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``vrs tune``."""
+    default = defaults_for("tune")
+    parser.add_argument("--scenario", action="append", default=[], metavar="NAME",
+                        help="training scenario (repeatable): a coordinated-motion scenario or a held-out case label "
+                             f"({', '.join(sorted(HELDOUT_CASES))})")
+    parser.add_argument("--params", default=default["--params"], metavar="NAMES",
+                        help=f"comma-separated ModuleGains to tune (of {', '.join(ModuleGains.layout())}); "
+                             f"default {default['--params']}")
+    parser.add_argument("--out", default=None, metavar="FILE",
+                        help="gain file to write (default gains/tuned-<first scenario>.toml of the checkout)")
+    parser.add_argument("--gains", default=default["--gains"], metavar="FILE",
+                        help="initial gains and everything not tuned (default: the first scenario's gain set)")
+    parser.add_argument("--method", default=default["--method"], choices=list(METHODS),
+                        help="ipopt with exact sensitivities (default) or the gradient-free CMA-ES baseline")
+    parser.add_argument("--bounds", default=default["--bounds"], metavar="SPEC",
+                        help="search box, e.g. 'K_th=0.1:3,K_y=0.5:10' (defaults: "
+                             + ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in DEFAULT_BOUNDS.items()) + ")")
+    parser.add_argument("--seeds", default=default["--seeds"], metavar="LIST",
+                        help="noise seeds for scenarios with noise, e.g. 1,2,3 (default: each scenario's own)")
+    parser.add_argument("--aggregate", default=default["--aggregate"], choices=["mean", "max"],
+                        help="combine the cases by their mean (default) or worst case")
+    parser.add_argument("--normalize", action="store_true",
+                        help="divide each case's cost by its value at the start gains (cases of different error "
+                             "levels count alike)")
+    parser.add_argument("--loss", default=default["--loss"], choices=list(LOSSES),
+                        help="tracking loss: guarded squared error (default) or guarded absolute error")
+    parser.add_argument("--error-cap", type=float, default=default["--error-cap"], metavar="M",
+                        help=f"c of the guarded loss c^2 log(1 + e^2/c^2), m (default {default['--error-cap']:g})")
+    parser.add_argument("--w-effort", type=float, default=default["--w-effort"], metavar="W",
+                        help=f"weight of the mean |tau/tau_max|^2/2, m^2 (default {default['--w-effort']:g})")
+    parser.add_argument("--w-rate", type=float, default=default["--w-rate"], metavar="W",
+                        help=f"weight of the mean |dtau/T|^2/(2 tau_max^2), m^2 s^2 (default {default['--w-rate']:g})")
+    parser.add_argument("--settle", type=float, default=default["--settle"], metavar="S",
+                        help=f"steps before this time are not counted (default {default['--settle']:g}, as the metrics)")
+    parser.add_argument("--horizon", type=float, default=default["--horizon"], metavar="S",
+                        help="optimise over the first S seconds only (default: the whole scenario)")
+    parser.add_argument("--substeps", type=int, default=default["--substeps"], metavar="N",
+                        help="plant RK4 substeps per control period in the optimisation "
+                             f"(default {default['--substeps']}; 0: the scenario's)")
+    parser.add_argument("--sign-width", type=float, default=default["--sign-width"], metavar="W",
+                        help=f"tanh(x/W) replaces sgn in the optimisation (default {default['--sign-width']:g}; "
+                             "0: exact sgn)")
+    parser.add_argument("--sensitivity-window", type=float, default=default["--sensitivity-window"], metavar="S",
+                        help="ipopt: restart the forward sensitivities every S seconds, a smoothed gradient for "
+                             f"rugged long horizons (default {default['--sensitivity-window']:g}, about twice the "
+                             "slowest time constant 1/k_s0 of the paper's loop; 0: the exact gradient)")
+    parser.add_argument("--barrier", default=default["--barrier"], choices=list(BARRIERS),
+                        help=f"ipopt's barrier strategy (default {default['--barrier']}, ipopt's own)")
+    parser.add_argument("--speed-quantile", type=float, default=default["--speed-quantile"], metavar="Q",
+                        help="impose stability up to this quantile of the module reference speeds "
+                             f"(default {default['--speed-quantile']:g}: the peak)")
+    parser.add_argument("--speed-margin", type=float, default=default["--speed-margin"], metavar="F",
+                        help=f"... times (1 + F) (default {default['--speed-margin']:g})")
+    parser.add_argument("--omega-r-max", type=float, default=default["--omega-r-max"], metavar="W",
+                        help="also impose it at reference yaw rates +-min(W, scenario peak), rad/s "
+                             f"(default {default['--omega-r-max']:g})")
+    parser.add_argument("--max-iter", type=int, default=default["--max-iter"], metavar="N",
+                        help="ipopt iterations or CMA-ES generations "
+                             f"(default {DEFAULT_MAX_ITER['ipopt']} / {DEFAULT_MAX_ITER['cma']})")
+    parser.add_argument("--time-limit", type=float, default=default["--time-limit"], metavar="S",
+                        help="optimisation wall-time limit, s")
+    parser.add_argument("--starts", type=int, default=default["--starts"], metavar="N",
+                        help="ipopt: first evaluate a deterministic design of N points about the start (Halton, "
+                             "feasible ones only) and run ipopt from the best; for rugged objectives "
+                             f"(default {default['--starts']}: ipopt from the start only)")
+    parser.add_argument("--start-radius", type=float, default=default["--start-radius"], metavar="R",
+                        help=f"half-width of that design box in log-gain units (default {default['--start-radius']:g})")
+    parser.add_argument("--cma-sigma", type=float, default=default["--cma-sigma"], metavar="S",
+                        help=f"CMA-ES initial step in log-gain units (default {default['--cma-sigma']:g})")
+    parser.add_argument("--popsize", type=int, default=default["--popsize"], metavar="N",
+                        help="CMA-ES population (default cma's)")
+    parser.add_argument("--seed", type=int, default=default["--seed"], help=f"CMA-ES seed (default {default['--seed']})")
+    parser.add_argument("--heldout", action="append", default=None, metavar="NAME",
+                        help=f"held-out case to report (repeatable; default {', '.join(DEFAULT_HELDOUT)} minus the "
+                             "training ones)")
+    parser.add_argument("--no-heldout", action="store_true", help="skip the held-out evaluation")
+    parser.add_argument("--backend", default=default["--backend"], choices=list(BACKENDS),
+                        help="evaluate the unrolled loop compiled to C (default) or on casadi's VM")
+    parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+
+
+def objective_spec(args: argparse.Namespace) -> ObjectiveSpec:
+    """The :class:`ObjectiveSpec` of the options (0 for None where the library takes None)."""
+    return ObjectiveSpec(loss=args.loss, error_cap_m=args.error_cap, w_effort=args.w_effort, w_rate=args.w_rate,
+                         settle_s=args.settle, horizon_s=args.horizon,
+                         substeps=None if args.substeps == 0 else args.substeps,
+                         sign_width=None if not args.sign_width else args.sign_width, aggregate=args.aggregate,
+                         sensitivity_window_s=None if not args.sensitivity_window else args.sensitivity_window,
+                         normalize=args.normalize)
+
+
+def _number_text(x) -> str:
+    try:
+        return f"{float(x):.6g}"
+    except (TypeError, ValueError):
+        return str(x)
+
+
+def _heldout_cases(args: argparse.Namespace, setup) -> list[str]:
+    """The held-out cases to report: as named, or the default ones not trained on."""
+    if args.no_heldout:
+        return []
+    if args.heldout:
+        return [resolve_case(h).label for h in args.heldout]
+    from vrs_symbolic.scenarios import known_scenarios
+
+    train = set(setup.case_names) | {c.scenario for c in map(resolve_case, args.scenario)}
+    return [h for h in DEFAULT_HELDOUT if h not in train and (h in HELDOUT_CASES or h in known_scenarios())]
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``vrs tune``: 0 on success, 130 when interrupted (the best gains are written), 2 on bad input."""
+    if not args.scenario:
+        raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios, "
+                         "e.g. fig9, fig10)")
+    spec = objective_spec(args)
+    if args.starts < 0 or not args.start_radius > 0:
+        raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
+    out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
+    if not str(out).endswith(".toml"):
+        raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+    stop = StopRequest()
+    err = sys.stderr
+    print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {args.method} ...", file=err)
+    setup = prepare_tuning(args.scenario, args.params, gains=args.gains, seeds=args.seeds, bounds=args.bounds, spec=spec,
+                           speed_quantile=args.speed_quantile, speed_margin=args.speed_margin,
+                           omega_r_max=args.omega_r_max, backend=args.backend, gradients=(args.method == "ipopt"))
+    for s in setup.stability:
+        print(f"  {s.label}: T = {s.dt:g} s, stability imposed up to v_r = {s.v_max * (1 + s.speed_margin):.4g} m/s"
+              f" (peak {s.v_max:.4g} m/s), |omega_r| <= {s.omega_max:.3g} rad/s", file=err)
+    print(f"  cases {[c.label for c in setup.cases]}; start (initial gains projected into the stable set): "
+          + ", ".join(f"{k}={v:.4g}" for k, v in setup.gains_dict(setup.theta_start).items())
+          + f"; set-up {setup.timings['setup_s']:.1f} s (compile {setup.timings['compile_s']:.1f} s)", file=err)
+    heldout = _heldout_cases(args, setup)
+    # the gain file's provenance records the command that made it
+    command = "vrs tune " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "vrs tune"
+    with interrupt_to_stop(stop, stream=err):
+        result = run_tuning(setup, method=args.method, max_iter=args.max_iter, time_limit_s=args.time_limit,
+                            progress=not args.no_progress, stop=stop, sigma0=args.cma_sigma, popsize=args.popsize,
+                            seed=args.seed, out=out, heldout=heldout, command=command, n_starts=args.starts,
+                            start_radius=args.start_radius, barrier=args.barrier)
+    opt, prov = result.optimization, result.gains.provenance
+    print(f"vrs tune: {opt.status}; {opt.iterations} iterations, {opt.n_evaluations} evaluations, "
+          f"{opt.wall_time_s:.1f} s", file=err)
+    print(f"  objective (optimisation model): {_number_text(opt.value0)} -> {_number_text(opt.value)}")
+    print(f"  objective (exact re-simulation): start {_number_text(prov.get('objective_start_exact'))}, initial gains "
+          f"{_number_text(prov.get('objective_initial_gains_exact'))} -> tuned {_number_text(prov.get('objective_after_exact'))}")
+    print("  tuned: " + ", ".join(f"{k} = {v:.6g}" for k, v in setup.gains_dict(opt.x).items()))
+    for row in result.exact:
+        a, b = row["initial"], row["tuned"]
+        print(f"  {row['case']}: mean pos err >5 s {_number_text(a['mean_pos_err_after_5s_m'])} m"
+              f"{' (diverged)' if a['diverged'] else ''} with the initial gains -> "
+              f"{_number_text(b['mean_pos_err_after_5s_m'])} m{' (diverged)' if b['diverged'] else ''} tuned")
+    ver = prov.get("verify", {})
+    if ver:
+        print("  vrs verify on the tuned gains: " + ", ".join(f"{k} = {v}" for k, v in ver.items() if "violation_" not in k))
+    for r in result.heldout_rows:
+        print(f"  held-out {r['case']}: mean pos err >5 s {_number_text(r['paper'])} m{' (diverged)' if r['paper_diverged'] else ''}"
+              f" with the initial gains -> {_number_text(r['tuned'])} m{' (diverged)' if r['tuned_diverged'] else ''} tuned"
+              f"{'' if r['no_worse'] else '  (worse)'}")
+    print(f"vrs tune: wrote {out}")
+    if result.interrupted:
+        print("vrs tune: interrupted; the best result so far was written", file=err)
+        return 130
+    return 0
