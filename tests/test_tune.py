@@ -282,7 +282,7 @@ def test_cli_bad_input_exits_2(capsys):
     assert vrs_main(["tune", "--scenario", "fig9", "--starts", "-1"]) == 2
     assert "--starts" in capsys.readouterr().err
     assert vrs_main(["tune", "--scenario", "fig9", "--sensitivity-window", "-1"]) == 2
-    assert "sensitivity_window_s" in capsys.readouterr().err
+    assert "--sensitivity-window" in capsys.readouterr().err  # the library names the argument, the CLI the flag
     with pytest.raises(SystemExit) as exc:
         vrs_main(["tune", "--scenario", "fig9", "--barrier", "steep"])
     assert exc.value.code == 2 and "--barrier" in capsys.readouterr().err
