@@ -74,9 +74,9 @@ def measure(tree: Path, work: Path, repeat: int, install: bool) -> dict[str, flo
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
     env.update(VRS_CACHE_DIR=str(work / "cache"), PATH=f"{venv / 'bin'}:{env.get('PATH', '')}", MPLBACKEND="Agg")
     out = str(work / "reports")
-    pip = f"{venv / 'bin' / 'pip'} install -q --no-build-isolation -e . && " if install else ""
+    pip = f"{venv / 'bin' / 'pip'} install -q -e . && " if install else ""
     if not install:
-        subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "--no-build-isolation", "-e", "."], cwd=tree,
+        subprocess.run([str(venv / "bin" / "pip"), "install", "-q", "-e", "."], cwd=tree,
                        env=env, check=True, capture_output=True)
     cold = _timed(f"{pip}{venv / 'bin' / 'vrs'} reproduce --out {out}", env, tree)
     warm = _timed(f"{venv / 'bin' / 'vrs'} reproduce --out {out}", env, tree)

@@ -35,7 +35,7 @@ def test_every_command_module_has_add_arguments_and_run(name):
 
 def test_every_command_is_in_the_table():
     assert set(OPTIONS) == set(cli.COMMANDS)
-    assert set(COMMAND_MODULES) | {"verify"} == set(cli.COMMANDS)  # verify: still in its library module
+    assert set(COMMAND_MODULES) == set(cli.COMMANDS)
 
 
 @pytest.mark.parametrize("command", sorted(cli.COMMANDS))

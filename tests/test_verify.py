@@ -108,8 +108,10 @@ def test_cli_offers_only_real_laws(monkeypatch, capsys):
     """``vrs verify --law`` offers no deliberately wrong law, and every law it offers passes eq (19)."""
     import argparse
 
+    from vrs_symbolic.cli import verify as verify_command
+
     parser = argparse.ArgumentParser()
-    V.add_arguments(parser)
+    verify_command.add_arguments(parser)
     (law_option,) = [a for a in parser._actions if "--law" in a.option_strings]
     offered = set(law_option.choices)
     assert offered == set(V.LAWS) and law_option.default in offered
@@ -344,7 +346,7 @@ _ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
     [str(Path(V.__file__).resolve().parents[2]), *filter(None, [os.environ.get("PYTHONPATH")])])}
 
 VERIFY_MODULES = ["evaluator", "inputs", "sampled_map", "continuous", "discrete", "sliding_mode", "checks",
-                  "results", "markdown", "command", "figure"]
+                  "results", "markdown", "figure"]
 
 
 @pytest.mark.parametrize("name", VERIFY_MODULES)

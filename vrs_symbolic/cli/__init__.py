@@ -18,11 +18,11 @@ COMMANDS = {
     "simulate": ("vrs_symbolic.cli.simulate", "simulate a scenario; writes metrics.json, trajectory.csv, figures"),
     "reproduce": ("vrs_symbolic.cli.reproduce", "run every scenario of the paper and write reports/"),
     "derive": ("vrs_symbolic.cli.derive", "derive the error model and Lyapunov derivatives; writes derivations/"),
-    # verify keeps its command in the library module until its split into a package is done
-    "verify": ("vrs_symbolic.verify", "check the Lyapunov conditions for a gain set, continuous and at the control rate"),
+    "verify": ("vrs_symbolic.cli.verify", "check the Lyapunov conditions for a gain set, continuous and at the control rate"),
     "codegen": ("vrs_symbolic.cli.codegen", "generate the C bundle for the module microcontrollers"),
     "tune": ("vrs_symbolic.cli.tune", "tune gains by optimisation over simulated trajectories"),
     "landscape": ("vrs_symbolic.cli.landscape", "the exact metric over a grid of gains: what tuning can reach"),
+    "list": ("vrs_symbolic.cli.list", "list the gain sets, scenarios and formations that ship"),
 }
 
 

@@ -72,8 +72,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} exists and is not a folder")
-    options = ExportOptions(resolution=args.resolution, mapping=args.mapping,
-                            lookahead_mode=args.lookahead, lookahead_reading=args.reading)
+    options = ExportOptions(resolution=args.resolution, mapping=args.mapping, lookahead=args.lookahead,
+                            reading=args.reading)
     config = BundleConfig(precision=args.precision, prefix=args.prefix, options=options, gains=_gain_set(args.gains))
     bundle = generate_bundle(out, config)
     print(f"vrs codegen: wrote {len(bundle.files)} files to {out} ({config.precision}, prefix {config.prefix}; "

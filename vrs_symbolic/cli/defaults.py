@@ -74,6 +74,7 @@ _REGION = "vrs_symbolic.verify:OperatingRegion"
 
 #: command -> the options of that command that set a library argument
 OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
+    "list": (),  # no option with a library default
     "simulate": (
         _link("--path", _SIM, "path"),
         _link("--scale", _FROM_CSV, "scale"),
@@ -96,8 +97,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--samples", _DERIVATION_ITEMS, "n_samples"),
         _link("--seed", _DERIVATION_ITEMS, "seed"),
     ),
-    # verify.py is being split by its owner and still types its defaults: these entries check
-    # them (the drift test) and name its options in errors until it reads them from here.
+    # verify's options read their defaults from the library themselves; these entries check
+    # them (the drift test) and name its options in errors.
     "verify": (
         _link("--rate", _VERIFY, "rate_hz"),
         _link("--vr-min", _REGION, "vr_min"),
@@ -115,8 +116,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--prefix", _BUNDLE_CONFIG, "prefix"),
         _link("--resolution", _EXPORT_OPTIONS, "resolution"),
         _link("--mapping", _EXPORT_OPTIONS, "mapping"),
-        _link("--lookahead", _EXPORT_OPTIONS, "lookahead_mode"),
-        _link("--reading", _EXPORT_OPTIONS, "lookahead_reading"),
+        _link("--lookahead", _EXPORT_OPTIONS, "lookahead"),
+        _link("--reading", _EXPORT_OPTIONS, "reading"),
         _link("--samples", _RUN_CHECK, "samples"),
         _link("--seed", _RUN_CHECK, "seed"),
         _link("--no-cross", _RUN_CHECK, "cross", negated=True),

@@ -145,10 +145,10 @@ def _command_line(config: BundleConfig) -> str:
         parts.append(f"--resolution {opts.resolution}")
     if opts.mapping != defaults.mapping:
         parts.append(f"--mapping {opts.mapping}")
-    if opts.lookahead_mode != defaults.lookahead_mode:
-        parts.append(f"--lookahead {opts.lookahead_mode}")
-    if opts.lookahead_reading != defaults.lookahead_reading:
-        parts.append(f"--reading {opts.lookahead_reading}")
+    if opts.lookahead != defaults.lookahead:
+        parts.append(f"--lookahead {opts.lookahead}")
+    if opts.reading != defaults.reading:
+        parts.append(f"--reading {opts.reading}")
     return " ".join(parts)
 
 

@@ -11,6 +11,7 @@ bundle is generated, so a change in the symbolic layer cannot silently leave a s
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 from dataclasses import dataclass
 
@@ -19,6 +20,7 @@ import casadi as ca
 from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS, lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, RESOLUTIONS, asmc_step_function
 
@@ -110,27 +112,30 @@ class ExportedFunction:
 
 
 @dataclass(frozen=True)
-class ExportOptions:
-    """Variants of the symbolic laws to export (the simulator's options of the same names)."""
+class ExportOptions(LawOptions):
+    """The law variants to export: the simulator's :class:`LawOptions`, restricted to what ships.
 
-    resolution: str = "exact"
-    mapping: str = "model"
-    lookahead_mode: str = "dynamic"
-    lookahead_reading: str = "product"
+    The C bundle exports the paper's controller (``module_step``) with the exact sgn; the
+    mapping must be one of :data:`SHIPPABLE_MAPPINGS`.
+    """
 
     def __post_init__(self) -> None:
-        for name, value, allowed in (
-            ("resolution", self.resolution, RESOLUTIONS),
-            ("mapping", self.mapping, SHIPPABLE_MAPPINGS),
-            ("lookahead_mode", self.lookahead_mode, LOOKAHEAD_MODES),
-            ("lookahead_reading", self.lookahead_reading, LOOKAHEAD_READINGS),
-        ):
-            if value not in allowed:
-                raise ValueError(f"{name}: expected one of {tuple(allowed)}, got {value!r}")
+        super().__post_init__()
+        if self.mapping not in SHIPPABLE_MAPPINGS:
+            raise ValueError(f"mapping: expected one of {SHIPPABLE_MAPPINGS}, got {self.mapping!r}")
+        if not isinstance(self.controller, PaperController):
+            raise ValueError(f"controller: the C bundle exports the paper's controller, got {self.controller.describe()!r}")
+        if self.sign_width is not None:
+            raise ValueError(f"sign_width: the C bundle uses the exact sgn (None), got {self.sign_width!r}")
+
+    @classmethod
+    def from_law(cls, options: LawOptions) -> "ExportOptions":
+        """The export options of a simulation's law options (checked as above)."""
+        return cls(**{f.name: getattr(options, f.name) for f in dataclasses.fields(LawOptions)})
 
     def describe(self) -> str:
-        return (f"resolution={self.resolution} mapping={self.mapping} "
-                f"lookahead={self.lookahead_mode} reading={self.lookahead_reading}")
+        """The options as the bundle's manifest records them (read back by :mod:`.native`)."""
+        return f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
 
 
 # --- element documentation -----------------------------------------------------------------
@@ -317,8 +322,8 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
     )
     look = ExportedFunction(
         "lookahead",
-        lookahead_function(options.lookahead_mode, options.lookahead_reading),
-        f"Look-ahead distance eq (5) (mode '{options.lookahead_mode}', reading '{options.lookahead_reading}'), "
+        lookahead_function(options.lookahead, options.reading),
+        f"Look-ahead distance eq (5) (mode '{options.lookahead}', reading '{options.reading}'), "
         "clamped to [L_min, L_max].",
         (Port("v_F", "VRS speed", (_el("v_F", "m/s", "measured VRS speed"),)),
          Port("kappa", "path curvature", (_el("kappa", "1/m", "path curvature ahead (sign ignored)"),)),

@@ -117,6 +117,6 @@ def load_bundle(bundle_dir: str | Path, work_dir: str | Path | None = None) -> N
     record = json.loads((Path(bundle_dir) / "MANIFEST.json").read_text())["provenance"]
     options = dict(item.split("=") for item in record["options"].split())
     export_options = ExportOptions(resolution=options["resolution"], mapping=options["mapping"],
-                                   lookahead_mode=options["lookahead"], lookahead_reading=options["reading"])
+                                   lookahead=options["lookahead"], reading=options["reading"])
     library = build_shared_library(bundle_dir, work_dir)
     return NativeBundle(library, record["prefix"], record["precision"], exported_functions(export_options))

@@ -37,7 +37,7 @@ One job per module
 - :mod:`~vrs_symbolic.verify.markdown`: the terminal summary and the REPORT.md section.
 - :mod:`~vrs_symbolic.verify.figure`: the region figure (the only module that imports
   matplotlib; loaded on first use of :func:`write_region_figure`).
-- :mod:`~vrs_symbolic.verify.command`: ``vrs verify`` (:func:`add_arguments`, :func:`run`).
+- the ``vrs verify`` command lives in :mod:`vrs_symbolic.cli.verify`.
 
 Every name below is importable from ``vrs_symbolic.verify`` as before the split.
 """
@@ -45,7 +45,6 @@ Every name below is importable from ``vrs_symbolic.verify`` as before the split.
 from __future__ import annotations
 
 from vrs_symbolic.verify.checks import verify
-from vrs_symbolic.verify.command import add_arguments, run
 from vrs_symbolic.verify.continuous import (
     DEV_TOL,
     W1DOT_TOL,
@@ -105,8 +104,6 @@ __all__ = [
     "smc_check",
     "verify",
     "write_region_figure",
-    "add_arguments",
-    "run",
     "W1DOT_TOL",
     "RHO_TOL",
     "DEV_TOL",

@@ -1,4 +1,4 @@
-"""The ``vrs verify`` command: options (:func:`add_arguments`) and what it runs (:func:`run`).
+"""The ``vrs verify`` command (CLI layer): options (:func:`add_arguments`) and what it runs (:func:`run`).
 
 Every default is the library's (the signature of :func:`~vrs_symbolic.verify.checks.verify`,
 :class:`~vrs_symbolic.verify.inputs.OperatingRegion`, :data:`~vrs_symbolic.verify.inputs.LAWS`),
