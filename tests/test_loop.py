@@ -9,7 +9,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, ParamError
+from vrs_symbolic.params import GainSet, ModuleGains, ParamError
 from vrs_symbolic.symbolic.baseline import BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.controllers import (CONTROLLERS, IndividualPidController, LawOptions, PaperController,

@@ -21,8 +21,8 @@ from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
-from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS, lookahead_function, ppc_pid_step_function
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, RESOLUTIONS, asmc_step_function
+from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
+from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_function
 
 __all__ = [
     "Element",

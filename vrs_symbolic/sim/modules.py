@@ -22,7 +22,7 @@ from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, FORCE
-from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_INPUTS, MODULE_PERIOD_OUTPUTS, V_HOLD,
+from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOLD,
                                         formation_step_function, module_period_function)
 
 __all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "ModuleTrajectory", "position_error",

@@ -61,14 +61,14 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.formation import Formation
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains
 from vrs_symbolic.scenarios import Scenario
 from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.sim.modules import plant_parameters
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, PLANT_STATE, TORQUES
-from vrs_symbolic.symbolic.loop import (ABS_SMOOTHING_M, LOSSES, gauss_newton_residuals, guarded_loss,
+from vrs_symbolic.symbolic.loop import (LOSSES, gauss_newton_residuals, guarded_loss,
                                         position_error_squared, reference_trajectory_function, stage_cost_function,
                                         stage_cost_terms, tracking_period_function)
 
