@@ -21,7 +21,7 @@ import numpy as np
 from vrs_symbolic import __version__
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import REPO_ROOT, atomic_write_text, load_gains
-from vrs_symbolic.symbolic.layouts import PLANT_STATE
+from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import simulate
 
@@ -162,7 +162,7 @@ def formation_findings(results) -> str:
     out = []
     if "fig9" in results:
         r9, m9 = results["fig9"]
-        vr = r9.modules.logs["V_r"][:, :, 0]
+        vr = r9.modules.logs["V_r"][:, :, VELOCITY.index("v")]
         if m9["diverged"]:
             out.append(
                 f"- **fig9 as the paper states it (paper gains, 10 Hz) diverges**: the run stops at t = {m9['duration_s']:.1f} s "
@@ -176,7 +176,7 @@ def formation_findings(results) -> str:
     for name in ("fig9-20hz", "fig9-100hz"):
         if name in results:
             r, m = results[name]
-            vr = r.modules.logs["V_r"][:, :, 0]
+            vr = r.modules.logs["V_r"][:, :, VELOCITY.index("v")]
             out.append(f"- `{name}` (same case, faster control): diverged = {_fmt(m['diverged'])}, mean position error after "
                        f"5 s {_fmt(m['mean_pos_err_after_5s_m'])} m, max {_fmt(m['max_pos_err_after_5s_m'])} m; module "
                        f"reference speeds up to {np.nanmax(vr):.1f} m/s.")
@@ -184,10 +184,10 @@ def formation_findings(results) -> str:
     if spins:
         parts = []
         for name, r in spins:
-            w_c, w = np.abs(r.modules.logs["V_c"][:, :, 1]), np.abs(r.modules.X[:, :, PLANT_STATE.index("omega")])
+            w_c, w = np.abs(r.modules.logs["V_c"][:, :, VELOCITY.index("omega")]), np.abs(r.modules.X[:, :, PLANT_STATE.index("omega")])
             k, i = np.unravel_index(np.nanargmax(w_c), w_c.shape)
             parts.append(f"`{name}` {np.nanmax(w_c):.0f} rad/s commanded (module {r.formation.names[i]} at t = "
-                         f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, 1]):.2f} m), {np.nanmax(w):.1f} rad/s reached")
+                         f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, TRACKING_ERROR.index('e_y')]):.2f} m), {np.nanmax(w):.1f} rad/s reached")
         out.append("- The yaw-rate command of eq (21), omega_c = omega_r + v_r (K_y e_y + K_th sin e_th), grows with v_r "
                    "and has no limit: at 5 m/s a lateral error of 3 m asks for about 50 rad/s. Largest |omega_c|: "
                    + "; ".join(parts) + ". Where the torque limits cannot deliver it, the module spins about itself "

@@ -185,8 +185,10 @@ class Scenario:
         if unknown_baseline:
             raise ParamError(f"scenario {name!r}: unknown [baseline] key(s) {unknown_baseline}; known: {sorted(_BASELINE_KEYS)}")
         if baseline:
-            if data.get("controller", "vrs_asmc") != "individual_pid":
-                raise ParamError(f"scenario {name!r}: a [baseline] table needs controller = \"individual_pid\"")
+            controller = CONTROLLERS.get(data.get("controller", "vrs_asmc"))
+            if controller is None or not controller.takes_pid_gains:
+                raise ParamError(f"scenario {name!r}: a [baseline] table needs a controller that takes PID gains "
+                                 f"({[n for n, c in CONTROLLERS.items() if c.takes_pid_gains]})")
             blend = baseline.pop("bearing_blend_m", BEARING_BLEND_M)
             kwargs_baseline = {"baseline_pid": BaselinePidGains.from_dict(baseline, where=f"scenario {name!r} [baseline]"),
                                "bearing_blend_m": number(blend, where=f"scenario {name!r} baseline.bearing_blend_m")}

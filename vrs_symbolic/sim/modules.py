@@ -21,7 +21,7 @@ from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGa
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
-from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, FORCE
+from vrs_symbolic.symbolic.layouts import FORCE, MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, VELOCITY
 from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOLD,
                                         formation_step_function, module_period_function)
 
@@ -71,8 +71,8 @@ class LoopParameters:
 
     def controller_vector(self, options: LawOptions) -> np.ndarray:
         """The ``gains`` input of the module period for ``options``' controller."""
-        return options.controller.parameter_vector(self.gains, self.baseline_pid
-                                                   if options.controller.name == "individual_pid" else None)
+        controller = options.controller
+        return controller.parameter_vector(self.gains, self.baseline_pid if controller.takes_pid_gains else None)
 
 
 def position_error(X: np.ndarray, q_r: np.ndarray) -> np.ndarray:
@@ -111,7 +111,7 @@ class ModuleTrajectory:
     @property
     def speed_error(self) -> np.ndarray:
         """(K, N) v_i - v_r,i at t_k, m/s."""
-        return self.X[:, :, PLANT_STATE.index("v")] - self.logs["V_r"][:, :, 0]
+        return self.X[:, :, PLANT_STATE.index("v")] - self.logs["V_r"][:, :, VELOCITY.index("v")]
 
 
 @functools.lru_cache(maxsize=None)

@@ -54,6 +54,8 @@ class ModuleController:
     name: ClassVar[str]
     state: ClassVar[Layout]
     parameters: ClassVar[Layout]
+    #: Whether the parameter vector carries the ref. [4] PID gains (``baseline_pid``).
+    takes_pid_gains: ClassVar[bool] = False
 
     def step_function(self, resolution: str = "exact", mapping: str = "model",
                       sign_width: float | None = None) -> ca.Function:
@@ -98,6 +100,7 @@ class IndividualPidController(ModuleController):
 
     name: ClassVar[str] = "individual_pid"
     state: ClassVar[Layout] = BASELINE_STATE
+    takes_pid_gains: ClassVar[bool] = True
     parameters: ClassVar[Layout] = Layout("gains", ModuleGains.layout() + BaselinePidGains.layout(),
                                           {"module": ("K_x", "eps_w"), "pid": ("k_p", "k_d")})
 

@@ -163,6 +163,10 @@ REFERENCE_STATE = Layout("ref_state", ("th_r_prev", "v_a"))
 FORCE = Layout("force", ("F_ext", "phi"))
 #: Noise added to the measured (v, omega).
 MEASUREMENT_NOISE = Layout("noise", ("v", "omega"))
+#: A module's velocity (v, omega): V, V_r, V_c and the ASMC's velocity-like pairs.
+VELOCITY = Layout("V", ("v", "omega"))
+#: The tracking error of eq (18) in the module's body frame.
+TRACKING_ERROR = Layout("e", ("e_x", "e_y", "e_th"))
 #: Track torques (left, right).
 TORQUES = Layout("tau", ("tau_left", "tau_right"))
 #: The VRS state of ``vrs_ode``: pose and speed.

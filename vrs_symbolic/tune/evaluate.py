@@ -241,14 +241,14 @@ def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict
     after = t >= SETTLE_S - 1e-9
     k_peak = int(np.argmax(np.where(after[:, None], e, -np.inf).max(axis=1)))
     window = after & (t >= t[k_peak]) & (t < t[k_peak] + window_s)
-    z = mods.C[:, :, ASMC_STATE.slice("z")]  # the integral of eq (22)
+    z_v, z_omega = (mods.C[:, :, ASMC_STATE.index(n)] for n in ("z_v", "z_omega"))  # the integral of eq (22)
     return {"diverged": False, "mean_pos_err_after_5s_m": m["mean_pos_err_after_5s_m"],
             "peak_m": m["max_pos_err_after_5s_m"],
             "t_peak_s": float(t[k_peak]), "window_s": float(window_s),
             "window_share_of_error": float(e[window].sum() / e[after].sum()),
             "window_share_of_time": float(window.sum() / after.sum()),
             "mean_outside_window_m": float(e[after & ~window].mean()),
-            "max_abs_z_v": float(np.abs(z[..., 0]).max()), "max_abs_z_omega": float(np.abs(z[..., 1]).max()),
+            "max_abs_z_v": float(np.abs(z_v).max()), "max_abs_z_omega": float(np.abs(z_omega).max()),
             "torque_saturation_fraction": m["torque_saturation_fraction"]}
 
 

@@ -67,7 +67,7 @@ from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.sim.modules import plant_parameters
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.layouts import ASMC_STATE, PLANT_STATE, TORQUES
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, PLANT_STATE, TORQUES, VELOCITY
 from vrs_symbolic.symbolic.loop import (LOSSES, gauss_newton_residuals, guarded_loss,
                                         position_error_squared, reference_trajectory_function, stage_cost_function,
                                         stage_cost_terms, tracking_period_function)
@@ -215,12 +215,12 @@ class TuningCase:
     @property
     def reference_speed(self) -> np.ndarray:
         """(K, N) module reference speed v_r, m/s."""
-        return self.V_r[:, :, 0]
+        return self.V_r[:, :, VELOCITY.index("v")]
 
     @property
     def reference_yaw_rate(self) -> np.ndarray:
         """(K, N) module reference yaw rate omega_r, rad/s."""
-        return self.V_r[:, :, 1]
+        return self.V_r[:, :, VELOCITY.index("omega")]
 
     def n_steps(self, spec: ObjectiveSpec) -> int:
         """Control steps in the optimisation horizon."""

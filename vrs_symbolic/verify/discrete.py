@@ -32,6 +32,7 @@ import numpy as np
 from vrs_symbolic import derive
 from vrs_symbolic.params import ModuleGains
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1
+from vrs_symbolic.symbolic.layouts import VELOCITY
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
 from vrs_symbolic.verify.inputs import (
     OperatingRegion,
@@ -223,7 +224,7 @@ def scenario_speed_stability(result, *, max_points: int = 50_000) -> dict[str, A
     if modules is None or "V_r" not in modules.logs:
         return None
     V_r = np.asarray(modules.logs["V_r"])[: modules.k_end]
-    v, w = V_r[:, :, 0].ravel(), V_r[:, :, 1].ravel()
+    v, w = V_r[:, :, VELOCITY.index("v")].ravel(), V_r[:, :, VELOCITY.index("omega")].ravel()
     keep = np.isfinite(v) & np.isfinite(w)
     v, w = v[keep], w[keep]
     if v.size == 0:
