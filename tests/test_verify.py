@@ -32,26 +32,60 @@ def _cli(argv, monkeypatch):
     return cli.main(argv)
 
 
-# ---------------------------------------------------------------- numpy evaluation of CasADi
+# ---------------------------------------------------------------- evaluation of CasADi on columns
 
+@pytest.mark.parametrize("backend", V.EVALUATOR_BACKENDS)
 @pytest.mark.parametrize("build", [
     lambda: derive.w1_dot_function(),
     lambda: V.sampled_step_function(),
     lambda: V.linearised_step_function(),
     lambda: _smc_function("model"),
 ])
-def test_column_evaluator_matches_casadi(build):
+def test_column_evaluator_matches_casadi(build, backend):
     f = build()
     rng = np.random.default_rng(3)
-    n = 50
-    ins = [np.abs(rng.normal(size=(f.numel_in(i), n))) + 0.1 for i in range(f.n_in())]
-    ours = V.ColumnEvaluator(f, chunk=16)(*ins)
-    theirs = f.map(n)(*ins)
-    theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
-    for i, (a, b) in enumerate(zip(ours, theirs)):
-        r, c = f.size1_out(i), f.size2_out(i)
-        b = np.array(b).reshape(r, n, c).transpose(1, 2, 0).reshape(n, r * c).T  # column-major per sample
-        assert np.allclose(a, b, rtol=1e-13, atol=1e-13)
+    ev = V.ColumnEvaluator(f, chunk=16, backend=backend)
+    for n in (1, 3, 50, 131):  # fewer than, and not a multiple of, each compiled block
+        ins = [np.abs(rng.normal(size=(f.numel_in(i), n))) + 0.1 for i in range(f.n_in())]
+        ins[-1] = ins[-1][:, :1]  # one input broadcast to every column
+        ours = ev(*ins)
+        theirs = f.map(n)(*[x if x.shape[1] == n else np.repeat(x, n, axis=1) for x in ins])
+        theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
+        for i, (a, b) in enumerate(zip(ours, theirs)):
+            r, c = f.size1_out(i), f.size2_out(i)
+            b = np.array(b).reshape(r, n, c).transpose(1, 2, 0).reshape(n, r * c).T  # column-major per sample
+            assert a.shape == (r * c, n)
+            assert np.allclose(a, b, rtol=1e-13, atol=1e-13)
+
+
+def test_column_evaluator_sparse_input_and_output():
+    x, y = ca.SX.sym("x", 3), ca.SX.sym("y")
+    A = ca.SX(3, 3)  # structurally sparse output: the zeros must come back as zeros
+    A[0, 0], A[2, 1] = ca.sin(x[0]) * y, x[1] / x[2]
+    f = ca.Function("sparse_out", [x, y], [A, ca.vertcat(x[0] ** 2, ca.fmax(x[1], y))])
+    X = np.random.default_rng(0).normal(size=(3, 77))
+    expected = np.array([np.array(f(X[:, k], 0.3)[0]).ravel(order="F") for k in range(77)]).T
+    for backend in V.EVALUATOR_BACKENDS:
+        A_cols, b_cols = V.ColumnEvaluator(f, backend=backend)(X, [0.3])
+        assert np.array_equal(A_cols, expected)
+        assert np.allclose(b_cols[0], X[0] ** 2) and np.allclose(b_cols[1], np.fmax(X[1], 0.3))
+
+
+def test_column_evaluator_falls_back_to_numpy_without_a_compiler(monkeypatch):
+    from vrs_symbolic.sim import compiled
+
+    monkeypatch.setattr(compiled, "c_compiler", lambda: None)
+    ev = V.ColumnEvaluator(derive.w1_dot_function())
+    ins = [np.full((ev.in_sizes[i], 2), 0.5) for i in range(ev.n_in)]
+    with pytest.warns(RuntimeWarning, match="numpy"):
+        out = ev(*ins)
+    assert ev.backend == "numpy"
+    assert np.allclose(out[0], V.ColumnEvaluator(derive.w1_dot_function(), backend="numpy")(*ins)[0])
+
+
+def test_column_evaluator_refuses_unknown_backend():
+    with pytest.raises(ValueError, match="backend"):
+        V.ColumnEvaluator(derive.w1_dot_function(), backend="gpu")
 
 
 # ---------------------------------------------------------------- continuous time

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import io
 import json
+import multiprocessing
 import os
 import platform
 import time
+from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path as FsPath
 from typing import Sequence
 
@@ -73,14 +75,19 @@ def _fmt(value) -> str:
     return str(value)
 
 
-def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print) -> dict:
-    """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}."""
+def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
+    """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}.
 
+    With an ``executor`` (``concurrent.futures``-style), the figures are drawn there while the
+    next scenario runs; this returns after every figure is written.
+    """
+
+    from vrs_symbolic.plots import plot_result
     from vrs_symbolic.sim.modules import prebuild_module_periods
 
     # the module loops the scenarios need are independent builds: compile them side by side first
     prebuild_module_periods(load_scenario(n) for n in names)
-    results = {}
+    results, figures = {}, []
     for name in names:
         t0 = time.perf_counter()
         result = simulate(name)
@@ -88,12 +95,45 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print) -> d
         (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
         atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
         if plots:
-            from vrs_symbolic.plots import plot_result
-
-            plot_result(result, out_dir / "figures")
+            if executor is None:
+                plot_result(result, out_dir / "figures")
+            else:
+                figures.append(executor.submit(plot_result, result, out_dir / "figures"))
         results[name] = (result, metrics)
         log(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+    for done in figures:
+        done.result()  # a figure that failed raises here
     return results
+
+
+class _InlineExecutor:
+    """``submit`` runs the call at once (``reproduce(workers=1)``): the same code path, serial."""
+
+    def submit(self, fn, *args, **kwargs):
+        future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # noqa: BLE001 -- handed to the caller by result()
+            future.set_exception(exc)
+        return future
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _executor(workers: int):
+    if workers == 1:
+        return _InlineExecutor()
+    # spawn, not fork: the parent holds casadi, compiler threads and matplotlib state
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+
+def default_workers() -> int:
+    """Processes :func:`reproduce` uses besides its own: two, or one on a single core."""
+    return 2 if (os.cpu_count() or 1) > 1 else 1
 
 
 def metrics_table(results) -> str:
@@ -367,7 +407,7 @@ def selected_scenarios(names: Sequence[str] | None = None) -> list[str]:
 
 
 def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequence[str] | None = None, *,
-              plots: bool = True, log=print) -> FsPath:
+              plots: bool = True, log=print, workers: int | None = None) -> FsPath:
     """Run the scenarios and write ``metrics/``, ``figures/``, ``metrics.csv`` and ``REPORT.md``.
 
     Parameters
@@ -380,6 +420,10 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         Draw the figures.
     log : callable
         Receives one line per scenario as it completes.
+    workers : int, optional
+        Worker processes besides this one (default :func:`default_workers`): the figures and
+        the tuned-gains section, which needs none of the runs, are made there while this
+        process simulates. ``1`` does everything here, in order. The files are the same.
 
     Returns
     -------
@@ -387,15 +431,21 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         The ``REPORT.md`` written.
     """
     t0 = time.perf_counter()
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: expected a positive integer, got {workers!r}")
     names = selected_scenarios(scenarios)
     out = FsPath(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    results = run_scenarios(names, out, plots=plots, log=log)
     gains = load_gains("paper")
-    sections = {
-        "Stability verification (`vrs verify`)": section_verification(results, gains),
-        "Tuned gains (`vrs tune`)": section_tuning(results),
-    }
+    with _executor(workers) as executor:
+        tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
+        results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
+        sections = {
+            "Stability verification (`vrs verify`)": section_verification(results, gains),
+            "Tuned gains (`vrs tune`)": tuning.result(),
+        }
     rows = io.StringIO()
     keys = [k for k, _ in TABLE_KEYS]
     rows.write("scenario," + ",".join(keys) + "\n")

@@ -91,6 +91,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--out", _REPRODUCE, "out_dir"),
         _link("--scenario", _REPRODUCE, "scenarios"),
         _link("--no-plots", _REPRODUCE, "plots", negated=True),
+        _link("--workers", _REPRODUCE, "workers"),
     ),
     "derive": (
         _link("--out", "vrs_symbolic.derive:write_derivations", "out_dir"),

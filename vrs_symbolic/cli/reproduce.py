@@ -19,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scenario", action="append", metavar="NAME", default=default["--scenario"],
                         help="run only these scenarios (repeatable); default: all")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--workers", type=int, metavar="K", default=default["--workers"],
+                        help="worker processes for the figures and the tuned-gains section "
+                             "(default: 2 on a multi-core machine; 1 = all in this process)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -27,6 +30,6 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     print(f"vrs reproduce: {len(names)} scenarios -> {out}")
-    path = reproduce(out, names, plots=not args.no_plots, log=print)
+    path = reproduce(out, names, plots=not args.no_plots, log=print, workers=args.workers)
     print(f"vrs reproduce: wrote {path}")
     return 0

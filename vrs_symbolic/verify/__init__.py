@@ -3,9 +3,9 @@
 Everything is evaluated from the toolkit's CasADi expressions (one source of truth): the
 derived error model eq (18) and W1dot (:mod:`vrs_symbolic.derive`), the kinematic law eq (21)
 (:mod:`vrs_symbolic.symbolic.backstepping`) and the sliding mode eqs (22)-(27)
-(:mod:`vrs_symbolic.symbolic.smc`). Sampled checks run the CasADi instruction list of each
-``SXFunction`` on numpy columns (:class:`ColumnEvaluator`), so 10^6 samples take well under a
-second.
+(:mod:`vrs_symbolic.symbolic.smc`). Sampled checks evaluate each ``SXFunction`` on blocks of
+columns (:class:`ColumnEvaluator`: compiled C through pre-bound buffers, or the instruction
+list replayed with numpy without a compiler), so 10^6 samples take well under a second.
 
 What is checked (``vrs verify`` / :func:`verify`)
 -------------------------------------------------
@@ -26,7 +26,7 @@ c. sliding mode: s_i sdot_i on the nominal model outside the boundary layer, the
 
 One job per module
 ------------------
-- :mod:`~vrs_symbolic.verify.evaluator`: :class:`ColumnEvaluator` (CasADi on numpy columns).
+- :mod:`~vrs_symbolic.verify.evaluator`: :class:`ColumnEvaluator` (CasADi on blocks of columns).
 - :mod:`~vrs_symbolic.verify.inputs`: gains, kinematic laws, :class:`OperatingRegion`.
 - :mod:`~vrs_symbolic.verify.sampled_map`: the one-period error map and its linearisation
   (CasADi Functions, shared with :mod:`vrs_symbolic.tune.stability`).
@@ -64,7 +64,7 @@ from vrs_symbolic.verify.discrete import (
     spectral_radius,
     stable_at_speeds,
 )
-from vrs_symbolic.verify.evaluator import ColumnEvaluator
+from vrs_symbolic.verify.evaluator import EVALUATOR_BACKENDS, ColumnEvaluator
 from vrs_symbolic.verify.inputs import (
     LAWS,
     OperatingRegion,
@@ -80,6 +80,7 @@ from vrs_symbolic.verify.sliding_mode import smc_check
 
 __all__ = [
     "ColumnEvaluator",
+    "EVALUATOR_BACKENDS",
     "OperatingRegion",
     "VerificationResult",
     "LAWS",

@@ -1,17 +1,34 @@
-"""Evaluate CasADi ``SXFunction`` s on many samples at once with numpy (:class:`ColumnEvaluator`).
+"""Evaluate CasADi ``SXFunction`` s on many samples at once (:class:`ColumnEvaluator`).
 
-The checks of :mod:`vrs_symbolic.verify` sample 10^5 - 10^6 points of the operating region.
-Converting that many columns to ``casadi.DM`` (or calling ``Function.map``) costs far more than
-the arithmetic, so the function's own instruction list is replayed with numpy ufuncs: the
-numbers are exactly the CasADi expression's, no law is typed again.
+The checks of :mod:`vrs_symbolic.verify` sample 10^5 - 10^6 points of the operating region,
+and iterate sampled maps on a few columns thousands of times. Converting that many columns to
+``casadi.DM`` costs far more than the arithmetic, so two evaluators share one interface:
+
+* ``backend="compiled"`` (default): the function, mapped over a fixed block of columns, is
+  generated to C and compiled once (:func:`vrs_symbolic.sim.compiled.compile_function`, cached
+  by graph), then called through pre-bound buffers, one block at a time. A call costs
+  microseconds whatever the number of columns, which is what the bisections and the sampled
+  trajectories need.
+* ``backend="numpy"``: the function's own instruction list replayed with numpy ufuncs on
+  arrays of samples (the fallback without a C compiler).
+
+Either way the numbers are the CasADi expression's: no law is typed again.
 """
 
 from __future__ import annotations
 
+import warnings
+
 import casadi as ca
 import numpy as np
 
-__all__ = ["ColumnEvaluator"]
+__all__ = ["ColumnEvaluator", "EVALUATOR_BACKENDS"]
+
+#: The evaluators of :class:`ColumnEvaluator`.
+EVALUATOR_BACKENDS = ("compiled", "numpy")
+#: Columns per call of the compiled blocks: large ones for the bulk of many samples, small ones
+#: for the rest (the sampled trajectories iterate a few columns thousands of times).
+COMPILED_BLOCKS = (64, 4)
 
 
 def _np_if_else_zero(c, x, out):
@@ -66,15 +83,22 @@ class ColumnEvaluator:
     fun : casadi.Function
         An SX function (MX functions are expanded).
     chunk : int
-        Samples per pass (bounds the work memory to ``sz_w * chunk`` doubles).
+        Samples per numpy pass (bounds the work memory to ``sz_w * chunk`` doubles).
+    backend : {"compiled", "numpy"}
+        See the module doc. "compiled" falls back to "numpy", with a warning, when the
+        function cannot be compiled (no C compiler).
 
     Calling it with one array per input, each of shape ``(n_i,)`` / ``(n_i, 1)`` (broadcast) or
     ``(n_i, N)``, returns a list of ``(numel_out_i, N)`` arrays.
     """
 
-    def __init__(self, fun: ca.Function, chunk: int = 32768):
+    def __init__(self, fun: ca.Function, chunk: int = 32768, backend: str = "compiled"):
+        if backend not in EVALUATOR_BACKENDS:
+            raise ValueError(f"backend: expected one of {EVALUATOR_BACKENDS}, got {backend!r}")
         f = fun if fun.is_a("SXFunction") else fun.expand()
         self.fun = f
+        self.backend = backend
+        self._blocks = {}  # compiled blocks by column count, built on first use
         self.chunk = int(chunk)
         self.n_in, self.n_out = f.n_in(), f.n_out()
         self.in_sizes = [f.numel_in(i) for i in range(self.n_in)]
@@ -115,10 +139,59 @@ class ColumnEvaluator:
                 if n not in (1, a.shape[1]):
                     raise ValueError(f"{self.fun.name()}: inconsistent sample counts {n} and {a.shape[1]}")
                 n = a.shape[1]
+        if self.backend == "compiled":
+            outs = self._run_compiled(arrays, n)
+            if outs is not None:
+                return outs
         outs = [np.zeros((size, n)) for size in self.out_sizes]
         for start in range(0, n, self.chunk):
             stop = min(n, start + self.chunk)
             self._run(arrays, outs, start, stop)
+        return outs
+
+    def _compiled_block(self, columns: int):
+        """The function on dense vectors, mapped over ``columns`` columns, compiled (None: no compiler)."""
+        if columns not in self._blocks:
+            from vrs_symbolic.sim.compiled import FastFunction, compile_function
+
+            f = self.fun
+            dense = [ca.SX.sym(f.name_in(i), self.in_sizes[i]) for i in range(self.n_in)]
+            outs = f.call([ca.reshape(x, f.size_in(i)) for i, x in enumerate(dense)])
+            wrapped = ca.Function(f"{f.name()}_dense", dense, [ca.densify(ca.vec(o)) for o in outs])
+            try:
+                fast = FastFunction(compile_function(wrapped.map(columns)))
+            except RuntimeError as exc:
+                warnings.warn(f"{exc}; evaluating {f.name()} with numpy", RuntimeWarning, stacklevel=3)
+                self.backend = "numpy"
+                return None
+            ins = [a.reshape(size, columns, order="F") for a, size in zip(fast._args, self.in_sizes)]
+            res = [r.reshape(size, columns, order="F") for r, size in zip(fast._res, self.out_sizes)]
+            self._blocks[columns] = (fast, ins, res)
+        return self._blocks[columns]
+
+    def _run_compiled(self, arrays, n):
+        outs = [np.empty((size, n)) for size in self.out_sizes]
+        large, small = COMPILED_BLOCKS
+        start = 0
+        while start < n:
+            B = large if n - start >= large else small  # big blocks for the bulk, small ones for the rest
+            block = self._compiled_block(B)
+            if block is None:  # no compiler: numpy for everything
+                return None
+            fast, ins, res = block
+            stop = min(n, start + B)
+            m = stop - start
+            for a, buf in zip(arrays, ins):
+                if a.shape[1] == 1:
+                    buf[:] = a
+                else:
+                    buf[:, :m] = a[:, start:stop]
+                    if m < B:
+                        buf[:, m:] = a[:, start:start + 1]  # pad with a real sample, not zeros (no 0/0)
+            fast._trigger()
+            for out, r in zip(outs, res):
+                out[:, start:stop] = r[:, :m]
+            start = stop
         return outs
 
     def _run(self, arrays, outs, start, stop):
