@@ -382,13 +382,19 @@ def test_start_is_projected_into_the_stable_set():
 
 
 def test_report_rows():
-    from vrs_symbolic.tune.evaluate import format_rows_markdown, tuning_report_rows
+    from vrs_symbolic.tune.evaluate import evaluate_case, format_rows_markdown, tuning_report_rows
 
     paper = load_gains("paper")
     tuned = paper.with_module_gains(K_x=1.0, K_y=1.5, K_th=1.0)
     rows = tuning_report_rows(paper, tuned, ["exp1"], ["fig10-arrow3"])
-    assert [r["role"] for r in rows] == ["train", "held-out"]
-    assert {"case", "paper", "tuned", "paper_diverged", "tuned_diverged", "no_worse"} <= set(rows[0])
+    assert [r.role for r in rows] == ["train", "held-out"]
+    assert [r.case for r in rows] == ["exp1", "fig10-arrow3"]
+    for r in rows:  # the row says what the two exact runs say
+        for gains, err, diverged in ((paper, r.paper, r.paper_diverged), (tuned, r.tuned, r.tuned_diverged)):
+            m = evaluate_case(r.case, gains)
+            assert err == pytest.approx(m["mean_pos_err_after_5s_m"], abs=0) and diverged == m["diverged"]
+        assert r.no_worse == ((not r.tuned_diverged) and (r.paper_diverged or r.tuned <= r.paper + 1e-12))
+    assert rows[0].to_dict()["case"] == "exp1"
     assert "| exp1 | train |" in format_rows_markdown(rows)
 
 

@@ -187,9 +187,9 @@ def run(args: argparse.Namespace) -> int:
     if ver:
         print("  vrs verify on the tuned gains: " + ", ".join(f"{k} = {v}" for k, v in ver.items() if "violation_" not in k))
     for r in result.heldout_rows:
-        print(f"  held-out {r['case']}: mean pos err >5 s {_number_text(r['paper'])} m{' (diverged)' if r['paper_diverged'] else ''}"
-              f" with the initial gains -> {_number_text(r['tuned'])} m{' (diverged)' if r['tuned_diverged'] else ''} tuned"
-              f"{'' if r['no_worse'] else '  (worse)'}")
+        print(f"  held-out {r.case}: mean pos err >5 s {_number_text(r.paper)} m{' (diverged)' if r.paper_diverged else ''}"
+              f" with the initial gains -> {_number_text(r.tuned)} m{' (diverged)' if r.tuned_diverged else ''} tuned"
+              f"{'' if r.no_worse else '  (worse)'}")
     print(f"vrs tune: wrote {out}")
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)

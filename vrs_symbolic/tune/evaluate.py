@@ -10,6 +10,7 @@ formation, so that "held out" means a trajectory the tuner never saw.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from dataclasses import dataclass
@@ -31,6 +32,9 @@ __all__ = [
     "evaluate_case",
     "simulate_case",
     "tuning_report_rows",
+    "CaseComparison",
+    "verify_summary",
+    "VerifySummary",
     "format_rows_markdown",
     "report_section",
 ]
@@ -145,8 +149,56 @@ def _f(x):
     return x if math.isfinite(x) else None
 
 
+@dataclass(frozen=True)
+class CaseComparison:
+    """One case of :func:`tuning_report_rows`: the paper's (or initial) gains against tuned ones.
+
+    Errors are in metres and None when not finite; ``no_worse`` is True when the tuned run did
+    not diverge and its ``metric`` is at most the paper's, or the paper's run diverged.
+    """
+
+    case: str
+    role: str  # "train" or "held-out"
+    description: str
+    metric: str
+    paper: float | None
+    tuned: float | None
+    paper_diverged: bool
+    tuned_diverged: bool
+    paper_max_after_5s_m: float | None
+    tuned_max_after_5s_m: float | None
+    paper_t_end_s: float | None
+    tuned_t_end_s: float | None
+    no_worse: bool
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True)
+class VerifySummary:
+    """What :func:`verify_summary` keeps of ``vrs verify`` on a gain set over a scenario's region.
+
+    ``linear_ok`` is the sampled-data stability of the linearised loop alone (what the tuner
+    constrains), ``ok`` every check, including the sampled trajectories from large errors.
+    """
+
+    ok: bool
+    linear_ok: bool
+    rate_hz: float
+    vr_max_mps: float
+    omega_r_max_radps: float
+    max_stable_vr_mps: float
+    violated_checks: tuple[str, ...]
+    violations: tuple[str, ...]  # the messages, in the order of violated_checks
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return {**d, "violated_checks": list(self.violated_checks), "violations": list(self.violations)}
+
+
 def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, heldout: Iterable,
-                       *, metric: str = METRIC) -> list[dict[str, Any]]:
+                       *, metric: str = METRIC) -> list[CaseComparison]:
     """Paper gains against tuned gains, exact simulation, on training and held-out cases.
 
     Parameters
@@ -161,11 +213,8 @@ def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, held
 
     Returns
     -------
-    list of dict
-        One row per case: ``case``, ``role``, ``description``, ``metric``, ``paper``,
-        ``tuned`` (None when not finite), ``paper_diverged``, ``tuned_diverged``,
-        ``paper_max_after_5s_m``, ``tuned_max_after_5s_m``, ``no_worse`` (tuned not diverged and
-        tuned <= paper, or paper diverged).
+    list of CaseComparison
+        One per case, training cases first.
     """
     pg = paper_gains if isinstance(paper_gains, GainSet) else load_gains(paper_gains)
     tg = tuned_gains if isinstance(tuned_gains, GainSet) else load_gains(tuned_gains)
@@ -176,12 +225,13 @@ def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, held
             mp, mt = evaluate_case(case, pg), evaluate_case(case, tg)
             p, t = _f(mp[metric]), _f(mt[metric])
             no_worse = (not mt["diverged"]) and (mp["diverged"] or (t is not None and p is not None and t <= p + 1e-12))
-            rows.append(dict(case=case.label, role=role, description=case.description, metric=metric,
-                             paper=p, tuned=t, paper_diverged=bool(mp["diverged"]), tuned_diverged=bool(mt["diverged"]),
-                             paper_max_after_5s_m=_f(mp["max_pos_err_after_5s_m"]),
-                             tuned_max_after_5s_m=_f(mt["max_pos_err_after_5s_m"]),
-                             paper_t_end_s=_f(mp["duration_s"]), tuned_t_end_s=_f(mt["duration_s"]),
-                             no_worse=bool(no_worse)))
+            rows.append(CaseComparison(case=case.label, role=role, description=case.description, metric=metric,
+                                       paper=p, tuned=t, paper_diverged=bool(mp["diverged"]),
+                                       tuned_diverged=bool(mt["diverged"]),
+                                       paper_max_after_5s_m=_f(mp["max_pos_err_after_5s_m"]),
+                                       tuned_max_after_5s_m=_f(mt["max_pos_err_after_5s_m"]),
+                                       paper_t_end_s=_f(mp["duration_s"]), tuned_t_end_s=_f(mt["duration_s"]),
+                                       no_worse=bool(no_worse)))
     return rows
 
 
@@ -190,35 +240,33 @@ def _cell(x, diverged=False) -> str:
     return text + (" (diverged)" if diverged else "")
 
 
-def format_rows_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+def format_rows_markdown(rows: Sequence[CaseComparison]) -> str:
     """The rows of :func:`tuning_report_rows` as a markdown table."""
     lines = ["| case | role | paper: mean pos err >5 s (m) | tuned: mean pos err >5 s (m) | paper max >5 s (m) | "
              "tuned max >5 s (m) | tuned no worse |", "|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['case']} | {r['role']} | {_cell(r['paper'], r['paper_diverged'])} | "
-                     f"{_cell(r['tuned'], r['tuned_diverged'])} | {_cell(r['paper_max_after_5s_m'])} | "
-                     f"{_cell(r['tuned_max_after_5s_m'])} | {'yes' if r['no_worse'] else 'no'} |")
+        lines.append(f"| {r.case} | {r.role} | {_cell(r.paper, r.paper_diverged)} | "
+                     f"{_cell(r.tuned, r.tuned_diverged)} | {_cell(r.paper_max_after_5s_m)} | "
+                     f"{_cell(r.tuned_max_after_5s_m)} | {'yes' if r.no_worse else 'no'} |")
     return "\n".join(lines)
 
 
-def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> dict[str, Any]:
+def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> VerifySummary:
     """``vrs verify`` on a gain set over the region a scenario needs (v_r up to its peak).
 
     Runs every check of :func:`vrs_symbolic.verify.verify` (with fewer continuous samples than
-    the CLI's 10^6); ``linear_ok`` is the sampled-data stability of the linearised loop alone
-    (what the tuner constrains), ``ok`` all checks, including the sampled trajectories from
-    large initial errors.
+    the CLI's 10^6).
     """
     from vrs_symbolic import verify
 
     region = verify.OperatingRegion(vr_max=max(float(vr_max), 1e-3), omega_r_max=max(float(omega_r_max), 1e-3))
     res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=True)
     d = res.to_dict()
-    checks = [v["check"] for v in res.violations]
-    return {"ok": bool(res.ok), "linear_ok": "discrete_stability" not in checks,
-            "rate_hz": float(rate_hz), "vr_max_mps": float(vr_max), "omega_r_max_radps": float(omega_r_max),
-            "max_stable_vr_mps": float(d["discrete_max_stable_vr_mps"]), "violated_checks": checks,
-            "violations": [v["message"] for v in res.violations]}
+    checks = tuple(v["check"] for v in res.violations)
+    return VerifySummary(ok=bool(res.ok), linear_ok="discrete_stability" not in checks, rate_hz=float(rate_hz),
+                         vr_max_mps=float(vr_max), omega_r_max_radps=float(omega_r_max),
+                         max_stable_vr_mps=float(d["discrete_max_stable_vr_mps"]), violated_checks=checks,
+                         violations=tuple(v["message"] for v in res.violations))
 
 
 def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict[str, Any]:
@@ -336,10 +384,10 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
                 except Exception as exc:  # pragma: no cover
                     out.append(f"- `vrs verify` for {label}: failed to run ({exc})")
                     continue
-                out.append(f"- `vrs verify` on the tuned gains, {label} (v_r up to {vr:.4g} m/s, {v['rate_hz']:g} Hz): "
-                           f"linearised sampled loop {'stable' if v['linear_ok'] else 'NOT stable'} "
-                           f"(stable for v_r < {v['max_stable_vr_mps']:.4g} m/s); all checks "
-                           f"{'pass' if v['ok'] else 'do not pass: ' + ', '.join(v['violated_checks'])}")
+                out.append(f"- `vrs verify` on the tuned gains, {label} (v_r up to {vr:.4g} m/s, {v.rate_hz:g} Hz): "
+                           f"linearised sampled loop {'stable' if v.linear_ok else 'NOT stable'} "
+                           f"(stable for v_r < {v.max_stable_vr_mps:.4g} m/s); all checks "
+                           f"{'pass' if v.ok else 'do not pass: ' + ', '.join(v.violated_checks)}")
             out.append("")
     return "\n".join(out)
 

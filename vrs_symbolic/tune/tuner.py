@@ -26,7 +26,7 @@ import numpy as np
 
 from vrs_symbolic.params import GainSet, ModuleGains, display_path, load_gains, save_gains
 from vrs_symbolic.tune import core
-from vrs_symbolic.tune.evaluate import resolve_case, safe_key, verify_summary
+from vrs_symbolic.tune.evaluate import CaseComparison, resolve_case, safe_key, verify_summary
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase, build_case, exact_case_cost
 from vrs_symbolic.tune.stability import StabilitySpec, stability_constraints
 
@@ -182,7 +182,7 @@ class TuneResult:
     optimization: core.OptimizationResult
     gains: GainSet  # tuned gains with provenance
     exact: list[dict[str, Any]]  # per case: label, J and metrics for the initial, start and tuned gains
-    heldout_rows: list[dict[str, Any]]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
+    heldout_rows: list[CaseComparison]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
     wall_time_s: float
 
     @property
@@ -442,7 +442,7 @@ def _num(x) -> float | str:
 def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: str, *, exact=None,
                      heldout: Sequence[str] = (), verify_results: Mapping[str, Any] | None = None,
                      started: str = "", wall_time_s: float = 0.0, command: str = "",
-                     heldout_rows: Sequence[Mapping[str, Any]] = ()) -> dict[str, Any]:
+                     heldout_rows: Sequence[CaseComparison] = ()) -> dict[str, Any]:
     """The ``[provenance]`` table of a tuned gain file (strings, numbers, flat lists, one nesting)."""
     spec = setup.spec
     prov: dict[str, Any] = {
@@ -510,10 +510,9 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
     else:
         prov["exact_evaluation"] = "pending (interrupted before the re-simulation)"
     if heldout_rows:
-        prov["heldout_mean_pos_err_after_5s_m"] = {safe_key(r["case"]): [_num(r["paper"]), _num(r["tuned"])]
+        prov["heldout_mean_pos_err_after_5s_m"] = {safe_key(r.case): [_num(r.paper), _num(r.tuned)]
                                                    for r in heldout_rows}
-        prov["heldout_diverged"] = {safe_key(r["case"]): [bool(r["paper_diverged"]), bool(r["tuned_diverged"])]
-                                    for r in heldout_rows}
+        prov["heldout_diverged"] = {safe_key(r.case): [r.paper_diverged, r.tuned_diverged] for r in heldout_rows}
         prov["heldout_note"] = "[initial gains, tuned gains], exact simulation"
     if verify_results:
         prov["verify"] = {safe_key(k): (v if isinstance(v, (bool, int, float, str)) else str(v))
@@ -559,7 +558,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     if out is not None:
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
-    heldout_rows: list[dict[str, Any]] = []
+    heldout_rows: list[CaseComparison] = []
     if evaluate_exact:
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
@@ -568,12 +567,12 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         if run_verify:
             for s in setup.stability:
                 v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
-                verify_results[f"{s.label}_linearised_stable"] = v["linear_ok"]
-                verify_results[f"{s.label}_all_checks_pass"] = v["ok"]
-                verify_results[f"{s.label}_max_stable_vr_mps"] = v["max_stable_vr_mps"]
-                verify_results[f"{s.label}_region_vr_max_mps"] = v["vr_max_mps"]
-                verify_results[f"{s.label}_violated_checks"] = ",".join(v["violated_checks"]) or "none"
-                for j, msg in enumerate(v["violations"][:2]):
+                verify_results[f"{s.label}_linearised_stable"] = v.linear_ok
+                verify_results[f"{s.label}_all_checks_pass"] = v.ok
+                verify_results[f"{s.label}_max_stable_vr_mps"] = v.max_stable_vr_mps
+                verify_results[f"{s.label}_region_vr_max_mps"] = v.vr_max_mps
+                verify_results[f"{s.label}_violated_checks"] = ",".join(v.violated_checks) or "none"
+                for j, msg in enumerate(v.violations[:2]):
                     verify_results[f"{s.label}_violation_{j + 1}"] = msg
         if heldout:
             from vrs_symbolic.tune.evaluate import tuning_report_rows
