@@ -117,11 +117,8 @@ class _InlineExecutor:
             future.set_exception(exc)
         return future
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        return False
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        """Nothing to stop: every call has run."""
 
 
 def _executor(workers: int):
@@ -439,13 +436,19 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     out = FsPath(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gains = load_gains("paper")
-    with _executor(workers) as executor:
+    executor = _executor(workers)
+    try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
         sections = {
             "Stability verification (`vrs verify`)": section_verification(results, gains),
             "Tuned gains (`vrs tune`)": tuning.result(),
         }
+    except BaseException:
+        # Ctrl-C or a failure: drop the queued figures instead of drawing them before exiting
+        executor.shutdown(wait=True, cancel_futures=True)
+        raise
+    executor.shutdown(wait=True)
     rows = io.StringIO()
     keys = [k for k, _ in TABLE_KEYS]
     rows.write("scenario," + ",".join(keys) + "\n")
