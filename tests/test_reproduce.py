@@ -56,3 +56,30 @@ def test_reproduce_refuses_bad_worker_counts(tmp_path, workers):
 
     with pytest.raises(ValueError, match="workers"):
         reproduce(tmp_path, ["fig6"], workers=workers)
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_reproduce_and_its_workers(tmp_path):
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it): exit 130, workers gone,
+    no partial files in the output folder."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "reports"
+    proc = subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", "reproduce", "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            preexec_fn=lambda: (signal.signal(signal.SIGINT, signal.SIG_DFL), os.setpgrp()))
+    deadline = time.monotonic() + 120
+    while not (out / "metrics").is_dir() and time.monotonic() < deadline:  # the workers are busy by then
+        time.sleep(0.2)
+    os.killpg(proc.pid, signal.SIGINT)
+    text, _ = proc.communicate(timeout=300)
+    assert proc.returncode == 130, text
+    assert "interrupted" in text
+    time.sleep(1.0)
+    ps = subprocess.run(["ps", "-eo", "pgid=,args="], capture_output=True, text=True).stdout.splitlines()
+    assert not [line for line in ps if line.split(None, 1)[0] == str(proc.pid) and "spawn_main" in line]
+    assert not [p for p in out.rglob(".*") if p.is_file()], "partial files left behind"

@@ -12,6 +12,8 @@ import json
 import multiprocessing
 import os
 import platform
+import signal
+import tempfile
 import time
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path as FsPath
@@ -22,7 +24,7 @@ import numpy as np
 
 from vrs_symbolic import __version__
 from vrs_symbolic.metrics import compute_metrics
-from vrs_symbolic.params import REPO_ROOT, atomic_write_text, load_gains
+from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text, load_gains
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import simulate
@@ -98,12 +100,21 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, exec
             if executor is None:
                 plot_result(result, out_dir / "figures")
             else:
-                figures.append(executor.submit(plot_result, result, out_dir / "figures"))
+                figures.append(executor.submit(rendered_figures, result))
         results[name] = (result, metrics)
         log(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
-    for done in figures:
-        done.result()  # a figure that failed raises here
+    for done in figures:  # only this process writes into out_dir: a stopped worker leaves nothing there
+        for file_name, data in done.result().items():  # a figure that failed raises here
+            atomic_write_bytes(out_dir / "figures" / file_name, data)
     return results
+
+
+def rendered_figures(result) -> dict[str, bytes]:
+    """The figures of one run as {file name: PNG bytes} (drawn in a scratch folder)."""
+    from vrs_symbolic.plots import plot_result
+
+    with tempfile.TemporaryDirectory(prefix="vrs_figures_") as scratch:
+        return {FsPath(f).name: FsPath(f).read_bytes() for f in plot_result(result, scratch)}
 
 
 class _InlineExecutor:
@@ -113,7 +124,7 @@ class _InlineExecutor:
         future = Future()
         try:
             future.set_result(fn(*args, **kwargs))
-        except BaseException as exc:  # noqa: BLE001 -- handed to the caller by result()
+        except Exception as exc:  # handed to the caller by result(), as a pool would; Ctrl-C propagates now
             future.set_exception(exc)
         return future
 
@@ -121,11 +132,26 @@ class _InlineExecutor:
         """Nothing to stop: every call has run."""
 
 
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
+
+
 def _executor(workers: int):
     if workers == 1:
         return _InlineExecutor()
     # spawn, not fork: the parent holds casadi, compiler threads and matplotlib state
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                               initializer=_ignore_interrupts)
+
+
+def _stop(executor) -> None:
+    """Cancel what is queued and end the workers now (they write no files: nothing is lost)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())  # no public API before 3.14
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join()
 
 
 def default_workers() -> int:
@@ -445,8 +471,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
             "Tuned gains (`vrs tune`)": tuning.result(),
         }
     except BaseException:
-        # Ctrl-C or a failure: drop the queued figures instead of drawing them before exiting
-        executor.shutdown(wait=True, cancel_futures=True)
+        # Ctrl-C or a failure: stop at once instead of drawing the queued figures first
+        _stop(executor)
         raise
     executor.shutdown(wait=True)
     rows = io.StringIO()
