@@ -8,6 +8,14 @@ A formation file::
     name = "tip"
     l = 5.0
     theta = 0          # rad; numbers or expressions such as "2*pi/3"
+    [[link]]           # optional: a physical connector between two modules (Link)
+    a = "tip"
+    b = "left"
+    stiffness_n_per_m = 20000.0
+    damping_ns_per_m = 800.0
+    # attach_a = [x, y], attach_b = [x, y]: body-frame points (default: the module centres)
+    # rest_length_m (default: the points' distance with the modules in their slots)
+    # rot_stiffness_nm_per_rad = 0.0 (free revolute joints), force_limit_n = ... (optional)
 """
 
 from __future__ import annotations
@@ -19,11 +27,92 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from vrs_symbolic._expr import number
+from vrs_symbolic._expr import number, vector
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
 
 FORMATIONS_DIR = shipped_folder("formation")
+
+#: The keys of a ``[[link]]`` table.
+LINK_KEYS = ("a", "b", "attach_a", "attach_b", "rest_length_m", "stiffness_n_per_m", "damping_ns_per_m",
+             "rot_stiffness_nm_per_rad", "force_limit_n")
+
+
+def _finite(value, where: str, *, positive: bool = False) -> float:
+    out = number(value, where=where)
+    if (out <= 0) if positive else (out < 0):
+        raise ParamError(f"{where}: expected a number {'> 0' if positive else '>= 0'}, got {value!r}")
+    return out
+
+
+@dataclass(frozen=True)
+class Link:
+    """A physical connector between modules ``a`` and ``b``: compliant revolute joints.
+
+    A connector of rest length ``rest_length_m`` joins two attachment points, one fixed in
+    each module's body frame, through a revolute joint at each end; a spring-damper acts on the
+    separation of the two points (rest length 0: a single compliant pin), see
+    :mod:`vrs_symbolic.symbolic.links`.
+
+    Parameters
+    ----------
+    a, b : str
+        Slot names of the two modules (distinct).
+    attach_a, attach_b : (float, float)
+        Attachment points in the body frames of ``a`` and ``b`` (x forward, y left), m.
+    rest_length_m : float
+        Length of the unloaded connector between the two attachment points, m (>= 0).
+    stiffness_n_per_m : float
+        Translational stiffness of the joint, N/m (> 0).
+    damping_ns_per_m : float
+        Translational damping, N s/m (>= 0).
+    rot_stiffness_nm_per_rad : float
+        Stiffness about the vertical axis against the relative heading, N m/rad (0: free joint,
+        as in the paper).
+    force_limit_n : float or None
+        The connector force magnitude is clipped to this (a slip clutch); None: no limit.
+    """
+
+    a: str
+    b: str
+    attach_a: tuple[float, float]
+    attach_b: tuple[float, float]
+    rest_length_m: float
+    stiffness_n_per_m: float
+    damping_ns_per_m: float
+    rot_stiffness_nm_per_rad: float = 0.0
+    force_limit_n: float | None = None
+
+    def __post_init__(self) -> None:
+        where = f"link {self.a}-{self.b}"
+        if self.a == self.b:
+            raise ParamError(f"{where}: a and b must be different modules, got {self.a!r} twice")
+        for key in ("attach_a", "attach_b"):
+            value = tuple(float(v) for v in getattr(self, key))
+            if len(value) != 2 or not all(math.isfinite(v) for v in value):
+                raise ParamError(f"{where} {key}: expected two finite numbers, got {getattr(self, key)!r}")
+            object.__setattr__(self, key, value)
+        object.__setattr__(self, "rest_length_m", _finite(self.rest_length_m, f"{where} rest_length_m"))
+        object.__setattr__(self, "stiffness_n_per_m", _finite(self.stiffness_n_per_m, f"{where} stiffness_n_per_m", positive=True))
+        object.__setattr__(self, "damping_ns_per_m", _finite(self.damping_ns_per_m, f"{where} damping_ns_per_m"))
+        object.__setattr__(self, "rot_stiffness_nm_per_rad",
+                           _finite(self.rot_stiffness_nm_per_rad, f"{where} rot_stiffness_nm_per_rad"))
+        if self.force_limit_n is not None:
+            object.__setattr__(self, "force_limit_n", _finite(self.force_limit_n, f"{where} force_limit_n", positive=True))
+
+    @property
+    def label(self) -> str:
+        """``a-b``, the link's name in metrics and CSV columns."""
+        return f"{self.a}-{self.b}"
+
+    def parameter_vector(self) -> np.ndarray:
+        """The link's column of the ``links`` input of the linked plant (``LINK_PARAMETERS`` layout)."""
+        from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS
+
+        values = {"ax": self.attach_a[0], "ay": self.attach_a[1], "bx": self.attach_b[0], "by": self.attach_b[1],
+                  "L0": self.rest_length_m, "k": self.stiffness_n_per_m, "c": self.damping_ns_per_m, "k_rot": self.rot_stiffness_nm_per_rad,
+                  "f_max": math.inf if self.force_limit_n is None else self.force_limit_n}
+        return np.array([values[e] for e in LINK_PARAMETERS.entries], dtype=float)
 
 
 @dataclass(frozen=True)
@@ -45,6 +134,7 @@ class Formation:
     theta: tuple[float, ...]
     name: str = "formation"
     description: str = ""
+    links: tuple[Link, ...] = ()
 
     def __post_init__(self) -> None:
         n = len(self.names)
@@ -69,6 +159,45 @@ class Formation:
                     raise ParamError(
                         f"formation {self.name!r}: slots {self.names[j]!r} and {self.names[i]!r} are at the same position {pos[i].round(6).tolist()}"
                     )
+        seen = set()
+        for link in self.links:
+            if not isinstance(link, Link):
+                raise ParamError(f"formation {self.name!r}: links: expected Link objects, got {link!r}")
+            for end in (link.a, link.b):
+                if end not in self.names:
+                    raise ParamError(f"formation {self.name!r}: link {link.label}: no module {end!r}; modules: {list(self.names)}")
+            pair = frozenset((link.a, link.b))
+            if pair in seen:
+                raise ParamError(f"formation {self.name!r}: duplicate link between {link.a!r} and {link.b!r}")
+            seen.add(pair)
+
+    @property
+    def n_links(self) -> int:
+        return len(self.links)
+
+    def link_pairs(self) -> tuple[tuple[int, int], ...]:
+        """(index of a, index of b) of each link: the structure of the linked plant."""
+        return tuple((self.names.index(k.a), self.names.index(k.b)) for k in self.links)
+
+    def link_parameters(self) -> np.ndarray:
+        """(8, L) the ``links`` input of the linked plant, one column per link (``LINK_PARAMETERS``)."""
+        from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS
+
+        return np.array([k.parameter_vector() for k in self.links], dtype=float).reshape(-1, LINK_PARAMETERS.size).T
+
+    def slot_separation(self, a: str, b: str, attach_a, attach_b) -> float:
+        """Distance between two attachment points when both modules sit in their slots, m.
+
+        A module in its slot heads as the VRS, so its body frame is the VRS frame shifted to
+        the slot: the points are at p_aF + r_a and p_bF + r_b in the VRS frame.
+        """
+        pos = self.slot_positions()
+        d = pos[self.names.index(b)] + np.asarray(attach_b, float) - pos[self.names.index(a)] - np.asarray(attach_a, float)
+        return float(np.hypot(*d))
+
+    def without_links(self) -> "Formation":
+        """The same slots with no links (independent modules)."""
+        return Formation(self.names, self.l, self.theta, name=self.name, description=self.description)
 
     @property
     def n_modules(self) -> int:
@@ -107,14 +236,59 @@ class Formation:
             names.append(str(slot.get("name", f"m{i + 1}")))
             ls.append(number(slot["l"], where=f"{where} l"))
             ths.append(number(slot["theta"], where=f"{where} theta"))
-        return cls(tuple(names), tuple(ls), tuple(ths), name=str(data.get("name", FsPath(source).stem)),
-                   description=str(data.get("description", "")))
+        unknown_top = sorted(set(data) - {"name", "description", "slot", "link"})
+        if unknown_top:
+            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: ['description', 'link', 'name', 'slot']")
+        name = str(data.get("name", FsPath(source).stem))
+        slotted = cls(tuple(names), tuple(ls), tuple(ths), name=name, description=str(data.get("description", "")))
+        raw_links = data.get("link", [])
+        if not isinstance(raw_links, list):
+            raise ParamError(f"{source}: link: expected [[link]] tables, got {raw_links!r}")
+        links = [_link_from_dict(slotted, raw, f"{source} link {i + 1}") for i, raw in enumerate(raw_links)]
+        return cls(slotted.names, slotted.l, slotted.theta, name=name, description=slotted.description, links=tuple(links))
 
     def to_toml(self) -> str:
         lines = [f'name = "{self.name}"', f'description = "{self.description}"', ""]
         for n, li, ti in zip(self.names, self.l, self.theta):
             lines += ["[[slot]]", f'name = "{n}"', f"l = {li!r}", f"theta = {ti!r}", ""]
+        for k in self.links:
+            lines += ["[[link]]", f'a = "{k.a}"', f'b = "{k.b}"', f"attach_a = [{k.attach_a[0]!r}, {k.attach_a[1]!r}]",
+                      f"attach_b = [{k.attach_b[0]!r}, {k.attach_b[1]!r}]", f"rest_length_m = {k.rest_length_m!r}",
+                      f"stiffness_n_per_m = {k.stiffness_n_per_m!r}",
+                      f"damping_ns_per_m = {k.damping_ns_per_m!r}", f"rot_stiffness_nm_per_rad = {k.rot_stiffness_nm_per_rad!r}"]
+            if k.force_limit_n is not None:
+                lines.append(f"force_limit_n = {k.force_limit_n!r}")
+            lines.append("")
         return "\n".join(lines)
+
+
+def _link_from_dict(formation: Formation, raw, where: str) -> Link:
+    """One ``[[link]]`` table of ``formation``'s file (unknown keys and missing modules are errors)."""
+    if not isinstance(raw, dict):
+        raise ParamError(f"{where}: expected a table, got {raw!r}")
+    unknown = sorted(set(raw) - set(LINK_KEYS))
+    if unknown:
+        raise ParamError(f"{where}: unknown key(s) {unknown}; known: {sorted(LINK_KEYS)}")
+    for key in ("a", "b", "stiffness_n_per_m", "damping_ns_per_m"):
+        if key not in raw:
+            raise ParamError(f"{where}: missing key {key!r}")
+    a, b = raw["a"], raw["b"]
+    for key, end in (("a", a), ("b", b)):
+        if not isinstance(end, str) or end not in formation.names:
+            raise ParamError(f"{where} {key}: no module {end!r} in formation {formation.name!r}; modules: {list(formation.names)}")
+    if a == b:
+        raise ParamError(f"{where}: a and b must be different modules, got {a!r} twice")
+    # default: the module centres (on the line between the slots), a connector as long as the slots are apart
+    attach = {key: tuple(vector(raw[key], 2, where=f"{where} {key}")) if key in raw else (0.0, 0.0)
+              for key in ("attach_a", "attach_b")}
+    rest = (number(raw["rest_length_m"], where=f"{where} rest_length_m") if "rest_length_m" in raw
+            else formation.slot_separation(a, b, attach["attach_a"], attach["attach_b"]))
+    limit = raw.get("force_limit_n")
+    return Link(a, b, attach["attach_a"], attach["attach_b"], rest_length_m=rest,
+                stiffness_n_per_m=number(raw["stiffness_n_per_m"], where=f"{where} stiffness_n_per_m"),
+                damping_ns_per_m=number(raw["damping_ns_per_m"], where=f"{where} damping_ns_per_m"),
+                rot_stiffness_nm_per_rad=number(raw.get("rot_stiffness_nm_per_rad", 0.0), where=f"{where} rot_stiffness_nm_per_rad"),
+                force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"))
 
 
 def known_formations() -> list[str]:

@@ -215,10 +215,18 @@ class ModuleGains(ParamBlock):
 
 @dataclass(frozen=True)
 class AdmittanceParams(ParamBlock):
-    """Admittance velocity compensation eq (9): M_a dv_a/dt + B_a v_a = F_ext."""
+    """Admittance velocity compensation eq (9): M_a dv_a/dt + B_a v_a = F_ext.
 
-    M_a: float = 20.0  # virtual mass, kg (paper: not given; chosen)
-    B_a: float = 40.0  # virtual damping, N s/m (chosen)
+    The paper gives no numbers. Chosen on the linked fig10, exp1 and exp2 (REPORT.md, links):
+    the compensation loop closes through the stiff links and the module controller, so a
+    light or weakly damped admittance oscillates (M_a = 20 kg, B_a = 40 N s/m: fig10 diverges
+    to metres of error); M_a = 200 kg keeps the loop slow against the 10 Hz control rate, and
+    B_a = 150 N s/m yields about 7 mm/s per newton of link force in steady state. The Euler
+    step of eq (9) is stable for dt B_a / M_a < 2: 0.075 at 10 Hz.
+    """
+
+    M_a: float = 200.0  # virtual mass, kg (paper: not given; chosen)
+    B_a: float = 150.0  # virtual damping, N s/m (chosen)
 
     _positive: ClassVar[frozenset[str]] = frozenset({"M_a"})
     _nonnegative: ClassVar[frozenset[str]] = frozenset({"B_a"})
@@ -296,6 +304,9 @@ class GainSet:
     plant: PlantParams = field(default_factory=PlantParams)
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "defaults"
+    #: the on/off switch of the admittance eqs (9)-(10) (``[admittance] enabled``, default on);
+    #: it acts only where modules are linked
+    admittance_on: bool = True
 
     _blocks: ClassVar[dict[str, type[ParamBlock]]] = {
         "pursuit": PursuitGains,
@@ -317,18 +328,26 @@ class GainSet:
             raise ParamError(
                 f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance']}"
             )
+        tables = {name: dict(data.get(name) or {}) for name in cls._blocks}
+        enabled = tables["admittance"].pop("enabled", True)
+        if not isinstance(enabled, bool):
+            raise ParamError(f"{source} [admittance] enabled: expected true or false, got {enabled!r}")
         kwargs: dict[str, Any] = {
-            name: block.from_dict(data.get(name), where=f"{source} [{name}]")
+            name: block.from_dict(tables[name], where=f"{source} [{name}]")
             for name, block in cls._blocks.items()
         }
-        return cls(**kwargs, provenance=dict(data.get("provenance", {})), source=source)
+        return cls(**kwargs, provenance=dict(data.get("provenance", {})), source=source, admittance_on=enabled)
 
     def to_dict(self) -> dict[str, Any]:
+        """The gain file's tables (``[admittance] enabled`` only when off, so files and digests
+        written before the switch existed read the same)."""
         out: dict[str, Any] = {}
         if self.provenance:
             out["provenance"] = dict(self.provenance)
         for name in self._blocks:
             out[name] = getattr(self, name).to_dict()
+        if not self.admittance_on:
+            out["admittance"]["enabled"] = False
         return out
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":
@@ -339,7 +358,13 @@ class GainSet:
         for table, values in overrides.items():
             if table not in self._blocks:
                 raise ParamError(f"override: unknown table {table!r}; known: {sorted(self._blocks)}")
-            changes[table] = getattr(self, table).replace(**dict(values))
+            values = dict(values)
+            if table == "admittance" and "enabled" in values:
+                enabled = values.pop("enabled")
+                if not isinstance(enabled, bool):
+                    raise ParamError(f"override: admittance.enabled: expected true or false, got {enabled!r}")
+                changes["admittance_on"] = enabled
+            changes[table] = getattr(self, table).replace(**values)
         return dataclasses.replace(self, **changes)
 
     def with_module_gains(self, **values: float) -> "GainSet":

@@ -26,7 +26,9 @@ SCENARIOS_DIR = shipped_folder("scenario")
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline"}
+             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links"}
+#: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
+_LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
 
 
@@ -89,6 +91,10 @@ class Scenario:
     stick_slip_amplitude: float = 0.0  # resistance multiplier drawn uniform in [1, 1 + amplitude] ...
     stick_slip_hold_s: float = 0.5  # ... per module, held this long (uneven ground, Sec. 4.3)
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    links_enabled: bool = True  # [links] enabled: simulate the formation's links (where it has some)
+    admittance: bool | None = None  # [links] admittance: eqs (9)-(10) on/off; None: the gain set's switch
+    admittance_reading: str = "vector"  # [links] eq9_reading (frames.ADMITTANCE_READINGS)
+    link_force_noise_n: float = 0.0  # [links] force_noise_n: sensed force noise, uniform +-this per component, N
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
 
@@ -115,12 +121,18 @@ class Scenario:
         need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
              and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
+        need(isinstance(self.links_enabled, bool), f"links.enabled must be true or false, got {self.links_enabled!r}")
+        need(self.admittance is None or isinstance(self.admittance, bool),
+             f"links.admittance must be true or false, got {self.admittance!r}")
+        need(math.isfinite(self.link_force_noise_n) and self.link_force_noise_n >= 0,
+             f"links.force_noise_n must be >= 0, got {self.link_force_noise_n!r}")
         # the law variants, validated once here: the rest of the toolkit takes the options object
         strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)
                     if self.controller == IndividualPidController.name else controller_named(self.controller))
         try:
             options = LawOptions(resolution=self.resolution, mapping=self.mapping, omega_r=self.omega_r,
-                                 lookahead=self.lookahead, reading=self.reading, controller=strategy)
+                                 lookahead=self.lookahead, reading=self.reading, controller=strategy,
+                                 admittance=self.admittance_reading)
         except ParamError as exc:
             raise ParamError(f"scenario {self.name!r}: {exc}") from None
         object.__setattr__(self, "_law_options", options)
@@ -172,6 +184,16 @@ class Scenario:
         unknown_ground = sorted(set(ground) - {"stick_slip_amplitude", "stick_slip_hold_s"})
         if unknown_ground:
             raise ParamError(f"scenario {name!r}: unknown [ground] key(s) {unknown_ground}")
+        links = dict(data.get("links", {}))
+        unknown_links = sorted(set(links) - _LINKS_KEYS)
+        if unknown_links:
+            raise ParamError(f"scenario {name!r}: unknown [links] key(s) {unknown_links}; known: {sorted(_LINKS_KEYS)}")
+        links_kwargs: dict[str, Any] = {}
+        for key, attr in (("enabled", "links_enabled"), ("admittance", "admittance"), ("eq9_reading", "admittance_reading")):
+            if key in links:
+                links_kwargs[attr] = links[key]
+        if "force_noise_n" in links:
+            links_kwargs["link_force_noise_n"] = number(links["force_noise_n"], where=f"scenario {name!r} links.force_noise_n")
         claims = []
         for i, c in enumerate(data.get("claims", [])):
             unknown_claim = sorted(set(c) - {f.name for f in dataclasses.fields(Claim)})
@@ -215,7 +237,7 @@ class Scenario:
             stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"scenario {name!r} ground.stick_slip_amplitude"),
             stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"scenario {name!r} ground.stick_slip_hold_s"),
             overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
-            claims=claims, source=source, **kwargs,
+            claims=claims, source=source, **links_kwargs, **kwargs,
         )
 
 

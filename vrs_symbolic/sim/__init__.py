@@ -22,7 +22,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters"]
+           "drive_inputs", "loop_parameters", "links_active", "admittance_active"]
 
 
 @dataclass
@@ -92,6 +92,7 @@ class DriveInputs:
     noise: np.ndarray  # (K, N, 2), added to the measured (v, omega)
     resistance: np.ndarray | None  # (K, N) ground resistance factors, or None
     seed: int
+    force_noise: np.ndarray | None = None  # (K, N, 2) added to the sensed connector forces (linked runs), or None
 
     @property
     def vrs_velocity(self) -> np.ndarray:
@@ -130,7 +131,11 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     noise = np.zeros((K, N, 2))
     if sc.speed_noise_mps > 0:
         noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
-    return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
+    resistance = stick_slip_resistance(sc, rng, K, N)
+    # drawn after the others, so that the draws of runs without it are unchanged
+    force_noise = (rng.uniform(-sc.link_force_noise_n, sc.link_force_noise_n, size=(K, N, 2))
+                   if sc.link_force_noise_n > 0 else None)
+    return DriveInputs(vrs, X0, noise, resistance, seed, force_noise)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -138,9 +143,28 @@ def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
     return LoopParameters.from_gain_set(gs, sc.controller_pid)
 
 
+def links_active(sc: Scenario, fm: Formation | None, links: bool | None = None) -> bool:
+    """Whether a run simulates its formation's links: ``links`` (None: the scenario's
+    ``[links] enabled``) and the formation has some."""
+    if links is not None and not isinstance(links, bool):
+        raise TypeError(f"links: expected True, False or None, got {links!r}")
+    wanted = sc.links_enabled if links is None else links
+    return bool(wanted and fm is not None and fm.n_links > 0)
+
+
+def admittance_active(sc: Scenario, gs: GainSet, admittance: bool | None = None) -> bool:
+    """The admittance switch of a run: ``admittance``, else the scenario's, else the gain set's."""
+    if admittance is not None and not isinstance(admittance, bool):
+        raise TypeError(f"admittance: expected True, False or None, got {admittance!r}")
+    if admittance is not None:
+        return admittance
+    return gs.admittance_on if sc.admittance is None else sc.admittance
+
+
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
-             control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
+             control_rate_hz: float | None = None, duration_s: float | None = None,
+             links: bool | None = None, admittance: bool | None = None) -> SimResult:
     """Simulate a scenario (name, TOML path or :class:`Scenario`).
 
     ``path`` (a :class:`vrs_symbolic.paths.Path`) replaces the scenario's path: the VRS then
@@ -149,6 +173,12 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     ``formation`` its formation; ``seed`` its noise seed. The module controller is the
     scenario's ``controller`` ("vrs_asmc", the paper's, or "individual_pid", the Fig. 11
     baseline of ref. [4], reconstructed).
+
+    ``links``: simulate the formation's physical links (None: the scenario's ``[links]
+    enabled``, on by default; a formation without links runs unlinked either way).
+    ``admittance``: the eqs (9)-(10) switch (None: the scenario's, else the gain set's). With
+    links the loop is :func:`vrs_symbolic.sim.linked.simulate_linked_modules`; without, the
+    independent modules' :func:`vrs_symbolic.sim.modules.simulate_modules`.
     """
     t0 = time.perf_counter()
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
@@ -159,7 +189,22 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm)
-    if fm is not None:
+    linked = links_active(sc, fm, links)
+    adm_on = admittance_active(sc, gs, admittance)
+    result.extra["links"] = {"enabled": linked, "admittance": adm_on if linked else None,
+                             "eq9_reading": sc.admittance_reading if linked else None}
+    if linked:
+        from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
+
+        if module_loop != "map" or module_step is not None:
+            raise ValueError("module_loop: a linked formation runs as one formation step (module_loop='map', "
+                             "no module_step); pass links=False to run the modules independently")
+        result.modules = simulate_linked_modules(
+            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm),
+            dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise,
+            force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
+            divergence_bound_m=sc.divergence_bound_m, backend=backend)
+    elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
             substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise, resistance_scale=drive.resistance,

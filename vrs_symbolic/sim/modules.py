@@ -25,7 +25,7 @@ from vrs_symbolic.symbolic.layouts import FORCE, MEASUREMENT_NOISE, PLANT_STATE,
 from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOLD,
                                         formation_step_function, module_period_function)
 
-__all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "ModuleTrajectory", "position_error",
+__all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "LinkLog", "ModuleTrajectory", "position_error",
            "plant_parameters", "compiled_module_period", "prebuild_module_periods", "simulate_modules"]
 
 MODULE_LOOPS = ("map", "python")
@@ -93,6 +93,28 @@ def plant_parameters(plant: ModelParams, resistance_scale, K: int, N: int) -> np
 
 
 @dataclass
+class LinkLog:
+    """Connector forces at the control instants (t_k, before step k) of a linked run."""
+
+    labels: tuple[str, ...]  # "a-b" per link
+    force: np.ndarray  # (K, L, 2) connector force on module a, world frame, N
+    separation: np.ndarray  # (K, L, 2) separation d = P_b - P_a of the attachment points, m
+    measured: np.ndarray  # (K, N, 2) what each module senses: (F_ext, phi), N and rad (world), noise included
+    rest_length: np.ndarray  # (L,) connector rest lengths, m
+    lateral_velocity: np.ndarray | None = None  # (K, N) sideways track slip v_lat of each module, m/s
+
+    @property
+    def force_magnitude(self) -> np.ndarray:
+        """(K, L) |F| per link, N."""
+        return np.hypot(self.force[..., 0], self.force[..., 1])
+
+    @property
+    def stretch(self) -> np.ndarray:
+        """(K, L) elongation |d| - L0 of each connector (negative: compressed), m."""
+        return np.hypot(self.separation[..., 0], self.separation[..., 1]) - self.rest_length
+
+
+@dataclass
 class ModuleTrajectory:
     """Module log at the control instants: arrays shaped (K, N, dim)."""
 
@@ -102,6 +124,7 @@ class ModuleTrajectory:
     k_end: int  # number of control steps simulated
     C: np.ndarray | None = None  # (K, N, n_ctrl) controller state at t_k, before step k (the strategy's layout)
     X_end: np.ndarray | None = None  # (N, 5) plant state after the last simulated step
+    links: LinkLog | None = None  # connector forces, when the modules are linked
 
     @property
     def position_error(self) -> np.ndarray:

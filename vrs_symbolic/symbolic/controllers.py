@@ -32,7 +32,7 @@ from vrs_symbolic.params import ModelParams, ModuleGains, ParamError
 from vrs_symbolic.symbolic._util import sym
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
-from vrs_symbolic.symbolic.frames import OMEGA_R_MODES
+from vrs_symbolic.symbolic.frames import ADMITTANCE_READINGS, OMEGA_R_MODES
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
@@ -167,6 +167,12 @@ class LawOptions:
     sign_width : float or None
         None for the exact sgn of eqs (23)-(25); a width for the smooth surrogate tanh(x/w)
         (the tuner's gradients only).
+    admittance : {"vector", "compensation", "module_velocity"}
+        Reading of eq (9) (``frames.ADMITTANCE_READINGS``); it acts only where modules are
+        linked (the unlinked loop feeds no force). Default ``"vector"``: eq (9) on the force
+        vector, which is the printed scalar form ``"compensation"`` while phi is constant; the
+        scalar v_a >= 0 carried along a turning phi destabilises the cross9 centre module,
+        whose net force passes through zero (REPORT.md, links).
     """
 
     resolution: str = "exact"
@@ -176,6 +182,7 @@ class LawOptions:
     reading: str = "product"
     controller: ModuleController = field(default_factory=PaperController)
     sign_width: float | None = None
+    admittance: str = "vector"
 
     def __post_init__(self) -> None:
         _choice("resolution", self.resolution, RESOLUTIONS)
@@ -183,6 +190,7 @@ class LawOptions:
         _choice("omega_r", self.omega_r, OMEGA_R_MODES)
         _choice("lookahead", self.lookahead, LOOKAHEAD_MODES)
         _choice("reading", self.reading, LOOKAHEAD_READINGS)
+        _choice("admittance", self.admittance, ADMITTANCE_READINGS)
         if not isinstance(self.controller, ModuleController):
             raise ParamError(f"controller: expected a ModuleController (e.g. PaperController()), got {self.controller!r}")
         w = self.sign_width
@@ -213,4 +221,5 @@ class LawOptions:
     def describe(self) -> str:
         return (f"controller={self.controller.describe()} resolution={self.resolution} mapping={self.mapping} "
                 f"omega_r={self.omega_r} lookahead={self.lookahead} reading={self.reading}"
-                + ("" if self.sign_width is None else f" sign_width={self.sign_width:g}"))
+                + ("" if self.sign_width is None else f" sign_width={self.sign_width:g}")
+                + ("" if self.admittance == "vector" else f" admittance={self.admittance}"))

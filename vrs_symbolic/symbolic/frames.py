@@ -8,6 +8,15 @@ from vrs_symbolic.params import AdmittanceParams
 from vrs_symbolic.symbolic._util import sym, unpack, wrap_angle
 
 OMEGA_R_MODES = ("vrs", "heading_rate")
+#: Readings of the velocity term of eq (9) (READING.md prints v_a = M_a^-1 (F_ext - B_a v) dt):
+#: ``"compensation"``: v is the compensation v_a itself, M_a dv_a/dt + B_a v_a = F_ext (a
+#: first-order admittance on the force magnitude, v_a added along the current phi; default);
+#: ``"module_velocity"``: v is the module's measured velocity along phi relative to its eq (8)
+#: velocity (the admittance damps the module's own motion); ``"vector"``: the compensation
+#: reading on the force vector, M_a dv_a/dt + B_a v_a = F_ext [cos phi, sin phi] with v_a a
+#: world-frame vector (equal to "compensation" while phi is constant; a v_a >= 0 carried along
+#: a phi that turns, or jumps where the net force passes through zero, it is not).
+ADMITTANCE_READINGS = ("compensation", "module_velocity", "vector")
 
 
 def rotation(th):
@@ -39,9 +48,19 @@ def admittance_velocity(v_a, F_ext, M_a, B_a, dt):
     return v_a + dt / M_a * (F_ext - B_a * v_a)
 
 
+def admittance_velocity_of_module(v_a, F_ext, v_along, M_a, B_a, dt):
+    # eq (9), reading "module_velocity": the damping acts on the module's velocity along phi (relative to eq (8))
+    return v_a + dt / M_a * (F_ext - B_a * v_along)
+
+
 def compensated_module_velocity(v_nominal, v_a, phi):
     # eq (10): eq (8) plus the admittance compensation along the force direction phi
     return v_nominal + v_a * ca.vertcat(ca.cos(phi), ca.sin(phi))
+
+
+def admittance_velocity_vector(v_a, F_ext, phi, M_a, B_a, dt):
+    # eq (9), reading "vector": M_a dv_a/dt + B_a v_a = F_ext [cos phi, sin phi], one Euler step (v_a world vector)
+    return v_a + dt / M_a * (F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)) - B_a * v_a)
 
 
 def reference_speed(p_dot):
@@ -71,18 +90,10 @@ def module_reference_function(omega_r_mode: str = "vrs") -> ca.Function:
     q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", 2), sym("force", 2), sym("ref_state", 2)
     adm_vec, dt, v_hold_sym = sym("admittance", AdmittanceParams.size()), sym("dt"), sym("v_hold")
     adm = unpack(adm_vec, AdmittanceParams)
-    l, th_slot = slot[0], slot[1]
     th_prev, v_a_prev = ref_state[0], ref_state[1]
-    p_r = desired_module_position(q_F[:2], q_F[2], l, th_slot)
     v_a = admittance_velocity(v_a_prev, force[0], adm.M_a, adm.B_a, dt)
-    p_dot = compensated_module_velocity(desired_module_velocity(V_F[0], V_F[1], q_F[2], l, th_slot), v_a, force[1])
-    v_r = reference_speed(p_dot)
-    th_r_raw = reference_heading(p_dot, th_prev, v_hold_sym)
-    th_r = th_prev + wrap_angle(th_r_raw - th_prev)  # continuous (unwrapped) heading
-    if omega_r_mode == "vrs":
-        omega_r = V_F[1]  # eq (12)
-    else:
-        omega_r = (th_r - th_prev) / dt
+    p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, lambda v: compensated_module_velocity(v, v_a, force[1]),
+                                                           th_prev, dt, v_hold_sym, omega_r_mode)
     q_r = ca.vertcat(p_r, th_r)
     V_r = ca.vertcat(v_r, omega_r)
     return ca.Function(
@@ -90,5 +101,71 @@ def module_reference_function(omega_r_mode: str = "vrs") -> ca.Function:
         [q_F, V_F, slot, force, ref_state, adm_vec, dt, v_hold_sym],
         [q_r, V_r, ca.vertcat(th_r, v_a)],
         ["q_F", "V_F", "slot", "force", "ref_state", "admittance", "dt", "v_hold"],
+        ["q_r", "V_r", "ref_state_next"],
+    )
+
+
+def _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold, omega_r_mode):
+    """p_r, v_r, th_r, omega_r of eqs (2), (10)-(13); ``compensate`` maps eq (8)'s velocity to eq (10)'s."""
+    l, th_slot = slot[0], slot[1]
+    p_r = desired_module_position(q_F[:2], q_F[2], l, th_slot)
+    p_dot = compensate(desired_module_velocity(V_F[0], V_F[1], q_F[2], l, th_slot))
+    v_r = reference_speed(p_dot)
+    th_r_raw = reference_heading(p_dot, th_prev, v_hold)
+    th_r = th_prev + wrap_angle(th_r_raw - th_prev)  # continuous (unwrapped) heading
+    if omega_r_mode == "vrs":
+        omega_r = V_F[1]  # eq (12)
+    else:
+        omega_r = (th_r - th_prev) / dt
+    return p_r, v_r, th_r, omega_r
+
+
+def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vector") -> ca.Function:
+    """``admitted_reference``: eq (14) with the admittance eqs (9)-(10) on a measured force.
+
+    As ``module_reference``, with the reference state of the linked loop
+    (``ADMITTED_REFERENCE_STATE``: th_r_prev, v_a, v_a_x, v_a_y; the vector reading keeps its
+    world-frame v_a in the last two) and one more input, ``V_module[2]``: the module's
+    measured velocity in the world frame (v cos th, v sin th), which the ``"module_velocity"``
+    reading of eq (9) (:data:`ADMITTANCE_READINGS`) damps along phi after removing the eq (8)
+    velocity; the other readings ignore it. With the ``"compensation"`` reading the outputs are
+    ``module_reference``'s.
+    Inputs: ``q_F``, ``V_F``, ``slot``, ``force[2]`` (F_ext, phi; phi in the world frame),
+    ``ref_state[4]``, ``V_module[2]``, ``admittance``, ``dt``, ``v_hold``.
+    Outputs: ``q_r``, ``V_r``, ``ref_state_next[4]``.
+    """
+    if omega_r_mode not in OMEGA_R_MODES:
+        raise ValueError(f"omega_r_mode: expected one of {OMEGA_R_MODES}, got {omega_r_mode!r}")
+    if reading not in ADMITTANCE_READINGS:
+        raise ValueError(f"reading: expected one of {ADMITTANCE_READINGS}, got {reading!r}")
+    q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", 2), sym("force", 2), sym("ref_state", 4)
+    v_mod, adm_vec, dt, v_hold_sym = sym("V_module", 2), sym("admittance", AdmittanceParams.size()), sym("dt"), sym("v_hold")
+    adm = unpack(adm_vec, AdmittanceParams)
+    th_prev, v_a_prev, v_vec_prev = ref_state[0], ref_state[1], ref_state[2:4]
+    F_ext, phi = force[0], force[1]
+    if reading == "vector":
+        v_vec = admittance_velocity_vector(v_vec_prev, F_ext, phi, adm.M_a, adm.B_a, dt)
+        v_a = ca.sqrt(ca.sumsqr(v_vec))
+
+        def compensate(v):
+            return v + v_vec
+    else:
+        if reading == "compensation":
+            v_a = admittance_velocity(v_a_prev, F_ext, adm.M_a, adm.B_a, dt)
+        else:
+            nominal = desired_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1])
+            v_along = ca.dot(v_mod - nominal, ca.vertcat(ca.cos(phi), ca.sin(phi)))
+            v_a = admittance_velocity_of_module(v_a_prev, F_ext, v_along, adm.M_a, adm.B_a, dt)
+        v_vec = ca.SX.zeros(2, 1)
+
+        def compensate(v):
+            return compensated_module_velocity(v, v_a, phi)
+    p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold_sym,
+                                                           omega_r_mode)
+    return ca.Function(
+        "admitted_reference",
+        [q_F, V_F, slot, force, ref_state, v_mod, adm_vec, dt, v_hold_sym],
+        [ca.vertcat(p_r, th_r), ca.vertcat(v_r, omega_r), ca.vertcat(th_r, v_a, v_vec)],
+        ["q_F", "V_F", "slot", "force", "ref_state", "V_module", "admittance", "dt", "v_hold"],
         ["q_r", "V_r", "ref_state_next"],
     )

@@ -30,6 +30,9 @@ __all__ = [
     "VRS_STATE",
     "SPEED_PID_STATE",
     "TORQUES",
+    "LINK_PARAMETERS",
+    "LINKED_PLANT_STATE",
+    "ADMITTED_REFERENCE_STATE",
 ]
 
 
@@ -159,6 +162,10 @@ BASELINE_STATE = Layout("ctrl_state", ASMC_STATE.entries + PID_STATE.entries,
                         {**ASMC_STATE.groups, **PID_STATE.groups, "asmc": ("z_v", "started"), "pid": ("I_x", "pid_started")})
 #: Per-module reference state of ``module_reference``: held th_r and admittance velocity v_a (eq (9)).
 REFERENCE_STATE = Layout("ref_state", ("th_r_prev", "v_a"))
+#: Per-module reference state of the linked loop (``admitted_reference``): REFERENCE_STATE and
+#: the world-frame admittance velocity of eq (9)'s "vector" reading.
+ADMITTED_REFERENCE_STATE = Layout("admitted_ref_state", REFERENCE_STATE.entries + ("v_a_x", "v_a_y"),
+                                  {"v_a_vector": ("v_a_x", "v_a_y")})
 #: Measured coupling force of eqs (9)-(10): magnitude F_ext (N) along direction phi (rad).
 FORCE = Layout("force", ("F_ext", "phi"))
 #: Noise added to the measured (v, omega).
@@ -173,3 +180,11 @@ TORQUES = Layout("tau", ("tau_left", "tau_right"))
 VRS_STATE = Layout("x", ("x", "y", "th", "v"), {"q": ("x", "th"), "p": ("x", "y")})
 #: The VRS speed PID state of ``ppc_pid_step``: error integral, previous error.
 SPEED_PID_STATE = Layout("pid_state", ("integral", "e_prev"))
+#: One link's parameters (a column of the linked plant's ``links`` input): attachment points in
+#: the body frames of modules a and b (m), rest length L0 of the connector (m), stiffness k
+#: (N/m), damping c (N s/m), rotational stiffness k_rot (N m/rad), force limit f_max (N; inf: none).
+LINK_PARAMETERS = Layout("link", ("ax", "ay", "bx", "by", "L0", "k", "c", "k_rot", "f_max"),
+                         {"attach_a": ("ax", "ay"), "attach_b": ("bx", "by")})
+#: One module's state in the linked plant: PLANT_STATE and the lateral (sideways) velocity
+#: v_lat of the track-slip model of symbolic/links.py, m/s.
+LINKED_PLANT_STATE = Layout("X_linked", PLANT_STATE.entries + ("v_lat",), {**PLANT_STATE.groups, "plant": ("x", "omega")})

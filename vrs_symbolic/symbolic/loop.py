@@ -13,7 +13,13 @@ builds it from the Functions here, so the loop is wired in one place:
   (9)-(10) included) followed by the tracking period: one period of one module, all state
   explicit. It does not depend on the number of modules, so one compiled copy serves every
   formation;
-* :func:`formation_step_function` -- the module period mapped over N modules;
+* :func:`formation_step_function` -- the module period mapped over N modules (independent
+  modules: no links);
+* :func:`linked_formation_step_function` -- N physically linked modules over one period: the
+  connector forces sensed at t_k (:mod:`vrs_symbolic.symbolic.links`), the module reference
+  with the admittance eqs (9)-(10) and the controller mapped over the modules
+  (:func:`controller_period_function`), then ONE plant of all modules and links over the
+  period (the links couple the plants, so the plant substeps are formation-wide);
 * :func:`reference_trajectory_function` -- the module references accumulated over K periods
   (the tuner's data: they do not depend on the module gains);
 * the cost integrands of the tuner (:func:`guarded_loss`, :func:`stage_cost_terms`,
@@ -25,15 +31,17 @@ Vectors are laid out by :mod:`vrs_symbolic.symbolic.layouts` and the parameter d
 from __future__ import annotations
 
 import functools
+import hashlib
 
 import casadi as ca
 
 from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.frames import module_reference_function
-from vrs_symbolic.symbolic.layouts import (FORCE, MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, SPEED_PID_STATE,
-                                           TORQUES, VRS_STATE)
+from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
+from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE,
+                                           REFERENCE_STATE, SPEED_PID_STATE, TORQUES, VRS_STATE)
+from vrs_symbolic.symbolic.links import check_pairs, link_forces_function, linked_plant_ode_function
 from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
 
 __all__ = [
@@ -49,6 +57,11 @@ __all__ = [
     "tracking_period_function",
     "module_period_function",
     "formation_step_function",
+    "LINKED_STEP_INPUTS",
+    "LINKED_STEP_OUTPUTS",
+    "controller_period_function",
+    "linked_plant_step_function",
+    "linked_formation_step_function",
     "reference_trajectory_function",
     "position_error_squared",
     "guarded_loss",
@@ -216,6 +229,112 @@ def formation_step_function(n_modules: int, options: LawOptions = LawOptions(), 
            for i, name in enumerate(MODULE_PERIOD_INPUTS)]
     return ca.Function(f"formation_step_n{N}", ins, mapped(*ins), list(MODULE_PERIOD_INPUTS),
                        list(MODULE_PERIOD_OUTPUTS))
+
+
+#: Inputs of the linked formation step (one column per module unless in LINKED_SHARED_INPUTS).
+LINKED_STEP_INPUTS = ("X", "C", "R", "q_F", "V_F", "force_noise", "noise", "slots", "gains", "model", "plant",
+                      "admittance", "admittance_on", "links", "dt")
+LINKED_SHARED_INPUTS = ("q_F", "V_F", "gains", "model", "admittance", "admittance_on", "dt")
+#: Outputs: the module period's, then the sensed (F_ext, phi) per module and, per link, the
+#: connector force on module a (world) and the separation d of its attachment points, at t_k.
+LINKED_STEP_OUTPUTS = ("X_next", "C_next", "R_next", *LOG_FIELDS, "force", "link_force", "link_separation")
+CONTROLLER_PERIOD_INPUTS = ("X", "C", "R", "q_F", "V_F", "force", "noise", "slots", "gains", "model", "admittance", "dt")
+CONTROLLER_PERIOD_OUTPUTS = ("C_next", "R_next", *LOG_FIELDS)
+
+
+@functools.lru_cache(maxsize=None)
+def controller_period_function(options: LawOptions = LawOptions()) -> ca.Function:
+    """``controller_period``: one module's reference (eqs (1)-(14) with the admittance eqs (9)-(10)) and controller.
+
+    The module period without the plant: inputs :data:`CONTROLLER_PERIOD_INPUTS` (``R[4]``:
+    :data:`ADMITTED_REFERENCE_STATE`; ``force`` is
+    the measured (F_ext, phi) of this module, phi in the world frame), outputs ``C_next``,
+    ``R_next`` and the log of :data:`LOG_FIELDS` (its ``tau`` is held over the period). The eq (9)
+    reading is ``options.admittance``.
+    """
+    options = _check_options(options)
+    ref = admitted_reference_function(options.omega_r, options.admittance)
+    ctrl = options.controller_function()
+    ctl = options.controller
+    X, C, R = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX), ADMITTED_REFERENCE_STATE.sym(ca.MX)
+    q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
+    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", 2)
+    gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
+    adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
+    x = PLANT_STATE.unpack(X)
+    V_meas = x.V + noise  # what the controller measures
+    v_world = ca.vertcat(V_meas[0] * ca.cos(x.th), V_meas[0] * ca.sin(x.th))
+    q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, v_world, adm, dt, V_HOLD)
+    tau, C_next, V_c, e, s, tau_cmd = ctrl(x.q, V_meas, q_r, V_r, C, gains, model, dt)
+    return ca.Function(
+        f"controller_period_{options.tag()}_{options.admittance}",
+        [X, C, R, q_F, V_F, force, noise, slot, gains, model, adm, dt],
+        [C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd],
+        list(CONTROLLER_PERIOD_INPUTS), list(CONTROLLER_PERIOD_OUTPUTS),
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def linked_plant_step_function(n_modules: int, pairs, substeps: int) -> ca.Function:
+    """``linked_plant_step(x[6N], tau[2N], p[13N+8L], dt) -> x_next[6N]``: the linked plant over one period.
+
+    :func:`~vrs_symbolic.symbolic.links.linked_plant_ode_function` integrated with the torques
+    held, ``substeps`` RK4 steps (explicit: at the shipped stiffness the fastest link mode is
+    far inside RK4's stability region at 1 kHz, see ``formations/*.toml``).
+    """
+    pairs = check_pairs(n_modules, pairs)
+    return zoh_integrator_function(linked_plant_ode_function(int(n_modules), pairs), _check_substeps(substeps),
+                                   f"linked_plant_step_n{int(n_modules)}_l{len(pairs)}")
+
+
+def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = LawOptions(),
+                                   substeps: int = 100) -> ca.Function:
+    """``linked_formation_step``: one control period of N linked modules, all state explicit.
+
+    1. Sensing at t_k: each module measures the sum of its connector forces (world frame,
+       ``link_forces``) plus ``force_noise[2xN]`` (N, world components): F_ext = |.|,
+       phi = its direction. The admittance sees ``admittance_on * F_ext`` (the on/off switch:
+       0 gives exactly the unlinked reference).
+    2. Each module's :func:`controller_period_function` (mapped over the modules).
+    3. The linked plant of all modules and links over the period (:func:`linked_plant_step_function`).
+
+    Inputs :data:`LINKED_STEP_INPUTS` (``X[6xN]``: :data:`LINKED_PLANT_STATE`, the plant state
+    with the lateral slip velocity; ``R[4xN]``: :data:`ADMITTED_REFERENCE_STATE`; ``links[8xL]``: ``LINK_PARAMETERS`` columns; the rest as
+    :func:`formation_step_function`); outputs :data:`LINKED_STEP_OUTPUTS`. ``pairs`` (the
+    (a, b) module indices of each link) is structure, baked into the graph like ``n_modules``.
+    """
+    pairs = check_pairs(n_modules, pairs)
+    return _linked_formation_step(int(n_modules), pairs, _check_options(options), _check_substeps(substeps))
+
+
+@functools.lru_cache(maxsize=None)
+def _linked_formation_step(N: int, pairs, options: LawOptions, substeps: int) -> ca.Function:
+    L = len(pairs)
+    ctl = options.controller
+    period = controller_period_function(options)
+    mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
+    sensed = link_forces_function(N, pairs)
+    plant = linked_plant_step_function(N, pairs, substeps)
+    X, C, R = LINKED_PLANT_STATE.sym(ca.MX, N), ctl.state.sym(ca.MX, N), ADMITTED_REFERENCE_STATE.sym(ca.MX, N)
+    q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
+    force_noise, noise, slots = ca.MX.sym("force_noise", 2, N), MEASUREMENT_NOISE.sym(ca.MX, N), ca.MX.sym("slots", 2, N)
+    gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
+    plant_p, adm = ca.MX.sym("plant", ModelParams.size(), N), ca.MX.sym("admittance", AdmittanceParams.size())
+    adm_on, links, dt = ca.MX.sym("admittance_on"), LINK_PARAMETERS.sym(ca.MX, L), ca.MX.sym("dt")
+    link_force, link_sep, _, net = sensed(X, links)
+    measured = net + force_noise
+    F_ext = ca.sqrt(ca.sum1(measured**2))
+    phi = ca.atan2(measured[1, :], measured[0, :])
+    C_next, R_next, *log = mapped(X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
+                                  model, adm, dt)
+    tau = log[list(LOG_FIELDS).index("tau")]
+    x_next = plant(ca.vec(X), ca.vec(tau), ca.vertcat(ca.vec(plant_p), ca.vec(links)), dt)
+    X_next = ca.reshape(x_next, LINKED_PLANT_STATE.size, N)
+    ins = [X, C, R, q_F, V_F, force_noise, noise, slots, gains, model, plant_p, adm, adm_on, links, dt]
+    outs = [X_next, C_next, R_next, *log, ca.vertcat(F_ext, phi), link_force, link_sep]
+    structure = hashlib.sha256(repr(pairs).encode()).hexdigest()[:8]  # the link structure, short and file-name safe
+    return ca.Function(f"linked_step_{options.tag()}_{options.admittance}_n{N}_l{L}_{structure}_s{substeps}", ins, outs,
+                       list(LINKED_STEP_INPUTS), list(LINKED_STEP_OUTPUTS))
 
 
 @functools.lru_cache(maxsize=None)

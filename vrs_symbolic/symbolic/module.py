@@ -45,9 +45,11 @@ def track_soil_resistance(V, mp):
     return ca.vertcat(rolling, turning)
 
 
-def velocity_dynamics(V, tau, mp):
-    # eq (16): Mbar Vdot + Cbar V + fbar = Bbar tau, solved for Vdot
+def velocity_dynamics(V, tau, mp, wrench=None):
+    # eq (16): Mbar Vdot + Cbar V + fbar = Bbar tau (+ the external wrench of the links), solved for Vdot
     rhs = ca.mtimes(input_matrix(mp), tau) - ca.mtimes(coriolis_matrix(mp, V), V) - track_soil_resistance(V, mp)
+    if wrench is not None:  # (F_long, M_z) in the body frame (symbolic/links.py); None: the unlinked model as it was
+        rhs = rhs + wrench
     return ca.solve(inertia_matrix(mp), rhs)
 
 
