@@ -110,7 +110,7 @@ def test_one_compiled_module_period_serves_every_formation_size(tmp_path, monkey
     monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
     modules.compiled_module_period.cache_clear()
     try:
-        a = simulate("fig10", duration_s=1.0)  # 9 modules
+        a = simulate("fig10", duration_s=1.0, links=False)  # 9 independent modules
         b = simulate("fig9", duration_s=1.0)  # 3 modules
     finally:
         modules.compiled_module_period.cache_clear()

@@ -311,7 +311,7 @@ def test_unrolled_objective_equals_exact_simulation(scenario):
     spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
     ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
     gains = load_gains("paper").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
-    result = simulate(case.scenario, gains=gains, seed=case.seed)
+    result = simulate(case.scenario, gains=gains, seed=case.seed, links=False)  # the objective is unlinked
     assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
 
 

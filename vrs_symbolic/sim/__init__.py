@@ -178,7 +178,8 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     enabled``, on by default; a formation without links runs unlinked either way).
     ``admittance``: the eqs (9)-(10) switch (None: the scenario's, else the gain set's). With
     links the loop is :func:`vrs_symbolic.sim.linked.simulate_linked_modules`; without, the
-    independent modules' :func:`vrs_symbolic.sim.modules.simulate_modules`.
+    independent modules' :func:`vrs_symbolic.sim.modules.simulate_modules` (``module_loop``
+    chooses how the latter steps its modules; the linked plant is one formation step either way).
     """
     t0 = time.perf_counter()
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
@@ -196,14 +197,14 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
 
-        if module_loop != "map" or module_step is not None:
-            raise ValueError("module_loop: a linked formation runs as one formation step (module_loop='map', "
-                             "no module_step); pass links=False to run the modules independently")
+        if module_loop not in ("map", "python"):
+            raise ValueError(f"module_loop: expected one of ('map', 'python'), got {module_loop!r}")
+        # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm),
             dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
-            divergence_bound_m=sc.divergence_bound_m, backend=backend)
+            divergence_bound_m=sc.divergence_bound_m, backend=backend, module_step=module_step)
     elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,

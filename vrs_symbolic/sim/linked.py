@@ -15,7 +15,8 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import LinkLog, LoopParameters, ModuleTrajectory, plant_parameters, position_error
+from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, plant_parameters,
+                                     position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
 from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function
@@ -59,14 +60,17 @@ def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: i
 def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links: LinkedModules, *,
                             dt: float, substeps: int, options: LawOptions = LawOptions(), noise=None,
                             force_noise=None, admittance_on: bool = True, resistance_scale=None, th_r0=None,
-                            divergence_bound_m: float = 50.0, backend: str = "compiled") -> ModuleTrajectory:
+                            divergence_bound_m: float = 50.0, backend: str = "compiled",
+                            module_step=None) -> ModuleTrajectory:
     """Simulate N linked modules tracking the VRS motion given at the control instants.
 
     Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules`, plus
     ``links`` (:class:`LinkedModules`), ``force_noise`` ((K, N, 2) or None: added to the world
     components of each module's sensed connector force, N) and ``admittance_on`` (the switch
-    of eqs (9)-(10)). Returns a :class:`ModuleTrajectory` whose ``links`` holds the connector
-    forces at the control instants.
+    of eqs (9)-(10)). ``module_step`` (a casadi Function or a callable with the controller
+    step's signature, e.g. the generated C) replaces every module's controller in the same
+    formation step (then evaluated on the casadi VM). Returns a :class:`ModuleTrajectory` whose
+    ``links`` holds the connector forces at the control instants.
     """
     if not isinstance(options, LawOptions):
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
@@ -101,7 +105,12 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
     link_force, link_sep = np.full((K, L, 2), np.nan), np.full((K, L, 2), np.nan)
     plant_steps = None if resistance_scale is None else plant_parameters(parameters.plant, resistance_scale, K, N)
 
-    f = FastFunction(compiled_linked_step(N, links.pairs, options, int(substeps), backend))
+    if module_step is None:
+        f = FastFunction(compiled_linked_step(N, links.pairs, options, int(substeps), backend))
+    else:
+        # a Python callable goes in as a Callback, which casadi holds by a raw pointer: `foreign` keeps it alive
+        foreign = module_step if isinstance(module_step, ca.Function) else _ForeignController(module_step, options)
+        f = FastFunction(linked_formation_step_function(N, links.pairs, options, int(substeps), controller=foreign))
     fixed = {"slots": slots, "gains": parameters.controller_vector(options), "model": parameters.model.to_vector(),
              "plant": np.tile(parameters.plant.to_vector()[:, None], (1, N)),
              "admittance": parameters.admittance.to_vector(), "admittance_on": float(bool(admittance_on)),

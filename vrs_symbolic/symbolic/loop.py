@@ -242,19 +242,28 @@ CONTROLLER_PERIOD_INPUTS = ("X", "C", "R", "q_F", "V_F", "force", "noise", "slot
 CONTROLLER_PERIOD_OUTPUTS = ("C_next", "R_next", *LOG_FIELDS)
 
 
-@functools.lru_cache(maxsize=None)
-def controller_period_function(options: LawOptions = LawOptions()) -> ca.Function:
+def controller_period_function(options: LawOptions = LawOptions(), controller: ca.Function | None = None) -> ca.Function:
     """``controller_period``: one module's reference (eqs (1)-(14) with the admittance eqs (9)-(10)) and controller.
 
     The module period without the plant: inputs :data:`CONTROLLER_PERIOD_INPUTS` (``R[4]``:
     :data:`ADMITTED_REFERENCE_STATE`; ``force`` is
     the measured (F_ext, phi) of this module, phi in the world frame), outputs ``C_next``,
     ``R_next`` and the log of :data:`LOG_FIELDS` (its ``tau`` is held over the period). The eq (9)
-    reading is ``options.admittance``.
+    reading is ``options.admittance``. ``controller``: as for :func:`tracking_period_function`.
     """
     options = _check_options(options)
+    if controller is None:
+        return _controller_period(options)
+    return _build_controller_period(options, controller)
+
+
+@functools.lru_cache(maxsize=None)
+def _controller_period(options: LawOptions) -> ca.Function:
+    return _build_controller_period(options, options.controller_function())
+
+
+def _build_controller_period(options: LawOptions, ctrl: ca.Function) -> ca.Function:
     ref = admitted_reference_function(options.omega_r, options.admittance)
-    ctrl = options.controller_function()
     ctl = options.controller
     X, C, R = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX), ADMITTED_REFERENCE_STATE.sym(ca.MX)
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
@@ -280,7 +289,7 @@ def linked_plant_step_function(n_modules: int, pairs, substeps: int) -> ca.Funct
 
     :func:`~vrs_symbolic.symbolic.links.linked_plant_ode_function` integrated with the torques
     held, ``substeps`` RK4 steps (explicit: at the shipped stiffness the fastest link mode is
-    far inside RK4's stability region at 1 kHz, see ``formations/*.toml``).
+    far inside RK4's stability region at 1 kHz, see :mod:`vrs_symbolic.symbolic.links`).
     """
     pairs = check_pairs(n_modules, pairs)
     return zoh_integrator_function(linked_plant_ode_function(int(n_modules), pairs), _check_substeps(substeps),
@@ -288,7 +297,7 @@ def linked_plant_step_function(n_modules: int, pairs, substeps: int) -> ca.Funct
 
 
 def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = LawOptions(),
-                                   substeps: int = 100) -> ca.Function:
+                                   substeps: int = 100, controller: ca.Function | None = None) -> ca.Function:
     """``linked_formation_step``: one control period of N linked modules, all state explicit.
 
     1. Sensing at t_k: each module measures the sum of its connector forces (world frame,
@@ -302,16 +311,25 @@ def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = 
     with the lateral slip velocity; ``R[4xN]``: :data:`ADMITTED_REFERENCE_STATE`; ``links[8xL]``: ``LINK_PARAMETERS`` columns; the rest as
     :func:`formation_step_function`); outputs :data:`LINKED_STEP_OUTPUTS`. ``pairs`` (the
     (a, b) module indices of each link) is structure, baked into the graph like ``n_modules``.
+    ``controller``: replaces the strategy's step Function in every module (as for
+    :func:`tracking_period_function`, e.g. the generated C).
     """
     pairs = check_pairs(n_modules, pairs)
-    return _linked_formation_step(int(n_modules), pairs, _check_options(options), _check_substeps(substeps))
+    options, substeps = _check_options(options), _check_substeps(substeps)
+    if controller is None:
+        return _linked_formation_step(int(n_modules), pairs, options, substeps)
+    return _build_linked_formation_step(int(n_modules), pairs, options, substeps,
+                                        controller_period_function(options, controller))
 
 
 @functools.lru_cache(maxsize=None)
 def _linked_formation_step(N: int, pairs, options: LawOptions, substeps: int) -> ca.Function:
+    return _build_linked_formation_step(N, pairs, options, substeps, controller_period_function(options))
+
+
+def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: int, period: ca.Function) -> ca.Function:
     L = len(pairs)
     ctl = options.controller
-    period = controller_period_function(options)
     mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
     sensed = link_forces_function(N, pairs)
     plant = linked_plant_step_function(N, pairs, substeps)

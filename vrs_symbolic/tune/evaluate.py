@@ -123,12 +123,15 @@ def resolve_case(name_or_case) -> EvaluationCase:
 
 
 def simulate_case(case, gains: GainSet, *, seed: int | None = None):
-    """Exact simulation of one case with one gain set (a :class:`vrs_symbolic.sim.SimResult`)."""
+    """Exact simulation of one case with one gain set (a :class:`vrs_symbolic.sim.SimResult`).
+
+    The modules run unlinked (``links=False``), as the tuner's objective unrolls them.
+    """
     from vrs_symbolic.sim import simulate
 
     case = resolve_case(case)
     sc, path, fm = case.load()
-    return simulate(sc, gains=gains, path=path, formation=fm, seed=seed)
+    return simulate(sc, gains=gains, path=path, formation=fm, seed=seed, links=False)
 
 
 def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str, Any]:

@@ -414,8 +414,9 @@ def _exact_evaluation(setup: TuningSetup, gain_sets: Mapping[str, GainSet]) -> l
     for case in setup.cases:
         row: dict[str, Any] = {"case": case.label}
         for key, gs in gain_sets.items():
+            # links=False: the tuner's objective unrolls the loop of independent modules
             res = simulate(case.scenario, gains=gs, path=case.path_override, formation=case.formation_override,
-                           seed=case.seed)
+                           seed=case.seed, links=False)
             m = compute_metrics(res)
             J = exact_case_cost(res, case, setup.spec)
             row[key] = {"J": J["J"], "tracking": J["tracking"], "effort": J["effort"], "rate": J["rate"],
