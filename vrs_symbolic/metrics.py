@@ -14,8 +14,11 @@ METRIC_KEYS = (
     "scenario", "duration_s", "n_modules", "mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m",
     "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps",
     "vrs_mean_cross_track_m", "vrs_max_cross_track_m", "vrs_mean_cross_track_after_5s_m",
-    "steering_total_variation_rad", "torque_saturation_fraction", "diverged", "wall_time_s", "per_module", "config",
+    "steering_total_variation_rad", "torque_saturation_fraction", "link_force_rms_n", "link_force_max_n",
+    "link_stretch_max_m", "diverged", "wall_time_s", "per_module", "per_link", "config",
 )
+#: The link figures (null without links): whole run, at the control instants.
+LINK_KEYS = ("link_force_rms_n", "link_force_max_n", "link_stretch_max_m")
 
 
 def _f(x) -> float | None:
@@ -34,6 +37,26 @@ def _module_figures(pos_err, speed_err, sat, after):
         "mean_abs_speed_err_after_5s_mps": _f(np.mean(np.abs(speed_err[after]))) if after.any() else None,
         "torque_saturation_fraction": _f(np.mean(sat)),
     }
+
+
+def _link_figures(force, stretch) -> dict:
+    """RMS and max of |F| (N) and max |elongation| (m) over the control instants (all links given)."""
+    return {"force_rms_n": _f(np.sqrt(np.mean(force**2))), "force_max_n": _f(np.max(force)),
+            "stretch_max_m": _f(np.max(np.abs(stretch)))}
+
+
+def link_metrics(result, after) -> dict:
+    """The link keys of ``metrics.json``: None (null) where the run has no links."""
+    links = result.modules.links if result.modules is not None else None
+    if links is None or len(links.labels) == 0:
+        return {**{k: None for k in LINK_KEYS}, "per_link": None, "link_force_rms_after_5s_n": None}
+    force, stretch = links.force_magnitude, links.stretch
+    total = _link_figures(force, stretch)
+    per_link = [{"a": k.a, "b": k.b, **_link_figures(force[:, j], stretch[:, j])}
+                for j, k in enumerate(result.formation.links)]
+    return {"link_force_rms_n": total["force_rms_n"], "link_force_max_n": total["force_max_n"],
+            "link_stretch_max_m": total["stretch_max_m"], "per_link": per_link,
+            "link_force_rms_after_5s_n": _f(np.sqrt(np.mean(force[after] ** 2))) if after.any() else None}
 
 
 def compute_metrics(result) -> dict:
@@ -72,6 +95,7 @@ def compute_metrics(result) -> dict:
             {"name": name, **_module_figures(pos_err[:, i], speed_err[:, i], sat[:, i], after)}
             for i, name in enumerate(result.formation.names)
         ]
+    out.update(link_metrics(result, after))
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,
@@ -89,5 +113,6 @@ def compute_metrics(result) -> dict:
         "path": getattr(result.path, "name", "path"),
         "path_length_m": _f(result.path.length),
         "formation": result.formation.name if result.formation is not None else None,
+        "links": result.extra.get("links", {"enabled": False, "admittance": None, "eq9_reading": None}),
     }
     return {k: out[k] for k in METRIC_KEYS} | {k: v for k, v in out.items() if k not in METRIC_KEYS}

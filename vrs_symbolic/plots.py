@@ -108,9 +108,31 @@ def plot_formation(result, out_dir, prefix: str) -> list[FsPath]:
     return [path]
 
 
+def plot_links(result, out_dir, prefix: str) -> list[FsPath]:
+    """Link forces over time: |F| per connector, and its elongation (linked runs only)."""
+    links = result.modules.links
+    t = result.vrs["t"][: result.n_steps]
+    fig, axes = plt.subplots(2, 1, figsize=(12, 6.5), sharex=True)
+    force, stretch = links.force_magnitude, links.stretch
+    for j, label in enumerate(links.labels):
+        axes[0].plot(t, force[:, j], lw=0.8, label=label)
+        axes[1].plot(t, 1e3 * stretch[:, j], lw=0.8, label=label)
+    info = result.extra.get("links", {})
+    state = "admittance on" if info.get("admittance") else "admittance off"
+    axes[0].set_ylabel("|F| (N)")
+    axes[0].set_title(f"{result.scenario.name}: connector forces ({state}, eq (9) reading {info.get('eq9_reading')})")
+    axes[0].legend(fontsize=7, ncol=4, loc="best")
+    axes[1].set_xlabel("t (s)"); axes[1].set_ylabel("elongation (mm)")
+    path = FsPath(out_dir) / f"{prefix}_links.png"
+    save_figure(fig, path)
+    return [path]
+
+
 def plot_result(result, out_dir, prefix: str | None = None) -> list[FsPath]:
     prefix = prefix or result.scenario.name
     files = plot_vrs(result, out_dir, prefix)
     if result.modules is not None:
         files += plot_formation(result, out_dir, prefix)
+        if result.modules.links is not None:
+            files += plot_links(result, out_dir, prefix)
     return files

@@ -18,7 +18,9 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
     The first two columns are the VRS x and y, so the file is itself a waypoint CSV that
     :meth:`vrs_symbolic.paths.Path.from_csv` reads. Then time, the VRS state and commands,
     and per module its state, its reference (x_r, y_r, th_r, v_r, omega_r), its position error
-    and torques.
+    and torques; with links, per module the sensed F_ext and phi, and per link ``a-b`` the
+    connector force on module a (``_fx``, ``_fy`` world frame, N; ``_force`` its magnitude) and
+    the elongation (``_stretch``, m).
     """
     v, n = result.vrs, result.n_steps
     cols = ["vrs_x", "vrs_y", "t", "vrs_th", "vrs_v", "vrs_omega", "delta", "v_set", "accel", "L_d", "kappa",
@@ -37,6 +39,16 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
             cols.append(f"{name}_pos_err"); data.append(pe[:, i])
             for j, comp in enumerate(("tau_left", "tau_right")):
                 cols.append(f"{name}_{comp}"); data.append(m.logs["tau"][:, i, j])
+        if m.links is not None:
+            L = m.links
+            for i, name in enumerate(result.formation.names):
+                for j, comp in enumerate(("F_ext", "phi")):
+                    cols.append(f"{name}_{comp}"); data.append(L.measured[:, i, j])
+            force, stretch = L.force_magnitude, L.stretch
+            for j, label in enumerate(L.labels):
+                for comp, series in (("fx", L.force[:, j, 0]), ("fy", L.force[:, j, 1]), ("force", force[:, j]),
+                                     ("stretch", stretch[:, j])):
+                    cols.append(f"link_{label}_{comp}"); data.append(series)
     return cols, np.column_stack(data)
 
 

@@ -84,6 +84,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--seed", _SIM, "seed"),
         _link("--rate", _SIM, "control_rate_hz"),
         _link("--duration", _SIM, "duration_s"),
+        _link("--links", _SIM, "links"),
+        _link("--admittance", _SIM, "admittance"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
     ),

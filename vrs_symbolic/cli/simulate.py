@@ -13,7 +13,7 @@ __all__ = ["add_arguments", "run"]
 
 #: the figures the one-line summary shows
 SUMMARY_KEYS = ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "vrs_mean_cross_track_after_5s_m",
-                "vrs_max_cross_track_m", "steering_total_variation_rad", "diverged", "wall_time_s")
+                "vrs_max_cross_track_m", "steering_total_variation_rad", "link_force_rms_n", "diverged", "wall_time_s")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +34,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="control rate (default: the scenario's)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
                         help="simulated time bound (default: the scenario's)")
+    parser.add_argument("--links", choices=("on", "off"), default=default["--links"],
+                        help="simulate the formation's physical links (default: on where the formation has links)")
+    parser.add_argument("--admittance", choices=("on", "off"), default=default["--admittance"],
+                        help="admittance eqs (9)-(10) on the sensed link forces (default: the gain set's)")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
 
@@ -47,8 +51,10 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"--{name}: expected a positive number, got {value!r}")
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
+    switch = {"on": True, "off": False, None: None}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
-                      control_rate_hz=args.rate, duration_s=args.duration)
+                      control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
+                      admittance=switch[args.admittance])
     metrics = write_outputs(result, args.out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
