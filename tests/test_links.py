@@ -331,3 +331,30 @@ def test_gain_file_switch_and_scenario_links_table():
     assert (sc.links_enabled, sc.admittance, sc.law_options.admittance, sc.link_force_noise_n) == (False, False, "compensation", 2.0)
     with pytest.raises(ParamError, match=r"unknown \[links\] key\(s\) \['stiff'\]"):
         Scenario.from_dict({**base, "links": {"stiff": 1}})
+
+
+# --- verification ----------------------------------------------------------------------------
+
+@pytest.mark.parametrize("M_a, B_a, stable", [(200.0, 150.0, True), (20.0, 40.0, True), (1.0, 25.0, False)])
+def test_eq9_discrete_stability_matches_the_iterated_recursion(M_a, B_a, stable):
+    from vrs_symbolic.verify.links import admittance_discrete_stability
+
+    res = admittance_discrete_stability(AdmittanceParams(M_a=M_a, B_a=B_a), 0.1)
+    assert res.ratio == pytest.approx(0.1 * B_a / M_a) and res.stable is stable
+    # the recursion itself, iterated through the symbolic function from v_a = 1 with no force
+    ref = admitted_reference_function("vrs", "compensation")
+    R = np.array([0.0, 1.0, 0.0, 0.0])
+    adm = AdmittanceParams(M_a=M_a, B_a=B_a).to_vector()
+    for _ in range(200):
+        R = np.asarray(ref([0, 0, 0], [1, 0], [0, 0], [0, 0], R, [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
+    assert (abs(R[1]) < 1e-3) is stable
+    assert res.exact_pole == pytest.approx(math.exp(-res.ratio))
+
+
+def test_linked_plant_is_passive_at_random_states():
+    from vrs_symbolic.verify.links import linked_plant_passivity
+
+    for name in ("cross9", "arrow3-compact"):
+        fm = load_formation(name)
+        res = linked_plant_passivity(fm.n_modules, fm.link_pairs(), fm.link_parameters(), n_samples=500)
+        assert res.max_residual <= 1e-9 * res.scale and res.passive, name

@@ -73,6 +73,7 @@ from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, T
 from vrs_symbolic.symbolic.module import kinematics, saturate_torque, velocity_dynamics
 
 __all__ = ["attachment_point", "attachment_velocity", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
+           "linked_energy_function",
            "link_forces_function", "linked_plant_ode_function", "check_pairs"]
 
 
@@ -207,3 +208,35 @@ def linked_plant_ode_function(n_modules: int, pairs) -> ca.Function:
         v_lat_rate = (F_lat - lateral_resistance(xi.v_lat, mp)) / mp.m - xi.v * xi.omega
         columns.append(ca.vertcat(pose_rate, V_rate, v_lat_rate))
     return ca.Function("linked_plant_ode", [x, tau, p], [ca.vertcat(*columns)], ["x", "tau", "p"], ["xdot"])
+
+
+@functools.lru_cache(maxsize=None)
+def linked_energy_function(n_modules: int, pairs) -> ca.Function:
+    """``linked_energy(x[6N], p[13N+9L]) -> (E, damper_power)``: the energy of the module doc and sum c (d|d|/dt)^2.
+
+    E = sum_i (m_i (v_i^2 + v_lat,i^2) + I_i omega_i^2) / 2 + sum_links (k (|d| - L0)^2 +
+    k_rot wrap(th_b - th_a)^2) / 2. Along :func:`linked_plant_ode_function` with no torques and
+    no ground resistance, dE/dt = -damper_power (the passivity check of
+    :mod:`vrs_symbolic.verify.links`).
+    """
+    pairs = check_pairs(n_modules, pairs)
+    N, L = int(n_modules), len(pairs)
+    n_p, n_x = ModelParams.size(), LINKED_PLANT_STATE.size
+    x, p = ca.SX.sym("x", n_x * N), ca.SX.sym("p", n_p * N + LINK_PARAMETERS.size * L)
+    X = ca.reshape(x, n_x, N)
+    plant = ca.reshape(p[: n_p * N], n_p, N)
+    links = ca.reshape(p[n_p * N:], LINK_PARAMETERS.size, L)
+    E, power = 0, 0
+    for i in range(N):
+        mp, xi = unpack(plant[:, i], ModelParams), LINKED_PLANT_STATE.unpack(X[:, i])
+        E += (mp.m * (xi.v**2 + xi.v_lat**2) + mp.I * xi.omega**2) / 2
+    for j, (a, b) in enumerate(pairs):
+        lp = LINK_PARAMETERS.unpack(links[:, j])
+        xa, xb = LINKED_PLANT_STATE.unpack(X[:, a]), LINKED_PLANT_STATE.unpack(X[:, b])
+        d = attachment_point(xb.q, lp.attach_b) - attachment_point(xa.q, lp.attach_a)
+        d_dot = (attachment_velocity(xb.q, xb.V, xb.v_lat, lp.attach_b)
+                 - attachment_velocity(xa.q, xa.V, xa.v_lat, lp.attach_a))
+        length = ca.sqrt(ca.sumsqr(d) + 1e-18)
+        E += (lp.k * (length - lp.L0) ** 2 + lp.k_rot * wrap_angle(xb.th - xa.th) ** 2) / 2
+        power += lp.c * ca.dot(d_dot, d / length) ** 2
+    return ca.Function("linked_energy", [x, p], [E, power], ["x", "p"], ["E", "damper_power"])
