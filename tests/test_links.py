@@ -347,7 +347,7 @@ def test_eq9_discrete_stability_matches_the_iterated_recursion(M_a, B_a, stable)
     adm = AdmittanceParams(M_a=M_a, B_a=B_a).to_vector()
     for _ in range(200):
         R = np.asarray(ref([0, 0, 0], [1, 0], [0, 0], [0, 0], R, [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
-    assert (abs(R[1]) < 1e-3) is stable
+    assert bool(abs(R[1]) < 1e-3) == stable
     assert res.exact_pole == pytest.approx(math.exp(-res.ratio))
 
 
