@@ -36,6 +36,7 @@ TABLE_KEYS = (
     ("vrs_max_cross_track_after_5s_m", "VRS max XTE >5 s (m)"),
     ("steering_total_variation_rad", "steering TV (rad)"),
     ("torque_saturation_fraction", "torque sat."),
+    ("link_force_rms_n", "link force RMS (N)"),
     ("diverged", "diverged"),
     ("duration_s", "t end (s)"),
     ("wall_time_s", "wall (s)"),
@@ -48,7 +49,8 @@ READINGS = (
     ("look-ahead point", "last exit of the circle of radius L_d within s + 3 L_d (at sharp corners the first exit can lie behind the corner)", "paths/geometry.py lookahead_point"),
     ("eq (6)", "v_F^d = max(v_min, v_max exp(-k_delta |delta_F|)), v_min = 0.5 m/s (not in the paper), capped near the end of an open path so that the VRS stops there", "symbolic/pursuit.py"),
     ("PID", "on e = v_F^d - v_F, output = VRS acceleration clamped to +-a_max, conditional-integration anti-windup; k_d = 0 (not given)", "symbolic/pursuit.py pid_speed_step"),
-    ("eq (9)", "M_a dv_a/dt + B_a v_a = F_ext, one Euler step per control period (F_ext = 0 in every scenario here)", "symbolic/frames.py admittance_velocity"),
+    ("eq (9)", "M_a dv_a/dt + B_a v_a = F_ext on the force vector (reading `vector`; the printed scalar form along phi is `compensation`, the module-velocity form `module_velocity`), one Euler step per control period; F_ext = the sum of the module's link forces at t_k; M_a = 200 kg, B_a = 150 N s/m (not in the paper)", "symbolic/frames.py admitted_reference_function"),
+    ("links", "connectors between the module centres as long as the slots are apart, revolute joints at both ends, 2e4 N/m and 800 N s/m (not in the paper); tracks slip sideways against mu_turn m g", "symbolic/links.py, formations/*.toml"),
     ("eq (12)", "omega_r = omega_F (paper; `omega_r = \"heading_rate\"` gives d th_r/dt)", "symbolic/frames.py"),
     ("eq (13)", "th_r held while v_r < 1e-3 m/s; unwrapped so that it is continuous", "symbolic/frames.py reference_heading"),
     ("eq (16)", "Mbar = diag(m, I), Cbar = 0, Bbar = (1/r) [[1, 1], [-b, b]] for tau = (left, right); smoothed Coulomb + viscous rolling force and turning moment", "symbolic/module.py"),
@@ -105,10 +107,20 @@ def metrics_table(results) -> str:
     return "\n".join(rows)
 
 
-def claims_table(results) -> str:
+def _reference_text(claim, ref) -> str:
+    if claim.op == "same_sign":
+        bound = abs(ref) * claim.factor
+        return f"sign of {_fmt(ref)}, magnitude <= {_fmt(bound)}"
+    return f"{claim.op} {_fmt(ref)}" if claim.factor == 1 else f"{claim.op} {claim.factor:g} x {_fmt(ref)}"
+
+
+def claims_table(results, from_paper: bool = True) -> str:
+    """The claims of the paper (``from_paper``) or the toolkit's own targets, measured."""
     rows = ["| scenario | claim | source | measured | reference | holds |", "|---|---|---|---|---|---|"]
     for name, (result, m) in results.items():
         for claim in result.scenario.claims:
+            if claim.from_paper != from_paper:
+                continue
             measured = m.get(claim.metric) if claim.metric else None
             if isinstance(measured, bool):  # "diverged <= 0": booleans compare as 0/1
                 measured = float(measured)
@@ -124,11 +136,11 @@ def claims_table(results) -> str:
                     ref_text = f"`{claim.compare_to}` not run"
             elif claim.value is not None:
                 ref = claim.value
-                ref_text = f"{claim.op} {_fmt(ref)}" if claim.factor == 1 else f"{claim.op} {claim.factor:g} x {_fmt(ref)}"
+                ref_text = _reference_text(claim, ref)
             holds = claim.holds(measured, ref)
             verdict = {True: "yes", False: "**no**", None: "not measurable"}[holds]
             rows.append(f"| `{name}` | {claim.text} | {claim.source} | {_fmt(measured)} | {ref_text} | {verdict} |")
-    return "\n".join(rows)
+    return "\n".join(rows) if len(rows) > 2 else "_none in the scenarios run_"
 
 
 def _get(results, name, key):
@@ -152,10 +164,26 @@ def vrs_findings(results) -> str:
          "more, the large one steers more smoothly but tracks worse, and the dynamic look-ahead sits between."
          if tradeoff else
          "- The paper's Fig. 8 trade-off does **not** hold in this run: see the claims table."),
-        "- The largest cross-track errors of fig6 after the start are at the tightest bends of path (32), where pure "
-        "pursuit cuts the corner: eq (5) shortens L_d there (Fig. 7 analogue: `figures/fig6_lookahead.png`).",
+        _lookahead_at_worst(results["fig6"][0]),
     ]
     return "\n".join(lines)
+
+
+def _lookahead_at_worst(result) -> str:
+    """Where fig6's largest cross-track error after 5 s is, and what eq (5) did to L_d there (computed)."""
+    v, n = result.vrs, result.n_steps
+    t, after = v["t"][:n], v["t"][:n] >= 5.0
+    if not after.any():
+        return "- fig6 ends before 5 s: no look-ahead statement."
+    xte, L_d, kappa = np.abs(v["cross_track"][:n]), v["L_d"][:n], v["kappa"][:n]
+    k = int(np.flatnonzero(after)[np.argmax(xte[after])])
+    median_L, median_kappa = float(np.median(L_d[after])), float(np.median(np.abs(kappa[after])))
+    shorter = L_d[k] < median_L
+    return (f"- fig6's largest cross-track error after 5 s, {xte[k]:.3f} m, is at t = {t[k]:.1f} s, where the path "
+            f"curvature ahead is {abs(kappa[k]):.3f} 1/m (median after 5 s: {median_kappa:.3f} 1/m) and eq (5) gives "
+            f"L_d = {L_d[k]:.2f} m against a median of {median_L:.2f} m: eq (5) "
+            + ("**shortens** L_d there" if shorter else "does **not** shorten L_d there")
+            + " (Fig. 7 analogue: `figures/fig6_lookahead.png`).")
 
 
 def formation_findings(results) -> str:
@@ -200,8 +228,12 @@ def formation_findings(results) -> str:
                    f"{_fmt(m10['diverged'])}.")
         if "fig10-nominal-plant" in results:
             mn = results["fig10-nominal-plant"][1]
-            out.append(f"- `fig10-nominal-plant` (no model mismatch): {mn['mean_pos_err_after_5s_m']:.4f} m: the 20 % plant "
-                       "mismatch is absorbed by the sliding-mode layer; what remains is sampling and noise.")
+            ratio = mn["mean_pos_err_after_5s_m"] / m10["mean_pos_err_after_5s_m"]
+            out.append(f"- `fig10-nominal-plant` (no model mismatch): {mn['mean_pos_err_after_5s_m']:.4f} m, "
+                       f"{ratio:.2f} x fig10's: "
+                       + ("the 20 % plant mismatch changes the error by less than 20 %, so most of the error comes from "
+                          "sampling and noise, not from the mismatch." if abs(ratio - 1) < 0.2 else
+                          "the 20 % plant mismatch accounts for a large part of fig10's error."))
     if "fig11" in results:
         # the Fig. 11 baseline of ref. [4] (reconstructed, symbolic/baseline.py) next to fig10
         r11, m11 = results["fig11"]
@@ -252,18 +284,100 @@ def formation_findings(results) -> str:
                    "largest plant-nominal mismatch at the top of the range, m/s^2 and rad/s^2 (gamma = "
                    f"{r2.gains.module.gamma:g}) |")
         out.append("  |---|---|---|---|---|")
+        errors = []
         for amp in (0.0, 0.25, 0.5, 1.0):
             m = compute_metrics(simulate(r2.scenario.replace(stick_slip_amplitude=amp)))
+            errors.append(m["mean_pos_err_m"])
             worst = r2.gains.with_overrides({"plant": {"friction_scale": r2.gains.plant.friction_scale * (1 + amp)}})
             mis = verify.smc_check(worst, verify.OperatingRegion(), n_samples=20_000)["plant"]["max_abs_mismatch"]
             out.append(f"  | [1, {1 + amp:g}] | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | {_fmt(m['diverged'])} | "
                        f"{mis[0]:.2f}, {mis[1]:.2f} |")
         out.append("")
-        out.append("  The sliding-mode layer absorbs a resistance mismatch only while the acceleration it causes stays "
-                   "below gamma (see the verification section): beyond that the tracking error grows with the "
-                   "ground variation, so the paper's claim that flat and dirt ground give similar errors depends on "
-                   "ground variations small enough for gamma = 2.1.")
+        grows = all(b >= a for a, b in zip(errors, errors[1:]))
+        out.append(f"  From the flattest to the roughest ground the mean error goes from {errors[0]:.4f} m to "
+                   f"{errors[-1]:.4f} m ({errors[-1] / errors[0]:.1f} x)"
+                   + (", growing with the ground variation: " if grows else ", not monotonically: ")
+                   + "the sliding-mode layer absorbs a resistance mismatch only while the acceleration it causes stays "
+                   "below gamma (see the verification section).")
     return "\n".join(out)
+
+
+def section_links(results) -> str:
+    """Physically linked modules (issue 11): admittance on against off, with the independent modules."""
+    from vrs_symbolic.verify.links import admittance_discrete_stability, linked_plant_passivity
+
+    names = [n for n in ("fig10", "exp1", "exp2") if n in results and results[n][0].modules is not None
+             and results[n][0].modules.links is not None]
+    if not names:
+        return "_No linked scenario was run._"
+    gains = load_gains("paper")
+    lines = [
+        "The formations of Fig. 10 and of the experiments are linked (`formations/*.toml`): a connector between the "
+        "module centres, as long as the slots are apart, with a revolute joint at each end, stiffness 2e4 N/m and "
+        "damping 800 N s/m (not in the paper: a bushed coupling that deflects 5 mm under 100 N, damping ratio about "
+        "0.7). The tracks slip sideways against the ground (mu_turn m g), see `symbolic/links.py`. Each module senses "
+        "the sum of its link forces at the control rate; eq (9) runs on it (reading "
+        f"`{results[names[0]][0].scenario.admittance_reading}`) and eq (10) adds v_a to eq (8). Forces are sampled at "
+        "the control instants.",
+        "",
+        "| scenario | run | mean pos err >5 s (m) | link force RMS (N) | RMS >5 s (N) | max (N) | max elongation (mm) | diverged |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    ratios = []
+    for name in names:
+        result, on = results[name]
+        adm_default = result.extra.get("links", {}).get("admittance")
+        other = compute_metrics(simulate(name, admittance=not adm_default))
+        off, on = (other, on) if adm_default else (on, other)
+        free = compute_metrics(simulate(name, links=False))
+        for label, m in (("admittance on", on), ("admittance off", off), ("independent modules", free)):
+            linked = m["link_force_rms_n"] is not None
+            lines.append(f"| `{name}` | {label} | {_fmt(m['mean_pos_err_after_5s_m'])} | {_fmt(m['link_force_rms_n'])} | "
+                         f"{_fmt(m.get('link_force_rms_after_5s_n'))} | {_fmt(m['link_force_max_n'])} | "
+                         f"{_fmt(1e3 * m['link_stretch_max_m']) if linked else '-'} | {_fmt(m['diverged'])} |")
+        ratios.append((name, on["link_force_rms_n"] / off["link_force_rms_n"],
+                       on["mean_pos_err_after_5s_m"] / off["mean_pos_err_after_5s_m"]))
+    lines.append("")
+    lines.append("Admittance on / off: " + "; ".join(
+        f"`{n}` RMS link force {f:.2f} x, mean error after 5 s {e:.2f} x" for n, f, e in ratios) + ". "
+        + " ".join(f"In `{n}` the admittance " + ("lowers" if f < 0.95 else "does not lower" if f <= 1.05 else "raises")
+                   + " the link force." for n, f, _ in ratios))
+    stab = admittance_discrete_stability(gains.admittance, results[names[0]][0].scenario.dt)
+    fm = results[names[0]][0].formation
+    pas = linked_plant_passivity(fm.n_modules, fm.link_pairs(), fm.link_parameters(), n_samples=2000)
+    light = gains.with_overrides({"admittance": {"M_a": 20.0, "B_a": 40.0}})
+    light_m = compute_metrics(simulate(names[0], gains=light, admittance=True))
+    a = gains.admittance
+    lines += ["", f"Eq (9) at {1 / results[names[0]][0].scenario.dt:g} Hz with M_a = {a.M_a:g} kg, B_a = {a.B_a:g} N s/m: "
+              f"dt B_a / M_a = {stab.ratio:.3f} "
+              f"({'< 2: the Euler step is stable' if stab.stable else '>= 2: the Euler step is UNSTABLE'}; Euler pole "
+              f"{stab.euler_pole:.3f}, exact discretisation {stab.exact_pole:.3f}). The loop through the links and the "
+              f"module controllers is another matter: with the earlier placeholder M_a = 20 kg, B_a = 40 N s/m "
+              f"(dt B_a / M_a = 0.2, stable on its own) `{names[0]}` reaches a mean error after 5 s of "
+              f"{_fmt(light_m['mean_pos_err_after_5s_m'])} m and an RMS link force of {_fmt(light_m['link_force_rms_n'])} N. "
+              "Passivity of the linked plant without "
+              f"torques and ground resistance (`{fm.name}`, {pas.n_samples} random states): dE/dt + sum c (d|d|/dt)^2 "
+              f"<= {pas.max_residual:.1e} W against damper powers up to {pas.scale:.1e} W; max dE/dt "
+              f"{pas.max_energy_rate:.3g} W ({'passive' if pas.passive else 'NOT passive'}).",
+              "", f"![links](figures/{names[-1]}_links.png)"]
+    return "\n".join(lines)
+
+
+def section_left_out() -> str:
+    """What the simulated stand-ins leave out (fixed facts of the toolkit, not measurements)."""
+    return "\n".join([
+        "- Positions and velocities: the controllers measure the plant state exactly, except the seeded speed noise of "
+        "fig10/fig11 (+-0.25 m/s) and the optional link-force noise; the experiments' UWB positioning noise and "
+        "latency are not modelled.",
+        "- Paths: fig6-fig11 use the paper's parametric curves (exact). exp1 and exp2 run on stand-in paths "
+        "(`scenarios/exp1_path.csv`, `exp2_path.csv`): the paper shows its paths only as figures.",
+        "- Ground: a resistance multiplier drawn per module and held 0.5 s stands in for the dirt of experiment 2; "
+        "the paper gives no ground model.",
+        "- Module model: the paper gives no numbers (30 kg, 2 kg m^2, tracks of params.py); the plant is 20 % off the "
+        "nominal model in mass, inertia and resistance.",
+        "- Links: the paper gives no connector geometry, stiffness or admittance gains; the numbers of the links "
+        "section are ours. Link forces are sampled at the control rate (peaks between samples are missed).",
+    ])
 
 
 def section_verification(results, gains) -> str:
@@ -328,7 +442,16 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     w()
     w("## The paper's claims next to what was measured")
     w()
-    w(claims_table(results))
+    w("Claims the paper makes (its simulations and experiments). A signed figure holds when it has the paper's sign "
+      "and at most its magnitude.")
+    w()
+    w(claims_table(results, from_paper=True))
+    w()
+    w("## The toolkit's own targets")
+    w()
+    w("Targets set by the toolkit's issues, not by the paper.")
+    w()
+    w(claims_table(results, from_paper=False))
     w()
     w("## VRS path following (Sec. 4.1, Figs. 6-8)")
     w()
@@ -393,6 +516,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     results = run_scenarios(names, out, plots=plots, log=log)
     gains = load_gains("paper")
     sections = {
+        "Physically linked modules: admittance on against off (eqs (9)-(10))": section_links(results),
+        "What the simulation leaves out": section_left_out(),
         "Stability verification (`vrs verify`)": section_verification(results, gains),
         "Tuned gains (`vrs tune`)": section_tuning(results),
     }

@@ -32,9 +32,18 @@ _LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
 
 
+#: Comparison operators of a claim. ``"same_sign"``: a signed figure (e.g. a mean velocity error)
+#: holds when it has the reference's sign and at most ``factor`` times its magnitude.
+CLAIM_OPS = ("<=", "<", ">=", ">", "same_sign")
+
+
 @dataclass(frozen=True)
 class Claim:
-    """A statement of the paper (or a target) about a metric, checked in the report."""
+    """A statement of the paper (or a target) about a metric, checked in the report.
+
+    ``source`` starting with ``"paper"`` marks a claim of the paper; anything else (e.g.
+    ``"target (issue 3)"``) is a target of the toolkit, reported in a table of its own.
+    """
 
     text: str
     source: str = "paper"
@@ -48,6 +57,13 @@ class Claim:
         if isinstance(self.factor, bool) or not isinstance(self.factor, (int, float)) or not math.isfinite(self.factor):
             raise ParamError(f"claim {self.text!r}: factor must be a finite number, got {self.factor!r}")
         object.__setattr__(self, "factor", float(self.factor))
+        if self.op is not None and self.op not in CLAIM_OPS:
+            raise ParamError(f"claim {self.text!r}: op must be one of {CLAIM_OPS}, got {self.op!r}")
+
+    @property
+    def from_paper(self) -> bool:
+        """A claim of the paper (else a target of the toolkit)."""
+        return self.source.lower().startswith("paper")
 
     def holds(self, measured: float | None, reference: float | None = None) -> bool | None:
         if self.metric is None or self.op is None or measured is None:
@@ -55,6 +71,8 @@ class Claim:
         ref = reference if self.compare_to else self.value
         if ref is None:
             return None
+        if self.op == "same_sign":
+            return bool(math.copysign(1.0, measured) == math.copysign(1.0, ref) and abs(measured) <= self.factor * abs(ref))
         ref = ref * self.factor
         return {"<=": measured <= ref, "<": measured < ref, ">=": measured >= ref, ">": measured > ref}[self.op]
 
