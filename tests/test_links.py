@@ -358,3 +358,20 @@ def test_linked_plant_is_passive_at_random_states():
         fm = load_formation(name)
         res = linked_plant_passivity(fm.n_modules, fm.link_pairs(), fm.link_parameters(), n_samples=500)
         assert res.max_residual <= 1e-9 * res.scale and res.passive, name
+
+
+def test_exported_admittance_step_is_the_linked_loops_eq9():
+    """The C bundle's admittance_step (body-frame connector readings) gives the linked loop's v_a."""
+    from vrs_symbolic.symbolic.frames import admittance_step_function
+
+    step, ref = admittance_step_function(4), admitted_reference_function("vrs", "vector")
+    adm = AdmittanceParams().to_vector()
+    for _ in range(20):
+        v_a, th = RNG.normal(size=2) * 0.3, RNG.uniform(-np.pi, np.pi)
+        F, phi_b = RNG.uniform(0, 200, 4) * (RNG.uniform(size=4) < 0.7), RNG.uniform(-np.pi, np.pi, 4)
+        F[0] = RNG.uniform(10, 200)  # a net force of zero has no direction
+        world = np.array([np.sum(F * np.cos(phi_b + th)), np.sum(F * np.sin(phi_b + th))])
+        v_next, force = (np.asarray(o).ravel() for o in step(v_a, F, phi_b, th, adm, 0.1))
+        np.testing.assert_allclose(force, [np.hypot(*world), np.arctan2(world[1], world[0])], rtol=1e-12, atol=1e-12)
+        R = np.asarray(ref([0, 0, 0], [1, 0], [1, 0], force, [0, 0, *v_a], [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
+        np.testing.assert_allclose(v_next, R[2:4], rtol=1e-12, atol=1e-14)

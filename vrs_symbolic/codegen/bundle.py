@@ -30,7 +30,8 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS
 
 __all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
            "validate_prefix"]
@@ -311,6 +312,11 @@ def _pursuit_range_checks(config: BundleConfig) -> tuple[str, str]:
     return _join_terms(terms), ", ".join(doc)
 
 
+def _admittance_range_checks(config: BundleConfig) -> tuple[str, str]:
+    terms, doc = _range_checks(AdmittanceParams, "config->admittance", "ADMITTANCE", config)
+    return _join_terms(terms), ", ".join(doc)
+
+
 def _join_terms(terms: list[str]) -> str:
     return "".join(f" ||\n      {t}" for t in terms)
 
@@ -360,12 +366,14 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files[f"{p}layout.h"] = c_prov + "\n" + _layout_header(config)
     module_checks, module_doc = _module_range_checks(config)
     pursuit_checks, pursuit_doc = _pursuit_range_checks(config)
+    admittance_checks, admittance_doc = _admittance_range_checks(config)
     common = {"P": p, "PU": pu, "PROVENANCE": c_prov, "REAL": config.real, "PRECISION": config.precision}
     files[f"{p}module.h"] = _fill(_template("module.h.in"), {
-        **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc)},
-        "module.h.in")
+        **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc),
+        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS)}, "module.h.in")
     files[f"{p}module.c"] = _fill(_template("module.c.in"), {
-        **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks}, "module.c.in")
+        **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
+        "ADMITTANCE_RANGE_CHECKS": admittance_checks}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
     gs = config.gains
     # The gain set's name, not its path: the bundle must not depend on where the checkout lives.

@@ -17,10 +17,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains, PursuitGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
+from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS, admittance_step_function
 from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_function
 
@@ -40,6 +41,8 @@ __all__ = [
 
 #: Names of ``ctrl_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.smc`).
 CTRL_STATE_LAYOUT = ("z_v", "z_omega", "Vc_prev_v", "Vc_prev_omega", "ec_prev_v", "ec_prev_omega", "started")
+#: Names of the admittance state entries: the world-frame v_a of eq (9)'s "vector" reading.
+ADMITTANCE_STATE_LAYOUT = ("v_a_x", "v_a_y")
 #: Names of ``pid_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.pursuit`).
 PID_STATE_LAYOUT = ("integral", "e_prev")
 
@@ -127,6 +130,8 @@ class ExportOptions(LawOptions):
             raise ValueError(f"controller: the C bundle exports the paper's controller, got {self.controller.describe()!r}")
         if self.sign_width is not None:
             raise ValueError(f"sign_width: the C bundle uses the exact sgn (None), got {self.sign_width!r}")
+        if self.admittance != "vector":
+            raise ValueError(f"admittance: the C bundle exports eq (9)'s 'vector' reading, got {self.admittance!r}")
 
     @classmethod
     def from_law(cls, options: LawOptions) -> "ExportOptions":
@@ -135,7 +140,8 @@ class ExportOptions(LawOptions):
 
     def describe(self) -> str:
         """The options as the bundle's manifest records them (read back by :mod:`.native`)."""
-        return f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
+        return (f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
+                + ("" if self.admittance == "vector" else f" admittance={self.admittance}"))
 
 
 # --- element documentation -----------------------------------------------------------------
@@ -167,6 +173,10 @@ _PARAM_DOCS: dict[str, dict[str, tuple[str, str]]] = {
         "tau_max": ("N m", "torque limit per track, > 0"),
         "g": ("m/s^2", "gravity, > 0"),
     },
+    "AdmittanceParams": {
+        "M_a": ("kg", "eq (9) virtual mass, > 0"),
+        "B_a": ("N s/m", "eq (9) virtual damping, >= 0"),
+    },
     "PursuitGains": {
         "L0": ("m", "eq (5) base look-ahead distance"),
         "k_v": ("s", "eq (5) look-ahead speed coefficient"),
@@ -194,7 +204,7 @@ def _param_elements(block) -> tuple[Element, ...]:
 def undocumented_parameters() -> list[str]:
     """Parameter fields without a unit in :data:`_PARAM_DOCS` (a test keeps this empty)."""
     missing = []
-    for block in (ModuleGains, ModelParams, PursuitGains):
+    for block in (ModuleGains, ModelParams, PursuitGains, AdmittanceParams):
         docs = _PARAM_DOCS.get(block.__name__, {})
         missing += [f"{block.__name__}.{n}" for n in block.layout() if n not in docs]
     return missing
@@ -209,6 +219,8 @@ def parameter_layouts() -> dict[str, tuple[str, ...]]:
         "PURSUIT": PursuitGains.layout(),
         "CTRL_STATE": CTRL_STATE_LAYOUT,
         "PID_STATE": PID_STATE_LAYOUT,
+        "ADMITTANCE": AdmittanceParams.layout(),
+        "ADMITTANCE_STATE": ADMITTANCE_STATE_LAYOUT,
     }
 
 
@@ -264,7 +276,7 @@ _PURSUIT = Port("pursuit", "PursuitGains vector (params.py field order)", _param
 
 
 def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFunction, ...]:
-    """The five exported Functions, built by the symbolic layer with ``options``."""
+    """The six exported Functions, built by the symbolic layer with ``options``."""
     options = options or ExportOptions()
     kin = ExportedFunction(
         "kinematic_law",
@@ -330,7 +342,27 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
          _PURSUIT),
         (Port("L_d", "look-ahead distance", (_el("L_d", "m", "look-ahead distance"),)),),
     )
-    exports = (kin, asmc, module, ppc, look)
+    _VA = (_el("v_a_x", "m/s", "compensation velocity x, world frame"),
+           _el("v_a_y", "m/s", "compensation velocity y, world frame"))
+    links = ADMITTANCE_MAX_LINKS
+    adm = ExportedFunction(
+        "admittance_step",
+        admittance_step_function(links),
+        "Sensing and admittance for one control period: the net force of up to "
+        f"{links} connectors and eq (9) (reading 'vector', one Euler step); add v_a_next to eq (8)'s velocity (eq (10)).",
+        (Port("v_a", "compensation velocity from the previous call (zeros at start)", _VA),
+         Port("F_link", "measured connector force magnitudes",
+              tuple(_el(f"F_{j}", "N", f"force on this module from connector {j} (0 if unused)") for j in range(links))),
+         Port("phi_link", "measured connector force directions",
+              tuple(_el(f"phi_{j}", "rad", f"direction of F_{j} in the module's body frame") for j in range(links))),
+         Port("th", "module heading", (_el("th", "rad", "heading, counter-clockwise from world x"),)),
+         Port("admittance", "AdmittanceParams vector (params.py field order)", _param_elements(AdmittanceParams)),
+         Port("dt", "control period", _DT)),
+        (Port("v_a_next", "compensation velocity for this period and the next call", _VA),
+         Port("force", "net measured force", (_el("F_ext", "N", "magnitude of the net connector force"),
+                                              _el("phi", "rad", "its direction, world frame")))),
+    )
+    exports = (kin, asmc, module, ppc, look, adm)
     for exported in exports:
         exported.check_against_function()
     return exports

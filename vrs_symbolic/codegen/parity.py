@@ -160,6 +160,13 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         kappa = (np.where(rng.uniform(size=n) < 0.5, -1, 1) * magnitude)[:, None]
         kappa[rng.uniform(size=n) < 0.02] = 0.0
         return [v_F, kappa, pursuit]
+    if key == "admittance_step":
+        links = function.numel_in(1)
+        v_a = rng.uniform(-1, 1, size=(n, 2))
+        F = rng.uniform(0, 300, size=(n, links)) * (rng.uniform(size=(n, links)) < 0.8)  # some connectors unused
+        phi = rng.uniform(-np.pi, np.pi, size=(n, links))
+        adm = _perturbed(gains.admittance.to_vector(), n, rng)
+        return [v_a, F, phi, pose[:, 2:3], adm, dt]
     raise KeyError(f"parity: no sampler for {key!r}")
 
 

@@ -169,3 +169,30 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
         ["q_F", "V_F", "slot", "force", "ref_state", "V_module", "admittance", "dt", "v_hold"],
         ["q_r", "V_r", "ref_state_next"],
     )
+
+
+#: Connectors one module's admittance step takes (a module of a planar grid has at most four neighbours).
+ADMITTANCE_MAX_LINKS = 4
+
+
+def admittance_step_function(max_links: int = ADMITTANCE_MAX_LINKS) -> ca.Function:
+    """``admittance_step``: a module's sensing and eq (9) (reading ``"vector"``) over one control period.
+
+    Inputs: ``v_a[2]`` (world-frame compensation velocity of the previous call, m/s),
+    ``F_link[L]`` (N) and ``phi_link[L]`` (rad, in the module's body frame) measured on each of
+    up to ``max_links`` connectors (unused entries: F = 0), ``th`` (module heading, rad),
+    ``admittance[2]`` (M_a, B_a), ``dt``. Outputs: ``v_a_next[2]`` (add it to eq (8): eq (10))
+    and ``force[2]``: the net F_ext (N) and its world-frame direction phi (rad), as the linked
+    loop feeds them to ``admitted_reference``.
+    """
+    L = int(max_links)
+    if isinstance(max_links, bool) or L != max_links or L < 1:
+        raise ValueError(f"max_links: expected a positive integer, got {max_links!r}")
+    v_a, F, phi_b, th = sym("v_a", 2), sym("F_link", L), sym("phi_link", L), sym("th")
+    adm_vec, dt = sym("admittance", AdmittanceParams.size()), sym("dt")
+    adm = unpack(adm_vec, AdmittanceParams)
+    net = ca.vertcat(ca.dot(F, ca.cos(phi_b + th)), ca.dot(F, ca.sin(phi_b + th)))  # world frame sum
+    F_ext, phi = ca.sqrt(ca.sumsqr(net)), ca.atan2(net[1], net[0])
+    v_next = admittance_velocity_vector(v_a, F_ext, phi, adm.M_a, adm.B_a, dt)
+    return ca.Function("admittance_step", [v_a, F, phi_b, th, adm_vec, dt], [v_next, ca.vertcat(F_ext, phi)],
+                       ["v_a", "F_link", "phi_link", "th", "admittance", "dt"], ["v_a_next", "force"])
