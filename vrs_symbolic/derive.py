@@ -688,11 +688,97 @@ def _item_l2_dot(rng, n) -> DerivationItem:
     )
 
 
+def _item_link_energy(rng, n) -> DerivationItem:
+    from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
+    from vrs_symbolic.symbolic.links import linked_energy_function, linked_plant_ode_function
+
+    pairs = ((0, 1),)
+    x = named_symbols(*[f"{e}_{m}" for m in "ab" for e in LINKED_PLANT_STATE.entries])
+    mp = named_symbols("m", "I", "r", "b")
+    link = named_symbols(*LINK_PARAMETERS.entries[:-1])  # no force limit: a clipped force is not a spring
+    plant = ModelParams()
+    column = []
+    for name in ModelParams.layout():  # mass, inertia, geometry symbolic; no ground resistance
+        column.append(mp[("m", "I", "r", "b").index(name)] if name in ("m", "I", "r", "b")
+                      else 0 if name in ("mu_roll", "mu_turn", "c_v", "c_w") else getattr(plant, name))
+    p = ca.vertcat(*column, *column, link, ca.inf)
+    E, power = linked_energy_function(2, pairs)(x, p)
+    xdot = linked_plant_ode_function(2, pairs)(x, ca.DM.zeros(4), p)
+    derived = ca.jtimes(E, x, xdot)
+    closed = -power
+    f = ca.Function("link_energy", [x, mp, link], [derived, closed])
+    X = np.vstack([_uniform(rng, -3, 3, n), _uniform(rng, -3, 3, n), _uniform(rng, -math.pi, math.pi, n),
+                   _uniform(rng, -2, 2, n), _uniform(rng, -2, 2, n), _uniform(rng, -0.5, 0.5, n)] * 2)
+    M = np.vstack([_uniform(rng, 10, 60, n), _uniform(rng, 0.5, 5, n), _uniform(rng, 0.05, 0.2, n), _uniform(rng, 0.1, 0.4, n)])
+    Lp = np.vstack([_uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n),
+                    _uniform(rng, -0.5, 0.5, n), np.zeros(n), _uniform(rng, 1e2, 1e5, n),
+                    _uniform(rng, 0, 2e3, n), _uniform(rng, 0, 100, n)])
+    # rest lengths within 5 % of the sampled separation: loads a real connector sees, and dE/dt's terms stay of
+    # the size of the damper power, so the check is at rounding level relative to it
+    P = []
+    for off, (rx, ry) in ((0, (Lp[0], Lp[1])), (6, (Lp[2], Lp[3]))):
+        c, s_ = np.cos(X[off + 2]), np.sin(X[off + 2])
+        P.append(np.vstack([X[off] + c * rx - s_ * ry, X[off + 1] + s_ * rx + c * ry]))
+    Lp[4] = np.linalg.norm(P[1] - P[0], axis=0) * _uniform(rng, 0.95, 1.05, n)
+    d_vals, c_vals = _evaluate_columns(f, [X, M, Lp])
+    dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    return DerivationItem(
+        key="06_link_energy",
+        title="Passivity of a link: dE/dt of two linked modules without torques and ground resistance",
+        equations="(15)-(16) with the links' wrench and lateral slip (symbolic/links.py)",
+        method=[
+            "E = sum (m (v^2 + v_lat^2) + I omega^2)/2 + (k (|d| - L0)^2 + k_rot wrap(th_b - th_a)^2)/2 "
+            "(`links.linked_energy_function`).",
+            "dE/dt = grad(E) . xdot (`casadi.jtimes`) along the linked plant ODE (`links.linked_plant_ode_function`) "
+            "with zero torques and zero ground resistance (mu_roll = mu_turn = c_v = c_w = 0).",
+        ],
+        labels=["\dot E"],
+        derived=derived, closed_form=closed,
+        closed_form_source="-c (d|d|/dt)^2, the damper's power (`links.linked_energy_function`, output damper_power)",
+        max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,
+        sampling=["positions in [-3, 3] m, headings in [-pi, pi], v, omega in [-2, 2], v_lat in [-0.5, 0.5]",
+                  "m in [10, 60] kg, I in [0.5, 5] kg m^2; attachment points in [-0.5, 0.5] m, L0 within 5 % of the "
+                  "sampled separation, k in [1e2, 1e5] N/m, c in [0, 2e3] N s/m, k_rot in [0, 100] N m/rad"],
+        notes=["dE/dt = -c (d|d|/dt)^2 <= 0: the links are passive; the rotating-frame terms of the lateral slip "
+               "and the lateral reaction do no work."],
+    )
+
+
+def _item_admittance_pole(rng, n) -> DerivationItem:
+    from vrs_symbolic.symbolic.frames import admittance_velocity
+
+    syms = named_symbols("v_a", "F_ext", "M_a", "B_a", "dt")
+    v, F, M, B, dt = ca.vertsplit(syms)
+    derived = ca.jacobian(admittance_velocity(v, F, M, B, dt), v)
+    closed = 1 - dt * B / M
+    f = ca.Function("pole", [syms], [derived, closed])
+    cols = np.vstack([_uniform(rng, -2, 2, n), _uniform(rng, 0, 500, n), _uniform(rng, 1, 1000, n),
+                      _uniform(rng, 0, 2000, n), _uniform(rng, 0.001, 0.2, n)])
+    d_vals, c_vals = _evaluate_columns(f, [cols])
+    dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    return DerivationItem(
+        key="07_admittance_pole",
+        title="Discrete pole of eq (9) stepped once per control period",
+        equations="(9)",
+        method=["v_a+ = v_a + dt/M_a (F_ext - B_a v_a) (`frames.admittance_velocity`, explicit Euler; the vector "
+                "reading steps each component the same way).",
+                "pole = d v_a+ / d v_a (`casadi.jacobian`)."],
+        labels=["\lambda"],
+        derived=derived, closed_form=closed,
+        closed_form_source="1 - dt B_a / M_a: stable iff 0 < dt B_a / M_a < 2 (`verify.links.admittance_discrete_stability`)",
+        max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,
+        sampling=["F_ext in [0, 500] N, M_a in [1, 1000] kg, B_a in [0, 2000] N s/m, dt in [0.001, 0.2] s"],
+        notes=["The exact discretisation has the pole exp(-dt B_a / M_a); with the shipped M_a = 200 kg, "
+               "B_a = 150 N s/m at 10 Hz the two are 0.925 and 0.928."],
+    )
+
+
 def derivation_items(seed: int = DEFAULT_SEED, n_samples: int = DEFAULT_SAMPLES) -> list[DerivationItem]:
     """All derivation items with their sampled deviations (deterministic for a given seed)."""
     if int(n_samples) != n_samples or n_samples < 1:
         raise ValueError(f"n_samples: expected a positive integer, got {n_samples!r}")
-    builders = [_item_error_model, _item_w1_dot, _item_s_dot, _item_tau_eq, _item_l2_dot]
+    builders = [_item_error_model, _item_w1_dot, _item_s_dot, _item_tau_eq, _item_l2_dot, _item_link_energy,
+                _item_admittance_pole]
     return [build(np.random.default_rng(seed + i), int(n_samples)) for i, build in enumerate(builders)]
 
 
