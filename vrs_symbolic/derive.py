@@ -732,7 +732,7 @@ def _item_link_energy(rng, n) -> DerivationItem:
             "dE/dt = grad(E) . xdot (`casadi.jtimes`) along the linked plant ODE (`links.linked_plant_ode_function`) "
             "with zero torques and zero ground resistance (mu_roll = mu_turn = c_v = c_w = 0).",
         ],
-        labels=["\dot E"],
+        labels=["\\dot E"],
         derived=derived, closed_form=closed,
         closed_form_source="-c (d|d|/dt)^2, the damper's power (`links.linked_energy_function`, output damper_power)",
         max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,
@@ -763,7 +763,7 @@ def _item_admittance_pole(rng, n) -> DerivationItem:
         method=["v_a+ = v_a + dt/M_a (F_ext - B_a v_a) (`frames.admittance_velocity`, explicit Euler; the vector "
                 "reading steps each component the same way).",
                 "pole = d v_a+ / d v_a (`casadi.jacobian`)."],
-        labels=["\lambda"],
+        labels=["\\lambda"],
         derived=derived, closed_form=closed,
         closed_form_source="1 - dt B_a / M_a: stable iff 0 < dt B_a / M_a < 2 (`verify.links.admittance_discrete_stability`)",
         max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,

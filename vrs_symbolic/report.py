@@ -216,8 +216,10 @@ def formation_findings(results) -> str:
             k, i = np.unravel_index(np.nanargmax(w_c), w_c.shape)
             parts.append(f"`{name}` {np.nanmax(w_c):.0f} rad/s commanded (module {r.formation.names[i]} at t = "
                          f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, TRACKING_ERROR.index('e_y')]):.2f} m), {np.nanmax(w):.1f} rad/s reached")
+        K_y = spins[0][1].gains.module.K_y
         out.append("- The yaw-rate command of eq (21), omega_c = omega_r + v_r (K_y e_y + K_th sin e_th), grows with v_r "
-                   "and has no limit: at 5 m/s a lateral error of 3 m asks for about 50 rad/s. Largest |omega_c|: "
+                   f"and has no limit: at 5 m/s a lateral error of 3 m asks for 5 x {K_y:g} x 3 = {5 * K_y * 3:.0f} rad/s "
+                   "(K_y of the gain set). Largest |omega_c|: "
                    + "; ".join(parts) + ". Where the torque limits cannot deliver it, the module spins about itself "
                    "and the position error peaks (the large 'max' errors above); the verifier's nonlinear sampled-data "
                    "check fails for the same reason. A rate limit on omega_c is not in the paper and not applied here.")
@@ -395,13 +397,10 @@ def section_tuning(results) -> str:
     text = tune.report_section(results)
     breakdown = error_breakdown_markdown("fig9")
     if breakdown:
-        text += ("\n\n### Where the fig9 error comes from\n\n" + breakdown + "\nThe largest error comes in the "
-                 "sharpest turn of path (32) (t = 78 s) or in the start transient. In the turn the outer modules' "
-                 "references jump to 10-13 m/s and the yaw-rate command of eq (21) to over 10 rad/s: the torques "
-                 "saturate and the integral of eq (22) winds up (z_omega of 14-22 rad), and on the sliding surface "
-                 "the velocity error e_c = -K_s z then decays only at the rate k_s0. The window holds about a quarter "
-                 "of the error; the sets that also tune k_s0 and gamma lower the error outside it as well, so at "
-                 "10 Hz the sliding-mode layer, not only the kinematic gains, sets fig9's error.")
+        # the numbers are in the table (computed by this run); no fixed prose repeats them
+        text += ("\n\n### Where the fig9 error comes from\n\n" + breakdown + "\nPer tuned set: when the largest "
+                 "error after 5 s occurs, how much of the error the window after it holds, the error outside it, how "
+                 "far the integral z of eq (22) winds up and how often the torques saturate.")
     evidence = evidence_section()
     if evidence:
         text += ("\n\n### What the tuned gains can reach at all (`vrs landscape`)\n\n"
