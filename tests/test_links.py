@@ -375,3 +375,27 @@ def test_exported_admittance_step_is_the_linked_loops_eq9():
         np.testing.assert_allclose(force, [np.hypot(*world), np.arctan2(world[1], world[0])], rtol=1e-12, atol=1e-12)
         R = np.asarray(ref([0, 0, 0], [1, 0], [1, 0], force, [0, 0, *v_a], [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
         np.testing.assert_allclose(v_next, R[2:4], rtol=1e-12, atol=1e-14)
+
+
+
+def test_admittance_tuning_cost_and_search():
+    from vrs_symbolic.tune.admittance import AdmittanceCost, admittance_costs, tune_admittance
+
+    sc = load_scenario("exp1").replace(duration_s=15.0)
+    gs = load_gains("paper")
+    cost = AdmittanceCost(link_force_weight_m=2.0)
+    r = simulate(sc, gains=gs.with_overrides({"admittance": {"M_a": 300.0, "B_a": 100.0}}), admittance=True)
+    m = compute_metrics(r)
+    weight = r.gains.plant_model.m * r.gains.plant_model.g
+    assert cost.of_run(r) == pytest.approx(m["mean_pos_err_after_5s_m"] + 2.0 * m["link_force_rms_after_5s_n"] / weight,
+                                           rel=1e-12)
+    assert cost.of_run(simulate(sc, links=False)) == math.inf  # unlinked runs are not candidates
+    with pytest.raises(ParamError, match="has no links"):
+        tune_admittance(["fig9"])
+    with pytest.raises(ParamError, match="link_force_weight_m"):
+        AdmittanceCost(link_force_weight_m=-1.0)
+    tuned, res = tune_admittance(["exp1"], cost=cost, max_iter=2, popsize=4)
+    assert res.value <= res.value0 and tuned.provenance["params"] == ["M_a", "B_a"]
+    assert 0.1 * tuned.admittance.B_a / tuned.admittance.M_a < 2  # eq (9)'s Euler step stays stable
+    again = admittance_costs(["exp1"], gs, tuned.admittance.M_a, tuned.admittance.B_a, cost)
+    assert again[0] == pytest.approx(res.value, rel=1e-12)

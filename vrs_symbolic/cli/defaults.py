@@ -155,6 +155,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--seed", _RUN_TUNING, "seed"),
         _link("--backend", _PREPARE, "backend"),
         _link("--no-progress", _RUN_TUNING, "progress", negated=True),
+        _link("--w-link-force", "vrs_symbolic.tune.admittance:AdmittanceCost", "link_force_weight_m"),
     ),
     "landscape": (
         _link("--scenario", _LANDSCAPE, "scenario", shares_default=False),

@@ -109,6 +109,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default=default["--backend"], choices=list(BACKENDS),
                         help="evaluate the unrolled loop compiled to C (default) or on casadi's VM")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    parser.add_argument("--w-link-force", type=float, default=default["--w-link-force"], metavar="M",
+                        help="with --params M_a,B_a (the admittance eq (9), tuned by CMA-ES on exact linked "
+                             "simulations): metres of mean error that an RMS link force of one module weight is worth "
+                             f"(default {default['--w-link-force']:g})")
 
 
 def objective_spec(args: argparse.Namespace) -> ObjectiveSpec:
@@ -140,11 +144,40 @@ def _heldout_cases(args: argparse.Namespace, setup) -> list[str]:
     return [h for h in DEFAULT_HELDOUT if h not in train and (h in HELDOUT_CASES or h in known_scenarios())]
 
 
+ADMITTANCE_PARAMS = ("M_a", "B_a")
+
+
+def run_admittance(args: argparse.Namespace, out: str) -> int:
+    """``vrs tune --params M_a,B_a``: the admittance of linked scenarios (:mod:`vrs_symbolic.tune.admittance`)."""
+    from vrs_symbolic.params import save_gains
+    from vrs_symbolic.tune.admittance import AdmittanceCost, tune_admittance
+
+    cost = AdmittanceCost(link_force_weight_m=args.w_link_force, settle_s=args.settle)
+    print(f"vrs tune: admittance M_a, B_a on {args.scenario} (CMA-ES, exact linked simulations) ...", file=sys.stderr)
+    tuned, opt = tune_admittance(args.scenario, gains=args.gains, cost=cost, max_iter=args.max_iter,
+                                 popsize=args.popsize, seed=args.seed, progress=not args.no_progress)
+    save_gains(tuned, out)
+    print(f"  objective: {_number_text(opt.value0)} -> {_number_text(opt.value)} ({opt.n_evaluations} simulations of "
+          f"each case, {opt.wall_time_s:.1f} s)")
+    print(f"  tuned: M_a = {tuned.admittance.M_a:.6g} kg, B_a = {tuned.admittance.B_a:.6g} N s/m")
+    print(f"vrs tune: wrote {out}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs tune``: 0 on success, 130 when interrupted (the best gains are written), 2 on bad input."""
     if not args.scenario:
         raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios, "
                          "e.g. fig9, fig10)")
+    params = [p.strip() for p in str(args.params).split(",") if p.strip()]
+    if set(params) & set(ADMITTANCE_PARAMS):
+        if sorted(params) != sorted(ADMITTANCE_PARAMS):
+            raise ValueError(f"--params: the admittance is tuned as M_a,B_a on its own (exact linked simulations), "
+                             f"got {args.params!r}")
+        out = args.out or str(REPO_ROOT / "gains" / f"tuned-admittance-{safe_key(args.scenario[0])}.toml")
+        if not str(out).endswith(".toml"):
+            raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+        return run_admittance(args, out)
     spec = objective_spec(args)
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
