@@ -4,6 +4,15 @@ A scenario names a path, the VRS start, the gain set (plus overrides), and for c
 motion a formation, module start poses, noise and the readings of the paper it uses. See
 ``fig9.toml`` for a commented example. Every field is checked when loaded; unknown keys are
 errors that list the known ones.
+
+Where the formation has links (``[[link]]`` tables, :mod:`vrs_symbolic.formation`), an optional
+``[links]`` table says how they run::
+
+    [links]
+    enabled = true            # simulate the links (default); false: independent modules
+    admittance = true         # eqs (9)-(10) on/off (default: the gain set's [admittance] enabled)
+    eq9_reading = "vector"    # or "compensation", "module_velocity" (frames.ADMITTANCE_READINGS)
+    force_noise_n = 0.0       # sensed link force noise, uniform +- this per world component, N
 """
 
 from __future__ import annotations
