@@ -36,8 +36,40 @@ def _module_figures(pos_err, speed_err, sat, after):
     }
 
 
+def reached_end(result) -> bool:
+    """Whether the VRS reached the end of its path: stopped at the end of an open path, or
+    completed a lap of a closed one (the VRS run, which the modules do not cut short).
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    bool
+        The ``vrs_reached_end`` entry of ``metrics.json``.
+    """
+    vrs = result.vrs
+    if vrs.reached_end:
+        return True
+    return bool(result.path.closed and len(vrs) and vrs["s"][-1] >= result.path.length)
+
+
 def compute_metrics(result) -> dict:
-    """``metrics.json`` content for a :class:`vrs_symbolic.sim.SimResult`."""
+    """``metrics.json`` content for a simulated run (the keys of the contract, SI units).
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    dict
+        The contract's keys in order (``scenario`` ... ``config``), then the extra ones
+        (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``).
+    """
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
     t = vrs["t"][:n]
@@ -54,7 +86,7 @@ def compute_metrics(result) -> dict:
         "vrs_max_cross_track_after_5s_m": _f(np.max(cross[after])) if after.any() else None,
         "steering_total_variation_rad": _f(np.sum(np.abs(np.diff(delta)))),
         "vrs_mean_speed_m_s": _f(np.mean(vrs["v"][:n])),
-        "vrs_reached_end": bool(vrs.reached_end),
+        "vrs_reached_end": reached_end(result),
         "diverged": bool(result.diverged),
         "wall_time_s": float(result.wall_time_s),
     }
@@ -89,5 +121,7 @@ def compute_metrics(result) -> dict:
         "path": getattr(result.path, "name", "path"),
         "path_length_m": _f(result.path.length),
         "formation": result.formation.name if result.formation is not None else None,
+        "duration_source": result.extra.get("duration_source", "scenario"),
+        "duration_bound_s": _f(result.extra.get("duration_bound_s", sc.duration_s)),
     }
     return {k: out[k] for k in METRIC_KEYS} | {k: v for k, v in out.items() if k not in METRIC_KEYS}

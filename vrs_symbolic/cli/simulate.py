@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
 from vrs_symbolic.runner import write_outputs
@@ -33,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ", default=default["--rate"],
                         help="control rate (default: the scenario's)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
-                        help="simulated time bound (default: the scenario's)")
+                        help="simulated time bound (default: the scenario's; with --path, until the end of the "
+                             "path, one lap if --closed: 1.5 x length / speed + 20 s, at most 3600 s)")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
 
@@ -53,4 +55,7 @@ def run(args: argparse.Namespace) -> int:
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
     print(f"{metrics['scenario']}: {summary} -> {args.out}")
+    if path is not None and not metrics["vrs_reached_end"] and not metrics["diverged"]:
+        print(f"vrs simulate: note: the VRS did not reach the end of {args.path} in {metrics['duration_s']:.4g} s "
+              f"(pass a longer --duration)", file=sys.stderr)
     return 0

@@ -22,11 +22,41 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters"]
+           "drive_inputs", "loop_parameters", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "PATH_TIME_CAP_S"]
+
+# A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
+# the travel time at the scenario's speed, times a margin (the set-point drops in curves), plus
+# the start from rest and the stop, bounded by a cap.
+PATH_TIME_MARGIN = 1.5
+PATH_TIME_EXTRA_S = 20.0
+PATH_TIME_CAP_S = 3600.0
 
 
 @dataclass
 class SimResult:
+    """One simulated run: its inputs, the VRS log and, with a formation, the module log.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as run (with any rate or duration replaced).
+    gains : GainSet
+        The gain set, with the scenario's overrides applied.
+    path : vrs_symbolic.paths.Path
+        The path the VRS followed.
+    vrs : VrsTrajectory
+        The VRS at the control instants.
+    formation : Formation or None
+        The formation; ``None`` in a VRS-only scenario.
+    modules : ModuleTrajectory or None
+        The module states, references, errors and torques; ``None`` without a formation.
+    wall_time_s : float
+        Wall time of the run, s.
+    extra : dict
+        Run facts for ``metrics.json``'s ``config`` (``duration_source``, ``duration_bound_s``).
+    """
+
     scenario: Scenario
     gains: GainSet
     path: Any
@@ -38,14 +68,17 @@ class SimResult:
 
     @property
     def diverged(self) -> bool:
+        """bool: the VRS or a module left its divergence bound (the run stopped there)."""
         return bool(self.vrs.diverged or (self.modules is not None and self.modules.diverged))
 
     @property
     def t(self) -> np.ndarray:
+        """ndarray: the control instants of the run, s."""
         return self.vrs["t"][: self.n_steps]
 
     @property
     def n_steps(self) -> int:
+        """int: number of control instants logged."""
         return self.modules.k_end if self.modules is not None else len(self.vrs)
 
 
@@ -107,12 +140,54 @@ def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | Non
     return np.repeat(draws, hold, axis=0)[:K]
 
 
+def duration_to_path_end(path, pursuit) -> float:
+    """Simulated-time bound for a run to the end of ``path`` (open) or one lap of it (closed).
+
+    Parameters
+    ----------
+    path : vrs_symbolic.paths.Path
+        The path; its ``length`` is one lap of a closed path.
+    pursuit : PursuitGains
+        The VRS follower's gains; ``v_max`` is the scenario's straight-line speed.
+
+    Returns
+    -------
+    float
+        ``min(PATH_TIME_CAP_S, PATH_TIME_MARGIN * length / v_max + PATH_TIME_EXTRA_S)``, s.
+    """
+    travel = path.length / pursuit.v_max
+    return float(min(PATH_TIME_CAP_S, PATH_TIME_MARGIN * travel + PATH_TIME_EXTRA_S))
+
+
 def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
-                 custom_formation: bool = False, seed: int | None = None) -> DriveInputs:
+                 custom_formation: bool = False, seed: int | None = None,
+                 stop_at_s: float | None = None) -> DriveInputs:
     """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
 
-    ``custom_path``: the VRS starts on the path's first point heading along it, at rest, and the
-    modules in their slots; ``custom_formation``: the modules start in their slots.
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (its duration bounds the run).
+    gs : GainSet
+        The gain set, overrides applied.
+    path_obj : vrs_symbolic.paths.Path
+        The path the VRS follows.
+    fm : Formation or None
+        The formation; ``None`` for a VRS-only run.
+    custom_path : bool, default False
+        The VRS starts on the path's first point heading along it, at rest, and the modules in
+        their slots.
+    custom_formation : bool, default False
+        The modules start in their slots.
+    seed : int, optional
+        Noise seed instead of the scenario's.
+    stop_at_s : float, optional
+        Arc length at which the VRS run stops (one lap of a closed path: its length).
+
+    Returns
+    -------
+    DriveInputs
+        The VRS run, the module start and the random draws.
     """
     if custom_path:
         q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
@@ -120,7 +195,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     else:
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s)
     seed = sc.seed if seed is None else int(seed)
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
@@ -141,24 +216,70 @@ def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
-    """Simulate a scenario (name, TOML path or :class:`Scenario`).
+    """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
-    ``path`` (a :class:`vrs_symbolic.paths.Path`) replaces the scenario's path: the VRS then
-    starts on the path's first point heading along it, at rest, and the modules in their slots.
-    ``gains`` (a name, TOML path or GainSet) replaces the scenario's gain set;
-    ``formation`` its formation; ``seed`` its noise seed. The module controller is the
-    scenario's ``controller`` ("vrs_asmc", the paper's, or "individual_pid", the Fig. 11
-    baseline of ref. [4], reconstructed).
+    Parameters
+    ----------
+    scenario : str, path-like or Scenario
+        A shipped scenario name (``vrs list scenario``), a scenario TOML file or a
+        :class:`~vrs_symbolic.scenarios.Scenario`.
+    gains : str, path-like or GainSet, optional
+        Gain set instead of the scenario's: a name in ``gains/``, a TOML file or a
+        :class:`~vrs_symbolic.params.GainSet`. The scenario's overrides still apply.
+    path : vrs_symbolic.paths.Path, optional
+        Path instead of the scenario's. The VRS then starts on its first point, heading along
+        it, at rest, with the modules in their slots; unless ``duration_s`` is given the run
+        lasts until the end of an open path or one lap of a closed one
+        (:func:`duration_to_path_end` bounds it).
+    formation : str, path-like or Formation, optional
+        Formation instead of the scenario's (the modules then start in their slots).
+    seed : int, optional
+        Noise seed instead of the scenario's.
+    module_loop : {"map", "python"}, default "map"
+        Step the modules with the module period mapped (one call per period), or module by
+        module from a Python loop.
+    backend : {"compiled", "vm"}, default "compiled"
+        Evaluate the loop Functions compiled to native code (falling back to the CasADi
+        virtual machine without a C compiler), or on the virtual machine.
+    module_step : callable, optional
+        Replaces the CasADi controller step inside the module period (only with
+        ``module_loop="python"``), for example the generated C.
+    control_rate_hz : float, optional
+        Control rate instead of the scenario's, Hz.
+    duration_s : float, optional
+        Bound on the simulated time instead of the scenario's (or the path's), s.
+
+    Returns
+    -------
+    SimResult
+        The run; :func:`vrs_symbolic.runner.write_outputs` writes it to a folder.
+
+    Notes
+    -----
+    The module controller is the scenario's ``controller``: ``"vrs_asmc"`` (the paper's) or
+    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed).
+
+    Examples
+    --------
+    >>> from vrs_symbolic import simulate
+    >>> result = simulate("fig6", duration_s=5.0)
+    >>> result.diverged
+    False
     """
     t0 = time.perf_counter()
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if control_rate_hz is not None:
         sc = sc.replace(control_rate_hz=float(control_rate_hz))
+    stop_at_s, source = None, "scenario"
     if duration_s is not None:
-        sc = sc.replace(duration_s=float(duration_s))
+        sc, source = sc.replace(duration_s=float(duration_s)), "duration_s"
+    elif path is not None:
+        sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
+        stop_at_s = path_obj.length if path_obj.closed else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
-                         seed=seed)
-    result = SimResult(sc, gs, path_obj, drive.vrs, fm)
+                         seed=seed, stop_at_s=stop_at_s)
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm,
+                       extra={"duration_source": source, "duration_bound_s": sc.duration_s})
     if fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,

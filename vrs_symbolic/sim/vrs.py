@@ -50,7 +50,7 @@ class VrsTrajectory:
 
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
-                 divergence_bound_m: float = 1e3) -> VrsTrajectory:
+                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -66,11 +66,16 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     lookahead : "dynamic" (eq (5)) or "static" (ref. [19], ``pursuit_gains.L_static``)
     reading : reading of eq (5), "product" (default) or "reduction"
     divergence_bound_m : cross-track distance beyond which the run stops as diverged.
+    stop_at_s : optional arc length (unwrapped on closed paths) at which the run stops with
+        ``reached_end`` set: ``path.length`` ends a closed path after one lap. Default: no
+        such stop (an open path still ends at its end).
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration: expected a positive time, got {duration!r}")
+    if stop_at_s is not None and not (np.isfinite(stop_at_s) and stop_at_s > 0):
+        raise ValueError(f"stop_at_s: expected a positive arc length in m, got {stop_at_s!r}")
     q0 = np.asarray(initial_pose, dtype=float)
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
@@ -101,6 +106,9 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
             diverged, k_last = True, k
             break
         if not path.closed and s_rem < END_TOLERANCE_M and abs(x[3]) < 0.02:
+            reached_end, k_last = True, k
+            break
+        if stop_at_s is not None and s_proj >= stop_at_s:
             reached_end, k_last = True, k
             break
         x = x_next.copy()
