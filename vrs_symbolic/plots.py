@@ -14,7 +14,15 @@ import numpy as np  # noqa: E402
 
 
 def save_figure(fig, path) -> None:
-    """Save atomically (temp file in the same folder, then rename), then close."""
+    """Save a figure atomically (temporary file in the same folder, then rename), then close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or path-like
+        The PNG file; its folder is created.
+    """
     path = FsPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
@@ -33,51 +41,73 @@ def _path_xy(path, n=3000):
     return np.array([path.point_at(si) for si in s])
 
 
-def plot_vrs(result, out_dir, prefix: str) -> list[FsPath]:
-    """Fig. 6 (path and VRS trajectory; speed and steering) and Fig. 7 (L_d vs speed and curvature)."""
+def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
+    """The VRS figures of a run, not yet saved.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``"vrs"``: Fig. 6, (a) the path and the VRS trajectory, (b) speed and steering;
+        ``"lookahead"``: Fig. 7, (a) look-ahead distance, speed and curvature, (b) the VRS
+        cross-track error (not in the paper).
+    """
     v = result.vrs
     n = result.n_steps
     t = v["t"][:n]
-    files = []
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
     xy = _path_xy(result.path)
     axes[0].plot(xy[:, 0], xy[:, 1], "r--", lw=1.2, label="desired path")
     axes[0].plot(v["x"][:n], v["y"][:n], "b-", lw=1.0, label="VRS")
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].set_xlabel("x (m)"); axes[0].set_ylabel("y (m)"); axes[0].legend(loc="best")
-    axes[0].set_title(f"{result.scenario.name}: path tracking")
+    axes[0].set_title(f"(a) {result.scenario.name}: path-tracking trajectory of the VRS")
     ax = axes[1]
     ax.plot(t, v["v"][:n], "b-", label="v_F (m/s)")
     ax.plot(t, v["v_set"][:n], "c:", label="v_F^d (m/s)")
     ax.set_xlabel("t (s)"); ax.set_ylabel("speed (m/s)")
     ax2 = ax.twinx()
     ax2.plot(t, v["delta"][:n], "m-", lw=0.8, label="delta_F (rad)")
-    ax2.set_ylabel("steering (rad)")
+    ax2.set_ylabel("steering angle (rad)")
     lines = ax.get_lines() + ax2.get_lines()
-    ax.legend(lines, [l.get_label() for l in lines], loc="lower right")
-    ax.set_title("speed and steering")
-    files.append(FsPath(out_dir) / f"{prefix}_vrs.png")
-    save_figure(fig, files[-1])
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    ax.legend(lines, [line.get_label() for line in lines], loc="lower right")
+    ax.set_title("(b) speed and steering angle")
+    figures = {"vrs": fig}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), layout="constrained")
     axes[0].plot(t, v["L_d"][:n], "k-", label="L_d (m)")
     axes[0].plot(t, v["v"][:n], "b-", lw=0.8, label="v_F (m/s)")
     axes[0].plot(t, 10 * v["kappa"][:n], "g-", lw=0.8, label="10 kappa (1/m)")
-    axes[0].set_xlabel("t (s)"); axes[0].legend(loc="best"); axes[0].set_title("look-ahead, speed, curvature")
+    axes[0].set_xlabel("t (s)"); axes[0].set_ylabel("m, m/s, 0.1/m")
+    axes[0].legend(loc="best"); axes[0].set_title("(a) look-ahead distance, speed, curvature")
     axes[1].plot(t, np.abs(v["cross_track"][:n]), "b-")
     axes[1].set_yscale("log"); axes[1].set_xlabel("t (s)"); axes[1].set_ylabel("|cross-track| (m)")
-    axes[1].set_title("VRS cross-track error")
-    files.append(FsPath(out_dir) / f"{prefix}_lookahead.png")
-    save_figure(fig, files[-1])
-    return files
+    axes[1].set_title("(b) VRS cross-track error")
+    figures["lookahead"] = fig
+    return figures
 
 
-def plot_formation(result, out_dir, prefix: str) -> list[FsPath]:
-    """Figs. 9-10: (a) trajectories, (b) position errors, (c) velocities, (d) velocity errors."""
+def formation_figure(result) -> "matplotlib.figure.Figure":
+    """Figs. 9-10 of a run: (a) trajectories, (b) position errors, (c) velocities, (d) velocity errors.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run with a formation.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not yet saved.
+    """
     m, v = result.modules, result.vrs
     n = result.n_steps
     t = v["t"][:n]
     names = result.formation.names
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), layout="constrained")
     ax = axes[0, 0]
     xy = _path_xy(result.path)
     ax.plot(xy[:, 0], xy[:, 1], "r--", lw=1.0, label="path")
@@ -103,14 +133,48 @@ def plot_formation(result, out_dir, prefix: str) -> list[FsPath]:
     ax.set_xlabel("t (s)"); ax.set_ylabel("v_i - v_r,i (m/s)"); ax.set_title("(d) velocity errors")
     if result.diverged:
         fig.suptitle(f"{result.scenario.name}: DIVERGED at t = {t[-1]:.1f} s", color="red")
-    path = FsPath(out_dir) / f"{prefix}_modules.png"
-    save_figure(fig, path)
-    return [path]
+    return fig
+
+
+def result_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
+    """Every figure of a run, by file suffix (``vrs``, ``lookahead``, and ``modules`` with a formation).
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Not yet saved; :func:`plot_result` saves them as ``PREFIX_SUFFIX.png``.
+    """
+    figures = vrs_figures(result)
+    if result.modules is not None:
+        figures["modules"] = formation_figure(result)
+    return figures
 
 
 def plot_result(result, out_dir, prefix: str | None = None) -> list[FsPath]:
+    """Draw and save the figures of a run as ``OUT_DIR/PREFIX_{vrs,lookahead,modules}.png``.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+    out_dir : str or path-like
+        Folder of the PNG files (created if missing).
+    prefix : str, optional
+        File name prefix; default the scenario's name.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     prefix = prefix or result.scenario.name
-    files = plot_vrs(result, out_dir, prefix)
-    if result.modules is not None:
-        files += plot_formation(result, out_dir, prefix)
+    files = []
+    for suffix, fig in result_figures(result).items():
+        files.append(FsPath(out_dir) / f"{prefix}_{suffix}.png")
+        save_figure(fig, files[-1])
     return files

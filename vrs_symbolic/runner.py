@@ -15,6 +15,20 @@ from vrs_symbolic.params import atomic_write_text
 def trajectory_table(result) -> tuple[list[str], np.ndarray]:
     """Columns and rows of ``trajectory.csv``.
 
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    columns : list of str
+        The header.
+    rows : ndarray, shape (K, len(columns))
+        One row per control instant.
+
+    Notes
+    -----
     The first two columns are the VRS x and y, so the file is itself a waypoint CSV that
     :meth:`vrs_symbolic.paths.Path.from_csv` reads. Then time, the VRS state and commands,
     and per module its state, its reference (x_r, y_r, th_r, v_r, omega_r), its position error
@@ -41,13 +55,15 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
 
 
 def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
-    """Write ``metrics.json``, ``trajectory.csv`` and (with ``plots``) the figures of ``result``.
+    """Write ``metrics.json``, ``trajectory.csv``, ``path.csv`` and (with ``plots``) the figures.
+
+    ``path.csv`` is the desired path, sampled (a waypoint CSV): what ``vrs animate`` draws.
 
     Parameters
     ----------
     result : SimResult
         A :func:`vrs_symbolic.sim.simulate` run.
-    out_dir : path
+    out_dir : str or path-like
         Folder to write into (created if missing); the files are written atomically.
     plots : bool
         Also draw the figures.
@@ -66,6 +82,7 @@ def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
     buf.write(",".join(cols) + "\n")
     np.savetxt(buf, rows, delimiter=",", fmt="%.9g")
     atomic_write_text(out / "trajectory.csv", buf.getvalue())
+    result.path.save_csv(out / "path.csv")
     if plots:
         from vrs_symbolic.plots import plot_result
 

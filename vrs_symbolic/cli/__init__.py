@@ -23,6 +23,7 @@ COMMANDS = {
     "tune": ("vrs_symbolic.cli.tune", "tune gains by optimisation over simulated trajectories"),
     "landscape": ("vrs_symbolic.cli.landscape", "the exact metric over a grid of gains: what tuning can reach"),
     "list": ("vrs_symbolic.cli.list", "list the gain sets, scenarios and formations that ship"),
+    "animate": ("vrs_symbolic.cli.animate", "animated GIF of a run folder: path, VRS, slots, modules, links"),
 }
 
 

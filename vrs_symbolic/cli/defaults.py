@@ -75,6 +75,12 @@ _REGION = "vrs_symbolic.verify:OperatingRegion"
 #: command -> the options of that command that set a library argument
 OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
     "list": (),  # no option with a library default
+    "animate": (
+        _link("--out", "vrs_symbolic.animate:animate_run", "out"),
+        _link("--frames", "vrs_symbolic.animate:animate_run", "max_frames"),
+        _link("--fps", "vrs_symbolic.animate:animate_run", "fps"),
+        _link("--dpi", "vrs_symbolic.animate:animate_run", "dpi"),
+    ),
     "simulate": (
         _link("--path", _SIM, "path"),
         _link("--scale", _FROM_CSV, "scale"),

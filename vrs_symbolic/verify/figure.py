@@ -19,14 +19,11 @@ from matplotlib.patches import Rectangle
 if TYPE_CHECKING:
     from vrs_symbolic.verify.results import VerificationResult
 
-__all__ = ["write_region_figure"]
+__all__ = ["region_figure", "write_region_figure"]
 
 
 def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> Path:
-    """Four panels over the operating region, written atomically as PNG (matplotlib Agg).
-
-    (a) max sampled W1dot over (e_x, e_th); (b) spectral radius vs v_r at the control rate;
-    (c) largest relative W1 growth per step over (e_y, e_th); (d) stability map in (v_r, omega_r).
+    """The region figure (:func:`region_figure`), written atomically as PNG (matplotlib Agg).
 
     Parameters
     ----------
@@ -39,57 +36,10 @@ def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> 
     Returns
     -------
     pathlib.Path
+        ``path``.
     """
     path = Path(path)
-    r, fd, d = result.region, result.figure_data, result.to_dict()
-    fig = Figure(figsize=(12, 9), constrained_layout=True)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(2, 2)
-    ext_x = [-r.e_xy_max, r.e_xy_max, -r.e_th_max, r.e_th_max]
-    ax = axes[0, 0]
-    wb = fd.get("w1dot_binned")
-    if wb is not None:
-        im = ax.imshow(np.where(np.isfinite(wb), wb, np.nan), origin="lower", aspect="auto", extent=ext_x, cmap="viridis")
-        fig.colorbar(im, ax=ax, label="max sampled W1dot")
-    at = d["continuous_max_w1dot_at"]
-    ax.plot([at["e_x"]], [at["e_th"]], "r*", ms=12, label=f"max {d['continuous_max_w1dot']:.2g}")
-    ax.set(xlabel="e_x [m]", ylabel="e_th [rad]", title=f"(a) W1dot, law {result.law} ({d['definiteness']})")
-    ax.legend(loc="upper right", fontsize=8)
-    ax = axes[0, 1]
-    for i, w in enumerate(fd["omegas"]):
-        if i in (0, len(fd["omegas"]) // 2, len(fd["omegas"]) - 1):
-            ax.plot(fd["vr_grid"], fd["rho_map"][i], label=f"omega_r = {w:+.2g} rad/s")
-    ax.axhline(1.0, color="k", lw=0.8)
-    ax.axvline(d["discrete_analytic_straight_vr_bound_mps"], color="C3", ls="--",
-               label=f"analytic straight bound {d['discrete_analytic_straight_vr_bound_mps']:.3g} m/s")
-    ax.axvspan(r.vr_min, r.vr_max, color="0.9", zorder=0, label="region v_r")
-    rho_lo, rho_hi = float(np.min(fd["rho_map"])), float(np.max(fd["rho_map"]))
-    ax.set(xlabel="v_r [m/s]", ylabel="spectral radius", title=f"(b) linearised sampled loop at {result.rate_hz:g} Hz",
-           ylim=(max(0.0, rho_lo - 0.02), min(2.0, max(1.05, rho_hi + 0.02))))
-    ax.legend(fontsize=8)
-    ax = axes[1, 0]
-    sb = fd.get("w1_step_binned")
-    if sb is not None:
-        im = ax.imshow(np.where(np.isfinite(sb), sb, np.nan), origin="lower", aspect="auto",
-                       extent=[-r.e_xy_max, r.e_xy_max, -r.e_th_max, r.e_th_max], cmap="magma")
-        fig.colorbar(im, ax=ax, label="max relative W1 change per step")
-    ax.set(xlabel="e_y [m]", ylabel="e_th [rad]", title=f"(c) W1(k+1)/W1(k) - 1 at {result.rate_hz:g} Hz")
-    ax = axes[1, 1]
-    V, W = np.meshgrid(fd["vr_grid"], fd["omegas"])
-    hi = max(1.05, min(2.0, rho_hi))
-    lo = min(0.95, rho_lo)
-    levels = np.unique(np.concatenate([np.linspace(lo, 1.0, 11), np.linspace(1.0, hi, 11)]))
-    cs = ax.contourf(V, W, np.clip(fd["rho_map"], lo, hi), levels=levels, cmap="coolwarm",
-                     norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
-    ax.contour(V, W, fd["rho_map"], levels=[1.0], colors="k")
-    fig.colorbar(cs, ax=ax, label="spectral radius", format="%.2f")
-    ax.add_patch(Rectangle(
-        (r.vr_min, -r.omega_r_max), r.vr_max - r.vr_min, 2 * r.omega_r_max, fill=False, ec="g", lw=2, label="region"))
-    ax.set(xlabel="v_r [m/s]", ylabel="omega_r [rad/s]",
-           title=f"(d) stable where < 1: v_r < {d['discrete_max_stable_vr_mps']:.3g} m/s over the region")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"vrs verify: {result.gains.source}, K = ({result.gains.module.K_x:g}, {result.gains.module.K_y:g}, "
-                 f"{result.gains.module.K_th:g}), {'OK' if result.ok else f'{len(result.violations)} violation(s)'}")
+    fig = region_figure(result)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd_tmp, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
     os.close(fd_tmp)
@@ -103,3 +53,71 @@ def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> 
     return path
 
 
+def region_figure(result: VerificationResult) -> Figure:
+    """Four panels over the operating region (constrained layout, not pyplot-managed).
+
+    (a) max sampled W1dot over (e_x, e_th); (b) spectral radius vs v_r at the control rate;
+    (c) largest relative W1 growth per step over (e_y, e_th); (d) stability map in (v_r, omega_r).
+
+    Parameters
+    ----------
+    result : VerificationResult
+        From :func:`vrs_symbolic.verify.verify` (its ``figure_data`` holds the maps).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        With an Agg canvas, ready to save or draw.
+    """
+    r, fd, d = result.region, result.figure_data, result.to_dict()
+    fig = Figure(figsize=(12, 9), layout="constrained")
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(2, 2)
+    ext_x = [-r.e_xy_max, r.e_xy_max, -r.e_th_max, r.e_th_max]
+    ax = axes[0, 0]
+    wb = fd.get("w1dot_binned")
+    if wb is not None:
+        im = ax.imshow(np.where(np.isfinite(wb), wb, np.nan), origin="lower", aspect="auto", extent=ext_x, cmap="viridis")
+        fig.colorbar(im, ax=ax, label="max sampled W1dot [m^2/s]")
+    at = d["continuous_max_w1dot_at"]
+    ax.plot([at["e_x"]], [at["e_th"]], "r*", ms=12, label=f"max {d['continuous_max_w1dot']:.2g}")
+    ax.set(xlabel="e_x [m]", ylabel="e_th [rad]", title=f"(a) W1dot, law {result.law} ({d['definiteness']})")
+    ax.legend(loc="upper right", fontsize=8)
+    ax = axes[0, 1]
+    for i, w in enumerate(fd["omegas"]):
+        if i in (0, len(fd["omegas"]) // 2, len(fd["omegas"]) - 1):
+            ax.plot(fd["vr_grid"], fd["rho_map"][i], label=f"omega_r = {w:+.2g} rad/s")
+    ax.axhline(1.0, color="k", lw=0.8)
+    ax.axvline(d["discrete_analytic_straight_vr_bound_mps"], color="C3", ls="--",
+               label=f"analytic straight bound {d['discrete_analytic_straight_vr_bound_mps']:.3g} m/s")
+    ax.axvspan(r.vr_min, r.vr_max, color="0.9", zorder=0, label="region v_r")
+    rho_lo, rho_hi = float(np.min(fd["rho_map"])), float(np.max(fd["rho_map"]))
+    ax.set(xlabel="v_r [m/s]", ylabel="spectral radius [-]", title=f"(b) linearised sampled loop at {result.rate_hz:g} Hz",
+           ylim=(max(0.0, rho_lo - 0.02), min(2.0, max(1.05, rho_hi + 0.02))))
+    ax.legend(fontsize=8)
+    ax = axes[1, 0]
+    sb = fd.get("w1_step_binned")
+    if sb is not None:
+        im = ax.imshow(np.where(np.isfinite(sb), sb, np.nan), origin="lower", aspect="auto",
+                       extent=[-r.e_xy_max, r.e_xy_max, -r.e_th_max, r.e_th_max], cmap="magma")
+        fig.colorbar(im, ax=ax, label="max relative W1 change per step [-]")
+    ax.set(xlabel="e_y [m]", ylabel="e_th [rad]", title=f"(c) W1(k+1)/W1(k) - 1 at {result.rate_hz:g} Hz")
+    ax = axes[1, 1]
+    V, W = np.meshgrid(fd["vr_grid"], fd["omegas"])
+    hi = max(1.05, min(2.0, rho_hi))
+    lo = min(0.95, rho_lo)
+    levels = np.unique(np.concatenate([np.linspace(lo, 1.0, 11), np.linspace(1.0, hi, 11)]))
+    cs = ax.contourf(V, W, np.clip(fd["rho_map"], lo, hi), levels=levels, cmap="coolwarm",
+                     norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
+    ax.contour(V, W, fd["rho_map"], levels=[1.0], colors="k")
+    fig.colorbar(cs, ax=ax, label="spectral radius [-]", format="%.2f")
+    ax.add_patch(Rectangle(
+        (r.vr_min, -r.omega_r_max), r.vr_max - r.vr_min, 2 * r.omega_r_max, fill=False, ec="g", lw=2, label="region"))
+    ax.set(xlabel="v_r [m/s]", ylabel="omega_r [rad/s]",
+           title=f"(d) stable where < 1: v_r < {d['discrete_max_stable_vr_mps']:.3g} m/s over the region")
+    ax.legend(loc="upper right", fontsize=8)
+    for ax in axes.flat:  # clear of the top tick label (the maps run to the panel edge)
+        ax.set_title(ax.get_title(), pad=10)
+    fig.suptitle(f"vrs verify: {result.gains.source}, K = ({result.gains.module.K_x:g}, {result.gains.module.K_y:g}, "
+                 f"{result.gains.module.K_th:g}), {'OK' if result.ok else f'{len(result.violations)} violation(s)'}")
+    return fig

@@ -1,0 +1,96 @@
+"""``vrs animate``: the GIF of a run folder, its frame bound, and the links coloured by force."""
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from vrs_symbolic.animate import DPI, _frame_indices, animate_run, animation_figure, read_run
+from vrs_symbolic.cli import main
+
+
+def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
+    """A hand-made run: the VRS drives along x at 1 m/s, two modules 1 m either side."""
+    t = np.arange(n_rows) * 0.1
+    cols = {"vrs_x": t, "vrs_y": 0 * t, "t": t, "vrs_th": 0 * t}
+    for name, side in zip(names, (1.0, -1.0)):
+        cols |= {f"{name}_x": t, f"{name}_y": side + 0 * t, f"{name}_th": 0 * t,
+                 f"{name}_x_r": t, f"{name}_y_r": side + 0 * t, f"{name}_pos_err": 0 * t}
+    if links:
+        cols[f"link_{names[0]}_{names[1]}_force_n"] = 10.0 * np.sin(t)  # the force, N
+        cols["link_nobody_else_force_n"] = 0 * t  # names no pair of modules: skipped
+    folder.mkdir(parents=True, exist_ok=True)
+    data = np.column_stack(list(cols.values()))
+    header = ",".join(cols)
+    np.savetxt(folder / "trajectory.csv", data, delimiter=",", header=header, comments="", fmt="%.9g")
+    return t
+
+
+def test_reader_finds_links_between_names_with_underscores(tmp_path):
+    t = _write_run(tmp_path, 50)
+    run = read_run(tmp_path)
+    assert list(run.modules) == ["m_1", "m_2"]
+    assert list(run.links) == [("m_1", "m_2")]
+    np.testing.assert_allclose(run.links[("m_1", "m_2")], 10.0 * np.sin(t), atol=1e-7)
+    assert run.scenario == tmp_path.name  # no metrics.json
+    np.testing.assert_allclose(run.path_xy[:, 0], t)  # no path.csv: the VRS trace
+
+
+def test_reader_without_link_columns(tmp_path):
+    _write_run(tmp_path, 20, links=False)
+    assert read_run(tmp_path).links == {}
+
+
+def test_link_colours_follow_the_force(tmp_path):
+    t = _write_run(tmp_path, 200)
+    fig, draw = animation_figure(tmp_path, max_frames=200)
+    import matplotlib.pyplot as plt
+
+    try:
+        from matplotlib.collections import LineCollection
+
+        k = 37
+        artists = draw(k)
+        (links,) = [a for a in artists if isinstance(a, LineCollection) and a.get_array() is not None]
+        np.testing.assert_allclose(links.get_array(), [10.0 * np.sin(t[k])], atol=1e-7)
+        # the link joins the two modules, drawn relative to the VRS: (0, +1) and (0, -1)
+        np.testing.assert_allclose(links.get_segments()[0], [[0.0, 1.0], [0.0, -1.0]], atol=1e-7)
+    finally:
+        plt.close(fig)
+
+
+def test_frame_count_is_bounded_for_a_long_run():
+    idx = _frame_indices(12001, 300)  # 1200 s at 10 Hz
+    assert len(idx) == 300 and idx[0] == 0 and idx[-1] == 12000
+    assert np.all(np.diff(idx) > 0)
+    assert list(_frame_indices(5, 300)) == [0, 1, 2, 3, 4]
+
+
+def test_gif_of_a_long_run_has_the_bounded_frames(tmp_path):
+    _write_run(tmp_path / "run", 12001)
+    gif = animate_run(tmp_path / "run", tmp_path / "a.gif", max_frames=24, fps=12)
+    with Image.open(gif) as im:
+        assert im.n_frames == 24
+        assert im.size == (round(10 * DPI), round(4.6 * DPI))
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temp file left
+
+
+def test_simulated_run_animates_from_the_cli(tmp_path, capsys):
+    run = tmp_path / "fig10"
+    assert main(["simulate", "fig10", "--duration", "3", "--no-plots", "--out", str(run)]) == 0
+    assert (run / "path.csv").is_file()
+    assert main(["animate", str(run), "--frames", "8"]) == 0
+    assert "animation.gif" in capsys.readouterr().out
+    with Image.open(run / "animation.gif") as im:
+        assert im.n_frames == 8
+
+
+@pytest.mark.parametrize("argv, word", [
+    (["animate", "no-such-folder"], "trajectory.csv"),
+    (["animate", ".", "--frames", "1"], "--frames"),
+    (["animate", ".", "--out", "x.png"], "--out"),
+])
+def test_bad_input_exits_2(tmp_path, monkeypatch, capsys, argv, word):
+    monkeypatch.chdir(tmp_path)
+    _write_run(tmp_path, 5)
+    assert main(argv) == 2
+    assert word in capsys.readouterr().err
