@@ -74,26 +74,37 @@ def _fmt(value) -> str:
 
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print) -> dict:
-    """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}."""
+    """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}.
 
+    One line per scenario goes to ``log``; on an interactive terminal a progress bar runs below.
+    """
+    from vrs_symbolic.progress import ProgressBar
     from vrs_symbolic.sim.modules import prebuild_module_periods
 
+    names = list(names)
     # the module loops the scenarios need are independent builds: compile them side by side first
     prebuild_module_periods(load_scenario(n) for n in names)
     results = {}
-    for name in names:
-        t0 = time.perf_counter()
-        result = simulate(name)
-        metrics = compute_metrics(result)
-        (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-        if plots:
-            from vrs_symbolic.plots import plot_result
-
-            plot_result(result, out_dir / "figures")
-        results[name] = (result, metrics)
-        log(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+    with ProgressBar(len(names), "vrs reproduce", log=log, unit="scenario") as bar:
+        for name in names:
+            results[name] = _run_one(name, out_dir, plots=plots, bar=bar)
     return results
+
+
+def _run_one(name: str, out_dir: FsPath, *, plots: bool, bar) -> tuple:
+    """Simulate one scenario, write its metrics (and figures), report it on ``bar``."""
+    t0 = time.perf_counter()
+    result = simulate(name)
+    metrics = compute_metrics(result)
+    (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+    if plots:
+        from vrs_symbolic.plots import plot_result
+
+        plot_result(result, out_dir / "figures")
+    bar.write(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+    bar.update(postfix=name)
+    return result, metrics
 
 
 def metrics_table(results) -> str:

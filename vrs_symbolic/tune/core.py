@@ -252,43 +252,71 @@ def interrupt_to_stop(stop: StopRequest, *, stream=None):
 
 
 class Progress:
-    """One updating line on stderr: method, iteration, objective, best, the variables shown.
+    """Progress of an optimisation on stderr: method, iteration, objective, best, the variables.
 
-    On a terminal the line is rewritten in place (carriage return); otherwise one line is
+    On an interactive terminal (:func:`vrs_symbolic.progress.interactive`) a tqdm bar counts the
+    iterations (out of ``total`` when known) with the objective after it; otherwise one line is
     printed every ``every`` updates so logs stay short.
+
+    Parameters
+    ----------
+    method : str
+        Label of the lines (``"ipopt"``, ``"cma"``).
+    enabled : bool, default True
+        Report at all.
+    stream : file-like, optional
+        Default ``sys.stderr``.
+    every : int, default 10
+        Without a terminal, print every ``every``-th update.
+    total : int, optional
+        Expected number of updates (the bar's end); unknown by default.
     """
 
-    def __init__(self, method: str, *, enabled: bool = True, stream=None, every: int = 10):
+    def __init__(self, method: str, *, enabled: bool = True, stream=None, every: int = 10, total: int | None = None):
+        from vrs_symbolic.progress import ProgressBar, interactive
+
         self.method = method
         self.enabled = enabled
         self.stream = sys.stderr if stream is None else stream
-        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.tty = bool(enabled) and interactive(self.stream)
         self.every = max(1, int(every))
         self.count = 0
         self.t0 = time.perf_counter()
-        self._width = 0
+        self._bar = ProgressBar(total, f"[{method}]", stream=self.stream, unit="it", enabled=True) if self.tty else None
 
     def update(self, iteration: int, value: float, best: float, shown: dict[str, float], extra: str = "") -> None:
+        """Report one iteration.
+
+        Parameters
+        ----------
+        iteration : int
+            Iteration number.
+        value, best : float
+            Objective at this iteration, and the best so far.
+        shown : dict of str to float
+            Variables to show (gain values).
+        extra : str, optional
+            More text at the end of the line.
+        """
         if not self.enabled:
             return
         self.count += 1
-        if not self.tty and self.count % self.every != 1 and self.every > 1:
-            return
         gains = " ".join(f"{k}={v:.4g}" for k, v in shown.items())
+        if self._bar is not None:
+            self._bar.update(1, postfix=f"J={value:.6g} best={best:.6g} {gains}{('  ' + extra) if extra else ''}")
+            return
+        if self.count % self.every != 1 and self.every > 1:
+            return
         line = (f"[{self.method}] it {iteration:4d}  J={value:.6g}  best={best:.6g}  {gains}"
                 f"  {time.perf_counter() - self.t0:6.1f} s{('  ' + extra) if extra else ''}")
-        if self.tty:
-            pad = max(0, self._width - len(line))
-            self.stream.write("\r" + line + " " * pad)
-            self._width = len(line)
-        else:
-            self.stream.write(line + "\n")
+        self.stream.write(line + "\n")
         self.stream.flush()
 
     def close(self) -> None:
-        if self.enabled and self.tty and self._width:
-            self.stream.write("\n")
-            self.stream.flush()
+        """End the bar (terminal) or nothing (plain lines)."""
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 # --------------------------------------------------------------------------------------------

@@ -96,6 +96,21 @@ def _check(name: str, value, ok: bool, expected: str) -> None:
         raise ValueError(f"{name}: expected {expected}, got {value!r}")
 
 
+def _run_with_bar(run, mesh: np.ndarray, desc: str, stream, workers: int) -> list[float]:
+    """``run(mesh)``; on an interactive terminal in chunks, with a progress bar over the points."""
+    from vrs_symbolic.progress import ProgressBar, interactive
+
+    if not interactive(stream):
+        return run(mesh)
+    chunk = max(8, 4 * max(1, int(workers)))
+    values: list[float] = []
+    with ProgressBar(len(mesh), desc, stream=stream, unit="point", enabled=True) as bar:
+        for i in range(0, len(mesh), chunk):
+            values += run(mesh[i: i + chunk])
+            bar.update(len(mesh[i: i + chunk]))
+    return values
+
+
 class _ExactEvaluator:
     """Metric of an exact simulation at each of a batch of log-gain vectors, in worker processes."""
 
@@ -287,7 +302,8 @@ def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: 
         mesh = np.stack(np.meshgrid(*[np.log(a) for a in axes], indexing="ij"), axis=-1).reshape(-1, len(params))
         say(f"{scenario}: grid of {len(mesh)} points over {', '.join(f'{p} {a:.3g}..{b:.3g}' for p, a, b in zip(params, lo, hi))}")
         feas = np.array([bool(feasible(th)) for th in mesh])
-        values = np.array(run(mesh))
+        values = np.array(_run_with_bar(run, mesh, f"{scenario} grid", stream, workers) if progress
+                          else run(mesh))
 
         def best_of(mask, source):
             idx = np.flatnonzero(mask & np.isfinite(values))

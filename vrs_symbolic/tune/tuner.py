@@ -547,7 +547,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     if stall_iterations == "default":
         stall_iterations = STALL_ITERATIONS[method]
     if isinstance(progress, bool):
-        progress = core.Progress(method, enabled=progress)
+        progress = core.Progress(method, enabled=progress, total=max_iter if method == "cma" or not n_starts else None)
     opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
                         time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
                         popsize=popsize, max_evaluations=max_evaluations, seed=seed,
