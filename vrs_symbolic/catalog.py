@@ -46,7 +46,18 @@ def shipped_folder(kind: str) -> FsPath:
 
 
 def shipped(kind: str) -> list[str]:
-    """Names of the shipped files of ``kind``, sorted."""
+    """Names of the shipped files of ``kind``, sorted (what ``vrs list KIND`` prints).
+
+    Parameters
+    ----------
+    kind : {"gains", "scenario", "formation"}
+        What to list.
+
+    Returns
+    -------
+    list of str
+        The names, each loadable by name from any folder.
+    """
     return sorted(p.stem for p in shipped_folder(kind).glob("*.toml"))
 
 

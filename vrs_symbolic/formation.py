@@ -38,6 +38,17 @@ class Formation:
         Distance of each slot from the VRS centre O_F, m (>= 0).
     theta : tuple of float
         Polar angle of each slot in the VRS frame, rad (eq (1)).
+    name : str, default "formation"
+        Formation name.
+    description : str, default ""
+        One line on what it is.
+
+    Examples
+    --------
+    >>> from vrs_symbolic import Formation
+    >>> line = Formation(names=("lead", "tail"), l=(0.0, 1.5), theta=(0.0, 3.141592653589793))
+    >>> line.n_modules
+    2
     """
 
     names: tuple[str, ...]
@@ -122,6 +133,17 @@ def known_formations() -> list[str]:
 
 
 def load_formation(name_or_path: str | os.PathLike) -> Formation:
-    """Load a formation by name (``arrow3``, ``cross9``, ...) or from a TOML file."""
+    """Load a formation by name (``arrow3``, ``cross9``, ...) or from a TOML file.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A shipped formation name (``vrs list formation``) or a formation TOML file.
+
+    Returns
+    -------
+    Formation
+        The slots, checked.
+    """
     path = find_toml("formation", name_or_path)
     return Formation.from_dict(read_toml(path, "formation"), source=str(path))

@@ -160,7 +160,30 @@ class PursuitGains(ParamBlock):
     """VRS path follower: dynamic look-ahead eq (5), pure pursuit eqs (3)-(4), eq (6), PID.
 
     ``v_max`` and ``v_min`` are the speed set-point limits of eq (6); scenarios set
-    ``v_max`` (the desired straight-line speed).
+    ``v_max`` (the desired straight-line speed). The ``[pursuit]`` table of a gain file.
+
+    Parameters
+    ----------
+    L0 : float
+        Base look-ahead distance of eq (5), m.
+    k_v : float
+        Look-ahead speed coefficient of eq (5), s.
+    k_kappa : float
+        Look-ahead curvature coefficient of eq (5).
+    k_delta : float
+        Speed reduction with the steering angle, eq (6), 1/rad.
+    k_p, k_i, k_d : float
+        Speed PID gains (1/s, 1/s^2, -).
+    v_max, v_min : float
+        Speed set-point limits of eq (6), m/s.
+    L_min, L_max : float
+        Look-ahead clamp, m.
+    L_static : float
+        Static look-ahead of ref. [19] (scenarios with ``lookahead = "static"``), m.
+    a_max : float
+        VRS acceleration limit (PID output, anti-windup), m/s^2.
+    a_stop : float
+        Braking deceleration used to stop at the end of an open path, m/s^2.
     """
 
     L0: float = 2.0  # base look-ahead distance, m (paper, Sec. 4.1)
@@ -193,7 +216,21 @@ class PursuitGains(ParamBlock):
 
 @dataclass(frozen=True)
 class ModuleGains(ParamBlock):
-    """Module controller: kinematic law eq (21) and adaptive integral sliding mode eqs (22)-(27)."""
+    """Module controller: kinematic law eq (21) and adaptive integral sliding mode eqs (22)-(27).
+
+    The ``[module]`` table of a gain file.
+
+    Parameters
+    ----------
+    K_x, K_y, K_th : float
+        Kinematic backstepping gains of eq (21) (1/s, 1/m^2, 1/m).
+    k_s0, k_s1 : float
+        Fixed and adaptive parts of the sliding gain K_s, eq (22).
+    gamma : float
+        Switching gain of eq (26), m/s^2 resp. rad/s^2.
+    eps_v, eps_w : float
+        Boundary layers of eq (26) on s_v and s_omega.
+    """
 
     K_x: float = 0.6  # eq (21), 1/s (paper)
     K_y: float = 3.2  # eq (21), 1/m^2 (paper)
@@ -287,7 +324,28 @@ class PlantParams(ParamBlock):
 
 @dataclass(frozen=True)
 class GainSet:
-    """Everything a gain file holds: gains, nominal model, plant mismatch, provenance."""
+    """Everything a gain file holds: gains, nominal model, plant mismatch, provenance.
+
+    Load one with :func:`load_gains`, change values with :meth:`with_overrides` or
+    :meth:`with_module_gains`, write it with :func:`save_gains`.
+
+    Parameters
+    ----------
+    pursuit : PursuitGains
+        The VRS path follower (``[pursuit]``).
+    module : ModuleGains
+        The module controller (``[module]``).
+    admittance : AdmittanceParams
+        The admittance correction of eq (9) (``[admittance]``).
+    model : ModelParams
+        The nominal module model the controller uses (``[model]``).
+    plant : PlantParams
+        The mismatch of the simulated plant from the model (``[plant]``).
+    provenance : mapping
+        How the set was made (command, objective, seeds, versions), for tuned sets.
+    source : str
+        The file it was loaded from.
+    """
 
     pursuit: PursuitGains = field(default_factory=PursuitGains)
     module: ModuleGains = field(default_factory=ModuleGains)
@@ -343,6 +401,7 @@ class GainSet:
         return dataclasses.replace(self, **changes)
 
     def with_module_gains(self, **values: float) -> "GainSet":
+        """Copy with some module gains changed, e.g. ``with_module_gains(K_y=2.0)`` (checked)."""
         return dataclasses.replace(self, module=self.module.replace(**values))
 
     def digest(self) -> str:
@@ -368,7 +427,19 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
-    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path."""
+    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like, default "paper"
+        A gain set name (``vrs list gains``; a ``gains/NAME.toml`` in the working folder is
+        found first) or a TOML file.
+
+    Returns
+    -------
+    GainSet
+        Every table checked; unknown tables or keys are errors.
+    """
     path = resolve_gains_path(name_or_path)
     return GainSet.from_dict(read_toml(path, "gains"), source=str(path))
 
@@ -406,5 +477,13 @@ def dumps_toml(data: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def save_gains(gains: GainSet, path: str | os.PathLike) -> None:
-    """Write a gain file atomically (round-trips with :func:`load_gains`)."""
+    """Write a gain file atomically (round-trips with :func:`load_gains`).
+
+    Parameters
+    ----------
+    gains : GainSet
+        The gain set.
+    path : str or path-like
+        The TOML file (replaced atomically).
+    """
     atomic_write_text(path, dumps_toml(gains.to_dict()))

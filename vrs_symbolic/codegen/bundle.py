@@ -60,12 +60,17 @@ class BundleConfig:
 
     Parameters
     ----------
-    precision : "double" (host profile) or "float" (MCU profile, f-suffixed math)
-    prefix : prefix of every C symbol and file name (default ``vrs_``)
-    options : variants of the symbolic laws (the simulator's options of the same names)
-    gains : gain set whose values the example ``main.c`` uses (the build itself takes gains as
-        inputs: any tuned gain set works with the same objects)
-    dt : control period the example uses, s
+    precision : {"double", "float"}, default "double"
+        ``"double"``: the host profile; ``"float"``: the MCU profile (f-suffixed math).
+    prefix : str, default "vrs_"
+        Prefix of every C symbol and file name.
+    options : ExportOptions
+        Variants of the symbolic laws (the simulator's options of the same names).
+    gains : GainSet
+        Gain set whose values the example ``main.c`` uses (the build itself takes gains as
+        inputs: any tuned gain set works with the same objects).
+    dt : float, default 0.1
+        Control period the example uses, s.
     """
 
     precision: str = "double"
@@ -92,7 +97,21 @@ class BundleConfig:
 
 @dataclass
 class Bundle:
-    """A rendered bundle: files by name, the exported Functions and the provenance record."""
+    """A rendered bundle: files by name, the exported Functions and the provenance record.
+
+    Attributes
+    ----------
+    config : BundleConfig
+        What was generated.
+    files : dict of str to str
+        File name -> text (C sources, headers, Makefile, README.md, provenance).
+    functions : tuple of ExportedFunction
+        The exported CasADi Functions with their C names and ports.
+    provenance : dict
+        Toolkit version, options, gains digest, Function digests.
+    directory : pathlib.Path or None
+        Where the bundle was written; ``None`` until then.
+    """
 
     config: BundleConfig
     files: dict[str, str]
@@ -458,7 +477,26 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
 
 
 def generate_bundle(out_dir: str | os.PathLike, config: BundleConfig | None = None) -> Bundle:
-    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`)."""
+    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`).
+
+    Parameters
+    ----------
+    out_dir : str or path-like
+        Folder of the bundle (created; the files are written atomically).
+    config : BundleConfig, optional
+        What to generate; default ``BundleConfig()`` (double precision, prefix ``vrs_``).
+
+    Returns
+    -------
+    Bundle
+        The bundle, with ``directory`` set.
+
+    Examples
+    --------
+    >>> from vrs_symbolic import BundleConfig, generate_bundle
+    >>> bundle = generate_bundle("c-out", BundleConfig(precision="float"))  # doctest: +SKIP
+    >>> sorted(bundle.files)[:3]  # doctest: +SKIP
+    """
     bundle = render_bundle(config)
     write_bundle(bundle, out_dir)
     return bundle

@@ -74,6 +74,20 @@ class CheckStep:
 
 @dataclass
 class CheckReport:
+    """The steps of :func:`run_check` and their outcome.
+
+    Attributes
+    ----------
+    precision : str
+        ``"double"`` or ``"float"``.
+    prefix : str
+        The bundle's symbol prefix.
+    steps : list of CheckStep
+        In order; each has a name, a status (``ok``, ``FAIL``, ``skipped``) and details.
+    provenance : dict
+        The bundle's provenance record.
+    """
+
     precision: str
     prefix: str
     steps: list[CheckStep] = field(default_factory=list)
@@ -473,8 +487,25 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
               keep_work: str | os.PathLike | None = None, log=None) -> CheckReport:
     """Run every step on a written bundle (``bundle.directory``); see the module docstring.
 
-    ``log`` (e.g. ``print``) receives each step's line as it completes. ``keep_work`` keeps the
-    scratch build there instead of a deleted temporary folder.
+    Parameters
+    ----------
+    bundle : Bundle
+        A bundle written by :func:`~vrs_symbolic.codegen.generate_bundle`.
+    samples : int, default 10000
+        Random inputs per function for the parity checks (>= 1).
+    seed : int, default 2024
+        Seed of those inputs.
+    cross : bool, default True
+        Also run the ARM steps (Cortex-M4F objects, qemu parity) where the toolchains exist.
+    keep_work : str or path-like, optional
+        Keep the scratch build there instead of a deleted temporary folder.
+    log : callable, optional
+        Receives each step's line as it completes (e.g. ``print``).
+
+    Returns
+    -------
+    CheckReport
+        The steps, each ok / FAIL / skipped with a reason; ``passed`` is False on any FAIL.
     """
     if bundle.directory is None:
         raise ValueError("run_check: write the bundle first (generate_bundle / write_bundle)")

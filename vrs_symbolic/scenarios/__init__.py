@@ -59,7 +59,34 @@ class Claim:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One simulation case, loaded from TOML (see the module doc)."""
+    """One simulation case, loaded from TOML (:func:`load_scenario`; ``fig9.toml`` is commented).
+
+    The fields are the TOML keys (some under tables: ``[vrs] initial_pose``, ``[noise]
+    speed_uniform_mps``, ``[modules] initial_poses`` ...); :meth:`replace` returns a checked copy.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name.
+    path : mapping
+        The ``[path]`` table: ``kind`` and its arguments (:data:`vrs_symbolic.paths.PATH_KINDS`).
+    duration_s : float
+        Bound on the simulated time, s.
+    control_rate_hz, plant_rate_hz : float
+        Control rate and plant integration rate, Hz (a whole multiple of it).
+    gains : str
+        Gain set name; ``overrides`` changes some of its values.
+    formation : str or None
+        Formation name; ``None`` for a VRS-only scenario.
+    controller : str
+        Module controller: ``"vrs_asmc"`` (the paper's) or ``"individual_pid"`` (Fig. 11).
+    speed_noise_mps : float
+        Half-width of the uniform noise on the measured module speed, m/s.
+    seed : int
+        Seed of the random draws.
+    claims : tuple of Claim
+        What the report checks.
+    """
 
     name: str
     path: Mapping[str, Any]
@@ -224,6 +251,17 @@ def known_scenarios() -> list[str]:
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path."""
+    """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A shipped scenario name (``vrs list scenario``) or a scenario TOML file.
+
+    Returns
+    -------
+    Scenario
+        Every field checked; unknown keys are errors that list the known ones.
+    """
     path = find_toml("scenario", name_or_path)
     return Scenario.from_dict(read_toml(path, "scenario"), source=str(path))

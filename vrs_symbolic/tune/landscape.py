@@ -233,7 +233,16 @@ def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: 
         Replace the exact simulation (``evaluate(thetas[m, n]) -> m values``, thetas are log
         gains) and the stability test (``feasible(theta) -> bool``); for tests.
     progress : bool
-        One progress line per stage on ``stream`` (default stderr).
+        One progress line per stage on ``stream``; on an interactive terminal also a bar over
+        the grid points.
+    stream : file-like, optional
+        Where the progress goes; default stderr.
+
+    Returns
+    -------
+    LandscapeResult
+        The grid, the best points with and without the stability constraint, the refinements
+        and the scans (:func:`landscape_markdown` writes it up).
 
     Raises
     ------

@@ -176,7 +176,24 @@ class TuningSetup:
 
 @dataclass
 class TuneResult:
-    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures."""
+    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures.
+
+    Attributes
+    ----------
+    setup : TuningSetup
+        The prepared problem (cases, objective, constraints).
+    optimization : OptimizationResult
+        What the optimiser did: value, iterations, status, history.
+    gains : GainSet
+        The tuned gains, with their provenance.
+    exact : list of dict
+        Per case: label, objective and metrics of exact simulations with the initial, start and
+        tuned gains.
+    heldout_rows : list of dict
+        The same for the held-out scenarios.
+    wall_time_s : float
+        Wall time of the tuning, s.
+    """
 
     setup: TuningSetup
     optimization: core.OptimizationResult
@@ -187,6 +204,7 @@ class TuneResult:
 
     @property
     def interrupted(self) -> bool:
+        """bool: the optimisation was stopped early (Ctrl-C); the best gains so far are kept."""
         return self.optimization.interrupted
 
 
@@ -592,7 +610,42 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
 def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
          spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
          omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
-    """:func:`prepare_tuning` then :func:`run_tuning` (see both for the parameters)."""
+    """Tune module gains for some scenarios: :func:`prepare_tuning`, then :func:`run_tuning`.
+
+    The objective runs through the same CasADi loop Functions as the simulator; the gains are
+    constrained to keep the sampled kinematic loop stable at each scenario's control rate and
+    reference speeds (``vrs verify``'s condition).
+
+    Parameters
+    ----------
+    scenarios : sequence of str
+        Training scenarios (coordinated motion, e.g. ``["fig9", "fig10"]``).
+    params : str or sequence of str, default ("K_x", "K_y", "K_th")
+        The :class:`~vrs_symbolic.params.ModuleGains` names to tune.
+    method : {"ipopt", "cma"}, default "ipopt"
+        Gradient-based through the simulation, or gradient-free CMA-ES.
+    gains : GainSet or str, optional
+        Initial gains and everything not tuned (default: the first scenario's gain set).
+    seeds : sequence of int, optional
+        Noise seeds for scenarios with noise (default: each scenario's own).
+    bounds : str or mapping, optional
+        Bounds of the tuned gains (:func:`parse_bounds`).
+    spec : ObjectiveSpec, optional
+        The objective: horizon, settle time, weights, loss (default ``ObjectiveSpec()``).
+    speed_quantile, speed_margin, omega_r_max : float
+        Where the stability constraint is imposed (:func:`prepare_tuning`).
+    backend : {"compiled", "vm"}, default "compiled"
+        Evaluate the Functions compiled or on the CasADi virtual machine.
+    **run_kwargs
+        Passed to :func:`run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
+        file), ``heldout``, ``progress``, ``seed`` ...
+
+    Returns
+    -------
+    TuneResult
+        The tuned gains (``result.gains``, with provenance), the optimisation record and exact
+        re-simulations with the initial and the tuned gains.
+    """
     if method not in core.METHODS:
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,

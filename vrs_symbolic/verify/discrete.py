@@ -139,6 +139,23 @@ def max_stable_reference_speed(module: ModuleGains, rate_hz: float, omega_r_valu
     For each omega_r, a grid on (0, v_upper] finds the first v_r with spectral radius >= 1, and
     bisection refines it. The answer is the minimum over ``omega_r_values``.
 
+    Parameters
+    ----------
+    module : ModuleGains
+        The module gains (K_x, K_y, K_th are used).
+    rate_hz : float
+        Control rate, Hz.
+    omega_r_values : sequence of float, default (0.0,)
+        Reference turn rates to scan, rad/s.
+    law : str or callable, optional
+        Kinematic law (a name of :data:`~vrs_symbolic.verify.LAWS` or a callable); default eq (21).
+    v_upper : float, optional
+        End of the scan, m/s; default twice the analytic straight-line bound (at least 1).
+    n_grid : int, default 400
+        Grid points of the scan.
+    substeps : int
+        RK4 substeps per control period of the sampled map.
+
     Returns
     -------
     dict

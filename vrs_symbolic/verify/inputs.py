@@ -153,6 +153,21 @@ class OperatingRegion:
     integral z in [-z_max, z_max]^2, commanded accelerations |vdot_c| <= vdot_c_max,
     |omegadot_c| <= omegadot_c_max; module speeds V = V_c + e_c with V_c from the kinematic box.
 
+    Parameters
+    ----------
+    e_xy_max, e_th_max : float
+        Bounds of the position (m) and heading (rad, at most pi) errors.
+    vr_min, vr_max : float
+        Reference speed range, m/s.
+    omega_r_max : float
+        Reference turn rate bound, rad/s.
+    ec_v_max, ec_w_max : float
+        Velocity error bounds (m/s, rad/s).
+    z_max : float
+        Bound of the sliding-surface integral.
+    vdot_c_max, omegadot_c_max : float
+        Commanded acceleration bounds (m/s^2, rad/s^2).
+
     Raises
     ------
     ValueError

@@ -23,6 +23,27 @@ class VerificationResult:
     :mod:`~vrs_symbolic.verify.discrete`, :mod:`~vrs_symbolic.verify.sliding_mode`);
     ``violations`` are dicts with ``check``, ``value``, ``message`` (and ``where``);
     ``figure_data`` holds the arrays of the region figure and is not part of the JSON.
+
+    Attributes
+    ----------
+    gains : GainSet
+        The gain set checked.
+    law, mapping : str
+        The kinematic law and the eq (26) mapping checked.
+    rate_hz : float
+        The control rate of the sampled-data checks, Hz.
+    region : OperatingRegion
+        The region checked over.
+    continuous, adversarial, definiteness, discrete, smc : dict
+        What each check found.
+    violations : list of dict
+        Failed conditions; empty when :attr:`ok`.
+    warnings : list of str
+        Findings that are not violations (e.g. W1dot only negative semi-definite).
+    timings_s : dict
+        Wall time per check, s.
+    figure_data : dict
+        Arrays for :func:`~vrs_symbolic.verify.write_region_figure`.
     """
 
     gains: GainSet

@@ -1,0 +1,53 @@
+"""Every script of examples/ runs to the end and prints what its tutorial says it prints."""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+ROOT = EXAMPLES.parent
+
+# script -> patterns its output must contain
+EXPECTED = {
+    "own_formation.py": [r"diamond4: 4 modules", r"diverged: False", r"animation: .*animation\.gif"],
+    "own_path.py": [r"closed: True", r"VRS only: one lap in [\d.]+ s \(reached the end: True\)",
+                    r"cross9: [\d.]+ s, reached the end: True", r"30 s only: 30\.0 s simulated"],
+    "stable_at_my_rate.py": [r"10 Hz: 1 violation", r"20 Hz: OK", r"50 Hz: stable up to v_r = 25\.0 m/s"],
+    "tune_for_my_formation.py": [r"tuned: K_x=", r"paper: mean module error", r"tuned: mean module error"],
+    "export_to_my_mcu.py": [r"vrs_status vrs_module_update", r"NaN measurement: status \d+ \(rejected\)",
+                            r"largest module state difference"],
+    "read_the_report.py": [r"sections: Readings of the paper used", r"claims checked, \d+ do not hold",
+                           r"fig10 ran with"],
+}
+SLOW = {"own_formation.py", "own_path.py", "tune_for_my_formation.py"}
+
+
+def test_every_example_is_listed():
+    assert sorted(p.name for p in EXAMPLES.glob("*.py")) == sorted(EXPECTED)
+
+
+def _run(script: str, tmp_path: Path) -> str:
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), MPLBACKEND="Agg")
+    args = [sys.executable, str(EXAMPLES / script)]
+    if script != "read_the_report.py":  # that one reads the checkout's reports/ by default
+        args.append(str(tmp_path / "out"))
+    proc = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return proc.stdout
+
+
+@pytest.mark.parametrize("script", [pytest.param(s, marks=pytest.mark.slow) if s in SLOW else s
+                                    for s in sorted(EXPECTED)])
+def test_example_runs(script, tmp_path):
+    if script == "export_to_my_mcu.py" and not (shutil.which("cc") and shutil.which("make")):
+        pytest.skip("no C compiler or make on PATH")
+    if script == "read_the_report.py" and not (ROOT / "reports" / "REPORT.md").is_file():
+        pytest.skip("no reports/REPORT.md in this checkout")
+    out = _run(script, tmp_path)
+    for pattern in EXPECTED[script]:
+        assert re.search(pattern, out), f"{script}: {pattern!r} not in\n{out}"
