@@ -62,6 +62,7 @@ class ProgressBar:
 
     Examples
     --------
+    >>> from vrs_symbolic.progress import ProgressBar
     >>> with ProgressBar(3, "demo", enabled=False) as bar:
     ...     for k in range(3):
     ...         bar.write(f"step {k}")

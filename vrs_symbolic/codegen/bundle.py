@@ -62,8 +62,8 @@ class BundleConfig:
     ----------
     precision : {"double", "float"}, default "double"
         ``"double"``: the host profile; ``"float"``: the MCU profile (f-suffixed math).
-    prefix : str, default "vrs_"
-        Prefix of every C symbol and file name.
+    prefix : str, optional
+        Prefix of every C symbol and file name (default ``"vrs_"``).
     options : ExportOptions
         Variants of the symbolic laws (the simulator's options of the same names).
     gains : GainSet

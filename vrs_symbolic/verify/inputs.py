@@ -150,8 +150,8 @@ class OperatingRegion:
     Kinematic part: e_x, e_y in [-e_xy_max, e_xy_max] m, e_th in [-e_th_max, e_th_max] rad,
     v_r in [vr_min, vr_max] m/s, omega_r in [-omega_r_max, omega_r_max] rad/s. Sliding-mode
     part: velocity errors e_c in [-ec_v_max, ec_v_max] x [-ec_w_max, ec_w_max], surface
-    integral z in [-z_max, z_max]^2, commanded accelerations |vdot_c| <= vdot_c_max,
-    |omegadot_c| <= omegadot_c_max; module speeds V = V_c + e_c with V_c from the kinematic box.
+    integral z in [-z_max, z_max]^2, commanded accelerations ``|vdot_c| <= vdot_c_max``,
+    ``|omegadot_c| <= omegadot_c_max``; module speeds V = V_c + e_c with V_c from the kinematic box.
 
     Parameters
     ----------

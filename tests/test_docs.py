@@ -1,0 +1,113 @@
+"""The public API (``vrs_symbolic.__all__``), its numpydoc docstrings, and the Sphinx site."""
+
+import doctest
+import importlib.util
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import vrs_symbolic
+from vrs_symbolic.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _api_objects():
+    for name in vrs_symbolic.__all__:
+        if name == "__version__":
+            continue
+        obj = getattr(vrs_symbolic, name)
+        if inspect.ismodule(obj):  # verify, tune: the subpackage and its function of that name
+            obj = getattr(obj, name)
+        yield name, obj
+
+
+def test_every_public_name_imports_from_the_package():
+    for name in vrs_symbolic.__all__:
+        assert getattr(vrs_symbolic, name) is not None, name
+    assert inspect.ismodule(vrs_symbolic.verify) and callable(vrs_symbolic.verify.verify)
+    assert inspect.ismodule(vrs_symbolic.tune) and callable(vrs_symbolic.tune.tune)
+    with pytest.raises(AttributeError):
+        vrs_symbolic.no_such_name  # noqa: B018
+
+
+def test_import_is_light():
+    # the public names load on first use: importing the package loads neither casadi nor matplotlib
+    code = "import sys, vrs_symbolic; print(sorted(m for m in ('casadi', 'matplotlib') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+@pytest.mark.skipif(importlib.util.find_spec("numpydoc") is None, reason="numpydoc not installed (pip install -e '.[docs]')")
+def test_public_api_has_numpydoc_docstrings():
+    from numpydoc.docscrape import ClassDoc, FunctionDoc
+
+    problems = []
+    for name, obj in _api_objects():
+        if not (obj.__doc__ or "").strip():
+            problems.append(f"{name}: no docstring")
+            continue
+        if inspect.isclass(obj):
+            doc = ClassDoc(obj, config={"show_class_members": False})
+            if issubclass(obj, Exception):
+                continue
+            if not (doc["Parameters"] or doc["Attributes"]):
+                problems.append(f"{name}: no Parameters or Attributes section")
+            continue
+        doc = FunctionDoc(obj)
+        documented = {n.strip() for p in doc["Parameters"] for n in p.name.split(",")}
+        documented = {n.lstrip("*") for n in documented}
+        params = [p for p in inspect.signature(obj).parameters.values() if p.name not in ("self", "cls")]
+        missing = [p.name for p in params if p.name not in documented]
+        if missing:
+            problems.append(f"{name}: parameters not documented: {missing}")
+        returns_none = inspect.signature(obj).return_annotation in (None, "None")
+        if not returns_none and not doc["Returns"]:
+            problems.append(f"{name}: no Returns section")
+    assert problems == []
+
+
+def test_docstring_examples_run():
+    from vrs_symbolic.progress import ProgressBar
+
+    finder, runner = doctest.DocTestFinder(), doctest.DocTestRunner(optionflags=doctest.ELLIPSIS)
+    for obj in (vrs_symbolic.simulate, vrs_symbolic.Formation, ProgressBar):
+        for test in finder.find(obj, obj.__name__, globs={}):
+            runner.run(test)
+    assert runner.failures == 0 and runner.tries >= 3
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code == 0
+    assert capsys.readouterr().out.strip() == f"vrs-symbolic {vrs_symbolic.__version__}"
+
+
+def test_version_matches_the_package_metadata():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert f'version = "{vrs_symbolic.__version__}"' in text
+
+
+def test_docs_extra_and_ci_agree():
+    # CI runs the README's test command verbatim; it installs the docs extra so the site is built
+    readme, ci = (ROOT / "README.md").read_text(), (ROOT / ".ci" / "run").read_text()
+    command = "pip install -e '.[test,docs]' && python -m pytest -q"
+    assert command in readme and command in ci
+    assert "docs = [" in (ROOT / "pyproject.toml").read_text()
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("numpydoc") is None,
+                    reason="sphinx / numpydoc not installed (pip install -e '.[docs]')")
+def test_sphinx_builds_with_warnings_as_errors(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+                           str(ROOT / "docs"), str(tmp_path / "html")], capture_output=True, text=True, cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-4000:]
+    api = (tmp_path / "html" / "api.html").read_text()
+    for name, _ in _api_objects():
+        assert f'id="vrs_symbolic.' in api and name in api, name
+    assert (tmp_path / "html" / "tutorials" / "path.html").is_file()
