@@ -201,9 +201,12 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
     ax_all.plot(run.path_xy[:, 0], run.path_xy[:, 1], "r--", lw=0.9, label="path")
     lo = np.minimum(run.path_xy.min(axis=0), run.vrs[:, :2].min(axis=0))
     hi = np.maximum(run.path_xy.max(axis=0), run.vrs[:, :2].max(axis=0))
-    pad = 0.05 * max(float(np.max(hi - lo)), 1.0)
-    ax_all.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax_all.set_ylim(lo[1] - pad, hi[1] + pad)
+    span = max(float(np.max(hi - lo)), 1.0)
+    # at least 0.4 x the larger extent either way: a straight path still gets a readable panel
+    half = np.maximum(0.5 * (hi - lo), 0.2 * span) + 0.05 * span
+    centre = 0.5 * (lo + hi)
+    ax_all.set_xlim(centre[0] - half[0], centre[0] + half[0])
+    ax_all.set_ylim(centre[1] - half[1], centre[1] + half[1])
     ax_all.set(aspect="equal", xlabel="x (m)", ylabel="y (m)", title=f"(a) {run.scenario}: path and VRS")
     ax_near.set(xlim=(-reach, reach), ylim=(-reach, reach), aspect="equal", xlabel="x - x_F (m)",
                 ylabel="y - y_F (m)", title="(b) VRS, slots and modules")
@@ -257,6 +260,7 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         return moving
 
     draw.n_frames = len(frames)
+    draw.colormap = link_lines.get_cmap() if link_lines is not None else None
     draw(0)
     fig.canvas.draw()
     fig.set_layout_engine("none")  # keep the layout: the limits never change
@@ -264,18 +268,33 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
 
 
 class _BlitPillowWriter(PillowWriter):
-    """Pillow GIF writer that takes each frame from the canvas as it stands.
+    """Pillow GIF writer that takes each frame from the canvas as it stands, on one palette.
 
     :meth:`grab_frame` of :class:`~matplotlib.animation.PillowWriter` saves the whole figure
-    again; here the caller restores the cached background and draws only the moving artists.
+    again, and Pillow then picks an adaptive palette per frame (most of the render time);
+    here the caller restores the cached background and draws only the moving artists, and
+    every frame is mapped onto the palette of the first one (plus the link colour map), which
+    keeps the colours steady from frame to frame too.
     """
+
+    def __init__(self, *args, colormap=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._colormap = colormap
+        self._palette = None
 
     def grab_frame(self, **savefig_kwargs):
         from PIL import Image
 
         canvas = self.fig.canvas
-        self._frames.append(Image.frombuffer("RGBA", canvas.get_width_height(), bytes(canvas.buffer_rgba()),
-                                             "raw", "RGBA", 0, 1).convert("RGB"))
+        frame = Image.frombuffer("RGBA", canvas.get_width_height(), bytes(canvas.buffer_rgba()),
+                                 "raw", "RGBA", 0, 1).convert("RGB")
+        if self._palette is None:
+            sample = frame.copy()
+            if self._colormap is not None:  # the link colours appear later in the run
+                strip = (np.asarray(self._colormap(np.linspace(0.0, 1.0, sample.width)))[:, :3] * 255).astype(np.uint8)
+                sample.paste(Image.fromarray(np.repeat(strip[None], 6, axis=0)), (0, 0))
+            self._palette = sample.quantize(colors=255)
+        self._frames.append(frame.quantize(palette=self._palette, dither=Image.Dither.NONE))
 
 
 def animate_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *, max_frames: int = MAX_FRAMES,
@@ -324,7 +343,7 @@ def animate_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
         canvas = fig.canvas
         canvas.draw()  # everything that does not move, once
         background = canvas.copy_from_bbox(fig.bbox)
-        writer = _BlitPillowWriter(fps=fps)
+        writer = _BlitPillowWriter(fps=fps, colormap=draw.colormap)
         with writer.saving(fig, tmp, dpi):
             for frame in range(draw.n_frames):
                 canvas.restore_region(background)
