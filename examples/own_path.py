@@ -24,7 +24,7 @@ track = out / "oval.csv"
 s = np.linspace(0.0, 2.0 * math.pi, 180, endpoint=False)
 x = 60.0 * np.sign(np.cos(s)) * np.abs(np.cos(s)) ** 0.4
 y = 25.0 * np.sign(np.sin(s)) * np.abs(np.sin(s)) ** 0.4
-rows = "\n".join(f"{xi:.4f},{yi:.4f},5.0,5.0" for xi, yi in zip(x, y))
+rows = "\n".join(f"{xi:.4f},{yi:.4f},5.0,5.0" for xi, yi in zip(x, y, strict=True))
 track.write_text("# x_m,y_m,w_tr_right_m,w_tr_left_m\n" + rows + "\n")
 
 path = VrsPath.from_csv(track, closed=True)  # vrs simulate SCENARIO --path oval.csv --closed

@@ -12,7 +12,7 @@ def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
     """A hand-made run: the VRS drives along x at 1 m/s, two modules 1 m either side."""
     t = np.arange(n_rows) * 0.1
     cols = {"vrs_x": t, "vrs_y": 0 * t, "t": t, "vrs_th": 0 * t}
-    for name, side in zip(names, (1.0, -1.0)):
+    for name, side in zip(names, (1.0, -1.0), strict=True):
         cols |= {f"{name}_x": t, f"{name}_y": side + 0 * t, f"{name}_th": 0 * t,
                  f"{name}_x_r": t, f"{name}_y_r": side + 0 * t, f"{name}_pos_err": 0 * t}
     if links:

@@ -109,5 +109,6 @@ def test_sphinx_builds_with_warnings_as_errors(tmp_path):
     assert proc.returncode == 0, proc.stderr[-4000:]
     api = (tmp_path / "html" / "api.html").read_text()
     for name, _ in _api_objects():
-        assert f'id="vrs_symbolic.' in api and name in api, name
+        anchor = f"vrs_symbolic.{name}.{name}" if name in ("verify", "tune") else f"vrs_symbolic.{name}"
+        assert f'id="{anchor}"' in api, name
     assert (tmp_path / "html" / "tutorials" / "path.html").is_file()

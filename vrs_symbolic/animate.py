@@ -249,7 +249,7 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         slot_xy = np.array([run.slots[n][k] for n in names]).reshape(-1, 2) - (x, y)
         slots.set_data(slot_xy[:, 0], slot_xy[:, 1])
         spokes.set_segments([[(0.0, 0.0), tuple(p)] for p in slot_xy])
-        for body, name in zip(bodies, names):
+        for body, name in zip(bodies, names, strict=True):
             mx, my, mth = run.modules[name][k]
             body.set_xy(_body(mx - x, my - y, mth, size))
         if link_lines is not None:

@@ -64,12 +64,13 @@ def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     axes[0].plot(xy[:, 0], xy[:, 1], "r--", lw=1.2, label="desired path")
     axes[0].plot(v["x"][:n], v["y"][:n], "b-", lw=1.0, label="VRS")
     axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].set_xlabel("x (m)"); axes[0].set_ylabel("y (m)"); axes[0].legend(loc="best")
+    axes[0].set(xlabel="x (m)", ylabel="y (m)")
+    axes[0].legend(loc="best")
     axes[0].set_title(f"(a) {result.scenario.name}: path-tracking trajectory of the VRS")
     ax = axes[1]
     ax.plot(t, v["v"][:n], "b-", label="v_F (m/s)")
     ax.plot(t, v["v_set"][:n], "c:", label="v_F^d (m/s)")
-    ax.set_xlabel("t (s)"); ax.set_ylabel("speed (m/s)")
+    ax.set(xlabel="t (s)", ylabel="speed (m/s)")
     ax2 = ax.twinx()
     ax2.plot(t, v["delta"][:n], "m-", lw=0.8, label="delta_F (rad)")
     ax2.set_ylabel("steering angle (rad)")
@@ -81,10 +82,10 @@ def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     axes[0].plot(t, v["L_d"][:n], "k-", label="L_d (m)")
     axes[0].plot(t, v["v"][:n], "b-", lw=0.8, label="v_F (m/s)")
     axes[0].plot(t, 10 * v["kappa"][:n], "g-", lw=0.8, label="10 kappa (1/m)")
-    axes[0].set_xlabel("t (s)"); axes[0].set_ylabel("m, m/s, 0.1/m")
-    axes[0].legend(loc="best"); axes[0].set_title("(a) look-ahead distance, speed, curvature")
+    axes[0].set(xlabel="t (s)", ylabel="m, m/s, 0.1/m", title="(a) look-ahead distance, speed, curvature")
+    axes[0].legend(loc="best")
     axes[1].plot(t, np.abs(v["cross_track"][:n]), "b-")
-    axes[1].set_yscale("log"); axes[1].set_xlabel("t (s)"); axes[1].set_ylabel("|cross-track| (m)")
+    axes[1].set(yscale="log", xlabel="t (s)", ylabel="|cross-track| (m)")
     axes[1].set_title("(b) VRS cross-track error")
     figures["lookahead"] = fig
     return figures
@@ -114,23 +115,26 @@ def formation_figure(result) -> "matplotlib.figure.Figure":
     ax.plot(v["x"][:n], v["y"][:n], "k-", lw=1.4, label="VRS")
     for i, name in enumerate(names):
         ax.plot(m.X[:, i, 0], m.X[:, i, 1], lw=0.8, label=name)
-    ax.set_aspect("equal", adjustable="datalim"); ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)")
-    ax.set_title(f"(a) {result.scenario.name}: trajectories"); ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.set(xlabel="x (m)", ylabel="y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"(a) {result.scenario.name}: trajectories")
+    ax.legend(fontsize=7, ncol=2, loc="best")
     pe, ve = m.position_error, m.speed_error
     ax = axes[0, 1]
     for i, name in enumerate(names):
         ax.plot(t, pe[:, i], lw=0.8, label=name)
-    ax.set_yscale("log"); ax.set_ylim(bottom=max(1e-4, float(np.nanmin(pe[pe > 0])) if np.any(pe > 0) else 1e-4))
-    ax.set_xlabel("t (s)"); ax.set_ylabel("|p_i - p_i^d| (m)"); ax.set_title("(b) tracking errors")
+    ax.set(yscale="log")
+    ax.set_ylim(bottom=max(1e-4, float(np.nanmin(pe[pe > 0])) if np.any(pe > 0) else 1e-4))
+    ax.set(xlabel="t (s)", ylabel="|p_i - p_i^d| (m)", title="(b) tracking errors")
     ax = axes[1, 0]
     ax.plot(t, v["v"][:n], "k-", lw=1.4, label="VRS")
     for i, name in enumerate(names):
         ax.plot(t, m.X[:, i, 3], lw=0.8, label=name)
-    ax.set_xlabel("t (s)"); ax.set_ylabel("v (m/s)"); ax.set_title("(c) velocities")
+    ax.set(xlabel="t (s)", ylabel="v (m/s)", title="(c) velocities")
     ax = axes[1, 1]
     for i, name in enumerate(names):
         ax.plot(t, ve[:, i], lw=0.8, label=name)
-    ax.set_xlabel("t (s)"); ax.set_ylabel("v_i - v_r,i (m/s)"); ax.set_title("(d) velocity errors")
+    ax.set(xlabel="t (s)", ylabel="v_i - v_r,i (m/s)", title="(d) velocity errors")
     if result.diverged:
         fig.suptitle(f"{result.scenario.name}: DIVERGED at t = {t[-1]:.1f} s", color="red")
     return fig
