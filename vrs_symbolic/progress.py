@@ -12,6 +12,7 @@ terminal too.
 
 from __future__ import annotations
 
+import io
 import os
 import sys
 from typing import Callable
@@ -81,7 +82,12 @@ class ProgressBar:
         if self.enabled:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream, leave=True, dynamic_ncols=True)
+            try:  # a terminal that reports no size (some ptys) gets 80 x 24: tqdm draws nothing at 0 x 0
+                sized = os.get_terminal_size(self.stream.fileno()).columns > 0
+            except (AttributeError, OSError, ValueError, io.UnsupportedOperation):
+                sized = False
+            self._bar = tqdm(total=total, desc=desc, unit=unit, file=self.stream, leave=True, dynamic_ncols=sized,
+                             ncols=None if sized else 80, nrows=None if sized else 24)
 
     def update(self, n: int = 1, postfix: str | None = None) -> None:
         """Advance by ``n`` steps; ``postfix`` is shown after the bar (terminal only).
