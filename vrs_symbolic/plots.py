@@ -14,7 +14,15 @@ import numpy as np  # noqa: E402
 
 
 def save_figure(fig, path) -> None:
-    """Save atomically (temp file in the same folder, then rename), then close."""
+    """Save a figure atomically (temporary file in the same folder, then rename), then close it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or path-like
+        The PNG file; its folder is created.
+    """
     path = FsPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
@@ -33,106 +41,176 @@ def _path_xy(path, n=3000):
     return np.array([path.point_at(si) for si in s])
 
 
-def plot_vrs(result, out_dir, prefix: str) -> list[FsPath]:
-    """Fig. 6 (path and VRS trajectory; speed and steering) and Fig. 7 (L_d vs speed and curvature)."""
+def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
+    """The VRS figures of a run, not yet saved.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        ``"vrs"``: Fig. 6, (a) the path and the VRS trajectory, (b) speed and steering;
+        ``"lookahead"``: Fig. 7, (a) look-ahead distance, speed and curvature, (b) the VRS
+        cross-track error (not in the paper).
+    """
     v = result.vrs
     n = result.n_steps
     t = v["t"][:n]
-    files = []
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2))
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.2), layout="constrained")
     xy = _path_xy(result.path)
     axes[0].plot(xy[:, 0], xy[:, 1], "r--", lw=1.2, label="desired path")
     axes[0].plot(v["x"][:n], v["y"][:n], "b-", lw=1.0, label="VRS")
     axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].set_xlabel("x (m)"); axes[0].set_ylabel("y (m)"); axes[0].legend(loc="best")
-    axes[0].set_title(f"{result.scenario.name}: path tracking")
+    axes[0].set(xlabel="x (m)", ylabel="y (m)")
+    axes[0].legend(loc="best")
+    axes[0].set_title(f"(a) {result.scenario.name}: path-tracking trajectory of the VRS")
     ax = axes[1]
     ax.plot(t, v["v"][:n], "b-", label="v_F (m/s)")
     ax.plot(t, v["v_set"][:n], "c:", label="v_F^d (m/s)")
-    ax.set_xlabel("t (s)"); ax.set_ylabel("speed (m/s)")
+    ax.set(xlabel="t (s)", ylabel="speed (m/s)")
     ax2 = ax.twinx()
     ax2.plot(t, v["delta"][:n], "m-", lw=0.8, label="delta_F (rad)")
-    ax2.set_ylabel("steering (rad)")
+    ax2.set_ylabel("steering angle (rad)")
     lines = ax.get_lines() + ax2.get_lines()
-    ax.legend(lines, [l.get_label() for l in lines], loc="lower right")
-    ax.set_title("speed and steering")
-    files.append(FsPath(out_dir) / f"{prefix}_vrs.png")
-    save_figure(fig, files[-1])
-    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8))
+    ax.legend(lines, [line.get_label() for line in lines], loc="lower right")
+    ax.set_title("(b) speed and steering angle")
+    figures = {"vrs": fig}
+    fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), layout="constrained")
     axes[0].plot(t, v["L_d"][:n], "k-", label="L_d (m)")
     axes[0].plot(t, v["v"][:n], "b-", lw=0.8, label="v_F (m/s)")
     axes[0].plot(t, 10 * v["kappa"][:n], "g-", lw=0.8, label="10 kappa (1/m)")
-    axes[0].set_xlabel("t (s)"); axes[0].legend(loc="best"); axes[0].set_title("look-ahead, speed, curvature")
+    axes[0].set(xlabel="t (s)", ylabel="m, m/s, 0.1/m", title="(a) look-ahead distance, speed, curvature")
+    axes[0].legend(loc="best")
     axes[1].plot(t, np.abs(v["cross_track"][:n]), "b-")
-    axes[1].set_yscale("log"); axes[1].set_xlabel("t (s)"); axes[1].set_ylabel("|cross-track| (m)")
-    axes[1].set_title("VRS cross-track error")
-    files.append(FsPath(out_dir) / f"{prefix}_lookahead.png")
-    save_figure(fig, files[-1])
-    return files
+    axes[1].set(yscale="log", xlabel="t (s)", ylabel="|cross-track| (m)")
+    axes[1].set_title("(b) VRS cross-track error")
+    figures["lookahead"] = fig
+    return figures
 
 
-def plot_formation(result, out_dir, prefix: str) -> list[FsPath]:
-    """Figs. 9-10: (a) trajectories, (b) position errors, (c) velocities, (d) velocity errors."""
+def formation_figure(result) -> "matplotlib.figure.Figure":
+    """Figs. 9-10 of a run: (a) trajectories, (b) position errors, (c) velocities, (d) velocity errors.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run with a formation.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not yet saved.
+    """
     m, v = result.modules, result.vrs
     n = result.n_steps
     t = v["t"][:n]
     names = result.formation.names
-    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5))
+    fig, axes = plt.subplots(2, 2, figsize=(12, 8.5), layout="constrained")
     ax = axes[0, 0]
     xy = _path_xy(result.path)
     ax.plot(xy[:, 0], xy[:, 1], "r--", lw=1.0, label="path")
     ax.plot(v["x"][:n], v["y"][:n], "k-", lw=1.4, label="VRS")
     for i, name in enumerate(names):
         ax.plot(m.X[:, i, 0], m.X[:, i, 1], lw=0.8, label=name)
-    ax.set_aspect("equal", adjustable="datalim"); ax.set_xlabel("x (m)"); ax.set_ylabel("y (m)")
-    ax.set_title(f"(a) {result.scenario.name}: trajectories"); ax.legend(fontsize=7, ncol=2, loc="best")
+    ax.set(xlabel="x (m)", ylabel="y (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_title(f"(a) {result.scenario.name}: trajectories")
+    ax.legend(fontsize=7, ncol=2, loc="best")
     pe, ve = m.position_error, m.speed_error
     ax = axes[0, 1]
     for i, name in enumerate(names):
         ax.plot(t, pe[:, i], lw=0.8, label=name)
-    ax.set_yscale("log"); ax.set_ylim(bottom=max(1e-4, float(np.nanmin(pe[pe > 0])) if np.any(pe > 0) else 1e-4))
-    ax.set_xlabel("t (s)"); ax.set_ylabel("|p_i - p_i^d| (m)"); ax.set_title("(b) tracking errors")
+    ax.set(yscale="log")
+    ax.set_ylim(bottom=max(1e-4, float(np.nanmin(pe[pe > 0])) if np.any(pe > 0) else 1e-4))
+    ax.set(xlabel="t (s)", ylabel="|p_i - p_i^d| (m)", title="(b) tracking errors")
     ax = axes[1, 0]
     ax.plot(t, v["v"][:n], "k-", lw=1.4, label="VRS")
     for i, name in enumerate(names):
         ax.plot(t, m.X[:, i, 3], lw=0.8, label=name)
-    ax.set_xlabel("t (s)"); ax.set_ylabel("v (m/s)"); ax.set_title("(c) velocities")
+    ax.set(xlabel="t (s)", ylabel="v (m/s)", title="(c) velocities")
     ax = axes[1, 1]
     for i, name in enumerate(names):
         ax.plot(t, ve[:, i], lw=0.8, label=name)
-    ax.set_xlabel("t (s)"); ax.set_ylabel("v_i - v_r,i (m/s)"); ax.set_title("(d) velocity errors")
+    ax.set(xlabel="t (s)", ylabel="v_i - v_r,i (m/s)", title="(d) velocity errors")
     if result.diverged:
         fig.suptitle(f"{result.scenario.name}: DIVERGED at t = {t[-1]:.1f} s", color="red")
-    path = FsPath(out_dir) / f"{prefix}_modules.png"
-    save_figure(fig, path)
-    return [path]
+    return fig
 
 
-def plot_links(result, out_dir, prefix: str) -> list[FsPath]:
-    """Link forces over time: |F| per connector, and its elongation (linked runs only)."""
+def result_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
+    """Every figure of a run, by file suffix (``vrs``, ``lookahead``; ``modules`` with a formation,
+    ``links`` with links).
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    dict of str to matplotlib.figure.Figure
+        Not yet saved; :func:`plot_result` saves them as ``PREFIX_SUFFIX.png``.
+    """
+    figures = vrs_figures(result)
+    if result.modules is not None:
+        figures["modules"] = formation_figure(result)
+        if result.modules.links is not None:
+            figures["links"] = links_figure(result)
+    return figures
+
+
+def links_figure(result) -> "matplotlib.figure.Figure":
+    """Link forces over time of a linked run: (a) |F| per connector, (b) its elongation.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run with links.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Not yet saved.
+    """
     links = result.modules.links
     t = result.vrs["t"][: result.n_steps]
-    fig, axes = plt.subplots(2, 1, figsize=(12, 6.5), sharex=True)
+    fig, axes = plt.subplots(2, 1, figsize=(12, 6.5), sharex=True, layout="constrained")
     force, stretch = links.force_magnitude, links.stretch
     for j, label in enumerate(links.labels):
         axes[0].plot(t, force[:, j], lw=0.8, label=label)
         axes[1].plot(t, 1e3 * stretch[:, j], lw=0.8, label=label)
     info = result.extra.get("links", {})
     state = "admittance on" if info.get("admittance") else "admittance off"
-    axes[0].set_ylabel("|F| (N)")
-    axes[0].set_title(f"{result.scenario.name}: connector forces ({state}, eq (9) reading {info.get('eq9_reading')})")
+    axes[0].set(ylabel="|F| (N)",
+                title=f"(a) {result.scenario.name}: connector forces ({state}, eq (9) reading {info.get('eq9_reading')})")
     axes[0].legend(fontsize=7, ncol=4, loc="best")
-    axes[1].set_xlabel("t (s)"); axes[1].set_ylabel("elongation (mm)")
-    path = FsPath(out_dir) / f"{prefix}_links.png"
-    save_figure(fig, path)
-    return [path]
+    axes[1].set(xlabel="t (s)", ylabel="elongation (mm)", title="(b) connector elongation")
+    return fig
 
 
 def plot_result(result, out_dir, prefix: str | None = None) -> list[FsPath]:
+    """Draw and save the figures of a run as ``OUT_DIR/PREFIX_{vrs,lookahead,modules,links}.png``.
+
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+    out_dir : str or path-like
+        Folder of the PNG files (created if missing).
+    prefix : str, optional
+        File name prefix; default the scenario's name.
+
+    Returns
+    -------
+    list of pathlib.Path
+        The files written.
+    """
     prefix = prefix or result.scenario.name
-    files = plot_vrs(result, out_dir, prefix)
-    if result.modules is not None:
-        files += plot_formation(result, out_dir, prefix)
-        if result.modules.links is not None:
-            files += plot_links(result, out_dir, prefix)
+    files = []
+    for suffix, fig in result_figures(result).items():
+        files.append(FsPath(out_dir) / f"{prefix}_{suffix}.png")
+        save_figure(fig, files[-1])
     return files

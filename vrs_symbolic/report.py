@@ -82,29 +82,33 @@ def _fmt(value) -> str:
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
     """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}.
 
-    With an ``executor`` (``concurrent.futures``-style), the figures are drawn there while the
+    One line per scenario goes to ``log``; on an interactive terminal a progress bar runs below.
+    With an ``executor`` (``concurrent.futures``-style) the figures are drawn there while the
     next scenario runs; this returns after every figure is written.
     """
-
     from vrs_symbolic.plots import plot_result
+    from vrs_symbolic.progress import ProgressBar
     from vrs_symbolic.sim.modules import prebuild_module_periods
 
+    names = list(names)
     # the module loops the scenarios need are independent builds: compile them side by side first
     prebuild_module_periods(load_scenario(n) for n in names)
     results, figures = {}, []
-    for name in names:
-        t0 = time.perf_counter()
-        result = simulate(name)
-        metrics = compute_metrics(result)
-        (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
-        atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
-        if plots:
-            if executor is None:
-                plot_result(result, out_dir / "figures")
-            else:
-                figures.append(executor.submit(rendered_figures, result))
-        results[name] = (result, metrics)
-        log(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+    with ProgressBar(len(names), "vrs reproduce", log=log, unit="scenario") as bar:
+        for name in names:
+            t0 = time.perf_counter()
+            result = simulate(name)
+            metrics = compute_metrics(result)
+            (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+            if plots:
+                if executor is None:
+                    plot_result(result, out_dir / "figures")
+                else:
+                    figures.append(executor.submit(rendered_figures, result))
+            results[name] = (result, metrics)
+            bar.write(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+            bar.update(postfix=name)
     for done in figures:  # only this process writes into out_dir: a stopped worker leaves nothing there
         for file_name, data in done.result().items():  # a figure that failed raises here
             atomic_write_bytes(out_dir / "figures" / file_name, data)
@@ -112,7 +116,8 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, exec
 
 
 def rendered_figures(result) -> dict[str, bytes]:
-    """The figures of one run as {file name: PNG bytes} (drawn in a scratch folder)."""
+    """The figures of one run as {file name: PNG bytes}, as :func:`vrs_symbolic.plots.plot_result`
+    would write them (drawn in a scratch folder)."""
     from vrs_symbolic.plots import plot_result
 
     with tempfile.TemporaryDirectory(prefix="vrs_figures_") as scratch:
