@@ -7,7 +7,9 @@ and the generated C all read the same vector the same way.
 
 A gain file (``gains/NAME.toml``) has the tables ``[pursuit]``, ``[module]``,
 ``[admittance]``, ``[model]`` (the nominal module model the controller uses) and ``[plant]``
-(how the simulated plant differs from it), plus an optional ``[provenance]`` table. Missing
+(how the simulated plant differs from it), plus optional ``[provenance]`` and ``[rate_aware]``
+tables (the rate-aware options of the controller: switches :class:`RateAwareOptions`, all
+off by default = the paper's law, and their numbers :class:`RateAwareGains`). Missing
 tables or keys take the defaults below, which are the paper's values where the paper gives
 them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does not.
 """
@@ -39,6 +41,8 @@ __all__ = [
     "AdmittanceParams",
     "ModelParams",
     "PlantParams",
+    "RateAwareGains",
+    "RateAwareOptions",
     "GainSet",
     "load_gains",
     "save_gains",
@@ -286,6 +290,86 @@ class PlantParams(ParamBlock):
 
 
 @dataclass(frozen=True)
+class RateAwareGains(ParamBlock):
+    """The numbers of the rate-aware kinematic layer (``[rate_aware]``; used only where switched on).
+
+    ``schedule_vT`` is the largest effective v_r T of the speed schedule of eq (21) (K_y and
+    K_th scaled by sigma^2 and sigma, sigma = min(1, schedule_vT / (v_r T))). It is *derived*
+    from the verifier's one-period map for ``rho_max`` (``vrs verify --derive-schedule``,
+    :func:`vrs_symbolic.verify.schedule.derive_schedule`), not chosen.
+    """
+
+    rho_max: float = 0.97  # spectral radius the schedule keeps the linearised one-period map below
+    schedule_vT: float = 0.5  # largest effective v_r T of the schedule, m (derived for rho_max)
+    omega_c_max: float = 3.0  # |omega_c| limit, rad/s (chosen)
+    omega_c_rate_max: float = 30.0  # |d omega_c / dt| limit, rad/s^2 (chosen)
+    v_module_max: float = 13.3  # module reference speed the VRS speed cap keeps v_F + l_i |omega_F| below, m/s
+
+    _positive: ClassVar[frozenset[str]] = frozenset(
+        {"rho_max", "schedule_vT", "omega_c_max", "omega_c_rate_max", "v_module_max"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.rho_max >= 1.0:
+            raise ParamError(f"RateAwareGains.rho_max: expected a number in (0, 1), got {self.rho_max!r}")
+
+
+@dataclass(frozen=True)
+class RateAwareOptions:
+    """Switches of the rate-aware kinematic layer (``[rate_aware]`` booleans); all off = the paper's law.
+
+    Parameters
+    ----------
+    schedule : bool
+        Speed-scheduled K_y, K_th in eq (21) (``RateAwareGains.schedule_vT``).
+    omega_limit : bool
+        |omega_c| <= ``omega_c_max``.
+    omega_rate_limit : bool
+        |omega_c(k) - omega_c(k-1)| <= ``omega_c_rate_max`` T.
+    anti_windup : bool
+        Conditional integration of eq (22): z frozen while a track torque saturates and
+        integrating would grow |z|.
+    speed_cap : bool
+        The VRS speed set-point of eq (6) also capped so that every module's reference speed
+        v_F + l_i |omega_F| stays below ``v_module_max``.
+    """
+
+    schedule: bool = False
+    omega_limit: bool = False
+    omega_rate_limit: bool = False
+    anti_windup: bool = False
+    speed_cap: bool = False
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ParamError(f"rate_aware.{f.name}: expected true or false, got {value!r}")
+            object.__setattr__(self, f.name, bool(value))
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    @property
+    def kinematic(self) -> bool:
+        """Whether any option changes the module controller (everything but the VRS speed cap)."""
+        return self.schedule or self.omega_limit or self.omega_rate_limit or self.anti_windup
+
+    @property
+    def any(self) -> bool:
+        return self.kinematic or self.speed_cap
+
+    def to_dict(self) -> dict[str, bool]:
+        return {n: getattr(self, n) for n in self.names()}
+
+    def tag(self) -> str:
+        """Short label of the switches that are on (for Function names), '' when all are off."""
+        short = {"schedule": "S", "omega_limit": "W", "omega_rate_limit": "R", "anti_windup": "A", "speed_cap": "C"}
+        return "".join(short[n] for n in self.names() if getattr(self, n))
+
+
+@dataclass(frozen=True)
 class GainSet:
     """Everything a gain file holds: gains, nominal model, plant mismatch, provenance."""
 
@@ -294,6 +378,8 @@ class GainSet:
     admittance: AdmittanceParams = field(default_factory=AdmittanceParams)
     model: ModelParams = field(default_factory=ModelParams)
     plant: PlantParams = field(default_factory=PlantParams)
+    rate_aware: RateAwareGains = field(default_factory=RateAwareGains)
+    rate_aware_options: RateAwareOptions = field(default_factory=RateAwareOptions)
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "defaults"
 
@@ -312,16 +398,28 @@ class GainSet:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "GainSet":
-        unknown = sorted(set(data) - set(cls._blocks) - {"provenance"})
+        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware"})
         if unknown:
             raise ParamError(
-                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance']}"
+                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance', 'rate_aware']}"
             )
         kwargs: dict[str, Any] = {
             name: block.from_dict(data.get(name), where=f"{source} [{name}]")
             for name, block in cls._blocks.items()
         }
-        return cls(**kwargs, provenance=dict(data.get("provenance", {})), source=source)
+        table = dict(data.get("rate_aware", {}))
+        switches = {k: table.pop(k) for k in RateAwareOptions.names() if k in table}
+        try:
+            options = RateAwareOptions(**switches)
+        except ParamError as exc:
+            raise ParamError(f"{source} [rate_aware]: {exc}") from None
+        kwargs["rate_aware"] = RateAwareGains.from_dict(table, where=f"{source} [rate_aware]")
+        return cls(**kwargs, rate_aware_options=options, provenance=dict(data.get("provenance", {})), source=source)
+
+    @property
+    def has_rate_aware(self) -> bool:
+        """Whether the ``[rate_aware]`` table differs from the defaults (then it is written and hashed)."""
+        return self.rate_aware_options.any or self.rate_aware != RateAwareGains()
 
     def to_dict(self) -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -329,6 +427,9 @@ class GainSet:
             out["provenance"] = dict(self.provenance)
         for name in self._blocks:
             out[name] = getattr(self, name).to_dict()
+        # written only when set, so that the paper's gain sets keep their dict and digest
+        if self.has_rate_aware:
+            out["rate_aware"] = {**self.rate_aware_options.to_dict(), **self.rate_aware.to_dict()}
         return out
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":
@@ -341,6 +442,13 @@ class GainSet:
                 raise ParamError(f"override: unknown table {table!r}; known: {sorted(self._blocks)}")
             changes[table] = getattr(self, table).replace(**dict(values))
         return dataclasses.replace(self, **changes)
+
+    def with_rate_aware(self, options: RateAwareOptions | None = None, **values: float) -> "GainSet":
+        """Copy with the rate-aware switches and/or numbers changed (checked)."""
+        opts = self.rate_aware_options if options is None else options
+        if not isinstance(opts, RateAwareOptions):
+            raise ParamError(f"options: expected a RateAwareOptions, got {type(opts).__name__}")
+        return dataclasses.replace(self, rate_aware_options=opts, rate_aware=self.rate_aware.replace(**values))
 
     def with_module_gains(self, **values: float) -> "GainSet":
         return dataclasses.replace(self, module=self.module.replace(**values))

@@ -22,7 +22,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters"]
+           "drive_inputs", "loop_parameters", "law_options"]
 
 
 @dataclass
@@ -119,8 +119,12 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         v0 = 0.0
     else:
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
+    speed_cap = None
+    if gs.rate_aware_options.speed_cap and fm is not None:
+        # eq (6) capped so that v_F + l_i |omega_F| <= v_module_max for the outermost slot
+        speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, speed_cap=speed_cap)
     seed = sc.seed if seed is None else int(seed)
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
@@ -131,6 +135,13 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     if sc.speed_noise_mps > 0:
         noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
     return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
+
+
+def law_options(sc: Scenario, gs: GainSet):
+    """The scenario's law options with the gain set's rate-aware switches (all off: the scenario's own)."""
+    if not gs.rate_aware_options.kinematic:
+        return sc.law_options
+    return sc.law_options.with_rate_aware(gs.rate_aware_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -162,7 +173,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     if fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
-            substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise, resistance_scale=drive.resistance,
+            substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

@@ -50,7 +50,7 @@ class VrsTrajectory:
 
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
-                 divergence_bound_m: float = 1e3) -> VrsTrajectory:
+                 divergence_bound_m: float = 1e3, speed_cap=None) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -66,6 +66,8 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     lookahead : "dynamic" (eq (5)) or "static" (ref. [19], ``pursuit_gains.L_static``)
     reading : reading of eq (5), "product" (default) or "reduction"
     divergence_bound_m : cross-track distance beyond which the run stops as diverged.
+    speed_cap : None or (v_module_max, l_max)
+        The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max.
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
@@ -75,10 +77,15 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
     look = FastFunction(_lookahead(lookahead, reading))
-    step = FastFunction(vrs_step_function(int(substeps)))  # the VRS period of the closed loop
+    step = FastFunction(vrs_step_function(int(substeps), speed_cap is not None))  # the VRS period of the closed loop
     p_vec = pursuit_gains.to_vector()
     look.set("pursuit", p_vec)
     step.set("pursuit", p_vec)
+    if speed_cap is not None:
+        cap = np.asarray(speed_cap, float)
+        if cap.shape != (2,) or not np.all(np.isfinite(cap)) or cap[0] <= 0 or cap[1] < 0:
+            raise ValueError(f"speed_cap: expected (v_module_max > 0, l_max >= 0), got {speed_cap!r}")
+        step.set("speed_cap", cap)
     step.set("dt", dt)
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)

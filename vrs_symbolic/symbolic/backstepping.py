@@ -54,3 +54,57 @@ def kinematic_law_function() -> ca.Function:
     # values and saves the atan2 of the wrap (about a fifth of the generated C's time)
     V_c = kinematic_law(pose_error(q, q_r, wrap=False), V_r, k[0], k[1], k[2])
     return ca.Function("kinematic_law", [q, q_r, V_r, k], [V_c], ["q", "q_r", "V_r", "gains"], ["V_c"])
+
+
+# --------------------------------------------------------------------------------------------
+# rate-aware kinematic layer (not in the paper; every piece off by default)
+# --------------------------------------------------------------------------------------------
+
+V_SCHEDULE_FLOOR = 1e-6  # |v_r| T below this counts as standing still for the schedule, m
+
+
+def speed_schedule(v_r, dt, schedule_vT):
+    """sigma(v_r) = min(1, schedule_vT / (|v_r| T)): the factor of the speed schedule of eq (21).
+
+    With K_y -> sigma^2 K_y and K_th -> sigma K_th, the linearised one-period map about straight
+    motion has the characteristic polynomial of the paper's law at the *effective* v_r T =
+    sigma v_r T <= schedule_vT (the map depends on v_r T K_th and (v_r T)^2 K_y only,
+    :func:`vrs_symbolic.verify.discrete.analytic_straight_line_condition`); ``schedule_vT`` is
+    derived from that map for a spectral radius bound (:mod:`vrs_symbolic.verify.schedule`).
+    """
+    vT = ca.fmax(ca.fabs(v_r) * dt, V_SCHEDULE_FLOOR)
+    return ca.fmin(1, schedule_vT / vT)
+
+
+def scheduled_gains(K_y, K_th, sigma):
+    # eq (21) with scheduled gains: (K_y sigma^2, K_th sigma), both still > 0 for sigma in (0, 1]
+    return K_y * sigma**2, K_th * sigma
+
+
+def limit_yaw_rate(omega_c, omega_prev, started, dt, omega_max=None, rate_max=None):
+    """|omega_c| <= omega_max (when given), then |omega_c - omega_prev| <= rate_max T after the first call."""
+    if rate_max is not None:
+        step = rate_max * dt
+        limited = ca.fmin(omega_prev + step, ca.fmax(omega_prev - step, omega_c))
+        omega_c = started * limited + (1 - started) * omega_c
+    if omega_max is not None:
+        omega_c = ca.fmin(omega_max, ca.fmax(-omega_max, omega_c))
+    return omega_c
+
+
+def rate_aware_kinematic_law(e, V_r, K_x, K_y, K_th, ra, dt, options, omega_prev=0.0, started=0.0):
+    """Eq (21) with the rate-aware options: scheduled K_y, K_th, then the omega_c limits.
+
+    ``ra`` has the attributes of :class:`vrs_symbolic.params.RateAwareGains`, ``options`` of
+    :class:`vrs_symbolic.params.RateAwareOptions`; ``omega_prev`` and ``started`` (the
+    previous omega_c and whether there is one) serve the rate limit.
+    """
+    if options.schedule:
+        K_y, K_th = scheduled_gains(K_y, K_th, speed_schedule(V_r[0], dt, ra.schedule_vT))
+    V_c = kinematic_law(e, V_r, K_x, K_y, K_th)
+    if options.omega_limit or options.omega_rate_limit:
+        omega_c = limit_yaw_rate(V_c[1], omega_prev, started, dt,
+                                 ra.omega_c_max if options.omega_limit else None,
+                                 ra.omega_c_rate_max if options.omega_rate_limit else None)
+        V_c = ca.vertcat(V_c[0], omega_c)
+    return V_c

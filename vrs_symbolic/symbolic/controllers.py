@@ -21,6 +21,7 @@ the closed loop and the export options of the C bundle.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -28,7 +29,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import ModelParams, ModuleGains, ParamError
+from vrs_symbolic.params import ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions
 from vrs_symbolic.symbolic._util import sym
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
@@ -62,7 +63,8 @@ class ModuleController:
         """The controller over one period, with the signature of the module doc."""
         raise NotImplementedError
 
-    def parameter_vector(self, module_gains: ModuleGains, baseline_pid: BaselinePidGains | None = None) -> np.ndarray:
+    def parameter_vector(self, module_gains: ModuleGains, baseline_pid: BaselinePidGains | None = None,
+                         rate_aware: RateAwareGains | None = None) -> np.ndarray:
         """The ``gains`` input of :meth:`step_function` from the gain dataclasses."""
         raise NotImplementedError
 
@@ -72,19 +74,48 @@ class ModuleController:
 
 @dataclass(frozen=True)
 class PaperController(ModuleController):
-    """The paper's module controller: kinematic law eq (21) cascaded with the ASMC eqs (22)-(27)."""
+    """The paper's module controller: kinematic law eq (21) cascaded with the ASMC eqs (22)-(27).
+
+    ``rate_aware`` switches on the rate-aware kinematic layer (speed-scheduled K_y, K_th,
+    omega_c limits, anti-windup of eq (22); :class:`vrs_symbolic.params.RateAwareOptions`);
+    all off (the default) is the paper's law, the same graph as before. With any switch on,
+    the parameter vector is ModuleGains followed by RateAwareGains.
+    """
+
+    rate_aware: RateAwareOptions = field(default_factory=RateAwareOptions)
 
     name: ClassVar[str] = "vrs_asmc"
     state: ClassVar[Layout] = ASMC_STATE
-    parameters: ClassVar[Layout] = Layout.of_block(ModuleGains)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rate_aware, RateAwareOptions):
+            raise ParamError(f"rate_aware: expected a RateAwareOptions, got {self.rate_aware!r}")
+
+    @property
+    def parameters(self) -> Layout:  # type: ignore[override]
+        if self.rate_aware.kinematic:
+            return Layout("gains", ModuleGains.layout() + RateAwareGains.layout(),
+                          {"module": ("K_x", "eps_w"), "rate_aware": ("rho_max", "v_module_max")})
+        return Layout.of_block(ModuleGains)
 
     def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
-        return module_step_function(resolution, mapping, sign_width)
+        return module_step_function(resolution, mapping, sign_width,
+                                    self.rate_aware if self.rate_aware.kinematic else None)
 
-    def parameter_vector(self, module_gains, baseline_pid=None) -> np.ndarray:
+    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None) -> np.ndarray:
         if baseline_pid is not None:
             raise ParamError("baseline_pid: only the individual_pid controller takes PID gains")
-        return module_gains.to_vector()
+        if not self.rate_aware.kinematic:
+            return module_gains.to_vector()
+        ra = RateAwareGains() if rate_aware is None else rate_aware
+        if not isinstance(ra, RateAwareGains):
+            raise ParamError(f"rate_aware: expected a RateAwareGains, got {type(ra).__name__}")
+        return np.concatenate([module_gains.to_vector(), ra.to_vector()])
+
+    def describe(self) -> str:
+        tag = self.rate_aware.tag()
+        return self.name if not tag else f"{self.name} (rate-aware: " + ", ".join(
+            n for n in self.rate_aware.names() if getattr(self.rate_aware, n) and n != "speed_cap") + ")"
 
 
 @dataclass(frozen=True)
@@ -120,7 +151,7 @@ class IndividualPidController(ModuleController):
         return ca.Function("individual_pid_step", [q, V, q_r, V_r, cs, params, mv, dt], outs,
                            list(STEP_INPUTS), list(STEP_OUTPUTS))
 
-    def parameter_vector(self, module_gains, baseline_pid=None) -> np.ndarray:
+    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None) -> np.ndarray:
         pid = BaselinePidGains() if baseline_pid is None else baseline_pid
         return np.concatenate([module_gains.to_vector(), pid.to_vector()])
 
@@ -197,6 +228,22 @@ class LawOptions:
 
         return dataclasses.replace(self, **changes)
 
+    def with_rate_aware(self, rate_aware: RateAwareOptions) -> "LawOptions":
+        """These options with the gain file's rate-aware switches applied to the paper's controller.
+
+        The baseline controller has no rate-aware layer: switches that change the module
+        controller are refused for it (the VRS speed cap applies to every controller).
+        """
+        if not isinstance(rate_aware, RateAwareOptions):
+            raise ParamError(f"rate_aware: expected a RateAwareOptions, got {type(rate_aware).__name__}")
+        if isinstance(self.controller, PaperController):
+            # the speed cap acts on the VRS, not on the module controller (nor on its cache key)
+            return self.replace(controller=PaperController(rate_aware=dataclasses.replace(rate_aware, speed_cap=False)))
+        if rate_aware.kinematic:
+            raise ParamError(f"rate_aware: the {self.controller.name} controller has no rate-aware layer; "
+                             f"got {rate_aware.to_dict()}")
+        return self
+
     def controller_function(self) -> ca.Function:
         """The module controller's step Function for these options."""
         return self.controller.step_function(self.resolution, self.mapping, self.sign_width)
@@ -204,6 +251,8 @@ class LawOptions:
     def tag(self) -> str:
         """A short, file-name-safe label of the module-loop options (for Function names)."""
         parts = [self.controller.name, self.omega_r, self.resolution, self.mapping]
+        if isinstance(self.controller, PaperController) and self.controller.rate_aware.kinematic:
+            parts.append("ra" + self.controller.rate_aware.tag().replace("C", ""))
         if isinstance(self.controller, IndividualPidController):
             parts.append(f"d{self.controller.bearing_blend_m:g}".replace(".", "p"))
         if self.sign_width is not None:

@@ -74,24 +74,27 @@ def plant_step_function(substeps: int) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=None)
-def vrs_step_function(substeps: int) -> ca.Function:
+def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
     """``vrs_closed_step``: ``ppc_pid_step`` followed by the VRS ODE over one period (ZOH).
 
     Inputs ``x[4]`` (VRS state), ``target[2]``, ``s_remaining``, ``pid_state[2]``,
-    ``pursuit[n]``, ``dt``; outputs ``x_next``, ``pid_state_next``, ``accel``, ``delta``,
-    ``omega_F``, ``v_set``.
+    ``pursuit[n]``, ``dt`` (and ``speed_cap[2] = (v_module_max, l_max)`` with ``speed_cap``,
+    the formation-aware cap of eq (6)); outputs ``x_next``, ``pid_state_next``, ``accel``,
+    ``delta``, ``omega_F``, ``v_set``.
     """
-    ppc = pursuit.ppc_pid_step_function()
+    ppc = pursuit.ppc_pid_step_function(speed_cap)
     zoh = zoh_integrator_function(pursuit.vrs_ode_function(), int(substeps), "vrs_zoh")
     x, target, s_rem = VRS_STATE.sym(ca.MX), ca.MX.sym("target", 2), ca.MX.sym("s_remaining")
     pid, p, dt = SPEED_PID_STATE.sym(ca.MX), ca.MX.sym("pursuit", PursuitGains.size()), ca.MX.sym("dt")
     xs = VRS_STATE.unpack(x)
-    accel, delta, omega, v_set, pid_next, _ = ppc(xs.q, xs.v, target, s_rem, pid, p, dt)
+    inputs, names = [x, target, s_rem, pid, p, dt], ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"]
+    cap = [ca.MX.sym("speed_cap", 2)] if speed_cap else []
+    accel, delta, omega, v_set, pid_next, _ = ppc(xs.q, xs.v, target, s_rem, pid, p, dt, *cap)
     x_next = zoh(x, ca.vertcat(accel, delta), dt)
     return ca.Function(
-        "vrs_closed_step", [x, target, s_rem, pid, p, dt],
+        "vrs_closed_step_capped" if speed_cap else "vrs_closed_step", inputs + cap,
         [x_next, pid_next, accel, delta, omega, v_set],
-        ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"],
+        names + (["speed_cap"] if speed_cap else []),
         ["x_next", "pid_state_next", "accel", "delta", "omega_F", "v_set"],
     )
 

@@ -61,6 +61,16 @@ def speed_setpoint(delta_F, g):
     return ca.fmax(g.v_min, g.v_max * ca.exp(-g.k_delta * ca.fabs(delta_F)))
 
 
+def formation_speed_cap(delta_F, v_module_max, l_max):
+    """Largest v_F^d with v_F + l_max |omega_F| <= v_module_max (rate-aware option, not in the paper).
+
+    With omega_F = v_F tan(delta_F) (Sec. 2.2) every module's reference speed of eqs (8), (11),
+    |v_F [cos th_F, sin th_F] + l_i omega_F [-sin, cos]| <= v_F + l_i |omega_F|, stays below
+    ``v_module_max`` when v_F <= v_module_max / (1 + l_max |tan delta_F|).
+    """
+    return v_module_max / (1 + l_max * ca.fabs(ca.tan(delta_F)))
+
+
 def end_of_path_speed_cap(s_remaining, a_stop, k_p):
     """Speed set-point cap that stops the VRS at the end of an open path.
 
@@ -97,7 +107,7 @@ def lookahead_function(mode: str = "dynamic", reading: str = "product") -> ca.Fu
     return ca.Function("vrs_lookahead", [v_F, kappa, p], [L_d], ["v_F", "kappa", "pursuit"], ["L_d"])
 
 
-def ppc_pid_step_function() -> ca.Function:
+def ppc_pid_step_function(speed_cap: bool = False) -> ca.Function:
     """``ppc_pid_step``: the VRS controller for one control period, given the look-ahead point.
 
     Inputs: ``q_F[3]`` (x, y, th), ``v_F`` (measured speed), ``target[2]`` (look-ahead point),
@@ -109,6 +119,9 @@ def ppc_pid_step_function() -> ca.Function:
     The curvature of eq (3) uses the chord to the target, |target - p_F|: it equals L_d when
     the target lies at the look-ahead distance, and stays geometric when the VRS is farther
     from the path than L_d (then the target is the fallback point of ``Path.lookahead_point``).
+
+    ``speed_cap``: one more input ``speed_cap[2] = (v_module_max, l_max)`` and eq (6)'s
+    set-point also capped by :func:`formation_speed_cap` (the rate-aware option).
     """
     q_F, v_F, target, s_rem = sym("q_F", 3), sym("v_F"), sym("target", 2), sym("s_remaining")
     pid_state, p, dt = sym("pid_state", 2), sym("pursuit", PursuitGains.size()), sym("dt")
@@ -121,15 +134,19 @@ def ppc_pid_step_function() -> ca.Function:
     kappa_pp = pure_pursuit_curvature(alpha, chord)
     delta = steering_angle(kappa_pp)
     v_set = ca.fmin(speed_setpoint(delta, g), end_of_path_speed_cap(s_rem, g.a_stop, g.k_p))
+    inputs, names = [q_F, v_F, target, s_rem, pid_state, p, dt], ["q_F", "v_F", "target", "s_remaining", "pid_state",
+                                                                   "pursuit", "dt"]
+    if speed_cap:
+        cap = sym("speed_cap", 2)
+        v_set = ca.fmin(v_set, formation_speed_cap(delta, cap[0], cap[1]))
+        inputs, names = inputs + [cap], names + ["speed_cap"]
     e = v_set - v_F
     accel, integral_next = pid_speed_step(e, pid_state[0], pid_state[1], dt, g)
     omega_F = vrs_angular_rate(v_F, delta)
     return ca.Function(
-        "ppc_pid_step",
-        [q_F, v_F, target, s_rem, pid_state, p, dt],
+        "ppc_pid_step_capped" if speed_cap else "ppc_pid_step", inputs,
         [accel, delta, omega_F, v_set, ca.vertcat(integral_next, e), kappa_pp],
-        ["q_F", "v_F", "target", "s_remaining", "pid_state", "pursuit", "dt"],
-        ["accel", "delta", "omega_F", "v_set", "pid_state_next", "kappa_pp"],
+        names, ["accel", "delta", "omega_F", "v_set", "pid_state_next", "kappa_pp"],
     )
 
 

@@ -100,12 +100,27 @@ def lyapunov_L2(s):
     return ca.dot(s, s) / 2
 
 
+def integral_update(z, e_c, dt, tau_cmd, tau_max, anti_windup: bool = False):
+    """z + e_c dt: the rectangle-rule integral of eq (22), optionally with conditional integration.
+
+    With ``anti_windup`` a channel's z is frozen while a track torque saturates
+    (|tau_cmd| > tau_max on either track) and integrating would grow |z| (not in the paper).
+    """
+    z_next = z + e_c * dt
+    if not anti_windup:
+        return z_next
+    saturated = ca.logic_or(ca.fabs(tau_cmd[0]) > tau_max, ca.fabs(tau_cmd[1]) > tau_max)
+    grows = ca.fabs(z_next) > ca.fabs(z)
+    return ca.if_else(ca.logic_and(saturated, grows), z, z_next)
+
+
 def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resolution="exact", mapping="model",
-                          sign_width=None):
+                          sign_width=None, anti_windup: bool = False):
     """Symbolic body of ``asmc_step`` (shared by ``asmc_step`` and ``module_step``).
 
     ``sign_width``: None for the exact sgn, or a width for the smooth surrogate tanh(x/width)
-    (used by the tuner for gradients only).
+    (used by the tuner for gradients only). ``anti_windup``: conditional integration of the
+    integral of eq (22) (:func:`integral_update`).
     """
     g = unpack(gains_vec, ModuleGains)
     mp = unpack(model_vec, ModelParams)
@@ -121,7 +136,8 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     tau_sw = switching_torque(s, g.gamma, eps, mp, mapping)
     tau_cmd = asmc_torque(tau_eq, tau_sw)
     tau = saturate_torque(tau_cmd, mp.tau_max)
-    ctrl_next = ASMC_STATE.pack(z=z + e_c * dt, Vc_prev=V_c, ec_prev=e_c, started=1)
+    z_next = integral_update(z, e_c, dt, tau_cmd, mp.tau_max, anti_windup)
+    ctrl_next = ASMC_STATE.pack(z=z_next, Vc_prev=V_c, ec_prev=e_c, started=1)
     return tau, ctrl_next, s, tau_cmd
 
 

@@ -19,13 +19,21 @@ import casadi as ca
 
 from vrs_symbolic import derive
 from vrs_symbolic.symbolic._util import wrap_angle
-from vrs_symbolic.symbolic.backstepping import kinematic_law
+from vrs_symbolic.params import RateAwareGains, RateAwareOptions
+from vrs_symbolic.symbolic._util import unpack
+from vrs_symbolic.symbolic.backstepping import kinematic_law, rate_aware_kinematic_law
 from vrs_symbolic.symbolic.module import zoh_integrator_function
 from vrs_symbolic.verify.inputs import _positive_int, resolve_law
 
-__all__ = ["DEFAULT_SUBSTEPS", "sampled_step_function", "linearised_step_function"]
+__all__ = ["DEFAULT_SUBSTEPS", "INNER_LOOPS", "sampled_step_function", "linearised_step_function",
+           "law_step_function", "law_linearised_function"]
 
 DEFAULT_SUBSTEPS = 10  # RK4 substeps per control period for the sampled-data map
+#: How the velocity follows the command over a period in :func:`law_step_function`:
+#: ``"ideal"`` V = V_c(k) held (the map above); ``"asmc_lag"`` the nominal ASMC of eqs (22)-(27):
+#: its equivalent torque feeds forward the backward difference (V_c(k) - V_c(k-1)) / T, so on the
+#: nominal model (sliding surface at rest) V ramps from V_c(k-1) to V_c(k) over the period.
+INNER_LOOPS = ("ideal", "asmc_lag")
 
 
 @functools.lru_cache(maxsize=32)
@@ -103,3 +111,94 @@ def linearised_step_function(law=None, substeps: int = DEFAULT_SUBSTEPS) -> ca.F
     fn, _ = resolve_law(law)
     return _linearised_step(derive._law_key(fn), _positive_int("substeps", substeps))
 
+
+
+def _ramp_error_ode() -> ca.Function:
+    """Eq (18) with the velocity ramping from V_prev to V_c over a period T; x = (e, tau)."""
+    x, u, V_r = ca.SX.sym("x", 4), ca.SX.sym("u", 5), ca.SX.sym("V_r", 2)
+    V_prev, V_c, T = u[0:2], u[2:4], u[4]
+    V = V_prev + (V_c - V_prev) * x[3] / T
+    ode = derive.error_model_function()  # derived eq (18)
+    return ca.Function("ramp_error_ode", [x, u, V_r], [ca.vertcat(ode(x[0:3], V, V_r), 1)])
+
+
+@functools.lru_cache(maxsize=32)
+def _law_step(options: RateAwareOptions, inner_loop: str, substeps: int) -> ca.Function:
+    e = derive.named_symbols("e_x", "e_y", "e_th")
+    V_prev = derive.named_symbols("v_prev", "omega_prev")
+    V_r = derive.named_symbols("v_r", "omega_r")
+    k = derive.named_symbols("K_x", "K_y", "K_th")
+    ra = ca.SX.sym("rate_aware", RateAwareGains.size())
+    T, dV = ca.SX.sym("T"), derive.named_symbols("dv", "domega")
+    e_wrapped = ca.vertcat(e[0], e[1], wrap_angle(e[2]))
+    # the law with the rate-aware options (the rate limit needs the previous command: not in the map)
+    V_c = rate_aware_kinematic_law(e_wrapped, V_r, k[0], k[1], k[2], unpack(ra, RateAwareGains), T,
+                                   RateAwareOptions(schedule=options.schedule, omega_limit=options.omega_limit)) + dV
+    if inner_loop == "ideal":
+        zoh = zoh_integrator_function(derive.error_model_function(), substeps, "error_zoh")
+        z, e_next, z_next = e, zoh(e, V_c, V_r, T), None
+    else:
+        zoh = zoh_integrator_function(_ramp_error_ode(), substeps, "ramp_error_zoh")
+        z = ca.vertcat(e, V_prev)
+        e_next = zoh(ca.vertcat(e, 0), ca.vertcat(V_prev, V_c, T), V_r, T)[0:3]
+    e_next = ca.vertcat(e_next[0], e_next[1], wrap_angle(e_next[2]))
+    z_next = e_next if inner_loop == "ideal" else ca.vertcat(e_next, V_c)
+    return ca.Function(f"law_step_{inner_loop}", [z, V_r, k, ra, T, dV], [z_next, V_c],
+                       ["z", "V_r", "gains", "rate_aware", "T", "dV"], ["z_next", "V_c"])
+
+
+def _check_law_options(options, inner_loop) -> RateAwareOptions:
+    options = RateAwareOptions() if options is None else options
+    if not isinstance(options, RateAwareOptions):
+        raise ValueError(f"options: expected a RateAwareOptions or None, got {options!r}")
+    if inner_loop not in INNER_LOOPS:
+        raise ValueError(f"inner_loop: expected one of {INNER_LOOPS}, got {inner_loop!r}")
+    # only the switches that act in the map are part of the key
+    return RateAwareOptions(schedule=options.schedule, omega_limit=options.omega_limit)
+
+
+def law_step_function(options: RateAwareOptions | None = None, inner_loop: str = "ideal",
+                      substeps: int = DEFAULT_SUBSTEPS) -> ca.Function:
+    """``law_step(z, V_r[2], gains[3], rate_aware[5], T, dV[2]) -> (z_next, V_c[2])``: one period of eq (21).
+
+    The kinematic loop of :func:`sampled_step_function` with the rate-aware options
+    (speed-scheduled K_y, K_th and the |omega_c| limit; the rate limit needs the previous
+    command and is left out) and a choice of inner loop (:data:`INNER_LOOPS`): ``"ideal"``,
+    z = e (the map above); ``"asmc_lag"``, z = (e, V_prev): the velocity ramps from the
+    previous command to this one over the period, as the nominal ASMC makes it do.
+
+    Parameters
+    ----------
+    options : RateAwareOptions or None
+        None or all off: eq (21) as printed.
+    inner_loop : {"ideal", "asmc_lag"}
+    substeps : int
+        RK4 substeps per period (>= 1).
+    """
+    opts = _check_law_options(options, inner_loop)
+    return _law_step(opts, inner_loop, _positive_int("substeps", substeps))
+
+
+@functools.lru_cache(maxsize=32)
+def _law_linearised(options: RateAwareOptions, inner_loop: str, substeps: int) -> ca.Function:
+    step = _law_step(options, inner_loop, substeps)
+    nz = step.size1_in(0)
+    z, V_r, k = ca.SX.sym("z", nz), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3)
+    ra, T, dV = ca.SX.sym("rate_aware", RateAwareGains.size()), ca.SX.sym("T"), ca.SX.sym("dV", 2)
+    z_next, _ = step(z, V_r, k, ra, T, dV)
+    # the equilibrium: e = 0 and (asmc_lag) the previous command equal to the command at e = 0
+    _, V_c0 = step(ca.DM.zeros(nz), V_r, k, ra, T, ca.DM.zeros(2))
+    at = ca.vertcat(ca.DM.zeros(3), V_c0) if nz > 3 else ca.DM.zeros(3)
+    sub = [ca.vertcat(z, dV), ca.vertcat(at, ca.DM.zeros(2))]
+    A = ca.substitute(ca.jacobian(z_next, z), *sub)
+    B = ca.substitute(ca.jacobian(z_next, dV), *sub)
+    return ca.Function(f"law_linearised_{inner_loop}", [V_r, k, ra, T], [A, B],
+                       ["V_r", "gains", "rate_aware", "T"], ["A_d", "B_d"])
+
+
+def law_linearised_function(options: RateAwareOptions | None = None, inner_loop: str = "ideal",
+                            substeps: int = DEFAULT_SUBSTEPS) -> ca.Function:
+    """``law_linearised(V_r[2], gains[3], rate_aware[5], T) -> (A_d, B_d)``: exact Jacobians of
+    :func:`law_step_function` at its equilibrium (e = 0; with ``"asmc_lag"`` also V_prev = V_c(0))."""
+    opts = _check_law_options(options, inner_loop)
+    return _law_linearised(opts, inner_loop, _positive_int("substeps", substeps))
