@@ -192,6 +192,11 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     if smc["torque_saturated_fraction"] > 0:
         warnings.append(f"{100 * smc['torque_saturated_fraction']:.3g} % of the sliding-mode samples need |tau| > tau_max "
                         "(the reaching analysis assumes unsaturated torques)")
+    if gs.rate_aware_options.kinematic:
+        t = time.perf_counter()
+        discrete["rate_aware"] = _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajectories,
+                                                    violations, warnings)
+        timings["rate_aware"] = time.perf_counter() - t
     timings["total"] = sum(timings.values())
     figure_data = dict(w1dot_binned=cont.get("binned"), w1_step_binned=w1_step.get("binned_relative"),
                        vr_grid=vr_grid, omegas=omegas, rho_map=rho_map)
@@ -201,3 +206,60 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
                               warnings=warnings, timings_s=timings, figure_data=figure_data)
 
 
+
+
+def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajectories, violations, warnings) -> dict:
+    """The rate-aware law of the gain set: it replaces the paper's law in the checks at the control rate.
+
+    The paper-law results stay in the result (for comparison); its discrete violations become
+    warnings, and the rate-aware law's certificate decides: spectral radius < 1 on a dense
+    (v_r, omega_r) grid of the region for both inner-loop models, <= rho_max above v_floor
+    (a warning otherwise), the continuous W1dot of the scheduled law, and sampled trajectories.
+    """
+    from vrs_symbolic.verify.schedule import (certify_schedule, derive_schedule, rate_aware_trajectory_check,
+                                              scheduled_w1dot_check)
+
+    opts, ra, g = gs.rate_aware_options, gs.rate_aware, gs.module
+    for v in [v for v in violations if v["check"] in ("discrete_stability", "discrete_trajectories")]:
+        violations.remove(v)
+        warnings.append(f"paper's law (eq (21) as printed, not what this gain set runs): {v['message']}")
+    cert = certify_schedule(g, ra, opts, rate_hz, vr_max=region.vr_max, omega_r_max=region.omega_r_max,
+                            substeps=substeps)
+    out: dict = {"options": opts.to_dict(), "gains": ra.to_dict()}
+    for il in ("ideal", "asmc_lag"):
+        c = {k: v for k, v in cert[il].items() if k not in ("grid_v", "grid_omega", "rho")}
+        out[f"certificate_{il}"] = c
+        if not c["stable"]:
+            violations.append(dict(check=f"rate_aware_stability_{il}", value=c["max_rho"],
+                                   message=(f"rate-aware law at {rate_hz:g} Hz ({il} inner loop): spectral radius "
+                                            f"{c['max_rho']:.6g} >= 1 at v_r {c['argmax_v_mps']:.4g} m/s (region up to "
+                                            f"{region.vr_max:g} m/s, |omega_r| <= {region.omega_r_max:g} rad/s)")))
+        elif not c["holds_rho_max_above_floor"]:
+            warnings.append(f"rate-aware law ({il} inner loop): spectral radius above rho_max = {ra.rho_max:g} at "
+                            f"v_r = {region.vr_max:g} m/s")
+    if opts.schedule:
+        derived = derive_schedule(g, rate_hz, rho_max=ra.rho_max, vr_max=region.vr_max,
+                                  omega_r_max=region.omega_r_max, rate_aware=ra, options=opts, substeps=substeps)
+        out["derived_schedule"] = derived
+        if derived["schedule_vT"] is None or ra.schedule_vT > derived["schedule_vT"] + 1e-9:
+            warnings.append(f"schedule_vT = {ra.schedule_vT:g} m of the gain file is above the one derived for rho_max = "
+                            f"{ra.rho_max:g} at {rate_hz:g} Hz ({derived['schedule_vT']})")
+        w1 = scheduled_w1dot_check(g, ra, rate_hz, region, n_samples=min(int(n_samples), 10**6), seed=seed)
+        out["continuous_scheduled"] = w1
+        if w1["max_w1dot"] > W1DOT_TOL:
+            violations.append(dict(check="rate_aware_w1dot", value=w1["max_w1dot"], where=w1["where"],
+                                   message=f"scheduled law: W1dot reaches {w1['max_w1dot']:.4g} > 0 at "
+                                           f"{format_point(w1['where'])}"))
+    if trajectories:
+        traj = rate_aware_trajectory_check(g, ra, opts, region, rate_hz, seed=seed, substeps=substeps)
+        out["trajectories"] = traj
+        if traj["fraction_failing"] > 0:
+            violations.append(dict(check="rate_aware_trajectories", value=traj["fraction_failing"], where=traj["where"],
+                                   message=(f"rate-aware law at {rate_hz:g} Hz: {100 * traj['fraction_failing']:.3g} % of "
+                                            f"sampled-data runs end with W1 larger than at the start after "
+                                            f"{traj['duration_s']:g} s (worst W1 ratio {traj['max_w1_ratio']:.3g} from "
+                                            f"{format_point(traj['where'])})")))
+        elif traj["fraction_not_converging"] > 0:
+            warnings.append(f"rate-aware law: {100 * traj['fraction_not_converging']:.3g} % of sampled-data runs did not "
+                            f"shrink W1 by 10x in {traj['duration_s']:g} s")
+    return out

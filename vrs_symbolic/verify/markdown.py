@@ -57,6 +57,26 @@ def summary_text(result: VerificationResult) -> str:
         f"{result.smc['max_mismatch_per_channel'][1]:.4g} rad/s^2; configured plant: |d| up to "
         f"{result.smc['plant']['max_abs_mismatch'][0]:.3g}, {result.smc['plant']['max_abs_mismatch'][1]:.3g}",
     ]
+    ra = d.get("rate_aware")
+    if ra:
+        on = ", ".join(k for k, v in ra["options"].items() if v)
+        lines.append(f"  rate-aware law ({on}; the checks at the rate below decide, not the paper law's above):")
+        for il in ("ideal", "asmc_lag"):
+            c = ra[f"certificate_{il}"]
+            floor = ("not reached" if c["v_floor_mps"] is None else
+                     f"<= rho_max {ra['gains']['rho_max']:g} from v_r = {c['v_floor_mps']:.3g} m/s up (max "
+                     f"{c['max_rho_above_floor']:.5g})")
+            lines.append(f"    {il} inner loop: max spectral radius {c['max_rho']:.6g} on (0, {r.vr_max:g}] m/s x "
+                         f"|omega_r| <= {r.omega_r_max:g} ({'stable' if c['stable'] else 'NOT stable'}); {floor}")
+        if "derived_schedule" in ra:
+            ds = ra["derived_schedule"]
+            lines.append(f"    schedule: schedule_vT = {ra['gains']['schedule_vT']:g} m (derived for rho_max "
+                         f"{ds['rho_max']:g}, {ds['inner_loop']} inner loop: {ds['schedule_vT']}); scheduled W1dot max "
+                         f"{ra['continuous_scheduled']['max_w1dot']:.3g} (frozen speed)")
+        if ra.get("trajectories"):
+            tr = ra["trajectories"]
+            lines.append(f"    sampled trajectories: {100 * tr['fraction_failing']:.3g} % failing, "
+                         f"{100 * tr['fraction_not_converging']:.3g} % not converging (max W1 ratio {tr['max_w1_ratio']:.3g})")
     if result.violations:
         lines.append(f"  VIOLATIONS ({len(result.violations)}):")
         lines += [f"    - [{v['check']}] {v['message']}" for v in result.violations]
