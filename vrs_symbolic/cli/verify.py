@@ -62,6 +62,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figure", default=None, metavar="FILE",
                         help="write the region figure (PNG); default: next to --json, FILE.png")
     parser.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    parser.add_argument("--derive-schedule", action="store_true",
+                        help="derive schedule_vT of the speed schedule from the one-period map for --rho-max over the "
+                             "region's speeds and |omega_r|, print it (and write it with --write-gains), then stop")
+    parser.add_argument("--rho-max", type=float, default=None, metavar="RHO",
+                        help="spectral radius bound of --derive-schedule (default: the gain set's rate_aware.rho_max)")
+    parser.add_argument("--inner-loop", default="asmc_lag", choices=["ideal", "asmc_lag"],
+                        help="inner-loop model of --derive-schedule's map (default %(default)s)")
+    parser.add_argument("--write-gains", default=None, metavar="FILE",
+                        help="with --derive-schedule: write the gain set with the derived schedule_vT to FILE")
 
 
 def _region_from(args, vr_max: float) -> OperatingRegion:
@@ -97,6 +106,8 @@ def run(args: argparse.Namespace) -> int:
     if args.substeps < 1:
         raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
     region = _region_from(args, vr_max)
+    if args.derive_schedule:
+        return _derive_schedule(args, gs, rate, region)
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
@@ -110,3 +121,35 @@ def run(args: argparse.Namespace) -> int:
         write_region_figure(result, figure)
         print(f"  wrote {figure}")
     return 0 if result.ok else 1
+
+
+def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:
+    """``vrs verify --derive-schedule``: print (and write) the derived schedule; 1 when rho_max is out of reach."""
+    import dataclasses
+
+    from vrs_symbolic.params import save_gains
+    from vrs_symbolic.verify.schedule import derive_schedule
+
+    rho = gs.rate_aware.rho_max if args.rho_max is None else args.rho_max
+    if not (math.isfinite(rho) and 0 < rho < 1):
+        raise ValueError(f"--rho-max: expected a number in (0, 1), got {args.rho_max!r}")
+    d = derive_schedule(gs.module, rate, rho_max=rho, vr_max=region.vr_max, omega_r_max=region.omega_r_max,
+                        rate_aware=gs.rate_aware, options=gs.rate_aware_options, inner_loop=args.inner_loop,
+                        substeps=args.substeps)
+    print(f"vrs verify --derive-schedule: K_y {gs.module.K_y:g}, K_th {gs.module.K_th:g}, rate {rate:g} Hz, rho_max {rho:g}, "
+          f"v_r up to {region.vr_max:g} m/s, |omega_r| <= {region.omega_r_max:g} rad/s, {args.inner_loop} inner loop")
+    print(f"  method: {d['method']}")
+    print(f"  closed form (straight, ideal tracking): schedule_vT = {d['closed_form_ideal_straight']}")
+    if d["schedule_vT"] is None:
+        print(f"  no schedule_vT reaches rho_max {rho:g} (smallest worst-case spectral radius {d['rho_at_schedule']:.6g})")
+        return 1
+    print(f"  schedule_vT = {d['schedule_vT']:g} m (full gains below v_r = {d['schedule_speed_mps']:.4g} m/s); worst "
+          f"spectral radius there {d['rho_at_schedule']:.6g}")
+    if args.write_gains:
+        ra = gs.rate_aware.replace(rho_max=rho, schedule_vT=d["schedule_vT"])
+        prov = dict(gs.provenance)
+        prov["schedule"] = (f"schedule_vT derived by vrs verify --derive-schedule --rate {rate:g} --vr-max {region.vr_max:g} "
+                            f"--omega-max {region.omega_r_max:g} --rho-max {rho:g} --inner-loop {args.inner_loop}")
+        save_gains(dataclasses.replace(gs, rate_aware=ra, provenance=prov), args.write_gains)
+        print(f"  wrote {args.write_gains}")
+    return 0

@@ -1,0 +1,187 @@
+"""The rate-aware kinematic layer (issue 12): gain file, symbolic pieces, the schedule and its certificate.
+
+References are independent of the code under test: closed forms of the sampled lateral loop,
+a hand-built linear map of the ASMC-lag inner loop, and the definitions of the limits.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from vrs_symbolic.params import (GainSet, ModelParams, ModuleGains, ParamError, PursuitGains, RateAwareGains,
+                                 RateAwareOptions, load_gains, save_gains)
+from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.controllers import IndividualPidController, LawOptions, PaperController
+from vrs_symbolic.symbolic.layouts import ASMC_STATE
+from vrs_symbolic.symbolic.pursuit import ppc_pid_step_function
+from vrs_symbolic.verify.discrete import analytic_spectral_radius_straight
+from vrs_symbolic.verify.schedule import (certify_schedule, closed_form_schedule_vT, derive_schedule,
+                                          law_spectral_radius)
+
+PAPER = ModuleGains()
+RA = RateAwareGains()
+T = 0.1
+
+
+# ---- gain file ---------------------------------------------------------------------------------
+
+def test_paper_gain_set_is_unchanged_by_the_new_table():
+    gs = load_gains("paper")
+    assert "rate_aware" not in gs.to_dict()
+    assert gs.digest() == "aa6f5d9387a9"  # the digest in reports/metrics/*.json
+    assert not gs.rate_aware_options.any
+
+
+def test_shipped_rate_aware_set_and_round_trip(tmp_path):
+    gs = load_gains("paper-rate-aware")
+    assert gs.module == ModuleGains()  # the paper's K_x, K_y, K_th (and ASMC gains)
+    assert gs.rate_aware_options.schedule and gs.rate_aware_options.anti_windup
+    save_gains(gs, tmp_path / "g.toml")
+    back = load_gains(tmp_path / "g.toml")
+    assert back.rate_aware == gs.rate_aware and back.rate_aware_options == gs.rate_aware_options
+
+
+@pytest.mark.parametrize("table, name", [({"schedule": 1}, "schedule"), ({"rho_max": 1.0}, "rho_max"),
+                                         ({"omega_c_max": -1.0}, "omega_c_max"), ({"nonsense": 1.0}, "nonsense")])
+def test_bad_rate_aware_values_are_named(table, name):
+    with pytest.raises(ParamError, match=name):
+        GainSet.from_dict({"rate_aware": table}, source="x.toml")
+
+
+def test_baseline_controller_refuses_module_options_but_takes_the_speed_cap():
+    base = LawOptions(controller=IndividualPidController())
+    with pytest.raises(ParamError, match="rate_aware"):
+        base.with_rate_aware(RateAwareOptions(schedule=True))
+    assert base.with_rate_aware(RateAwareOptions(speed_cap=True)) is base
+    paper = LawOptions().with_rate_aware(RateAwareOptions(anti_windup=True, speed_cap=True))
+    assert paper.controller == PaperController(rate_aware=RateAwareOptions(anti_windup=True))
+    assert paper.controller.parameters.size == ModuleGains.size() + RateAwareGains.size()
+
+
+# ---- symbolic pieces ---------------------------------------------------------------------------
+
+def _step(options, q, V, q_r, V_r, cs, ra=RA):
+    f = module_step_function(rate_aware=options)
+    gains = np.concatenate([PAPER.to_vector(), ra.to_vector()])
+    return [np.array(o).ravel() for o in f(q, V, q_r, V_r, cs, gains, ModelParams().to_vector(), T)]
+
+
+def test_schedule_scales_the_gains_as_sigma_squared_and_sigma():
+    v_r, e_y, e_th = 8.0, 0.3, 0.2
+    tau, cs, V_c, e, s, tau_cmd = _step(RateAwareOptions(schedule=True), [0, 0, 0], [v_r, 0], [0, e_y, e_th],
+                                        [v_r, 0.1], np.zeros(7))
+    sigma = RA.schedule_vT / (v_r * T)
+    expected = 0.1 + v_r * (PAPER.K_y * sigma**2 * e_y + PAPER.K_th * sigma * math.sin(e_th))  # eq (21), scaled
+    assert V_c[1] == pytest.approx(expected, rel=1e-12)
+    # below schedule_vT / T the gains are the paper's
+    _, _, V_c, *_ = _step(RateAwareOptions(schedule=True), [0, 0, 0], [1.0, 0], [0, e_y, e_th], [1.0, 0], np.zeros(7))
+    assert V_c[1] == pytest.approx(1.0 * (PAPER.K_y * e_y + PAPER.K_th * math.sin(e_th)), rel=1e-12)
+
+
+def test_omega_magnitude_and_rate_limits():
+    ra = RA.replace(omega_c_max=2.0, omega_c_rate_max=5.0)
+    opts = RateAwareOptions(omega_limit=True, omega_rate_limit=True)
+    cs = ASMC_STATE.zeros()
+    big = [0, 0, 0], [5.0, 0], [0, 3.0, 0], [5.0, 0]  # eq (21) asks 48 rad/s
+    _, _, V_c, *_ = _step(opts, *big, cs, ra)  # first call: no previous command, only the magnitude limit
+    assert V_c[1] == pytest.approx(2.0)
+    cs = ASMC_STATE.zeros()
+    cs[ASMC_STATE.index("started")] = 1.0
+    cs[ASMC_STATE.index("Vc_prev_omega")] = -1.0
+    _, _, V_c, *_ = _step(opts, *big, cs, ra)
+    assert V_c[1] == pytest.approx(-1.0 + 5.0 * T)  # the rate limit binds first
+
+
+def test_anti_windup_freezes_z_only_when_saturated_and_growing():
+    opts = RateAwareOptions(anti_windup=True)
+    z_idx = ASMC_STATE.slice("z")
+    v_meas = 1.05  # e_c = (0.05, 0): integrating grows z_v when z_v > 0
+    # a previous command far below this one asks a huge acceleration: the torques saturate
+    for z0, vc_prev, frozen in [(1.0, -50.0, True), (-1.0, -50.0, False), (1.0, 1.0, False)]:
+        cs = ASMC_STATE.zeros()
+        cs[z_idx] = z0
+        cs[ASMC_STATE.index("started")] = 1.0
+        cs[ASMC_STATE.slice("Vc_prev")] = [vc_prev, 0.0]
+        tau, cs_next, V_c, _, _, tau_cmd = _step(opts, [0, 0, 0], [v_meas, 0], [0, 0, 0], [1.0, 0], cs)
+        e_c = np.array([v_meas, 0.0]) - V_c
+        saturated = np.any(np.abs(tau_cmd) > ModelParams().tau_max)
+        assert saturated == (vc_prev < 0)
+        expected = np.where(frozen & (np.abs(z0 + e_c * T) > abs(z0)), z0, z0 + e_c * T)
+        np.testing.assert_allclose(cs_next[z_idx], expected, rtol=1e-12)
+        if frozen:
+            assert cs_next[z_idx][0] == z0
+
+
+def test_speed_cap_bounds_the_module_reference_speed():
+    f = ppc_pid_step_function(speed_cap=True)
+    g = PursuitGains()
+    for target in ([3.0, 0.5], [2.0, 2.0], [1.0, -3.0]):
+        accel, delta, omega, v_set, *_ = f([0, 0, 0], 4.0, target, 1e9, [0, 0], g.to_vector(), T, [6.0, 5.0])
+        d = float(delta)
+        assert float(v_set) <= 6.0 / (1 + 5.0 * abs(math.tan(d))) + 1e-12
+        assert float(v_set) * (1 + 5.0 * abs(math.tan(d))) <= 6.0 + 1e-9  # v_F + l |omega_F| at v_F = v_set
+
+
+# ---- schedule and certificate ------------------------------------------------------------------
+
+@pytest.mark.parametrize("v", [2.0, 5.0, 9.0, 13.3])
+def test_scheduled_map_is_the_paper_map_at_the_effective_speed(v):
+    """Straight motion, ideal tracking: the analytic characteristic polynomial at v_eff = sigma v."""
+    rho = law_spectral_radius(PAPER, RA, RateAwareOptions(schedule=True), 10.0, [v], [0.0], inner_loop="ideal")
+    v_eff = min(v, RA.schedule_vT / T)
+    assert rho[0] == pytest.approx(analytic_spectral_radius_straight(PAPER, 10.0, [v_eff])[0], abs=1e-9)
+
+
+def test_derived_schedule_matches_the_closed_form_for_straight_ideal_tracking():
+    d = derive_schedule(PAPER, 10.0, rho_max=0.97, vr_max=13.3, omega_r_max=1e-6, inner_loop="ideal")
+    # independent: det = 1 - a K_th + a^2 K_y / 2 = rho^2 on the complex branch
+    a = (PAPER.K_th + math.sqrt(PAPER.K_th**2 - 2 * PAPER.K_y * (1 - 0.97**2))) / PAPER.K_y
+    assert closed_form_schedule_vT(PAPER, 0.97) == pytest.approx(a)
+    assert d["schedule_vT"] == pytest.approx(a, abs=2e-4) and d["schedule_vT"] <= a
+
+
+def _asmc_lag_map(v, K, T):
+    """Hand-built one-period map, straight motion, V ramping from V_prev to V_c (linear about e = 0).
+
+    State (e_x, e_y, e_th, dv_p, w_p), dv_p = v_prev - v_r. e_x' = -(v - v_r), e_y' = v e_th,
+    e_th' = -omega, with v - v_r and omega ramping over the period.
+    """
+    K_x, K_y, K_th = K
+    # commands at the sample: dv_c = K_x e_x, w_c = v (K_y e_y + K_th e_th)
+    dvc = np.array([K_x, 0, 0, 0, 0.0])
+    wc = np.array([0, v * K_y, v * K_th, 0, 0.0])
+    I = np.eye(5)
+    dvp, wp = I[3], I[4]
+    ex = I[0] - T / 2 * (dvp + dvc)
+    eth = I[2] - T / 2 * (wp + wc)
+    # e_y(T) = e_y + v (e_th T - w_p T^2/2 - (w_c - w_p) T^2/6)
+    ey = I[1] + v * (I[2] * T - wp * T**2 / 2 - (wc - wp) * T**2 / 6)
+    return np.vstack([ex, ey, eth, dvc, wc])
+
+
+@pytest.mark.parametrize("v", [1.0, 3.0, 5.0])
+def test_asmc_lag_map_against_a_hand_built_linear_map(v):
+    rho = law_spectral_radius(PAPER, RA, None, 10.0, [v], [0.0], inner_loop="asmc_lag", substeps=20)
+    ref = np.max(np.abs(np.linalg.eigvals(_asmc_lag_map(v, PAPER.kinematic, T))))
+    assert rho[0] == pytest.approx(ref, abs=1e-9)
+
+
+def test_asmc_lag_makes_the_paper_law_unstable_below_its_ideal_bound():
+    """The finding behind the schedule's inner-loop model: with the ASMC's one-period ramp the
+    paper's law at 10 Hz loses stability near 2.6 m/s, not at the ideal-tracking 5 m/s."""
+    rho = law_spectral_radius(PAPER, RA, None, 10.0, [2.0, 3.0, 4.9], [0.0] * 3, inner_loop="asmc_lag")
+    assert rho[0] < 1 < rho[1] < rho[2]
+    assert law_spectral_radius(PAPER, RA, None, 10.0, [4.9], [0.0], inner_loop="ideal")[0] < 1
+
+
+def test_shipped_schedule_is_certified_at_10_hz_up_to_13_3():
+    gs = load_gains("paper-rate-aware")
+    cert = certify_schedule(gs.module, gs.rate_aware, gs.rate_aware_options, 10.0, vr_max=13.3, omega_r_max=1.4,
+                            n_v=120, n_omega=7)
+    for il in ("ideal", "asmc_lag"):
+        assert cert[il]["stable"], il
+        assert cert[il]["holds_rho_max_above_floor"], il
+        assert cert[il]["max_rho_above_floor"] <= gs.rate_aware.rho_max + 1e-9
