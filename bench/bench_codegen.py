@@ -1,6 +1,8 @@
 """Benchmark of the generated C: host time per call, and the Cortex-M4F footprint.
 
-    python bench/bench_codegen.py [--calls N] [--repeats R] [--json FILE]
+    python bench/bench_codegen.py [--calls N] [--repeats R] [--json FILE] [--gains NAME]
+
+``--gains``: the gain set whose law is exported (its ``[rate_aware]`` switches included).
 
 Host (-O2): a C timing harness (clock_gettime, ``--calls`` calls cycling over 1024 inputs,
 median of ``--repeats`` runs) times ``vrs_module_step`` (the generated function) and
@@ -43,7 +45,8 @@ TIMING_C = r"""
 #include <time.h>
 #include "vrs_module.h"
 
-#define N_IN 39  /* q3 V2 q_r3 V_r2 ctrl7 gains8 model13 dt1 */
+#define NG %(NG)d  /* entries of the gains vector (8, or 13 with the rate-aware layer) */
+#define N_IN (31 + NG)  /* q3 V2 q_r3 V_r2 ctrl7 gains NG model13 dt1 */
 
 static double now_ns(void)
 {
@@ -82,9 +85,9 @@ int main(int argc, char **argv)
     for (j = 0; j < 3; ++j) { inp[k].q[j] = rec[k][j]; inp[k].q_r[j] = rec[k][5 + j]; }
     for (j = 0; j < 2; ++j) { inp[k].V[j] = rec[k][3 + j]; inp[k].V_r[j] = rec[k][8 + j]; }
     for (j = 0; j < 7; ++j) st[k].ctrl[j] = rec[k][10 + j];
-    for (j = 0; j < 8; ++j) cfg[k].gains[j] = rec[k][17 + j];
-    for (j = 0; j < 13; ++j) cfg[k].model[j] = rec[k][25 + j];
-    cfg[k].dt = rec[k][38];
+    for (j = 0; j < NG; ++j) cfg[k].gains[j] = rec[k][17 + j];
+    for (j = 0; j < 13; ++j) cfg[k].model[j] = rec[k][17 + NG + j];
+    cfg[k].dt = rec[k][30 + NG];
   }
   fclose(f);
   res[0] = tau; res[1] = cs; res[2] = vc; res[3] = e; res[4] = s; res[5] = tc;
@@ -93,7 +96,7 @@ int main(int argc, char **argv)
     for (i = 0; i < calls; ++i) {
       const casadi_real *x = rec[i & (%(N)d - 1)];
       arg[0] = x; arg[1] = x + 3; arg[2] = x + 5; arg[3] = x + 8; arg[4] = x + 10;
-      arg[5] = x + 17; arg[6] = x + 25; arg[7] = x + 38;
+      arg[5] = x + 17; arg[6] = x + 17 + NG; arg[7] = x + 30 + NG;
       vrs_module_step(arg, res, 0, 0, 0);
       sink += (double)tau[0];
     }
@@ -128,13 +131,22 @@ def _median_seconds(fn, repeats: int) -> float:
     return float(np.median(samples))
 
 
-def time_c(precision: str, inputs: list[np.ndarray], calls: int, repeats: int, work: Path) -> dict[str, float]:
+def _config(precision: str, gains=None) -> BundleConfig:
+    from vrs_symbolic.codegen.functions import ExportOptions
+    from vrs_symbolic.params import GainSet
+
+    gs = gains or GainSet()
+    return BundleConfig(precision=precision, options=ExportOptions.for_gain_set(gs), gains=gs)
+
+
+def time_c(precision: str, inputs: list[np.ndarray], calls: int, repeats: int, work: Path,
+           gains=None) -> dict[str, float]:
     """ns per call of vrs_module_step and vrs_module_update, C harness at -O2."""
     bundle_dir = work / f"bundle_{precision}"
-    generate_bundle(bundle_dir, BundleConfig(precision=precision))
+    generate_bundle(bundle_dir, _config(precision, gains))
     subprocess.run(["make", "-C", str(bundle_dir), "lib"], check=True, capture_output=True)
     source = bundle_dir / "bench_main.c"
-    source.write_text(TIMING_C % {"N": N_DISTINCT})
+    source.write_text(TIMING_C % {"N": N_DISTINCT, "NG": inputs[5].shape[1]})
     exe = bundle_dir / "bench_main"
     subprocess.run(["cc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{bundle_dir}",
                     str(source), str(bundle_dir / "build" / "libvrs_bundle.a"), "-lm", "-o", str(exe)],
@@ -175,10 +187,10 @@ def time_casadi(f: ca.Function, inputs: list[np.ndarray], repeats: int) -> dict[
     return {"python_call": per_call * 1e9, "python_call_dm": per_call_dm * 1e9, "map_1e5": per_map_eval * 1e9}
 
 
-def m4_figures() -> dict:
+def m4_figures(gains=None) -> dict:
     """Cortex-M4F footprint of module_step + wrapper (float profile), from the check's m4 step."""
     with tempfile.TemporaryDirectory(prefix="vrs_bench_m4_") as tmp:
-        bundle = generate_bundle(Path(tmp) / "c", BundleConfig(precision="float"))
+        bundle = generate_bundle(Path(tmp) / "c", _config("float", gains))
         report = run_check(bundle, samples=100)
         step = report.step("m4")
         if step.status != "ok":
@@ -192,7 +204,7 @@ def m4_figures() -> dict:
                                      for s in d["symbols"]["undefined"][o] if not s.startswith("vrs_")})}
 
 
-def closed_loop_inputs(module_step: ca.Function, n: int) -> list[np.ndarray]:
+def closed_loop_inputs(module_step: ca.Function, n: int, gains=None, options=None) -> list[np.ndarray]:
     """The inputs module_step sees in a closed loop (one module on a circle, 10 Hz): a smooth
     stream like the one on the vehicle, where consecutive calls take the same branches."""
     from vrs_symbolic.codegen.closed_loop import circle_closed_loop
@@ -203,7 +215,7 @@ def closed_loop_inputs(module_step: ca.Function, n: int) -> list[np.ndarray]:
         log.append([np.asarray(a, float).ravel().copy() for a in args[:7]] + [np.array([args[7]], float)])
         return module_step(*args)
 
-    circle_closed_loop(recording_step, steps=n)
+    circle_closed_loop(recording_step, steps=n, gains=gains, options=options)
     return [np.vstack([row[i] for row in log]) for i in range(8)]
 
 
@@ -212,26 +224,30 @@ def main(argv=None) -> int:
     parser.add_argument("--calls", type=int, default=200_000, help="C calls per timing run")
     parser.add_argument("--repeats", type=int, default=21, help="timing runs (median reported)")
     parser.add_argument("--json", type=Path, help="also write the figures here")
+    parser.add_argument("--gains", default=None, help="gain set whose law is exported (default: the paper's)")
     args = parser.parse_args(argv)
     from vrs_symbolic.codegen.functions import exported_functions
+    from vrs_symbolic.params import load_gains
 
-    module_step = next(e for e in exported_functions() if e.key == "module_step").function
+    gains = load_gains(args.gains) if args.gains else None
+    options = _config("double", gains).options
+    module_step = next(e for e in exported_functions(options) if e.key == "module_step").function
     rng = np.random.default_rng(7)
-    inputs = par.sample_inputs("module_step", module_step, N_DISTINCT, rng)
+    inputs = par.sample_inputs("module_step", module_step, N_DISTINCT, rng, gains)
     figures: dict = {"host": {}}
     import os
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"vrs codegen benchmark: module_step, host cc -O2, median of {args.repeats} runs of {args.calls} calls "
           f"cycling over {N_DISTINCT} inputs (load average {load:.2f}: timings on a shared host vary)")
-    stream = closed_loop_inputs(module_step, N_DISTINCT)
+    stream = closed_loop_inputs(module_step, N_DISTINCT, gains, options)
     with tempfile.TemporaryDirectory(prefix="vrs_bench_") as tmp:
         for precision in ("double", "float"):
             prec_inputs = par.round_to_float(inputs) if precision == "float" else inputs
-            figures["host"][precision] = time_c(precision, prec_inputs, args.calls, args.repeats, Path(tmp))
+            figures["host"][precision] = time_c(precision, prec_inputs, args.calls, args.repeats, Path(tmp), gains)
             prec_stream = par.round_to_float(stream) if precision == "float" else stream
             figures["host"][precision + "_closed_loop"] = time_c(precision, prec_stream, args.calls, args.repeats,
-                                                                 Path(tmp))
+                                                                 Path(tmp), gains)
         py = time_casadi(module_step, inputs, max(5, args.repeats // 2))
     figures["host"]["casadi"] = py
     figures["host"]["load_average"] = load
@@ -257,7 +273,7 @@ def main(argv=None) -> int:
     worst = figures["host"]["double"]["module_step"]
     print(f"  target module_step <= {HOST_TARGET_NS:.0f} ns per call (double, closed-loop stream): {verdict}; "
           f"random inputs (branch mispredictions in libm and sign()): {worst:.1f} ns")
-    m4 = m4_figures()
+    m4 = m4_figures(gains)
     figures["m4"] = m4
     print("Cortex-M4F (arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os), float profile:")
     if m4["status"] != "ok":

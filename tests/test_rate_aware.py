@@ -185,3 +185,24 @@ def test_shipped_schedule_is_certified_at_10_hz_up_to_13_3():
         assert cert[il]["stable"], il
         assert cert[il]["holds_rho_max_above_floor"], il
         assert cert[il]["max_rho_above_floor"] <= gs.rate_aware.rho_max + 1e-9
+
+
+# ---- export ------------------------------------------------------------------------------------
+
+def test_export_carries_the_gain_sets_rate_aware_law():
+    from vrs_symbolic.codegen.functions import ExportOptions, exported_functions, parameter_layouts
+
+    gs = load_gains("paper-rate-aware")
+    opts = ExportOptions.for_gain_set(gs)
+    assert ExportOptions.from_description(opts.describe()) == opts
+    assert ExportOptions.for_gain_set(load_gains("paper")) == ExportOptions()
+    funcs = {f.key: f.function for f in exported_functions(opts)}
+    assert funcs["module_step"].size1_in(5) == ModuleGains.size() + RateAwareGains.size()
+    assert parameter_layouts(opts)["MODULE_GAINS"][-RateAwareGains.size():] == RateAwareGains.layout()
+    assert funcs["ppc_pid_step"].n_in() == 8  # + speed_cap
+    # the exported module_step is the simulator's controller: same outputs on a saturating input
+    sim = LawOptions().with_rate_aware(gs.rate_aware_options).controller_function()
+    args = ([0, 0, 0.1], [4.0, 0.3], [0.5, 2.0, 0.4], [9.0, 0.8], [0.3, -2.0, 8.0, 1.0, 0.1, 0.2, 1.0],
+            np.concatenate([gs.module.to_vector(), gs.rate_aware.to_vector()]), ModelParams().to_vector(), T)
+    for a, b in zip(funcs["module_step"](*args), sim(*args)):
+        np.testing.assert_array_equal(np.array(a), np.array(b))

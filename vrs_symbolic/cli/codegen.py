@@ -72,9 +72,11 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} exists and is not a folder")
-    options = ExportOptions(resolution=args.resolution, mapping=args.mapping, lookahead=args.lookahead,
-                            reading=args.reading)
-    config = BundleConfig(precision=args.precision, prefix=args.prefix, options=options, gains=_gain_set(args.gains))
+    gains = _gain_set(args.gains)
+    # the gain set's [rate_aware] switches are part of the exported law
+    options = ExportOptions.for_gain_set(gains, resolution=args.resolution, mapping=args.mapping,
+                                         lookahead=args.lookahead, reading=args.reading)
+    config = BundleConfig(precision=args.precision, prefix=args.prefix, options=options, gains=gains)
     bundle = generate_bundle(out, config)
     print(f"vrs codegen: wrote {len(bundle.files)} files to {out} ({config.precision}, prefix {config.prefix}; "
           f"bundle graph sha256 {bundle.provenance['bundle_graph_sha256'][:16]})")

@@ -30,7 +30,7 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains
 
 __all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
            "validate_prefix"]
@@ -131,8 +131,8 @@ def _provenance_record(config: BundleConfig, functions) -> dict:
         "options": config.options.describe(),
         "graph_sha256": graphs,
         "bundle_graph_sha256": hashlib.sha256(bundle_blob.encode()).hexdigest(),
-        "layout_sha256": layout_digest(),
-        "layouts": {k: list(v) for k, v in parameter_layouts().items()},
+        "layout_sha256": layout_digest(config.options),
+        "layouts": {k: list(v) for k, v in parameter_layouts(config.options).items()},
         "command": _command_line(config),
     }
 
@@ -149,6 +149,9 @@ def _command_line(config: BundleConfig) -> str:
         parts.append(f"--lookahead {opts.lookahead}")
     if opts.reading != defaults.reading:
         parts.append(f"--reading {opts.reading}")
+    if opts.rate_aware.any or opts.speed_cap:
+        gs = config.gains
+        parts.append(f"--gains {Path(str(gs.source)).stem if str(gs.source).endswith('.toml') else gs.source}")
     return " ".join(parts)
 
 
@@ -267,7 +270,7 @@ def _layout_header(config: BundleConfig) -> str:
         f"#define {pu}LAYOUT_H",
         "",
     ]
-    for stem, names in parameter_layouts().items():
+    for stem, names in parameter_layouts(config.options).items():
         lines.append(f"#define {pu}{stem}_SIZE {len(names)}")
         macro_names = [f"{pu}{stem}_{n.upper()}" for n in names]
         if len(set(macro_names)) != len(macro_names):  # pragma: no cover - e.g. fields "m" and "M"
@@ -297,6 +300,9 @@ def _range_checks(block, array: str, macro_stem: str, config: BundleConfig) -> t
 def _module_range_checks(config: BundleConfig) -> tuple[str, str]:
     t1, d1 = _range_checks(ModuleGains, "config->gains", "MODULE_GAINS", config)
     t2, d2 = _range_checks(ModelParams, "config->model", "MODEL", config)
+    if config.options.rate_aware.kinematic:
+        t3, d3 = _range_checks(RateAwareGains, "config->gains", "MODULE_GAINS", config)
+        t1, d1 = t1 + t3, d1 + d3
     return _join_terms(t1 + t2), ", ".join(d1 + d2)
 
 
@@ -371,7 +377,9 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     # The gain set's name, not its path: the bundle must not depend on where the checkout lives.
     gains_name = Path(str(gs.source)).stem if str(gs.source).endswith(".toml") else str(gs.source)
     files["main.c"] = _fill(_template("main.c.in"), {
-        **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(gs.module.to_vector(), config),
+        **common, "GAINS_SOURCE": gains_name,
+        "MODULE_GAINS_INIT": _initializer(config.options.controller.parameter_vector(gs.module, None, gs.rate_aware),
+                                          config),
         "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
     entries = []
     for exported in functions:

@@ -390,8 +390,9 @@ def _closed_loop(bundle: Bundle, work: Path) -> CheckStep:
     library = next((work / "build-pic").glob("lib*bundle.so"))
     native = NativeBundle(library, bundle.config.prefix, bundle.config.precision, bundle.functions)
     exported = bundle.function("module_step")
-    loop_c = circle_closed_loop(native.function("module_step"), gains=bundle.config.gains)
-    loop_ref = circle_closed_loop(exported.function, gains=bundle.config.gains)
+    options = bundle.config.options
+    loop_c = circle_closed_loop(native.function("module_step"), gains=bundle.config.gains, options=options)
+    loop_ref = circle_closed_loop(exported.function, gains=bundle.config.gains, options=options)
     deviation = trajectory_deviation(loop_c, loop_ref)
     gated = bundle.config.precision == "double"
     ok = deviation <= CLOSED_LOOP_TOLERANCE or not gated

@@ -34,7 +34,7 @@ class CircleLoop:
 
 def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: float = 5.0, speed: float = 1.5,
                        dt: float = 0.1, steps: int = 300, substeps: int = 10,
-                       start=(4.0, -1.0, 1.2, 0.0, 0.0)) -> CircleLoop:
+                       start=(4.0, -1.0, 1.2, 0.0, 0.0), options=None) -> CircleLoop:
     """Simulate one module tracking a circle of ``radius`` at ``speed`` under ``module_step``.
 
     Parameters
@@ -43,6 +43,9 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
         ``module_step(q, V, q_r, V_r, ctrl_state, gains, model, dt)`` returning
         ``(tau, ctrl_state_next, V_c, e, s, tau_cmd)``: the CasADi Function or the compiled C.
     start : initial plant state (x, y, th, v, omega); off the circle, so the loop has a transient.
+    options : LawOptions, optional
+        The law ``module_step`` implements (default: the paper's, with the gain set's
+        rate-aware switches).
     """
     from vrs_symbolic.sim.modules import LoopParameters, simulate_modules
 
@@ -51,7 +54,12 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps: expected a positive integer, got {steps!r}")
+    from vrs_symbolic.symbolic.controllers import LawOptions
+
     gs = gains or GainSet()
+    if options is None:
+        ra = gs.rate_aware_options
+        options = LawOptions().with_rate_aware(ra) if ra.kinematic else LawOptions()
     omega = speed / radius
     t = np.arange(int(steps)) * dt
     vrs_pose = np.column_stack([np.zeros_like(t), np.zeros_like(t), omega * t])  # turning on the spot
@@ -59,7 +67,8 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
     slot = np.array([[radius], [0.0]])
     run = simulate_modules(vrs_pose, vrs_velocity, slot, np.asarray(start, float)[None, :],
                            LoopParameters.from_gain_set(gs), dt=dt, substeps=substeps, th_r0=[np.pi / 2],
-                           divergence_bound_m=np.inf, module_loop="python", module_step=module_step)
+                           divergence_bound_m=np.inf, module_loop="python", module_step=module_step,
+                           options=options)
     states = np.vstack([run.X[:, 0], run.X_end])
     return CircleLoop(np.arange(run.k_end + 1) * dt, states, run.logs["tau"][:, 0], run.logs["q_r"][:, 0])
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains, RateAwareGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
@@ -116,8 +116,24 @@ class ExportOptions(LawOptions):
     """The law variants to export: the simulator's :class:`LawOptions`, restricted to what ships.
 
     The C bundle exports the paper's controller (``module_step``) with the exact sgn; the
-    mapping must be one of :data:`SHIPPABLE_MAPPINGS`.
+    mapping must be one of :data:`SHIPPABLE_MAPPINGS`. The controller's rate-aware switches
+    (a gain file's ``[rate_aware]``) go into ``module_step`` and ``asmc_step``; ``speed_cap``
+    gives ``ppc_pid_step`` the formation-aware cap of eq (6) and its ``speed_cap`` input.
     """
+
+    speed_cap: bool = False
+
+    @classmethod
+    def for_gain_set(cls, gains, **options) -> "ExportOptions":
+        """Export options with a gain set's rate-aware switches (all off: the paper's law)."""
+        base = cls(**options)
+        ra = gains.rate_aware_options
+        return dataclasses.replace(base.with_rate_aware(ra) if ra.kinematic else base, speed_cap=ra.speed_cap)
+
+    @property
+    def rate_aware(self):
+        """The rate-aware switches of the exported module controller."""
+        return self.controller.rate_aware
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -135,7 +151,20 @@ class ExportOptions(LawOptions):
 
     def describe(self) -> str:
         """The options as the bundle's manifest records them (read back by :mod:`.native`)."""
-        return f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
+        text = f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
+        on = [n for n in self.rate_aware.names() if getattr(self.rate_aware, n)] + (["speed_cap"] if self.speed_cap else [])
+        return text + (f" rate_aware={','.join(on)}" if on else "")
+
+    @classmethod
+    def from_description(cls, text: str) -> "ExportOptions":
+        """Inverse of :meth:`describe`."""
+        from vrs_symbolic.params import RateAwareOptions
+
+        items = dict(item.split("=") for item in text.split())
+        on = set(items.pop("rate_aware", "").split(",")) - {""}
+        opts = cls(**items)
+        ra = RateAwareOptions(**{n: True for n in on})
+        return dataclasses.replace(opts.with_rate_aware(ra) if ra.kinematic else opts, speed_cap=ra.speed_cap)
 
 
 # --- element documentation -----------------------------------------------------------------
@@ -167,6 +196,13 @@ _PARAM_DOCS: dict[str, dict[str, tuple[str, str]]] = {
         "tau_max": ("N m", "torque limit per track, > 0"),
         "g": ("m/s^2", "gravity, > 0"),
     },
+    "RateAwareGains": {
+        "rho_max": ("-", "spectral-radius bound the schedule was derived for (not used by the C)"),
+        "schedule_vT": ("m", "largest effective v_r T of the speed schedule of eq (21), > 0"),
+        "omega_c_max": ("rad/s", "|omega_c| limit, > 0"),
+        "omega_c_rate_max": ("rad/s^2", "|d omega_c/dt| limit, > 0"),
+        "v_module_max": ("m/s", "module speed of the VRS speed cap (not used by module_step)"),
+    },
     "PursuitGains": {
         "L0": ("m", "eq (5) base look-ahead distance"),
         "k_v": ("s", "eq (5) look-ahead speed coefficient"),
@@ -194,16 +230,20 @@ def _param_elements(block) -> tuple[Element, ...]:
 def undocumented_parameters() -> list[str]:
     """Parameter fields without a unit in :data:`_PARAM_DOCS` (a test keeps this empty)."""
     missing = []
-    for block in (ModuleGains, ModelParams, PursuitGains):
+    for block in (ModuleGains, ModelParams, PursuitGains, RateAwareGains):
         docs = _PARAM_DOCS.get(block.__name__, {})
         missing += [f"{block.__name__}.{n}" for n in block.layout() if n not in docs]
     return missing
 
 
-def parameter_layouts() -> dict[str, tuple[str, ...]]:
-    """Every vector layout the generated C relies on, by C macro stem."""
+def parameter_layouts(options: "ExportOptions | None" = None) -> dict[str, tuple[str, ...]]:
+    """Every vector layout the generated C relies on, by C macro stem.
+
+    With rate-aware ``options`` the module gains are ModuleGains followed by RateAwareGains.
+    """
+    module = ModuleGains.layout() if options is None else options.controller.parameters.entries
     return {
-        "MODULE_GAINS": ModuleGains.layout(),
+        "MODULE_GAINS": module,
         "KINEMATIC_GAINS": ModuleGains.layout()[:3],
         "MODEL": ModelParams.layout(),
         "PURSUIT": PursuitGains.layout(),
@@ -212,9 +252,9 @@ def parameter_layouts() -> dict[str, tuple[str, ...]]:
     }
 
 
-def layout_digest() -> str:
+def layout_digest(options: "ExportOptions | None" = None) -> str:
     """sha256 of the parameter and state layouts (names in order) the generated code reads."""
-    blob = ";".join(f"{k}:{','.join(v)}" for k, v in sorted(parameter_layouts().items()))
+    blob = ";".join(f"{k}:{','.join(v)}" for k, v in sorted(parameter_layouts(options).items()))
     return hashlib.sha256(blob.encode()).hexdigest()
 
 
@@ -266,6 +306,15 @@ _PURSUIT = Port("pursuit", "PursuitGains vector (params.py field order)", _param
 def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFunction, ...]:
     """The five exported Functions, built by the symbolic layer with ``options``."""
     options = options or ExportOptions()
+    ra = options.rate_aware
+    module_gains = _MODULE_GAINS if not ra.kinematic else Port(
+        "gains", "ModuleGains then RateAwareGains vector (params.py field order)",
+        _param_elements(ModuleGains) + _param_elements(RateAwareGains))
+    ra_text = "" if not ra.kinematic else (" Rate-aware layer: " + ", ".join(
+        n for n in ra.names() if getattr(ra, n)) + ".")
+    cap_port = ((Port("speed_cap", "formation-aware cap of eq (6)",
+                      (_el("v_module_max", "m/s", "largest module reference speed v_F + l |omega_F|"),
+                       _el("l_max", "m", "largest slot radius l_i of the formation"))),) if options.speed_cap else ())
     kin = ExportedFunction(
         "kinematic_law",
         kinematic_law_function(),
@@ -277,9 +326,10 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
     )
     asmc = ExportedFunction(
         "asmc_step",
-        asmc_step_function(options.resolution, options.mapping),
+        asmc_step_function(options.resolution, options.mapping, anti_windup=ra.anti_windup),
         f"Adaptive integral sliding-mode torque, eqs (22)-(27) (resolution '{options.resolution}', "
-        f"mapping '{options.mapping}'), integral state in and out.",
+        f"mapping '{options.mapping}'), integral state in and out."
+        + (" Conditional-integration anti-windup of eq (22)." if ra.anti_windup else ""),
         (Port("V", "measured velocity", _VEL), Port("V_c", "commanded velocity (from kinematic_law)", _VEL_C),
          _CTRL_STATE_IN, _MODULE_GAINS, _MODEL, Port("dt", "control period", _DT)),
         (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
@@ -287,20 +337,20 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
     )
     module = ExportedFunction(
         "module_step",
-        module_step_function(options.resolution, options.mapping),
+        options.controller.step_function(options.resolution, options.mapping),
         "One control period of one module's controller: kinematic law eq (21) cascaded with the "
         f"ASMC eqs (22)-(27) (resolution '{options.resolution}', mapping '{options.mapping}'); "
-        "all state explicit in and out.",
+        "all state explicit in and out." + ra_text,
         (Port("q", "measured module pose", _POSE), Port("V", "measured velocity", _VEL),
          Port("q_r", "reference pose", _POSE_R), Port("V_r", "reference velocity", _VEL_R),
-         _CTRL_STATE_IN, _MODULE_GAINS, _MODEL, Port("dt", "control period", _DT)),
+         _CTRL_STATE_IN, module_gains, _MODEL, Port("dt", "control period", _DT)),
         (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
          Port("V_c", "commanded velocity", _VEL_C), Port("e", "pose error in the module frame", _ERR),
          Port("s", "sliding variable", _SURF), Port("tau_cmd", "track torques before saturation", _TAU)),
     )
     ppc = ExportedFunction(
         "ppc_pid_step",
-        ppc_pid_step_function(),
+        ppc_pid_step_function(options.speed_cap),
         "VRS path follower for one control period: pure pursuit eqs (3)-(4) towards the given "
         "look-ahead point, speed set-point eq (6), speed PID with anti-windup.",
         (Port("q_F", "VRS pose", (_el("x_F", "m", "VRS position x"), _el("y_F", "m", "VRS position y"),
@@ -310,7 +360,7 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
               (_el("x_t", "m", "look-ahead point x"), _el("y_t", "m", "look-ahead point y"))),
          Port("s_remaining", "path length left", (_el("s_remaining", "m", "path length left; +inf on closed paths"),)),
          Port("pid_state", "speed PID state from the previous call (zeros at start)", _PID_STATE),
-         _PURSUIT, Port("dt", "control period", _DT)),
+         _PURSUIT, Port("dt", "control period", _DT)) + cap_port,
         (Port("accel", "VRS acceleration command", (_el("accel", "m/s^2", "PID output, clamped to +-a_max"),)),
          Port("delta", "steering angle", (_el("delta", "rad", "eq (4) delta_F = atan(kappa_pp)"),)),
          Port("omega_F", "VRS yaw rate", (_el("omega_F", "rad/s", "v_F tan(delta_F)"),)),

@@ -115,8 +115,6 @@ def load_bundle(bundle_dir: str | Path, work_dir: str | Path | None = None) -> N
     from vrs_symbolic.codegen.functions import ExportOptions, exported_functions
 
     record = json.loads((Path(bundle_dir) / "MANIFEST.json").read_text())["provenance"]
-    options = dict(item.split("=") for item in record["options"].split())
-    export_options = ExportOptions(resolution=options["resolution"], mapping=options["mapping"],
-                                   lookahead=options["lookahead"], reading=options["reading"])
+    export_options = ExportOptions.from_description(record["options"])
     library = build_shared_library(bundle_dir, work_dir)
     return NativeBundle(library, record["prefix"], record["precision"], exported_functions(export_options))

@@ -144,6 +144,8 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         return [V, V_c, ctrl_state(V_c), module_gains, model, dt]
     if key == "module_step":
         V_c = reference_outputs(function_for_key("kinematic_law"), [pose, pose_r, V_r, module_gains[:, :3]])[0]
+        if function.size1_in(5) > module_gains.shape[1]:  # the rate-aware layer's numbers follow
+            module_gains = np.column_stack([module_gains, _perturbed(gains.rate_aware.to_vector(), n, rng)])
         return [pose, V, pose_r, V_r, ctrl_state(V_c), module_gains, model, dt]
     if key == "ppc_pid_step":
         distance = rng.uniform(0.5, 20, n)
@@ -153,7 +155,10 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         v_F = rng.uniform(-1, 6, size=(n, 1))
         s_remaining = np.where(rng.uniform(size=n) < 0.3, np.inf, rng.uniform(0, 200, n))[:, None]
         pid_state = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)])
-        return [pose, v_F, target, s_remaining, pid_state, pursuit, dt]
+        inputs = [pose, v_F, target, s_remaining, pid_state, pursuit, dt]
+        if function.n_in() > len(inputs):  # the formation-aware speed cap (v_module_max, l_max)
+            inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n)]))
+        return inputs
     if key == "lookahead":
         v_F = rng.uniform(-1, 6, size=(n, 1))
         magnitude = 10 ** rng.uniform(-7, np.log10(2), n)

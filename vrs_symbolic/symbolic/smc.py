@@ -141,8 +141,10 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     return tau, ctrl_next, s, tau_cmd
 
 
-def asmc_step_function(resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+def asmc_step_function(resolution="exact", mapping="model", sign_width=None, anti_windup: bool = False) -> ca.Function:
     """``asmc_step(V[2], V_c[2], ctrl_state[7], gains[8], model[13], dt)``.
+
+    ``anti_windup``: conditional integration of eq (22) (:func:`integral_update`).
 
     Outputs ``tau[2]`` (saturated to +-tau_max), ``ctrl_state_next[7]``, ``s[2]``,
     ``tau_cmd[2]`` (before saturation).
@@ -154,7 +156,7 @@ def asmc_step_function(resolution="exact", mapping="model", sign_width=None) -> 
     V, V_c, cs = sym("V", 2), sym("V_c", 2), sym("ctrl_state", CTRL_STATE_SIZE)
     gv, mv, dt = sym("gains", ModuleGains.size()), sym("model", ModelParams.size()), sym("dt")
     tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gv, mv, dt, resolution=resolution,
-                                                     mapping=mapping, sign_width=sign_width)
+                                                     mapping=mapping, sign_width=sign_width, anti_windup=anti_windup)
     return ca.Function(
         "asmc_step", [V, V_c, cs, gv, mv, dt], [tau, cs_next, s, tau_cmd],
         ["V", "V_c", "ctrl_state", "gains", "model", "dt"], ["tau", "ctrl_state_next", "s", "tau_cmd"],
