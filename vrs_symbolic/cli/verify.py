@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import inspect
 import math
+
+import numpy as np
 from pathlib import Path
 
 from vrs_symbolic.params import atomic_write_text
@@ -62,6 +64,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figure", default=None, metavar="FILE",
                         help="write the region figure (PNG); default: next to --json, FILE.png")
     parser.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    parser.add_argument("--map", action="store_true",
+                        help="draw the stability map (control rate vs reference speed, spectral radius as colour, "
+                             "the analytic boundary, simulated runs of --map-scenario) instead of the checks")
+    parser.add_argument("--out", default="stability_map.png", metavar="FILE.png",
+                        help="with --map: the PNG to write (default %(default)s)")
+    parser.add_argument("--map-scenario", default="fig9", metavar="NAME",
+                        help="with --map: scenario simulated at 5, 10, 20 and 50 Hz for the overlay "
+                             "(default %(default)s; 'none' for no runs)")
     parser.add_argument("--derive-schedule", action="store_true",
                         help="derive schedule_vT of the speed schedule from the one-period map for --rho-max over the "
                              "region's speeds and |omega_r|, print it (and write it with --write-gains), then stop")
@@ -108,6 +118,8 @@ def run(args: argparse.Namespace) -> int:
     region = _region_from(args, vr_max)
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
+    if args.map:
+        return _stability_map(args, gs, region)
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
@@ -152,4 +164,26 @@ def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:
                             f"--omega-max {region.omega_r_max:g} --rho-max {rho:g} --inner-loop {args.inner_loop}")
         save_gains(dataclasses.replace(gs, rate_aware=ra, provenance=prov), args.write_gains)
         print(f"  wrote {args.write_gains}")
+    return 0
+
+
+def _stability_map(args, gs, region: OperatingRegion) -> int:
+    """``vrs verify --map``: write the stability map; 0 when written."""
+    from vrs_symbolic.verify.figure import write_stability_map
+    from vrs_symbolic.verify.stability_map import simulated_runs, stability_map
+
+    data = stability_map(gs, vr_max=max(region.vr_max, 15.0), omega_r_max=region.omega_r_max)
+    runs = None if args.map_scenario in ("none", "") else simulated_runs(args.map_scenario, gs)
+    write_stability_map(data, args.out, runs)
+    for name, by_loop in data["laws"].items():
+        for il, rho in by_loop.items():
+            i10 = int(np.argmin(np.abs(data["rates_hz"] - 10.0)))
+            unstable = data["vr_mps"][rho[i10] >= 1]
+            first = f"from v_r = {unstable.min():.3g} m/s" if unstable.size else "nowhere"
+            print(f"  {name} law, {il} inner loop: at {data['rates_hz'][i10]:.3g} Hz unstable {first} "
+                  f"(grid of {data['vr_mps'].size} speeds to {data['vr_mps'][-1]:g} m/s)")
+    for run in runs or []:
+        print(f"  {args.map_scenario}, {run['law']} law, at {run['rate_hz']:g} Hz: largest module v_r {run['vr_max_mps']:.3g} m/s, "
+              f"{'diverged' if run['diverged'] else 'not diverged'}")
+    print(f"  wrote {args.out}")
     return 0

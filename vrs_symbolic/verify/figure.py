@@ -19,7 +19,67 @@ from matplotlib.patches import Rectangle
 if TYPE_CHECKING:
     from vrs_symbolic.verify.results import VerificationResult
 
-__all__ = ["write_region_figure"]
+__all__ = ["write_region_figure", "write_stability_map"]
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd_tmp, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+    os.close(fd_tmp)
+    try:
+        fig.savefig(tmp, dpi=110, format="png")
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | None = None) -> Path:
+    """``vrs verify --map``: spectral radius over (control rate, v_r), one panel per law and inner loop.
+
+    Colour: the spectral radius of the one-period map raised to 0.1 s / T (the map over 0.1 s,
+    so rates compare); the black contour is spectral radius 1, the dashed red line the analytic boundary of the
+    paper's law for straight motion with ideal tracking, v_r T = 2 K_th / K_y; ``runs``
+    (:func:`vrs_symbolic.verify.stability_map.simulated_runs`) are drawn at (rate, largest
+    module v_r): x diverged, o not. Written atomically as PNG.
+    """
+    laws = data["laws"]
+    fig = Figure(figsize=(6 * 2, 4.6 * len(laws)), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    axes = np.atleast_2d(fig.subplots(len(laws), 2, squeeze=False))
+    rates, v = data["rates_hz"], data["vr_mps"]
+    lo, hi = 0.8, 1.3
+    levels = np.unique(np.concatenate([np.linspace(lo, 1.0, 9), np.linspace(1.0, hi, 11)]))
+    titles = {"paper": "paper's law eq (21)", "rate_aware": "rate-aware law of the gain set"}
+    for row, (name, by_loop) in enumerate(laws.items()):
+        for col, (il, rho) in enumerate(by_loop.items()):
+            ax = axes[row, col]
+            R, Vv = np.meshgrid(rates, v, indexing="ij")
+            # rho of the map composed over 0.1 s (rho^(0.1 f)): comparable across rates; 1 stays 1
+            rho01 = rho ** (0.1 * R)
+            cs = ax.contourf(R, Vv, np.clip(rho01, lo, hi), levels=levels, cmap="coolwarm",
+                             norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
+            if np.nanmin(rho) < 1 < np.nanmax(rho):
+                ax.contour(R, Vv, rho, levels=[1.0], colors="k", linewidths=1.5)
+            ax.plot(rates, data["analytic_vr_bound_mps"], "r--", lw=1.5, label="v_r T = 2 K_th / K_y (paper, ideal)")
+            for run in [r for r in runs or [] if r.get("law", name) == name]:
+                ax.plot(run["rate_hz"], run["vr_max_mps"], "kx" if run["diverged"] else "ko", ms=9, mfc="none",
+                        mew=2)
+            ax.set(xscale="log", xlabel="control rate [Hz]", ylabel="reference speed v_r [m/s]",
+                   ylim=(0, v[-1]), xlim=(rates[0], rates[-1]),
+                   title=f"{titles.get(name, name)}, {il} inner loop (|omega_r| <= {data['omega_r_max']:g})")
+            fig.colorbar(cs, ax=ax, label="spectral radius per 0.1 s, rho^(0.1 s / T) (max over omega_r)",
+                         format="%.2f")
+            if row == 0 and col == 0:
+                if runs:
+                    ax.plot([], [], "kx", mew=2, label="simulated run, diverged (largest module v_r)")
+                    ax.plot([], [], "ko", mfc="none", mew=2, label="simulated run, not diverged")
+                ax.legend(loc="upper left", fontsize=8)
+    K = data["K"]
+    fig.suptitle(f"vrs verify --map: {data['source']}, K = ({K[0]:g}, {K[1]:g}, {K[2]:g}); black: spectral radius 1")
+    return _save(fig, Path(path))
 
 
 def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> Path:
