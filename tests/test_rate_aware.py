@@ -206,3 +206,67 @@ def test_export_carries_the_gain_sets_rate_aware_law():
             np.concatenate([gs.module.to_vector(), gs.rate_aware.to_vector()]), ModelParams().to_vector(), T)
     for a, b in zip(funcs["module_step"](*args), sim(*args)):
         np.testing.assert_array_equal(np.array(a), np.array(b))
+
+
+# ---- cascade, map, CLI -------------------------------------------------------------------------
+
+def test_cascade_cross_terms_and_young_bound():
+    """The cross terms are -e_x e_v - sin(e_th) e_omega / K_y (closed form); the Young bound holds."""
+    from vrs_symbolic.verify.cascade import cascade_function
+
+    f = cascade_function(False)
+    rng = np.random.default_rng(3)
+    g = PAPER.to_vector()
+    for _ in range(20):
+        e, V_r = rng.uniform(-2, 2, 3), [rng.uniform(0.1, 10), rng.uniform(-1, 1)]
+        s, z = rng.uniform(-1, 1, 2), rng.uniform(-2, 2, 2)
+        Ldot, W1dot, L2dot, cross, iss = (float(v) for v in f(e, V_r, s, z, g, RA.to_vector(), T, 1.0))
+        num = s - PAPER.k_s0 * z  # e_c from s = e_c + (k_s0 + k_s1 |e_c|) z, solved by hand
+        e_c = num / (1 + PAPER.k_s1 * np.sign(num) * z)
+        assert np.allclose(s, e_c + (PAPER.k_s0 + PAPER.k_s1 * np.abs(e_c)) * z)
+        assert cross == pytest.approx(-e[0] * e_c[0] - math.sin(e[2]) * e_c[1] / PAPER.K_y, abs=1e-12)
+        assert W1dot <= iss + 1e-12
+        assert Ldot == pytest.approx(W1dot + L2dot)
+
+
+def test_cascade_is_not_negative_on_the_sliding_surface():
+    from vrs_symbolic.verify.cascade import cascade_sampled_check
+    from vrs_symbolic.verify.inputs import OperatingRegion
+
+    d = cascade_sampled_check(GainSet(), OperatingRegion(), 10.0, n_samples=20_000)
+    assert d["on_surface"]["fraction_positive"] > 0  # what the paper's L1 + L2 argument leaves out
+    assert d["max_iss_bound_violation"] <= 1e-9
+
+
+def test_stability_map_shows_the_analytic_boundary():
+    from vrs_symbolic.verify.stability_map import stability_map
+
+    data = stability_map(load_gains("paper-rate-aware"), rates_hz=[10.0, 20.0], vr_max=12.0, n_v=60, n_omega=1)
+    rho = data["laws"]["paper"]["ideal"]
+    v = data["vr_mps"]
+    for i, f in enumerate((10.0, 20.0)):
+        bound = 2 * PAPER.K_th * f / PAPER.K_y  # v_r T = 2 K_th / K_y
+        assert np.all(rho[i][v < bound - 0.3] < 1) and np.all(rho[i][(v > bound + 0.3)] >= 1)
+    assert np.all(data["laws"]["rate_aware"]["asmc_lag"] < 1)
+
+
+def test_cli_derive_schedule_writes_a_certified_gain_file(tmp_path, capsys):
+    from vrs_symbolic.cli import main
+
+    out = tmp_path / "g.toml"
+    rc = main(["verify", "--gains", "paper-rate-aware", "--rate", "10", "--vr-max", "13.3", "--omega-max", "1.4",
+               "--rho-max", "0.99", "--derive-schedule", "--write-gains", str(out)])
+    assert rc == 0
+    assert load_gains(out).rate_aware.schedule_vT == load_gains("paper-rate-aware").rate_aware.schedule_vT
+    assert main(["verify", "--gains", "paper", "--rho-max", "1.5", "--derive-schedule"]) == 2
+    assert "--rho-max" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_vrs_verify_certifies_paper_rate_aware():
+    from vrs_symbolic.cli import main
+
+    args = ["verify", "--gains", "paper-rate-aware", "--rate", "10", "--vr-max", "13.3", "--omega-max", "1.4",
+            "--no-figure", "--samples", "100000", "--starts", "4"]
+    assert main(args) == 0
+    assert main(["verify", "--gains", "paper", *args[3:]]) == 1

@@ -192,6 +192,9 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     if smc["torque_saturated_fraction"] > 0:
         warnings.append(f"{100 * smc['torque_saturated_fraction']:.3g} % of the sliding-mode samples need |tau| > tau_max "
                         "(the reaching analysis assumes unsaturated torques)")
+    t = time.perf_counter()
+    discrete["cascade"] = _cascade(gs, region, rate_hz, seed)
+    timings["cascade"] = time.perf_counter() - t
     if gs.rate_aware_options.kinematic:
         t = time.perf_counter()
         discrete["rate_aware"] = _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajectories,
@@ -263,3 +266,13 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
             warnings.append(f"rate-aware law: {100 * traj['fraction_not_converging']:.3g} % of sampled-data runs did not "
                             f"shrink W1 by 10x in {traj['duration_s']:g} s")
     return out
+
+
+def _cascade(gs, region, rate_hz, seed) -> dict:
+    """L1 + lambda L2 and the ISS-style gains (:mod:`~vrs_symbolic.verify.cascade`): reported, not a violation."""
+    from vrs_symbolic.verify.cascade import cascade_sampled_check, iss_gains
+
+    speeds = sorted({min(1.0, region.vr_max), region.vr_max / 2, region.vr_max})
+    laws = {"paper": False} | ({"rate_aware": True} if gs.rate_aware_options.schedule else {})
+    return {name: dict(sampled=cascade_sampled_check(gs, region, rate_hz, rate_aware=ra, seed=seed),
+                       iss_gains=iss_gains(gs, rate_hz, speeds, rate_aware=ra)) for name, ra in laws.items()}

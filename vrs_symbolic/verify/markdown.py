@@ -57,6 +57,13 @@ def summary_text(result: VerificationResult) -> str:
         f"{result.smc['max_mismatch_per_channel'][1]:.4g} rad/s^2; configured plant: |d| up to "
         f"{result.smc['plant']['max_abs_mismatch'][0]:.3g}, {result.smc['plant']['max_abs_mismatch'][1]:.3g}",
     ]
+    for name, c in (d.get("cascade") or {}).items():
+        sm = c["sampled"]
+        lam = ", ".join(f"lambda {p['lam']:g}: {100 * p['fraction_positive']:.3g} %" for p in sm["per_lambda"])
+        gains = ", ".join(f"{g['gain_e_omega']:.3g} at {g['v_r']:g} m/s" for g in c["iss_gains"])
+        lines.append(f"  cascade ({name} law): d/dt(L1 + lambda L2) > 0 on {lam} of samples; on the sliding surface "
+                     f"s = 0 on {100 * sm['on_surface']['fraction_positive']:.3g} % (max {sm['on_surface']['max_Ldot']:.3g}); "
+                     f"ISS-style gain e_v^2 -> W1dot {c['iss_gains'][0]['gain_e_v']:.3g}, e_omega^2 -> W1dot {gains}")
     ra = d.get("rate_aware")
     if ra:
         on = ", ".join(k for k, v in ra["options"].items() if v)

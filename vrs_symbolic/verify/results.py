@@ -92,7 +92,7 @@ class VerificationResult:
             smc_max_mismatch=self.smc["max_mismatch"],
             smc_max_mismatch_per_channel=self.smc["max_mismatch_per_channel"],
             smc=self.smc,
-            rate_aware=disc.get("rate_aware"),
+            rate_aware=disc.get("rate_aware"), cascade=disc.get("cascade"),
             violations=self.violations, warnings=self.warnings, ok=self.ok, timings_s=self.timings_s,
         ))
 

@@ -1,0 +1,134 @@
+"""The cascade of the kinematic law and the sliding mode: what the paper's L = L1 + L2 leaves out.
+
+With a velocity error e_c = V - V_c = (e_v, e_omega) the derivative of L1 = W1 (eq (19)) along
+the derived error model eq (18) is not eq (20) but
+
+    W1dot = -K_x e_x^2 - (K_th v_r / K_y) sin^2 e_th - e_x e_v - sin(e_th) e_omega / K_y,
+
+and the paper's sum L1 + L2 (eqs (28)-(31)) drops the two cross terms. Two checks, for the
+paper's law and for the rate-aware law (speed-scheduled gains: K_y sigma^2, K_th sigma, and W1
+with K_y sigma^2):
+
+* :func:`cascade_sampled_check` -- L = W1 + lambda L2, L2 = s^T s / 2 (eq (30)), with
+  sdot = -gamma D sat(s, eps) (the nominal ASMC, exact resolution; :mod:`vrs_symbolic.symbolic.smc`)
+  and e_c = s - K_s z (eq (22)), sampled over (e, v_r, omega_r, s, z): where is Ldot > 0?
+* :func:`iss_gains` -- the ISS-style bound Young's inequality gives,
+  W1dot <= -K_x e_x^2 / 2 - c sin^2 e_th / 2 + e_v^2 / (2 K_x) + e_omega^2 / (2 c K_y^2),
+  c = K_th v_r / K_y: the gains from e_v^2 and e_omega^2 to W1dot, and the same checked on samples.
+  (W1dot has no e_y term, so this bounds the growth of W1, i.e. W1(t) <= W1(0) + the gains
+  times the integral of |e_c|^2; it is not an ISS estimate of e_y.)
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic import derive
+from vrs_symbolic.params import GainSet, RateAwareGains, RateAwareOptions
+from vrs_symbolic.symbolic._util import sat, unpack
+from vrs_symbolic.symbolic.backstepping import lyapunov_W1, rate_aware_kinematic_law, scheduled_gains, speed_schedule
+from vrs_symbolic.symbolic.smc import adaptive_gain, lyapunov_L2, surface_rate_factor
+from vrs_symbolic.verify.evaluator import ColumnEvaluator
+from vrs_symbolic.verify.inputs import _positive_finite
+
+__all__ = ["cascade_function", "cascade_sampled_check", "iss_gains"]
+
+
+@functools.lru_cache(maxsize=4)
+def cascade_function(schedule: bool) -> ca.Function:
+    """``cascade(e[3], V_r[2], s[2], z[2], gains[8], rate_aware[5], T, lam) -> (Ldot, W1dot, L2dot, cross, iss_rhs)``.
+
+    ``gains`` is the ModuleGains vector; with ``schedule`` the kinematic law and W1 use the
+    scheduled K_y, K_th. ``cross`` is -e_x e_v - sin(e_th) e_omega / K_y (derived, as the
+    difference of W1dot with and without e_c); ``iss_rhs`` the right side of the Young bound.
+    """
+    e, V_r, s, z = ca.SX.sym("e", 3), ca.SX.sym("V_r", 2), ca.SX.sym("s", 2), ca.SX.sym("z", 2)
+    g, ra, T, lam = ca.SX.sym("gains", 8), ca.SX.sym("rate_aware", RateAwareGains.size()), ca.SX.sym("T"), ca.SX.sym("lam")
+    K_x, K_y, K_th, k_s0, k_s1, gamma, eps_v, eps_w = (g[i] for i in range(8))
+    opts = RateAwareOptions(schedule=schedule)
+    V_c = rate_aware_kinematic_law(e, V_r, K_x, K_y, K_th, unpack(ra, RateAwareGains), T, opts)
+    K_y_eff, K_th_eff = (scheduled_gains(K_y, K_th, speed_schedule(V_r[0], T, ra[1])) if schedule else (K_y, K_th))
+    # e_c from s = e_c + K_s(e_c) z (eq (22)) is implicit through K_s(e_c) = k_s0 + k_s1 |e_c|: solved
+    # elementwise, e_c = (s - k_s0 z) / (1 + k_s1 sgn(e_c) z) with sgn(e_c) = sgn(s - k_s0 z) where D > 0
+    num = s - k_s0 * z
+    e_c = num / (1 + k_s1 * ca.sign(num) * z)
+    ode = derive.error_model_function()  # derived eq (18)
+    W1 = lyapunov_W1(e, K_y_eff)  # eq (19) (scheduled K_y for the rate-aware law)
+    grad = ca.gradient(W1, e)
+    w1dot = ca.dot(grad, ode(e, V_c + e_c, V_r))
+    w1dot_nominal = ca.dot(grad, ode(e, V_c, V_r))
+    D = surface_rate_factor(e_c, z, k_s1)
+    sdot = -gamma * D * sat(s, ca.vertcat(eps_v, eps_w))  # nominal ASMC, exact resolution (smc.py)
+    l2dot = ca.dot(s, sdot)  # d/dt of L2 = s^T s / 2, eq (30)
+    c = K_th_eff * V_r[0] / K_y_eff
+    iss_rhs = (-K_x * e[0] ** 2 / 2 - c * ca.sin(e[2]) ** 2 / 2 + e_c[0] ** 2 / (2 * K_x)
+               + e_c[1] ** 2 / (2 * ca.fmax(c, 1e-12) * K_y_eff**2))
+    _ = lyapunov_L2(s), adaptive_gain  # L2 of eq (30) is the s^T s / 2 differentiated above
+    return ca.Function("cascade", [e, V_r, s, z, g, ra, T, lam],
+                       [w1dot + lam * l2dot, w1dot, l2dot, w1dot - w1dot_nominal, iss_rhs],
+                       ["e", "V_r", "s", "z", "gains", "rate_aware", "T", "lam"],
+                       ["Ldot", "W1dot", "L2dot", "cross", "iss_rhs"])
+
+
+def cascade_sampled_check(gains: GainSet, region, rate_hz: float, *, rate_aware: bool = False,
+                          lambdas=(0.1, 1.0, 10.0), n_samples: int = 200_000, s_max: float = 1.0,
+                          seed: int = 0) -> dict[str, Any]:
+    """Sign of d/dt (L1 + lambda L2) over (e, v_r, omega_r) of the region, s in [-s_max, s_max]^2, z in [-z_max, z_max]^2.
+
+    Returns, per lambda, the fraction of samples with Ldot > 0 (overall, outside the boundary
+    layer |s| > eps, and on it), the largest Ldot and where; and the largest violation of the
+    Young bound (should be <= 0 up to rounding).
+    """
+    T = 1.0 / _positive_finite("rate_hz", rate_hz)
+    schedule = bool(rate_aware and gains.rate_aware_options.schedule)
+    ev = ColumnEvaluator(cascade_function(schedule))
+    rng = np.random.default_rng(seed + 21)
+    x = region.sample(rng, int(n_samples))
+    s = rng.uniform(-s_max, s_max, (2, int(n_samples)))
+    z = rng.uniform(-region.z_max, region.z_max, (2, int(n_samples)))
+    g, ra = gains.module.to_vector(), gains.rate_aware.to_vector()
+    eps = np.array([gains.module.eps_v, gains.module.eps_w])[:, None]
+    outside = np.any(np.abs(s) > eps, axis=0)
+    out: dict[str, Any] = dict(law="rate-aware" if schedule else "paper", n_samples=int(n_samples), s_max=s_max,
+                               z_max=region.z_max, per_lambda=[])
+    for lam in lambdas:
+        Ldot, W1dot, L2dot, cross, iss = ev(x[:3], x[3:5], s, z, g, ra, [T], [lam])
+        pos = Ldot[0] > 1e-12
+        i = int(np.argmax(Ldot[0]))
+        out["per_lambda"].append(dict(
+            lam=float(lam), fraction_positive=float(np.mean(pos)),
+            fraction_positive_outside_layer=float(np.mean(pos[outside])) if outside.any() else None,
+            fraction_positive_in_layer=float(np.mean(pos[~outside])) if (~outside).any() else None,
+            max_Ldot=float(Ldot[0, i]),
+            where=dict(e_x=float(x[0, i]), e_y=float(x[1, i]), e_th=float(x[2, i]), v_r=float(x[3, i]),
+                       omega_r=float(x[4, i]), s_v=float(s[0, i]), s_omega=float(s[1, i]), z_v=float(z[0, i]),
+                       z_omega=float(z[1, i]))))
+        out["max_iss_bound_violation"] = float(np.max(W1dot[0] - iss[0]))
+        out["max_cross_term"] = float(np.max(cross[0]))
+    # on the sliding surface s = 0 (where the ASMC keeps it) L2dot = 0 but e_c = -K_s z is not 0:
+    # Ldot = W1dot with the cross terms, for every lambda
+    Ldot, *_ = ev(x[:3], x[3:5], np.zeros_like(s), z, g, ra, [T], [1.0])
+    pos = Ldot[0] > 1e-12
+    i = int(np.argmax(Ldot[0]))
+    out["on_surface"] = dict(fraction_positive=float(np.mean(pos)), max_Ldot=float(Ldot[0, i]),
+                             where=dict(e_x=float(x[0, i]), e_y=float(x[1, i]), e_th=float(x[2, i]),
+                                        v_r=float(x[3, i]), z_v=float(z[0, i]), z_omega=float(z[1, i])))
+    return out
+
+
+def iss_gains(gains: GainSet, rate_hz: float, vr_values=(1.0, 5.0, 13.3), *, rate_aware: bool = False) -> list[dict]:
+    """The gains of the Young bound (module doc) from e_v^2 and e_omega^2 to W1dot, per reference speed."""
+    T = 1.0 / _positive_finite("rate_hz", rate_hz)
+    m = gains.module
+    rows = []
+    for v in vr_values:
+        sigma = min(1.0, gains.rate_aware.schedule_vT / (v * T)) if (rate_aware and gains.rate_aware_options.schedule) else 1.0
+        K_y, K_th = m.K_y * sigma**2, m.K_th * sigma
+        c = K_th * v / K_y
+        rows.append(dict(v_r=float(v), sigma=float(sigma), gain_e_v=1 / (2 * m.K_x), gain_e_omega=1 / (2 * c * K_y**2),
+                         dissipation_sin2=float(c / 2)))
+    return rows
