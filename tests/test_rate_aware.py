@@ -270,3 +270,17 @@ def test_vrs_verify_certifies_paper_rate_aware():
             "--no-figure", "--samples", "100000", "--starts", "4"]
     assert main(args) == 0
     assert main(["verify", "--gains", "paper", *args[3:]]) == 1
+
+
+def test_unrolled_objective_with_the_rate_aware_law_equals_exact_simulation():
+    """The tuner's unrolled loop runs the gain set's rate-aware law: it is the simulator's (exact sgn)."""
+    from vrs_symbolic.sim import simulate
+    from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, build_case, exact_case_cost
+
+    gains = load_gains("paper-rate-aware").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
+    case = build_case("fig9", gains=gains)
+    spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
+    ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
+    result = simulate(case.scenario, gains=gains, seed=case.seed)
+    assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+    assert ev._cost.function.n_in() == 13  # ... with the rate-aware numbers as an input

@@ -19,7 +19,6 @@ import casadi as ca
 
 from vrs_symbolic.params import ModelParams, ModuleGains, PursuitGains, RateAwareGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
-from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
 from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_function

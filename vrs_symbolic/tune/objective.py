@@ -61,7 +61,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.formation import Formation
-from vrs_symbolic.params import GainSet, ModelParams, ModuleGains
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, RateAwareGains, RateAwareOptions
 from vrs_symbolic.scenarios import Scenario
 from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
@@ -279,7 +279,8 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
 @functools.lru_cache(maxsize=None)
 def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...], resolution: str = "exact",
                              mapping: str = "model", substeps: int = 10, sign_width: float | None = 0.02,
-                             loss: str = "squared") -> tuple[ca.Function, ca.Function]:
+                             loss: str = "squared", rate_aware: RateAwareOptions | None = None
+                             ) -> tuple[ca.Function, ca.Function]:
     """The unrolled closed loop of one case, as two casadi Functions of the tuned gains.
 
     One control period is the toolkit's ``module_step`` (eqs (17)-(27)) and ``plant_step``
@@ -299,13 +300,21 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     all ones) and the Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position
     error, torque, torque change) from one forward sensitivity sweep with n directions fused
     into the loop.
+
+    ``rate_aware``: the module controller's rate-aware switches (a gain file's ``[rate_aware]``);
+    with any of them on, both Functions take one more input after ``loss_par``,
+    ``rate_aware[5]`` (the RateAwareGains vector, not tuned).
     """
     if loss not in LOSSES:
         raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
     N, K, n = int(n_modules), int(n_steps), len(tuned)
     # one period of the N modules: the closed loop's tracking period (references are data here)
     options = LawOptions(resolution=resolution, mapping=mapping, sign_width=sign_width)
+    ra_on = rate_aware is not None and rate_aware.kinematic
+    if ra_on:
+        options = options.with_rate_aware(rate_aware)
     trackingN = tracking_period_function(options, int(substeps)).map(N)
+    ra_s = [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
     ns = STATE_ROWS * N
     x = ca.MX.sym("x", ns)
     q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", 2 * N)
@@ -323,12 +332,13 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
 
     def period(full_gains):
         """The tracking period of the N modules with these gains: next state and the applied torque."""
+        full_gains = ca.vertcat(full_gains, *ra_s)  # the rate-aware numbers follow the ModuleGains (fixed)
         X_next, C_next, _, _, _, tau, _ = trackingN(X, C, q_rm, V_rm, noise_m, full_gains, model, plant_m, dt)
         return ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau)), tau
 
     x_next, tau = period(gains)
     terms_k = stage_cost_terms(rho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
-    step_inputs = [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par]
+    step_inputs = [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par, *ra_s]
     step = ca.Function("tuning_step", step_inputs, [x_next, terms_k])
     unrolled = step.mapaccum("tuning_unrolled", K)
 
@@ -344,11 +354,13 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", 2 * N, K),
            ca.MX.sym("plant", ModelParams.size() * N, K), ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
     consts = [ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)]
+    consts += [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
     _, terms_all = unrolled(*ins, merged(g_t, g_all), *consts)
     terms = ca.sum2(terms_all)
     J = ca.sum1(terms)
     args = [g_t, g_all, *ins, *consts]
     names = ["g", "gains", "x0", "q_r", "V_r", "noise", "plant", "w", "w_rate", "model", "dt", "loss_par"]
+    names += ["rate_aware"] if ra_on else []
 
     # Forward sensitivities fused into the same loop: the state carries S = dx/dg (ns x n),
     # propagated by the step's forward derivative along [S; I] (one pass, n directions), and
@@ -370,7 +382,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     z = ca.vertcat(x, ca.vec(S), acc)
     keep = ca.MX.sym("keep")  # 0 ends a sensitivity window (truncated sensitivities), 1 carries S on
     sens_step = ca.Function("tuning_sensitivity_step",
-                            [z, q_r, V_r, noise, plant, w, w_rate, keep, gt_step, gains, model, dt, loss_par],
+                            [z, q_r, V_r, noise, plant, w, w_rate, keep, gt_step, gains, model, dt, loss_par, *ra_s],
                             [ca.vertcat(x_next_s, keep * ca.vec(S_next), acc_next)])
     sens_unrolled = sens_step.mapaccum("tuning_sensitivity_unrolled", K)
     z0 = ca.vertcat(ins[0], ca.MX.zeros(ns * n), ca.MX.zeros(1 + n + n * n))  # x0 does not depend on the gains
@@ -378,6 +390,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     z_all = sens_unrolled(z0, *ins[1:], keep_all, g_t, g_all, *consts)
     a = z_all[ns + ns * n:, -1]
     tag = f"n{N}_k{K}_s{int(substeps)}_{loss}_p{''.join(str(i) for i in tuned)}"
+    tag += f"_ra{rate_aware.tag()}" if ra_on else ""
     cost = ca.Function(f"trajectory_cost_{tag}", args, [J, terms], names, ["J", "terms"])
     gn = ca.Function(f"trajectory_gn_{tag}", args + [keep_all], [a[0], a[1:1 + n], ca.reshape(a[1 + n:], n, n)],
                      names + ["keep"], ["J", "grad", "H"])
@@ -409,8 +422,10 @@ class CaseEvaluator:
         K = case.n_steps(spec)
         self.K = K
         substeps = sc.plant_substeps if spec.substeps is None else int(spec.substeps)
+        ra = case.gains.rate_aware_options
+        ra_key = dataclasses.replace(ra, speed_cap=False) if ra.kinematic else None  # the cap acts on the references
         cost, gn = trajectory_cost_function(case.n_modules, K, self.tuned_index, sc.resolution, sc.mapping, substeps,
-                                            spec.sign_width, spec.loss)
+                                            spec.sign_width, spec.loss, ra_key)
         self._cost = FastFunction(prepare(cost, backend))
         self._gn = FastFunction(prepare(gn, backend)) if derivatives else None
         N = case.n_modules
@@ -423,6 +438,8 @@ class CaseEvaluator:
         gs = case.gains
         data = [gs.module.to_vector(), x0, cols(case.q_r), cols(case.V_r), cols(case.noise), cols(case.plant),
                 w[None, :], w_rate[None, :], gs.model.to_vector(), case.dt, spec.loss_parameters]
+        if ra_key is not None:
+            data.append(gs.rate_aware.to_vector())
         for f in (self._cost, self._gn):
             if f is not None:
                 for i, value in enumerate(data, start=1):

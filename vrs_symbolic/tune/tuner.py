@@ -284,6 +284,10 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     t_cases = time.perf_counter() - t0
     stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
                                      omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
+    if base.rate_aware_options.schedule:
+        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
+        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
+        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
     # constraints as a casadi Function of the log gains
     theta = ca.SX.sym("log_gains", len(params))
     full = ca.SX(base.module.to_vector())

@@ -31,7 +31,7 @@ from vrs_symbolic import derive
 from vrs_symbolic.params import GainSet, RateAwareGains, RateAwareOptions
 from vrs_symbolic.symbolic._util import sat, unpack
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1, rate_aware_kinematic_law, scheduled_gains, speed_schedule
-from vrs_symbolic.symbolic.smc import adaptive_gain, lyapunov_L2, surface_rate_factor
+from vrs_symbolic.symbolic.smc import lyapunov_L2, surface_rate_factor
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
 from vrs_symbolic.verify.inputs import _positive_finite
 
@@ -63,11 +63,10 @@ def cascade_function(schedule: bool) -> ca.Function:
     w1dot_nominal = ca.dot(grad, ode(e, V_c, V_r))
     D = surface_rate_factor(e_c, z, k_s1)
     sdot = -gamma * D * sat(s, ca.vertcat(eps_v, eps_w))  # nominal ASMC, exact resolution (smc.py)
-    l2dot = ca.dot(s, sdot)  # d/dt of L2 = s^T s / 2, eq (30)
+    l2dot = ca.dot(ca.gradient(lyapunov_L2(s), s), sdot)  # d/dt of L2 = s^T s / 2, eq (30)
     c = K_th_eff * V_r[0] / K_y_eff
     iss_rhs = (-K_x * e[0] ** 2 / 2 - c * ca.sin(e[2]) ** 2 / 2 + e_c[0] ** 2 / (2 * K_x)
                + e_c[1] ** 2 / (2 * ca.fmax(c, 1e-12) * K_y_eff**2))
-    _ = lyapunov_L2(s), adaptive_gain  # L2 of eq (30) is the s^T s / 2 differentiated above
     return ca.Function("cascade", [e, V_r, s, z, g, ra, T, lam],
                        [w1dot + lam * l2dot, w1dot, l2dot, w1dot - w1dot_nominal, iss_rhs],
                        ["e", "V_r", "s", "z", "gains", "rate_aware", "T", "lam"],
