@@ -116,13 +116,25 @@ def test_anti_windup_freezes_z_only_when_saturated_and_growing():
 
 
 def test_speed_cap_bounds_the_module_reference_speed():
+    from vrs_symbolic.symbolic.pursuit import N_PREVIEW
+
     f = ppc_pid_step_function(speed_cap=True)
     g = PursuitGains()
+    straight = np.concatenate([[6.0, 5.0], np.zeros(N_PREVIEW), np.linspace(1, 20, N_PREVIEW)])
     for target in ([3.0, 0.5], [2.0, 2.0], [1.0, -3.0]):
-        accel, delta, omega, v_set, *_ = f([0, 0, 0], 4.0, target, 1e9, [0, 0], g.to_vector(), T, [6.0, 5.0])
+        accel, delta, omega, v_set, *_ = f([0, 0, 0], 4.0, target, 1e9, [0, 0], g.to_vector(), T, straight)
         d = float(delta)
         assert float(v_set) <= 6.0 / (1 + 5.0 * abs(math.tan(d))) + 1e-12
         assert float(v_set) * (1 + 5.0 * abs(math.tan(d))) <= 6.0 + 1e-9  # v_F + l |omega_F| at v_F = v_set
+    # a sharp bend (kappa = 0.5 1/m) 8 m ahead: brake so that v^2 = cap^2 + 2 a_stop d, less the P-loop lag
+    kappa = np.zeros(N_PREVIEW)
+    kappa[3] = 0.5
+    d_ahead = np.linspace(2, 32, N_PREVIEW)
+    cap = np.concatenate([[6.0, 5.0], kappa, d_ahead])
+    v_set = float(f([0, 0, 0], 4.0, [10.0, 0.0], 1e9, [0, 0], g.to_vector(), T, cap)[3])
+    c = 6.0 / (1 + 5.0 * 0.5)
+    expected = max(c, math.sqrt(c**2 + 2 * g.a_stop * d_ahead[3]) - g.a_stop / g.k_p)
+    assert v_set == pytest.approx(min(expected, g.v_max), rel=1e-12)
 
 
 # ---- schedule and certificate ------------------------------------------------------------------
@@ -284,3 +296,15 @@ def test_unrolled_objective_with_the_rate_aware_law_equals_exact_simulation():
     result = simulate(case.scenario, gains=gains, seed=case.seed)
     assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
     assert ev._cost.function.n_in() == 13  # ... with the rate-aware numbers as an input
+
+
+@pytest.mark.parametrize("v, K", [(2.0, (0.6, 3.2, 0.8)), (3.0, (0.6, 3.2, 0.8)), (1.5, (7.9, 12.5, 3.8)),
+                                  (1.9, (9.0, 26.8, 9.9))])
+def test_tuner_asmc_lag_margins_decide_stability_like_the_hand_built_map(v, K):
+    import casadi as ca
+
+    from vrs_symbolic.tune.stability import asmc_lag_margins
+
+    margins = np.array(asmc_lag_margins(ca.DM([v, 0.0]), ca.DM(list(K)), T)).ravel()
+    rho = np.max(np.abs(np.linalg.eigvals(_asmc_lag_map(v, K, T))))
+    assert bool(np.all(margins > 0)) == bool(rho < 1)

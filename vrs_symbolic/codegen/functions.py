@@ -311,9 +311,15 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
         _param_elements(ModuleGains) + _param_elements(RateAwareGains))
     ra_text = "" if not ra.kinematic else (" Rate-aware layer: " + ", ".join(
         n for n in ra.names() if getattr(ra, n)) + ".")
-    cap_port = ((Port("speed_cap", "formation-aware cap of eq (6)",
+    from vrs_symbolic.symbolic.pursuit import N_PREVIEW
+
+    cap_port = ((Port("speed_cap", "formation-aware cap of eq (6), with the path curvature previewed",
                       (_el("v_module_max", "m/s", "largest module reference speed v_F + l |omega_F|"),
-                       _el("l_max", "m", "largest slot radius l_i of the formation"))),) if options.speed_cap else ())
+                       _el("l_max", "m", "largest slot radius l_i of the formation"))
+                      + tuple(_el(f"kappa_{j + 1}", "1/m", f"path curvature at preview point {j + 1}")
+                              for j in range(N_PREVIEW))
+                      + tuple(_el(f"d_{j + 1}", "m", f"path distance to preview point {j + 1}")
+                              for j in range(N_PREVIEW))),) if options.speed_cap else ())
     kin = ExportedFunction(
         "kinematic_law",
         kinematic_law_function(),

@@ -156,8 +156,10 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         s_remaining = np.where(rng.uniform(size=n) < 0.3, np.inf, rng.uniform(0, 200, n))[:, None]
         pid_state = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)])
         inputs = [pose, v_F, target, s_remaining, pid_state, pursuit, dt]
-        if function.n_in() > len(inputs):  # the formation-aware speed cap (v_module_max, l_max)
-            inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n)]))
+        if function.n_in() > len(inputs):  # the formation-aware speed cap (v_module_max, l_max, kappa_j, d_j)
+            P = (function.size1_in(len(inputs)) - 2) // 2
+            inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n),
+                                           10 ** rng.uniform(-4, 0, (n, P)), np.sort(rng.uniform(0, 20, (n, P)), axis=1)]))
         return inputs
     if key == "lookahead":
         v_F = rng.uniform(-1, 6, size=(n, 1))

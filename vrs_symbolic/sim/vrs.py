@@ -67,7 +67,9 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     reading : reading of eq (5), "product" (default) or "reduction"
     divergence_bound_m : cross-track distance beyond which the run stops as diverged.
     speed_cap : None or (v_module_max, l_max)
-        The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max.
+        The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max,
+        with the curvature of ``pursuit.N_PREVIEW`` path points up to the braking distance
+        v_max^2 / (2 a_stop) ahead previewed.
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
@@ -85,7 +87,9 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         cap = np.asarray(speed_cap, float)
         if cap.shape != (2,) or not np.all(np.isfinite(cap)) or cap[0] <= 0 or cap[1] < 0:
             raise ValueError(f"speed_cap: expected (v_module_max > 0, l_max >= 0), got {speed_cap!r}")
-        step.set("speed_cap", cap)
+        # preview points: evenly up to the distance in which the VRS brakes from v_max at a_stop
+        horizon = pursuit_gains.v_max**2 / (2 * pursuit_gains.a_stop) + pursuit_gains.L_max / 4
+        d_ahead = horizon * np.arange(1, pursuit.N_PREVIEW + 1) / pursuit.N_PREVIEW
     step.set("dt", dt)
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
@@ -102,6 +106,10 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         target, _ = path.lookahead_point(x[:2], s_proj, L_d)
         s_rem = path.remaining(s_proj)
         s_rem = _S_REMAINING_CLOSED if not np.isfinite(s_rem) else s_rem
+        if speed_cap is not None:
+            ahead = [min(s_proj + d, path.length) if not path.closed else s_proj + d for d in d_ahead]
+            kappas = [path.curvature_ahead(a) for a in ahead]
+            step.set("speed_cap", np.concatenate([cap, kappas, np.asarray(ahead) - s_proj]))
         x_next, pid_next, accel, delta, omega, v_set = step(x, target, s_rem, pid)
         log[k] = (k * dt, x[0], x[1], x[2], x[3], omega[0], delta[0], v_set[0], accel[0], L_d, kappa, cross, s_proj)
         if not np.all(np.isfinite(x_next)) or abs(cross) > divergence_bound_m:

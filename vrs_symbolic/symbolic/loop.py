@@ -78,8 +78,8 @@ def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
     """``vrs_closed_step``: ``ppc_pid_step`` followed by the VRS ODE over one period (ZOH).
 
     Inputs ``x[4]`` (VRS state), ``target[2]``, ``s_remaining``, ``pid_state[2]``,
-    ``pursuit[n]``, ``dt`` (and ``speed_cap[2] = (v_module_max, l_max)`` with ``speed_cap``,
-    the formation-aware cap of eq (6)); outputs ``x_next``, ``pid_state_next``, ``accel``,
+    ``pursuit[n]``, ``dt`` (and ``speed_cap[2 + 2 N_PREVIEW]`` with ``speed_cap``, the
+    formation-aware cap of eq (6), see ``ppc_pid_step``); outputs ``x_next``, ``pid_state_next``, ``accel``,
     ``delta``, ``omega_F``, ``v_set``.
     """
     ppc = pursuit.ppc_pid_step_function(speed_cap)
@@ -88,7 +88,7 @@ def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
     pid, p, dt = SPEED_PID_STATE.sym(ca.MX), ca.MX.sym("pursuit", PursuitGains.size()), ca.MX.sym("dt")
     xs = VRS_STATE.unpack(x)
     inputs, names = [x, target, s_rem, pid, p, dt], ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"]
-    cap = [ca.MX.sym("speed_cap", 2)] if speed_cap else []
+    cap = [ca.MX.sym("speed_cap", 2 + 2 * pursuit.N_PREVIEW)] if speed_cap else []
     accel, delta, omega, v_set, pid_next, _ = ppc(xs.q, xs.v, target, s_rem, pid, p, dt, *cap)
     x_next = zoh(x, ca.vertcat(accel, delta), dt)
     return ca.Function(

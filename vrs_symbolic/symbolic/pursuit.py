@@ -13,6 +13,8 @@ from vrs_symbolic.params import PursuitGains
 from vrs_symbolic.symbolic._util import sym, unpack
 
 LOOKAHEAD_MODES = ("dynamic", "static")
+#: Path points ahead of the VRS whose curvature the speed cap previews (rate-aware option).
+N_PREVIEW = 16
 LOOKAHEAD_READINGS = ("product", "reduction")
 _KAPPA_SMALL = 1e-4  # below this, tanh(kappa)/kappa is replaced by its series 1 - kappa^2/3
 
@@ -71,6 +73,21 @@ def formation_speed_cap(delta_F, v_module_max, l_max):
     return v_module_max / (1 + l_max * ca.fabs(ca.tan(delta_F)))
 
 
+def preview_speed_cap(kappa_ahead, d_ahead, v_module_max, l_max, a_brake, k_p):
+    """Largest v_F^d from which the VRS can brake at ``a_brake`` to the formation cap of every previewed point.
+
+    At a path point of curvature kappa_j the VRS turns at omega_F = v_F kappa_j when it follows
+    the path, so the modules' reference speeds stay below ``v_module_max`` at v_F <= cap_j =
+    v_module_max / (1 + l_max kappa_j); a point d_j ahead is reached at that speed from
+    sqrt(cap_j^2 + 2 a_brake d_j), lowered by the lag a_brake / k_p of the P speed loop on a
+    ramp (as :func:`end_of_path_speed_cap`) but not below cap_j. The minimum over the points
+    (rate-aware option, not in the paper).
+    """
+    cap = v_module_max / (1 + l_max * ca.fabs(kappa_ahead))
+    lag = a_brake / ca.fmax(k_p, 1e-3)
+    return ca.mmin(ca.fmax(cap, ca.sqrt(cap**2 + 2 * a_brake * ca.fmax(d_ahead, 0)) - lag))
+
+
 def end_of_path_speed_cap(s_remaining, a_stop, k_p):
     """Speed set-point cap that stops the VRS at the end of an open path.
 
@@ -120,8 +137,10 @@ def ppc_pid_step_function(speed_cap: bool = False) -> ca.Function:
     the target lies at the look-ahead distance, and stays geometric when the VRS is farther
     from the path than L_d (then the target is the fallback point of ``Path.lookahead_point``).
 
-    ``speed_cap``: one more input ``speed_cap[2] = (v_module_max, l_max)`` and eq (6)'s
-    set-point also capped by :func:`formation_speed_cap` (the rate-aware option).
+    ``speed_cap``: one more input ``speed_cap[2 + 2 N_PREVIEW] = (v_module_max, l_max,
+    kappa_1..kappa_P, d_1..d_P)`` (curvatures of the path points d_j ahead) and eq (6)'s
+    set-point also capped by :func:`formation_speed_cap` and :func:`preview_speed_cap`
+    (braking at ``a_stop``): the rate-aware option.
     """
     q_F, v_F, target, s_rem = sym("q_F", 3), sym("v_F"), sym("target", 2), sym("s_remaining")
     pid_state, p, dt = sym("pid_state", 2), sym("pursuit", PursuitGains.size()), sym("dt")
@@ -137,8 +156,10 @@ def ppc_pid_step_function(speed_cap: bool = False) -> ca.Function:
     inputs, names = [q_F, v_F, target, s_rem, pid_state, p, dt], ["q_F", "v_F", "target", "s_remaining", "pid_state",
                                                                    "pursuit", "dt"]
     if speed_cap:
-        cap = sym("speed_cap", 2)
-        v_set = ca.fmin(v_set, formation_speed_cap(delta, cap[0], cap[1]))
+        cap = sym("speed_cap", 2 + 2 * N_PREVIEW)
+        kappa_ahead, d_ahead = cap[2:2 + N_PREVIEW], cap[2 + N_PREVIEW:]
+        v_set = ca.fmin(v_set, ca.fmin(formation_speed_cap(delta, cap[0], cap[1]),
+                                       preview_speed_cap(kappa_ahead, d_ahead, cap[0], cap[1], g.a_stop, g.k_p)))
         inputs, names = inputs + [cap], names + ["speed_cap"]
     e = v_set - v_F
     accel, integral_next = pid_speed_step(e, pid_state[0], pid_state[1], dt, g)

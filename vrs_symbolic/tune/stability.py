@@ -132,7 +132,26 @@ class StabilitySpec:
                 for w in omegas]
 
 
-def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Sequence[str]):
+def jury_margins_2x2(A):
+    """Jury's conditions for a 2x2 matrix (1 - tr + det, 1 + tr + det, 1 - det; all > 0 iff Schur stable)."""
+    tr, det = ca.trace(A), ca.det(A)
+    return ca.vertcat(1 - tr + det, 1 + tr + det, 1 - det)
+
+
+def asmc_lag_margins(V_r, kin, T):
+    """Jury margins of the ASMC-lag one-period map (:func:`vrs_symbolic.verify.law_linearised_function`,
+    ``inner_loop="asmc_lag"``) about straight motion, where it is block diagonal: the (e_x, v_prev)
+    block (2x2) and the (e_y, e_th, omega_prev) block (3x3)."""
+    from vrs_symbolic.params import RateAwareGains
+    from vrs_symbolic.verify.sampled_map import law_linearised_function
+
+    A = law_linearised_function(None, "asmc_lag")(V_r, kin, ca.DM(RateAwareGains().to_vector()), T)[0]
+    lon, lat = [0, 3], [1, 2, 4]
+    return ca.vertcat(jury_margins_2x2(A[lon, lon]), jury_margins(A[lat, lat]))
+
+
+def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Sequence[str], *,
+                          asmc_lag: bool = False):
     """Constraint expressions ``g(gains) >= 0`` and their labels.
 
     Parameters
@@ -142,6 +161,10 @@ def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Seq
     specs : sequence of StabilitySpec
     tuned : sequence of str
         The tuned gain names: the sliding-mode conditions enter only for the gains they involve.
+
+    asmc_lag : bool
+        Also the Jury conditions of the ASMC-lag map about straight motion (:func:`asmc_lag_margins`;
+        the rate-aware law's certificate checks both inner-loop models).
 
     Returns
     -------
@@ -164,6 +187,12 @@ def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Seq
                     exprs.append(margins[j])
                     labels.append(f"{spec.label}: sampled kinematic loop at v_r={v:.4g} m/s, omega_r={w:.3g} rad/s, "
                                   f"T={spec.dt:g} s, Jury {lab}")
+                if asmc_lag and w == 0.0:
+                    lag = asmc_lag_margins(ca.DM([v, w]), kin, spec.dt)
+                    for j in range(lag.numel()):
+                        exprs.append(lag[j])
+                        labels.append(f"{spec.label}: ASMC-lag map at v_r={v:.4g} m/s, straight, T={spec.dt:g} s, "
+                                      f"Jury {'(e_x, v_prev)' if j < 3 else '(e_y, e_th, omega_prev)'} #{j % 3 if j < 3 else j - 3}")
         if {"gamma", "eps_v"} & set(tuned):
             exprs.append(2 - g["gamma"] * spec.dt / g["eps_v"])
             labels.append(f"{spec.label}: boundary layer gamma T / eps_v < 2 (T={spec.dt:g} s)")
@@ -174,4 +203,6 @@ def stability_constraints(gains_full, specs: Sequence[StabilitySpec], tuned: Seq
             exprs.append(2 - g["k_s0"] * spec.dt)
             labels.append(f"{spec.label}: sliding surface k_s0 T < 2 (T={spec.dt:g} s)")
     expr = ca.vertcat(*exprs) if exprs else type(gains_full)(0, 1)
+    if asmc_lag:
+        source += " and vrs_symbolic.verify.law_linearised_function(inner_loop='asmc_lag')"
     return expr, labels, source

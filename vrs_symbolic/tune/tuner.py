@@ -294,10 +294,11 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     layout = ModuleGains.layout()
     for j, p in enumerate(params):
         full[layout.index(p)] = ca.exp(theta[j])
-    g_expr, g_labels, source = stability_constraints(full, stab, params)
+    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
+    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
     constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
     robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
-    g_robust, robust_labels, _ = stability_constraints(full, robust, params)
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
     start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
     lower = np.log([bounds[p][0] for p in params])
     upper = np.log([bounds[p][1] for p in params])
