@@ -308,3 +308,13 @@ def test_tuner_asmc_lag_margins_decide_stability_like_the_hand_built_map(v, K):
     margins = np.array(asmc_lag_margins(ca.DM([v, 0.0]), ca.DM(list(K)), T)).ravel()
     rho = np.max(np.abs(np.linalg.eigvals(_asmc_lag_map(v, K, T))))
     assert bool(np.all(margins > 0)) == bool(rho < 1)
+
+
+def test_verify_refuses_a_speed_cap_above_the_certified_range():
+    from vrs_symbolic.verify import verify
+    from vrs_symbolic.verify.inputs import OperatingRegion
+
+    gs = load_gains("paper-rate-aware").with_rate_aware(None, v_module_max=20.0)
+    res = verify(gs, rate_hz=10.0, region=OperatingRegion(vr_max=13.3, omega_r_max=1.4), n_samples=20_000, n_starts=1,
+                 trajectories=False)
+    assert [v["check"] for v in res.violations] == ["rate_aware_speed_cap"]

@@ -240,6 +240,17 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
         elif not c["holds_rho_max_above_floor"]:
             warnings.append(f"rate-aware law ({il} inner loop): spectral radius above rho_max = {ra.rho_max:g} at "
                             f"v_r = {region.vr_max:g} m/s")
+    if opts.speed_cap:
+        out["speed_cap"] = dict(v_module_max=ra.v_module_max, certified_vr_max=region.vr_max,
+                                within=bool(ra.v_module_max <= region.vr_max))
+        if ra.v_module_max > region.vr_max:
+            violations.append(dict(check="rate_aware_speed_cap", value=ra.v_module_max,
+                                   message=(f"the VRS speed cap lets module reference speeds reach v_module_max = "
+                                            f"{ra.v_module_max:g} m/s, above the certified range (v_r <= "
+                                            f"{region.vr_max:g} m/s)")))
+    if opts.omega_rate_limit:
+        warnings.append("rate-aware law: the omega_c rate limit needs the previous command and is not part of the "
+                        "one-period map; it is inactive at the linearisation point (a constant command)")
     if opts.schedule:
         derived = derive_schedule(g, rate_hz, rho_max=ra.rho_max, vr_max=region.vr_max,
                                   omega_r_max=region.omega_r_max, rate_aware=ra, options=opts, substeps=substeps)

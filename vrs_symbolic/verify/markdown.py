@@ -80,6 +80,10 @@ def summary_text(result: VerificationResult) -> str:
             lines.append(f"    schedule: schedule_vT = {ra['gains']['schedule_vT']:g} m (derived for rho_max "
                          f"{ds['rho_max']:g}, {ds['inner_loop']} inner loop: {ds['schedule_vT']}); scheduled W1dot max "
                          f"{ra['continuous_scheduled']['max_w1dot']:.3g} (frozen speed)")
+        if ra.get("speed_cap"):
+            sc = ra["speed_cap"]
+            lines.append(f"    speed cap: v_F + l_max |omega_F| <= {sc['v_module_max']:g} m/s "
+                         f"({'within' if sc['within'] else 'ABOVE'} the certified v_r <= {sc['certified_vr_max']:g} m/s)")
         if ra.get("trajectories"):
             tr = ra["trajectories"]
             lines.append(f"    sampled trajectories: {100 * tr['fraction_failing']:.3g} % failing, "
