@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 import inspect
 import math
+
+import numpy as np
 from pathlib import Path
 
 from vrs_symbolic.params import atomic_write_text
@@ -62,6 +64,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--figure", default=None, metavar="FILE",
                         help="write the region figure (PNG); default: next to --json, FILE.png")
     parser.add_argument("--no-figure", action="store_true", help="do not write the figure")
+    parser.add_argument("--map", action="store_true",
+                        help="draw the stability map (control rate vs reference speed, spectral radius as colour, "
+                             "the analytic boundary, simulated runs of --map-scenario) instead of the checks")
+    parser.add_argument("--out", default="stability_map.png", metavar="FILE.png",
+                        help="with --map: the PNG to write (default %(default)s)")
+    parser.add_argument("--map-scenario", default="fig9", metavar="NAME",
+                        help="with --map: scenario simulated at 5, 10, 20 and 50 Hz for the overlay "
+                             "(default %(default)s; 'none' for no runs)")
+    parser.add_argument("--derive-schedule", action="store_true",
+                        help="derive schedule_vT of the speed schedule from the one-period map for --rho-max over the "
+                             "region's speeds and |omega_r|, print it (and write it with --write-gains), then stop")
+    parser.add_argument("--rho-max", type=float, default=None, metavar="RHO",
+                        help="spectral radius bound of --derive-schedule (default: the gain set's rate_aware.rho_max)")
+    parser.add_argument("--inner-loop", default="asmc_lag", choices=["ideal", "asmc_lag"],
+                        help="inner-loop model of --derive-schedule's map (default %(default)s)")
+    parser.add_argument("--write-gains", default=None, metavar="FILE",
+                        help="with --derive-schedule: write the gain set with the derived schedule_vT to FILE")
 
 
 def _region_from(args, vr_max: float) -> OperatingRegion:
@@ -97,6 +116,10 @@ def run(args: argparse.Namespace) -> int:
     if args.substeps < 1:
         raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
     region = _region_from(args, vr_max)
+    if args.derive_schedule:
+        return _derive_schedule(args, gs, rate, region)
+    if args.map:
+        return _stability_map(args, gs, region)
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
@@ -110,3 +133,57 @@ def run(args: argparse.Namespace) -> int:
         write_region_figure(result, figure)
         print(f"  wrote {figure}")
     return 0 if result.ok else 1
+
+
+def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:
+    """``vrs verify --derive-schedule``: print (and write) the derived schedule; 1 when rho_max is out of reach."""
+    import dataclasses
+
+    from vrs_symbolic.params import save_gains
+    from vrs_symbolic.verify.schedule import derive_schedule
+
+    rho = gs.rate_aware.rho_max if args.rho_max is None else args.rho_max
+    if not (math.isfinite(rho) and 0 < rho < 1):
+        raise ValueError(f"--rho-max: expected a number in (0, 1), got {args.rho_max!r}")
+    d = derive_schedule(gs.module, rate, rho_max=rho, vr_max=region.vr_max, omega_r_max=region.omega_r_max,
+                        rate_aware=gs.rate_aware, options=gs.rate_aware_options, inner_loop=args.inner_loop,
+                        substeps=args.substeps)
+    print(f"vrs verify --derive-schedule: K_y {gs.module.K_y:g}, K_th {gs.module.K_th:g}, rate {rate:g} Hz, rho_max {rho:g}, "
+          f"v_r up to {region.vr_max:g} m/s, |omega_r| <= {region.omega_r_max:g} rad/s, {args.inner_loop} inner loop")
+    print(f"  method: {d['method']}")
+    print(f"  closed form (straight, ideal tracking): schedule_vT = {d['closed_form_ideal_straight']}")
+    if d["schedule_vT"] is None:
+        print(f"  no schedule_vT reaches rho_max {rho:g} (smallest worst-case spectral radius {d['rho_at_schedule']:.6g})")
+        return 1
+    print(f"  schedule_vT = {d['schedule_vT']:g} m (full gains below v_r = {d['schedule_speed_mps']:.4g} m/s); worst "
+          f"spectral radius there {d['rho_at_schedule']:.6g}")
+    if args.write_gains:
+        ra = gs.rate_aware.replace(rho_max=rho, schedule_vT=d["schedule_vT"])
+        prov = dict(gs.provenance)
+        prov["schedule"] = (f"schedule_vT derived by vrs verify --derive-schedule --rate {rate:g} --vr-max {region.vr_max:g} "
+                            f"--omega-max {region.omega_r_max:g} --rho-max {rho:g} --inner-loop {args.inner_loop}")
+        save_gains(dataclasses.replace(gs, rate_aware=ra, provenance=prov), args.write_gains)
+        print(f"  wrote {args.write_gains}")
+    return 0
+
+
+def _stability_map(args, gs, region: OperatingRegion) -> int:
+    """``vrs verify --map``: write the stability map; 0 when written."""
+    from vrs_symbolic.verify.figure import write_stability_map
+    from vrs_symbolic.verify.stability_map import simulated_runs, stability_map
+
+    data = stability_map(gs, vr_max=max(region.vr_max, 15.0), omega_r_max=region.omega_r_max)
+    runs = None if args.map_scenario in ("none", "") else simulated_runs(args.map_scenario, gs)
+    write_stability_map(data, args.out, runs)
+    for name, by_loop in data["laws"].items():
+        for il, rho in by_loop.items():
+            i10 = int(np.argmin(np.abs(data["rates_hz"] - 10.0)))
+            unstable = data["vr_mps"][rho[i10] >= 1]
+            first = f"from v_r = {unstable.min():.3g} m/s" if unstable.size else "nowhere"
+            print(f"  {name} law, {il} inner loop: at {data['rates_hz'][i10]:.3g} Hz unstable {first} "
+                  f"(grid of {data['vr_mps'].size} speeds to {data['vr_mps'][-1]:g} m/s)")
+    for run in runs or []:
+        print(f"  {args.map_scenario}, {run['law']} law, at {run['rate_hz']:g} Hz: largest module v_r {run['vr_max_mps']:.3g} m/s, "
+              f"{'diverged' if run['diverged'] else 'not diverged'}")
+    print(f"  wrote {args.out}")
+    return 0

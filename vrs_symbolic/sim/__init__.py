@@ -22,7 +22,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "drive_inputs", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -195,8 +195,13 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         v0 = 0.0
     else:
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
+    speed_cap = None
+    if gs.rate_aware_options.speed_cap and fm is not None:
+        # eq (6) capped so that v_F + l_i |omega_F| <= v_module_max for the outermost slot
+        speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s)
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
+                       speed_cap=speed_cap)
     seed = sc.seed if seed is None else int(seed)
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
@@ -211,6 +216,13 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     force_noise = (rng.uniform(-sc.link_force_noise_n, sc.link_force_noise_n, size=(K, N, 2))
                    if sc.link_force_noise_n > 0 else None)
     return DriveInputs(vrs, X0, noise, resistance, seed, force_noise)
+
+
+def law_options(sc: Scenario, gs: GainSet):
+    """The scenario's law options with the gain set's rate-aware switches (all off: the scenario's own)."""
+    if not gs.rate_aware_options.kinematic:
+        return sc.law_options
+    return sc.law_options.with_rate_aware(gs.rate_aware_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -323,13 +335,13 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm),
-            dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise,
+            dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, backend=backend, module_step=module_step)
     elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
-            substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise, resistance_scale=drive.resistance,
+            substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

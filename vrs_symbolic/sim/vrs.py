@@ -50,7 +50,7 @@ class VrsTrajectory:
 
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
-                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None) -> VrsTrajectory:
+                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -69,6 +69,10 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     stop_at_s : optional arc length (unwrapped on closed paths) at which the run stops with
         ``reached_end`` set: ``path.length`` ends a closed path after one lap. Default: no
         such stop (an open path still ends at its end).
+    speed_cap : None or (v_module_max, l_max)
+        The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max,
+        with the curvature of ``pursuit.N_PREVIEW`` path points up to the braking distance
+        v_max^2 / (2 a_stop) ahead previewed.
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
@@ -80,10 +84,17 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
     look = FastFunction(_lookahead(lookahead, reading))
-    step = FastFunction(vrs_step_function(int(substeps)))  # the VRS period of the closed loop
+    step = FastFunction(vrs_step_function(int(substeps), speed_cap is not None))  # the VRS period of the closed loop
     p_vec = pursuit_gains.to_vector()
     look.set("pursuit", p_vec)
     step.set("pursuit", p_vec)
+    if speed_cap is not None:
+        cap = np.asarray(speed_cap, float)
+        if cap.shape != (2,) or not np.all(np.isfinite(cap)) or cap[0] <= 0 or cap[1] < 0:
+            raise ValueError(f"speed_cap: expected (v_module_max > 0, l_max >= 0), got {speed_cap!r}")
+        # preview points: evenly up to the distance in which the VRS brakes from v_max at a_stop
+        horizon = pursuit_gains.v_max**2 / (2 * pursuit_gains.a_stop) + pursuit_gains.L_max / 4
+        d_ahead = horizon * np.arange(1, pursuit.N_PREVIEW + 1) / pursuit.N_PREVIEW
     step.set("dt", dt)
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
@@ -100,6 +111,10 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         target, _ = path.lookahead_point(x[:2], s_proj, L_d)
         s_rem = path.remaining(s_proj)
         s_rem = _S_REMAINING_CLOSED if not np.isfinite(s_rem) else s_rem
+        if speed_cap is not None:
+            ahead = [min(s_proj + d, path.length) if not path.closed else s_proj + d for d in d_ahead]
+            kappas = [path.curvature_ahead(a) for a in ahead]
+            step.set("speed_cap", np.concatenate([cap, kappas, np.asarray(ahead) - s_proj]))
         x_next, pid_next, accel, delta, omega, v_set = step(x, target, s_rem, pid)
         log[k] = (k * dt, x[0], x[1], x[2], x[3], omega[0], delta[0], v_set[0], accel[0], L_d, kappa, cross, s_proj)
         if not np.all(np.isfinite(x_next)) or abs(cross) > divergence_bound_m:

@@ -302,16 +302,21 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     t_cases = time.perf_counter() - t0
     stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
                                      omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
+    if base.rate_aware_options.schedule:
+        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
+        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
+        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
     # constraints as a casadi Function of the log gains
     theta = ca.SX.sym("log_gains", len(params))
     full = ca.SX(base.module.to_vector())
     layout = ModuleGains.layout()
     for j, p in enumerate(params):
         full[layout.index(p)] = ca.exp(theta[j])
-    g_expr, g_labels, source = stability_constraints(full, stab, params)
+    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
+    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
     constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
     robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
-    g_robust, robust_labels, _ = stability_constraints(full, robust, params)
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
     start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
     lower = np.log([bounds[p][0] for p in params])
     upper = np.log([bounds[p][1] for p in params])
