@@ -28,7 +28,7 @@ def save_figure(fig, path) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
     os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110, bbox_inches="tight")
+        fig.savefig(tmp, dpi=110)  # constrained layout sets the margins: no second, "tight" draw
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):

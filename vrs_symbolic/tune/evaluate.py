@@ -145,6 +145,15 @@ def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str,
     return compute_metrics(simulate_case(case, gains, seed=seed))
 
 
+def _evaluate_once(case: EvaluationCase, gains: GainSet, runs: dict | None) -> dict[str, Any]:
+    if runs is None:
+        return evaluate_case(case, gains)
+    key = (case.label, gains.digest())
+    if key not in runs:
+        runs[key] = evaluate_case(case, gains)
+    return runs[key]
+
+
 def _f(x):
     if x is None:
         return None
@@ -201,7 +210,7 @@ class VerifySummary:
 
 
 def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, heldout: Iterable,
-                       *, metric: str = METRIC) -> list[CaseComparison]:
+                       *, metric: str = METRIC, runs: dict | None = None) -> list[CaseComparison]:
     """Paper gains against tuned gains, exact simulation, on training and held-out cases.
 
     Parameters
@@ -213,6 +222,10 @@ def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, held
         Cases the tuner never saw (role "held-out").
     metric : str
         The metrics key compared (default mean module position error after 5 s).
+    runs : dict, optional
+        Metrics of exact runs already made, by (case label, gains digest); filled as this
+        runs. Runs are deterministic, so a report that compares several tuned sets with the
+        same paper gains simulates each paper case once.
 
     Returns
     -------
@@ -225,7 +238,7 @@ def tuning_report_rows(paper_gains, tuned_gains, train_scenarios: Iterable, held
     for role, cases in (("train", train_scenarios), ("held-out", heldout)):
         for name in cases:
             case = resolve_case(name)
-            mp, mt = evaluate_case(case, pg), evaluate_case(case, tg)
+            mp, mt = (_evaluate_once(case, g, runs) for g in (pg, tg))
             p, t = _f(mp[metric]), _f(mt[metric])
             no_worse = (not mt["diverged"]) and (mp["diverged"] or (t is not None and p is not None and t <= p + 1e-12))
             rows.append(CaseComparison(case=case.label, role=role, description=case.description, metric=metric,
@@ -349,6 +362,7 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
     if not files:
         return "_No tuned gain set in `gains/` yet (run `vrs tune`)._"
     paper = load_gains("paper")
+    runs: dict = {}  # exact runs by (case, gains digest): the paper cases are shared by every tuned set
     out = ["Gains tuned by `vrs tune` (optimisation over the unrolled closed loop, stability at the control rate as a "
            "constraint). Every number below is re-simulated now with the exact laws and each scenario's own rates; "
            "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner.", ""]
@@ -373,7 +387,7 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
         out.append(f"- command: `{prov.get('command', '?')}`")
         out.append("")
         try:
-            out.append(format_rows_markdown(tuning_report_rows(paper, tg, train, heldout)))
+            out.append(format_rows_markdown(tuning_report_rows(paper, tg, train, heldout, runs=runs)))
         except Exception as exc:  # a report must not die on one stale gain file
             out.append(f"_could not re-simulate: {exc}_")
         out.append("")
