@@ -9,7 +9,7 @@ import pytest
 import vrs_symbolic.cli as cli
 from vrs_symbolic.cli.defaults import OPTIONS, LibraryArgument, argument_flags, defaults_for, library_default
 
-NOT_COMMANDS = {"defaults", "__main__"}  # modules of the cli package that are not a command
+NOT_COMMANDS = {"defaults", "outputs", "__main__"}  # modules of the cli package that are not a command
 COMMAND_MODULES = sorted(m.name for m in pkgutil.iter_modules(cli.__path__) if m.name not in NOT_COMMANDS)
 
 

@@ -14,16 +14,23 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from dataclasses import dataclass
 from pathlib import Path as FsPath
 
 import numpy as np
 
-from vrs_symbolic._expr import number
+from vrs_symbolic._expr import number, shown
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
 
 FORMATIONS_DIR = shipped_folder("formation")
+#: a slot name: it becomes a column prefix of trajectory.csv (``NAME_x``), so no separators
+SLOT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
+#: slot names that would repeat the VRS columns of trajectory.csv (vrs_x, vrs_y, ...)
+RESERVED_SLOT_NAMES = frozenset({"vrs"})
+_TOP_KEYS = ("description", "name", "slot")
+_SLOT_KEYS = ("l", "name", "theta")
 
 
 @dataclass(frozen=True)
@@ -54,6 +61,13 @@ class Formation:
             raise ParamError(
                 f"formation {self.name!r}: names, l and theta must have the same length, got {n}, {len(self.l)}, {len(self.theta)}"
             )
+        for slot_name in self.names:
+            if not isinstance(slot_name, str) or not SLOT_NAME.fullmatch(slot_name):
+                raise ParamError(f"formation {self.name!r}: slot name {shown(slot_name)} is not allowed; expected a letter "
+                                 "then up to 39 letters, digits, '_' or '-' (it names columns of trajectory.csv)")
+            if slot_name.lower() in RESERVED_SLOT_NAMES:
+                raise ParamError(f"formation {self.name!r}: slot name {slot_name!r} is reserved (the VRS columns of "
+                                 f"trajectory.csv); reserved: {sorted(RESERVED_SLOT_NAMES)}")
         if len(set(self.names)) != n:
             dup = sorted({x for x in self.names if self.names.count(x) > 1})
             raise ParamError(f"formation {self.name!r}: duplicate slot name(s) {dup}")
@@ -92,19 +106,29 @@ class Formation:
 
     @classmethod
     def from_dict(cls, data: dict, *, source: str = "<dict>") -> "Formation":
+        if not isinstance(data, dict):
+            raise ParamError(f"{source}: expected a TOML table, got {type(data).__name__}")
+        unknown_top = sorted(set(data) - set(_TOP_KEYS))
+        if unknown_top:
+            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: {list(_TOP_KEYS)}")
         slots = data.get("slot")
         if not isinstance(slots, list) or not slots:
-            raise ParamError(f"{source}: expected at least one [[slot]] table, got {slots!r}")
+            raise ParamError(f"{source}: expected at least one [[slot]] table, got {shown(slots)}")
         names, ls, ths = [], [], []
         for i, slot in enumerate(slots):
             where = f"{source} slot {i + 1}"
+            if not isinstance(slot, dict):
+                raise ParamError(f"{where}: expected a [[slot]] table, got {shown(slot)}")
             unknown = sorted(set(slot) - {"name", "l", "theta"})
             if unknown:
-                raise ParamError(f"{where}: unknown key(s) {unknown}; known: ['l', 'name', 'theta']")
+                raise ParamError(f"{where}: unknown key(s) {unknown}; known: {list(_SLOT_KEYS)}")
             for key in ("l", "theta"):
                 if key not in slot:
                     raise ParamError(f"{where}: missing key {key!r}")
-            names.append(str(slot.get("name", f"m{i + 1}")))
+            slot_name = slot.get("name", f"m{i + 1}")
+            if not isinstance(slot_name, str):
+                raise ParamError(f"{where} name: expected a string, got {shown(slot_name)}")
+            names.append(slot_name)
             ls.append(number(slot["l"], where=f"{where} l"))
             ths.append(number(slot["theta"], where=f"{where} theta"))
         return cls(tuple(names), tuple(ls), tuple(ths), name=str(data.get("name", FsPath(source).stem)),

@@ -55,6 +55,7 @@ def compute_metrics(result) -> dict:
         "steering_total_variation_rad": _f(np.sum(np.abs(np.diff(delta)))),
         "vrs_mean_speed_m_s": _f(np.mean(vrs["v"][:n])),
         "vrs_reached_end": bool(vrs.reached_end),
+        "vrs_lost_path": bool(getattr(vrs, "lost_path", False)),
         "diverged": bool(result.diverged),
         "wall_time_s": float(result.wall_time_s),
     }
@@ -81,7 +82,7 @@ def compute_metrics(result) -> dict:
         "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
                      "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping,
                      "controller": getattr(sc, "controller", "vrs_asmc")},
-        "seed": sc.seed,
+        "seed": int(result.seed) if getattr(result, "seed", None) is not None else sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "stick_slip_amplitude": sc.stick_slip_amplitude,
         "control_rate_hz": sc.control_rate_hz,

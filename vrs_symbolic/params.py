@@ -14,10 +14,12 @@ them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does no
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import os
+import stat
 import sys
 import tempfile
 from dataclasses import dataclass, field, fields
@@ -44,6 +46,7 @@ __all__ = [
     "save_gains",
     "resolve_gains_path",
     "atomic_write_text",
+    "atomic_output",
     "REPO_ROOT",
 ]
 
@@ -65,19 +68,81 @@ def display_path(path: str | os.PathLike) -> str:
         return str(path)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
+def _umask() -> int:
+    """The process umask (read without changing it where /proc allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # pragma: no cover - no /proc: the classic read-and-restore
+    os.umask(mask)
+    return mask  # pragma: no cover
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. EPERM: it exists
+        return True
+    return True
+
+
+def _remove_stale_temporaries(folder: FsPath, name: str) -> None:
+    """Delete temp files of earlier writes of ``name`` whose writer process is gone (SIGKILL)."""
+    prefix = f".{name}."
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        if not (entry.name.startswith(prefix) and entry.name.endswith(".tmp")):
+            continue
+        pid_text = entry.name[len(prefix):].split(".", 1)[0]
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and not _pid_alive(int(pid_text)):
+            try:
+                os.unlink(entry.path)
+            except OSError:
+                pass
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike):
+    """Context manager for an atomic write of ``path``: yields a temporary file name in the same
+    folder to write to, which then replaces ``path``.
+
+    The file gets the mode of the file it replaces, or for a new file ``0o666`` less the umask
+    (as ``open`` would give); the temporary is removed on any error or interruption, and
+    temporaries left by a killed earlier writer (``.NAME.PID.XXXX.tmp`` of a dead PID) are
+    removed too.
+    """
     path = FsPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _remove_stale_temporaries(path.parent, path.name)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        mode = 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.close(fd)
+        os.chmod(tmp, mode)
+        yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` to ``path`` atomically (see :func:`atomic_output`: temp file, then rename)."""
+    with atomic_output(path) as tmp:
+        with os.fdopen(os.open(tmp, os.O_WRONLY | os.O_TRUNC), "w", encoding="utf-8") as fh:
+            fh.write(text)
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@ Each sub-command has its own module (``vrs_symbolic/cli/<command>.py``) providin
 ``add_arguments(parser)`` and ``run(args) -> int``; the library modules it calls know nothing of
 the command line. Defaults shared with the library are read from it (:mod:`.defaults`). This
 file only dispatches. Exit codes: 0 success, 1 a failed check (for example ``verify`` finds a
-violation), 2 bad usage or bad input, with a one-line reason on stderr.
+violation), 2 bad usage or bad input, with a one-line reason on stderr; 130 Ctrl-C, 143
+SIGTERM (handled alike); 3 an internal error (see :func:`main`).
 """
 
 from __future__ import annotations
@@ -89,16 +90,60 @@ def _reason(exc: BaseException, command: str, argv: list[str]) -> str:
     return f"{flag}:{rest}" if flag and _given(flag, argv) else reason
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (like Ctrl-C) so that clean-up code runs."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated
+
+
+#: what is caught as bad input or an unusable environment (exit 2); anything else is a bug
+INPUT_ERRORS = (ValueError, TypeError, OSError, OverflowError, MemoryError, RecursionError)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run ``vrs``; returns the exit code (usage errors raise SystemExit(2) from argparse)."""
+    """Run ``vrs``; returns the exit code (usage errors raise SystemExit(2) from argparse).
+
+    0 success; 1 a failed check; 2 bad usage, bad input or an output that cannot be written
+    (a one-line reason on stderr); 130 on Ctrl-C and 143 on SIGTERM (both clean up the same
+    way); 3 an internal error (one line; ``VRS_TRACEBACK=1`` shows the traceback).
+    """
+    import os
+    import signal
+    import threading
+
     parser = build_parser(argv)
     args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else argv
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
     try:
         return int(args._run(args) or 0)
+    except Terminated:
+        print(f"vrs {args.command}: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
         print(f"vrs {args.command}: interrupted", file=sys.stderr)
         return 130
-    except (ValueError, TypeError, FileNotFoundError) as exc:
-        reason = _reason(exc, args.command, sys.argv[1:] if argv is None else argv)
-        print(f"vrs {args.command}: error: {reason}", file=sys.stderr)
+    except INPUT_ERRORS as exc:
+        reason = _reason(exc, args.command, words) or type(exc).__name__
+        if isinstance(exc, MemoryError):
+            reason = f"out of memory ({reason}); a bound on the input size is missing"
+        print(f"vrs {args.command}: error: {_cut(reason)}", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug: one line, not a traceback that reads like bad input
+        if os.environ.get("VRS_TRACEBACK"):
+            raise
+        print(f"vrs {args.command}: internal error: {type(exc).__name__}: {_cut(' '.join(str(exc).split()))} "
+              "(set VRS_TRACEBACK=1 for the traceback)", file=sys.stderr)
+        return 3
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _cut(text: str, limit: int = 500) -> str:
+    """One line of at most about ``limit`` characters (a reason never floods the terminal)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"

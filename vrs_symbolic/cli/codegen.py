@@ -8,9 +8,9 @@ Exit status: 0 success, 1 the check failed, 2 bad input (one-line reason on stde
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.params import GainSet, ParamError, atomic_write_text, load_gains
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import RESOLUTIONS
@@ -69,9 +69,7 @@ def run(args: argparse.Namespace) -> int:
     # checked before writing anything: --samples is only used by the check that follows
     if args.samples < 1:
         raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out: {out} exists and is not a folder")
+    out = output_folder(args.out)
     options = ExportOptions(resolution=args.resolution, mapping=args.mapping, lookahead=args.lookahead,
                             reading=args.reading)
     config = BundleConfig(precision=args.precision, prefix=args.prefix, options=options, gains=_gain_set(args.gains))

@@ -11,9 +11,10 @@ onto its arguments and prints :func:`~vrs_symbolic.tune.landscape.landscape_mark
 from __future__ import annotations
 
 import argparse
-import os
+import math
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.tune.landscape import gain_landscape, landscape_markdown
 
@@ -54,8 +55,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs landscape``; prints the summary table."""
-    if args.out is not None and not str(args.out).endswith(".json"):
-        raise ValueError(f"--out: expected a .json file name, got {args.out!r}")
+    if args.out is not None:
+        output_file(args.out, "--out", suffix=".json")
+    if args.target is not None and not math.isfinite(args.target):
+        raise ValueError(f"--target: expected a finite number, got {args.target!r}")
     res = gain_landscape(args.scenario, args.params, gains=args.gains, points=args.points, span=args.span,
                          bounds=args.bounds, refine_evals=args.refine_evals, refine_starts=args.refine_starts,
                          scan_points=args.scan_points, scan_step=args.scan_step, metric=args.metric,
@@ -63,7 +66,6 @@ def run(args: argparse.Namespace) -> int:
     if args.target is not None:
         res.settings["target"] = float(args.target)
     if args.out:
-        os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
         atomic_write_text(args.out, res.to_json())
     print(landscape_markdown(res, target=args.target, source=args.out))
     return 0

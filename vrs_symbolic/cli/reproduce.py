@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.report import reproduce, selected_scenarios
 
 __all__ = ["add_arguments", "run"]
@@ -24,8 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs reproduce``: every (or each named) scenario, then the report."""
     names = selected_scenarios(args.scenario)  # an unknown name fails here, before any output
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = output_folder(args.out)
     print(f"vrs reproduce: {len(names)} scenarios -> {out}")
     path = reproduce(out, names, plots=not args.no_plots, log=print)
     print(f"vrs reproduce: wrote {path}")

@@ -6,6 +6,7 @@ import argparse
 import math
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.runner import write_outputs
 from vrs_symbolic.sim import simulate
 
@@ -46,10 +47,14 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"--{name}: expected a positive number, got {value!r}")
+    if args.path is None:
+        if args.scale != defaults_for("simulate")["--scale"] or args.closed:
+            raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
+    out = output_folder(args.out)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration)
-    metrics = write_outputs(result, args.out, plots=not args.no_plots)
+    metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
     print(f"{metrics['scenario']}: {summary} -> {args.out}")

@@ -19,6 +19,7 @@ import shlex
 import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
@@ -149,8 +150,7 @@ def run(args: argparse.Namespace) -> int:
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
-    if not str(out).endswith(".toml"):
-        raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+    output_file(out, "--out", suffix=".toml")
     stop = StopRequest()
     err = sys.stderr
     print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {args.method} ...", file=err)

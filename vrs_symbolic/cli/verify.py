@@ -13,6 +13,7 @@ import inspect
 import math
 from pathlib import Path
 
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.symbolic.smc import MAPPINGS
 from vrs_symbolic.verify.checks import verify
@@ -97,6 +98,10 @@ def run(args: argparse.Namespace) -> int:
     if args.substeps < 1:
         raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
     region = _region_from(args, vr_max)
+    if args.json:
+        output_file(args.json, "--json")
+    if args.figure and not args.no_figure:
+        output_file(args.figure, "--figure")
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())

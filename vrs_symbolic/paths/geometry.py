@@ -782,6 +782,15 @@ class Path:
         ey = wy - u * dy
         d2 = ex * ex + ey * ey
         k = int(d2.argmin())
+        if lo is not None:
+            # A tie (within rounding) with a point of a later leg goes to that leg: where two
+            # legs of the path coincide (a zero-radius hairpin, out and back on one line) the
+            # first leg would otherwise hold the projection, and the VRS circle at the tip.
+            d_tie = math.sqrt(float(d2[k])) * (1 + 1e-9) + 1e-9 * self._ds
+            k_far = int(np.flatnonzero(d2 <= d_tie * d_tie)[-1])
+            s_of = lambda i: self._s0_list[j_lo + i] + float(u[i]) * float(self._dS[j_lo + i])  # noqa: E731
+            if k_far != k and s_of(k_far) - s_of(k) > 2 * self._ds:
+                k = k_far
         j = j_lo + k
         s_proj = self._s0_list[j] + float(u[k]) * float(self._dS[j]) + off
         if lo is None and self._closed and s_proj >= self._length:

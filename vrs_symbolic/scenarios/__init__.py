@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Mapping
 
-from vrs_symbolic._expr import number, vector
+from vrs_symbolic._expr import integer, number, shown, vector
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
 
@@ -28,6 +28,21 @@ _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rat
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
+_VRS_KEYS = {"initial_pose", "initial_speed", "lookahead", "reading"}
+_MODULES_KEYS = {"initial_poses"}
+_NOISE_KEYS = {"speed_uniform_mps", "seed"}
+_GROUND_KEYS = {"stick_slip_amplitude", "stick_slip_hold_s"}
+
+
+def _table(data: Mapping[str, Any], key: str, known: set[str], where: str) -> dict:
+    """The sub-table ``data[key]`` (empty when absent); not a table or unknown keys: a ParamError."""
+    table = data.get(key, {})
+    if not isinstance(table, Mapping):
+        raise ParamError(f"{where}: [{key}] must be a table, got {shown(table)}")
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ParamError(f"{where}: unknown [{key}] key(s) {unknown}; known: {sorted(known)}")
+    return dict(table)
 
 
 @dataclass(frozen=True)
@@ -100,8 +115,10 @@ class Scenario:
         for attr in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             v = getattr(self, attr)
             need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{attr} must be a positive number, got {v!r}")
-        need(int(self.vrs_substeps) == self.vrs_substeps and self.vrs_substeps >= 1,
+        need(isinstance(self.vrs_substeps, int) and not isinstance(self.vrs_substeps, bool) and self.vrs_substeps >= 1,
              f"vrs_substeps must be a positive integer, got {self.vrs_substeps!r}")
+        need(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
+             f"noise.seed must be an integer >= 0, got {self.seed!r}")
         ratio = self.plant_rate_hz / self.control_rate_hz
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
@@ -152,38 +169,41 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "Scenario":
+        if not isinstance(data, Mapping):
+            raise ParamError(f"scenario ({source}): expected a TOML table, got {type(data).__name__}")
         unknown = sorted(set(data) - _TOP_KEYS)
-        name = str(data.get("name", FsPath(source).stem))
+        name = data.get("name", FsPath(source).stem)
+        if not isinstance(name, str):
+            raise ParamError(f"scenario ({source}) name: expected a string, got {shown(name)}")
         if unknown:
             raise ParamError(f"scenario {name!r} ({source}): unknown key(s) {unknown}; known: {sorted(_TOP_KEYS)}")
         if "path" not in data:
             raise ParamError(f"scenario {name!r} ({source}): missing [path] table")
-        vrs = dict(data.get("vrs", {}))
-        unknown_vrs = sorted(set(vrs) - {"initial_pose", "initial_speed", "lookahead", "reading"})
-        if unknown_vrs:
-            raise ParamError(f"scenario {name!r}: unknown [vrs] key(s) {unknown_vrs}")
-        modules = dict(data.get("modules", {}))
+        where = f"scenario {name!r} ({source})"
+        vrs = _table(data, "vrs", _VRS_KEYS, where)
+        modules = _table(data, "modules", _MODULES_KEYS, where)
         poses = None
         if "initial_poses" in modules:
-            poses = tuple(tuple(vector(p, 3, where=f"scenario {name!r} modules.initial_poses[{i}]"))
+            if not isinstance(modules["initial_poses"], list):
+                raise ParamError(f"{where} modules.initial_poses: expected a list of [x, y, th], got "
+                                 f"{shown(modules['initial_poses'])}")
+            poses = tuple(tuple(vector(p, 3, where=f"{where} modules.initial_poses[{i}]"))
                           for i, p in enumerate(modules["initial_poses"]))
-        noise = dict(data.get("noise", {}))
-        ground = dict(data.get("ground", {}))
-        unknown_ground = sorted(set(ground) - {"stick_slip_amplitude", "stick_slip_hold_s"})
-        if unknown_ground:
-            raise ParamError(f"scenario {name!r}: unknown [ground] key(s) {unknown_ground}")
+        noise = _table(data, "noise", _NOISE_KEYS, where)
+        ground = _table(data, "ground", _GROUND_KEYS, where)
         claims = []
+        if not isinstance(data.get("claims", []), list):
+            raise ParamError(f"{where}: claims must be an array of tables [[claims]], got {shown(data['claims'])}")
         for i, c in enumerate(data.get("claims", [])):
+            if not isinstance(c, Mapping):
+                raise ParamError(f"{where}: claims[{i}] must be a table, got {shown(c)}")
             unknown_claim = sorted(set(c) - {f.name for f in dataclasses.fields(Claim)})
             if unknown_claim:
                 raise ParamError(f"scenario {name!r}: unknown key(s) {unknown_claim} in claims[{i}]; "
                                  f"known: {sorted(f.name for f in dataclasses.fields(Claim))}")
             claims.append(Claim(**c))
         claims = tuple(claims)
-        baseline = dict(data.get("baseline", {}))
-        unknown_baseline = sorted(set(baseline) - _BASELINE_KEYS)
-        if unknown_baseline:
-            raise ParamError(f"scenario {name!r}: unknown [baseline] key(s) {unknown_baseline}; known: {sorted(_BASELINE_KEYS)}")
+        baseline = _table(data, "baseline", _BASELINE_KEYS, where)
         if baseline:
             controller = CONTROLLERS.get(data.get("controller", "vrs_asmc"))
             if controller is None or not controller.takes_pid_gains:
@@ -199,22 +219,30 @@ class Scenario:
         kwargs.update(kwargs_baseline)
         for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             if k in data:
-                kwargs[k] = number(data[k], where=f"scenario {name!r} {k}")
+                kwargs[k] = number(data[k], where=f"{where} {k}")
         if "vrs_substeps" in data:
-            kwargs["vrs_substeps"] = int(data["vrs_substeps"])
+            kwargs["vrs_substeps"] = integer(data["vrs_substeps"], where=f"{where} vrs_substeps", minimum=1)
+        for k in ("title", "paper", "description", "gains", "formation", "omega_r", "resolution", "mapping", "controller"):
+            if k in kwargs and not isinstance(kwargs[k], str):
+                raise ParamError(f"{where} {k}: expected a string, got {shown(kwargs[k])}")
+        if not isinstance(data["path"], Mapping):
+            raise ParamError(f"{where}: [path] must be a table, got {shown(data['path'])}")
+        overrides = data.get("overrides", {})
+        if not isinstance(overrides, Mapping) or not all(isinstance(v, Mapping) for v in overrides.values()):
+            raise ParamError(f"{where}: [overrides] must hold tables such as [overrides.pursuit], got {shown(overrides)}")
         path_spec = dict(data["path"])
         path_spec.setdefault("_base_dir", str(FsPath(source).parent))
         return cls(
             name=name, path=path_spec,
-            initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"scenario {name!r} vrs.initial_pose")),
-            initial_speed=number(vrs.get("initial_speed", 0.0), where=f"scenario {name!r} vrs.initial_speed"),
+            initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
+            initial_speed=number(vrs.get("initial_speed", 0.0), where=f"{where} vrs.initial_speed"),
             lookahead=vrs.get("lookahead", "dynamic"), reading=vrs.get("reading", "product"),
             module_initial_poses=poses,
-            speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"scenario {name!r} noise.speed_uniform_mps"),
-            seed=int(noise.get("seed", 0)),
-            stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"scenario {name!r} ground.stick_slip_amplitude"),
-            stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"scenario {name!r} ground.stick_slip_hold_s"),
-            overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
+            speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"{where} noise.speed_uniform_mps"),
+            seed=integer(noise.get("seed", 0), where=f"{where} noise.seed", minimum=0),
+            stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
+            stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
+            overrides={k: dict(v) for k, v in overrides.items()},
             claims=claims, source=source, **kwargs,
         )
 

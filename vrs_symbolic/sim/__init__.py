@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from vrs_symbolic.formation import Formation, load_formation
-from vrs_symbolic.params import GainSet, load_gains
+from vrs_symbolic.params import GainSet, ParamError, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
@@ -35,10 +35,13 @@ class SimResult:
     modules: ModuleTrajectory | None = None
     wall_time_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    seed: int | None = None  # the noise seed the run used (the scenario's, or the one given)
 
     @property
     def diverged(self) -> bool:
-        return bool(self.vrs.diverged or (self.modules is not None and self.modules.diverged))
+        """The run diverged: the VRS lost its path (:func:`vrs_symbolic.sim.vrs.lost_path`) or
+        blew up, or a module left the divergence bound."""
+        return bool(self.vrs.diverged or self.vrs.lost_path or (self.modules is not None and self.modules.diverged))
 
     @property
     def t(self) -> np.ndarray:
@@ -98,6 +101,15 @@ class DriveInputs:
         return np.column_stack([self.vrs["v"], self.vrs["omega"]])
 
 
+def check_seed(value, name: str = "seed") -> int:
+    """``value`` as a seed of numpy's generator (an integer >= 0), else a ParamError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r} ({type(value).__name__})")
+    if value < 0:
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
+
+
 def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | None:
     """Piecewise-constant random ground resistance factors in [1, 1 + amplitude], per module."""
     if sc.stick_slip_amplitude <= 0:
@@ -121,7 +133,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
-    seed = sc.seed if seed is None else int(seed)
+    seed = sc.seed if seed is None else check_seed(seed, "seed")
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
     X0 = initial_module_states(sc, fm, q_F0, use_listed=not (custom_path or custom_formation))
@@ -158,7 +170,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         sc = sc.replace(duration_s=float(duration_s))
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed)
-    result = SimResult(sc, gs, path_obj, drive.vrs, fm)
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed)
     if fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,

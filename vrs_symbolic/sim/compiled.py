@@ -29,7 +29,13 @@ def cache_dir() -> FsPath:
     """Where compiled Functions are kept (``$VRS_CACHE_DIR`` or ``~/.cache/vrs-symbolic``)."""
     base = os.environ.get("VRS_CACHE_DIR") or os.path.join(os.path.expanduser("~"), ".cache", "vrs-symbolic")
     path = FsPath(base)
-    path.mkdir(parents=True, exist_ok=True)
+    where = "VRS_CACHE_DIR" if os.environ.get("VRS_CACHE_DIR") else "the cache folder"
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{where}: {str(path)!r} exists and is not a folder")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{where}: cannot create the folder {str(path)!r} ({exc.strerror or exc})") from None
     return path
 
 
@@ -47,6 +53,9 @@ def function_digest(f: ca.Function) -> str:
 def compile_function(f: ca.Function) -> ca.Function:
     """``f`` generated to C, compiled and loaded as ``casadi.external`` (cached).
 
+    A cached library that no longer loads (truncated or corrupt, e.g. by a killed build or a
+    full disk) is rebuilt once instead of leaving every later run on the VM.
+
     Raises ``RuntimeError`` when no C compiler is available or the build fails.
     """
     cc = c_compiler()
@@ -54,21 +63,36 @@ def compile_function(f: ca.Function) -> ca.Function:
         raise RuntimeError("compile_function: no C compiler found (set CC or install gcc)")
     name = f.name()
     so = cache_dir() / f"{name}_{function_digest(f)}.so"
-    if not so.exists():
-        with tempfile.TemporaryDirectory(prefix="vrs_jit_") as tmp:
-            # generate into the build folder without chdir (chdir is process-wide: not thread-safe)
-            gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-            gen.add(f)
-            gen.generate(tmp + os.sep)
-            tmp_so = FsPath(tmp) / f"{name}.so"
-            proc = subprocess.run([cc, *_CFLAGS, os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"compile_function: {cc} failed for {name}: {proc.stderr.strip()[:2000]}")
-            part = so.with_suffix(f".{os.getpid()}.part")
+    if so.exists():
+        try:
+            return ca.external(name, str(so))
+        except RuntimeError as exc:
+            warnings.warn(f"compile_function: the cached {so.name} does not load ({str(exc).splitlines()[0][:200]}); "
+                          "rebuilding it", RuntimeWarning, stacklevel=2)
+            so.unlink(missing_ok=True)
+    _build(f, cc, so)
+    return ca.external(name, str(so))
+
+
+def _build(f: ca.Function, cc: str, so: FsPath) -> None:
+    """Generate C for ``f`` and compile it into ``so`` (written atomically)."""
+    name = f.name()
+    with tempfile.TemporaryDirectory(prefix="vrs_jit_") as tmp:
+        # generate into the build folder without chdir (chdir is process-wide: not thread-safe)
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        gen.add(f)
+        gen.generate(tmp + os.sep)
+        tmp_so = FsPath(tmp) / f"{name}.so"
+        proc = subprocess.run([cc, *_CFLAGS, os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"compile_function: {cc} failed for {name}: {proc.stderr.strip()[:2000]}")
+        part = so.with_suffix(f".{os.getpid()}.part")
+        try:
             shutil.copyfile(tmp_so, part)
             os.replace(part, so)  # atomic: concurrent builders never see half a file
-    return ca.external(name, str(so))
+        finally:
+            part.unlink(missing_ok=True)
 
 
 def compile_functions(functions, max_workers: int | None = None) -> list[ca.Function]:

@@ -36,6 +36,7 @@ class VrsTrajectory:
     data: dict[str, np.ndarray]
     reached_end: bool
     diverged: bool
+    lost_path: bool = False  # see lost_path()
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
@@ -106,4 +107,20 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         x = x_next.copy()
         pid = pid_next.copy()
     log = log[: k_last + 1]
-    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged)
+    lost = lost_path(log[:, VRS_COLUMNS.index("cross_track")], pursuit_gains.L_max)
+    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged, lost)
+
+
+def lost_path(cross_track, L_max: float) -> bool:
+    """Whether the VRS lost its path: farther from it than ``L_max`` and than at the start.
+
+    Beyond the largest look-ahead distance ``L_max`` the look-ahead circle no longer meets the
+    path and the follower steers at a fallback point; a run that starts that far off is
+    flagged only once it gets farther away than it started. (The divergence bound of
+    :func:`simulate_vrs`, 1 km by default, only catches a run that has gone far astray.)
+    """
+    cross = np.abs(np.asarray(cross_track, dtype=float))
+    cross = cross[np.isfinite(cross)]
+    if cross.size == 0:
+        return False
+    return bool(np.any(cross > max(float(L_max), float(cross[0]))))

@@ -46,6 +46,21 @@ def pure_pursuit_curvature(alpha, L_d):
     return 2 * ca.sin(alpha) / L_d
 
 
+def behind_target_curvature(alpha, L_d, kappa_pp, turn_back):
+    """Eq (3) extended to a look-ahead point behind the VRS: steer at the limit towards it.
+
+    Eq (3) assumes the look-ahead point ahead of the vehicle. Behind it (|alpha| > pi/2)
+    sin(alpha) shrinks back towards 0 and vanishes for a point straight behind, as on a
+    zero-radius hairpin: the VRS would drive off straight. Where ``turn_back`` holds, a target
+    behind gets the tightest curvature of eq (3), 2 sign(alpha) / L_d (|sin alpha| = 1),
+    turning towards the side of the target; a point exactly behind (alpha = +pi from atan2)
+    turns left. The rule is continuous at |alpha| = pi/2 and leaves targets ahead untouched.
+    ``kappa_pp`` is the curvature of eq (3), returned where the rule does not apply.
+    """
+    behind = ca.logic_and(ca.fabs(alpha) > ca.pi / 2, turn_back)
+    return ca.if_else(behind, ca.if_else(alpha >= 0, 2, -2) / L_d, kappa_pp)
+
+
 def steering_angle(kappa_pp):
     # eq (4): delta_F = arctan(kappa_pp)
     return ca.atan(kappa_pp)
@@ -109,6 +124,11 @@ def ppc_pid_step_function() -> ca.Function:
     The curvature of eq (3) uses the chord to the target, |target - p_F|: it equals L_d when
     the target lies at the look-ahead distance, and stays geometric when the VRS is farther
     from the path than L_d (then the target is the fallback point of ``Path.lookahead_point``).
+
+    A target behind the VRS is steered at the limit (:func:`behind_target_curvature`) while
+    the path goes on past it (``s_remaining`` > chord: a hairpin, a U-turn); once the VRS has
+    passed the end point of an open path, the end is behind it and eq (3) applies unchanged
+    (the VRS stops there instead of turning back).
     """
     q_F, v_F, target, s_rem = sym("q_F", 3), sym("v_F"), sym("target", 2), sym("s_remaining")
     pid_state, p, dt = sym("pid_state", 2), sym("pursuit", PursuitGains.size()), sym("dt")
@@ -118,7 +138,7 @@ def ppc_pid_step_function() -> ca.Function:
     local_x, local_y = c * d[0] + s * d[1], -s * d[0] + c * d[1]
     chord = ca.fmax(ca.sqrt(local_x**2 + local_y**2), 1e-6)
     alpha = ca.atan2(local_y, local_x)
-    kappa_pp = pure_pursuit_curvature(alpha, chord)
+    kappa_pp = behind_target_curvature(alpha, chord, pure_pursuit_curvature(alpha, chord), s_rem > chord)
     delta = steering_angle(kappa_pp)
     v_set = ca.fmin(speed_setpoint(delta, g), end_of_path_speed_cap(s_rem, g.a_stop, g.k_p))
     e = v_set - v_F

@@ -6,7 +6,6 @@ Imported on demand (``vrs verify --no-figure`` and the library never load matplo
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -15,6 +14,8 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
+
+from vrs_symbolic.params import atomic_output
 
 if TYPE_CHECKING:
     from vrs_symbolic.verify.results import VerificationResult
@@ -90,16 +91,8 @@ def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> 
     ax.legend(loc="upper right", fontsize=8)
     fig.suptitle(f"vrs verify: {result.gains.source}, K = ({result.gains.module.K_x:g}, {result.gains.module.K_y:g}, "
                  f"{result.gains.module.K_th:g}), {'OK' if result.ok else f'{len(result.violations)} violation(s)'}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd_tmp, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd_tmp)
-    try:
+    with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 

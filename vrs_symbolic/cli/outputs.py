@@ -1,0 +1,75 @@
+"""Output locations checked before a command starts its work.
+
+A simulation, a tuning run or a check can take minutes; an ``--out`` that cannot be written
+must fail at once with a one-line reason naming the option, not with a traceback afterwards.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+__all__ = ["output_folder", "output_file"]
+
+
+def _probe_writable(folder: Path, option: str) -> None:
+    try:
+        with tempfile.TemporaryFile(prefix=".vrs-probe.", dir=folder):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{option}: cannot write into the folder {str(folder)!r} ({exc.strerror or exc})") from None
+
+
+def output_folder(value, option: str = "--out") -> Path:
+    """``value`` as a folder the command can write into (created later, by the writers).
+
+    Raises
+    ------
+    ValueError
+        An empty name, an existing file or device that is not a folder, or a folder (or the
+        nearest existing folder above it, when it is still to be made) that cannot be
+        written; the message names ``option``.
+    """
+    text = os.fspath(value) if value is not None else ""
+    if not str(text).strip():
+        raise ValueError(f"{option}: expected a folder name, got {text!r}")
+    folder = Path(text)
+    if folder.exists() and not folder.is_dir():
+        raise ValueError(f"{option}: {str(folder)!r} exists and is not a folder")
+    existing = folder.absolute()
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise ValueError(f"{option}: {str(existing)!r} is not a folder, so {text!r} cannot be made")
+    _probe_writable(existing, option)
+    return folder
+
+
+def output_file(value, option: str = "--out", *, suffix: str | None = None) -> Path:
+    """``value`` as a file name the command can write (atomically) once its work is done.
+
+    The file itself is not created; its folder is (if missing) and is probed for writing.
+
+    Raises
+    ------
+    ValueError
+        An empty name, a wrong ``suffix``, an existing folder or non-regular file (a device
+        such as ``/dev/null`` would be replaced by the atomic rename), or a folder that cannot
+        be written; the message names ``option``.
+    """
+    text = os.fspath(value) if value is not None else ""
+    if not str(text).strip():
+        raise ValueError(f"{option}: expected a file name, got {text!r}")
+    path = Path(text)
+    if suffix is not None and path.suffix != suffix:
+        raise ValueError(f"{option}: expected a {suffix} file name, got {text!r}")
+    if path.is_dir():
+        raise ValueError(f"{option}: {text!r} is a folder; expected a file name")
+    if path.exists() and not path.is_file():
+        raise ValueError(f"{option}: {text!r} exists and is not a regular file")
+    parent = path.parent
+    if parent.exists() and not parent.is_dir():
+        raise ValueError(f"{option}: {str(parent)!r} is not a folder, so {text!r} cannot be written")
+    output_folder(parent, option)
+    return path
