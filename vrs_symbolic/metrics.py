@@ -79,6 +79,7 @@ def compute_metrics(result) -> dict:
         "gains_source": display_path(gs.source) if gs.source else gs.source,
         "gains_digest": gs.digest(),
         "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
+        "gains_overrides": {table: dict(values) for table, values in sc.overrides.items()},
         "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
                      "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping,
                      "controller": getattr(sc, "controller", "vrs_asmc")},

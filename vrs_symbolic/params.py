@@ -164,7 +164,11 @@ class ParamBlock:
                 raise ParamError(
                     f"{type(self).__name__}.{f.name}: expected a real number, got {value!r}"
                 )
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got an integer of "
+                                 f"{len(str(abs(int(value))))} digits") from None
             if not math.isfinite(value):
                 raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got {value!r}")
             if f.name in self._positive and value <= 0.0:
@@ -200,6 +204,9 @@ class ParamBlock:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None, *, where: str = "") -> "ParamBlock":
         """Build from a TOML table; unknown keys are an error that lists the known ones."""
+        if data is not None and not isinstance(data, Mapping):
+            raise ParamError(f"{where or cls.__name__}: expected a table of numbers, got {data!r:.60}"
+                             f" ({type(data).__name__})")
         data = dict(data or {})
         known = set(cls.layout())
         unknown = sorted(set(data) - known)
@@ -207,7 +214,12 @@ class ParamBlock:
             raise ParamError(
                 f"{where or cls.__name__}: unknown key(s) {unknown}; known keys: {sorted(known)}"
             )
-        return cls(**data)
+        if not where:
+            return cls(**data)
+        try:
+            return cls(**data)
+        except ParamError as exc:
+            raise ParamError(f"{where}: {exc}") from None
 
     def to_dict(self) -> dict[str, float]:
         return {n: getattr(self, n) for n in self.layout()}
@@ -377,6 +389,10 @@ class GainSet:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "GainSet":
+        if not isinstance(data, Mapping):
+            raise ParamError(f"{source}: expected a table of gain tables, got {type(data).__name__}")
+        if not isinstance(data.get("provenance", {}), Mapping):
+            raise ParamError(f"{source} [provenance]: expected a table, got {data['provenance']!r:.60}")
         unknown = sorted(set(data) - set(cls._blocks) - {"provenance"})
         if unknown:
             raise ParamError(
@@ -429,7 +445,14 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"{what}: {path} is not valid TOML: {exc}") from exc
+        raise ParamError(f"{what}: {path} is not valid TOML: {' '.join(str(exc).split())[:200]}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamError(f"{what}: {path} is not a UTF-8 text file (a TOML file is text; byte {exc.start} "
+                         "is not UTF-8)") from None
+    except IsADirectoryError:
+        raise ParamError(f"{what}: {path} is a folder; expected a TOML file") from None
+    except OSError as exc:
+        raise ParamError(f"{what}: cannot read {path} ({exc.strerror or exc})") from None
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:

@@ -116,6 +116,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser(argv)
     args = parser.parse_args(argv)
     words = sys.argv[1:] if argv is None else argv
+    import warnings
+
+    def one_line_warning(message, category, filename, lineno, file=None, line=None):
+        print(f"vrs {args.command}: warning: {_cut(' '.join(str(message).split()))}", file=sys.stderr)
+
+    showwarning, warnings.showwarning = warnings.showwarning, one_line_warning
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
@@ -140,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
               "(set VRS_TRACEBACK=1 for the traceback)", file=sys.stderr)
         return 3
     finally:
+        warnings.showwarning = showwarning
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
 

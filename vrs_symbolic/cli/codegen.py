@@ -47,6 +47,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"parity samples per function (default {default['--samples']})")
     parser.add_argument("--seed", type=int, default=default["--seed"], help="seed of the parity inputs")
     parser.add_argument("--no-cross", action="store_true", help="with --check: skip the ARM builds")
+    parser.add_argument("--sanitize", action="store_true",
+                        help="with --check: fuzz the wrapper under AddressSanitizer + UBSan (random in-range and "
+                             "out-of-range inputs)")
+    parser.add_argument("--fuzz-calls", type=int, default=None, metavar="N",
+                        help="with --sanitize: fuzz iterations (default: the library's)")
 
 
 def _gain_set(name: str | None) -> GainSet:
@@ -69,6 +74,10 @@ def run(args: argparse.Namespace) -> int:
     # checked before writing anything: --samples is only used by the check that follows
     if args.samples < 1:
         raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
+    if (args.sanitize or args.fuzz_calls is not None) and not args.check:
+        raise ValueError("--sanitize and --fuzz-calls apply to --check only; add --check")
+    if args.fuzz_calls is not None and args.fuzz_calls < 1:
+        raise ValueError(f"--fuzz-calls: expected a positive integer, got {args.fuzz_calls}")
     out = output_folder(args.out)
     options = ExportOptions(resolution=args.resolution, mapping=args.mapping, lookahead=args.lookahead,
                             reading=args.reading)
@@ -78,7 +87,8 @@ def run(args: argparse.Namespace) -> int:
           f"bundle graph sha256 {bundle.provenance['bundle_graph_sha256'][:16]})")
     if not args.check:
         return 0
-    report = run_check(bundle, samples=args.samples, seed=args.seed, cross=not args.no_cross)
+    report = run_check(bundle, samples=args.samples, seed=args.seed, cross=not args.no_cross, sanitize=args.sanitize,
+                       fuzz_calls=args.fuzz_calls)
     for line in report.lines():
         print(line)
     atomic_write_text(out / "check_report.json", report.to_json())

@@ -15,6 +15,7 @@ and prints the outcome. On the command line 0 stands for None where the library 
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 
@@ -147,6 +148,12 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios, "
                          "e.g. fig9, fig10)")
     spec = objective_spec(args)
+    for flag, value, ok, expected in (("--max-iter", args.max_iter, lambda v: v >= 1, "an integer >= 1"),
+                                      ("--time-limit", args.time_limit, lambda v: math.isfinite(v) and v > 0,
+                                       "a finite number > 0"),
+                                      ("--popsize", args.popsize, lambda v: v >= 2, "an integer >= 2")):
+        if value is not None and not ok(value):
+            raise ValueError(f"{flag}: expected {expected}, got {value!r}")
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
@@ -191,6 +198,10 @@ def run(args: argparse.Namespace) -> int:
               f" with the initial gains -> {_number_text(r['tuned'])} m{' (diverged)' if r['tuned_diverged'] else ''} tuned"
               f"{'' if r['no_worse'] else '  (worse)'}")
     print(f"vrs tune: wrote {out}")
+    if stop.requested and not result.interrupted:  # after the optimiser had finished: not swallowed
+        print(f"vrs tune: {stop.reason} after the optimisation had finished; the finished result was written",
+              file=err)
+        return 143 if "SIGTERM" in stop.reason else 130
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)
         return 130

@@ -71,8 +71,15 @@ def _region_from(args, vr_max: float) -> OperatingRegion:
     if not math.isfinite(vr_min) or vr_min > vr_max:
         raise ValueError(f"--vr-min: expected a finite number <= the region's largest speed {vr_max:g} m/s "
                          f"(--vr-max), got {args.vr_min!r}")
-    return OperatingRegion(e_xy_max=_positive_finite("--e-max", args.e_max), vr_min=vr_min, vr_max=vr_max,
-                           omega_r_max=_positive_finite("--omega-max", args.omega_max))
+    try:
+        return OperatingRegion(e_xy_max=_positive_finite("--e-max", args.e_max), vr_min=vr_min, vr_max=vr_max,
+                               omega_r_max=_positive_finite("--omega-max", args.omega_max))
+    except ValueError as exc:  # the region's own bounds, under the options that set them
+        reason = str(exc)
+        for field_name, flag in (("region.e_xy_max", "--e-max"), ("region.vr_max", "--vr-max"),
+                                 ("region.omega_r_max", "--omega-max")):
+            reason = reason.replace(field_name, flag)
+        raise ValueError(reason) from None
 
 
 def run(args: argparse.Namespace) -> int:

@@ -40,6 +40,9 @@ PRECISIONS = ("double", "float")
 #: ``long long`` would double the constant sparsity tables and use 64-bit arithmetic on the MCU
 #: for nothing: the largest index of these Functions is below 100).
 CASADI_INT = "int"
+#: ``casadi_int`` of the host shared library (``make shared``): CasADi's own, so that
+#: ``casadi.external`` can load it (with ``int`` it misreads the sparsity tables and crashes)
+CASADI_INT_SHARED = "long long"
 _PREFIX_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -127,6 +130,7 @@ def _provenance_record(config: BundleConfig, functions) -> dict:
         "precision": config.precision,
         "casadi_real": config.real,
         "casadi_int": CASADI_INT,
+        "casadi_int_shared": CASADI_INT_SHARED,
         "prefix": config.prefix,
         "options": config.options.describe(),
         "graph_sha256": graphs,

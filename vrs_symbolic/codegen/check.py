@@ -17,7 +17,11 @@ Steps (each recorded as ok / FAIL / skipped with a reason, see :class:`CheckRepo
    .text is held to 8 KiB, and the worst stack: own frames from ``-fstack-usage
    -fcallgraph-info=su``, and over the whole image (libm included) from its disassembly, held
    to 1 KiB (both targets for the float profile; the double profile is reported).
-6. ``parity-qemu``: with ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``: the parity harness built
+6. ``casadi-external`` (after ``closed-loop``'s ``make shared``): ``casadi.external`` loads
+   every function of the host shared library (built with CasADi's ``casadi_int``, ``long
+   long``) in a child Python and agrees with the CasADi Function.
+7. ``sanitize`` (with ``sanitize=True``): :mod:`vrs_symbolic.codegen.sanitize`.
+8. ``parity-qemu``: with ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``: the parity harness built
    static for 32-bit ARM and run under qemu on the same inputs.
 
 The scratch copy lives in a temporary folder: the bundle folder only receives
@@ -36,6 +40,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 
 from vrs_symbolic.codegen import parity as par
@@ -383,6 +388,59 @@ def _run_parity(bundle: Bundle, prepared, harness: list[str], work: Path, target
                      {"results": [r.as_dict() for r in results], "lines": [r.line() for r in results]})
 
 
+_EXTERNAL_PROBE = """
+import sys, numpy as np, casadi as ca
+library = sys.argv[1]
+data = np.load(sys.argv[2], allow_pickle=False)
+out = {}
+for name in sys.argv[3:]:
+    f = ca.external(name, library)
+    args = [data[f"{name}_in{i}"] for i in range(f.n_in())]
+    res = f.call([ca.DM(a) for a in args])
+    for j, r in enumerate(res):
+        out[f"{name}_out{j}"] = np.asarray(r.full(), dtype=float).ravel(order="F")
+np.savez(sys.argv[2].replace(".npz", "_out.npz"), **out)
+"""
+
+
+def _casadi_external(bundle: Bundle, work: Path) -> CheckStep:
+    """``casadi.external`` loads every function of the host shared library and agrees with CasADi.
+
+    Run in a child Python: a casadi_int mismatch crashes the loader (SIGSEGV), which must be a
+    FAIL of this step, not of the check.
+    """
+    import sys
+
+    library = next((work / "build-pic").glob("lib*bundle.so"))
+    rng = np.random.default_rng(7)
+    names, inputs, expected = [], {}, {}
+    for exported in bundle.functions:
+        name = bundle.config.prefix + exported.key
+        f = exported.function
+        sample = par.sample_inputs(exported.key, f, 1, rng, bundle.config.gains)
+        args = [np.asarray(a, dtype=float).reshape(-1) for a in sample]
+        for i, a in enumerate(args):
+            inputs[f"{name}_in{i}"] = a
+        res = f.call([ca.DM(a) for a in args])
+        for j, r in enumerate(res):
+            expected[f"{name}_out{j}"] = np.asarray(r.full(), dtype=float).ravel(order="F")
+        names.append(name)
+    probe = work / "external_probe.npz"
+    np.savez(probe, **inputs)
+    proc = subprocess.run([sys.executable, "-c", _EXTERNAL_PROBE, str(library), str(probe), *names],
+                          capture_output=True, text=True, timeout=300)
+    if proc.returncode != 0:
+        reason = " | ".join((proc.stderr or "").strip().splitlines()[-3:]) or f"exit {proc.returncode}"
+        return CheckStep("casadi-external", "FAIL", f"casadi.external on {library.name} failed: {reason}")
+    got = np.load(work / "external_probe_out.npz")
+    worst = max(float(np.max(np.abs(got[k] - v), initial=0.0)) for k, v in expected.items())
+    tol = 1e-12 if bundle.config.precision == "double" else 1e-4
+    ok = worst <= tol * (1 + max(float(np.max(np.abs(v), initial=0.0)) for v in expected.values()))
+    return CheckStep("casadi-external", "ok" if ok else "FAIL",
+                     f"casadi.external loads {len(names)} functions of {library.name} (casadi_int = long long); "
+                     f"max deviation from CasADi {worst:.2e}", {"max_deviation": worst})
+
+
 def _closed_loop(bundle: Bundle, work: Path) -> CheckStep:
     from vrs_symbolic.codegen.closed_loop import circle_closed_loop, trajectory_deviation
     from vrs_symbolic.codegen.native import NativeBundle
@@ -470,8 +528,12 @@ def _newlib_libm(m4_cc: str) -> str | None:
 
 
 def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross: bool = True,
-              keep_work: str | os.PathLike | None = None, log=None) -> CheckReport:
+              keep_work: str | os.PathLike | None = None, log=None, sanitize: bool = False,
+              fuzz_calls: int | None = None) -> CheckReport:
     """Run every step on a written bundle (``bundle.directory``); see the module docstring.
+
+    ``sanitize`` adds the ``sanitize`` step (:mod:`vrs_symbolic.codegen.sanitize`: the wrapper
+    fuzzed under ASan + UBSan, ``fuzz_calls`` iterations).
 
     ``log`` (e.g. ``print``) receives each step's line as it completes. ``keep_work`` keeps the
     scratch build there instead of a deleted temporary folder.
@@ -524,9 +586,14 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
             record(CheckStep("parity-host", "FAIL", str(exc)))
         try:
             _run([tools["make"], "-C", str(work), "shared"])
+            record(_casadi_external(bundle, work))
             record(_closed_loop(bundle, work))
         except _StepFailed as exc:
             record(CheckStep("closed-loop", "FAIL", str(exc)))
+        if sanitize:
+            from vrs_symbolic.codegen.sanitize import DEFAULT_FUZZ_CALLS, sanitizer_step
+
+            record(sanitizer_step(bundle, work, tools["cc"], calls=fuzz_calls or DEFAULT_FUZZ_CALLS, seed=seed))
         if not cross:
             record(CheckStep("m4", "skipped", "cross-compilation disabled (cross=False)"))
             record(CheckStep("parity-qemu", "skipped", "cross-compilation disabled (cross=False)"))

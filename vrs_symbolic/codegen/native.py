@@ -58,11 +58,13 @@ class NativeBundle:
             real_size = getattr(self._lib, f"{prefix}{key}_casadi_real_size")
             int_size = getattr(self._lib, f"{prefix}{key}_casadi_int_size")
             real_size.restype = int_size.restype = ctypes.c_int
-            if real_size() != ctypes.sizeof(self._real) or int_size() != ctypes.sizeof(ctypes.c_int):
+            widths = {ctypes.sizeof(t): t for t in (ctypes.c_int, ctypes.c_longlong)}
+            if real_size() != ctypes.sizeof(self._real) or int_size() not in widths:
                 raise RuntimeError(
                     f"{self.library_path}: {prefix}{key} was built with casadi_real of {real_size()} bytes and "
-                    f"casadi_int of {int_size()} bytes; expected {ctypes.sizeof(self._real)} and {ctypes.sizeof(ctypes.c_int)}"
+                    f"casadi_int of {int_size()} bytes; expected {ctypes.sizeof(self._real)} and one of {sorted(widths)}"
                 )
+            self._int = widths[int_size()]  # long long in `make shared` (CasADi's), int elsewhere
 
     @property
     def keys(self) -> tuple[str, ...]:
@@ -75,7 +77,7 @@ class NativeBundle:
         c_fn = getattr(self._lib, f"{self.prefix}{key}")
         real_p = ctypes.POINTER(self._real)
         c_fn.restype = ctypes.c_int
-        c_fn.argtypes = [ctypes.POINTER(real_p), ctypes.POINTER(real_p), ctypes.POINTER(ctypes.c_int), real_p, ctypes.c_int]
+        c_fn.argtypes = [ctypes.POINTER(real_p), ctypes.POINTER(real_p), ctypes.POINTER(self._int), real_p, ctypes.c_int]
         in_sizes = [f.numel_in(i) for i in range(f.n_in())]
         out_sizes = [f.numel_out(j) for j in range(f.n_out())]
         dtype = self._dtype

@@ -16,6 +16,7 @@ import numpy as np
 
 __all__ = [
     "PathError",
+    "MAX_COORDINATE_M",
     "check_real",
     "check_positive",
     "check_nonnegative",
@@ -27,6 +28,11 @@ __all__ = [
 
 class PathError(ValueError):
     """A path, a path argument or a path file is invalid."""
+
+
+#: largest |x| or |y| of a path point or a start pose, m (a million km: beyond it float
+#: rounding of a position reaches the millimetre and squared distances approach overflow)
+MAX_COORDINATE_M = 1e9
 
 
 def check_real(value: Any, name: str) -> float:

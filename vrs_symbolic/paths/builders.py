@@ -335,7 +335,17 @@ def build_csv(spec: PathSpec) -> Path:
         fpath = pathlib.Path(spec.base_dir) / fpath
     scale = spec.positive("scale", 1.0)
     closed = spec.flag("closed", False)
-    return read_csv(fpath, scale=scale, closed=closed, ds=spec.ds, name=spec.name if "name" in spec else fpath.stem)
+    # a scenario may name any readable file: its rows are quoted in messages only when the
+    # file lies in the scenario's own folder (never echo, say, a line of a file elsewhere)
+    inside = False
+    if spec.base_dir is not None:
+        try:
+            fpath.resolve().relative_to(pathlib.Path(spec.base_dir).resolve())
+            inside = True
+        except (ValueError, OSError):
+            inside = False
+    return read_csv(fpath, scale=scale, closed=closed, ds=spec.ds, name=spec.name if "name" in spec else fpath.stem,
+                    quote_rows=inside)
 
 
 #: The ``kind`` values of the builders above, in registration order (the keys of

@@ -39,6 +39,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from vrs_symbolic.paths._checks import (
+    MAX_COORDINATE_M,
     PathError,
     check_bool,
     check_nonnegative,
@@ -61,6 +62,8 @@ __all__ = [
 _PARAM_MIN_SAMPLES = 2000
 _PARAM_OVERSAMPLE = 20
 _PARAM_MAX_SAMPLES = 4_000_000
+#: most arc-length samples of a path (500 km at ds = 0.25 m): checked before allocating
+MAX_PATH_SAMPLES = 2_000_000
 
 
 def menger_curvature(a: Any, b: Any, c: Any) -> float:
@@ -442,6 +445,12 @@ class Path:
         if bad.size:
             raise PathError(f"xy[{bad[0]}] = {arr[bad[0]].tolist()}: waypoint is not finite (NaN or inf)")
         arr = arr * scale
+        too_far = np.flatnonzero(np.abs(arr).max(axis=1) > MAX_COORDINATE_M)
+        if too_far.size:
+            raise PathError(
+                f"xy[{too_far[0]}] = {arr[too_far[0]].tolist()} (after scale = {scale!r}): expected |x|, |y| <= "
+                f"{MAX_COORDINATE_M:g} m"
+            )
         span = float(np.ptp(arr, axis=0).max())
         if span == 0.0:
             raise PathError(
@@ -462,6 +471,12 @@ class Path:
         total = float(cum[-1])
         if not total > 0.0:  # pragma: no cover - guarded above
             raise PathError("xy: the path has zero length")
+        if total / ds > MAX_PATH_SAMPLES:
+            raise PathError(
+                f"xy: the path is {total:.6g} m long (after scale = {scale!r}): at ds = {ds!r} m that is "
+                f"{total / ds:.3g} samples, more than the limit {MAX_PATH_SAMPLES} "
+                f"(length / ds <= {MAX_PATH_SAMPLES}; use a smaller scale or a larger ds)"
+            )
         s_new = uniform_stations(total, ds)
         if not closed:
             s_new = np.append(s_new, total)

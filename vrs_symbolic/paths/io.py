@@ -14,6 +14,7 @@ import os
 import pathlib
 from typing import Any
 
+from vrs_symbolic._expr import shown
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.paths._checks import PathError
 from vrs_symbolic.paths.geometry import Path
@@ -28,6 +29,7 @@ def read_csv(
     closed: bool = False,
     ds: float = 0.25,
     name: str | None = None,
+    quote_rows: bool = True,
 ) -> Path:
     """Path from a waypoint CSV file.
 
@@ -48,6 +50,9 @@ def read_csv(
         Arc-length spacing of the samples.
     name : str, optional
         Default: the file name without extension.
+    quote_rows : bool, default True
+        Quote a rejected row in the message (cut to 60 characters); False names only the
+        line number (for files the caller does not own).
 
     Returns
     -------
@@ -64,7 +69,7 @@ def read_csv(
     text, label = _read_text(file)
     if name is None:
         name = pathlib.Path(label).stem or "csv"
-    rows = parse_waypoints(text, label)
+    rows = parse_waypoints(text, label, quote_rows=quote_rows)
     try:
         return Path.from_waypoints(rows, closed=closed, scale=scale, ds=ds, name=name)
     except PathError as exc:
@@ -96,7 +101,7 @@ def _read_text(file: Any) -> tuple[str, str]:
     return text, label
 
 
-def parse_waypoints(text: str, label: str = "<text>") -> list[tuple[float, float]]:
+def parse_waypoints(text: str, label: str = "<text>", *, quote_rows: bool = True) -> list[tuple[float, float]]:
     """The ``(x, y)`` rows of a waypoint CSV text.
 
     Parameters
@@ -105,6 +110,8 @@ def parse_waypoints(text: str, label: str = "<text>") -> list[tuple[float, float
         The file contents (format: see :func:`read_csv`).
     label : str, default "<text>"
         Names the source in messages (the file name).
+    quote_rows : bool, default True
+        Quote a rejected row in the message (at most 60 characters of it).
 
     Returns
     -------
@@ -120,6 +127,10 @@ def parse_waypoints(text: str, label: str = "<text>") -> list[tuple[float, float
     """
     rows: list[tuple[float, float]] = []
     header_seen = False
+
+    def quoted(raw: str) -> str:
+        return shown(raw.strip()) if quote_rows else "(row not shown: the file is outside the scenario's folder)"
+
     for lineno, raw in enumerate(text.splitlines(), start=1):
         line = raw.strip()
         if not line or line.startswith("#"):
@@ -144,13 +155,13 @@ def parse_waypoints(text: str, label: str = "<text>") -> list[tuple[float, float
                 header_seen = True
                 continue
             where = "after the data started" if rows else "(only one header line is allowed before the data)"
-            raise PathError(f"{label}, line {lineno}: non-numeric row {where}: {raw.strip()!r}")
+            raise PathError(f"{label}, line {lineno}: non-numeric row {where}: {quoted(raw)}")
         if y is None:
             raise PathError(
-                f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {raw.strip()!r}"
+                f"{label}, line {lineno}: expected at least 2 columns (x, y), got {len(fields)}: {quoted(raw)}"
             )
         if not (math.isfinite(x) and math.isfinite(y)):
-            raise PathError(f"{label}, line {lineno}: waypoint is not finite (NaN or inf): {raw.strip()!r}")
+            raise PathError(f"{label}, line {lineno}: waypoint is not finite (NaN or inf): {quoted(raw)}")
         rows.append((x, y))
     if not rows:
         raise PathError(f"{label}: no waypoint rows found")

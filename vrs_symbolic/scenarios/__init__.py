@@ -18,6 +18,7 @@ from typing import Any, Mapping
 from vrs_symbolic._expr import integer, number, shown, vector
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
+from vrs_symbolic.paths._checks import MAX_COORDINATE_M
 
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains
 from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidController, LawOptions, controller_named
@@ -28,6 +29,11 @@ _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rat
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
+#: bounds checked before anything is allocated: control steps of a run (duration_s *
+#: control_rate_hz; 200000 is 5.6 h at 10 Hz), plant steps per control period, VRS substeps
+MAX_CONTROL_STEPS = 200_000
+MAX_PLANT_SUBSTEPS = 10_000
+MAX_VRS_SUBSTEPS = 1_000
 _VRS_KEYS = {"initial_pose", "initial_speed", "lookahead", "reading"}
 _MODULES_KEYS = {"initial_poses"}
 _NOISE_KEYS = {"speed_uniform_mps", "seed"}
@@ -119,7 +125,16 @@ class Scenario:
              f"vrs_substeps must be a positive integer, got {self.vrs_substeps!r}")
         need(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
              f"noise.seed must be an integer >= 0, got {self.seed!r}")
+        need(self.vrs_substeps <= MAX_VRS_SUBSTEPS,
+             f"vrs_substeps must be at most {MAX_VRS_SUBSTEPS}, got {self.vrs_substeps!r}")
+        steps = self.duration_s * self.control_rate_hz
+        need(steps <= MAX_CONTROL_STEPS,
+             f"duration_s * control_rate_hz must be at most {MAX_CONTROL_STEPS} control steps, got "
+             f"{self.duration_s:g} s * {self.control_rate_hz:g} Hz = {steps:.3g}")
         ratio = self.plant_rate_hz / self.control_rate_hz
+        need(ratio <= MAX_PLANT_SUBSTEPS,
+             f"plant_rate_hz / control_rate_hz must be at most {MAX_PLANT_SUBSTEPS} plant steps per control period, "
+             f"got {self.plant_rate_hz:g} Hz / {self.control_rate_hz:g} Hz = {ratio:.3g}")
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
         need(self.controller in CONTROLLERS, f"controller must be one of {tuple(CONTROLLERS)}, got {self.controller!r}")
@@ -131,6 +146,14 @@ class Scenario:
              f"ground.stick_slip_hold_s must be > 0, got {self.stick_slip_hold_s!r}")
         need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
              and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
+        for label, pose in [("vrs.initial_pose", self.initial_pose)] + [
+                (f"modules.initial_poses[{i}]", p) for i, p in enumerate(self.module_initial_poses or ())]:
+            need(len(pose) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pose)
+                 and max(abs(pose[0]), abs(pose[1])) <= MAX_COORDINATE_M,
+                 f"{label} must be (x, y, th) with finite numbers and |x|, |y| <= {MAX_COORDINATE_M:g} m, "
+                 f"got {shown(tuple(pose))}")
+        need(isinstance(self.initial_speed, (int, float)) and math.isfinite(self.initial_speed)
+             and 0 <= self.initial_speed <= 1e3, f"vrs.initial_speed must be in [0, 1000] m/s, got {self.initial_speed!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
         # the law variants, validated once here: the rest of the toolkit takes the options object
         strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)

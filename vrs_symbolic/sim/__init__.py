@@ -8,7 +8,9 @@ finer inside it.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -57,7 +59,18 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     from vrs_symbolic.paths import Path
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    gs = gains if isinstance(gains, GainSet) else load_gains(gains or sc.gains)
+    if gains is not None and not isinstance(gains, (GainSet, str, os.PathLike)):
+        raise TypeError(f"gains: expected a GainSet, a gain-set name or a .toml path, got {type(gains).__name__}: "
+                        f"{gains!r:.60}")
+    if formation is not None and not isinstance(formation, (Formation, str, os.PathLike)):
+        raise TypeError(f"formation: expected a Formation, a formation name or a .toml path, got "
+                        f"{type(formation).__name__}: {formation!r:.60}")
+    if path is not None and not isinstance(path, Path):
+        hint = f" (read a waypoint file with Path.from_csv({path!r:.60}))" if isinstance(path, (str, os.PathLike)) else ""
+        raise TypeError(f"path: expected a vrs_symbolic.paths.Path, got {type(path).__name__}{hint}")
+    gs = gains if isinstance(gains, GainSet) else load_gains(gains if gains is not None else sc.gains)
+    if gains is not None:
+        _warn_overridden(sc, gs)
     gs = gs.with_overrides(sc.overrides)
     if path is None:
         spec = dict(sc.path)
@@ -71,6 +84,17 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     elif sc.formation is not None:
         fm = load_formation(sc.formation)
     return sc, gs, path_obj, fm
+
+
+def _warn_overridden(sc: Scenario, gs: GainSet) -> None:
+    """Say which values of a gain set the user chose are replaced by the scenario's overrides."""
+    changed = [f"{table}.{key} = {value:g} (the gain set has {getattr(getattr(gs, table), key):g})"
+               for table, values in sc.overrides.items() for key, value in values.items()
+               if table in GainSet._blocks and key in getattr(gs, table).layout()
+               and float(value) != getattr(getattr(gs, table), key)]
+    if changed:
+        warnings.warn(f"gains: scenario {sc.name!r} sets {', '.join(changed)}; its overrides apply to every gain set "
+                      "(recorded as config.gains_overrides)", UserWarning, stacklevel=3)
 
 
 def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool = True) -> np.ndarray:

@@ -21,6 +21,8 @@ from vrs_symbolic.symbolic.loop import vrs_step_function
 
 _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for the C side)
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
+MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
+MAX_SUBSTEPS = 1_000  # RK4 substeps per period
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
 
 
@@ -81,6 +83,11 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     look.set("pursuit", p_vec)
     step.set("pursuit", p_vec)
     step.set("dt", dt)
+    if duration / dt > MAX_STEPS:
+        raise ValueError(f"duration: {duration!r} s at dt = {dt!r} s is {duration / dt:.3g} control steps, more than "
+                         f"the limit {MAX_STEPS} (duration / dt)")
+    if isinstance(substeps, bool) or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps: expected an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
     x = np.array([*q0, float(initial_speed)])

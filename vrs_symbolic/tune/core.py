@@ -234,21 +234,24 @@ def interrupt_to_stop(stop: StopRequest, *, stream=None):
         yield stop
         return
     stream = sys.stderr if stream is None else stream
-    previous = signal.getsignal(signal.SIGINT)
+    previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
 
     def handler(signum, frame):
+        what = "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"
         if stop.requested:
             signal.signal(signal.SIGINT, signal.default_int_handler)
             raise KeyboardInterrupt
-        stop.request("interrupted (Ctrl-C)")
-        print("\n[tune] Ctrl-C: stopping after this iteration, keeping the best result so far "
+        stop.request(f"interrupted ({what})")
+        print(f"\n[tune] {what}: stopping after this iteration, keeping the best result so far "
               "(Ctrl-C again to abort)", file=stream, flush=True)
 
-    signal.signal(signal.SIGINT, handler)
+    for sig in previous:  # SIGTERM behaves as Ctrl-C
+        signal.signal(sig, handler)
     try:
         yield stop
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, old in previous.items():
+            signal.signal(sig, old)
 
 
 class Progress:

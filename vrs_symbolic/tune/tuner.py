@@ -521,6 +521,17 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
     return prov
 
 
+def check_tuning_budget(*, max_iter=None, time_limit_s=None, popsize=None) -> None:
+    """Refuse a tuning budget that cannot run (before any work): ValueError naming the argument."""
+    if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1):
+        raise ValueError(f"max_iter: expected an integer >= 1, got {max_iter!r}")
+    if time_limit_s is not None and not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s)
+                                         and time_limit_s > 0):
+        raise ValueError(f"time_limit_s: expected a finite number > 0, got {time_limit_s!r}")
+    if popsize is not None and (isinstance(popsize, bool) or not isinstance(popsize, int) or popsize < 2):
+        raise ValueError(f"popsize: expected an integer >= 2, got {popsize!r}")
+
+
 def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | None = None, tol: float | None = None,
                time_limit_s: float | None = None, progress: bool | core.Progress = True, stop: core.StopRequest | None = None,
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
@@ -542,6 +553,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     setup.options["barrier"] = barrier
     if max_iter is None:
         max_iter = DEFAULT_MAX_ITER[method]
+    check_tuning_budget(max_iter=max_iter, time_limit_s=time_limit_s, popsize=popsize)
     if tol is None:
         tol = 1e-8 if method == "ipopt" else 1e-9
     if stall_iterations == "default":

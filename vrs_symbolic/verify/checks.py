@@ -45,6 +45,9 @@ from vrs_symbolic.verify.sliding_mode import smc_check
 __all__ = ["verify"]
 
 
+#: fastest control rate verified (10 kHz; a module microcontroller runs at 10-1000 Hz)
+MAX_RATE_HZ = 10_000.0
+
 def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None = None, law=None,
            mapping: str = "model", n_samples: int = 10**6, n_starts: int = 64, seed: int = 0,
            substeps: int = DEFAULT_SUBSTEPS, n_omega: int = 9, trajectories: bool = True,
@@ -85,6 +88,8 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     gs = resolve_gains(gains)
     check_kinematic_gains(gs.module)
     rate_hz = _positive_finite("rate_hz", rate_hz)
+    if rate_hz > MAX_RATE_HZ:
+        raise ValueError(f"rate_hz: expected a control rate of at most {MAX_RATE_HZ:g} Hz, got {rate_hz!r}")
     if mapping not in MAPPINGS:
         raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
     if int(n_samples) != n_samples or n_samples < 1:

@@ -61,6 +61,10 @@ __all__ = [
 RHO_TOL = 1e-9  # spectral radius >= 1 - RHO_TOL counts as not asymptotically stable
 
 
+#: periods iterated by :func:`discrete_trajectory_check` at most (60 s up to 100 Hz; faster
+#: rates iterate fewer seconds, and report them as ``duration_s``)
+MAX_TRAJECTORY_STEPS = 6_000
+
 def discrete_transition_matrices(module: ModuleGains, rate_hz: float, vr, omega_r=0.0, law=None,
                                  substeps: int = DEFAULT_SUBSTEPS) -> np.ndarray:
     """A_d for each (v_r, omega_r) pair (broadcast), shape (N, 3, 3)."""
@@ -323,6 +327,9 @@ def discrete_trajectory_check(module: ModuleGains, region: OperatingRegion, rate
     w_fn = _w1_evaluator()
     (w_start,) = w_fn(e, [module.K_y])  # eq (19)
     n_steps = int(round(duration_s / T))
+    if n_steps > MAX_TRAJECTORY_STEPS:  # fast rates: the first MAX_TRAJECTORY_STEPS periods (reported)
+        n_steps = MAX_TRAJECTORY_STEPS
+        duration_s = n_steps * T
     zero = np.zeros(2)
     for _ in range(n_steps):
         (e,) = ev(e, x[3:5], k, [T], zero)

@@ -143,6 +143,11 @@ def _positive_int(name: str, value) -> int:
     return int(value)
 
 
+#: largest bound of an operating region (m, m/s, rad/s ...): far beyond a tracked module, and
+#: small enough that the sampled errors and speeds stay finite in the checks
+REGION_BOUND_MAX = 1e3
+
+
 @dataclass(frozen=True)
 class OperatingRegion:
     """The operating region the conditions are checked over.
@@ -174,7 +179,10 @@ class OperatingRegion:
     def __post_init__(self):
         for name in ("e_xy_max", "e_th_max", "vr_max", "omega_r_max", "ec_v_max", "ec_w_max", "z_max",
                      "vdot_c_max", "omegadot_c_max"):
-            object.__setattr__(self, name, _positive_finite(f"region.{name}", getattr(self, name)))
+            value = _positive_finite(f"region.{name}", getattr(self, name))
+            if value > REGION_BOUND_MAX:
+                raise ValueError(f"region.{name}: expected at most {REGION_BOUND_MAX:g}, got {value!r}")
+            object.__setattr__(self, name, value)
         vr_min = float(self.vr_min)
         if not math.isfinite(vr_min) or vr_min > self.vr_max:
             raise ValueError(f"region.vr_min: expected a finite number <= vr_max ({self.vr_max}), got {self.vr_min!r}")
