@@ -662,7 +662,9 @@ def test_property_lookahead_on_circle(R, phi, off, frac):
     p = np.array([(R + off) * math.cos(phi), (R + off) * math.sin(phi)])
     s_proj, d, _ = C.project(p)
     q, s_t = C.lookahead_point(p, s_proj, L_d)
-    if d < L_d:
+    # an intersection exists when L_d is below the largest distance from p to the circle,
+    # R + |p| (at equality the circle is only touched, and the sampled polyline lies inside it)
+    if d < L_d < 2 * R + off - 1e-2:
         assert abs(np.linalg.norm(q - p) - L_d) < 1e-9
         assert dist_to_circle(q, (0.0, 0.0), R) < 1e-3
         assert s_proj <= s_t <= s_proj + C.length

@@ -4,7 +4,7 @@ The evaluator is bounded: an expression is at most :data:`MAX_LENGTH` characters
 :data:`MAX_NODES` syntax nodes, nested at most :data:`MAX_DEPTH` deep; all arithmetic is in
 floats (so ``9**9**9`` overflows at once instead of building a huge integer), and every
 failure -- syntax, a name that is not allowed, a domain error, an overflow, a non-finite
-result -- is a :class:`ValueError` that names the argument (``where``) and the value.
+result -- is a :class:`~vrs_symbolic.params.ParamError` (a ValueError) that names the argument (``where``) and the value.
 """
 
 from __future__ import annotations
@@ -12,6 +12,8 @@ from __future__ import annotations
 import ast
 import math
 import operator
+
+from vrs_symbolic.params import ParamError
 
 MAX_LENGTH = 200  # characters of an expression string
 MAX_NODES = 100  # syntax-tree nodes of an expression
@@ -48,18 +50,18 @@ def number(value, *, where: str) -> float:
         Anything else, or a result that is not a finite float; the message names ``where``.
     """
     if isinstance(value, bool):
-        raise ValueError(f"{where}: expected a number, got {value!r}")
+        raise ParamError(f"{where}: expected a number, got {value!r}")
     if isinstance(value, (int, float)):
         try:
             out = float(value)
         except OverflowError:
-            raise ValueError(f"{where}: expected a finite number, got an integer of {len(str(abs(value)))} digits") from None
+            raise ParamError(f"{where}: expected a finite number, got an integer of {len(str(abs(value)))} digits") from None
     elif isinstance(value, str):
         out = _evaluate(value, where)
     else:
-        raise ValueError(f"{where}: expected a number, got {shown(value)} ({type(value).__name__})")
+        raise ParamError(f"{where}: expected a number, got {shown(value)} ({type(value).__name__})")
     if not math.isfinite(out):
-        raise ValueError(f"{where}: expected a finite number, got {shown(value)}")
+        raise ParamError(f"{where}: expected a finite number, got {shown(value)}")
     return out
 
 
@@ -73,31 +75,31 @@ def integer(value, *, where: str, minimum: int | None = None) -> int:
         message names ``where``.
     """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{where}: expected an integer, got {shown(value)} ({type(value).__name__})")
+        raise ParamError(f"{where}: expected an integer, got {shown(value)} ({type(value).__name__})")
     if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
-        raise ValueError(f"{where}: expected an integer, got {value!r}")
+        raise ParamError(f"{where}: expected an integer, got {value!r}")
     out = int(value)
     if minimum is not None and out < minimum:
-        raise ValueError(f"{where}: expected an integer >= {minimum}, got {out!r}")
+        raise ParamError(f"{where}: expected an integer >= {minimum}, got {out!r}")
     return out
 
 
 def _evaluate(text: str, where: str) -> float:
     if len(text) > MAX_LENGTH:
-        raise ValueError(f"{where}: expression too long ({len(text)} characters, at most {MAX_LENGTH}): {shown(text)}")
+        raise ParamError(f"{where}: expression too long ({len(text)} characters, at most {MAX_LENGTH}): {shown(text)}")
     try:
         tree = ast.parse(text.replace("π", "pi").strip(), mode="eval").body
     except (SyntaxError, ValueError, RecursionError, MemoryError) as exc:
-        raise ValueError(f"{where}: cannot read {shown(text)} as a number ({type(exc).__name__})") from None
+        raise ParamError(f"{where}: cannot read {shown(text)} as a number ({type(exc).__name__})") from None
     n_nodes = sum(1 for _ in ast.walk(tree))
     if n_nodes > MAX_NODES:
-        raise ValueError(f"{where}: expression too large ({n_nodes} terms, at most {MAX_NODES}): {shown(text)}")
+        raise ParamError(f"{where}: expression too large ({n_nodes} terms, at most {MAX_NODES}): {shown(text)}")
     try:
         out = _eval(tree, 0)
     except OverflowError:
-        raise ValueError(f"{where}: {shown(text)} overflows (the result exceeds the float range)") from None
+        raise ParamError(f"{where}: {shown(text)} overflows (the result exceeds the float range)") from None
     except (ValueError, TypeError, ZeroDivisionError, KeyError, RecursionError) as exc:
-        raise ValueError(f"{where}: cannot read {shown(text)} as a number ({exc})") from None
+        raise ParamError(f"{where}: cannot read {shown(text)} as a number ({exc})") from None
     return out
 
 
@@ -130,5 +132,5 @@ def _finite(x: float) -> float:
 def vector(value, n: int, *, where: str) -> list[float]:
     """``n`` finite floats from a TOML list of numbers or expressions (see :func:`number`)."""
     if not isinstance(value, (list, tuple)) or len(value) != n:
-        raise ValueError(f"{where}: expected a list of {n} numbers, got {shown(value)}")
+        raise ParamError(f"{where}: expected a list of {n} numbers, got {shown(value)}")
     return [number(v, where=f"{where}[{i}]") for i, v in enumerate(value)]

@@ -109,46 +109,55 @@ def main(argv: list[str] | None = None) -> int:
     (a one-line reason on stderr); 130 on Ctrl-C and 143 on SIGTERM (both clean up the same
     way); 3 an internal error (one line; ``VRS_TRACEBACK=1`` shows the traceback).
     """
-    import os
     import signal
     import threading
-
-    parser = build_parser(argv)
-    args = parser.parse_args(argv)
-    words = sys.argv[1:] if argv is None else argv
     import warnings
 
-    def one_line_warning(message, category, filename, lineno, file=None, line=None):
-        print(f"vrs {args.command}: warning: {_cut(' '.join(str(message).split()))}", file=sys.stderr)
-
-    showwarning, warnings.showwarning = warnings.showwarning, one_line_warning
     previous = None
-    if threading.current_thread() is threading.main_thread():
+    if threading.current_thread() is threading.main_thread():  # first: the imports below take a while
         previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    showwarning = warnings.showwarning
     try:
-        return int(args._run(args) or 0)
-    except Terminated:
-        print(f"vrs {args.command}: terminated (SIGTERM)", file=sys.stderr)
-        return 143
-    except KeyboardInterrupt:
-        print(f"vrs {args.command}: interrupted", file=sys.stderr)
-        return 130
-    except INPUT_ERRORS as exc:
-        reason = _reason(exc, args.command, words) or type(exc).__name__
-        if isinstance(exc, MemoryError):
-            reason = f"out of memory ({reason}); a bound on the input size is missing"
-        print(f"vrs {args.command}: error: {_cut(reason)}", file=sys.stderr)
-        return 2
-    except Exception as exc:  # a bug: one line, not a traceback that reads like bad input
-        if os.environ.get("VRS_TRACEBACK"):
-            raise
-        print(f"vrs {args.command}: internal error: {type(exc).__name__}: {_cut(' '.join(str(exc).split()))} "
-              "(set VRS_TRACEBACK=1 for the traceback)", file=sys.stderr)
-        return 3
+        return _run_command(argv)
     finally:
         warnings.showwarning = showwarning
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+
+
+def _run_command(argv: list[str] | None) -> int:
+    import os
+    import warnings
+
+    command = _command_in(sys.argv[1:] if argv is None else argv) or ""
+    try:
+        parser = build_parser(argv)
+        args = parser.parse_args(argv)
+        command = args.command
+
+        def one_line_warning(message, category, filename, lineno, file=None, line=None):
+            print(f"vrs {command}: warning: {_cut(' '.join(str(message).split()))}", file=sys.stderr)
+
+        warnings.showwarning = one_line_warning
+        return int(args._run(args) or 0)
+    except Terminated:
+        print(f"vrs {command}: terminated (SIGTERM)", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"vrs {command}: interrupted", file=sys.stderr)
+        return 130
+    except INPUT_ERRORS as exc:
+        reason = _reason(exc, command, sys.argv[1:] if argv is None else argv) or type(exc).__name__
+        if isinstance(exc, MemoryError):
+            reason = f"out of memory ({reason}); a bound on the input size is missing"
+        print(f"vrs {command}: error: {_cut(reason)}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # a bug: one line, not a traceback that reads like bad input
+        if os.environ.get("VRS_TRACEBACK"):
+            raise
+        print(f"vrs {command}: internal error: {type(exc).__name__}: {_cut(' '.join(str(exc).split()))} "
+              "(set VRS_TRACEBACK=1 for the traceback)", file=sys.stderr)
+        return 3
 
 
 def _cut(text: str, limit: int = 500) -> str:

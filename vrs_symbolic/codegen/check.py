@@ -412,6 +412,9 @@ def _casadi_external(bundle: Bundle, work: Path) -> CheckStep:
     import sys
 
     library = next((work / "build-pic").glob("lib*bundle.so"))
+    if bundle.config.precision != "double":
+        return CheckStep("casadi-external", "skipped", "float profile: casadi.external calls with double arguments "
+                                                       "(casadi_real = float is for the MCU and ctypes)")
     rng = np.random.default_rng(7)
     names, inputs, expected = [], {}, {}
     for exported in bundle.functions:
@@ -434,8 +437,7 @@ def _casadi_external(bundle: Bundle, work: Path) -> CheckStep:
         return CheckStep("casadi-external", "FAIL", f"casadi.external on {library.name} failed: {reason}")
     got = np.load(work / "external_probe_out.npz")
     worst = max(float(np.max(np.abs(got[k] - v), initial=0.0)) for k, v in expected.items())
-    tol = 1e-12 if bundle.config.precision == "double" else 1e-4
-    ok = worst <= tol * (1 + max(float(np.max(np.abs(v), initial=0.0)) for v in expected.values()))
+    ok = worst <= 1e-12 * (1 + max(float(np.max(np.abs(v), initial=0.0)) for v in expected.values()))
     return CheckStep("casadi-external", "ok" if ok else "FAIL",
                      f"casadi.external loads {len(names)} functions of {library.name} (casadi_int = long long); "
                      f"max deviation from CasADi {worst:.2e}", {"max_deviation": worst})
