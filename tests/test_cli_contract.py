@@ -330,6 +330,16 @@ def test_d5_codegen_and_reproduce_out(tmp_path, capsys):
     assert (tmp_path / "afile").read_text() == "x"
 
 
+def test_d5_derive_out_is_a_file(tmp_path, capsys, monkeypatch):
+    import vrs_symbolic.cli.derive as cli_derive
+
+    monkeypatch.setattr(cli_derive, "derivation_items", lambda *a: (_ for _ in ()).throw(AssertionError("derived")))
+    (tmp_path / "afile").write_text("x")
+    code, _, err = vrs(capsys, "derive", "--out", tmp_path / "afile")
+    assert code == 2
+    one_line_error(err, "--out", "not a folder")
+
+
 def test_d5_cache_dir_that_is_a_file(tmp_path):
     cache = tmp_path / "cache-file"
     cache.write_text("x")

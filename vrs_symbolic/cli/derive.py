@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.derive import derivation_items, deviation_bound, write_derivations
 
 __all__ = ["add_arguments", "run"]
@@ -22,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs derive``: write the derivation documents and print the deviations."""
+    output_folder(args.out)  # before the derivation work
     items = derivation_items(args.seed, args.samples)  # refuses --samples < 1 (n_samples)
     paths = write_derivations(args.out, items=items)
     for item in items:

@@ -57,6 +57,7 @@ def behind_target_curvature(alpha, L_d, kappa_pp, turn_back):
     turns left. The rule is continuous at |alpha| = pi/2 and leaves targets ahead untouched.
     ``kappa_pp`` is the curvature of eq (3), returned where the rule does not apply.
     """
+    # eq (3) extended (not in the paper): |alpha| > pi/2 -> kappa_pp = 2 sign(alpha) / L_d
     behind = ca.logic_and(ca.fabs(alpha) > ca.pi / 2, turn_back)
     return ca.if_else(behind, ca.if_else(alpha >= 0, 2, -2) / L_d, kappa_pp)
 
