@@ -81,7 +81,7 @@ def scenario_file(tmp_path: Path, base: str, edit) -> Path:
     ('"' + "+".join(["1"] * 100_000) + '"', "too long"),
     ('"' + "-" * 30 + "1" + '"', "deeper"),
     ("1" + "0" * 400, "digits"),
-])
+], ids=["float-power", "int-power", "sum-of-100k-terms", "nested-30", "400-digit-integer"])
 def test_d1_number_evaluator_failures_name_file_and_key(tmp_path, capsys, expression, reason):
     path = formation_file(tmp_path, expression)
     code, _, err = vrs(capsys, "simulate", "fig9", "--formation", path, "--out", tmp_path / "o", "--no-plots")
@@ -533,7 +533,8 @@ def test_d10_sigterm_is_handled_like_ctrl_c(tmp_path):
         pytest.skip("the run finished before the signal arrived")
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM)" in err and "Traceback" not in err
-    assert not [p for p in out.glob(".*") if p.name.endswith(".tmp")] if out.exists() else True
+    leftovers = [p.name for p in out.glob(".*.tmp")] if out.exists() else []
+    assert leftovers == []
 
 
 def test_d10_ctrl_c_after_the_optimiser_finished_is_not_swallowed(tmp_path, capsys, monkeypatch):
@@ -575,7 +576,7 @@ def test_d11_messages_name_the_option(tmp_path, capsys, argv, needles):
 @pytest.mark.parametrize("content, needles", [
     (b"module = 5\n", ["g.toml [module]", "expected a table"]),
     (bytes(range(256)) * 4, ["g.toml", "not a UTF-8 text file"]),
-])
+], ids=["module-is-a-number", "binary-file"])
 def test_d11_bad_gain_files_are_named(tmp_path, capsys, content, needles):
     gains = tmp_path / "g.toml"
     gains.write_bytes(content)
@@ -588,7 +589,7 @@ def test_d11_bad_gain_files_are_named(tmp_path, capsys, content, needles):
     ({"gains": [1.0, 2.0]}, "gains: expected a GainSet"),
     ({"formation": {"slot": []}}, "formation: expected a Formation"),
     ({"path": "f.csv"}, "path: expected a vrs_symbolic.paths.Path"),
-])
+], ids=["gains-list", "formation-dict", "path-str"])
 def test_d11_api_arguments_are_named(kwargs, needle):
     from vrs_symbolic.sim import simulate
 
