@@ -147,7 +147,10 @@ def _run_command(argv: list[str] | None) -> int:
         print(f"vrs {command}: interrupted", file=sys.stderr)
         return 130
     except INPUT_ERRORS as exc:
-        reason = _reason(exc, command, sys.argv[1:] if argv is None else argv) or type(exc).__name__
+        try:
+            reason = _reason(exc, command, sys.argv[1:] if argv is None else argv) or type(exc).__name__
+        except Exception:  # no option table for this command: the library's own words
+            reason = " ".join(str(exc).split()) or type(exc).__name__
         if isinstance(exc, MemoryError):
             reason = f"out of memory ({reason}); a bound on the input size is missing"
         print(f"vrs {command}: error: {_cut(reason)}", file=sys.stderr)
