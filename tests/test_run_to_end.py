@@ -23,8 +23,8 @@ def test_duration_bound_closed_form():
     # 1.5 * 1000 m / 5 m/s + 20 s; and the cap for a very long path
     straight = Path.from_waypoints([[0.0, 0.0], [1000.0, 0.0]])
     assert duration_to_path_end(straight, PursuitGains(v_max=5.0)) == pytest.approx(1.5 * 200.0 + 20.0)
-    far = Path.from_waypoints([[0.0, 0.0], [1e6, 0.0]])
-    assert duration_to_path_end(far, PursuitGains(v_max=1.0)) == PATH_TIME_CAP_S
+    far = Path.from_waypoints([[0.0, 0.0], [4e5, 0.0]])  # within the resampling limit of 2e6 samples
+    assert duration_to_path_end(far, PursuitGains(v_max=1.0)) == PATH_TIME_CAP_S  # 1.5 * 4e5 s + 20 s > the cap
 
 
 def test_open_path_runs_to_its_end_past_the_scenario_duration():

@@ -16,10 +16,12 @@ them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does no
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import os
+import stat
 import sys
 import tempfile
 from dataclasses import dataclass, field, fields
@@ -48,6 +50,7 @@ __all__ = [
     "save_gains",
     "resolve_gains_path",
     "atomic_write_text",
+    "atomic_output",
     "REPO_ROOT",
 ]
 
@@ -69,24 +72,86 @@ def display_path(path: str | os.PathLike) -> str:
         return str(path)
 
 
+def _umask() -> int:
+    """The process umask (read without changing it where /proc allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # pragma: no cover - no /proc: the classic read-and-restore
+    os.umask(mask)
+    return mask  # pragma: no cover
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. EPERM: it exists
+        return True
+    return True
+
+
+def _remove_stale_temporaries(folder: FsPath, name: str) -> None:
+    """Delete temp files of earlier writes of ``name`` whose writer process is gone (SIGKILL)."""
+    prefix = f".{name}."
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        if not (entry.name.startswith(prefix) and entry.name.endswith(".tmp")):
+            continue
+        pid_text = entry.name[len(prefix):].split(".", 1)[0]
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and not _pid_alive(int(pid_text)):
+            try:
+                os.unlink(entry.path)
+            except OSError:
+                pass
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike):
+    """Context manager for an atomic write of ``path``: yields a temporary file name in the same
+    folder to write to, which then replaces ``path``.
+
+    The file gets the mode of the file it replaces, or for a new file ``0o666`` less the umask
+    (as ``open`` would give); the temporary is removed on any error or interruption, and
+    temporaries left by a killed earlier writer (``.NAME.PID.XXXX.tmp`` of a dead PID) are
+    removed too.
+    """
+    path = FsPath(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    _remove_stale_temporaries(path.parent, path.name)
+    try:
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        mode = 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.close(fd)
+        os.chmod(tmp, mode)
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically (temp file in the same folder, then rename)."""
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_output`: temp file, then rename)."""
     atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temp file in the same folder, then rename)."""
-    path = FsPath(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_output`: temp file, then rename)."""
+    with atomic_output(path) as tmp:
+        with os.fdopen(os.open(tmp, os.O_WRONLY | os.O_TRUNC), "wb") as fh:
             fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 @dataclass(frozen=True)
@@ -108,7 +173,11 @@ class ParamBlock:
                 raise ParamError(
                     f"{type(self).__name__}.{f.name}: expected a real number, got {value!r}"
                 )
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got an integer of "
+                                 f"{len(str(abs(int(value))))} digits") from None
             if not math.isfinite(value):
                 raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got {value!r}")
             if f.name in self._positive and value <= 0.0:
@@ -144,6 +213,9 @@ class ParamBlock:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None, *, where: str = "") -> "ParamBlock":
         """Build from a TOML table; unknown keys are an error that lists the known ones."""
+        if data is not None and not isinstance(data, Mapping):
+            raise ParamError(f"{where or cls.__name__}: expected a table of numbers, got {data!r:.60}"
+                             f" ({type(data).__name__})")
         data = dict(data or {})
         known = set(cls.layout())
         unknown = sorted(set(data) - known)
@@ -151,7 +223,12 @@ class ParamBlock:
             raise ParamError(
                 f"{where or cls.__name__}: unknown key(s) {unknown}; known keys: {sorted(known)}"
             )
-        return cls(**data)
+        if not where:
+            return cls(**data)
+        try:
+            return cls(**data)
+        except ParamError as exc:
+            raise ParamError(f"{where}: {exc}") from None
 
     def to_dict(self) -> dict[str, float]:
         return {n: getattr(self, n) for n in self.layout()}
@@ -472,11 +549,18 @@ class GainSet:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "GainSet":
+        if not isinstance(data, Mapping):
+            raise ParamError(f"{source}: expected a table of gain tables, got {type(data).__name__}")
+        if not isinstance(data.get("provenance", {}), Mapping):
+            raise ParamError(f"{source} [provenance]: expected a table, got {data['provenance']!r:.60}")
         unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware"})
         if unknown:
             raise ParamError(
                 f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance', 'rate_aware']}"
             )
+        for name in (*cls._blocks, "rate_aware"):
+            if not isinstance(data.get(name, {}), Mapping):
+                raise ParamError(f"{source} [{name}]: expected a table, got {data[name]!r:.60}")
         tables = {name: dict(data.get(name) or {}) for name in cls._blocks}
         enabled = tables["admittance"].pop("enabled", True)
         if not isinstance(enabled, bool):
@@ -562,7 +646,14 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"{what}: {path} is not valid TOML: {exc}") from exc
+        raise ParamError(f"{what}: {path} is not valid TOML: {' '.join(str(exc).split())[:200]}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamError(f"{what}: {path} is not a UTF-8 text file (a TOML file is text; byte {exc.start} "
+                         "is not UTF-8)") from None
+    except IsADirectoryError:
+        raise ParamError(f"{what}: {path} is a folder; expected a TOML file") from None
+    except OSError as exc:
+        raise ParamError(f"{what}: cannot read {path} ({exc.strerror or exc})") from None
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path as FsPath
 
 import matplotlib
@@ -12,9 +10,11 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from vrs_symbolic.params import atomic_output  # noqa: E402
+
 
 def save_figure(fig, path) -> None:
-    """Save a figure atomically (temporary file in the same folder, then rename), then close it.
+    """Save a figure atomically (:func:`vrs_symbolic.params.atomic_output`: temp file, then rename), then close it.
 
     Parameters
     ----------
@@ -24,15 +24,11 @@ def save_figure(fig, path) -> None:
         The PNG file; its folder is created.
     """
     path = FsPath(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=path.parent)
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)  # constrained layout sets the margins: no second, "tight" draw
-        os.replace(tmp, path)
+        with atomic_output(path) as tmp:
+            # constrained layout sets the margins: no second, "tight" draw
+            fig.savefig(tmp, dpi=110, format=path.suffix.lstrip(".") or "png")
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         plt.close(fig)
 
 

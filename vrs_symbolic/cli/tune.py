@@ -15,10 +15,12 @@ and prints the outcome. On the command line 0 stands for None where the library 
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
@@ -179,11 +181,16 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--out: expected a .toml file name, got {out!r}")
         return run_admittance(args, out)
     spec = objective_spec(args)
+    for flag, value, ok, expected in (("--max-iter", args.max_iter, lambda v: v >= 1, "an integer >= 1"),
+                                      ("--time-limit", args.time_limit, lambda v: math.isfinite(v) and v > 0,
+                                       "a finite number > 0"),
+                                      ("--popsize", args.popsize, lambda v: v >= 2, "an integer >= 2")):
+        if value is not None and not ok(value):
+            raise ValueError(f"{flag}: expected {expected}, got {value!r}")
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
-    if not str(out).endswith(".toml"):
-        raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+    output_file(out, "--out", suffix=".toml")
     stop = StopRequest()
     err = sys.stderr
     print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {args.method} ...", file=err)
@@ -224,6 +231,10 @@ def run(args: argparse.Namespace) -> int:
               f" with the initial gains -> {_number_text(r.tuned)} m{' (diverged)' if r.tuned_diverged else ''} tuned"
               f"{'' if r.no_worse else '  (worse)'}")
     print(f"vrs tune: wrote {out}")
+    if stop.requested and not result.interrupted:  # after the optimiser had finished: not swallowed
+        print(f"vrs tune: {stop.reason} after the optimisation had finished; the finished result was written",
+              file=err)
+        return 143 if "SIGTERM" in stop.reason else 130
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)
         return 130

@@ -15,6 +15,7 @@ import math
 import numpy as np
 from pathlib import Path
 
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.symbolic.smc import MAPPINGS
 from vrs_symbolic.verify.checks import verify
@@ -89,8 +90,15 @@ def _region_from(args, vr_max: float) -> OperatingRegion:
     if not math.isfinite(vr_min) or vr_min > vr_max:
         raise ValueError(f"--vr-min: expected a finite number <= the region's largest speed {vr_max:g} m/s "
                          f"(--vr-max), got {args.vr_min!r}")
-    return OperatingRegion(e_xy_max=_positive_finite("--e-max", args.e_max), vr_min=vr_min, vr_max=vr_max,
-                           omega_r_max=_positive_finite("--omega-max", args.omega_max))
+    try:
+        return OperatingRegion(e_xy_max=_positive_finite("--e-max", args.e_max), vr_min=vr_min, vr_max=vr_max,
+                               omega_r_max=_positive_finite("--omega-max", args.omega_max))
+    except ValueError as exc:  # the region's own bounds, under the options that set them
+        reason = str(exc)
+        for field_name, flag in (("region.e_xy_max", "--e-max"), ("region.vr_max", "--vr-max"),
+                                 ("region.omega_r_max", "--omega-max")):
+            reason = reason.replace(field_name, flag)
+        raise ValueError(reason) from None
 
 
 def run(args: argparse.Namespace) -> int:
@@ -116,6 +124,10 @@ def run(args: argparse.Namespace) -> int:
     if args.substeps < 1:
         raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
     region = _region_from(args, vr_max)
+    if args.json:
+        output_file(args.json, "--json")
+    if args.figure and not args.no_figure:
+        output_file(args.figure, "--figure")
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
     if args.map:

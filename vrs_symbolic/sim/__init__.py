@@ -8,14 +8,16 @@ finer inside it.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from vrs_symbolic.formation import Formation, load_formation
-from vrs_symbolic.params import GainSet, load_gains
+from vrs_symbolic.params import GainSet, ParamError, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
@@ -65,11 +67,13 @@ class SimResult:
     modules: ModuleTrajectory | None = None
     wall_time_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    seed: int | None = None  # the noise seed the run used (the scenario's, or the one given)
 
     @property
     def diverged(self) -> bool:
-        """bool: the VRS or a module left its divergence bound (the run stopped there)."""
-        return bool(self.vrs.diverged or (self.modules is not None and self.modules.diverged))
+        """The run diverged: the VRS lost its path (:func:`vrs_symbolic.sim.vrs.lost_path`) or
+        blew up, or a module left the divergence bound."""
+        return bool(self.vrs.diverged or self.vrs.lost_path or (self.modules is not None and self.modules.diverged))
 
     @property
     def t(self) -> np.ndarray:
@@ -87,7 +91,18 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     from vrs_symbolic.paths import Path
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    gs = gains if isinstance(gains, GainSet) else load_gains(gains or sc.gains)
+    if gains is not None and not isinstance(gains, (GainSet, str, os.PathLike)):
+        raise TypeError(f"gains: expected a GainSet, a gain-set name or a .toml path, got {type(gains).__name__}: "
+                        f"{gains!r:.60}")
+    if formation is not None and not isinstance(formation, (Formation, str, os.PathLike)):
+        raise TypeError(f"formation: expected a Formation, a formation name or a .toml path, got "
+                        f"{type(formation).__name__}: {formation!r:.60}")
+    if path is not None and not isinstance(path, Path):
+        hint = f" (read a waypoint file with Path.from_csv({path!r:.60}))" if isinstance(path, (str, os.PathLike)) else ""
+        raise TypeError(f"path: expected a vrs_symbolic.paths.Path, got {type(path).__name__}{hint}")
+    gs = gains if isinstance(gains, GainSet) else load_gains(gains if gains is not None else sc.gains)
+    if gains is not None:
+        _warn_overridden(sc, gs)
     gs = gs.with_overrides(sc.overrides)
     if path is None:
         spec = dict(sc.path)
@@ -101,6 +116,17 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     elif sc.formation is not None:
         fm = load_formation(sc.formation)
     return sc, gs, path_obj, fm
+
+
+def _warn_overridden(sc: Scenario, gs: GainSet) -> None:
+    """Say which values of a gain set the user chose are replaced by the scenario's overrides."""
+    changed = [f"{table}.{key} = {value:g} (the gain set has {getattr(getattr(gs, table), key):g})"
+               for table, values in sc.overrides.items() for key, value in values.items()
+               if table in GainSet._blocks and key in getattr(gs, table).layout()
+               and float(value) != getattr(getattr(gs, table), key)]
+    if changed:
+        warnings.warn(f"gains: scenario {sc.name!r} sets {', '.join(changed)}; its overrides apply to every gain set "
+                      "(recorded as config.gains_overrides)", UserWarning, stacklevel=3)
 
 
 def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool = True) -> np.ndarray:
@@ -130,6 +156,15 @@ class DriveInputs:
     @property
     def vrs_velocity(self) -> np.ndarray:
         return np.column_stack([self.vrs["v"], self.vrs["omega"]])
+
+
+def check_seed(value, name: str = "seed") -> int:
+    """``value`` as a seed of numpy's generator (an integer >= 0), else a ParamError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r} ({type(value).__name__})")
+    if value < 0:
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
 
 
 def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | None:
@@ -202,7 +237,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
                        speed_cap=speed_cap)
-    seed = sc.seed if seed is None else int(seed)
+    seed = sc.seed if seed is None else check_seed(seed, "seed")
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
     X0 = initial_module_states(sc, fm, q_F0, use_listed=not (custom_path or custom_formation))
@@ -321,7 +356,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         stop_at_s = path_obj.length if path_obj.closed else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s)
-    result = SimResult(sc, gs, path_obj, drive.vrs, fm,
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
                        extra={"duration_source": source, "duration_bound_s": sc.duration_s})
     linked = links_active(sc, fm, links)
     adm_on = admittance_active(sc, gs, admittance)

@@ -21,6 +21,8 @@ from vrs_symbolic.symbolic.loop import vrs_step_function
 
 _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for the C side)
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
+MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
+MAX_SUBSTEPS = 1_000  # RK4 substeps per period
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
 
 
@@ -36,6 +38,7 @@ class VrsTrajectory:
     data: dict[str, np.ndarray]
     reached_end: bool
     diverged: bool
+    lost_path: bool = False  # see lost_path()
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
@@ -96,6 +99,11 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         horizon = pursuit_gains.v_max**2 / (2 * pursuit_gains.a_stop) + pursuit_gains.L_max / 4
         d_ahead = horizon * np.arange(1, pursuit.N_PREVIEW + 1) / pursuit.N_PREVIEW
     step.set("dt", dt)
+    if duration / dt > MAX_STEPS:
+        raise ValueError(f"duration: {duration!r} s at dt = {dt!r} s is {duration / dt:.3g} control steps, more than "
+                         f"the limit {MAX_STEPS} (duration / dt)")
+    if isinstance(substeps, bool) or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps: expected an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
     x = np.array([*q0, float(initial_speed)])
@@ -129,4 +137,20 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         x = x_next.copy()
         pid = pid_next.copy()
     log = log[: k_last + 1]
-    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged)
+    lost = lost_path(log[:, VRS_COLUMNS.index("cross_track")], pursuit_gains.L_max)
+    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged, lost)
+
+
+def lost_path(cross_track, L_max: float) -> bool:
+    """Whether the VRS lost its path: farther from it than ``L_max`` and than at the start.
+
+    Beyond the largest look-ahead distance ``L_max`` the look-ahead circle no longer meets the
+    path and the follower steers at a fallback point; a run that starts that far off is
+    flagged only once it gets farther away than it started. (The divergence bound of
+    :func:`simulate_vrs`, 1 km by default, only catches a run that has gone far astray.)
+    """
+    cross = np.abs(np.asarray(cross_track, dtype=float))
+    cross = cross[np.isfinite(cross)]
+    if cross.size == 0:
+        return False
+    return bool(np.any(cross > max(float(L_max), float(cross[0]))))

@@ -48,6 +48,22 @@ def pure_pursuit_curvature(alpha, L_d):
     return 2 * ca.sin(alpha) / L_d
 
 
+def behind_target_curvature(alpha, L_d, kappa_pp, turn_back):
+    """Eq (3) extended to a look-ahead point behind the VRS: steer at the limit towards it.
+
+    Eq (3) assumes the look-ahead point ahead of the vehicle. Behind it (|alpha| > pi/2)
+    sin(alpha) shrinks back towards 0 and vanishes for a point straight behind, as on a
+    zero-radius hairpin: the VRS would drive off straight. Where ``turn_back`` holds, a target
+    behind gets the tightest curvature of eq (3), 2 sign(alpha) / L_d (|sin alpha| = 1),
+    turning towards the side of the target; a point exactly behind (alpha = +pi from atan2)
+    turns left. The rule is continuous at |alpha| = pi/2 and leaves targets ahead untouched.
+    ``kappa_pp`` is the curvature of eq (3), returned where the rule does not apply.
+    """
+    # eq (3) extended (not in the paper): |alpha| > pi/2 -> kappa_pp = 2 sign(alpha) / L_d
+    behind = ca.logic_and(ca.fabs(alpha) > ca.pi / 2, turn_back)
+    return ca.if_else(behind, ca.if_else(alpha >= 0, 2, -2) / L_d, kappa_pp)
+
+
 def steering_angle(kappa_pp):
     # eq (4): delta_F = arctan(kappa_pp)
     return ca.atan(kappa_pp)
@@ -137,6 +153,11 @@ def ppc_pid_step_function(speed_cap: bool = False) -> ca.Function:
     the target lies at the look-ahead distance, and stays geometric when the VRS is farther
     from the path than L_d (then the target is the fallback point of ``Path.lookahead_point``).
 
+    A target behind the VRS is steered at the limit (:func:`behind_target_curvature`) while
+    the path goes on past it (``s_remaining`` > chord: a hairpin, a U-turn); once the VRS has
+    passed the end point of an open path, the end is behind it and eq (3) applies unchanged
+    (the VRS stops there instead of turning back).
+
     ``speed_cap``: one more input ``speed_cap[2 + 2 N_PREVIEW] = (v_module_max, l_max,
     kappa_1..kappa_P, d_1..d_P)`` (curvatures of the path points d_j ahead) and eq (6)'s
     set-point also capped by :func:`formation_speed_cap` and :func:`preview_speed_cap`
@@ -150,7 +171,7 @@ def ppc_pid_step_function(speed_cap: bool = False) -> ca.Function:
     local_x, local_y = c * d[0] + s * d[1], -s * d[0] + c * d[1]
     chord = ca.fmax(ca.sqrt(local_x**2 + local_y**2), 1e-6)
     alpha = ca.atan2(local_y, local_x)
-    kappa_pp = pure_pursuit_curvature(alpha, chord)
+    kappa_pp = behind_target_curvature(alpha, chord, pure_pursuit_curvature(alpha, chord), s_rem > chord)
     delta = steering_angle(kappa_pp)
     v_set = ca.fmin(speed_setpoint(delta, g), end_of_path_speed_cap(s_rem, g.a_stop, g.k_p))
     inputs, names = [q_F, v_F, target, s_rem, pid_state, p, dt], ["q_F", "v_F", "target", "s_remaining", "pid_state",

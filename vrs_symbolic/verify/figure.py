@@ -6,7 +6,6 @@ Imported on demand (``vrs verify --no-figure`` and the library never load matplo
 from __future__ import annotations
 
 import os
-import tempfile
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -16,6 +15,8 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
+from vrs_symbolic.params import atomic_output
+
 if TYPE_CHECKING:
     from vrs_symbolic.verify.results import VerificationResult
 
@@ -23,17 +24,9 @@ __all__ = ["region_figure", "write_region_figure", "write_stability_map"]
 
 
 def _save(fig: Figure, path: Path) -> Path:
-    """Write ``fig`` as PNG atomically (temporary file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd_tmp, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd_tmp)
-    try:
+    """Write ``fig`` as PNG atomically (:func:`vrs_symbolic.params.atomic_output`)."""
+    with atomic_output(path) as tmp:
         fig.savefig(tmp, dpi=110, format="png")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
