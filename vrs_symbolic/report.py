@@ -15,6 +15,7 @@ import platform
 import signal
 import tempfile
 import time
+import warnings
 from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path as FsPath
 from typing import Sequence
@@ -27,7 +28,7 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text, load_gains
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
-from vrs_symbolic.sim import simulate
+from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
 #: Where :func:`reproduce` writes unless told otherwise.
 DEFAULT_REPORT_DIR = REPO_ROOT / "reports"
@@ -416,7 +417,9 @@ def section_links(results) -> str:
     fm = results[names[0]][0].formation
     pas = linked_plant_passivity(fm.n_modules, fm.link_pairs(), fm.link_parameters(), n_samples=2000)
     light = gains.with_overrides({"admittance": {"M_a": 20.0, "B_a": 40.0}})
-    light_m = compute_metrics(simulate(names[0], gains=light, admittance=True))
+    with warnings.catch_warnings():  # the scenario's own gains with two values changed: its overrides apply
+        warnings.simplefilter("ignore", GainsOverriddenWarning)
+        light_m = compute_metrics(simulate(names[0], gains=light, admittance=True))
     a = gains.admittance
     lines += ["", f"Eq (9) at {1 / results[names[0]][0].scenario.dt:g} Hz with M_a = {a.M_a:g} kg, B_a = {a.B_a:g} N s/m: "
               f"dt B_a / M_a = {stab.ratio:.3f} "
@@ -457,13 +460,56 @@ def section_verification(results, gains) -> str:
     return verify.report_section(results, gains)
 
 
+RATE_AWARE_CASES = ("fig9", "fig10", "fig9-cross9", "fig10-lemniscate")
+
+
+def section_rate_aware() -> str:
+    """REPORT.md section: the paper's law against ``gains/paper-rate-aware.toml`` (issue 12).
+
+    Each case runs as its scenario says (linked where its formation has links); the verdicts
+    are ``vrs verify --rate 10 --vr-max 13.3 --omega-max 1.4`` on both gain sets. Needs none of
+    the report's runs.
+    """
+    from vrs_symbolic import verify
+    from vrs_symbolic.tune.evaluate import resolve_case
+
+    sets = {name: load_gains(name) for name in ("paper", "paper-rate-aware")}
+    lines = ["`gains/paper-rate-aware.toml` keeps the paper's K_x, K_y, K_th and switches on the options of the "
+             "rate-aware layer (speed-scheduled K_y, K_th derived from the verifier's one-period map, the |omega_c| "
+             "limit, anti-windup of eq (22), the formation-aware speed cap of eq (6); `vrs verify --derive-schedule`). "
+             "Mean module position error after 5 s (m), each case as its scenario runs it:", "",
+             "| case | paper | paper-rate-aware | run time paper / rate-aware (s of motion) | diverged (paper, rate-aware) |",
+             "|---|---|---|---|---|"]
+    with warnings.catch_warnings():  # the cases' own overrides apply to both sets, by design
+        warnings.simplefilter("ignore", GainsOverriddenWarning)
+        for label in RATE_AWARE_CASES:
+            sc, path, fm = resolve_case(label).load()
+            m = {n: compute_metrics(simulate(sc, gains=g, path=path, formation=fm)) for n, g in sets.items()}
+            p, r = m["paper"], m["paper-rate-aware"]
+            lines.append(f"| {label} | {_fmt(p['mean_pos_err_after_5s_m'])} | {_fmt(r['mean_pos_err_after_5s_m'])} | "
+                         f"{p['duration_s']:.1f} / {r['duration_s']:.1f} | {_fmt(p['diverged'])}, {_fmt(r['diverged'])} |")
+    region = verify.OperatingRegion(vr_max=13.3, omega_r_max=1.4)
+    lines.append("")
+    for name, g in sets.items():
+        res = verify.verify(g, rate_hz=10.0, region=region)
+        checks = sorted({v["check"] for v in res.violations})
+        lines.append(f"- `vrs verify --gains {name} --rate 10 --vr-max 13.3 --omega-max 1.4`: "
+                     + ("**certified** (exit 0)" if res.ok else f"**not certified** (exit 1: {', '.join(checks)})"))
+    lines.append("- A longer run time with the rate-aware set is the cost of the speed cap: the formation slows where "
+                 "an outer module's reference speed would leave the certified range.")
+    return "\n".join(lines)
+
+
 def section_tuning(results) -> str:
     from vrs_symbolic import tune
     from vrs_symbolic.tune.evaluate import error_breakdown_markdown
     from vrs_symbolic.tune.landscape import evidence_section
 
-    text = tune.report_section(results)
-    breakdown = error_breakdown_markdown("fig9")
+    with warnings.catch_warnings():
+        # the tuned sets run each case with its scenario's overrides, as the tuner did: by design
+        warnings.simplefilter("ignore", GainsOverriddenWarning)
+        text = tune.report_section(results)
+        breakdown = error_breakdown_markdown("fig9")
     if breakdown:
         # the numbers are in the table (computed by this run); no fixed prose repeats them
         text += ("\n\n### Where the fig9 error comes from\n\n" + breakdown + "\nPer tuned set: when the largest "
@@ -592,11 +638,13 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     executor = _executor(workers)
     try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
+        rate_aware = executor.submit(section_rate_aware)  # likewise
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
         sections = {
             "Physically linked modules: admittance on against off (eqs (9)-(10))": section_links(results),
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": section_verification(results, gains),
+            "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),
             "Tuned gains (`vrs tune`)": tuning.result(),
         }
     except BaseException:

@@ -23,7 +23,7 @@ from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
-__all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
+__all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
            "drive_inputs", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
@@ -118,6 +118,10 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     return sc, gs, path_obj, fm
 
 
+class GainsOverriddenWarning(UserWarning):
+    """A scenario's ``overrides`` replace values of a gain set the caller chose."""
+
+
 def _warn_overridden(sc: Scenario, gs: GainSet) -> None:
     """Say which values of a gain set the user chose are replaced by the scenario's overrides."""
     changed = [f"{table}.{key} = {value:g} (the gain set has {getattr(getattr(gs, table), key):g})"
@@ -126,7 +130,7 @@ def _warn_overridden(sc: Scenario, gs: GainSet) -> None:
                and float(value) != getattr(getattr(gs, table), key)]
     if changed:
         warnings.warn(f"gains: scenario {sc.name!r} sets {', '.join(changed)}; its overrides apply to every gain set "
-                      "(recorded as config.gains_overrides)", UserWarning, stacklevel=3)
+                      "(recorded as config.gains_overrides)", GainsOverriddenWarning, stacklevel=3)
 
 
 def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool = True) -> np.ndarray:

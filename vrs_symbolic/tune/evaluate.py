@@ -365,7 +365,8 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
     runs: dict = {}  # exact runs by (case, gains digest): the paper cases are shared by every tuned set
     out = ["Gains tuned by `vrs tune` (optimisation over the unrolled closed loop, stability at the control rate as a "
            "constraint). Every number below is re-simulated now with the exact laws and each scenario's own rates; "
-           "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner.", ""]
+           "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner. The modules run unlinked here, as "
+           "in the tuner's objective (so fig10's 'paper' figure is that of independent modules).", ""]
     for path in files:
         tg = load_gains(path)
         prov = dict(tg.provenance)
