@@ -24,7 +24,7 @@ for rate_hz in (10.0, 20.0):
     print(f"  sampled loop stable for v_r < {d['discrete_max_stable_vr_mps']:.2f} m/s over the region "
           f"(analytic straight-line bound 2 K_th / (K_y T) = {2 * K.K_th / K.K_y * rate_hz:.2f} m/s)")
     for violation in result.violations:
-        print(f"  violation: {violation['check']}: {violation['message']}")
+        print(f"  violation: {violation.check}: {violation.message}")
 
 # 2. The largest stable reference speed at a rate of your own, straight and turning.
 bound = max_stable_reference_speed(K, 50.0, omega_r_values=(0.0, 0.5, 1.0))

@@ -321,4 +321,4 @@ def test_verify_refuses_a_speed_cap_above_the_certified_range():
     gs = load_gains("paper-rate-aware").with_rate_aware(None, v_module_max=20.0)
     res = verify(gs, rate_hz=10.0, region=OperatingRegion(vr_max=13.3, omega_r_max=1.4), n_samples=20_000, n_starts=1,
                  trajectories=False)
-    assert [v["check"] for v in res.violations] == ["rate_aware_speed_cap"]
+    assert [v.check for v in res.violations] == ["rate_aware_speed_cap"]

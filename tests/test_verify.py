@@ -123,7 +123,7 @@ def test_wrong_law_hook_is_caught_by_verify():
 
     r = V.verify(PAPER, region=SMALL_REGION, law=another_papers_law, n_samples=20_000, n_starts=4,
                  trajectories=False)
-    checks = {v["check"] for v in r.violations}
+    checks = {v.check for v in r.violations}
     assert "continuous_w1dot" in checks and not r.ok
     assert r.law == "another_papers_law"
     # the adversarial search finds a clearly positive W1dot
@@ -132,7 +132,7 @@ def test_wrong_law_hook_is_caught_by_verify():
 
 def test_flipped_kx_sign_is_caught_by_verify_also_at_the_rate():
     r = V.verify(PAPER, region=SMALL_REGION, law=kx_flipped, n_samples=20_000, n_starts=4, trajectories=False)
-    checks = {v["check"] for v in r.violations}
+    checks = {v.check for v in r.violations}
     assert {"continuous_w1dot", "discrete_stability"} <= checks
     assert r.discrete["max_stable"]["max_stable_vr_mps"] == 0.0  # e_x pole at 1 + K_x T > 1
     assert r.law == "kx_flipped"
@@ -315,7 +315,7 @@ def test_swapped_tracks_mapping_violates_reaching():
     assert r["nominal_max_s_sdot"] > 0
     res = V.verify(PAPER, region=SMALL_REGION, mapping="swapped_tracks", n_samples=10_000, n_starts=2,
                    trajectories=False)
-    assert {"smc_reaching", "smc_l2dot"} <= {v["check"] for v in res.violations}
+    assert {"smc_reaching", "smc_l2dot"} <= {v.check for v in res.violations}
 
 
 # ---------------------------------------------------------------- whole run, JSON, figure, exit codes

@@ -492,7 +492,7 @@ def section_rate_aware() -> str:
     lines.append("")
     for name, g in sets.items():
         res = verify.verify(g, rate_hz=10.0, region=region)
-        checks = sorted({v["check"] for v in res.violations})
+        checks = sorted({v.check for v in res.violations})
         lines.append(f"- `vrs verify --gains {name} --rate 10 --vr-max 13.3 --omega-max 1.4`: "
                      + ("**certified** (exit 0)" if res.ok else f"**not certified** (exit 1: {', '.join(checks)})"))
     lines.append("- A longer run time with the rate-aware set is the cost of the speed cap: the formation slows where "

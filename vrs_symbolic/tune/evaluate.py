@@ -278,11 +278,11 @@ def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: f
     region = verify.OperatingRegion(vr_max=max(float(vr_max), 1e-3), omega_r_max=max(float(omega_r_max), 1e-3))
     res = verify.verify(gains, rate_hz=rate_hz, region=region, n_samples=10**5, n_starts=4, trajectories=True)
     d = res.to_dict()
-    checks = tuple(v["check"] for v in res.violations)
+    checks = tuple(v.check for v in res.violations)
     return VerifySummary(ok=bool(res.ok), linear_ok="discrete_stability" not in checks, rate_hz=float(rate_hz),
                          vr_max_mps=float(vr_max), omega_r_max_radps=float(omega_r_max),
                          max_stable_vr_mps=float(d["discrete_max_stable_vr_mps"]), violated_checks=checks,
-                         violations=tuple(v["message"] for v in res.violations))
+                         violations=tuple(v.message for v in res.violations))
 
 
 def error_breakdown(scenario, gains: GainSet, *, window_s: float = 15.0) -> dict[str, Any]:

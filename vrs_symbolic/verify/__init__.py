@@ -74,7 +74,7 @@ from vrs_symbolic.verify.inputs import (
     resolve_law,
 )
 from vrs_symbolic.verify.markdown import report_section
-from vrs_symbolic.verify.results import VerificationResult
+from vrs_symbolic.verify.results import VerificationResult, Violation
 from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS, linearised_step_function, sampled_step_function
 from vrs_symbolic.verify.sliding_mode import smc_check
 
@@ -83,6 +83,7 @@ __all__ = [
     "EVALUATOR_BACKENDS",
     "OperatingRegion",
     "VerificationResult",
+    "Violation",
     "LAWS",
     "resolve_law",
     "resolve_gains",

@@ -38,7 +38,7 @@ from vrs_symbolic.verify.inputs import (
     resolve_gains,
     resolve_law,
 )
-from vrs_symbolic.verify.results import VerificationResult
+from vrs_symbolic.verify.results import VerificationResult, Violation
 from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS
 from vrs_symbolic.verify.sliding_mode import smc_check
 
@@ -99,7 +99,7 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     fn, law_name = resolve_law(law)
     g = gs.module
     timings: dict[str, float] = {}
-    violations: list[dict] = []
+    violations: list[Violation] = []
     warnings: list[str] = []
 
     t = time.perf_counter()
@@ -115,11 +115,11 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     timings["definiteness"] = time.perf_counter() - t
     if best > W1DOT_TOL:
         where = adv["where"] if adv["max_w1dot"] >= cont["max_w1dot"] else cont["where"]
-        violations.append(dict(check="continuous_w1dot", value=best, where=where,
+        violations.append(Violation(check="continuous_w1dot", value=best, where=where,
                                message=f"W1dot reaches {best:.4g} > 0 at {format_point(where)} "
                                        f"({100 * cont['fraction_positive']:.3g} % of samples positive)"))
     if law_name == "paper" and cont["closed_form_max_rel_dev"] > DEV_TOL:
-        violations.append(dict(check="closed_form", value=cont["closed_form_max_abs_dev"],
+        violations.append(Violation(check="closed_form", value=cont["closed_form_max_abs_dev"],
                                message=f"derived W1dot differs from eq (20) by {cont['closed_form_max_abs_dev']:.3g}"))
 
     t = time.perf_counter()
@@ -154,14 +154,14 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         w1_step={k: v for k, v in w1_step.items() if k != "binned_relative"}, trajectories=traj,
     )
     if region_max_rho >= 1.0 - RHO_TOL:
-        violations.append(dict(
+        violations.append(Violation(
             check="discrete_stability", value=region_max_rho, where=region_max_at,
             message=(f"at {rate_hz:g} Hz the linearised sampled loop is not asymptotically stable in the region: "
                      f"spectral radius {region_max_rho:.6g} at v_r {region_max_at['v_r']:.4g} m/s, omega_r "
                      f"{region_max_at['omega_r']:+.3g} rad/s; stable only for v_r < "
                      f"{max_stable['max_stable_vr_mps']:.4g} m/s (region up to {region.vr_max:g})")))
     if traj is not None and traj["fraction_failing"] > 0:
-        violations.append(dict(
+        violations.append(Violation(
             check="discrete_trajectories", value=traj["fraction_failing"], where=traj["where"],
             message=(f"at {rate_hz:g} Hz {100 * traj['fraction_failing']:.3g} % of sampled-data runs from the region end "
                      f"with W1 larger than at the start after {traj['duration_s']:g} s (worst W1 ratio "
@@ -182,11 +182,11 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     for i, ch in enumerate(("v", "omega")):
         value = smc["nominal_max_channel_outside_layer"][i]
         if value is not None and value >= 0:
-            violations.append(dict(check="smc_reaching", value=value,
+            violations.append(Violation(check="smc_reaching", value=value,
                                    message=f"s_{ch} sdot_{ch} reaches {value:.4g} >= 0 outside the boundary layer on the "
                                            f"nominal model (mapping {mapping!r})"))
     if smc["nominal_max_s_sdot"] > 1e-9:
-        violations.append(dict(check="smc_l2dot", value=smc["nominal_max_s_sdot"],
+        violations.append(Violation(check="smc_l2dot", value=smc["nominal_max_s_sdot"],
                                message=f"s^T sdot reaches {smc['nominal_max_s_sdot']:.4g} > 0 on the nominal model "
                                        f"(mapping {mapping!r})"))
     for i, ch in enumerate(("d_v [m/s^2]", "d_omega [rad/s^2]")):
@@ -228,9 +228,9 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
                                               scheduled_w1dot_check)
 
     opts, ra, g = gs.rate_aware_options, gs.rate_aware, gs.module
-    for v in [v for v in violations if v["check"] in ("discrete_stability", "discrete_trajectories")]:
+    for v in [v for v in violations if v.check in ("discrete_stability", "discrete_trajectories")]:
         violations.remove(v)
-        warnings.append(f"paper's law (eq (21) as printed, not what this gain set runs): {v['message']}")
+        warnings.append(f"paper's law (eq (21) as printed, not what this gain set runs): {v.message}")
     cert = certify_schedule(g, ra, opts, rate_hz, vr_max=region.vr_max, omega_r_max=region.omega_r_max,
                             substeps=substeps)
     out: dict = {"options": opts.to_dict(), "gains": ra.to_dict()}
@@ -238,7 +238,7 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
         c = {k: v for k, v in cert[il].items() if k not in ("grid_v", "grid_omega", "rho")}
         out[f"certificate_{il}"] = c
         if not c["stable"]:
-            violations.append(dict(check=f"rate_aware_stability_{il}", value=c["max_rho"],
+            violations.append(Violation(check=f"rate_aware_stability_{il}", value=c["max_rho"],
                                    message=(f"rate-aware law at {rate_hz:g} Hz ({il} inner loop): spectral radius "
                                             f"{c['max_rho']:.6g} >= 1 at v_r {c['argmax_v_mps']:.4g} m/s (region up to "
                                             f"{region.vr_max:g} m/s, |omega_r| <= {region.omega_r_max:g} rad/s)")))
@@ -249,7 +249,7 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
         out["speed_cap"] = dict(v_module_max=ra.v_module_max, certified_vr_max=region.vr_max,
                                 within=bool(ra.v_module_max <= region.vr_max))
         if ra.v_module_max > region.vr_max:
-            violations.append(dict(check="rate_aware_speed_cap", value=ra.v_module_max,
+            violations.append(Violation(check="rate_aware_speed_cap", value=ra.v_module_max,
                                    message=(f"the VRS speed cap lets module reference speeds reach v_module_max = "
                                             f"{ra.v_module_max:g} m/s, above the certified range (v_r <= "
                                             f"{region.vr_max:g} m/s)")))
@@ -266,14 +266,14 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
         w1 = scheduled_w1dot_check(g, ra, rate_hz, region, n_samples=min(int(n_samples), 10**6), seed=seed)
         out["continuous_scheduled"] = w1
         if w1["max_w1dot"] > W1DOT_TOL:
-            violations.append(dict(check="rate_aware_w1dot", value=w1["max_w1dot"], where=w1["where"],
+            violations.append(Violation(check="rate_aware_w1dot", value=w1["max_w1dot"], where=w1["where"],
                                    message=f"scheduled law: W1dot reaches {w1['max_w1dot']:.4g} > 0 at "
                                            f"{format_point(w1['where'])}"))
     if trajectories:
         traj = rate_aware_trajectory_check(g, ra, opts, region, rate_hz, seed=seed, substeps=substeps)
         out["trajectories"] = traj
         if traj["fraction_failing"] > 0:
-            violations.append(dict(check="rate_aware_trajectories", value=traj["fraction_failing"], where=traj["where"],
+            violations.append(Violation(check="rate_aware_trajectories", value=traj["fraction_failing"], where=traj["where"],
                                    message=(f"rate-aware law at {rate_hz:g} Hz: {100 * traj['fraction_failing']:.3g} % of "
                                             f"sampled-data runs end with W1 larger than at the start after "
                                             f"{traj['duration_s']:g} s (worst W1 ratio {traj['max_w1_ratio']:.3g} from "

@@ -90,7 +90,7 @@ def summary_text(result: VerificationResult) -> str:
                          f"{100 * tr['fraction_not_converging']:.3g} % not converging (max W1 ratio {tr['max_w1_ratio']:.3g})")
     if result.violations:
         lines.append(f"  VIOLATIONS ({len(result.violations)}):")
-        lines += [f"    - [{v['check']}] {v['message']}" for v in result.violations]
+        lines += [f"    - [{v.check}] {v.message}" for v in result.violations]
     else:
         lines.append("  no violations")
     lines += [f"  warning: {w}" for w in result.warnings]

@@ -12,7 +12,36 @@ import numpy as np
 from vrs_symbolic.params import GainSet
 from vrs_symbolic.verify.inputs import OperatingRegion
 
-__all__ = ["VerificationResult"]
+__all__ = ["VerificationResult", "Violation"]
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed check of :func:`vrs_symbolic.verify.verify`.
+
+    Parameters
+    ----------
+    check : str
+        Which check failed (e.g. ``"discrete_stability"``, ``"rate_aware_speed_cap"``).
+    value : float
+        The figure that failed it (a spectral radius, a fraction of runs, a W1dot, ...).
+    message : str
+        One sentence for the terminal and the report.
+    where : dict, optional
+        The operating point where ``value`` was found (errors, v_r, omega_r), if any.
+    """
+
+    check: str
+    value: float
+    message: str
+    where: dict | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON form (``vrs verify --json``): ``check``, ``value``, ``message`` and, if set, ``where``."""
+        out = {"check": self.check, "value": self.value, "message": self.message}
+        if self.where is not None:
+            out["where"] = dict(self.where)
+        return out
 
 
 @dataclass
@@ -21,7 +50,7 @@ class VerificationResult:
 
     The dict fields hold what each check returned (:mod:`~vrs_symbolic.verify.continuous`,
     :mod:`~vrs_symbolic.verify.discrete`, :mod:`~vrs_symbolic.verify.sliding_mode`);
-    ``violations`` are dicts with ``check``, ``value``, ``message`` (and ``where``);
+    ``violations`` are :class:`Violation` s;
     ``figure_data`` holds the arrays of the region figure and is not part of the JSON.
 
     Attributes
@@ -36,7 +65,7 @@ class VerificationResult:
         The region checked over.
     continuous, adversarial, definiteness, discrete, smc : dict
         What each check found.
-    violations : list of dict
+    violations : list of Violation
         Failed conditions; empty when :attr:`ok`.
     warnings : list of str
         Findings that are not violations (e.g. W1dot only negative semi-definite).
@@ -56,7 +85,7 @@ class VerificationResult:
     definiteness: dict
     discrete: dict
     smc: dict
-    violations: list[dict]
+    violations: list[Violation]
     warnings: list[str]
     timings_s: dict
     figure_data: dict = field(default_factory=dict, repr=False)
@@ -114,7 +143,7 @@ class VerificationResult:
             smc_max_mismatch_per_channel=self.smc["max_mismatch_per_channel"],
             smc=self.smc,
             rate_aware=disc.get("rate_aware"), cascade=disc.get("cascade"),
-            violations=self.violations, warnings=self.warnings, ok=self.ok, timings_s=self.timings_s,
+            violations=[v.to_dict() for v in self.violations], warnings=self.warnings, ok=self.ok, timings_s=self.timings_s,
         ))
 
     def to_json(self) -> str:
