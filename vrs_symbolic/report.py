@@ -290,8 +290,9 @@ def formation_findings(results) -> str:
                    f"and has no limit: at 5 m/s a lateral error of 3 m asks for 5 x {K_y:g} x 3 = {5 * K_y * 3:.0f} rad/s "
                    "(K_y of the gain set). Largest |omega_c|: "
                    + "; ".join(parts) + ". Where the torque limits cannot deliver it, the module spins about itself "
-                   "and the position error peaks (the large 'max' errors above); the verifier's nonlinear sampled-data "
-                   "check fails for the same reason. A rate limit on omega_c is not in the paper and not applied here.")
+                   "and the position error peaks (the large 'max' errors above; the verifier's nonlinear sampled-data "
+                   "check below starts from such errors). The paper's law has no limit on omega_c; the rate-aware "
+                   "layer (section below) adds one.")
     if "fig10" in results:
         m10 = results["fig10"][1]
         out.append(f"- fig10 (paper gains, 10 Hz, speed noise +-0.25 m/s): mean module position error after 5 s "
@@ -326,17 +327,21 @@ def formation_findings(results) -> str:
                 + "; the paper's method " + ("has" if rv < 1 else "does **not** have")
                 + " smaller velocity errors than the baseline, " + ("as" if rv < 1 else "against what") + " the paper says.")
             # d_0 is the one unpublished number of the reconstruction: show how much the verdict rests on it
-            sweep = []
+            sweep, verdicts = [], set()
             for d0 in (0.05, 0.1, 0.2, 0.5):
                 m = (m11 if abs(d0 - r11.scenario.bearing_blend_m) < 1e-12
                      else compute_metrics(simulate(r11.scenario.replace(bearing_blend_m=d0))))
                 pe = m["mean_pos_err_after_5s_m"]
-                ratio = "-" if m["diverged"] or not pe else f"{m10['mean_pos_err_after_5s_m'] / pe:.2f}"
-                sweep.append(f"d_0 = {d0:g} m: {_fmt(pe)} m, ratio {ratio}")
-            out.append("  The baseline weaves about its point (the bearing of a point beside the module is +-90 degrees, "
-                       "a relay in the steering loop); how much depends on d_0, the distance within which it steers on "
-                       "its heading error instead (same seed): " + "; ".join(sweep) + ". The verdict on the 10 % claim "
-                       "thus rests on a choice the paper does not make; d_0 = 0.1 m was fixed before any run.")
+                ratio = None if m["diverged"] or not pe else m10["mean_pos_err_after_5s_m"] / pe
+                verdicts.add(ratio is not None and ratio <= 0.1)
+                sweep.append(f"d_0 = {d0:g} m: {_fmt(pe)} m, ratio {'-' if ratio is None else f'{ratio:.2f}'}")
+            out.append("  The baseline's error depends on d_0, the distance within which it steers on its heading error "
+                       "instead of the bearing of its point (the bearing of a point beside the module is +-90 degrees: "
+                       "a relay in the steering loop), same seed: " + "; ".join(sweep) + ". "
+                       + ("The verdict on the 10 % claim is the same for every d_0 tried"
+                          if len(verdicts) == 1 else
+                          "The verdict on the 10 % claim thus rests on a choice the paper does not make")
+                       + f"; d_0 = {r11.scenario.bearing_blend_m:g} m was fixed before any run.")
     if "exp1" in results:
         me = results["exp1"][1]
         out.append(f"- exp1 (simulated stand-in of experiment 1): mean position error {me['mean_pos_err_m']:.4f} m (paper: "
@@ -382,14 +387,23 @@ def section_links(results) -> str:
     if not names:
         return "_No linked scenario was run._"
     gains = load_gains("paper")
+    fms = {n: results[n][0].formation for n in names}
+    links = [k for fm in fms.values() for k in fm.links]
+
+    def span(values, unit):  # the shipped value, or its range over the formations' links
+        lo, hi = min(values), max(values)
+        return f"{lo:g} {unit}" if lo == hi else f"{lo:g}-{hi:g} {unit}"
+    free = all(k.rot_stiffness_nm_per_rad == 0 for k in links)
     lines = [
-        "The formations of Fig. 10 and of the experiments are linked (`formations/*.toml`): a connector between the "
-        "module centres, as long as the slots are apart, with a revolute joint at each end, stiffness 2e4 N/m and "
-        "damping 800 N s/m (not in the paper: a bushed coupling that deflects 5 mm under 100 N, damping ratio about "
-        "0.7). The tracks slip sideways against the ground (mu_turn m g), see `symbolic/links.py`. Each module senses "
-        "the sum of its link forces at the control rate; eq (9) runs on it (reading "
-        f"`{results[names[0]][0].scenario.admittance_reading}`) and eq (10) adds v_a to eq (8). Forces are sampled at "
-        "the control instants.",
+        "The formations of " + ", ".join(f"`{n}` (`{fm.name}`, {fm.n_links} links)" for n, fm in fms.items())
+        + " are linked (`formations/*.toml`): connectors of stiffness "
+        + span([k.stiffness_n_per_m for k in links], "N/m") + " and damping " + span([k.damping_ns_per_m for k in links], "N s/m")
+        + (", revolute joints free about the vertical axis (as in the paper)" if free else "")
+        + f" (not in the paper: a bushed coupling that deflects {1e3 * 100.0 / max(k.stiffness_n_per_m for k in links):.0f} mm "
+        "or more under 100 N). The tracks slip sideways against the ground "
+        "(mu_turn m g), see `symbolic/links.py`. Each module senses the sum of its link forces at the control rate; "
+        f"eq (9) runs on it (reading `{results[names[0]][0].scenario.admittance_reading}`) and eq (10) adds v_a to "
+        "eq (8). Forces are sampled at the control instants.",
         "",
         "| scenario | run | mean pos err >5 s (m) | link force RMS (N) | RMS >5 s (N) | max (N) | max elongation (mm) | diverged |",
         "|---|---|---|---|---|---|---|---|",
