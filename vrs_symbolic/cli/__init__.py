@@ -22,6 +22,7 @@ COMMANDS = {
     "codegen": ("vrs_symbolic.cli.codegen", "generate the C bundle for the module microcontrollers"),
     "tune": ("vrs_symbolic.cli.tune", "tune gains by optimisation over simulated trajectories"),
     "landscape": ("vrs_symbolic.cli.landscape", "the exact metric over a grid of gains: what tuning can reach"),
+    "campaign": ("vrs_symbolic.cli.campaign", "robustness campaign: many trials under drawn variations, with intervals"),
     "list": ("vrs_symbolic.cli.list", "list the gain sets, scenarios and formations that ship"),
 }
 

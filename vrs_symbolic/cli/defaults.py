@@ -70,6 +70,8 @@ _PREPARE = "vrs_symbolic.tune.tuner:prepare_tuning"
 _RUN_TUNING = "vrs_symbolic.tune.tuner:run_tuning"
 _LANDSCAPE = "vrs_symbolic.tune.landscape:gain_landscape"
 _VERIFY = "vrs_symbolic.verify:verify"
+_CAMPAIGN_SPEC = "vrs_symbolic.campaign.trials:CampaignSpec"
+_RUN_CAMPAIGN = "vrs_symbolic.campaign.runner:run_campaign"
 _REGION = "vrs_symbolic.verify:OperatingRegion"
 
 #: command -> the options of that command that set a library argument
@@ -86,6 +88,23 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--duration", _SIM, "duration_s"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
+        _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "out_dir", shares_default=False),
+        _link("--trial", "vrs_symbolic.campaign.replay:replay_trial", "trial", shares_default=False),
+    ),
+    "campaign": (
+        _link("--trials", _CAMPAIGN_SPEC, "trials", shares_default=False),
+        _link("--vary", _CAMPAIGN_SPEC, "vary"),
+        _link("--gains", _CAMPAIGN_SPEC, "gains"),
+        _link("--seed", _CAMPAIGN_SPEC, "seed"),
+        _link("--duration", _CAMPAIGN_SPEC, "duration_s"),
+        _link("--threshold", _CAMPAIGN_SPEC, "threshold_m"),
+        _link("--chunk-size", _CAMPAIGN_SPEC, "chunk_size"),
+        _link("--out", _RUN_CAMPAIGN, "out_dir", shares_default=False),
+        _link("--workers", _RUN_CAMPAIGN, "workers"),
+        _link("--dask", _RUN_CAMPAIGN, "dask"),
+        _link("--resume", _RUN_CAMPAIGN, "resume"),
+        _link("--no-plots", _RUN_CAMPAIGN, "plots", negated=True),
+        _link("--no-progress", _RUN_CAMPAIGN, "progress", negated=True),
     ),
     "reproduce": (
         _link("--out", _REPRODUCE, "out_dir"),

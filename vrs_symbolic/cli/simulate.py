@@ -35,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
                         help="simulated time bound (default: the scenario's)")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
+    parser.add_argument("--campaign", metavar="DIR", default=None,
+                        help="replay a trial of the campaign in DIR exactly (with --trial)")
+    parser.add_argument("--trial", type=int, metavar="K", default=None, help="the campaign trial to replay")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
 
 
@@ -46,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
             raise ValueError(f"--{name}: expected a positive number, got {value!r}")
+    if (args.campaign is None) != (args.trial is None):
+        raise ValueError("--campaign and --trial go together")
+    if args.campaign is not None:
+        return _replay(args)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration)
@@ -53,4 +60,26 @@ def run(args: argparse.Namespace) -> int:
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
     print(f"{metrics['scenario']}: {summary} -> {args.out}")
+    return 0
+
+
+def _replay(args: argparse.Namespace) -> int:
+    """``--campaign DIR --trial K``: the trial's run, compared with its row of trials.csv (exit 1 if it differs)."""
+    from vrs_symbolic.campaign.replay import replay_trial
+
+    others = [f"--{n}" for n in ("path", "gains", "formation", "seed", "rate", "duration") if getattr(args, n) is not None]
+    if others:
+        raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
+    rep = replay_trial(args.campaign, args.trial, scenario=args.scenario)
+    write_outputs(rep.result, args.out, plots=not args.no_plots)
+    m = rep.metrics
+    head = (f"{m['scenario']} trial {args.trial}: max_pos_err_after_5s_m={m['max_pos_err_after_5s_m']}, "
+            f"mean_pos_err_after_5s_m={m['mean_pos_err_after_5s_m']}, diverged={m['diverged']} -> {args.out}")
+    if rep.recorded is None:
+        print(f"{head}; not in trials.csv yet")
+        return 0
+    if rep.mismatches:
+        print(f"{head}; DIFFERS from trials.csv: " + "; ".join(rep.mismatches))
+        return 1
+    print(f"{head}; identical to its row of trials.csv")
     return 0

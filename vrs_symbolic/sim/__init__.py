@@ -22,7 +22,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters"]
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters"]
 
 
 @dataclass
@@ -107,12 +107,10 @@ def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | Non
     return np.repeat(draws, hold, axis=0)[:K]
 
 
-def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
-                 custom_formation: bool = False, seed: int | None = None) -> DriveInputs:
-    """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
+def vrs_motion(sc: Scenario, gs: GainSet, path_obj, *, custom_path: bool = False) -> tuple[VrsTrajectory, np.ndarray]:
+    """The VRS run of a scenario and its start pose q_F0 (the VRS does not depend on the modules).
 
-    ``custom_path``: the VRS starts on the path's first point heading along it, at rest, and the
-    modules in their slots; ``custom_formation``: the modules start in their slots.
+    ``custom_path``: the VRS starts on the path's first point heading along it, at rest.
     """
     if custom_path:
         q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
@@ -121,16 +119,34 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+    return vrs, q_F0
+
+
+def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_listed: bool = True,
+                 seed: int | None = None) -> DriveInputs:
+    """The module start and the seeded draws (speed noise, stick-slip ground) of a run on ``vrs``."""
     seed = sc.seed if seed is None else int(seed)
-    if fm is None:
-        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
-    X0 = initial_module_states(sc, fm, q_F0, use_listed=not (custom_path or custom_formation))
+    X0 = initial_module_states(sc, fm, q_F0, use_listed=use_listed)
     K, N = len(vrs), fm.n_modules
     rng = np.random.default_rng(seed)
     noise = np.zeros((K, N, 2))
     if sc.speed_noise_mps > 0:
         noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
     return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
+
+
+def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
+                 custom_formation: bool = False, seed: int | None = None) -> DriveInputs:
+    """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
+
+    ``custom_path``: the VRS starts on the path's first point heading along it, at rest, and the
+    modules in their slots; ``custom_formation``: the modules start in their slots.
+    """
+    vrs, q_F0 = vrs_motion(sc, gs, path_obj, custom_path=custom_path)
+    if fm is None:
+        seed = sc.seed if seed is None else int(seed)
+        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
+    return module_drive(sc, fm, vrs, q_F0, use_listed=not (custom_path or custom_formation), seed=seed)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:

@@ -26,7 +26,7 @@ from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOL
                                         formation_step_function, module_period_function)
 
 __all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "ModuleTrajectory", "position_error",
-           "plant_parameters", "compiled_module_period", "prebuild_module_periods", "simulate_modules"]
+           "plant_parameters", "plant_columns", "compiled_module_period", "prebuild_module_periods", "simulate_modules"]
 
 MODULE_LOOPS = ("map", "python")
 _RESISTANCE = ("mu_roll", "mu_turn", "c_v", "c_w")  # the ModelParams entries a ground factor scales
@@ -80,13 +80,26 @@ def position_error(X: np.ndarray, q_r: np.ndarray) -> np.ndarray:
     return np.hypot(X[..., 0] - q_r[..., 0], X[..., 1] - q_r[..., 1])
 
 
-def plant_parameters(plant: ModelParams, resistance_scale, K: int, N: int) -> np.ndarray:
-    """(K, N, 13) plant parameter vectors: ``plant`` with each module's resistance (force and
-    moment) multiplied by ``resistance_scale[k, i]`` over control period k."""
+def plant_columns(plant, N: int) -> np.ndarray:
+    """(13, N) plant parameter columns: one :class:`ModelParams` for every module, or an (N, 13)
+    array of per-module plant vectors (``ModelParams.layout()`` order) as it is."""
+    if isinstance(plant, ModelParams):
+        return np.tile(plant.to_vector()[:, None], (1, N))
+    rows = np.asarray(plant, float)
+    if rows.shape != (N, ModelParams.size()) or not np.all(np.isfinite(rows)):
+        raise ValueError(f"plant: expected a ModelParams or finite values of shape ({N}, {ModelParams.size()}), "
+                         f"got shape {rows.shape}")
+    return rows.T.copy()
+
+
+def plant_parameters(plant, resistance_scale, K: int, N: int) -> np.ndarray:
+    """(K, N, 13) plant parameter vectors: ``plant`` (a ModelParams, or (N, 13) per module) with
+    each module's resistance (force and moment) multiplied by ``resistance_scale[k, i]`` over
+    control period k."""
     scale = np.asarray(resistance_scale, float)
     if scale.shape != (K, N) or not np.all(np.isfinite(scale)) or np.any(scale < 0):
         raise ValueError(f"resistance_scale: expected finite values >= 0 of shape ({K}, {N}), got shape {scale.shape}")
-    out = np.tile(plant.to_vector(), (K, N, 1))
+    out = np.tile(plant_columns(plant, N).T, (K, 1, 1))
     rows = [ModelParams.layout().index(n) for n in _RESISTANCE]
     out[:, :, rows] *= scale[:, :, None]
     return out
@@ -102,6 +115,20 @@ class ModuleTrajectory:
     k_end: int  # number of control steps simulated
     C: np.ndarray | None = None  # (K, N, n_ctrl) controller state at t_k, before step k (the strategy's layout)
     X_end: np.ndarray | None = None  # (N, 5) plant state after the last simulated step
+    # with ``groups`` (independent runs side by side): per group, whether and when it diverged
+    group_diverged: np.ndarray | None = None  # (G,) bool
+    group_k_end: np.ndarray | None = None  # (G,) steps simulated of each group (its own run's k_end)
+    group_X_end: np.ndarray | None = None  # (N, 5) per column, the state after its group's last step
+
+    def group(self, g: int, columns) -> "ModuleTrajectory":
+        """The trajectory of group ``g`` (its ``columns``) alone, as its own run would log it."""
+        if self.group_k_end is None:
+            raise ValueError("group: this trajectory was simulated without groups")
+        k_end = int(self.group_k_end[g])
+        cols = np.asarray(columns)
+        return ModuleTrajectory(self.X[:k_end, cols], {k: v[:k_end, cols] for k, v in self.logs.items()},
+                                bool(self.group_diverged[g]), k_end,
+                                None if self.C is None else self.C[:k_end, cols], self.group_X_end[cols].copy())
 
     @property
     def position_error(self) -> np.ndarray:
@@ -168,7 +195,7 @@ class _ForeignController(ca.Callback):
 def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, *, dt: float, substeps: int,
                      options: LawOptions = LawOptions(), noise=None, force=None, resistance_scale=None, th_r0=None,
                      divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
-                     module_step=None) -> ModuleTrajectory:
+                     module_step=None, plant=None, groups=None) -> ModuleTrajectory:
     """Simulate N modules tracking the VRS motion given at the control instants.
 
     Parameters
@@ -194,6 +221,15 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     module_step : a callable with the signature of the controller step replacing the casadi
         controller in the same module period (only with ``module_loop="python"``), e.g. the
         generated C.
+    plant : (N, 13) or None
+        Per-module plant parameter vectors (``ModelParams.layout()`` order) replacing
+        ``parameters.plant`` (which every module gets by default).
+    groups : (N,) integers 0..G-1 or None
+        Columns that belong to independent runs simulated side by side (a campaign's trials x
+        modules): a group that diverges stops being checked, and is logged up to its own
+        divergence step, while the others run on (``group_k_end``, ``group_diverged``,
+        ``group_X_end``; see :meth:`ModuleTrajectory.group`). The run ends when every group
+        has diverged. Without groups, the first divergence ends the run.
     """
     if module_loop not in MODULE_LOOPS:
         raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
@@ -220,8 +256,18 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     X_log = np.full((K, N, PLANT_STATE.size), np.nan)
     C_log = np.full((K, N, state_layout.size), np.nan)
     logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
-    plant_cols = np.tile(parameters.plant.to_vector()[:, None], (1, N))  # (13, N)
-    plant_steps = None if resistance_scale is None else plant_parameters(parameters.plant, resistance_scale, K, N)
+    plant = parameters.plant if plant is None else plant
+    plant_cols = plant_columns(plant, N)  # (13, N)
+    plant_steps = None if resistance_scale is None else plant_parameters(plant, resistance_scale, K, N)
+    if groups is not None:
+        groups = np.asarray(groups)
+        if (groups.shape != (N,) or not np.issubdtype(groups.dtype, np.integer) or groups.min() < 0
+                or set(np.unique(groups)) != set(range(int(groups.max()) + 1))):
+            raise ValueError(f"groups: expected {N} integers numbering the groups 0..G-1, got {groups!r}")
+        members = [np.flatnonzero(groups == g) for g in range(int(groups.max()) + 1)]
+        group_diverged = np.zeros(len(members), bool)
+        group_k_end = np.full(len(members), K)
+        group_X_end = np.full((N, PLANT_STATE.size), np.nan)
     fixed = {"slots": slots, "gains": parameters.controller_vector(options), "model": parameters.model.to_vector(),
              "plant": plant_cols, "admittance": parameters.admittance.to_vector(), "dt": dt}
 
@@ -271,8 +317,25 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
             logs[name][k] = val.T
         pos_err = position_error(X.T, logs["q_r"][k])
         X = X_next
-        if not np.all(np.isfinite(X_next)) or np.max(pos_err) > divergence_bound_m:
+        if groups is None:
+            if not np.all(np.isfinite(X_next)) or np.max(pos_err) > divergence_bound_m:
+                diverged, k_end = True, k + 1
+                break
+            continue
+        if np.all(np.isfinite(X_next)) and not np.any(pos_err > divergence_bound_m):
+            continue  # the usual step: no group in trouble
+        for g in np.flatnonzero(~group_diverged):  # each group as its own run would test it
+            cols = members[g]
+            if not np.all(np.isfinite(X_next[:, cols])) or np.max(pos_err[cols]) > divergence_bound_m:
+                group_diverged[g], group_k_end[g] = True, k + 1
+                group_X_end[cols] = X_next[:, cols].T
+        if group_diverged.all():
             diverged, k_end = True, k + 1
             break
     logs = {k: v[:k_end] for k, v in logs.items()}
-    return ModuleTrajectory(X_log[:k_end], logs, diverged, k_end, C_log[:k_end], X.T.copy())
+    out = ModuleTrajectory(X_log[:k_end], logs, diverged, k_end, C_log[:k_end], X.T.copy())
+    if groups is not None:
+        for g in np.flatnonzero(~group_diverged):
+            group_X_end[members[g]] = X.T[members[g]]
+        out.group_diverged, out.group_k_end, out.group_X_end = group_diverged, group_k_end, group_X_end
+    return out

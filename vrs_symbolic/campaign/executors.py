@@ -1,0 +1,126 @@
+"""Where units of work run: a ``concurrent.futures``-style executor, chosen by one function.
+
+- ``workers=1`` (no dask): :class:`InlineExecutor`, in this process (the same code path, serial);
+- ``workers=K``: a :class:`concurrent.futures.ProcessPoolExecutor` of K spawned processes that
+  ignore Ctrl-C (the parent handles it and stops cleanly);
+- ``dask="local"``: a ``dask.distributed.LocalCluster`` of ``workers`` single-threaded worker
+  processes on the loopback interface, through ``Client.get_executor()``;
+- ``dask="tcp://HOST:PORT"``: a running dask scheduler, likewise.
+
+Every executor has ``submit`` returning futures with ``result()``, ``cancel()`` and ``done()``,
+and is a context manager that shuts down what it started. The campaign runner, ``vrs
+landscape`` and the tuner's multi-start design all take one (:func:`open_executor`). Results
+never depend on the executor: the units of work are fixed before they are submitted.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from concurrent.futures import Future, ProcessPoolExecutor
+
+from vrs_symbolic.params import ParamError
+
+__all__ = ["InlineExecutor", "open_executor", "default_workers", "DASK_LOCAL"]
+
+DASK_LOCAL = "local"
+
+
+def default_workers() -> int:
+    """One process per CPU (at least one)."""
+    return max(1, os.cpu_count() or 1)
+
+
+class InlineExecutor:
+    """``submit`` runs the call at once, in this process."""
+
+    def submit(self, fn, *args, **kwargs) -> Future:
+        future: Future = Future()
+        try:
+            future.set_result(fn(*args, **kwargs))
+        except Exception as exc:  # noqa: BLE001 -- handed to the caller by result()
+            future.set_exception(exc)
+        return future
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+
+def _ignore_interrupts() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _DaskExecutor:
+    """``Client.get_executor()`` with the client (and a LocalCluster it started) closed on exit."""
+
+    def __init__(self, address: str, workers: int):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError as exc:  # pragma: no cover - depends on the environment
+            raise ParamError("dask: dask.distributed is not installed (pip install 'vrs-symbolic[campaign]')") from exc
+        self.cluster = None
+        if address == DASK_LOCAL:
+            self.cluster = LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                        host="127.0.0.1", dashboard_address=None, silence_logs=40)
+            self.client = Client(self.cluster)
+        else:
+            if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
+                raise ParamError(f"dask: expected 'local' or a scheduler address such as tcp://HOST:PORT, got {address!r}")
+            self.client = Client(address, timeout="20s")
+        self._executor = self.client.get_executor(pure=False)
+
+    def submit(self, fn, *args, **kwargs):
+        return self._executor.submit(fn, *args, **kwargs)
+
+    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
+        try:
+            self._executor.shutdown(wait=wait)
+        finally:
+            self.client.close()
+            if self.cluster is not None:
+                self.cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.shutdown(wait=exc[0] is None)
+        return False
+
+
+class _ProcessExecutor(ProcessPoolExecutor):
+    def __exit__(self, exc_type, exc, tb):
+        self.shutdown(wait=True, cancel_futures=exc_type is not None)
+        return False
+
+
+def open_executor(workers: int | None = None, dask: str | None = None):
+    """The executor for ``workers`` processes, or dask (``"local"`` or a scheduler address).
+
+    Parameters
+    ----------
+    workers : int or None
+        Processes (default :func:`default_workers`); with ``dask="local"`` the LocalCluster's
+        worker count; ignored with a scheduler address (its cluster has its workers).
+    dask : str or None
+        None: local processes; ``"local"``: a LocalCluster on 127.0.0.1; ``"tcp://HOST:PORT"``.
+    """
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ParamError(f"workers: expected an integer >= 1, got {workers!r}")
+    if dask is not None:
+        return _DaskExecutor(str(dask), workers)
+    if workers == 1:
+        return InlineExecutor()
+    # spawn, not fork: the parent holds casadi, compiler threads and matplotlib state
+    return _ProcessExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
+                            initializer=_ignore_interrupts)

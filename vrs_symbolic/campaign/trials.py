@@ -1,0 +1,229 @@
+"""Trials of a campaign: built from (spec, k), and simulated in batches.
+
+A trial is an ordinary run: :func:`trial_inputs` gives the (Scenario, GainSet) pair that
+:func:`vrs_symbolic.sim.simulate` replays on its own. :func:`simulate_trials` runs many at
+once: trials that share everything but the plant, the start poses and the random draws (the
+same scenario, formation, duration and gains; every campaign trial today) form a batch, whose
+VRS is simulated once and whose trials x modules are the columns of one mapped module period
+(:func:`vrs_symbolic.sim.modules.simulate_modules` with per-column plant parameters, initial
+states and noise, and one divergence group per trial). Each column is computed by the same
+compiled module period as in a single run, so the batch gives the single runs' numbers.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path as FsPath
+
+import numpy as np
+
+from vrs_symbolic.campaign.variations import VariationSpec, apply_draw, draw_trial, parse_variations
+from vrs_symbolic.metrics import compute_metrics
+from vrs_symbolic.params import ParamError
+from vrs_symbolic.sim import SimResult, loop_parameters, module_drive, resolve_inputs, vrs_motion
+from vrs_symbolic.sim.modules import simulate_modules
+
+__all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
+           "METRIC_COLUMNS", "DEFAULT_VARY"]
+
+#: plant mass, inertia and resistance +-30/30/40 %, start offsets +-0.3 m and +-0.2 rad
+DEFAULT_VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
+
+#: the metrics.json keys that trials.csv holds per trial (scalars that do not depend on the machine)
+METRIC_COLUMNS = ("diverged", "duration_s", "mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m",
+                  "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "mean_speed_err_mps",
+                  "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction", "vrs_mean_cross_track_after_5s_m")
+
+
+def _positive_int(name: str, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ParamError(f"{name}: expected an integer >= 1, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """Everything the trials of a campaign depend on (``campaign.json`` of its folder).
+
+    Parameters
+    ----------
+    scenario : str
+        Scenario name or TOML file (a file is kept as an absolute path).
+    trials : int
+        Number of trials, k = 0 .. trials - 1.
+    vary : VariationSpec, text or mapping
+        What is varied (:func:`~vrs_symbolic.campaign.variations.parse_variations`); default
+        :data:`DEFAULT_VARY`, the spreads of issue 14's fig10 campaign.
+    seed : int
+        The campaign seed: trial k depends only on (seed, k).
+    gains : str or None
+        Gain set name or file (default: the scenario's).
+    duration_s : float or None
+        Simulated time (default: the scenario's).
+    threshold_m : float
+        "Bounded": max module position error after 5 s below this, and not diverged.
+    chunk_size : int
+        Trials per unit of work, checkpoint and batch (does not change any result).
+    """
+
+    scenario: str
+    trials: int
+    vary: VariationSpec | str = DEFAULT_VARY
+    seed: int = 0
+    gains: str | None = None
+    duration_s: float | None = None
+    threshold_m: float = 0.5
+    chunk_size: int = 25
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "trials", _positive_int("trials", self.trials))
+        object.__setattr__(self, "chunk_size", _positive_int("chunk_size", self.chunk_size))
+        object.__setattr__(self, "vary", parse_variations(self.vary))
+        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
+            raise ParamError(f"seed: expected an integer >= 0, got {self.seed!r}")
+        object.__setattr__(self, "seed", int(self.seed))
+        t = self.threshold_m
+        if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:
+            raise ParamError(f"threshold_m: expected a positive number, got {t!r}")
+        object.__setattr__(self, "threshold_m", float(t))
+        d = self.duration_s
+        if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0):
+            raise ParamError(f"duration_s: expected a positive number or None, got {d!r}")
+        for name in ("scenario", "gains"):
+            value = getattr(self, name)
+            if value is not None and FsPath(str(value)).suffix == ".toml" and FsPath(str(value)).exists():
+                object.__setattr__(self, name, str(FsPath(str(value)).resolve()))
+
+    def to_dict(self) -> dict:
+        return {"scenario": self.scenario, "trials": self.trials, "vary": self.vary.to_dict(), "seed": self.seed,
+                "gains": self.gains, "duration_s": self.duration_s, "threshold_m": self.threshold_m,
+                "chunk_size": self.chunk_size}
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "CampaignSpec":
+        known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size"}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ParamError(f"campaign spec: unknown key(s) {unknown}; known: {sorted(known)}")
+        return cls(**data)
+
+    @property
+    def trial_key(self) -> str:
+        """What the trials depend on (not their number, threshold or chunking), as text."""
+        return json.dumps({k: v for k, v in self.to_dict().items() if k in ("scenario", "vary", "seed", "gains",
+                                                                            "duration_s")}, sort_keys=True)
+
+
+@dataclass
+class CampaignSetup:
+    """The resolved inputs shared by the trials of a campaign."""
+
+    spec: CampaignSpec
+    scenario: object
+    gains: object
+    path: object
+    formation: object
+    base_poses: np.ndarray  # (N, 3) module start poses before the offsets
+
+
+@functools.lru_cache(maxsize=4)
+def _setup(trial_key: str) -> CampaignSetup:
+    spec = CampaignSpec.from_dict({**json.loads(trial_key), "trials": 1})
+    sc, gs, path_obj, fm = resolve_inputs(spec.scenario, gains=spec.gains)
+    if fm is None:
+        raise ParamError(f"scenario: a campaign needs a scenario with a formation, got {sc.name!r} (VRS only)")
+    if spec.duration_s is not None:
+        sc = sc.replace(duration_s=float(spec.duration_s))
+    from vrs_symbolic.sim import initial_module_states
+
+    base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]
+    return CampaignSetup(spec, sc, gs, path_obj, fm, base)
+
+
+def campaign_setup(spec: CampaignSpec) -> CampaignSetup:
+    """The resolved scenario, gains, path, formation and start poses of ``spec`` (cached)."""
+    return _setup(spec.trial_key)
+
+
+def trial_inputs(spec: CampaignSpec, trial: int):
+    """``(scenario, gains, draw)`` of trial ``trial``: :func:`vrs_symbolic.sim.simulate(scenario,
+    gains=gains)` is its exact run."""
+    setup = campaign_setup(spec)
+    draw = draw_trial(spec.vary, spec.seed, trial, setup.formation.n_modules, setup.gains)
+    sc, gs = apply_draw(draw, setup.scenario, setup.gains, setup.formation, setup.base_poses)
+    return sc, gs, draw
+
+
+def _batch_key(sc, gs) -> str:
+    """Trials with equal keys share the VRS run and the loop's shared inputs: one batch."""
+    neutral = sc.replace(module_initial_poses=None, seed=0)
+    return repr((neutral, gs.pursuit, gs.module, gs.model, gs.admittance))
+
+
+def simulate_trials(runs) -> list[SimResult]:
+    """Simulate ``(scenario, gains)`` runs (with formations), batched; one SimResult per run.
+
+    Runs that share a batch key (everything but the plant mismatch, the module start poses and
+    the noise seed) are stepped together; each result is what ``simulate(scenario,
+    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally).
+    """
+    runs = list(runs)
+    results: list[SimResult | None] = [None] * len(runs)
+    batches: dict[str, list[int]] = {}
+    for i, (sc, gs) in enumerate(runs):
+        batches.setdefault(_batch_key(sc, gs), []).append(i)
+    for members in batches.values():
+        t0 = time.perf_counter()
+        sc0, gs0 = runs[members[0]]
+        sc0, gs0, path_obj, fm = resolve_inputs(sc0, gains=gs0)
+        if fm is None:
+            raise ParamError(f"runs: scenario {sc0.name!r} has no formation")
+        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj)
+        drives, plants = [], []
+        for i in members:
+            sc, gs = runs[i]
+            drives.append(module_drive(sc, fm, vrs, q_F0))
+            plants.append(gs.with_overrides(sc.overrides).plant_model.to_vector())
+        N, T = fm.n_modules, len(members)
+        resistance = None
+        if drives[0].resistance is not None:
+            resistance = np.concatenate([d.resistance for d in drives], axis=1)
+        traj = simulate_modules(
+            vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), np.tile(fm.slots(), (1, T)),
+            np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
+            options=sc0.law_options, noise=np.concatenate([d.noise for d in drives], axis=1), resistance_scale=resistance,
+            divergence_bound_m=sc0.divergence_bound_m, plant=np.repeat(np.array(plants), N, axis=0),
+            groups=np.repeat(np.arange(T), N))
+        share = (time.perf_counter() - t0) / T
+        for g, i in enumerate(members):
+            sc, gs = runs[i]
+            res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm,
+                            traj.group(g, np.arange(g * N, (g + 1) * N)))
+            res.wall_time_s = share
+            results[i] = res
+    return results  # type: ignore[return-value]
+
+
+def _cell(value):
+    if value is None:
+        return math.nan
+    if isinstance(value, bool):
+        return int(value)
+    return float(value)
+
+
+def trial_rows(spec: CampaignSpec, trials) -> list[dict]:
+    """The ``trials.csv`` rows of ``trials`` (indices): draws and metrics, batched runs."""
+    trials = [int(k) for k in trials]
+    inputs = [trial_inputs(spec, k) for k in trials]
+    results = simulate_trials([(sc, gs) for sc, gs, _ in inputs])
+    names = campaign_setup(spec).formation.names
+    rows = []
+    for k, (_, _, draw), res in zip(trials, inputs, results):
+        metrics = compute_metrics(res)
+        rows.append({"trial": k, **draw.columns(names), **{m: _cell(metrics[m]) for m in METRIC_COLUMNS}})
+    return rows

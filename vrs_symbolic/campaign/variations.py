@@ -1,0 +1,287 @@
+"""What a campaign varies, and the draws of trial k from (seed, k) alone.
+
+A variation is a named spread (``mass=0.3``: the plant mass uniform in +-30 % of the
+scenario's plant). Every trial owns a :class:`numpy.random.SeedSequence`, the k-th child that
+``SeedSequence(seed).spawn`` would give (built directly, so trial k costs the same whatever
+k), and that child spawns one stream per name of :data:`STREAMS`, always in that order: a
+variation draws from its own stream only, so adding or removing a variation leaves the draws
+of the others unchanged, and trial k never depends on how many trials the campaign has or on
+which worker runs it.
+
+The draws are applied to the scenario and the gain set, so a trial *is* a
+(:class:`~vrs_symbolic.scenarios.Scenario`, :class:`~vrs_symbolic.params.GainSet`) pair that
+:func:`vrs_symbolic.sim.simulate` runs on its own (the exact replay of ``vrs simulate
+--campaign DIR --trial K``):
+
+- ``mass``, ``inertia``: multiply the plant's mass and yaw inertia (``PlantParams.mass_scale``,
+  ``inertia_scale``); relative (default) or absolute (kg, kg m^2).
+- ``resistance``: multiplies the plant's resistance force and moment at equal velocity
+  (``PlantParams.friction_scale``, the meaning of :meth:`ModelParams.scaled`); relative only.
+- ``offset_m``, ``offset_rad``: each module's start pose moved by dx, dy uniform in +-spread (m)
+  and its heading by dth uniform in +-spread (rad); absolute only.
+- ``link_stiffness``: (relative) multiplies the stiffness of the formation's physical links. It applies
+  only to a formation that has links (:func:`formation_links` finds them); without links it is
+  drawn and recorded but changes nothing. The hook that applies it to a linked formation is
+  :func:`apply_link_stiffness`.
+
+Every draw is uniform on [-spread, +spread] about the scenario's value; the noise seed of
+the scenario is replaced by one drawn per trial.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from vrs_symbolic.params import GainSet, ParamError
+
+__all__ = ["STREAMS", "VARIATIONS", "Variation", "VariationSpec", "parse_variations", "trial_seed_sequence",
+           "trial_streams", "TrialDraw", "draw_trial", "apply_draw", "formation_links", "apply_link_stiffness"]
+
+#: the random streams of a trial, in spawn order (append only: a new name must go last)
+STREAMS = ("noise", "mass", "inertia", "resistance", "offset_m", "offset_rad", "link_stiffness", "sensors")
+
+RELATIVE, ABSOLUTE = "relative", "absolute"
+
+
+@dataclass(frozen=True)
+class _Kind:
+    kinds: tuple[str, ...]  # the spreads it accepts, the first is the default
+    unit: str  # of an absolute spread
+    per_module: bool  # one draw per module (else one per trial)
+
+
+#: name -> what it accepts
+VARIATIONS: dict[str, _Kind] = {
+    "mass": _Kind((RELATIVE, ABSOLUTE), "kg", False),
+    "inertia": _Kind((RELATIVE, ABSOLUTE), "kg m^2", False),
+    "resistance": _Kind((RELATIVE,), "", False),
+    "offset_m": _Kind((ABSOLUTE,), "m", True),
+    "offset_rad": _Kind((ABSOLUTE,), "rad", True),
+    "link_stiffness": _Kind((RELATIVE,), "", False),
+}
+
+
+@dataclass(frozen=True)
+class Variation:
+    """One varied quantity: draws uniform on [-spread, +spread] (relative: a fraction of the value)."""
+
+    name: str
+    spread: float
+    kind: str = ""
+
+    def __post_init__(self) -> None:
+        if self.name not in VARIATIONS:
+            raise ParamError(f"vary: unknown variation {self.name!r}; known: {sorted(VARIATIONS)}")
+        allowed = VARIATIONS[self.name].kinds
+        kind = self.kind or allowed[0]
+        if kind not in allowed:
+            raise ParamError(f"vary: {self.name} takes a spread of kind {' or '.join(allowed)}, got {kind!r}")
+        spread = self.spread
+        if isinstance(spread, bool) or not isinstance(spread, (int, float)) or not math.isfinite(spread) or spread < 0:
+            raise ParamError(f"vary: {self.name} expected a finite spread >= 0, got {spread!r}")
+        if kind == RELATIVE and spread >= 1:
+            raise ParamError(f"vary: {self.name} expected a relative spread < 1 (the value must stay > 0), got {spread!r}")
+        object.__setattr__(self, "kind", kind)
+        object.__setattr__(self, "spread", float(spread))
+
+    def to_text(self) -> str:
+        return f"{self.name}={self.spread!r}" + ("" if self.kind == VARIATIONS[self.name].kinds[0] else f":{self.kind}")
+
+
+@dataclass(frozen=True)
+class VariationSpec:
+    """The variations of a campaign, in :data:`VARIATIONS` order (the order does not change draws)."""
+
+    variations: tuple[Variation, ...] = ()
+
+    def __post_init__(self) -> None:
+        names = [v.name for v in self.variations]
+        if len(set(names)) != len(names):
+            raise ParamError(f"vary: a variation is given twice in {names}")
+        order = list(VARIATIONS)
+        object.__setattr__(self, "variations", tuple(sorted(self.variations, key=lambda v: order.index(v.name))))
+
+    def get(self, name: str) -> Variation | None:
+        return next((v for v in self.variations if v.name == name), None)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(v.name for v in self.variations)
+
+    def to_text(self) -> str:
+        """The ``--vary`` text that parses back to this spec."""
+        return ",".join(v.to_text() for v in self.variations)
+
+    def to_dict(self) -> dict[str, dict[str, Any]]:
+        return {v.name: {"spread": v.spread, "kind": v.kind} for v in self.variations}
+
+
+def parse_variations(spec) -> VariationSpec:
+    """A :class:`VariationSpec` from text, a mapping (a TOML table) or itself.
+
+    Text: ``"mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"``; a spread may
+    name its kind, ``mass=3:absolute`` (kg), ``mass=30%`` (relative). A mapping: ``{"mass": 0.3,
+    "offset_m": {"spread": 0.3}, "inertia": {"spread": 0.5, "kind": "absolute"}}``.
+    """
+    if isinstance(spec, VariationSpec):
+        return spec
+    if spec is None:
+        return VariationSpec()
+    out = []
+    if isinstance(spec, str):
+        for item in (p.strip() for p in spec.split(",")):
+            if not item:
+                continue
+            name, eq, value = item.partition("=")
+            if not eq:
+                raise ParamError(f"vary: expected NAME=SPREAD[:relative|:absolute], got {item!r}")
+            value, _, kind = value.partition(":")
+            value = value.strip()
+            if value.endswith("%"):
+                if kind and kind != RELATIVE:
+                    raise ParamError(f"vary: {item!r} is a percentage, so relative; got kind {kind!r}")
+                value, kind = value[:-1], RELATIVE
+                scale = 0.01
+            else:
+                scale = 1.0
+            try:
+                number = float(value) * scale
+            except ValueError:
+                raise ParamError(f"vary: {name.strip()} expected a number as spread, got {value!r}") from None
+            out.append(Variation(name.strip(), number, kind.strip()))
+    elif isinstance(spec, Mapping):
+        for name, value in spec.items():
+            if isinstance(value, Mapping):
+                unknown = sorted(set(value) - {"spread", "kind"})
+                if unknown or "spread" not in value:
+                    raise ParamError(f"vary: {name} expected a table with 'spread' (and 'kind'), got {dict(value)!r}")
+                out.append(Variation(str(name), value["spread"], str(value.get("kind", ""))))
+            else:
+                out.append(Variation(str(name), value))
+    else:
+        raise TypeError(f"vary: expected text, a mapping or a VariationSpec, got {type(spec).__name__}")
+    return VariationSpec(tuple(out))
+
+
+def trial_seed_sequence(seed: int, trial: int) -> np.random.SeedSequence:
+    """Trial ``trial``'s SeedSequence: the child ``SeedSequence(seed).spawn(trial + 1)[trial]``."""
+    for name, value in (("seed", seed), ("trial", trial)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ParamError(f"{name}: expected an integer >= 0, got {value!r}")
+    return np.random.SeedSequence(int(seed), spawn_key=(int(trial),))
+
+
+def trial_streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
+    """One generator per name of :data:`STREAMS` for trial ``trial`` (children of its SeedSequence)."""
+    children = trial_seed_sequence(seed, trial).spawn(len(STREAMS))
+    return {name: np.random.default_rng(child) for name, child in zip(STREAMS, children)}
+
+
+def formation_links(formation) -> tuple:
+    """The physical links of ``formation`` (empty for a formation of free modules).
+
+    Read generically (an attribute ``links``), so that formations with ``[[link]]`` tables are
+    recognised as soon as they carry them.
+    """
+    return tuple(getattr(formation, "links", None) or ())
+
+
+def apply_link_stiffness(scenario, gains: GainSet, formation, factor: float):
+    """The hook of the ``link_stiffness`` variation: ``(scenario, gains)`` with the formation's
+    link stiffness multiplied by ``factor``.
+
+    A formation without links is returned unchanged (the variation is then recorded and has no
+    effect). For a linked formation this is where the stiffness is scaled once the link
+    parameters exist; until then such a campaign is refused rather than silently unvaried.
+    """
+    if not formation_links(formation):
+        return scenario, gains
+    raise NotImplementedError(  # wired when the formation-wide link model lands
+        f"link_stiffness: formation {getattr(formation, 'name', '?')!r} has links, and varying their stiffness "
+        "is not wired yet")
+
+
+@dataclass(frozen=True)
+class TrialDraw:
+    """The draws of one trial: what ``trials.csv`` records, and what is applied to the run."""
+
+    trial: int
+    noise_seed: int
+    scales: Mapping[str, float]  # mass / inertia / resistance / link_stiffness factors drawn (1: not varied)
+    offsets: np.ndarray | None  # (N, 3) start pose offsets (dx, dy, dth), or None
+
+    def columns(self, module_names) -> dict[str, float]:
+        """The ``trials.csv`` columns of the draws, in a fixed order."""
+        out: dict[str, float] = {"noise_seed": self.noise_seed}
+        for name, value in self.scales.items():
+            out[f"{name}_scale"] = value
+        if self.offsets is not None:
+            out["offset_m_max"] = float(np.max(np.hypot(self.offsets[:, 0], self.offsets[:, 1])))
+            out["offset_rad_max"] = float(np.max(np.abs(self.offsets[:, 2])))
+            for i, module in enumerate(module_names):
+                for j, comp in enumerate(("dx_m", "dy_m", "dth_rad")):
+                    out[f"{module}_{comp}"] = float(self.offsets[i, j])
+        return out
+
+
+def _uniform(rng: np.random.Generator, spread: float, size=None):
+    return rng.uniform(-spread, spread, size=size)
+
+
+def draw_trial(spec: VariationSpec, seed: int, trial: int, n_modules: int, gains: GainSet) -> TrialDraw:
+    """Trial ``trial``'s draws: from (seed, trial) and the spec alone.
+
+    Relative spreads draw a factor 1 + U(-s, s); absolute ones for mass and inertia a change
+    U(-s, s) of the plant's value (kg, kg m^2), reported as the factor it amounts to.
+    """
+    streams = trial_streams(seed, trial)
+    noise_seed = int(streams["noise"].integers(0, 2**31 - 1))
+    plant = gains.plant_model
+    scales: dict[str, float] = {}
+    for name, base in (("mass", plant.m), ("inertia", plant.I), ("resistance", 1.0), ("link_stiffness", 1.0)):
+        v = spec.get(name)
+        if v is None:
+            continue
+        delta = float(_uniform(streams[name], v.spread))
+        if v.kind == RELATIVE:
+            scales[name] = 1.0 + delta
+        else:
+            if base + delta <= 0:
+                raise ParamError(f"vary: absolute {name} spread {v.spread!r} makes the plant value <= 0 ({base!r})")
+            scales[name] = (base + delta) / base
+    offsets = None
+    dm, dr = spec.get("offset_m"), spec.get("offset_rad")
+    if dm is not None or dr is not None:
+        offsets = np.zeros((n_modules, 3))
+        if dm is not None:
+            offsets[:, :2] = _uniform(streams["offset_m"], dm.spread, (n_modules, 2))
+        if dr is not None:
+            offsets[:, 2] = _uniform(streams["offset_rad"], dr.spread, n_modules)
+    return TrialDraw(int(trial), noise_seed, scales, offsets)
+
+
+def apply_draw(draw: TrialDraw, scenario, gains: GainSet, formation, base_poses: np.ndarray):
+    """``(scenario, gains)`` of the trial: the plant scaled, the start poses moved, its noise seed.
+
+    ``base_poses`` (N, 3) are the scenario's module start poses (listed, or in the slots).
+    """
+    plant = gains.plant
+    changes = {}
+    for name, field in (("mass", "mass_scale"), ("inertia", "inertia_scale"), ("resistance", "friction_scale")):
+        if name in draw.scales:
+            changes[field] = getattr(plant, field) * draw.scales[name]
+    trial_gains = dataclasses.replace(gains, plant=plant.replace(**changes)) if changes else gains
+    poses = np.asarray(base_poses, float)
+    if draw.offsets is not None:
+        poses = poses + draw.offsets
+    trial_scenario = scenario.replace(module_initial_poses=tuple(tuple(float(c) for c in p) for p in poses),
+                                      seed=draw.noise_seed)
+    if "link_stiffness" in draw.scales:
+        trial_scenario, trial_gains = apply_link_stiffness(trial_scenario, trial_gains, formation,
+                                                           draw.scales["link_stiffness"])
+    return trial_scenario, trial_gains

@@ -1,0 +1,94 @@
+"""``vrs campaign``: many trials of a scenario under drawn variations; trials.csv, summary.json, figures.
+
+::
+
+    vrs campaign fig10 --trials 1000 --out out/fig10-campaign --vary mass=0.3,inertia=0.3,resistance=0.4
+    vrs campaign fig10 --trials 1000 --out out/fig10-campaign --resume          # after a Ctrl-C
+    vrs campaign fig10 --trials 200 --out out/c --dask local --workers 2        # on a dask LocalCluster
+
+The method is :func:`vrs_symbolic.campaign.runner.run_campaign`; this module maps the options
+onto a :class:`~vrs_symbolic.campaign.trials.CampaignSpec` and its arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path as FsPath
+
+from vrs_symbolic.cli.defaults import defaults_for
+
+__all__ = ["add_arguments", "run", "read_vary"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Options of ``vrs campaign``."""
+    default = defaults_for("campaign")
+    parser.add_argument("scenario", help="scenario name or TOML file (with a formation)")
+    parser.add_argument("--trials", type=int, required=True, metavar="N", help="number of trials")
+    parser.add_argument("--out", required=True, metavar="DIR", help="folder of trials.csv, summary.json, figures/")
+    parser.add_argument("--vary", default=default["--vary"], metavar="SPEC|FILE.toml",
+                        help="what varies: NAME=SPREAD[:relative|:absolute],... (mass, inertia, resistance, "
+                             "offset_m, offset_rad, link_stiffness), or a TOML file with a [vary] table "
+                             f"(default {default['--vary']})")
+    parser.add_argument("--gains", default=default["--gains"], metavar="FILE.toml",
+                        help="gain set (name or TOML file); default: the scenario's")
+    parser.add_argument("--seed", type=int, default=default["--seed"],
+                        help=f"campaign seed: trial k depends on (seed, k) only (default {default['--seed']})")
+    parser.add_argument("--duration", type=float, default=default["--duration"], metavar="S",
+                        help="simulated time of each trial (default: the scenario's)")
+    parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
+                        help="bounded: max module error after 5 s below M metres, and not diverged "
+                             f"(default {default['--threshold']:g})")
+    parser.add_argument("--chunk-size", type=int, default=default["--chunk-size"], metavar="N",
+                        help=f"trials per unit of work and checkpoint (default {default['--chunk-size']})")
+    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
+                        help="worker processes (1: in this process; default: the CPUs)")
+    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
+                        help="run on dask.distributed: a LocalCluster of --workers on 127.0.0.1, or a scheduler")
+    parser.add_argument("--resume", action="store_true", help="keep the trials already in DIR and run the rest")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--no-progress", action="store_true")
+
+
+def read_vary(value: str):
+    """The ``--vary`` value: a TOML file's ``[vary]`` table (or the whole file), else the text itself."""
+    if value.endswith(".toml"):
+        from vrs_symbolic.params import read_toml
+
+        if not FsPath(value).exists():
+            raise FileNotFoundError(f"vary: no file {value!r}")
+        data = read_toml(value, "vary")
+        return data.get("vary", data)
+    return value
+
+
+def _interval(ci) -> str:
+    return "[" + ", ".join("inf" if v is None else f"{v:.4g}" for v in ci) + "]"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``vrs campaign``; prints a one-line summary (exit 130 after Ctrl-C: resume with --resume)."""
+    from vrs_symbolic.campaign.runner import CampaignInterrupted, run_campaign
+    from vrs_symbolic.campaign.trials import CampaignSpec
+
+    spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
+                        gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
+                        chunk_size=args.chunk_size)
+    try:
+        res = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
+                           plots=not args.no_plots, progress=not args.no_progress)
+    except CampaignInterrupted as exc:
+        print(f"vrs campaign: interrupted after {exc.completed} of {exc.trials} trials (saved in {args.out}); "
+              "finish with --resume", file=sys.stderr)
+        return 130
+    s = res.summary
+    bf = s["bounded_fraction"]
+    q = s["mean_pos_err_after_5s_m"]
+    quant = ", ".join(f"{k}={'inf' if q[k]['value'] is None else format(q[k]['value'], '.4g')} {_interval(q[k]['ci95'])}"
+                      for k in ("p50", "p90", "p99"))
+    rate = res.computed_trials / res.wall_time_s if res.wall_time_s > 0 else float("nan")
+    print(f"{s['scenario']}: {s['completed']}/{s['trials']} trials, bounded {bf['value']:.4f} {_interval(bf['ci95'])} "
+          f"(Wilson 95 %, max err after 5 s < {s['threshold_m']:g} m), {s['diverged']} diverged; mean err after 5 s "
+          f"{quant} m; worst trial {s['worst_trial']['trial']}; {res.wall_time_s:.1f} s, {rate:.2f} trials/s -> {args.out}")
+    return 0
