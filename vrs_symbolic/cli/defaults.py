@@ -188,6 +188,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--metric", _LANDSCAPE, "metric"),
         _link("--target", "vrs_symbolic.tune.landscape:landscape_markdown", "target"),
         _link("--workers", _LANDSCAPE, "workers"),
+        _link("--dask", _LANDSCAPE, "dask"),
         _link("--seed", _LANDSCAPE, "seed"),
         _link("--no-progress", _LANDSCAPE, "progress", negated=True),
     ),

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="report whether the metric reaches V")
     parser.add_argument("--workers", type=int, default=default["--workers"], metavar="N",
                         help="simulation processes (default: CPUs)")
+    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
+                        help="run the simulations on dask.distributed (a LocalCluster of --workers, or a scheduler)")
     parser.add_argument("--seed", type=int, default=default["--seed"], help=f"CMA-ES seed (default {default['--seed']})")
     parser.add_argument("--out", default=None, metavar="FILE", help="write the result as JSON (atomically)")
     parser.add_argument("--no-progress", action="store_true")
@@ -59,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     res = gain_landscape(args.scenario, args.params, gains=args.gains, points=args.points, span=args.span,
                          bounds=args.bounds, refine_evals=args.refine_evals, refine_starts=args.refine_starts,
                          scan_points=args.scan_points, scan_step=args.scan_step, metric=args.metric,
-                         workers=args.workers, seed=args.seed, progress=not args.no_progress)
+                         workers=args.workers, dask=args.dask, seed=args.seed, progress=not args.no_progress)
     if args.target is not None:
         res.settings["target"] = float(args.target)
     if args.out:

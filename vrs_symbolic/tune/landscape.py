@@ -97,39 +97,35 @@ def _check(name: str, value, ok: bool, expected: str) -> None:
 
 
 class _ExactEvaluator:
-    """Metric of an exact simulation at each of a batch of log-gain vectors, in worker processes."""
+    """Metric of an exact simulation at each of a batch of log-gain vectors, on the campaign
+    executor (:func:`vrs_symbolic.campaign.executors.open_executor`: local processes or dask)."""
 
-    def __init__(self, scenario: str, base, params: Sequence[str], metric: str, workers: int):
+    def __init__(self, scenario: str, base, params: Sequence[str], metric: str, workers: int, dask: str | None = None):
         self.scenario, self.base, self.params, self.metric = scenario, base, tuple(params), metric
-        self.workers = int(workers)
-        self._pool = None
+        self.workers, self.dask = int(workers), dask
+        self._executor = None
 
     def __call__(self, thetas: np.ndarray) -> list[float]:
         jobs = [(self.scenario, self.base, self.params, self.metric, tuple(np.exp(th))) for th in np.atleast_2d(thetas)]
-        if self.workers <= 1 or len(jobs) == 1:
+        if (self.workers <= 1 and self.dask is None) or len(jobs) == 1:
             return [_evaluate_point(j) for j in jobs]
-        if self._pool is None:
-            import multiprocessing
+        if self._executor is None:
+            from vrs_symbolic.campaign.executors import open_executor
 
-            ctx = multiprocessing.get_context("fork" if sys.platform != "win32" else "spawn")
-            self._pool = ctx.Pool(self.workers, initializer=_ignore_interrupts)  # Ctrl-C is the parent's
-        return list(self._pool.map(_evaluate_point, jobs, chunksize=max(1, len(jobs) // (4 * self.workers))))
+            self._executor = open_executor(self.workers, self.dask)  # its workers leave Ctrl-C to us
+        size = max(1, len(jobs) // (4 * self.workers))
+        futures = [self._executor.submit(_evaluate_points, jobs[i:i + size]) for i in range(0, len(jobs), size)]
+        return [v for f in futures for v in f.result()]
 
     def close(self, *, abort: bool = False) -> None:
-        """End the worker processes (``abort``: at once, e.g. after Ctrl-C, without waiting)."""
-        if self._pool is not None:
-            if abort:
-                self._pool.terminate()
-            else:
-                self._pool.close()
-            self._pool.join()
-            self._pool = None
+        """End the workers (``abort``: drop the queued work, e.g. after Ctrl-C)."""
+        if self._executor is not None:
+            self._executor.shutdown(wait=True, cancel_futures=abort)
+            self._executor = None
 
 
-def _ignore_interrupts() -> None:
-    import signal
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+def _evaluate_points(jobs) -> list[float]:
+    return [_evaluate_point(j) for j in jobs]
 
 
 def _evaluate_point(job) -> float:
@@ -179,7 +175,7 @@ def _max_jump(values: Sequence[float]) -> float:
 
 def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: int = 12, span: float = 10.0,
                    bounds=None, refine_evals: int = 200, refine_starts: int = 2, scan_points: int = 41,
-                   scan_step: float = 0.005, metric: str = DEFAULT_METRIC, workers: int | None = None, seed: int = 0,
+                   scan_step: float = 0.005, metric: str = DEFAULT_METRIC, workers: int | None = None, dask: str | None = None, seed: int = 0,
                    evaluate: Callable[[np.ndarray], Sequence[float]] | None = None,
                    feasible: Callable[[np.ndarray], bool] | None = None, progress: bool = True,
                    stream=None) -> LandscapeResult:
@@ -211,7 +207,10 @@ def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: 
     metric : str
         A ``metrics.json`` key to minimise (default ``mean_pos_err_after_5s_m``).
     workers : int, optional
-        Simulation processes (default: the number of CPUs, at most 8).
+        Simulation processes (default: the number of CPUs, at most 8), on the campaign executor.
+    dask : str, optional
+        Run the simulations on dask.distributed instead: ``"local"`` (a LocalCluster of
+        ``workers`` on 127.0.0.1) or a scheduler address ``tcp://HOST:PORT``.
     seed : int
         CMA-ES seed.
     evaluate, feasible : callable, optional
@@ -266,7 +265,7 @@ def gain_landscape(scenario: str, params=DEFAULT_PARAMS, *, gains=None, points: 
                      f"{s.v_max * (1 + s.speed_margin):.4g} m/s, |omega_r| <= {s.omega_max:.3g} rad/s")
     own = evaluate is None
     if own:
-        evaluate = _ExactEvaluator(scenario, base, params, metric, workers)
+        evaluate = _ExactEvaluator(scenario, base, params, metric, workers, dask)
     n_eval = 0
 
     def say(text):

@@ -1,0 +1,275 @@
+"""Robustness campaigns: determinism, batching against single runs, statistics, checkpoints, executors."""
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from vrs_symbolic.campaign.runner import TRIALS_FILE, read_trials, run_campaign
+from vrs_symbolic.campaign.statistics import Z95, bootstrap_quantile_intervals, quantile, wilson_interval
+from vrs_symbolic.campaign.trials import CampaignSpec, simulate_trials, trial_inputs
+from vrs_symbolic.campaign.variations import (apply_link_stiffness, draw_trial, parse_variations, trial_seed_sequence,
+                                              trial_streams)
+from vrs_symbolic.params import ParamError, load_gains
+from vrs_symbolic.sim import simulate
+
+REPO = Path(__file__).resolve().parent.parent
+VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
+
+
+def _spec(trials, **kw):
+    kw.setdefault("duration_s", 6.0)  # short trials: the machinery, not the physics
+    return CampaignSpec("fig10", trials, vary=kw.pop("vary", VARY), seed=kw.pop("seed", 7), **kw)
+
+
+# ---------------------------------------------------------------- determinism of the draws
+
+
+def test_trial_seed_sequence_is_the_spawned_child():
+    for seed, k in ((0, 0), (7, 5), (123, 39)):
+        child = np.random.SeedSequence(seed).spawn(k + 1)[k]
+        assert np.array_equal(trial_seed_sequence(seed, k).generate_state(8), child.generate_state(8))
+
+
+def test_a_variation_draws_from_its_own_stream():
+    gains = load_gains("paper")
+    alone = draw_trial(parse_variations("mass=0.3"), 3, 11, 9, gains)
+    many = draw_trial(parse_variations(VARY), 3, 11, 9, gains)
+    assert alone.scales["mass"] == many.scales["mass"] and alone.noise_seed == many.noise_seed
+    # the streams are the SeedSequence children in STREAMS order
+    expect = np.random.default_rng(trial_seed_sequence(3, 11).spawn(2)[1]).uniform(-0.3, 0.3)
+    assert alone.scales["mass"] == 1.0 + expect
+    assert trial_streams(3, 11)["mass"].uniform(-0.3, 0.3) == expect
+
+
+def test_draws_are_uniform_over_the_spread():
+    from scipy.stats import kstest
+
+    gains = load_gains("paper")
+    spec = parse_variations("resistance=0.4,offset_rad=0.2")
+    draws = [draw_trial(spec, 1, k, 9, gains) for k in range(400)]
+    r = np.array([d.scales["resistance"] for d in draws])
+    assert r.min() >= 0.6 and r.max() <= 1.4
+    assert kstest(r, "uniform", args=(0.6, 0.8)).pvalue > 1e-3
+    dth = np.concatenate([d.offsets[:, 2] for d in draws])
+    assert kstest(dth, "uniform", args=(-0.2, 0.4)).pvalue > 1e-3
+    assert np.all(draws[0].offsets[:, :2] == 0)  # offset_m not varied
+
+
+def test_parse_variations_forms_and_errors():
+    s = parse_variations("mass=30%,inertia=0.5:absolute,offset_m=0.1")
+    assert s.get("mass").spread == pytest.approx(0.3) and s.get("mass").kind == "relative"
+    assert s.get("inertia").kind == "absolute" and s.get("offset_m").kind == "absolute"
+    assert parse_variations(s.to_text()) == s
+    assert parse_variations({"mass": 0.3, "offset_rad": {"spread": 0.2}}) == parse_variations("mass=0.3,offset_rad=0.2")
+    for bad, match in (("nope=0.1", "unknown variation 'nope'"), ("resistance=0.2:absolute", "relative"),
+                       ("mass=1.2", "relative spread < 1"), ("mass", "NAME=SPREAD"), ("mass=x", "expected a number"),
+                       ("offset_m=-1", ">= 0")):
+        with pytest.raises(ParamError, match=match):
+            parse_variations(bad)
+
+
+def test_absolute_mass_spread_is_in_kilograms():
+    gains = load_gains("paper")
+    d = draw_trial(parse_variations("mass=3:absolute"), 0, 2, 9, gains)
+    m_plant = gains.plant_model.m
+    assert abs(d.scales["mass"] * m_plant - m_plant) <= 3.0 + 1e-12
+    _, gs, _ = trial_inputs(CampaignSpec("fig10", 3, vary="mass=3:absolute", duration_s=6.0), 2)
+    assert gs.plant_model.m == pytest.approx(m_plant * d.scales["mass"], rel=1e-14)
+
+
+def test_link_stiffness_is_a_no_op_without_links_and_refused_with_them():
+    from types import SimpleNamespace
+
+    sc, gs = object(), load_gains("paper")
+    assert apply_link_stiffness(sc, gs, SimpleNamespace(name="free"), 1.3) == (sc, gs)
+    with pytest.raises(NotImplementedError, match="link_stiffness"):
+        apply_link_stiffness(sc, gs, SimpleNamespace(name="linked", links=("a-b",)), 1.3)
+    a, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5"), 1)  # cross9 has no links: drawn, recorded
+    b, _, _ = trial_inputs(_spec(2, vary=""), 1)
+    assert 0.5 <= d.scales["link_stiffness"] <= 1.5 and a == b
+
+
+# ---------------------------------------------------------------- batching = single runs
+
+
+def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence():
+    # a tight divergence bound makes some trials of the batch diverge early and others not
+    spec = _spec(6, vary="mass=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", duration_s=5.0)
+    runs = [trial_inputs(spec, k)[:2] for k in range(6)]
+    runs = [(sc.replace(divergence_bound_m=0.62), gs) for sc, gs in runs]
+    batched = simulate_trials(runs)
+    diverged = []
+    for (sc, gs), b in zip(runs, batched):
+        s = simulate(sc, gains=gs)
+        diverged.append(s.diverged)
+        assert b.diverged == s.diverged and b.modules.k_end == s.modules.k_end
+        assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
+        assert np.array_equal(b.modules.C, s.modules.C, equal_nan=True)
+        assert np.array_equal(b.modules.X_end, s.modules.X_end, equal_nan=True)
+        for key, value in s.modules.logs.items():
+            assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+    assert any(diverged) and not all(diverged), diverged  # the case the test is about
+
+
+def test_per_column_plant_equal_to_the_shared_one_changes_nothing():
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs
+    from vrs_symbolic.sim.modules import simulate_modules
+
+    sc, gs, path, fm = resolve_inputs("fig10")
+    sc = sc.replace(duration_s=3.0)
+    d = drive_inputs(sc, gs, path, fm)
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options, noise=d.noise)
+    lp = loop_parameters(sc, gs)
+    a = simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp, **kw)
+    b = simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp,
+                         plant=np.tile(gs.plant_model.to_vector(), (fm.n_modules, 1)), **kw)
+    assert np.array_equal(a.X, b.X)
+    with pytest.raises(ValueError, match=r"plant: expected a ModelParams or finite values of shape \(9, 13\)"):
+        simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp, plant=np.ones((9, 12)), **kw)
+    with pytest.raises(ValueError, match="groups: expected 9 integers"):
+        simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp, groups=np.array([0] * 8 + [2]), **kw)
+
+
+# ---------------------------------------------------------------- statistics against references
+
+
+def test_wilson_interval_against_newcombe_and_closed_forms():
+    from scipy.stats import binomtest
+
+    # Newcombe, Stat. Med. 17 (1998) 857, Table I, method 3 (score, without continuity correction)
+    for k, n, lo, hi in ((81, 263, 0.2553, 0.3662), (15, 148, 0.0624, 0.1605), (0, 20, 0.0, 0.1611),
+                         (1, 29, 0.0061, 0.1718)):
+        got = wilson_interval(k, n)
+        assert got == pytest.approx((lo, hi), abs=6e-5), (k, n, got)
+    # all successes: the lower end is n / (n + z^2) in closed form
+    assert wilson_interval(200, 200)[0] == pytest.approx(200 / (200 + Z95**2), rel=1e-14)
+    for k, n in ((3, 40), (990, 1000), (500, 1000)):
+        ref = binomtest(k, n).proportion_ci(confidence_level=0.95, method="wilson")
+        assert wilson_interval(k, n) == pytest.approx((ref.low, ref.high), rel=1e-12)
+    with pytest.raises(ParamError, match="successes"):
+        wilson_interval(5, 4)
+
+
+def test_quantiles_and_their_bootstrap_intervals():
+    rng = np.random.default_rng(0)
+    x = rng.normal(size=2000)
+    for q in (0.5, 0.9, 0.99):
+        assert quantile(x, q) == pytest.approx(np.quantile(x, q), rel=1e-14, abs=1e-15)
+    est = bootstrap_quantile_intervals(x, [0.5], resamples=1000, seed=1)[0]
+    # the median's asymptotic standard error is 1 / (2 f(0) sqrt(n)) = sqrt(pi / 2n) for N(0, 1)
+    half = Z95 * math.sqrt(math.pi / (2 * len(x)))
+    assert est.ci95[1] - est.ci95[0] == pytest.approx(2 * half, rel=0.25)
+    assert est.ci95[0] < est.value < est.ci95[1]
+    with_inf = np.array([1.0, 2.0, 3.0, np.inf])
+    assert quantile(with_inf, 0.5) == 2.5 and quantile(with_inf, 0.9) == math.inf
+
+
+# ---------------------------------------------------------------- the runner
+
+
+def _files(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_fewer_trials_are_the_first_rows_of_more(tmp_path):
+    small = run_campaign(_spec(8, chunk_size=3), tmp_path / "a", workers=1, plots=False, progress=False)
+    run_campaign(_spec(20, chunk_size=7), tmp_path / "b", workers=1, plots=False, progress=False)
+    ha, a = read_trials(tmp_path / "a" / TRIALS_FILE)
+    hb, b = read_trials(tmp_path / "b" / TRIALS_FILE)
+    assert ha == hb and np.array_equal(a, b[:8], equal_nan=True)
+    assert small.summary["completed"] == 8 and list(a[:, 0]) == list(range(8))
+    # the rows are the single runs
+    sc, gs, _ = trial_inputs(_spec(8), 5)
+    from vrs_symbolic.metrics import compute_metrics
+
+    m = compute_metrics(simulate(sc, gains=gs))
+    assert a[5, ha.index("max_pos_err_after_5s_m")] == m["max_pos_err_after_5s_m"]
+
+
+def test_summary_counts_match_the_rows(tmp_path):
+    res = run_campaign(_spec(12, chunk_size=5, threshold_m=0.3), tmp_path, workers=1, plots=True, progress=False)
+    header, data = read_trials(tmp_path / TRIALS_FILE)
+    max_err = data[:, header.index("max_pos_err_after_5s_m")]
+    bounded = int(np.sum((max_err < 0.3) & (data[:, header.index("diverged")] == 0)))
+    s = json.loads((tmp_path / "summary.json").read_text())
+    assert s == res.summary and s["bounded"] == bounded and s["completed"] == 12
+    assert s["bounded_fraction"]["ci95"] == list(wilson_interval(bounded, 12))
+    assert s["worst_trial"]["trial"] == int(np.argmax(max_err))
+    mean_err = data[:, header.index("mean_pos_err_after_5s_m")]
+    assert s["mean_pos_err_after_5s_m"]["p50"]["value"] == pytest.approx(np.median(mean_err), rel=1e-14)
+    assert (tmp_path / "figures" / "ecdf_error.png").exists()
+    assert (tmp_path / "figures" / "error_vs_resistance_scale.png").exists()
+
+
+def _vrs(*args, **kw):
+    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    return subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", *args], env=env, cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+
+
+@pytest.mark.slow
+def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path):
+    args = ["campaign", "fig10", "--trials", "30", "--chunk-size", "5", "--duration", "6", "--seed", "7",
+            "--workers", "1", "--no-progress"]
+    whole = _vrs(*args, "--out", str(tmp_path / "whole"))
+    assert whole.wait(timeout=300) == 0, whole.stderr.read()
+    proc = _vrs(*args, "--out", str(tmp_path / "cut"))
+    trials = tmp_path / "cut" / TRIALS_FILE
+    deadline = time.time() + 200
+    while time.time() < deadline and not (trials.exists() and trials.read_text().count("\n") >= 6):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=120) == 130, proc.stderr.read()
+    assert "finish with --resume" in proc.stderr.read()
+    done = trials.read_text().count("\n") - 1
+    assert 5 <= done < 30 and done % 5 == 0
+    assert json.loads((tmp_path / "cut" / "summary.json").read_text())["completed"] == done
+    with open(trials, "a") as fh:  # a torn write: half a row
+        fh.write("99,0.5,")
+    resumed = _vrs(*args, "--out", str(tmp_path / "cut"), "--resume")
+    assert resumed.wait(timeout=300) == 0, resumed.stderr.read()
+    assert _files(tmp_path / "cut") == _files(tmp_path / "whole")
+    other = _vrs(*args[:-3], "--seed", "8", "--out", str(tmp_path / "cut"), "--resume")
+    assert other.wait(timeout=120) == 2 and "other settings (seed)" in other.stderr.read()
+
+
+def test_executors_give_identical_files(tmp_path):
+    pytest.importorskip("distributed")
+    spec = _spec(12, chunk_size=4)
+    for name, kw in (("w1", {"workers": 1}), ("w2", {"workers": 2}), ("dask", {"workers": 2, "dask": "local"})):
+        run_campaign(spec, tmp_path / name, plots=False, progress=False, **kw)
+    ref = _files(tmp_path / "w1")
+    assert set(ref) == {"campaign.json", "trials.csv", "summary.json"}
+    assert _files(tmp_path / "w2") == ref and _files(tmp_path / "dask") == ref
+
+
+def test_replay_of_a_trial_through_the_cli(tmp_path, capsys):
+    from vrs_symbolic.cli import main
+
+    run_campaign(_spec(4, chunk_size=2), tmp_path / "c", workers=1, plots=False, progress=False)
+    assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c"), "--trial", "3", "--out",
+                 str(tmp_path / "r"), "--no-plots"]) == 0
+    assert "identical to its row of trials.csv" in capsys.readouterr().out
+    assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c"), "--trial", "4", "--out", str(tmp_path / "r")]) == 2
+    assert "trial: expected an integer in [0, 3], got 4" in capsys.readouterr().err
+    assert main(["simulate", "fig9", "--campaign", str(tmp_path / "c"), "--trial", "1", "--out", str(tmp_path / "r")]) == 2
+    assert main(["simulate", "fig10", "--trial", "1"]) == 2
+
+
+def test_campaign_cli_bad_input(tmp_path, capsys):
+    from vrs_symbolic.cli import main
+
+    assert main(["campaign", "fig10", "--trials", "3", "--out", str(tmp_path), "--vary", "weight=0.1"]) == 2
+    assert "--vary: unknown variation 'weight'" in capsys.readouterr().err
+    assert main(["campaign", "fig10", "--trials", "0", "--out", str(tmp_path)]) == 2
+    assert "--trials: expected an integer >= 1, got 0" in capsys.readouterr().err
+    assert main(["campaign", "fig9", "--trials", "2", "--out", str(tmp_path)]) == 2
+    assert "needs a scenario with a formation" in capsys.readouterr().err
