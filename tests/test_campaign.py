@@ -17,6 +17,7 @@ from vrs_symbolic.campaign.statistics import Z95, bootstrap_quantile_intervals, 
 from vrs_symbolic.campaign.trials import CampaignSpec, simulate_trials, trial_inputs
 from vrs_symbolic.campaign.variations import (apply_link_stiffness, draw_trial, parse_variations, trial_seed_sequence,
                                               trial_streams)
+from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError, load_gains
 from vrs_symbolic.sim import simulate
 
@@ -116,6 +117,9 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
         assert np.array_equal(b.modules.X_end, s.modules.X_end, equal_nan=True)
         for key, value in s.modules.logs.items():
             assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+        # and so the metrics (the reductions see the same memory order)
+        mb, ms = compute_metrics(b), compute_metrics(s)
+        assert {k: v for k, v in mb.items() if k != "wall_time_s"} == {k: v for k, v in ms.items() if k != "wall_time_s"}
     assert any(diverged) and not all(diverged), diverged  # the case the test is about
 
 
@@ -180,18 +184,21 @@ def _files(folder: Path) -> dict[str, bytes]:
 
 
 def test_fewer_trials_are_the_first_rows_of_more(tmp_path):
-    small = run_campaign(_spec(8, chunk_size=3), tmp_path / "a", workers=1, plots=False, progress=False)
-    run_campaign(_spec(20, chunk_size=7), tmp_path / "b", workers=1, plots=False, progress=False)
+    # issue 14: a 40-trial campaign is the first 40 rows of a 200-trial one (other chunking too)
+    small = run_campaign(_spec(40, chunk_size=15, duration_s=5.5), tmp_path / "a", workers=1, plots=False,
+                         progress=False)
+    run_campaign(_spec(200, chunk_size=25, duration_s=5.5), tmp_path / "b", workers=1, plots=False, progress=False)
     ha, a = read_trials(tmp_path / "a" / TRIALS_FILE)
     hb, b = read_trials(tmp_path / "b" / TRIALS_FILE)
-    assert ha == hb and np.array_equal(a, b[:8], equal_nan=True)
-    assert small.summary["completed"] == 8 and list(a[:, 0]) == list(range(8))
+    assert ha == hb and np.array_equal(a, b[:40], equal_nan=True)
+    assert small.summary["completed"] == 40 and list(a[:, 0]) == list(range(40))
+    lines_a = (tmp_path / "a" / TRIALS_FILE).read_text().splitlines()
+    assert lines_a == (tmp_path / "b" / TRIALS_FILE).read_text().splitlines()[:41]  # the text too
     # the rows are the single runs
-    sc, gs, _ = trial_inputs(_spec(8), 5)
-    from vrs_symbolic.metrics import compute_metrics
-
+    sc, gs, _ = trial_inputs(_spec(8, duration_s=5.5), 5)
     m = compute_metrics(simulate(sc, gains=gs))
-    assert a[5, ha.index("max_pos_err_after_5s_m")] == m["max_pos_err_after_5s_m"]
+    for key in ("max_pos_err_after_5s_m", "mean_pos_err_m", "rms_pos_err_m", "mean_speed_err_mps"):
+        assert a[5, ha.index(key)] == m[key], key
 
 
 def test_summary_counts_match_the_rows(tmp_path):

@@ -110,6 +110,36 @@ def test_multistart_design_escapes_a_local_minimum():
     assert multi.history[0][1] == 1 and multi.history[-1][2] == pytest.approx(multi.value)
 
 
+def test_multistart_design_on_costs_many_is_the_serial_result():
+    import dataclasses
+
+    problem = double_well_problem()
+    batches = []
+
+    def costs_many(points):  # as an executor would: all the design at once, in order
+        batches.append(len(points))
+        return [problem.costs(p) for p in points]
+
+    serial = core.minimize(problem, [0.9], method="ipopt", n_starts=8, start_radius=2.5)
+    many = core.minimize(dataclasses.replace(problem, costs_many=costs_many), [0.9], method="ipopt", n_starts=8,
+                         start_radius=2.5)
+    assert batches == [len(core.start_design(problem, [0.9], 8, 2.5))]
+    assert np.array_equal(many.x, serial.x) and many.n_evaluations == serial.n_evaluations
+    assert [h[2] for h in many.history] == [h[2] for h in serial.history]
+
+
+@pytest.mark.slow
+def test_tuner_multistart_on_two_worker_processes_equals_serial():
+    from vrs_symbolic.tune.tuner import run_tuning
+
+    setup = prepare_tuning(["exp1"], "K_x,K_y,K_th", spec=ObjectiveSpec(horizon_s=8.0))
+    kw = dict(method="ipopt", max_iter=3, n_starts=4, start_radius=0.3, progress=False, evaluate_exact=False)
+    serial = run_tuning(setup, **kw)
+    parallel = run_tuning(setup, workers=2, **kw)
+    assert np.array_equal(serial.optimization.x, parallel.optimization.x)
+    assert [h[2] for h in serial.optimization.history] == [h[2] for h in parallel.optimization.history]
+
+
 def test_bounds_excluding_every_stable_gain_scalar():
     problem = scalar_loop_problem(lower=0.0, upper=0.1)  # |1.2 - k| >= 1.1 on the box
     with pytest.raises(core.InfeasibleBoundsError, match="exclude every stable"):

@@ -168,6 +168,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--time-limit", _RUN_TUNING, "time_limit_s"),
         _link("--starts", _RUN_TUNING, "n_starts"),
         _link("--start-radius", _RUN_TUNING, "start_radius"),
+        _link("--workers", _RUN_TUNING, "workers"),
+        _link("--dask", _RUN_TUNING, "dask"),
         _link("--cma-sigma", _RUN_TUNING, "sigma0"),
         _link("--popsize", _RUN_TUNING, "popsize"),
         _link("--seed", _RUN_TUNING, "seed"),

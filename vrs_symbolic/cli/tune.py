@@ -97,6 +97,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default {default['--starts']}: ipopt from the start only)")
     parser.add_argument("--start-radius", type=float, default=default["--start-radius"], metavar="R",
                         help=f"half-width of that design box in log-gain units (default {default['--start-radius']:g})")
+    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
+                        help="processes that evaluate the --starts design (default 1: this process)")
+    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
+                        help="evaluate the --starts design on dask.distributed instead")
     parser.add_argument("--cma-sigma", type=float, default=default["--cma-sigma"], metavar="S",
                         help=f"CMA-ES initial step in log-gain units (default {default['--cma-sigma']:g})")
     parser.add_argument("--popsize", type=int, default=default["--popsize"], metavar="N",
@@ -170,7 +174,8 @@ def run(args: argparse.Namespace) -> int:
         result = run_tuning(setup, method=args.method, max_iter=args.max_iter, time_limit_s=args.time_limit,
                             progress=not args.no_progress, stop=stop, sigma0=args.cma_sigma, popsize=args.popsize,
                             seed=args.seed, out=out, heldout=heldout, command=command, n_starts=args.starts,
-                            start_radius=args.start_radius, barrier=args.barrier)
+                            start_radius=args.start_radius, barrier=args.barrier, workers=args.workers,
+                            dask=args.dask)
     opt, prov = result.optimization, result.gains.provenance
     print(f"vrs tune: {opt.status}; {opt.iterations} iterations, {opt.n_evaluations} evaluations, "
           f"{opt.wall_time_s:.1f} s", file=err)

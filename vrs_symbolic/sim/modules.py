@@ -126,9 +126,13 @@ class ModuleTrajectory:
             raise ValueError("group: this trajectory was simulated without groups")
         k_end = int(self.group_k_end[g])
         cols = np.asarray(columns)
-        return ModuleTrajectory(self.X[:k_end, cols], {k: v[:k_end, cols] for k, v in self.logs.items()},
-                                bool(self.group_diverged[g]), k_end,
-                                None if self.C is None else self.C[:k_end, cols], self.group_X_end[cols].copy())
+
+        def take(a):  # C order, as a run's own log: reductions over it then sum in the same order
+            return np.ascontiguousarray(a[:k_end, cols])
+
+        return ModuleTrajectory(take(self.X), {k: take(v) for k, v in self.logs.items()},
+                                bool(self.group_diverged[g]), k_end, None if self.C is None else take(self.C),
+                                self.group_X_end[cols].copy())
 
     @property
     def position_error(self) -> np.ndarray:

@@ -105,6 +105,9 @@ class Problem:
     aggregate: str = "mean"
     display: Callable[[np.ndarray], dict[str, float]] | None = None
     case_labels: Sequence[str] | None = None
+    # the costs at many points at once (rows of an (m, n) array), e.g. on an executor; the
+    # multi-start design uses it. None: one point after the other with ``costs``.
+    costs_many: Callable[[np.ndarray], Sequence[np.ndarray]] | None = None
 
     def __post_init__(self) -> None:
         self.names = tuple(self.names)
@@ -741,10 +744,13 @@ def _minimize_ipopt_multistart(problem: Problem, x0, tracker, costs0, value0, *,
     """Design evaluations, then ipopt from the best design points (see :func:`minimize`)."""
     design = start_design(problem, x0, n_starts, start_radius)
     scored = [(value0, -1, np.asarray(x0, float), costs0)]
+    # with costs_many the design is evaluated at once (on an executor); it is recorded in the
+    # same order, with the same early stop at the target, as one point after the other
+    many = None if problem.costs_many is None or len(design) == 0 else list(problem.costs_many(np.asarray(design)))
     for i, p in enumerate(design):
         if stop.requested or (time_limit_s is not None and time.perf_counter() - tracker.t0 > time_limit_s):
             break
-        c = np.asarray(problem.costs(p), float).ravel()
+        c = np.asarray(problem.costs(p) if many is None else many[i], float).ravel()
         v = tracker.record(p, c)
         scored.append((v if math.isfinite(v) else math.inf, i, p, c))
         progress.update(0, v, tracker.best_value, problem.show(p), extra=f"design {i + 1}/{len(design)}")

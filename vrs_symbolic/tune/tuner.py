@@ -158,6 +158,7 @@ class TuningSetup:
     evaluators: list[CaseEvaluator]
     timings: dict[str, float] = field(default_factory=dict)
     options: dict[str, Any] = field(default_factory=dict)
+    prepare_args: dict[str, Any] = field(default_factory=dict)  # what rebuilds it (in a worker process)
 
     def gains_vector(self, theta) -> np.ndarray:
         full = self.base_gains.module.to_vector()
@@ -362,9 +363,13 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     timings = dict(cases_s=t_cases, projection_s=t_projection, compile_s=t_compile, setup_s=time.perf_counter() - t0)
     options = dict(speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max, backend=backend,
                    seeds=seeds, case_scale=scale.tolist())
+    prepare_args = dict(scenarios=list(scenarios), params=params, gains=base, seeds=seeds, bounds=bounds, spec=spec,
+                        speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
+                        backend=backend, gradients=gradients)
     return TuningSetup(params=params, base_gains=base, case_names=labels, cases=cases, spec=spec, stability=stab,
                        stability_source=source, bounds=bounds, problem=problem, theta_initial=theta_initial,
-                       theta_start=theta_start, evaluators=evaluators, timings=timings, options=options)
+                       theta_start=theta_start, evaluators=evaluators, timings=timings, options=options,
+                       prepare_args=prepare_args)
 
 
 def bounds_lower_floor(bounds, params) -> np.ndarray:
@@ -520,6 +525,34 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
     return prov
 
 
+_WORKER_SETUPS: dict[bytes, TuningSetup] = {}
+
+
+def _design_costs(prepare_args: dict, points) -> list[np.ndarray]:
+    """The costs at ``points`` of the problem ``prepare_args`` builds (in a worker; built once there)."""
+    import pickle
+
+    key = pickle.dumps(prepare_args)
+    if key not in _WORKER_SETUPS:
+        _WORKER_SETUPS.clear()
+        _WORKER_SETUPS[key] = prepare_tuning(**prepare_args)
+    problem = _WORKER_SETUPS[key].problem
+    return [np.asarray(problem.costs(p), float) for p in points]
+
+
+def _executor_costs(setup: TuningSetup, executor, workers: int):
+    """``costs_many`` of ``setup.problem`` on ``executor``: chunks of points, results in order."""
+
+    def costs_many(points):
+        points = np.atleast_2d(points)
+        size = max(1, -(-len(points) // workers))
+        futures = [executor.submit(_design_costs, setup.prepare_args, points[i:i + size])
+                   for i in range(0, len(points), size)]
+        return [c for f in futures for c in f.result()]
+
+    return costs_many
+
+
 def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | None = None, tol: float | None = None,
                time_limit_s: float | None = None, progress: bool | core.Progress = True, stop: core.StopRequest | None = None,
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
@@ -527,11 +560,14 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
                heldout: Sequence[str] = (), evaluate_exact: bool = True, run_verify: bool = True,
                command: str = "", stall_iterations: int | None | str = "default", stall_tol: float = 1e-4,
                hessian: str = "gauss-newton", n_starts: int = 0, start_radius: float = 0.3,
-               barrier: str = "adaptive") -> TuneResult:
+               barrier: str = "adaptive", workers: int = 1, dask: str | None = None) -> TuneResult:
     """Optimise the prepared problem, re-simulate exactly, and (with ``out``) write the gain file.
 
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
     the re-simulation still leaves the best gains on disk) and again with the exact figures.
+    ``workers`` / ``dask``: the multi-start design (``n_starts``) is evaluated on the campaign
+    executor (:func:`vrs_symbolic.campaign.executors.open_executor`), each worker building the
+    problem once; the result is the serial one.
     """
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
@@ -547,11 +583,24 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         stall_iterations = STALL_ITERATIONS[method]
     if isinstance(progress, bool):
         progress = core.Progress(method, enabled=progress)
-    opt = core.minimize(setup.problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
-                        time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
-                        popsize=popsize, max_evaluations=max_evaluations, seed=seed,
-                        stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian,
-                        n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius, barrier=barrier)
+    problem, executor = setup.problem, None
+    if method == "ipopt" and n_starts > 0 and (workers > 1 or dask is not None):
+        import dataclasses
+
+        from vrs_symbolic.campaign.executors import open_executor
+
+        executor = open_executor(workers, dask)
+        problem = dataclasses.replace(problem, costs_many=_executor_costs(setup, executor, workers))
+    try:
+        opt = core.minimize(problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
+                            time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
+                            popsize=popsize, max_evaluations=max_evaluations, seed=seed,
+                            stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian,
+                            n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius,
+                            barrier=barrier)
+    finally:
+        if executor is not None:
+            executor.shutdown(wait=True, cancel_futures=True)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
