@@ -278,5 +278,17 @@ def test_campaign_cli_bad_input(tmp_path, capsys):
     assert "--vary: unknown variation 'weight'" in capsys.readouterr().err
     assert main(["campaign", "fig10", "--trials", "0", "--out", str(tmp_path)]) == 2
     assert "--trials: expected an integer >= 1, got 0" in capsys.readouterr().err
-    assert main(["campaign", "fig9", "--trials", "2", "--out", str(tmp_path)]) == 2
+    assert main(["campaign", "fig6", "--trials", "2", "--out", str(tmp_path)]) == 2
     assert "needs a scenario with a formation" in capsys.readouterr().err
+
+
+def test_vary_from_a_toml_table(tmp_path):
+    from vrs_symbolic.cli.campaign import read_vary
+
+    f = tmp_path / "vary.toml"
+    f.write_text('[vary]\nmass = 0.3\noffset_rad = { spread = 0.2 }\ninertia = { spread = 0.4, kind = "absolute" }\n')
+    spec = CampaignSpec("fig10", 3, vary=read_vary(str(f)))
+    assert spec.vary == parse_variations("mass=0.3,offset_rad=0.2,inertia=0.4:absolute")
+    assert read_vary("mass=0.1") == "mass=0.1"
+    with pytest.raises(FileNotFoundError, match="vary: no file"):
+        read_vary(str(tmp_path / "none.toml"))

@@ -26,22 +26,22 @@ class Replay:
     mismatches: list[str]  # metrics that differ from the recorded row (empty: identical)
 
 
-def replay_trial(out_dir, trial: int, *, scenario: str | None = None) -> Replay:
-    """Simulate trial ``trial`` of the campaign in ``out_dir`` alone, and compare with its row.
+def replay_trial(campaign_dir, trial: int, *, scenario: str | None = None) -> Replay:
+    """Simulate trial ``trial`` of the campaign in folder ``campaign_dir`` alone, and compare with its row.
 
     ``scenario``, if given, must name the campaign's scenario (a guard against replaying the
     wrong folder).
     """
-    spec = load_spec(out_dir)
+    spec = load_spec(campaign_dir)
     if isinstance(trial, bool) or not isinstance(trial, (int, np.integer)) or not 0 <= trial < spec.trials:
         raise ParamError(f"trial: expected an integer in [0, {spec.trials - 1}], got {trial!r}")
     if scenario is not None and load_scenario(scenario).name != load_scenario(spec.scenario).name:
-        raise ParamError(f"scenario: the campaign in {out_dir} ran {spec.scenario!r}, got {scenario!r}")
+        raise ParamError(f"scenario: the campaign in {campaign_dir} ran {spec.scenario!r}, got {scenario!r}")
     sc, gs, _ = trial_inputs(spec, int(trial))
     result = simulate(sc, gains=gs)
     metrics = compute_metrics(result)
     recorded, mismatches = None, []
-    path = FsPath(out_dir) / TRIALS_FILE
+    path = FsPath(campaign_dir) / TRIALS_FILE
     if path.exists():
         header, data = read_trials(path)
         rows = data[data[:, 0] == trial] if len(data) else data

@@ -88,7 +88,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--duration", _SIM, "duration_s"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
-        _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "out_dir", shares_default=False),
+        _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "campaign_dir", shares_default=False),
         _link("--trial", "vrs_symbolic.campaign.replay:replay_trial", "trial", shares_default=False),
     ),
     "campaign": (
