@@ -172,6 +172,13 @@ def test_quantiles_and_their_bootstrap_intervals():
     half = Z95 * math.sqrt(math.pi / (2 * len(x)))
     assert est.ci95[1] - est.ci95[0] == pytest.approx(2 * half, rel=0.25)
     assert est.ci95[0] < est.value < est.ci95[1]
+    from scipy.stats import ttest_1samp
+
+    from vrs_symbolic.campaign.statistics import mean_interval
+
+    m, ci = mean_interval(x[:30])
+    ref = ttest_1samp(x[:30], 0.0).confidence_interval(0.95)
+    assert m == pytest.approx(np.mean(x[:30])) and ci == pytest.approx((ref.low, ref.high), rel=1e-12)
     with_inf = np.array([1.0, 2.0, 3.0, np.inf])
     assert quantile(with_inf, 0.5) == 2.5 and quantile(with_inf, 0.9) == math.inf
 
@@ -210,6 +217,7 @@ def test_summary_counts_match_the_rows(tmp_path):
     assert s == res.summary and s["bounded"] == bounded and s["completed"] == 12
     assert s["bounded_fraction"]["ci95"] == list(wilson_interval(bounded, 12))
     assert s["worst_trial"]["trial"] == int(np.argmax(max_err))
+    assert s["metric_means"]["mean_pos_err_m"]["mean"] == pytest.approx(np.mean(data[:, header.index("mean_pos_err_m")]))
     mean_err = data[:, header.index("mean_pos_err_after_5s_m")]
     assert s["mean_pos_err_after_5s_m"]["p50"]["value"] == pytest.approx(np.median(mean_err), rel=1e-14)
     assert (tmp_path / "figures" / "ecdf_error.png").exists()
@@ -218,14 +226,18 @@ def test_summary_counts_match_the_rows(tmp_path):
 
 def _vrs(*args, **kw):
     env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    # Ctrl-C's default action in the child even when this run was started in the background
+    # (where SIGINT is ignored, and the ignoring is inherited)
     return subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", *args], env=env, cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL), **kw)
 
 
 @pytest.mark.slow
-def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path, workers):
     args = ["campaign", "fig10", "--trials", "30", "--chunk-size", "5", "--duration", "6", "--seed", "7",
-            "--workers", "1", "--no-progress"]
+            "--workers", workers, "--no-progress"]
     whole = _vrs(*args, "--out", str(tmp_path / "whole"))
     assert whole.wait(timeout=300) == 0, whole.stderr.read()
     proc = _vrs(*args, "--out", str(tmp_path / "cut"))

@@ -13,12 +13,13 @@ figures are always computed from ``trials.csv`` as written, never from numbers i
 
 from __future__ import annotations
 
-import csv
-import io
+import contextlib
 import json
 import math
 import os
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
@@ -28,7 +29,7 @@ import numpy as np
 
 from vrs_symbolic import __version__
 from vrs_symbolic.campaign.executors import open_executor
-from vrs_symbolic.campaign.statistics import Z95, bootstrap_quantile_intervals, wilson_interval
+from vrs_symbolic.campaign.statistics import Z95, bootstrap_quantile_intervals, mean_interval, wilson_interval
 from vrs_symbolic.campaign.trials import METRIC_COLUMNS, CampaignSpec, campaign_setup, trial_inputs, trial_rows
 from vrs_symbolic.metrics import SETTLE_S
 from vrs_symbolic.params import ParamError, atomic_write_text
@@ -129,6 +130,33 @@ def _run_chunk(spec_dict: dict, trials: list[int]) -> list[dict]:
     return trial_rows(CampaignSpec.from_dict(spec_dict), trials)
 
 
+class _StopRequest:
+    requested = False
+
+
+@contextlib.contextmanager
+def _stop_on_interrupt():
+    """A first Ctrl-C only asks to stop (polled between chunks, so that the bookkeeping is never
+    cut in half); a second one raises KeyboardInterrupt at once. An ignored SIGINT (a
+    background job) stays ignored."""
+    stop = _StopRequest()
+    previous = signal.getsignal(signal.SIGINT)
+    if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
+        yield stop
+        return
+
+    def handler(signum, frame):
+        if stop.requested:
+            raise KeyboardInterrupt
+        stop.requested = True
+
+    signal.signal(signal.SIGINT, handler)
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _append(path: FsPath, text: str) -> None:
     with open(path, "a", encoding="utf-8") as fh:
         fh.write(text)
@@ -158,7 +186,8 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     Raises
     ------
     CampaignInterrupted
-        On Ctrl-C, after the running chunks are saved and a partial summary is written.
+        On Ctrl-C, after the running chunks are saved and a partial summary is written (a
+        second Ctrl-C aborts at once with KeyboardInterrupt; ``resume`` repairs the file).
     """
     if not isinstance(spec, CampaignSpec):
         raise TypeError(f"spec: expected a CampaignSpec, got {type(spec).__name__}")
@@ -186,46 +215,40 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
         if progress:
             print(f"campaign {setup.scenario.name}: {text}", file=sys.stderr, flush=True)
 
-    computed = 0
-    next_chunk, pending = 0, {}
-    interrupted = False
-    with open_executor(workers, dask) as executor:
-        n_workers = workers or os.cpu_count() or 1
-        in_flight: dict = {}
+    computed, next_chunk, pending, in_flight = 0, 0, {}, {}
+
+    def collect(futures) -> None:  # finished chunks, then whatever is now contiguous into the file
+        nonlocal computed, next_chunk
+        for fut in futures:
+            index = in_flight.pop(fut)
+            if not fut.cancelled():
+                pending[index] = fut.result()  # a chunk that failed raises here
+        while next_chunk in pending:
+            rows = pending.pop(next_chunk)
+            _append(path, _csv_text(rows, columns, header=False))
+            computed += len(rows)
+            next_chunk += 1
+
+    n_workers = workers or os.cpu_count() or 1
+    with _stop_on_interrupt() as stop, open_executor(workers, dask) as executor:
         submitted = 0
-        try:
-            while next_chunk < len(chunks):
-                while submitted < len(chunks) and len(in_flight) < _IN_FLIGHT_PER_WORKER * n_workers:
-                    in_flight[executor.submit(_run_chunk, spec.to_dict(), chunks[submitted])] = submitted
-                    submitted += 1
-                finished, _ = wait(list(in_flight), return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    pending[in_flight.pop(fut)] = fut.result()
-                while next_chunk in pending:
-                    rows = pending.pop(next_chunk)
-                    _append(path, _csv_text(rows, columns, header=False))
-                    computed += len(rows)
-                    next_chunk += 1
+        while next_chunk < len(chunks) and not stop.requested:
+            while (submitted < len(chunks) and len(in_flight) < _IN_FLIGHT_PER_WORKER * n_workers
+                   and not stop.requested):
+                in_flight[executor.submit(_run_chunk, spec.to_dict(), chunks[submitted])] = submitted
+                submitted += 1
+            finished, _ = wait(list(in_flight), timeout=0.5, return_when=FIRST_COMPLETED)
+            collect(finished)
+            if finished:
                 rate = computed / max(time.perf_counter() - t0, 1e-9)
                 say(f"{done + computed}/{spec.trials} trials ({rate:.2f} trials/s)")
-        except KeyboardInterrupt:
-            interrupted = True
-            for fut in in_flight:
-                fut.cancel()
-            running = [f for f in in_flight if not f.cancelled()]
-            say(f"interrupted: finishing {len(running)} running chunk(s)")
-            try:
-                wait(running)
-            except KeyboardInterrupt:
-                running = []
-            for fut in running:
-                if not fut.cancelled() and fut.exception() is None:
-                    pending[in_flight[fut]] = fut.result()
-            while next_chunk in pending:
-                rows = pending.pop(next_chunk)
-                _append(path, _csv_text(rows, columns, header=False))
-                computed += len(rows)
-                next_chunk += 1
+        if stop.requested:
+            for fut in list(in_flight):
+                fut.cancel()  # those not started; the running ones finish and are kept
+            say(f"interrupted: finishing {sum(not f.cancelled() for f in in_flight)} running chunk(s)")
+            wait(list(in_flight))
+            collect(list(in_flight))
+    interrupted = stop.requested
     header, data = read_trials(path)
     summary = summarize(spec, header, data, setup.scenario.name)
     atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2, allow_nan=False) + "\n")
@@ -288,6 +311,15 @@ def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_
         f"p{round(e.q * 100)}": {"value": _num(e.value), "ci95": [_num(e.ci95[0]), _num(e.ci95[1])]} for e in estimates}
     out["mean_pos_err_after_5s_m"]["method"] = (f"percentile bootstrap, {BOOTSTRAP_RESAMPLES} resamples; diverged trials "
                                                 "count as infinite error (null)")
+    means = {}  # every metric of the claims tables, as mean +- interval over the trials that did not diverge
+    for key in METRIC_COLUMNS:
+        x = data[~diverged, col[key]]
+        if key in ("diverged", "duration_s") or len(x) < 2 or not np.all(np.isfinite(x)):
+            continue
+        m, (lo_m, hi_m) = mean_interval(x)
+        means[key] = {"mean": m, "ci95": [lo_m, hi_m]}
+    out["metric_means"] = means
+    out["metric_means_method"] = "mean over the trials that did not diverge, Student-t 95 % interval"
     max_err = data[:, col["max_pos_err_after_5s_m"]].copy()
     max_err[diverged | np.isnan(max_err)] = math.inf
     worst = int(np.lexsort((data[:, 0], -max_err))[0])  # largest error, ties to the lowest trial

@@ -9,7 +9,7 @@ import numpy as np
 
 from vrs_symbolic.params import ParamError
 
-__all__ = ["Z95", "wilson_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf"]
+__all__ = ["Z95", "wilson_interval", "mean_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf"]
 
 #: the two-sided 95 % normal quantile, Phi^-1(0.975)
 Z95 = 1.959963984540054
@@ -31,6 +31,18 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_interval(values, confidence: float = 0.95) -> tuple[float, tuple[float, float]]:
+    """Mean of ``values`` and its Student-t interval, mean -+ t_{n-1} s / sqrt(n) (n >= 2)."""
+    from scipy.stats import t as student_t
+
+    x = np.asarray(values, float)
+    if x.ndim != 1 or len(x) < 2 or not np.all(np.isfinite(x)):
+        raise ParamError(f"values: expected at least two finite numbers, got shape {x.shape}")
+    mean = float(np.mean(x))
+    half = float(student_t.ppf(0.5 + confidence / 2, len(x) - 1) * np.std(x, ddof=1) / math.sqrt(len(x)))
+    return mean, (mean - half, mean + half)
 
 
 def _sorted_quantile(v: np.ndarray, q: float) -> np.ndarray:
