@@ -236,7 +236,7 @@ def _vrs(*args, **kw):
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path, workers):
-    args = ["campaign", "fig10", "--trials", "30", "--chunk-size", "5", "--duration", "6", "--seed", "7",
+    args = ["campaign", "fig10", "--trials", "60", "--chunk-size", "5", "--duration", "6", "--seed", "7",
             "--workers", workers, "--no-progress"]
     whole = _vrs(*args, "--out", str(tmp_path / "whole"))
     assert whole.wait(timeout=300) == 0, whole.stderr.read()
@@ -249,7 +249,7 @@ def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path,
     assert proc.wait(timeout=120) == 130, proc.stderr.read()
     assert "finish with --resume" in proc.stderr.read()
     done = trials.read_text().count("\n") - 1
-    assert 5 <= done < 30 and done % 5 == 0
+    assert 5 <= done < 60 and done % 5 == 0  # the running chunks were finished, not cut
     assert json.loads((tmp_path / "cut" / "summary.json").read_text())["completed"] == done
     with open(trials, "a") as fh:  # a torn write: half a row
         fh.write("99,0.5,")
