@@ -217,6 +217,9 @@ def test_summary_counts_match_the_rows(tmp_path):
     assert s == res.summary and s["bounded"] == bounded and s["completed"] == 12
     assert s["bounded_fraction"]["ci95"] == list(wilson_interval(bounded, 12))
     assert s["worst_trial"]["trial"] == int(np.argmax(max_err))
+    claim = next(c for c in s["claims"] if c["metric"] == "mean_pos_err_after_5s_m")  # fig10's <= 0.06 m
+    assert claim["holds"] == int(np.sum(data[:, header.index("mean_pos_err_after_5s_m")] <= claim["value"]))
+    assert claim["ci95"] == list(wilson_interval(claim["holds"], 12))
     assert s["metric_means"]["mean_pos_err_m"]["mean"] == pytest.approx(np.mean(data[:, header.index("mean_pos_err_m")]))
     mean_err = data[:, header.index("mean_pos_err_after_5s_m")]
     assert s["mean_pos_err_after_5s_m"]["p50"]["value"] == pytest.approx(np.median(mean_err), rel=1e-14)

@@ -250,7 +250,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
             collect(list(in_flight))
     interrupted = stop.requested
     header, data = read_trials(path)
-    summary = summarize(spec, header, data, setup.scenario.name)
+    summary = summarize(spec, header, data, setup.scenario.name, claims=setup.scenario.claims)
     atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2, allow_nan=False) + "\n")
     if interrupted:
         raise CampaignInterrupted(summary["completed"], spec.trials)
@@ -268,13 +268,8 @@ def _num(x) -> float | None:
 
 def varied_columns(header: list[str], spec: CampaignSpec) -> list[str]:
     """The per-trial columns of the varied parameters (for the failure analysis and figures)."""
-    out = [f"{n}_scale" for n in spec.vary.names if f"{n}_scale" in header]
-    out += [c for c in ("offset_m_max", "offset_rad_max") if c in header]
-    if spec.vary.get("offset_m") is None and "offset_m_max" in out:
-        out.remove("offset_m_max")
-    if spec.vary.get("offset_rad") is None and "offset_rad_max" in out:
-        out.remove("offset_rad_max")
-    return out
+    scales = [f"{n}_scale" for n in spec.vary.names if f"{n}_scale" in header]
+    return scales + [f"{n}_max" for n in ("offset_m", "offset_rad") if spec.vary.get(n) is not None]
 
 
 def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.ndarray:
@@ -284,8 +279,27 @@ def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.
     return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m)
 
 
-def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_name: str) -> dict:
-    """``summary.json`` of the trials in ``data`` (rows of ``trials.csv``)."""
+def _claims(claims, header: list[str], data: np.ndarray) -> list[dict]:
+    """Each claim of the scenario over the trials: the fraction of trials where it holds (Wilson
+    interval). Claims against another scenario, or on a metric trials.csv does not hold, are
+    listed with ``null``."""
+    col = {c: i for i, c in enumerate(header)}
+    out = []
+    for claim in claims:
+        entry = {"text": claim.text, "metric": claim.metric, "op": claim.op, "value": claim.value,
+                 "holds": None, "holds_fraction": None, "ci95": None}
+        if claim.metric in col and claim.compare_to is None and claim.value is not None:
+            x = data[:, col[claim.metric]]
+            holds = np.array([bool(claim.holds(float(v))) if math.isfinite(v) else False for v in x])
+            k = int(holds.sum())
+            entry.update(holds=k, holds_fraction=k / len(x), ci95=list(wilson_interval(k, len(x))))
+        out.append(entry)
+    return out
+
+
+def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_name: str, claims=()) -> dict:
+    """``summary.json`` of the trials in ``data`` (rows of ``trials.csv``); ``claims``: the
+    scenario's, each counted over the trials."""
     from scipy.stats import spearmanr
 
     n = len(data)
@@ -339,4 +353,5 @@ def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_
                       "mean_bounded": _num(np.mean(x[bounded])) if bounded.any() else None,
                       "mean_not_bounded": _num(np.mean(x[~bounded])) if (~bounded).any() else None}
     out["failure_drivers"] = drivers
+    out["claims"] = _claims(claims, header, data)
     return out
