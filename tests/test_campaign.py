@@ -91,7 +91,7 @@ def test_link_stiffness_is_a_no_op_without_links_and_refused_with_them():
 
     sc, gs = object(), load_gains("paper")
     assert apply_link_stiffness(sc, gs, SimpleNamespace(name="free"), 1.3) == (sc, gs)
-    with pytest.raises(NotImplementedError, match="link_stiffness"):
+    with pytest.raises(ParamError, match="link_stiffness expected a formation without links"):
         apply_link_stiffness(sc, gs, SimpleNamespace(name="linked", links=("a-b",)), 1.3)
     a, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5"), 1)  # cross9 has no links: drawn, recorded
     b, _, _ = trial_inputs(_spec(2, vary=""), 1)

@@ -197,13 +197,14 @@ def apply_link_stiffness(scenario, gains: GainSet, formation, factor: float):
 
     A formation without links is returned unchanged (the variation is then recorded and has no
     effect). For a linked formation this is where the stiffness is scaled once the link
-    parameters exist; until then such a campaign is refused rather than silently unvaried.
+    parameters exist; until then such a campaign is refused (ParamError, before any trial
+    runs) rather than silently unvaried.
     """
     if not formation_links(formation):
         return scenario, gains
-    raise NotImplementedError(  # wired when the formation-wide link model lands
-        f"link_stiffness: formation {getattr(formation, 'name', '?')!r} has links, and varying their stiffness "
-        "is not wired yet")
+    raise ParamError(  # wired when the formation-wide link model lands
+        f"vary: link_stiffness expected a formation without links until the link model is wired, got formation "
+        f"{getattr(formation, 'name', '?')!r} with {len(formation_links(formation))} link(s)")
 
 
 @dataclass(frozen=True)
