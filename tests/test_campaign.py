@@ -27,6 +27,7 @@ VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 
 def _spec(trials, **kw):
     kw.setdefault("duration_s", 6.0)  # short trials: the machinery, not the physics
+    kw.setdefault("links", False)  # cross9 without its links: the batched path (linked runs go one by one)
     return CampaignSpec("fig10", trials, vary=kw.pop("vary", VARY), seed=kw.pop("seed", 7), **kw)
 
 
@@ -93,9 +94,11 @@ def test_link_stiffness_is_a_no_op_without_links_and_refused_with_them():
     assert apply_link_stiffness(sc, gs, SimpleNamespace(name="free"), 1.3) == (sc, gs)
     with pytest.raises(ParamError, match="link_stiffness expected a formation without links"):
         apply_link_stiffness(sc, gs, SimpleNamespace(name="linked", links=("a-b",)), 1.3)
-    a, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5"), 1)  # cross9 has no links: drawn, recorded
+    a, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5"), 1)  # links off: drawn, recorded, no effect
     b, _, _ = trial_inputs(_spec(2, vary=""), 1)
     assert 0.5 <= d.scales["link_stiffness"] <= 1.5 and a == b
+    with pytest.raises(ParamError, match="link_stiffness expected a formation without links"):
+        trial_inputs(_spec(2, vary="link_stiffness=0.5", links=None), 1)  # cross9's 8 links on
 
 
 # ---------------------------------------------------------------- batching = single runs
@@ -105,7 +108,9 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
     # a tight divergence bound makes some trials of the batch diverge early and others not
     spec = _spec(6, vary="mass=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", duration_s=5.0)
     runs = [trial_inputs(spec, k)[:2] for k in range(6)]
-    runs = [(sc.replace(divergence_bound_m=0.62), gs) for sc, gs in runs]
+    peaks = sorted(float(np.max(simulate(sc, gains=gs).modules.position_error)) for sc, gs in runs)
+    bound = 0.5 * (peaks[2] + peaks[3])  # between the trials' own peak errors: half of them cross it
+    runs = [(sc.replace(divergence_bound_m=bound), gs) for sc, gs in runs]
     batched = simulate_trials(runs)
     diverged = []
     for (sc, gs), b in zip(runs, batched):
@@ -239,7 +244,7 @@ def _vrs(*args, **kw):
 @pytest.mark.slow
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path, workers):
-    args = ["campaign", "fig10", "--trials", "60", "--chunk-size", "5", "--duration", "6", "--seed", "7",
+    args = ["campaign", "fig10", "--trials", "60", "--chunk-size", "5", "--duration", "6", "--seed", "7", "--links", "off",
             "--workers", workers, "--no-progress"]
     whole = _vrs(*args, "--out", str(tmp_path / "whole"))
     assert whole.wait(timeout=300) == 0, whole.stderr.read()
@@ -273,10 +278,11 @@ def test_executors_give_identical_files(tmp_path):
     assert _files(tmp_path / "w2") == ref and _files(tmp_path / "dask") == ref
 
 
-def test_replay_of_a_trial_through_the_cli(tmp_path, capsys):
+@pytest.mark.parametrize("links", [False, None])
+def test_replay_of_a_trial_through_the_cli(tmp_path, capsys, links):
     from vrs_symbolic.cli import main
 
-    run_campaign(_spec(4, chunk_size=2), tmp_path / "c", workers=1, plots=False, progress=False)
+    run_campaign(_spec(4, chunk_size=2, links=links), tmp_path / "c", workers=1, plots=False, progress=False)
     assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c"), "--trial", "3", "--out",
                  str(tmp_path / "r"), "--no-plots"]) == 0
     assert "identical to its row of trials.csv" in capsys.readouterr().out

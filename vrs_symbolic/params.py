@@ -7,17 +7,21 @@ and the generated C all read the same vector the same way.
 
 A gain file (``gains/NAME.toml``) has the tables ``[pursuit]``, ``[module]``,
 ``[admittance]``, ``[model]`` (the nominal module model the controller uses) and ``[plant]``
-(how the simulated plant differs from it), plus an optional ``[provenance]`` table. Missing
+(how the simulated plant differs from it), plus optional ``[provenance]`` and ``[rate_aware]``
+tables (the rate-aware options of the controller: switches :class:`RateAwareOptions`, all
+off by default = the paper's law, and their numbers :class:`RateAwareGains`). Missing
 tables or keys take the defaults below, which are the paper's values where the paper gives
 them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does not.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import math
 import os
+import stat
 import sys
 import tempfile
 from dataclasses import dataclass, field, fields
@@ -39,11 +43,14 @@ __all__ = [
     "AdmittanceParams",
     "ModelParams",
     "PlantParams",
+    "RateAwareGains",
+    "RateAwareOptions",
     "GainSet",
     "load_gains",
     "save_gains",
     "resolve_gains_path",
     "atomic_write_text",
+    "atomic_output",
     "REPO_ROOT",
 ]
 
@@ -65,19 +72,86 @@ def display_path(path: str | os.PathLike) -> str:
         return str(path)
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (temp file in the same folder, then rename)."""
+def _umask() -> int:
+    """The process umask (read without changing it where /proc allows)."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    mask = os.umask(0o022)  # pragma: no cover - no /proc: the classic read-and-restore
+    os.umask(mask)
+    return mask  # pragma: no cover
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except OSError:  # e.g. EPERM: it exists
+        return True
+    return True
+
+
+def _remove_stale_temporaries(folder: FsPath, name: str) -> None:
+    """Delete temp files of earlier writes of ``name`` whose writer process is gone (SIGKILL)."""
+    prefix = f".{name}."
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return
+    for entry in entries:
+        if not (entry.name.startswith(prefix) and entry.name.endswith(".tmp")):
+            continue
+        pid_text = entry.name[len(prefix):].split(".", 1)[0]
+        if pid_text.isdigit() and int(pid_text) != os.getpid() and not _pid_alive(int(pid_text)):
+            try:
+                os.unlink(entry.path)
+            except OSError:
+                pass
+
+
+@contextlib.contextmanager
+def atomic_output(path: str | os.PathLike):
+    """Context manager for an atomic write of ``path``: yields a temporary file name in the same
+    folder to write to, which then replaces ``path``.
+
+    The file gets the mode of the file it replaces, or for a new file ``0o666`` less the umask
+    (as ``open`` would give); the temporary is removed on any error or interruption, and
+    temporaries left by a killed earlier writer (``.NAME.PID.XXXX.tmp`` of a dead PID) are
+    removed too.
+    """
     path = FsPath(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _remove_stale_temporaries(path.parent, path.name)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
+        mode = stat.S_IMODE(os.stat(path).st_mode)
+    except OSError:
+        mode = 0o666 & ~_umask()
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.close(fd)
+        os.chmod(tmp, mode)
+        yield tmp
         os.replace(tmp, path)
-    except BaseException:
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically (see :func:`atomic_output`: temp file, then rename)."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_output`: temp file, then rename)."""
+    with atomic_output(path) as tmp:
+        with os.fdopen(os.open(tmp, os.O_WRONLY | os.O_TRUNC), "wb") as fh:
+            fh.write(data)
 
 
 @dataclass(frozen=True)
@@ -99,7 +173,11 @@ class ParamBlock:
                 raise ParamError(
                     f"{type(self).__name__}.{f.name}: expected a real number, got {value!r}"
                 )
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got an integer of "
+                                 f"{len(str(abs(int(value))))} digits") from None
             if not math.isfinite(value):
                 raise ParamError(f"{type(self).__name__}.{f.name}: expected a finite number, got {value!r}")
             if f.name in self._positive and value <= 0.0:
@@ -135,6 +213,9 @@ class ParamBlock:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any] | None, *, where: str = "") -> "ParamBlock":
         """Build from a TOML table; unknown keys are an error that lists the known ones."""
+        if data is not None and not isinstance(data, Mapping):
+            raise ParamError(f"{where or cls.__name__}: expected a table of numbers, got {data!r:.60}"
+                             f" ({type(data).__name__})")
         data = dict(data or {})
         known = set(cls.layout())
         unknown = sorted(set(data) - known)
@@ -142,7 +223,12 @@ class ParamBlock:
             raise ParamError(
                 f"{where or cls.__name__}: unknown key(s) {unknown}; known keys: {sorted(known)}"
             )
-        return cls(**data)
+        if not where:
+            return cls(**data)
+        try:
+            return cls(**data)
+        except ParamError as exc:
+            raise ParamError(f"{where}: {exc}") from None
 
     def to_dict(self) -> dict[str, float]:
         return {n: getattr(self, n) for n in self.layout()}
@@ -160,7 +246,30 @@ class PursuitGains(ParamBlock):
     """VRS path follower: dynamic look-ahead eq (5), pure pursuit eqs (3)-(4), eq (6), PID.
 
     ``v_max`` and ``v_min`` are the speed set-point limits of eq (6); scenarios set
-    ``v_max`` (the desired straight-line speed).
+    ``v_max`` (the desired straight-line speed). The ``[pursuit]`` table of a gain file.
+
+    Parameters
+    ----------
+    L0 : float
+        Base look-ahead distance of eq (5), m.
+    k_v : float
+        Look-ahead speed coefficient of eq (5), s.
+    k_kappa : float
+        Look-ahead curvature coefficient of eq (5).
+    k_delta : float
+        Speed reduction with the steering angle, eq (6), 1/rad.
+    k_p, k_i, k_d : float
+        Speed PID gains (1/s, 1/s^2, -).
+    v_max, v_min : float
+        Speed set-point limits of eq (6), m/s.
+    L_min, L_max : float
+        Look-ahead clamp, m.
+    L_static : float
+        Static look-ahead of ref. [19] (scenarios with ``lookahead = "static"``), m.
+    a_max : float
+        VRS acceleration limit (PID output, anti-windup), m/s^2.
+    a_stop : float
+        Braking deceleration used to stop at the end of an open path, m/s^2.
     """
 
     L0: float = 2.0  # base look-ahead distance, m (paper, Sec. 4.1)
@@ -193,7 +302,21 @@ class PursuitGains(ParamBlock):
 
 @dataclass(frozen=True)
 class ModuleGains(ParamBlock):
-    """Module controller: kinematic law eq (21) and adaptive integral sliding mode eqs (22)-(27)."""
+    """Module controller: kinematic law eq (21) and adaptive integral sliding mode eqs (22)-(27).
+
+    The ``[module]`` table of a gain file.
+
+    Parameters
+    ----------
+    K_x, K_y, K_th : float
+        Kinematic backstepping gains of eq (21) (1/s, 1/m^2, 1/m).
+    k_s0, k_s1 : float
+        Fixed and adaptive parts of the sliding gain K_s, eq (22).
+    gamma : float
+        Switching gain of eq (26), m/s^2 resp. rad/s^2.
+    eps_v, eps_w : float
+        Boundary layers of eq (26) on s_v and s_omega.
+    """
 
     K_x: float = 0.6  # eq (21), 1/s (paper)
     K_y: float = 3.2  # eq (21), 1/m^2 (paper)
@@ -215,10 +338,18 @@ class ModuleGains(ParamBlock):
 
 @dataclass(frozen=True)
 class AdmittanceParams(ParamBlock):
-    """Admittance velocity compensation eq (9): M_a dv_a/dt + B_a v_a = F_ext."""
+    """Admittance velocity compensation eq (9): M_a dv_a/dt + B_a v_a = F_ext.
 
-    M_a: float = 20.0  # virtual mass, kg (paper: not given; chosen)
-    B_a: float = 40.0  # virtual damping, N s/m (chosen)
+    The paper gives no numbers. Chosen on the linked fig10, exp1 and exp2 (REPORT.md, links):
+    the compensation loop closes through the stiff links and the module controller, so a
+    light or weakly damped admittance oscillates (M_a = 20 kg, B_a = 40 N s/m: fig10 diverges
+    to metres of error); M_a = 200 kg keeps the loop slow against the 10 Hz control rate, and
+    B_a = 150 N s/m yields about 7 mm/s per newton of link force in steady state. The Euler
+    step of eq (9) is stable for dt B_a / M_a < 2: 0.075 at 10 Hz.
+    """
+
+    M_a: float = 200.0  # virtual mass, kg (paper: not given; chosen)
+    B_a: float = 150.0  # virtual damping, N s/m (chosen)
 
     _positive: ClassVar[frozenset[str]] = frozenset({"M_a"})
     _nonnegative: ClassVar[frozenset[str]] = frozenset({"B_a"})
@@ -286,16 +417,122 @@ class PlantParams(ParamBlock):
 
 
 @dataclass(frozen=True)
+class RateAwareGains(ParamBlock):
+    """The numbers of the rate-aware kinematic layer (``[rate_aware]``; used only where switched on).
+
+    ``schedule_vT`` is the largest effective v_r T of the speed schedule of eq (21) (K_y and
+    K_th scaled by sigma^2 and sigma, sigma = min(1, schedule_vT / (v_r T))). It is *derived*
+    from the verifier's one-period map for ``rho_max`` (``vrs verify --derive-schedule``,
+    :func:`vrs_symbolic.verify.schedule.derive_schedule`), not chosen.
+    """
+
+    rho_max: float = 0.97  # spectral radius the schedule keeps the linearised one-period map below
+    schedule_vT: float = 0.5  # largest effective v_r T of the schedule, m (derived for rho_max)
+    omega_c_max: float = 3.0  # |omega_c| limit, rad/s (chosen)
+    omega_c_rate_max: float = 30.0  # |d omega_c / dt| limit, rad/s^2 (chosen)
+    v_module_max: float = 13.3  # module reference speed the VRS speed cap keeps v_F + l_i |omega_F| below, m/s
+
+    _positive: ClassVar[frozenset[str]] = frozenset(
+        {"rho_max", "schedule_vT", "omega_c_max", "omega_c_rate_max", "v_module_max"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.rho_max >= 1.0:
+            raise ParamError(f"RateAwareGains.rho_max: expected a number in (0, 1), got {self.rho_max!r}")
+
+
+@dataclass(frozen=True)
+class RateAwareOptions:
+    """Switches of the rate-aware kinematic layer (``[rate_aware]`` booleans); all off = the paper's law.
+
+    Parameters
+    ----------
+    schedule : bool
+        Speed-scheduled K_y, K_th in eq (21) (``RateAwareGains.schedule_vT``).
+    omega_limit : bool
+        |omega_c| <= ``omega_c_max``.
+    omega_rate_limit : bool
+        |omega_c(k) - omega_c(k-1)| <= ``omega_c_rate_max`` T.
+    anti_windup : bool
+        Conditional integration of eq (22): z frozen while a track torque saturates and
+        integrating would grow |z|.
+    speed_cap : bool
+        The VRS speed set-point of eq (6) also capped so that every module's reference speed
+        v_F + l_i |omega_F| stays below ``v_module_max``.
+    """
+
+    schedule: bool = False
+    omega_limit: bool = False
+    omega_rate_limit: bool = False
+    anti_windup: bool = False
+    speed_cap: bool = False
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ParamError(f"rate_aware.{f.name}: expected true or false, got {value!r}")
+            object.__setattr__(self, f.name, bool(value))
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    @property
+    def kinematic(self) -> bool:
+        """Whether any option changes the module controller (everything but the VRS speed cap)."""
+        return self.schedule or self.omega_limit or self.omega_rate_limit or self.anti_windup
+
+    @property
+    def any(self) -> bool:
+        return self.kinematic or self.speed_cap
+
+    def to_dict(self) -> dict[str, bool]:
+        return {n: getattr(self, n) for n in self.names()}
+
+    def tag(self) -> str:
+        """Short label of the switches that are on (for Function names), '' when all are off."""
+        short = {"schedule": "S", "omega_limit": "W", "omega_rate_limit": "R", "anti_windup": "A", "speed_cap": "C"}
+        return "".join(short[n] for n in self.names() if getattr(self, n))
+
+
+@dataclass(frozen=True)
 class GainSet:
-    """Everything a gain file holds: gains, nominal model, plant mismatch, provenance."""
+    """Everything a gain file holds: gains, nominal model, plant mismatch, provenance.
+
+    Load one with :func:`load_gains`, change values with :meth:`with_overrides` or
+    :meth:`with_module_gains`, write it with :func:`save_gains`.
+
+    Parameters
+    ----------
+    pursuit : PursuitGains
+        The VRS path follower (``[pursuit]``).
+    module : ModuleGains
+        The module controller (``[module]``).
+    admittance : AdmittanceParams
+        The admittance correction of eq (9) (``[admittance]``).
+    model : ModelParams
+        The nominal module model the controller uses (``[model]``).
+    plant : PlantParams
+        The mismatch of the simulated plant from the model (``[plant]``).
+    provenance : mapping
+        How the set was made (command, objective, seeds, versions), for tuned sets.
+    source : str
+        The file it was loaded from.
+    """
 
     pursuit: PursuitGains = field(default_factory=PursuitGains)
     module: ModuleGains = field(default_factory=ModuleGains)
     admittance: AdmittanceParams = field(default_factory=AdmittanceParams)
     model: ModelParams = field(default_factory=ModelParams)
     plant: PlantParams = field(default_factory=PlantParams)
+    rate_aware: RateAwareGains = field(default_factory=RateAwareGains)
+    rate_aware_options: RateAwareOptions = field(default_factory=RateAwareOptions)
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "defaults"
+    #: the on/off switch of the admittance eqs (9)-(10) (``[admittance] enabled``, default on);
+    #: it acts only where modules are linked
+    admittance_on: bool = True
 
     _blocks: ClassVar[dict[str, type[ParamBlock]]] = {
         "pursuit": PursuitGains,
@@ -312,23 +549,54 @@ class GainSet:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "GainSet":
-        unknown = sorted(set(data) - set(cls._blocks) - {"provenance"})
+        if not isinstance(data, Mapping):
+            raise ParamError(f"{source}: expected a table of gain tables, got {type(data).__name__}")
+        if not isinstance(data.get("provenance", {}), Mapping):
+            raise ParamError(f"{source} [provenance]: expected a table, got {data['provenance']!r:.60}")
+        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware"})
         if unknown:
             raise ParamError(
-                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance']}"
+                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance', 'rate_aware']}"
             )
+        for name in (*cls._blocks, "rate_aware"):
+            if not isinstance(data.get(name, {}), Mapping):
+                raise ParamError(f"{source} [{name}]: expected a table, got {data[name]!r:.60}")
+        tables = {name: dict(data.get(name) or {}) for name in cls._blocks}
+        enabled = tables["admittance"].pop("enabled", True)
+        if not isinstance(enabled, bool):
+            raise ParamError(f"{source} [admittance] enabled: expected true or false, got {enabled!r}")
         kwargs: dict[str, Any] = {
-            name: block.from_dict(data.get(name), where=f"{source} [{name}]")
+            name: block.from_dict(tables[name], where=f"{source} [{name}]")
             for name, block in cls._blocks.items()
         }
-        return cls(**kwargs, provenance=dict(data.get("provenance", {})), source=source)
+        table = dict(data.get("rate_aware", {}))
+        switches = {k: table.pop(k) for k in RateAwareOptions.names() if k in table}
+        try:
+            options = RateAwareOptions(**switches)
+        except ParamError as exc:
+            raise ParamError(f"{source} [rate_aware]: {exc}") from None
+        kwargs["rate_aware"] = RateAwareGains.from_dict(table, where=f"{source} [rate_aware]")
+        return cls(**kwargs, rate_aware_options=options, provenance=dict(data.get("provenance", {})), source=source,
+                   admittance_on=enabled)
+
+    @property
+    def has_rate_aware(self) -> bool:
+        """Whether the ``[rate_aware]`` table differs from the defaults (then it is written and hashed)."""
+        return self.rate_aware_options.any or self.rate_aware != RateAwareGains()
 
     def to_dict(self) -> dict[str, Any]:
+        """The gain file's tables (``[admittance] enabled`` only when off, so files and digests
+        written before the switch existed read the same)."""
         out: dict[str, Any] = {}
         if self.provenance:
             out["provenance"] = dict(self.provenance)
         for name in self._blocks:
             out[name] = getattr(self, name).to_dict()
+        if not self.admittance_on:
+            out["admittance"]["enabled"] = False
+        # written only when set, so that the paper's gain sets keep their dict and digest
+        if self.has_rate_aware:
+            out["rate_aware"] = {**self.rate_aware_options.to_dict(), **self.rate_aware.to_dict()}
         return out
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":
@@ -339,10 +607,24 @@ class GainSet:
         for table, values in overrides.items():
             if table not in self._blocks:
                 raise ParamError(f"override: unknown table {table!r}; known: {sorted(self._blocks)}")
-            changes[table] = getattr(self, table).replace(**dict(values))
+            values = dict(values)
+            if table == "admittance" and "enabled" in values:
+                enabled = values.pop("enabled")
+                if not isinstance(enabled, bool):
+                    raise ParamError(f"override: admittance.enabled: expected true or false, got {enabled!r}")
+                changes["admittance_on"] = enabled
+            changes[table] = getattr(self, table).replace(**values)
         return dataclasses.replace(self, **changes)
 
+    def with_rate_aware(self, options: RateAwareOptions | None = None, **values: float) -> "GainSet":
+        """Copy with the rate-aware switches and/or numbers changed (checked)."""
+        opts = self.rate_aware_options if options is None else options
+        if not isinstance(opts, RateAwareOptions):
+            raise ParamError(f"options: expected a RateAwareOptions, got {type(opts).__name__}")
+        return dataclasses.replace(self, rate_aware_options=opts, rate_aware=self.rate_aware.replace(**values))
+
     def with_module_gains(self, **values: float) -> "GainSet":
+        """Copy with some module gains changed, e.g. ``with_module_gains(K_y=2.0)`` (checked)."""
         return dataclasses.replace(self, module=self.module.replace(**values))
 
     def digest(self) -> str:
@@ -364,11 +646,30 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except tomllib.TOMLDecodeError as exc:
-        raise ParamError(f"{what}: {path} is not valid TOML: {exc}") from exc
+        raise ParamError(f"{what}: {path} is not valid TOML: {' '.join(str(exc).split())[:200]}") from None
+    except UnicodeDecodeError as exc:
+        raise ParamError(f"{what}: {path} is not a UTF-8 text file (a TOML file is text; byte {exc.start} "
+                         "is not UTF-8)") from None
+    except IsADirectoryError:
+        raise ParamError(f"{what}: {path} is a folder; expected a TOML file") from None
+    except OSError as exc:
+        raise ParamError(f"{what}: cannot read {path} ({exc.strerror or exc})") from None
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
-    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path."""
+    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like, default "paper"
+        A gain set name (``vrs list gains``; a ``gains/NAME.toml`` in the working folder is
+        found first) or a TOML file.
+
+    Returns
+    -------
+    GainSet
+        Every table checked; unknown tables or keys are errors.
+    """
     path = resolve_gains_path(name_or_path)
     return GainSet.from_dict(read_toml(path, "gains"), source=str(path))
 
@@ -406,5 +707,13 @@ def dumps_toml(data: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def save_gains(gains: GainSet, path: str | os.PathLike) -> None:
-    """Write a gain file atomically (round-trips with :func:`load_gains`)."""
+    """Write a gain file atomically (round-trips with :func:`load_gains`).
+
+    Parameters
+    ----------
+    gains : GainSet
+        The gain set.
+    path : str or path-like
+        The TOML file (replaced atomically).
+    """
     atomic_write_text(path, dumps_toml(gains.to_dict()))

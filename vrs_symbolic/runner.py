@@ -15,10 +15,26 @@ from vrs_symbolic.params import atomic_write_text
 def trajectory_table(result) -> tuple[list[str], np.ndarray]:
     """Columns and rows of ``trajectory.csv``.
 
+    Parameters
+    ----------
+    result : SimResult
+        A :func:`vrs_symbolic.sim.simulate` run.
+
+    Returns
+    -------
+    columns : list of str
+        The header.
+    rows : ndarray, shape (K, len(columns))
+        One row per control instant.
+
+    Notes
+    -----
     The first two columns are the VRS x and y, so the file is itself a waypoint CSV that
     :meth:`vrs_symbolic.paths.Path.from_csv` reads. Then time, the VRS state and commands,
     and per module its state, its reference (x_r, y_r, th_r, v_r, omega_r), its position error
-    and torques.
+    and torques; with links, per module the sensed F_ext and phi, and per link ``a-b`` the
+    connector force on module a (``_fx``, ``_fy`` world frame, N; ``_force`` its magnitude) and
+    the elongation (``_stretch``, m).
     """
     v, n = result.vrs, result.n_steps
     cols = ["vrs_x", "vrs_y", "t", "vrs_th", "vrs_v", "vrs_omega", "delta", "v_set", "accel", "L_d", "kappa",
@@ -37,17 +53,29 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
             cols.append(f"{name}_pos_err"); data.append(pe[:, i])
             for j, comp in enumerate(("tau_left", "tau_right")):
                 cols.append(f"{name}_{comp}"); data.append(m.logs["tau"][:, i, j])
+        if m.links is not None:
+            L = m.links
+            for i, name in enumerate(result.formation.names):
+                for j, comp in enumerate(("F_ext", "phi")):
+                    cols.append(f"{name}_{comp}"); data.append(L.measured[:, i, j])
+            force, stretch = L.force_magnitude, L.stretch
+            for j, label in enumerate(L.labels):
+                for comp, series in (("fx", L.force[:, j, 0]), ("fy", L.force[:, j, 1]), ("force", force[:, j]),
+                                     ("stretch", stretch[:, j])):
+                    cols.append(f"link_{label}_{comp}"); data.append(series)
     return cols, np.column_stack(data)
 
 
 def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
-    """Write ``metrics.json``, ``trajectory.csv`` and (with ``plots``) the figures of ``result``.
+    """Write ``metrics.json``, ``trajectory.csv``, ``path.csv`` and (with ``plots``) the figures.
+
+    ``path.csv`` is the desired path, sampled (a waypoint CSV): what ``vrs animate`` draws.
 
     Parameters
     ----------
     result : SimResult
         A :func:`vrs_symbolic.sim.simulate` run.
-    out_dir : path
+    out_dir : str or path-like
         Folder to write into (created if missing); the files are written atomically.
     plots : bool
         Also draw the figures.
@@ -66,6 +94,7 @@ def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
     buf.write(",".join(cols) + "\n")
     np.savetxt(buf, rows, delimiter=",", fmt="%.9g")
     atomic_write_text(out / "trajectory.csv", buf.getvalue())
+    result.path.save_csv(out / "path.csv")
     if plots:
         from vrs_symbolic.plots import plot_result
 

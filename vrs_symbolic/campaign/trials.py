@@ -24,7 +24,8 @@ import numpy as np
 from vrs_symbolic.campaign.variations import VariationSpec, apply_draw, draw_trial, parse_variations
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
-from vrs_symbolic.sim import SimResult, loop_parameters, module_drive, resolve_inputs, vrs_motion
+from vrs_symbolic.sim import (SimResult, law_options, links_active, loop_parameters, module_drive, resolve_inputs,
+                              simulate, vrs_motion)
 from vrs_symbolic.sim.modules import simulate_modules
 
 __all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
@@ -68,6 +69,9 @@ class CampaignSpec:
         "Bounded": max module position error after 5 s below this, and not diverged.
     chunk_size : int
         Trials per unit of work, checkpoint and batch (does not change any result).
+    links : bool or None
+        Simulate the formation's physical links (None: the scenario's ``[links] enabled``). Runs
+        without links are batched; linked runs (one coupled plant per formation) run one by one.
     """
 
     scenario: str
@@ -78,6 +82,7 @@ class CampaignSpec:
     duration_s: float | None = None
     threshold_m: float = 0.5
     chunk_size: int = 25
+    links: bool | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "trials", _positive_int("trials", self.trials))
@@ -90,6 +95,8 @@ class CampaignSpec:
         if isinstance(t, bool) or not isinstance(t, (int, float)) or not math.isfinite(t) or t <= 0:
             raise ParamError(f"threshold_m: expected a positive number, got {t!r}")
         object.__setattr__(self, "threshold_m", float(t))
+        if self.links is not None and not isinstance(self.links, bool):
+            raise ParamError(f"links: expected True, False or None, got {self.links!r}")
         d = self.duration_s
         if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0):
             raise ParamError(f"duration_s: expected a positive number or None, got {d!r}")
@@ -101,11 +108,11 @@ class CampaignSpec:
     def to_dict(self) -> dict:
         return {"scenario": self.scenario, "trials": self.trials, "vary": self.vary.to_dict(), "seed": self.seed,
                 "gains": self.gains, "duration_s": self.duration_s, "threshold_m": self.threshold_m,
-                "chunk_size": self.chunk_size}
+                "chunk_size": self.chunk_size, "links": self.links}
 
     @classmethod
     def from_dict(cls, data: dict) -> "CampaignSpec":
-        known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size"}
+        known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size", "links"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParamError(f"campaign spec: unknown key(s) {unknown}; known: {sorted(known)}")
@@ -115,7 +122,7 @@ class CampaignSpec:
     def trial_key(self) -> str:
         """What the trials depend on (not their number, threshold or chunking), as text."""
         return json.dumps({k: v for k, v in self.to_dict().items() if k in ("scenario", "vary", "seed", "gains",
-                                                                            "duration_s")}, sort_keys=True)
+                                                                            "duration_s", "links")}, sort_keys=True)
 
 
 @dataclass
@@ -138,6 +145,8 @@ def _setup(trial_key: str) -> CampaignSetup:
         raise ParamError(f"scenario: a campaign needs a scenario with a formation, got {sc.name!r} (VRS only)")
     if spec.duration_s is not None:
         sc = sc.replace(duration_s=float(spec.duration_s))
+    if spec.links is not None:
+        sc = sc.replace(links_enabled=spec.links)
     from vrs_symbolic.sim import initial_module_states
 
     base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]
@@ -169,7 +178,9 @@ def simulate_trials(runs) -> list[SimResult]:
 
     Runs that share a batch key (everything but the plant mismatch, the module start poses and
     the noise seed) are stepped together; each result is what ``simulate(scenario,
-    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally).
+    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally). Runs of
+    a formation with physical links (one coupled plant per formation) are simulated one by
+    one with :func:`~vrs_symbolic.sim.simulate`.
     """
     runs = list(runs)
     results: list[SimResult | None] = [None] * len(runs)
@@ -182,7 +193,11 @@ def simulate_trials(runs) -> list[SimResult]:
         sc0, gs0, path_obj, fm = resolve_inputs(sc0, gains=gs0)
         if fm is None:
             raise ParamError(f"runs: scenario {sc0.name!r} has no formation")
-        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj)
+        if links_active(sc0, fm):
+            for i in members:
+                results[i] = simulate(runs[i][0], gains=runs[i][1])
+            continue
+        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm)
         drives, plants = [], []
         for i in members:
             sc, gs = runs[i]
@@ -195,14 +210,17 @@ def simulate_trials(runs) -> list[SimResult]:
         traj = simulate_modules(
             vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), np.tile(fm.slots(), (1, T)),
             np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
-            options=sc0.law_options, noise=np.concatenate([d.noise for d in drives], axis=1), resistance_scale=resistance,
-            divergence_bound_m=sc0.divergence_bound_m, plant=np.repeat(np.array(plants), N, axis=0),
-            groups=np.repeat(np.arange(T), N))
+            options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
+            resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
+            plant=np.repeat(np.array(plants), N, axis=0), groups=np.repeat(np.arange(T), N))
         share = (time.perf_counter() - t0) / T
-        for g, i in enumerate(members):
+        for g, (i, drive) in enumerate(zip(members, drives)):
             sc, gs = runs[i]
+            # the run facts simulate() records for a scenario run without links
+            extra = {"duration_source": "scenario", "duration_bound_s": sc.duration_s,
+                     "links": {"enabled": False, "admittance": None, "eq9_reading": None}}
             res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm,
-                            traj.group(g, np.arange(g * N, (g + 1) * N)))
+                            traj.group(g, np.arange(g * N, (g + 1) * N)), extra=extra, seed=drive.seed)
             res.wall_time_s = share
             results[i] = res
     return results  # type: ignore[return-value]

@@ -182,12 +182,15 @@ def trial_streams(seed: int, trial: int) -> dict[str, np.random.Generator]:
     return {name: np.random.default_rng(child) for name, child in zip(STREAMS, children)}
 
 
-def formation_links(formation) -> tuple:
-    """The physical links of ``formation`` (empty for a formation of free modules).
+def formation_links(formation, scenario=None) -> tuple:
+    """The physical links ``formation`` is simulated with (empty for free modules, or when
+    ``scenario`` switches its links off: ``links_enabled``).
 
-    Read generically (an attribute ``links``), so that formations with ``[[link]]`` tables are
-    recognised as soon as they carry them.
+    Read generically (an attribute ``links``), so that any formation with ``[[link]]`` tables
+    is recognised.
     """
+    if scenario is not None and not getattr(scenario, "links_enabled", True):
+        return ()
     return tuple(getattr(formation, "links", None) or ())
 
 
@@ -200,11 +203,11 @@ def apply_link_stiffness(scenario, gains: GainSet, formation, factor: float):
     parameters exist; until then such a campaign is refused (ParamError, before any trial
     runs) rather than silently unvaried.
     """
-    if not formation_links(formation):
+    if not formation_links(formation, scenario):
         return scenario, gains
     raise ParamError(  # wired when the formation-wide link model lands
         f"vary: link_stiffness expected a formation without links until the link model is wired, got formation "
-        f"{getattr(formation, 'name', '?')!r} with {len(formation_links(formation))} link(s)")
+        f"{getattr(formation, 'name', '?')!r} with {len(formation_links(formation))} link(s) (or run with links off)")
 
 
 @dataclass(frozen=True)

@@ -4,7 +4,8 @@ Each sub-command has its own module (``vrs_symbolic/cli/<command>.py``) providin
 ``add_arguments(parser)`` and ``run(args) -> int``; the library modules it calls know nothing of
 the command line. Defaults shared with the library are read from it (:mod:`.defaults`). This
 file only dispatches. Exit codes: 0 success, 1 a failed check (for example ``verify`` finds a
-violation), 2 bad usage or bad input, with a one-line reason on stderr.
+violation), 2 bad usage or bad input, with a one-line reason on stderr; 130 Ctrl-C, 143
+SIGTERM (handled alike); 3 an internal error (see :func:`main`).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ COMMANDS = {
     "landscape": ("vrs_symbolic.cli.landscape", "the exact metric over a grid of gains: what tuning can reach"),
     "campaign": ("vrs_symbolic.cli.campaign", "robustness campaign: many trials under drawn variations, with intervals"),
     "list": ("vrs_symbolic.cli.list", "list the gain sets, scenarios and formations that ship"),
+    "animate": ("vrs_symbolic.cli.animate", "animated GIF of a run folder: path, VRS, slots, modules, links"),
 }
 
 
@@ -90,16 +92,79 @@ def _reason(exc: BaseException, command: str, argv: list[str]) -> str:
     return f"{flag}:{rest}" if flag and _given(flag, argv) else reason
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is (like Ctrl-C) so that clean-up code runs."""
+
+
+def _raise_terminated(signum, frame) -> None:
+    raise Terminated
+
+
+#: what is caught as bad input or an unusable environment (exit 2); anything else is a bug
+INPUT_ERRORS = (ValueError, TypeError, OSError, OverflowError, MemoryError, RecursionError)
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Run ``vrs``; returns the exit code (usage errors raise SystemExit(2) from argparse)."""
-    parser = build_parser(argv)
-    args = parser.parse_args(argv)
+    """Run ``vrs``; returns the exit code (usage errors raise SystemExit(2) from argparse).
+
+    0 success; 1 a failed check; 2 bad usage, bad input or an output that cannot be written
+    (a one-line reason on stderr); 130 on Ctrl-C and 143 on SIGTERM (both clean up the same
+    way); 3 an internal error (one line; ``VRS_TRACEBACK=1`` shows the traceback).
+    """
+    import signal
+    import threading
+    import warnings
+
+    previous = None
+    if threading.current_thread() is threading.main_thread():  # first: the imports below take a while
+        previous = signal.signal(signal.SIGTERM, _raise_terminated)
+    showwarning = warnings.showwarning
     try:
+        return _run_command(argv)
+    finally:
+        warnings.showwarning = showwarning
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _run_command(argv: list[str] | None) -> int:
+    import os
+    import warnings
+
+    command = _command_in(sys.argv[1:] if argv is None else argv) or ""
+    try:
+        parser = build_parser(argv)
+        args = parser.parse_args(argv)
+        command = args.command
+
+        def one_line_warning(message, category, filename, lineno, file=None, line=None):
+            print(f"vrs {command}: warning: {_cut(' '.join(str(message).split()))}", file=sys.stderr)
+
+        warnings.showwarning = one_line_warning
         return int(args._run(args) or 0)
+    except Terminated:
+        print(f"vrs {command}: terminated (SIGTERM)", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
-        print(f"vrs {args.command}: interrupted", file=sys.stderr)
+        print(f"vrs {command}: interrupted", file=sys.stderr)
         return 130
-    except (ValueError, TypeError, FileNotFoundError) as exc:
-        reason = _reason(exc, args.command, sys.argv[1:] if argv is None else argv)
-        print(f"vrs {args.command}: error: {reason}", file=sys.stderr)
+    except INPUT_ERRORS as exc:
+        try:
+            reason = _reason(exc, command, sys.argv[1:] if argv is None else argv) or type(exc).__name__
+        except Exception:  # no option table for this command: the library's own words
+            reason = " ".join(str(exc).split()) or type(exc).__name__
+        if isinstance(exc, MemoryError):
+            reason = f"out of memory ({reason}); a bound on the input size is missing"
+        print(f"vrs {command}: error: {_cut(reason)}", file=sys.stderr)
         return 2
+    except Exception as exc:  # a bug: one line, not a traceback that reads like bad input
+        if os.environ.get("VRS_TRACEBACK"):
+            raise
+        print(f"vrs {command}: internal error: {type(exc).__name__}: {_cut(' '.join(str(exc).split()))} "
+              "(set VRS_TRACEBACK=1 for the traceback)", file=sys.stderr)
+        return 3
+
+
+def _cut(text: str, limit: int = 500) -> str:
+    """One line of at most about ``limit`` characters (a reason never floods the terminal)."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"

@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
                         help="bounded: max module error after 5 s below M metres, and not diverged "
                              f"(default {default['--threshold']:g})")
+    parser.add_argument("--links", choices=("on", "off"), default=default["--links"],
+                        help="simulate the formation's physical links (default: the scenario's); runs without "
+                             "links are batched, linked runs go one by one")
     parser.add_argument("--chunk-size", type=int, default=default["--chunk-size"], metavar="N",
                         help=f"trials per unit of work and checkpoint (default {default['--chunk-size']})")
     parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
@@ -74,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
                         gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
-                        chunk_size=args.chunk_size)
+                        chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links])
     try:
         res = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
                            plots=not args.no_plots, progress=not args.no_progress)

@@ -77,6 +77,12 @@ _REGION = "vrs_symbolic.verify:OperatingRegion"
 #: command -> the options of that command that set a library argument
 OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
     "list": (),  # no option with a library default
+    "animate": (
+        _link("--out", "vrs_symbolic.animate:animate_run", "out"),
+        _link("--frames", "vrs_symbolic.animate:animate_run", "max_frames"),
+        _link("--fps", "vrs_symbolic.animate:animate_run", "fps"),
+        _link("--dpi", "vrs_symbolic.animate:animate_run", "dpi"),
+    ),
     "simulate": (
         _link("--path", _SIM, "path"),
         _link("--scale", _FROM_CSV, "scale"),
@@ -86,6 +92,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--seed", _SIM, "seed"),
         _link("--rate", _SIM, "control_rate_hz"),
         _link("--duration", _SIM, "duration_s"),
+        _link("--links", _SIM, "links"),
+        _link("--admittance", _SIM, "admittance"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
         _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "campaign_dir", shares_default=False),
@@ -99,6 +107,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--duration", _CAMPAIGN_SPEC, "duration_s"),
         _link("--threshold", _CAMPAIGN_SPEC, "threshold_m"),
         _link("--chunk-size", _CAMPAIGN_SPEC, "chunk_size"),
+        _link("--links", _CAMPAIGN_SPEC, "links"),
         _link("--out", _RUN_CAMPAIGN, "out_dir", shares_default=False),
         _link("--workers", _RUN_CAMPAIGN, "workers"),
         _link("--dask", _RUN_CAMPAIGN, "dask"),
@@ -175,6 +184,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--seed", _RUN_TUNING, "seed"),
         _link("--backend", _PREPARE, "backend"),
         _link("--no-progress", _RUN_TUNING, "progress", negated=True),
+        _link("--w-link-force", "vrs_symbolic.tune.admittance:AdmittanceCost", "link_force_weight_m"),
     ),
     "landscape": (
         _link("--scenario", _LANDSCAPE, "scenario", shares_default=False),

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.runner import write_outputs
 from vrs_symbolic.sim import simulate
 
@@ -13,7 +15,7 @@ __all__ = ["add_arguments", "run"]
 
 #: the figures the one-line summary shows
 SUMMARY_KEYS = ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "vrs_mean_cross_track_after_5s_m",
-                "vrs_max_cross_track_m", "steering_total_variation_rad", "diverged", "wall_time_s")
+                "vrs_max_cross_track_m", "steering_total_variation_rad", "link_force_rms_n", "diverged", "wall_time_s")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -33,7 +35,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, metavar="HZ", default=default["--rate"],
                         help="control rate (default: the scenario's)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
-                        help="simulated time bound (default: the scenario's)")
+                        help="simulated time bound (default: the scenario's; with --path, until the end of the "
+                             "path, one lap if --closed: 1.5 x length / speed + 20 s, at most 3600 s)")
+    parser.add_argument("--links", choices=("on", "off"), default=default["--links"],
+                        help="simulate the formation's physical links (default: on where the formation has links)")
+    parser.add_argument("--admittance", choices=("on", "off"), default=default["--admittance"],
+                        help="admittance eqs (9)-(10) on the sensed link forces (default: the gain set's)")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
     parser.add_argument("--campaign", metavar="DIR", default=None,
                         help="replay a trial of the campaign in DIR exactly (with --trial)")
@@ -53,13 +60,22 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--campaign and --trial go together")
     if args.campaign is not None:
         return _replay(args)
+    if args.path is None:
+        if args.scale != defaults_for("simulate")["--scale"] or args.closed:
+            raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
+    out = output_folder(args.out)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
+    switch = {"on": True, "off": False, None: None}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
-                      control_rate_hz=args.rate, duration_s=args.duration)
-    metrics = write_outputs(result, args.out, plots=not args.no_plots)
+                      control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
+                      admittance=switch[args.admittance])
+    metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
     print(f"{metrics['scenario']}: {summary} -> {args.out}")
+    if path is not None and not metrics["vrs_reached_end"] and not metrics["diverged"]:
+        print(f"vrs simulate: note: the VRS did not reach the end of {args.path} in {metrics['duration_s']:.4g} s "
+              f"(pass a longer --duration)", file=sys.stderr)
     return 0
 
 
@@ -67,11 +83,13 @@ def _replay(args: argparse.Namespace) -> int:
     """``--campaign DIR --trial K``: the trial's run, compared with its row of trials.csv (exit 1 if it differs)."""
     from vrs_symbolic.campaign.replay import replay_trial
 
-    others = [f"--{n}" for n in ("path", "gains", "formation", "seed", "rate", "duration") if getattr(args, n) is not None]
+    others = [f"--{n}" for n in ("path", "gains", "formation", "seed", "rate", "duration", "links", "admittance")
+              if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
+    out = output_folder(args.out)
     rep = replay_trial(args.campaign, args.trial, scenario=args.scenario)
-    write_outputs(rep.result, args.out, plots=not args.no_plots)
+    write_outputs(rep.result, out, plots=not args.no_plots)
     m = rep.metrics
     head = (f"{m['scenario']} trial {args.trial}: max_pos_err_after_5s_m={m['max_pos_err_after_5s_m']}, "
             f"mean_pos_err_after_5s_m={m['mean_pos_err_after_5s_m']}, diverged={m['diverged']} -> {args.out}")

@@ -15,10 +15,12 @@ and prints the outcome. On the command line 0 stands for None where the library 
 from __future__ import annotations
 
 import argparse
+import math
 import shlex
 import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
@@ -113,6 +115,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default=default["--backend"], choices=list(BACKENDS),
                         help="evaluate the unrolled loop compiled to C (default) or on casadi's VM")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
+    parser.add_argument("--w-link-force", type=float, default=default["--w-link-force"], metavar="M",
+                        help="with --params M_a,B_a (the admittance eq (9), tuned by CMA-ES on exact linked "
+                             "simulations): metres of mean error that an RMS link force of one module weight is worth "
+                             f"(default {default['--w-link-force']:g})")
 
 
 def objective_spec(args: argparse.Namespace) -> ObjectiveSpec:
@@ -144,17 +150,51 @@ def _heldout_cases(args: argparse.Namespace, setup) -> list[str]:
     return [h for h in DEFAULT_HELDOUT if h not in train and (h in HELDOUT_CASES or h in known_scenarios())]
 
 
+ADMITTANCE_PARAMS = ("M_a", "B_a")
+
+
+def run_admittance(args: argparse.Namespace, out: str) -> int:
+    """``vrs tune --params M_a,B_a``: the admittance of linked scenarios (:mod:`vrs_symbolic.tune.admittance`)."""
+    from vrs_symbolic.params import save_gains
+    from vrs_symbolic.tune.admittance import AdmittanceCost, tune_admittance
+
+    cost = AdmittanceCost(link_force_weight_m=args.w_link_force, settle_s=args.settle)
+    print(f"vrs tune: admittance M_a, B_a on {args.scenario} (CMA-ES, exact linked simulations) ...", file=sys.stderr)
+    tuned, opt = tune_admittance(args.scenario, gains=args.gains, cost=cost, max_iter=args.max_iter,
+                                 popsize=args.popsize, seed=args.seed, progress=not args.no_progress)
+    save_gains(tuned, out)
+    print(f"  objective: {_number_text(opt.value0)} -> {_number_text(opt.value)} ({opt.n_evaluations} simulations of "
+          f"each case, {opt.wall_time_s:.1f} s)")
+    print(f"  tuned: M_a = {tuned.admittance.M_a:.6g} kg, B_a = {tuned.admittance.B_a:.6g} N s/m")
+    print(f"vrs tune: wrote {out}")
+    return 0
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs tune``: 0 on success, 130 when interrupted (the best gains are written), 2 on bad input."""
     if not args.scenario:
         raise ValueError("no scenario given: pass --scenario NAME at least once (coordinated-motion scenarios, "
                          "e.g. fig9, fig10)")
+    params = [p.strip() for p in str(args.params).split(",") if p.strip()]
+    if set(params) & set(ADMITTANCE_PARAMS):
+        if sorted(params) != sorted(ADMITTANCE_PARAMS):
+            raise ValueError(f"--params: the admittance is tuned as M_a,B_a on its own (exact linked simulations), "
+                             f"got {args.params!r}")
+        out = args.out or str(REPO_ROOT / "gains" / f"tuned-admittance-{safe_key(args.scenario[0])}.toml")
+        if not str(out).endswith(".toml"):
+            raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+        return run_admittance(args, out)
     spec = objective_spec(args)
+    for flag, value, ok, expected in (("--max-iter", args.max_iter, lambda v: v >= 1, "an integer >= 1"),
+                                      ("--time-limit", args.time_limit, lambda v: math.isfinite(v) and v > 0,
+                                       "a finite number > 0"),
+                                      ("--popsize", args.popsize, lambda v: v >= 2, "an integer >= 2")):
+        if value is not None and not ok(value):
+            raise ValueError(f"{flag}: expected {expected}, got {value!r}")
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
-    if not str(out).endswith(".toml"):
-        raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+    output_file(out, "--out", suffix=".toml")
     stop = StopRequest()
     err = sys.stderr
     print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {args.method} ...", file=err)
@@ -196,6 +236,10 @@ def run(args: argparse.Namespace) -> int:
               f" with the initial gains -> {_number_text(r.tuned)} m{' (diverged)' if r.tuned_diverged else ''} tuned"
               f"{'' if r.no_worse else '  (worse)'}")
     print(f"vrs tune: wrote {out}")
+    if stop.requested and not result.interrupted:  # after the optimiser had finished: not swallowed
+        print(f"vrs tune: {stop.reason} after the optimisation had finished; the finished result was written",
+              file=err)
+        return 143 if "SIGTERM" in stop.reason else 130
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)
         return 130

@@ -30,7 +30,8 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, PursuitGains
+from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains
+from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS
 
 __all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
            "validate_prefix"]
@@ -40,6 +41,9 @@ PRECISIONS = ("double", "float")
 #: ``long long`` would double the constant sparsity tables and use 64-bit arithmetic on the MCU
 #: for nothing: the largest index of these Functions is below 100).
 CASADI_INT = "int"
+#: ``casadi_int`` of the host shared library (``make shared``): CasADi's own, so that
+#: ``casadi.external`` can load it (with ``int`` it misreads the sparsity tables and crashes)
+CASADI_INT_SHARED = "long long"
 _PREFIX_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -60,12 +64,17 @@ class BundleConfig:
 
     Parameters
     ----------
-    precision : "double" (host profile) or "float" (MCU profile, f-suffixed math)
-    prefix : prefix of every C symbol and file name (default ``vrs_``)
-    options : variants of the symbolic laws (the simulator's options of the same names)
-    gains : gain set whose values the example ``main.c`` uses (the build itself takes gains as
-        inputs: any tuned gain set works with the same objects)
-    dt : control period the example uses, s
+    precision : {"double", "float"}, default "double"
+        ``"double"``: the host profile; ``"float"``: the MCU profile (f-suffixed math).
+    prefix : str, optional
+        Prefix of every C symbol and file name (default ``"vrs_"``).
+    options : ExportOptions
+        Variants of the symbolic laws (the simulator's options of the same names).
+    gains : GainSet
+        Gain set whose values the example ``main.c`` uses (the build itself takes gains as
+        inputs: any tuned gain set works with the same objects).
+    dt : float, default 0.1
+        Control period the example uses, s.
     """
 
     precision: str = "double"
@@ -92,7 +101,21 @@ class BundleConfig:
 
 @dataclass
 class Bundle:
-    """A rendered bundle: files by name, the exported Functions and the provenance record."""
+    """A rendered bundle: files by name, the exported Functions and the provenance record.
+
+    Attributes
+    ----------
+    config : BundleConfig
+        What was generated.
+    files : dict of str to str
+        File name -> text (C sources, headers, Makefile, README.md, provenance).
+    functions : tuple of ExportedFunction
+        The exported CasADi Functions with their C names and ports.
+    provenance : dict
+        Toolkit version, options, gains digest, Function digests.
+    directory : pathlib.Path or None
+        Where the bundle was written; ``None`` until then.
+    """
 
     config: BundleConfig
     files: dict[str, str]
@@ -127,12 +150,13 @@ def _provenance_record(config: BundleConfig, functions) -> dict:
         "precision": config.precision,
         "casadi_real": config.real,
         "casadi_int": CASADI_INT,
+        "casadi_int_shared": CASADI_INT_SHARED,
         "prefix": config.prefix,
         "options": config.options.describe(),
         "graph_sha256": graphs,
         "bundle_graph_sha256": hashlib.sha256(bundle_blob.encode()).hexdigest(),
-        "layout_sha256": layout_digest(),
-        "layouts": {k: list(v) for k, v in parameter_layouts().items()},
+        "layout_sha256": layout_digest(config.options),
+        "layouts": {k: list(v) for k, v in parameter_layouts(config.options).items()},
         "command": _command_line(config),
     }
 
@@ -149,6 +173,9 @@ def _command_line(config: BundleConfig) -> str:
         parts.append(f"--lookahead {opts.lookahead}")
     if opts.reading != defaults.reading:
         parts.append(f"--reading {opts.reading}")
+    if opts.rate_aware.any or opts.speed_cap:
+        gs = config.gains
+        parts.append(f"--gains {Path(str(gs.source)).stem if str(gs.source).endswith('.toml') else gs.source}")
     return " ".join(parts)
 
 
@@ -267,7 +294,7 @@ def _layout_header(config: BundleConfig) -> str:
         f"#define {pu}LAYOUT_H",
         "",
     ]
-    for stem, names in parameter_layouts().items():
+    for stem, names in parameter_layouts(config.options).items():
         lines.append(f"#define {pu}{stem}_SIZE {len(names)}")
         macro_names = [f"{pu}{stem}_{n.upper()}" for n in names]
         if len(set(macro_names)) != len(macro_names):  # pragma: no cover - e.g. fields "m" and "M"
@@ -297,6 +324,9 @@ def _range_checks(block, array: str, macro_stem: str, config: BundleConfig) -> t
 def _module_range_checks(config: BundleConfig) -> tuple[str, str]:
     t1, d1 = _range_checks(ModuleGains, "config->gains", "MODULE_GAINS", config)
     t2, d2 = _range_checks(ModelParams, "config->model", "MODEL", config)
+    if config.options.rate_aware.kinematic:
+        t3, d3 = _range_checks(RateAwareGains, "config->gains", "MODULE_GAINS", config)
+        t1, d1 = t1 + t3, d1 + d3
     return _join_terms(t1 + t2), ", ".join(d1 + d2)
 
 
@@ -308,6 +338,11 @@ def _pursuit_range_checks(config: BundleConfig) -> tuple[str, str]:
     terms += [f"!({p}[{pu}PURSUIT_L_MIN] < {p}[{pu}PURSUIT_L_MAX])",
               f"!({p}[{pu}PURSUIT_V_MIN] <= {p}[{pu}PURSUIT_V_MAX])"]
     doc += ["L_min < L_max", "v_min <= v_max"]
+    return _join_terms(terms), ", ".join(doc)
+
+
+def _admittance_range_checks(config: BundleConfig) -> tuple[str, str]:
+    terms, doc = _range_checks(AdmittanceParams, "config->admittance", "ADMITTANCE", config)
     return _join_terms(terms), ", ".join(doc)
 
 
@@ -360,18 +395,22 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files[f"{p}layout.h"] = c_prov + "\n" + _layout_header(config)
     module_checks, module_doc = _module_range_checks(config)
     pursuit_checks, pursuit_doc = _pursuit_range_checks(config)
+    admittance_checks, admittance_doc = _admittance_range_checks(config)
     common = {"P": p, "PU": pu, "PROVENANCE": c_prov, "REAL": config.real, "PRECISION": config.precision}
     files[f"{p}module.h"] = _fill(_template("module.h.in"), {
-        **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc)},
-        "module.h.in")
+        **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc),
+        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS)}, "module.h.in")
     files[f"{p}module.c"] = _fill(_template("module.c.in"), {
-        **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks}, "module.c.in")
+        **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
+        "ADMITTANCE_RANGE_CHECKS": admittance_checks}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
     gs = config.gains
     # The gain set's name, not its path: the bundle must not depend on where the checkout lives.
     gains_name = Path(str(gs.source)).stem if str(gs.source).endswith(".toml") else str(gs.source)
     files["main.c"] = _fill(_template("main.c.in"), {
-        **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(gs.module.to_vector(), config),
+        **common, "GAINS_SOURCE": gains_name,
+        "MODULE_GAINS_INIT": _initializer(config.options.controller.parameter_vector(gs.module, None, gs.rate_aware),
+                                          config),
         "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
     entries = []
     for exported in functions:
@@ -458,7 +497,26 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
 
 
 def generate_bundle(out_dir: str | os.PathLike, config: BundleConfig | None = None) -> Bundle:
-    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`)."""
+    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`).
+
+    Parameters
+    ----------
+    out_dir : str or path-like
+        Folder of the bundle (created; the files are written atomically).
+    config : BundleConfig, optional
+        What to generate; default ``BundleConfig()`` (double precision, prefix ``vrs_``).
+
+    Returns
+    -------
+    Bundle
+        The bundle, with ``directory`` set.
+
+    Examples
+    --------
+    >>> from vrs_symbolic import BundleConfig, generate_bundle
+    >>> bundle = generate_bundle("c-out", BundleConfig(precision="float"))  # doctest: +SKIP
+    >>> sorted(bundle.files)[:3]  # doctest: +SKIP
+    """
     bundle = render_bundle(config)
     write_bundle(bundle, out_dir)
     return bundle

@@ -39,6 +39,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from vrs_symbolic.paths._checks import (
+    MAX_COORDINATE_M,
     PathError,
     check_bool,
     check_nonnegative,
@@ -61,6 +62,8 @@ __all__ = [
 _PARAM_MIN_SAMPLES = 2000
 _PARAM_OVERSAMPLE = 20
 _PARAM_MAX_SAMPLES = 4_000_000
+#: most arc-length samples of a path (500 km at ds = 0.25 m): checked before allocating
+MAX_PATH_SAMPLES = 2_000_000
 
 
 def menger_curvature(a: Any, b: Any, c: Any) -> float:
@@ -442,6 +445,12 @@ class Path:
         if bad.size:
             raise PathError(f"xy[{bad[0]}] = {arr[bad[0]].tolist()}: waypoint is not finite (NaN or inf)")
         arr = arr * scale
+        too_far = np.flatnonzero(np.abs(arr).max(axis=1) > MAX_COORDINATE_M)
+        if too_far.size:
+            raise PathError(
+                f"xy[{too_far[0]}] = {arr[too_far[0]].tolist()} (after scale = {scale!r}): expected |x|, |y| <= "
+                f"{MAX_COORDINATE_M:g} m"
+            )
         span = float(np.ptp(arr, axis=0).max())
         if span == 0.0:
             raise PathError(
@@ -462,6 +471,12 @@ class Path:
         total = float(cum[-1])
         if not total > 0.0:  # pragma: no cover - guarded above
             raise PathError("xy: the path has zero length")
+        if total / ds > MAX_PATH_SAMPLES:
+            raise PathError(
+                f"xy: the path is {total:.6g} m long (after scale = {scale!r}): at ds = {ds!r} m that is "
+                f"{total / ds:.3g} samples, more than the limit {MAX_PATH_SAMPLES} "
+                f"(length / ds <= {MAX_PATH_SAMPLES}; use a smaller scale or a larger ds)"
+            )
         s_new = uniform_stations(total, ds)
         if not closed:
             s_new = np.append(s_new, total)
@@ -782,6 +797,15 @@ class Path:
         ey = wy - u * dy
         d2 = ex * ex + ey * ey
         k = int(d2.argmin())
+        if lo is not None:
+            # A tie (within rounding) with a point of a later leg goes to that leg: where two
+            # legs of the path coincide (a zero-radius hairpin, out and back on one line) the
+            # first leg would otherwise hold the projection, and the VRS circle at the tip.
+            d_tie = math.sqrt(float(d2[k])) * (1 + 1e-9) + 1e-9 * self._ds
+            k_far = int(np.flatnonzero(d2 <= d_tie * d_tie)[-1])
+            s_of = lambda i: self._s0_list[j_lo + i] + float(u[i]) * float(self._dS[j_lo + i])  # noqa: E731
+            if k_far != k and s_of(k_far) - s_of(k) > 2 * self._ds:
+                k = k_far
         j = j_lo + k
         s_proj = self._s0_list[j] + float(u[k]) * float(self._dS[j]) + off
         if lo is None and self._closed and s_proj >= self._length:

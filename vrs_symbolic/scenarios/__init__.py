@@ -4,6 +4,15 @@ A scenario names a path, the VRS start, the gain set (plus overrides), and for c
 motion a formation, module start poses, noise and the readings of the paper it uses. See
 ``fig9.toml`` for a commented example. Every field is checked when loaded; unknown keys are
 errors that list the known ones.
+
+Where the formation has links (``[[link]]`` tables, :mod:`vrs_symbolic.formation`), an optional
+``[links]`` table says how they run::
+
+    [links]
+    enabled = true            # simulate the links (default); false: independent modules
+    admittance = true         # eqs (9)-(10) on/off (default: the gain set's [admittance] enabled)
+    eq9_reading = "vector"    # or "compensation", "module_velocity" (frames.ADMITTANCE_READINGS)
+    force_noise_n = 0.0       # sensed link force noise, uniform +- this per world component, N
 """
 
 from __future__ import annotations
@@ -15,9 +24,10 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 from typing import Any, Mapping
 
-from vrs_symbolic._expr import number, vector
+from vrs_symbolic._expr import integer, number, shown, vector
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
+from vrs_symbolic.paths._checks import MAX_COORDINATE_M
 
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains
 from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidController, LawOptions, controller_named
@@ -26,13 +36,44 @@ SCENARIOS_DIR = shipped_folder("scenario")
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline"}
+             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links"}
+#: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
+_LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
+#: bounds checked before anything is allocated: control steps of a run (duration_s *
+#: control_rate_hz; 200000 is 5.6 h at 10 Hz), plant steps per control period, VRS substeps
+MAX_CONTROL_STEPS = 200_000
+MAX_PLANT_SUBSTEPS = 10_000
+MAX_VRS_SUBSTEPS = 1_000
+_VRS_KEYS = {"initial_pose", "initial_speed", "lookahead", "reading"}
+_MODULES_KEYS = {"initial_poses"}
+_NOISE_KEYS = {"speed_uniform_mps", "seed"}
+_GROUND_KEYS = {"stick_slip_amplitude", "stick_slip_hold_s"}
+
+
+def _table(data: Mapping[str, Any], key: str, known: set[str], where: str) -> dict:
+    """The sub-table ``data[key]`` (empty when absent); not a table or unknown keys: a ParamError."""
+    table = data.get(key, {})
+    if not isinstance(table, Mapping):
+        raise ParamError(f"{where}: [{key}] must be a table, got {shown(table)}")
+    unknown = sorted(set(table) - known)
+    if unknown:
+        raise ParamError(f"{where}: unknown [{key}] key(s) {unknown}; known: {sorted(known)}")
+    return dict(table)
+
+
+#: Comparison operators of a claim. ``"same_sign"``: a signed figure (e.g. a mean velocity error)
+#: holds when it has the reference's sign and at most ``factor`` times its magnitude.
+CLAIM_OPS = ("<=", "<", ">=", ">", "same_sign")
 
 
 @dataclass(frozen=True)
 class Claim:
-    """A statement of the paper (or a target) about a metric, checked in the report."""
+    """A statement of the paper (or a target) about a metric, checked in the report.
+
+    ``source`` starting with ``"paper"`` marks a claim of the paper; anything else (e.g.
+    ``"target (issue 3)"``) is a target of the toolkit, reported in a table of its own.
+    """
 
     text: str
     source: str = "paper"
@@ -46,6 +87,13 @@ class Claim:
         if isinstance(self.factor, bool) or not isinstance(self.factor, (int, float)) or not math.isfinite(self.factor):
             raise ParamError(f"claim {self.text!r}: factor must be a finite number, got {self.factor!r}")
         object.__setattr__(self, "factor", float(self.factor))
+        if self.op is not None and self.op not in CLAIM_OPS:
+            raise ParamError(f"claim {self.text!r}: op must be one of {CLAIM_OPS}, got {self.op!r}")
+
+    @property
+    def from_paper(self) -> bool:
+        """A claim of the paper (else a target of the toolkit)."""
+        return self.source.lower().startswith("paper")
 
     def holds(self, measured: float | None, reference: float | None = None) -> bool | None:
         if self.metric is None or self.op is None or measured is None:
@@ -53,13 +101,42 @@ class Claim:
         ref = reference if self.compare_to else self.value
         if ref is None:
             return None
+        if self.op == "same_sign":
+            return bool(math.copysign(1.0, measured) == math.copysign(1.0, ref) and abs(measured) <= self.factor * abs(ref))
         ref = ref * self.factor
         return {"<=": measured <= ref, "<": measured < ref, ">=": measured >= ref, ">": measured > ref}[self.op]
 
 
 @dataclass(frozen=True)
 class Scenario:
-    """One simulation case, loaded from TOML (see the module doc)."""
+    """One simulation case, loaded from TOML (:func:`load_scenario`; ``fig9.toml`` is commented).
+
+    The fields are the TOML keys (some under tables: ``[vrs] initial_pose``, ``[noise]
+    speed_uniform_mps``, ``[modules] initial_poses`` ...); :meth:`replace` returns a checked copy.
+
+    Attributes
+    ----------
+    name : str
+        Scenario name.
+    path : mapping
+        The ``[path]`` table: ``kind`` and its arguments (:data:`vrs_symbolic.paths.PATH_KINDS`).
+    duration_s : float
+        Bound on the simulated time, s.
+    control_rate_hz, plant_rate_hz : float
+        Control rate and plant integration rate, Hz (a whole multiple of it).
+    gains : str
+        Gain set name; ``overrides`` changes some of its values.
+    formation : str or None
+        Formation name; ``None`` for a VRS-only scenario.
+    controller : str
+        Module controller: ``"vrs_asmc"`` (the paper's) or ``"individual_pid"`` (Fig. 11).
+    speed_noise_mps : float
+        Half-width of the uniform noise on the measured module speed, m/s.
+    seed : int
+        Seed of the random draws.
+    claims : tuple of Claim
+        What the report checks.
+    """
 
     name: str
     path: Mapping[str, Any]
@@ -89,6 +166,10 @@ class Scenario:
     stick_slip_amplitude: float = 0.0  # resistance multiplier drawn uniform in [1, 1 + amplitude] ...
     stick_slip_hold_s: float = 0.5  # ... per module, held this long (uneven ground, Sec. 4.3)
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
+    links_enabled: bool = True  # [links] enabled: simulate the formation's links (where it has some)
+    admittance: bool | None = None  # [links] admittance: eqs (9)-(10) on/off; None: the gain set's switch
+    admittance_reading: str = "vector"  # [links] eq9_reading (frames.ADMITTANCE_READINGS)
+    link_force_noise_n: float = 0.0  # [links] force_noise_n: sensed force noise, uniform +-this per component, N
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
 
@@ -100,9 +181,20 @@ class Scenario:
         for attr in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             v = getattr(self, attr)
             need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{attr} must be a positive number, got {v!r}")
-        need(int(self.vrs_substeps) == self.vrs_substeps and self.vrs_substeps >= 1,
+        need(isinstance(self.vrs_substeps, int) and not isinstance(self.vrs_substeps, bool) and self.vrs_substeps >= 1,
              f"vrs_substeps must be a positive integer, got {self.vrs_substeps!r}")
+        need(isinstance(self.seed, int) and not isinstance(self.seed, bool) and self.seed >= 0,
+             f"noise.seed must be an integer >= 0, got {self.seed!r}")
+        need(self.vrs_substeps <= MAX_VRS_SUBSTEPS,
+             f"vrs_substeps must be at most {MAX_VRS_SUBSTEPS}, got {self.vrs_substeps!r}")
+        steps = self.duration_s * self.control_rate_hz
+        need(steps <= MAX_CONTROL_STEPS,
+             f"duration_s * control_rate_hz must be at most {MAX_CONTROL_STEPS} control steps, got "
+             f"{self.duration_s:g} s * {self.control_rate_hz:g} Hz = {steps:.3g}")
         ratio = self.plant_rate_hz / self.control_rate_hz
+        need(ratio <= MAX_PLANT_SUBSTEPS,
+             f"plant_rate_hz / control_rate_hz must be at most {MAX_PLANT_SUBSTEPS} plant steps per control period, "
+             f"got {self.plant_rate_hz:g} Hz / {self.control_rate_hz:g} Hz = {ratio:.3g}")
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
         need(self.controller in CONTROLLERS, f"controller must be one of {tuple(CONTROLLERS)}, got {self.controller!r}")
@@ -114,13 +206,27 @@ class Scenario:
              f"ground.stick_slip_hold_s must be > 0, got {self.stick_slip_hold_s!r}")
         need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
              and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
+        for label, pose in [("vrs.initial_pose", self.initial_pose)] + [
+                (f"modules.initial_poses[{i}]", p) for i, p in enumerate(self.module_initial_poses or ())]:
+            need(len(pose) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pose)
+                 and max(abs(pose[0]), abs(pose[1])) <= MAX_COORDINATE_M,
+                 f"{label} must be (x, y, th) with finite numbers and |x|, |y| <= {MAX_COORDINATE_M:g} m, "
+                 f"got {shown(tuple(pose))}")
+        need(isinstance(self.initial_speed, (int, float)) and math.isfinite(self.initial_speed)
+             and 0 <= self.initial_speed <= 1e3, f"vrs.initial_speed must be in [0, 1000] m/s, got {self.initial_speed!r}")
         need(self.initial_speed >= 0, f"vrs.initial_speed must be >= 0, got {self.initial_speed!r}")
+        need(isinstance(self.links_enabled, bool), f"links.enabled must be true or false, got {self.links_enabled!r}")
+        need(self.admittance is None or isinstance(self.admittance, bool),
+             f"links.admittance must be true or false, got {self.admittance!r}")
+        need(math.isfinite(self.link_force_noise_n) and self.link_force_noise_n >= 0,
+             f"links.force_noise_n must be >= 0, got {self.link_force_noise_n!r}")
         # the law variants, validated once here: the rest of the toolkit takes the options object
         strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)
                     if self.controller == IndividualPidController.name else controller_named(self.controller))
         try:
             options = LawOptions(resolution=self.resolution, mapping=self.mapping, omega_r=self.omega_r,
-                                 lookahead=self.lookahead, reading=self.reading, controller=strategy)
+                                 lookahead=self.lookahead, reading=self.reading, controller=strategy,
+                                 admittance=self.admittance_reading)
         except ParamError as exc:
             raise ParamError(f"scenario {self.name!r}: {exc}") from None
         object.__setattr__(self, "_law_options", options)
@@ -152,38 +258,51 @@ class Scenario:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, source: str = "<dict>") -> "Scenario":
+        if not isinstance(data, Mapping):
+            raise ParamError(f"scenario ({source}): expected a TOML table, got {type(data).__name__}")
         unknown = sorted(set(data) - _TOP_KEYS)
-        name = str(data.get("name", FsPath(source).stem))
+        name = data.get("name", FsPath(source).stem)
+        if not isinstance(name, str):
+            raise ParamError(f"scenario ({source}) name: expected a string, got {shown(name)}")
         if unknown:
             raise ParamError(f"scenario {name!r} ({source}): unknown key(s) {unknown}; known: {sorted(_TOP_KEYS)}")
         if "path" not in data:
             raise ParamError(f"scenario {name!r} ({source}): missing [path] table")
-        vrs = dict(data.get("vrs", {}))
-        unknown_vrs = sorted(set(vrs) - {"initial_pose", "initial_speed", "lookahead", "reading"})
-        if unknown_vrs:
-            raise ParamError(f"scenario {name!r}: unknown [vrs] key(s) {unknown_vrs}")
-        modules = dict(data.get("modules", {}))
+        where = f"scenario {name!r} ({source})"
+        vrs = _table(data, "vrs", _VRS_KEYS, where)
+        modules = _table(data, "modules", _MODULES_KEYS, where)
         poses = None
         if "initial_poses" in modules:
-            poses = tuple(tuple(vector(p, 3, where=f"scenario {name!r} modules.initial_poses[{i}]"))
+            if not isinstance(modules["initial_poses"], list):
+                raise ParamError(f"{where} modules.initial_poses: expected a list of [x, y, th], got "
+                                 f"{shown(modules['initial_poses'])}")
+            poses = tuple(tuple(vector(p, 3, where=f"{where} modules.initial_poses[{i}]"))
                           for i, p in enumerate(modules["initial_poses"]))
-        noise = dict(data.get("noise", {}))
-        ground = dict(data.get("ground", {}))
-        unknown_ground = sorted(set(ground) - {"stick_slip_amplitude", "stick_slip_hold_s"})
-        if unknown_ground:
-            raise ParamError(f"scenario {name!r}: unknown [ground] key(s) {unknown_ground}")
+        noise = _table(data, "noise", _NOISE_KEYS, where)
+        ground = _table(data, "ground", _GROUND_KEYS, where)
+        links = dict(data.get("links", {}))
+        unknown_links = sorted(set(links) - _LINKS_KEYS)
+        if unknown_links:
+            raise ParamError(f"scenario {name!r}: unknown [links] key(s) {unknown_links}; known: {sorted(_LINKS_KEYS)}")
+        links_kwargs: dict[str, Any] = {}
+        for key, attr in (("enabled", "links_enabled"), ("admittance", "admittance"), ("eq9_reading", "admittance_reading")):
+            if key in links:
+                links_kwargs[attr] = links[key]
+        if "force_noise_n" in links:
+            links_kwargs["link_force_noise_n"] = number(links["force_noise_n"], where=f"scenario {name!r} links.force_noise_n")
         claims = []
+        if not isinstance(data.get("claims", []), list):
+            raise ParamError(f"{where}: claims must be an array of tables [[claims]], got {shown(data['claims'])}")
         for i, c in enumerate(data.get("claims", [])):
+            if not isinstance(c, Mapping):
+                raise ParamError(f"{where}: claims[{i}] must be a table, got {shown(c)}")
             unknown_claim = sorted(set(c) - {f.name for f in dataclasses.fields(Claim)})
             if unknown_claim:
                 raise ParamError(f"scenario {name!r}: unknown key(s) {unknown_claim} in claims[{i}]; "
                                  f"known: {sorted(f.name for f in dataclasses.fields(Claim))}")
             claims.append(Claim(**c))
         claims = tuple(claims)
-        baseline = dict(data.get("baseline", {}))
-        unknown_baseline = sorted(set(baseline) - _BASELINE_KEYS)
-        if unknown_baseline:
-            raise ParamError(f"scenario {name!r}: unknown [baseline] key(s) {unknown_baseline}; known: {sorted(_BASELINE_KEYS)}")
+        baseline = _table(data, "baseline", _BASELINE_KEYS, where)
         if baseline:
             controller = CONTROLLERS.get(data.get("controller", "vrs_asmc"))
             if controller is None or not controller.takes_pid_gains:
@@ -199,23 +318,31 @@ class Scenario:
         kwargs.update(kwargs_baseline)
         for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             if k in data:
-                kwargs[k] = number(data[k], where=f"scenario {name!r} {k}")
+                kwargs[k] = number(data[k], where=f"{where} {k}")
         if "vrs_substeps" in data:
-            kwargs["vrs_substeps"] = int(data["vrs_substeps"])
+            kwargs["vrs_substeps"] = integer(data["vrs_substeps"], where=f"{where} vrs_substeps", minimum=1)
+        for k in ("title", "paper", "description", "gains", "formation", "omega_r", "resolution", "mapping", "controller"):
+            if k in kwargs and not isinstance(kwargs[k], str):
+                raise ParamError(f"{where} {k}: expected a string, got {shown(kwargs[k])}")
+        if not isinstance(data["path"], Mapping):
+            raise ParamError(f"{where}: [path] must be a table, got {shown(data['path'])}")
+        overrides = data.get("overrides", {})
+        if not isinstance(overrides, Mapping) or not all(isinstance(v, Mapping) for v in overrides.values()):
+            raise ParamError(f"{where}: [overrides] must hold tables such as [overrides.pursuit], got {shown(overrides)}")
         path_spec = dict(data["path"])
         path_spec.setdefault("_base_dir", str(FsPath(source).parent))
         return cls(
             name=name, path=path_spec,
-            initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"scenario {name!r} vrs.initial_pose")),
-            initial_speed=number(vrs.get("initial_speed", 0.0), where=f"scenario {name!r} vrs.initial_speed"),
+            initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
+            initial_speed=number(vrs.get("initial_speed", 0.0), where=f"{where} vrs.initial_speed"),
             lookahead=vrs.get("lookahead", "dynamic"), reading=vrs.get("reading", "product"),
             module_initial_poses=poses,
-            speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"scenario {name!r} noise.speed_uniform_mps"),
-            seed=int(noise.get("seed", 0)),
-            stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"scenario {name!r} ground.stick_slip_amplitude"),
-            stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"scenario {name!r} ground.stick_slip_hold_s"),
-            overrides={k: dict(v) for k, v in data.get("overrides", {}).items()},
-            claims=claims, source=source, **kwargs,
+            speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"{where} noise.speed_uniform_mps"),
+            seed=integer(noise.get("seed", 0), where=f"{where} noise.seed", minimum=0),
+            stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
+            stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
+            overrides={k: dict(v) for k, v in overrides.items()},
+            claims=claims, source=source, **links_kwargs, **kwargs,
         )
 
 
@@ -224,6 +351,17 @@ def known_scenarios() -> list[str]:
 
 
 def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
-    """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path."""
+    """Load a scenario by name (``fig6``, ``fig9`` ...) or from a TOML path.
+
+    Parameters
+    ----------
+    name_or_path : str or path-like
+        A shipped scenario name (``vrs list scenario``) or a scenario TOML file.
+
+    Returns
+    -------
+    Scenario
+        Every field checked; unknown keys are errors that list the known ones.
+    """
     path = find_toml("scenario", name_or_path)
     return Scenario.from_dict(read_toml(path, "scenario"), source=str(path))

@@ -8,25 +8,57 @@ finer inside it.
 
 from __future__ import annotations
 
+import os
 import time
+import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from vrs_symbolic.formation import Formation, load_formation
-from vrs_symbolic.params import GainSet, load_gains
+from vrs_symbolic.params import GainSet, ParamError, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters"]
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "PATH_TIME_CAP_S"]
+
+# A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
+# the travel time at the scenario's speed, times a margin (the set-point drops in curves), plus
+# the start from rest and the stop, bounded by a cap.
+PATH_TIME_MARGIN = 1.5
+PATH_TIME_EXTRA_S = 20.0
+PATH_TIME_CAP_S = 3600.0
 
 
 @dataclass
 class SimResult:
+    """One simulated run: its inputs, the VRS log and, with a formation, the module log.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The scenario as run (with any rate or duration replaced).
+    gains : GainSet
+        The gain set, with the scenario's overrides applied.
+    path : vrs_symbolic.paths.Path
+        The path the VRS followed.
+    vrs : VrsTrajectory
+        The VRS at the control instants.
+    formation : Formation or None
+        The formation; ``None`` in a VRS-only scenario.
+    modules : ModuleTrajectory or None
+        The module states, references, errors and torques; ``None`` without a formation.
+    wall_time_s : float
+        Wall time of the run, s.
+    extra : dict
+        Run facts for ``metrics.json``'s ``config`` (``duration_source``, ``duration_bound_s``).
+    """
+
     scenario: Scenario
     gains: GainSet
     path: Any
@@ -35,17 +67,22 @@ class SimResult:
     modules: ModuleTrajectory | None = None
     wall_time_s: float = 0.0
     extra: dict = field(default_factory=dict)
+    seed: int | None = None  # the noise seed the run used (the scenario's, or the one given)
 
     @property
     def diverged(self) -> bool:
-        return bool(self.vrs.diverged or (self.modules is not None and self.modules.diverged))
+        """The run diverged: the VRS lost its path (:func:`vrs_symbolic.sim.vrs.lost_path`) or
+        blew up, or a module left the divergence bound."""
+        return bool(self.vrs.diverged or self.vrs.lost_path or (self.modules is not None and self.modules.diverged))
 
     @property
     def t(self) -> np.ndarray:
+        """ndarray: the control instants of the run, s."""
         return self.vrs["t"][: self.n_steps]
 
     @property
     def n_steps(self) -> int:
+        """int: number of control instants logged."""
         return self.modules.k_end if self.modules is not None else len(self.vrs)
 
 
@@ -54,7 +91,18 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     from vrs_symbolic.paths import Path
 
     sc = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
-    gs = gains if isinstance(gains, GainSet) else load_gains(gains or sc.gains)
+    if gains is not None and not isinstance(gains, (GainSet, str, os.PathLike)):
+        raise TypeError(f"gains: expected a GainSet, a gain-set name or a .toml path, got {type(gains).__name__}: "
+                        f"{gains!r:.60}")
+    if formation is not None and not isinstance(formation, (Formation, str, os.PathLike)):
+        raise TypeError(f"formation: expected a Formation, a formation name or a .toml path, got "
+                        f"{type(formation).__name__}: {formation!r:.60}")
+    if path is not None and not isinstance(path, Path):
+        hint = f" (read a waypoint file with Path.from_csv({path!r:.60}))" if isinstance(path, (str, os.PathLike)) else ""
+        raise TypeError(f"path: expected a vrs_symbolic.paths.Path, got {type(path).__name__}{hint}")
+    gs = gains if isinstance(gains, GainSet) else load_gains(gains if gains is not None else sc.gains)
+    if gains is not None:
+        _warn_overridden(sc, gs)
     gs = gs.with_overrides(sc.overrides)
     if path is None:
         spec = dict(sc.path)
@@ -68,6 +116,17 @@ def resolve_inputs(scenario, *, gains=None, path=None, formation=None):
     elif sc.formation is not None:
         fm = load_formation(sc.formation)
     return sc, gs, path_obj, fm
+
+
+def _warn_overridden(sc: Scenario, gs: GainSet) -> None:
+    """Say which values of a gain set the user chose are replaced by the scenario's overrides."""
+    changed = [f"{table}.{key} = {value:g} (the gain set has {getattr(getattr(gs, table), key):g})"
+               for table, values in sc.overrides.items() for key, value in values.items()
+               if table in GainSet._blocks and key in getattr(gs, table).layout()
+               and float(value) != getattr(getattr(gs, table), key)]
+    if changed:
+        warnings.warn(f"gains: scenario {sc.name!r} sets {', '.join(changed)}; its overrides apply to every gain set "
+                      "(recorded as config.gains_overrides)", UserWarning, stacklevel=3)
 
 
 def initial_module_states(sc: Scenario, fm: Formation, q_F0, *, use_listed: bool = True) -> np.ndarray:
@@ -92,10 +151,20 @@ class DriveInputs:
     noise: np.ndarray  # (K, N, 2), added to the measured (v, omega)
     resistance: np.ndarray | None  # (K, N) ground resistance factors, or None
     seed: int
+    force_noise: np.ndarray | None = None  # (K, N, 2) added to the sensed connector forces (linked runs), or None
 
     @property
     def vrs_velocity(self) -> np.ndarray:
         return np.column_stack([self.vrs["v"], self.vrs["omega"]])
+
+
+def check_seed(value, name: str = "seed") -> int:
+    """``value`` as a seed of numpy's generator (an integer >= 0), else a ParamError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r} ({type(value).__name__})")
+    if value < 0:
+        raise ParamError(f"{name}: expected an integer >= 0, got {value!r}")
+    return int(value)
 
 
 def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | None:
@@ -107,46 +176,107 @@ def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | Non
     return np.repeat(draws, hold, axis=0)[:K]
 
 
-def vrs_motion(sc: Scenario, gs: GainSet, path_obj, *, custom_path: bool = False) -> tuple[VrsTrajectory, np.ndarray]:
-    """The VRS run of a scenario and its start pose q_F0 (the VRS does not depend on the modules).
+def duration_to_path_end(path, pursuit) -> float:
+    """Simulated-time bound for a run to the end of ``path`` (open) or one lap of it (closed).
 
-    ``custom_path``: the VRS starts on the path's first point heading along it, at rest.
+    Parameters
+    ----------
+    path : vrs_symbolic.paths.Path
+        The path; its ``length`` is one lap of a closed path.
+    pursuit : PursuitGains
+        The VRS follower's gains; ``v_max`` is the scenario's straight-line speed.
+
+    Returns
+    -------
+    float
+        ``min(PATH_TIME_CAP_S, PATH_TIME_MARGIN * length / v_max + PATH_TIME_EXTRA_S)``, s.
+    """
+    travel = path.length / pursuit.v_max
+    return float(min(PATH_TIME_CAP_S, PATH_TIME_MARGIN * travel + PATH_TIME_EXTRA_S))
+
+
+def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
+                 custom_formation: bool = False, seed: int | None = None,
+                 stop_at_s: float | None = None) -> DriveInputs:
+    """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
+
+    Parameters
+    ----------
+    sc : Scenario
+        The scenario (its duration bounds the run).
+    gs : GainSet
+        The gain set, overrides applied.
+    path_obj : vrs_symbolic.paths.Path
+        The path the VRS follows.
+    fm : Formation or None
+        The formation; ``None`` for a VRS-only run.
+    custom_path : bool, default False
+        The VRS starts on the path's first point heading along it, at rest, and the modules in
+        their slots.
+    custom_formation : bool, default False
+        The modules start in their slots.
+    seed : int, optional
+        Noise seed instead of the scenario's.
+    stop_at_s : float, optional
+        Arc length at which the VRS run stops (one lap of a closed path: its length).
+
+    Returns
+    -------
+    DriveInputs
+        The VRS run, the module start and the random draws.
+    """
+    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s)
+    seed = sc.seed if seed is None else check_seed(seed, "seed")
+    if fm is None:
+        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
+    return module_drive(sc, fm, vrs, q_F0, use_listed=not (custom_path or custom_formation), seed=seed)
+
+
+def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
+               stop_at_s: float | None = None) -> tuple[VrsTrajectory, np.ndarray]:
+    """The VRS run of a scenario and its start pose q_F0 (see :func:`drive_inputs`).
+
+    The VRS does not depend on the modules, so runs that differ only in their modules (a
+    campaign's trials) share it; ``fm`` only sets the speed cap of a rate-aware gain set.
     """
     if custom_path:
         q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
         v0 = 0.0
     else:
         q_F0, v0 = np.asarray(sc.initial_pose, float), sc.initial_speed
+    speed_cap = None
+    if gs.rate_aware_options.speed_cap and fm is not None:
+        # eq (6) capped so that v_F + l_i |omega_F| <= v_module_max for the outermost slot
+        speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading)
+                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
+                       speed_cap=speed_cap)
     return vrs, q_F0
 
 
 def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_listed: bool = True,
                  seed: int | None = None) -> DriveInputs:
-    """The module start and the seeded draws (speed noise, stick-slip ground) of a run on ``vrs``."""
-    seed = sc.seed if seed is None else int(seed)
+    """The module start and the seeded draws (speed noise, stick-slip ground, link-force noise)
+    of a run of ``fm`` on the VRS motion ``vrs`` (see :func:`drive_inputs`)."""
+    seed = sc.seed if seed is None else check_seed(seed, "seed")
     X0 = initial_module_states(sc, fm, q_F0, use_listed=use_listed)
     K, N = len(vrs), fm.n_modules
     rng = np.random.default_rng(seed)
     noise = np.zeros((K, N, 2))
     if sc.speed_noise_mps > 0:
         noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
-    return DriveInputs(vrs, X0, noise, stick_slip_resistance(sc, rng, K, N), seed)
+    resistance = stick_slip_resistance(sc, rng, K, N)
+    # drawn after the others, so that the draws of runs without it are unchanged
+    force_noise = (rng.uniform(-sc.link_force_noise_n, sc.link_force_noise_n, size=(K, N, 2))
+                   if sc.link_force_noise_n > 0 else None)
+    return DriveInputs(vrs, X0, noise, resistance, seed, force_noise)
 
 
-def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
-                 custom_formation: bool = False, seed: int | None = None) -> DriveInputs:
-    """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
-
-    ``custom_path``: the VRS starts on the path's first point heading along it, at rest, and the
-    modules in their slots; ``custom_formation``: the modules start in their slots.
-    """
-    vrs, q_F0 = vrs_motion(sc, gs, path_obj, custom_path=custom_path)
-    if fm is None:
-        seed = sc.seed if seed is None else int(seed)
-        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
-    return module_drive(sc, fm, vrs, q_F0, use_listed=not (custom_path or custom_formation), seed=seed)
+def law_options(sc: Scenario, gs: GainSet):
+    """The scenario's law options with the gain set's rate-aware switches (all off: the scenario's own)."""
+    if not gs.rate_aware_options.kinematic:
+        return sc.law_options
+    return sc.law_options.with_rate_aware(gs.rate_aware_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -154,31 +284,118 @@ def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
     return LoopParameters.from_gain_set(gs, sc.controller_pid)
 
 
+def links_active(sc: Scenario, fm: Formation | None, links: bool | None = None) -> bool:
+    """Whether a run simulates its formation's links: ``links`` (None: the scenario's
+    ``[links] enabled``) and the formation has some."""
+    if links is not None and not isinstance(links, bool):
+        raise TypeError(f"links: expected True, False or None, got {links!r}")
+    wanted = sc.links_enabled if links is None else links
+    return bool(wanted and fm is not None and fm.n_links > 0)
+
+
+def admittance_active(sc: Scenario, gs: GainSet, admittance: bool | None = None) -> bool:
+    """The admittance switch of a run: ``admittance``, else the scenario's, else the gain set's."""
+    if admittance is not None and not isinstance(admittance, bool):
+        raise TypeError(f"admittance: expected True, False or None, got {admittance!r}")
+    if admittance is not None:
+        return admittance
+    return gs.admittance_on if sc.admittance is None else sc.admittance
+
+
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
-             control_rate_hz: float | None = None, duration_s: float | None = None) -> SimResult:
-    """Simulate a scenario (name, TOML path or :class:`Scenario`).
+             control_rate_hz: float | None = None, duration_s: float | None = None,
+             links: bool | None = None, admittance: bool | None = None) -> SimResult:
+    """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
-    ``path`` (a :class:`vrs_symbolic.paths.Path`) replaces the scenario's path: the VRS then
-    starts on the path's first point heading along it, at rest, and the modules in their slots.
-    ``gains`` (a name, TOML path or GainSet) replaces the scenario's gain set;
-    ``formation`` its formation; ``seed`` its noise seed. The module controller is the
-    scenario's ``controller`` ("vrs_asmc", the paper's, or "individual_pid", the Fig. 11
-    baseline of ref. [4], reconstructed).
+    Parameters
+    ----------
+    scenario : str, path-like or Scenario
+        A shipped scenario name (``vrs list scenario``), a scenario TOML file or a
+        :class:`~vrs_symbolic.scenarios.Scenario`.
+    gains : str, path-like or GainSet, optional
+        Gain set instead of the scenario's: a name in ``gains/``, a TOML file or a
+        :class:`~vrs_symbolic.params.GainSet`. The scenario's overrides still apply.
+    path : vrs_symbolic.paths.Path, optional
+        Path instead of the scenario's. The VRS then starts on its first point, heading along
+        it, at rest, with the modules in their slots; unless ``duration_s`` is given the run
+        lasts until the end of an open path or one lap of a closed one
+        (:func:`duration_to_path_end` bounds it).
+    formation : str, path-like or Formation, optional
+        Formation instead of the scenario's (the modules then start in their slots).
+    seed : int, optional
+        Noise seed instead of the scenario's.
+    module_loop : {"map", "python"}, default "map"
+        Step the modules with the module period mapped (one call per period), or module by
+        module from a Python loop.
+    backend : {"compiled", "vm"}, default "compiled"
+        Evaluate the loop Functions compiled to native code (falling back to the CasADi
+        virtual machine without a C compiler), or on the virtual machine.
+    module_step : callable, optional
+        Replaces the CasADi controller step inside the module period (only with
+        ``module_loop="python"``), for example the generated C.
+    control_rate_hz : float, optional
+        Control rate instead of the scenario's, Hz.
+    duration_s : float, optional
+        Bound on the simulated time instead of the scenario's (or the path's), s.
+    links : bool, optional
+        Simulate the formation's physical links (None: the scenario's ``[links] enabled``, on
+        by default; a formation without links runs unlinked either way). Linked modules share
+        one plant (:func:`vrs_symbolic.sim.linked.simulate_linked_modules`): the formation step
+        is one Function whatever ``module_loop`` says.
+    admittance : bool, optional
+        The eqs (9)-(10) switch (None: the scenario's, else the gain set's).
+
+    Returns
+    -------
+    SimResult
+        The run; :func:`vrs_symbolic.runner.write_outputs` writes it to a folder.
+
+    Notes
+    -----
+    The module controller is the scenario's ``controller``: ``"vrs_asmc"`` (the paper's) or
+    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed).
+
+    Examples
+    --------
+    >>> from vrs_symbolic import simulate
+    >>> result = simulate("fig6", duration_s=5.0)
+    >>> result.diverged
+    False
     """
     t0 = time.perf_counter()
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if control_rate_hz is not None:
         sc = sc.replace(control_rate_hz=float(control_rate_hz))
+    stop_at_s, source = None, "scenario"
     if duration_s is not None:
-        sc = sc.replace(duration_s=float(duration_s))
+        sc, source = sc.replace(duration_s=float(duration_s)), "duration_s"
+    elif path is not None:
+        sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
+        stop_at_s = path_obj.length if path_obj.closed else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
-                         seed=seed)
-    result = SimResult(sc, gs, path_obj, drive.vrs, fm)
-    if fm is not None:
+                         seed=seed, stop_at_s=stop_at_s)
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
+                       extra={"duration_source": source, "duration_bound_s": sc.duration_s})
+    linked = links_active(sc, fm, links)
+    adm_on = admittance_active(sc, gs, admittance)
+    result.extra["links"] = {"enabled": linked, "admittance": adm_on if linked else None,
+                             "eq9_reading": sc.admittance_reading if linked else None}
+    if linked:
+        from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
+
+        if module_loop not in ("map", "python"):
+            raise ValueError(f"module_loop: expected one of ('map', 'python'), got {module_loop!r}")
+        # linked modules share one plant: the formation step is one Function whatever module_loop says
+        result.modules = simulate_linked_modules(
+            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm),
+            dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
+            force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
+            divergence_bound_m=sc.divergence_bound_m, backend=backend, module_step=module_step)
+    elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
-            substeps=sc.plant_substeps, options=sc.law_options, noise=drive.noise, resistance_scale=drive.resistance,
+            substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

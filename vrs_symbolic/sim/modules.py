@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains
+from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
@@ -25,7 +25,7 @@ from vrs_symbolic.symbolic.layouts import FORCE, MEASUREMENT_NOISE, PLANT_STATE,
 from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOLD,
                                         formation_step_function, module_period_function)
 
-__all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "ModuleTrajectory", "position_error",
+__all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "LinkLog", "ModuleTrajectory", "position_error",
            "plant_parameters", "plant_columns", "compiled_module_period", "prebuild_module_periods", "simulate_modules"]
 
 MODULE_LOOPS = ("map", "python")
@@ -48,6 +48,8 @@ class LoopParameters:
         Eq (9).
     baseline_pid : BaselinePidGains or None
         The PID gains of the ``individual_pid`` controller (ignored by the paper's).
+    rate_aware : RateAwareGains
+        The numbers of the rate-aware kinematic layer (used only when the options switch it on).
     """
 
     gains: ModuleGains
@@ -55,10 +57,11 @@ class LoopParameters:
     plant: ModelParams
     admittance: AdmittanceParams = AdmittanceParams()
     baseline_pid: BaselinePidGains | None = None
+    rate_aware: RateAwareGains = RateAwareGains()
 
     def __post_init__(self) -> None:
         for name, cls in (("gains", ModuleGains), ("model", ModelParams), ("plant", ModelParams),
-                          ("admittance", AdmittanceParams)):
+                          ("admittance", AdmittanceParams), ("rate_aware", RateAwareGains)):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         if self.baseline_pid is not None and not isinstance(self.baseline_pid, BaselinePidGains):
@@ -67,12 +70,13 @@ class LoopParameters:
     @classmethod
     def from_gain_set(cls, gains: GainSet, baseline_pid: BaselinePidGains | None = None) -> "LoopParameters":
         """The loop's numbers from a gain file (the plant is its nominal model with the mismatch)."""
-        return cls(gains.module, gains.model, gains.plant_model, gains.admittance, baseline_pid)
+        return cls(gains.module, gains.model, gains.plant_model, gains.admittance, baseline_pid, gains.rate_aware)
 
     def controller_vector(self, options: LawOptions) -> np.ndarray:
         """The ``gains`` input of the module period for ``options``' controller."""
         controller = options.controller
-        return controller.parameter_vector(self.gains, self.baseline_pid if controller.takes_pid_gains else None)
+        return controller.parameter_vector(self.gains, self.baseline_pid if controller.takes_pid_gains else None,
+                                           self.rate_aware)
 
 
 def position_error(X: np.ndarray, q_r: np.ndarray) -> np.ndarray:
@@ -106,6 +110,28 @@ def plant_parameters(plant, resistance_scale, K: int, N: int) -> np.ndarray:
 
 
 @dataclass
+class LinkLog:
+    """Connector forces at the control instants (t_k, before step k) of a linked run."""
+
+    labels: tuple[str, ...]  # "a-b" per link
+    force: np.ndarray  # (K, L, 2) connector force on module a, world frame, N
+    separation: np.ndarray  # (K, L, 2) separation d = P_b - P_a of the attachment points, m
+    measured: np.ndarray  # (K, N, 2) what each module senses: (F_ext, phi), N and rad (world), noise included
+    rest_length: np.ndarray  # (L,) connector rest lengths, m
+    lateral_velocity: np.ndarray | None = None  # (K, N) sideways track slip v_lat of each module, m/s
+
+    @property
+    def force_magnitude(self) -> np.ndarray:
+        """(K, L) |F| per link, N."""
+        return np.hypot(self.force[..., 0], self.force[..., 1])
+
+    @property
+    def stretch(self) -> np.ndarray:
+        """(K, L) elongation |d| - L0 of each connector (negative: compressed), m."""
+        return np.hypot(self.separation[..., 0], self.separation[..., 1]) - self.rest_length
+
+
+@dataclass
 class ModuleTrajectory:
     """Module log at the control instants: arrays shaped (K, N, dim)."""
 
@@ -115,6 +141,7 @@ class ModuleTrajectory:
     k_end: int  # number of control steps simulated
     C: np.ndarray | None = None  # (K, N, n_ctrl) controller state at t_k, before step k (the strategy's layout)
     X_end: np.ndarray | None = None  # (N, 5) plant state after the last simulated step
+    links: LinkLog | None = None  # connector forces, when the modules are linked
     # with ``groups`` (independent runs side by side): per group, whether and when it diverged
     group_diverged: np.ndarray | None = None  # (G,) bool
     group_k_end: np.ndarray | None = None  # (G,) steps simulated of each group (its own run's k_end)

@@ -21,6 +21,8 @@ from vrs_symbolic.symbolic.loop import vrs_step_function
 
 _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for the C side)
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
+MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
+MAX_SUBSTEPS = 1_000  # RK4 substeps per period
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
 
 
@@ -36,6 +38,7 @@ class VrsTrajectory:
     data: dict[str, np.ndarray]
     reached_end: bool
     diverged: bool
+    lost_path: bool = False  # see lost_path()
 
     def __getitem__(self, key: str) -> np.ndarray:
         return self.data[key]
@@ -50,7 +53,7 @@ class VrsTrajectory:
 
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
-                 divergence_bound_m: float = 1e3) -> VrsTrajectory:
+                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -66,20 +69,41 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     lookahead : "dynamic" (eq (5)) or "static" (ref. [19], ``pursuit_gains.L_static``)
     reading : reading of eq (5), "product" (default) or "reduction"
     divergence_bound_m : cross-track distance beyond which the run stops as diverged.
+    stop_at_s : optional arc length (unwrapped on closed paths) at which the run stops with
+        ``reached_end`` set: ``path.length`` ends a closed path after one lap. Default: no
+        such stop (an open path still ends at its end).
+    speed_cap : None or (v_module_max, l_max)
+        The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max,
+        with the curvature of ``pursuit.N_PREVIEW`` path points up to the braking distance
+        v_max^2 / (2 a_stop) ahead previewed.
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
     if not (np.isfinite(duration) and duration > 0):
         raise ValueError(f"duration: expected a positive time, got {duration!r}")
+    if stop_at_s is not None and not (np.isfinite(stop_at_s) and stop_at_s > 0):
+        raise ValueError(f"stop_at_s: expected a positive arc length in m, got {stop_at_s!r}")
     q0 = np.asarray(initial_pose, dtype=float)
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
     look = FastFunction(_lookahead(lookahead, reading))
-    step = FastFunction(vrs_step_function(int(substeps)))  # the VRS period of the closed loop
+    step = FastFunction(vrs_step_function(int(substeps), speed_cap is not None))  # the VRS period of the closed loop
     p_vec = pursuit_gains.to_vector()
     look.set("pursuit", p_vec)
     step.set("pursuit", p_vec)
+    if speed_cap is not None:
+        cap = np.asarray(speed_cap, float)
+        if cap.shape != (2,) or not np.all(np.isfinite(cap)) or cap[0] <= 0 or cap[1] < 0:
+            raise ValueError(f"speed_cap: expected (v_module_max > 0, l_max >= 0), got {speed_cap!r}")
+        # preview points: evenly up to the distance in which the VRS brakes from v_max at a_stop
+        horizon = pursuit_gains.v_max**2 / (2 * pursuit_gains.a_stop) + pursuit_gains.L_max / 4
+        d_ahead = horizon * np.arange(1, pursuit.N_PREVIEW + 1) / pursuit.N_PREVIEW
     step.set("dt", dt)
+    if duration / dt > MAX_STEPS:
+        raise ValueError(f"duration: {duration!r} s at dt = {dt!r} s is {duration / dt:.3g} control steps, more than "
+                         f"the limit {MAX_STEPS} (duration / dt)")
+    if isinstance(substeps, bool) or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps: expected an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
     x = np.array([*q0, float(initial_speed)])
@@ -95,6 +119,10 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         target, _ = path.lookahead_point(x[:2], s_proj, L_d)
         s_rem = path.remaining(s_proj)
         s_rem = _S_REMAINING_CLOSED if not np.isfinite(s_rem) else s_rem
+        if speed_cap is not None:
+            ahead = [min(s_proj + d, path.length) if not path.closed else s_proj + d for d in d_ahead]
+            kappas = [path.curvature_ahead(a) for a in ahead]
+            step.set("speed_cap", np.concatenate([cap, kappas, np.asarray(ahead) - s_proj]))
         x_next, pid_next, accel, delta, omega, v_set = step(x, target, s_rem, pid)
         log[k] = (k * dt, x[0], x[1], x[2], x[3], omega[0], delta[0], v_set[0], accel[0], L_d, kappa, cross, s_proj)
         if not np.all(np.isfinite(x_next)) or abs(cross) > divergence_bound_m:
@@ -103,7 +131,26 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         if not path.closed and s_rem < END_TOLERANCE_M and abs(x[3]) < 0.02:
             reached_end, k_last = True, k
             break
+        if stop_at_s is not None and s_proj >= stop_at_s:
+            reached_end, k_last = True, k
+            break
         x = x_next.copy()
         pid = pid_next.copy()
     log = log[: k_last + 1]
-    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged)
+    lost = lost_path(log[:, VRS_COLUMNS.index("cross_track")], pursuit_gains.L_max)
+    return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged, lost)
+
+
+def lost_path(cross_track, L_max: float) -> bool:
+    """Whether the VRS lost its path: farther from it than ``L_max`` and than at the start.
+
+    Beyond the largest look-ahead distance ``L_max`` the look-ahead circle no longer meets the
+    path and the follower steers at a fallback point; a run that starts that far off is
+    flagged only once it gets farther away than it started. (The divergence bound of
+    :func:`simulate_vrs`, 1 km by default, only catches a run that has gone far astray.)
+    """
+    cross = np.abs(np.asarray(cross_track, dtype=float))
+    cross = cross[np.isfinite(cross)]
+    if cross.size == 0:
+        return False
+    return bool(np.any(cross > max(float(L_max), float(cross[0]))))

@@ -100,12 +100,27 @@ def lyapunov_L2(s):
     return ca.dot(s, s) / 2
 
 
+def integral_update(z, e_c, dt, tau_cmd, tau_max, anti_windup: bool = False):
+    """z + e_c dt: the rectangle-rule integral of eq (22), optionally with conditional integration.
+
+    With ``anti_windup`` a channel's z is frozen while a track torque saturates
+    (|tau_cmd| > tau_max on either track) and integrating would grow |z| (not in the paper).
+    """
+    z_next = z + e_c * dt
+    if not anti_windup:
+        return z_next
+    saturated = ca.logic_or(ca.fabs(tau_cmd[0]) > tau_max, ca.fabs(tau_cmd[1]) > tau_max)
+    grows = ca.fabs(z_next) > ca.fabs(z)
+    return ca.if_else(ca.logic_and(saturated, grows), z, z_next)
+
+
 def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resolution="exact", mapping="model",
-                          sign_width=None):
+                          sign_width=None, anti_windup: bool = False):
     """Symbolic body of ``asmc_step`` (shared by ``asmc_step`` and ``module_step``).
 
     ``sign_width``: None for the exact sgn, or a width for the smooth surrogate tanh(x/width)
-    (used by the tuner for gradients only).
+    (used by the tuner for gradients only). ``anti_windup``: conditional integration of the
+    integral of eq (22) (:func:`integral_update`).
     """
     g = unpack(gains_vec, ModuleGains)
     mp = unpack(model_vec, ModelParams)
@@ -121,12 +136,15 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     tau_sw = switching_torque(s, g.gamma, eps, mp, mapping)
     tau_cmd = asmc_torque(tau_eq, tau_sw)
     tau = saturate_torque(tau_cmd, mp.tau_max)
-    ctrl_next = ASMC_STATE.pack(z=z + e_c * dt, Vc_prev=V_c, ec_prev=e_c, started=1)
+    z_next = integral_update(z, e_c, dt, tau_cmd, mp.tau_max, anti_windup)
+    ctrl_next = ASMC_STATE.pack(z=z_next, Vc_prev=V_c, ec_prev=e_c, started=1)
     return tau, ctrl_next, s, tau_cmd
 
 
-def asmc_step_function(resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+def asmc_step_function(resolution="exact", mapping="model", sign_width=None, anti_windup: bool = False) -> ca.Function:
     """``asmc_step(V[2], V_c[2], ctrl_state[7], gains[8], model[13], dt)``.
+
+    ``anti_windup``: conditional integration of eq (22) (:func:`integral_update`).
 
     Outputs ``tau[2]`` (saturated to +-tau_max), ``ctrl_state_next[7]``, ``s[2]``,
     ``tau_cmd[2]`` (before saturation).
@@ -138,7 +156,7 @@ def asmc_step_function(resolution="exact", mapping="model", sign_width=None) -> 
     V, V_c, cs = sym("V", 2), sym("V_c", 2), sym("ctrl_state", CTRL_STATE_SIZE)
     gv, mv, dt = sym("gains", ModuleGains.size()), sym("model", ModelParams.size()), sym("dt")
     tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gv, mv, dt, resolution=resolution,
-                                                     mapping=mapping, sign_width=sign_width)
+                                                     mapping=mapping, sign_width=sign_width, anti_windup=anti_windup)
     return ca.Function(
         "asmc_step", [V, V_c, cs, gv, mv, dt], [tau, cs_next, s, tau_cmd],
         ["V", "V_c", "ctrl_state", "gains", "model", "dt"], ["tau", "ctrl_state_next", "s", "tau_cmd"],

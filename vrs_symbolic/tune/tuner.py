@@ -177,7 +177,24 @@ class TuningSetup:
 
 @dataclass
 class TuneResult:
-    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures."""
+    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures.
+
+    Attributes
+    ----------
+    setup : TuningSetup
+        The prepared problem (cases, objective, constraints).
+    optimization : OptimizationResult
+        What the optimiser did: value, iterations, status, history.
+    gains : GainSet
+        The tuned gains, with their provenance.
+    exact : list of dict
+        Per case: label, objective and metrics of exact simulations with the initial, start and
+        tuned gains.
+    heldout_rows : list of dict
+        The same for the held-out scenarios.
+    wall_time_s : float
+        Wall time of the tuning, s.
+    """
 
     setup: TuningSetup
     optimization: core.OptimizationResult
@@ -188,6 +205,7 @@ class TuneResult:
 
     @property
     def interrupted(self) -> bool:
+        """bool: the optimisation was stopped early (Ctrl-C); the best gains so far are kept."""
         return self.optimization.interrupted
 
 
@@ -285,16 +303,21 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     t_cases = time.perf_counter() - t0
     stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
                                      omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
+    if base.rate_aware_options.schedule:
+        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
+        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
+        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
     # constraints as a casadi Function of the log gains
     theta = ca.SX.sym("log_gains", len(params))
     full = ca.SX(base.module.to_vector())
     layout = ModuleGains.layout()
     for j, p in enumerate(params):
         full[layout.index(p)] = ca.exp(theta[j])
-    g_expr, g_labels, source = stability_constraints(full, stab, params)
+    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
+    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
     constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
     robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
-    g_robust, robust_labels, _ = stability_constraints(full, robust, params)
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
     start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
     lower = np.log([bounds[p][0] for p in params])
     upper = np.log([bounds[p][1] for p in params])
@@ -419,8 +442,9 @@ def _exact_evaluation(setup: TuningSetup, gain_sets: Mapping[str, GainSet]) -> l
     for case in setup.cases:
         row: dict[str, Any] = {"case": case.label}
         for key, gs in gain_sets.items():
+            # links=False: the tuner's objective unrolls the loop of independent modules
             res = simulate(case.scenario, gains=gs, path=case.path_override, formation=case.formation_override,
-                           seed=case.seed)
+                           seed=case.seed, links=False)
             m = compute_metrics(res)
             J = exact_case_cost(res, case, setup.spec)
             row[key] = {"J": J["J"], "tracking": J["tracking"], "effort": J["effort"], "rate": J["rate"],
@@ -553,6 +577,17 @@ def _executor_costs(setup: TuningSetup, executor, workers: int):
     return costs_many
 
 
+def check_tuning_budget(*, max_iter=None, time_limit_s=None, popsize=None) -> None:
+    """Refuse a tuning budget that cannot run (before any work): ValueError naming the argument."""
+    if max_iter is not None and (isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1):
+        raise ValueError(f"max_iter: expected an integer >= 1, got {max_iter!r}")
+    if time_limit_s is not None and not (isinstance(time_limit_s, (int, float)) and math.isfinite(time_limit_s)
+                                         and time_limit_s > 0):
+        raise ValueError(f"time_limit_s: expected a finite number > 0, got {time_limit_s!r}")
+    if popsize is not None and (isinstance(popsize, bool) or not isinstance(popsize, int) or popsize < 2):
+        raise ValueError(f"popsize: expected an integer >= 2, got {popsize!r}")
+
+
 def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | None = None, tol: float | None = None,
                time_limit_s: float | None = None, progress: bool | core.Progress = True, stop: core.StopRequest | None = None,
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
@@ -577,12 +612,13 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     setup.options["barrier"] = barrier
     if max_iter is None:
         max_iter = DEFAULT_MAX_ITER[method]
+    check_tuning_budget(max_iter=max_iter, time_limit_s=time_limit_s, popsize=popsize)
     if tol is None:
         tol = 1e-8 if method == "ipopt" else 1e-9
     if stall_iterations == "default":
         stall_iterations = STALL_ITERATIONS[method]
     if isinstance(progress, bool):
-        progress = core.Progress(method, enabled=progress)
+        progress = core.Progress(method, enabled=progress, total=max_iter if method == "cma" or not n_starts else None)
     problem, executor = setup.problem, None
     if method == "ipopt" and n_starts > 0 and (workers > 1 or dask is not None):
         import dataclasses
@@ -640,7 +676,42 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
 def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
          spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
          omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
-    """:func:`prepare_tuning` then :func:`run_tuning` (see both for the parameters)."""
+    """Tune module gains for some scenarios: :func:`prepare_tuning`, then :func:`run_tuning`.
+
+    The objective runs through the same CasADi loop Functions as the simulator; the gains are
+    constrained to keep the sampled kinematic loop stable at each scenario's control rate and
+    reference speeds (``vrs verify``'s condition).
+
+    Parameters
+    ----------
+    scenarios : sequence of str
+        Training scenarios (coordinated motion, e.g. ``["fig9", "fig10"]``).
+    params : str or sequence of str, default ("K_x", "K_y", "K_th")
+        The :class:`~vrs_symbolic.params.ModuleGains` names to tune.
+    method : {"ipopt", "cma"}, default "ipopt"
+        Gradient-based through the simulation, or gradient-free CMA-ES.
+    gains : GainSet or str, optional
+        Initial gains and everything not tuned (default: the first scenario's gain set).
+    seeds : sequence of int, optional
+        Noise seeds for scenarios with noise (default: each scenario's own).
+    bounds : str or mapping, optional
+        Bounds of the tuned gains (:func:`parse_bounds`).
+    spec : ObjectiveSpec, optional
+        The objective: horizon, settle time, weights, loss (default ``ObjectiveSpec()``).
+    speed_quantile, speed_margin, omega_r_max : float
+        Where the stability constraint is imposed (:func:`prepare_tuning`).
+    backend : {"compiled", "vm"}, default "compiled"
+        Evaluate the Functions compiled or on the CasADi virtual machine.
+    **run_kwargs
+        Passed to :func:`run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
+        file), ``heldout``, ``progress``, ``seed`` ...
+
+    Returns
+    -------
+    TuneResult
+        The tuned gains (``result.gains``, with provenance), the optimisation record and exact
+        re-simulations with the initial and the tuned gains.
+    """
     if method not in core.METHODS:
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,

@@ -143,6 +143,11 @@ def _positive_int(name: str, value) -> int:
     return int(value)
 
 
+#: largest bound of an operating region (m, m/s, rad/s ...): far beyond a tracked module, and
+#: small enough that the sampled errors and speeds stay finite in the checks
+REGION_BOUND_MAX = 1e3
+
+
 @dataclass(frozen=True)
 class OperatingRegion:
     """The operating region the conditions are checked over.
@@ -150,8 +155,23 @@ class OperatingRegion:
     Kinematic part: e_x, e_y in [-e_xy_max, e_xy_max] m, e_th in [-e_th_max, e_th_max] rad,
     v_r in [vr_min, vr_max] m/s, omega_r in [-omega_r_max, omega_r_max] rad/s. Sliding-mode
     part: velocity errors e_c in [-ec_v_max, ec_v_max] x [-ec_w_max, ec_w_max], surface
-    integral z in [-z_max, z_max]^2, commanded accelerations |vdot_c| <= vdot_c_max,
-    |omegadot_c| <= omegadot_c_max; module speeds V = V_c + e_c with V_c from the kinematic box.
+    integral z in [-z_max, z_max]^2, commanded accelerations ``|vdot_c| <= vdot_c_max``,
+    ``|omegadot_c| <= omegadot_c_max``; module speeds V = V_c + e_c with V_c from the kinematic box.
+
+    Parameters
+    ----------
+    e_xy_max, e_th_max : float
+        Bounds of the position (m) and heading (rad, at most pi) errors.
+    vr_min, vr_max : float
+        Reference speed range, m/s.
+    omega_r_max : float
+        Reference turn rate bound, rad/s.
+    ec_v_max, ec_w_max : float
+        Velocity error bounds (m/s, rad/s).
+    z_max : float
+        Bound of the sliding-surface integral.
+    vdot_c_max, omegadot_c_max : float
+        Commanded acceleration bounds (m/s^2, rad/s^2).
 
     Raises
     ------
@@ -174,7 +194,10 @@ class OperatingRegion:
     def __post_init__(self):
         for name in ("e_xy_max", "e_th_max", "vr_max", "omega_r_max", "ec_v_max", "ec_w_max", "z_max",
                      "vdot_c_max", "omegadot_c_max"):
-            object.__setattr__(self, name, _positive_finite(f"region.{name}", getattr(self, name)))
+            value = _positive_finite(f"region.{name}", getattr(self, name))
+            if value > REGION_BOUND_MAX:
+                raise ValueError(f"region.{name}: expected at most {REGION_BOUND_MAX:g}, got {value!r}")
+            object.__setattr__(self, name, value)
         vr_min = float(self.vr_min)
         if not math.isfinite(vr_min) or vr_min > self.vr_max:
             raise ValueError(f"region.vr_min: expected a finite number <= vr_max ({self.vr_max}), got {self.vr_min!r}")
