@@ -1,6 +1,6 @@
 """Campaign throughput (issue 14): batching against single runs, and trials/s against workers.
 
-    python bench/bench_campaign.py [--batch 25] [--trials 100] [--workers 1,2] [--scenario fig10]
+    python bench/bench_campaign.py [--batch 25] [--trials 100] [--workers 1,2] [--scenario fig10] [--links]
 
 * Batching: the same ``--batch`` fig10 trials (issue 14's variations) run one by one with
   ``simulate`` and as one batch (``simulate_trials``: one VRS run, trials x modules as columns
@@ -8,7 +8,8 @@
 * Scaling: a ``--trials`` campaign (checkpointed, no figures) for each worker count, as
   trials/s of wall time and CPU seconds per trial (this process and its workers).
 
-The machine may be shared: CPU seconds per trial are the figure that does not depend on the
+The formation's physical links are off unless ``--links`` is given (linked runs are not
+batched: the comparison would be of one code path with itself). The machine may be shared: CPU seconds per trial are the figure that does not depend on the
 load; wall time is what a user waits for.
 """
 
@@ -35,8 +36,10 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=25)
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--workers", default="1,2")
+    ap.add_argument("--links", action="store_true", help="simulate the formation's links (runs one by one)")
     args = ap.parse_args()
-    spec = CampaignSpec(args.scenario, args.batch, vary=DEFAULT_VARY, seed=0)
+    links = None if args.links else False
+    spec = CampaignSpec(args.scenario, args.batch, vary=DEFAULT_VARY, seed=0, links=links)
     runs = [trial_inputs(spec, k)[:2] for k in range(args.batch)]
     simulate(*runs[0][:1], gains=runs[0][1])  # warm-up (compilation is cached)
     w0, c0 = time.perf_counter(), _cpu()
@@ -50,7 +53,7 @@ def main() -> None:
           f"batched {batch_wall:.3f} s wall / {batch_cpu:.3f} s CPU per trial; "
           f"CPU ratio single/batched {single_cpu / batch_cpu:.2f}")
     for workers in (int(w) for w in args.workers.split(",")):
-        spec = CampaignSpec(args.scenario, args.trials, vary=DEFAULT_VARY, seed=0)
+        spec = CampaignSpec(args.scenario, args.trials, vary=DEFAULT_VARY, seed=0, links=links)
         with tempfile.TemporaryDirectory() as tmp:
             w0, c0 = time.perf_counter(), _cpu()
             run_campaign(spec, tmp, workers=workers, plots=False, progress=False)
