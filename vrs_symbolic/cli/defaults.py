@@ -70,6 +70,8 @@ _PREPARE = "vrs_symbolic.tune.tuner:prepare_tuning"
 _RUN_TUNING = "vrs_symbolic.tune.tuner:run_tuning"
 _LANDSCAPE = "vrs_symbolic.tune.landscape:gain_landscape"
 _VERIFY = "vrs_symbolic.verify:verify"
+_CAMPAIGN_SPEC = "vrs_symbolic.campaign.trials:CampaignSpec"
+_RUN_CAMPAIGN = "vrs_symbolic.campaign.runner:run_campaign"
 _REGION = "vrs_symbolic.verify:OperatingRegion"
 
 #: command -> the options of that command that set a library argument
@@ -94,6 +96,24 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--admittance", _SIM, "admittance"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
+        _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "campaign_dir", shares_default=False),
+        _link("--trial", "vrs_symbolic.campaign.replay:replay_trial", "trial", shares_default=False),
+    ),
+    "campaign": (
+        _link("--trials", _CAMPAIGN_SPEC, "trials", shares_default=False),
+        _link("--vary", _CAMPAIGN_SPEC, "vary"),
+        _link("--gains", _CAMPAIGN_SPEC, "gains"),
+        _link("--seed", _CAMPAIGN_SPEC, "seed"),
+        _link("--duration", _CAMPAIGN_SPEC, "duration_s"),
+        _link("--threshold", _CAMPAIGN_SPEC, "threshold_m"),
+        _link("--chunk-size", _CAMPAIGN_SPEC, "chunk_size"),
+        _link("--links", _CAMPAIGN_SPEC, "links"),
+        _link("--out", _RUN_CAMPAIGN, "out_dir", shares_default=False),
+        _link("--workers", _RUN_CAMPAIGN, "workers"),
+        _link("--dask", _RUN_CAMPAIGN, "dask"),
+        _link("--resume", _RUN_CAMPAIGN, "resume"),
+        _link("--no-plots", _RUN_CAMPAIGN, "plots", negated=True),
+        _link("--no-progress", _RUN_CAMPAIGN, "progress", negated=True),
     ),
     "reproduce": (
         _link("--out", _REPRODUCE, "out_dir"),
@@ -157,6 +177,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--time-limit", _RUN_TUNING, "time_limit_s"),
         _link("--starts", _RUN_TUNING, "n_starts"),
         _link("--start-radius", _RUN_TUNING, "start_radius"),
+        _link("--workers", _RUN_TUNING, "workers"),
+        _link("--dask", _RUN_TUNING, "dask"),
         _link("--cma-sigma", _RUN_TUNING, "sigma0"),
         _link("--popsize", _RUN_TUNING, "popsize"),
         _link("--seed", _RUN_TUNING, "seed"),
@@ -178,6 +200,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--metric", _LANDSCAPE, "metric"),
         _link("--target", "vrs_symbolic.tune.landscape:landscape_markdown", "target"),
         _link("--workers", _LANDSCAPE, "workers"),
+        _link("--dask", _LANDSCAPE, "dask"),
         _link("--seed", _LANDSCAPE, "seed"),
         _link("--no-progress", _LANDSCAPE, "progress", negated=True),
     ),

@@ -24,7 +24,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -229,6 +229,20 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     DriveInputs
         The VRS run, the module start and the random draws.
     """
+    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s)
+    seed = sc.seed if seed is None else check_seed(seed, "seed")
+    if fm is None:
+        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
+    return module_drive(sc, fm, vrs, q_F0, use_listed=not (custom_path or custom_formation), seed=seed)
+
+
+def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
+               stop_at_s: float | None = None) -> tuple[VrsTrajectory, np.ndarray]:
+    """The VRS run of a scenario and its start pose q_F0 (see :func:`drive_inputs`).
+
+    The VRS does not depend on the modules, so runs that differ only in their modules (a
+    campaign's trials) share it; ``fm`` only sets the speed cap of a rate-aware gain set.
+    """
     if custom_path:
         q_F0 = np.array([*path_obj.point_at(0.0), path_obj.heading_at(0.0)])
         v0 = 0.0
@@ -241,10 +255,15 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
                        speed_cap=speed_cap)
+    return vrs, q_F0
+
+
+def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_listed: bool = True,
+                 seed: int | None = None) -> DriveInputs:
+    """The module start and the seeded draws (speed noise, stick-slip ground, link-force noise)
+    of a run of ``fm`` on the VRS motion ``vrs`` (see :func:`drive_inputs`)."""
     seed = sc.seed if seed is None else check_seed(seed, "seed")
-    if fm is None:
-        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
-    X0 = initial_module_states(sc, fm, q_F0, use_listed=not (custom_path or custom_formation))
+    X0 = initial_module_states(sc, fm, q_F0, use_listed=use_listed)
     K, N = len(vrs), fm.n_modules
     rng = np.random.default_rng(seed)
     noise = np.zeros((K, N, 2))
