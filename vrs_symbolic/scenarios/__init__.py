@@ -300,6 +300,8 @@ class Scenario:
             if unknown_claim:
                 raise ParamError(f"scenario {name!r}: unknown key(s) {unknown_claim} in claims[{i}]; "
                                  f"known: {sorted(f.name for f in dataclasses.fields(Claim))}")
+            if not isinstance(c.get("text"), str):
+                raise ParamError(f"{where}: claims[{i}].text: expected a string (the claim), got {shown(c.get('text'))}")
             claims.append(Claim(**c))
         claims = tuple(claims)
         baseline = _table(data, "baseline", _BASELINE_KEYS, where)
