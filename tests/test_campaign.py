@@ -87,18 +87,32 @@ def test_absolute_mass_spread_is_in_kilograms():
     assert gs.plant_model.m == pytest.approx(m_plant * d.scales["mass"], rel=1e-14)
 
 
-def test_link_stiffness_is_a_no_op_without_links_and_refused_with_them():
+def test_link_stiffness_is_a_no_op_without_links_and_scales_the_links_with_them():
     from types import SimpleNamespace
 
     sc, gs = object(), load_gains("paper")
     assert apply_link_stiffness(sc, gs, SimpleNamespace(name="free"), 1.3) == (sc, gs)
-    with pytest.raises(ParamError, match="link_stiffness expected a formation without links"):
-        apply_link_stiffness(sc, gs, SimpleNamespace(name="linked", links=("a-b",)), 1.3)
     a, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5"), 1)  # links off: drawn, recorded, no effect
     b, _, _ = trial_inputs(_spec(2, vary=""), 1)
     assert 0.5 <= d.scales["link_stiffness"] <= 1.5 and a == b
-    with pytest.raises(ParamError, match="link_stiffness expected a formation without links"):
-        trial_inputs(_spec(2, vary="link_stiffness=0.5", links=None), 1)  # cross9's 8 links on
+    linked, _, d = trial_inputs(_spec(2, vary="link_stiffness=0.5", links=None), 1)  # cross9's 8 links on
+    assert linked.link_stiffness_scale == d.scales["link_stiffness"] != 1.0
+
+
+def test_link_stiffness_scale_is_the_formation_with_scaled_links():
+    from vrs_symbolic.formation import load_formation
+    from vrs_symbolic.scenarios import load_scenario
+
+    sc = load_scenario("exp1").replace(duration_s=8.0)
+    fm = load_formation(sc.formation)
+    soft = simulate(sc.replace(link_stiffness_scale=0.25))
+    by_formation = simulate(sc, formation=fm.with_link_stiffness_scaled(0.25))
+    assert [k.stiffness_n_per_m for k in fm.with_link_stiffness_scaled(0.25).links] == \
+        [0.25 * k.stiffness_n_per_m for k in fm.links]
+    assert np.array_equal(soft.modules.links.force_magnitude, by_formation.modules.links.force_magnitude)
+    stiff = simulate(sc)
+    # a softer connector stretches more under the forces of the same manoeuvre
+    assert np.max(np.abs(soft.modules.links.stretch)) > 1.5 * np.max(np.abs(stiff.modules.links.stretch))
 
 
 # ---------------------------------------------------------------- batching = single runs

@@ -20,6 +20,7 @@ A formation file::
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -154,6 +155,24 @@ class Formation:
     description: str = ""
     links: tuple[Link, ...] = ()
 
+    def with_link_stiffness_scaled(self, factor: float) -> "Formation":
+        """A copy whose links' translational stiffness is multiplied by ``factor`` (> 0).
+
+        Parameters
+        ----------
+        factor : float
+            The multiplier (1: this formation itself).
+
+        Returns
+        -------
+        Formation
+        """
+        if isinstance(factor, bool) or not isinstance(factor, (int, float)) or not (math.isfinite(factor) and factor > 0):
+            raise ParamError(f"factor: expected a finite number > 0, got {factor!r}")
+        if factor == 1.0 or not self.links:
+            return self
+        links = tuple(dataclasses.replace(k, stiffness_n_per_m=k.stiffness_n_per_m * factor) for k in self.links)
+        return dataclasses.replace(self, links=links)
     def __post_init__(self) -> None:
         n = len(self.names)
         if n < 1:

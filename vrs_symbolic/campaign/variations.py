@@ -195,19 +195,14 @@ def formation_links(formation, scenario=None) -> tuple:
 
 
 def apply_link_stiffness(scenario, gains: GainSet, formation, factor: float):
-    """The hook of the ``link_stiffness`` variation: ``(scenario, gains)`` with the formation's
-    link stiffness multiplied by ``factor``.
+    """The ``link_stiffness`` variation: ``(scenario, gains)`` with the stiffness of every link
+    of the formation multiplied by ``factor`` (the scenario's ``[links] stiffness_scale``).
 
-    A formation without links is returned unchanged (the variation is then recorded and has no
-    effect). For a linked formation this is where the stiffness is scaled once the link
-    parameters exist; until then such a campaign is refused (ParamError, before any trial
-    runs) rather than silently unvaried.
+    A run without links is returned unchanged (the draw is then recorded and has no effect).
     """
     if not formation_links(formation, scenario):
         return scenario, gains
-    raise ParamError(  # wired when the formation-wide link model lands
-        f"vary: link_stiffness expected a formation without links until the link model is wired, got formation "
-        f"{getattr(formation, 'name', '?')!r} with {len(formation_links(formation))} link(s) (or run with links off)")
+    return scenario.replace(link_stiffness_scale=scenario.link_stiffness_scale * float(factor)), gains
 
 
 @dataclass(frozen=True)

@@ -38,7 +38,7 @@ _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rat
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links"}
 #: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
-_LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n"}
+_LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n", "stiffness_scale"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
 #: bounds checked before anything is allocated: control steps of a run (duration_s *
 #: control_rate_hz; 200000 is 5.6 h at 10 Hz), plant steps per control period, VRS substeps
@@ -170,6 +170,7 @@ class Scenario:
     admittance: bool | None = None  # [links] admittance: eqs (9)-(10) on/off; None: the gain set's switch
     admittance_reading: str = "vector"  # [links] eq9_reading (frames.ADMITTANCE_READINGS)
     link_force_noise_n: float = 0.0  # [links] force_noise_n: sensed force noise, uniform +-this per component, N
+    link_stiffness_scale: float = 1.0  # [links] stiffness_scale: multiplies every link's stiffness (campaigns vary it)
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
 
@@ -220,6 +221,9 @@ class Scenario:
              f"links.admittance must be true or false, got {self.admittance!r}")
         need(math.isfinite(self.link_force_noise_n) and self.link_force_noise_n >= 0,
              f"links.force_noise_n must be >= 0, got {self.link_force_noise_n!r}")
+        need(not isinstance(self.link_stiffness_scale, bool) and isinstance(self.link_stiffness_scale, (int, float))
+             and math.isfinite(self.link_stiffness_scale) and self.link_stiffness_scale > 0,
+             f"links.stiffness_scale must be a finite number > 0, got {self.link_stiffness_scale!r}")
         # the law variants, validated once here: the rest of the toolkit takes the options object
         strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)
                     if self.controller == IndividualPidController.name else controller_named(self.controller))
@@ -290,6 +294,9 @@ class Scenario:
                 links_kwargs[attr] = links[key]
         if "force_noise_n" in links:
             links_kwargs["link_force_noise_n"] = number(links["force_noise_n"], where=f"scenario {name!r} links.force_noise_n")
+        if "stiffness_scale" in links:
+            links_kwargs["link_stiffness_scale"] = number(links["stiffness_scale"],
+                                                          where=f"scenario {name!r} links.stiffness_scale")
         claims = []
         if not isinstance(data.get("claims", []), list):
             raise ParamError(f"{where}: claims must be an array of tables [[claims]], got {shown(data['claims'])}")

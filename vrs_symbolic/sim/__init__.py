@@ -392,7 +392,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
             raise ValueError(f"module_loop: expected one of ('map', 'python'), got {module_loop!r}")
         # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
-            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm),
+            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
             dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, backend=backend, module_step=module_step)
