@@ -511,6 +511,9 @@ def section_rate_aware() -> str:
                      + ("**certified** (exit 0)" if res.ok else f"**not certified** (exit 1: {', '.join(checks)})"))
     lines.append("- A longer run time with the rate-aware set is the cost of the speed cap: the formation slows where "
                  "an outer module's reference speed would leave the certified range.")
+    lines.append("- The stability map over control rate and reference speed, both laws, with simulated fig9 runs: "
+                 "`reports/evidence/stability_map.png`, from `vrs verify --gains paper-rate-aware --map --omega-max 1.4 "
+                 "--out reports/evidence/stability_map.png` (not rerun by `vrs reproduce`).")
     return "\n".join(lines)
 
 

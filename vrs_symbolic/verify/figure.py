@@ -15,7 +15,7 @@ from matplotlib.colors import TwoSlopeNorm
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
 
-from vrs_symbolic.params import atomic_output
+from vrs_symbolic.params import atomic_output, display_path
 
 if TYPE_CHECKING:
     from vrs_symbolic.verify.results import VerificationResult
@@ -63,7 +63,7 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
                         mew=2)
             ax.set(xscale="log", xlabel="control rate [Hz]", ylabel="reference speed v_r [m/s]",
                    ylim=(0, v[-1]), xlim=(rates[0], rates[-1]),
-                   title=f"{titles.get(name, name)}, {il} inner loop (|omega_r| <= {data['omega_r_max']:g})")
+                   title=f"{titles.get(name, name)}\n{il} inner loop, |omega_r| <= {data['omega_r_max']:g} rad/s")
             fig.colorbar(cs, ax=ax, label="spectral radius per 0.1 s, rho^(0.1 s / T) (max over omega_r)",
                          format="%.2f")
             if row == 0 and col == 0:
@@ -72,7 +72,8 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
                     ax.plot([], [], "ko", mfc="none", mew=2, label="simulated run, not diverged")
                 ax.legend(loc="upper left", fontsize=8)
     K = data["K"]
-    fig.suptitle(f"vrs verify --map: {data['source']}, K = ({K[0]:g}, {K[1]:g}, {K[2]:g}); black: spectral radius 1")
+    fig.suptitle(f"vrs verify --map: {display_path(data['source'])}, K = ({K[0]:g}, {K[1]:g}, {K[2]:g}); "
+                 "black: spectral radius 1")
     return _save(fig, Path(path))
 
 
