@@ -395,7 +395,7 @@ def section_links(results) -> str:
         return f"{lo:g} {unit}" if lo == hi else f"{lo:g}-{hi:g} {unit}"
     free = all(k.rot_stiffness_nm_per_rad == 0 for k in links)
     lines = [
-        "The formations of " + ", ".join(f"`{n}` (`{fm.name}`, {fm.n_links} links)" for n, fm in fms.items())
+        "The formations of " + ", ".join(f"`{n}` (`{fm.name}`, {fm.n_links} link{'' if fm.n_links == 1 else 's'})" for n, fm in fms.items())
         + " are linked (`formations/*.toml`): connectors of stiffness "
         + span([k.stiffness_n_per_m for k in links], "N/m") + " and damping " + span([k.damping_ns_per_m for k in links], "N s/m")
         + (", revolute joints free about the vertical axis (as in the paper)" if free else "")
