@@ -635,8 +635,9 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         Receives one line per scenario as it completes.
     workers : int, optional
         Worker processes besides this one (default :func:`default_workers`): the figures and
-        the tuned-gains section, which needs none of the runs, are made there while this
-        process simulates. ``1`` does everything here, in order. The files are the same.
+        the sections that need none of the runs (tuned gains, the rate-aware law) are made
+        there while this process simulates. ``1`` does everything here, in order. The files
+        are the same.
 
     Returns
     -------

@@ -20,8 +20,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="run only these scenarios (repeatable); default: all")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--workers", type=int, metavar="K", default=default["--workers"],
-                        help="worker processes for the figures and the tuned-gains section "
-                             "(default: 2 on a multi-core machine; 1 = all in this process)")
+                        help="worker processes for the figures and the report sections that need none of the "
+                             "runs (tuned gains, rate-aware law); default: 2 on a multi-core machine; 1 = all in "
+                             "this process")
 
 
 def run(args: argparse.Namespace) -> int:
