@@ -21,7 +21,7 @@ import statistics
 import time
 
 from vrs_symbolic.metrics import compute_metrics
-from vrs_symbolic.scenarios import load_scenario
+from vrs_symbolic.scenarios import SensorModel, load_scenario
 from vrs_symbolic.sim import simulate
 
 
@@ -56,7 +56,7 @@ def on_off(name):
 
 def straight_line(formation):
     sc = load_scenario("exp2").replace(
-        formation=formation, stick_slip_amplitude=0.0, duration_s=20.0,
+        formation=formation, stick_slip_amplitude=0.0, duration_s=20.0, sensors=SensorModel(),  # no noise
         path={"kind": "line", "start": [0, 0], "heading": 0.0, "length": 200.0},
         overrides={"pursuit": {"v_max": 1.0, "v_min": 0.2}, "plant": {"mass_scale": 1.0, "inertia_scale": 1.0,
                                                                      "friction_scale": 1.0}})

@@ -14,7 +14,7 @@ import pytest
 from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ParamError, load_gains
-from vrs_symbolic.scenarios import load_scenario
+from vrs_symbolic.scenarios import SensorModel, load_scenario
 from vrs_symbolic.sim import simulate
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
@@ -270,6 +270,7 @@ def test_straight_line_in_slots_carries_under_one_percent_of_a_module_weight():
     line = {"kind": "line", "start": [0, 0], "heading": 0.0, "length": 200.0}
     for formation in ("cross9", "arrow3-compact", "parallel2"):
         sc = load_scenario("exp2").replace(formation=formation, stick_slip_amplitude=0.0, duration_s=20.0, path=line,
+                                           sensors=SensorModel(),  # no noise: exact readings
                                            overrides={"pursuit": {"v_max": 1.0, "v_min": 0.2},
                                                       "plant": {"mass_scale": 1.0, "inertia_scale": 1.0,
                                                                 "friction_scale": 1.0}})

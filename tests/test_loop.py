@@ -29,7 +29,7 @@ def _random_period_inputs(n_ctrl: int, n_gains: int, gs: GainSet, N: int):
     R = np.vstack([RNG.normal(size=(1, N)), np.zeros((1, N))])
     q_F, V_F = RNG.normal(size=3), np.array([1.5, 0.2])
     force = np.vstack([RNG.uniform(0, 30, size=(1, N)), RNG.uniform(-3, 3, size=(1, N))])
-    noise = RNG.uniform(-0.2, 0.2, size=(2, N))
+    noise = RNG.uniform(-0.2, 0.2, size=(5, N))  # errors of the read (x, y, th, v, omega)
     slots = np.vstack([RNG.uniform(0, 2, size=(1, N)), RNG.uniform(-3, 3, size=(1, N))])
     gains = np.concatenate([gs.module.to_vector(), BaselinePidGains().to_vector()])[:n_gains]
     plant = np.tile(gs.plant_model.to_vector()[:, None], (1, N))
@@ -58,12 +58,13 @@ def test_formation_step_equals_the_per_equation_functions_composed_by_hand(contr
     for i in range(N):
         q_r, V_r, R_next = ref(data["q_F"], data["V_F"], data["slots"][:, i], data["force"][:, i], data["R"][:, i],
                                data["admittance"], data["dt"], V_HOLD)
-        V_meas = data["X"][3:5, i] + data["noise"][:, i]
+        q_meas = data["X"][0:3, i] + data["noise"][0:3, i]  # what the controller reads: the state plus its error
+        V_meas = data["X"][3:5, i] + data["noise"][3:5, i]
         if isinstance(controller, PaperController):
-            ctrl = module_step_function()(data["X"][0:3, i], V_meas, q_r, V_r, data["C"][:, i], data["gains"],
+            ctrl = module_step_function()(q_meas, V_meas, q_r, V_r, data["C"][:, i], data["gains"],
                                           data["model"], data["dt"])
         else:
-            ctrl = baseline_module_step_function()(data["X"][0:3, i], V_meas, q_r, V_r, data["C"][:, i],
+            ctrl = baseline_module_step_function()(q_meas, V_meas, q_r, V_r, data["C"][:, i],
                                                    data["gains"][:8], data["model"], data["dt"], data["gains"][8:])
         tau = np.asarray(ctrl[0]).ravel()
         X_next = _rk4_reference(data["X"][:, i], tau, data["plant"][:, i], data["dt"], substeps)
@@ -79,7 +80,7 @@ def test_module_period_graph_is_pinned():
     f = module_period_function(LawOptions(), 100)
     assert [f.name_in(i) for i in range(f.n_in())] == list(MODULE_PERIOD_INPUTS)
     assert [f.name_out(i) for i in range(f.n_out())] == list(MODULE_PERIOD_OUTPUTS)
-    assert [f.size1_in(i) for i in range(f.n_in())] == [5, 7, 2, 3, 2, 2, 2, 2, 8, 13, 13, 2, 1]
+    assert [f.size1_in(i) for i in range(f.n_in())] == [5, 7, 2, 3, 2, 2, 5, 2, 8, 13, 13, 2, 1]  # noise: errors of X
     assert [f.size1_out(i) for i in range(f.n_out())] == [5, 7, 2, 3, 2, 3, 2, 2, 2, 2]
     called = {g.name() for g in f.find_functions()}
     assert {"module_reference", "module_step", "plant_step", "plant_step_rk4"} <= called

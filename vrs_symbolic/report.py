@@ -453,9 +453,11 @@ def section_links(results) -> str:
 def section_left_out() -> str:
     """What the simulated stand-ins leave out (fixed facts of the toolkit, not measurements)."""
     return "\n".join([
-        "- Positions and velocities: the controllers measure the plant state exactly, except the seeded speed noise of "
-        "fig10/fig11 (+-0.25 m/s) and the optional link-force noise; the experiments' UWB positioning noise and "
-        "latency are not modelled.",
+        "- Positions and velocities: in fig6-fig11 the controllers read the plant state exactly, except the seeded "
+        "speed noise of fig10/fig11 (+-0.25 m/s), and so do exp1 and exp2; `exp1-sensors` and `exp2-sensors` read it "
+        "through a `[sensors]` model (UWB position errors with outliers, IMU-aided heading and velocity, one period "
+        "of latency) whose numbers are ours: the paper states neither its sensor accuracies nor its latency. No "
+        "estimator filters the readings.",
         "- Paths: fig6-fig11 use the paper's parametric curves (exact). exp1 and exp2 run on stand-in paths "
         "(`scenarios/exp1_path.csv`, `exp2_path.csv`): the paper shows its paths only as figures.",
         "- Ground: a resistance multiplier drawn per module and held 0.5 s stands in for the dirt of experiment 2; "
@@ -472,6 +474,49 @@ def section_verification(results, gains) -> str:
     from vrs_symbolic import verify
 
     return verify.report_section(results, gains)
+
+
+EXPERIMENT_REPEATS = 10  # the paper ran each experiment five times; twice that many seeds here
+
+
+def section_experiment_repeats(repeats: int = EXPERIMENT_REPEATS) -> str:
+    """REPORT.md section: exp1 and exp2 as campaigns of ``repeats`` runs (Sec. 4.3 as it was run).
+
+    Only the seed of the random draws changes from run to run (sensor errors, the ground of exp2):
+    :mod:`vrs_symbolic.campaign` with nothing varied, trial k from (0, k). Means carry a Student-t
+    95 % interval, each claim the fraction of runs where it holds with a Wilson 95 % interval.
+    Needs none of the report's runs.
+    """
+    from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
+    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
+
+    lines = [f"The experiments ran each case five times on UWB positions with an IMU; here each is a campaign of "
+             f"{repeats} runs (`vrs campaign NAME --trials {repeats} --vary ''`: only the seed of the sensor errors and "
+             "of the ground changes), on `exp1-sensors` and `exp2-sensors`: exp1 and exp2 with the `[sensors]` model "
+             "of those files (UWB sigma, outliers, IMU, latency). Means with Student-t 95 % intervals; each claim "
+             "holds in the fraction of runs "
+             "shown, with a Wilson 95 % interval.", "",
+             "| scenario | mean pos err (m) | mean pos err >5 s (m) | mean speed err (m/s) | claim | holds in | 95 % interval |",
+             "|---|---|---|---|---|---|---|"]
+    for name in ("exp1-sensors", "exp2-sensors"):
+        sc = load_scenario(name)
+        rows = trial_rows(CampaignSpec(name, repeats, vary="", seed=0), range(repeats))
+
+        def mean_ci(key):
+            m, (lo, hi) = mean_interval([float(r[key]) for r in rows])
+            return f"{m:.4f} [{lo:.4f}, {hi:.4f}]"
+
+        first = True
+        for claim in sc.claims:
+            if claim.metric is None or claim.compare_to is not None or claim.value is None:
+                continue
+            k = sum(bool(claim.holds(float(r[claim.metric]))) for r in rows)
+            lo, hi = wilson_interval(k, len(rows))
+            cells = ([f"`{name}`", mean_ci("mean_pos_err_m"), mean_ci("mean_pos_err_after_5s_m"),
+                      mean_ci("mean_speed_err_mps")] if first else ["", "", "", ""])
+            lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {len(rows)}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
+            first = False
+    return "\n".join(lines)
 
 
 RATE_AWARE_CASES = ("fig9", "fig10", "fig9-cross9", "fig10-lemniscate")
@@ -657,9 +702,11 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         rate_aware = executor.submit(section_rate_aware)  # likewise
+        repeats = executor.submit(section_experiment_repeats)  # likewise
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
         sections = {
             "Physically linked modules: admittance on against off (eqs (9)-(10))": section_links(results),
+            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": repeats.result(),
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": section_verification(results, gains),
             "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),

@@ -212,6 +212,7 @@ def simulate_trials(runs) -> list[SimResult]:
             np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
             options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
             resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
+            latency_periods=sc0.sensors.latency_periods,
             plant=np.repeat(np.array(plants), N, axis=0), groups=np.repeat(np.arange(T), N))
         share = (time.perf_counter() - t0) / T
         for g, (i, drive) in enumerate(zip(members, drives)):

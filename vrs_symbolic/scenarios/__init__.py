@@ -36,7 +36,8 @@ SCENARIOS_DIR = shipped_folder("scenario")
 
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
-             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links"}
+             "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links",
+             "sensors", "base"}
 #: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
 _LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n", "stiffness_scale"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
@@ -107,6 +108,54 @@ class Claim:
         return {"<=": measured <= ref, "<": measured < ref, ">=": measured >= ref, ">": measured > ref}[self.op]
 
 
+#: Keys of a scenario's ``[sensors]`` table (:class:`SensorModel`).
+_SENSOR_KEYS = {"position_sigma_m", "outlier_probability", "outlier_sigma_m", "heading_sigma_rad", "speed_sigma_mps",
+                "yaw_rate_sigma_radps", "latency_periods"}
+
+
+@dataclass(frozen=True)
+class SensorModel:
+    """What a module's controller reads of its state, as in the experiments of Sec. 4.3
+    (``[sensors]``; all zero: the exact state, the paper's simulations).
+
+    Each control period, independently per module: the position read by a UWB tag is off by a
+    Gaussian error of ``position_sigma_m`` per axis, and with probability
+    ``outlier_probability`` (non-line-of-sight ranging) by one of ``outlier_sigma_m`` instead
+    (a heavy-tailed mixture); the heading (IMU) by ``heading_sigma_rad``; speed and yaw rate
+    (odometry fused with the IMU) by ``speed_sigma_mps`` and ``yaw_rate_sigma_radps``. The
+    controller reads the state of ``latency_periods`` control periods ago (a whole number).
+    Typical UWB positioning (two-way ranging, line of sight) is accurate to about 0.1 m, which a
+    per-axis sigma of 0.05 m represents; the paper states neither its sensor accuracies nor its latency.
+    """
+
+    position_sigma_m: float = 0.0
+    outlier_probability: float = 0.0
+    outlier_sigma_m: float = 0.0
+    heading_sigma_rad: float = 0.0
+    speed_sigma_mps: float = 0.0
+    yaw_rate_sigma_radps: float = 0.0
+    latency_periods: int = 0
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if f.name == "latency_periods":
+                if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 1000:
+                    raise ParamError(f"sensors.latency_periods: expected a whole number of control periods in "
+                                     f"[0, 1000], got {value!r}")
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0):
+                raise ParamError(f"sensors.{f.name}: expected a finite number >= 0, got {value!r}")
+            object.__setattr__(self, f.name, float(value))
+        if self.outlier_probability > 1:
+            raise ParamError(f"sensors.outlier_probability: expected a probability in [0, 1], got {self.outlier_probability!r}")
+
+    @property
+    def noisy(self) -> bool:
+        """Whether any error is drawn (the latency alone draws nothing)."""
+        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self) if f.name != "latency_periods")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One simulation case, loaded from TOML (:func:`load_scenario`; ``fig9.toml`` is commented).
@@ -171,6 +220,7 @@ class Scenario:
     admittance_reading: str = "vector"  # [links] eq9_reading (frames.ADMITTANCE_READINGS)
     link_force_noise_n: float = 0.0  # [links] force_noise_n: sensed force noise, uniform +-this per component, N
     link_stiffness_scale: float = 1.0  # [links] stiffness_scale: multiplies every link's stiffness (campaigns vary it)
+    sensors: SensorModel = SensorModel()  # [sensors]: what the controllers read of the state (Sec. 4.3)
     claims: tuple[Claim, ...] = ()
     source: str = "<dict>"
 
@@ -283,6 +333,9 @@ class Scenario:
             poses = tuple(tuple(vector(p, 3, where=f"{where} modules.initial_poses[{i}]"))
                           for i, p in enumerate(modules["initial_poses"]))
         noise = _table(data, "noise", _NOISE_KEYS, where)
+        sensor_table = _table(data, "sensors", _SENSOR_KEYS, where)
+        sensors = SensorModel(**{k: (integer(v, where=f"{where} sensors.{k}", minimum=0) if k == "latency_periods"
+                                     else number(v, where=f"{where} sensors.{k}")) for k, v in sensor_table.items()})
         ground = _table(data, "ground", _GROUND_KEYS, where)
         links = dict(data.get("links", {}))
         unknown_links = sorted(set(links) - _LINKS_KEYS)
@@ -351,7 +404,7 @@ class Scenario:
             stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
             stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
             overrides={k: dict(v) for k, v in overrides.items()},
-            claims=claims, source=source, **links_kwargs, **kwargs,
+            claims=claims, source=source, sensors=sensors, **links_kwargs, **kwargs,
         )
 
 
@@ -373,4 +426,26 @@ def load_scenario(name_or_path: str | os.PathLike) -> Scenario:
         Every field checked; unknown keys are errors that list the known ones.
     """
     path = find_toml("scenario", name_or_path)
-    return Scenario.from_dict(read_toml(path, "scenario"), source=str(path))
+    return Scenario.from_dict(_with_base(read_toml(path, "scenario"), path, ()), source=str(path))
+
+
+def _with_base(data: Mapping[str, Any], path: FsPath, seen: tuple) -> dict:
+    """``data`` on top of the scenario it names as ``base`` (another scenario name or file): its
+    keys replace the base's, and its tables update the base's key by key."""
+    data = dict(data)
+    if "base" not in data:
+        return data
+    base_name = data.pop("base")
+    if not isinstance(base_name, str):
+        raise ParamError(f"scenario ({path}) base: expected a scenario name, got {shown(base_name)}")
+    base_path = find_toml("scenario", base_name)
+    if base_path in seen or base_path == path:
+        raise ParamError(f"scenario ({path}) base: {base_name!r} names itself through {[str(p) for p in seen]}")
+    merged = _with_base(read_toml(base_path, "scenario"), base_path, (*seen, path))
+    merged.pop("name", None)  # a derived scenario is named after its own file unless it says
+    for key, value in data.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged

@@ -23,7 +23,7 @@ from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
-__all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
+__all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
            "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
@@ -266,14 +266,32 @@ def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_l
     X0 = initial_module_states(sc, fm, q_F0, use_listed=use_listed)
     K, N = len(vrs), fm.n_modules
     rng = np.random.default_rng(seed)
-    noise = np.zeros((K, N, 2))
+    noise = np.zeros((K, N, MEASUREMENT_NOISE.size))
     if sc.speed_noise_mps > 0:
         noise[:, :, MEASUREMENT_NOISE.index("v")] = rng.uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
     resistance = stick_slip_resistance(sc, rng, K, N)
     # drawn after the others, so that the draws of runs without it are unchanged
     force_noise = (rng.uniform(-sc.link_force_noise_n, sc.link_force_noise_n, size=(K, N, 2))
                    if sc.link_force_noise_n > 0 else None)
+    if sc.sensors.noisy:  # last again: runs without a sensor model draw exactly what they drew before
+        noise += sensor_errors(sc.sensors, rng, K, N)
     return DriveInputs(vrs, X0, noise, resistance, seed, force_noise)
+
+
+def sensor_errors(sensors, rng: np.random.Generator, K: int, N: int) -> np.ndarray:
+    """(K, N, 5) errors of what the controllers read of X under ``sensors``
+    (:class:`vrs_symbolic.scenarios.SensorModel`): Gaussian position errors, replaced by the wider
+    outlier ones with the outlier probability; Gaussian heading, speed and yaw-rate errors."""
+    err = np.zeros((K, N, MEASUREMENT_NOISE.size))
+    ix, iy = MEASUREMENT_NOISE.index("x"), MEASUREMENT_NOISE.index("y")
+    position = rng.normal(0.0, 1.0, size=(K, N, 2))
+    outlier = rng.random(size=(K, N)) < sensors.outlier_probability
+    scale = np.where(outlier, sensors.outlier_sigma_m, sensors.position_sigma_m)
+    err[:, :, ix], err[:, :, iy] = position[:, :, 0] * scale, position[:, :, 1] * scale
+    for name, sigma in (("th", sensors.heading_sigma_rad), ("v", sensors.speed_sigma_mps),
+                        ("omega", sensors.yaw_rate_sigma_radps)):
+        err[:, :, MEASUREMENT_NOISE.index(name)] = rng.normal(0.0, 1.0, size=(K, N)) * sigma
+    return err
 
 
 def law_options(sc: Scenario, gs: GainSet):
@@ -395,11 +413,13 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
             dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
-            divergence_bound_m=sc.divergence_bound_m, backend=backend, module_step=module_step)
+            divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods, backend=backend,
+            module_step=module_step)
     elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
             substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
-            divergence_bound_m=sc.divergence_bound_m, module_loop=module_loop, backend=backend, module_step=module_step)
+            divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods,
+            module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

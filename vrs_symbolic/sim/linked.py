@@ -15,8 +15,9 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, plant_parameters,
-                                     position_error)
+from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, check_latency,
+                                      measurement_error, plant_parameters,
+                                      position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
 from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function
@@ -60,11 +61,12 @@ def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: i
 def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links: LinkedModules, *,
                             dt: float, substeps: int, options: LawOptions = LawOptions(), noise=None,
                             force_noise=None, admittance_on: bool = True, resistance_scale=None, th_r0=None,
-                            divergence_bound_m: float = 50.0, backend: str = "compiled",
+                            latency_periods: int = 0, divergence_bound_m: float = 50.0, backend: str = "compiled",
                             module_step=None) -> ModuleTrajectory:
     """Simulate N linked modules tracking the VRS motion given at the control instants.
 
-    Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules`, plus
+    Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules` (``noise`` and
+    ``latency_periods``: what the controllers read of X), plus
     ``links`` (:class:`LinkedModules`), ``force_noise`` ((K, N, 2) or None: added to the world
     components of each module's sensed connector force, N) and ``admittance_on`` (the switch
     of eqs (9)-(10)). ``module_step`` (a casadi Function or a callable with the controller
@@ -90,9 +92,10 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         raise ValueError(f"links: a link names module index {max(max(p) for p in links.pairs)}, the formation has {N}")
     noise = np.zeros((K, N, MEASUREMENT_NOISE.size)) if noise is None else np.asarray(noise, float)
     force_noise = np.zeros((K, N, 2)) if force_noise is None else np.asarray(force_noise, float)
-    for name, arr in (("noise", noise), ("force_noise", force_noise)):
-        if arr.shape != (K, N, 2):
-            raise ValueError(f"{name}: expected shape ({K}, {N}, 2), got {arr.shape}")
+    for name, arr, width in (("noise", noise, MEASUREMENT_NOISE.size), ("force_noise", force_noise, 2)):
+        if arr.shape != (K, N, width):
+            raise ValueError(f"{name}: expected shape ({K}, {N}, {width}), got {arr.shape}")
+    latency_periods = check_latency(latency_periods)
     state_layout = options.controller.state
     X = np.vstack([X0.T, np.zeros((1, N))])  # (6, N): LINKED_PLANT_STATE, no lateral slip at the start
     C, R = state_layout.zeros(N), ADMITTED_REFERENCE_STATE.zeros(N)
@@ -123,7 +126,8 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         X_log[k], C_log[k], lateral[k] = X[plant_rows].T, C.T, X[LINKED_PLANT_STATE.index("v_lat")]
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
-        out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, noise[k].T)
+        error = measurement_error(noise[k], X_log, k, X[plant_rows], latency_periods)
+        out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, error.T)
         X_next = out[0].reshape((-1, N), order="F").copy()
         C = out[1].reshape((-1, N), order="F").copy()
         R = out[2].reshape((-1, N), order="F").copy()

@@ -79,6 +79,22 @@ class LoopParameters:
                                            self.rate_aware)
 
 
+def check_latency(latency_periods) -> int:
+    """``latency_periods`` as a whole number of control periods >= 0 (else a ValueError naming it)."""
+    if isinstance(latency_periods, bool) or not isinstance(latency_periods, (int, np.integer)) or latency_periods < 0:
+        raise ValueError(f"latency_periods: expected a whole number of control periods >= 0, got {latency_periods!r}")
+    return int(latency_periods)
+
+
+def measurement_error(noise_k: np.ndarray, X_log: np.ndarray, k: int, X: np.ndarray, latency_periods: int) -> np.ndarray:
+    """(N, 5) what the controllers' reading of X differs by at step k: the sensor noise, plus, with
+    a latency of L periods, the state of L periods ago against the present one (X_log[0] before
+    that: the start). ``X`` is (5, N), ``X_log`` the states logged at the start of each period."""
+    if latency_periods == 0:
+        return noise_k
+    return noise_k + (X_log[max(k - latency_periods, 0)] - X.T)
+
+
 def position_error(X: np.ndarray, q_r: np.ndarray) -> np.ndarray:
     """|p_i - p_i^d| from plant states and references with the entries on the last axis, m."""
     return np.hypot(X[..., 0] - q_r[..., 0], X[..., 1] - q_r[..., 1])
@@ -225,6 +241,7 @@ class _ForeignController(ca.Callback):
 
 def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, *, dt: float, substeps: int,
                      options: LawOptions = LawOptions(), noise=None, force=None, resistance_scale=None, th_r0=None,
+                     latency_periods: int = 0,
                      divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
                      module_step=None, plant=None, groups=None) -> ModuleTrajectory:
     """Simulate N modules tracking the VRS motion given at the control instants.
@@ -241,7 +258,10 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     substeps : plant RK4 steps per control period
     options : LawOptions
         The law variants and the module controller strategy.
-    noise : (K, N, 2) or None; added to the measured (v, omega) the controller sees
+    noise : (K, N, 5) or None; the sensor error added to each module's state X (x, y, th, v, omega)
+        to give what its controller reads
+    latency_periods : int
+        The controllers read the state of this many control periods ago (plus ``noise``).
     force : (K, N, 2) or None; measured coupling force (F_ext, phi) for the admittance eq (9)
     resistance_scale : (K, N) or None; multiplies each module's plant resistance (force and
         moment) over control period k, e.g. a stick-slip ground (piecewise-constant random).
@@ -278,6 +298,9 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     if X0.shape != (N, PLANT_STATE.size):
         raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
     noise = np.zeros((K, N, MEASUREMENT_NOISE.size)) if noise is None else np.asarray(noise, float)
+    if noise.shape != (K, N, MEASUREMENT_NOISE.size):
+        raise ValueError(f"noise: expected shape ({K}, {N}, {MEASUREMENT_NOISE.size}) (errors of X), got {noise.shape}")
+    latency_periods = check_latency(latency_periods)
     force = np.zeros((K, N, FORCE.size)) if force is None else np.asarray(force, float)
     state_layout = options.controller.state
     X = X0.T.copy()  # (5, N)
@@ -321,20 +344,20 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     if module_loop == "map":
         set_fixed(slice(None))
 
-    def period_map(k, X, C, R):
+    def period_map(k, X, C, R, error):
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
-        out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force[k].T, noise[k].T)
+        out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force[k].T, error.T)
         shaped = [o.reshape((-1, N), order="F") for o in out]
         return shaped[0].copy(), shaped[1].copy(), shaped[2].copy(), [s.copy() for s in shaped[3:]]
 
-    def period_python(k, X, C, R):
+    def period_python(k, X, C, R, error):
         outs = [np.empty((f.function.nnz_out(j), N)) for j in range(len(MODULE_PERIOD_OUTPUTS))]
         for i in range(N):
             set_fixed(slice(i, i + 1))
             if plant_steps is not None:
                 f.set("plant", plant_steps[k, i])
-            res = f(X[:, i], C[:, i], R[:, i], vrs_pose[k], vrs_velocity[k], force[k, i], noise[k, i])
+            res = f(X[:, i], C[:, i], R[:, i], vrs_pose[k], vrs_velocity[k], force[k, i], error[i])
             for j, r in enumerate(res):
                 outs[j][:, i] = r
         return outs[0], outs[1], outs[2], outs[3:]
@@ -343,7 +366,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     diverged, k_end = False, K
     for k in range(K):
         X_log[k], C_log[k] = X.T, C.T
-        X_next, C, R, log = step(k, X, C, R)
+        X_next, C, R, log = step(k, X, C, R, measurement_error(noise[k], X_log, k, X, latency_periods))
         for name, val in zip(LOG_FIELDS, log):
             logs[name][k] = val.T
         pos_err = position_error(X.T, logs["q_r"][k])

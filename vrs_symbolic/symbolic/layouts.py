@@ -168,8 +168,9 @@ ADMITTED_REFERENCE_STATE = Layout("admitted_ref_state", REFERENCE_STATE.entries 
                                   {"v_a_vector": ("v_a_x", "v_a_y")})
 #: Measured coupling force of eqs (9)-(10): magnitude F_ext (N) along direction phi (rad).
 FORCE = Layout("force", ("F_ext", "phi"))
-#: Noise added to the measured (v, omega).
-MEASUREMENT_NOISE = Layout("noise", ("v", "omega"))
+#: Measurement error added to a module's state X: what its controller reads is X + noise
+#: (pose from a position sensor such as UWB, velocity from odometry/IMU; see ``[sensors]``).
+MEASUREMENT_NOISE = Layout("noise", PLANT_STATE.entries, {"q": ("x", "th"), "V": ("v", "omega")})
 #: A module's velocity (v, omega): V, V_r, V_c and the ASMC's velocity-like pairs.
 VELOCITY = Layout("V", ("v", "omega"))
 #: The tracking error of eq (18) in the module's body frame.

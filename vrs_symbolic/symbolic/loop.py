@@ -130,7 +130,7 @@ def tracking_period_function(options: LawOptions = LawOptions(), substeps: int =
 
     Inputs: ``X[5]`` plant state (:data:`PLANT_STATE`), ``C[n_c]`` controller state (the
     strategy's ``state`` layout), ``q_r[3]``, ``V_r[2]`` (the module reference of this period),
-    ``noise[2]`` (added to the measured v, omega), ``gains[n_p]`` (the strategy's parameter
+    ``noise[5]`` (the measurement error of (x, y, th, v, omega): what the controller reads is X + noise), ``gains[n_p]`` (the strategy's parameter
     vector), ``model[13]`` (nominal, the controller's), ``plant[13]`` (the plant's), ``dt``.
     Outputs: ``X_next``, ``C_next``, ``V_c``, ``e``, ``s``, ``tau``, ``tau_cmd``.
 
@@ -155,9 +155,9 @@ def _build_tracking_period(options: LawOptions, substeps: int, ctrl: ca.Function
     q_r, V_r, noise = ca.MX.sym("q_r", 3), ca.MX.sym("V_r", 2), MEASUREMENT_NOISE.sym(ca.MX)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     plant_p, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("dt")
-    x = PLANT_STATE.unpack(X)
-    V_meas = x.V + noise  # what the controller measures
-    tau, C_next, V_c, e, s, tau_cmd = ctrl(x.q, V_meas, q_r, V_r, C, gains, model, dt)
+    x, n = PLANT_STATE.unpack(X), MEASUREMENT_NOISE.unpack(noise)
+    q_meas, V_meas = x.q + n.q, x.V + n.V  # what the controller measures: the state plus its error
+    tau, C_next, V_c, e, s, tau_cmd = ctrl(q_meas, V_meas, q_r, V_r, C, gains, model, dt)
     X_next = plant(X, tau, plant_p, dt)
     return ca.Function(
         f"tracking_period_{options.tag()}_s{substeps}",
@@ -174,7 +174,7 @@ def module_period_function(options: LawOptions = LawOptions(), substeps: int = 1
 
     Inputs (:data:`MODULE_PERIOD_INPUTS`): ``X[5]``, ``C[n_c]``, ``R[2]`` (reference state: held
     th_r, admittance v_a), ``q_F[3]``, ``V_F[2]`` (VRS pose and (v_F, omega_F)), ``force[2]``
-    (F_ext, phi), ``noise[2]``, ``slots[2]`` (l_i, th_iF), ``gains[n_p]``, ``model[13]``,
+    (F_ext, phi), ``noise[5]`` (measurement error of X), ``slots[2]`` (l_i, th_iF), ``gains[n_p]``, ``model[13]``,
     ``plant[13]``, ``admittance[2]``, ``dt``.
     Outputs (:data:`MODULE_PERIOD_OUTPUTS`): ``X_next``, ``C_next``, ``R_next`` and the log of
     this period ``q_r``, ``V_r``, ``e``, ``V_c``, ``s``, ``tau``, ``tau_cmd``.
@@ -273,11 +273,12 @@ def _build_controller_period(options: LawOptions, ctrl: ca.Function) -> ca.Funct
     force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", 2)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
-    x = PLANT_STATE.unpack(X)
-    V_meas = x.V + noise  # what the controller measures
-    v_world = ca.vertcat(V_meas[0] * ca.cos(x.th), V_meas[0] * ca.sin(x.th))
+    x, n = PLANT_STATE.unpack(X), MEASUREMENT_NOISE.unpack(noise)
+    q_meas, V_meas = x.q + n.q, x.V + n.V  # what the controller measures: the state plus its error
+    th_meas = q_meas[PLANT_STATE.index("th")]
+    v_world = ca.vertcat(V_meas[0] * ca.cos(th_meas), V_meas[0] * ca.sin(th_meas))
     q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, v_world, adm, dt, V_HOLD)
-    tau, C_next, V_c, e, s, tau_cmd = ctrl(x.q, V_meas, q_r, V_r, C, gains, model, dt)
+    tau, C_next, V_c, e, s, tau_cmd = ctrl(q_meas, V_meas, q_r, V_r, C, gains, model, dt)
     return ca.Function(
         f"controller_period_{options.tag()}_{options.admittance}",
         [X, C, R, q_F, V_F, force, noise, slot, gains, model, adm, dt],

@@ -67,7 +67,7 @@ from vrs_symbolic.sim import drive_inputs, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.sim.modules import plant_parameters
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.layouts import ASMC_STATE, PLANT_STATE, TORQUES, VELOCITY
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, MEASUREMENT_NOISE, PLANT_STATE, TORQUES, VELOCITY
 from vrs_symbolic.symbolic.loop import (LOSSES, gauss_newton_residuals, guarded_loss,
                                         position_error_squared, reference_trajectory_function, stage_cost_function,
                                         stage_cost_terms, tracking_period_function)
@@ -179,7 +179,7 @@ class TuningCase:
     """One (scenario, seed) with the module loop's inputs precomputed (module doc).
 
     Arrays (K control steps, N modules): ``vrs_pose`` (K, 3), ``vrs_velocity`` (K, 2),
-    ``noise`` (K, N, 2), ``plant`` (K, N, 13) plant parameters of each module over each period
+    ``noise`` (K, N, 5) measurement errors of X, ``plant`` (K, N, 13) plant parameters of each module over each period
     (stick-slip ground varies them), ``X0`` (N, 5), ``slots`` (2, N), ``q_r`` (K, N, 3) and
     ``V_r`` (K, N, 2) module references (eqs (7)-(14); they do not depend on the module gains),
     ``t`` (K,).
@@ -290,7 +290,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
 
     Inputs of both: ``g[n]`` (the tuned entries of the gain vector, positions ``tuned``),
     ``gains[8]`` (the other entries), ``x0[14N]`` (vec of plant states 5xN, controller states
-    7xN, previous torques 2xN), ``q_r[3NxK]``, ``V_r[2NxK]``, ``noise[2NxK]`` (v, omega of module
+    7xN, previous torques 2xN), ``q_r[3NxK]``, ``V_r[2NxK]``, ``noise[5NxK]`` (measurement error of X of module
     0, 1, ...), ``plant[13NxK]``, ``w[1xK]``, ``w_rate[1xK]``, ``model[13]``, ``dt``,
     ``loss_par[3] = (error_cap_m, w_effort, w_rate)``; the second also ``keep[1xK]``, the factor
     of the sensitivities after each step (all ones: exact; zeros end windows, module doc).
@@ -317,7 +317,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     ra_s = [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
     ns = STATE_ROWS * N
     x = ca.MX.sym("x", ns)
-    q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", 2 * N)
+    q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", MEASUREMENT_NOISE.size * N)
     plant = ca.MX.sym("plant", ModelParams.size() * N)
     w, w_rate = ca.MX.sym("w"), ca.MX.sym("w_rate")
     gains = ca.MX.sym("gains", ModuleGains.size())
@@ -325,7 +325,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
     blocks = ca.vertsplit(x, [int(o) for o in np.cumsum([0] + [b.size * N for b in STATE_BLOCKS])])
     X, C, tau_prev = (ca.reshape(part, b.size, N) for part, b in zip(blocks, STATE_BLOCKS))
     q_rm, V_rm = ca.reshape(q_r, 3, N), ca.reshape(V_r, 2, N)
-    noise_m, plant_m = ca.reshape(noise, 2, N), ca.reshape(plant, ModelParams.size(), N)
+    noise_m, plant_m = ca.reshape(noise, MEASUREMENT_NOISE.size, N), ca.reshape(plant, ModelParams.size(), N)
     tau_max = model[ModelParams.layout().index("tau_max")]
     err2, d = position_error_squared(X, q_rm)  # p_i - p_i^d at t_k, as ModuleTrajectory.position_error
     rho, drho = guarded_loss(err2, loss_par[0], loss)
@@ -351,7 +351,7 @@ def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...
             parts[i] = tuned_values[j]
         return ca.vertcat(*parts)
 
-    ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", 2 * N, K),
+    ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", MEASUREMENT_NOISE.size * N, K),
            ca.MX.sym("plant", ModelParams.size() * N, K), ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
     consts = [ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)]
     consts += [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
