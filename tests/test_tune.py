@@ -345,6 +345,28 @@ def test_unrolled_objective_equals_exact_simulation(scenario):
     assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
 
 
+def test_unrolled_objective_reads_the_sensor_errors_as_the_simulator_does():
+    """Pose and velocity read with errors (no latency): the unrolled loop is still the simulator."""
+    from vrs_symbolic.scenarios import SensorModel, load_scenario
+    from vrs_symbolic.sim import simulate
+
+    sc = load_scenario("exp1-sensors").replace(sensors=SensorModel(position_sigma_m=0.05, outlier_probability=0.05,
+                                                                   outlier_sigma_m=0.3, heading_sigma_rad=0.02,
+                                                                   speed_sigma_mps=0.02))
+    case = build_case(sc)
+    assert np.any(case.noise[..., :3])  # the position and heading errors are in the loop's input
+    spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
+    ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
+    gains = load_gains("paper").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
+    result = simulate(case.scenario, gains=gains, seed=case.seed, links=False)
+    assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+
+
+def test_the_tuner_refuses_a_measurement_latency():
+    with pytest.raises(ValueError, match="latency"):
+        build_case("exp1-sensors")  # one period of latency
+
+
 def test_sensitivities_match_finite_differences():
     case = build_case("exp1")
     spec = ObjectiveSpec(horizon_s=8.0, settle_s=1.0, w_effort=0.1, w_rate=0.01, sensitivity_window_s=None)

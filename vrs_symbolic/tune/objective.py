@@ -248,7 +248,8 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     Raises
     ------
     ValueError
-        The scenario has no formation (VRS only) or runs the baseline controller.
+        The scenario has no formation (VRS only), runs the baseline controller, or reads its state
+        with a latency (the unrolled loop has none).
     """
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if fm is None:
@@ -257,6 +258,10 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     if sc.controller != "vrs_asmc":
         raise ValueError(f"scenario {sc.name!r} runs the {sc.controller!r} baseline, not the module controller "
                          "whose gains are tuned; pick a scenario with controller = 'vrs_asmc'")
+    if sc.sensors.latency_periods:
+        # the unrolled loop reads the present state: with a latency it would optimise another loop
+        raise ValueError(f"scenario {sc.name!r}: sensors.latency_periods = {sc.sensors.latency_periods}: the tuner's "
+                         "unrolled loop has no measurement latency; tune on a scenario without one")
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed)
     vrs, X0, noise, seed = drive.vrs, drive.X0, drive.noise, drive.seed
