@@ -108,3 +108,12 @@ def test_a_base_that_names_itself_is_refused(tmp_path):
     (tmp_path / "b.toml").write_text('base = "' + str(tmp_path / "a.toml") + '"\n', encoding="utf-8")
     with pytest.raises(ParamError, match="base"):
         load_scenario(tmp_path / "a.toml")
+
+
+def test_a_scenario_elsewhere_on_a_shipped_base_finds_the_base_path_file(tmp_path):
+    path = tmp_path / "my-exp1.toml"
+    path.write_text('base = "exp1"\n[sensors]\nposition_sigma_m = 0.01\n', encoding="utf-8")
+    sc = load_scenario(path)
+    assert sc.name == "my-exp1" and sc.sensors.position_sigma_m == 0.01
+    r = simulate(sc.replace(duration_s=2.0), links=False)  # the base's exp1_path.csv loads from its folder
+    assert r.path.length == pytest.approx(simulate(load_scenario("exp1").replace(duration_s=2.0), links=False).path.length)

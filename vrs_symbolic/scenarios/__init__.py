@@ -443,6 +443,9 @@ def _with_base(data: Mapping[str, Any], path: FsPath, seen: tuple) -> dict:
         raise ParamError(f"scenario ({path}) base: {base_name!r} names itself through {[str(p) for p in seen]}")
     merged = _with_base(read_toml(base_path, "scenario"), base_path, (*seen, path))
     merged.pop("name", None)  # a derived scenario is named after its own file unless it says
+    if isinstance(merged.get("path"), Mapping) and "path" not in data:
+        # the base's path files (csv) are found next to the base, wherever the derived file is
+        merged["path"] = {"_base_dir": str(FsPath(base_path).parent), **merged["path"]}
     for key, value in data.items():
         if isinstance(value, Mapping) and isinstance(merged.get(key), Mapping):
             merged[key] = {**merged[key], **value}
