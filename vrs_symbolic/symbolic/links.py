@@ -72,7 +72,7 @@ from vrs_symbolic.symbolic.frames import rotation
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, TORQUES
 from vrs_symbolic.symbolic.module import kinematics, saturate_torque, velocity_dynamics
 
-__all__ = ["attachment_point", "attachment_velocity", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
+__all__ = ["attachment_point", "attachment_velocity", "connector_separation", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
            "linked_energy_function",
            "link_forces_function", "linked_plant_ode_function", "check_pairs"]
 
@@ -103,6 +103,16 @@ def attachment_velocity(q, V, v_lat, r_body):
     arm = ca.mtimes(rotation(q[2]), r_body)
     c, s = ca.cos(q[2]), ca.sin(q[2])
     return ca.vertcat(V[0] * c - v_lat * s - V[1] * arm[1], V[0] * s + v_lat * c + V[1] * arm[0])
+
+
+def connector_separation(xa, xb, lp):
+    """Separation d (2, world) of a connector's attachment points, b's minus a's, and its rate:
+    ``xa``, ``xb`` the unpacked LINKED_PLANT_STATE of the two modules, ``lp`` the link's
+    unpacked LINK_PARAMETERS (the geometry the force and the energy of a link share)."""
+    d = attachment_point(xb.q, lp.attach_b) - attachment_point(xa.q, lp.attach_a)
+    d_dot = (attachment_velocity(xb.q, xb.V, xb.v_lat, lp.attach_b)
+             - attachment_velocity(xa.q, xa.V, xa.v_lat, lp.attach_a))
+    return d, d_dot
 
 
 def lateral_resistance(v_lat, mp):
@@ -147,9 +157,7 @@ def link_forces(X, links, pairs):
     for j, (a, b) in enumerate(pairs):
         lp = LINK_PARAMETERS.unpack(links[:, j])
         xa, xb = LINKED_PLANT_STATE.unpack(X[:, a]), LINKED_PLANT_STATE.unpack(X[:, b])
-        d = attachment_point(xb.q, lp.attach_b) - attachment_point(xa.q, lp.attach_a)
-        d_dot = (attachment_velocity(xb.q, xb.V, xb.v_lat, lp.attach_b)
-                 - attachment_velocity(xa.q, xa.V, xa.v_lat, lp.attach_a))
+        d, d_dot = connector_separation(xa, xb, lp)
         F = connector_force(d, d_dot, lp.L0, lp.k, lp.c, lp.f_max)
         torsion = lp.k_rot * wrap_angle(xb.th - xa.th)
         for i, q, r, f, m in ((a, xa.q, lp.attach_a, F, torsion), (b, xb.q, lp.attach_b, -F, -torsion)):
@@ -233,9 +241,7 @@ def linked_energy_function(n_modules: int, pairs) -> ca.Function:
     for j, (a, b) in enumerate(pairs):
         lp = LINK_PARAMETERS.unpack(links[:, j])
         xa, xb = LINKED_PLANT_STATE.unpack(X[:, a]), LINKED_PLANT_STATE.unpack(X[:, b])
-        d = attachment_point(xb.q, lp.attach_b) - attachment_point(xa.q, lp.attach_a)
-        d_dot = (attachment_velocity(xb.q, xb.V, xb.v_lat, lp.attach_b)
-                 - attachment_velocity(xa.q, xa.V, xa.v_lat, lp.attach_a))
+        d, d_dot = connector_separation(xa, xb, lp)
         length = ca.sqrt(ca.sumsqr(d) + 1e-18)
         E += (lp.k * (length - lp.L0) ** 2 + lp.k_rot * wrap_angle(xb.th - xa.th) ** 2) / 2
         power += lp.c * ca.dot(d_dot, d / length) ** 2

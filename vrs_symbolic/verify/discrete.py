@@ -332,27 +332,36 @@ def discrete_trajectory_check(module: ModuleGains, region: OperatingRegion, rate
         ``max_final_error``, ``n_starts``, ``duration_s``, ``vr_range``.
     """
     fn, _ = resolve_law(law)
-    T = 1.0 / _positive_finite("rate_hz", rate_hz)
     ev = _step_evaluator(derive._law_key(fn), _positive_int("substeps", substeps))
+    k, zero = module.kinematic, np.zeros(2)
+    return sampled_runs(lambda e, x, T: ev(e, x[3:5], k, [T], zero)[0], module.K_y, region, rate_hz,
+                        n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)
+
+
+def sampled_runs(step, K_y: float, region: OperatingRegion, rate_hz: float, *, n_starts: int, duration_s: float,
+                 seed: int, vr_floor: float | None) -> dict[str, Any]:
+    """Iterate ``step(e[3xM], x[5xM], T) -> e_next`` from random errors of ``region``; W1 (eq (19)
+    with ``K_y``) at the end against the start. The draws, the v_r floor, the bound of
+    MAX_TRAJECTORY_STEPS periods and the returned dict are those of
+    :func:`discrete_trajectory_check`, for any sampled law."""
+    T = 1.0 / _positive_finite("rate_hz", rate_hz)
     rng = np.random.default_rng(seed + 4)
     x = region.sample(rng, int(n_starts))
     floor = 0.1 * region.vr_max if vr_floor is None else float(vr_floor)
     v_lo = min(max(region.vr_min, floor), region.vr_max)
     x[3] = rng.uniform(v_lo, region.vr_max, int(n_starts))
     e = x[:3].copy()
-    k = module.kinematic
     w_fn = _w1_evaluator()
-    (w_start,) = w_fn(e, [module.K_y])  # eq (19)
+    (w_start,) = w_fn(e, [K_y])  # eq (19)
     n_steps = int(round(duration_s / T))
     if n_steps > MAX_TRAJECTORY_STEPS:  # fast rates: the first MAX_TRAJECTORY_STEPS periods (reported)
         n_steps = MAX_TRAJECTORY_STEPS
         duration_s = n_steps * T
-    zero = np.zeros(2)
     for _ in range(n_steps):
-        (e,) = ev(e, x[3:5], k, [T], zero)
+        e = step(e, x, T)
         e[~np.isfinite(e)] = 1e6
         np.clip(e, -1e6, 1e6, out=e)
-    (w_end,) = w_fn(e, [module.K_y])
+    (w_end,) = w_fn(e, [K_y])
     ratio = (w_end / np.maximum(w_start, 1e-300))[0]
     failing = ratio > 1.0
     i = int(np.argmax(ratio))

@@ -245,30 +245,10 @@ def rate_aware_trajectory_check(module: ModuleGains, rate_aware: RateAwareGains,
     :func:`~vrs_symbolic.verify.sampled_map.law_step_function`; a run fails when W1 (eq (19)
     with the paper's K_y) is larger at the end than at the start.
     """
-    from vrs_symbolic.verify.discrete import _w1_evaluator
+    from vrs_symbolic.verify.discrete import sampled_runs
     from vrs_symbolic.verify.sampled_map import law_step_function
 
-    T = 1.0 / _positive_finite("rate_hz", rate_hz)
     ev = ColumnEvaluator(law_step_function(options, "ideal", substeps))
-    rng = np.random.default_rng(seed + 4)
-    x = region.sample(rng, int(n_starts))
-    floor = 0.1 * region.vr_max if vr_floor is None else float(vr_floor)
-    v_lo = min(max(region.vr_min, floor), region.vr_max)
-    x[3] = rng.uniform(v_lo, region.vr_max, int(n_starts))
-    e = x[:3].copy()
-    (w_start,) = _w1_evaluator()(e, [module.K_y])
-    zero, ra = np.zeros(2), rate_aware.to_vector()
-    for _ in range(int(round(duration_s / T))):
-        e, _ = ev(e, x[3:5], module.kinematic, ra, [T], zero)
-        e[~np.isfinite(e)] = 1e6
-        np.clip(e, -1e6, 1e6, out=e)
-    (w_end,) = _w1_evaluator()(e, [module.K_y])
-    ratio = (w_end / np.maximum(w_start, 1e-300))[0]
-    failing = ratio > 1.0
-    i = int(np.argmax(ratio))
-    return dict(fraction_failing=float(np.mean(failing)),
-                min_failing_vr_mps=float(x[3][failing].min()) if failing.any() else None,
-                fraction_not_converging=float(np.mean(ratio > 0.1)), max_w1_ratio=float(ratio[i]),
-                where={n: float(v) for n, v in zip(("e_x", "e_y", "e_th", "v_r", "omega_r"), x[:, i])},
-                max_final_error=float(np.max(np.abs(e[:2]))), n_starts=int(n_starts), duration_s=float(duration_s),
-                vr_range=[float(v_lo), region.vr_max])
+    k, ra, zero = module.kinematic, rate_aware.to_vector(), np.zeros(2)
+    return sampled_runs(lambda e, x, T: ev(e, x[3:5], k, ra, [T], zero)[0], module.K_y, region, rate_hz,
+                        n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)
