@@ -3,13 +3,14 @@
     python bench/bench_campaign.py [--batch 25] [--trials 100] [--workers 1,2] [--scenario fig10] [--links]
 
 * Batching: the same ``--batch`` fig10 trials (issue 14's variations) run one by one with
-  ``simulate`` and as one batch (``simulate_trials``: one VRS run, trials x modules as columns
-  of the mapped module period). Prints wall and CPU seconds per trial of both, and their ratio.
+  ``simulate`` and as one batch (``simulate_trials``: one VRS run; trials x modules as columns
+  of the mapped module period, or, linked, the linked step mapped over the trials). Prints
+  wall and CPU seconds per trial of both, and their ratio.
 * Scaling: a ``--trials`` campaign (checkpointed, no figures) for each worker count, as
   trials/s of wall time and CPU seconds per trial (this process and its workers).
 
-The formation's physical links are off unless ``--links`` is given (linked runs are not
-batched: the comparison would be of one code path with itself). The machine may be shared: CPU seconds per trial are the figure that does not depend on the
+The formation's physical links are off unless ``--links`` is given (fig10 as its scenario
+runs it: linked). The machine may be shared: CPU seconds per trial are the figure that does not depend on the
 load; wall time is what a user waits for.
 """
 
@@ -36,7 +37,7 @@ def main() -> None:
     ap.add_argument("--batch", type=int, default=25)
     ap.add_argument("--trials", type=int, default=100)
     ap.add_argument("--workers", default="1,2")
-    ap.add_argument("--links", action="store_true", help="simulate the formation's links (runs one by one)")
+    ap.add_argument("--links", action="store_true", help="simulate the formation's links (as the scenario does)")
     args = ap.parse_args()
     links = None if args.links else False
     spec = CampaignSpec(args.scenario, args.batch, vary=DEFAULT_VARY, seed=0, links=links)

@@ -27,7 +27,7 @@ VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 
 def _spec(trials, **kw):
     kw.setdefault("duration_s", 6.0)  # short trials: the machinery, not the physics
-    kw.setdefault("links", False)  # cross9 without its links: the batched path (linked runs go one by one)
+    kw.setdefault("links", False)  # cross9 without its links: the cheaper batch (the linked one is tested too)
     return CampaignSpec("fig10", trials, vary=kw.pop("vary", VARY), seed=kw.pop("seed", 7), **kw)
 
 
@@ -118,9 +118,12 @@ def test_link_stiffness_scale_is_the_formation_with_scaled_links():
 # ---------------------------------------------------------------- batching = single runs
 
 
-def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence():
-    # a tight divergence bound makes some trials of the batch diverge early and others not
-    spec = _spec(6, vary="mass=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", duration_s=5.0)
+@pytest.mark.parametrize("links", [False, True], ids=["independent", "linked"])
+def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(links):
+    # a tight divergence bound makes some trials of the batch diverge early and others not;
+    # linked, each trial also has its own link stiffness (one batch all the same)
+    vary = "mass=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2" + (",link_stiffness=0.5" if links else "")
+    spec = _spec(6, vary=vary, duration_s=5.0, links=links)
     runs = [trial_inputs(spec, k)[:2] for k in range(6)]
     peaks = sorted(float(np.max(simulate(sc, gains=gs).modules.position_error)) for sc, gs in runs)
     bound = 0.5 * (peaks[2] + peaks[3])  # between the trials' own peak errors: half of them cross it
@@ -136,10 +139,39 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
         assert np.array_equal(b.modules.X_end, s.modules.X_end, equal_nan=True)
         for key, value in s.modules.logs.items():
             assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+        assert (b.modules.links is None) == (s.modules.links is None) == (not links)
+        if links:
+            for field in ("force", "separation", "measured", "rest_length", "lateral_velocity"):
+                assert np.array_equal(getattr(b.modules.links, field), getattr(s.modules.links, field),
+                                      equal_nan=True), field
         # and so the metrics (the reductions see the same memory order)
         mb, ms = compute_metrics(b), compute_metrics(s)
         assert {k: v for k, v in mb.items() if k != "wall_time_s"} == {k: v for k, v in ms.items() if k != "wall_time_s"}
     assert any(diverged) and not all(diverged), diverged  # the case the test is about
+    if links:
+        assert len({sc.link_stiffness_scale for sc, _ in runs}) == 6  # six stiffnesses, one batch
+
+
+def test_linked_trials_check_their_inputs():
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs
+    from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
+
+    sc, gs, path, fm = resolve_inputs("exp1")
+    sc = sc.replace(duration_s=1.0)
+    d = drive_inputs(sc, gs, path, fm)
+    args = (d.vrs.pose, d.vrs_velocity, fm.slots(), np.stack([d.X0, d.X0]), loop_parameters(sc, gs))
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options)
+    links = LinkedModules.of_formation(fm)
+    with pytest.raises(ValueError, match=r"X0: expected shape \(T, 2, 5\)"):
+        simulate_linked_trials(*args[:3], d.X0, args[4], links, **kw)
+    with pytest.raises(TypeError, match=r"links: expected a LinkedModules or one per trial \(2\)"):
+        simulate_linked_trials(*args, [links], **kw)
+    with pytest.raises(ValueError, match=r"noise: expected shape \(11, 2, 2, 5\)"):
+        simulate_linked_trials(*args, links, noise=np.zeros((11, 2, 5)), **kw)
+    with pytest.raises(ValueError, match=r"plant: expected shape \(2, 2, 13\)"):
+        simulate_linked_trials(*args, links, plant=np.zeros((2, 13)), **kw)
+    two = simulate_linked_trials(*args, links, **kw)  # the same trial twice: twice the same run
+    assert np.array_equal(two[0].X, two[1].X) and np.array_equal(two[0].links.force, two[1].links.force)
 
 
 def test_per_column_plant_equal_to_the_shared_one_changes_nothing():

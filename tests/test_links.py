@@ -400,3 +400,31 @@ def test_admittance_tuning_cost_and_search():
     assert 0.1 * tuned.admittance.B_a / tuned.admittance.M_a < 2  # eq (9)'s Euler step stays stable
     again = admittance_costs(["exp1"], gs, tuned.admittance.M_a, tuned.admittance.B_a, cost)
     assert again[0] == pytest.approx(res.value, rel=1e-12)
+
+
+def test_structural_zeros_give_the_general_plants_numbers():
+    """Link parameters that are zero folded into the plant: the same xdot, fewer operations; the
+    entries folded in are not read; a bad entry is refused by name."""
+    from vrs_symbolic.symbolic.links import linked_plant_ode_function
+
+    pairs = ((0, 1), (1, 2), (0, 2))
+    links = _links(pairs)
+    links[0:4, :] = 0.0  # joints at the module centres
+    links[LINK_PARAMETERS.index("k_rot"), :] = 0.0  # free joints
+    zeros = tuple((j, n) for j in range(3) for n in ("ax", "ay", "bx", "by", "k_rot"))
+    general, folded = linked_plant_ode_function(3, pairs), linked_plant_ode_function(3, pairs, zeros)
+    assert folded.n_instructions() < 0.85 * general.n_instructions()
+    plant = np.tile(ModelParams().to_vector(), 3)
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x, tau = _random_states(3).ravel(order="F"), rng.normal(0.0, 20.0, 6)
+        p = np.concatenate([plant, links.ravel(order="F")])
+        expected = np.asarray(general(x, tau, p)).ravel()
+        np.testing.assert_array_equal(np.asarray(folded(x, tau, p)).ravel(), expected)
+        p_other = p.copy()
+        p_other[plant.size + LINK_PARAMETERS.index("k_rot")] = 50.0  # a folded-in entry: not read
+        np.testing.assert_array_equal(np.asarray(folded(x, tau, p_other)).ravel(), expected)
+    with pytest.raises(ValueError, match=r"zero_parameters: expected \(link index in \[0, 3\)"):
+        linked_plant_ode_function(3, pairs, ((3, "ax"),))
+    with pytest.raises(ValueError, match="zero_parameters: .* got \\(0, 'stiffness'\\)"):
+        linked_plant_ode_function(3, pairs, ((0, "stiffness"),))

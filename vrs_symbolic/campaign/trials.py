@@ -4,10 +4,13 @@ A trial is an ordinary run: :func:`trial_inputs` gives the (Scenario, GainSet) p
 :func:`vrs_symbolic.sim.simulate` replays on its own. :func:`simulate_trials` runs many at
 once: trials that share everything but the plant, the start poses and the random draws (the
 same scenario, formation, duration and gains; every campaign trial today) form a batch, whose
-VRS is simulated once and whose trials x modules are the columns of one mapped module period
-(:func:`vrs_symbolic.sim.modules.simulate_modules` with per-column plant parameters, initial
-states and noise, and one divergence group per trial). Each column is computed by the same
-compiled module period as in a single run, so the batch gives the single runs' numbers.
+VRS is simulated once. Independent modules: the trials x modules are the columns of one
+mapped module period (:func:`vrs_symbolic.sim.modules.simulate_modules` with per-column plant
+parameters, initial states and noise, and one divergence group per trial). Linked modules:
+the linked formation step mapped over the trials
+(:func:`vrs_symbolic.sim.linked.simulate_linked_trials`, per-trial plant and link parameters).
+Either way each trial is computed by the same compiled Function as its single run, so the
+batch gives the single runs' numbers, bit for bit.
 """
 
 from __future__ import annotations
@@ -24,8 +27,8 @@ import numpy as np
 from vrs_symbolic.campaign.variations import VariationSpec, apply_draw, draw_trial, parse_variations
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
-from vrs_symbolic.sim import (SimResult, law_options, links_active, loop_parameters, module_drive, resolve_inputs,
-                              simulate, vrs_motion)
+from vrs_symbolic.sim import (SimResult, admittance_active, law_options, links_active, loop_parameters, module_drive,
+                              resolve_inputs, vrs_motion)
 from vrs_symbolic.sim.modules import simulate_modules
 
 __all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
@@ -70,8 +73,8 @@ class CampaignSpec:
     chunk_size : int
         Trials per unit of work, checkpoint and batch (does not change any result).
     links : bool or None
-        Simulate the formation's physical links (None: the scenario's ``[links] enabled``). Runs
-        without links are batched; linked runs (one coupled plant per formation) run one by one.
+        Simulate the formation's physical links (None: the scenario's ``[links] enabled``).
+        Linked or not, the trials of a chunk run batched.
     """
 
     scenario: str
@@ -169,8 +172,40 @@ def trial_inputs(spec: CampaignSpec, trial: int):
 
 def _batch_key(sc, gs) -> str:
     """Trials with equal keys share the VRS run and the loop's shared inputs: one batch."""
-    neutral = sc.replace(module_initial_poses=None, seed=0)
+    neutral = sc.replace(module_initial_poses=None, seed=0, link_stiffness_scale=1.0)
     return repr((neutral, gs.pursuit, gs.module, gs.model, gs.admittance))
+
+
+def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
+    """The trials x modules of independent modules: one mapped module period, a group per trial."""
+    N, T = fm.n_modules, len(drives)
+    resistance = None
+    if drives[0].resistance is not None:
+        resistance = np.concatenate([d.resistance for d in drives], axis=1)
+    traj = simulate_modules(
+        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), np.tile(fm.slots(), (1, T)),
+        np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
+        options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
+        resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
+        latency_periods=sc0.sensors.latency_periods,
+        plant=np.repeat(plants, N, axis=0), groups=np.repeat(np.arange(T), N))
+    return [traj.group(g, np.arange(g * N, (g + 1) * N)) for g in range(T)]
+
+
+def _linked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
+    """The trials of a linked formation: the linked step mapped over the trials, one call per period."""
+    from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
+
+    N = fm.n_modules
+    stack = (lambda name: None if getattr(drives[0], name) is None
+             else np.stack([getattr(d, name) for d in drives], axis=1))
+    return simulate_linked_trials(
+        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots(), np.stack([d.X0 for d in drives]),
+        loop_parameters(sc0, gs0), [LinkedModules.of_formation(f) for f in formations], dt=sc0.dt,
+        substeps=sc0.plant_substeps, options=law_options(sc0, gs0), noise=stack("noise"),
+        force_noise=stack("force_noise"), admittance_on=admittance_active(sc0, gs0),
+        resistance_scale=stack("resistance"), divergence_bound_m=sc0.divergence_bound_m,
+        latency_periods=sc0.sensors.latency_periods, plant=np.repeat(plants[:, None, :], N, axis=1))
 
 
 def simulate_trials(runs) -> list[SimResult]:
@@ -178,9 +213,10 @@ def simulate_trials(runs) -> list[SimResult]:
 
     Runs that share a batch key (everything but the plant mismatch, the module start poses and
     the noise seed) are stepped together; each result is what ``simulate(scenario,
-    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally). Runs of
-    a formation with physical links (one coupled plant per formation) are simulated one by
-    one with :func:`~vrs_symbolic.sim.simulate`.
+    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally).
+    Independent modules: the trials x modules are the columns of one mapped module period.
+    Linked modules (one coupled plant per formation): the linked formation step mapped over
+    the trials, each with its own link parameters (a varied stiffness stays in the batch).
     """
     runs = list(runs)
     results: list[SimResult | None] = [None] * len(runs)
@@ -193,35 +229,25 @@ def simulate_trials(runs) -> list[SimResult]:
         sc0, gs0, path_obj, fm = resolve_inputs(sc0, gains=gs0)
         if fm is None:
             raise ParamError(f"runs: scenario {sc0.name!r} has no formation")
-        if links_active(sc0, fm):
-            for i in members:
-                results[i] = simulate(runs[i][0], gains=runs[i][1])
-            continue
         vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm)
-        drives, plants = [], []
+        linked = links_active(sc0, fm)
+        drives, plants, formations = [], [], []
         for i in members:
             sc, gs = runs[i]
             drives.append(module_drive(sc, fm, vrs, q_F0))
             plants.append(gs.with_overrides(sc.overrides).plant_model.to_vector())
-        N, T = fm.n_modules, len(members)
-        resistance = None
-        if drives[0].resistance is not None:
-            resistance = np.concatenate([d.resistance for d in drives], axis=1)
-        traj = simulate_modules(
-            vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), np.tile(fm.slots(), (1, T)),
-            np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
-            options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
-            resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
-            latency_periods=sc0.sensors.latency_periods,
-            plant=np.repeat(np.array(plants), N, axis=0), groups=np.repeat(np.arange(T), N))
-        share = (time.perf_counter() - t0) / T
-        for g, (i, drive) in enumerate(zip(members, drives)):
+            formations.append(fm.with_link_stiffness_scaled(sc.link_stiffness_scale) if linked else fm)
+        trajectories = (_linked_batch if linked else _unlinked_batch)(sc0, gs0, fm, vrs, drives, np.array(plants),
+                                                                    formations)
+        share = (time.perf_counter() - t0) / len(members)
+        adm_on = admittance_active(sc0, gs0)
+        for i, drive, traj in zip(members, drives, trajectories):
             sc, gs = runs[i]
-            # the run facts simulate() records for a scenario run without links
-            extra = {"duration_source": "scenario", "duration_bound_s": sc.duration_s,
-                     "links": {"enabled": False, "admittance": None, "eq9_reading": None}}
-            res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm,
-                            traj.group(g, np.arange(g * N, (g + 1) * N)), extra=extra, seed=drive.seed)
+            # the run facts simulate() records for a scenario run
+            links = ({"enabled": True, "admittance": adm_on, "eq9_reading": sc.admittance_reading} if linked
+                     else {"enabled": False, "admittance": None, "eq9_reading": None})
+            extra = {"duration_source": "scenario", "duration_bound_s": sc.duration_s, "links": links}
+            res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm, traj, extra=extra, seed=drive.seed)
             res.wall_time_s = share
             results[i] = res
     return results  # type: ignore[return-value]

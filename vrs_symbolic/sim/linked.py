@@ -4,7 +4,9 @@ One control period is :func:`vrs_symbolic.symbolic.loop.linked_formation_step_fu
 connector forces sensed at t_k, each module's reference with the admittance eqs (9)-(10) and
 its controller, then one plant of all modules and links over the period. It is compiled once
 per (formation size, link structure, :class:`~vrs_symbolic.symbolic.controllers.LawOptions`,
-plant substeps) and called once per period.
+plant substeps) and called once per period. :func:`simulate_linked_trials` steps T independent
+runs of one formation (a campaign's trials) side by side: the compiled step mapped over the
+trials (:func:`~vrs_symbolic.symbolic.loop.linked_trials_step_function`), one call per period.
 """
 
 from __future__ import annotations
@@ -15,14 +17,15 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.params import ModelParams
 from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, check_latency,
-                                      measurement_error, plant_parameters,
-                                      position_error)
+                                      measurement_error, plant_parameters, position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
-from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function
+from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function, linked_trials_step_function
 
-__all__ = ["LinkedModules", "compiled_linked_step", "simulate_linked_modules"]
+__all__ = ["LinkedModules", "compiled_linked_step", "compiled_linked_trials_step", "simulate_linked_modules",
+           "simulate_linked_trials"]
 
 
 class LinkedModules:
@@ -32,7 +35,7 @@ class LinkedModules:
     ----------
     pairs : sequence of (int, int)
         Module indices (a, b) of each link.
-    parameters : (8, L) array
+    parameters : (9, L) array
         ``LINK_PARAMETERS`` columns (``Formation.link_parameters()``).
     labels : sequence of str
         A name per link (``"a-b"``).
@@ -46,6 +49,14 @@ class LinkedModules:
             raise ValueError(f"links: expected one pair, parameter column and label per link (at least one), got "
                              f"{len(self.pairs)}, {self.parameters.shape[1]}, {len(self.labels)}")
 
+    @property
+    def zero_parameters(self) -> tuple[tuple[int, str], ...]:
+        """(link, name) of the parameters that are exactly zero: structure the plant folds in
+        (:func:`~vrs_symbolic.symbolic.links.check_zero_parameters`)."""
+        names = LINK_PARAMETERS.entries
+        return tuple((j, names[r]) for j in range(self.parameters.shape[1]) for r in range(len(names))
+                     if self.parameters[r, j] == 0.0)
+
     @classmethod
     def of_formation(cls, formation) -> "LinkedModules":
         """The links of a :class:`~vrs_symbolic.formation.Formation` (which must have some)."""
@@ -53,95 +64,217 @@ class LinkedModules:
 
 
 @functools.lru_cache(maxsize=None)
-def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: int, backend: str = "compiled") -> ca.Function:
+def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: int, backend: str = "compiled",
+                         zero_parameters=()) -> ca.Function:
     """The linked formation step on ``backend`` (compiled once per structure and options)."""
-    return prepare(linked_formation_step_function(n_modules, pairs, options, substeps), backend)
+    return prepare(linked_formation_step_function(n_modules, pairs, options, substeps,
+                                                  zero_parameters=zero_parameters), backend)
+
+
+@functools.lru_cache(maxsize=32)
+def compiled_linked_trials_step(n_modules: int, pairs, options: LawOptions, substeps: int, n_trials: int,
+                                backend: str = "compiled", zero_parameters=()) -> ca.Function:
+    """The compiled linked step mapped over ``n_trials`` trials (the same machine code per trial)."""
+    return linked_trials_step_function(
+        compiled_linked_step(n_modules, pairs, options, substeps, backend, zero_parameters), n_trials)
 
 
 def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links: LinkedModules, *,
                             dt: float, substeps: int, options: LawOptions = LawOptions(), noise=None,
                             force_noise=None, admittance_on: bool = True, resistance_scale=None, th_r0=None,
                             latency_periods: int = 0, divergence_bound_m: float = 50.0, backend: str = "compiled",
-                            module_step=None) -> ModuleTrajectory:
+                            module_step=None, plant=None) -> ModuleTrajectory:
     """Simulate N linked modules tracking the VRS motion given at the control instants.
 
     Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules` (``noise`` and
-    ``latency_periods``: what the controllers read of X), plus
+    ``latency_periods``: what the controllers read of X; ``plant``: (N, 13) per-module plant
+    vectors instead of ``parameters.plant``), plus
     ``links`` (:class:`LinkedModules`), ``force_noise`` ((K, N, 2) or None: added to the world
     components of each module's sensed connector force, N) and ``admittance_on`` (the switch
     of eqs (9)-(10)). ``module_step`` (a casadi Function or a callable with the controller
     step's signature, e.g. the generated C) replaces every module's controller in the same
     formation step (then evaluated on the casadi VM). Returns a :class:`ModuleTrajectory` whose
     ``links`` holds the connector forces at the control instants.
+
+    This is :func:`simulate_linked_trials` with one trial.
+    """
+    def one(name, value):  # a trials axis of length 1 (axis 1 of the per-step arrays)
+        return None if value is None else np.asarray(value, float)[:, None]
+
+    X0 = np.asarray(X0, float)
+    N = np.shape(slots)[1] if np.ndim(slots) == 2 else 0
+    if X0.shape != (N, PLANT_STATE.size):
+        raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
+    return simulate_linked_trials(
+        vrs_pose, vrs_velocity, slots, X0[None], parameters, [links], dt=dt, substeps=substeps, options=options,
+        noise=one("noise", noise), force_noise=one("force_noise", force_noise), admittance_on=admittance_on,
+        resistance_scale=one("resistance_scale", resistance_scale),
+        th_r0=None if th_r0 is None else np.asarray(th_r0, float)[None], latency_periods=latency_periods,
+        divergence_bound_m=divergence_bound_m, backend=backend, module_step=module_step,
+        plant=None if plant is None else np.asarray(plant, float)[None])[0]
+
+
+def _trial_array(name: str, value, shape: tuple, default: float = 0.0) -> np.ndarray:
+    """``value`` (None: ``default``) as a finite array of ``shape``, else a ValueError naming ``name``."""
+    if value is None:
+        return np.full(shape, default)
+    arr = np.asarray(value, float)
+    if arr.shape != shape:
+        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
+    return arr
+
+
+def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links, *, dt: float,
+                           substeps: int, options: LawOptions = LawOptions(), noise=None, force_noise=None,
+                           admittance_on: bool = True, resistance_scale=None, th_r0=None, latency_periods: int = 0,
+                           divergence_bound_m: float = 50.0, backend: str = "compiled", module_step=None,
+                           plant=None) -> list[ModuleTrajectory]:
+    """Simulate T independent runs of N linked modules on one VRS motion, side by side.
+
+    The runs (a campaign's trials) share the VRS motion, the gains, the nominal model, the
+    admittance and the link structure; each has its own start, plant, link parameters and
+    draws. One call of the linked formation step mapped over the trials steps them all
+    (:func:`compiled_linked_trials_step`); each trial's columns are computed by the same
+    compiled step as a single run, so trial t's trajectory is exactly what
+    :func:`simulate_linked_modules` gives for it alone. A trial that diverges is logged up to
+    its own divergence step while the others run on.
+
+    Parameters
+    ----------
+    vrs_pose, vrs_velocity : (K, 3), (K, 2)
+        The VRS pose at t_k and its (v_F, omega_F) over step k, shared by the trials.
+    slots : (2, N)
+        The slots (l_i, th_iF).
+    X0 : (T, N, 5)
+        Each trial's module start (PLANT_STATE).
+    parameters : LoopParameters
+        Gains, nominal model, admittance (shared) and the default plant.
+    links : sequence of T LinkedModules, or one
+        Each trial's links: the same pairs, their own parameters (one LinkedModules: every trial's).
+    dt, substeps, options, admittance_on, latency_periods, divergence_bound_m, backend, module_step
+        As for :func:`simulate_linked_modules`.
+    noise : (K, T, N, 5) or None
+        Errors of what each trial's controllers read of X.
+    force_noise : (K, T, N, 2) or None
+        Added to the sensed connector forces, N.
+    resistance_scale : (K, T, N) or None
+        Ground resistance factors per control period.
+    th_r0 : (T, N) or None
+        Initial held reference headings (default: the VRS heading).
+    plant : (T, N, 13) or None
+        Per-trial, per-module plant vectors (``ModelParams.layout()`` order); default
+        ``parameters.plant`` everywhere.
+
+    Returns
+    -------
+    list of ModuleTrajectory
+        One per trial, with its :class:`LinkLog`.
     """
     if not isinstance(options, LawOptions):
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
     if not isinstance(parameters, LoopParameters):
         raise TypeError(f"parameters: expected a LoopParameters, got {type(parameters).__name__}")
-    if not isinstance(links, LinkedModules):
-        raise TypeError(f"links: expected a LinkedModules, got {type(links).__name__}")
     if not isinstance(admittance_on, (bool, np.bool_)):
         raise TypeError(f"admittance_on: expected a bool, got {admittance_on!r}")
     vrs_pose, vrs_velocity = np.asarray(vrs_pose, float), np.asarray(vrs_velocity, float)
     slots = np.asarray(slots, float)
-    K, N, L = len(vrs_pose), slots.shape[1], len(links.pairs)
+    if slots.ndim != 2 or slots.shape[0] != 2:
+        raise ValueError(f"slots: expected shape (2, N), got {slots.shape}")
+    K, N = len(vrs_pose), slots.shape[1]
     X0 = np.asarray(X0, float)
-    if X0.shape != (N, PLANT_STATE.size):
-        raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
-    if max(max(p) for p in links.pairs) >= N:
-        raise ValueError(f"links: a link names module index {max(max(p) for p in links.pairs)}, the formation has {N}")
-    noise = np.zeros((K, N, MEASUREMENT_NOISE.size)) if noise is None else np.asarray(noise, float)
-    force_noise = np.zeros((K, N, 2)) if force_noise is None else np.asarray(force_noise, float)
-    for name, arr, width in (("noise", noise, MEASUREMENT_NOISE.size), ("force_noise", force_noise, 2)):
-        if arr.shape != (K, N, width):
-            raise ValueError(f"{name}: expected shape ({K}, {N}, {width}), got {arr.shape}")
+    if X0.ndim != 3 or X0.shape[1:] != (N, PLANT_STATE.size) or len(X0) < 1:
+        raise ValueError(f"X0: expected shape (T, {N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
+    T = len(X0)
+    links = [links] * T if isinstance(links, LinkedModules) else list(links)
+    if len(links) != T or not all(isinstance(lk, LinkedModules) for lk in links):
+        raise TypeError(f"links: expected a LinkedModules or one per trial ({T}), got {len(links)} of "
+                        f"{sorted({type(lk).__name__ for lk in links})}")
+    pairs, zeros = links[0].pairs, links[0].zero_parameters
+    if any(lk.pairs != pairs or lk.zero_parameters != zeros for lk in links):
+        raise ValueError("links: the trials of one batch must share the link structure (the pairs and the "
+                         "parameters that are zero)")
+    L = len(pairs)
+    if max(max(p) for p in pairs) >= N:
+        raise ValueError(f"links: a link names module index {max(max(p) for p in pairs)}, the formation has {N}")
+    noise = _trial_array("noise", noise, (K, T, N, MEASUREMENT_NOISE.size))
+    force_noise = _trial_array("force_noise", force_noise, (K, T, N, 2))
     latency_periods = check_latency(latency_periods)
+    TN = T * N  # columns: trial-major, trial t's modules are t N .. t N + N - 1
+    if plant is None:
+        plant_cols = np.tile(parameters.plant.to_vector()[None, :], (TN, 1))
+    else:
+        plant_cols = _trial_array("plant", plant, (T, N, ModelParams.size())).reshape(TN, -1)
+        if not np.all(np.isfinite(plant_cols)):
+            raise ValueError("plant: expected finite plant parameter vectors")
+    plant_steps = None
+    if resistance_scale is not None:
+        scale = _trial_array("resistance_scale", resistance_scale, (K, T, N)).reshape(K, TN)
+        plant_steps = plant_parameters(plant_cols, scale, K, TN)
     state_layout = options.controller.state
-    X = np.vstack([X0.T, np.zeros((1, N))])  # (6, N): LINKED_PLANT_STATE, no lateral slip at the start
-    C, R = state_layout.zeros(N), ADMITTED_REFERENCE_STATE.zeros(N)
-    R[ADMITTED_REFERENCE_STATE.index("th_r_prev")] = vrs_pose[0, 2] if th_r0 is None else np.asarray(th_r0, float)
-    X_log = np.full((K, N, PLANT_STATE.size), np.nan)
-    C_log = np.full((K, N, state_layout.size), np.nan)
-    logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
-    sensed, lateral = np.full((K, N, 2), np.nan), np.full((K, N), np.nan)
+    X = np.vstack([X0.reshape(TN, -1).T, np.zeros((1, TN))])  # (6, TN): LINKED_PLANT_STATE, no lateral slip at the start
+    C, R = state_layout.zeros(TN), ADMITTED_REFERENCE_STATE.zeros(TN)
+    th0 = np.full((T, N), vrs_pose[0, 2]) if th_r0 is None else _trial_array("th_r0", th_r0, (T, N))
+    R[ADMITTED_REFERENCE_STATE.index("th_r_prev")] = th0.ravel()
+    X_log = np.full((K, TN, PLANT_STATE.size), np.nan)
+    C_log = np.full((K, TN, state_layout.size), np.nan)
+    logs = {k: np.full((K, TN, d), np.nan) for k, d in LOG_FIELDS.items()}
+    sensed, lateral = np.full((K, TN, 2), np.nan), np.full((K, TN), np.nan)
     plant_rows = LINKED_PLANT_STATE.slice("plant")
-    link_force, link_sep = np.full((K, L, 2), np.nan), np.full((K, L, 2), np.nan)
-    plant_steps = None if resistance_scale is None else plant_parameters(parameters.plant, resistance_scale, K, N)
+    link_force, link_sep = np.full((K, T * L, 2), np.nan), np.full((K, T * L, 2), np.nan)
 
     if module_step is None:
-        f = FastFunction(compiled_linked_step(N, links.pairs, options, int(substeps), backend))
+        f = FastFunction(compiled_linked_trials_step(N, pairs, options, int(substeps), T, backend, zeros))
     else:
         # a Python callable goes in as a Callback, which casadi holds by a raw pointer: `foreign` keeps it alive
         foreign = module_step if isinstance(module_step, ca.Function) else _ForeignController(module_step, options)
-        f = FastFunction(linked_formation_step_function(N, links.pairs, options, int(substeps), controller=foreign))
-    fixed = {"slots": slots, "gains": parameters.controller_vector(options), "model": parameters.model.to_vector(),
-             "plant": np.tile(parameters.plant.to_vector()[:, None], (1, N)),
+        f = FastFunction(linked_trials_step_function(
+            linked_formation_step_function(N, pairs, options, int(substeps), controller=foreign,
+                                           zero_parameters=zeros), T))
+    fixed = {"slots": np.tile(slots, (1, T)), "gains": parameters.controller_vector(options),
+             "model": parameters.model.to_vector(), "plant": plant_cols.T,
              "admittance": parameters.admittance.to_vector(), "admittance_on": float(bool(admittance_on)),
-             "links": links.parameters, "dt": dt}
+             "links": np.hstack([lk.parameters for lk in links]), "dt": dt}
     for name, value in fixed.items():
         f.set(name, value)
+    noise, force_noise = noise.reshape(K, TN, -1), force_noise.reshape(K, TN, 2)
     n_log = len(LOG_FIELDS)
-    diverged, k_end = False, K
+    live = np.ones(T, bool)  # trials still running
+    k_end, X_end = np.full(T, K), np.full((T, N, PLANT_STATE.size), np.nan)
     for k in range(K):
         X_log[k], C_log[k], lateral[k] = X[plant_rows].T, C.T, X[LINKED_PLANT_STATE.index("v_lat")]
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
         error = measurement_error(noise[k], X_log, k, X[plant_rows], latency_periods)
         out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, error.T)
-        X_next = out[0].reshape((-1, N), order="F").copy()
-        C = out[1].reshape((-1, N), order="F").copy()
-        R = out[2].reshape((-1, N), order="F").copy()
+        X_next = out[0].reshape((-1, TN), order="F").copy()
+        C = out[1].reshape((-1, TN), order="F").copy()
+        R = out[2].reshape((-1, TN), order="F").copy()
         for name, val in zip(LOG_FIELDS, out[3:3 + n_log]):
-            logs[name][k] = val.reshape((-1, N), order="F").T
-        sensed[k] = out[3 + n_log].reshape((-1, N), order="F").T
-        link_force[k] = out[4 + n_log].reshape((-1, L), order="F").T
-        link_sep[k] = out[5 + n_log].reshape((-1, L), order="F").T
-        pos_err = position_error(X[plant_rows].T, logs["q_r"][k])
+            logs[name][k] = val.reshape((-1, TN), order="F").T
+        sensed[k] = out[3 + n_log].reshape((-1, TN), order="F").T
+        link_force[k] = out[4 + n_log].reshape((-1, T * L), order="F").T
+        link_sep[k] = out[5 + n_log].reshape((-1, T * L), order="F").T
+        pos_err = position_error(X[plant_rows].T, logs["q_r"][k]).reshape(T, N)
         X = X_next
-        if not np.all(np.isfinite(X_next)) or np.max(pos_err) > divergence_bound_m:
-            diverged, k_end = True, k + 1
-            break
-    logs = {k: v[:k_end] for k, v in logs.items()}
-    rest = links.parameters[LINK_PARAMETERS.index("L0")]
-    link_log = LinkLog(links.labels, link_force[:k_end], link_sep[:k_end], sensed[:k_end], rest, lateral[:k_end])
-    return ModuleTrajectory(X_log[:k_end], logs, diverged, k_end, C_log[:k_end], X[plant_rows].T.copy(), link_log)
+        finite = np.isfinite(X_next).all(axis=0).reshape(T, N).all(axis=1)
+        ended = live & (~finite | (pos_err.max(axis=1) > divergence_bound_m))
+        if ended.any():  # each trial as its own run would test it
+            for t in np.flatnonzero(ended):
+                k_end[t], X_end[t] = k + 1, X_next[plant_rows, t * N:(t + 1) * N].T
+            live &= ~ended
+            if not live.any():
+                break
+    rest = [lk.parameters[LINK_PARAMETERS.index("L0")] for lk in links]
+    out_trials = []
+    for t in range(T):
+        cols, lcols, ke = slice(t * N, (t + 1) * N), slice(t * L, (t + 1) * L), int(k_end[t])
+
+        def take(a):  # C order, as a run's own log: reductions over it then sum in the same order
+            return np.ascontiguousarray(a[:ke, cols])
+
+        link_log = LinkLog(links[t].labels, np.ascontiguousarray(link_force[:ke, lcols]),
+                           np.ascontiguousarray(link_sep[:ke, lcols]), take(sensed), rest[t], take(lateral))
+        x_end = X[plant_rows, cols].T.copy() if live[t] else X_end[t]
+        out_trials.append(ModuleTrajectory(take(X_log), {k: take(v) for k, v in logs.items()}, not live[t], ke,
+                                           take(C_log), x_end, link_log))
+    return out_trials

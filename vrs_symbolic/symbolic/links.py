@@ -74,7 +74,7 @@ from vrs_symbolic.symbolic.module import kinematics, saturate_torque, velocity_d
 
 __all__ = ["attachment_point", "attachment_velocity", "connector_separation", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
            "linked_energy_function",
-           "link_forces_function", "linked_plant_ode_function", "check_pairs"]
+           "link_forces_function", "linked_plant_ode_function", "check_pairs", "check_zero_parameters"]
 
 
 def check_pairs(n_modules: int, pairs) -> tuple[tuple[int, int], ...]:
@@ -91,6 +91,24 @@ def check_pairs(n_modules: int, pairs) -> tuple[tuple[int, int], ...]:
     if not out:
         raise ValueError("pairs: expected at least one link")
     return tuple(out)
+
+
+def check_zero_parameters(n_links: int, zero_parameters) -> tuple[tuple[int, str], ...]:
+    """Link parameters that are structurally zero, as sorted (link index, LINK_PARAMETERS name) pairs.
+
+    A parameter that is exactly zero in a formation (the joints at the module centres: ax, ay,
+    bx, by; free joints: k_rot) is structure like the pairs: the plant is built with it
+    folded in (``0 * x`` and ``x + 0`` vanish from the graph), which computes the same numbers
+    with fewer operations.
+    """
+    out = set()
+    for item in zero_parameters:
+        j, name = item
+        if isinstance(j, bool) or int(j) != j or not 0 <= int(j) < n_links or name not in LINK_PARAMETERS.entries:
+            raise ValueError(f"zero_parameters: expected (link index in [0, {n_links}), one of "
+                             f"{LINK_PARAMETERS.entries}) pairs, got {item!r}")
+        out.add((int(j), str(name)))
+    return tuple(sorted(out))
 
 
 def attachment_point(q, r_body):
@@ -144,7 +162,7 @@ def module_wrench(q, r_body, force):
 def link_forces(X, links, pairs):
     """Link forces of a formation state (expressions).
 
-    ``X`` (6 x N) linked plant states (:data:`LINKED_PLANT_STATE`), ``links`` (8 x L) link
+    ``X`` (6 x N) linked plant states (:data:`LINKED_PLANT_STATE`), ``links`` (9 x L) link
     parameters, ``pairs`` the (a, b) indices. Returns ``force`` (2 x L, world, on module a),
     ``separation`` (2 x L, d = P_b - P_a), ``wrench`` (3 x N: F_long, F_lat, M_z in each body
     frame) and ``net`` (2 x N, the world-frame sum of the link forces on each module: what its
@@ -173,7 +191,7 @@ def link_forces(X, links, pairs):
 
 @functools.lru_cache(maxsize=None)
 def link_forces_function(n_modules: int, pairs) -> ca.Function:
-    """``link_forces(X[6xN], links[8xL]) -> (force[2xL], separation[2xL], wrench[3xN], net[2xN])``."""
+    """``link_forces(X[6xN], links[9xL]) -> (force[2xL], separation[2xL], wrench[3xN], net[2xN])``."""
     pairs = check_pairs(n_modules, pairs)
     N, L = int(n_modules), len(pairs)
     X, links = ca.SX.sym("X", LINKED_PLANT_STATE.size, N), ca.SX.sym("links", LINK_PARAMETERS.size, L)
@@ -183,16 +201,19 @@ def link_forces_function(n_modules: int, pairs) -> ca.Function:
 
 
 @functools.lru_cache(maxsize=None)
-def linked_plant_ode_function(n_modules: int, pairs) -> ca.Function:
-    """``linked_plant_ode(x[6N], tau[2N], p[13N+8L]) -> xdot[6N]``: eqs (15)-(16) of N modules with the links' wrench.
+def linked_plant_ode_function(n_modules: int, pairs, zero_parameters=()) -> ca.Function:
+    """``linked_plant_ode(x[6N], tau[2N], p[13N+9L]) -> xdot[6N]``: eqs (15)-(16) of N modules with the links' wrench.
 
     With the lateral-slip model of the module doc. ``x`` and ``tau`` are the (6 x N) states
     (:data:`LINKED_PLANT_STATE`) and (2 x N) torques stacked column by column;
-    ``p`` is the (13 x N) plant parameters followed by the (8 x L) link parameters, each
+    ``p`` is the (13 x N) plant parameters followed by the (9 x L) link parameters, each
     column-major. The signature is an ODE's (x, u, p), so the period integrator of
     :func:`vrs_symbolic.symbolic.module.zoh_integrator_function` steps it.
+    ``zero_parameters``: (link, name) entries of the link parameters folded in as zero
+    (:func:`check_zero_parameters`); those entries of ``p`` are then not read.
     """
     pairs = check_pairs(n_modules, pairs)
+    zero_parameters = check_zero_parameters(len(pairs), zero_parameters)
     N, L = int(n_modules), len(pairs)
     n_p = ModelParams.size()
     n_x = LINKED_PLANT_STATE.size
@@ -215,7 +236,12 @@ def linked_plant_ode_function(n_modules: int, pairs) -> ca.Function:
         V_rate = velocity_dynamics(xi.V, tau_applied, mp, ca.vertcat(F_long + mp.m * xi.v_lat * xi.omega, M_z))
         v_lat_rate = (F_lat - lateral_resistance(xi.v_lat, mp)) / mp.m - xi.v * xi.omega
         columns.append(ca.vertcat(pose_rate, V_rate, v_lat_rate))
-    return ca.Function("linked_plant_ode", [x, tau, p], [ca.vertcat(*columns)], ["x", "tau", "p"], ["xdot"])
+    xdot = ca.vertcat(*columns)
+    if zero_parameters:  # substituted, the graph is rebuilt with casadi's x * 0 -> 0, x + 0 -> x
+        rows = [n_p * N + LINK_PARAMETERS.size * j + LINK_PARAMETERS.index(name) for j, name in zero_parameters]
+        xdot = ca.substitute(xdot, ca.vertcat(*[p[r] for r in rows]), ca.DM.zeros(len(rows)))
+    # cse: each module's cos/sin(th) and the shared link terms are computed once
+    return ca.Function("linked_plant_ode", [x, tau, p], [xdot], ["x", "tau", "p"], ["xdot"], {"cse": True})
 
 
 @functools.lru_cache(maxsize=None)

@@ -20,6 +20,8 @@ builds it from the Functions here, so the loop is wired in one place:
   with the admittance eqs (9)-(10) and the controller mapped over the modules
   (:func:`controller_period_function`), then ONE plant of all modules and links over the
   period (the links couple the plants, so the plant substeps are formation-wide);
+* :func:`linked_trials_step_function` -- the linked formation step mapped over T independent
+  formations (a campaign's trials): one call steps trials x modules;
 * :func:`reference_trajectory_function` -- the module references accumulated over K periods
   (the tuner's data: they do not depend on the module gains);
 * the cost integrands of the tuner (:func:`guarded_loss`, :func:`stage_cost_terms`,
@@ -41,7 +43,7 @@ from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE,
                                            REFERENCE_STATE, SPEED_PID_STATE, TORQUES, VRS_STATE)
-from vrs_symbolic.symbolic.links import check_pairs, link_forces_function, linked_plant_ode_function
+from vrs_symbolic.symbolic.links import check_pairs, check_zero_parameters, link_forces_function, linked_plant_ode_function
 from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
 
 __all__ = [
@@ -62,6 +64,7 @@ __all__ = [
     "controller_period_function",
     "linked_plant_step_function",
     "linked_formation_step_function",
+    "linked_trials_step_function",
     "reference_trajectory_function",
     "position_error_squared",
     "guarded_loss",
@@ -288,20 +291,24 @@ def _build_controller_period(options: LawOptions, ctrl: ca.Function) -> ca.Funct
 
 
 @functools.lru_cache(maxsize=None)
-def linked_plant_step_function(n_modules: int, pairs, substeps: int) -> ca.Function:
-    """``linked_plant_step(x[6N], tau[2N], p[13N+8L], dt) -> x_next[6N]``: the linked plant over one period.
+def linked_plant_step_function(n_modules: int, pairs, substeps: int, zero_parameters=()) -> ca.Function:
+    """``linked_plant_step(x[6N], tau[2N], p[13N+9L], dt) -> x_next[6N]``: the linked plant over one period.
 
     :func:`~vrs_symbolic.symbolic.links.linked_plant_ode_function` integrated with the torques
     held, ``substeps`` RK4 steps (explicit: at the shipped stiffness the fastest link mode is
     far inside RK4's stability region at 1 kHz, see :mod:`vrs_symbolic.symbolic.links`).
+    ``zero_parameters``: link parameters folded in as zero (structure, see
+    :func:`~vrs_symbolic.symbolic.links.check_zero_parameters`).
     """
     pairs = check_pairs(n_modules, pairs)
-    return zoh_integrator_function(linked_plant_ode_function(int(n_modules), pairs), _check_substeps(substeps),
-                                   f"linked_plant_step_n{int(n_modules)}_l{len(pairs)}")
+    zero_parameters = check_zero_parameters(len(pairs), zero_parameters)
+    return zoh_integrator_function(linked_plant_ode_function(int(n_modules), pairs, zero_parameters),
+                                   _check_substeps(substeps), f"linked_plant_step_n{int(n_modules)}_l{len(pairs)}")
 
 
 def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = LawOptions(),
-                                   substeps: int = 100, controller: ca.Function | None = None) -> ca.Function:
+                                   substeps: int = 100, controller: ca.Function | None = None,
+                                   zero_parameters=()) -> ca.Function:
     """``linked_formation_step``: one control period of N linked modules, all state explicit.
 
     1. Sensing at t_k: each module measures the sum of its connector forces (world frame,
@@ -312,31 +319,36 @@ def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = 
     3. The linked plant of all modules and links over the period (:func:`linked_plant_step_function`).
 
     Inputs :data:`LINKED_STEP_INPUTS` (``X[6xN]``: :data:`LINKED_PLANT_STATE`, the plant state
-    with the lateral slip velocity; ``R[4xN]``: :data:`ADMITTED_REFERENCE_STATE`; ``links[8xL]``: ``LINK_PARAMETERS`` columns; the rest as
+    with the lateral slip velocity; ``R[4xN]``: :data:`ADMITTED_REFERENCE_STATE`; ``links[9xL]``: ``LINK_PARAMETERS`` columns; the rest as
     :func:`formation_step_function`); outputs :data:`LINKED_STEP_OUTPUTS`. ``pairs`` (the
     (a, b) module indices of each link) is structure, baked into the graph like ``n_modules``.
     ``controller``: replaces the strategy's step Function in every module (as for
-    :func:`tracking_period_function`, e.g. the generated C).
+    :func:`tracking_period_function`, e.g. the generated C). ``zero_parameters``: link
+    parameters folded into the plant as zero (structure like ``pairs``, see
+    :func:`~vrs_symbolic.symbolic.links.check_zero_parameters`; the sensing reads them all).
     """
     pairs = check_pairs(n_modules, pairs)
+    zero_parameters = check_zero_parameters(len(pairs), zero_parameters)
     options, substeps = _check_options(options), _check_substeps(substeps)
     if controller is None:
-        return _linked_formation_step(int(n_modules), pairs, options, substeps)
+        return _linked_formation_step(int(n_modules), pairs, options, substeps, zero_parameters)
     return _build_linked_formation_step(int(n_modules), pairs, options, substeps,
-                                        controller_period_function(options, controller))
+                                        controller_period_function(options, controller), zero_parameters)
 
 
 @functools.lru_cache(maxsize=None)
-def _linked_formation_step(N: int, pairs, options: LawOptions, substeps: int) -> ca.Function:
-    return _build_linked_formation_step(N, pairs, options, substeps, controller_period_function(options))
+def _linked_formation_step(N: int, pairs, options: LawOptions, substeps: int, zero_parameters) -> ca.Function:
+    return _build_linked_formation_step(N, pairs, options, substeps, controller_period_function(options),
+                                        zero_parameters)
 
 
-def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: int, period: ca.Function) -> ca.Function:
+def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: int, period: ca.Function,
+                                 zero_parameters) -> ca.Function:
     L = len(pairs)
     ctl = options.controller
     mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
     sensed = link_forces_function(N, pairs)
-    plant = linked_plant_step_function(N, pairs, substeps)
+    plant = linked_plant_step_function(N, pairs, substeps, zero_parameters)
     X, C, R = LINKED_PLANT_STATE.sym(ca.MX, N), ctl.state.sym(ca.MX, N), ADMITTED_REFERENCE_STATE.sym(ca.MX, N)
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
     force_noise, noise, slots = ca.MX.sym("force_noise", 2, N), MEASUREMENT_NOISE.sym(ca.MX, N), ca.MX.sym("slots", 2, N)
@@ -354,9 +366,31 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     X_next = ca.reshape(x_next, LINKED_PLANT_STATE.size, N)
     ins = [X, C, R, q_F, V_F, force_noise, noise, slots, gains, model, plant_p, adm, adm_on, links, dt]
     outs = [X_next, C_next, R_next, *log, ca.vertcat(F_ext, phi), link_force, link_sep]
-    structure = hashlib.sha256(repr(pairs).encode()).hexdigest()[:8]  # the link structure, short and file-name safe
+    # the link structure, short and file-name safe
+    structure = hashlib.sha256(repr((pairs, zero_parameters) if zero_parameters else pairs).encode()).hexdigest()[:8]
     return ca.Function(f"linked_step_{options.tag()}_{options.admittance}_n{N}_l{L}_{structure}_s{substeps}", ins, outs,
                        list(LINKED_STEP_INPUTS), list(LINKED_STEP_OUTPUTS))
+
+
+def linked_trials_step_function(step: ca.Function, n_trials: int) -> ca.Function:
+    """``step`` (a :func:`linked_formation_step_function`, or its compiled copy) mapped over
+    ``n_trials`` independent formations side by side.
+
+    The inputs of :data:`LINKED_SHARED_INPUTS` (the VRS motion, gains, nominal model,
+    admittance, its switch, dt) stay one column shared by every trial; every other input and
+    every output is the trials' own blocks side by side, trial-major (``X[6 x N T]``: columns
+    t N .. t N + N - 1 are trial t's modules; ``links[9 x L T]``; ``plant[13 x N T]``). Each
+    trial is the same ``step`` on its own columns, so a trial's numbers are its single run's.
+    """
+    T = int(n_trials)
+    if isinstance(n_trials, bool) or T != n_trials or T < 1:
+        raise ValueError(f"n_trials: expected a positive integer, got {n_trials!r}")
+    if [step.name_in(i) for i in range(step.n_in())] != list(LINKED_STEP_INPUTS):
+        raise ValueError(f"step: expected a linked formation step with inputs {LINKED_STEP_INPUTS}, got {step.name()!r}")
+    if T == 1:
+        return step
+    shared = [LINKED_STEP_INPUTS.index(name) for name in LINKED_SHARED_INPUTS]
+    return step.map(f"{step.name()}_trials{T}", "serial", T, shared, [])
 
 
 @functools.lru_cache(maxsize=None)
