@@ -83,3 +83,56 @@ def test_ctrl_c_stops_reproduce_and_its_workers(tmp_path):
     ps = subprocess.run(["ps", "-eo", "pgid=,args="], capture_output=True, text=True).stdout.splitlines()
     assert not [line for line in ps if line.split(None, 1)[0] == str(proc.pid) and "spawn_main" in line]
     assert not [p for p in out.rglob(".*") if p.is_file()], "partial files left behind"
+
+
+def test_claims_carry_their_spread_over_seeds_paired_by_run():
+    """The claims table's interval cells against scipy's t interval and the Wilson closed form."""
+    from types import SimpleNamespace
+
+    import numpy as np
+    from scipy import stats
+
+    from vrs_symbolic.report import CLAIM_REPEATS, claims_table
+    from vrs_symbolic.scenarios import load_scenario
+
+    def result(name, **metrics):
+        return SimpleNamespace(scenario=load_scenario(name)), metrics
+
+    fig10 = [0.04 + 0.001 * k for k in range(CLAIM_REPEATS)]
+    fig11 = [0.5 + 0.05 * k for k in range(CLAIM_REPEATS)]
+    fig11[0] = 0.2  # below 10 x fig10's run 0 (0.4): the one run where the 10 % claim fails
+    rows = lambda values: [{"mean_pos_err_after_5s_m": v, "diverged": 0, "mean_abs_speed_err_after_5s_mps": 1.0}
+                           for v in values]
+    results = {"fig10": result("fig10", mean_pos_err_after_5s_m=0.041, diverged=False),
+               "fig11": result("fig11", mean_pos_err_after_5s_m=2.0, diverged=False,
+                               mean_abs_speed_err_after_5s_mps=1.0),
+               "fig6": result("fig6", steering_total_variation_rad=4.0)}
+    table = claims_table(results, from_paper=True, repeats={"fig10": rows(fig10), "fig11": rows(fig11)})
+    line = next(x for x in table.splitlines() if "about 10 %" in x)
+    cells = [c.strip() for c in line.split("|")[1:-1]]
+    lo, hi = stats.t.interval(0.95, len(fig11) - 1, loc=np.mean(fig11), scale=stats.sem(fig11))
+    assert cells[6] == f"{np.mean(fig11):.3g} [{lo:.3g}, {hi:.3g}]"
+    n, k, z = CLAIM_REPEATS, CLAIM_REPEATS - 1, stats.norm.ppf(0.975)
+    centre, half = (k + z * z / 2) / (n + z * z), z * np.sqrt(k * (n - k) / n + z * z / 4) / (n + z * z)
+    assert cells[7] == f"{k} of {n} [{centre - half:.2f}, {centre + half:.2f}]"
+    fig6 = next(x for x in table.splitlines() if x.startswith("| `fig6`"))
+    assert fig6.rstrip(" |").endswith("deterministic | deterministic")
+    assert "over 10 seeds" not in claims_table(results, from_paper=True)  # without repeats: the plain table
+
+
+@pytest.mark.parametrize("interval, verdict", [((0.2, 0.48), "does not hold"), ((0.992, 1.0), "holds"),
+                                               ((0.95, 0.995), "is not settled by these trials")])
+def test_robustness_verdict_follows_the_interval_of_the_bounded_fraction(interval, verdict):
+    from vrs_symbolic.report import ROBUSTNESS_CAMPAIGNS, section_robustness
+
+    def summary(value, ci):
+        quantiles = {"p50": {"value": 0.05}, "p90": {"value": 0.07}}
+        drivers = {"resistance_scale": {"spearman_rho_with_max_err": 0.5, "mean_bounded": 0.9, "mean_not_bounded": 1.2},
+                   "offset_m_max": {"spearman_rho_with_max_err": -0.7, "mean_bounded": 0.1, "mean_not_bounded": 0.2}}
+        return {"threshold_m": 0.5, "completed": 40, "bounded": round(40 * value), "diverged": 0,
+                "bounded_fraction": {"value": value, "ci95": list(ci)}, "mean_pos_err_after_5s_m": quantiles,
+                "failure_drivers": drivers}
+
+    text = section_robustness([summary(0.33, interval)] + [summary(0.8, (0.6, 0.9))] * (len(ROBUSTNESS_CAMPAIGNS) - 1))
+    assert f"The 99 % target **{verdict}**" in text
+    assert "`offset_m_max` (rho = -0.70)" in text  # the strongest driver by |rho|

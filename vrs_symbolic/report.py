@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import multiprocessing
 import os
 import platform
@@ -183,9 +184,18 @@ def _reference_text(claim, ref) -> str:
     return f"{claim.op} {_fmt(ref)}" if claim.factor == 1 else f"{claim.op} {claim.factor:g} x {_fmt(ref)}"
 
 
-def claims_table(results, from_paper: bool = True) -> str:
-    """The claims of the paper (``from_paper``) or the toolkit's own targets, measured."""
-    rows = ["| scenario | claim | source | measured | reference | holds |", "|---|---|---|---|---|---|"]
+def claims_table(results, from_paper: bool = True, repeats: dict | None = None) -> str:
+    """The claims of the paper (``from_paper``) or the toolkit's own targets, measured.
+
+    ``repeats`` (scenario name -> :func:`repeat_rows`) adds each claim's spread over seeds: the
+    mean of its metric with a Student-t 95 % interval, and the runs in which it holds with a
+    Wilson 95 % interval (a claim against another scenario pairs run k with its run k). A
+    scenario without random inputs is marked deterministic: every seed gives its one run.
+    """
+    repeated = repeats is not None
+    head = "| scenario | claim | source | measured | reference | holds |"
+    rows = [head + (f" over {CLAIM_REPEATS} seeds: mean [95 % CI] | holds in [95 % CI] |" if repeated else ""),
+            "|---|---|---|---|---|---|" + ("---|---|" if repeated else "")]
     for name, (result, m) in results.items():
         for claim in result.scenario.claims:
             if claim.from_paper != from_paper:
@@ -208,8 +218,66 @@ def claims_table(results, from_paper: bool = True) -> str:
                 ref_text = _reference_text(claim, ref)
             holds = claim.holds(measured, ref)
             verdict = {True: "yes", False: "**no**", None: "not measurable"}[holds]
-            rows.append(f"| `{name}` | {claim.text} | {claim.source} | {_fmt(measured)} | {ref_text} | {verdict} |")
+            row = f"| `{name}` | {claim.text} | {claim.source} | {_fmt(measured)} | {ref_text} | {verdict} |"
+            if repeated:
+                row += " " + " | ".join(_claim_spread(claim, name, ref, results, repeats)) + " |"
+            rows.append(row)
     return "\n".join(rows) if len(rows) > 2 else "_none in the scenarios run_"
+
+
+CLAIM_REPEATS = 10  # seeds per scenario with random inputs, for the claims' intervals
+
+
+def has_random_inputs(sc) -> bool:
+    """Whether a scenario's runs depend on its seed (speed noise, stick-slip ground, link-force
+    noise, sensor errors); without, every seed gives the same run."""
+    return bool(sc.formation is not None and (sc.speed_noise_mps > 0 or sc.stick_slip_amplitude > 0
+                                               or sc.link_force_noise_n > 0 or sc.sensors.noisy))
+
+
+def repeat_rows(name: str, repeats: int = CLAIM_REPEATS) -> list[dict] | None:
+    """``trials.csv`` rows of ``repeats`` runs of scenario ``name`` that differ only in the seed
+    (a campaign with nothing varied: trial k from (0, k)); None without random inputs."""
+    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
+
+    if not has_random_inputs(load_scenario(name)):
+        return None
+    return trial_rows(CampaignSpec(name, repeats, vary="", seed=0), range(repeats))
+
+
+def _claim_spread(claim, name, ref, results, repeats) -> tuple[str, str]:
+    """The two interval cells of a claim: its metric over the seeds, and where it holds."""
+    from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
+
+    own = repeats.get(name)
+    other = repeats.get(claim.compare_to) if claim.compare_to else None
+    if own is None and other is None:
+        return "deterministic", "deterministic"
+    if claim.metric is None or (claim.compare_to and claim.compare_to not in results):
+        return "-", "-"
+    n = len(own if own is not None else other)
+
+    def series(rows, single):  # a scenario's metric per run; a deterministic one is its run n times
+        if rows is None:
+            return [single] * n
+        if claim.metric not in rows[0]:
+            return None
+        return [float(r[claim.metric]) for r in rows]
+
+    values = series(own, results[name][1].get(claim.metric))
+    refs = series(other, ref) if claim.compare_to else [ref] * n
+    if values is None or refs is None:
+        return "not repeated", "not repeated"
+    values = [float(v) if v is not None else math.nan for v in values]
+    finite = [v for v in values if math.isfinite(v)]
+    if len(finite) < 2:
+        spread = f"no value in {n - len(finite)} of {n} runs"
+    else:
+        mean, (lo, hi) = mean_interval(finite)
+        spread = f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}]" + (f" ({len(finite)} of {n} runs)" if len(finite) < n else "")
+    k = sum(bool(claim.holds(v, r)) for v, r in zip(values, refs))
+    lo, hi = wilson_interval(k, n)
+    return spread, f"{k} of {n} [{lo:.2f}, {hi:.2f}]"
 
 
 def _get(results, name, key):
@@ -476,31 +544,32 @@ def section_verification(results, gains) -> str:
     return verify.report_section(results, gains)
 
 
-EXPERIMENT_REPEATS = 10  # the paper ran each experiment five times; twice that many seeds here
 
 
-def section_experiment_repeats(repeats: int = EXPERIMENT_REPEATS) -> str:
-    """REPORT.md section: exp1 and exp2 as campaigns of ``repeats`` runs (Sec. 4.3 as it was run).
+def section_experiment_repeats(repeats: dict | None = None) -> str:
+    """REPORT.md section: exp1 and exp2 as campaigns of :data:`CLAIM_REPEATS` runs (Sec. 4.3 as it was run).
 
     Only the seed of the random draws changes from run to run (sensor errors, the ground of exp2):
-    :mod:`vrs_symbolic.campaign` with nothing varied, trial k from (0, k). Means carry a Student-t
-    95 % interval, each claim the fraction of runs where it holds with a Wilson 95 % interval.
-    Needs none of the report's runs.
+    :func:`repeat_rows`, trial k from (0, k). Means carry a Student-t 95 % interval, each claim
+    the fraction of runs where it holds with a Wilson 95 % interval. ``repeats``: the rows
+    already run (scenario name -> rows), else they are run here.
     """
     from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
-    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
 
+    names = ("exp1-sensors", "exp2-sensors")
+    repeats = repeats or {}
+    n = CLAIM_REPEATS
     lines = [f"The experiments ran each case five times on UWB positions with an IMU; here each is a campaign of "
-             f"{repeats} runs (`vrs campaign NAME --trials {repeats} --vary ''`: only the seed of the sensor errors and "
+             f"{n} runs (`vrs campaign NAME --trials {n} --vary ''`: only the seed of the sensor errors and "
              "of the ground changes), on `exp1-sensors` and `exp2-sensors`: exp1 and exp2 with the `[sensors]` model "
              "of those files (UWB sigma, outliers, IMU, latency). Means with Student-t 95 % intervals; each claim "
              "holds in the fraction of runs "
              "shown, with a Wilson 95 % interval.", "",
              "| scenario | mean pos err (m) | mean pos err >5 s (m) | mean speed err (m/s) | claim | holds in | 95 % interval |",
              "|---|---|---|---|---|---|---|"]
-    for name in ("exp1-sensors", "exp2-sensors"):
+    for name in names:
         sc = load_scenario(name)
-        rows = trial_rows(CampaignSpec(name, repeats, vary="", seed=0), range(repeats))
+        rows = repeats.get(name) or repeat_rows(name)
 
         def mean_ci(key):
             m, (lo, hi) = mean_interval([float(r[key]) for r in rows])
@@ -516,6 +585,77 @@ def section_experiment_repeats(repeats: int = EXPERIMENT_REPEATS) -> str:
                       mean_ci("mean_speed_err_mps")] if first else ["", "", "", ""])
             lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {len(rows)}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
             first = False
+    return "\n".join(lines)
+
+
+#: The robustness campaigns of REPORT (issue 14's fig10 variations, then each half alone, and the
+#: offsets without links): label, variations, trials, links (None: the scenario's). Small, for the
+#: report's time; ``vrs campaign`` runs the 1000-trial one.
+ROBUSTNESS_CAMPAIGNS = (
+    ("plant and start offsets (issue 14's set)", "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", 40,
+     None),
+    ("plant only", "mass=0.3,inertia=0.3,resistance=0.4", 20, None),
+    ("start offsets only", "offset_m=0.3,offset_rad=0.2", 20, None),
+    ("start offsets only, links off", "offset_m=0.3,offset_rad=0.2", 20, False),
+)
+
+
+def campaign_summary(scenario: str, vary: str, trials: int, links: bool | None = None, seed: int = 0) -> dict:
+    """``summary.json`` of a campaign run in memory (:func:`vrs_symbolic.campaign.runner.summarize`
+    of the same trials ``vrs campaign`` would write)."""
+    from vrs_symbolic.campaign.runner import expected_columns, summarize
+    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
+
+    spec = CampaignSpec(scenario, trials, vary=vary, seed=seed, links=links)
+    rows = trial_rows(spec, range(trials))
+    header = expected_columns(spec)
+    data = np.array([[float(r[c]) for c in header] for r in rows], float)
+    return summarize(spec, header, data, scenario, load_scenario(scenario).claims)
+
+
+def section_robustness(summaries=None, scenario: str = "fig10") -> str:
+    """REPORT.md section: the paper's gains under the spread of a real fleet, as campaigns with intervals.
+
+    ``summaries``: the :func:`campaign_summary` of each of :data:`ROBUSTNESS_CAMPAIGNS`, in order
+    (run here when not given).
+    """
+    if summaries is None:
+        summaries = [campaign_summary(scenario, vary, n, links) for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
+    sc = load_scenario(scenario)
+    linked = "with its physical links" if sc.links_enabled else "without links"
+    threshold = summaries[0]["threshold_m"]
+    lines = [f"Issue 14's target: with the paper's gains, at least 99 % of `{scenario}` runs ({linked}) stay bounded "
+             f"(max module error after 5 s below {threshold:g} m, not diverged) under mass and inertia +-30 %, ground "
+             "resistance +-40 % and start offsets +-0.3 m, +-0.2 rad per module, each drawn uniformly per trial. "
+             "Fractions with Wilson 95 % intervals, quantiles with percentile-bootstrap intervals; a driver is the "
+             "Spearman rank correlation of a drawn parameter with the max error after 5 s. The campaigns are small "
+             f"for the report's time: `vrs campaign {scenario} --trials 1000 --out DIR` runs the first at full size.",
+             "",
+             "| variations | trials | bounded | 95 % interval | diverged | p50 mean err >5 s (m) | p90 (m) | strongest driver |",
+             "|---|---|---|---|---|---|---|---|"]
+    for (label, *_), summary in zip(ROBUSTNESS_CAMPAIGNS, summaries):
+        b = summary["bounded_fraction"]
+        q = summary["mean_pos_err_after_5s_m"]
+        drivers = {c: d["spearman_rho_with_max_err"] for c, d in summary["failure_drivers"].items()
+                   if d["spearman_rho_with_max_err"] is not None}
+        top = max(drivers, key=lambda c: abs(drivers[c])) if drivers else None
+        driver = f"`{top}` (rho = {drivers[top]:+.2f})" if top else "-"
+        lines.append(f"| {label} | {summary['completed']} | {summary['bounded']} ({b['value']:.2f}) | "
+                     f"[{b['ci95'][0]:.2f}, {b['ci95'][1]:.2f}] | {summary['diverged']} | {_fmt(q['p50']['value'])} | "
+                     f"{_fmt(q['p90']['value'])} | {driver} |")
+    full, plant, offsets, unlinked = summaries
+    lo, hi = full["bounded_fraction"]["ci95"]
+    verdict = "holds" if lo >= 0.99 else ("does not hold" if hi < 0.99 else "is not settled by these trials")
+    fraction = lambda summary: f"{summary['bounded_fraction']['value']:.2f}"
+    plant_driver = plant["failure_drivers"].get("resistance_scale", {})
+    lines += ["", f"The 99 % target **{verdict}** for the paper's gains (interval [{lo:.2f}, {hi:.2f}]). Where the "
+              f"bounded fraction is lost: with the plant varied alone {fraction(plant)} of the runs stay bounded, and "
+              f"the failures are the runs on a heavier ground (resistance factor {_fmt(plant_driver.get('mean_not_bounded'))} "
+              f"on average in the runs not bounded, {_fmt(plant_driver.get('mean_bounded'))} in the others); with the "
+              f"start offsets alone {fraction(offsets)} linked, against {fraction(unlinked)} with the links off: a "
+              "start off the slots stretches the connectors between the modules, which pull the linked formation's "
+              "worst error after 5 s above the threshold, although its mean error after 5 s stays small (p90 "
+              f"{_fmt(offsets['mean_pos_err_after_5s_m']['p90']['value'])} m)."]
     return "\n".join(lines)
 
 
@@ -586,7 +726,8 @@ def section_tuning(results) -> str:
     return text
 
 
-def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str, str]) -> FsPath:
+def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str, str],
+                 repeats: dict | None = None) -> FsPath:
     gains = load_gains("paper")
     import control
 
@@ -619,14 +760,21 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     w()
     w("Claims the paper makes (its simulations and experiments). A signed figure holds when it has the paper's sign "
       "and at most its magnitude.")
+    if repeats is not None:
+        w()
+        w(f"'measured' is the scenario's own run (its seed); the last two columns are {CLAIM_REPEATS} runs of the "
+          "scenario that differ only in the seed of its random inputs (a campaign with nothing varied): the metric's "
+          "mean with a Student-t 95 % interval, and the runs in which the claim holds, with a Wilson 95 % interval. A "
+          "claim against another scenario pairs run k with that scenario's run k. Deterministic: the scenario has no "
+          "random input, so every seed gives its one run.")
     w()
-    w(claims_table(results, from_paper=True))
+    w(claims_table(results, from_paper=True, repeats=repeats))
     w()
     w("## The toolkit's own targets")
     w()
     w("Targets set by the toolkit's issues, not by the paper.")
     w()
-    w(claims_table(results, from_paper=False))
+    w(claims_table(results, from_paper=False, repeats=repeats))
     w()
     w("## VRS path following (Sec. 4.1, Figs. 6-8)")
     w()
@@ -702,11 +850,18 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         rate_aware = executor.submit(section_rate_aware)  # likewise
-        repeats = executor.submit(section_experiment_repeats)  # likewise
+        # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
+        wanted = [n for n in dict.fromkeys([*names, "exp1-sensors", "exp2-sensors"]) if has_random_inputs(load_scenario(n))]
+        pending = {n: executor.submit(repeat_rows, n) for n in wanted}
+        campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
+                     for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
+        repeats = {n: f.result() for n, f in pending.items()}
         sections = {
             "Physically linked modules: admittance on against off (eqs (9)-(10))": section_links(results),
-            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": repeats.result(),
+            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": section_experiment_repeats(repeats),
+            "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)":
+                section_robustness([f.result() for f in campaigns]),
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": section_verification(results, gains),
             "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),
@@ -723,4 +878,4 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     for name, (_, m) in results.items():
         rows.write(name + "," + ",".join("" if m[k] is None else str(m[k]) for k in keys) + "\n")
     atomic_write_text(out / "metrics.csv", rows.getvalue())
-    return write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections)
+    return write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections, repeats=repeats)

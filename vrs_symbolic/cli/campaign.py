@@ -41,8 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="bounded: max module error after 5 s below M metres, and not diverged "
                              f"(default {default['--threshold']:g})")
     parser.add_argument("--links", choices=("on", "off"), default=default["--links"],
-                        help="simulate the formation's physical links (default: the scenario's); runs without "
-                             "links are batched, linked runs go one by one")
+                        help="simulate the formation's physical links (default: the scenario's); the trials of a "
+                             "chunk run batched either way")
     parser.add_argument("--chunk-size", type=int, default=default["--chunk-size"], metavar="N",
                         help=f"trials per unit of work and checkpoint (default {default['--chunk-size']})")
     parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
