@@ -21,6 +21,8 @@ EXPECTED = {
     "tune_for_my_formation.py": [r"tuned: K_x=", r"paper: mean module error", r"tuned: mean module error"],
     "export_to_my_mcu.py": [r"vrs_status vrs_module_update", r"NaN measurement: status \d+ \(rejected\)",
                             r"largest module state difference"],
+    "robust_for_my_fleet.py": [r"bounded: \d+ of 40 = [\d.]+ \(95 % interval \[[\d.]+, [\d.]+\]\)",
+                               r"driver resistance_scale: rho = ", r"replay identical: True", r"ecdf_error\.png"],
     "read_the_report.py": [r"sections: Readings of the paper used", r"claims checked, \d+ do not hold",
                            r"fig10 ran with"],
 }
