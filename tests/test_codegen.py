@@ -69,12 +69,14 @@ def _step(report, name):
 # --- generation ---------------------------------------------------------------------------------
 
 def test_exports_are_the_symbolic_layer_functions():
+    from vrs_symbolic.symbolic.estimator import estimator_step_function
     from vrs_symbolic.symbolic.frames import admittance_step_function
 
     # One source of truth: the exported graphs are byte-identical to the simulator's Functions.
     built = {"kinematic_law": kinematic_law_function(), "asmc_step": asmc_step_function(),
              "module_step": module_step_function(), "ppc_pid_step": ppc_pid_step_function(),
-             "lookahead": lookahead_function(), "admittance_step": admittance_step_function()}
+             "lookahead": lookahead_function(), "admittance_step": admittance_step_function(),
+             "estimator_step": estimator_step_function()}
     exports = {e.key: e.function for e in exported_functions()}
     assert set(exports) == set(built)
     for key, f in built.items():
@@ -96,7 +98,8 @@ def test_render_is_deterministic_and_complete():
     a = render_bundle(BundleConfig(precision="float"))
     b = render_bundle(BundleConfig(precision="float"))
     assert a.files == b.files
-    for key in ("kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead", "admittance_step"):
+    for key in ("kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead", "admittance_step",
+                "estimator_step"):
         assert f"vrs_{key}.c" in a.files and f"vrs_{key}.h" in a.files
     for name in ("vrs_module.h", "vrs_module.c", "vrs_layout.h", "main.c", "Makefile", "README.md",
                  "vrs_parity.c", "MANIFEST.json"):
@@ -193,7 +196,8 @@ def test_no_heap_no_stdio_no_writable_data(checked, precision):
     assert step.status == "ok", step.summary
     undefined = step.details["host_symbols"]["undefined"]
     assert set(undefined) == {f"vrs_{k}.o" for k in ("kinematic_law", "asmc_step", "module_step",
-                                                     "ppc_pid_step", "lookahead", "admittance_step", "module")}
+                                                     "ppc_pid_step", "lookahead", "admittance_step",
+                                                     "estimator_step", "module")}
     for obj, symbols in undefined.items():
         assert not {"malloc", "free", "calloc", "realloc", "printf", "puts"} & set(symbols), obj
     assert all(not w for w in step.details["host_symbols"]["writable"].values())
@@ -210,7 +214,7 @@ def test_parity_with_casadi_vm(checked, precision):
     assert step.status == "ok", "\n".join(step.details.get("lines", [step.summary]))
     results = step.details["results"]
     assert {r["function"] for r in results} == {"kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead",
-                                                "admittance_step"}
+                                                "admittance_step", "estimator_step"}
     for r in results:
         assert r["n_samples"] >= 10_000 and r["n_excluded"] < 0.01 * r["n_samples"]
         assert r["max_error_well_conditioned"] <= TOLERANCES[precision], r

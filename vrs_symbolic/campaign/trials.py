@@ -187,7 +187,7 @@ def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
         np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
         options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
         resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
-        latency_periods=sc0.sensors.latency_periods,
+        latency_periods=sc0.sensors.latency_periods, estimator=sc0.sensors.estimator_params,
         plant=np.repeat(plants, N, axis=0), groups=np.repeat(np.arange(T), N))
     return [traj.group(g, np.arange(g * N, (g + 1) * N)) for g in range(T)]
 
@@ -205,7 +205,8 @@ def _linked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
         substeps=sc0.plant_substeps, options=law_options(sc0, gs0), noise=stack("noise"),
         force_noise=stack("force_noise"), admittance_on=admittance_active(sc0, gs0),
         resistance_scale=stack("resistance"), divergence_bound_m=sc0.divergence_bound_m,
-        latency_periods=sc0.sensors.latency_periods, plant=np.repeat(plants[:, None, :], N, axis=1))
+        latency_periods=sc0.sensors.latency_periods, plant=np.repeat(plants[:, None, :], N, axis=1),
+        estimator=sc0.sensors.estimator_params)
 
 
 def simulate_trials(runs) -> list[SimResult]:

@@ -20,6 +20,8 @@ import casadi as ca
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains, PursuitGains, RateAwareGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
+from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
+                                             estimator_step_function)
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS, admittance_step_function
 from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_function
@@ -212,6 +214,15 @@ _PARAM_DOCS: dict[str, dict[str, tuple[str, str]]] = {
         "omega_c_rate_max": ("rad/s^2", "|d omega_c/dt| limit, > 0"),
         "v_module_max": ("m/s", "module speed of the VRS speed cap (not used by module_step)"),
     },
+    "EstimatorParams": {
+        "accel_sigma_mps2": ("m/s^2", "white acceleration of the constant-velocity model, per axis, > 0"),
+        "position_sigma_m": ("m", "UWB position error per axis (R_p = sigma^2 I), >= 0"),
+        "speed_sigma_mps": ("m/s", "measured speed error, >= 0"),
+        "heading_sigma_rad": ("rad", "measured heading error, >= 0"),
+        "gate_probability": ("-", "chi-square gate: an inlier reading passes with this probability, in (0, 1]"),
+        "initial_position_sigma_m": ("m", "position sigma of the start from the first reading, > 0"),
+        "lead_periods": ("-", "p_hat predicted this many control periods ahead (the latency, or 0), >= 0"),
+    },
     "PursuitGains": {
         "L0": ("m", "eq (5) base look-ahead distance"),
         "k_v": ("s", "eq (5) look-ahead speed coefficient"),
@@ -239,7 +250,7 @@ def _param_elements(block) -> tuple[Element, ...]:
 def undocumented_parameters() -> list[str]:
     """Parameter fields without a unit in :data:`_PARAM_DOCS` (a test keeps this empty)."""
     missing = []
-    for block in (ModuleGains, ModelParams, PursuitGains, AdmittanceParams, RateAwareGains):
+    for block in (ModuleGains, ModelParams, PursuitGains, AdmittanceParams, RateAwareGains, EstimatorParams):
         docs = _PARAM_DOCS.get(block.__name__, {})
         missing += [f"{block.__name__}.{n}" for n in block.layout() if n not in docs]
     return missing
@@ -260,6 +271,9 @@ def parameter_layouts(options: "ExportOptions | None" = None) -> dict[str, tuple
         "PID_STATE": PID_STATE_LAYOUT,
         "ADMITTANCE": AdmittanceParams.layout(),
         "ADMITTANCE_STATE": ADMITTANCE_STATE_LAYOUT,
+        "ESTIMATOR": EstimatorParams.layout(),
+        "ESTIMATOR_STATE": ESTIMATOR_STATE.entries,
+        "ESTIMATOR_COV": ESTIMATOR_COVARIANCE.entries,
     }
 
 
@@ -315,7 +329,7 @@ _PURSUIT = Port("pursuit", "PursuitGains vector (params.py field order)", _param
 
 
 def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFunction, ...]:
-    """The six exported Functions, built by the symbolic layer with ``options``."""
+    """The seven exported Functions, built by the symbolic layer with ``options``."""
     options = options or ExportOptions()
     ra = options.rate_aware
     module_gains = _MODULE_GAINS if not ra.kinematic else Port(
@@ -417,7 +431,41 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
          Port("force", "net measured force", (_el("F_ext", "N", "magnitude of the net connector force"),
                                               _el("phi", "rad", "its direction, world frame")))),
     )
-    exports = (kin, asmc, module, ppc, look, adm)
+    kf_state = tuple(_el(n, u, m) for n, u, m in (
+        ("x", "m", "estimated position x, world frame"), ("y", "m", "estimated position y, world frame"),
+        ("vx", "m/s", "estimated velocity x, world frame"), ("vy", "m/s", "estimated velocity y, world frame"),
+        ("started", "0/1", "0 before the first call (the first readings start the filter), 1 after")))
+    if tuple(e.name for e in kf_state) != ESTIMATOR_STATE.entries:  # pragma: no cover - guards estimator.py
+        raise RuntimeError("codegen: the documented kf_state no longer matches ESTIMATOR_STATE")
+    kf_cov = tuple(_el(n, "m^2, m^2/s or m^2/s^2", f"covariance entry {n[2:].replace('_', ', ')} (upper triangle)")
+                   for n in ESTIMATOR_COVARIANCE.entries)
+    est = ExportedFunction(
+        "estimator_step",
+        estimator_step_function(),
+        "Per-module constant-velocity Kalman filter for one control period (not in the paper): predict over dt, "
+        "UWB position update behind a chi-square gate, IMU-aided velocity update v (cos th, sin th), Joseph form; "
+        "give p_hat to module_step in place of the UWB position.",
+        (Port("kf_state", "filter state from the previous call (all zeros before the first call)", kf_state),
+         Port("kf_cov", "filter covariance from the previous call (zeros before the first call)", kf_cov),
+         Port("p_meas", "UWB position reading", (_el("x_meas", "m", "measured position x"),
+                                                 _el("y_meas", "m", "measured position y"))),
+         Port("th_meas", "IMU heading", (_el("th_meas", "rad", "measured heading"),)),
+         Port("v_meas", "measured speed", (_el("v_meas", "m/s", "measured forward speed"),)),
+         Port("estimator", "EstimatorParams vector (symbolic/estimator.py field order)",
+              _param_elements(EstimatorParams)),
+         Port("dt", "control period", _DT)),
+        (Port("kf_state_next", "filter state for the next call", kf_state),
+         Port("kf_cov_next", "filter covariance for the next call", kf_cov),
+         Port("p_hat", "estimated position for the controller", (_el("x_hat", "m", "estimated position x"),
+                                                                 _el("y_hat", "m", "estimated position y"))),
+         Port("gate", "what the position update did", (
+             _el("accepted", "0/1", "1: the UWB reading passed the gate and was used"),
+             _el("d2", "-", "its squared Mahalanobis distance nu^T S^-1 nu")))),
+        notes=("Heading, speed and yaw rate go to module_step as measured.",),
+    )
+    if tuple(e.name for e in est.outputs[3].elements) != ESTIMATOR_GATE.entries:  # pragma: no cover
+        raise RuntimeError("codegen: the documented gate no longer matches ESTIMATOR_GATE")
+    exports = (kin, asmc, module, ppc, look, adm, est)
     for exported in exports:
         exported.check_against_function()
     return exports

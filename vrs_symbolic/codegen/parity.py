@@ -28,8 +28,9 @@ Method
   distance of one may take the other branch in float. Samples within a margin of a switching
   point are left out and counted (:func:`switching_guard`). The margins are read from the
   reference outputs (e_c is ``ctrl_state_next[4:6]``) and, for the
-  anti-windup switch, by re-evaluating the reference with a_max moved by +-1e-4 (relative):
-  nothing is re-typed. ``fmin`` / ``fmax`` / ``sat`` are continuous and need no margin.
+  anti-windup switch, by re-evaluating the reference with a_max moved by +-1e-4 (relative);
+  the estimator's chi-square gate (d2 <= gamma) from its ``gate`` output, 100 times the margin
+  relative to gamma: nothing is re-typed. ``fmin`` / ``fmax`` / ``sat`` are continuous and need no margin.
 """
 
 from __future__ import annotations
@@ -174,6 +175,35 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         phi = rng.uniform(-np.pi, np.pi, size=(n, links))
         adm = _perturbed(gains.admittance.to_vector(), n, rng)
         return [v_a, F, phi, pose[:, 2:3], adm, dt]
+    if key == "estimator_step":
+        from vrs_symbolic.symbolic.estimator import EstimatorParams
+
+        # a filter some periods in: the estimate within a few cm of the truth, its covariance that of a
+        # filter near its steady state (sigmas of cm and cm/s, correlations within +-0.5), readings
+        # that pass the gate and outliers that do not; started = 1 in 90 % of the samples
+        v = rng.uniform(-1, 6, size=(n, 1))
+        th = pose[:, 2:3]
+        s = np.column_stack([pose[:, :2], v * np.cos(th), v * np.sin(th)])
+        s += rng.normal(0, 1, size=(n, 4)) * np.array([0.03, 0.03, 0.05, 0.05])
+        sig = np.column_stack([10 ** rng.uniform(-2.5, -0.5, (n, 2)), 10 ** rng.uniform(-2.5, -0.5, (n, 2))])
+        rho = rng.uniform(-0.5, 0.5, size=(n, 4, 4))
+        rho = (rho + rho.transpose(0, 2, 1)) / 2
+        rho[:, np.arange(4), np.arange(4)] = 1.0
+        rho /= np.maximum(1.0, np.abs(rho).sum(axis=2, keepdims=True) - 1.0 + 1e-3)  # diagonally dominant: PD
+        rho[:, np.arange(4), np.arange(4)] = 1.0
+        P = sig[:, :, None] * rho * sig[:, None, :]
+        iu = np.triu_indices(4)
+        cov = P[:, iu[0], iu[1]]
+        started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
+        state = np.column_stack([s, started]) * np.where(started > 0, 1.0, rng.uniform(size=(n, 1)) < 0.5)
+        outlier = rng.uniform(size=(n, 1)) < 0.1
+        p_meas = pose[:, :2] + rng.normal(0, 1, size=(n, 2)) * np.where(outlier, 1.0, 0.05)
+        th_meas = _wrap(th + rng.normal(0, 0.02, size=(n, 1)))
+        v_meas = v + rng.normal(0, 0.02, size=(n, 1))
+        params = _perturbed(EstimatorParams(lead_periods=1.0).to_vector(), n, rng)
+        gate = EstimatorParams.layout().index("gate_probability")
+        params[:, gate] = rng.uniform(0.9, 0.999, n)
+        return [state, cov, p_meas, th_meas, v_meas, params, dt]
     raise KeyError(f"parity: no sampler for {key!r}")
 
 
@@ -210,6 +240,15 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
     if key in ("asmc_step", "module_step"):
         e_c = reference[names.index("ctrl_state_next")][:, 4:6]  # sign(e_c) in eqs (22)-(25)
         keep &= np.all(np.abs(e_c) >= margin, axis=1)
+    if key == "estimator_step":
+        # the gate d2 <= gamma switches the position update on and off: leave out samples whose d2
+        # is within a relative margin of gamma (gamma from the sampled gate probability, as the Function has it)
+        from vrs_symbolic.symbolic.estimator import EstimatorParams, chi_square_gate
+
+        d2 = reference[names.index("gate")][:, 1]
+        gamma = chi_square_gate(inputs[5][:, EstimatorParams.layout().index("gate_probability")])
+        # d2 is ill-conditioned (nu is a small difference of large positions): a margin 100 times wider
+        keep &= np.abs(d2 - np.asarray(gamma, float)) >= 100 * margin * np.maximum(np.asarray(gamma, float), 1.0)
     if key == "ppc_pid_step":
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition

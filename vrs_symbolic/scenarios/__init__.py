@@ -110,7 +110,10 @@ class Claim:
 
 #: Keys of a scenario's ``[sensors]`` table (:class:`SensorModel`).
 _SENSOR_KEYS = {"position_sigma_m", "outlier_probability", "outlier_sigma_m", "heading_sigma_rad", "speed_sigma_mps",
-                "yaw_rate_sigma_radps", "latency_periods"}
+                "yaw_rate_sigma_radps", "latency_periods", "estimator", "estimator_accel_sigma_mps2",
+                "estimator_gate_probability", "estimator_lead"}
+#: The [sensors] entries that configure the estimator (they draw nothing).
+_ESTIMATOR_FIELDS = ("estimator", "estimator_accel_sigma_mps2", "estimator_gate_probability", "estimator_lead")
 
 
 @dataclass(frozen=True)
@@ -126,6 +129,13 @@ class SensorModel:
     controller reads the state of ``latency_periods`` control periods ago (a whole number).
     Typical UWB positioning (two-way ranging, line of sight) is accurate to about 0.1 m, which a
     per-axis sigma of 0.05 m represents; the paper states neither its sensor accuracies nor its latency.
+
+    ``estimator = "kalman"`` (default ``"none"``): each module's controller reads the position of
+    a constant-velocity Kalman filter fusing the UWB position (gated against outliers) and the
+    IMU-aided velocity (:mod:`vrs_symbolic.symbolic.estimator`; its numbers
+    :meth:`EstimatorParams.from_sensors <vrs_symbolic.symbolic.estimator.EstimatorParams.from_sensors>`),
+    with ``estimator_accel_sigma_mps2`` its white acceleration and ``estimator_gate_probability``
+    its chi-square gate; ``estimator_lead = true`` predicts the estimate over the latency.
     """
 
     position_sigma_m: float = 0.0
@@ -135,10 +145,22 @@ class SensorModel:
     speed_sigma_mps: float = 0.0
     yaw_rate_sigma_radps: float = 0.0
     latency_periods: int = 0
+    estimator: str = "none"  # or "kalman" (vrs_symbolic.symbolic.estimator.ESTIMATORS)
+    estimator_accel_sigma_mps2: float = 1.0
+    estimator_gate_probability: float = 0.99
+    estimator_lead: bool = False  # predict the estimate latency_periods ahead
 
     def __post_init__(self) -> None:
+        from vrs_symbolic.symbolic.estimator import ESTIMATORS
+
+        if self.estimator not in ESTIMATORS:
+            raise ParamError(f"sensors.estimator: expected one of {ESTIMATORS}, got {self.estimator!r}")
+        if not isinstance(self.estimator_lead, bool):
+            raise ParamError(f"sensors.estimator_lead: expected true or false, got {self.estimator_lead!r}")
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if f.name in ("estimator", "estimator_lead"):
+                continue
             if f.name == "latency_periods":
                 if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= 1000:
                     raise ParamError(f"sensors.latency_periods: expected a whole number of control periods in "
@@ -149,11 +171,28 @@ class SensorModel:
             object.__setattr__(self, f.name, float(value))
         if self.outlier_probability > 1:
             raise ParamError(f"sensors.outlier_probability: expected a probability in [0, 1], got {self.outlier_probability!r}")
+        if self.estimator_accel_sigma_mps2 <= 0:
+            raise ParamError(f"sensors.estimator_accel_sigma_mps2: expected the white acceleration of the estimator's "
+                             f"constant-velocity model, a number > 0 (m/s^2), got {self.estimator_accel_sigma_mps2!r}")
+        if not 0 < self.estimator_gate_probability <= 1:
+            raise ParamError(f"sensors.estimator_gate_probability: expected a probability in (0, 1] (1: no gate), got "
+                             f"{self.estimator_gate_probability!r}")
 
     @property
     def noisy(self) -> bool:
         """Whether any error is drawn (the latency alone draws nothing)."""
-        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self) if f.name != "latency_periods")
+        return any(getattr(self, f.name) > 0 for f in dataclasses.fields(self)
+                   if f.name != "latency_periods" and f.name not in _ESTIMATOR_FIELDS)
+
+    @property
+    def estimator_params(self):
+        """The :class:`~vrs_symbolic.symbolic.estimator.EstimatorParams` of ``estimator = "kalman"``
+        (None without an estimator)."""
+        if self.estimator == "none":
+            return None
+        from vrs_symbolic.symbolic.estimator import EstimatorParams
+
+        return EstimatorParams.from_sensors(self)
 
 
 @dataclass(frozen=True)
@@ -335,6 +374,7 @@ class Scenario:
         noise = _table(data, "noise", _NOISE_KEYS, where)
         sensor_table = _table(data, "sensors", _SENSOR_KEYS, where)
         sensors = SensorModel(**{k: (integer(v, where=f"{where} sensors.{k}", minimum=0) if k == "latency_periods"
+                                     else v if k in ("estimator", "estimator_lead")
                                      else number(v, where=f"{where} sensors.{k}")) for k, v in sensor_table.items()})
         ground = _table(data, "ground", _GROUND_KEYS, where)
         links = dict(data.get("links", {}))

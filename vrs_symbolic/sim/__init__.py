@@ -414,12 +414,12 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
             dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods, backend=backend,
-            module_step=module_step)
+            module_step=module_step, estimator=sc.sensors.estimator_params)
     elif fm is not None:
         result.modules = simulate_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
             substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods,
-            module_loop=module_loop, backend=backend, module_step=module_step)
+            module_loop=module_loop, backend=backend, module_step=module_step, estimator=sc.sensors.estimator_params)
     result.wall_time_s = time.perf_counter() - t0
     return result

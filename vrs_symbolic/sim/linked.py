@@ -18,6 +18,7 @@ import numpy as np
 
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.params import ModelParams
+from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, check_latency,
                                       measurement_error, plant_parameters, position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
@@ -83,12 +84,12 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
                             dt: float, substeps: int, options: LawOptions = LawOptions(), noise=None,
                             force_noise=None, admittance_on: bool = True, resistance_scale=None, th_r0=None,
                             latency_periods: int = 0, divergence_bound_m: float = 50.0, backend: str = "compiled",
-                            module_step=None, plant=None) -> ModuleTrajectory:
+                            module_step=None, plant=None, estimator=None) -> ModuleTrajectory:
     """Simulate N linked modules tracking the VRS motion given at the control instants.
 
     Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules` (``noise`` and
     ``latency_periods``: what the controllers read of X; ``plant``: (N, 13) per-module plant
-    vectors instead of ``parameters.plant``), plus
+    vectors instead of ``parameters.plant``; ``estimator``: the filters' EstimatorParams or None), plus
     ``links`` (:class:`LinkedModules`), ``force_noise`` ((K, N, 2) or None: added to the world
     components of each module's sensed connector force, N) and ``admittance_on`` (the switch
     of eqs (9)-(10)). ``module_step`` (a casadi Function or a callable with the controller
@@ -111,7 +112,7 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         resistance_scale=one("resistance_scale", resistance_scale),
         th_r0=None if th_r0 is None else np.asarray(th_r0, float)[None], latency_periods=latency_periods,
         divergence_bound_m=divergence_bound_m, backend=backend, module_step=module_step,
-        plant=None if plant is None else np.asarray(plant, float)[None])[0]
+        plant=None if plant is None else np.asarray(plant, float)[None], estimator=estimator)[0]
 
 
 def _trial_array(name: str, value, shape: tuple, default: float = 0.0) -> np.ndarray:
@@ -128,7 +129,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
                            substeps: int, options: LawOptions = LawOptions(), noise=None, force_noise=None,
                            admittance_on: bool = True, resistance_scale=None, th_r0=None, latency_periods: int = 0,
                            divergence_bound_m: float = 50.0, backend: str = "compiled", module_step=None,
-                           plant=None) -> list[ModuleTrajectory]:
+                           plant=None, estimator=None) -> list[ModuleTrajectory]:
     """Simulate T independent runs of N linked modules on one VRS motion, side by side.
 
     The runs (a campaign's trials) share the VRS motion, the gains, the nominal model, the
@@ -151,7 +152,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         Gains, nominal model, admittance (shared) and the default plant.
     links : sequence of T LinkedModules, or one
         Each trial's links: the same pairs, their own parameters (one LinkedModules: every trial's).
-    dt, substeps, options, admittance_on, latency_periods, divergence_bound_m, backend, module_step
+    dt, substeps, options, admittance_on, latency_periods, divergence_bound_m, backend, module_step, estimator
         As for :func:`simulate_linked_modules`.
     noise : (K, T, N, 5) or None
         Errors of what each trial's controllers read of X.
@@ -238,6 +239,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         f.set(name, value)
     noise, force_noise = noise.reshape(K, TN, -1), force_noise.reshape(K, TN, 2)
     n_log = len(LOG_FIELDS)
+    estimators = column_estimators(estimator, TN, dt=dt, backend=backend)
     live = np.ones(T, bool)  # trials still running
     k_end, X_end = np.full(T, K), np.full((T, N, PLANT_STATE.size), np.nan)
     for k in range(K):
@@ -245,6 +247,8 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
         error = measurement_error(noise[k], X_log, k, X[plant_rows], latency_periods)
+        if estimators is not None:
+            error = estimators.reading_error(error, X[plant_rows])
         out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, error.T)
         X_next = out[0].reshape((-1, TN), order="F").copy()
         C = out[1].reshape((-1, TN), order="F").copy()

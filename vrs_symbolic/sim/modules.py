@@ -19,6 +19,7 @@ import numpy as np
 
 from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains
 from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
 from vrs_symbolic.symbolic.layouts import FORCE, MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, VELOCITY
@@ -243,7 +244,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
                      options: LawOptions = LawOptions(), noise=None, force=None, resistance_scale=None, th_r0=None,
                      latency_periods: int = 0,
                      divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
-                     module_step=None, plant=None, groups=None) -> ModuleTrajectory:
+                     module_step=None, plant=None, groups=None, estimator=None) -> ModuleTrajectory:
     """Simulate N modules tracking the VRS motion given at the control instants.
 
     Parameters
@@ -281,6 +282,10 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         divergence step, while the others run on (``group_k_end``, ``group_diverged``,
         ``group_X_end``; see :meth:`ModuleTrajectory.group`). The run ends when every group
         has diverged. Without groups, the first divergence ends the run.
+    estimator : EstimatorParams or None
+        Each module's controller reads the position of its Kalman filter
+        (:class:`vrs_symbolic.sim.estimation.ColumnEstimators`) fed with the readings, instead
+        of the raw reading; None: the raw reading.
     """
     if module_loop not in MODULE_LOOPS:
         raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
@@ -363,10 +368,14 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         return outs[0], outs[1], outs[2], outs[3:]
 
     step = period_map if module_loop == "map" else period_python
+    estimators = column_estimators(estimator, N, dt=dt, backend=backend)
     diverged, k_end = False, K
     for k in range(K):
         X_log[k], C_log[k] = X.T, C.T
-        X_next, C, R, log = step(k, X, C, R, measurement_error(noise[k], X_log, k, X, latency_periods))
+        error = measurement_error(noise[k], X_log, k, X, latency_periods)
+        if estimators is not None:
+            error = estimators.reading_error(error, X)
+        X_next, C, R, log = step(k, X, C, R, error)
         for name, val in zip(LOG_FIELDS, log):
             logs[name][k] = val.T
         pos_err = position_error(X.T, logs["q_r"][k])

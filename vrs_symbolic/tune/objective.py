@@ -249,7 +249,7 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     ------
     ValueError
         The scenario has no formation (VRS only), runs the baseline controller, or reads its state
-        with a latency (the unrolled loop has none).
+        with a latency or through an estimator (the unrolled loop has neither).
     """
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if fm is None:
@@ -262,6 +262,10 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
         # the unrolled loop reads the present state: with a latency it would optimise another loop
         raise ValueError(f"scenario {sc.name!r}: sensors.latency_periods = {sc.sensors.latency_periods}: the tuner's "
                          "unrolled loop has no measurement latency; tune on a scenario without one")
+    if sc.sensors.estimator != "none":
+        # the unrolled loop feeds the controllers the readings: a filter in between would be another loop
+        raise ValueError(f"scenario {sc.name!r}: sensors.estimator = {sc.sensors.estimator!r}: the tuner's unrolled "
+                         "loop has no state estimator; tune on a scenario with estimator = 'none'")
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed)
     vrs, X0, noise, seed = drive.vrs, drive.X0, drive.noise, drive.seed
