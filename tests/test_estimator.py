@@ -200,7 +200,11 @@ def test_the_kf_scenarios_are_the_sensor_scenarios_with_the_estimator():
         assert (params.position_sigma_m, params.speed_sigma_mps, params.heading_sigma_rad) == (0.05, 0.02, 0.02)
         assert params.initial_position_sigma_m == 0.3 and params.lead_periods == 0.0
         assert kf.replace(sensors=raw.sensors, name=raw.name, title=raw.title, paper=raw.paper,
-                          description=raw.description, source=raw.source) == raw
+                          description=raw.description, source=raw.source, claims=raw.claims) == raw
+        # the same claims, exp2's comparison made with exp1 through the same estimator
+        assert [c.compare_to and f"{c.compare_to}-kf" for c in raw.claims] == [c.compare_to for c in kf.claims]
+        assert [dataclasses.replace(c, compare_to=None) for c in raw.claims] == \
+            [dataclasses.replace(c, compare_to=None) for c in kf.claims]
 
 
 @pytest.mark.parametrize("name", ["exp1-sensors", "exp2-sensors"])
@@ -255,3 +259,16 @@ def test_batched_campaign_trials_equal_single_runs_with_the_estimator(links):
         assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
         for key, value in s.modules.logs.items():
             assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+
+
+def test_the_parity_inputs_exercise_both_sides_of_the_gate_and_the_start():
+    from vrs_symbolic.codegen import parity
+
+    f = estimator_step_function()
+    inputs = parity.sample_inputs("estimator_step", f, 2000, np.random.default_rng(1))
+    gate = parity.reference_outputs(f, inputs)[3]
+    started = inputs[0][:, ESTIMATOR_STATE.index("started")] > 0
+    accepted = gate[started, ESTIMATOR_GATE.index("accepted")]
+    assert 0.8 < started.mean() < 0.95 and 0.3 < accepted.mean() < 0.8  # readings used and rejected
+    keep = parity.switching_guard("estimator_step", f, inputs, parity.reference_outputs(f, inputs))
+    assert keep.mean() > 0.99
