@@ -19,7 +19,7 @@ import pytest
 import scipy.linalg
 
 from vrs_symbolic.params import ParamError
-from vrs_symbolic.scenarios import SensorModel, load_scenario
+from vrs_symbolic.scenarios import load_scenario
 from vrs_symbolic.sim import module_drive, resolve_inputs, sensor_errors, simulate, vrs_motion
 from vrs_symbolic.sim.estimation import ColumnEstimators
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,

@@ -524,8 +524,9 @@ def section_left_out() -> str:
         "- Positions and velocities: in fig6-fig11 the controllers read the plant state exactly, except the seeded "
         "speed noise of fig10/fig11 (+-0.25 m/s), and so do exp1 and exp2; `exp1-sensors` and `exp2-sensors` read it "
         "through a `[sensors]` model (UWB position errors with outliers, IMU-aided heading and velocity, one period "
-        "of latency) whose numbers are ours: the paper states neither its sensor accuracies nor its latency. No "
-        "estimator filters the readings.",
+        "of latency) whose numbers are ours: the paper states neither its sensor accuracies nor its latency. The paper "
+        "does not say how it fused UWB and IMU; the `-sensors-kf` cases filter the readings with a Kalman filter of "
+        "ours (its noise levels reasoned, not tuned), the others read them raw.",
         "- Paths: fig6-fig11 use the paper's parametric curves (exact). exp1 and exp2 run on stand-in paths "
         "(`scenarios/exp1_path.csv`, `exp2_path.csv`): the paper shows its paths only as figures.",
         "- Ground: a resistance multiplier drawn per module and held 0.5 s stands in for the dirt of experiment 2; "
@@ -556,20 +557,23 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
     """
     from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
 
-    names = ("exp1-sensors", "exp2-sensors")
+    names = ("exp1-sensors", "exp1-sensors-kf", "exp2-sensors", "exp2-sensors-kf")
     repeats = repeats or {}
     n = CLAIM_REPEATS
     lines = [f"The experiments ran each case five times on UWB positions with an IMU; here each is a campaign of "
              f"{n} runs (`vrs campaign NAME --trials {n} --vary ''`: only the seed of the sensor errors and "
              "of the ground changes), on `exp1-sensors` and `exp2-sensors`: exp1 and exp2 with the `[sensors]` model "
-             "of those files (UWB sigma, outliers, IMU, latency). Means with Student-t 95 % intervals; each claim "
-             "holds in the fraction of runs "
+             "of those files (UWB sigma, outliers, IMU, latency). The `-kf` cases are the same runs with a "
+             "constant-velocity Kalman filter per module (`[sensors] estimator = \"kalman\"`: UWB position and "
+             "IMU-aided velocity, a chi-square gate against the outliers), whose position estimate the controller "
+             "reads. Means with Student-t 95 % intervals; each claim holds in the fraction of runs "
              "shown, with a Wilson 95 % interval.", "",
              "| scenario | mean pos err (m) | mean pos err >5 s (m) | mean speed err (m/s) | claim | holds in | 95 % interval |",
              "|---|---|---|---|---|---|---|"]
+    rows_of = {}
     for name in names:
         sc = load_scenario(name)
-        rows = repeats.get(name) or repeat_rows(name)
+        rows = rows_of[name] = repeats.get(name) or repeat_rows(name)
 
         def mean_ci(key):
             m, (lo, hi) = mean_interval([float(r[key]) for r in rows])
@@ -585,6 +589,14 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
                       mean_ci("mean_speed_err_mps")] if first else ["", "", "", ""])
             lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {len(rows)}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
             first = False
+    lines.append("")
+    for raw in ("exp1-sensors", "exp2-sensors"):  # the filter against the raw readings, run k against run k
+        key = "mean_pos_err_after_5s_m"
+        diff = [float(a[key]) - float(b[key]) for a, b in zip(rows_of[f"{raw}-kf"], rows_of[raw])]
+        m, (lo, hi) = mean_interval(diff)
+        better = sum(d < 0 for d in diff)
+        lines.append(f"- `{raw}-kf` against `{raw}`, paired by seed: the mean error after 5 s changes by {m:+.4f} m "
+                     f"[{lo:+.4f}, {hi:+.4f}]; lower in {better} of {len(diff)} runs.")
     return "\n".join(lines)
 
 
@@ -851,7 +863,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         rate_aware = executor.submit(section_rate_aware)  # likewise
         # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
-        wanted = [n for n in dict.fromkeys([*names, "exp1-sensors", "exp2-sensors"]) if has_random_inputs(load_scenario(n))]
+        experiments = ("exp1-sensors", "exp1-sensors-kf", "exp2-sensors", "exp2-sensors-kf")
+        wanted = [n for n in dict.fromkeys([*names, *experiments]) if has_random_inputs(load_scenario(n))]
         pending = {n: executor.submit(repeat_rows, n) for n in wanted}
         campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
                      for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
