@@ -99,7 +99,7 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
 
     This is :func:`simulate_linked_trials` with one trial.
     """
-    def one(name, value):  # a trials axis of length 1 (axis 1 of the per-step arrays)
+    def one(value):  # a trials axis of length 1 (axis 1 of the per-step arrays)
         return None if value is None else np.asarray(value, float)[:, None]
 
     X0 = np.asarray(X0, float)
@@ -108,8 +108,8 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
     return simulate_linked_trials(
         vrs_pose, vrs_velocity, slots, X0[None], parameters, [links], dt=dt, substeps=substeps, options=options,
-        noise=one("noise", noise), force_noise=one("force_noise", force_noise), admittance_on=admittance_on,
-        resistance_scale=one("resistance_scale", resistance_scale),
+        noise=one(noise), force_noise=one(force_noise), admittance_on=admittance_on,
+        resistance_scale=one(resistance_scale),
         th_r0=None if th_r0 is None else np.asarray(th_r0, float)[None], latency_periods=latency_periods,
         divergence_bound_m=divergence_bound_m, backend=backend, module_step=module_step,
         plant=None if plant is None else np.asarray(plant, float)[None], estimator=estimator)[0]
