@@ -213,6 +213,24 @@ def test_wilson_interval_against_newcombe_and_closed_forms():
         wilson_interval(5, 4)
 
 
+def test_claim_counts_runs_by_hand_and_pairs_references():
+    from scipy.stats import binomtest
+
+    from vrs_symbolic.campaign.statistics import claim_holds_count
+    from vrs_symbolic.scenarios import load_scenario
+
+    own = next(c for c in load_scenario("fig10").claims if c.metric == "mean_pos_err_after_5s_m")  # <= 0.06
+    values = [0.01, 0.05, 0.06, 0.07, float("nan"), 0.2]  # holds: 0.01, 0.05, 0.06 (<=); NaN does not
+    k, n, ci = claim_holds_count(own, values)
+    ref = binomtest(3, 6).proportion_ci(confidence_level=0.95, method="wilson")
+    assert (k, n) == (3, 6) and ci == pytest.approx((ref.low, ref.high), rel=1e-12)
+    paired = next(c for c in load_scenario("fig11").claims if c.compare_to == "fig10" and c.factor == 10.0)
+    # baseline >= 10 x fig10, run by run: 0.5 >= 0.4 yes, 0.5 >= 0.6 no
+    assert claim_holds_count(paired, [0.5, 0.5], [0.04, 0.06])[:2] == (1, 2)
+    with pytest.raises(ParamError, match=r"refs: expected one reference per value \(2\), got 1"):
+        claim_holds_count(paired, [0.5, 0.5], [0.04])
+
+
 def test_quantiles_and_their_bootstrap_intervals():
     rng = np.random.default_rng(0)
     x = rng.normal(size=2000)

@@ -247,7 +247,7 @@ def repeat_rows(name: str, repeats: int = CLAIM_REPEATS) -> list[dict] | None:
 
 def _claim_spread(claim, name, ref, results, repeats) -> tuple[str, str]:
     """The two interval cells of a claim: its metric over the seeds, and where it holds."""
-    from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
+    from vrs_symbolic.campaign.statistics import claim_holds_count, mean_interval
 
     own = repeats.get(name)
     other = repeats.get(claim.compare_to) if claim.compare_to else None
@@ -275,8 +275,7 @@ def _claim_spread(claim, name, ref, results, repeats) -> tuple[str, str]:
     else:
         mean, (lo, hi) = mean_interval(finite)
         spread = f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}]" + (f" ({len(finite)} of {n} runs)" if len(finite) < n else "")
-    k = sum(bool(claim.holds(v, r)) for v, r in zip(values, refs))
-    lo, hi = wilson_interval(k, n)
+    k, n, (lo, hi) = claim_holds_count(claim, values, refs)
     return spread, f"{k} of {n} [{lo:.2f}, {hi:.2f}]"
 
 
@@ -555,7 +554,7 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
     the fraction of runs where it holds with a Wilson 95 % interval. ``repeats``: the rows
     already run (scenario name -> rows), else they are run here.
     """
-    from vrs_symbolic.campaign.statistics import mean_interval, wilson_interval
+    from vrs_symbolic.campaign.statistics import claim_holds_count, mean_interval
 
     names = ("exp1-sensors", "exp1-sensors-kf", "exp2-sensors", "exp2-sensors-kf")
     repeats = repeats or {}
@@ -583,11 +582,10 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
         for claim in sc.claims:
             if claim.metric is None or claim.compare_to is not None or claim.value is None:
                 continue
-            k = sum(bool(claim.holds(float(r[claim.metric]))) for r in rows)
-            lo, hi = wilson_interval(k, len(rows))
+            k, n_runs, (lo, hi) = claim_holds_count(claim, [float(r[claim.metric]) for r in rows])
             cells = ([f"`{name}`", mean_ci("mean_pos_err_m"), mean_ci("mean_pos_err_after_5s_m"),
                       mean_ci("mean_speed_err_mps")] if first else ["", "", "", ""])
-            lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {len(rows)}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
+            lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {n_runs}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
             first = False
     lines.append("")
     for raw in ("exp1-sensors", "exp2-sensors"):  # the filter against the raw readings, run k against run k

@@ -29,7 +29,8 @@ import numpy as np
 
 from vrs_symbolic import __version__
 from vrs_symbolic.campaign.executors import open_executor
-from vrs_symbolic.campaign.statistics import Z95, bootstrap_quantile_intervals, mean_interval, wilson_interval
+from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals, claim_holds_count, mean_interval,
+                                              wilson_interval)
 from vrs_symbolic.campaign.trials import METRIC_COLUMNS, CampaignSpec, campaign_setup, trial_inputs, trial_rows
 from vrs_symbolic.metrics import SETTLE_S
 from vrs_symbolic.params import ParamError, atomic_write_text
@@ -289,10 +290,8 @@ def _claims(claims, header: list[str], data: np.ndarray) -> list[dict]:
         entry = {"text": claim.text, "metric": claim.metric, "op": claim.op, "value": claim.value,
                  "holds": None, "holds_fraction": None, "ci95": None}
         if claim.metric in col and claim.compare_to is None and claim.value is not None:
-            x = data[:, col[claim.metric]]
-            holds = np.array([bool(claim.holds(float(v))) if math.isfinite(v) else False for v in x])
-            k = int(holds.sum())
-            entry.update(holds=k, holds_fraction=k / len(x), ci95=list(wilson_interval(k, len(x))))
+            k, n, ci = claim_holds_count(claim, data[:, col[claim.metric]])
+            entry.update(holds=k, holds_fraction=k / n, ci95=list(ci))
         out.append(entry)
     return out
 

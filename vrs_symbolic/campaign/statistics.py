@@ -9,7 +9,7 @@ import numpy as np
 
 from vrs_symbolic.params import ParamError
 
-__all__ = ["Z95", "wilson_interval", "mean_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf"]
+__all__ = ["Z95", "wilson_interval", "claim_holds_count", "mean_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf"]
 
 #: the two-sided 95 % normal quantile, Phi^-1(0.975)
 Z95 = 1.959963984540054
@@ -31,6 +31,18 @@ def wilson_interval(successes: int, n: int, z: float = Z95) -> tuple[float, floa
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = z / (1 + z2 / n) * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n))
     return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def claim_holds_count(claim, values, refs=None) -> tuple[int, int, tuple[float, float]]:
+    """``(k, n, (lo, hi))``: the n runs in which a scenario ``claim`` holds (run i: ``values[i]``
+    against ``refs[i]``; ``refs`` None: the claim's own value; a NaN value does not hold), and
+    the Wilson 95 % interval of k / n."""
+    values = [float(v) for v in values]
+    refs = [None] * len(values) if refs is None else list(refs)
+    if len(refs) != len(values):
+        raise ParamError(f"refs: expected one reference per value ({len(values)}), got {len(refs)}")
+    k = sum(bool(math.isfinite(v) and claim.holds(v, r)) for v, r in zip(values, refs))
+    return k, len(values), wilson_interval(k, len(values))
 
 
 def mean_interval(values, confidence: float = 0.95) -> tuple[float, tuple[float, float]]:

@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path as FsPath
 
-from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 
 __all__ = ["add_arguments", "run", "read_vary"]
 
@@ -45,10 +45,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "chunk run batched either way")
     parser.add_argument("--chunk-size", type=int, default=default["--chunk-size"], metavar="N",
                         help=f"trials per unit of work and checkpoint (default {default['--chunk-size']})")
-    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
-                        help="worker processes (1: in this process; default: the CPUs)")
-    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
-                        help="run on dask.distributed: a LocalCluster of --workers on 127.0.0.1, or a scheduler")
+    add_executor_arguments(parser, default, runs="the trials", workers_default="the CPUs; 1: in this process")
     parser.add_argument("--resume", action="store_true", help="keep the trials already in DIR and run the rest")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--no-progress", action="store_true")

@@ -256,3 +256,14 @@ def defaults_for(command: str) -> dict[str, Any]:
 def argument_flags(command: str) -> dict[str, str]:
     """``{library argument: flag}`` for ``command`` (empty for a command not in the table)."""
     return {e.argument: e.flag for e in OPTIONS.get(command, ())}
+
+
+def add_executor_arguments(parser, default: dict[str, Any], *, runs: str, workers_default: str) -> None:
+    """``--workers K`` and ``--dask local|tcp://HOST:PORT``, the executor options that ``campaign``,
+    ``tune`` and ``landscape`` share (``runs``: what the executor runs, ``workers_default``: the
+    default said in words), with the command's library defaults ``default``."""
+    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
+                        help=f"worker processes for {runs} (default {workers_default})")
+    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
+                        help=f"run {runs} on dask.distributed: a LocalCluster of --workers on 127.0.0.1, or a "
+                             "scheduler's address")

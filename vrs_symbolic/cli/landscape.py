@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.tune.landscape import gain_landscape, landscape_markdown
@@ -46,10 +46,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"metrics.json key to minimise (default {default['--metric']})")
     parser.add_argument("--target", type=float, default=default["--target"], metavar="V",
                         help="report whether the metric reaches V")
-    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="N",
-                        help="simulation processes (default: CPUs)")
-    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
-                        help="run the simulations on dask.distributed (a LocalCluster of --workers, or a scheduler)")
+    add_executor_arguments(parser, default, runs="the simulations", workers_default="the CPUs")
     parser.add_argument("--seed", type=int, default=default["--seed"], help=f"CMA-ES seed (default {default['--seed']})")
     parser.add_argument("--out", default=None, metavar="FILE", help="write the result as JSON (atomically)")
     parser.add_argument("--no-progress", action="store_true")

@@ -19,7 +19,7 @@ import math
 import shlex
 import sys
 
-from vrs_symbolic.cli.defaults import defaults_for
+from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
@@ -99,10 +99,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"(default {default['--starts']}: ipopt from the start only)")
     parser.add_argument("--start-radius", type=float, default=default["--start-radius"], metavar="R",
                         help=f"half-width of that design box in log-gain units (default {default['--start-radius']:g})")
-    parser.add_argument("--workers", type=int, default=default["--workers"], metavar="K",
-                        help="processes that evaluate the --starts design (default 1: this process)")
-    parser.add_argument("--dask", default=default["--dask"], metavar="local|tcp://HOST:PORT",
-                        help="evaluate the --starts design on dask.distributed instead")
+    add_executor_arguments(parser, default, runs="the --starts design", workers_default="1: this process")
     parser.add_argument("--cma-sigma", type=float, default=default["--cma-sigma"], metavar="S",
                         help=f"CMA-ES initial step in log-gain units (default {default['--cma-sigma']:g})")
     parser.add_argument("--popsize", type=int, default=default["--popsize"], metavar="N",

@@ -29,7 +29,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from vrs_symbolic.paths._checks import PathError, check_bool, check_positive, check_real, check_str
-from vrs_symbolic.paths.geometry import Path, uniform_stations
+from vrs_symbolic.paths.geometry import Path, path_stations, uniform_stations
 
 __all__ = [
     "PATH_BUILDERS",
@@ -288,14 +288,7 @@ def build_circle(spec: PathSpec) -> Path:
         closed = abs(laps - round(laps)) <= 1e-12
     ds = spec.ds
     length = 2.0 * math.pi * R * laps
-    s = uniform_stations(length, ds)
-    if not closed:
-        s = np.append(s, length)
-    elif s.size < 3:
-        raise PathError(
-            f"{spec.label('ds')}: {ds!r} is too large for a circle of length {length:.6g}: "
-            f"expected ds <= length / 3 = {length / 3:.6g}"
-        )
+    s = path_stations(length, ds, closed, ds_label=spec.label("ds"), what="a circle")
     th = th0 + (1.0 if ccw else -1.0) * s / R
     pts = np.column_stack([cx + R * np.cos(th), cy + R * np.sin(th)])
     return Path(pts, s, length, closed=closed, name=spec.name, ds=ds)

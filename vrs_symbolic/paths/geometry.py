@@ -127,6 +127,19 @@ def uniform_stations(length: float, ds: float) -> np.ndarray:
     return np.arange(k_max + 1, dtype=float) * ds
 
 
+def path_stations(length: float, ds: float, closed: bool, *, ds_label: str, what: str) -> np.ndarray:
+    """The sample stations of a path of ``length``: :func:`uniform_stations`, plus the end
+    point when open; a closed path needs at least 3 (else a PathError naming ``ds_label``, the
+    argument, and ``what``, the curve)."""
+    s = uniform_stations(length, ds)
+    if not closed:
+        return np.append(s, length)
+    if s.size < 3:
+        raise PathError(f"{ds_label}: {ds!r} is too large for {what} of length {length:.6g}: "
+                        f"expected ds <= length / 3 = {length / 3:.6g}")
+    return s
+
+
 # --------------------------------------------------------------------------------------
 # the Path class
 # --------------------------------------------------------------------------------------
@@ -477,14 +490,7 @@ class Path:
                 f"{total / ds:.3g} samples, more than the limit {MAX_PATH_SAMPLES} "
                 f"(length / ds <= {MAX_PATH_SAMPLES}; use a smaller scale or a larger ds)"
             )
-        s_new = uniform_stations(total, ds)
-        if not closed:
-            s_new = np.append(s_new, total)
-        elif s_new.size < 3:
-            raise PathError(
-                f"ds: {ds!r} is too large for the closed path {name!r} of length {total:.6g}: "
-                f"expected ds <= length / 3 = {total / 3:.6g}"
-            )
+        s_new = path_stations(total, ds, closed, ds_label="ds", what=f"the closed path {name!r}")
         pts = np.column_stack([np.interp(s_new, cum, poly[:, 0]), np.interp(s_new, cum, poly[:, 1])])
         return cls(pts, s_new, total, closed=closed, name=name, ds=ds)
 
