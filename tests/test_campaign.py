@@ -306,8 +306,8 @@ def _vrs(*args, **kw):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("workers", ["1", "2"])
-def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path, workers):
+@pytest.mark.parametrize("workers, stop_signal", [("1", signal.SIGINT), ("2", signal.SIGTERM)], ids=["1-int", "2-term"])
+def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path, workers, stop_signal):
     args = ["campaign", "fig10", "--trials", "60", "--chunk-size", "5", "--duration", "6", "--seed", "7", "--links", "off",
             "--workers", workers, "--no-progress"]
     whole = _vrs(*args, "--out", str(tmp_path / "whole"))
@@ -317,7 +317,7 @@ def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path,
     deadline = time.time() + 200
     while time.time() < deadline and not (trials.exists() and trials.read_text().count("\n") >= 6):
         time.sleep(0.05)
-    proc.send_signal(signal.SIGINT)
+    proc.send_signal(stop_signal)  # SIGTERM (a kill, a scheduler's stop) as Ctrl-C: the chunks are kept
     assert proc.wait(timeout=120) == 130, proc.stderr.read()
     assert "finish with --resume" in proc.stderr.read()
     done = trials.read_text().count("\n") - 1

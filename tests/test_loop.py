@@ -215,3 +215,35 @@ def test_controller_parameter_vectors():
     assert len(v) == IndividualPidController.parameters.size == 11 and v[8] == 1.0
     with pytest.raises(ParamError, match="baseline_pid"):
         PaperController().parameter_vector(g, pid)
+
+
+def test_a_nan_reading_is_refused_and_a_nan_controller_state_ends_the_run():
+    """Non-finite sensor errors are refused by name; a controller state gone NaN (here from a
+    foreign controller at step 3) ends the run as diverged there, instead of running on."""
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs, simulate
+    from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
+    from vrs_symbolic.sim.modules import simulate_modules
+
+    sc, gs, path, fm = resolve_inputs("exp1")
+    sc = sc.replace(duration_s=1.0)
+    d = drive_inputs(sc, gs, path, fm)
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options)
+    bad = d.noise.copy()
+    bad[3, 0, 0] = np.nan
+    with pytest.raises(ValueError, match="noise: expected finite values, got 1 NaN or infinite entries"):
+        simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, loop_parameters(sc, gs), noise=bad, **kw)
+    with pytest.raises(ValueError, match="force_noise: expected finite values"):
+        simulate_linked_trials(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0[None], loop_parameters(sc, gs),
+                               LinkedModules.of_formation(fm), force_noise=np.full((len(d.vrs), 1, 2, 2), np.inf), **kw)
+
+    step, calls = module_step_function(), []
+
+    def poisoned(*args):  # the casadi controller, whose state turns NaN from the 3rd period (module 0)
+        calls.append(1)
+        out = [np.asarray(o, float).ravel() for o in step(*args)]
+        if len(calls) > 2 * fm.n_modules:
+            out[1][:] = np.nan
+        return out
+
+    run = simulate(sc, module_loop="python", module_step=poisoned, links=False)
+    assert run.modules.diverged and run.modules.k_end == 3

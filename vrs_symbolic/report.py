@@ -10,14 +10,11 @@ from __future__ import annotations
 import io
 import json
 import math
-import multiprocessing
 import os
 import platform
-import signal
 import tempfile
 import time
 import warnings
-from concurrent.futures import Future, ProcessPoolExecutor
 from pathlib import Path as FsPath
 from typing import Sequence
 
@@ -126,31 +123,11 @@ def rendered_figures(result) -> dict[str, bytes]:
         return {FsPath(f).name: FsPath(f).read_bytes() for f in plot_result(result, scratch)}
 
 
-class _InlineExecutor:
-    """``submit`` runs the call at once (``reproduce(workers=1)``): the same code path, serial."""
-
-    def submit(self, fn, *args, **kwargs):
-        future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except Exception as exc:  # handed to the caller by result(), as a pool would; Ctrl-C propagates now
-            future.set_exception(exc)
-        return future
-
-    def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
-        """Nothing to stop: every call has run."""
-
-
-def _ignore_interrupts() -> None:
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's to handle: it stops the workers
-
-
 def _executor(workers: int):
-    if workers == 1:
-        return _InlineExecutor()
-    # spawn, not fork: the parent holds casadi, compiler threads and matplotlib state
-    return ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"),
-                               initializer=_ignore_interrupts)
+    """This process (1) or spawned workers that leave Ctrl-C to it (the campaign's executors)."""
+    from vrs_symbolic.campaign.executors import open_executor
+
+    return open_executor(workers)
 
 
 def _stop(executor) -> None:

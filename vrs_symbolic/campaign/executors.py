@@ -8,7 +8,7 @@
 - ``dask="tcp://HOST:PORT"``: a running dask scheduler, likewise.
 
 Every executor has ``submit`` returning futures with ``result()``, ``cancel()`` and ``done()``,
-and is a context manager that shuts down what it started. The campaign runner, ``vrs
+``n_workers`` (how many calls run at once, to size the units of work by), and is a context manager that shuts down what it started. The campaign runner, ``vrs
 landscape`` and the tuner's multi-start design all take one (:func:`open_executor`). Results
 never depend on the executor: the units of work are fixed before they are submitted.
 """
@@ -33,6 +33,8 @@ def default_workers() -> int:
 
 class InlineExecutor:
     """``submit`` runs the call at once, in this process."""
+
+    n_workers = 1  # how many calls run at once: what callers size their units of work by
 
     def submit(self, fn, *args, **kwargs) -> Future:
         future: Future = Future()
@@ -77,12 +79,19 @@ class _DaskExecutor:
             self.client = Client(address, timeout="20s")
         self._executor = self.client.get_executor(pure=False)
 
+    @property
+    def n_workers(self) -> int:
+        """The cluster's worker threads (a scheduler's own cluster: what it has now)."""
+        return max(1, sum(self.client.nthreads().values()))
+
     def submit(self, fn, *args, **kwargs):
         return self._executor.submit(fn, *args, **kwargs)
 
     def shutdown(self, wait: bool = True, *, cancel_futures: bool = False) -> None:
         try:
-            self._executor.shutdown(wait=wait)
+            # ClientExecutor.shutdown(wait=True) waits for every queued future: dropping the
+            # queue (Ctrl-C) must not wait for it
+            self._executor.shutdown(wait=wait and not cancel_futures)
         finally:
             self.client.close()
             if self.cluster is not None:
@@ -97,6 +106,10 @@ class _DaskExecutor:
 
 
 class _ProcessExecutor(ProcessPoolExecutor):
+    @property
+    def n_workers(self) -> int:
+        return self._max_workers
+
     def __exit__(self, exc_type, exc, tb):
         self.shutdown(wait=True, cancel_futures=exc_type is not None)
         return False
@@ -109,7 +122,8 @@ def open_executor(workers: int | None = None, dask: str | None = None):
     ----------
     workers : int or None
         Processes (default :func:`default_workers`); with ``dask="local"`` the LocalCluster's
-        worker count; ignored with a scheduler address (its cluster has its workers).
+        worker count; ignored with a scheduler address (its cluster has its workers: the
+        executor's ``n_workers`` says how many).
     dask : str or None
         None: local processes; ``"local"``: a LocalCluster on 127.0.0.1; ``"tcp://HOST:PORT"``.
     """

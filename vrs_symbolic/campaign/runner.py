@@ -13,13 +13,10 @@ figures are always computed from ``trials.csv`` as written, never from numbers i
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
-import signal
 import sys
-import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, wait
 from dataclasses import dataclass
@@ -34,6 +31,7 @@ from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals,
 from vrs_symbolic.campaign.trials import METRIC_COLUMNS, CampaignSpec, campaign_setup, trial_inputs, trial_rows
 from vrs_symbolic.metrics import SETTLE_S
 from vrs_symbolic.params import ParamError, atomic_write_text
+from vrs_symbolic.tune.core import StopRequest, interrupt_to_stop
 
 __all__ = ["CampaignResult", "run_campaign", "read_trials", "summarize", "expected_columns", "load_spec",
            "SPEC_FILE", "TRIALS_FILE", "SUMMARY_FILE", "QUANTILES", "BOOTSTRAP_RESAMPLES"]
@@ -131,33 +129,6 @@ def _run_chunk(spec_dict: dict, trials: list[int]) -> list[dict]:
     return trial_rows(CampaignSpec.from_dict(spec_dict), trials)
 
 
-class _StopRequest:
-    requested = False
-
-
-@contextlib.contextmanager
-def _stop_on_interrupt():
-    """A first Ctrl-C only asks to stop (polled between chunks, so that the bookkeeping is never
-    cut in half); a second one raises KeyboardInterrupt at once. An ignored SIGINT (a
-    background job) stays ignored."""
-    stop = _StopRequest()
-    previous = signal.getsignal(signal.SIGINT)
-    if threading.current_thread() is not threading.main_thread() or previous is signal.SIG_IGN:
-        yield stop
-        return
-
-    def handler(signum, frame):
-        if stop.requested:
-            raise KeyboardInterrupt
-        stop.requested = True
-
-    signal.signal(signal.SIGINT, handler)
-    try:
-        yield stop
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def _append(path: FsPath, text: str) -> None:
     with open(path, "a", encoding="utf-8") as fh:
         fh.write(text)
@@ -230,11 +201,10 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
             computed += len(rows)
             next_chunk += 1
 
-    n_workers = workers or os.cpu_count() or 1
-    with _stop_on_interrupt() as stop, open_executor(workers, dask) as executor:
+    with interrupt_to_stop(StopRequest(), message=None, keep_ignored=True) as stop, open_executor(workers, dask) as executor:
         submitted = 0
         while next_chunk < len(chunks) and not stop.requested:
-            while (submitted < len(chunks) and len(in_flight) < _IN_FLIGHT_PER_WORKER * n_workers
+            while (submitted < len(chunks) and len(in_flight) < _IN_FLIGHT_PER_WORKER * executor.n_workers
                    and not stop.requested):
                 in_flight[executor.submit(_run_chunk, spec.to_dict(), chunks[submitted])] = submitted
                 submitted += 1

@@ -19,8 +19,9 @@ import numpy as np
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.params import ModelParams
 from vrs_symbolic.sim.estimation import column_estimators
-from vrs_symbolic.sim.modules import (LinkLog, LoopParameters, ModuleTrajectory, _ForeignController, check_latency,
-                                      measurement_error, plant_parameters, position_error)
+from vrs_symbolic.sim.modules import (DivergenceWatch, LinkLog, LoopParameters, ModuleTrajectory, _ForeignController,
+                                      check_latency, checked_array, measurement_error, plant_parameters,
+                                      position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
 from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function, linked_trials_step_function
@@ -115,16 +116,6 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         plant=None if plant is None else np.asarray(plant, float)[None], estimator=estimator)[0]
 
 
-def _trial_array(name: str, value, shape: tuple, default: float = 0.0) -> np.ndarray:
-    """``value`` (None: ``default``) as a finite array of ``shape``, else a ValueError naming ``name``."""
-    if value is None:
-        return np.full(shape, default)
-    arr = np.asarray(value, float)
-    if arr.shape != shape:
-        raise ValueError(f"{name}: expected shape {shape}, got {arr.shape}")
-    return arr
-
-
 def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links, *, dt: float,
                            substeps: int, options: LawOptions = LawOptions(), noise=None, force_noise=None,
                            admittance_on: bool = True, resistance_scale=None, th_r0=None, latency_periods: int = 0,
@@ -197,24 +188,22 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     L = len(pairs)
     if max(max(p) for p in pairs) >= N:
         raise ValueError(f"links: a link names module index {max(max(p) for p in pairs)}, the formation has {N}")
-    noise = _trial_array("noise", noise, (K, T, N, MEASUREMENT_NOISE.size))
-    force_noise = _trial_array("force_noise", force_noise, (K, T, N, 2))
+    noise = checked_array("noise", noise, (K, T, N, MEASUREMENT_NOISE.size))
+    force_noise = checked_array("force_noise", force_noise, (K, T, N, 2))
     latency_periods = check_latency(latency_periods)
     TN = T * N  # columns: trial-major, trial t's modules are t N .. t N + N - 1
     if plant is None:
         plant_cols = np.tile(parameters.plant.to_vector()[None, :], (TN, 1))
     else:
-        plant_cols = _trial_array("plant", plant, (T, N, ModelParams.size())).reshape(TN, -1)
-        if not np.all(np.isfinite(plant_cols)):
-            raise ValueError("plant: expected finite plant parameter vectors")
+        plant_cols = checked_array("plant", plant, (T, N, ModelParams.size())).reshape(TN, -1)
     plant_steps = None
     if resistance_scale is not None:
-        scale = _trial_array("resistance_scale", resistance_scale, (K, T, N)).reshape(K, TN)
+        scale = checked_array("resistance_scale", resistance_scale, (K, T, N)).reshape(K, TN)
         plant_steps = plant_parameters(plant_cols, scale, K, TN)
     state_layout = options.controller.state
     X = np.vstack([X0.reshape(TN, -1).T, np.zeros((1, TN))])  # (6, TN): LINKED_PLANT_STATE, no lateral slip at the start
     C, R = state_layout.zeros(TN), ADMITTED_REFERENCE_STATE.zeros(TN)
-    th0 = np.full((T, N), vrs_pose[0, 2]) if th_r0 is None else _trial_array("th_r0", th_r0, (T, N))
+    th0 = np.full((T, N), vrs_pose[0, 2]) if th_r0 is None else checked_array("th_r0", th_r0, (T, N))
     R[ADMITTED_REFERENCE_STATE.index("th_r_prev")] = th0.ravel()
     X_log = np.full((K, TN, PLANT_STATE.size), np.nan)
     C_log = np.full((K, TN, state_layout.size), np.nan)
@@ -240,8 +229,8 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     noise, force_noise = noise.reshape(K, TN, -1), force_noise.reshape(K, TN, 2)
     n_log = len(LOG_FIELDS)
     estimators = column_estimators(estimator, TN, dt=dt, backend=backend)
-    live = np.ones(T, bool)  # trials still running
-    k_end, X_end = np.full(T, K), np.full((T, N, PLANT_STATE.size), np.nan)
+    watch = DivergenceWatch([np.arange(t * N, (t + 1) * N) for t in range(T)], K, TN, divergence_bound_m)
+    k_end = K
     for k in range(K):
         X_log[k], C_log[k], lateral[k] = X[plant_rows].T, C.T, X[LINKED_PLANT_STATE.index("v_lat")]
         if plant_steps is not None:
@@ -258,27 +247,17 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         sensed[k] = out[3 + n_log].reshape((-1, TN), order="F").T
         link_force[k] = out[4 + n_log].reshape((-1, T * L), order="F").T
         link_sep[k] = out[5 + n_log].reshape((-1, T * L), order="F").T
-        pos_err = position_error(X[plant_rows].T, logs["q_r"][k]).reshape(T, N)
+        pos_err = position_error(X[plant_rows].T, logs["q_r"][k])
         X = X_next
-        finite = np.isfinite(X_next).all(axis=0).reshape(T, N).all(axis=1)
-        ended = live & (~finite | (pos_err.max(axis=1) > divergence_bound_m))
-        if ended.any():  # each trial as its own run would test it
-            for t in np.flatnonzero(ended):
-                k_end[t], X_end[t] = k + 1, X_next[plant_rows, t * N:(t + 1) * N].T
-            live &= ~ended
-            if not live.any():
-                break
-    rest = [lk.parameters[LINK_PARAMETERS.index("L0")] for lk in links]
-    out_trials = []
-    for t in range(T):
-        cols, lcols, ke = slice(t * N, (t + 1) * N), slice(t * L, (t + 1) * L), int(k_end[t])
-
-        def take(a):  # C order, as a run's own log: reductions over it then sum in the same order
-            return np.ascontiguousarray(a[:ke, cols])
-
-        link_log = LinkLog(links[t].labels, np.ascontiguousarray(link_force[:ke, lcols]),
-                           np.ascontiguousarray(link_sep[:ke, lcols]), take(sensed), rest[t], take(lateral))
-        x_end = X[plant_rows, cols].T.copy() if live[t] else X_end[t]
-        out_trials.append(ModuleTrajectory(take(X_log), {k: take(v) for k, v in logs.items()}, not live[t], ke,
-                                           take(C_log), x_end, link_log))
-    return out_trials
+        finite = np.isfinite(X_next).all(axis=0) & np.isfinite(C).all(axis=0)
+        if watch.step(k, finite, pos_err, X_next[plant_rows]):
+            k_end = k + 1
+            break
+    watch.finish(X[plant_rows])
+    rest = np.concatenate([lk.parameters[LINK_PARAMETERS.index("L0")] for lk in links])
+    labels = tuple(label for lk in links for label in lk.labels)
+    run = ModuleTrajectory(X_log[:k_end], {name: v[:k_end] for name, v in logs.items()}, bool(watch.diverged.all()),
+                           k_end, C_log[:k_end], X[plant_rows].T.copy(),
+                           LinkLog(labels, link_force[:k_end], link_sep[:k_end], sensed[:k_end], rest, lateral[:k_end]),
+                           watch.diverged, watch.k_end, watch.X_end)
+    return [run.group(t, np.arange(t * N, (t + 1) * N), np.arange(t * L, (t + 1) * L)) for t in range(T)]

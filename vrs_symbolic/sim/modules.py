@@ -96,6 +96,53 @@ def measurement_error(noise_k: np.ndarray, X_log: np.ndarray, k: int, X: np.ndar
     return noise_k + (X_log[max(k - latency_periods, 0)] - X.T)
 
 
+def checked_array(name: str, value, shape: tuple, default: float = 0.0) -> np.ndarray:
+    """``value`` (None: ``default`` everywhere) as a finite float array of ``shape``, else a
+    ValueError naming ``name``: a NaN reading would otherwise run on silently in the loop."""
+    if value is None:
+        return np.full(shape, float(default))
+    arr = np.asarray(value, float)
+    if arr.shape != tuple(shape):
+        raise ValueError(f"{name}: expected shape {tuple(shape)}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name}: expected finite values, got {int(np.size(arr) - np.isfinite(arr).sum())} "
+                         "NaN or infinite entries")
+    return arr
+
+
+class DivergenceWatch:
+    """Whether and when each group of columns (one run, or a campaign's trials side by side)
+    left the divergence bound, and its state then: each group as its own run would test it.
+
+    A group ends at step k when its next plant or controller state is not finite, or a module's
+    position error exceeds ``bound_m``; the others run on.
+    """
+
+    def __init__(self, members, n_steps: int, n_columns: int, bound_m: float):
+        self.members = [np.asarray(m) for m in members]
+        self.bound_m = float(bound_m)
+        self.diverged = np.zeros(len(self.members), bool)
+        self.k_end = np.full(len(self.members), int(n_steps))
+        self.X_end = np.full((n_columns, PLANT_STATE.size), np.nan)
+
+    def step(self, k: int, finite_columns: np.ndarray, pos_err: np.ndarray, X_next: np.ndarray) -> bool:
+        """Test step k (``finite_columns``: per column, its next states are finite; ``X_next``
+        (5, columns)); True when every group has ended."""
+        if finite_columns.all() and not np.any(pos_err > self.bound_m):
+            return False  # the usual step: no group in trouble
+        for g in np.flatnonzero(~self.diverged):
+            cols = self.members[g]
+            if not finite_columns[cols].all() or np.max(pos_err[cols]) > self.bound_m:
+                self.diverged[g], self.k_end[g] = True, k + 1
+                self.X_end[cols] = X_next[:, cols].T
+        return bool(self.diverged.all())
+
+    def finish(self, X: np.ndarray) -> None:
+        """The last state ``X`` (5, columns) of the groups that ran to the end."""
+        for g in np.flatnonzero(~self.diverged):
+            self.X_end[self.members[g]] = X[:, self.members[g]].T
+
+
 def position_error(X: np.ndarray, q_r: np.ndarray) -> np.ndarray:
     """|p_i - p_i^d| from plant states and references with the entries on the last axis, m."""
     return np.hypot(X[..., 0] - q_r[..., 0], X[..., 1] - q_r[..., 1])
@@ -164,19 +211,25 @@ class ModuleTrajectory:
     group_k_end: np.ndarray | None = None  # (G,) steps simulated of each group (its own run's k_end)
     group_X_end: np.ndarray | None = None  # (N, 5) per column, the state after its group's last step
 
-    def group(self, g: int, columns) -> "ModuleTrajectory":
-        """The trajectory of group ``g`` (its ``columns``) alone, as its own run would log it."""
+    def group(self, g: int, columns, link_columns=None) -> "ModuleTrajectory":
+        """The trajectory of group ``g`` (its module ``columns`` and, linked, its ``link_columns``)
+        alone, as its own run would log it."""
         if self.group_k_end is None:
             raise ValueError("group: this trajectory was simulated without groups")
         k_end = int(self.group_k_end[g])
         cols = np.asarray(columns)
 
-        def take(a):  # C order, as a run's own log: reductions over it then sum in the same order
-            return np.ascontiguousarray(a[:k_end, cols])
+        def take(a, c=cols):  # C order, as a run's own log: reductions over it then sum in the same order
+            return None if a is None else np.ascontiguousarray(a[:k_end, c])
 
+        links = None
+        if self.links is not None:
+            lk, lc = self.links, np.asarray(link_columns)
+            links = LinkLog(tuple(lk.labels[i] for i in lc), take(lk.force, lc), take(lk.separation, lc),
+                            take(lk.measured), lk.rest_length[lc].copy(), take(lk.lateral_velocity))
         return ModuleTrajectory(take(self.X), {k: take(v) for k, v in self.logs.items()},
-                                bool(self.group_diverged[g]), k_end, None if self.C is None else take(self.C),
-                                self.group_X_end[cols].copy())
+                                bool(self.group_diverged[g]), k_end, take(self.C), self.group_X_end[cols].copy(),
+                                links)
 
     @property
     def position_error(self) -> np.ndarray:
@@ -302,31 +355,29 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     X0 = np.asarray(X0, float)
     if X0.shape != (N, PLANT_STATE.size):
         raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
-    noise = np.zeros((K, N, MEASUREMENT_NOISE.size)) if noise is None else np.asarray(noise, float)
-    if noise.shape != (K, N, MEASUREMENT_NOISE.size):
-        raise ValueError(f"noise: expected shape ({K}, {N}, {MEASUREMENT_NOISE.size}) (errors of X), got {noise.shape}")
+    noise = checked_array("noise", noise, (K, N, MEASUREMENT_NOISE.size))  # errors of X
     latency_periods = check_latency(latency_periods)
-    force = np.zeros((K, N, FORCE.size)) if force is None else np.asarray(force, float)
+    force = checked_array("force", force, (K, N, FORCE.size))
     state_layout = options.controller.state
     X = X0.T.copy()  # (5, N)
     C = state_layout.zeros(N)
     R = REFERENCE_STATE.zeros(N)
-    R[REFERENCE_STATE.index("th_r_prev")] = vrs_pose[0, 2] if th_r0 is None else np.asarray(th_r0, float)
+    R[REFERENCE_STATE.index("th_r_prev")] = checked_array("th_r0", th_r0, (N,), default=vrs_pose[0, 2])
     X_log = np.full((K, N, PLANT_STATE.size), np.nan)
     C_log = np.full((K, N, state_layout.size), np.nan)
     logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
     plant = parameters.plant if plant is None else plant
     plant_cols = plant_columns(plant, N)  # (13, N)
     plant_steps = None if resistance_scale is None else plant_parameters(plant, resistance_scale, K, N)
-    if groups is not None:
+    if groups is None:
+        members = [np.arange(N)]
+    else:
         groups = np.asarray(groups)
         if (groups.shape != (N,) or not np.issubdtype(groups.dtype, np.integer) or groups.min() < 0
                 or set(np.unique(groups)) != set(range(int(groups.max()) + 1))):
             raise ValueError(f"groups: expected {N} integers numbering the groups 0..G-1, got {groups!r}")
         members = [np.flatnonzero(groups == g) for g in range(int(groups.max()) + 1)]
-        group_diverged = np.zeros(len(members), bool)
-        group_k_end = np.full(len(members), K)
-        group_X_end = np.full((N, PLANT_STATE.size), np.nan)
+    watch = DivergenceWatch(members, K, N, divergence_bound_m)
     fixed = {"slots": slots, "gains": parameters.controller_vector(options), "model": parameters.model.to_vector(),
              "plant": plant_cols, "admittance": parameters.admittance.to_vector(), "dt": dt}
 
@@ -369,7 +420,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
 
     step = period_map if module_loop == "map" else period_python
     estimators = column_estimators(estimator, N, dt=dt, backend=backend)
-    diverged, k_end = False, K
+    k_end = K
     for k in range(K):
         X_log[k], C_log[k] = X.T, C.T
         error = measurement_error(noise[k], X_log, k, X, latency_periods)
@@ -380,25 +431,12 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
             logs[name][k] = val.T
         pos_err = position_error(X.T, logs["q_r"][k])
         X = X_next
-        if groups is None:
-            if not np.all(np.isfinite(X_next)) or np.max(pos_err) > divergence_bound_m:
-                diverged, k_end = True, k + 1
-                break
-            continue
-        if np.all(np.isfinite(X_next)) and not np.any(pos_err > divergence_bound_m):
-            continue  # the usual step: no group in trouble
-        for g in np.flatnonzero(~group_diverged):  # each group as its own run would test it
-            cols = members[g]
-            if not np.all(np.isfinite(X_next[:, cols])) or np.max(pos_err[cols]) > divergence_bound_m:
-                group_diverged[g], group_k_end[g] = True, k + 1
-                group_X_end[cols] = X_next[:, cols].T
-        if group_diverged.all():
-            diverged, k_end = True, k + 1
+        if watch.step(k, np.isfinite(X_next).all(axis=0) & np.isfinite(C).all(axis=0), pos_err, X_next):
+            k_end = k + 1
             break
+    watch.finish(X)
     logs = {k: v[:k_end] for k, v in logs.items()}
-    out = ModuleTrajectory(X_log[:k_end], logs, diverged, k_end, C_log[:k_end], X.T.copy())
+    out = ModuleTrajectory(X_log[:k_end], logs, bool(watch.diverged.all()), k_end, C_log[:k_end], X.T.copy())
     if groups is not None:
-        for g in np.flatnonzero(~group_diverged):
-            group_X_end[members[g]] = X.T[members[g]]
-        out.group_diverged, out.group_k_end, out.group_X_end = group_diverged, group_k_end, group_X_end
+        out.group_diverged, out.group_k_end, out.group_X_end = watch.diverged, watch.k_end, watch.X_end
     return out

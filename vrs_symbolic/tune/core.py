@@ -213,7 +213,7 @@ class Problem:
 
 
 class StopRequest:
-    """A flag the optimisers poll between iterations (set by Ctrl-C via :func:`interrupt_to_stop`)."""
+    """A flag a long run polls between units of work (set by Ctrl-C or SIGTERM via :func:`interrupt_to_stop`)."""
 
     def __init__(self) -> None:
         self.requested = False
@@ -224,12 +224,20 @@ class StopRequest:
         self.reason = reason
 
 
-@contextmanager
-def interrupt_to_stop(stop: StopRequest, *, stream=None):
-    """Turn the first Ctrl-C into ``stop.request()`` (the run ends after the current iteration
-    and keeps its best point); a second Ctrl-C raises ``KeyboardInterrupt`` as usual.
+_TUNE_STOP_MESSAGE = "[tune] {what}: stopping after this iteration, keeping the best result so far (Ctrl-C again to abort)"
 
-    Only installs the handler in the main thread (signals cannot be caught elsewhere).
+
+@contextmanager
+def interrupt_to_stop(stop: StopRequest, *, stream=None, message: str | None = _TUNE_STOP_MESSAGE,
+                      keep_ignored: bool = False):
+    """Turn the first Ctrl-C (or SIGTERM) into ``stop.request()``: the run ends after its current
+    unit of work (a tuner iteration, a campaign chunk) and keeps what it has; a second one raises
+    ``KeyboardInterrupt`` as usual. ``message`` (``{what}``: "Ctrl-C" or "SIGTERM") is printed on
+    ``stream`` (default stderr) at the first one; None prints nothing.
+
+    Only installs the handlers in the main thread (signals cannot be caught elsewhere); with
+    ``keep_ignored``, not for a signal that is ignored either (a background job's SIGINT stays
+    ignored). The handlers in force before come back on exit.
     """
     import threading
 
@@ -238,6 +246,8 @@ def interrupt_to_stop(stop: StopRequest, *, stream=None):
         return
     stream = sys.stderr if stream is None else stream
     previous = {sig: signal.getsignal(sig) for sig in (signal.SIGINT, signal.SIGTERM)}
+    if keep_ignored:
+        previous = {sig: old for sig, old in previous.items() if old is not signal.SIG_IGN}
 
     def handler(signum, frame):
         what = "SIGTERM" if signum == signal.SIGTERM else "Ctrl-C"
@@ -245,8 +255,8 @@ def interrupt_to_stop(stop: StopRequest, *, stream=None):
             signal.signal(signal.SIGINT, signal.default_int_handler)
             raise KeyboardInterrupt
         stop.request(f"interrupted ({what})")
-        print(f"\n[tune] {what}: stopping after this iteration, keeping the best result so far "
-              "(Ctrl-C again to abort)", file=stream, flush=True)
+        if message is not None:
+            print("\n" + message.format(what=what), file=stream, flush=True)
 
     for sig in previous:  # SIGTERM behaves as Ctrl-C
         signal.signal(sig, handler)

@@ -128,7 +128,7 @@ class _ExactEvaluator:
             from vrs_symbolic.campaign.executors import open_executor
 
             self._executor = open_executor(self.workers, self.dask)  # its workers leave Ctrl-C to us
-        size = max(1, len(jobs) // (4 * self.workers))
+        size = max(1, len(jobs) // (4 * self._executor.n_workers))
         futures = [self._executor.submit(_evaluate_points, jobs[i:i + size]) for i in range(0, len(jobs), size)]
         return [v for f in futures for v in f.result()]
 

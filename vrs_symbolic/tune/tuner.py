@@ -564,12 +564,12 @@ def _design_costs(prepare_args: dict, points) -> list[np.ndarray]:
     return [np.asarray(problem.costs(p), float) for p in points]
 
 
-def _executor_costs(setup: TuningSetup, executor, workers: int):
+def _executor_costs(setup: TuningSetup, executor):
     """``costs_many`` of ``setup.problem`` on ``executor``: chunks of points, results in order."""
 
     def costs_many(points):
         points = np.atleast_2d(points)
-        size = max(1, -(-len(points) // workers))
+        size = max(1, -(-len(points) // executor.n_workers))
         futures = [executor.submit(_design_costs, setup.prepare_args, points[i:i + size])
                    for i in range(0, len(points), size)]
         return [c for f in futures for c in f.result()]
@@ -626,7 +626,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         from vrs_symbolic.campaign.executors import open_executor
 
         executor = open_executor(workers, dask)
-        problem = dataclasses.replace(problem, costs_many=_executor_costs(setup, executor, workers))
+        problem = dataclasses.replace(problem, costs_many=_executor_costs(setup, executor))
     try:
         opt = core.minimize(problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
                             time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
