@@ -43,24 +43,20 @@ def desired_module_velocity(v_F, omega_F, th_F, l, th_slot):
     )
 
 
-def admittance_velocity(v_a, F_ext, M_a, B_a, dt):
-    # eq (9): M_a dv_a/dt + B_a v_a = F_ext, one explicit Euler step of the sampling time dt
-    return v_a + dt / M_a * (F_ext - B_a * v_a)
+def admittance_velocity(v_a, F_ext, M_a, B_a, dt, damped=None):
+    """v_a after one explicit Euler step of the sampling time ``dt``; ``damped``: the velocity B_a damps (default v_a).
 
-
-def admittance_velocity_of_module(v_a, F_ext, v_along, M_a, B_a, dt):
-    # eq (9), reading "module_velocity": the damping acts on the module's velocity along phi (relative to eq (8))
-    return v_a + dt / M_a * (F_ext - B_a * v_along)
+    Every reading of :data:`ADMITTANCE_READINGS` is this step: ``"compensation"`` (scalar v_a,
+    F_ext), ``"module_velocity"`` (``damped`` = the module's velocity along phi relative to
+    eq (8)), ``"vector"`` (world-frame v_a and F_ext [cos phi, sin phi]).
+    """
+    # eq (9): M_a dv_a/dt + B_a v_a = F_ext
+    return v_a + dt / M_a * (F_ext - B_a * (v_a if damped is None else damped))
 
 
 def compensated_module_velocity(v_nominal, v_a, phi):
     # eq (10): eq (8) plus the admittance compensation along the force direction phi
     return v_nominal + v_a * ca.vertcat(ca.cos(phi), ca.sin(phi))
-
-
-def admittance_velocity_vector(v_a, F_ext, phi, M_a, B_a, dt):
-    # eq (9), reading "vector": M_a dv_a/dt + B_a v_a = F_ext [cos phi, sin phi], one Euler step (v_a world vector)
-    return v_a + dt / M_a * (F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)) - B_a * v_a)
 
 
 def reference_speed(p_dot):
@@ -144,7 +140,7 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
     th_prev, v_a_prev, v_vec_prev = ref_state[0], ref_state[1], ref_state[2:4]
     F_ext, phi = force[0], force[1]
     if reading == "vector":
-        v_vec = admittance_velocity_vector(v_vec_prev, F_ext, phi, adm.M_a, adm.B_a, dt)
+        v_vec = admittance_velocity(v_vec_prev, F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)), adm.M_a, adm.B_a, dt)
         v_a = ca.sqrt(ca.sumsqr(v_vec))
 
         def compensate(v):
@@ -155,7 +151,7 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
         else:
             nominal = desired_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1])
             v_along = ca.dot(v_mod - nominal, ca.vertcat(ca.cos(phi), ca.sin(phi)))
-            v_a = admittance_velocity_of_module(v_a_prev, F_ext, v_along, adm.M_a, adm.B_a, dt)
+            v_a = admittance_velocity(v_a_prev, F_ext, adm.M_a, adm.B_a, dt, damped=v_along)
         v_vec = ca.SX.zeros(2, 1)
 
         def compensate(v):
@@ -193,6 +189,6 @@ def admittance_step_function(max_links: int = ADMITTANCE_MAX_LINKS) -> ca.Functi
     adm = unpack(adm_vec, AdmittanceParams)
     net = ca.vertcat(ca.dot(F, ca.cos(phi_b + th)), ca.dot(F, ca.sin(phi_b + th)))  # world frame sum
     F_ext, phi = ca.sqrt(ca.sumsqr(net)), ca.atan2(net[1], net[0])
-    v_next = admittance_velocity_vector(v_a, F_ext, phi, adm.M_a, adm.B_a, dt)
+    v_next = admittance_velocity(v_a, F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)), adm.M_a, adm.B_a, dt)
     return ca.Function("admittance_step", [v_a, F, phi_b, th, adm_vec, dt], [v_next, ca.vertcat(F_ext, phi)],
                        ["v_a", "F_link", "phi_link", "th", "admittance", "dt"], ["v_a_next", "force"])
