@@ -167,6 +167,11 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
     )
 
 
+def net_force_reading(net):
+    """(F_ext, phi) of eq (9) from the net connector force ``net`` (2 x N, world frame): |net| and its direction, per column."""
+    return ca.sqrt(ca.sum1(net**2)), ca.atan2(net[1, :], net[0, :])
+
+
 #: Connectors one module's admittance step takes (a module of a planar grid has at most four neighbours).
 ADMITTANCE_MAX_LINKS = 4
 
@@ -188,7 +193,7 @@ def admittance_step_function(max_links: int = ADMITTANCE_MAX_LINKS) -> ca.Functi
     adm_vec, dt = sym("admittance", AdmittanceParams.size()), sym("dt")
     adm = unpack(adm_vec, AdmittanceParams)
     net = ca.vertcat(ca.dot(F, ca.cos(phi_b + th)), ca.dot(F, ca.sin(phi_b + th)))  # world frame sum
-    F_ext, phi = ca.sqrt(ca.sumsqr(net)), ca.atan2(net[1], net[0])
+    F_ext, phi = net_force_reading(net)
     v_next = admittance_velocity(v_a, F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)), adm.M_a, adm.B_a, dt)
     return ca.Function("admittance_step", [v_a, F, phi_b, th, adm_vec, dt], [v_next, ca.vertcat(F_ext, phi)],
                        ["v_a", "F_link", "phi_link", "th", "admittance", "dt"], ["v_a_next", "force"])

@@ -40,7 +40,7 @@ import casadi as ca
 from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
+from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function, net_force_reading
 from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE,
                                            REFERENCE_STATE, SPEED_PID_STATE, TORQUES, VRS_STATE)
 from vrs_symbolic.symbolic.links import check_pairs, check_zero_parameters, link_forces_function, linked_plant_ode_function
@@ -357,8 +357,7 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     adm_on, links, dt = ca.MX.sym("admittance_on"), LINK_PARAMETERS.sym(ca.MX, L), ca.MX.sym("dt")
     link_force, link_sep, _, net = sensed(X, links)
     measured = net + force_noise
-    F_ext = ca.sqrt(ca.sum1(measured**2))
-    phi = ca.atan2(measured[1, :], measured[0, :])
+    F_ext, phi = net_force_reading(measured)
     C_next, R_next, *log = mapped(X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
                                   model, adm, dt)
     tau = log[list(LOG_FIELDS).index("tau")]
