@@ -96,23 +96,30 @@ def preview_speed_cap(kappa_ahead, d_ahead, v_module_max, l_max, a_brake, k_p):
     the path, so the modules' reference speeds stay below ``v_module_max`` at v_F <= cap_j =
     v_module_max / (1 + l_max kappa_j); a point d_j ahead is reached at that speed from
     sqrt(cap_j^2 + 2 a_brake d_j), lowered by the lag a_brake / k_p of the P speed loop on a
-    ramp (as :func:`end_of_path_speed_cap`) but not below cap_j. The minimum over the points
+    ramp (:func:`braking_speed`) but not below cap_j. The minimum over the points
     (rate-aware option, not in the paper).
     """
     cap = v_module_max / (1 + l_max * ca.fabs(kappa_ahead))
-    lag = a_brake / ca.fmax(k_p, 1e-3)
-    return ca.mmin(ca.fmax(cap, ca.sqrt(cap**2 + 2 * a_brake * ca.fmax(d_ahead, 0)) - lag))
+    return ca.mmin(ca.fmax(cap, braking_speed(cap, d_ahead, a_brake, k_p)))
+
+
+def braking_speed(v_end, d, a, k_p):
+    """Speed set-point from which the VRS slows to ``v_end`` within the distance ``d`` (negative: 0) at deceleration ``a``.
+
+    sqrt(v_end^2 + 2 a d) is that speed for the VRS itself; its P speed loop lags a ramp of
+    slope a by a / k_p, so the set-point is lowered by that lag (not in the paper).
+    """
+    lag = a / ca.fmax(k_p, 1e-3)
+    return ca.sqrt(v_end**2 + 2 * a * ca.fmax(d, 0)) - lag
 
 
 def end_of_path_speed_cap(s_remaining, a_stop, k_p):
     """Speed set-point cap that stops the VRS at the end of an open path.
 
-    sqrt(2 a_stop s_remaining) is the speed from which the VRS stops within s_remaining at
-    deceleration a_stop; a P speed loop lags a ramp of slope a_stop by a_stop / k_p, so the
-    cap is lowered by that lag (without it the VRS overshoots the end by ~0.5 m).
+    :func:`braking_speed` to rest within s_remaining at deceleration a_stop, lag included
+    (without the lag the VRS overshoots the end by ~0.5 m), and not below 0.
     """
-    lag = a_stop / ca.fmax(k_p, 1e-3)
-    return ca.fmax(0, ca.sqrt(2 * a_stop * ca.fmax(s_remaining, 0)) - lag)
+    return ca.fmax(0, braking_speed(0, s_remaining, a_stop, k_p))
 
 
 def pid_speed_step(e, integral, e_prev, dt, g):
