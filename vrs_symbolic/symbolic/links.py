@@ -72,7 +72,7 @@ from vrs_symbolic.symbolic.frames import rotation
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, TORQUES
 from vrs_symbolic.symbolic.module import kinematics, saturate_torque, velocity_dynamics
 
-__all__ = ["attachment_point", "attachment_velocity", "connector_separation", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
+__all__ = ["attachment_point", "attachment_velocity", "connector_separation", "connector_length", "lateral_resistance", "connector_force", "module_wrench", "link_forces",
            "linked_energy_function",
            "link_forces_function", "linked_plant_ode_function", "check_pairs", "check_zero_parameters"]
 
@@ -138,6 +138,11 @@ def lateral_resistance(v_lat, mp):
     return mp.mu_turn * mp.m * mp.g * ca.tanh(v_lat / mp.v_smooth) + mp.c_v * v_lat
 
 
+def connector_length(d):
+    """|d| of a connector separation, regularised by 1e-9 m (a pin at zero separation keeps a finite direction d / |d|)."""
+    return ca.sqrt(ca.sumsqr(d) + 1e-18)
+
+
 def connector_force(d, d_dot, L0, k, c, f_max):
     """F_a on module a (world frame): the spring-damper along the connector, |F_a| clipped to ``f_max``.
 
@@ -145,7 +150,7 @@ def connector_force(d, d_dot, L0, k, c, f_max):
     on the two ends, along the line through them). |d| is regularised by 1e-9 m, so a pin
     (L0 = 0) at zero separation has no force instead of an undefined direction.
     """
-    length = ca.sqrt(ca.sumsqr(d) + 1e-18)
+    length = connector_length(d)
     unit = d / length
     force = (k * (length - L0) + c * ca.dot(d_dot, unit)) * unit
     size = ca.sqrt(ca.sumsqr(force))
@@ -268,7 +273,7 @@ def linked_energy_function(n_modules: int, pairs) -> ca.Function:
         lp = LINK_PARAMETERS.unpack(links[:, j])
         xa, xb = LINKED_PLANT_STATE.unpack(X[:, a]), LINKED_PLANT_STATE.unpack(X[:, b])
         d, d_dot = connector_separation(xa, xb, lp)
-        length = ca.sqrt(ca.sumsqr(d) + 1e-18)
+        length = connector_length(d)
         E += (lp.k * (length - lp.L0) ** 2 + lp.k_rot * wrap_angle(xb.th - xa.th) ** 2) / 2
         power += lp.c * ca.dot(d_dot, d / length) ** 2
     return ca.Function("linked_energy", [x, p], [E, power], ["x", "p"], ["E", "damper_power"])
