@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import math
+import numbers
 import operator
 
 from vrs_symbolic.params import ParamError
@@ -66,7 +67,7 @@ def number(value, *, where: str) -> float:
 
 
 def integer(value, *, where: str, minimum: int | None = None) -> int:
-    """An integer from a TOML integer (or an integral number), never a truncated float.
+    """An integer from a TOML integer (or an integral number, a numpy integer included), never a truncated float.
 
     Raises
     ------
@@ -74,7 +75,7 @@ def integer(value, *, where: str, minimum: int | None = None) -> int:
         A bool, a non-integral number (``1.5``), a string, or a value below ``minimum``; the
         message names ``where``.
     """
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
+    if isinstance(value, bool) or not isinstance(value, (numbers.Integral, float)):
         raise ParamError(f"{where}: expected an integer, got {shown(value)} ({type(value).__name__})")
     if isinstance(value, float) and not (math.isfinite(value) and value.is_integer()):
         raise ParamError(f"{where}: expected an integer, got {value!r}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from vrs_symbolic._expr import integer
 from vrs_symbolic.params import AdmittanceParams
 from vrs_symbolic.symbolic._util import sym, unpack, wrap_angle
 
@@ -186,9 +187,7 @@ def admittance_step_function(max_links: int = ADMITTANCE_MAX_LINKS) -> ca.Functi
     and ``force[2]``: the net F_ext (N) and its world-frame direction phi (rad), as the linked
     loop feeds them to ``admitted_reference``.
     """
-    L = int(max_links)
-    if isinstance(max_links, bool) or L != max_links or L < 1:
-        raise ValueError(f"max_links: expected a positive integer, got {max_links!r}")
+    L = integer(max_links, where="max_links", minimum=1)
     v_a, F, phi_b, th = sym("v_a", 2), sym("F_link", L), sym("phi_link", L), sym("th")
     adm_vec, dt = sym("admittance", AdmittanceParams.size()), sym("dt")
     adm = unpack(adm_vec, AdmittanceParams)

@@ -66,6 +66,7 @@ import functools
 
 import casadi as ca
 
+from vrs_symbolic._expr import integer
 from vrs_symbolic.params import ModelParams
 from vrs_symbolic.symbolic._util import unpack, wrap_angle
 from vrs_symbolic.symbolic.frames import rotation
@@ -79,9 +80,7 @@ __all__ = ["attachment_point", "attachment_velocity", "connector_separation", "c
 
 def check_pairs(n_modules: int, pairs) -> tuple[tuple[int, int], ...]:
     """The link structure as a tuple of (a, b) module indices, checked (a structural key)."""
-    N = int(n_modules)
-    if isinstance(n_modules, bool) or N != n_modules or N < 1:
-        raise ValueError(f"n_modules: expected a positive integer, got {n_modules!r}")
+    N = integer(n_modules, where="n_modules", minimum=1)
     out = []
     for pair in pairs:
         a, b = (int(i) for i in pair)

@@ -37,6 +37,7 @@ import hashlib
 
 import casadi as ca
 
+from vrs_symbolic._expr import integer
 from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
@@ -116,9 +117,7 @@ def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
 
 
 def _check_substeps(substeps) -> int:
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
-    return int(substeps)
+    return integer(substeps, where="substeps", minimum=1)
 
 
 def _check_options(options) -> LawOptions:
@@ -226,9 +225,7 @@ def formation_step_function(n_modules: int, options: LawOptions = LawOptions(), 
     ``period`` replaces the symbolic module period, e.g. by its compiled copy, so that one
     compiled Function serves every formation size.
     """
-    N = int(n_modules)
-    if isinstance(n_modules, bool) or N != n_modules or N < 1:
-        raise ValueError(f"n_modules: expected a positive integer, got {n_modules!r}")
+    N = integer(n_modules, where="n_modules", minimum=1)
     period = module_period_function(options, substeps) if period is None else period
     mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
     ins = [ca.MX.sym(name, period.size1_in(i), 1 if name in SHARED_INPUTS else N)
@@ -381,9 +378,7 @@ def linked_trials_step_function(step: ca.Function, n_trials: int) -> ca.Function
     t N .. t N + N - 1 are trial t's modules; ``links[9 x L T]``; ``plant[13 x N T]``). Each
     trial is the same ``step`` on its own columns, so a trial's numbers are its single run's.
     """
-    T = int(n_trials)
-    if isinstance(n_trials, bool) or T != n_trials or T < 1:
-        raise ValueError(f"n_trials: expected a positive integer, got {n_trials!r}")
+    T = integer(n_trials, where="n_trials", minimum=1)
     if [step.name_in(i) for i in range(step.n_in())] != list(LINKED_STEP_INPUTS):
         raise ValueError(f"step: expected a linked formation step with inputs {LINKED_STEP_INPUTS}, got {step.name()!r}")
     if T == 1:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import casadi as ca
 
+from vrs_symbolic._expr import integer
 from vrs_symbolic.params import ModelParams
 from vrs_symbolic.symbolic._util import sym, unpack
 
@@ -92,8 +93,7 @@ def zoh_integrator_function(ode: ca.Function, substeps: int, name: str) -> ca.Fu
     (the verifier's Jacobians) it unrolls there, where that is wanted. Signature
     ``(x, u[, p], dt) -> x_next``.
     """
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
+    substeps = integer(substeps, where="substeps", minimum=1)
     step = rk4_step_function(ode, name + "_rk4")
     has_p = ode.n_in() > 2
     x = ca.MX.sym("x", ode.size1_in(0))
