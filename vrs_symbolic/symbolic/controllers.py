@@ -199,11 +199,15 @@ class LawOptions:
         None for the exact sgn of eqs (23)-(25); a width for the smooth surrogate tanh(x/w)
         (the tuner's gradients only).
     admittance : {"vector", "compensation", "module_velocity"}
-        Reading of eq (9) (``frames.ADMITTANCE_READINGS``); it acts only where modules are
-        linked (the unlinked loop feeds no force). Default ``"vector"``: eq (9) on the force
-        vector, which is the printed scalar form ``"compensation"`` while phi is constant; the
-        scalar v_a >= 0 carried along a turning phi destabilises the cross9 centre module,
-        whose net force passes through zero (REPORT.md, links).
+        Reading of eq (9) (``frames.ADMITTANCE_READINGS``) of the linked loop
+        (``loop.controller_period_function``, ``admitted_reference``). Default ``"vector"``:
+        eq (9) on the force vector, which is the printed scalar form ``"compensation"`` while
+        phi is constant; the scalar v_a >= 0 carried along a turning phi destabilises the
+        cross9 centre module, whose net force passes through zero (REPORT.md, links). The
+        unlinked ``loop.module_period_function`` does not read it: its ``module_reference``
+        steps eq (9) in the ``"compensation"`` reading whatever this says (its reference state
+        R[2] has no room for the vector reading's world-frame v_a); the simulator feeds it
+        no force (F_ext = 0), where every reading gives v_a = 0.
     """
 
     resolution: str = "exact"

@@ -11,12 +11,14 @@ from vrs_symbolic.symbolic._util import sym, unpack, wrap_angle
 OMEGA_R_MODES = ("vrs", "heading_rate")
 #: Readings of the velocity term of eq (9) (READING.md prints v_a = M_a^-1 (F_ext - B_a v) dt):
 #: ``"compensation"``: v is the compensation v_a itself, M_a dv_a/dt + B_a v_a = F_ext (a
-#: first-order admittance on the force magnitude, v_a added along the current phi; default);
+#: first-order admittance on the force magnitude, v_a added along the current phi; the printed
+#: scalar form, and the one ``module_reference`` -- the unlinked module period -- steps);
 #: ``"module_velocity"``: v is the module's measured velocity along phi relative to its eq (8)
-#: velocity (the admittance damps the module's own motion); ``"vector"``: the compensation
-#: reading on the force vector, M_a dv_a/dt + B_a v_a = F_ext [cos phi, sin phi] with v_a a
-#: world-frame vector (equal to "compensation" while phi is constant; a v_a >= 0 carried along
-#: a phi that turns, or jumps where the net force passes through zero, it is not).
+#: velocity (the admittance damps the module's own motion); ``"vector"`` (the default of
+#: ``LawOptions.admittance``, the linked loop's): the compensation reading on the force vector,
+#: M_a dv_a/dt + B_a v_a = F_ext [cos phi, sin phi] with v_a a world-frame vector (equal to
+#: "compensation" while phi is constant; a v_a >= 0 carried along a phi that turns, or jumps
+#: where the net force passes through zero, it is not).
 ADMITTANCE_READINGS = ("compensation", "module_velocity", "vector")
 
 

@@ -181,6 +181,9 @@ def module_period_function(options: LawOptions = LawOptions(), substeps: int = 1
     Outputs (:data:`MODULE_PERIOD_OUTPUTS`): ``X_next``, ``C_next``, ``R_next`` and the log of
     this period ``q_r``, ``V_r``, ``e``, ``V_c``, ``s``, ``tau``, ``tau_cmd``.
     ``controller``: as for :func:`tracking_period_function`.
+    The ``force`` input goes through eq (9) in the ``"compensation"`` reading of
+    ``module_reference``, whatever ``options.admittance`` says (that option is the linked
+    loop's, :func:`controller_period_function`; the simulator feeds the unlinked loop F_ext = 0).
     """
     options, substeps = _check_options(options), _check_substeps(substeps)
     if controller is None:
