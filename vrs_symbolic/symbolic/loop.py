@@ -37,10 +37,11 @@ import hashlib
 
 import casadi as ca
 
+from vrs_symbolic._expr import integer
 from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
+from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function, net_force_reading
 from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE,
                                            REFERENCE_STATE, SPEED_PID_STATE, TORQUES, VRS_STATE)
 from vrs_symbolic.symbolic.links import check_pairs, check_zero_parameters, link_forces_function, linked_plant_ode_function
@@ -116,9 +117,7 @@ def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
 
 
 def _check_substeps(substeps) -> int:
-    if isinstance(substeps, bool) or int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps: expected a positive integer, got {substeps!r}")
-    return int(substeps)
+    return integer(substeps, where="substeps", minimum=1)
 
 
 def _check_options(options) -> LawOptions:
@@ -182,6 +181,9 @@ def module_period_function(options: LawOptions = LawOptions(), substeps: int = 1
     Outputs (:data:`MODULE_PERIOD_OUTPUTS`): ``X_next``, ``C_next``, ``R_next`` and the log of
     this period ``q_r``, ``V_r``, ``e``, ``V_c``, ``s``, ``tau``, ``tau_cmd``.
     ``controller``: as for :func:`tracking_period_function`.
+    The ``force`` input goes through eq (9) in the ``"compensation"`` reading of
+    ``module_reference``, whatever ``options.admittance`` says (that option is the linked
+    loop's, :func:`controller_period_function`; the simulator feeds the unlinked loop F_ext = 0).
     """
     options, substeps = _check_options(options), _check_substeps(substeps)
     if controller is None:
@@ -226,9 +228,7 @@ def formation_step_function(n_modules: int, options: LawOptions = LawOptions(), 
     ``period`` replaces the symbolic module period, e.g. by its compiled copy, so that one
     compiled Function serves every formation size.
     """
-    N = int(n_modules)
-    if isinstance(n_modules, bool) or N != n_modules or N < 1:
-        raise ValueError(f"n_modules: expected a positive integer, got {n_modules!r}")
+    N = integer(n_modules, where="n_modules", minimum=1)
     period = module_period_function(options, substeps) if period is None else period
     mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
     ins = [ca.MX.sym(name, period.size1_in(i), 1 if name in SHARED_INPUTS else N)
@@ -357,8 +357,7 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     adm_on, links, dt = ca.MX.sym("admittance_on"), LINK_PARAMETERS.sym(ca.MX, L), ca.MX.sym("dt")
     link_force, link_sep, _, net = sensed(X, links)
     measured = net + force_noise
-    F_ext = ca.sqrt(ca.sum1(measured**2))
-    phi = ca.atan2(measured[1, :], measured[0, :])
+    F_ext, phi = net_force_reading(measured)
     C_next, R_next, *log = mapped(X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
                                   model, adm, dt)
     tau = log[list(LOG_FIELDS).index("tau")]
@@ -382,9 +381,7 @@ def linked_trials_step_function(step: ca.Function, n_trials: int) -> ca.Function
     t N .. t N + N - 1 are trial t's modules; ``links[9 x L T]``; ``plant[13 x N T]``). Each
     trial is the same ``step`` on its own columns, so a trial's numbers are its single run's.
     """
-    T = int(n_trials)
-    if isinstance(n_trials, bool) or T != n_trials or T < 1:
-        raise ValueError(f"n_trials: expected a positive integer, got {n_trials!r}")
+    T = integer(n_trials, where="n_trials", minimum=1)
     if [step.name_in(i) for i in range(step.n_in())] != list(LINKED_STEP_INPUTS):
         raise ValueError(f"step: expected a linked formation step with inputs {LINKED_STEP_INPUTS}, got {step.name()!r}")
     if T == 1:
