@@ -247,3 +247,29 @@ def test_a_nan_reading_is_refused_and_a_nan_controller_state_ends_the_run():
 
     run = simulate(sc, module_loop="python", module_step=poisoned, links=False)
     assert run.modules.diverged and run.modules.k_end == 3
+
+
+def test_prebuild_compiles_what_the_runs_then_load(tmp_path, monkeypatch):
+    """prebuild_loop_functions builds exactly the libraries simulate() then loads: the linked step
+    of a linked scenario (with the estimator step of its sensors), the module period of one run
+    with its links off; the runs afterwards build nothing more."""
+    from vrs_symbolic.sim import linked, modules, prebuild_loop_functions, simulate
+    from vrs_symbolic.sim import estimation
+    from vrs_symbolic.scenarios import load_scenario
+
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    caches = (modules.compiled_module_period, linked.compiled_linked_step, linked.compiled_linked_trials_step,
+              estimation.compiled_estimator_step, estimation._mapped)
+    for cache in caches:
+        cache.cache_clear()
+    try:
+        unlinked = load_scenario("exp1").replace(links_enabled=False)
+        prebuild_loop_functions(["exp1-sensors-kf", unlinked])
+        built = sorted(p.name for p in tmp_path.glob("*.so"))
+        simulate("exp1-sensors-kf", duration_s=1.0)
+        simulate(unlinked, duration_s=1.0)
+    finally:
+        for cache in caches:
+            cache.cache_clear()
+    assert sorted(p.name for p in tmp_path.glob("*.so")) == built
+    assert [n.split("_")[0] for n in built] == ["estimator", "linked", "module"], built

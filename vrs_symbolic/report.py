@@ -87,11 +87,11 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, exec
     """
     from vrs_symbolic.plots import plot_result
     from vrs_symbolic.progress import ProgressBar
-    from vrs_symbolic.sim.modules import prebuild_module_periods
+    from vrs_symbolic.sim import prebuild_loop_functions
 
     names = list(names)
     # the module loops the scenarios need are independent builds: compile them side by side first
-    prebuild_module_periods(load_scenario(n) for n in names)
+    prebuild_loop_functions(names)
     results, figures = {}, []
     with ProgressBar(len(names), "vrs reproduce", log=log, unit="scenario") as bar:
         for name in names:

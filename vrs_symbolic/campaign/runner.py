@@ -166,10 +166,10 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     t0 = time.perf_counter()
     out = FsPath(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    from vrs_symbolic.sim.modules import prebuild_module_periods
+    from vrs_symbolic.sim import prebuild_loop_functions
 
     setup = campaign_setup(spec)
-    prebuild_module_periods([setup.scenario])  # compiled once here, not in every worker
+    prebuild_loop_functions([(setup.scenario, setup.gains)])  # compiled once here, not in every worker
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
     done = _resume_point(spec, out, columns) if resume else 0

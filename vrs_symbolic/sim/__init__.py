@@ -24,7 +24,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -322,6 +322,39 @@ def admittance_active(sc: Scenario, gs: GainSet, admittance: bool | None = None)
     if admittance is not None:
         return admittance
     return gs.admittance_on if sc.admittance is None else sc.admittance
+
+
+def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
+    """Compile, side by side, the loop Functions that :func:`simulate` will run for ``runs``
+    (scenario names, Scenarios, or (scenario, gains) pairs): the linked formation step or the
+    module period of each, with the gain set's law options, and the estimator step where the
+    sensors have one. The builds are cached on disk, so worker processes started afterwards
+    load them instead of compiling the same code at the same time."""
+    from vrs_symbolic.sim.compiled import compile_functions
+    from vrs_symbolic.sim.linked import LinkedModules
+    from vrs_symbolic.sim.modules import module_period_function
+    from vrs_symbolic.symbolic.estimator import estimator_step_function
+    from vrs_symbolic.symbolic.loop import linked_formation_step_function
+
+    if backend != "compiled":
+        return
+    wanted = {}
+    for run in runs:
+        scenario, gains = run if isinstance(run, tuple) else (run, None)
+        sc, gs, _, fm = resolve_inputs(scenario, gains=gains)
+        if fm is None:
+            continue
+        options = law_options(sc, gs)
+        if links_active(sc, fm):
+            links = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale))
+            f = linked_formation_step_function(fm.n_modules, links.pairs, options, sc.plant_substeps,
+                                               zero_parameters=links.zero_parameters)
+        else:
+            f = module_period_function(options, sc.plant_substeps)
+        wanted[f.name()] = f
+        if sc.sensors.estimator_params is not None:
+            wanted["estimator_step"] = estimator_step_function()
+    compile_functions([wanted[name] for name in sorted(wanted)])
 
 
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,

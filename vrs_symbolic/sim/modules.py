@@ -27,7 +27,7 @@ from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOL
                                         formation_step_function, module_period_function)
 
 __all__ = ["MODULE_LOOPS", "LOG_FIELDS", "V_HOLD", "LoopParameters", "LinkLog", "ModuleTrajectory", "position_error",
-           "plant_parameters", "plant_columns", "compiled_module_period", "prebuild_module_periods", "simulate_modules"]
+           "plant_parameters", "plant_columns", "compiled_module_period", "simulate_modules"]
 
 MODULE_LOOPS = ("map", "python")
 _RESISTANCE = ("mu_roll", "mu_turn", "c_v", "c_w")  # the ModelParams entries a ground factor scales
@@ -246,16 +246,6 @@ class ModuleTrajectory:
 def compiled_module_period(options: LawOptions, substeps: int, backend: str = "compiled") -> ca.Function:
     """The module period on ``backend``: compiled once, shared by every formation size."""
     return prepare(module_period_function(options, substeps), backend)
-
-
-def prebuild_module_periods(scenarios, backend: str = "compiled") -> None:
-    """Compile, in parallel, the module periods that ``scenarios`` (with formations) will run."""
-    from vrs_symbolic.sim.compiled import compile_functions
-
-    if backend != "compiled":
-        return
-    wanted = {(sc.law_options, sc.plant_substeps) for sc in scenarios if sc.formation is not None}
-    compile_functions([module_period_function(o, s) for o, s in sorted(wanted, key=repr)])
 
 
 class _ForeignController(ca.Callback):
