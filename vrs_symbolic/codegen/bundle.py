@@ -174,8 +174,7 @@ def _command_line(config: BundleConfig) -> str:
     if opts.reading != defaults.reading:
         parts.append(f"--reading {opts.reading}")
     if opts.rate_aware.any or opts.speed_cap:
-        gs = config.gains
-        parts.append(f"--gains {Path(str(gs.source)).stem if str(gs.source).endswith('.toml') else gs.source}")
+        parts.append(f"--gains {gain_set_name(config.gains)}")
     return " ".join(parts)
 
 
@@ -363,6 +362,20 @@ def _fill(template: str, values: Mapping[str, str], where: str) -> str:
     return template
 
 
+def gain_set_name(gains: GainSet) -> str:
+    """The gain set's name as the bundle records it: its file stem, not its path (the bundle must
+    not depend on where the checkout lives)."""
+    source = str(gains.source)
+    return Path(source).stem if source.endswith(".toml") else source
+
+
+def module_gain_vector(config: BundleConfig):
+    """The ``gains`` vector of ``module_step`` for the bundle's gain set and options (the module
+    gains, then the rate-aware numbers when the exported controller has that layer)."""
+    gs = config.gains
+    return config.options.controller.parameter_vector(gs.module, None, gs.rate_aware)
+
+
 def _initializer(values, config: BundleConfig) -> str:
     return "{" + ", ".join(_c_literal(v, config) for v in values) + "}"
 
@@ -404,14 +417,11 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
         **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
         "ADMITTANCE_RANGE_CHECKS": admittance_checks}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
-    gs = config.gains
-    # The gain set's name, not its path: the bundle must not depend on where the checkout lives.
-    gains_name = Path(str(gs.source)).stem if str(gs.source).endswith(".toml") else str(gs.source)
+    gains_name = gain_set_name(config.gains)
     files["main.c"] = _fill(_template("main.c.in"), {
-        **common, "GAINS_SOURCE": gains_name,
-        "MODULE_GAINS_INIT": _initializer(config.options.controller.parameter_vector(gs.module, None, gs.rate_aware),
-                                          config),
-        "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
+        **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(module_gain_vector(config), config),
+        "MODEL_INIT": _initializer(config.gains.model.to_vector(), config), "DT": _c_literal(config.dt, config)},
+        "main.c.in")
     entries = []
     for exported in functions:
         n = exported.c_name(p)
@@ -422,7 +432,7 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
         "ENTRIES": "\n".join(entries)}, "parity.c.in")
     files["Makefile"] = _fill(_template("Makefile.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "hash").rstrip("\n"),
-        "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs)}, "Makefile.in")
+        "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs), "CASADI_INT_SHARED": CASADI_INT_SHARED}, "Makefile.in")
     files["README.md"] = _fill(_template("README.md.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "html").rstrip("\n"),
         "FUNCTION_TABLE": _function_table(functions, config), "COMMAND": record["command"],

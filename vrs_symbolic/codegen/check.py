@@ -40,7 +40,6 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 
 from vrs_symbolic.codegen import parity as par
@@ -435,12 +434,10 @@ def _casadi_external(bundle: Bundle, work: Path) -> CheckStep:
         name = bundle.config.prefix + exported.key
         f = exported.function
         sample = par.sample_inputs(exported.key, f, 1, rng, bundle.config.gains)
-        args = [np.asarray(a, dtype=float).reshape(-1) for a in sample]
-        for i, a in enumerate(args):
-            inputs[f"{name}_in{i}"] = a
-        res = f.call([ca.DM(a) for a in args])
-        for j, r in enumerate(res):
-            expected[f"{name}_out{j}"] = np.asarray(r.full(), dtype=float).ravel(order="F")
+        for i, a in enumerate(sample):
+            inputs[f"{name}_in{i}"] = np.asarray(a, dtype=float).reshape(-1)
+        for j, r in enumerate(par.reference_outputs(f, sample)):
+            expected[f"{name}_out{j}"] = r.reshape(-1)
         names.append(name)
     probe = work / "external_probe.npz"
     np.savez(probe, **inputs)

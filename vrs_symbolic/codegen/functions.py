@@ -23,14 +23,16 @@ from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              estimator_step_function)
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS, admittance_step_function
+from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, ASMC_STATE, SPEED_PID_STATE
 from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_function
+from vrs_symbolic.symbolic.smc import asmc_step_function
 
 __all__ = [
     "Element",
     "Port",
     "ExportedFunction",
     "ExportOptions",
+    "with_rate_aware_switches",
     "CTRL_STATE_LAYOUT",
     "PID_STATE_LAYOUT",
     "SHIPPABLE_MAPPINGS",
@@ -40,19 +42,16 @@ __all__ = [
     "parameter_layouts",
 ]
 
-#: Names of ``ctrl_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.smc`).
-CTRL_STATE_LAYOUT = ("z_v", "z_omega", "Vc_prev_v", "Vc_prev_omega", "ec_prev_v", "ec_prev_omega", "started")
+#: Names of ``ctrl_state`` entries, in order (the ASMC state of :mod:`vrs_symbolic.symbolic.layouts`).
+CTRL_STATE_LAYOUT = ASMC_STATE.entries
 #: Names of the admittance state entries: the world-frame v_a of eq (9)'s "vector" reading.
-ADMITTANCE_STATE_LAYOUT = ("v_a_x", "v_a_y")
-#: Names of ``pid_state`` entries, in order (documented in :mod:`vrs_symbolic.symbolic.pursuit`).
-PID_STATE_LAYOUT = ("integral", "e_prev")
+ADMITTANCE_STATE_LAYOUT = ADMITTED_REFERENCE_STATE.entries[ADMITTED_REFERENCE_STATE.slice("v_a_vector")]
+#: Names of ``pid_state`` entries, in order (the speed PID state of :mod:`vrs_symbolic.symbolic.layouts`).
+PID_STATE_LAYOUT = SPEED_PID_STATE.entries
 
 #: ASMC switching-term mappings that may be shipped. ``swapped_tracks`` exists only to show that
 #: a wrong mapping breaks s^T sdot < 0 and "must never be used to control anything" (smc.py).
 SHIPPABLE_MAPPINGS = ("model", "direct")
-
-if len(CTRL_STATE_LAYOUT) != CTRL_STATE_SIZE:  # pragma: no cover - guards a change in smc.py
-    raise ImportError(f"codegen: CTRL_STATE_LAYOUT has {len(CTRL_STATE_LAYOUT)} names, smc.py says {CTRL_STATE_SIZE}")
 
 
 @dataclass(frozen=True)
@@ -115,6 +114,15 @@ class ExportedFunction:
                 raise RuntimeError(f"codegen: output {f.name_out(i)} of {f.name()} is not a dense column vector")
 
 
+def with_rate_aware_switches(options: LawOptions, rate_aware) -> LawOptions:
+    """``options`` with a gain set's rate-aware switches on the module controller.
+
+    Unchanged (the very object) when no switch acts on the module controller, so that the
+    paper's law keeps its options and compile-cache key; the speed cap is the VRS's, not set here.
+    """
+    return options.with_rate_aware(rate_aware) if rate_aware.kinematic else options
+
+
 @dataclass(frozen=True)
 class ExportOptions(LawOptions):
     """The law variants to export: the simulator's :class:`LawOptions`, restricted to what ships.
@@ -128,11 +136,15 @@ class ExportOptions(LawOptions):
     speed_cap: bool = False
 
     @classmethod
+    def with_switches(cls, rate_aware, **options) -> "ExportOptions":
+        """Export options with the rate-aware switches ``rate_aware`` (a RateAwareOptions):
+        the kinematic ones on the module controller, ``speed_cap`` on ``ppc_pid_step``."""
+        return dataclasses.replace(with_rate_aware_switches(cls(**options), rate_aware), speed_cap=rate_aware.speed_cap)
+
+    @classmethod
     def for_gain_set(cls, gains, **options) -> "ExportOptions":
         """Export options with a gain set's rate-aware switches (all off: the paper's law)."""
-        base = cls(**options)
-        ra = gains.rate_aware_options
-        return dataclasses.replace(base.with_rate_aware(ra) if ra.kinematic else base, speed_cap=ra.speed_cap)
+        return cls.with_switches(gains.rate_aware_options, **options)
 
     @property
     def rate_aware(self):
@@ -150,11 +162,6 @@ class ExportOptions(LawOptions):
         if self.admittance != "vector":
             raise ValueError(f"admittance: the C bundle exports eq (9)'s 'vector' reading, got {self.admittance!r}")
 
-    @classmethod
-    def from_law(cls, options: LawOptions) -> "ExportOptions":
-        """The export options of a simulation's law options (checked as above)."""
-        return cls(**{f.name: getattr(options, f.name) for f in dataclasses.fields(LawOptions)})
-
     def describe(self) -> str:
         """The options as the bundle's manifest records them (read back by :mod:`.native`)."""
         text = f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
@@ -169,9 +176,7 @@ class ExportOptions(LawOptions):
 
         items = dict(item.split("=") for item in text.split())
         on = set(items.pop("rate_aware", "").split(",")) - {""}
-        opts = cls(**items)
-        ra = RateAwareOptions(**{n: True for n in on})
-        return dataclasses.replace(opts.with_rate_aware(ra) if ra.kinematic else opts, speed_cap=ra.speed_cap)
+        return cls.with_switches(RateAwareOptions(**{n: True for n in on}), **items)
 
 
 # --- element documentation -----------------------------------------------------------------

@@ -103,11 +103,6 @@ class EstimatorParams(ParamBlock):
             raise ParamError(f"EstimatorParams.gate_probability: expected a probability in (0, 1], got "
                              f"{self.gate_probability!r}")
 
-    @property
-    def gate_threshold(self) -> float:
-        """gamma = -2 ln(1 - p_gate), the chi-square (2 dof) quantile the gate compares d2 with."""
-        return chi_square_gate(self.gate_probability)
-
     @classmethod
     def from_sensors(cls, sensors) -> "EstimatorParams":
         """The filter of a :class:`~vrs_symbolic.scenarios.SensorModel` (its ``[sensors]`` table).

@@ -13,7 +13,7 @@ A layout holds no numbers of a scenario; it works on CasADi SX/MX/DM and on nump
 from __future__ import annotations
 
 from types import SimpleNamespace
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import casadi as ca
 import numpy as np
@@ -88,10 +88,6 @@ class Layout:
     def __hash__(self) -> int:
         return hash((self.name, self.entries))
 
-    def names(self) -> tuple[str, ...]:
-        """Entry and group names."""
-        return tuple(self._slices)
-
     def index(self, entry: str) -> int:
         """Position of a scalar entry."""
         try:
@@ -105,15 +101,6 @@ class Layout:
             return self._slices[name]
         except KeyError:
             raise KeyError(f"{self.name}: no entry or group {name!r}; known: {list(self._slices)}") from None
-
-    def rows(self, names: Iterable[str]) -> list[int]:
-        """Row indices of several entries (for fancy indexing of numpy arrays)."""
-        return [self.index(n) for n in names]
-
-    def __add__(self, other: "Layout") -> "Layout":
-        """Concatenation (``self`` first); groups of both are kept."""
-        groups = {**self.groups, **other.groups}
-        return Layout(f"{self.name}+{other.name}", self.entries + other.entries, groups)
 
     # ---- symbolic and numeric access --------------------------------------------------------
     def unpack(self, vector) -> SimpleNamespace:
