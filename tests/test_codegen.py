@@ -310,6 +310,110 @@ def test_wrapper_status_codes_leave_outputs_untouched(checked, precision, tmp_pa
     assert proc.returncode == 0, f"{proc.returncode} wrapper checks failed"
 
 
+SPEED_CAP_DRIVER = r"""
+#include <stdio.h>
+#include "vrs_module.h"
+
+/* records of ppc_pid_step's inputs in, (status, its seven outputs) out: through vrs_pursuit_update */
+int main(int argc, char **argv)
+{
+  double rec[3 + 1 + 2 + 1 + VRS_PID_STATE_SIZE + VRS_PURSUIT_SIZE + 1 + VRS_SPEED_CAP_SIZE];
+  FILE *in, *out;
+  if (argc != 3 || (in = fopen(argv[1], "rb")) == 0 || (out = fopen(argv[2], "wb")) == 0) return 2;
+  while (fread(rec, sizeof rec, 1, in) == 1) {
+    vrs_pursuit_config config;
+    vrs_pursuit_input input;
+    vrs_pursuit_state state;
+    vrs_pursuit_output output = {0, 0, 0, 0, 0};
+    const double *r = rec;
+    double row[8];
+    int i;
+    for (i = 0; i < 3; ++i) input.q_F[i] = *r++;
+    input.v_F = *r++;
+    input.target[0] = *r++;
+    input.target[1] = *r++;
+    input.s_remaining = *r++;
+    for (i = 0; i < VRS_PID_STATE_SIZE; ++i) state.pid[i] = *r++;
+    for (i = 0; i < VRS_PURSUIT_SIZE; ++i) config.pursuit[i] = *r++;
+    config.dt = *r++;
+    for (i = 0; i < VRS_SPEED_CAP_SIZE; ++i) input.speed_cap[i] = *r++;
+    row[0] = (double)vrs_pursuit_update(&config, &input, &state, &output);
+    row[1] = output.accel;
+    row[2] = output.delta;
+    row[3] = output.omega_F;
+    row[4] = output.v_set;
+    row[5] = state.pid[0];
+    row[6] = state.pid[1];
+    row[7] = output.kappa_pp;
+    if (fwrite(row, sizeof row, 1, out) != 1) return 3;
+  }
+  fclose(out);
+  return 0;
+}
+"""
+
+
+def _speed_cap_bundle(tmp_path):
+    from vrs_symbolic.params import load_gains
+
+    gs = load_gains("paper-rate-aware")
+    options = ExportOptions.for_gain_set(gs)
+    assert options.speed_cap and options.rate_aware.kinematic
+    return generate_bundle(tmp_path / "c", BundleConfig(options=options, gains=gs))
+
+
+def _library_sources(bundle):
+    return [str(bundle.directory / n) for n in sorted(bundle.files)
+            if n.endswith(".c") and n not in ("main.c", "vrs_parity.c")]
+
+
+@needs_cc
+def test_wrapper_passes_the_speed_cap_to_ppc_pid_step(tmp_path):
+    """With speed_cap, vrs_pursuit_update takes the cap and agrees with the CasADi Function."""
+    from vrs_symbolic.codegen import parity as par
+
+    bundle = _speed_cap_bundle(tmp_path)
+    capped = bundle.function("ppc_pid_step").function
+    assert capped.n_in() == 8 and "speed_cap[VRS_SPEED_CAP_SIZE]" in bundle.files["vrs_module.h"]
+    driver, exe = tmp_path / "driver.c", tmp_path / "driver"
+    driver.write_text(SPEED_CAP_DRIVER)
+    subprocess.run(["cc", *STRICT, f"-I{bundle.directory}", str(driver), *_library_sources(bundle), "-lm",
+                    "-o", str(exe)], check=True, capture_output=True, text=True)
+    n = 2000
+    inputs = par.sample_inputs("ppc_pid_step", capped, n, np.random.default_rng(11), bundle.config.gains)
+    inputs[7][-1, 5] = np.nan  # the last sample: a NaN in the speed cap
+    (tmp_path / "in.bin").write_bytes(par.pack_records(inputs))
+    subprocess.run([str(exe), str(tmp_path / "in.bin"), str(tmp_path / "out.bin")], check=True)
+    rows = np.frombuffer((tmp_path / "out.bin").read_bytes(), "<f8").reshape(n, 8)
+    assert rows[-1, 0] == 2  # VRS_ERR_NONFINITE_INPUT
+    assert np.all(rows[:-1, 0] == 0)
+    ok = [a[:-1] for a in inputs]
+    reference = np.hstack(par.reference_outputs(capped, ok))
+    np.testing.assert_allclose(rows[:-1, 1:], reference, rtol=1e-12, atol=1e-12)
+    # the cap matters: without it the set-point differs on many samples (it is not read as zeros either)
+    uncapped = par.reference_outputs(ppc_pid_step_function(False), ok[:7])[3][:, 0]
+    assert np.mean(rows[:-1, 4] < uncapped - 1e-6) > 0.1
+
+
+@needs_cc
+def test_fuzz_harness_in_range_configurations_pass_with_rate_aware_gains(tmp_path):
+    """The harness fills the module gains as the bundle's module_step takes them (13 with the rate-aware layer)."""
+    from vrs_symbolic.codegen.sanitize import parse_fuzz_counts, render_fuzz_harness
+
+    bundle = _speed_cap_bundle(tmp_path)
+    harness, exe = tmp_path / "fuzz.c", tmp_path / "fuzz"
+    harness.write_text(render_fuzz_harness(bundle))
+    assert "static const double gains0[VRS_MODULE_GAINS_SIZE]" in harness.read_text()
+    subprocess.run(["cc", "-std=c99", "-O1", f"-I{bundle.directory}", str(harness), *_library_sources(bundle), "-lm",
+                    "-o", str(exe)], check=True, capture_output=True, text=True)
+    proc = subprocess.run([str(exe), "2000", "5"], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    counts = parse_fuzz_counts(proc.stdout.strip().splitlines()[-1])
+    assert counts["broken"] == 0 and counts["in_range"] > 500
+    assert counts["module_config_ok"] == counts["in_range"]
+    assert counts["pursuit_config_ok"] == counts["in_range"]
+
+
 def test_wrapper_has_no_mutable_globals():
     text = render_bundle().files["vrs_module.c"]
     code = "".join(piece for is_code, piece in pp.split_code(text) if is_code)

@@ -349,6 +349,26 @@ def _join_terms(terms: list[str]) -> str:
     return "".join(f" ||\n      {t}" for t in terms)
 
 
+def _speed_cap_fragments(config: BundleConfig, functions) -> dict[str, str]:
+    """The wrapper's ``speed_cap`` input of ``pursuit_update`` (empty without the speed cap).
+
+    With ``speed_cap`` the generated ``ppc_pid_step`` takes an eighth input: the wrapper gets a
+    ``speed_cap`` field in its input struct, checks it finite and passes it as ``arg[7]``.
+    """
+    p, pu = config.prefix, config.upper
+    ppc = next(f.function for f in functions if f.key == "ppc_pid_step")
+    expected_inputs = 8 if config.options.speed_cap else 7
+    if ppc.n_in() != expected_inputs:  # pragma: no cover - symbolic/pursuit.py and the wrapper out of step
+        raise RuntimeError(f"codegen: ppc_pid_step has {ppc.n_in()} inputs, the wrapper passes {expected_inputs}")
+    if not config.options.speed_cap:
+        return {"field": "", "finite": "", "arg": ""}
+    return {"field": (f"\n  /** formation-aware speed cap of eq (6), index with {pu}SPEED_CAP_*: v_module_max (m/s), "
+                      "l_max (m),\n   *  then the path curvature kappa_j (1/m) and the distance d_j (m) of each preview "
+                      f"point (finite) */\n  {p}real speed_cap[{pu}SPEED_CAP_SIZE];"),
+            "finite": f" ||\n      !{p}all_finite(input->speed_cap, {pu}SPEED_CAP_SIZE)",
+            "arg": "\n  arg[7] = input->speed_cap;"}
+
+
 def _template(name: str) -> str:
     return resources.files("vrs_symbolic.codegen").joinpath("templates", name).read_text(encoding="utf-8")
 
@@ -410,12 +430,15 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     pursuit_checks, pursuit_doc = _pursuit_range_checks(config)
     admittance_checks, admittance_doc = _admittance_range_checks(config)
     common = {"P": p, "PU": pu, "PROVENANCE": c_prov, "REAL": config.real, "PRECISION": config.precision}
+    speed_cap = _speed_cap_fragments(config, functions)
     files[f"{p}module.h"] = _fill(_template("module.h.in"), {
         **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc),
-        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS)}, "module.h.in")
+        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS),
+        "PURSUIT_SPEED_CAP_FIELD": speed_cap["field"]}, "module.h.in")
     files[f"{p}module.c"] = _fill(_template("module.c.in"), {
         **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
-        "ADMITTANCE_RANGE_CHECKS": admittance_checks}, "module.c.in")
+        "ADMITTANCE_RANGE_CHECKS": admittance_checks, "PURSUIT_SPEED_CAP_FINITE": speed_cap["finite"],
+        "PURSUIT_SPEED_CAP_ARG": speed_cap["arg"]}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
     gains_name = gain_set_name(config.gains)
     files["main.c"] = _fill(_template("main.c.in"), {

@@ -24,7 +24,7 @@ from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GAT
                                              estimator_step_function)
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS, admittance_step_function
 from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, ASMC_STATE, SPEED_PID_STATE
-from vrs_symbolic.symbolic.pursuit import lookahead_function, ppc_pid_step_function
+from vrs_symbolic.symbolic.pursuit import N_PREVIEW, lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import asmc_step_function
 
 __all__ = [
@@ -264,14 +264,17 @@ def undocumented_parameters() -> list[str]:
 def parameter_layouts(options: "ExportOptions | None" = None) -> dict[str, tuple[str, ...]]:
     """Every vector layout the generated C relies on, by C macro stem.
 
-    With rate-aware ``options`` the module gains are ModuleGains followed by RateAwareGains.
+    With rate-aware ``options`` the module gains are ModuleGains followed by RateAwareGains;
+    with ``speed_cap`` the ``speed_cap`` input of ``ppc_pid_step`` is laid out too.
     """
     module = ModuleGains.layout() if options is None else options.controller.parameters.entries
+    speed_cap = {"SPEED_CAP": tuple(e.name for e in _SPEED_CAP)} if options is not None and options.speed_cap else {}
     return {
         "MODULE_GAINS": module,
         "KINEMATIC_GAINS": ModuleGains.layout()[:3],
         "MODEL": ModelParams.layout(),
         "PURSUIT": PursuitGains.layout(),
+        **speed_cap,
         "CTRL_STATE": CTRL_STATE_LAYOUT,
         "PID_STATE": PID_STATE_LAYOUT,
         "ADMITTANCE": AdmittanceParams.layout(),
@@ -326,6 +329,11 @@ _DT = (_el("dt", "s", "control period, > 0"),)
 _PID_STATE = (_el("integral", "m", "integral of the speed error (m/s * s)"),
               _el("e_prev", "m/s", "previous speed error v_set - v_F"))
 
+_SPEED_CAP = ((_el("v_module_max", "m/s", "largest module reference speed v_F + l |omega_F|"),
+               _el("l_max", "m", "largest slot radius l_i of the formation"))
+              + tuple(_el(f"kappa_{j + 1}", "1/m", f"path curvature at preview point {j + 1}") for j in range(N_PREVIEW))
+              + tuple(_el(f"d_{j + 1}", "m", f"path distance to preview point {j + 1}") for j in range(N_PREVIEW)))
+
 _CTRL_STATE_IN = Port("ctrl_state", "ASMC state from the previous call (all zeros before the first call)", _CTRL_STATE)
 _CTRL_STATE_OUT = Port("ctrl_state_next", "ASMC state for the next call", _CTRL_STATE)
 _MODULE_GAINS = Port("gains", "ModuleGains vector (params.py field order)", _param_elements(ModuleGains))
@@ -342,15 +350,8 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
         _param_elements(ModuleGains) + _param_elements(RateAwareGains))
     ra_text = "" if not ra.kinematic else (" Rate-aware layer: " + ", ".join(
         n for n in ra.names() if getattr(ra, n)) + ".")
-    from vrs_symbolic.symbolic.pursuit import N_PREVIEW
-
     cap_port = ((Port("speed_cap", "formation-aware cap of eq (6), with the path curvature previewed",
-                      (_el("v_module_max", "m/s", "largest module reference speed v_F + l |omega_F|"),
-                       _el("l_max", "m", "largest slot radius l_i of the formation"))
-                      + tuple(_el(f"kappa_{j + 1}", "1/m", f"path curvature at preview point {j + 1}")
-                              for j in range(N_PREVIEW))
-                      + tuple(_el(f"d_{j + 1}", "m", f"path distance to preview point {j + 1}")
-                              for j in range(N_PREVIEW))),) if options.speed_cap else ())
+                      _SPEED_CAP),) if options.speed_cap else ())
     kin = ExportedFunction(
         "kinematic_law",
         kinematic_law_function(),
@@ -470,6 +471,9 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
     )
     if tuple(e.name for e in est.outputs[3].elements) != ESTIMATOR_GATE.entries:  # pragma: no cover
         raise RuntimeError("codegen: the documented gate no longer matches ESTIMATOR_GATE")
+    for port, layout in ((_CTRL_STATE, CTRL_STATE_LAYOUT), (_PID_STATE, PID_STATE_LAYOUT)):
+        if tuple(e.name for e in port) != layout:  # pragma: no cover - guards symbolic/layouts.py
+            raise RuntimeError(f"codegen: the documented state {[e.name for e in port]} no longer matches {layout}")
     exports = (kin, asmc, module, ppc, look, adm, est)
     for exported in exports:
         exported.check_against_function()

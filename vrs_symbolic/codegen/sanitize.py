@@ -6,18 +6,19 @@ scratch folder only: it is not part of the bundle) are built with
 range (the bundle's gain set perturbed, moderate poses and speeds) and half out of range (NaN,
 infinities, huge, zero, negative and subnormal entries, NULL pointers). The step fails on any
 sanitizer finding, and when the wrapper breaks its contract: ``OK`` with a non-finite output
-or state, or an error status that wrote the state or the outputs.
+or state, or an error status that wrote the state or the outputs; and when an in-range
+configuration fails ``module_config_check`` (the harness would not reach the law).
 """
 
 from __future__ import annotations
 
+import re
 import subprocess
-from importlib import resources
 from pathlib import Path
 
-from vrs_symbolic.codegen.bundle import Bundle
+from vrs_symbolic.codegen.bundle import Bundle, _fill, _template, module_gain_vector
 
-__all__ = ["SANITIZE_FLAGS", "DEFAULT_FUZZ_CALLS", "render_fuzz_harness", "sanitizer_step"]
+__all__ = ["SANITIZE_FLAGS", "DEFAULT_FUZZ_CALLS", "render_fuzz_harness", "parse_fuzz_counts", "sanitizer_step"]
 
 SANITIZE_FLAGS = ["-fsanitize=address,undefined", "-fno-sanitize-recover=all", "-fno-omit-frame-pointer", "-g", "-O1"]
 #: iterations of the harness (each makes three wrapper calls)
@@ -29,14 +30,33 @@ def _numbers(values) -> str:
 
 
 def render_fuzz_harness(bundle: Bundle) -> str:
-    """The C text of the fuzz harness for ``bundle`` (its prefix and its gain set's values)."""
-    gains = bundle.config.gains
-    text = resources.files("vrs_symbolic.codegen").joinpath("templates", "fuzz.c.in").read_text(encoding="utf-8")
-    for key, value in (("@@GAINS@@", _numbers(gains.module.to_vector())), ("@@MODEL@@", _numbers(gains.model.to_vector())),
-                       ("@@PURSUIT@@", _numbers(gains.pursuit.to_vector())), ("@@PU@@", bundle.config.upper),
-                       ("@@P@@", bundle.config.prefix)):
-        text = text.replace(key, value)
-    return text
+    """The C text of the fuzz harness for ``bundle`` (its prefix and its gain set's values).
+
+    The module gains are the ``gains`` vector of the bundle's ``module_step`` (with rate-aware
+    options, the rate-aware numbers follow the module gains), as in the bundle's ``main.c``.
+    """
+    config = bundle.config
+    gains = config.gains
+    speed_cap = ("" if not config.options.speed_cap else
+                 f"\n    for (i = 0; i < {config.upper}SPEED_CAP_SIZE; ++i) pi.speed_cap[i] = draw(0.0, 10.0, in_range);")
+    return _fill(_template("fuzz.c.in"), {
+        "GAINS": _numbers(module_gain_vector(config)), "MODEL": _numbers(gains.model.to_vector()),
+        "PURSUIT": _numbers(gains.pursuit.to_vector()), "SPEED_CAP_DRAW": speed_cap,
+        "PU": config.upper, "P": config.prefix}, "fuzz.c.in")
+
+
+FUZZ_COUNTS = re.compile(r"calls (\d+) ok (\d+) errors (\d+) broken (\d+); in-range configurations (\d+): "
+                         r"module_config_check OK (\d+), pursuit_config_check OK (\d+)")
+
+
+def parse_fuzz_counts(line: str) -> dict[str, int]:
+    """The counts of the harness's last line, by name (``calls``, ``ok``, ``errors``, ``broken``,
+    ``in_range``, ``module_config_ok``, ``pursuit_config_ok``)."""
+    m = FUZZ_COUNTS.search(line)
+    if m is None:
+        raise ValueError(f"line: expected the fuzz harness's counts, got {line!r}")
+    names = ("calls", "ok", "errors", "broken", "in_range", "module_config_ok", "pursuit_config_ok")
+    return dict(zip(names, (int(g) for g in m.groups())))
 
 
 def sanitizer_step(bundle: Bundle, work: Path, cc: str, *, calls: int = DEFAULT_FUZZ_CALLS, seed: int = 2024):
@@ -70,6 +90,12 @@ def sanitizer_step(bundle: Bundle, work: Path, cc: str, *, calls: int = DEFAULT_
         finding = [ln for ln in proc.stderr.splitlines() if ln.strip()][:6]
         return CheckStep("sanitize", "FAIL", f"exit {proc.returncode}; {counts}; " + " | ".join(finding),
                          {"exit": proc.returncode, "stderr_head": proc.stderr[:4000]})
+    parsed = parse_fuzz_counts(counts)
+    if parsed["module_config_ok"] != parsed["in_range"]:
+        # the in-range draws would not reach the law: the harness and the bundle are out of step
+        return CheckStep("sanitize", "FAIL", f"{counts}: in-range configurations failed module_config_check "
+                                             "(the harness's gains do not fit the bundle's module_step)",
+                         {"counts": counts, "parsed": parsed, "calls": calls, "seed": seed})
     return CheckStep("sanitize", "ok", f"ASan+UBSan, {counts} (in-range and out-of-range inputs, seed {seed}): "
                                        "no finding, OK only with finite outputs, no state written on error",
-                     {"counts": counts, "calls": calls, "seed": seed})
+                     {"counts": counts, "parsed": parsed, "calls": calls, "seed": seed})
