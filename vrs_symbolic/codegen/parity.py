@@ -243,12 +243,13 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
     if key == "estimator_step":
         # the gate d2 <= gamma switches the position update on and off: leave out samples whose d2
         # is within a relative margin of gamma (gamma from the sampled gate probability, as the Function has it)
-        from vrs_symbolic.symbolic.estimator import EstimatorParams, chi_square_gate
+        from vrs_symbolic.symbolic.estimator import EstimatorParams, chi_square_gate_function
 
         d2 = reference[names.index("gate")][:, 1]
-        gamma = chi_square_gate(inputs[5][:, EstimatorParams.layout().index("gate_probability")])
+        probability = inputs[5][:, EstimatorParams.layout().index("gate_probability")]
+        gamma = reference_outputs(chi_square_gate_function(), [probability[:, None]])[0][:, 0]
         # d2 is ill-conditioned (nu is a small difference of large positions): a margin 100 times wider
-        keep &= np.abs(d2 - np.asarray(gamma, float)) >= 100 * margin * np.maximum(np.asarray(gamma, float), 1.0)
+        keep &= np.abs(d2 - gamma) >= 100 * margin * np.maximum(gamma, 1.0)
     if key == "ppc_pid_step":
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition

@@ -30,19 +30,18 @@ predicting the output position L periods ahead: ``p_out = p+ + L dt v+`` (``lead
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import ClassVar
 
 import casadi as ca
-import numpy as np
 
 from vrs_symbolic.params import ParamBlock, ParamError
 from vrs_symbolic.symbolic._util import sym, unpack
 from vrs_symbolic.symbolic.layouts import Layout
 
 __all__ = ["ESTIMATORS", "EstimatorParams", "ESTIMATOR_STATE", "ESTIMATOR_COVARIANCE", "ESTIMATOR_GATE",
-           "estimator_step_function", "chi_square_gate", "covariance_matrix", "covariance_entries"]
+           "estimator_step_function", "chi_square_gate", "chi_square_gate_function", "covariance_matrix",
+           "covariance_entries"]
 
 #: ``[sensors] estimator`` values: ``"none"`` (the controllers read the raw readings) or ``"kalman"``.
 ESTIMATORS = ("none", "kalman")
@@ -123,13 +122,19 @@ class EstimatorParams(ParamBlock):
 
 
 def chi_square_gate(probability):
-    """gamma with P(chi2_2 <= gamma) = probability: -2 ln(1 - probability) (closed form for 2 dof)."""
-    if isinstance(probability, (ca.SX, ca.MX)):
-        return -2.0 * ca.log(1.0 - probability)
-    if isinstance(probability, (int, float)):
-        return math.inf if probability >= 1.0 else -2.0 * math.log1p(-probability)
-    with np.errstate(divide="ignore"):
-        return -2.0 * np.log1p(-np.asarray(probability, float))
+    """gamma with P(chi2_2 <= gamma) = probability: -2 ln(1 - probability) (closed form for 2 dof).
+
+    A CasADi expression (a float for a float ``probability``; +inf at 1: no gate); evaluate it
+    on arrays through :func:`chi_square_gate_function`.
+    """
+    return -2.0 * ca.log(1.0 - probability)
+
+
+def chi_square_gate_function() -> ca.Function:
+    """``chi_square_gate``: gamma of :func:`chi_square_gate` for one ``gate_probability``."""
+    probability = sym("gate_probability")
+    return ca.Function("chi_square_gate", [probability], [chi_square_gate(probability)],
+                       ["gate_probability"], ["gamma"])
 
 
 def covariance_matrix(entries):
@@ -155,15 +160,18 @@ def _inverse_2x2(S):
     return ca.vertcat(ca.horzcat(S[1, 1], -S[0, 1]), ca.horzcat(-S[1, 0], S[0, 0])) / det
 
 
-def _update(s, P, z, H, R, weight=1.0):
-    """One Kalman update (Joseph form), the gain scaled by ``weight`` (0: the reading is not used)."""
-    nu = z - ca.mtimes(H, s)
-    S = ca.mtimes([H, P, H.T]) + R
-    S_inv = _inverse_2x2(S)
+def _innovation(s, P, z, H, R):
+    """The innovation nu = z - H s of a reading and S^-1, S = H P H^T + R its covariance."""
+    return z - ca.mtimes(H, s), _inverse_2x2(ca.mtimes([H, P, H.T]) + R)
+
+
+def _update(s, P, H, R, nu, S_inv, weight=1.0):
+    """One Kalman update (Joseph form) with innovation ``nu`` and ``S_inv`` (:func:`_innovation`),
+    the gain scaled by ``weight`` (0: the reading is not used)."""
     K = weight * ca.mtimes([P, H.T, S_inv])
     I_KH = ca.SX.eye(4) - ca.mtimes(K, H)
     P_next = ca.mtimes([I_KH, P, I_KH.T]) + ca.mtimes([K, R, K.T])
-    return s + ca.mtimes(K, nu), P_next, ca.mtimes([nu.T, S_inv, nu])
+    return s + ca.mtimes(K, nu), P_next
 
 
 def estimator_step_function() -> ca.Function:
@@ -198,13 +206,12 @@ def estimator_step_function() -> ca.Function:
     s_pred = ca.mtimes(F, st.s)
     P_pred = ca.mtimes([F, covariance_matrix(cov), F.T]) + Q
     # UWB position, gated by the chi-square test of its innovation
-    S_p = ca.mtimes([H_p, P_pred, H_p.T]) + R_p
-    nu_p = p_meas - ca.mtimes(H_p, s_pred)
-    d2 = ca.mtimes([nu_p.T, _inverse_2x2(S_p), nu_p])
+    nu_p, S_p_inv = _innovation(s_pred, P_pred, p_meas, H_p, R_p)
+    d2 = ca.mtimes([nu_p.T, S_p_inv, nu_p])
     accepted = d2 <= chi_square_gate(par.gate_probability)
-    s_pos, P_pos, _ = _update(s_pred, P_pred, p_meas, H_p, R_p, accepted)
+    s_pos, P_pos = _update(s_pred, P_pred, H_p, R_p, nu_p, S_p_inv, accepted)
     # IMU-aided velocity vector
-    s_new, P_new, _ = _update(s_pos, P_pos, z_v, H_v, R_v)
+    s_new, P_new = _update(s_pos, P_pos, H_v, R_v, *_innovation(s_pos, P_pos, z_v, H_v, R_v))
 
     # the first call starts the filter from the readings
     s0 = ca.vertcat(p_meas, z_v)
