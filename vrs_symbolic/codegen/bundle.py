@@ -361,12 +361,15 @@ def _speed_cap_fragments(config: BundleConfig, functions) -> dict[str, str]:
     if ppc.n_in() != expected_inputs:  # pragma: no cover - symbolic/pursuit.py and the wrapper out of step
         raise RuntimeError(f"codegen: ppc_pid_step has {ppc.n_in()} inputs, the wrapper passes {expected_inputs}")
     if not config.options.speed_cap:
-        return {"field": "", "finite": "", "arg": ""}
+        return {"field": "", "finite": "", "arg": "", "doc": ""}
     return {"field": (f"\n  /** formation-aware speed cap of eq (6), index with {pu}SPEED_CAP_*: v_module_max (m/s), "
                       "l_max (m),\n   *  then the path curvature kappa_j (1/m) and the distance d_j (m) of each preview "
                       f"point (finite) */\n  {p}real speed_cap[{pu}SPEED_CAP_SIZE];"),
             "finite": f" ||\n      !{p}all_finite(input->speed_cap, {pu}SPEED_CAP_SIZE)",
-            "arg": "\n  arg[7] = input->speed_cap;"}
+            "arg": "\n  arg[7] = input->speed_cap;",
+            "doc": (f" This bundle has the formation-aware speed cap of eq (6): set `speed_cap[]` of\n"
+                    f"`{p}pursuit_input` every period (v_module_max, l_max, then the previewed path curvatures\n"
+                    f"and distances; `{pu}SPEED_CAP_*` in `{p}layout.h`).")}
 
 
 def _template(name: str) -> str:
@@ -459,7 +462,7 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files["README.md"] = _fill(_template("README.md.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "html").rstrip("\n"),
         "FUNCTION_TABLE": _function_table(functions, config), "COMMAND": record["command"],
-        "GAINS_SOURCE": gains_name}, "README.md.in")
+        "GAINS_SOURCE": gains_name, "PURSUIT_SPEED_CAP_DOC": speed_cap["doc"]}, "README.md.in")
     manifest = {"provenance": record, "files": sorted(files) + ["MANIFEST.json"]}
     files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
     return Bundle(config, files, functions, record)
