@@ -130,7 +130,8 @@ class ExportOptions(LawOptions):
     The C bundle exports the paper's controller (``module_step``) with the exact sgn; the
     mapping must be one of :data:`SHIPPABLE_MAPPINGS`. The controller's rate-aware switches
     (a gain file's ``[rate_aware]``) go into ``module_step`` and ``asmc_step``; ``speed_cap``
-    gives ``ppc_pid_step`` the formation-aware cap of eq (6) and its ``speed_cap`` input.
+    gives ``ppc_pid_step`` the formation-aware cap of eq (6) and its ``speed_cap`` input (the
+    wrapper's ``pursuit_input.speed_cap``).
     """
 
     speed_cap: bool = False
