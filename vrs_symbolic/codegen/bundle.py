@@ -174,8 +174,7 @@ def _command_line(config: BundleConfig) -> str:
     if opts.reading != defaults.reading:
         parts.append(f"--reading {opts.reading}")
     if opts.rate_aware.any or opts.speed_cap:
-        gs = config.gains
-        parts.append(f"--gains {Path(str(gs.source)).stem if str(gs.source).endswith('.toml') else gs.source}")
+        parts.append(f"--gains {gain_set_name(config.gains)}")
     return " ".join(parts)
 
 
@@ -350,6 +349,29 @@ def _join_terms(terms: list[str]) -> str:
     return "".join(f" ||\n      {t}" for t in terms)
 
 
+def _speed_cap_fragments(config: BundleConfig, functions) -> dict[str, str]:
+    """The wrapper's ``speed_cap`` input of ``pursuit_update`` (empty without the speed cap).
+
+    With ``speed_cap`` the generated ``ppc_pid_step`` takes an eighth input: the wrapper gets a
+    ``speed_cap`` field in its input struct, checks it finite and passes it as ``arg[7]``.
+    """
+    p, pu = config.prefix, config.upper
+    ppc = next(f.function for f in functions if f.key == "ppc_pid_step")
+    expected_inputs = 8 if config.options.speed_cap else 7
+    if ppc.n_in() != expected_inputs:  # pragma: no cover - symbolic/pursuit.py and the wrapper out of step
+        raise RuntimeError(f"codegen: ppc_pid_step has {ppc.n_in()} inputs, the wrapper passes {expected_inputs}")
+    if not config.options.speed_cap:
+        return {"field": "", "finite": "", "arg": "", "doc": ""}
+    return {"field": (f"\n  /** formation-aware speed cap of eq (6), index with {pu}SPEED_CAP_*: v_module_max (m/s), "
+                      "l_max (m),\n   *  then the path curvature kappa_j (1/m) and the distance d_j (m) of each preview "
+                      f"point (finite) */\n  {p}real speed_cap[{pu}SPEED_CAP_SIZE];"),
+            "finite": f" ||\n      !{p}all_finite(input->speed_cap, {pu}SPEED_CAP_SIZE)",
+            "arg": "\n  arg[7] = input->speed_cap;",
+            "doc": (f" This bundle has the formation-aware speed cap of eq (6): set `speed_cap[]` of\n"
+                    f"`{p}pursuit_input` every period (v_module_max, l_max, then the previewed path curvatures\n"
+                    f"and distances; `{pu}SPEED_CAP_*` in `{p}layout.h`).")}
+
+
 def _template(name: str) -> str:
     return resources.files("vrs_symbolic.codegen").joinpath("templates", name).read_text(encoding="utf-8")
 
@@ -361,6 +383,20 @@ def _fill(template: str, values: Mapping[str, str], where: str) -> str:
     if left:  # pragma: no cover - a template and this module out of step
         raise RuntimeError(f"codegen: template {where} has unfilled placeholders {left}")
     return template
+
+
+def gain_set_name(gains: GainSet) -> str:
+    """The gain set's name as the bundle records it: its file stem, not its path (the bundle must
+    not depend on where the checkout lives)."""
+    source = str(gains.source)
+    return Path(source).stem if source.endswith(".toml") else source
+
+
+def module_gain_vector(config: BundleConfig):
+    """The ``gains`` vector of ``module_step`` for the bundle's gain set and options (the module
+    gains, then the rate-aware numbers when the exported controller has that layer)."""
+    gs = config.gains
+    return config.options.controller.parameter_vector(gs.module, None, gs.rate_aware)
 
 
 def _initializer(values, config: BundleConfig) -> str:
@@ -397,21 +433,21 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     pursuit_checks, pursuit_doc = _pursuit_range_checks(config)
     admittance_checks, admittance_doc = _admittance_range_checks(config)
     common = {"P": p, "PU": pu, "PROVENANCE": c_prov, "REAL": config.real, "PRECISION": config.precision}
+    speed_cap = _speed_cap_fragments(config, functions)
     files[f"{p}module.h"] = _fill(_template("module.h.in"), {
         **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc),
-        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS)}, "module.h.in")
+        "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS),
+        "PURSUIT_SPEED_CAP_FIELD": speed_cap["field"]}, "module.h.in")
     files[f"{p}module.c"] = _fill(_template("module.c.in"), {
         **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
-        "ADMITTANCE_RANGE_CHECKS": admittance_checks}, "module.c.in")
+        "ADMITTANCE_RANGE_CHECKS": admittance_checks, "PURSUIT_SPEED_CAP_FINITE": speed_cap["finite"],
+        "PURSUIT_SPEED_CAP_ARG": speed_cap["arg"]}, "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
-    gs = config.gains
-    # The gain set's name, not its path: the bundle must not depend on where the checkout lives.
-    gains_name = Path(str(gs.source)).stem if str(gs.source).endswith(".toml") else str(gs.source)
+    gains_name = gain_set_name(config.gains)
     files["main.c"] = _fill(_template("main.c.in"), {
-        **common, "GAINS_SOURCE": gains_name,
-        "MODULE_GAINS_INIT": _initializer(config.options.controller.parameter_vector(gs.module, None, gs.rate_aware),
-                                          config),
-        "MODEL_INIT": _initializer(gs.model.to_vector(), config), "DT": _c_literal(config.dt, config)}, "main.c.in")
+        **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(module_gain_vector(config), config),
+        "MODEL_INIT": _initializer(config.gains.model.to_vector(), config), "DT": _c_literal(config.dt, config)},
+        "main.c.in")
     entries = []
     for exported in functions:
         n = exported.c_name(p)
@@ -422,11 +458,11 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
         "ENTRIES": "\n".join(entries)}, "parity.c.in")
     files["Makefile"] = _fill(_template("Makefile.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "hash").rstrip("\n"),
-        "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs)}, "Makefile.in")
+        "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs), "CASADI_INT_SHARED": CASADI_INT_SHARED}, "Makefile.in")
     files["README.md"] = _fill(_template("README.md.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "html").rstrip("\n"),
         "FUNCTION_TABLE": _function_table(functions, config), "COMMAND": record["command"],
-        "GAINS_SOURCE": gains_name}, "README.md.in")
+        "GAINS_SOURCE": gains_name, "PURSUIT_SPEED_CAP_DOC": speed_cap["doc"]}, "README.md.in")
     manifest = {"provenance": record, "files": sorted(files) + ["MANIFEST.json"]}
     files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
     return Bundle(config, files, functions, record)
