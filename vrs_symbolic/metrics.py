@@ -91,7 +91,8 @@ def compute_metrics(result) -> dict:
     -------
     dict
         The contract's keys in order (``scenario`` ... ``config``), then the extra ones
-        (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``).
+        (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``,
+        ``vrs_lost_path``, the link keys and ``link_force_rms_after_5s_n``).
     """
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps

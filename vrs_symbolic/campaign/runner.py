@@ -173,8 +173,8 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
     done = _resume_point(spec, out, columns) if resume else 0
-    if not resume:
-        for stale in (path, out / SUMMARY_FILE):
+    if not resume:  # a fresh run: nothing of an earlier one stays (figures of other variations included)
+        for stale in (path, out / SUMMARY_FILE, *sorted((out / "figures").glob("*.png"))):
             if stale.exists():
                 stale.unlink()
         atomic_write_text(out / SPEC_FILE, json.dumps({"toolkit_version": __version__, "spec": spec.to_dict()},

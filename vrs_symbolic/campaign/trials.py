@@ -28,7 +28,7 @@ from vrs_symbolic.campaign.variations import VariationSpec, apply_draw, draw_tri
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.sim import (SimResult, admittance_active, law_options, links_active, loop_parameters, module_drive,
-                              resolve_inputs, vrs_motion)
+                              resolve_inputs, run_facts, vrs_motion)
 from vrs_symbolic.sim.modules import simulate_modules
 
 __all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
@@ -244,11 +244,8 @@ def simulate_trials(runs) -> list[SimResult]:
         adm_on = admittance_active(sc0, gs0)
         for i, drive, traj in zip(members, drives, trajectories):
             sc, gs = runs[i]
-            # the run facts simulate() records for a scenario run
-            links = ({"enabled": True, "admittance": adm_on, "eq9_reading": sc.admittance_reading} if linked
-                     else {"enabled": False, "admittance": None, "eq9_reading": None})
-            extra = {"duration_source": "scenario", "duration_bound_s": sc.duration_s, "links": links}
-            res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm, traj, extra=extra, seed=drive.seed)
+            res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm, traj, seed=drive.seed,
+                            extra=run_facts(sc, linked=linked, admittance_on=adm_on))
             res.wall_time_s = share
             results[i] = res
     return results  # type: ignore[return-value]

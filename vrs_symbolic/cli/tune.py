@@ -15,7 +15,6 @@ and prints the outcome. On the command line 0 stands for None where the library 
 from __future__ import annotations
 
 import argparse
-import math
 import shlex
 import sys
 
@@ -26,7 +25,7 @@ from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
 from vrs_symbolic.tune.evaluate import DEFAULT_HELDOUT, HELDOUT_CASES, resolve_case, safe_key
 from vrs_symbolic.tune.objective import LOSSES, ObjectiveSpec
-from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, prepare_tuning, run_tuning
+from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, check_tuning_budget, prepare_tuning, run_tuning
 
 __all__ = ["add_arguments", "run"]
 
@@ -182,12 +181,7 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--out: expected a .toml file name, got {out!r}")
         return run_admittance(args, out)
     spec = objective_spec(args)
-    for flag, value, ok, expected in (("--max-iter", args.max_iter, lambda v: v >= 1, "an integer >= 1"),
-                                      ("--time-limit", args.time_limit, lambda v: math.isfinite(v) and v > 0,
-                                       "a finite number > 0"),
-                                      ("--popsize", args.popsize, lambda v: v >= 2, "an integer >= 2")):
-        if value is not None and not ok(value):
-            raise ValueError(f"{flag}: expected {expected}, got {value!r}")
+    check_tuning_budget(max_iter=args.max_iter, time_limit_s=args.time_limit, popsize=args.popsize)  # named as flags
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
     out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")

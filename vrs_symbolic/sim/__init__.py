@@ -19,12 +19,12 @@ import numpy as np
 from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.params import GainSet, ParamError, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
-from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, simulate_modules
+from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, check_module_loop, simulate_modules
 from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions", "run_facts", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -152,7 +152,7 @@ class DriveInputs:
 
     vrs: VrsTrajectory
     X0: np.ndarray  # (N, 5)
-    noise: np.ndarray  # (K, N, 2), added to the measured (v, omega)
+    noise: np.ndarray  # (K, N, 5) errors of what the controllers read of X (MEASUREMENT_NOISE)
     resistance: np.ndarray | None  # (K, N) ground resistance factors, or None
     seed: int
     force_noise: np.ndarray | None = None  # (K, N, 2) added to the sensed connector forces (linked runs), or None
@@ -232,7 +232,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
     vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s)
     seed = sc.seed if seed is None else check_seed(seed, "seed")
     if fm is None:
-        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, 2)), None, seed)
+        return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, MEASUREMENT_NOISE.size)), None, seed)
     return module_drive(sc, fm, vrs, q_F0, use_listed=not (custom_path or custom_formation), seed=seed)
 
 
@@ -322,6 +322,14 @@ def admittance_active(sc: Scenario, gs: GainSet, admittance: bool | None = None)
     if admittance is not None:
         return admittance
     return gs.admittance_on if sc.admittance is None else sc.admittance
+
+
+def run_facts(sc: Scenario, *, linked: bool, admittance_on: bool, duration_source: str = "scenario") -> dict:
+    """The facts of a run that ``metrics.json``'s ``config`` records beside the scenario: where its
+    duration came from, its bound, and whether it ran linked (with the eq (9) switch and reading)."""
+    return {"duration_source": duration_source, "duration_bound_s": sc.duration_s,
+            "links": {"enabled": bool(linked), "admittance": bool(admittance_on) if linked else None,
+                      "eq9_reading": sc.admittance_reading if linked else None}}
 
 
 def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
@@ -419,6 +427,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     False
     """
     t0 = time.perf_counter()
+    check_module_loop(module_loop, module_step)  # before any work, linked or not
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if control_rate_hz is not None:
         sc = sc.replace(control_rate_hz=float(control_rate_hz))
@@ -430,17 +439,13 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         stop_at_s = path_obj.length if path_obj.closed else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s)
-    result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
-                       extra={"duration_source": source, "duration_bound_s": sc.duration_s})
     linked = links_active(sc, fm, links)
     adm_on = admittance_active(sc, gs, admittance)
-    result.extra["links"] = {"enabled": linked, "admittance": adm_on if linked else None,
-                             "eq9_reading": sc.admittance_reading if linked else None}
+    result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
+                       extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source))
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
 
-        if module_loop not in ("map", "python"):
-            raise ValueError(f"module_loop: expected one of ('map', 'python'), got {module_loop!r}")
         # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),

@@ -80,6 +80,15 @@ class LoopParameters:
                                            self.rate_aware)
 
 
+def check_module_loop(module_loop: str, module_step=None) -> None:
+    """``module_loop`` one of :data:`MODULE_LOOPS`, and a replacement ``module_step`` only with the
+    Python loop (else a ValueError naming the argument)."""
+    if module_loop not in MODULE_LOOPS:
+        raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
+    if module_step is not None and module_loop != "python":
+        raise ValueError("module_step: a replacement controller needs module_loop='python'")
+
+
 def check_latency(latency_periods) -> int:
     """``latency_periods`` as a whole number of control periods >= 0 (else a ValueError naming it)."""
     if isinstance(latency_periods, bool) or not isinstance(latency_periods, (int, np.integer)) or latency_periods < 0:
@@ -330,14 +339,11 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         (:class:`vrs_symbolic.sim.estimation.ColumnEstimators`) fed with the readings, instead
         of the raw reading; None: the raw reading.
     """
-    if module_loop not in MODULE_LOOPS:
-        raise ValueError(f"module_loop: expected one of {MODULE_LOOPS}, got {module_loop!r}")
+    check_module_loop(module_loop, module_step)
     if not isinstance(options, LawOptions):
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
     if not isinstance(parameters, LoopParameters):
         raise TypeError(f"parameters: expected a LoopParameters, got {type(parameters).__name__}")
-    if module_step is not None and module_loop != "python":
-        raise ValueError("module_step: a replacement controller needs module_loop='python'")
     vrs_pose = np.asarray(vrs_pose, float)
     vrs_velocity = np.asarray(vrs_velocity, float)
     slots = np.asarray(slots, float)

@@ -86,6 +86,8 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     q0 = np.asarray(initial_pose, dtype=float)
     if q0.shape != (3,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"initial_pose: expected 3 finite numbers (x, y, th), got {initial_pose!r}")
+    if isinstance(substeps, bool) or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps: expected an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
     look = FastFunction(_lookahead(lookahead, reading))
     step = FastFunction(vrs_step_function(int(substeps), speed_cap is not None))  # the VRS period of the closed loop
     p_vec = pursuit_gains.to_vector()
@@ -102,8 +104,6 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     if duration / dt > MAX_STEPS:
         raise ValueError(f"duration: {duration!r} s at dt = {dt!r} s is {duration / dt:.3g} control steps, more than "
                          f"the limit {MAX_STEPS} (duration / dt)")
-    if isinstance(substeps, bool) or int(substeps) != substeps or not 1 <= substeps <= MAX_SUBSTEPS:
-        raise ValueError(f"substeps: expected an integer in [1, {MAX_SUBSTEPS}], got {substeps!r}")
     n_steps = int(round(duration / dt))
     log = np.full((n_steps + 1, len(VRS_COLUMNS)), np.nan)
     x = np.array([*q0, float(initial_speed)])

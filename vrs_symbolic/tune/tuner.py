@@ -714,6 +714,7 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None,
     """
     if method not in core.METHODS:
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
+    check_tuning_budget(**{k: run_kwargs.get(k) for k in ("max_iter", "time_limit_s", "popsize")})  # before the setup
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
                            speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
                            backend=backend, gradients=(method == "ipopt"))
