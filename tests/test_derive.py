@@ -208,3 +208,16 @@ def test_cli_derive(tmp_path, capsys, monkeypatch):
     assert (tmp_path / "d" / "README.md").exists()
     assert "01_error_model" in capsys.readouterr().out
     assert main(["derive", "--out", str(tmp_path / "e"), "--samples", "0"]) == 2
+
+
+def test_link_energy_samples_make_the_damper_work():
+    """Item 06 compares dE/dt with the damper power: the two modules must move relative to each other, else
+    both sides vanish and the check tests nothing."""
+    rng = np.random.default_rng(3)
+    X = derive._link_energy_states(rng, 500)
+    assert X.shape == (12, 500)
+    assert np.min(np.abs(X[:6] - X[6:]).max(axis=0)) > 0  # module b is not module a, in every sample
+    item = next(i for i in derive.derivation_items(n_samples=2000) if i.key == "06_link_energy")
+    # c up to 2e3 N s/m and relative speeds of metres per second: damper power of 1e3 W and more
+    assert item.closed_form_max_abs > 1e3, item.closed_form_max_abs
+    assert item.max_abs_dev < 1e-9 * item.closed_form_max_abs

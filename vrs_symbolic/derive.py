@@ -479,6 +479,8 @@ class DerivationItem:
     sampling: list[str]
     notes: list[str] = field(default_factory=list)
     extra_checks: list[tuple[str, float]] = field(default_factory=list)
+    #: largest abs(closed form) over the samples: the scale the deviation is read against (nan if not recorded)
+    closed_form_max_abs: float = math.nan
     #: intermediate derived quantities shown before the result: (heading, labels, expression)
     derived_steps: list[tuple[str, list[str], ca.SX]] = field(default_factory=list)
 
@@ -688,6 +690,14 @@ def _item_l2_dot(rng, n) -> DerivationItem:
     )
 
 
+def _link_energy_states(rng, n) -> np.ndarray:
+    """(12, n) states of two linked modules, each module drawn independently (a shared draw would only move the
+    link rigidly, and the damper power the check compares against would vanish)."""
+    return np.vstack([np.vstack([_uniform(rng, -3, 3, n), _uniform(rng, -3, 3, n), _uniform(rng, -math.pi, math.pi, n),
+                                 _uniform(rng, -2, 2, n), _uniform(rng, -2, 2, n), _uniform(rng, -0.5, 0.5, n)])
+                      for _ in "ab"])
+
+
 def _item_link_energy(rng, n) -> DerivationItem:
     from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
     from vrs_symbolic.symbolic.links import linked_energy_function, linked_plant_ode_function
@@ -707,14 +717,14 @@ def _item_link_energy(rng, n) -> DerivationItem:
     derived = ca.jtimes(E, x, xdot)
     closed = -power
     f = ca.Function("link_energy", [x, mp, link], [derived, closed])
-    X = np.vstack([_uniform(rng, -3, 3, n), _uniform(rng, -3, 3, n), _uniform(rng, -math.pi, math.pi, n),
-                   _uniform(rng, -2, 2, n), _uniform(rng, -2, 2, n), _uniform(rng, -0.5, 0.5, n)] * 2)
+    X = _link_energy_states(rng, n)
     M = np.vstack([_uniform(rng, 10, 60, n), _uniform(rng, 0.5, 5, n), _uniform(rng, 0.05, 0.2, n), _uniform(rng, 0.1, 0.4, n)])
     Lp = np.vstack([_uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n),
                     _uniform(rng, -0.5, 0.5, n), np.zeros(n), _uniform(rng, 1e2, 1e5, n),
                     _uniform(rng, 0, 2e3, n), _uniform(rng, 0, 100, n)])
-    # rest lengths within 5 % of the sampled separation: loads a real connector sees, and dE/dt's terms stay of
-    # the size of the damper power, so the check is at rounding level relative to it
+    # rest lengths within 5 % of the sampled separation: the spring then stretches by at most 5 %, and the spring
+    # power (here up to ~8e4 W) stays of the size of the damper power (up to ~3e4 W, the modules move
+    # independently), so the check reads at rounding level relative to the damper power
     P = []
     for off, (rx, ry) in ((0, (Lp[0], Lp[1])), (6, (Lp[2], Lp[3]))):
         c, s_ = np.cos(X[off + 2]), np.sin(X[off + 2])
@@ -722,6 +732,7 @@ def _item_link_energy(rng, n) -> DerivationItem:
     Lp[4] = np.linalg.norm(P[1] - P[0], axis=0) * _uniform(rng, 0.95, 1.05, n)
     d_vals, c_vals = _evaluate_columns(f, [X, M, Lp])
     dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    damper_power_max = float(np.max(np.abs(c_vals)))
     return DerivationItem(
         key="06_link_energy",
         title="Passivity of a link: dE/dt of two linked modules without torques and ground resistance",
@@ -740,7 +751,10 @@ def _item_link_energy(rng, n) -> DerivationItem:
                   "m in [10, 60] kg, I in [0.5, 5] kg m^2; attachment points in [-0.5, 0.5] m, L0 within 5 % of the "
                   "sampled separation, k in [1e2, 1e5] N/m, c in [0, 2e3] N s/m, k_rot in [0, 100] N m/rad"],
         notes=["dE/dt = -c (d|d|/dt)^2 <= 0: the links are passive; the rotating-frame terms of the lateral slip "
-               "and the lateral reaction do no work."],
+               "and the lateral reaction do no work.",
+               f"The two modules are drawn independently, so the link stretches and the damper works: the largest "
+               f"sampled damper power is {deviation_bound(damper_power_max)} W, the scale of the deviations above."],
+        closed_form_max_abs=damper_power_max,
     )
 
 
