@@ -352,6 +352,22 @@ def test_eq9_discrete_stability_matches_the_iterated_recursion(M_a, B_a, stable)
     assert res.exact_pole == pytest.approx(math.exp(-res.ratio))
 
 
+def test_admittance_euler_pole_is_the_slope_of_one_eq9_step():
+    import casadi as ca
+
+    from vrs_symbolic.symbolic.frames import admittance_euler_pole, admittance_velocity
+
+    # floats: the slope of one step of eq (9), by a central difference of the symbolic step
+    M_a, B_a, dt, F, h = 200.0, 150.0, 0.1, 30.0, 1e-3
+    step = lambda v: float(admittance_velocity(v, F, M_a, B_a, dt))  # noqa: E731
+    assert admittance_euler_pole(M_a, B_a, dt) == pytest.approx((step(0.4 + h) - step(0.4 - h)) / (2 * h), rel=1e-9)
+    assert admittance_euler_pole(M_a, B_a, dt) == pytest.approx(0.925)
+    # CasADi symbols: the same expression, stable iff 0 < dt B_a / M_a < 2
+    M, B = ca.SX.sym("M"), ca.SX.sym("B")
+    f = ca.Function("pole", [M, B], [admittance_euler_pole(M, B, 0.1)])
+    assert float(f(1.0, 25.0)) == pytest.approx(-1.5)  # |pole| > 1: the unstable case above
+
+
 def test_linked_plant_is_passive_at_random_states():
     from vrs_symbolic.verify.links import linked_plant_passivity
 

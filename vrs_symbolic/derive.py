@@ -759,12 +759,12 @@ def _item_link_energy(rng, n) -> DerivationItem:
 
 
 def _item_admittance_pole(rng, n) -> DerivationItem:
-    from vrs_symbolic.symbolic.frames import admittance_velocity
+    from vrs_symbolic.symbolic.frames import admittance_euler_pole, admittance_velocity
 
     syms = named_symbols("v_a", "F_ext", "M_a", "B_a", "dt")
     v, F, M, B, dt = ca.vertsplit(syms)
     derived = ca.jacobian(admittance_velocity(v, F, M, B, dt), v)
-    closed = 1 - dt * B / M
+    closed = admittance_euler_pole(M, B, dt)
     f = ca.Function("pole", [syms], [derived, closed])
     cols = np.vstack([_uniform(rng, -2, 2, n), _uniform(rng, 0, 500, n), _uniform(rng, 1, 1000, n),
                       _uniform(rng, 0, 2000, n), _uniform(rng, 0.001, 0.2, n)])

@@ -196,3 +196,12 @@ def admittance_step_function(max_links: int = ADMITTANCE_MAX_LINKS) -> ca.Functi
     v_next = admittance_velocity_vector(v_a, F_ext, phi, adm.M_a, adm.B_a, dt)
     return ca.Function("admittance_step", [v_a, F, phi_b, th, adm_vec, dt], [v_next, ca.vertcat(F_ext, phi)],
                        ["v_a", "F_link", "phi_link", "th", "admittance", "dt"], ["v_a_next", "force"])
+
+
+def admittance_euler_pole(M_a, B_a, dt):
+    """The pole of eq (9) stepped once per period ``dt``: v_a+ = (1 - dt B_a / M_a) v_a + dt F_ext / M_a.
+
+    Stable iff 0 < dt B_a / M_a < 2; floats or CasADi expressions.
+    """
+    # eq (9), forward Euler
+    return 1 - dt * B_a / M_a

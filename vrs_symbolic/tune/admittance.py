@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import GainSet, ParamError, load_gains
+from vrs_symbolic.symbolic.frames import admittance_euler_pole
 from vrs_symbolic.tune.core import OptimizationResult, Problem, minimize
 
 __all__ = ["AdmittanceCost", "admittance_costs", "tune_admittance"]
@@ -101,8 +102,10 @@ def tune_admittance(scenarios: Sequence[str], *, gains=None, cost: AdmittanceCos
     lower = np.log([box["M_a"][0], box["B_a"][0]])
     upper = np.log([box["M_a"][1], box["B_a"][1]])
     x = ca.SX.sym("x", 2)
-    # eq (9)'s Euler step stable at every case's rate: log(2 / dt) - (log B_a - log M_a) > 0
-    constraint = ca.Function("eq9_stable", [x], [ca.vertcat(*[math.log(2.0 / dt) - (x[1] - x[0]) - 1e-6 for dt in dts])])
+    # eq (9)'s Euler step stable at every case's rate: pole > -1, i.e. dt B_a / M_a = 1 - pole < 2, in the log
+    # coordinates of the search: log 2 - log(1 - pole) > 0
+    pole = [admittance_euler_pole(ca.exp(x[0]), ca.exp(x[1]), dt) for dt in dts]
+    constraint = ca.Function("eq9_stable", [x], [ca.vertcat(*[math.log(2.0) - ca.log(1 - p) - 1e-6 for p in pole])])
     problem = Problem(names=("log_M_a", "log_B_a"), lower=lower, upper=upper,
                       costs=lambda z: admittance_costs(names, gs, math.exp(z[0]), math.exp(z[1]), cost),
                       constraints=constraint, constraint_labels=[f"dt B_a / M_a < 2 ({n})" for n in names],

@@ -21,6 +21,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import AdmittanceParams, ModelParams
+from vrs_symbolic.symbolic.frames import admittance_euler_pole
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
 from vrs_symbolic.symbolic.links import check_pairs, linked_energy_function, linked_plant_ode_function
 
@@ -45,7 +46,7 @@ def admittance_discrete_stability(admittance: AdmittanceParams, dt: float) -> Ad
     if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a finite number > 0, got {dt!r}")
     ratio = dt * admittance.B_a / admittance.M_a
-    pole = 1.0 - ratio
+    pole = admittance_euler_pole(admittance.M_a, admittance.B_a, dt)
     return AdmittanceStability(ratio, pole, math.exp(-ratio), abs(pole) < 1.0, 0.0 <= pole < 1.0)
 
 
