@@ -266,6 +266,30 @@ def test_stability_map_shows_the_analytic_boundary():
     assert np.all(data["laws"]["rate_aware"]["asmc_lag"] < 1)
 
 
+def test_stability_map_bound_is_the_analytic_condition_where_2_over_K_th_binds():
+    """A tuned gain set for which the trace condition v_r T < 2 / K_th binds (not 2 K_th / K_y), and at 2 Hz
+    K_x T > 2: the map's boundary is the analytic condition's, and the spectral radius crosses 1 there."""
+    from vrs_symbolic.verify.discrete import analytic_straight_line_condition
+    from vrs_symbolic.verify.stability_map import stability_map
+
+    gs = load_gains("tuned-fig9-rate-aware")
+    m = gs.module
+    rates = (2.0, 10.0, 20.0)
+    assert 2 / m.K_th < 2 * m.K_th / m.K_y and m.K_x / rates[0] > 2  # the two cases the old line missed
+    data = stability_map(gs, rates_hz=rates, vr_max=8.0, n_v=80, n_omega=1)
+    expected = [analytic_straight_line_condition(m, f)["vr_bound_mps"] for f in rates]
+    np.testing.assert_allclose(data["analytic_vr_bound_mps"], expected, rtol=0, atol=0)
+    assert data["analytic_condition"] == analytic_straight_line_condition(m, 10.0)["condition"]
+    # closed forms: 0 at 2 Hz (e_x channel), 2 f / K_th above
+    assert expected[0] == 0.0
+    np.testing.assert_allclose(expected[1:], [2 * f / m.K_th for f in rates[1:]], rtol=1e-12)
+    rho, v = data["laws"]["paper"]["ideal"], data["vr_mps"]
+    assert np.all(rho[0] >= 1)
+    for i in (1, 2):
+        bound = expected[i]
+        assert np.all(rho[i][v < bound - 0.2] < 1) and np.all(rho[i][v > bound + 0.2] >= 1), rates[i]
+
+
 def test_cli_derive_schedule_writes_a_certified_gain_file(tmp_path, capsys):
     from vrs_symbolic.cli import main
 

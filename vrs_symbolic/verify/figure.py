@@ -35,7 +35,8 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
 
     Colour: the spectral radius of the one-period map raised to 0.1 s / T (the map over 0.1 s,
     so rates compare); the black contour is spectral radius 1, the dashed red line the analytic boundary of the
-    paper's law for straight motion with ideal tracking, v_r T = 2 K_th / K_y; ``runs``
+    paper's law for straight motion with ideal tracking (``data["analytic_condition"]``, from
+    :func:`~vrs_symbolic.verify.discrete.analytic_straight_line_condition`); ``runs``
     (:func:`vrs_symbolic.verify.stability_map.simulated_runs`) are drawn at (rate, largest
     module v_r): x diverged, o not. Written atomically as PNG.
     """
@@ -57,7 +58,8 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
                              norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
             if np.nanmin(rho) < 1 < np.nanmax(rho):
                 ax.contour(R, Vv, rho, levels=[1.0], colors="k", linewidths=1.5)
-            ax.plot(rates, data["analytic_vr_bound_mps"], "r--", lw=1.5, label="v_r T = 2 K_th / K_y (paper, ideal)")
+            ax.plot(rates, data["analytic_vr_bound_mps"], "r--", lw=1.5,
+                    label=f"{data['analytic_condition']} (paper, ideal)")
             for run in [r for r in runs or [] if r.get("law", name) == name]:
                 ax.plot(run["rate_hz"], run["vr_max_mps"], "kx" if run["diverged"] else "ko", ms=9, mfc="none",
                         mew=2)

@@ -4,8 +4,11 @@ For each (rate, v_r) the spectral radius of the linearised one-period map (max o
 |omega_r| <= omega_r_max), for the paper's law eq (21) and, when the gain set switches it on,
 its rate-aware law; for both inner-loop models of
 :data:`~vrs_symbolic.verify.sampled_map.INNER_LOOPS`. Next to it the analytic boundary of the
-paper's law for straight motion, v_r T = 2 K_th / K_y (ideal tracking), and simulated runs of a
+paper's law for straight motion (ideal tracking), and simulated runs of a
 scenario at several rates (largest module reference speed, diverged or not).
+The analytic boundary is :func:`~vrs_symbolic.verify.discrete.analytic_straight_line_condition`
+per rate: v_r T < min(2 K_th / K_y, 2 / K_th) while 0 < K_x T < 2 (0 where the e_x channel is
+unstable).
 The figure is drawn by :func:`vrs_symbolic.verify.figure.write_stability_map`.
 """
 
@@ -16,6 +19,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from vrs_symbolic.params import GainSet, RateAwareOptions
+from vrs_symbolic.verify.discrete import analytic_straight_line_condition
 from vrs_symbolic.verify.inputs import _positive_finite, resolve_gains
 from vrs_symbolic.verify.sampled_map import INNER_LOOPS
 from vrs_symbolic.verify.schedule import law_spectral_radius
@@ -24,6 +28,12 @@ __all__ = ["stability_map", "simulated_runs"]
 
 
 DEFAULT_RATES_HZ = tuple(np.unique(np.concatenate([np.geomspace(2.0, 100.0, 40), [5.0, 10.0, 20.0, 50.0]])))
+
+
+def _runs_rate_aware_law(gs: GainSet) -> bool:
+    """Whether the gain set's module controller differs from eq (21): a switch of the law is on (the speed cap
+    alone changes the VRS, not the law the map linearises)."""
+    return gs.rate_aware_options.kinematic
 
 
 def stability_map(gains=None, *, rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
@@ -35,7 +45,8 @@ def stability_map(gains=None, *, rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
     dict
         ``rates_hz``, ``vr_mps``, ``laws`` (``{"paper": {inner_loop: rho[n_rate, n_v]}, ...}``;
         ``"rate_aware"`` only when the gain set switches it on), ``analytic_vr_bound_mps``
-        (2 K_th / (K_y T) per rate), the gains.
+        (the ``vr_bound_mps`` of :func:`~vrs_symbolic.verify.discrete.analytic_straight_line_condition`
+        per rate), ``analytic_condition`` (its ``condition`` text), the gains.
     """
     gs: GainSet = resolve_gains(gains)
     rates = np.asarray([_positive_finite("rates_hz", r) for r in rates_hz], float)
@@ -44,7 +55,7 @@ def stability_map(gains=None, *, rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
     omegas = np.linspace(-omega_r_max, omega_r_max, n_omega if n_omega % 2 else n_omega + 1)
     V, W = np.meshgrid(v, omegas)
     laws: dict[str, Any] = {"paper": None}
-    if gs.rate_aware_options.kinematic:
+    if _runs_rate_aware_law(gs):
         laws["rate_aware"] = gs.rate_aware_options
     out: dict[str, dict[str, np.ndarray]] = {}
     for name, opts in laws.items():
@@ -56,9 +67,11 @@ def stability_map(gains=None, *, rates_hz: Sequence[float] = DEFAULT_RATES_HZ,
                 rho[i] = r.reshape(V.shape).max(axis=0)
             out[name][il] = rho
     m = gs.module
+    analytic = [analytic_straight_line_condition(m, f) for f in rates]
     return dict(rates_hz=rates, vr_mps=v, omega_r_max=float(omega_r_max), laws=out,
                 options=gs.rate_aware_options.to_dict(), source=str(gs.source), K=(m.K_x, m.K_y, m.K_th),
-                analytic_vr_bound_mps=2 * m.K_th / m.K_y * rates)
+                analytic_vr_bound_mps=np.array([a["vr_bound_mps"] for a in analytic]),
+                analytic_condition=analytic[0]["condition"])
 
 
 def simulated_runs(scenario: str, gains=None, rates_hz: Sequence[float] = (5.0, 10.0, 20.0, 50.0)) -> list[dict]:
@@ -74,7 +87,7 @@ def simulated_runs(scenario: str, gains=None, rates_hz: Sequence[float] = (5.0, 
 
     gs = resolve_gains(gains)
     sets = {"paper": dataclasses.replace(gs, rate_aware_options=RateAwareOptions(), rate_aware=RateAwareGains())}
-    if gs.rate_aware_options.any:
+    if _runs_rate_aware_law(gs):
         sets["rate_aware"] = gs
     runs = []
     for law, g in sets.items():
@@ -84,7 +97,3 @@ def simulated_runs(scenario: str, gains=None, rates_hz: Sequence[float] = (5.0, 
             runs.append(dict(law=law, rate_hz=float(f), vr_max_mps=float(np.nanmax(vr)), diverged=bool(r.diverged),
                              t_end_s=float(r.t[-1])))
     return runs
-
-
-def _rate_aware_label(options: RateAwareOptions) -> str:
-    return ", ".join(n for n in options.names() if getattr(options, n))
