@@ -73,7 +73,18 @@ def discrete_transition_matrices(module: ModuleGains, rate_hz: float, vr, omega_
     fn, _ = resolve_law(law)
     ev = _lin_evaluator(derive._law_key(fn), _positive_int("substeps", substeps))
     A, _ = ev(np.vstack([vr.ravel(), omega_r.ravel()]), module.kinematic, [T])
-    return A.T.reshape(-1, 3, 3).transpose(0, 2, 1)  # CasADi is column-major
+    return _square_matrices(A)
+
+
+def _square_matrices(columns: np.ndarray) -> np.ndarray:
+    """(n^2, N) evaluator columns of an n x n CasADi matrix output as N matrices, shape (N, n, n)."""
+    n = int(round(np.sqrt(columns.shape[0])))
+    return columns.T.reshape(-1, n, n).transpose(0, 2, 1)  # CasADi is column-major
+
+
+def _spectral_radii(matrices: np.ndarray) -> np.ndarray:
+    """Largest eigenvalue modulus of each of (N, n, n) matrices."""
+    return np.max(np.abs(np.linalg.eigvals(matrices)), axis=1)
 
 
 @functools.lru_cache(maxsize=32)
@@ -89,8 +100,7 @@ def _step_evaluator(law, substeps) -> ColumnEvaluator:
 def spectral_radius(module: ModuleGains, rate_hz: float, vr, omega_r=0.0, law=None,
                     substeps: int = DEFAULT_SUBSTEPS) -> np.ndarray:
     """Spectral radius of the linearised one-period map for each (v_r, omega_r) (broadcast)."""
-    A = discrete_transition_matrices(module, rate_hz, vr, omega_r, law, substeps)
-    return np.max(np.abs(np.linalg.eigvals(A)), axis=1)
+    return _spectral_radii(discrete_transition_matrices(module, rate_hz, vr, omega_r, law, substeps))
 
 
 def analytic_straight_line_condition(module: ModuleGains, rate_hz: float) -> dict[str, Any]:

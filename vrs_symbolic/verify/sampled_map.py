@@ -36,6 +36,19 @@ DEFAULT_SUBSTEPS = 10  # RK4 substeps per control period for the sampled-data ma
 INNER_LOOPS = ("ideal", "asmc_lag")
 
 
+def _wrap_error(e):
+    """(e_x, e_y, wrap(e_th))."""
+    return ca.vertcat(e[0], e[1], wrap_angle(e[2]))
+
+
+def _held_error_map(e, V_r, T, substeps: int, command):
+    """One period of the error with the velocity held: V = command(wrapped e) at the sample (zero-order hold),
+    the derived eq (18) integrated over T with RK4 substeps, e_th of the result wrapped. Returns (e_next, V)."""
+    V = command(_wrap_error(e))
+    zoh = zoh_integrator_function(derive.error_model_function(), substeps, "error_zoh")  # ode(e, V, V_r), V held
+    return _wrap_error(zoh(e, V, V_r, T)), V
+
+
 @functools.lru_cache(maxsize=32)
 def _sampled_step(law, substeps: int) -> ca.Function:
     e = derive.named_symbols("e_x", "e_y", "e_th")
@@ -44,12 +57,8 @@ def _sampled_step(law, substeps: int) -> ca.Function:
     T = ca.SX.sym("T")
     dV = derive.named_symbols("dv", "domega")
     law = kinematic_law if law is None else law
-    e_wrapped = ca.vertcat(e[0], e[1], wrap_angle(e[2]))
-    V = law(e_wrapped, V_r, k[0], k[1], k[2]) + dV  # eq (21) at the sample, held over the period (ZOH)
-    ode = derive.error_model_function()  # derived eq (18): ode(e, V, V_r)
-    zoh = zoh_integrator_function(ode, substeps, "error_zoh")  # RK4 substeps, input held
-    e_next = zoh(e, V, V_r, T)
-    e_next = ca.vertcat(e_next[0], e_next[1], wrap_angle(e_next[2]))
+    # eq (21) at the sample, held over the period (ZOH)
+    e_next, _ = _held_error_map(e, V_r, T, substeps, lambda e_w: law(e_w, V_r, k[0], k[1], k[2]) + dV)
     return ca.Function("sampled_error_step", [e, V_r, k, T, dV], [e_next], ["e", "V_r", "gains", "T", "dV"], ["e_next"])
 
 
@@ -130,19 +139,21 @@ def _law_step(options: RateAwareOptions, inner_loop: str, substeps: int) -> ca.F
     k = derive.named_symbols("K_x", "K_y", "K_th")
     ra = ca.SX.sym("rate_aware", RateAwareGains.size())
     T, dV = ca.SX.sym("T"), derive.named_symbols("dv", "domega")
-    e_wrapped = ca.vertcat(e[0], e[1], wrap_angle(e[2]))
-    # the law with the rate-aware options (the rate limit needs the previous command: not in the map)
-    V_c = rate_aware_kinematic_law(e_wrapped, V_r, k[0], k[1], k[2], unpack(ra, RateAwareGains), T,
-                                   RateAwareOptions(schedule=options.schedule, omega_limit=options.omega_limit)) + dV
+
+    def command(e_wrapped):
+        # the law with the rate-aware options (the rate limit needs the previous command: not in the map)
+        return rate_aware_kinematic_law(e_wrapped, V_r, k[0], k[1], k[2], unpack(ra, RateAwareGains), T,
+                                        RateAwareOptions(schedule=options.schedule, omega_limit=options.omega_limit)) + dV
+
     if inner_loop == "ideal":
-        zoh = zoh_integrator_function(derive.error_model_function(), substeps, "error_zoh")
-        z, e_next, z_next = e, zoh(e, V_c, V_r, T), None
+        z = e
+        e_next, V_c = _held_error_map(e, V_r, T, substeps, command)
+        z_next = e_next
     else:
+        V_c = command(_wrap_error(e))
         zoh = zoh_integrator_function(_ramp_error_ode(), substeps, "ramp_error_zoh")
         z = ca.vertcat(e, V_prev)
-        e_next = zoh(ca.vertcat(e, 0), ca.vertcat(V_prev, V_c, T), V_r, T)[0:3]
-    e_next = ca.vertcat(e_next[0], e_next[1], wrap_angle(e_next[2]))
-    z_next = e_next if inner_loop == "ideal" else ca.vertcat(e_next, V_c)
+        z_next = ca.vertcat(_wrap_error(zoh(ca.vertcat(e, 0), ca.vertcat(V_prev, V_c, T), V_r, T)[0:3]), V_c)
     return ca.Function(f"law_step_{inner_loop}", [z, V_r, k, ra, T, dV], [z_next, V_c],
                        ["z", "V_r", "gains", "rate_aware", "T", "dV"], ["z_next", "V_c"])
 

@@ -33,10 +33,10 @@ from typing import Any
 import numpy as np
 
 from vrs_symbolic.params import ModuleGains, RateAwareGains, RateAwareOptions
-from vrs_symbolic.verify.discrete import RHO_TOL
+from vrs_symbolic.verify.discrete import RHO_TOL, _spectral_radii, _square_matrices
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
 from vrs_symbolic.verify.inputs import _positive_finite, _positive_int, check_kinematic_gains
-from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS, INNER_LOOPS, law_linearised_function
+from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS, INNER_LOOPS, _check_law_options, law_linearised_function
 
 __all__ = ["DEFAULT_INNER_LOOP", "law_spectral_radius", "derive_schedule", "certify_schedule",
            "closed_form_schedule_vT"]
@@ -70,16 +70,11 @@ def law_spectral_radius(module: ModuleGains, rate_aware: RateAwareGains, options
         How the velocity follows the command (:data:`~vrs_symbolic.verify.sampled_map.INNER_LOOPS`).
     """
     T = 1.0 / _positive_finite("rate_hz", rate_hz)
-    if inner_loop not in INNER_LOOPS:
-        raise ValueError(f"inner_loop: expected one of {INNER_LOOPS}, got {inner_loop!r}")
-    opts = RateAwareOptions() if options is None else options
+    opts = _check_law_options(options, inner_loop)
     vr, omega_r = np.broadcast_arrays(np.atleast_1d(np.asarray(vr, float)), np.atleast_1d(np.asarray(omega_r, float)))
-    ev = _evaluator(RateAwareOptions(schedule=opts.schedule, omega_limit=opts.omega_limit), inner_loop,
-                    _positive_int("substeps", substeps))
+    ev = _evaluator(opts, inner_loop, _positive_int("substeps", substeps))
     A, _ = ev(np.vstack([vr.ravel(), omega_r.ravel()]), module.kinematic, rate_aware.to_vector(), [T])
-    n = int(round(math.sqrt(A.shape[0])))
-    mats = A.T.reshape(-1, n, n).transpose(0, 2, 1)  # CasADi is column-major
-    return np.max(np.abs(np.linalg.eigvals(mats)), axis=1)
+    return _spectral_radii(_square_matrices(A))
 
 
 def closed_form_schedule_vT(module: ModuleGains, rho_max: float) -> float | None:
