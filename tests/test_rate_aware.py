@@ -254,6 +254,27 @@ def test_cascade_is_not_negative_on_the_sliding_surface():
     assert d["max_iss_bound_violation"] <= 1e-9
 
 
+def test_iss_gains_use_the_speed_schedule():
+    """Closed forms of the module doc of verify/cascade.py, with sigma = min(1, schedule_vT / (v_r T))."""
+    from vrs_symbolic.verify.cascade import iss_gains
+
+    gs = load_gains("paper-rate-aware")
+    m, vT, T = gs.module, gs.rate_aware.schedule_vT, 0.1
+    speeds = (1.0, 6.65, 13.3)
+    for rate_aware in (False, True):
+        rows = iss_gains(gs, 10.0, speeds, rate_aware=rate_aware)
+        for row, v in zip(rows, speeds):
+            sigma = min(1.0, vT / (v * T)) if rate_aware else 1.0
+            c = m.K_th * sigma * v / (m.K_y * sigma**2)
+            assert row["sigma"] == pytest.approx(sigma, rel=1e-12)
+            assert row["gain_e_omega"] == pytest.approx(1 / (2 * c * (m.K_y * sigma**2) ** 2), rel=1e-12)
+            assert row["dissipation_sin2"] == pytest.approx(c / 2, rel=1e-12)
+            assert row["gain_e_v"] == pytest.approx(1 / (2 * m.K_x), rel=1e-12)
+    assert iss_gains(gs, 10.0, speeds, rate_aware=True)[-1]["sigma"] < 1  # the schedule acts at 13.3 m/s
+    with pytest.raises(ValueError, match="vr_values"):
+        iss_gains(gs, 10.0, (0.0,))
+
+
 def test_stability_map_shows_the_analytic_boundary():
     from vrs_symbolic.verify.stability_map import stability_map
 

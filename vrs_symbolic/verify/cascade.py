@@ -33,7 +33,7 @@ from vrs_symbolic.symbolic._util import sat, unpack
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1, rate_aware_kinematic_law, scheduled_gains, speed_schedule
 from vrs_symbolic.symbolic.smc import lyapunov_L2, surface_rate_factor
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
-from vrs_symbolic.verify.inputs import _positive_finite
+from vrs_symbolic.verify.inputs import _positive_finite, named_point
 
 __all__ = ["cascade_function", "cascade_sampled_check", "iss_gains"]
 
@@ -94,8 +94,12 @@ def cascade_sampled_check(gains: GainSet, region, rate_hz: float, *, rate_aware:
     outside = np.any(np.abs(s) > eps, axis=0)
     out: dict[str, Any] = dict(law="rate-aware" if schedule else "paper", n_samples=int(n_samples), s_max=s_max,
                                z_max=region.z_max, per_lambda=[])
+    # W1dot, the cross terms and the Young bound do not depend on lambda
+    _, W1dot, _, cross, iss = ev(x[:3], x[3:5], s, z, g, ra, [T], [0.0])
+    out["max_iss_bound_violation"] = float(np.max(W1dot[0] - iss[0]))
+    out["max_cross_term"] = float(np.max(cross[0]))
     for lam in lambdas:
-        Ldot, W1dot, L2dot, cross, iss = ev(x[:3], x[3:5], s, z, g, ra, [T], [lam])
+        Ldot, *_ = ev(x[:3], x[3:5], s, z, g, ra, [T], [lam])
         pos = Ldot[0] > 1e-12
         i = int(np.argmax(Ldot[0]))
         out["per_lambda"].append(dict(
@@ -103,31 +107,33 @@ def cascade_sampled_check(gains: GainSet, region, rate_hz: float, *, rate_aware:
             fraction_positive_outside_layer=float(np.mean(pos[outside])) if outside.any() else None,
             fraction_positive_in_layer=float(np.mean(pos[~outside])) if (~outside).any() else None,
             max_Ldot=float(Ldot[0, i]),
-            where=dict(e_x=float(x[0, i]), e_y=float(x[1, i]), e_th=float(x[2, i]), v_r=float(x[3, i]),
-                       omega_r=float(x[4, i]), s_v=float(s[0, i]), s_omega=float(s[1, i]), z_v=float(z[0, i]),
-                       z_omega=float(z[1, i]))))
-        out["max_iss_bound_violation"] = float(np.max(W1dot[0] - iss[0]))
-        out["max_cross_term"] = float(np.max(cross[0]))
+            where=named_point(x[:, i], s_v=s[0, i], s_omega=s[1, i], z_v=z[0, i], z_omega=z[1, i])))
     # on the sliding surface s = 0 (where the ASMC keeps it) L2dot = 0 but e_c = -K_s z is not 0:
     # Ldot = W1dot with the cross terms, for every lambda
     Ldot, *_ = ev(x[:3], x[3:5], np.zeros_like(s), z, g, ra, [T], [1.0])
     pos = Ldot[0] > 1e-12
     i = int(np.argmax(Ldot[0]))
     out["on_surface"] = dict(fraction_positive=float(np.mean(pos)), max_Ldot=float(Ldot[0, i]),
-                             where=dict(e_x=float(x[0, i]), e_y=float(x[1, i]), e_th=float(x[2, i]),
-                                        v_r=float(x[3, i]), z_v=float(z[0, i]), z_omega=float(z[1, i])))
+                             where=named_point(x[:, i], z_v=z[0, i], z_omega=z[1, i]))
     return out
 
 
 def iss_gains(gains: GainSet, rate_hz: float, vr_values=(1.0, 5.0, 13.3), *, rate_aware: bool = False) -> list[dict]:
     """The gains of the Young bound (module doc) from e_v^2 and e_omega^2 to W1dot, per reference speed."""
+    from vrs_symbolic.verify.schedule import _scheduled_gain_evaluator
+
     T = 1.0 / _positive_finite("rate_hz", rate_hz)
     m = gains.module
+    v = np.asarray([_positive_finite("vr_values", x) for x in vr_values], float)
+    if rate_aware and gains.rate_aware_options.schedule:
+        # speed_schedule and scheduled_gains of symbolic/backstepping.py, evaluated at each speed
+        k_eff, sigma = _scheduled_gain_evaluator()(v[None, :], [T], [gains.rate_aware.schedule_vT], m.kinematic)
+        K_y, K_th, sigma = k_eff[1], k_eff[2], sigma[0]
+    else:
+        K_y, K_th, sigma = np.full(v.size, m.K_y), np.full(v.size, m.K_th), np.ones(v.size)
     rows = []
-    for v in vr_values:
-        sigma = min(1.0, gains.rate_aware.schedule_vT / (v * T)) if (rate_aware and gains.rate_aware_options.schedule) else 1.0
-        K_y, K_th = m.K_y * sigma**2, m.K_th * sigma
-        c = K_th * v / K_y
-        rows.append(dict(v_r=float(v), sigma=float(sigma), gain_e_v=1 / (2 * m.K_x), gain_e_omega=1 / (2 * c * K_y**2),
-                         dissipation_sin2=float(c / 2)))
+    for j, vj in enumerate(v):
+        c = K_th[j] * vj / K_y[j]
+        rows.append(dict(v_r=float(vj), sigma=float(sigma[j]), gain_e_v=1 / (2 * m.K_x),
+                         gain_e_omega=float(1 / (2 * c * K_y[j] ** 2)), dissipation_sin2=float(c / 2)))
     return rows

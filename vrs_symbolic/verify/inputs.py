@@ -221,9 +221,15 @@ class OperatingRegion:
         return lo[:, None] + (hi - lo)[:, None] * rng.random((5, n))
 
 
-def named_point(x) -> dict[str, float]:
-    """A sample point (5 numbers in the order of :data:`POINT_NAMES`) as ``{name: value}``."""
-    return {k: float(v) for k, v in zip(POINT_NAMES, np.asarray(x, dtype=float).ravel())}
+def named_point(x, **more: float) -> dict[str, float]:
+    """A sample point (5 numbers in the order of :data:`POINT_NAMES`) as ``{name: value}``.
+
+    ``more`` appends further named coordinates of the sample (e.g. ``s_v=...`` of a sliding-mode check).
+    """
+    values = np.asarray(x, dtype=float).ravel()
+    if values.size != len(POINT_NAMES):
+        raise ValueError(f"x: expected {len(POINT_NAMES)} numbers {POINT_NAMES}, got {values.size}")
+    return {**{k: float(v) for k, v in zip(POINT_NAMES, values)}, **{k: float(v) for k, v in more.items()}}
 
 
 def format_point(p: Mapping[str, float]) -> str:
