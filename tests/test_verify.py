@@ -202,6 +202,9 @@ def test_cli_bad_rate_and_speed(args, word, monkeypatch, capsys):
 @pytest.mark.parametrize("call, word", [
     (lambda: V.verify(PAPER, rate_hz=0.0, n_samples=10), "rate_hz"),
     (lambda: V.verify(PAPER, substeps=0, n_samples=10), "substeps"),
+    (lambda: V.verify(PAPER, n_samples="many"), "n_samples"),  # not a number: the named error, not int()'s
+    (lambda: V.verify(PAPER, n_samples=None), "n_samples"),
+    (lambda: V.verify(PAPER, n_samples=2.5), "n_samples"),
     (lambda: V.OperatingRegion(vr_max=-1.0), "region.vr_max"),
     (lambda: V.spectral_radius(PAPER, float("nan"), [1.0]), "rate_hz"),
     (lambda: V.linearised_step_function(substeps=2.5), "substeps"),

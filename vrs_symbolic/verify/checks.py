@@ -92,8 +92,7 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         raise ValueError(f"rate_hz: expected a control rate of at most {MAX_RATE_HZ:g} Hz, got {rate_hz!r}")
     if mapping not in MAPPINGS:
         raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
-    if int(n_samples) != n_samples or n_samples < 1:
-        raise ValueError(f"n_samples: expected a positive integer, got {n_samples!r}")
+    n_samples = _positive_int("n_samples", n_samples)
     substeps = _positive_int("substeps", substeps)
     region = OperatingRegion(vr_max=gs.pursuit.v_max) if region is None else region
     fn, law_name = resolve_law(law)

@@ -35,7 +35,7 @@ import numpy as np
 from vrs_symbolic.params import ModuleGains, RateAwareGains, RateAwareOptions
 from vrs_symbolic.verify.discrete import RHO_TOL, _spectral_radii, _square_matrices
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
-from vrs_symbolic.verify.inputs import _positive_finite, _positive_int, check_kinematic_gains
+from vrs_symbolic.verify.inputs import _positive_finite, _positive_int, check_kinematic_gains, named_point
 from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS, INNER_LOOPS, _check_law_options, law_linearised_function
 
 __all__ = ["DEFAULT_INNER_LOOP", "law_spectral_radius", "derive_schedule", "certify_schedule",
@@ -216,16 +216,15 @@ def scheduled_w1dot_check(module: ModuleGains, rate_aware: RateAwareGains, rate_
     every sample. Not covered: while v_r changes, W1 changes with sigma too, by
     (1 - cos e_th) d(1/(K_y sigma^2))/dt, which is > 0 while the speed rises above schedule_vT / T.
     """
-    from vrs_symbolic import derive
+    from vrs_symbolic.verify.continuous import _w1_dot_evaluator
 
     T = 1.0 / _positive_finite("rate_hz", rate_hz)
     rng = np.random.default_rng(seed + 11)
     x = region.sample(rng, int(n_samples))
     k_eff, sigma = _scheduled_gain_evaluator()(x[3:4], [T], [rate_aware.schedule_vT], module.kinematic)
-    w1_dot, eq20 = ColumnEvaluator(derive.w1_dot_function())(x[:3], x[3:5], k_eff)
+    w1_dot, eq20 = _w1_dot_evaluator(None)(x[:3], x[3:5], k_eff)  # derived W1dot of eq (21), cached
     i = int(np.argmax(w1_dot[0]))
-    return dict(max_w1dot=float(w1_dot[0, i]), where={n: float(v) for n, v in zip(
-        ("e_x", "e_y", "e_th", "v_r", "omega_r"), x[:, i])}, sigma_min=float(sigma.min()),
+    return dict(max_w1dot=float(w1_dot[0, i]), where=named_point(x[:, i]), sigma_min=float(sigma.min()),
         max_dev_eq20=float(np.max(np.abs(w1_dot - eq20))), n_samples=int(n_samples),
         note="frozen reference speed: the schedule rescales positive gains; the sigma-rate term is not covered")
 
