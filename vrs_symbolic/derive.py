@@ -1,4 +1,4 @@
-"""Derivations: the error model, W1dot, sdot, tau_eq and L2dot, derived by the toolkit.
+"""Derivations of the error model, W1dot, sdot, tau_eq, L2dot, link energy and eq (9) pole, by the toolkit.
 
 Every derived item is computed from the toolkit's symbolic equations (nothing here types a
 control law or a closed form in): the error model eq (18) is the time derivative of the error
@@ -6,7 +6,10 @@ transform eq (17) along the kinematics eq (15) of the robot and of the reference
 rule (``casadi.jtimes``); W1dot is the gradient of eq (19) times that derived model under the
 kinematic law eq (21); sdot is the chain-rule derivative of the sliding surface eq (22);
 tau_eq solves "derived sdot = 0" with the dynamics eq (16) for the torque; L2dot is s^T sdot
-with the controller's torque eq (27) applied to the nominal model.
+with the controller's torque eq (27) applied to the nominal model; the link energy rate is the
+gradient of the linked modules' energy times the linked plant ODE (no torques, no ground
+resistance), checked against the damper power (passivity); the admittance pole is the
+derivative of one explicit-Euler step of eq (9) with respect to v_a.
 
 Each item is checked against the closed form it should equal (READING.md; the closed forms
 live in :mod:`vrs_symbolic.symbolic`) over random samples with a fixed seed, and written to
@@ -20,6 +23,7 @@ Public API
 - :func:`derived_w1_dot` / :func:`w1_dot_function`: W1dot under a kinematic law (eq (21) by
   default; the ``law`` hook lets the verifier check any other law).
 - :func:`derived_sliding_surface_rate`, :func:`derived_equivalent_torque`, :func:`derived_l2_dot`.
+- items 06 (link passivity) and 07 (eq (9) pole) exist only as derivation items.
 - :func:`derivation_items`, :func:`render_item`, :func:`write_derivations`.
 - :func:`to_latex`, :func:`to_infix`: printers of CasADi SX expressions.
 """

@@ -23,6 +23,16 @@ b. at the control rate: the sampled-data loop (V = V_c held over one period, zer
 c. sliding mode: s_i sdot_i on the nominal model outside the boundary layer, the largest
    acceleration-level model mismatch that gamma tolerates, a sampled mismatch set and the
    mismatch of the configured plant.
+d. the cascade (reported, not a violation): the sign of d/dt (L1 + lambda L2) with the cross
+   terms between the kinematic loop and the velocity error that the paper's L1 + L2 drops, on
+   and off the sliding surface, and the ISS-style gains of the Young bound from e_v^2, e_omega^2
+   to W1dot, for the paper's law and (with the schedule on) the rate-aware law.
+e. the rate-aware certificate (when the gain set switches a rate-aware option of the law on):
+   the spectral radius of the rate-aware law's one-period map over (0, vr_max] x |omega_r| for
+   both inner-loop models (stable, and <= rho_max above a speed floor), the speed cap against
+   the certified speeds, the schedule_vT derived from the map against the gain file's, W1dot of
+   the scheduled law at frozen speed and sampled-data trajectories of the rate-aware law; the
+   paper law's findings at the rate then become warnings.
 
 One job per module
 ------------------
@@ -32,6 +42,14 @@ One job per module
   (CasADi Functions, shared with :mod:`vrs_symbolic.tune.stability`).
 - :mod:`~vrs_symbolic.verify.continuous`, :mod:`~vrs_symbolic.verify.discrete`,
   :mod:`~vrs_symbolic.verify.sliding_mode`: the checks, by kind (a, b, c above).
+- :mod:`~vrs_symbolic.verify.cascade`: L1 + lambda L2 with the cross terms, and the ISS-style
+  gains (d above).
+- :mod:`~vrs_symbolic.verify.schedule`: the rate-aware law's spectral radius, the derived speed
+  schedule and its certificate (e above; ``vrs verify --derive-schedule``).
+- :mod:`~vrs_symbolic.verify.stability_map`: spectral radius over (control rate, v_r) against the
+  analytic boundary, and simulated runs (``vrs verify --map``).
+- :mod:`~vrs_symbolic.verify.links`: the linked modules: discrete stability of eq (9) at the
+  control rate and passivity of the links (used by the report and the admittance tuner).
 - :mod:`~vrs_symbolic.verify.checks`: :func:`verify`, all checks together, violations and warnings.
 - :mod:`~vrs_symbolic.verify.results`: :class:`VerificationResult` and its dict / JSON form.
 - :mod:`~vrs_symbolic.verify.markdown`: the terminal summary and the REPORT.md section.

@@ -72,11 +72,14 @@ _BINARY = {
 
 
 class ColumnEvaluator:
-    """Evaluate a CasADi ``SXFunction`` on many samples at once with numpy.
+    """Evaluate a CasADi ``SXFunction`` on many samples at once.
 
-    The function's own instruction list (``instruction_id`` / ``_input`` / ``_output``) is
-    replayed with numpy ufuncs on arrays of samples, so the arithmetic is exactly the CasADi
-    expression's (no re-typed law), without the cost of converting 10^6-column ``DM`` s.
+    By default (``backend="compiled"``) the function, mapped over a fixed block of columns, is
+    compiled to C once and called block by block through pre-bound buffers; with
+    ``backend="numpy"`` (and as the fallback without a C compiler) the function's own
+    instruction list (``instruction_id`` / ``_input`` / ``_output``) is replayed with numpy
+    ufuncs on arrays of samples. Either way the arithmetic is exactly the CasADi expression's
+    (no re-typed law), without the cost of converting 10^6-column ``DM`` s.
 
     Parameters
     ----------
