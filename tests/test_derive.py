@@ -208,6 +208,10 @@ def test_cli_derive(tmp_path, capsys, monkeypatch):
     assert (tmp_path / "d" / "README.md").exists()
     assert "01_error_model" in capsys.readouterr().out
     assert main(["derive", "--out", str(tmp_path / "e"), "--samples", "0"]) == 2
+    # without --out: derivations/ of the checkout (here a stand-in checkout)
+    monkeypatch.setattr(derive, "REPO_ROOT", tmp_path / "checkout")
+    assert main(["derive", "--samples", "200"]) == 0
+    assert (tmp_path / "checkout" / "derivations" / "06_link_energy.md").exists()
 
 
 def test_link_energy_samples_make_the_damper_work():
