@@ -1,4 +1,4 @@
-"""Derivations: the error model, W1dot, sdot, tau_eq and L2dot, derived by the toolkit.
+"""Derivations of the error model, W1dot, sdot, tau_eq, L2dot, link energy and eq (9) pole, by the toolkit.
 
 Every derived item is computed from the toolkit's symbolic equations (nothing here types a
 control law or a closed form in): the error model eq (18) is the time derivative of the error
@@ -6,7 +6,10 @@ transform eq (17) along the kinematics eq (15) of the robot and of the reference
 rule (``casadi.jtimes``); W1dot is the gradient of eq (19) times that derived model under the
 kinematic law eq (21); sdot is the chain-rule derivative of the sliding surface eq (22);
 tau_eq solves "derived sdot = 0" with the dynamics eq (16) for the torque; L2dot is s^T sdot
-with the controller's torque eq (27) applied to the nominal model.
+with the controller's torque eq (27) applied to the nominal model; the link energy rate is the
+gradient of the linked modules' energy times the linked plant ODE (no torques, no ground
+resistance), checked against the damper power (passivity); the admittance pole is the
+derivative of one explicit-Euler step of eq (9) with respect to v_a.
 
 Each item is checked against the closed form it should equal (READING.md; the closed forms
 live in :mod:`vrs_symbolic.symbolic`) over random samples with a fixed seed, and written to
@@ -20,6 +23,7 @@ Public API
 - :func:`derived_w1_dot` / :func:`w1_dot_function`: W1dot under a kinematic law (eq (21) by
   default; the ``law`` hook lets the verifier check any other law).
 - :func:`derived_sliding_surface_rate`, :func:`derived_equivalent_torque`, :func:`derived_l2_dot`.
+- items 06 (link passivity) and 07 (eq (9) pole) exist only as derivation items.
 - :func:`derivation_items`, :func:`render_item`, :func:`write_derivations`.
 - :func:`to_latex`, :func:`to_infix`: printers of CasADi SX expressions.
 """
@@ -479,6 +483,8 @@ class DerivationItem:
     sampling: list[str]
     notes: list[str] = field(default_factory=list)
     extra_checks: list[tuple[str, float]] = field(default_factory=list)
+    #: largest abs(closed form) over the samples: the scale the deviation is read against (nan if not recorded)
+    closed_form_max_abs: float = math.nan
     #: intermediate derived quantities shown before the result: (heading, labels, expression)
     derived_steps: list[tuple[str, list[str], ca.SX]] = field(default_factory=list)
 
@@ -688,6 +694,14 @@ def _item_l2_dot(rng, n) -> DerivationItem:
     )
 
 
+def _link_energy_states(rng, n) -> np.ndarray:
+    """(12, n) states of two linked modules, each module drawn independently (a shared draw would only move the
+    link rigidly, and the damper power the check compares against would vanish)."""
+    return np.vstack([np.vstack([_uniform(rng, -3, 3, n), _uniform(rng, -3, 3, n), _uniform(rng, -math.pi, math.pi, n),
+                                 _uniform(rng, -2, 2, n), _uniform(rng, -2, 2, n), _uniform(rng, -0.5, 0.5, n)])
+                      for _ in "ab"])
+
+
 def _item_link_energy(rng, n) -> DerivationItem:
     from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
     from vrs_symbolic.symbolic.links import linked_energy_function, linked_plant_ode_function
@@ -707,14 +721,14 @@ def _item_link_energy(rng, n) -> DerivationItem:
     derived = ca.jtimes(E, x, xdot)
     closed = -power
     f = ca.Function("link_energy", [x, mp, link], [derived, closed])
-    X = np.vstack([_uniform(rng, -3, 3, n), _uniform(rng, -3, 3, n), _uniform(rng, -math.pi, math.pi, n),
-                   _uniform(rng, -2, 2, n), _uniform(rng, -2, 2, n), _uniform(rng, -0.5, 0.5, n)] * 2)
+    X = _link_energy_states(rng, n)
     M = np.vstack([_uniform(rng, 10, 60, n), _uniform(rng, 0.5, 5, n), _uniform(rng, 0.05, 0.2, n), _uniform(rng, 0.1, 0.4, n)])
     Lp = np.vstack([_uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n), _uniform(rng, -0.5, 0.5, n),
                     _uniform(rng, -0.5, 0.5, n), np.zeros(n), _uniform(rng, 1e2, 1e5, n),
                     _uniform(rng, 0, 2e3, n), _uniform(rng, 0, 100, n)])
-    # rest lengths within 5 % of the sampled separation: loads a real connector sees, and dE/dt's terms stay of
-    # the size of the damper power, so the check is at rounding level relative to it
+    # rest lengths within 5 % of the sampled separation: the spring then stretches by at most 5 %, and the spring
+    # power (here up to ~8e4 W) stays of the size of the damper power (up to ~3e4 W, the modules move
+    # independently), so the check reads at rounding level relative to the damper power
     P = []
     for off, (rx, ry) in ((0, (Lp[0], Lp[1])), (6, (Lp[2], Lp[3]))):
         c, s_ = np.cos(X[off + 2]), np.sin(X[off + 2])
@@ -722,6 +736,7 @@ def _item_link_energy(rng, n) -> DerivationItem:
     Lp[4] = np.linalg.norm(P[1] - P[0], axis=0) * _uniform(rng, 0.95, 1.05, n)
     d_vals, c_vals = _evaluate_columns(f, [X, M, Lp])
     dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    damper_power_max = float(np.max(np.abs(c_vals)))
     return DerivationItem(
         key="06_link_energy",
         title="Passivity of a link: dE/dt of two linked modules without torques and ground resistance",
@@ -740,17 +755,20 @@ def _item_link_energy(rng, n) -> DerivationItem:
                   "m in [10, 60] kg, I in [0.5, 5] kg m^2; attachment points in [-0.5, 0.5] m, L0 within 5 % of the "
                   "sampled separation, k in [1e2, 1e5] N/m, c in [0, 2e3] N s/m, k_rot in [0, 100] N m/rad"],
         notes=["dE/dt = -c (d|d|/dt)^2 <= 0: the links are passive; the rotating-frame terms of the lateral slip "
-               "and the lateral reaction do no work."],
+               "and the lateral reaction do no work.",
+               f"The two modules are drawn independently, so the link stretches and the damper works: the largest "
+               f"sampled damper power is {deviation_bound(damper_power_max)} W, the scale of the deviations above."],
+        closed_form_max_abs=damper_power_max,
     )
 
 
 def _item_admittance_pole(rng, n) -> DerivationItem:
-    from vrs_symbolic.symbolic.frames import admittance_velocity
+    from vrs_symbolic.symbolic.frames import admittance_euler_pole, admittance_velocity
 
     syms = named_symbols("v_a", "F_ext", "M_a", "B_a", "dt")
     v, F, M, B, dt = ca.vertsplit(syms)
     derived = ca.jacobian(admittance_velocity(v, F, M, B, dt), v)
-    closed = 1 - dt * B / M
+    closed = admittance_euler_pole(M, B, dt)
     f = ca.Function("pole", [syms], [derived, closed])
     cols = np.vstack([_uniform(rng, -2, 2, n), _uniform(rng, 0, 500, n), _uniform(rng, 1, 1000, n),
                       _uniform(rng, 0, 2000, n), _uniform(rng, 0.001, 0.2, n)])
