@@ -1,7 +1,7 @@
 """Checks of the linked modules: discrete stability of eq (9) at the control rate, passivity of the links.
 
 * :func:`admittance_discrete_stability` -- eq (9) stepped once per control period by explicit
-  Euler (``frames.admittance_velocity``, ``admittance_velocity_vector``) is the recursion
+  Euler (``frames.admittance_velocity``; its pole ``frames.admittance_euler_pole``) is the recursion
   v_a+ = (1 - dt B_a / M_a) v_a + (dt / M_a) F_ext; it is stable (|pole| < 1) iff
   0 < dt B_a / M_a < 2 and free of sign-alternating ringing iff dt B_a / M_a < 1. The exact
   discretisation of M_a dv_a/dt + B_a v_a = F_ext (F_ext held) has the pole exp(-dt B_a / M_a);
