@@ -98,10 +98,20 @@ def test_the_gate_rejects_a_5_m_outlier_and_accepts_an_inlier():
     outlier = _step(f, state, cov, p_next + [5.0, 0.0])
     accepted, d2 = outlier[3]
     assert accepted == 0.0 and d2 > chi_square_gate(PARAMS.gate_probability) == pytest.approx(-2 * np.log(0.01))
+    # d2 = nu^T S^-1 nu with the prediction covariance and the position noise, built here in numpy
+    prediction_cov = F @ _matrix(cov) @ F.T + Q
+    innovation_cov = prediction_cov[:2, :2] + R[:2, :2]
+
+    def gate_distance(z):
+        nu = z - (F @ state[:4])[:2]
+        return nu @ np.linalg.solve(innovation_cov, nu)
+
+    assert d2 == pytest.approx(gate_distance(p_next + [5.0, 0.0]), rel=1e-9)  # about 9358.15
     # the reading is not used: the prediction F s (the velocity reading agrees with it)
     np.testing.assert_allclose(outlier[0][:4], F @ state[:4], rtol=0, atol=1e-12)
     inlier = _step(f, state, cov, p_next + [0.05, -0.03])
     assert inlier[3][0] == 1.0 and inlier[3][1] < chi_square_gate(PARAMS.gate_probability)
+    assert inlier[3][1] == pytest.approx(gate_distance(p_next + [0.05, -0.03]), rel=1e-9)  # about 1.2808
     prior = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
     K = prior @ np.linalg.inv(prior + R)
     np.testing.assert_allclose(inlier[0][:4] - F @ state[:4], K[:, :2] @ [0.05, -0.03], rtol=1e-6, atol=1e-10)
