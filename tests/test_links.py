@@ -15,7 +15,7 @@ from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ParamError, load_gains
 from vrs_symbolic.scenarios import SensorModel, load_scenario
-from vrs_symbolic.sim import simulate
+from vrs_symbolic.sim import drive_inputs, resolve_inputs, simulate
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
 from vrs_symbolic.symbolic.links import link_forces_function
@@ -261,6 +261,19 @@ def test_sensed_force_is_the_sum_of_the_link_forces_plus_seeded_noise():
     np.testing.assert_allclose(L.measured[:, :, 0], np.hypot(net[..., 0], net[..., 1]), rtol=1e-9, atol=1e-9)
     diff = a.modules.links.measured[1:, :, 0] - simulate(sc.replace(link_force_noise_n=0.0)).modules.links.measured[1:, :, 0]
     assert 0 < np.max(np.abs(diff))
+    # admittance off, the noise does not move the modules: the reading is |net + the drawn noise|
+    noisy = simulate(sc, admittance=False)
+    _, gs, path_obj, fm_noisy = resolve_inputs(sc)
+    fn = drive_inputs(sc, gs, path_obj, fm_noisy).force_noise
+    assert fn.shape == net.shape
+    np.testing.assert_allclose(noisy.modules.links.force, L.force, rtol=0, atol=0)
+    noisy_net = net + fn
+    np.testing.assert_allclose(noisy.modules.links.measured[:, :, 0], np.hypot(noisy_net[..., 0], noisy_net[..., 1]),
+                               rtol=1e-9, atol=1e-9)
+    # uniform on [-5, 5] N per component: standard deviation 5/sqrt(3)
+    assert np.max(np.abs(fn)) <= 5.0 and fn.std() == pytest.approx(5.0 / math.sqrt(3.0), abs=0.1)
+    other_seed = simulate(sc, admittance=False, seed=sc.seed + 1).modules.links.measured[:, :, 0]
+    assert np.max(np.abs(other_seed - noisy.modules.links.measured[:, :, 0])) > 1.0
 
 
 # --- the linked loop, metrics, outputs -------------------------------------------------------
