@@ -7,6 +7,7 @@ against their stated distributions; and a scenario without sensors against its c
 
 from __future__ import annotations
 
+import re
 import numpy as np
 import pytest
 
@@ -107,6 +108,10 @@ def test_a_base_that_names_itself_is_refused(tmp_path):
     (tmp_path / "a.toml").write_text('base = "' + str(tmp_path / "b.toml") + '"\n', encoding="utf-8")
     (tmp_path / "b.toml").write_text('base = "' + str(tmp_path / "a.toml") + '"\n', encoding="utf-8")
     with pytest.raises(ParamError, match="base"):
+        load_scenario(tmp_path / "a.toml")
+    # the message says which file closes the loop (tmp_path's own name may contain "base")
+    a, b = re.escape(str(tmp_path / "a.toml")), re.escape(str(tmp_path / "b.toml"))
+    with pytest.raises(ParamError, match=rf"^scenario \({b}\) base: '{a}' names itself through \['{a}'"):
         load_scenario(tmp_path / "a.toml")
 
 
