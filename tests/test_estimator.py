@@ -20,10 +20,12 @@ import scipy.linalg
 
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.scenarios import load_scenario
-from vrs_symbolic.sim import module_drive, resolve_inputs, sensor_errors, simulate, vrs_motion
+from vrs_symbolic.sim import sensor_errors, simulate
 from vrs_symbolic.sim.estimation import ColumnEstimators
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              chi_square_gate, estimator_step_function)
+
+from helpers import drawn_noise, numpy_tracking_error
 
 DATA = Path(__file__).resolve().parent / "data"
 DT = 0.1
@@ -230,30 +232,20 @@ def test_no_estimator_runs_exactly_as_before(name, links):
     assert not np.array_equal(kf.modules.X, r.modules.X)  # the estimator does change what is read
 
 
-def _numpy_tracking_error(q_read, q_r):
-    """eq (17) written out: the body-frame position error and the wrapped heading error."""
-    dx, dy = q_r[..., 0] - q_read[..., 0], q_r[..., 1] - q_read[..., 1]
-    c, s = np.cos(q_read[..., 2]), np.sin(q_read[..., 2])
-    e_th = np.angle(np.exp(1j * (q_r[..., 2] - q_read[..., 2])))
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, e_th], axis=-1)
-
-
 @pytest.mark.parametrize("links", [True, False], ids=["linked", "independent"])
 def test_the_controllers_read_the_filtered_position(links):
     sc = load_scenario("exp1-sensors-kf").replace(duration_s=6.0)
     r = simulate(sc, links=links)
-    sc_, gs, path, fm = resolve_inputs(sc)
-    vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
-    noise = module_drive(sc_, fm, vrs, q_F0).noise
+    noise, N = drawn_noise(sc), r.formation.n_modules
     X, L = r.modules.X, sc.sensors.latency_periods
     delayed = np.concatenate([np.repeat(X[:1], L, axis=0), X[:-L]])  # the state of L periods ago
     raw = delayed + noise[: len(X)]
-    est = ColumnEstimators(sc.sensors.estimator_params, fm.n_modules, dt=sc.dt, backend="vm")
+    est = ColumnEstimators(sc.sensors.estimator_params, N, dt=sc.dt, backend="vm")
     p_hat = np.stack([est.step(raw[k]).T for k in range(len(X))])
     read = np.concatenate([p_hat, raw[..., 2:3]], axis=-1)  # filtered position, measured heading
-    np.testing.assert_allclose(r.modules.logs["e"], _numpy_tracking_error(read, r.modules.logs["q_r"]),
+    np.testing.assert_allclose(r.modules.logs["e"], numpy_tracking_error(read, r.modules.logs["q_r"]),
                                rtol=0, atol=1e-9)
-    assert not np.allclose(r.modules.logs["e"], _numpy_tracking_error(raw[..., :3], r.modules.logs["q_r"]), atol=1e-3)
+    assert not np.allclose(r.modules.logs["e"], numpy_tracking_error(raw[..., :3], r.modules.logs["q_r"]), atol=1e-3)
 
 
 @pytest.mark.parametrize("links", [True, False], ids=["linked", "independent"])

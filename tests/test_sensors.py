@@ -8,20 +8,16 @@ against their stated distributions; and a scenario without sensors against its c
 from __future__ import annotations
 
 import re
+
 import numpy as np
 import pytest
 
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.scenarios import SensorModel, load_scenario
-from vrs_symbolic.sim import module_drive, resolve_inputs, sensor_errors, simulate, vrs_motion
+from vrs_symbolic.sim import sensor_errors, simulate
+from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
-
-def _numpy_tracking_error(q_read, q_r):
-    """eq (17) written out: the body-frame position error and the wrapped heading error."""
-    dx, dy = q_r[..., 0] - q_read[..., 0], q_r[..., 1] - q_read[..., 1]
-    c, s = np.cos(q_read[..., 2]), np.sin(q_read[..., 2])
-    e_th = np.angle(np.exp(1j * (q_r[..., 2] - q_read[..., 2])))
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, e_th], axis=-1)
+from helpers import drawn_noise, numpy_tracking_error
 
 
 @pytest.mark.parametrize("links", [False, True], ids=["independent", "linked"])
@@ -32,20 +28,18 @@ def test_the_controller_reads_the_state_of_latency_periods_ago(links, latency):
     r = simulate(sc, links=links)
     X, e, q_r = r.modules.X, r.modules.logs["e"], r.modules.logs["q_r"]
     delayed = np.concatenate([np.repeat(X[:1], latency, axis=0), X[:-latency]])  # X_log[max(k - L, 0)]
-    np.testing.assert_allclose(e, _numpy_tracking_error(delayed[..., :3], q_r), rtol=0, atol=1e-9)
+    np.testing.assert_allclose(e, numpy_tracking_error(delayed[..., :3], q_r), rtol=0, atol=1e-9)
 
 
 def test_position_heading_and_speed_errors_reach_the_controller():
     sensors = SensorModel(position_sigma_m=0.05, heading_sigma_rad=0.01, speed_sigma_mps=0.02)
     sc = load_scenario("exp1").replace(duration_s=6.0, sensors=sensors)
-    sc_, gs, path, fm = resolve_inputs(sc)
-    vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
-    drive = module_drive(sc_, fm, vrs, q_F0)
+    noise = drawn_noise(sc)
     r = simulate(sc, links=False)
     X, e, q_r = r.modules.X, r.modules.logs["e"], r.modules.logs["q_r"]
-    read = X[..., :3] + drive.noise[: len(X), :, :3]
-    np.testing.assert_allclose(e, _numpy_tracking_error(read, q_r), rtol=0, atol=1e-9)
-    assert not np.allclose(e, _numpy_tracking_error(X[..., :3], q_r), atol=1e-3)
+    read = X[..., :3] + noise[: len(X), :, :3]
+    np.testing.assert_allclose(e, numpy_tracking_error(read, q_r), rtol=0, atol=1e-9)
+    assert not np.allclose(e, numpy_tracking_error(X[..., :3], q_r), atol=1e-3)
 
 
 def test_sensor_errors_follow_their_distributions():
@@ -67,10 +61,22 @@ def test_sensor_errors_follow_their_distributions():
 def test_no_sensor_model_draws_and_reads_exactly_as_before():
     sc = load_scenario("fig10")
     assert not sc.sensors.noisy and sc.sensors.latency_periods == 0
-    sc_, gs, path, fm = resolve_inputs(sc)
-    vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
-    noise = module_drive(sc_, fm, vrs, q_F0).noise
+    noise = drawn_noise(sc)
     assert noise.shape[2] == 5 and not np.any(noise[..., :3])  # only the scenario's speed noise
+    # the draw: the speed noise first, from the scenario's seed, nothing after it
+    K, N = noise.shape[:2]
+    v = MEASUREMENT_NOISE.index("v")
+    expected = np.zeros_like(noise)
+    expected[..., v] = np.random.default_rng(sc.seed).uniform(-sc.speed_noise_mps, sc.speed_noise_mps, size=(K, N))
+    np.testing.assert_array_equal(noise, expected)
+    # the read: the module's own pose of this period (no latency, no error), for both loops
+    short = sc.replace(duration_s=4.0)
+    for links in (True, False):
+        r = simulate(short, links=links)
+        e = r.modules.logs["e"].copy()
+        e[..., 2] = np.angle(np.exp(1j * e[..., 2]))  # eq (17) as printed: e_th is not wrapped (the law uses sin, cos)
+        np.testing.assert_allclose(e, numpy_tracking_error(r.modules.X[..., :3], r.modules.logs["q_r"]),
+                                   rtol=0, atol=1e-9)
 
 
 @pytest.mark.parametrize("table, message", [
