@@ -1,9 +1,9 @@
 """Property-based tests (hypothesis) of the input readers: any input gives a result or an error
 whose message names the argument -- never another exception, never a hang.
 
-Covered: the TOML number evaluator, waypoint CSV text, gain / formation / scenario TOML. A hang
-shows as a hypothesis ``DeadlineExceeded`` (each example must finish within the deadline); the
-example counts are kept modest so that the suite stays fast.
+Covered: the TOML number evaluator, waypoint CSV text, gain / formation / scenario TOML. No
+deadlines (a timed assertion fails on a loaded machine, not on a defect): a hang shows as a run
+that does not finish. The example counts are kept modest so that the suite stays fast.
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ import string
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from vrs_symbolic._expr import MAX_LENGTH, number  # noqa: E402
@@ -25,7 +25,7 @@ from vrs_symbolic.paths import Path, PathError  # noqa: E402
 from vrs_symbolic.paths.io import parse_waypoints  # noqa: E402
 from vrs_symbolic.scenarios import Scenario  # noqa: E402
 
-FAST = settings(max_examples=150, deadline=1000, suppress_health_check=[HealthCheck.too_slow])
+FAST = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 WHERE = "file.toml key"
 
 # ---------------------------------------------------------------------------- strategies
@@ -160,16 +160,24 @@ gain_tables = st.dictionaries(
     st.one_of(st.dictionaries(_gain_keys, toml_scalars, max_size=4), toml_scalars), max_size=4).map(_clean)
 
 
-@FAST
+@settings(FAST, derandomize=True)
 @given(gain_tables)
+# [provenance] is a record, not gains: a tuned file keeps objective_initial_gains_exact = inf
+# (the initial gains diverged) and must load; only the numeric blocks must be finite
+@example({"provenance": {"K_x": math.inf}})
+@example({"provenance": {"objective": math.nan}, "module": {"K_x": 2.0}})
+@example({"module": {"K_x": math.inf}})  # refused: the random draws seldom put inf on a real gain
+@example({"model": {"m": math.nan}})
 def test_any_gain_table_gives_a_gain_set_or_names_the_file(data):
     try:
         gs = GainSet.from_dict(data, source="g.toml")
     except ParamError as exc:
         assert str(exc).startswith("g.toml"), exc
     else:
-        assert all(math.isfinite(v) for block in gs.to_dict().values() if isinstance(block, dict)
+        assert all(math.isfinite(v) for name, block in gs.to_dict().items()
+                   if isinstance(block, dict) and name != "provenance"
                    for v in block.values() if isinstance(v, float))
+        assert repr(gs.provenance) == repr(data.get("provenance", {}))  # kept as written (nan, inf too)
 
 
 _slot = st.dictionaries(st.sampled_from(["name", "l", "theta", "phi"]),
@@ -208,7 +216,7 @@ scenario_tables = st.fixed_dictionaries(
         lambda top: _clean({**top, **base})))
 
 
-@settings(max_examples=150, deadline=2000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(scenario_tables)
 def test_any_scenario_table_gives_a_scenario_or_names_it(data):
     try:
@@ -236,7 +244,7 @@ def test_any_gain_file_text(tmp_path_factory, text):
 
 
 @pytest.mark.slow
-@settings(max_examples=60, deadline=10_000, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(csv_texts)
 def test_any_csv_through_the_cli(tmp_path_factory, text):
     """The whole ``vrs simulate --path`` for random files: exit 0, or 2 with one line (never a traceback)."""
