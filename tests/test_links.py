@@ -139,10 +139,14 @@ def _lengths(X, links, pairs):
     return np.linalg.norm(np.asarray(link_forces_function(X.shape[1], pairs)(X, links)[1]), axis=0)
 
 
+def _kinetic_energy(X, plant):
+    """Kinetic energy of the modules (with lateral slip), written out here."""
+    return 0.5 * plant.m * np.sum(X[3] ** 2 + X[5] ** 2) + 0.5 * plant.I * np.sum(X[4] ** 2)
+
+
 def _energy(X, plant, links, pairs):
     """Kinetic energy of the modules (with lateral slip) + spring energy of the links, written out here."""
-    m, I = plant.m, plant.I
-    E = 0.5 * m * np.sum(X[3] ** 2 + X[5] ** 2) + 0.5 * I * np.sum(X[4] ** 2)
+    E = _kinetic_energy(X, plant)
     for j, (a, b) in enumerate(pairs):
         ax, ay, bx, by, L0, k, c, k_rot, _ = links[:, j]
         P = []
@@ -171,13 +175,15 @@ def test_energy_does_not_grow_without_actuation_and_ground_resistance(damping, k
     dt, steps = 0.05, 60  # 3 s at a 0.5 ms RK4 step
     step = linked_plant_step_function(N, pairs, 100)
     p = np.concatenate([np.tile(plant.to_vector()[:, None], (1, N)).ravel(order="F"), links.ravel(order="F")])
-    E = [_energy(X, plant, links, pairs)]
+    E, KE = [_energy(X, plant, links, pairs)], [_kinetic_energy(X, plant)]
     x = X.ravel(order="F")
     for _ in range(steps):
         x = np.asarray(step(x, np.zeros(2 * N), p, dt)).ravel()
         E.append(_energy(x.reshape((-1, N), order="F"), plant, links, pairs))
-    E = np.array(E)
+        KE.append(_kinetic_energy(x.reshape((-1, N), order="F"), plant))
+    E, KE = np.array(E), np.array(KE)
     assert E[0] > 1.0 and np.ptp(E) > 0  # something moves and the links are loaded
+    assert np.ptp(KE) > 0.1 * E[0]  # the springs do work: energy moves between motion and links
     assert np.min(_lengths(x.reshape((-1, N), order="F"), links, pairs)) > 0.3
     if damping == 0.0:
         np.testing.assert_allclose(E, E[0], rtol=1e-6)  # conservative: only the integrator's error
@@ -308,6 +314,8 @@ def test_link_metrics_are_null_without_links_and_per_link_with_them(tmp_path):
     force = linked.modules.links.force_magnitude[:, 0]
     assert m["link_force_rms_n"] == pytest.approx(float(np.sqrt(np.mean(force**2))), rel=1e-12)
     assert m["per_link"][0]["force_max_n"] == m["link_force_max_n"] > 0
+    logged = np.linalg.norm(linked.modules.links.force[:, 0], axis=-1)  # |F| of the logged force vectors
+    assert m["link_force_max_n"] == pytest.approx(float(np.max(logged)), rel=1e-12)
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["config"]["links"] == {"enabled": True, "admittance": True, "eq9_reading": "vector"}
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
@@ -362,6 +370,7 @@ def test_eq9_discrete_stability_matches_the_iterated_recursion(M_a, B_a, stable)
     for _ in range(200):
         R = np.asarray(ref([0, 0, 0], [1, 0], [0, 0], [0, 0], R, [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
     assert bool(abs(R[1]) < 1e-3) == stable
+    assert R[1] == pytest.approx((1 - 0.1 * B_a / M_a) ** 200, rel=1e-10, abs=0)  # the Euler recursion's closed form
     assert res.exact_pole == pytest.approx(math.exp(-res.ratio))
 
 
