@@ -81,6 +81,17 @@ def test_column_evaluator_falls_back_to_numpy_without_a_compiler(monkeypatch):
         out = ev(*ins)
     assert ev.backend == "numpy"
     assert np.allclose(out[0], V.ColumnEvaluator(derive.w1_dot_function(), backend="numpy")(*ins)[0])
+    # against CasADi itself, column by column, on distinct columns
+    f = derive.w1_dot_function()
+    rng = np.random.default_rng(5)
+    ins = [np.abs(rng.normal(size=(ev.in_sizes[i], 7))) + 0.1 for i in range(ev.n_in)]
+    out = ev(*ins)
+    assert len(out) == f.n_out()
+    for k in range(7):
+        theirs = f(*[x[:, k] for x in ins])
+        theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
+        for i, b in enumerate(theirs):
+            np.testing.assert_allclose(out[i][:, k], np.array(b).ravel(order="F"), rtol=1e-13, atol=1e-13)
 
 
 def test_column_evaluator_refuses_unknown_backend():
