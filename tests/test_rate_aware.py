@@ -130,6 +130,11 @@ def test_speed_cap_bounds_the_module_reference_speed():
         d = float(delta)
         assert float(v_set) <= 6.0 / (1 + 5.0 * abs(math.tan(d))) + 1e-12
         assert float(v_set) * (1 + 5.0 * abs(math.tan(d))) <= 6.0 + 1e-9  # v_F + l |omega_F| at v_F = v_set
+        # the VRS's own yaw rate when it runs at v_set: the outermost slot (l = 5 m) stays under 6 m/s
+        _, delta_at, omega_at, v_set_at, *_ = f([0, 0, 0], float(v_set), target, 1e9, [0, 0], g.to_vector(), T,
+                                                straight)
+        assert float(delta_at) == d and float(v_set_at) == float(v_set)  # the geometry does not depend on v_F
+        assert float(v_set) + 5.0 * abs(float(omega_at)) <= 6.0 + 1e-9
     # a sharp bend (kappa = 0.5 1/m) 8 m ahead: brake so that v^2 = cap^2 + 2 a_stop d, less the P-loop lag
     kappa = np.zeros(N_PREVIEW)
     kappa[3] = 0.5
@@ -274,6 +279,16 @@ def test_cli_derive_schedule_writes_a_certified_gain_file(tmp_path, capsys):
                "--rho-max", "0.99", "--derive-schedule", "--write-gains", str(out)])
     assert rc == 0
     assert load_gains(out).rate_aware.schedule_vT == load_gains("paper-rate-aware").rate_aware.schedule_vT
+    # the written file's own certificate, on the dense grid, and the closed-form bound (straight, ideal tracking)
+    from vrs_symbolic.verify.schedule import certify_schedule, closed_form_schedule_vT
+
+    written = load_gains(out)
+    assert written.rate_aware.rho_max == 0.99
+    cert = certify_schedule(written.module, written.rate_aware, written.rate_aware_options, 10.0, vr_max=13.3,
+                            omega_r_max=1.4, inner_loops=("asmc_lag",))["asmc_lag"]
+    assert cert["holds_rho_max_above_floor"] and cert["stable"]
+    assert cert["max_rho_above_floor"] <= 0.99
+    assert 0 < written.rate_aware.schedule_vT <= closed_form_schedule_vT(written.module, 0.99)
     assert main(["verify", "--gains", "paper", "--rho-max", "1.5", "--derive-schedule"]) == 2
     assert "--rho-max" in capsys.readouterr().err
 
