@@ -46,9 +46,17 @@ def test_help_exits_0(command, capsys):
     assert f"usage: vrs {command}" in capsys.readouterr().out
 
 
+def _flags(parser: argparse.ArgumentParser) -> set[str]:
+    """The parser's options, --help aside."""
+    return {flag for action in parser._actions for flag in action.option_strings} - {"-h", "--help"}
+
+
 @pytest.mark.parametrize("command", sorted(cli.COMMANDS))
 def test_defaults_equal_the_library_defaults(command):
     parser = _parser(command)
+    # an empty table (vrs list) is checked too: then the command has no option to link
+    assert OPTIONS[command] or not _flags(parser), (command, sorted(_flags(parser)))
+    assert {e.flag for e in OPTIONS[command]} <= _flags(parser)
     for entry in OPTIONS[command]:
         action = _action(parser, entry.flag)
         assert action.dest == entry.dest
@@ -66,6 +74,8 @@ def test_the_table_is_unambiguous(command):
     assert len(set(flags)) == len(flags)
     assert len(set(arguments)) == len(arguments)  # each library argument names one option in errors
     assert set(defaults_for(command)) <= set(flags)
+    if not flags:  # vrs list: nothing to be ambiguous about, and no defaults either
+        assert defaults_for(command) == {} and not _flags(_parser(command)), command
 
 
 def test_library_default_reads_functions_and_dataclasses():
