@@ -353,7 +353,12 @@ def test_replay_of_a_trial_through_the_cli(tmp_path, capsys, links):
     assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c"), "--trial", "4", "--out", str(tmp_path / "r")]) == 2
     assert "trial: expected an integer in [0, 3], got 4" in capsys.readouterr().err
     assert main(["simulate", "fig9", "--campaign", str(tmp_path / "c"), "--trial", "1", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.strip() == (f"vrs simulate: error: scenario: the campaign in {tmp_path / 'c'} ran "
+                                               "'fig10', got 'fig9'")
     assert main(["simulate", "fig10", "--trial", "1"]) == 2
+    assert capsys.readouterr().err.strip() == "vrs simulate: error: --campaign and --trial go together"
+    assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c")]) == 2
+    assert capsys.readouterr().err.strip() == "vrs simulate: error: --campaign and --trial go together"
 
 
 def test_campaign_cli_bad_input(tmp_path, capsys):
