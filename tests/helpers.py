@@ -5,7 +5,20 @@ Independent references written out with numpy, and the set-up steps several test
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
+
+#: The checkout under test (the folder that holds tests/ and vrs_symbolic/).
+REPO = Path(__file__).resolve().parent.parent
+
+
+def checkout_env(**extra: str) -> dict[str, str]:
+    """The environment of a child process that runs the checkout under test, not an installed
+    copy: this ``PYTHONPATH`` first, then the caller's; ``extra`` variables on top."""
+    paths = [str(REPO), *filter(None, [os.environ.get("PYTHONPATH")])]
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths), **extra}
 
 
 def numpy_tracking_error(q_read, q_r):

@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -21,7 +20,8 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError, load_gains
 from vrs_symbolic.sim import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from helpers import REPO, checkout_env
+
 VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 
 
@@ -297,7 +297,7 @@ def test_summary_counts_match_the_rows(tmp_path):
 
 
 def _vrs(*args, **kw):
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = checkout_env()
     # Ctrl-C's default action in the child even when this run was started in the background
     # (where SIGINT is ignored, and the ignoring is inherited)
     return subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", *args], env=env, cwd=REPO,

@@ -23,7 +23,8 @@ import pytest
 
 from vrs_symbolic.cli import main
 
-REPO = Path(__file__).resolve().parent.parent
+from helpers import REPO, checkout_env
+
 SCENARIOS = REPO / "vrs_symbolic" / "scenarios"
 FORMATIONS = REPO / "vrs_symbolic" / "formations"
 
@@ -40,8 +41,7 @@ def vrs(capsys, *argv) -> tuple[int, str, str]:
 
 def vrs_process(*argv, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
     """``vrs ARGV`` as a child process (for hangs and signals): a hang fails the test, not the run."""
-    full_env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    full_env.update(env or {})
+    full_env = checkout_env(**(env or {}))
     return subprocess.run([sys.executable, "-m", "vrs_symbolic.cli", *map(str, argv)], capture_output=True, text=True,
                           timeout=timeout, env=full_env)
 
@@ -239,13 +239,17 @@ def no_simulation(monkeypatch):
     monkeypatch.setattr(cli_simulate, "simulate", refuse)
 
 
-@pytest.mark.parametrize("target", ["afile", "/dev/null", "/proc/vrs-out", ""])
-def test_d5_unwritable_out_fails_before_the_simulation(tmp_path, capsys, no_simulation, target):
+@pytest.mark.parametrize("target, needle", [("afile", "exists and is not a folder"),
+                                            ("/dev/null", "'/dev/null' exists and is not a folder"),
+                                            ("/proc/vrs-out", "cannot write into the folder '/proc'"),
+                                            ("", "expected a folder name, got ''")])
+def test_d5_unwritable_out_fails_before_the_simulation(tmp_path, capsys, no_simulation, target, needle):
     (tmp_path / "afile").write_text("x")
     out = tmp_path / target if target == "afile" else target
     code, _, err = vrs(capsys, "simulate", "fig6", "--out", out, "--no-plots")
     assert code == 2
-    one_line_error(err, "--out")
+    one_line_error(err, "--out", needle)
+    assert err.strip().startswith("vrs simulate: error: --out: "), err
 
 
 @pytest.mark.skipif(os.geteuid() == 0, reason="root writes into read-only folders")
@@ -519,22 +523,45 @@ def test_d9_slot_names_are_validated(tmp_path, capsys, name):
 # ---------------------------------------------------------------------------- D10 interruptions
 
 
+# the child runs `vrs ARGV` and writes STARTED when the simulation's first period is done: the
+# sign that the signal lands in the simulation (not in the imports, nor after the run)
+_SIGNAL_DURING_THE_SIMULATION = """
+import sys
+from pathlib import Path
+
+from vrs_symbolic.cli import main
+from vrs_symbolic.sim.modules import DivergenceWatch
+
+started, step = Path(sys.argv[1]), DivergenceWatch.step
+
+def step_and_tell(self, *args, **kwargs):
+    if not started.exists():
+        started.write_text("running")
+    return step(self, *args, **kwargs)
+
+DivergenceWatch.step = step_and_tell
+sys.exit(main(sys.argv[2:]))
+"""
+
+
 def test_d10_sigterm_is_handled_like_ctrl_c(tmp_path):
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    out = tmp_path / "o"
-    proc = subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", "simulate", "fig9", "--out", str(out)],
+    env = checkout_env()
+    out, started = tmp_path / "o", tmp_path / "started"
+    # fig10 for 3000 s: 30000 periods of 9 linked modules, far longer than the wait for the signal
+    proc = subprocess.Popen([sys.executable, "-c", _SIGNAL_DURING_THE_SIMULATION, str(started), "simulate", "fig10",
+                             "--duration", "3000", "--out", str(out)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    deadline = time.monotonic() + 60
-    while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)  # the output folder appears once the run writes: interrupt it then
+    deadline = time.monotonic() + 120
+    while not started.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.02)
+    assert started.exists() and proc.poll() is None, "the simulation did not start (or had finished)"
     proc.send_signal(signal.SIGTERM)
     _, err = proc.communicate(timeout=60)
-    if proc.returncode == 0:
-        pytest.skip("the run finished before the signal arrived")
     assert proc.returncode == 143, err
     assert "terminated (SIGTERM)" in err and "Traceback" not in err
     leftovers = [p.name for p in out.glob(".*.tmp")] if out.exists() else []
     assert leftovers == []
+    assert not (out / "metrics.json").exists()  # stopped in the simulation: nothing was written
 
 
 def test_d10_ctrl_c_after_the_optimiser_finished_is_not_swallowed(tmp_path, capsys, monkeypatch):

@@ -1,6 +1,5 @@
 """Every script of examples/ runs to the end and prints what its tutorial says it prints."""
 
-import os
 import re
 import shutil
 import subprocess
@@ -8,6 +7,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from helpers import checkout_env
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 ROOT = EXAMPLES.parent
@@ -34,7 +35,7 @@ def test_every_example_is_listed():
 
 
 def _run(script: str, tmp_path: Path) -> str:
-    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), MPLBACKEND="Agg")
+    env = checkout_env(MPLBACKEND="Agg")
     args = [sys.executable, str(EXAMPLES / script)]
     if script != "read_the_report.py":  # that one reads the checkout's reports/ by default
         args.append(str(tmp_path / "out"))

@@ -1,11 +1,14 @@
 """The main job, end to end: `vrs reproduce` writes the report with every scenario's row."""
 
 import json
+import re
 
 import pytest
 
 from vrs_symbolic.cli import main
 from vrs_symbolic.scenarios import known_scenarios
+
+from helpers import REPO, checkout_env
 
 
 @pytest.mark.slow
@@ -56,6 +59,8 @@ def test_reproduce_refuses_bad_worker_counts(tmp_path, workers):
 
     with pytest.raises(ValueError, match="workers"):
         reproduce(tmp_path, ["fig6"], workers=workers)
+    with pytest.raises(ValueError, match=r"^workers: expected a positive integer, got " + re.escape(repr(workers)) + "$"):
+        reproduce(tmp_path, ["fig6"], workers=workers)
 
 
 @pytest.mark.slow
@@ -70,7 +75,7 @@ def test_ctrl_c_stops_reproduce_and_its_workers(tmp_path):
 
     out = tmp_path / "reports"
     proc = subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", "reproduce", "--out", str(out), "--workers", "2"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=checkout_env(), cwd=REPO,
                             preexec_fn=lambda: (signal.signal(signal.SIGINT, signal.SIG_DFL), os.setpgrp()))
     deadline = time.monotonic() + 120
     while not (out / "metrics").is_dir() and time.monotonic() < deadline:  # the workers are busy by then
@@ -79,9 +84,16 @@ def test_ctrl_c_stops_reproduce_and_its_workers(tmp_path):
     text, _ = proc.communicate(timeout=300)
     assert proc.returncode == 130, text
     assert "interrupted" in text
-    time.sleep(1.0)
-    ps = subprocess.run(["ps", "-eo", "pgid=,args="], capture_output=True, text=True).stdout.splitlines()
-    assert not [line for line in ps if line.split(None, 1)[0] == str(proc.pid) and "spawn_main" in line]
+
+    def workers_left():
+        ps = subprocess.run(["ps", "-eo", "pgid=,args="], capture_output=True, text=True).stdout.splitlines()
+        return [line for line in ps if line.split(None, 1)[0] == str(proc.pid) and "spawn_main" in line]
+
+    # the workers exit on their own after the parent: poll (a generous deadline), never one look after a sleep
+    deadline = time.monotonic() + 60
+    while workers_left() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not workers_left()
     assert not [p for p in out.rglob(".*") if p.is_file()], "partial files left behind"
 
 

@@ -4,10 +4,8 @@ agrees with the analytic condition, the sampled-data map with an independent sim
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -18,6 +16,7 @@ from vrs_symbolic import derive, verify as V
 from vrs_symbolic.params import GainSet, ModuleGains, ParamError, save_gains
 from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
 from vrs_symbolic.verify.sliding_mode import _smc_function
+from helpers import checkout_env
 from wrong_laws import WRONG_LAWS, kx_flipped
 
 PAPER = ModuleGains()
@@ -387,8 +386,7 @@ def test_report_section_answers_for_logged_speeds():
 # ---------------------------------------------------------------- one job per module
 
 # the child interpreter imports the same vrs_symbolic as this test (not another checkout's)
-_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
-    [str(Path(V.__file__).resolve().parents[2]), *filter(None, [os.environ.get("PYTHONPATH")])])}
+_ENV = checkout_env()
 
 VERIFY_MODULES = ["evaluator", "inputs", "sampled_map", "continuous", "discrete", "sliding_mode", "checks",
                   "results", "markdown", "figure"]
