@@ -36,3 +36,65 @@ def drawn_noise(sc):
     sc_, gs, path, fm = resolve_inputs(sc)
     vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
     return module_drive(sc_, fm, vrs, q_F0).noise
+
+
+LINK_LOG_FIELDS = ("force", "separation", "measured", "rest_length", "lateral_velocity")
+
+
+def assert_same_run(batched, single) -> None:
+    """A run of a batch (campaign trials) is its single run bit for bit: divergence and its
+    period, states, controller states, logs, link logs and so the metrics (NaN equals NaN)."""
+    from vrs_symbolic.metrics import compute_metrics
+
+    b, s = batched.modules, single.modules
+    assert batched.diverged == single.diverged and b.k_end == s.k_end
+    for name in ("X", "C", "X_end"):
+        assert np.array_equal(getattr(b, name), getattr(s, name), equal_nan=True), name
+    assert set(b.logs) == set(s.logs)
+    for key, value in s.logs.items():
+        assert np.array_equal(b.logs[key], value, equal_nan=True), key
+    assert (b.links is None) == (s.links is None)
+    if s.links is not None:
+        for field in LINK_LOG_FIELDS:
+            assert np.array_equal(getattr(b.links, field), getattr(s.links, field), equal_nan=True), field
+    # the reductions see the same memory order
+    mb, ms = compute_metrics(batched), compute_metrics(single)
+    assert {k: v for k, v in mb.items() if k != "wall_time_s"} == {k: v for k, v in ms.items() if k != "wall_time_s"}
+
+
+def drawn_texts(fig):
+    """(artist, window extent) of every drawn, non-empty text of ``fig``.
+
+    Tick labels count only for ticks inside the view limits (matplotlib keeps labels for
+    ticks just outside, but does not draw them).
+    """
+    from matplotlib.text import Text
+
+    renderer = fig.canvas.get_renderer()
+    tick_labels, drawn = set(), []
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            lo, hi = sorted(axis.get_view_interval())
+            slack = 1e-9 * max(abs(hi - lo), 1e-300)
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                labels = (tick.label1, tick.label2)
+                tick_labels.update(id(label) for label in labels)
+                if lo - slack <= tick.get_loc() <= hi + slack:
+                    drawn += [label for label in labels if label.get_visible()]
+    texts = drawn + [t for t in fig.findobj(Text) if id(t) not in tick_labels and t.get_visible()]
+    return [(t, t.get_window_extent(renderer)) for t in texts if t.get_text().strip()]
+
+
+def overlapping_texts(fig):
+    """Pairs of texts of ``fig`` whose drawn boxes overlap (shrunk by half a pixel: touching is fine)."""
+    import itertools
+
+    fig.canvas.draw()
+    boxes = drawn_texts(fig)
+    pairs = []
+    for (a, ba), (b, bb) in itertools.combinations(boxes, 2):
+        if ba.width == 0 or bb.width == 0:
+            continue
+        if (min(ba.x1, bb.x1) - max(ba.x0, bb.x0) > 0.5) and (min(ba.y1, bb.y1) - max(ba.y0, bb.y0) > 0.5):
+            pairs.append((a.get_text(), b.get_text()))
+    return pairs

@@ -7,6 +7,8 @@ from PIL import Image
 from vrs_symbolic.animate import DPI, _frame_indices, animate_run, animation_figure, read_run
 from vrs_symbolic.cli import main
 
+from helpers import overlapping_texts
+
 
 def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
     """A hand-made run: the VRS drives along x at 1 m/s, two modules 1 m either side."""
@@ -54,8 +56,6 @@ def test_link_colours_follow_the_force(tmp_path):
         np.testing.assert_allclose(links.get_array(), [10.0 * np.sin(t[k])], atol=1e-7)
         # the link joins the two modules, drawn relative to the VRS: (0, +1) and (0, -1)
         np.testing.assert_allclose(links.get_segments()[0], [[0.0, 1.0], [0.0, -1.0]], atol=1e-7)
-        from test_figures import overlapping_texts
-
         assert overlapping_texts(fig) == []  # with the colour bar of the link force
         assert any(ax.get_ylabel() == "link force (N)" for ax in fig.axes)
     finally:

@@ -20,7 +20,7 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError, load_gains
 from vrs_symbolic.sim import simulate
 
-from helpers import REPO, checkout_env
+from helpers import REPO, assert_same_run, checkout_env
 
 VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 
@@ -133,20 +133,8 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
     for (sc, gs), b in zip(runs, batched):
         s = simulate(sc, gains=gs)
         diverged.append(s.diverged)
-        assert b.diverged == s.diverged and b.modules.k_end == s.modules.k_end
-        assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
-        assert np.array_equal(b.modules.C, s.modules.C, equal_nan=True)
-        assert np.array_equal(b.modules.X_end, s.modules.X_end, equal_nan=True)
-        for key, value in s.modules.logs.items():
-            assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
         assert (b.modules.links is None) == (s.modules.links is None) == (not links)
-        if links:
-            for field in ("force", "separation", "measured", "rest_length", "lateral_velocity"):
-                assert np.array_equal(getattr(b.modules.links, field), getattr(s.modules.links, field),
-                                      equal_nan=True), field
-        # and so the metrics (the reductions see the same memory order)
-        mb, ms = compute_metrics(b), compute_metrics(s)
-        assert {k: v for k, v in mb.items() if k != "wall_time_s"} == {k: v for k, v in ms.items() if k != "wall_time_s"}
+        assert_same_run(b, s)  # states, logs, link logs and so the metrics
     assert any(diverged) and not all(diverged), diverged  # the case the test is about
     if links:
         assert len({sc.link_stiffness_scale for sc, _ in runs}) == 6  # six stiffnesses, one batch

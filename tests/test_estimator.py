@@ -25,7 +25,7 @@ from vrs_symbolic.sim.estimation import ColumnEstimators
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              chi_square_gate, estimator_step_function)
 
-from helpers import drawn_noise, numpy_tracking_error
+from helpers import assert_same_run, drawn_noise, numpy_tracking_error
 
 DATA = Path(__file__).resolve().parent / "data"
 DT = 0.1
@@ -257,10 +257,7 @@ def test_batched_campaign_trials_equal_single_runs_with_the_estimator(links):
     assert all(sc.sensors.estimator == "kalman" for sc, _ in runs)
     for (sc, gs), b in zip(runs, simulate_trials(runs)):
         s = simulate(sc, gains=gs)
-        assert b.modules.k_end == s.modules.k_end
-        assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
-        for key, value in s.modules.logs.items():
-            assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+        assert_same_run(b, s)  # k_end, states, logs, and the controller states, link logs, metrics
 
 
 def test_the_parity_inputs_exercise_both_sides_of_the_gate_and_the_start():

@@ -1,50 +1,16 @@
 """Every figure renders with constrained layout, panel labels, axis units and no overlapping text."""
 
-import itertools
 import re
 
 import matplotlib
 
 matplotlib.use("Agg")
 import pytest  # noqa: E402
-from matplotlib.text import Text  # noqa: E402
 
 from vrs_symbolic.plots import result_figures  # noqa: E402
 from vrs_symbolic.sim import simulate  # noqa: E402
 
-
-def _texts(fig):
-    """(artist, window extent) of every drawn, non-empty text of ``fig``.
-
-    Tick labels count only for ticks inside the view limits (matplotlib keeps labels for
-    ticks just outside, but does not draw them).
-    """
-    renderer = fig.canvas.get_renderer()
-    tick_labels, drawn = set(), []
-    for ax in fig.axes:
-        for axis in (ax.xaxis, ax.yaxis):
-            lo, hi = sorted(axis.get_view_interval())
-            slack = 1e-9 * max(abs(hi - lo), 1e-300)
-            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
-                labels = (tick.label1, tick.label2)
-                tick_labels.update(id(label) for label in labels)
-                if lo - slack <= tick.get_loc() <= hi + slack:
-                    drawn += [label for label in labels if label.get_visible()]
-    texts = drawn + [t for t in fig.findobj(Text) if id(t) not in tick_labels and t.get_visible()]
-    return [(t, t.get_window_extent(renderer)) for t in texts if t.get_text().strip()]
-
-
-def overlapping_texts(fig):
-    """Pairs of texts of ``fig`` whose drawn boxes overlap (shrunk by half a pixel: touching is fine)."""
-    fig.canvas.draw()
-    boxes = _texts(fig)
-    pairs = []
-    for (a, ba), (b, bb) in itertools.combinations(boxes, 2):
-        if ba.width == 0 or bb.width == 0:
-            continue
-        if (min(ba.x1, bb.x1) - max(ba.x0, bb.x0) > 0.5) and (min(ba.y1, bb.y1) - max(ba.y0, bb.y0) > 0.5):
-            pairs.append((a.get_text(), b.get_text()))
-    return pairs
+from helpers import overlapping_texts  # noqa: E402
 
 
 def _check(fig, name, *, constrained=True):

@@ -139,6 +139,11 @@ def _lengths(X, links, pairs):
     return np.linalg.norm(np.asarray(link_forces_function(X.shape[1], pairs)(X, links)[1]), axis=0)
 
 
+def _plant_and_links(plant, links, n_modules):
+    """The linked plant's parameter vector: the plant's parameters once per module, then the links' columns."""
+    return np.concatenate([np.tile(plant.to_vector(), n_modules), links.ravel(order="F")])
+
+
 def _kinetic_energy(X, plant):
     """Kinetic energy of the modules (with lateral slip), written out here."""
     return 0.5 * plant.m * np.sum(X[3] ** 2 + X[5] ** 2) + 0.5 * plant.I * np.sum(X[4] ** 2)
@@ -174,7 +179,7 @@ def test_energy_does_not_grow_without_actuation_and_ground_resistance(damping, k
     links[LINK_PARAMETERS.index("L0")] = 0.9 * np.linalg.norm(start, axis=0)
     dt, steps = 0.05, 60  # 3 s at a 0.5 ms RK4 step
     step = linked_plant_step_function(N, pairs, 100)
-    p = np.concatenate([np.tile(plant.to_vector()[:, None], (1, N)).ravel(order="F"), links.ravel(order="F")])
+    p = _plant_and_links(plant, links, N)
     E, KE = [_energy(X, plant, links, pairs)], [_kinetic_energy(X, plant)]
     x = X.ravel(order="F")
     for _ in range(steps):
@@ -201,7 +206,7 @@ def test_energy_rate_equals_minus_the_damper_power():
     links = _links(pairs, k=3e3, c=200.0, L0=0.8)
     X = _random_states(3)
     ode = linked_plant_ode_function(3, pairs)
-    p = np.concatenate([np.tile(plant.to_vector()[:, None], (1, 3)).ravel(order="F"), links.ravel(order="F")])
+    p = _plant_and_links(plant, links, 3)
     x = X.ravel(order="F")
     xdot = np.asarray(ode(x, np.zeros(6), p)).ravel()
     h = 1e-6
@@ -436,15 +441,14 @@ def test_structural_zeros_give_the_general_plants_numbers():
     zeros = tuple((j, n) for j in range(3) for n in ("ax", "ay", "bx", "by", "k_rot"))
     general, folded = linked_plant_ode_function(3, pairs), linked_plant_ode_function(3, pairs, zeros)
     assert folded.n_instructions() < 0.85 * general.n_instructions()
-    plant = np.tile(ModelParams().to_vector(), 3)
+    p = _plant_and_links(ModelParams(), links, 3)
     rng = np.random.default_rng(4)
     for _ in range(20):
         x, tau = _random_states(3).ravel(order="F"), rng.normal(0.0, 20.0, 6)
-        p = np.concatenate([plant, links.ravel(order="F")])
         expected = np.asarray(general(x, tau, p)).ravel()
         np.testing.assert_array_equal(np.asarray(folded(x, tau, p)).ravel(), expected)
         p_other = p.copy()
-        p_other[plant.size + LINK_PARAMETERS.index("k_rot")] = 50.0  # a folded-in entry: not read
+        p_other[3 * ModelParams.size() + LINK_PARAMETERS.index("k_rot")] = 50.0  # a folded-in entry: not read
         np.testing.assert_array_equal(np.asarray(folded(x, tau, p_other)).ravel(), expected)
     with pytest.raises(ValueError, match=r"zero_parameters: expected \(link index in \[0, 3\)"):
         linked_plant_ode_function(3, pairs, ((3, "ax"),))
