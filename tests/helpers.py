@@ -22,7 +22,8 @@ def checkout_env(**extra: str) -> dict[str, str]:
 
 
 def numpy_tracking_error(q_read, q_r):
-    """eq (17) written out: the body-frame position error and the wrapped heading error."""
+    """eq (17) written out: the body-frame position error and the wrapped heading error (the
+    logged e_th is eq (17) as printed, not wrapped: wrap it before comparing where headings wrap)."""
     dx, dy = q_r[..., 0] - q_read[..., 0], q_r[..., 1] - q_read[..., 1]
     c, s = np.cos(q_read[..., 2]), np.sin(q_read[..., 2])
     e_th = np.angle(np.exp(1j * (q_r[..., 2] - q_read[..., 2])))
