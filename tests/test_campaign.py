@@ -2,7 +2,6 @@
 
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -21,7 +20,8 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError, load_gains
 from vrs_symbolic.sim import simulate
 
-REPO = Path(__file__).resolve().parent.parent
+from helpers import REPO, assert_same_run, checkout_env
+
 VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 
 
@@ -133,20 +133,8 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
     for (sc, gs), b in zip(runs, batched):
         s = simulate(sc, gains=gs)
         diverged.append(s.diverged)
-        assert b.diverged == s.diverged and b.modules.k_end == s.modules.k_end
-        assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
-        assert np.array_equal(b.modules.C, s.modules.C, equal_nan=True)
-        assert np.array_equal(b.modules.X_end, s.modules.X_end, equal_nan=True)
-        for key, value in s.modules.logs.items():
-            assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
         assert (b.modules.links is None) == (s.modules.links is None) == (not links)
-        if links:
-            for field in ("force", "separation", "measured", "rest_length", "lateral_velocity"):
-                assert np.array_equal(getattr(b.modules.links, field), getattr(s.modules.links, field),
-                                      equal_nan=True), field
-        # and so the metrics (the reductions see the same memory order)
-        mb, ms = compute_metrics(b), compute_metrics(s)
-        assert {k: v for k, v in mb.items() if k != "wall_time_s"} == {k: v for k, v in ms.items() if k != "wall_time_s"}
+        assert_same_run(b, s)  # states, logs, link logs and so the metrics
     assert any(diverged) and not all(diverged), diverged  # the case the test is about
     if links:
         assert len({sc.link_stiffness_scale for sc, _ in runs}) == 6  # six stiffnesses, one batch
@@ -300,7 +288,7 @@ def test_summary_counts_match_the_rows(tmp_path):
 
 
 def _vrs(*args, **kw):
-    env = dict(os.environ, PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    env = checkout_env()
     # Ctrl-C's default action in the child even when this run was started in the background
     # (where SIGINT is ignored, and the ignoring is inherited)
     return subprocess.Popen([sys.executable, "-m", "vrs_symbolic.cli", *args], env=env, cwd=REPO,
@@ -356,7 +344,12 @@ def test_replay_of_a_trial_through_the_cli(tmp_path, capsys, links):
     assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c"), "--trial", "4", "--out", str(tmp_path / "r")]) == 2
     assert "trial: expected an integer in [0, 3], got 4" in capsys.readouterr().err
     assert main(["simulate", "fig9", "--campaign", str(tmp_path / "c"), "--trial", "1", "--out", str(tmp_path / "r")]) == 2
+    assert capsys.readouterr().err.strip() == (f"vrs simulate: error: scenario: the campaign in {tmp_path / 'c'} ran "
+                                               "'fig10', got 'fig9'")
     assert main(["simulate", "fig10", "--trial", "1"]) == 2
+    assert capsys.readouterr().err.strip() == "vrs simulate: error: --campaign and --trial go together"
+    assert main(["simulate", "fig10", "--campaign", str(tmp_path / "c")]) == 2
+    assert capsys.readouterr().err.strip() == "vrs simulate: error: --campaign and --trial go together"
 
 
 def test_campaign_cli_bad_input(tmp_path, capsys):

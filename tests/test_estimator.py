@@ -20,10 +20,12 @@ import scipy.linalg
 
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.scenarios import load_scenario
-from vrs_symbolic.sim import module_drive, resolve_inputs, sensor_errors, simulate, vrs_motion
+from vrs_symbolic.sim import sensor_errors, simulate
 from vrs_symbolic.sim.estimation import ColumnEstimators
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              chi_square_gate, estimator_step_function)
+
+from helpers import assert_same_run, drawn_noise, numpy_tracking_error
 
 DATA = Path(__file__).resolve().parent / "data"
 DT = 0.1
@@ -98,10 +100,20 @@ def test_the_gate_rejects_a_5_m_outlier_and_accepts_an_inlier():
     outlier = _step(f, state, cov, p_next + [5.0, 0.0])
     accepted, d2 = outlier[3]
     assert accepted == 0.0 and d2 > chi_square_gate(PARAMS.gate_probability) == pytest.approx(-2 * np.log(0.01))
+    # d2 = nu^T S^-1 nu with the prediction covariance and the position noise, built here in numpy
+    prediction_cov = F @ _matrix(cov) @ F.T + Q
+    innovation_cov = prediction_cov[:2, :2] + R[:2, :2]
+
+    def gate_distance(z):
+        nu = z - (F @ state[:4])[:2]
+        return nu @ np.linalg.solve(innovation_cov, nu)
+
+    assert d2 == pytest.approx(gate_distance(p_next + [5.0, 0.0]), rel=1e-9)  # about 9358.15
     # the reading is not used: the prediction F s (the velocity reading agrees with it)
     np.testing.assert_allclose(outlier[0][:4], F @ state[:4], rtol=0, atol=1e-12)
     inlier = _step(f, state, cov, p_next + [0.05, -0.03])
     assert inlier[3][0] == 1.0 and inlier[3][1] < chi_square_gate(PARAMS.gate_probability)
+    assert inlier[3][1] == pytest.approx(gate_distance(p_next + [0.05, -0.03]), rel=1e-9)  # about 1.2808
     prior = scipy.linalg.solve_discrete_are(F.T, H.T, Q, R)
     K = prior @ np.linalg.inv(prior + R)
     np.testing.assert_allclose(inlier[0][:4] - F @ state[:4], K[:, :2] @ [0.05, -0.03], rtol=1e-6, atol=1e-10)
@@ -220,30 +232,20 @@ def test_no_estimator_runs_exactly_as_before(name, links):
     assert not np.array_equal(kf.modules.X, r.modules.X)  # the estimator does change what is read
 
 
-def _numpy_tracking_error(q_read, q_r):
-    """eq (17) written out: the body-frame position error and the wrapped heading error."""
-    dx, dy = q_r[..., 0] - q_read[..., 0], q_r[..., 1] - q_read[..., 1]
-    c, s = np.cos(q_read[..., 2]), np.sin(q_read[..., 2])
-    e_th = np.angle(np.exp(1j * (q_r[..., 2] - q_read[..., 2])))
-    return np.stack([c * dx + s * dy, -s * dx + c * dy, e_th], axis=-1)
-
-
 @pytest.mark.parametrize("links", [True, False], ids=["linked", "independent"])
 def test_the_controllers_read_the_filtered_position(links):
     sc = load_scenario("exp1-sensors-kf").replace(duration_s=6.0)
     r = simulate(sc, links=links)
-    sc_, gs, path, fm = resolve_inputs(sc)
-    vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
-    noise = module_drive(sc_, fm, vrs, q_F0).noise
+    noise, N = drawn_noise(sc), r.formation.n_modules
     X, L = r.modules.X, sc.sensors.latency_periods
     delayed = np.concatenate([np.repeat(X[:1], L, axis=0), X[:-L]])  # the state of L periods ago
     raw = delayed + noise[: len(X)]
-    est = ColumnEstimators(sc.sensors.estimator_params, fm.n_modules, dt=sc.dt, backend="vm")
+    est = ColumnEstimators(sc.sensors.estimator_params, N, dt=sc.dt, backend="vm")
     p_hat = np.stack([est.step(raw[k]).T for k in range(len(X))])
     read = np.concatenate([p_hat, raw[..., 2:3]], axis=-1)  # filtered position, measured heading
-    np.testing.assert_allclose(r.modules.logs["e"], _numpy_tracking_error(read, r.modules.logs["q_r"]),
+    np.testing.assert_allclose(r.modules.logs["e"], numpy_tracking_error(read, r.modules.logs["q_r"]),
                                rtol=0, atol=1e-9)
-    assert not np.allclose(r.modules.logs["e"], _numpy_tracking_error(raw[..., :3], r.modules.logs["q_r"]), atol=1e-3)
+    assert not np.allclose(r.modules.logs["e"], numpy_tracking_error(raw[..., :3], r.modules.logs["q_r"]), atol=1e-3)
 
 
 @pytest.mark.parametrize("links", [True, False], ids=["linked", "independent"])
@@ -255,10 +257,7 @@ def test_batched_campaign_trials_equal_single_runs_with_the_estimator(links):
     assert all(sc.sensors.estimator == "kalman" for sc, _ in runs)
     for (sc, gs), b in zip(runs, simulate_trials(runs)):
         s = simulate(sc, gains=gs)
-        assert b.modules.k_end == s.modules.k_end
-        assert np.array_equal(b.modules.X, s.modules.X, equal_nan=True)
-        for key, value in s.modules.logs.items():
-            assert np.array_equal(b.modules.logs[key], value, equal_nan=True), key
+        assert_same_run(b, s)  # k_end, states, logs, and the controller states, link logs, metrics
 
 
 def test_the_parity_inputs_exercise_both_sides_of_the_gate_and_the_start():

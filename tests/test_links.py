@@ -15,7 +15,7 @@ from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ParamError, load_gains
 from vrs_symbolic.scenarios import SensorModel, load_scenario
-from vrs_symbolic.sim import simulate
+from vrs_symbolic.sim import drive_inputs, resolve_inputs, simulate
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
 from vrs_symbolic.symbolic.links import link_forces_function
@@ -139,10 +139,19 @@ def _lengths(X, links, pairs):
     return np.linalg.norm(np.asarray(link_forces_function(X.shape[1], pairs)(X, links)[1]), axis=0)
 
 
+def _plant_and_links(plant, links, n_modules):
+    """The linked plant's parameter vector: the plant's parameters once per module, then the links' columns."""
+    return np.concatenate([np.tile(plant.to_vector(), n_modules), links.ravel(order="F")])
+
+
+def _kinetic_energy(X, plant):
+    """Kinetic energy of the modules (with lateral slip), written out here."""
+    return 0.5 * plant.m * np.sum(X[3] ** 2 + X[5] ** 2) + 0.5 * plant.I * np.sum(X[4] ** 2)
+
+
 def _energy(X, plant, links, pairs):
     """Kinetic energy of the modules (with lateral slip) + spring energy of the links, written out here."""
-    m, I = plant.m, plant.I
-    E = 0.5 * m * np.sum(X[3] ** 2 + X[5] ** 2) + 0.5 * I * np.sum(X[4] ** 2)
+    E = _kinetic_energy(X, plant)
     for j, (a, b) in enumerate(pairs):
         ax, ay, bx, by, L0, k, c, k_rot, _ = links[:, j]
         P = []
@@ -170,14 +179,16 @@ def test_energy_does_not_grow_without_actuation_and_ground_resistance(damping, k
     links[LINK_PARAMETERS.index("L0")] = 0.9 * np.linalg.norm(start, axis=0)
     dt, steps = 0.05, 60  # 3 s at a 0.5 ms RK4 step
     step = linked_plant_step_function(N, pairs, 100)
-    p = np.concatenate([np.tile(plant.to_vector()[:, None], (1, N)).ravel(order="F"), links.ravel(order="F")])
-    E = [_energy(X, plant, links, pairs)]
+    p = _plant_and_links(plant, links, N)
+    E, KE = [_energy(X, plant, links, pairs)], [_kinetic_energy(X, plant)]
     x = X.ravel(order="F")
     for _ in range(steps):
         x = np.asarray(step(x, np.zeros(2 * N), p, dt)).ravel()
         E.append(_energy(x.reshape((-1, N), order="F"), plant, links, pairs))
-    E = np.array(E)
+        KE.append(_kinetic_energy(x.reshape((-1, N), order="F"), plant))
+    E, KE = np.array(E), np.array(KE)
     assert E[0] > 1.0 and np.ptp(E) > 0  # something moves and the links are loaded
+    assert np.ptp(KE) > 0.1 * E[0]  # the springs do work: energy moves between motion and links
     assert np.min(_lengths(x.reshape((-1, N), order="F"), links, pairs)) > 0.3
     if damping == 0.0:
         np.testing.assert_allclose(E, E[0], rtol=1e-6)  # conservative: only the integrator's error
@@ -195,7 +206,7 @@ def test_energy_rate_equals_minus_the_damper_power():
     links = _links(pairs, k=3e3, c=200.0, L0=0.8)
     X = _random_states(3)
     ode = linked_plant_ode_function(3, pairs)
-    p = np.concatenate([np.tile(plant.to_vector()[:, None], (1, 3)).ravel(order="F"), links.ravel(order="F")])
+    p = _plant_and_links(plant, links, 3)
     x = X.ravel(order="F")
     xdot = np.asarray(ode(x, np.zeros(6), p)).ravel()
     h = 1e-6
@@ -261,6 +272,19 @@ def test_sensed_force_is_the_sum_of_the_link_forces_plus_seeded_noise():
     np.testing.assert_allclose(L.measured[:, :, 0], np.hypot(net[..., 0], net[..., 1]), rtol=1e-9, atol=1e-9)
     diff = a.modules.links.measured[1:, :, 0] - simulate(sc.replace(link_force_noise_n=0.0)).modules.links.measured[1:, :, 0]
     assert 0 < np.max(np.abs(diff))
+    # admittance off, the noise does not move the modules: the reading is |net + the drawn noise|
+    noisy = simulate(sc, admittance=False)
+    _, gs, path_obj, fm_noisy = resolve_inputs(sc)
+    fn = drive_inputs(sc, gs, path_obj, fm_noisy).force_noise
+    assert fn.shape == net.shape
+    np.testing.assert_allclose(noisy.modules.links.force, L.force, rtol=0, atol=0)
+    noisy_net = net + fn
+    np.testing.assert_allclose(noisy.modules.links.measured[:, :, 0], np.hypot(noisy_net[..., 0], noisy_net[..., 1]),
+                               rtol=1e-9, atol=1e-9)
+    # uniform on [-5, 5] N per component: standard deviation 5/sqrt(3)
+    assert np.max(np.abs(fn)) <= 5.0 and fn.std() == pytest.approx(5.0 / math.sqrt(3.0), abs=0.1)
+    other_seed = simulate(sc, admittance=False, seed=sc.seed + 1).modules.links.measured[:, :, 0]
+    assert np.max(np.abs(other_seed - noisy.modules.links.measured[:, :, 0])) > 1.0
 
 
 # --- the linked loop, metrics, outputs -------------------------------------------------------
@@ -295,6 +319,8 @@ def test_link_metrics_are_null_without_links_and_per_link_with_them(tmp_path):
     force = linked.modules.links.force_magnitude[:, 0]
     assert m["link_force_rms_n"] == pytest.approx(float(np.sqrt(np.mean(force**2))), rel=1e-12)
     assert m["per_link"][0]["force_max_n"] == m["link_force_max_n"] > 0
+    logged = np.linalg.norm(linked.modules.links.force[:, 0], axis=-1)  # |F| of the logged force vectors
+    assert m["link_force_max_n"] == pytest.approx(float(np.max(logged)), rel=1e-12)
     on_disk = json.loads((tmp_path / "metrics.json").read_text())
     assert on_disk["config"]["links"] == {"enabled": True, "admittance": True, "eq9_reading": "vector"}
     header = (tmp_path / "trajectory.csv").read_text().splitlines()[0].split(",")
@@ -349,6 +375,7 @@ def test_eq9_discrete_stability_matches_the_iterated_recursion(M_a, B_a, stable)
     for _ in range(200):
         R = np.asarray(ref([0, 0, 0], [1, 0], [0, 0], [0, 0], R, [0, 0], adm, 0.1, V_HOLD)[2]).ravel()
     assert bool(abs(R[1]) < 1e-3) == stable
+    assert R[1] == pytest.approx((1 - 0.1 * B_a / M_a) ** 200, rel=1e-10, abs=0)  # the Euler recursion's closed form
     assert res.exact_pole == pytest.approx(math.exp(-res.ratio))
 
 
@@ -430,15 +457,14 @@ def test_structural_zeros_give_the_general_plants_numbers():
     zeros = tuple((j, n) for j in range(3) for n in ("ax", "ay", "bx", "by", "k_rot"))
     general, folded = linked_plant_ode_function(3, pairs), linked_plant_ode_function(3, pairs, zeros)
     assert folded.n_instructions() < 0.85 * general.n_instructions()
-    plant = np.tile(ModelParams().to_vector(), 3)
+    p = _plant_and_links(ModelParams(), links, 3)
     rng = np.random.default_rng(4)
     for _ in range(20):
         x, tau = _random_states(3).ravel(order="F"), rng.normal(0.0, 20.0, 6)
-        p = np.concatenate([plant, links.ravel(order="F")])
         expected = np.asarray(general(x, tau, p)).ravel()
         np.testing.assert_array_equal(np.asarray(folded(x, tau, p)).ravel(), expected)
         p_other = p.copy()
-        p_other[plant.size + LINK_PARAMETERS.index("k_rot")] = 50.0  # a folded-in entry: not read
+        p_other[3 * ModelParams.size() + LINK_PARAMETERS.index("k_rot")] = 50.0  # a folded-in entry: not read
         np.testing.assert_array_equal(np.asarray(folded(x, tau, p_other)).ravel(), expected)
     with pytest.raises(ValueError, match=r"zero_parameters: expected \(link index in \[0, 3\)"):
         linked_plant_ode_function(3, pairs, ((3, "ax"),))

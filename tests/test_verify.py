@@ -4,10 +4,8 @@ agrees with the analytic condition, the sampled-data map with an independent sim
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
-from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -18,6 +16,7 @@ from vrs_symbolic import derive, verify as V
 from vrs_symbolic.params import GainSet, ModuleGains, ParamError, save_gains
 from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error
 from vrs_symbolic.verify.sliding_mode import _smc_function
+from helpers import checkout_env
 from wrong_laws import WRONG_LAWS, kx_flipped
 
 PAPER = ModuleGains()
@@ -81,6 +80,17 @@ def test_column_evaluator_falls_back_to_numpy_without_a_compiler(monkeypatch):
         out = ev(*ins)
     assert ev.backend == "numpy"
     assert np.allclose(out[0], V.ColumnEvaluator(derive.w1_dot_function(), backend="numpy")(*ins)[0])
+    # against CasADi itself, column by column, on distinct columns
+    f = derive.w1_dot_function()
+    rng = np.random.default_rng(5)
+    ins = [np.abs(rng.normal(size=(ev.in_sizes[i], 7))) + 0.1 for i in range(ev.n_in)]
+    out = ev(*ins)
+    assert len(out) == f.n_out()
+    for k in range(7):
+        theirs = f(*[x[:, k] for x in ins])
+        theirs = theirs if isinstance(theirs, (list, tuple)) else [theirs]
+        for i, b in enumerate(theirs):
+            np.testing.assert_allclose(out[i][:, k], np.array(b).ravel(order="F"), rtol=1e-13, atol=1e-13)
 
 
 def test_column_evaluator_refuses_unknown_backend():
@@ -379,8 +389,7 @@ def test_report_section_answers_for_logged_speeds():
 # ---------------------------------------------------------------- one job per module
 
 # the child interpreter imports the same vrs_symbolic as this test (not another checkout's)
-_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join(
-    [str(Path(V.__file__).resolve().parents[2]), *filter(None, [os.environ.get("PYTHONPATH")])])}
+_ENV = checkout_env()
 
 VERIFY_MODULES = ["evaluator", "inputs", "sampled_map", "continuous", "discrete", "sliding_mode", "checks",
                   "results", "markdown", "figure"]
