@@ -30,7 +30,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from vrs_symbolic._expr import number, shown, vector
-from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
+from vrs_symbolic.catalog import find_toml, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
 
 FORMATIONS_DIR = shipped_folder("formation")
@@ -343,10 +343,6 @@ def _link_from_dict(formation: Formation, raw, where: str) -> Link:
                 damping_ns_per_m=number(raw["damping_ns_per_m"], where=f"{where} damping_ns_per_m"),
                 rot_stiffness_nm_per_rad=number(raw.get("rot_stiffness_nm_per_rad", 0.0), where=f"{where} rot_stiffness_nm_per_rad"),
                 force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"))
-
-
-def known_formations() -> list[str]:
-    return shipped("formation")
 
 
 def load_formation(name_or_path: str | os.PathLike) -> Formation:

@@ -28,7 +28,6 @@ __all__ = [
     "HELDOUT_CASES",
     "DEFAULT_HELDOUT",
     "resolve_case",
-    "known_cases",
     "evaluate_case",
     "simulate_case",
     "tuning_report_rows",
@@ -100,10 +99,6 @@ _SAFE = re.compile(r"[^A-Za-z0-9_-]+")
 def safe_key(text: str) -> str:
     """A TOML bare key from a label."""
     return _SAFE.sub("_", str(text)).strip("_") or "case"
-
-
-def known_cases() -> list[str]:
-    return sorted(set(known_scenarios()) | set(HELDOUT_CASES))
 
 
 def resolve_case(name_or_case) -> EvaluationCase:
