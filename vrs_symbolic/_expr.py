@@ -14,7 +14,7 @@ import math
 import numbers
 import operator
 
-from vrs_symbolic.params import ParamError
+from vrs_symbolic.errors import ParamError
 
 MAX_LENGTH = 200  # characters of an expression string
 MAX_NODES = 100  # syntax-tree nodes of an expression

@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path as FsPath
 
+from vrs_symbolic.errors import ParamError
+
 __all__ = ["KINDS", "shipped_folder", "shipped", "find_toml", "describe_shipped"]
 
 
@@ -90,8 +92,6 @@ def find_toml(kind: str, name_or_path: str | os.PathLike) -> FsPath:
             if path.is_file():
                 return path
     known = sorted({p.stem for folder in _folders(kind) if folder.is_dir() for p in folder.glob("*.toml")})
-    from vrs_symbolic.params import ParamError
-
     raise ParamError(f"{kind}: unknown {k.what} {str(name_or_path)!r}; known {k.what}s: {known} "
                      "(or a path to a .toml file)")
 

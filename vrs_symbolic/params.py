@@ -30,6 +30,9 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
+from vrs_symbolic.catalog import find_toml
+from vrs_symbolic.errors import ParamError
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10 (tomli is a dependency there)
@@ -57,10 +60,6 @@ __all__ = [
 #: Root of the source checkout (the folder that holds ``gains/``, ``reports/`` ...); in an
 #: installed package it is the folder above the package, which holds none of them.
 REPO_ROOT = FsPath(__file__).resolve().parent.parent
-
-
-class ParamError(ValueError):
-    """A parameter, gain or configuration value is invalid."""
 
 
 def display_path(path: str | os.PathLike) -> str:
@@ -635,8 +634,6 @@ class GainSet:
 
 def resolve_gains_path(name_or_path: str | os.PathLike) -> FsPath:
     """Find a gain file: an existing path, else ``gains/NAME.toml`` in the cwd, else the shipped one."""
-    from vrs_symbolic.catalog import find_toml
-
     return find_toml("gains", name_or_path)
 
 

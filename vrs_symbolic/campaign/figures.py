@@ -6,7 +6,7 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from vrs_symbolic.campaign.statistics import ecdf
+from vrs_symbolic.campaign.statistics import bounded_mask, ecdf, varied_columns
 
 __all__ = ["plot_campaign"]
 
@@ -17,7 +17,6 @@ def plot_campaign(header: list[str], data: np.ndarray, spec, out_dir) -> list[Fs
     Diverged trials are drawn at the right edge of the ECDF (their error is unbounded) and as
     crosses at the top of the scatter plots.
     """
-    from vrs_symbolic.campaign.runner import bounded_mask, varied_columns
     from vrs_symbolic.plots import plt, save_figure
 
     out = FsPath(out_dir)

@@ -26,8 +26,8 @@ import numpy as np
 
 from vrs_symbolic import __version__
 from vrs_symbolic.campaign.executors import open_executor
-from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals, claim_holds_count, mean_interval,
-                                              wilson_interval)
+from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals, bounded_mask, claim_holds_count,
+                                              mean_interval, varied_columns, wilson_interval)
 from vrs_symbolic.campaign.trials import METRIC_COLUMNS, CampaignSpec, campaign_setup, trial_inputs, trial_rows
 from vrs_symbolic.metrics import SETTLE_S
 from vrs_symbolic.params import ParamError, atomic_write_text
@@ -235,19 +235,6 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
 def _num(x) -> float | None:
     x = float(x)
     return x if math.isfinite(x) else None
-
-
-def varied_columns(header: list[str], spec: CampaignSpec) -> list[str]:
-    """The per-trial columns of the varied parameters (for the failure analysis and figures)."""
-    scales = [f"{n}_scale" for n in spec.vary.names if f"{n}_scale" in header]
-    return scales + [f"{n}_max" for n in ("offset_m", "offset_rad") if spec.vary.get(n) is not None]
-
-
-def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.ndarray:
-    """Trials whose max module error after 5 s is below ``threshold_m`` and that did not diverge."""
-    col = {c: i for i, c in enumerate(header)}
-    max_err = data[:, col["max_pos_err_after_5s_m"]]
-    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m)
 
 
 def _claims(claims, header: list[str], data: np.ndarray) -> list[dict]:

@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from vrs_symbolic.params import ParamError
 
-__all__ = ["Z95", "wilson_interval", "claim_holds_count", "mean_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf"]
+if TYPE_CHECKING:
+    from vrs_symbolic.campaign.trials import CampaignSpec
+
+__all__ = ["Z95", "wilson_interval", "claim_holds_count", "mean_interval", "quantile", "bootstrap_quantile_intervals", "QuantileEstimate", "ecdf",
+           "varied_columns", "bounded_mask"]
 
 #: the two-sided 95 % normal quantile, Phi^-1(0.975)
 Z95 = 1.959963984540054
@@ -110,3 +115,17 @@ def ecdf(values) -> tuple[np.ndarray, np.ndarray]:
     """Sorted values and their empirical CDF, i / n."""
     x = np.sort(np.asarray(values, float))
     return x, np.arange(1, len(x) + 1) / len(x)
+
+
+# the trials table (runner and figures both read it)
+def varied_columns(header: list[str], spec: CampaignSpec) -> list[str]:
+    """The per-trial columns of the varied parameters (for the failure analysis and figures)."""
+    scales = [f"{n}_scale" for n in spec.vary.names if f"{n}_scale" in header]
+    return scales + [f"{n}_max" for n in ("offset_m", "offset_rad") if spec.vary.get(n) is not None]
+
+
+def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.ndarray:
+    """Trials whose max module error after 5 s is below ``threshold_m`` and that did not diverge."""
+    col = {c: i for i, c in enumerate(header)}
+    max_err = data[:, col["max_pos_err_after_5s_m"]]
+    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m)

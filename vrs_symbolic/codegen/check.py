@@ -45,6 +45,8 @@ import numpy as np
 from vrs_symbolic.codegen import parity as par
 from vrs_symbolic.codegen.bundle import Bundle
 from vrs_symbolic.codegen.postprocess import MATH_FUNCTIONS
+from vrs_symbolic.codegen.sanitize import DEFAULT_FUZZ_CALLS, sanitizer_step
+from vrs_symbolic.codegen.steps import CheckStep
 
 __all__ = ["CheckStep", "CheckReport", "run_check", "toolchains", "stack_report", "BANNED_SYMBOL",
            "image_stack_report", "DOUBLE_SYMBOL", "M4_TEXT_TARGET", "M4_STACK_TARGET", "CLOSED_LOOP_TOLERANCE"]
@@ -63,17 +65,6 @@ M4_TEXT_TARGET = 8 * 1024
 M4_STACK_TARGET = 1024
 CLOSED_LOOP_TOLERANCE = 1e-9
 M4_FLAGS = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os"
-
-
-@dataclass
-class CheckStep:
-    name: str
-    status: str  # "ok", "FAIL" or "skipped"
-    summary: str
-    details: dict = field(default_factory=dict)
-
-    def line(self) -> str:
-        return f"[{self.status:>7}] {self.name}: {self.summary}"
 
 
 @dataclass
@@ -624,8 +615,6 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
         except _StepFailed as exc:
             record(CheckStep("closed-loop", "FAIL", str(exc)))
         if sanitize:
-            from vrs_symbolic.codegen.sanitize import DEFAULT_FUZZ_CALLS, sanitizer_step
-
             record(sanitizer_step(bundle, work, tools["cc"], calls=fuzz_calls or DEFAULT_FUZZ_CALLS, seed=seed))
         if not cross:
             record(CheckStep("m4", "skipped", "cross-compilation disabled (cross=False)"))

@@ -17,6 +17,7 @@ import subprocess
 from pathlib import Path
 
 from vrs_symbolic.codegen.bundle import Bundle, _fill, _template, module_gain_vector
+from vrs_symbolic.codegen.steps import CheckStep
 
 __all__ = ["SANITIZE_FLAGS", "DEFAULT_FUZZ_CALLS", "render_fuzz_harness", "parse_fuzz_counts", "sanitizer_step"]
 
@@ -67,8 +68,6 @@ def sanitizer_step(bundle: Bundle, work: Path, cc: str, *, calls: int = DEFAULT_
     CheckStep
         ``sanitize``: ok with the call counts, FAIL with the first lines of the finding.
     """
-    from vrs_symbolic.codegen.check import CheckStep
-
     if isinstance(calls, bool) or not isinstance(calls, int) or calls < 1:
         raise ValueError(f"calls: expected a positive integer, got {calls!r}")
     p = bundle.config.prefix

@@ -11,6 +11,7 @@ import numpy as np
 
 from vrs_symbolic.params import GainSet
 from vrs_symbolic.verify.inputs import OperatingRegion
+from vrs_symbolic.verify.summary import summary_text
 
 __all__ = ["VerificationResult", "Violation"]
 
@@ -151,10 +152,7 @@ class VerificationResult:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
     def summary(self) -> str:
-        """Short human-readable summary (:func:`vrs_symbolic.verify.markdown.summary_text`)."""
-        # imported here, not at the top: markdown imports verify(), which imports this module
-        from vrs_symbolic.verify.markdown import summary_text
-
+        """Short human-readable summary (:func:`vrs_symbolic.verify.summary.summary_text`)."""
         return summary_text(self)
 
 
