@@ -358,7 +358,7 @@ class AdmittanceParams(ParamBlock):
 class ModelParams(ParamBlock):
     """Tracked differential-drive module, eq (16), with track-soil resistance.
 
-    The paper gives no numbers; these are a 30 kg tracked module (READING.md). Resistance:
+    The paper gives no numbers; these are a 30 kg tracked module (docs/readings.rst). Resistance:
     force f_v = mu_roll m g tanh(v / v_smooth) + c_v v, moment
     f_w = mu_turn m g L_track / 4 tanh(omega / w_smooth) + c_w omega.
     """

@@ -46,7 +46,7 @@ TABLE_KEYS = (
 )
 
 READINGS = (
-    ("eq (5) look-ahead", "L_d = k_kappa (k_v v_F + L0) tanh(kappa)/kappa, clamped to [L_min, L_max] (READING.md default; `reading = \"reduction\"` is the alternative)", "symbolic/pursuit.py lookahead_distance"),
+    ("eq (5) look-ahead", "L_d = k_kappa (k_v v_F + L0) tanh(kappa)/kappa, clamped to [L_min, L_max] (default reading; `reading = \"reduction\"` is the alternative)", "symbolic/pursuit.py lookahead_distance"),
     ("eq (5) curvature", "Menger curvature of the path points at s, s + h, s + 2h ahead of the projection, h = max(ds, 0.5 m)", "paths/geometry.py curvature_ahead"),
     ("eq (3) L_d", "the chord to the look-ahead point (equal to L_d when the point is at L_d; stays geometric when the VRS is farther than L_d from the path)", "symbolic/pursuit.py ppc_pid_step_function"),
     ("look-ahead point", "last exit of the circle of radius L_d within s + 3 L_d (at sharp corners the first exit can lie behind the corner)", "paths/geometry.py lookahead_point"),
@@ -729,7 +729,8 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     w()
     w("## Readings of the paper used")
     w()
-    w("The text of the paper lost signs and operators, and leaves several values open (READING.md). The toolkit "
+    w("The text of the paper lost signs and operators, and leaves several values open ([docs/readings.rst](../docs/readings.rst) "
+      "says which reading of each equation the toolkit uses, and why). The toolkit "
       "makes each choice explicit; these are the ones behind every number here.")
     w()
     w("| item | reading used | where |")

@@ -22,7 +22,7 @@ def pose_error(q, q_r, wrap: bool = True):
 
 
 def error_model_closed_form(e, V, V_r):
-    # eq (18) as READING.md prints it (the reference the derived model is checked against)
+    # eq (18) as docs/readings.rst prints it (the reference the derived model is checked against)
     e_x, e_y, e_th = e[0], e[1], e[2]
     v, omega, v_r, omega_r = V[0], V[1], V_r[0], V_r[1]
     return ca.vertcat(omega * e_y - v + v_r * ca.cos(e_th), -omega * e_x + v_r * ca.sin(e_th), omega_r - omega)

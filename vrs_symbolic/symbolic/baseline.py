@@ -3,7 +3,7 @@
 Sec. 4.2 of the paper compares its controller, on the Fig. 10 case, with "the Individual
 Steering Velocity Controller based on the PID control method described in [4]", with
 k_p = 0.56, k_i = 0.098, k_d = 0.005. The paper prints neither the law nor which errors the
-PID acts on; READING.md: "each module steers to its own desired point with PID". What follows
+PID acts on; docs/readings.rst: "each module steers to its own desired point with PID". What follows
 is our reconstruction of that description (ref. [4], reconstructed), not ref. [4]'s code:
 every number it produces is a number of this reconstruction.
 

@@ -15,7 +15,7 @@ properties of the strategy. Two strategies ship:
   (:mod:`vrs_symbolic.symbolic.baseline`), with the same ASMC below its kinematic layer.
 
 :class:`LawOptions` is the one frozen, validated options object of the law variants
-(READING.md's readings and the controller); it is hashable and is the compile-cache key of
+(the readings of docs/readings.rst and the controller); it is hashable and is the compile-cache key of
 the closed loop and the export options of the C bundle.
 """
 
@@ -192,7 +192,7 @@ class LawOptions:
     lookahead : {"dynamic", "static"}
         Look-ahead distance of the VRS follower: eq (5) or ref. [19]'s constant.
     reading : {"product", "reduction"}
-        Reading of eq (5) (READING.md).
+        Reading of eq (5) (docs/readings.rst).
     controller : ModuleController
         The module controller strategy (:class:`PaperController` by default).
     sign_width : float or None

@@ -9,7 +9,7 @@ from vrs_symbolic.params import AdmittanceParams
 from vrs_symbolic.symbolic._util import sym, unpack, wrap_angle
 
 OMEGA_R_MODES = ("vrs", "heading_rate")
-#: Readings of the velocity term of eq (9) (READING.md prints v_a = M_a^-1 (F_ext - B_a v) dt):
+#: Readings of the velocity term of eq (9) (docs/readings.rst: the paper prints v_a = M_a^-1 (F_ext - B_a v) dt):
 #: ``"compensation"``: v is the compensation v_a itself, M_a dv_a/dt + B_a v_a = F_ext (a
 #: first-order admittance on the force magnitude, v_a added along the current phi; the printed
 #: scalar form, and the one ``module_reference`` -- the unlinked module period -- steps);

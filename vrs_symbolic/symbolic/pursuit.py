@@ -28,8 +28,8 @@ def tanh_ratio(kappa):
 def lookahead_distance(v_F, kappa, g, reading: str = "product"):
     """Dynamic look-ahead distance, clamped to [L_min, L_max].
 
-    ``reading="product"`` (default, READING.md):   L_d = k_kappa (k_v v_F + L0) tanh(kappa)/kappa
-    ``reading="reduction"`` (the alternative):      L_d = (k_v v_F + L0)(1 - k_kappa tanh(kappa))
+    ``reading="product"`` (default, docs/readings.rst): L_d = k_kappa (k_v v_F + L0) tanh(kappa)/kappa
+    ``reading="reduction"`` (the alternative):          L_d = (k_v v_F + L0)(1 - k_kappa tanh(kappa))
     ``g`` has the attributes of :class:`PursuitGains`.
     """
     base = g.k_v * v_F + g.L0
