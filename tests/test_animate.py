@@ -78,6 +78,7 @@ def test_gif_of_a_long_run_has_the_bounded_frames(tmp_path):
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temp file left
 
 
+@pytest.mark.slow
 def test_simulated_run_animates_from_the_cli(tmp_path, capsys):
     run = tmp_path / "fig10"
     assert main(["simulate", "fig10", "--duration", "3", "--no-plots", "--out", str(run)]) == 0

@@ -247,6 +247,7 @@ def _files(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_fewer_trials_are_the_first_rows_of_more(tmp_path):
     # issue 14: a 40-trial campaign is the first 40 rows of a 200-trial one (other chunking too)
     small = run_campaign(_spec(40, chunk_size=15, duration_s=5.5), tmp_path / "a", workers=1, plots=False,
@@ -323,6 +324,7 @@ def test_interrupt_then_resume_gives_the_files_of_an_uninterrupted_run(tmp_path,
     assert other.wait(timeout=120) == 2 and "other settings (seed)" in other.stderr.read()
 
 
+@pytest.mark.slow
 def test_executors_give_identical_files(tmp_path):
     pytest.importorskip("distributed")
     spec = _spec(12, chunk_size=4)

@@ -401,6 +401,7 @@ def test_d6_stale_temporaries_of_a_killed_writer_are_removed(tmp_path):
 # ---------------------------------------------------------------------------- D7 shared library
 
 
+@pytest.mark.slow
 def test_d7_casadi_external_loads_the_host_shared_library(tmp_path):
     if not (shutil.which("cc") and shutil.which("make")):
         pytest.skip("no host C compiler or make")
@@ -422,6 +423,7 @@ def test_d7_casadi_external_loads_the_host_shared_library(tmp_path):
     assert _casadi_external(bundle, work).status == "FAIL"
 
 
+@pytest.mark.slow
 def test_d7_codegen_check_with_sanitize(tmp_path, capsys):
     if not (shutil.which("cc") and shutil.which("make")):
         pytest.skip("no host C compiler or make")
@@ -435,6 +437,7 @@ def test_d7_codegen_check_with_sanitize(tmp_path, capsys):
     assert steps["casadi-external"] == "ok" and steps["sanitize"] == "ok"
 
 
+@pytest.mark.slow
 def test_d7_sanitizer_finds_an_out_of_bounds_write(tmp_path):
     if not shutil.which("cc"):
         pytest.skip("no host C compiler")
@@ -544,6 +547,7 @@ sys.exit(main(sys.argv[2:]))
 """
 
 
+@pytest.mark.slow
 def test_d10_sigterm_is_handled_like_ctrl_c(tmp_path):
     env = checkout_env()
     out, started = tmp_path / "o", tmp_path / "started"

@@ -40,6 +40,9 @@ needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no host C compiler (cc) and m
 
 # --- fixtures ----------------------------------------------------------------------------------
 
+#: The float build and its checks are the slow tier (the double one stays in the fast tier).
+PRECISIONS = ["double", pytest.param("float", marks=pytest.mark.slow)]
+
 @pytest.fixture(scope="module")
 def checked(tmp_path_factory):
     """precision -> (bundle, report, scratch build folder), built once per module."""
@@ -181,7 +184,7 @@ def test_float_profile_has_no_double_constructs():
 
 # --- host build, symbols, parity ------------------------------------------------------------------
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_host_build_with_strict_flags(checked, precision):
     bundle, report, work = checked(precision)
     step = report.step("host-build")
@@ -189,7 +192,7 @@ def test_host_build_with_strict_flags(checked, precision):
     assert "status 2 (rejected)" in step.details["example_output"]
 
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_no_heap_no_stdio_no_writable_data(checked, precision):
     bundle, report, work = checked(precision)
     step = report.step("symbols")
@@ -207,7 +210,7 @@ def test_no_heap_no_stdio_no_writable_data(checked, precision):
         assert not {s for s in math if DOUBLE_SYMBOL.match(s) or s == "sincos"}
 
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_parity_with_casadi_vm(checked, precision):
     bundle, report, work = checked(precision)
     step = report.step("parity-host")
@@ -222,7 +225,7 @@ def test_parity_with_casadi_vm(checked, precision):
             assert r["max_error"] <= 1e-12, r
 
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_closed_loop_c_reproduces_casadi(checked, precision):
     bundle, report, work = checked(precision)
     step = report.step("closed-loop")
@@ -297,7 +300,7 @@ int main(void)
 """
 
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_wrapper_status_codes_leave_outputs_untouched(checked, precision, tmp_path):
     bundle, report, work = checked(precision)
     source = tmp_path / "wrapper_test.c"
@@ -424,6 +427,7 @@ def test_wrapper_has_no_mutable_globals():
 
 # --- native, simulator --------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_c_module_step_drives_the_simulator(checked):
     bundle, report, work = checked("double")
     try:
@@ -444,7 +448,7 @@ def test_c_module_step_drives_the_simulator(checked):
 
 # --- ARM ------------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("precision", ["float", "double"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_cortex_m4f_build(checked, precision):
     bundle, report, work = checked(precision)
     step = _step(report, "m4")
@@ -460,7 +464,7 @@ def test_cortex_m4f_build(checked, precision):
     assert all(s["data"] == 0 and s["bss"] == 0 for s in step.details["objects"].values())
 
 
-@pytest.mark.parametrize("precision", ["double", "float"])
+@pytest.mark.parametrize("precision", PRECISIONS)
 def test_parity_on_32bit_arm_under_qemu(checked, precision):
     bundle, report, work = checked(precision)
     step = _step(report, "parity-qemu")
@@ -469,6 +473,7 @@ def test_parity_on_32bit_arm_under_qemu(checked, precision):
         assert r["max_error_well_conditioned"] <= TOLERANCES[precision], r
 
 
+@pytest.mark.slow
 @needs_cc
 def test_arm_steps_skip_with_a_reason_without_toolchains(tmp_path, monkeypatch):
     from vrs_symbolic.codegen import check

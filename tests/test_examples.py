@@ -27,7 +27,8 @@ EXPECTED = {
     "read_the_report.py": [r"sections: Readings of the paper used", r"claims checked, \d+ do not hold",
                            r"fig10 ran with"],
 }
-SLOW = {"own_formation.py", "own_path.py", "tune_for_my_formation.py"}
+SLOW = {"own_formation.py", "own_path.py", "tune_for_my_formation.py", "robust_for_my_fleet.py", "export_to_my_mcu.py",
+        "stable_at_my_rate.py"}
 
 
 def test_every_example_is_listed():

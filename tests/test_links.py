@@ -305,6 +305,7 @@ def test_straight_line_in_slots_carries_under_one_percent_of_a_module_weight():
         assert not m["diverged"]
 
 
+@pytest.mark.slow
 def test_link_metrics_are_null_without_links_and_per_link_with_them(tmp_path):
     from vrs_symbolic.runner import write_outputs
 

@@ -198,6 +198,7 @@ def test_asmc_lag_makes_the_paper_law_unstable_below_its_ideal_bound():
     assert law_spectral_radius(PAPER, RA, None, 10.0, [4.9], [0.0], inner_loop="ideal")[0] < 1
 
 
+@pytest.mark.slow
 def test_shipped_schedule_is_certified_at_10_hz_up_to_13_3():
     gs = load_gains("paper-rate-aware")
     cert = certify_schedule(gs.module, gs.rate_aware, gs.rate_aware_options, 10.0, vr_max=13.3, omega_r_max=1.4,
@@ -374,6 +375,7 @@ def test_tuner_asmc_lag_margins_decide_stability_like_the_hand_built_map(v, K):
     assert bool(np.all(margins > 0)) == bool(rho < 1)
 
 
+@pytest.mark.slow
 def test_verify_refuses_a_speed_cap_above_the_certified_range():
     from vrs_symbolic.verify import verify
     from vrs_symbolic.verify.inputs import OperatingRegion

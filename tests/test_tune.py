@@ -65,6 +65,7 @@ def test_known_optimum_scalar_lqr(method, barrier):
     assert res.value <= res.value0
 
 
+@pytest.mark.slow
 def test_known_optimum_lbfgs_and_worst_case():
     # L-BFGS instead of Gauss-Newton, same optimum
     problem = scalar_loop_problem()
@@ -293,6 +294,7 @@ def test_vrs_only_scenario_is_refused():
         prepare_tuning(["fig6"], "K_x,K_y,K_th")
 
 
+@pytest.mark.slow
 def test_bounds_excluding_every_stable_gain_fig9():
     # K_th <= 0.1 with K_y >= 5: v_r T < 2 K_th / K_y <= 0.04 cannot hold at fig9's 13 m/s, T = 0.1 s
     with pytest.raises(core.InfeasibleBoundsError, match="exclude every stable gain") as info:
@@ -300,6 +302,7 @@ def test_bounds_excluding_every_stable_gain_fig9():
     assert "fig9" in str(info.value) and "2 K_th / K_y" in str(info.value)
 
 
+@pytest.mark.slow
 def test_cli_bad_input_exits_2(capsys):
     assert vrs_main(["tune", "--params", "K_x"]) == 2
     assert "no scenario given" in capsys.readouterr().err

@@ -337,6 +337,7 @@ REQUIRED_KEYS = {"continuous_max_w1dot", "closed_form_max_abs_dev", "semidefinit
                  "discrete_max_stable_vr_mps", "smc_max_mismatch", "violations"}
 
 
+@pytest.mark.slow
 def test_cli_ok_region_exit_0_with_json_and_figure(tmp_path, monkeypatch, capsys):
     out = tmp_path / "v.json"
     rc = _cli(["verify", "--vr-max", "4", "--e-max", "0.3", "--omega-max", "0.5", "--samples", "20000",
@@ -352,6 +353,7 @@ def test_cli_ok_region_exit_0_with_json_and_figure(tmp_path, monkeypatch, capsys
     assert "no violations" in text
 
 
+@pytest.mark.slow
 def test_cli_paper_speed_at_10hz_exit_1(tmp_path, monkeypatch, capsys):
     rc = _cli(["verify", "--vr-max", "6", "--e-max", "0.3", "--samples", "20000", "--starts", "4",
                "--json", str(tmp_path / "v.json"), "--no-figure"], monkeypatch)
