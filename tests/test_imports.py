@@ -30,11 +30,8 @@ SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.catalog", "vrs_symboli
 KNOWN_MODULE_CYCLES = frozenset({
     frozenset({"vrs_symbolic.paths.geometry", "vrs_symbolic.paths.builders", "vrs_symbolic.paths.io"}),
 })
-#: Subpackage cycles still in the tree: campaign.runner takes the Ctrl-C handling of tune.core
-#: (StopRequest, interrupt_to_stop), tune.tuner and tune.landscape take campaign.executors.
-KNOWN_PACKAGE_CYCLES = frozenset({
-    frozenset({"vrs_symbolic.campaign", "vrs_symbolic.tune"}),
-})
+#: Subpackage cycles still in the tree (none left: keep it that way).
+KNOWN_PACKAGE_CYCLES: frozenset[frozenset[str]] = frozenset()
 
 
 def _is_type_checking_block(node: ast.AST) -> bool:

@@ -29,9 +29,9 @@ from vrs_symbolic.campaign.executors import open_executor
 from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals, bounded_mask, claim_holds_count,
                                               mean_interval, varied_columns, wilson_interval)
 from vrs_symbolic.campaign.trials import METRIC_COLUMNS, CampaignSpec, campaign_setup, trial_inputs, trial_rows
+from vrs_symbolic.interrupts import StopRequest, interrupt_to_stop
 from vrs_symbolic.metrics import SETTLE_S
 from vrs_symbolic.params import ParamError, atomic_write_text
-from vrs_symbolic.tune.core import StopRequest, interrupt_to_stop
 
 __all__ = ["CampaignResult", "run_campaign", "read_trials", "summarize", "expected_columns", "load_spec",
            "SPEC_FILE", "TRIALS_FILE", "SUMMARY_FILE", "QUANTILES", "BOOTSTRAP_RESAMPLES"]

@@ -1,4 +1,4 @@
-"""One step of the C export's check (:func:`vrs_symbolic.codegen.check.run_check`): its own module
+"""One step of the C export's check (``vrs_symbolic.codegen.check.run_check``): its own module
 so that the steps in other files (``codegen.sanitize``) build one without importing the check."""
 
 from __future__ import annotations

@@ -52,7 +52,7 @@ One job per module
   control rate and passivity of the links (used by the report and the admittance tuner).
 - :mod:`~vrs_symbolic.verify.checks`: :func:`verify`, all checks together, violations and warnings.
 - :mod:`~vrs_symbolic.verify.results`: :class:`VerificationResult` and its dict / JSON form.
-- :mod:`~vrs_symbolic.verify.summary`: the terminal summary of a result.
+- ``vrs_symbolic.verify.summary``: the terminal summary of a result.
 - :mod:`~vrs_symbolic.verify.markdown`: the REPORT.md section.
 - :mod:`~vrs_symbolic.verify.figure`: the region figure (the only module that imports
   matplotlib; loaded on first use of :func:`write_region_figure`).

@@ -1,5 +1,5 @@
-"""The verifier's REPORT.md section (the terminal summary, :func:`summary_text`, is in
-:mod:`~vrs_symbolic.verify.summary` and re-exported here).
+"""The verifier's REPORT.md section (the terminal summary, ``summary_text``, is in
+``vrs_symbolic.verify.summary`` and re-exported here).
 
 Only wording lives here; the numbers come from :func:`vrs_symbolic.verify.verify` and
 :func:`vrs_symbolic.verify.discrete.scenario_speed_stability`.

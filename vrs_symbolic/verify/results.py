@@ -152,7 +152,7 @@ class VerificationResult:
         return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
     def summary(self) -> str:
-        """Short human-readable summary (:func:`vrs_symbolic.verify.summary.summary_text`)."""
+        """Short human-readable summary (``vrs_symbolic.verify.summary.summary_text``)."""
         return summary_text(self)
 
 
