@@ -5,7 +5,8 @@
 ``off`` runs with links=False (the independent modules): then only keys added since the JSON
 was written (null) and the config should differ. Prints IDENTICAL or each difference.
 """
-import json, sys
+import json
+import sys
 from pathlib import Path
 from vrs_symbolic.sim import simulate
 from vrs_symbolic.metrics import compute_metrics

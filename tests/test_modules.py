@@ -126,10 +126,11 @@ def test_asmc_drives_single_module_velocity_error_into_boundary_layer_on_nominal
     cs = np.zeros(smc.CTRL_STATE_SIZE)
     V_c = np.array([1.0, 0.3])
     s_hist, e_hist = [], []
-    for k in range(150):
+    for _ in range(150):
         tau, cs, s, _ = (np.array(o).ravel() for o in f(x[3:], V_c, cs, G.to_vector(), M.to_vector(), dt))
         x = np.array(plant(x, tau, M.to_vector(), dt)).ravel()
-        s_hist.append(s); e_hist.append(x[3:] - V_c)
+        s_hist.append(s)
+        e_hist.append(x[3:] - V_c)
     s_hist, e_hist = np.array(s_hist), np.array(e_hist)
     assert np.all(np.abs(s_hist[-100:]) <= np.array([G.eps_v, G.eps_w]) + 1e-12)
     assert np.all(np.abs(e_hist[-1]) < 0.02)

@@ -581,7 +581,7 @@ def test_from_spec_every_kind_builds(tmp_path):
         "csv": {"kind": "csv", "file": "track.csv", "scale": 0.5, "closed": True},
     }
     assert set(specs) == set(PATH_KINDS)
-    for kind, spec in specs.items():
+    for spec in specs.values():
         P = Path.from_spec(spec, base_dir=tmp_path)
         assert isinstance(P, Path) and P.length > 0
     assert Path.from_spec(specs["csv"], base_dir=tmp_path).length == pytest.approx(0.5 * (20 + math.sqrt(200)))
