@@ -6,11 +6,12 @@ from PIL import Image
 
 from vrs_symbolic.animate import DPI, _frame_indices, animate_run, animation_figure, read_run
 from vrs_symbolic.cli import main
+from vrs_symbolic.runner import link_column
 
 from helpers import overlapping_texts
 
 
-def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
+def _write_run(folder, n_rows, *, links=True, names=("m-1", "m-2")):
     """A hand-made run: the VRS drives along x at 1 m/s, two modules 1 m either side."""
     t = np.arange(n_rows) * 0.1
     cols = {"vrs_x": t, "vrs_y": 0 * t, "t": t, "vrs_th": 0 * t}
@@ -18,8 +19,9 @@ def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
         cols |= {f"{name}_x": t, f"{name}_y": side + 0 * t, f"{name}_th": 0 * t,
                  f"{name}_x_r": t, f"{name}_y_r": side + 0 * t, f"{name}_pos_err": 0 * t}
     if links:
-        cols[f"link_{names[0]}_{names[1]}_force_n"] = 10.0 * np.sin(t)  # the force, N
-        cols["link_nobody_else_force_n"] = 0 * t  # names no pair of modules: skipped
+        cols[link_column(f"{names[0]}-{names[1]}", "force")] = 10.0 * np.sin(t)  # the force, N
+        cols[link_column(f"{names[0]}-{names[1]}", "stretch")] = 0 * t  # not the force column
+        cols[link_column("nobody-else", "force")] = 0 * t  # names no pair of modules: skipped
     folder.mkdir(parents=True, exist_ok=True)
     data = np.column_stack(list(cols.values()))
     header = ",".join(cols)
@@ -27,12 +29,12 @@ def _write_run(folder, n_rows, *, links=True, names=("m_1", "m_2")):
     return t
 
 
-def test_reader_finds_links_between_names_with_underscores(tmp_path):
+def test_reader_finds_links_between_names_with_hyphens(tmp_path):
     t = _write_run(tmp_path, 50)
     run = read_run(tmp_path)
-    assert list(run.modules) == ["m_1", "m_2"]
-    assert list(run.links) == [("m_1", "m_2")]
-    np.testing.assert_allclose(run.links[("m_1", "m_2")], 10.0 * np.sin(t), atol=1e-7)
+    assert list(run.modules) == ["m-1", "m-2"]
+    assert list(run.links) == [("m-1", "m-2")]
+    np.testing.assert_allclose(run.links[("m-1", "m-2")], 10.0 * np.sin(t), atol=1e-7)
     assert run.scenario == tmp_path.name  # no metrics.json
     np.testing.assert_allclose(run.path_xy[:, 0], t)  # no path.csv: the VRS trace
 
@@ -98,3 +100,14 @@ def test_bad_input_exits_2(tmp_path, monkeypatch, capsys, argv, word):
     _write_run(tmp_path, 5)
     assert main(argv) == 2
     assert word in capsys.readouterr().err
+
+
+def test_links_of_a_simulated_run_are_found(tmp_path):
+    """What ``vrs simulate`` writes is what ``vrs animate`` reads: a linked run's links are drawn."""
+    assert main(["simulate", "exp1", "--duration", "8", "--no-plots", "--out", str(tmp_path / "run")]) == 0
+    header = (tmp_path / "run" / "trajectory.csv").read_text(encoding="utf-8").splitlines()[0].split(",")
+    run = read_run(tmp_path / "run")
+    assert len(run.modules) == 2 and list(run.links) == [tuple(run.modules)]
+    force = np.loadtxt(tmp_path / "run" / "trajectory.csv", delimiter=",", skiprows=1)[:, header.index("link_left-right_force")]
+    np.testing.assert_array_equal(run.links[tuple(run.modules)], force)
+    assert np.max(np.abs(force)) > 0  # the linked run carries force: the colours have something to show

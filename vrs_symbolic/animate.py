@@ -4,7 +4,7 @@ Reads what ``vrs simulate`` wrote (``trajectory.csv``, and ``metrics.json`` and 
 when present), so any run can be animated later without simulating again. Two panels: (a) the
 whole path with the VRS trace, (b) a window that follows the VRS, with the slots (the
 references x_r, y_r), the modules as oriented tracked bodies and, where the trajectory has
-per-link force columns (``link_<a>_<b>_force_n``), the links coloured by their force.
+per-link force columns (``link_<a>-<b>_force``, :func:`vrs_symbolic.runner.link_column`), the links coloured by their force.
 
 The frame count is bounded (``max_frames``): a 1200 s run at 10 Hz is 12000 control instants,
 drawn as at most ``max_frames`` evenly spaced ones, so the GIF stays a few MB.
@@ -29,13 +29,14 @@ from matplotlib.collections import LineCollection  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
+from vrs_symbolic.runner import link_column  # noqa: E402
+
 __all__ = ["RunData", "read_run", "animation_figure", "animate_run", "MAX_FRAMES", "FPS", "DPI"]
 
 MAX_FRAMES = 300  # frames of the GIF at most, whatever the run's length
 FPS = 15  # frames per second of the GIF
 DPI = 72  # resolution of the GIF's frames (the figure is 10 x 4.6 inches)
 _MODULE_STATE = ("x", "y", "th")
-_LINK_PREFIX, _LINK_SUFFIX = "link_", "_force_n"
 
 
 @dataclass
@@ -70,19 +71,21 @@ class RunData:
 
 
 def _link_columns(columns, names) -> dict[tuple[str, str], str]:
-    """The per-link force columns: ``link_<a>_<b>_force_n`` with a and b module names.
+    """The per-link force-magnitude columns that ``vrs simulate`` writes, by module pair.
 
-    Module names may hold underscores, so the middle part is split where both halves are
+    The column is :func:`vrs_symbolic.runner.link_column` of the link label ``a-b`` and
+    ``"force"``. Module names may hold hyphens, so the label is split where both halves are
     names; a column that cannot be split so is skipped.
     """
+    prefix, suffix = "link_", "_force"  # a quick filter; the writer's own name decides below
     found = {}
     for col in columns:
-        if not (col.startswith(_LINK_PREFIX) and col.endswith(_LINK_SUFFIX)):
+        if not (col.startswith(prefix) and col.endswith(suffix)):
             continue
-        middle = col[len(_LINK_PREFIX): -len(_LINK_SUFFIX)]
+        middle = col[len(prefix): -len(suffix)]
         for i in range(1, len(middle)):
             a, sep, b = middle[:i], middle[i], middle[i + 1:]
-            if sep == "_" and a in names and b in names:
+            if sep == "-" and a in names and b in names and link_column(f"{a}-{b}", "force") == col:
                 found[(a, b)] = col
                 break
     return found

@@ -11,6 +11,18 @@ import numpy as np
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import atomic_write_text
 
+#: Components of each link's columns in ``trajectory.csv``: force vector (N), its magnitude (N), stretch (m).
+LINK_COLUMN_COMPONENTS = ("fx", "fy", "force", "stretch")
+
+
+def link_column(label: str, component: str) -> str:
+    """The ``trajectory.csv`` column of one link quantity: ``link_<a>-<b>_<component>``.
+
+    ``label`` is the link's ``a-b`` label (:attr:`vrs_symbolic.formation.Link.label`); the one
+    place that names these columns (``vrs animate`` reads them back through it).
+    """
+    return f"link_{label}_{component}"
+
 
 def trajectory_table(result) -> tuple[list[str], np.ndarray]:
     """Columns and rows of ``trajectory.csv``.
@@ -62,7 +74,7 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
             for j, label in enumerate(L.labels):
                 for comp, series in (("fx", L.force[:, j, 0]), ("fy", L.force[:, j, 1]), ("force", force[:, j]),
                                      ("stretch", stretch[:, j])):
-                    cols.append(f"link_{label}_{comp}"); data.append(series)
+                    cols.append(link_column(label, comp)); data.append(series)
     return cols, np.column_stack(data)
 
 
