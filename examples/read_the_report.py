@@ -25,15 +25,18 @@ lines = (folder / "REPORT.md").read_text().splitlines()
 # 1. The sections of the report.
 print("sections:", "; ".join(line[3:] for line in lines if line.startswith("## ")))
 
-# 2. The claims table: scenario | claim | source | measured | reference | holds.
+# 2. The claims table, read by its header: scenario | claim | source | measured | reference | holds | ...
 start = lines.index(next(line for line in lines if line.startswith("| scenario | claim |")))
-claims = [[cell.strip() for cell in line.strip("|").split("|")] for line in lines[start + 2:]
-          if line.startswith("|")]
-claims = claims[: next((i for i, row in enumerate(claims) if len(row) != 6), len(claims))]
-failed = [row for row in claims if "no" in row[5]]
+header = [cell.strip() for cell in lines[start].strip().strip("|").split("|")]
+claims = []
+for line in lines[start + 2:]:
+    if not line.startswith("|"):
+        break  # the table ends at the first line that is not a row
+    claims.append(dict(zip(header, (cell.strip() for cell in line.strip().strip("|").split("|")), strict=True)))
+failed = [row for row in claims if row["holds"].strip("*") == "no"]
 print(f"\n{len(claims)} claims checked, {len(failed)} do not hold:")
-for scenario, claim, source, measured, reference, _ in failed:
-    print(f"  {scenario}: {claim} ({source}): measured {measured}, expected {reference}")
+for row in failed:
+    print(f"  {row['scenario']}: {row['claim']} ({row['source']}): measured {row['measured']}, expected {row['reference']}")
 
 # 3. The same figures, machine-readable: metrics.csv (one row per scenario) and metrics/NAME.json.
 with open(folder / "metrics.csv", newline="") as fh:

@@ -54,3 +54,21 @@ def test_example_runs(script, tmp_path):
     out = _run(script, tmp_path)
     for pattern in EXPECTED[script]:
         assert re.search(pattern, out), f"{script}: {pattern!r} not in\n{out}"
+
+
+def test_read_the_report_counts_the_claims_table(tmp_path):
+    """The example's claim counts are those of REPORT.md's claims table, counted here by line."""
+    report = ROOT / "reports" / "REPORT.md"
+    if not report.is_file():
+        pytest.skip("no reports/REPORT.md in this checkout")
+    lines = report.read_text(encoding="utf-8").splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith("| scenario | claim |"))
+    rows = []
+    for line in lines[start + 2:]:
+        if not line.startswith("| `"):
+            break
+        rows.append(line)
+    n_no = sum(1 for line in rows if line.split(" | ")[5] == "**no**")  # the sixth column: holds
+    assert len(rows) > 10 and n_no > 0
+    out = _run("read_the_report.py", tmp_path)
+    assert f"{len(rows)} claims checked, {n_no} do not hold:" in out
