@@ -18,7 +18,8 @@ EXPECTED = {
     "own_formation.py": [r"diamond4: 4 modules", r"diverged: False", r"animation: .*animation\.gif"],
     "own_path.py": [r"closed: True", r"VRS only: one lap in [\d.]+ s \(reached the end: True\)",
                     r"cross9: [\d.]+ s, reached the end: True", r"30 s only: 30\.0 s simulated"],
-    "stable_at_my_rate.py": [r"10 Hz: 1 violation", r"20 Hz: OK", r"50 Hz: stable up to v_r = 25\.0 m/s"],
+    "stable_at_my_rate.py": [r"10 Hz: 2 violation", r"20 Hz: 1 violation", r"violation: discrete_trajectories: at 20 Hz",
+                             r"50 Hz: OK", r"50 Hz: stable up to v_r = 25\.0 m/s"],
     "tune_for_my_formation.py": [r"tuned: K_x=", r"paper: mean module error", r"tuned: mean module error"],
     "export_to_my_mcu.py": [r"vrs_status vrs_module_update", r"NaN measurement: status \d+ \(rejected\)",
                             r"largest module state difference"],
@@ -37,11 +38,41 @@ def test_every_example_is_listed():
 def _run(script: str, tmp_path: Path) -> str:
     env = checkout_env(MPLBACKEND="Agg")
     args = [sys.executable, str(EXAMPLES / script)]
-    if script != "read_the_report.py":  # that one reads the checkout's reports/ by default
-        args.append(str(tmp_path / "out"))
+    # as the pages say: no argument, from a folder of one's own (outputs go under it)
     proc = subprocess.run(args, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc.stdout
+
+
+# What a page shows a script printing: "``python examples/X.py`` prints" (or a literalinclude of
+# X.py and "prints ...:"), then a text block. Wall times and file sizes vary from run to run.
+_PRINTS = re.compile(r"(?:``python examples/(?P<a>[\w.]+\.py)``|literalinclude:: \.\./\.\./examples/(?P<b>[\w.]+\.py)"
+                     r"(?:\n[^\n]+)*\n\n(?:[^\n]+\n)*?[^\n]*)prints[^\n]*(?:\n[^\n]+)*\n\n"
+                     r"\.\. code-block:: text\n\n(?P<block>(?:   [^\n]*\n|\n)+)")
+_VOLATILE = (re.compile(r"[\d.]+ s\)$"), re.compile(r"\([\d.]+ MB\)$"))
+
+
+def _printed_on_pages() -> dict[str, list[str]]:
+    pages = {}
+    for page in sorted((ROOT / "docs").rglob("*.rst")):
+        for m in _PRINTS.finditer(page.read_text(encoding="utf-8")):
+            lines = [line[3:] for line in m["block"].splitlines() if line.strip()]
+            pages.setdefault(m["a"] or m["b"], []).extend(lines)
+    return pages
+
+
+def _masked(line: str) -> str:
+    for pattern in _VOLATILE:
+        line = pattern.sub("<varies>", line)
+    return line.rstrip()
+
+
+def test_pages_show_printed_output_of_known_examples():
+    shown = _printed_on_pages()
+    assert set(shown) <= set(EXPECTED)
+    # every tutorial that shows an example's output is checked against a run of it below
+    assert {"own_formation.py", "own_path.py", "stable_at_my_rate.py", "tune_for_my_formation.py",
+            "export_to_my_mcu.py"} <= set(shown)
 
 
 @pytest.mark.parametrize("script", [pytest.param(s, marks=pytest.mark.slow) if s in SLOW else s
@@ -54,6 +85,10 @@ def test_example_runs(script, tmp_path):
     out = _run(script, tmp_path)
     for pattern in EXPECTED[script]:
         assert re.search(pattern, out), f"{script}: {pattern!r} not in\n{out}"
+    # what the docs say it prints, it prints (followed literally, from the page's own folder)
+    printed = {_masked(line.strip()) for line in out.splitlines()}
+    missing = [line for line in _printed_on_pages().get(script, []) if _masked(line.strip()) not in printed]
+    assert not missing, f"{script}: the docs show lines it does not print: {missing}\nit printed:\n{out}"
 
 
 def test_read_the_report_counts_the_claims_table(tmp_path):
