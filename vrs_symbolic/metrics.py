@@ -17,6 +17,12 @@ METRIC_KEYS = (
     "steering_total_variation_rad", "torque_saturation_fraction", "link_force_rms_n", "link_force_max_n",
     "link_stretch_max_m", "diverged", "wall_time_s", "per_module", "per_link", "config",
 )
+#: A run that did not diverge is still flagged as bad (``run_warnings``) when its torques saturate
+#: on more than this fraction of the control instants ...
+WARN_SATURATION_FRACTION = 0.2
+#: ... or when its largest module error after 5 s exceeds the formation's scale: its largest slot
+#: distance from the VRS centre, and at least this (m).
+WARN_ERROR_FLOOR_M = 0.5
 #: The link figures (null without links): whole run, at the control instants.
 LINK_KEYS = ("link_force_rms_n", "link_force_max_n", "link_stretch_max_m")
 
@@ -79,6 +85,37 @@ def reached_end(result) -> bool:
     return bool(result.path.closed and len(vrs) and vrs["s"][-1] >= result.path.length)
 
 
+def run_warnings(metrics: dict, formation) -> list[str]:
+    """One-line warnings for a run that is bad but did not diverge (empty when it is fine).
+
+    A run is flagged when its torques saturate on more than ``WARN_SATURATION_FRACTION`` of the
+    control instants, or when its largest module error after 5 s exceeds the formation's scale
+    (its largest slot distance ``max(l)``, at least ``WARN_ERROR_FLOOR_M``). A diverged run has
+    its own flag (``diverged``) and gets no warning here.
+
+    Parameters
+    ----------
+    metrics : dict
+        The figures of :func:`compute_metrics` (``diverged``, ``torque_saturation_fraction``,
+        ``max_pos_err_after_5s_m``).
+    formation : Formation or None
+        The run's formation (None: a VRS-only run, never flagged).
+    """
+    if formation is None or metrics.get("diverged"):
+        return []
+    found = []
+    sat = metrics.get("torque_saturation_fraction")
+    if sat is not None and sat > WARN_SATURATION_FRACTION:
+        found.append(f"torques saturate on {100 * sat:.0f} % of the control instants "
+                     f"(more than {100 * WARN_SATURATION_FRACTION:.0f} %): the torque layer is out of authority")
+    scale = max(WARN_ERROR_FLOOR_M, max(formation.l))
+    err = metrics.get("max_pos_err_after_5s_m")
+    if err is not None and err > scale:
+        found.append(f"the largest module error after 5 s, {err:.3g} m, exceeds the formation's scale of {scale:.3g} m: "
+                     f"the formation did not hold, although the run did not diverge")
+    return found
+
+
 def compute_metrics(result) -> dict:
     """``metrics.json`` content for a simulated run (the keys of the contract, SI units).
 
@@ -92,7 +129,8 @@ def compute_metrics(result) -> dict:
     dict
         The contract's keys in order (``scenario`` ... ``config``), then the extra ones
         (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``,
-        ``vrs_lost_path``, the link keys and ``link_force_rms_after_5s_n``).
+        ``vrs_lost_path``, the link keys, ``link_force_rms_after_5s_n`` and ``run_warnings``:
+        :func:`run_warnings`, a list of one-line texts, empty for a good run).
     """
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
@@ -130,6 +168,7 @@ def compute_metrics(result) -> dict:
             for i, name in enumerate(result.formation.names)
         ]
     out.update(link_metrics(result, after))
+    out["run_warnings"] = run_warnings(out, result.formation)
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,

@@ -73,6 +73,8 @@ def run(args: argparse.Namespace) -> int:
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
     print(f"{metrics['scenario']}: {summary} -> {args.out}")
+    for warning in metrics["run_warnings"]:
+        print(f"vrs simulate: warning: {warning}", file=sys.stderr)
     if path is not None and not metrics["vrs_reached_end"] and not metrics["diverged"]:
         print(f"vrs simulate: note: the VRS did not reach the end of {args.path} in {metrics['duration_s']:.4g} s "
               f"(pass a longer --duration)", file=sys.stderr)
