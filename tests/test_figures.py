@@ -13,6 +13,10 @@ from vrs_symbolic.sim import simulate  # noqa: E402
 from helpers import overlapping_texts  # noqa: E402
 
 
+#: Axis labels of pure numbers (no unit to show).
+DIMENSIONLESS = {"spectral radius", "max relative W1 change per step"}
+
+
 def _check(fig, name, *, constrained=True):
     if constrained:
         assert "Constrained" in type(fig.get_layout_engine()).__name__, name
@@ -24,8 +28,8 @@ def _check(fig, name, *, constrained=True):
         if title:  # every titled panel carries the paper's (a), (b), ... label
             assert re.match(r"\([a-d]\) ", title), (name, title)
         for label in (ax.get_xlabel(), ax.get_ylabel()):
-            if label:  # units in brackets or parentheses
-                assert re.search(r"[(\[].+[)\]]|m, m/s", label), (name, label)
+            if label:  # one unit style: one unit, in parentheses, at the end (or a pure number)
+                assert re.search(r"\([^,()\[\]]+\)$", label) or label in DIMENSIONLESS, (name, label)
 
 
 @pytest.fixture(scope="module")
@@ -104,3 +108,24 @@ def test_detector_catches_the_old_fig10_overlap(formation_run):
         assert ("x (m)", "(c) velocities") in overlapping_texts(fig)
     finally:
         plt.close("all")
+
+
+def test_figures_are_named_after_the_run(tmp_path):
+    """A formation of one's own names the figures (files and titles), not the scenario alone."""
+    from vrs_symbolic.formation import Formation
+    from vrs_symbolic.plots import plot_result, run_label
+
+    pair = Formation(names=("p", "q"), l=(1.0, 1.0), theta=(1.5707963267948966, -1.5707963267948966), name="mypair")
+    own = simulate("fig10", formation=pair, duration_s=3.0)
+    assert run_label(own) == "fig10-mypair"
+    files = plot_result(own, tmp_path)
+    assert sorted(f.name for f in files) == ["fig10-mypair_lookahead.png", "fig10-mypair_modules.png", "fig10-mypair_vrs.png"]
+    assert run_label(simulate("fig10", duration_s=3.0)) == "fig10"  # the scenario as it ships keeps its name
+    import matplotlib.pyplot as plt
+
+    figs = result_figures(own)
+    try:
+        assert figs["modules"].axes[0].get_title() == "(a) fig10-mypair: trajectories"
+    finally:
+        for fig in figs.values():
+            plt.close(fig)

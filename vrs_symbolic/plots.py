@@ -37,6 +37,22 @@ def _path_xy(path, n=3000):
     return np.array([path.point_at(si) for si in s])
 
 
+def run_label(result) -> str:
+    """The name of a run for its figures' titles and files: the scenario's, plus what replaced its own.
+
+    ``fig10`` for the scenario as it ships; ``fig10-diamond4`` with a formation of one's own,
+    ``fig10-diamond4-Monza`` with a path of one's own too (``simulate(formation=..., path=...)``).
+    """
+    label = result.scenario.name
+    extra = getattr(result, "extra", None) or {}
+    fm = result.formation
+    if extra.get("custom_formation") and fm is not None and fm.name != result.scenario.formation:
+        label += f"-{fm.name}"
+    if extra.get("custom_path"):
+        label += f"-{getattr(result.path, 'name', 'path')}"
+    return label
+
+
 def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     """The VRS figures of a run, not yet saved.
 
@@ -49,7 +65,7 @@ def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     -------
     dict of str to matplotlib.figure.Figure
         ``"vrs"``: Fig. 6, (a) the path and the VRS trajectory, (b) speed and steering;
-        ``"lookahead"``: Fig. 7, (a) look-ahead distance, speed and curvature, (b) the VRS
+        ``"lookahead"``: Fig. 7, (a) look-ahead distance and curvature, (b) the VRS
         cross-track error (not in the paper).
     """
     v = result.vrs
@@ -62,7 +78,7 @@ def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     axes[0].set_aspect("equal", adjustable="datalim")
     axes[0].set(xlabel="x (m)", ylabel="y (m)")
     axes[0].legend(loc="best")
-    axes[0].set_title(f"(a) {result.scenario.name}: path-tracking trajectory of the VRS")
+    axes[0].set_title(f"(a) {run_label(result)}: path-tracking trajectory of the VRS")
     ax = axes[1]
     ax.plot(t, v["v"][:n], "b-", label="v_F (m/s)")
     ax.plot(t, v["v_set"][:n], "c:", label="v_F^d (m/s)")
@@ -75,11 +91,14 @@ def vrs_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     ax.set_title("(b) speed and steering angle")
     figures = {"vrs": fig}
     fig, axes = plt.subplots(1, 2, figsize=(12, 3.8), layout="constrained")
+    # one unit per axis: L_d on the left, the path curvature that shortens it on the right
     axes[0].plot(t, v["L_d"][:n], "k-", label="L_d (m)")
-    axes[0].plot(t, v["v"][:n], "b-", lw=0.8, label="v_F (m/s)")
-    axes[0].plot(t, 10 * v["kappa"][:n], "g-", lw=0.8, label="10 kappa (1/m)")
-    axes[0].set(xlabel="t (s)", ylabel="m, m/s, 0.1/m", title="(a) look-ahead distance, speed, curvature")
-    axes[0].legend(loc="best")
+    axes[0].set(xlabel="t (s)", ylabel="look-ahead distance L_d (m)", title="(a) look-ahead distance and curvature")
+    ax_kappa = axes[0].twinx()
+    ax_kappa.plot(t, v["kappa"][:n], "g-", lw=0.8, label="kappa (1/m)")
+    ax_kappa.set_ylabel("path curvature kappa (1/m)")
+    lines = axes[0].get_lines() + ax_kappa.get_lines()
+    axes[0].legend(lines, [line.get_label() for line in lines], loc="best")
     axes[1].plot(t, np.abs(v["cross_track"][:n]), "b-")
     axes[1].set(yscale="log", xlabel="t (s)", ylabel="|cross-track| (m)")
     axes[1].set_title("(b) VRS cross-track error")
@@ -113,7 +132,7 @@ def formation_figure(result) -> "matplotlib.figure.Figure":
         ax.plot(m.X[:, i, 0], m.X[:, i, 1], lw=0.8, label=name)
     ax.set(xlabel="x (m)", ylabel="y (m)")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set_title(f"(a) {result.scenario.name}: trajectories")
+    ax.set_title(f"(a) {run_label(result)}: trajectories")
     ax.legend(fontsize=7, ncol=2, loc="best")
     pe, ve = m.position_error, m.speed_error
     ax = axes[0, 1]
@@ -132,7 +151,7 @@ def formation_figure(result) -> "matplotlib.figure.Figure":
         ax.plot(t, ve[:, i], lw=0.8, label=name)
     ax.set(xlabel="t (s)", ylabel="v_i - v_r,i (m/s)", title="(d) velocity errors")
     if result.diverged:
-        fig.suptitle(f"{result.scenario.name}: DIVERGED at t = {t[-1]:.1f} s", color="red")
+        fig.suptitle(f"{run_label(result)}: DIVERGED at t = {t[-1]:.1f} s", color="red")
     return fig
 
 
@@ -181,7 +200,7 @@ def links_figure(result) -> "matplotlib.figure.Figure":
     info = result.extra.get("links", {})
     state = "admittance on" if info.get("admittance") else "admittance off"
     axes[0].set(ylabel="|F| (N)",
-                title=f"(a) {result.scenario.name}: connector forces ({state}, eq (9) reading {info.get('eq9_reading')})")
+                title=f"(a) {run_label(result)}: connector forces ({state}, eq (9) reading {info.get('eq9_reading')})")
     axes[0].legend(fontsize=7, ncol=4, loc="best")
     axes[1].set(xlabel="t (s)", ylabel="elongation (mm)", title="(b) connector elongation")
     return fig
@@ -197,14 +216,15 @@ def plot_result(result, out_dir, prefix: str | None = None) -> list[FsPath]:
     out_dir : str or path-like
         Folder of the PNG files (created if missing).
     prefix : str, optional
-        File name prefix; default the scenario's name.
+        File name prefix; default :func:`run_label` (the scenario's name, plus the formation's
+        and the path's where they are one's own).
 
     Returns
     -------
     list of pathlib.Path
         The files written.
     """
-    prefix = prefix or result.scenario.name
+    prefix = prefix or run_label(result)
     files = []
     for suffix, fig in result_figures(result).items():
         files.append(FsPath(out_dir) / f"{prefix}_{suffix}.png")

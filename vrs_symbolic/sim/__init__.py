@@ -442,7 +442,8 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     linked = links_active(sc, fm, links)
     adm_on = admittance_active(sc, gs, admittance)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
-                       extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source))
+                       extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source)
+                       | {"custom_path": path is not None, "custom_formation": formation is not None})
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
 

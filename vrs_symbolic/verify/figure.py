@@ -63,7 +63,7 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
             for run in [r for r in runs or [] if r.get("law", name) == name]:
                 ax.plot(run["rate_hz"], run["vr_max_mps"], "kx" if run["diverged"] else "ko", ms=9, mfc="none",
                         mew=2)
-            ax.set(xscale="log", xlabel="control rate [Hz]", ylabel="reference speed v_r [m/s]",
+            ax.set(xscale="log", xlabel="control rate (Hz)", ylabel="reference speed v_r (m/s)",
                    ylim=(0, v[-1]), xlim=(rates[0], rates[-1]),
                    title=f"{titles.get(name, name)}\n{il} inner loop, |omega_r| <= {data['omega_r_max']:g} rad/s")
             fig.colorbar(cs, ax=ax, label="spectral radius per 0.1 s, rho^(0.1 s / T) (max over omega_r)",
@@ -123,10 +123,10 @@ def region_figure(result: VerificationResult) -> Figure:
     wb = fd.get("w1dot_binned")
     if wb is not None:
         im = ax.imshow(np.where(np.isfinite(wb), wb, np.nan), origin="lower", aspect="auto", extent=ext_x, cmap="viridis")
-        fig.colorbar(im, ax=ax, label="max sampled W1dot [m^2/s]")
+        fig.colorbar(im, ax=ax, label="max sampled W1dot (m^2/s)")
     at = d["continuous_max_w1dot_at"]
     ax.plot([at["e_x"]], [at["e_th"]], "r*", ms=12, label=f"max {d['continuous_max_w1dot']:.2g}")
-    ax.set(xlabel="e_x [m]", ylabel="e_th [rad]", title=f"(a) W1dot, law {result.law} ({d['definiteness']})")
+    ax.set(xlabel="e_x (m)", ylabel="e_th (rad)", title=f"(a) W1dot, law {result.law} ({d['definiteness']})")
     ax.legend(loc="upper right", fontsize=8)
     ax = axes[0, 1]
     for i, w in enumerate(fd["omegas"]):
@@ -137,7 +137,7 @@ def region_figure(result: VerificationResult) -> Figure:
                label=f"analytic straight bound {d['discrete_analytic_straight_vr_bound_mps']:.3g} m/s")
     ax.axvspan(r.vr_min, r.vr_max, color="0.9", zorder=0, label="region v_r")
     rho_lo, rho_hi = float(np.min(fd["rho_map"])), float(np.max(fd["rho_map"]))
-    ax.set(xlabel="v_r [m/s]", ylabel="spectral radius [-]", title=f"(b) linearised sampled loop at {result.rate_hz:g} Hz",
+    ax.set(xlabel="v_r (m/s)", ylabel="spectral radius", title=f"(b) linearised sampled loop at {result.rate_hz:g} Hz",
            ylim=(max(0.0, rho_lo - 0.02), min(2.0, max(1.05, rho_hi + 0.02))))
     ax.legend(fontsize=8)
     ax = axes[1, 0]
@@ -145,8 +145,8 @@ def region_figure(result: VerificationResult) -> Figure:
     if sb is not None:
         im = ax.imshow(np.where(np.isfinite(sb), sb, np.nan), origin="lower", aspect="auto",
                        extent=[-r.e_xy_max, r.e_xy_max, -r.e_th_max, r.e_th_max], cmap="magma")
-        fig.colorbar(im, ax=ax, label="max relative W1 change per step [-]")
-    ax.set(xlabel="e_y [m]", ylabel="e_th [rad]", title=f"(c) W1(k+1)/W1(k) - 1 at {result.rate_hz:g} Hz")
+        fig.colorbar(im, ax=ax, label="max relative W1 change per step")
+    ax.set(xlabel="e_y (m)", ylabel="e_th (rad)", title=f"(c) W1(k+1)/W1(k) - 1 at {result.rate_hz:g} Hz")
     ax = axes[1, 1]
     V, W = np.meshgrid(fd["vr_grid"], fd["omegas"])
     hi = max(1.05, min(2.0, rho_hi))
@@ -155,10 +155,10 @@ def region_figure(result: VerificationResult) -> Figure:
     cs = ax.contourf(V, W, np.clip(fd["rho_map"], lo, hi), levels=levels, cmap="coolwarm",
                      norm=TwoSlopeNorm(vmin=lo, vcenter=1.0, vmax=hi))
     ax.contour(V, W, fd["rho_map"], levels=[1.0], colors="k")
-    fig.colorbar(cs, ax=ax, label="spectral radius [-]", format="%.2f")
+    fig.colorbar(cs, ax=ax, label="spectral radius", format="%.2f")
     ax.add_patch(Rectangle(
         (r.vr_min, -r.omega_r_max), r.vr_max - r.vr_min, 2 * r.omega_r_max, fill=False, ec="g", lw=2, label="region"))
-    ax.set(xlabel="v_r [m/s]", ylabel="omega_r [rad/s]",
+    ax.set(xlabel="v_r (m/s)", ylabel="omega_r (rad/s)",
            title=f"(d) stable where < 1: v_r < {d['discrete_max_stable_vr_mps']:.3g} m/s over the region")
     ax.legend(loc="upper right", fontsize=8)
     for ax in axes.flat:  # clear of the top tick label (the maps run to the panel edge)
