@@ -14,8 +14,26 @@ release = version = __version__
 
 extensions = [
     "sphinx.ext.autodoc",
+    "sphinx.ext.autosummary",
+    "sphinx.ext.mathjax",
     "numpydoc",
     "sphinx.ext.viewcode",
+    "sphinxarg.ext",  # the CLI reference, generated from the parser (sphinx-argparse)
+]
+
+# one page per public object (api.rst's autosummary tables; the stubs are generated in api/)
+autosummary_generate = True
+templates_path = ["_templates"]
+# nitpicky: every cross-reference must resolve (the test builds with -W -n). The standard
+# library's and numpy's types are named in the docstrings in plain words; the build reaches no
+# network, so no intersphinx inventories: the names below are left as text.
+nitpicky = True
+nitpick_ignore_regex = [
+    ("py:class", r"(numpy\.)?ndarray|array_like|array-like|casadi\..*|ca\..*|optional|default.*|callable"
+                 r"|path-like|os\.PathLike|pathlib\..*|str|int|float|bool|dict|list|tuple|None|sequence.*|mapping.*"
+                 r"|iterable.*|matplotlib\..*|numpy\..*|np\..*|dask\..*|distributed\..*|concurrent\..*|{.*}|.* of .*"
+                 r"|shape.*|\(.*|.*\)|object|type|Any|Path-like|file-like|TextIO|.*_like|\d.*"),
+    ("py:obj", r"(numpy|np|casadi|ca|matplotlib|os|pathlib)\..*"),
 ]
 
 # numpydoc: the docstrings are numpydoc; class member tables are listed explicitly in api.rst
@@ -27,10 +45,10 @@ autodoc_member_order = "bysource"
 autodoc_default_options = {"undoc-members": False}
 
 exclude_patterns = ["_build"]
-html_theme = "alabaster"
+html_theme = "furo"
+html_title = f"vrs-symbolic {release}"
 html_static_path = ["_static"]
-html_theme_options = {
-    "description": "CasADi design, verification, tuning and C export of virtual-rigid-structure controllers",
-    "page_width": "1100px",
-    "sidebar_width": "240px",
-}
+html_css_files = ["wrap.css"]  # long code lines wrap instead of scrolling sideways
+
+# "--path" stays two hyphens in the CLI reference and the prose (no en dashes)
+smartquotes = False

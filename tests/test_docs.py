@@ -104,11 +104,30 @@ def test_docs_extra_and_ci_agree():
 @pytest.mark.skipif(importlib.util.find_spec("sphinx") is None or importlib.util.find_spec("numpydoc") is None,
                     reason="sphinx / numpydoc not installed (pip install -e '.[docs]')")
 def test_sphinx_builds_with_warnings_as_errors(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html",
+    # -n: nitpicky, every cross-reference resolves; -W: any warning fails
+    proc = subprocess.run([sys.executable, "-m", "sphinx", "-W", "-n", "--keep-going", "-q", "-b", "html",
                            str(ROOT / "docs"), str(tmp_path / "html")], capture_output=True, text=True, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-4000:]
-    api = (tmp_path / "html" / "api.html").read_text()
+    html = tmp_path / "html"
+    import vrs_symbolic
+
+    pages = {p.name for p in (html / "api").glob("*.html")}
     for name, _ in _api_objects():
-        anchor = f"vrs_symbolic.{name}.{name}" if name in ("verify", "tune") else f"vrs_symbolic.{name}"
-        assert f'id="{anchor}"' in api, name
-    assert (tmp_path / "html" / "tutorials" / "path.html").is_file()
+        obj = getattr(vrs_symbolic, name)
+        if inspect.ismodule(obj):  # verify, tune: the subpackage's function of the same name
+            obj = getattr(obj, name)
+        page = f"{obj.__module__}.{name}.html"
+        assert page in pages, name  # one page per public object
+        assert f'id="{obj.__module__}.{name}"' in (html / "api" / page).read_text(), name
+    assert (html / "tutorials" / "path.html").is_file()
+    import html as html_text
+    import re
+
+    cli = html_text.unescape(re.sub(r"<[^>]+>", "", (html / "cli.html").read_text()))
+    from vrs_symbolic.cli import COMMANDS
+
+    for command in COMMANDS:  # the CLI reference has every command, its options as the parser has them
+        assert f"vrs {command}" in cli, command
+    assert "--trials" in cli and "--vary" in cli and "--rate" in cli  # options, with their two hyphens
+    for page in ("formats", "changelog", "internals"):
+        assert (html / f"{page}.html").is_file(), page

@@ -500,7 +500,7 @@ class RateAwareOptions:
 class GainSet:
     """Everything a gain file holds: gains, nominal model, plant mismatch, provenance.
 
-    Load one with :func:`load_gains`, change values with :meth:`with_overrides` or
+    Load one with :func:`~vrs_symbolic.params.load_gains`, change values with :meth:`with_overrides` or
     :meth:`with_module_gains`, write it with :func:`save_gains`.
 
     Parameters
@@ -657,7 +657,7 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
-    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path.
+    """Load a :class:`~vrs_symbolic.params.GainSet` from ``gains/NAME.toml`` or a TOML file path.
 
     Parameters
     ----------
@@ -707,7 +707,7 @@ def dumps_toml(data: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def save_gains(gains: GainSet, path: str | os.PathLike) -> None:
-    """Write a gain file atomically (round-trips with :func:`load_gains`).
+    """Write a gain file atomically (round-trips with :func:`~vrs_symbolic.params.load_gains`).
 
     Parameters
     ----------

@@ -28,7 +28,7 @@ from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
-#: Where :func:`reproduce` writes unless told otherwise.
+#: Where :func:`~vrs_symbolic.report.reproduce` writes unless told otherwise.
 DEFAULT_REPORT_DIR = REPO_ROOT / "reports"
 
 TABLE_KEYS = (
@@ -141,7 +141,7 @@ def _stop(executor) -> None:
 
 
 def default_workers() -> int:
-    """Processes :func:`reproduce` uses besides its own: two, or one on a single core."""
+    """Processes :func:`~vrs_symbolic.report.reproduce` uses besides its own: two, or one on a single core."""
     return 2 if (os.cpu_count() or 1) > 1 else 1
 
 

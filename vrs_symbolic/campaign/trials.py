@@ -5,7 +5,7 @@ A trial is an ordinary run: :func:`trial_inputs` gives the (Scenario, GainSet) p
 once: trials that share everything but the plant, the start poses and the random draws (the
 same scenario, formation, duration and gains; every campaign trial today) form a batch, whose
 VRS is simulated once. Independent modules: the trials x modules are the columns of one
-mapped module period (:func:`vrs_symbolic.sim.modules.simulate_modules` with per-column plant
+mapped module period (``simulate_modules`` with per-column plant
 parameters, initial states and noise, and one divergence group per trial). Linked modules:
 the linked formation step mapped over the trials
 (:func:`vrs_symbolic.sim.linked.simulate_linked_trials`, per-trial plant and link parameters).

@@ -95,7 +95,7 @@ class Variation:
 
 @dataclass(frozen=True)
 class VariationSpec:
-    """The variations of a campaign, in :data:`VARIATIONS` order (the order does not change draws)."""
+    """The variations of a campaign, in :data:`~vrs_symbolic.campaign.variations.VARIATIONS` order (the order does not change draws)."""
 
     variations: tuple[Variation, ...] = ()
 
@@ -122,7 +122,7 @@ class VariationSpec:
 
 
 def parse_variations(spec) -> VariationSpec:
-    """A :class:`VariationSpec` from text, a mapping (a TOML table) or itself.
+    """A :class:`~vrs_symbolic.campaign.variations.VariationSpec` from text, a mapping (a TOML table) or itself.
 
     Text: ``"mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"``; a spread may
     name its kind, ``mass=3:absolute`` (kg), ``mass=30%`` (relative). A mapping: ``{"mass": 0.3,

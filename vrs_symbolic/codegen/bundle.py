@@ -1,7 +1,7 @@
 """Render and write the C bundle: generated C, wrapper, layout header, Makefile, example, README.
 
 :func:`render_bundle` is pure (configuration in, ``{file name: text}`` out, byte-identical for
-the same configuration: no time stamps); :func:`write_bundle` puts the files into a folder
+the same configuration: no time stamps); :func:`~vrs_symbolic.codegen.bundle.write_bundle` puts the files into a folder
 without ever leaving a half-written file and without touching the folder's other files.
 """
 
@@ -533,7 +533,7 @@ def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
 
 
 def generate_bundle(out_dir: str | os.PathLike, config: BundleConfig | None = None) -> Bundle:
-    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`write_bundle`).
+    """Render the bundle for ``config`` and write it into ``out_dir`` (see :func:`~vrs_symbolic.codegen.bundle.write_bundle`).
 
     Parameters
     ----------

@@ -549,7 +549,7 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
     Parameters
     ----------
     bundle : Bundle
-        A bundle written by :func:`~vrs_symbolic.codegen.generate_bundle`.
+        A bundle written by :func:`~vrs_symbolic.codegen.bundle.generate_bundle`.
     samples : int, default 10000
         Random inputs per function for the parity checks (>= 1).
     seed : int, default 2024

@@ -7,11 +7,11 @@ A scenario's ``[path]`` table names a ``kind`` and its parameters, e.g.::
     radius = 20.0
     ds = 0.1
 
-:func:`build_path` (also :meth:`vrs_symbolic.paths.Path.from_spec`) checks the table
-against the registry :data:`PATH_BUILDERS` (kind -> :class:`PathBuilder`) and calls the
+:func:`build_path` (also :meth:`~vrs_symbolic.paths.geometry.Path.from_spec`) checks the table
+against the registry :data:`~vrs_symbolic.paths.builders.PATH_BUILDERS` (kind -> :class:`PathBuilder`) and calls the
 builder of its kind. Every kind accepts ``ds`` (sample spacing, default 0.25 m) and ``name``
 (default: the kind) besides its own keys; an unknown kind, an unknown key, a missing
-required key or an invalid value raise :class:`~vrs_symbolic.paths.PathError` naming the
+required key or an invalid value raise :class:`~vrs_symbolic.paths._checks.PathError` naming the
 key and the value.
 
 A new kind is one function decorated with :func:`path_kind`; :data:`PATH_KINDS` follows.
@@ -120,7 +120,7 @@ class PathBuilder:
     kind : str
         The ``kind`` value.
     keys : tuple of str
-        Keys the kind accepts besides :data:`COMMON_KEYS`.
+        Keys the kind accepts besides ``COMMON_KEYS``.
     build : callable
         ``build(spec: PathSpec) -> Path``.
     """
@@ -147,7 +147,7 @@ def path_kind(kind: str, keys: tuple[str, ...]) -> Callable[[Callable[[PathSpec]
     kind : str
         The new kind; registering a kind twice is an error.
     keys : tuple of str
-        The keys it accepts besides :data:`COMMON_KEYS`.
+        The keys it accepts besides ``COMMON_KEYS``.
     """
     if not isinstance(kind, str) or not kind:
         raise TypeError(f"kind: expected a non-empty string, got {kind!r}")
@@ -342,5 +342,5 @@ def build_csv(spec: PathSpec) -> Path:
 
 
 #: The ``kind`` values of the builders above, in registration order (the keys of
-#: :data:`PATH_BUILDERS` once this module is imported).
+#: :data:`~vrs_symbolic.paths.builders.PATH_BUILDERS` once this module is imported).
 PATH_KINDS: tuple[str, ...] = tuple(PATH_BUILDERS)

@@ -24,10 +24,10 @@ Conventions
   names the argument, the offending value and what was expected. NaN and infinity are
   rejected on input and never propagate silently.
 
-Constructors here are the geometric ones, :meth:`Path.from_waypoints` and
+Constructors here are the geometric ones, :meth:`~vrs_symbolic.paths.geometry.Path.from_waypoints` and
 :meth:`Path.from_parametric`. :meth:`Path.from_csv`, :meth:`Path.save_csv` and
-:meth:`Path.from_spec` are thin delegates to :mod:`vrs_symbolic.paths.io` (waypoint files)
-and :mod:`vrs_symbolic.paths.builders` (the path kinds of the scenario tables).
+:meth:`Path.from_spec` are thin delegates to ``io`` (waypoint files)
+and ``builders`` (the path kinds of the scenario tables).
 """
 
 from __future__ import annotations
@@ -149,8 +149,8 @@ class Path:
     """Planar path as an arc-length-resampled polyline.
 
     Build paths with :meth:`from_waypoints`, :meth:`from_parametric`, :meth:`from_csv` or
-    :meth:`from_spec` (the last two delegate to :mod:`vrs_symbolic.paths.io` and
-    :mod:`vrs_symbolic.paths.builders`); the constructor takes an already resampled polyline.
+    :meth:`from_spec` (the last two delegate to ``io`` and
+    ``builders``); the constructor takes an already resampled polyline.
 
     Parameters
     ----------
@@ -595,7 +595,7 @@ class Path:
     def from_spec(cls, spec: Mapping[str, Any], *, base_dir: Any = None) -> "Path":
         """Path from a scenario TOML table; see :func:`vrs_symbolic.paths.builders.build_path`.
 
-        ``spec["kind"]`` is one of :data:`vrs_symbolic.paths.PATH_KINDS`; relative ``csv``
+        ``spec["kind"]`` is one of :data:`vrs_symbolic.paths.builders.PATH_KINDS`; relative ``csv``
         file names are resolved against ``base_dir`` (default: the current directory).
         """
         # imported here: the builders construct Path objects, so they import this module

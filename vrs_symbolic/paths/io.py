@@ -1,9 +1,9 @@
-"""Waypoint CSV files: reading them into a :class:`~vrs_symbolic.paths.Path`, writing one.
+"""Waypoint CSV files: reading them into a :class:`~vrs_symbolic.paths.geometry.Path`, writing one.
 
-Read: :func:`read_csv` (also :meth:`Path.from_csv`) takes plain ``x,y`` files and the
+Read: :func:`~vrs_symbolic.paths.io.read_csv` (also :meth:`~vrs_symbolic.paths.geometry.Path.from_csv`) takes plain ``x,y`` files and the
 racetrack-database format (``# x_m,y_m,w_tr_right_m,w_tr_left_m``, extra columns ignored),
 with commas, semicolons or whitespace as separators. Write: :func:`save_csv` (also
-:meth:`Path.save_csv`) writes ``x_m,y_m`` rows atomically, so that a failed write never
+:meth:`~vrs_symbolic.paths.geometry.Path.save_csv`) writes ``x_m,y_m`` rows atomically, so that a failed write never
 leaves a truncated file behind.
 """
 
@@ -64,7 +64,7 @@ def read_csv(
         Missing or unreadable file (its path is named); a non-numeric row after the
         data started, a second header line, a row with fewer than two columns or a
         NaN/inf coordinate (file, 1-based line number and the text are named); no data
-        rows; and everything :meth:`Path.from_waypoints` rejects (prefixed by the file).
+        rows; and everything :meth:`~vrs_symbolic.paths.geometry.Path.from_waypoints` rejects (prefixed by the file).
     """
     text, label = _read_text(file)
     if name is None:
@@ -107,7 +107,7 @@ def parse_waypoints(text: str, label: str = "<text>", *, quote_rows: bool = True
     Parameters
     ----------
     text : str
-        The file contents (format: see :func:`read_csv`).
+        The file contents (format: see :func:`~vrs_symbolic.paths.io.read_csv`).
     label : str, default "<text>"
         Names the source in messages (the file name).
     quote_rows : bool, default True
@@ -173,9 +173,9 @@ def parse_waypoints(text: str, label: str = "<text>", *, quote_rows: bool = True
 def csv_text(path: Path) -> str:
     """The waypoint CSV text of ``path``: a ``# x_m,y_m`` comment line, then one row per sample.
 
-    Coordinates are written with :func:`repr`, the shortest text that reads back as the
+    Coordinates are written with ``repr``, the shortest text that reads back as the
     same float: :func:`parse_waypoints` of this text gives ``path.points`` bit for bit.
-    (:func:`read_csv` then resamples that polyline at its ``ds``.)
+    (:func:`~vrs_symbolic.paths.io.read_csv` then resamples that polyline at its ``ds``.)
     """
     if not isinstance(path, Path):
         raise TypeError(f"path: expected a vrs_symbolic.paths.Path, got {type(path).__name__}: {path!r}")
@@ -185,7 +185,7 @@ def csv_text(path: Path) -> str:
 
 
 def save_csv(path: Path, file: Any) -> None:
-    """Write the samples of ``path`` as ``x_m,y_m`` rows (loadable by :func:`read_csv`).
+    """Write the samples of ``path`` as ``x_m,y_m`` rows (loadable by :func:`~vrs_symbolic.paths.io.read_csv`).
 
     Parameters
     ----------
@@ -197,7 +197,7 @@ def save_csv(path: Path, file: Any) -> None:
     Notes
     -----
     The text goes to a temporary file in the target's folder, which then replaces the
-    target (:func:`vrs_symbolic.params.atomic_write_text`): readers never see a partial
+    target (``atomic_write_text``): readers never see a partial
     file, and an existing file survives a failed write untouched.
     """
     if not isinstance(file, (str, os.PathLike)):

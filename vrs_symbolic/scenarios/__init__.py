@@ -197,7 +197,7 @@ class SensorModel:
 
 @dataclass(frozen=True)
 class Scenario:
-    """One simulation case, loaded from TOML (:func:`load_scenario`; ``fig9.toml`` is commented).
+    """One simulation case, loaded from TOML (:func:`~vrs_symbolic.scenarios.load_scenario`; ``fig9.toml`` is commented).
 
     The fields are the TOML keys (some under tables: ``[vrs] initial_pose``, ``[noise]
     speed_uniform_mps``, ``[modules] initial_poses`` ...); :meth:`replace` returns a checked copy.
@@ -207,7 +207,7 @@ class Scenario:
     name : str
         Scenario name.
     path : mapping
-        The ``[path]`` table: ``kind`` and its arguments (:data:`vrs_symbolic.paths.PATH_KINDS`).
+        The ``[path]`` table: ``kind`` and its arguments (:data:`vrs_symbolic.paths.builders.PATH_KINDS`).
     duration_s : float
         Bound on the simulated time, s.
     control_rate_hz, plant_rate_hz : float

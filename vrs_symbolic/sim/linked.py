@@ -4,7 +4,7 @@ One control period is :func:`vrs_symbolic.symbolic.loop.linked_formation_step_fu
 connector forces sensed at t_k, each module's reference with the admittance eqs (9)-(10) and
 its controller, then one plant of all modules and links over the period. It is compiled once
 per (formation size, link structure, :class:`~vrs_symbolic.symbolic.controllers.LawOptions`,
-plant substeps) and called once per period. :func:`simulate_linked_trials` steps T independent
+plant substeps) and called once per period. ``simulate_linked_trials`` steps T independent
 runs of one formation (a campaign's trials) side by side: the compiled step mapped over the
 trials (:func:`~vrs_symbolic.symbolic.loop.linked_trials_step_function`), one call per period.
 """
@@ -88,17 +88,17 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
                             module_step=None, plant=None, estimator=None) -> ModuleTrajectory:
     """Simulate N linked modules tracking the VRS motion given at the control instants.
 
-    Parameters are those of :func:`vrs_symbolic.sim.modules.simulate_modules` (``noise`` and
+    Parameters are those of ``simulate_modules`` (``noise`` and
     ``latency_periods``: what the controllers read of X; ``plant``: (N, 13) per-module plant
     vectors instead of ``parameters.plant``; ``estimator``: the filters' EstimatorParams or None), plus
-    ``links`` (:class:`LinkedModules`), ``force_noise`` ((K, N, 2) or None: added to the world
+    ``links`` (``LinkedModules``), ``force_noise`` ((K, N, 2) or None: added to the world
     components of each module's sensed connector force, N) and ``admittance_on`` (the switch
     of eqs (9)-(10)). ``module_step`` (a casadi Function or a callable with the controller
     step's signature, e.g. the generated C) replaces every module's controller in the same
-    formation step (then evaluated on the casadi VM). Returns a :class:`ModuleTrajectory` whose
+    formation step (then evaluated on the casadi VM). Returns a ``ModuleTrajectory`` whose
     ``links`` holds the connector forces at the control instants.
 
-    This is :func:`simulate_linked_trials` with one trial.
+    This is ``simulate_linked_trials`` with one trial.
     """
     def one(value):  # a trials axis of length 1 (axis 1 of the per-step arrays)
         return None if value is None else np.asarray(value, float)[:, None]

@@ -147,7 +147,7 @@ def lost_path(cross_track, L_max: float) -> bool:
     Beyond the largest look-ahead distance ``L_max`` the look-ahead circle no longer meets the
     path and the follower steers at a fallback point; a run that starts that far off is
     flagged only once it gets farther away than it started. (The divergence bound of
-    :func:`simulate_vrs`, 1 km by default, only catches a run that has gone far astray.)
+    ``simulate_vrs``, 1 km by default, only catches a run that has gone far astray.)
     """
     cross = np.abs(np.asarray(cross_track, dtype=float))
     cross = cross[np.isfinite(cross)]

@@ -53,7 +53,7 @@ class EvaluationCase:
     scenario : str
         Base scenario name.
     path_spec : mapping, optional
-        A :meth:`vrs_symbolic.paths.Path.from_spec` table replacing the scenario's path (the
+        A :meth:`~vrs_symbolic.paths.geometry.Path.from_spec` table replacing the scenario's path (the
         VRS then starts on the path's first point, heading along it, at rest; modules in
         their slots).
     formation : str, optional
@@ -270,7 +270,7 @@ def format_rows_markdown(rows: Sequence[CaseComparison]) -> str:
 def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> VerifySummary:
     """``vrs verify`` on a gain set over the region a scenario needs (v_r up to its peak).
 
-    Runs every check of :func:`vrs_symbolic.verify.verify` (with fewer continuous samples than
+    Runs every check of :func:`~vrs_symbolic.verify.checks.verify` (with fewer continuous samples than
     the CLI's 10^6).
     """
     from vrs_symbolic import verify

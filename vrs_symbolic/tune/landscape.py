@@ -113,7 +113,7 @@ def _run_with_bar(run, mesh: np.ndarray, desc: str, stream, workers: int) -> lis
 
 class _ExactEvaluator:
     """Metric of an exact simulation at each of a batch of log-gain vectors, on the campaign
-    executor (:func:`vrs_symbolic.campaign.executors.open_executor`: local processes or dask)."""
+    executor (``open_executor``: local processes or dask)."""
 
     def __init__(self, scenario: str, base, params: Sequence[str], metric: str, workers: int, dask: str | None = None):
         self.scenario, self.base, self.params, self.metric = scenario, base, tuple(params), metric

@@ -1,9 +1,9 @@
 """Module-gain tuning over simulated trajectories: set-up, optimisation, exact re-evaluation.
 
-:func:`prepare_tuning` turns scenario names, gain names and options into a
+:func:`~vrs_symbolic.tune.tuner.prepare_tuning` turns scenario names, gain names and options into a
 :class:`TuningSetup`: the cases (scenario x noise seed), the compiled unrolled objectives, the
 stability constraints at each scenario's control rate and reference speeds, the bounds, and a
-feasible start (the initial gains projected into the stable set). :func:`run_tuning` optimises
+feasible start (the initial gains projected into the stable set). :func:`~vrs_symbolic.tune.tuner.run_tuning` optimises
 it with ipopt or CMA-ES (:mod:`vrs_symbolic.tune.core`) and re-simulates the result with the
 exact laws; :func:`tune` does both.
 
@@ -142,7 +142,7 @@ def parse_seeds(text) -> list[int] | None:
 
 @dataclass
 class TuningSetup:
-    """Everything :func:`run_tuning` needs, built once (the benchmark runs both methods on it)."""
+    """Everything :func:`~vrs_symbolic.tune.tuner.run_tuning` needs, built once (the benchmark runs both methods on it)."""
 
     params: tuple[str, ...]
     base_gains: GainSet
@@ -177,7 +177,7 @@ class TuningSetup:
 
 @dataclass
 class TuneResult:
-    """Outcome of :func:`run_tuning`: tuned gains, the optimisation and the exact figures.
+    """Outcome of :func:`~vrs_symbolic.tune.tuner.run_tuning`: tuned gains, the optimisation and the exact figures.
 
     Attributes
     ----------
@@ -230,7 +230,7 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     Parameters
     ----------
     scenarios : sequence of str or EvaluationCase
-        Training cases: scenario names or held-out labels (:func:`resolve_case`).
+        Training cases: scenario names or held-out labels (``resolve_case``).
     params : str or sequence of str
         Tuned ModuleGains names (default :data:`DEFAULT_PARAMS`).
     gains : GainSet or gain-file name, optional
@@ -255,7 +255,7 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     ------
     ValueError
         Empty scenario list, unknown names, VRS-only scenarios, bad bounds, and
-        :class:`~vrs_symbolic.tune.core.InfeasibleBoundsError` when the bounds exclude every
+        ``InfeasibleBoundsError`` when the bounds exclude every
         gain that keeps the loop stable.
     """
     t0 = time.perf_counter()
@@ -601,7 +601,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     With ``out`` the file is written atomically right after the optimisation (so a Ctrl-C during
     the re-simulation still leaves the best gains on disk) and again with the exact figures.
     ``workers`` / ``dask``: the multi-start design (``n_starts``) is evaluated on the campaign
-    executor (:func:`vrs_symbolic.campaign.executors.open_executor`), each worker building the
+    executor (``open_executor``), each worker building the
     problem once; the result is the serial one.
     """
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
@@ -676,7 +676,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
 def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
          spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
          omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
-    """Tune module gains for some scenarios: :func:`prepare_tuning`, then :func:`run_tuning`.
+    """Tune module gains for some scenarios: :func:`~vrs_symbolic.tune.tuner.prepare_tuning`, then :func:`~vrs_symbolic.tune.tuner.run_tuning`.
 
     The objective runs through the same CasADi loop Functions as the simulator; the gains are
     constrained to keep the sampled kinematic loop stable at each scenario's control rate and
@@ -699,11 +699,11 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None,
     spec : ObjectiveSpec, optional
         The objective: horizon, settle time, weights, loss (default ``ObjectiveSpec()``).
     speed_quantile, speed_margin, omega_r_max : float
-        Where the stability constraint is imposed (:func:`prepare_tuning`).
+        Where the stability constraint is imposed (:func:`~vrs_symbolic.tune.tuner.prepare_tuning`).
     backend : {"compiled", "vm"}, default "compiled"
         Evaluate the Functions compiled or on the CasADi virtual machine.
     **run_kwargs
-        Passed to :func:`run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
+        Passed to :func:`~vrs_symbolic.tune.tuner.run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
         file), ``heldout``, ``progress``, ``seed`` ...
 
     Returns

@@ -40,7 +40,7 @@ One job per module
 - :mod:`~vrs_symbolic.verify.inputs`: gains, kinematic laws, :class:`OperatingRegion`.
 - :mod:`~vrs_symbolic.verify.sampled_map`: the one-period error map and its linearisation
   (CasADi Functions, shared with :mod:`vrs_symbolic.tune.stability`).
-- :mod:`~vrs_symbolic.verify.continuous`, :mod:`~vrs_symbolic.verify.discrete`,
+- :mod:`~vrs_symbolic.verify.continuous`, ``vrs_symbolic.verify.discrete``,
   :mod:`~vrs_symbolic.verify.sliding_mode`: the checks, by kind (a, b, c above).
 - :mod:`~vrs_symbolic.verify.cascade`: L1 + lambda L2 with the cross terms, and the ISS-style
   gains (d above).

@@ -1,7 +1,7 @@
 """Every check together: :func:`verify` runs them for a gain set and decides what is a violation.
 
 The checks themselves live by kind in :mod:`~vrs_symbolic.verify.continuous`,
-:mod:`~vrs_symbolic.verify.discrete` and :mod:`~vrs_symbolic.verify.sliding_mode`; this module
+``vrs_symbolic.verify.discrete`` and :mod:`~vrs_symbolic.verify.sliding_mode`; this module
 applies the tolerances, words the violations and warnings, and gathers the answers in a
 :class:`~vrs_symbolic.verify.results.VerificationResult`.
 """

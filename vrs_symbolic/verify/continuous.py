@@ -1,7 +1,7 @@
 """Checks in continuous time: W1dot <= 0 along the derived error model under the law.
 
 W1dot is eq (19)'s gradient times the derived eq (18) under the kinematic law
-(:func:`vrs_symbolic.derive.w1_dot_function`). :func:`continuous_check` samples it over the
+(``w1_dot_function``). :func:`continuous_check` samples it over the
 operating region (>= 10^6 samples for the published check) and compares it with eq (20);
 :func:`adversarial_search` maximises it with ipopt from many starts;
 :func:`definiteness_analysis` decides whether it is negative definite, only negative
@@ -56,7 +56,7 @@ def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, 
     -------
     dict
         ``max_w1dot`` and ``where``, ``fraction_positive``, ``closed_form_max_abs_dev`` and
-        ``closed_form_max_rel_dev`` (derived vs eq (20), absolute and relative to 1 + |eq (20)|;
+        ``closed_form_max_rel_dev`` (derived vs eq (20), absolute and relative to 1 + abs(eq (20));
         meaningful for eq (21)), ``n_samples``, ``seconds`` (and ``binned``).
     """
     fn, _ = resolve_law(law)

@@ -1,6 +1,6 @@
 """Checks at the control rate: the sampled-data kinematic loop (zero-order hold, ideal velocity tracking).
 
-The loop is the one-period error map of :mod:`vrs_symbolic.verify.sampled_map`. Checked: the
+The loop is the one-period error map of ``sampled_map``. Checked: the
 spectral radius of its exact linearisation about e = 0 as a function of (v_r, omega_r)
 (:func:`spectral_radius`), the largest stable reference speed
 (:func:`max_stable_reference_speed`) against the analytic condition for straight motion
@@ -162,7 +162,7 @@ def max_stable_reference_speed(module: ModuleGains, rate_hz: float, omega_r_valu
     omega_r_values : sequence of float, default (0.0,)
         Reference turn rates to scan, rad/s.
     law : str or callable, optional
-        Kinematic law (a name of :data:`~vrs_symbolic.verify.LAWS` or a callable); default eq (21).
+        Kinematic law (a name of :data:`~vrs_symbolic.verify.inputs.LAWS` or a callable); default eq (21).
     v_upper : float, optional
         End of the scan, m/s; default twice the analytic straight-line bound (at least 1).
     n_grid : int, default 400
@@ -330,7 +330,7 @@ def discrete_trajectory_check(module: ModuleGains, region: OperatingRegion, rate
 
     Reference speeds are drawn from [max(vr_min, vr_floor), vr_max] (default floor 10 % of
     vr_max: with v_r near 0 nothing converges, as in continuous time), e and omega_r from the
-    region; the loop is the one of :func:`sampled_step_function` (no velocity error). A run
+    region; the loop is the one of ``sampled_step_function`` (no velocity error). A run
     *fails* when W1 at the end exceeds W1 at the start (the continuous-time loop never does
     that: W1 is non-increasing there); it is *slow* when W1 did not shrink 10x.
 

@@ -80,12 +80,12 @@ def write_stability_map(data: dict, path: str | os.PathLike, runs: list[dict] | 
 
 
 def write_region_figure(result: VerificationResult, path: str | os.PathLike) -> Path:
-    """The region figure (:func:`region_figure`), written atomically as PNG (matplotlib Agg).
+    """The region figure (:func:`~vrs_symbolic.verify.figure.region_figure`), written atomically as PNG (matplotlib Agg).
 
     Parameters
     ----------
     result : VerificationResult
-        From :func:`vrs_symbolic.verify.verify` (its ``figure_data`` holds the maps).
+        From :func:`~vrs_symbolic.verify.checks.verify` (its ``figure_data`` holds the maps).
     path : str or path-like
         PNG file; its folder is created. Written to a temporary file in the same folder and
         renamed, so a reader never sees half a figure.
@@ -107,7 +107,7 @@ def region_figure(result: VerificationResult) -> Figure:
     Parameters
     ----------
     result : VerificationResult
-        From :func:`vrs_symbolic.verify.verify` (its ``figure_data`` holds the maps).
+        From :func:`~vrs_symbolic.verify.checks.verify` (its ``figure_data`` holds the maps).
 
     Returns
     -------

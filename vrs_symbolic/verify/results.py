@@ -1,4 +1,4 @@
-"""The result of :func:`vrs_symbolic.verify.verify` and its dict / JSON form (``vrs verify --json``)."""
+"""The result of :func:`~vrs_symbolic.verify.checks.verify` and its dict / JSON form (``vrs verify --json``)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ __all__ = ["VerificationResult", "Violation"]
 
 @dataclass(frozen=True)
 class Violation:
-    """One failed check of :func:`vrs_symbolic.verify.verify`.
+    """One failed check of :func:`~vrs_symbolic.verify.checks.verify`.
 
     Parameters
     ----------
@@ -46,10 +46,10 @@ class Violation:
 
 @dataclass
 class VerificationResult:
-    """Result of :func:`vrs_symbolic.verify.verify` (see :meth:`to_dict` for the JSON layout).
+    """Result of :func:`~vrs_symbolic.verify.checks.verify` (see :meth:`~vrs_symbolic.verify.results.VerificationResult.to_dict` for the JSON layout).
 
     The dict fields hold what each check returned (:mod:`~vrs_symbolic.verify.continuous`,
-    :mod:`~vrs_symbolic.verify.discrete`, :mod:`~vrs_symbolic.verify.sliding_mode`);
+    ``vrs_symbolic.verify.discrete``, :mod:`~vrs_symbolic.verify.sliding_mode`);
     ``violations`` are :class:`Violation` s;
     ``figure_data`` holds the arrays of the region figure and is not part of the JSON.
 
@@ -72,7 +72,7 @@ class VerificationResult:
     timings_s : dict
         Wall time per check, s.
     figure_data : dict
-        Arrays for :func:`~vrs_symbolic.verify.write_region_figure`.
+        Arrays for :func:`~vrs_symbolic.verify.figure.write_region_figure`.
     """
 
     gains: GainSet
@@ -147,7 +147,7 @@ class VerificationResult:
         ))
 
     def to_json(self) -> str:
-        """The text of ``vrs verify --json``: :meth:`to_dict`, indented, strict JSON, final newline."""
+        """The text of ``vrs verify --json``: :meth:`~vrs_symbolic.verify.results.VerificationResult.to_dict`, indented, strict JSON, final newline."""
         return json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
 
     def summary(self) -> str:

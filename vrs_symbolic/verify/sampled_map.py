@@ -1,7 +1,7 @@
 """The sampled-data one-period error map of the kinematic loop, and its exact linearisation.
 
 Builders of CasADi Functions only (no numbers of a gain set or a scenario): the verifier's
-checks at the control rate (:mod:`vrs_symbolic.verify.discrete`), the tuner's stability
+checks at the control rate (``vrs_symbolic.verify.discrete``), the tuner's stability
 constraints (:mod:`vrs_symbolic.tune.stability`) and the python-control bridge
 (:mod:`vrs_symbolic.control_bridge`) all use these, so the map exists once.
 

@@ -2,7 +2,7 @@
 
 s_i sdot_i on the nominal model outside the boundary layer, the largest acceleration-level
 model mismatch that gamma tolerates (confirmed on a sampled mismatch set) and the mismatch of
-the configured plant, all from the derived L2dot of :func:`vrs_symbolic.derive.derived_l2_dot`.
+the configured plant, all from the derived L2dot of ``derived_l2_dot``.
 """
 
 from __future__ import annotations
@@ -50,9 +50,9 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
 
     On the nominal model with tau = tau_eq + tau_sw (eqs (25)-(27)) and an additive acceleration
     mismatch d (plant minus nominal acceleration), s_i sdot_i = D_i s_i (d_i - gamma sat(s_i)),
-    so outside the boundary layer each channel reaches it iff |d_i| < gamma (D_i > 0). The tool
+    so outside the boundary layer each channel reaches it iff abs(d_i) < gamma (D_i > 0). The tool
     computes, from the expressions, the smallest over samples of
-    -(s_i sdot_i at d = 0) / |d(s_i sdot_i)/d d_i| outside the layer: the tolerated |d_i|.
+    -(s_i sdot_i at d = 0) / abs(d(s_i sdot_i)/d d_i) outside the layer: the tolerated abs(d_i).
 
     Returns
     -------
