@@ -391,14 +391,23 @@ class ModelParams(ParamBlock):
         "friction 20 % away" means 20 % more resistance, not 20 % on a coefficient that the
         heavier plant multiplies again (which would be 44 %).
         """
-        return dataclasses.replace(
-            self,
-            m=self.m * mass,
-            I=self.I * inertia,
-            mu_roll=self.mu_roll * friction / mass,
-            mu_turn=self.mu_turn * friction / mass,
-            c_v=self.c_v * friction,
-            c_w=self.c_w * friction,
+        return dataclasses.replace(self, **ModelParams.scaled_entries(self, mass=mass, inertia=inertia, friction=friction))
+
+    @staticmethod
+    def scaled_entries(mp, *, mass=1.0, inertia=1.0, friction=1.0) -> dict:
+        """The entries :meth:`scaled` changes, from anything with ModelParams' attributes.
+
+        Plain arithmetic, so that it also applies to an unpacked CasADi parameter vector
+        (``symbolic._util.unpack``) with symbolic factors: the one definition of what a mass,
+        inertia or resistance factor means (the verifier's uncertainty check uses it).
+        """
+        return dict(
+            m=mp.m * mass,
+            I=mp.I * inertia,
+            mu_roll=mp.mu_roll * friction / mass,
+            mu_turn=mp.mu_turn * friction / mass,
+            c_v=mp.c_v * friction,
+            c_w=mp.c_w * friction,
         )
 
 

@@ -82,6 +82,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="inner-loop model of --derive-schedule's map (default %(default)s)")
     parser.add_argument("--write-gains", default=None, metavar="FILE",
                         help="with --derive-schedule: write the gain set with the derived schedule_vT to FILE")
+    parser.add_argument("--uncertainty", default=None, metavar="SPEC|FILE.toml",
+                        help="instead of the checks: the worst acceleration mismatch per channel over the set "
+                             "(the syntax of vrs campaign --vary: mass=0.3,inertia=0.3,resistance=0.4, factors on the "
+                             "gain set's [plant] scales) against gamma and the condition at --rate; exit 1 when a "
+                             "channel runs out")
+    parser.add_argument("--scenario", default=None, metavar="NAME",
+                        help="with --uncertainty: apply the scenario's overrides and let its [ground] stick-slip "
+                             "factor (1 +- amplitude) multiply the resistance")
 
 
 def _region_from(args, vr_max: float) -> OperatingRegion:
@@ -116,6 +124,16 @@ def run(args: argparse.Namespace) -> int:
     """
     rate = _positive_finite("--rate", args.rate)
     gs = resolve_gains(args.gains)
+    scenario = None
+    if args.uncertainty is not None and (args.map or args.derive_schedule):
+        raise ValueError(f"--uncertainty: not with {'--map' if args.map else '--derive-schedule'} (one mode at a time)")
+    if args.scenario is not None:
+        if args.uncertainty is None:
+            raise ValueError(f"--scenario: only with --uncertainty, got --scenario {args.scenario!r} without it")
+        from vrs_symbolic.scenarios import load_scenario
+
+        scenario = load_scenario(args.scenario)
+        gs = gs.with_overrides(scenario.overrides)  # as a campaign runs it: the region's v_max is the scenario's
     vr_max = gs.pursuit.v_max if args.vr_max is None else _positive_finite("--vr-max", args.vr_max)
     if args.samples < 1:
         raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
@@ -132,6 +150,8 @@ def run(args: argparse.Namespace) -> int:
         return _derive_schedule(args, gs, rate, region)
     if args.map:
         return _stability_map(args, gs, region)
+    if args.uncertainty is not None:
+        return _uncertainty(args, gs, rate, region, scenario)
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
@@ -177,6 +197,26 @@ def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:
         save_gains(dataclasses.replace(gs, rate_aware=ra, provenance=prov), args.write_gains)
         print(f"  wrote {args.write_gains}")
     return 0
+
+
+def _uncertainty(args, gs, rate: float, region: OperatingRegion, scenario) -> int:
+    """``vrs verify --uncertainty SPEC``: the mismatch table; 0 when both channels cover the set, else 1."""
+    from vrs_symbolic.cli.campaign import read_vary
+    from vrs_symbolic.verify.uncertainty import uncertainty_check
+
+    try:
+        result = uncertainty_check(gs, read_vary(args.uncertainty), region=region, rate_hz=rate, scenario=scenario,
+                                   n_samples=args.samples, n_starts=args.starts, seed=args.seed)
+    except (ValueError, OSError) as exc:  # the campaign parser's words ("vary: ..."), under this option
+        reason = str(exc)
+        if not reason.startswith("vary: "):
+            raise
+        raise ValueError(f"--uncertainty: {reason[len('vary: '):]}") from None
+    print(result.summary())
+    if args.json:
+        atomic_write_text(args.json, result.to_json())
+        print(f"  wrote {args.json}")
+    return 0 if result.ok else 1
 
 
 def _stability_map(args, gs, region: OperatingRegion) -> int:
