@@ -296,10 +296,14 @@ def _box(torques: str, gs: GainSet, region: OperatingRegion, ranges) -> tuple[np
     return np.array(lo, float), np.array(hi, float)
 
 
+def _vertices(lo, hi) -> np.ndarray:
+    return np.array(list(itertools.product(*[sorted({a, b}) for a, b in zip(lo, hi)]))).T
+
+
 def _candidates(lo, hi, rng, n_samples: int, plant_scales, compensation) -> np.ndarray:
     """Points of a search: every vertex of the box, uniform samples inside it and, with a
     compensated range, the vertices moved onto the kinks R = r_min, r_max of the projection."""
-    vertices = np.array(list(itertools.product(*[sorted({a, b}) for a, b in zip(lo, hi)]))).T
+    vertices = _vertices(lo, hi)
     inside = lo[:, None] + (hi - lo)[:, None] * rng.random((lo.size, n_samples))
     parts = [vertices, inside]
     if compensation is not None:
@@ -310,6 +314,42 @@ def _candidates(lo, hi, rng, n_samples: int, plant_scales, compensation) -> np.n
                 moved[i_r] = bound / (plant_scales[2] * moved[i_g])
             keep = np.isfinite(moved[i_r]) & (moved[i_r] >= lo[i_r]) & (moved[i_r] <= hi[i_r])
             parts.append(moved[:, keep])
+    return np.hstack(parts)
+
+
+@functools.lru_cache(maxsize=1)
+def _surface_evaluator() -> ColumnEvaluator:
+    """s of eq (22) at (e_c, z) for the gains: where the layer's edges are (the kinks of sat)."""
+    from vrs_symbolic.symbolic.smc import sliding_surface
+
+    e_c, z, gv = ca.SX.sym("e_c", 2), ca.SX.sym("z", 2), ca.SX.sym("gains", ModuleGains.size())
+    g = unpack(gv, ModuleGains)
+    return ColumnEvaluator(ca.Function("sliding_surface", [e_c, z, gv], [sliding_surface(e_c, z, g.k_s0, g.k_s1)]))
+
+
+def _on_layer_edges(X: np.ndarray, gs: GainSet, lo, hi, iterations: int = 60) -> np.ndarray:
+    """Controller-search points moved onto the edges s_i = +-eps_i of the boundary layer.
+
+    sat(s, eps) has kinks there, where a maximum of the mismatch can sit between vertices (the
+    commanded acceleration is full from the edge on, the resistance changes with e_c) and
+    where ipopt's gradients do not lead. For each channel and edge, e_c,i is found by
+    bisection on s (increasing in e_c while D > 0), for every point whose e_c range holds it.
+    """
+    ev, gv = _surface_evaluator(), gs.module.to_vector()
+    eps = np.array([gs.module.eps_v, gs.module.eps_w])
+    parts = []
+    for i in range(2):
+        for sign in (1.0, -1.0):
+            a, b = np.full(X.shape[1], lo[2 + i]), np.full(X.shape[1], hi[2 + i])
+            moved = X.copy()
+            for _ in range(iterations):
+                moved[2 + i] = (a + b) / 2
+                s = ev(moved[2:4], moved[6:8], gv)[0][i]
+                below = s < sign * eps[i]
+                a, b = np.where(below, moved[2 + i], a), np.where(below, b, moved[2 + i])
+            moved[2 + i] = (a + b) / 2
+            s = ev(moved[2:4], moved[6:8], gv)[0][i]
+            parts.append(moved[:, np.abs(s - sign * eps[i]) <= 1e-9 * max(1.0, eps[i])])
     return np.hstack(parts)
 
 
@@ -518,6 +558,8 @@ def uncertainty_check(gains=None, uncertainty="mass=0.3,inertia=0.3,resistance=0
     for label, torques, compensation in runs:
         lo, hi = _box(torques, gs, region, ranges)
         X = _candidates(lo, hi, rng, n_samples, scales, compensation)
+        if torques == "controller":
+            X = np.hstack([X, _on_layer_edges(_vertices(lo, hi), gs, lo, hi)])  # the vertices, onto the edges
         comp_vec = np.array([0.0, 1.0, 1.0]) if compensation is None else np.array([1.0, *compensation])
         searches[label] = _worst(torques, gs, lo, hi, X, comp_vec, rng, n_starts, n_refine)
         counts["n_points"] += int(X.shape[1])
