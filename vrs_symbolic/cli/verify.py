@@ -127,6 +127,9 @@ def run(args: argparse.Namespace) -> int:
     scenario = None
     if args.uncertainty is not None and (args.map or args.derive_schedule):
         raise ValueError(f"--uncertainty: not with {'--map' if args.map else '--derive-schedule'} (one mode at a time)")
+    if args.uncertainty is not None and args.mapping != "model":
+        raise ValueError(f"--mapping: --uncertainty holds for the 'model' mapping of eq (26) (sdot = D (d - gamma "
+                         f"sat(s, eps))), got {args.mapping!r}")
     if args.scenario is not None:
         if args.uncertainty is None:
             raise ValueError(f"--scenario: only with --uncertainty, got --scenario {args.scenario!r} without it")
