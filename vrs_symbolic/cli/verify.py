@@ -86,7 +86,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="instead of the checks: the worst acceleration mismatch per channel over the set "
                              "(the syntax of vrs campaign --vary: mass=0.3,inertia=0.3,resistance=0.4, factors on the "
                              "gain set's [plant] scales) against gamma and the condition at --rate; exit 1 when a "
-                             "channel runs out")
+                             "channel runs out; --samples points and --starts ipopt starts per channel and sign")
     parser.add_argument("--scenario", default=None, metavar="NAME",
                         help="with --uncertainty: apply the scenario's overrides and let its [ground] stick-slip "
                              "factor (1 +- amplitude) multiply the resistance")

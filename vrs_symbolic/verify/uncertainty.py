@@ -96,14 +96,20 @@ def mismatch_function() -> ca.Function:
     nominal = ca.SX.sym("nominal", ModelParams.size())
     scales = ca.SX.sym("plant_scales", 3)
     comp = ca.SX.sym("compensation", 3)
+    plant, model = _plant_and_model(f, nominal, scales, comp)
+    d = velocity_dynamics(V, tau, unpack(plant, ModelParams)) - velocity_dynamics(V, tau, unpack(model, ModelParams))
+    return ca.Function("uncertainty_mismatch", [V, tau, f, nominal, scales, comp], [d],
+                       ["V", "tau", "factors", "nominal", "plant_scales", "compensation"], ["d"])
+
+
+def _plant_and_model(f, nominal, scales, comp):
+    """The plant's and the controller model's ModelParams vectors (see :func:`mismatch_function`)."""
     nom = unpack(nominal, ModelParams)
     resistance = scales[2] * f[2] * f[3]
     plant = _scaled_vector(nom, mass=scales[0] * f[0], inertia=scales[1] * f[1], friction=resistance)
     estimate = ca.fmin(comp[2], ca.fmax(comp[1], resistance))
     model = _scaled_vector(nom, friction=ca.if_else(comp[0] > 0.5, estimate, 1.0))
-    d = velocity_dynamics(V, tau, unpack(plant, ModelParams)) - velocity_dynamics(V, tau, unpack(model, ModelParams))
-    return ca.Function("uncertainty_mismatch", [V, tau, f, nominal, scales, comp], [d],
-                       ["V", "tau", "factors", "nominal", "plant_scales", "compensation"], ["d"])
+    return plant, model
 
 
 def ground_resistance_range(scenario) -> tuple[float, float]:
@@ -239,7 +245,8 @@ def _point_function(torques: str) -> ca.Function:
 
     ``"controller"``: x = (V_c, e_c, Vdot_c, z, factors), V = V_c + e_c and tau the law's torque
     tau_eq + tau_sw (eqs (25)-(27), exact resolution, "model" mapping; as derived in
-    :func:`vrs_symbolic.derive.derived_l2_dot`), saturated at +-tau_max. ``"box"``: x = (V, tau,
+    :func:`vrs_symbolic.derive.derived_l2_dot`) on the controller's model (the nominal one, its
+    resistance replaced by the estimate when ``compensation`` is on), saturated at +-tau_max. ``"box"``: x = (V, tau,
     factors). ``d`` from :func:`mismatch_function`.
     """
     from vrs_symbolic import derive
@@ -253,8 +260,8 @@ def _point_function(torques: str) -> ca.Function:
         ins, _, _, extra = derive.derived_l2_dot("model")
         law_torque = ca.Function("asmc_torque", ins, [extra["tau"]])  # ins: V, V_c, Vdot_c, z, gains, model
         V = x[0:2] + x[2:4]
-        tau = saturate_torque(law_torque(V, x[0:2], x[4:6], x[6:8], gv, nominal),
-                              unpack(nominal, ModelParams).tau_max)
+        _, model = _plant_and_model(factors, nominal, scales, comp)  # the controller's model (with an estimate)
+        tau = saturate_torque(law_torque(V, x[0:2], x[4:6], x[6:8], gv, model), unpack(nominal, ModelParams).tau_max)
     elif torques == "box":
         V, tau = x[0:2], x[2:4]
     else:
