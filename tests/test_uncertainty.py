@@ -104,6 +104,24 @@ def test_controller_torque_mismatch_against_the_closed_loop_closed_form():
         assert ref[ch] * (1 - 1e-9) <= got <= ref[ch] * (1 + 1e-6), (ch, got, ref[ch])
 
 
+def test_paper_yaw_mismatch_is_the_hand_derived_bound():
+    """Paper gains and set, yaw channel. On the nominal model the law commands a = omegadot_c -
+    K_s e / D - gamma sat(s) (eqs (22)-(27)), so d = a (1/S - 1) + f(omega) (1 - R) / (I S),
+    S = 1.2 f_i, R = 1.2 f_r. Bound: |a| <= omegadot_c_max + (k_s0 + k_s1 e_max) e_max / (1 -
+    k_s1 z_max) + gamma, |f| <= f(omega_r_max + ec_w_max), |1 - R| <= 0.68, and a|1/S - 1| + c/S
+    is largest at S = 0.84. It is attained: omegadot_c = 3, e_omega = -1, z = +2 (D = 0.98, s =
+    -0.78: sat = -1) and omega_c = -1, so omega = -2 and f < 0, with R = 1.68: both terms > 0."""
+    gs = GainSet()
+    res = uncertainty_check(gs, PAPER_SET, **FAST)
+    g, mp, r = gs.module, gs.model, OperatingRegion(vr_max=gs.pursuit.v_max)
+    a_max = r.omegadot_c_max + (g.k_s0 + g.k_s1 * r.ec_w_max) * r.ec_w_max / (1 - g.k_s1 * r.z_max) + g.gamma
+    f_max = _resistance(mp, 1.0, r.omega_r_max + r.ec_w_max)[1]
+    S, R = 1.2 * 0.7, 1.2 * 1.4
+    expected = a_max * (1 / S - 1) + f_max * (R - 1) / (mp.I * S)
+    assert res.channels["omega"]["raw_mismatch"] == pytest.approx(expected, rel=1e-9)
+    assert expected == pytest.approx(6.2694, abs=1e-4)
+
+
 def test_paper_gains_run_out_in_the_yaw_channel():
     res = uncertainty_check("paper", PAPER_SET, **FAST)
     omega = res.channels["omega"]
@@ -210,6 +228,15 @@ def test_cli_exit_0_when_the_gains_cover_a_small_set(tmp_path, monkeypatch, caps
                  "--samples", "2000", "--starts", "1"], monkeypatch)
     assert code == 0, capsys.readouterr().out
     assert "covers the set" in capsys.readouterr().out
+
+
+def test_cli_reads_the_set_from_a_campaign_toml(tmp_path, monkeypatch, capsys):
+    spec = tmp_path / "vary.toml"
+    spec.write_text("[vary]\nmass = 0.3\ninertia = 0.3\nresistance = 0.4\n")
+    out = tmp_path / "u.json"
+    assert _cli(["verify", "--uncertainty", str(spec), "--samples", "500", "--starts", "0", "--json", str(out)],
+                monkeypatch) == 1
+    assert json.loads(out.read_text())["uncertainty"] == parse_variations(PAPER_SET).to_text()
 
 
 @pytest.mark.parametrize("spec, word", [("mass=0.3,foo=0.1", "foo"), ("mass=1.5", "mass"),
