@@ -22,7 +22,10 @@ set is what gamma_i must exceed. :func:`uncertainty_check` computes it from
 vectors (:func:`mismatch_function`), on points of the region and then refined by ipopt from
 adversarial starts, as the continuous check does
 (:func:`~vrs_symbolic.verify.continuous.adversarial_search`). The points: every vertex of the
-region and uniform samples inside it, the factors at the vertices of the set and inside it.
+region (the factors at the vertices of the set), uniform samples inside it, and the vertices
+moved onto the kinks where a maximum can sit between vertices (the edges s = +-eps of the
+boundary layer; with an estimate, the projection bounds); the best points and random ones
+start ipopt, per channel and sign.
 
 The region is that of the sliding-mode check of ``vrs verify`` (:class:`OperatingRegion`): V_c
 within v_r in [vr_min, vr_max] (``--vr-max``), |omega_r| <= omega_r_max (``--omega-max``), V =
