@@ -310,12 +310,15 @@ def _vertices(lo, hi) -> np.ndarray:
     return np.array(list(itertools.product(*[sorted({a, b}) for a, b in zip(lo, hi)]))).T
 
 
-def _candidates(lo, hi, rng, n_samples: int, plant_scales, compensation) -> np.ndarray:
-    """Points of a search: every vertex of the box, uniform samples inside it and, with a
-    compensated range, the vertices moved onto the kinks R = r_min, r_max of the projection."""
+#: uniform samples evaluated at once (bounds the memory whatever --samples is)
+SAMPLE_BLOCK = 250_000
+
+
+def _structured_points(lo, hi, plant_scales, compensation) -> np.ndarray:
+    """Every vertex of the box and, with a compensated range, the vertices moved onto the kinks
+    R = r_min, r_max of the projection."""
     vertices = _vertices(lo, hi)
-    inside = lo[:, None] + (hi - lo)[:, None] * rng.random((lo.size, n_samples))
-    parts = [vertices, inside]
+    parts = [vertices]
     if compensation is not None:
         i_r, i_g = lo.size - len(FACTORS) + FACTORS.index("resistance"), lo.size - len(FACTORS) + FACTORS.index("ground")
         for bound in compensation:
@@ -325,6 +328,14 @@ def _candidates(lo, hi, rng, n_samples: int, plant_scales, compensation) -> np.n
             keep = np.isfinite(moved[i_r]) & (moved[i_r] >= lo[i_r]) & (moved[i_r] <= hi[i_r])
             parts.append(moved[:, keep])
     return np.hstack(parts)
+
+
+def _point_blocks(structured: np.ndarray, lo, hi, rng, n_samples: int):
+    """The structured points, then ``n_samples`` uniform samples of the box in blocks."""
+    yield structured
+    for start in range(0, n_samples, SAMPLE_BLOCK):
+        n = min(SAMPLE_BLOCK, n_samples - start)
+        yield lo[:, None] + (hi - lo)[:, None] * rng.random((lo.size, n))
 
 
 @functools.lru_cache(maxsize=1)
@@ -363,24 +374,36 @@ def _on_layer_edges(X: np.ndarray, gs: GainSet, lo, hi, iterations: int = 60) ->
     return np.hstack(parts)
 
 
-def _worst(torques, gs, lo, hi, X, comp_vec, rng, n_starts: int, n_refine: int) -> dict[str, Any]:
-    """Per channel, the largest |d_i|: over the points X, then ipopt from the best of them and
-    from random starts, for each sign."""
+def _worst(torques, gs, lo, hi, blocks, comp_vec, rng, n_starts: int, n_refine: int) -> dict[str, Any]:
+    """Per channel, the largest |d_i|: over the points of ``blocks``, then ipopt from the
+    ``n_refine`` best of them and from ``n_starts`` random starts, for each sign."""
     ev, solver = _evaluator(torques), _adversarial_solver(torques)
     nominal, scales, gv = gs.model.to_vector(), _plant_scales(gs), gs.module.to_vector()
-    d = ev(X, nominal, scales, comp_vec, gv)[0]
+    directions = [(i, sign) for i in range(len(CHANNELS)) for sign in (1.0, -1.0)]
+    keep = max(1, n_refine)
+    top = {k: (np.empty(0), np.empty((lo.size, 0))) for k in directions}  # best values and points so far
+    n_points = 0
+    for X in blocks:
+        n_points += X.shape[1]
+        d = ev(X, nominal, scales, comp_vec, gv)[0]
+        for i, sign in directions:
+            block = sign * d[i]
+            mine = np.argpartition(block, -keep)[-keep:] if block.size > keep else np.arange(block.size)
+            values, points = top[(i, sign)]
+            values, points = np.concatenate([values, block[mine]]), np.hstack([points, X[:, mine]])
+            best = np.argsort(values, kind="stable")[-keep:]
+            top[(i, sign)] = (values[best], points[:, best])
     names = POINT_NAMES[torques]
     out: dict[str, Any] = {}
     n_solves = n_converged = 0
     for i, ch in enumerate(CHANNELS):
         best = dict(sampled=-np.inf, sampled_at=None, adversarial=-np.inf, adversarial_at=None)
         for sign in (1.0, -1.0):
-            values = sign * d[i]
-            j = int(np.argmax(values))
-            if values[j] > best["sampled"]:
-                best["sampled"], best["sampled_at"] = float(values[j]), X[:, j].copy()
-            top = np.argsort(values)[-n_refine:] if n_refine else np.array([], int)
-            starts = [X[:, k] for k in top] + list((lo[:, None] + (hi - lo)[:, None] * rng.random((lo.size, n_starts))).T)
+            values, points = top[(i, sign)]
+            if values[-1] > best["sampled"]:
+                best["sampled"], best["sampled_at"] = float(values[-1]), points[:, -1].copy()
+            starts = list(points[:, -n_refine:].T) if n_refine else []
+            starts += list((lo[:, None] + (hi - lo)[:, None] * rng.random((lo.size, n_starts))).T)
             w = np.zeros(2)
             w[i] = sign
             p = np.concatenate([nominal, scales, comp_vec, gv, w])
@@ -399,7 +422,7 @@ def _worst(torques, gs, lo, hi, X, comp_vec, rng, n_starts: int, n_refine: int) 
                       "tau_right": float(tau[1, 0])})
         out[ch] = dict(max_abs=max(best["sampled"], best["adversarial"]), where=where,
                        sampled=best["sampled"], adversarial=best["adversarial"])
-    out["n_solves"], out["n_converged"] = n_solves, n_converged
+    out["n_points"], out["n_solves"], out["n_converged"] = n_points, n_solves, n_converged
     return out
 
 
@@ -567,12 +590,13 @@ def uncertainty_check(gains=None, uncertainty="mass=0.3,inertia=0.3,resistance=0
         runs.insert(1, ("residual", "controller", comp))
     for label, torques, compensation in runs:
         lo, hi = _box(torques, gs, region, ranges)
-        X = _candidates(lo, hi, rng, n_samples, scales, compensation)
+        X = _structured_points(lo, hi, scales, compensation)
         if torques == "controller":
             X = np.hstack([X, _on_layer_edges(_vertices(lo, hi), gs, lo, hi)])  # the vertices, onto the edges
         comp_vec = np.array([0.0, 1.0, 1.0]) if compensation is None else np.array([1.0, *compensation])
-        searches[label] = _worst(torques, gs, lo, hi, X, comp_vec, rng, n_starts, n_refine)
-        counts["n_points"] += int(X.shape[1])
+        searches[label] = _worst(torques, gs, lo, hi, _point_blocks(X, lo, hi, rng, n_samples), comp_vec, rng,
+                                 n_starts, n_refine)
+        counts["n_points"] += searches[label]["n_points"]
         counts["n_solves"] += searches[label]["n_solves"]
         counts["n_converged"] += searches[label]["n_converged"]
     raw = searches["raw"]
