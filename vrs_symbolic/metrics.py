@@ -39,6 +39,17 @@ def _module_figures(pos_err, speed_err, sat, after):
     }
 
 
+def _sensed_figures(sensed_err, after) -> dict:
+    """The position error as the controllers read it (:attr:`ModuleTrajectory.sensed_position_error`:
+    the sensed or estimated position against the desired one), mean over the run and after 5 s, m.
+
+    Without ``[sensors]`` (no sensor error, latency or estimator) the controllers read the true
+    position, so these equal ``mean_pos_err_m`` and ``mean_pos_err_after_5s_m``. With sensors they
+    are the like-for-like figure for an experiment that reports the robots' own estimate."""
+    return {"mean_pos_err_sensed_m": _f(np.mean(sensed_err)),
+            "mean_pos_err_sensed_after_5s_m": _f(np.mean(sensed_err[after])) if after.any() else None}
+
+
 def _link_figures(force, stretch) -> dict:
     """RMS and max of |F| (N) and max |elongation| (m) over the control instants (all links given)."""
     return {"force_rms_n": _f(np.sqrt(np.mean(force**2))), "force_max_n": _f(np.max(force)),
@@ -49,14 +60,20 @@ def link_metrics(result, after) -> dict:
     """The link keys of ``metrics.json``: None (null) where the run has no links."""
     links = result.modules.links if result.modules is not None else None
     if links is None or len(links.labels) == 0:
-        return {**{k: None for k in LINK_KEYS}, "per_link": None, "link_force_rms_after_5s_n": None}
+        return {**{k: None for k in LINK_KEYS}, "per_link": None, "link_force_rms_after_5s_n": None,
+                "links_broken": None, "first_link_break_s": None}
     force, stretch = links.force_magnitude, links.stretch
     total = _link_figures(force, stretch)
     per_link = [{"a": k.a, "b": k.b, **_link_figures(force[:, j], stretch[:, j])}
                 for j, k in enumerate(result.formation.links)]
+    broken = links.broken
+    t = result.vrs["t"][: result.n_steps]
     return {"link_force_rms_n": total["force_rms_n"], "link_force_max_n": total["force_max_n"],
             "link_stretch_max_m": total["stretch_max_m"], "per_link": per_link,
-            "link_force_rms_after_5s_n": _f(np.sqrt(np.mean(force[after] ** 2))) if after.any() else None}
+            "link_force_rms_after_5s_n": _f(np.sqrt(np.mean(force[after] ** 2))) if after.any() else None,
+            # breakaway (force_limit_n): the links that broke, and when the first one did
+            "links_broken": [label for label, b in zip(links.labels, broken) if b],
+            "first_link_break_s": _f(t[int(np.min(links.break_step[broken]))]) if broken.any() else None}
 
 
 def reached_end(result) -> bool:
@@ -92,7 +109,9 @@ def compute_metrics(result) -> dict:
     dict
         The contract's keys in order (``scenario`` ... ``config``), then the extra ones
         (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``,
-        ``vrs_lost_path``, the link keys and ``link_force_rms_after_5s_n``).
+        ``vrs_lost_path``, ``mean_pos_err_sensed_m`` and ``mean_pos_err_sensed_after_5s_m`` (the
+        error from what the controllers read; equal to the true one without ``[sensors]``), the
+        link keys, ``link_force_rms_after_5s_n``, ``links_broken`` and ``first_link_break_s``).
     """
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
@@ -118,13 +137,14 @@ def compute_metrics(result) -> dict:
     module_keys = ("mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m", "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m",
                    "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction")
     if mods is None:
-        out.update({k: None for k in module_keys})
+        out.update({k: None for k in module_keys + ("mean_pos_err_sensed_m", "mean_pos_err_sensed_after_5s_m")})
         out["per_module"] = []
     else:
         pos_err, speed_err = mods.position_error, mods.speed_error
         tau_max = result.gains.plant_model.tau_max
         sat = np.any(np.abs(mods.logs["tau_cmd"]) > tau_max * (1 + 1e-9), axis=2)
         out.update(_module_figures(pos_err, speed_err, sat, after))
+        out.update(_sensed_figures(mods.sensed_position_error, after))
         out["per_module"] = [
             {"name": name, **_module_figures(pos_err[:, i], speed_err[:, i], sat[:, i], after)}
             for i, name in enumerate(result.formation.names)
@@ -143,6 +163,8 @@ def compute_metrics(result) -> dict:
         "seed": int(result.seed) if getattr(result, "seed", None) is not None else sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "stick_slip_amplitude": sc.stick_slip_amplitude,
+        "ground": {"model": sc.ground_model, "mean": sc.ground_mean, "amplitude": sc.stick_slip_amplitude,
+                   "hold_s": sc.stick_slip_hold_s},
         "control_rate_hz": sc.control_rate_hz,
         "plant_rate_hz": sc.plant_rate_hz,
         "path": getattr(result.path, "name", "path"),

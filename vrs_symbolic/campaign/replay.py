@@ -9,7 +9,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from vrs_symbolic.campaign.runner import TRIALS_FILE, load_spec, read_trials
-from vrs_symbolic.campaign.trials import METRIC_COLUMNS, trial_inputs
+from vrs_symbolic.campaign.trials import METRIC_COLUMNS, trial_inputs, trial_metric
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.scenarios import load_scenario
@@ -48,7 +48,7 @@ def replay_trial(campaign_dir, trial: int, *, scenario: str | None = None) -> Re
         if len(rows):
             recorded = dict(zip(header, rows[0].tolist()))
             for key in METRIC_COLUMNS:
-                mine = metrics[key]
+                mine = trial_metric(metrics, key)
                 mine = math.nan if mine is None else float(mine)
                 theirs = recorded[key]
                 if not (mine == theirs or (math.isnan(mine) and math.isnan(theirs))):

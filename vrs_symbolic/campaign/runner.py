@@ -244,10 +244,12 @@ def varied_columns(header: list[str], spec: CampaignSpec) -> list[str]:
 
 
 def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.ndarray:
-    """Trials whose max module error after 5 s is below ``threshold_m`` and that did not diverge."""
+    """Trials whose max module error after 5 s is below ``threshold_m``, that did not diverge and
+    did not break a link (``n_links_broken`` > 0: a connector torn is not a formation held)."""
     col = {c: i for i, c in enumerate(header)}
     max_err = data[:, col["max_pos_err_after_5s_m"]]
-    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m)
+    intact = ~(data[:, col["n_links_broken"]] > 0) if "n_links_broken" in col else True  # NaN: no links
+    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m) & intact
 
 
 def _claims(claims, header: list[str], data: np.ndarray) -> list[dict]:
@@ -283,6 +285,9 @@ def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_
     lo, hi = wilson_interval(k, n)
     out["bounded"] = k
     out["diverged"] = int(diverged.sum())
+    broken = data[:, col["n_links_broken"]]
+    # trials that broke a link (force_limit_n), none of them bounded; null without links
+    out["trials_with_broken_link"] = None if np.all(np.isnan(broken)) else int(np.sum(broken > 0))
     out["bounded_fraction"] = {"value": k / n, "ci95": [lo, hi], "method": f"Wilson score interval, z = {Z95:.6f}"}
     mean_err = data[:, col["mean_pos_err_after_5s_m"]].copy()
     if np.any(np.isnan(mean_err[~diverged])):

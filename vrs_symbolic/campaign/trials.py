@@ -24,7 +24,8 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
-from vrs_symbolic.campaign.variations import VariationSpec, apply_draw, draw_trial, parse_variations
+from vrs_symbolic.campaign.variations import (VariationSpec, apply_draw, draw_trial, link_consistent_draw,
+                                              parse_variations)
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.sim import (SimResult, admittance_active, law_options, links_active, loop_parameters, module_drive,
@@ -32,7 +33,7 @@ from vrs_symbolic.sim import (SimResult, admittance_active, law_options, links_a
 from vrs_symbolic.sim.modules import simulate_modules
 
 __all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
-           "METRIC_COLUMNS", "DEFAULT_VARY"]
+           "METRIC_COLUMNS", "DEFAULT_VARY", "trial_metric"]
 
 #: plant mass, inertia and resistance +-30/30/40 %, start offsets +-0.3 m and +-0.2 rad
 DEFAULT_VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
@@ -40,7 +41,17 @@ DEFAULT_VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 #: the metrics.json keys that trials.csv holds per trial (scalars that do not depend on the machine)
 METRIC_COLUMNS = ("diverged", "duration_s", "mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m",
                   "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "mean_speed_err_mps",
-                  "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction", "vrs_mean_cross_track_after_5s_m")
+                  "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction", "vrs_mean_cross_track_after_5s_m",
+                  "link_force_max_n", "n_links_broken")
+
+
+def trial_metric(metrics: dict, key: str):
+    """The ``trials.csv`` value of column ``key`` (of :data:`METRIC_COLUMNS`) from a run's metrics:
+    the metric itself, except ``n_links_broken``, the length of ``links_broken`` (None without links)."""
+    if key == "n_links_broken":
+        broken = metrics["links_broken"]
+        return None if broken is None else len(broken)
+    return metrics[key]
 
 
 def _positive_int(name: str, value) -> int:
@@ -166,6 +177,8 @@ def trial_inputs(spec: CampaignSpec, trial: int):
     gains=gains)` is its exact run."""
     setup = campaign_setup(spec)
     draw = draw_trial(spec.vary, spec.seed, trial, setup.formation.n_modules, setup.gains)
+    # linked: the connectors start at rest length (unless the spec asks for stretched starts)
+    draw = link_consistent_draw(draw, spec.vary, setup.scenario, setup.formation, setup.base_poses)
     sc, gs = apply_draw(draw, setup.scenario, setup.gains, setup.formation, setup.base_poses)
     return sc, gs, draw
 
@@ -268,5 +281,5 @@ def trial_rows(spec: CampaignSpec, trials) -> list[dict]:
     rows = []
     for k, (_, _, draw), res in zip(trials, inputs, results):
         metrics = compute_metrics(res)
-        rows.append({"trial": k, **draw.columns(names), **{m: _cell(metrics[m]) for m in METRIC_COLUMNS}})
+        rows.append({"trial": k, **draw.columns(names), **{m: _cell(trial_metric(metrics, m)) for m in METRIC_COLUMNS}})
     return rows

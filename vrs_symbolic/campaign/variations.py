@@ -18,7 +18,11 @@ The draws are applied to the scenario and the gain set, so a trial *is* a
 - ``resistance``: multiplies the plant's resistance force and moment at equal velocity
   (``PlantParams.friction_scale``, the meaning of :meth:`ModelParams.scaled`); relative only.
 - ``offset_m``, ``offset_rad``: each module's start pose moved by dx, dy uniform in +-spread (m)
-  and its heading by dth uniform in +-spread (rad); absolute only.
+  and its heading by dth uniform in +-spread (rad); absolute only. With physical links the
+  perturbed poses are then moved to the nearest poses at which every connector is at its rest
+  length (:func:`rest_length_poses`), so a linked trial does not start with its links
+  stretched; the flag ``stretched_starts`` in the spec (``--vary ...,stretched_starts``) keeps
+  the perturbed poses as drawn. Unlinked formations start as drawn either way.
 - ``link_stiffness``: (relative) multiplies the stiffness of the formation's physical links. It applies
   only to a formation that has links (:func:`formation_links` finds them); without links it is
   drawn and recorded but changes nothing. The hook that applies it to a linked formation is
@@ -31,6 +35,7 @@ the scenario is replaced by one drawn per trial.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -40,7 +45,11 @@ import numpy as np
 from vrs_symbolic.params import GainSet, ParamError
 
 __all__ = ["STREAMS", "VARIATIONS", "Variation", "VariationSpec", "parse_variations", "trial_seed_sequence",
-           "trial_streams", "TrialDraw", "draw_trial", "apply_draw", "formation_links", "apply_link_stiffness"]
+           "trial_streams", "TrialDraw", "draw_trial", "apply_draw", "formation_links", "apply_link_stiffness",
+           "STRETCHED_STARTS", "rest_length_poses", "link_consistent_draw"]
+
+#: The flag of a spec that keeps a linked trial's perturbed start poses as drawn (links stretched).
+STRETCHED_STARTS = "stretched_starts"
 
 #: the random streams of a trial, in spawn order (append only: a new name must go last)
 STREAMS = ("noise", "mass", "inertia", "resistance", "offset_m", "offset_rad", "link_stiffness", "sensors")
@@ -98,8 +107,12 @@ class VariationSpec:
     """The variations of a campaign, in :data:`VARIATIONS` order (the order does not change draws)."""
 
     variations: tuple[Variation, ...] = ()
+    stretched_starts: bool = False  # linked trials start as drawn, their connectors stretched (else at rest length)
 
     def __post_init__(self) -> None:
+        if not isinstance(self.stretched_starts, (bool, np.bool_)):
+            raise ParamError(f"vary: {STRETCHED_STARTS} expected true or false, got {self.stretched_starts!r}")
+        object.__setattr__(self, "stretched_starts", bool(self.stretched_starts))
         names = [v.name for v in self.variations]
         if len(set(names)) != len(names):
             raise ParamError(f"vary: a variation is given twice in {names}")
@@ -115,27 +128,36 @@ class VariationSpec:
 
     def to_text(self) -> str:
         """The ``--vary`` text that parses back to this spec."""
-        return ",".join(v.to_text() for v in self.variations)
+        return ",".join([v.to_text() for v in self.variations] + ([STRETCHED_STARTS] if self.stretched_starts else []))
 
-    def to_dict(self) -> dict[str, dict[str, Any]]:
-        return {v.name: {"spread": v.spread, "kind": v.kind} for v in self.variations}
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {v.name: {"spread": v.spread, "kind": v.kind} for v in self.variations}
+        if self.stretched_starts:  # only when set: the specs of campaigns without it are unchanged
+            out[STRETCHED_STARTS] = True
+        return out
 
 
 def parse_variations(spec) -> VariationSpec:
     """A :class:`VariationSpec` from text, a mapping (a TOML table) or itself.
 
     Text: ``"mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"``; a spread may
-    name its kind, ``mass=3:absolute`` (kg), ``mass=30%`` (relative). A mapping: ``{"mass": 0.3,
-    "offset_m": {"spread": 0.3}, "inertia": {"spread": 0.5, "kind": "absolute"}}``.
+    name its kind, ``mass=3:absolute`` (kg), ``mass=30%`` (relative); the word
+    ``stretched_starts`` (no value) keeps linked start poses as drawn. A mapping: ``{"mass": 0.3,
+    "offset_m": {"spread": 0.3}, "inertia": {"spread": 0.5, "kind": "absolute"},
+    "stretched_starts": true}``.
     """
     if isinstance(spec, VariationSpec):
         return spec
     if spec is None:
         return VariationSpec()
     out = []
+    stretched = False
     if isinstance(spec, str):
         for item in (p.strip() for p in spec.split(",")):
             if not item:
+                continue
+            if item == STRETCHED_STARTS:
+                stretched = True
                 continue
             name, eq, value = item.partition("=")
             if not eq:
@@ -156,7 +178,11 @@ def parse_variations(spec) -> VariationSpec:
             out.append(Variation(name.strip(), number, kind.strip()))
     elif isinstance(spec, Mapping):
         for name, value in spec.items():
-            if isinstance(value, Mapping):
+            if name == STRETCHED_STARTS:
+                if not isinstance(value, bool):
+                    raise ParamError(f"vary: {STRETCHED_STARTS} expected true or false, got {value!r}")
+                stretched = value
+            elif isinstance(value, Mapping):
                 unknown = sorted(set(value) - {"spread", "kind"})
                 if unknown or "spread" not in value:
                     raise ParamError(f"vary: {name} expected a table with 'spread' (and 'kind'), got {dict(value)!r}")
@@ -165,7 +191,7 @@ def parse_variations(spec) -> VariationSpec:
                 out.append(Variation(str(name), value))
     else:
         raise TypeError(f"vary: expected text, a mapping or a VariationSpec, got {type(spec).__name__}")
-    return VariationSpec(tuple(out))
+    return VariationSpec(tuple(out), stretched_starts=stretched)
 
 
 def trial_seed_sequence(seed: int, trial: int) -> np.random.SeedSequence:
@@ -284,3 +310,101 @@ def apply_draw(draw: TrialDraw, scenario, gains: GainSet, formation, base_poses:
         trial_scenario, trial_gains = apply_link_stiffness(trial_scenario, trial_gains, formation,
                                                            draw.scales["link_stiffness"])
     return trial_scenario, trial_gains
+
+
+#: connector length error allowed of a rest-length start, m (the solve reaches ~1e-12)
+REST_LENGTH_TOL_M = 1e-9
+
+
+@functools.lru_cache(maxsize=8)
+def _rest_length_solver(n_modules: int, pairs: tuple, pins: tuple):
+    """The NLP of :func:`rest_length_poses` for one link structure (``pins``: per link, L0 = 0),
+    and the connector-length constraint Function."""
+    import casadi as ca
+
+    from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS
+    from vrs_symbolic.symbolic.links import attachment_point
+
+    x, x0 = ca.SX.sym("x", 3 * n_modules), ca.SX.sym("x0", 3 * n_modules)
+    links = ca.SX.sym("links", LINK_PARAMETERS.size, len(pairs))
+    poses = ca.reshape(x, 3, n_modules)
+    g = []
+    for j, (a, b) in enumerate(pairs):
+        lp = LINK_PARAMETERS.unpack(links[:, j])
+        d = attachment_point(poses[:, b], lp.attach_b) - attachment_point(poses[:, a], lp.attach_a)
+        # |d|^2 = L0^2 (smooth); a pin (L0 = 0) as d = 0, whose gradient does not vanish at the solution
+        g.append(d if pins[j] else ca.sumsqr(d) - lp.L0 ** 2)
+    p = ca.vertcat(x0, ca.vec(links))
+    nlp = {"x": x, "p": p, "f": ca.sumsqr(x - x0), "g": ca.vertcat(*g)}
+    options = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes", "ipopt.tol": 1e-14,
+               "ipopt.constr_viol_tol": 1e-14, "ipopt.max_iter": 200}
+    return ca.nlpsol("rest_length_starts", "ipopt", nlp, options)
+
+
+def rest_length_poses(poses, formation) -> np.ndarray:
+    """The module poses nearest ``poses`` at which every connector of ``formation`` is at rest length.
+
+    Solves min sum_i |q_i - q_i0|^2 (q = (x, y, th) in m and rad) subject to |P_b - P_a| = L0 for
+    every link, P = p + R(th) r the attachment points of :func:`vrs_symbolic.symbolic.links.attachment_point`
+    (the plant's own geometry), with ipopt.
+
+    Parameters
+    ----------
+    poses : (N, 3) array
+        The perturbed start poses.
+    formation : Formation
+        The formation, with at least one link.
+
+    Returns
+    -------
+    (N, 3) array
+        The poses; every connector length within :data:`REST_LENGTH_TOL_M` of its rest length.
+
+    Raises
+    ------
+    ParamError
+        When no such poses are found (a link structure that cannot be at rest everywhere).
+    """
+    from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS
+
+    poses = np.asarray(poses, float)
+    N = formation.n_modules
+    if poses.shape != (N, 3) or not np.all(np.isfinite(poses)):
+        raise ParamError(f"poses: expected finite values of shape ({N}, 3), got shape {poses.shape}")
+    params = formation.link_parameters().copy()
+    params[LINK_PARAMETERS.index("f_max")] = 0.0  # not read by the geometry; ipopt takes finite parameters only
+    L0 = params[LINK_PARAMETERS.index("L0")]
+    pins = tuple(bool(v == 0.0) for v in L0)
+    solver = _rest_length_solver(N, tuple(formation.link_pairs()), pins)
+    sol = solver(x0=poses.ravel(), p=np.concatenate([poses.ravel(), params.ravel(order="F")]), lbg=0, ubg=0)
+    out = np.asarray(sol["x"], float).reshape(N, 3)
+    lengths = _connector_lengths(out, formation)
+    worst = float(np.max(np.abs(lengths - L0)))
+    if not solver.stats().get("success", False) or not worst <= REST_LENGTH_TOL_M:
+        raise ParamError(f"poses: no start poses with every connector of formation {formation.name!r} at rest "
+                         f"length near the drawn ones (largest length error {worst:.3g} m, ipopt: "
+                         f"{solver.stats().get('return_status')}); use the {STRETCHED_STARTS} flag to start as drawn")
+    return out
+
+
+def _connector_lengths(poses, formation) -> np.ndarray:
+    """(L,) |P_b - P_a| of each connector with the modules at ``poses`` (N, 3), m."""
+    out = []
+    for (a, b), link in zip(formation.link_pairs(), formation.links):
+        ends = []
+        for i, r in ((a, link.attach_a), (b, link.attach_b)):
+            c, s = math.cos(poses[i, 2]), math.sin(poses[i, 2])
+            ends.append(poses[i, :2] + np.array([c * r[0] - s * r[1], s * r[0] + c * r[1]]))
+        out.append(float(np.hypot(*(ends[1] - ends[0]))))
+    return np.array(out)
+
+
+def link_consistent_draw(draw: TrialDraw, spec: VariationSpec, scenario, formation, base_poses) -> TrialDraw:
+    """``draw`` with its start offsets replaced by those of :func:`rest_length_poses` (the perturbed
+    poses moved so that every connector starts at rest length), when the trial runs linked
+    (:func:`formation_links`), has offsets and ``spec`` does not ask for stretched starts;
+    otherwise ``draw`` itself (unlinked trials start exactly as drawn)."""
+    if draw.offsets is None or spec.stretched_starts or not formation_links(formation, scenario):
+        return draw
+    base = np.asarray(base_poses, float)
+    return dataclasses.replace(draw, offsets=rest_length_poses(base + draw.offsets, formation) - base)

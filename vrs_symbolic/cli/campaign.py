@@ -29,7 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="folder of trials.csv, summary.json, figures/")
     parser.add_argument("--vary", default=default["--vary"], metavar="SPEC|FILE.toml",
                         help="what varies: NAME=SPREAD[:relative|:absolute],... (mass, inertia, resistance, "
-                             "offset_m, offset_rad, link_stiffness), or a TOML file with a [vary] table "
+                             "offset_m, offset_rad, link_stiffness; linked starts are moved to rest length "
+                             "unless the word stretched_starts is in the list), or a TOML file with a [vary] table "
                              f"(default {default['--vary']})")
     parser.add_argument("--gains", default=default["--gains"], metavar="FILE.toml",
                         help="gain set (name or TOML file); default: the scenario's")
@@ -38,7 +39,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--duration", type=float, default=default["--duration"], metavar="S",
                         help="simulated time of each trial (default: the scenario's)")
     parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
-                        help="bounded: max module error after 5 s below M metres, and not diverged "
+                        help="bounded: max module error after 5 s below M metres, not diverged and no link broken "
                              f"(default {default['--threshold']:g})")
     parser.add_argument("--links", choices=("on", "off"), default=default["--links"],
                         help="simulate the formation's physical links (default: the scenario's); the trials of a "
@@ -89,6 +90,8 @@ def run(args: argparse.Namespace) -> int:
                       for k in ("p50", "p90", "p99"))
     rate = res.computed_trials / res.wall_time_s if res.wall_time_s > 0 else float("nan")
     print(f"{s['scenario']}: {s['completed']}/{s['trials']} trials, bounded {bf['value']:.4f} {_interval(bf['ci95'])} "
-          f"(Wilson 95 %, max err after 5 s < {s['threshold_m']:g} m), {s['diverged']} diverged; mean err after 5 s "
+          f"(Wilson 95 %, max err after 5 s < {s['threshold_m']:g} m), {s['diverged']} diverged"
+          + ("" if s.get("trials_with_broken_link") is None else f", {s['trials_with_broken_link']} broke a link")
+          + "; mean err after 5 s "
           f"{quant} m; worst trial {s['worst_trial']['trial']}; {res.wall_time_s:.1f} s, {rate:.2f} trials/s -> {args.out}")
     return 0

@@ -49,7 +49,11 @@ MAX_VRS_SUBSTEPS = 1_000
 _VRS_KEYS = {"initial_pose", "initial_speed", "lookahead", "reading"}
 _MODULES_KEYS = {"initial_poses"}
 _NOISE_KEYS = {"speed_uniform_mps", "seed"}
-_GROUND_KEYS = {"stick_slip_amplitude", "stick_slip_hold_s"}
+_GROUND_KEYS = {"model", "mean", "stick_slip_amplitude", "stick_slip_hold_s"}
+#: The ground models of ``[ground] model`` (:func:`vrs_symbolic.sim.stick_slip_resistance`): the
+#: resistance factor drawn about the declared mean (the default), or the older draw that is never
+#: below it (always at least as heavy as the model).
+GROUND_MODELS = ("zero_mean", "biased")
 
 
 def _table(data: Mapping[str, Any], key: str, known: set[str], where: str) -> dict:
@@ -251,8 +255,10 @@ class Scenario:
     module_initial_poses: tuple[tuple[float, float, float], ...] | None = None
     speed_noise_mps: float = 0.0
     seed: int = 0
-    stick_slip_amplitude: float = 0.0  # resistance multiplier drawn uniform in [1, 1 + amplitude] ...
+    stick_slip_amplitude: float = 0.0  # resistance multiplier drawn uniform about ground_mean (GROUND_MODELS) ...
     stick_slip_hold_s: float = 0.5  # ... per module, held this long (uneven ground, Sec. 4.3)
+    ground_model: str = "zero_mean"  # [ground] model: "zero_mean" in [mean - a, mean + a], "biased" in [mean, mean + a]
+    ground_mean: float = 1.0  # [ground] mean: the factor the ground's draw is declared about
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     links_enabled: bool = True  # [links] enabled: simulate the formation's links (where it has some)
     admittance: bool | None = None  # [links] admittance: eqs (9)-(10) on/off; None: the gain set's switch
@@ -294,6 +300,14 @@ class Scenario:
              f"ground.stick_slip_amplitude must be >= 0, got {self.stick_slip_amplitude!r}")
         need(math.isfinite(self.stick_slip_hold_s) and self.stick_slip_hold_s > 0,
              f"ground.stick_slip_hold_s must be > 0, got {self.stick_slip_hold_s!r}")
+        need(self.ground_model in GROUND_MODELS, f"ground.model must be one of {GROUND_MODELS}, got {self.ground_model!r}")
+        need(isinstance(self.ground_mean, (int, float)) and not isinstance(self.ground_mean, bool)
+             and math.isfinite(self.ground_mean) and self.ground_mean > 0,
+             f"ground.mean must be a finite number > 0, got {self.ground_mean!r}")
+        # a resistance factor <= 0 would push the module forward: the zero-mean draw must stay above 0
+        need(self.ground_model != "zero_mean" or self.stick_slip_amplitude < self.ground_mean,
+             f"ground.stick_slip_amplitude must be below ground.mean ({self.ground_mean!r}) with model = "
+             f"\"zero_mean\" (the factors mean - amplitude .. mean + amplitude stay > 0), got {self.stick_slip_amplitude!r}")
         need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
              and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
         for label, pose in [("vrs.initial_pose", self.initial_pose)] + [
@@ -443,9 +457,18 @@ class Scenario:
             seed=integer(noise.get("seed", 0), where=f"{where} noise.seed", minimum=0),
             stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
             stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
+            ground_model=_ground_model(ground.get("model", "zero_mean"), where),
+            ground_mean=number(ground.get("mean", 1.0), where=f"{where} ground.mean"),
             overrides={k: dict(v) for k, v in overrides.items()},
             claims=claims, source=source, sensors=sensors, **links_kwargs, **kwargs,
         )
+
+
+def _ground_model(value, where: str) -> str:
+    """``[ground] model`` checked: one of :data:`GROUND_MODELS` (else a ParamError naming it)."""
+    if value not in GROUND_MODELS:
+        raise ParamError(f"{where} ground.model: expected one of {GROUND_MODELS}, got {shown(value)}")
+    return value
 
 
 def known_scenarios() -> list[str]:

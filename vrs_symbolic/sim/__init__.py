@@ -172,11 +172,26 @@ def check_seed(value, name: str = "seed") -> int:
 
 
 def stick_slip_resistance(sc: Scenario, rng, K: int, N: int) -> np.ndarray | None:
-    """Piecewise-constant random ground resistance factors in [1, 1 + amplitude], per module."""
+    """Piecewise-constant random ground resistance factors per module, as ``[ground] model`` declares.
+
+    Each module's factor (multiplying the plant's resistance force and moment) is drawn
+    independently and held ``stick_slip_hold_s``, uniform on
+
+    - ``"zero_mean"`` (the default): [mean - a, mean + a], a = ``stick_slip_amplitude``: patches
+      of ground lighter and heavier than the declared ``mean`` with zero-mean variation (the
+      scenario checks a < mean, so every factor is > 0);
+    - ``"biased"``: [mean, mean + a], never lighter than the mean (the draw of the toolkit
+      before the ground model was declared, exactly: the same stream and the same numbers).
+
+    Both draw the same count of numbers from ``rng``, so the draws after them (link-force and
+    sensor noise) are the same whichever model runs. Returns (K, N), or None without variation.
+    """
     if sc.stick_slip_amplitude <= 0:
         return None
     hold = max(1, int(round(sc.stick_slip_hold_s / sc.dt)))
-    draws = rng.uniform(1.0, 1.0 + sc.stick_slip_amplitude, size=(K // hold + 1, N))
+    a, mean = sc.stick_slip_amplitude, sc.ground_mean
+    low, high = (mean, mean + a) if sc.ground_model == "biased" else (mean - a, mean + a)
+    draws = rng.uniform(low, high, size=(K // hold + 1, N))
     return np.repeat(draws, hold, axis=0)[:K]
 
 

@@ -81,6 +81,50 @@ def compiled_linked_trials_step(n_modules: int, pairs, options: LawOptions, subs
         compiled_linked_step(n_modules, pairs, options, substeps, backend, zero_parameters), n_trials)
 
 
+class Breakaway:
+    """The links that break: a link with a force limit (``f_max`` of LINK_PARAMETERS, the formation's
+    ``force_limit_n``; infinite: none) breaks at the first control instant t_k at which its force
+    magnitude exceeds the limit, and carries no force from then on, for the rest of the run.
+
+    The step Function is given :attr:`columns`: the link parameters with the limits lifted (the
+    force is not clipped: the breakaway replaces the clip of
+    :func:`~vrs_symbolic.symbolic.links.connector_force`) and, for a broken link, stiffness,
+    damping and torsion stiffness zero, so that its force and moment are zero (an intact mask
+    held in the parameters the numeric loop passes each period). Without any limit the columns
+    are the formation's, untouched: the run is the one without breakaway, bit for bit.
+
+    Parameters
+    ----------
+    link_columns : (9, L) array
+        LINK_PARAMETERS columns of every link (of every trial, side by side).
+    """
+
+    _CUT = tuple(LINK_PARAMETERS.index(name) for name in ("k", "c", "k_rot"))
+
+    def __init__(self, link_columns):
+        link_columns = np.asarray(link_columns, float)
+        self.limit = link_columns[LINK_PARAMETERS.index("f_max")].copy()
+        self.limited = np.isfinite(self.limit)
+        self.columns = link_columns.copy()
+        self.break_step = np.full(link_columns.shape[1], -1, int) if self.limited.any() else None
+        if self.limited.any():
+            self.columns[LINK_PARAMETERS.index("f_max")] = np.inf
+
+    def exceeded(self, k: int, force) -> np.ndarray | None:
+        """The intact links whose force (2, L) at t_k exceeds their limit, now broken at step k
+        (their columns cut); None when none breaks."""
+        if self.break_step is None:
+            return None
+        size = np.hypot(force[0], force[1])
+        new = self.limited & (self.break_step < 0) & (size > self.limit)
+        if not new.any():
+            return None
+        self.break_step[new] = k
+        for row in self._CUT:
+            self.columns[row, new] = 0.0
+        return np.flatnonzero(new)
+
+
 def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links: LinkedModules, *,
                             dt: float, substeps: int, options: LawOptions = LawOptions(), noise=None,
                             force_noise=None, admittance_on: bool = True, resistance_scale=None, th_r0=None,
@@ -207,6 +251,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     R[ADMITTED_REFERENCE_STATE.index("th_r_prev")] = th0.ravel()
     X_log = np.full((K, TN, PLANT_STATE.size), np.nan)
     C_log = np.full((K, TN, state_layout.size), np.nan)
+    read_log = np.full((K, TN, MEASUREMENT_NOISE.size), np.nan)
     logs = {k: np.full((K, TN, d), np.nan) for k, d in LOG_FIELDS.items()}
     sensed, lateral = np.full((K, TN, 2), np.nan), np.full((K, TN), np.nan)
     plant_rows = LINKED_PLANT_STATE.slice("plant")
@@ -220,10 +265,12 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         f = FastFunction(linked_trials_step_function(
             linked_formation_step_function(N, pairs, options, int(substeps), controller=foreign,
                                            zero_parameters=zeros), T))
+    link_columns = np.hstack([lk.parameters for lk in links])  # (9, T L)
+    breakaway = Breakaway(link_columns)
     fixed = {"slots": np.tile(slots, (1, T)), "gains": parameters.controller_vector(options),
              "model": parameters.model.to_vector(), "plant": plant_cols.T,
              "admittance": parameters.admittance.to_vector(), "admittance_on": float(bool(admittance_on)),
-             "links": np.hstack([lk.parameters for lk in links]), "dt": dt}
+             "links": breakaway.columns, "dt": dt}
     for name, value in fixed.items():
         f.set(name, value)
     noise, force_noise = noise.reshape(K, TN, -1), force_noise.reshape(K, TN, 2)
@@ -238,7 +285,15 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         error = measurement_error(noise[k], X_log, k, X[plant_rows], latency_periods)
         if estimators is not None:
             error = estimators.reading_error(error, X[plant_rows])
+        read_log[k] = error
         out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, error.T)
+        breaking = breakaway.exceeded(k, out[4 + n_log].reshape((-1, T * L), order="F"))
+        if breaking is not None:
+            # the links that exceed their limit at t_k break then: period k again without them (the
+            # same inputs, the other links and trials get the same numbers), logging the breaking force
+            f.set("links", breakaway.columns)
+            breaking_force = out[4 + n_log].reshape((-1, T * L), order="F")[:, breaking].T.copy()
+            out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force_noise[k].T, error.T)
         X_next = out[0].reshape((-1, TN), order="F").copy()
         C = out[1].reshape((-1, TN), order="F").copy()
         R = out[2].reshape((-1, TN), order="F").copy()
@@ -246,6 +301,8 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
             logs[name][k] = val.reshape((-1, TN), order="F").T
         sensed[k] = out[3 + n_log].reshape((-1, TN), order="F").T
         link_force[k] = out[4 + n_log].reshape((-1, T * L), order="F").T
+        if breaking is not None:
+            link_force[k, breaking] = breaking_force
         link_sep[k] = out[5 + n_log].reshape((-1, T * L), order="F").T
         pos_err = position_error(X[plant_rows].T, logs["q_r"][k])
         X = X_next
@@ -258,6 +315,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     labels = tuple(label for lk in links for label in lk.labels)
     run = ModuleTrajectory(X_log[:k_end], {name: v[:k_end] for name, v in logs.items()}, bool(watch.diverged.all()),
                            k_end, C_log[:k_end], X[plant_rows].T.copy(),
-                           LinkLog(labels, link_force[:k_end], link_sep[:k_end], sensed[:k_end], rest, lateral[:k_end]),
-                           watch.diverged, watch.k_end, watch.X_end)
+                           LinkLog(labels, link_force[:k_end], link_sep[:k_end], sensed[:k_end], rest, lateral[:k_end],
+                                   breakaway.break_step),
+                           watch.diverged, watch.k_end, watch.X_end, reading_error=read_log[:k_end])
     return [run.group(t, np.arange(t * N, (t + 1) * N), np.arange(t * L, (t + 1) * L)) for t in range(T)]

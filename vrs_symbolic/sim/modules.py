@@ -192,6 +192,16 @@ class LinkLog:
     measured: np.ndarray  # (K, N, 2) what each module senses: (F_ext, phi), N and rad (world), noise included
     rest_length: np.ndarray  # (L,) connector rest lengths, m
     lateral_velocity: np.ndarray | None = None  # (K, N) sideways track slip v_lat of each module, m/s
+    # breakaway (force_limit_n): per link, the control step at which |F| first exceeded its limit
+    # (it carries no force from that period on), -1 while intact; None: no link has a limit
+    break_step: np.ndarray | None = None  # (L,) int
+
+    @property
+    def broken(self) -> np.ndarray:
+        """(L,) bool: the links that broke during the run (all False without force limits)."""
+        if self.break_step is None:
+            return np.zeros(len(self.labels), bool)
+        return np.asarray(self.break_step) >= 0
 
     @property
     def force_magnitude(self) -> np.ndarray:
@@ -219,6 +229,7 @@ class ModuleTrajectory:
     group_diverged: np.ndarray | None = None  # (G,) bool
     group_k_end: np.ndarray | None = None  # (G,) steps simulated of each group (its own run's k_end)
     group_X_end: np.ndarray | None = None  # (N, 5) per column, the state after its group's last step
+    reading_error: np.ndarray | None = None  # (K, N, 5) what the controllers read of X at t_k, minus X (sensors, latency, estimator)
 
     def group(self, g: int, columns, link_columns=None) -> "ModuleTrajectory":
         """The trajectory of group ``g`` (its module ``columns`` and, linked, its ``link_columns``)
@@ -235,15 +246,25 @@ class ModuleTrajectory:
         if self.links is not None:
             lk, lc = self.links, np.asarray(link_columns)
             links = LinkLog(tuple(lk.labels[i] for i in lc), take(lk.force, lc), take(lk.separation, lc),
-                            take(lk.measured), lk.rest_length[lc].copy(), take(lk.lateral_velocity))
+                            take(lk.measured), lk.rest_length[lc].copy(), take(lk.lateral_velocity),
+                            None if lk.break_step is None else np.where(lk.break_step[lc] < k_end, lk.break_step[lc], -1))
         return ModuleTrajectory(take(self.X), {k: take(v) for k, v in self.logs.items()},
                                 bool(self.group_diverged[g]), k_end, take(self.C), self.group_X_end[cols].copy(),
-                                links)
+                                links, reading_error=take(self.reading_error))
 
     @property
     def position_error(self) -> np.ndarray:
         """(K, N) |p_i - p_i^d| at t_k, m."""
         return position_error(self.X, self.logs["q_r"])
+
+    @property
+    def sensed_position_error(self) -> np.ndarray:
+        """(K, N) |p_i read - p_i^d| at t_k, m: the position error as the controllers read it (the
+        sensed or estimated position against the desired one). Without a sensor model, latency or
+        estimator the reading is the true position and this equals :attr:`position_error`."""
+        if self.reading_error is None:
+            return self.position_error
+        return position_error(self.X + self.reading_error, self.logs["q_r"])
 
     @property
     def speed_error(self) -> np.ndarray:
@@ -361,6 +382,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     R[REFERENCE_STATE.index("th_r_prev")] = checked_array("th_r0", th_r0, (N,), default=vrs_pose[0, 2])
     X_log = np.full((K, N, PLANT_STATE.size), np.nan)
     C_log = np.full((K, N, state_layout.size), np.nan)
+    read_log = np.full((K, N, MEASUREMENT_NOISE.size), np.nan)
     logs = {k: np.full((K, N, d), np.nan) for k, d in LOG_FIELDS.items()}
     plant = parameters.plant if plant is None else plant
     plant_cols = plant_columns(plant, N)  # (13, N)
@@ -422,6 +444,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         error = measurement_error(noise[k], X_log, k, X, latency_periods)
         if estimators is not None:
             error = estimators.reading_error(error, X)
+        read_log[k] = error
         X_next, C, R, log = step(k, X, C, R, error)
         for name, val in zip(LOG_FIELDS, log):
             logs[name][k] = val.T
@@ -432,7 +455,8 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
             break
     watch.finish(X)
     logs = {k: v[:k_end] for k, v in logs.items()}
-    out = ModuleTrajectory(X_log[:k_end], logs, bool(watch.diverged.all()), k_end, C_log[:k_end], X.T.copy())
+    out = ModuleTrajectory(X_log[:k_end], logs, bool(watch.diverged.all()), k_end, C_log[:k_end], X.T.copy(),
+                           reading_error=read_log[:k_end])
     if groups is not None:
         out.group_diverged, out.group_k_end, out.group_X_end = watch.diverged, watch.k_end, watch.X_end
     return out
