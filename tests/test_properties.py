@@ -208,7 +208,7 @@ scenario_tables = st.fixed_dictionaries(
                                max_size=3),
         "noise": st.dictionaries(st.sampled_from(["seed", "speed_uniform_mps", "sed"]), toml_scalars, max_size=2),
         "modules": st.dictionaries(st.sampled_from(["initial_poses", "initial_pose"]), toml_values, max_size=1),
-        "ground": st.dictionaries(st.sampled_from(["stick_slip_amplitude", "stick_slip_hold_s"]), toml_scalars,
+        "ground": st.dictionaries(st.sampled_from(["stick_slip_amplitude", "stick_slip_hold_s", "model", "mean"]), toml_scalars,
                                   max_size=2),
         "overrides": toml_values,
         "claims": toml_values,

@@ -25,6 +25,7 @@ from vrs_symbolic import __version__
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text, load_gains
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
+from vrs_symbolic.formation import load_formation
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
@@ -393,32 +394,47 @@ def formation_findings(results) -> str:
                    "path with sharp corners is our stand-in; the paper shows its path only as a figure.")
     if "exp2" in results:
         r2, m2 = results["exp2"]
-        out.append(f"- exp2 (simulated stand-in of experiment 2, stick-slip ground): mean position error "
-                   f"{m2['mean_pos_err_m']:.4f} m (paper: 0.053 m measured), mean speed error "
-                   f"{m2['mean_speed_err_mps']:+.4f} m/s (paper: -0.024 m/s). Sensitivity to the ground model "
-                   "(the paper gives none), same seed:")
+        sc2 = r2.scenario
+        low, high = (sc2.ground_mean - sc2.stick_slip_amplitude if sc2.ground_model == "zero_mean" else sc2.ground_mean,
+                     sc2.ground_mean + sc2.stick_slip_amplitude)
+        out.append(f"- exp2 (simulated stand-in of experiment 2, stick-slip ground, `[ground] model = "
+                   f"\"{sc2.ground_model}\"`: resistance factor uniform in [{low:g}, {high:g}]): mean position error "
+                   f"{m2['mean_pos_err_m']:.4f} m, {m2['mean_pos_err_after_5s_m']:.4f} m after 5 s (paper: 0.053 m "
+                   f"measured), mean speed error {m2['mean_speed_err_mps']:+.4f} m/s (paper: -0.024 m/s).")
+        if "exp2-biased" in results:
+            mb = results["exp2-biased"][1]
+            out.append(f"  On the biased ground of `exp2-biased` (factor in [1, 1.5], never below the model, on top of "
+                       f"the plant's own 20 % mismatch; the ground exp2 ran on before issue 20) the same law gives "
+                       f"{mb['mean_pos_err_m']:.4f} m, {mb['mean_pos_err_after_5s_m']:.4f} m after 5 s.")
+        out.append("  Sensitivity to the ground model (the paper gives none), same seed:")
         out.append("")
         from vrs_symbolic import verify
 
-        out.append("  | resistance multiplier range | mean position error (m) | max (m) | diverged | "
+        out.append("  | ground model | resistance multiplier range | mean position error (m) | max (m) | diverged | "
                    "largest plant-nominal mismatch at the top of the range, m/s^2 and rad/s^2 (gamma = "
                    f"{r2.gains.module.gamma:g}) |")
-        out.append("  |---|---|---|---|---|")
+        out.append("  |---|---|---|---|---|---|")
         errors = []
-        for amp in (0.0, 0.25, 0.5, 1.0):
-            m = compute_metrics(simulate(r2.scenario.replace(stick_slip_amplitude=amp)))
-            errors.append(m["mean_pos_err_m"])
-            worst = r2.gains.with_overrides({"plant": {"friction_scale": r2.gains.plant.friction_scale * (1 + amp)}})
+        for model, amp in (("zero_mean", 0.0), ("zero_mean", 0.25), ("zero_mean", 0.5), ("biased", 0.25),
+                           ("biased", 0.5), ("biased", 1.0)):
+            case = sc2.replace(stick_slip_amplitude=amp, ground_model=model, ground_mean=1.0)
+            m = compute_metrics(simulate(case))
+            if model == "biased" or amp == 0.0:
+                errors.append(m["mean_pos_err_m"])
+            top = 1 + amp
+            worst = r2.gains.with_overrides({"plant": {"friction_scale": r2.gains.plant.friction_scale * top}})
             mis = verify.smc_check(worst, verify.OperatingRegion(), n_samples=20_000)["plant"]["max_abs_mismatch"]
-            out.append(f"  | [1, {1 + amp:g}] | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | {_fmt(m['diverged'])} | "
-                       f"{mis[0]:.2f}, {mis[1]:.2f} |")
+            span = f"[{1 - amp:g}, {top:g}]" if model == "zero_mean" else f"[1, {top:g}]"
+            out.append(f"  | {model} | {span} | {m['mean_pos_err_m']:.4f} | {m['max_pos_err_m']:.3f} | "
+                       f"{_fmt(m['diverged'])} | {mis[0]:.2f}, {mis[1]:.2f} |")
         out.append("")
         grows = all(b >= a for a, b in zip(errors, errors[1:]))
-        out.append(f"  From the flattest to the roughest ground the mean error goes from {errors[0]:.4f} m to "
+        out.append(f"  From the flattest to the roughest biased ground the mean error goes from {errors[0]:.4f} m to "
                    f"{errors[-1]:.4f} m ({errors[-1] / errors[0]:.1f} x)"
                    + (", growing with the ground variation: " if grows else ", not monotonically: ")
                    + "the sliding-mode layer absorbs a resistance mismatch only while the acceleration it causes stays "
-                   "below gamma (see the verification section).")
+                   "below gamma (see the verification section). A ground that varies about the model's resistance "
+                   "costs far less than one that is always heavier.")
     return "\n".join(out)
 
 
@@ -544,8 +560,12 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
              "IMU-aided velocity, a chi-square gate against the outliers), whose position estimate the controller "
              "reads. Means with Student-t 95 % intervals; each claim holds in the fraction of runs "
              "shown, with a Wilson 95 % interval.", "",
-             "| scenario | mean pos err (m) | mean pos err >5 s (m) | mean speed err (m/s) | claim | holds in | 95 % interval |",
-             "|---|---|---|---|---|---|---|"]
+             "The *sensed* columns are the error the robots themselves can measure: the position the controllers "
+             "read (the UWB reading, or the filter's estimate, one period late) against the desired one "
+             "(`mean_pos_err_sensed_m` of metrics.json; the true error is the simulated position against it).", "",
+             "| scenario | mean pos err (m) | mean pos err >5 s (m) | sensed pos err (m) | sensed pos err >5 s (m) | "
+             "mean speed err (m/s) | claim | holds in | 95 % interval |",
+             "|---|---|---|---|---|---|---|---|---|"]
     rows_of = {}
     for name in names:
         sc = load_scenario(name)
@@ -561,7 +581,8 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
                 continue
             k, n_runs, (lo, hi) = claim_holds_count(claim, [float(r[claim.metric]) for r in rows])
             cells = ([f"`{name}`", mean_ci("mean_pos_err_m"), mean_ci("mean_pos_err_after_5s_m"),
-                      mean_ci("mean_speed_err_mps")] if first else ["", "", "", ""])
+                      mean_ci("mean_pos_err_sensed_m"), mean_ci("mean_pos_err_sensed_after_5s_m"),
+                      mean_ci("mean_speed_err_mps")] if first else ["", "", "", "", "", ""])
             lines.append("| " + " | ".join(cells + [claim.text, f"{k} of {n_runs}", f"[{lo:.2f}, {hi:.2f}]"]) + " |")
             first = False
     lines.append("")
@@ -572,11 +593,31 @@ def section_experiment_repeats(repeats: dict | None = None) -> str:
         better = sum(d < 0 for d in diff)
         lines.append(f"- `{raw}-kf` against `{raw}`, paired by seed: the mean error after 5 s changes by {m:+.4f} m "
                      f"[{lo:+.4f}, {hi:+.4f}]; lower in {better} of {len(diff)} runs.")
+    sensed = {name: float(np.mean([float(r["mean_pos_err_sensed_m"]) for r in rows_of[name]])) for name in names}
+    true = {name: float(np.mean([float(r["mean_pos_err_m"]) for r in rows_of[name]])) for name in names}
+    lines.append("- The paper's 0.022 m (exp1) and 0.053 m (exp2) are below the accuracy of UWB ranging (about 0.1 m), "
+                 "so they are most likely the robots' own estimate of their error, not a ground truth. The "
+                 "like-for-like figure here is the sensed error: "
+                 + "; ".join(f"`{n}` {sensed[n]:.4f} m (true {true[n]:.4f} m)" for n in names) + ". "
+                 + _sensed_verdict(sensed, true, {n: 0.022 if n.startswith("exp1") else 0.053 for n in names}))
     return "\n".join(lines)
 
 
-#: The robustness campaigns of REPORT (issue 14's fig10 variations, then each half alone, and the
-#: offsets without links): label, variations, trials, links (None: the scenario's). Small, for the
+def _sensed_verdict(sensed: dict, true: dict, paper: dict) -> str:
+    """One sentence on the sensed error against the true one and the paper's figure, per case."""
+    below_true = [f"`{n}`" for n in sensed if sensed[n] < true[n]]
+    above_paper = all(sensed[n] > paper[n] for n in sensed)
+    out = (f"The sensed error is above the true one in {len(sensed) - len(below_true)} of {len(sensed)} cases (the "
+           "reading errors add to it)" + (f"; below it in {', '.join(below_true)}, where the controllers track "
+                                          "their filtered estimate" if below_true else ""))
+    return out + (". Even the like-for-like figure stays above the paper's in every case: the gap is not only "
+                  "a matter of what is measured." if above_paper else
+                  ". The like-for-like figure reaches the paper's in some cases.")
+
+
+#: The robustness campaigns of REPORT (issue 14's fig10 variations, then each half alone, the
+#: offsets without links, and the offsets as drawn, the connectors stretched at the start): label,
+#: variations, trials, links (None: the scenario's). Small, for the
 #: report's time; ``vrs campaign`` runs the 1000-trial one.
 ROBUSTNESS_CAMPAIGNS = (
     ("plant and start offsets (issue 14's set)", "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", 40,
@@ -584,6 +625,7 @@ ROBUSTNESS_CAMPAIGNS = (
     ("plant only", "mass=0.3,inertia=0.3,resistance=0.4", 20, None),
     ("start offsets only", "offset_m=0.3,offset_rad=0.2", 20, None),
     ("start offsets only, links off", "offset_m=0.3,offset_rad=0.2", 20, False),
+    ("start offsets only, stretched starts", "offset_m=0.3,offset_rad=0.2,stretched_starts", 20, None),
 )
 
 
@@ -612,8 +654,10 @@ def section_robustness(summaries=None, scenario: str = "fig10") -> str:
     linked = "with its physical links" if sc.links_enabled else "without links"
     threshold = summaries[0]["threshold_m"]
     lines = [f"Issue 14's target: with the paper's gains, at least 99 % of `{scenario}` runs ({linked}) stay bounded "
-             f"(max module error after 5 s below {threshold:g} m, not diverged) under mass and inertia +-30 %, ground "
-             "resistance +-40 % and start offsets +-0.3 m, +-0.2 rad per module, each drawn uniformly per trial. "
+             f"(max module error after 5 s below {threshold:g} m, not diverged, no link broken) under mass and inertia "
+             "+-30 %, ground resistance +-40 % and start offsets +-0.3 m, +-0.2 rad per module, each drawn uniformly "
+             "per trial; linked, the perturbed starts are moved to the nearest poses with every connector at rest "
+             "length (unless `stretched_starts` is asked for). "
              "Fractions with Wilson 95 % intervals, quantiles with percentile-bootstrap intervals; a driver is the "
              "Spearman rank correlation of a drawn parameter with the max error after 5 s. The campaigns are small "
              f"for the report's time: `vrs campaign {scenario} --trials 1000 --out DIR` runs the first at full size.",
@@ -630,7 +674,7 @@ def section_robustness(summaries=None, scenario: str = "fig10") -> str:
         lines.append(f"| {label} | {summary['completed']} | {summary['bounded']} ({b['value']:.2f}) | "
                      f"[{b['ci95'][0]:.2f}, {b['ci95'][1]:.2f}] | {summary['diverged']} | {_fmt(q['p50']['value'])} | "
                      f"{_fmt(q['p90']['value'])} | {driver} |")
-    full, plant, offsets, unlinked = summaries
+    full, plant, offsets, unlinked, stretched = summaries
     lo, hi = full["bounded_fraction"]["ci95"]
     verdict = "holds" if lo >= 0.99 else ("does not hold" if hi < 0.99 else "is not settled by these trials")
     fraction = lambda summary: f"{summary['bounded_fraction']['value']:.2f}"
@@ -639,10 +683,13 @@ def section_robustness(summaries=None, scenario: str = "fig10") -> str:
               f"bounded fraction is lost: with the plant varied alone {fraction(plant)} of the runs stay bounded, and "
               f"the failures are the runs on a heavier ground (resistance factor {_fmt(plant_driver.get('mean_not_bounded'))} "
               f"on average in the runs not bounded, {_fmt(plant_driver.get('mean_bounded'))} in the others); with the "
-              f"start offsets alone {fraction(offsets)} linked, against {fraction(unlinked)} with the links off: a "
-              "start off the slots stretches the connectors between the modules, which pull the linked formation's "
-              "worst error after 5 s above the threshold, although its mean error after 5 s stays small (p90 "
-              f"{_fmt(offsets['mean_pos_err_after_5s_m']['p90']['value'])} m)."]
+              f"start offsets alone {fraction(offsets)} linked (the connectors at rest length at the start), "
+              f"{fraction(stretched)} with the starts as drawn (the connectors stretched: the campaigns before issue 20 "
+              f"started so, with forces of kN), against {fraction(unlinked)} with the links off (p90 of the mean error "
+              f"after 5 s, linked: {_fmt(offsets['mean_pos_err_after_5s_m']['p90']['value'])} m). "
+              + (f"`{sc.formation}` declares no `force_limit_n` (a breakaway), so no link can break in these runs."
+                 if not any(k.force_limit_n is not None for k in load_formation(sc.formation).links) else
+                 f"{full.get('trials_with_broken_link')} trials of the first campaign broke a link (not bounded).")]
     return "\n".join(lines)
 
 

@@ -42,7 +42,7 @@ DEFAULT_VARY = "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2"
 METRIC_COLUMNS = ("diverged", "duration_s", "mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m",
                   "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "mean_speed_err_mps",
                   "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction", "vrs_mean_cross_track_after_5s_m",
-                  "link_force_max_n", "n_links_broken")
+                  "link_force_max_n", "n_links_broken", "mean_pos_err_sensed_m", "mean_pos_err_sensed_after_5s_m")
 
 
 def trial_metric(metrics: dict, key: str):
