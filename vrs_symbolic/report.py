@@ -678,14 +678,16 @@ def section_robustness(summaries=None, scenario: str = "fig10") -> str:
     lo, hi = full["bounded_fraction"]["ci95"]
     verdict = "holds" if lo >= 0.99 else ("does not hold" if hi < 0.99 else "is not settled by these trials")
     fraction = lambda summary: f"{summary['bounded_fraction']['value']:.2f}"
+    peak = lambda summary: _fmt(summary.get("metric_means", {}).get("link_force_max_n", {}).get("mean"))
     plant_driver = plant["failure_drivers"].get("resistance_scale", {})
     lines += ["", f"The 99 % target **{verdict}** for the paper's gains (interval [{lo:.2f}, {hi:.2f}]). Where the "
               f"bounded fraction is lost: with the plant varied alone {fraction(plant)} of the runs stay bounded, and "
               f"the failures are the runs on a heavier ground (resistance factor {_fmt(plant_driver.get('mean_not_bounded'))} "
               f"on average in the runs not bounded, {_fmt(plant_driver.get('mean_bounded'))} in the others); with the "
               f"start offsets alone {fraction(offsets)} linked (the connectors at rest length at the start), "
-              f"{fraction(stretched)} with the starts as drawn (the connectors stretched: the campaigns before issue 20 "
-              f"started so, with forces of kN), against {fraction(unlinked)} with the links off (p90 of the mean error "
+              f"{fraction(stretched)} with the starts as drawn (the connectors stretched, as the campaigns before issue "
+              f"20 started: peak link force {peak(stretched)} N on average, against {peak(offsets)} N at rest length), "
+              "against {fraction(unlinked)} with the links off (p90 of the mean error "
               f"after 5 s, linked: {_fmt(offsets['mean_pos_err_after_5s_m']['p90']['value'])} m). "
               + (f"`{sc.formation}` declares no `force_limit_n` (a breakaway), so no link can break in these runs."
                  if not any(k.force_limit_n is not None for k in load_formation(sc.formation).links) else

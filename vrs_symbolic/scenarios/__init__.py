@@ -13,6 +13,16 @@ Where the formation has links (``[[link]]`` tables, :mod:`vrs_symbolic.formation
     admittance = true         # eqs (9)-(10) on/off (default: the gain set's [admittance] enabled)
     eq9_reading = "vector"    # or "compensation", "module_velocity" (frames.ADMITTANCE_READINGS)
     force_noise_n = 0.0       # sensed link force noise, uniform +- this per world component, N
+
+An optional ``[ground]`` table declares the ground the modules run on: each module's resistance
+(force and moment) multiplied by a random factor held ``stick_slip_hold_s``
+(:func:`vrs_symbolic.sim.stick_slip_resistance`)::
+
+    [ground]
+    model = "zero_mean"         # factor uniform in [mean - a, mean + a] (a < mean); "biased": [mean, mean + a]
+    mean = 1.0                  # the factor the variation is declared about
+    stick_slip_amplitude = 0.0  # a (0: no variation)
+    stick_slip_hold_s = 0.5     # each draw held this long, s
 """
 
 from __future__ import annotations
