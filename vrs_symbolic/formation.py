@@ -15,7 +15,7 @@ A formation file::
     damping_ns_per_m = 800.0
     # attach_a = [x, y], attach_b = [x, y]: body-frame points (default: the module centres)
     # rest_length_m (default: the points' distance with the modules in their slots)
-    # rot_stiffness_nm_per_rad = 0.0 (free revolute joints), force_limit_n = ... (optional)
+    # rot_stiffness_nm_per_rad = 0.0 (free revolute joints), force_limit_n = ... (optional: breaks above it)
 """
 
 from __future__ import annotations
@@ -78,7 +78,9 @@ class Link:
         Stiffness about the vertical axis against the relative heading, N m/rad (0: free joint,
         as in the paper).
     force_limit_n : float or None
-        The connector force magnitude is clipped to this (a slip clutch); None: no limit.
+        Breaking strength, N: the simulator breaks the link at the first control instant its force
+        magnitude exceeds this, and it carries no force for the rest of the run
+        (:class:`vrs_symbolic.sim.linked.Breakaway`); None: unbreakable.
     """
 
     a: str

@@ -26,7 +26,7 @@ from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
 from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function, linked_trials_step_function
 
-__all__ = ["LinkedModules", "compiled_linked_step", "compiled_linked_trials_step", "simulate_linked_modules",
+__all__ = ["LinkedModules", "Breakaway", "compiled_linked_step", "compiled_linked_trials_step", "simulate_linked_modules",
            "simulate_linked_trials"]
 
 

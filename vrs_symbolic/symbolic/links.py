@@ -9,7 +9,8 @@ compliant: a spring-damper along the line between the two points::
     d = P_b - P_a,   F_a = (k (|d| - L0) + c d|d|/dt) d/|d|  (|F_a| clipped to f_max),   F_b = -F_a
 
 (e_i the heading, n_i = J e_i its left normal, J the rotation by pi/2); L0 = 0 makes a single
-compliant pin. An optional torsion spring on the relative heading adds M_a = k_rot wrap(th_b -
+compliant pin. (The simulator passes f_max = inf and models a ``force_limit_n`` as a breakaway
+instead: :class:`vrs_symbolic.sim.linked.Breakaway`.) An optional torsion spring on the relative heading adds M_a = k_rot wrap(th_b -
 th_a), M_b = -M_a (k_rot = 0 by default: free joints, as in the paper).
 
 **Default geometry: the module centres, L0 = the slot distance.** The formation loader puts the
