@@ -224,11 +224,15 @@ def test_the_kf_scenarios_are_the_sensor_scenarios_with_the_estimator():
 def test_no_estimator_runs_exactly_as_before(name, links):
     recorded = np.load(DATA / "sensors_runs_before_estimator.npz")
     key = f"{name.replace('-', '_')}_{'linked' if links else 'independent'}"
-    r = simulate(name, duration_s=6.0, links=links)
+    # the runs were recorded on exp2's ground of then, which exp2-biased keeps (exp2 is now zero-mean)
+    biased = load_scenario("exp2-biased")
+    ground = {"ground_model": biased.ground_model, "ground_mean": biased.ground_mean,
+              "stick_slip_amplitude": biased.stick_slip_amplitude} if name.startswith("exp2") else {}
+    r = simulate(load_scenario(name).replace(**ground), duration_s=6.0, links=links)
     assert load_scenario(name).sensors.estimator == "none"
     assert np.array_equal(r.modules.X, recorded[key + "_X"])
     assert np.array_equal(r.modules.logs["tau"], recorded[key + "_tau"])
-    kf = simulate(f"{name}-kf", duration_s=6.0, links=links)
+    kf = simulate(load_scenario(f"{name}-kf").replace(**ground), duration_s=6.0, links=links)
     assert not np.array_equal(kf.modules.X, r.modules.X)  # the estimator does change what is read
 
 
