@@ -285,7 +285,7 @@ def summarize(spec: CampaignSpec, header: list[str], data: np.ndarray, scenario_
     lo, hi = wilson_interval(k, n)
     out["bounded"] = k
     out["diverged"] = int(diverged.sum())
-    broken = data[:, col["n_links_broken"]]
+    broken = data[:, col["n_links_broken"]] if "n_links_broken" in col else np.full(n, np.nan)
     # trials that broke a link (force_limit_n), none of them bounded; null without links
     out["trials_with_broken_link"] = None if np.all(np.isnan(broken)) else int(np.sum(broken > 0))
     out["bounded_fraction"] = {"value": k / n, "ci95": [lo, hi], "method": f"Wilson score interval, z = {Z95:.6f}"}
