@@ -56,6 +56,10 @@ def test_exp2_declares_its_ground_and_exp2_biased_reproduces_the_older_exp2():
     assert (biased.ground_model, biased.stick_slip_amplitude) == ("biased", 0.5)
     assert load_scenario("exp2-sensors").ground_model == load_scenario("exp2-sensors-kf").ground_model == "zero_mean"
     assert [c.text for c in biased.claims] == [c.text for c in exp2.claims]
+    for name in ("exp2-sensors", "exp2-sensors-kf"):  # their biased variants: the same runs on exp2-biased's ground
+        variant, ground = load_scenario(f"{name}-biased"), {"ground_model": "biased", "stick_slip_amplitude": 0.5}
+        assert variant.replace(name=name, title="", paper="", description="", source="") == \
+            load_scenario(name).replace(**ground, title="", paper="", description="", source="")
     m = compute_metrics(simulate(biased))
     # exp2's figure before issue 20 (uniform [1, 1.5] ground), recorded then: the same run, bit for bit
     assert m["mean_pos_err_after_5s_m"] == 0.5972036833580597

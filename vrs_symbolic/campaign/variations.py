@@ -85,7 +85,8 @@ class Variation:
 
     def __post_init__(self) -> None:
         if self.name not in VARIATIONS:
-            raise ParamError(f"vary: unknown variation {self.name!r}; known: {sorted(VARIATIONS)}")
+            raise ParamError(f"vary: unknown variation {self.name!r}; known: {sorted(VARIATIONS)} "
+                             f"(and the flag {STRETCHED_STARTS!r}, without a value)")
         allowed = VARIATIONS[self.name].kinds
         kind = self.kind or allowed[0]
         if kind not in allowed:
