@@ -17,6 +17,12 @@ METRIC_KEYS = (
     "steering_total_variation_rad", "torque_saturation_fraction", "link_force_rms_n", "link_force_max_n",
     "link_stretch_max_m", "diverged", "wall_time_s", "per_module", "per_link", "config",
 )
+#: A run that did not diverge is still flagged as bad (``run_warnings``) when its torques saturate
+#: on more than this fraction of the control instants ...
+WARN_SATURATION_FRACTION = 0.2
+#: ... or when its largest module error after 5 s exceeds the formation's scale: its largest slot
+#: distance from the VRS centre, and at least this (m).
+WARN_ERROR_FLOOR_M = 0.5
 #: The link figures (null without links): whole run, at the control instants.
 LINK_KEYS = ("link_force_rms_n", "link_force_max_n", "link_stretch_max_m")
 
@@ -39,6 +45,17 @@ def _module_figures(pos_err, speed_err, sat, after):
     }
 
 
+def _sensed_figures(sensed_err, after) -> dict:
+    """The position error as the controllers read it (:attr:`ModuleTrajectory.sensed_position_error`:
+    the sensed or estimated position against the desired one), mean over the run and after 5 s, m.
+
+    Without ``[sensors]`` (no sensor error, latency or estimator) the controllers read the true
+    position, so these equal ``mean_pos_err_m`` and ``mean_pos_err_after_5s_m``. With sensors they
+    are the like-for-like figure for an experiment that reports the robots' own estimate."""
+    return {"mean_pos_err_sensed_m": _f(np.mean(sensed_err)),
+            "mean_pos_err_sensed_after_5s_m": _f(np.mean(sensed_err[after])) if after.any() else None}
+
+
 def _link_figures(force, stretch) -> dict:
     """RMS and max of |F| (N) and max |elongation| (m) over the control instants (all links given)."""
     return {"force_rms_n": _f(np.sqrt(np.mean(force**2))), "force_max_n": _f(np.max(force)),
@@ -49,14 +66,20 @@ def link_metrics(result, after) -> dict:
     """The link keys of ``metrics.json``: None (null) where the run has no links."""
     links = result.modules.links if result.modules is not None else None
     if links is None or len(links.labels) == 0:
-        return {**{k: None for k in LINK_KEYS}, "per_link": None, "link_force_rms_after_5s_n": None}
+        return {**{k: None for k in LINK_KEYS}, "per_link": None, "link_force_rms_after_5s_n": None,
+                "links_broken": None, "first_link_break_s": None}
     force, stretch = links.force_magnitude, links.stretch
     total = _link_figures(force, stretch)
     per_link = [{"a": k.a, "b": k.b, **_link_figures(force[:, j], stretch[:, j])}
                 for j, k in enumerate(result.formation.links)]
+    broken = links.broken
+    t = result.vrs["t"][: result.n_steps]
     return {"link_force_rms_n": total["force_rms_n"], "link_force_max_n": total["force_max_n"],
             "link_stretch_max_m": total["stretch_max_m"], "per_link": per_link,
-            "link_force_rms_after_5s_n": _f(np.sqrt(np.mean(force[after] ** 2))) if after.any() else None}
+            "link_force_rms_after_5s_n": _f(np.sqrt(np.mean(force[after] ** 2))) if after.any() else None,
+            # breakaway (force_limit_n): the links that broke, and when the first one did
+            "links_broken": [label for label, b in zip(links.labels, broken) if b],
+            "first_link_break_s": _f(t[int(np.min(links.break_step[broken]))]) if broken.any() else None}
 
 
 def reached_end(result) -> bool:
@@ -79,6 +102,37 @@ def reached_end(result) -> bool:
     return bool(result.path.closed and len(vrs) and vrs["s"][-1] >= result.path.length)
 
 
+def run_warnings(metrics: dict, formation) -> list[str]:
+    """One-line warnings for a run that is bad but did not diverge (empty when it is fine).
+
+    A run is flagged when its torques saturate on more than ``WARN_SATURATION_FRACTION`` of the
+    control instants, or when its largest module error after 5 s exceeds the formation's scale
+    (its largest slot distance ``max(l)``, at least ``WARN_ERROR_FLOOR_M``). A diverged run has
+    its own flag (``diverged``) and gets no warning here.
+
+    Parameters
+    ----------
+    metrics : dict
+        The figures of :func:`compute_metrics` (``diverged``, ``torque_saturation_fraction``,
+        ``max_pos_err_after_5s_m``).
+    formation : Formation or None
+        The run's formation (None: a VRS-only run, never flagged).
+    """
+    if formation is None or metrics.get("diverged"):
+        return []
+    found = []
+    sat = metrics.get("torque_saturation_fraction")
+    if sat is not None and sat > WARN_SATURATION_FRACTION:
+        found.append(f"torques saturate on {100 * sat:.0f} % of the control instants "
+                     f"(more than {100 * WARN_SATURATION_FRACTION:.0f} %): the torque layer is out of authority")
+    scale = max(WARN_ERROR_FLOOR_M, max(formation.l))
+    err = metrics.get("max_pos_err_after_5s_m")
+    if err is not None and err > scale:
+        found.append(f"the largest module error after 5 s, {err:.3g} m, exceeds the formation's scale of {scale:.3g} m: "
+                     f"the formation did not hold, although the run did not diverge")
+    return found
+
+
 def compute_metrics(result) -> dict:
     """``metrics.json`` content for a simulated run (the keys of the contract, SI units).
 
@@ -92,7 +146,10 @@ def compute_metrics(result) -> dict:
     dict
         The contract's keys in order (``scenario`` ... ``config``), then the extra ones
         (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``,
-        ``vrs_lost_path``, the link keys and ``link_force_rms_after_5s_n``).
+        ``vrs_lost_path``, ``mean_pos_err_sensed_m`` and ``mean_pos_err_sensed_after_5s_m`` (the
+        error from what the controllers read; equal to the true one without ``[sensors]``), the
+        link keys, ``link_force_rms_after_5s_n``, ``links_broken``, ``first_link_break_s`` and
+        ``run_warnings`` (:func:`run_warnings`, a list of one-line texts, empty for a good run).
     """
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
@@ -118,18 +175,20 @@ def compute_metrics(result) -> dict:
     module_keys = ("mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m", "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m",
                    "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction")
     if mods is None:
-        out.update({k: None for k in module_keys})
+        out.update({k: None for k in module_keys + ("mean_pos_err_sensed_m", "mean_pos_err_sensed_after_5s_m")})
         out["per_module"] = []
     else:
         pos_err, speed_err = mods.position_error, mods.speed_error
         tau_max = result.gains.plant_model.tau_max
         sat = np.any(np.abs(mods.logs["tau_cmd"]) > tau_max * (1 + 1e-9), axis=2)
         out.update(_module_figures(pos_err, speed_err, sat, after))
+        out.update(_sensed_figures(mods.sensed_position_error, after))
         out["per_module"] = [
             {"name": name, **_module_figures(pos_err[:, i], speed_err[:, i], sat[:, i], after)}
             for i, name in enumerate(result.formation.names)
         ]
     out.update(link_metrics(result, after))
+    out["run_warnings"] = run_warnings(out, result.formation)
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,
@@ -143,6 +202,8 @@ def compute_metrics(result) -> dict:
         "seed": int(result.seed) if getattr(result, "seed", None) is not None else sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "stick_slip_amplitude": sc.stick_slip_amplitude,
+        "ground": {"model": sc.ground_model, "mean": sc.ground_mean, "amplitude": sc.stick_slip_amplitude,
+                   "hold_s": sc.stick_slip_hold_s},
         "control_rate_hz": sc.control_rate_hz,
         "plant_rate_hz": sc.plant_rate_hz,
         "path": getattr(result.path, "name", "path"),

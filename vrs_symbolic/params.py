@@ -390,14 +390,23 @@ class ModelParams(ParamBlock):
         "friction 20 % away" means 20 % more resistance, not 20 % on a coefficient that the
         heavier plant multiplies again (which would be 44 %).
         """
-        return dataclasses.replace(
-            self,
-            m=self.m * mass,
-            I=self.I * inertia,
-            mu_roll=self.mu_roll * friction / mass,
-            mu_turn=self.mu_turn * friction / mass,
-            c_v=self.c_v * friction,
-            c_w=self.c_w * friction,
+        return dataclasses.replace(self, **ModelParams.scaled_entries(self, mass=mass, inertia=inertia, friction=friction))
+
+    @staticmethod
+    def scaled_entries(mp, *, mass=1.0, inertia=1.0, friction=1.0) -> dict:
+        """The entries :meth:`scaled` changes, from anything with ModelParams' attributes.
+
+        Plain arithmetic, so that it also applies to an unpacked CasADi parameter vector
+        (``symbolic._util.unpack``) with symbolic factors: the one definition of what a mass,
+        inertia or resistance factor means (the verifier's uncertainty check uses it).
+        """
+        return dict(
+            m=mp.m * mass,
+            I=mp.I * inertia,
+            mu_roll=mp.mu_roll * friction / mass,
+            mu_turn=mp.mu_turn * friction / mass,
+            c_v=mp.c_v * friction,
+            c_w=mp.c_w * friction,
         )
 
 
@@ -499,7 +508,7 @@ class RateAwareOptions:
 class GainSet:
     """Everything a gain file holds: gains, nominal model, plant mismatch, provenance.
 
-    Load one with :func:`load_gains`, change values with :meth:`with_overrides` or
+    Load one with :func:`~vrs_symbolic.params.load_gains`, change values with :meth:`with_overrides` or
     :meth:`with_module_gains`, write it with :func:`save_gains`.
 
     Parameters
@@ -654,7 +663,7 @@ def read_toml(path: str | os.PathLike, what: str) -> dict:
 
 
 def load_gains(name_or_path: str | os.PathLike = "paper") -> GainSet:
-    """Load a :class:`GainSet` from ``gains/NAME.toml`` or a TOML file path.
+    """Load a :class:`~vrs_symbolic.params.GainSet` from ``gains/NAME.toml`` or a TOML file path.
 
     Parameters
     ----------
@@ -704,7 +713,7 @@ def dumps_toml(data: Mapping[str, Mapping[str, Any]]) -> str:
 
 
 def save_gains(gains: GainSet, path: str | os.PathLike) -> None:
-    """Write a gain file atomically (round-trips with :func:`load_gains`).
+    """Write a gain file atomically (round-trips with :func:`~vrs_symbolic.params.load_gains`).
 
     Parameters
     ----------

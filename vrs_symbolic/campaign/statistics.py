@@ -125,7 +125,9 @@ def varied_columns(header: list[str], spec: CampaignSpec) -> list[str]:
 
 
 def bounded_mask(header: list[str], data: np.ndarray, threshold_m: float) -> np.ndarray:
-    """Trials whose max module error after 5 s is below ``threshold_m`` and that did not diverge."""
+    """Trials whose max module error after 5 s is below ``threshold_m``, that did not diverge and
+    did not break a link (``n_links_broken`` > 0: a connector torn is not a formation held)."""
     col = {c: i for i, c in enumerate(header)}
     max_err = data[:, col["max_pos_err_after_5s_m"]]
-    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m)
+    intact = ~(data[:, col["n_links_broken"]] > 0) if "n_links_broken" in col else True  # NaN: no links
+    return (data[:, col["diverged"]] == 0) & np.isfinite(max_err) & (max_err < threshold_m) & intact
