@@ -183,11 +183,14 @@ def test_campaign_parser_meaning_and_ground():
     m_plant = gs.with_overrides(None).plant_model.m
     assert res.factors["mass"] == pytest.approx(((m_plant - 3) / m_plant, (m_plant + 3) / m_plant))
     assert res.factors["inertia"] == (1.0, 1.0) and res.factors["resistance"] == pytest.approx((0.6, 1.4))
-    assert res.factors["ground"] == (0.5, 1.5)  # exp2: stick_slip_amplitude 0.5 -> 1 +- 0.5
+    assert res.factors["ground"] == (0.75, 1.25)  # exp2: zero-mean ground, 1 +- 0.25
     assert res.ignored == ("offset_m",) and res.scenario == "exp2"
     assert res.spec == parse_variations("mass=3:absolute,offset_m=0.3,resistance=40%").to_text()
     assert ground_resistance_range(None) == (1.0, 1.0)
-    assert ground_resistance_range(SimpleNamespace(stick_slip_amplitude=1.5)) == (0.0, 2.5)
+    assert ground_resistance_range(SimpleNamespace(stick_slip_amplitude=1.5)) == (0.0, 2.5)  # clipped at 0
+    biased = SimpleNamespace(stick_slip_amplitude=0.5, ground_model="biased", ground_mean=1.0)
+    assert ground_resistance_range(biased) == (1.0, 1.5)  # exp2-biased: the old draw
+    assert ground_resistance_range(SimpleNamespace(stick_slip_amplitude=0.2, ground_mean=1.2)) == pytest.approx((1.0, 1.4))
 
 
 def test_channel_authority_reads_per_channel_values_once_they_exist():

@@ -116,17 +116,22 @@ def _plant_and_model(f, nominal, scales, comp):
 
 
 def ground_resistance_range(scenario) -> tuple[float, float]:
-    """The worst-case ground resistance factor of a scenario's ``[ground]`` table: [1 - a, 1 + a].
+    """The range of the ground's resistance factor that a scenario's ``[ground]`` table draws.
 
-    ``a`` is ``stick_slip_amplitude``. The factor multiplies the plant's resistance (the
-    simulator scales mu_roll, mu_turn, c_v, c_w by it). The worst case is taken as a variation
-    of +-a about a mean of 1 (the declared zero-mean draw); today's draw, uniform on [1, 1 + a],
-    lies inside it. The lower end is clipped at 0 (a resistance factor is >= 0). None or a
-    scenario without stick-slip: (1, 1).
+    ``a`` is ``stick_slip_amplitude`` and ``mean`` the declared ``ground_mean``: the
+    ``"zero_mean"`` model draws in [mean - a, mean + a], the ``"biased"`` one in
+    [mean, mean + a] (:class:`~vrs_symbolic.scenarios.Scenario`). The factor multiplies the
+    plant's resistance (the simulator scales mu_roll, mu_turn, c_v, c_w by it). The lower end is
+    clipped at 0 (a resistance factor is >= 0). None or a scenario without stick-slip: (1, 1).
     """
-    a = float(getattr(scenario, "stick_slip_amplitude", 0.0) or 0.0) if scenario is not None else 0.0
-    mean = 1.0
-    return (max(0.0, mean - a), mean + a)
+    if scenario is None:
+        return (1.0, 1.0)
+    a = float(getattr(scenario, "stick_slip_amplitude", 0.0) or 0.0)
+    if a == 0.0:
+        return (1.0, 1.0)
+    mean = float(getattr(scenario, "ground_mean", 1.0))
+    low = mean if getattr(scenario, "ground_model", "zero_mean") == "biased" else mean - a
+    return (max(0.0, low), mean + a)
 
 
 def channel_authority(gain_set) -> dict[str, tuple[float, float]]:
