@@ -20,19 +20,20 @@ dimensionless and the rate term is in 1/s^2: w_effort is in m^2 and w_rate in m^
 squared loss (m and m s^2 with the abs loss). With ``normalize`` every case's cost is divided
 by its value at the start gains, so that cases of very different error levels count alike.
 
-:func:`trajectory_cost_function` unrolls one control period of the N modules -- the toolkit's
-``module_step`` controller (eqs (17)-(27)) and ``plant_step`` (eqs (15)-(16), RK4 substeps,
-torques held), mapped over the modules and composed exactly as
-:func:`vrs_symbolic.sim.modules.formation_step_function` composes them -- with ``mapaccum``
-over K periods (single shooting), the module references (``module_reference`` accumulated
-over the VRS trajectory, independent of the gains) and all other data as inputs, so one
-compiled Function serves every case with the same (N, K, readings). The same loop carries the
-forward sensitivities with respect to the tuned gains, which give the exact gradient and a
-Gauss-Newton Hessian in one pass. The optimisation may use a coarser plant (``substeps``) and
-the smooth surrogate tanh(x/w) of sgn (``sign_width``); :func:`exact_case_cost` computes the
-same J from a :func:`vrs_symbolic.sim.simulate` run with the exact laws and the scenario's own
-rates, which is what every reported figure uses. With the scenario's substeps and the exact
-sgn the unrolled J equals the simulation's to rounding (a test checks it).
+The optimisation evaluates the loop that runs: :func:`vrs_symbolic.symbolic.unrolled.unrolled_function`
+accumulates over K periods (``mapaccum``, single shooting) the formation's period Function
+that the simulator steps -- linked (connector forces, admittance eqs (9)-(10), one plant of
+all modules and links) when the scenario runs its formation's links, the independent modules
+otherwise -- with the case's law options (:func:`vrs_symbolic.sim.law_options`: the gain set's
+rate-aware switches merged by ``LawOptions.with_rate_aware``) and the tuned gains as symbolic
+inputs; the VRS motion and all other data are inputs, so one compiled Function serves every
+case with the same structure. The same loop carries the forward sensitivities with respect to
+the tuned gains, which give the exact gradient and a Gauss-Newton Hessian in one pass. The
+optimisation may use a coarser plant (``substeps``) and the smooth surrogate tanh(x/w) of sgn
+(``sign_width``); :func:`exact_case_cost` computes the same J from a
+:func:`vrs_symbolic.sim.simulate` run with the exact laws and the scenario's own rates, which is
+what every reported figure uses. With the scenario's substeps and the exact sgn the unrolled J
+equals the simulation's to rounding (tests check it, linked and unlinked).
 
 Truncated sensitivities (``sensitivity_window_s``, default 20 s). Near the edge of sampled-data
 stability (fig9 at 10 Hz: module reference speeds up to 13 m/s) the closed loop is so
@@ -52,40 +53,32 @@ windows on three tuning problems.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
-import casadi as ca
 import numpy as np
 
 from vrs_symbolic.formation import Formation
-from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, RateAwareGains, RateAwareOptions
+from vrs_symbolic.params import GainSet, ModuleGains
 from vrs_symbolic.scenarios import Scenario
-from vrs_symbolic.sim import drive_inputs, resolve_inputs
+from vrs_symbolic.sim import admittance_active, drive_inputs, law_options, links_active, loop_parameters, resolve_inputs
 from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.sim.linked import LinkedModules
 from vrs_symbolic.sim.modules import plant_parameters
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.layouts import ASMC_STATE, MEASUREMENT_NOISE, PLANT_STATE, TORQUES, VELOCITY
-from vrs_symbolic.symbolic.loop import (LOSSES, gauss_newton_residuals, guarded_loss,
-                                        position_error_squared, reference_trajectory_function, stage_cost_function,
-                                        stage_cost_terms, tracking_period_function)
+from vrs_symbolic.symbolic.layouts import VELOCITY
+from vrs_symbolic.symbolic.loop import LOSSES, reference_trajectory_function, stage_cost_function
+from vrs_symbolic.symbolic.unrolled import unrolled_function, unrolled_state_layouts
 
 __all__ = [
     "LOSSES",
     "ObjectiveSpec",
     "TuningCase",
     "build_case",
-    "trajectory_cost_function",
     "CaseEvaluator",
     "exact_case_cost",
 ]
-
-#: Rows per module of the unrolled state: plant X, controller C (the paper's ASMC), previous torque.
-STATE_BLOCKS = (PLANT_STATE, ASMC_STATE, TORQUES)
-STATE_ROWS = sum(b.size for b in STATE_BLOCKS)
-
 
 @dataclass(frozen=True)
 class ObjectiveSpec:
@@ -181,8 +174,12 @@ class TuningCase:
     Arrays (K control steps, N modules): ``vrs_pose`` (K, 3), ``vrs_velocity`` (K, 2),
     ``noise`` (K, N, 5) measurement errors of X, ``plant`` (K, N, 13) plant parameters of each module over each period
     (stick-slip ground varies them), ``X0`` (N, 5), ``slots`` (2, N), ``q_r`` (K, N, 3) and
-    ``V_r`` (K, N, 2) module references (eqs (7)-(14); they do not depend on the module gains),
-    ``t`` (K,).
+    ``V_r`` (K, N, 2) module references without coupling force (eqs (7)-(14); they do not depend
+    on the module gains; linked, the admittance adds a correction that does: the loop computes
+    its own, these serve the stability constraint), ``t`` (K,). ``options``: the law options the
+    simulator runs the case with (:func:`vrs_symbolic.sim.law_options`); ``links``: the
+    formation's links when the case runs linked (else None), with ``force_noise`` ((K, N, 2) or
+    None) and the eq (9) switch ``admittance_on``.
     """
 
     label: str
@@ -200,9 +197,18 @@ class TuningCase:
     t: np.ndarray
     q_r: np.ndarray
     V_r: np.ndarray
+    options: LawOptions = field(default_factory=LawOptions)
+    links: LinkedModules | None = None
+    force_noise: np.ndarray | None = None
+    admittance_on: bool = False
     path_override: Any = None
     formation_override: Any = None
     extra: dict = field(default_factory=dict)
+
+    @property
+    def linked(self) -> bool:
+        """Whether the case runs its formation's links (the tuner's loop is then the linked one)."""
+        return self.links is not None
 
     @property
     def n_modules(self) -> int:
@@ -242,8 +248,11 @@ class TuningCase:
 
 
 def build_case(scenario, *, seed: int | None = None, gains=None, path=None, formation=None,
-               label: str | None = None) -> TuningCase:
+               label: str | None = None, links: bool | None = None) -> TuningCase:
     """The drive inputs of one case, exactly as :func:`vrs_symbolic.sim.simulate` builds them.
+
+    ``links``: as for :func:`~vrs_symbolic.sim.simulate` (None: the scenario's ``[links]
+    enabled``; the case runs linked when that is on and the formation has links).
 
     Raises
     ------
@@ -275,135 +284,20 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     vrs_velocity = drive.vrs_velocity
     R0 = np.zeros((2, N))
     R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
-    ref = reference_trajectory_function(sc.omega_r, N, K)
+    options = law_options(sc, gs)  # the options the simulator runs this case with
+    ref = reference_trajectory_function(options.omega_r, N, K)
     q_r, V_r = (np.asarray(a, float).reshape(-1, N, K, order="F").transpose(2, 1, 0)
                 for a in ref(R0.ravel(order="F"), vrs.pose.T, vrs_velocity.T, fm.slots(), gs.admittance.to_vector(), sc.dt))
     if label is None:
         label = sc.name + (f"-seed{seed}" if sc.speed_noise_mps > 0 else "")
+    linked = links_active(sc, fm, links)
+    link_set = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)) if linked else None
     return TuningCase(label=label, scenario=sc, seed=seed, gains=gs, path=path_obj, formation=fm,
                       vrs_pose=vrs.pose, vrs_velocity=vrs_velocity, noise=noise, plant=plant, X0=X0, slots=fm.slots(),
-                      t=np.asarray(vrs["t"], float), q_r=q_r, V_r=V_r, path_override=path, formation_override=formation)
-
-
-@functools.lru_cache(maxsize=None)
-def trajectory_cost_function(n_modules: int, n_steps: int, tuned: tuple[int, ...], resolution: str = "exact",
-                             mapping: str = "model", substeps: int = 10, sign_width: float | None = 0.02,
-                             loss: str = "squared", rate_aware: RateAwareOptions | None = None
-                             ) -> tuple[ca.Function, ca.Function]:
-    """The unrolled closed loop of one case, as two casadi Functions of the tuned gains.
-
-    One control period is the toolkit's ``module_step`` (eqs (17)-(27)) and ``plant_step``
-    (eqs (15)-(16), RK4 substeps, torques held) mapped over the modules, composed as in
-    ``formation_step``; the module references, which do not depend on the gains, are inputs.
-    ``mapaccum`` unrolls it over K periods (single shooting).
-
-    Inputs of both: ``g[n]`` (the tuned entries of the gain vector, positions ``tuned``),
-    ``gains[8]`` (the other entries), ``x0[14N]`` (vec of plant states 5xN, controller states
-    7xN, previous torques 2xN), ``q_r[3NxK]``, ``V_r[2NxK]``, ``noise[5NxK]`` (measurement error of X of module
-    0, 1, ...), ``plant[13NxK]``, ``w[1xK]``, ``w_rate[1xK]``, ``model[13]``, ``dt``,
-    ``loss_par[3] = (error_cap_m, w_effort, w_rate)``; the second also ``keep[1xK]``, the factor
-    of the sensitivities after each step (all ones: exact; zeros end windows, module doc).
-
-    Outputs: ``trajectory_cost -> (J, terms[3])`` with terms (tracking, effort, rate), and
-    ``trajectory_gauss_newton -> (J, grad[n], H[nxn])``: the gradient (exact when ``keep`` is
-    all ones) and the Gauss-Newton Hessian ``sum_k D_k^T W_k D_k`` of the residuals (position
-    error, torque, torque change) from one forward sensitivity sweep with n directions fused
-    into the loop.
-
-    ``rate_aware``: the module controller's rate-aware switches (a gain file's ``[rate_aware]``);
-    with any of them on, both Functions take one more input after ``loss_par``,
-    ``rate_aware[5]`` (the RateAwareGains vector, not tuned).
-    """
-    if loss not in LOSSES:
-        raise ValueError(f"loss: expected one of {LOSSES}, got {loss!r}")
-    N, K, n = int(n_modules), int(n_steps), len(tuned)
-    # one period of the N modules: the closed loop's tracking period (references are data here)
-    options = LawOptions(resolution=resolution, mapping=mapping, sign_width=sign_width)
-    ra_on = rate_aware is not None and rate_aware.kinematic
-    if ra_on:
-        options = options.with_rate_aware(rate_aware)
-    trackingN = tracking_period_function(options, int(substeps)).map(N)
-    ra_s = [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
-    ns = STATE_ROWS * N
-    x = ca.MX.sym("x", ns)
-    q_r, V_r, noise = ca.MX.sym("q_r", 3 * N), ca.MX.sym("V_r", 2 * N), ca.MX.sym("noise", MEASUREMENT_NOISE.size * N)
-    plant = ca.MX.sym("plant", ModelParams.size() * N)
-    w, w_rate = ca.MX.sym("w"), ca.MX.sym("w_rate")
-    gains = ca.MX.sym("gains", ModuleGains.size())
-    model, dt, loss_par = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)
-    blocks = ca.vertsplit(x, [int(o) for o in np.cumsum([0] + [b.size * N for b in STATE_BLOCKS])])
-    X, C, tau_prev = (ca.reshape(part, b.size, N) for part, b in zip(blocks, STATE_BLOCKS))
-    q_rm, V_rm = ca.reshape(q_r, 3, N), ca.reshape(V_r, 2, N)
-    noise_m, plant_m = ca.reshape(noise, MEASUREMENT_NOISE.size, N), ca.reshape(plant, ModelParams.size(), N)
-    tau_max = model[ModelParams.layout().index("tau_max")]
-    err2, d = position_error_squared(X, q_rm)  # p_i - p_i^d at t_k, as ModuleTrajectory.position_error
-    rho, drho = guarded_loss(err2, loss_par[0], loss)
-
-    def period(full_gains):
-        """The tracking period of the N modules with these gains: next state and the applied torque."""
-        full_gains = ca.vertcat(full_gains, *ra_s)  # the rate-aware numbers follow the ModuleGains (fixed)
-        X_next, C_next, _, _, _, tau, _ = trackingN(X, C, q_rm, V_rm, noise_m, full_gains, model, plant_m, dt)
-        return ca.vertcat(ca.vec(X_next), ca.vec(C_next), ca.vec(tau)), tau
-
-    x_next, tau = period(gains)
-    terms_k = stage_cost_terms(rho, tau, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
-    step_inputs = [x, q_r, V_r, noise, plant, w, w_rate, gains, model, dt, loss_par, *ra_s]
-    step = ca.Function("tuning_step", step_inputs, [x_next, terms_k])
-    unrolled = step.mapaccum("tuning_unrolled", K)
-
-    # the tuned entries as their own symbols, the others from the full gain vector
-    g_t, g_all = ca.MX.sym("g", n), ca.MX.sym("gains", ModuleGains.size())
-
-    def merged(tuned_values, all_values):
-        parts = [all_values[i] for i in range(ModuleGains.size())]
-        for j, i in enumerate(tuned):
-            parts[i] = tuned_values[j]
-        return ca.vertcat(*parts)
-
-    ins = [ca.MX.sym("x0", ns), ca.MX.sym("q_r", 3 * N, K), ca.MX.sym("V_r", 2 * N, K), ca.MX.sym("noise", MEASUREMENT_NOISE.size * N, K),
-           ca.MX.sym("plant", ModelParams.size() * N, K), ca.MX.sym("w", 1, K), ca.MX.sym("w_rate", 1, K)]
-    consts = [ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt"), ca.MX.sym("loss_par", 3)]
-    consts += [ca.MX.sym("rate_aware", RateAwareGains.size())] if ra_on else []
-    _, terms_all = unrolled(*ins, merged(g_t, g_all), *consts)
-    terms = ca.sum2(terms_all)
-    J = ca.sum1(terms)
-    args = [g_t, g_all, *ins, *consts]
-    names = ["g", "gains", "x0", "q_r", "V_r", "noise", "plant", "w", "w_rate", "model", "dt", "loss_par"]
-    names += ["rate_aware"] if ra_on else []
-
-    # Forward sensitivities fused into the same loop: the state carries S = dx/dg (ns x n),
-    # propagated by the step's forward derivative along [S; I] (one pass, n directions), and
-    # the accumulators (J, grad, H). Residuals r_k = (p - p^d, tau, tau - tau_prev) with
-    # weights W_k give dJ = sum r^T W dr exactly and the Gauss-Newton H = sum dr^T W dr.
-    # (casadi's own forward mode of the mapaccum does the same in about twice the time.)
-    gt_step = ca.MX.sym("g", n)
-    S = ca.MX.sym("S", ns, n)
-    acc = ca.MX.sym("acc", 1 + n + n * n)
-    x_next_s, tau_s = period(merged(gt_step, gains))
-    residual, weight = gauss_newton_residuals(d, drho, tau_s, tau_prev, w, w_rate, loss_par, tau_max, dt, N)  # 6N
-    terms_s = stage_cost_terms(rho, tau_s, tau_prev, w, w_rate, loss_par, tau_max, dt, N)
-    seeds = ca.vertcat(S, ca.DM.eye(n))
-    wrt = ca.vertcat(x, gt_step)
-    S_next = ca.jtimes(x_next_s, wrt, seeds, False)
-    dr = ca.jtimes(residual, wrt, seeds, False)  # 6N x n
-    acc_next = acc + ca.vertcat(ca.sum1(terms_s), ca.mtimes(dr.T, weight * residual),
-                                ca.vec(ca.mtimes(dr.T, dr * ca.repmat(weight, 1, n))))
-    z = ca.vertcat(x, ca.vec(S), acc)
-    keep = ca.MX.sym("keep")  # 0 ends a sensitivity window (truncated sensitivities), 1 carries S on
-    sens_step = ca.Function("tuning_sensitivity_step",
-                            [z, q_r, V_r, noise, plant, w, w_rate, keep, gt_step, gains, model, dt, loss_par, *ra_s],
-                            [ca.vertcat(x_next_s, keep * ca.vec(S_next), acc_next)])
-    sens_unrolled = sens_step.mapaccum("tuning_sensitivity_unrolled", K)
-    z0 = ca.vertcat(ins[0], ca.MX.zeros(ns * n), ca.MX.zeros(1 + n + n * n))  # x0 does not depend on the gains
-    keep_all = ca.MX.sym("keep", 1, K)
-    z_all = sens_unrolled(z0, *ins[1:], keep_all, g_t, g_all, *consts)
-    a = z_all[ns + ns * n:, -1]
-    tag = f"n{N}_k{K}_s{int(substeps)}_{loss}_p{''.join(str(i) for i in tuned)}"
-    tag += f"_ra{rate_aware.tag()}" if ra_on else ""
-    cost = ca.Function(f"trajectory_cost_{tag}", args, [J, terms], names, ["J", "terms"])
-    gn = ca.Function(f"trajectory_gn_{tag}", args + [keep_all], [a[0], a[1:1 + n], ca.reshape(a[1 + n:], n, n)],
-                     names + ["keep"], ["J", "grad", "H"])
-    return cost, gn
+                      t=np.asarray(vrs["t"], float), q_r=q_r, V_r=V_r, options=options, links=link_set,
+                      force_noise=drive.force_noise if linked else None,
+                      admittance_on=admittance_active(sc, gs) if linked else False,
+                      path_override=path, formation_override=formation)
 
 
 class CaseEvaluator:
@@ -426,48 +320,67 @@ class CaseEvaluator:
                  derivatives: bool = True):
         self.case, self.spec = case, spec
         sc = case.scenario
-        layout = ModuleGains.layout()
-        self.tuned_index = tuple(layout.index(p) for p in tuned)
+        module_layout = ModuleGains.layout()
+        unknown = [p for p in tuned if p not in module_layout]
+        if unknown or not tuned:
+            raise ValueError(f"tuned: expected ModuleGains names {list(module_layout)}, got {list(tuned)}")
+        self.tuned_index = tuple(module_layout.index(p) for p in tuned)  # in the ModuleGains vector
         K = case.n_steps(spec)
         self.K = K
         substeps = sc.plant_substeps if spec.substeps is None else int(spec.substeps)
-        ra = case.gains.rate_aware_options
-        ra_key = dataclasses.replace(ra, speed_cap=False) if ra.kinematic else None  # the cap acts on the references
-        cost, gn = trajectory_cost_function(case.n_modules, K, self.tuned_index, sc.resolution, sc.mapping, substeps,
-                                            spec.sign_width, spec.loss, ra_key)
+        # the loop the simulator runs (rate-aware switches merged), with the optimisation's sgn
+        self.options = case.options.replace(sign_width=spec.sign_width)
+        ctl_layout = self.options.controller.parameters
+        # where each ModuleGains entry sits in the controller's parameter vector
+        self._module_rows = np.array([ctl_layout.index(p) for p in module_layout])
+        self._controller_vector = loop_parameters(sc, case.gains).controller_vector(self.options)
+        links = case.links
+        cost, gn = unrolled_function(case.n_modules, K, tuple(int(self._module_rows[i]) for i in self.tuned_index),
+                                     self.options, substeps, spec.loss, None if links is None else links.pairs,
+                                     () if links is None else links.zero_parameters)
         self._cost = FastFunction(prepare(cost, backend))
         self._gn = FastFunction(prepare(gn, backend)) if derivatives else None
         N = case.n_modules
-        x0 = np.concatenate([case.X0.T.ravel(order="F"), ASMC_STATE.zeros(N).ravel(), TORQUES.zeros(N).ravel()])
+        x_layout, c_layout, r_layout = unrolled_state_layouts(self.options, links is not None)
+        X0 = np.zeros((x_layout.size, N))
+        X0[:case.X0.shape[1]] = case.X0.T  # linked: no lateral slip at the start, as the simulator
+        R0 = r_layout.zeros(N)
+        R0[r_layout.index("th_r_prev")] = case.vrs_pose[0, 2]  # th_r held at the VRS heading, as the simulator
         w, w_rate = case.weights(spec, K)
 
         def cols(a):  # (K, N, d) -> (d N, K), module-major rows as the mapped Functions expect
             return a[:K].transpose(1, 2, 0).reshape(-1, K)
 
         gs = case.gains
-        data = [gs.module.to_vector(), x0, cols(case.q_r), cols(case.V_r), cols(case.noise), cols(case.plant),
-                w[None, :], w_rate[None, :], gs.model.to_vector(), case.dt, spec.loss_parameters]
-        if ra_key is not None:
-            data.append(gs.rate_aware.to_vector())
+        data = {"gains": self._controller_vector, "X0": X0, "C0": c_layout.zeros(N), "R0": R0,
+                "q_F": case.vrs_pose[:K].T, "V_F": case.vrs_velocity[:K].T, "noise": cols(case.noise),
+                "plant": cols(case.plant), "w": w[None, :], "w_rate": w_rate[None, :], "slots": case.slots,
+                "model": gs.model.to_vector(), "admittance": gs.admittance.to_vector(), "dt": case.dt,
+                "loss_par": spec.loss_parameters}
+        if links is not None:
+            force_noise = np.zeros((K, N, 2)) if case.force_noise is None else case.force_noise
+            data.update(force_noise=cols(force_noise), admittance_on=float(bool(case.admittance_on)),
+                        links=links.parameters)
         for f in (self._cost, self._gn):
             if f is not None:
-                for i, value in enumerate(data, start=1):
-                    f.set(i, value)
-        self._keep_index = len(data) + 1
+                for name, value in data.items():
+                    f.set(name, value)
         if self._gn is not None:
-            self._gn.set(self._keep_index, spec.sensitivity_keep(case.dt, K))
+            self._gn.set("keep", spec.sensitivity_keep(case.dt, K))
 
     def set_sensitivity_window(self, window_s: float | None) -> None:
         """Another sensitivity window on the same compiled loop (None: the exact gradient)."""
         self.spec = dataclasses.replace(self.spec, sensitivity_window_s=window_s)
         if self._gn is not None:
-            self._gn.set(self._keep_index, self.spec.sensitivity_keep(self.case.dt, self.K))
+            self._gn.set("keep", self.spec.sensitivity_keep(self.case.dt, self.K))
 
     def set_base_gains(self, gains_vector) -> None:
-        """The untuned gain entries (default: the case's gain set)."""
+        """The untuned gain entries, a ModuleGains vector (default: the case's gain set)."""
+        full = self._controller_vector.copy()
+        full[self._module_rows] = np.asarray(gains_vector, float)
         for f in (self._cost, self._gn):
             if f is not None:
-                f.set(1, np.asarray(gains_vector, float))
+                f.set("gains", full)
 
     def _tuned(self, gains_vector) -> np.ndarray:
         return np.asarray(gains_vector, float)[list(self.tuned_index)]
@@ -477,6 +390,12 @@ class CaseEvaluator:
 
     def terms(self, gains_vector) -> np.ndarray:
         return np.array(self._cost(self._tuned(gains_vector))[1], float)
+
+    def trajectory(self, gains_vector) -> tuple[np.ndarray, np.ndarray]:
+        """The unrolled loop's plant states at t_k (K, N, 5) and applied torques (K, N, 2)."""
+        _, _, X, tau = self._cost(self._tuned(gains_vector))
+        N, K = self.case.n_modules, self.K
+        return (np.array(X, float).reshape(K, N, -1), np.array(tau, float).reshape(K, N, -1))
 
     def sensitivities(self, gains_vector) -> tuple[float, np.ndarray, np.ndarray]:
         """(J, dJ/dg, Gauss-Newton Hessian) with respect to the tuned gains g."""
@@ -490,7 +409,7 @@ class CaseEvaluator:
 def exact_case_cost(result, case: TuningCase, spec: ObjectiveSpec) -> dict[str, float]:
     """The objective of ``case`` from an exact :func:`vrs_symbolic.sim.simulate` result.
 
-    Same formula as :func:`trajectory_cost_function` on the same horizon. A run that diverged
+    Same formula as the unrolled loop (:func:`vrs_symbolic.symbolic.unrolled.unrolled_function`) on the same horizon. A run that diverged
     within the horizon has J = inf.
     """
     mods = result.modules
