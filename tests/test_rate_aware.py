@@ -359,7 +359,10 @@ def test_unrolled_objective_with_the_rate_aware_law_equals_exact_simulation():
     ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
     result = simulate(case.scenario, gains=gains, seed=case.seed)
     assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
-    assert ev._cost.function.n_in() == 13  # ... with the rate-aware numbers as an input
+    from vrs_symbolic.params import ModuleGains, RateAwareGains
+
+    f = ev._cost.function  # ... with the rate-aware numbers in the controller's parameter vector
+    assert f.size1_in(f.index_in("gains")) == ModuleGains.size() + RateAwareGains.size()
 
 
 @pytest.mark.parametrize("v, K", [(2.0, (0.6, 3.2, 0.8)), (3.0, (0.6, 3.2, 0.8)), (1.5, (7.9, 12.5, 3.8)),

@@ -332,17 +332,99 @@ def test_minimize_rejects_bad_barrier_options():
 # --------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("scenario", ["fig10", "fig9"])
-def test_unrolled_objective_equals_exact_simulation(scenario):
-    """With the scenario's own plant rate and the exact sgn, the unrolled loop is the simulator."""
+@pytest.mark.parametrize("scenario, links, linked", [("fig10", None, True), ("fig10", False, False),
+                                                    ("fig9", None, False), ("exp1", None, True)])
+def test_unrolled_objective_equals_exact_simulation(scenario, links, linked):
+    """With the scenario's own plant rate and the exact sgn, the unrolled loop is the simulator:
+    linked where the scenario runs its formation's links (cross9, parallel2), unlinked otherwise."""
     from vrs_symbolic.sim import simulate
 
-    case = build_case(scenario)
+    case = build_case(scenario, links=links)
+    assert case.linked is linked
     spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
     ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
     gains = load_gains("paper").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
-    result = simulate(case.scenario, gains=gains, seed=case.seed, links=False)  # the objective is unlinked
-    assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+    result = simulate(case.scenario, gains=gains, seed=case.seed, links=links)
+    assert (result.modules.links is not None) is linked  # the simulator ran the loop the case says
+    g = gains.module.to_vector()
+    assert ev.cost(g) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+    X, tau = ev.trajectory(g)
+    K = ev.K
+    np.testing.assert_allclose(X, result.modules.X[:K], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tau, result.modules.logs["tau"][:K], rtol=0, atol=1e-9)
+
+
+def test_the_unrolled_loop_of_a_linked_formation_feels_its_links():
+    """fig10 linked and unlinked are different loops: the connector forces and the admittance
+    move the modules (so the tuner tuning fig10 linked optimises something else than before)."""
+    spec = ObjectiveSpec(horizon_s=15.0, settle_s=1.0, substeps=None, sign_width=None)
+    g = load_gains("paper").module.to_vector()
+    evs = {links: CaseEvaluator(build_case("fig10", links=links), spec, ("K_x",), backend="vm", derivatives=False)
+           for links in (None, False)}
+    (X_linked, _), (X_free, _) = (evs[k].trajectory(g) for k in (None, False))
+    assert np.max(np.abs(X_linked[..., :2] - X_free[..., :2])) > 1e-3  # metres: more than rounding
+    assert evs[None].cost(g) != pytest.approx(evs[False].cost(g), rel=1e-6)
+
+
+def test_unrolled_controller_state_follows_the_controllers_layout():
+    """The unrolled loop carries the controller state of the strategy's layout (a controller with
+    one more state entry: its trajectory is still the simulator's), never a fixed size."""
+    from dataclasses import dataclass
+    from typing import ClassVar
+
+    from vrs_symbolic.params import ParamError
+    from vrs_symbolic.sim.modules import LoopParameters, simulate_modules
+    from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions, PaperController
+    from vrs_symbolic.symbolic.layouts import ASMC_STATE, Layout
+    from vrs_symbolic.symbolic.unrolled import unrolled_function
+
+    @dataclass(frozen=True)
+    class WithClock(PaperController):
+        """The paper's controller with an extra state entry: the time since the start."""
+
+        state: ClassVar[Layout] = Layout("ctrl_state", ASMC_STATE.entries + ("clock",))
+
+        def step_function(self, resolution="exact", mapping="model", sign_width=None):
+            inner = super().step_function(resolution, mapping, sign_width)
+            ins = [ca.MX.sym(inner.name_in(i), inner.sparsity_in(i)) for i in range(inner.n_in())]
+            cs = ca.MX.sym("ctrl_state", self.state.size)
+            ins[STEP_INPUTS.index("ctrl_state")] = cs[:ASMC_STATE.size]
+            out = list(inner(*ins))
+            dt = ins[STEP_INPUTS.index("dt")]
+            out[1] = ca.vertcat(out[1], cs[ASMC_STATE.size] + dt)
+            ins[STEP_INPUTS.index("ctrl_state")] = cs
+            return ca.Function("with_clock_step", ins, out, list(STEP_INPUTS), list(STEP_OUTPUTS))
+
+    options = LawOptions(controller=WithClock())
+    case = build_case("exp1", links=False)
+    K, N = 20, case.n_modules
+    cost, _ = unrolled_function(N, K, (0,), options, 10, "squared")
+    assert cost.size1_in(cost.index_in("C0")) == ASMC_STATE.size + 1
+    assert unrolled_function(N, K, (0,), LawOptions(), 10)[0].size1_in(cost.index_in("C0")) == ASMC_STATE.size
+    gs = case.gains
+    X0 = case.X0.T
+    R0 = np.zeros((2, N))
+    R0[0] = case.vrs_pose[0, 2]
+
+    def cols(a):
+        return a[:K].transpose(1, 2, 0).reshape(-1, K)
+
+    out = cost(g=gs.module.K_x, gains=gs.module.to_vector(), X0=X0, C0=np.zeros((8, N)), R0=R0,
+               q_F=case.vrs_pose[:K].T, V_F=case.vrs_velocity[:K].T, noise=cols(case.noise), plant=cols(case.plant),
+               w=np.ones((1, K)) / K, w_rate=np.zeros((1, K)), slots=case.slots, model=gs.model.to_vector(),
+               admittance=gs.admittance.to_vector(), dt=case.dt, loss_par=[1.0, 0.0, 0.0])
+    sim = simulate_modules(case.vrs_pose[:K], case.vrs_velocity[:K], case.slots, case.X0,
+                           LoopParameters.from_gain_set(gs), dt=case.dt, substeps=10, options=options,
+                           noise=case.noise[:K], plant=None, resistance_scale=None, backend="vm")
+    assert sim.C.shape[2] == 8 and sim.C[-1, 0, -1] == pytest.approx((K - 1) * case.dt)  # the clock ran
+    np.testing.assert_allclose(np.array(out["X"]).T.reshape(K, N, -1), sim.X, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="tuned"):
+        unrolled_function(N, K, (99,), options, 10)
+    with pytest.raises(ValueError, match="loss"):
+        unrolled_function(N, K, (0,), options, 10, "cubic")
+    with pytest.raises(TypeError, match="options"):
+        unrolled_function(N, K, (0,), "paper", 10)
+    assert issubclass(ParamError, ValueError)
 
 
 def test_unrolled_objective_reads_the_sensor_errors_as_the_simulator_does():
@@ -355,10 +437,11 @@ def test_unrolled_objective_reads_the_sensor_errors_as_the_simulator_does():
                                                                    speed_sigma_mps=0.02))
     case = build_case(sc)
     assert np.any(case.noise[..., :3])  # the position and heading errors are in the loop's input
+    assert case.linked  # exp1's pair runs linked
     spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
     ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
     gains = load_gains("paper").with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
-    result = simulate(case.scenario, gains=gains, seed=case.seed, links=False)
+    result = simulate(case.scenario, gains=gains, seed=case.seed)
     assert ev.cost(gains.module.to_vector()) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
 
 

@@ -129,13 +129,14 @@ def resolve_case(name_or_case) -> EvaluationCase:
 def simulate_case(case, gains: GainSet, *, seed: int | None = None):
     """Exact simulation of one case with one gain set (a :class:`vrs_symbolic.sim.SimResult`).
 
-    The modules run unlinked (``links=False``), as the tuner's objective unrolls them.
+    The modules run as the scenario runs them (its ``[links]``: linked where the formation has
+    links), as the tuner's objective unrolls them.
     """
     from vrs_symbolic.sim import simulate
 
     case = resolve_case(case)
     sc, path, fm = case.load()
-    return simulate(sc, gains=gains, path=path, formation=fm, seed=seed, links=False)
+    return simulate(sc, gains=gains, path=path, formation=fm, seed=seed)
 
 
 def evaluate_case(case, gains: GainSet, *, seed: int | None = None) -> dict[str, Any]:
@@ -365,8 +366,9 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
     runs: dict = {}  # exact runs by (case, gains digest): the paper cases are shared by every tuned set
     out = ["Gains tuned by `vrs tune` (optimisation over the unrolled closed loop, stability at the control rate as a "
            "constraint). Every number below is re-simulated now with the exact laws and each scenario's own rates; "
-           "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner. The modules run unlinked here, as "
-           "in the tuner's objective (so fig10's 'paper' figure is that of independent modules).", ""]
+           "'paper' is `gains/paper.toml`. Held-out cases were never seen by the tuner. Each case runs as its scenario "
+           "says (linked where its formation has links), as in the tuner's objective; a tuned set's provenance may "
+           "come from a tuner that still optimised independent modules (its `loop` key says which).", ""]
     for path in files:
         tg = load_gains(path)
         prov = dict(tg.provenance)

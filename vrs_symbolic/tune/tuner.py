@@ -442,9 +442,9 @@ def _exact_evaluation(setup: TuningSetup, gain_sets: Mapping[str, GainSet]) -> l
     for case in setup.cases:
         row: dict[str, Any] = {"case": case.label}
         for key, gs in gain_sets.items():
-            # links=False: the tuner's objective unrolls the loop of independent modules
+            # linked as the case (and its unrolled objective) runs: the scenario's links where the formation has some
             res = simulate(case.scenario, gains=gs, path=case.path_override, formation=case.formation_override,
-                           seed=case.seed, links=False)
+                           seed=case.seed, links=case.linked)
             m = compute_metrics(res)
             J = exact_case_cost(res, case, setup.spec)
             row[key] = {"J": J["J"], "tracking": J["tracking"], "effort": J["effort"], "rate": J["rate"],
@@ -482,6 +482,10 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         "params": list(setup.params),
         "cases": list(setup.case_names),
         "case_runs": [c.label for c in setup.cases],
+        # the loop the objective unrolled for each case (older tuned files, without this key, optimised independent modules)
+        "loop": {safe_key(c.label): (f"linked ({c.n_modules} modules, {len(c.links.pairs)} links, admittance "
+                                     f"{'on' if c.admittance_on else 'off'})" if c.linked else "independent modules")
+                 for c in setup.cases},
         "seeds": sorted({c.seed for c in setup.cases}),
         "heldout": list(heldout),
         "base_gains": display_path(setup.base_gains.source),
