@@ -62,9 +62,18 @@ def compensated_module_velocity(v_nominal, v_a, phi):
     return v_nominal + v_a * ca.vertcat(ca.cos(phi), ca.sin(phi))
 
 
+def _magnitude(size2):
+    """sqrt(size2) (size2 >= 0, elementwise), with derivative 0 instead of sqrt's NaN at 0.
+
+    The same value; the branch keeps forward derivatives through a vector at rest finite (the
+    tuner differentiates the loop from a start at rest, links unloaded, v_a = 0)."""
+    positive = size2 > 0
+    return ca.if_else(positive, ca.sqrt(ca.if_else(positive, size2, 1)), 0)
+
+
 def reference_speed(p_dot):
     # eq (11): v_r = |(xdot_r, ydot_r)|
-    return ca.sqrt(ca.sumsqr(p_dot))
+    return _magnitude(ca.sumsqr(p_dot))
 
 
 def reference_heading(p_dot, th_hold, v_hold):
@@ -144,7 +153,7 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
     F_ext, phi = force[0], force[1]
     if reading == "vector":
         v_vec = admittance_velocity(v_vec_prev, F_ext * ca.vertcat(ca.cos(phi), ca.sin(phi)), adm.M_a, adm.B_a, dt)
-        v_a = ca.sqrt(ca.sumsqr(v_vec))
+        v_a = _magnitude(ca.sumsqr(v_vec))
 
         def compensate(v):
             return v + v_vec
@@ -171,8 +180,14 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
 
 
 def net_force_reading(net):
-    """(F_ext, phi) of eq (9) from the net connector force ``net`` (2 x N, world frame): |net| and its direction, per column."""
-    return ca.sqrt(ca.sum1(net**2)), ca.atan2(net[1, :], net[0, :])
+    """(F_ext, phi) of eq (9) from the net connector force ``net`` (2 x N, world frame): |net| and its direction, per column.
+
+    Where ``net`` is exactly zero (links at rest) F_ext = 0 and phi = atan2(+-0, 1) = +-0, with
+    finite derivatives: |.| and atan2 have none at zero, and the tuner differentiates the loop.
+    """
+    size2 = ca.sum1(net**2)
+    # atan2(y, x) where loaded (x's sign of zero matters only with y = 0, i.e. unloaded)
+    return _magnitude(size2), ca.atan2(net[1, :], ca.if_else(size2 > 0, net[0, :], 1))
 
 
 #: Connectors one module's admittance step takes (a module of a planar grid has at most four neighbours).

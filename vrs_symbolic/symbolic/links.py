@@ -153,7 +153,9 @@ def connector_force(d, d_dot, L0, k, c, f_max):
     unit = d / length
     force = (k * (length - L0) + c * ca.dot(d_dot, unit)) * unit
     size = ca.sqrt(ca.sumsqr(force))
-    return force * ca.fmin(1, f_max / ca.fmax(size, 1e-12))
+    # the clip as a branch, not fmin(1, f_max / size): the same value, and a derivative that is 0
+    # (not NaN) while the force is below the limit, also without one (f_max = inf; the tuner's gradients)
+    return force * ca.if_else(size > f_max, f_max / ca.fmax(size, 1e-12), 1)
 
 
 def module_wrench(q, r_body, force):
