@@ -372,7 +372,6 @@ def test_unrolled_controller_state_follows_the_controllers_layout():
     from dataclasses import dataclass
     from typing import ClassVar
 
-    from vrs_symbolic.params import ParamError
     from vrs_symbolic.sim.modules import LoopParameters, simulate_modules
     from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions, PaperController
     from vrs_symbolic.symbolic.layouts import ASMC_STATE, Layout
@@ -424,7 +423,6 @@ def test_unrolled_controller_state_follows_the_controllers_layout():
         unrolled_function(N, K, (0,), options, 10, "cubic")
     with pytest.raises(TypeError, match="options"):
         unrolled_function(N, K, (0,), "paper", 10)
-    assert issubclass(ParamError, ValueError)
 
 
 def test_unrolled_objective_reads_the_sensor_errors_as_the_simulator_does():

@@ -141,7 +141,7 @@ def unrolled_function(n_modules: int, n_steps: int, tuned: tuple, options: LawOp
     # ---- one period: the formation's period Function and the cost integrand of t_k ----------
     x = ca.MX.sym("x", ns)
     X, C, R, tau_prev = (ca.reshape(part, rows, N) for part, rows in
-                         zip(ca.vertsplit(x, [int(o) for o in np.cumsum((0,) + tuple(b * N for b in blocks))]), blocks))
+                         zip(ca.vertsplit(x, [int(o) for o in np.cumsum((0,) + tuple(b * N for b in blocks))]), blocks, strict=True))
     data = {"q_F": ca.MX.sym("q_F", 3), "V_F": ca.MX.sym("V_F", 2),
             "noise": ca.MX.sym("noise", MEASUREMENT_NOISE.size * N), "plant": ca.MX.sym("plant", ModelParams.size() * N),
             "w": ca.MX.sym("w"), "w_rate": ca.MX.sym("w_rate")}
