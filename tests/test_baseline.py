@@ -108,6 +108,7 @@ def test_fig11_is_fig10_with_the_baseline():
     assert any(c.compare_to == "fig10" and c.factor == 10 for c in s11.claims)
 
 
+@pytest.mark.slow
 def test_fig11_runs_without_nan_and_mapped_equals_python_loop():
     from vrs_symbolic.metrics import compute_metrics
 

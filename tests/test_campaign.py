@@ -266,6 +266,7 @@ def test_fewer_trials_are_the_first_rows_of_more(tmp_path):
         assert a[5, ha.index(key)] == m[key], key
 
 
+@pytest.mark.slow
 def test_summary_counts_match_the_rows(tmp_path):
     res = run_campaign(_spec(12, chunk_size=5, threshold_m=0.3), tmp_path, workers=1, plots=True, progress=False)
     header, data = read_trials(tmp_path / TRIALS_FILE)

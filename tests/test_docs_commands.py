@@ -27,6 +27,7 @@ def test_the_docs_print_exit_codes():
     assert "docs/tutorials/stability.rst" in pages
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("page", "command", "code"), _documented_exit_codes(),
                          ids=[f"{p}:{c}" for p, c, _ in _documented_exit_codes()])
 def test_documented_command_gives_its_exit_code(page, command, code, tmp_path):
