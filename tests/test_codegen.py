@@ -40,8 +40,8 @@ needs_cc = pytest.mark.skipif(not HAVE_CC, reason="no host C compiler (cc) and m
 
 # --- fixtures ----------------------------------------------------------------------------------
 
-#: The float build and its checks are the slow tier (the double one stays in the fast tier).
-PRECISIONS = ["double", pytest.param("float", marks=pytest.mark.slow)]
+#: The host builds of run_check (the ``checked`` fixture) and their checks are the slow tier.
+PRECISIONS = [pytest.param("double", marks=pytest.mark.slow), pytest.param("float", marks=pytest.mark.slow)]
 
 @pytest.fixture(scope="module")
 def checked(tmp_path_factory):

@@ -49,6 +49,7 @@ def test_overlap_detector_finds_an_overlap():
         plt.close(fig)
 
 
+@pytest.mark.slow
 def test_fig10_modules_figure_has_no_overlapping_text(formation_run):
     figures = result_figures(formation_run)
     assert set(figures) == {"vrs", "lookahead", "modules", "links"}  # fig10's cross is linked
@@ -110,6 +111,7 @@ def test_detector_catches_the_old_fig10_overlap(formation_run):
         plt.close("all")
 
 
+@pytest.mark.slow
 def test_figures_are_named_after_the_run(tmp_path):
     """A formation of one's own names the figures (files and titles), not the scenario alone."""
     from vrs_symbolic.formation import Formation
