@@ -6,3 +6,7 @@ __all__ = ["ParamError"]
 
 class ParamError(ValueError):
     """A parameter, gain or configuration value is invalid."""
+
+
+# documented, imported and pickled as vrs_symbolic.params.ParamError (its public name)
+ParamError.__module__ = "vrs_symbolic.params"
