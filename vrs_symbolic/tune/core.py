@@ -365,7 +365,7 @@ class _Tracker:
 # --------------------------------------------------------------------------------------------
 
 
-def _small_nlp_solver(problem: Problem, x, f, g_extra=None):
+def _small_nlp_solver(problem: Problem, x, f):
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 500,
             "ipopt.tol": 1e-10, "error_on_fail": False}
     g = problem.constraints(x) if problem.constraints is not None else ca.MX(0, 1)

@@ -223,8 +223,7 @@ def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_q
 
 def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, seeds=None, bounds=None,
                    spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
-                   omega_r_max: float = 1.0, backend: str = "compiled", gradients: bool = True,
-                   progress_stream=None) -> TuningSetup:
+                   omega_r_max: float = 1.0, backend: str = "compiled", gradients: bool = True) -> TuningSetup:
     """Build the tuning problem (module doc). Checks the input before any expensive step.
 
     Parameters
