@@ -105,7 +105,7 @@ def test_fig11_is_fig10_with_the_baseline():
             v10, v11 = ({k: v for k, v in p.items() if k != "_base_dir"} for p in (v10, v11))
         assert v10 == v11, attr
     assert s11.baseline_pid == BaselinePidGains() and s11.bearing_blend_m == 0.1
-    assert any(c.compare_to == "fig10" and c.factor == 10 for c in s11.claims)
+    assert any(c.compare_to == "fig10" and c.op == "between" and c.band == (5.0, 20.0) for c in s11.claims)
 
 
 def test_fig11_runs_without_nan_and_mapped_equals_python_loop():

@@ -212,9 +212,9 @@ def test_claim_counts_runs_by_hand_and_pairs_references():
     k, n, ci = claim_holds_count(own, values)
     ref = binomtest(3, 6).proportion_ci(confidence_level=0.95, method="wilson")
     assert (k, n) == (3, 6) and ci == pytest.approx((ref.low, ref.high), rel=1e-12)
-    paired = next(c for c in load_scenario("fig11").claims if c.compare_to == "fig10" and c.factor == 10.0)
-    # baseline >= 10 x fig10, run by run: 0.5 >= 0.4 yes, 0.5 >= 0.6 no
-    assert claim_holds_count(paired, [0.5, 0.5], [0.04, 0.06])[:2] == (1, 2)
+    paired = next(c for c in load_scenario("fig11").claims if c.compare_to == "fig10" and c.op == "between")
+    # baseline / fig10 within 5-20, run by run: 0.5 / 0.04 = 12.5 yes, 0.5 / 0.02 = 25 no, 0.5 / 0.06 = 8.3 yes
+    assert claim_holds_count(paired, [0.5, 0.5, 0.5], [0.04, 0.02, 0.06])[:2] == (2, 3)
     with pytest.raises(ParamError, match=r"refs: expected one reference per value \(2\), got 1"):
         claim_holds_count(paired, [0.5, 0.5], [0.04])
 

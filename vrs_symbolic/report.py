@@ -156,9 +156,11 @@ def metrics_table(results) -> str:
 
 
 def _reference_text(claim, ref) -> str:
+    if claim.op == "between":
+        return f"in [{_fmt(claim.band[0])}, {_fmt(claim.band[1])}]"
     if claim.op == "same_sign":
-        bound = abs(ref) * claim.factor
-        return f"sign of {_fmt(ref)}, magnitude <= {_fmt(bound)}"
+        return (f"sign of {_fmt(ref)}, magnitude in [{_fmt(abs(ref) / claim.factor)}, "
+                f"{_fmt(abs(ref) * claim.factor)}]")
     return f"{claim.op} {_fmt(ref)}" if claim.factor == 1 else f"{claim.op} {claim.factor:g} x {_fmt(ref)}"
 
 
@@ -188,10 +190,14 @@ def claims_table(results, from_paper: bool = True, repeats: dict | None = None) 
                 if other is not None:
                     ref = other[1].get(claim.metric)
                     scale = "" if claim.factor == 1 else f"{claim.factor:g} x "
-                    ref_text = f"{claim.op} {scale}{_fmt(ref)} (`{claim.compare_to}`)"
+                    if claim.op == "between":
+                        ref_text = (f"ratio to {scale}{_fmt(ref)} (`{claim.compare_to}`) in "
+                                    f"[{_fmt(claim.band[0])}, {_fmt(claim.band[1])}]")
+                    else:
+                        ref_text = f"{claim.op} {scale}{_fmt(ref)} (`{claim.compare_to}`)"
                 else:
                     ref_text = f"`{claim.compare_to}` not run"
-            elif claim.value is not None:
+            elif claim.value is not None or claim.op == "between":
                 ref = claim.value
                 ref_text = _reference_text(claim, ref)
             holds = claim.holds(measured, ref)

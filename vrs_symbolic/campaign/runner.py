@@ -260,8 +260,9 @@ def _claims(claims, header: list[str], data: np.ndarray) -> list[dict]:
     out = []
     for claim in claims:
         entry = {"text": claim.text, "metric": claim.metric, "op": claim.op, "value": claim.value,
+                 "band": None if claim.band is None else list(claim.band),
                  "holds": None, "holds_fraction": None, "ci95": None}
-        if claim.metric in col and claim.compare_to is None and claim.value is not None:
+        if claim.metric in col and claim.compare_to is None and (claim.value is not None or claim.band is not None):
             k, n, ci = claim_holds_count(claim, data[:, col[claim.metric]])
             entry.update(holds=k, holds_fraction=k / n, ci95=list(ci))
         out.append(entry)
