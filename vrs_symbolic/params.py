@@ -9,7 +9,9 @@ A gain file (``gains/NAME.toml``) has the tables ``[pursuit]``, ``[module]``,
 ``[admittance]``, ``[model]`` (the nominal module model the controller uses) and ``[plant]``
 (how the simulated plant differs from it), plus optional ``[provenance]`` and ``[rate_aware]``
 tables (the rate-aware options of the controller: switches :class:`RateAwareOptions`, all
-off by default = the paper's law, and their numbers :class:`RateAwareGains`). Missing
+off by default = the paper's law, and their numbers :class:`RateAwareGains`) and ``[robust]``
+(the robust torque layer: switches :class:`RobustOptions`, numbers :class:`RobustGains`,
+likewise all off by default). Missing
 tables or keys take the defaults below, which are the paper's values where the paper gives
 them (Wei et al. 2024, Sections 4.1-4.2) and documented choices where it does not.
 """
@@ -45,6 +47,8 @@ __all__ = [
     "PlantParams",
     "RateAwareGains",
     "RateAwareOptions",
+    "RobustGains",
+    "RobustOptions",
     "GainSet",
     "load_gains",
     "save_gains",
@@ -497,6 +501,87 @@ class RateAwareOptions:
 
 
 @dataclass(frozen=True)
+class RobustGains(ParamBlock):
+    """The numbers of the robust torque layer (``[robust]``; used only where switched on).
+
+    ``gamma_v``, ``gamma_w`` (m/s^2, rad/s^2) and ``eps_v``, ``eps_w`` replace the module's
+    ``gamma`` and ``eps_*`` per channel (``per_channel``). ``rate_roll``, ``rate_turn`` are the
+    adaptation rates Gamma of the resistance factors theta = (theta_roll, theta_turn)
+    (``estimate_resistance``), projected onto ``[resistance_min, resistance_max]``.
+    ``observer_bandwidth_hz`` is the bandwidth of the disturbance observer
+    (``disturbance_observer``).
+    """
+
+    gamma_v: float = 2.1  # switching gain of the v channel, m/s^2
+    gamma_w: float = 2.1  # switching gain of the omega channel, rad/s^2
+    eps_v: float = 0.2  # boundary layer of the v channel, m/s
+    eps_w: float = 0.2  # boundary layer of the omega channel, rad/s
+    rate_roll: float = 1.0  # adaptation rate of theta_roll, 1 / (m/s * m/s^2 * s)
+    rate_turn: float = 1.0  # adaptation rate of theta_turn, 1 / (rad/s * rad/s^2 * s)
+    resistance_min: float = 0.5  # lower bound of the projection of theta
+    resistance_max: float = 2.0  # upper bound of the projection of theta
+    observer_bandwidth_hz: float = 1.0  # bandwidth of the disturbance observer, Hz
+
+    _positive: ClassVar[frozenset[str]] = frozenset(
+        {"gamma_v", "gamma_w", "eps_v", "eps_w", "rate_roll", "rate_turn", "resistance_min", "resistance_max",
+         "observer_bandwidth_hz"})
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.resistance_min <= 1.0 <= self.resistance_max:
+            raise ParamError(f"RobustGains.resistance_min, resistance_max: expected resistance_min <= 1 <= "
+                             f"resistance_max (the nominal model is the start estimate), got "
+                             f"[{self.resistance_min!r}, {self.resistance_max!r}]")
+
+
+@dataclass(frozen=True)
+class RobustOptions:
+    """Switches of the robust torque layer (``[robust]`` booleans); all off = the paper's law.
+
+    Parameters
+    ----------
+    per_channel : bool
+        Per-channel switching gain and boundary layer (``RobustGains.gamma_v`` ... ``eps_w``)
+        in place of the module's ``gamma``, ``eps_v``, ``eps_w``.
+    estimate_resistance : bool
+        Online estimates theta_roll, theta_turn of the factors of the nominal track-soil
+        resistance fbar (eq (16)), in tau_eq, adapted by a projected gradient law
+        (:func:`vrs_symbolic.symbolic.smc.resistance_adaptation`).
+    disturbance_observer : bool
+        A first-order observer of the lumped acceleration mismatch, compensated in tau_eq
+        (:func:`vrs_symbolic.symbolic.smc.disturbance_observer_update`).
+    """
+
+    per_channel: bool = False
+    estimate_resistance: bool = False
+    disturbance_observer: bool = False
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (bool, np.bool_)):
+                raise ParamError(f"robust.{f.name}: expected true or false, got {value!r}")
+            object.__setattr__(self, f.name, bool(value))
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    @property
+    def any(self) -> bool:
+        """Whether any switch changes the module controller."""
+        return self.per_channel or self.estimate_resistance or self.disturbance_observer
+
+    def to_dict(self) -> dict[str, bool]:
+        return {n: getattr(self, n) for n in self.names()}
+
+    def tag(self) -> str:
+        """Short label of the switches that are on (for Function names), '' when all are off."""
+        short = {"per_channel": "P", "estimate_resistance": "E", "disturbance_observer": "O"}
+        return "".join(short[n] for n in self.names() if getattr(self, n))
+
+
+@dataclass(frozen=True)
 class GainSet:
     """Everything a gain file holds: gains, nominal model, plant mismatch, provenance.
 
@@ -528,6 +613,8 @@ class GainSet:
     plant: PlantParams = field(default_factory=PlantParams)
     rate_aware: RateAwareGains = field(default_factory=RateAwareGains)
     rate_aware_options: RateAwareOptions = field(default_factory=RateAwareOptions)
+    robust: RobustGains = field(default_factory=RobustGains)
+    robust_options: RobustOptions = field(default_factory=RobustOptions)
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "defaults"
     #: the on/off switch of the admittance eqs (9)-(10) (``[admittance] enabled``, default on);
@@ -553,12 +640,13 @@ class GainSet:
             raise ParamError(f"{source}: expected a table of gain tables, got {type(data).__name__}")
         if not isinstance(data.get("provenance", {}), Mapping):
             raise ParamError(f"{source} [provenance]: expected a table, got {data['provenance']!r:.60}")
-        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware"})
+        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware", "robust"})
         if unknown:
             raise ParamError(
-                f"{source}: unknown table(s) {unknown}; known tables: {sorted(cls._blocks) + ['provenance', 'rate_aware']}"
+                f"{source}: unknown table(s) {unknown}; known tables: "
+                f"{sorted(cls._blocks) + ['provenance', 'rate_aware', 'robust']}"
             )
-        for name in (*cls._blocks, "rate_aware"):
+        for name in (*cls._blocks, "rate_aware", "robust"):
             if not isinstance(data.get(name, {}), Mapping):
                 raise ParamError(f"{source} [{name}]: expected a table, got {data[name]!r:.60}")
         tables = {name: dict(data.get(name) or {}) for name in cls._blocks}
@@ -576,6 +664,13 @@ class GainSet:
         except ParamError as exc:
             raise ParamError(f"{source} [rate_aware]: {exc}") from None
         kwargs["rate_aware"] = RateAwareGains.from_dict(table, where=f"{source} [rate_aware]")
+        table = dict(data.get("robust", {}))
+        switches = {k: table.pop(k) for k in RobustOptions.names() if k in table}
+        try:
+            kwargs["robust_options"] = RobustOptions(**switches)
+        except ParamError as exc:
+            raise ParamError(f"{source} [robust]: {exc}") from None
+        kwargs["robust"] = RobustGains.from_dict(table, where=f"{source} [robust]")
         return cls(**kwargs, rate_aware_options=options, provenance=dict(data.get("provenance", {})), source=source,
                    admittance_on=enabled)
 
@@ -583,6 +678,11 @@ class GainSet:
     def has_rate_aware(self) -> bool:
         """Whether the ``[rate_aware]`` table differs from the defaults (then it is written and hashed)."""
         return self.rate_aware_options.any or self.rate_aware != RateAwareGains()
+
+    @property
+    def has_robust(self) -> bool:
+        """Whether the ``[robust]`` table differs from the defaults (then it is written and hashed)."""
+        return self.robust_options.any or self.robust != RobustGains()
 
     def to_dict(self) -> dict[str, Any]:
         """The gain file's tables (``[admittance] enabled`` only when off, so files and digests
@@ -597,6 +697,8 @@ class GainSet:
         # written only when set, so that the paper's gain sets keep their dict and digest
         if self.has_rate_aware:
             out["rate_aware"] = {**self.rate_aware_options.to_dict(), **self.rate_aware.to_dict()}
+        if self.has_robust:
+            out["robust"] = {**self.robust_options.to_dict(), **self.robust.to_dict()}
         return out
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":
@@ -622,6 +724,13 @@ class GainSet:
         if not isinstance(opts, RateAwareOptions):
             raise ParamError(f"options: expected a RateAwareOptions, got {type(opts).__name__}")
         return dataclasses.replace(self, rate_aware_options=opts, rate_aware=self.rate_aware.replace(**values))
+
+    def with_robust(self, options: RobustOptions | None = None, **values: float) -> "GainSet":
+        """Copy with the robust switches and/or numbers changed (checked)."""
+        opts = self.robust_options if options is None else options
+        if not isinstance(opts, RobustOptions):
+            raise ParamError(f"options: expected a RobustOptions, got {type(opts).__name__}")
+        return dataclasses.replace(self, robust_options=opts, robust=self.robust.replace(**values))
 
     def with_module_gains(self, **values: float) -> "GainSet":
         """Copy with some module gains changed, e.g. ``with_module_gains(K_y=2.0)`` (checked)."""

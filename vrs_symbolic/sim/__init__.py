@@ -295,10 +295,11 @@ def sensor_errors(sensors, rng: np.random.Generator, K: int, N: int) -> np.ndarr
 
 
 def law_options(sc: Scenario, gs: GainSet):
-    """The scenario's law options with the gain set's rate-aware switches (all off: the scenario's own)."""
-    if not gs.rate_aware_options.kinematic:
-        return sc.law_options
-    return sc.law_options.with_rate_aware(gs.rate_aware_options)
+    """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)."""
+    options = sc.law_options
+    if gs.rate_aware_options.kinematic:
+        options = options.with_rate_aware(gs.rate_aware_options)
+    return options.with_robust(gs.robust_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:

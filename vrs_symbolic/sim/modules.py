@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains
+from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains, RobustGains
 from vrs_symbolic.sim.compiled import FastFunction, prepare
 from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
@@ -51,6 +51,8 @@ class LoopParameters:
         The PID gains of the ``individual_pid`` controller (ignored by the paper's).
     rate_aware : RateAwareGains
         The numbers of the rate-aware kinematic layer (used only when the options switch it on).
+    robust : RobustGains
+        The numbers of the robust torque layer (used only when the options switch it on).
     """
 
     gains: ModuleGains
@@ -59,10 +61,12 @@ class LoopParameters:
     admittance: AdmittanceParams = AdmittanceParams()
     baseline_pid: BaselinePidGains | None = None
     rate_aware: RateAwareGains = RateAwareGains()
+    robust: RobustGains = RobustGains()
 
     def __post_init__(self) -> None:
         for name, cls in (("gains", ModuleGains), ("model", ModelParams), ("plant", ModelParams),
-                          ("admittance", AdmittanceParams), ("rate_aware", RateAwareGains)):
+                          ("admittance", AdmittanceParams), ("rate_aware", RateAwareGains),
+                          ("robust", RobustGains)):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         if self.baseline_pid is not None and not isinstance(self.baseline_pid, BaselinePidGains):
@@ -71,13 +75,14 @@ class LoopParameters:
     @classmethod
     def from_gain_set(cls, gains: GainSet, baseline_pid: BaselinePidGains | None = None) -> "LoopParameters":
         """The loop's numbers from a gain file (the plant is its nominal model with the mismatch)."""
-        return cls(gains.module, gains.model, gains.plant_model, gains.admittance, baseline_pid, gains.rate_aware)
+        return cls(gains.module, gains.model, gains.plant_model, gains.admittance, baseline_pid, gains.rate_aware,
+                   gains.robust)
 
     def controller_vector(self, options: LawOptions) -> np.ndarray:
         """The ``gains`` input of the module period for ``options``' controller."""
         controller = options.controller
         return controller.parameter_vector(self.gains, self.baseline_pid if controller.takes_pid_gains else None,
-                                           self.rate_aware)
+                                           self.rate_aware, self.robust)
 
 
 def check_module_loop(module_loop: str, module_step=None) -> None:

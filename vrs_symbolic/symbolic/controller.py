@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, RateAwareGains, RateAwareOptions
+from vrs_symbolic.params import ModelParams, ModuleGains, RateAwareGains, RateAwareOptions, RobustGains, RobustOptions
 from vrs_symbolic.symbolic._util import sym, unpack
 from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error, rate_aware_kinematic_law
-from vrs_symbolic.symbolic.layouts import ASMC_STATE
-from vrs_symbolic.symbolic.smc import CTRL_STATE_SIZE, asmc_step_expressions
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, asmc_state_layout
+from vrs_symbolic.symbolic.smc import asmc_step_expressions
 
 
 def module_step_function(resolution="exact", mapping="model", sign_width=None,
-                         rate_aware: RateAwareOptions | None = None) -> ca.Function:
+                         rate_aware: RateAwareOptions | None = None,
+                         robust: RobustOptions | None = None) -> ca.Function:
     """``module_step``: one control period of one module's controller, all state explicit.
 
     Inputs: ``q[3]`` measured pose, ``V[2]`` measured (v, omega), ``q_r[3]``, ``V_r[2]``
@@ -25,25 +26,33 @@ def module_step_function(resolution="exact", mapping="model", sign_width=None,
     ``rate_aware``: the switches of the rate-aware kinematic layer; with any of them on,
     ``gains`` is the ModuleGains vector followed by the RateAwareGains vector
     (``gains[8 + 5]``). None or all off: the paper's law, exactly.
+
+    ``robust``: the switches of the robust torque layer (:mod:`.smc`); with any of them on,
+    ``gains`` ends with the RobustGains vector and ``ctrl_state`` has the layout
+    ``asmc_state_layout(robust)``. None or all off: the paper's law, the same graph.
     """
     ra_on = rate_aware is not None and rate_aware.kinematic
-    n_gains = ModuleGains.size() + (RateAwareGains.size() if ra_on else 0)
+    rb_on = robust is not None and robust.any
+    n_module = ModuleGains.size() + (RateAwareGains.size() if ra_on else 0)
+    n_gains = n_module + (RobustGains.size() if rb_on else 0)
     q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
-    cs, gv = sym("ctrl_state", CTRL_STATE_SIZE), sym("gains", n_gains)
+    cs, gv = sym("ctrl_state", asmc_state_layout(robust if rb_on else None).size), sym("gains", n_gains)
     mv, dt = sym("model", ModelParams.size()), sym("dt")
-    gm = gv[: ModuleGains.size()] if ra_on else gv
+    gm = gv[: ModuleGains.size()] if (ra_on or rb_on) else gv
     g = unpack(gm, ModuleGains)
     e = pose_error(q, q_r, wrap=False)  # eq (17); sin/cos in eq (21) make a wrap unnecessary
     if ra_on:
-        ra = unpack(gv[ModuleGains.size():], RateAwareGains)
-        state = ASMC_STATE.unpack(cs)
+        ra = unpack(gv[ModuleGains.size():n_module], RateAwareGains)
+        state = ASMC_STATE.unpack(cs[:ASMC_STATE.size])
         V_c = rate_aware_kinematic_law(e, V_r, g.K_x, g.K_y, g.K_th, ra, dt, rate_aware,
                                        omega_prev=state.Vc_prev_omega, started=state.started)
     else:
         V_c = kinematic_law(e, V_r, g.K_x, g.K_y, g.K_th)
     tau, cs_next, s, tau_cmd = asmc_step_expressions(V, V_c, cs, gm, mv, dt, resolution=resolution,
                                                      mapping=mapping, sign_width=sign_width,
-                                                     anti_windup=ra_on and rate_aware.anti_windup)
+                                                     anti_windup=ra_on and rate_aware.anti_windup,
+                                                     robust=robust if rb_on else None,
+                                                     robust_vec=gv[n_module:] if rb_on else None)
     return ca.Function(
         "module_step",
         [q, V, q_r, V_r, cs, gv, mv, dt],

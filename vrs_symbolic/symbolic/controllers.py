@@ -29,12 +29,13 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions
+from vrs_symbolic.params import (ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions, RobustGains,
+                                 RobustOptions)
 from vrs_symbolic.symbolic._util import sym
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.frames import ADMITTANCE_READINGS, OMEGA_R_MODES
-from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout, asmc_state_layout
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
 
@@ -64,7 +65,7 @@ class ModuleController:
         raise NotImplementedError
 
     def parameter_vector(self, module_gains: ModuleGains, baseline_pid: BaselinePidGains | None = None,
-                         rate_aware: RateAwareGains | None = None) -> np.ndarray:
+                         rate_aware: RateAwareGains | None = None, robust: RobustGains | None = None) -> np.ndarray:
         """The ``gains`` input of :meth:`step_function` from the gain dataclasses."""
         raise NotImplementedError
 
@@ -80,42 +81,71 @@ class PaperController(ModuleController):
     omega_c limits, anti-windup of eq (22); :class:`vrs_symbolic.params.RateAwareOptions`);
     all off (the default) is the paper's law, the same graph as before. With any switch on,
     the parameter vector is ModuleGains followed by RateAwareGains.
+
+    ``robust`` switches on the robust torque layer (:class:`vrs_symbolic.params.RobustOptions`,
+    :mod:`vrs_symbolic.symbolic.smc`); with any switch on the parameter vector ends with
+    RobustGains and the controller state with the layer's entries
+    (:func:`vrs_symbolic.symbolic.layouts.asmc_state_layout`). All off: the paper's law.
     """
 
     rate_aware: RateAwareOptions = field(default_factory=RateAwareOptions)
+    robust: RobustOptions = field(default_factory=RobustOptions)
 
     name: ClassVar[str] = "vrs_asmc"
-    state: ClassVar[Layout] = ASMC_STATE
 
     def __post_init__(self) -> None:
         if not isinstance(self.rate_aware, RateAwareOptions):
             raise ParamError(f"rate_aware: expected a RateAwareOptions, got {self.rate_aware!r}")
+        if not isinstance(self.robust, RobustOptions):
+            raise ParamError(f"robust: expected a RobustOptions, got {self.robust!r}")
+
+    @property
+    def state(self) -> Layout:  # type: ignore[override]
+        return asmc_state_layout(self.robust) if self.robust.any else ASMC_STATE
 
     @property
     def parameters(self) -> Layout:  # type: ignore[override]
+        entries, groups = ModuleGains.layout(), {}
         if self.rate_aware.kinematic:
-            return Layout("gains", ModuleGains.layout() + RateAwareGains.layout(),
-                          {"module": ("K_x", "eps_w"), "rate_aware": ("rho_max", "v_module_max")})
-        return Layout.of_block(ModuleGains)
+            entries += RateAwareGains.layout()
+            groups["rate_aware"] = ("rho_max", "v_module_max")
+        if self.robust.any:  # prefixed: eps_v, eps_w are also ModuleGains entries
+            robust = tuple(f"robust_{n}" for n in RobustGains.layout())
+            entries += robust
+            groups["robust"] = (robust[0], robust[-1])
+        if not groups:
+            return Layout.of_block(ModuleGains)
+        return Layout("gains", entries, {"module": ("K_x", "eps_w"), **groups})
 
     def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
         return module_step_function(resolution, mapping, sign_width,
-                                    self.rate_aware if self.rate_aware.kinematic else None)
+                                    self.rate_aware if self.rate_aware.kinematic else None,
+                                    self.robust if self.robust.any else None)
 
-    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None) -> np.ndarray:
+    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None, robust=None) -> np.ndarray:
         if baseline_pid is not None:
             raise ParamError("baseline_pid: only the individual_pid controller takes PID gains")
-        if not self.rate_aware.kinematic:
-            return module_gains.to_vector()
-        ra = RateAwareGains() if rate_aware is None else rate_aware
-        if not isinstance(ra, RateAwareGains):
-            raise ParamError(f"rate_aware: expected a RateAwareGains, got {type(ra).__name__}")
-        return np.concatenate([module_gains.to_vector(), ra.to_vector()])
+        parts = [module_gains.to_vector()]
+        if self.rate_aware.kinematic:
+            ra = RateAwareGains() if rate_aware is None else rate_aware
+            if not isinstance(ra, RateAwareGains):
+                raise ParamError(f"rate_aware: expected a RateAwareGains, got {type(ra).__name__}")
+            parts.append(ra.to_vector())
+        if self.robust.any:
+            rb = RobustGains() if robust is None else robust
+            if not isinstance(rb, RobustGains):
+                raise ParamError(f"robust: expected a RobustGains, got {type(rb).__name__}")
+            parts.append(rb.to_vector())
+        return parts[0] if len(parts) == 1 else np.concatenate(parts)
 
     def describe(self) -> str:
-        tag = self.rate_aware.tag()
-        return self.name if not tag else f"{self.name} (rate-aware: " + ", ".join(
-            n for n in self.rate_aware.names() if getattr(self.rate_aware, n) and n != "speed_cap") + ")"
+        text = self.name
+        if self.rate_aware.tag():
+            text += " (rate-aware: " + ", ".join(
+                n for n in self.rate_aware.names() if getattr(self.rate_aware, n) and n != "speed_cap") + ")"
+        if self.robust.any:
+            text += " (robust: " + ", ".join(n for n in self.robust.names() if getattr(self.robust, n)) + ")"
+        return text
 
 
 @dataclass(frozen=True)
@@ -151,7 +181,7 @@ class IndividualPidController(ModuleController):
         return ca.Function("individual_pid_step", [q, V, q_r, V_r, cs, params, mv, dt], outs,
                            list(STEP_INPUTS), list(STEP_OUTPUTS))
 
-    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None) -> np.ndarray:
+    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None, robust=None) -> np.ndarray:
         pid = BaselinePidGains() if baseline_pid is None else baseline_pid
         return np.concatenate([module_gains.to_vector(), pid.to_vector()])
 
@@ -250,11 +280,25 @@ class LawOptions:
             raise ParamError(f"rate_aware: expected a RateAwareOptions, got {type(rate_aware).__name__}")
         if isinstance(self.controller, PaperController):
             # the speed cap acts on the VRS, not on the module controller (nor on its cache key)
-            return self.replace(controller=PaperController(rate_aware=dataclasses.replace(rate_aware, speed_cap=False)))
+            return self.replace(controller=PaperController(rate_aware=dataclasses.replace(rate_aware, speed_cap=False),
+                                                           robust=self.controller.robust))
         if rate_aware.kinematic:
             raise ParamError(f"rate_aware: the {self.controller.name} controller has no rate-aware layer; "
                              f"got {rate_aware.to_dict()}")
         return self
+
+    def with_robust(self, robust: RobustOptions) -> "LawOptions":
+        """These options with the gain file's robust switches applied to the paper's controller.
+
+        Unchanged (the very object) when all are off; refused for the baseline controller.
+        """
+        if not isinstance(robust, RobustOptions):
+            raise ParamError(f"robust: expected a RobustOptions, got {type(robust).__name__}")
+        if not robust.any:
+            return self
+        if isinstance(self.controller, PaperController):
+            return self.replace(controller=dataclasses.replace(self.controller, robust=robust))
+        raise ParamError(f"robust: the {self.controller.name} controller has no robust layer; got {robust.to_dict()}")
 
     def controller_function(self) -> ca.Function:
         """The module controller's step Function for these options."""
@@ -265,6 +309,8 @@ class LawOptions:
         parts = [self.controller.name, self.omega_r, self.resolution, self.mapping]
         if isinstance(self.controller, PaperController) and self.controller.rate_aware.kinematic:
             parts.append("ra" + self.controller.rate_aware.tag().replace("C", ""))
+        if isinstance(self.controller, PaperController) and self.controller.robust.any:
+            parts.append("rb" + self.controller.robust.tag())
         if isinstance(self.controller, IndividualPidController):
             parts.append(f"d{self.controller.bearing_blend_m:g}".replace(".", "p"))
         if self.sign_width is not None:

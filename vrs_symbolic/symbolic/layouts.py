@@ -176,3 +176,28 @@ LINK_PARAMETERS = Layout("link", ("ax", "ay", "bx", "by", "L0", "k", "c", "k_rot
 #: One module's state in the linked plant: PLANT_STATE and the lateral (sideways) velocity
 #: v_lat of the track-slip model of symbolic/links.py, m/s.
 LINKED_PLANT_STATE = Layout("X_linked", PLANT_STATE.entries + ("v_lat",), {**PLANT_STATE.groups, "plant": ("x", "omega")})
+
+#: The extra controller state of the robust torque layer (``[robust]``), appended to ASMC_STATE
+#: only for the switches that are on: the resistance estimates (``estimate_resistance``) and the
+#: disturbance observer's estimate and the previous applied torque (``disturbance_observer``).
+ROBUST_RESISTANCE_STATE = ("theta_roll", "theta_turn")
+ROBUST_OBSERVER_STATE = ("d_v", "d_omega", "tau_prev_left", "tau_prev_right")
+
+
+def asmc_state_layout(robust=None) -> Layout:
+    """The ASMC controller state with the robust layer's entries for ``robust`` (a RobustOptions).
+
+    None or no stateful switch on: :data:`ASMC_STATE` itself (the paper's layout).
+    """
+    extra, groups = (), dict(ASMC_STATE.groups)
+    if robust is not None and robust.estimate_resistance:
+        extra += ROBUST_RESISTANCE_STATE
+        groups["theta"] = ROBUST_RESISTANCE_STATE[0], ROBUST_RESISTANCE_STATE[-1]
+    if robust is not None and robust.disturbance_observer:
+        extra += ROBUST_OBSERVER_STATE
+        groups["d"] = "d_v", "d_omega"
+        groups["tau_prev"] = "tau_prev_left", "tau_prev_right"
+    if not extra:
+        return ASMC_STATE
+    groups["asmc"] = ASMC_STATE.entries[0], ASMC_STATE.entries[-1]
+    return Layout("ctrl_state", ASMC_STATE.entries + extra, groups)

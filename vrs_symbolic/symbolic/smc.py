@@ -20,15 +20,31 @@ Two choices the paper leaves open, explicit here:
   tau_sw = -gamma sat(s, eps) in torque units (no guarantee). ``"swapped_tracks"`` maps
   through the Bbar of the opposite track order: it exists to show that a wrong mapping breaks
   s^T sdot < 0, and must never be used to control anything.
+
+The robust torque layer (not in the paper; a gain file's ``[robust]``, all off by default,
+which leaves every expression below as it was) adds, outside the saturation:
+
+* ``per_channel``: gamma = (gamma_v, gamma_w) and eps per channel in eq (26);
+* ``estimate_resistance``: tau_eq uses theta_hat * fbar(V) (per channel) for the nominal fbar,
+  with theta_hat adapted by :func:`resistance_adaptation`. On the model
+  Mbar Vdot = Bbar tau - theta * fbar(V) the surface obeys
+  sdot = D (M^-1 (theta_hat - theta) fbar - gamma sat(s, eps)), so with
+  L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2 and theta_hat_dot = -Gamma D s M^-1 fbar,
+  Ldot = -sum_i gamma_i D_i s_i sat(s_i) <= 0 (the projection only lowers it);
+* ``disturbance_observer``: d_hat, a first-order low-pass estimate of the acceleration the
+  nominal model misses (:func:`disturbance_observer_update`), subtracted in tau_eq.
+
+The controller state is then ASMC_STATE followed by the entries of
+:func:`vrs_symbolic.symbolic.layouts.asmc_state_layout`.
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains
+from vrs_symbolic.params import ModelParams, ModuleGains, RobustGains, RobustOptions
 from vrs_symbolic.symbolic._util import sat, smooth_sign, sym, unpack
-from vrs_symbolic.symbolic.layouts import ASMC_STATE
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, asmc_state_layout
 from vrs_symbolic.symbolic.module import coriolis_matrix, inertia_matrix, input_matrix, saturate_torque, track_soil_resistance
 
 RESOLUTIONS = ("exact", "previous")
@@ -90,6 +106,52 @@ def switching_torque(s, gamma, eps, mp, mapping="model"):
     raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
 
 
+def channel_switching_torque(s, gamma, eps, mp, mapping="model"):
+    # eq (26) with a switching gain per channel: tau_sw = -Bbar^-1 Mbar diag(gamma) sat(s, eps)
+    gamma_sat = gamma * sat(s, eps)
+    if mapping == "model":
+        return -ca.solve(input_matrix(mp), ca.mtimes(inertia_matrix(mp), gamma_sat))
+    if mapping == "direct":
+        return -gamma_sat
+    if mapping == "swapped_tracks":
+        wrong_B = ca.vertcat(ca.horzcat(1, 1), ca.horzcat(mp.b, -mp.b)) / mp.r
+        return -ca.solve(wrong_B, ca.mtimes(inertia_matrix(mp), gamma_sat))
+    raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
+
+
+def resistance_regressor(V, mp):
+    """Y(V) = Mbar^-1 fbar(V): the nominal resistance as an acceleration, per channel (the
+    regressor of the resistance factors theta: the model's deceleration is theta * Y)."""
+    return track_soil_resistance(V, mp) / ca.vertcat(mp.m, mp.I)
+
+
+def estimated_resistance_torque(theta, V, mp):
+    """Bbar^-1 (theta - 1) fbar(V): what tau_eq adds when the resistance is theta * fbar, not fbar."""
+    return ca.solve(input_matrix(mp), (theta - 1) * track_soil_resistance(V, mp))
+
+
+def resistance_adaptation(theta, s, D, V, mp, rate, dt, theta_min, theta_max):
+    # theta_hat_dot = proj(-Gamma D s Mbar^-1 fbar(V)) (from Ldot of L = s^T s/2 + theta~^T Gamma^-1 theta~/2),
+    # one explicit Euler step at the control rate, then clipped onto [theta_min, theta_max]
+    theta_next = theta - dt * rate * D * s * resistance_regressor(V, mp)
+    return ca.fmin(theta_max, ca.fmax(theta_min, theta_next))
+
+
+def robust_lyapunov(s, theta_error, rate):
+    """L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2 of the resistance adaptation."""
+    return ca.dot(s, s) / 2 + ca.dot(theta_error, theta_error / rate) / 2
+
+
+def disturbance_observer_update(d_hat, V, V_prev, tau_prev, mp, bandwidth_hz, dt):
+    # first-order observer of d = Vdot - Mbar^-1 (Bbar tau - Cbar V - fbar(V)) (the acceleration the model
+    # misses): d_hat += alpha (measured - predicted - d_hat), alpha = 1 - exp(-2 pi f_bw dt) (exact ZOH pole)
+    measured = (V - V_prev) / dt
+    predicted = ca.solve(inertia_matrix(mp), ca.mtimes(input_matrix(mp), tau_prev)
+                         - ca.mtimes(coriolis_matrix(mp, V_prev), V_prev) - track_soil_resistance(V_prev, mp))
+    alpha = 1 - ca.exp(-2 * ca.pi * bandwidth_hz * dt)
+    return d_hat + alpha * (measured - predicted - d_hat)
+
+
 def asmc_torque(tau_eq, tau_sw):
     # eq (27): tau = tau_eq + tau_sw
     return tau_eq + tau_sw
@@ -115,13 +177,20 @@ def integral_update(z, e_c, dt, tau_cmd, tau_max, anti_windup: bool = False):
 
 
 def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resolution="exact", mapping="model",
-                          sign_width=None, anti_windup: bool = False):
+                          sign_width=None, anti_windup: bool = False, robust: RobustOptions | None = None,
+                          robust_vec=None):
     """Symbolic body of ``asmc_step`` (shared by ``asmc_step`` and ``module_step``).
 
     ``sign_width``: None for the exact sgn, or a width for the smooth surrogate tanh(x/width)
     (used by the tuner for gradients only). ``anti_windup``: conditional integration of the
-    integral of eq (22) (:func:`integral_update`).
+    integral of eq (22) (:func:`integral_update`). ``robust``: the switches of the robust
+    layer (see the module doc) with its numbers ``robust_vec`` (the RobustGains vector);
+    ``ctrl_state`` then has the layout ``asmc_state_layout(robust)``. None or all off: the
+    paper's law, the same graph as before.
     """
+    if robust is not None and robust.any:
+        return _robust_asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, resolution, mapping,
+                                             sign_width, anti_windup, robust, robust_vec)
     g = unpack(gains_vec, ModuleGains)
     mp = unpack(model_vec, ModelParams)
     sign = ca.sign if sign_width is None else (lambda x: smooth_sign(x, sign_width))
@@ -138,6 +207,48 @@ def asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, *, resol
     tau = saturate_torque(tau_cmd, mp.tau_max)
     z_next = integral_update(z, e_c, dt, tau_cmd, mp.tau_max, anti_windup)
     ctrl_next = ASMC_STATE.pack(z=z_next, Vc_prev=V_c, ec_prev=e_c, started=1)
+    return tau, ctrl_next, s, tau_cmd
+
+
+def _robust_asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, resolution, mapping, sign_width,
+                                  anti_windup, robust, robust_vec):
+    """The ASMC with the robust layer (``asmc_step_expressions`` with ``robust`` on)."""
+    g = unpack(gains_vec, ModuleGains)
+    rg = unpack(robust_vec, RobustGains)
+    mp = unpack(model_vec, ModelParams)
+    sign = ca.sign if sign_width is None else (lambda x: smooth_sign(x, sign_width))
+    layout = asmc_state_layout(robust)
+    state = layout.unpack(ctrl_state)
+    z, Vc_prev, ec_prev, started = state.z, state.Vc_prev, state.ec_prev, state.started
+    e_c = V - V_c
+    s = sliding_surface(e_c, z, g.k_s0, g.k_s1)
+    Vdot_c = started * (V_c - Vc_prev) / dt
+    e_c_dot_prev = started * (e_c - ec_prev) / dt
+    tau_eq = equivalent_torque(e_c, z, Vdot_c, V, mp, g.k_s0, g.k_s1, resolution, e_c_dot_prev, sign)
+    parts = {}
+    if robust.estimate_resistance:
+        theta = 1 + started * (state.theta - 1)  # the nominal model (theta = 1) before the first call
+        tau_eq = tau_eq + estimated_resistance_torque(theta, V, mp)
+        D = surface_rate_factor(e_c, z, g.k_s1, sign)
+        rate = ca.vertcat(rg.rate_roll, rg.rate_turn)
+        parts["theta"] = resistance_adaptation(theta, s, D, V, mp, rate, dt, rg.resistance_min, rg.resistance_max)
+    if robust.disturbance_observer:
+        V_prev = Vc_prev + ec_prev  # e_c = V - V_c one period ago
+        d_hat = started * disturbance_observer_update(state.d, V, V_prev, state.tau_prev, mp,
+                                                      rg.observer_bandwidth_hz, dt)
+        tau_eq = tau_eq - ca.solve(input_matrix(mp), ca.mtimes(inertia_matrix(mp), d_hat))
+        parts["d"] = d_hat
+    if robust.per_channel:
+        tau_sw = channel_switching_torque(s, ca.vertcat(rg.gamma_v, rg.gamma_w), ca.vertcat(rg.eps_v, rg.eps_w),
+                                          mp, mapping)
+    else:
+        tau_sw = switching_torque(s, g.gamma, ca.vertcat(g.eps_v, g.eps_w), mp, mapping)
+    tau_cmd = asmc_torque(tau_eq, tau_sw)
+    tau = saturate_torque(tau_cmd, mp.tau_max)
+    z_next = integral_update(z, e_c, dt, tau_cmd, mp.tau_max, anti_windup)
+    if robust.disturbance_observer:
+        parts["tau_prev"] = tau
+    ctrl_next = layout.pack(z=z_next, Vc_prev=V_c, ec_prev=e_c, started=1, **parts)
     return tau, ctrl_next, s, tau_cmd
 
 
