@@ -1,0 +1,210 @@
+"""The robust torque layer (issue 20): gain file, the switches off, the adaptation law.
+
+References are independent of the code under test: the plant ODE integrated over a short step
+and the Lyapunov function differenced along it; the declared projection bounds; the plant's own
+resistance factor (a closed form of the constant-resistance run).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from vrs_symbolic.params import GainSet, ModelParams, ModuleGains, ParamError, RobustGains, RobustOptions, load_gains
+from vrs_symbolic.symbolic.controller import module_step_function
+from vrs_symbolic.symbolic.controllers import IndividualPidController, LawOptions, PaperController
+from vrs_symbolic.symbolic.layouts import ASMC_STATE, asmc_state_layout
+from vrs_symbolic.symbolic.module import module_ode_function, zoh_integrator_function
+from vrs_symbolic.symbolic.smc import resistance_adaptation
+
+MODEL = ModelParams()
+PAPER = ModuleGains()
+T = 0.1
+ESTIMATE = RobustOptions(per_channel=True, estimate_resistance=True)
+
+
+def _random_inputs(rng, n_state):
+    return [rng.uniform(-1, 1, 3), rng.uniform(-1.5, 1.5, 2), rng.uniform(-1, 1, 3), rng.uniform(-1.5, 1.5, 2),
+            rng.uniform(-0.5, 0.5, n_state)]
+
+
+def _plant_with_factors(theta_roll, theta_turn, mp=MODEL):
+    """The nominal model whose rolling and turning resistance are theta_roll, theta_turn times the nominal."""
+    return dataclasses.replace(mp, mu_roll=mp.mu_roll * theta_roll, c_v=mp.c_v * theta_roll,
+                               mu_turn=mp.mu_turn * theta_turn, c_w=mp.c_w * theta_turn)
+
+
+# ---- gain file and the switches off ----------------------------------------------------------
+
+def test_paper_gain_set_has_no_robust_table_and_spelled_defaults_keep_the_digest():
+    gs = load_gains("paper")
+    assert "robust" not in gs.to_dict() and not gs.robust_options.any
+    spelled = {**gs.to_dict(), "robust": {**RobustOptions().to_dict(), **RobustGains().to_dict()}}
+    assert GainSet.from_dict(spelled, source="spelled").digest() == gs.digest()
+    switched = {**gs.to_dict(), "robust": {"per_channel": True}}
+    assert GainSet.from_dict(switched, source="switched").digest() != gs.digest()
+
+
+@pytest.mark.parametrize("table, needle", [
+    ({"per_channel": 1}, "robust.per_channel"),
+    ({"gamma_w": -1.0}, "gamma_w"),
+    ({"resistance_min": 1.2}, "resistance_min"),
+    ({"rate_turn": float("nan")}, "rate_turn"),
+    ({"unknown_key": 1.0}, "unknown_key"),
+])
+def test_bad_robust_table_is_refused_naming_the_key(table, needle):
+    with pytest.raises(ParamError, match=needle):
+        GainSet.from_dict({"robust": table}, source="bad.toml")
+
+
+def test_switches_off_give_the_paper_graph_and_outputs():
+    today = module_step_function()
+    off = PaperController(robust=RobustOptions()).step_function()
+    assert off.serialize() == today.serialize()
+    assert LawOptions().with_robust(RobustOptions()) == LawOptions()
+    assert PaperController(robust=RobustOptions()).state == ASMC_STATE
+    rng = np.random.default_rng(7)
+    for _ in range(20):
+        args = _random_inputs(rng, ASMC_STATE.size) + [PAPER.to_vector(), MODEL.to_vector(), T]
+        for a, b in zip(today(*args), off(*args)):
+            np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+
+
+def test_per_channel_with_the_module_numbers_is_the_paper_law():
+    """per_channel with gamma_v = gamma_w = gamma and the module's eps is eq (26) again."""
+    today = module_step_function()
+    ctl = PaperController(robust=RobustOptions(per_channel=True))
+    rb = RobustGains(gamma_v=PAPER.gamma, gamma_w=PAPER.gamma, eps_v=PAPER.eps_v, eps_w=PAPER.eps_w)
+    f, p = ctl.step_function(), ctl.parameter_vector(PAPER, robust=rb)
+    rng = np.random.default_rng(8)
+    for _ in range(20):
+        args = _random_inputs(rng, ASMC_STATE.size)
+        for a, b in zip(today(*args, PAPER.to_vector(), MODEL.to_vector(), T), f(*args, p, MODEL.to_vector(), T)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-12, atol=1e-12)
+
+
+def test_baseline_controller_refuses_the_robust_layer():
+    opts = LawOptions(controller=IndividualPidController())
+    with pytest.raises(ParamError, match="robust"):
+        opts.with_robust(RobustOptions(per_channel=True))
+
+
+def test_state_is_extended_only_for_the_stateful_switches():
+    assert asmc_state_layout(RobustOptions(per_channel=True)) == ASMC_STATE
+    est = asmc_state_layout(ESTIMATE)
+    assert est.entries[:ASMC_STATE.size] == ASMC_STATE.entries and est.entries[ASMC_STATE.size:] == ("theta_roll",
+                                                                                                   "theta_turn")
+    dob = asmc_state_layout(RobustOptions(disturbance_observer=True))
+    assert dob.size == ASMC_STATE.size + 4
+
+
+def test_shipped_robust_gain_sets_load():
+    for name in ("paper-robust", "paper-robust-rate-aware"):
+        gs = load_gains(name)
+        assert gs.robust_options.any and gs.module == load_gains("paper").module
+        assert {"gamma", "eps"} <= set(gs.provenance)
+    assert load_gains("paper-robust-rate-aware").rate_aware_options == load_gains("paper-rate-aware").rate_aware_options
+
+
+# ---- the adaptation law ----------------------------------------------------------------------
+
+@settings(max_examples=200, deadline=None)
+@given(theta=st.lists(st.floats(0.5, 2.0), min_size=2, max_size=2),
+       s=st.lists(st.floats(-50, 50), min_size=2, max_size=2),
+       V=st.lists(st.floats(-10, 10), min_size=2, max_size=2),
+       D=st.floats(0.5, 1.5), rate=st.floats(1e-3, 1e4), dt=st.floats(1e-3, 1.0),
+       lo=st.floats(0.1, 1.0), hi=st.floats(1.0, 5.0))
+def test_projection_keeps_the_estimates_in_bounds(theta, s, V, D, rate, dt, lo, hi):
+    mp = MODEL
+    out = np.asarray(ca.evalf(resistance_adaptation(ca.DM(theta), ca.DM(s), D, ca.DM(V), mp, rate, dt, lo, hi))).ravel()
+    assert np.all(np.isfinite(out)) and np.all(out >= lo) and np.all(out <= hi)
+
+
+def _robust_step(robust=ESTIMATE, rb=None):
+    ctl = PaperController(robust=robust)
+    rb = rb or RobustGains(gamma_v=2.1, gamma_w=3.0, eps_v=0.2, eps_w=0.3, rate_roll=20.0, rate_turn=1.0)
+    return ctl, ctl.step_function(), ctl.parameter_vector(PAPER, robust=rb), rb
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_lyapunov_derivative_matches_a_finite_difference_along_the_plant(case):
+    """Ldot = -sum_i gamma_i D_i s_i sat(s_i) (smc.py) against (L(t+h) - L(t)) / h, the plant integrated.
+
+    L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2 with s of eq (22) rebuilt from the integrated
+    velocity and integral, theta~ = theta_hat - theta (theta the plant's true factors), theta_hat
+    moved at the rate the law commands. V_c held (Vc_prev = V_c: Vdot_c = 0), torques below the limit.
+    """
+    rng = np.random.default_rng(100 + case)
+    # bounds wide enough that this one step is not projected (the projection can only lower Ldot)
+    ctl, f, p, rb = _robust_step(rb=RobustGains(gamma_v=2.1, gamma_w=3.0, eps_v=0.2, eps_w=0.3, rate_roll=20.0,
+                                                rate_turn=1.0, resistance_min=0.01, resistance_max=50.0))
+    layout = ctl.state
+    theta_true = rng.uniform(0.7, 1.8, 2)
+    plant = _plant_with_factors(*theta_true)
+    V = np.array([rng.uniform(0.4, 1.2), rng.uniform(0.3, 0.8)]) * rng.choice([-1, 1], 2)
+    V_c = V - rng.uniform(0.05, 0.6, 2) * rng.choice([-1, 1], 2)  # a reference velocity; eq (21) gives V_c
+    z = rng.uniform(-0.5, 0.5, 2)
+    theta_hat = rng.uniform(0.8, 1.6, 2)
+    q, q_r, V_r = np.zeros(3), np.array([0.05, -0.03, 0.04]), V_c
+    cs = layout.zeros()
+    cs[layout.slice("z")] = z
+    cs[layout.slice("theta")] = theta_hat
+    cs[layout.index("started")] = 1.0
+    # one pass to learn the V_c of eq (21) at this pose, then hold it (Vdot_c = 0)
+    V_c = np.asarray(f(q, V, q_r, V_r, cs, p, MODEL.to_vector(), T)[2]).ravel()
+    cs[layout.slice("Vc_prev")] = V_c
+    tau, cs_next, _, _, s, tau_cmd = (np.asarray(o).ravel() for o in f(q, V, q_r, V_r, cs, p, MODEL.to_vector(), T))
+    assert np.all(np.abs(tau_cmd) < MODEL.tau_max)
+    theta_rate = (cs_next[layout.slice("theta")] - theta_hat) / T
+    assert np.all((cs_next[layout.slice("theta")] > rb.resistance_min) & (cs_next[layout.slice("theta")] < rb.resistance_max))
+    gamma, eps = np.array([rb.gamma_v, rb.gamma_w]), np.array([rb.eps_v, rb.eps_w])
+    e_c = V - V_c
+    D = 1 + PAPER.k_s1 * np.sign(e_c) * z
+    sat = np.clip(s / eps, -1, 1)
+    ldot_formula = -np.sum(gamma * D * s * sat)
+
+    rate = np.array([rb.rate_roll, rb.rate_turn])
+    step = zoh_integrator_function(module_ode_function(), 50, "plant")
+
+    def lyapunov(h):
+        x = np.asarray(step(np.concatenate([q, V]), tau, plant.to_vector(), h)).ravel()
+        V_h = x[3:]
+        # the integral of e_c over [0, h] by the trapezoid rule (e_c varies linearly to first order)
+        z_h = z + h * ((V - V_c) + (V_h - V_c)) / 2
+        e_h = V_h - V_c
+        s_h = e_h + (PAPER.k_s0 + PAPER.k_s1 * np.abs(e_h)) * z_h
+        err = theta_hat + h * theta_rate - theta_true
+        return s_h @ s_h / 2 + err @ (err / rate) / 2
+
+    h = 1e-5
+    fd = (lyapunov(h) - lyapunov(0.0)) / h
+    np.testing.assert_allclose(fd, ldot_formula, rtol=2e-3, atol=2e-4)
+    assert ldot_formula <= 0
+
+
+def test_estimates_converge_to_the_plants_resistance_factor():
+    """A module on a circle at constant speed and yaw rate, the plant's resistance 1.35 x nominal
+    (mass and inertia 20 % heavy as well): theta_hat -> 1.35 in both channels."""
+    ctl, f, p, rb = _robust_step(rb=RobustGains(gamma_v=2.1, gamma_w=3.0, eps_v=0.2, eps_w=0.3,
+                                                rate_roll=100.0, rate_turn=1.0))
+    layout = ctl.state
+    factor = 1.35
+    plant = MODEL.scaled(mass=1.2, inertia=1.2, friction=factor)
+    step = zoh_integrator_function(module_ode_function(), 20, "plant")
+    v_r, w_r = 1.0, 0.4
+    x = np.array([0.0, 0.0, 0.0, 0.0, 0.0])
+    cs = layout.zeros()
+    for k in range(600):  # 60 s at 10 Hz
+        t = k * T
+        th = w_r * t
+        q_r = np.array([np.sin(th) / w_r, (1 - np.cos(th)) / w_r, th])  # exact circle, starts at the origin
+        out = f(x[:3], x[3:], q_r, [v_r, w_r], cs, p, MODEL.to_vector(), T)
+        tau, cs = np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
+        x = np.asarray(step(x, tau, plant.to_vector(), T)).ravel()
+    theta = cs[layout.slice("theta")]
+    np.testing.assert_allclose(theta, [factor, factor], atol=0.03)
