@@ -208,3 +208,69 @@ def test_estimates_converge_to_the_plants_resistance_factor():
         x = np.asarray(step(x, tau, plant.to_vector(), T)).ravel()
     theta = cs[layout.slice("theta")]
     np.testing.assert_allclose(theta, [factor, factor], atol=0.03)
+
+
+# ---- verify and C export ---------------------------------------------------------------------
+
+def test_verify_check_finds_ldot_nonpositive_and_flags_a_wrong_adaptation_sign(monkeypatch):
+    from vrs_symbolic import derive
+    from vrs_symbolic.symbolic import smc
+    from vrs_symbolic.verify import sliding_mode
+    from vrs_symbolic.verify.inputs import OperatingRegion
+
+    gs = load_gains("paper-robust").with_robust(ESTIMATE)
+    region = OperatingRegion(vr_max=5.0)
+    good = sliding_mode.robust_adaptation_check(gs, region, n_samples=20_000)
+    assert good["max_l_dot"] <= 0 and good["max_l_dot_outside_layer"] < 0
+    # the adaptation law with the opposite sign leaves theta~ terms in Ldot: the check must see them
+    # (the closed form no longer matches and Ldot turns positive somewhere)
+    right = smc.resistance_adaptation_rate
+    monkeypatch.setattr(derive, "resistance_adaptation_rate", lambda *a: -right(*a))
+    sliding_mode._robust_l_dot_function.cache_clear()
+    try:
+        bad = sliding_mode.robust_adaptation_check(gs, region, n_samples=20_000)
+    finally:
+        monkeypatch.undo()
+        sliding_mode._robust_l_dot_function.cache_clear()
+    assert bad["max_l_dot"] > 0 and bad["closed_form_max_abs_dev"] > 1e-3
+
+
+def test_exported_module_step_is_the_simulators_function():
+    from vrs_symbolic.codegen.bundle import module_gain_vector, BundleConfig
+    from vrs_symbolic.codegen.functions import ExportOptions, exported_functions, graph_digest, parameter_layouts
+    from vrs_symbolic.sim import law_options
+    from vrs_symbolic.scenarios import load_scenario
+
+    for name in ("paper-robust", "paper-robust-rate-aware"):
+        gs = load_gains(name)
+        options = ExportOptions.for_gain_set(gs)
+        assert options.robust == gs.robust_options
+        assert ExportOptions.from_description(options.describe()) == options
+        exported = {f.key: f.function for f in exported_functions(options)}["module_step"]
+        simulated = law_options(load_scenario("exp2"), gs).controller_function()
+        assert graph_digest(exported) == graph_digest(simulated)
+        layouts = parameter_layouts(options)
+        assert layouts["CTRL_STATE"] == options.controller.state.entries
+        assert len(module_gain_vector(BundleConfig(options=options, gains=gs))) == exported.size1_in(5)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("precision", ["double", "float"])
+def test_c_export_with_the_robust_table_passes_its_check(tmp_path, precision):
+    import shutil
+
+    from vrs_symbolic.codegen.bundle import BundleConfig, generate_bundle
+    from vrs_symbolic.codegen.check import run_check
+    from vrs_symbolic.codegen.functions import ExportOptions
+
+    if shutil.which("cc") is None or shutil.which("make") is None:
+        pytest.skip("no host C compiler (cc) and make on PATH")
+    gs = load_gains("paper-robust")
+    bundle = generate_bundle(tmp_path / "c", BundleConfig(precision=precision, options=ExportOptions.for_gain_set(gs),
+                                                          gains=gs))
+    report = run_check(bundle, samples=2000, cross=False)
+    assert report.passed, "\n".join(report.lines())
+    assert report.step("parity-host").status == "ok"
+    m4 = report.step("m4")
+    if precision == "float" and m4.status != "skipped":  # the Cortex-M4F budgets (skip without arm-none-eabi-gcc)
+        assert m4.status == "ok", m4.summary

@@ -40,7 +40,7 @@ from typing import Callable, Sequence
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import REPO_ROOT, ModelParams, ModuleGains, atomic_write_text
+from vrs_symbolic.params import REPO_ROOT, ModelParams, ModuleGains, RobustGains, atomic_write_text
 from vrs_symbolic.symbolic._util import sat, unpack
 from vrs_symbolic.symbolic.backstepping import (
     W1_dot_closed_form,
@@ -53,6 +53,12 @@ from vrs_symbolic.symbolic.backstepping import (
 from vrs_symbolic.symbolic.module import kinematics, velocity_dynamics
 from vrs_symbolic.symbolic.smc import (
     asmc_torque,
+    channel_switching_torque,
+    estimated_resistance_torque,
+    resistance_adaptation_rate,
+    resistance_regressor,
+    robust_lyapunov,
+    robust_lyapunov_rate,
     equivalent_torque,
     lyapunov_L2,
     sliding_surface,
@@ -72,6 +78,7 @@ __all__ = [
     "derived_sliding_surface_rate",
     "derived_equivalent_torque",
     "derived_l2_dot",
+    "derived_robust_l_dot",
     "DerivationItem",
     "derivation_items",
     "render_item",
@@ -319,6 +326,44 @@ def derived_l2_dot(mapping: str = "model", with_mismatch: bool = False):
     closed = -g.gamma * ca.dot(D * s, sat(s, eps))
     ins = [p["V"], p["V_c"], p["Vdot_c"], p["z"], p["gv"], p["mv"]] + ([d] if with_mismatch else [])
     return ins, L2_dot, closed, dict(s=s, s_dot=s_dot, D=D, tau=tau)
+
+
+def derived_robust_l_dot():
+    """(inputs, Ldot_derived, Ldot_closed_form) of the resistance adaptation (``[robust]``).
+
+    The plant is the nominal model eq (16) with its resistance theta * fbar (theta[2] the true
+    factors); the controller applies tau = tau_eq (eq (25)) + Bbar^-1 (theta_hat - 1) fbar +
+    the per-channel switching term (eq (26)), and theta_hat moves at
+    ``smc.resistance_adaptation_rate``. L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2,
+    Ldot = grad_s L . sdot + grad_theta_hat L . theta_hat_dot (``casadi.gradient``). Closed form:
+    ``smc.robust_lyapunov_rate`` = -sum_i gamma_i D_i s_i sat(s_i, eps_i).
+    Inputs ``[V, V_c, Vdot_c, z, module_gains, model, robust_gains, theta_hat, theta]``.
+    """
+    p = _smc_parts()
+    g, mp = p["g"], p["mp"]
+    rv = named_symbols(*(f"robust_{n}" for n in RobustGains.layout()))
+    rg = unpack(rv, RobustGains)
+    theta_hat, theta = named_symbols("theta_hat_roll", "theta_hat_turn"), named_symbols("theta_roll", "theta_turn")
+    e_c = p["V"] - p["V_c"]
+    s = sliding_surface(e_c, p["z"], g.k_s0, g.k_s1)  # eq (22)
+    gamma, eps = ca.vertcat(rg.gamma_v, rg.gamma_w), ca.vertcat(rg.eps_v, rg.eps_w)
+    tau = asmc_torque(equivalent_torque(e_c, p["z"], p["Vdot_c"], p["V"], mp, g.k_s0, g.k_s1, resolution="exact")
+                      + estimated_resistance_torque(theta_hat, p["V"], mp),
+                      channel_switching_torque(s, gamma, eps, mp, "model"))
+    # the plant's resistance is theta * fbar: an acceleration -(theta - 1) Mbar^-1 fbar beyond the nominal
+    mismatch = -(theta - 1) * resistance_regressor(p["V"], mp)
+    s_dot = _s_dot_with_torque(p, tau, e_c, p["V"], mismatch)
+    D = surface_rate_factor(e_c, p["z"], g.k_s1)
+    rate = ca.vertcat(rg.rate_roll, rg.rate_turn)
+    theta_dot = resistance_adaptation_rate(s, D, p["V"], mp, rate)
+    s_sym = named_symbols("s_v", "s_omega")
+    L = robust_lyapunov(s_sym, theta_hat - theta, rate)
+    grad_s = ca.substitute(ca.gradient(L, s_sym), s_sym, s)
+    grad_th = ca.substitute(ca.gradient(L, theta_hat), s_sym, s)
+    L_dot = ca.dot(grad_s, s_dot) + ca.dot(grad_th, theta_dot)
+    closed = robust_lyapunov_rate(s, D, gamma, eps)
+    ins = [p["V"], p["V_c"], p["Vdot_c"], p["z"], p["gv"], p["mv"], rv, theta_hat, theta]
+    return ins, L_dot, closed
 
 
 # --------------------------------------------------------------------------------------------
@@ -694,6 +739,50 @@ def _item_l2_dot(rng, n) -> DerivationItem:
     )
 
 
+def _robust_columns(rng, n):
+    """Samples of ``derived_robust_l_dot``'s inputs: the SMC samples, robust gains, theta_hat and theta."""
+    cols = _smc_columns(rng, n)
+    names = RobustGains.layout()
+    low = dict(gamma_v=0.1, gamma_w=0.1, eps_v=0.02, eps_w=0.02, rate_roll=0.01, rate_turn=0.01, resistance_min=0.5,
+               resistance_max=2.0, observer_bandwidth_hz=0.1)
+    high = dict(gamma_v=6.0, gamma_w=6.0, eps_v=1.0, eps_w=1.0, rate_roll=200.0, rate_turn=5.0, resistance_min=0.5,
+                resistance_max=2.0, observer_bandwidth_hz=5.0)
+    cols.append(np.vstack([_uniform(rng, low[k], high[k], n) for k in names]))
+    cols += [np.vstack([_uniform(rng, 0.5, 2.0, n), _uniform(rng, 0.5, 2.0, n)]) for _ in range(2)]
+    return cols
+
+
+def _item_robust_l_dot(rng, n) -> DerivationItem:
+    ins, derived, closed = derived_robust_l_dot()
+    f = ca.Function("robust_l_dot", ins, [derived, closed])
+    d_vals, c_vals = _evaluate_columns(f, _robust_columns(rng, n))
+    dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    return DerivationItem(
+        key="08_robust_l_dot",
+        title="Ldot of the resistance adaptation ([robust] estimate_resistance, not in the paper)",
+        equations="(16), (22)-(27), (30) + the adaptation law",
+        method=[
+            "Plant: eq (16) with the resistance theta * fbar(V) (theta the true factors per channel); controller: "
+            "tau = tau_eq (eq (25), 'exact') + Bbar^-1 (theta_hat - 1) fbar(V) + tau_sw = -Bbar^-1 Mbar diag(gamma) "
+            "sat(s, eps) (eq (26) per channel).",
+            "theta_hat_dot = -Gamma D s Mbar^-1 fbar(V) (`smc.resistance_adaptation_rate`; the controller steps it "
+            "once per period and projects it onto [resistance_min, resistance_max], which can only lower Ldot).",
+            "L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2, theta~ = theta_hat - theta; Ldot = grad_s L . sdot + "
+            "grad_theta_hat L . theta_hat_dot with sdot from item 03 (`casadi.gradient`).",
+            "Closed form checked against: Ldot = -sum_i gamma_i D_i s_i sat(s_i, eps_i): <= 0 while D > 0, < 0 "
+            "outside the boundary layer; the theta~ terms cancel.",
+        ],
+        labels=["\\dot L"],
+        derived=derived, closed_form=closed,
+        closed_form_source="`smc.robust_lyapunov_rate`; smc.py module documentation",
+        max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,
+        sampling=["as item 04, plus gamma_i in [0.1, 6], eps_i in [0.02, 1], Gamma_roll in [0.01, 200], "
+                  "Gamma_turn in [0.01, 5]", "theta_hat, theta in [0.5, 2]^2"],
+        notes=["Mass and inertia mismatch are not part of this identity: they are left to gamma (issue 20).",
+               "Torque saturation is not part of this identity (it holds while |tau| <= tau_max)."],
+    )
+
+
 def _link_energy_states(rng, n) -> np.ndarray:
     """(12, n) states of two linked modules, each module drawn independently (a shared draw would only move the
     link rigidly, and the damper power the check compares against would vanish)."""
@@ -796,7 +885,7 @@ def derivation_items(seed: int = DEFAULT_SEED, n_samples: int = DEFAULT_SAMPLES)
     if int(n_samples) != n_samples or n_samples < 1:
         raise ValueError(f"n_samples: expected a positive integer, got {n_samples!r}")
     builders = [_item_error_model, _item_w1_dot, _item_s_dot, _item_tau_eq, _item_l2_dot, _item_link_energy,
-                _item_admittance_pole]
+                _item_admittance_pole, _item_robust_l_dot]
     return [build(np.random.default_rng(seed + i), int(n_samples)) for i, build in enumerate(builders)]
 
 

@@ -30,7 +30,8 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains
+from vrs_symbolic.params import (AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains,
+                                 RobustGains)
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS
 
 __all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
@@ -173,7 +174,7 @@ def _command_line(config: BundleConfig) -> str:
         parts.append(f"--lookahead {opts.lookahead}")
     if opts.reading != defaults.reading:
         parts.append(f"--reading {opts.reading}")
-    if opts.rate_aware.any or opts.speed_cap:
+    if opts.rate_aware.any or opts.speed_cap or opts.robust.any:
         parts.append(f"--gains {gain_set_name(config.gains)}")
     return " ".join(parts)
 
@@ -305,12 +306,12 @@ def _layout_header(config: BundleConfig) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _range_checks(block, array: str, macro_stem: str, config: BundleConfig) -> tuple[str, str]:
+def _range_checks(block, array: str, macro_stem: str, config: BundleConfig, name_prefix: str = "") -> tuple[str, str]:
     """C condition fragments ``|| !(x > 0)`` for the ranges the dataclass enforces, and prose."""
     pu = config.upper
     terms, doc = [], []
     for name in block.layout():
-        idx = f"{array}[{pu}{macro_stem}_{name.upper()}]"
+        idx = f"{array}[{pu}{macro_stem}_{(name_prefix + name).upper()}]"
         if name in block._positive:
             terms.append(f"!({idx} > 0)")
             doc.append(f"{name} > 0")
@@ -325,6 +326,9 @@ def _module_range_checks(config: BundleConfig) -> tuple[str, str]:
     t2, d2 = _range_checks(ModelParams, "config->model", "MODEL", config)
     if config.options.rate_aware.kinematic:
         t3, d3 = _range_checks(RateAwareGains, "config->gains", "MODULE_GAINS", config)
+        t1, d1 = t1 + t3, d1 + d3
+    if config.options.robust.any:
+        t3, d3 = _range_checks(RobustGains, "config->gains", "MODULE_GAINS", config, name_prefix="robust_")
         t1, d1 = t1 + t3, d1 + d3
     return _join_terms(t1 + t2), ", ".join(d1 + d2)
 
@@ -396,7 +400,7 @@ def module_gain_vector(config: BundleConfig):
     """The ``gains`` vector of ``module_step`` for the bundle's gain set and options (the module
     gains, then the rate-aware numbers when the exported controller has that layer)."""
     gs = config.gains
-    return config.options.controller.parameter_vector(gs.module, None, gs.rate_aware)
+    return config.options.controller.parameter_vector(gs.module, None, gs.rate_aware, gs.robust)
 
 
 def _initializer(values, config: BundleConfig) -> str:

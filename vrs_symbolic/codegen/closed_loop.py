@@ -59,7 +59,7 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
 
     gs = gains or GainSet()
     if options is None:
-        options = with_rate_aware_switches(LawOptions(), gs.rate_aware_options)
+        options = with_rate_aware_switches(LawOptions(), gs.rate_aware_options).with_robust(gs.robust_options)
     omega = speed / radius
     t = np.arange(int(steps)) * dt
     vrs_pose = np.column_stack([np.zeros_like(t), np.zeros_like(t), omega * t])  # turning on the spot

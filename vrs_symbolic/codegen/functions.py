@@ -17,13 +17,13 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains, PursuitGains, RateAwareGains
+from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains, PursuitGains, RateAwareGains, RobustGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              estimator_step_function)
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS, admittance_step_function
-from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, ASMC_STATE, SPEED_PID_STATE
+from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, ASMC_STATE, SPEED_PID_STATE, asmc_state_layout
 from vrs_symbolic.symbolic.pursuit import N_PREVIEW, lookahead_function, ppc_pid_step_function
 from vrs_symbolic.symbolic.smc import asmc_step_function
 
@@ -144,13 +144,18 @@ class ExportOptions(LawOptions):
 
     @classmethod
     def for_gain_set(cls, gains, **options) -> "ExportOptions":
-        """Export options with a gain set's rate-aware switches (all off: the paper's law)."""
-        return cls.with_switches(gains.rate_aware_options, **options)
+        """Export options with a gain set's rate-aware and robust switches (all off: the paper's law)."""
+        return cls.with_switches(gains.rate_aware_options, **options).with_robust(gains.robust_options)
 
     @property
     def rate_aware(self):
         """The rate-aware switches of the exported module controller."""
         return self.controller.rate_aware
+
+    @property
+    def robust(self):
+        """The robust switches of the exported module controller."""
+        return self.controller.robust
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -168,16 +173,19 @@ class ExportOptions(LawOptions):
         text = f"resolution={self.resolution} mapping={self.mapping} lookahead={self.lookahead} reading={self.reading}"
         on = [n for n in self.rate_aware.names() if getattr(self.rate_aware, n)] + (["speed_cap"] if self.speed_cap else [])
         text += "" if self.admittance == "vector" else f" admittance={self.admittance}"
-        return text + (f" rate_aware={','.join(on)}" if on else "")
+        robust = [n for n in self.robust.names() if getattr(self.robust, n)]
+        return text + (f" rate_aware={','.join(on)}" if on else "") + (f" robust={','.join(robust)}" if robust else "")
 
     @classmethod
     def from_description(cls, text: str) -> "ExportOptions":
         """Inverse of :meth:`describe`."""
-        from vrs_symbolic.params import RateAwareOptions
+        from vrs_symbolic.params import RateAwareOptions, RobustOptions
 
         items = dict(item.split("=") for item in text.split())
         on = set(items.pop("rate_aware", "").split(",")) - {""}
-        return cls.with_switches(RateAwareOptions(**{n: True for n in on}), **items)
+        robust = set(items.pop("robust", "").split(",")) - {""}
+        return cls.with_switches(RateAwareOptions(**{n: True for n in on}), **items).with_robust(
+            RobustOptions(**{n: True for n in robust}))
 
 
 # --- element documentation -----------------------------------------------------------------
@@ -220,6 +228,17 @@ _PARAM_DOCS: dict[str, dict[str, tuple[str, str]]] = {
         "omega_c_rate_max": ("rad/s^2", "|d omega_c/dt| limit, > 0"),
         "v_module_max": ("m/s", "module speed of the VRS speed cap (not used by module_step)"),
     },
+    "RobustGains": {
+        "gamma_v": ("m/s^2", "[robust] per-channel eq (26) switching gain, speed, > 0"),
+        "gamma_w": ("rad/s^2", "[robust] per-channel eq (26) switching gain, yaw rate, > 0"),
+        "eps_v": ("m/s", "[robust] per-channel boundary layer on s_v, > 0"),
+        "eps_w": ("rad/s", "[robust] per-channel boundary layer on s_omega, > 0"),
+        "rate_roll": ("1/(m^2/s^2)", "[robust] adaptation rate of theta_roll, > 0"),
+        "rate_turn": ("1/(rad^2/s^2)", "[robust] adaptation rate of theta_turn, > 0"),
+        "resistance_min": ("-", "[robust] lower projection bound of theta, in (0, 1]"),
+        "resistance_max": ("-", "[robust] upper projection bound of theta, >= 1"),
+        "observer_bandwidth_hz": ("Hz", "[robust] disturbance observer bandwidth, > 0"),
+    },
     "EstimatorParams": {
         "accel_sigma_mps2": ("m/s^2", "white acceleration of the constant-velocity model, per axis, > 0"),
         "position_sigma_m": ("m", "UWB position error per axis (R_p = sigma^2 I), >= 0"),
@@ -256,7 +275,7 @@ def _param_elements(block) -> tuple[Element, ...]:
 def undocumented_parameters() -> list[str]:
     """Parameter fields without a unit in :data:`_PARAM_DOCS` (a test keeps this empty)."""
     missing = []
-    for block in (ModuleGains, ModelParams, PursuitGains, AdmittanceParams, RateAwareGains, EstimatorParams):
+    for block in (ModuleGains, ModelParams, PursuitGains, AdmittanceParams, RateAwareGains, RobustGains, EstimatorParams):
         docs = _PARAM_DOCS.get(block.__name__, {})
         missing += [f"{block.__name__}.{n}" for n in block.layout() if n not in docs]
     return missing
@@ -276,7 +295,7 @@ def parameter_layouts(options: "ExportOptions | None" = None) -> dict[str, tuple
         "MODEL": ModelParams.layout(),
         "PURSUIT": PursuitGains.layout(),
         **speed_cap,
-        "CTRL_STATE": CTRL_STATE_LAYOUT,
+        "CTRL_STATE": CTRL_STATE_LAYOUT if options is None else options.controller.state.entries,
         "PID_STATE": PID_STATE_LAYOUT,
         "ADMITTANCE": AdmittanceParams.layout(),
         "ADMITTANCE_STATE": ADMITTANCE_STATE_LAYOUT,
@@ -335,6 +354,14 @@ _SPEED_CAP = ((_el("v_module_max", "m/s", "largest module reference speed v_F + 
               + tuple(_el(f"kappa_{j + 1}", "1/m", f"path curvature at preview point {j + 1}") for j in range(N_PREVIEW))
               + tuple(_el(f"d_{j + 1}", "m", f"path distance to preview point {j + 1}") for j in range(N_PREVIEW)))
 
+_ROBUST_STATE = {
+    "theta_roll": ("-", "[robust] estimate of the rolling resistance factor (used from the second call)"),
+    "theta_turn": ("-", "[robust] estimate of the turning resistance factor"),
+    "d_v": ("m/s^2", "[robust] observed acceleration mismatch, speed"),
+    "d_omega": ("rad/s^2", "[robust] observed acceleration mismatch, yaw rate"),
+    "tau_prev_left": ("N m", "[robust] previous applied left torque (observer input)"),
+    "tau_prev_right": ("N m", "[robust] previous applied right torque"),
+}
 _CTRL_STATE_IN = Port("ctrl_state", "ASMC state from the previous call (all zeros before the first call)", _CTRL_STATE)
 _CTRL_STATE_OUT = Port("ctrl_state_next", "ASMC state for the next call", _CTRL_STATE)
 _MODULE_GAINS = Port("gains", "ModuleGains vector (params.py field order)", _param_elements(ModuleGains))
@@ -351,6 +378,17 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
         _param_elements(ModuleGains) + _param_elements(RateAwareGains))
     ra_text = "" if not ra.kinematic else (" Rate-aware layer: " + ", ".join(
         n for n in ra.names() if getattr(ra, n)) + ".")
+    rb = options.robust
+    module_state_in, module_state_out = _CTRL_STATE_IN, _CTRL_STATE_OUT
+    if rb.any:
+        module_gains = Port("gains", module_gains.description.replace(" vector", "") + " then RobustGains vector "
+                            "(params.py field order, prefixed robust_)",
+                            module_gains.elements + tuple(Element(f"robust_{e.name}", e.unit, e.meaning)
+                                                          for e in _param_elements(RobustGains)))
+        extra = tuple(_el(n, *_ROBUST_STATE[n]) for n in asmc_state_layout(rb).entries[ASMC_STATE.size:])
+        module_state_in = Port("ctrl_state", _CTRL_STATE_IN.description, _CTRL_STATE + extra)
+        module_state_out = Port("ctrl_state_next", _CTRL_STATE_OUT.description, _CTRL_STATE + extra)
+        ra_text += " Robust torque layer: " + ", ".join(n for n in rb.names() if getattr(rb, n)) + "."
     cap_port = ((Port("speed_cap", "formation-aware cap of eq (6), with the path curvature previewed",
                       _SPEED_CAP),) if options.speed_cap else ())
     kin = ExportedFunction(
@@ -367,7 +405,9 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
         asmc_step_function(options.resolution, options.mapping, anti_windup=ra.anti_windup),
         f"Adaptive integral sliding-mode torque, eqs (22)-(27) (resolution '{options.resolution}', "
         f"mapping '{options.mapping}'), integral state in and out."
-        + (" Conditional-integration anti-windup of eq (22)." if ra.anti_windup else ""),
+        + (" Conditional-integration anti-windup of eq (22)." if ra.anti_windup else "")
+        + (" Without the robust torque layer (module_step has it): its ctrl_state is the first "
+           f"{ASMC_STATE.size} entries." if rb.any else ""),
         (Port("V", "measured velocity", _VEL), Port("V_c", "commanded velocity (from kinematic_law)", _VEL_C),
          _CTRL_STATE_IN, _MODULE_GAINS, _MODEL, Port("dt", "control period", _DT)),
         (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
@@ -381,8 +421,8 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
         "all state explicit in and out." + ra_text,
         (Port("q", "measured module pose", _POSE), Port("V", "measured velocity", _VEL),
          Port("q_r", "reference pose", _POSE_R), Port("V_r", "reference velocity", _VEL_R),
-         _CTRL_STATE_IN, module_gains, _MODEL, Port("dt", "control period", _DT)),
-        (Port("tau", "track torques, saturated to +-tau_max", _TAU), _CTRL_STATE_OUT,
+         module_state_in, module_gains, _MODEL, Port("dt", "control period", _DT)),
+        (Port("tau", "track torques, saturated to +-tau_max", _TAU), module_state_out,
          Port("V_c", "commanded velocity", _VEL_C), Port("e", "pose error in the module frame", _ERR),
          Port("s", "sliding variable", _SURF), Port("tau_cmd", "track torques before saturation", _TAU)),
     )

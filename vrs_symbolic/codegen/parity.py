@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import GainSet, PursuitGains
+from vrs_symbolic.params import GainSet, PursuitGains, RateAwareGains, RobustGains
 
 __all__ = ["TOLERANCES", "ParityResult", "sample_inputs", "reference_outputs", "switching_guard",
            "compare", "pack_records", "unpack_records", "SWITCH_MARGIN", "KAPPA_WELL",
@@ -145,9 +145,23 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         return [V, V_c, ctrl_state(V_c), module_gains, model, dt]
     if key == "module_step":
         V_c = reference_outputs(function_for_key("kinematic_law"), [pose, pose_r, V_r, module_gains[:, :3]])[0]
-        if function.size1_in(5) > module_gains.shape[1]:  # the rate-aware layer's numbers follow
+        extra_gains = function.size1_in(5) - module_gains.shape[1]
+        if extra_gains in (RateAwareGains.size(), RateAwareGains.size() + RobustGains.size()):
+            # the rate-aware layer's numbers follow
             module_gains = np.column_stack([module_gains, _perturbed(gains.rate_aware.to_vector(), n, rng)])
-        return [pose, V, pose_r, V_r, ctrl_state(V_c), module_gains, model, dt]
+        if function.size1_in(5) > module_gains.shape[1]:  # then the robust layer's
+            module_gains = np.column_stack([module_gains, _perturbed(gains.robust.to_vector(), n, rng)])
+        state = ctrl_state(V_c)
+        if function.size1_in(4) > state.shape[1]:  # the robust layer's state (its size tells which switches)
+            from vrs_symbolic.symbolic.layouts import ROBUST_OBSERVER_STATE, ROBUST_RESISTANCE_STATE
+
+            extra_state = function.size1_in(4) - state.shape[1]
+            names = ((ROBUST_RESISTANCE_STATE if extra_state != len(ROBUST_OBSERVER_STATE) else ())
+                     + (ROBUST_OBSERVER_STATE if extra_state != len(ROBUST_RESISTANCE_STATE) else ()))
+            ranges = {"theta_roll": (0.5, 2.0), "theta_turn": (0.5, 2.0), "d_v": (-3, 3), "d_omega": (-3, 3),
+                      "tau_prev_left": (-20, 20), "tau_prev_right": (-20, 20)}
+            state = np.column_stack([state] + [rng.uniform(*ranges[e], n) for e in names])
+        return [pose, V, pose_r, V_r, state, module_gains, model, dt]
     if key == "ppc_pid_step":
         distance = rng.uniform(0.5, 20, n)
         behind = rng.uniform(size=n) < 0.1

@@ -130,10 +130,16 @@ def estimated_resistance_torque(theta, V, mp):
     return ca.solve(input_matrix(mp), (theta - 1) * track_soil_resistance(V, mp))
 
 
+def resistance_adaptation_rate(s, D, V, mp, rate):
+    """theta_hat_dot = -Gamma D s Mbar^-1 fbar(V), elementwise: the adaptation law before projection
+    (it cancels the theta~ term of Ldot for L = :func:`robust_lyapunov`)."""
+    return -rate * D * s * resistance_regressor(V, mp)
+
+
 def resistance_adaptation(theta, s, D, V, mp, rate, dt, theta_min, theta_max):
-    # theta_hat_dot = proj(-Gamma D s Mbar^-1 fbar(V)) (from Ldot of L = s^T s/2 + theta~^T Gamma^-1 theta~/2),
-    # one explicit Euler step at the control rate, then clipped onto [theta_min, theta_max]
-    theta_next = theta - dt * rate * D * s * resistance_regressor(V, mp)
+    # theta_hat_dot = proj(-Gamma D s Mbar^-1 fbar(V)): one explicit Euler step at the control rate,
+    # then clipped onto [theta_min, theta_max] (the projection onto the declared box)
+    theta_next = theta + dt * resistance_adaptation_rate(s, D, V, mp, rate)
     return ca.fmin(theta_max, ca.fmax(theta_min, theta_next))
 
 
@@ -142,13 +148,20 @@ def robust_lyapunov(s, theta_error, rate):
     return ca.dot(s, s) / 2 + ca.dot(theta_error, theta_error / rate) / 2
 
 
+def robust_lyapunov_rate(s, D, gamma, eps):
+    """Closed form of Ldot under the adaptation: -sum_i gamma_i D_i s_i sat(s_i, eps_i) (<= 0 while D > 0)."""
+    return -ca.dot(gamma * D * s, sat(s, eps))
+
+
 def disturbance_observer_update(d_hat, V, V_prev, tau_prev, mp, bandwidth_hz, dt):
     # first-order observer of d = Vdot - Mbar^-1 (Bbar tau - Cbar V - fbar(V)) (the acceleration the model
-    # misses): d_hat += alpha (measured - predicted - d_hat), alpha = 1 - exp(-2 pi f_bw dt) (exact ZOH pole)
+    # misses): d_hat += alpha (measured - predicted - d_hat), alpha = w T / (1 + w T), w = 2 pi f_bw: the
+    # backward-Euler pole 1 / (1 + w T) of the low-pass (no exp: it keeps the M4F image within 8 KiB)
     measured = (V - V_prev) / dt
     predicted = ca.solve(inertia_matrix(mp), ca.mtimes(input_matrix(mp), tau_prev)
                          - ca.mtimes(coriolis_matrix(mp, V_prev), V_prev) - track_soil_resistance(V_prev, mp))
-    alpha = 1 - ca.exp(-2 * ca.pi * bandwidth_hz * dt)
+    w_dt = 2 * ca.pi * bandwidth_hz * dt
+    alpha = w_dt / (1 + w_dt)
     return d_hat + alpha * (measured - predicted - d_hat)
 
 

@@ -40,7 +40,7 @@ from vrs_symbolic.verify.inputs import (
 )
 from vrs_symbolic.verify.results import VerificationResult, Violation
 from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS
-from vrs_symbolic.verify.sliding_mode import smc_check
+from vrs_symbolic.verify.sliding_mode import robust_adaptation_check, smc_check
 
 __all__ = ["verify"]
 
@@ -196,6 +196,20 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     if smc["torque_saturated_fraction"] > 0:
         warnings.append(f"{100 * smc['torque_saturated_fraction']:.3g} % of the sliding-mode samples need |tau| > tau_max "
                         "(the reaching analysis assumes unsaturated torques)")
+    if gs.robust_options.estimate_resistance:  # [robust]: Ldot of the adaptation law on sampled points
+        t = time.perf_counter()
+        smc["robust_adaptation"] = rob = robust_adaptation_check(gs, region, seed=seed)
+        timings["robust_adaptation"] = time.perf_counter() - t
+        worst = rob["max_l_dot_outside_layer"]
+        if (worst is not None and worst >= 0) or rob["max_l_dot"] > 1e-9:
+            violations.append(Violation(check="robust_adaptation_ldot", value=max(worst or 0.0, rob["max_l_dot"]),
+                                        where=rob["where"],
+                                        message=f"Ldot of the resistance adaptation reaches {rob['max_l_dot']:.4g} "
+                                                f"(outside the boundary layer {worst}) on the sampled set"))
+        if rob["closed_form_max_abs_dev"] > 1e-6:
+            violations.append(Violation(check="robust_adaptation_closed_form", value=rob["closed_form_max_abs_dev"],
+                                        message="derived Ldot of the resistance adaptation differs from "
+                                                f"-sum gamma_i D_i s_i sat(s_i) by {rob['closed_form_max_abs_dev']:.3g}"))
     t = time.perf_counter()
     discrete["cascade"] = _cascade(gs, region, rate_hz, seed)
     timings["cascade"] = time.perf_counter() - t

@@ -57,6 +57,11 @@ def summary_text(result: VerificationResult) -> str:
         f"{result.smc['max_mismatch_per_channel'][1]:.4g} rad/s^2; configured plant: |d| up to "
         f"{result.smc['plant']['max_abs_mismatch'][0]:.3g}, {result.smc['plant']['max_abs_mismatch'][1]:.3g}",
     ]
+    rob = result.smc.get("robust_adaptation")
+    if rob:
+        lines.append(f"  resistance adaptation ([robust]): Ldot <= {rob['max_l_dot']:.3g} on {rob['n_samples']} samples, "
+                     f"outside the boundary layer <= {rob['max_l_dot_outside_layer']:.3g} (derived vs closed form "
+                     f"{rob['closed_form_max_abs_dev']:.2g})")
     for name, c in (d.get("cascade") or {}).items():
         sm = c["sampled"]
         lam = ", ".join(f"lambda {p['lam']:g}: {100 * p['fraction_positive']:.3g} %" for p in sm["per_lambda"])

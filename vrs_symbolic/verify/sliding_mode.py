@@ -21,7 +21,7 @@ from vrs_symbolic.symbolic.smc import MAPPINGS
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
 from vrs_symbolic.verify.inputs import OperatingRegion
 
-__all__ = ["smc_check"]
+__all__ = ["smc_check", "robust_adaptation_check"]
 
 
 @functools.lru_cache(maxsize=8)
@@ -114,3 +114,54 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
                 torque_saturated_fraction=saturated)
 
 
+
+
+@functools.lru_cache(maxsize=1)
+def _robust_l_dot_function() -> ca.Function:
+    ins, l_dot, closed = derive.derived_robust_l_dot()
+    return ca.Function("robust_l_dot", ins, [l_dot, closed],
+                       ["V", "V_c", "Vdot_c", "z", "gains", "model", "robust", "theta_hat", "theta"], ["L_dot", "closed"])
+
+
+def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_samples: int = 200_000,
+                            seed: int = 0) -> dict[str, Any]:
+    """Ldot of the resistance adaptation (``[robust] estimate_resistance``) on sampled points.
+
+    The derived Ldot (:func:`vrs_symbolic.derive.derived_robust_l_dot`, the gain set's numbers)
+    over the sliding-mode box of ``region`` and theta_hat, theta anywhere in the declared set
+    ``[resistance_min, resistance_max]^2``; it must be <= 0 everywhere and < 0 outside the
+    boundary layer (any |s_i| > eps_i) while D > 0.
+
+    Returns
+    -------
+    dict
+        ``n_samples``, ``max_l_dot_outside_layer``, ``max_l_dot`` (all samples),
+        ``closed_form_max_abs_dev``, ``where`` (the sample of ``max_l_dot_outside_layer``),
+        ``fraction_outside_layer``.
+    """
+    ev = ColumnEvaluator(_robust_l_dot_function())
+    rb = gains.robust
+    if not gains.robust_options.per_channel:  # the law then switches with the module's gamma and eps
+        rb = rb.replace(gamma_v=gains.module.gamma, gamma_w=gains.module.gamma, eps_v=gains.module.eps_v,
+                        eps_w=gains.module.eps_w)
+    rng = np.random.default_rng(seed + 11)
+    n = int(n_samples)
+    V_c = np.vstack([rng.uniform(region.vr_min, region.vr_max, n), rng.uniform(-1, 1, n) * region.omega_r_max])
+    e_c = np.vstack([rng.uniform(-1, 1, n) * region.ec_v_max, rng.uniform(-1, 1, n) * region.ec_w_max])
+    V = V_c + e_c
+    Vdot_c = np.vstack([rng.uniform(-1, 1, n) * region.vdot_c_max, rng.uniform(-1, 1, n) * region.omegadot_c_max])
+    z = rng.uniform(-1, 1, (2, n)) * region.z_max
+    theta_hat, theta = (rng.uniform(rb.resistance_min, rb.resistance_max, (2, n)) for _ in range(2))
+    l_dot, closed = ev(V, V_c, Vdot_c, z, gains.module.to_vector(), gains.model.to_vector(), rb.to_vector(),
+                       theta_hat, theta)
+    l_dot, closed = np.ravel(l_dot), np.ravel(closed)
+    g = gains.module
+    s = e_c + (g.k_s0 + g.k_s1 * np.abs(e_c)) * z
+    outside = np.any(np.abs(s) > np.array([rb.eps_v, rb.eps_w])[:, None], axis=0)
+    i = int(np.argmax(np.where(outside, l_dot, -np.inf))) if outside.any() else 0
+    where = dict(v=float(V[0, i]), omega=float(V[1, i]), v_c=float(V_c[0, i]), omega_c=float(V_c[1, i]),
+                 theta_hat=theta_hat[:, i].tolist(), theta=theta[:, i].tolist())
+    return dict(n_samples=n, max_l_dot=float(l_dot.max()),
+                max_l_dot_outside_layer=float(l_dot[outside].max()) if outside.any() else None,
+                closed_form_max_abs_dev=float(np.max(np.abs(l_dot - closed))),
+                fraction_outside_layer=float(outside.mean()), where=where)
