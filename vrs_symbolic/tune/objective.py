@@ -431,6 +431,11 @@ class CaseEvaluator:
         K = case.n_steps(spec)
         self.K = K
         substeps = sc.plant_substeps if spec.substeps is None else int(spec.substeps)
+        if case.gains.robust_options.any:  # the tuner's unrolled loop has no robust layer: refuse, not ignore
+            from vrs_symbolic.params import ParamError
+
+            raise ParamError(f"gains: the tuner does not model the [robust] layer yet; got "
+                             f"{case.gains.robust_options.to_dict()} in {case.gains.source}")
         ra = case.gains.rate_aware_options
         ra_key = dataclasses.replace(ra, speed_cap=False) if ra.kinematic else None  # the cap acts on the references
         cost, gn = trajectory_cost_function(case.n_modules, K, self.tuned_index, sc.resolution, sc.mapping, substeps,
