@@ -274,3 +274,29 @@ def test_c_export_with_the_robust_table_passes_its_check(tmp_path, precision):
     m4 = report.step("m4")
     if precision == "float" and m4.status != "skipped":  # the Cortex-M4F budgets (skip without arm-none-eabi-gcc)
         assert m4.status == "ok", m4.summary
+
+
+def test_observer_converges_to_the_plants_resistance_mismatch():
+    """Same circle, resistance 1.35 x nominal, exact mass and inertia: in steady state the observed
+    mismatch is the missing deceleration -(1.35 - 1) fbar(V) / (m, I) of eq (16) (closed form)."""
+    ctl = PaperController(robust=RobustOptions(per_channel=True, disturbance_observer=True))
+    rb = RobustGains(gamma_v=2.1, gamma_w=3.0, eps_v=0.2, eps_w=0.3, observer_bandwidth_hz=1.0)
+    f, p, layout = ctl.step_function(), ctl.parameter_vector(PAPER, robust=rb), ctl.state
+    factor = 1.35
+    plant = MODEL.scaled(friction=factor)
+    step = zoh_integrator_function(module_ode_function(), 20, "plant")
+    v_r, w_r = 1.0, 0.4
+    x, cs = np.zeros(5), layout.zeros()
+    for k in range(400):
+        th = w_r * k * T
+        q_r = np.array([np.sin(th) / w_r, (1 - np.cos(th)) / w_r, th])
+        out = f(x[:3], x[3:], q_r, [v_r, w_r], cs, p, MODEL.to_vector(), T)
+        tau, cs = np.asarray(out[0]).ravel(), np.asarray(out[1]).ravel()
+        x = np.asarray(step(x, tau, plant.to_vector(), T)).ravel()
+    v, w = x[3:]
+    m = MODEL
+    rolling = m.mu_roll * m.m * m.g * np.tanh(v / m.v_smooth) + m.c_v * v
+    turning = m.mu_turn * m.m * m.g * m.L_track / 4 * np.tanh(w / m.w_smooth) + m.c_w * w
+    expected = -(factor - 1) * np.array([rolling / m.m, turning / m.I])
+    np.testing.assert_allclose(cs[layout.slice("d")], expected, rtol=0.02, atol=2e-3)
+    np.testing.assert_allclose([v, w], [v_r, w_r], atol=0.02)
