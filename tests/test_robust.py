@@ -300,3 +300,19 @@ def test_observer_converges_to_the_plants_resistance_mismatch():
     expected = -(factor - 1) * np.array([rolling / m.m, turning / m.I])
     np.testing.assert_allclose(cs[layout.slice("d")], expected, rtol=0.02, atol=2e-3)
     np.testing.assert_allclose([v, w], [v_r, w_r], atol=0.02)
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_a_robust_table_with_every_switch_off_simulates_the_paper_law_bit_for_bit():
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.sim import simulate
+
+    paper = load_gains("paper")
+    spelled = paper.with_robust(RobustOptions(), gamma_w=6.0, eps_w=0.5, rate_turn=3.0)  # numbers set, switches off
+    a = simulate("exp2", gains=paper, duration_s=3.0)
+    b = simulate("exp2", gains=spelled, duration_s=3.0)
+    assert compute_metrics(a)["mean_pos_err_m"] == compute_metrics(b)["mean_pos_err_m"]
+    np.testing.assert_array_equal(a.modules.X, b.modules.X)
+    # and the layer, switched on, does change the run (the test above could not pass vacuously)
+    c = simulate("exp2", gains=load_gains("paper-robust"), duration_s=3.0)
+    assert not np.array_equal(a.modules.X, c.modules.X)

@@ -196,6 +196,9 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
     if smc["torque_saturated_fraction"] > 0:
         warnings.append(f"{100 * smc['torque_saturated_fraction']:.3g} % of the sliding-mode samples need |tau| > tau_max "
                         "(the reaching analysis assumes unsaturated torques)")
+    if gs.robust_options.per_channel:
+        warnings.append(f"[robust] per_channel: the sliding-mode analysis above uses the module's gamma = "
+                        f"{g.gamma:g}, not gamma_v = {gs.robust.gamma_v:g}, gamma_w = {gs.robust.gamma_w:g}")
     if gs.robust_options.estimate_resistance:  # [robust]: Ldot of the adaptation law on sampled points
         t = time.perf_counter()
         smc["robust_adaptation"] = rob = robust_adaptation_check(gs, region, seed=seed)
