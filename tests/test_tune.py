@@ -569,3 +569,22 @@ def test_error_breakdown_agrees_with_the_metrics():
     with pytest.raises(ValueError, match="window_s"):
         error_breakdown("exp1", paper, window_s=0.0)
     assert error_breakdown_markdown("no-such-scenario") == ""
+
+
+def test_unrolled_objective_with_the_robust_layer_equals_exact_simulation():
+    """A [robust] gain set (per-channel gains, the disturbance observer) tunes the loop it runs:
+    the unrolled objective takes the controller's layout and parameters, robust entries included."""
+    from vrs_symbolic.sim import simulate
+
+    robust = load_gains("paper-robust")
+    assert robust.robust_options.any
+    case = build_case("exp2", gains=robust)
+    spec = ObjectiveSpec(horizon_s=6.0, settle_s=1.0, substeps=None, sign_width=None)
+    ev = CaseEvaluator(case, spec, ("K_x", "K_y", "K_th"), backend="vm", derivatives=False)
+    gains = robust.with_module_gains(K_x=1.0, K_y=1.5, K_th=1.2)
+    result = simulate(case.scenario, gains=gains, seed=case.seed)
+    g = gains.module.to_vector()
+    assert ev.cost(g) == pytest.approx(exact_case_cost(result, case, spec)["J"], rel=1e-9)
+    X, tau = ev.trajectory(g)
+    np.testing.assert_allclose(X, result.modules.X[:ev.K], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(tau, result.modules.logs["tau"][:ev.K], rtol=0, atol=1e-9)
