@@ -112,7 +112,7 @@ def test_claims_carry_their_spread_over_seeds_paired_by_run():
 
     fig10 = [0.04 + 0.001 * k for k in range(CLAIM_REPEATS)]
     fig11 = [0.5 + 0.05 * k for k in range(CLAIM_REPEATS)]
-    fig11[0] = 0.2  # below 10 x fig10's run 0 (0.4): the one run where the 10 % claim fails
+    fig11[0] = 0.1  # 2.5 x fig10's run 0 (0.04), below the band 5-20 of "about 10 %": the one run where it fails
     rows = lambda values: [{"mean_pos_err_after_5s_m": v, "diverged": 0, "mean_abs_speed_err_after_5s_mps": 1.0}
                            for v in values]
     results = {"fig10": result("fig10", mean_pos_err_after_5s_m=0.041, diverged=False),

@@ -27,6 +27,7 @@ from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.formation import load_formation
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
+from vrs_symbolic.report_robust import section_robust_layer
 from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
 #: Where :func:`~vrs_symbolic.report.reproduce` writes unless told otherwise.
@@ -892,6 +893,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         rate_aware = executor.submit(section_rate_aware)  # likewise
+        robust = executor.submit(section_robust_layer)  # likewise
         # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
         experiments = ("exp1-sensors", "exp1-sensors-kf", "exp2-sensors", "exp2-sensors-kf")
         wanted = [n for n in dict.fromkeys([*names, *experiments]) if has_random_inputs(load_scenario(n))]
@@ -908,6 +910,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": section_verification(results, gains),
             "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),
+            "Robust to the ground: the robust torque layer (`gains/paper-robust.toml`)": robust.result(),
             "Tuned gains (`vrs tune`)": tuning.result(),
         }
     except BaseException:

@@ -1,0 +1,131 @@
+"""REPORT.md section: the paper's law against the robust torque layer (``[robust]``, issue 20).
+
+Runs what it shows (no result of the report's own runs is needed): the experiments on both
+grounds and fig10 over seeds, the rate-aware cases, two campaigns, and ``vrs verify
+--uncertainty`` on both gain sets.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from vrs_symbolic.params import load_gains
+from vrs_symbolic.scenarios import load_scenario
+
+__all__ = ["ROBUST_SEEDS", "ROBUST_CASES", "ROBUST_RATE_AWARE_CASES", "ROBUST_CAMPAIGNS", "UNCERTAINTY_SPEC",
+           "section_robust_layer"]
+
+#: Runs per case that differ only in the seed of the scenario's random inputs.
+ROBUST_SEEDS = 10
+#: (scenario, paper's figure of Sec. 4.3 or None): the paper's law against ``paper-robust``.
+ROBUST_CASES = (("exp1", 0.022), ("exp2", 0.053), ("exp2-biased", 0.053), ("fig10", None))
+#: Cases of the rate-aware sets (``paper-rate-aware`` against ``paper-robust-rate-aware``).
+ROBUST_RATE_AWARE_CASES = ("fig9", "fig10-fast")
+#: (label, --vary, trials) of the campaigns on fig10 (linked), both gain sets.
+ROBUST_CAMPAIGNS = (("plant and start offsets (issue 14's set)",
+                     "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", 40),
+                    ("plant only", "mass=0.3,inertia=0.3,resistance=0.4", 20))
+#: The uncertainty set of ``vrs verify --uncertainty`` in the section.
+UNCERTAINTY_SPEC = "mass=0.3,inertia=0.3,resistance=0.4"
+
+
+def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") -> np.ndarray:
+    """The metric over :data:`ROBUST_SEEDS` runs (one run for a scenario without random inputs)."""
+    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
+    from vrs_symbolic.report import has_random_inputs
+
+    n = ROBUST_SEEDS if has_random_inputs(load_scenario(scenario)) else 1
+    rows = trial_rows(CampaignSpec(scenario, n, vary="", seed=0, gains=gains), range(n))
+    return np.array([float(r[metric]) if r[metric] not in ("", None) else np.nan for r in rows])
+
+
+def _cell(values: np.ndarray) -> str:
+    from vrs_symbolic.campaign.statistics import mean_interval
+    from vrs_symbolic.report import _fmt
+
+    finite = values[np.isfinite(values)]
+    if len(values) == 1:
+        return f"{_fmt(values[0])} (deterministic)"
+    if len(finite) < 2:
+        return f"no value in {len(values) - len(finite)} of {len(values)} runs"
+    mean, (lo, hi) = mean_interval(finite)
+    return f"{_fmt(mean)} [{_fmt(lo)}, {_fmt(hi)}]" + ("" if len(finite) == len(values) else
+                                                       f" ({len(finite)} of {len(values)} runs)")
+
+
+def _campaign(vary: str, trials: int, gains: str) -> dict:
+    from vrs_symbolic.campaign.runner import expected_columns, summarize
+    from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
+
+    spec = CampaignSpec("fig10", trials, vary=vary, seed=0, gains=gains)
+    rows = trial_rows(spec, range(trials))
+    header = expected_columns(spec)
+    data = np.array([[float(r[c]) for c in header] for r in rows], float)
+    return summarize(spec, header, data, "fig10", load_scenario("fig10").claims)
+
+
+def section_robust_layer() -> str:
+    """The section's Markdown (runs its cases; about a minute of CPU)."""
+    import warnings
+
+    from vrs_symbolic.sim import GainsOverriddenWarning
+
+    with warnings.catch_warnings():  # the cases' own overrides apply to every gain set, by design
+        warnings.simplefilter("ignore", GainsOverriddenWarning)
+        return _section()
+
+
+def _section() -> str:
+    from vrs_symbolic.report import _fmt
+    from vrs_symbolic.verify.uncertainty import uncertainty_check
+
+    robust = load_gains("paper-robust")
+    opts, r = robust.robust_options, robust.robust
+    lines = ["`gains/paper-robust.toml` keeps every gain of `gains/paper.toml` and switches on the robust torque layer "
+             "(`[robust]`, not in the paper): per-channel switching gains and boundary layers "
+             f"(gamma_v = {r.gamma_v:g} m/s^2, gamma_w = {r.gamma_w:g} rad/s^2, eps = {r.eps_v:g}, {r.eps_w:g}), the online "
+             f"estimate of the rolling and turning resistance projected onto [{r.resistance_min:g}, {r.resistance_max:g}] "
+             f"({'on' if opts.estimate_resistance else 'off'}) and a disturbance observer of the acceleration the model "
+             f"still misses ({'on' if opts.disturbance_observer else 'off'}, {r.observer_bandwidth_hz:g} Hz), all outside "
+             "sat(s). Its constants come from the uncertainty set and the sampled condition, not from these scenarios "
+             "(the file's `[provenance]`). exp2 runs on the declared zero-mean ground (resistance factor 1 +- 0.25 about "
+             "the plant's own), exp2-biased on the older draw that is never lighter than the model ([1, 1.5]).",
+             "", f"Mean module position error after 5 s (m), mean over {ROBUST_SEEDS} seeds with a Student-t 95 % "
+             "interval:", "",
+             "| case | paper (Sec. 4.3) | paper's law | paper-robust |", "|---|---|---|---|"]
+    for name, paper_value in ROBUST_CASES:
+        cells = [_cell(_seeded(name, g)) for g in ("paper", "paper-robust")]
+        lines.append(f"| `{name}` | {_fmt(paper_value) if paper_value else '-'} | {cells[0]} | {cells[1]} |")
+    lines += ["", "The rate-aware sets (`paper-rate-aware` and `paper-robust-rate-aware`, the same robust layer):", "",
+              "| case | paper-rate-aware | paper-robust-rate-aware |", "|---|---|---|"]
+    for name in ROBUST_RATE_AWARE_CASES:
+        cells = [_cell(_seeded(name, g)) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
+        lines.append(f"| `{name}` | {cells[0]} | {cells[1]} |")
+    lines += ["", "Campaigns on `fig10` (linked, link-consistent starts; bounded: max module error after 5 s below "
+              "0.5 m, not diverged, no link broken), Wilson 95 % intervals:", "",
+              "| variations | trials | paper's law: bounded [95 %] | paper-robust: bounded [95 %] | p90 mean err >5 s (m), paper / robust |",
+              "|---|---|---|---|---|"]
+    for label, vary, n in ROBUST_CAMPAIGNS:
+        s = {g: _campaign(vary, n, g) for g in ("paper", "paper-robust")}
+        b = {g: s[g]["bounded_fraction"] for g in s}
+        lines.append(f"| {label} | {n} | {b['paper']['value']:.2f} [{b['paper']['ci95'][0]:.2f}, {b['paper']['ci95'][1]:.2f}] | "
+                     f"{b['paper-robust']['value']:.2f} [{b['paper-robust']['ci95'][0]:.2f}, "
+                     f"{b['paper-robust']['ci95'][1]:.2f}] | "
+                     f"{_fmt(s['paper']['mean_pos_err_after_5s_m']['p90']['value'])} / "
+                     f"{_fmt(s['paper-robust']['mean_pos_err_after_5s_m']['p90']['value'])} |")
+    lines += ["", f"What the switching layer absorbs, `vrs verify --uncertainty {UNCERTAINTY_SPEC}` at 10 Hz (worst "
+              "plant-minus-model acceleration per channel under the law's torques; the residual is what the resistance "
+              "estimate leaves; covered: below gamma and within the sampled boundary-layer condition):", ""]
+    for name in ("paper", "paper-robust"):
+        res = uncertainty_check(load_gains(name), UNCERTAINTY_SPEC, rate_hz=10.0)
+        chans = json.loads(res.to_json())["channels"]
+        parts = [f"{ch} {_fmt(c['residual_mismatch'])} {c['units']} against gamma {_fmt(c['gamma'])} "
+                 f"({'covered' if c['covered'] else 'not covered: ' + '; '.join(c['reasons'])})" for ch, c in chans.items()]
+        verdict = "exit 0, covered" if res.ok else f"exit 1, runs out in {', '.join(res.runs_out)}"
+        lines.append(f"- `{name}`: {verdict}" + (f"; {'; '.join(parts)}" if parts else ""))
+    lines += ["- The certificate covers the switching layer with the resistance estimate; the disturbance observer is "
+              "not in it (a lagging observer estimate could, in a transient, add to the mismatch it removes on "
+              "average). The runs above have both on."]
+    return "\n".join(lines)
