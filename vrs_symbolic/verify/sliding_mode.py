@@ -127,10 +127,10 @@ def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_sample
                             seed: int = 0) -> dict[str, Any]:
     """Ldot of the resistance adaptation (``[robust] estimate_resistance``) on sampled points.
 
-    The derived Ldot (:func:`vrs_symbolic.derive.derived_robust_l_dot`, the gain set's numbers)
+    The derived Ldot (``derive.derived_robust_l_dot``, the gain set's numbers)
     over the sliding-mode box of ``region`` and theta_hat, theta anywhere in the declared set
     ``[resistance_min, resistance_max]^2``; it must be <= 0 everywhere and < 0 outside the
-    boundary layer (any |s_i| > eps_i) while D > 0.
+    boundary layer (any abs(s_i) > eps_i) while D > 0.
 
     Returns
     -------
