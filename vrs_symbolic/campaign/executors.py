@@ -19,6 +19,7 @@ import multiprocessing
 import os
 from concurrent.futures import Future, ProcessPoolExecutor
 
+from vrs_symbolic.limits import check_count, limit
 from vrs_symbolic.params import ParamError
 
 __all__ = ["InlineExecutor", "open_executor", "default_workers", "DASK_LOCAL"]
@@ -60,6 +61,44 @@ def _ignore_interrupts() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+def _probe_scheduler(address: str, timeout_s: float) -> None:
+    """Connect to the dask scheduler at ``address`` and ask for its identity, within ``timeout_s``.
+
+    A port that accepts TCP but never answers (not a scheduler, or a hung one) would otherwise
+    hold ``Client()`` forever.
+
+    Raises
+    ------
+    ParamError
+        No answer (or no connection) within ``timeout_s``; the message names the address.
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    try:
+        asyncio.get_running_loop()
+        return  # called from inside an event loop (a notebook): Client's own timeout is all there is
+    except RuntimeError:
+        pass
+
+    async def identity():
+        comm = await connect(address, timeout=timeout_s)
+        try:
+            await comm.write({"op": "identity", "reply": True})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        reply = asyncio.run(asyncio.wait_for(identity(), timeout_s))
+    except (OSError, asyncio.TimeoutError, TimeoutError) as exc:
+        raise ParamError(f"dask: no dask scheduler answered at {address!r} within {timeout_s:g} s "
+                         f"(limit dask.connect_timeout_s; {type(exc).__name__}: {exc})") from None
+    if not isinstance(reply, dict) or reply.get("type") != "Scheduler":
+        raise ParamError(f"dask: {address!r} answered, but not as a dask scheduler (got {str(reply)[:80]!r})")
+
+
 class _DaskExecutor:
     """``Client.get_executor()`` with the client (and a LocalCluster it started) closed on exit."""
 
@@ -76,7 +115,9 @@ class _DaskExecutor:
         else:
             if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
                 raise ParamError(f"dask: expected 'local' or a scheduler address such as tcp://HOST:PORT, got {address!r}")
-            self.client = Client(address, timeout="20s")
+            timeout = limit("dask.connect_timeout_s").maximum
+            _probe_scheduler(address, timeout)  # Client's own timeout does not cover a peer that never answers
+            self.client = Client(address, timeout=f"{timeout:g}s")
         self._executor = self.client.get_executor(pure=False)
 
     @property
@@ -131,6 +172,7 @@ def open_executor(workers: int | None = None, dask: str | None = None):
         workers = default_workers()
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParamError(f"workers: expected an integer >= 1, got {workers!r}")
+    check_count("workers", workers, "workers")
     if dask is not None:
         return _DaskExecutor(str(dask), workers)
     if workers == 1:

@@ -13,6 +13,8 @@ figures are always computed from ``trials.csv`` as written, never from numbers i
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import math
 import os
@@ -37,6 +39,8 @@ __all__ = ["CampaignResult", "run_campaign", "read_trials", "summarize", "expect
            "SPEC_FILE", "TRIALS_FILE", "SUMMARY_FILE", "QUANTILES", "BOOTSTRAP_RESAMPLES"]
 
 SPEC_FILE, TRIALS_FILE, SUMMARY_FILE = "campaign.json", "trials.csv", "summary.json"
+LOCK_FILE = ".campaign.lock"  # held (flock) while a campaign writes into its folder
+FIGURES_DIR = "figures"
 QUANTILES = (0.5, 0.9, 0.99)
 BOOTSTRAP_RESAMPLES = 2000
 _BOOTSTRAP_STREAM = 0xB007  # the bootstrap's seed words next to the campaign seed (no trial uses them)
@@ -93,19 +97,125 @@ def read_trials(path) -> tuple[list[str], np.ndarray]:
 
 def load_spec(out_dir) -> CampaignSpec:
     """The spec of the campaign in folder ``out_dir`` (its ``campaign.json``)."""
+    return CampaignSpec.from_dict(_read_manifest(out_dir)["spec"])
+
+
+def _read_manifest(out_dir) -> dict:
+    """``campaign.json`` of ``out_dir`` as a dict with a ``spec`` table (ParamError if it is not one)."""
     path = FsPath(out_dir) / SPEC_FILE
     if not path.exists():
         raise FileNotFoundError(f"campaign: no {SPEC_FILE} in {out_dir} (not a campaign folder)")
-    return CampaignSpec.from_dict(json.loads(path.read_text(encoding="utf-8"))["spec"])
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise ParamError(f"campaign: {path} is not valid JSON ({exc})") from None
+    if not isinstance(data, dict) or not isinstance(data.get("spec"), dict):
+        raise ParamError(f"campaign: {path} is not a campaign file (expected a JSON object with a 'spec' table)")
+    return data
 
 
-def _resume_point(spec: CampaignSpec, out: FsPath, columns: list[str]) -> int:
+def _saved_digests(out: FsPath) -> dict:
+    digests = _read_manifest(out).get("digests")
+    return digests if isinstance(digests, dict) else {}
+
+
+def _sha256(text: str | bytes) -> str:
+    return hashlib.sha256(text.encode("utf-8") if isinstance(text, str) else text).hexdigest()
+
+
+def input_digests(setup) -> dict:
+    """SHA-256 of what the trials are made of: the gain set, the scenario, the formation and the path.
+
+    Computed from the loaded objects (not the file names), so that a gain or path file edited
+    between a run and its ``--resume`` is caught.
+    """
+    sc = setup.scenario
+    path_spec = {k: v for k, v in dict(sc.path).items() if k != "_base_dir"}  # the file's place is not its content
+    points = np.ascontiguousarray(np.asarray(setup.path._points, float))
+    return {"gains": _sha256(json.dumps(setup.gains.to_dict(), sort_keys=True, default=repr)),
+            "scenario": _sha256(repr(sc.replace(path=path_spec))),
+            "formation": _sha256(repr(setup.formation)),
+            "path": _sha256(points.tobytes() + repr((bool(setup.path._closed), points.shape)).encode())}
+
+
+@contextlib.contextmanager
+def _folder_lock(out: FsPath):
+    """Hold an exclusive lock on ``out`` (its ``.campaign.lock``) for the duration of the block.
+
+    An advisory ``flock``: the kernel drops it when the process ends, so a killed campaign
+    never leaves the folder locked.
+    """
+    import fcntl
+
+    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
+            raise ParamError(f"out_dir: another campaign (pid {holder}) is writing into {str(out)!r}; wait for it or "
+                             "choose another folder") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _owned_files(out: FsPath) -> list[FsPath]:
+    """The files an earlier campaign in ``out`` wrote (its manifest), never anything else."""
+    names = [TRIALS_FILE, SUMMARY_FILE]
+    listed = _read_manifest(out).get("files") if (out / SPEC_FILE).exists() else None
+    if isinstance(listed, list):
+        names += [n for n in listed if isinstance(n, str) and n.startswith(FIGURES_DIR + "/") and ".." not in n]
+    return [out / n for n in names]
+
+
+def _check_folder(out: FsPath, *, resume: bool, force: bool) -> None:
+    """Refuse a folder that is not this campaign's to write into (before any work starts)."""
+    if out.exists() and not out.is_dir():
+        raise ParamError(f"out_dir: {str(out)!r} exists and is not a folder")
+    if not out.exists():
+        if resume:
+            raise ParamError(f"resume: {str(out)!r} does not exist (nothing to resume)")
+        return
+    entries = [e for e in os.listdir(out) if e != LOCK_FILE and not (e.startswith(".") and e.endswith(".tmp"))]
+    if (out / SPEC_FILE).exists():
+        _read_manifest(out)  # a corrupt campaign.json is refused by name, whatever the mode
+        if not resume and not force:
+            raise ParamError(f"out_dir: {str(out)!r} holds a campaign already; pass --resume to finish it or --force "
+                             "to replace its results")
+        return
+    if entries:
+        shown = ", ".join(sorted(entries)[:3]) + (", ..." if len(entries) > 3 else "")
+        raise ParamError(f"out_dir: {str(out)!r} is not empty ({shown}) and holds no {SPEC_FILE}: it is not a "
+                         "campaign's folder; choose a new or empty folder")
+    if resume:
+        raise ParamError(f"resume: {str(out)!r} holds no {SPEC_FILE} (nothing to resume)")
+
+
+def _write_manifest(out: FsPath, spec: CampaignSpec, digests: dict, files: list[str]) -> None:
+    atomic_write_text(out / SPEC_FILE, json.dumps({"toolkit_version": __version__, "spec": spec.to_dict(),
+                                                   "digests": digests, "files": sorted(set(files))}, indent=2) + "\n")
+
+
+def _resume_point(spec: CampaignSpec, out: FsPath, columns: list[str], digests: dict) -> int:
     """Trials already in ``trials.csv`` as whole chunks (the file is cut back to them)."""
     old = load_spec(out)
     if old.to_dict() != spec.to_dict():
         differ = sorted(k for k, v in spec.to_dict().items() if old.to_dict().get(k) != v)
         raise ParamError(f"resume: the campaign in {out} was run with other settings ({', '.join(differ)}); "
                          f"saved {({k: old.to_dict()[k] for k in differ})}")
+    saved = _saved_digests(out)
+    differ = sorted(k for k, v in digests.items() if k in saved and saved[k] != v)
+    if not saved:
+        import warnings
+
+        warnings.warn(f"resume: {out / SPEC_FILE} records no digests (an older campaign): a changed gain, scenario, "
+                      "formation or path file cannot be detected", stacklevel=3)
+    if differ:
+        raise ParamError(f"resume: the {', '.join(differ)} of the campaign in {out} changed since it was run "
+                         f"(the digests in {SPEC_FILE} differ); rerun with --force to start again")
     path = out / TRIALS_FILE
     if not path.exists():
         return 0
@@ -137,7 +247,7 @@ def _append(path: FsPath, text: str) -> None:
 
 
 def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, dask: str | None = None,
-                 resume: bool = False, plots: bool = True, progress: bool = True) -> CampaignResult:
+                 resume: bool = False, plots: bool = True, progress: bool = True, force: bool = False) -> CampaignResult:
     """Run (or with ``resume`` finish) the campaign ``spec`` into ``out_dir``.
 
     Parameters
@@ -151,9 +261,17 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     dask : str or None
         ``"local"`` (a LocalCluster of ``workers`` on 127.0.0.1) or a scheduler address.
     resume : bool
-        Keep the trials already in ``out_dir`` and run the rest (the settings must be the same).
+        Keep the trials already in ``out_dir`` and run the rest (the settings and the digests of
+        the gains, scenario, formation and path must be the same).
     plots, progress : bool
         Draw the figures; report progress on stderr.
+    force : bool
+        Replace the results of the campaign already in ``out_dir`` (without it, and without
+        ``resume``, a folder holding a campaign is refused). Only the files that campaign wrote
+        (its ``campaign.json`` lists them) are removed, and only once the new run has started.
+
+    The folder must be new, empty or a campaign's; it is locked while the campaign writes
+    (a second campaign into it is refused). Bad input is refused before any trial runs.
 
     Raises
     ------
@@ -164,24 +282,42 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     if not isinstance(spec, CampaignSpec):
         raise TypeError(f"spec: expected a CampaignSpec, got {type(spec).__name__}")
     t0 = time.perf_counter()
+    if not str(os.fspath(out_dir)).strip():
+        raise ParamError(f"out_dir: expected a folder name, got {os.fspath(out_dir)!r}")
     out = FsPath(out_dir)
+    from vrs_symbolic.limits import check_campaign
+
+    check_campaign(trials=spec.trials, workers=workers, dask=dask)
+    _check_folder(out, resume=resume, force=force)
+    setup = campaign_setup(spec)
+    if setup.scenario.duration_s <= SETTLE_S:  # the errors after SETTLE_S would not exist: refuse before the trials
+        raise ParamError(f"duration_s: the runs must last longer than {SETTLE_S:g} s for the errors after it, "
+                         f"got {setup.scenario.duration_s:g} s")
+    digests = input_digests(setup)
     out.mkdir(parents=True, exist_ok=True)
+    with _folder_lock(out):
+        _check_folder(out, resume=resume, force=force)  # again, under the lock: another run may have started
+        return _run_locked(spec, setup, out, digests, t0, workers=workers, dask=dask, resume=resume, plots=plots,
+                           progress=progress)
+
+
+def _chunks(start: int, trials: int, size: int):
+    """The chunks of trials from ``start``, made as they are submitted (never all at once)."""
+    for s in range(start, trials, size):
+        yield list(range(s, min(s + size, trials)))
+
+
+def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, dask, resume, plots,
+                progress) -> CampaignResult:
+    """:func:`run_campaign` once the folder is checked and locked."""
     from vrs_symbolic.sim import prebuild_loop_functions
 
-    setup = campaign_setup(spec)
     prebuild_loop_functions([(setup.scenario, setup.gains)])  # compiled once here, not in every worker
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
-    done = _resume_point(spec, out, columns) if resume else 0
-    if not resume:  # a fresh run: nothing of an earlier one stays (figures of other variations included)
-        for stale in (path, out / SUMMARY_FILE, *sorted((out / "figures").glob("*.png"))):
-            if stale.exists():
-                stale.unlink()
-        atomic_write_text(out / SPEC_FILE, json.dumps({"toolkit_version": __version__, "spec": spec.to_dict()},
-                                                      indent=2) + "\n")
-    if done == 0:
-        atomic_write_text(path, ",".join(columns) + "\n")
-    chunks = [list(range(s, min(s + spec.chunk_size, spec.trials))) for s in range(done, spec.trials, spec.chunk_size)]
+    done = _resume_point(spec, out, columns, digests) if resume else 0
+    n_chunks = -(-(spec.trials - done) // spec.chunk_size)
+    chunk_iter = _chunks(done, spec.trials, spec.chunk_size)
 
     def say(text):
         if progress:
@@ -201,12 +337,23 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
             computed += len(rows)
             next_chunk += 1
 
-    with interrupt_to_stop(StopRequest(), message=None, keep_ignored=True) as stop, open_executor(workers, dask) as executor:
+    # the executor first: Ctrl-C or SIGTERM while it starts (or connects) ends the run at once
+    with open_executor(workers, dask) as executor, interrupt_to_stop(StopRequest(), message=None,
+                                                                      keep_ignored=True) as stop:
+        # the run has started (the executor is up): only now are the old results replaced
+        if not resume:  # a fresh run: nothing of an earlier one stays, and nothing else is touched
+            for stale in _owned_files(out):
+                if stale.is_file() or stale.is_symlink():
+                    stale.unlink()
+        kept = [str(f.relative_to(out)) for f in _owned_files(out)[2:]] if resume and (out / SPEC_FILE).exists() else []
+        _write_manifest(out, spec, digests, kept)
+        if done == 0:
+            atomic_write_text(path, ",".join(columns) + "\n")
         submitted = 0
-        while next_chunk < len(chunks) and not stop.requested:
-            while (submitted < len(chunks) and len(in_flight) < _IN_FLIGHT_PER_WORKER * executor.n_workers
+        while next_chunk < n_chunks and not stop.requested:
+            while (submitted < n_chunks and len(in_flight) < _IN_FLIGHT_PER_WORKER * executor.n_workers
                    and not stop.requested):
-                in_flight[executor.submit(_run_chunk, spec.to_dict(), chunks[submitted])] = submitted
+                in_flight[executor.submit(_run_chunk, spec.to_dict(), next(chunk_iter))] = submitted
                 submitted += 1
             finished, _ = wait(list(in_flight), timeout=0.5, return_when=FIRST_COMPLETED)
             collect(finished)
@@ -228,7 +375,10 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     if plots:
         from vrs_symbolic.campaign.figures import plot_campaign
 
-        plot_campaign(header, data, spec, out / "figures")
+        # listed before they are drawn, so that an interrupted drawing leaves no file the campaign forgets
+        names = ["ecdf_error.png", *(f"error_vs_{c}.png" for c in varied_columns(header, spec))]
+        _write_manifest(out, spec, digests, [f"{FIGURES_DIR}/{n}" for n in names])
+        plot_campaign(header, data, spec, out / FIGURES_DIR)
     return CampaignResult(summary, out, time.perf_counter() - t0, computed)
 
 

@@ -47,6 +47,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"trials per unit of work and checkpoint (default {default['--chunk-size']})")
     add_executor_arguments(parser, default, runs="the trials", workers_default="the CPUs; 1: in this process")
     parser.add_argument("--resume", action="store_true", help="keep the trials already in DIR and run the rest")
+    parser.add_argument("--force", action="store_true",
+                        help="replace the results of the campaign already in DIR (only the files it wrote)")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     parser.add_argument("--no-progress", action="store_true")
 
@@ -72,12 +74,17 @@ def run(args: argparse.Namespace) -> int:
     from vrs_symbolic.campaign.runner import CampaignInterrupted, run_campaign
     from vrs_symbolic.campaign.trials import CampaignSpec
 
+    from vrs_symbolic.cli.outputs import output_folder
+
+    if args.resume and args.force:
+        raise ValueError("--force: replaces a campaign's results, --resume keeps them; pass one of them")
+    output_folder(args.out, "--out")  # an empty name, a file, a fifo or a folder that cannot be written
     spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
                         gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
                         chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links])
     try:
         res = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
-                           plots=not args.no_plots, progress=not args.no_progress)
+                           plots=not args.no_plots, progress=not args.no_progress, force=args.force)
     except CampaignInterrupted as exc:
         print(f"vrs campaign: interrupted after {exc.completed} of {exc.trials} trials (saved in {args.out}); "
               "finish with --resume", file=sys.stderr)

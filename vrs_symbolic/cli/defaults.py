@@ -112,6 +112,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--workers", _RUN_CAMPAIGN, "workers"),
         _link("--dask", _RUN_CAMPAIGN, "dask"),
         _link("--resume", _RUN_CAMPAIGN, "resume"),
+        _link("--force", _RUN_CAMPAIGN, "force"),
         _link("--no-plots", _RUN_CAMPAIGN, "plots", negated=True),
         _link("--no-progress", _RUN_CAMPAIGN, "progress", negated=True),
     ),

@@ -16,6 +16,7 @@ import numpy as np
 from pathlib import Path
 
 from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.limits import check_count
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.symbolic.smc import MAPPINGS
 from vrs_symbolic.verify.checks import verify
@@ -117,17 +118,22 @@ def run(args: argparse.Namespace) -> int:
     rate = _positive_finite("--rate", args.rate)
     gs = resolve_gains(args.gains)
     vr_max = gs.pursuit.v_max if args.vr_max is None else _positive_finite("--vr-max", args.vr_max)
-    if args.samples < 1:
-        raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
-    if args.starts < 0:
-        raise ValueError(f"--starts: expected a non-negative integer, got {args.starts}")
-    if args.substeps < 1:
-        raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
+    check_count("--samples", args.samples, "verify.n_samples")
+    check_count("--starts", args.starts, "verify.n_starts")
+    check_count("--substeps", args.substeps, "verify.substeps")
     region = _region_from(args, vr_max)
+    if args.write_gains is not None and not args.derive_schedule:
+        raise ValueError("--write-gains: applies to --derive-schedule only (it would write nothing); add "
+                         "--derive-schedule")
+    # every output checked before the work starts (a fifo, device or folder is refused by name)
     if args.json:
         output_file(args.json, "--json")
     if args.figure and not args.no_figure:
         output_file(args.figure, "--figure")
+    if args.derive_schedule and args.write_gains is not None:
+        output_file(args.write_gains, "--write-gains", suffix=".toml")
+    if args.map and not args.derive_schedule:
+        output_file(args.out, "--out", suffix=".png")
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
     if args.map:
@@ -135,6 +141,7 @@ def run(args: argparse.Namespace) -> int:
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
+    ok = result.ok and _admittance_stable(gs, rate)
     if args.json:
         atomic_write_text(args.json, result.to_json())
         print(f"  wrote {args.json}")
@@ -144,7 +151,20 @@ def run(args: argparse.Namespace) -> int:
 
         write_region_figure(result, figure)
         print(f"  wrote {figure}")
-    return 0 if result.ok else 1
+    return 0 if ok else 1
+
+
+def _admittance_stable(gs, rate: float) -> bool:
+    """The Euler step of the admittance eq (9) at ``rate`` (printed; a failure when past its limit)."""
+    if not gs.admittance_on:
+        return True
+    from vrs_symbolic.verify.links import admittance_discrete_stability
+
+    stab = admittance_discrete_stability(gs.admittance, 1.0 / rate)
+    verdict = "stable" if stab.stable else "UNSTABLE (needs dt B_a / M_a < 2)"
+    print(f"  admittance eq (9), Euler step at {rate:g} Hz: dt B_a / M_a = {stab.ratio:.4g}, Euler pole {stab.euler_pole:.4g}: "
+          f"{verdict}")
+    return bool(stab.stable)
 
 
 def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:

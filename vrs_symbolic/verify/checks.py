@@ -92,8 +92,15 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         raise ValueError(f"rate_hz: expected a control rate of at most {MAX_RATE_HZ:g} Hz, got {rate_hz!r}")
     if mapping not in MAPPINGS:
         raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
-    n_samples = _positive_int("n_samples", n_samples)
-    substeps = _positive_int("substeps", substeps)
+    from vrs_symbolic.limits import check_count
+
+    n_samples = check_count("n_samples", n_samples, "verify.n_samples")
+    substeps = check_count("substeps", substeps, "verify.substeps")
+    n_starts = check_count("n_starts", n_starts, "verify.n_starts")
+    if region is not None and not isinstance(region, OperatingRegion):
+        raise TypeError(f"region: expected an OperatingRegion or None, got {type(region).__name__}: {region!r:.60}")
+    if not isinstance(trajectories, bool):
+        raise TypeError(f"trajectories: expected True or False, got {type(trajectories).__name__}: {trajectories!r:.60}")
     region = OperatingRegion(vr_max=gs.pursuit.v_max) if region is None else region
     fn, law_name = resolve_law(law)
     g = gs.module
