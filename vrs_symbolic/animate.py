@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
@@ -296,6 +295,11 @@ class _BlitPillowWriter(PillowWriter):
             self._palette = sample.quantize(colors=255)
         self._frames.append(frame.quantize(palette=self._palette, dither=Image.Dither.NONE))
 
+    def finish(self):
+        # the format by name: the atomic writer's temporary file does not end in .gif
+        self._frames[0].save(self.outfile, format="GIF", save_all=True, append_images=self._frames[1:],
+                             duration=int(1000 / self.fps), loop=0)
+
 
 def animate_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None, *, max_frames: int = MAX_FRAMES,
                 fps: float = FPS, dpi: float = DPI) -> FsPath:
@@ -328,17 +332,32 @@ def animate_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
     >>> animate_run("runs/fig10")  # doctest: +SKIP
     PosixPath('runs/fig10/animation.gif')
     """
+    from vrs_symbolic.limits import check_count, check_range
+
     for name, value in (("fps", fps), ("dpi", dpi)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
+    check_range("fps", fps, "animate.fps")
+    check_range("dpi", dpi, "animate.dpi")  # the frames are (10 x 4.6 in x dpi)^2 pixels each
+    check_count("max_frames", max_frames, "animate.frames")
     target = FsPath(out) if out is not None else FsPath(run_dir) / "animation.gif"
     if target.suffix.lower() != ".gif":
         raise ValueError(f"out: expected a .gif file name, got {str(target)!r}")
+    if target.is_dir() or (target.exists() and not target.is_file()):  # a fifo or device is never replaced
+        raise ValueError(f"out: {str(target)!r} exists and is not a regular file")
     fig, draw = animation_figure(run_dir, max_frames=max_frames)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=".gif", dir=target.parent)
-    os.close(fd)
     try:
+        _write_gif(fig, draw, target, fps, dpi)
+    finally:
+        plt.close(fig)
+    return target
+
+
+def _write_gif(fig, draw, target: FsPath, fps: float, dpi: float) -> None:
+    """The frames of ``draw`` into ``target``, atomically (the shared writer: the file's mode follows the umask)."""
+    from vrs_symbolic.params import atomic_output
+
+    with atomic_output(target) as tmp:
         fig.set_dpi(dpi)
         canvas = fig.canvas
         canvas.draw()  # everything that does not move, once
@@ -350,9 +369,3 @@ def animate_run(run_dir: str | os.PathLike, out: str | os.PathLike | None = None
                 for artist in draw(frame):
                     fig.draw_artist(artist)
                 writer.grab_frame()
-        os.replace(tmp, target)
-    finally:
-        plt.close(fig)
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return target

@@ -177,6 +177,9 @@ class Formation:
         n = len(self.names)
         if n < 1:
             raise ParamError(f"formation {self.name!r}: expected at least one module, got {n}")
+        from vrs_symbolic.limits import check_formation_size
+
+        check_formation_size(f"formation {self.name!r}", n, len(self.links or ()))  # the linked plant grows as N x L
         if len(self.l) != n or len(self.theta) != n:
             raise ParamError(
                 f"formation {self.name!r}: names, l and theta must have the same length, got {n}, {len(self.l)}, {len(self.theta)}"

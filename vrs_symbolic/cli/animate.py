@@ -26,8 +26,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs animate``: write the GIF, print its size and the time it took."""
-    from vrs_symbolic.animate import animate_run
+    from pathlib import Path
 
+    from vrs_symbolic.animate import animate_run
+    from vrs_symbolic.cli.outputs import output_file
+
+    # before the drawing: a fifo, device or folder at --out is refused by name
+    output_file(args.out if args.out is not None else Path(args.run_dir) / "animation.gif", "--out", suffix=".gif")
     t0 = time.perf_counter()
     gif = animate_run(args.run_dir, args.out, max_frames=args.frames, fps=args.fps, dpi=args.dpi)
     print(f"{gif}: {gif.stat().st_size / 1e6:.2f} MB in {time.perf_counter() - t0:.1f} s")

@@ -25,7 +25,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
     default = defaults_for("codegen")
     parser.add_argument("--out", required=True, metavar="DIR",
-                        help="folder to write the bundle into (created if missing; other files in it are kept)")
+                        help="folder to write the bundle into (created if missing; other files in it are kept, and a file of a "
+                             "bundle name that vrs codegen did not write, such as your own main.c, is refused)")
     parser.add_argument("--precision", choices=PRECISIONS, default=default["--precision"],
                         help="double: host profile; float: MCU profile with float math "
                              f"(default {default['--precision']})")

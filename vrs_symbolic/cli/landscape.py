@@ -15,6 +15,7 @@ import math
 
 from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.limits import LIMITS, check_count
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.tune.landscape import gain_landscape, landscape_markdown
 
@@ -56,6 +57,12 @@ def run(args: argparse.Namespace) -> int:
     """Run ``vrs landscape``; prints the summary table."""
     if args.out is not None:
         output_file(args.out, "--out", suffix=".json")
+    points = check_count("--points", args.points, "landscape.points")
+    n_gains = len([p for p in str(args.params).split(",") if p.strip()])
+    grid = LIMITS["landscape.grid_points"]
+    if n_gains and points ** n_gains > grid.maximum:
+        raise ValueError(f"--points: {points} values for each of {n_gains} gains is a grid of {points ** n_gains} points, "
+                         f"outside {grid.text()} (vrs list limits)")
     if args.target is not None and not math.isfinite(args.target):
         raise ValueError(f"--target: expected a finite number, got {args.target!r}")
     res = gain_landscape(args.scenario, args.params, gains=args.gains, points=args.points, span=args.span,

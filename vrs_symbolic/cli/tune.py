@@ -20,6 +20,7 @@ import sys
 
 from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.limits import check_count
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
@@ -177,9 +178,15 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError(f"--params: the admittance is tuned as M_a,B_a on its own (exact linked simulations), "
                              f"got {args.params!r}")
         out = args.out or str(REPO_ROOT / "gains" / f"tuned-admittance-{safe_key(args.scenario[0])}.toml")
-        if not str(out).endswith(".toml"):
-            raise ValueError(f"--out: expected a .toml file name, got {out!r}")
+        output_file(out, "--out", suffix=".toml")  # before the simulations: a fifo or device is refused
+        if args.popsize is not None:
+            check_count("--popsize", args.popsize, "tune.popsize")
         return run_admittance(args, out)
+    if args.w_link_force != defaults_for("tune")["--w-link-force"]:
+        raise ValueError(f"--w-link-force: weighs the link force of the admittance tuning only (--params M_a,B_a); "
+                         f"it does nothing with --params {args.params}")
+    if args.popsize is not None:
+        check_count("--popsize", args.popsize, "tune.popsize")
     spec = objective_spec(args)
     check_tuning_budget(max_iter=args.max_iter, time_limit_s=args.time_limit, popsize=args.popsize)  # named as flags
     if args.starts < 0 or not args.start_radius > 0:
