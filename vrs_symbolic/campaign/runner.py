@@ -293,6 +293,14 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     if setup.scenario.duration_s <= SETTLE_S:  # the errors after SETTLE_S would not exist: refuse before the trials
         raise ParamError(f"duration_s: the runs must last longer than {SETTLE_S:g} s for the errors after it, "
                          f"got {setup.scenario.duration_s:g} s")
+    from vrs_symbolic.sim import links_active, loop_parameters
+
+    if links_active(setup.scenario, setup.formation):  # the trials' RK4 plant step against the stiffest link mode
+        from vrs_symbolic.verify.links import check_linked_plant_step
+
+        sc = setup.scenario
+        check_linked_plant_step(sc, setup.formation.with_link_stiffness_scaled(sc.link_stiffness_scale),
+                                loop_parameters(sc, setup.gains).plant, setup.base_poses)
     digests = input_digests(setup)
     out.mkdir(parents=True, exist_ok=True)
     with _folder_lock(out):

@@ -177,6 +177,11 @@ class SensorModel:
         if not 0 < self.estimator_gate_probability <= 1:
             raise ParamError(f"sensors.estimator_gate_probability: expected a probability in (0, 1] (1: no gate), got "
                              f"{self.estimator_gate_probability!r}")
+        if self.estimator == "kalman":  # a zero sigma makes R singular: the covariance collapses, then NaN
+            for name in ("position_sigma_m", "speed_sigma_mps", "heading_sigma_rad"):
+                if getattr(self, name) <= 0:
+                    raise ParamError(f"sensors.{name}: the Kalman filter (estimator = \"kalman\") needs every reading it "
+                                     f"fuses to have a noise > 0 (its R would be singular), got {getattr(self, name)!r}")
 
     @property
     def noisy(self) -> bool:

@@ -445,7 +445,11 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
                        extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source))
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
+        from vrs_symbolic.verify.links import check_linked_plant_step
 
+        # a plant step past RK4's limit for the stiffest link would blow up and read as a controller failure
+        check_linked_plant_step(sc, fm.with_link_stiffness_scaled(sc.link_stiffness_scale), loop_parameters(sc, gs).plant,
+                                np.asarray(drive.X0, float)[:, :3])
         # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
