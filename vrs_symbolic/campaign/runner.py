@@ -295,7 +295,14 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
                          f"got {setup.scenario.duration_s:g} s")
     from vrs_symbolic.sim import links_active, loop_parameters
 
-    if links_active(setup.scenario, setup.formation):  # the trials' RK4 plant step against the stiffest link mode
+    linked = links_active(setup.scenario, setup.formation)
+    if spec.links is True and setup.formation.n_links == 0:  # options that would do nothing are refused
+        raise ParamError(f"links: True (on), but formation {setup.formation.name!r} has no links; the trials would "
+                         "run unlinked all the same")
+    if spec.vary.get("link_stiffness") is not None and not linked:
+        raise ParamError(f"vary: link_stiffness varies the links, but these trials run without links (formation "
+                         f"{setup.formation.name!r} has {setup.formation.n_links}, links {spec.links!r}); drop it")
+    if linked:  # the trials' RK4 plant step against the stiffest link mode
         from vrs_symbolic.verify.links import check_linked_plant_step
 
         sc = setup.scenario

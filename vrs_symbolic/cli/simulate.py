@@ -66,6 +66,7 @@ def run(args: argparse.Namespace) -> int:
     out = output_folder(args.out)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     switch = {"on": True, "off": False, None: None}
+    _refuse_no_op_switches(args, switch)
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
                       admittance=switch[args.admittance])
@@ -77,6 +78,27 @@ def run(args: argparse.Namespace) -> int:
         print(f"vrs simulate: note: the VRS did not reach the end of {args.path} in {metrics['duration_s']:.4g} s "
               f"(pass a longer --duration)", file=sys.stderr)
     return 0
+
+
+def _refuse_no_op_switches(args: argparse.Namespace, switch: dict) -> None:
+    """``--links on`` without links, ``--admittance`` on a run without links: they would do nothing."""
+    if args.links is None and args.admittance is None:
+        return
+    import warnings
+
+    from vrs_symbolic.sim import links_active, resolve_inputs
+
+    with warnings.catch_warnings():  # simulate() gives the same warnings once, below
+        warnings.simplefilter("ignore")
+        sc, _, _, fm = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
+    n_links = 0 if fm is None else fm.n_links
+    where = "the scenario has no formation" if fm is None else f"formation {fm.name!r} has no links"
+    if args.links == "on" and n_links == 0:
+        raise ValueError(f"--links: on, but {where}; the run would be unlinked all the same")
+    if args.admittance is not None and not links_active(sc, fm, switch[args.links]):
+        reason = "--links off" if args.links == "off" or n_links else where
+        raise ValueError(f"--admittance: acts on the sensed link forces, but this run has no links ({reason}); it "
+                         "would do nothing")
 
 
 def _replay(args: argparse.Namespace) -> int:

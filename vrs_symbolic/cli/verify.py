@@ -141,7 +141,6 @@ def run(args: argparse.Namespace) -> int:
     result = verify(gs, rate_hz=rate, region=region, law=args.law, mapping=args.mapping, n_samples=args.samples,
                     n_starts=args.starts, seed=args.seed, substeps=args.substeps)
     print(result.summary())
-    ok = result.ok and _admittance_stable(gs, rate)
     if args.json:
         atomic_write_text(args.json, result.to_json())
         print(f"  wrote {args.json}")
@@ -151,20 +150,7 @@ def run(args: argparse.Namespace) -> int:
 
         write_region_figure(result, figure)
         print(f"  wrote {figure}")
-    return 0 if ok else 1
-
-
-def _admittance_stable(gs, rate: float) -> bool:
-    """The Euler step of the admittance eq (9) at ``rate`` (printed; a failure when past its limit)."""
-    if not gs.admittance_on:
-        return True
-    from vrs_symbolic.verify.links import admittance_discrete_stability
-
-    stab = admittance_discrete_stability(gs.admittance, 1.0 / rate)
-    verdict = "stable" if stab.stable else "UNSTABLE (needs dt B_a / M_a < 2)"
-    print(f"  admittance eq (9), Euler step at {rate:g} Hz: dt B_a / M_a = {stab.ratio:.4g}, Euler pole {stab.euler_pole:.4g}: "
-          f"{verdict}")
-    return bool(stab.stable)
+    return 0 if result.ok else 1
 
 
 def _derive_schedule(args, gs, rate: float, region: OperatingRegion) -> int:

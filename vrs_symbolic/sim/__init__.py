@@ -447,6 +447,14 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
         from vrs_symbolic.verify.links import check_linked_plant_step
 
+        if adm_on:  # eq (9)'s Euler step past its limit runs on and reads as a tracking failure
+            from vrs_symbolic.verify.links import admittance_discrete_stability
+
+            stab = admittance_discrete_stability(gs.admittance, sc.dt)
+            if not stab.stable:
+                warnings.warn(f"admittance: the Euler step of eq (9) at {sc.control_rate_hz:g} Hz is unstable: dt B_a / "
+                              f"M_a = {stab.ratio:.4g} >= 2 (M_a = {gs.admittance.M_a:g} kg, B_a = {gs.admittance.B_a:g} "
+                              "N s/m); the run will not track (vrs verify fails on it)", stacklevel=2)
         # a plant step past RK4's limit for the stiffest link would blow up and read as a controller failure
         check_linked_plant_step(sc, fm.with_link_stiffness_scaled(sc.link_stiffness_scale), loop_parameters(sc, gs).plant,
                                 np.asarray(drive.X0, float)[:, :3])

@@ -181,6 +181,16 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
                         f"{100 * w1_step['fraction_increasing']:.3g} % of samples (largest relative growth "
                         f"{w1_step['max_relative_increase']:.3g} at {format_point(w1_step['where_relative'])}); stability at "
                         "the rate is decided by the spectral radius of the linearised one-period map")
+    if gs.admittance_on:  # eq (9) is stepped by explicit Euler once per control period (where modules are linked)
+        from vrs_symbolic.verify.links import admittance_discrete_stability
+
+        adm = admittance_discrete_stability(gs.admittance, 1.0 / rate_hz)
+        if not adm.stable:
+            violations.append(Violation(
+                check="admittance_discrete_stability", value=adm.ratio,
+                message=(f"at {rate_hz:g} Hz the Euler step of the admittance eq (9) is unstable: dt B_a / M_a = "
+                         f"{adm.ratio:.4g} >= 2 (pole {adm.euler_pole:.4g}; M_a = {gs.admittance.M_a:g} kg, B_a = "
+                         f"{gs.admittance.B_a:g} N s/m): linked modules will not track")))
 
     t = time.perf_counter()
     smc = smc_check(gs, region, mapping, seed=seed)
