@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic import derive
+from vrs_symbolic.interrupts import deferred_signals
 from vrs_symbolic.params import ModuleGains
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
 from vrs_symbolic.verify.inputs import OperatingRegion, named_point, resolve_law
@@ -122,7 +123,8 @@ def adversarial_search(module: ModuleGains, region: OperatingRegion, law=None, *
     k = module.kinematic
     for x0 in starts:
         x0 = np.clip(x0, lo, hi)
-        sol = solver(x0=x0, p=k, lbx=lo, ubx=hi)
+        with deferred_signals():  # casadi would swallow a Ctrl-C or SIGTERM inside ipopt and run on
+            sol = solver(x0=x0, p=k, lbx=lo, ubx=hi)
         stats = solver.stats()
         converged += bool(stats.get("success", False))
         x = np.clip(np.array(sol["x"]).ravel(), lo, hi)
