@@ -39,7 +39,6 @@ __all__ = ["CampaignResult", "run_campaign", "read_trials", "summarize", "expect
            "SPEC_FILE", "TRIALS_FILE", "SUMMARY_FILE", "QUANTILES", "BOOTSTRAP_RESAMPLES"]
 
 SPEC_FILE, TRIALS_FILE, SUMMARY_FILE = "campaign.json", "trials.csv", "summary.json"
-LOCK_FILE = ".campaign.lock"  # held (flock) while a campaign writes into its folder
 FIGURES_DIR = "figures"
 QUANTILES = (0.5, 0.9, 0.99)
 BOOTSTRAP_RESAMPLES = 2000
@@ -140,23 +139,21 @@ def input_digests(setup) -> dict:
 
 @contextlib.contextmanager
 def _folder_lock(out: FsPath):
-    """Hold an exclusive lock on ``out`` (its ``.campaign.lock``) for the duration of the block.
+    """Hold an exclusive lock on the folder ``out`` for the duration of the block.
 
-    An advisory ``flock``: the kernel drops it when the process ends, so a killed campaign
+    An advisory ``flock`` on the folder itself (no lock file: the folder holds exactly the
+    files of the campaign); the kernel drops it when the process ends, so a killed campaign
     never leaves the folder locked.
     """
     import fcntl
 
-    fd = os.open(out / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o666)
+    fd = os.open(out, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
-            holder = os.pread(fd, 64, 0).decode("ascii", "replace").strip() or "unknown"
-            raise ParamError(f"out_dir: another campaign (pid {holder}) is writing into {str(out)!r}; wait for it or "
-                             "choose another folder") from None
-        os.ftruncate(fd, 0)
-        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            raise ParamError(f"out_dir: another campaign is writing into {str(out)!r} (the folder is locked); wait "
+                             "for it to end or choose another folder") from None
         yield
     finally:
         os.close(fd)  # releases the lock
@@ -179,7 +176,7 @@ def _check_folder(out: FsPath, *, resume: bool, force: bool) -> None:
         if resume:
             raise ParamError(f"resume: {str(out)!r} does not exist (nothing to resume)")
         return
-    entries = [e for e in os.listdir(out) if e != LOCK_FILE and not (e.startswith(".") and e.endswith(".tmp"))]
+    entries = [e for e in os.listdir(out) if not (e.startswith(".") and e.endswith(".tmp"))]
     if (out / SPEC_FILE).exists():
         _read_manifest(out)  # a corrupt campaign.json is refused by name, whatever the mode
         if not resume and not force:
@@ -234,9 +231,34 @@ def _resume_point(spec: CampaignSpec, out: FsPath, columns: list[str], digests: 
     return keep
 
 
-def _run_chunk(spec_dict: dict, trials: list[int]) -> list[dict]:
-    """One unit of work (module level, so that worker processes can run it)."""
-    return trial_rows(CampaignSpec.from_dict(spec_dict), trials)
+def _current_setup(spec: CampaignSpec, digests: dict | None = None):
+    """``campaign_setup(spec)``, read again from the files when they changed since it was cached.
+
+    The setup is cached by the spec's text (file names, not contents); a gain, scenario,
+    formation or path file edited between two campaigns of one process (or of one long-lived
+    dask worker) must not run the trials with the old contents.
+    """
+    from vrs_symbolic.campaign.trials import _setup
+
+    if digests is None:  # the parent: always from the files as they are now
+        _setup.cache_clear()
+        return campaign_setup(spec)
+    setup = campaign_setup(spec)
+    if input_digests(setup) != digests:
+        _setup.cache_clear()
+        setup = campaign_setup(spec)
+        if input_digests(setup) != digests:
+            raise ParamError("campaign: the gain, scenario, formation or path files changed while the campaign ran")
+    return setup
+
+
+def _run_chunk(spec_dict: dict, trials: list[int], digests: dict | None = None) -> list[dict]:
+    """One unit of work (module level, so that worker processes can run it); ``digests``: the
+    inputs the campaign started with (the worker's cached setup is checked against them)."""
+    spec = CampaignSpec.from_dict(spec_dict)
+    if digests is not None:
+        _current_setup(spec, digests)
+    return trial_rows(spec, trials)
 
 
 def _append(path: FsPath, text: str) -> None:
@@ -289,7 +311,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
 
     check_campaign(trials=spec.trials, workers=workers, dask=dask)
     _check_folder(out, resume=resume, force=force)
-    setup = campaign_setup(spec)
+    setup = _current_setup(spec)
     if setup.scenario.duration_s <= SETTLE_S:  # the errors after SETTLE_S would not exist: refuse before the trials
         raise ParamError(f"duration_s: the runs must last longer than {SETTLE_S:g} s for the errors after it, "
                          f"got {setup.scenario.duration_s:g} s")
@@ -368,7 +390,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
         while next_chunk < n_chunks and not stop.requested:
             while (submitted < n_chunks and len(in_flight) < _IN_FLIGHT_PER_WORKER * executor.n_workers
                    and not stop.requested):
-                in_flight[executor.submit(_run_chunk, spec.to_dict(), next(chunk_iter))] = submitted
+                in_flight[executor.submit(_run_chunk, spec.to_dict(), next(chunk_iter), digests)] = submitted
                 submitted += 1
             finished, _ = wait(list(in_flight), timeout=0.5, return_when=FIRST_COMPLETED)
             collect(finished)

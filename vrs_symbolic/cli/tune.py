@@ -240,5 +240,5 @@ def run(args: argparse.Namespace) -> int:
         return 143 if "SIGTERM" in stop.reason else 130
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)
-        return 130
+        return 143 if "SIGTERM" in stop.reason else 130
     return 0

@@ -861,7 +861,14 @@ def _minimize_cma(problem: Problem, x0, tracker, value0, *, max_iter, tol, time_
             status = "cma: " + ", ".join(f"{k}" for k in stop_dict)
             break
         candidates = es.ask()
-        values = [penalised(x) for x in candidates]
+        values = []
+        for x in candidates:  # a large population takes minutes: a stop request ends it between candidates
+            if stop.requested:
+                break
+            values.append(penalised(x))
+        if len(values) < len(candidates):  # the partial generation is not told (the best so far is kept)
+            status = f"cma: stopped ({stop.reason})"
+            break
         es.tell(candidates, values)
         generation += 1
         progress.update(generation, float(np.min(values)), tracker.best_value,
