@@ -282,8 +282,9 @@ def test_summary_counts_match_the_rows(tmp_path):
     assert s["mean_pos_err_after_5s_m"]["p50"]["value"] == pytest.approx(np.median(mean_err), rel=1e-14)
     assert (tmp_path / "figures" / "ecdf_error.png").exists()
     assert (tmp_path / "figures" / "error_vs_resistance_scale.png").exists()
-    # a fresh run into the same folder with other variations leaves no figure of the first one
-    run_campaign(_spec(6, vary="mass=0.3", chunk_size=5), tmp_path, workers=1, plots=True, progress=False)
+    # a fresh run into the same folder (force: it replaces a campaign, issue 25) with other variations leaves no
+    # figure of the first one
+    run_campaign(_spec(6, vary="mass=0.3", chunk_size=5), tmp_path, workers=1, plots=True, progress=False, force=True)
     assert sorted(p.name for p in (tmp_path / "figures").iterdir()) == ["ecdf_error.png", "error_vs_mass_scale.png"]
 
 

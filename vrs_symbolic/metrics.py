@@ -94,6 +94,11 @@ def compute_metrics(result) -> dict:
         (``vrs_max_cross_track_after_5s_m``, ``vrs_mean_speed_m_s``, ``vrs_reached_end``,
         ``vrs_lost_path``, the link keys and ``link_force_rms_after_5s_n``).
     """
+    from vrs_symbolic.sim import SimResult
+
+    if not isinstance(result, SimResult):
+        raise TypeError(f"result: expected a SimResult (of vrs_symbolic.sim.simulate), got {type(result).__name__}: "
+                        f"{result!r:.60}")
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
     t = vrs["t"][:n]

@@ -88,10 +88,23 @@ def read_trials(path) -> tuple[list[str], np.ndarray]:
     if not complete:
         return [], np.zeros((0, 0))
     header = complete[0].split(",")
-    rows = [[float(x) for x in line.split(",")] for line in complete[1:]]
+    try:
+        rows = [[float(x) for x in line.split(",")] for line in complete[1:]]
+    except ValueError:
+        bad = next(i for i, line in enumerate(complete[1:], 2) if not _numbers(line))
+        raise ParamError(f"trials: {path} line {bad} is not a row of numbers ({complete[bad - 1][:60]!r}); "
+                         "not a trials.csv this toolkit wrote") from None
     if any(len(r) != len(header) for r in rows):
         raise ParamError(f"trials: {path} has a row whose length differs from its header")
     return header, np.array(rows, float).reshape(len(rows), len(header))
+
+
+def _numbers(line: str) -> bool:
+    try:
+        [float(x) for x in line.split(",")]
+    except ValueError:
+        return False
+    return True
 
 
 def load_spec(out_dir) -> CampaignSpec:
@@ -328,14 +341,31 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
         from vrs_symbolic.verify.links import check_linked_plant_step
 
         sc = setup.scenario
-        check_linked_plant_step(sc, setup.formation.with_link_stiffness_scaled(sc.link_stiffness_scale),
-                                loop_parameters(sc, setup.gains).plant, setup.base_poses)
+        stiffness, plant = _stiffest_draw(spec, sc.link_stiffness_scale, loop_parameters(sc, setup.gains).plant)
+        check_linked_plant_step(sc, setup.formation.with_link_stiffness_scaled(stiffness), plant, setup.base_poses)
     digests = input_digests(setup)
     out.mkdir(parents=True, exist_ok=True)
     with _folder_lock(out):
         _check_folder(out, resume=resume, force=force)  # again, under the lock: another run may have started
         return _run_locked(spec, setup, out, digests, t0, workers=workers, dask=dask, resume=resume, plots=plots,
                            progress=progress)
+
+
+def _stiffest_draw(spec: CampaignSpec, stiffness_scale: float, plant):
+    """The stiffest links and lightest modules any trial can draw (the fastest link mode)."""
+    from vrs_symbolic.campaign.variations import RELATIVE
+
+    k = spec.vary.get("link_stiffness")
+    if k is not None:
+        stiffness_scale *= 1.0 + k.spread
+    for name, attr in (("mass", "m"), ("inertia", "I")):
+        v = spec.vary.get(name)
+        if v is not None:
+            base = getattr(plant, attr)
+            low = base * (1.0 - v.spread) if v.kind == RELATIVE else base - v.spread
+            if low > 0:
+                plant = plant.replace(**{attr: low})
+    return stiffness_scale, plant
 
 
 def _chunks(start: int, trials: int, size: int):
