@@ -57,10 +57,11 @@ def run(args: argparse.Namespace) -> int:
     """Run ``vrs landscape``; prints the summary table."""
     if args.out is not None:
         output_file(args.out, "--out", suffix=".json")
-    points = check_count("--points", args.points, "landscape.points")
+    # below 2 the library's own message; above, the bound of one gain's values and of the whole grid
+    points = args.points if args.points < 2 else check_count("--points", args.points, "landscape.points")
     n_gains = len([p for p in str(args.params).split(",") if p.strip()])
     grid = LIMITS["landscape.grid_points"]
-    if n_gains and points ** n_gains > grid.maximum:
+    if n_gains and points >= 2 and points ** n_gains > grid.maximum:
         raise ValueError(f"--points: {points} values for each of {n_gains} gains is a grid of {points ** n_gains} points, "
                          f"outside {grid.text()} (vrs list limits)")
     if args.target is not None and not math.isfinite(args.target):
