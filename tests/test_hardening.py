@@ -534,3 +534,22 @@ def test_i17_the_gif_gets_the_mode_of_an_ordinary_new_file(tmp_path, capsys):
     assert stat.S_IMODE(os.stat(gif).st_mode) == 0o644  # 0666 less the umask, as open() gives
     assert gif.read_bytes()[:6] in (b"GIF87a", b"GIF89a")
     assert [p.name for p in run.iterdir() if p.name.endswith(".tmp")] == []
+
+
+def test_i16_integers_beyond_a_double_are_value_errors_naming_the_argument():
+    from vrs_symbolic import simulate
+    from vrs_symbolic.campaign.trials import CampaignSpec
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.verify import verify
+
+    big = 10**400
+    with pytest.raises(ValueError, match="duration_s: expected a finite number, got an integer of 401 digits"):
+        simulate("fig6", duration_s=big)
+    with pytest.raises(ValueError, match="control_rate_hz: expected a finite number"):
+        simulate("fig6", control_rate_hz=big)
+    with pytest.raises(ValueError, match="rate_hz: expected a finite number > 0, got an integer of 401 digits"):
+        verify("paper", rate_hz=big)
+    with pytest.raises(ValueError, match="duration_s: expected a positive number or None, got an integer"):
+        CampaignSpec("exp1", 4, duration_s=big)
+    with pytest.raises(TypeError, match="result: expected a SimResult"):
+        compute_metrics(1)

@@ -101,6 +101,8 @@ class CampaignSpec:
         if self.links is not None and not isinstance(self.links, bool):
             raise ParamError(f"links: expected True, False or None, got {self.links!r}")
         d = self.duration_s
+        if isinstance(d, int) and not isinstance(d, bool) and abs(d) > 1e300:  # math.isfinite would overflow
+            raise ParamError(f"duration_s: expected a positive number or None, got an integer of {len(str(d))} digits")
         if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0):
             raise ParamError(f"duration_s: expected a positive number or None, got {d!r}")
         for name in ("scenario", "gains"):

@@ -306,6 +306,16 @@ def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
     return LoopParameters.from_gain_set(gs, sc.controller_pid)
 
 
+def _as_float(name: str, value) -> float:
+    """``float(value)``, with TypeError / ValueError naming ``name`` (never an OverflowError)."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ValueError(f"{name}: expected a finite number, got an integer of {len(str(value))} digits") from None
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected a number, got {type(value).__name__}: {value!r:.60}") from None
+
+
 def links_active(sc: Scenario, fm: Formation | None, links: bool | None = None) -> bool:
     """Whether a run simulates its formation's links: ``links`` (None: the scenario's
     ``[links] enabled``) and the formation has some."""
@@ -430,10 +440,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     check_module_loop(module_loop, module_step)  # before any work, linked or not
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if control_rate_hz is not None:
-        sc = sc.replace(control_rate_hz=float(control_rate_hz))
+        sc = sc.replace(control_rate_hz=_as_float("control_rate_hz", control_rate_hz))
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
-        sc, source = sc.replace(duration_s=float(duration_s)), "duration_s"
+        sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"
     elif path is not None:
         sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
         stop_at_s = path_obj.length if path_obj.closed else None

@@ -125,8 +125,10 @@ def _positive_finite(name: str, value) -> float:
     """``value`` as a float, or ValueError naming ``name`` unless it is finite and > 0."""
     try:
         value = float(value)
+    except OverflowError:  # an integer beyond a double
+        raise ValueError(f"{name}: expected a finite number > 0, got an integer of {len(str(value))} digits") from None
     except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r}") from None
+        raise ValueError(f"{name}: expected a number, got {value!r:.60}") from None
     if not math.isfinite(value) or value <= 0:
         raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
     return value
