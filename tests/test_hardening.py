@@ -471,9 +471,9 @@ def test_i14_a_formation_of_30_modules_is_refused():
 def test_i14_api_bounds_name_the_argument():
     from vrs_symbolic.verify import verify
 
-    with pytest.raises(ValueError, match="n_samples: 1e\\+308 is outside limit verify.n_samples"):
+    with pytest.raises(ValueError, match="n_samples: 1000000000.* is outside limit verify.n_samples"):
         verify("paper", n_samples=1e308)
-    with pytest.raises(ValueError, match="n_samples: expected a whole number"):
+    with pytest.raises(ValueError, match="n_samples: expected a positive integer"):
         verify("paper", n_samples=math.inf)
 
 

@@ -94,8 +94,8 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
     from vrs_symbolic.limits import check_count
 
-    n_samples = check_count("n_samples", n_samples, "verify.n_samples")
-    substeps = check_count("substeps", substeps, "verify.substeps")
+    n_samples = check_count("n_samples", _positive_int("n_samples", n_samples), "verify.n_samples")  # then its bound
+    substeps = check_count("substeps", _positive_int("substeps", substeps), "verify.substeps")
     n_starts = check_count("n_starts", n_starts, "verify.n_starts")
     if region is not None and not isinstance(region, OperatingRegion):
         raise TypeError(f"region: expected an OperatingRegion or None, got {type(region).__name__}: {region!r:.60}")
