@@ -553,3 +553,14 @@ def test_i16_integers_beyond_a_double_are_value_errors_naming_the_argument():
         CampaignSpec("exp1", 4, duration_s=big)
     with pytest.raises(TypeError, match="result: expected a SimResult"):
         compute_metrics(1)
+
+
+def test_i15_a_corrupt_trials_csv_is_named_on_resume(tmp_path, capsys):
+    out = tmp_path / "C"
+    assert vrs(capsys, *CAMPAIGN, "--no-plots", "--out", out)[0] == 0
+    lines = (out / "trials.csv").read_text().splitlines()
+    lines[2] = "abc," + lines[2].split(",", 1)[1]
+    (out / "trials.csv").write_text("\n".join(lines) + "\n")
+    code, _, err = vrs(capsys, *CAMPAIGN, "--no-plots", "--out", out, "--resume")
+    assert code == 2
+    error_line(err, "trials.csv, line 3: not a row of numbers")

@@ -92,7 +92,7 @@ def read_trials(path) -> tuple[list[str], np.ndarray]:
         rows = [[float(x) for x in line.split(",")] for line in complete[1:]]
     except ValueError:
         bad = next(i for i, line in enumerate(complete[1:], 2) if not _numbers(line))
-        raise ParamError(f"trials: {path} line {bad} is not a row of numbers ({complete[bad - 1][:60]!r}); "
+        raise ParamError(f"{path}, line {bad}: not a row of numbers {complete[bad - 1][:60]!r}; "
                          "not a trials.csv this toolkit wrote") from None
     if any(len(r) != len(header) for r in rows):
         raise ParamError(f"trials: {path} has a row whose length differs from its header")

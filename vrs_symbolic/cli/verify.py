@@ -130,6 +130,8 @@ def run(args: argparse.Namespace) -> int:
         output_file(args.json, "--json")
     if args.figure and not args.no_figure:
         output_file(args.figure, "--figure")
+    elif args.json and not args.no_figure and not (args.map or args.derive_schedule):  # the figure next to --json
+        output_file(Path(args.json).with_suffix(".png"), "--figure (default: next to --json)")
     if args.derive_schedule and args.write_gains is not None:
         output_file(args.write_gains, "--write-gains", suffix=".toml")
     if args.map and not args.derive_schedule:
