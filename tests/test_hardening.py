@@ -564,3 +564,18 @@ def test_i15_a_corrupt_trials_csv_is_named_on_resume(tmp_path, capsys):
     code, _, err = vrs(capsys, *CAMPAIGN, "--no-plots", "--out", out, "--resume")
     assert code == 2
     error_line(err, "trials.csv, line 3: not a row of numbers")
+
+
+@pytest.mark.parametrize("argv, name", [
+    (["simulate", "fig6", "--duration", "6", "--no-plots"], "metrics.json"),
+    (["simulate", "fig6", "--duration", "6", "--no-plots"], "trajectory.csv"),
+    (list(CAMPAIGN), "trials.csv"),
+])
+def test_i1_a_fifo_in_place_of_a_file_of_the_out_folder_is_refused(tmp_path, capsys, argv, name):
+    out = tmp_path / "o"
+    out.mkdir()
+    os.mkfifo(out / name)
+    code, _, err = vrs(capsys, *argv, "--out", out)
+    assert code == 2
+    error_line(err, "--out", name, "not a regular file")
+    assert stat.S_ISFIFO(os.lstat(out / name).st_mode)

@@ -78,7 +78,10 @@ def run(args: argparse.Namespace) -> int:
 
     if args.resume and args.force:
         raise ValueError("--force: replaces a campaign's results, --resume keeps them; pass one of them")
-    output_folder(args.out, "--out")  # an empty name, a file, a fifo or a folder that cannot be written
+    from vrs_symbolic.campaign.runner import SPEC_FILE, SUMMARY_FILE, TRIALS_FILE
+
+    # an empty name, a file, a fifo or a folder that cannot be written (the folder's owner: run_campaign)
+    output_folder(args.out, "--out", files=(SPEC_FILE, TRIALS_FILE, SUMMARY_FILE))
     spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
                         gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
                         chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links])

@@ -21,15 +21,18 @@ def _probe_writable(folder: Path, option: str) -> None:
         raise ValueError(f"{option}: cannot write into the folder {str(folder)!r} ({exc.strerror or exc})") from None
 
 
-def output_folder(value, option: str = "--out") -> Path:
+def output_folder(value, option: str = "--out", *, files: tuple[str, ...] = ()) -> Path:
     """``value`` as a folder the command can write into (created later, by the writers).
+
+    ``files``: the names the command writes in it; each that exists must be a regular file
+    (the atomic rename would replace a fifo, a device or a folder of that name).
 
     Raises
     ------
     ValueError
-        An empty name, an existing file or device that is not a folder, or a folder (or the
+        An empty name, an existing file or device that is not a folder, a folder (or the
         nearest existing folder above it, when it is still to be made) that cannot be
-        written; the message names ``option``.
+        written, or one of ``files`` that is not a regular file; the message names ``option``.
     """
     text = os.fspath(value) if value is not None else ""
     if not str(text).strip():
@@ -43,6 +46,11 @@ def output_folder(value, option: str = "--out") -> Path:
     if not existing.is_dir():
         raise ValueError(f"{option}: {str(existing)!r} is not a folder, so {text!r} cannot be made")
     _probe_writable(existing, option)
+    for name in files:
+        target = folder / name
+        if os.path.lexists(target) and not target.is_file():
+            raise ValueError(f"{option}: {str(target)!r} exists and is not a regular file; the command writes {name} "
+                             "there")
     return folder
 
 

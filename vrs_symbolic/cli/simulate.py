@@ -13,6 +13,8 @@ from vrs_symbolic.sim import simulate
 
 __all__ = ["add_arguments", "run"]
 
+#: the files of a run folder (vrs_symbolic.runner.write_outputs), checked before the run
+RUN_FILES = ("metrics.json", "trajectory.csv", "path.csv")
 #: the figures the one-line summary shows
 SUMMARY_KEYS = ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "vrs_mean_cross_track_after_5s_m",
                 "vrs_max_cross_track_m", "steering_total_variation_rad", "link_force_rms_n", "diverged", "wall_time_s")
@@ -63,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
     if args.path is None:
         if args.scale != defaults_for("simulate")["--scale"] or args.closed:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
-    out = output_folder(args.out)
+    out = output_folder(args.out, files=RUN_FILES)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     switch = {"on": True, "off": False, None: None}
     _refuse_no_op_switches(args, switch)
@@ -109,7 +111,7 @@ def _replay(args: argparse.Namespace) -> int:
               if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
-    out = output_folder(args.out)
+    out = output_folder(args.out, files=RUN_FILES)
     rep = replay_trial(args.campaign, args.trial, scenario=args.scenario)
     write_outputs(rep.result, out, plots=not args.no_plots)
     m = rep.metrics
