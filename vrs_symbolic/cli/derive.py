@@ -24,7 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs derive``: write the derivation documents and print the deviations."""
     if args.out is not None:  # None: derivations/ of the checkout
-        output_folder(args.out)  # before the derivation work
+        output_folder(args.out, files=("README.md",))  # before the derivation work
     items = derivation_items(args.seed, args.samples)  # refuses --samples < 1 (n_samples)
     paths = write_derivations(args.out, items=items)
     for item in items:

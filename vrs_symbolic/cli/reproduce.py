@@ -28,7 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs reproduce``: every (or each named) scenario, then the report."""
     names = selected_scenarios(args.scenario)  # an unknown name fails here, before any output
-    out = output_folder(args.out)
+    out = output_folder(args.out, files=("REPORT.md", "metrics.csv"))
     print(f"vrs reproduce: {len(names)} scenarios -> {out}")
     path = reproduce(out, names, plots=not args.no_plots, log=print, workers=args.workers)
     print(f"vrs reproduce: wrote {path}")
