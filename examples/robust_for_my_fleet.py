@@ -20,7 +20,8 @@ out = Path(sys.argv[1] if len(sys.argv) > 1 else "campaign-fig10")
 #    +-0.2 rad per module (absolute). 40 short trials of fig10 (its nine modules linked).
 spec = CampaignSpec("fig10", 40, vary="mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2",
                     seed=1, duration_s=12.0)
-summary = run_campaign(spec, out, workers=1, plots=True, progress=False).summary
+# force: a second run of this script replaces the first one's results (only the files that campaign wrote)
+summary = run_campaign(spec, out, workers=1, plots=True, progress=False, force=True).summary
 
 # 2. How often it stays bounded (max module error after 5 s below 0.5 m, not diverged), with the
 #    Wilson 95 % interval: 40 trials do not tell 90 % from 99 %; --trials 1000 does.
