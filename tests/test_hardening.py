@@ -579,3 +579,23 @@ def test_i1_a_fifo_in_place_of_a_file_of_the_out_folder_is_refused(tmp_path, cap
     assert code == 2
     error_line(err, "--out", name, "not a regular file")
     assert stat.S_ISFIFO(os.lstat(out / name).st_mode)
+
+
+def _run_folder(folder: Path, vrs_x) -> Path:
+    t = np.arange(len(vrs_x)) * 0.1
+    cols = {"t": t, "vrs_x": vrs_x, "vrs_y": 0 * t, "vrs_th": 0 * t, "a_x": vrs_x, "a_y": 1 + 0 * t, "a_th": 0 * t,
+            "a_x_r": t, "a_y_r": 1 + 0 * t, "a_pos_err": 0 * t}
+    folder.mkdir()
+    np.savetxt(folder / "trajectory.csv", np.column_stack(list(cols.values())), delimiter=",", header=",".join(cols),
+               comments="", fmt="%.9g")
+    return folder
+
+
+def test_i15_animate_draws_a_diverged_run_and_names_one_with_nothing_finite(tmp_path, capsys):
+    x = np.arange(30) * 0.1
+    x[20:] = np.inf  # diverged after 2 s
+    code, _, err = vrs(capsys, "animate", _run_folder(tmp_path / "diverged", x), "--frames", "10")
+    assert code == 0, err
+    code, _, err = vrs(capsys, "animate", _run_folder(tmp_path / "nan", np.full(30, np.nan)), "--frames", "10")
+    assert code == 2
+    error_line(err, "run_dir", "no finite VRS or path position")

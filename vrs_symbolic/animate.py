@@ -194,12 +194,17 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
     size = _body_size(run)
     names = list(run.modules)
     offsets = [run.slots[n] - run.vrs[:, :2] for n in names]
-    reach = max([float(np.max(np.hypot(*o.T))) for o in offsets] + [0.0]) + 3.0 * size
+    # limits from the finite positions only: a diverged run ends in inf or NaN rows
+    distances = np.concatenate([np.hypot(*o.T) for o in offsets] + [np.zeros(1)])
+    reach = float(np.max(distances[np.isfinite(distances)])) + 3.0 * size
+    xy = np.vstack([run.path_xy, run.vrs[:, :2]])
+    xy = xy[np.all(np.isfinite(xy), axis=1)]
+    if not len(xy):
+        raise ValueError(f"run_dir: {str(run_dir)!r} has no finite VRS or path position to draw")
     fig, (ax_all, ax_near) = plt.subplots(1, 2, figsize=(10, 4.6), layout="constrained",
                                           gridspec_kw={"width_ratios": [1.25, 1.0]})
     ax_all.plot(run.path_xy[:, 0], run.path_xy[:, 1], "r--", lw=0.9, label="path")
-    lo = np.minimum(run.path_xy.min(axis=0), run.vrs[:, :2].min(axis=0))
-    hi = np.maximum(run.path_xy.max(axis=0), run.vrs[:, :2].max(axis=0))
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
     span = max(float(np.max(hi - lo)), 1.0)
     # at least 0.4 x the larger extent either way: a straight path still gets a readable panel
     half = np.maximum(0.5 * (hi - lo), 0.2 * span) + 0.05 * span
