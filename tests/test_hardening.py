@@ -87,12 +87,11 @@ def test_i1_a_fifo_output_is_refused_before_the_work(tmp_path, capsys, make_argv
     argv = make_argv(tmp_path / "p")
     target = Path(argv[argv.index(flag) + 1])
     os.mkfifo(target)
-    t0 = time.perf_counter()
-    code, _, err = vrs(capsys, *argv)
+    code, out, err = vrs(capsys, *argv)
     assert code == 2
     error_line(err, flag, str(target), "not a regular file")
     assert stat.S_ISFIFO(os.lstat(target).st_mode)  # not replaced
-    assert time.perf_counter() - t0 < 60  # a sanity bound only: the refusal comes before any simulation
+    assert "preparing" not in err and out == ""  # refused before the work started
 
 
 def test_i1_a_symlink_to_a_fifo_and_a_device_are_refused(tmp_path, capsys, fifo):
@@ -599,3 +598,17 @@ def test_i15_animate_draws_a_diverged_run_and_names_one_with_nothing_finite(tmp_
     code, _, err = vrs(capsys, "animate", _run_folder(tmp_path / "nan", np.full(30, np.nan)), "--frames", "10")
     assert code == 2
     error_line(err, "run_dir", "no finite VRS or path position")
+
+
+@pytest.mark.slow
+def test_i13_sigterm_during_a_large_cma_generation_ends_tune_at_once(tmp_path):
+    out = tmp_path / "t.toml"
+    proc = vrs_process("tune", "--scenario", "fig9", "--method", "cma", "--popsize", "1000", "--max-iter", "50",
+                       "--no-heldout", "--no-progress", "--out", out)
+    time.sleep(15.0)  # set-up (about 5 s here), then inside the first generation of 1000 candidates
+    assert proc.poll() is None
+    proc.send_signal(signal.SIGTERM)
+    # a hang bound, not a speed test: before, the rest of the generation (about 40 s) and the exact re-simulation ran
+    _, err = proc.communicate(timeout=30)
+    assert proc.returncode == 143, err
+    assert "the best result so far was written" in err and out.exists()

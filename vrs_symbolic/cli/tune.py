@@ -239,6 +239,7 @@ def run(args: argparse.Namespace) -> int:
               file=err)
         return 143 if "SIGTERM" in stop.reason else 130
     if result.interrupted:
-        print("vrs tune: interrupted; the best result so far was written", file=err)
+        print("vrs tune: interrupted; the best result so far was written (not re-simulated exactly, not verified)",
+              file=err)
         return 143 if "SIGTERM" in stop.reason else 130
     return 0

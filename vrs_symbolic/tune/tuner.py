@@ -644,7 +644,8 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
     heldout_rows: list[CaseComparison] = []
-    if evaluate_exact:
+    # after Ctrl-C or SIGTERM the gains are on disk: the re-simulations and checks would put the exit off for long
+    if evaluate_exact and not (stop is not None and stop.requested):
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
         exact = _exact_evaluation(setup, {"initial": initial, "start": start, "tuned": tuned})
