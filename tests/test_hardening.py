@@ -71,10 +71,6 @@ def fifo(tmp_path) -> Path:
     return path
 
 
-def _assert_still_fifo(path: Path) -> None:
-    assert stat.S_ISFIFO(os.lstat(path).st_mode if not path.is_symlink() else os.stat(path).st_mode)
-
-
 @pytest.mark.parametrize("make_argv, flag", [
     (lambda p: ["verify", "--map", "--map-scenario", "none", "--out", p.with_suffix(".png")], "--out"),
     (lambda p: ["verify", "--derive-schedule", "--write-gains", p.with_suffix(".toml")], "--write-gains"),
