@@ -608,3 +608,15 @@ def test_i13_sigterm_during_a_large_cma_generation_ends_tune_at_once(tmp_path):
     _, err = proc.communicate(timeout=30)
     assert proc.returncode == 143, err
     assert "the best result so far was written" in err and out.exists()
+
+
+def test_i3_force_on_a_campaign_of_an_older_version_removes_only_campaign_figures(tmp_path, capsys):
+    out = tmp_path / "C"
+    assert vrs(capsys, *CAMPAIGN, "--out", out)[0] == 0
+    manifest = json.loads((out / "campaign.json").read_text())
+    del manifest["files"], manifest["digests"]  # as the toolkit wrote it before issue 25
+    (out / "campaign.json").write_text(json.dumps(manifest))
+    (out / "figures" / "mine.png").write_bytes(b"mine")
+    assert vrs(capsys, *CAMPAIGN, "--out", out, "--force", "--vary", "mass=0.3")[0] == 0
+    assert sorted(p.name for p in (out / "figures").iterdir()) == ["ecdf_error.png", "error_vs_mass_scale.png",
+                                                                   "mine.png"]

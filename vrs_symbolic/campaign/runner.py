@@ -178,6 +178,10 @@ def _owned_files(out: FsPath) -> list[FsPath]:
     listed = _read_manifest(out).get("files") if (out / SPEC_FILE).exists() else None
     if isinstance(listed, list):
         names += [n for n in listed if isinstance(n, str) and n.startswith(FIGURES_DIR + "/") and ".." not in n]
+    elif (out / SPEC_FILE).exists():  # a campaign.json of an older version lists nothing: the names campaigns draw
+        figures = out / FIGURES_DIR
+        names += [f"{FIGURES_DIR}/{p.name}" for p in sorted(figures.glob("error_vs_*.png"))]
+        names += [f"{FIGURES_DIR}/ecdf_error.png"]
     return [out / n for n in names]
 
 
