@@ -133,9 +133,9 @@ def run(args: argparse.Namespace) -> int:
     elif args.json and not args.no_figure and not (args.map or args.derive_schedule):  # the figure next to --json
         output_file(Path(args.json).with_suffix(".png"), "--figure (default: next to --json)")
     if args.derive_schedule and args.write_gains is not None:
-        output_file(args.write_gains, "--write-gains", suffix=".toml")
+        output_file(args.write_gains, "--write-gains")
     if args.map and not args.derive_schedule:
-        output_file(args.out, "--out", suffix=".png")
+        output_file(args.out, "--out")
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
     if args.map:
