@@ -151,6 +151,11 @@ def compute_metrics(result) -> dict:
         link keys, ``link_force_rms_after_5s_n``, ``links_broken``, ``first_link_break_s`` and
         ``run_warnings`` (:func:`run_warnings`, a list of one-line texts, empty for a good run).
     """
+    from vrs_symbolic.sim import SimResult
+
+    if not isinstance(result, SimResult):
+        raise TypeError(f"result: expected a SimResult (of vrs_symbolic.sim.simulate), got {type(result).__name__}: "
+                        f"{result!r:.60}")
     sc, vrs, mods = result.scenario, result.vrs, result.modules
     n = result.n_steps
     t = vrs["t"][:n]

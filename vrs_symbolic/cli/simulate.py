@@ -13,6 +13,8 @@ from vrs_symbolic.sim import simulate
 
 __all__ = ["add_arguments", "run"]
 
+#: the files of a run folder (vrs_symbolic.runner.write_outputs), checked before the run
+RUN_FILES = ("metrics.json", "trajectory.csv", "path.csv")
 #: the figures the one-line summary shows
 SUMMARY_KEYS = ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "vrs_mean_cross_track_after_5s_m",
                 "vrs_max_cross_track_m", "steering_total_variation_rad", "link_force_rms_n", "diverged", "wall_time_s")
@@ -63,9 +65,10 @@ def run(args: argparse.Namespace) -> int:
     if args.path is None:
         if args.scale != defaults_for("simulate")["--scale"] or args.closed:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
-    out = output_folder(args.out)
+    out = output_folder(args.out, files=RUN_FILES)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     switch = {"on": True, "off": False, None: None}
+    _refuse_no_op_switches(args, switch)
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
                       admittance=switch[args.admittance])
@@ -81,6 +84,27 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _refuse_no_op_switches(args: argparse.Namespace, switch: dict) -> None:
+    """``--links on`` without links, ``--admittance`` on a run without links: they would do nothing."""
+    if args.links is None and args.admittance is None:
+        return
+    import warnings
+
+    from vrs_symbolic.sim import links_active, resolve_inputs
+
+    with warnings.catch_warnings():  # simulate() gives the same warnings once, below
+        warnings.simplefilter("ignore")
+        sc, _, _, fm = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
+    n_links = 0 if fm is None else fm.n_links
+    where = "the scenario has no formation" if fm is None else f"formation {fm.name!r} has no links"
+    if args.links == "on" and n_links == 0:
+        raise ValueError(f"--links: on, but {where}; the run would be unlinked all the same")
+    if args.admittance is not None and not links_active(sc, fm, switch[args.links]):
+        reason = "--links off" if args.links == "off" or n_links else where
+        raise ValueError(f"--admittance: acts on the sensed link forces, but this run has no links ({reason}); it "
+                         "would do nothing")
+
+
 def _replay(args: argparse.Namespace) -> int:
     """``--campaign DIR --trial K``: the trial's run, compared with its row of trials.csv (exit 1 if it differs)."""
     from vrs_symbolic.campaign.replay import replay_trial
@@ -89,7 +113,7 @@ def _replay(args: argparse.Namespace) -> int:
               if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
-    out = output_folder(args.out)
+    out = output_folder(args.out, files=RUN_FILES)
     rep = replay_trial(args.campaign, args.trial, scenario=args.scenario)
     write_outputs(rep.result, out, plots=not args.no_plots)
     m = rep.metrics

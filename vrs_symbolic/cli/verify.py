@@ -16,6 +16,7 @@ import numpy as np
 from pathlib import Path
 
 from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.limits import check_count
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.symbolic.smc import MAPPINGS
 from vrs_symbolic.verify.checks import verify
@@ -138,17 +139,24 @@ def run(args: argparse.Namespace) -> int:
         scenario = load_scenario(args.scenario)
         gs = gs.with_overrides(scenario.overrides)  # as a campaign runs it: the region's v_max is the scenario's
     vr_max = gs.pursuit.v_max if args.vr_max is None else _positive_finite("--vr-max", args.vr_max)
-    if args.samples < 1:
-        raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
-    if args.starts < 0:
-        raise ValueError(f"--starts: expected a non-negative integer, got {args.starts}")
-    if args.substeps < 1:
-        raise ValueError(f"--substeps: expected a positive integer, got {args.substeps}")
+    check_count("--samples", args.samples, "verify.n_samples")
+    check_count("--starts", args.starts, "verify.n_starts")
+    check_count("--substeps", args.substeps, "verify.substeps")
     region = _region_from(args, vr_max)
+    if args.write_gains is not None and not args.derive_schedule:
+        raise ValueError("--write-gains: applies to --derive-schedule only (it would write nothing); add "
+                         "--derive-schedule")
+    # every output checked before the work starts (a fifo, device or folder is refused by name)
     if args.json:
         output_file(args.json, "--json")
     if args.figure and not args.no_figure:
         output_file(args.figure, "--figure")
+    elif args.json and not args.no_figure and not (args.map or args.derive_schedule):  # the figure next to --json
+        output_file(Path(args.json).with_suffix(".png"), "--figure (default: next to --json)")
+    if args.derive_schedule and args.write_gains is not None:
+        output_file(args.write_gains, "--write-gains")
+    if args.map and not args.derive_schedule:
+        output_file(args.out, "--out")
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
     if args.map:

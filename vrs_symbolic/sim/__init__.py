@@ -322,6 +322,16 @@ def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
     return LoopParameters.from_gain_set(gs, sc.controller_pid)
 
 
+def _as_float(name: str, value) -> float:
+    """``float(value)``, with TypeError / ValueError naming ``name`` (never an OverflowError)."""
+    try:
+        return float(value)
+    except OverflowError:
+        raise ValueError(f"{name}: expected a finite number, got an integer of {len(str(value))} digits") from None
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected a number, got {type(value).__name__}: {value!r:.60}") from None
+
+
 def links_active(sc: Scenario, fm: Formation | None, links: bool | None = None) -> bool:
     """Whether a run simulates its formation's links: ``links`` (None: the scenario's
     ``[links] enabled``) and the formation has some."""
@@ -446,10 +456,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     check_module_loop(module_loop, module_step)  # before any work, linked or not
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     if control_rate_hz is not None:
-        sc = sc.replace(control_rate_hz=float(control_rate_hz))
+        sc = sc.replace(control_rate_hz=_as_float("control_rate_hz", control_rate_hz))
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
-        sc, source = sc.replace(duration_s=float(duration_s)), "duration_s"
+        sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"
     elif path is not None:
         sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
         stop_at_s = path_obj.length if path_obj.closed else None
@@ -462,7 +472,19 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
                        | {"custom_path": path is not None, "custom_formation": formation is not None})
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
+        from vrs_symbolic.verify.links import check_linked_plant_step
 
+        if adm_on:  # eq (9)'s Euler step past its limit runs on and reads as a tracking failure
+            from vrs_symbolic.verify.links import admittance_discrete_stability
+
+            stab = admittance_discrete_stability(gs.admittance, sc.dt)
+            if not stab.stable:
+                warnings.warn(f"admittance: the Euler step of eq (9) at {sc.control_rate_hz:g} Hz is unstable: dt B_a / "
+                              f"M_a = {stab.ratio:.4g} >= 2 (M_a = {gs.admittance.M_a:g} kg, B_a = {gs.admittance.B_a:g} "
+                              "N s/m); the run will not track (vrs verify fails on it)", stacklevel=2)
+        # a plant step past RK4's limit for the stiffest link would blow up and read as a controller failure
+        check_linked_plant_step(sc, fm.with_link_stiffness_scaled(sc.link_stiffness_scale), loop_parameters(sc, gs).plant,
+                                np.asarray(drive.X0, float)[:, :3])
         # linked modules share one plant: the formation step is one Function whatever module_loop says
         result.modules = simulate_linked_modules(
             drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),

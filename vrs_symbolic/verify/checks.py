@@ -92,8 +92,15 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         raise ValueError(f"rate_hz: expected a control rate of at most {MAX_RATE_HZ:g} Hz, got {rate_hz!r}")
     if mapping not in MAPPINGS:
         raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
-    n_samples = _positive_int("n_samples", n_samples)
-    substeps = _positive_int("substeps", substeps)
+    from vrs_symbolic.limits import check_count
+
+    n_samples = check_count("n_samples", _positive_int("n_samples", n_samples), "verify.n_samples")  # then its bound
+    substeps = check_count("substeps", _positive_int("substeps", substeps), "verify.substeps")
+    n_starts = check_count("n_starts", n_starts, "verify.n_starts")
+    if region is not None and not isinstance(region, OperatingRegion):
+        raise TypeError(f"region: expected an OperatingRegion or None, got {type(region).__name__}: {region!r:.60}")
+    if not isinstance(trajectories, bool):
+        raise TypeError(f"trajectories: expected True or False, got {type(trajectories).__name__}: {trajectories!r:.60}")
     region = OperatingRegion(vr_max=gs.pursuit.v_max) if region is None else region
     fn, law_name = resolve_law(law)
     g = gs.module
@@ -174,6 +181,16 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
                         f"{100 * w1_step['fraction_increasing']:.3g} % of samples (largest relative growth "
                         f"{w1_step['max_relative_increase']:.3g} at {format_point(w1_step['where_relative'])}); stability at "
                         "the rate is decided by the spectral radius of the linearised one-period map")
+    if gs.admittance_on:  # eq (9) is stepped by explicit Euler once per control period (where modules are linked)
+        from vrs_symbolic.verify.links import admittance_discrete_stability
+
+        adm = admittance_discrete_stability(gs.admittance, 1.0 / rate_hz)
+        if not adm.stable:
+            violations.append(Violation(
+                check="admittance_discrete_stability", value=adm.ratio,
+                message=(f"at {rate_hz:g} Hz the Euler step of the admittance eq (9) is unstable: dt B_a / M_a = "
+                         f"{adm.ratio:.4g} >= 2 (pole {adm.euler_pole:.4g}; M_a = {gs.admittance.M_a:g} kg, B_a = "
+                         f"{gs.admittance.B_a:g} N s/m): linked modules will not track")))
 
     t = time.perf_counter()
     smc = smc_check(gs, region, mapping, seed=seed)
