@@ -45,8 +45,12 @@ TIMING_C = r"""
 #include <time.h>
 #include "vrs_module.h"
 
-#define NG %(NG)d  /* entries of the gains vector (8, or 13 with the rate-aware layer) */
-#define N_IN (31 + NG)  /* q3 V2 q_r3 V_r2 ctrl7 gains NG model13 dt1 */
+#define NG %(NG)d  /* entries of the gains vector (8, or more with the rate-aware and robust layers) */
+#define NC %(NC)d  /* entries of the controller state (7, or more with the robust layer) */
+#define NM 13  /* entries of the model vector */
+#define OFF_G (10 + NC)  /* where the gains start in a record */
+#define OFF_M (OFF_G + NG)  /* where the model starts */
+#define N_IN (OFF_M + NM + 1)  /* q3 V2 q_r3 V_r2 ctrl NC gains NG model13 dt1 */
 
 static double now_ns(void)
 {
@@ -72,7 +76,7 @@ int main(int argc, char **argv)
   int repeats = atoi(argv[3]), r, k, j, bad = 0;
   const casadi_real *arg[vrs_module_step_SZ_ARG];
   casadi_real *res[vrs_module_step_SZ_RES];
-  casadi_real tau[2], cs[7], vc[2], e[3], s[2], tc[2];
+  casadi_real tau[2], cs[NC], vc[2], e[3], s[2], tc[2];
   vrs_module_output out;
   vrs_module_state scratch;
   volatile double sink = 0;
@@ -84,10 +88,10 @@ int main(int argc, char **argv)
     for (j = 0; j < N_IN; ++j) rec[k][j] = (casadi_real)buf[j];
     for (j = 0; j < 3; ++j) { inp[k].q[j] = rec[k][j]; inp[k].q_r[j] = rec[k][5 + j]; }
     for (j = 0; j < 2; ++j) { inp[k].V[j] = rec[k][3 + j]; inp[k].V_r[j] = rec[k][8 + j]; }
-    for (j = 0; j < 7; ++j) st[k].ctrl[j] = rec[k][10 + j];
-    for (j = 0; j < NG; ++j) cfg[k].gains[j] = rec[k][17 + j];
-    for (j = 0; j < 13; ++j) cfg[k].model[j] = rec[k][17 + NG + j];
-    cfg[k].dt = rec[k][30 + NG];
+    for (j = 0; j < NC; ++j) st[k].ctrl[j] = rec[k][10 + j];
+    for (j = 0; j < NG; ++j) cfg[k].gains[j] = rec[k][OFF_G + j];
+    for (j = 0; j < NM; ++j) cfg[k].model[j] = rec[k][OFF_M + j];
+    cfg[k].dt = rec[k][OFF_M + NM];
   }
   fclose(f);
   res[0] = tau; res[1] = cs; res[2] = vc; res[3] = e; res[4] = s; res[5] = tc;
@@ -96,7 +100,7 @@ int main(int argc, char **argv)
     for (i = 0; i < calls; ++i) {
       const casadi_real *x = rec[i & (%(N)d - 1)];
       arg[0] = x; arg[1] = x + 3; arg[2] = x + 5; arg[3] = x + 8; arg[4] = x + 10;
-      arg[5] = x + 17; arg[6] = x + 17 + NG; arg[7] = x + 30 + NG;
+      arg[5] = x + OFF_G; arg[6] = x + OFF_M; arg[7] = x + OFF_M + NM;
       vrs_module_step(arg, res, 0, 0, 0);
       sink += (double)tau[0];
     }
@@ -146,7 +150,7 @@ def time_c(precision: str, inputs: list[np.ndarray], calls: int, repeats: int, w
     generate_bundle(bundle_dir, _config(precision, gains))
     subprocess.run(["make", "-C", str(bundle_dir), "lib"], check=True, capture_output=True)
     source = bundle_dir / "bench_main.c"
-    source.write_text(TIMING_C % {"N": N_DISTINCT, "NG": inputs[5].shape[1]})
+    source.write_text(TIMING_C % {"N": N_DISTINCT, "NG": inputs[5].shape[1], "NC": inputs[4].shape[1]})
     exe = bundle_dir / "bench_main"
     subprocess.run(["cc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{bundle_dir}",
                     str(source), str(bundle_dir / "build" / "libvrs_bundle.a"), "-lm", "-o", str(exe)],
@@ -219,12 +223,41 @@ def closed_loop_inputs(module_step: ca.Function, n: int, gains=None, options=Non
     return [np.vstack([row[i] for row in log]) for i in range(8)]
 
 
+def _time_against(args, work: Path, host: dict) -> dict:
+    """module_step of ``--gains`` against ``--against``, both closed-loop streams in double, timed in
+    alternating rounds (a shared host's load moves both alike): the median of the per-round ratios."""
+    from vrs_symbolic.codegen.functions import exported_functions
+    from vrs_symbolic.params import load_gains
+
+    sets = {"own": load_gains(args.gains) if args.gains else None, "against": load_gains(args.against)}
+    streams = {}
+    for key, gs in sets.items():
+        options = _config("double", gs).options
+        step = next(e for e in exported_functions(options) if e.key == "module_step").function
+        streams[key] = closed_loop_inputs(step, N_DISTINCT, gs, options)
+    rounds, ratios, own, other = 3, [], [], []
+    for r in range(rounds):
+        (work / f"own{r}").mkdir(parents=True, exist_ok=True)
+        (work / f"against{r}").mkdir(parents=True, exist_ok=True)
+        t_own = time_c("double", streams["own"], args.calls, args.repeats, work / f"own{r}", sets["own"])["module_step"]
+        t_other = time_c("double", streams["against"], args.calls, args.repeats, work / f"against{r}",
+                         sets["against"])["module_step"]
+        own.append(t_own)
+        other.append(t_other)
+        ratios.append(t_own / t_other)
+    return {"rounds": rounds, "ns": float(np.median(own)), "ns_against": float(np.median(other)),
+            "ratio": float(np.median(ratios)), "ratios": ratios}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--calls", type=int, default=200_000, help="C calls per timing run")
     parser.add_argument("--repeats", type=int, default=21, help="timing runs (median reported)")
     parser.add_argument("--json", type=Path, help="also write the figures here")
     parser.add_argument("--gains", default=None, help="gain set whose law is exported (default: the paper's)")
+    parser.add_argument("--against", default=None, metavar="GAINS",
+                        help="also time this gain set's module_step in the same run, interleaved, and print the ratio "
+                             "(e.g. --gains paper-robust --against paper: the robust layer's cost)")
     args = parser.parse_args(argv)
     from vrs_symbolic.codegen.functions import exported_functions
     from vrs_symbolic.params import load_gains
@@ -249,6 +282,8 @@ def main(argv=None) -> int:
             figures["host"][precision + "_closed_loop"] = time_c(precision, prec_stream, args.calls, args.repeats,
                                                                  Path(tmp), gains)
         py = time_casadi(module_step, inputs, max(5, args.repeats // 2))
+        if args.against:
+            figures["against"] = _time_against(args, Path(tmp), figures["host"])
     figures["host"]["casadi"] = py
     figures["host"]["load_average"] = load
     c_double = figures["host"]["double_closed_loop"]["module_step"]
@@ -273,6 +308,10 @@ def main(argv=None) -> int:
     worst = figures["host"]["double"]["module_step"]
     print(f"  target module_step <= {HOST_TARGET_NS:.0f} ns per call (double, closed-loop stream): {verdict}; "
           f"random inputs (branch mispredictions in libm and sign()): {worst:.1f} ns")
+    if args.against:
+        a = figures["against"]
+        print(f"  module_step against --against {args.against} (closed-loop streams, double, interleaved "
+              f"{a['rounds']} rounds): {a['ns']:.1f} ns vs {a['ns_against']:.1f} ns, median ratio {a['ratio']:.2f}x")
     m4 = m4_figures(gains)
     figures["m4"] = m4
     print("Cortex-M4F (arm-none-eabi-gcc -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os), float profile:")
