@@ -342,7 +342,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
         raise ParamError(f"vary: link_stiffness varies the links, but these trials run without links (formation "
                          f"{setup.formation.name!r} has {setup.formation.n_links}, links {spec.links!r}); drop it")
     if linked:  # the trials' RK4 plant step against the stiffest link mode
-        from vrs_symbolic.verify.links import check_linked_plant_step
+        from vrs_symbolic.sim.step_checks import check_linked_plant_step
 
         sc = setup.scenario
         stiffness, plant = _stiffest_draw(spec, sc.link_stiffness_scale, loop_parameters(sc, setup.gains).plant)

@@ -472,10 +472,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
                        | {"custom_path": path is not None, "custom_formation": formation is not None})
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
-        from vrs_symbolic.verify.links import check_linked_plant_step
+        from vrs_symbolic.sim.step_checks import check_linked_plant_step
 
         if adm_on:  # eq (9)'s Euler step past its limit runs on and reads as a tracking failure
-            from vrs_symbolic.verify.links import admittance_discrete_stability
+            from vrs_symbolic.sim.step_checks import admittance_discrete_stability
 
             stab = admittance_discrete_stability(gs.admittance, sc.dt)
             if not stab.stable:
