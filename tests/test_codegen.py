@@ -70,17 +70,45 @@ def _step(report, name):
 
 def test_exports_are_the_symbolic_layer_functions():
     from vrs_symbolic.symbolic.estimator import estimator_step_function
-    from vrs_symbolic.symbolic.frames import admittance_step_function
+    from vrs_symbolic.symbolic.frames import admittance_step_function, admitted_reference_function, module_reference_function
 
     # One source of truth: the exported graphs are byte-identical to the simulator's Functions.
     built = {"kinematic_law": kinematic_law_function(), "asmc_step": asmc_step_function(),
              "module_step": module_step_function(), "ppc_pid_step": ppc_pid_step_function(),
              "lookahead": lookahead_function(), "admittance_step": admittance_step_function(),
-             "estimator_step": estimator_step_function()}
+             "estimator_step": estimator_step_function(), "module_reference": module_reference_function(),
+             "admitted_reference": admitted_reference_function()}
     exports = {e.key: e.function for e in exported_functions()}
     assert set(exports) == set(built)
     for key, f in built.items():
         assert graph_digest(exports[key]) == graph_digest(f), key
+
+
+def test_exported_reference_is_eq_2_and_its_time_derivative():
+    # Independent reference: the slot point p_F + R(th_F) l [cos th_i, sin th_i] of a VRS on a circle in
+    # closed form, differentiated by central differences, gives the exported q_r and V_r (no force).
+    exports = {e.key: e.function for e in exported_functions()}
+    v_F, omega_F, l, th_i, t = 1.3, 0.4, 2.0, 0.7, 0.9
+
+    def vrs(t):
+        th = omega_F * t
+        return np.array([v_F / omega_F * np.sin(th), v_F / omega_F * (1 - np.cos(th)), th])
+
+    def slot_point(t):
+        x, y, th = vrs(t)
+        return np.array([x + l * np.cos(th + th_i), y + l * np.sin(th + th_i)])
+
+    h = 1e-5
+    p_dot = (slot_point(t + h) - slot_point(t - h)) / (2 * h)
+    for key, state in (("module_reference", [0.5, 0.0]), ("admitted_reference", [0.5, 0.0, 0.0, 0.0])):
+        f = exports[key]
+        args = [vrs(t), [v_F, omega_F], [l, th_i], [0.0, 0.0], state]
+        args += ([[0.0, 0.0]] if key == "admitted_reference" else []) + [[1.0, 1.0], 0.1, 1e-3]
+        q_r, V_r, _ = (np.asarray(o).ravel() for o in f(*args))
+        np.testing.assert_allclose(q_r[:2], slot_point(t), atol=1e-12)
+        np.testing.assert_allclose(V_r[0], np.hypot(*p_dot), rtol=1e-8)
+        np.testing.assert_allclose(q_r[2], np.arctan2(p_dot[1], p_dot[0]), atol=1e-8)
+        assert V_r[1] == omega_F  # eq (12), the "vrs" reading
 
 
 def test_options_select_the_law_variant():
@@ -99,7 +127,7 @@ def test_render_is_deterministic_and_complete():
     b = render_bundle(BundleConfig(precision="float"))
     assert a.files == b.files
     for key in ("kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead", "admittance_step",
-                "estimator_step"):
+                "estimator_step", "module_reference", "admitted_reference"):
         assert f"vrs_{key}.c" in a.files and f"vrs_{key}.h" in a.files
     for name in ("vrs_module.h", "vrs_module.c", "vrs_layout.h", "main.c", "Makefile", "README.md",
                  "vrs_parity.c", "MANIFEST.json"):
@@ -197,7 +225,8 @@ def test_no_heap_no_stdio_no_writable_data(checked, precision):
     undefined = step.details["host_symbols"]["undefined"]
     assert set(undefined) == {f"vrs_{k}.o" for k in ("kinematic_law", "asmc_step", "module_step",
                                                      "ppc_pid_step", "lookahead", "admittance_step",
-                                                     "estimator_step", "module")}
+                                                     "estimator_step", "module_reference", "admitted_reference",
+                                                     "module")}
     for obj, symbols in undefined.items():
         assert not {"malloc", "free", "calloc", "realloc", "printf", "puts"} & set(symbols), obj
     assert all(not w for w in step.details["host_symbols"]["writable"].values())
@@ -214,7 +243,8 @@ def test_parity_with_casadi_vm(checked, precision):
     assert step.status == "ok", "\n".join(step.details.get("lines", [step.summary]))
     results = step.details["results"]
     assert {r["function"] for r in results} == {"kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead",
-                                                "admittance_step", "estimator_step"}
+                                                "admittance_step", "estimator_step", "module_reference",
+                                                "admitted_reference"}
     for r in results:
         assert r["n_samples"] >= 10_000 and r["n_excluded"] < 0.01 * r["n_samples"]
         assert r["max_error_well_conditioned"] <= TOLERANCES[precision], r

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from vrs_symbolic.codegen.onboard import onboard_exports, onboard_layouts
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ModuleGains, PursuitGains, RateAwareGains
 from vrs_symbolic.symbolic.backstepping import kinematic_law_function
 from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
@@ -283,6 +284,7 @@ def parameter_layouts(options: "ExportOptions | None" = None) -> dict[str, tuple
         "ESTIMATOR": EstimatorParams.layout(),
         "ESTIMATOR_STATE": ESTIMATOR_STATE.entries,
         "ESTIMATOR_COV": ESTIMATOR_COVARIANCE.entries,
+        **onboard_layouts(),
     }
 
 
@@ -343,7 +345,7 @@ _PURSUIT = Port("pursuit", "PursuitGains vector (params.py field order)", _param
 
 
 def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFunction, ...]:
-    """The seven exported Functions, built by the symbolic layer with ``options``."""
+    """The exported Functions (the tracking laws here, the on-board reference of :mod:`.onboard`), built by the symbolic layer with ``options``."""
     options = options or ExportOptions()
     ra = options.rate_aware
     module_gains = _MODULE_GAINS if not ra.kinematic else Port(
@@ -475,7 +477,7 @@ def exported_functions(options: ExportOptions | None = None) -> tuple[ExportedFu
     for port, layout in ((_CTRL_STATE, CTRL_STATE_LAYOUT), (_PID_STATE, PID_STATE_LAYOUT)):
         if tuple(e.name for e in port) != layout:  # pragma: no cover - guards symbolic/layouts.py
             raise RuntimeError(f"codegen: the documented state {[e.name for e in port]} no longer matches {layout}")
-    exports = (kin, asmc, module, ppc, look, adm, est)
+    exports = (kin, asmc, module, ppc, look, adm, est) + onboard_exports(options)  # reference, path search
     for exported in exports:
         exported.check_against_function()
     return exports

@@ -204,6 +204,20 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         gate = EstimatorParams.layout().index("gate_probability")
         params[:, gate] = rng.uniform(0.9, 0.999, n)
         return [state, cov, p_meas, th_meas, v_meas, params, dt]
+    if key in ("module_reference", "admitted_reference"):
+        # the VRS anywhere, moving at up to 6 m/s and 1.5 rad/s; slots up to 6 m out; a force of up to 300 N;
+        # the previous th_r any heading; v_a of up to 1 m/s; the measured module velocity within 2 m/s of eq (8)'s
+        V_F = np.column_stack([rng.uniform(-1, 6, n), rng.uniform(-1.5, 1.5, n)])
+        slot = np.column_stack([rng.uniform(0, 6, n), rng.uniform(-np.pi, np.pi, n)])
+        force = np.column_stack([rng.uniform(0, 300, n) * (rng.uniform(size=n) < 0.8), rng.uniform(-np.pi, np.pi, n)])
+        adm = _perturbed(gains.admittance.to_vector(), n, rng)
+        v_hold = np.full((n, 1), 1e-3)
+        th_prev = rng.uniform(-np.pi, np.pi, size=(n, 1))
+        if key == "module_reference":
+            return [pose, V_F, slot, force, np.column_stack([th_prev, rng.uniform(-1, 1, n)]), adm, dt, v_hold]
+        ref_state = np.column_stack([th_prev, rng.uniform(0, 1, n), rng.uniform(-1, 1, (n, 2))])
+        V_module = rng.uniform(-6, 6, size=(n, 2))
+        return [pose, V_F, slot, force, ref_state, V_module, adm, dt, v_hold]
     raise KeyError(f"parity: no sampler for {key!r}")
 
 
@@ -250,6 +264,14 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
         gamma = reference_outputs(chi_square_gate_function(), [probability[:, None]])[0][:, 0]
         # d2 is ill-conditioned (nu is a small difference of large positions): a margin 100 times wider
         keep &= np.abs(d2 - gamma) >= 100 * margin * np.maximum(gamma, 1.0)
+    if key in ("module_reference", "admitted_reference"):
+        # eq (13) holds th_r below v_hold, and th_r = th_prev + wrap(.) jumps by 2 pi where the turn is +-pi:
+        # leave out samples within a margin of either (angles 100 times wider: float rounding of pi-sized values)
+        v_r = reference[names.index("V_r")][:, 0]
+        v_hold = inputs[names_in(function).index("v_hold")][:, 0]
+        keep &= np.abs(v_r - v_hold) >= margin * np.maximum(v_hold, 1.0)
+        turn = reference[names.index("q_r")][:, 2] - inputs[names_in(function).index("ref_state")][:, 0]
+        keep &= np.abs(np.abs(turn) - np.pi) >= 100 * margin
     if key == "ppc_pid_step":
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition
@@ -261,6 +283,11 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
             moved_next = reference_outputs(function, moved)[names.index("pid_state_next")]
             keep &= (moved_next[:, 0] == moved[4][:, 0]) == frozen
     return keep
+
+
+def names_in(function: ca.Function) -> list[str]:
+    """The input names of ``function``, in order."""
+    return [function.name_in(i) for i in range(function.n_in())]
 
 
 def pack_records(inputs: list[np.ndarray]) -> bytes:

@@ -1,0 +1,87 @@
+"""What a module needs on board besides its tracking law: its own reference, and the path search.
+
+The exports of this module are appended to :func:`~vrs_symbolic.codegen.functions.exported_functions`:
+
+* ``module_reference`` -- eqs (1)-(2), (7)-(14) with the admittance eqs (9)-(10) in the
+  ``"compensation"`` reading: the unlinked module period's reference
+  (:func:`~vrs_symbolic.symbolic.frames.module_reference_function`);
+* ``admitted_reference`` -- the same with eq (9)'s ``"vector"`` reading on a measured force:
+  the linked loop's reference
+  (:func:`~vrs_symbolic.symbolic.frames.admitted_reference_function`);
+* ``path_search`` -- projection with monotone progress, curvature ahead and look-ahead point
+  on a waypoint table (:func:`~vrs_symbolic.symbolic.pathsearch.path_search_function`).
+
+The Functions are the symbolic layer's (the simulator's); only the port documentation lives here.
+"""
+
+from __future__ import annotations
+
+from vrs_symbolic.params import AdmittanceParams
+from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
+from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, REFERENCE_STATE
+
+__all__ = ["onboard_exports", "onboard_layouts"]
+
+
+def onboard_layouts() -> dict[str, tuple[str, ...]]:
+    """The state layouts of the on-board reference, by C macro stem (for ``{P}layout.h``)."""
+    return {"REFERENCE_STATE": REFERENCE_STATE.entries, "ADMITTED_REFERENCE_STATE": ADMITTED_REFERENCE_STATE.entries}
+
+
+def onboard_exports(options) -> tuple:
+    """The reference exports for ``options`` (an ExportOptions), documented port by port."""
+    from vrs_symbolic.codegen.functions import ExportedFunction, Port, _el, _param_elements, _POSE_R, _DT
+
+    q_F = Port("q_F", "VRS pose", (_el("x_F", "m", "VRS position x, world frame"),
+                                   _el("y_F", "m", "VRS position y, world frame"),
+                                   _el("th_F", "rad", "VRS heading")))
+    V_F = Port("V_F", "VRS velocity", (_el("v_F", "m/s", "VRS speed"), _el("omega_F", "rad/s", "VRS yaw rate")))
+    slot = Port("slot", "this module's slot in the VRS, eq (1)",
+                (_el("l", "m", "slot radius l_i"), _el("th_slot", "rad", "slot angle th_iF, VRS frame")))
+    V_r = Port("V_r", "reference velocity", (_el("v_r", "m/s", "eq (11) |p_dot_r|"),
+                                             _el("omega_r", "rad/s", f"eq (12) ({options.omega_r!r} reading)")))
+    adm = Port("admittance", "AdmittanceParams vector (params.py field order)", _param_elements(AdmittanceParams))
+    dt = Port("dt", "control period", _DT)
+    v_hold = Port("v_hold", "heading hold speed",
+                  (_el("v_hold", "m/s", "below this reference speed th_r is held (the simulator uses 1e-3)"),))
+    q_r = Port("q_r", "reference pose, eqs (2), (13)", _POSE_R)
+    ref_meaning = {"th_r_prev": ("rad", "th_r of the previous call (unwrapped; start: the module's heading)"),
+                   "v_a": ("m/s", "eq (9) compensation speed |v_a| (0 at start)"),
+                   "v_a_x": ("m/s", "eq (9) world-frame compensation velocity x (0 at start)"),
+                   "v_a_y": ("m/s", "eq (9) world-frame compensation velocity y (0 at start)")}
+
+    def state(layout, next_=False):
+        elements = tuple(_el(n, *ref_meaning[n]) for n in layout.entries)
+        return Port("ref_state_next" if next_ else "ref_state",
+                    "reference state for the next call" if next_ else "reference state from the previous call",
+                    elements)
+
+    unlinked = ExportedFunction(
+        "module_reference",
+        module_reference_function(options.omega_r),
+        "Desired pose and velocity of slot i from the VRS motion, eqs (1)-(2), (7)-(14), with the admittance "
+        "eqs (9)-(10) in the 'compensation' reading (scalar v_a along phi): the unlinked module's reference.",
+        (q_F, V_F, slot,
+         Port("force", "measured coupling force", (_el("F_ext", "N", "magnitude (0 without links)"),
+                                                   _el("phi", "rad", "direction, world frame"))),
+         state(REFERENCE_STATE), adm, dt, v_hold),
+        (q_r, V_r, state(REFERENCE_STATE, True)),
+    )
+    linked = ExportedFunction(
+        "admitted_reference",
+        admitted_reference_function(options.omega_r, options.admittance),
+        "Desired pose and velocity of slot i, eqs (1)-(2), (7)-(14), with the admittance eqs (9)-(10) in eq (9)'s "
+        f"'{options.admittance}' reading on the measured net force (from admittance_step): the linked module's "
+        "reference.",
+        (q_F, V_F, slot,
+         Port("force", "net measured connector force (admittance_step's force output)",
+              (_el("F_ext", "N", "magnitude"), _el("phi", "rad", "direction, world frame"))),
+         state(ADMITTED_REFERENCE_STATE),
+         Port("V_module", "measured module velocity, world frame (read by the 'module_velocity' reading only)",
+              (_el("vx", "m/s", "v cos th"), _el("vy", "m/s", "v sin th"))),
+         adm, dt, v_hold),
+        (q_r, V_r, state(ADMITTED_REFERENCE_STATE, True)),
+        notes=("Call order per period: admittance_step (sensing) -> admitted_reference -> module_step. "
+               "ref_state_next[2:4] equals admittance_step's v_a_next for the same v_a: keep one copy (ref_state).",),
+    )
+    return (unlinked, linked)
