@@ -258,6 +258,7 @@ def _postprocess_c(text: str, exported: ExportedFunction, c_name: str, config: B
     text = pp.rename_function(text, exported.function.name(), c_name)
     text = pp.silence_unused_parameters(text)
     text = pp.make_helpers_static(text)
+    text = pp.typed_special_constants(text)
     if config.precision == "float":
         text = pp.to_float_profile(text)
         left = pp.double_literals(text) + pp.double_math_calls(text)
@@ -455,7 +456,7 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files[f"{p}parity.c"] = _fill(_template("parity.c.in"), {
         **common, "FUNCTION_LIST": ", ".join(f.key for f in functions),
         "INCLUDES": "\n".join(f'#include "{h}"' for h in hdrs if h != f"{p}module.h" and h != f"{p}layout.h"),
-        "ENTRIES": "\n".join(entries)}, "parity.c.in")
+        "ENTRIES": "\n".join(entries), **_parity_limits(functions)}, "parity.c.in")
     files["Makefile"] = _fill(_template("Makefile.in"), {
         **common, "PROVENANCE": pp.comment_block(bundle_head, "hash").rstrip("\n"),
         "GEN_SRCS": " ".join(gen_srcs), "HDRS": " ".join(hdrs), "CASADI_INT_SHARED": CASADI_INT_SHARED}, "Makefile.in")
@@ -466,6 +467,16 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     manifest = {"provenance": record, "files": sorted(files) + ["MANIFEST.json"]}
     files["MANIFEST.json"] = json.dumps(manifest, indent=2) + "\n"
     return Bundle(config, files, functions, record)
+
+
+def _parity_limits(functions) -> dict[str, str]:
+    """Buffer sizes of the parity harness: the largest ports, records and work of the exported Functions
+    (at least the fixed sizes the harness had before the path table: 16 ports, 128 values, 1024 work)."""
+    fs = [e.function for e in functions]
+    ports = max([16] + [max(f.sz_arg(), f.sz_res()) for f in fs])
+    values = max([128] + [max(f.nnz_in(), f.nnz_out()) for f in fs])
+    work = max([1024] + [max(f.sz_iw(), f.sz_w()) for f in fs])
+    return {"PARITY_MAX_PORTS": str(ports), "PARITY_MAX_VALUES": str(values), "PARITY_MAX_WORK": str(work)}
 
 
 def _wrap_doc(text: str, width: int = 88) -> str:

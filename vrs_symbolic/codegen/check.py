@@ -371,7 +371,8 @@ def _parity_inputs(bundle: Bundle, samples: int, seed: int):
     prepared = {}
     for index, exported in enumerate(bundle.functions):
         rng = np.random.default_rng([seed, index])
-        inputs = par.sample_inputs(exported.key, exported.function, samples, rng, bundle.config.gains)
+        inputs = par.sample_inputs(exported.key, exported.function, par.sample_count(exported.key, samples), rng,
+                                   bundle.config.gains)
         if bundle.config.precision == "float":
             inputs = par.round_to_float(inputs)
         reference = par.reference_outputs(exported.function, inputs)

@@ -83,6 +83,15 @@ class NativeBundle:
         dtype = self._dtype
         name = f"{self.prefix}{key}"
 
+        # the work the generated code asks for (its own {name}_work): zero for the SX laws, the window rows
+        # of the path search
+        work_fn = getattr(self._lib, f"{self.prefix}{key}_work")
+        work_fn.restype = ctypes.c_int
+        sizes = [self._int() for _ in range(4)]
+        work_fn(*[ctypes.byref(v) for v in sizes])
+        iw = (self._int * max(sizes[2].value, 1))()
+        w = (self._real * max(sizes[3].value, 1))()
+
         def call(*inputs):
             if len(inputs) != len(in_sizes):
                 raise TypeError(f"{name}: expected {len(in_sizes)} inputs {[f.name_in(i) for i in range(f.n_in())]}, got {len(inputs)}")
@@ -95,7 +104,7 @@ class NativeBundle:
             outputs = [np.zeros(size, dtype=dtype) for size in out_sizes]
             arg = (real_p * len(buffers))(*[b.ctypes.data_as(real_p) for b in buffers])
             res = (real_p * len(outputs))(*[o.ctypes.data_as(real_p) for o in outputs])
-            status = c_fn(arg, res, None, None, 0)
+            status = c_fn(arg, res, iw, w, 0)
             if status != 0:
                 raise RuntimeError(f"{name} returned {status}")
             return tuple(o.astype(np.float64) for o in outputs)

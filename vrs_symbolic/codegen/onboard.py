@@ -19,13 +19,23 @@ from __future__ import annotations
 from vrs_symbolic.params import AdmittanceParams
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, REFERENCE_STATE
+from vrs_symbolic.symbolic.pathsearch import PATH_INFO, PATH_PROJECTION, PATH_STATUS, PATH_WINDOW, path_search_function
 
-__all__ = ["onboard_exports", "onboard_layouts"]
+__all__ = ["onboard_exports", "onboard_layouts", "PATH_TABLE_POINTS", "PATH_WINDOW_SEGMENTS"]
+
+#: Points of the exported path table (``path_xy`` holds 2 x this many reals; a path uses up to this many).
+PATH_TABLE_POINTS = 2000
+#: Segments each search of the exported ``path_search`` may span: the projection window
+#: (window_back + window_ahead) / ds + 2 and the look-ahead horizon (3 L_d + 2 ds) / ds + 2 must
+#: fit (at ds = 0.25 m: Path.project's default window of 2 + 10 m and L_d up to 5 m); status says when not.
+PATH_WINDOW_SEGMENTS = 64
 
 
 def onboard_layouts() -> dict[str, tuple[str, ...]]:
-    """The state layouts of the on-board reference, by C macro stem (for ``{P}layout.h``)."""
-    return {"REFERENCE_STATE": REFERENCE_STATE.entries, "ADMITTED_REFERENCE_STATE": ADMITTED_REFERENCE_STATE.entries}
+    """The state and vector layouts of the on-board reference and path search, by C macro stem (``{P}layout.h``)."""
+    return {"REFERENCE_STATE": REFERENCE_STATE.entries, "ADMITTED_REFERENCE_STATE": ADMITTED_REFERENCE_STATE.entries,
+            "PATH_INFO": PATH_INFO, "PATH_WINDOW": PATH_WINDOW, "PATH_PROJECTION": PATH_PROJECTION,
+            "PATH_STATUS": PATH_STATUS}
 
 
 def onboard_exports(options) -> tuple:
@@ -84,4 +94,50 @@ def onboard_exports(options) -> tuple:
         notes=("Call order per period: admittance_step (sensing) -> admitted_reference -> module_step. "
                "ref_state_next[2:4] equals admittance_step's v_a_next for the same v_a: keep one copy (ref_state).",),
     )
-    return (unlinked, linked)
+    return (unlinked, linked, _path_search_export(options))
+
+
+def _path_search_export(options):
+    from vrs_symbolic.codegen.functions import _PURSUIT, ExportedFunction, Port, _el
+
+    n, W = PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS
+    return ExportedFunction(
+        "path_search",
+        path_search_function(n, W, W, options.lookahead, options.reading),
+        "VRS path geometry for one control period on a waypoint table: projection with monotone progress "
+        f"(a window of at most {W} segments from s_prev - window_back), Menger curvature ahead, look-ahead distance "
+        f"eq (5) (mode '{options.lookahead}', reading '{options.reading}'), look-ahead point (at most {W} segments "
+        "ahead) and path length left: the target and s_remaining of ppc_pid_step.",
+        (Port("p", "VRS position", (_el("x_F", "m", "VRS position x"), _el("y_F", "m", "VRS position y"))),
+         Port("v_F", "VRS speed", (_el("v_F", "m/s", "measured VRS speed"),)),
+         Port("s_prev", "previous projection", (_el("s_prev", "m", "projection of the previous call (unwrapped "
+                                                               "on a closed path; first call: the start's, 0)"),)),
+         Port("path_xy", f"waypoint table of up to {n} points (x0, y0, x1, y1, ...; a real path[{n}][2] in flash)",
+              tuple(_el(f"{c}{k}", "m", f"point {k} {c}") for k in range(n) for c in ("x", "y"))),
+         Port("path_info", "how the table is sampled", (
+             _el("n", "-", f"points used, 2..{n} (3.. if closed)"),
+             _el("ds", "m", "arc-length spacing: point k at k ds (an open path's last point at length)"),
+             _el("length", "m", "path length (a closed path's includes the closing segment)"),
+             _el("closed", "0/1", "1: the last point joins the first"))),
+         Port("window", "projection window", (_el("window_back", "m", "how far the projection may move back (2)"),
+                                              _el("window_ahead", "m", "how far ahead (max(10, 40 ds))"))),
+         _PURSUIT),
+        (Port("projection", "projection of p", (
+            _el("s_proj", "m", "arc length of the nearest path point in the window (pass as s_prev next call)"),
+            _el("distance", "m", "distance to it, >= 0"),
+            _el("cross_track", "m", "signed: + left of the path direction"),
+            _el("segment", "-", "its segment (0.. ; a closed path's second lap counts on)"))),
+         Port("kappa", "curvature ahead", (_el("kappa", "1/m", "Menger curvature of the points at s, s + h, s + 2 h, "
+                                                               "h = max(ds, 0.5)"),)),
+         Port("L_d", "look-ahead distance", (_el("L_d", "m", "eq (5), clamped to [L_min, L_max]"),)),
+         Port("target", "look-ahead point (ppc_pid_step's target)", (_el("x_t", "m", "x"), _el("y_t", "m", "y"))),
+         Port("s_target", "its arc length", (_el("s_target", "m", "unwrapped on a closed path"),)),
+         Port("s_remaining", "path length left (ppc_pid_step's s_remaining)",
+              (_el("s_remaining", "m", "max(length - s_proj, 0); +inf on a closed path"),)),
+         Port("status", "whether each search fitted its window", (
+             _el("window_ok", "0/1", "1: the projection window fitted"),
+             _el("lookahead_ok", "0/1", "1: the look-ahead horizon fitted")))),
+        notes=("Call order per period: path_search -> ppc_pid_step (target, s_remaining) -> the VRS moves; "
+               "keep projection[0] as the next s_prev.",
+               "path_xy and path_info must not be NULL (a NULL input reads as zeros: no path)."),
+    )

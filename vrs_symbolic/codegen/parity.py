@@ -44,7 +44,7 @@ from vrs_symbolic.params import GainSet, PursuitGains
 
 __all__ = ["TOLERANCES", "ParityResult", "sample_inputs", "reference_outputs", "switching_guard",
            "compare", "pack_records", "unpack_records", "SWITCH_MARGIN", "KAPPA_WELL",
-           "condition_numbers", "round_to_float"]
+           "condition_numbers", "round_to_float", "SAMPLE_CAPS", "sample_count"]
 
 #: Maximum of |c - ref| / max(|ref|, 1) allowed, by precision profile.
 TOLERANCES = {"double": 1e-12, "float": 1e-5}
@@ -218,7 +218,46 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
         ref_state = np.column_stack([th_prev, rng.uniform(0, 1, n), rng.uniform(-1, 1, (n, 2))])
         V_module = rng.uniform(-6, 6, size=(n, 2))
         return [pose, V_F, slot, force, ref_state, V_module, adm, dt, v_hold]
+    if key == "path_search":
+        return _path_search_inputs(function, n, rng, pursuit)
     raise KeyError(f"parity: no sampler for {key!r}")
+
+
+#: Samples of a function whose inputs are large (a path table per record) are capped at this many.
+SAMPLE_CAPS = {"path_search": 500}
+
+
+def sample_count(key: str, samples: int) -> int:
+    """Samples the parity check draws for ``key`` (``samples``, capped by :data:`SAMPLE_CAPS`)."""
+    return min(samples, SAMPLE_CAPS.get(key, samples))
+
+
+def _parity_paths():
+    from vrs_symbolic.paths import Path
+
+    closed = Path.from_spec({"kind": "figure_eight", "A": 50.0, "a": 0.05, "B": 20.0, "b": 0.1})  # fig10's path
+    x = np.linspace(0, 60, 40)
+    return closed, Path.from_waypoints(np.column_stack([x, 6 * np.sin(x / 8)]), ds=0.25)
+
+
+def _path_search_inputs(function: ca.Function, n: int, rng: np.random.Generator, pursuit: np.ndarray) -> list[np.ndarray]:
+    """path_search: fig10's closed figure eight (two laps of unwrapped progress) and an open path (to past its
+    end), the VRS within about a metre of the previous projection's point, 5 % of the samples far off the path."""
+    from vrs_symbolic.paths.table import default_window, path_table
+
+    n_max = function.numel_in(3) // 2
+    rows = []
+    for path in _parity_paths():
+        xy, info = path_table(path, n_max)
+        span = 2 * path.length if path.closed else path.length + 3
+        s_prev = rng.uniform(0, span, n)
+        spread = np.where(rng.uniform(size=n) < 0.05, 20.0, 1.0)[:, None]
+        p = path.point_at(s_prev) + spread * rng.normal(0, 1, size=(n, 2))
+        rows.append([p, rng.uniform(-0.5, 5, (n, 1)), s_prev[:, None], np.tile(xy, (n, 1)), np.tile(info, (n, 1)),
+                     np.tile(default_window(path), (n, 1))])
+    closed = rng.uniform(size=n) < 0.5
+    inputs = [np.where(closed[:, None], a, b) for a, b in zip(*rows)]
+    return inputs + [pursuit]
 
 
 def function_for_key(key: str) -> ca.Function:
@@ -272,6 +311,17 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
         keep &= np.abs(v_r - v_hold) >= margin * np.maximum(v_hold, 1.0)
         turn = reference[names.index("q_r")][:, 2] - inputs[names_in(function).index("ref_state")][:, 0]
         keep &= np.abs(np.abs(turn) - np.pi) >= 100 * margin
+    if key == "path_search":
+        # argmin switches between segments and the branches of the look-ahead jump: leave out the samples whose
+        # outputs move by more than 100 times a 1e-4 m step of the position (read from the reference itself)
+        base = np.hstack(reference)
+        for axis in (0, 1):
+            for step in (-1e-4, 1e-4):
+                moved = [a.copy() for a in inputs]
+                moved[0][:, axis] += step
+                with np.errstate(invalid="ignore"):  # inf - inf: s_remaining on a closed path
+                    jump = np.abs(np.hstack(reference_outputs(function, moved)) - base)
+                    keep &= np.all(np.where(np.isfinite(base), jump, 0.0) <= 100 * abs(step), axis=1)
     if key == "ppc_pid_step":
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition
@@ -313,6 +363,8 @@ def condition_numbers(function: ca.Function, inputs: list[np.ndarray], outputs: 
     output. Non-finite inputs (s_remaining = +inf) contribute nothing.
     """
     n = inputs[0].shape[0]
+    if function.is_a("MXFunction"):
+        return _condition_numbers_mx(function, inputs, outputs)
     x = function.sx_in()
     y = function.call(x)
     jac = ca.Function("parity_jacobian", x, [ca.densify(ca.jacobian(ca.vertcat(*y), ca.vertcat(*x)))])
@@ -327,6 +379,28 @@ def condition_numbers(function: ca.Function, inputs: list[np.ndarray], outputs: 
     Y = np.hstack(outputs)
     with np.errstate(invalid="ignore"):
         kappa = contrib.sum(axis=2) / np.maximum(np.abs(Y), 1.0)
+    sizes = [o.shape[1] for o in outputs]
+    return np.split(kappa, np.cumsum(sizes)[:-1], axis=1)
+
+
+def _condition_numbers_mx(function: ca.Function, inputs: list[np.ndarray], outputs: list[np.ndarray]) -> list[np.ndarray]:
+    """condition_numbers for an MX Function (the path search: its table is indexed by value, no SX graph).
+
+    The sum ``sum_i |J_ki| |x_i|`` is formed inside CasADi, so the Jacobian with respect to the
+    whole table (2 n_max columns per output entry) is never stored for all samples at once.
+    Non-finite entries (s_remaining = +inf on a closed path) get kappa 0.
+    """
+    n = inputs[0].shape[0]
+    x = function.mx_in()
+    y = ca.vertcat(*function.call(x))
+    sums = ca.mtimes(ca.fabs(ca.jacobian(y, ca.vertcat(*x))), ca.fabs(ca.vertcat(*x)))
+    contraction = ca.Function("parity_condition", x, [sums])
+    S = np.asarray(contraction.map(n)(*[ca.DM(np.ascontiguousarray(a.T)) for a in inputs]), float).T
+    S[~np.isfinite(S)] = 0.0
+    Y = np.hstack(outputs)
+    with np.errstate(invalid="ignore"):
+        kappa = S / np.maximum(np.abs(Y), 1.0)
+    kappa[~np.isfinite(kappa)] = 0.0
     sizes = [o.shape[1] for o in outputs]
     return np.split(kappa, np.cumsum(sizes)[:-1], axis=1)
 

@@ -27,6 +27,7 @@ __all__ = [
     "silence_unused_parameters",
     "make_helpers_static",
     "to_float_profile",
+    "typed_special_constants",
     "double_literals",
     "double_math_calls",
     "add_include_guard",
@@ -174,6 +175,13 @@ def silence_unused_parameters(text: str) -> str:
 def make_helpers_static(text: str) -> str:
     """Give CasADi's helper functions (``casadi_fabs``, ``casadi_sign`` ...) internal linkage."""
     return _HELPER_DEF.sub(r"static \1", text)
+
+
+def typed_special_constants(text: str) -> str:
+    """``casadi_nan`` / ``casadi_inf`` as ``casadi_real`` (C99's NAN and INFINITY are float: in a double
+    build ``c ? x : NAN`` would promote them, which ``-Wdouble-promotion`` rejects)."""
+    text = text.replace("#define casadi_nan NAN", "#define casadi_nan ((casadi_real)NAN)")
+    return text.replace("#define casadi_inf INFINITY", "#define casadi_inf ((casadi_real)INFINITY)")
 
 
 def _float_code(code: str) -> str:
