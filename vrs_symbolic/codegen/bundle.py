@@ -22,6 +22,7 @@ import casadi as ca
 
 from vrs_symbolic import __version__
 from vrs_symbolic.codegen import postprocess as pp
+from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS
 from vrs_symbolic.codegen.functions import (
     ExportedFunction,
     ExportOptions,
@@ -346,6 +347,15 @@ def _admittance_range_checks(config: BundleConfig) -> tuple[str, str]:
     return _join_terms(terms), ", ".join(doc)
 
 
+def _onboard_range_checks(config: BundleConfig) -> str:
+    """The module's and the admittance's range checks on an onboard_config."""
+    t1, _ = _range_checks(ModuleGains, "config->gains", "MODULE_GAINS", config)
+    t2, _ = _range_checks(ModelParams, "config->model", "MODEL", config)
+    t3, _ = _range_checks(AdmittanceParams, "config->admittance", "ADMITTANCE", config)
+    t4 = _range_checks(RateAwareGains, "config->gains", "MODULE_GAINS", config)[0] if config.options.rate_aware.kinematic else []
+    return _join_terms(t1 + t4 + t2 + t3)
+
+
 def _join_terms(terms: list[str]) -> str:
     return "".join(f" ||\n      {t}" for t in terms)
 
@@ -400,6 +410,29 @@ def module_gain_vector(config: BundleConfig):
     return config.options.controller.parameter_vector(gs.module, None, gs.rate_aware)
 
 
+def _indexed_assignments(target: str, stem: str, names, values, config: BundleConfig) -> list[str]:
+    """``  target[PU_STEM_NAME] = value;  (name)`` lines: a vector filled by its index macros."""
+    if len(names) != len(values):  # pragma: no cover - layouts and vectors out of step
+        raise RuntimeError(f"codegen: {stem} has {len(names)} names and {len(values)} values")
+    return [f"  {target}[{config.upper}{stem}_{n.upper()}] = {_c_literal(v, config)};" for n, v in zip(names, values)]
+
+
+def _example_assignments(config: BundleConfig) -> dict[str, str]:
+    """main.c's configuration, entry by entry with the index macros of the layout header."""
+    import math
+
+    from vrs_symbolic.symbolic.loop import V_HOLD
+
+    layouts = parameter_layouts(config.options)
+    lines = (_indexed_assignments("config.gains", "MODULE_GAINS", layouts["MODULE_GAINS"], module_gain_vector(config), config)
+             + _indexed_assignments("config.model", "MODEL", layouts["MODEL"], config.gains.model.to_vector(), config))
+    admittance = _indexed_assignments("onboard.admittance", "ADMITTANCE", layouts["ADMITTANCE"],
+                                      config.gains.admittance.to_vector(), config)
+    return {"CONFIG_ASSIGNMENTS": "\n".join(lines), "ADMITTANCE_ASSIGNMENTS": "\n".join(admittance),
+            "V_HOLD": _c_literal(V_HOLD, config), "PI": _c_literal(math.pi, config),
+            "HALF_PI": _c_literal(math.pi / 2, config)}
+
+
 def _initializer(values, config: BundleConfig) -> str:
     return "{" + ", ".join(_c_literal(v, config) for v in values) + "}"
 
@@ -438,16 +471,18 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
     files[f"{p}module.h"] = _fill(_template("module.h.in"), {
         **common, "MODULE_RANGES_DOC": _wrap_doc(module_doc), "PURSUIT_RANGES_DOC": _wrap_doc(pursuit_doc),
         "ADMITTANCE_RANGES_DOC": admittance_doc, "ADMITTANCE_MAX_LINKS": str(ADMITTANCE_MAX_LINKS),
-        "PURSUIT_SPEED_CAP_FIELD": speed_cap["field"]}, "module.h.in")
+        "PURSUIT_SPEED_CAP_FIELD": speed_cap["field"], "PATH_TABLE_POINTS": str(PATH_TABLE_POINTS)}, "module.h.in")
     files[f"{p}module.c"] = _fill(_template("module.c.in"), {
         **common, "MODULE_RANGE_CHECKS": module_checks, "PURSUIT_RANGE_CHECKS": pursuit_checks,
         "ADMITTANCE_RANGE_CHECKS": admittance_checks, "PURSUIT_SPEED_CAP_FINITE": speed_cap["finite"],
-        "PURSUIT_SPEED_CAP_ARG": speed_cap["arg"]}, "module.c.in")
+        "PURSUIT_SPEED_CAP_ARG": speed_cap["arg"], "ONBOARD_RANGE_CHECKS": _onboard_range_checks(config)},
+        "module.c.in")
     hdrs += [f"{p}layout.h", f"{p}module.h"]
     gains_name = gain_set_name(config.gains)
     files["main.c"] = _fill(_template("main.c.in"), {
         **common, "GAINS_SOURCE": gains_name, "MODULE_GAINS_INIT": _initializer(module_gain_vector(config), config),
-        "MODEL_INIT": _initializer(config.gains.model.to_vector(), config), "DT": _c_literal(config.dt, config)},
+        "MODEL_INIT": _initializer(config.gains.model.to_vector(), config), "DT": _c_literal(config.dt, config),
+        **_example_assignments(config)},
         "main.c.in")
     entries = []
     for exported in functions:
