@@ -151,5 +151,6 @@ def compute_metrics(result) -> dict:
         "links": result.extra.get("links", {"enabled": False, "admittance": None, "eq9_reading": None}),
         "duration_source": result.extra.get("duration_source", "scenario"),
         "duration_bound_s": _f(result.extra.get("duration_bound_s", sc.duration_s)),
+        "controller": result.extra.get("controller", "casadi"),  # "c-double" / "c-float": software in the loop
     }
     return {k: out[k] for k in METRIC_KEYS} | {k: v for k, v in out.items() if k not in METRIC_KEYS}

@@ -46,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="replay a trial of the campaign in DIR exactly (with --trial)")
     parser.add_argument("--trial", type=int, metavar="K", default=None, help="the campaign trial to replay")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument("--controller", choices=("casadi", "c"), default="casadi",
+                        help="module controllers: the CasADi Functions (default) or the generated C (software in the "
+                             "loop: the bundle of vrs codegen, built once and cached; metrics.json config.controller)")
+    parser.add_argument("--precision", choices=("double", "float"), default=None,
+                        help="with --controller c: the C bundle's casadi_real (default double)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -65,10 +70,17 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
     out = output_folder(args.out)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
+    from vrs_symbolic.codegen.sil import controller_label
+
     switch = {"on": True, "off": False, None: None}
+    controller = getattr(args, "controller", "casadi")
+    label = controller_label(controller, getattr(args, "precision", None))
+    sil = {} if controller == "casadi" else {"module_loop": "python",
+                                             "module_step": _c_controller(args, label.split("-", 1)[1])}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
-                      admittance=switch[args.admittance])
+                      admittance=switch[args.admittance], **sil)
+    result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)
@@ -77,6 +89,15 @@ def run(args: argparse.Namespace) -> int:
         print(f"vrs simulate: note: the VRS did not reach the end of {args.path} in {metrics['duration_s']:.4g} s "
               f"(pass a longer --duration)", file=sys.stderr)
     return 0
+
+
+def _c_controller(args: argparse.Namespace, precision: str):
+    """The generated C module_step for the run's law options (the scenario's, with the gain set's switches)."""
+    from vrs_symbolic.codegen.sil import c_module_step
+    from vrs_symbolic.sim import law_options, resolve_inputs
+
+    sc, gs, _, _ = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
+    return c_module_step(law_options(sc, gs), precision)
 
 
 def _replay(args: argparse.Namespace) -> int:
