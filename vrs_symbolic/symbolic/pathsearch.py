@@ -103,9 +103,9 @@ class _Table:
         guess = ca.if_else(ca.logic_and(self.closed > 0, s >= self.L),
                            self.m + ca.floor((s - self.L) / self.ds), ca.floor(s / self.ds))
         g = ca.fmin(ca.fmax(guess, 0), upper - 1)
-        for _ in range(1):  # a rounded quotient is off by at most one station
-            g = ca.if_else(ca.logic_and(g > 0, self.s0(g) > s), g - 1, g)
-            g = ca.if_else(ca.logic_and(g + 1 <= upper - 1, self.s0(g + 1) <= s), g + 1, g)
+        # a rounded quotient is off by at most one station
+        g = ca.if_else(ca.logic_and(g > 0, self.s0(g) > s), g - 1, g)
+        g = ca.if_else(ca.logic_and(g + 1 <= upper - 1, self.s0(g + 1) <= s), g + 1, g)
         return g
 
     def wrap(self, s):
@@ -125,9 +125,8 @@ class _Table:
         # bisect_right(S, loc) - 1 over the stations 0 .. n - 1 + closed, clamped to [0, len(S) - 2]
         last = self.n - 2 + self.closed
         i = ca.fmin(ca.fmax(ca.floor(loc / self.ds), 0), last)
-        for _ in range(1):  # as above
-            i = ca.if_else(ca.logic_and(i > 0, self.station(i) > loc), i - 1, i)
-            i = ca.if_else(ca.logic_and(i + 1 <= last, self.station(i + 1) <= loc), i + 1, i)
+        i = ca.if_else(ca.logic_and(i > 0, self.station(i) > loc), i - 1, i)  # as above
+        i = ca.if_else(ca.logic_and(i + 1 <= last, self.station(i + 1) <= loc), i + 1, i)
         S0, S1 = self.station(i), self.station(i + 1)
         u = (loc - S0) / (S1 - S0)
         x0, y0 = self.point(i)
