@@ -10,7 +10,7 @@ Usage::
   warm-up (clock_gettime, monotonic; the figure is the median of 5 rounds, ns per call);
 * Cortex-M4F (with arm-none-eabi-gcc and newlib, float bundle, -Os, --gc-sections): one linked
   image holding vrs_onboard_update, vrs_path_update, vrs_pursuit_update and the generated
-  vrs_estimator_step (the whole on-board controller), its .text / .rodata / .data / .bss from
+  vrs_estimator_step and vrs_vrs_step (the whole on-board controller, leader's VRS included), its .text / .rodata / .data / .bss from
   the linker, the share of path_search, and the worst stack of each entry point from the
   disassembly (``check.image_stack_report``). The path table itself (2 x 2000 floats, 16 KB) is
   the application's .rodata and not counted; path_search's work buffer is the caller's
@@ -138,12 +138,13 @@ def m4_footprint(work: FilePath) -> dict | None:
     elf = build / "vrs_onboard.elf"
     subprocess.run([cc, *M4_FLAGS.split(), "-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs",
                     "-Wl,--gc-sections", "-Wl,-e,vrs_onboard_update", "-Wl,-u,vrs_path_update",
-                    "-Wl,-u,vrs_pursuit_update", "-Wl,-u,vrs_estimator_step", "-o", str(elf),
+                    "-Wl,-u,vrs_pursuit_update", "-Wl,-u,vrs_estimator_step", "-Wl,-u,vrs_vrs_step", "-o", str(elf),
                     str(build / "vrs_module.o"), str(build / "libvrs_bundle.a"), "-lm"], check=True)
     image = _sections(size, elf)
     objects = {o.name: _sections(size, o) for o in sorted(build.glob("*.o"))}
     stacks = {root: image_stack_report(objdump, elf, root)["bytes"]
-              for root in ("vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step")}
+              for root in ("vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step",
+                          "vrs_vrs_step")}
     sz = bundle.function("path_search").function
     import re
 
@@ -169,7 +170,7 @@ def main(argv=None) -> int:
         print("m4: skipped (arm-none-eabi-gcc with newlib not found)")
     else:
         im, ps = m4["image"], m4["path_search_object"]
-        print(f"m4 float image (onboard + path + pursuit + estimator, libm): .text {im['text']} B, .rodata {im['rodata']} B, "
+        print(f"m4 float image (onboard + path + pursuit + estimator + vrs_step, libm): .text {im['text']} B, .rodata {im['rodata']} B, "
               f".data {im['data']} B, .bss {im['bss']} B; path_search.o .text {ps['text']} B .rodata {ps['rodata']} B; "
               f"path work buffer {m4['path_work_bytes']} B (caller's)")
         print("m4 worst stack (B): " + ", ".join(f"{k} {v}" for k, v in m4["stack_bytes"].items()))

@@ -70,7 +70,8 @@ def _step(report, name):
 
 def test_exports_are_the_symbolic_layer_functions():
     from vrs_symbolic.symbolic.estimator import estimator_step_function
-    from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS
+    from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS, VRS_STEP_SUBSTEPS
+    from vrs_symbolic.symbolic.loop import vrs_step_function
     from vrs_symbolic.symbolic.frames import admittance_step_function, admitted_reference_function, module_reference_function
     from vrs_symbolic.symbolic.pathsearch import path_search_function
 
@@ -80,7 +81,8 @@ def test_exports_are_the_symbolic_layer_functions():
              "lookahead": lookahead_function(), "admittance_step": admittance_step_function(),
              "estimator_step": estimator_step_function(), "module_reference": module_reference_function(),
              "admitted_reference": admitted_reference_function(),
-             "path_search": path_search_function(PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS, PATH_WINDOW_SEGMENTS)}
+             "path_search": path_search_function(PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS, PATH_WINDOW_SEGMENTS),
+             "vrs_step": vrs_step_function(VRS_STEP_SUBSTEPS)}
     exports = {e.key: e.function for e in exported_functions()}
     assert set(exports) == set(built)
     for key, f in built.items():
@@ -130,7 +132,7 @@ def test_render_is_deterministic_and_complete():
     b = render_bundle(BundleConfig(precision="float"))
     assert a.files == b.files
     for key in ("kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead", "admittance_step",
-                "estimator_step", "module_reference", "admitted_reference", "path_search"):
+                "estimator_step", "module_reference", "admitted_reference", "path_search", "vrs_step"):
         assert f"vrs_{key}.c" in a.files and f"vrs_{key}.h" in a.files
     for name in ("vrs_module.h", "vrs_module.c", "vrs_layout.h", "main.c", "Makefile", "README.md",
                  "vrs_parity.c", "MANIFEST.json"):
@@ -229,7 +231,7 @@ def test_no_heap_no_stdio_no_writable_data(checked, precision):
     assert set(undefined) == {f"vrs_{k}.o" for k in ("kinematic_law", "asmc_step", "module_step",
                                                      "ppc_pid_step", "lookahead", "admittance_step",
                                                      "estimator_step", "module_reference", "admitted_reference",
-                                                     "path_search", "module")}
+                                                     "path_search", "vrs_step", "module")}
     for obj, symbols in undefined.items():
         assert not {"malloc", "free", "calloc", "realloc", "printf", "puts"} & set(symbols), obj
     assert all(not w for w in step.details["host_symbols"]["writable"].values())
@@ -247,7 +249,7 @@ def test_parity_with_casadi_vm(checked, precision):
     results = step.details["results"]
     assert {r["function"] for r in results} == {"kinematic_law", "asmc_step", "module_step", "ppc_pid_step", "lookahead",
                                                 "admittance_step", "estimator_step", "module_reference",
-                                                "admitted_reference", "path_search"}
+                                                "admitted_reference", "path_search", "vrs_step"}
     for r in results:
         assert r["n_samples"] >= sample_count(r["function"], 10_000) and r["n_excluded"] < 0.01 * r["n_samples"]
         assert r["max_error_well_conditioned"] <= TOLERANCES[precision], r

@@ -165,3 +165,31 @@ def test_path_table_rejects_what_the_table_cannot_hold():
         path_table(Path(np.array([[0, 0], [1, 0], [3, 0]]), [0.0, 1.0, 3.0], 3.0), 10)
     xy, info = path_table(path, path.n + 5)
     assert xy.size == 2 * (path.n + 5) and list(info) == [path.n, path.ds, path.length, 0.0]
+
+
+def test_path_search_and_vrs_step_reproduce_the_simulated_vrs():
+    # the VRS follower as a module that runs it on board would: path_search then the exported vrs_step, period
+    # after period with their own state, against the simulator's follower (numpy path code) on fig10's path
+    from vrs_symbolic.codegen.onboard import VRS_STEP_SUBSTEPS
+    from vrs_symbolic.symbolic.loop import vrs_step_function
+
+    path, gains = _figure_eight(), GainSet()
+    dt, steps = 0.1, 300
+    run = simulate_vrs(path, gains.pursuit, initial_pose=(2.0, 5.0, 0.0), dt=dt, duration=steps * dt,
+                       substeps=VRS_STEP_SUBSTEPS)
+    search, step = _search(), vrs_step_function(VRS_STEP_SUBSTEPS)
+    xy, info = path_table(path, N_MAX)
+    pv, window = gains.pursuit.to_vector(), default_window(path)
+    x, pid = np.array([2.0, 5.0, 0.0, 0.0]), np.zeros(2)
+    s_prev = path.project(x[:2])[0]  # the start: the simulator's global search
+    xs = []
+    for _ in range(steps + 1):
+        xs.append(x)
+        out = [np.asarray(o).ravel() for o in search(x[:2], x[3], s_prev, xy, info, window, pv)]
+        s_prev = out[0][0]
+        s_rem = 1e9 if np.isinf(out[5][0]) else out[5][0]  # the simulator's finite stand-in on a closed path
+        res = step(x, out[3], s_rem, pid, pv, dt)
+        x, pid = np.asarray(res[0]).ravel(), np.asarray(res[1]).ravel()
+    logged = np.column_stack([run.data[k] for k in ("x", "y", "th", "v")])
+    assert logged.shape == (steps + 1, 4)
+    np.testing.assert_allclose(np.array(xs), logged, rtol=0, atol=1e-9)

@@ -94,7 +94,41 @@ def onboard_exports(options) -> tuple:
         notes=("Call order per period: admittance_step (sensing) -> admitted_reference -> module_step. "
                "ref_state_next[2:4] equals admittance_step's v_a_next for the same v_a: keep one copy (ref_state).",),
     )
-    return (unlinked, linked, _path_search_export(options))
+    return (unlinked, linked, _path_search_export(options), _vrs_step_export(options))
+
+
+#: RK4 steps of the VRS ODE per control period in the exported vrs_step (the scenarios' vrs_substeps default).
+VRS_STEP_SUBSTEPS = 10
+
+
+def _vrs_step_export(options):
+    from vrs_symbolic.codegen.functions import _DT, _PID_STATE, _PURSUIT, _SPEED_CAP, ExportedFunction, Port, _el
+    from vrs_symbolic.symbolic.loop import vrs_step_function
+
+    x = (_el("x_F", "m", "VRS position x"), _el("y_F", "m", "VRS position y"), _el("th_F", "rad", "VRS heading"),
+         _el("v_F", "m/s", "VRS speed"))
+    cap = ((Port("speed_cap", "formation-aware cap of eq (6), with the path curvature previewed", _SPEED_CAP),)
+           if options.speed_cap else ())
+    return ExportedFunction(
+        "vrs_step",
+        vrs_step_function(VRS_STEP_SUBSTEPS, options.speed_cap),
+        "The VRS for one control period on the unit that runs it: ppc_pid_step (eqs (3)-(6), speed PID) towards "
+        f"path_search's target, then the VRS motion over the period ({VRS_STEP_SUBSTEPS} RK4 steps, commands held): "
+        "the q_F, V_F = (v_F, omega_F) to broadcast.",
+        (Port("x", "VRS state", x),
+         Port("target", "look-ahead point (path_search's target)", (_el("x_t", "m", "x"), _el("y_t", "m", "y"))),
+         Port("s_remaining", "path length left (path_search's)", (_el("s_remaining", "m", "+inf on closed paths"),)),
+         Port("pid_state", "speed PID state from the previous call (zeros at start)", _PID_STATE),
+         _PURSUIT, Port("dt", "control period", _DT)) + cap,
+        (Port("x_next", "VRS state at the end of the period", x),
+         Port("pid_state_next", "speed PID state for the next call", _PID_STATE),
+         Port("accel", "VRS acceleration command", (_el("accel", "m/s^2", "PID output, clamped to +-a_max"),)),
+         Port("delta", "steering angle", (_el("delta", "rad", "eq (4)"),)),
+         Port("omega_F", "VRS yaw rate of this period", (_el("omega_F", "rad/s", "v_F tan(delta_F)"),)),
+         Port("v_set", "speed set-point", (_el("v_set", "m/s", "eq (6)"),))),
+        notes=("Call order on the leader per period: path_search -> vrs_step; broadcast q_F = x[0:3] and "
+               "V_F = (x[3], omega_F) of this period (before the step), then keep x_next.",),
+    )
 
 
 def _path_search_export(options):

@@ -162,6 +162,12 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
             inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n),
                                            10 ** rng.uniform(-4, 0, (n, P)), np.sort(rng.uniform(0, 20, (n, P)), axis=1)]))
         return inputs
+    if key == "vrs_step":
+        # ppc_pid_step's inputs (with the speed cap when vrs_step has it), the VRS state [q_F, v_F] in one vector
+        from vrs_symbolic.symbolic.pursuit import ppc_pid_step_function
+
+        q, v_F, *rest = sample_inputs("ppc_pid_step", ppc_pid_step_function(function.n_in() > 6), n, rng, gains)
+        return [np.column_stack([q, v_F]), *rest]
     if key == "lookahead":
         v_F = rng.uniform(-1, 6, size=(n, 1))
         magnitude = 10 ** rng.uniform(-7, np.log10(2), n)
@@ -322,16 +328,17 @@ def switching_guard(key: str, function: ca.Function, inputs: list[np.ndarray], r
                 with np.errstate(invalid="ignore"):  # inf - inf: s_remaining on a closed path
                     jump = np.abs(np.hstack(reference_outputs(function, moved)) - base)
                     keep &= np.all(np.where(np.isfinite(base), jump, 0.0) <= 100 * abs(step), axis=1)
-    if key == "ppc_pid_step":
+    if key in ("ppc_pid_step", "vrs_step"):
+        i_pid, i_pursuit = names_in(function).index("pid_state"), names_in(function).index("pursuit")
         pid_next = reference[names.index("pid_state_next")]
         keep &= np.abs(pid_next[:, 1]) >= margin  # e = v_set - v_F in the anti-windup condition
-        frozen = pid_next[:, 0] == inputs[4][:, 0]
+        frozen = pid_next[:, 0] == inputs[i_pid][:, 0]
         i_a_max = PursuitGains.layout().index("a_max")
         for factor in (1 - 10 * margin, 1 + 10 * margin):
             moved = [a.copy() for a in inputs]
-            moved[5][:, i_a_max] *= factor
+            moved[i_pursuit][:, i_a_max] *= factor
             moved_next = reference_outputs(function, moved)[names.index("pid_state_next")]
-            keep &= (moved_next[:, 0] == moved[4][:, 0]) == frozen
+            keep &= (moved_next[:, 0] == moved[i_pid][:, 0]) == frozen
     return keep
 
 
