@@ -129,5 +129,5 @@ def test_sphinx_builds_with_warnings_as_errors(tmp_path):
     for command in COMMANDS:  # the CLI reference has every command, its options as the parser has them
         assert f"vrs {command}" in cli, command
     assert "--trials" in cli and "--vary" in cli and "--rate" in cli  # options, with their two hyphens
-    for page in ("formats", "changelog", "internals"):
+    for page in ("formats", "changelog", "internals", "firmware", "readings"):
         assert (html / f"{page}.html").is_file(), page
