@@ -20,6 +20,7 @@ from vrs_symbolic.params import AdmittanceParams
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import ADMITTED_REFERENCE_STATE, REFERENCE_STATE
 from vrs_symbolic.symbolic.pathsearch import PATH_INFO, PATH_PROJECTION, PATH_STATUS, PATH_WINDOW, path_search_function
+from vrs_symbolic.codegen.ports import _DT, _PID_STATE, _POSE_R, _PURSUIT, _SPEED_CAP, ExportedFunction, Port, _el, _param_elements
 
 __all__ = ["onboard_exports", "onboard_layouts", "PATH_TABLE_POINTS", "PATH_WINDOW_SEGMENTS"]
 
@@ -40,7 +41,6 @@ def onboard_layouts() -> dict[str, tuple[str, ...]]:
 
 def onboard_exports(options) -> tuple:
     """The reference exports for ``options`` (an ExportOptions), documented port by port."""
-    from vrs_symbolic.codegen.functions import ExportedFunction, Port, _el, _param_elements, _POSE_R, _DT
 
     q_F = Port("q_F", "VRS pose", (_el("x_F", "m", "VRS position x, world frame"),
                                    _el("y_F", "m", "VRS position y, world frame"),
@@ -102,7 +102,6 @@ VRS_STEP_SUBSTEPS = 10
 
 
 def _vrs_step_export(options):
-    from vrs_symbolic.codegen.functions import _DT, _PID_STATE, _PURSUIT, _SPEED_CAP, ExportedFunction, Port, _el
     from vrs_symbolic.symbolic.loop import vrs_step_function
 
     x = (_el("x_F", "m", "VRS position x"), _el("y_F", "m", "VRS position y"), _el("th_F", "rad", "VRS heading"),
@@ -132,7 +131,6 @@ def _vrs_step_export(options):
 
 
 def _path_search_export(options):
-    from vrs_symbolic.codegen.functions import _PURSUIT, ExportedFunction, Port, _el
 
     n, W = PATH_TABLE_POINTS, PATH_WINDOW_SEGMENTS
     return ExportedFunction(
