@@ -14,12 +14,18 @@ import os
 import pathlib
 from typing import Any
 
+import numpy as np
+
 from vrs_symbolic._expr import shown
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.paths._checks import PathError
 from vrs_symbolic.paths.geometry import Path
 
-__all__ = ["csv_text", "parse_waypoints", "read_csv", "save_csv"]
+__all__ = ["csv_text", "parse_waypoints", "read_csv", "read_corridor", "WIDTH_COLUMNS", "save_csv"]
+
+#: Width columns a waypoint CSV may carry (header names): a centred total width, or the
+#: racetrack-database pair of free distances to the right and to the left of the line.
+WIDTH_COLUMNS = ("width_m", "w_tr_right_m", "w_tr_left_m")
 
 
 def read_csv(
@@ -203,3 +209,119 @@ def save_csv(path: Path, file: Any) -> None:
     if not isinstance(file, (str, os.PathLike)):
         raise PathError(f"file: expected a file name, got {file!r}")
     atomic_write_text(file, csv_text(path))
+
+
+def _fields(line: str) -> list[str]:
+    """The fields of one row (the separators of :func:`parse_waypoints`)."""
+    if "," in line:
+        fields = line.split(",")
+    elif ";" in line:
+        fields = line.split(";")
+    else:
+        fields = line.split()
+    fields = [f.strip() for f in fields]
+    while fields and not fields[-1]:
+        fields.pop()
+    return fields
+
+
+def _width_table(text: str, label: str) -> tuple[dict[str, int], list[list[str]]] | None:
+    """``({width column: index}, data rows as fields)`` or None when the header names no width column.
+
+    The header is the one non-numeric line before the data, or else the last ``#`` comment
+    line before it (the racetrack-database ``# x_m,y_m,w_tr_right_m,w_tr_left_m``).
+    """
+    header: list[str] | None = None
+    rows: list[tuple[int, list[str]]] = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            if not rows:
+                comment = _fields(line.lstrip("#").strip())
+                if any(f in WIDTH_COLUMNS for f in comment):
+                    header = comment
+            continue
+        fields = _fields(line)
+        try:
+            float(fields[0]), float(fields[1])
+        except (ValueError, IndexError):
+            if not rows:
+                header = fields
+            continue
+        rows.append((lineno, fields))
+    if header is None:
+        return None
+    cols = {name: header.index(name) for name in WIDTH_COLUMNS if name in header}
+    if not cols:
+        return None
+    if ("w_tr_right_m" in cols) != ("w_tr_left_m" in cols):
+        missing = "w_tr_left_m" if "w_tr_right_m" in cols else "w_tr_right_m"
+        raise PathError(f"{label}: header names {sorted(cols)} but not {missing!r}: the racetrack widths come as a pair "
+                        "(w_tr_right_m, w_tr_left_m)")
+    if "width_m" in cols and len(cols) > 1:
+        raise PathError(f"{label}: header names both 'width_m' and the pair w_tr_right_m, w_tr_left_m; expected one of them")
+    return cols, rows
+
+
+def read_corridor(file: Any, *, scale: float = 1.0, closed: bool = False):
+    """The corridor of a waypoint CSV's width columns, on the arc length of :func:`read_csv`'s path.
+
+    Parameters
+    ----------
+    file : str, os.PathLike or text stream
+        A waypoint CSV (format of :func:`read_csv`) whose header names a ``width_m`` column
+        (total free width, centred on the line) or the pair ``w_tr_right_m, w_tr_left_m``
+        (free distance to the right / left of the line), metres.
+    scale : float, default 1.0
+        Factor applied to coordinates and widths (as :func:`read_csv`).
+    closed : bool, default False
+        As :func:`read_csv`: the loop closes back to the first waypoint.
+
+    Returns
+    -------
+    Corridor or None
+        None when the file has no width column. Stations are the cumulative chord length of
+        the waypoints (the arc length :meth:`Path.from_waypoints` gives them).
+
+    Raises
+    ------
+    PathError
+        Half of the racetrack pair; a width that is missing, not a number or not > 0 (the
+        file, its line and the column are named).
+    """
+    from vrs_symbolic.paths._checks import check_positive
+    from vrs_symbolic.paths.corridor import Corridor
+
+    scale = check_positive(scale, "scale")
+    text, label = _read_text(file)
+    table = _width_table(text, label)
+    if table is None:
+        return None
+    cols, rows = table
+    xy, widths = [], []
+    for lineno, fields in rows:
+        values = []
+        for name, j in cols.items():
+            try:
+                w = float(fields[j])
+            except (IndexError, ValueError):
+                got = fields[j] if j < len(fields) else "nothing"
+                raise PathError(f"{label}, line {lineno}: column {name!r}: expected a width in metres, got {got!r}") from None
+            if not (math.isfinite(w) and w > 0):
+                raise PathError(f"{label}, line {lineno}: column {name!r}: expected a finite width > 0, got {w!r}")
+            values.append(w * scale)
+        xy.append((float(fields[0]) * scale, float(fields[1]) * scale))
+        widths.append(values)
+    arr, wid = np.array(xy), np.array(widths)
+    keep = np.concatenate([[True], np.hypot(*np.diff(arr, axis=0).T) > 1e-10 * float(np.ptp(arr, axis=0).max())])
+    arr, wid = arr[keep], wid[keep]
+    if closed and len(arr) > 2 and math.hypot(*(arr[-1] - arr[0])) <= 1e-10 * float(np.ptp(arr, axis=0).max()):
+        arr, wid = arr[:-1], wid[:-1]
+    poly, wpoly = (np.vstack([arr, arr[:1]]), np.vstack([wid, wid[:1]])) if closed else (arr, wid)
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(poly, axis=0).T))])
+    names = list(cols)
+    if "width_m" in cols:
+        return Corridor.from_widths(s, wpoly[:, 0], float(s[-1]), closed)
+    return Corridor(s, wpoly[:, names.index("w_tr_left_m")], wpoly[:, names.index("w_tr_right_m")], float(s[-1]), closed)

@@ -28,6 +28,7 @@ from vrs_symbolic._expr import integer, number, shown, vector
 from vrs_symbolic.catalog import find_toml, shipped, shipped_folder
 from vrs_symbolic.params import ParamError, read_toml
 from vrs_symbolic.paths._checks import MAX_COORDINATE_M
+from vrs_symbolic.paths.corridor import PASSAGE_KEYS
 
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains
 from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidController, LawOptions, controller_named
@@ -37,7 +38,7 @@ SCENARIOS_DIR = shipped_folder("scenario")
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links",
-             "sensors", "base"}
+             "sensors", "base", "passage"}
 #: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
 _LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n", "stiffness_scale"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
@@ -261,6 +262,7 @@ class Scenario:
     link_stiffness_scale: float = 1.0  # [links] stiffness_scale: multiplies every link's stiffness (campaigns vary it)
     sensors: SensorModel = SensorModel()  # [sensors]: what the controllers read of the state (Sec. 4.3)
     claims: tuple[Claim, ...] = ()
+    passages: tuple[Mapping[str, Any], ...] = ()  # [[passage]] tables: s_start_m, s_end_m, width_m, offset_m
     source: str = "<dict>"
 
     def __post_init__(self) -> None:
@@ -345,6 +347,22 @@ class Scenario:
     @property
     def dt(self) -> float:
         return 1.0 / self.control_rate_hz
+
+    def corridor(self, path):
+        """The corridor of ``path`` (a :class:`~vrs_symbolic.paths.Path`): the ``[[passage]]`` tables,
+        else the width columns of a ``csv`` path's file; None when the scenario names neither."""
+        from vrs_symbolic.paths.corridor import Corridor
+
+        if self.passages:
+            return Corridor.from_passages(self.passages, path.length, path.closed, where=f"scenario {self.name!r} passage")
+        if self.path.get("kind") == "csv" and "file" in self.path:
+            from vrs_symbolic.paths.io import read_corridor
+
+            fpath = FsPath(str(self.path["file"]))
+            if not fpath.is_absolute():
+                fpath = FsPath(str(self.path.get("_base_dir", "."))) / fpath
+            return read_corridor(fpath, scale=float(self.path.get("scale", 1.0)), closed=bool(self.path.get("closed", False)))
+        return None
 
     def replace(self, **changes) -> "Scenario":
         return dataclasses.replace(self, **changes)
@@ -433,6 +451,18 @@ class Scenario:
             raise ParamError(f"{where}: [overrides] must hold tables such as [overrides.pursuit], got {shown(overrides)}")
         path_spec = dict(data["path"])
         path_spec.setdefault("_base_dir", str(FsPath(source).parent))
+        passages = data.get("passage", [])
+        if not isinstance(passages, list) or not all(isinstance(p, Mapping) for p in passages):
+            raise ParamError(f"{where}: passage must be an array of tables [[passage]], got {shown(passages)}")
+        for i, table in enumerate(passages, start=1):
+            unknown_passage = sorted(set(table) - set(PASSAGE_KEYS))
+            if unknown_passage:
+                raise ParamError(f"{where} passage {i}: unknown key(s) {unknown_passage}; known: {list(PASSAGE_KEYS)}")
+            for key in ("s_start_m", "s_end_m", "width_m"):
+                if key not in table:
+                    raise ParamError(f"{where} passage {i}: missing key {key!r}")
+        passages = tuple({k: number(v, where=f"{where} passage {i}.{k}") for k, v in table.items()}
+                         for i, table in enumerate(passages, start=1))
         return cls(
             name=name, path=path_spec,
             initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
@@ -444,7 +474,7 @@ class Scenario:
             stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
             stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
             overrides={k: dict(v) for k, v in overrides.items()},
-            claims=claims, source=source, sensors=sensors, **links_kwargs, **kwargs,
+            claims=claims, source=source, sensors=sensors, passages=passages, **links_kwargs, **kwargs,
         )
 
 
