@@ -46,6 +46,48 @@ def desired_module_velocity(v_F, omega_F, th_F, l, th_slot):
     )
 
 
+def slot_velocity(l, th_slot, l_dot, th_slot_dot):
+    # eq (1) differentiated: d/dt p_iF for a moving slot (l_i(t), th_iF(t))
+    return ca.vertcat(l_dot * ca.cos(th_slot) - l * th_slot_dot * ca.sin(th_slot),
+                      l_dot * ca.sin(th_slot) + l * th_slot_dot * ca.cos(th_slot))
+
+
+def slot_acceleration(l, th_slot, l_dot, th_slot_dot, l_ddot, th_slot_ddot):
+    """d^2/dt^2 p_iF of eq (1) for a moving slot (l_i(t), th_iF(t)), in the VRS frame."""
+    c, s = ca.cos(th_slot), ca.sin(th_slot)
+    radial = l_ddot - l * th_slot_dot**2
+    tangential = l * th_slot_ddot + 2 * l_dot * th_slot_dot
+    return ca.vertcat(radial * c - tangential * s, radial * s + tangential * c)
+
+
+def moving_slot_module_velocity(v_F, omega_F, th_F, l, th_slot, l_dot, th_slot_dot):
+    # eq (8) in full: d/dt [p_F + R(th_F) p_iF] with p_iF moving (eq (8) of a fixed slot plus R(th_F) d/dt p_iF)
+    return desired_module_velocity(v_F, omega_F, th_F, l, th_slot) + ca.mtimes(rotation(th_F),
+                                                                              slot_velocity(l, th_slot, l_dot, th_slot_dot))
+
+
+def moving_slot_heading_rate(v_F, omega_F, l, th_slot, l_dot, th_slot_dot, l_ddot, th_slot_ddot):
+    """omega_r of eq (12) for a moving slot: omega_F plus the turn rate of the slot's velocity in the VRS frame.
+
+    th_r = th_F + atan2(u_y, u_x) with u = [v_F, 0] + omega_F J p_iF + d/dt p_iF the module's
+    eq (8) velocity in the VRS frame, so omega_r = omega_F + (u_x du_y - u_y du_x) / |u|^2 with
+    du = omega_F J d/dt p_iF + d^2/dt^2 p_iF (the VRS accelerations dv_F/dt, d omega_F/dt are
+    not inputs of the module reference and are left out). A fixed slot gives omega_F (eq (12)).
+    """
+    p = slot_position(l, th_slot)
+    p_dot = slot_velocity(l, th_slot, l_dot, th_slot_dot)
+    p_ddot = slot_acceleration(l, th_slot, l_dot, th_slot_dot, l_ddot, th_slot_ddot)
+    u = ca.vertcat(v_F - omega_F * p[1], omega_F * p[0]) + p_dot
+    du = ca.vertcat(-omega_F * p_dot[1], omega_F * p_dot[0]) + p_ddot
+    u2 = ca.sumsqr(u)
+    return omega_F + ca.if_else(u2 > 1e-12, (u[0] * du[1] - u[1] * du[0]) / ca.fmax(u2, 1e-12), 0)
+
+
+#: Rows of the ``slot`` input of the moving-slot module references: (l_i, th_iF) and their first
+#: and second time derivatives.
+MOVING_SLOT_ROWS = ("l", "th", "l_dot", "th_dot", "l_ddot", "th_ddot")
+
+
 def admittance_velocity(v_a, F_ext, M_a, B_a, dt, damped=None):
     """v_a after one explicit Euler step of the sampling time ``dt``; ``damped``: the velocity B_a damps (default v_a).
 
@@ -104,11 +146,16 @@ def module_reference_function(omega_r_mode: str = "vrs") -> ca.Function:
     )
 
 
-def _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold, omega_r_mode):
-    """p_r, v_r, th_r, omega_r of eqs (2), (10)-(13); ``compensate`` maps eq (8)'s velocity to eq (10)'s."""
+def _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold, omega_r_mode, nominal=None):
+    """p_r, v_r, th_r, omega_r of eqs (2), (10)-(13); ``compensate`` maps eq (8)'s velocity to eq (10)'s.
+
+    ``nominal``: eq (8)'s velocity when it is not the fixed slot's (a moving slot).
+    """
     l, th_slot = slot[0], slot[1]
     p_r = desired_module_position(q_F[:2], q_F[2], l, th_slot)
-    p_dot = compensate(desired_module_velocity(V_F[0], V_F[1], q_F[2], l, th_slot))
+    if nominal is None:
+        nominal = desired_module_velocity(V_F[0], V_F[1], q_F[2], l, th_slot)
+    p_dot = compensate(nominal)
     v_r = reference_speed(p_dot)
     th_r_raw = reference_heading(p_dot, th_prev, v_hold)
     th_r = th_prev + wrap_angle(th_r_raw - th_prev)  # continuous (unwrapped) heading
@@ -119,7 +166,7 @@ def _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold
     return p_r, v_r, th_r, omega_r
 
 
-def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vector") -> ca.Function:
+def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vector", moving_slots: bool = False) -> ca.Function:
     """``admitted_reference``: eq (14) with the admittance eqs (9)-(10) on a measured force.
 
     As ``module_reference``, with the reference state of the linked loop
@@ -129,6 +176,10 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
     reading of eq (9) (:data:`ADMITTANCE_READINGS`) damps along phi after removing the eq (8)
     velocity; the other readings ignore it. With the ``"compensation"`` reading the outputs are
     ``module_reference``'s.
+    ``moving_slots``: the ``slot`` input has the six rows of :data:`MOVING_SLOT_ROWS` (the slot
+    and its time derivatives); eq (8) is then :func:`moving_slot_module_velocity` (the l-dot and
+    theta-dot terms) and, with ``omega_r_mode="vrs"``, eq (12) is
+    :func:`moving_slot_heading_rate`. Off (default): the fixed-slot graph, unchanged.
     Inputs: ``q_F``, ``V_F``, ``slot``, ``force[2]`` (F_ext, phi; phi in the world frame),
     ``ref_state[4]``, ``V_module[2]``, ``admittance``, ``dt``, ``v_hold``.
     Outputs: ``q_r``, ``V_r``, ``ref_state_next[4]``.
@@ -137,7 +188,16 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
         raise ValueError(f"omega_r_mode: expected one of {OMEGA_R_MODES}, got {omega_r_mode!r}")
     if reading not in ADMITTANCE_READINGS:
         raise ValueError(f"reading: expected one of {ADMITTANCE_READINGS}, got {reading!r}")
-    q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", 2), sym("force", 2), sym("ref_state", 4)
+    if not isinstance(moving_slots, bool):
+        raise TypeError(f"moving_slots: expected True or False, got {moving_slots!r}")
+    n_slot = len(MOVING_SLOT_ROWS) if moving_slots else 2
+    q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", n_slot), sym("force", 2), sym("ref_state", 4)
+    if moving_slots:
+        def nominal_velocity():
+            return moving_slot_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1], slot[2], slot[3])
+    else:
+        def nominal_velocity():
+            return desired_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1])
     v_mod, adm_vec, dt, v_hold_sym = sym("V_module", 2), sym("admittance", AdmittanceParams.size()), sym("dt"), sym("v_hold")
     adm = unpack(adm_vec, AdmittanceParams)
     th_prev, v_a_prev, v_vec_prev = ref_state[0], ref_state[1], ref_state[2:4]
@@ -152,17 +212,23 @@ def admitted_reference_function(omega_r_mode: str = "vrs", reading: str = "vecto
         if reading == "compensation":
             v_a = admittance_velocity(v_a_prev, F_ext, adm.M_a, adm.B_a, dt)
         else:
-            nominal = desired_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1])
+            nominal = nominal_velocity()
             v_along = ca.dot(v_mod - nominal, ca.vertcat(ca.cos(phi), ca.sin(phi)))
             v_a = admittance_velocity(v_a_prev, F_ext, adm.M_a, adm.B_a, dt, damped=v_along)
         v_vec = ca.SX.zeros(2, 1)
 
         def compensate(v):
             return compensated_module_velocity(v, v_a, phi)
-    p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold_sym,
-                                                           omega_r_mode)
+    if moving_slots:
+        p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold_sym,
+                                                               omega_r_mode, nominal_velocity())
+        if omega_r_mode == "vrs":
+            omega_r = moving_slot_heading_rate(V_F[0], V_F[1], *(slot[k] for k in range(len(MOVING_SLOT_ROWS))))
+    else:
+        p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, compensate, th_prev, dt, v_hold_sym,
+                                                               omega_r_mode)
     return ca.Function(
-        "admitted_reference",
+        "admitted_reference_moving" if moving_slots else "admitted_reference",
         [q_F, V_F, slot, force, ref_state, v_mod, adm_vec, dt, v_hold_sym],
         [ca.vertcat(p_r, th_r), ca.vertcat(v_r, omega_r), ca.vertcat(th_r, v_a, v_vec)],
         ["q_F", "V_F", "slot", "force", "ref_state", "V_module", "admittance", "dt", "v_hold"],

@@ -41,7 +41,8 @@ from vrs_symbolic._expr import integer
 from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
-from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function, net_force_reading
+from vrs_symbolic.symbolic.frames import (MOVING_SLOT_ROWS, admitted_reference_function, module_reference_function,
+                                          net_force_reading)
 from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE,
                                            REFERENCE_STATE, SPEED_PID_STATE, TORQUES, VRS_STATE)
 from vrs_symbolic.symbolic.links import check_pairs, check_zero_parameters, link_forces_function, linked_plant_ode_function
@@ -248,7 +249,8 @@ CONTROLLER_PERIOD_INPUTS = ("X", "C", "R", "q_F", "V_F", "force", "noise", "slot
 CONTROLLER_PERIOD_OUTPUTS = ("C_next", "R_next", *LOG_FIELDS)
 
 
-def controller_period_function(options: LawOptions = LawOptions(), controller: ca.Function | None = None) -> ca.Function:
+def controller_period_function(options: LawOptions = LawOptions(), controller: ca.Function | None = None,
+                               moving_slots: bool = False) -> ca.Function:
     """``controller_period``: one module's reference (eqs (1)-(14) with the admittance eqs (9)-(10)) and controller.
 
     The module period without the plant: inputs :data:`CONTROLLER_PERIOD_INPUTS` (``R[4]``:
@@ -256,24 +258,29 @@ def controller_period_function(options: LawOptions = LawOptions(), controller: c
     the measured (F_ext, phi) of this module, phi in the world frame), outputs ``C_next``,
     ``R_next`` and the log of :data:`LOG_FIELDS` (its ``tau`` is held over the period). The eq (9)
     reading is ``options.admittance``. ``controller``: as for :func:`tracking_period_function`.
+    ``moving_slots``: ``slots`` has the six rows of ``frames.MOVING_SLOT_ROWS`` (slot and its
+    time derivatives, the full eq (8)); off (default): the fixed-slot period, unchanged.
     """
     options = _check_options(options)
+    if not isinstance(moving_slots, bool):
+        raise TypeError(f"moving_slots: expected True or False, got {moving_slots!r}")
     if controller is None:
-        return _controller_period(options)
-    return _build_controller_period(options, controller)
+        return _controller_period(options, moving_slots)
+    return _build_controller_period(options, controller, moving_slots)
 
 
 @functools.lru_cache(maxsize=None)
-def _controller_period(options: LawOptions) -> ca.Function:
-    return _build_controller_period(options, options.controller_function())
+def _controller_period(options: LawOptions, moving_slots: bool = False) -> ca.Function:
+    return _build_controller_period(options, options.controller_function(), moving_slots)
 
 
-def _build_controller_period(options: LawOptions, ctrl: ca.Function) -> ca.Function:
-    ref = admitted_reference_function(options.omega_r, options.admittance)
+def _build_controller_period(options: LawOptions, ctrl: ca.Function, moving_slots: bool = False) -> ca.Function:
+    ref = admitted_reference_function(options.omega_r, options.admittance, moving_slots)
+    n_slot = len(MOVING_SLOT_ROWS) if moving_slots else 2
     ctl = options.controller
     X, C, R = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX), ADMITTED_REFERENCE_STATE.sym(ca.MX)
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
-    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", 2)
+    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", n_slot)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     adm, dt = ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
     x, n = PLANT_STATE.unpack(X), MEASUREMENT_NOISE.unpack(noise)
@@ -283,7 +290,7 @@ def _build_controller_period(options: LawOptions, ctrl: ca.Function) -> ca.Funct
     q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, v_world, adm, dt, V_HOLD)
     tau, C_next, V_c, e, s, tau_cmd = ctrl(q_meas, V_meas, q_r, V_r, C, gains, model, dt)
     return ca.Function(
-        f"controller_period_{options.tag()}_{options.admittance}",
+        f"controller_period_{options.tag()}_{options.admittance}" + ("_moving" if moving_slots else ""),
         [X, C, R, q_F, V_F, force, noise, slot, gains, model, adm, dt],
         [C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd],
         list(CONTROLLER_PERIOD_INPUTS), list(CONTROLLER_PERIOD_OUTPUTS),
@@ -308,7 +315,7 @@ def linked_plant_step_function(n_modules: int, pairs, substeps: int, zero_parame
 
 def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = LawOptions(),
                                    substeps: int = 100, controller: ca.Function | None = None,
-                                   zero_parameters=()) -> ca.Function:
+                                   zero_parameters=(), moving_slots: bool = False) -> ca.Function:
     """``linked_formation_step``: one control period of N linked modules, all state explicit.
 
     1. Sensing at t_k: each module measures the sum of its connector forces (world frame,
@@ -326,19 +333,31 @@ def linked_formation_step_function(n_modules: int, pairs, options: LawOptions = 
     :func:`tracking_period_function`, e.g. the generated C). ``zero_parameters``: link
     parameters folded into the plant as zero (structure like ``pairs``, see
     :func:`~vrs_symbolic.symbolic.links.check_zero_parameters`; the sensing reads them all).
+    ``moving_slots``: ``slots[6xN]``, the moving slots of ``frames.MOVING_SLOT_ROWS`` (see
+    :func:`controller_period_function`); off (default): ``slots[2xN]``, the graph of fixed slots.
     """
     pairs = check_pairs(n_modules, pairs)
     zero_parameters = check_zero_parameters(len(pairs), zero_parameters)
     options, substeps = _check_options(options), _check_substeps(substeps)
+    if not isinstance(moving_slots, bool):
+        raise TypeError(f"moving_slots: expected True or False, got {moving_slots!r}")
     if controller is None:
+        if moving_slots:
+            return _linked_formation_step_moving(int(n_modules), pairs, options, substeps, zero_parameters)
         return _linked_formation_step(int(n_modules), pairs, options, substeps, zero_parameters)
     return _build_linked_formation_step(int(n_modules), pairs, options, substeps,
-                                        controller_period_function(options, controller), zero_parameters)
+                                        controller_period_function(options, controller, moving_slots), zero_parameters)
 
 
 @functools.lru_cache(maxsize=None)
 def _linked_formation_step(N: int, pairs, options: LawOptions, substeps: int, zero_parameters) -> ca.Function:
     return _build_linked_formation_step(N, pairs, options, substeps, controller_period_function(options),
+                                        zero_parameters)
+
+
+@functools.lru_cache(maxsize=None)
+def _linked_formation_step_moving(N: int, pairs, options: LawOptions, substeps: int, zero_parameters) -> ca.Function:
+    return _build_linked_formation_step(N, pairs, options, substeps, controller_period_function(options, None, True),
                                         zero_parameters)
 
 
@@ -351,7 +370,8 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     plant = linked_plant_step_function(N, pairs, substeps, zero_parameters)
     X, C, R = LINKED_PLANT_STATE.sym(ca.MX, N), ctl.state.sym(ca.MX, N), ADMITTED_REFERENCE_STATE.sym(ca.MX, N)
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
-    force_noise, noise, slots = ca.MX.sym("force_noise", 2, N), MEASUREMENT_NOISE.sym(ca.MX, N), ca.MX.sym("slots", 2, N)
+    n_slot = period.size1_in(CONTROLLER_PERIOD_INPUTS.index("slots"))  # 2, or 6 with moving slots
+    force_noise, noise, slots = ca.MX.sym("force_noise", 2, N), MEASUREMENT_NOISE.sym(ca.MX, N), ca.MX.sym("slots", n_slot, N)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     plant_p, adm = ca.MX.sym("plant", ModelParams.size(), N), ca.MX.sym("admittance", AdmittanceParams.size())
     adm_on, links, dt = ca.MX.sym("admittance_on"), LINK_PARAMETERS.sym(ca.MX, L), ca.MX.sym("dt")
@@ -367,7 +387,8 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     outs = [X_next, C_next, R_next, *log, ca.vertcat(F_ext, phi), link_force, link_sep]
     # the link structure, short and file-name safe
     structure = hashlib.sha256(repr((pairs, zero_parameters) if zero_parameters else pairs).encode()).hexdigest()[:8]
-    return ca.Function(f"linked_step_{options.tag()}_{options.admittance}_n{N}_l{L}_{structure}_s{substeps}", ins, outs,
+    moving = "_moving" if n_slot != 2 else ""
+    return ca.Function(f"linked_step_{options.tag()}_{options.admittance}{moving}_n{N}_l{L}_{structure}_s{substeps}", ins, outs,
                        list(LINKED_STEP_INPUTS), list(LINKED_STEP_OUTPUTS))
 
 
