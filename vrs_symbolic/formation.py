@@ -38,7 +38,10 @@ FORMATIONS_DIR = shipped_folder("formation")
 SLOT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
 #: slot names that would repeat the VRS columns of trajectory.csv (vrs_x, vrs_y, ...)
 RESERVED_SLOT_NAMES = frozenset({"vrs"})
-_TOP_KEYS = ("description", "link", "name", "slot")
+_TOP_KEYS = ("description", "footprint_radius_m", "link", "name", "slot")
+#: Default radius of a module's footprint (a disc about its centre), m: the deformation planner
+#: keeps it inside a corridor. Tracked modules 1 m apart in cross9: 0.3 m leaves 0.4 m between them.
+DEFAULT_FOOTPRINT_RADIUS_M = 0.3
 _SLOT_KEYS = ("l", "name", "theta")
 
 #: The keys of a ``[[link]]`` table.
@@ -154,6 +157,7 @@ class Formation:
     name: str = "formation"
     description: str = ""
     links: tuple[Link, ...] = ()
+    footprint_radius_m: float = DEFAULT_FOOTPRINT_RADIUS_M
 
     def with_link_stiffness_scaled(self, factor: float) -> "Formation":
         """A copy whose links' translational stiffness is multiplied by ``factor`` (> 0).
@@ -174,6 +178,9 @@ class Formation:
         links = tuple(dataclasses.replace(k, stiffness_n_per_m=k.stiffness_n_per_m * factor) for k in self.links)
         return dataclasses.replace(self, links=links)
     def __post_init__(self) -> None:
+        r = self.footprint_radius_m
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and r > 0):
+            raise ParamError(f"formation {self.name!r}: footprint_radius_m: expected a finite number > 0 (m), got {r!r}")
         n = len(self.names)
         if n < 1:
             raise ParamError(f"formation {self.name!r}: expected at least one module, got {n}")
@@ -241,7 +248,8 @@ class Formation:
 
     def without_links(self) -> "Formation":
         """The same slots with no links (independent modules)."""
-        return Formation(self.names, self.l, self.theta, name=self.name, description=self.description)
+        return Formation(self.names, self.l, self.theta, name=self.name, description=self.description,
+                         footprint_radius_m=self.footprint_radius_m)
 
     @property
     def n_modules(self) -> int:
@@ -290,19 +298,25 @@ class Formation:
             names.append(slot_name)
             ls.append(number(slot["l"], where=f"{where} l"))
             ths.append(number(slot["theta"], where=f"{where} theta"))
-        unknown_top = sorted(set(data) - {"name", "description", "slot", "link"})
+        unknown_top = sorted(set(data) - set(_TOP_KEYS))
         if unknown_top:
-            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: ['description', 'link', 'name', 'slot']")
+            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: {list(_TOP_KEYS)}")
         name = str(data.get("name", FsPath(source).stem))
         slotted = cls(tuple(names), tuple(ls), tuple(ths), name=name, description=str(data.get("description", "")))
         raw_links = data.get("link", [])
         if not isinstance(raw_links, list):
             raise ParamError(f"{source}: link: expected [[link]] tables, got {raw_links!r}")
         links = [_link_from_dict(slotted, raw, f"{source} link {i + 1}") for i, raw in enumerate(raw_links)]
-        return cls(slotted.names, slotted.l, slotted.theta, name=name, description=slotted.description, links=tuple(links))
+        radius = (number(data["footprint_radius_m"], where=f"{source} footprint_radius_m") if "footprint_radius_m" in data
+                  else DEFAULT_FOOTPRINT_RADIUS_M)
+        return cls(slotted.names, slotted.l, slotted.theta, name=name, description=slotted.description, links=tuple(links),
+                   footprint_radius_m=radius)
 
     def to_toml(self) -> str:
-        lines = [f'name = "{self.name}"', f'description = "{self.description}"', ""]
+        lines = [f'name = "{self.name}"', f'description = "{self.description}"']
+        if self.footprint_radius_m != DEFAULT_FOOTPRINT_RADIUS_M:
+            lines.append(f"footprint_radius_m = {self.footprint_radius_m!r}")
+        lines.append("")
         for n, li, ti in zip(self.names, self.l, self.theta):
             lines += ["[[slot]]", f'name = "{n}"', f"l = {li!r}", f"theta = {ti!r}", ""]
         for k in self.links:

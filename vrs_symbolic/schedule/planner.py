@@ -1,0 +1,303 @@
+"""The deformation planner (issue 21): a slot schedule through a corridor, one NLP per passage.
+
+For each bounded span of the corridor (merged when their windows overlap) the planner solves,
+with ``casadi.Opti`` and ipopt, for the slot positions p_iF(s_k) = (x, y) (VRS frame) of every
+module at stations s_k spaced ``station_ds_m`` through a window that opens ``transition_m``
+before the first station at which a module could reach the passage and closes as far after it:
+
+* every module's footprint (a disc of the formation's ``footprint_radius_m``) at least
+  ``margin_m`` inside the corridor: lateral offset from the path (second order in the path's
+  curvature, :func:`~vrs_symbolic.symbolic.deformation.lateral_offset`) within the narrowest
+  bounds over the formation's length around s_k (conservative: the shape is narrow while any
+  part of the formation may be in the passage);
+* every ``[[link]]``'s connector at its rest length (equality; the modules head as the VRS);
+* footprints apart by ``gap_m``; a slot at the VRS centre stays there; other slots at least one
+  footprint radius from it;
+* module reference speeds (the full eq (8) along the path at the VRS speed) at most
+  ``v_module_max``; the nominal shape at the first and last two stations;
+* minimise deformation |p - p_nom|^2, rate |dp/ds|^2 and acceleration |d2p/ds2|^2 (finite
+  differences; the schedule interpolates the stations with C2 cubic splines).
+
+An infeasible NLP is solved again with the walls relaxed by a slack per station (minimised):
+the station with the largest slack and the width missing there (twice the slack) are the
+answer (:class:`PlanResult`).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from vrs_symbolic.params import ParamError
+from vrs_symbolic.schedule.schedule import ScheduleWindow, SlotSchedule
+from vrs_symbolic.symbolic.deformation import connector_length_squared, lateral_offset, module_velocity_along_path
+
+__all__ = ["PlannerSettings", "PlanResult", "plan_passage", "signed_curvature"]
+
+
+@dataclass(frozen=True)
+class PlannerSettings:
+    """Settings of :func:`plan_passage` (all lengths in m, speeds in m/s).
+
+    Parameters
+    ----------
+    margin_m : float, default 0.05
+        Clearance kept between a footprint and a wall.
+    gap_m : float, default 0.05
+        Clearance kept between two footprints.
+    station_ds_m : float, default 0.5
+        Spacing of the stations.
+    transition_m : float, default 4.0
+        Length over which the shape changes before and after the passage.
+    w_deformation, w_rate, w_accel : float
+        Weights of |p - p_nom|^2, |dp/ds|^2 (m^2) and |d2p/ds2|^2 (m^4) in the objective.
+    max_iter : int, default 500
+        ipopt's iteration limit.
+    """
+
+    margin_m: float = 0.05
+    gap_m: float = 0.05
+    station_ds_m: float = 0.5
+    transition_m: float = 4.0
+    w_deformation: float = 1.0
+    w_rate: float = 1.0
+    w_accel: float = 1.0
+    max_iter: int = 500
+
+    def __post_init__(self) -> None:
+        for key in ("margin_m", "gap_m", "w_deformation", "w_rate", "w_accel"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ParamError(f"{key}: expected a finite number >= 0, got {v!r}")
+        for key in ("station_ds_m", "transition_m"):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+                raise ParamError(f"{key}: expected a finite number > 0, got {v!r}")
+        if isinstance(self.max_iter, bool) or not isinstance(self.max_iter, int) or self.max_iter < 1:
+            raise ParamError(f"max_iter: expected an integer >= 1, got {self.max_iter!r}")
+
+
+@dataclass
+class PlanResult:
+    """What :func:`plan_passage` found.
+
+    Attributes
+    ----------
+    feasible : bool
+    schedule : SlotSchedule or None
+        The schedule (None when infeasible).
+    message : str
+        One line: what was planned, or where it fails and by how much.
+    station_m : float or None
+        Infeasible: the arc length where the most width is missing.
+    missing_width_m : float or None
+        Infeasible: the width missing there (the walls would have to move apart by this).
+    solve_time_s : float
+        Wall time of the NLP solves.
+    windows : list of dict
+        Per window: its span, stations, ipopt's status and iterations, the narrowest clearance.
+    """
+
+    feasible: bool
+    schedule: SlotSchedule | None
+    message: str
+    station_m: float | None = None
+    missing_width_m: float | None = None
+    solve_time_s: float = 0.0
+    windows: list = field(default_factory=list)
+
+    def evidence(self) -> dict[str, Any]:
+        """A JSON-ready summary (the file ``vrs plan`` writes next to an infeasible answer)."""
+        return {"feasible": self.feasible, "message": self.message, "station_m": self.station_m,
+                "missing_width_m": self.missing_width_m, "solve_time_s": self.solve_time_s, "windows": self.windows}
+
+
+def signed_curvature(path, s: np.ndarray, h: float = 0.5) -> np.ndarray:
+    """Signed curvature (left turn > 0, 1/m) of ``path`` at arc lengths ``s``: heading change over 2 h."""
+    out = np.empty(len(s))
+    for k, sk in enumerate(s):
+        a, b = sk - h, sk + h
+        if not path.closed:
+            a, b = max(a, 0.0), min(b, path.length)
+        if b <= a:
+            out[k] = 0.0
+            continue
+        out[k] = math.remainder(path.heading_at(b) - path.heading_at(a), 2 * math.pi) / (b - a)
+    return out
+
+
+def _windows(corridor, path, reach: float, transition: float) -> list[tuple[float, float, float, float]]:
+    """(window start, window end, span start, span end) per group of bounded spans."""
+    out: list[list[float]] = []
+    for a, b in corridor.bounded_spans():
+        lo, hi = a - reach - transition, b + reach + transition
+        if out and lo <= out[-1][1]:
+            out[-1][1], out[-1][3] = hi, b
+        else:
+            out.append([lo, hi, a, b])
+    return [tuple(w) for w in out]
+
+
+def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float,
+                 settings: PlannerSettings = PlannerSettings()) -> PlanResult:
+    """Plan the slot schedule of ``formation`` through ``corridor`` along ``path``.
+
+    Parameters
+    ----------
+    formation : Formation
+        Slots, links and ``footprint_radius_m``.
+    path : Path
+        The path the VRS follows (its arc length is the corridor's).
+    corridor : Corridor
+        Left/right bounds along the path.
+    v_vrs : float
+        The VRS speed through the passage, m/s (> 0; its set-point, ``pursuit.v_max``).
+    v_module_max : float
+        Bound on every module's reference speed, m/s (> 0; e.g. what ``vrs verify`` certifies at
+        the control rate).
+    settings : PlannerSettings
+
+    Returns
+    -------
+    PlanResult
+    """
+    from vrs_symbolic.formation import Formation
+
+    if not isinstance(formation, Formation):
+        raise TypeError(f"formation: expected a Formation, got {type(formation).__name__}")
+    if not isinstance(settings, PlannerSettings):
+        raise TypeError(f"settings: expected a PlannerSettings, got {type(settings).__name__}")
+    for key, v in (("v_vrs", v_vrs), ("v_module_max", v_module_max)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise ParamError(f"{key}: expected a finite speed > 0 (m/s), got {v!r}")
+    r = formation.footprint_radius_m
+    nominal = formation.slot_positions()
+    reach = float(np.max(np.hypot(nominal[:, 0], nominal[:, 1]))) + r
+    meta = {"formation": formation.name, "footprint_radius_m": r, "margin_m": settings.margin_m,
+            "vrs_speed_mps": float(v_vrs), "v_module_max_mps": float(v_module_max), "vrs_slowed": False}
+    windows, info = [], []
+    t0 = time.perf_counter()
+    for lo, hi, a, b in _windows(corridor, path, reach, settings.transition_m):
+        if not path.closed and (lo < 0 or hi > path.length):
+            where = a if lo < 0 else b
+            return PlanResult(False, None, f"the passage at s = {where:.2f} m is too close to the path's "
+                              f"{'start' if lo < 0 else 'end'}: the shape needs {reach + settings.transition_m:.2f} m "
+                              "to change before it and after it", station_m=where, missing_width_m=None,
+                              solve_time_s=time.perf_counter() - t0, windows=info)
+        K = max(int(math.ceil((hi - lo) / settings.station_ds_m)) + 1, 8)
+        stations = np.linspace(lo, hi, K)
+        ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, slack=False)
+        info.append(detail)
+        if not ok:
+            ok2, sol2, detail2 = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, slack=True)
+            info.append({**detail2, "relaxed": True})
+            elapsed = time.perf_counter() - t0
+            if not ok2:
+                return PlanResult(False, None, f"no shape of formation {formation.name!r} passes s = {a:.2f}..{b:.2f} m even "
+                                  f"with the walls relaxed: the links, the module speed bound {v_module_max:.3g} m/s or "
+                                  "the spacing of the footprints cannot be met", station_m=a, solve_time_s=elapsed,
+                                  windows=info)
+            slack = detail2["slack_m"]
+            k = int(np.argmax(slack))
+            missing = 2 * float(slack[k])
+            detail2["slack_m"] = [float(v) for v in slack]
+            return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {stations[k]:.2f} m the "
+                              f"corridor ({corridor.width_at(stations[k]):.3f} m wide) lacks {missing:.3f} m of width for "
+                              f"any shape its links allow (footprint radius {r:g} m, margin {settings.margin_m:g} m)",
+                              station_m=float(stations[k]), missing_width_m=missing, solve_time_s=elapsed, windows=info)
+        windows.append(ScheduleWindow(stations, sol[0], sol[1]))
+    elapsed = time.perf_counter() - t0
+    meta["solve_time_s"] = elapsed
+    schedule = SlotSchedule.of_formation(formation, windows, meta)
+    n = len(windows)
+    msg = (f"planned {n} window(s) for formation {formation.name!r} in {elapsed:.2f} s "
+           f"(VRS speed {v_vrs:g} m/s kept, module speeds <= {v_module_max:.3g} m/s)") if n else \
+        "the corridor bounds nothing: no deformation needed"
+    return PlanResult(True, schedule, msg, solve_time_s=elapsed, windows=info)
+
+
+def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, *, slack: bool):
+    N, K = formation.n_modules, len(stations)
+    r = formation.footprint_radius_m
+    nominal = formation.slot_positions()
+    h = float(stations[1] - stations[0])
+    kappa = signed_curvature(path, stations)
+    left = np.array([corridor.narrowest(s - reach, s + reach)[0] for s in stations])
+    right = np.array([corridor.narrowest(s - reach, s + reach)[1] for s in stations])
+
+    opti = ca.Opti()
+    X, Y = opti.variable(N, K), opti.variable(N, K)
+    Xn, Yn = ca.repmat(ca.DM(nominal[:, 0]), 1, K), ca.repmat(ca.DM(nominal[:, 1]), 1, K)
+    # deformation, rate and acceleration (second differences; the end stations are held nominal)
+    dX, dY = (X[:, 1:] - X[:, :-1]) / h, (Y[:, 1:] - Y[:, :-1]) / h
+    ddX, ddY = (X[:, 2:] - 2 * X[:, 1:-1] + X[:, :-2]) / h**2, (Y[:, 2:] - 2 * Y[:, 1:-1] + Y[:, :-2]) / h**2
+    J = (st.w_deformation * ca.sumsqr(ca.vertcat(X - Xn, Y - Yn)) + st.w_rate * ca.sumsqr(ca.vertcat(dX, dY))
+         + st.w_accel * ca.sumsqr(ca.vertcat(ddX, ddY))) * h
+    for k in (0, 1, K - 2, K - 1):
+        opti.subject_to(X[:, k] == nominal[:, 0])
+        opti.subject_to(Y[:, k] == nominal[:, 1])
+    centre = [i for i in range(N) if math.hypot(*nominal[i]) < 1e-9]
+    for i in centre:
+        opti.subject_to(X[i, :] == 0)
+        opti.subject_to(Y[i, :] == 0)
+    others = [i for i in range(N) if i not in centre]
+    if others and not centre:
+        opti.subject_to(ca.vec(X[others, :] ** 2 + Y[others, :] ** 2) >= r**2)
+    # links at their rest length
+    inner = slice(2, K - 2)
+    for link in formation.links:
+        ia, ib = formation.names.index(link.a), formation.names.index(link.b)
+        pa, pb = ca.vertcat(X[ia, inner], Y[ia, inner]), ca.vertcat(X[ib, inner], Y[ib, inner])  # 2 x stations
+        length2 = connector_length_squared(pa, pb, ca.DM(link.attach_a), ca.DM(link.attach_b))
+        opti.subject_to(length2.T == link.rest_length_m**2)
+    # footprints apart
+    pairs = list(itertools.combinations(range(N), 2))
+    if pairs:
+        ia, ib = [p[0] for p in pairs], [p[1] for p in pairs]
+        d2 = (X[ia, 2:K - 2] - X[ib, 2:K - 2]) ** 2 + (Y[ia, 2:K - 2] - Y[ib, 2:K - 2]) ** 2
+        opti.subject_to(ca.vec(d2) >= (2 * r + st.gap_m) ** 2)
+    # corridor (finite bounds only); slack: the walls moved out by s_k >= 0
+    s_var = opti.variable(K) if slack else None
+    if slack:
+        opti.subject_to(s_var >= 0)
+        J = J * 1e-3 + 1e3 * ca.sum1(s_var)
+    for k in range(K):
+        off = lateral_offset(ca.vertcat(X[:, k].T, Y[:, k].T), kappa[k]).T
+        extra = s_var[k] if slack else 0
+        if math.isfinite(left[k]):
+            opti.subject_to(off <= left[k] - r - st.margin_m + extra)
+        if math.isfinite(right[k]):
+            opti.subject_to(off >= -(right[k] - r - st.margin_m) - extra)
+    # module reference speeds (central differences inside, one-sided at the ends)
+    kap = ca.DM(kappa[1:K - 1]).T
+    for i in others:
+        p = ca.vertcat(X[i, 1:K - 1], Y[i, 1:K - 1])
+        dp = ca.vertcat(X[i, 2:] - X[i, :-2], Y[i, 2:] - Y[i, :-2]) / (2 * h)
+        u = module_velocity_along_path(p, dp, v_vrs, kap)
+        opti.subject_to(ca.sum1(u**2).T <= v_module_max**2)
+    opti.minimize(J)
+    opti.set_initial(X, Xn)
+    opti.set_initial(Y, Yn)
+    opti.solver("ipopt", {"print_time": False, "expand": True},  # expand: SX evaluation, several times faster
+                {"print_level": 0, "max_iter": st.max_iter, "sb": "yes",
+                                                 "tol": 1e-8, "acceptable_tol": 1e-6})
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+        ok = True
+    except RuntimeError:
+        sol, ok = opti.debug, False
+    stats = opti.stats()
+    detail = {"s_from_m": float(stations[0]), "s_to_m": float(stations[-1]), "stations": K,
+              "status": str(stats.get("return_status")), "iterations": int(stats.get("iter_count", -1)),
+              "solve_time_s": time.perf_counter() - t0}
+    xs, ys = np.array(sol.value(X)).reshape(N, K), np.array(sol.value(Y)).reshape(N, K)
+    if slack:
+        detail["slack_m"] = np.array(sol.value(s_var)).ravel()
+    return ok, (xs, ys), detail
