@@ -26,6 +26,7 @@ COMMANDS = {
     "campaign": ("vrs_symbolic.cli.campaign", "robustness campaign: many trials under drawn variations, with intervals"),
     "list": ("vrs_symbolic.cli.list", "list the gain sets, scenarios and formations that ship"),
     "animate": ("vrs_symbolic.cli.animate", "animated GIF of a run folder: path, VRS, slots, modules, links"),
+    "plan": ("vrs_symbolic.cli.plan", "plan the formation's change of shape through the narrow passages of a scenario"),
 }
 
 

@@ -77,6 +77,11 @@ _REGION = "vrs_symbolic.verify:OperatingRegion"
 #: command -> the options of that command that set a library argument
 OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
     "list": (),  # no option with a library default
+    "plan": (
+        _link("--margin", "vrs_symbolic.schedule.planner:PlannerSettings", "margin_m"),
+        _link("--station-ds", "vrs_symbolic.schedule.planner:PlannerSettings", "station_ds_m"),
+        _link("--transition", "vrs_symbolic.schedule.planner:PlannerSettings", "transition_m"),
+    ),
     "animate": (
         _link("--out", "vrs_symbolic.animate:animate_run", "out"),
         _link("--frames", "vrs_symbolic.animate:animate_run", "max_frames"),

@@ -38,7 +38,8 @@ from vrs_symbolic.params import ParamError
 from vrs_symbolic.schedule.schedule import ScheduleWindow, SlotSchedule
 from vrs_symbolic.symbolic.deformation import connector_length_squared, lateral_offset, module_velocity_along_path
 
-__all__ = ["PlannerSettings", "PlanResult", "plan_passage", "signed_curvature"]
+__all__ = ["PlannerSettings", "PlanResult", "plan_passage", "plan_scenario", "certified_module_speed", "signed_curvature",
+           "SPEED_FRACTION"]
 
 
 @dataclass(frozen=True)
@@ -301,3 +302,62 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
     if slack:
         detail["slack_m"] = np.array(sol.value(s_var)).ravel()
     return ok, (xs, ys), detail
+
+
+#: Fraction of the certified reference speed (``vrs verify``'s straight-line bound at the control
+#: rate) the planner lets a module's reference reach.
+SPEED_FRACTION = 0.8
+
+
+def certified_module_speed(gains, control_rate_hz: float, fraction: float = SPEED_FRACTION) -> float:
+    """``fraction`` of the reference speed below which the sampled kinematic loop is stable, m/s.
+
+    The analytic straight-line condition of ``vrs verify`` (v_r T < min(2 K_th / K_y, 2 / K_th),
+    :func:`vrs_symbolic.verify.discrete.analytic_straight_line_condition`).
+    """
+    from vrs_symbolic.verify.discrete import analytic_straight_line_condition
+
+    if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not (0 < fraction <= 1):
+        raise ParamError(f"fraction: expected a number in (0, 1], got {fraction!r}")
+    bound = analytic_straight_line_condition(gains.module, control_rate_hz)["vr_bound_mps"]
+    if not bound > 0:
+        raise ParamError(f"gains: the sampled kinematic loop is unstable at {control_rate_hz:g} Hz for every speed "
+                         "(K_x T outside (0, 2)): no module speed to plan with")
+    return fraction * bound
+
+
+def plan_scenario(scenario, *, gains=None, path=None, formation=None,
+                  settings: PlannerSettings = PlannerSettings()) -> tuple[PlanResult, Any]:
+    """Plan the slot schedule of a scenario's formation through its corridor.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        With ``[[passage]]`` tables, or a ``csv`` path whose file has width columns.
+    gains, path, formation : optional
+        As :func:`vrs_symbolic.sim.simulate` (names, files or objects).
+    settings : PlannerSettings
+
+    Returns
+    -------
+    (PlanResult, Corridor)
+
+    Raises
+    ------
+    ParamError
+        No formation, or no corridor (the scenario names no passage and its path no widths).
+    """
+    from vrs_symbolic.sim import resolve_inputs
+
+    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    if fm is None:
+        raise ParamError(f"scenario {sc.name!r}: no formation to plan for (a VRS-only scenario)")
+    corridor = sc.corridor(path_obj)
+    if corridor is None:
+        raise ParamError(f"scenario {sc.name!r}: no corridor: expected [[passage]] tables or a csv path with a width_m "
+                         "column or the pair w_tr_right_m, w_tr_left_m")
+    result = plan_passage(fm, path_obj, corridor, v_vrs=gs.pursuit.v_max,
+                          v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
+    if result.schedule is not None:
+        result.schedule.meta.update({"scenario": sc.name, "gains": sc.gains if gains is None else str(gains)})
+    return result, corridor
