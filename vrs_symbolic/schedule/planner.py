@@ -20,7 +20,9 @@ before the first station at which a module could reach the passage and closes as
 
 An infeasible NLP is solved again with the walls relaxed by a slack per station (minimised):
 the station with the largest slack and the width missing there (twice the slack) are the
-answer (:class:`PlanResult`).
+answer (:class:`PlanResult`). ipopt is a local solver started from the nominal shape: "infeasible"
+means no shape in reach of it fits (a formation that would have to swing a module round to the
+other end of a chain, say, is not found); the missing width is then an upper bound.
 """
 
 from __future__ import annotations
@@ -177,6 +179,10 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
     for key, v in (("v_vrs", v_vrs), ("v_module_max", v_module_max)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
             raise ParamError(f"{key}: expected a finite speed > 0 (m/s), got {v!r}")
+    if v_vrs >= v_module_max:
+        raise ParamError(f"v_vrs: the VRS speed {v_vrs:g} m/s is not below the module speed bound v_module_max = "
+                         f"{v_module_max:.3g} m/s (every module moves at the VRS speed on a straight path); lower the "
+                         "scenario's pursuit v_max")
     r = formation.footprint_radius_m
     nominal = formation.slot_positions()
     reach = float(np.max(np.hypot(nominal[:, 0], nominal[:, 1]))) + r
@@ -205,12 +211,18 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                                   "the spacing of the footprints cannot be met", station_m=a, solve_time_s=elapsed,
                                   windows=info)
             slack = detail2["slack_m"]
+            info[-1]["slack_m"] = [float(v) for v in slack]
             k = int(np.argmax(slack))
             missing = 2 * float(slack[k])
-            detail2["slack_m"] = [float(v) for v in slack]
+            if missing < 1e-6:
+                return PlanResult(False, None, f"ipopt found no schedule for s = {a:.2f}..{b:.2f} m ({detail['status']}) "
+                                  "although the walls are not what stops it: the module speed bound "
+                                  f"{v_module_max:.3g} m/s, the links or the spacing of the footprints",
+                                  station_m=a, solve_time_s=elapsed, windows=info)
             return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {stations[k]:.2f} m the "
                               f"corridor ({corridor.width_at(stations[k]):.3f} m wide) lacks {missing:.3f} m of width for "
-                              f"any shape its links allow (footprint radius {r:g} m, margin {settings.margin_m:g} m)",
+                              f"the shapes its links allow that the planner reaches from the nominal one (footprint "
+                              f"radius {r:g} m, margin {settings.margin_m:g} m)",
                               station_m=float(stations[k]), missing_width_m=missing, solve_time_s=elapsed, windows=info)
         windows.append(ScheduleWindow(stations, sol[0], sol[1]))
     elapsed = time.perf_counter() - t0

@@ -1,0 +1,177 @@
+"""The deformation planner (issue 21, step 3), checked on straight corridors where the answer
+has a closed form: lateral offsets are the slot's y, connector lengths follow from positions."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import pathlib
+
+import numpy as np
+import pytest
+
+from vrs_symbolic.formation import load_formation
+from vrs_symbolic.paths import Path
+from vrs_symbolic.paths.corridor import Corridor
+from vrs_symbolic.schedule import PlannerSettings, load_schedule, plan_passage
+from vrs_symbolic.schedule.schedule import SlotSchedule
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+
+def straight(length=40.0):
+    return Path.from_waypoints([[0.0, 0.0], [length, 0.0]], ds=0.1)
+
+
+def passage(width, a=15.0, b=25.0, length=40.0, offset=0.0):
+    return Corridor.from_passages([{"s_start_m": a, "s_end_m": b, "width_m": width, "offset_m": offset}], length)
+
+
+def check_schedule(schedule: SlotSchedule, formation, corridor, margin, samples):
+    """Independent checks of a schedule: footprints inside, links at rest length, nominal outside."""
+    r = formation.footprint_radius_m
+    names = formation.names
+    reach = float(np.max(np.hypot(*formation.slot_positions().T))) + r
+    worst_wall, worst_link = math.inf, 0.0
+    for s in samples:
+        p = schedule.positions_at(s)
+        # a straight path: a module at p is p[1] to the left of the line, at arc length s + p[0]
+        for i in range(len(names)):
+            clearance = min(corridor.left_at(s + p[i, 0]) - p[i, 1], corridor.right_at(s + p[i, 0]) + p[i, 1]) - r
+            worst_wall = min(worst_wall, clearance)
+        for link in formation.links:
+            a, b = names.index(link.a), names.index(link.b)
+            worst_link = max(worst_link, abs(math.dist(p[a], p[b]) - link.rest_length_m))
+        for i in range(len(names)):
+            for j in range(i):
+                assert math.dist(p[i], p[j]) >= 2 * r - 1e-3, (s, names[i], names[j])
+    return worst_wall, worst_link, reach
+
+
+def test_arrow_folds_through_a_door_and_returns():
+    fm = load_formation("arrow3-compact")
+    corridor = passage(1.6)
+    res = plan_passage(fm, straight(), corridor, v_vrs=1.0, v_module_max=4.0)
+    assert res.feasible, res.message
+    sched = res.schedule
+    wall, link, _ = check_schedule(sched, fm, corridor, 0.05, np.linspace(0, 40, 801))
+    # at the stations the margin is held; between them the splines stay within a few mm of it
+    assert wall >= 0.05 - 5e-3
+    assert link <= 5e-3  # connector length within 5 mm of its rest length, spline included
+    assert sched.positions_at(2.0) == pytest.approx(fm.slot_positions(), abs=1e-9)
+    assert sched.positions_at(38.0) == pytest.approx(fm.slot_positions(), abs=1e-9)
+    # the arrow (1.73 m wide) did change shape inside
+    p = sched.positions_at(20.0)
+    assert np.ptp(p[:, 1]) + 2 * fm.footprint_radius_m <= 1.6 - 2 * 0.05 + 1e-6
+
+
+def test_too_narrow_a_door_is_refused_with_the_missing_width():
+    from vrs_symbolic.formation import Formation
+
+    # one module: it needs 2 r + 2 margin = 0.7 m, the door has 0.5 m: 0.2 m are missing
+    single = Formation(("solo",), (0.0,), (0.0,), name="solo")
+    res = plan_passage(single, straight(), passage(0.5), v_vrs=1.0, v_module_max=4.0)
+    assert not res.feasible and res.schedule is None
+    assert 15.0 - 1 <= res.station_m <= 25.0 + 1
+    assert res.missing_width_m == pytest.approx(0.2, abs=1e-4)
+    assert "lacks" in res.message and "s = " in res.message
+
+
+def test_arrow_refused_through_a_1m_door_by_at_most_the_symmetric_fold():
+    fm = load_formation("arrow3-compact")
+    res = plan_passage(fm, straight(), passage(1.0), v_vrs=1.0, v_module_max=4.0)
+    assert not res.feasible
+    # the symmetric fold (left and right 1.732 m behind the tip, 2 r + gap = 0.65 m apart) needs
+    # 0.65 / 2 + r + margin = 0.675 m each side: 1.35 m; the relaxed NLP finds no worse a shape
+    assert 0.0 < res.missing_width_m <= 0.35 + 1e-3
+
+
+def test_schedule_file_round_trip(tmp_path):
+    fm = load_formation("arrow3-compact")
+    res = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0)
+    res.schedule.save(tmp_path / "slots.toml")
+    back = load_schedule(tmp_path / "slots.toml")
+    back.check_formation(fm)
+    for s in (10.0, 17.3, 20.0, 30.0):
+        assert np.array_equal(back.positions_at(s), res.schedule.positions_at(s))
+
+
+def test_moving_slots_of_a_schedule_match_finite_differences():
+    fm = load_formation("arrow3-compact")
+    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).schedule
+    s, v, a, h = 14.0, 1.2, 0.1, 1e-4
+
+    def polar(t):  # s(t) = s + v t + a t^2 / 2
+        st = s + v * t + a * t * t / 2
+        return sched.slots_at(st, v + a * t, a)
+
+    mid = polar(0.0)
+    fd1 = (polar(h)[:2] - polar(-h)[:2]) / (2 * h)
+    fd2 = (polar(h)[:2] - 2 * mid[:2] + polar(-h)[:2]) / h**2
+    assert mid[2:4] == pytest.approx(fd1, abs=1e-5)
+    assert mid[4:6] == pytest.approx(fd2, abs=1e-3)
+
+
+def test_speed_bound_is_held():
+    fm = load_formation("arrow3-compact")
+    settings = PlannerSettings(transition_m=2.0)
+    res = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=1.15, settings=settings)
+    assert res.feasible, res.message
+    s = np.linspace(5, 35, 3001)
+    p = np.array([res.schedule.positions_at(x) for x in s])  # (S, N, 2)
+    dp = np.gradient(p, s, axis=0)
+    speed = np.hypot(1 + dp[..., 0], dp[..., 1])  # straight path, v_F = 1: eq (8) in the VRS frame
+    assert speed.max() <= 1.15 + 0.01
+
+
+def test_bad_planner_settings_are_named():
+    with pytest.raises(ValueError, match="margin_m"):
+        PlannerSettings(margin_m=-1.0)
+    with pytest.raises(ValueError, match="v_module_max"):
+        plan_passage(load_formation("arrow3-compact"), straight(), passage(1.6), v_vrs=1.0, v_module_max=0.0)
+
+
+def _vrs(*args, cwd):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "vrs_symbolic.cli", *args], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=600)
+
+
+def _scenario(tmp_path, width):
+    f = tmp_path / "door.toml"
+    f.write_text(f'name = "door"\nformation = "arrow3-compact"\n[overrides.pursuit]\nv_max = 1.0\nv_min = 0.2\n'
+                 f'[path]\nkind = "line"\nlength = 40.0\n'
+                 f'[[passage]]\ns_start_m = 15.0\ns_end_m = 25.0\nwidth_m = {width}\n')
+    return f
+
+
+def test_cli_plan_writes_the_schedule(tmp_path):
+    out = tmp_path / "slots.toml"
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert load_schedule(out).windows
+    assert json.loads((tmp_path / "slots.plan.json").read_text())["feasible"] is True
+
+
+def test_cli_plan_infeasible_exits_1_with_evidence(tmp_path):
+    out = tmp_path / "slots.toml"
+    r = _vrs("plan", str(_scenario(tmp_path, 1.0)), "--out", str(out), cwd=tmp_path)
+    assert r.returncode == 1
+    assert len(r.stderr.strip().splitlines()) == 1 and "lacks" in r.stderr
+    ev = json.loads((tmp_path / "slots.plan.json").read_text())
+    assert ev["feasible"] is False and 0.0 < ev["missing_width_m"] <= 0.35 + 1e-3
+    assert not out.exists()
+
+
+@pytest.mark.slow
+def test_cross9_through_sixty_percent_of_its_width():
+    fm = load_formation("cross9")
+    width = 0.6 * (4.0 + 2 * fm.footprint_radius_m)
+    corridor = passage(width, 15.0, 30.0, 50.0)
+    res = plan_passage(fm, straight(50.0), corridor, v_vrs=1.0, v_module_max=4.0)
+    assert res.feasible, res.message
+    wall, link, _ = check_schedule(res.schedule, fm, corridor, 0.05, np.linspace(0, 50, 1001))
+    assert wall >= 0.05 - 5e-3 and link <= 5e-3
