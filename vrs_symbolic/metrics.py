@@ -130,6 +130,9 @@ def compute_metrics(result) -> dict:
             for i, name in enumerate(result.formation.names)
         ]
     out.update(link_metrics(result, after))
+    from vrs_symbolic.schedule.run import passage_metrics  # here: schedule imports the planner (casadi.Opti)
+
+    out.update(passage_metrics(result))  # issue 21: corridor clearance and the transition (null without a corridor)
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,

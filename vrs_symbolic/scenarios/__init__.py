@@ -38,7 +38,7 @@ SCENARIOS_DIR = shipped_folder("scenario")
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links",
-             "sensors", "base", "passage"}
+             "sensors", "base", "passage", "formation_schedule"}
 #: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
 _LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n", "stiffness_scale"}
 _BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
@@ -263,6 +263,8 @@ class Scenario:
     sensors: SensorModel = SensorModel()  # [sensors]: what the controllers read of the state (Sec. 4.3)
     claims: tuple[Claim, ...] = ()
     passages: tuple[Mapping[str, Any], ...] = ()  # [[passage]] tables: s_start_m, s_end_m, width_m, offset_m
+    # [formation_schedule]: file = "slots.toml" (relative to the scenario; written by vrs plan) or plan = true
+    formation_schedule: Mapping[str, Any] = field(default_factory=dict)
     source: str = "<dict>"
 
     def __post_init__(self) -> None:
@@ -463,6 +465,21 @@ class Scenario:
                     raise ParamError(f"{where} passage {i}: missing key {key!r}")
         passages = tuple({k: number(v, where=f"{where} passage {i}.{k}") for k, v in table.items()}
                          for i, table in enumerate(passages, start=1))
+        schedule = _table(data, "formation_schedule", {"file", "plan", "margin_m", "transition_m", "station_ds_m"}, where)
+        if "file" in schedule and "plan" in schedule:
+            raise ParamError(f"{where} formation_schedule: expected one of 'file' and 'plan', got both")
+        if "plan" in schedule and not isinstance(schedule["plan"], bool):
+            raise ParamError(f"{where} formation_schedule.plan: expected true or false, got {shown(schedule['plan'])}")
+        if "file" in schedule:
+            if not isinstance(schedule["file"], str) or not schedule["file"].strip():
+                raise ParamError(f"{where} formation_schedule.file: expected a file name, got {shown(schedule['file'])}")
+            fpath = FsPath(schedule["file"])
+            schedule = {**schedule, "file": str(fpath if fpath.is_absolute() else FsPath(source).parent / fpath)}
+        for key in ("margin_m", "transition_m", "station_ds_m"):  # the planner's settings (PlannerSettings)
+            if key in schedule:
+                if "plan" not in schedule:
+                    raise ParamError(f"{where} formation_schedule.{key}: a planner setting, expected with plan = true")
+                schedule[key] = number(schedule[key], where=f"{where} formation_schedule.{key}")
         return cls(
             name=name, path=path_spec,
             initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
@@ -474,7 +491,8 @@ class Scenario:
             stick_slip_amplitude=number(ground.get("stick_slip_amplitude", 0.0), where=f"{where} ground.stick_slip_amplitude"),
             stick_slip_hold_s=number(ground.get("stick_slip_hold_s", 0.5), where=f"{where} ground.stick_slip_hold_s"),
             overrides={k: dict(v) for k, v in overrides.items()},
-            claims=claims, source=source, sensors=sensors, passages=passages, **links_kwargs, **kwargs,
+            claims=claims, source=source, sensors=sensors, passages=passages, formation_schedule=dict(schedule),
+            **links_kwargs, **kwargs,
         )
 
 

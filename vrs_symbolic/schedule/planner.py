@@ -62,6 +62,9 @@ class PlannerSettings:
         Weights of |p - p_nom|^2, |dp/ds|^2 (m^2) and |d2p/ds2|^2 (m^4) in the objective.
     max_iter : int, default 500
         ipopt's iteration limit.
+    max_step_m : float or None, default None
+        Largest move of a slot from one station to the next (None: the footprint radius), so
+        that footprints checked at the stations cannot pass through each other in between.
     """
 
     margin_m: float = 0.05
@@ -72,8 +75,12 @@ class PlannerSettings:
     w_rate: float = 1.0
     w_accel: float = 1.0
     max_iter: int = 500
+    max_step_m: float | None = None
 
     def __post_init__(self) -> None:
+        if self.max_step_m is not None and (isinstance(self.max_step_m, bool) or not isinstance(self.max_step_m, (int, float))
+                                            or not (math.isfinite(self.max_step_m) and self.max_step_m > 0)):
+            raise ParamError(f"max_step_m: expected None or a finite number > 0 (m), got {self.max_step_m!r}")
         for key in ("margin_m", "gap_m", "w_deformation", "w_rate", "w_accel"):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
@@ -235,6 +242,60 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
     return PlanResult(True, schedule, msg, solve_time_s=elapsed, windows=info)
 
 
+def _static_shape(formation, left: float, right: float, kappa: float, st: PlannerSettings):
+    """The least deformed single shape inside [-right, left] (links, spacing): a small NLP, or None."""
+    N, r = formation.n_modules, formation.footprint_radius_m
+    nominal = formation.slot_positions()
+    opti = ca.Opti()
+    P = opti.variable(2, N)
+    opti.minimize(ca.sumsqr(P - ca.DM(nominal.T)))
+    for i in range(N):
+        if math.hypot(*nominal[i]) < 1e-9:
+            opti.subject_to(P[:, i] == 0)
+    for link in formation.links:
+        ia, ib = formation.names.index(link.a), formation.names.index(link.b)
+        opti.subject_to(connector_length_squared(P[:, ia], P[:, ib], ca.DM(link.attach_a), ca.DM(link.attach_b))
+                        == link.rest_length_m**2)
+    for i, j in itertools.combinations(range(N), 2):
+        opti.subject_to(ca.sumsqr(P[:, i] - P[:, j]) >= (2 * r + st.gap_m) ** 2)
+    off = lateral_offset(P, kappa)
+    if math.isfinite(left):
+        opti.subject_to(off <= left - r - st.margin_m)
+    if math.isfinite(right):
+        opti.subject_to(off >= -(right - r - st.margin_m))
+    y_hi, y_lo = np.max(nominal[:, 1]), np.min(nominal[:, 1])
+    hi = min(left - r - st.margin_m, y_hi) if math.isfinite(left) else y_hi
+    lo = max(-(right - r - st.margin_m), y_lo) if math.isfinite(right) else y_lo
+    squeeze = (hi - lo) / max(y_hi - y_lo, 1e-9)
+    opti.set_initial(P, ca.DM(np.stack([nominal[:, 0], lo + (nominal[:, 1] - y_lo) * squeeze]) if y_hi > y_lo
+                              else nominal.T))
+    opti.solver("ipopt", {"print_time": False, "expand": True}, {"print_level": 0, "sb": "yes", "max_iter": 300})
+    try:
+        sol = opti.solve()
+    except RuntimeError:
+        return None
+    return np.array(sol.value(P)).reshape(2, N).T
+
+
+def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings):
+    """(N, K) x and y: the static narrow shape where the corridor binds, blended (smoothstep) into the nominal."""
+    nominal = formation.slot_positions()
+    bound = np.isfinite(left) | np.isfinite(right)
+    if not bound.any():
+        return np.repeat(nominal[:, :1], len(stations), 1), np.repeat(nominal[:, 1:], len(stations), 1)
+    k = int(np.argmin(np.where(np.isfinite(left), left, 1e9) + np.where(np.isfinite(right), right, 1e9)))
+    narrow = _static_shape(formation, float(left[bound].min()), float(right[bound].min()), float(kappa[k]), st)
+    if narrow is None:
+        narrow = nominal
+    s_b = stations[bound]
+    dist = np.maximum(np.maximum(s_b.min() - stations, stations - s_b.max()), 0.0)
+    u = np.clip(1 - dist / st.transition_m, 0.0, 1.0)
+    w = u * u * (3 - 2 * u)  # smoothstep
+    x = nominal[:, :1] + (narrow[:, :1] - nominal[:, :1]) * w[None, :]
+    y = nominal[:, 1:] + (narrow[:, 1:] - nominal[:, 1:]) * w[None, :]
+    return x, y
+
+
 def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, *, slack: bool):
     N, K = formation.n_modules, len(stations)
     r = formation.footprint_radius_m
@@ -269,6 +330,10 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         pa, pb = ca.vertcat(X[ia, inner], Y[ia, inner]), ca.vertcat(X[ib, inner], Y[ib, inner])  # 2 x stations
         length2 = connector_length_squared(pa, pb, ca.DM(link.attach_a), ca.DM(link.attach_b))
         opti.subject_to(length2.T == link.rest_length_m**2)
+    # a slot moves at most one footprint radius from station to station: footprints, checked at the
+    # stations, cannot tunnel through each other in between
+    step = r if st.max_step_m is None else st.max_step_m
+    opti.subject_to(ca.vec((X[:, 1:] - X[:, :-1]) ** 2 + (Y[:, 1:] - Y[:, :-1]) ** 2) <= step**2)
     # footprints apart
     pairs = list(itertools.combinations(range(N), 2))
     if pairs:
@@ -295,8 +360,12 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         u = module_velocity_along_path(p, dp, v_vrs, kap)
         opti.subject_to(ca.sum1(u**2).T <= v_module_max**2)
     opti.minimize(J)
-    opti.set_initial(X, Xn)
-    opti.set_initial(Y, Yn)
+    # start from one narrow shape held through the passage and blended into the nominal one over the
+    # transitions: from the nominal shape itself ipopt ends in local optima that switch between
+    # folds inside the passage (the fold cannot be undone without footprints passing each other)
+    x0, y0 = _initial_guess(formation, stations, left, right, kappa, st)
+    opti.set_initial(X, x0)
+    opti.set_initial(Y, y0)
     opti.solver("ipopt", {"print_time": False, "expand": True},  # expand: SX evaluation, several times faster
                 {"print_level": 0, "max_iter": st.max_iter, "sb": "yes",
                                                  "tol": 1e-8, "acceptable_tol": 1e-6})
@@ -362,6 +431,9 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None,
     from vrs_symbolic.sim import resolve_inputs
 
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    table = sc.formation_schedule
+    if settings == PlannerSettings():  # the defaults: the scenario's [formation_schedule] settings, where it has some
+        settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})
     if fm is None:
         raise ParamError(f"scenario {sc.name!r}: no formation to plan for (a VRS-only scenario)")
     corridor = sc.corridor(path_obj)

@@ -368,7 +368,7 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
-             links: bool | None = None, admittance: bool | None = None) -> SimResult:
+             links: bool | None = None, admittance: bool | None = None, corridor=None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -408,6 +408,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         is one Function whatever ``module_loop`` says.
     admittance : bool, optional
         The eqs (9)-(10) switch (None: the scenario's, else the gain set's).
+    corridor : vrs_symbolic.paths.corridor.Corridor, optional
+        The free width along the path (default: the scenario's ``[[passage]]`` tables, or its
+        csv path's width columns; none with ``path``). A formation wider than the corridor runs
+        the scenario's ``[formation_schedule]`` (moving slots) or is refused (ParamError).
 
     Returns
     -------
@@ -437,18 +441,37 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     elif path is not None:
         sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
         stop_at_s = path_obj.length if path_obj.closed else None
+    linked = links_active(sc, fm, links)
+    # issue 21: a corridor (the scenario's passages, or the caller's) and the slot schedule through it,
+    # before the run: a formation wider than the corridor without a schedule is refused here
+    if corridor is None and path is None:
+        corridor = sc.corridor(path_obj)
+    schedule = None
+    if fm is not None:
+        from vrs_symbolic.schedule.run import run_schedule
+
+        schedule = run_schedule(sc, gs, path_obj, fm, corridor)
+        if schedule is not None and schedule.windows and not linked:
+            raise ParamError(f"scenario {sc.name!r}: a slot schedule runs in the linked loop only; formation "
+                             f"{fm.name!r} has no links or they are off")
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s)
-    linked = links_active(sc, fm, links)
     adm_on = admittance_active(sc, gs, admittance)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
                        extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source))
+    if corridor is not None:
+        result.extra["corridor"] = corridor
+    if schedule is not None and schedule.windows:
+        from vrs_symbolic.schedule.run import moving_slots_along
+
+        result.extra["schedule"] = schedule
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
 
         # linked modules share one plant: the formation step is one Function whatever module_loop says
+        slots = moving_slots_along(schedule, drive.vrs, fm) if "schedule" in result.extra else fm.slots()
         result.modules = simulate_linked_modules(
-            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
+            drive.vrs.pose, drive.vrs_velocity, slots, drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
             dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods, backend=backend,

@@ -67,18 +67,19 @@ class LinkedModules:
 
 @functools.lru_cache(maxsize=None)
 def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: int, backend: str = "compiled",
-                         zero_parameters=()) -> ca.Function:
-    """The linked formation step on ``backend`` (compiled once per structure and options)."""
+                         zero_parameters=(), moving_slots: bool = False) -> ca.Function:
+    """The linked formation step on ``backend`` (compiled once per structure and options; ``moving_slots``:
+    the step of moving slots, ``slots[6xN]``)."""
     return prepare(linked_formation_step_function(n_modules, pairs, options, substeps,
-                                                  zero_parameters=zero_parameters), backend)
+                                                  zero_parameters=zero_parameters, moving_slots=moving_slots), backend)
 
 
 @functools.lru_cache(maxsize=32)
 def compiled_linked_trials_step(n_modules: int, pairs, options: LawOptions, substeps: int, n_trials: int,
-                                backend: str = "compiled", zero_parameters=()) -> ca.Function:
+                                backend: str = "compiled", zero_parameters=(), moving_slots: bool = False) -> ca.Function:
     """The compiled linked step mapped over ``n_trials`` trials (the same machine code per trial)."""
     return linked_trials_step_function(
-        compiled_linked_step(n_modules, pairs, options, substeps, backend, zero_parameters), n_trials)
+        compiled_linked_step(n_modules, pairs, options, substeps, backend, zero_parameters, moving_slots), n_trials)
 
 
 def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, links: LinkedModules, *,
@@ -104,7 +105,7 @@ def simulate_linked_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopP
         return None if value is None else np.asarray(value, float)[:, None]
 
     X0 = np.asarray(X0, float)
-    N = np.shape(slots)[1] if np.ndim(slots) == 2 else 0
+    N = np.shape(slots)[-1] if np.ndim(slots) in (2, 3) else 0
     if X0.shape != (N, PLANT_STATE.size):
         raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
     return simulate_linked_trials(
@@ -135,8 +136,10 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     ----------
     vrs_pose, vrs_velocity : (K, 3), (K, 2)
         The VRS pose at t_k and its (v_F, omega_F) over step k, shared by the trials.
-    slots : (2, N)
-        The slots (l_i, th_iF).
+    slots : (2, N) or (K, 6, N)
+        The slots (l_i, th_iF); or moving slots, per control period the rows of
+        ``frames.MOVING_SLOT_ROWS`` (l_i, th_iF and their time derivatives, a slot schedule's
+        :meth:`~vrs_symbolic.schedule.SlotSchedule.slots_at`), run by the moving-slot step.
     X0 : (T, N, 5)
         Each trial's module start (PLANT_STATE).
     parameters : LoopParameters
@@ -170,9 +173,12 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         raise TypeError(f"admittance_on: expected a bool, got {admittance_on!r}")
     vrs_pose, vrs_velocity = np.asarray(vrs_pose, float), np.asarray(vrs_velocity, float)
     slots = np.asarray(slots, float)
-    if slots.ndim != 2 or slots.shape[0] != 2:
-        raise ValueError(f"slots: expected shape (2, N), got {slots.shape}")
-    K, N = len(vrs_pose), slots.shape[1]
+    moving = slots.ndim == 3
+    if not ((slots.ndim == 2 and slots.shape[0] == 2) or (moving and slots.shape[1] == 6 and len(slots) == len(vrs_pose))):
+        raise ValueError(f"slots: expected shape (2, N) or ({len(vrs_pose)}, 6, N) (moving slots per period), got {slots.shape}")
+    if not np.all(np.isfinite(slots)):
+        raise ValueError("slots: expected finite values")
+    K, N = len(vrs_pose), slots.shape[-1]
     X0 = np.asarray(X0, float)
     if X0.ndim != 3 or X0.shape[1:] != (N, PLANT_STATE.size) or len(X0) < 1:
         raise ValueError(f"X0: expected shape (T, {N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
@@ -213,14 +219,14 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     link_force, link_sep = np.full((K, T * L, 2), np.nan), np.full((K, T * L, 2), np.nan)
 
     if module_step is None:
-        f = FastFunction(compiled_linked_trials_step(N, pairs, options, int(substeps), T, backend, zeros))
+        f = FastFunction(compiled_linked_trials_step(N, pairs, options, int(substeps), T, backend, zeros, moving))
     else:
         # a Python callable goes in as a Callback, which casadi holds by a raw pointer: `foreign` keeps it alive
         foreign = module_step if isinstance(module_step, ca.Function) else _ForeignController(module_step, options)
         f = FastFunction(linked_trials_step_function(
             linked_formation_step_function(N, pairs, options, int(substeps), controller=foreign,
-                                           zero_parameters=zeros), T))
-    fixed = {"slots": np.tile(slots, (1, T)), "gains": parameters.controller_vector(options),
+                                           zero_parameters=zeros, moving_slots=moving), T))
+    fixed = {"slots": np.tile(slots[0] if moving else slots, (1, T)), "gains": parameters.controller_vector(options),
              "model": parameters.model.to_vector(), "plant": plant_cols.T,
              "admittance": parameters.admittance.to_vector(), "admittance_on": float(bool(admittance_on)),
              "links": np.hstack([lk.parameters for lk in links]), "dt": dt}
@@ -235,6 +241,8 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         X_log[k], C_log[k], lateral[k] = X[plant_rows].T, C.T, X[LINKED_PLANT_STATE.index("v_lat")]
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
+        if moving:
+            f.set("slots", np.tile(slots[k], (1, T)))
         error = measurement_error(noise[k], X_log, k, X[plant_rows], latency_periods)
         if estimators is not None:
             error = estimators.reading_error(error, X[plant_rows])

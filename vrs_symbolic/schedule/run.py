@@ -1,0 +1,142 @@
+"""A slot schedule in a simulation: which schedule a run takes, its moving slots, its passage figures.
+
+* :func:`nominal_fit` -- does the fixed formation fit the corridor (no schedule needed)?
+* :func:`run_schedule` -- the schedule of a run: the scenario's ``[formation_schedule]`` file,
+  or planned (``plan = true``); a corridor the fixed formation does not fit without a schedule
+  is refused (a ParamError naming the station), never run through a wall;
+* :func:`moving_slots_along` -- the (K, 6, N) moving slots of a VRS run;
+* :func:`passage_metrics` -- ``corridor_min_clearance_m``, ``corridor_violation_s`` and the
+  transition figures of ``metrics.json`` (null without a corridor).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from vrs_symbolic.params import ParamError
+
+__all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "PASSAGE_METRIC_KEYS"]
+
+PASSAGE_METRIC_KEYS = ("corridor_min_clearance_m", "corridor_violation_s", "transition_s",
+                       "transition_mean_pos_err_m", "transition_max_pos_err_m", "transition_link_stretch_max_m")
+
+
+def nominal_fit(formation, corridor) -> tuple[bool, float | None, float | None]:
+    """``(fits, station, shortfall)``: whether the fixed formation's footprints stay inside ``corridor``.
+
+    Conservative as the planner: at every bounded stretch the formation's lateral extent
+    (slot y +- footprint radius) against the narrowest bounds within its reach. ``shortfall``
+    (m) is how far the widest footprint reaches past a wall at ``station``.
+    """
+    r = formation.footprint_radius_m
+    p = formation.slot_positions()
+    reach = float(np.max(np.hypot(p[:, 0], p[:, 1]))) + r
+    y_hi, y_lo = float(np.max(p[:, 1])) + r, float(np.min(p[:, 1])) - r
+    worst = (0.0, None)
+    for a, b in corridor.bounded_spans():
+        for s in np.linspace(a, b, max(int((b - a) / 0.25) + 1, 2)):
+            left, right = corridor.narrowest(s - reach, s + reach)
+            short = max(y_hi - left, -y_lo - right)
+            if short > worst[0]:
+                worst = (short, float(s))
+    return worst[1] is None, worst[1], (worst[0] if worst[1] is not None else None)
+
+
+def run_schedule(sc, gs, path, formation, corridor):
+    """The slot schedule a run of ``sc`` takes (None: the fixed formation).
+
+    Raises
+    ------
+    ParamError
+        The corridor is narrower than the fixed formation and the scenario gives no
+        ``[formation_schedule]``; the planner finds none (its answer); a schedule file made for
+        another formation.
+    """
+    from vrs_symbolic.schedule.planner import PlannerSettings, certified_module_speed, plan_passage
+    from vrs_symbolic.schedule.schedule import load_schedule
+
+    table = dict(getattr(sc, "formation_schedule", {}) or {})
+    if "file" in table:
+        schedule = load_schedule(table["file"])
+        schedule.check_formation(formation, where=f"formation_schedule.file {table['file']!r}")
+        return schedule
+    if corridor is None or formation is None:
+        return None
+    if table.get("plan"):
+        settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})
+        result = plan_passage(formation, path, corridor, v_vrs=gs.pursuit.v_max,
+                              v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
+        if not result.feasible:
+            raise ParamError(f"scenario {sc.name!r} formation_schedule.plan: {result.message}")
+        return result.schedule
+    fits, station, short = nominal_fit(formation, corridor)
+    if not fits:
+        raise ParamError(f"scenario {sc.name!r}: formation {formation.name!r} does not fit the corridor: at s = "
+                         f"{station:.2f} m a footprint reaches {short:.3f} m past a wall; give the scenario "
+                         "[formation_schedule] plan = true, or file = \"slots.toml\" from vrs plan")
+    return None
+
+
+def moving_slots_along(schedule, vrs, formation) -> np.ndarray:
+    """(K, 6, N) the moving slots of a VRS run: the schedule at the VRS's arc length s_k.
+
+    s-dot is the VRS speed and s-ddot its acceleration command (the VRS heads along the path).
+    """
+    s, v, a = vrs["s"], vrs["v"], vrs["accel"]
+    return np.stack([schedule.slots_at(float(s[k]), float(v[k]), float(a[k])) for k in range(len(s))])
+
+
+def passage_metrics(result) -> dict:
+    """The passage keys of ``metrics.json`` (:data:`PASSAGE_METRIC_KEYS`); all null without a corridor.
+
+    ``corridor_min_clearance_m``: the smallest distance from a module footprint to a wall
+    (negative: outside), over the control instants at which a module is beside a bounded
+    stretch; ``corridor_violation_s``: time with some footprint outside. The transition is
+    where the schedule moves the slots (its windows); its figures: duration, mean and max
+    module position error, the largest connector stretch.
+    """
+    from vrs_symbolic.paths.corridor import signed_offsets
+
+    out = {k: None for k in PASSAGE_METRIC_KEYS}
+    corridor, mods = result.extra.get("corridor"), result.modules
+    if corridor is None or mods is None:
+        return out
+    n = mods.k_end
+    vrs, path, fm = result.vrs, result.path, result.formation
+    dt = result.scenario.dt
+    r = fm.footprint_radius_m
+    pos = mods.X[:n, :, :2]
+    s_vrs = vrs["s"][:n]
+    heading = vrs["th"][:n]
+    tangent = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    vrs_xy = np.stack([vrs["x"][:n], vrs["y"][:n]], axis=1)
+    clearance = np.full((n, fm.n_modules), np.inf)
+    spans = corridor.bounded_spans()
+    reach = float(np.max(np.hypot(*fm.slot_positions().T))) + r + 1.0
+    near = np.zeros(n, bool)
+    for a, b in spans:
+        near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
+    for k in np.flatnonzero(near):
+        guess = s_vrs[k] + (pos[k] - vrs_xy[k]) @ tangent[k]
+        s_i, d_i = signed_offsets(path, pos[k], guess)
+        clearance[k] = corridor.clearance(s_i, d_i, r)
+    finite = np.isfinite(clearance)
+    if finite.any():
+        out["corridor_min_clearance_m"] = float(np.min(clearance[finite]))
+    out["corridor_violation_s"] = float(dt * np.count_nonzero((clearance < 0).any(axis=1)))
+    schedule = result.extra.get("schedule")
+    if schedule is not None:
+        moving = np.array([schedule.window_at(float(s)) is not None for s in s_vrs])
+        if moving.any():
+            err = mods.position_error[:n][moving]
+            out["transition_s"] = float(dt * np.count_nonzero(moving))
+            out["transition_mean_pos_err_m"] = float(np.mean(err))
+            out["transition_max_pos_err_m"] = float(np.max(err))
+            if mods.links is not None and len(mods.links.labels):
+                out["transition_link_stretch_max_m"] = float(np.max(np.abs(mods.links.stretch[:n][moving])))
+    for k, v in out.items():
+        if isinstance(v, float) and not math.isfinite(v):
+            out[k] = None
+    return out
