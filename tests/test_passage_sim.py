@@ -1,0 +1,55 @@
+"""Simulating through a passage (issue 21, step 4): the linked loop runs the planned slot
+schedule; the corridor metrics are checked against the geometry of a straight corridor."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from vrs_symbolic.metrics import compute_metrics
+from vrs_symbolic.scenarios import Scenario
+from vrs_symbolic.sim import simulate
+
+HALF_WIDTH = 0.8  # a door 1.6 m wide on a straight path along x
+
+
+def door(**schedule):
+    data = {"name": "door", "formation": "arrow3-compact", "duration_s": 30.0, "gains": "paper",
+            "path": {"kind": "line", "length": 30.0},
+            "overrides": {"pursuit": {"v_max": 1.0, "v_min": 0.2}},
+            "passage": [{"s_start_m": 12.0, "s_end_m": 14.0, "width_m": 2 * HALF_WIDTH}]}
+    if schedule:
+        data["formation_schedule"] = schedule
+    return Scenario.from_dict(data)
+
+
+def test_a_formation_wider_than_the_door_is_refused_without_a_schedule():
+    with pytest.raises(ValueError, match=r"does not fit the corridor: at s = 1\d\.\d\d m.*formation_schedule"):
+        simulate(door())
+
+
+def test_the_planned_schedule_takes_the_arrow_through_the_door():
+    result = simulate(door(plan=True, margin_m=0.1))
+    m = compute_metrics(result)
+    assert not m["diverged"]
+    # independent reference: the path is the x axis, so a footprint's clearance is the half width
+    # minus |y| minus its radius, wherever its centre is beside the door (12 <= x <= 14)
+    X = result.modules.X[:, :, :2]
+    r = result.formation.footprint_radius_m
+    beside = (X[..., 0] >= 12.0) & (X[..., 0] <= 14.0)
+    clearance = HALF_WIDTH - np.abs(X[..., 1][beside]) - r
+    assert m["corridor_min_clearance_m"] == pytest.approx(clearance.min(), abs=0.02)
+    assert m["corridor_min_clearance_m"] >= 0.0 and m["corridor_violation_s"] == 0.0
+    assert m["transition_link_stretch_max_m"] <= 0.010
+    assert m["transition_mean_pos_err_m"] <= 0.06
+    # without the schedule the wings (y = +-0.87 m) would reach past the walls; with it they were inside
+    assert np.abs(X[..., 1][beside]).max() <= HALF_WIDTH - r
+
+
+def test_no_corridor_gives_null_passage_metrics():
+    sc = Scenario.from_dict({"name": "free", "formation": "arrow3-compact", "duration_s": 2.0,
+                             "path": {"kind": "line", "length": 30.0}})
+    m = compute_metrics(simulate(sc))
+    for key in ("corridor_min_clearance_m", "corridor_violation_s", "transition_mean_pos_err_m",
+                "transition_link_stretch_max_m"):
+        assert m[key] is None
