@@ -65,10 +65,15 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
     out = output_folder(args.out)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
+    corridor = None
+    if args.path:  # issue 21: the file's width columns (width_m, or w_tr_right_m and w_tr_left_m) are the corridor
+        from vrs_symbolic.paths.io import read_corridor
+
+        corridor = read_corridor(args.path, scale=args.scale, closed=args.closed)
     switch = {"on": True, "off": False, None: None}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
-                      admittance=switch[args.admittance])
+                      admittance=switch[args.admittance], corridor=corridor)
     metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
                         for k in SUMMARY_KEYS)

@@ -177,27 +177,29 @@ class Corridor:
 
     def _interp(self, values: np.ndarray, s: Any) -> np.ndarray:
         sv = self._local(s)
-        out = np.empty(np.shape(sv))
-        flat, res = np.ravel(sv), out.reshape(-1)
-        # a step (repeated station) takes the narrower side, and inf does not interpolate:
-        # left of the step the earlier value, right of it the later one, at it the minimum
-        idx = np.searchsorted(self.s, flat, side="right") - 1
-        idx = np.clip(idx, 0, len(self.s) - 1)
-        for n, (x, j) in enumerate(zip(flat, idx)):
-            at = np.flatnonzero(self.s == x)
-            if at.size:
-                res[n] = values[at].min()
-                continue
-            if j >= len(self.s) - 1 or x < self.s[0]:
-                res[n] = values[-1] if x > self.s[-1] else values[0]
-                continue
+        flat = np.ravel(sv).astype(float)
+        st = self.s
+        # between stations linear; next to an inf bound inf (a passage is a step, not a ramp);
+        # at a repeated station (a step) the narrower side; beyond the ends the end values
+        j = np.clip(np.searchsorted(st, flat, side="right") - 1, 0, max(len(st) - 2, 0))
+        if len(st) == 1:
+            res = np.full(flat.shape, values[0])
+        else:
+            s0, s1 = st[j], st[j + 1]
             v0, v1 = values[j], values[j + 1]
-            if math.isinf(v0) or math.isinf(v1):
-                res[n] = max(v0, v1) if (math.isinf(v0) and math.isinf(v1)) else np.inf
-            else:
-                u = (x - self.s[j]) / (self.s[j + 1] - self.s[j])
-                res[n] = v0 + u * (v1 - v0)
-        return out if np.ndim(sv) else float(out)
+            span = np.where(s1 > s0, s1 - s0, 1.0)
+            u = np.clip((flat - s0) / span, 0.0, 1.0)
+            both = np.isfinite(v0) & np.isfinite(v1)
+            with np.errstate(invalid="ignore"):
+                lin = np.where(both, v0 + u * (np.where(both, v1, 0.0) - np.where(both, v0, 0.0)), np.inf)
+            res = np.where(flat < st[0], values[0], np.where(flat > st[-1], values[-1], lin))
+            # exactly at a station (repeated or not): the minimum of the values given there
+            at = np.searchsorted(st, flat, side="left")
+            hit = (at < len(st)) & (st[np.minimum(at, len(st) - 1)] == flat)
+            if hit.any():
+                last = np.searchsorted(st, flat[hit], side="right")
+                res[hit] = [values[a:b].min() for a, b in zip(at[hit], last)]
+        return res.reshape(np.shape(sv)) if np.ndim(sv) else float(res[0])
 
     def left_at(self, s: Any):
         """Free distance to the left of the centre line at ``s`` (float or array), m."""
@@ -242,34 +244,28 @@ class Corridor:
         return spans
 
 
-def signed_offsets(path, points: Any, s_guess: Any) -> tuple[np.ndarray, np.ndarray]:
+def signed_offsets(path, points: Any, s_guess: Any, window_m: float = 5.0) -> tuple[np.ndarray, np.ndarray]:
     """Arc length and signed lateral offset (left > 0) of ``points`` (k, 2) near arc lengths ``s_guess``.
 
-    Each point is projected on the path's polyline within +-5 m of its guess (numeric, for
-    metrics and checks).
+    Each point is projected on the path's polyline within +-``window_m`` of its guess (numeric,
+    for metrics and checks; vectorised over the points).
     """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     guess = np.broadcast_to(np.asarray(s_guess, dtype=float), (len(pts),))
-    s_out, d_out = np.empty(len(pts)), np.empty(len(pts))
-    for n, (p, g) in enumerate(zip(pts, guess)):
-        ss = np.linspace(g - 5.0, g + 5.0, 81)
-        if not path.closed:
-            ss = np.clip(ss, 0.0, path.length)
-        xy = path.point_at(ss)
-        j = int(np.argmin(np.sum((xy - p) ** 2, axis=1)))
-        # refine on the neighbouring chords
-        best = (np.inf, g, 0.0)
-        for a, b in ((max(j - 1, 0), j), (j, min(j + 1, len(ss) - 1))):
-            if a == b:
-                continue
-            pa, pb = xy[a], xy[b]
-            t = pb - pa
-            L2 = float(t @ t)
-            u = 0.0 if L2 == 0 else min(max(float((p - pa) @ t) / L2, 0.0), 1.0)
-            q = pa + u * t
-            d2 = float(np.sum((p - q) ** 2))
-            if d2 < best[0]:
-                cross = t[0] * (p[1] - pa[1]) - t[1] * (p[0] - pa[0])
-                best = (d2, ss[a] + u * (ss[b] - ss[a]), math.copysign(math.sqrt(d2), cross))
-        s_out[n], d_out[n] = best[1], best[2]
-    return s_out, d_out
+    n = max(int(2 * window_m / max(path.ds, 1e-3)) + 1, 3)
+    ss = guess[:, None] + np.linspace(-window_m, window_m, n)[None, :]
+    if not path.closed:
+        ss = np.clip(ss, 0.0, path.length)
+    xy = path.point_at(ss.ravel()).reshape(len(pts), n, 2)
+    a, b = xy[:, :-1], xy[:, 1:]
+    t = b - a
+    L2 = np.sum(t * t, axis=2)
+    u = np.clip(np.sum((pts[:, None, :] - a) * t, axis=2) / np.where(L2 > 0, L2, 1.0), 0.0, 1.0)
+    q = a + u[..., None] * t
+    d2 = np.sum((pts[:, None, :] - q) ** 2, axis=2)
+    j = np.argmin(d2, axis=1)
+    rows = np.arange(len(pts))
+    tj, aj = t[rows, j], a[rows, j]
+    cross = tj[:, 0] * (pts[:, 1] - aj[:, 1]) - tj[:, 1] * (pts[:, 0] - aj[:, 0])
+    s_out = ss[rows, j] + u[rows, j] * (ss[rows, j + 1] - ss[rows, j])
+    return s_out, np.copysign(np.sqrt(d2[rows, j]), cross)

@@ -118,10 +118,13 @@ def passage_metrics(result) -> dict:
     near = np.zeros(n, bool)
     for a, b in spans:
         near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
-    for k in np.flatnonzero(near):
-        guess = s_vrs[k] + (pos[k] - vrs_xy[k]) @ tangent[k]
-        s_i, d_i = signed_offsets(path, pos[k], guess)
-        clearance[k] = corridor.clearance(s_i, d_i, r)
+    ks = np.flatnonzero(near)
+    for chunk in np.array_split(ks, max(len(ks) // 2000, 1)):  # bounded memory on long runs
+        if not len(chunk):
+            continue
+        guess = s_vrs[chunk, None] + np.einsum("knd,kd->kn", pos[chunk] - vrs_xy[chunk, None, :], tangent[chunk])
+        s_i, d_i = signed_offsets(path, pos[chunk].reshape(-1, 2), guess.ravel())
+        clearance[chunk] = corridor.clearance(s_i, d_i, r).reshape(len(chunk), -1)
     finite = np.isfinite(clearance)
     if finite.any():
         out["corridor_min_clearance_m"] = float(np.min(clearance[finite]))
