@@ -175,3 +175,41 @@ def test_cross9_through_sixty_percent_of_its_width():
     assert res.feasible, res.message
     wall, link, _ = check_schedule(res.schedule, fm, corridor, 0.05, np.linspace(0, 50, 1001))
     assert wall >= 0.05 - 5e-3 and link <= 5e-3
+
+
+def test_joint_limits_are_held_and_can_make_a_door_infeasible():
+    import dataclasses
+
+    fm = load_formation("arrow3-compact")
+    limit = 0.25
+    limited = dataclasses.replace(fm, links=tuple(dataclasses.replace(k, joint_limit_rad=limit) for k in fm.links))
+    nominal = fm.slot_positions()
+    # a wide enough door: the connectors turn, but never beyond the limit (checked at the stations)
+    res = plan_passage(limited, straight(), passage(2.0), v_vrs=1.0, v_module_max=4.0)
+    assert res.feasible, res.message
+    w = res.schedule.windows[0]
+    for link in fm.links:
+        a, b = fm.names.index(link.a), fm.names.index(link.b)
+        d_nom = nominal[b] - nominal[a]
+        d = np.stack([w.x[b] - w.x[a], w.y[b] - w.y[a]], axis=1)
+        turn = np.arccos(np.clip(d @ d_nom / (np.linalg.norm(d, axis=1) * np.linalg.norm(d_nom)), -1, 1))
+        assert turn.max() <= limit + 1e-6
+        assert turn.max() > 0.05  # it did use the joints
+    # closed form: a connector of 1.732 m at 30 deg from the axis turned by at most 0.25 rad keeps a
+    # wing 1.732 sin(pi/6 - 0.25) = 0.468 m off the tip's line, so the arrow needs at least
+    # 2 (0.468 + r + margin) = 1.636 m > 1.6 m; free joints fold it further
+    assert plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).feasible
+    assert not plan_passage(limited, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).feasible
+
+
+def test_joint_limit_key_is_read_and_checked(tmp_path):
+    from vrs_symbolic.formation import Formation
+
+    data = {"slot": [{"name": "a", "l": 0, "theta": 0}, {"name": "b", "l": 1, "theta": 0}],
+            "link": [{"a": "a", "b": "b", "stiffness_n_per_m": 1e4, "damping_ns_per_m": 100, "joint_limit_rad": 0.3}]}
+    fm = Formation.from_dict(data)
+    assert fm.links[0].joint_limit_rad == 0.3
+    assert Formation.from_dict({**data, "name": "x"}).to_toml().count("joint_limit_rad = 0.3") == 1
+    data["link"][0]["joint_limit_rad"] = -1
+    with pytest.raises(ValueError, match="joint_limit_rad"):
+        Formation.from_dict(data)

@@ -46,7 +46,7 @@ _SLOT_KEYS = ("l", "name", "theta")
 
 #: The keys of a ``[[link]]`` table.
 LINK_KEYS = ("a", "b", "attach_a", "attach_b", "rest_length_m", "stiffness_n_per_m", "damping_ns_per_m",
-             "rot_stiffness_nm_per_rad", "force_limit_n")
+             "rot_stiffness_nm_per_rad", "force_limit_n", "joint_limit_rad")
 
 
 def _finite(value, where: str, *, positive: bool = False) -> float:
@@ -82,6 +82,10 @@ class Link:
         as in the paper).
     force_limit_n : float or None
         The connector force magnitude is clipped to this (a slip clutch); None: no limit.
+    joint_limit_rad : float or None
+        Travel of the revolute joints: the connector may turn at most this far (rad, > 0) from
+        its direction in the nominal formation, relative to the modules (the deformation
+        planner's limit; the plant does not model a stop); None: free.
     """
 
     a: str
@@ -93,9 +97,12 @@ class Link:
     damping_ns_per_m: float
     rot_stiffness_nm_per_rad: float = 0.0
     force_limit_n: float | None = None
+    joint_limit_rad: float | None = None
 
     def __post_init__(self) -> None:
         where = f"link {self.a}-{self.b}"
+        if self.joint_limit_rad is not None:
+            object.__setattr__(self, "joint_limit_rad", _finite(self.joint_limit_rad, f"{where} joint_limit_rad", positive=True))
         if self.a == self.b:
             raise ParamError(f"{where}: a and b must be different modules, got {self.a!r} twice")
         for key in ("attach_a", "attach_b"):
@@ -326,6 +333,8 @@ class Formation:
                       f"damping_ns_per_m = {k.damping_ns_per_m!r}", f"rot_stiffness_nm_per_rad = {k.rot_stiffness_nm_per_rad!r}"]
             if k.force_limit_n is not None:
                 lines.append(f"force_limit_n = {k.force_limit_n!r}")
+            if k.joint_limit_rad is not None:
+                lines.append(f"joint_limit_rad = {k.joint_limit_rad!r}")
             lines.append("")
         return "\n".join(lines)
 
@@ -352,11 +361,13 @@ def _link_from_dict(formation: Formation, raw, where: str) -> Link:
     rest = (number(raw["rest_length_m"], where=f"{where} rest_length_m") if "rest_length_m" in raw
             else formation.slot_separation(a, b, attach["attach_a"], attach["attach_b"]))
     limit = raw.get("force_limit_n")
+    joint = raw.get("joint_limit_rad")
     return Link(a, b, attach["attach_a"], attach["attach_b"], rest_length_m=rest,
                 stiffness_n_per_m=number(raw["stiffness_n_per_m"], where=f"{where} stiffness_n_per_m"),
                 damping_ns_per_m=number(raw["damping_ns_per_m"], where=f"{where} damping_ns_per_m"),
                 rot_stiffness_nm_per_rad=number(raw.get("rot_stiffness_nm_per_rad", 0.0), where=f"{where} rot_stiffness_nm_per_rad"),
-                force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"))
+                force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"),
+                joint_limit_rad=None if joint is None else number(joint, where=f"{where} joint_limit_rad"))
 
 
 def known_formations() -> list[str]:

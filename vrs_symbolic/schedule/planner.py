@@ -10,7 +10,8 @@ before the first station at which a module could reach the passage and closes as
   curvature, :func:`~vrs_symbolic.symbolic.deformation.lateral_offset`) within the narrowest
   bounds over the formation's length around s_k (conservative: the shape is narrow while any
   part of the formation may be in the passage);
-* every ``[[link]]``'s connector at its rest length (equality; the modules head as the VRS);
+* every ``[[link]]``'s connector at its rest length (equality; the modules head as the VRS),
+  and within its ``joint_limit_rad`` of the nominal direction where the link declares one;
 * footprints apart by ``gap_m``; a slot at the VRS centre stays there; other slots at least one
   footprint radius from it;
 * module reference speeds (the full eq (8) along the path at the VRS speed) at most
@@ -242,6 +243,24 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
     return PlanResult(True, schedule, msg, solve_time_s=elapsed, windows=info)
 
 
+def _joint_limit(opti, link, formation, pa, pb) -> None:
+    """A declared ``joint_limit_rad``: the connector within that angle of its nominal direction.
+
+    The modules head as the VRS, so both joint angles change by the connector's turn in the VRS
+    frame: d . d_nom >= |d| |d_nom| cos(limit), with |d| = the rest length (held).
+    """
+    if link.joint_limit_rad is None:
+        return
+    nominal = formation.slot_positions()
+    ia, ib = formation.names.index(link.a), formation.names.index(link.b)
+    d_nom = nominal[ib] + np.asarray(link.attach_b) - nominal[ia] - np.asarray(link.attach_a)
+    if np.hypot(*d_nom) < 1e-9 or link.joint_limit_rad >= math.pi:
+        return
+    d = pb + ca.DM(link.attach_b) - pa - ca.DM(link.attach_a)
+    along = ca.mtimes(ca.DM(d_nom).T, d)
+    opti.subject_to(along.T >= link.rest_length_m * float(np.hypot(*d_nom)) * math.cos(link.joint_limit_rad))
+
+
 def _static_shape(formation, left: float, right: float, kappa: float, st: PlannerSettings):
     """The least deformed single shape inside [-right, left] (links, spacing): a small NLP, or None."""
     N, r = formation.n_modules, formation.footprint_radius_m
@@ -256,6 +275,7 @@ def _static_shape(formation, left: float, right: float, kappa: float, st: Planne
         ia, ib = formation.names.index(link.a), formation.names.index(link.b)
         opti.subject_to(connector_length_squared(P[:, ia], P[:, ib], ca.DM(link.attach_a), ca.DM(link.attach_b))
                         == link.rest_length_m**2)
+        _joint_limit(opti, link, formation, P[:, ia], P[:, ib])
     for i, j in itertools.combinations(range(N), 2):
         opti.subject_to(ca.sumsqr(P[:, i] - P[:, j]) >= (2 * r + st.gap_m) ** 2)
     off = lateral_offset(P, kappa)
@@ -330,6 +350,7 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         pa, pb = ca.vertcat(X[ia, inner], Y[ia, inner]), ca.vertcat(X[ib, inner], Y[ib, inner])  # 2 x stations
         length2 = connector_length_squared(pa, pb, ca.DM(link.attach_a), ca.DM(link.attach_b))
         opti.subject_to(length2.T == link.rest_length_m**2)
+        _joint_limit(opti, link, formation, pa, pb)
     # a slot moves at most one footprint radius from station to station: footprints, checked at the
     # stations, cannot tunnel through each other in between
     step = r if st.max_step_m is None else st.max_step_m
