@@ -53,3 +53,15 @@ def test_no_corridor_gives_null_passage_metrics():
     for key in ("corridor_min_clearance_m", "corridor_violation_s", "transition_mean_pos_err_m",
                 "transition_link_stretch_max_m"):
         assert m[key] is None
+
+
+def test_campaign_and_tuner_refuse_a_passage_scenario():
+    from vrs_symbolic.schedule.run import refuse_passages
+
+    with pytest.raises(ValueError, match="a campaign runs the fixed formation only"):
+        refuse_passages(door(plan=True), "a campaign")
+    refuse_passages(Scenario.from_dict({"name": "free", "path": {"kind": "line", "length": 3.0}}), "a campaign")
+    from vrs_symbolic.tune.objective import build_case
+
+    with pytest.raises(ValueError, match="the tuner runs the fixed formation only"):
+        build_case(door(plan=True))

@@ -144,6 +144,9 @@ class CampaignSetup:
 def _setup(trial_key: str) -> CampaignSetup:
     spec = CampaignSpec.from_dict({**json.loads(trial_key), "trials": 1})
     sc, gs, path_obj, fm = resolve_inputs(spec.scenario, gains=spec.gains)
+    from vrs_symbolic.schedule.run import refuse_passages
+
+    refuse_passages(sc, "a campaign")  # issue 21: trials step fixed slots
     if fm is None:
         raise ParamError(f"scenario: a campaign needs a scenario with a formation, got {sc.name!r} (VRS only)")
     if spec.duration_s is not None:

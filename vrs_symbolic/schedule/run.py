@@ -17,7 +17,8 @@ import numpy as np
 
 from vrs_symbolic.params import ParamError
 
-__all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "PASSAGE_METRIC_KEYS"]
+__all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "refuse_passages",
+           "PASSAGE_METRIC_KEYS"]
 
 PASSAGE_METRIC_KEYS = ("corridor_min_clearance_m", "corridor_violation_s", "transition_s",
                        "transition_mean_pos_err_m", "transition_max_pos_err_m", "transition_link_stretch_max_m")
@@ -143,3 +144,11 @@ def passage_metrics(result) -> dict:
         if isinstance(v, float) and not math.isfinite(v):
             out[k] = None
     return out
+
+
+def refuse_passages(sc, what: str) -> None:
+    """ParamError when scenario ``sc`` has a corridor or a slot schedule: ``what`` (a campaign, the
+    tuner) runs the fixed formation only, and would take it through the walls unnoticed."""
+    if getattr(sc, "passages", ()) or getattr(sc, "formation_schedule", {}):
+        raise ParamError(f"scenario {sc.name!r}: {what} runs the fixed formation only; this scenario has "
+                         "[[passage]] tables or a [formation_schedule] (simulate it with vrs simulate)")

@@ -252,6 +252,9 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
         with a latency or through an estimator (the unrolled loop has neither).
     """
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    from vrs_symbolic.schedule.run import refuse_passages
+
+    refuse_passages(sc, "the tuner")  # issue 21: the unrolled loop has fixed slots
     if fm is None:
         raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there are no module gains to tune on it; "
                          "pick a coordinated-motion scenario (e.g. fig9, fig10)")
