@@ -213,3 +213,25 @@ def test_joint_limit_key_is_read_and_checked(tmp_path):
     data["link"][0]["joint_limit_rad"] = -1
     with pytest.raises(ValueError, match="joint_limit_rad"):
         Formation.from_dict(data)
+
+
+def test_verify_schedule_checks_the_module_references(tmp_path):
+    from vrs_symbolic.params import load_gains
+    from vrs_symbolic.schedule.verify import check_schedule
+
+    fm = load_formation("arrow3-compact")
+    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).schedule
+    res = check_schedule(sched, load_gains("paper"), 10.0)
+    # independent: on a straight path at 1 m/s, v_r = |(1 + dx/ds, dy/ds)| from finite differences of the slots
+    s = np.linspace(sched.windows[0].s_start, sched.windows[0].s_end, 4001)
+    p = np.array([sched.positions_at(x) for x in s])
+    dp = np.gradient(p, s, axis=0)
+    assert res["v_r_max_mps"] == pytest.approx(np.hypot(1 + dp[..., 0], dp[..., 1]).max(), abs=0.01)
+    assert res["ok"] and res["rho_max"] < 1.0
+    # at 1 Hz the same references leave the sampled loop's stable range (bound 2 K_th / (K_y T) = 0.5 m/s)
+    slow = check_schedule(sched, load_gains("paper"), 1.0)
+    assert not slow["ok"]
+    out = tmp_path / "slots.toml"
+    sched.save(out)
+    r = _vrs("verify", "--schedule", str(out), "--rate", "1", cwd=tmp_path)
+    assert r.returncode == 1 and "VIOLATION" in r.stdout

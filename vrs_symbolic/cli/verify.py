@@ -73,6 +73,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map-scenario", default="fig9", metavar="NAME",
                         help="with --map: scenario simulated at 5, 10, 20 and 50 Hz for the overlay "
                              "(default %(default)s; 'none' for no runs)")
+    parser.add_argument("--schedule", default=None, metavar="SLOTS.toml",
+                        help="check the module references along a slot schedule of vrs plan at --rate (spectral "
+                             "radius of the one-period map < 1, speed below the analytic bound), then stop")
     parser.add_argument("--derive-schedule", action="store_true",
                         help="derive schedule_vT of the speed schedule from the one-period map for --rho-max over the "
                              "region's speeds and |omega_r|, print it (and write it with --write-gains), then stop")
@@ -99,6 +102,26 @@ def _region_from(args, vr_max: float) -> OperatingRegion:
                                  ("region.omega_r_max", "--omega-max")):
             reason = reason.replace(field_name, flag)
         raise ValueError(reason) from None
+
+
+def _check_slot_schedule(args, gs, rate: float) -> int:
+    """``--schedule``: module reference speeds and turn rates along a slot schedule at the control rate."""
+    import json
+
+    from vrs_symbolic.schedule import load_schedule
+    from vrs_symbolic.schedule.verify import check_schedule
+
+    res = check_schedule(load_schedule(args.schedule), gs, rate, substeps=args.substeps)
+    if res["points"]:
+        print(f"slot schedule {args.schedule} at {rate:g} Hz: {res['points']} module references, v_r <= "
+              f"{res['v_r_max_mps']:.3f} m/s (bound {res['vr_bound_mps']:.3f}), |omega_r| <= {res['omega_r_max_radps']:.3f} "
+              f"rad/s, spectral radius <= {res['rho_max']:.4f} (at s = {res['s_m']:.2f} m, {res['module']}): "
+              f"{'OK' if res['ok'] else 'VIOLATION'}")
+    else:
+        print(f"slot schedule {args.schedule}: no window (the fixed formation)")
+    if args.json:
+        atomic_write_text(args.json, json.dumps(res, indent=2) + "\n")
+    return 0 if res["ok"] else 1
 
 
 def run(args: argparse.Namespace) -> int:
@@ -128,6 +151,8 @@ def run(args: argparse.Namespace) -> int:
         output_file(args.json, "--json")
     if args.figure and not args.no_figure:
         output_file(args.figure, "--figure")
+    if args.schedule is not None:  # issue 21
+        return _check_slot_schedule(args, gs, rate)
     if args.derive_schedule:
         return _derive_schedule(args, gs, rate, region)
     if args.map:

@@ -232,7 +232,7 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               f"the shapes its links allow that the planner reaches from the nominal one (footprint "
                               f"radius {r:g} m, margin {settings.margin_m:g} m)",
                               station_m=float(stations[k]), missing_width_m=missing, solve_time_s=elapsed, windows=info)
-        windows.append(ScheduleWindow(stations, sol[0], sol[1]))
+        windows.append(ScheduleWindow(stations, sol[0], sol[1], signed_curvature(path, stations)))
     elapsed = time.perf_counter() - t0
     meta["solve_time_s"] = elapsed
     schedule = SlotSchedule.of_formation(formation, windows, meta)

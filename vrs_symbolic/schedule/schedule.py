@@ -56,6 +56,7 @@ class ScheduleWindow:
     stations: np.ndarray
     x: np.ndarray
     y: np.ndarray
+    kappa: np.ndarray | None = None  # signed path curvature at the stations, 1/m (what the planner used)
     _splines: tuple = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
@@ -68,7 +69,12 @@ class ScheduleWindow:
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise ParamError("x_m, y_m: expected finite slot positions")
         splines = tuple(CubicSpline(s, np.stack([x[i], y[i]], axis=1), bc_type="clamped") for i in range(x.shape[0]))
-        for key, value in (("stations", s), ("x", x), ("y", y), ("_splines", splines)):
+        kappa = None
+        if self.kappa is not None:
+            kappa = np.asarray(self.kappa, float).ravel()
+            if kappa.shape != s.shape or not np.all(np.isfinite(kappa)):
+                raise ParamError(f"kappa_per_m: expected {len(s)} finite curvatures, one per station, got {kappa.tolist()[:8]}")
+        for key, value in (("stations", s), ("x", x), ("y", y), ("kappa", kappa), ("_splines", splines)):
             object.__setattr__(self, key, value)
 
     @property
@@ -186,6 +192,8 @@ class SlotSchedule:
         lines.append(f"nominal_y_m = {arr(self.nominal[:, 1])}")
         for w in self.windows:
             lines += ["", "[[window]]", f"stations_m = {arr(w.stations)}"]
+            if w.kappa is not None:
+                lines.append(f"kappa_per_m = {arr(w.kappa)}")
             for i, n in enumerate(self.names):
                 lines += ["[[window.module]]", f'name = "{n}"', f"x_m = {arr(w.x[i])}", f"y_m = {arr(w.y[i])}"]
         return "\n".join(lines) + "\n"
@@ -212,7 +220,7 @@ class SlotSchedule:
                                  f"{[m.get('name') for m in mods]}")
             try:
                 windows.append(ScheduleWindow(np.asarray(w["stations_m"], float), np.array([m["x_m"] for m in mods], float),
-                                              np.array([m["y_m"] for m in mods], float)))
+                                              np.array([m["y_m"] for m in mods], float), w.get("kappa_per_m")))
             except (KeyError, ValueError) as exc:
                 raise ParamError(f"{where}: {exc}") from None
         meta = {k: v for k, v in data.items() if k not in ("modules", "nominal_x_m", "nominal_y_m", "window")}
