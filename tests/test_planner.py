@@ -235,3 +235,17 @@ def test_verify_schedule_checks_the_module_references(tmp_path):
     sched.save(out)
     r = _vrs("verify", "--schedule", str(out), "--rate", "1", cwd=tmp_path)
     assert r.returncode == 1 and "VIOLATION" in r.stdout
+
+
+@pytest.mark.skipif(not (__import__("shutil").which("cc") or __import__("shutil").which("gcc")), reason="needs a C compiler")
+def test_schedule_interpolation_exports_to_c_with_parity(tmp_path):
+    out = tmp_path / "slots.toml"
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--export-c", str(tmp_path / "c"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "max |C - CasADi| = 0" in r.stdout
+    sched = load_schedule(out)
+    K = len(sched.windows[0].stations)
+    assert (tmp_path / "c" / f"vrs_scheduled_slot_k{K}.c").is_file()
+    data = (tmp_path / "c" / "vrs_schedule_data.c").read_text()
+    # the data file holds the breaks the schedule file has, to the last digit
+    assert repr(float(sched.windows[0].stations[1])) in data

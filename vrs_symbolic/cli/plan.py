@@ -22,6 +22,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="where the planner's answer goes (default: FILE.plan.json next to --out)")
     parser.add_argument("--gains", metavar="NAME|FILE.toml", default=None, help="gain set (default: the scenario's)")
     parser.add_argument("--formation", metavar="NAME|FILE.toml", default=None, help="formation (default: the scenario's)")
+    parser.add_argument("--export-c", metavar="DIR", default=None,
+                        help="also write the C of the schedule interpolation (scheduled_slot_k<K>.c and the schedule "
+                             "data) into DIR and check its parity against the CasADi Function")
     parser.add_argument("--margin", type=float, default=default["--margin"],
                         help=f"clearance between a footprint and a wall, m (default {default['--margin']:g})")
     parser.add_argument("--station-ds", type=float, default=default["--station-ds"],
@@ -38,6 +41,11 @@ def run(args: argparse.Namespace) -> int:
     out = output_file(args.out, "--out", suffix=".toml")
     evidence = output_file(args.evidence if args.evidence is not None else out.with_suffix(".plan.json"), "--evidence",
                            suffix=".json")
+    c_dir = None
+    if args.export_c is not None:
+        from vrs_symbolic.cli.outputs import output_folder
+
+        c_dir = output_folder(args.export_c, "--export-c")
     settings = PlannerSettings(margin_m=args.margin, station_ds_m=args.station_ds, transition_m=args.transition)
     result, _ = plan_scenario(args.scenario, gains=args.gains, formation=args.formation, settings=settings)
     atomic_write_text(evidence, json.dumps(result.evidence(), indent=2) + "\n")
@@ -46,4 +54,13 @@ def run(args: argparse.Namespace) -> int:
         return 1
     result.schedule.save(out)
     print(f"{result.message} -> {out}")
+    if args.export_c is not None and result.schedule.windows:
+        from vrs_symbolic.schedule.export import export_schedule_c, schedule_parity
+
+        files = export_schedule_c(result.schedule, c_dir)
+        worst = schedule_parity(result.schedule, c_dir)
+        print(f"wrote {len(files)} C files to {c_dir}; max |C - CasADi| = {worst:.3g}")
+        if worst > 1e-12:
+            print(f"vrs plan: the generated C differs from the CasADi Function by {worst:.3g}", file=sys.stderr)
+            return 1
     return 0

@@ -401,6 +401,7 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
               "status": str(stats.get("return_status")), "iterations": int(stats.get("iter_count", -1)),
               "solve_time_s": time.perf_counter() - t0}
     xs, ys = np.array(sol.value(X)).reshape(N, K), np.array(sol.value(Y)).reshape(N, K)
+    xs[centre], ys[centre] = 0.0, 0.0  # exactly: ipopt meets the equality only to its tolerance
     if slack:
         detail["slack_m"] = np.array(sol.value(s_var)).ravel()
     return ok, (xs, ys), detail

@@ -85,6 +85,11 @@ class ScheduleWindow:
     def s_end(self) -> float:
         return float(self.stations[-1])
 
+    def coefficients(self, module: int) -> tuple[np.ndarray, np.ndarray]:
+        """(4, K-1) each: the cubic coefficients of x and y of ``module`` (the ``scheduled_slot`` inputs)."""
+        c = self._splines[module].c  # (4, K-1, 2)
+        return np.ascontiguousarray(c[:, :, 0]), np.ascontiguousarray(c[:, :, 1])
+
     def positions(self, s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(N, 2) each: p, dp/ds, d2p/ds2 at ``s`` (inside the window)."""
         p = np.array([sp(s) for sp in self._splines])
@@ -94,11 +99,10 @@ class ScheduleWindow:
 
 
 @functools.lru_cache(maxsize=None)
-def _polar_function() -> ca.Function:
-    from vrs_symbolic.symbolic.deformation import polar_slot_derivatives
+def _scheduled_slot(n_stations: int) -> ca.Function:
+    from vrs_symbolic.symbolic.deformation import scheduled_slot_function
 
-    p, dp, ddp = ca.SX.sym("p", 2), ca.SX.sym("dp", 2), ca.SX.sym("ddp", 2)
-    return ca.Function("polar_slot", [p, dp, ddp], [polar_slot_derivatives(p, dp, ddp)], ["p", "dp", "ddp"], ["slot"])
+    return scheduled_slot_function(n_stations)
 
 
 @dataclass(frozen=True, eq=False)
@@ -163,15 +167,10 @@ class SlotSchedule:
         w = self.window_at(s)
         if w is None:
             return out
-        p, dp, ddp = w.positions(s)
-        f = _polar_function()
+        f = _scheduled_slot(len(w.stations))
         for i in range(N):
-            if math.hypot(*p[i]) < CENTRE_SLOT_M:
-                continue
-            pdot = dp[i] * s_dot
-            pddot = ddp[i] * s_dot**2 + dp[i] * s_ddot
-            out[:, i] = np.array(f(p[i], pdot, pddot)).ravel()
-            out[1, i] = nominal_polar[1, i] + math.remainder(out[1, i] - nominal_polar[1, i], 2 * math.pi)
+            cx, cy = w.coefficients(i)
+            out[:, i] = np.array(f(s, s_dot, s_ddot, w.stations, cx, cy, nominal_polar[1, i])).ravel()
         return out
 
     # ------------------------------------------------------------------ file
