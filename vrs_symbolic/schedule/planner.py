@@ -19,9 +19,10 @@ before the first station at which a module could reach the passage and closes as
 * minimise deformation |p - p_nom|^2, rate |dp/ds|^2 and acceleration |d2p/ds2|^2 (finite
   differences; the schedule interpolates the stations with C2 cubic splines).
 
-An infeasible NLP is solved again with the walls relaxed by a slack per station (minimised):
-the station with the largest slack and the width missing there (twice the slack) are the
-answer (:class:`PlanResult`). ipopt is a local solver started from the nominal shape: "infeasible"
+An infeasible NLP gets an answer from a small NLP: the narrowest single shape of the formation
+under its links, the walls of the narrowest stretch relaxed by a slack sigma (minimised): the
+width missing there is 2 sigma (:class:`PlanResult`); sigma = 0 means a shape fits but the change
+of shape does not (transition too short for the speed and step bounds). ipopt is a local solver started from the nominal shape: "infeasible"
 means no shape in reach of it fits (a formation that would have to swing a module round to the
 other end of a chain, say, is not found); the missing width is then an upper bound.
 """
@@ -207,31 +208,36 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               solve_time_s=time.perf_counter() - t0, windows=info)
         K = max(int(math.ceil((hi - lo) / settings.station_ds_m)) + 1, 8)
         stations = np.linspace(lo, hi, K)
-        ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, slack=False)
+        ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings)
         info.append(detail)
         if not ok:
-            ok2, sol2, detail2 = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, slack=True)
-            info.append({**detail2, "relaxed": True})
+            # the answer: the narrowest shape the links allow at the narrowest station (walls relaxed by sigma)
+            kappa = signed_curvature(path, stations)
+            lr = np.array([corridor.narrowest(s - reach, s + reach) for s in stations])
+            bound = np.isfinite(lr).any(axis=1)
+            score = np.where(np.isfinite(lr[:, 0]), lr[:, 0], 1e9) + np.where(np.isfinite(lr[:, 1]), lr[:, 1], 1e9)
+            k = int(np.argmin(score))
+            _, sigma = _static_shape(formation, float(lr[bound, 0].min()), float(lr[bound, 1].min()), float(kappa[k]),
+                                     settings, slack=True)
+            station = min(max(float(stations[k]), a), b)  # the conservative bounds reach before the passage
+            info.append({"relaxed_static_shape": True, "sigma_m": sigma, "station_m": station})
             elapsed = time.perf_counter() - t0
-            if not ok2:
-                return PlanResult(False, None, f"no shape of formation {formation.name!r} passes s = {a:.2f}..{b:.2f} m even "
-                                  f"with the walls relaxed: the links, the module speed bound {v_module_max:.3g} m/s or "
-                                  "the spacing of the footprints cannot be met", station_m=a, solve_time_s=elapsed,
-                                  windows=info)
-            slack = detail2["slack_m"]
-            info[-1]["slack_m"] = [float(v) for v in slack]
-            k = int(np.argmax(slack))
-            missing = 2 * float(slack[k])
+            if sigma is None:
+                return PlanResult(False, None, f"no shape of formation {formation.name!r} found for s = {a:.2f}..{b:.2f} m "
+                                  "even with the walls relaxed (links, spacing of the footprints)", station_m=a,
+                                  solve_time_s=elapsed, windows=info)
+            missing = 2 * sigma
             if missing < 1e-6:
                 return PlanResult(False, None, f"ipopt found no schedule for s = {a:.2f}..{b:.2f} m ({detail['status']}) "
-                                  "although the walls are not what stops it: the module speed bound "
-                                  f"{v_module_max:.3g} m/s, the links or the spacing of the footprints",
+                                  "although a shape of the formation fits the passage: the change of shape over "
+                                  f"{settings.transition_m:g} m (module speed bound {v_module_max:.3g} m/s, a slot moving "
+                                  "at most a footprint radius per station) fails; try a longer transition_m",
                                   station_m=a, solve_time_s=elapsed, windows=info)
-            return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {stations[k]:.2f} m the "
-                              f"corridor ({corridor.width_at(stations[k]):.3f} m wide) lacks {missing:.3f} m of width for "
+            return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {station:.2f} m the "
+                              f"corridor ({corridor.width_at(station):.3f} m wide) lacks {missing:.3f} m of width for "
                               f"the shapes its links allow that the planner reaches from the nominal one (footprint "
                               f"radius {r:g} m, margin {settings.margin_m:g} m)",
-                              station_m=float(stations[k]), missing_width_m=missing, solve_time_s=elapsed, windows=info)
+                              station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info)
         windows.append(ScheduleWindow(stations, sol[0], sol[1], signed_curvature(path, stations)))
     elapsed = time.perf_counter() - t0
     meta["solve_time_s"] = elapsed
@@ -261,13 +267,42 @@ def _joint_limit(opti, link, formation, pa, pb) -> None:
     opti.subject_to(along.T >= link.rest_length_m * float(np.hypot(*d_nom)) * math.cos(link.joint_limit_rad))
 
 
-def _static_shape(formation, left: float, right: float, kappa: float, st: PlannerSettings):
-    """The least deformed single shape inside [-right, left] (links, spacing): a small NLP, or None."""
+#: shears x += c y of the start of the static-shape NLP (multi-start: the nominal shape of a
+#: cross is a saddle, its arms' offsets stationary in their joint angles)
+STATIC_SHEARS = (0.0, 0.1, -0.1, 0.3, -0.3)
+
+
+def _static_shape(formation, left: float, right: float, kappa: float, st: PlannerSettings, *, slack: bool = False):
+    """The least deformed single shape inside [-right, left] (links, spacing): a small NLP, or None.
+
+    Solved from the nominal shape squeezed sideways and sheared by each of :data:`STATIC_SHEARS`;
+    the best local solution is kept. ``slack``: the walls may move out by sigma >= 0, minimised
+    first: returns (shape, sigma), the narrowest shape found and how far it is from fitting.
+    """
+    best = None
+    for shear in STATIC_SHEARS:
+        found = _static_shape_from(formation, left, right, kappa, st, slack, shear)
+        if found is not None and (best is None or found[2] < best[2]):
+            best = found
+    if best is None:
+        return (None, None) if slack else None
+    return (best[0], best[1]) if slack else best[0]
+
+
+def _static_shape_from(formation, left, right, kappa, st: PlannerSettings, slack: bool, shear: float):
+    """(shape, sigma, objective) of one start of :func:`_static_shape`, or None."""
     N, r = formation.n_modules, formation.footprint_radius_m
     nominal = formation.slot_positions()
     opti = ca.Opti()
     P = opti.variable(2, N)
-    opti.minimize(ca.sumsqr(P - ca.DM(nominal.T)))
+    sigma = opti.variable() if slack else 0
+    deformation = ca.sumsqr(P - ca.DM(nominal.T))
+    if slack:
+        opti.subject_to(sigma >= 0)
+        objective = 1e3 * sigma + 1e-3 * deformation
+    else:
+        objective = deformation
+    opti.minimize(objective)
     for i in range(N):
         if math.hypot(*nominal[i]) < 1e-9:
             opti.subject_to(P[:, i] == 0)
@@ -280,21 +315,24 @@ def _static_shape(formation, left: float, right: float, kappa: float, st: Planne
         opti.subject_to(ca.sumsqr(P[:, i] - P[:, j]) >= (2 * r + st.gap_m) ** 2)
     off = lateral_offset(P, kappa)
     if math.isfinite(left):
-        opti.subject_to(off <= left - r - st.margin_m)
+        opti.subject_to(off <= left - r - st.margin_m + sigma)
     if math.isfinite(right):
-        opti.subject_to(off >= -(right - r - st.margin_m))
+        opti.subject_to(off >= -(right - r - st.margin_m) - sigma)
     y_hi, y_lo = np.max(nominal[:, 1]), np.min(nominal[:, 1])
     hi = min(left - r - st.margin_m, y_hi) if math.isfinite(left) else y_hi
     lo = max(-(right - r - st.margin_m), y_lo) if math.isfinite(right) else y_lo
-    squeeze = (hi - lo) / max(y_hi - y_lo, 1e-9)
-    opti.set_initial(P, ca.DM(np.stack([nominal[:, 0], lo + (nominal[:, 1] - y_lo) * squeeze]) if y_hi > y_lo
-                              else nominal.T))
+    squeeze = max(hi - lo, 0.0) / max(y_hi - y_lo, 1e-9)
+    y0 = lo + (nominal[:, 1] - y_lo) * squeeze if y_hi > y_lo else nominal[:, 1]
+    opti.set_initial(P, ca.DM(np.stack([nominal[:, 0] + shear * nominal[:, 1], y0])))
+    if slack:
+        opti.set_initial(sigma, max(left + right, 1.0) if math.isfinite(left + right) else 1.0)
     opti.solver("ipopt", {"print_time": False, "expand": True}, {"print_level": 0, "sb": "yes", "max_iter": 300})
     try:
         sol = opti.solve()
     except RuntimeError:
         return None
-    return np.array(sol.value(P)).reshape(2, N).T
+    shape = np.array(sol.value(P)).reshape(2, N).T
+    return shape, (max(float(sol.value(sigma)), 0.0) if slack else 0.0), float(sol.value(objective))
 
 
 def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings):
@@ -316,7 +354,7 @@ def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings)
     return x, y
 
 
-def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, *, slack: bool):
+def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings):
     N, K = formation.n_modules, len(stations)
     r = formation.footprint_radius_m
     nominal = formation.slot_positions()
@@ -361,18 +399,13 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         ia, ib = [p[0] for p in pairs], [p[1] for p in pairs]
         d2 = (X[ia, 2:K - 2] - X[ib, 2:K - 2]) ** 2 + (Y[ia, 2:K - 2] - Y[ib, 2:K - 2]) ** 2
         opti.subject_to(ca.vec(d2) >= (2 * r + st.gap_m) ** 2)
-    # corridor (finite bounds only); slack: the walls moved out by s_k >= 0
-    s_var = opti.variable(K) if slack else None
-    if slack:
-        opti.subject_to(s_var >= 0)
-        J = J * 1e-3 + 1e3 * ca.sum1(s_var)
+    # corridor (finite bounds only)
     for k in range(K):
         off = lateral_offset(ca.vertcat(X[:, k].T, Y[:, k].T), kappa[k]).T
-        extra = s_var[k] if slack else 0
         if math.isfinite(left[k]):
-            opti.subject_to(off <= left[k] - r - st.margin_m + extra)
+            opti.subject_to(off <= left[k] - r - st.margin_m)
         if math.isfinite(right[k]):
-            opti.subject_to(off >= -(right[k] - r - st.margin_m) - extra)
+            opti.subject_to(off >= -(right[k] - r - st.margin_m))
     # module reference speeds (central differences inside, one-sided at the ends)
     kap = ca.DM(kappa[1:K - 1]).T
     for i in others:
@@ -402,8 +435,6 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
               "solve_time_s": time.perf_counter() - t0}
     xs, ys = np.array(sol.value(X)).reshape(N, K), np.array(sol.value(Y)).reshape(N, K)
     xs[centre], ys[centre] = 0.0, 0.0  # exactly: ipopt meets the equality only to its tolerance
-    if slack:
-        detail["slack_m"] = np.array(sol.value(s_var)).ravel()
     return ok, (xs, ys), detail
 
 
