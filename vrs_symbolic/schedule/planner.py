@@ -208,7 +208,19 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               solve_time_s=time.perf_counter() - t0, windows=info)
         K = max(int(math.ceil((hi - lo) / settings.station_ds_m)) + 1, 8)
         stations = np.linspace(lo, hi, K)
-        ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings)
+        # first the one narrow shape (small NLPs): if none fits, the full NLP cannot either
+        kappa_st = signed_curvature(path, stations)
+        lr_st = np.array([corridor.narrowest(s - reach, s + reach) for s in stations])
+        bound_st = np.isfinite(lr_st).any(axis=1)
+        k_st = int(np.argmin(np.where(np.isfinite(lr_st[:, 0]), lr_st[:, 0], 1e9)
+                             + np.where(np.isfinite(lr_st[:, 1]), lr_st[:, 1], 1e9)))
+        narrow = _static_shape(formation, float(lr_st[bound_st, 0].min()), float(lr_st[bound_st, 1].min()),
+                               float(kappa_st[k_st]), settings)
+        if narrow is not None:
+            ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, narrow)
+        else:
+            ok, sol, detail = False, None, {"s_from_m": float(stations[0]), "s_to_m": float(stations[-1]),
+                                            "stations": K, "status": "no narrow shape fits", "iterations": 0}
         info.append(detail)
         if not ok:
             # the answer: the narrowest shape the links allow at the narrowest station (walls relaxed by sigma)
@@ -335,14 +347,15 @@ def _static_shape_from(formation, left, right, kappa, st: PlannerSettings, slack
     return shape, (max(float(sol.value(sigma)), 0.0) if slack else 0.0), float(sol.value(objective))
 
 
-def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings):
+def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings, narrow=None):
     """(N, K) x and y: the static narrow shape where the corridor binds, blended (smoothstep) into the nominal."""
     nominal = formation.slot_positions()
     bound = np.isfinite(left) | np.isfinite(right)
     if not bound.any():
         return np.repeat(nominal[:, :1], len(stations), 1), np.repeat(nominal[:, 1:], len(stations), 1)
     k = int(np.argmin(np.where(np.isfinite(left), left, 1e9) + np.where(np.isfinite(right), right, 1e9)))
-    narrow = _static_shape(formation, float(left[bound].min()), float(right[bound].min()), float(kappa[k]), st)
+    if narrow is None:
+        narrow = _static_shape(formation, float(left[bound].min()), float(right[bound].min()), float(kappa[k]), st)
     if narrow is None:
         narrow = nominal
     s_b = stations[bound]
@@ -354,7 +367,7 @@ def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings)
     return x, y
 
 
-def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings):
+def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, narrow=None):
     N, K = formation.n_modules, len(stations)
     r = formation.footprint_radius_m
     nominal = formation.slot_positions()
@@ -417,7 +430,7 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
     # start from one narrow shape held through the passage and blended into the nominal one over the
     # transitions: from the nominal shape itself ipopt ends in local optima that switch between
     # folds inside the passage (the fold cannot be undone without footprints passing each other)
-    x0, y0 = _initial_guess(formation, stations, left, right, kappa, st)
+    x0, y0 = _initial_guess(formation, stations, left, right, kappa, st, narrow)
     opti.set_initial(X, x0)
     opti.set_initial(Y, y0)
     opti.solver("ipopt", {"print_time": False, "expand": True},  # expand: SX evaluation, several times faster
