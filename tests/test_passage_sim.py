@@ -44,6 +44,17 @@ def test_the_planned_schedule_takes_the_arrow_through_the_door():
     assert m["transition_mean_pos_err_m"] <= 0.06
     # without the schedule the wings (y = +-0.87 m) would reach past the walls; with it they were inside
     assert np.abs(X[..., 1][beside]).max() <= HALF_WIDTH - r
+    from vrs_symbolic.plots import passage_figure, result_figures
+
+    figures = result_figures(result)
+    assert "passage" in figures
+    # the walls drawn are the door's: two lines at y = +-0.8 over 12 <= x <= 14
+    ax = passage_figure(result).axes[0]
+    walls = [ln.get_ydata() for ln in ax.get_lines() if ln.get_linewidth() == 2.0]
+    assert sorted(round(float(np.nanmean(w)), 6) for w in walls) == [-HALF_WIDTH, HALF_WIDTH]
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
 
 
 def test_no_corridor_gives_null_passage_metrics():

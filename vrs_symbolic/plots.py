@@ -138,7 +138,7 @@ def formation_figure(result) -> "matplotlib.figure.Figure":
 
 def result_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
     """Every figure of a run, by file suffix (``vrs``, ``lookahead``; ``modules`` with a formation,
-    ``links`` with links).
+    ``links`` with links, ``passage`` with a corridor).
 
     Parameters
     ----------
@@ -155,7 +155,59 @@ def result_figures(result) -> dict[str, "matplotlib.figure.Figure"]:
         figures["modules"] = formation_figure(result)
         if result.modules.links is not None:
             figures["links"] = links_figure(result)
+        if result.extra.get("corridor") is not None and result.extra["corridor"].bounded:
+            figures["passage"] = passage_figure(result)
     return figures
+
+
+def passage_figure(result, max_shapes: int = 14) -> "matplotlib.figure.Figure":
+    """The shape of the formation along its narrow passages (issue 21): walls, footprints, links.
+
+    One panel per bounded stretch of the corridor (at most three): the path, its walls (the
+    corridor's left and right bounds off the path), the module footprints (discs of the
+    formation's ``footprint_radius_m``) and the links at up to ``max_shapes`` instants from the
+    approach to the exit, darker with time.
+    """
+    from matplotlib.patches import Circle
+
+    corridor, path, fm, m, v = result.extra["corridor"], result.path, result.formation, result.modules, result.vrs
+    n = m.k_end
+    r = fm.footprint_radius_m
+    reach = float(np.max(np.hypot(*fm.slot_positions().T))) + r
+    spans = corridor.bounded_spans()[:3]
+    fig, axes = plt.subplots(1, len(spans), figsize=(6.5 * len(spans), 5.2), layout="constrained", squeeze=False)
+    for ax, (a, b) in zip(axes[0], spans):
+        lo, hi = a - reach - 4.0, b + reach + 4.0
+        if not path.closed:
+            lo, hi = max(lo, 0.0), min(hi, path.length)
+        s = np.linspace(lo, hi, 600)
+        xy = path.point_at(s)
+        tangent = np.gradient(xy, axis=0)
+        normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.linalg.norm(tangent, axis=1)[:, None]
+        ax.plot(xy[:, 0], xy[:, 1], "r--", lw=0.8, label="path")
+        for side, sign in ((corridor.left_at(s), 1.0), (corridor.right_at(s), -1.0)):
+            wall = np.where(np.isfinite(side), side, np.nan)
+            ax.plot(xy[:, 0] + sign * wall * normal[:, 0], xy[:, 1] + sign * wall * normal[:, 1], "k-", lw=2.0)
+        ks = np.flatnonzero((v["s"][:n] >= lo) & (v["s"][:n] <= hi))
+        # shapes about one formation length apart along the path (at most max_shapes)
+        spacing = max((hi - lo) / max_shapes, 1.2 * reach)
+        picks, last = [], -np.inf
+        for k in ks:
+            if v["s"][k] - last >= spacing:
+                picks.append(k)
+                last = v["s"][k]
+        for j, k in enumerate(picks):
+            shade = plt.cm.viridis(j / max(len(picks) - 1, 1))
+            pos = m.X[k, :, :2]
+            for link in fm.links:
+                ia, ib = fm.names.index(link.a), fm.names.index(link.b)
+                ax.plot(pos[[ia, ib], 0], pos[[ia, ib], 1], "-", color=shade, lw=0.8)
+            for p in pos:
+                ax.add_patch(Circle(p, r, fill=False, ec=shade, lw=0.8))
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set(xlabel="x (m)", ylabel="y (m)", title=f"{result.scenario.name}: passage s = {a:g}..{b:g} m")
+        ax.legend(loc="best", fontsize=8)
+    return fig
 
 
 def links_figure(result) -> "matplotlib.figure.Figure":
