@@ -20,6 +20,8 @@ from vrs_symbolic.schedule import PlannerSettings, load_schedule, plan_passage
 from vrs_symbolic.schedule.schedule import SlotSchedule
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+#: the closed forms below take a 0.05 m margin between footprints and walls
+SET = PlannerSettings(margin_m=0.05)
 
 
 def straight(length=40.0):
@@ -54,7 +56,7 @@ def check_schedule(schedule: SlotSchedule, formation, corridor, margin, samples)
 def test_arrow_folds_through_a_door_and_returns():
     fm = load_formation("arrow3-compact")
     corridor = passage(1.6)
-    res = plan_passage(fm, straight(), corridor, v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(fm, straight(), corridor, v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert res.feasible, res.message
     sched = res.schedule
     wall, link, _ = check_schedule(sched, fm, corridor, 0.05, np.linspace(0, 40, 801))
@@ -73,7 +75,7 @@ def test_too_narrow_a_door_is_refused_with_the_missing_width():
 
     # one module: it needs 2 r + 2 margin = 0.7 m, the door has 0.5 m: 0.2 m are missing
     single = Formation(("solo",), (0.0,), (0.0,), name="solo")
-    res = plan_passage(single, straight(), passage(0.5), v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(single, straight(), passage(0.5), v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert not res.feasible and res.schedule is None
     assert 15.0 - 1 <= res.station_m <= 25.0 + 1
     assert res.missing_width_m == pytest.approx(0.2, abs=1e-4)
@@ -82,7 +84,7 @@ def test_too_narrow_a_door_is_refused_with_the_missing_width():
 
 def test_arrow_refused_through_a_1m_door_by_at_most_the_symmetric_fold():
     fm = load_formation("arrow3-compact")
-    res = plan_passage(fm, straight(), passage(1.0), v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(fm, straight(), passage(1.0), v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert not res.feasible
     # the symmetric fold (left and right 1.732 m behind the tip, 2 r + gap = 0.65 m apart) needs
     # 0.65 / 2 + r + margin = 0.675 m each side: 1.35 m; the relaxed NLP finds no worse a shape
@@ -91,7 +93,7 @@ def test_arrow_refused_through_a_1m_door_by_at_most_the_symmetric_fold():
 
 def test_schedule_file_round_trip(tmp_path):
     fm = load_formation("arrow3-compact")
-    res = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET)
     res.schedule.save(tmp_path / "slots.toml")
     back = load_schedule(tmp_path / "slots.toml")
     back.check_formation(fm)
@@ -101,7 +103,7 @@ def test_schedule_file_round_trip(tmp_path):
 
 def test_moving_slots_of_a_schedule_match_finite_differences():
     fm = load_formation("arrow3-compact")
-    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).schedule
+    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).schedule
     s, v, a, h = 14.0, 1.2, 0.1, 1e-4
 
     def polar(t):  # s(t) = s + v t + a t^2 / 2
@@ -117,7 +119,7 @@ def test_moving_slots_of_a_schedule_match_finite_differences():
 
 def test_speed_bound_is_held():
     fm = load_formation("arrow3-compact")
-    settings = PlannerSettings(transition_m=2.0)
+    settings = PlannerSettings(transition_m=2.0, margin_m=0.05)
     res = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=1.15, settings=settings)
     assert res.feasible, res.message
     s = np.linspace(5, 35, 3001)
@@ -150,7 +152,7 @@ def _scenario(tmp_path, width):
 
 def test_cli_plan_writes_the_schedule(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), cwd=tmp_path)
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--margin", "0.05", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert load_schedule(out).windows
     assert json.loads((tmp_path / "slots.plan.json").read_text())["feasible"] is True
@@ -158,7 +160,7 @@ def test_cli_plan_writes_the_schedule(tmp_path):
 
 def test_cli_plan_infeasible_exits_1_with_evidence(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.0)), "--out", str(out), cwd=tmp_path)
+    r = _vrs("plan", str(_scenario(tmp_path, 1.0)), "--out", str(out), "--margin", "0.05", cwd=tmp_path)
     assert r.returncode == 1
     assert len(r.stderr.strip().splitlines()) == 1 and "lacks" in r.stderr
     ev = json.loads((tmp_path / "slots.plan.json").read_text())
@@ -171,7 +173,7 @@ def test_cross9_through_sixty_percent_of_its_width():
     fm = load_formation("cross9")
     width = 0.6 * (4.0 + 2 * fm.footprint_radius_m)
     corridor = passage(width, 15.0, 30.0, 50.0)
-    res = plan_passage(fm, straight(50.0), corridor, v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(fm, straight(50.0), corridor, v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert res.feasible, res.message
     wall, link, _ = check_schedule(res.schedule, fm, corridor, 0.05, np.linspace(0, 50, 1001))
     assert wall >= 0.05 - 5e-3 and link <= 5e-3
@@ -185,7 +187,7 @@ def test_joint_limits_are_held_and_can_make_a_door_infeasible():
     limited = dataclasses.replace(fm, links=tuple(dataclasses.replace(k, joint_limit_rad=limit) for k in fm.links))
     nominal = fm.slot_positions()
     # a wide enough door: the connectors turn, but never beyond the limit (checked at the stations)
-    res = plan_passage(limited, straight(), passage(2.0), v_vrs=1.0, v_module_max=4.0)
+    res = plan_passage(limited, straight(), passage(2.0), v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert res.feasible, res.message
     w = res.schedule.windows[0]
     for link in fm.links:
@@ -198,8 +200,8 @@ def test_joint_limits_are_held_and_can_make_a_door_infeasible():
     # closed form: a connector of 1.732 m at 30 deg from the axis turned by at most 0.25 rad keeps a
     # wing 1.732 sin(pi/6 - 0.25) = 0.468 m off the tip's line, so the arrow needs at least
     # 2 (0.468 + r + margin) = 1.636 m > 1.6 m; free joints fold it further
-    assert plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).feasible
-    assert not plan_passage(limited, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).feasible
+    assert plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).feasible
+    assert not plan_passage(limited, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).feasible
 
 
 def test_joint_limit_key_is_read_and_checked(tmp_path):
@@ -220,7 +222,7 @@ def test_verify_schedule_checks_the_module_references(tmp_path):
     from vrs_symbolic.schedule.verify import check_schedule
 
     fm = load_formation("arrow3-compact")
-    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0).schedule
+    sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).schedule
     res = check_schedule(sched, load_gains("paper"), 10.0)
     # independent: on a straight path at 1 m/s, v_r = |(1 + dx/ds, dy/ds)| from finite differences of the slots
     s = np.linspace(sched.windows[0].s_start, sched.windows[0].s_end, 4001)
@@ -240,7 +242,8 @@ def test_verify_schedule_checks_the_module_references(tmp_path):
 @pytest.mark.skipif(not (__import__("shutil").which("cc") or __import__("shutil").which("gcc")), reason="needs a C compiler")
 def test_schedule_interpolation_exports_to_c_with_parity(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--export-c", str(tmp_path / "c"), cwd=tmp_path)
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--margin", "0.05", "--export-c",
+             str(tmp_path / "c"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "max |C - CasADi| = 0" in r.stdout
     sched = load_schedule(out)

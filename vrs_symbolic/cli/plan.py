@@ -20,6 +20,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", metavar="FILE.toml", required=True, help="the slot schedule to write")
     parser.add_argument("--evidence", metavar="FILE.json", default=None,
                         help="where the planner's answer goes (default: FILE.plan.json next to --out)")
+    parser.add_argument("--path", metavar="FILE.csv", default=None,
+                        help="waypoint CSV with width columns (width_m, or w_tr_right_m and w_tr_left_m) instead of "
+                             "the scenario's path and passages")
+    parser.add_argument("--scale", type=float, default=1.0, help="with --path: factor on coordinates and widths")
+    parser.add_argument("--closed", action="store_true", help="with --path: the path is a loop")
     parser.add_argument("--gains", metavar="NAME|FILE.toml", default=None, help="gain set (default: the scenario's)")
     parser.add_argument("--formation", metavar="NAME|FILE.toml", default=None, help="formation (default: the scenario's)")
     parser.add_argument("--export-c", metavar="DIR", default=None,
@@ -47,7 +52,19 @@ def run(args: argparse.Namespace) -> int:
 
         c_dir = output_folder(args.export_c, "--export-c")
     settings = PlannerSettings(margin_m=args.margin, station_ds_m=args.station_ds, transition_m=args.transition)
-    result, _ = plan_scenario(args.scenario, gains=args.gains, formation=args.formation, settings=settings)
+    path = corridor = None
+    if args.path is not None:
+        from vrs_symbolic.paths import Path
+        from vrs_symbolic.paths.io import read_corridor
+
+        path = Path.from_csv(args.path, scale=args.scale, closed=args.closed)
+        corridor = read_corridor(args.path, scale=args.scale, closed=args.closed)
+        if corridor is None:
+            raise ValueError(f"--path: {args.path} has no width column (width_m, or w_tr_right_m and w_tr_left_m)")
+    elif args.scale != 1.0 or args.closed:
+        raise ValueError("--scale and --closed apply to --path only")
+    result, _ = plan_scenario(args.scenario, gains=args.gains, path=path, formation=args.formation, corridor=corridor,
+                              settings=settings)
     atomic_write_text(evidence, json.dumps(result.evidence(), indent=2) + "\n")
     if not result.feasible:
         print(f"vrs plan: infeasible: {result.message} (evidence: {evidence})", file=sys.stderr)

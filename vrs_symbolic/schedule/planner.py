@@ -52,8 +52,9 @@ class PlannerSettings:
 
     Parameters
     ----------
-    margin_m : float, default 0.05
-        Clearance kept between a footprint and a wall.
+    margin_m : float, default 0.15
+        Clearance kept between a footprint and a wall: it has to cover the modules' tracking
+        error in the transition (about 0.1 m with the paper's gains at 10 Hz and 1 m/s).
     gap_m : float, default 0.05
         Clearance kept between two footprints.
     station_ds_m : float, default 0.5
@@ -69,7 +70,7 @@ class PlannerSettings:
         that footprints checked at the stations cannot pass through each other in between.
     """
 
-    margin_m: float = 0.05
+    margin_m: float = 0.15
     gap_m: float = 0.05
     station_ds_m: float = 0.5
     transition_m: float = 4.0
@@ -144,11 +145,44 @@ def signed_curvature(path, s: np.ndarray, h: float = 0.5) -> np.ndarray:
     return out
 
 
-def _windows(corridor, path, reach: float, transition: float) -> list[tuple[float, float, float, float]]:
-    """(window start, window end, span start, span end) per group of bounded spans."""
+def tight_spans(formation, corridor, margin_m: float = 0.0, ds: float = 0.25) -> list[tuple[float, float, float]]:
+    """``(s_a, s_b, shortfall)`` of the stretches where the fixed formation does not fit ``corridor``.
+
+    At arc length s the formation (footprints of ``footprint_radius_m``, ``margin_m`` from the
+    walls) must fit the narrowest bounds within its reach of s (conservative, as the planner);
+    ``shortfall`` is the largest distance a footprint reaches past the margin in the stretch.
+    """
+    from scipy.ndimage import minimum_filter1d
+
+    r = formation.footprint_radius_m
+    p = formation.slot_positions()
+    reach = float(np.max(np.hypot(p[:, 0], p[:, 1]))) + r
+    s = np.arange(0.0, corridor.length + ds, ds)
+    size = 2 * int(math.ceil(reach / ds)) + 1
+    mode = "wrap" if corridor.closed else "nearest"
+    left = minimum_filter1d(corridor.left_at(s), size, mode=mode)
+    right = minimum_filter1d(corridor.right_at(s), size, mode=mode)
+    short = np.maximum(float(np.max(p[:, 1])) + r + margin_m - left, -float(np.min(p[:, 1])) + r + margin_m - right)
+    tight = short > 0
+    spans = []
+    k = 0
+    while k < len(s):
+        if not tight[k]:
+            k += 1
+            continue
+        j = k
+        while j + 1 < len(s) and tight[j + 1]:
+            j += 1
+        spans.append((float(s[k]), float(min(s[j], corridor.length)), float(short[k:j + 1].max())))
+        k = j + 1
+    return spans
+
+
+def _windows(formation, corridor, settings) -> list[tuple[float, float, float, float]]:
+    """(window start, window end, span start, span end) per group of stretches the fixed formation does not fit."""
     out: list[list[float]] = []
-    for a, b in corridor.bounded_spans():
-        lo, hi = a - reach - transition, b + reach + transition
+    for a, b, _ in tight_spans(formation, corridor, settings.margin_m):
+        lo, hi = a - settings.transition_m, b + settings.transition_m
         if out and lo <= out[-1][1]:
             out[-1][1], out[-1][3] = hi, b
         else:
@@ -199,12 +233,12 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
             "vrs_speed_mps": float(v_vrs), "v_module_max_mps": float(v_module_max), "vrs_slowed": False}
     windows, info = [], []
     t0 = time.perf_counter()
-    for lo, hi, a, b in _windows(corridor, path, reach, settings.transition_m):
-        if not path.closed and (lo < 0 or hi > path.length):
+    for lo, hi, a, b in _windows(formation, corridor, settings):
+        if lo < 0 or hi > path.length:  # (a window across the start of a closed path is not supported)
             where = a if lo < 0 else b
-            return PlanResult(False, None, f"the passage at s = {where:.2f} m is too close to the path's "
-                              f"{'start' if lo < 0 else 'end'}: the shape needs {reach + settings.transition_m:.2f} m "
-                              "to change before it and after it", station_m=where, missing_width_m=None,
+            return PlanResult(False, None, f"the stretch the formation does not fit at s = {where:.2f} m is too close to "
+                              f"the path's {'start' if lo < 0 else 'end'}: the shape needs {settings.transition_m:g} m "
+                              "(transition_m) to change before it and after it", station_m=where, missing_width_m=None,
                               solve_time_s=time.perf_counter() - t0, windows=info)
         K = max(int(math.ceil((hi - lo) / settings.station_ds_m)) + 1, 8)
         stations = np.linspace(lo, hi, K)
@@ -473,7 +507,7 @@ def certified_module_speed(gains, control_rate_hz: float, fraction: float = SPEE
     return fraction * bound
 
 
-def plan_scenario(scenario, *, gains=None, path=None, formation=None,
+def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=None,
                   settings: PlannerSettings = PlannerSettings()) -> tuple[PlanResult, Any]:
     """Plan the slot schedule of a scenario's formation through its corridor.
 
@@ -483,6 +517,8 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None,
         With ``[[passage]]`` tables, or a ``csv`` path whose file has width columns.
     gains, path, formation : optional
         As :func:`vrs_symbolic.sim.simulate` (names, files or objects).
+    corridor : Corridor, optional
+        Instead of the scenario's (needed with ``path``: e.g. the widths of its CSV file).
     settings : PlannerSettings
 
     Returns
@@ -502,7 +538,8 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None,
         settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})
     if fm is None:
         raise ParamError(f"scenario {sc.name!r}: no formation to plan for (a VRS-only scenario)")
-    corridor = sc.corridor(path_obj)
+    if corridor is None and path is None:
+        corridor = sc.corridor(path_obj)
     if corridor is None:
         raise ParamError(f"scenario {sc.name!r}: no corridor: expected [[passage]] tables or a csv path with a width_m "
                          "column or the pair w_tr_right_m, w_tr_left_m")

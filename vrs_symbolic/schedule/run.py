@@ -27,22 +27,16 @@ PASSAGE_METRIC_KEYS = ("corridor_min_clearance_m", "corridor_violation_s", "tran
 def nominal_fit(formation, corridor) -> tuple[bool, float | None, float | None]:
     """``(fits, station, shortfall)``: whether the fixed formation's footprints stay inside ``corridor``.
 
-    Conservative as the planner: at every bounded stretch the formation's lateral extent
-    (slot y +- footprint radius) against the narrowest bounds within its reach. ``shortfall``
-    (m) is how far the widest footprint reaches past a wall at ``station``.
+    Conservative as the planner (:func:`~vrs_symbolic.schedule.planner.tight_spans`, no margin):
+    ``station`` is where the first stretch it does not fit starts and ``shortfall`` (m) how far a
+    footprint reaches past a wall there.
     """
-    r = formation.footprint_radius_m
-    p = formation.slot_positions()
-    reach = float(np.max(np.hypot(p[:, 0], p[:, 1]))) + r
-    y_hi, y_lo = float(np.max(p[:, 1])) + r, float(np.min(p[:, 1])) - r
-    worst = (0.0, None)
-    for a, b in corridor.bounded_spans():
-        for s in np.linspace(a, b, max(int((b - a) / 0.25) + 1, 2)):
-            left, right = corridor.narrowest(s - reach, s + reach)
-            short = max(y_hi - left, -y_lo - right)
-            if short > worst[0]:
-                worst = (short, float(s))
-    return worst[1] is None, worst[1], (worst[0] if worst[1] is not None else None)
+    from vrs_symbolic.schedule.planner import tight_spans
+
+    spans = tight_spans(formation, corridor)
+    if not spans:
+        return True, None, None
+    return False, spans[0][0], spans[0][2]
 
 
 def run_schedule(sc, gs, path, formation, corridor):
