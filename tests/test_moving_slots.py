@@ -112,3 +112,14 @@ def test_linked_step_with_resting_moving_slots_equals_the_fixed_slot_step():
     b = moving(*[args[n] for n in LINKED_STEP_INPUTS])
     for x, y in zip(a, b):
         assert np.array_equal(np.array(x), np.array(y))
+
+
+def test_vrs_frame_eq8_is_the_world_eq8_rotated():
+    t = 2.3
+    q, sl = vrs_pose(t), slot(t)
+    world = _eval(frames.moving_slot_module_velocity, V, W, q[2], sl[0], sl[1], sl[2], sl[3])
+    p = np.array([sl[0] * np.cos(sl[1]), sl[0] * np.sin(sl[1])])
+    p_dot = _eval(frames.slot_velocity, *sl[:4])
+    u = np.array(ca.DM(frames.vrs_frame_module_velocity(V, W, ca.DM(p), ca.DM(p_dot)))).ravel()
+    c, s = np.cos(q[2]), np.sin(q[2])
+    assert np.array([[c, -s], [s, c]]) @ u == pytest.approx(world, abs=1e-12)

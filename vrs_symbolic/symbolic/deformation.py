@@ -30,9 +30,11 @@ def connector_length_squared(p_a, p_b, attach_a, attach_b):
 
 
 def module_velocity_along_path(p, dp_ds, v_F, kappa):
-    # eq (8) in full, in the VRS frame, with s-dot = v_F and omega_F = kappa v_F:
-    # v_F [1, 0] + omega_F J p_iF + d p_iF / dt
-    return v_F * (ca.vertcat(1 - kappa * p[1, :], kappa * p[0, :]) + dp_ds)  # one column per instant
+    """Eq (8) in full in the VRS frame (``frames.vrs_frame_module_velocity``) along a path:
+    s-dot = v_F, omega_F = kappa v_F, d p_iF / dt = v_F d p_iF / ds (one column per instant)."""
+    from vrs_symbolic.symbolic.frames import vrs_frame_module_velocity
+
+    return vrs_frame_module_velocity(v_F, kappa * v_F, p, v_F * dp_ds)
 
 
 def polar_slot_derivatives(p, dp, ddp):

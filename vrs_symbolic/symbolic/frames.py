@@ -60,8 +60,18 @@ def slot_acceleration(l, th_slot, l_dot, th_slot_dot, l_ddot, th_slot_ddot):
     return ca.vertcat(radial * c - tangential * s, radial * s + tangential * c)
 
 
+def vrs_frame_module_velocity(v_F, omega_F, p_slot, p_slot_dot):
+    # eq (8) in full, in the VRS frame: R(th_F)^T d/dt [p_F + R(th_F) p_iF] = v_F [1, 0] + omega_F J p_iF + d/dt p_iF
+    # (columns: one per slot or instant)
+    return ca.vertcat(v_F - omega_F * p_slot[1, :], omega_F * p_slot[0, :]) + p_slot_dot
+
+
 def moving_slot_module_velocity(v_F, omega_F, th_F, l, th_slot, l_dot, th_slot_dot):
-    # eq (8) in full: d/dt [p_F + R(th_F) p_iF] with p_iF moving (eq (8) of a fixed slot plus R(th_F) d/dt p_iF)
+    """Eq (8) in full for a moving slot (l_i(t), th_iF(t)), world frame: R(th_F) times :func:`vrs_frame_module_velocity`.
+
+    Written as the fixed slot's eq (8) plus R(th_F) d/dt p_iF so that zero slot rates give the
+    fixed slot's numbers bit for bit (x + 0 = x).
+    """
     return desired_module_velocity(v_F, omega_F, th_F, l, th_slot) + ca.mtimes(rotation(th_F),
                                                                               slot_velocity(l, th_slot, l_dot, th_slot_dot))
 
@@ -77,7 +87,7 @@ def moving_slot_heading_rate(v_F, omega_F, l, th_slot, l_dot, th_slot_dot, l_ddo
     p = slot_position(l, th_slot)
     p_dot = slot_velocity(l, th_slot, l_dot, th_slot_dot)
     p_ddot = slot_acceleration(l, th_slot, l_dot, th_slot_dot, l_ddot, th_slot_ddot)
-    u = ca.vertcat(v_F - omega_F * p[1], omega_F * p[0]) + p_dot
+    u = vrs_frame_module_velocity(v_F, omega_F, p, p_dot)
     du = ca.vertcat(-omega_F * p_dot[1], omega_F * p_dot[0]) + p_ddot
     u2 = ca.sumsqr(u)
     return omega_F + ca.if_else(u2 > 1e-12, (u[0] * du[1] - u[1] * du[0]) / ca.fmax(u2, 1e-12), 0)
