@@ -76,3 +76,15 @@ def test_campaign_and_tuner_refuse_a_passage_scenario():
 
     with pytest.raises(ValueError, match="the tuner runs the fixed formation only"):
         build_case(door(plan=True))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["passage-cross9", "passage-arrow3"])
+def test_shipped_passage_scenarios_meet_their_targets(name):
+    from vrs_symbolic.scenarios import load_scenario
+
+    sc = load_scenario(name)
+    m = compute_metrics(simulate(sc))
+    for claim in sc.claims:
+        measured = m[claim.metric]
+        assert claim.holds(float(measured)), (claim.text, measured)
