@@ -66,14 +66,23 @@ def test_no_corridor_gives_null_passage_metrics():
         assert m[key] is None
 
 
-def test_campaign_and_tuner_refuse_a_passage_scenario():
-    from vrs_symbolic.schedule.run import refuse_passages
+def test_a_campaign_trial_through_the_door_is_its_single_run():
+    from vrs_symbolic.campaign.trials import simulate_trials
+    from vrs_symbolic.params import load_gains
 
-    with pytest.raises(ValueError, match="a campaign runs the fixed formation only"):
-        refuse_passages(door(plan=True), "a campaign")
-    refuse_passages(Scenario.from_dict({"name": "free", "path": {"kind": "line", "length": 3.0}}), "a campaign")
+    sc = door(plan=True, margin_m=0.1).replace(duration_s=22.0)
+    single = simulate(sc)
+    batched = simulate_trials([(sc, load_gains("paper"))])[0]
+    assert np.array_equal(batched.modules.X, single.modules.X)
+    a, b = compute_metrics(batched), compute_metrics(single)
+    assert a["corridor_min_clearance_m"] == b["corridor_min_clearance_m"] is not None
+
+
+def test_the_tuner_refuses_a_passage_scenario():
+    from vrs_symbolic.schedule.run import refuse_passages
     from vrs_symbolic.tune.objective import build_case
 
+    refuse_passages(Scenario.from_dict({"name": "free", "path": {"kind": "line", "length": 3.0}}), "the tuner")
     with pytest.raises(ValueError, match="the tuner runs the fixed formation only"):
         build_case(door(plan=True))
 

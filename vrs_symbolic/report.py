@@ -217,8 +217,7 @@ def repeat_rows(name: str, repeats: int = CLAIM_REPEATS) -> list[dict] | None:
     (a campaign with nothing varied: trial k from (0, k)); None without random inputs."""
     from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
 
-    sc = load_scenario(name)
-    if not has_random_inputs(sc) or sc.passages or sc.formation_schedule:  # campaigns step fixed slots (issue 21)
+    if not has_random_inputs(load_scenario(name)):
         return None
     return trial_rows(CampaignSpec(name, repeats, vary="", seed=0), range(repeats))
 

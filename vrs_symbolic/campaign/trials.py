@@ -144,9 +144,6 @@ class CampaignSetup:
 def _setup(trial_key: str) -> CampaignSetup:
     spec = CampaignSpec.from_dict({**json.loads(trial_key), "trials": 1})
     sc, gs, path_obj, fm = resolve_inputs(spec.scenario, gains=spec.gains)
-    from vrs_symbolic.schedule.run import refuse_passages
-
-    refuse_passages(sc, "a campaign")  # issue 21: trials step fixed slots
     if fm is None:
         raise ParamError(f"scenario: a campaign needs a scenario with a formation, got {sc.name!r} (VRS only)")
     if spec.duration_s is not None:
@@ -195,15 +192,19 @@ def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
     return [traj.group(g, np.arange(g * N, (g + 1) * N)) for g in range(T)]
 
 
-def _linked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
-    """The trials of a linked formation: the linked step mapped over the trials, one call per period."""
+def _linked_batch(sc0, gs0, fm, vrs, drives, plants, formations, slots=None):
+    """The trials of a linked formation: the linked step mapped over the trials, one call per period.
+
+    ``slots``: the moving slots of a slot schedule ((K, 6, N), shared by the trials); default the
+    formation's fixed slots."""
     from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
 
     N = fm.n_modules
     stack = (lambda name: None if getattr(drives[0], name) is None
              else np.stack([getattr(d, name) for d in drives], axis=1))
     return simulate_linked_trials(
-        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots(), np.stack([d.X0 for d in drives]),
+        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots() if slots is None else slots,
+        np.stack([d.X0 for d in drives]),
         loop_parameters(sc0, gs0), [LinkedModules.of_formation(f) for f in formations], dt=sc0.dt,
         substeps=sc0.plant_substeps, options=law_options(sc0, gs0), noise=stack("noise"),
         force_noise=stack("force_noise"), admittance_on=admittance_active(sc0, gs0),
@@ -233,22 +234,38 @@ def simulate_trials(runs) -> list[SimResult]:
         sc0, gs0, path_obj, fm = resolve_inputs(sc0, gains=gs0)
         if fm is None:
             raise ParamError(f"runs: scenario {sc0.name!r} has no formation")
-        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm)
         linked = links_active(sc0, fm)
+        # issue 21: the batch's corridor and slot schedule (as simulate: refused if the formation does not fit)
+        from vrs_symbolic.schedule.run import moving_slots_along, run_schedule
+
+        corridor = sc0.corridor(path_obj)
+        schedule = run_schedule(sc0, gs0, path_obj, fm, corridor)
+        if schedule is not None and not schedule.windows:
+            schedule = None
+        if schedule is not None and not linked:
+            raise ParamError(f"scenario {sc0.name!r}: a slot schedule runs in the linked loop only")
+        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm)
         drives, plants, formations = [], [], []
         for i in members:
             sc, gs = runs[i]
             drives.append(module_drive(sc, fm, vrs, q_F0))
             plants.append(gs.with_overrides(sc.overrides).plant_model.to_vector())
             formations.append(fm.with_link_stiffness_scaled(sc.link_stiffness_scale) if linked else fm)
-        trajectories = (_linked_batch if linked else _unlinked_batch)(sc0, gs0, fm, vrs, drives, np.array(plants),
-                                                                    formations)
+        if linked:
+            slots = None if schedule is None else moving_slots_along(schedule, vrs, fm)
+            trajectories = _linked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations, slots)
+        else:
+            trajectories = _unlinked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations)
         share = (time.perf_counter() - t0) / len(members)
         adm_on = admittance_active(sc0, gs0)
         for i, drive, traj in zip(members, drives, trajectories):
             sc, gs = runs[i]
             res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm, traj, seed=drive.seed,
                             extra=run_facts(sc, linked=linked, admittance_on=adm_on))
+            if corridor is not None:
+                res.extra["corridor"] = corridor
+            if schedule is not None:
+                res.extra["schedule"] = schedule
             res.wall_time_s = share
             results[i] = res
     return results  # type: ignore[return-value]
