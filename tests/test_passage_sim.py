@@ -97,3 +97,16 @@ def test_shipped_passage_scenarios_meet_their_targets(name):
     for claim in sc.claims:
         measured = m[claim.metric]
         assert claim.holds(float(measured)), (claim.text, measured)
+
+
+def test_run_folder_has_the_walls_for_the_animation(tmp_path):
+    from vrs_symbolic.animate import read_run
+    from vrs_symbolic.runner import write_outputs
+
+    result = simulate(door(plan=True, margin_m=0.1).replace(duration_s=3.0))
+    write_outputs(result, tmp_path, plots=False)
+    left, right = read_run(tmp_path).walls
+    inside = ~np.isnan(left[:, 0])
+    # the door's walls, independent of the run: x in [12, 14], y = +-0.8 on the straight path
+    assert left[inside, 0].min() == pytest.approx(12.0, abs=0.3) and left[inside, 0].max() == pytest.approx(14.0, abs=0.3)
+    assert left[inside, 1] == pytest.approx(HALF_WIDTH) and right[inside, 1] == pytest.approx(-HALF_WIDTH)

@@ -67,6 +67,7 @@ class RunData:
     links: dict[tuple[str, str], np.ndarray] = field(default_factory=dict)
     path_xy: np.ndarray | None = None
     scenario: str = ""
+    walls: tuple | None = None  # (left (n, 2), right (n, 2)) of corridor.csv, NaN where unbounded
 
 
 def _link_columns(columns, names) -> dict[tuple[str, str], str]:
@@ -138,7 +139,12 @@ def read_run(run_dir: str | os.PathLike) -> RunData:
     scenario = run.resolve().name
     if (run / "metrics.json").is_file():
         scenario = json.loads((run / "metrics.json").read_text(encoding="utf-8")).get("scenario", scenario)
-    return RunData(col["t"], vrs, modules, slots, links, path_xy, scenario)
+    walls = None
+    if (run / "corridor.csv").is_file():  # issue 21: the corridor's walls
+        w = np.atleast_2d(np.genfromtxt(run / "corridor.csv", delimiter=",", skip_header=1))
+        if w.ndim == 2 and w.shape[1] == 4:
+            walls = (w[:, :2], w[:, 2:])
+    return RunData(col["t"], vrs, modules, slots, links, path_xy, scenario, walls)
 
 
 def _frame_indices(n: int, max_frames: int) -> np.ndarray:
@@ -199,6 +205,9 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
     fig, (ax_all, ax_near) = plt.subplots(1, 2, figsize=(10, 4.6), layout="constrained",
                                           gridspec_kw={"width_ratios": [1.25, 1.0]})
     ax_all.plot(run.path_xy[:, 0], run.path_xy[:, 1], "r--", lw=0.9, label="path")
+    if run.walls is not None:
+        for wall in run.walls:
+            ax_all.plot(wall[:, 0], wall[:, 1], "k-", lw=1.5)
     lo = np.minimum(run.path_xy.min(axis=0), run.vrs[:, :2].min(axis=0))
     hi = np.maximum(run.path_xy.max(axis=0), run.vrs[:, :2].max(axis=0))
     span = max(float(np.max(hi - lo)), 1.0)
@@ -214,6 +223,7 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
     here, = ax_all.plot([], [], "ko", ms=5, animated=True)
     ax_all.legend(handles=[ax_all.lines[0], trace], loc="upper right", fontsize=7)
     near_path, = ax_near.plot([], [], "r--", lw=0.9, animated=True)
+    near_walls = [ax_near.plot([], [], "k-", lw=1.5, animated=True)[0] for _ in (run.walls or ())]
     near_trace, = ax_near.plot([], [], "k-", lw=0.8, animated=True)
     spokes = LineCollection([], colors="0.6", linestyles=":", linewidths=0.8, animated=True)
     ax_near.add_collection(spokes)
@@ -233,7 +243,7 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         fig.colorbar(link_lines, ax=ax_near, label="link force (N)", shrink=0.8)
     ax_near.legend(handles=[slots, vrs_body] if names else [vrs_body], loc="upper right", fontsize=7)
     clock = ax_all.text(0.02, 0.03, "", transform=ax_all.transAxes, fontsize=9, animated=True)
-    moving = [trace, here, near_path, near_trace, spokes, slots, vrs_body, *bodies, clock]
+    moving = [trace, here, near_path, near_trace, spokes, slots, vrs_body, *bodies, clock, *near_walls]
     moving += [link_lines] if link_lines is not None else []
 
     def draw(frame: int):
@@ -243,6 +253,9 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         here.set_data([x], [y])
         near = np.all(np.abs(run.path_xy - (x, y)) < 1.5 * reach, axis=1)
         near_path.set_data(run.path_xy[near, 0] - x, run.path_xy[near, 1] - y)
+        for line, wall in zip(near_walls, run.walls or ()):
+            close = np.all(np.abs(wall - (x, y)) < 1.5 * reach, axis=1)  # NaN rows drop out
+            line.set_data(np.where(close, wall[:, 0] - x, np.nan), np.where(close, wall[:, 1] - y, np.nan))
         since = max(0, k - 600)  # the last minute of the trace at 10 Hz is enough near the VRS
         near_trace.set_data(run.vrs[since: k + 1, 0] - x, run.vrs[since: k + 1, 1] - y)
         vrs_body.set_xy(_body(0.0, 0.0, th, 1.2 * size))

@@ -69,7 +69,8 @@ def trajectory_table(result) -> tuple[list[str], np.ndarray]:
 def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
     """Write ``metrics.json``, ``trajectory.csv``, ``path.csv`` and (with ``plots``) the figures.
 
-    ``path.csv`` is the desired path, sampled (a waypoint CSV): what ``vrs animate`` draws.
+    ``path.csv`` is the desired path, sampled (a waypoint CSV): what ``vrs animate`` draws; with a
+    corridor, ``corridor.csv`` holds its walls (left and right x, y; NaN where unbounded).
 
     Parameters
     ----------
@@ -95,6 +96,16 @@ def write_outputs(result, out_dir, *, plots: bool = True) -> dict:
     np.savetxt(buf, rows, delimiter=",", fmt="%.9g")
     atomic_write_text(out / "trajectory.csv", buf.getvalue())
     result.path.save_csv(out / "path.csv")
+    corridor = result.extra.get("corridor")
+    if corridor is not None and corridor.bounded:  # issue 21: the walls, for vrs animate
+        from vrs_symbolic.paths.corridor import wall_points
+
+        left, right = wall_points(result.path, corridor)
+        rows = np.column_stack([left, right])
+        buf = io.StringIO()
+        buf.write("left_x_m,left_y_m,right_x_m,right_y_m\n")
+        np.savetxt(buf, rows, delimiter=",", fmt="%.9g")
+        atomic_write_text(out / "corridor.csv", buf.getvalue())
     if plots:
         from vrs_symbolic.plots import plot_result
 

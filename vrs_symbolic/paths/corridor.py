@@ -24,7 +24,7 @@ import numpy as np
 
 from vrs_symbolic.paths._checks import PathError, check_positive, check_real
 
-__all__ = ["Corridor", "PASSAGE_KEYS", "signed_offsets"]
+__all__ = ["Corridor", "PASSAGE_KEYS", "signed_offsets", "wall_points"]
 
 #: The keys of a scenario's ``[[passage]]`` table.
 PASSAGE_KEYS = ("s_start_m", "s_end_m", "width_m", "offset_m")
@@ -269,3 +269,22 @@ def signed_offsets(path, points: Any, s_guess: Any, window_m: float = 5.0) -> tu
     cross = tj[:, 0] * (pts[:, 1] - aj[:, 1]) - tj[:, 1] * (pts[:, 0] - aj[:, 0])
     s_out = ss[rows, j] + u[rows, j] * (ss[rows, j + 1] - ss[rows, j])
     return s_out, np.copysign(np.sqrt(d2[rows, j]), cross)
+
+
+def wall_points(path, corridor, ds: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(n, 2) each: the left and right walls of ``corridor`` along ``path`` (NaN where unbounded).
+
+    Sampled every ``ds`` (default the path's spacing), offset along the path's left normal.
+    """
+    step = path.ds if ds is None else float(ds)
+    s = np.arange(0.0, path.length + 0.5 * step, step)
+    s[-1] = min(s[-1], path.length)
+    xy = path.point_at(s)
+    tangent = np.gradient(xy, axis=0)
+    norm = np.linalg.norm(tangent, axis=1)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.where(norm > 0, norm, 1.0)[:, None]
+    left = corridor.left_at(s)
+    right = corridor.right_at(s)
+    left = np.where(np.isfinite(left), left, np.nan)
+    right = np.where(np.isfinite(right), right, np.nan)
+    return xy + left[:, None] * normal, xy - right[:, None] * normal
