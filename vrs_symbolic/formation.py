@@ -149,6 +149,11 @@ class Formation:
         Formation name.
     description : str, default ""
         One line on what it is.
+    links : tuple of Link, default ()
+        The physical connectors.
+    footprint_radius_m : float, default 0.3
+        Radius of a module's footprint (a disc about its centre), m: what the deformation
+        planner keeps inside a corridor (TOML key ``footprint_radius_m``).
 
     Examples
     --------

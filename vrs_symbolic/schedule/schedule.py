@@ -24,6 +24,7 @@ File (``vrs plan --out slots.toml``)::
 from __future__ import annotations
 
 import functools
+import json
 import math
 import os
 from dataclasses import dataclass, field
@@ -185,7 +186,7 @@ class SlotSchedule:
             elif isinstance(v, (int, float)):
                 lines.append(f"{k} = {float(v)!r}" if isinstance(v, float) else f"{k} = {v}")
             elif isinstance(v, str):
-                lines.append(f'{k} = "{v}"')
+                lines.append(f"{k} = {json.dumps(v)}")  # a TOML basic string (quotes, backslashes escaped)
         lines.append(f"modules = [{', '.join(repr(n).replace(chr(39), chr(34)) for n in self.names)}]")
         lines.append(f"nominal_x_m = {arr(self.nominal[:, 0])}")
         lines.append(f"nominal_y_m = {arr(self.nominal[:, 1])}")
