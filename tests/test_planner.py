@@ -201,7 +201,13 @@ def test_joint_limits_are_held_and_can_make_a_door_infeasible():
     # wing 1.732 sin(pi/6 - 0.25) = 0.468 m off the tip's line, so the arrow needs at least
     # 2 (0.468 + r + margin) = 1.636 m > 1.6 m; free joints fold it further
     assert plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).feasible
-    assert not plan_passage(limited, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).feasible
+    refused = plan_passage(limited, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET)
+    assert not refused.feasible
+    # the free-joint shape that fits turns a connector beyond 0.25 rad: the answer names the excess
+    assert refused.missing_joint_travel_rad is not None and refused.missing_joint_travel_rad > 0
+    assert "joint limits lack" in refused.message
+    # the missing width closes the same gap: 1.6 m + missing >= 1.636 m (the closed form above)
+    assert 1.6 + refused.missing_width_m >= 1.636 - 1e-3
 
 
 def test_joint_limit_key_is_read_and_checked(tmp_path):

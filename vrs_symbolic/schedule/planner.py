@@ -111,6 +111,9 @@ class PlanResult:
         Infeasible: the arc length where the most width is missing.
     missing_width_m : float or None
         Infeasible: the width missing there (the walls would have to move apart by this).
+    missing_joint_travel_rad : float or None
+        Infeasible with joint limits declared, and a shape fits with free joints: how far that
+        shape turns a connector beyond its ``joint_limit_rad`` (the largest excess).
     solve_time_s : float
         Wall time of the NLP solves.
     windows : list of dict
@@ -124,11 +127,13 @@ class PlanResult:
     missing_width_m: float | None = None
     solve_time_s: float = 0.0
     windows: list = field(default_factory=list)
+    missing_joint_travel_rad: float | None = None
 
     def evidence(self) -> dict[str, Any]:
         """A JSON-ready summary (the file ``vrs plan`` writes next to an infeasible answer)."""
         return {"feasible": self.feasible, "message": self.message, "station_m": self.station_m,
-                "missing_width_m": self.missing_width_m, "solve_time_s": self.solve_time_s, "windows": self.windows}
+                "missing_width_m": self.missing_width_m, "missing_joint_travel_rad": self.missing_joint_travel_rad,
+                "solve_time_s": self.solve_time_s, "windows": self.windows}
 
 
 def signed_curvature(path, s: np.ndarray, h: float = 0.5) -> np.ndarray:
@@ -279,11 +284,19 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                                   f"{settings.transition_m:g} m (module speed bound {v_module_max:.3g} m/s, a slot moving "
                                   "at most a footprint radius per station) fails; try a longer transition_m",
                                   station_m=a, solve_time_s=elapsed, windows=info)
+            joint = _missing_joint_travel(formation, float(lr[bound, 0].min()), float(lr[bound, 1].min()),
+                                          float(kappa[k]), settings)
+            joint_text = ""
+            if joint is not None:
+                info.append({"missing_joint_travel_rad": joint})
+                joint_text = (f"; with free joints a shape fits: the joint limits lack {joint[1]:.3f} rad of travel "
+                              f"(link {joint[0]})")
             return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {station:.2f} m the "
                               f"corridor ({corridor.width_at(station):.3f} m wide) lacks {missing:.3f} m of width for "
                               f"the shapes its links allow that the planner reaches from the nominal one (footprint "
-                              f"radius {r:g} m, margin {settings.margin_m:g} m)",
-                              station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info)
+                              f"radius {r:g} m, margin {settings.margin_m:g} m){joint_text}",
+                              station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info,
+                              missing_joint_travel_rad=None if joint is None else joint[1])
         windows.append(ScheduleWindow(stations, sol[0], sol[1], signed_curvature(path, stations)))
     elapsed = time.perf_counter() - t0
     meta["solve_time_s"] = elapsed
@@ -293,6 +306,32 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
            f"(VRS speed {v_vrs:g} m/s kept, module speeds <= {v_module_max:.3g} m/s)") if n else \
         "the corridor bounds nothing: no deformation needed"
     return PlanResult(True, schedule, msg, solve_time_s=elapsed, windows=info)
+
+
+def _missing_joint_travel(formation, left, right, kappa, st: PlannerSettings):
+    """(link label, rad) the joint limits stop: the narrow shape with free joints and its largest excess turn.
+
+    None when no link declares a limit, or when no shape fits even with free joints.
+    """
+    import dataclasses
+
+    limited = [k for k in formation.links if k.joint_limit_rad is not None]
+    if not limited:
+        return None
+    free = dataclasses.replace(formation, links=tuple(dataclasses.replace(k, joint_limit_rad=None) for k in formation.links))
+    shape = _static_shape(free, left, right, kappa, st)
+    if shape is None:
+        return None
+    nominal = formation.slot_positions()
+    worst = ("", 0.0)
+    for link in limited:
+        ia, ib = formation.names.index(link.a), formation.names.index(link.b)
+        d_nom = nominal[ib] + np.asarray(link.attach_b) - nominal[ia] - np.asarray(link.attach_a)
+        d = shape[ib] + np.asarray(link.attach_b) - shape[ia] - np.asarray(link.attach_a)
+        turn = abs(math.remainder(math.atan2(d[1], d[0]) - math.atan2(d_nom[1], d_nom[0]), 2 * math.pi))
+        if turn - link.joint_limit_rad > worst[1]:
+            worst = (link.label, turn - link.joint_limit_rad)
+    return worst if worst[1] > 0 else None
 
 
 def _joint_limit(opti, link, formation, pa, pb) -> None:
