@@ -16,7 +16,6 @@ closed interval ``[s_start_m, s_end_m]``).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 

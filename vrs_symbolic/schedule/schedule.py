@@ -6,8 +6,9 @@ slots are the formation's. Between stations each coordinate is a clamped cubic s
 zero slope at both ends of a window, where the planner holds the nominal shape), so the slot
 and its first two derivatives along s exist everywhere. :meth:`SlotSchedule.slots_at` gives
 the rows of ``frames.MOVING_SLOT_ROWS`` (l, th and their time derivatives) that the linked
-loop's moving-slot reference takes, through the CasADi Function of
-:func:`vrs_symbolic.symbolic.deformation.polar_slot_derivatives`.
+loop's moving-slot reference takes, through the CasADi Function
+:func:`vrs_symbolic.symbolic.deformation.scheduled_slot_function` (the one ``vrs plan --export-c``
+writes as C; a slot within 1e-9 m of the VRS centre is held there).
 
 File (``vrs plan --out slots.toml``)::
 
@@ -25,7 +26,6 @@ from __future__ import annotations
 
 import functools
 import json
-import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -38,8 +38,6 @@ from vrs_symbolic.params import ParamError, atomic_write_text, read_toml
 
 __all__ = ["ScheduleWindow", "SlotSchedule", "load_schedule"]
 
-#: a slot closer than this to the VRS centre is held there (eq (1) inverted is singular at l = 0), m
-CENTRE_SLOT_M = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
