@@ -110,3 +110,22 @@ def test_run_folder_has_the_walls_for_the_animation(tmp_path):
     # the door's walls, independent of the run: x in [12, 14], y = +-0.8 on the straight path
     assert left[inside, 0].min() == pytest.approx(12.0, abs=0.3) and left[inside, 0].max() == pytest.approx(14.0, abs=0.3)
     assert left[inside, 1] == pytest.approx(HALF_WIDTH) and right[inside, 1] == pytest.approx(-HALF_WIDTH)
+
+
+def test_a_fast_vrs_is_slowed_through_the_door():
+    data = {"name": "fast-door", "formation": "arrow3-compact", "duration_s": 25.0, "gains": "paper",
+            "path": {"kind": "line", "length": 60.0},
+            "overrides": {"pursuit": {"v_max": 3.0, "v_min": 0.2}},
+            "passage": [{"s_start_m": 30.0, "s_end_m": 32.0, "width_m": 2 * HALF_WIDTH}],
+            "formation_schedule": {"plan": True, "margin_m": 0.1}}
+    result = simulate(Scenario.from_dict(data))
+    sched = result.extra["schedule"]
+    w = sched.windows[0]
+    # 3 m/s is above half the module speed bound (0.8 x 5 m/s at 10 Hz): the window runs at 2 m/s
+    assert sched.meta["vrs_slowed"] and w.vrs_speed_mps == pytest.approx(2.0)
+    v, s = result.vrs["v"], result.vrs["s"]
+    inside = (s >= w.s_start) & (s <= w.s_end)
+    assert inside.any() and v[inside].max() <= 2.0 + 0.05  # the VRS's own log, not the planner's
+    assert v[s < w.s_start - 10].max() > 2.5  # and it was fast before
+    m = compute_metrics(result)
+    assert m["corridor_min_clearance_m"] >= 0.0 and not m["diverged"]

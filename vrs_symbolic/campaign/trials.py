@@ -244,7 +244,8 @@ def simulate_trials(runs) -> list[SimResult]:
             schedule = None
         if schedule is not None and not linked:
             raise ParamError(f"scenario {sc0.name!r}: a slot schedule runs in the linked loop only")
-        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm)
+        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm,
+                               v_max_at=None if schedule is None else schedule.speed_limit_function(gs0.pursuit))
         drives, plants, formations = [], [], []
         for i in members:
             sc, gs = runs[i]

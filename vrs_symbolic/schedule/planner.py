@@ -19,6 +19,11 @@ before the first station at which a module could reach the passage and closes as
 * minimise deformation |p - p_nom|^2, rate |dp/ds|^2 and acceleration |d2p/ds2|^2 (finite
   differences; the schedule interpolates the stations with C2 cubic splines).
 
+A VRS faster than :data:`SLOW_BELOW` of the module speed bound is slowed to it through the
+window, and to half of that when the change of shape is infeasible at the first speed: the
+window records the speed (``vrs_speed_mps``), the schedule's ``vrs_slowed`` says so, and the
+simulation lowers eq (6)'s v_max there (from the braking distance before the window).
+
 An infeasible NLP gets an answer from a small NLP: the narrowest single shape of the formation
 under its links, the walls of the narrowest stretch relaxed by a slack sigma (minimised): the
 width missing there is 2 sigma (:class:`PlanResult`); sigma = 0 means a shape fits but the change
@@ -227,10 +232,6 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
     for key, v in (("v_vrs", v_vrs), ("v_module_max", v_module_max)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
             raise ParamError(f"{key}: expected a finite speed > 0 (m/s), got {v!r}")
-    if v_vrs >= v_module_max:
-        raise ParamError(f"v_vrs: the VRS speed {v_vrs:g} m/s is not below the module speed bound v_module_max = "
-                         f"{v_module_max:.3g} m/s (every module moves at the VRS speed on a straight path); lower the "
-                         "scenario's pursuit v_max")
     r = formation.footprint_radius_m
     nominal = formation.slot_positions()
     reach = float(np.max(np.hypot(nominal[:, 0], nominal[:, 1]))) + r
@@ -255,8 +256,15 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                              + np.where(np.isfinite(lr_st[:, 1]), lr_st[:, 1], 1e9)))
         narrow = _static_shape(formation, float(lr_st[bound_st, 0].min()), float(lr_st[bound_st, 1].min()),
                                float(kappa_st[k_st]), settings)
+        v_window = v_vrs if v_vrs < SLOW_BELOW * v_module_max else SLOW_BELOW * v_module_max
         if narrow is not None:
-            ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, settings, narrow)
+            ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_window, v_module_max, settings, narrow)
+            if not ok and v_window > 0.25 * v_vrs:
+                # slower through the window: the module speeds of the change of shape scale with the VRS speed
+                v_window *= 0.5
+                ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_window, v_module_max, settings,
+                                         narrow)
+                detail["vrs_speed_mps"] = v_window
         else:
             ok, sol, detail = False, None, {"s_from_m": float(stations[0]), "s_to_m": float(stations[-1]),
                                             "stations": K, "status": "no narrow shape fits", "iterations": 0}
@@ -297,13 +305,19 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               f"radius {r:g} m, margin {settings.margin_m:g} m){joint_text}",
                               station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info,
                               missing_joint_travel_rad=None if joint is None else joint[1])
-        windows.append(ScheduleWindow(stations, sol[0], sol[1], signed_curvature(path, stations)))
+        slowed = v_window < v_vrs
+        meta["vrs_slowed"] = bool(meta["vrs_slowed"] or slowed)
+        windows.append(ScheduleWindow(stations, sol[0], sol[1], signed_curvature(path, stations),
+                                      v_window if slowed else None))
     elapsed = time.perf_counter() - t0
     meta["solve_time_s"] = elapsed
     schedule = SlotSchedule.of_formation(formation, windows, meta)
     n = len(windows)
+    speeds = [w.vrs_speed_mps for w in windows if w.vrs_speed_mps is not None]
+    speed_text = (f"VRS slowed to {min(speeds):.3g} m/s through {len(speeds)} window(s)" if speeds
+                  else f"VRS speed {v_vrs:g} m/s kept")
     msg = (f"planned {n} window(s) for formation {formation.name!r} in {elapsed:.2f} s "
-           f"(VRS speed {v_vrs:g} m/s kept, module speeds <= {v_module_max:.3g} m/s)") if n else \
+           f"({speed_text}, module speeds <= {v_module_max:.3g} m/s)") if n else \
         "the corridor bounds nothing: no deformation needed"
     return PlanResult(True, schedule, msg, solve_time_s=elapsed, windows=info)
 
@@ -523,6 +537,10 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
     xs[centre], ys[centre] = 0.0, 0.0  # exactly: ipopt meets the equality only to its tolerance
     return ok, (xs, ys), detail
 
+
+#: A window is planned (and run) at most this fraction of the module speed bound: a faster VRS is
+#: slowed to it through the window (the modules move at about the VRS speed, more in the turns).
+SLOW_BELOW = 0.5
 
 #: Fraction of the certified reference speed (``vrs verify``'s straight-line bound at the control
 #: rate) the planner lets a module's reference reach.

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import functools
 import json
+import math
 import os
 from dataclasses import dataclass, field
 from typing import Any, Mapping
@@ -56,6 +57,7 @@ class ScheduleWindow:
     x: np.ndarray
     y: np.ndarray
     kappa: np.ndarray | None = None  # signed path curvature at the stations, 1/m (what the planner used)
+    vrs_speed_mps: float | None = None  # the VRS slowed to this through the window (None: not slowed)
     _splines: tuple = field(default=(), repr=False)
 
     def __post_init__(self) -> None:
@@ -73,6 +75,8 @@ class ScheduleWindow:
             kappa = np.asarray(self.kappa, float).ravel()
             if kappa.shape != s.shape or not np.all(np.isfinite(kappa)):
                 raise ParamError(f"kappa_per_m: expected {len(s)} finite curvatures, one per station, got {kappa.tolist()[:8]}")
+        if self.vrs_speed_mps is not None and not (math.isfinite(self.vrs_speed_mps) and self.vrs_speed_mps > 0):
+            raise ParamError(f"vrs_speed_mps: expected a speed > 0 (m/s), got {self.vrs_speed_mps!r}")
         for key, value in (("stations", s), ("x", x), ("y", y), ("kappa", kappa), ("_splines", splines)):
             object.__setattr__(self, key, value)
 
@@ -147,6 +151,24 @@ class SlotSchedule:
                 return w
         return None
 
+    def speed_limit_function(self, pursuit):
+        """``s -> speed or None``: the VRS speed limit of the slowed windows (None: no window is slowed).
+
+        A slowed window's speed holds from 1.5 times the braking distance (v_max^2 - v^2) / (2 a_stop),
+        plus 2 m, before it to its end (the speed PID settles on the new set-point exponentially;
+        ``pursuit``: the gain set's PursuitGains).
+        """
+        slowed = [(w.s_start - 1.5 * max(pursuit.v_max**2 - w.vrs_speed_mps**2, 0.0) / (2 * pursuit.a_stop) - 2.0, w.s_end,
+                   w.vrs_speed_mps) for w in self.windows if w.vrs_speed_mps is not None]
+        if not slowed:
+            return None
+
+        def limit(s: float):
+            inside = [v for a, b, v in slowed if a <= s <= b]
+            return min(inside) if inside else None
+
+        return limit
+
     def positions_at(self, s: float) -> np.ndarray:
         """(N, 2) slot positions (VRS frame) at arc length ``s``."""
         w = self.window_at(s)
@@ -192,6 +214,8 @@ class SlotSchedule:
             lines += ["", "[[window]]", f"stations_m = {arr(w.stations)}"]
             if w.kappa is not None:
                 lines.append(f"kappa_per_m = {arr(w.kappa)}")
+            if w.vrs_speed_mps is not None:
+                lines.append(f"vrs_speed_mps = {float(w.vrs_speed_mps)!r}")
             for i, n in enumerate(self.names):
                 lines += ["[[window.module]]", f'name = "{n}"', f"x_m = {arr(w.x[i])}", f"y_m = {arr(w.y[i])}"]
         return "\n".join(lines) + "\n"
@@ -218,7 +242,8 @@ class SlotSchedule:
                                  f"{[m.get('name') for m in mods]}")
             try:
                 windows.append(ScheduleWindow(np.asarray(w["stations_m"], float), np.array([m["x_m"] for m in mods], float),
-                                              np.array([m["y_m"] for m in mods], float), w.get("kappa_per_m")))
+                                              np.array([m["y_m"] for m in mods], float), w.get("kappa_per_m"),
+                                              w.get("vrs_speed_mps")))
             except (KeyError, ValueError) as exc:
                 raise ParamError(f"{where}: {exc}") from None
         meta = {k: v for k, v in data.items() if k not in ("modules", "nominal_x_m", "nominal_y_m", "window")}

@@ -201,7 +201,7 @@ def duration_to_path_end(path, pursuit) -> float:
 
 def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
                  custom_formation: bool = False, seed: int | None = None,
-                 stop_at_s: float | None = None) -> DriveInputs:
+                 stop_at_s: float | None = None, v_max_at=None) -> DriveInputs:
     """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
 
     Parameters
@@ -223,13 +223,15 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         Noise seed instead of the scenario's.
     stop_at_s : float, optional
         Arc length at which the VRS run stops (one lap of a closed path: its length).
+    v_max_at : callable, optional
+        A lower VRS speed limit along the path (:func:`vrs_symbolic.sim.vrs.simulate_vrs`).
 
     Returns
     -------
     DriveInputs
         The VRS run, the module start and the random draws.
     """
-    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s)
+    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s, v_max_at=v_max_at)
     seed = sc.seed if seed is None else check_seed(seed, "seed")
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, MEASUREMENT_NOISE.size)), None, seed)
@@ -237,7 +239,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
 
 
 def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
-               stop_at_s: float | None = None) -> tuple[VrsTrajectory, np.ndarray]:
+               stop_at_s: float | None = None, v_max_at=None) -> tuple[VrsTrajectory, np.ndarray]:
     """The VRS run of a scenario and its start pose q_F0 (see :func:`drive_inputs`).
 
     The VRS does not depend on the modules, so runs that differ only in their modules (a
@@ -254,7 +256,7 @@ def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, cus
         speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
-                       speed_cap=speed_cap)
+                       speed_cap=speed_cap, v_max_at=v_max_at)
     return vrs, q_F0
 
 
@@ -454,8 +456,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         if schedule is not None and schedule.windows and not linked:
             raise ParamError(f"scenario {sc.name!r}: a slot schedule runs in the linked loop only; formation "
                              f"{fm.name!r} has no links or they are off")
+    v_max_at = schedule.speed_limit_function(gs.pursuit) if schedule is not None else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
-                         seed=seed, stop_at_s=stop_at_s)
+                         seed=seed, stop_at_s=stop_at_s, v_max_at=v_max_at)
     adm_on = admittance_active(sc, gs, admittance)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
                        extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source))

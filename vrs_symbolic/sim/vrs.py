@@ -53,7 +53,8 @@ class VrsTrajectory:
 
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
-                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None) -> VrsTrajectory:
+                 divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None,
+                 v_max_at=None) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -76,6 +77,9 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         The formation-aware cap of eq (6) (rate-aware option): v_F + l_max |omega_F| <= v_module_max,
         with the curvature of ``pursuit.N_PREVIEW`` path points up to the braking distance
         v_max^2 / (2 a_stop) ahead previewed.
+    v_max_at : callable or None
+        ``v_max_at(s)``: a lower speed limit (m/s) at arc length s, or None; eq (6)'s v_max (and
+        v_min, if above) become it there (a slot schedule that slows the VRS through a passage).
     """
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
@@ -93,6 +97,10 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     p_vec = pursuit_gains.to_vector()
     look.set("pursuit", p_vec)
     step.set("pursuit", p_vec)
+    if v_max_at is not None and not callable(v_max_at):
+        raise TypeError(f"v_max_at: expected a callable s -> speed or None, got {v_max_at!r}")
+    i_vmax, i_vmin = type(pursuit_gains).layout().index("v_max"), type(pursuit_gains).layout().index("v_min")
+    limit_now = None
     if speed_cap is not None:
         cap = np.asarray(speed_cap, float)
         if cap.shape != (2,) or not np.all(np.isfinite(cap)) or cap[0] <= 0 or cap[1] < 0:
@@ -119,6 +127,15 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         target, _ = path.lookahead_point(x[:2], s_proj, L_d)
         s_rem = path.remaining(s_proj)
         s_rem = _S_REMAINING_CLOSED if not np.isfinite(s_rem) else s_rem
+        if v_max_at is not None:
+            limit = v_max_at(s_proj)
+            limit = None if limit is None or limit >= pursuit_gains.v_max else float(limit)
+            if limit != limit_now:
+                p_k = p_vec.copy()
+                if limit is not None:
+                    p_k[i_vmax], p_k[i_vmin] = limit, min(p_k[i_vmin], limit)
+                step.set("pursuit", p_k)
+                limit_now = limit
         if speed_cap is not None:
             ahead = [min(s_proj + d, path.length) if not path.closed else s_proj + d for d in d_ahead]
             kappas = [path.curvature_ahead(a) for a in ahead]
