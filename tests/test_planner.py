@@ -77,9 +77,9 @@ def test_too_narrow_a_door_is_refused_with_the_missing_width():
     single = Formation(("solo",), (0.0,), (0.0,), name="solo")
     res = plan_passage(single, straight(), passage(0.5), v_vrs=1.0, v_module_max=4.0, settings=SET)
     assert not res.feasible and res.schedule is None
-    assert 15.0 - 1 <= res.station_m <= 25.0 + 1
+    assert 15.0 <= res.station_m <= 25.0  # inside the door
     assert res.missing_width_m == pytest.approx(0.2, abs=1e-4)
-    assert "lacks" in res.message and "s = " in res.message
+    assert "(0.500 m wide) lacks 0.200 m" in res.message
 
 
 def test_arrow_refused_through_a_1m_door_by_at_most_the_symmetric_fold():

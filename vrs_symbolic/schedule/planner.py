@@ -278,7 +278,10 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
             k = int(np.argmin(score))
             _, sigma = _static_shape(formation, float(lr[bound, 0].min()), float(lr[bound, 1].min()), float(kappa[k]),
                                      settings, slack=True)
-            station = min(max(float(stations[k]), a), b)  # the conservative bounds reach before the passage
+            # the station of the answer: where the corridor itself is narrowest (the conservative
+            # bounds of the stations reach before and after it)
+            probe = np.linspace(a, b, max(int((b - a) / 0.05) + 1, 2))
+            station = float(probe[int(np.argmin(corridor.width_at(probe)))])
             info.append({"relaxed_static_shape": True, "sigma_m": sigma, "station_m": station})
             elapsed = time.perf_counter() - t0
             if sigma is None:
