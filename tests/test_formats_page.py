@@ -19,13 +19,13 @@ def _missing(keys) -> list[str]:
 
 
 def test_every_scenario_key_is_on_the_page():
-    sets = [v for k, v in vars(scenarios).items() if k.startswith("_") and k.endswith("_KEYS") and isinstance(v, set)]
+    sets = [v for k, v in vars(scenarios).items() if k.endswith("_KEYS") and isinstance(v, (set, frozenset, tuple))]
     assert len(sets) >= 8
     assert _missing(set().union(*sets)) == []
 
 
 def test_every_formation_key_is_on_the_page():
-    assert _missing(set(formation.LINK_KEYS) | set(formation._SLOT_KEYS)) == []
+    assert _missing(set(formation.LINK_KEYS) | set(formation._SLOT_KEYS) | set(formation._TOP_KEYS) - {"link", "slot"}) == []
 
 
 def test_every_gain_entry_is_on_the_page():

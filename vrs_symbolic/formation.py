@@ -38,12 +38,15 @@ FORMATIONS_DIR = shipped_folder("formation")
 SLOT_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_-]{0,39}")
 #: slot names that would repeat the VRS columns of trajectory.csv (vrs_x, vrs_y, ...)
 RESERVED_SLOT_NAMES = frozenset({"vrs"})
-_TOP_KEYS = ("description", "link", "name", "slot")
+_TOP_KEYS = ("description", "footprint_radius_m", "link", "name", "slot")
+#: Default radius of a module's footprint (a disc about its centre), m: the deformation planner
+#: keeps it inside a corridor. Tracked modules 1 m apart in cross9: 0.3 m leaves 0.4 m between them.
+DEFAULT_FOOTPRINT_RADIUS_M = 0.3
 _SLOT_KEYS = ("l", "name", "theta")
 
 #: The keys of a ``[[link]]`` table.
 LINK_KEYS = ("a", "b", "attach_a", "attach_b", "rest_length_m", "stiffness_n_per_m", "damping_ns_per_m",
-             "rot_stiffness_nm_per_rad", "force_limit_n")
+             "rot_stiffness_nm_per_rad", "force_limit_n", "joint_limit_rad")
 
 
 def _finite(value, where: str, *, positive: bool = False) -> float:
@@ -81,6 +84,10 @@ class Link:
         Breaking strength, N: the simulator breaks the link at the first control instant its force
         magnitude exceeds this, and it carries no force for the rest of the run
         (:class:`vrs_symbolic.sim.linked.Breakaway`); None: unbreakable.
+    joint_limit_rad : float or None
+        Travel of the revolute joints: the connector may turn at most this far (rad, > 0) from
+        its direction in the nominal formation, relative to the modules (the deformation
+        planner's limit; the plant does not model a stop); None: free.
     """
 
     a: str
@@ -92,9 +99,12 @@ class Link:
     damping_ns_per_m: float
     rot_stiffness_nm_per_rad: float = 0.0
     force_limit_n: float | None = None
+    joint_limit_rad: float | None = None
 
     def __post_init__(self) -> None:
         where = f"link {self.a}-{self.b}"
+        if self.joint_limit_rad is not None:
+            object.__setattr__(self, "joint_limit_rad", _finite(self.joint_limit_rad, f"{where} joint_limit_rad", positive=True))
         if self.a == self.b:
             raise ParamError(f"{where}: a and b must be different modules, got {self.a!r} twice")
         for key in ("attach_a", "attach_b"):
@@ -141,6 +151,11 @@ class Formation:
         Formation name.
     description : str, default ""
         One line on what it is.
+    links : tuple of Link, default ()
+        The physical connectors.
+    footprint_radius_m : float, default 0.3
+        Radius of a module's footprint (a disc about its centre), m: what the deformation
+        planner keeps inside a corridor (TOML key ``footprint_radius_m``).
 
     Examples
     --------
@@ -156,6 +171,7 @@ class Formation:
     name: str = "formation"
     description: str = ""
     links: tuple[Link, ...] = ()
+    footprint_radius_m: float = DEFAULT_FOOTPRINT_RADIUS_M
 
     def with_link_stiffness_scaled(self, factor: float) -> "Formation":
         """A copy whose links' translational stiffness is multiplied by ``factor`` (> 0).
@@ -176,6 +192,9 @@ class Formation:
         links = tuple(dataclasses.replace(k, stiffness_n_per_m=k.stiffness_n_per_m * factor) for k in self.links)
         return dataclasses.replace(self, links=links)
     def __post_init__(self) -> None:
+        r = self.footprint_radius_m
+        if isinstance(r, bool) or not isinstance(r, (int, float)) or not (math.isfinite(r) and r > 0):
+            raise ParamError(f"formation {self.name!r}: footprint_radius_m: expected a finite number > 0 (m), got {r!r}")
         n = len(self.names)
         if n < 1:
             raise ParamError(f"formation {self.name!r}: expected at least one module, got {n}")
@@ -246,7 +265,8 @@ class Formation:
 
     def without_links(self) -> "Formation":
         """The same slots with no links (independent modules)."""
-        return Formation(self.names, self.l, self.theta, name=self.name, description=self.description)
+        return Formation(self.names, self.l, self.theta, name=self.name, description=self.description,
+                         footprint_radius_m=self.footprint_radius_m)
 
     @property
     def n_modules(self) -> int:
@@ -295,19 +315,25 @@ class Formation:
             names.append(slot_name)
             ls.append(number(slot["l"], where=f"{where} l"))
             ths.append(number(slot["theta"], where=f"{where} theta"))
-        unknown_top = sorted(set(data) - {"name", "description", "slot", "link"})
+        unknown_top = sorted(set(data) - set(_TOP_KEYS))
         if unknown_top:
-            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: ['description', 'link', 'name', 'slot']")
+            raise ParamError(f"{source}: unknown key(s) {unknown_top}; known: {list(_TOP_KEYS)}")
         name = str(data.get("name", FsPath(source).stem))
         slotted = cls(tuple(names), tuple(ls), tuple(ths), name=name, description=str(data.get("description", "")))
         raw_links = data.get("link", [])
         if not isinstance(raw_links, list):
             raise ParamError(f"{source}: link: expected [[link]] tables, got {raw_links!r}")
         links = [_link_from_dict(slotted, raw, f"{source} link {i + 1}") for i, raw in enumerate(raw_links)]
-        return cls(slotted.names, slotted.l, slotted.theta, name=name, description=slotted.description, links=tuple(links))
+        radius = (number(data["footprint_radius_m"], where=f"{source} footprint_radius_m") if "footprint_radius_m" in data
+                  else DEFAULT_FOOTPRINT_RADIUS_M)
+        return cls(slotted.names, slotted.l, slotted.theta, name=name, description=slotted.description, links=tuple(links),
+                   footprint_radius_m=radius)
 
     def to_toml(self) -> str:
-        lines = [f'name = "{self.name}"', f'description = "{self.description}"', ""]
+        lines = [f'name = "{self.name}"', f'description = "{self.description}"']
+        if self.footprint_radius_m != DEFAULT_FOOTPRINT_RADIUS_M:
+            lines.append(f"footprint_radius_m = {self.footprint_radius_m!r}")
+        lines.append("")
         for n, li, ti in zip(self.names, self.l, self.theta):
             lines += ["[[slot]]", f'name = "{n}"', f"l = {li!r}", f"theta = {ti!r}", ""]
         for k in self.links:
@@ -317,6 +343,8 @@ class Formation:
                       f"damping_ns_per_m = {k.damping_ns_per_m!r}", f"rot_stiffness_nm_per_rad = {k.rot_stiffness_nm_per_rad!r}"]
             if k.force_limit_n is not None:
                 lines.append(f"force_limit_n = {k.force_limit_n!r}")
+            if k.joint_limit_rad is not None:
+                lines.append(f"joint_limit_rad = {k.joint_limit_rad!r}")
             lines.append("")
         return "\n".join(lines)
 
@@ -343,11 +371,13 @@ def _link_from_dict(formation: Formation, raw, where: str) -> Link:
     rest = (number(raw["rest_length_m"], where=f"{where} rest_length_m") if "rest_length_m" in raw
             else formation.slot_separation(a, b, attach["attach_a"], attach["attach_b"]))
     limit = raw.get("force_limit_n")
+    joint = raw.get("joint_limit_rad")
     return Link(a, b, attach["attach_a"], attach["attach_b"], rest_length_m=rest,
                 stiffness_n_per_m=number(raw["stiffness_n_per_m"], where=f"{where} stiffness_n_per_m"),
                 damping_ns_per_m=number(raw["damping_ns_per_m"], where=f"{where} damping_ns_per_m"),
                 rot_stiffness_nm_per_rad=number(raw.get("rot_stiffness_nm_per_rad", 0.0), where=f"{where} rot_stiffness_nm_per_rad"),
-                force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"))
+                force_limit_n=None if limit is None else number(limit, where=f"{where} force_limit_n"),
+                joint_limit_rad=None if joint is None else number(joint, where=f"{where} joint_limit_rad"))
 
 
 def load_formation(name_or_path: str | os.PathLike) -> Formation:

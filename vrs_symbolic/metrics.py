@@ -194,6 +194,9 @@ def compute_metrics(result) -> dict:
         ]
     out.update(link_metrics(result, after))
     out["run_warnings"] = run_warnings(out, result.formation)
+    from vrs_symbolic.schedule.run import passage_metrics  # here: schedule imports the planner (casadi.Opti)
+
+    out.update(passage_metrics(result))  # issue 21: corridor clearance and the transition (null without a corridor)
     gs = result.gains
     out["config"] = {
         "toolkit_version": __version__,

@@ -74,6 +74,11 @@ def run(args: argparse.Namespace) -> int:
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     from vrs_symbolic.codegen.sil import controller_label
 
+    corridor = None
+    if args.path:  # issue 21: the file's width columns (width_m, or w_tr_right_m and w_tr_left_m) are the corridor
+        from vrs_symbolic.paths.io import read_corridor
+
+        corridor = read_corridor(args.path, scale=args.scale, closed=args.closed)
     switch = {"on": True, "off": False, None: None}
     _refuse_no_op_switches(args, switch)
     controller = getattr(args, "controller", "casadi")
@@ -82,7 +87,7 @@ def run(args: argparse.Namespace) -> int:
                                              "module_step": _c_controller(args, label.split("-", 1)[1])}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
-                      admittance=switch[args.admittance], **sil)
+                      admittance=switch[args.admittance], corridor=corridor, **sil)
     result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"

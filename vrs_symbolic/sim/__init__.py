@@ -216,7 +216,7 @@ def duration_to_path_end(path, pursuit) -> float:
 
 def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
                  custom_formation: bool = False, seed: int | None = None,
-                 stop_at_s: float | None = None) -> DriveInputs:
+                 stop_at_s: float | None = None, v_max_at=None) -> DriveInputs:
     """The VRS run and, with a formation, the module start and the seeded draws of a scenario.
 
     Parameters
@@ -238,13 +238,15 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
         Noise seed instead of the scenario's.
     stop_at_s : float, optional
         Arc length at which the VRS run stops (one lap of a closed path: its length).
+    v_max_at : callable, optional
+        A lower VRS speed limit along the path (:func:`vrs_symbolic.sim.vrs.simulate_vrs`).
 
     Returns
     -------
     DriveInputs
         The VRS run, the module start and the random draws.
     """
-    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s)
+    vrs, q_F0 = vrs_motion(sc, gs, path_obj, fm, custom_path=custom_path, stop_at_s=stop_at_s, v_max_at=v_max_at)
     seed = sc.seed if seed is None else check_seed(seed, "seed")
     if fm is None:
         return DriveInputs(vrs, np.zeros((0, 5)), np.zeros((len(vrs), 0, MEASUREMENT_NOISE.size)), None, seed)
@@ -252,7 +254,7 @@ def drive_inputs(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, c
 
 
 def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, custom_path: bool = False,
-               stop_at_s: float | None = None) -> tuple[VrsTrajectory, np.ndarray]:
+               stop_at_s: float | None = None, v_max_at=None) -> tuple[VrsTrajectory, np.ndarray]:
     """The VRS run of a scenario and its start pose q_F0 (see :func:`drive_inputs`).
 
     The VRS does not depend on the modules, so runs that differ only in their modules (a
@@ -269,7 +271,7 @@ def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, cus
         speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
                        substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
-                       speed_cap=speed_cap)
+                       speed_cap=speed_cap, v_max_at=v_max_at)
     return vrs, q_F0
 
 
@@ -394,7 +396,7 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
-             links: bool | None = None, admittance: bool | None = None) -> SimResult:
+             links: bool | None = None, admittance: bool | None = None, corridor=None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -434,6 +436,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         is one Function whatever ``module_loop`` says.
     admittance : bool, optional
         The eqs (9)-(10) switch (None: the scenario's, else the gain set's).
+    corridor : vrs_symbolic.paths.corridor.Corridor, optional
+        The free width along the path (default: the scenario's ``[[passage]]`` tables, or its
+        csv path's width columns; none with ``path``). A formation wider than the corridor runs
+        the scenario's ``[formation_schedule]`` (moving slots) or is refused (ParamError).
 
     Returns
     -------
@@ -463,13 +469,32 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     elif path is not None:
         sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
         stop_at_s = path_obj.length if path_obj.closed else None
-    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
-                         seed=seed, stop_at_s=stop_at_s)
     linked = links_active(sc, fm, links)
+    # issue 21: a corridor (the scenario's passages, or the caller's) and the slot schedule through it,
+    # before the run: a formation wider than the corridor without a schedule is refused here
+    if corridor is None and path is None:
+        corridor = sc.corridor(path_obj)
+    schedule = None
+    if fm is not None:
+        from vrs_symbolic.schedule.run import run_schedule
+
+        schedule = run_schedule(sc, gs, path_obj, fm, corridor)
+        if schedule is not None and schedule.windows and not linked:
+            raise ParamError(f"scenario {sc.name!r}: a slot schedule runs in the linked loop only; formation "
+                             f"{fm.name!r} has no links or they are off")
+    v_max_at = schedule.speed_limit_function(gs.pursuit) if schedule is not None else None
+    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
+                         seed=seed, stop_at_s=stop_at_s, v_max_at=v_max_at)
     adm_on = admittance_active(sc, gs, admittance)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
                        extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source)
                        | {"custom_path": path is not None, "custom_formation": formation is not None})
+    if corridor is not None:
+        result.extra["corridor"] = corridor
+    if schedule is not None and schedule.windows:
+        from vrs_symbolic.schedule.run import moving_slots_along
+
+        result.extra["schedule"] = schedule
     if linked:
         from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_modules
         from vrs_symbolic.sim.step_checks import check_linked_plant_step
@@ -486,8 +511,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         check_linked_plant_step(sc, fm.with_link_stiffness_scaled(sc.link_stiffness_scale), loop_parameters(sc, gs).plant,
                                 np.asarray(drive.X0, float)[:, :3])
         # linked modules share one plant: the formation step is one Function whatever module_loop says
+        slots = moving_slots_along(schedule, drive.vrs, fm) if "schedule" in result.extra else fm.slots()
         result.modules = simulate_linked_modules(
-            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
+            drive.vrs.pose, drive.vrs_velocity, slots, drive.X0, loop_parameters(sc, gs), LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)),
             dt=sc.dt, substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise,
             force_noise=drive.force_noise, admittance_on=adm_on, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods, backend=backend,
