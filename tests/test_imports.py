@@ -27,15 +27,18 @@ SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.catalog", "vrs_symboli
 
 #: Module cycles still in the tree (issue 22). Path's convenience constructors ``Path.from_csv``,
 #: ``Path.from_spec`` and ``Path.save_csv`` call the reader and the builders, which build Paths.
-#: report_robust (new with main's 4068446) takes report's helpers _fmt and has_random_inputs inside
-#: functions while report imports its section: the helpers belong below both (the report/ package).
-_REPORT_ROBUST = frozenset({"vrs_symbolic.report", "vrs_symbolic.report_robust"})
 KNOWN_MODULE_CYCLES = frozenset({
     frozenset({"vrs_symbolic.paths.geometry", "vrs_symbolic.paths.builders", "vrs_symbolic.paths.io"}),
-    _REPORT_ROBUST,
 })
-#: Subpackage cycles still in the tree (top-level modules count as their own package).
-KNOWN_PACKAGE_CYCLES = frozenset({_REPORT_ROBUST})
+#: Subpackage cycles still in the tree (top-level modules count as their own package). The slot
+#: schedule of issue 21: the simulator runs a scenario's [formation_schedule] (schedule.run, which
+#: plans with plan = true), the planner bounds the module speeds by the verifier's certified speed
+#: at the control rate (verify.discrete), and the verifier's stability map simulates; the
+#: uncertainty check reads the campaign's --vary syntax (campaign.variations) and the campaign's
+#: metrics read the passage figures. To go: the simulator takes a planned schedule from its caller.
+_SCHEDULE = frozenset({"vrs_symbolic.campaign", "vrs_symbolic.metrics", "vrs_symbolic.schedule", "vrs_symbolic.sim",
+                       "vrs_symbolic.verify"})
+KNOWN_PACKAGE_CYCLES = frozenset({_SCHEDULE})
 
 
 def _is_type_checking_block(node: ast.AST) -> bool:

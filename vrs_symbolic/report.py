@@ -27,6 +27,7 @@ from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.formation import load_formation
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
+from vrs_symbolic.report_common import _fmt, has_random_inputs  # noqa: F401 (has_random_inputs: public here)
 from vrs_symbolic.report_robust import section_robust_layer
 from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
@@ -70,14 +71,6 @@ READINGS = (
 )
 
 
-def _fmt(value) -> str:
-    if value is None:
-        return "-"
-    if isinstance(value, bool):
-        return "yes" if value else "no"
-    if isinstance(value, float):
-        return f"{value:.3g}" if abs(value) < 1000 else f"{value:.0f}"
-    return str(value)
 
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
@@ -213,11 +206,6 @@ def claims_table(results, from_paper: bool = True, repeats: dict | None = None) 
 CLAIM_REPEATS = 10  # seeds per scenario with random inputs, for the claims' intervals
 
 
-def has_random_inputs(sc) -> bool:
-    """Whether a scenario's runs depend on its seed (speed noise, stick-slip ground, link-force
-    noise, sensor errors); without, every seed gives the same run."""
-    return bool(sc.formation is not None and (sc.speed_noise_mps > 0 or sc.stick_slip_amplitude > 0
-                                               or sc.link_force_noise_n > 0 or sc.sensors.noisy))
 
 
 def repeat_rows(name: str, repeats: int = CLAIM_REPEATS) -> list[dict] | None:

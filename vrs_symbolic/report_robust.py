@@ -34,7 +34,7 @@ UNCERTAINTY_SPEC = "mass=0.3,inertia=0.3,resistance=0.4"
 def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") -> np.ndarray:
     """The metric over :data:`ROBUST_SEEDS` runs (one run for a scenario without random inputs)."""
     from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
-    from vrs_symbolic.report import has_random_inputs
+    from vrs_symbolic.report_common import has_random_inputs
 
     n = ROBUST_SEEDS if has_random_inputs(load_scenario(scenario)) else 1
     rows = trial_rows(CampaignSpec(scenario, n, vary="", seed=0, gains=gains), range(n))
@@ -43,7 +43,7 @@ def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") 
 
 def _cell(values: np.ndarray) -> str:
     from vrs_symbolic.campaign.statistics import mean_interval
-    from vrs_symbolic.report import _fmt
+    from vrs_symbolic.report_common import _fmt
 
     finite = values[np.isfinite(values)]
     if len(values) == 1:
@@ -78,7 +78,7 @@ def section_robust_layer() -> str:
 
 
 def _section() -> str:
-    from vrs_symbolic.report import _fmt
+    from vrs_symbolic.report_common import _fmt
     from vrs_symbolic.verify.uncertainty import uncertainty_check
 
     robust = load_gains("paper-robust")

@@ -41,7 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs plan``: write the schedule (exit 0) or the reason it is infeasible (exit 1)."""
     from vrs_symbolic.params import atomic_write_text
-    from vrs_symbolic.schedule.planner import PlannerSettings, plan_scenario
+    from vrs_symbolic.schedule.planner import PlannerSettings
+    from vrs_symbolic.schedule.scenario_plan import plan_scenario
 
     out = output_file(args.out, "--out", suffix=".toml")
     evidence = output_file(args.evidence if args.evidence is not None else out.with_suffix(".plan.json"), "--evidence",

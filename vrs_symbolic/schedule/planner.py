@@ -47,7 +47,7 @@ from vrs_symbolic.params import ParamError
 from vrs_symbolic.schedule.schedule import ScheduleWindow, SlotSchedule
 from vrs_symbolic.symbolic.deformation import connector_length_squared, lateral_offset, module_velocity_along_path
 
-__all__ = ["PlannerSettings", "PlanResult", "plan_passage", "plan_scenario", "certified_module_speed", "signed_curvature",
+__all__ = ["PlannerSettings", "PlanResult", "plan_passage", "certified_module_speed", "signed_curvature",
            "SPEED_FRACTION"]
 
 
@@ -565,46 +565,3 @@ def certified_module_speed(gains, control_rate_hz: float, fraction: float = SPEE
         raise ParamError(f"gains: the sampled kinematic loop is unstable at {control_rate_hz:g} Hz for every speed "
                          "(K_x T outside (0, 2)): no module speed to plan with")
     return fraction * bound
-
-
-def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=None,
-                  settings: PlannerSettings = PlannerSettings()) -> tuple[PlanResult, Any]:
-    """Plan the slot schedule of a scenario's formation through its corridor.
-
-    Parameters
-    ----------
-    scenario : Scenario or str
-        With ``[[passage]]`` tables, or a ``csv`` path whose file has width columns.
-    gains, path, formation : optional
-        As :func:`vrs_symbolic.sim.simulate` (names, files or objects).
-    corridor : Corridor, optional
-        Instead of the scenario's (needed with ``path``: e.g. the widths of its CSV file).
-    settings : PlannerSettings
-
-    Returns
-    -------
-    (PlanResult, Corridor)
-
-    Raises
-    ------
-    ParamError
-        No formation, or no corridor (the scenario names no passage and its path no widths).
-    """
-    from vrs_symbolic.sim import resolve_inputs
-
-    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
-    table = sc.formation_schedule
-    if settings == PlannerSettings():  # the defaults: the scenario's [formation_schedule] settings, where it has some
-        settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})
-    if fm is None:
-        raise ParamError(f"scenario {sc.name!r}: no formation to plan for (a VRS-only scenario)")
-    if corridor is None and path is None:
-        corridor = sc.corridor(path_obj)
-    if corridor is None:
-        raise ParamError(f"scenario {sc.name!r}: no corridor: expected [[passage]] tables or a csv path with a width_m "
-                         "column or the pair w_tr_right_m, w_tr_left_m")
-    result = plan_passage(fm, path_obj, corridor, v_vrs=gs.pursuit.v_max,
-                          v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
-    if result.schedule is not None:
-        result.schedule.meta.update({"scenario": sc.name, "gains": sc.gains if gains is None else str(gains)})
-    return result, corridor

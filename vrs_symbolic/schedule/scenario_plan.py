@@ -1,0 +1,59 @@
+"""The deformation planner run for a scenario as ``vrs plan`` runs it: the scenario's path,
+formation, gains and corridor resolved as the simulator resolves them, then
+:func:`~vrs_symbolic.schedule.planner.plan_passage`.
+
+Apart from the planner so that the planner does not import the simulator (which imports the
+planner to run a scenario's ``[formation_schedule]``).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from vrs_symbolic.params import ParamError
+from vrs_symbolic.schedule.planner import PlannerSettings, PlanResult, certified_module_speed, plan_passage  # noqa: F401
+
+__all__ = ["plan_scenario"]
+
+
+def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=None,
+                  settings: PlannerSettings = PlannerSettings()) -> tuple[PlanResult, Any]:
+    """Plan the slot schedule of a scenario's formation through its corridor.
+
+    Parameters
+    ----------
+    scenario : Scenario or str
+        With ``[[passage]]`` tables, or a ``csv`` path whose file has width columns.
+    gains, path, formation : optional
+        As :func:`vrs_symbolic.sim.simulate` (names, files or objects).
+    corridor : Corridor, optional
+        Instead of the scenario's (needed with ``path``: e.g. the widths of its CSV file).
+    settings : PlannerSettings
+
+    Returns
+    -------
+    (PlanResult, Corridor)
+
+    Raises
+    ------
+    ParamError
+        No formation, or no corridor (the scenario names no passage and its path no widths).
+    """
+    from vrs_symbolic.sim import resolve_inputs
+
+    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    table = sc.formation_schedule
+    if settings == PlannerSettings():  # the defaults: the scenario's [formation_schedule] settings, where it has some
+        settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})
+    if fm is None:
+        raise ParamError(f"scenario {sc.name!r}: no formation to plan for (a VRS-only scenario)")
+    if corridor is None and path is None:
+        corridor = sc.corridor(path_obj)
+    if corridor is None:
+        raise ParamError(f"scenario {sc.name!r}: no corridor: expected [[passage]] tables or a csv path with a width_m "
+                         "column or the pair w_tr_right_m, w_tr_left_m")
+    result = plan_passage(fm, path_obj, corridor, v_vrs=gs.pursuit.v_max,
+                          v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
+    if result.schedule is not None:
+        result.schedule.meta.update({"scenario": sc.name, "gains": sc.gains if gains is None else str(gains)})
+    return result, corridor
