@@ -250,6 +250,7 @@ def test_cli_bad_spec_exit_2_naming_the_key(spec, word, monkeypatch, capsys):
     assert "--uncertainty" in err and word in err and len(err.strip().splitlines()) == 1
 
 
-def test_cli_scenario_needs_uncertainty(monkeypatch, capsys):
-    assert _cli(["verify", "--scenario", "exp2", "--samples", "10"], monkeypatch) == 2
+def test_cli_scenario_not_with_map(monkeypatch, capsys):
+    # --scenario sets the region of the checks (and of --uncertainty); --map takes its own region
+    assert _cli(["verify", "--scenario", "exp2", "--map", "--samples", "10"], monkeypatch) == 2
     assert "--scenario" in capsys.readouterr().err

@@ -108,6 +108,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"held-out case to report (repeatable; default {', '.join(DEFAULT_HELDOUT)} minus the "
                              "training ones)")
     parser.add_argument("--no-heldout", action="store_true", help="skip the held-out evaluation")
+    parser.add_argument("--allow-unverified", action="store_true",
+                        help="exit 0 even when vrs verify fails on the tuned set (over the region of each training "
+                             "scenario at its control rate, and of each held-out case); the gain file's provenance "
+                             "records the verdict either way")
     parser.add_argument("--backend", default=default["--backend"], choices=list(BACKENDS),
                         help="evaluate the unrolled loop compiled to C (default) or on casadi's VM")
     parser.add_argument("--no-progress", action="store_true", help="no progress line on stderr")
@@ -219,9 +223,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {row['case']}: mean pos err >5 s {_number_text(a['mean_pos_err_after_5s_m'])} m"
               f"{' (diverged)' if a['diverged'] else ''} with the initial gains -> "
               f"{_number_text(b['mean_pos_err_after_5s_m'])} m{' (diverged)' if b['diverged'] else ''} tuned")
-    ver = prov.get("verify", {})
-    if ver:
-        print("  vrs verify on the tuned gains: " + ", ".join(f"{k} = {v}" for k, v in ver.items() if "violation_" not in k))
+    ver = result.verification
+    if ver is not None:
+        for region, summary in zip(ver.regions, ver.summaries):
+            role = "held-out " if region.label in ver.heldout else ""
+            print(f"  vrs verify on the tuned gains, {role}{region.label} ({region.rate_hz:g} Hz, v_r up to "
+                  f"{region.vr_max_mps:.4g} m/s, |omega_r| up to {region.omega_r_max_radps:.3g} rad/s): "
+                  + ("pass" if summary.ok else "FAIL: " + ", ".join(summary.violated_checks)))
     for r in result.heldout_rows:
         print(f"  held-out {r.case}: mean pos err >5 s {_number_text(r.paper)} m{' (diverged)' if r.paper_diverged else ''}"
               f" with the initial gains -> {_number_text(r.tuned)} m{' (diverged)' if r.tuned_diverged else ''} tuned"
@@ -234,4 +242,12 @@ def run(args: argparse.Namespace) -> int:
     if result.interrupted:
         print("vrs tune: interrupted; the best result so far was written", file=err)
         return 130
+    if ver is not None and not ver.ok:
+        if args.allow_unverified:
+            print(f"vrs tune: warning: the tuned set fails vrs verify ({'; '.join(ver.failed)}); exit 0 as "
+                  "--allow-unverified asks", file=err)
+        else:
+            print(f"vrs tune: the tuned set fails vrs verify: {'; '.join(ver.failed)} (the file was written, its "
+                  "provenance says so; --allow-unverified to exit 0)", file=err)
+            return 1
     return 0

@@ -34,17 +34,29 @@ _VERIFY_DEFAULTS = {name: p.default for name, p in inspect.signature(verify).par
 _REGION_DEFAULTS = OperatingRegion()
 
 
+class _Given(argparse.Action):
+    """Store the value and remember that the option was given (``--scenario`` fills the others)."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.given_options = set(getattr(namespace, "given_options", None) or ()) | {self.dest}
+
+
+def _given(args, dest: str) -> bool:
+    return dest in (getattr(args, "given_options", None) or ())
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Add the options of ``vrs verify`` to ``parser``."""
     parser.add_argument("--gains", default=DEFAULT_GAINS, metavar="FILE",
                         help="gain file or name (default: %(default)s)")
-    parser.add_argument("--rate", type=float, default=_VERIFY_DEFAULTS["rate_hz"], metavar="HZ",
+    parser.add_argument("--rate", type=float, action=_Given, default=_VERIFY_DEFAULTS["rate_hz"], metavar="HZ",
                         help="control rate in Hz (default %(default)g)")
-    parser.add_argument("--vr-max", type=float, default=None, metavar="V",
+    parser.add_argument("--vr-max", type=float, action=_Given, default=None, metavar="V",
                         help="largest module reference speed of the region, m/s (default: the gain set's v_max)")
     parser.add_argument("--vr-min", type=float, default=_REGION_DEFAULTS.vr_min, metavar="V",
                         help="smallest reference speed, m/s (default %(default)g)")
-    parser.add_argument("--omega-max", type=float, default=_REGION_DEFAULTS.omega_r_max, metavar="W",
+    parser.add_argument("--omega-max", type=float, action=_Given, default=_REGION_DEFAULTS.omega_r_max, metavar="W",
                         help="largest |omega_r|, rad/s (default %(default)g)")
     parser.add_argument("--e-max", type=float, default=_REGION_DEFAULTS.e_xy_max, metavar="E",
                         help="largest |e_x|, |e_y|, m (default %(default)g)")
@@ -88,8 +100,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "gain set's [plant] scales) against gamma and the condition at --rate; exit 1 when a "
                              "channel runs out; --samples points and --starts ipopt starts per channel and sign")
     parser.add_argument("--scenario", default=None, metavar="NAME",
-                        help="with --uncertainty: apply the scenario's overrides and let its [ground] stick-slip "
-                             "factor (1 +- amplitude) multiply the resistance")
+                        help="verify for a scenario (or held-out case) as it runs: apply its overrides to the gain "
+                             "set, check at its control rate (unless --rate) over the region its run visits: module "
+                             "reference speeds up to their peak (unless --vr-max), |omega_r| up to its peak capped at "
+                             "--omega-max; with --uncertainty its [ground] stick-slip factor (1 +- amplitude) also "
+                             "multiplies the resistance")
 
 
 def _region_from(args, vr_max: float) -> OperatingRegion:
@@ -130,14 +145,26 @@ def run(args: argparse.Namespace) -> int:
     if args.uncertainty is not None and args.mapping != "model":
         raise ValueError(f"--mapping: --uncertainty holds for the 'model' mapping of eq (26) (sdot = D (d - gamma "
                          f"sat(s, eps))), got {args.mapping!r}")
-    if args.scenario is not None:
-        if args.uncertainty is None:
-            raise ValueError(f"--scenario: only with --uncertainty, got --scenario {args.scenario!r} without it")
-        from vrs_symbolic.scenarios import load_scenario
-
-        scenario = load_scenario(args.scenario)
-        gs = gs.with_overrides(scenario.overrides)  # as a campaign runs it: the region's v_max is the scenario's
     vr_max = gs.pursuit.v_max if args.vr_max is None else _positive_finite("--vr-max", args.vr_max)
+    if args.scenario is not None:
+        if args.map or args.derive_schedule:
+            raise ValueError(f"--scenario: not with {'--map' if args.map else '--derive-schedule'} (they take the "
+                             "region from --vr-max and --omega-max)")
+        from vrs_symbolic.tune.evaluate import reference_region, resolve_case
+
+        case = resolve_case(args.scenario)
+        scenario = case.load()[0]
+        # the region the scenario's run visits, at its control rate (explicit options win)
+        seen = reference_region(case, gs, omega_r_max=_positive_finite("--omega-max", args.omega_max))
+        gs = gs.with_overrides(scenario.overrides)  # as the scenario (and a campaign) runs it
+        if not _given(args, "rate"):
+            rate = seen.rate_hz
+        if not _given(args, "vr_max"):
+            vr_max = seen.vr_max_mps
+        args.omega_max = max(seen.omega_r_max_radps, 1e-3)
+        print(f"vrs verify --scenario {args.scenario}: {rate:g} Hz, module reference speeds up to {vr_max:.4g} m/s, "
+              f"|omega_r| up to {args.omega_max:.4g} rad/s (peak {seen.omega_r_peak_radps:.4g}, capped at "
+              f"{seen.omega_r_cap_radps:g})")
     if args.samples < 1:
         raise ValueError(f"--samples: expected a positive integer, got {args.samples}")
     if args.starts < 0:

@@ -35,6 +35,9 @@ __all__ = [
     "CaseComparison",
     "verify_summary",
     "VerifySummary",
+    "ReferenceRegion",
+    "reference_region",
+    "region_from_speeds",
     "format_rows_markdown",
     "report_section",
 ]
@@ -266,6 +269,87 @@ def format_rows_markdown(rows: Sequence[CaseComparison]) -> str:
                      f"{_cell(r.tuned, r.tuned_diverged)} | {_cell(r.paper_max_after_5s_m)} | "
                      f"{_cell(r.tuned_max_after_5s_m)} | {'yes' if r.no_worse else 'no'} |")
     return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class ReferenceRegion:
+    """The region of ``vrs verify`` that a run visits: its control rate and module reference motion.
+
+    ``vr_max_mps`` is the ``speed_quantile`` of the module reference speeds (1: the peak),
+    ``omega_r_max_radps`` the largest |omega_r| capped at ``omega_r_cap_radps`` (the tuner's
+    ``omega_r_max``; the stability constraint is imposed there too), ``omega_r_peak_radps`` the
+    uncapped peak.
+    """
+
+    label: str
+    rate_hz: float
+    vr_max_mps: float
+    omega_r_max_radps: float
+    omega_r_peak_radps: float
+    omega_r_cap_radps: float
+    speed_quantile: float
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def region_from_speeds(label: str, dt: float, speeds, rates, *, speed_quantile: float = 1.0,
+                       omega_r_max: float = 1.0) -> ReferenceRegion:
+    """:class:`ReferenceRegion` from module reference speeds and yaw rates (any shape), m/s and rad/s.
+
+    Raises
+    ------
+    ValueError
+        No positive reference speed (the sampled-data conditions need one), or a bad quantile or cap.
+    """
+    if not (0 < speed_quantile <= 1):
+        raise ValueError(f"speed_quantile: expected a number in (0, 1], got {speed_quantile!r}")
+    if not (isinstance(omega_r_max, (int, float)) and math.isfinite(omega_r_max) and omega_r_max >= 0):
+        raise ValueError(f"omega_r_max: expected a number of rad/s >= 0, got {omega_r_max!r}")
+    speeds, rates = np.asarray(speeds, float).ravel(), np.asarray(rates, float).ravel()
+    v_max = float(np.quantile(speeds, speed_quantile)) if speeds.size else 0.0
+    if not v_max > 0:
+        raise ValueError(f"scenario {label!r}: the module reference speed never exceeds 0, so the sampled-data "
+                         "stability conditions cannot be imposed")
+    peak = float(np.max(np.abs(rates))) if rates.size else 0.0
+    return ReferenceRegion(label=label, rate_hz=1.0 / float(dt), vr_max_mps=v_max,
+                           omega_r_max_radps=float(min(omega_r_max, peak)), omega_r_peak_radps=peak,
+                           omega_r_cap_radps=float(omega_r_max), speed_quantile=float(speed_quantile))
+
+
+def reference_region(case, gains=None, *, seed: int | None = None, speed_quantile: float = 1.0,
+                     omega_r_max: float = 1.0) -> ReferenceRegion:
+    """The region a case's run visits (``vrs verify --scenario``, tune's verification).
+
+    The module reference speeds and yaw rates of eqs (7)-(14) over the case's VRS motion
+    (:func:`vrs_symbolic.tune.objective.module_references`, the references the run's modules
+    track; they do not depend on the module gains), and its control rate.
+
+    Parameters
+    ----------
+    case : str or EvaluationCase
+        A scenario name, a held-out label (:func:`resolve_case`) or a case.
+    gains : GainSet or gain-file name, optional
+        Default the scenario's (its overrides are applied).
+    seed : int, optional
+        Noise seed (default the scenario's).
+    speed_quantile, omega_r_max : float
+        See :class:`ReferenceRegion`.
+    """
+    from vrs_symbolic.sim import drive_inputs, law_options, resolve_inputs
+    from vrs_symbolic.tune.objective import module_references
+
+    ec = resolve_case(case)
+    sc, path, fm = ec.load()
+    sc, gs, path_obj, fm_r = resolve_inputs(sc, gains=gains, path=path, formation=fm)
+    if fm_r is None:
+        raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there is no module reference motion "
+                         "to take the region from; pick a coordinated-motion scenario (e.g. fig9, fig10)")
+    drive = drive_inputs(sc, gs, path_obj, fm_r, custom_path=path is not None, custom_formation=fm is not None,
+                         seed=seed)
+    _, V_r = module_references(sc, gs, fm_r, drive, law_options(sc, gs))
+    return region_from_speeds(ec.label, sc.dt, V_r[:, :, 0], V_r[:, :, 1], speed_quantile=speed_quantile,
+                              omega_r_max=omega_r_max)
 
 
 def verify_summary(gains: GainSet, rate_hz: float, vr_max: float, omega_r_max: float = 1.0) -> VerifySummary:

@@ -282,12 +282,8 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
     plant = (np.tile(gs.plant_model.to_vector(), (K, N, 1)) if drive.resistance is None
              else plant_parameters(gs.plant_model, drive.resistance, K, N))
     vrs_velocity = drive.vrs_velocity
-    R0 = np.zeros((2, N))
-    R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
     options = law_options(sc, gs)  # the options the simulator runs this case with
-    ref = reference_trajectory_function(options.omega_r, N, K)
-    q_r, V_r = (np.asarray(a, float).reshape(-1, N, K, order="F").transpose(2, 1, 0)
-                for a in ref(R0.ravel(order="F"), vrs.pose.T, vrs_velocity.T, fm.slots(), gs.admittance.to_vector(), sc.dt))
+    q_r, V_r = module_references(sc, gs, fm, drive, options)
     if label is None:
         label = sc.name + (f"-seed{seed}" if sc.speed_noise_mps > 0 else "")
     linked = links_active(sc, fm, links)
@@ -298,6 +294,25 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
                       force_noise=drive.force_noise if linked else None,
                       admittance_on=admittance_active(sc, gs) if linked else False,
                       path_override=path, formation_override=formation)
+
+
+def module_references(scenario, gains: GainSet, formation: Formation, drive, options: LawOptions
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """(K, N, 3) poses ``q_r`` and (K, N, 2) velocities ``V_r`` of the module references (eqs (7)-(14))
+    over a run's VRS motion ``drive`` (:func:`vrs_symbolic.sim.drive_inputs`), without coupling force.
+
+    They do not depend on the module gains: the region a run visits (``vrs verify --scenario``,
+    the tuner's stability constraint) is read from them.
+    """
+    vrs = drive.vrs
+    K, N = len(vrs), formation.n_modules
+    R0 = np.zeros((2, N))
+    R0[0] = vrs.pose[0, 2]  # th_r held at the VRS heading, as simulate_modules
+    ref = reference_trajectory_function(options.omega_r, N, K)
+    q_r, V_r = (np.asarray(a, float).reshape(-1, N, K, order="F").transpose(2, 1, 0)
+                for a in ref(R0.ravel(order="F"), vrs.pose.T, drive.vrs_velocity.T, formation.slots(),
+                             gains.admittance.to_vector(), scenario.dt))
+    return q_r, V_r
 
 
 class CaseEvaluator:

@@ -26,7 +26,8 @@ import numpy as np
 
 from vrs_symbolic.params import GainSet, ModuleGains, display_path, load_gains, save_gains
 from vrs_symbolic.tune import core
-from vrs_symbolic.tune.evaluate import CaseComparison, resolve_case, safe_key, verify_summary
+from vrs_symbolic.tune.evaluate import (CaseComparison, ReferenceRegion, reference_region, region_from_speeds, resolve_case, safe_key,
+                                        verify_summary)
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase, build_case, exact_case_cost
 from vrs_symbolic.tune.stability import StabilitySpec, stability_constraints
 
@@ -39,6 +40,8 @@ __all__ = [
     "parse_seeds",
     "TuningSetup",
     "TuneResult",
+    "TunedVerification",
+    "verify_tuned",
     "prepare_tuning",
     "run_tuning",
     "tune",
@@ -194,6 +197,9 @@ class TuneResult:
         The same for the held-out scenarios.
     wall_time_s : float
         Wall time of the tuning, s.
+    verification : TunedVerification or None
+        ``vrs verify`` on the tuned gains over the region of each training scenario and held-out
+        case (None when not run: ``run_verify=False``, or interrupted before the exact evaluation).
     """
 
     setup: TuningSetup
@@ -202,6 +208,7 @@ class TuneResult:
     exact: list[dict[str, Any]]  # per case: label, J and metrics for the initial, start and tuned gains
     heldout_rows: list[CaseComparison]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
     wall_time_s: float
+    verification: "TunedVerification | None" = None  # vrs verify on the tuned set (None: not run)
 
     @property
     def interrupted(self) -> bool:
@@ -211,14 +218,11 @@ class TuneResult:
 
 def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_quantile: float, speed_margin: float,
                              omega_r_max: float) -> StabilitySpec:
-    speeds = np.concatenate([c.reference_speed.ravel() for c in cases])
-    rates = np.concatenate([c.reference_yaw_rate.ravel() for c in cases])
-    v_max = float(np.quantile(speeds, speed_quantile)) if speeds.size else 0.0
-    if not v_max > 0:
-        raise ValueError(f"scenario {label!r}: the module reference speed never exceeds 0, so the sampled-data "
-                         "stability conditions cannot be imposed")
-    omega = float(min(omega_r_max, np.max(np.abs(rates)))) if rates.size else 0.0
-    return StabilitySpec(label=label, dt=cases[0].dt, v_max=v_max, omega_max=omega, speed_margin=speed_margin)
+    region = region_from_speeds(label, cases[0].dt, np.concatenate([c.reference_speed.ravel() for c in cases]),
+                                np.concatenate([c.reference_yaw_rate.ravel() for c in cases]),
+                                speed_quantile=speed_quantile, omega_r_max=omega_r_max)
+    return StabilitySpec(label=label, dt=cases[0].dt, v_max=region.vr_max_mps, omega_max=region.omega_r_max_radps,
+                         speed_margin=speed_margin)
 
 
 def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, seeds=None, bounds=None,
@@ -548,9 +552,61 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         prov["heldout_diverged"] = {safe_key(r.case): [r.paper_diverged, r.tuned_diverged] for r in heldout_rows}
         prov["heldout_note"] = "[initial gains, tuned gains], exact simulation"
     if verify_results:
+        if "verdict" in verify_results:  # vrs verify on the tuned set over every region: "pass" or "fail: ..."
+            prov["verification"] = str(verify_results["verdict"])
         prov["verify"] = {safe_key(k): (v if isinstance(v, (bool, int, float, str)) else str(v))
                           for k, v in verify_results.items()}
     return prov
+
+
+@dataclass(frozen=True)
+class TunedVerification:
+    """``vrs verify`` (:func:`vrs_symbolic.verify.checks.verify`, every check) on a tuned gain set,
+    once per region: each training scenario's (the control rate and module reference speeds the
+    tuner constrained) and each held-out case's (:func:`~vrs_symbolic.tune.evaluate.reference_region`).
+
+    ``failed`` lists ``"LABEL: CHECK"`` for each violated check; ``ok`` is True when it is empty.
+    """
+
+    regions: tuple[ReferenceRegion, ...]
+    summaries: tuple[Any, ...]  # VerifySummary per region
+    heldout: tuple[str, ...] = ()
+
+    @property
+    def failed(self) -> list[str]:
+        return [f"{r.label}: {check}" for r, v in zip(self.regions, self.summaries) for check in v.violated_checks]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    @property
+    def verdict(self) -> str:
+        """``"pass"`` or ``"fail: LABEL: CHECK; ..."``."""
+        return "pass" if self.ok else "fail: " + "; ".join(self.failed)
+
+    def provenance(self) -> dict[str, Any]:
+        """Flat entries of the provenance's ``[verify]`` table (per region, and the verdict)."""
+        out: dict[str, Any] = {"verdict": self.verdict}
+        for r, v in zip(self.regions, self.summaries):
+            key = ("heldout_" if r.label in self.heldout else "") + safe_key(r.label)
+            out[f"{key}_rate_hz"] = r.rate_hz
+            out[f"{key}_region_vr_max_mps"] = r.vr_max_mps
+            out[f"{key}_region_omega_r_max_radps"] = r.omega_r_max_radps
+            out[f"{key}_linearised_stable"] = v.linear_ok
+            out[f"{key}_all_checks_pass"] = v.ok
+            out[f"{key}_max_stable_vr_mps"] = v.max_stable_vr_mps
+            out[f"{key}_violated_checks"] = ",".join(v.violated_checks) or "none"
+            for j, msg in enumerate(v.violations[:2]):
+                out[f"{key}_violation_{j + 1}"] = msg
+        return out
+
+
+def verify_tuned(gains: GainSet, regions: Sequence[ReferenceRegion], *, heldout: Sequence[str] = ()) -> TunedVerification:
+    """Run :func:`~vrs_symbolic.tune.evaluate.verify_summary` on ``gains`` over each region."""
+    summaries = tuple(verify_summary(gains, r.rate_hz, r.vr_max_mps, r.omega_r_max_radps if r.omega_r_max_radps > 0
+                                     else 1.0) for r in regions)
+    return TunedVerification(tuple(regions), summaries, tuple(heldout))
 
 
 _WORKER_SETUPS: dict[bytes, TuningSetup] = {}
@@ -648,21 +704,19 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
     heldout_rows: list[CaseComparison] = []
+    verification = None
     if evaluate_exact:
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
         exact = _exact_evaluation(setup, {"initial": initial, "start": start, "tuned": tuned})
         verify_results = {}
         if run_verify:
-            for s in setup.stability:
-                v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
-                verify_results[f"{s.label}_linearised_stable"] = v.linear_ok
-                verify_results[f"{s.label}_all_checks_pass"] = v.ok
-                verify_results[f"{s.label}_max_stable_vr_mps"] = v.max_stable_vr_mps
-                verify_results[f"{s.label}_region_vr_max_mps"] = v.vr_max_mps
-                verify_results[f"{s.label}_violated_checks"] = ",".join(v.violated_checks) or "none"
-                for j, msg in enumerate(v.violations[:2]):
-                    verify_results[f"{s.label}_violation_{j + 1}"] = msg
+            regions = [ReferenceRegion(s.label, 1.0 / s.dt, s.v_max, s.omega_max, s.omega_max,
+                                       float(setup.options["omega_r_max"]), float(setup.options["speed_quantile"]))
+                       for s in setup.stability]
+            regions += [reference_region(h, tuned, omega_r_max=float(setup.options["omega_r_max"])) for h in heldout]
+            verification = verify_tuned(tuned, regions, heldout=[r.label for r in regions[len(setup.stability):]])
+            verify_results = verification.provenance()
         if heldout:
             from vrs_symbolic.tune.evaluate import tuning_report_rows
 
@@ -674,7 +728,8 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         if out is not None:
             save_gains(tuned, out)
     return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
-                      wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0))
+                      wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
+                      verification=verification)
 
 
 def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
