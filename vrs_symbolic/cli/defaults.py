@@ -68,6 +68,7 @@ _RUN_CHECK = "vrs_symbolic.codegen.check:run_check"
 _SPEC = "vrs_symbolic.tune.objective:ObjectiveSpec"
 _PREPARE = "vrs_symbolic.tune.tuner:prepare_tuning"
 _RUN_TUNING = "vrs_symbolic.tune.tuner:run_tuning"
+_ROBUST = "vrs_symbolic.tune.robust:RobustSpec"
 _LANDSCAPE = "vrs_symbolic.tune.landscape:gain_landscape"
 _VERIFY = "vrs_symbolic.verify:verify"
 _CAMPAIGN_SPEC = "vrs_symbolic.campaign.trials:CampaignSpec"
@@ -185,6 +186,12 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--backend", _PREPARE, "backend"),
         _link("--no-progress", _RUN_TUNING, "progress", negated=True),
         _link("--w-link-force", "vrs_symbolic.tune.admittance:AdmittanceCost", "link_force_weight_m"),
+        _link("--vary", _ROBUST, "vary"),
+        _link("--trials", _ROBUST, "trials"),
+        _link("--trial-seed", _ROBUST, "seed"),
+        _link("--quantile", _ROBUST, "quantile"),
+        _link("--robust-objective", _ROBUST, "objective"),
+        _link("--threshold", _ROBUST, "threshold_m"),
     ),
     "landscape": (
         _link("--scenario", _LANDSCAPE, "scenario", shares_default=False),

@@ -30,6 +30,14 @@ from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, check_tuni
 __all__ = ["add_arguments", "run"]
 
 
+class _Given(argparse.Action):
+    """Store the value and remember that the option was given."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        namespace.given_options = set(getattr(namespace, "given_options", None) or ()) | {self.dest}
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``vrs tune``."""
     default = defaults_for("tune")
@@ -43,8 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="gain file to write (default gains/tuned-<first scenario>.toml of the checkout)")
     parser.add_argument("--gains", default=default["--gains"], metavar="FILE",
                         help="initial gains and everything not tuned (default: the first scenario's gain set)")
-    parser.add_argument("--method", default=default["--method"], choices=list(METHODS),
-                        help="ipopt with exact sensitivities (default) or the gradient-free CMA-ES baseline")
+    parser.add_argument("--method", default=default["--method"], choices=list(METHODS), action=_Given,
+                        help="ipopt with exact sensitivities (default) or the gradient-free CMA-ES baseline "
+                             "(--robust: CMA-ES on the exact statistic, the only method)")
     parser.add_argument("--bounds", default=default["--bounds"], metavar="SPEC",
                         help="search box, e.g. 'K_th=0.1:3,K_y=0.5:10' (defaults: "
                              + ", ".join(f"{k} {lo:g}:{hi:g}" for k, (lo, hi) in DEFAULT_BOUNDS.items()) + ")")
@@ -108,6 +117,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"held-out case to report (repeatable; default {', '.join(DEFAULT_HELDOUT)} minus the "
                              "training ones)")
     parser.add_argument("--no-heldout", action="store_true", help="skip the held-out evaluation")
+    robust = parser.add_argument_group("robust tuning (--robust: over N drawn plants, common random numbers)")
+    robust.add_argument("--robust", action="store_true",
+                        help="optimise a statistic of the N trials vrs campaign SCENARIO --vary SPEC --seed S would run "
+                             "(the same draws at every iterate, batched, exact simulation; CMA-ES); one --scenario; "
+                             "with gamma/eps_v/eps_w tuned the uncertainty check of vrs verify --uncertainty SPEC "
+                             "--scenario NAME is a constraint; --horizon S: each trial lasts S s in the optimisation")
+    robust.add_argument("--vary", default=default["--vary"], metavar="SPEC|FILE.toml",
+                        help=f"with --robust: what varies, in vrs campaign's syntax (default {default['--vary']})")
+    robust.add_argument("--trials", type=int, default=default["--trials"], metavar="N",
+                        help=f"with --robust: trials 0 .. N-1 of the campaign's stream (default {default['--trials']})")
+    robust.add_argument("--trial-seed", type=int, default=default["--trial-seed"], metavar="S",
+                        help=f"with --robust: the campaign seed of the draws (default {default['--trial-seed']})")
+    robust.add_argument("--quantile", type=float, default=default["--quantile"], metavar="Q",
+                        help="with --robust: quantile of the per-trial mean error after 5 s "
+                             f"(default {default['--quantile']:g})")
+    robust.add_argument("--robust-objective", default=default["--robust-objective"], choices=["p90", "bounded"],
+                        help="with --robust: p90, the --quantile of the errors (default), or bounded, the fraction "
+                             "of trials not bounded (ties broken by the quantile)")
+    robust.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
+                        help="with --robust: bounded means max error after 5 s below M metres, not diverged, no "
+                             f"link broken, as vrs campaign (default {default['--threshold']:g})")
     parser.add_argument("--allow-unverified", action="store_true",
                         help="exit 0 even when vrs verify fails on the tuned set (over the region of each training "
                              "scenario at its control rate, and of each held-out case); the gain file's provenance "
@@ -170,6 +200,48 @@ def run_admittance(args: argparse.Namespace, out: str) -> int:
     return 0
 
 
+def _robust_setup(args: argparse.Namespace, spec: ObjectiveSpec, err):
+    """``vrs tune --robust``: the options checked, and the robust problem (:mod:`vrs_symbolic.tune.robust`)."""
+    import warnings
+
+    from vrs_symbolic.cli.campaign import read_vary
+    from vrs_symbolic.tune.robust import RobustSpec, UncoveredUncertaintyWarning, prepare_robust_tuning
+
+    if len(args.scenario) != 1:
+        raise ValueError(f"--robust: expected one --scenario (the campaign's), got {args.scenario}")
+    if "method" in (getattr(args, "given_options", None) or ()) and args.method != "cma":
+        raise ValueError(f"--method: --robust optimises the exact quantile or bounded fraction of the trials with "
+                         f"CMA-ES (no smooth surrogate for ipopt); expected cma, got {args.method!r}")
+    if args.seeds:
+        raise ValueError(f"--seeds: with --robust each trial's noise seed is drawn from --trial-seed and its index, "
+                         f"got --seeds {args.seeds!r}")
+    try:
+        robust = RobustSpec(vary=read_vary(args.vary), trials=args.trials, seed=args.trial_seed,
+                            quantile=args.quantile, objective=args.robust_objective, threshold_m=args.threshold,
+                            duration_s=args.horizon)
+    except ValueError as exc:  # the spec's argument names, under their options
+        reason = str(exc)
+        for name, flag in (("vary: ", "--vary: "), ("trials: ", "--trials: "), ("seed: ", "--trial-seed: "),
+                           ("quantile: ", "--quantile: "), ("objective: ", "--robust-objective: "),
+                           ("threshold_m: ", "--threshold: "), ("duration_s: ", "--horizon: ")):
+            if reason.startswith(name):
+                reason = flag + reason[len(name):]
+                break
+        raise ValueError(reason) from None
+    print(f"vrs tune --robust: {args.scenario[0]}, tuning {args.params} with cma on {robust.describe()} ...", file=err)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always", UncoveredUncertaintyWarning)
+        setup = prepare_robust_tuning(args.scenario[0], args.params, robust=robust, gains=args.gains,
+                                      bounds=args.bounds, spec=spec, speed_quantile=args.speed_quantile,
+                                      speed_margin=args.speed_margin, omega_r_max=args.omega_r_max)
+    for w in caught:
+        if issubclass(w.category, UncoveredUncertaintyWarning):
+            print(f"vrs tune: warning: {w.message}", file=err)
+        else:
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    return setup, "cma"
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs tune``: 0 on success, 130 when interrupted (the best gains are written), 2 on bad input."""
     if not args.scenario:
@@ -192,10 +264,14 @@ def run(args: argparse.Namespace) -> int:
     output_file(out, "--out", suffix=".toml")
     stop = StopRequest()
     err = sys.stderr
-    print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {args.method} ...", file=err)
-    setup = prepare_tuning(args.scenario, args.params, gains=args.gains, seeds=args.seeds, bounds=args.bounds, spec=spec,
-                           speed_quantile=args.speed_quantile, speed_margin=args.speed_margin,
-                           omega_r_max=args.omega_r_max, backend=args.backend, gradients=(args.method == "ipopt"))
+    method = args.method
+    if args.robust:
+        setup, method = _robust_setup(args, spec, err)
+    else:
+        print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {method} ...", file=err)
+        setup = prepare_tuning(args.scenario, args.params, gains=args.gains, seeds=args.seeds, bounds=args.bounds,
+                               spec=spec, speed_quantile=args.speed_quantile, speed_margin=args.speed_margin,
+                               omega_r_max=args.omega_r_max, backend=args.backend, gradients=(method == "ipopt"))
     for s in setup.stability:
         print(f"  {s.label}: T = {s.dt:g} s, stability imposed up to v_r = {s.v_max * (1 + s.speed_margin):.4g} m/s"
               f" (peak {s.v_max:.4g} m/s), |omega_r| <= {s.omega_max:.3g} rad/s", file=err)
@@ -206,7 +282,7 @@ def run(args: argparse.Namespace) -> int:
     # the gain file's provenance records the command that made it
     command = "vrs tune " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "vrs tune"
     with interrupt_to_stop(stop, stream=err):
-        result = run_tuning(setup, method=args.method, max_iter=args.max_iter, time_limit_s=args.time_limit,
+        result = run_tuning(setup, method=method, max_iter=args.max_iter, time_limit_s=args.time_limit,
                             progress=not args.no_progress, stop=stop, sigma0=args.cma_sigma, popsize=args.popsize,
                             seed=args.seed, out=out, heldout=heldout, command=command, n_starts=args.starts,
                             start_radius=args.start_radius, barrier=args.barrier, workers=args.workers,
@@ -223,6 +299,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"  {row['case']}: mean pos err >5 s {_number_text(a['mean_pos_err_after_5s_m'])} m"
               f"{' (diverged)' if a['diverged'] else ''} with the initial gains -> "
               f"{_number_text(b['mean_pos_err_after_5s_m'])} m{' (diverged)' if b['diverged'] else ''} tuned")
+    if result.robust is not None:
+        rs = setup.options["robust"].spec
+        for key in ("initial", "tuned"):
+            o = result.robust["outcomes"][key]
+            print(f"  robust, {rs.trials} trials at the scenario's duration, {key} gains: {rs.quantile_label} of the mean "
+                  f"pos err >5 s {_number_text(o.quantile(rs.quantile))} m, bounded {o.bounded_fraction:.4g} "
+                  f"({int(o.bounded.sum())}/{len(o.bounded)}), {int(o.diverged.sum())} diverged")
+        check = result.robust["check"]
+        print(f"  uncertainty check of the tuned gains (vrs verify --uncertainty {rs.vary.to_text()} --scenario "
+              f"{setup.cases[0].scenario.name}): " + ("covered" if check.ok else "runs out: " + ", ".join(
+                  f"{ch} (mismatch {check.channels[ch]['residual_mismatch']:.4g}, tolerated "
+                  f"{check.channels[ch]['tolerated_mismatch']:.4g})" for ch in check.runs_out)))
     ver = result.verification
     if ver is not None:
         for region, summary in zip(ver.regions, ver.summaries):

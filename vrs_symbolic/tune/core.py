@@ -92,6 +92,13 @@ class Problem:
         ``display(x) -> {name: value}`` shown on the progress line (e.g. gains from log gains).
     case_labels : sequence of str, optional
         One label per case.
+    costs_many : callable, optional
+        The costs at many points at once (rows of an (m, n) array), e.g. on an executor.
+    numeric_constraints : callable, optional
+        ``h(x) -> (nh,)``, feasible iff every entry is >= 0, evaluated numerically only (a
+        search per point, such as the uncertainty check of the robust tuner). CMA-ES only.
+    numeric_constraint_labels : sequence of str, optional
+        One label per entry of ``h``.
     """
 
     names: Sequence[str]
@@ -108,6 +115,10 @@ class Problem:
     # the costs at many points at once (rows of an (m, n) array), e.g. on an executor; the
     # multi-start design uses it. None: one point after the other with ``costs``.
     costs_many: Callable[[np.ndarray], Sequence[np.ndarray]] | None = None
+    # constraints evaluated numerically only, ``h(x) -> (nh,)``, feasible iff every entry >= 0 (e.g. the
+    # uncertainty check of the robust tuner, a search per point); CMA-ES only: ipopt needs g symbolic
+    numeric_constraints: Callable[[np.ndarray], np.ndarray] | None = None
+    numeric_constraint_labels: Sequence[str] | None = None
 
     def __post_init__(self) -> None:
         self.names = tuple(self.names)
@@ -180,9 +191,11 @@ class Problem:
 
     def constraint_values(self, x) -> np.ndarray:
         """Numeric ``g(x)`` (empty without constraints)."""
-        if self.constraints is None:
-            return np.zeros(0)
-        return np.asarray(self.constraints(np.asarray(x, float)), float).ravel()
+        g = (np.zeros(0) if self.constraints is None
+             else np.asarray(self.constraints(np.asarray(x, float)), float).ravel())
+        if self.numeric_constraints is not None:
+            g = np.concatenate([g, np.asarray(self.numeric_constraints(np.asarray(x, float)), float).ravel()])
+        return g
 
     def violation(self, x) -> float:
         """Sum of the constraint violations plus the bound violations (0 when feasible)."""
@@ -200,7 +213,8 @@ class Problem:
 
     def violated_labels(self, x) -> list[str]:
         g = self.constraint_values(x)
-        return [lab for lab, gi in zip(self.constraint_labels or [], g) if not gi >= -FEASIBILITY_TOL]
+        labels = list(self.constraint_labels or []) + list(self.numeric_constraint_labels or [])
+        return [lab for lab, gi in zip(labels, g) if not gi >= -FEASIBILITY_TOL]
 
     def show(self, x) -> dict[str, float]:
         x = np.asarray(x, float)
@@ -979,6 +993,9 @@ def minimize(problem: Problem, x0, *, method: str = "ipopt", max_iter: int = 100
         raise ValueError(f"barrier: expected one of {BARRIERS}, got {barrier!r}")
     if not (isinstance(mu_init, (int, float)) and math.isfinite(mu_init) and mu_init > 0):
         raise ValueError(f"mu_init: expected a positive number, got {mu_init!r}")
+    if method == "ipopt" and problem.numeric_constraints is not None:
+        raise ValueError("method: ipopt takes symbolic constraints only; this problem has numeric ones "
+                         "(numeric_constraints), use method='cma'")
     x0 = np.asarray(x0, float).ravel()
     if not problem.is_feasible(x0):
         raise InfeasibleBoundsError(

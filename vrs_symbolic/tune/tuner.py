@@ -200,6 +200,9 @@ class TuneResult:
     verification : TunedVerification or None
         ``vrs verify`` on the tuned gains over the region of each training scenario and held-out
         case (None when not run: ``run_verify=False``, or interrupted before the exact evaluation).
+    robust : dict or None
+        A robust tuning's :func:`~vrs_symbolic.tune.robust.robust_report`: the N trials with the
+        initial and the tuned gains at the scenario's duration, and the uncertainty check.
     """
 
     setup: TuningSetup
@@ -209,6 +212,7 @@ class TuneResult:
     heldout_rows: list[CaseComparison]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
     wall_time_s: float
     verification: "TunedVerification | None" = None  # vrs verify on the tuned set (None: not run)
+    robust: dict[str, Any] | None = None  # robust tuning: robust_report (the N trials, initial and tuned; the check)
 
     @property
     def interrupted(self) -> bool:
@@ -223,6 +227,69 @@ def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_q
                                 speed_quantile=speed_quantile, omega_r_max=omega_r_max)
     return StabilitySpec(label=label, dt=cases[0].dt, v_max=region.vr_max_mps, omega_max=region.omega_r_max_radps,
                          speed_margin=speed_margin)
+
+
+@dataclass
+class StabilityProblem:
+    """The stability constraints of a tuning as a Function of the log gains, and the feasible start."""
+
+    stability: list[StabilitySpec]
+    constraints: ca.Function | None
+    labels: list[str]
+    source: str
+    lower: np.ndarray
+    upper: np.ndarray
+    theta_initial: np.ndarray
+    theta_start: np.ndarray
+    show: Any
+    projection_s: float
+
+
+def stability_problem(base: GainSet, params: Sequence[str], bounds, stab: Sequence[StabilitySpec]) -> StabilityProblem:
+    """The sampled-data stability constraints at each scenario's rate and reference speeds (``vrs verify``'s
+    condition, :func:`~vrs_symbolic.tune.stability.stability_constraints`) and the initial gains projected
+    into the stable set (with the start's speed margin when possible).
+
+    Raises
+    ------
+    InfeasibleBoundsError
+        The bounds exclude every gain that keeps the loop stable.
+    """
+    stab = list(stab)
+    if base.rate_aware_options.schedule:
+        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
+        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
+        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
+    # constraints as a casadi Function of the log gains
+    theta = ca.SX.sym("log_gains", len(params))
+    full = ca.SX(base.module.to_vector())
+    layout = ModuleGains.layout()
+    for j, p in enumerate(params):
+        full[layout.index(p)] = ca.exp(theta[j])
+    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
+    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
+    constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
+    robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
+    start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
+    lower = np.log([bounds[p][0] for p in params])
+    upper = np.log([bounds[p][1] for p in params])
+    initial = np.array([getattr(base.module, p) for p in params], float)
+    theta_initial = np.clip(np.log(np.maximum(initial, bounds_lower_floor(bounds, params))), lower, upper)
+
+    def show(th):
+        return dict(zip(params, np.exp(np.asarray(th, float)).tolist()))
+
+    # the feasibility problem first: it is cheap and decides whether optimising makes sense
+    probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
+                         constraint_labels=g_labels, display=show)
+    probe_robust = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1),
+                                constraints=start_constraints, constraint_labels=robust_labels, display=show)
+    t1 = time.perf_counter()
+    theta_start = _project_start(probe, probe_robust, theta_initial, stab, bounds, params)
+    t_projection = time.perf_counter() - t1
+    return StabilityProblem(stab, constraints, list(g_labels), source, lower, upper, theta_initial, theta_start, show,
+                            t_projection)
 
 
 def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, seeds=None, bounds=None,
@@ -307,38 +374,11 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     t_cases = time.perf_counter() - t0
     stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
                                      omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
-    if base.rate_aware_options.schedule:
-        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
-        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
-        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
-    # constraints as a casadi Function of the log gains
-    theta = ca.SX.sym("log_gains", len(params))
-    full = ca.SX(base.module.to_vector())
+    sp = stability_problem(base, params, bounds, stab)
+    stab, constraints, g_labels, source = sp.stability, sp.constraints, sp.labels, sp.source
+    lower, upper, theta_initial, theta_start, show = sp.lower, sp.upper, sp.theta_initial, sp.theta_start, sp.show
+    t_projection = sp.projection_s
     layout = ModuleGains.layout()
-    for j, p in enumerate(params):
-        full[layout.index(p)] = ca.exp(theta[j])
-    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
-    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
-    constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
-    robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
-    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
-    start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
-    lower = np.log([bounds[p][0] for p in params])
-    upper = np.log([bounds[p][1] for p in params])
-    initial = np.array([getattr(base.module, p) for p in params], float)
-    theta_initial = np.clip(np.log(np.maximum(initial, bounds_lower_floor(bounds, params))), lower, upper)
-
-    def show(th):
-        return dict(zip(params, np.exp(np.asarray(th, float)).tolist()))
-
-    # the feasibility problem first: it is cheap and decides whether optimising makes sense
-    probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
-                         constraint_labels=g_labels, display=show)
-    probe_robust = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1),
-                                constraints=start_constraints, constraint_labels=robust_labels, display=show)
-    t1 = time.perf_counter()
-    theta_start = _project_start(probe, probe_robust, theta_initial, stab, bounds, params)
-    t_projection = time.perf_counter() - t1
     # the unrolled objectives (compiled; cached by graph, so a second run starts at once)
     t2 = time.perf_counter()
     evaluators = [CaseEvaluator(c, spec, params, backend=backend, derivatives=gradients) for c in cases]
@@ -666,6 +706,10 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     """
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
+    robust = setup.options.get("robust")  # a RobustContext (prepare_robust_tuning) or None
+    if robust is not None and method != "cma":
+        raise ValueError(f"method: the robust objective (a quantile or a fraction of drawn trials, exact simulation) "
+                         f"is optimised by CMA-ES; expected 'cma', got {method!r}")
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     setup.options["n_starts"] = int(n_starts)
@@ -699,12 +743,17 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
             executor.shutdown(wait=True, cancel_futures=True)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
+    if robust is not None:
+        from vrs_symbolic.tune.robust import robust_provenance
+
+        prov.update(robust_provenance(robust, None, opt))
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
     if out is not None:
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
     heldout_rows: list[CaseComparison] = []
     verification = None
+    robust_figures = None
     if evaluate_exact:
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
@@ -721,15 +770,23 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
             from vrs_symbolic.tune.evaluate import tuning_report_rows
 
             heldout_rows = tuning_report_rows(initial, tuned, [], heldout)
+        if robust is not None:
+            from vrs_symbolic.tune.robust import robust_report
+
+            robust_figures = robust_report(robust, initial, tuned)
         prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
                                 started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
                                 command=command, heldout_rows=heldout_rows)
+        if robust is not None:
+            from vrs_symbolic.tune.robust import robust_provenance
+
+            prov.update(robust_provenance(robust, robust_figures, opt))
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
             save_gains(tuned, out)
     return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
                       wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
-                      verification=verification)
+                      verification=verification, robust=robust_figures)
 
 
 def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
