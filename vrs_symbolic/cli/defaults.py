@@ -188,7 +188,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--w-link-force", "vrs_symbolic.tune.admittance:AdmittanceCost", "link_force_weight_m"),
         _link("--vary", _ROBUST, "vary"),
         _link("--trials", _ROBUST, "trials"),
-        _link("--trial-seed", _ROBUST, "seed"),
+        _link("--trial-seed", _ROBUST, "campaign_seed"),
         _link("--quantile", _ROBUST, "quantile"),
         _link("--robust-objective", _ROBUST, "objective"),
         _link("--threshold", _ROBUST, "threshold_m"),

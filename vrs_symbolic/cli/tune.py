@@ -216,12 +216,12 @@ def _robust_setup(args: argparse.Namespace, spec: ObjectiveSpec, err):
         raise ValueError(f"--seeds: with --robust each trial's noise seed is drawn from --trial-seed and its index, "
                          f"got --seeds {args.seeds!r}")
     try:
-        robust = RobustSpec(vary=read_vary(args.vary), trials=args.trials, seed=args.trial_seed,
+        robust = RobustSpec(vary=read_vary(args.vary), trials=args.trials, campaign_seed=args.trial_seed,
                             quantile=args.quantile, objective=args.robust_objective, threshold_m=args.threshold,
                             duration_s=args.horizon)
     except ValueError as exc:  # the spec's argument names, under their options
         reason = str(exc)
-        for name, flag in (("vary: ", "--vary: "), ("trials: ", "--trials: "), ("seed: ", "--trial-seed: "),
+        for name, flag in (("vary: ", "--vary: "), ("trials: ", "--trials: "), ("campaign_seed: ", "--trial-seed: "),
                            ("quantile: ", "--quantile: "), ("objective: ", "--robust-objective: "),
                            ("threshold_m: ", "--threshold: "), ("duration_s: ", "--horizon: ")):
             if reason.startswith(name):

@@ -78,7 +78,7 @@ class RobustSpec:
         inertia and resistance +-30/30/40 %).
     trials : int
         N: trials 0 .. N - 1 of the campaign's stream.
-    seed : int
+    campaign_seed : int
         The campaign seed the draws come from (``vrs campaign --seed``).
     quantile : float
         The quantile of the ``"p90"`` objective, in (0, 1].
@@ -95,7 +95,7 @@ class RobustSpec:
 
     vary: Any = DEFAULT_ROBUST_VARY
     trials: int = 16
-    seed: int = 0
+    campaign_seed: int = 0
     quantile: float = 0.9
     objective: str = "p90"
     threshold_m: float = 0.5
@@ -108,8 +108,9 @@ class RobustSpec:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ParamError(f"{name}: expected an integer >= 1, got {v!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) or self.seed < 0:
-            raise ParamError(f"seed: expected an integer >= 0 (the campaign seed), got {self.seed!r}")
+        s = self.campaign_seed
+        if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+            raise ParamError(f"campaign_seed: expected an integer >= 0 (vrs campaign --seed), got {s!r}")
         q = self.quantile
         if isinstance(q, bool) or not isinstance(q, (int, float)) or not (0 < q <= 1):
             raise ParamError(f"quantile: expected a number in (0, 1], got {q!r}")
@@ -132,7 +133,7 @@ class RobustSpec:
                 "infinite)" if self.objective == "p90" else
                 f"fraction of trials not bounded (max error after 5 s >= {self.threshold_m:g} m, diverged or a link "
                 f"broken), ties broken by the {self.quantile_label} error")
-        return (f"robust: {stat}; {self.trials} trials of vrs campaign --vary {self.vary.to_text()} --seed {self.seed} "
+        return (f"robust: {stat}; {self.trials} trials of vrs campaign --vary {self.vary.to_text()} --seed {self.campaign_seed} "
                 "(common random numbers: the same draws at every iterate), exact simulation, batched")
 
 
@@ -204,7 +205,7 @@ class RobustTrials:
         vary: VariationSpec = spec.vary
         self.draws = []
         for k in range(spec.trials):  # as campaign.trials.trial_inputs: draw, then link-consistent starts
-            draw = draw_trial(vary, spec.seed, k, fm.n_modules, gs)
+            draw = draw_trial(vary, spec.campaign_seed, k, fm.n_modules, gs)
             self.draws.append(link_consistent_draw(draw, vary, sc, fm, self.base_poses))
 
     def runs(self, gains: GainSet, duration_s: float | None = None) -> list[tuple[Any, GainSet]]:
@@ -449,7 +450,7 @@ def robust_provenance(context: RobustContext, report: dict[str, Any] | None, opt
         "objective": spec.describe(),
         "robust_vary": spec.vary.to_text(),
         "robust_trials": int(spec.trials),
-        "robust_seed": int(spec.seed),
+        "robust_campaign_seed": int(spec.campaign_seed),
         "robust_quantile": float(spec.quantile),
         "robust_objective": spec.objective,
         "robust_threshold_m": float(spec.threshold_m),
