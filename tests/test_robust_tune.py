@@ -211,7 +211,7 @@ def test_cli_tune_exits_1_naming_the_failed_check_unless_allowed(tmp_path, monke
     # bounds that force K_y >= 6 with the paper's K_th = 0.8: stable at 10 Hz only for v_r < 2 K_th / (K_y T)
     # <= 2.67 m/s, enough for fig10 (<= 2.07 m/s) but not for the held-out fig9-cross9 (5 m/s and more)
     out = tmp_path / "tuned.toml"
-    argv = ["tune", "--scenario", "fig10", "--params", "K_y", "--bounds", "K_y=6:8", "--method", "cma",
+    argv = ["tune", "--scenario", "fig10", "--params", "K_x,K_y", "--bounds", "K_y=6:8", "--method", "cma",
             "--max-iter", "1", "--popsize", "2", "--horizon", "6", "--substeps", "1", "--backend", "vm",
             "--heldout", "fig9-cross9", "--no-progress", "--out", str(out)]
     assert _cli(argv, monkeypatch, "tune") == 1
