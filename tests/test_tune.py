@@ -537,12 +537,13 @@ def test_report_rows():
 def test_cli_tunes_and_writes_provenance(tmp_path, method, extra, capsys):
     out = tmp_path / "tuned.toml"
     rc = vrs_main(["tune", "--scenario", "exp1", "--params", "K_x,K_y,K_th", "--horizon", "20", "--method", method,
-                   "--max-iter", "15", "--no-heldout", "--no-progress", "--out", str(out), *extra])
-    assert rc == 0, capsys.readouterr().err
+                   "--max-iter", "15", "--no-heldout", "--no-progress", "--allow-unverified", "--out", str(out), *extra])
+    assert rc == 0, capsys.readouterr().err  # a failed vrs verify is tested in test_robust_tune.py
     gs = load_gains(out)
     prov = gs.provenance
     for key in ("method", "params", "cases", "seeds", "objective", "w_effort", "w_rate", "objective_before",
-                "objective_after", "objective_before_exact", "objective_after_exact", "versions", "bounds"):
+                "objective_after", "objective_before_exact", "objective_after_exact", "versions", "bounds",
+                "verification"):
         assert key in prov
     assert prov["method"] == method and prov["cases"] == ["exp1"]
     if method == "ipopt":
