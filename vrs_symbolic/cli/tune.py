@@ -291,7 +291,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"vrs tune: {opt.status}; {opt.iterations} iterations, {opt.n_evaluations} evaluations, "
           f"{opt.wall_time_s:.1f} s", file=err)
     print(f"  objective (optimisation model): {_number_text(opt.value0)} -> {_number_text(opt.value)}")
-    print(f"  objective (exact re-simulation): start {_number_text(prov.get('objective_start_exact'))}, initial gains "
+    print(f"  objective{' of the nominal run' if args.robust else ''} (exact re-simulation): start "
+          f"{_number_text(prov.get('objective_start_exact'))}, initial gains "
           f"{_number_text(prov.get('objective_initial_gains_exact'))} -> tuned {_number_text(prov.get('objective_after_exact'))}")
     print("  tuned: " + ", ".join(f"{k} = {v:.6g}" for k, v in setup.gains_dict(opt.x).items()))
     for row in result.exact:

@@ -50,7 +50,9 @@ from vrs_symbolic.campaign.variations import (VariationSpec, apply_draw, draw_tr
 from vrs_symbolic.params import GainSet, ParamError
 
 __all__ = ["ROBUST_OBJECTIVES", "AUTHORITY_PARAMS", "DEFAULT_ROBUST_VARY", "RobustSpec", "TrialOutcomes",
-           "RobustTrials", "robust_value", "UncertaintyConstraint", "UncoveredUncertaintyWarning"]
+           "RobustTrials", "robust_value", "outcomes_from_metrics", "UncertaintyConstraint",
+           "UncoveredUncertaintyWarning", "RobustContext", "prepare_robust_tuning", "robust_report",
+           "robust_provenance"]
 
 #: ``"p90"``: the quantile of the per-trial mean error after 5 s; ``"bounded"``: the unbounded fraction
 ROBUST_OBJECTIVES = ("p90", "bounded")
@@ -437,13 +439,12 @@ def prepare_robust_tuning(scenario, params=None, *, robust: RobustSpec | None = 
 def robust_report(context: RobustContext, initial: GainSet, tuned: GainSet) -> dict[str, Any]:
     """Exact figures of the initial and the tuned gains on the same N trials at the scenario's own
     duration, and the uncertainty check of the tuned set (``vrs verify --uncertainty``'s search)."""
-    spec = context.spec
     rows = {key: context.trials.outcomes(gs) for key, gs in (("initial", initial), ("tuned", tuned))}
     check = context.constraint.check(tuned, final=True)
     return {"outcomes": rows, "check": check}
 
 
-def robust_provenance(context: RobustContext, report: dict[str, Any] | None, opt) -> dict[str, Any]:
+def robust_provenance(context: RobustContext, report: dict[str, Any] | None) -> dict[str, Any]:
     """The provenance entries of a robust tuning (flat, one nesting)."""
     spec = context.spec
     out: dict[str, Any] = {

@@ -199,9 +199,10 @@ class TuneResult:
         Wall time of the tuning, s.
     verification : TunedVerification or None
         ``vrs verify`` on the tuned gains over the region of each training scenario and held-out
-        case (None when not run: ``run_verify=False``, or interrupted before the exact evaluation).
+        case (``vrs_symbolic.tune.tuner.TunedVerification``: ``ok``, ``failed``, ``verdict``);
+        None when not run (``run_verify=False``, or interrupted before the exact evaluation).
     robust : dict or None
-        A robust tuning's :func:`~vrs_symbolic.tune.robust.robust_report`: the N trials with the
+        A robust tuning's ``vrs_symbolic.tune.robust.robust_report``: the N trials with the
         initial and the tuned gains at the scenario's duration, and the uncertainty check.
     """
 
@@ -746,7 +747,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     if robust is not None:
         from vrs_symbolic.tune.robust import robust_provenance
 
-        prov.update(robust_provenance(robust, None, opt))
+        prov.update(robust_provenance(robust, None))
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
     if out is not None:
         save_gains(tuned, out)
@@ -780,7 +781,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         if robust is not None:
             from vrs_symbolic.tune.robust import robust_provenance
 
-            prov.update(robust_provenance(robust, robust_figures, opt))
+            prov.update(robust_provenance(robust, robust_figures))
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
             save_gains(tuned, out)
