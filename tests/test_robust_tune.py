@@ -223,3 +223,20 @@ def test_cli_tune_exits_1_naming_the_failed_check_unless_allowed(tmp_path, monke
     assert prov["verify"]["heldout_fig9-cross9_linearised_stable"] is False
     assert _cli(argv + ["--allow-unverified"], monkeypatch, "tune") == 0
     assert "warning: the tuned set fails vrs verify" in capsys.readouterr().err
+
+
+def test_api_robust_tuning_starts_from_the_campaigns_p90_and_never_gets_worse(paper_gains):
+    from vrs_symbolic.tune import tune
+
+    spec = RobustSpec(vary=VARY, trials=3, duration_s=6.0, campaign_seed=2, quantile=0.9)
+    result = tune(["fig10"], "K_x,K_th", robust=spec, max_iter=1, popsize=2, progress=False, evaluate_exact=False)
+    rows = trial_rows(CampaignSpec("fig10", trials=3, vary=VARY, seed=2, gains="paper", duration_s=6.0), [0, 1, 2])
+    p90 = np.quantile([r["mean_pos_err_after_5s_m"] for r in rows], 0.9)
+    opt = result.optimization
+    assert opt.method == "cma" and opt.value0 == pytest.approx(p90, rel=1e-12)
+    assert opt.value <= opt.value0 and opt.n_evaluations >= 2
+    prov = result.gains.provenance
+    assert prov["robust_trials"] == 3 and prov["robust_campaign_seed"] == 2 and prov["robust_quantile"] == 0.9
+    assert prov["robust_vary"] == VARY and prov["uncertainty_initial"].startswith("runs out")
+    with pytest.raises(ValueError, match="method"):
+        tune(["fig10"], "K_x,K_th", robust=spec, method="ipopt", max_iter=1)
