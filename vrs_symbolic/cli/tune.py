@@ -275,7 +275,9 @@ def run(args: argparse.Namespace) -> int:
     for s in setup.stability:
         print(f"  {s.label}: T = {s.dt:g} s, stability imposed up to v_r = {s.v_max * (1 + s.speed_margin):.4g} m/s"
               f" (peak {s.v_max:.4g} m/s), |omega_r| <= {s.omega_max:.3g} rad/s", file=err)
-    print(f"  cases {[c.label for c in setup.cases]}; start (initial gains projected into the stable set): "
+    robust_context = setup.options.get("robust")
+    moved = ", then until the uncertainty set is covered" if robust_context is not None and robust_context.constrained else ""
+    print(f"  cases {[c.label for c in setup.cases]}; start (initial gains projected into the stable set{moved}): "
           + ", ".join(f"{k}={v:.4g}" for k, v in setup.gains_dict(setup.theta_start).items())
           + f"; set-up {setup.timings['setup_s']:.1f} s (compile {setup.timings['compile_s']:.1f} s)", file=err)
     heldout = _heldout_cases(args, setup)
