@@ -26,7 +26,8 @@ import numpy as np
 
 from vrs_symbolic.params import GainSet, ModuleGains, display_path, load_gains, save_gains
 from vrs_symbolic.tune import core
-from vrs_symbolic.tune.evaluate import CaseComparison, resolve_case, safe_key, verify_summary
+from vrs_symbolic.tune.evaluate import (CaseComparison, ReferenceRegion, reference_region, region_from_speeds, resolve_case, safe_key,
+                                        verify_summary)
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, TuningCase, build_case, exact_case_cost
 from vrs_symbolic.tune.stability import StabilitySpec, stability_constraints
 
@@ -39,6 +40,8 @@ __all__ = [
     "parse_seeds",
     "TuningSetup",
     "TuneResult",
+    "TunedVerification",
+    "verify_tuned",
     "prepare_tuning",
     "run_tuning",
     "tune",
@@ -194,6 +197,13 @@ class TuneResult:
         The same for the held-out scenarios.
     wall_time_s : float
         Wall time of the tuning, s.
+    verification : TunedVerification or None
+        ``vrs verify`` on the tuned gains over the region of each training scenario and held-out
+        case (``vrs_symbolic.tune.tuner.TunedVerification``: ``ok``, ``failed``, ``verdict``);
+        None when not run (``run_verify=False``, or interrupted before the exact evaluation).
+    robust : dict or None
+        A robust tuning's ``vrs_symbolic.tune.robust.robust_report``: the N trials with the
+        initial and the tuned gains at the scenario's duration, and the uncertainty check.
     """
 
     setup: TuningSetup
@@ -202,6 +212,8 @@ class TuneResult:
     exact: list[dict[str, Any]]  # per case: label, J and metrics for the initial, start and tuned gains
     heldout_rows: list[CaseComparison]  # tuning_report_rows(initial gains, tuned gains, [], heldout)
     wall_time_s: float
+    verification: "TunedVerification | None" = None  # vrs verify on the tuned set (None: not run)
+    robust: dict[str, Any] | None = None  # robust tuning: robust_report (the N trials, initial and tuned; the check)
 
     @property
     def interrupted(self) -> bool:
@@ -211,14 +223,74 @@ class TuneResult:
 
 def _scenario_stability_spec(label: str, cases: Sequence[TuningCase], *, speed_quantile: float, speed_margin: float,
                              omega_r_max: float) -> StabilitySpec:
-    speeds = np.concatenate([c.reference_speed.ravel() for c in cases])
-    rates = np.concatenate([c.reference_yaw_rate.ravel() for c in cases])
-    v_max = float(np.quantile(speeds, speed_quantile)) if speeds.size else 0.0
-    if not v_max > 0:
-        raise ValueError(f"scenario {label!r}: the module reference speed never exceeds 0, so the sampled-data "
-                         "stability conditions cannot be imposed")
-    omega = float(min(omega_r_max, np.max(np.abs(rates)))) if rates.size else 0.0
-    return StabilitySpec(label=label, dt=cases[0].dt, v_max=v_max, omega_max=omega, speed_margin=speed_margin)
+    region = region_from_speeds(label, cases[0].dt, np.concatenate([c.reference_speed.ravel() for c in cases]),
+                                np.concatenate([c.reference_yaw_rate.ravel() for c in cases]),
+                                speed_quantile=speed_quantile, omega_r_max=omega_r_max)
+    return StabilitySpec(label=label, dt=cases[0].dt, v_max=region.vr_max_mps, omega_max=region.omega_r_max_radps,
+                         speed_margin=speed_margin)
+
+
+@dataclass
+class StabilityProblem:
+    """The stability constraints of a tuning as a Function of the log gains, and the feasible start."""
+
+    stability: list[StabilitySpec]
+    constraints: ca.Function | None
+    labels: list[str]
+    source: str
+    lower: np.ndarray
+    upper: np.ndarray
+    theta_initial: np.ndarray
+    theta_start: np.ndarray
+    show: Any
+    projection_s: float
+
+
+def stability_problem(base: GainSet, params: Sequence[str], bounds, stab: Sequence[StabilitySpec]) -> StabilityProblem:
+    """The sampled-data stability constraints at each scenario's rate and reference speeds (``vrs verify``'s
+    condition, :func:`~vrs_symbolic.tune.stability.stability_constraints`) and the initial gains projected
+    into the stable set (with the start's speed margin when possible).
+
+    Raises
+    ------
+    InfeasibleBoundsError
+        The bounds exclude every gain that keeps the loop stable.
+    """
+    stab = list(stab)
+    if base.rate_aware_options.schedule:
+        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
+        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
+        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
+    # constraints as a casadi Function of the log gains
+    theta = ca.SX.sym("log_gains", len(params))
+    full = ca.SX(base.module.to_vector())
+    layout = ModuleGains.layout()
+    for j, p in enumerate(params):
+        full[layout.index(p)] = ca.exp(theta[j])
+    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
+    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
+    constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
+    robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
+    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
+    start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
+    lower = np.log([bounds[p][0] for p in params])
+    upper = np.log([bounds[p][1] for p in params])
+    initial = np.array([getattr(base.module, p) for p in params], float)
+    theta_initial = np.clip(np.log(np.maximum(initial, bounds_lower_floor(bounds, params))), lower, upper)
+
+    def show(th):
+        return dict(zip(params, np.exp(np.asarray(th, float)).tolist()))
+
+    # the feasibility problem first: it is cheap and decides whether optimising makes sense
+    probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
+                         constraint_labels=g_labels, display=show)
+    probe_robust = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1),
+                                constraints=start_constraints, constraint_labels=robust_labels, display=show)
+    t1 = time.perf_counter()
+    theta_start = _project_start(probe, probe_robust, theta_initial, stab, bounds, params)
+    t_projection = time.perf_counter() - t1
+    return StabilityProblem(stab, constraints, list(g_labels), source, lower, upper, theta_initial, theta_start, show,
+                            t_projection)
 
 
 def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, seeds=None, bounds=None,
@@ -302,38 +374,11 @@ def prepare_tuning(scenarios: Sequence, params=DEFAULT_PARAMS, *, gains=None, se
     t_cases = time.perf_counter() - t0
     stab = [_scenario_stability_spec(lab, cs, speed_quantile=speed_quantile, speed_margin=speed_margin,
                                      omega_r_max=omega_r_max) for lab, cs in per_scenario.items()]
-    if base.rate_aware_options.schedule:
-        # with the speed schedule the map at v_r >= schedule_vT / T is the paper law's at schedule_vT / T
-        # (straight motion, vrs_symbolic.verify.schedule): the conditions are imposed up to there
-        stab = [dataclasses.replace(s, v_max=min(s.v_max, base.rate_aware.schedule_vT / s.dt)) for s in stab]
-    # constraints as a casadi Function of the log gains
-    theta = ca.SX.sym("log_gains", len(params))
-    full = ca.SX(base.module.to_vector())
+    sp = stability_problem(base, params, bounds, stab)
+    stab, constraints, g_labels, source = sp.stability, sp.constraints, sp.labels, sp.source
+    lower, upper, theta_initial, theta_start, show = sp.lower, sp.upper, sp.theta_initial, sp.theta_start, sp.show
+    t_projection = sp.projection_s
     layout = ModuleGains.layout()
-    for j, p in enumerate(params):
-        full[layout.index(p)] = ca.exp(theta[j])
-    lag = base.rate_aware_options.kinematic  # the rate-aware law is certified on the ASMC-lag map too
-    g_expr, g_labels, source = stability_constraints(full, stab, params, asmc_lag=lag)
-    constraints = ca.Function("stability", [theta], [g_expr]) if g_expr.numel() else None
-    robust = [dataclasses.replace(s, speed_margin=max(s.speed_margin, START_SPEED_MARGIN)) for s in stab]
-    g_robust, robust_labels, _ = stability_constraints(full, robust, params, asmc_lag=lag)
-    start_constraints = ca.Function("stability_start", [theta], [g_robust]) if g_robust.numel() else None
-    lower = np.log([bounds[p][0] for p in params])
-    upper = np.log([bounds[p][1] for p in params])
-    initial = np.array([getattr(base.module, p) for p in params], float)
-    theta_initial = np.clip(np.log(np.maximum(initial, bounds_lower_floor(bounds, params))), lower, upper)
-
-    def show(th):
-        return dict(zip(params, np.exp(np.asarray(th, float)).tolist()))
-
-    # the feasibility problem first: it is cheap and decides whether optimising makes sense
-    probe = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1), constraints=constraints,
-                         constraint_labels=g_labels, display=show)
-    probe_robust = core.Problem(names=params, lower=lower, upper=upper, costs=lambda th: np.zeros(1),
-                                constraints=start_constraints, constraint_labels=robust_labels, display=show)
-    t1 = time.perf_counter()
-    theta_start = _project_start(probe, probe_robust, theta_initial, stab, bounds, params)
-    t_projection = time.perf_counter() - t1
     # the unrolled objectives (compiled; cached by graph, so a second run starts at once)
     t2 = time.perf_counter()
     evaluators = [CaseEvaluator(c, spec, params, backend=backend, derivatives=gradients) for c in cases]
@@ -547,9 +592,61 @@ def build_provenance(setup: TuningSetup, opt: core.OptimizationResult, method: s
         prov["heldout_diverged"] = {safe_key(r.case): [r.paper_diverged, r.tuned_diverged] for r in heldout_rows}
         prov["heldout_note"] = "[initial gains, tuned gains], exact simulation"
     if verify_results:
+        if "verdict" in verify_results:  # vrs verify on the tuned set over every region: "pass" or "fail: ..."
+            prov["verification"] = str(verify_results["verdict"])
         prov["verify"] = {safe_key(k): (v if isinstance(v, (bool, int, float, str)) else str(v))
                           for k, v in verify_results.items()}
     return prov
+
+
+@dataclass(frozen=True)
+class TunedVerification:
+    """``vrs verify`` (:func:`vrs_symbolic.verify.checks.verify`, every check) on a tuned gain set,
+    once per region: each training scenario's (the control rate and module reference speeds the
+    tuner constrained) and each held-out case's (:func:`~vrs_symbolic.tune.evaluate.reference_region`).
+
+    ``failed`` lists ``"LABEL: CHECK"`` for each violated check; ``ok`` is True when it is empty.
+    """
+
+    regions: tuple[ReferenceRegion, ...]
+    summaries: tuple[Any, ...]  # VerifySummary per region
+    heldout: tuple[str, ...] = ()
+
+    @property
+    def failed(self) -> list[str]:
+        return [f"{r.label}: {check}" for r, v in zip(self.regions, self.summaries) for check in v.violated_checks]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failed
+
+    @property
+    def verdict(self) -> str:
+        """``"pass"`` or ``"fail: LABEL: CHECK; ..."``."""
+        return "pass" if self.ok else "fail: " + "; ".join(self.failed)
+
+    def provenance(self) -> dict[str, Any]:
+        """Flat entries of the provenance's ``[verify]`` table (per region, and the verdict)."""
+        out: dict[str, Any] = {"verdict": self.verdict}
+        for r, v in zip(self.regions, self.summaries):
+            key = ("heldout_" if r.label in self.heldout else "") + safe_key(r.label)
+            out[f"{key}_rate_hz"] = r.rate_hz
+            out[f"{key}_region_vr_max_mps"] = r.vr_max_mps
+            out[f"{key}_region_omega_r_max_radps"] = r.omega_r_max_radps
+            out[f"{key}_linearised_stable"] = v.linear_ok
+            out[f"{key}_all_checks_pass"] = v.ok
+            out[f"{key}_max_stable_vr_mps"] = v.max_stable_vr_mps
+            out[f"{key}_violated_checks"] = ",".join(v.violated_checks) or "none"
+            for j, msg in enumerate(v.violations[:2]):
+                out[f"{key}_violation_{j + 1}"] = msg
+        return out
+
+
+def verify_tuned(gains: GainSet, regions: Sequence[ReferenceRegion], *, heldout: Sequence[str] = ()) -> TunedVerification:
+    """Run :func:`~vrs_symbolic.tune.evaluate.verify_summary` on ``gains`` over each region."""
+    summaries = tuple(verify_summary(gains, r.rate_hz, r.vr_max_mps, r.omega_r_max_radps if r.omega_r_max_radps > 0
+                                     else 1.0) for r in regions)
+    return TunedVerification(tuple(regions), summaries, tuple(heldout))
 
 
 _WORKER_SETUPS: dict[bytes, TuningSetup] = {}
@@ -609,6 +706,10 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     """
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
+    robust = setup.options.get("robust")  # a RobustContext (prepare_robust_tuning) or None
+    if robust is not None and method != "cma":
+        raise ValueError(f"method: the robust objective (a quantile or a fraction of drawn trials, exact simulation) "
+                         f"is optimised by CMA-ES; expected 'cma', got {method!r}")
     t0 = time.perf_counter()
     started = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     setup.options["n_starts"] = int(n_starts)
@@ -642,11 +743,17 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
             executor.shutdown(wait=True, cancel_futures=True)
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
+    if robust is not None:
+        from vrs_symbolic.tune.robust import robust_provenance
+
+        prov.update(robust_provenance(robust, None))
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
     if out is not None:
         save_gains(tuned, out)
     exact: list[dict[str, Any]] = []
     heldout_rows: list[CaseComparison] = []
+    verification = None
+    robust_figures = None
     # after Ctrl-C or SIGTERM the gains are on disk: the re-simulations and checks would put the exit off for long
     if evaluate_exact and not (stop is not None and stop.requested):
         initial = setup.base_gains
@@ -654,32 +761,38 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         exact = _exact_evaluation(setup, {"initial": initial, "start": start, "tuned": tuned})
         verify_results = {}
         if run_verify:
-            for s in setup.stability:
-                v = verify_summary(tuned, 1.0 / s.dt, s.v_max, s.omega_max if s.omega_max > 0 else 1.0)
-                verify_results[f"{s.label}_linearised_stable"] = v.linear_ok
-                verify_results[f"{s.label}_all_checks_pass"] = v.ok
-                verify_results[f"{s.label}_max_stable_vr_mps"] = v.max_stable_vr_mps
-                verify_results[f"{s.label}_region_vr_max_mps"] = v.vr_max_mps
-                verify_results[f"{s.label}_violated_checks"] = ",".join(v.violated_checks) or "none"
-                for j, msg in enumerate(v.violations[:2]):
-                    verify_results[f"{s.label}_violation_{j + 1}"] = msg
+            regions = [ReferenceRegion(s.label, 1.0 / s.dt, s.v_max, s.omega_max, s.omega_max,
+                                       float(setup.options["omega_r_max"]), float(setup.options["speed_quantile"]))
+                       for s in setup.stability]
+            regions += [reference_region(h, tuned, omega_r_max=float(setup.options["omega_r_max"])) for h in heldout]
+            verification = verify_tuned(tuned, regions, heldout=[r.label for r in regions[len(setup.stability):]])
+            verify_results = verification.provenance()
         if heldout:
             from vrs_symbolic.tune.evaluate import tuning_report_rows
 
             heldout_rows = tuning_report_rows(initial, tuned, [], heldout)
+        if robust is not None:
+            from vrs_symbolic.tune.robust import robust_report
+
+            robust_figures = robust_report(robust, initial, tuned)
         prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
                                 started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
                                 command=command, heldout_rows=heldout_rows)
+        if robust is not None:
+            from vrs_symbolic.tune.robust import robust_provenance
+
+            prov.update(robust_provenance(robust, robust_figures))
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
             save_gains(tuned, out)
     return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
-                      wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0))
+                      wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
+                      verification=verification, robust=robust_figures)
 
 
-def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None, seeds=None, bounds=None,
+def tune(scenarios, params=DEFAULT_PARAMS, *, method: str | None = None, gains=None, seeds=None, bounds=None,
          spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
-         omega_r_max: float = 1.0, backend: str = "compiled", **run_kwargs) -> TuneResult:
+         omega_r_max: float = 1.0, backend: str = "compiled", robust=None, **run_kwargs) -> TuneResult:
     """Tune module gains for some scenarios: :func:`~vrs_symbolic.tune.tuner.prepare_tuning`, then :func:`~vrs_symbolic.tune.tuner.run_tuning`.
 
     The objective runs through the same CasADi loop Functions as the simulator; the gains are
@@ -692,8 +805,9 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None,
         Training scenarios (coordinated motion, e.g. ``["fig9", "fig10"]``).
     params : str or sequence of str, default ("K_x", "K_y", "K_th")
         The :class:`~vrs_symbolic.params.ModuleGains` names to tune.
-    method : {"ipopt", "cma"}, default "ipopt"
-        Gradient-based through the simulation, or gradient-free CMA-ES.
+    method : {"ipopt", "cma"}, optional
+        Gradient-based through the simulation, or gradient-free CMA-ES (default ipopt; with
+        ``robust``, CMA-ES, the only method there).
     gains : GainSet or str, optional
         Initial gains and everything not tuned (default: the first scenario's gain set).
     seeds : sequence of int, optional
@@ -706,6 +820,9 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None,
         Where the stability constraint is imposed (:func:`~vrs_symbolic.tune.tuner.prepare_tuning`).
     backend : {"compiled", "vm"}, default "compiled"
         Evaluate the Functions compiled or on the CasADi virtual machine.
+    robust : RobustSpec, optional
+        Robust tuning over the trials of a campaign (``vrs_symbolic.tune.robust``, ``vrs tune
+        --robust``): one scenario; ``seeds`` and ``backend`` do not apply.
     **run_kwargs
         Passed to :func:`~vrs_symbolic.tune.tuner.run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
         file), ``heldout``, ``progress``, ``seed`` ...
@@ -716,9 +833,23 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str = "ipopt", gains=None,
         The tuned gains (``result.gains``, with provenance), the optimisation record and exact
         re-simulations with the initial and the tuned gains.
     """
+    method = method if method is not None else ("cma" if robust is not None else "ipopt")
     if method not in core.METHODS:
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     check_tuning_budget(**{k: run_kwargs.get(k) for k in ("max_iter", "time_limit_s", "popsize")})  # before the setup
+    if robust is not None:
+        from vrs_symbolic.tune.robust import prepare_robust_tuning
+
+        names = [scenarios] if isinstance(scenarios, str) else list(scenarios or [])
+        if len(names) != 1 or seeds is not None:
+            raise ValueError(f"robust: expected one scenario and no seeds (each trial's noise seed is drawn), got "
+                             f"scenarios {names!r}, seeds {seeds!r}")
+        if method != "cma":
+            raise ValueError(f"method: the robust objective is optimised by CMA-ES; expected 'cma', got {method!r}")
+        setup = prepare_robust_tuning(names[0], params, robust=robust, gains=gains, bounds=bounds, spec=spec,
+                                      speed_quantile=speed_quantile, speed_margin=speed_margin,
+                                      omega_r_max=omega_r_max)
+        return run_tuning(setup, method=method, **run_kwargs)
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
                            speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
                            backend=backend, gradients=(method == "ipopt"))
