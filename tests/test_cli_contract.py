@@ -575,7 +575,7 @@ def test_d10_ctrl_c_after_the_optimiser_finished_is_not_swallowed(tmp_path, caps
 
     setup = SimpleNamespace(stability=[], case_names=["fig9"], cases=[SimpleNamespace(label="fig9")],
                             timings={"setup_s": 0.0, "compile_s": 0.0}, theta_start=[1.0],
-                            gains_dict=lambda theta: {"K_x": 1.0})
+                            gains_dict=lambda theta: {"K_x": 1.0}, options={})
 
     def fake_run_tuning(setup_, *, stop, out, **kwargs):
         opt = SimpleNamespace(status="converged", iterations=1, n_evaluations=1, wall_time_s=0.0, value0=1.0,
@@ -583,7 +583,7 @@ def test_d10_ctrl_c_after_the_optimiser_finished_is_not_swallowed(tmp_path, caps
         Path(out).write_text("[module]\n")
         stop.request("interrupted (Ctrl-C)")  # the first Ctrl-C, during the exact re-simulation
         return SimpleNamespace(optimization=opt, gains=SimpleNamespace(provenance={}), exact=[], heldout_rows=[],
-                               interrupted=False)
+                               interrupted=False, robust=None, verification=None)
 
     monkeypatch.setattr(cli_tune, "prepare_tuning", lambda *a, **k: setup)
     monkeypatch.setattr(cli_tune, "run_tuning", fake_run_tuning)

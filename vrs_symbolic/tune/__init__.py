@@ -46,8 +46,9 @@ from vrs_symbolic.tune.core import (InfeasibleBoundsError, OptimizationResult, P
 from vrs_symbolic.tune.evaluate import (DEFAULT_HELDOUT, HELDOUT_CASES, EvaluationCase, format_rows_markdown,
                                         report_section, resolve_case, tuning_report_rows)
 from vrs_symbolic.tune.objective import ObjectiveSpec, TuningCase, build_case
+from vrs_symbolic.tune.entry import tune
 from vrs_symbolic.tune.tuner import (DEFAULT_BOUNDS, DEFAULT_MAX_ITER, DEFAULT_PARAMS, TuneResult, TuningSetup, parse_bounds,
-                                     parse_params, prepare_tuning, run_tuning, tune)
+                                     parse_params, prepare_tuning, run_tuning)
 
 __all__ = [
     "tune",

@@ -330,6 +330,14 @@ class RobustContext:
     start_check: Any  # UncertaintyResult of the initial gains (final search)
     outcomes: dict = dataclasses.field(default_factory=dict)  # per evaluated point (theta bytes): TrialOutcomes
 
+    def report(self, initial: GainSet, tuned: GainSet) -> dict[str, Any]:
+        """:func:`robust_report` of this tuning."""
+        return robust_report(self, initial, tuned)
+
+    def provenance(self, report: dict[str, Any] | None) -> dict[str, Any]:
+        """:func:`robust_provenance` of this tuning."""
+        return robust_provenance(self, report)
+
 
 def prepare_robust_tuning(scenario, params=None, *, robust: RobustSpec | None = None, gains=None, bounds=None,
                           spec=None, speed_quantile: float = 1.0, speed_margin: float = 0.02, omega_r_max: float = 1.0):

@@ -44,7 +44,6 @@ __all__ = [
     "verify_tuned",
     "prepare_tuning",
     "run_tuning",
-    "tune",
 ]
 
 #: The gains tuned unless told otherwise: the kinematic gains of eq (21).
@@ -744,9 +743,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     prov = build_provenance(setup, opt, method, heldout=heldout, started=started,
                             wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0), command=command)
     if robust is not None:
-        from vrs_symbolic.tune.robust import robust_provenance
-
-        prov.update(robust_provenance(robust, None))
+        prov.update(robust.provenance(None))
     tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
     if out is not None:
         save_gains(tuned, out)
@@ -772,85 +769,15 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
 
             heldout_rows = tuning_report_rows(initial, tuned, [], heldout)
         if robust is not None:
-            from vrs_symbolic.tune.robust import robust_report
-
-            robust_figures = robust_report(robust, initial, tuned)
+            robust_figures = robust.report(initial, tuned)
         prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
                                 started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
                                 command=command, heldout_rows=heldout_rows)
         if robust is not None:
-            from vrs_symbolic.tune.robust import robust_provenance
-
-            prov.update(robust_provenance(robust, robust_figures))
+            prov.update(robust.provenance(robust_figures))
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
             save_gains(tuned, out)
     return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
                       wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
                       verification=verification, robust=robust_figures)
-
-
-def tune(scenarios, params=DEFAULT_PARAMS, *, method: str | None = None, gains=None, seeds=None, bounds=None,
-         spec: ObjectiveSpec | None = None, speed_quantile: float = 1.0, speed_margin: float = 0.02,
-         omega_r_max: float = 1.0, backend: str = "compiled", robust=None, **run_kwargs) -> TuneResult:
-    """Tune module gains for some scenarios: :func:`~vrs_symbolic.tune.tuner.prepare_tuning`, then :func:`~vrs_symbolic.tune.tuner.run_tuning`.
-
-    The objective runs through the same CasADi loop Functions as the simulator; the gains are
-    constrained to keep the sampled kinematic loop stable at each scenario's control rate and
-    reference speeds (``vrs verify``'s condition).
-
-    Parameters
-    ----------
-    scenarios : sequence of str
-        Training scenarios (coordinated motion, e.g. ``["fig9", "fig10"]``).
-    params : str or sequence of str, default ("K_x", "K_y", "K_th")
-        The :class:`~vrs_symbolic.params.ModuleGains` names to tune.
-    method : {"ipopt", "cma"}, optional
-        Gradient-based through the simulation, or gradient-free CMA-ES (default ipopt; with
-        ``robust``, CMA-ES, the only method there).
-    gains : GainSet or str, optional
-        Initial gains and everything not tuned (default: the first scenario's gain set).
-    seeds : sequence of int, optional
-        Noise seeds for scenarios with noise (default: each scenario's own).
-    bounds : str or mapping, optional
-        Bounds of the tuned gains (:func:`parse_bounds`).
-    spec : ObjectiveSpec, optional
-        The objective: horizon, settle time, weights, loss (default ``ObjectiveSpec()``).
-    speed_quantile, speed_margin, omega_r_max : float
-        Where the stability constraint is imposed (:func:`~vrs_symbolic.tune.tuner.prepare_tuning`).
-    backend : {"compiled", "vm"}, default "compiled"
-        Evaluate the Functions compiled or on the CasADi virtual machine.
-    robust : RobustSpec, optional
-        Robust tuning over the trials of a campaign (``vrs_symbolic.tune.robust``, ``vrs tune
-        --robust``): one scenario; ``seeds`` and ``backend`` do not apply.
-    **run_kwargs
-        Passed to :func:`~vrs_symbolic.tune.tuner.run_tuning`: ``max_iter``, ``time_limit_s``, ``out`` (write the gain
-        file), ``heldout``, ``progress``, ``seed`` ...
-
-    Returns
-    -------
-    TuneResult
-        The tuned gains (``result.gains``, with provenance), the optimisation record and exact
-        re-simulations with the initial and the tuned gains.
-    """
-    method = method if method is not None else ("cma" if robust is not None else "ipopt")
-    if method not in core.METHODS:
-        raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
-    check_tuning_budget(**{k: run_kwargs.get(k) for k in ("max_iter", "time_limit_s", "popsize")})  # before the setup
-    if robust is not None:
-        from vrs_symbolic.tune.robust import prepare_robust_tuning
-
-        names = [scenarios] if isinstance(scenarios, str) else list(scenarios or [])
-        if len(names) != 1 or seeds is not None:
-            raise ValueError(f"robust: expected one scenario and no seeds (each trial's noise seed is drawn), got "
-                             f"scenarios {names!r}, seeds {seeds!r}")
-        if method != "cma":
-            raise ValueError(f"method: the robust objective is optimised by CMA-ES; expected 'cma', got {method!r}")
-        setup = prepare_robust_tuning(names[0], params, robust=robust, gains=gains, bounds=bounds, spec=spec,
-                                      speed_quantile=speed_quantile, speed_margin=speed_margin,
-                                      omega_r_max=omega_r_max)
-        return run_tuning(setup, method=method, **run_kwargs)
-    setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
-                           speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
-                           backend=backend, gradients=(method == "ipopt"))
-    return run_tuning(setup, method=method, **run_kwargs)
