@@ -283,7 +283,7 @@ def read_corridor(file: Any, *, scale: float = 1.0, closed: bool = False):
     -------
     Corridor or None
         None when the file has no width column. Stations are the cumulative chord length of
-        the waypoints (the arc length :meth:`Path.from_waypoints` gives them).
+        the waypoints (the arc length :meth:`~vrs_symbolic.paths.geometry.Path.from_waypoints` gives them).
 
     Raises
     ------

@@ -406,7 +406,7 @@ class Scenario:
         return 1.0 / self.control_rate_hz
 
     def corridor(self, path):
-        """The corridor of ``path`` (a :class:`~vrs_symbolic.paths.Path`): the ``[[passage]]`` tables,
+        """The corridor of ``path`` (a :class:`~vrs_symbolic.paths.geometry.Path`): the ``[[passage]]`` tables,
         else the width columns of a ``csv`` path's file; None when the scenario names neither."""
         from vrs_symbolic.paths.corridor import Corridor
 

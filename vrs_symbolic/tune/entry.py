@@ -38,7 +38,7 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str | None = None, gains=N
     seeds : sequence of int, optional
         Noise seeds for scenarios with noise (default: each scenario's own).
     bounds : str or mapping, optional
-        Bounds of the tuned gains (:func:`parse_bounds`).
+        Bounds of the tuned gains (:func:`~vrs_symbolic.tune.tuner.parse_bounds`).
     spec : ObjectiveSpec, optional
         The objective: horizon, settle time, weights, loss (default ``ObjectiveSpec()``).
     speed_quantile, speed_margin, omega_r_max : float
