@@ -14,7 +14,8 @@ import numpy as np
 from vrs_symbolic.params import load_gains
 from vrs_symbolic.scenarios import load_scenario
 
-__all__ = ["ROBUST_SEEDS", "ROBUST_CASES", "ROBUST_RATE_AWARE_CASES", "ROBUST_CAMPAIGNS", "UNCERTAINTY_SPEC",
+__all__ = ["ROBUST_SEEDS", "ROBUST_CASES", "ROBUST_RATE_AWARE_CASES", "ROBUST_HELDOUT_CASES", "ROBUST_CAMPAIGNS",
+           "UNCERTAINTY_SPEC",
            "section_robust_layer"]
 
 #: Runs per case that differ only in the seed of the scenario's random inputs.
@@ -23,6 +24,8 @@ ROBUST_SEEDS = 10
 ROBUST_CASES = (("exp1", 0.022), ("exp2", 0.053), ("exp2-biased", 0.053), ("fig10", None))
 #: Cases of the rate-aware sets (``paper-rate-aware`` against ``paper-robust-rate-aware``).
 ROBUST_RATE_AWARE_CASES = ("fig9", "fig10-fast")
+#: Held-out cases of ``vrs tune`` (paths and formations no gain set here was chosen on).
+ROBUST_HELDOUT_CASES = ("fig10-lemniscate", "fig9-cross9")
 #: (label, --vary, trials) of the campaigns on fig10 (linked), both gain sets.
 ROBUST_CAMPAIGNS = (("plant and start offsets (issue 14's set)",
                      "mass=0.3,inertia=0.3,resistance=0.4,offset_m=0.3,offset_rad=0.2", 40),
@@ -39,6 +42,28 @@ def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") 
     n = ROBUST_SEEDS if has_random_inputs(load_scenario(scenario)) else 1
     rows = trial_rows(CampaignSpec(scenario, n, vary="", seed=0, gains=gains), range(n))
     return np.array([float(r[metric]) if r[metric] not in ("", None) else np.nan for r in rows])
+
+
+def _heldout(label: str, gains: str) -> np.ndarray:
+    """The mean error after 5 s of a held-out case over :data:`ROBUST_SEEDS` seeds (one run without noise)."""
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.report_common import has_random_inputs
+    from vrs_symbolic.sim import simulate
+    from vrs_symbolic.tune.evaluate import resolve_case
+
+    sc, path, fm = resolve_case(label).load()
+    seeds = range(ROBUST_SEEDS) if has_random_inputs(sc) else (None,)
+    return np.array([compute_metrics(simulate(sc, gains=load_gains(gains), path=path, formation=fm, seed=k))
+                     ["mean_pos_err_after_5s_m"] for k in seeds], float)
+
+
+def _exact_plant_fig9(gains: str) -> float:
+    """fig9's mean error after 5 s with the plant equal to the controller's model (no mismatch at all)."""
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.sim import simulate
+
+    exact = load_gains(gains).with_overrides({"plant": {"mass_scale": 1.0, "inertia_scale": 1.0, "friction_scale": 1.0}})
+    return compute_metrics(simulate("fig9", gains=exact))["mean_pos_err_after_5s_m"]
 
 
 def _cell(values: np.ndarray) -> str:
@@ -103,6 +128,21 @@ def _section() -> str:
     for name in ROBUST_RATE_AWARE_CASES:
         cells = [_cell(_seeded(name, g)) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
         lines.append(f"| `{name}` | {cells[0]} | {cells[1]} |")
+    fig9 = {g: _exact_plant_fig9(g) for g in ("paper-rate-aware", "paper-robust-rate-aware")}
+    lines += ["", f"fig9's 0.05 m target is out of the torque layer's reach: with the plant equal to the model (no "
+              f"mismatch left for any torque layer to absorb) fig9 gives {_fmt(fig9['paper-rate-aware'])} m with "
+              f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`: at 10 Hz "
+              "and 5 m/s the error is the sampled kinematic layer's (eq (21) with the paper's K at the outer modules' "
+              "reference speeds), not the plant's."]
+    lines += ["", "Held-out cases (paths and formations no constant of the robust layer was chosen on), mean module "
+              "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
+              "|---|---|---|---|"]
+    for label in ROBUST_HELDOUT_CASES:
+        v = {g: _heldout(label, g) for g in ("paper", "paper-robust")}
+        diff = v["paper-robust"] - v["paper"]
+        paired = (f"{_fmt(float(np.mean(diff)))} m, robust worse in {int(np.sum(diff > 0))} of {len(diff)}"
+                  if np.all(np.isfinite(diff)) else "-")
+        lines.append(f"| `{label}` | {_cell(v['paper'])} | {_cell(v['paper-robust'])} | {paired} |")
     lines += ["", "Campaigns on `fig10` (linked, link-consistent starts; bounded: max module error after 5 s below "
               "0.5 m, not diverged, no link broken), Wilson 95 % intervals:", "",
               "| variations | trials | paper's law: bounded [95 %] | paper-robust: bounded [95 %] | p90 mean err >5 s (m), paper / robust |",
