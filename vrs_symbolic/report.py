@@ -790,8 +790,10 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     w()
     w("## The paper's claims next to what was measured")
     w()
-    w("Claims the paper makes (its simulations and experiments). A signed figure holds when it has the paper's sign "
-      "and at most its magnitude.")
+    w("Claims the paper makes (its simulations and experiments), each checked as the paper words it: a figure the "
+      "paper reports holds within a band around it, a signed figure when it has the paper's sign and a magnitude "
+      "within the stated factor of the paper's both ways, a comparison with another scenario as a ratio band or an "
+      "ordering; the band is written in the claim.")
     if repeats is not None:
         w()
         w(f"'measured' is the scenario's own run (its seed); the last two columns are {CLAIM_REPEATS} runs of the "

@@ -129,11 +129,11 @@ def _section() -> str:
         cells = [_cell(_seeded(name, g)) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
         lines.append(f"| `{name}` | {cells[0]} | {cells[1]} |")
     fig9 = {g: _exact_plant_fig9(g) for g in ("paper-rate-aware", "paper-robust-rate-aware")}
-    lines += ["", f"fig9's 0.05 m target is out of the torque layer's reach: with the plant equal to the model (no "
+    lines += ["", f"fig9's 0.05 m target is not a matter of the ground: with the plant equal to the model (no "
               f"mismatch left for any torque layer to absorb) fig9 gives {_fmt(fig9['paper-rate-aware'])} m with "
-              f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`: at 10 Hz "
-              "and 5 m/s the error is the sampled kinematic layer's (eq (21) with the paper's K at the outer modules' "
-              "reference speeds), not the plant's."]
+              f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`. What "
+              "is left at 10 Hz and 5 m/s is the sampled loop's (eq (21) with the paper's K at the outer modules' "
+              "reference speeds of 11-13 m/s, and the torque layer's one-period lag), not the plant's."]
     lines += ["", "Held-out cases (paths and formations no constant of the robust layer was chosen on), mean module "
               "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
               "|---|---|---|---|"]
