@@ -99,3 +99,15 @@ def overlapping_texts(fig):
         if (min(ba.x1, bb.x1) - max(ba.x0, bb.x0) > 0.5) and (min(ba.y1, bb.y1) - max(ba.y0, bb.y0) > 0.5):
             pairs.append((a.get_text(), b.get_text()))
     return pairs
+
+
+def vrs(capsys, *argv) -> tuple[int, str, str]:
+    """``vrs ARGV`` in this process: (exit code, stdout, stderr)."""
+    try:
+        from vrs_symbolic.cli import main
+
+        code = main([str(a) for a in argv])
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err

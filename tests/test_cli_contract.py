@@ -21,22 +21,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vrs_symbolic.cli import main
 
-from helpers import REPO, checkout_env
+from helpers import REPO, checkout_env, vrs
 
 SCENARIOS = REPO / "vrs_symbolic" / "scenarios"
 FORMATIONS = REPO / "vrs_symbolic" / "formations"
-
-
-def vrs(capsys, *argv) -> tuple[int, str, str]:
-    """``vrs ARGV`` in this process: (exit code, stdout, stderr)."""
-    try:
-        code = main([str(a) for a in argv])
-    except SystemExit as exc:  # argparse usage errors
-        code = exc.code
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def vrs_process(*argv, timeout: float = 120, env=None) -> subprocess.CompletedProcess:
