@@ -90,17 +90,18 @@ def main(argv=None) -> int:
     print(f"start (initial gains projected into the stable set): {setup.gains_dict(setup.theta_start)}")
 
     def run_ipopt(barrier):
-        return core.minimize(setup.problem, setup.theta_start, method="ipopt", max_iter=100, tol=1e-8,
-                             stall_iterations=10, n_starts=args.ipopt_starts, start_radius=args.start_radius,
-                             barrier=barrier)
+        return core.minimize(setup.problem, setup.theta_start,
+                             core.Ipopt(max_iter=100, tol=1e-8, n_starts=args.ipopt_starts,
+                                        start_radius=args.start_radius, barrier=barrier),
+                             stall_iterations=10)
 
     def set_window(w):
         for ev in setup.evaluators:  # same compiled loop; only the sensitivity windows change
             ev.set_sensitivity_window(w)
 
     ip = run_ipopt(args.barrier)
-    cms = [core.minimize(setup.problem, setup.theta_start, method="cma", max_iter=10**6, tol=1e-12,
-                         time_limit_s=args.cma_budget, seed=s, stall_iterations=30) for s in cma_seeds]
+    cms = [core.minimize(setup.problem, setup.theta_start, core.Cma(max_iter=10**6, tol=1e-12, seed=s),
+                         time_limit_s=args.cma_budget, stall_iterations=30) for s in cma_seeds]
     target = ip.value * (1 + args.rel_tol)
     t_ip = ip.time_to_reach(target)
 

@@ -18,6 +18,7 @@ from hypothesis import strategies as st
 from vrs_symbolic.cli import main as vrs_main
 from vrs_symbolic.params import ModuleGains, load_gains
 from vrs_symbolic.tune import core
+from vrs_symbolic.tune.design import _halton
 from vrs_symbolic.tune.objective import CaseEvaluator, ObjectiveSpec, build_case, exact_case_cost
 from vrs_symbolic.tune.stability import JURY_LABELS, jury_margins, linearised_step, stability_constraints
 from vrs_symbolic.tune.tuner import parse_bounds, parse_params, prepare_tuning
@@ -60,7 +61,7 @@ def test_known_optimum_scalar_lqr(method, barrier):
     problem = scalar_loop_problem()
     x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)  # k = 0 is unstable (a = 1.2)
     assert problem.is_feasible(x0) and abs(A - B * x0[0]) < 1
-    res = core.minimize(problem, x0, method=method, max_iter=200, sigma0=0.3, barrier=barrier)
+    res = core.minimize(problem, x0, core.strategy(method, max_iter=200, sigma0=0.3, barrier=barrier))
     assert res.x[0] == pytest.approx(lqr_gain(A, B, 1.0, 1.0), abs=2e-4)
     assert res.value <= res.value0
 
@@ -70,12 +71,12 @@ def test_known_optimum_lbfgs_and_worst_case():
     # L-BFGS instead of Gauss-Newton, same optimum
     problem = scalar_loop_problem()
     x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
-    res = core.minimize(problem, x0, method="ipopt", hessian="limited-memory")
+    res = core.minimize(problem, x0, core.Ipopt(hessian="limited-memory"))
     assert res.x[0] == pytest.approx(lqr_gain(A, B, 1.0, 1.0), abs=2e-4)
     # worst case of two weightings: the optimum lies between the two LQR gains, where the
     # two costs are equal or at the minimiser of the larger one
     problem = scalar_loop_problem(((1.0, 1.0), (1.0, 4.0)), aggregate="max")
-    res = core.minimize(problem, core.project_into_feasible(problem, [0.0], margin=1e-3), method="ipopt")
+    res = core.minimize(problem, core.project_into_feasible(problem, [0.0], margin=1e-3), core.Ipopt())
     grid = np.linspace(0.25, 1.5, 5001)
     worst = [max(problem.costs([k])) for k in grid]
     assert res.x[0] == pytest.approx(grid[int(np.argmin(worst))], abs=1e-3)
@@ -96,15 +97,15 @@ def test_start_design_is_deterministic_and_feasible():
     assert np.array_equal(d1, d2) and 0 < len(d1) <= 16
     assert all(problem.is_feasible(p) for p in d1)
     assert core.start_design(problem, [0.9], 0, 1.0).shape == (0, 1)
-    u = core._halton(4, 2)
+    u = _halton(4, 2)
     assert np.allclose(u[:, 0], [0.5, 0.25, 0.75, 0.125]) and np.allclose(u[:, 1], [1 / 3, 2 / 3, 1 / 9, 4 / 9])
 
 
 def test_multistart_design_escapes_a_local_minimum():
     problem = double_well_problem()
-    single = core.minimize(problem, [0.9], method="ipopt")
+    single = core.minimize(problem, [0.9], core.Ipopt())
     assert single.x[0] == pytest.approx(0.96, abs=0.02)  # the local minimum next to the start
-    multi = core.minimize(problem, [0.9], method="ipopt", n_starts=8, start_radius=2.5)
+    multi = core.minimize(problem, [0.9], core.Ipopt(n_starts=8, start_radius=2.5))
     assert multi.x[0] == pytest.approx(-1.04, abs=0.02) and multi.value < single.value
     assert multi.status.startswith("multi-start") and multi.n_evaluations > single.n_evaluations
     # the design's evaluations are in the history, from the same clock
@@ -121,9 +122,9 @@ def test_multistart_design_on_costs_many_is_the_serial_result():
         batches.append(len(points))
         return [problem.costs(p) for p in points]
 
-    serial = core.minimize(problem, [0.9], method="ipopt", n_starts=8, start_radius=2.5)
-    many = core.minimize(dataclasses.replace(problem, costs_many=costs_many), [0.9], method="ipopt", n_starts=8,
-                         start_radius=2.5)
+    serial = core.minimize(problem, [0.9], core.Ipopt(n_starts=8, start_radius=2.5))
+    many = core.minimize(dataclasses.replace(problem, costs_many=costs_many), [0.9],
+                         core.Ipopt(n_starts=8, start_radius=2.5))
     assert batches == [len(core.start_design(problem, [0.9], 8, 2.5))]
     assert np.array_equal(many.x, serial.x) and many.n_evaluations == serial.n_evaluations
     assert [h[2] for h in many.history] == [h[2] for h in serial.history]
@@ -159,7 +160,7 @@ def test_stop_request_keeps_best():
             if iteration >= 2:
                 stop.request("interrupted (test)")
 
-    res = core.minimize(problem, x0, method="ipopt", progress=StopAfterTwo("ipopt", enabled=False), stop=stop)
+    res = core.minimize(problem, x0, core.Ipopt(), progress=StopAfterTwo("ipopt", enabled=False), stop=stop)
     assert res.interrupted and res.iterations <= 3
     assert problem.is_feasible(res.x) and res.value <= res.value0
 
@@ -325,9 +326,9 @@ def test_minimize_rejects_bad_barrier_options():
     problem = scalar_loop_problem()
     x0 = core.project_into_feasible(problem, [0.0], margin=1e-3)
     with pytest.raises(ValueError, match="^barrier: expected .*, got 'steep'"):
-        core.minimize(problem, x0, barrier="steep")
+        core.minimize(problem, x0, core.Ipopt(barrier="steep"))
     with pytest.raises(ValueError, match="mu_init"):
-        core.minimize(problem, x0, mu_init=0.0)
+        core.minimize(problem, x0, core.Ipopt(mu_init=0.0))
 
 
 # --------------------------------------------------------------------------------------------

@@ -24,9 +24,10 @@ How it works (details in the submodules):
   each scenario's control rate up to its largest module reference speed (Jury's conditions on
   the exact linearisation of ``vrs verify``), plus discrete sliding-mode conditions when those
   gains are tuned. Bounds that exclude every stable gain are an error before optimising.
-* :mod:`.core` -- ipopt (exact derivatives) or CMA-ES (``method="cma"``) on the same
-  objective; progress on one line of stderr; Ctrl-C ends the run after the current iteration
-  and keeps the best point.
+* :mod:`.core` -- ``minimize(problem, x0, Ipopt(...) | Cma(...))``: ipopt (exact derivatives,
+  :mod:`.ipopt`, :mod:`.ipopt_callbacks`, the multi-start :mod:`.design`) or CMA-ES
+  (:mod:`.cma_es`) on the same :mod:`.problem`; progress on one line of stderr
+  (:mod:`.progress`); Ctrl-C ends the run after the current iteration and keeps the best point.
 * :mod:`.evaluate` -- every reported figure re-simulates with the exact laws and the
   scenario's own rates; ``tuning_report_rows`` compares paper and tuned gains on training and
   held-out cases; ``report_section`` is the REPORT.md section.

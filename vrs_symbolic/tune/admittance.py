@@ -25,7 +25,7 @@ import numpy as np
 
 from vrs_symbolic.params import GainSet, ParamError, load_gains
 from vrs_symbolic.symbolic.frames import admittance_euler_pole
-from vrs_symbolic.tune.core import OptimizationResult, Problem, minimize
+from vrs_symbolic.tune.core import Cma, OptimizationResult, Problem, minimize
 
 __all__ = ["AdmittanceCost", "admittance_costs", "tune_admittance"]
 
@@ -111,8 +111,7 @@ def tune_admittance(scenarios: Sequence[str], *, gains=None, cost: AdmittanceCos
                       constraints=constraint, constraint_labels=[f"dt B_a / M_a < 2 ({n})" for n in names],
                       display=lambda z: {"M_a": math.exp(z[0]), "B_a": math.exp(z[1])}, case_labels=names)
     x0 = np.clip(np.log([gs.admittance.M_a, gs.admittance.B_a]), lower + 1e-9, upper - 1e-9)
-    result = minimize(problem, x0, method="cma", max_iter=max_iter, popsize=popsize, seed=seed, sigma0=0.5,
-                      progress=progress)
+    result = minimize(problem, x0, Cma(max_iter=max_iter, popsize=popsize, seed=seed, sigma0=0.5), progress=progress)
     if np.array_equal(result.x, x0):  # nothing better than the start: keep its numbers exactly
         M_a, B_a = gs.admittance.M_a, gs.admittance.B_a
     else:

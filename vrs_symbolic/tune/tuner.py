@@ -731,12 +731,11 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         executor = open_executor(workers, dask)
         problem = dataclasses.replace(problem, costs_many=_executor_costs(setup, executor))
     try:
-        opt = core.minimize(problem, setup.theta_start, method=method, max_iter=max_iter, tol=tol,
-                            time_limit_s=time_limit_s, progress=progress, stop=stop, target=target, sigma0=sigma0,
-                            popsize=popsize, max_evaluations=max_evaluations, seed=seed,
-                            stall_iterations=stall_iterations, stall_tol=stall_tol, hessian=hessian,
-                            n_starts=n_starts if method == "ipopt" else 0, start_radius=start_radius,
-                            barrier=barrier)
+        strategy = core.strategy(method, max_iter=max_iter, tol=tol, sigma0=sigma0, popsize=popsize,
+                                 max_evaluations=max_evaluations, seed=seed, hessian=hessian, n_starts=n_starts,
+                                 start_radius=start_radius, barrier=barrier)
+        opt = core.minimize(problem, setup.theta_start, strategy, time_limit_s=time_limit_s, progress=progress,
+                            stop=stop, target=target, stall_iterations=stall_iterations, stall_tol=stall_tol)
     finally:
         if executor is not None:
             executor.shutdown(wait=True, cancel_futures=True)
