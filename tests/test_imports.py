@@ -1,8 +1,9 @@
 """Import contracts of the package, from its source (``ast``): module-level AND function-level imports.
 
 - the symbolic layer imports nothing of the package above it except :data:`SYMBOLIC_MAY_IMPORT`
-  (today: the parameter dataclasses of ``params`` and the number parser ``_expr``; the set may
-  only shrink, to nothing once the dataclasses live in a module without file I/O);
+  (the parameter dataclasses of ``param_blocks``, a module without file I/O, and the number
+  parser ``_expr``; ``params`` -- the TOML files -- only until ``symbolic/loop.py`` imports its
+  blocks from ``param_blocks`` too; the set may only shrink);
 - no import cycle between modules, or between the subpackages, except the known ones below,
   which may only shrink (a cycle that is gone must be removed from the list, so the list stays
   exact). A function-level import that closes a cycle counts: it only hides it.
@@ -21,9 +22,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PACKAGE = "vrs_symbolic"
 
 #: What ``vrs_symbolic.symbolic.*`` may import from the rest of the package (directly).
-SYMBOLIC_MAY_IMPORT = frozenset({"vrs_symbolic._expr", "vrs_symbolic.params"})
+#: ``params`` (TOML reading) is left for ``symbolic/loop.py`` alone, to go next.
+SYMBOLIC_MAY_IMPORT = frozenset({"vrs_symbolic._expr", "vrs_symbolic.param_blocks", "vrs_symbolic.params"})
 #: ... and everything those reach in turn (params: TOML reading, atomic writes, the file catalog).
-SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.catalog", "vrs_symbolic.errors"}
+SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.catalog", "vrs_symbolic.errors", "vrs_symbolic.files",
+                                            "vrs_symbolic.gain_set"}
 
 #: Module cycles still in the tree (issue 22). Path's convenience constructors ``Path.from_csv``,
 #: ``Path.from_spec`` and ``Path.save_csv`` call the reader and the builders, which build Paths.
@@ -220,3 +223,14 @@ def test_the_walker_sees_function_level_and_relative_imports(tmp_path):
     assert g["pkg.c"] == {}
     assert cycles(g) == {frozenset({"pkg.a", "pkg.sub.b"})}
     assert cycles(subpackage_graph(g)) == {frozenset({"pkg.a", "pkg.sub"})}
+
+
+def test_the_parameter_dataclasses_do_no_file_io(graph):
+    # the layer below symbolic/: the frozen blocks and the gain set import no file reading or writing
+    for name in ("vrs_symbolic.param_blocks", "vrs_symbolic.gain_set"):
+        assert set(graph[name]) <= {"vrs_symbolic.errors", "vrs_symbolic.param_blocks"}, (name, graph[name])
+        tree = ast.parse((ROOT / (name.replace(".", "/") + ".py")).read_text(encoding="utf-8"))
+        imported = {alias.name.split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.Import)
+                    for alias in node.names}
+        imported |= {(node.module or "").split(".")[0] for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+        assert not imported & {"os", "tomllib", "tomli", "tempfile", "pathlib", "shutil", "io"}, (name, imported)

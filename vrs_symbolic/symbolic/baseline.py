@@ -54,7 +54,7 @@ from typing import ClassVar
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, ParamBlock, ParamError
+from vrs_symbolic.param_blocks import ModelParams, ModuleGains, ParamBlock, ParamError
 from vrs_symbolic.symbolic._util import sym, wrap_angle
 from vrs_symbolic.symbolic.backstepping import pose_error
 from vrs_symbolic.symbolic.layouts import BASELINE_STATE, PID_STATE

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, RateAwareGains, RateAwareOptions, RobustGains, RobustOptions
+from vrs_symbolic.param_blocks import ModelParams, ModuleGains, RateAwareGains, RateAwareOptions, RobustGains, RobustOptions
 from vrs_symbolic.symbolic._util import sym, unpack
 from vrs_symbolic.symbolic.backstepping import kinematic_law, pose_error, rate_aware_kinematic_law
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, asmc_state_layout

@@ -29,7 +29,7 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import (ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions, RobustGains,
+from vrs_symbolic.param_blocks import (ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions, RobustGains,
                                  RobustOptions)
 from vrs_symbolic.symbolic._util import sym
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function

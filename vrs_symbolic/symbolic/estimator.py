@@ -35,7 +35,7 @@ from typing import ClassVar
 
 import casadi as ca
 
-from vrs_symbolic.params import ParamBlock, ParamError
+from vrs_symbolic.param_blocks import ParamBlock, ParamError
 from vrs_symbolic.symbolic._util import sym, unpack
 from vrs_symbolic.symbolic.layouts import Layout
 

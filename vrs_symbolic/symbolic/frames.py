@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 
 from vrs_symbolic._expr import integer
-from vrs_symbolic.params import AdmittanceParams
+from vrs_symbolic.param_blocks import AdmittanceParams
 from vrs_symbolic.symbolic._util import sym, unpack, wrap_angle
 
 OMEGA_R_MODES = ("vrs", "heading_rate")

@@ -4,7 +4,7 @@ Every vector that crosses a Function boundary (plant state, controller state, re
 VRS state, the per-module state the tuner unrolls) has one :class:`Layout` here, and code
 reaches its entries by name (``ASMC_STATE.unpack(c).z``, ``PLANT_STATE.slice("q")``), never by
 position. Parameter vectors (gains, model) are laid out by their dataclasses in
-:mod:`vrs_symbolic.params` (``ParamBlock.layout()``), which :meth:`Layout.of_block` wraps.
+:mod:`vrs_symbolic.param_blocks` (``ParamBlock.layout()``), which :meth:`Layout.of_block` wraps.
 
 A layout holds no numbers of a scenario; it works on CasADi SX/MX/DM and on numpy arrays
 (entries along the first axis, so a ``(size, N)`` block holds one column per module).

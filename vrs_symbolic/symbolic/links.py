@@ -68,7 +68,7 @@ import functools
 import casadi as ca
 
 from vrs_symbolic._expr import integer
-from vrs_symbolic.params import ModelParams
+from vrs_symbolic.param_blocks import ModelParams
 from vrs_symbolic.symbolic._util import unpack, wrap_angle
 from vrs_symbolic.symbolic.frames import rotation
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, TORQUES

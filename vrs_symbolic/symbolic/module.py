@@ -14,7 +14,7 @@ from __future__ import annotations
 import casadi as ca
 
 from vrs_symbolic._expr import integer
-from vrs_symbolic.params import ModelParams
+from vrs_symbolic.param_blocks import ModelParams
 from vrs_symbolic.symbolic._util import sym, unpack
 
 

@@ -33,7 +33,7 @@ import functools
 import casadi as ca
 
 from vrs_symbolic._expr import integer
-from vrs_symbolic.params import PursuitGains
+from vrs_symbolic.param_blocks import PursuitGains
 from vrs_symbolic.symbolic.pursuit import lookahead_function
 
 __all__ = ["PATH_INFO", "PATH_WINDOW", "PATH_PROJECTION", "PATH_STATUS", "path_search_function"]

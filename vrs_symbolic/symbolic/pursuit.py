@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from vrs_symbolic.params import PursuitGains
+from vrs_symbolic.param_blocks import PursuitGains
 from vrs_symbolic.symbolic._util import sym, unpack
 
 LOOKAHEAD_MODES = ("dynamic", "static")

@@ -42,7 +42,7 @@ from __future__ import annotations
 
 import casadi as ca
 
-from vrs_symbolic.params import ModelParams, ModuleGains, RobustGains, RobustOptions
+from vrs_symbolic.param_blocks import ModelParams, ModuleGains, RobustGains, RobustOptions
 from vrs_symbolic.symbolic._util import sat, smooth_sign, sym, unpack
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, asmc_state_layout
 from vrs_symbolic.symbolic.module import coriolis_matrix, inertia_matrix, input_matrix, saturate_torque, track_soil_resistance

@@ -31,7 +31,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import AdmittanceParams, ModelParams
+from vrs_symbolic.param_blocks import AdmittanceParams, ModelParams
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import (ADMITTED_REFERENCE_STATE, FORCE, LINK_PARAMETERS, LINKED_PLANT_STATE,
                                            MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, TORQUES)
