@@ -10,6 +10,8 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from vrs_symbolic import derive
+from vrs_symbolic.derive import checks as derive_checks
+from vrs_symbolic.derive import markdown as derive_markdown
 from vrs_symbolic.cli import main
 from vrs_symbolic.params import REPO_ROOT, ModelParams, ModuleGains
 from vrs_symbolic.symbolic.backstepping import error_model_closed_form, kinematic_law, pose_error
@@ -209,7 +211,7 @@ def test_cli_derive(tmp_path, capsys, monkeypatch):
     assert "01_error_model" in capsys.readouterr().out
     assert main(["derive", "--out", str(tmp_path / "e"), "--samples", "0"]) == 2
     # without --out: derivations/ of the checkout (here a stand-in checkout)
-    monkeypatch.setattr(derive, "REPO_ROOT", tmp_path / "checkout")
+    monkeypatch.setattr(derive_markdown, "REPO_ROOT", tmp_path / "checkout")
     assert main(["derive", "--samples", "200"]) == 0
     assert (tmp_path / "checkout" / "derivations" / "06_link_energy.md").exists()
 
@@ -218,7 +220,7 @@ def test_link_energy_samples_make_the_damper_work():
     """Item 06 compares dE/dt with the damper power: the two modules must move relative to each other, else
     both sides vanish and the check tests nothing."""
     rng = np.random.default_rng(3)
-    X = derive._link_energy_states(rng, 500)
+    X = derive_checks._link_energy_states(rng, 500)
     assert X.shape == (12, 500)
     assert np.min(np.abs(X[:6] - X[6:]).max(axis=0)) > 0  # module b is not module a, in every sample
     item = next(i for i in derive.derivation_items(n_samples=2000) if i.key == "06_link_energy")

@@ -23,7 +23,7 @@ import casadi as ca
 import control
 import numpy as np
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import GainSet, PursuitGains
 from vrs_symbolic.symbolic._util import unpack
 from vrs_symbolic.symbolic.backstepping import kinematic_law
@@ -55,15 +55,15 @@ _INPUTS = ["dv", "domega"]
 
 @functools.lru_cache(maxsize=32)
 def _jacobians(law) -> ca.Function:
-    e = derive.named_symbols("e_x", "e_y", "e_th")
-    V_r = derive.named_symbols("v_r", "omega_r")
-    k = derive.named_symbols("K_x", "K_y", "K_th")
-    dV = derive.named_symbols("dv", "domega")
-    V = derive.named_symbols("v", "omega")
+    e = derivations.named_symbols("e_x", "e_y", "e_th")
+    V_r = derivations.named_symbols("v_r", "omega_r")
+    k = derivations.named_symbols("K_x", "K_y", "K_th")
+    dV = derivations.named_symbols("dv", "domega")
+    V = derivations.named_symbols("v", "omega")
     law = kinematic_law if law is None else law
     V_c = law(e, V_r, k[0], k[1], k[2])  # eq (21)
-    f_closed = derive.derived_error_model(e, V_c + dV, V_r)  # derived eq (18), V = V_c + dV
-    f_open = derive.derived_error_model(e, V, V_r)
+    f_closed = derivations.derived_error_model(e, V_c + dV, V_r)  # derived eq (18), V = V_c + dV
+    f_open = derivations.derived_error_model(e, V, V_r)
     at = [ca.vertcat(e, dV), ca.DM.zeros(5)]
     A = ca.substitute(ca.jacobian(f_closed, e), *at)
     B = ca.substitute(ca.jacobian(f_closed, dV), *at)
@@ -83,7 +83,7 @@ def error_dynamics_jacobians_function(law=None) -> ca.Function:
     the law (eq (21) by default).
     """
     fn, _ = resolve_law(law)
-    return _jacobians(derive._law_key(fn))
+    return _jacobians(derivations.law_key(fn))
 
 
 def _module(gains):

@@ -1,7 +1,7 @@
 """Lyapunov verification of the module controller, in continuous time and at the control rate.
 
 Everything is evaluated from the toolkit's CasADi expressions (one source of truth): the
-derived error model eq (18) and W1dot (:mod:`vrs_symbolic.derive`), the kinematic law eq (21)
+derived error model eq (18) and W1dot (:mod:`vrs_symbolic.symbolic.derivations`), the kinematic law eq (21)
 (:mod:`vrs_symbolic.symbolic.backstepping`) and the sliding mode eqs (22)-(27)
 (:mod:`vrs_symbolic.symbolic.smc`). Sampled checks evaluate each ``SXFunction`` on blocks of
 columns (:class:`ColumnEvaluator`: compiled C through pre-bound buffers, or the instruction

@@ -27,7 +27,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import GainSet, RateAwareGains, RateAwareOptions
 from vrs_symbolic.symbolic._util import sat, unpack
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1, rate_aware_kinematic_law, scheduled_gains, speed_schedule
@@ -56,7 +56,7 @@ def cascade_function(schedule: bool) -> ca.Function:
     # elementwise, e_c = (s - k_s0 z) / (1 + k_s1 sgn(e_c) z) with sgn(e_c) = sgn(s - k_s0 z) where D > 0
     num = s - k_s0 * z
     e_c = num / (1 + k_s1 * ca.sign(num) * z)
-    ode = derive.error_model_function()  # derived eq (18)
+    ode = derivations.error_model_function()  # derived eq (18)
     W1 = lyapunov_W1(e, K_y_eff)  # eq (19) (scheduled K_y for the rate-aware law)
     grad = ca.gradient(W1, e)
     w1dot = ca.dot(grad, ode(e, V_c + e_c, V_r))

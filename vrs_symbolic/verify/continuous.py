@@ -18,7 +18,7 @@ from typing import Any, Sequence
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.interrupts import deferred_signals
 from vrs_symbolic.params import ModuleGains
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
@@ -32,7 +32,7 @@ DEV_TOL = 1e-9  # relative tolerance of the derived W1dot vs eq (20)
 
 @functools.lru_cache(maxsize=32)
 def _w1_dot_evaluator(law) -> ColumnEvaluator:
-    return ColumnEvaluator(derive.w1_dot_function(law))
+    return ColumnEvaluator(derivations.w1_dot_function(law))
 
 
 def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, n_samples: int = 10**6,
@@ -61,7 +61,7 @@ def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, 
         meaningful for eq (21)), ``n_samples``, ``seconds`` (and ``binned``).
     """
     fn, _ = resolve_law(law)
-    evaluator = _w1_dot_evaluator(derive._law_key(fn))
+    evaluator = _w1_dot_evaluator(derivations.law_key(fn))
     rng = np.random.default_rng(seed)
     k = module.kinematic
     t0 = time.perf_counter()
@@ -95,9 +95,9 @@ def continuous_check(module: ModuleGains, region: OperatingRegion, law=None, *, 
 def _adversarial_solver(law):
     x = ca.SX.sym("x", 5)
     k = ca.SX.sym("k", 3)
-    e = derive.named_symbols("e_x", "e_y", "e_th")
-    V_r = derive.named_symbols("v_r", "omega_r")
-    w1_dot = derive.derived_w1_dot(e, V_r, k[0], k[1], k[2], law)
+    e = derivations.named_symbols("e_x", "e_y", "e_th")
+    V_r = derivations.named_symbols("v_r", "omega_r")
+    w1_dot = derivations.derived_w1_dot(e, V_r, k[0], k[1], k[2], law)
     w1_dot = ca.substitute(w1_dot, ca.vertcat(e, V_r), x)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 300,
             "ipopt.tol": 1e-12, "ipopt.acceptable_tol": 1e-10}
@@ -114,7 +114,7 @@ def adversarial_search(module: ModuleGains, region: OperatingRegion, law=None, *
     sampled points). Returns the largest value found, where, and how many runs converged.
     """
     fn, _ = resolve_law(law)
-    solver, value = _adversarial_solver(derive._law_key(fn))
+    solver, value = _adversarial_solver(derivations.law_key(fn))
     rng = np.random.default_rng(seed + 1)
     starts = list(region.sample(rng, int(n_starts)).T) + [np.asarray(s, float) for s in extra_starts]
     lo, hi = region.lower, region.upper
@@ -137,10 +137,10 @@ def adversarial_search(module: ModuleGains, region: OperatingRegion, law=None, *
 
 @functools.lru_cache(maxsize=32)
 def _hessian_function(law):
-    e = derive.named_symbols("e_x", "e_y", "e_th")
-    V_r = derive.named_symbols("v_r", "omega_r")
-    k = derive.named_symbols("K_x", "K_y", "K_th")
-    w1_dot = derive.derived_w1_dot(e, V_r, k[0], k[1], k[2], law)
+    e = derivations.named_symbols("e_x", "e_y", "e_th")
+    V_r = derivations.named_symbols("v_r", "omega_r")
+    k = derivations.named_symbols("K_x", "K_y", "K_th")
+    w1_dot = derivations.derived_w1_dot(e, V_r, k[0], k[1], k[2], law)
     H = ca.substitute(ca.hessian(w1_dot, e)[0], e, ca.DM.zeros(3))
     return ca.Function("w1_dot_hessian_at_0", [V_r, k], [H])
 
@@ -164,7 +164,7 @@ def definiteness_analysis(module: ModuleGains, region: OperatingRegion, law=None
         ``extra_zero_set`` notes, and ``what_it_proves`` / ``what_it_does_not_prove`` texts.
     """
     fn, _ = resolve_law(law)
-    hess = _hessian_function(derive._law_key(fn))
+    hess = _hessian_function(derivations.law_key(fn))
     k = module.kinematic
     vr_pos = max(region.vr_min, 0.0)
     vr_values = np.unique(np.clip(np.linspace(max(vr_pos, 1e-3 * region.vr_max), region.vr_max, 5), 1e-12, None))
@@ -182,7 +182,7 @@ def definiteness_analysis(module: ModuleGains, region: OperatingRegion, law=None
                 n = n * np.sign(n[np.argmax(np.abs(n))])
                 if not any(abs(abs(float(n @ m)) - 1) < 1e-6 for m in nulls):
                     nulls.append(n)
-    evaluator = _w1_dot_evaluator(derive._law_key(fn))
+    evaluator = _w1_dot_evaluator(derivations.law_key(fn))
     rng = np.random.default_rng(seed + 2)
     null_max = 0.0
     for n in nulls:

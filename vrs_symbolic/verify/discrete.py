@@ -29,7 +29,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import ModuleGains
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1
 from vrs_symbolic.symbolic.layouts import VELOCITY
@@ -71,7 +71,7 @@ def discrete_transition_matrices(module: ModuleGains, rate_hz: float, vr, omega_
     T = 1.0 / _positive_finite("rate_hz", rate_hz)
     vr, omega_r = np.broadcast_arrays(np.atleast_1d(np.asarray(vr, float)), np.atleast_1d(np.asarray(omega_r, float)))
     fn, _ = resolve_law(law)
-    ev = _lin_evaluator(derive._law_key(fn), _positive_int("substeps", substeps))
+    ev = _lin_evaluator(derivations.law_key(fn), _positive_int("substeps", substeps))
     A, _ = ev(np.vstack([vr.ravel(), omega_r.ravel()]), module.kinematic, [T])
     return _square_matrices(A)
 
@@ -298,7 +298,7 @@ def discrete_w1_step_check(module: ModuleGains, region: OperatingRegion, rate_hz
     """
     fn, _ = resolve_law(law)
     T = 1.0 / _positive_finite("rate_hz", rate_hz)
-    ev = ColumnEvaluator(_w1_step(derive._law_key(fn), _positive_int("substeps", substeps)))
+    ev = ColumnEvaluator(_w1_step(derivations.law_key(fn), _positive_int("substeps", substeps)))
     rng = np.random.default_rng(seed + 3)
     x = region.sample(rng, int(n_samples))
     w0, w1 = ev(x[:3], x[3:5], module.kinematic, [T])
@@ -342,7 +342,7 @@ def discrete_trajectory_check(module: ModuleGains, region: OperatingRegion, rate
         ``max_final_error``, ``n_starts``, ``duration_s``, ``vr_range``.
     """
     fn, _ = resolve_law(law)
-    ev = _step_evaluator(derive._law_key(fn), _positive_int("substeps", substeps))
+    ev = _step_evaluator(derivations.law_key(fn), _positive_int("substeps", substeps))
     k, zero = module.kinematic, np.zeros(2)
     return sampled_runs(lambda e, x, T: ev(e, x[3:5], k, [T], zero)[0], module.K_y, region, rate_hz,
                         n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)

@@ -8,7 +8,7 @@ constraints (:mod:`vrs_symbolic.tune.stability`) and the python-control bridge
 The map: V = V_c(e) of the kinematic law (eq (21) by default) plus a velocity tracking error
 dV, evaluated at the sample and held over the period T (zero-order hold); reference
 (v_r, omega_r) constant over the period; the derived error model eq (18)
-(:func:`vrs_symbolic.derive.error_model_function`) integrated with RK4 substeps.
+(:func:`vrs_symbolic.symbolic.derivations.error_model_function`) integrated with RK4 substeps.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import functools
 
 import casadi as ca
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.symbolic._util import wrap_angle
 from vrs_symbolic.params import RateAwareGains, RateAwareOptions
 from vrs_symbolic.symbolic._util import unpack
@@ -45,17 +45,17 @@ def _held_error_map(e, V_r, T, substeps: int, command):
     """One period of the error with the velocity held: V = command(wrapped e) at the sample (zero-order hold),
     the derived eq (18) integrated over T with RK4 substeps, e_th of the result wrapped. Returns (e_next, V)."""
     V = command(_wrap_error(e))
-    zoh = zoh_integrator_function(derive.error_model_function(), substeps, "error_zoh")  # ode(e, V, V_r), V held
+    zoh = zoh_integrator_function(derivations.error_model_function(), substeps, "error_zoh")  # ode(e, V, V_r), V held
     return _wrap_error(zoh(e, V, V_r, T)), V
 
 
 @functools.lru_cache(maxsize=32)
 def _sampled_step(law, substeps: int) -> ca.Function:
-    e = derive.named_symbols("e_x", "e_y", "e_th")
-    V_r = derive.named_symbols("v_r", "omega_r")
-    k = derive.named_symbols("K_x", "K_y", "K_th")
+    e = derivations.named_symbols("e_x", "e_y", "e_th")
+    V_r = derivations.named_symbols("v_r", "omega_r")
+    k = derivations.named_symbols("K_x", "K_y", "K_th")
     T = ca.SX.sym("T")
-    dV = derive.named_symbols("dv", "domega")
+    dV = derivations.named_symbols("dv", "domega")
     law = kinematic_law if law is None else law
     # eq (21) at the sample, held over the period (ZOH)
     e_next, _ = _held_error_map(e, V_r, T, substeps, lambda e_w: law(e_w, V_r, k[0], k[1], k[2]) + dV)
@@ -83,7 +83,7 @@ def sampled_step_function(law=None, substeps: int = DEFAULT_SUBSTEPS) -> ca.Func
         Cached per (law, substeps).
     """
     fn, _ = resolve_law(law)
-    return _sampled_step(derive._law_key(fn), _positive_int("substeps", substeps))
+    return _sampled_step(derivations.law_key(fn), _positive_int("substeps", substeps))
 
 
 @functools.lru_cache(maxsize=32)
@@ -118,7 +118,7 @@ def linearised_step_function(law=None, substeps: int = DEFAULT_SUBSTEPS) -> ca.F
         Cached per (law, substeps).
     """
     fn, _ = resolve_law(law)
-    return _linearised_step(derive._law_key(fn), _positive_int("substeps", substeps))
+    return _linearised_step(derivations.law_key(fn), _positive_int("substeps", substeps))
 
 
 
@@ -127,18 +127,18 @@ def _ramp_error_ode() -> ca.Function:
     x, u, V_r = ca.SX.sym("x", 4), ca.SX.sym("u", 5), ca.SX.sym("V_r", 2)
     V_prev, V_c, T = u[0:2], u[2:4], u[4]
     V = V_prev + (V_c - V_prev) * x[3] / T
-    ode = derive.error_model_function()  # derived eq (18)
+    ode = derivations.error_model_function()  # derived eq (18)
     return ca.Function("ramp_error_ode", [x, u, V_r], [ca.vertcat(ode(x[0:3], V, V_r), 1)])
 
 
 @functools.lru_cache(maxsize=32)
 def _law_step(options: RateAwareOptions, inner_loop: str, substeps: int) -> ca.Function:
-    e = derive.named_symbols("e_x", "e_y", "e_th")
-    V_prev = derive.named_symbols("v_prev", "omega_prev")
-    V_r = derive.named_symbols("v_r", "omega_r")
-    k = derive.named_symbols("K_x", "K_y", "K_th")
+    e = derivations.named_symbols("e_x", "e_y", "e_th")
+    V_prev = derivations.named_symbols("v_prev", "omega_prev")
+    V_r = derivations.named_symbols("v_r", "omega_r")
+    k = derivations.named_symbols("K_x", "K_y", "K_th")
     ra = ca.SX.sym("rate_aware", RateAwareGains.size())
-    T, dV = ca.SX.sym("T"), derive.named_symbols("dv", "domega")
+    T, dV = ca.SX.sym("T"), derivations.named_symbols("dv", "domega")
 
     def command(e_wrapped):
         # the law with the rate-aware options (the rate limit needs the previous command: not in the map)

@@ -212,7 +212,7 @@ def scheduled_w1dot_check(module: ModuleGains, rate_aware: RateAwareGains, rate_
     At a frozen reference speed the schedule only rescales positive gains (K_y sigma^2,
     K_th sigma, sigma in (0, 1]): eq (21) with those gains and eq (19) with K_y sigma^2 give
     W1dot = -K_x e_x^2 - (K_th v_r / (K_y sigma)) sin^2 e_th <= 0 (eq (20)). Checked here on
-    the derived W1dot (:func:`vrs_symbolic.derive.w1_dot_function`) with the scheduled gains of
+    the derived W1dot (:func:`vrs_symbolic.symbolic.derivations.w1_dot_function`) with the scheduled gains of
     every sample. Not covered: while v_r changes, W1 changes with sigma too, by
     (1 - cos e_th) d(1/(K_y sigma^2))/dt, which is > 0 while the speed rises above schedule_vT / T.
     """

@@ -13,7 +13,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic import derive
+from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import GainSet, ModelParams
 from vrs_symbolic.symbolic._util import unpack
 from vrs_symbolic.symbolic.module import velocity_dynamics
@@ -26,7 +26,7 @@ __all__ = ["smc_check", "robust_adaptation_check"]
 
 @functools.lru_cache(maxsize=8)
 def _smc_function(mapping: str) -> ca.Function:
-    ins, _, _, extra = derive.derived_l2_dot(mapping, with_mismatch=True)
+    ins, _, _, extra = derivations.derived_l2_dot(mapping, with_mismatch=True)
     s, s_dot, D, tau = extra["s"], extra["s_dot"], extra["D"], extra["tau"]
     d = ins[-1]
     products = s * s_dot
@@ -118,7 +118,7 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
 
 @functools.lru_cache(maxsize=1)
 def _robust_l_dot_function() -> ca.Function:
-    ins, l_dot, closed = derive.derived_robust_l_dot()
+    ins, l_dot, closed = derivations.derived_robust_l_dot()
     return ca.Function("robust_l_dot", ins, [l_dot, closed],
                        ["V", "V_c", "Vdot_c", "z", "gains", "model", "robust", "theta_hat", "theta"], ["L_dot", "closed"])
 
@@ -127,7 +127,7 @@ def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_sample
                             seed: int = 0) -> dict[str, Any]:
     """Ldot of the resistance adaptation (``[robust] estimate_resistance``) on sampled points.
 
-    The derived Ldot (``derive.derived_robust_l_dot``, the gain set's numbers)
+    The derived Ldot (``derivations.derived_robust_l_dot``, the gain set's numbers)
     over the sliding-mode box of ``region`` and theta_hat, theta anywhere in the declared set
     ``[resistance_min, resistance_max]^2``; it must be <= 0 everywhere and < 0 outside the
     boundary layer (any abs(s_i) > eps_i) while D > 0.

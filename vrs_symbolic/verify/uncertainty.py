@@ -15,7 +15,7 @@ eq (25), the torque tau = tau_eq + tau_sw applied to the *plant* gives
     d = Mbar_p^-1 (Bbar tau - fbar_p(V)) - Mbar^-1 (Bbar tau - fbar(V))
 
 (plant minus nominal acceleration of eq (16) at the same velocity and torques; the derivation is
-:func:`vrs_symbolic.derive.derived_l2_dot` with its mismatch input). Channel by channel, s_i
+:func:`vrs_symbolic.symbolic.derivations.derived_l2_dot` with its mismatch input). Channel by channel, s_i
 sdot_i < 0 outside the boundary layer iff |d_i| < gamma_i (D_i > 0): the worst |d_i| over the
 set is what gamma_i must exceed. :func:`uncertainty_check` computes it from
 :func:`~vrs_symbolic.symbolic.module.velocity_dynamics` with the plant and model parameter
@@ -253,11 +253,11 @@ def _point_function(torques: str) -> ca.Function:
 
     ``"controller"``: x = (V_c, e_c, Vdot_c, z, factors), V = V_c + e_c and tau the law's torque
     tau_eq + tau_sw (eqs (25)-(27), exact resolution, "model" mapping; as derived in
-    :func:`vrs_symbolic.derive.derived_l2_dot`) on the controller's model (the nominal one, its
+    :func:`vrs_symbolic.symbolic.derivations.derived_l2_dot`) on the controller's model (the nominal one, its
     resistance replaced by the estimate when ``compensation`` is on), saturated at +-tau_max. ``"box"``: x = (V, tau,
     factors). ``d`` from :func:`mismatch_function`.
     """
-    from vrs_symbolic import derive
+    from vrs_symbolic.symbolic import derivations
     from vrs_symbolic.symbolic.module import saturate_torque
 
     x = ca.SX.sym("x", len(POINT_NAMES[torques]))
@@ -265,7 +265,7 @@ def _point_function(torques: str) -> ca.Function:
     gv = ca.SX.sym("gains", ModuleGains.size())
     factors = x[-len(FACTORS):]
     if torques == "controller":
-        ins, _, _, extra = derive.derived_l2_dot("model")
+        ins, _, _, extra = derivations.derived_l2_dot("model")
         law_torque = ca.Function("asmc_torque", ins, [extra["tau"]])  # ins: V, V_c, Vdot_c, z, gains, model
         V = x[0:2] + x[2:4]
         _, model = _plant_and_model(factors, nominal, scales, comp)  # the controller's model (with an estimate)
