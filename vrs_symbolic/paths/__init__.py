@@ -5,6 +5,8 @@ One job per module:
 * :mod:`vrs_symbolic.paths.geometry` -- :class:`Path` (arc length, projection with monotone
   progress, Menger curvature ahead, look-ahead point, sampling, resampling; construction
   from waypoints or a parametric curve) and :func:`menger_curvature`;
+  the searches are :mod:`vrs_symbolic.paths.search`, the geometric constructors
+  :mod:`vrs_symbolic.paths.construct`, the arc-length stations :mod:`vrs_symbolic.paths.stations`;
 * :mod:`vrs_symbolic.paths.builders` -- the path kinds of the scenario tables, a registry
   ``kind -> builder`` (:data:`PATH_KINDS`, :meth:`Path.from_spec`);
 * :mod:`vrs_symbolic.paths.io` -- waypoint CSV files, read (:meth:`Path.from_csv`, also

@@ -29,7 +29,8 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from vrs_symbolic.paths._checks import PathError, check_bool, check_positive, check_real, check_str
-from vrs_symbolic.paths.geometry import Path, path_stations, uniform_stations
+from vrs_symbolic.paths.geometry import Path
+from vrs_symbolic.paths.stations import path_stations, uniform_stations
 
 __all__ = [
     "PATH_BUILDERS",
