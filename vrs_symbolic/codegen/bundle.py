@@ -10,9 +10,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import shutil
-import tempfile
-import textwrap
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -22,7 +19,6 @@ import casadi as ca
 
 from vrs_symbolic import __version__
 from vrs_symbolic.codegen import postprocess as pp
-from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS
 from vrs_symbolic.codegen.functions import (
     ExportedFunction,
     ExportOptions,
@@ -31,21 +27,16 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.params import (AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains,
-                                 RobustGains)
+from vrs_symbolic.codegen.generated_c import CASADI_INT, CASADI_INT_SHARED, _generate_raw, _postprocess_c, _postprocess_h
+from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS
+from vrs_symbolic.codegen.writing import write_bundle
+from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains, RobustGains
 from vrs_symbolic.symbolic.frames import ADMITTANCE_MAX_LINKS
 
 __all__ = ["PRECISIONS", "BundleConfig", "Bundle", "render_bundle", "write_bundle", "generate_bundle",
            "validate_prefix"]
 
 PRECISIONS = ("double", "float")
-#: ``casadi_int`` of the generated code: 32 bits on the host and on Cortex-M (CasADi's default
-#: ``long long`` would double the constant sparsity tables and use 64-bit arithmetic on the MCU
-#: for nothing: the largest index of these Functions is below 100).
-CASADI_INT = "int"
-#: ``casadi_int`` of the host shared library (``make shared``): CasADi's own, so that
-#: ``casadi.external`` can load it (with ``int`` it misreads the sparsity tables and crashes)
-CASADI_INT_SHARED = "long long"
 _PREFIX_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 
 
@@ -198,88 +189,6 @@ def _provenance_lines(record: dict, graphs: Mapping[str, str] | None = None) -> 
     lines.append(f"layout sha256: {record['layout_sha256']}")
     lines.append(f"command: {record['command']}")
     return lines
-
-
-# --- generated C -----------------------------------------------------------------------------
-
-def _generate_raw(function: ca.Function, file_stem: str, config: BundleConfig) -> tuple[str, str]:
-    """CasADi's own output for one Function, file ``file_stem.c`` / ``.h``."""
-    opts = {"with_header": True, "main": False, "mex": False, "casadi_int": CASADI_INT, "verbose": False}
-    if config.precision == "float":
-        opts["casadi_real"] = "float"
-    with tempfile.TemporaryDirectory(prefix="vrs_codegen_") as tmp:
-        cg = ca.CodeGenerator(f"{file_stem}.c", opts)
-        cg.add(function)
-        cg.generate(tmp + os.sep)
-        c_text = Path(tmp, f"{file_stem}.c").read_text(encoding="utf-8")
-        h_text = Path(tmp, f"{file_stem}.h").read_text(encoding="utf-8")
-    return c_text, h_text
-
-
-def _port_doc(kind: str, index: int, port) -> list[str]:
-    lines = [f"  {kind}[{index}] {port.name}[{port.size}]: {port.description}"]
-    for j, el in enumerate(port.elements):
-        lines.append(f"      [{j:2d}] {el.name:<14} {el.unit:<20} {el.meaning}")
-    return lines
-
-
-def _work_sizes(header: str, c_name: str) -> dict[str, int]:
-    """The ``{name}_SZ_ARG/RES/IW/W`` macros of a generated header (what the generated code needs)."""
-    sizes = {k: int(v) for k, v in re.findall(re.escape(c_name) + r"_SZ_(ARG|RES|IW|W) (\d+)", header)}
-    if set(sizes) != {"ARG", "RES", "IW", "W"}:  # pragma: no cover - CasADi changed its header
-        raise RuntimeError(f"codegen: cannot read the work sizes of {c_name} from CasADi's header")
-    return sizes
-
-
-def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, sizes: dict[str, int]) -> str:
-    convention = (
-        "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is a "
-        f"dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL res[j] "
-        f"is skipped. Work: arg and res arrays of at least {c_name}_SZ_ARG = {sizes['ARG']} and "
-        f"{c_name}_SZ_RES = {sizes['RES']} pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and "
-        f"w of {c_name}_SZ_W = {sizes['W']} casadi_real (NULL is fine when 0). mem: pass 0 (no memory "
-        "objects, no global state: the function is reentrant). Returns 0."
-    )
-    lines = [
-        f"int {c_name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)",
-        "",
-        *textwrap.wrap(exported.summary, 92),
-        "",
-        *textwrap.wrap(convention, 92),
-        "",
-        "Inputs",
-    ]
-    for i, port in enumerate(exported.inputs):
-        lines += _port_doc("arg", i, port)
-    lines += ["", "Outputs"]
-    for j, port in enumerate(exported.outputs):
-        lines += _port_doc("res", j, port)
-    for note in exported.notes:
-        lines += ["", *textwrap.wrap(note, 92)]
-    return pp.comment_block(lines)
-
-
-def _postprocess_c(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
-    text = pp.rename_function(text, exported.function.name(), c_name)
-    text = pp.silence_unused_parameters(text)
-    text = pp.make_helpers_static(text)
-    text = pp.typed_special_constants(text)
-    if config.precision == "float":
-        text = pp.to_float_profile(text)
-        left = pp.double_literals(text) + pp.double_math_calls(text)
-        if left:  # pragma: no cover - a CasADi change the passes do not know
-            raise RuntimeError(f"codegen: float profile of {c_name} still has double constructs {left[:5]}")
-    return text
-
-
-def _postprocess_h(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
-    text = pp.rename_function(text, exported.function.name(), c_name)
-    doc = _header_doc(exported, c_name, config, _work_sizes(text, c_name))
-    marker = f"int {c_name}(const casadi_real** arg"
-    if marker not in text:  # pragma: no cover - CasADi changed its header layout
-        raise RuntimeError(f"codegen: cannot find the prototype of {c_name} in CasADi's header")
-    text = text.replace(marker, doc + marker, 1)
-    return pp.add_include_guard(text, f"{c_name.upper()}_H")
 
 
 # --- layout header, wrapper, Makefile, example, README ---------------------------------------
@@ -544,69 +453,6 @@ def _function_table(functions, config: BundleConfig) -> str:
         outs = ", ".join(f"{p.name}[{p.size}]" for p in exported.outputs)
         rows.append(f"| `{exported.c_name(config.prefix)}` | {ins} | {outs} | {exported.summary} |")
     return "\n".join(rows)
-
-
-# --- writing ---------------------------------------------------------------------------------
-
-#: what every generated file carries near its top (MANIFEST.json: its provenance table)
-_GENERATED_MARKERS = (b"Generated by vrs codegen", b'"provenance"')
-
-
-def _check_replaceable(target: Path) -> None:
-    """Refuse to replace ``target`` unless it is missing or a file an earlier bundle wrote."""
-    if not os.path.lexists(target):
-        return
-    if target.is_dir() or not target.is_file():
-        raise ValueError(f"out_dir: {str(target)!r} exists and is not a regular file; the bundle file {target.name} "
-                         "would replace it")
-    with open(target, "rb") as fh:
-        head = fh.read(512)
-    if not any(marker in head for marker in _GENERATED_MARKERS):
-        raise ValueError(f"out_dir: {str(target)!r} was not written by vrs codegen (no 'Generated by vrs codegen' "
-                         "header); move it away or choose another folder: the bundle never replaces a user's file")
-
-
-def write_bundle(bundle: Bundle, out_dir: str | os.PathLike) -> Path:
-    """Write the bundle's files into ``out_dir`` without ever exposing a partial file.
-
-    All files are first written to a staging folder next to ``out_dir``; a new ``out_dir`` is
-    then created by one rename, an existing one receives the files one ``os.replace`` each (its
-    other files are left alone). On any failure before that, ``out_dir`` is unchanged. A file
-    of the bundle's names that an earlier bundle did not write (a user's ``main.c``, say), or
-    that is not a regular file, is refused (ValueError) before anything is written.
-    """
-    out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"out_dir: expected a folder, got {str(out)!r}, which exists and is not one")
-    for name in bundle.files:  # before anything is written: a file the bundle did not write is kept
-        _check_replaceable(out / name)
-    parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    staging = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".staging", dir=parent))
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(staging, 0o777 & ~umask)  # mkdtemp's 0700 would become the bundle folder's mode
-    try:
-        for name, text in bundle.files.items():
-            (staging / name).write_text(text, encoding="utf-8")
-        if not out.exists():
-            try:
-                os.rename(staging, out)
-                staging = None
-            except OSError:  # someone created it meanwhile: fall back to file by file
-                pass
-        if staging is not None:
-            for name in bundle.files:
-                target = out / name
-                if target.is_dir():
-                    raise ValueError(f"out_dir: expected {str(target)!r} not to be a folder, so that the bundle file {name} "
-                                     "can be written there")
-                os.replace(staging / name, target)
-    finally:
-        if staging is not None and staging.exists():
-            shutil.rmtree(staging, ignore_errors=True)
-    bundle.directory = out
-    return out
 
 
 def generate_bundle(out_dir: str | os.PathLike, config: BundleConfig | None = None) -> Bundle:

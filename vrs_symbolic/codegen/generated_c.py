@@ -1,0 +1,110 @@
+"""CasADi's C for one exported Function, made the bundle's: renamed, helpers static, the float profile,
+and a header that documents the calling convention, the ports and the work sizes.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+import textwrap
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import casadi as ca
+
+from vrs_symbolic.codegen import postprocess as pp
+from vrs_symbolic.codegen.functions import ExportedFunction
+
+if TYPE_CHECKING:
+    from vrs_symbolic.codegen.bundle import BundleConfig
+
+__all__ = ["CASADI_INT", "CASADI_INT_SHARED"]
+
+#: ``casadi_int`` of the generated code: 32 bits on the host and on Cortex-M (CasADi's default
+#: ``long long`` would double the constant sparsity tables and use 64-bit arithmetic on the MCU
+#: for nothing: the largest index of these Functions is below 100).
+CASADI_INT = "int"
+#: ``casadi_int`` of the host shared library (``make shared``): CasADi's own, so that
+#: ``casadi.external`` can load it (with ``int`` it misreads the sparsity tables and crashes)
+CASADI_INT_SHARED = "long long"
+
+
+def _generate_raw(function: ca.Function, file_stem: str, config: BundleConfig) -> tuple[str, str]:
+    """CasADi's own output for one Function, file ``file_stem.c`` / ``.h``."""
+    opts = {"with_header": True, "main": False, "mex": False, "casadi_int": CASADI_INT, "verbose": False}
+    if config.precision == "float":
+        opts["casadi_real"] = "float"
+    with tempfile.TemporaryDirectory(prefix="vrs_codegen_") as tmp:
+        cg = ca.CodeGenerator(f"{file_stem}.c", opts)
+        cg.add(function)
+        cg.generate(tmp + os.sep)
+        c_text = Path(tmp, f"{file_stem}.c").read_text(encoding="utf-8")
+        h_text = Path(tmp, f"{file_stem}.h").read_text(encoding="utf-8")
+    return c_text, h_text
+
+
+def _port_doc(kind: str, index: int, port) -> list[str]:
+    lines = [f"  {kind}[{index}] {port.name}[{port.size}]: {port.description}"]
+    for j, el in enumerate(port.elements):
+        lines.append(f"      [{j:2d}] {el.name:<14} {el.unit:<20} {el.meaning}")
+    return lines
+
+
+def _work_sizes(header: str, c_name: str) -> dict[str, int]:
+    """The ``{name}_SZ_ARG/RES/IW/W`` macros of a generated header (what the generated code needs)."""
+    sizes = {k: int(v) for k, v in re.findall(re.escape(c_name) + r"_SZ_(ARG|RES|IW|W) (\d+)", header)}
+    if set(sizes) != {"ARG", "RES", "IW", "W"}:  # pragma: no cover - CasADi changed its header
+        raise RuntimeError(f"codegen: cannot read the work sizes of {c_name} from CasADi's header")
+    return sizes
+
+
+def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, sizes: dict[str, int]) -> str:
+    convention = (
+        "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is a "
+        f"dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL res[j] "
+        f"is skipped. Work: arg and res arrays of at least {c_name}_SZ_ARG = {sizes['ARG']} and "
+        f"{c_name}_SZ_RES = {sizes['RES']} pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and "
+        f"w of {c_name}_SZ_W = {sizes['W']} casadi_real (NULL is fine when 0). mem: pass 0 (no memory "
+        "objects, no global state: the function is reentrant). Returns 0."
+    )
+    lines = [
+        f"int {c_name}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem)",
+        "",
+        *textwrap.wrap(exported.summary, 92),
+        "",
+        *textwrap.wrap(convention, 92),
+        "",
+        "Inputs",
+    ]
+    for i, port in enumerate(exported.inputs):
+        lines += _port_doc("arg", i, port)
+    lines += ["", "Outputs"]
+    for j, port in enumerate(exported.outputs):
+        lines += _port_doc("res", j, port)
+    for note in exported.notes:
+        lines += ["", *textwrap.wrap(note, 92)]
+    return pp.comment_block(lines)
+
+
+def _postprocess_c(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
+    text = pp.rename_function(text, exported.function.name(), c_name)
+    text = pp.silence_unused_parameters(text)
+    text = pp.make_helpers_static(text)
+    text = pp.typed_special_constants(text)
+    if config.precision == "float":
+        text = pp.to_float_profile(text)
+        left = pp.double_literals(text) + pp.double_math_calls(text)
+        if left:  # pragma: no cover - a CasADi change the passes do not know
+            raise RuntimeError(f"codegen: float profile of {c_name} still has double constructs {left[:5]}")
+    return text
+
+
+def _postprocess_h(text: str, exported: ExportedFunction, c_name: str, config: BundleConfig) -> str:
+    text = pp.rename_function(text, exported.function.name(), c_name)
+    doc = _header_doc(exported, c_name, config, _work_sizes(text, c_name))
+    marker = f"int {c_name}(const casadi_real** arg"
+    if marker not in text:  # pragma: no cover - CasADi changed its header layout
+        raise RuntimeError(f"codegen: cannot find the prototype of {c_name} in CasADi's header")
+    text = text.replace(marker, doc + marker, 1)
+    return pp.add_include_guard(text, f"{c_name.upper()}_H")
