@@ -40,3 +40,21 @@ def test_ruff_check_reports_a_finding(tmp_path):
     proc = subprocess.run([*command, "check", "--no-cache", "--config", str(ROOT / "pyproject.toml"), str(bad)],
                           capture_output=True, text=True, cwd=ROOT, check=False)
     assert proc.returncode == 1 and "F401" in proc.stdout, proc.stdout + proc.stderr
+
+
+#: No module of the package is longer than this (issue 22, item 4: one job per file).
+MAX_MODULE_LINES = 600
+#: Modules still over the limit; the set may only shrink (a module that is short enough must leave
+#: it, so the list stays exact). report.py is to become a package whose sections receive computed
+#: results (issue 22, item 2).
+OVER_THE_LIMIT = frozenset({"vrs_symbolic/report.py"})
+
+
+def test_no_module_over_the_line_limit():
+    lengths = {path.relative_to(ROOT).as_posix(): len(path.read_text(encoding="utf-8").splitlines())
+               for path in sorted((ROOT / "vrs_symbolic").rglob("*.py"))}
+    over = {name for name, n in lengths.items() if n > MAX_MODULE_LINES}
+    new = sorted(over - OVER_THE_LIMIT)
+    assert not new, f"module(s) over {MAX_MODULE_LINES} lines: {[(n, lengths[n]) for n in new]}; split by job"
+    gone = sorted(OVER_THE_LIMIT - over)
+    assert not gone, f"module(s) now within {MAX_MODULE_LINES} lines, remove them from OVER_THE_LIMIT: {gone}"
