@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from vrs_symbolic.paths._checks import PathError
@@ -43,8 +41,3 @@ def path_table(path: Path, n_max: int) -> tuple[np.ndarray, np.ndarray]:
 def default_window(path: Path) -> np.ndarray:
     """The projection window of :meth:`Path.project`'s defaults: (window_back, window_ahead) = (2, max(10, 40 ds))."""
     return np.array([2.0, max(10.0, 40.0 * path.ds)])
-
-
-def segments_needed(path: Path, window_back: float, window_ahead: float) -> int:
-    """Segments a projection window of (back, ahead) spans at most on ``path``."""
-    return int(math.ceil((window_back + window_ahead) / path.ds)) + 2
