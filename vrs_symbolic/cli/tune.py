@@ -23,7 +23,7 @@ from vrs_symbolic.cli.outputs import output_file
 from vrs_symbolic.limits import check_count
 from vrs_symbolic.params import REPO_ROOT, ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
-from vrs_symbolic.tune.core import BARRIERS, METHODS, StopRequest, interrupt_to_stop
+from vrs_symbolic.tune.core import BARRIERS, METHODS, STRATEGIES, StopRequest, interrupt_to_stop
 from vrs_symbolic.tune.evaluate import DEFAULT_HELDOUT, HELDOUT_CASES, resolve_case, safe_key
 from vrs_symbolic.tune.objective import LOSSES, ObjectiveSpec
 from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, check_tuning_budget, prepare_tuning, run_tuning
@@ -278,7 +278,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"vrs tune: preparing {len(args.scenario)} scenario(s), tuning {args.params} with {method} ...", file=err)
         setup = prepare_tuning(args.scenario, args.params, gains=args.gains, seeds=args.seeds, bounds=args.bounds,
                                spec=spec, speed_quantile=args.speed_quantile, speed_margin=args.speed_margin,
-                               omega_r_max=args.omega_r_max, backend=args.backend, gradients=(method == "ipopt"))
+                               omega_r_max=args.omega_r_max, backend=args.backend, gradients=STRATEGIES[method].gradients)
     for s in setup.stability:
         print(f"  {s.label}: T = {s.dt:g} s, stability imposed up to v_r = {s.v_max * (1 + s.speed_margin):.4g} m/s"
               f" (peak {s.v_max:.4g} m/s), |omega_r| <= {s.omega_max:.3g} rad/s", file=err)

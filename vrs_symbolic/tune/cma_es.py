@@ -102,6 +102,8 @@ class Cma:
     """
 
     name: ClassVar[str] = "cma"
+    #: it needs the costs only (no derivatives)
+    gradients: ClassVar[bool] = False
     max_iter: int = 100
     tol: float = 1e-8
     sigma0: float = 0.3

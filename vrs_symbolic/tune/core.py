@@ -40,6 +40,7 @@ __all__ = [
     "BARRIERS",
     "HESSIANS",
     "FEASIBILITY_TOL",
+    "STRATEGIES",
     "Cma",
     "Ipopt",
     "InfeasibleBoundsError",

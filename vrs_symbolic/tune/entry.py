@@ -67,7 +67,7 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str | None = None, gains=N
         if len(names) != 1 or seeds is not None:
             raise ValueError(f"robust: expected one scenario and no seeds (each trial's noise seed is drawn), got "
                              f"scenarios {names!r}, seeds {seeds!r}")
-        if method != "cma":
+        if core.STRATEGIES[method].gradients:
             raise ValueError(f"method: the robust objective is optimised by CMA-ES; expected 'cma', got {method!r}")
         setup = prepare_robust_tuning(names[0], params, robust=robust, gains=gains, bounds=bounds, spec=spec,
                                       speed_quantile=speed_quantile, speed_margin=speed_margin,
@@ -75,5 +75,5 @@ def tune(scenarios, params=DEFAULT_PARAMS, *, method: str | None = None, gains=N
         return run_tuning(setup, method=method, **run_kwargs)
     setup = prepare_tuning(scenarios, params, gains=gains, seeds=seeds, bounds=bounds, spec=spec,
                            speed_quantile=speed_quantile, speed_margin=speed_margin, omega_r_max=omega_r_max,
-                           backend=backend, gradients=(method == "ipopt"))
+                           backend=backend, gradients=core.STRATEGIES[method].gradients)
     return run_tuning(setup, method=method, **run_kwargs)

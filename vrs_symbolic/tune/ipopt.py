@@ -206,6 +206,8 @@ class Ipopt:
     """
 
     name: ClassVar[str] = "ipopt"
+    #: it needs the exact derivatives of the costs (the tuner builds the problem with them)
+    gradients: ClassVar[bool] = True
     max_iter: int = 100
     tol: float = 1e-8
     hessian: str = "gauss-newton"

@@ -56,6 +56,8 @@ __all__ = [
 DEFAULT_MAX_ITER = {"ipopt": 100, "cma": 300}
 #: Iterations (ipopt) or generations (CMA-ES) without a relative improvement of 1e-4 that end a run.
 STALL_ITERATIONS = {"ipopt": 10, "cma": 30}
+#: The convergence tolerance when ``tol`` is None (ipopt's tol, CMA-ES' tolfun).
+DEFAULT_TOL = {"ipopt": 1e-8, "cma": 1e-9}
 #: The start is projected into the set that stays stable up to (1 + START_SPEED_MARGIN) x the peak
 #: reference speed: a start on the edge of the linear stability region can still diverge in the
 #: nonlinear loop (fig9), and the optimiser may move back towards the edge if that pays.
@@ -467,7 +469,7 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     robust = setup.options.get("robust")  # a RobustContext (prepare_robust_tuning) or None
-    if robust is not None and method != "cma":
+    if robust is not None and core.STRATEGIES[method].gradients:
         raise ValueError(f"method: the robust objective (a quantile or a fraction of drawn trials, exact simulation) "
                          f"is optimised by CMA-ES; expected 'cma', got {method!r}")
     t0 = time.perf_counter()
@@ -478,13 +480,17 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         max_iter = DEFAULT_MAX_ITER[method]
     check_tuning_budget(max_iter=max_iter, time_limit_s=time_limit_s, popsize=popsize)
     if tol is None:
-        tol = 1e-8 if method == "ipopt" else 1e-9
+        tol = DEFAULT_TOL[method]
     if stall_iterations == "default":
         stall_iterations = STALL_ITERATIONS[method]
+    strategy = core.strategy(method, max_iter=max_iter, tol=tol, sigma0=sigma0, popsize=popsize,
+                             max_evaluations=max_evaluations, seed=seed, hessian=hessian, n_starts=n_starts,
+                             start_radius=start_radius, barrier=barrier)
+    design = getattr(strategy, "n_starts", 0)  # points of a multi-start design (ipopt's), evaluated first
     if isinstance(progress, bool):
-        progress = core.Progress(method, enabled=progress, total=max_iter if method == "cma" or not n_starts else None)
+        progress = core.Progress(method, enabled=progress, total=max_iter if not design else None)
     problem, executor = setup.problem, None
-    if method == "ipopt" and n_starts > 0 and (workers > 1 or dask is not None):
+    if design > 0 and (workers > 1 or dask is not None):
         import dataclasses
 
         from vrs_symbolic.campaign.executors import open_executor
@@ -492,9 +498,6 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         executor = open_executor(workers, dask)
         problem = dataclasses.replace(problem, costs_many=_executor_costs(setup, executor))
     try:
-        strategy = core.strategy(method, max_iter=max_iter, tol=tol, sigma0=sigma0, popsize=popsize,
-                                 max_evaluations=max_evaluations, seed=seed, hessian=hessian, n_starts=n_starts,
-                                 start_radius=start_radius, barrier=barrier)
         opt = core.minimize(problem, setup.theta_start, strategy, time_limit_s=time_limit_s, progress=progress,
                             stop=stop, target=target, stall_iterations=stall_iterations, stall_tol=stall_tol)
     finally:
