@@ -82,7 +82,7 @@ def minimize(problem: Problem, x0, method: Ipopt | Cma | None = None, *, time_li
     ----------
     problem : Problem
     x0 : array-like
-        Start; must be feasible (use :func:`project_into_feasible`).
+        Start; must be feasible (use ``project_into_feasible``).
     method : Ipopt or Cma, default Ipopt()
         The strategy and its options (iterations, tolerance, ...); :func:`strategy` builds one
         from a name.
@@ -91,7 +91,7 @@ def minimize(problem: Problem, x0, method: Ipopt | Cma | None = None, *, time_li
     progress : Progress or bool
         Progress line on stderr (True: a default one).
     stop : StopRequest, optional
-        Polled between iterations (Ctrl-C with :func:`interrupt_to_stop`).
+        Polled between iterations (Ctrl-C with ``interrupt_to_stop``).
     target : float, optional
         Stop as soon as the best objective is <= target (benchmarks "time to a value").
     stall_iterations, stall_tol

@@ -199,7 +199,7 @@ class Ipopt:
         --sweep`` compares the strategies on the tuning problems: neither wins everywhere.
     n_starts, start_radius, n_local
         First evaluate the costs at a deterministic design of ``n_starts`` feasible points about
-        ``x0`` (:func:`~vrs_symbolic.tune.design.start_design`, box ``x0 +- start_radius``), then
+        ``x0`` (``vrs_symbolic.tune.design.start_design``, box ``x0 +- start_radius``), then
         run ipopt from the ``n_local`` best of the design points and ``x0`` (best first). For
         rugged objectives, where ipopt from ``x0`` alone settles in a poor local minimum. The
         design's evaluations count in the wall time, the evaluations and the history like any other.
