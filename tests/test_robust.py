@@ -213,8 +213,7 @@ def test_estimates_converge_to_the_plants_resistance_factor():
 # ---- verify and C export ---------------------------------------------------------------------
 
 def test_verify_check_finds_ldot_nonpositive_and_flags_a_wrong_adaptation_sign(monkeypatch):
-    from vrs_symbolic import derive
-    from vrs_symbolic.symbolic import smc
+    from vrs_symbolic.symbolic import derivations, smc
     from vrs_symbolic.verify import sliding_mode
     from vrs_symbolic.verify.inputs import OperatingRegion
 
@@ -225,7 +224,7 @@ def test_verify_check_finds_ldot_nonpositive_and_flags_a_wrong_adaptation_sign(m
     # the adaptation law with the opposite sign leaves theta~ terms in Ldot: the check must see them
     # (the closed form no longer matches and Ldot turns positive somewhere)
     right = smc.resistance_adaptation_rate
-    monkeypatch.setattr(derive, "resistance_adaptation_rate", lambda *a: -right(*a))
+    monkeypatch.setattr(derivations, "resistance_adaptation_rate", lambda *a: -right(*a))
     sliding_mode._robust_l_dot_function.cache_clear()
     try:
         bad = sliding_mode.robust_adaptation_check(gs, region, n_samples=20_000)
