@@ -66,6 +66,17 @@ def _exact_plant_fig9(gains: str) -> float:
     return compute_metrics(simulate("fig9", gains=exact))["mean_pos_err_after_5s_m"]
 
 
+def _ideal_tracking_fig9(gains: str) -> float:
+    """fig9's mean error after 5 s of the kinematic layer alone (the modules' velocity = V_c at every instant)."""
+    from vrs_symbolic.metrics import SETTLE_S
+    from vrs_symbolic.sim import simulate
+    from vrs_symbolic.sim.ideal import ideal_velocity_tracking_of
+
+    run = simulate("fig9", gains=load_gains(gains))
+    err = ideal_velocity_tracking_of(run)
+    return float(np.mean(err[run.t >= SETTLE_S]))
+
+
 def _cell(values: np.ndarray) -> str:
     from vrs_symbolic.campaign.statistics import mean_interval
     from vrs_symbolic.report_common import _fmt
@@ -134,6 +145,13 @@ def _section() -> str:
               f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`. What "
               "is left at 10 Hz and 5 m/s is the sampled loop's (eq (21) with the paper's K at the outer modules' "
               "reference speeds of 11-13 m/s, and the torque layer's one-period lag), not the plant's."]
+    ideal = _ideal_tracking_fig9("paper-robust-rate-aware")
+    lines += ["", f"Nor is it within reach of any torque layer with this kinematic layer: with the modules' velocity "
+              f"equal to the V_c that eq (21) commands at every control instant (no dynamics at all, exact sensing; "
+              f"`sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives {_fmt(ideal)} m with "
+              f"the kinematic layer of `paper-robust-rate-aware` (the paper's K with the rate-aware options)"
+              + (f", above the 0.05 m target: that target is infeasible for this gain set, whatever the torque layer "
+                 f"does." if ideal > 0.05 else ".")]
     lines += ["", "Held-out cases (paths and formations no constant of the robust layer was chosen on), mean module "
               "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
               "|---|---|---|---|"]

@@ -67,6 +67,22 @@ def module_ode_function() -> ca.Function:
     return ca.Function("module_ode", [x, tau, p], [xdot], ["x", "tau", "model"], ["xdot"])
 
 
+def kinematics_function() -> ca.Function:
+    """``module_kinematics(q[3], V[2]) -> qdot[3]``: eq (15) alone."""
+    q, V = sym("q", 3), sym("V", 2)
+    return ca.Function("module_kinematics", [q, V], [kinematics(q, V)], ["q", "V"], ["qdot"])
+
+
+def velocity_hold_step_function(substeps: int = 20) -> ca.Function:
+    """``velocity_hold_step(x=q[3], u=V[2], dt) -> x_next``: eq (15) over one period with V held.
+
+    The module of an ideal torque layer, whose velocity equals the commanded V_c of eq (21) at
+    every control instant (:func:`vrs_symbolic.sim.ideal.ideal_velocity_tracking`).
+    ``substeps`` RK4 steps: 20 put it within 1e-12 m of the exact arc at 0.1 s and 1 rad/s.
+    """
+    return zoh_integrator_function(kinematics_function(), substeps, "velocity_hold_step")
+
+
 def rk4_step_function(ode: ca.Function, name: str) -> ca.Function:
     """One classical Runge-Kutta step ``(x, u, p, h) -> x_next`` of ``ode(x, u, p)``."""
     x = sym("x", ode.size1_in(0))
