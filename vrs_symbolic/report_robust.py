@@ -150,8 +150,8 @@ def _section() -> str:
               f"equal to the V_c that eq (21) commands at every control instant (no dynamics at all, exact sensing; "
               f"`sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives {_fmt(ideal)} m with "
               f"the kinematic layer of `paper-robust-rate-aware` (the paper's K with the rate-aware options)"
-              + (", above the 0.05 m target: that target is infeasible for this gain set, whatever the torque layer "
-                 "does." if ideal > 0.05 else ".")]
+              + (", above the 0.05 m target: with this kinematic layer the target is out of reach of a torque layer "
+                 "whose job is to track V_c." if ideal > 0.05 else ".")]
     lines += ["", "Held-out cases (paths and formations no constant of the robust layer was chosen on), mean module "
               "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
               "|---|---|---|---|"]
