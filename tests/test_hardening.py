@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+import re
+
 import pytest
 
 
@@ -320,6 +322,24 @@ def test_i11_options_that_would_do_nothing_are_refused(tmp_path, capsys, argv, n
     assert code == 2
     error_line(err, needle)
     assert not out.exists() or not any(out.iterdir())
+
+
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"links": True}, "links: True, but formation 'arrow3' has no links"),
+    ({"admittance": True}, "admittance: True, but formation 'arrow3' has no links"),
+])
+def test_i11_the_library_refuses_the_same_no_op_switches(kwargs, needle):
+    from vrs_symbolic.sim import simulate
+
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        simulate("fig9", duration_s=1.0, **kwargs)
+
+
+def test_i11_the_library_refuses_admittance_on_a_run_with_its_links_off():
+    from vrs_symbolic.sim import simulate
+
+    with pytest.raises(ValueError, match="admittance: True, but links=False"):
+        simulate("exp1", duration_s=1.0, links=False, admittance=True)
 
 
 # ------------------------------------------------------------------ I12 dask

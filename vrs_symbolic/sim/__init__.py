@@ -470,6 +470,12 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         sc, source = sc.replace(duration_s=duration_to_path_end(path_obj, gs.pursuit)), "path end"
         stop_at_s = path_obj.length if path_obj.closed else None
     linked = links_active(sc, fm, links)
+    if not linked and (links is True or admittance is True):  # they would do nothing: say so (as the CLI does)
+        where = ("the scenario has no formation" if fm is None else f"formation {fm.name!r} has no links"
+                 if fm.n_links == 0 else "links=False" if links is False else "the scenario's [links] are off")
+        name = "links" if links is True else "admittance"
+        raise ValueError(f"{name}: True, but {where}; the run would be unlinked all the same"
+                         + ("" if name == "links" else " (the admittance acts on the sensed link forces)"))
     # issue 21: a corridor (the scenario's passages, or the caller's) and the slot schedule through it,
     # before the run: a formation wider than the corridor without a schedule is refused here
     if corridor is None and path is None:
