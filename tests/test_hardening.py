@@ -501,6 +501,20 @@ def test_i14_the_chunks_are_made_as_they_are_submitted():
     assert list(_chunks(8, 11, 4)) == [[8, 9, 10]]
 
 
+def test_i14_more_local_workers_than_cpus_says_so(monkeypatch):
+    import warnings
+
+    from vrs_symbolic.campaign import executors
+
+    monkeypatch.setattr(executors.os, "cpu_count", lambda: 2)
+    with pytest.warns(UserWarning, match="workers: 3 local processes on 2 CPUs"):
+        ex = executors.open_executor(workers=3)
+    ex.shutdown()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        executors.open_executor(workers=2).shutdown()  # up to the CPUs: silent
+
+
 # ------------------------------------------------------------------ I16 Python API
 
 

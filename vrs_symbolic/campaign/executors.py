@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import warnings
 from concurrent.futures import Future, ProcessPoolExecutor
 
 from vrs_symbolic.limits import check_count, limit
@@ -173,6 +174,11 @@ def open_executor(workers: int | None = None, dask: str | None = None):
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ParamError(f"workers: expected an integer >= 1, got {workers!r}")
     check_count("workers", workers, "workers")
+    cpus = default_workers()
+    if workers > cpus and (dask is None or str(dask) == "local"):
+        # allowed (up to the workers limit), but a user asking for more than the machine has should know
+        warnings.warn(f"workers: {workers} local processes on {cpus} CPUs; beyond the CPUs they add memory "
+                      "(each loads its own compiled Functions), not speed", stacklevel=2)
     if dask is not None:
         return _DaskExecutor(str(dask), workers)
     if workers == 1:
