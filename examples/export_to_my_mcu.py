@@ -18,7 +18,7 @@ import numpy as np
 from vrs_symbolic import BundleConfig, generate_bundle, load_gains, simulate
 
 out = Path(sys.argv[1]) if len(sys.argv) > 1 else Path("example-output") / "export_to_my_mcu"
-gains = load_gains("tuned-fig9")  # any gain set: the C takes the gains as inputs
+gains = load_gains("paper")  # any gain set: the C takes the gains as inputs
 
 # 1. The MCU bundle: float precision, prefix vrs_.
 bundle = generate_bundle(out / "c-float", BundleConfig(precision="float", gains=gains))

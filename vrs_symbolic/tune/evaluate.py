@@ -406,10 +406,11 @@ def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = 
             continue
         b = error_breakdown(scenario, gs, window_s=window_s)
         tuned = ", ".join(gs.provenance.get("params", []))
+        name = path.name + ("` (unverified, not shipped)" if path.parent == UNVERIFIED_TUNED_DIR else "`")
         if b["diverged"]:
-            rows.append(f"| `{path.name}` | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | diverged | | | | | |")
+            rows.append(f"| `{name} | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | diverged | | | | | |")
             continue
-        rows.append(f"| `{path.name}` | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | "
+        rows.append(f"| `{name} | {tuned} | {gs.module.k_s0:.3g} | {gs.module.gamma:.3g} | "
                     f"{b['mean_pos_err_after_5s_m']:.4f} | {b['peak_m']:.2f} at {b['t_peak_s']:.1f} s | "
                     f"{b['window_share_of_error']:.0%} in {b['window_share_of_time']:.0%} of the time | "
                     f"{b['mean_outside_window_m']:.4f} | {b['max_abs_z_v']:.3g} / {b['max_abs_z_omega']:.3g} | "
@@ -425,8 +426,24 @@ def error_breakdown_markdown(scenario: str = "fig9", gains_dir: FsPath | None = 
     return "\n".join(head + rows) + "\n"
 
 
-def _tuned_files(gains_dir: FsPath) -> list[FsPath]:
-    return sorted(gains_dir.glob("tuned-*.toml"))
+#: Tuned sets kept as evidence, not shipped: they fail ``vrs verify`` over their own scenarios' region
+#: (issue 26: no tuned set ships that fails its own verification). The report still shows them.
+UNVERIFIED_TUNED_DIR = REPO_ROOT / "reports" / "evidence" / "tuned-unverified"
+
+
+def _tuned_files(gains_dir: FsPath, with_unverified: bool = True) -> list[FsPath]:
+    """The shipped ``tuned-*.toml`` of ``gains_dir``, then (in a checkout) the unverified ones kept as evidence."""
+    files = sorted(gains_dir.glob("tuned-*.toml"))
+    if with_unverified and gains_dir == REPO_ROOT / "gains" and UNVERIFIED_TUNED_DIR.is_dir():
+        files += sorted(UNVERIFIED_TUNED_DIR.glob("tuned-*.toml"))
+    return files
+
+
+def _shown_name(path: FsPath) -> str:
+    """The file's name, and where it lives when it is not shipped."""
+    if path.parent == UNVERIFIED_TUNED_DIR:
+        return f"{path.name}` (not shipped: fails `vrs verify` over its scenarios' region; in `reports/evidence/tuned-unverified/`)"
+    return f"{path.name}`"
 
 
 def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify: bool = True) -> str:
@@ -455,7 +472,7 @@ def report_section(results=None, *, gains_dir: FsPath | None = None, run_verify:
         heldout = list(prov.get("heldout", []))
         params = list(prov.get("params", []))
         shown = ", ".join(f"{k} = {getattr(tg.module, k):.4g}" for k in params)
-        out.append(f"### `{path.name}`")
+        out.append(f"### `{_shown_name(path)}")
         out.append("")
         out.append(f"- tuned {shown} with `{prov.get('method', '?')}` on {', '.join(train) or '?'} "
                    f"(noise seeds {prov.get('seeds', '?')}, aggregate {prov.get('aggregate', '?')}"
