@@ -387,3 +387,10 @@ def test_verify_refuses_a_speed_cap_above_the_certified_range():
     res = verify(gs, rate_hz=10.0, region=OperatingRegion(vr_max=13.3, omega_r_max=1.4), n_samples=20_000, n_starts=1,
                  trajectories=False)
     assert [v.check for v in res.violations] == ["rate_aware_speed_cap"]
+    # the same speeds taken from a scenario's run (verify --scenario): its own speed keeps it in the region
+    from_run = verify(gs, rate_hz=10.0, region=OperatingRegion(vr_max=13.3, omega_r_max=1.4, speeds_from="fig9"),
+                      n_samples=20_000, n_starts=1, trajectories=False)
+    assert not from_run.violations
+    assert any("v_module_max = 20 m/s" in w and "scenario 'fig9' reaches" in w for w in from_run.warnings)
+    with pytest.raises(TypeError, match="region.speeds_from"):
+        OperatingRegion(speeds_from=3)

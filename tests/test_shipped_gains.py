@@ -9,9 +9,6 @@ from vrs_symbolic.tune.evaluate import UNVERIFIED_TUNED_DIR
 from helpers import vrs
 
 SHIPPED_TUNED = sorted((REPO_ROOT / "gains").glob("tuned-*.toml"))
-#: Known, not yet fixed (issue 26 stays open): its speed cap v_module_max = 4 m/s is above fig10's
-#: region (module speeds up to 2.03 m/s), which `vrs verify --scenario fig10` reports as a failure.
-KNOWN_FAILING = {"tuned-fig9-rate-aware": "rate_aware_speed_cap above fig10's region"}
 
 
 def test_the_unverified_tuned_sets_are_evidence_not_shipped():
@@ -21,8 +18,7 @@ def test_the_unverified_tuned_sets_are_evidence_not_shipped():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("path", [pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=KNOWN_FAILING[p.stem]))
-                                  if p.stem in KNOWN_FAILING else p for p in SHIPPED_TUNED], ids=lambda p: p.stem)
+@pytest.mark.parametrize("path", SHIPPED_TUNED, ids=lambda p: p.stem)
 def test_a_shipped_tuned_set_passes_verify_on_its_scenarios(capsys, path):
     cases = [c for c in load_gains(path).provenance.get("cases", [])]
     assert cases, f"{path.name}: no [provenance] cases to verify on"

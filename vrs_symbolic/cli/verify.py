@@ -9,6 +9,7 @@ library is called, so messages name ``--rate``, not the Python argument ``rate_h
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import inspect
 import math
 
@@ -193,6 +194,8 @@ def run(args: argparse.Namespace) -> int:
     check_count("--starts", args.starts, "verify.n_starts")
     check_count("--substeps", args.substeps, "verify.substeps")
     region = _region_from(args, vr_max)
+    if args.scenario is not None and not _given(args, "vr_max"):
+        region = dataclasses.replace(region, speeds_from=args.scenario)  # the speeds its run reaches
     if args.write_gains is not None and not args.derive_schedule:
         raise ValueError("--write-gains: applies to --derive-schedule only (it would write nothing); add "
                          "--derive-schedule")

@@ -282,10 +282,13 @@ def _rate_aware_checks(gs, region, rate_hz, n_samples, seed, substeps, trajector
         out["speed_cap"] = dict(v_module_max=ra.v_module_max, certified_vr_max=region.vr_max,
                                 within=bool(ra.v_module_max <= region.vr_max))
         if ra.v_module_max > region.vr_max:
-            violations.append(Violation(check="rate_aware_speed_cap", value=ra.v_module_max,
-                                   message=(f"the VRS speed cap lets module reference speeds reach v_module_max = "
-                                            f"{ra.v_module_max:g} m/s, above the certified range (v_r <= "
-                                            f"{region.vr_max:g} m/s)")))
+            message = (f"the VRS speed cap lets module reference speeds reach v_module_max = {ra.v_module_max:g} m/s, "
+                       f"above the certified range (v_r <= {region.vr_max:g} m/s)")
+            if region.speeds_from is None:
+                violations.append(Violation(check="rate_aware_speed_cap", value=ra.v_module_max, message=message))
+            else:  # the region is what the scenario's run reaches: its own speed, not the cap, keeps it there
+                warnings.append(f"{message}; the region is the speeds scenario {region.speeds_from!r} reaches, so "
+                                f"the cap does not act in it (--vr-max {ra.v_module_max:g} certifies the cap itself)")
     if opts.omega_rate_limit:
         warnings.append("rate-aware law: the omega_c rate limit needs the previous command and is not part of the "
                         "one-period map; it is inactive at the linearisation point (a constant command)")

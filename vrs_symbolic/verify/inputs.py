@@ -172,6 +172,11 @@ class OperatingRegion:
         Velocity error bounds (m/s, rad/s).
     z_max : float
         Bound of the sliding-surface integral.
+    speeds_from : str or None
+        The scenario whose run the reference speed bounds were taken from (``vrs verify
+        --scenario``), or None for declared bounds. With a scenario, a rate-aware speed cap above
+        ``vr_max`` is a warning, not a failure: the scenario's own speed keeps the modules in the
+        region, not the cap (``--vr-max`` at the cap certifies the cap itself).
     vdot_c_max, omegadot_c_max : float
         Commanded acceleration bounds (m/s^2, rad/s^2).
 
@@ -192,8 +197,11 @@ class OperatingRegion:
     z_max: float = 2.0
     vdot_c_max: float = 3.0
     omegadot_c_max: float = 3.0
+    speeds_from: str | None = None
 
     def __post_init__(self):
+        if self.speeds_from is not None and not (isinstance(self.speeds_from, str) and self.speeds_from):
+            raise TypeError(f"region.speeds_from: expected a scenario name or None, got {self.speeds_from!r}")
         for name in ("e_xy_max", "e_th_max", "vr_max", "omega_r_max", "ec_v_max", "ec_w_max", "z_max",
                      "vdot_c_max", "omegadot_c_max"):
             value = _positive_finite(f"region.{name}", getattr(self, name))
