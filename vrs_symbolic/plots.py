@@ -185,7 +185,34 @@ def passage_figure(result, max_shapes: int = 14) -> "matplotlib.figure.Figure":
     One panel per bounded stretch of the corridor (at most three): the path, its walls (the
     corridor's left and right bounds off the path), the module footprints (discs of the
     formation's ``footprint_radius_m``) and the links at up to ``max_shapes`` instants from the
-    approach to the exit, darker with time.
+    approach to the exit, darker with time (:func:`draw_passage`).
+    """
+    spans = result.extra["corridor"].bounded_spans()[:3]
+    fig, axes = plt.subplots(1, len(spans), figsize=(6.5 * len(spans), 5.2), layout="constrained", squeeze=False)
+    for ax, (a, b) in zip(axes[0], spans):
+        draw_passage(ax, result, (a, b), max_shapes)
+        ax.set_title(f"{result.scenario.name}: passage s = {a:g}..{b:g} m")
+    return fig
+
+
+def draw_passage(ax, result, span, max_shapes: int = 14) -> list[float]:
+    """Draw one passage of a run on ``ax``: path, walls, footprints and links at several stations.
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+    result : SimResult
+        A run with a corridor (``result.extra["corridor"]``) and modules.
+    span : (float, float)
+        The bounded stretch ``(s_a, s_b)`` of the corridor, m of arc length; the panel reaches a
+        formation length and 4 m beyond it on both sides.
+    max_shapes : int
+        At most this many shapes (instants about a formation length apart along the path).
+
+    Returns
+    -------
+    list of float
+        The VRS arc lengths (m) of the shapes drawn, in order.
     """
     from matplotlib.patches import Circle
 
@@ -193,40 +220,38 @@ def passage_figure(result, max_shapes: int = 14) -> "matplotlib.figure.Figure":
     n = m.k_end
     r = fm.footprint_radius_m
     reach = float(np.max(np.hypot(*fm.slot_positions().T))) + r
-    spans = corridor.bounded_spans()[:3]
-    fig, axes = plt.subplots(1, len(spans), figsize=(6.5 * len(spans), 5.2), layout="constrained", squeeze=False)
-    for ax, (a, b) in zip(axes[0], spans):
-        lo, hi = a - reach - 4.0, b + reach + 4.0
-        if not path.closed:
-            lo, hi = max(lo, 0.0), min(hi, path.length)
-        s = np.linspace(lo, hi, 600)
-        xy = path.point_at(s)
-        tangent = np.gradient(xy, axis=0)
-        normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.linalg.norm(tangent, axis=1)[:, None]
-        ax.plot(xy[:, 0], xy[:, 1], "r--", lw=0.8, label="path")
-        for side, sign in ((corridor.left_at(s), 1.0), (corridor.right_at(s), -1.0)):
-            wall = np.where(np.isfinite(side), side, np.nan)
-            ax.plot(xy[:, 0] + sign * wall * normal[:, 0], xy[:, 1] + sign * wall * normal[:, 1], "k-", lw=2.0)
-        ks = np.flatnonzero((v["s"][:n] >= lo) & (v["s"][:n] <= hi))
-        # shapes about one formation length apart along the path (at most max_shapes)
-        spacing = max((hi - lo) / max_shapes, 1.2 * reach)
-        picks, last = [], -np.inf
-        for k in ks:
-            if v["s"][k] - last >= spacing:
-                picks.append(k)
-                last = v["s"][k]
-        for j, k in enumerate(picks):
-            shade = plt.cm.viridis(j / max(len(picks) - 1, 1))
-            pos = m.X[k, :, :2]
-            for link in fm.links:
-                ia, ib = fm.names.index(link.a), fm.names.index(link.b)
-                ax.plot(pos[[ia, ib], 0], pos[[ia, ib], 1], "-", color=shade, lw=0.8)
-            for p in pos:
-                ax.add_patch(Circle(p, r, fill=False, ec=shade, lw=0.8))
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set(xlabel="x (m)", ylabel="y (m)", title=f"{result.scenario.name}: passage s = {a:g}..{b:g} m")
-        ax.legend(loc="best", fontsize=8)
-    return fig
+    a, b = span
+    lo, hi = a - reach - 4.0, b + reach + 4.0
+    if not path.closed:
+        lo, hi = max(lo, 0.0), min(hi, path.length)
+    s = np.linspace(lo, hi, 600)
+    xy = path.point_at(s)
+    tangent = np.gradient(xy, axis=0)
+    normal = np.stack([-tangent[:, 1], tangent[:, 0]], axis=1) / np.linalg.norm(tangent, axis=1)[:, None]
+    ax.plot(xy[:, 0], xy[:, 1], "r--", lw=0.8, label="path")
+    for side, sign in ((corridor.left_at(s), 1.0), (corridor.right_at(s), -1.0)):
+        wall = np.where(np.isfinite(side), side, np.nan)
+        ax.plot(xy[:, 0] + sign * wall * normal[:, 0], xy[:, 1] + sign * wall * normal[:, 1], "k-", lw=2.0)
+    ks = np.flatnonzero((v["s"][:n] >= lo) & (v["s"][:n] <= hi))
+    # shapes about one formation length apart along the path (at most max_shapes)
+    spacing = max((hi - lo) / max_shapes, 1.2 * reach)
+    picks, last = [], -np.inf
+    for k in ks:
+        if v["s"][k] - last >= spacing:
+            picks.append(k)
+            last = v["s"][k]
+    for j, k in enumerate(picks):
+        shade = plt.cm.viridis(j / max(len(picks) - 1, 1))
+        pos = m.X[k, :, :2]
+        for link in fm.links:
+            ia, ib = fm.names.index(link.a), fm.names.index(link.b)
+            ax.plot(pos[[ia, ib], 0], pos[[ia, ib], 1], "-", color=shade, lw=0.8)
+        for p in pos:
+            ax.add_patch(Circle(p, r, fill=False, ec=shade, lw=0.8))
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set(xlabel="x (m)", ylabel="y (m)")
+    ax.legend(loc="best", fontsize=8)
+    return [float(v["s"][k]) for k in picks]
 
 
 def links_figure(result) -> "matplotlib.figure.Figure":

@@ -28,6 +28,7 @@ from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 from vrs_symbolic.formation import load_formation
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.report_common import _fmt, has_random_inputs  # noqa: F401 (has_random_inputs: public here)
+from vrs_symbolic.report_passage import section_passage
 from vrs_symbolic.report_robust import section_robust_layer
 from vrs_symbolic.sim import GainsOverriddenWarning, simulate
 
@@ -898,6 +899,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
             "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": section_experiment_repeats(repeats),
             "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)":
                 section_robustness([f.result() for f in campaigns]),
+            "Through a narrow passage: the formation changes shape, the links hold (issue 21)":
+                section_passage(results, out / "figures"),
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": section_verification(results, gains),
             "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),

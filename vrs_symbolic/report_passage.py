@@ -1,0 +1,142 @@
+"""REPORT.md section: through a narrow passage by changing shape while the links hold (issue 21).
+
+For each of :data:`PASSAGE_SCENARIOS` the run of ``vrs reproduce`` (or one made here when the
+report's runs do not include it) gives the figures of the section: the planner's time and
+whether it slowed the VRS (the schedule's own record), the smallest clearance of a footprint to
+a wall, the time outside, the largest connector stretch and the module position error during
+the transition (``metrics.json``). :data:`REFUSED_CASE` is planned here: the planner's answer for
+a corridor too narrow for every shape of the formation under its links (the station and the
+missing width). The figure (:func:`passage_shapes_figure`) draws the walls and the footprints
+and links at several stations along each passage.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path as FsPath
+
+from vrs_symbolic.report_common import _fmt
+
+__all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "passage_cases", "refused_case",
+           "passage_shapes_figure", "section_passage"]
+
+#: The shipped scenarios of issue 21 the section shows.
+PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3")
+#: (scenario, width_m): the scenario with its passages replaced by one of this width (same span):
+#: the refused example.
+REFUSED_CASE = ("passage-cross9", 1.0)
+#: The section's figure, in the report's ``figures/``.
+FIGURE_NAME = "passage_shapes.png"
+
+
+def passage_cases(results=None) -> list[dict]:
+    """One dict per scenario of :data:`PASSAGE_SCENARIOS`: its run, metrics and planner record.
+
+    ``results``: ``{name: (SimResult, metrics)}`` of :func:`vrs_symbolic.report.run_scenarios`;
+    a scenario missing from it is simulated here.
+    """
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.sim import simulate
+
+    cases = []
+    for name in PASSAGE_SCENARIOS:
+        if results is not None and name in results:
+            result, metrics = results[name]
+        else:
+            result = simulate(name)
+            metrics = compute_metrics(result)
+        schedule = result.extra.get("schedule")
+        meta = dict(schedule.meta) if schedule is not None else {}
+        corridor = result.extra.get("corridor")
+        spans = corridor.bounded_spans() if corridor is not None else []
+        cases.append({"name": name, "result": result, "metrics": metrics, "formation": result.formation.name,
+                      "spans": spans, "width_m": [float(corridor.width_at(0.5 * (a + b))) for a, b in spans],
+                      "solve_time_s": meta.get("solve_time_s"), "vrs_slowed": meta.get("vrs_slowed"),
+                      "windows": 0 if schedule is None else len(schedule.windows),
+                      "vrs_speed_mps": [w.vrs_speed_mps for w in schedule.windows] if schedule is not None else []})
+    return cases
+
+
+def refused_case() -> dict:
+    """The planner's answer for :data:`REFUSED_CASE` (its passages at the width given)."""
+    from vrs_symbolic.scenarios import load_scenario
+    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+
+    name, width = REFUSED_CASE
+    sc = load_scenario(name)
+    narrow = tuple(dict(p, width_m=width) for p in sc.passages)
+    result, _ = plan_scenario(sc.replace(passages=narrow))
+    return {"name": name, "width_m": width, "feasible": result.feasible, "message": result.message,
+            "station_m": result.station_m, "missing_width_m": result.missing_width_m,
+            "solve_time_s": result.solve_time_s}
+
+
+def passage_shapes_figure(cases, max_shapes: int = 7):
+    """The shape of each case's formation along its (first) passage: one panel per case.
+
+    The walls, the path, and the module footprints and links of the run at up to ``max_shapes``
+    stations (darker to lighter with time; :func:`vrs_symbolic.plots.draw_passage`).
+    """
+    import matplotlib.pyplot as plt
+
+    from vrs_symbolic.plots import draw_passage
+
+    fig, axes = plt.subplots(1, len(cases), figsize=(6.5 * len(cases), 5.2), layout="constrained", squeeze=False)
+    for ax, case in zip(axes[0], cases):
+        a, b = case["spans"][0]
+        stations = draw_passage(ax, case["result"], (a, b), max_shapes)
+        case["stations_drawn_m"] = stations
+        m = case["metrics"]
+        ax.set_title(f"{case['name']} ({case['formation']}): {case['width_m'][0]:.2f} m over s = {a:g}..{b:g} m\n"
+                     f"min clearance {_fmt(m['corridor_min_clearance_m'])} m, "
+                     f"{len(stations)} shapes from s = {stations[0]:.0f} to {stations[-1]:.0f} m", fontsize=9)
+    return fig
+
+
+def section_passage(results=None, figures_dir=None) -> str:
+    """The section's markdown; draws :data:`FIGURE_NAME` into ``figures_dir`` (when given, atomically)."""
+    from vrs_symbolic.plots import save_figure
+
+    cases = passage_cases(results)
+    refused = refused_case()
+    fig = passage_shapes_figure(cases)
+    if figures_dir is not None:
+        save_figure(fig, FsPath(figures_dir) / FIGURE_NAME)
+    else:
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
+    lines = [
+        "The paper's Sec. 5 leaves the narrow section of a path to future work: the fixed VRS cannot pass it. "
+        "Here the slots move along the path's arc length (the full eq (8), with the l-dot and theta-dot terms): "
+        "`vrs plan` solves one NLP per passage (CasADi Opti + ipopt) for a C2 slot schedule with every link at its "
+        "rest length, every footprint a margin inside the walls and the module reference speeds inside what "
+        "`vrs verify` certifies at the control rate; the linked simulation runs it with the admittance on.",
+        "",
+        "| scenario | formation | passage | planner (s) | VRS slowed | min clearance (m) | time outside (s) | "
+        "max link stretch (mm) | transition mean / max pos err (m) | diverged |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in cases:
+        m = c["metrics"]
+        span = "; ".join(f"{w:.2f} m wide, s = {a:g}..{b:g} m" for (a, b), w in zip(c["spans"], c["width_m"]))
+        stretch = m["transition_link_stretch_max_m"]
+        slowed = c["vrs_slowed"]
+        if slowed:
+            slowed = "yes, to " + ", ".join(f"{v:.3g} m/s" for v in c["vrs_speed_mps"] if v is not None)
+        lines.append(f"| `{c['name']}` | `{c['formation']}` | {span} | {_fmt(c['solve_time_s'])} | {_fmt(slowed)} | "
+                     f"{_fmt(m['corridor_min_clearance_m'])} | {_fmt(m['corridor_violation_s'])} | "
+                     f"{_fmt(None if stretch is None else 1e3 * stretch)} | {_fmt(m['transition_mean_pos_err_m'])} / "
+                     f"{_fmt(m['transition_max_pos_err_m'])} | {_fmt(m['diverged'])} |")
+    lines += ["", "Planner: the wall time of the NLP solves of the run's own plan (the schedule's `solve_time_s`). "
+              "Clearance: the smallest distance from a module footprint to a wall while a module is beside a passage "
+              "(negative would be outside). The transition is the arc length over which the schedule moves the slots.",
+              "", f"![passage shapes](figures/{FIGURE_NAME})", ""]
+    name, width = refused["name"], refused["width_m"]
+    if refused["feasible"]:
+        lines.append(f"`{name}` with its passage {width:g} m wide: the planner found a schedule ({refused['message']}).")
+    else:
+        lines.append(f"A corridor too narrow for every shape the links allow is refused, with the station and the width "
+                     f"missing: `{name}` with its passage {width:g} m wide gives (`vrs plan`, exit 1, in "
+                     f"{refused['solve_time_s']:.2f} s): \"{refused['message']}\" -- at s = "
+                     f"{refused['station_m']:.2f} m, {refused['missing_width_m']:.3f} m missing.")
+    return "\n".join(lines)
