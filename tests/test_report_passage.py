@@ -69,8 +69,8 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
         assert f"{m['transition_mean_pos_err_m']:.3g}" in row
         cols = [c.strip() for c in row.strip("|").split("|")]
         # the planner's time is that of the section's own run (it plans again): within the target of issue 21
-        assert 0 < float(cols[3]) <= 10.0 and case["solve_time_s"] <= 10.0
-        assert (cols[4] == "no") == (not case["vrs_slowed"])
+        assert 0 < float(cols[-1]) <= 10.0 and case["solve_time_s"] <= 10.0
+        assert (cols[3] == "no") == (not case["vrs_slowed"])
     assert re.search(rf"lacks {refused['missing_width_m']:.3f} m", text)
 
 

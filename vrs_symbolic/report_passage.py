@@ -112,8 +112,8 @@ def section_passage(results=None, figures_dir=None) -> str:
         "rest length, every footprint a margin inside the walls and the module reference speeds inside what "
         "`vrs verify` certifies at the control rate; the linked simulation runs it with the admittance on.",
         "",
-        "| scenario | formation | passage | planner (s) | VRS slowed | min clearance (m) | time outside (s) | "
-        "max link stretch (mm) | transition mean / max pos err (m) | diverged |",
+        "| scenario | formation | passage | VRS slowed | min clearance (m) | time outside (s) | "
+        "max link stretch (mm) | transition mean / max pos err (m) | diverged | planner (s) |",
         "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in cases:
@@ -123,10 +123,11 @@ def section_passage(results=None, figures_dir=None) -> str:
         slowed = c["vrs_slowed"]
         if slowed:
             slowed = "yes, to " + ", ".join(f"{v:.3g} m/s" for v in c["vrs_speed_mps"] if v is not None)
-        lines.append(f"| `{c['name']}` | `{c['formation']}` | {span} | {_fmt(c['solve_time_s'])} | {_fmt(slowed)} | "
+        # the planner's wall time last (a row's last column is a wall time, as in the metrics table)
+        lines.append(f"| `{c['name']}` | `{c['formation']}` | {span} | {_fmt(slowed)} | "
                      f"{_fmt(m['corridor_min_clearance_m'])} | {_fmt(m['corridor_violation_s'])} | "
                      f"{_fmt(None if stretch is None else 1e3 * stretch)} | {_fmt(m['transition_mean_pos_err_m'])} / "
-                     f"{_fmt(m['transition_max_pos_err_m'])} | {_fmt(m['diverged'])} |")
+                     f"{_fmt(m['transition_max_pos_err_m'])} | {_fmt(m['diverged'])} | {_fmt(c['solve_time_s'])} |")
     lines += ["", "Planner: the wall time of the NLP solves of the run's own plan (the schedule's `solve_time_s`). "
               "Clearance: the smallest distance from a module footprint to a wall while a module is beside a passage "
               "(negative would be outside). The transition is the arc length over which the schedule moves the slots.",
@@ -136,7 +137,6 @@ def section_passage(results=None, figures_dir=None) -> str:
         lines.append(f"`{name}` with its passage {width:g} m wide: the planner found a schedule ({refused['message']}).")
     else:
         lines.append(f"A corridor too narrow for every shape the links allow is refused, with the station and the width "
-                     f"missing: `{name}` with its passage {width:g} m wide gives (`vrs plan`, exit 1, in "
-                     f"{refused['solve_time_s']:.2f} s): \"{refused['message']}\" -- at s = "
+                     f"missing: `{name}` with its passage {width:g} m wide gives (`vrs plan`, exit 1): \"{refused['message']}\" -- at s = "
                      f"{refused['station_m']:.2f} m, {refused['missing_width_m']:.3f} m missing.")
     return "\n".join(lines)
