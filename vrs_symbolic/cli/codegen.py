@@ -1,6 +1,6 @@
 """``vrs codegen``: write the C bundle for the module microcontrollers, optionally check it.
 
-    vrs codegen --out DIR [--precision double|float] [--prefix PREFIX] [--check]
+    vrs codegen --out DIR [--precision double|float] [--prefix PREFIX] [--check] [--schedule SLOTS.toml|SCENARIO]
 
 Exit status: 0 success, 1 the check failed, 2 bad input (one-line reason on stderr).
 """
@@ -51,6 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sanitize", action="store_true",
                         help="with --check: fuzz the wrapper under AddressSanitizer + UBSan (random in-range and "
                              "out-of-range inputs)")
+    parser.add_argument("--schedule", metavar="SLOTS.toml|SCENARIO", default=None,
+                        help="also write the C of a slot schedule's interpolation (issue 21: each module computes "
+                             "its moving slot on board) into DIR/schedule/: a schedule file written by vrs plan, or a "
+                             "scenario with a [formation_schedule] (its file, or planned as vrs plan plans it); with "
+                             "--check its parity against the CasADi Function at --precision")
     parser.add_argument("--fuzz-calls", type=int, default=None, metavar="N",
                         help="with --sanitize: fuzz iterations (default: the library's)")
 
@@ -66,6 +71,23 @@ def _gain_set(name: str | None) -> GainSet:
     return load_gains(name)
 
 
+def _schedule_step(schedule, c_dir, config):
+    """The ``schedule-parity`` step of ``--check``: the schedule's C against its CasADi Function."""
+    from vrs_symbolic.codegen.steps import CheckStep
+    from vrs_symbolic.schedule.export import PARITY_TOLERANCES, schedule_parity
+
+    tol = PARITY_TOLERANCES[config.precision]
+    try:
+        worst = schedule_parity(schedule, c_dir, prefix=config.prefix, precision=config.precision)
+    except (OSError, RuntimeError) as exc:
+        return CheckStep("schedule-parity", "FAIL", str(exc))
+    ok = worst <= tol
+    return CheckStep("schedule-parity", "ok" if ok else "FAIL",
+                     f"slot interpolation ({len(schedule.windows)} window(s) x {len(schedule.names)} modules): max "
+                     f"|C - CasADi| / max(1, |CasADi|) = {worst:.2e} {'<=' if ok else '>'} {tol:.0e} ({config.precision})",
+                     {"max_error": worst, "tolerance": tol})
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs codegen``: 0 written (and checked), 1 the check failed."""
     from vrs_symbolic.codegen.bundle import BundleConfig, generate_bundle
@@ -79,6 +101,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--sanitize and --fuzz-calls apply to --check only; add --check")
     if args.fuzz_calls is not None and args.fuzz_calls < 1:
         raise ValueError(f"--fuzz-calls: expected a positive integer, got {args.fuzz_calls}")
+    schedule = None
+    if args.schedule is not None:  # resolved (planned) before anything is written
+        from vrs_symbolic.schedule.scenario_plan import schedule_for
+
+        schedule = schedule_for(args.schedule, where="--schedule")
     out = output_folder(args.out)
     gains = _gain_set(args.gains)
     # the gain set's [rate_aware] switches are part of the exported law
@@ -88,10 +115,18 @@ def run(args: argparse.Namespace) -> int:
     bundle = generate_bundle(out, config)
     print(f"vrs codegen: wrote {len(bundle.files)} files to {out} ({config.precision}, prefix {config.prefix}; "
           f"bundle graph sha256 {bundle.provenance['bundle_graph_sha256'][:16]})")
+    if schedule is not None:
+        from vrs_symbolic.schedule.export import export_schedule_c
+
+        files = export_schedule_c(schedule, out / "schedule", prefix=config.prefix, precision=config.precision)
+        print(f"vrs codegen: wrote {len(files)} schedule files to {out / 'schedule'} ({len(schedule.windows)} window(s), "
+              f"{len(schedule.names)} modules)")
     if not args.check:
         return 0
     report = run_check(bundle, samples=args.samples, seed=args.seed, cross=not args.no_cross, sanitize=args.sanitize,
                        fuzz_calls=args.fuzz_calls)
+    if schedule is not None:
+        report.add(_schedule_step(schedule, out / "schedule", config))
     for line in report.lines():
         print(line)
     atomic_write_text(out / "check_report.json", report.to_json())

@@ -13,7 +13,7 @@ from typing import Any
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.schedule.planner import PlannerSettings, PlanResult, certified_module_speed, plan_passage  # noqa: F401
 
-__all__ = ["plan_scenario"]
+__all__ = ["plan_scenario", "schedule_for"]
 
 
 def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=None,
@@ -57,3 +57,62 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=N
     if result.schedule is not None:
         result.schedule.meta.update({"scenario": sc.name, "gains": sc.gains if gains is None else str(gains)})
     return result, corridor
+
+
+def schedule_for(source, *, where: str = "schedule"):
+    """The slot schedule ``source`` names: a schedule file (``vrs plan --out``), or a scenario's.
+
+    Parameters
+    ----------
+    source : str or path-like
+        A ``.toml`` written by ``vrs plan`` (it has ``modules``), or a scenario (name or file)
+        with a ``[formation_schedule]``: its ``file``, or planned as ``vrs plan`` plans it
+        (``plan = true``).
+    where : str
+        Names the argument in messages.
+
+    Returns
+    -------
+    SlotSchedule
+
+    Raises
+    ------
+    ParamError
+        A scenario without ``[formation_schedule]``; a plan the planner finds infeasible (its
+        answer); a schedule with no window (nothing moves: nothing to interpolate).
+    """
+    import os
+    from pathlib import Path
+
+    from vrs_symbolic.params import read_toml
+    from vrs_symbolic.scenarios import load_scenario
+    from vrs_symbolic.schedule.schedule import SlotSchedule, load_schedule
+
+    if not isinstance(source, (str, os.PathLike)):
+        raise TypeError(f"{where}: expected a schedule file or a scenario name, got {type(source).__name__}")
+    file = Path(source)
+    if file.suffix == ".toml" and file.is_file():
+        data = read_toml(file, "slot schedule or scenario")
+        if "modules" in data:
+            schedule = SlotSchedule.from_dict(data, source=str(file))
+            if not schedule.windows:
+                raise ParamError(f"{where} {str(source)!r}: the schedule has no window (the fixed formation: nothing "
+                                 "to interpolate)")
+            return schedule
+    sc = load_scenario(source)
+    table = dict(sc.formation_schedule)
+    if "file" in table:
+        schedule = load_schedule(table["file"])
+    elif table.get("plan"):
+        result, _ = plan_scenario(sc)
+        if not result.feasible:
+            raise ParamError(f"{where} {str(source)!r}: formation_schedule.plan: {result.message}")
+        schedule = result.schedule
+    else:
+        raise ParamError(f"{where} {str(source)!r}: expected a slot schedule file (vrs plan --out) or a scenario with "
+                         "a [formation_schedule] (file = ... or plan = true); scenario "
+                         f"{sc.name!r} has none")
+    if not schedule.windows:
+        raise ParamError(f"{where} {str(source)!r}: the schedule has no window (the corridor bounds nothing the "
+                         "formation does not fit: nothing to interpolate)")
+    return schedule
