@@ -261,6 +261,9 @@ def simulate_trials(runs) -> list[SimResult]:
             raise ParamError(f"scenario {sc0.name!r}: a slot schedule runs in the linked loop only")
         vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm,
                                v_max_at=None if schedule is None else schedule.speed_limit_function(gs0.pursuit))
+        from vrs_symbolic.schedule.run import check_references
+
+        check_references(sc0, schedule, vrs, path_obj, corridor, fm)  # as simulate: no reference through a wall
         drives, plants, formations = [], [], []
         for i in members:
             sc, gs = runs[i]

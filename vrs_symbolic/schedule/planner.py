@@ -304,7 +304,8 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               f"(link {joint[0]})")
             return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {station:.2f} m the "
                               f"corridor ({corridor.width_at(station):.3f} m wide) lacks {missing:.3f} m of width for "
-                              f"the shapes its links allow that the planner reaches from the nominal one (footprint "
+                              f"the shapes {'its links allow' if formation.links else 'of its (unlinked) modules'} "
+                              f"that the planner reaches from the nominal one (footprint "
                               f"radius {r:g} m, margin {settings.margin_m:g} m){joint_text}",
                               station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info,
                               missing_joint_travel_rad=None if joint is None else joint[1])

@@ -5,6 +5,10 @@
   or planned (``plan = true``); a corridor the fixed formation does not fit without a schedule
   is refused (a ParamError naming the station), never run through a wall;
 * :func:`moving_slots_along` -- the (K, 6, N) moving slots of a VRS run;
+* :func:`check_references` -- before the modules run: the module references (the VRS as it
+  actually moves, the slots of the schedule) inside the corridor, or a ParamError naming the
+  instant, the arc length and how far the VRS is off its path (the planner plans the slots for a
+  VRS on the path; a VRS that cuts a sharp corner takes its references through a wall);
 * :func:`passage_metrics` -- ``corridor_min_clearance_m``, ``corridor_violation_s`` and the
   transition figures of ``metrics.json`` (null without a corridor).
 """
@@ -18,7 +22,7 @@ import numpy as np
 from vrs_symbolic.params import ParamError
 
 __all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "refuse_passages",
-           "PASSAGE_METRIC_KEYS"]
+           "reference_clearance", "check_references", "PASSAGE_METRIC_KEYS"]
 
 PASSAGE_METRIC_KEYS = ("corridor_min_clearance_m", "corridor_violation_s", "transition_s",
                        "transition_mean_pos_err_m", "transition_max_pos_err_m", "transition_link_stretch_max_m")
@@ -81,6 +85,75 @@ def moving_slots_along(schedule, vrs, formation) -> np.ndarray:
     """
     s, v, a = vrs["s"], vrs["v"], vrs["accel"]
     return np.stack([schedule.slots_at(float(s[k]), float(v[k]), float(a[k])) for k in range(len(s))])
+
+
+def reference_clearance(schedule, vrs, path, corridor, formation) -> dict | None:
+    """The smallest clearance of the module references' footprints to the walls along a VRS run.
+
+    The reference of module i at control instant k is the VRS position plus its slot (the
+    schedule's at the VRS arc length s_k, or the formation's) turned by the VRS heading: where
+    the controllers steer the modules. Only instants with the VRS within the formation's reach
+    (plus 1 m) of a bounded stretch count.
+
+    Returns
+    -------
+    dict or None
+        ``clearance_m`` (negative: a reference footprint outside), the instant ``k``, ``t_s``,
+        the VRS arc length ``s_m``, the VRS's signed offset from the path ``vrs_offset_m`` and its
+        heading's difference from the path's ``vrs_heading_error_rad`` there, and the ``module``;
+        None when the corridor bounds nothing near the run.
+    """
+    from vrs_symbolic.paths.corridor import signed_offsets
+
+    if corridor is None or not corridor.bounded:
+        return None
+    r = formation.footprint_radius_m
+    s_vrs = np.asarray(vrs["s"], float)
+    reach = float(np.max(np.hypot(*formation.slot_positions().T))) + r + 1.0
+    near = np.zeros(len(s_vrs), bool)
+    for a, b in corridor.bounded_spans():
+        near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
+    ks = np.flatnonzero(near)
+    if not len(ks):
+        return None
+    xy = np.stack([np.asarray(vrs["x"], float)[ks], np.asarray(vrs["y"], float)[ks]], axis=1)
+    th = np.asarray(vrs["th"], float)[ks]
+    slots = np.stack([formation.slot_positions() if schedule is None else schedule.positions_at(float(s_vrs[k]))
+                      for k in ks])  # (n, N, 2), VRS frame
+    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+    ref = xy[:, None, :] + np.stack([c * slots[..., 0] - sn * slots[..., 1], sn * slots[..., 0] + c * slots[..., 1]],
+                                    axis=2)
+    guess = s_vrs[ks, None] + slots[..., 0]
+    s_i, d_i = signed_offsets(path, ref.reshape(-1, 2), guess.ravel())
+    clear = corridor.clearance(s_i, d_i, r).reshape(len(ks), -1)
+    if not np.isfinite(clear).any():
+        return None
+    j, i = np.unravel_index(int(np.argmin(np.where(np.isfinite(clear), clear, np.inf))), clear.shape)
+    k = int(ks[j])
+    _, d_vrs = signed_offsets(path, xy[j:j + 1], s_vrs[k:k + 1])
+    heading_error = math.remainder(float(th[j]) - path.heading_at(float(s_vrs[k])), 2 * math.pi)
+    return {"clearance_m": float(clear[j, i]), "k": k, "s_m": float(s_vrs[k]), "vrs_offset_m": float(d_vrs[0]),
+            "vrs_heading_error_rad": heading_error, "module": formation.names[i]}
+
+
+def check_references(sc, schedule, vrs, path, corridor, formation) -> dict | None:
+    """ParamError when a module reference's footprint leaves the corridor (:func:`reference_clearance`).
+
+    The planner places the slots for a VRS on its path, heading along it; the VRS's path
+    follower (pure pursuit) cuts a sharp corner, and its references with it. Such a run is
+    refused before the modules run (it would take them through a wall); returns the figures
+    otherwise (None without a corridor).
+    """
+    found = reference_clearance(schedule, vrs, path, corridor, formation)
+    if found is None or found["clearance_m"] >= 0.0:
+        return found
+    raise ParamError(
+        f"scenario {sc.name!r}: the references of formation {formation.name!r} leave the corridor: at t = "
+        f"{found['k'] * sc.dt:.1f} s (VRS at s = {found['s_m']:.2f} m) module {found['module']!r} (its footprint) reaches "
+        f"{-found['clearance_m']:.3f} m past a wall, with the VRS {abs(found['vrs_offset_m']):.3f} m off its path and "
+        f"{math.degrees(abs(found['vrs_heading_error_rad'])):.0f} deg off its heading there (the slots are planned for "
+        "a VRS on the path: the path follower cuts this corner); round the corner, slow the VRS (pursuit.v_max) or "
+        "widen the passage")
 
 
 def passage_metrics(result) -> dict:

@@ -485,6 +485,11 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     v_max_at = schedule.speed_limit_function(gs.pursuit) if schedule is not None else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s, v_max_at=v_max_at)
+    if fm is not None and corridor is not None:  # the references through a wall: refused before the modules run
+        from vrs_symbolic.schedule.run import check_references
+
+        check_references(sc, schedule if schedule is not None and schedule.windows else None, drive.vrs, path_obj,
+                         corridor, fm)
     adm_on = admittance_active(sc, gs, admittance)
     result = SimResult(sc, gs, path_obj, drive.vrs, fm, seed=drive.seed,
                        extra=run_facts(sc, linked=linked, admittance_on=adm_on, duration_source=source)
