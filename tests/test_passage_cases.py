@@ -123,3 +123,24 @@ def test_a_sharp_corner_the_vrs_cuts_is_refused_before_the_modules_run():
     k = int(round(t / base.dt))
     _, d = _nearest(free.path, [[free.vrs["x"][k], free.vrs["y"][k]]])
     assert d[0] == pytest.approx(off, abs=0.03) and off > 0.65 - 0.3  # past the wall less a footprint
+
+
+def test_vrs_plan_warns_that_the_scenario_vrs_cuts_the_corner(tmp_path, capsys):
+    """The schedule itself is sound (for a VRS on the path): vrs plan writes it, exit 0, and says on
+    stderr that the scenario's VRS will take a reference through a wall (vrs simulate refuses it)."""
+    import json
+
+    from helpers import vrs
+
+    sc = tmp_path / "corner.toml"
+    sc.write_text('base = "exp1"\nname = "exp1-door"\n[[passage]]\ns_start_m = 12.0\ns_end_m = 16.0\nwidth_m = 1.3\n'
+                  '[formation_schedule]\nplan = true\nmargin_m = 0.1\n')
+    code, out, err = vrs(capsys, "plan", sc, "--out", tmp_path / "slots.toml", "--margin", "0.1")
+    assert code == 0, err
+    assert "warning" in err and "past a wall" in err and "vrs simulate refuses" in err
+    evidence = json.loads((tmp_path / "slots.plan.json").read_text())
+    found = next(w["vrs_reference_clearance"] for w in evidence["windows"] if "vrs_reference_clearance" in w)
+    assert found["clearance_m"] < 0 and 11.0 < found["s_m"] < 16.0
+    # the shipped door on exp2's S path: no warning
+    code, out, err = vrs(capsys, "plan", "passage-arrow3", "--out", tmp_path / "arrow.toml")
+    assert code == 0 and "warning" not in err

@@ -72,6 +72,8 @@ def run(args: argparse.Namespace) -> int:
         return 1
     result.schedule.save(out)
     print(f"{result.message} -> {out}")
+    if result.warning:
+        print(f"vrs plan: warning: {result.warning}", file=sys.stderr)
     if args.export_c is not None and result.schedule.windows:
         from vrs_symbolic.schedule.export import export_schedule_c, schedule_parity
 

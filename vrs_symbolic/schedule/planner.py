@@ -123,6 +123,9 @@ class PlanResult:
         Wall time of the NLP solves.
     windows : list of dict
         Per window: its span, stations, ipopt's status and iterations, the narrowest clearance.
+    warning : str or None
+        Feasible, but the scenario's VRS as it runs takes a module reference through a wall
+        (set by :func:`~vrs_symbolic.schedule.scenario_plan.plan_scenario`).
     """
 
     feasible: bool
@@ -133,12 +136,13 @@ class PlanResult:
     solve_time_s: float = 0.0
     windows: list = field(default_factory=list)
     missing_joint_travel_rad: float | None = None
+    warning: str | None = None
 
     def evidence(self) -> dict[str, Any]:
         """A JSON-ready summary (the file ``vrs plan`` writes next to an infeasible answer)."""
         return {"feasible": self.feasible, "message": self.message, "station_m": self.station_m,
                 "missing_width_m": self.missing_width_m, "missing_joint_travel_rad": self.missing_joint_travel_rad,
-                "solve_time_s": self.solve_time_s, "windows": self.windows}
+                "solve_time_s": self.solve_time_s, "windows": self.windows, "warning": self.warning}
 
 
 def signed_curvature(path, s: np.ndarray, h: float = 0.5) -> np.ndarray:

@@ -54,6 +54,21 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=N
                          "column or the pair w_tr_right_m, w_tr_left_m")
     result = plan_passage(fm, path_obj, corridor, v_vrs=gs.pursuit.v_max,
                           v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
+    if result.schedule is not None and path is None:
+        # the schedule is planned for a VRS on its path: the scenario's VRS as it runs (pure pursuit cuts
+        # point corners) may take the references through a wall; vrs simulate refuses that run, say so now
+        from vrs_symbolic.schedule.run import reference_clearance
+        from vrs_symbolic.sim import vrs_motion
+
+        vrs, _ = vrs_motion(sc, gs, path_obj, fm, v_max_at=result.schedule.speed_limit_function(gs.pursuit))
+        found = reference_clearance(result.schedule if result.schedule.windows else None, vrs, path_obj, corridor, fm)
+        if found is not None:
+            result.windows.append({"vrs_reference_clearance": found})
+            if found["clearance_m"] < 0:
+                result.warning = (f"the scenario's VRS, cutting the path by {abs(found['vrs_offset_m']):.3f} m at s = "
+                                  f"{found['s_m']:.2f} m, takes module {found['module']!r}'s reference "
+                                  f"{-found['clearance_m']:.3f} m past a wall: vrs simulate refuses this run (the "
+                                  "schedule is for a VRS on the path)")
     if result.schedule is not None:
         result.schedule.meta.update({"scenario": sc.name, "gains": sc.gains if gains is None else str(gains)})
     return result, corridor
