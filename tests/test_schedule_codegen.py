@@ -52,7 +52,7 @@ def _compiled(c_file, tmp_path, precision):
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_the_exported_c_gives_the_splines_slot_and_its_rates(tmp_path, door_schedule, precision):
     """The C at s against the schedule's cubic splines: l = |p|, th = atan2(y, x), l-dot = p . p' s-dot / l."""
-    from vrs_symbolic.schedule.export import _c_function, export_schedule_c
+    from vrs_symbolic.codegen.schedule_export import _c_function, export_schedule_c
 
     w = door_schedule.windows[0]
     K = len(w.stations)
@@ -95,7 +95,7 @@ def test_codegen_schedule_refuses_a_scenario_without_one_before_writing(tmp_path
 
 
 def test_export_refuses_an_unknown_precision(tmp_path, door_schedule):
-    from vrs_symbolic.schedule.export import export_schedule_c, schedule_parity
+    from vrs_symbolic.codegen.schedule_export import export_schedule_c, schedule_parity
 
     with pytest.raises(ValueError, match=r"precision: expected one of \('double', 'float'\), got 'half'"):
         export_schedule_c(door_schedule, tmp_path, precision="half")

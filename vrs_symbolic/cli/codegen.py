@@ -74,7 +74,7 @@ def _gain_set(name: str | None) -> GainSet:
 def _schedule_step(schedule, c_dir, config):
     """The ``schedule-parity`` step of ``--check``: the schedule's C against its CasADi Function."""
     from vrs_symbolic.codegen.steps import CheckStep
-    from vrs_symbolic.schedule.export import PARITY_TOLERANCES, schedule_parity
+    from vrs_symbolic.codegen.schedule_export import PARITY_TOLERANCES, schedule_parity
 
     tol = PARITY_TOLERANCES[config.precision]
     try:
@@ -116,7 +116,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"vrs codegen: wrote {len(bundle.files)} files to {out} ({config.precision}, prefix {config.prefix}; "
           f"bundle graph sha256 {bundle.provenance['bundle_graph_sha256'][:16]})")
     if schedule is not None:
-        from vrs_symbolic.schedule.export import export_schedule_c
+        from vrs_symbolic.codegen.schedule_export import export_schedule_c
 
         files = export_schedule_c(schedule, out / "schedule", prefix=config.prefix, precision=config.precision)
         print(f"vrs codegen: wrote {len(files)} schedule files to {out / 'schedule'} ({len(schedule.windows)} window(s), "

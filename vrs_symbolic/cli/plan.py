@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
     if result.warning:
         print(f"vrs plan: warning: {result.warning}", file=sys.stderr)
     if args.export_c is not None and result.schedule.windows:
-        from vrs_symbolic.schedule.export import export_schedule_c, schedule_parity
+        from vrs_symbolic.codegen.schedule_export import export_schedule_c, schedule_parity
 
         files = export_schedule_c(result.schedule, c_dir)
         worst = schedule_parity(result.schedule, c_dir)

@@ -8,6 +8,8 @@ harness (:func:`generate_bundle`). :func:`run_check` builds the bundle and prove
 the CasADi virtual machine on the host and, where the toolchains exist, on 32-bit ARM under
 qemu, and reports the Cortex-M4F footprint. :func:`load_bundle` loads the compiled C through
 ctypes as callables with the Functions' signatures (closed-loop parity with the simulator).
+``vrs_symbolic.codegen.schedule_export`` writes a slot schedule's interpolation (issue 21; ``vrs codegen
+--schedule``, ``vrs plan --export-c``) and checks its parity.
 
 Example
 -------

@@ -100,7 +100,7 @@ def export_schedule_c(schedule, out_dir, *, prefix: str = "vrs_", precision: str
                 files.append(target)
     nominal_theta = np.arctan2(schedule.nominal[:, 1], schedule.nominal[:, 0])
     lines = [f'#include "{prefix}schedule_data.h"', ""]
-    header = ["/* slot schedule data written by vrs_symbolic.schedule.export: per window its breaks (m) and, per module,",
+    header = ["/* slot schedule data written by vrs_symbolic.codegen.schedule_export: per window its breaks (m) and, per module,",
               "   the cubic coefficients of x and y (4 x (K-1), column-major), the inputs of scheduled_slot_k<K> */",
               "#ifndef casadi_real", f"#define casadi_real {precision}", "#endif",
               f"#define {prefix.upper()}SCHEDULE_WINDOWS {len(schedule.windows)}",
