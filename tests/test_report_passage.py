@@ -72,6 +72,11 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
         assert 0 < float(cols[-1]) <= 10.0 and case["solve_time_s"] <= 10.0
         assert (cols[3] == "no") == (not case["vrs_slowed"])
     assert re.search(rf"lacks {refused['missing_width_m']:.3f} m", text)
+    # the cases never tuned on: the two on the figure eight meet the targets, the point corner is refused
+    rows = {line.split("|")[1].strip(): line for line in text.splitlines() if line.startswith("| ")}
+    assert "the targets of issue 21 met" in rows["parallel2 on the figure eight"]
+    assert "the targets of issue 21 met" in rows["arrow3-compact, off-centre passage"]
+    assert "refused before the modules run" in rows["parallel2 at exp1's 135 deg corner"]
 
 
 def test_the_section_takes_the_report_runs_and_draws_atomically(tmp_path, monkeypatch):
@@ -82,6 +87,7 @@ def test_the_section_takes_the_report_runs_and_draws_atomically(tmp_path, monkey
 
     monkeypatch.setattr(rp, "PASSAGE_SCENARIOS", ("passage-arrow3",))
     monkeypatch.setattr(rp, "REFUSED_CASE", ("passage-arrow3", 0.5))
+    monkeypatch.setattr(rp, "HELD_OUT_CASES", ())
     result = simulate("passage-arrow3")
     runs = {"passage-arrow3": (result, compute_metrics(result))}
     monkeypatch.setattr("vrs_symbolic.sim.simulate", lambda *a, **k: pytest.fail("simulated again"))

@@ -16,8 +16,8 @@ from pathlib import Path as FsPath
 
 from vrs_symbolic.report_common import _fmt
 
-__all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "passage_cases", "refused_case",
-           "passage_shapes_figure", "section_passage"]
+__all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "HELD_OUT_CASES", "passage_cases", "refused_case",
+           "held_out_scenario", "held_out_cases", "passage_shapes_figure", "section_passage"]
 
 #: The shipped scenarios of issue 21 the section shows.
 PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3")
@@ -26,6 +26,16 @@ PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3")
 REFUSED_CASE = ("passage-cross9", 1.0)
 #: The section's figure, in the report's ``figures/``.
 FIGURE_NAME = "passage_shapes.png"
+
+_EIGHT = {"kind": "figure_eight", "A": 50.0, "a": 0.05, "B": 20.0, "b": 0.1}
+#: Cases no setting of the planner was chosen on: (label, base scenario or None, formation, path
+#: spec or None (the base's), passage). ``None`` base: a 60 s run on the path from (0, 0) at 1 m/s.
+HELD_OUT_CASES = (
+    ("parallel2 on the figure eight", None, "parallel2", _EIGHT, {"s_start_m": 30.0, "s_end_m": 38.0, "width_m": 1.2}),
+    ("arrow3-compact, off-centre passage", None, "arrow3-compact", _EIGHT,
+     {"s_start_m": 25.0, "s_end_m": 40.0, "width_m": 1.8, "offset_m": 0.3}),
+    ("parallel2 at exp1's 135 deg corner", "exp1", "parallel2", None, {"s_start_m": 12.0, "s_end_m": 16.0, "width_m": 1.3}),
+)
 
 
 def passage_cases(results=None) -> list[dict]:
@@ -68,6 +78,38 @@ def refused_case() -> dict:
     return {"name": name, "width_m": width, "feasible": result.feasible, "message": result.message,
             "station_m": result.station_m, "missing_width_m": result.missing_width_m,
             "solve_time_s": result.solve_time_s}
+
+
+def held_out_scenario(case):
+    """The Scenario of one :data:`HELD_OUT_CASES` entry (planned, margin 0.1 m)."""
+    from vrs_symbolic.scenarios import Scenario, load_scenario
+
+    label, base, formation, path, passage = case
+    schedule = {"plan": True, "margin_m": 0.1}
+    if base is not None:
+        return load_scenario(base).replace(name=f"{base}-passage", formation=formation, passages=(passage,),
+                                           formation_schedule=schedule)
+    return Scenario.from_dict({"name": f"{formation}-passage", "formation": formation, "duration_s": 60.0,
+                               "gains": "paper", "path": path, "vrs": {"initial_pose": [0.0, 0.0, 0.0]},
+                               "overrides": {"pursuit": {"v_max": 1.0, "v_min": 0.2}}, "passage": [passage],
+                               "formation_schedule": schedule})
+
+
+def held_out_cases() -> list[dict]:
+    """Each :data:`HELD_OUT_CASES` entry run: its metrics, or the reason it was refused."""
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.params import ParamError
+    from vrs_symbolic.sim import simulate
+
+    out = []
+    for case in HELD_OUT_CASES:
+        row = {"label": case[0], "formation": case[2], "passage": case[4], "metrics": None, "refused": None}
+        try:
+            row["metrics"] = compute_metrics(simulate(held_out_scenario(case)))
+        except ParamError as exc:
+            row["refused"] = str(exc)
+        out.append(row)
+    return out
 
 
 def passage_shapes_figure(cases, max_shapes: int = 7):
@@ -132,6 +174,27 @@ def section_passage(results=None, figures_dir=None) -> str:
               "Clearance: the smallest distance from a module footprint to a wall while a module is beside a passage "
               "(negative would be outside). The transition is the arc length over which the schedule moves the slots.",
               "", f"![passage shapes](figures/{FIGURE_NAME})", ""]
+    lines += ["", "Cases no setting of the planner was chosen on (margin 0.1 m, the paper's gains, 1 m/s):", "",
+              "| case | passage | min clearance (m) | max link stretch (mm) | transition mean pos err (m) | outcome |",
+              "|---|---|---|---|---|---|"]
+    for row in held_out_cases():
+        p = row["passage"]
+        where = f"{p['width_m']:g} m wide, s = {p['s_start_m']:g}..{p['s_end_m']:g} m" + (
+            f", centre {p['offset_m']:g} m left" if p.get("offset_m") else "")
+        m = row["metrics"]
+        if m is None:
+            lines.append(f"| {row['label']} | {where} | - | - | - | refused before the modules run: {row['refused']} |")
+            continue
+        stretch = m["transition_link_stretch_max_m"]
+        ok = (m["corridor_min_clearance_m"] is not None and m["corridor_min_clearance_m"] >= 0
+              and stretch is not None and stretch <= 0.010 and m["transition_mean_pos_err_m"] <= 0.06
+              and not m["diverged"])
+        lines.append(f"| {row['label']} | {where} | {_fmt(m['corridor_min_clearance_m'])} | "
+                     f"{_fmt(None if stretch is None else 1e3 * stretch)} | {_fmt(m['transition_mean_pos_err_m'])} | "
+                     f"{'the targets of issue 21 met' if ok else 'a target of issue 21 missed'} |")
+    lines += ["", "The planner places the slots for a VRS on its path. At a point corner pure pursuit cuts the corner "
+              "by about its minimum look-ahead whatever its speed, and the module references with it: such a run is "
+              "refused before the modules run, never taken through a wall.", ""]
     name, width = refused["name"], refused["width_m"]
     if refused["feasible"]:
         lines.append(f"`{name}` with its passage {width:g} m wide: the planner found a schedule ({refused['message']}).")
