@@ -193,8 +193,8 @@ def section_passage(results=None, figures_dir=None) -> str:
                      f"{_fmt(None if stretch is None else 1e3 * stretch)} | {_fmt(m['transition_mean_pos_err_m'])} | "
                      f"{'the targets of issue 21 met' if ok else 'a target of issue 21 missed'} |")
     lines += ["", "The planner places the slots for a VRS on its path. At a point corner pure pursuit cuts the corner "
-              "by about its minimum look-ahead whatever its speed, and the module references with it: such a run is "
-              "refused before the modules run, never taken through a wall.", ""]
+              "by about as much at any speed (eq (5) keeps L0 at rest), and the module references with it: such a "
+              "run is refused before the modules run, never taken through a wall.", ""]
     name, width = refused["name"], refused["width_m"]
     if refused["feasible"]:
         lines.append(f"`{name}` with its passage {width:g} m wide: the planner found a schedule ({refused['message']}).")

@@ -140,9 +140,9 @@ def check_references(sc, schedule, vrs, path, corridor, formation) -> dict | Non
     """ParamError when a module reference's footprint leaves the corridor (:func:`reference_clearance`).
 
     The planner places the slots for a VRS on its path, heading along it; the VRS's path
-    follower (pure pursuit, its look-ahead at least ``L_min``) cuts a sharp corner, and its
-    references with it, whatever its speed (exp1's 135 deg corner: by about 0.6 m at 1, 0.5 and
-    0.3 m/s). Such a run is
+    follower (pure pursuit; eq (5)'s look-ahead keeps k_kappa L0 at rest) cuts a sharp corner,
+    and its references with it, by about as much at any speed (exp1's 135 deg corner: about
+    0.6 m at 1, 0.5 and 0.3 m/s). Such a run is
     refused before the modules run (it would take them through a wall); returns the figures
     otherwise (None without a corridor).
     """
@@ -154,7 +154,8 @@ def check_references(sc, schedule, vrs, path, corridor, formation) -> dict | Non
         f"{found['k'] * sc.dt:.1f} s (VRS at s = {found['s_m']:.2f} m) module {found['module']!r} (its footprint) reaches "
         f"{-found['clearance_m']:.3f} m past a wall, with the VRS {abs(found['vrs_offset_m']):.3f} m off its path and "
         f"{math.degrees(abs(found['vrs_heading_error_rad'])):.0f} deg off its heading there (the slots are planned for "
-        "a VRS on the path: the path follower, looking at least L_min ahead, cuts this corner, at any speed); give the "
+        "a VRS on the path: the path follower cuts this corner, by about as much at any speed: eq (5) keeps L0 at "
+        "rest); give the "
         "corner a radius the VRS can follow, or widen the passage")
 
 
