@@ -66,7 +66,7 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=N
             result.windows.append({"vrs_reference_clearance": found})
             if found["clearance_m"] < 0:
                 result.warning = (f"the scenario's VRS, cutting the path by {abs(found['vrs_offset_m']):.3f} m at s = "
-                                  f"{found['s_m']:.2f} m, takes module {found['module']!r}'s reference "
+                                  f"{found['s_m']:.2f} m, takes the reference of module {found['module']!r} "
                                   f"{-found['clearance_m']:.3f} m past a wall: vrs simulate refuses this run (the "
                                   "schedule is for a VRS on the path)")
     if result.schedule is not None:
