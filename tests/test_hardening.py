@@ -19,6 +19,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+import re
+
 import pytest
 
 
@@ -322,6 +324,24 @@ def test_i11_options_that_would_do_nothing_are_refused(tmp_path, capsys, argv, n
     assert not out.exists() or not any(out.iterdir())
 
 
+@pytest.mark.parametrize("kwargs, needle", [
+    ({"links": True}, "links: True, but formation 'arrow3' has no links"),
+    ({"admittance": True}, "admittance: True, but formation 'arrow3' has no links"),
+])
+def test_i11_the_library_refuses_the_same_no_op_switches(kwargs, needle):
+    from vrs_symbolic.sim import simulate
+
+    with pytest.raises(ValueError, match=re.escape(needle)):
+        simulate("fig9", duration_s=1.0, **kwargs)
+
+
+def test_i11_the_library_refuses_admittance_on_a_run_with_its_links_off():
+    from vrs_symbolic.sim import simulate
+
+    with pytest.raises(ValueError, match="admittance: True, but links=False"):
+        simulate("exp1", duration_s=1.0, links=False, admittance=True)
+
+
 # ------------------------------------------------------------------ I12 dask
 
 
@@ -479,6 +499,20 @@ def test_i14_the_chunks_are_made_as_they_are_submitted():
     assert not isinstance(chunks, list)
     assert next(chunks) == [0, 1, 2, 3] and next(chunks) == [4, 5, 6, 7]
     assert list(_chunks(8, 11, 4)) == [[8, 9, 10]]
+
+
+def test_i14_more_local_workers_than_cpus_says_so(monkeypatch):
+    import warnings
+
+    from vrs_symbolic.campaign import executors
+
+    monkeypatch.setattr(executors.os, "cpu_count", lambda: 2)
+    with pytest.warns(UserWarning, match="workers: 3 local processes on 2 CPUs"):
+        ex = executors.open_executor(workers=3)
+    ex.shutdown()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        executors.open_executor(workers=2).shutdown()  # up to the CPUs: silent
 
 
 # ------------------------------------------------------------------ I16 Python API

@@ -123,6 +123,9 @@ class PlanResult:
         Wall time of the NLP solves.
     windows : list of dict
         Per window: its span, stations, ipopt's status and iterations, the narrowest clearance.
+    warning : str or None
+        Feasible, but the scenario's VRS as it runs takes a module reference through a wall
+        (set by :func:`~vrs_symbolic.schedule.scenario_plan.plan_scenario`).
     """
 
     feasible: bool
@@ -133,12 +136,13 @@ class PlanResult:
     solve_time_s: float = 0.0
     windows: list = field(default_factory=list)
     missing_joint_travel_rad: float | None = None
+    warning: str | None = None
 
     def evidence(self) -> dict[str, Any]:
         """A JSON-ready summary (the file ``vrs plan`` writes next to an infeasible answer)."""
         return {"feasible": self.feasible, "message": self.message, "station_m": self.station_m,
                 "missing_width_m": self.missing_width_m, "missing_joint_travel_rad": self.missing_joint_travel_rad,
-                "solve_time_s": self.solve_time_s, "windows": self.windows}
+                "solve_time_s": self.solve_time_s, "windows": self.windows, "warning": self.warning}
 
 
 def signed_curvature(path, s: np.ndarray, h: float = 0.5) -> np.ndarray:
@@ -304,7 +308,8 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                               f"(link {joint[0]})")
             return PlanResult(False, None, f"formation {formation.name!r} does not fit: at s = {station:.2f} m the "
                               f"corridor ({corridor.width_at(station):.3f} m wide) lacks {missing:.3f} m of width for "
-                              f"the shapes its links allow that the planner reaches from the nominal one (footprint "
+                              f"the shapes {'its links allow' if formation.links else 'of its (unlinked) modules'} "
+                              f"that the planner reaches from the nominal one (footprint "
                               f"radius {r:g} m, margin {settings.margin_m:g} m){joint_text}",
                               station_m=station, missing_width_m=missing, solve_time_s=elapsed, windows=info,
                               missing_joint_travel_rad=None if joint is None else joint[1])
