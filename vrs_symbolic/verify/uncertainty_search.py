@@ -1,6 +1,6 @@
 """The worst acceleration mismatch over an uncertainty set and an operating region: structured points
 (vertices, samples, the boundary layer's edges), then ipopt from adversarial starts, per channel
-and sign (:func:`worst_mismatch`; :mod:`vrs_symbolic.verify.uncertainty` runs it).
+and sign (``_worst``; :func:`vrs_symbolic.verify.uncertainty.uncertainty_check` runs it).
 """
 
 from __future__ import annotations
