@@ -97,6 +97,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--formation", _SIM, "formation"),
         _link("--seed", _SIM, "seed"),
         _link("--rate", _SIM, "control_rate_hz"),
+        _link("--plant-rate", _SIM, "plant_rate_hz"),
         _link("--duration", _SIM, "duration_s"),
         _link("--links", _SIM, "links"),
         _link("--admittance", _SIM, "admittance"),

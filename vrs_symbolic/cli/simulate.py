@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=default["--seed"], help="noise seed (default: the scenario's)")
     parser.add_argument("--rate", type=float, metavar="HZ", default=default["--rate"],
                         help="control rate (default: the scenario's)")
+    parser.add_argument("--plant-rate", type=float, metavar="HZ", default=default["--plant-rate"],
+                        help="plant integration rate, a whole multiple of the control rate (default: the scenario's "
+                             "plant_rate_hz; every shipped scenario declares 1000, the reference mode)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
                         help="simulated time bound (default: the scenario's; with --path, until the end of the "
                              "path, one lap if --closed: 1.5 x length / speed + 20 s, at most 3600 s)")
@@ -59,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
     """Run ``vrs simulate``: simulate, write the outputs, print a one-line summary."""
     from vrs_symbolic.paths import Path
 
-    for name in ("scale", "rate", "duration"):
+    for name in ("scale", "rate", "plant_rate", "duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
-            raise ValueError(f"--{name}: expected a positive number, got {value!r}")
+            raise ValueError(f"--{name.replace('_', '-')}: expected a positive number, got {value!r}")
     if (args.campaign is None) != (args.trial is None):
         raise ValueError("--campaign and --trial go together")
     if args.campaign is not None:
@@ -86,7 +89,8 @@ def run(args: argparse.Namespace) -> int:
     sil = {} if controller == "casadi" else {"module_loop": "python",
                                              "module_step": _c_controller(args, label.split("-", 1)[1])}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
-                      control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
+                      control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
+                      links=switch[args.links],
                       admittance=switch[args.admittance], corridor=corridor, **sil)
     result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
@@ -135,8 +139,8 @@ def _replay(args: argparse.Namespace) -> int:
     """``--campaign DIR --trial K``: the trial's run, compared with its row of trials.csv (exit 1 if it differs)."""
     from vrs_symbolic.campaign.replay import replay_trial
 
-    others = [f"--{n}" for n in ("path", "gains", "formation", "seed", "rate", "duration", "links", "admittance")
-              if getattr(args, n) is not None]
+    others = [f"--{n.replace('_', '-')}" for n in ("path", "gains", "formation", "seed", "rate", "plant_rate", "duration",
+                                                   "links", "admittance") if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
     out = output_folder(args.out, files=RUN_FILES)

@@ -396,7 +396,8 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
-             links: bool | None = None, admittance: bool | None = None, corridor=None) -> SimResult:
+             links: bool | None = None, admittance: bool | None = None, corridor=None,
+             plant_rate_hz: float | None = None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -440,6 +441,11 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         The free width along the path (default: the scenario's ``[[passage]]`` tables, or its
         csv path's width columns; none with ``path``). A formation wider than the corridor runs
         the scenario's ``[formation_schedule]`` (moving slots) or is refused (ParamError).
+    plant_rate_hz : float, optional
+        Plant integration rate instead of the scenario's ``plant_rate_hz``, Hz: RK4 substeps of
+        ``1 / plant_rate_hz`` s, a whole multiple of the control rate. Every shipped scenario
+        declares 1000 Hz, the reference mode; ``bench/bench_plant_rate.py`` prints how far a
+        coarser plant moves each scenario's metrics from it.
 
     Returns
     -------
@@ -461,8 +467,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     t0 = time.perf_counter()
     check_module_loop(module_loop, module_step)  # before any work, linked or not
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
-    if control_rate_hz is not None:
-        sc = sc.replace(control_rate_hz=_as_float("control_rate_hz", control_rate_hz))
+    rates = {k: _as_float(k, v) for k, v in (("control_rate_hz", control_rate_hz), ("plant_rate_hz", plant_rate_hz))
+             if v is not None}
+    if rates:  # both at once: the plant rate is checked against the new control rate
+        sc = sc.replace(**rates)
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
         sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"
