@@ -5,11 +5,14 @@ shared object) with pre-bound numpy buffers, so a call from the simulation loop 
 a microsecond instead of tens. ``compile_function(f)`` generates C for ``f`` with casadi's
 own code generator, builds it with the host C compiler and loads it back with
 ``casadi.external``: the same Function, evaluated natively. Builds are cached by a hash of
-the serialised graph.
+the serialised graph, the casadi version, the compiler (its path and ``--version``) and its
+flags (:func:`compiler_flags`): a build by another compiler or at another optimisation level is
+never loaded in place of this one.
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import os
 import shutil
@@ -22,7 +25,23 @@ import casadi as ca
 import numpy as np
 
 BACKENDS = ("compiled", "vm")
-_CFLAGS = ["-O2", "-fPIC", "-shared"]
+#: The optimisation level, chosen by measurement (``python bench/bench_cflags.py --repeat 3``, issue
+#: 23 item 3): on fig10's linked step (163 KB of C, gcc, 2 shared cores; medians of 3 interleaved
+#: probes, each a cold build in an empty cache then warm runs) -O1 built in 0.55x the time of -O2
+#: (3.98 s against 7.28 s on the loaded machine) and the warm ``simulate("fig10")`` took 0.65x
+#: (not slower: the difference is mostly the machine's load), with bit-identical module states
+#: (no -ffast-math: the level changes no number). ``$VRS_CC_OPT`` overrides it (one of OPT_LEVELS).
+DEFAULT_OPT = "-O1"
+OPT_LEVELS = ("-O0", "-O1", "-O2", "-O3", "-Os")
+_CFLAGS_REST = ["-fPIC", "-shared"]
+
+
+def compiler_flags() -> list[str]:
+    """The flags of every build: the optimisation level (``$VRS_CC_OPT`` or :data:`DEFAULT_OPT`), ``-fPIC -shared``."""
+    opt = os.environ.get("VRS_CC_OPT") or DEFAULT_OPT
+    if opt not in OPT_LEVELS:
+        raise ValueError(f"VRS_CC_OPT: expected one of {OPT_LEVELS}, got {opt!r}")
+    return [opt, *_CFLAGS_REST]
 
 
 def cache_dir() -> FsPath:
@@ -46,8 +65,24 @@ def c_compiler() -> str | None:
     return None
 
 
-def function_digest(f: ca.Function) -> str:
-    return hashlib.sha256(f.serialize().encode() + " ".join(_CFLAGS).encode() + ca.__version__.encode()).hexdigest()[:16]
+@functools.lru_cache(maxsize=8)
+def compiler_identity(cc: str) -> str:
+    """``cc`` as the cache key names it: its resolved path and the first line of ``cc --version``."""
+    path = shutil.which(cc) or cc
+    try:
+        proc = subprocess.run([path, "--version"], capture_output=True, text=True, timeout=30)
+        version = (proc.stdout or proc.stderr).strip().splitlines()[0] if (proc.stdout or proc.stderr).strip() else ""
+    except (OSError, subprocess.SubprocessError):
+        version = "unknown version"
+    return f"{os.path.realpath(path)} {version}"
+
+
+def function_digest(f: ca.Function, cc: str | None = None) -> str:
+    """The cache key of ``f``'s build: its serialised graph, the casadi version, the compiler
+    (``cc``, default :func:`c_compiler`) and :func:`compiler_flags`."""
+    cc = cc or c_compiler() or "no-compiler"
+    key = "\n".join([ca.__version__, compiler_identity(cc), " ".join(compiler_flags())])
+    return hashlib.sha256(f.serialize().encode() + key.encode()).hexdigest()[:16]
 
 
 def compile_function(f: ca.Function) -> ca.Function:
@@ -62,7 +97,7 @@ def compile_function(f: ca.Function) -> ca.Function:
     if cc is None:
         raise RuntimeError("compile_function: no C compiler found (set CC or install gcc)")
     name = f.name()
-    so = cache_dir() / f"{name}_{function_digest(f)}.so"
+    so = cache_dir() / f"{name}_{function_digest(f, cc)}.so"
     if so.exists():
         try:
             return ca.external(name, str(so))
@@ -83,7 +118,7 @@ def _build(f: ca.Function, cc: str, so: FsPath) -> None:
         gen.add(f)
         gen.generate(tmp + os.sep)
         tmp_so = FsPath(tmp) / f"{name}.so"
-        proc = subprocess.run([cc, *_CFLAGS, os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
+        proc = subprocess.run([cc, *compiler_flags(), os.path.join(tmp, f"{name}.c"), "-o", str(tmp_so), "-lm"],
                               capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"compile_function: {cc} failed for {name}: {proc.stderr.strip()[:2000]}")

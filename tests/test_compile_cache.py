@@ -1,0 +1,47 @@
+"""The compile cache's key (issue 23 item 3): it names the compiler and its flags."""
+
+from __future__ import annotations
+
+import casadi as ca
+import pytest
+
+from vrs_symbolic.sim import compiled
+
+
+def _f() -> ca.Function:
+    x = ca.SX.sym("x")
+    return ca.Function("vrs_test_cache_key", [x], [ca.sin(x) * x])
+
+
+def test_the_key_names_the_optimisation_level(monkeypatch):
+    f = _f()
+    monkeypatch.delenv("VRS_CC_OPT", raising=False)
+    default = compiled.function_digest(f)
+    assert compiled.compiler_flags()[0] == compiled.DEFAULT_OPT
+    monkeypatch.setenv("VRS_CC_OPT", "-O2" if compiled.DEFAULT_OPT != "-O2" else "-O1")
+    assert compiled.function_digest(f) != default
+    monkeypatch.setenv("VRS_CC_OPT", compiled.DEFAULT_OPT)
+    assert compiled.function_digest(f) == default
+
+
+def test_the_key_names_the_compiler(monkeypatch):
+    f = _f()
+    a = compiled.function_digest(f, "cc")
+    monkeypatch.setattr(compiled, "compiler_identity", lambda cc: "/opt/other-cc 99.1")
+    assert compiled.function_digest(f, "cc") != a
+
+
+def test_a_bad_optimisation_level_is_refused_naming_the_variable(monkeypatch):
+    monkeypatch.setenv("VRS_CC_OPT", "-Ofast")
+    with pytest.raises(ValueError, match="VRS_CC_OPT.*-Ofast"):
+        compiled.compiler_flags()
+
+
+def test_a_build_at_the_chosen_level_loads_and_agrees_with_the_vm(monkeypatch, tmp_path):
+    if compiled.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    f = _f()
+    g = compiled.compile_function(f)
+    assert float(g(0.7)) == float(f(0.7))
+    assert (tmp_path / f"{f.name()}_{compiled.function_digest(f)}.so").is_file()
