@@ -11,9 +11,9 @@ in the working folder (a user's own gain files next to their scripts); the shipp
 
 from __future__ import annotations
 
+import importlib.util
 import os
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path as FsPath
 
 from vrs_symbolic.errors import ParamError
@@ -43,8 +43,16 @@ def _kind(kind: str) -> _Kind:
 
 
 def shipped_folder(kind: str) -> FsPath:
-    """The folder of the shipped files of ``kind`` ("gains", "scenario" or "formation")."""
-    return FsPath(str(resources.files(_kind(kind).package)))
+    """The folder of the shipped files of ``kind`` ("gains", "scenario" or "formation").
+
+    Found from the package's import spec, without importing it (``importlib.resources.files``
+    would run ``vrs_symbolic/scenarios/__init__.py`` and with it numpy and casadi: ``vrs list``
+    would take 0.4 s instead of 0.1 s).
+    """
+    spec = importlib.util.find_spec(_kind(kind).package)
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError(f"shipped_folder: the package {_kind(kind).package} is not installed as a folder")
+    return FsPath(list(spec.submodule_search_locations)[0])
 
 
 def shipped(kind: str) -> list[str]:
