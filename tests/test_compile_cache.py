@@ -45,3 +45,48 @@ def test_a_build_at_the_chosen_level_loads_and_agrees_with_the_vm(monkeypatch, t
     g = compiled.compile_function(f)
     assert float(g(0.7)) == float(f(0.7))
     assert (tmp_path / f"{f.name()}_{compiled.function_digest(f)}.so").is_file()
+
+
+def test_a_cached_recipe_loads_without_building_the_graph(monkeypatch, tmp_path):
+    if compiled.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    built = []
+
+    def build():
+        built.append(1)
+        return _f()
+
+    def must_not_build():
+        raise AssertionError("the graph was built for a cached recipe")
+
+    first = compiled.prepare_recipe("vrs_test_recipe(1)", build)
+    again = compiled.prepare_recipe("vrs_test_recipe(1)", must_not_build)
+    assert built == [1] and float(again(0.7)) == float(first(0.7)) == float(_f()(0.7))
+    compiled.prepare_recipe("vrs_test_recipe(2)", build)  # another recipe: built
+    monkeypatch.setenv("VRS_CC_OPT", "-O2" if compiled.DEFAULT_OPT != "-O2" else "-O1")
+    compiled.prepare_recipe("vrs_test_recipe(1)", build)  # other flags: built
+    assert built == [1, 1, 1]
+
+
+def test_a_recipe_index_that_does_not_resolve_is_ignored(monkeypatch, tmp_path):
+    if compiled.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    compiled.prepare_recipe("vrs_test_recipe(3)", _f)
+    index = next(tmp_path.glob("recipe_*.txt"))
+    for text in ("vrs_test_cache_key gone.so\n", "garbage\n"):
+        index.write_text(text)
+        built = []
+        g = compiled.prepare_recipe("vrs_test_recipe(3)", lambda: built.append(1) or _f())
+        assert built == [1] and float(g(0.7)) == float(_f()(0.7))
+
+
+def test_the_vm_backend_always_builds(monkeypatch, tmp_path):
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    f = _f()
+    assert compiled.prepare_recipe("vrs_test_recipe(4)", lambda: f, backend="vm") is f
+    with pytest.raises(ValueError, match="backend"):
+        compiled.prepare_recipe("vrs_test_recipe(4)", lambda: f, backend="gpu")
+    with pytest.raises(TypeError, match="recipe"):
+        compiled.prepare_recipe("", lambda: f)

@@ -130,6 +130,61 @@ def _build(f: ca.Function, cc: str, so: FsPath) -> None:
             part.unlink(missing_ok=True)
 
 
+@functools.lru_cache(maxsize=1)
+def source_digest() -> str:
+    """A hash of every ``.py`` file of the package (names and contents): what builds the graphs."""
+    root = FsPath(__file__).resolve().parent.parent
+    h = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def recipe_digest(recipe: str, cc: str) -> str:
+    """The key of a recipe's build: the recipe, :func:`source_digest`, casadi, the compiler and its flags."""
+    key = "\n".join([recipe, source_digest(), ca.__version__, compiler_identity(cc), " ".join(compiler_flags())])
+    return hashlib.sha256(key.encode()).hexdigest()[:16]
+
+
+def prepare_recipe(recipe: str, build, backend: str = "compiled") -> ca.Function:
+    """``prepare(build(), backend)``, without calling ``build`` when a build of ``recipe`` is cached.
+
+    ``recipe`` names the Function completely: the builder and the repr of all its arguments (the
+    caller's promise). The key adds :func:`source_digest`, so any change to the package's code
+    builds the graph again, and the compiler and its flags. A hit costs a file read and
+    ``casadi.external`` instead of building and serialising the graph (0.4 s for fig10's linked
+    step, issue 23); an index that does not resolve to a loadable library is ignored.
+    """
+    if not isinstance(recipe, str) or not recipe:
+        raise TypeError(f"recipe: expected a non-empty string, got {recipe!r}")
+    if backend not in BACKENDS:
+        raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
+    cc = c_compiler()
+    if backend == "vm" or cc is None:
+        return prepare(build(), backend)
+    index = cache_dir() / f"recipe_{recipe_digest(recipe, cc)}.txt"
+    try:
+        name, so_name = index.read_text().split()
+        so = index.parent / so_name
+        if so.is_file():
+            return ca.external(name, str(so))
+    except (OSError, ValueError, RuntimeError):
+        pass
+    f = build()
+    g = prepare(f, backend)
+    so = cache_dir() / f"{f.name()}_{function_digest(f, cc)}.so"
+    if g is not f and so.is_file():
+        part = index.with_suffix(f".{os.getpid()}.part")
+        try:
+            part.write_text(f"{f.name()} {so.name}\n")
+            os.replace(part, index)
+        except OSError:
+            pass  # a cache that cannot be written only costs the next process the graph
+        finally:
+            part.unlink(missing_ok=True)
+    return g
+
+
 def compile_functions(functions, max_workers: int | None = None) -> list[ca.Function]:
     """Compile independent Functions in parallel (each build is a C compiler process), cached.
 

@@ -16,7 +16,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.sim.compiled import FastFunction, prepare_recipe
 from vrs_symbolic.params import ModelParams
 from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.sim.modules import (DivergenceWatch, LinkLog, LoopParameters, ModuleTrajectory, _ForeignController,
@@ -70,8 +70,10 @@ def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: i
                          zero_parameters=(), moving_slots: bool = False) -> ca.Function:
     """The linked formation step on ``backend`` (compiled once per structure and options; ``moving_slots``:
     the step of moving slots, ``slots[6xN]``)."""
-    return prepare(linked_formation_step_function(n_modules, pairs, options, substeps,
-                                                  zero_parameters=zero_parameters, moving_slots=moving_slots), backend)
+    recipe = (f"linked_formation_step_function({n_modules!r}, {tuple(pairs)!r}, {options!r}, {substeps!r}, "
+              f"zero_parameters={tuple(zero_parameters)!r}, moving_slots={moving_slots!r})")
+    return prepare_recipe(recipe, lambda: linked_formation_step_function(
+        n_modules, pairs, options, substeps, zero_parameters=zero_parameters, moving_slots=moving_slots), backend)
 
 
 @functools.lru_cache(maxsize=32)

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains, RobustGains
-from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.sim.compiled import FastFunction, prepare_recipe
 from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
@@ -280,7 +280,8 @@ class ModuleTrajectory:
 @functools.lru_cache(maxsize=None)
 def compiled_module_period(options: LawOptions, substeps: int, backend: str = "compiled") -> ca.Function:
     """The module period on ``backend``: compiled once, shared by every formation size."""
-    return prepare(module_period_function(options, substeps), backend)
+    return prepare_recipe(f"module_period_function({options!r}, {substeps!r})",
+                          lambda: module_period_function(options, substeps), backend)
 
 
 class _ForeignController(ca.Callback):
