@@ -78,7 +78,7 @@ def test_a_recipe_index_that_does_not_resolve_is_ignored(monkeypatch, tmp_path):
     for text in ("vrs_test_cache_key gone.so\n", "garbage\n"):
         index.write_text(text)
         built = []
-        g = compiled.prepare_recipe("vrs_test_recipe(3)", lambda: built.append(1) or _f())
+        g = compiled.prepare_recipe("vrs_test_recipe(3)", lambda built=built: built.append(1) or _f())
         assert built == [1] and float(g(0.7)) == float(_f()(0.7))
 
 

@@ -75,8 +75,6 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
     out = output_folder(args.out, files=RUN_FILES)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
-    from vrs_symbolic.codegen.sil import controller_label
-
     corridor = None
     if args.path:  # issue 21: the file's width columns (width_m, or w_tr_right_m and w_tr_left_m) are the corridor
         from vrs_symbolic.paths.io import read_corridor
@@ -85,7 +83,12 @@ def run(args: argparse.Namespace) -> int:
     switch = {"on": True, "off": False, None: None}
     _refuse_no_op_switches(args, switch)
     controller = getattr(args, "controller", "casadi")
-    label = controller_label(controller, getattr(args, "precision", None))
+    if controller == "casadi" and getattr(args, "precision", None) is None:
+        label = "casadi"  # without importing the code generator (0.08 s of every run, issue 23)
+    else:
+        from vrs_symbolic.codegen.sil import controller_label
+
+        label = controller_label(controller, getattr(args, "precision", None))
     sil = {} if controller == "casadi" else {"module_loop": "python",
                                              "module_step": _c_controller(args, label.split("-", 1)[1])}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,

@@ -33,7 +33,6 @@ from typing import Any, Mapping
 
 import casadi as ca
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from vrs_symbolic.params import ParamError, atomic_write_text, read_toml
 
@@ -69,6 +68,8 @@ class ScheduleWindow:
             raise ParamError(f"x_m, y_m: expected one value per station ({len(s)}), got shapes {x.shape}, {y.shape}")
         if not (np.all(np.isfinite(x)) and np.all(np.isfinite(y))):
             raise ParamError("x_m, y_m: expected finite slot positions")
+        from scipy.interpolate import CubicSpline  # here: scipy.interpolate takes 0.3-1.5 s to import (issue 23)
+
         splines = tuple(CubicSpline(s, np.stack([x[i], y[i]], axis=1), bc_type="clamped") for i in range(x.shape[0]))
         kappa = None
         if self.kappa is not None:
