@@ -87,3 +87,35 @@ def test_the_default_mode_is_the_reference_mode_on_every_shipped_scenario(name):
     m_ref = _metres(compute_metrics(simulate(name, plant_rate_hz=REFERENCE_HZ)))
     assert m.keys() == m_ref.keys()
     assert all(abs(m[k] - m_ref[k]) <= TOLERANCE_M for k in m_ref)
+
+
+def test_the_choice_picks_the_lowest_rate_within_the_tolerance():
+    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+
+    choice = choose_plant_rate("exp2", duration_s=20.0, divisors=(2, 100))
+    assert [d.rate_hz for d in choice.deviations] == [500.0, 10.0]
+    first, coarse = choice.deviations
+    assert first.within(TOLERANCE_M) and not coarse.within(TOLERANCE_M)
+    assert choice.rate_hz == 500.0 and choice.reference_hz == REFERENCE_HZ
+    strict = choose_plant_rate("exp2", duration_s=20.0, divisors=(2,), tolerance_m=1e-12)
+    assert strict.rate_hz == REFERENCE_HZ  # nothing within: the reference mode
+
+
+@pytest.mark.parametrize("kwargs,error,match", [
+    (dict(tolerance_m=0.0), ValueError, "tolerance_m"),
+    (dict(divisors=(1,)), ValueError, "divisors"),
+    (dict(reference_hz=333.0), ValueError, "reference_hz"),
+    (dict(plant_rate_hz=500.0), TypeError, "plant_rate_hz"),
+])
+def test_the_choice_refuses_bad_arguments(kwargs, error, match):
+    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+
+    with pytest.raises(error, match=match):
+        choose_plant_rate("exp2", duration_s=1.0, **kwargs)
+
+
+def test_the_choice_needs_a_module_plant():
+    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+
+    with pytest.raises(ValueError, match="no formation"):
+        choose_plant_rate("fig6")
