@@ -90,3 +90,22 @@ def test_the_vm_backend_always_builds(monkeypatch, tmp_path):
         compiled.prepare_recipe("vrs_test_recipe(4)", lambda: f, backend="gpu")
     with pytest.raises(TypeError, match="recipe"):
         compiled.prepare_recipe("", lambda: f)
+
+
+def test_prepare_recipes_builds_only_the_missing_graphs(monkeypatch, tmp_path):
+    if compiled.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    compiled.prepare_recipe("vrs_test_recipe(5)", _f)
+    built = []
+
+    def other():
+        built.append(1)
+        x = ca.SX.sym("x")
+        return ca.Function("vrs_test_cache_other", [x], [ca.cos(x)])
+
+    def must_not_build():
+        raise AssertionError("the graph was built for a cached recipe")
+
+    a, b = compiled.prepare_recipes([("vrs_test_recipe(5)", must_not_build), ("vrs_test_recipe(6)", other)])
+    assert built == [1] and float(a(0.5)) == float(_f()(0.5)) and float(b(0.5)) == float(other()(0.5))

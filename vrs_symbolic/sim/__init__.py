@@ -366,15 +366,14 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
     module period of each, with the gain set's law options, and the estimator step where the
     sensors have one. The builds are cached on disk, so worker processes started afterwards
     load them instead of compiling the same code at the same time."""
-    from vrs_symbolic.sim.compiled import compile_functions
-    from vrs_symbolic.sim.linked import LinkedModules
-    from vrs_symbolic.sim.modules import module_period_function
+    from vrs_symbolic.sim.compiled import prepare_recipes
+    from vrs_symbolic.sim.linked import LinkedModules, linked_step_recipe
+    from vrs_symbolic.sim.modules import module_period_recipe
     from vrs_symbolic.symbolic.estimator import estimator_step_function
-    from vrs_symbolic.symbolic.loop import linked_formation_step_function
 
     if backend != "compiled":
         return
-    wanted = {}
+    wanted = {}  # recipe -> build: a graph is built only where its recipe's build is not cached
     for run in runs:
         scenario, gains = run if isinstance(run, tuple) else (run, None)
         sc, gs, _, fm = resolve_inputs(scenario, gains=gains)
@@ -383,14 +382,14 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
         options = law_options(sc, gs)
         if links_active(sc, fm):
             links = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale))
-            f = linked_formation_step_function(fm.n_modules, links.pairs, options, sc.plant_substeps,
-                                               zero_parameters=links.zero_parameters)
+            recipe, build = linked_step_recipe(fm.n_modules, links.pairs, options, sc.plant_substeps,
+                                               links.zero_parameters)
         else:
-            f = module_period_function(options, sc.plant_substeps)
-        wanted[f.name()] = f
+            recipe, build = module_period_recipe(options, sc.plant_substeps)
+        wanted[recipe] = build
         if sc.sensors.estimator_params is not None:
-            wanted["estimator_step"] = estimator_step_function()
-    compile_functions([wanted[name] for name in sorted(wanted)])
+            wanted["estimator_step_function()"] = estimator_step_function
+    prepare_recipes([(recipe, wanted[recipe]) for recipe in sorted(wanted)])
 
 
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,

@@ -146,6 +146,44 @@ def recipe_digest(recipe: str, cc: str) -> str:
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 
+def _check_recipe(recipe) -> None:
+    if not isinstance(recipe, str) or not recipe:
+        raise TypeError(f"recipe: expected a non-empty string, got {recipe!r}")
+
+
+def _recipe_index(recipe: str, cc: str) -> FsPath:
+    return cache_dir() / f"recipe_{recipe_digest(recipe, cc)}.txt"
+
+
+def _cached_recipe(recipe: str, cc: str) -> ca.Function | None:
+    """The cached build of ``recipe`` loaded, or None (no index, or one that does not resolve to a loadable library)."""
+    index = _recipe_index(recipe, cc)
+    try:
+        name, so_name = index.read_text().split()
+        so = index.parent / so_name
+        if so.is_file():
+            return ca.external(name, str(so))
+    except (OSError, ValueError, RuntimeError):
+        pass
+    return None
+
+
+def _record_recipe(recipe: str, f: ca.Function, g: ca.Function, cc: str) -> None:
+    """Index ``recipe`` -> the library of ``f`` when ``g`` is its compiled build (written atomically)."""
+    so = cache_dir() / f"{f.name()}_{function_digest(f, cc)}.so"
+    if g is f or not so.is_file():
+        return
+    index = _recipe_index(recipe, cc)
+    part = index.with_suffix(f".{os.getpid()}.part")
+    try:
+        part.write_text(f"{f.name()} {so.name}\n")
+        os.replace(part, index)
+    except OSError:
+        pass  # a cache that cannot be written only costs the next process the graph
+    finally:
+        part.unlink(missing_ok=True)
+
+
 def prepare_recipe(recipe: str, build, backend: str = "compiled") -> ca.Function:
     """``prepare(build(), backend)``, without calling ``build`` when a build of ``recipe`` is cached.
 
@@ -155,34 +193,37 @@ def prepare_recipe(recipe: str, build, backend: str = "compiled") -> ca.Function
     ``casadi.external`` instead of building and serialising the graph (0.4 s for fig10's linked
     step, issue 23); an index that does not resolve to a loadable library is ignored.
     """
-    if not isinstance(recipe, str) or not recipe:
-        raise TypeError(f"recipe: expected a non-empty string, got {recipe!r}")
+    _check_recipe(recipe)
     if backend not in BACKENDS:
         raise ValueError(f"backend: expected one of {BACKENDS}, got {backend!r}")
     cc = c_compiler()
     if backend == "vm" or cc is None:
         return prepare(build(), backend)
-    index = cache_dir() / f"recipe_{recipe_digest(recipe, cc)}.txt"
-    try:
-        name, so_name = index.read_text().split()
-        so = index.parent / so_name
-        if so.is_file():
-            return ca.external(name, str(so))
-    except (OSError, ValueError, RuntimeError):
-        pass
+    cached = _cached_recipe(recipe, cc)
+    if cached is not None:
+        return cached
     f = build()
     g = prepare(f, backend)
-    so = cache_dir() / f"{f.name()}_{function_digest(f, cc)}.so"
-    if g is not f and so.is_file():
-        part = index.with_suffix(f".{os.getpid()}.part")
-        try:
-            part.write_text(f"{f.name()} {so.name}\n")
-            os.replace(part, index)
-        except OSError:
-            pass  # a cache that cannot be written only costs the next process the graph
-        finally:
-            part.unlink(missing_ok=True)
+    _record_recipe(recipe, f, g, cc)
     return g
+
+
+def prepare_recipes(recipes, max_workers: int | None = None) -> list[ca.Function]:
+    """:func:`prepare_recipe` for several ``(recipe, build)`` pairs, compiled: the cached ones loaded,
+    the others built and compiled in parallel (:func:`compile_functions`)."""
+    recipes = list(recipes)
+    for recipe, _ in recipes:
+        _check_recipe(recipe)
+    cc = c_compiler()
+    if cc is None:
+        return [prepare(build()) for _, build in recipes]
+    found = [_cached_recipe(recipe, cc) for recipe, _ in recipes]
+    missing = [i for i, g in enumerate(found) if g is None]
+    graphs = [recipes[i][1]() for i in missing]
+    for i, f, g in zip(missing, graphs, compile_functions(graphs, max_workers)):
+        _record_recipe(recipes[i][0], f, g, cc)
+        found[i] = g
+    return found
 
 
 def compile_functions(functions, max_workers: int | None = None) -> list[ca.Function]:

@@ -17,7 +17,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.sim.compiled import FastFunction, prepare
+from vrs_symbolic.sim.compiled import FastFunction, prepare_recipe
 from vrs_symbolic.symbolic.estimator import (ESTIMATOR_COVARIANCE, ESTIMATOR_GATE, ESTIMATOR_STATE, EstimatorParams,
                                              estimator_step_function)
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE, PLANT_STATE
@@ -31,7 +31,7 @@ _SHARED = ("estimator", "dt")
 @functools.lru_cache(maxsize=None)
 def compiled_estimator_step(backend: str = "compiled") -> ca.Function:
     """``estimator_step`` on ``backend`` (compiled once)."""
-    return prepare(estimator_step_function(), backend)
+    return prepare_recipe("estimator_step_function()", estimator_step_function, backend)  # the recipe of prebuild_loop_functions
 
 
 @functools.lru_cache(maxsize=32)

@@ -70,10 +70,17 @@ def compiled_linked_step(n_modules: int, pairs, options: LawOptions, substeps: i
                          zero_parameters=(), moving_slots: bool = False) -> ca.Function:
     """The linked formation step on ``backend`` (compiled once per structure and options; ``moving_slots``:
     the step of moving slots, ``slots[6xN]``)."""
+    return prepare_recipe(*linked_step_recipe(n_modules, pairs, options, substeps, zero_parameters, moving_slots),
+                          backend)
+
+
+def linked_step_recipe(n_modules: int, pairs, options: LawOptions, substeps: int, zero_parameters=(),
+                       moving_slots: bool = False):
+    """``(recipe, build)`` of the linked formation step (:func:`vrs_symbolic.sim.compiled.prepare_recipe`)."""
     recipe = (f"linked_formation_step_function({n_modules!r}, {tuple(pairs)!r}, {options!r}, {substeps!r}, "
               f"zero_parameters={tuple(zero_parameters)!r}, moving_slots={moving_slots!r})")
-    return prepare_recipe(recipe, lambda: linked_formation_step_function(
-        n_modules, pairs, options, substeps, zero_parameters=zero_parameters, moving_slots=moving_slots), backend)
+    return recipe, lambda: linked_formation_step_function(n_modules, pairs, options, substeps,
+                                                          zero_parameters=zero_parameters, moving_slots=moving_slots)
 
 
 @functools.lru_cache(maxsize=32)

@@ -280,8 +280,12 @@ class ModuleTrajectory:
 @functools.lru_cache(maxsize=None)
 def compiled_module_period(options: LawOptions, substeps: int, backend: str = "compiled") -> ca.Function:
     """The module period on ``backend``: compiled once, shared by every formation size."""
-    return prepare_recipe(f"module_period_function({options!r}, {substeps!r})",
-                          lambda: module_period_function(options, substeps), backend)
+    return prepare_recipe(*module_period_recipe(options, substeps), backend)
+
+
+def module_period_recipe(options: LawOptions, substeps: int):
+    """``(recipe, build)`` of the module period (:func:`vrs_symbolic.sim.compiled.prepare_recipe`)."""
+    return f"module_period_function({options!r}, {substeps!r})", lambda: module_period_function(options, substeps)
 
 
 class _ForeignController(ca.Callback):
