@@ -1,6 +1,6 @@
 """Issue 23's targets, each printed as a ratio against a plain numpy fig10 timed in the same run.
 
-    python bench/bench_speed.py [--repeat N] [--trials N] [--skip-cold] [--skip-campaign]
+    python bench/bench_speed.py [--repeat N] [--trials N] [--skip-cold] [--skip-campaign] [--against REV]
 
 The yardstick (:func:`numpy_fig10`) is a plain numpy closed loop of fig10's size, written here
 and used for nothing else: 9 independent (unlinked) tracked modules, 64 s, 10 Hz control, the
@@ -21,6 +21,10 @@ Figures (ratio = toolkit wall time / numpy wall time, so smaller is faster; medi
 * ``vrs --help`` and ``vrs list`` (fresh interpreters), as ratios to ``python -c pass`` (< 0.3 s);
 * ``simulate("fig10")`` at each ``--plant-rate`` of the ladder against the 1 kHz reference
   mode (ratio of the two, and the largest module position deviation from the reference, m).
+
+With ``--against REV`` it then times the commands (``python -c pass``, ``vrs --help``, ``vrs list``,
+``vrs simulate fig10 --no-plots`` linked, ``--links off`` and cold) of this checkout and of REV
+(exported with ``git archive``), interleaved, and prints the ratio this / REV of each.
 
 On the shared 2-core machine absolute times are noise; compare the ratios of one run.
 """
@@ -151,6 +155,35 @@ def row(label: str, seconds: float, reference: float, target: str = "") -> None:
     print(f"  {label:<46} {seconds:8.3f} s   ratio {seconds / reference:7.4f}   {target}", flush=True)
 
 
+def against(rev: str, repeat: int) -> None:
+    """The commands of this checkout against REV's, interleaved (medians of ``repeat``)."""
+    with tempfile.TemporaryDirectory(prefix="vrs_bench_rev_") as tmp:
+        tree = Path(tmp) / "tree"
+        tree.mkdir()
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(tree)], input=archive, check=True)
+        out = os.path.join(tmp, "out")
+        sim = ["-m", "vrs_symbolic.cli", "simulate", "fig10", "--no-plots", "--out", out]
+        cases = [("python -c pass", ["-c", "pass"], False), ("vrs --help", ["-m", "vrs_symbolic.cli", "--help"], False),
+                 ("vrs list", ["-m", "vrs_symbolic.cli", "list"], False), ("vrs simulate fig10 --no-plots", sim, False),
+                 ("  --links off", [*sim, "--links", "off"], False), ("  cold (empty compile cache)", sim, True)]
+        print(f"this checkout against {rev} (ratio this / {rev}, medians of {repeat}, interleaved):")
+        for label, args, cold in cases:
+            times = {"this": [], rev: []}
+            for i in range(repeat + (0 if cold else 1)):
+                for key, root in (("this", ROOT), (rev, tree)):
+                    extra = {"PYTHONPATH": str(root)}
+                    if cold:
+                        extra["VRS_CACHE_DIR"] = os.path.join(tmp, f"cache_{key}_{i}")
+                    t0 = time.perf_counter()
+                    subprocess.run([sys.executable, *args], check=True, env=fresh_env(extra), cwd=str(root),
+                                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                    if cold or i > 0:  # the first warm round is the warm-up
+                        times[key].append(time.perf_counter() - t0)
+            a, b = statistics.median(times["this"]), statistics.median(times[rev])
+            print(f"  {label:<32} this {a:7.3f} s   {rev} {b:7.3f} s   ratio {a / b:5.2f}", flush=True)
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
@@ -158,6 +191,7 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-cold", action="store_true")
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--plant-rates", default="1000,500,250", help="plant rates (Hz) of the ladder, the first the reference")
+    ap.add_argument("--against", metavar="REV", help="also time the commands against this git revision")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.trials < 1:
         raise ValueError(f"--repeat and --trials: expected positive integers, got {args.repeat!r}, {args.trials!r}")
@@ -206,6 +240,8 @@ def main(argv=None) -> None:
         t = median_time(lambda rate=rate: simulate("fig10", plant_rate_hz=rate), r)
         print(f"  {rate:6g} Hz: time ratio to {rates[0]:g} Hz {t / t_ref:6.3f} (speed-up {t_ref / t:5.2f}x), "
               f"ratio to numpy {t / t_np:7.4f}, largest module position deviation {dev:.3g} m", flush=True)
+    if args.against:
+        against(args.against, r)
 
 
 if __name__ == "__main__":
