@@ -36,6 +36,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=default["--seed"], help="noise seed (default: the scenario's)")
     parser.add_argument("--rate", type=float, metavar="HZ", default=default["--rate"],
                         help="control rate (default: the scenario's)")
+    parser.add_argument("--plant-rate", type=float, metavar="HZ", default=default["--plant-rate"],
+                        help="plant integration rate, a whole multiple of the control rate (default: the scenario's "
+                             "plant_rate_hz; every shipped scenario declares 1000, the reference mode)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
                         help="simulated time bound (default: the scenario's; with --path, until the end of the "
                              "path, one lap if --closed: 1.5 x length / speed + 20 s, at most 3600 s)")
@@ -59,10 +62,10 @@ def run(args: argparse.Namespace) -> int:
     """Run ``vrs simulate``: simulate, write the outputs, print a one-line summary."""
     from vrs_symbolic.paths import Path
 
-    for name in ("scale", "rate", "duration"):
+    for name in ("scale", "rate", "plant_rate", "duration"):
         value = getattr(args, name)
         if value is not None and not (math.isfinite(value) and value > 0):
-            raise ValueError(f"--{name}: expected a positive number, got {value!r}")
+            raise ValueError(f"--{name.replace('_', '-')}: expected a positive number, got {value!r}")
     if (args.campaign is None) != (args.trial is None):
         raise ValueError("--campaign and --trial go together")
     if args.campaign is not None:
@@ -72,8 +75,6 @@ def run(args: argparse.Namespace) -> int:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
     out = output_folder(args.out, files=RUN_FILES)
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
-    from vrs_symbolic.codegen.sil import controller_label
-
     corridor = None
     if args.path:  # issue 21: the file's width columns (width_m, or w_tr_right_m and w_tr_left_m) are the corridor
         from vrs_symbolic.paths.io import read_corridor
@@ -82,11 +83,17 @@ def run(args: argparse.Namespace) -> int:
     switch = {"on": True, "off": False, None: None}
     _refuse_no_op_switches(args, switch)
     controller = getattr(args, "controller", "casadi")
-    label = controller_label(controller, getattr(args, "precision", None))
+    if controller == "casadi" and getattr(args, "precision", None) is None:
+        label = "casadi"  # without importing the code generator (0.08 s of every run, issue 23)
+    else:
+        from vrs_symbolic.codegen.sil import controller_label
+
+        label = controller_label(controller, getattr(args, "precision", None))
     sil = {} if controller == "casadi" else {"module_loop": "python",
                                              "module_step": _c_controller(args, label.split("-", 1)[1])}
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
-                      control_rate_hz=args.rate, duration_s=args.duration, links=switch[args.links],
+                      control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
+                      links=switch[args.links],
                       admittance=switch[args.admittance], corridor=corridor, **sil)
     result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
@@ -135,8 +142,8 @@ def _replay(args: argparse.Namespace) -> int:
     """``--campaign DIR --trial K``: the trial's run, compared with its row of trials.csv (exit 1 if it differs)."""
     from vrs_symbolic.campaign.replay import replay_trial
 
-    others = [f"--{n}" for n in ("path", "gains", "formation", "seed", "rate", "duration", "links", "admittance")
-              if getattr(args, n) is not None]
+    others = [f"--{n.replace('_', '-')}" for n in ("path", "gains", "formation", "seed", "rate", "plant_rate", "duration",
+                                                   "links", "admittance") if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
     out = output_folder(args.out, files=RUN_FILES)

@@ -366,15 +366,14 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
     module period of each, with the gain set's law options, and the estimator step where the
     sensors have one. The builds are cached on disk, so worker processes started afterwards
     load them instead of compiling the same code at the same time."""
-    from vrs_symbolic.sim.compiled import compile_functions
-    from vrs_symbolic.sim.linked import LinkedModules
-    from vrs_symbolic.sim.modules import module_period_function
+    from vrs_symbolic.sim.compiled import prepare_recipes
+    from vrs_symbolic.sim.linked import LinkedModules, linked_step_recipe
+    from vrs_symbolic.sim.modules import module_period_recipe
     from vrs_symbolic.symbolic.estimator import estimator_step_function
-    from vrs_symbolic.symbolic.loop import linked_formation_step_function
 
     if backend != "compiled":
         return
-    wanted = {}
+    wanted = {}  # recipe -> build: a graph is built only where its recipe's build is not cached
     for run in runs:
         scenario, gains = run if isinstance(run, tuple) else (run, None)
         sc, gs, _, fm = resolve_inputs(scenario, gains=gains)
@@ -383,20 +382,21 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
         options = law_options(sc, gs)
         if links_active(sc, fm):
             links = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale))
-            f = linked_formation_step_function(fm.n_modules, links.pairs, options, sc.plant_substeps,
-                                               zero_parameters=links.zero_parameters)
+            recipe, build = linked_step_recipe(fm.n_modules, links.pairs, options, sc.plant_substeps,
+                                               links.zero_parameters)
         else:
-            f = module_period_function(options, sc.plant_substeps)
-        wanted[f.name()] = f
+            recipe, build = module_period_recipe(options, sc.plant_substeps)
+        wanted[recipe] = build
         if sc.sensors.estimator_params is not None:
-            wanted["estimator_step"] = estimator_step_function()
-    compile_functions([wanted[name] for name in sorted(wanted)])
+            wanted["estimator_step_function()"] = estimator_step_function
+    prepare_recipes([(recipe, wanted[recipe]) for recipe in sorted(wanted)])
 
 
 def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
-             links: bool | None = None, admittance: bool | None = None, corridor=None) -> SimResult:
+             links: bool | None = None, admittance: bool | None = None, corridor=None,
+             plant_rate_hz: float | None = None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -440,6 +440,11 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         The free width along the path (default: the scenario's ``[[passage]]`` tables, or its
         csv path's width columns; none with ``path``). A formation wider than the corridor runs
         the scenario's ``[formation_schedule]`` (moving slots) or is refused (ParamError).
+    plant_rate_hz : float, optional
+        Plant integration rate instead of the scenario's ``plant_rate_hz``, Hz: RK4 substeps of
+        ``1 / plant_rate_hz`` s, a whole multiple of the control rate. Every shipped scenario
+        declares 1000 Hz, the reference mode; ``bench/bench_plant_rate.py`` prints how far a
+        coarser plant moves each scenario's metrics from it.
 
     Returns
     -------
@@ -461,8 +466,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     t0 = time.perf_counter()
     check_module_loop(module_loop, module_step)  # before any work, linked or not
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
-    if control_rate_hz is not None:
-        sc = sc.replace(control_rate_hz=_as_float("control_rate_hz", control_rate_hz))
+    rates = {k: _as_float(k, v) for k, v in (("control_rate_hz", control_rate_hz), ("plant_rate_hz", plant_rate_hz))
+             if v is not None}
+    if rates:  # both at once: the plant rate is checked against the new control rate
+        sc = sc.replace(**rates)
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
         sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"
