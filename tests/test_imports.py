@@ -2,8 +2,7 @@
 
 - the symbolic layer imports nothing of the package above it except :data:`SYMBOLIC_MAY_IMPORT`
   (the parameter dataclasses of ``param_blocks``, a module without file I/O, and the number
-  parser ``_expr``; ``params`` -- the TOML files -- only until ``symbolic/loop.py`` imports its
-  blocks from ``param_blocks`` too; the set may only shrink);
+  parser ``_expr``; the set may only shrink);
 - no import cycle between modules, or between the subpackages, except the known ones below,
   which may only shrink (a cycle that is gone must be removed from the list, so the list stays
   exact). A function-level import that closes a cycle counts: it only hides it.
@@ -23,10 +22,9 @@ PACKAGE = "vrs_symbolic"
 
 #: What ``vrs_symbolic.symbolic.*`` may import from the rest of the package (directly).
 #: ``params`` (TOML reading) is left for ``symbolic/loop.py`` alone, to go next.
-SYMBOLIC_MAY_IMPORT = frozenset({"vrs_symbolic._expr", "vrs_symbolic.param_blocks", "vrs_symbolic.params"})
-#: ... and everything those reach in turn (params: TOML reading, atomic writes, the file catalog).
-SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.catalog", "vrs_symbolic.errors", "vrs_symbolic.files",
-                                            "vrs_symbolic.gain_set"}
+SYMBOLIC_MAY_IMPORT = frozenset({"vrs_symbolic._expr", "vrs_symbolic.param_blocks"})
+#: ... and everything those reach in turn.
+SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.errors"}
 
 #: Module cycles still in the tree (issue 22). Path's convenience constructors ``Path.from_csv``,
 #: ``Path.from_spec`` and ``Path.save_csv`` call the reader and the builders, which build Paths.

@@ -38,7 +38,7 @@ import hashlib
 import casadi as ca
 
 from vrs_symbolic._expr import integer
-from vrs_symbolic.params import AdmittanceParams, ModelParams, PursuitGains
+from vrs_symbolic.param_blocks import AdmittanceParams, ModelParams, PursuitGains
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.frames import (MOVING_SLOT_ROWS, admitted_reference_function, module_reference_function,
