@@ -303,6 +303,23 @@ def test_i10_an_admittance_past_its_euler_limit_fails_verify_and_warns_in_simula
     assert code == 0 and "warning: admittance: the Euler step of eq (9) at 10 Hz is unstable" in err
 
 
+def test_i9_a_blow_up_is_reported_as_such_not_as_a_controller_failure():
+    from types import SimpleNamespace
+
+    from vrs_symbolic.metrics import compute_metrics, divergence_cause
+    from vrs_symbolic.sim import simulate
+
+    fig9 = simulate("fig9", duration_s=40.0)  # the paper's gains at 10 Hz: a module leaves the 50 m bound
+    assert compute_metrics(fig9)["divergence_cause"] == "module_error_above_bound"
+    assert compute_metrics(simulate("fig10", duration_s=6.0))["divergence_cause"] is None
+    # the plant state gone non-finite (an integrator blow-up): told apart from the controller's failures
+    mods = SimpleNamespace(X_end=np.array([[1.0, 2.0, np.nan, 0.0, 0.0]]), k_end=2,
+                           logs={"q_r": np.zeros((2, 1, 3))}, position_error=np.zeros((2, 1)))
+    blown = SimpleNamespace(diverged=True, vrs=SimpleNamespace(lost_path=False, diverged=False), modules=mods,
+                            scenario=SimpleNamespace(divergence_bound_m=50.0))
+    assert divergence_cause(blown) == "plant_state_not_finite"
+
+
 # ------------------------------------------------------------------ I11 no-op options
 
 

@@ -247,6 +247,9 @@ def test_a_nan_reading_is_refused_and_a_nan_controller_state_ends_the_run():
 
     run = simulate(sc, module_loop="python", module_step=poisoned, links=False)
     assert run.modules.diverged and run.modules.k_end == 3
+    from vrs_symbolic.metrics import compute_metrics
+
+    assert compute_metrics(run)["divergence_cause"] == "controller_state_not_finite"
 
 
 def test_prebuild_compiles_what_the_runs_then_load(tmp_path, monkeypatch):

@@ -102,6 +102,39 @@ def reached_end(result) -> bool:
     return bool(result.path.closed and len(vrs) and vrs["s"][-1] >= result.path.length)
 
 
+#: Values of ``metrics.json``'s ``divergence_cause`` (None: the run did not diverge).
+DIVERGENCE_CAUSES = ("vrs_lost_path", "vrs_state_not_finite", "plant_state_not_finite", "controller_state_not_finite",
+                     "module_error_above_bound")
+
+
+def divergence_cause(result) -> str | None:
+    """Why a run diverged, one of :data:`DIVERGENCE_CAUSES` (None when it did not).
+
+    ``plant_state_not_finite`` is the plant integrator blowing up (or torques that were not
+    finite): a numerical failure of the simulation, not of the controller, which is what
+    ``module_error_above_bound`` (a module beyond the scenario's ``divergence_bound_m``) and
+    ``controller_state_not_finite`` report.
+    """
+    from vrs_symbolic.sim.modules import position_error
+
+    if not result.diverged:
+        return None
+    vrs, mods = result.vrs, result.modules
+    if getattr(vrs, "lost_path", False):
+        return "vrs_lost_path"
+    if getattr(vrs, "diverged", False):
+        return "vrs_state_not_finite"
+    if mods.X_end is not None and not np.isfinite(mods.X_end).all():
+        return "plant_state_not_finite"
+    bound = result.scenario.divergence_bound_m
+    last_ref = mods.logs["q_r"][mods.k_end - 1]
+    if mods.X_end is not None and np.any(position_error(mods.X_end, last_ref) > bound):
+        return "module_error_above_bound"
+    if np.any(mods.position_error > bound):
+        return "module_error_above_bound"
+    return "controller_state_not_finite"
+
+
 def run_warnings(metrics: dict, formation) -> list[str]:
     """One-line warnings for a run that is bad but did not diverge (empty when it is fine).
 
@@ -177,6 +210,7 @@ def compute_metrics(result) -> dict:
         "diverged": bool(result.diverged),
         "wall_time_s": float(result.wall_time_s),
     }
+    cause = divergence_cause(result)
     module_keys = ("mean_pos_err_m", "max_pos_err_m", "rms_pos_err_m", "mean_pos_err_after_5s_m", "max_pos_err_after_5s_m",
                    "mean_speed_err_mps", "mean_abs_speed_err_after_5s_mps", "torque_saturation_fraction")
     if mods is None:
@@ -194,6 +228,7 @@ def compute_metrics(result) -> dict:
         ]
     out.update(link_metrics(result, after))
     out["run_warnings"] = run_warnings(out, result.formation)
+    out["divergence_cause"] = cause
     from vrs_symbolic.schedule.run import passage_metrics  # here: schedule imports the planner (casadi.Opti)
 
     out.update(passage_metrics(result))  # issue 21: corridor clearance and the transition (null without a corridor)
