@@ -191,14 +191,18 @@ def _batch_key(sc, gs) -> str:
     return repr((neutral, gs.pursuit, gs.module, gs.model, gs.admittance))
 
 
-def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations):
-    """The trials x modules of independent modules: one mapped module period, a group per trial."""
+def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations, slots=None):
+    """The trials x modules of independent modules: one mapped module period, a group per trial.
+
+    ``slots``: the moving slots of a slot schedule ((K, 6, N), shared by the trials); default the
+    formation's fixed slots."""
     N, T = fm.n_modules, len(drives)
     resistance = None
     if drives[0].resistance is not None:
         resistance = np.concatenate([d.resistance for d in drives], axis=1)
     traj = simulate_modules(
-        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), np.tile(fm.slots(), (1, T)),
+        vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]),
+        np.tile(fm.slots(), (1, T)) if slots is None else np.tile(slots, (1, 1, T)),
         np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
         options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
         resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
@@ -257,8 +261,6 @@ def simulate_trials(runs) -> list[SimResult]:
         schedule = run_schedule(sc0, gs0, path_obj, fm, corridor)
         if schedule is not None and not schedule.windows:
             schedule = None
-        if schedule is not None and not linked:
-            raise ParamError(f"scenario {sc0.name!r}: a slot schedule runs in the linked loop only")
         vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm,
                                v_max_at=None if schedule is None else schedule.speed_limit_function(gs0.pursuit))
         from vrs_symbolic.schedule.run import check_references
@@ -270,11 +272,11 @@ def simulate_trials(runs) -> list[SimResult]:
             drives.append(module_drive(sc, fm, vrs, q_F0))
             plants.append(gs.with_overrides(sc.overrides).plant_model.to_vector())
             formations.append(fm.with_link_stiffness_scaled(sc.link_stiffness_scale) if linked else fm)
+        slots = None if schedule is None else moving_slots_along(schedule, vrs, fm)
         if linked:
-            slots = None if schedule is None else moving_slots_along(schedule, vrs, fm)
             trajectories = _linked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations, slots)
         else:
-            trajectories = _unlinked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations)
+            trajectories = _unlinked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations, slots)
         share = (time.perf_counter() - t0) / len(members)
         adm_on = admittance_active(sc0, gs0)
         for i, drive, traj in zip(members, drives, trajectories):

@@ -491,10 +491,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     if fm is not None:
         from vrs_symbolic.schedule.run import run_schedule
 
-        schedule = run_schedule(sc, gs, path_obj, fm, corridor)
-        if schedule is not None and schedule.windows and not linked:
-            raise ParamError(f"scenario {sc.name!r}: a slot schedule runs in the linked loop only; formation "
-                             f"{fm.name!r} has no links or they are off")
+        schedule = run_schedule(sc, gs, path_obj, fm, corridor)  # linked or not: both loops run moving slots
     v_max_at = schedule.speed_limit_function(gs.pursuit) if schedule is not None else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s, v_max_at=v_max_at)
@@ -537,8 +534,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods, backend=backend,
             module_step=module_step, estimator=sc.sensors.estimator_params)
     elif fm is not None:
+        # a slot schedule: the moving-slot module period (eq (8) in full), fed the slots the linked run takes
+        slots = moving_slots_along(schedule, drive.vrs, fm) if "schedule" in result.extra else fm.slots()
         result.modules = simulate_modules(
-            drive.vrs.pose, drive.vrs_velocity, fm.slots(), drive.X0, loop_parameters(sc, gs), dt=sc.dt,
+            drive.vrs.pose, drive.vrs_velocity, slots, drive.X0, loop_parameters(sc, gs), dt=sc.dt,
             substeps=sc.plant_substeps, options=law_options(sc, gs), noise=drive.noise, resistance_scale=drive.resistance,
             divergence_bound_m=sc.divergence_bound_m, latency_periods=sc.sensors.latency_periods,
             module_loop=module_loop, backend=backend, module_step=module_step, estimator=sc.sensors.estimator_params)

@@ -278,13 +278,18 @@ class ModuleTrajectory:
 
 
 @functools.lru_cache(maxsize=None)
-def compiled_module_period(options: LawOptions, substeps: int, backend: str = "compiled") -> ca.Function:
-    """The module period on ``backend``: compiled once, shared by every formation size."""
-    return prepare_recipe(*module_period_recipe(options, substeps), backend)
+def compiled_module_period(options: LawOptions, substeps: int, backend: str = "compiled",
+                           moving_slots: bool = False) -> ca.Function:
+    """The module period on ``backend``: compiled once, shared by every formation size
+    (``moving_slots``: the period of moving slots, ``slots[6]``, a slot schedule's)."""
+    return prepare_recipe(*module_period_recipe(options, substeps, moving_slots), backend)
 
 
-def module_period_recipe(options: LawOptions, substeps: int):
+def module_period_recipe(options: LawOptions, substeps: int, moving_slots: bool = False):
     """``(recipe, build)`` of the module period (:func:`vrs_symbolic.sim.compiled.prepare_recipe`)."""
+    if moving_slots:  # a separate recipe: the fixed period's (and its cached build) stays as it was
+        return (f"module_period_function({options!r}, {substeps!r}, moving_slots=True)",
+                lambda: module_period_function(options, substeps, moving_slots=True))
     return f"module_period_function({options!r}, {substeps!r})", lambda: module_period_function(options, substeps)
 
 
@@ -334,7 +339,9 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     ----------
     vrs_pose : (K, 3) VRS pose q_F at t_k
     vrs_velocity : (K, 2) VRS (v_F, omega_F) commanded over step k
-    slots : (2, N) slots (l_i, th_iF)
+    slots : (2, N) slots (l_i, th_iF); or (K, 6, N) moving slots, per control period the rows of
+        ``frames.MOVING_SLOT_ROWS`` (a slot schedule's, ``schedule.run.moving_slots_along``), run
+        by the moving-slot module period (``module_period_function(..., moving_slots=True)``)
     X0 : (N, 5) initial module states (x, y, th, v, omega)
     parameters : LoopParameters
         Gains, nominal model, plant, admittance (and the baseline's PID gains).
@@ -378,7 +385,12 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     vrs_pose = np.asarray(vrs_pose, float)
     vrs_velocity = np.asarray(vrs_velocity, float)
     slots = np.asarray(slots, float)
-    K, N = len(vrs_pose), slots.shape[1]
+    moving = slots.ndim == 3
+    if not ((slots.ndim == 2 and slots.shape[0] == 2) or (moving and slots.shape[1] == 6 and len(slots) == len(vrs_pose))):
+        raise ValueError(f"slots: expected shape (2, N) or ({len(vrs_pose)}, 6, N) (moving slots per period), got {slots.shape}")
+    if moving and not np.all(np.isfinite(slots)):
+        raise ValueError("slots: expected finite values")
+    K, N = len(vrs_pose), slots.shape[-1]
     X0 = np.asarray(X0, float)
     if X0.shape != (N, PLANT_STATE.size):
         raise ValueError(f"X0: expected shape ({N}, {PLANT_STATE.size}) for {N} modules, got {X0.shape}")
@@ -406,19 +418,20 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
             raise ValueError(f"groups: expected {N} integers numbering the groups 0..G-1, got {groups!r}")
         members = [np.flatnonzero(groups == g) for g in range(int(groups.max()) + 1)]
     watch = DivergenceWatch(members, K, N, divergence_bound_m)
-    fixed = {"slots": slots, "gains": parameters.controller_vector(options), "model": parameters.model.to_vector(),
+    fixed = {"slots": slots[0] if moving else slots, "gains": parameters.controller_vector(options),
+             "model": parameters.model.to_vector(),
              "plant": plant_cols, "admittance": parameters.admittance.to_vector(), "dt": dt}
 
     if module_loop == "map":
-        period = compiled_module_period(options, int(substeps), backend)
+        period = compiled_module_period(options, int(substeps), backend, moving)
         columns = N
     elif module_step is None:
-        period, columns = compiled_module_period(options, int(substeps), backend), 1
+        period, columns = compiled_module_period(options, int(substeps), backend, moving), 1
     else:
         # a casadi Function goes in as it is; a Python callable as a Callback, which casadi holds
         # by a raw pointer: `foreign` keeps it alive for the run
         foreign = module_step if isinstance(module_step, ca.Function) else _ForeignController(module_step, options)
-        period, columns = module_period_function(options, int(substeps), controller=foreign), 1
+        period, columns = module_period_function(options, int(substeps), controller=foreign, moving_slots=moving), 1
     f = FastFunction(formation_step_function(columns, options, substeps, period=period) if columns > 1 else period)
 
     def set_fixed(cols):
@@ -431,6 +444,8 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     def period_map(k, X, C, R, error):
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
+        if moving:
+            f.set("slots", slots[k])
         out = f(X, C, R, vrs_pose[k], vrs_velocity[k], force[k].T, error.T)
         shaped = [o.reshape((-1, N), order="F") for o in out]
         return shaped[0].copy(), shaped[1].copy(), shaped[2].copy(), [s.copy() for s in shaped[3:]]
@@ -441,6 +456,8 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
             set_fixed(slice(i, i + 1))
             if plant_steps is not None:
                 f.set("plant", plant_steps[k, i])
+            if moving:
+                f.set("slots", slots[k][:, i])
             res = f(X[:, i], C[:, i], R[:, i], vrs_pose[k], vrs_velocity[k], force[k, i], error[i])
             for j, r in enumerate(res):
                 outs[j][:, i] = r

@@ -134,7 +134,7 @@ def reference_heading(p_dot, th_hold, v_hold):
     return ca.if_else(v > v_hold, ca.atan2(p_dot[1], p_dot[0]), th_hold)
 
 
-def module_reference_function(omega_r_mode: str = "vrs") -> ca.Function:
+def module_reference_function(omega_r_mode: str = "vrs", moving_slots: bool = False) -> ca.Function:
     """``module_reference``: desired module state q_r, V_r from the VRS motion, eq (14).
 
     Inputs: ``q_F[3]``, ``V_F[2]`` (v_F, omega_F), ``slot[2]`` (l_i, th_iF), ``force[2]``
@@ -144,20 +144,31 @@ def module_reference_function(omega_r_mode: str = "vrs") -> ca.Function:
 
     ``omega_r_mode``: ``"vrs"`` (paper eq (12): omega_r = omega_F) or ``"heading_rate"``
     (omega_r = d th_r / dt, backward difference over dt).
+    ``moving_slots``: the ``slot`` input has the six rows of :data:`MOVING_SLOT_ROWS`; eq (8) is
+    then :func:`moving_slot_module_velocity` and, with ``omega_r_mode="vrs"``, eq (12) is
+    :func:`moving_slot_heading_rate` (as in :func:`admitted_reference_function`; the unlinked
+    loop's slot schedule). Off (default): the fixed-slot graph, unchanged.
     """
     if omega_r_mode not in OMEGA_R_MODES:
         raise ValueError(f"omega_r_mode: expected one of {OMEGA_R_MODES}, got {omega_r_mode!r}")
-    q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", 2), sym("force", 2), sym("ref_state", 2)
+    if not isinstance(moving_slots, bool):
+        raise TypeError(f"moving_slots: expected True or False, got {moving_slots!r}")
+    n_slot = len(MOVING_SLOT_ROWS) if moving_slots else 2
+    q_F, V_F, slot, force, ref_state = sym("q_F", 3), sym("V_F", 2), sym("slot", n_slot), sym("force", 2), sym("ref_state", 2)
     adm_vec, dt, v_hold_sym = sym("admittance", AdmittanceParams.size()), sym("dt"), sym("v_hold")
     adm = unpack(adm_vec, AdmittanceParams)
     th_prev, v_a_prev = ref_state[0], ref_state[1]
     v_a = admittance_velocity(v_a_prev, force[0], adm.M_a, adm.B_a, dt)
+    nominal = (moving_slot_module_velocity(V_F[0], V_F[1], q_F[2], slot[0], slot[1], slot[2], slot[3])
+               if moving_slots else None)
     p_r, v_r, th_r, omega_r = _reference_from_compensation(q_F, V_F, slot, lambda v: compensated_module_velocity(v, v_a, force[1]),
-                                                           th_prev, dt, v_hold_sym, omega_r_mode)
+                                                           th_prev, dt, v_hold_sym, omega_r_mode, nominal)
+    if moving_slots and omega_r_mode == "vrs":
+        omega_r = moving_slot_heading_rate(V_F[0], V_F[1], *(slot[k] for k in range(len(MOVING_SLOT_ROWS))))
     q_r = ca.vertcat(p_r, th_r)
     V_r = ca.vertcat(v_r, omega_r)
     return ca.Function(
-        "module_reference",
+        "module_reference_moving" if moving_slots else "module_reference",
         [q_F, V_F, slot, force, ref_state, adm_vec, dt, v_hold_sym],
         [q_r, V_r, ca.vertcat(th_r, v_a)],
         ["q_F", "V_F", "slot", "force", "ref_state", "admittance", "dt", "v_hold"],

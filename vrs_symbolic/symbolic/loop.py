@@ -172,7 +172,7 @@ def _build_tracking_period(options: LawOptions, substeps: int, ctrl: ca.Function
 
 
 def module_period_function(options: LawOptions = LawOptions(), substeps: int = 100,
-                           controller: ca.Function | None = None) -> ca.Function:
+                           controller: ca.Function | None = None, moving_slots: bool = False) -> ca.Function:
     """``module_period``: one control period of one module, all state explicit.
 
     Inputs (:data:`MODULE_PERIOD_INPUTS`): ``X[5]``, ``C[n_c]``, ``R[2]`` (reference state: held
@@ -185,11 +185,19 @@ def module_period_function(options: LawOptions = LawOptions(), substeps: int = 1
     The ``force`` input goes through eq (9) in the ``"compensation"`` reading of
     ``module_reference``, whatever ``options.admittance`` says (that option is the linked
     loop's, :func:`controller_period_function`; the simulator feeds the unlinked loop F_ext = 0).
+    ``moving_slots``: ``slots`` has the six rows of ``frames.MOVING_SLOT_ROWS`` (slot and its
+    time derivatives: the full eq (8) and the moving slot's eq (12),
+    ``module_reference_function(omega_r, moving_slots=True)``), the unlinked loop's slot
+    schedule; off (default): the fixed-slot period, unchanged (a separate Function).
     """
     options, substeps = _check_options(options), _check_substeps(substeps)
+    if not isinstance(moving_slots, bool):
+        raise TypeError(f"moving_slots: expected True or False, got {moving_slots!r}")
     if controller is None:
+        if moving_slots:
+            return _module_period_moving(options, substeps)
         return _module_period(options, substeps)
-    return _build_module_period(options, substeps, tracking_period_function(options, substeps, controller))
+    return _build_module_period(options, substeps, tracking_period_function(options, substeps, controller), moving_slots)
 
 
 @functools.lru_cache(maxsize=None)
@@ -197,18 +205,25 @@ def _module_period(options: LawOptions, substeps: int) -> ca.Function:
     return _build_module_period(options, substeps, tracking_period_function(options, substeps))
 
 
-def _build_module_period(options: LawOptions, substeps: int, tracking: ca.Function) -> ca.Function:
-    ref = module_reference_function(options.omega_r)
+@functools.lru_cache(maxsize=None)
+def _module_period_moving(options: LawOptions, substeps: int) -> ca.Function:
+    return _build_module_period(options, substeps, tracking_period_function(options, substeps), True)
+
+
+def _build_module_period(options: LawOptions, substeps: int, tracking: ca.Function,
+                         moving_slots: bool = False) -> ca.Function:
+    ref = module_reference_function(options.omega_r, moving_slots)
+    n_slot = len(MOVING_SLOT_ROWS) if moving_slots else 2
     ctl = options.controller
     X, C, R = PLANT_STATE.sym(ca.MX), ctl.state.sym(ca.MX), REFERENCE_STATE.sym(ca.MX)
     q_F, V_F = ca.MX.sym("q_F", 3), ca.MX.sym("V_F", 2)
-    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", 2)
+    force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", n_slot)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
     q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, adm, dt, V_HOLD)
     X_next, C_next, V_c, e, s, tau, tau_cmd = tracking(X, C, q_r, V_r, noise, gains, model, plant_p, dt)
     return ca.Function(
-        f"module_period_{options.tag()}_s{substeps}",
+        f"module_period_{options.tag()}" + ("_moving" if moving_slots else "") + f"_s{substeps}",
         [X, C, R, q_F, V_F, force, noise, slot, gains, model, plant_p, adm, dt],
         [X_next, C_next, R_next, q_r, V_r, e, V_c, s, tau, tau_cmd],
         list(MODULE_PERIOD_INPUTS), list(MODULE_PERIOD_OUTPUTS),
@@ -220,17 +235,18 @@ SHARED_INPUTS = ("q_F", "V_F", "gains", "model", "admittance", "dt")
 
 
 def formation_step_function(n_modules: int, options: LawOptions = LawOptions(), substeps: int = 100,
-                            period: ca.Function | None = None) -> ca.Function:
+                            period: ca.Function | None = None, moving_slots: bool = False) -> ca.Function:
     """``formation_step``: :func:`module_period_function` mapped over ``n_modules`` modules.
 
     The inputs of :data:`SHARED_INPUTS` (``q_F``, ``V_F``, ``gains``, ``model``,
     ``admittance``, ``dt``) are one column shared by the modules; every other input and every
     output has one column per module (``X[5xN]``, ``C[n_c x N]``, ``plant[13xN]`` ...).
     ``period`` replaces the symbolic module period, e.g. by its compiled copy, so that one
-    compiled Function serves every formation size.
+    compiled Function serves every formation size. ``moving_slots``: the moving-slot period
+    (``slots[6xN]``, see :func:`module_period_function`) when ``period`` is not given.
     """
     N = integer(n_modules, where="n_modules", minimum=1)
-    period = module_period_function(options, substeps) if period is None else period
+    period = module_period_function(options, substeps, moving_slots=moving_slots) if period is None else period
     mapped = period.map(f"{period.name()}_map{N}", "serial", N, [], [])
     ins = [ca.MX.sym(name, period.size1_in(i), 1 if name in SHARED_INPUTS else N)
            for i, name in enumerate(MODULE_PERIOD_INPUTS)]
