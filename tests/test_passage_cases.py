@@ -71,13 +71,25 @@ def test_an_unlinked_formation_is_planned_without_connector_constraints():
     assert "unlinked" in refused.message and refused.station_m == pytest.approx(35.0, abs=0.1)
 
 
-def test_an_unlinked_schedule_is_refused_by_the_simulation_not_run_fixed():
-    sc = Scenario.from_dict({"name": "unlinked-door", "formation": "arrow3", "duration_s": 5.0,
-                             "path": {"kind": "line", "length": 80.0},
+def test_an_unlinked_schedule_runs_in_a_campaign_batch_as_in_its_own_run():
+    """The unlinked loop runs the schedule (tests/test_unlinked_schedule.py); the campaign's batch of
+    trials (one mapped moving-slot period) gives each trial its own run's numbers."""
+    from vrs_symbolic.campaign.trials import simulate_trials
+    from vrs_symbolic.params import load_gains
+
+    sc = Scenario.from_dict({"name": "unlinked-door", "formation": "arrow3", "duration_s": 20.0,
+                             "path": {"kind": "line", "length": 80.0}, "noise": {"speed_uniform_mps": 0.05},
                              "passage": [{"s_start_m": 35.0, "s_end_m": 45.0, "width_m": 3.0}],
                              "formation_schedule": {"plan": True, "margin_m": 0.1, "transition_m": 10.0}})
-    with pytest.raises(ValueError, match="a slot schedule runs in the linked loop only"):
-        simulate(sc)
+    gs = load_gains(sc.gains)
+    runs = [(sc, gs), (sc.replace(seed=sc.seed + 1), gs)]
+    batch = simulate_trials(runs)
+    for (one, _), res in zip(runs, batch):
+        alone = simulate(one)
+        assert "schedule" in res.extra and res.modules.links is None
+        assert np.array_equal(res.modules.X, alone.modules.X) and np.array_equal(res.modules.logs["q_r"],
+                                                                                 alone.modules.logs["q_r"])
+    assert not np.array_equal(batch[0].modules.X, batch[1].modules.X)  # the seeds differ
 
 
 @pytest.mark.parametrize("formation, passage", [
