@@ -152,3 +152,35 @@ def test_simulate_modules_checks_the_shape_of_moving_slots():
         simulate_modules(pose, vel, np.zeros((3, 6, 2)), np.zeros((2, 5)), params, dt=0.1, substeps=2)
     with pytest.raises(ValueError, match="finite"):
         simulate_modules(pose, vel, np.full((4, 6, 2), np.nan), np.zeros((2, 5)), params, dt=0.1, substeps=2)
+
+
+EIGHT = {"kind": "figure_eight", "A": 50.0, "a": 0.05, "B": 20.0, "b": 0.1}
+
+
+@pytest.mark.parametrize("passage", [
+    {"s_start_m": 25.0, "s_end_m": 40.0, "width_m": 2.0},  # curved
+    {"s_start_m": 30.0, "s_end_m": 38.0, "width_m": 1.2, "offset_m": 0.2},  # curved, off-centre
+])
+def test_an_unlinked_arrow3_through_passages_of_the_figure_eight(passage):
+    sc = Scenario.from_dict({"name": "arrow3-eight", "formation": "arrow3", "duration_s": 60.0, "gains": "paper",
+                             "path": EIGHT, "vrs": {"initial_pose": [0.0, 0.0, 0.0]},
+                             "overrides": {"pursuit": {"v_max": 1.0, "v_min": 0.2}}, "passage": [passage],
+                             "formation_schedule": {"plan": True, "margin_m": 0.1, "transition_m": 10.0}})
+    result = simulate(sc)
+    m = compute_metrics(result)
+    assert not m["diverged"] and m["transition_link_stretch_max_m"] is None
+    assert m["corridor_min_clearance_m"] >= 0.0 and m["corridor_violation_s"] == 0.0
+    assert m["transition_mean_pos_err_m"] <= 0.06
+    # independently: distances to the path sampled every 5 mm, for the module centres beside the passage
+    n = result.modules.k_end
+    near = np.flatnonzero((result.vrs["s"][:n] >= passage["s_start_m"] - 3) & (result.vrs["s"][:n] <= passage["s_end_m"] + 3))
+    X = result.modules.X[near, :, :2].reshape(-1, 2)
+    s = np.linspace(0.0, result.path.length, int(result.path.length / 0.005) + 1)
+    xy = result.path.point_at(s)
+    j = np.array([int(np.argmin(np.hypot(xy[:, 0] - p[0], xy[:, 1] - p[1]))) for p in X])
+    d = np.hypot(xy[j, 0] - X[:, 0], xy[j, 1] - X[:, 1])
+    beside = (s[j] >= passage["s_start_m"]) & (s[j] <= passage["s_end_m"])
+    assert beside.sum() > 100
+    # unsigned distances: the wall nearer to the line (half - |offset|) bounds both sides
+    half, off = passage["width_m"] / 2, passage.get("offset_m", 0.0)
+    assert np.all(d[beside] + result.formation.footprint_radius_m <= half + abs(off) + 0.01)
