@@ -137,9 +137,9 @@ def test_a_fixed_unlinked_run_is_unchanged_and_never_builds_the_moving_period(mo
     m = compute_metrics(result)
     assert built == [False]
     assert "schedule" not in result.extra and result.modules.k_end == 601
-    assert m["mean_pos_err_m"] == pytest.approx(0.24128284453440274, rel=1e-12)
-    assert m["max_pos_err_m"] == pytest.approx(1.4695291637682457, rel=1e-12)
-    assert m["mean_pos_err_after_5s_m"] == pytest.approx(0.1679902792606969, rel=1e-12)
+    assert m["mean_pos_err_m"] == pytest.approx(0.24128284453440274, rel=1e-9)  # a regression pin: loose enough for another libm
+    assert m["max_pos_err_m"] == pytest.approx(1.4695291637682457, rel=1e-9)  # a regression pin: loose enough for another libm
+    assert m["mean_pos_err_after_5s_m"] == pytest.approx(0.1679902792606969, rel=1e-9)  # a regression pin: loose enough for another libm
 
 
 def test_simulate_modules_checks_the_shape_of_moving_slots():
