@@ -45,9 +45,8 @@ def test_ruff_check_reports_a_finding(tmp_path):
 #: No module of the package is longer than this (issue 22, item 4: one job per file).
 MAX_MODULE_LINES = 600
 #: Modules still over the limit; the set may only shrink (a module that is short enough must leave
-#: it, so the list stays exact). report.py is to become a package whose sections receive computed
-#: results (issue 22, item 2).
-OVER_THE_LIMIT = frozenset({"vrs_symbolic/report.py"})
+#: it, so the list stays exact). Empty: none is over.
+OVER_THE_LIMIT: frozenset[str] = frozenset()
 
 
 def test_no_module_over_the_line_limit():

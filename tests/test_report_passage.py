@@ -21,7 +21,7 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
 
-    from vrs_symbolic.report_passage import (FIGURE_NAME, PASSAGE_SCENARIOS, passage_cases, passage_shapes_figure,
+    from vrs_symbolic.report.passage import (FIGURE_NAME, PASSAGE_SCENARIOS, passage_cases, passage_shapes_figure,
                                              refused_case, section_passage)
 
     cases = passage_cases()
@@ -81,7 +81,7 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
 
 def test_the_section_takes_the_report_runs_and_draws_atomically(tmp_path, monkeypatch):
     """With the runs given it simulates nothing; the figure file appears whole (save_figure's rename)."""
-    import vrs_symbolic.report_passage as rp
+    import vrs_symbolic.report.passage as rp
     from vrs_symbolic.metrics import compute_metrics
     from vrs_symbolic.sim import simulate
 

@@ -375,6 +375,8 @@ def test_full_default_verify_run_is_fast():
 def test_report_section_answers_for_logged_speeds():
     from types import SimpleNamespace
 
+    from vrs_symbolic.report.verification import report_section
+
     def fake(vr, wr):
         K = len(vr)
         V_r = np.stack([np.column_stack([vr, wr])] * 3, axis=1)  # (K, 3 modules, 2)
@@ -383,7 +385,7 @@ def test_report_section_answers_for_logged_speeds():
 
     results = {"fig9": (fake(np.linspace(0, 7, 50), np.full(50, 0.3)), {}),
                "fig10": (fake(np.linspace(0, 1.2, 50), np.full(50, 0.05)), {})}
-    text = V.report_section(results, None, n_samples=5_000, n_starts=2, trajectories=False)
+    text = report_section(results, None, n_samples=5_000, n_starts=2, trajectories=False)
     assert "Fig. 9 at 10 Hz: **no**" in text and "Fig. 10 at 10 Hz: **yes**" in text
     assert "semi**-definite" in text
 

@@ -53,7 +53,7 @@ One job per module
 - :mod:`~vrs_symbolic.verify.checks`: :func:`verify`, all checks together, violations and warnings.
 - :mod:`~vrs_symbolic.verify.results`: :class:`VerificationResult` and its dict / JSON form.
 - ``vrs_symbolic.verify.summary``: the terminal summary of a result.
-- :mod:`~vrs_symbolic.verify.markdown`: the REPORT.md section.
+- the REPORT.md section that words the results is ``vrs_symbolic.report.verification``.
 - :mod:`~vrs_symbolic.verify.figure`: the region figure (the only module that imports
   matplotlib; loaded on first use of :func:`write_region_figure`).
 - the ``vrs verify`` command lives in :mod:`vrs_symbolic.cli.verify`.
@@ -92,7 +92,6 @@ from vrs_symbolic.verify.inputs import (
     resolve_gains,
     resolve_law,
 )
-from vrs_symbolic.verify.markdown import report_section
 from vrs_symbolic.verify.results import VerificationResult, Violation
 from vrs_symbolic.verify.sampled_map import DEFAULT_SUBSTEPS, linearised_step_function, sampled_step_function
 from vrs_symbolic.verify.sliding_mode import smc_check
@@ -119,7 +118,6 @@ __all__ = [
     "analytic_spectral_radius_straight",
     "stable_at_speeds",
     "scenario_speed_stability",
-    "report_section",
     "discrete_w1_step_check",
     "discrete_trajectory_check",
     "smc_check",

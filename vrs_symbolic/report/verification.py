@@ -1,8 +1,10 @@
-"""The verifier's REPORT.md section (the terminal summary, ``summary_text``, is in
-``vrs_symbolic.verify.summary`` and re-exported here).
+"""REPORT.md section: the verifier's answers (``vrs verify``) for the paper's gains and the
+report's scenarios (moved here from ``vrs_symbolic.verify.markdown``; the terminal summary is
+``vrs_symbolic.verify.summary.summary_text``).
 
-Only wording lives here; the numbers come from :func:`vrs_symbolic.verify.verify` and
-:func:`vrs_symbolic.verify.discrete.scenario_speed_stability`.
+:func:`verification_results` computes (:func:`vrs_symbolic.verify.verify` and
+:func:`vrs_symbolic.verify.discrete.scenario_speed_stability`); :func:`verification_markdown`
+words them.
 """
 
 from __future__ import annotations
@@ -13,9 +15,29 @@ from vrs_symbolic.params import display_path
 from vrs_symbolic.verify.checks import verify
 from vrs_symbolic.verify.discrete import scenario_speed_stability
 from vrs_symbolic.verify.inputs import resolve_gains
-from vrs_symbolic.verify.summary import summary_text
 
-__all__ = ["summary_text", "report_section"]
+__all__ = ["verification_results", "verification_markdown", "report_section", "section_verification"]
+
+
+def verification_results(results: Mapping[str, Any], gains=None, **verify_options) -> dict:
+    """The verifier's results for the section: ``{"gains": GainSet, "verification":
+    VerificationResult, "speeds": [(scenario name, scenario_speed_stability), ...]}`` (the scenarios
+    with module reference speeds logged).
+
+    ``results``: ``{scenario name: (SimResult, metrics)}`` as :func:`vrs_symbolic.report.run_scenarios`
+    returns it (or bare SimResults); ``gains`` as :func:`vrs_symbolic.verify.inputs.resolve_gains`
+    takes it (default the paper's); ``verify_options`` go to :func:`vrs_symbolic.verify.verify`
+    (e.g. ``n_samples``).
+    """
+    gs = resolve_gains(gains)
+    rows = []
+    for name, value in results.items():
+        result = value[0] if isinstance(value, (tuple, list)) else value
+        info = scenario_speed_stability(result)
+        if info is None:
+            continue
+        rows.append((name, info))
+    return {"gains": gs, "verification": verify(gs, **verify_options), "speeds": rows}
 
 
 def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> str:
@@ -36,8 +58,17 @@ def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> 
     str
         The section's Markdown, without its heading and without a final newline.
     """
-    gs = resolve_gains(gains)
-    res = verify(gs, **verify_options)
+    return verification_markdown(verification_results(results, gains, **verify_options))
+
+
+def section_verification(results, gains) -> str:
+    """REPORT.md section from the verifier (continuous and sampled-data checks)."""
+    return report_section(results, gains)
+
+
+def verification_markdown(computed: dict) -> str:
+    """The section's Markdown from :func:`verification_results`."""
+    gs, res, rows = computed["gains"], computed["verification"], computed["speeds"]
     d = res.to_dict()
     m = gs.module
     lines = [
@@ -67,13 +98,6 @@ def report_section(results: Mapping[str, Any], gains=None, **verify_options) -> 
                  f"{m.gamma:g} tolerates an acceleration mismatch |d_i| < {d['smc_max_mismatch']:.3g} per channel; "
                  f"the configured plant differs by up to {res.smc['plant']['max_abs_mismatch'][0]:.3g} m/s^2 and "
                  f"{res.smc['plant']['max_abs_mismatch'][1]:.3g} rad/s^2 over the sampled set.")
-    rows = []
-    for name, value in results.items():
-        result = value[0] if isinstance(value, (tuple, list)) else value
-        info = scenario_speed_stability(result)
-        if info is None:
-            continue
-        rows.append((name, info))
     if rows:
         lines += ["", "Module reference speeds measured in the simulations, checked at each scenario's control rate "
                   "(`verify.stable_at_speeds` on every module and control instant):", "",

@@ -1,5 +1,5 @@
 """What the report's sections share: the number format of its tables, and which scenarios
-have random inputs (repeated over seeds). Below both ``report`` and ``report_robust``."""
+have random inputs (repeated over seeds). Below every other module of ``vrs_symbolic.report``."""
 
 from __future__ import annotations
 

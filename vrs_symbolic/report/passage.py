@@ -14,10 +14,11 @@ from __future__ import annotations
 
 from pathlib import Path as FsPath
 
-from vrs_symbolic.report_common import _fmt
+from vrs_symbolic.report.common import _fmt
 
 __all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "HELD_OUT_CASES", "passage_cases", "refused_case",
-           "held_out_scenario", "held_out_cases", "passage_shapes_figure", "section_passage"]
+           "held_out_scenario", "held_out_cases", "passage_shapes_figure", "passage_results", "passage_markdown",
+           "section_passage"]
 
 #: The shipped scenarios of issue 21 the section shows.
 PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3")
@@ -134,19 +135,30 @@ def passage_shapes_figure(cases, max_shapes: int = 7):
     return fig
 
 
+def passage_results(results=None) -> dict:
+    """What the section shows, computed: ``{"cases": passage_cases(results), "refused":
+    refused_case(), "held_out": held_out_cases()}``."""
+    return {"cases": passage_cases(results), "refused": refused_case(), "held_out": held_out_cases()}
+
+
 def section_passage(results=None, figures_dir=None) -> str:
     """The section's markdown; draws :data:`FIGURE_NAME` into ``figures_dir`` (when given, atomically)."""
     from vrs_symbolic.plots import save_figure
 
-    cases = passage_cases(results)
-    refused = refused_case()
-    fig = passage_shapes_figure(cases)
+    computed = passage_results(results)
+    fig = passage_shapes_figure(computed["cases"])
     if figures_dir is not None:
         save_figure(fig, FsPath(figures_dir) / FIGURE_NAME)
     else:
         import matplotlib.pyplot as plt
 
         plt.close(fig)
+    return passage_markdown(computed)
+
+
+def passage_markdown(computed: dict) -> str:
+    """The section's Markdown from :func:`passage_results`."""
+    cases, refused = computed["cases"], computed["refused"]
     lines = [
         "The paper's Sec. 5 leaves the narrow section of a path to future work: the fixed VRS cannot pass it. "
         "Here the slots move along the path's arc length (the full eq (8), with the l-dot and theta-dot terms): "
@@ -177,7 +189,7 @@ def section_passage(results=None, figures_dir=None) -> str:
     lines += ["", "Cases no setting of the planner was chosen on (margin 0.1 m, the paper's gains, 1 m/s):", "",
               "| case | passage | min clearance (m) | max link stretch (mm) | transition mean pos err (m) | outcome |",
               "|---|---|---|---|---|---|"]
-    for row in held_out_cases():
+    for row in computed["held_out"]:
         p = row["passage"]
         where = f"{p['width_m']:g} m wide, s = {p['s_start_m']:g}..{p['s_end_m']:g} m" + (
             f", centre {p['offset_m']:g} m left" if p.get("offset_m") else "")

@@ -12,6 +12,7 @@ import json
 import numpy as np
 
 from vrs_symbolic.params import load_gains
+from vrs_symbolic.report.common import _fmt, has_random_inputs
 from vrs_symbolic.scenarios import load_scenario
 
 __all__ = ["ROBUST_SEEDS", "ROBUST_CASES", "ROBUST_RATE_AWARE_CASES", "ROBUST_HELDOUT_CASES", "ROBUST_CAMPAIGNS",
@@ -37,7 +38,6 @@ UNCERTAINTY_SPEC = "mass=0.3,inertia=0.3,resistance=0.4"
 def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") -> np.ndarray:
     """The metric over :data:`ROBUST_SEEDS` runs (one run for a scenario without random inputs)."""
     from vrs_symbolic.campaign.trials import CampaignSpec, trial_rows
-    from vrs_symbolic.report_common import has_random_inputs
 
     n = ROBUST_SEEDS if has_random_inputs(load_scenario(scenario)) else 1
     rows = trial_rows(CampaignSpec(scenario, n, vary="", seed=0, gains=gains), range(n))
@@ -47,7 +47,6 @@ def _seeded(scenario: str, gains: str, metric: str = "mean_pos_err_after_5s_m") 
 def _heldout(label: str, gains: str) -> np.ndarray:
     """The mean error after 5 s of a held-out case over :data:`ROBUST_SEEDS` seeds (one run without noise)."""
     from vrs_symbolic.metrics import compute_metrics
-    from vrs_symbolic.report_common import has_random_inputs
     from vrs_symbolic.sim import simulate
     from vrs_symbolic.tune.evaluate import resolve_case
 
@@ -79,7 +78,6 @@ def _ideal_tracking_fig9(gains: str) -> float:
 
 def _cell(values: np.ndarray) -> str:
     from vrs_symbolic.campaign.statistics import mean_interval
-    from vrs_symbolic.report_common import _fmt
 
     finite = values[np.isfinite(values)]
     if len(values) == 1:
@@ -114,7 +112,6 @@ def section_robust_layer() -> str:
 
 
 def _section() -> str:
-    from vrs_symbolic.report_common import _fmt
     from vrs_symbolic.verify.uncertainty import uncertainty_check
 
     robust = load_gains("paper-robust")

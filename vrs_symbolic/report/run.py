@@ -1,0 +1,193 @@
+"""Run every scenario, write figures, metrics and ``reports/REPORT.md`` (``vrs reproduce``).
+
+Every number in REPORT.md comes from this run (simulations with the exact laws, the verifier,
+the tuned gain files present in ``gains/``); the prose around them is conditional on what was
+measured, so the report cannot claim what the run did not show.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import time
+from pathlib import Path as FsPath
+from typing import Sequence
+
+from vrs_symbolic.metrics import compute_metrics
+from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text, load_gains
+from vrs_symbolic.report.common import has_random_inputs
+from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown
+from vrs_symbolic.report.findings import findings_runs, section_left_out
+from vrs_symbolic.report.links import links_comparison, links_markdown
+from vrs_symbolic.report.passage import section_passage
+from vrs_symbolic.report.rate_aware import section_rate_aware
+from vrs_symbolic.report.robust_layer import section_robust_layer
+from vrs_symbolic.report.robustness import ROBUSTNESS_CAMPAIGNS, campaign_summary, section_robustness
+from vrs_symbolic.report.tables import repeat_rows
+from vrs_symbolic.report.tuning import section_tuning
+from vrs_symbolic.report.verification import verification_markdown, verification_results
+from vrs_symbolic.report.writer import write_metrics_csv, write_report
+from vrs_symbolic.scenarios import known_scenarios, load_scenario
+from vrs_symbolic.sim import simulate
+
+__all__ = ["DEFAULT_REPORT_DIR", "run_scenarios", "rendered_figures", "default_workers", "selected_scenarios",
+           "reproduce"]
+
+#: Where :func:`~vrs_symbolic.report.reproduce` writes unless told otherwise.
+DEFAULT_REPORT_DIR = REPO_ROOT / "reports"
+
+
+def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
+    """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}.
+
+    One line per scenario goes to ``log``; on an interactive terminal a progress bar runs below.
+    With an ``executor`` (``concurrent.futures``-style) the figures are drawn there while the
+    next scenario runs; this returns after every figure is written.
+    """
+    from vrs_symbolic.plots import plot_result
+    from vrs_symbolic.progress import ProgressBar
+    from vrs_symbolic.sim import prebuild_loop_functions
+
+    names = list(names)
+    # the module loops the scenarios need are independent builds: compile them side by side first
+    prebuild_loop_functions(names)
+    results, figures = {}, []
+    with ProgressBar(len(names), "vrs reproduce", log=log, unit="scenario") as bar:
+        for name in names:
+            t0 = time.perf_counter()
+            result = simulate(name)
+            metrics = compute_metrics(result)
+            (out_dir / "metrics").mkdir(parents=True, exist_ok=True)
+            atomic_write_text(out_dir / "metrics" / f"{name}.json", json.dumps(metrics, indent=2, allow_nan=False) + "\n")
+            if plots:
+                if executor is None:
+                    plot_result(result, out_dir / "figures")
+                else:
+                    figures.append(executor.submit(rendered_figures, result))
+            results[name] = (result, metrics)
+            bar.write(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
+            bar.update(postfix=name)
+    for done in figures:  # only this process writes into out_dir: a stopped worker leaves nothing there
+        for file_name, data in done.result().items():  # a figure that failed raises here
+            atomic_write_bytes(out_dir / "figures" / file_name, data)
+    return results
+
+
+def rendered_figures(result) -> dict[str, bytes]:
+    """The figures of one run as {file name: PNG bytes}, as :func:`vrs_symbolic.plots.plot_result`
+    would write them (drawn in a scratch folder)."""
+    from vrs_symbolic.plots import plot_result
+
+    with tempfile.TemporaryDirectory(prefix="vrs_figures_") as scratch:
+        return {FsPath(f).name: FsPath(f).read_bytes() for f in plot_result(result, scratch)}
+
+
+def _executor(workers: int):
+    """This process (1) or spawned workers that leave Ctrl-C to it (the campaign's executors)."""
+    from vrs_symbolic.campaign.executors import open_executor
+
+    return open_executor(workers)
+
+
+def _stop(executor) -> None:
+    """Cancel what is queued and end the workers now (they write no files: nothing is lost)."""
+    processes = list((getattr(executor, "_processes", None) or {}).values())  # no public API before 3.14
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join()
+
+
+def default_workers() -> int:
+    """Processes :func:`~vrs_symbolic.report.reproduce` uses besides its own: two, or one on a single core."""
+    return 2 if (os.cpu_count() or 1) > 1 else 1
+
+
+def selected_scenarios(names: Sequence[str] | None = None) -> list[str]:
+    """The scenarios a reproduction runs: ``names``, each checked, or every known one.
+
+    Raises
+    ------
+    ValueError
+        An unknown scenario (the message lists the known ones).
+    """
+    names = list(names) if names else known_scenarios()
+    for name in names:
+        load_scenario(name)  # fail before any simulation, with the list of known scenarios
+    return names
+
+
+def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequence[str] | None = None, *,
+              plots: bool = True, log=print, workers: int | None = None) -> FsPath:
+    """Run the scenarios and write ``metrics/``, ``figures/``, ``metrics.csv`` and ``REPORT.md``.
+
+    Parameters
+    ----------
+    out_dir : path
+        Output folder (created if missing); default ``reports/`` of the checkout.
+    scenarios : sequence of str, optional
+        Scenario names (default: every known scenario).
+    plots : bool
+        Draw the figures.
+    log : callable
+        Receives one line per scenario as it completes.
+    workers : int, optional
+        Worker processes besides this one (default :func:`default_workers`): the figures and
+        the sections that need none of the runs (tuned gains, the rate-aware law) are made
+        there while this process simulates. ``1`` does everything here, in order. The files
+        are the same.
+
+    Returns
+    -------
+    Path
+        The ``REPORT.md`` written.
+    """
+    t0 = time.perf_counter()
+    if workers is None:
+        workers = default_workers()
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: expected a positive integer, got {workers!r}")
+    names = selected_scenarios(scenarios)
+    out = FsPath(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    gains = load_gains("paper")
+    executor = _executor(workers)
+    try:
+        tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
+        rate_aware = executor.submit(section_rate_aware)  # likewise
+        robust = executor.submit(section_robust_layer)  # likewise
+        # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
+        wanted = [n for n in dict.fromkeys([*names, *EXPERIMENTS]) if has_random_inputs(load_scenario(n))]
+        pending = {n: executor.submit(repeat_rows, n) for n in wanted}
+        campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
+                     for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
+        results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
+        repeats = {n: f.result() for n, f in pending.items()}
+        # the sections' own runs, then their Markdown from them
+        findings = findings_runs(results)
+        linked = links_comparison(results)
+        experiment_runs = experiment_rows(repeats)
+        verification = verification_results(results, gains)
+        sections = {
+            "Physically linked modules: admittance on against off (eqs (9)-(10))": links_markdown(results, linked),
+            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": experiments_markdown(experiment_runs),
+            "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)":
+                section_robustness([f.result() for f in campaigns]),
+            "Through a narrow passage: the formation changes shape, the links hold (issue 21)":
+                section_passage(results, out / "figures"),
+            "What the simulation leaves out": section_left_out(),
+            "Stability verification (`vrs verify`)": verification_markdown(verification),
+            "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),
+            "Robust to the ground: the robust torque layer (`gains/paper-robust.toml`)": robust.result(),
+            "Tuned gains (`vrs tune`)": tuning.result(),
+        }
+    except BaseException:
+        # Ctrl-C or a failure: stop at once instead of drawing the queued figures first
+        _stop(executor)
+        raise
+    executor.shutdown(wait=True)
+    write_metrics_csv(results, out)
+    return write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections, repeats=repeats,
+                        findings=findings)
