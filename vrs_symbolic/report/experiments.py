@@ -56,7 +56,7 @@ def experiments_markdown(rows_of: dict[str, list[dict]]) -> str:
         sc = load_scenario(name)
         rows = rows_of[name]
 
-        def mean_ci(key):
+        def mean_ci(key, rows=rows):
             m, (lo, hi) = mean_interval([float(r[key]) for r in rows])
             return f"{m:.4f} [{lo:.4f}, {hi:.4f}]"
 

@@ -143,10 +143,12 @@ def formation_findings(results, runs: dict | None = None) -> str:
     if spins:
         parts = []
         for name, r in spins:
-            w_c, w = np.abs(r.modules.logs["V_c"][:, :, VELOCITY.index("omega")]), np.abs(r.modules.X[:, :, PLANT_STATE.index("omega")])
+            w_c = np.abs(r.modules.logs["V_c"][:, :, VELOCITY.index("omega")])
+            w = np.abs(r.modules.X[:, :, PLANT_STATE.index("omega")])
             k, i = np.unravel_index(np.nanargmax(w_c), w_c.shape)
+            e_y = r.modules.logs["e"][k, i, TRACKING_ERROR.index("e_y")]
             parts.append(f"`{name}` {np.nanmax(w_c):.0f} rad/s commanded (module {r.formation.names[i]} at t = "
-                         f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(r.modules.logs['e'][k, i, TRACKING_ERROR.index('e_y')]):.2f} m), {np.nanmax(w):.1f} rad/s reached")
+                         f"{r.vrs['t'][k]:.1f} s, |e_y| = {abs(e_y):.2f} m), {np.nanmax(w):.1f} rad/s reached")
         K_y = spins[0][1].gains.module.K_y
         out.append("- The yaw-rate command of eq (21), omega_c = omega_r + v_r (K_y e_y + K_th sin e_th), grows with v_r "
                    f"and has no limit: at 5 m/s a lateral error of 3 m asks for 5 x {K_y:g} x 3 = {5 * K_y * 3:.0f} rad/s "
