@@ -2,7 +2,8 @@
 
 Runs what it shows (no result of the report's own runs is needed): the experiments on both
 grounds and fig10 over seeds, the rate-aware cases, two campaigns, and ``vrs verify
---uncertainty`` on both gain sets.
+--uncertainty`` on both gain sets (:func:`robust_layer_results`); :func:`robust_layer_markdown`
+words them.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from vrs_symbolic.scenarios import load_scenario
 
 __all__ = ["ROBUST_SEEDS", "ROBUST_CASES", "ROBUST_RATE_AWARE_CASES", "ROBUST_HELDOUT_CASES", "ROBUST_CAMPAIGNS",
            "UNCERTAINTY_SPEC",
-           "section_robust_layer"]
+           "robust_layer_results", "robust_layer_markdown", "section_robust_layer"]
 
 #: Runs per case that differ only in the seed of the scenario's random inputs.
 ROBUST_SEEDS = 10
@@ -100,21 +101,44 @@ def _campaign(vary: str, trials: int, gains: str) -> dict:
     return summarize(spec, header, data, "fig10", load_scenario("fig10").claims)
 
 
-def section_robust_layer() -> str:
-    """The section's Markdown (runs its cases; about a minute of CPU)."""
+def robust_layer_results() -> dict:
+    """What the section shows, computed (runs its cases; about a minute of CPU).
+
+    ``{"robust": the paper-robust GainSet, "cases": {scenario: {gain set: values over seeds}}
+    (:data:`ROBUST_CASES`), "rate_aware": likewise (:data:`ROBUST_RATE_AWARE_CASES`),
+    "exact_plant": {gain set: fig9's error with no mismatch}, "ideal": fig9's error of the
+    kinematic layer alone, "heldout": {case: {gain set: values}}, "campaigns": {label: {gain set:
+    summary}}, "uncertainty": {gain set: UncertaintyResult}}``.
+    """
     import warnings
 
     from vrs_symbolic.sim import GainsOverriddenWarning
-
-    with warnings.catch_warnings():  # the cases' own overrides apply to every gain set, by design
-        warnings.simplefilter("ignore", GainsOverriddenWarning)
-        return _section()
-
-
-def _section() -> str:
     from vrs_symbolic.verify.uncertainty import uncertainty_check
 
-    robust = load_gains("paper-robust")
+    both, rate_aware = ("paper", "paper-robust"), ("paper-rate-aware", "paper-robust-rate-aware")
+    with warnings.catch_warnings():  # the cases' own overrides apply to every gain set, by design
+        warnings.simplefilter("ignore", GainsOverriddenWarning)
+        return {
+            "robust": load_gains("paper-robust"),
+            "cases": {name: {g: _seeded(name, g) for g in both} for name, _ in ROBUST_CASES},
+            "rate_aware": {name: {g: _seeded(name, g) for g in rate_aware} for name in ROBUST_RATE_AWARE_CASES},
+            "exact_plant": {g: _exact_plant_fig9(g) for g in rate_aware},
+            "ideal": _ideal_tracking_fig9("paper-robust-rate-aware"),
+            "heldout": {label: {g: _heldout(label, g) for g in both} for label in ROBUST_HELDOUT_CASES},
+            "campaigns": {label: {g: _campaign(vary, n, g) for g in both} for label, vary, n in ROBUST_CAMPAIGNS},
+            "uncertainty": {g: uncertainty_check(load_gains(g), UNCERTAINTY_SPEC, rate_hz=10.0) for g in both},
+        }
+
+
+def section_robust_layer() -> str:
+    """The section's Markdown (runs its cases; about a minute of CPU): :func:`robust_layer_markdown`
+    of :func:`robust_layer_results`."""
+    return robust_layer_markdown(robust_layer_results())
+
+
+def robust_layer_markdown(computed: dict) -> str:
+    """The section's Markdown from :func:`robust_layer_results`."""
+    robust = computed["robust"]
     opts, r = robust.robust_options, robust.robust
     lines = ["`gains/paper-robust.toml` keeps every gain of `gains/paper.toml` and switches on the robust torque layer "
              "(`[robust]`, not in the paper): per-channel switching gains and boundary layers "
@@ -129,20 +153,20 @@ def _section() -> str:
              "interval:", "",
              "| case | paper (Sec. 4.3) | paper's law | paper-robust |", "|---|---|---|---|"]
     for name, paper_value in ROBUST_CASES:
-        cells = [_cell(_seeded(name, g)) for g in ("paper", "paper-robust")]
+        cells = [_cell(computed["cases"][name][g]) for g in ("paper", "paper-robust")]
         lines.append(f"| `{name}` | {_fmt(paper_value) if paper_value else '-'} | {cells[0]} | {cells[1]} |")
     lines += ["", "The rate-aware sets (`paper-rate-aware` and `paper-robust-rate-aware`, the same robust layer):", "",
               "| case | paper-rate-aware | paper-robust-rate-aware |", "|---|---|---|"]
     for name in ROBUST_RATE_AWARE_CASES:
-        cells = [_cell(_seeded(name, g)) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
+        cells = [_cell(computed["rate_aware"][name][g]) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
         lines.append(f"| `{name}` | {cells[0]} | {cells[1]} |")
-    fig9 = {g: _exact_plant_fig9(g) for g in ("paper-rate-aware", "paper-robust-rate-aware")}
+    fig9 = computed["exact_plant"]
     lines += ["", f"fig9's 0.05 m target is not a matter of the ground: with the plant equal to the model (no "
               f"mismatch left for any torque layer to absorb) fig9 gives {_fmt(fig9['paper-rate-aware'])} m with "
               f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`. What "
               "is left at 10 Hz and 5 m/s is the sampled loop's (eq (21) with the paper's K at the outer modules' "
               "reference speeds of 11-13 m/s, and the torque layer's one-period lag), not the plant's."]
-    ideal = _ideal_tracking_fig9("paper-robust-rate-aware")
+    ideal = computed["ideal"]
     lines += ["", f"Nor is it within reach of any torque layer with this kinematic layer: with the modules' velocity "
               f"equal to the V_c that eq (21) commands at every control instant (no dynamics at all, exact sensing; "
               f"`sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives {_fmt(ideal)} m with "
@@ -153,7 +177,7 @@ def _section() -> str:
               "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
               "|---|---|---|---|"]
     for label in ROBUST_HELDOUT_CASES:
-        v = {g: _heldout(label, g) for g in ("paper", "paper-robust")}
+        v = computed["heldout"][label]
         diff = v["paper-robust"] - v["paper"]
         paired = (f"{_fmt(float(np.mean(diff)))} m, robust worse in {int(np.sum(diff > 0))} of {len(diff)}"
                   if np.all(np.isfinite(diff)) else "-")
@@ -162,8 +186,8 @@ def _section() -> str:
               "0.5 m, not diverged, no link broken), Wilson 95 % intervals:", "",
               "| variations | trials | paper's law: bounded [95 %] | paper-robust: bounded [95 %] | p90 mean err >5 s (m), paper / robust |",
               "|---|---|---|---|---|"]
-    for label, vary, n in ROBUST_CAMPAIGNS:
-        s = {g: _campaign(vary, n, g) for g in ("paper", "paper-robust")}
+    for label, _vary, n in ROBUST_CAMPAIGNS:
+        s = computed["campaigns"][label]
         b = {g: s[g]["bounded_fraction"] for g in s}
         lines.append(f"| {label} | {n} | {b['paper']['value']:.2f} [{b['paper']['ci95'][0]:.2f}, {b['paper']['ci95'][1]:.2f}] | "
                      f"{b['paper-robust']['value']:.2f} [{b['paper-robust']['ci95'][0]:.2f}, "
@@ -174,7 +198,7 @@ def _section() -> str:
               "plant-minus-model acceleration per channel under the law's torques; the residual is what the resistance "
               "estimate leaves; covered: below gamma and within the sampled boundary-layer condition):", ""]
     for name in ("paper", "paper-robust"):
-        res = uncertainty_check(load_gains(name), UNCERTAINTY_SPEC, rate_hz=10.0)
+        res = computed["uncertainty"][name]
         chans = json.loads(res.to_json())["channels"]
         parts = [f"{ch} {_fmt(c['residual_mismatch'])} {c['units']} against gamma {_fmt(c['gamma'])} "
                  f"({'covered' if c['covered'] else 'not covered: ' + '; '.join(c['reasons'])})" for ch, c in chans.items()]
