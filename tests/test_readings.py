@@ -44,5 +44,5 @@ def test_citations_point_to_the_page_in_the_repository():
     assert not stale, f"cite docs/readings.rst, not READING.md (not in the repository): {stale}"
     cited = sum("docs/readings.rst" in p.read_text(encoding="utf-8") for p in _sources())
     assert cited >= 10
-    report = (ROOT / "vrs_symbolic" / "report.py").read_text()
+    report = (ROOT / "vrs_symbolic" / "report" / "writer.py").read_text()
     assert "[docs/readings.rst](../docs/readings.rst)" in report, "REPORT.md's readings table must link to the page"

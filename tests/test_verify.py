@@ -396,7 +396,7 @@ def test_report_section_answers_for_logged_speeds():
 _ENV = checkout_env()
 
 VERIFY_MODULES = ["evaluator", "inputs", "sampled_map", "continuous", "discrete", "sliding_mode", "checks",
-                  "results", "markdown", "figure"]
+                  "results", "summary", "figure"]
 
 
 @pytest.mark.parametrize("name", VERIFY_MODULES)

@@ -1,6 +1,6 @@
 """The terminal summary of ``vrs verify`` (``VerificationResult.summary``): text from a result only.
 
-Apart from ``vrs_symbolic.verify.markdown`` (the REPORT.md section, which runs the verifier), so
+Apart from ``vrs_symbolic.report.verification`` (the REPORT.md section, which runs the verifier), so
 that the result type can print itself without importing the verifier.
 """
 
