@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from vrs_symbolic.animate import DPI, _frame_indices, animate_run, animation_figure, read_run
+from vrs_symbolic.animate import DPI, _frame_indices, animate_run, animation_figure, legend_labels, read_run
 from vrs_symbolic.cli import main
 from vrs_symbolic.runner import link_column
 
@@ -94,7 +94,8 @@ def test_simulated_run_animates_from_the_cli(tmp_path, capsys):
 @pytest.mark.parametrize("argv, word", [
     (["animate", "no-such-folder"], "trajectory.csv"),
     (["animate", ".", "--frames", "1"], "--frames"),
-    (["animate", ".", "--out", "x.png"], "--out"),
+    (["animate", ".", "--file", "x.png"], "--file"),
+    (["animate", ".", "--file", "x.gif", "--out", "o"], "--file"),
 ])
 def test_bad_input_exits_2(tmp_path, monkeypatch, capsys, argv, word):
     monkeypatch.chdir(tmp_path)
@@ -112,3 +113,41 @@ def test_links_of_a_simulated_run_are_found(tmp_path):
     force = np.loadtxt(tmp_path / "run" / "trajectory.csv", delimiter=",", skiprows=1)[:, header.index("link_left-right_force")]
     np.testing.assert_array_equal(run.links[tuple(run.modules)], force)
     assert np.max(np.abs(force)) > 0  # the linked run carries force: the colours have something to show
+
+
+@pytest.mark.parametrize("links", [True, False])
+def test_the_frames_have_a_legend_of_the_modules_and_links(tmp_path, links):
+    """The legend below the panels names each module in its colour, and the links when drawn."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+
+    _write_run(tmp_path, 30, links=links)
+    fig, draw = animation_figure(tmp_path, max_frames=10)
+    try:
+        assert fig.legends == [draw.legend]
+        texts = [t.get_text() for t in draw.legend.get_texts()]
+        assert texts == legend_labels(["m-1", "m-2"], links=links)
+        assert texts[:3] == ["path", "VRS trace", "VRS"] and {"m-1", "m-2"} <= set(texts)
+        assert ("links (colour: force)" in texts) is links
+        # each module's entry has the colour of its body in panel (b)
+        handles = dict(zip(texts, draw.legend.legend_handles, strict=True))
+        bodies = [p for p in fig.axes[1].patches if p.get_animated()][1:]  # the VRS body first
+        for name, body in zip(["m-1", "m-2"], bodies, strict=True):
+            assert handles[name].get_facecolor() == to_rgba(body.get_facecolor())
+        assert overlapping_texts(fig) == []
+    finally:
+        plt.close(fig)
+
+
+def test_out_is_a_folder_and_file_a_file(tmp_path, capsys):
+    _write_run(tmp_path / "run", 12)
+    assert main(["animate", str(tmp_path / "run"), "--out", str(tmp_path / "gifs"), "--frames", "4"]) == 0
+    assert (tmp_path / "gifs" / "animation.gif").is_file()
+    assert main(["animate", str(tmp_path / "run"), "--file", str(tmp_path / "x" / "mine.gif"), "--frames", "4"]) == 0
+    assert (tmp_path / "x" / "mine.gif").is_file()
+    assert capsys.readouterr().err == ""
+    # the old meaning of --out (a .gif file) still works, with a one-line deprecation warning
+    assert main(["animate", str(tmp_path / "run"), "--out", str(tmp_path / "old.gif"), "--frames", "4"]) == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert (tmp_path / "old.gif").is_file() and len(err) == 1
+    assert err[0].startswith("vrs animate: warning: --out") and "--file" in err[0]

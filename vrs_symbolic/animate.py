@@ -5,6 +5,8 @@ when present), so any run can be animated later without simulating again. Two pa
 whole path with the VRS trace, (b) a window that follows the VRS, with the slots (the
 references x_r, y_r), the modules as oriented tracked bodies and, where the trajectory has
 per-link force columns (``link_<a>-<b>_force``, :func:`vrs_symbolic.runner.link_column`), the links coloured by their force.
+A legend below the panels names each module in its colour (and the path, the VRS, the slots and
+the links).
 
 The frame count is bounded (``max_frames``): a 1200 s run at 10 Hz is 12000 control instants,
 drawn as at most ``max_frames`` evenly spaced ones, so the GIF stays a few MB.
@@ -30,7 +32,7 @@ from matplotlib.patches import Polygon  # noqa: E402
 
 from vrs_symbolic.runner import link_column  # noqa: E402
 
-__all__ = ["RunData", "read_run", "animation_figure", "animate_run", "MAX_FRAMES", "FPS", "DPI"]
+__all__ = ["RunData", "read_run", "animation_figure", "legend_labels", "animate_run", "MAX_FRAMES", "FPS", "DPI"]
 
 MAX_FRAMES = 300  # frames of the GIF at most, whatever the run's length
 FPS = 15  # frames per second of the GIF
@@ -174,6 +176,32 @@ def _body(x: float, y: float, th: float, length: float) -> np.ndarray:
     return shape @ np.array([[c, s], [-s, c]]) + [x, y]
 
 
+_LEGEND_COLUMNS = 8  # entries per row of the legend below the panels
+
+
+def legend_labels(names, *, links: bool) -> list[str]:
+    """The entries of the animation's legend, in order: what is drawn, and each module by name."""
+    return ["path", "VRS trace", "VRS", *(["slots"] if names else []), *names,
+            *(["links (colour: force)"] if links else [])]
+
+
+def _legend_handles(names, link_lines) -> list:
+    """Stand-ins for the legend (the drawn artists are animated, so not drawn into it)."""
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    labels = iter(legend_labels(names, links=link_lines is not None))
+    handles = [Line2D([], [], color="r", ls="--", lw=0.9, label=next(labels)),
+               Line2D([], [], color="k", lw=1.2, label=next(labels)),
+               Patch(fc="none", ec="k", lw=1.5, label=next(labels))]
+    if names:
+        handles.append(Line2D([], [], ls="none", marker="o", mfc="none", mec="0.35", ms=7, label=next(labels)))
+    handles += [Patch(fc=f"C{i % 10}", ec="k", lw=0.5, alpha=0.9, label=next(labels)) for i, _ in enumerate(names)]
+    if link_lines is not None:
+        handles.append(Line2D([], [], color=link_lines.get_cmap()(0.9), lw=2.5, label=next(labels)))
+    return handles
+
+
 def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES):
     """The animation's figure and its frame function, for a run folder.
 
@@ -194,7 +222,9 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         Laid out once (constrained layout, then fixed), showing the first frame.
     draw : callable
         ``draw(k)`` moves the artists to frame ``k`` (``0 <= k < draw.n_frames``) and returns
-        them; ``draw.n_frames`` is the number of frames.
+        them; ``draw.n_frames`` is the number of frames; ``draw.legend`` is the figure's legend
+        below the panels (:func:`legend_labels`: the path, the VRS, the slots, every module by
+        name in its colour, and the links when the run has them).
     """
     if isinstance(max_frames, bool) or not isinstance(max_frames, int) or max_frames < 2:
         raise ValueError(f"max_frames: expected an integer >= 2, got {max_frames!r}")
@@ -228,7 +258,6 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
                 ylabel="y - y_F (m)", title="(b) VRS, slots and modules")
     trace, = ax_all.plot([], [], "k-", lw=1.2, label="VRS", animated=True)
     here, = ax_all.plot([], [], "ko", ms=5, animated=True)
-    ax_all.legend(handles=[ax_all.lines[0], trace], loc="upper right", fontsize=7)
     near_path, = ax_near.plot([], [], "r--", lw=0.9, animated=True)
     near_walls = [ax_near.plot([], [], "k-", lw=1.5, animated=True)[0] for _ in (run.walls or ())]
     near_trace, = ax_near.plot([], [], "k-", lw=0.8, animated=True)
@@ -248,7 +277,8 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
                                     animated=True)
         ax_near.add_collection(link_lines)
         fig.colorbar(link_lines, ax=ax_near, label="link force (N)", shrink=0.8)
-    ax_near.legend(handles=[slots, vrs_body] if names else [vrs_body], loc="upper right", fontsize=7)
+    legend = fig.legend(handles=_legend_handles(names, link_lines), loc="outside lower center", fontsize=7,
+                        ncol=_LEGEND_COLUMNS, frameon=False)
     clock = ax_all.text(0.02, 0.03, "", transform=ax_all.transAxes, fontsize=9, animated=True)
     moving = [trace, here, near_path, near_trace, spokes, slots, vrs_body, *bodies, clock, *near_walls]
     moving += [link_lines] if link_lines is not None else []
@@ -280,6 +310,7 @@ def animation_figure(run_dir: str | os.PathLike, *, max_frames: int = MAX_FRAMES
         return moving
 
     draw.n_frames = len(frames)
+    draw.legend = legend
     draw.colormap = link_lines.get_cmap() if link_lines is not None else None
     draw(0)
     fig.canvas.draw()

@@ -84,7 +84,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--transition", "vrs_symbolic.schedule.planner:PlannerSettings", "transition_m"),
     ),
     "animate": (
-        _link("--out", "vrs_symbolic.animate:animate_run", "out"),
+        # --out is the folder of animation.gif (the CLI's own); --file the GIF, animate_run(out=)
+        _link("--file", "vrs_symbolic.animate:animate_run", "out"),
         _link("--frames", "vrs_symbolic.animate:animate_run", "max_frames"),
         _link("--fps", "vrs_symbolic.animate:animate_run", "fps"),
         _link("--dpi", "vrs_symbolic.animate:animate_run", "dpi"),
@@ -124,7 +125,8 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--no-progress", _RUN_CAMPAIGN, "progress", negated=True),
     ),
     "reproduce": (
-        _link("--out", _REPRODUCE, "out_dir"),
+        # the CLI's default is reports/ of the working folder (cli/reproduce.py), not the library's
+        _link("--out", _REPRODUCE, "out_dir", shares_default=False),
         _link("--scenario", _REPRODUCE, "scenarios"),
         _link("--no-plots", _REPRODUCE, "plots", negated=True),
         _link("--workers", _REPRODUCE, "workers"),

@@ -15,7 +15,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``vrs derive``."""
     default = defaults_for("derive")
     parser.add_argument("--out", metavar="DIR", default=default["--out"],
-                        help="output folder (default: derivations/ of the checkout)")
+                        help=f"output folder (default {default['--out']}/ in the working folder: run from the checkout's root, "
+                             "the checkout's own)")
     parser.add_argument("--samples", type=int, default=default["--samples"],
                         help=f"random samples per item for the deviation check (default {default['--samples']})")
     parser.add_argument("--seed", type=int, default=default["--seed"], help="sampling seed (default fixed)")
@@ -23,8 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs derive``: write the derivation documents and print the deviations."""
-    if args.out is not None:  # None: derivations/ of the checkout
-        output_folder(args.out, files=("README.md",))  # before the derivation work
+    output_folder(args.out, files=("README.md",))  # before the derivation work
     items = derivation_items(args.seed, args.samples)  # refuses --samples < 1 (n_samples)
     paths = write_derivations(args.out, items=items)
     for item in items:

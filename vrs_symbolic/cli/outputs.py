@@ -2,15 +2,20 @@
 
 A simulation, a tuning run or a check can take minutes; an ``--out`` that cannot be written
 must fail at once with a one-line reason naming the option, not with a traceback afterwards.
+
+``--out`` names a folder in every command that writes more than a report on stdout; a command
+that writes one file (``vrs tune``, ``vrs animate``) writes it under a documented name in that
+folder, or where ``--file`` says (:func:`output_target`).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import tempfile
 from pathlib import Path
 
-__all__ = ["output_folder", "output_file"]
+__all__ = ["output_folder", "output_file", "output_target"]
 
 
 def _probe_writable(folder: Path, option: str) -> None:
@@ -81,3 +86,30 @@ def output_file(value, option: str = "--out", *, suffix: str | None = None) -> P
         raise ValueError(f"{option}: {str(parent)!r} is not a folder, so {text!r} cannot be written")
     output_folder(parent, option)
     return path
+
+
+def output_target(out, file, *, name: str, suffix: str, default_folder, command: str, stream=None) -> Path:
+    """The one file a command writes: ``--file FILE``, else ``name`` in the folder ``--out``
+    (``default_folder`` when not given); checked as :func:`output_file` and :func:`output_folder` do.
+
+    An ``--out`` that ends in ``suffix`` and is not an existing folder is the file itself, as
+    ``--out`` meant before it named a folder everywhere: accepted, with a one-line deprecation
+    warning on ``stream`` (default stderr) that names ``--file``.
+
+    Raises
+    ------
+    ValueError
+        Both ``--out`` and ``--file`` given, or what :func:`output_file` and
+        :func:`output_folder` refuse; the message names the option.
+    """
+    if out is not None and file is not None:
+        raise ValueError(f"--file: expected --out DIR (the file is then DIR/{name}) or --file FILE, not both; got "
+                         f"--out {os.fspath(out)!r} and --file {os.fspath(file)!r}")
+    if file is not None:
+        return output_file(file, "--file", suffix=suffix)
+    if out is not None and Path(os.fspath(out)).suffix == suffix and not Path(os.fspath(out)).is_dir():
+        print(f"vrs {command}: warning: --out {os.fspath(out)} names a file, which is deprecated: --out is the folder "
+              f"of {name}; use --file {os.fspath(out)}", file=stream if stream is not None else sys.stderr)
+        return output_file(out, "--out", suffix=suffix)
+    folder = output_folder(out if out is not None else default_folder, "--out", files=(name,))
+    return folder / name

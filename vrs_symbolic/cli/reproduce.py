@@ -8,14 +8,18 @@ from vrs_symbolic.cli.defaults import defaults_for
 from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.report import reproduce, selected_scenarios
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "DEFAULT_OUT"]
+
+#: ``--out`` when not given: relative, so taken from the working folder (never the install's folder)
+DEFAULT_OUT = "reports"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Options of ``vrs reproduce``."""
     default = defaults_for("reproduce")
-    parser.add_argument("--out", metavar="DIR", default=default["--out"],
-                        help="output folder (default: reports/ of the checkout)")
+    parser.add_argument("--out", metavar="DIR", default=DEFAULT_OUT,
+                        help=f"output folder (default {DEFAULT_OUT}/ in the working folder: run from the checkout's "
+                             "root, the checkout's own)")
     parser.add_argument("--scenario", action="append", metavar="NAME", default=default["--scenario"],
                         help="run only these scenarios (repeatable); default: all")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")

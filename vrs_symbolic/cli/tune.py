@@ -2,7 +2,7 @@
 
 ::
 
-    vrs tune --scenario fig9 --scenario fig10 --params K_x,K_y,K_th --out gains/tuned-fig9.toml
+    vrs tune --scenario fig9 --scenario fig10 --params K_x,K_y,K_th    # writes gains/tuned-fig9.toml
     vrs tune --scenario fig10 --params K_x,K_y,K_th,k_s0,gamma --method cma --seeds 1,2,3 --aggregate max
 
 The method is :mod:`vrs_symbolic.tune`; this module maps the options onto
@@ -19,16 +19,27 @@ import shlex
 import sys
 
 from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
-from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.cli.outputs import output_target
 from vrs_symbolic.limits import check_count
-from vrs_symbolic.params import REPO_ROOT, ModuleGains
+from vrs_symbolic.params import ModuleGains
 from vrs_symbolic.sim.compiled import BACKENDS
 from vrs_symbolic.tune.core import BARRIERS, METHODS, STRATEGIES, StopRequest, interrupt_to_stop
 from vrs_symbolic.tune.evaluate import DEFAULT_HELDOUT, HELDOUT_CASES, resolve_case, safe_key
 from vrs_symbolic.tune.objective import LOSSES, ObjectiveSpec
 from vrs_symbolic.tune.tuner import DEFAULT_BOUNDS, DEFAULT_MAX_ITER, check_tuning_budget, prepare_tuning, run_tuning
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "DEFAULT_OUT", "tuned_file_name"]
+
+#: ``--out`` when not given: gains/ of the working folder, where ``--gains NAME`` looks first
+DEFAULT_OUT = "gains"
+
+
+def tuned_file_name(scenario: str, *, admittance: bool = False) -> str:
+    """The gain file's name in the ``--out`` folder: ``tuned-<first scenario>.toml``
+    (``tuned-admittance-<first scenario>.toml`` for ``--params M_a,B_a``)."""
+    if admittance:
+        return f"tuned-admittance-{safe_key(scenario)}.toml"
+    return f"tuned-{safe_key(resolve_case(scenario).label)}.toml"
 
 
 class _Given(argparse.Action):
@@ -48,8 +59,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--params", default=default["--params"], metavar="NAMES",
                         help=f"comma-separated ModuleGains to tune (of {', '.join(ModuleGains.layout())}); "
                              f"default {default['--params']}")
-    parser.add_argument("--out", default=None, metavar="FILE",
-                        help="gain file to write (default gains/tuned-<first scenario>.toml of the checkout)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help=f"folder of the gain file, written as DIR/tuned-<first scenario>.toml (default "
+                             f"{DEFAULT_OUT}/ in the working folder, where --gains NAME looks first)")
+    parser.add_argument("--file", default=None, metavar="FILE.toml",
+                        help="write the gain file to this file instead (a .toml name)")
     parser.add_argument("--gains", default=default["--gains"], metavar="FILE",
                         help="initial gains and everything not tuned (default: the first scenario's gain set)")
     parser.add_argument("--method", default=default["--method"], choices=list(METHODS), action=_Given,
@@ -253,8 +267,9 @@ def run(args: argparse.Namespace) -> int:
         if sorted(params) != sorted(ADMITTANCE_PARAMS):
             raise ValueError(f"--params: the admittance is tuned as M_a,B_a on its own (exact linked simulations), "
                              f"got {args.params!r}")
-        out = args.out or str(REPO_ROOT / "gains" / f"tuned-admittance-{safe_key(args.scenario[0])}.toml")
-        output_file(out, "--out", suffix=".toml")  # before the simulations: a fifo or device is refused
+        # before the simulations: a fifo or device where the file goes is refused
+        out = str(output_target(args.out, args.file, name=tuned_file_name(args.scenario[0], admittance=True),
+                                suffix=".toml", default_folder=DEFAULT_OUT, command="tune"))
         if args.popsize is not None:
             check_count("--popsize", args.popsize, "tune.popsize")
         return run_admittance(args, out)
@@ -267,8 +282,8 @@ def run(args: argparse.Namespace) -> int:
     check_tuning_budget(max_iter=args.max_iter, time_limit_s=args.time_limit, popsize=args.popsize)  # named as flags
     if args.starts < 0 or not args.start_radius > 0:
         raise ValueError(f"--starts: expected N >= 0 and --start-radius > 0, got {args.starts} and {args.start_radius}")
-    out = args.out or str(REPO_ROOT / "gains" / f"tuned-{safe_key(resolve_case(args.scenario[0]).label)}.toml")
-    output_file(out, "--out", suffix=".toml")
+    out = str(output_target(args.out, args.file, name=tuned_file_name(args.scenario[0]), suffix=".toml",
+                            default_folder=DEFAULT_OUT, command="tune"))
     stop = StopRequest()
     err = sys.stderr
     method = args.method

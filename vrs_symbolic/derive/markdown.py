@@ -8,7 +8,7 @@ from typing import Sequence
 
 from vrs_symbolic.derive.checks import DEFAULT_SAMPLES, DEFAULT_SEED, DerivationItem, derivation_items, deviation_bound
 from vrs_symbolic.derive.printer import to_infix, to_latex
-from vrs_symbolic.files import REPO_ROOT, atomic_write_text
+from vrs_symbolic.files import atomic_write_text
 
 __all__ = ["render_index", "render_item", "write_derivations"]
 
@@ -72,14 +72,16 @@ def render_index(items: Sequence[DerivationItem]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_derivations(out_dir: str | os.PathLike | None = None, *, seed: int = DEFAULT_SEED,
+def write_derivations(out_dir: str | os.PathLike = "derivations", *, seed: int = DEFAULT_SEED,
                       n_samples: int = DEFAULT_SAMPLES, items: Sequence[DerivationItem] | None = None) -> list[Path]:
     """Write ``README.md`` and one markdown file per item into ``out_dir`` (atomically).
 
     Parameters
     ----------
-    out_dir : path, optional
-        Target folder; default ``derivations/`` of the checkout.
+    out_dir : path, default "derivations"
+        Target folder; a relative one is taken from the working folder (so, run from the
+        checkout's root, the default is the checkout's ``derivations/``; nothing is written
+        next to an installed package).
     seed, n_samples : int
         Sampling of the deviation check (fixed defaults keep the files deterministic).
 
@@ -88,7 +90,9 @@ def write_derivations(out_dir: str | os.PathLike | None = None, *, seed: int = D
     list of Path
         The files written.
     """
-    out = Path(out_dir) if out_dir is not None else REPO_ROOT / "derivations"
+    if out_dir is None or isinstance(out_dir, bool) or not isinstance(out_dir, (str, os.PathLike)):
+        raise TypeError(f"out_dir: expected a folder name, got {out_dir!r}")
+    out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise ValueError(f"out_dir: expected a folder, got {str(out)!r}, which exists and is not one")
     items = derivation_items(seed, n_samples) if items is None else items
