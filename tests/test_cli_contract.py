@@ -287,7 +287,12 @@ def test_d5_far_initial_pose(tmp_path, capsys):
 @pytest.mark.parametrize("argv, needles", [
     (["--max-iter", "-1"], ["--max-iter", ">= 1"]),
     (["--time-limit", "0"], ["--time-limit"]),
-    (["--out", "AFILE/x.toml"], ["--out", "not a folder"]),
+    (["--file", "AFILE/x.toml"], ["--file", "not a folder"]),
+    (["--out", "AFILE"], ["--out", "not a folder"]),
+    (["--out", "AFILE/sub"], ["--out", "not a folder"]),
+    (["--out", "AFILE/x.toml"], ["--out", "not a folder"]),  # the deprecated file form
+    (["--file", "x.txt"], ["--file", "expected a .toml file name", "x.txt"]),
+    (["--file", "x.toml", "--out", "o"], ["--file", "not both", "x.toml"]),
 ])
 def test_d5_tune_refuses_before_the_tuning(tmp_path, capsys, monkeypatch, argv, needles):
     import vrs_symbolic.cli.tune as cli_tune
@@ -576,7 +581,7 @@ def test_d10_ctrl_c_after_the_optimiser_finished_is_not_swallowed(tmp_path, caps
 
     monkeypatch.setattr(cli_tune, "prepare_tuning", lambda *a, **k: setup)
     monkeypatch.setattr(cli_tune, "run_tuning", fake_run_tuning)
-    code, _, err = vrs(capsys, "tune", "--scenario", "fig9", "--out", tmp_path / "t.toml", "--no-heldout")
+    code, _, err = vrs(capsys, "tune", "--scenario", "fig9", "--file", tmp_path / "t.toml", "--no-heldout")
     assert code == 130 and "after the optimisation had finished" in err
 
 

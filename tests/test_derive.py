@@ -11,7 +11,6 @@ from scipy.integrate import solve_ivp
 
 from vrs_symbolic import derive
 from vrs_symbolic.derive import checks as derive_checks
-from vrs_symbolic.derive import markdown as derive_markdown
 from vrs_symbolic.cli import main
 from vrs_symbolic.params import REPO_ROOT, ModelParams, ModuleGains
 from vrs_symbolic.symbolic.backstepping import error_model_closed_form, kinematic_law, pose_error
@@ -210,10 +209,10 @@ def test_cli_derive(tmp_path, capsys, monkeypatch):
     assert (tmp_path / "d" / "README.md").exists()
     assert "01_error_model" in capsys.readouterr().out
     assert main(["derive", "--out", str(tmp_path / "e"), "--samples", "0"]) == 2
-    # without --out: derivations/ of the checkout (here a stand-in checkout)
-    monkeypatch.setattr(derive_markdown, "REPO_ROOT", tmp_path / "checkout")
+    # without --out: derivations/ of the working folder (the checkout's only when run from its root)
+    monkeypatch.chdir(tmp_path / "d")
     assert main(["derive", "--samples", "200"]) == 0
-    assert (tmp_path / "checkout" / "derivations" / "06_link_energy.md").exists()
+    assert (tmp_path / "d" / "derivations" / "06_link_energy.md").exists()
 
 
 def test_link_energy_samples_make_the_damper_work():

@@ -65,11 +65,12 @@ def fifo(tmp_path) -> Path:
 @pytest.mark.parametrize("make_argv, flag", [
     (lambda p: ["verify", "--map", "--map-scenario", "none", "--out", p.with_suffix(".png")], "--out"),
     (lambda p: ["verify", "--derive-schedule", "--write-gains", p.with_suffix(".toml")], "--write-gains"),
-    (lambda p: ["tune", "--scenario", "exp1", "--params", "M_a,B_a", "--out", p.with_suffix(".toml")], "--out"),
-    (lambda p: ["tune", "--scenario", "fig9", "--out", p.with_suffix(".toml")], "--out"),
+    (lambda p: ["tune", "--scenario", "exp1", "--params", "M_a,B_a", "--file", p.with_suffix(".toml")], "--file"),
+    (lambda p: ["tune", "--scenario", "fig9", "--file", p.with_suffix(".toml")], "--file"),
+    (lambda p: ["tune", "--scenario", "fig9", "--out", p.with_suffix(".toml")], "--out"),  # deprecated: a file
     (lambda p: ["landscape", "--scenario", "fig9", "--out", p.with_suffix(".json")], "--out"),
     (lambda p: ["verify", "--json", p.with_suffix(".json"), "--no-figure"], "--json"),
-], ids=["verify-map", "write-gains", "tune-admittance", "tune", "landscape", "verify-json"])
+], ids=["verify-map", "write-gains", "tune-admittance", "tune", "tune-out-file", "landscape", "verify-json"])
 def test_i1_a_fifo_output_is_refused_before_the_work(tmp_path, capsys, make_argv, flag):
     argv = make_argv(tmp_path / "p")
     target = Path(argv[argv.index(flag) + 1])
@@ -91,9 +92,14 @@ def test_i1_a_symlink_to_a_fifo_and_a_device_are_refused(tmp_path, capsys, fifo)
     dev.symlink_to("/dev/null")
     run = tmp_path / "run"
     run.mkdir()
-    code, _, err = vrs(capsys, "animate", run, "--out", dev)
+    code, _, err = vrs(capsys, "animate", run, "--file", dev)
     assert code == 2 and os.path.realpath(dev) == "/dev/null" and stat.S_ISCHR(os.stat("/dev/null").st_mode)
-    error_line(err, "--out", "not a regular file")
+    error_line(err, "--file", "not a regular file")
+    (tmp_path / "gifs").mkdir()
+    (tmp_path / "gifs" / "animation.gif").symlink_to("/dev/null")  # the documented name in the --out folder
+    code, _, err = vrs(capsys, "animate", run, "--out", tmp_path / "gifs")
+    assert code == 2 and os.path.realpath(tmp_path / "gifs" / "animation.gif") == "/dev/null"
+    error_line(err, "--out", "animation.gif", "not a regular file")
 
 
 # ------------------------------------------------------------------ I2-I5, I7 campaigns
@@ -623,7 +629,7 @@ def test_i15_animate_draws_a_diverged_run_and_names_one_with_nothing_finite(tmp_
 def test_i13_sigterm_during_a_large_cma_generation_ends_tune_at_once(tmp_path):
     out = tmp_path / "t.toml"
     proc = vrs_process("tune", "--scenario", "fig9", "--method", "cma", "--popsize", "1000", "--max-iter", "50",
-                       "--no-heldout", "--no-progress", "--out", out)
+                       "--no-heldout", "--no-progress", "--file", out)
     time.sleep(15.0)  # set-up (about 5 s here), then inside the first generation of 1000 candidates
     assert proc.poll() is None
     proc.send_signal(signal.SIGTERM)

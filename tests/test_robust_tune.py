@@ -162,7 +162,7 @@ def test_uncertainty_constraint_refuses_bounds_that_cannot_cover(paper_gains):
                                          (["--quantile", "1.5"], "--quantile"), (["--trials", "0"], "--trials"),
                                          (["--seeds", "1,2"], "--seeds"), (["--vary", "mass=x"], "--vary")])
 def test_cli_robust_bad_options_exit_2_naming_the_option(extra, word, tmp_path, monkeypatch, capsys):
-    argv = ["tune", "--robust", "--scenario", "fig10", "--out", str(tmp_path / "g.toml"), *extra]
+    argv = ["tune", "--robust", "--scenario", "fig10", "--file", str(tmp_path / "g.toml"), *extra]
     assert _cli(argv, monkeypatch, "tune") == 2
     err = capsys.readouterr().err
     assert word in err and not (tmp_path / "g.toml").exists()
@@ -213,7 +213,7 @@ def test_cli_tune_exits_1_naming_the_failed_check_unless_allowed(tmp_path, monke
     out = tmp_path / "tuned.toml"
     argv = ["tune", "--scenario", "fig10", "--params", "K_x,K_y", "--bounds", "K_y=6:8", "--method", "cma",
             "--max-iter", "1", "--popsize", "2", "--horizon", "6", "--substeps", "1", "--backend", "vm",
-            "--heldout", "fig9-cross9", "--no-progress", "--out", str(out)]
+            "--heldout", "fig9-cross9", "--no-progress", "--file", str(out)]
     assert _cli(argv, monkeypatch, "tune") == 1
     err = capsys.readouterr().err
     assert "fails vrs verify" in err and "fig9-cross9: discrete_stability" in err

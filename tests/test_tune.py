@@ -541,7 +541,7 @@ def test_report_rows():
 def test_cli_tunes_and_writes_provenance(tmp_path, method, extra, capsys):
     out = tmp_path / "tuned.toml"
     rc = vrs_main(["tune", "--scenario", "exp1", "--params", "K_x,K_y,K_th", "--horizon", "20", "--method", method,
-                   "--max-iter", "15", "--no-heldout", "--no-progress", "--allow-unverified", "--out", str(out), *extra])
+                   "--max-iter", "15", "--no-heldout", "--no-progress", "--allow-unverified", "--file", str(out), *extra])
     assert rc == 0, capsys.readouterr().err  # a failed vrs verify is tested in test_robust_tune.py
     gs = load_gains(out)
     prov = gs.provenance
