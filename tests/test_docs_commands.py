@@ -35,3 +35,39 @@ def test_documented_command_gives_its_exit_code(page, command, code, tmp_path):
     proc = subprocess.run(args, cwd=tmp_path, env=checkout_env(MPLBACKEND="Agg"), capture_output=True, text=True,
                           timeout=600)
     assert proc.returncode == code, f"{page}: `{command}` exited {proc.returncode}, the page says {code}\n{proc.stderr[-2000:]}"
+
+
+_BLOCK = re.compile(r"^( *)\.\. code-block:: (?:bash|console|shell)\n\n((?:\1   .*\n|[ \t]*\n)+)", re.MULTILINE)
+_FENCE = re.compile(r"```(?:bash|console|shell)\n(.*?)```", re.DOTALL)
+
+
+def _shell_commands() -> list[tuple[str, str]]:
+    """``(page, command)`` for every ``vrs ...`` line of a shell block of the docs and the README."""
+    found = []
+    for page in sorted([*(ROOT / "docs").rglob("*.rst"), ROOT / "README.md"]):
+        text = page.read_text(encoding="utf-8")
+        blocks = [m[2] for m in _BLOCK.finditer(text)] + [m[1] for m in _FENCE.finditer(text)]
+        for block in blocks:
+            for line in block.replace("\\\n", " ").splitlines():
+                for part in re.split(r"&&|;", line.split(" #")[0]):
+                    if part.strip().startswith("vrs "):
+                        found.append((str(page.relative_to(ROOT)), part.strip()))
+    return found
+
+
+def test_every_command_the_docs_print_parses(capsys):
+    """Each ``vrs ...`` line in a shell block of the docs names options the parser has (issue 26:
+    ``--out`` became a folder for tune and animate; a page left with an old option fails here)."""
+    from vrs_symbolic.cli_reference import full_parser
+
+    commands = _shell_commands()
+    assert any(c.startswith("vrs tune ") for _, c in commands) and any(c.startswith("vrs animate ") for _, c in commands)
+    parser = full_parser()
+    refused = []
+    for page, command in commands:
+        try:
+            parser.parse_args(shlex.split(command)[1:])
+        except SystemExit as exc:
+            if exc.code:
+                refused.append((page, command, capsys.readouterr().err.strip().splitlines()[-1:]))
+    assert refused == []
