@@ -68,9 +68,10 @@ def fifo(tmp_path) -> Path:
     (lambda p: ["tune", "--scenario", "exp1", "--params", "M_a,B_a", "--file", p.with_suffix(".toml")], "--file"),
     (lambda p: ["tune", "--scenario", "fig9", "--file", p.with_suffix(".toml")], "--file"),
     (lambda p: ["tune", "--scenario", "fig9", "--out", p.with_suffix(".toml")], "--out"),  # deprecated: a file
-    (lambda p: ["landscape", "--scenario", "fig9", "--out", p.with_suffix(".json")], "--out"),
+    (lambda p: ["landscape", "--scenario", "fig9", "--file", p.with_suffix(".json")], "--file"),
+    (lambda p: ["landscape", "--scenario", "fig9", "--out", p.with_suffix(".json")], "--out"),  # deprecated: a file
     (lambda p: ["verify", "--json", p.with_suffix(".json"), "--no-figure"], "--json"),
-], ids=["verify-map", "write-gains", "tune-admittance", "tune", "tune-out-file", "landscape", "verify-json"])
+], ids=["verify-map", "write-gains", "tune-admittance", "tune", "tune-out-file", "landscape", "landscape-out-file", "verify-json"])
 def test_i1_a_fifo_output_is_refused_before_the_work(tmp_path, capsys, make_argv, flag):
     argv = make_argv(tmp_path / "p")
     target = Path(argv[argv.index(flag) + 1])

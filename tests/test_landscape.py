@@ -141,9 +141,9 @@ def test_cli_small_exact_run(tmp_path, capsys):
     against a direct simulation."""
     from vrs_symbolic.tune.evaluate import evaluate_case
 
-    out = tmp_path / "l.json"
+    out = tmp_path / "fig10-landscape.json"  # the name in the --out folder
     rc = vrs_main(["landscape", "--scenario", "fig10", "--params", "K_y,K_th", "--points", "2", "--refine-evals", "0",
-                   "--scan-points", "0", "--workers", "2", "--out", str(out), "--target", "0.06", "--no-progress"])
+                   "--scan-points", "0", "--workers", "2", "--out", str(tmp_path), "--target", "0.06", "--no-progress"])
     assert rc == 0
     res = LandscapeResult.from_json(out.read_text())
     assert len(res.grid_values) == 4
@@ -151,4 +151,4 @@ def test_cli_small_exact_run(tmp_path, capsys):
     direct = evaluate_case("fig10", PAPER.with_module_gains(**g))["mean_pos_err_after_5s_m"]
     assert res.best_grid_any["value"] == pytest.approx(direct, rel=1e-12)
     assert "Target <= 0.06" in capsys.readouterr().out
-    assert vrs_main(["landscape", "--scenario", "fig10", "--out", str(tmp_path / "l.txt")]) == 2
+    assert vrs_main(["landscape", "--scenario", "fig10", "--file", str(tmp_path / "l.txt")]) == 2

@@ -123,3 +123,24 @@ def test_the_library_writers_default_to_the_working_folder():
     assert inspect.signature(write_derivations).parameters["out_dir"].default == "derivations"
     with pytest.raises(TypeError, match="out_dir: expected a folder name, got None"):
         write_derivations(None)
+
+
+def test_landscape_writes_its_json_into_the_out_folder_or_the_file(tmp_path, monkeypatch, capsys):
+    import vrs_symbolic.cli.landscape as cli_landscape
+    from vrs_symbolic.tune.landscape import LandscapeResult
+
+    monkeypatch.chdir(tmp_path)
+    fake = LandscapeResult.from_json((REPO_ROOT / "reports" / "evidence" / "fig9-landscape.json").read_text())
+    monkeypatch.setattr(cli_landscape, "gain_landscape", lambda *a, **k: fake)
+    monkeypatch.setattr(cli_landscape, "landscape_markdown", lambda res, target=None, source=None: f"source={source}")
+    code, out, _ = vrs(capsys, "landscape", "--scenario", "fig9")
+    assert code == 0 and out.strip() == "source=None" and list(tmp_path.iterdir()) == []  # no JSON unless asked
+    code, out, _ = vrs(capsys, "landscape", "--scenario", "fig9", "--out", "evidence")
+    assert code == 0 and (tmp_path / "evidence" / "fig9-landscape.json").is_file()
+    assert out.strip() == f"source={Path('evidence') / 'fig9-landscape.json'}"
+    assert vrs(capsys, "landscape", "--scenario", "fig9", "--file", "mine.json")[0] == 0
+    assert (tmp_path / "mine.json").is_file()
+    (tmp_path / "busy").mkdir()
+    (tmp_path / "busy" / "fig9-landscape.json").mkdir()  # a folder where the JSON goes: refused by name
+    code, _, err = vrs(capsys, "landscape", "--scenario", "fig9", "--out", "busy")
+    assert code == 2 and "--out" in err and "fig9-landscape.json" in err

@@ -135,12 +135,13 @@ def test_vrs_plan_warns_that_the_scenario_vrs_cuts_the_corner(tmp_path, capsys):
     sc = tmp_path / "corner.toml"
     sc.write_text('base = "exp1"\nname = "exp1-door"\n[[passage]]\ns_start_m = 12.0\ns_end_m = 16.0\nwidth_m = 1.3\n'
                   '[formation_schedule]\nplan = true\nmargin_m = 0.1\n')
-    code, out, err = vrs(capsys, "plan", sc, "--out", tmp_path / "slots.toml", "--margin", "0.1")
+    code, out, err = vrs(capsys, "plan", sc, "--file", tmp_path / "slots.toml", "--margin", "0.1")
     assert code == 0, err
     assert "warning" in err and "past a wall" in err and "vrs simulate refuses" in err
     evidence = json.loads((tmp_path / "slots.plan.json").read_text())
     found = next(w["vrs_reference_clearance"] for w in evidence["windows"] if "vrs_reference_clearance" in w)
     assert found["clearance_m"] < 0 and 11.0 < found["s_m"] < 16.0
     # the shipped door on exp2's S path: no warning
-    code, out, err = vrs(capsys, "plan", "passage-arrow3", "--out", tmp_path / "arrow.toml")
+    code, out, err = vrs(capsys, "plan", "passage-arrow3", "--out", tmp_path)
     assert code == 0 and "warning" not in err
+    assert (tmp_path / "passage-arrow3-slots.toml").is_file() and (tmp_path / "passage-arrow3-slots.plan.json").is_file()

@@ -152,15 +152,26 @@ def _scenario(tmp_path, width):
 
 def test_cli_plan_writes_the_schedule(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--margin", "0.05", cwd=tmp_path)
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--file", str(out), "--margin", "0.05", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert load_schedule(out).windows
     assert json.loads((tmp_path / "slots.plan.json").read_text())["feasible"] is True
 
 
+def test_cli_plan_writes_into_the_working_folder_by_default(tmp_path):
+    """No --out: DIR/<scenario>-slots.toml of the working folder; an old --out FILE.toml is the file, with a
+    deprecation line naming --file."""
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--margin", "0.05", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert load_schedule(tmp_path / "door-slots.toml").windows and (tmp_path / "door-slots.plan.json").is_file()
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--margin", "0.05", "--out", "old.toml", cwd=tmp_path)
+    assert r.returncode == 0 and (tmp_path / "old.toml").is_file()
+    assert r.stderr.strip().splitlines()[0].startswith("vrs plan: warning: --out old.toml") and "--file" in r.stderr
+
+
 def test_cli_plan_infeasible_exits_1_with_evidence(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.0)), "--out", str(out), "--margin", "0.05", cwd=tmp_path)
+    r = _vrs("plan", str(_scenario(tmp_path, 1.0)), "--file", str(out), "--margin", "0.05", cwd=tmp_path)
     assert r.returncode == 1
     assert len(r.stderr.strip().splitlines()) == 1 and "lacks" in r.stderr
     ev = json.loads((tmp_path / "slots.plan.json").read_text())
@@ -248,7 +259,7 @@ def test_verify_schedule_checks_the_module_references(tmp_path):
 @pytest.mark.skipif(not (__import__("shutil").which("cc") or __import__("shutil").which("gcc")), reason="needs a C compiler")
 def test_schedule_interpolation_exports_to_c_with_parity(tmp_path):
     out = tmp_path / "slots.toml"
-    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--out", str(out), "--margin", "0.05", "--export-c",
+    r = _vrs("plan", str(_scenario(tmp_path, 1.6)), "--file", str(out), "--margin", "0.05", "--export-c",
              str(tmp_path / "c"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert "max |C - CasADi| = 0" in r.stdout

@@ -2,7 +2,7 @@
 
 ::
 
-    vrs landscape --scenario fig9 --params K_x,K_y,K_th --points 12 --out reports/evidence/fig9-landscape.json
+    vrs landscape --scenario fig9 --params K_x,K_y,K_th --points 12 --out reports/evidence  # fig9-landscape.json
 
 The method is :func:`vrs_symbolic.tune.landscape.gain_landscape`; this module maps the options
 onto its arguments and prints :func:`~vrs_symbolic.tune.landscape.landscape_markdown`.
@@ -14,12 +14,19 @@ import argparse
 import math
 
 from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
-from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.cli.outputs import output_target
 from vrs_symbolic.limits import LIMITS, check_count
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.tune.landscape import gain_landscape, landscape_markdown
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "landscape_file_name"]
+
+
+def landscape_file_name(scenario: str) -> str:
+    """The JSON's name in the ``--out`` folder: ``<scenario>-landscape.json``."""
+    from vrs_symbolic.tune.evaluate import safe_key
+
+    return f"{safe_key(scenario)}-landscape.json"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -49,14 +56,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="report whether the metric reaches V")
     add_executor_arguments(parser, default, runs="the simulations", workers_default="the CPUs")
     parser.add_argument("--seed", type=int, default=default["--seed"], help=f"CMA-ES seed (default {default['--seed']})")
-    parser.add_argument("--out", default=None, metavar="FILE", help="write the result as JSON (atomically)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help="also write the result as JSON, DIR/<scenario>-landscape.json (the name REPORT.md "
+                             "reads from reports/evidence/)")
+    parser.add_argument("--file", default=None, metavar="FILE.json", help="write the JSON to this file instead")
     parser.add_argument("--no-progress", action="store_true")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``vrs landscape``; prints the summary table."""
-    if args.out is not None:
-        output_file(args.out, "--out", suffix=".json")
+    out = None  # no JSON unless --out or --file
+    if args.out is not None or args.file is not None:
+        out = str(output_target(args.out, args.file, name=landscape_file_name(args.scenario), suffix=".json",
+                                default_folder=".", command="landscape"))
     # below 2 the library's own message; above, the bound of one gain's values and of the whole grid
     points = args.points if args.points < 2 else check_count("--points", args.points, "landscape.points")
     n_gains = len([p for p in str(args.params).split(",") if p.strip()])
@@ -72,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
                          workers=args.workers, dask=args.dask, seed=args.seed, progress=not args.no_progress)
     if args.target is not None:
         res.settings["target"] = float(args.target)
-    if args.out:
-        atomic_write_text(args.out, res.to_json())
-    print(landscape_markdown(res, target=args.target, source=args.out))
+    if out:
+        atomic_write_text(out, res.to_json())
+    print(landscape_markdown(res, target=args.target, source=out))
     return 0

@@ -7,9 +7,20 @@ import json
 import sys
 
 from vrs_symbolic.cli.defaults import defaults_for
-from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.cli.outputs import output_file, output_target
 
-__all__ = ["add_arguments", "run"]
+__all__ = ["add_arguments", "run", "schedule_file_name"]
+
+
+def schedule_file_name(scenario: str) -> str:
+    """The schedule's name in the ``--out`` folder: ``<scenario>-slots.toml`` (the scenario's name,
+    or the stem of its .toml or .csv file)."""
+    from pathlib import Path
+
+    from vrs_symbolic.tune.evaluate import safe_key
+
+    stem = Path(scenario).stem if Path(scenario).suffix in (".toml", ".csv") else scenario
+    return f"{safe_key(stem)}-slots.toml"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -17,9 +28,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     default = defaults_for("plan")
     parser.add_argument("scenario", metavar="SCENARIO", help="scenario name or .toml with [[passage]] tables (or a csv "
                         "path with widths)")
-    parser.add_argument("--out", metavar="FILE.toml", required=True, help="the slot schedule to write")
+    parser.add_argument("--out", metavar="DIR", default=None,
+                        help="folder of the slot schedule, written as DIR/<scenario>-slots.toml (default: the working "
+                             "folder)")
+    parser.add_argument("--file", metavar="FILE.toml", default=None, help="write the slot schedule to this file instead")
     parser.add_argument("--evidence", metavar="FILE.json", default=None,
-                        help="where the planner's answer goes (default: FILE.plan.json next to --out)")
+                        help="where the planner's answer goes (default: next to the schedule, its name with "
+                             ".plan.json for .toml)")
     parser.add_argument("--path", metavar="FILE.csv", default=None,
                         help="waypoint CSV with width columns (width_m, or w_tr_right_m and w_tr_left_m) instead of "
                              "the scenario's path and passages")
@@ -44,7 +59,8 @@ def run(args: argparse.Namespace) -> int:
     from vrs_symbolic.schedule.planner import PlannerSettings
     from vrs_symbolic.schedule.scenario_plan import plan_scenario
 
-    out = output_file(args.out, "--out", suffix=".toml")
+    out = output_target(args.out, args.file, name=schedule_file_name(args.scenario), suffix=".toml",
+                        default_folder=".", command="plan")
     evidence = output_file(args.evidence if args.evidence is not None else out.with_suffix(".plan.json"), "--evidence",
                            suffix=".json")
     c_dir = None

@@ -449,7 +449,7 @@ def landscape_markdown(result: LandscapeResult, *, target: float | None = None, 
     if source:
         lines.append(f"_Source: `{source}`; regenerate with `vrs landscape --scenario {result.scenario} --params "
                      f"{','.join(p)} --points {s.get('points')}"
-                     + (f" --target {s['target']:g}" if s.get("target") is not None else "") + f" --out {source}`._")
+                     + (f" --target {s['target']:g}" if s.get("target") is not None else "") + f" --file {source}`._")
         lines.append("")
     return "\n".join(lines)
 
