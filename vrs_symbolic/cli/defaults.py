@@ -125,8 +125,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--no-progress", _RUN_CAMPAIGN, "progress", negated=True),
     ),
     "reproduce": (
-        # the CLI's default is reports/ of the working folder (cli/reproduce.py), not the library's
-        _link("--out", _REPRODUCE, "out_dir", shares_default=False),
+        _link("--out", _REPRODUCE, "out_dir"),
         _link("--scenario", _REPRODUCE, "scenarios"),
         _link("--no-plots", _REPRODUCE, "plots", negated=True),
         _link("--workers", _REPRODUCE, "workers"),

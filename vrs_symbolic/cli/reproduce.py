@@ -10,8 +10,8 @@ from vrs_symbolic.report import reproduce, selected_scenarios
 
 __all__ = ["add_arguments", "run", "DEFAULT_OUT"]
 
-#: ``--out`` when not given: relative, so taken from the working folder (never the install's folder)
-DEFAULT_OUT = "reports"
+#: ``--out`` when not given: the library's, relative, so taken from the working folder (never the install's folder)
+DEFAULT_OUT = defaults_for("reproduce")["--out"]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

@@ -83,7 +83,7 @@ def section_robustness(summaries=None, scenario: str = "fig10") -> str:
               f"start offsets alone {fraction(offsets)} linked (the connectors at rest length at the start), "
               f"{fraction(stretched)} with the starts as drawn (the connectors stretched, as the campaigns before issue "
               f"20 started: peak link force {peak(stretched)} N on average, against {peak(offsets)} N at rest length), "
-              "against {fraction(unlinked)} with the links off (p90 of the mean error "
+              f"against {fraction(unlinked)} with the links off (p90 of the mean error "
               f"after 5 s, linked: {_fmt(offsets['mean_pos_err_after_5s_m']['p90']['value'])} m). "
               + (f"`{sc.formation}` declares no `force_limit_n` (a breakaway), so no link can break in these runs."
                  if not any(k.force_limit_n is not None for k in load_formation(sc.formation).links) else

@@ -15,7 +15,7 @@ from pathlib import Path as FsPath
 from typing import Sequence
 
 from vrs_symbolic.metrics import compute_metrics
-from vrs_symbolic.params import REPO_ROOT, atomic_write_bytes, atomic_write_text, load_gains
+from vrs_symbolic.params import atomic_write_bytes, atomic_write_text, load_gains
 from vrs_symbolic.report.common import has_random_inputs
 from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown
 from vrs_symbolic.report.findings import findings_runs, section_left_out
@@ -35,7 +35,8 @@ __all__ = ["DEFAULT_REPORT_DIR", "run_scenarios", "rendered_figures", "default_w
            "reproduce"]
 
 #: Where :func:`~vrs_symbolic.report.reproduce` writes unless told otherwise.
-DEFAULT_REPORT_DIR = REPO_ROOT / "reports"
+#: Default output folder: ``reports`` of the working folder (run from the checkout root, the checkout's own)
+DEFAULT_REPORT_DIR = "reports"
 
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
@@ -126,7 +127,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     Parameters
     ----------
     out_dir : path
-        Output folder (created if missing); default ``reports/`` of the checkout.
+        Output folder (created if missing); default ``reports`` of the working folder.
     scenarios : sequence of str, optional
         Scenario names (default: every known scenario).
     plots : bool
