@@ -116,9 +116,12 @@ def test_sphinx_builds_with_warnings_as_errors(tmp_path):
         obj = getattr(vrs_symbolic, name)
         if inspect.ismodule(obj):  # verify, tune: the subpackage's function of the same name
             obj = getattr(obj, name)
-        page = f"{obj.__module__}.{name}.html"
-        assert page in pages, name  # one page per public object
-        assert f'id="{obj.__module__}.{name}"' in (html / "api" / page).read_text(), name
+        # one page per public object, under its defining module or the module users import it from
+        # (GainSet lives in gain_set and is documented as vrs_symbolic.params.GainSet)
+        found = [p for p in pages if p.endswith(f".{name}.html")
+                 and getattr(importlib.import_module(p[: -len(f".{name}.html")]), name, None) is obj]
+        assert len(found) == 1, (name, found)
+        assert f'id="{found[0][: -len(".html")]}"' in (html / "api" / found[0]).read_text(), name
     assert (html / "tutorials" / "path.html").is_file()
     import html as html_text
     import re
