@@ -157,6 +157,7 @@ def test_i3_a_rerun_needs_force_and_removes_only_the_campaigns_own_files(tmp_pat
     assert (out / "notes.txt").read_text() == "mine" and (out / "figures" / "mine.png").read_bytes() == b"mine"
 
 
+@pytest.mark.slow  # dask retries a refused connection until its connect timeout (about 20 s)
 def test_i4_a_failed_rerun_keeps_the_finished_campaign(tmp_path, capsys):
     out = tmp_path / "C"
     assert vrs(capsys, *CAMPAIGN, "--out", out, "--no-plots")[0] == 0

@@ -167,7 +167,7 @@ def robust_layer_markdown(computed: dict) -> str:
               "is left at 10 Hz and 5 m/s is the sampled loop's (eq (21) with the paper's K at the outer modules' "
               "reference speeds of 11-13 m/s, and the torque layer's one-period lag), not the plant's."]
     ideal = computed["ideal"]
-    lines += ["", f"Nor is it within reach of any torque layer with this kinematic layer: with the modules' velocity "
+    lines += ["", f"Nor does a perfect torque layer reach it: with the modules' velocity "
               f"equal to the V_c that eq (21) commands at every control instant (no dynamics at all, exact sensing; "
               f"`sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives {_fmt(ideal)} m with "
               f"the kinematic layer of `paper-robust-rate-aware` (the paper's K with the rate-aware options)"
