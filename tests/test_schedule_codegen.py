@@ -119,3 +119,11 @@ def test_codegen_check_proves_the_schedule_parity(tmp_path, capsys, precision):
     report = json.loads((out / "check_report.json").read_text())
     step = next(s for s in report["steps"] if s["name"] == "schedule-parity")
     assert step["max_error"] <= (1e-12 if precision == "double" else 1e-5)
+
+
+def test_an_unknown_schedule_source_is_named_after_the_argument():
+    from vrs_symbolic.params import ParamError
+    from vrs_symbolic.schedule.scenario_plan import schedule_for
+
+    with pytest.raises(ParamError, match=r"--schedule: 'nosuch' is neither a schedule file .* nor a scenario"):
+        schedule_for("nosuch", where="--schedule")

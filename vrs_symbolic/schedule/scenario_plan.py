@@ -114,7 +114,11 @@ def schedule_for(source, *, where: str = "schedule"):
                 raise ParamError(f"{where} {str(source)!r}: the schedule has no window (the fixed formation: nothing "
                                  "to interpolate)")
             return schedule
-    sc = load_scenario(source)
+    try:
+        sc = load_scenario(source)
+    except (ParamError, ValueError) as exc:  # named after the argument, with the loader's answer
+        raise ParamError(f"{where}: {str(source)!r} is neither a schedule file (vrs plan --out) nor a scenario: "
+                         f"{exc}") from None
     table = dict(sc.formation_schedule)
     if "file" in table:
         schedule = load_schedule(table["file"])
