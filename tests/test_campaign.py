@@ -377,3 +377,22 @@ def test_vary_from_a_toml_table(tmp_path):
     assert read_vary("mass=0.1") == "mass=0.1"
     with pytest.raises(FileNotFoundError, match="vary: no file"):
         read_vary(str(tmp_path / "none.toml"))
+
+
+def test_plant_rate_of_the_trials():
+    from vrs_symbolic.campaign.trials import CampaignSpec, campaign_setup, trial_rows
+    from vrs_symbolic.params import ParamError
+
+    assert "plant_rate_hz" not in CampaignSpec("exp1", 2).to_dict()  # an older campaign.json reads back equal
+    spec = CampaignSpec("exp1", 2, vary="mass=0.2", duration_s=6.0, plant_rate_hz=500)
+    assert CampaignSpec.from_dict(spec.to_dict()) == spec
+    assert campaign_setup(spec).scenario.plant_substeps == 50
+    reference = CampaignSpec("exp1", 2, vary="mass=0.2", duration_s=6.0)
+    coarse, fine = trial_rows(spec, range(2)), trial_rows(reference, range(2))
+    for a, b in zip(coarse, fine):  # the rate acts, and moves the error by far less than a micrometre
+        assert a["mean_pos_err_m"] != b["mean_pos_err_m"]
+        assert abs(a["mean_pos_err_m"] - b["mean_pos_err_m"]) < 1e-6
+    with pytest.raises(ParamError, match="plant_rate_hz: expected a positive number"):
+        CampaignSpec("exp1", 2, plant_rate_hz="abc")
+    with pytest.raises(ParamError, match="plant_rate_hz: .*whole multiple"):
+        campaign_setup(CampaignSpec("exp1", 2, plant_rate_hz=15.0))

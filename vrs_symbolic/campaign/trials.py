@@ -86,6 +86,10 @@ class CampaignSpec:
     links : bool or None
         Simulate the formation's physical links (None: the scenario's ``[links] enabled``).
         Linked or not, the trials of a chunk run batched.
+    plant_rate_hz : float or None
+        Plant integration rate of every trial instead of the scenario's (None: the scenario's,
+        1000 Hz for every shipped one, the reference mode), a whole multiple of the control rate
+        (as ``simulate(plant_rate_hz=)``; ``bench/bench_plant_rate.py`` says what it costs in accuracy).
     """
 
     scenario: str
@@ -97,6 +101,7 @@ class CampaignSpec:
     threshold_m: float = 0.5
     chunk_size: int = 25
     links: bool | None = None
+    plant_rate_hz: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "trials", _positive_int("trials", self.trials))
@@ -116,6 +121,13 @@ class CampaignSpec:
             raise ParamError(f"duration_s: expected a positive number or None, got an integer of {len(str(d))} digits")
         if d is not None and (isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0):
             raise ParamError(f"duration_s: expected a positive number or None, got {d!r}")
+        r = self.plant_rate_hz
+        if r is not None:
+            if isinstance(r, bool) or not isinstance(r, (int, float)):
+                raise ParamError(f"plant_rate_hz: expected a positive number or None, got {r!r:.60}")
+            if not (math.isfinite(float(r)) and float(r) > 0):
+                raise ParamError(f"plant_rate_hz: expected a positive number or None, got {r!r}")
+            object.__setattr__(self, "plant_rate_hz", float(r))
         for name in ("scenario", "gains"):
             value = getattr(self, name)
             if value is not None and FsPath(str(value)).suffix == ".toml" and FsPath(str(value)).exists():
@@ -124,11 +136,14 @@ class CampaignSpec:
     def to_dict(self) -> dict:
         return {"scenario": self.scenario, "trials": self.trials, "vary": self.vary.to_dict(), "seed": self.seed,
                 "gains": self.gains, "duration_s": self.duration_s, "threshold_m": self.threshold_m,
-                "chunk_size": self.chunk_size, "links": self.links}
+                "chunk_size": self.chunk_size, "links": self.links,
+                # only when set: a campaign.json written before the option existed reads back equal
+                **({} if self.plant_rate_hz is None else {"plant_rate_hz": self.plant_rate_hz})}
 
     @classmethod
     def from_dict(cls, data: dict) -> "CampaignSpec":
-        known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size", "links"}
+        known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size", "links",
+                 "plant_rate_hz"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParamError(f"campaign spec: unknown key(s) {unknown}; known: {sorted(known)}")
@@ -138,7 +153,8 @@ class CampaignSpec:
     def trial_key(self) -> str:
         """What the trials depend on (not their number, threshold or chunking), as text."""
         return json.dumps({k: v for k, v in self.to_dict().items() if k in ("scenario", "vary", "seed", "gains",
-                                                                            "duration_s", "links")}, sort_keys=True)
+                                                                            "duration_s", "links", "plant_rate_hz")},
+                          sort_keys=True)
 
 
 @dataclass
@@ -163,6 +179,11 @@ def _setup(trial_key: str) -> CampaignSetup:
         sc = sc.replace(duration_s=float(spec.duration_s))
     if spec.links is not None:
         sc = sc.replace(links_enabled=spec.links)
+    if spec.plant_rate_hz is not None:  # checked against the control rate by the scenario, named
+        try:
+            sc = sc.replace(plant_rate_hz=spec.plant_rate_hz)
+        except ValueError as exc:
+            raise ParamError(f"plant_rate_hz: {exc}") from None
     from vrs_symbolic.sim import initial_module_states
 
     base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]

@@ -38,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help=f"campaign seed: trial k depends on (seed, k) only (default {default['--seed']})")
     parser.add_argument("--duration", type=float, default=default["--duration"], metavar="S",
                         help="simulated time of each trial (default: the scenario's)")
+    parser.add_argument("--plant-rate", type=float, default=default["--plant-rate"], metavar="HZ",
+                        help="plant integration rate of every trial, a whole multiple of the control rate (default: "
+                             "the scenario's; every shipped scenario declares 1000, the reference mode)")
     parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
                         help="bounded: max module error after 5 s below M metres, not diverged and no link broken "
                              f"(default {default['--threshold']:g})")
@@ -85,7 +88,8 @@ def run(args: argparse.Namespace) -> int:
     output_folder(args.out, "--out", files=(SPEC_FILE, TRIALS_FILE, SUMMARY_FILE))
     spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
                         gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
-                        chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links])
+                        chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links],
+                        plant_rate_hz=args.plant_rate)
     try:
         res = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
                            plots=not args.no_plots, progress=not args.no_progress, force=args.force)
