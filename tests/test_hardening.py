@@ -668,3 +668,21 @@ def test_i3_force_on_a_campaign_of_an_older_version_removes_only_campaign_figure
     assert vrs(capsys, *CAMPAIGN, "--out", out, "--force", "--vary", "mass=0.3")[0] == 0
     assert sorted(p.name for p in (out / "figures").iterdir()) == ["ecdf_error.png", "error_vs_mass_scale.png",
                                                                    "mine.png"]
+
+
+def test_i9_a_real_blow_up_reports_its_cause_and_no_link_peak(monkeypatch):
+    """Past RK4's limit (the before-run check bypassed), the plant blows up in the first period:
+    the cause is the plant, and the link peak is not known (null), not the 0.0 of the logged start."""
+    import vrs_symbolic.sim as sim
+    from vrs_symbolic.metrics import compute_metrics
+    from vrs_symbolic.scenarios import load_scenario
+
+    monkeypatch.setattr("vrs_symbolic.sim.step_checks.check_linked_plant_step", lambda *a, **k: None)
+    # parallel2 at 2e4 N/m x 1e6 = 2e10 N/m: |lambda| h ~ 3e4 at 1 kHz, far past 2.78
+    sc = load_scenario("fig10").replace(link_stiffness_scale=1e6, duration_s=3.0)
+    m = compute_metrics(sim.simulate(sc, formation="parallel2"))
+    assert m["diverged"] and m["divergence_cause"] == "plant_state_not_finite"
+    assert m["link_force_max_n"] is None and m["link_stretch_max_m"] is None and m["link_force_rms_n"] is None
+    assert [e["force_max_n"] for e in m["per_link"]] == [None]
+    ok = compute_metrics(sim.simulate(load_scenario("fig10").replace(duration_s=3.0), formation="parallel2"))
+    assert ok["divergence_cause"] is None and ok["link_force_max_n"] > 0

@@ -227,6 +227,12 @@ def compute_metrics(result) -> dict:
             for i, name in enumerate(result.formation.names)
         ]
     out.update(link_metrics(result, after))
+    if cause == "plant_state_not_finite" and out["per_link"] is not None:
+        # the period that blew up is not logged: the figures of the logged ones (0.0 at a first-period
+        # blow-up) would read as slack links, so the peak is reported as not known
+        out.update({k: None for k in LINK_KEYS + ("link_force_rms_after_5s_n",)})
+        out["per_link"] = [{"a": e["a"], "b": e["b"], "force_rms_n": None, "force_max_n": None, "stretch_max_m": None}
+                           for e in out["per_link"]]
     out["run_warnings"] = run_warnings(out, result.formation)
     out["divergence_cause"] = cause
     from vrs_symbolic.schedule.run import passage_metrics  # here: schedule imports the planner (casadi.Opti)
