@@ -276,3 +276,21 @@ def test_prebuild_compiles_what_the_runs_then_load(tmp_path, monkeypatch):
             cache.cache_clear()
     assert sorted(p.name for p in tmp_path.glob("*.so")) == built
     assert [n.split("_")[0] for n in built] == ["estimator", "linked", "module"], built
+
+
+@pytest.mark.slow
+def test_prebuild_compiles_the_moving_slot_period_of_an_unlinked_passage(tmp_path, monkeypatch):
+    """An unlinked run through a passage steps the moving-slot module period: the prebuild builds
+    that one (not the fixed period), so the run afterwards builds nothing."""
+    from vrs_symbolic.sim import modules, prebuild_loop_functions, simulate
+
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    modules.compiled_module_period.cache_clear()
+    try:
+        prebuild_loop_functions(["passage-arrow3-unlinked"])
+        built = sorted(p.name for p in tmp_path.glob("*.so"))
+        simulate("passage-arrow3-unlinked", duration_s=1.0)
+    finally:
+        modules.compiled_module_period.cache_clear()
+    assert len(built) == 1 and built[0].startswith("module"), built
+    assert sorted(p.name for p in tmp_path.glob("*.so")) == built

@@ -88,7 +88,7 @@ def test_the_tuner_refuses_a_passage_scenario():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["passage-cross9", "passage-arrow3"])
+@pytest.mark.parametrize("name", ["passage-cross9", "passage-arrow3", "passage-arrow3-unlinked"])
 def test_shipped_passage_scenarios_meet_their_targets(name):
     from vrs_symbolic.scenarios import load_scenario
 

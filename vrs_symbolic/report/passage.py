@@ -21,7 +21,7 @@ __all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "HELD_OUT_CASES",
            "section_passage"]
 
 #: The shipped scenarios of issue 21 the section shows.
-PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3")
+PASSAGE_SCENARIOS = ("passage-cross9", "passage-arrow3", "passage-arrow3-unlinked")
 #: (scenario, width_m): the scenario with its passages replaced by one of this width (same span):
 #: the refused example.
 REFUSED_CASE = ("passage-cross9", 1.0)

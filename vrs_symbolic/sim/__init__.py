@@ -384,8 +384,9 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
             links = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale))
             recipe, build = linked_step_recipe(fm.n_modules, links.pairs, options, sc.plant_substeps,
                                                links.zero_parameters)
-        else:
-            recipe, build = module_period_recipe(options, sc.plant_substeps)
+        else:  # a slot schedule (planned or read) runs the moving-slot period (see simulate)
+            moving = bool(sc.formation_schedule)
+            recipe, build = module_period_recipe(options, sc.plant_substeps, moving_slots=moving)
         wanted[recipe] = build
         if sc.sensors.estimator_params is not None:
             wanted["estimator_step_function()"] = estimator_step_function
