@@ -15,7 +15,7 @@ from vrs_symbolic.paths.corridor import Corridor, signed_offsets
 from vrs_symbolic.paths.io import read_corridor, read_csv
 from vrs_symbolic.scenarios import Scenario
 
-RACETRACKS = pathlib.Path(__file__).resolve().parents[3] / "shared" / "data" / "racetracks"
+RACETRACKS = pathlib.Path(__file__).resolve().parents[2] / "shared" / "data" / "racetracks"  # ../shared beside the checkout
 
 
 def test_passage_tables_give_a_step_corridor_with_offset():

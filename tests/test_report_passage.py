@@ -65,7 +65,8 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
     for case in cases:
         m = case["metrics"]
         row = next(line for line in text.splitlines() if line.startswith(f"| `{case['name']}`"))
-        assert f"{m['corridor_min_clearance_m']:.3g}" in row and f"{1e3 * m['transition_link_stretch_max_m']:.3g}" in row
+        stretch = m["transition_link_stretch_max_m"]  # None: the unlinked run
+        assert f"{m['corridor_min_clearance_m']:.3g}" in row and (f"{1e3 * stretch:.3g}" if stretch is not None else " - |") in row
         assert f"{m['transition_mean_pos_err_m']:.3g}" in row
         cols = [c.strip() for c in row.strip("|").split("|")]
         # the planner's time is that of the section's own run (it plans again): within the target of issue 21
@@ -77,6 +78,9 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
     assert "the targets of issue 21 met" in rows["parallel2 on the figure eight"]
     assert "the targets of issue 21 met" in rows["arrow3-compact, off-centre passage"]
     assert "refused before the modules run" in rows["parallel2 at exp1's 135 deg corner"]
+    # the arrow at the same corner runs once planned around the VRS as it runs (the transition's error is the corner's)
+    corner = rows["arrow3-compact at exp1's 135 deg corner"]
+    assert "planned again around the VRS as it runs" in corner and "refused" not in corner
 
 
 def test_the_section_takes_the_report_runs_and_draws_atomically(tmp_path, monkeypatch):

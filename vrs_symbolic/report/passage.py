@@ -14,6 +14,8 @@ from __future__ import annotations
 
 from pathlib import Path as FsPath
 
+import numpy as np
+
 from vrs_symbolic.report.common import _fmt
 
 __all__ = ["PASSAGE_SCENARIOS", "REFUSED_CASE", "FIGURE_NAME", "HELD_OUT_CASES", "passage_cases", "refused_case",
@@ -36,6 +38,8 @@ HELD_OUT_CASES = (
     ("arrow3-compact, off-centre passage", None, "arrow3-compact", _EIGHT,
      {"s_start_m": 25.0, "s_end_m": 40.0, "width_m": 1.8, "offset_m": 0.3}),
     ("parallel2 at exp1's 135 deg corner", "exp1", "parallel2", None, {"s_start_m": 12.0, "s_end_m": 16.0, "width_m": 1.3}),
+    ("arrow3-compact at exp1's 135 deg corner", "exp1", "arrow3-compact", None,
+     {"s_start_m": 12.0, "s_end_m": 16.0, "width_m": 2.0}),
 )
 
 
@@ -104,11 +108,26 @@ def held_out_cases() -> list[dict]:
 
     out = []
     for case in HELD_OUT_CASES:
-        row = {"label": case[0], "formation": case[2], "passage": case[4], "metrics": None, "refused": None}
+        row = {"label": case[0], "formation": case[2], "passage": case[4], "metrics": None, "refused": None,
+               "fixed_transition_mean_m": None, "replanned_around_vrs": None}
+        sc = held_out_scenario(case)
         try:
-            row["metrics"] = compute_metrics(simulate(held_out_scenario(case)))
+            result = simulate(sc)
         except ParamError as exc:
             row["refused"] = str(exc)
+            out.append(row)
+            continue
+        row["metrics"] = compute_metrics(result)
+        schedule = result.extra.get("schedule")
+        if schedule is not None:
+            row["replanned_around_vrs"] = schedule.meta.get("replanned_around_vrs")
+            # the same formation fixed, without the passage, over the same instants: what the path alone costs
+            n = result.n_steps
+            s_vrs = np.asarray(result.vrs["s"], float)[:n]
+            moving = np.array([schedule.window_at(float(v)) is not None for v in s_vrs])
+            fixed = simulate(sc.replace(passages=(), formation_schedule={}))
+            if moving.any() and fixed.n_steps >= n:
+                row["fixed_transition_mean_m"] = float(np.mean(fixed.modules.position_error[:n][moving]))
         out.append(row)
     return out
 
@@ -187,26 +206,35 @@ def passage_markdown(computed: dict) -> str:
               "(negative would be outside). The transition is the arc length over which the schedule moves the slots.",
               "", f"![passage shapes](figures/{FIGURE_NAME})", ""]
     lines += ["", "Cases no setting of the planner was chosen on (margin 0.1 m, the paper's gains, 1 m/s):", "",
-              "| case | passage | min clearance (m) | max link stretch (mm) | transition mean pos err (m) | outcome |",
-              "|---|---|---|---|---|---|"]
+              "| case | passage | min clearance (m) | max link stretch (mm) | transition mean pos err (m) | "
+              "fixed formation, no passage, same instants (m) | outcome |",
+              "|---|---|---|---|---|---|---|"]
     for row in computed["held_out"]:
         p = row["passage"]
         where = f"{p['width_m']:g} m wide, s = {p['s_start_m']:g}..{p['s_end_m']:g} m" + (
             f", centre {p['offset_m']:g} m left" if p.get("offset_m") else "")
         m = row["metrics"]
         if m is None:
-            lines.append(f"| {row['label']} | {where} | - | - | - | refused before the modules run: {row['refused']} |")
+            lines.append(f"| {row['label']} | {where} | - | - | - | - | refused before the modules run: {row['refused']} |")
             continue
         stretch = m["transition_link_stretch_max_m"]
         ok = (m["corridor_min_clearance_m"] is not None and m["corridor_min_clearance_m"] >= 0
               and stretch is not None and stretch <= 0.010 and m["transition_mean_pos_err_m"] <= 0.06
               and not m["diverged"])
+        again = row.get("replanned_around_vrs")
+        replanned = f" (planned again around the VRS as it runs, {again} round(s))" if isinstance(again, int) else ""
         lines.append(f"| {row['label']} | {where} | {_fmt(m['corridor_min_clearance_m'])} | "
                      f"{_fmt(None if stretch is None else 1e3 * stretch)} | {_fmt(m['transition_mean_pos_err_m'])} | "
-                     f"{'the targets of issue 21 met' if ok else 'a target of issue 21 missed'} |")
+                     f"{_fmt(row.get('fixed_transition_mean_m'))} | "
+                     f"{'the targets of issue 21 met' if ok else 'a target of issue 21 missed'}{replanned} |")
     lines += ["", "The planner places the slots for a VRS on its path. At a point corner pure pursuit cuts the corner "
-              "by about as much at any speed (eq (5) keeps L0 at rest), and the module references with it: such a "
-              "run is refused before the modules run, never taken through a wall.", ""]
+              "by about as much at any speed (eq (5) keeps L0 at rest), and the module references with it. The VRS "
+              "does not depend on the modules, so its run is known first: where it takes a reference past a wall the "
+              "schedule is planned again with each slot's corridor constraint written at every control instant for "
+              "the VRS pose of that run (`schedule/vrs_aware.py`). A run this cannot mend (the VRS itself too near "
+              "a wall) is refused before the modules run, never taken through a wall. The column of the fixed "
+              "formation without a passage, over the same instants, is what the path alone costs the tracking: at "
+              "a 135 degree corner most of the transition's error is the corner's.", ""]
     name, width = refused["name"], refused["width_m"]
     if refused["feasible"]:
         lines.append(f"`{name}` with its passage {width:g} m wide: the planner found a schedule ({refused['message']}).")

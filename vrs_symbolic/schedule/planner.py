@@ -192,20 +192,22 @@ def tight_spans(formation, corridor, margin_m: float = 0.0, ds: float = 0.25) ->
     return spans
 
 
-def _windows(formation, corridor, settings) -> list[tuple[float, float, float, float]]:
-    """(window start, window end, span start, span end) per group of stretches the fixed formation does not fit."""
+def _windows(formation, corridor, settings, extra=()) -> list[tuple[float, float, float, float]]:
+    """(window start, window end, span start, span end) per group of stretches the fixed formation does
+    not fit, and of the ``extra`` (s_a, s_b) spans (where a VRS run takes the references past a wall)."""
     out: list[list[float]] = []
-    for a, b, _ in tight_spans(formation, corridor, settings.margin_m):
+    spans = sorted([(a, b) for a, b, _ in tight_spans(formation, corridor, settings.margin_m)] + list(extra))
+    for a, b in spans:
         lo, hi = a - settings.transition_m, b + settings.transition_m
         if out and lo <= out[-1][1]:
-            out[-1][1], out[-1][3] = hi, b
+            out[-1][1], out[-1][3] = max(hi, out[-1][1]), max(b, out[-1][3])
         else:
             out.append([lo, hi, a, b])
     return [tuple(w) for w in out]
 
 
 def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float,
-                 settings: PlannerSettings = PlannerSettings()) -> PlanResult:
+                 settings: PlannerSettings = PlannerSettings(), vrs_track=None, extra_spans=()) -> PlanResult:
     """Plan the slot schedule of ``formation`` through ``corridor`` along ``path``.
 
     Parameters
@@ -222,6 +224,12 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
         Bound on every module's reference speed, m/s (> 0; e.g. what ``vrs verify`` certifies at
         the control rate).
     settings : PlannerSettings
+    vrs_track : callable, optional
+        ``vrs_track(stations, x0, y0) -> (W, A, lo, hi)``: the corridor constraints ``lo <= A p <= hi``
+        ((n, N, 2), (n, N), (n, N)) of every slot p = W p_stations at n instants of a VRS as it runs
+        rather than on its path, W (n, K) the spline weights (:mod:`vrs_symbolic.schedule.vrs_aware`).
+    extra_spans : sequence of (float, float)
+        Arc-length spans planned as if the formation did not fit there (windows around them).
 
     Returns
     -------
@@ -243,7 +251,7 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
             "vrs_speed_mps": float(v_vrs), "v_module_max_mps": float(v_module_max), "vrs_slowed": False}
     windows, info = [], []
     t0 = time.perf_counter()
-    for lo, hi, a, b in _windows(formation, corridor, settings):
+    for lo, hi, a, b in _windows(formation, corridor, settings, extra_spans):
         if lo < 0 or hi > path.length:  # (a window across the start of a closed path is not supported)
             where = a if lo < 0 else b
             return PlanResult(False, None, f"the stretch the formation does not fit at s = {where:.2f} m is too close to "
@@ -262,12 +270,13 @@ def plan_passage(formation, path, corridor, *, v_vrs: float, v_module_max: float
                                float(kappa_st[k_st]), settings)
         v_window = v_vrs if v_vrs < SLOW_BELOW * v_module_max else SLOW_BELOW * v_module_max
         if narrow is not None:
-            ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_window, v_module_max, settings, narrow)
+            ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_window, v_module_max, settings, narrow,
+                                     vrs_track)
             if not ok and v_window > 0.25 * v_vrs:
                 # slower through the window: the module speeds of the change of shape scale with the VRS speed
                 v_window *= 0.5
                 ok, sol, detail = _solve(formation, path, corridor, stations, reach, v_window, v_module_max, settings,
-                                         narrow)
+                                         narrow, vrs_track)
                 detail["vrs_speed_mps"] = v_window
         else:
             ok, sol, detail = False, None, {"s_from_m": float(stations[0]), "s_to_m": float(stations[-1]),
@@ -462,7 +471,8 @@ def _initial_guess(formation, stations, left, right, kappa, st: PlannerSettings,
     return x, y
 
 
-def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, narrow=None):
+def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: PlannerSettings, narrow=None,
+           track=None):
     N, K = formation.n_modules, len(stations)
     r = formation.footprint_radius_m
     nominal = formation.slot_positions()
@@ -507,8 +517,21 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         ia, ib = [p[0] for p in pairs], [p[1] for p in pairs]
         d2 = (X[ia, 2:K - 2] - X[ib, 2:K - 2]) ** 2 + (Y[ia, 2:K - 2] - Y[ib, 2:K - 2]) ** 2
         opti.subject_to(ca.vec(d2) >= (2 * r + st.gap_m) ** 2)
-    # corridor (finite bounds only)
-    for k in range(K):
+    # start from one narrow shape held through the passage and blended into the nominal one over the
+    # transitions: from the nominal shape itself ipopt ends in local optima that switch between
+    # folds inside the passage (the fold cannot be undone without footprints passing each other)
+    x0, y0 = _initial_guess(formation, stations, left, right, kappa, st, narrow)
+    # corridor (finite bounds only): for a VRS on its path, or at the instants of a VRS as it runs
+    if track is not None:  # the slots there are the splines' (linear in the stations' values: weights W)
+        W, A, lo, hi = track(stations, x0, y0)
+        if len(W):
+            PX, PY = ca.mtimes(X, ca.DM(W).T), ca.mtimes(Y, ca.DM(W).T)  # (N, instants)
+            off = ca.vec(ca.DM(A[..., 0].T) * PX + ca.DM(A[..., 1].T) * PY)
+            for bound, sign in ((hi.ravel(), 1.0), (lo.ravel(), -1.0)):  # vec of (N, n) = ravel of (n, N)
+                rows = np.flatnonzero(np.isfinite(bound)).tolist()
+                if rows:
+                    opti.subject_to(sign * off[rows] <= sign * ca.DM(bound[rows]))
+    for k in range(K if track is None else 0):
         off = lateral_offset(ca.vertcat(X[:, k].T, Y[:, k].T), kappa[k]).T
         if math.isfinite(left[k]):
             opti.subject_to(off <= left[k] - r - st.margin_m)
@@ -522,10 +545,6 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
         u = module_velocity_along_path(p, dp, v_vrs, kap)
         opti.subject_to(ca.sum1(u**2).T <= v_module_max**2)
     opti.minimize(J)
-    # start from one narrow shape held through the passage and blended into the nominal one over the
-    # transitions: from the nominal shape itself ipopt ends in local optima that switch between
-    # folds inside the passage (the fold cannot be undone without footprints passing each other)
-    x0, y0 = _initial_guess(formation, stations, left, right, kappa, st, narrow)
     opti.set_initial(X, x0)
     opti.set_initial(Y, y0)
     opti.solver("ipopt", {"print_time": False, "expand": True},  # expand: SX evaluation, several times faster

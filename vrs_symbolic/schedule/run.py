@@ -22,7 +22,7 @@ import numpy as np
 from vrs_symbolic.params import ParamError
 
 __all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "refuse_passages",
-           "reference_clearance", "check_references", "PASSAGE_METRIC_KEYS"]
+           "reference_clearance", "reference_clearances", "check_references", "PASSAGE_METRIC_KEYS"]
 
 PASSAGE_METRIC_KEYS = ("corridor_min_clearance_m", "corridor_violation_s", "transition_s",
                        "transition_mean_pos_err_m", "transition_max_pos_err_m", "transition_link_stretch_max_m")
@@ -43,8 +43,12 @@ def nominal_fit(formation, corridor) -> tuple[bool, float | None, float | None]:
     return False, spans[0][0], spans[0][2]
 
 
-def run_schedule(sc, gs, path, formation, corridor):
+def run_schedule(sc, gs, path, formation, corridor, vrs_for=None):
     """The slot schedule a run of ``sc`` takes (None: the fixed formation).
+
+    ``vrs_for(schedule) -> VrsTrajectory`` (optional): the VRS run with a schedule's speed limits;
+    given, a planned schedule is planned again around the VRS as it runs where the VRS takes a
+    reference past a wall (:func:`~vrs_symbolic.schedule.vrs_aware.plan_around_vrs`).
 
     Raises
     ------
@@ -69,6 +73,12 @@ def run_schedule(sc, gs, path, formation, corridor):
                               v_module_max=certified_module_speed(gs, sc.control_rate_hz), settings=settings)
         if not result.feasible:
             raise ParamError(f"scenario {sc.name!r} formation_schedule.plan: {result.message}")
+        if vrs_for is not None and corridor.bounded:
+            from vrs_symbolic.schedule.vrs_aware import plan_around_vrs
+
+            result, _, _ = plan_around_vrs(result, formation=formation, path=path, corridor=corridor,
+                                           v_vrs=gs.pursuit.v_max, v_module_max=certified_module_speed(gs, sc.control_rate_hz),
+                                           settings=settings, vrs_for=vrs_for)
         return result.schedule
     fits, station, short = nominal_fit(formation, corridor)
     if not fits:
@@ -85,6 +95,40 @@ def moving_slots_along(schedule, vrs, formation) -> np.ndarray:
     """
     s, v, a = vrs["s"], vrs["v"], vrs["accel"]
     return np.stack([schedule.slots_at(float(s[k]), float(v[k]), float(a[k])) for k in range(len(s))])
+
+
+def _reference_footprints(schedule, vrs, path, corridor, formation):
+    """(instants k, VRS xy, VRS heading, clearance (n, N)) of the references near a bounded stretch."""
+    from vrs_symbolic.paths.corridor import signed_offsets
+
+    r = formation.footprint_radius_m
+    s_vrs = np.asarray(vrs["s"], float)
+    reach = float(np.max(np.hypot(*formation.slot_positions().T))) + r + 1.0
+    near = np.zeros(len(s_vrs), bool)
+    for a, b in corridor.bounded_spans():
+        near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
+    ks = np.flatnonzero(near)
+    xy = np.stack([np.asarray(vrs["x"], float)[ks], np.asarray(vrs["y"], float)[ks]], axis=1)
+    th = np.asarray(vrs["th"], float)[ks]
+    if not len(ks):
+        return ks, xy, th, np.zeros((0, formation.n_modules))
+    slots = np.stack([formation.slot_positions() if schedule is None else schedule.positions_at(float(s_vrs[k]))
+                      for k in ks])  # (n, N, 2), VRS frame
+    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
+    ref = xy[:, None, :] + np.stack([c * slots[..., 0] - sn * slots[..., 1], sn * slots[..., 0] + c * slots[..., 1]],
+                                    axis=2)
+    guess = s_vrs[ks, None] + slots[..., 0]
+    s_i, d_i = signed_offsets(path, ref.reshape(-1, 2), guess.ravel())
+    return ks, xy, th, corridor.clearance(s_i, d_i, r).reshape(len(ks), -1)
+
+
+def reference_clearances(schedule, vrs, path, corridor, formation) -> tuple[np.ndarray, np.ndarray]:
+    """(VRS arc length (n,), clearance (n, N)) of every module reference's footprint at the control
+    instants near a bounded stretch (see :func:`reference_clearance`; ``inf`` where unbounded)."""
+    if corridor is None or not corridor.bounded:
+        return np.zeros(0), np.zeros((0, formation.n_modules))
+    ks, _, _, clear = _reference_footprints(schedule, vrs, path, corridor, formation)
+    return np.asarray(vrs["s"], float)[ks], clear
 
 
 def reference_clearance(schedule, vrs, path, corridor, formation) -> dict | None:
@@ -107,27 +151,10 @@ def reference_clearance(schedule, vrs, path, corridor, formation) -> dict | None
 
     if corridor is None or not corridor.bounded:
         return None
-    r = formation.footprint_radius_m
+    ks, xy, th, clear = _reference_footprints(schedule, vrs, path, corridor, formation)
+    if not len(ks) or not np.isfinite(clear).any():
+        return None
     s_vrs = np.asarray(vrs["s"], float)
-    reach = float(np.max(np.hypot(*formation.slot_positions().T))) + r + 1.0
-    near = np.zeros(len(s_vrs), bool)
-    for a, b in corridor.bounded_spans():
-        near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
-    ks = np.flatnonzero(near)
-    if not len(ks):
-        return None
-    xy = np.stack([np.asarray(vrs["x"], float)[ks], np.asarray(vrs["y"], float)[ks]], axis=1)
-    th = np.asarray(vrs["th"], float)[ks]
-    slots = np.stack([formation.slot_positions() if schedule is None else schedule.positions_at(float(s_vrs[k]))
-                      for k in ks])  # (n, N, 2), VRS frame
-    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-    ref = xy[:, None, :] + np.stack([c * slots[..., 0] - sn * slots[..., 1], sn * slots[..., 0] + c * slots[..., 1]],
-                                    axis=2)
-    guess = s_vrs[ks, None] + slots[..., 0]
-    s_i, d_i = signed_offsets(path, ref.reshape(-1, 2), guess.ravel())
-    clear = corridor.clearance(s_i, d_i, r).reshape(len(ks), -1)
-    if not np.isfinite(clear).any():
-        return None
     j, i = np.unravel_index(int(np.argmin(np.where(np.isfinite(clear), clear, np.inf))), clear.shape)
     k = int(ks[j])
     _, d_vrs = signed_offsets(path, xy[j:j + 1], s_vrs[k:k + 1])
@@ -149,14 +176,15 @@ def check_references(sc, schedule, vrs, path, corridor, formation) -> dict | Non
     found = reference_clearance(schedule, vrs, path, corridor, formation)
     if found is None or found["clearance_m"] >= 0.0:
         return found
+    note = None if schedule is None else schedule.meta.get("replanned_around_vrs")
+    replanned = f"; planned again around the VRS as it runs, it {note}" if isinstance(note, str) else ""
     raise ParamError(
         f"scenario {sc.name!r}: the references of formation {formation.name!r} leave the corridor: at t = "
         f"{found['k'] * sc.dt:.1f} s (VRS at s = {found['s_m']:.2f} m) module {found['module']!r} (its footprint) reaches "
         f"{-found['clearance_m']:.3f} m past a wall, with the VRS {abs(found['vrs_offset_m']):.3f} m off its path and "
         f"{math.degrees(abs(found['vrs_heading_error_rad'])):.0f} deg off its heading there (the slots are planned for "
         "a VRS on the path: the path follower cuts this corner, by about as much at any speed: eq (5) keeps L0 at "
-        "rest); give the "
-        "corner a radius the VRS can follow, or widen the passage")
+        f"rest{replanned}); give the corner a radius the VRS can follow, or widen the passage")
 
 
 def passage_metrics(result) -> dict:

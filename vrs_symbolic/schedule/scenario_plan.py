@@ -60,8 +60,18 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=N
         from vrs_symbolic.schedule.run import reference_clearance
         from vrs_symbolic.sim import vrs_motion
 
-        vrs, _ = vrs_motion(sc, gs, path_obj, fm, v_max_at=result.schedule.speed_limit_function(gs.pursuit))
-        found = reference_clearance(result.schedule if result.schedule.windows else None, vrs, path_obj, corridor, fm)
+        from vrs_symbolic.schedule.vrs_aware import plan_around_vrs
+
+        def vrs_for(schedule):
+            return vrs_motion(sc, gs, path_obj, fm, v_max_at=schedule.speed_limit_function(gs.pursuit))[0]
+
+        if corridor.bounded:  # planned again around the VRS as it runs, where it takes a reference past a wall
+            result, vrs, found = plan_around_vrs(result, formation=fm, path=path_obj, corridor=corridor,
+                                                 v_vrs=gs.pursuit.v_max, settings=settings, vrs_for=vrs_for,
+                                                 v_module_max=certified_module_speed(gs, sc.control_rate_hz))
+        else:
+            vrs = vrs_for(result.schedule)
+            found = reference_clearance(result.schedule if result.schedule.windows else None, vrs, path_obj, corridor, fm)
         if found is not None:
             result.windows.append({"vrs_reference_clearance": found})
             if found["clearance_m"] < 0:

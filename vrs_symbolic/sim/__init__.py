@@ -492,7 +492,11 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     if fm is not None:
         from vrs_symbolic.schedule.run import run_schedule
 
-        schedule = run_schedule(sc, gs, path_obj, fm, corridor)  # linked or not: both loops run moving slots
+        def vrs_for(sched):  # the VRS as it will run with a schedule's speed limits (it does not depend on the modules)
+            return vrs_motion(sc, gs, path_obj, fm, custom_path=path is not None, stop_at_s=stop_at_s,
+                              v_max_at=sched.speed_limit_function(gs.pursuit))[0]
+
+        schedule = run_schedule(sc, gs, path_obj, fm, corridor, vrs_for)  # linked or not: both loops run moving slots
     v_max_at = schedule.speed_limit_function(gs.pursuit) if schedule is not None else None
     drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
                          seed=seed, stop_at_s=stop_at_s, v_max_at=v_max_at)
