@@ -21,6 +21,8 @@ import numpy as np
 
 from vrs_symbolic.params import ParamError
 
+from vrs_symbolic.schedule.vrs_aware import reference_clearance, reference_clearances  # noqa: F401 (re-exported)
+
 __all__ = ["nominal_fit", "run_schedule", "moving_slots_along", "passage_metrics", "refuse_passages",
            "reference_clearance", "reference_clearances", "check_references", "PASSAGE_METRIC_KEYS"]
 
@@ -95,72 +97,6 @@ def moving_slots_along(schedule, vrs, formation) -> np.ndarray:
     """
     s, v, a = vrs["s"], vrs["v"], vrs["accel"]
     return np.stack([schedule.slots_at(float(s[k]), float(v[k]), float(a[k])) for k in range(len(s))])
-
-
-def _reference_footprints(schedule, vrs, path, corridor, formation):
-    """(instants k, VRS xy, VRS heading, clearance (n, N)) of the references near a bounded stretch."""
-    from vrs_symbolic.paths.corridor import signed_offsets
-
-    r = formation.footprint_radius_m
-    s_vrs = np.asarray(vrs["s"], float)
-    reach = float(np.max(np.hypot(*formation.slot_positions().T))) + r + 1.0
-    near = np.zeros(len(s_vrs), bool)
-    for a, b in corridor.bounded_spans():
-        near |= (s_vrs >= a - reach) & (s_vrs <= b + reach)
-    ks = np.flatnonzero(near)
-    xy = np.stack([np.asarray(vrs["x"], float)[ks], np.asarray(vrs["y"], float)[ks]], axis=1)
-    th = np.asarray(vrs["th"], float)[ks]
-    if not len(ks):
-        return ks, xy, th, np.zeros((0, formation.n_modules))
-    slots = np.stack([formation.slot_positions() if schedule is None else schedule.positions_at(float(s_vrs[k]))
-                      for k in ks])  # (n, N, 2), VRS frame
-    c, sn = np.cos(th)[:, None], np.sin(th)[:, None]
-    ref = xy[:, None, :] + np.stack([c * slots[..., 0] - sn * slots[..., 1], sn * slots[..., 0] + c * slots[..., 1]],
-                                    axis=2)
-    guess = s_vrs[ks, None] + slots[..., 0]
-    s_i, d_i = signed_offsets(path, ref.reshape(-1, 2), guess.ravel())
-    return ks, xy, th, corridor.clearance(s_i, d_i, r).reshape(len(ks), -1)
-
-
-def reference_clearances(schedule, vrs, path, corridor, formation) -> tuple[np.ndarray, np.ndarray]:
-    """(VRS arc length (n,), clearance (n, N)) of every module reference's footprint at the control
-    instants near a bounded stretch (see :func:`reference_clearance`; ``inf`` where unbounded)."""
-    if corridor is None or not corridor.bounded:
-        return np.zeros(0), np.zeros((0, formation.n_modules))
-    ks, _, _, clear = _reference_footprints(schedule, vrs, path, corridor, formation)
-    return np.asarray(vrs["s"], float)[ks], clear
-
-
-def reference_clearance(schedule, vrs, path, corridor, formation) -> dict | None:
-    """The smallest clearance of the module references' footprints to the walls along a VRS run.
-
-    The reference of module i at control instant k is the VRS position plus its slot (the
-    schedule's at the VRS arc length s_k, or the formation's) turned by the VRS heading: where
-    the controllers steer the modules. Only instants with the VRS within the formation's reach
-    (plus 1 m) of a bounded stretch count.
-
-    Returns
-    -------
-    dict or None
-        ``clearance_m`` (negative: a reference footprint outside), the instant ``k``, ``t_s``,
-        the VRS arc length ``s_m``, the VRS's signed offset from the path ``vrs_offset_m`` and its
-        heading's difference from the path's ``vrs_heading_error_rad`` there, and the ``module``;
-        None when the corridor bounds nothing near the run.
-    """
-    from vrs_symbolic.paths.corridor import signed_offsets
-
-    if corridor is None or not corridor.bounded:
-        return None
-    ks, xy, th, clear = _reference_footprints(schedule, vrs, path, corridor, formation)
-    if not len(ks) or not np.isfinite(clear).any():
-        return None
-    s_vrs = np.asarray(vrs["s"], float)
-    j, i = np.unravel_index(int(np.argmin(np.where(np.isfinite(clear), clear, np.inf))), clear.shape)
-    k = int(ks[j])
-    _, d_vrs = signed_offsets(path, xy[j:j + 1], s_vrs[k:k + 1])
-    heading_error = math.remainder(float(th[j]) - path.heading_at(float(s_vrs[k])), 2 * math.pi)
-    return {"clearance_m": float(clear[j, i]), "k": k, "s_m": float(s_vrs[k]), "vrs_offset_m": float(d_vrs[0]),
-            "vrs_heading_error_rad": heading_error, "module": formation.names[i]}
 
 
 def check_references(sc, schedule, vrs, path, corridor, formation) -> dict | None:
