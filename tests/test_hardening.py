@@ -686,3 +686,27 @@ def test_i9_a_real_blow_up_reports_its_cause_and_no_link_peak(monkeypatch):
     assert [e["force_max_n"] for e in m["per_link"]] == [None]
     ok = compute_metrics(sim.simulate(load_scenario("fig10").replace(duration_s=3.0), formation="parallel2"))
     assert ok["divergence_cause"] is None and ok["link_force_max_n"] > 0
+
+
+# ------------------------------------------------------------------ I15, third re-hunt (variants of the new options)
+
+
+@pytest.mark.parametrize("argv, needle", [
+    # an empty spread list would check the nominal plant and give a verdict on nothing
+    (["verify", "--uncertainty", ""], "--uncertainty: expected NAME=SPREAD"),
+    (["verify", "--uncertainty", "  "], "--uncertainty: expected NAME=SPREAD"),
+    (["simulate", "fig10", "--path", os.devnull], "--path: '/dev/null' is not a file"),
+    (["simulate", "fig10", "--path", "no-such-file.csv"], "--path: 'no-such-file.csv' is not found"),
+    (["verify", "--schedule", os.devnull], "--schedule: /dev/null: missing key 'modules'"),
+    (["verify", "--schedule", "no-such-schedule.toml"], "--schedule: slot schedule: cannot read"),
+    (["campaign", "fig10", "--trials", "2", "--dask", "tcp://127.0.0.1:notaport"], "--dask: expected a scheduler address"),
+    (["campaign", "fig10", "--trials", "2", "--dask", "tcp://:8786"], "--dask: expected a scheduler address"),
+    (["verify", "--scenario", "no-such-scenario"], "--scenario: unknown scenario or case 'no-such-scenario'"),
+])
+def test_i15_rehunt_the_option_is_named(tmp_path, capsys, monkeypatch, argv, needle):
+    monkeypatch.chdir(tmp_path)
+    extra = ["--out", tmp_path / "out"] if argv[0] in ("simulate", "campaign") else []
+    code, _, err = vrs(capsys, *argv, *extra)
+    assert code == 2, err
+    assert needle in err, err
+    assert "Traceback" not in err and not (tmp_path / "out" / "trials.csv").exists()

@@ -116,6 +116,16 @@ class _DaskExecutor:
         else:
             if not address.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
                 raise ParamError(f"dask: expected 'local' or a scheduler address such as tcp://HOST:PORT, got {address!r}")
+            if not address.startswith("inproc://"):
+                from urllib.parse import urlsplit
+
+                try:
+                    port = urlsplit(address).port
+                except ValueError:
+                    port = None
+                if port is None or not urlsplit(address).hostname:
+                    raise ParamError(f"dask: expected a scheduler address such as tcp://HOST:PORT (PORT an integer "
+                                     f"0-65535), got {address!r}")
             timeout = limit("dask.connect_timeout_s").maximum
             _probe_scheduler(address, timeout)  # Client's own timeout does not cover a peer that never answers
             self.client = Client(address, timeout=f"{timeout:g}s")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path as FsPath
 
 from vrs_symbolic.cli.defaults import defaults_for
 from vrs_symbolic.cli.outputs import output_folder
@@ -74,6 +75,9 @@ def run(args: argparse.Namespace) -> int:
         if args.scale != defaults_for("simulate")["--scale"] or args.closed:
             raise ValueError("--scale and --closed apply to --path only; pass --path FILE.csv with them")
     out = output_folder(args.out, files=RUN_FILES)
+    if args.path and not FsPath(args.path).is_file():
+        raise ValueError(f"--path: {args.path!r} is {'not a file' if FsPath(args.path).exists() else 'not found'} "
+                         "(expected a waypoint .csv file)")
     path = Path.from_csv(args.path, scale=args.scale, closed=args.closed) if args.path else None
     corridor = None
     if args.path:  # issue 21: the file's width columns (width_m, or w_tr_right_m and w_tr_left_m) are the corridor

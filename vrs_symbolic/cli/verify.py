@@ -136,7 +136,13 @@ def _check_slot_schedule(args, gs, rate: float) -> int:
     from vrs_symbolic.schedule import load_schedule
     from vrs_symbolic.schedule.verify import check_schedule
 
-    res = check_schedule(load_schedule(args.schedule), gs, rate, substeps=args.substeps)
+    from vrs_symbolic.params import ParamError
+
+    try:
+        schedule = load_schedule(args.schedule)
+    except (ParamError, OSError) as exc:  # the reader's words, under the option that named the file
+        raise ParamError(f"--schedule: {exc}") from None
+    res = check_schedule(schedule, gs, rate, substeps=args.substeps)
     if res["points"]:
         print(f"slot schedule {args.schedule} at {rate:g} Hz: {res['points']} module references, v_r <= "
               f"{res['v_r_max_mps']:.3f} m/s (bound {res['vr_bound_mps']:.3f}), |omega_r| <= {res['omega_r_max_radps']:.3f} "
@@ -177,7 +183,10 @@ def run(args: argparse.Namespace) -> int:
                              "region from --vr-max and --omega-max)")
         from vrs_symbolic.tune.evaluate import reference_region, resolve_case
 
-        case = resolve_case(args.scenario)
+        try:
+            case = resolve_case(args.scenario)
+        except ValueError as exc:  # the resolver's words, under the option
+            raise ValueError(f"--scenario: {exc}") from None
         scenario = case.load()[0]
         # the region the scenario's run visits, at its control rate (explicit options win)
         seen = reference_region(case, gs, omega_r_max=_positive_finite("--omega-max", args.omega_max))
@@ -270,6 +279,9 @@ def _uncertainty(args, gs, rate: float, region: OperatingRegion, scenario) -> in
     from vrs_symbolic.cli.campaign import read_vary
     from vrs_symbolic.verify.uncertainty import uncertainty_check
 
+    if not args.uncertainty.strip():  # nothing to vary would check the nominal plant and say so as a verdict
+        raise ValueError("--uncertainty: expected NAME=SPREAD[,NAME=SPREAD...] (e.g. mass=0.3,inertia=0.3,"
+                         "resistance=0.4) or a .toml file, got ''")
     try:
         result = uncertainty_check(gs, read_vary(args.uncertainty), region=region, rate_hz=rate, scenario=scenario,
                                    n_samples=args.samples, n_starts=args.starts, seed=args.seed)
