@@ -710,3 +710,10 @@ def test_i15_rehunt_the_option_is_named(tmp_path, capsys, monkeypatch, argv, nee
     assert code == 2, err
     assert needle in err, err
     assert "Traceback" not in err and not (tmp_path / "out" / "trials.csv").exists()
+
+
+def test_i16_simulate_names_a_corridor_of_the_wrong_type():
+    from vrs_symbolic.sim import simulate
+
+    with pytest.raises(TypeError, match="corridor: expected a vrs_symbolic.paths.corridor.Corridor or None, got int: 5"):
+        simulate("fig10", corridor=5, duration_s=1.0)

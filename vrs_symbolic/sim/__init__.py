@@ -486,6 +486,12 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
                          + ("" if name == "links" else " (the admittance acts on the sensed link forces)"))
     # issue 21: a corridor (the scenario's passages, or the caller's) and the slot schedule through it,
     # before the run: a formation wider than the corridor without a schedule is refused here
+    if corridor is not None:
+        from vrs_symbolic.paths.corridor import Corridor
+
+        if not isinstance(corridor, Corridor):
+            raise TypeError(f"corridor: expected a vrs_symbolic.paths.corridor.Corridor or None, got "
+                            f"{type(corridor).__name__}: {corridor!r:.60}")
     if corridor is None and path is None:
         corridor = sc.corridor(path_obj)
     schedule = None
