@@ -26,11 +26,9 @@ SYMBOLIC_MAY_IMPORT = frozenset({"vrs_symbolic._expr", "vrs_symbolic.param_block
 #: ... and everything those reach in turn.
 SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.errors"}
 
-#: Module cycles still in the tree (issue 22). Path's convenience constructors ``Path.from_csv``,
-#: ``Path.from_spec`` and ``Path.save_csv`` call the reader and the builders, which build Paths.
-KNOWN_MODULE_CYCLES = frozenset({
-    frozenset({"vrs_symbolic.paths.geometry", "vrs_symbolic.paths.builders", "vrs_symbolic.paths.io"}),
-})
+#: Module cycles still in the tree (issue 22): none. (Path's convenience constructors reach the
+#: reader and the builders through ``paths._hooks``, where those register.)
+KNOWN_MODULE_CYCLES: frozenset = frozenset()
 #: Subpackage cycles still in the tree (top-level modules count as their own package). The slot
 #: schedule of issue 21: the simulator runs a scenario's [formation_schedule] (schedule.run, which
 #: plans with plan = true), the planner bounds the module speeds by the verifier's certified speed

@@ -28,6 +28,7 @@ from typing import Any, Callable, Mapping
 
 import numpy as np
 
+from vrs_symbolic.paths import _hooks
 from vrs_symbolic.paths._checks import PathError, check_bool, check_positive, check_real, check_str
 from vrs_symbolic.paths.geometry import Path
 from vrs_symbolic.paths.stations import path_stations, uniform_stations
@@ -345,3 +346,6 @@ def build_csv(spec: PathSpec) -> Path:
 #: The ``kind`` values of the builders above, in registration order (the keys of
 #: :data:`~vrs_symbolic.paths.builders.PATH_BUILDERS` once this module is imported).
 PATH_KINDS: tuple[str, ...] = tuple(PATH_BUILDERS)
+
+
+_hooks.register("build_path", build_path)

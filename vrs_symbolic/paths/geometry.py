@@ -38,6 +38,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from vrs_symbolic.paths import _hooks
 from vrs_symbolic.paths import construct as _construct
 from vrs_symbolic.paths import search as _search
 from vrs_symbolic.paths._checks import (
@@ -332,10 +333,8 @@ class Path:
         (``# x_m,y_m,w_tr_right_m,w_tr_left_m``) are read; ``scale``, ``closed``, ``ds`` and
         ``name`` are those of :meth:`from_waypoints` (``name`` defaults to the file stem).
         """
-        # imported here: io builds paths with Path.from_waypoints, so it imports this module
-        from vrs_symbolic.paths.io import read_csv
-
-        return read_csv(file, scale=scale, closed=closed, ds=ds, name=name)
+        # io builds paths with Path.from_waypoints: it imports this module and registers its reader
+        return _hooks.hook("read_csv")(file, scale=scale, closed=closed, ds=ds, name=name)
 
     @classmethod
     def from_spec(cls, spec: Mapping[str, Any], *, base_dir: Any = None) -> "Path":
@@ -344,10 +343,8 @@ class Path:
         ``spec["kind"]`` is one of :data:`vrs_symbolic.paths.builders.PATH_KINDS`; relative ``csv``
         file names are resolved against ``base_dir`` (default: the current directory).
         """
-        # imported here: the builders construct Path objects, so they import this module
-        from vrs_symbolic.paths.builders import build_path
-
-        return build_path(spec, base_dir=base_dir)
+        # the builders construct Path objects: they import this module and register build_path
+        return _hooks.hook("build_path")(spec, base_dir=base_dir)
 
     # ---------------------------------------------------------------- constructors (paths.construct)
     from_waypoints = classmethod(_construct.from_waypoints)
@@ -430,9 +427,7 @@ class Path:
         Atomic (temporary file, then rename; missing parent folders are created), see
         :func:`vrs_symbolic.paths.io.save_csv`.
         """
-        from vrs_symbolic.paths.io import save_csv  # here: io imports this module
-
-        save_csv(self, file)
+        _hooks.hook("save_csv")(self, file)  # io imports this module: it registers its writer
 
     def curvature_ahead(self, s: Any, *, spacing: Any = None) -> float:
         """Menger curvature of the path points at ``s``, ``s + h`` and ``s + 2 h``.

@@ -18,6 +18,7 @@ import numpy as np
 
 from vrs_symbolic._expr import shown
 from vrs_symbolic.params import atomic_write_text
+from vrs_symbolic.paths import _hooks
 from vrs_symbolic.paths._checks import PathError
 from vrs_symbolic.paths.geometry import Path
 
@@ -325,3 +326,7 @@ def read_corridor(file: Any, *, scale: float = 1.0, closed: bool = False):
     if "width_m" in cols:
         return Corridor.from_widths(s, wpoly[:, 0], float(s[-1]), closed)
     return Corridor(s, wpoly[:, names.index("w_tr_left_m")], wpoly[:, names.index("w_tr_right_m")], float(s[-1]), closed)
+
+
+_hooks.register("read_csv", read_csv)
+_hooks.register("save_csv", save_csv)
