@@ -593,3 +593,20 @@ def test_unrolled_objective_with_the_robust_layer_equals_exact_simulation():
     X, tau = ev.trajectory(g)
     np.testing.assert_allclose(X, result.modules.X[:ev.K], rtol=0, atol=1e-9)
     np.testing.assert_allclose(tau, result.modules.logs["tau"][:ev.K], rtol=0, atol=1e-9)
+
+
+def test_run_tuning_takes_a_strategy_object_as_its_name_and_keywords():
+    """``run_tuning(setup, method=Cma(...))`` is the run of ``method="cma"`` with the same options; a
+    strategy with options beside it, or an object that is no strategy, is refused by name."""
+    from vrs_symbolic.tune.tuner import run_tuning
+
+    setup = prepare_tuning(["exp1"], "K_x", spec=ObjectiveSpec(horizon_s=8.0))
+    kw = dict(progress=False, evaluate_exact=False)
+    by_name = run_tuning(setup, method="cma", max_iter=2, popsize=4, seed=3, **kw)
+    by_object = run_tuning(setup, method=core.Cma(max_iter=2, popsize=4, seed=3), **kw)
+    assert np.array_equal(by_name.optimization.x, by_object.optimization.x)
+    assert by_name.optimization.n_evaluations == by_object.optimization.n_evaluations
+    with pytest.raises(ValueError, match="method: a Cma strategy carries its own options; max_iter given beside it"):
+        run_tuning(setup, method=core.Cma(max_iter=2), max_iter=5, **kw)
+    with pytest.raises(TypeError, match="method: expected an Ipopt"):
+        run_tuning(setup, method=3, **kw)

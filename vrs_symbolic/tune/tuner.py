@@ -450,7 +450,7 @@ def check_tuning_budget(*, max_iter=None, time_limit_s=None, popsize=None) -> No
         raise ValueError(f"popsize: expected an integer >= 2, got {popsize!r}")
 
 
-def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | None = None, tol: float | None = None,
+def run_tuning(setup: TuningSetup, *, method: str | core.Ipopt | core.Cma = "ipopt", max_iter: int | None = None, tol: float | None = None,
                time_limit_s: float | None = None, progress: bool | core.Progress = True, stop: core.StopRequest | None = None,
                target: float | None = None, sigma0: float = 0.3, popsize: int | None = None,
                max_evaluations: int | None = None, seed: int = 0, out: str | FsPath | None = None,
@@ -465,7 +465,29 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     ``workers`` / ``dask``: the multi-start design (``n_starts``) is evaluated on the campaign
     executor (``open_executor``), each worker building the
     problem once; the result is the serial one.
+
+    ``method``: a strategy object (``Ipopt(...)`` or ``Cma(...)`` of :mod:`vrs_symbolic.tune.core`),
+    which then carries every option of the search (``max_iter``, ``tol``, ``sigma0``, ``popsize``,
+    ``max_evaluations``, ``seed``, ``hessian``, ``n_starts``, ``start_radius``, ``barrier`` are
+    not to be given beside it); or its name, ``"ipopt"`` or ``"cma"``, with those keywords.
     """
+    given = None
+    if not isinstance(method, str):
+        if not isinstance(method, (core.Ipopt, core.Cma)):
+            raise TypeError(f"method: expected an Ipopt(...) or a Cma(...) strategy, or one of {core.METHODS}, got "
+                            f"{type(method).__name__}: {method!r:.60}")
+        clash = [k for k, v, default in (("max_iter", max_iter, None), ("tol", tol, None), ("sigma0", sigma0, 0.3),
+                                         ("popsize", popsize, None), ("max_evaluations", max_evaluations, None),
+                                         ("seed", seed, 0), ("hessian", hessian, "gauss-newton"),
+                                         ("n_starts", n_starts, 0), ("start_radius", start_radius, 0.3),
+                                         ("barrier", barrier, "adaptive")) if v != default]
+        if clash:
+            raise ValueError(f"method: a {type(method).__name__} strategy carries its own options; {', '.join(clash)} "
+                             "given beside it (set them on the strategy)")
+        given, method = method, method.name
+        max_iter, tol = given.max_iter, given.tol
+        popsize = getattr(given, "popsize", None)
+        n_starts, barrier = getattr(given, "n_starts", 0), getattr(given, "barrier", "adaptive")
     if method not in core.METHODS:  # checked here: the per-method defaults below are looked up by it
         raise ValueError(f"method: expected one of {core.METHODS}, got {method!r}")
     robust = setup.options.get("robust")  # a RobustContext (prepare_robust_tuning) or None
@@ -483,9 +505,9 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
         tol = DEFAULT_TOL[method]
     if stall_iterations == "default":
         stall_iterations = STALL_ITERATIONS[method]
-    strategy = core.strategy(method, max_iter=max_iter, tol=tol, sigma0=sigma0, popsize=popsize,
-                             max_evaluations=max_evaluations, seed=seed, hessian=hessian, n_starts=n_starts,
-                             start_radius=start_radius, barrier=barrier)
+    strategy = given if given is not None else core.strategy(
+        method, max_iter=max_iter, tol=tol, sigma0=sigma0, popsize=popsize, max_evaluations=max_evaluations, seed=seed,
+        hessian=hessian, n_starts=n_starts, start_radius=start_radius, barrier=barrier)
     design = getattr(strategy, "n_starts", 0)  # points of a multi-start design (ipopt's), evaluated first
     if isinstance(progress, bool):
         progress = core.Progress(method, enabled=progress, total=max_iter if not design else None)
