@@ -225,7 +225,7 @@ def no_simulation(monkeypatch):
     def refuse(*args, **kwargs):
         raise AssertionError("the simulation ran before the output was checked")
 
-    monkeypatch.setattr(cli_simulate, "simulate", refuse)
+    monkeypatch.setattr(cli_simulate, "plan_run", refuse)  # the run starts with its plan
 
 
 @pytest.mark.parametrize("target, needle", [("afile", "exists and is not a folder"),
@@ -353,7 +353,7 @@ def test_d5_unexpected_errors_are_one_line_and_not_exit_1(tmp_path, capsys, monk
     def bug(*args, **kwargs):
         raise KeyError("a bug")
 
-    monkeypatch.setattr(cli_simulate, "simulate", bug)
+    monkeypatch.setattr(cli_simulate, "plan_run", bug)
     monkeypatch.delenv("VRS_TRACEBACK", raising=False)
     code, _, err = vrs(capsys, "simulate", "fig6", "--out", tmp_path / "o")
     assert code == 3 and "internal error: KeyError" in err and "Traceback" not in err

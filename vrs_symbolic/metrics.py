@@ -239,9 +239,11 @@ def compute_metrics(result) -> dict:
         "gains_digest": gs.digest(),
         "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
         "gains_overrides": {table: dict(values) for table, values in sc.overrides.items()},
-        "readings": {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
-                     "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping,
-                     "controller": getattr(sc, "controller", "vrs_asmc")},
+        # the law that ran (the plan's options, switches merged); a result put together by hand: the scenario's
+        "readings": (result.plan.readings if getattr(result, "plan", None) is not None else
+                     {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
+                      "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping,
+                      "controller": getattr(sc, "controller", "vrs_asmc")}),
         "seed": int(result.seed) if getattr(result, "seed", None) is not None else sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "stick_slip_amplitude": sc.stick_slip_amplitude,

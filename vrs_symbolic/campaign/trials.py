@@ -28,11 +28,10 @@ from vrs_symbolic.campaign.variations import (VariationSpec, apply_draw, draw_tr
                                               parse_variations)
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
-from vrs_symbolic.sim import (SimResult, admittance_active, law_options, links_active, loop_parameters, module_drive,
-                              resolve_inputs, run_facts, vrs_motion)
+from vrs_symbolic.sim import RunPlan, SimResult, module_drive, plan_run, resolve_inputs, run_facts, vrs_motion
 from vrs_symbolic.sim.modules import simulate_modules
 
-__all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "simulate_trials", "trial_rows",
+__all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "trial_plan", "simulate_trials", "trial_rows",
            "METRIC_COLUMNS", "DEFAULT_VARY", "trial_metric"]
 
 #: plant mass, inertia and resistance +-30/30/40 %, start offsets +-0.3 m and +-0.2 rad
@@ -206,17 +205,25 @@ def trial_inputs(spec: CampaignSpec, trial: int):
     return sc, gs, draw
 
 
+def trial_plan(spec: CampaignSpec, trial: int) -> RunPlan:
+    """The :class:`~vrs_symbolic.sim.RunPlan` of trial ``trial``: ``run_plan`` of it is the trial's
+    single run, :func:`simulate_trials` takes it as a run."""
+    sc, gs, _ = trial_inputs(spec, trial)
+    return plan_run(sc, gains=gs)
+
+
 def _batch_key(sc, gs) -> str:
     """Trials with equal keys share the VRS run and the loop's shared inputs: one batch."""
     neutral = sc.replace(module_initial_poses=None, seed=0, link_stiffness_scale=1.0)
     return repr((neutral, gs.pursuit, gs.module, gs.model, gs.admittance))
 
 
-def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations, slots=None):
+def _unlinked_batch(plan, vrs, drives, plants, formations, slots=None):
     """The trials x modules of independent modules: one mapped module period, a group per trial.
 
-    ``slots``: the moving slots of a slot schedule ((K, 6, N), shared by the trials); default the
-    formation's fixed slots."""
+    ``plan``: the batch's :class:`~vrs_symbolic.sim.RunPlan`; ``slots``: the moving slots of a slot
+    schedule ((K, 6, N), shared by the trials); default the formation's fixed slots."""
+    sc0, fm = plan.scenario, plan.formation
     N, T = fm.n_modules, len(drives)
     resistance = None
     if drives[0].resistance is not None:
@@ -224,46 +231,57 @@ def _unlinked_batch(sc0, gs0, fm, vrs, drives, plants, formations, slots=None):
     traj = simulate_modules(
         vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]),
         np.tile(fm.slots(), (1, T)) if slots is None else np.tile(slots, (1, 1, T)),
-        np.concatenate([d.X0 for d in drives]), loop_parameters(sc0, gs0), dt=sc0.dt, substeps=sc0.plant_substeps,
-        options=law_options(sc0, gs0), noise=np.concatenate([d.noise for d in drives], axis=1),
+        np.concatenate([d.X0 for d in drives]), plan.loop_parameters, dt=sc0.dt, substeps=sc0.plant_substeps,
+        options=plan.law_options, noise=np.concatenate([d.noise for d in drives], axis=1),
         resistance_scale=resistance, divergence_bound_m=sc0.divergence_bound_m,
         latency_periods=sc0.sensors.latency_periods, estimator=sc0.sensors.estimator_params,
         plant=np.repeat(plants, N, axis=0), groups=np.repeat(np.arange(T), N))
     return [traj.group(g, np.arange(g * N, (g + 1) * N)) for g in range(T)]
 
 
-def _linked_batch(sc0, gs0, fm, vrs, drives, plants, formations, slots=None):
+def _linked_batch(plan, vrs, drives, plants, formations, slots=None):
     """The trials of a linked formation: the linked step mapped over the trials, one call per period.
 
-    ``slots``: the moving slots of a slot schedule ((K, 6, N), shared by the trials); default the
-    formation's fixed slots."""
+    ``plan``: the batch's :class:`~vrs_symbolic.sim.RunPlan`; ``slots``: the moving slots of a slot
+    schedule ((K, 6, N), shared by the trials); default the formation's fixed slots."""
     from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
 
+    sc0, fm = plan.scenario, plan.formation
     N = fm.n_modules
     stack = (lambda name: None if getattr(drives[0], name) is None
              else np.stack([getattr(d, name) for d in drives], axis=1))
     return simulate_linked_trials(
         vrs.pose, np.column_stack([vrs["v"], vrs["omega"]]), fm.slots() if slots is None else slots,
         np.stack([d.X0 for d in drives]),
-        loop_parameters(sc0, gs0), [LinkedModules.of_formation(f) for f in formations], dt=sc0.dt,
-        substeps=sc0.plant_substeps, options=law_options(sc0, gs0), noise=stack("noise"),
-        force_noise=stack("force_noise"), admittance_on=admittance_active(sc0, gs0),
+        plan.loop_parameters, [LinkedModules.of_formation(f) for f in formations], dt=sc0.dt,
+        substeps=sc0.plant_substeps, options=plan.law_options, noise=stack("noise"),
+        force_noise=stack("force_noise"), admittance_on=plan.admittance_on,
         resistance_scale=stack("resistance"), divergence_bound_m=sc0.divergence_bound_m,
         latency_periods=sc0.sensors.latency_periods, plant=np.repeat(plants[:, None, :], N, axis=1),
         estimator=sc0.sensors.estimator_params)
 
 
+def _run_pair(run):
+    """``(scenario, gains)`` of a run given as a pair or as a :class:`~vrs_symbolic.sim.RunPlan`
+    (made by ``plan_run(scenario, gains=gains)``, nothing else changed)."""
+    if isinstance(run, RunPlan):
+        return run.scenario, run.gains
+    return run
+
+
 def simulate_trials(runs) -> list[SimResult]:
     """Simulate ``(scenario, gains)`` runs (with formations), batched; one SimResult per run.
 
-    Runs that share a batch key (everything but the plant mismatch, the module start poses and
-    the noise seed) are stepped together; each result is what ``simulate(scenario,
-    gains=gains)`` gives, up to its ``wall_time_s`` (the batch's time shared equally).
+    A run may also be a :class:`~vrs_symbolic.sim.RunPlan` of ``plan_run(scenario, gains=gains)``
+    (:func:`trial_plan`). Runs that share a batch key (everything but the plant mismatch, the
+    module start poses and the noise seed) are stepped together on the plan of the batch's first
+    run; each result is what ``simulate(scenario, gains=gains)`` gives, up to its ``wall_time_s``
+    (the batch's time shared equally).
     Independent modules: the trials x modules are the columns of one mapped module period.
     Linked modules (one coupled plant per formation): the linked formation step mapped over
     the trials, each with its own link parameters (a varied stiffness stays in the batch).
     """
-    runs = list(runs)
+    runs = [_run_pair(run) for run in runs]
     results: list[SimResult | None] = [None] * len(runs)
     batches: dict[str, list[int]] = {}
     for i, (sc, gs) in enumerate(runs):
@@ -271,41 +289,37 @@ def simulate_trials(runs) -> list[SimResult]:
     for members in batches.values():
         t0 = time.perf_counter()
         sc0, gs0 = runs[members[0]]
-        sc0, gs0, path_obj, fm = resolve_inputs(sc0, gains=gs0)
+        # the batch's plan (as simulate: its corridor and slot schedule, refused if the formation does not fit)
+        plan = plan_run(sc0, gains=gs0)
+        path_obj, fm = plan.path, plan.formation
         if fm is None:
             raise ParamError(f"runs: scenario {sc0.name!r} has no formation")
-        linked = links_active(sc0, fm)
-        # issue 21: the batch's corridor and slot schedule (as simulate: refused if the formation does not fit)
-        from vrs_symbolic.schedule.run import moving_slots_along, run_schedule
+        schedule = plan.moving_schedule
+        vrs, q_F0 = vrs_motion(plan.scenario, plan.gains, path_obj, fm, v_max_at=plan.v_max_at)
+        if plan.corridor is not None:
+            from vrs_symbolic.schedule.run import check_references
 
-        corridor = sc0.corridor(path_obj)
-        schedule = run_schedule(sc0, gs0, path_obj, fm, corridor)
-        if schedule is not None and not schedule.windows:
-            schedule = None
-        vrs, q_F0 = vrs_motion(sc0, gs0, path_obj, fm,
-                               v_max_at=None if schedule is None else schedule.speed_limit_function(gs0.pursuit))
-        from vrs_symbolic.schedule.run import check_references
-
-        check_references(sc0, schedule, vrs, path_obj, corridor, fm)  # as simulate: no reference through a wall
+            check_references(plan.scenario, schedule, vrs, path_obj, plan.corridor, fm)  # no reference through a wall
         drives, plants, formations = [], [], []
         for i in members:
             sc, gs = runs[i]
             drives.append(module_drive(sc, fm, vrs, q_F0))
             plants.append(gs.with_overrides(sc.overrides).plant_model.to_vector())
-            formations.append(fm.with_link_stiffness_scaled(sc.link_stiffness_scale) if linked else fm)
-        slots = None if schedule is None else moving_slots_along(schedule, vrs, fm)
-        if linked:
-            trajectories = _linked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations, slots)
-        else:
-            trajectories = _unlinked_batch(sc0, gs0, fm, vrs, drives, np.array(plants), formations, slots)
+            formations.append(fm.with_link_stiffness_scaled(sc.link_stiffness_scale) if plan.linked else fm)
+        slots = None
+        if schedule is not None:
+            from vrs_symbolic.schedule.run import moving_slots_along
+
+            slots = moving_slots_along(schedule, vrs, fm)
+        batch = _linked_batch if plan.linked else _unlinked_batch
+        trajectories = batch(plan, vrs, drives, np.array(plants), formations, slots)
         share = (time.perf_counter() - t0) / len(members)
-        adm_on = admittance_active(sc0, gs0)
         for i, drive, traj in zip(members, drives, trajectories):
             sc, gs = runs[i]
             res = SimResult(sc, gs.with_overrides(sc.overrides), path_obj, vrs, fm, traj, seed=drive.seed,
-                            extra=run_facts(sc, linked=linked, admittance_on=adm_on))
-            if corridor is not None:
-                res.extra["corridor"] = corridor
+                            extra=run_facts(sc, linked=plan.linked, admittance_on=plan.admittance_on), plan=plan)
+            if plan.corridor is not None:
+                res.extra["corridor"] = plan.corridor
             if schedule is not None:
                 res.extra["schedule"] = schedule
             res.wall_time_s = share

@@ -5,11 +5,12 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import time
 
 from vrs_symbolic.cli.defaults import defaults_for
 from vrs_symbolic.cli.outputs import output_folder
 from vrs_symbolic.runner import write_outputs
-from vrs_symbolic.sim import simulate
+from vrs_symbolic.sim import plan_run, run_plan
 
 __all__ = ["add_arguments", "run"]
 
@@ -89,12 +90,15 @@ def run(args: argparse.Namespace) -> int:
         from vrs_symbolic.codegen.sil import controller_label
 
         label = controller_label(controller, getattr(args, "precision", None))
+    t0 = time.perf_counter()
+    plan = plan_run(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
+                    control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
+                    links=switch[args.links], admittance=switch[args.admittance], corridor=corridor)
+    # software in the loop: the generated C of the plan's law (the scenario's, with the gain set's switches)
     sil = {} if controller == "casadi" else {"module_loop": "python",
-                                             "module_step": _c_controller(args, label.split("-", 1)[1])}
-    result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
-                      control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
-                      links=switch[args.links],
-                      admittance=switch[args.admittance], corridor=corridor, **sil)
+                                             "module_step": _c_controller(plan, label.split("-", 1)[1])}
+    result = run_plan(plan, **sil)
+    result.wall_time_s = time.perf_counter() - t0
     result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
@@ -129,13 +133,13 @@ def _refuse_no_op_switches(args: argparse.Namespace, switch: dict) -> None:
                          "would do nothing")
 
 
-def _c_controller(args: argparse.Namespace, precision: str):
-    """The generated C module_step for the run's law options (the scenario's, with the gain set's switches)."""
+def _c_controller(plan, precision: str):
+    """The generated C module_step for the run plan's law options (the scenario's, with the gain set's switches)."""
     from vrs_symbolic.codegen.sil import c_module_step
-    from vrs_symbolic.sim import law_options, resolve_inputs
+    from vrs_symbolic.sim import law_options
 
-    sc, gs, _, _ = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
-    return c_module_step(law_options(sc, gs), precision)
+    options = plan.law_options if plan.law_options is not None else law_options(plan.scenario, plan.gains)
+    return c_module_step(options, precision)
 
 
 def _replay(args: argparse.Namespace) -> int:

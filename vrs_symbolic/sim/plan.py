@@ -258,6 +258,26 @@ class RunPlan:
                           duration_source=self.duration_source)
                 | {"custom_path": self.custom_path, "custom_formation": self.custom_formation})
 
+    @property
+    def readings(self) -> dict:
+        """``metrics.json``'s ``config.readings``: the law variants and the module controller of
+        the law that runs, with the rate-aware and robust switches that run (named, only when one
+        is on: a run with all off records what it recorded before the switches existed)."""
+        opts = self.law_options if self.law_options is not None else self.scenario.law_options
+        out = {"lookahead": opts.lookahead, "eq5_reading": opts.reading, "omega_r": opts.omega_r,
+               "eq25_resolution": opts.resolution, "eq26_mapping": opts.mapping, "controller": opts.controller.name}
+        rate_aware = getattr(opts.controller, "rate_aware", None)
+        ran = [k for k, on in (rate_aware.to_dict() if rate_aware is not None else {}).items() if on]
+        if self.formation is not None and self.gains.rate_aware_options.speed_cap:  # it acts on the VRS
+            ran = sorted(set(ran) | {"speed_cap"})
+        if ran:
+            out["rate_aware"] = ran
+        robust = getattr(opts.controller, "robust", None)
+        ran = [k for k, on in (robust.to_dict() if robust is not None else {}).items() if on]
+        if ran:
+            out["robust"] = ran
+        return out
+
     def loop_recipe(self, moving_slots: bool = False):
         """``(recipe, build)`` of the loop Function the run steps (:func:`vrs_symbolic.sim.compiled.prepare_recipe`):
         the linked formation step, or the module period; None without a formation."""

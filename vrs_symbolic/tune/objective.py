@@ -54,6 +54,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -61,10 +62,9 @@ import numpy as np
 
 from vrs_symbolic.formation import Formation
 from vrs_symbolic.params import GainSet, ModuleGains
-from vrs_symbolic.scenarios import Scenario
-from vrs_symbolic.sim import admittance_active, drive_inputs, law_options, links_active, loop_parameters, resolve_inputs
+from vrs_symbolic.scenarios import Scenario, load_scenario
+from vrs_symbolic.sim import RunPlan, drive_inputs, loop_parameters, plan_run
 from vrs_symbolic.sim.compiled import FastFunction, prepare
-from vrs_symbolic.sim.linked import LinkedModules
 from vrs_symbolic.sim.modules import plant_parameters
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import VELOCITY
@@ -179,7 +179,8 @@ class TuningCase:
     its own, these serve the stability constraint), ``t`` (K,). ``options``: the law options the
     simulator runs the case with (:func:`vrs_symbolic.sim.law_options`); ``links``: the
     formation's links when the case runs linked (else None), with ``force_noise`` ((K, N, 2) or
-    None) and the eq (9) switch ``admittance_on``.
+    None) and the eq (9) switch ``admittance_on``; ``plan``: the :class:`~vrs_symbolic.sim.RunPlan`
+    they come from.
     """
 
     label: str
@@ -198,12 +199,13 @@ class TuningCase:
     q_r: np.ndarray
     V_r: np.ndarray
     options: LawOptions = field(default_factory=LawOptions)
-    links: LinkedModules | None = None
+    links: Any = None  # vrs_symbolic.sim.linked.LinkedModules
     force_noise: np.ndarray | None = None
     admittance_on: bool = False
     path_override: Any = None
     formation_override: Any = None
     extra: dict = field(default_factory=dict)
+    plan: RunPlan | None = None  # the run plan the case was built from (its law options, links, switches)
 
     @property
     def linked(self) -> bool:
@@ -260,10 +262,16 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
         The scenario has no formation (VRS only), runs the baseline controller, or reads its state
         with a latency or through an estimator (the unrolled loop has neither).
     """
-    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
     from vrs_symbolic.schedule.run import refuse_passages
 
-    refuse_passages(sc, "the tuner")  # issue 21: the unrolled loop has fixed slots
+    if not isinstance(scenario, Scenario) and isinstance(scenario, str | os.PathLike):
+        scenario = load_scenario(scenario)
+    if isinstance(scenario, Scenario):
+        refuse_passages(scenario, "the tuner")  # issue 21: the unrolled loop has fixed slots
+    # the case's plan, as simulate makes it (its own duration, also on a path of one's own)
+    plan = plan_run(scenario, gains=gains, path=path, formation=formation, seed=seed, links=links,
+                    duration_s=scenario.duration_s if path is not None and isinstance(scenario, Scenario) else None)
+    sc, gs, path_obj, fm = plan.scenario, plan.gains, plan.path, plan.formation
     if fm is None:
         raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there are no module gains to tune on it; "
                          "pick a coordinated-motion scenario (e.g. fig9, fig10)")
@@ -278,25 +286,25 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
         # the unrolled loop feeds the controllers the readings: a filter in between would be another loop
         raise ValueError(f"scenario {sc.name!r}: sensors.estimator = {sc.sensors.estimator!r}: the tuner's unrolled "
                          "loop has no state estimator; tune on a scenario with estimator = 'none'")
-    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=path is not None, custom_formation=formation is not None,
-                         seed=seed)
+    # the drive as simulate's, without the schedule's speed limit (the tuner refuses schedules) or a lap's stop
+    drive = drive_inputs(sc, gs, path_obj, fm, custom_path=plan.custom_path, custom_formation=plan.custom_formation,
+                         seed=plan.seed)
     vrs, X0, noise, seed = drive.vrs, drive.X0, drive.noise, drive.seed
     K, N = len(vrs), fm.n_modules
     plant = (np.tile(gs.plant_model.to_vector(), (K, N, 1)) if drive.resistance is None
              else plant_parameters(gs.plant_model, drive.resistance, K, N))
     vrs_velocity = drive.vrs_velocity
-    options = law_options(sc, gs)  # the options the simulator runs this case with
+    options = plan.law_options  # the options the simulator runs this case with
     q_r, V_r = module_references(sc, gs, fm, drive, options)
     if label is None:
         label = sc.name + (f"-seed{seed}" if sc.speed_noise_mps > 0 else "")
-    linked = links_active(sc, fm, links)
-    link_set = LinkedModules.of_formation(fm.with_link_stiffness_scaled(sc.link_stiffness_scale)) if linked else None
+    linked = plan.linked
     return TuningCase(label=label, scenario=sc, seed=seed, gains=gs, path=path_obj, formation=fm,
                       vrs_pose=vrs.pose, vrs_velocity=vrs_velocity, noise=noise, plant=plant, X0=X0, slots=fm.slots(),
-                      t=np.asarray(vrs["t"], float), q_r=q_r, V_r=V_r, options=options, links=link_set,
+                      t=np.asarray(vrs["t"], float), q_r=q_r, V_r=V_r, options=options, links=plan.links,
                       force_noise=drive.force_noise if linked else None,
-                      admittance_on=admittance_active(sc, gs) if linked else False,
-                      path_override=path, formation_override=formation)
+                      admittance_on=plan.admittance_on if linked else False,
+                      path_override=path, formation_override=formation, plan=plan)
 
 
 def module_references(scenario, gains: GainSet, formation: Formation, drive, options: LawOptions
@@ -351,7 +359,8 @@ class CaseEvaluator:
         ctl_layout = self.options.controller.parameters
         # where each ModuleGains entry sits in the controller's parameter vector
         self._module_rows = np.array([ctl_layout.index(p) for p in module_layout])
-        self._controller_vector = loop_parameters(sc, case.gains).controller_vector(self.options)
+        params = case.plan.loop_parameters if case.plan is not None else loop_parameters(sc, case.gains)
+        self._controller_vector = params.controller_vector(self.options)
         links = case.links
         cost, gn = unrolled_function(case.n_modules, K, tuple(int(self._module_rows[i]) for i in self.tuned_index),
                                      self.options, substeps, spec.loss, None if links is None else links.pairs,
