@@ -41,6 +41,9 @@ _API = {
     # simulation and its outputs
     "simulate": "vrs_symbolic.sim",
     "SimResult": "vrs_symbolic.sim",
+    "RunPlan": "vrs_symbolic.sim",
+    "plan_run": "vrs_symbolic.sim",
+    "run_plan": "vrs_symbolic.sim",
     "duration_to_path_end": "vrs_symbolic.sim",
     "compute_metrics": "vrs_symbolic.metrics",
     "write_outputs": "vrs_symbolic.runner",

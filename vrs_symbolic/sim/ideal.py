@@ -100,6 +100,7 @@ def ideal_velocity_tracking_of(result) -> np.ndarray:
     if mods.links is not None:
         raise ValueError("result: the references of a linked run depend on its link forces; "
                          "simulate it with links=False for the kinematic layer alone")
-    options = law_options(result.scenario, result.gains)
+    plan = getattr(result, "plan", None)  # the law that ran; a result put together by hand: rebuilt
+    options = plan.law_options if plan is not None else law_options(result.scenario, result.gains)
     return ideal_velocity_tracking(mods.logs["q_r"], mods.logs["V_r"], mods.X[0], mods.C[0], options,
                                    LoopParameters.from_gain_set(result.gains), dt=result.scenario.dt)
