@@ -3,8 +3,8 @@
 The VRS does not depend on the modules (the admittance term enters the module references
 only), so the VRS is simulated first and its motion at the control instants drives the module
 loop. Both loops hold every command over a control period (zero-order hold) and integrate
-finer inside it. A run is planned once (:func:`plan_run`, a frozen :class:`RunPlan`), then run
-(:func:`run_plan`); :func:`simulate` is the two in one call.
+finer inside it. A run is planned once (:func:`~vrs_symbolic.sim.plan_run`, a frozen :class:`~vrs_symbolic.sim.RunPlan`), then run
+(:func:`~vrs_symbolic.sim.run_plan`); :func:`simulate` is the two in one call.
 """
 
 from __future__ import annotations
@@ -58,7 +58,7 @@ class SimResult:
     seed : int or None
         The noise seed the run used.
     plan : RunPlan or None
-        The plan that ran (:func:`plan_run`): the law options, switches and links the run had.
+        The plan that ran (:func:`~vrs_symbolic.sim.plan_run`): the law options, switches and links the run had.
     """
 
     scenario: Scenario
@@ -91,8 +91,8 @@ class SimResult:
 
 def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
     """Compile, side by side, the loop Functions that :func:`simulate` will run for ``runs``
-    (:class:`RunPlan` objects, scenario names, Scenarios, or (scenario, gains) pairs): the
-    linked formation step or the module period of each plan (:meth:`RunPlan.loop_recipe`), and
+    (:class:`~vrs_symbolic.sim.RunPlan` objects, scenario names, Scenarios, or (scenario, gains) pairs): the
+    linked formation step or the module period of each plan (:meth:`~vrs_symbolic.sim.RunPlan.loop_recipe`), and
     the estimator step where the sensors have one. The builds are cached on disk, so worker
     processes started afterwards load them instead of compiling the same code at the same time."""
     from vrs_symbolic.sim.compiled import prepare_recipes
@@ -119,14 +119,14 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
 
 def run_plan(plan: RunPlan, *, drive: DriveInputs | None = None, module_loop: str = "map", backend: str = "compiled",
              module_step=None) -> SimResult:
-    """Run a plan (:func:`plan_run`): the VRS, then the modules, linked or not.
+    """Run a plan (:func:`~vrs_symbolic.sim.plan_run`): the VRS, then the modules, linked or not.
 
     Parameters
     ----------
     plan : RunPlan
         The resolved run.
     drive : DriveInputs, optional
-        The VRS motion, module start and draws (default: :func:`drive_inputs` of the plan); a
+        The VRS motion, module start and draws (default: ``drive_inputs`` of the plan); a
         campaign passes a shared VRS run with each trial's draws.
     module_loop, backend, module_step
         As for :func:`simulate`.
@@ -248,7 +248,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed).
 
     It is ``run_plan(plan_run(scenario, ...), module_loop=..., backend=..., module_step=...)``:
-    :func:`plan_run` resolves and checks the arguments once, :func:`run_plan` runs the plan.
+    :func:`~vrs_symbolic.sim.plan_run` resolves and checks the arguments once, :func:`~vrs_symbolic.sim.run_plan` runs the plan.
 
     Examples
     --------

@@ -1,6 +1,6 @@
 """A run's plan: everything a simulation resolves before it steps, built once and frozen.
 
-:func:`plan_run` resolves the scenario, gain set, path and formation (names, files or objects),
+:func:`~vrs_symbolic.sim.plan_run` resolves the scenario, gain set, path and formation (names, files or objects),
 applies the caller's rate, duration and switches, checks every argument (a ParamError,
 TypeError or ValueError naming it), merges the gain set's rate-aware and robust switches into the
 scenario's law options, scales the link stiffness, and finds the corridor and the slot schedule
@@ -163,7 +163,7 @@ def run_facts(sc: Scenario, *, linked: bool, admittance_on: bool, duration_sourc
 
 @dataclass(frozen=True)
 class RunPlan:
-    """One run, resolved and checked, before it steps (:func:`plan_run` builds it; frozen).
+    """One run, resolved and checked, before it steps (:func:`~vrs_symbolic.sim.plan_run` builds it; frozen).
 
     Attributes
     ----------
@@ -176,14 +176,14 @@ class RunPlan:
     formation : Formation or None
         The formation; ``None`` in a VRS-only scenario.
     linked : bool
-        The run simulates the formation's links (:func:`links_active`).
+        The run simulates the formation's links (``links_active``).
     admittance_on : bool
-        The eqs (9)-(10) switch (:func:`admittance_active`; acts only linked).
+        The eqs (9)-(10) switch (``admittance_active``; acts only linked).
     law_options : LawOptions or None
         The scenario's law options with the gain set's rate-aware and robust switches merged
-        (:func:`law_options`): the law that runs; None without a formation.
+        (``law_options``): the law that runs; None without a formation.
     loop_parameters : LoopParameters or None
-        The numbers of the module loop (:func:`loop_parameters`); None without a formation.
+        The numbers of the module loop (``loop_parameters``); None without a formation.
     links : vrs_symbolic.sim.linked.LinkedModules or None
         The formation's links with the scenario's stiffness scale applied; ``None`` unlinked.
     corridor : vrs_symbolic.paths.corridor.Corridor or None
@@ -252,7 +252,7 @@ class RunPlan:
 
     @property
     def facts(self) -> dict:
-        """The run facts ``metrics.json``'s ``config`` records (:func:`run_facts`), and whether the
+        """The run facts ``metrics.json``'s ``config`` records (``run_facts``), and whether the
         path and the formation were the caller's."""
         return (run_facts(self.scenario, linked=self.linked, admittance_on=self.admittance_on,
                           duration_source=self.duration_source)
@@ -279,7 +279,7 @@ class RunPlan:
         return out
 
     def loop_recipe(self, moving_slots: bool = False):
-        """``(recipe, build)`` of the loop Function the run steps (:func:`vrs_symbolic.sim.compiled.prepare_recipe`):
+        """``(recipe, build)`` of the loop Function the run steps (``vrs_symbolic.sim.compiled.prepare_recipe``):
         the linked formation step, or the module period; None without a formation."""
         if self.formation is None:
             return None
@@ -322,7 +322,7 @@ def plan_run(scenario, *, gains=None, path=None, formation=None, seed: int | Non
 def _plan(scenario, *, gains=None, path=None, formation=None, seed=None, control_rate_hz=None, duration_s=None,
           links=None, admittance=None, corridor=None, plant_rate_hz=None, loop_only: bool = False,
           stacklevel: int = 3) -> RunPlan:
-    """:func:`plan_run`; ``loop_only`` leaves out the corridor, the slot schedule and the warnings
+    """:func:`~vrs_symbolic.sim.plan_run`; ``loop_only`` leaves out the corridor, the slot schedule and the warnings
     (the prebuild: the loop Function does not depend on them, and the planner is costly);
     ``stacklevel`` of the warnings, counted from here."""
     sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
