@@ -332,9 +332,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
     if setup.scenario.duration_s <= SETTLE_S:  # the errors after SETTLE_S would not exist: refuse before the trials
         raise ParamError(f"duration_s: the runs must last longer than {SETTLE_S:g} s for the errors after it, "
                          f"got {setup.scenario.duration_s:g} s")
-    from vrs_symbolic.sim import links_active, loop_parameters
-
-    linked = links_active(setup.scenario, setup.formation)
+    linked = setup.plan.linked  # the links the trials run, from the campaign's run plan
     if spec.links is True and setup.formation.n_links == 0:  # options that would do nothing are refused
         raise ParamError(f"links: True (on), but formation {setup.formation.name!r} has no links; the trials would "
                          "run unlinked all the same")
@@ -345,7 +343,7 @@ def run_campaign(spec: CampaignSpec, out_dir, *, workers: int | None = None, das
         from vrs_symbolic.sim.step_checks import check_linked_plant_step
 
         sc = setup.scenario
-        stiffness, plant = _stiffest_draw(spec, sc.link_stiffness_scale, loop_parameters(sc, setup.gains).plant)
+        stiffness, plant = _stiffest_draw(spec, sc.link_stiffness_scale, setup.plan.loop_parameters.plant)
         check_linked_plant_step(sc, setup.formation.with_link_stiffness_scaled(stiffness), plant, setup.base_poses)
     digests = input_digests(setup)
     out.mkdir(parents=True, exist_ok=True)
@@ -383,7 +381,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
     """:func:`run_campaign` once the folder is checked and locked."""
     from vrs_symbolic.sim import prebuild_loop_functions
 
-    prebuild_loop_functions([(setup.scenario, setup.gains)])  # compiled once here, not in every worker
+    prebuild_loop_functions([setup.plan])  # compiled once here, not in every worker
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
     done = _resume_point(spec, out, columns, digests) if resume else 0

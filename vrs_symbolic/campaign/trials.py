@@ -158,7 +158,7 @@ class CampaignSpec:
 
 @dataclass
 class CampaignSetup:
-    """The resolved inputs shared by the trials of a campaign."""
+    """The resolved inputs shared by the trials of a campaign, and their run plan (``plan``)."""
 
     spec: CampaignSpec
     scenario: object
@@ -166,6 +166,7 @@ class CampaignSetup:
     path: object
     formation: object
     base_poses: np.ndarray  # (N, 3) module start poses before the offsets
+    plan: RunPlan | None = None  # the run plan of the campaign's scenario before any draw (its links, law, switches)
 
 
 @functools.lru_cache(maxsize=4)
@@ -186,7 +187,7 @@ def _setup(trial_key: str) -> CampaignSetup:
     from vrs_symbolic.sim import initial_module_states
 
     base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]
-    return CampaignSetup(spec, sc, gs, path_obj, fm, base)
+    return CampaignSetup(spec, sc, gs, path_obj, fm, base, plan_run(sc, gains=gs))
 
 
 def campaign_setup(spec: CampaignSpec) -> CampaignSetup:
