@@ -114,3 +114,16 @@ def test_readings_name_the_switches_that_ran():
     assert ran["rate_aware"] == ["anti_windup", "speed_cap"]
     # the speed cap acts on the VRS of a formation only: a VRS-only run records none
     assert "rate_aware" not in plan_run("fig6", gains=gs).readings
+
+
+def test_a_tuning_case_is_built_from_the_plan_of_its_run():
+    from vrs_symbolic.tune.objective import build_case
+
+    case = build_case("fig10", seed=2)
+    plan = case.plan
+    assert plan.linked and case.linked and case.links is plan.links and case.options is plan.law_options
+    assert case.admittance_on is plan.admittance_on and case.seed == plan.run_seed == 2
+    # the case's drive is the one run_plan of the same plan steps on
+    res = run_plan(plan)
+    assert np.array_equal(case.vrs_pose, res.vrs.pose) and np.array_equal(case.X0, res.modules.X[0])
+    assert build_case("fig10", links=False).plan.links is None
