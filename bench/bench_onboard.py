@@ -126,6 +126,23 @@ def host_timing(work: FilePath, calls: int) -> dict:
     return result
 
 
+def _text_by_part(elf: FilePath, build: FilePath) -> dict:
+    """.text of the linked image by the object that defines each function (libm / libc: the rest), from nm."""
+    owner = {}
+    for obj in sorted(build.glob("*.o")):
+        for line in subprocess.run(["arm-none-eabi-nm", str(obj)], capture_output=True, text=True).stdout.splitlines():
+            parts = line.split()
+            if len(parts) == 3 and parts[1] in "tT":
+                owner[parts[2]] = obj.stem
+    parts_text: dict = {}
+    for line in subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True, text=True).stdout.splitlines():
+        parts = line.split()
+        if len(parts) == 4 and parts[2] in "tTW":
+            key = owner.get(parts[3], "libm / libc")
+            parts_text[key] = parts_text.get(key, 0) + int(parts[1], 16)
+    return dict(sorted(parts_text.items(), key=lambda kv: -kv[1]))
+
+
 def m4_footprint(work: FilePath) -> dict | None:
     cc, objdump = shutil.which("arm-none-eabi-gcc"), shutil.which("arm-none-eabi-objdump")
     size = shutil.which("arm-none-eabi-size")
@@ -150,7 +167,7 @@ def m4_footprint(work: FilePath) -> dict | None:
 
     header = (out / "vrs_path_search.h").read_text()
     work_w = int(re.search(r"vrs_path_search_SZ_W (\d+)", header).group(1))
-    return {"image": image, "stack_bytes": stacks, "path_search_object": objects["vrs_path_search.o"],
+    return {"image": image, "stack_bytes": stacks, "text_by_part": _text_by_part(elf, build), "path_search_object": objects["vrs_path_search.o"],
             "path_work_bytes": 4 * work_w, "objects": objects, "path_search_inputs": sz.nnz_in()}
 
 
@@ -173,6 +190,7 @@ def main(argv=None) -> int:
         print(f"m4 float image (onboard + path + pursuit + estimator + vrs_step, libm): .text {im['text']} B, .rodata {im['rodata']} B, "
               f".data {im['data']} B, .bss {im['bss']} B; path_search.o .text {ps['text']} B .rodata {ps['rodata']} B; "
               f"path work buffer {m4['path_work_bytes']} B (caller's)")
+        print("m4 image .text by part (B): " + ", ".join(f"{k} {v}" for k, v in m4["text_by_part"].items()))
         print("m4 worst stack (B): " + ", ".join(f"{k} {v}" for k, v in m4["stack_bytes"].items()))
     if args.json:
         FilePath(args.json).write_text(json.dumps({"host": host, "m4": m4}, indent=2) + "\n")
