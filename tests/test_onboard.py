@@ -7,6 +7,7 @@ reference then the controller) and the numpy path code of ``paths/``.
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -226,3 +227,22 @@ def test_path_update_reports_a_window_it_cannot_search(built):
     L_d = float(lookahead_function()(0.0, coarse.curvature_ahead(s_proj), gains.pursuit.to_vector()))
     target, _ = coarse.lookahead_point([5.0, 0.2], s_proj, L_d)
     assert ok[0, 0] == 0 and abs(ok[0, 1] - s_proj) < 1e-12 and np.allclose(ok[0, 7:9], target, rtol=0, atol=1e-12)
+
+
+def test_a_copy_of_an_exported_function_calls_the_exported_symbol():
+    # vrs_step holds CasADi's copy of ppc_pid_step: the bundle forwards it to vrs_ppc_pid_step (one copy of the code
+    # in an image); a copy whose body differs from the exported one (here: one constant changed) is left alone
+    from vrs_symbolic.codegen.bundle import render_bundle
+    from vrs_symbolic.codegen.generated_c import share_exported_copies
+
+    files = render_bundle(BundleConfig(precision="float")).files
+    step = files["vrs_vrs_step.c"]
+    assert re.search(r"int mem\) \{\n  return vrs_ppc_pid_step\(arg, res, iw, w, mem\);\n\}", step)
+    sig = "(a)->(b)"
+    head = "static int casadi_f{}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{"
+    exported = f"/* vrs_g:{sig} */\n{head.format(0)}\n  x = 1.F;\n  return 0;\n}}\n"
+    same = f"/* g:{sig} */\n{head.format(3)}\n  x = 1.F;\n  return 0;\n}}\n"
+    other = f"/* g:{sig} */\n{head.format(3)}\n  x = 2.F;\n  return 0;\n}}\n"
+    out = share_exported_copies({"vrs_g": exported, "vrs_h": same, "vrs_k": other}, {"g": "vrs_g"})
+    assert "return vrs_g(arg, res, iw, w, mem);" in out["vrs_h"] and "x = 1.F" not in out["vrs_h"]
+    assert out["vrs_k"] == other and out["vrs_g"] == exported

@@ -27,7 +27,8 @@ from vrs_symbolic.codegen.functions import (
     layout_digest,
     parameter_layouts,
 )
-from vrs_symbolic.codegen.generated_c import CASADI_INT, CASADI_INT_SHARED, _generate_raw, _postprocess_c, _postprocess_h
+from vrs_symbolic.codegen.generated_c import (CASADI_INT, CASADI_INT_SHARED, _generate_raw, _postprocess_c, _postprocess_h,
+                                             share_exported_copies)
 from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS
 from vrs_symbolic.codegen.writing import write_bundle
 from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, PursuitGains, RateAwareGains, RobustGains
@@ -378,6 +379,10 @@ def render_bundle(config: BundleConfig | None = None) -> Bundle:
         files[f"{c_name}.h"] = pp.comment_block(head) + _postprocess_h(raw_h, exported, c_name, config)
         gen_srcs.append(f"{c_name}.c")
         hdrs.append(f"{c_name}.h")
+    # one copy of each exported Function's code in an image (vrs_step calls the exported ppc_pid_step)
+    shared = share_exported_copies({f.c_name(p): files[f"{f.c_name(p)}.c"] for f in functions},
+                                   {f.function.name(): f.c_name(p) for f in functions})
+    files.update({f"{c_name}.c": text for c_name, text in shared.items()})
     bundle_head = _provenance_lines(record)
     c_prov = pp.comment_block(bundle_head).rstrip("\n")
     files[f"{p}layout.h"] = c_prov + "\n" + _layout_header(config)

@@ -108,3 +108,64 @@ def _postprocess_h(text: str, exported: ExportedFunction, c_name: str, config: B
         raise RuntimeError(f"codegen: cannot find the prototype of {c_name} in CasADi's header")
     text = text.replace(marker, doc + marker, 1)
     return pp.add_include_guard(text, f"{c_name.upper()}_H")
+
+
+# A CasADi sub-function definition: its signature comment and its header, up to the opening brace.
+_SUB_DEF = re.compile(
+    r"^/\* (?P<name>\w+):(?P<sig>\(.*\)->\(.*\)) \*/\n(?P<head>static int (?P<id>casadi_f\d+)\(const casadi_real\*\* arg, "
+    r"casadi_real\*\* res, casadi_int\* iw, casadi_real\* w, int mem\) )\{", re.M)
+# File-local names a body may use whose meaning differs between files (constants, sparsities, sub-functions).
+_FILE_LOCAL = re.compile(r"\bcasadi_(?:c|s|f)\d+\b|\bcasadi_zeros\b")
+
+
+def share_exported_copies(texts: dict[str, str], names: dict[str, str]) -> dict[str, str]:
+    """Where a generated file holds its own copy of another exported Function (CasADi emits a static
+    copy of every sub-function, e.g. ``ppc_pid_step`` inside ``vrs_step``), forward the copy to the
+    exported symbol, so that one image holds that code once.
+
+    ``texts`` maps each exported C name to its post-processed C text, ``names`` maps CasADi
+    Function names to exported C names. A copy is forwarded only when its signature and its body
+    are textually those of the exported function and the body uses no file-local constant,
+    sparsity or sub-function; otherwise it is left alone (the result is correct either way).
+    """
+    mains = {}
+    for fname, c_name in names.items():
+        text = texts[c_name]
+        m = next((m for m in _SUB_DEF.finditer(text) if m.group("name") == c_name), None)
+        if m is not None:
+            brace = m.end() - 1
+            mains[fname] = (c_name, m.group("sig"), text[brace:pp._body_end(text, brace)])
+    out = {}
+    for c_name, text in texts.items():
+        for m in reversed(list(_SUB_DEF.finditer(text))):
+            target = mains.get(m.group("name"))
+            if target is None or target[0] == c_name:
+                continue
+            brace = m.end() - 1
+            end = pp._body_end(text, brace)
+            body = text[brace:end]
+            if m.group("sig") != target[1] or body != target[2] or _FILE_LOCAL.search(body):
+                continue
+            forward = (f"/* the exported {target[0]} (the same Function): its code, shared */\n"
+                       f"int {target[0]}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
+                       f"int mem);\n{m.group('head')}{{\n  return {target[0]}(arg, res, iw, w, mem);\n}}")
+            text = text[:m.end("sig") + 4] + forward + text[end:]
+        out[c_name] = _drop_unused_helpers(text) if text != texts[c_name] else text
+    return out
+
+
+_HELPER = re.compile(r"^static [^\n(]*?\b(?P<name>casadi_(?!f\d+\b)\w+)\([^)]*\) \{", re.M)
+
+
+def _drop_unused_helpers(text: str) -> str:
+    """Remove the static CasADi helpers (casadi_fmax ...) no code of the file uses any more."""
+    while True:
+        for m in _HELPER.finditer(text):
+            end = pp._body_end(text, m.end() - 1)
+            rest = text[:m.start()] + text[end:]
+            uses = re.findall(r"\b" + m.group("name") + r"\b", rest)
+            if len(uses) <= 1:  # only its "#define casadi_x CASADI_PREFIX(x)"
+                text = text[:m.start()] + text[end:].lstrip("\n")
+                break
+        else:
+            return text
