@@ -10,9 +10,10 @@ Usage::
   warm-up (clock_gettime, monotonic; the figure is the median of 5 rounds, ns per call);
 * Cortex-M4F (with arm-none-eabi-gcc and newlib, float bundle, -Os, --gc-sections): one linked
   image holding vrs_onboard_update, vrs_path_update, vrs_pursuit_update and the generated
-  vrs_estimator_step and vrs_vrs_step (the whole on-board controller, leader's VRS included), its .text / .rodata / .data / .bss from
-  the linker, the share of path_search, and the worst stack of each entry point from the
-  disassembly (``check.image_stack_report``). The path table itself (2 x 2000 floats, 16 KB) is
+  vrs_estimator_step and vrs_vrs_step (the whole on-board controller, leader's VRS included,
+  :func:`vrs_symbolic.codegen.footprint.onboard_footprint`), its .text / .rodata / .data / .bss from
+  the linker, its .text by part (nm), and the worst stack of each entry point from the
+  disassembly (``check.image_stack_report``), against the 16 KiB / 2 KiB targets. The path table itself (2 x 2000 floats, 16 KB) is
   the application's .rodata and not counted; path_search's work buffer is the caller's
   (``vrs_path_work``), its size is reported.
 """
@@ -30,7 +31,8 @@ from pathlib import Path as FilePath
 import numpy as np
 
 from vrs_symbolic.codegen.bundle import BundleConfig, generate_bundle
-from vrs_symbolic.codegen.check import M4_FLAGS, _newlib_libm, _sections, image_stack_report
+from vrs_symbolic.codegen.check import _newlib_libm, _sections
+from vrs_symbolic.codegen.footprint import ONBOARD_STACK_TARGET, ONBOARD_TEXT_TARGET, onboard_footprint
 from vrs_symbolic.codegen.onboard import PATH_TABLE_POINTS
 from vrs_symbolic.params import GainSet
 from vrs_symbolic.paths import Path
@@ -126,23 +128,6 @@ def host_timing(work: FilePath, calls: int) -> dict:
     return result
 
 
-def _text_by_part(elf: FilePath, build: FilePath) -> dict:
-    """.text of the linked image by the object that defines each function (libm / libc: the rest), from nm."""
-    owner = {}
-    for obj in sorted(build.glob("*.o")):
-        for line in subprocess.run(["arm-none-eabi-nm", str(obj)], capture_output=True, text=True).stdout.splitlines():
-            parts = line.split()
-            if len(parts) == 3 and parts[1] in "tT":
-                owner[parts[2]] = obj.stem
-    parts_text: dict = {}
-    for line in subprocess.run(["arm-none-eabi-nm", "-S", str(elf)], capture_output=True, text=True).stdout.splitlines():
-        parts = line.split()
-        if len(parts) == 4 and parts[2] in "tTW":
-            key = owner.get(parts[3], "libm / libc")
-            parts_text[key] = parts_text.get(key, 0) + int(parts[1], 16)
-    return dict(sorted(parts_text.items(), key=lambda kv: -kv[1]))
-
-
 def m4_footprint(work: FilePath) -> dict | None:
     cc, objdump = shutil.which("arm-none-eabi-gcc"), shutil.which("arm-none-eabi-objdump")
     size = shutil.which("arm-none-eabi-size")
@@ -152,22 +137,15 @@ def m4_footprint(work: FilePath) -> dict | None:
     bundle = generate_bundle(out, BundleConfig(precision="float"))
     subprocess.run(["make", "-s", "-C", str(out), "m4"], check=True, capture_output=True)
     build = out / "build-m4"
-    elf = build / "vrs_onboard.elf"
-    subprocess.run([cc, *M4_FLAGS.split(), "-nostartfiles", "--specs=nano.specs", "--specs=nosys.specs",
-                    "-Wl,--gc-sections", "-Wl,-e,vrs_onboard_update", "-Wl,-u,vrs_path_update",
-                    "-Wl,-u,vrs_pursuit_update", "-Wl,-u,vrs_estimator_step", "-Wl,-u,vrs_vrs_step", "-o", str(elf),
-                    str(build / "vrs_module.o"), str(build / "libvrs_bundle.a"), "-lm"], check=True)
-    image = _sections(size, elf)
+    fp = onboard_footprint(build)
+    image, stacks = fp["image"], fp["stack_bytes"]
     objects = {o.name: _sections(size, o) for o in sorted(build.glob("*.o"))}
-    stacks = {root: image_stack_report(objdump, elf, root)["bytes"]
-              for root in ("vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step",
-                          "vrs_vrs_step")}
     sz = bundle.function("path_search").function
     import re
 
     header = (out / "vrs_path_search.h").read_text()
     work_w = int(re.search(r"vrs_path_search_SZ_W (\d+)", header).group(1))
-    return {"image": image, "stack_bytes": stacks, "text_by_part": _text_by_part(elf, build), "path_search_object": objects["vrs_path_search.o"],
+    return {"image": image, "stack_bytes": stacks, "text_by_part": fp["text_by_part"], "path_search_object": objects["vrs_path_search.o"],
             "path_work_bytes": 4 * work_w, "objects": objects, "path_search_inputs": sz.nnz_in()}
 
 
@@ -192,6 +170,9 @@ def main(argv=None) -> int:
               f"path work buffer {m4['path_work_bytes']} B (caller's)")
         print("m4 image .text by part (B): " + ", ".join(f"{k} {v}" for k, v in m4["text_by_part"].items()))
         print("m4 worst stack (B): " + ", ".join(f"{k} {v}" for k, v in m4["stack_bytes"].items()))
+        worst = max(m4["stack_bytes"].values())
+        print(f"targets: .text {im['text']} B <= {ONBOARD_TEXT_TARGET}: {'met' if im['text'] <= ONBOARD_TEXT_TARGET else 'MISSED'}; "
+              f"stack {worst} B <= {ONBOARD_STACK_TARGET}: {'met' if worst <= ONBOARD_STACK_TARGET else 'MISSED'}")
     if args.json:
         FilePath(args.json).write_text(json.dumps({"host": host, "m4": m4}, indent=2) + "\n")
     return 0

@@ -246,3 +246,37 @@ def test_a_copy_of_an_exported_function_calls_the_exported_symbol():
     out = share_exported_copies({"vrs_g": exported, "vrs_h": same, "vrs_k": other}, {"g": "vrs_g"})
     assert "return vrs_g(arg, res, iw, w, mem);" in out["vrs_h"] and "x = 1.F" not in out["vrs_h"]
     assert out["vrs_k"] == other and out["vrs_g"] == exported
+
+
+@pytest.fixture(scope="module")
+def onboard_m4(tmp_path_factory):
+    """The float bundle's on-board image on a Cortex-M4F (footprint.onboard_footprint)."""
+    from vrs_symbolic.codegen.check import _newlib_libm
+    from vrs_symbolic.codegen.footprint import onboard_footprint
+
+    cc = shutil.which("arm-none-eabi-gcc")
+    if not (cc and shutil.which("arm-none-eabi-objdump") and _newlib_libm(cc)):
+        pytest.skip("no arm-none-eabi-gcc with newlib (and objdump): the Cortex-M4F image cannot be linked")
+    out = tmp_path_factory.mktemp("onboard_m4")
+    generate_bundle(out, BundleConfig(precision="float"))
+    subprocess.run(["make", "-s", "-C", str(out), "m4"], check=True, capture_output=True)
+    return onboard_footprint(out / "build-m4")
+
+
+def test_onboard_image_stack_within_2_kib(onboard_m4):
+    from vrs_symbolic.codegen.footprint import ONBOARD_STACK_TARGET
+
+    stacks = onboard_m4["stack_bytes"]
+    assert set(stacks) == {"vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step",
+                           "vrs_vrs_step"}
+    assert 0 < max(stacks.values()) <= ONBOARD_STACK_TARGET, stacks
+    # every function of the image is accounted for by an object or the library: the parts sum to the .text
+    assert 0 <= onboard_m4["image"]["text"] - sum(onboard_m4["text_by_part"].values()) < 64
+
+
+@pytest.mark.xfail(strict=True, reason="the on-board image is 33972 B of .text (path_search 14.2 KB, libm 7.9 KB, "
+                                      "estimator 4.1 KB: docs/firmware.rst), over issue 24's 16 KiB")
+def test_onboard_image_text_within_16_kib(onboard_m4):
+    from vrs_symbolic.codegen.footprint import ONBOARD_TEXT_TARGET
+
+    assert onboard_m4["image"]["text"] <= ONBOARD_TEXT_TARGET, onboard_m4["text_by_part"]
