@@ -7,6 +7,7 @@ reference then the controller) and the numpy path code of ``paths/``.
 
 from __future__ import annotations
 
+import re
 import shutil
 import subprocess
 
@@ -226,3 +227,56 @@ def test_path_update_reports_a_window_it_cannot_search(built):
     L_d = float(lookahead_function()(0.0, coarse.curvature_ahead(s_proj), gains.pursuit.to_vector()))
     target, _ = coarse.lookahead_point([5.0, 0.2], s_proj, L_d)
     assert ok[0, 0] == 0 and abs(ok[0, 1] - s_proj) < 1e-12 and np.allclose(ok[0, 7:9], target, rtol=0, atol=1e-12)
+
+
+def test_a_copy_of_an_exported_function_calls_the_exported_symbol():
+    # vrs_step holds CasADi's copy of ppc_pid_step: the bundle forwards it to vrs_ppc_pid_step (one copy of the code
+    # in an image); a copy whose body differs from the exported one (here: one constant changed) is left alone
+    from vrs_symbolic.codegen.bundle import render_bundle
+    from vrs_symbolic.codegen.generated_c import share_exported_copies
+
+    files = render_bundle(BundleConfig(precision="float")).files
+    step = files["vrs_vrs_step.c"]
+    assert re.search(r"int mem\) \{\n  return vrs_ppc_pid_step\(arg, res, iw, w, mem\);\n\}", step)
+    sig = "(a)->(b)"
+    head = "static int casadi_f{}(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {{"
+    exported = f"/* vrs_g:{sig} */\n{head.format(0)}\n  x = 1.F;\n  return 0;\n}}\n"
+    same = f"/* g:{sig} */\n{head.format(3)}\n  x = 1.F;\n  return 0;\n}}\n"
+    other = f"/* g:{sig} */\n{head.format(3)}\n  x = 2.F;\n  return 0;\n}}\n"
+    out = share_exported_copies({"vrs_g": exported, "vrs_h": same, "vrs_k": other}, {"g": "vrs_g"})
+    assert "return vrs_g(arg, res, iw, w, mem);" in out["vrs_h"] and "x = 1.F" not in out["vrs_h"]
+    assert out["vrs_k"] == other and out["vrs_g"] == exported
+
+
+@pytest.fixture(scope="module")
+def onboard_m4(tmp_path_factory):
+    """The float bundle's on-board image on a Cortex-M4F (footprint.onboard_footprint)."""
+    from vrs_symbolic.codegen.check import _newlib_libm
+    from vrs_symbolic.codegen.footprint import onboard_footprint
+
+    cc = shutil.which("arm-none-eabi-gcc")
+    if not (cc and shutil.which("arm-none-eabi-objdump") and _newlib_libm(cc)):
+        pytest.skip("no arm-none-eabi-gcc with newlib (and objdump): the Cortex-M4F image cannot be linked")
+    out = tmp_path_factory.mktemp("onboard_m4")
+    generate_bundle(out, BundleConfig(precision="float"))
+    subprocess.run(["make", "-s", "-C", str(out), "m4"], check=True, capture_output=True)
+    return onboard_footprint(out / "build-m4")
+
+
+def test_onboard_image_stack_within_2_kib(onboard_m4):
+    from vrs_symbolic.codegen.footprint import ONBOARD_STACK_TARGET
+
+    stacks = onboard_m4["stack_bytes"]
+    assert set(stacks) == {"vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step",
+                           "vrs_vrs_step"}
+    assert 0 < max(stacks.values()) <= ONBOARD_STACK_TARGET, stacks
+    # every function of the image is accounted for by an object or the library: the parts sum to the .text
+    assert 0 <= onboard_m4["image"]["text"] - sum(onboard_m4["text_by_part"].values()) < 64
+
+
+@pytest.mark.xfail(strict=True, reason="the on-board image is 33972 B of .text (path_search 14.2 KB, libm 7.9 KB, "
+                                      "estimator 4.1 KB: docs/firmware.rst), over issue 24's 16 KiB")
+def test_onboard_image_text_within_16_kib(onboard_m4):
+    from vrs_symbolic.codegen.footprint import ONBOARD_TEXT_TARGET
+
+    assert onboard_m4["image"]["text"] <= ONBOARD_TEXT_TARGET, onboard_m4["text_by_part"]
