@@ -19,12 +19,12 @@ DT = 0.1
 
 
 def _law(q, q_r, V_r, state, d0=0.1):
-    f = individual_pid_function(d0)
-    return [np.array(o).ravel() for o in f(q, q_r, V_r, state, PID, DT)]
+    f = individual_pid_function()
+    return [np.array(o).ravel() for o in f(q, q_r, V_r, state, PID + [d0, 2.0, 0.0, 1.0], DT)]
 
 
 def test_gains_default_to_the_paper():
-    assert BaselinePidGains().to_vector().tolist() == PID
+    assert BaselinePidGains().to_vector().tolist()[:3] == PID
     with pytest.raises(ParamError):
         BaselinePidGains(k_p=-1.0)
 
@@ -58,7 +58,7 @@ def test_pid_law_against_hand_computation():
 
 def test_baseline_module_step_is_pid_then_the_same_asmc():
     f = baseline_module_step_function()
-    assert f.size1_in(4) == BASELINE_CTRL_STATE_SIZE == 12 and f.name_in(8) == "pid" and f.size1_in(8) == 3
+    assert f.size1_in(4) == BASELINE_CTRL_STATE_SIZE == 12 and f.name_in(8) == "pid" and f.size1_in(8) == 7
     assert [f.name_out(i) for i in range(f.n_out())] == ["tau", "ctrl_state_next", "V_c", "e", "s", "tau_cmd"]
     rng = np.random.default_rng(3)
     g, m = ModuleGains().to_vector(), ModelParams().to_vector()
@@ -66,7 +66,8 @@ def test_baseline_module_step_is_pid_then_the_same_asmc():
         q, q_r = rng.normal(size=3), rng.normal(size=3)
         V, V_r = rng.normal(size=2), rng.normal(size=2)
         cs = np.concatenate([rng.normal(size=6), [1.0], rng.normal(size=4), [1.0]])
-        tau, cs_next, V_c, e, s, tau_cmd = (np.array(o).ravel() for o in f(q, V, q_r, V_r, cs, g, m, DT, PID))
+        tau, cs_next, V_c, e, s, tau_cmd = (np.array(o).ravel() for o in f(q, V, q_r, V_r, cs, g, m, DT,
+                                                                            BaselinePidGains().to_vector()))
         V_c_law, pid_next, _ = _law(q, q_r, V_r, cs[7:])
         ref = [np.array(o).ravel() for o in asmc_step_function()(V, V_c_law, cs[:7], g, m, DT)]
         np.testing.assert_allclose(V_c, V_c_law, atol=1e-12)
@@ -81,7 +82,8 @@ def test_baseline_converges_to_its_point_on_a_straight_line_with_ideal_velocity_
     q, state, t, vr = np.array([-1.0, 0.5, 0.3]), np.zeros(5), 0.0, 1.0
     dist = []
     for k in range(600):
-        V_c, state, _ = (np.array(o).ravel() for o in law(q, [vr * t, 0, 0], [vr, 0.0], state, PID, DT))
+        V_c, state, _ = (np.array(o).ravel() for o in law(q, [vr * t, 0, 0], [vr, 0.0], state,
+                                                          BaselinePidGains().to_vector(), DT))
         sol = solve_ivp(lambda _, z: [V_c[0] * math.cos(z[2]), V_c[0] * math.sin(z[2]), V_c[1]], (t, t + DT), q,
                         rtol=1e-10, atol=1e-12)
         q, t = sol.y[:, -1], (k + 1) * DT

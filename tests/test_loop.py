@@ -88,7 +88,7 @@ def test_module_period_graph_is_pinned():
     plant = plant_step_function(100)
     assert plant.is_a("MXFunction") and plant.n_nodes() < 50
     baseline = module_period_function(LawOptions(controller=IndividualPidController()), 100)
-    assert baseline.size1_in(1) == BASELINE_STATE.size == 12 and baseline.size1_in(8) == 11
+    assert baseline.size1_in(1) == BASELINE_STATE.size == 12 and baseline.size1_in(8) == 15  # 8 module + 7 baseline
     assert "individual_pid_step" in {g.name() for g in baseline.find_functions()}
 
 
@@ -183,17 +183,17 @@ def test_layout_errors_name_what_is_wrong():
 def test_law_options_are_validated_hashable_and_picklable():
     a, b = LawOptions(), LawOptions(controller=PaperController())
     assert a == b and hash(a) == hash(b)
-    assert pickle.loads(pickle.dumps(LawOptions(controller=IndividualPidController(0.2)))).controller.bearing_blend_m == 0.2
+    assert pickle.loads(pickle.dumps(LawOptions(controller=IndividualPidController()))).controller == IndividualPidController()
     for kwargs, word in ((dict(resolution="exakt"), "resolution"), (dict(mapping="m"), "mapping"),
                          (dict(omega_r="x"), "omega_r"), (dict(lookahead="x"), "lookahead"),
                          (dict(reading="x"), "reading"), (dict(sign_width=0.0), "sign_width"),
                          (dict(sign_width=float("nan")), "sign_width"), (dict(controller="vrs_asmc"), "controller")):
         with pytest.raises(ParamError, match=word):
             LawOptions(**kwargs)
-    with pytest.raises(ParamError, match="bearing_blend_m"):
-        IndividualPidController(bearing_blend_m=-1.0)
+    with pytest.raises(ParamError, match="bearing_blend_m"):  # a parameter of the vector now, checked by its block
+        BaselinePidGains(bearing_blend_m=-1.0)
     assert set(CONTROLLERS) == {"vrs_asmc", "individual_pid"}
-    assert controller_named("individual_pid", bearing_blend_m=0.3) == IndividualPidController(0.3)
+    assert controller_named("individual_pid") == IndividualPidController()
     assert LawOptions(sign_width=0.02).tag() != LawOptions().tag()
 
 
@@ -201,7 +201,7 @@ def test_scenario_builds_its_options_once():
     from vrs_symbolic.scenarios import load_scenario
 
     sc = load_scenario("fig11")
-    assert sc.law_options.controller == IndividualPidController(sc.bearing_blend_m)
+    assert sc.law_options.controller == IndividualPidController() and sc.bearing_blend_m == sc.baseline_pid.bearing_blend_m
     assert load_scenario("fig10").law_options == LawOptions()
     with pytest.raises(ParamError, match="resolution"):
         sc.replace(resolution="wrong")
@@ -212,7 +212,7 @@ def test_controller_parameter_vectors():
     np.testing.assert_array_equal(PaperController().parameter_vector(g), g.to_vector())
     pid = BaselinePidGains(k_p=1.0)
     v = IndividualPidController().parameter_vector(g, pid)
-    assert len(v) == IndividualPidController.parameters.size == 11 and v[8] == 1.0
+    assert len(v) == IndividualPidController.parameters.size == 15 and v[8] == 1.0 and v[11] == 0.1  # d_0
     with pytest.raises(ParamError, match="baseline_pid"):
         PaperController().parameter_vector(g, pid)
 

@@ -42,7 +42,7 @@ from vrs_symbolic.paths.corridor import PASSAGE_KEYS
 from vrs_symbolic.scenarios.claims import CLAIM_OPS as CLAIM_OPS  # re-exported
 from vrs_symbolic.scenarios.claims import Claim
 from vrs_symbolic.scenarios.sensors import _SENSOR_KEYS, SensorModel
-from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains
+from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidController, LawOptions, controller_named
 
 SCENARIOS_DIR = shipped_folder("scenario")
@@ -50,10 +50,11 @@ SCENARIOS_DIR = shipped_folder("scenario")
 _TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links",
-             "sensors", "base", "passage", "formation_schedule"}
+             "sensors", "base", "passage", "formation_schedule", "provenance"}
 #: Keys of a scenario's ``[links]`` table (the physical links of its formation, eqs (9)-(10)).
 _LINKS_KEYS = {"enabled", "admittance", "eq9_reading", "force_noise_n", "stiffness_scale"}
-_BASELINE_KEYS = set(BaselinePidGains.layout()) | {"bearing_blend_m"}
+#: Keys of ``[baseline]``: the paper's PID gains of ref. [4] and the constants of its reconstruction
+_BASELINE_KEYS = set(BaselinePidGains.layout())
 #: bounds checked before anything is allocated: control steps of a run (duration_s *
 #: control_rate_hz; 200000 is 5.6 h at 10 Hz), plant steps per control period, VRS substeps
 MAX_CONTROL_STEPS = 200_000
@@ -126,8 +127,8 @@ class Scenario:
     resolution: str = "exact"
     mapping: str = "model"
     controller: str = "vrs_asmc"  # module controller: the paper's, or the Fig. 11 baseline "individual_pid"
-    baseline_pid: BaselinePidGains = field(default_factory=BaselinePidGains)  # [baseline] k_p, k_i, k_d
-    bearing_blend_m: float = BEARING_BLEND_M  # [baseline] bearing_blend_m (d_0 of the baseline)
+    # [baseline]: k_p, k_i, k_d and the reconstruction's constants (bearing_blend_m = d_0, ...; symbolic/baseline.py)
+    baseline_pid: BaselinePidGains = field(default_factory=BaselinePidGains)
     divergence_bound_m: float = 50.0
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_speed: float = 0.0
@@ -151,6 +152,8 @@ class Scenario:
     passages: tuple[Mapping[str, Any], ...] = ()  # [[passage]] tables: s_start_m, s_end_m, width_m, offset_m
     # [formation_schedule]: file = "slots.toml" (relative to the scenario; written by vrs plan) or plan = true
     formation_schedule: Mapping[str, Any] = field(default_factory=dict)
+    # [provenance]: how a generated scenario's numbers were made (``vrs tune`` of the baseline's constants)
+    provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "<dict>"
 
     def __post_init__(self) -> None:
@@ -192,8 +195,8 @@ class Scenario:
         need(self.ground_model != "zero_mean" or self.stick_slip_amplitude < self.ground_mean,
              f"ground.stick_slip_amplitude must be below ground.mean ({self.ground_mean!r}) with model = "
              f"\"zero_mean\" (the factors mean - amplitude .. mean + amplitude stay > 0), got {self.stick_slip_amplitude!r}")
-        need(isinstance(self.bearing_blend_m, (int, float)) and math.isfinite(self.bearing_blend_m)
-             and self.bearing_blend_m > 0, f"baseline.bearing_blend_m must be > 0, got {self.bearing_blend_m!r}")
+        need(isinstance(self.baseline_pid, BaselinePidGains),
+             f"baseline_pid must be a BaselinePidGains, got {type(self.baseline_pid).__name__}")
         for label, pose in [("vrs.initial_pose", self.initial_pose)] + [
                 (f"modules.initial_poses[{i}]", p) for i, p in enumerate(self.module_initial_poses or ())]:
             need(len(pose) == 3 and all(isinstance(v, (int, float)) and math.isfinite(v) for v in pose)
@@ -212,8 +215,7 @@ class Scenario:
              and math.isfinite(self.link_stiffness_scale) and self.link_stiffness_scale > 0,
              f"links.stiffness_scale must be a finite number > 0, got {self.link_stiffness_scale!r}")
         # the law variants, validated once here: the rest of the toolkit takes the options object
-        strategy = (controller_named(self.controller, bearing_blend_m=self.bearing_blend_m)
-                    if self.controller == IndividualPidController.name else controller_named(self.controller))
+        strategy = controller_named(self.controller)
         try:
             options = LawOptions(resolution=self.resolution, mapping=self.mapping, omega_r=self.omega_r,
                                  lookahead=self.lookahead, reading=self.reading, controller=strategy,
@@ -226,6 +228,11 @@ class Scenario:
     def law_options(self) -> LawOptions:
         """The scenario's law variants and module controller, as one validated options object."""
         return self._law_options  # type: ignore[attr-defined]
+
+    @property
+    def bearing_blend_m(self) -> float:
+        """d_0 of the baseline's bearing / heading blend, m (``[baseline] bearing_blend_m``)."""
+        return self.baseline_pid.bearing_blend_m
 
     @property
     def controller_pid(self) -> BaselinePidGains | None:
@@ -324,9 +331,8 @@ class Scenario:
             if controller is None or not controller.takes_pid_gains:
                 raise ParamError(f"scenario {name!r}: a [baseline] table needs a controller that takes PID gains "
                                  f"({[n for n, c in CONTROLLERS.items() if c.takes_pid_gains]})")
-            blend = baseline.pop("bearing_blend_m", BEARING_BLEND_M)
-            kwargs_baseline = {"baseline_pid": BaselinePidGains.from_dict(baseline, where=f"scenario {name!r} [baseline]"),
-                               "bearing_blend_m": number(blend, where=f"scenario {name!r} baseline.bearing_blend_m")}
+            values = {k: number(v, where=f"scenario {name!r} baseline.{k}") for k, v in baseline.items()}
+            kwargs_baseline = {"baseline_pid": BaselinePidGains.from_dict(values, where=f"scenario {name!r} [baseline]")}
         else:
             kwargs_baseline = {}
         kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
@@ -374,8 +380,11 @@ class Scenario:
                 if "plan" not in schedule:
                     raise ParamError(f"{where} formation_schedule.{key}: a planner setting, expected with plan = true")
                 schedule[key] = number(schedule[key], where=f"{where} formation_schedule.{key}")
+        provenance = data.get("provenance", {})
+        if not isinstance(provenance, Mapping):
+            raise ParamError(f"{where}: [provenance] must be a table, got {shown(provenance)}")
         return cls(
-            name=name, path=path_spec,
+            name=name, path=path_spec, provenance=dict(provenance),
             initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
             initial_speed=number(vrs.get("initial_speed", 0.0), where=f"{where} vrs.initial_speed"),
             lookahead=vrs.get("lookahead", "dynamic"), reading=vrs.get("reading", "product"),

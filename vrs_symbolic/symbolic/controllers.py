@@ -32,7 +32,7 @@ import numpy as np
 from vrs_symbolic.param_blocks import (ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions, RobustGains,
                                  RobustOptions)
 from vrs_symbolic.symbolic._util import sym
-from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
+from vrs_symbolic.symbolic.baseline import BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.frames import ADMITTANCE_READINGS, OMEGA_R_MODES
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout, asmc_state_layout
@@ -152,27 +152,22 @@ class PaperController(ModuleController):
 class IndividualPidController(ModuleController):
     """The ref. [4] baseline (reconstructed): PID steering to the desired point, the ASMC below.
 
-    ``bearing_blend_m`` is d_0 of the bearing / heading blend (a structural choice, baked into
-    the graph). The parameter vector is the ModuleGains (only the ASMC entries act) followed by
-    the PID gains (k_p, k_i, k_d).
+    No number is baked into its graph: the parameter vector is the ModuleGains (only the ASMC
+    entries act) followed by :class:`~vrs_symbolic.symbolic.baseline.BaselinePidGains`, the
+    paper's PID gains (k_p, k_i, k_d) and the constants the reconstruction chose (d_0 of the
+    bearing / heading blend, the blend exponent, the derivative filter, the heading-channel
+    scale), so that one compiled Function serves every value of them (a d_0 sweep, the tuner).
     """
-
-    bearing_blend_m: float = BEARING_BLEND_M
 
     name: ClassVar[str] = "individual_pid"
     state: ClassVar[Layout] = BASELINE_STATE
     takes_pid_gains: ClassVar[bool] = True
     parameters: ClassVar[Layout] = Layout("gains", ModuleGains.layout() + BaselinePidGains.layout(),
-                                          {"module": ("K_x", "eps_w"), "pid": ("k_p", "k_d")})
-
-    def __post_init__(self) -> None:
-        d0 = self.bearing_blend_m
-        if isinstance(d0, bool) or not isinstance(d0, (int, float)) or not (math.isfinite(d0) and d0 > 0):
-            raise ParamError(f"bearing_blend_m: expected a finite number > 0, got {d0!r}")
-        object.__setattr__(self, "bearing_blend_m", float(d0))
+                                          {"module": ("K_x", "eps_w"),
+                                           "pid": (BaselinePidGains.layout()[0], BaselinePidGains.layout()[-1])})
 
     def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
-        inner = baseline_module_step_function(resolution, mapping, sign_width, self.bearing_blend_m)
+        inner = baseline_module_step_function(resolution, mapping, sign_width)
         q, V, q_r, V_r = sym("q", 3), sym("V", 2), sym("q_r", 3), sym("V_r", 2)
         cs, params = sym("ctrl_state", self.state.size), sym("gains", self.parameters.size)
         mv, dt = sym("model", ModelParams.size()), sym("dt")
@@ -183,10 +178,9 @@ class IndividualPidController(ModuleController):
 
     def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None, robust=None) -> np.ndarray:
         pid = BaselinePidGains() if baseline_pid is None else baseline_pid
+        if not isinstance(pid, BaselinePidGains):
+            raise ParamError(f"baseline_pid: expected a BaselinePidGains, got {type(pid).__name__}")
         return np.concatenate([module_gains.to_vector(), pid.to_vector()])
-
-    def describe(self) -> str:
-        return f"{self.name} (d_0 = {self.bearing_blend_m:g} m)"
 
 
 #: The controllers by name (the ``controller`` key of a scenario).
@@ -311,8 +305,6 @@ class LawOptions:
             parts.append("ra" + self.controller.rate_aware.tag().replace("C", ""))
         if isinstance(self.controller, PaperController) and self.controller.robust.any:
             parts.append("rb" + self.controller.robust.tag())
-        if isinstance(self.controller, IndividualPidController):
-            parts.append(f"d{self.controller.bearing_blend_m:g}".replace(".", "p"))
         if self.sign_width is not None:
             parts.append(f"w{self.sign_width:g}".replace(".", "p").replace("-", "m"))
         return "_".join(parts)
