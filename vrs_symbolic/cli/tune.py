@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import sys
+from pathlib import Path
 
 from vrs_symbolic.cli.defaults import add_executor_arguments, defaults_for
 from vrs_symbolic.cli.outputs import output_target
@@ -58,7 +59,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"({', '.join(sorted(HELDOUT_CASES))})")
     parser.add_argument("--params", default=default["--params"], metavar="NAMES",
                         help=f"comma-separated ModuleGains to tune (of {', '.join(ModuleGains.layout())}); "
-                             f"default {default['--params']}")
+                             f"default {default['--params']}; or, on a scenario that runs the ref. [4] baseline "
+                             "(fig11), its constants (bearing_blend_m, blend_exponent, derivative_filter_s, "
+                             "heading_gain_scale: CMA-ES on exact runs, written as the scenario <NAME>-fair.toml)")
     parser.add_argument("--out", default=None, metavar="DIR",
                         help=f"folder of the gain file, written as DIR/tuned-<first scenario>.toml (default "
                              f"{DEFAULT_OUT}/ in the working folder, where --gains NAME looks first)")
@@ -198,6 +201,62 @@ def _heldout_cases(args: argparse.Namespace, setup) -> list[str]:
 ADMITTANCE_PARAMS = ("M_a", "B_a")
 
 
+def _baseline_bounds(text) -> dict[str, tuple[float, float]]:
+    """``--bounds NAME=LOW:HIGH,...`` for the baseline's constants (checked by the tuner against their ranges)."""
+    items = {}
+    for part in str(text or "").split(","):
+        part = part.strip()
+        if not part:
+            continue
+        if "=" not in part or ":" not in part.split("=", 1)[1]:
+            raise ValueError(f"--bounds: expected NAME=LOW:HIGH entries separated by commas, got {part!r}")
+        name, rng = part.split("=", 1)
+        lo, hi = rng.split(":", 1)
+        try:
+            items[name.strip()] = (float(lo), float(hi))
+        except ValueError:
+            raise ValueError(f"--bounds: expected LOW and HIGH to be numbers, got {part!r}") from None
+    return items
+
+
+def run_baseline(args: argparse.Namespace, params: list[str]) -> int:
+    """``vrs tune --scenario fig11 --params bearing_blend_m,...``: the ref. [4] baseline's own constants
+    (:mod:`vrs_symbolic.tune.baseline`), written as a scenario derived from the one tuned on."""
+    from vrs_symbolic.tune.baseline import BASELINE_PARAMS, TRAINING_SEEDS, tune_baseline, write_baseline_scenario
+    from vrs_symbolic.tune.parsing import parse_seeds
+
+    bad = sorted(set(params) - set(BASELINE_PARAMS))
+    if bad:
+        raise ValueError(f"--params: the baseline's constants ({', '.join(BASELINE_PARAMS)}) are tuned on their own, "
+                         f"got also {bad}")
+    if len(args.scenario) != 1:
+        raise ValueError(f"--scenario: the baseline's constants are tuned on one scenario (e.g. fig11), got {args.scenario}")
+    if "method" in (getattr(args, "given_options", None) or ()) and args.method != "cma":
+        raise ValueError(f"--method: the baseline's constants are tuned by CMA-ES on exact simulations (the unrolled "
+                         f"loop runs the paper's controller only); expected cma, got {args.method!r}")
+    if args.popsize is not None:
+        check_count("--popsize", args.popsize, "tune.popsize")
+    base = args.scenario[0]
+    out = str(output_target(args.out, args.file, name=f"{safe_key(base)}-fair.toml", suffix=".toml", default_folder=".",
+                            command="tune"))
+    name = Path(out).stem  # the scenario is named after its file (<scenario>-fair.toml unless --file says)
+    seeds = parse_seeds(args.seeds) or list(TRAINING_SEEDS)
+    command = "vrs tune " + " ".join(shlex.quote(a) for a in sys.argv[2:]) if len(sys.argv) > 2 else "vrs tune"
+    print(f"vrs tune: the ref. [4] baseline's constants {params} on {base}, seeds {seeds} (CMA-ES, exact "
+          "simulations) ...", file=sys.stderr)
+    pid, opt, provenance = tune_baseline(base, params, seeds=seeds, bounds=_baseline_bounds(args.bounds),
+                                         max_iter=12 if args.max_iter is None else args.max_iter,
+                                         popsize=8 if args.popsize is None else args.popsize, seed=args.seed,
+                                         time_limit_s=args.time_limit, progress=not args.no_progress, command=command)
+    write_baseline_scenario(out, base, name, pid, provenance)
+    print(f"  objective (mean pos err >5 s over the seeds): {_number_text(opt.value0)} m -> "
+          f"{_number_text(provenance['objective_tuned_rounded'])} m ({opt.n_evaluations} evaluations, "
+          f"{opt.wall_time_s:.0f} s; {opt.status})")
+    print("  tuned: " + ", ".join(f"{n} = {getattr(pid, n):.4g}" for n in params))
+    print(f"vrs tune: wrote {out}")
+    return 0
+
+
 def run_admittance(args: argparse.Namespace, out: str) -> int:
     """``vrs tune --params M_a,B_a``: the admittance of linked scenarios (:mod:`vrs_symbolic.tune.admittance`)."""
     from vrs_symbolic.params import save_gains
@@ -273,6 +332,10 @@ def run(args: argparse.Namespace) -> int:
         if args.popsize is not None:
             check_count("--popsize", args.popsize, "tune.popsize")
         return run_admittance(args, out)
+    from vrs_symbolic.tune.baseline import BASELINE_PARAMS
+
+    if set(params) & set(BASELINE_PARAMS):
+        return run_baseline(args, params)
     if args.w_link_force != defaults_for("tune")["--w-link-force"]:
         raise ValueError(f"--w-link-force: weighs the link force of the admittance tuning only (--params M_a,B_a); "
                          f"it does nothing with --params {args.params}")

@@ -269,7 +269,9 @@ def build_case(scenario, *, seed: int | None = None, gains=None, path=None, form
                          "pick a coordinated-motion scenario (e.g. fig9, fig10)")
     if sc.controller != "vrs_asmc":
         raise ValueError(f"scenario {sc.name!r} runs the {sc.controller!r} baseline, not the module controller "
-                         "whose gains are tuned; pick a scenario with controller = 'vrs_asmc'")
+                         "whose gains are tuned; pick a scenario with controller = 'vrs_asmc' (the baseline's own "
+                         "constants are tuned with --params bearing_blend_m,blend_exponent,derivative_filter_s: "
+                         "vrs_symbolic.tune.baseline)")
     if sc.sensors.latency_periods:
         # the unrolled loop reads the present state: with a latency it would optimise another loop
         raise ValueError(f"scenario {sc.name!r}: sensors.latency_periods = {sc.sensors.latency_periods}: the tuner's "
