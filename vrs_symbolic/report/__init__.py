@@ -13,6 +13,7 @@ One module per job:
   (``*_results`` / ``*_comparison`` / ``*_runs`` then ``*_markdown``):
   ``vrs_symbolic.report.findings``, ``vrs_symbolic.report.links``,
   ``vrs_symbolic.report.experiments``, ``vrs_symbolic.report.robustness``,
+  ``vrs_symbolic.report.fair_baseline``,
   ``vrs_symbolic.report.passage``, ``vrs_symbolic.report.verification``,
   ``vrs_symbolic.report.rate_aware``, ``vrs_symbolic.report.robust_layer``,
   ``vrs_symbolic.report.tuning``;
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 from vrs_symbolic.report.common import has_random_inputs
 from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown, section_experiment_repeats
+from vrs_symbolic.report.fair_baseline import FAIR_SCENARIO, SWEEP_D0, fair_baseline_markdown, fair_baseline_runs
 from vrs_symbolic.report.findings import findings_runs, formation_findings, section_left_out, vrs_findings
 from vrs_symbolic.report.links import links_comparison, links_markdown, section_links
 from vrs_symbolic.report.passage import section_passage
@@ -50,4 +52,5 @@ __all__ = [
     "verification_results", "verification_markdown", "report_section", "section_verification",
     "RATE_AWARE_CASES", "rate_aware_results", "rate_aware_markdown", "section_rate_aware",
     "section_robust_layer", "section_tuning",
+    "SWEEP_D0", "FAIR_SCENARIO", "fair_baseline_runs", "fair_baseline_markdown",
 ]

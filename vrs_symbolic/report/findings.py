@@ -1,8 +1,8 @@
 """REPORT.md's findings on the paper's figures (Secs. 4.1-4.3), and what the simulation leaves out.
 
-The findings read the report's runs; where a finding needs runs of its own (the baseline's
-blend distance, the ground models of exp2) they are computed first
-(:func:`blend_sweep`, :func:`ground_sensitivity`) and the prose receives them.
+The findings read the report's runs; where a finding needs runs of its own (the ground models
+of exp2) they are computed first
+(:func:`ground_sensitivity`) and the prose receives them.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ from vrs_symbolic.report.common import _fmt
 from vrs_symbolic.sim import simulate
 from vrs_symbolic.symbolic.layouts import PLANT_STATE, TRACKING_ERROR, VELOCITY
 
-__all__ = ["BLEND_DISTANCES", "GROUND_CASES", "vrs_findings", "blend_sweep", "ground_sensitivity", "findings_runs",
+__all__ = ["GROUND_CASES", "vrs_findings", "ground_sensitivity", "findings_runs",
            "formation_findings", "section_left_out"]
 
 
@@ -61,31 +61,9 @@ def _lookahead_at_worst(result) -> str:
             + " (Fig. 7 analogue: `figures/fig6_lookahead.png`).")
 
 
-#: The blend distances d_0 (m) of the fig11 baseline that :func:`blend_sweep` runs.
-BLEND_DISTANCES = (0.05, 0.1, 0.2, 0.5)
 #: The ground models of exp2 that :func:`ground_sensitivity` runs: (``[ground] model``, amplitude).
 GROUND_CASES = (("zero_mean", 0.0), ("zero_mean", 0.25), ("zero_mean", 0.5), ("biased", 0.25), ("biased", 0.5),
                 ("biased", 1.0))
-
-
-def _fig11_ratio_defined(results) -> bool:
-    """Whether fig10 / fig11 has a ratio (both run, neither diverged, fig11's errors nonzero)."""
-    if "fig11" not in results or "fig10" not in results:
-        return False
-    m10, m11 = results["fig10"][1], results["fig11"][1]
-    return not (m10["diverged"] or m11["diverged"] or not m11["mean_pos_err_after_5s_m"]
-                or not m11["mean_abs_speed_err_after_5s_mps"])
-
-
-def blend_sweep(results) -> dict | None:
-    """fig11's metrics at each of :data:`BLEND_DISTANCES` (its own run at its own d_0), same seed;
-    None where the formation findings show no ratio to fig10 (nothing is run then)."""
-    if not _fig11_ratio_defined(results):
-        return None
-    r11, m11 = results["fig11"]
-    return {d0: (m11 if abs(d0 - r11.scenario.bearing_blend_m) < 1e-12
-                 else compute_metrics(simulate(r11.scenario.replace(bearing_blend_m=d0))))
-            for d0 in BLEND_DISTANCES}
 
 
 def ground_sensitivity(results) -> list[tuple] | None:
@@ -108,8 +86,9 @@ def ground_sensitivity(results) -> list[tuple] | None:
 
 
 def findings_runs(results) -> dict:
-    """The runs :func:`formation_findings` shows besides the report's: ``{"blend": ..., "ground": ...}``."""
-    return {"blend": blend_sweep(results), "ground": ground_sensitivity(results)}
+    """The runs :func:`formation_findings` shows besides the report's: ``{"ground": ...}`` (the baseline's
+    d_0 sweep is the fair-baseline section's, :mod:`vrs_symbolic.report.fair_baseline`)."""
+    return {"ground": ground_sensitivity(results)}
 
 
 def formation_findings(results, runs: dict | None = None) -> str:
@@ -117,7 +96,7 @@ def formation_findings(results, runs: dict | None = None) -> str:
     (computed here when not given)."""
     if runs is None:
         runs = findings_runs(results)
-    blend, ground = runs["blend"], runs["ground"]
+    ground = runs["ground"]
     out = []
     if "fig9" in results:
         r9, m9 = results["fig9"]
@@ -183,27 +162,20 @@ def formation_findings(results, runs: dict | None = None) -> str:
             out.append(line + " No ratio to fig10: fig10 was not run, or a run diverged.")
         else:
             rp, rv = m10["mean_pos_err_after_5s_m"] / pe11, m10["mean_abs_speed_err_after_5s_mps"] / ve11
+            claim = next((c for c in r11.scenario.claims if c.compare_to == "fig10" and c.band is not None
+                          and c.metric == "mean_pos_err_after_5s_m"), None)
+            holds = None if claim is None else claim.holds(pe11, m10["mean_pos_err_after_5s_m"])
+            band = ("" if claim is None else
+                    f" (the claim's band: fig10 / baseline in [{1 / claim.band[1]:.2f}, {1 / claim.band[0]:.2f}])")
             out.append(
-                line + f" Ratio fig10 / fig11 of the mean position error after 5 s: {rp:.2f} ({100 * rp:.0f} %); of the "
-                f"mean |speed error| after 5 s: {rv:.2f}. The paper's \"approximately 10 %\" "
-                + ("**holds** for this reconstruction (ratio <= 0.1)" if rp <= 0.1 else
-                   "does **not** hold for this reconstruction (ratio > 0.1), although the baseline is worse")
-                + "; the paper's method " + ("has" if rv < 1 else "does **not** have")
+                line + f" Ratio fig10 / fig11 of the mean position error after 5 s: {rp:.3f} ({100 * rp:.0f} %); of the "
+                f"mean |speed error| after 5 s: {rv:.2f}. In this single run the paper's \"approximately 10 %\""
+                + band + " " + {True: "**holds**", False: "does **not** hold", None: "is not checked"}[holds]
+                + " for this reconstruction as first shipped (d_0 = "
+                f"{r11.scenario.bearing_blend_m:g} m, chosen before any run); the section \"The ref. [4] baseline "
+                "judged fairly\" judges it against the tuned reconstruction, next to a d_0 sweep over seeds. The paper's "
+                "method " + ("has" if rv < 1 else "does **not** have")
                 + " smaller velocity errors than the baseline, " + ("as" if rv < 1 else "against what") + " the paper says.")
-            # d_0 is the one unpublished number of the reconstruction: show how much the verdict rests on it
-            sweep, verdicts = [], set()
-            for d0, m in blend.items():
-                pe = m["mean_pos_err_after_5s_m"]
-                ratio = None if m["diverged"] or not pe else m10["mean_pos_err_after_5s_m"] / pe
-                verdicts.add(ratio is not None and ratio <= 0.1)
-                sweep.append(f"d_0 = {d0:g} m: {_fmt(pe)} m, ratio {'-' if ratio is None else f'{ratio:.2f}'}")
-            out.append("  The baseline's error depends on d_0, the distance within which it steers on its heading error "
-                       "instead of the bearing of its point (the bearing of a point beside the module is +-90 degrees: "
-                       "a relay in the steering loop), same seed: " + "; ".join(sweep) + ". "
-                       + ("The verdict on the 10 % claim is the same for every d_0 tried"
-                          if len(verdicts) == 1 else
-                          "The verdict on the 10 % claim thus rests on a choice the paper does not make")
-                       + f"; d_0 = {r11.scenario.bearing_blend_m:g} m was fixed before any run.")
     if "exp1" in results:
         me = results["exp1"][1]
         out.append(f"- exp1 (simulated stand-in of experiment 1): mean position error {me['mean_pos_err_m']:.4f} m (paper: "

@@ -18,6 +18,7 @@ from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import atomic_write_bytes, atomic_write_text, load_gains
 from vrs_symbolic.report.common import has_random_inputs
 from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown
+from vrs_symbolic.report.fair_baseline import FAIR_SCENARIO, fair_baseline_markdown, fair_baseline_runs
 from vrs_symbolic.report.findings import findings_runs, section_left_out
 from vrs_symbolic.report.links import links_comparison, links_markdown
 from vrs_symbolic.report.passage import section_passage
@@ -162,6 +163,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
         wanted = [n for n in dict.fromkeys([*names, *EXPERIMENTS]) if has_random_inputs(load_scenario(n))]
         pending = {n: executor.submit(repeat_rows, n) for n in wanted}
+        # the ref. [4] baseline at the other d_0 of the sweep, over the claims' seeds (issue 27)
+        fair = executor.submit(fair_baseline_runs) if {"fig10", "fig11", FAIR_SCENARIO} <= set(names) else None
         campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
                      for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
@@ -172,6 +175,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         experiment_runs = experiment_rows(repeats)
         verification = verification_results(results, gains)
         sections = {
+            "The ref. [4] baseline judged fairly: its own constants tuned, a d_0 sweep over seeds (issue 27)":
+                fair_baseline_markdown(results, repeats, None if fair is None else fair.result()),
             "Physically linked modules: admittance on against off (eqs (9)-(10))": links_markdown(results, linked),
             "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": experiments_markdown(experiment_runs),
             "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)":

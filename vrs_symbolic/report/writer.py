@@ -35,7 +35,7 @@ READINGS = (
     ("Fig. 9 arrow", "l = (5, 5, 5), th = (0, 2pi/3, -2pi/3): fits the listed initial poses (printed geometry kept as `arrow3-printed`)", "formations/arrow3.toml"),
     ("Fig. 10 start", "heading offsets +0.1 pi for the front modules and -0.1 pi for the rear ones (signs lost in the text)", "scenarios/fig10.toml"),
     ("Fig. 10 noise", "uniform +-0.25 m/s added to each module's measured speed, seeded", "scenarios/fig10.toml"),
-    ("Fig. 11 baseline of ref. [4]", "RECONSTRUCTED (the paper gives only k_p = 0.56, k_i = 0.098, k_d = 0.005): each module steers to its own desired point, v_c = v_r + PID(e_x), omega_c = omega_r + PID(phi), phi = bearing of p_i^d blended on the unit circle into the heading error within d_0 = 0.1 m (chosen), same gains on both channels, backward-difference derivative, rectangle-rule integral; the same ASMC torque layer below it, so only the kinematic layer differs from fig10", "symbolic/baseline.py"),
+    ("Fig. 11 baseline of ref. [4]", "RECONSTRUCTED (the paper gives only k_p = 0.56, k_i = 0.098, k_d = 0.005): each module steers to its own desired point, v_c = v_r + PID(e_x), omega_c = omega_r + PID(phi), phi = bearing of p_i^d blended on the unit circle into the heading error within d_0 = 0.1 m (chosen), same gains on both channels, backward-difference derivative (no filter), rectangle-rule integral; the same ASMC torque layer below it, so only the kinematic layer differs from fig10. These chosen constants are runtime parameters; `fig11-fair` has d_0, the blend exponent and the derivative filter tuned by `vrs tune` (the paper's gains kept), and the 10 % claim is judged against it (section below)", "symbolic/baseline.py, scenarios/fig11-fair.toml"),
 )
 
 
