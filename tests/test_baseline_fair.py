@@ -178,3 +178,20 @@ def test_fair_section_pairs_seeds_and_rests_its_verdict_on_the_tuned_reconstruct
     shipped_line = next(x for x in text.splitlines() if x.startswith("| fig11 as shipped"))
     assert shipped_line.rstrip(" |").endswith(f"0 of {n} [0.00, {z * z / (n + z * z) + 0:.2f}]")
     assert "_Needs the runs" in fair_baseline_markdown({"fig10": results["fig10"]}, repeats, sweep)
+
+
+@pytest.mark.slow
+def test_vrs_tune_writes_the_baseline_scenario_and_refuses_mixed_params(tmp_path, capsys):
+    from vrs_symbolic.cli import main
+
+    out = tmp_path / "fig11-try.toml"
+    assert main(["tune", "--scenario", "fig11", "--params", "bearing_blend_m,derivative_filter_s", "--seeds", "2",
+                 "--max-iter", "1", "--popsize", "2", "--no-progress", "--file", str(out)]) == 0
+    sc = load_scenario(out)
+    assert sc.name == "fig11-try" and sc.controller == "individual_pid" and sc.provenance["training_seeds"] == [2]
+    assert sc.provenance["params"] == ["bearing_blend_m", "derivative_filter_s"] and sc.baseline_pid.k_p == 0.56
+    capsys.readouterr()
+    assert main(["tune", "--scenario", "fig11", "--params", "bearing_blend_m,K_x"]) == 2
+    assert "--params" in capsys.readouterr().err
+    assert main(["tune", "--scenario", "fig11", "--params", "bearing_blend_m,blend_exponent", "--method", "ipopt"]) == 2
+    assert "expected cma" in capsys.readouterr().err
