@@ -129,11 +129,12 @@ def fair_baseline_markdown(results, repeats: dict | None, sweep: dict | None) ->
         f"fig10, i.e. a ratio fig10 / baseline in [{1 / claim.band[1]:.2f}, {1 / claim.band[0]:.2f}].",
         "",
         f"Single run: the scenario's seed, against fig10's run. Over {n} seeds: the claims table's seeds, run k against "
-        "fig10's run k; mean with a Student-t 95 % interval, and the runs in which the claim holds with a Wilson 95 % "
-        "interval.",
+        "fig10's run k; each figure's mean over the seeds with a Student-t 95 % interval, and the runs in which the "
+        "claim holds with a Wilson 95 % interval.",
         "",
-        "| baseline | d_0 (m) | n | T_f (s) | s_phi | single run: error (m) | ratio fig10 / baseline | holds | "
-        f"over {n} seeds: error (m) | max error (m) | max link force (N) | ratio fig10 / baseline | holds in |",
+        "| baseline | d_0 (m) | n | T_f (s) | s_phi | single run: mean error >5 s (m) | ratio fig10 / baseline | holds | "
+        f"over {n} seeds: mean error >5 s (m) | max error >5 s (m) | max link force (N) | ratio fig10 / baseline | "
+        "holds in |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     cells = {}
