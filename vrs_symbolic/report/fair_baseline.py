@@ -25,7 +25,7 @@ SWEEP_D0 = (0.05, 0.1, 0.2, 0.5, 1.0)
 #: channels as printed (``vrs tune --params bearing_blend_m,blend_exponent,derivative_filter_s``).
 FAIR_SCENARIO = "fig11-fair"
 #: Also tuned, shown beside it: the turn-rate channel's gains scaled by s_phi as well (the paper's
-#: numbers then no longer hold on that channel: a bound on what per-channel gains could reach).
+#: numbers then no longer hold on that channel: what per-channel gains reach within the bounds).
 FAIR_HEADING_SCENARIO = "fig11-fair-heading"
 _METRIC = "mean_pos_err_after_5s_m"
 
@@ -82,6 +82,19 @@ def _paired(claim, rows, ref_rows, single, ref_single):
             "ratio_mean": (sum(ratios) / len(ratios)) if ratios else math.nan,
             "max_err": spread([r["max_pos_err_after_5s_m"] for r in rows]), "force": spread(force),
             "k": k, "n": n, "wilson": (lo, hi)}
+
+
+def _at_bounds(scenario) -> str:
+    """The tuned constants of ``scenario`` within 2 % of an end of their range (the search wanted more room)."""
+    from vrs_symbolic.symbolic.baseline import BASELINE_CONSTANT_BOUNDS
+
+    near = []
+    for name in scenario.provenance.get("params", ()):
+        lo, hi = BASELINE_CONSTANT_BOUNDS[name]
+        v = getattr(scenario.baseline_pid, name)
+        if abs(v - lo) <= 0.02 * (hi - lo) or abs(hi - v) <= 0.02 * (hi - lo):
+            near.append(f"{name} = {v:g} in [{lo:g}, {hi:g}]")
+    return ("; at the edge of its range: " + ", ".join(near)) if near else "; no constant at the edge of its range"
 
 
 def _verdict(lo: float, hi: float) -> str:
@@ -158,7 +171,7 @@ def fair_baseline_markdown(results, repeats: dict | None, sweep: dict | None) ->
         f"the seeds ({fair['single_ratio']:.3f} in the single run), and the paper's \"about 10 %\" "
         + _verdict(*fair["wilson"]) + f": it holds in {fair['k']} of {fair['n']} seeds "
         f"[{fair['wilson'][0]:.2f}, {fair['wilson'][1]:.2f}]. It keeps the paper's k_p, k_i, k_d on both channels, "
-        "as printed; only the constants the paper does not give are tuned.",
+        "as printed; only the constants the paper does not give are tuned" + _at_bounds(fair_sc) + ".",
         "",
         "Over the d_0 sweep the mean ratio runs from "
         f"{min(swept):.3f} to {max(swept):.3f}: "
@@ -174,7 +187,8 @@ def fair_baseline_markdown(results, repeats: dict | None, sweep: dict | None) ->
         pid = variants[-1][1]
         lines += ["", f"`{FAIR_HEADING_SCENARIO}` tunes s_phi too (s_phi = {pid.heading_gain_scale:g}: the turn-rate "
                   f"channel's PID is {pid.heading_gain_scale:g} x the paper's gains), so the paper's printed gains no "
-                  f"longer hold on that channel; it bounds what a reconstruction with per-channel gains could reach: "
+                  f"longer hold on that channel; it shows what a reconstruction with per-channel gains reaches within the bounds: "
                   f"ratio {c['ratio']} over the seeds, the claim holds in {c['k']} of {c['n']} "
-                  f"[{c['wilson'][0]:.2f}, {c['wilson'][1]:.2f}]."]
+                  f"[{c['wilson'][0]:.2f}, {c['wilson'][1]:.2f}]" + _at_bounds(results[FAIR_HEADING_SCENARIO][0].scenario)
+                  + "."]
     return "\n".join(lines)
