@@ -15,9 +15,10 @@ from __future__ import annotations
 import io
 import os
 import sys
-from typing import Callable
+import time
+from typing import Callable, Sequence
 
-__all__ = ["interactive", "ProgressBar"]
+__all__ = ["interactive", "ProgressBar", "Phases"]
 
 
 def interactive(stream=None) -> bool:
@@ -131,3 +132,76 @@ class ProgressBar:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class Phases:
+    """The phases of a long command, each announced by one line on stderr as it starts.
+
+    ``PREFIX: phase K/N NAME`` (and, with a detail, ``: DETAIL``) when a phase starts, and
+    ``PREFIX: done in T s`` at :meth:`close`; the same clean lines with or without a
+    terminal (on a terminal a running bar steps aside for them). A phase that has a bar of its
+    own (the scenarios of ``vrs reproduce``, the trials of a campaign) keeps it.
+
+    Parameters
+    ----------
+    names : sequence of str
+        The phases in the order they run (a phase may be skipped; its number stays).
+    prefix : str
+        What each line starts with, e.g. ``"vrs reproduce"``.
+    stream : file-like, optional
+        Default ``sys.stderr`` (looked up when a line is written).
+    enabled : bool, default True
+        ``False``: no lines at all (``--no-progress``).
+
+    Examples
+    --------
+    >>> import sys
+    >>> phases = Phases(["simulate", "report"], "demo", stream=sys.stdout)
+    >>> phases.start("simulate")
+    demo: phase 1/2 simulate
+    >>> phases.start("report", "REPORT.md")
+    demo: phase 2/2 report: REPORT.md
+    """
+
+    def __init__(self, names: Sequence[str], prefix: str, *, stream=None, enabled: bool = True):
+        self.names = list(names)
+        if len(set(self.names)) != len(self.names) or not self.names:
+            raise ValueError(f"names: expected distinct phase names, got {self.names!r}")
+        self.prefix = prefix
+        self._stream = stream
+        self.enabled = bool(enabled)
+        self.current: str | None = None
+        self._t0 = time.perf_counter()
+
+    def _write(self, line: str) -> None:
+        if not self.enabled:
+            return
+        stream = sys.stderr if self._stream is None else self._stream
+        if interactive(stream):
+            from tqdm import tqdm
+
+            with tqdm.external_write_mode(file=stream):
+                print(line, file=stream, flush=True)
+        else:
+            print(line, file=stream, flush=True)
+
+    def start(self, name: str, detail: str = "") -> None:
+        """Announce the phase ``name`` (one of :attr:`names`).
+
+        Parameters
+        ----------
+        name : str
+            The phase.
+        detail : str, optional
+            A few words after the name.
+        """
+        if name not in self.names:
+            raise ValueError(f"name: expected one of the phases {self.names}, got {name!r}")
+        self.current = name
+        self._write(f"{self.prefix}: phase {self.names.index(name) + 1}/{len(self.names)} {name}"
+                    + (f": {detail}" if detail else ""))
+
+    def close(self) -> None:
+        """The closing line, with the time since the phases were made."""
+        self._write(f"{self.prefix}: done in {time.perf_counter() - self._t0:.1f} s")
+        self.current = None

@@ -39,6 +39,8 @@ __all__ = ["CampaignResult", "run_campaign", "read_trials", "summarize", "expect
            "SPEC_FILE", "TRIALS_FILE", "SUMMARY_FILE", "QUANTILES", "BOOTSTRAP_RESAMPLES"]
 
 SPEC_FILE, TRIALS_FILE, SUMMARY_FILE = "campaign.json", "trials.csv", "summary.json"
+#: the phases of :func:`run_campaign`, each announced on stderr as it starts (``vrs_symbolic.progress.Phases``)
+CAMPAIGN_PHASES = ("compile", "workers", "trials", "summary", "figures")
 FIGURES_DIR = "figures"
 QUANTILES = (0.5, 0.9, 0.99)
 BOOTSTRAP_RESAMPLES = 2000
@@ -381,8 +383,11 @@ def _chunks(start: int, trials: int, size: int):
 def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, dask, resume, plots,
                 progress) -> CampaignResult:
     """:func:`run_campaign` once the folder is checked and locked."""
+    from vrs_symbolic.progress import Phases
     from vrs_symbolic.sim import prebuild_loop_functions
 
+    phases = Phases(CAMPAIGN_PHASES, f"campaign {setup.scenario.name}", enabled=progress)
+    phases.start("compile", "the module loop of the trials")
     prebuild_loop_functions([(setup.scenario, setup.gains)])  # compiled once here, not in every worker
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
@@ -409,6 +414,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
             next_chunk += 1
 
     # the executor first: Ctrl-C or SIGTERM while it starts (or connects) ends the run at once
+    phases.start("workers", f"dask {dask}" if dask is not None else f"{workers or 'default'} worker(s)")
     with open_executor(workers, dask) as executor, interrupt_to_stop(StopRequest(), message=None,
                                                                       keep_ignored=True) as stop:
         # the run has started (the executor is up): only now are the old results replaced
@@ -421,6 +427,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
         if done == 0:
             atomic_write_text(path, ",".join(columns) + "\n")
         submitted = 0
+        phases.start("trials", f"{spec.trials - done} trial(s) in {n_chunks} chunk(s)" + (f", {done} kept" if done else ""))
         while next_chunk < n_chunks and not stop.requested:
             while (submitted < n_chunks and len(in_flight) < _IN_FLIGHT_PER_WORKER * executor.n_workers
                    and not stop.requested):
@@ -438,6 +445,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
             wait(list(in_flight))
             collect(list(in_flight))
     interrupted = stop.requested
+    phases.start("summary", "intervals, quantiles and correlations of the trials")
     header, data = read_trials(path)
     summary = summarize(spec, header, data, setup.scenario.name, claims=setup.scenario.claims)
     atomic_write_text(out / SUMMARY_FILE, json.dumps(summary, indent=2, allow_nan=False) + "\n")
@@ -449,7 +457,9 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
         # listed before they are drawn, so that an interrupted drawing leaves no file the campaign forgets
         names = ["ecdf_error.png", *(f"error_vs_{c}.png" for c in varied_columns(header, spec))]
         _write_manifest(out, spec, digests, [f"{FIGURES_DIR}/{n}" for n in names])
+        phases.start("figures", f"{len(names)} figure(s) in {FIGURES_DIR}/")
         plot_campaign(header, data, spec, out / FIGURES_DIR)
+    phases.close()
     return CampaignResult(summary, out, time.perf_counter() - t0, computed)
 
 

@@ -16,7 +16,7 @@ import math
 import numpy as np
 from pathlib import Path
 
-from vrs_symbolic.cli.outputs import output_file
+from vrs_symbolic.cli.outputs import output_file, output_target
 from vrs_symbolic.limits import check_count
 from vrs_symbolic.params import atomic_write_text
 from vrs_symbolic.symbolic.smc import MAPPINGS
@@ -32,6 +32,8 @@ from vrs_symbolic.verify.inputs import (
 
 __all__ = ["add_arguments", "run"]
 
+#: the map's name in the ``--out`` folder of ``vrs verify --map`` (default: the working folder)
+MAP_NAME = "stability_map.png"
 _VERIFY_DEFAULTS = {name: p.default for name, p in inspect.signature(verify).parameters.items()}
 _REGION_DEFAULTS = OperatingRegion()
 
@@ -82,8 +84,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map", action="store_true",
                         help="draw the stability map (control rate vs reference speed, spectral radius as colour, "
                              "the analytic boundary, simulated runs of --map-scenario) instead of the checks")
-    parser.add_argument("--out", default="stability_map.png", metavar="FILE.png",
-                        help="with --map: the PNG to write (default %(default)s)")
+    parser.add_argument("--out", default=None, metavar="DIR",
+                        help=f"with --map: the folder of {MAP_NAME} (default: the working folder); an old-style "
+                             "--out FILE.png still works, with a deprecation warning")
+    parser.add_argument("--file", default=None, metavar="FILE.png",
+                        help="with --map: the PNG to write instead of DIR/" + MAP_NAME)
     parser.add_argument("--map-scenario", default="fig9", metavar="NAME",
                         help="with --map: scenario simulated at 5, 10, 20 and 50 Hz for the overlay "
                              "(default %(default)s; 'none' for no runs)")
@@ -208,8 +213,12 @@ def run(args: argparse.Namespace) -> int:
         output_file(Path(args.json).with_suffix(".png"), "--figure (default: next to --json)")
     if args.derive_schedule and args.write_gains is not None:
         output_file(args.write_gains, "--write-gains")
+    if (args.out is not None or args.file is not None) and not args.map:
+        raise ValueError(f"{'--out' if args.out is not None else '--file'}: applies to --map only (the checks write "
+                         "--json and --figure); add --map")
     if args.map and not args.derive_schedule:
-        output_file(args.out, "--out")
+        args.map_file = str(output_target(args.out, args.file, name=MAP_NAME, suffix=".png", default_folder=".",
+                                          command="verify --map"))
     if args.schedule is not None:  # issue 21
         return _check_slot_schedule(args, gs, rate)
     if args.derive_schedule:
@@ -292,7 +301,7 @@ def _stability_map(args, gs, region: OperatingRegion) -> int:
 
     data = stability_map(gs, vr_max=max(region.vr_max, 15.0), omega_r_max=region.omega_r_max)
     runs = None if args.map_scenario in ("none", "") else simulated_runs(args.map_scenario, gs)
-    write_stability_map(data, args.out, runs)
+    write_stability_map(data, args.map_file, runs)
     for name, by_loop in data["laws"].items():
         for il, rho in by_loop.items():
             i10 = int(np.argmin(np.abs(data["rates_hz"] - 10.0)))
@@ -303,5 +312,5 @@ def _stability_map(args, gs, region: OperatingRegion) -> int:
     for run in runs or []:
         print(f"  {args.map_scenario}, {run['law']} law, at {run['rate_hz']:g} Hz: largest module v_r {run['vr_max_mps']:.3g} m/s, "
               f"{'diverged' if run['diverged'] else 'not diverged'}")
-    print(f"  wrote {args.out}")
+    print(f"  wrote {args.map_file}")
     return 0

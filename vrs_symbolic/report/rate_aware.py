@@ -68,5 +68,5 @@ def rate_aware_markdown(computed: dict) -> str:
                  "an outer module's reference speed would leave the certified range.")
     lines.append("- The stability map over control rate and reference speed, both laws, with simulated fig9 runs: "
                  "`reports/evidence/stability_map.png`, from `vrs verify --gains paper-rate-aware --map --omega-max 1.4 "
-                 "--out reports/evidence/stability_map.png` (not rerun by `vrs reproduce`).")
+                 "--out reports/evidence` (not rerun by `vrs reproduce`).")
     return "\n".join(lines)

@@ -16,6 +16,7 @@ from typing import Sequence
 
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import atomic_write_bytes, atomic_write_text, load_gains
+from vrs_symbolic.progress import Phases
 from vrs_symbolic.report.common import has_random_inputs
 from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown
 from vrs_symbolic.report.findings import findings_runs, section_left_out
@@ -31,7 +32,7 @@ from vrs_symbolic.report.writer import write_metrics_csv, write_report
 from vrs_symbolic.scenarios import known_scenarios, load_scenario
 from vrs_symbolic.sim import simulate
 
-__all__ = ["DEFAULT_REPORT_DIR", "run_scenarios", "rendered_figures", "default_workers", "selected_scenarios",
+__all__ = ["DEFAULT_REPORT_DIR", "REPRODUCE_PHASES", "run_scenarios", "rendered_figures", "default_workers", "selected_scenarios",
            "reproduce"]
 
 #: Where :func:`~vrs_symbolic.report.reproduce` writes unless told otherwise.
@@ -39,12 +40,19 @@ __all__ = ["DEFAULT_REPORT_DIR", "run_scenarios", "rendered_figures", "default_w
 DEFAULT_REPORT_DIR = "reports"
 
 
-def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None) -> dict:
+#: the phases of :func:`reproduce`, each announced on stderr as it starts (``vrs_symbolic.progress.Phases``)
+REPRODUCE_PHASES = ("scenarios", "figures", "seed repeats", "findings", "links", "experiments", "verification",
+                    "robustness campaigns", "narrow passage", "rate-aware law", "robust torque layer", "tuned gains",
+                    "write report")
+
+
+def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None, phases=None) -> dict:
     """Simulate each scenario; write its metrics and figures; return {name: (result, metrics)}.
 
     One line per scenario goes to ``log``; on an interactive terminal a progress bar runs below.
     With an ``executor`` (``concurrent.futures``-style) the figures are drawn there while the
-    next scenario runs; this returns after every figure is written.
+    next scenario runs; this returns after every figure is written. ``phases``: a
+    :class:`~vrs_symbolic.progress.Phases` told when the scenarios and the figures start.
     """
     from vrs_symbolic.plots import plot_result
     from vrs_symbolic.progress import ProgressBar
@@ -54,6 +62,8 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, exec
     # the module loops the scenarios need are independent builds: compile them side by side first
     prebuild_loop_functions(names)
     results, figures = {}, []
+    if phases is not None:
+        phases.start("scenarios", f"{len(names)} simulation(s)")
     with ProgressBar(len(names), "vrs reproduce", log=log, unit="scenario") as bar:
         for name in names:
             t0 = time.perf_counter()
@@ -69,6 +79,8 @@ def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, exec
             results[name] = (result, metrics)
             bar.write(f"  {name:22s} {time.perf_counter() - t0:6.2f} s  diverged={metrics['diverged']}")
             bar.update(postfix=name)
+    if phases is not None and figures:
+        phases.start("figures", f"waiting for the figures of {len(figures)} run(s)")
     for done in figures:  # only this process writes into out_dir: a stopped worker leaves nothing there
         for file_name, data in done.result().items():  # a figure that failed raises here
             atomic_write_bytes(out_dir / "figures" / file_name, data)
@@ -154,6 +166,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
     out = FsPath(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     gains = load_gains("paper")
+    phases = Phases(REPRODUCE_PHASES, "vrs reproduce")
     executor = _executor(workers)
     try:
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
@@ -164,31 +177,49 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         pending = {n: executor.submit(repeat_rows, n) for n in wanted}
         campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
                      for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
-        results = run_scenarios(names, out, plots=plots, log=log, executor=executor)
+        results = run_scenarios(names, out, plots=plots, log=log, executor=executor, phases=phases)
+        phases.start("seed repeats", f"{len(pending)} scenario(s) with random inputs, over their seeds")
         repeats = {n: f.result() for n, f in pending.items()}
         # the sections' own runs, then their Markdown from them
+        phases.start("findings")
         findings = findings_runs(results)
+        phases.start("links", "admittance on against off")
         linked = links_comparison(results)
+        links_section = links_markdown(results, linked)
+        phases.start("experiments", "Sec. 4.3 repeated")
         experiment_runs = experiment_rows(repeats)
+        experiments_section = experiments_markdown(experiment_runs)
+        phases.start("verification", "vrs verify on the paper's gains")
         verification = verification_results(results, gains)
+        phases.start("robustness campaigns", f"{len(campaigns)} campaign(s) of fig10")
+        robustness_section = section_robustness([f.result() for f in campaigns])
+        phases.start("narrow passage")
+        passage_section = section_passage(results, out / "figures")
+        phases.start("rate-aware law")
+        rate_aware_section = rate_aware.result()
+        phases.start("robust torque layer")
+        robust_section = robust.result()
+        phases.start("tuned gains", "re-simulating the tuned gain files")
+        tuning_section = tuning.result()
         sections = {
-            "Physically linked modules: admittance on against off (eqs (9)-(10))": links_markdown(results, linked),
-            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": experiments_markdown(experiment_runs),
-            "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)":
-                section_robustness([f.result() for f in campaigns]),
-            "Through a narrow passage: the formation changes shape, the links hold (issue 21)":
-                section_passage(results, out / "figures"),
+            "Physically linked modules: admittance on against off (eqs (9)-(10))": links_section,
+            "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": experiments_section,
+            "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)": robustness_section,
+            "Through a narrow passage: the formation changes shape, the links hold (issue 21)": passage_section,
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": verification_markdown(verification),
-            "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware.result(),
-            "Robust to the ground: the robust torque layer (`gains/paper-robust.toml`)": robust.result(),
-            "Tuned gains (`vrs tune`)": tuning.result(),
+            "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware_section,
+            "Robust to the ground: the robust torque layer (`gains/paper-robust.toml`)": robust_section,
+            "Tuned gains (`vrs tune`)": tuning_section,
         }
     except BaseException:
         # Ctrl-C or a failure: stop at once instead of drawing the queued figures first
         _stop(executor)
         raise
     executor.shutdown(wait=True)
+    phases.start("write report", f"{out / 'REPORT.md'} and metrics.csv")
     write_metrics_csv(results, out)
-    return write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections, repeats=repeats,
-                        findings=findings)
+    report = write_report(results, out, wall_s=time.perf_counter() - t0, sections=sections, repeats=repeats,
+                          findings=findings)
+    phases.close()
+    return report

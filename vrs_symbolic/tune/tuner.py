@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import GainSet, ModuleGains, load_gains, save_gains
+from vrs_symbolic.progress import Phases
 from vrs_symbolic.tune import core
 from vrs_symbolic.tune.evaluate import (
     CaseComparison,
@@ -52,6 +53,8 @@ __all__ = [
     "run_tuning",
 ]
 
+#: the phases of :func:`run_tuning`, each announced on stderr as it starts (``vrs_symbolic.progress.Phases``)
+TUNE_PHASES = ("optimisation", "exact re-simulation", "verification", "held-out cases", "robust trials", "write gains")
 #: ipopt iterations or CMA-ES generations when ``max_iter`` is None.
 DEFAULT_MAX_ITER = {"ipopt": 100, "cma": 300}
 #: Iterations (ipopt) or generations (CMA-ES) without a relative improvement of 1e-4 that end a run.
@@ -489,6 +492,9 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     design = getattr(strategy, "n_starts", 0)  # points of a multi-start design (ipopt's), evaluated first
     if isinstance(progress, bool):
         progress = core.Progress(method, enabled=progress, total=max_iter if not design else None)
+    # the phases after the optimisation have no bar of their own: one line each on stderr
+    phases = Phases(TUNE_PHASES, "vrs tune", stream=progress.stream, enabled=progress.enabled)
+    phases.start("optimisation", method)
     problem, executor = setup.problem, None
     if design > 0 and (workers > 1 or dask is not None):
         import dataclasses
@@ -518,20 +524,24 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
     if evaluate_exact and not (stop is not None and stop.requested):
         initial = setup.base_gains
         start = setup.gain_set(setup.theta_start)
+        phases.start("exact re-simulation", "initial, start and tuned gains")
         exact = _exact_evaluation(setup, {"initial": initial, "start": start, "tuned": tuned})
         verify_results = {}
         if run_verify:
             regions = [ReferenceRegion(s.label, 1.0 / s.dt, s.v_max, s.omega_max, s.omega_max,
                                        float(setup.options["omega_r_max"]), float(setup.options["speed_quantile"]))
                        for s in setup.stability]
+            phases.start("verification", "vrs verify on the tuned set over the training and held-out regions")
             regions += [reference_region(h, tuned, omega_r_max=float(setup.options["omega_r_max"])) for h in heldout]
             verification = verify_tuned(tuned, regions, heldout=[r.label for r in regions[len(setup.stability):]])
             verify_results = verification.provenance()
         if heldout:
             from vrs_symbolic.tune.evaluate import tuning_report_rows
 
+            phases.start("held-out cases", ", ".join(heldout))
             heldout_rows = tuning_report_rows(initial, tuned, [], heldout)
         if robust is not None:
+            phases.start("robust trials", "the campaign's trials with the initial and the tuned gains")
             robust_figures = robust.report(initial, tuned)
         prov = build_provenance(setup, opt, method, exact=exact, heldout=heldout, verify_results=verify_results,
                                 started=started, wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
@@ -540,7 +550,9 @@ def run_tuning(setup: TuningSetup, *, method: str = "ipopt", max_iter: int | Non
             prov.update(robust.provenance(robust_figures))
         tuned = setup.gain_set(opt.x, prov, source=str(out) if out else "vrs tune")
         if out is not None:
+            phases.start("write gains", str(out))
             save_gains(tuned, out)
+        phases.close()
     return TuneResult(setup=setup, optimization=opt, gains=tuned, exact=exact, heldout_rows=heldout_rows,
                       wall_time_s=time.perf_counter() - t0 + setup.timings.get("setup_s", 0.0),
                       verification=verification, robust=robust_figures)
