@@ -14,6 +14,7 @@ release = version = __version__
 
 extensions = [
     "sphinx.ext.autodoc",
+    "sphinx.ext.intersphinx",
     "sphinx.ext.autosummary",
     "sphinx.ext.mathjax",
     "numpydoc",
@@ -26,7 +27,8 @@ autosummary_generate = True
 templates_path = ["_templates"]
 # nitpicky: every cross-reference must resolve (the test builds with -W -n). The standard
 # library's and numpy's types are named in the docstrings in plain words; the build reaches no
-# network, so no intersphinx inventories: the names below are left as text.
+# network, so no online intersphinx inventories (the standard library's local one below, where
+# python3-doc is installed): the names below are left as text.
 nitpicky = True
 nitpick_ignore_regex = [
     ("py:class", r"(numpy\.)?ndarray|array_like|array-like|casadi\..*|ca\..*|optional|default.*|callable"
@@ -35,6 +37,16 @@ nitpick_ignore_regex = [
                  r"|shape.*|\(.*|.*\)|object|type|Any|Path-like|file-like|TextIO|.*_like|\d.*"),
     ("py:obj", r"(numpy|np|casadi|ca|matplotlib|os|pathlib)\..*"),
 ]
+
+# intersphinx without the network: the standard library's inventory of Debian's python3-doc
+# (.ci/run installs it), used only where the file exists; numpy's, casadi's and python-control's
+# would need the network, so their names stay text (nitpick_ignore_regex above).
+import glob  # noqa: E402
+
+_PYTHON_INVENTORY = sorted(glob.glob("/usr/share/doc/python3.*/html/objects.inv"))  # the versioned folder
+# the inventory's own version names the online pages it links to (python3.11 -> docs.python.org/3.11)
+intersphinx_mapping = ({"python": ("https://docs.python.org/" + _PYTHON_INVENTORY[-1].split("/")[4][len("python"):],
+                                   _PYTHON_INVENTORY[-1])} if _PYTHON_INVENTORY else {})
 
 # numpydoc: the docstrings are numpydoc; class member tables are listed explicitly in api.rst
 numpydoc_show_class_members = False

@@ -1,6 +1,7 @@
 """The public API (``vrs_symbolic.__all__``), its numpydoc docstrings, and the Sphinx site."""
 
 import doctest
+import re
 import importlib.util
 import inspect
 import subprocess
@@ -124,7 +125,6 @@ def test_sphinx_builds_with_warnings_as_errors(tmp_path):
         assert f'id="{found[0][: -len(".html")]}"' in (html / "api" / found[0]).read_text(), name
     assert (html / "tutorials" / "path.html").is_file()
     import html as html_text
-    import re
 
     cli = html_text.unescape(re.sub(r"<[^>]+>", "", (html / "cli.html").read_text()))
     from vrs_symbolic.cli import COMMANDS
@@ -134,3 +134,46 @@ def test_sphinx_builds_with_warnings_as_errors(tmp_path):
     assert "--trials" in cli and "--vary" in cli and "--rate" in cli  # options, with their two hyphens
     for page in ("formats", "changelog", "internals", "firmware", "readings"):
         assert (html / f"{page}.html").is_file(), page
+
+
+_FIGURE = re.compile(r"^\.\. (?:figure|image):: (\S+)\s*$", re.MULTILINE)
+
+
+def _tutorials() -> list[Path]:
+    return sorted(p for p in (ROOT / "docs" / "tutorials").glob("*.rst") if p.name != "index.rst")
+
+
+def test_every_tutorial_renders_its_equations_and_shows_a_figure_that_exists():
+    """Issue 26: each tutorial has at least one ``.. math::`` block and one figure (or image)
+    whose file exists, drawn by docs/_static/make_tutorial_figures.py and kept below 150 KB."""
+    spec = importlib.util.spec_from_file_location("make_tutorial_figures",
+                                                  ROOT / "docs" / "_static" / "make_tutorial_figures.py")
+    figures = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(figures)
+    tutorials = _tutorials()
+    assert {p.stem for p in tutorials} == set(figures.COMMANDS) and len(tutorials) >= 7
+    for page in tutorials:
+        text = page.read_text(encoding="utf-8")
+        assert re.search(r"^\.\. math::", text, re.MULTILINE), f"{page.name}: no .. math:: block"
+        targets = _FIGURE.findall(text)
+        assert targets, f"{page.name}: no figure or image"
+        for target in targets:
+            path = (page.parent / target).resolve()
+            assert path.is_file(), f"{page.name}: {target} does not exist"
+            assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size < 150_000, target
+        own = page.parent.parent / "_static" / "tutorials" / f"{page.stem}.png"
+        assert f"../_static/tutorials/{page.stem}.png" in targets and own.is_file(), page.name
+
+
+def test_tutorial_equations_carry_the_paper_numbers_of_the_symbolic_layer():
+    """Every ``\\tag{N}`` of a tutorial is an equation the symbolic layer implements with that
+    number in its comments (``# eq (N)``), so the pages quote the equations the code runs."""
+    code = "\n".join(p.read_text() for p in (ROOT / "vrs_symbolic" / "symbolic").glob("*.py"))
+    numbered = {int(n) for n in re.findall(r"eqs? \((\d+)\)", code)}
+    numbered |= {int(n) for a, b in re.findall(r"eqs \((\d+)\)-\((\d+)\)", code) for n in range(int(a), int(b) + 1)}
+    tags = set()
+    for page in _tutorials():
+        for tag in re.findall(r"\\tag\{([^}]+)\}", page.read_text(encoding="utf-8")):
+            tags |= {int(n) for n in tag.split("-")}
+    assert tags and tags <= numbered, sorted(tags - numbered)
+    assert {1, 2, 3, 4, 5, 6, 16, 17, 18, 19, 20, 21, 22, 25, 26, 27} <= tags

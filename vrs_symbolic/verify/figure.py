@@ -163,6 +163,6 @@ def region_figure(result: VerificationResult) -> Figure:
     ax.legend(loc="upper right", fontsize=8)
     for ax in axes.flat:  # clear of the top tick label (the maps run to the panel edge)
         ax.set_title(ax.get_title(), pad=10)
-    fig.suptitle(f"vrs verify: {result.gains.source}, K = ({result.gains.module.K_x:g}, {result.gains.module.K_y:g}, "
+    fig.suptitle(f"vrs verify: {display_path(result.gains.source)}, K = ({result.gains.module.K_x:g}, {result.gains.module.K_y:g}, "
                  f"{result.gains.module.K_th:g}), {'OK' if result.ok else f'{len(result.violations)} violation(s)'}")
     return fig
