@@ -105,3 +105,25 @@ def test_campaign_announces_every_phase(tmp_path, capsys):
     assert "campaign fig10: 2/2 trials" in err  # the trials' own progress lines stay
     run_campaign(spec, tmp_path / "quiet", workers=1, progress=False, plots=False)
     assert _phases(capsys.readouterr().err, "campaign fig10") == []
+
+
+def test_admittance_tuning_announces_its_phases(tmp_path, capsys, monkeypatch):
+    """``vrs tune --params M_a,B_a`` (its own CMA-ES on exact linked runs) has two phases; the
+    optimisation is replaced by a stand-in here (the wiring is under test)."""
+    from types import SimpleNamespace
+
+    import vrs_symbolic.params as params
+    import vrs_symbolic.tune.admittance as admittance
+    from helpers import vrs
+
+    opt = SimpleNamespace(value0=2.0, value=1.0, n_evaluations=3, wall_time_s=0.1)
+    tuned = SimpleNamespace(admittance=SimpleNamespace(M_a=200.0, B_a=150.0))
+    monkeypatch.setattr(admittance, "tune_admittance", lambda *a, **k: (tuned, opt))
+    written = []
+    monkeypatch.setattr(params, "save_gains", lambda gs, path: written.append(path))
+    code, out, err = vrs(capsys, "tune", "--scenario", "exp1", "--params", "M_a,B_a", "--file", tmp_path / "a.toml")
+    assert code == 0 and written == [str(tmp_path / "a.toml")], err
+    assert _phases(err, "vrs tune") == ["optimisation", "write gains"]
+    code, out, err = vrs(capsys, "tune", "--scenario", "exp1", "--params", "M_a,B_a", "--file", tmp_path / "b.toml",
+                         "--no-progress")
+    assert code == 0 and _phases(err, "vrs tune") == []

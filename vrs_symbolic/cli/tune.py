@@ -203,11 +203,17 @@ def run_admittance(args: argparse.Namespace, out: str) -> int:
     from vrs_symbolic.params import save_gains
     from vrs_symbolic.tune.admittance import AdmittanceCost, tune_admittance
 
+    from vrs_symbolic.progress import Phases
+
     cost = AdmittanceCost(link_force_weight_m=args.w_link_force, settle_s=args.settle)
     print(f"vrs tune: admittance M_a, B_a on {args.scenario} (CMA-ES, exact linked simulations) ...", file=sys.stderr)
+    phases = Phases(("optimisation", "write gains"), "vrs tune", enabled=not args.no_progress)
+    phases.start("optimisation", "cma, exact linked simulations")
     tuned, opt = tune_admittance(args.scenario, gains=args.gains, cost=cost, max_iter=args.max_iter,
                                  popsize=args.popsize, seed=args.seed, progress=not args.no_progress)
+    phases.start("write gains", out)
     save_gains(tuned, out)
+    phases.close()
     print(f"  objective: {_number_text(opt.value0)} -> {_number_text(opt.value)} ({opt.n_evaluations} simulations of "
           f"each case, {opt.wall_time_s:.1f} s)")
     print(f"  tuned: M_a = {tuned.admittance.M_a:.6g} kg, B_a = {tuned.admittance.B_a:.6g} N s/m")
