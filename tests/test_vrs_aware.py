@@ -73,3 +73,33 @@ def test_at_exp1s_corner_a_plan_around_the_vrs_runs_where_a_plan_for_the_path_wa
     # the VRS itself 0.6 m off a 1.3 m passage: no plan mends it, and the refusal says it tried
     with pytest.raises(ParamError, match="planned again around the VRS as it runs, it found no schedule"):
         simulate(held_out_scenario(cases["parallel2 at exp1's 135 deg corner"]))
+
+
+def test_a_ctrl_c_inside_the_planners_ipopt_is_not_swallowed(monkeypatch):
+    """casadi's ipopt catches SIGINT and returns (a plan would run on, and `vrs reproduce` with it):
+    the planner holds the signal over each solve and raises it after."""
+    import os
+    import signal
+    import threading
+
+    import casadi as ca
+
+    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+
+    real = ca.Opti.solve
+    sent = []
+
+    def solve_with_a_ctrl_c(self):  # the signal lands inside the passage's big NLP, ipopt at work
+        if self.nx > 200 and not sent:
+            sent.append(threading.Timer(0.1, lambda: os.kill(os.getpid(), signal.SIGINT)))
+            sent[0].start()
+        return real(self)
+
+    monkeypatch.setattr(ca.Opti, "solve", solve_with_a_ctrl_c)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            plan_scenario("passage-cross9")
+    finally:
+        for timer in sent:
+            timer.cancel()
+    assert sent

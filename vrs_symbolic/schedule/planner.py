@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from vrs_symbolic.interrupts import deferred_signals
 from vrs_symbolic.params import ParamError
 from vrs_symbolic.schedule.schedule import ScheduleWindow, SlotSchedule
 from vrs_symbolic.symbolic.deformation import connector_length_squared, lateral_offset, module_velocity_along_path
@@ -444,7 +445,8 @@ def _static_shape_from(formation, left, right, kappa, st: PlannerSettings, slack
         opti.set_initial(sigma, max(left + right, 1.0) if math.isfinite(left + right) else 1.0)
     opti.solver("ipopt", {"print_time": False, "expand": True}, {"print_level": 0, "sb": "yes", "max_iter": 300})
     try:
-        sol = opti.solve()
+        with deferred_signals():  # casadi's ipopt would swallow a Ctrl-C (or SIGTERM) and the plan run on
+            sol = opti.solve()
     except RuntimeError:
         return None
     shape = np.array(sol.value(P)).reshape(2, N).T
@@ -552,7 +554,8 @@ def _solve(formation, path, corridor, stations, reach, v_vrs, v_module_max, st: 
                                                  "tol": 1e-8, "acceptable_tol": 1e-6})
     t0 = time.perf_counter()
     try:
-        sol = opti.solve()
+        with deferred_signals():  # casadi's ipopt would swallow a Ctrl-C (or SIGTERM) and the plan run on
+            sol = opti.solve()
         ok = True
     except RuntimeError:
         sol, ok = opti.debug, False

@@ -469,7 +469,7 @@ def run_tuning(setup: TuningSetup, *, method: str | core.Ipopt | core.Cma = "ipo
     executor (``open_executor``), each worker building the
     problem once; the result is the serial one.
 
-    ``method``: a strategy object (``Ipopt(...)`` or ``Cma(...)`` of :mod:`vrs_symbolic.tune.core`),
+    ``method``: a strategy object (``Ipopt(...)`` or ``Cma(...)`` of ``vrs_symbolic.tune.core``),
     which then carries every option of the search (``max_iter``, ``tol``, ``sigma0``, ``popsize``,
     ``max_evaluations``, ``seed``, ``hessian``, ``n_starts``, ``start_radius``, ``barrier`` are
     not to be given beside it); or its name, ``"ipopt"`` or ``"cma"``, with those keywords.
