@@ -447,11 +447,18 @@ class RobustOptions:
     disturbance_observer : bool
         A first-order observer of the lumped acceleration mismatch, compensated in tau_eq
         (:func:`vrs_symbolic.symbolic.smc.disturbance_observer_update`).
+    reference_regressor : bool
+        With ``estimate_resistance``: the resistance in tau_eq is theta_hat * fbar(V_c) and the
+        adaptation's regressor is Mbar^-1 fbar(V_c), at the velocity command V_c, not at the
+        measured V (desired compensation, Sadegh and Horowitz 1990; issue 20: the measured-V
+        Coulomb term, sampled at the control rate, cancels the plant's own friction damping
+        about omega = 0). Needs ``estimate_resistance``.
     """
 
     per_channel: bool = False
     estimate_resistance: bool = False
     disturbance_observer: bool = False
+    reference_regressor: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -459,6 +466,9 @@ class RobustOptions:
             if not isinstance(value, (bool, np.bool_)):
                 raise ParamError(f"robust.{f.name}: expected true or false, got {value!r}")
             object.__setattr__(self, f.name, bool(value))
+        if self.reference_regressor and not self.estimate_resistance:
+            raise ParamError("robust.reference_regressor: expected estimate_resistance = true with it (it is the "
+                             "regressor of the resistance estimate), got estimate_resistance = false")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -474,5 +484,5 @@ class RobustOptions:
 
     def tag(self) -> str:
         """Short label of the switches that are on (for Function names), '' when all are off."""
-        short = {"per_channel": "P", "estimate_resistance": "E", "disturbance_observer": "O"}
+        short = {"per_channel": "P", "estimate_resistance": "E", "disturbance_observer": "O", "reference_regressor": "Y"}
         return "".join(short[n] for n in self.names() if getattr(self, n))

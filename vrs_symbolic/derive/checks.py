@@ -327,6 +327,37 @@ def _item_robust_l_dot(rng, n) -> DerivationItem:
     )
 
 
+def _item_robust_reference_l_dot(rng, n) -> DerivationItem:
+    ins, derived, closed = derived_robust_l_dot(reference=True)
+    f = ca.Function("robust_reference_l_dot", ins, [derived, closed])
+    d_vals, c_vals = _evaluate_columns(f, _robust_columns(rng, n))
+    dev_abs, dev_rel = _deviation(d_vals, c_vals)
+    return DerivationItem(
+        key="09_robust_reference_l_dot",
+        title="Ldot of the resistance adaptation at the command ([robust] reference_regressor, not in the paper)",
+        equations="(16), (22)-(27), (30) + the adaptation law",
+        method=[
+            "Plant: eq (16) with the resistance theta * fbar(V); controller: tau = tau_eq (eq (25), 'exact') + "
+            "Bbar^-1 (theta_hat fbar(V_c) - fbar(V)) + tau_sw (eq (26) per channel): the resistance at the "
+            "velocity command V_c (desired compensation, Sadegh and Horowitz 1990).",
+            "theta_hat_dot = -Gamma D s Mbar^-1 fbar(V_c) (`smc.resistance_adaptation_rate` at V_c).",
+            "L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2; Ldot = grad_s L . sdot + grad_theta_hat L . "
+            "theta_hat_dot (`casadi.gradient`).",
+            "Closed form checked against: Ldot = -sum_i D_i s_i (gamma_i sat(s_i, eps_i) + theta_i (Y_i(V) - "
+            "Y_i(V_c))), Y = Mbar^-1 fbar: the theta~ terms cancel; the friction term is <= 0 wherever "
+            "s_i (v_i - v_c,i) >= 0 (Y_i non-decreasing), so Ldot < 0 outside the boundary layer while the "
+            "integral part K_s z of s stays inside it (`vrs verify` samples that).",
+        ],
+        labels=["\\dot L"],
+        derived=derived, closed_form=closed,
+        closed_form_source="`smc.reference_lyapunov_rate`; smc.py module documentation",
+        max_abs_dev=dev_abs, max_rel_dev=dev_rel, n_samples=n,
+        sampling=["as item 08"],
+        notes=["Mass and inertia mismatch are not part of this identity: they are left to gamma (issue 20).",
+               "Torque saturation is not part of this identity (it holds while |tau| <= tau_max)."],
+    )
+
+
 def _link_energy_states(rng, n) -> np.ndarray:
     """(12, n) states of two linked modules, each module drawn independently (a shared draw would only move the
     link rigidly, and the damper power the check compares against would vanish)."""
@@ -424,5 +455,5 @@ def derivation_items(seed: int = DEFAULT_SEED, n_samples: int = DEFAULT_SAMPLES)
     if int(n_samples) != n_samples or n_samples < 1:
         raise ValueError(f"n_samples: expected a positive integer, got {n_samples!r}")
     builders = [_item_error_model, _item_w1_dot, _item_s_dot, _item_tau_eq, _item_l2_dot, _item_link_energy,
-                _item_admittance_pole, _item_robust_l_dot]
+                _item_admittance_pole, _item_robust_l_dot, _item_robust_reference_l_dot]
     return [build(np.random.default_rng(seed + i), int(n_samples)) for i, build in enumerate(builders)]

@@ -35,6 +35,9 @@ from vrs_symbolic.symbolic.smc import (
     equivalent_torque,
     estimated_resistance_torque,
     lyapunov_L2,
+    reference_compensation_torque,
+    reference_lyapunov_rate,
+    reference_lyapunov_rates,
     resistance_adaptation_rate,
     resistance_regressor,
     robust_lyapunov,
@@ -298,8 +301,13 @@ def derived_l2_dot(mapping: str = "model", with_mismatch: bool = False):
     return ins, L2_dot, closed, dict(s=s, s_dot=s_dot, D=D, tau=tau)
 
 
-def derived_robust_l_dot():
+def derived_robust_l_dot(reference: bool = False, per_channel: bool = False):
     """(inputs, Ldot_derived, Ldot_closed_form) of the resistance adaptation (``[robust]``).
+
+    ``reference``: the ``reference_regressor`` option (tau_eq's resistance theta_hat fbar(V_c) in
+    place of fbar(V), regressor at V_c); closed form ``smc.reference_lyapunov_rate``.
+    ``per_channel``: the two Ldot_i of L = L_v + L_omega, L_i = s_i^2 / 2 + theta~_i^2 / (2 Gamma_i)
+    (2-vectors; the channels decouple on the model: Mbar is diagonal and tau_eq cancels Cbar V).
 
     The plant is the nominal model eq (16) with its resistance theta * fbar (theta[2] the true
     factors); the controller applies tau = tau_eq (eq (25)) + Bbar^-1 (theta_hat - 1) fbar +
@@ -317,20 +325,26 @@ def derived_robust_l_dot():
     e_c = p["V"] - p["V_c"]
     s = sliding_surface(e_c, p["z"], g.k_s0, g.k_s1)  # eq (22)
     gamma, eps = ca.vertcat(rg.gamma_v, rg.gamma_w), ca.vertcat(rg.eps_v, rg.eps_w)
+    compensation = (reference_compensation_torque(theta_hat, p["V"], p["V_c"], mp) if reference
+                    else estimated_resistance_torque(theta_hat, p["V"], mp))
     tau = asmc_torque(equivalent_torque(e_c, p["z"], p["Vdot_c"], p["V"], mp, g.k_s0, g.k_s1, resolution="exact")
-                      + estimated_resistance_torque(theta_hat, p["V"], mp),
-                      channel_switching_torque(s, gamma, eps, mp, "model"))
+                      + compensation, channel_switching_torque(s, gamma, eps, mp, "model"))
     # the plant's resistance is theta * fbar: an acceleration -(theta - 1) Mbar^-1 fbar beyond the nominal
     mismatch = -(theta - 1) * resistance_regressor(p["V"], mp)
     s_dot = _s_dot_with_torque(p, tau, e_c, p["V"], mismatch)
     D = surface_rate_factor(e_c, p["z"], g.k_s1)
     rate = ca.vertcat(rg.rate_roll, rg.rate_turn)
-    theta_dot = resistance_adaptation_rate(s, D, p["V"], mp, rate)
+    theta_dot = resistance_adaptation_rate(s, D, p["V_c"] if reference else p["V"], mp, rate)
     s_sym = named_symbols("s_v", "s_omega")
     L = robust_lyapunov(s_sym, theta_hat - theta, rate)
     grad_s = ca.substitute(ca.gradient(L, s_sym), s_sym, s)
     grad_th = ca.substitute(ca.gradient(L, theta_hat), s_sym, s)
-    L_dot = ca.dot(grad_s, s_dot) + ca.dot(grad_th, theta_dot)
-    closed = robust_lyapunov_rate(s, D, gamma, eps)
+    L_dot = grad_s * s_dot + grad_th * theta_dot  # per channel: L is a sum of one term per channel
+    closed = (reference_lyapunov_rates(s, D, gamma, eps, theta, p["V"], p["V_c"], mp) if reference
+              else -gamma * D * s * sat(s, eps))
+    if not per_channel:
+        L_dot = ca.dot(grad_s, s_dot) + ca.dot(grad_th, theta_dot)
+        closed = (reference_lyapunov_rate(s, D, gamma, eps, theta, p["V"], p["V_c"], mp) if reference
+                  else robust_lyapunov_rate(s, D, gamma, eps))
     ins = [p["V"], p["V_c"], p["Vdot_c"], p["z"], p["gv"], p["mv"], rv, theta_hat, theta]
     return ins, L_dot, closed

@@ -31,6 +31,11 @@ which leaves every expression below as it was) adds, outside the saturation:
   sdot = D (M^-1 (theta_hat - theta) fbar - gamma sat(s, eps)), so with
   L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2 and theta_hat_dot = -Gamma D s M^-1 fbar,
   Ldot = -sum_i gamma_i D_i s_i sat(s_i) <= 0 (the projection only lowers it);
+  with ``reference_regressor`` the resistance term is theta_hat * fbar(V_c) (at the command, not
+  the measured V) and theta_hat_dot = -Gamma D s Mbar^-1 fbar(V_c); the theta~ terms cancel
+  alike and Ldot = -sum_i D_i s_i (gamma_i sat(s_i) + theta_i (Y_i(V) - Y_i(V_c))), whose second
+  term is <= 0 wherever s_i e_i >= 0 (Y_i is non-decreasing: the plant's own friction damping,
+  which the measured-V compensation cancels at the control rate);
 * ``disturbance_observer``: d_hat, a first-order low-pass estimate of the acceleration the
   nominal model misses (:func:`disturbance_observer_update`), subtracted in tau_eq.
 
@@ -153,6 +158,24 @@ def robust_lyapunov_rate(s, D, gamma, eps):
     return -ca.dot(gamma * D * s, sat(s, eps))
 
 
+def reference_compensation_torque(theta, V, V_c, mp):
+    """Bbar^-1 (theta fbar(V_c) - fbar(V)): what tau_eq adds when its resistance is theta * fbar at the
+    command V_c in place of the nominal fbar(V) (``reference_regressor``)."""
+    return ca.solve(input_matrix(mp), theta * track_soil_resistance(V_c, mp) - track_soil_resistance(V, mp))
+
+
+def reference_lyapunov_rates(s, D, gamma, eps, theta, V, V_c, mp):
+    """Per channel, the closed form of Ldot_i (L_i = s_i^2 / 2 + theta~_i^2 / (2 Gamma_i)) with the
+    reference regressor: -D_i s_i (gamma_i sat(s_i, eps_i) + theta_i (Y_i(V) - Y_i(V_c)))."""
+    friction = theta * (resistance_regressor(V, mp) - resistance_regressor(V_c, mp))
+    return -D * s * (gamma * sat(s, eps) + friction)
+
+
+def reference_lyapunov_rate(s, D, gamma, eps, theta, V, V_c, mp):
+    """Closed form of Ldot with the reference regressor: the sum of :func:`reference_lyapunov_rates`."""
+    return ca.sum1(reference_lyapunov_rates(s, D, gamma, eps, theta, V, V_c, mp))
+
+
 def disturbance_observer_update(d_hat, V, V_prev, tau_prev, mp, bandwidth_hz, dt):
     # first-order observer of d = Vdot - Mbar^-1 (Bbar tau - Cbar V - fbar(V)) (the acceleration the model
     # misses): d_hat += alpha (measured - predicted - d_hat), alpha = w T / (1 + w T), w = 2 pi f_bw: the
@@ -241,10 +264,15 @@ def _robust_asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, 
     parts = {}
     if robust.estimate_resistance:
         theta = 1 + started * (state.theta - 1)  # the nominal model (theta = 1) before the first call
-        tau_eq = tau_eq + estimated_resistance_torque(theta, V, mp)
+        if robust.reference_regressor:  # theta_hat fbar(V_c) in place of fbar(V), regressor at V_c
+            tau_eq = tau_eq + reference_compensation_torque(theta, V, V_c, mp)
+            V_y = V_c
+        else:
+            tau_eq = tau_eq + estimated_resistance_torque(theta, V, mp)
+            V_y = V
         D = surface_rate_factor(e_c, z, g.k_s1, sign)
         rate = ca.vertcat(rg.rate_roll, rg.rate_turn)
-        parts["theta"] = resistance_adaptation(theta, s, D, V, mp, rate, dt, rg.resistance_min, rg.resistance_max)
+        parts["theta"] = resistance_adaptation(theta, s, D, V_y, mp, rate, dt, rg.resistance_min, rg.resistance_max)
     if robust.disturbance_observer:
         V_prev = Vc_prev + ec_prev  # e_c = V - V_c one period ago
         d_hat = started * disturbance_observer_update(state.d, V, V_prev, state.tau_prev, mp,

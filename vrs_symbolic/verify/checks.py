@@ -221,7 +221,12 @@ def verify(gains=None, *, rate_hz: float = 10.0, region: OperatingRegion | None 
         smc["robust_adaptation"] = rob = robust_adaptation_check(gs, region, seed=seed)
         timings["robust_adaptation"] = time.perf_counter() - t
         worst = rob["max_l_dot_outside_layer"]
-        if (worst is not None and worst >= 0) or rob["max_l_dot"] > 1e-9:
+        inside_ok = rob["max_l_dot"] <= 1e-9 or rob["reference"]  # the reference law: outside the layer only
+        if rob["reference"] and rob["max_l_dot"] > 1e-9:
+            warnings.append(f"[robust] reference_regressor: Ldot of the adaptation reaches {rob['max_l_dot']:.3g} "
+                            "inside the boundary layer (s_i e_i < 0); outside it the maximum is "
+                            f"{worst if worst is None else format(worst, '.3g')}")
+        if (worst is not None and worst >= 0) or not inside_ok:
             violations.append(Violation(check="robust_adaptation_ldot", value=max(worst or 0.0, rob["max_l_dot"]),
                                         where=rob["where"],
                                         message=f"Ldot of the resistance adaptation reaches {rob['max_l_dot']:.4g} "

@@ -116,10 +116,11 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
 
 
 
-@functools.lru_cache(maxsize=1)
-def _robust_l_dot_function() -> ca.Function:
-    ins, l_dot, closed = derivations.derived_robust_l_dot()
-    return ca.Function("robust_l_dot", ins, [l_dot, closed],
+@functools.lru_cache(maxsize=2)
+def _robust_l_dot_function(reference: bool = False) -> ca.Function:
+    # the reference law is checked per channel (Ldot_i, see robust_adaptation_check)
+    ins, l_dot, closed = derivations.derived_robust_l_dot(reference, per_channel=reference)
+    return ca.Function("robust_reference_l_dot" if reference else "robust_l_dot", ins, [l_dot, closed],
                        ["V", "V_c", "Vdot_c", "z", "gains", "model", "robust", "theta_hat", "theta"], ["L_dot", "closed"])
 
 
@@ -130,7 +131,11 @@ def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_sample
     The derived Ldot (``derivations.derived_robust_l_dot``, the gain set's numbers)
     over the sliding-mode box of ``region`` and theta_hat, theta anywhere in the declared set
     ``[resistance_min, resistance_max]^2``; it must be <= 0 everywhere and < 0 outside the
-    boundary layer (any abs(s_i) > eps_i) while D > 0.
+    boundary layer (any abs(s_i) > eps_i) while D > 0. With ``reference_regressor`` (the law of
+    ``smc.reference_lyapunov_rates``) the check is per channel, L = L_v + L_omega: Ldot_i < 0
+    wherever abs(s_i) > eps_i (then s_i e_i > 0 while K_s z_max < eps_i, and the friction term
+    is <= 0); inside its layer a channel with s_i e_i < 0 may have Ldot_i > 0, reported as
+    ``max_l_dot`` (``reference`` in the result says which law was checked).
 
     Returns
     -------
@@ -139,7 +144,8 @@ def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_sample
         ``closed_form_max_abs_dev``, ``where`` (the sample of ``max_l_dot_outside_layer``),
         ``fraction_outside_layer``.
     """
-    ev = ColumnEvaluator(_robust_l_dot_function())
+    reference = gains.robust_options.reference_regressor
+    ev = ColumnEvaluator(_robust_l_dot_function(reference))
     rb = gains.robust
     if not gains.robust_options.per_channel:  # the law then switches with the module's gamma and eps
         rb = rb.replace(gamma_v=gains.module.gamma, gamma_w=gains.module.gamma, eps_v=gains.module.eps_v,
@@ -154,14 +160,26 @@ def robust_adaptation_check(gains: GainSet, region: OperatingRegion, *, n_sample
     theta_hat, theta = (rng.uniform(rb.resistance_min, rb.resistance_max, (2, n)) for _ in range(2))
     l_dot, closed = ev(V, V_c, Vdot_c, z, gains.module.to_vector(), gains.model.to_vector(), rb.to_vector(),
                        theta_hat, theta)
-    l_dot, closed = np.ravel(l_dot), np.ravel(closed)
     g = gains.module
     s = e_c + (g.k_s0 + g.k_s1 * np.abs(e_c)) * z
+    if reference:  # per channel: Ldot_i outside channel i's own layer; the worst channel at each sample
+        l_dot, closed = np.asarray(l_dot).reshape(2, n), np.asarray(closed).reshape(2, n)
+        out_i = np.abs(s) > np.array([rb.eps_v, rb.eps_w])[:, None]
+        dev = float(np.max(np.abs(l_dot - closed)))
+        outside = out_i.any(axis=0)
+        worst_out = np.where(out_i, l_dot, -np.inf).max(axis=0)
+        i = int(np.argmax(np.where(outside, worst_out, -np.inf))) if outside.any() else 0
+        where = dict(v=float(V[0, i]), omega=float(V[1, i]), v_c=float(V_c[0, i]), omega_c=float(V_c[1, i]),
+                     theta_hat=theta_hat[:, i].tolist(), theta=theta[:, i].tolist())
+        return dict(n_samples=n, reference=True, per_channel=True, max_l_dot=float(l_dot.max()),
+                    max_l_dot_outside_layer=float(worst_out[outside].max()) if outside.any() else None,
+                    closed_form_max_abs_dev=dev, fraction_outside_layer=float(outside.mean()), where=where)
+    l_dot, closed = np.ravel(l_dot), np.ravel(closed)
     outside = np.any(np.abs(s) > np.array([rb.eps_v, rb.eps_w])[:, None], axis=0)
     i = int(np.argmax(np.where(outside, l_dot, -np.inf))) if outside.any() else 0
     where = dict(v=float(V[0, i]), omega=float(V[1, i]), v_c=float(V_c[0, i]), omega_c=float(V_c[1, i]),
                  theta_hat=theta_hat[:, i].tolist(), theta=theta[:, i].tolist())
-    return dict(n_samples=n, max_l_dot=float(l_dot.max()),
+    return dict(n_samples=n, reference=bool(reference), max_l_dot=float(l_dot.max()),
                 max_l_dot_outside_layer=float(l_dot[outside].max()) if outside.any() else None,
                 closed_form_max_abs_dev=float(np.max(np.abs(l_dot - closed))),
                 fraction_outside_layer=float(outside.mean()), where=where)
