@@ -144,10 +144,11 @@ def robust_layer_markdown(computed: dict) -> str:
              "(`[robust]`, not in the paper): per-channel switching gains and boundary layers "
              f"(gamma_v = {r.gamma_v:g} m/s^2, gamma_w = {r.gamma_w:g} rad/s^2, eps = {r.eps_v:g}, {r.eps_w:g}), the online "
              f"estimate of the rolling and turning resistance projected onto [{r.resistance_min:g}, {r.resistance_max:g}] "
-             f"({'on' if opts.estimate_resistance else 'off'}) and a disturbance observer of the acceleration the model "
+             f"({'on' if opts.estimate_resistance else 'off'}; at the velocity command V_c, not the measured V: "
+             f"{'on' if opts.reference_regressor else 'off'}) and a disturbance observer of the acceleration the model "
              f"still misses ({'on' if opts.disturbance_observer else 'off'}, {r.observer_bandwidth_hz:g} Hz), all outside "
-             "sat(s). Its constants come from the uncertainty set and the sampled condition, not from these scenarios "
-             "(the file's `[provenance]`). exp2 runs on the declared zero-mean ground (resistance factor 1 +- 0.25 about "
+             "sat(s). Its constants come from the uncertainty set, the sampled condition and the declared speed-noise "
+             "level, not from these scenarios' errors (the file's `[provenance]`). exp2 runs on the declared zero-mean ground (resistance factor 1 +- 0.25 about "
              "the plant's own), exp2-biased on the older draw that is never lighter than the model ([1, 1.5]).",
              "", f"Mean module position error after 5 s (m), mean over {ROBUST_SEEDS} seeds with a Student-t 95 % "
              "interval:", "",
