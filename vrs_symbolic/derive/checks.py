@@ -337,8 +337,8 @@ def _item_robust_reference_l_dot(rng, n) -> DerivationItem:
         title="Ldot of the resistance adaptation at the command ([robust] reference_regressor, not in the paper)",
         equations="(16), (22)-(27), (30) + the adaptation law",
         method=[
-            "Plant: eq (16) with the resistance theta * fbar(V); controller: tau = tau_eq (eq (25), 'exact') + "
-            "Bbar^-1 (theta_hat fbar(V_c) - fbar(V)) + tau_sw (eq (26) per channel): the resistance at the "
+            "Plant: eq (16) with the resistance theta * fbar(V); controller: tau = tau_eq (eq (25), 'exact', with "
+            "theta_hat fbar(V_c) in place of fbar(V)) + tau_sw (eq (26) per channel): the resistance at the "
             "velocity command V_c (desired compensation, Sadegh and Horowitz 1990).",
             "theta_hat_dot = -Gamma D s Mbar^-1 fbar(V_c) (`smc.resistance_adaptation_rate` at V_c).",
             "L = s^T s / 2 + theta~^T Gamma^-1 theta~ / 2; Ldot = grad_s L . sdot + grad_theta_hat L . "

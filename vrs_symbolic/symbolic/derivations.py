@@ -28,14 +28,13 @@ from vrs_symbolic.symbolic.backstepping import (
     lyapunov_W1,
     pose_error,
 )
-from vrs_symbolic.symbolic.module import kinematics, velocity_dynamics
+from vrs_symbolic.symbolic.module import kinematics, track_soil_resistance, velocity_dynamics
 from vrs_symbolic.symbolic.smc import (
     asmc_torque,
     channel_switching_torque,
     equivalent_torque,
     estimated_resistance_torque,
     lyapunov_L2,
-    reference_compensation_torque,
     reference_lyapunov_rate,
     reference_lyapunov_rates,
     resistance_adaptation_rate,
@@ -325,10 +324,13 @@ def derived_robust_l_dot(reference: bool = False, per_channel: bool = False):
     e_c = p["V"] - p["V_c"]
     s = sliding_surface(e_c, p["z"], g.k_s0, g.k_s1)  # eq (22)
     gamma, eps = ca.vertcat(rg.gamma_v, rg.gamma_w), ca.vertcat(rg.eps_v, rg.eps_w)
-    compensation = (reference_compensation_torque(theta_hat, p["V"], p["V_c"], mp) if reference
-                    else estimated_resistance_torque(theta_hat, p["V"], mp))
-    tau = asmc_torque(equivalent_torque(e_c, p["z"], p["Vdot_c"], p["V"], mp, g.k_s0, g.k_s1, resolution="exact")
-                      + compensation, channel_switching_torque(s, gamma, eps, mp, "model"))
+    if reference:  # tau_eq with theta_hat fbar(V_c) in place of fbar(V)
+        tau_eq = equivalent_torque(e_c, p["z"], p["Vdot_c"], p["V"], mp, g.k_s0, g.k_s1, resolution="exact",
+                                   resistance=theta_hat * track_soil_resistance(p["V_c"], mp))
+    else:
+        tau_eq = (equivalent_torque(e_c, p["z"], p["Vdot_c"], p["V"], mp, g.k_s0, g.k_s1, resolution="exact")
+                  + estimated_resistance_torque(theta_hat, p["V"], mp))
+    tau = asmc_torque(tau_eq, channel_switching_torque(s, gamma, eps, mp, "model"))
     # the plant's resistance is theta * fbar: an acceleration -(theta - 1) Mbar^-1 fbar beyond the nominal
     mismatch = -(theta - 1) * resistance_regressor(p["V"], mp)
     s_dot = _s_dot_with_torque(p, tau, e_c, p["V"], mismatch)

@@ -77,14 +77,20 @@ def surface_rate_factor(e_c, z, k_s1, sign=ca.sign):
     return 1 + k_s1 * sign(e_c) * z
 
 
-def nominal_torque_for(Vdot, V, mp):
-    """Bbar^-1 (Mbar Vdot + Cbar V + fbar): torque that gives acceleration Vdot on the nominal model."""
-    rhs = ca.mtimes(inertia_matrix(mp), Vdot) + ca.mtimes(coriolis_matrix(mp, V), V) + track_soil_resistance(V, mp)
+def nominal_torque_for(Vdot, V, mp, resistance=None):
+    """Bbar^-1 (Mbar Vdot + Cbar V + fbar): torque that gives acceleration Vdot on the nominal model.
+
+    ``resistance``: the resistance the torque compensates in place of fbar(V) (the robust layer's
+    ``reference_regressor``: theta_hat fbar(V_c)); None: fbar(V)."""
+    fbar = track_soil_resistance(V, mp) if resistance is None else resistance
+    rhs = ca.mtimes(inertia_matrix(mp), Vdot) + ca.mtimes(coriolis_matrix(mp, V), V) + fbar
     return ca.solve(input_matrix(mp), rhs)
 
 
-def equivalent_torque(e_c, z, Vdot_c, V, mp, k_s0, k_s1, resolution="exact", e_c_dot_prev=None, sign=ca.sign):
-    # eq (25): torque with sdot = 0 on the nominal model (edot_c resolved as `resolution` says)
+def equivalent_torque(e_c, z, Vdot_c, V, mp, k_s0, k_s1, resolution="exact", e_c_dot_prev=None, sign=ca.sign,
+                      resistance=None):
+    # eq (25): torque with sdot = 0 on the nominal model (edot_c resolved as `resolution` says);
+    # `resistance` in place of fbar(V) (nominal_torque_for)
     K_s = adaptive_gain(e_c, k_s0, k_s1)
     if resolution == "exact":
         D = surface_rate_factor(e_c, z, k_s1, sign)
@@ -95,7 +101,7 @@ def equivalent_torque(e_c, z, Vdot_c, V, mp, k_s0, k_s1, resolution="exact", e_c
         Vdot_des = Vdot_c - K_s * e_c - k_s1 * sign(e_c) * e_c_dot_prev * z
     else:
         raise ValueError(f"resolution: expected one of {RESOLUTIONS}, got {resolution!r}")
-    return nominal_torque_for(Vdot_des, V, mp)
+    return nominal_torque_for(Vdot_des, V, mp, resistance)
 
 
 def switching_torque(s, gamma, eps, mp, mapping="model"):
@@ -124,10 +130,11 @@ def channel_switching_torque(s, gamma, eps, mp, mapping="model"):
     raise ValueError(f"mapping: expected one of {MAPPINGS}, got {mapping!r}")
 
 
-def resistance_regressor(V, mp):
+def resistance_regressor(V, mp, fbar=None):
     """Y(V) = Mbar^-1 fbar(V): the nominal resistance as an acceleration, per channel (the
-    regressor of the resistance factors theta: the model's deceleration is theta * Y)."""
-    return track_soil_resistance(V, mp) / ca.vertcat(mp.m, mp.I)
+    regressor of the resistance factors theta: the model's deceleration is theta * Y).
+    ``fbar``: fbar(V) when the caller has it already (one evaluation in the generated code)."""
+    return (track_soil_resistance(V, mp) if fbar is None else fbar) / ca.vertcat(mp.m, mp.I)
 
 
 def estimated_resistance_torque(theta, V, mp):
@@ -135,16 +142,17 @@ def estimated_resistance_torque(theta, V, mp):
     return ca.solve(input_matrix(mp), (theta - 1) * track_soil_resistance(V, mp))
 
 
-def resistance_adaptation_rate(s, D, V, mp, rate):
+def resistance_adaptation_rate(s, D, V, mp, rate, fbar=None):
     """theta_hat_dot = -Gamma D s Mbar^-1 fbar(V), elementwise: the adaptation law before projection
-    (it cancels the theta~ term of Ldot for L = :func:`robust_lyapunov`)."""
-    return -rate * D * s * resistance_regressor(V, mp)
+    (it cancels the theta~ term of Ldot for L = :func:`robust_lyapunov`); ``fbar`` as for
+    :func:`resistance_regressor`."""
+    return -rate * D * s * resistance_regressor(V, mp, fbar)
 
 
-def resistance_adaptation(theta, s, D, V, mp, rate, dt, theta_min, theta_max):
+def resistance_adaptation(theta, s, D, V, mp, rate, dt, theta_min, theta_max, fbar=None):
     # theta_hat_dot = proj(-Gamma D s Mbar^-1 fbar(V)): one explicit Euler step at the control rate,
     # then clipped onto [theta_min, theta_max] (the projection onto the declared box)
-    theta_next = theta + dt * resistance_adaptation_rate(s, D, V, mp, rate)
+    theta_next = theta + dt * resistance_adaptation_rate(s, D, V, mp, rate, fbar)
     return ca.fmin(theta_max, ca.fmax(theta_min, theta_next))
 
 
@@ -156,12 +164,6 @@ def robust_lyapunov(s, theta_error, rate):
 def robust_lyapunov_rate(s, D, gamma, eps):
     """Closed form of Ldot under the adaptation: -sum_i gamma_i D_i s_i sat(s_i, eps_i) (<= 0 while D > 0)."""
     return -ca.dot(gamma * D * s, sat(s, eps))
-
-
-def reference_compensation_torque(theta, V, V_c, mp):
-    """Bbar^-1 (theta fbar(V_c) - fbar(V)): what tau_eq adds when its resistance is theta * fbar at the
-    command V_c in place of the nominal fbar(V) (``reference_regressor``)."""
-    return ca.solve(input_matrix(mp), theta * track_soil_resistance(V_c, mp) - track_soil_resistance(V, mp))
 
 
 def reference_lyapunov_rates(s, D, gamma, eps, theta, V, V_c, mp):
@@ -260,19 +262,26 @@ def _robust_asmc_step_expressions(V, V_c, ctrl_state, gains_vec, model_vec, dt, 
     s = sliding_surface(e_c, z, g.k_s0, g.k_s1)
     Vdot_c = started * (V_c - Vc_prev) / dt
     e_c_dot_prev = started * (e_c - ec_prev) / dt
-    tau_eq = equivalent_torque(e_c, z, Vdot_c, V, mp, g.k_s0, g.k_s1, resolution, e_c_dot_prev, sign)
     parts = {}
     if robust.estimate_resistance:
         theta = 1 + started * (state.theta - 1)  # the nominal model (theta = 1) before the first call
-        if robust.reference_regressor:  # theta_hat fbar(V_c) in place of fbar(V), regressor at V_c
-            tau_eq = tau_eq + reference_compensation_torque(theta, V, V_c, mp)
+    fbar_y = None  # fbar at the regressor's velocity, when tau_eq has it already
+    if robust.estimate_resistance and robust.reference_regressor:  # theta_hat fbar(V_c) in place of fbar(V)
+        fbar_y = track_soil_resistance(V_c, mp)
+        tau_eq = equivalent_torque(e_c, z, Vdot_c, V, mp, g.k_s0, g.k_s1, resolution, e_c_dot_prev, sign,
+                                   resistance=theta * fbar_y)
+    else:
+        tau_eq = equivalent_torque(e_c, z, Vdot_c, V, mp, g.k_s0, g.k_s1, resolution, e_c_dot_prev, sign)
+    if robust.estimate_resistance:
+        if robust.reference_regressor:  # the regressor at the command
             V_y = V_c
         else:
             tau_eq = tau_eq + estimated_resistance_torque(theta, V, mp)
             V_y = V
         D = surface_rate_factor(e_c, z, g.k_s1, sign)
         rate = ca.vertcat(rg.rate_roll, rg.rate_turn)
-        parts["theta"] = resistance_adaptation(theta, s, D, V_y, mp, rate, dt, rg.resistance_min, rg.resistance_max)
+        parts["theta"] = resistance_adaptation(theta, s, D, V_y, mp, rate, dt, rg.resistance_min, rg.resistance_max,
+                                               fbar_y)
     if robust.disturbance_observer:
         V_prev = Vc_prev + ec_prev  # e_c = V - V_c one period ago
         d_hat = started * disturbance_observer_update(state.d, V, V_prev, state.tau_prev, mp,
