@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 from typing import Any, ClassVar, Mapping
 
 from vrs_symbolic.errors import ParamError
-from vrs_symbolic.param_blocks import (AdmittanceParams, ModelParams, ModuleGains, ParamBlock, PlantParams, PursuitGains,
-                                       RateAwareGains, RateAwareOptions, RobustGains, RobustOptions)
+from vrs_symbolic.param_blocks import (AdmittanceParams, ModelParams, ModuleGains, NmpcGains, NmpcOptions, ParamBlock,
+                                       PlantParams, PursuitGains, RateAwareGains, RateAwareOptions, RobustGains,
+                                       RobustOptions)
 
 __all__ = ["GainSet"]
 
@@ -48,6 +49,9 @@ class GainSet:
     rate_aware_options: RateAwareOptions = field(default_factory=RateAwareOptions)
     robust: RobustGains = field(default_factory=RobustGains)
     robust_options: RobustOptions = field(default_factory=RobustOptions)
+    #: the NMPC controller's weights and OCP structure (``[nmpc]``; used only by ``controller = "nmpc"``)
+    nmpc: NmpcGains = field(default_factory=NmpcGains)
+    nmpc_options: NmpcOptions = field(default_factory=NmpcOptions)
     provenance: Mapping[str, Any] = field(default_factory=dict)
     source: str = "defaults"
     #: the on/off switch of the admittance eqs (9)-(10) (``[admittance] enabled``, default on);
@@ -73,13 +77,13 @@ class GainSet:
             raise ParamError(f"{source}: expected a table of gain tables, got {type(data).__name__}")
         if not isinstance(data.get("provenance", {}), Mapping):
             raise ParamError(f"{source} [provenance]: expected a table, got {data['provenance']!r:.60}")
-        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware", "robust"})
+        unknown = sorted(set(data) - set(cls._blocks) - {"provenance", "rate_aware", "robust", "nmpc"})
         if unknown:
             raise ParamError(
                 f"{source}: unknown table(s) {unknown}; known tables: "
-                f"{sorted(cls._blocks) + ['provenance', 'rate_aware', 'robust']}"
+                f"{sorted(cls._blocks) + ['nmpc', 'provenance', 'rate_aware', 'robust']}"
             )
-        for name in (*cls._blocks, "rate_aware", "robust"):
+        for name in (*cls._blocks, "rate_aware", "robust", "nmpc"):
             if not isinstance(data.get(name, {}), Mapping):
                 raise ParamError(f"{source} [{name}]: expected a table, got {data[name]!r:.60}")
         tables = {name: dict(data.get(name) or {}) for name in cls._blocks}
@@ -104,6 +108,13 @@ class GainSet:
         except ParamError as exc:
             raise ParamError(f"{source} [robust]: {exc}") from None
         kwargs["robust"] = RobustGains.from_dict(table, where=f"{source} [robust]")
+        table = dict(data.get("nmpc", {}))
+        structure = {k: table.pop(k) for k in NmpcOptions.names() if k in table}
+        try:
+            kwargs["nmpc_options"] = NmpcOptions(**structure)
+        except ParamError as exc:
+            raise ParamError(f"{source} [nmpc]: {exc}") from None
+        kwargs["nmpc"] = NmpcGains.from_dict(table, where=f"{source} [nmpc]")
         return cls(**kwargs, rate_aware_options=options, provenance=dict(data.get("provenance", {})), source=source,
                    admittance_on=enabled)
 
@@ -116,6 +127,11 @@ class GainSet:
     def has_robust(self) -> bool:
         """Whether the ``[robust]`` table differs from the defaults (then it is written and hashed)."""
         return self.robust_options.any or self.robust != RobustGains()
+
+    @property
+    def has_nmpc(self) -> bool:
+        """Whether the ``[nmpc]`` table differs from the defaults (then it is written and hashed)."""
+        return self.nmpc_options != NmpcOptions() or self.nmpc != NmpcGains()
 
     def to_dict(self) -> dict[str, Any]:
         """The gain file's tables (``[admittance] enabled`` only when off, so files and digests
@@ -132,6 +148,8 @@ class GainSet:
             out["rate_aware"] = {**self.rate_aware_options.to_dict(), **self.rate_aware.to_dict()}
         if self.has_robust:
             out["robust"] = {**self.robust_options.to_dict(), **self.robust.to_dict()}
+        if self.has_nmpc:
+            out["nmpc"] = {**self.nmpc_options.to_dict(), **self.nmpc.to_dict()}
         return out
 
     def with_overrides(self, overrides: Mapping[str, Mapping[str, float]] | None) -> "GainSet":

@@ -43,6 +43,9 @@ __all__ = [
     "RateAwareOptions",
     "RobustGains",
     "RobustOptions",
+    "NmpcGains",
+    "NmpcOptions",
+    "NMPC_SOLVERS",
 ]
 
 
@@ -476,3 +479,74 @@ class RobustOptions:
         """Short label of the switches that are on (for Function names), '' when all are off."""
         short = {"per_channel": "P", "estimate_resistance": "E", "disturbance_observer": "O"}
         return "".join(short[n] for n in self.names() if getattr(self, n))
+
+
+@dataclass(frozen=True)
+class NmpcGains(ParamBlock):
+    """The weights of the per-module tracking NMPC (``[nmpc]``; :mod:`vrs_symbolic.symbolic.nmpc`).
+
+    Stage cost: ``w_pos |p - p_r|^2 + w_th 2 (1 - cos(th - th_r)) + w_v (v - v_r)^2 +
+    w_omega (omega - omega_r)^2 + w_tau |(tau - tau_ss) / tau_max|^2 + w_dtau |dtau / tau_max|^2``;
+    the last node's state terms times ``w_terminal``. Chosen by a sweep on fig10
+    (``python bench/bench_nmpc.py --sweep``).
+    """
+
+    w_pos: float = 20.0  # position error, 1/m^2
+    w_th: float = 1.0  # heading error 2 (1 - cos e_th)
+    w_v: float = 1.0  # speed error, s^2/m^2
+    w_omega: float = 0.1  # yaw-rate error, s^2/rad^2
+    w_tau: float = 0.01  # torque above the steady torque of V_r, per tau_max^2
+    w_dtau: float = 0.1  # torque change between periods, per tau_max^2
+    w_terminal: float = 5.0  # factor of the last node's state terms
+
+    _nonnegative: ClassVar[frozenset[str]] = frozenset(
+        {"w_pos", "w_th", "w_v", "w_omega", "w_tau", "w_dtau", "w_terminal"})
+
+
+#: The NLP solvers of the NMPC: casadi's SQP with the qrqp active-set QP (code-generatable) or ipopt.
+NMPC_SOLVERS = ("sqpmethod", "ipopt")
+
+
+@dataclass(frozen=True)
+class NmpcOptions:
+    """The structure of the NMPC's OCP (``[nmpc]`` integers and the solver name): baked into its graph.
+
+    Parameters
+    ----------
+    horizon : int
+        Shooting intervals N, one control period each.
+    substeps : int
+        RK4 steps of the eq (15)-(16) model per interval.
+    max_iter : int
+        Iteration cap of the NLP solver per control period (a real-time bound).
+    solver : {"sqpmethod", "ipopt"}
+        The NLP solver (:data:`NMPC_SOLVERS`).
+    """
+
+    horizon: int = 10
+    substeps: int = 4
+    max_iter: int = 10
+    solver: str = "sqpmethod"
+
+    def __post_init__(self) -> None:
+        for name in ("horizon", "substeps", "max_iter"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ParamError(f"nmpc.{name}: expected a whole number >= 1, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.horizon > 200 or self.substeps > 50:
+            raise ParamError(f"nmpc.horizon, nmpc.substeps: expected at most 200 and 50, got {self.horizon!r}, "
+                             f"{self.substeps!r}")
+        if self.solver not in NMPC_SOLVERS:
+            raise ParamError(f"nmpc.solver: expected one of {NMPC_SOLVERS}, got {self.solver!r}")
+
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {n: getattr(self, n) for n in self.names()}
+
+    def tag(self) -> str:
+        """Short file-name-safe label (for Function names)."""
+        return f"N{self.horizon}m{self.substeps}i{self.max_iter}{self.solver[:3]}"

@@ -23,8 +23,9 @@ from vrs_symbolic.catalog import find_toml
 from vrs_symbolic.errors import ParamError
 from vrs_symbolic.files import REPO_ROOT, atomic_output, atomic_write_bytes, atomic_write_text, display_path
 from vrs_symbolic.gain_set import GainSet
-from vrs_symbolic.param_blocks import (AdmittanceParams, ModelParams, ModuleGains, ParamBlock, PlantParams, PursuitGains,
-                                       RateAwareGains, RateAwareOptions, RobustGains, RobustOptions)
+from vrs_symbolic.param_blocks import (AdmittanceParams, ModelParams, ModuleGains, NmpcGains, NmpcOptions, ParamBlock,
+                                       PlantParams, PursuitGains, RateAwareGains, RateAwareOptions, RobustGains,
+                                       RobustOptions)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -43,6 +44,8 @@ __all__ = [
     "RateAwareOptions",
     "RobustGains",
     "RobustOptions",
+    "NmpcGains",
+    "NmpcOptions",
     "GainSet",
     "load_gains",
     "save_gains",

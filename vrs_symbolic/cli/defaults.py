@@ -102,6 +102,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--duration", _SIM, "duration_s"),
         _link("--links", _SIM, "links"),
         _link("--admittance", _SIM, "admittance"),
+        _link("--law", _SIM, "law"),
         _link("--out", "vrs_symbolic.runner:write_outputs", "out_dir", shares_default=False),
         _link("--no-plots", "vrs_symbolic.runner:write_outputs", "plots", negated=True),
         _link("--campaign", "vrs_symbolic.campaign.replay:replay_trial", "campaign_dir", shares_default=False),

@@ -46,6 +46,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulate the formation's physical links (default: on where the formation has links)")
     parser.add_argument("--admittance", choices=("on", "off"), default=default["--admittance"],
                         help="admittance eqs (9)-(10) on the sensed link forces (default: the gain set's)")
+    parser.add_argument("--law", choices=("vrs_asmc", "individual_pid", "nmpc"), default=default["--law"],
+                        help="module controller instead of the scenario's: vrs_asmc (the paper's eqs (21)-(27)), "
+                             "individual_pid (ref. [4] reconstructed) or nmpc (a per-module tracking NMPC over the "
+                             "same model, weights and horizon from the gain set's [nmpc]); metrics.json config.readings.controller")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
     parser.add_argument("--campaign", metavar="DIR", default=None,
                         help="replay a trial of the campaign in DIR exactly (with --trial)")
@@ -94,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
     result = simulate(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                       control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
                       links=switch[args.links],
-                      admittance=switch[args.admittance], corridor=corridor, **sil)
+                      admittance=switch[args.admittance], corridor=corridor, law=args.law, **sil)
     result.extra["controller"] = label
     metrics = write_outputs(result, out, plots=not args.no_plots)
     summary = ", ".join(f"{k}={metrics[k]:.4g}" if isinstance(metrics[k], float) else f"{k}={metrics[k]}"
@@ -132,9 +136,11 @@ def _refuse_no_op_switches(args: argparse.Namespace, switch: dict) -> None:
 def _c_controller(args: argparse.Namespace, precision: str):
     """The generated C module_step for the run's law options (the scenario's, with the gain set's switches)."""
     from vrs_symbolic.codegen.sil import c_module_step
-    from vrs_symbolic.sim import law_options, resolve_inputs
+    from vrs_symbolic.sim import law_options, resolve_inputs, with_law
 
     sc, gs, _, _ = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
+    if getattr(args, "law", None) is not None:
+        sc = with_law(sc, args.law)
     return c_module_step(law_options(sc, gs), precision)
 
 
@@ -143,7 +149,7 @@ def _replay(args: argparse.Namespace) -> int:
     from vrs_symbolic.campaign.replay import replay_trial
 
     others = [f"--{n.replace('_', '-')}" for n in ("path", "gains", "formation", "seed", "rate", "plant_rate", "duration",
-                                                   "links", "admittance") if getattr(args, n) is not None]
+                                                   "links", "admittance", "law") if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
     out = output_folder(args.out, files=RUN_FILES)

@@ -24,7 +24,7 @@ from vrs_symbolic.sim.vrs import VrsTrajectory, simulate_vrs
 from vrs_symbolic.symbolic.layouts import MEASUREMENT_NOISE
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive", "LoopParameters", "simulate", "resolve_inputs", "initial_module_states",
-           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions", "run_facts", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
+           "drive_inputs", "vrs_motion", "module_drive", "loop_parameters", "law_options", "with_law", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions", "run_facts", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S",
            "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -311,12 +311,22 @@ def sensor_errors(sensors, rng: np.random.Generator, K: int, N: int) -> np.ndarr
     return err
 
 
+def with_law(sc: Scenario, law: str) -> Scenario:
+    """``sc`` with the module controller ``law`` (a name of ``CONTROLLERS``; ValueError naming ``law`` otherwise)."""
+    from vrs_symbolic.symbolic.controllers import CONTROLLERS
+
+    if not isinstance(law, str) or law not in CONTROLLERS:
+        raise ValueError(f"law: expected one of {tuple(CONTROLLERS)}, got {law!r}")
+    return sc if sc.controller == law else sc.replace(controller=law)
+
+
 def law_options(sc: Scenario, gs: GainSet):
-    """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)."""
+    """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)
+    and, for the NMPC controller, the gain set's ``[nmpc]`` structure."""
     options = sc.law_options
     if gs.rate_aware_options.kinematic:
         options = options.with_rate_aware(gs.rate_aware_options)
-    return options.with_robust(gs.robust_options)
+    return options.with_robust(gs.robust_options).with_nmpc(gs.nmpc_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -396,7 +406,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
              links: bool | None = None, admittance: bool | None = None, corridor=None,
-             plant_rate_hz: float | None = None) -> SimResult:
+             plant_rate_hz: float | None = None, law: str | None = None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -445,6 +455,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         ``1 / plant_rate_hz`` s, a whole multiple of the control rate. Every shipped scenario
         declares 1000 Hz, the reference mode; ``bench/bench_plant_rate.py`` prints how far a
         coarser plant moves each scenario's metrics from it.
+    law : str, optional
+        The module controller instead of the scenario's ``controller`` (a name of
+        :data:`vrs_symbolic.symbolic.controllers.CONTROLLERS`: ``"vrs_asmc"``, ``"individual_pid"``,
+        ``"nmpc"``); the NMPC takes its weights and structure from the gain set's ``[nmpc]``.
 
     Returns
     -------
@@ -453,8 +467,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
 
     Notes
     -----
-    The module controller is the scenario's ``controller``: ``"vrs_asmc"`` (the paper's) or
-    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed).
+    The module controller is the scenario's ``controller`` (or ``law``): ``"vrs_asmc"`` (the paper's),
+    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed) or ``"nmpc"`` (a per-module
+    tracking NMPC, :mod:`vrs_symbolic.symbolic.nmpc`).
 
     Examples
     --------
@@ -470,6 +485,8 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
              if v is not None}
     if rates:  # both at once: the plant rate is checked against the new control rate
         sc = sc.replace(**rates)
+    if law is not None:
+        sc = with_law(sc, law)
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
         sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"

@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.params import AdmittanceParams, GainSet, ModelParams, ModuleGains, RateAwareGains, RobustGains
+from vrs_symbolic.params import (AdmittanceParams, GainSet, ModelParams, ModuleGains, NmpcGains, RateAwareGains,
+                                 RobustGains)
 from vrs_symbolic.sim.compiled import FastFunction, prepare_recipe
 from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
@@ -53,6 +54,8 @@ class LoopParameters:
         The numbers of the rate-aware kinematic layer (used only when the options switch it on).
     robust : RobustGains
         The numbers of the robust torque layer (used only when the options switch it on).
+    nmpc : NmpcGains
+        The weights of the NMPC controller (used only by it).
     """
 
     gains: ModuleGains
@@ -62,11 +65,12 @@ class LoopParameters:
     baseline_pid: BaselinePidGains | None = None
     rate_aware: RateAwareGains = RateAwareGains()
     robust: RobustGains = RobustGains()
+    nmpc: NmpcGains = NmpcGains()
 
     def __post_init__(self) -> None:
         for name, cls in (("gains", ModuleGains), ("model", ModelParams), ("plant", ModelParams),
                           ("admittance", AdmittanceParams), ("rate_aware", RateAwareGains),
-                          ("robust", RobustGains)):
+                          ("robust", RobustGains), ("nmpc", NmpcGains)):
             if not isinstance(getattr(self, name), cls):
                 raise TypeError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
         if self.baseline_pid is not None and not isinstance(self.baseline_pid, BaselinePidGains):
@@ -76,11 +80,13 @@ class LoopParameters:
     def from_gain_set(cls, gains: GainSet, baseline_pid: BaselinePidGains | None = None) -> "LoopParameters":
         """The loop's numbers from a gain file (the plant is its nominal model with the mismatch)."""
         return cls(gains.module, gains.model, gains.plant_model, gains.admittance, baseline_pid, gains.rate_aware,
-                   gains.robust)
+                   gains.robust, gains.nmpc)
 
     def controller_vector(self, options: LawOptions) -> np.ndarray:
         """The ``gains`` input of the module period for ``options``' controller."""
         controller = options.controller
+        if controller.takes_nmpc_gains:
+            return controller.parameter_vector(self.gains, nmpc=self.nmpc)
         return controller.parameter_vector(self.gains, self.baseline_pid if controller.takes_pid_gains else None,
                                            self.rate_aware, self.robust)
 

@@ -12,7 +12,9 @@ properties of the strategy. Two strategies ship:
 
 * :class:`PaperController` -- eq (21) + the adaptive integral sliding mode eqs (22)-(27);
 * :class:`IndividualPidController` -- the Fig. 11 baseline of ref. [4], reconstructed
-  (:mod:`vrs_symbolic.symbolic.baseline`), with the same ASMC below its kinematic layer.
+  (:mod:`vrs_symbolic.symbolic.baseline`), with the same ASMC below its kinematic layer;
+* :class:`NmpcController` -- a per-module tracking NMPC over the same eq (15)-(16) model
+  (:mod:`vrs_symbolic.symbolic.nmpc`; issue 27's modern baseline, not in the paper).
 
 :class:`LawOptions` is the one frozen, validated options object of the law variants
 (the readings of docs/readings.rst and the controller); it is hashable and is the compile-cache key of
@@ -29,18 +31,19 @@ from typing import ClassVar
 import casadi as ca
 import numpy as np
 
-from vrs_symbolic.param_blocks import (ModelParams, ModuleGains, ParamError, RateAwareGains, RateAwareOptions, RobustGains,
-                                 RobustOptions)
+from vrs_symbolic.param_blocks import (ModelParams, ModuleGains, NmpcGains, NmpcOptions, ParamError, RateAwareGains,
+                                       RateAwareOptions, RobustGains, RobustOptions)
 from vrs_symbolic.symbolic._util import sym
 from vrs_symbolic.symbolic.baseline import BEARING_BLEND_M, BaselinePidGains, baseline_module_step_function
 from vrs_symbolic.symbolic.controller import module_step_function
 from vrs_symbolic.symbolic.frames import ADMITTANCE_READINGS, OMEGA_R_MODES
 from vrs_symbolic.symbolic.layouts import ASMC_STATE, BASELINE_STATE, Layout, asmc_state_layout
+from vrs_symbolic.symbolic.nmpc import nmpc_state_layout, nmpc_step_function
 from vrs_symbolic.symbolic.pursuit import LOOKAHEAD_MODES, LOOKAHEAD_READINGS
 from vrs_symbolic.symbolic.smc import MAPPINGS, RESOLUTIONS
 
-__all__ = ["ModuleController", "PaperController", "IndividualPidController", "CONTROLLERS", "controller_named",
-           "LawOptions"]
+__all__ = ["ModuleController", "PaperController", "IndividualPidController", "NmpcController", "CONTROLLERS",
+           "controller_named", "LawOptions"]
 
 STEP_INPUTS = ("q", "V", "q_r", "V_r", "ctrl_state", "gains", "model", "dt")
 STEP_OUTPUTS = ("tau", "ctrl_state_next", "V_c", "e", "s", "tau_cmd")
@@ -58,6 +61,8 @@ class ModuleController:
     parameters: ClassVar[Layout]
     #: Whether the parameter vector carries the ref. [4] PID gains (``baseline_pid``).
     takes_pid_gains: ClassVar[bool] = False
+    #: Whether the parameter vector is the NMPC's weights (``nmpc``, :class:`NmpcGains`).
+    takes_nmpc_gains: ClassVar[bool] = False
 
     def step_function(self, resolution: str = "exact", mapping: str = "model",
                       sign_width: float | None = None) -> ca.Function:
@@ -189,8 +194,49 @@ class IndividualPidController(ModuleController):
         return f"{self.name} (d_0 = {self.bearing_blend_m:g} m)"
 
 
+@dataclass(frozen=True)
+class NmpcController(ModuleController):
+    """A per-module tracking NMPC (:mod:`vrs_symbolic.symbolic.nmpc`) over the controller's model.
+
+    ``options`` (horizon, RK4 substeps, iteration cap, solver) is structure, baked into the
+    graph; the parameter vector is the :class:`~vrs_symbolic.param_blocks.NmpcGains` weights
+    (the gain file's ``[nmpc]`` table). The law variants ``resolution``, ``mapping`` and
+    ``sign_width`` of the ASMC do not apply to it.
+    """
+
+    options: NmpcOptions = field(default_factory=NmpcOptions)
+
+    name: ClassVar[str] = "nmpc"
+    takes_nmpc_gains: ClassVar[bool] = True
+    parameters: ClassVar[Layout] = Layout.of_block(NmpcGains)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.options, NmpcOptions):
+            raise ParamError(f"options: expected an NmpcOptions, got {self.options!r}")
+
+    @property
+    def state(self) -> Layout:  # type: ignore[override]
+        return nmpc_state_layout(self.options)
+
+    def step_function(self, resolution="exact", mapping="model", sign_width=None) -> ca.Function:
+        return nmpc_step_function(self.options)
+
+    def parameter_vector(self, module_gains, baseline_pid=None, rate_aware=None, robust=None, nmpc=None) -> np.ndarray:
+        if baseline_pid is not None:
+            raise ParamError("baseline_pid: only the individual_pid controller takes PID gains")
+        weights = NmpcGains() if nmpc is None else nmpc
+        if not isinstance(weights, NmpcGains):
+            raise ParamError(f"nmpc: expected an NmpcGains, got {type(weights).__name__}")
+        return weights.to_vector()
+
+    def describe(self) -> str:
+        o = self.options
+        return f"{self.name} (N = {o.horizon}, {o.substeps} RK4 steps per interval, {o.solver}, at most {o.max_iter} iterations)"
+
+
 #: The controllers by name (the ``controller`` key of a scenario).
-CONTROLLERS: dict[str, type[ModuleController]] = {c.name: c for c in (PaperController, IndividualPidController)}
+CONTROLLERS: dict[str, type[ModuleController]] = {c.name: c for c in (PaperController, IndividualPidController,
+                                                                      NmpcController)}
 
 
 def controller_named(name: str, **options) -> ModuleController:
@@ -300,6 +346,15 @@ class LawOptions:
             return self.replace(controller=dataclasses.replace(self.controller, robust=robust))
         raise ParamError(f"robust: the {self.controller.name} controller has no robust layer; got {robust.to_dict()}")
 
+    def with_nmpc(self, options: NmpcOptions) -> "LawOptions":
+        """These options with the gain file's NMPC structure (``[nmpc]``) applied to an NMPC controller
+        (the very object for any other controller)."""
+        if not isinstance(options, NmpcOptions):
+            raise ParamError(f"nmpc: expected an NmpcOptions, got {type(options).__name__}")
+        if not isinstance(self.controller, NmpcController) or self.controller.options == options:
+            return self
+        return self.replace(controller=NmpcController(options))
+
     def controller_function(self) -> ca.Function:
         """The module controller's step Function for these options."""
         return self.controller.step_function(self.resolution, self.mapping, self.sign_width)
@@ -313,6 +368,8 @@ class LawOptions:
             parts.append("rb" + self.controller.robust.tag())
         if isinstance(self.controller, IndividualPidController):
             parts.append(f"d{self.controller.bearing_blend_m:g}".replace(".", "p"))
+        if isinstance(self.controller, NmpcController):
+            parts.append(self.controller.options.tag())
         if self.sign_width is not None:
             parts.append(f"w{self.sign_width:g}".replace(".", "p").replace("-", "m"))
         return "_".join(parts)
