@@ -457,7 +457,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         coarser plant moves each scenario's metrics from it.
     law : str, optional
         The module controller instead of the scenario's ``controller`` (a name of
-        :data:`vrs_symbolic.symbolic.controllers.CONTROLLERS`: ``"vrs_asmc"``, ``"individual_pid"``,
+        ``vrs_symbolic.symbolic.controllers.CONTROLLERS``: ``"vrs_asmc"``, ``"individual_pid"``,
         ``"nmpc"``); the NMPC takes its weights and structure from the gain set's ``[nmpc]``.
 
     Returns
@@ -469,7 +469,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     -----
     The module controller is the scenario's ``controller`` (or ``law``): ``"vrs_asmc"`` (the paper's),
     ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed) or ``"nmpc"`` (a per-module
-    tracking NMPC, :mod:`vrs_symbolic.symbolic.nmpc`).
+    tracking NMPC, ``vrs_symbolic.symbolic.nmpc``).
 
     Examples
     --------

@@ -33,7 +33,8 @@ from vrs_symbolic.symbolic.layouts import Layout
 from vrs_symbolic.symbolic.module import input_matrix, kinematics, track_soil_resistance, velocity_dynamics
 
 __all__ = ["nmpc_state_layout", "interval_function", "reference_node_function", "steady_torque", "nmpc_problem",
-           "nmpc_solver", "nmpc_step_function", "decision_layout", "parameter_layout"]
+           "gauss_newton_hessian", "nmpc_solver", "warm_start_function", "torque_bounds", "nmpc_step_function",
+           "decision_layout", "parameter_layout"]
 
 NX, NU = 5, 2  # module state (x, y, th, v, omega), torques (tau_left, tau_right)
 
@@ -157,43 +158,64 @@ def nmpc_solver(options: NmpcOptions) -> ca.Function:
     return ca.nlpsol(f"nmpc_{options.tag()}", options.solver, nlp, opts)
 
 
-def nmpc_step_function(options: NmpcOptions) -> ca.Function:
-    """``nmpc_step``: one control period of the NMPC with the controller step signature.
+def warm_start_function(options: NmpcOptions) -> ca.Function:
+    """``nmpc_warm_start(ctrl_state, x0[5], V_r[2], model[13]) -> (w0, lam_g0, tau_prev)``: the NLP's start.
 
-    Inputs ``q[3], V[2]`` (measured), ``q_r[3], V_r[2]`` (the module reference), ``ctrl_state``
-    (:func:`nmpc_state_layout`), ``gains`` (:class:`NmpcGains` vector), ``model[13]`` (nominal),
-    ``dt``. Outputs ``tau`` (the first interval's torques), ``ctrl_state_next`` (the solution for
-    the warm start), ``V_c`` (the velocity the solution predicts at the next instant), ``e``
-    (eq (17), not wrapped, for the log), ``s`` (zeros: no sliding surface), ``tau_cmd`` (= tau).
+    Started (``ctrl_state.started`` = 1): the last solution shifted by one interval (its last node
+    and torque repeated, the first node the measured state), its multipliers likewise, and the
+    torque applied last. First call: the measured state held over the horizon, the torques at the
+    steady torque of ``V_r``, zero multipliers, and that steady torque as the last torque.
     """
-    N, wl, cl, pl = options.horizon, decision_layout(options), nmpc_state_layout(options), parameter_layout()
-    solver = nmpc_solver(options)
-    q, V, q_r, V_r = ca.MX.sym("q", 3), ca.MX.sym("V", 2), ca.MX.sym("q_r", 3), ca.MX.sym("V_r", 2)
-    cs, gains = ca.MX.sym("ctrl_state", cl.size), ca.MX.sym("gains", NmpcGains.size())
-    model, dt = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt")
-    c = cl.unpack(cs)
-    mp = unpack(model, ModelParams)
-    x0 = ca.vertcat(q, V)
-    # warm start: the last solution shifted by one interval (its last node and torque repeated)
+    N, wl, cl = options.horizon, decision_layout(options), nmpc_state_layout(options)
+    cs, x0 = ca.MX.sym("ctrl_state", cl.size), ca.MX.sym("x0", NX)
+    V_r, model = ca.MX.sym("V_r", 2), ca.MX.sym("model", ModelParams.size())
+    c, mp = cl.unpack(cs), unpack(model, ModelParams)
     X_prev = ca.reshape(c.w[wl.slice("X")], NX, N + 1)
     U_prev = ca.reshape(c.w[wl.slice("U")], NU, N)
     X_shift = ca.horzcat(x0, X_prev[:, 2:], X_prev[:, N:])
     U_shift = ca.horzcat(U_prev[:, 1:], U_prev[:, N - 1:])
     L_prev = ca.reshape(c.lam_g, NX, N + 1)
     L_shift = ca.horzcat(L_prev[:, 1:], L_prev[:, N:])
-    # cold start (first period): the measured state held, the torques at the steady torque of V_r
     tau_ss = steady_torque(V_r, mp)
     X_cold, U_cold = ca.repmat(x0, 1, N + 1), ca.repmat(tau_ss, 1, N)
     warm = c.started > 0.5
-    guess = ca.if_else(warm, ca.vertcat(ca.vec(X_shift), ca.vec(U_shift)), ca.vertcat(ca.vec(X_cold), ca.vec(U_cold)))
+    w0 = ca.if_else(warm, ca.vertcat(ca.vec(X_shift), ca.vec(U_shift)), ca.vertcat(ca.vec(X_cold), ca.vec(U_cold)))
     lam0 = ca.if_else(warm, ca.vec(L_shift), ca.MX.zeros(NX * (N + 1)))
     tau_prev = ca.if_else(warm, c.tau_applied, tau_ss)
+    return ca.Function("nmpc_warm_start", [cs, x0, V_r, model], [w0, lam0, tau_prev],
+                       ["ctrl_state", "x0", "V_r", "model"], ["w0", "lam_g0", "tau_prev"])
+
+
+def torque_bounds(options: NmpcOptions, tau_max):
+    """``(lbx, ubx)`` of the decision vector: the states free, the torques within ``+-tau_max``."""
+    N = options.horizon
+    inf = ca.inf * ca.DM.ones(NX * (N + 1))
+    return (ca.vertcat(-inf, ca.repmat(-tau_max, NU * N, 1)), ca.vertcat(inf, ca.repmat(tau_max, NU * N, 1)))
+
+
+def nmpc_step_function(options: NmpcOptions) -> ca.Function:
+    """``nmpc_step``: one control period of the NMPC with the controller step signature.
+
+    Inputs ``q[3], V[2]`` (measured), ``q_r[3], V_r[2]`` (the module reference), ``ctrl_state``
+    (:func:`nmpc_state_layout`), ``gains`` (:class:`NmpcGains` vector), ``model[13]`` (nominal),
+    ``dt``. Outputs ``tau`` (the first interval's torques), ``ctrl_state_next`` (the solution for
+    the warm start, :func:`warm_start_function`), ``V_c`` (the velocity the solution predicts at
+    the next instant), ``e`` (eq (17), not wrapped, for the log), ``s`` (zeros: no sliding
+    surface), ``tau_cmd`` (= tau).
+    """
+    wl, cl, pl = decision_layout(options), nmpc_state_layout(options), parameter_layout()
+    solver = nmpc_solver(options)
+    q, V, q_r, V_r = ca.MX.sym("q", 3), ca.MX.sym("V", 2), ca.MX.sym("q_r", 3), ca.MX.sym("V_r", 2)
+    cs, gains = ca.MX.sym("ctrl_state", cl.size), ca.MX.sym("gains", NmpcGains.size())
+    model, dt = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt")
+    mp = unpack(model, ModelParams)
+    x0 = ca.vertcat(q, V)
+    w0, lam0, tau_prev = warm_start_function(options)(cs, x0, V_r, model)
     P = ca.vertcat(x0, q_r, V_r, tau_prev, gains, model, dt)
-    assert P.numel() == pl.size
-    inf = ca.inf * ca.MX.ones(NX * (N + 1))
-    lbx = ca.vertcat(-inf, ca.repmat(-mp.tau_max, NU * N, 1))
-    ubx = ca.vertcat(inf, ca.repmat(mp.tau_max, NU * N, 1))
-    sol = solver(x0=guess, p=P, lbx=lbx, ubx=ubx, lbg=0, ubg=0, lam_g0=lam0)
+    if P.numel() != pl.size:
+        raise AssertionError(f"nmpc_step: parameter vector of {P.numel()} entries, the layout has {pl.size}")
+    lbx, ubx = torque_bounds(options, mp.tau_max)
+    sol = solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0, ubg=0, lam_g0=lam0)
     w_opt = sol["x"]
     U0 = w_opt[wl.slice("U")][:NU]
     tau = ca.fmin(mp.tau_max, ca.fmax(-mp.tau_max, U0))
