@@ -2,6 +2,7 @@
 
     python bench/bench_nmpc.py [--scenario fig10] [--duration S] [--repeat R]
     python bench/bench_nmpc.py --sweep [--duration S]
+    python bench/bench_nmpc.py --report [--instructions]
 
 Timing (default): the scenario is run with ``law="nmpc"`` (compiled loop), then every module's
 controller step of every period is called again, alone, on the very inputs it had in the run
@@ -16,6 +17,10 @@ formation period of fig10 (9 modules, 10 Hz) below 100 ms.
 (the other weights as in the gain file), on the VM (one build per N), printing the mean
 module error after 5 s, the max link force and the time per period: the measurement behind
 the ``[nmpc]`` numbers of ``gains/paper.toml``.
+
+``--report``: the REPORT section of :mod:`vrs_symbolic.report.nmpc` (fig10 and exp1, both laws,
+replayed times, M4F footprints; ``--instructions`` adds the qemu-arm instruction count), printed
+as Markdown with the time it took.
 """
 
 from __future__ import annotations
@@ -27,38 +32,8 @@ import time
 import numpy as np
 
 from vrs_symbolic.metrics import compute_metrics
-from vrs_symbolic.sim import law_options, loop_parameters, resolve_inputs, simulate, with_law
-from vrs_symbolic.sim.compiled import FastFunction, prepare
-
-
-def step_inputs(result):
-    """Per (period k, module i): the controller step's inputs of the run ``result``."""
-    m = result.modules
-    read = m.X[..., :5] + m.reading_error
-    return read[..., :3], read[..., 3:5], m.logs["q_r"], m.logs["V_r"], m.C, m.logs["tau"]
-
-
-def replay_times(result, repeat: int = 1):
-    """(K, N) seconds per controller step, replayed on the run's inputs; and the largest torque mismatch."""
-    sc, gs = result.scenario, result.gains
-    options = law_options(sc, gs)
-    params = loop_parameters(sc, gs)
-    f = FastFunction(prepare(options.controller_function()))
-    f.set("gains", params.controller_vector(options))
-    f.set("model", params.model.to_vector())
-    f.set("dt", sc.dt)
-    q, V, q_r, V_r, C, tau_log = step_inputs(result)
-    K, N = q.shape[:2]
-    times = np.full((K, N), np.inf)
-    mismatch = 0.0
-    for k in range(K):
-        for i in range(N):
-            for _ in range(repeat):
-                t0 = time.perf_counter()
-                out = f(q[k, i], V[k, i], q_r[k, i], V_r[k, i], C[k, i])
-                times[k, i] = min(times[k, i], time.perf_counter() - t0)
-            mismatch = max(mismatch, float(np.max(np.abs(out[0] - tau_log[k, i]))))
-    return times, mismatch
+from vrs_symbolic.report.nmpc import nmpc_markdown, nmpc_results, replay_step_times
+from vrs_symbolic.sim import resolve_inputs, simulate, with_law
 
 
 def summary(label, times):
@@ -83,7 +58,7 @@ def timing(scenario: str, duration: float | None, repeat: int) -> None:
     print(f"controller step replayed on the run's inputs (compiled, best of {repeat}):")
     med = {}
     for law, r in runs.items():
-        times, mismatch = replay_times(r, repeat)
+        times, mismatch = replay_step_times(r, repeat)
         med[law] = summary(law, times)
         print(f"            replay torque mismatch against the run: {mismatch:.2e} N m")
     print(f"  ratio nmpc / vrs_asmc: per module {med['nmpc'][0] / med['vrs_asmc'][0]:.0f}x, "
@@ -113,8 +88,12 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=None, help="simulated time (default: the scenario's)")
     ap.add_argument("--repeat", type=int, default=3, help="calls per replayed step, the fastest kept")
     ap.add_argument("--sweep", action="store_true", help="the horizon / weight sweep on fig10")
+    ap.add_argument("--report", action="store_true", help="print the REPORT section (vrs_symbolic.report.nmpc)")
+    ap.add_argument("--instructions", action="store_true", help="with --report: count instructions under qemu-arm")
     args = ap.parse_args()
-    if args.sweep:
+    if args.report:
+        print(nmpc_markdown(nmpc_results(repeat=args.repeat, instructions=args.instructions, duration_s=args.duration)))
+    elif args.sweep:
         sweep(args.duration)
     else:
         timing(args.scenario, args.duration, args.repeat)

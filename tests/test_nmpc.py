@@ -143,3 +143,40 @@ def test_step_is_a_casadi_function_of_the_controller_signature():
     assert tuple(f.name_in()) == STEP_INPUTS and tuple(f.name_out()) == STEP_OUTPUTS
     assert f.size1_in(4) == nmpc_state_layout(OPTIONS).size
     assert isinstance(f, ca.Function)
+
+
+def _computed(module_s, formation_p99_s, text_nmpc, instructions=None):
+    from vrs_symbolic.param_blocks import NmpcOptions as Opts
+
+    metrics = {"mean_pos_err_after_5s_m": 0.02, "max_pos_err_after_5s_m": 0.06, "link_force_max_n": 180.0,
+               "diverged": False}
+    paper = {"metrics": {**metrics, "mean_pos_err_after_5s_m": 0.04},
+             "times": {"module_median_s": 5e-6, "module_p99_s": 1e-5, "formation_median_s": 5e-5,
+                       "formation_p99_s": 1e-4, "n_modules": 9}}
+    nmpc = {"metrics": metrics, "times": {"module_median_s": module_s, "module_p99_s": 2 * module_s,
+                                          "formation_median_s": 9 * module_s, "formation_p99_s": formation_p99_s,
+                                          "n_modules": 9}}
+    return {"runs": {"fig10": {"vrs_asmc": paper, "nmpc": nmpc}}, "nmpc": Opts(),
+            "footprint": {"vrs_asmc": {"text": 4096, "data": 0, "bss": 0}, "nmpc": {"text": text_nmpc, "data": 0, "bss": 0}},
+            "instructions": instructions, "wall_s": 1.0}
+
+
+def test_report_claim_row_follows_the_numbers():
+    from vrs_symbolic.report.nmpc import nmpc_markdown
+
+    text = nmpc_markdown(_computed(1e-3, 0.03, 200 * 1024))
+    assert "| fig10 | nmpc | 0.02 |" in text and "200x the host time" in text and "50x the M4F .text" in text
+    assert "**holds** relative" in text and "yet real-time feasible" in text and "tracks no worse than" in text
+    over = nmpc_markdown(_computed(1e-3, 0.3, 200 * 1024, {"first": 3e7, "per_period": 2e7, "periods": 3}))
+    assert "and over budget" in over and "beyond the 10 Hz budget" in over  # 2e7 x 1.5 / 168 MHz = 179 ms
+    cheap = nmpc_markdown(_computed(2e-5, 0.001, 8 * 1024))
+    assert "**does not hold**" in cheap
+
+
+def test_replay_reproduces_the_run():
+    from vrs_symbolic.report.nmpc import replay_step_times
+    from vrs_symbolic.sim import simulate
+
+    r = simulate("fig10", duration_s=1.0)
+    times, worst = replay_step_times(r, repeat=1)
+    assert times.shape == (r.modules.k_end, 9) and r.modules.k_end >= 10 and np.all(np.isfinite(times)) and worst == 0.0

@@ -1,6 +1,6 @@
 """``vrs codegen``: write the C bundle for the module microcontrollers, optionally check it.
 
-    vrs codegen --out DIR [--precision double|float] [--prefix PREFIX] [--check] [--schedule SLOTS.toml|SCENARIO]
+    vrs codegen --out DIR [--precision double|float] [--prefix PREFIX] [--check] [--schedule SLOTS.toml|SCENARIO] [--nmpc]
 
 Exit status: 0 success, 1 the check failed, 2 bad input (one-line reason on stderr).
 """
@@ -56,6 +56,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "its moving slot on board) into DIR/schedule/: a schedule file written by vrs plan, or a "
                              "scenario with a [formation_schedule] (its file, or planned as vrs plan plans it); with "
                              "--check its parity against the CasADi Function at --precision")
+    parser.add_argument("--nmpc", action="store_true",
+                        help="also write the C of the per-module NMPC step (issue 27: the OCP with casadi's sqpmethod and "
+                             "qrqp inside, the gain set's [nmpc] structure) into DIR/nmpc/ at --precision, and print its "
+                             "Cortex-M4F footprint where arm-none-eabi-gcc is installed")
     parser.add_argument("--fuzz-calls", type=int, default=None, metavar="N",
                         help="with --sanitize: fuzz iterations (default: the library's)")
 
@@ -121,6 +125,15 @@ def run(args: argparse.Namespace) -> int:
         files = export_schedule_c(schedule, out / "schedule", prefix=config.prefix, precision=config.precision)
         print(f"vrs codegen: wrote {len(files)} schedule files to {out / 'schedule'} ({len(schedule.windows)} window(s), "
               f"{len(schedule.names)} modules)")
+    if args.nmpc:
+        from vrs_symbolic.codegen.nmpc_export import export_nmpc_c, m4_footprint
+
+        c_file, _ = export_nmpc_c(gains.nmpc_options, out / "nmpc", prefix=config.prefix, precision=config.precision)
+        sizes = m4_footprint(c_file)
+        o = gains.nmpc_options
+        print(f"vrs codegen: wrote the NMPC step (N = {o.horizon}, {o.solver}, at most {o.max_iter} iterations) to "
+              f"{c_file.parent}" + ("" if sizes is None else f"; Cortex-M4F .text {sizes['text']} B, .data {sizes['data']} B, "
+                                                             f".bss {sizes['bss']} B"))
     if not args.check:
         return 0
     report = run_check(bundle, samples=args.samples, seed=args.seed, cross=not args.no_cross, sanitize=args.sanitize,

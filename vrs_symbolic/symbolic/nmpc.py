@@ -99,13 +99,13 @@ def steady_torque(V_r, mp):
     return ca.solve(input_matrix(mp), track_soil_resistance(V_r, mp))
 
 
-def nmpc_problem(options: NmpcOptions) -> dict:
+def nmpc_problem(options: NmpcOptions, kind=ca.SX) -> dict:
     """The OCP as a casadi NLP dict ``{x, p, f, g}`` (SX): decision :func:`decision_layout`,
     parameters :func:`parameter_layout`, ``g`` the (N + 1) * 5 shooting equalities (= 0)."""
     if not isinstance(options, NmpcOptions):
         raise TypeError(f"options: expected an NmpcOptions, got {type(options).__name__}")
     N, wl, pl = options.horizon, decision_layout(options), parameter_layout()
-    w, P = wl.sym(ca.SX), pl.sym(ca.SX)
+    w, P = wl.sym(kind), pl.sym(kind)
     p = pl.unpack(P)
     X = ca.reshape(w[wl.slice("X")], NX, N + 1)
     U = ca.reshape(w[wl.slice("U")], NU, N)
@@ -132,7 +132,8 @@ def gauss_newton_hessian(problem: dict) -> ca.Function:
     """The Gauss-Newton Hessian ``2 lam_f J^T J`` of the least-squares cost (the constraints' curvature
     left out): positive semidefinite, so every QP of the SQP is convex."""
     w, P, res = problem["x"], problem["p"], problem["residuals"]
-    lam_f, lam_g = ca.SX.sym("lam_f"), ca.SX.sym("lam_g", problem["g"].numel())
+    kind = type(w)
+    lam_f, lam_g = kind.sym("lam_f"), kind.sym("lam_g", problem["g"].numel())
     J = ca.jacobian(res, w)
     H = 2 * lam_f * ca.mtimes(J.T, J)
     return ca.Function("nmpc_gauss_newton", [w, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess"])
@@ -148,9 +149,9 @@ def _solver_options(options: NmpcOptions) -> dict:
             "qpsol_options": {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}}
 
 
-def nmpc_solver(options: NmpcOptions) -> ca.Function:
+def nmpc_solver(options: NmpcOptions, kind=ca.SX) -> ca.Function:
     """The OCP's nlpsol (``options.solver``), its standard inputs ``x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0``."""
-    problem = nmpc_problem(options)
+    problem = nmpc_problem(options, kind)
     opts = _solver_options(options)
     if options.solver == "sqpmethod":
         opts["hess_lag"] = gauss_newton_hessian(problem)
@@ -193,7 +194,7 @@ def torque_bounds(options: NmpcOptions, tau_max):
     return (ca.vertcat(-inf, ca.repmat(-tau_max, NU * N, 1)), ca.vertcat(inf, ca.repmat(tau_max, NU * N, 1)))
 
 
-def nmpc_step_function(options: NmpcOptions) -> ca.Function:
+def nmpc_step_function(options: NmpcOptions, kind=ca.SX) -> ca.Function:
     """``nmpc_step``: one control period of the NMPC with the controller step signature.
 
     Inputs ``q[3], V[2]`` (measured), ``q_r[3], V_r[2]`` (the module reference), ``ctrl_state``
@@ -202,9 +203,13 @@ def nmpc_step_function(options: NmpcOptions) -> ca.Function:
     the warm start, :func:`warm_start_function`), ``V_c`` (the velocity the solution predicts at
     the next instant), ``e`` (eq (17), not wrapped, for the log), ``s`` (zeros: no sliding
     surface), ``tau_cmd`` (= tau).
+
+    ``kind``: the NLP's expressions as ``ca.SX`` (the default: every interval inlined, the fastest
+    on the host) or ``ca.MX`` (the intervals and their derivatives as calls: the same OCP, about a
+    third of the generated C, the form ``vrs codegen --nmpc`` exports).
     """
     wl, cl, pl = decision_layout(options), nmpc_state_layout(options), parameter_layout()
-    solver = nmpc_solver(options)
+    solver = nmpc_solver(options, kind)
     q, V, q_r, V_r = ca.MX.sym("q", 3), ca.MX.sym("V", 2), ca.MX.sym("q_r", 3), ca.MX.sym("V_r", 2)
     cs, gains = ca.MX.sym("ctrl_state", cl.size), ca.MX.sym("gains", NmpcGains.size())
     model, dt = ca.MX.sym("model", ModelParams.size()), ca.MX.sym("dt")
