@@ -180,3 +180,14 @@ def test_replay_reproduces_the_run():
     r = simulate("fig10", duration_s=1.0)
     times, worst = replay_step_times(r, repeat=1)
     assert times.shape == (r.modules.k_end, 9) and r.modules.k_end >= 10 and np.all(np.isfinite(times)) and worst == 0.0
+
+
+def test_campaign_spec_takes_a_law():
+    from vrs_symbolic.campaign.trials import CampaignSpec, campaign_setup
+
+    spec = CampaignSpec(scenario="fig10", trials=2, law="nmpc")
+    assert CampaignSpec.from_dict(spec.to_dict()) == spec and "law" in spec.trial_key
+    assert "law" not in CampaignSpec(scenario="fig10", trials=2).to_dict()  # old campaign.json files read the same
+    assert campaign_setup(spec).scenario.controller == "nmpc"
+    with pytest.raises(ParamError, match="law"):
+        CampaignSpec(scenario="fig10", trials=2, law="mpc")

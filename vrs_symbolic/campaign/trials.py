@@ -90,6 +90,9 @@ class CampaignSpec:
         Plant integration rate of every trial instead of the scenario's (None: the scenario's,
         1000 Hz for every shipped one, the reference mode), a whole multiple of the control rate
         (as ``simulate(plant_rate_hz=)``; ``bench/bench_plant_rate.py`` says what it costs in accuracy).
+    law : str or None
+        The module controller of every trial instead of the scenario's (as ``simulate(law=)``:
+        ``"vrs_asmc"``, ``"individual_pid"`` or ``"nmpc"``; None: the scenario's).
     """
 
     scenario: str
@@ -102,6 +105,7 @@ class CampaignSpec:
     chunk_size: int = 25
     links: bool | None = None
     plant_rate_hz: float | None = None
+    law: str | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "trials", _positive_int("trials", self.trials))
@@ -128,6 +132,11 @@ class CampaignSpec:
             if not (math.isfinite(float(r)) and float(r) > 0):
                 raise ParamError(f"plant_rate_hz: expected a positive number or None, got {r!r}")
             object.__setattr__(self, "plant_rate_hz", float(r))
+        if self.law is not None:
+            from vrs_symbolic.symbolic.controllers import CONTROLLERS
+
+            if not isinstance(self.law, str) or self.law not in CONTROLLERS:
+                raise ParamError(f"law: expected one of {tuple(CONTROLLERS)} or None, got {self.law!r}")
         for name in ("scenario", "gains"):
             value = getattr(self, name)
             if value is not None and FsPath(str(value)).suffix == ".toml" and FsPath(str(value)).exists():
@@ -138,12 +147,13 @@ class CampaignSpec:
                 "gains": self.gains, "duration_s": self.duration_s, "threshold_m": self.threshold_m,
                 "chunk_size": self.chunk_size, "links": self.links,
                 # only when set: a campaign.json written before the option existed reads back equal
-                **({} if self.plant_rate_hz is None else {"plant_rate_hz": self.plant_rate_hz})}
+                **({} if self.plant_rate_hz is None else {"plant_rate_hz": self.plant_rate_hz}),
+                **({} if self.law is None else {"law": self.law})}
 
     @classmethod
     def from_dict(cls, data: dict) -> "CampaignSpec":
         known = {"scenario", "trials", "vary", "seed", "gains", "duration_s", "threshold_m", "chunk_size", "links",
-                 "plant_rate_hz"}
+                 "plant_rate_hz", "law"}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ParamError(f"campaign spec: unknown key(s) {unknown}; known: {sorted(known)}")
@@ -153,7 +163,7 @@ class CampaignSpec:
     def trial_key(self) -> str:
         """What the trials depend on (not their number, threshold or chunking), as text."""
         return json.dumps({k: v for k, v in self.to_dict().items() if k in ("scenario", "vary", "seed", "gains",
-                                                                            "duration_s", "links", "plant_rate_hz")},
+                                                                            "duration_s", "links", "plant_rate_hz", "law")},
                           sort_keys=True)
 
 
@@ -184,6 +194,10 @@ def _setup(trial_key: str) -> CampaignSetup:
             sc = sc.replace(plant_rate_hz=spec.plant_rate_hz)
         except ValueError as exc:
             raise ParamError(f"plant_rate_hz: {exc}") from None
+    if spec.law is not None:
+        from vrs_symbolic.sim import with_law
+
+        sc = with_law(sc, spec.law)
     from vrs_symbolic.sim import initial_module_states
 
     base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]

@@ -41,6 +41,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plant-rate", type=float, default=default["--plant-rate"], metavar="HZ",
                         help="plant integration rate of every trial, a whole multiple of the control rate (default: "
                              "the scenario's; every shipped scenario declares 1000, the reference mode)")
+    parser.add_argument("--law", choices=("vrs_asmc", "individual_pid", "nmpc"), default=default["--law"],
+                        help="module controller of every trial instead of the scenario's (as vrs simulate --law)")
     parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",
                         help="bounded: max module error after 5 s below M metres, not diverged and no link broken "
                              f"(default {default['--threshold']:g})")
@@ -89,7 +91,7 @@ def run(args: argparse.Namespace) -> int:
     spec = CampaignSpec(scenario=args.scenario, trials=args.trials, vary=read_vary(args.vary), seed=args.seed,
                         gains=args.gains, duration_s=args.duration, threshold_m=args.threshold,
                         chunk_size=args.chunk_size, links={"on": True, "off": False, None: None}[args.links],
-                        plant_rate_hz=args.plant_rate)
+                        plant_rate_hz=args.plant_rate, law=args.law)
     try:
         res = run_campaign(spec, args.out, workers=args.workers, dask=args.dask, resume=args.resume,
                            plots=not args.no_plots, progress=not args.no_progress, force=args.force)

@@ -118,6 +118,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--chunk-size", _CAMPAIGN_SPEC, "chunk_size"),
         _link("--links", _CAMPAIGN_SPEC, "links"),
         _link("--plant-rate", _CAMPAIGN_SPEC, "plant_rate_hz"),
+        _link("--law", _CAMPAIGN_SPEC, "law"),
         _link("--out", _RUN_CAMPAIGN, "out_dir", shares_default=False),
         _link("--workers", _RUN_CAMPAIGN, "workers"),
         _link("--dask", _RUN_CAMPAIGN, "dask"),
