@@ -152,14 +152,20 @@ def _count_log(log: Path) -> int:
     return total
 
 
-def instruction_count(options: NmpcOptions, *, periods: int = 20, precision: str = "float",
+def instruction_count(options: NmpcOptions, *, periods: int = 3, precision: str = "double",
                       x0=(0.0, 0.3, 0.2, 0.9, 0.0), v_ref=(1.0, 0.0), dt: float = 0.1,
                       gains: NmpcGains | None = None, model: ModelParams | None = None) -> dict | None:
     """Guest instructions per control period of the exported C in a closed loop under qemu-arm.
 
-    Returns ``{"first": n_1, "per_period": (n_P - n_1) / (P - 1), "periods": P}`` (the first,
-    cold-started period apart from the warm-started mean), or None without
-    ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``.
+    Returns ``{"first": n_1, "per_period": (n_P - n_1) / (P - 1), "periods": P, "output": ...}``
+    (the first, cold-started period apart from the warm-started mean; ``output``: the harness's
+    last torques and position), or None without ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``.
+
+    The default ``precision`` is double: the float C solves the first period as the double one
+    does (to 1e-5 N m on the host) but then stalls, the SQP's 1e-6 tolerances being below float
+    resolution, so its count would be of a solver that does not converge. The double build on
+    ARMv7-A (hardware double VFP) stands for a float build of equal iterations; on an M4F, whose
+    FPU is single precision, the double C would run its arithmetic in software (not counted).
     """
     cc, qemu = shutil.which("arm-linux-gnueabihf-gcc"), shutil.which("qemu-arm")
     if cc is None or qemu is None:
