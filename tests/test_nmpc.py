@@ -191,3 +191,24 @@ def test_campaign_spec_takes_a_law():
     assert campaign_setup(spec).scenario.controller == "nmpc"
     with pytest.raises(ParamError, match="law"):
         CampaignSpec(scenario="fig10", trials=2, law="mpc")
+
+
+@pytest.mark.slow
+def test_generated_c_follows_the_casadi_step():
+    # the exported C (the sqpmethod + qrqp solver inside), built by the host compiler, against the CasADi
+    # step: three periods, each fed the state its own solution predicts (the harness's plant)
+    from vrs_symbolic.codegen.nmpc_export import host_closed_loop
+    from vrs_symbolic.sim.compiled import c_compiler
+
+    if c_compiler() is None:
+        pytest.skip("no C compiler")
+    opts = NmpcOptions()
+    step, cl = nmpc_step_function(opts), nmpc_state_layout(opts)
+    x, C = np.array([0.0, 0.3, 0.2, 0.9, 0.0]), np.zeros(cl.size)
+    for k in range(3):
+        out = step(x[:3], x[3:], [k * DT, 0, 0], [1.0, 0.0], C, NmpcGains().to_vector(), MODEL.to_vector(), DT)
+        tau, C = np.array(out[0]).ravel(), np.array(out[1]).ravel()
+        x = C[cl.index("X1_x"):cl.index("X1_x") + 5]
+    expected = np.concatenate([tau, x[:2]])
+    assert np.max(np.abs(host_closed_loop(opts, 3, precision="double") - expected)) < 1e-5  # printed to 6 decimals
+    assert np.max(np.abs(host_closed_loop(opts, 3, precision="float") - expected)) < 1e-3

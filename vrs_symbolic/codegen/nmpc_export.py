@@ -30,7 +30,7 @@ import numpy as np
 from vrs_symbolic.params import ModelParams, NmpcGains, NmpcOptions, ParamError, atomic_write_text
 from vrs_symbolic.symbolic.nmpc import nmpc_state_layout, nmpc_step_function
 
-__all__ = ["export_nmpc_c", "m4_footprint", "instruction_count", "NMPC_C_NAME", "M4_FLAGS"]
+__all__ = ["export_nmpc_c", "m4_footprint", "host_closed_loop", "instruction_count", "NMPC_C_NAME", "M4_FLAGS"]
 
 #: The exported Function's C name (without the prefix).
 NMPC_C_NAME = "nmpc_step"
@@ -105,8 +105,8 @@ int main(int argc, char **argv) {{
   {name}_work(&n_arg, &n_res, &n_iw, &n_w);
   casadi_int *iw = malloc(sizeof(casadi_int) * (n_iw + 1));
   casadi_real *w = malloc(sizeof(casadi_real) * (n_w + 1));
-  const casadi_real *arg[16];
-  casadi_real *res[16];
+  const casadi_real **arg = malloc(sizeof(casadi_real *) * (n_arg + 8));  /* the work sizes: scratch beyond the ports */
+  casadi_real **res = malloc(sizeof(casadi_real *) * (n_res + 6));
   memset(cs, 0, sizeof cs);
   for (i = 0; i < 3; i++) q[i] = x0[i];
   for (i = 0; i < 2; i++) {{ V[i] = x0[3 + i]; V_r[i] = v_ref[i]; }}
@@ -152,7 +152,39 @@ def _count_log(log: Path) -> int:
     return total
 
 
-def instruction_count(options: NmpcOptions, *, periods: int = 3, precision: str = "double",
+def _write_harness(options, work: Path, precision: str, x0, v_ref, dt, gains, model) -> list[Path]:
+    name = f"vrs_{NMPC_C_NAME}"
+    layout = nmpc_state_layout(options)
+    c_file, _ = export_nmpc_c(options, work, precision=precision)
+    values = "\n".join(_c_values(n, v, precision) for n, v in (("x0", x0), ("v_ref", v_ref), ("gains", gains.to_vector()),
+                                                               ("model", model.to_vector())))
+    (work / "main.c").write_text(_HARNESS.format(name=name, values=values, nc=layout.size, x1=layout.index("X1_x"),
+                                                  dt=repr(float(dt)) + ("f" if precision == "float" else "")))
+    return [work / "main.c", c_file]
+
+
+def host_closed_loop(options: NmpcOptions, periods: int, *, precision: str = "double", x0=(0.0, 0.3, 0.2, 0.9, 0.0),
+                     v_ref=(1.0, 0.0), dt: float = 0.1, gains: NmpcGains | None = None,
+                     model: ModelParams | None = None) -> np.ndarray | None:
+    """The harness of :func:`instruction_count` built with the host C compiler and run for ``periods``:
+    ``(tau_l, tau_r, x, y)`` after the last period (None without a compiler)."""
+    from vrs_symbolic.sim.compiled import c_compiler
+
+    cc = c_compiler()
+    if cc is None:
+        return None
+    with tempfile.TemporaryDirectory(prefix="vrs_nmpc_host_") as tmp:
+        work = Path(tmp)
+        sources = _write_harness(options, work, precision, x0, v_ref, dt, gains or NmpcGains(), model or ModelParams())
+        proc = subprocess.run([cc, "-O1", *map(str, sources), "-I", str(work), "-o", str(work / "h"), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"host_closed_loop: {cc} failed: {proc.stderr.strip()[:2000]}")
+        run = subprocess.run([str(work / "h"), str(int(periods))], capture_output=True, text=True, check=True)
+        return np.array([float(v) for v in run.stdout.split()])
+
+
+def instruction_count(options: NmpcOptions, *, periods: int = 3, precision: str = "float",
                       x0=(0.0, 0.3, 0.2, 0.9, 0.0), v_ref=(1.0, 0.0), dt: float = 0.1,
                       gains: NmpcGains | None = None, model: ModelParams | None = None) -> dict | None:
     """Guest instructions per control period of the exported C in a closed loop under qemu-arm.
@@ -161,11 +193,9 @@ def instruction_count(options: NmpcOptions, *, periods: int = 3, precision: str 
     (the first, cold-started period apart from the warm-started mean; ``output``: the harness's
     last torques and position), or None without ``arm-linux-gnueabihf-gcc`` and ``qemu-arm``.
 
-    The default ``precision`` is double: the float C solves the first period as the double one
-    does (to 1e-5 N m on the host) but then stalls, the SQP's 1e-6 tolerances being below float
-    resolution, so its count would be of a solver that does not converge. The double build on
-    ARMv7-A (hardware double VFP) stands for a float build of equal iterations; on an M4F, whose
-    FPU is single precision, the double C would run its arithmetic in software (not counted).
+    The default ``precision`` is float, the M4F's (its FPU is single precision): the float C
+    follows the double one to about 1e-5 N m over the first periods (host check,
+    ``tests/test_nmpc.py``).
     """
     cc, qemu = shutil.which("arm-linux-gnueabihf-gcc"), shutil.which("qemu-arm")
     if cc is None or qemu is None:
@@ -173,18 +203,12 @@ def instruction_count(options: NmpcOptions, *, periods: int = 3, precision: str 
     if isinstance(periods, bool) or not isinstance(periods, int) or periods < 2:
         raise ParamError(f"periods: expected a whole number >= 2, got {periods!r}")
     gains, model = gains or NmpcGains(), model or ModelParams()
-    name = f"vrs_{NMPC_C_NAME}"
-    x1 = nmpc_state_layout(options).index("X1_x")
     with tempfile.TemporaryDirectory(prefix="vrs_nmpc_qemu_") as tmp:
         work = Path(tmp)
-        export_nmpc_c(options, work, precision=precision)
-        values = "\n".join(_c_values(n, v, precision) for n, v in (("x0", x0), ("v_ref", v_ref),
-                                                                   ("gains", gains.to_vector()), ("model", model.to_vector())))
-        (work / "main.c").write_text(_HARNESS.format(name=name, values=values, nc=nmpc_state_layout(options).size,
-                                                      dt=repr(float(dt)) + ("f" if precision == "float" else ""), x1=x1))
+        sources = _write_harness(options, work, precision, x0, v_ref, dt, gains, model)
         exe = work / "harness"
-        proc = subprocess.run([cc, *_ARMHF_FLAGS.split(), str(work / "main.c"), str(work / f"{name}.c"), "-I", str(work),
-                               "-o", str(exe), "-lm"], capture_output=True, text=True)
+        proc = subprocess.run([cc, *_ARMHF_FLAGS.split(), *map(str, sources), "-I", str(work), "-o", str(exe), "-lm"],
+                              capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"instruction_count: {cc} failed: {proc.stderr.strip()[:2000]}")
         counts = {}

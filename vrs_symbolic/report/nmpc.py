@@ -173,7 +173,7 @@ def nmpc_markdown(computed: dict) -> str:
     budget = [f"the worst per-formation p99 on the host is {_ms(worst_p99)} ms of the {_ms(REAL_TIME_BUDGET_S)} ms period"]
     if m4_ms is not None:
         budget.append(f"on a 168 MHz M4F about {m4_ms:.3g} ms per module period ({ic['per_period'] / 1e6:.3g} M "
-                      f"instructions per warm period of the double C under qemu-arm x {M4_CPI} cycles each), "
+                      f"instructions per warm period of the float C under qemu-arm x {M4_CPI} cycles each), "
                       + ("within" if fits_m4 else "beyond") + " the 10 Hz budget")
     feasible = host_ok and (m4_ms is None or fits_m4)
     verdict = (("**holds** relative to the paper's law" if costly else "**does not hold**") + f" ({'; '.join(parts)}); "
