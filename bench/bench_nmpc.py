@@ -90,9 +90,21 @@ def main() -> None:
     ap.add_argument("--sweep", action="store_true", help="the horizon / weight sweep on fig10")
     ap.add_argument("--report", action="store_true", help="print the REPORT section (vrs_symbolic.report.nmpc)")
     ap.add_argument("--instructions", action="store_true", help="with --report: count instructions under qemu-arm")
+    ap.add_argument("--save", metavar="FILE.pkl", help="with --report: keep the computed results (pickle)")
+    ap.add_argument("--load", metavar="FILE.pkl", help="with --report: format saved results instead of computing them")
     args = ap.parse_args()
     if args.report:
-        print(nmpc_markdown(nmpc_results(repeat=args.repeat, instructions=args.instructions, duration_s=args.duration)))
+        import pickle
+
+        if args.load:
+            with open(args.load, "rb") as fh:
+                computed = pickle.load(fh)
+        else:
+            computed = nmpc_results(repeat=args.repeat, instructions=args.instructions, duration_s=args.duration)
+        if args.save:
+            with open(args.save, "wb") as fh:
+                pickle.dump(computed, fh)
+        print(nmpc_markdown(computed))
     elif args.sweep:
         sweep(args.duration)
     else:

@@ -167,8 +167,12 @@ def test_report_claim_row_follows_the_numbers():
     text = nmpc_markdown(_computed(1e-3, 0.03, 200 * 1024))
     assert "| fig10 | nmpc | 0.02 |" in text and "200x the host time" in text and "50x the M4F .text" in text
     assert "**holds** relative" in text and "yet real-time feasible" in text and "tracks no worse than" in text
-    over = nmpc_markdown(_computed(1e-3, 0.3, 200 * 1024, {"first": 3e7, "per_period": 2e7, "periods": 3}))
-    assert "and over budget" in over and "beyond the 10 Hz budget" in over  # 2e7 x 1.5 / 168 MHz = 179 ms
+    counts = {"offset start": {"first": 3e7, "per_period": 2e7, "periods": 3},
+              "on the reference": {"first": 3e7, "per_period": 5e6, "periods": 3}}
+    over = nmpc_markdown(_computed(1e-3, 0.03, 200 * 1024, counts))
+    assert "and not everywhere within budget" in over
+    assert "offset start: about 179 ms" in over and "beyond the 10 Hz budget" in over  # 2e7 x 1.5 / 168 MHz
+    assert "on the reference: about 44.6 ms" in over  # 5e6 x 1.5 / 168 MHz
     cheap = nmpc_markdown(_computed(2e-5, 0.001, 8 * 1024))
     assert "**does not hold**" in cheap
 

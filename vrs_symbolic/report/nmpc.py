@@ -26,7 +26,7 @@ import numpy as np
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.report.common import _fmt
 
-__all__ = ["NMPC_CASES", "NMPC_LAWS", "REAL_TIME_BUDGET_S", "M4_CLOCK_HZ", "M4_CPI", "replay_step_times",
+__all__ = ["NMPC_CASES", "NMPC_LAWS", "INSTRUCTION_STARTS", "REAL_TIME_BUDGET_S", "M4_CLOCK_HZ", "M4_CPI", "replay_step_times",
            "nmpc_results", "nmpc_markdown", "section_nmpc"]
 
 #: The scenarios the section compares the laws on (linked where the formation has links).
@@ -35,6 +35,9 @@ NMPC_CASES = ("fig10", "exp1")
 NMPC_LAWS = ("vrs_asmc", "nmpc")
 #: One control period at 10 Hz: the real-time budget of a formation's controllers (issue 27's target).
 REAL_TIME_BUDGET_S = 0.1
+#: The closed loops of the instruction count (straight line at 1 m/s): a start 0.3 m and 0.2 rad off the
+#: reference at 0.9 m/s (a transient, as after a disturbance), and a start on it at its speed (steady tracking).
+INSTRUCTION_STARTS = {"offset start": (0.0, 0.3, 0.2, 0.9, 0.0), "on the reference": (0.0, 0.0, 0.0, 1.0, 0.0)}
 #: The M4F estimate's assumptions: a 168 MHz Cortex-M4F (STM32F4 class) and 1.5 cycles per
 #: instruction (loads, stores and branches above 1 cycle, FPU multiply-adds at 1-3).
 M4_CLOCK_HZ = 168e6
@@ -118,7 +121,8 @@ def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = Fals
     if instructions:
         from vrs_symbolic.codegen.nmpc_export import instruction_count
 
-        counted = instruction_count(nmpc_options, gains=gs.nmpc, model=gs.model)
+        counted = {label: instruction_count(nmpc_options, gains=gs.nmpc, model=gs.model, x0=x0)
+                   for label, x0 in INSTRUCTION_STARTS.items()}
     return {"runs": runs, "footprint": footprint, "instructions": counted, "nmpc": nmpc_options,
             "wall_s": time.perf_counter() - t0}
 
@@ -161,9 +165,9 @@ def nmpc_markdown(computed: dict) -> str:
     tracks = all(by["nmpc"]["metrics"]["mean_pos_err_after_5s_m"] <= by["vrs_asmc"]["metrics"]["mean_pos_err_after_5s_m"]
                  for by in computed["runs"].values())
     size_ratio = None if fp["vrs_asmc"] is None or fp["nmpc"] is None else fp["nmpc"]["text"] / fp["vrs_asmc"]["text"]
-    ic = computed["instructions"]
-    m4_ms = None if ic is None else 1e3 * ic["per_period"] * M4_CPI / M4_CLOCK_HZ
-    fits_m4 = m4_ms is not None and m4_ms < 1e3 * REAL_TIME_BUDGET_S
+    ic = computed["instructions"] or {}
+    m4_ms = {label: 1e3 * c["per_period"] * M4_CPI / M4_CLOCK_HZ for label, c in ic.items() if c is not None}
+    fits_m4 = {label: ms < 1e3 * REAL_TIME_BUDGET_S for label, ms in m4_ms.items()}
     costly = ratio_time > 10 and (size_ratio is None or size_ratio > 10)
     parts = [f"{ratio_time:.0f}x the host time per module step"]
     if size_ratio is not None:
@@ -171,13 +175,13 @@ def nmpc_markdown(computed: dict) -> str:
                      f"{fp['vrs_asmc']['text'] / 1024:.1f} KiB)")
     host_ok = worst_p99 < REAL_TIME_BUDGET_S
     budget = [f"the worst per-formation p99 on the host is {_ms(worst_p99)} ms of the {_ms(REAL_TIME_BUDGET_S)} ms period"]
-    if m4_ms is not None:
-        budget.append(f"on a 168 MHz M4F about {m4_ms:.3g} ms per module period ({ic['per_period'] / 1e6:.3g} M "
-                      f"instructions per warm period of the float C under qemu-arm x {M4_CPI} cycles each), "
-                      + ("within" if fits_m4 else "beyond") + " the 10 Hz budget")
-    feasible = host_ok and (m4_ms is None or fits_m4)
+    for label, ms in m4_ms.items():
+        budget.append(f"on a 168 MHz M4F, {label}: about {ms:.3g} ms per module period ({ic[label]['per_period'] / 1e6:.3g} M "
+                      f"instructions per warm period of the float C under qemu-arm x {M4_CPI} cycles each, cold start "
+                      f"{ic[label]['first'] / 1e6:.3g} M), " + ("within" if fits_m4[label] else "beyond") + " the 10 Hz budget")
+    feasible = host_ok and all(fits_m4.values())
     verdict = (("**holds** relative to the paper's law" if costly else "**does not hold**") + f" ({'; '.join(parts)}); "
-               + ("yet real-time feasible: " if feasible else "and over budget: ") + "; ".join(budget))
+               + ("yet real-time feasible: " if feasible else "and not everywhere within budget: ") + "; ".join(budget))
     lines += ["| claim (paper, Sec. 1) | measured | verdict |", "|---|---|---|",
               f"| MPC is computationally costly for the modules | NMPC / paper law: {ratio_time:.0f}x host time per module "
               f"step, formation p99 {_ms(worst_p99)} ms at 10 Hz | {verdict} |", ""]
