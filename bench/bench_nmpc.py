@@ -18,7 +18,7 @@ formation period of fig10 (9 modules, 10 Hz) below 100 ms.
 module error after 5 s, the max link force and the time per period: the measurement behind
 the ``[nmpc]`` numbers of ``gains/paper.toml``.
 
-``--report``: the REPORT section of :mod:`vrs_symbolic.report.nmpc` (fig10 and exp1, both laws,
+``--report``: the REPORT section of :mod:`vrs_symbolic.report.nmpc` (fig9, fig10, exp1, exp2, both laws,
 replayed times, M4F footprints; ``--instructions`` adds the qemu-arm instruction count), printed
 as Markdown with the time it took.
 """
@@ -32,7 +32,7 @@ import time
 import numpy as np
 
 from vrs_symbolic.metrics import compute_metrics
-from vrs_symbolic.report.nmpc import nmpc_markdown, nmpc_results, replay_step_times
+from vrs_symbolic.report.nmpc import NMPC_CASES, nmpc_markdown, nmpc_results, replay_step_times
 from vrs_symbolic.sim import resolve_inputs, simulate, with_law
 
 
@@ -90,6 +90,7 @@ def main() -> None:
     ap.add_argument("--sweep", action="store_true", help="the horizon / weight sweep on fig10")
     ap.add_argument("--report", action="store_true", help="print the REPORT section (vrs_symbolic.report.nmpc)")
     ap.add_argument("--instructions", action="store_true", help="with --report: count instructions under qemu-arm")
+    ap.add_argument("--cases", default=None, help="with --report: comma-separated scenarios (default: NMPC_CASES)")
     ap.add_argument("--save", metavar="FILE.pkl", help="with --report: keep the computed results (pickle)")
     ap.add_argument("--load", metavar="FILE.pkl", help="with --report: format saved results instead of computing them")
     args = ap.parse_args()
@@ -100,7 +101,8 @@ def main() -> None:
             with open(args.load, "rb") as fh:
                 computed = pickle.load(fh)
         else:
-            computed = nmpc_results(repeat=args.repeat, instructions=args.instructions, duration_s=args.duration)
+            cases = tuple(args.cases.split(",")) if args.cases else NMPC_CASES
+            computed = nmpc_results(cases, repeat=args.repeat, instructions=args.instructions, duration_s=args.duration)
         if args.save:
             with open(args.save, "wb") as fh:
                 pickle.dump(computed, fh)

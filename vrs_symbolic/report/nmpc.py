@@ -30,7 +30,7 @@ __all__ = ["NMPC_CASES", "NMPC_LAWS", "INSTRUCTION_STARTS", "REAL_TIME_BUDGET_S"
            "nmpc_results", "nmpc_markdown", "section_nmpc"]
 
 #: The scenarios the section compares the laws on (linked where the formation has links).
-NMPC_CASES = ("fig10", "exp1")
+NMPC_CASES = ("fig9", "fig10", "exp1", "exp2")
 #: The laws compared: the paper's, and the NMPC.
 NMPC_LAWS = ("vrs_asmc", "nmpc")
 #: One control period at 10 Hz: the real-time budget of a formation's controllers (issue 27's target).
