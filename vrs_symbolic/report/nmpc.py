@@ -158,9 +158,10 @@ def nmpc_markdown(computed: dict) -> str:
                          f"| {_ms(t['formation_median_s'])} / {_ms(t['formation_p99_s'])} ({t['n_modules']} modules) "
                          f"| {_kib(fp[law])} | {_fmt(m['diverged'])} |")
     lines.append("")
-    first = next(iter(computed["runs"].values()))
-    p, n = first["vrs_asmc"], first["nmpc"]
-    ratio_time = n["times"]["module_median_s"] / p["times"]["module_median_s"]
+    ratios = [by["nmpc"]["times"]["module_median_s"] / by["vrs_asmc"]["times"]["module_median_s"]
+              for by in computed["runs"].values()]
+    ratio_time = min(ratios)  # the least of the cases: the claim's verdict rests on the cheapest
+    span = f"{min(ratios):.0f}x" if len(ratios) == 1 else f"{min(ratios):.0f}-{max(ratios):.0f}x"
     worst_p99 = max(by["nmpc"]["times"]["formation_p99_s"] for by in computed["runs"].values())
     tracks = all(by["nmpc"]["metrics"]["mean_pos_err_after_5s_m"] <= by["vrs_asmc"]["metrics"]["mean_pos_err_after_5s_m"]
                  for by in computed["runs"].values())
@@ -169,7 +170,7 @@ def nmpc_markdown(computed: dict) -> str:
     m4_ms = {label: 1e3 * c["per_period"] * M4_CPI / M4_CLOCK_HZ for label, c in ic.items() if c is not None}
     fits_m4 = {label: ms < 1e3 * REAL_TIME_BUDGET_S for label, ms in m4_ms.items()}
     costly = ratio_time > 10 and (size_ratio is None or size_ratio > 10)
-    parts = [f"{ratio_time:.0f}x the host time per module step"]
+    parts = [f"{span} the host time per module step (median, by case)"]
     if size_ratio is not None:
         parts.append(f"{size_ratio:.0f}x the M4F .text ({fp['nmpc']['text'] / 1024:.0f} KiB against "
                      f"{fp['vrs_asmc']['text'] / 1024:.1f} KiB)")
@@ -183,7 +184,7 @@ def nmpc_markdown(computed: dict) -> str:
     verdict = (("**holds** relative to the paper's law" if costly else "**does not hold**") + f" ({'; '.join(parts)}); "
                + ("yet real-time feasible: " if feasible else "and not everywhere within budget: ") + "; ".join(budget))
     lines += ["| claim (paper, Sec. 1) | measured | verdict |", "|---|---|---|",
-              f"| MPC is computationally costly for the modules | NMPC / paper law: {ratio_time:.0f}x host time per module "
+              f"| MPC is computationally costly for the modules | NMPC / paper law: {span} host time per module "
               f"step, formation p99 {_ms(worst_p99)} ms at 10 Hz | {verdict} |", ""]
     lines.append("- Tracking: the NMPC " + ("tracks no worse than" if tracks else "tracks worse than")
                  + " the paper's law on every case above (mean module error after 5 s).")
