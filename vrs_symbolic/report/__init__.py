@@ -15,7 +15,8 @@ One module per job:
   ``vrs_symbolic.report.experiments``, ``vrs_symbolic.report.robustness``,
   ``vrs_symbolic.report.passage``, ``vrs_symbolic.report.verification``,
   ``vrs_symbolic.report.rate_aware``, ``vrs_symbolic.report.robust_layer``,
-  ``vrs_symbolic.report.tuning``;
+  ``vrs_symbolic.report.tuning``, ``vrs_symbolic.report.nmpc`` (the NMPC baseline, not part of
+  ``vrs reproduce``: ``python bench/bench_nmpc.py --report``);
 - ``vrs_symbolic.report.common``: the number format and which scenarios have random inputs.
 """
 
