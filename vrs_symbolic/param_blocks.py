@@ -523,7 +523,7 @@ class NmpcOptions:
         The NLP solver (:data:`NMPC_SOLVERS`).
     """
 
-    horizon: int = 10
+    horizon: int = 5
     substeps: int = 4
     max_iter: int = 10
     solver: str = "sqpmethod"
