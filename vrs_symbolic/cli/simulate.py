@@ -48,6 +48,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulate the formation's physical links (default: on where the formation has links)")
     parser.add_argument("--admittance", choices=("on", "off"), default=default["--admittance"],
                         help="admittance eqs (9)-(10) on the sensed link forces (default: the gain set's)")
+    parser.add_argument("--law", choices=("vrs_asmc", "individual_pid", "nmpc"), default=default["--law"],
+                        help="module controller instead of the scenario's: vrs_asmc (the paper's eqs (21)-(27)), "
+                             "individual_pid (ref. [4] reconstructed) or nmpc (a per-module tracking NMPC over the "
+                             "same model, weights and horizon from the gain set's [nmpc]); metrics.json config.readings.controller")
     parser.add_argument("--out", metavar="DIR", default="out", help="output folder (default ./out)")
     parser.add_argument("--campaign", metavar="DIR", default=None,
                         help="replay a trial of the campaign in DIR exactly (with --trial)")
@@ -97,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     plan = plan_run(args.scenario, gains=args.gains, path=path, formation=args.formation, seed=args.seed,
                     control_rate_hz=args.rate, plant_rate_hz=args.plant_rate, duration_s=args.duration,
-                    links=switch[args.links], admittance=switch[args.admittance], corridor=corridor)
+                    links=switch[args.links], admittance=switch[args.admittance], corridor=corridor, law=args.law)
     # software in the loop: the generated C of the plan's law (the scenario's, with the gain set's switches)
     sil = {} if controller == "casadi" else {"module_loop": "python",
                                              "module_step": _c_controller(plan, label.split("-", 1)[1])}
@@ -151,7 +155,7 @@ def _replay(args: argparse.Namespace) -> int:
     from vrs_symbolic.campaign.replay import replay_trial
 
     others = [f"--{n.replace('_', '-')}" for n in ("path", "gains", "formation", "seed", "rate", "plant_rate", "duration",
-                                                   "links", "admittance") if getattr(args, n) is not None]
+                                                   "links", "admittance", "law") if getattr(args, n) is not None]
     if others:
         raise ValueError(f"--campaign: a replay takes its settings from the campaign, got {', '.join(others)}")
     out = output_folder(args.out, files=RUN_FILES)

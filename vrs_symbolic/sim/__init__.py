@@ -23,14 +23,14 @@ from vrs_symbolic.sim.drive import (DriveInputs, drive_inputs, initial_module_st
 from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, check_module_loop, simulate_modules
 from vrs_symbolic.sim.plan import (PATH_TIME_CAP_S, PATH_TIME_EXTRA_S, PATH_TIME_MARGIN, GainsOverriddenWarning,
                                    RunPlan, _plan, admittance_active, check_seed, duration_to_path_end, law_options,
-                                   links_active, loop_parameters, plan_run, resolve_inputs, run_facts)
+                                   links_active, loop_parameters, plan_run, resolve_inputs, run_facts, with_law)
 from vrs_symbolic.sim.vrs import VrsTrajectory
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive",
            "LoopParameters", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs", "loop_parameters",
            "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions",
            "run_facts", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S", "PATH_TIME_CAP_S", "RunPlan", "plan_run", "run_plan",
-           "check_seed", "stick_slip_resistance"]
+           "check_seed", "stick_slip_resistance", "with_law"]
 
 
 @dataclass
@@ -188,7 +188,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
              module_loop: str = "map", backend: str = "compiled", module_step=None,
              control_rate_hz: float | None = None, duration_s: float | None = None,
              links: bool | None = None, admittance: bool | None = None, corridor=None,
-             plant_rate_hz: float | None = None) -> SimResult:
+             plant_rate_hz: float | None = None, law: str | None = None) -> SimResult:
     """Simulate a scenario: the VRS follows its path, the modules track their slots.
 
     Parameters
@@ -237,6 +237,10 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         ``1 / plant_rate_hz`` s, a whole multiple of the control rate. Every shipped scenario
         declares 1000 Hz, the reference mode; ``bench/bench_plant_rate.py`` prints how far a
         coarser plant moves each scenario's metrics from it.
+    law : str, optional
+        The module controller instead of the scenario's ``controller`` (a name of
+        ``vrs_symbolic.symbolic.controllers.CONTROLLERS``: ``"vrs_asmc"``, ``"individual_pid"``,
+        ``"nmpc"``); the NMPC takes its weights and structure from the gain set's ``[nmpc]``.
 
     Returns
     -------
@@ -245,8 +249,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
 
     Notes
     -----
-    The module controller is the scenario's ``controller``: ``"vrs_asmc"`` (the paper's) or
-    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed).
+    The module controller is the scenario's ``controller`` (or ``law``): ``"vrs_asmc"`` (the paper's),
+    ``"individual_pid"`` (the Fig. 11 baseline of ref. [4], reconstructed) or ``"nmpc"`` (a per-module
+    tracking NMPC, ``vrs_symbolic.symbolic.nmpc``).
 
     It is ``run_plan(plan_run(scenario, ...), module_loop=..., backend=..., module_step=...)``:
     :func:`~vrs_symbolic.sim.plan_run` resolves and checks the arguments once, :func:`~vrs_symbolic.sim.run_plan` runs the plan.
@@ -262,7 +267,7 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     check_module_loop(module_loop, module_step)  # before any work, linked or not
     plan = _plan(scenario, gains=gains, path=path, formation=formation, seed=seed, control_rate_hz=control_rate_hz,
                  duration_s=duration_s, links=links, admittance=admittance, corridor=corridor,
-                 plant_rate_hz=plant_rate_hz)
+                 plant_rate_hz=plant_rate_hz, law=law)
     result = run_plan(plan, module_loop=module_loop, backend=backend, module_step=module_step)
     result.wall_time_s = time.perf_counter() - t0
     return result

@@ -26,7 +26,7 @@ from vrs_symbolic.sim.modules import LoopParameters
 from vrs_symbolic.symbolic.controllers import LawOptions
 
 __all__ = ["RunPlan", "plan_run", "resolve_inputs", "GainsOverriddenWarning", "check_seed", "duration_to_path_end",
-           "law_options", "loop_parameters", "links_active", "admittance_active", "run_facts", "PATH_TIME_MARGIN",
+           "law_options", "with_law", "loop_parameters", "links_active", "admittance_active", "run_facts", "PATH_TIME_MARGIN",
            "PATH_TIME_EXTRA_S", "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -102,12 +102,22 @@ def duration_to_path_end(path, pursuit) -> float:
     return float(min(PATH_TIME_CAP_S, PATH_TIME_MARGIN * travel + PATH_TIME_EXTRA_S))
 
 
+def with_law(sc: Scenario, law: str) -> Scenario:
+    """``sc`` with the module controller ``law`` (a name of ``CONTROLLERS``; ValueError naming ``law`` otherwise)."""
+    from vrs_symbolic.symbolic.controllers import CONTROLLERS
+
+    if not isinstance(law, str) or law not in CONTROLLERS:
+        raise ValueError(f"law: expected one of {tuple(CONTROLLERS)}, got {law!r}")
+    return sc if sc.controller == law else sc.replace(controller=law)
+
+
 def law_options(sc: Scenario, gs: GainSet):
-    """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)."""
+    """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)
+    and, for the NMPC controller, the gain set's ``[nmpc]`` structure."""
     options = sc.law_options
     if gs.rate_aware_options.kinematic:
         options = options.with_rate_aware(gs.rate_aware_options)
-    return options.with_robust(gs.robust_options)
+    return options.with_robust(gs.robust_options).with_nmpc(gs.nmpc_options)
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -286,12 +296,13 @@ class RunPlan:
 
 def plan_run(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
              control_rate_hz: float | None = None, duration_s: float | None = None, links: bool | None = None,
-             admittance: bool | None = None, corridor=None, plant_rate_hz: float | None = None) -> RunPlan:
+             admittance: bool | None = None, corridor=None, plant_rate_hz: float | None = None,
+             law: str | None = None) -> RunPlan:
     """Resolve and check one run (the arguments of :func:`vrs_symbolic.sim.simulate` but the loop's).
 
     Parameters
     ----------
-    scenario, gains, path, formation, seed, control_rate_hz, duration_s, links, admittance, corridor, plant_rate_hz
+    scenario, gains, path, formation, seed, control_rate_hz, duration_s, links, admittance, corridor, plant_rate_hz, law
         As for :func:`vrs_symbolic.sim.simulate`.
 
     Returns
@@ -307,11 +318,11 @@ def plan_run(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     """
     return _plan(scenario, gains=gains, path=path, formation=formation, seed=seed, control_rate_hz=control_rate_hz,
                  duration_s=duration_s, links=links, admittance=admittance, corridor=corridor,
-                 plant_rate_hz=plant_rate_hz)
+                 plant_rate_hz=plant_rate_hz, law=law)
 
 
 def _plan(scenario, *, gains=None, path=None, formation=None, seed=None, control_rate_hz=None, duration_s=None,
-          links=None, admittance=None, corridor=None, plant_rate_hz=None, loop_only: bool = False,
+          links=None, admittance=None, corridor=None, plant_rate_hz=None, law=None, loop_only: bool = False,
           stacklevel: int = 3) -> RunPlan:
     """:func:`~vrs_symbolic.sim.plan_run`; ``loop_only`` leaves out the corridor, the slot schedule and the warnings
     (the prebuild: the loop Function does not depend on them, and the planner is costly);
@@ -321,6 +332,8 @@ def _plan(scenario, *, gains=None, path=None, formation=None, seed=None, control
              if v is not None}
     if rates:  # both at once: the plant rate is checked against the new control rate
         sc = sc.replace(**rates)
+    if law is not None:
+        sc = with_law(sc, law)
     stop_at_s, source = None, "scenario"
     if duration_s is not None:
         sc, source = sc.replace(duration_s=_as_float("duration_s", duration_s)), "duration_s"
