@@ -62,6 +62,7 @@ def test_reproduce_announces_every_phase(tmp_path, capsys, monkeypatch):
                         ("section_robustness", "robustness"), ("section_passage", "passage"),
                         ("section_left_out", "left out"), ("prebuild_loop_functions", None),
                         ("fair_baseline_markdown", "fair"), ("fair_baseline_runs", None),
+                        ("section_nmpc", "nmpc"),
                         ("write_metrics_csv", None)):
         monkeypatch.setattr(run, name, stand_in(name, value), raising=False)
     import vrs_symbolic.sim as sim

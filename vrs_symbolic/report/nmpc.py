@@ -9,8 +9,9 @@ and the Cortex-M4F footprint of each controller's generated C (float profile). W
 qemu-arm (:func:`vrs_symbolic.codegen.nmpc_export.instruction_count`), slow. :func:`nmpc_markdown`
 words it, with the claim row of the paper's Sec. 1 sentence that MPC is computationally costly.
 
-Not part of ``vrs reproduce`` (the runs, the replays and the M4F builds take minutes):
-``python bench/bench_nmpc.py --report`` prints the section.
+``vrs reproduce`` runs it on a worker with 30 s runs (``report.run.NMPC_DURATION_S``: the NMPC
+costs about a run's own length on fig10); ``python bench/bench_nmpc.py --report`` prints it with
+the full scenario lengths and, with ``--instructions``, the qemu-arm instruction counts.
 """
 
 from __future__ import annotations

@@ -20,6 +20,7 @@ from vrs_symbolic.progress import Phases
 from vrs_symbolic.report.common import has_random_inputs
 from vrs_symbolic.report.experiments import EXPERIMENTS, experiment_rows, experiments_markdown
 from vrs_symbolic.report.fair_baseline import FAIR_SCENARIO, fair_baseline_markdown, fair_baseline_runs
+from vrs_symbolic.report.nmpc import NMPC_CASES, section_nmpc
 from vrs_symbolic.report.findings import findings_runs, section_left_out
 from vrs_symbolic.report.links import links_comparison, links_markdown
 from vrs_symbolic.report.passage import section_passage
@@ -41,10 +42,14 @@ __all__ = ["DEFAULT_REPORT_DIR", "REPRODUCE_PHASES", "run_scenarios", "rendered_
 DEFAULT_REPORT_DIR = "reports"
 
 
+#: The length of the NMPC section's runs, s: its cost is about the run's own length per case (fig10,
+#: 9 modules), so the section runs them shorter than the scenarios; both laws at the same length.
+NMPC_DURATION_S = 30.0
+
 #: the phases of :func:`reproduce`, each announced on stderr as it starts (``vrs_symbolic.progress.Phases``)
-REPRODUCE_PHASES = ("scenarios", "figures", "seed repeats", "findings", "fair baseline", "links", "experiments",
-                    "verification", "robustness campaigns", "narrow passage", "rate-aware law", "robust torque layer", "tuned gains",
-                    "write report")
+REPRODUCE_PHASES = ("scenarios", "figures", "seed repeats", "findings", "fair baseline", "NMPC baseline", "links",
+                    "experiments", "verification", "robustness campaigns", "narrow passage", "rate-aware law",
+                    "robust torque layer", "tuned gains", "write report")
 
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None, phases=None) -> dict:
@@ -178,6 +183,9 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         pending = {n: executor.submit(repeat_rows, n) for n in wanted}
         # the ref. [4] baseline at the other d_0 of the sweep, over the claims' seeds (issue 27)
         fair = executor.submit(fair_baseline_runs) if {"fig10", "fig11", FAIR_SCENARIO} <= set(names) else None
+        # the per-module NMPC against the paper's law (issue 27), on a worker while the rest runs
+        nmpc = (executor.submit(section_nmpc, duration_s=NMPC_DURATION_S) if set(NMPC_CASES) <= set(names)
+                else None)
         campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
                      for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
         results = run_scenarios(names, out, plots=plots, log=log, executor=executor, phases=phases)
@@ -188,6 +196,9 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         findings = findings_runs(results)
         phases.start("fair baseline", "ref. [4] with its own constants tuned, the d_0 sweep")
         fair_section = fair_baseline_markdown(results, repeats, None if fair is None else fair.result())
+        phases.start("NMPC baseline", f"the paper's law against a per-module NMPC, {NMPC_DURATION_S:g} s runs")
+        nmpc_section = (nmpc.result() if nmpc is not None else
+                        f"Not computed: this reproduce leaves out a scenario of {', '.join(NMPC_CASES)}.")
         phases.start("links", "admittance on against off")
         linked = links_comparison(results)
         links_section = links_markdown(results, linked)
@@ -209,6 +220,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         sections = {
             "The ref. [4] baseline judged fairly: its own constants tuned, a d_0 sweep over seeds (issue 27)":
                 fair_section,
+            "A modern baseline: per-module NMPC from the same model (issue 27)": nmpc_section,
             "Physically linked modules: admittance on against off (eqs (9)-(10))": links_section,
             "Sec. 4.3 as it was run: the experiments repeated, with sensor errors": experiments_section,
             "Robustness: the paper's gains under a fleet's spread (`vrs campaign`)": robustness_section,
