@@ -16,8 +16,8 @@ One module per job:
   ``vrs_symbolic.report.fair_baseline``,
   ``vrs_symbolic.report.passage``, ``vrs_symbolic.report.verification``,
   ``vrs_symbolic.report.rate_aware``, ``vrs_symbolic.report.robust_layer``,
-  ``vrs_symbolic.report.tuning``, ``vrs_symbolic.report.nmpc`` (the NMPC baseline, not part of
-  ``vrs reproduce``: ``python bench/bench_nmpc.py --report``);
+  ``vrs_symbolic.report.tuning``, ``vrs_symbolic.report.nmpc`` (the NMPC baseline, 30 s runs in
+  ``vrs reproduce``; ``python bench/bench_nmpc.py --report`` for the full lengths);
 - ``vrs_symbolic.report.common``: the number format and which scenarios have random inputs.
 """
 
