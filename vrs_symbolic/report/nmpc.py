@@ -125,7 +125,7 @@ def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = Fals
         counted = {label: instruction_count(nmpc_options, gains=gs.nmpc, model=gs.model, x0=x0)
                    for label, x0 in INSTRUCTION_STARTS.items()}
     return {"runs": runs, "footprint": footprint, "instructions": counted, "nmpc": nmpc_options,
-            "wall_s": time.perf_counter() - t0}
+            "wall_s": time.perf_counter() - t0, "duration_s": duration_s}
 
 
 def _ms(seconds) -> str:
@@ -144,7 +144,10 @@ def nmpc_markdown(computed: dict) -> str:
              f"control periods, {o.substeps} RK4 steps of eqs (15)-(16) per interval on the controller's nominal model, "
              f"torque bounds, multiple shooting, {o.solver} (qrqp QPs, Gauss-Newton Hessian), at most {o.max_iter} "
              "iterations per period, warm-started from the shifted last solution; weights from the gain set's `[nmpc]`. "
-             "Each run as its scenario says (linked where the formation has links). Host time: each controller step "
+             + ("Each run as its scenario says" if computed.get("duration_s") is None else
+                f"Each run as its scenario says but cut to {computed['duration_s']:g} s, with both laws (so fig10's "
+                "paper-law figure is not the full run's of the tables above)")
+             + " (linked where the formation has links). Host time: each controller step "
              "replayed alone on the inputs it had in its run, compiled (per module; per formation = the sum over the "
              "modules of one period). Code: the controller's generated C, float profile, `arm-none-eabi-gcc -Os` "
              "Cortex-M4F .text.", "",
@@ -189,8 +192,9 @@ def nmpc_markdown(computed: dict) -> str:
               f"step, formation p99 {_ms(worst_p99)} ms at 10 Hz | {verdict} |", ""]
     lines.append("- Tracking: the NMPC " + ("tracks no worse than" if tracks else "tracks worse than")
                  + " the paper's law on every case above (mean module error after 5 s).")
-    lines.append(f"- Section computed in {computed['wall_s']:.0f} s (not rerun by `vrs reproduce`; "
-                 "`python bench/bench_nmpc.py --report`).")
+    lines.append(f"- Section computed in {computed['wall_s']:.0f} s on a worker of `vrs reproduce`, beside the "
+                 "other jobs (host times under that load); `python bench/bench_nmpc.py --report` computes it alone, "
+                 "at the scenarios' full lengths.")
     return "\n".join(lines)
 
 

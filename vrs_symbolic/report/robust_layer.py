@@ -162,18 +162,29 @@ def robust_layer_markdown(computed: dict) -> str:
         cells = [_cell(computed["rate_aware"][name][g]) for g in ("paper-rate-aware", "paper-robust-rate-aware")]
         lines.append(f"| `{name}` | {cells[0]} | {cells[1]} |")
     fig9 = computed["exact_plant"]
-    lines += ["", f"fig9's 0.05 m target is not a matter of the ground: with the plant equal to the model (no "
-              f"mismatch left for any torque layer to absorb) fig9 gives {_fmt(fig9['paper-rate-aware'])} m with "
-              f"`paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m with `paper-robust-rate-aware`. What "
-              "is left at 10 Hz and 5 m/s is the sampled loop's (eq (21) with the paper's K at the outer modules' "
-              "reference speeds of 11-13 m/s, and the torque layer's one-period lag), not the plant's."]
+    real = float(np.nanmean(computed["rate_aware"]["fig9"]["paper-robust-rate-aware"]))
+    met = real <= 0.05
+    lines += ["", (f"fig9 meets its 0.05 m target with `paper-robust-rate-aware` ({_fmt(real)} m). " if met else
+                   f"fig9 misses its 0.05 m target with `paper-robust-rate-aware` ({_fmt(real)} m). ")
+              + f"With the plant equal to the model (no mismatch left for any torque layer to absorb) fig9 gives "
+              f"{_fmt(fig9['paper-rate-aware'])} m with `paper-rate-aware` and {_fmt(fig9['paper-robust-rate-aware'])} m "
+              "with `paper-robust-rate-aware`: at 10 Hz and 5 m/s what limits it is the sampled loop (eq (21) with the "
+              "paper's K at the outer modules' reference speeds of 11-13 m/s, and the torque layer's one-period lag), "
+              "not the plant."]
     ideal = computed["ideal"]
-    lines += ["", f"Nor does a perfect torque layer reach it: with the modules' velocity "
-              f"equal to the V_c that eq (21) commands at every control instant (no dynamics at all, exact sensing; "
-              f"`sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives {_fmt(ideal)} m with "
-              f"the kinematic layer of `paper-robust-rate-aware` (the paper's K with the rate-aware options)"
-              + (", above the 0.05 m target: with this kinematic layer the target is out of reach of a torque layer "
-                 "whose job is to track V_c." if ideal > 0.05 else ".")]
+    text = (f"With the modules' velocity equal to the V_c that eq (21) commands at every control instant (no dynamics "
+            f"at all, exact sensing; `sim.ideal.ideal_velocity_tracking`, the same compiled `module_step`), fig9 gives "
+            f"{_fmt(ideal)} m with the kinematic layer of `paper-robust-rate-aware` (the paper's K with the rate-aware "
+            "options)")
+    if ideal > 0.05 and met:
+        text += (", above the target the real loop meets: the robust torque layer, which does not track V_c exactly "
+                 "(it lags it by its dynamics and compensates the resistance at V_c), ends nearer the slots than exact "
+                 "tracking of V_c would; we have not isolated why.")
+    elif ideal > 0.05:
+        text += ", above the 0.05 m target: with this kinematic layer a torque layer that tracks V_c cannot reach it."
+    else:
+        text += "."
+    lines += ["", text]
     lines += ["", "Held-out cases (paths and formations no constant of the robust layer was chosen on), mean module "
               "position error after 5 s (m):", "", "| case | paper's law | paper-robust | robust - paper, paired by seed |",
               "|---|---|---|---|"]
