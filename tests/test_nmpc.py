@@ -156,8 +156,8 @@ def _computed(module_s, formation_p99_s, text_nmpc, instructions=None):
     nmpc = {"metrics": metrics, "times": {"module_median_s": module_s, "module_p99_s": 2 * module_s,
                                           "formation_median_s": 9 * module_s, "formation_p99_s": formation_p99_s,
                                           "n_modules": 9}}
-    return {"runs": {"fig10": {"vrs_asmc": paper, "nmpc": nmpc}}, "nmpc": Opts(),
-            "footprint": {"vrs_asmc": {"text": 4096, "data": 0, "bss": 0}, "nmpc": {"text": text_nmpc, "data": 0, "bss": 0}},
+    return {"runs": {"fig10": {"paper law": paper, "NMPC": nmpc}}, "nmpc": Opts(),
+            "footprint": {"paper law": {"text": 4096, "data": 0, "bss": 0}, "NMPC": {"text": text_nmpc, "data": 0, "bss": 0}},
             "instructions": instructions, "wall_s": 1.0}
 
 
@@ -165,7 +165,7 @@ def test_report_claim_row_follows_the_numbers():
     from vrs_symbolic.report.nmpc import nmpc_markdown
 
     text = nmpc_markdown(_computed(1e-3, 0.03, 200 * 1024))
-    assert "| fig10 | nmpc | 0.02 |" in text and "200x the host time" in text and "50x the M4F .text" in text
+    assert "| fig10 | NMPC | 0.02 |" in text and "200x the host time" in text and "50x the M4F .text" in text
     assert "**holds** relative" in text and "yet real-time feasible" in text and "tracks no worse than" in text
     counts = {"offset start": {"first": 3e7, "per_period": 2e7, "periods": 3},
               "on the reference": {"first": 3e7, "per_period": 5e6, "periods": 3}}

@@ -34,6 +34,13 @@ __all__ = ["NMPC_CASES", "NMPC_LAWS", "INSTRUCTION_STARTS", "REAL_TIME_BUDGET_S"
 NMPC_CASES = ("fig9", "fig10", "exp1", "exp2")
 #: The laws compared: the paper's, and the NMPC.
 NMPC_LAWS = ("vrs_asmc", "nmpc")
+#: The rows of the comparison table (issue 27 item 4), per case: (label, gain set or None for the
+#: scenario's own, law, scenario whose ``[baseline]`` constants the law takes or None). The paper's
+#: law first and the NMPC last: the claim row compares those two.
+COMPARISON_ROWS = (("paper law", None, "vrs_asmc", None), ("rate-aware", "paper-rate-aware", "vrs_asmc", None),
+                   ("robust", "paper-robust", "vrs_asmc", None), ("ref. [4] fair", None, "individual_pid", "fig11-fair"),
+                   ("NMPC", None, "nmpc", None))
+PAPER_ROW, NMPC_ROW = COMPARISON_ROWS[0][0], COMPARISON_ROWS[-1][0]
 #: One control period at 10 Hz: the real-time budget of a formation's controllers (issue 27's target).
 REAL_TIME_BUDGET_S = 0.1
 #: The closed loops of the instruction count (straight line at 1 m/s): a start 0.3 m and 0.2 rad off the
@@ -104,20 +111,31 @@ def _nmpc_footprint(nmpc_options) -> dict | None:
 def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = False, duration_s: float | None = None) -> dict:
     """What the section shows: ``{"runs": {case: {law: {metrics, times}}}, "footprint": {law: sizes or None},
     "instructions": dict or None, "nmpc": NmpcOptions, "wall_s": seconds}``."""
+    import warnings
+
+    from vrs_symbolic.params import load_gains
+    from vrs_symbolic.scenarios import load_scenario
     from vrs_symbolic.sim import law_options, resolve_inputs, simulate, with_law
 
     t0 = time.perf_counter()
     runs: dict = {}
+    options_of: dict = {}
     for case in cases:
         runs[case] = {}
-        for law in NMPC_LAWS:
-            r = simulate(case, law=law, duration_s=duration_s)
+        for label, gains, law, constants_from in COMPARISON_ROWS:
+            sc = with_law(load_scenario(case), law)
+            if constants_from is not None:  # the baseline with its tuned constants (report/fair_baseline.py)
+                sc = sc.replace(baseline_pid=load_scenario(constants_from).baseline_pid)
+            with warnings.catch_warnings():  # the scenario's overrides apply to every gain set (said elsewhere)
+                warnings.simplefilter("ignore")
+                r = simulate(sc, gains=gains, duration_s=duration_s)
             times, worst = replay_step_times(r, repeat)
-            runs[case][law] = {"metrics": compute_metrics(r), "times": _time_stats(times), "replay_mismatch": worst}
+            runs[case][label] = {"metrics": compute_metrics(r), "times": _time_stats(times), "replay_mismatch": worst}
+            options_of.setdefault(label, law_options(r.scenario, r.gains))
     sc, gs, _, _ = resolve_inputs(cases[0])
     nmpc_options = law_options(with_law(sc, "nmpc"), gs).controller.options
-    footprint = {"vrs_asmc": _paper_step_footprint(law_options(with_law(sc, "vrs_asmc"), gs)),
-                 "nmpc": _nmpc_footprint(nmpc_options)}
+    footprint = {label: (_nmpc_footprint(nmpc_options) if label == NMPC_ROW else _paper_step_footprint(options))
+                 for label, options in options_of.items()}
     counted = None
     if instructions:
         from vrs_symbolic.codegen.nmpc_export import instruction_count
@@ -145,7 +163,7 @@ def nmpc_markdown(computed: dict) -> str:
              f"torque bounds, multiple shooting, {o.solver} (qrqp QPs, Gauss-Newton Hessian), at most {o.max_iter} "
              "iterations per period, warm-started from the shifted last solution; weights from the gain set's `[nmpc]`. "
              + ("Each run as its scenario says" if computed.get("duration_s") is None else
-                f"Each run as its scenario says but cut to {computed['duration_s']:g} s, with both laws (so fig10's "
+                f"Each run as its scenario says but cut to {computed['duration_s']:g} s, every row alike (so fig10's "
                 "paper-law figure is not the full run's of the tables above)")
              + " (linked where the formation has links). Host time: each controller step "
              "replayed alone on the inputs it had in its run, compiled (per module; per formation = the sum over the "
@@ -162,22 +180,23 @@ def nmpc_markdown(computed: dict) -> str:
                          f"| {_ms(t['formation_median_s'])} / {_ms(t['formation_p99_s'])} ({t['n_modules']} modules) "
                          f"| {_kib(fp[law])} | {_fmt(m['diverged'])} |")
     lines.append("")
-    ratios = [by["nmpc"]["times"]["module_median_s"] / by["vrs_asmc"]["times"]["module_median_s"]
+    ratios = [by[NMPC_ROW]["times"]["module_median_s"] / by[PAPER_ROW]["times"]["module_median_s"]
               for by in computed["runs"].values()]
     ratio_time = min(ratios)  # the least of the cases: the claim's verdict rests on the cheapest
     span = f"{min(ratios):.0f}x" if len(ratios) == 1 else f"{min(ratios):.0f}-{max(ratios):.0f}x"
-    worst_p99 = max(by["nmpc"]["times"]["formation_p99_s"] for by in computed["runs"].values())
-    tracks = all(by["nmpc"]["metrics"]["mean_pos_err_after_5s_m"] <= by["vrs_asmc"]["metrics"]["mean_pos_err_after_5s_m"]
+    worst_p99 = max(by[NMPC_ROW]["times"]["formation_p99_s"] for by in computed["runs"].values())
+    tracks = all(by[NMPC_ROW]["metrics"]["mean_pos_err_after_5s_m"] <= by[PAPER_ROW]["metrics"]["mean_pos_err_after_5s_m"]
                  for by in computed["runs"].values())
-    size_ratio = None if fp["vrs_asmc"] is None or fp["nmpc"] is None else fp["nmpc"]["text"] / fp["vrs_asmc"]["text"]
+    size_ratio = (None if fp[PAPER_ROW] is None or fp[NMPC_ROW] is None
+                  else fp[NMPC_ROW]["text"] / fp[PAPER_ROW]["text"])
     ic = computed["instructions"] or {}
     m4_ms = {label: 1e3 * c["per_period"] * M4_CPI / M4_CLOCK_HZ for label, c in ic.items() if c is not None}
     fits_m4 = {label: ms < 1e3 * REAL_TIME_BUDGET_S for label, ms in m4_ms.items()}
     costly = ratio_time > 10 and (size_ratio is None or size_ratio > 10)
     parts = [f"{span} the host time per module step (median, by case)"]
     if size_ratio is not None:
-        parts.append(f"{size_ratio:.0f}x the M4F .text ({fp['nmpc']['text'] / 1024:.0f} KiB against "
-                     f"{fp['vrs_asmc']['text'] / 1024:.1f} KiB)")
+        parts.append(f"{size_ratio:.0f}x the M4F .text ({fp[NMPC_ROW]['text'] / 1024:.0f} KiB against "
+                     f"{fp[PAPER_ROW]['text'] / 1024:.1f} KiB)")
     host_ok = worst_p99 < REAL_TIME_BUDGET_S
     budget = [f"the worst per-formation p99 on the host is {_ms(worst_p99)} ms of the {_ms(REAL_TIME_BUDGET_S)} ms period"]
     for label, ms in m4_ms.items():
