@@ -184,7 +184,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         # the ref. [4] baseline at the other d_0 of the sweep, over the claims' seeds (issue 27)
         fair = executor.submit(fair_baseline_runs) if {"fig10", "fig11", FAIR_SCENARIO} <= set(names) else None
         # the per-module NMPC against the paper's law (issue 27), on a worker while the rest runs
-        nmpc = (executor.submit(section_nmpc, duration_s=NMPC_DURATION_S) if set(NMPC_CASES) <= set(names)
+        nmpc = (executor.submit(section_nmpc, duration_s=NMPC_DURATION_S, instructions=True)
+                if set(NMPC_CASES) <= set(names)
                 else None)
         campaigns = [executor.submit(campaign_summary, "fig10", vary, n, links)
                      for _, vary, n, links in ROBUSTNESS_CAMPAIGNS]
