@@ -113,7 +113,6 @@ def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = Fals
     "instructions": dict or None, "nmpc": NmpcOptions, "wall_s": seconds}``."""
     import warnings
 
-    from vrs_symbolic.params import load_gains
     from vrs_symbolic.scenarios import load_scenario
     from vrs_symbolic.sim import law_options, resolve_inputs, simulate, with_law
 
