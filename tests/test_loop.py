@@ -192,7 +192,7 @@ def test_law_options_are_validated_hashable_and_picklable():
             LawOptions(**kwargs)
     with pytest.raises(ParamError, match="bearing_blend_m"):  # a parameter of the vector now, checked by its block
         BaselinePidGains(bearing_blend_m=-1.0)
-    assert set(CONTROLLERS) == {"vrs_asmc", "individual_pid"}
+    assert set(CONTROLLERS) == {"vrs_asmc", "individual_pid", "nmpc"}
     assert controller_named("individual_pid") == IndividualPidController()
     assert LawOptions(sign_width=0.02).tag() != LawOptions().tag()
 
