@@ -200,8 +200,8 @@ def plan_around_vrs(first, *, formation, path, corridor, v_vrs: float, v_module_
     -------
     (PlanResult, VrsTrajectory, dict or None)
         The plan kept (``first`` when nothing needed mending, or when no re-plan was feasible), the
-        VRS run with it, and its :func:`~vrs_symbolic.schedule.run.reference_clearance`. A
-        re-planned result records ``replanned_around_vrs`` (the rounds) in its first window's record.
+        VRS run with it, and its :func:`reference_clearance`. The kept schedule's ``meta`` records
+        ``replanned_around_vrs``: the rounds taken, or (text) why a re-plan was not kept.
     """
     from vrs_symbolic.schedule.planner import plan_passage
 
