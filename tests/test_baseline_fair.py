@@ -117,6 +117,7 @@ def test_fig11_fair_is_fig11_with_tuned_constants_and_provenance():
     assert "heading_gain_scale" not in fair.provenance["params"] and fair.baseline_pid.heading_gain_scale == 1.0
 
 
+@pytest.mark.slow
 def test_the_tuner_lowers_the_baselines_own_objective_on_a_short_case():
     from vrs_symbolic.tune.baseline import baseline_costs, tune_baseline
 

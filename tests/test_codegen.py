@@ -405,6 +405,7 @@ def _library_sources(bundle):
             if n.endswith(".c") and n not in ("main.c", "vrs_parity.c")]
 
 
+@pytest.mark.slow
 @needs_cc
 def test_wrapper_passes_the_speed_cap_to_ppc_pid_step(tmp_path):
     """With speed_cap, vrs_pursuit_update takes the cap and agrees with the CasADi Function."""
@@ -595,6 +596,7 @@ def test_vrs_command_dispatches_codegen(tmp_path, capsys):
     assert (tmp_path / "c" / "vrs_module_step.c").exists()
 
 
+@pytest.mark.slow
 @needs_cc
 def test_cli_custom_prefix_builds(tmp_path, capsys):
     out = tmp_path / "c"

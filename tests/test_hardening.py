@@ -297,6 +297,7 @@ def test_i9_a_plant_step_past_rk4s_limit_is_refused_by_name(tmp_path, capsys):
 # ------------------------------------------------------------------ I10 admittance
 
 
+@pytest.mark.slow
 def test_i10_an_admittance_past_its_euler_limit_fails_verify_and_warns_in_simulate(tmp_path, capsys):
     gains = tmp_path / "adm.toml"
     gains.write_text(PAPER_GAINS.read_text().replace("M_a = 200.0", "M_a = 1.0").replace("B_a = 150.0", "B_a = 30.0"))

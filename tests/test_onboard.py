@@ -149,6 +149,7 @@ def _onboard_samples(rng, n, gains):
     return q, V, q_F, V_F, F, phi, ctrl, ref
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_onboard_update_is_the_linked_loops_controller_period(built, precision):
     gains = GainSet()

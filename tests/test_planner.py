@@ -158,6 +158,7 @@ def test_cli_plan_writes_the_schedule(tmp_path):
     assert json.loads((tmp_path / "slots.plan.json").read_text())["feasible"] is True
 
 
+@pytest.mark.slow
 def test_cli_plan_writes_into_the_working_folder_by_default(tmp_path):
     """No --out: DIR/<scenario>-slots.toml of the working folder; an old --out FILE.toml is the file, with a
     deprecation line naming --file."""

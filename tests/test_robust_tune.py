@@ -129,6 +129,7 @@ def _constraint(gains, params):
     return UncertaintyConstraint(gain_set_of, "fig10", RobustSpec(vary=VARY), seen.rate_hz, region, 5000)
 
 
+@pytest.mark.slow
 def test_uncertainty_constraint_moves_the_start_until_the_set_is_covered(paper_gains):
     params = ("gamma", "eps_v", "eps_w")
     con = _constraint(paper_gains, params)

@@ -58,6 +58,7 @@ def test_c_double_loop_equals_the_casadi_loop(c_steps, scenario):
     assert np.max(np.abs(a - b)) <= 1e-9  # metres, radians, m/s
 
 
+@pytest.mark.slow
 @needs_cc
 def test_c_float_loop_tracks_the_double_one(c_steps):
     ref = simulate("fig10", duration_s=8.0)
