@@ -70,7 +70,7 @@ class CampaignSpec:
     trials : int
         Number of trials, k = 0 .. trials - 1.
     vary : VariationSpec, text or mapping
-        What is varied (:func:`~vrs_symbolic.campaign.variations.parse_variations`); default
+        What is varied (:func:`~vrs_symbolic.variation_spec.parse_variations`); default
         :data:`DEFAULT_VARY`, the spreads of issue 14's fig10 campaign.
     seed : int
         The campaign seed: trial k depends only on (seed, k).

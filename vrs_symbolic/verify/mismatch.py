@@ -11,7 +11,7 @@ from typing import Any
 
 import casadi as ca
 
-from vrs_symbolic.campaign.variations import RELATIVE, parse_variations
+from vrs_symbolic.variation_spec import RELATIVE, parse_variations
 from vrs_symbolic.params import GainSet, ModelParams, ParamError
 from vrs_symbolic.symbolic._util import unpack
 from vrs_symbolic.symbolic.module import velocity_dynamics

@@ -2,7 +2,7 @@
 
 ``vrs verify --uncertainty mass=0.3,inertia=0.3,resistance=0.4`` (issue 20). The set is given in
 the syntax of ``vrs campaign --vary`` and parsed by the same parser
-(:func:`vrs_symbolic.campaign.variations.parse_variations`), with the campaign's meaning of each
+(:func:`vrs_symbolic.variation_spec.parse_variations`), with the campaign's meaning of each
 spread: a factor on the gain set's ``[plant]`` scales (``mass_scale``, ``inertia_scale``,
 ``friction_scale``), so the plant is ``model.scaled(mass=mass_scale f_m, inertia=inertia_scale
 f_i, friction=friction_scale f_r g)`` (:meth:`~vrs_symbolic.params.ModelParams.scaled`), ``g`` the
@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from vrs_symbolic.campaign.variations import VariationSpec, parse_variations
+from vrs_symbolic.variation_spec import VariationSpec, parse_variations
 from vrs_symbolic.scenarios import Scenario, load_scenario
 from vrs_symbolic.verify.inputs import OperatingRegion, _positive_finite, _positive_int, resolve_gains
 from vrs_symbolic.verify.mismatch import (
