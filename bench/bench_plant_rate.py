@@ -2,7 +2,7 @@
 
     python bench/bench_plant_rate.py [SCENARIO ...] [--divisors 2,4,5,10] [--tolerance 1e-6] [--repeat N]
 
-For every shipped scenario with a formation (or those named): :func:`vrs_symbolic.sim.plant_rate.
+For every shipped scenario with a formation (or those named): :func:`vrs_symbolic.campaign.plant_rate.
 choose_plant_rate`, i.e. the run at the reference plant rate (1000 Hz, every shipped scenario's
 ``plant_rate_hz``) and at that rate divided by each of ``--divisors``. Prints per rate the largest
 module position deviation over the run, the largest deviation of a metric in metres (which one),
@@ -20,7 +20,7 @@ import time
 from vrs_symbolic.catalog import shipped
 from vrs_symbolic.scenarios import load_scenario
 from vrs_symbolic.sim import simulate
-from vrs_symbolic.sim.plant_rate import choose_plant_rate
+from vrs_symbolic.campaign.plant_rate import choose_plant_rate
 
 
 def median_time(name: str, rate: float, repeat: int) -> float:

@@ -90,7 +90,7 @@ def test_the_default_mode_is_the_reference_mode_on_every_shipped_scenario(name):
 
 
 def test_the_choice_picks_the_lowest_rate_within_the_tolerance():
-    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+    from vrs_symbolic.campaign.plant_rate import choose_plant_rate
 
     choice = choose_plant_rate("exp2", duration_s=20.0, divisors=(2, 100))
     assert [d.rate_hz for d in choice.deviations] == [500.0, 10.0]
@@ -108,14 +108,14 @@ def test_the_choice_picks_the_lowest_rate_within_the_tolerance():
     (dict(plant_rate_hz=500.0), TypeError, "plant_rate_hz"),
 ])
 def test_the_choice_refuses_bad_arguments(kwargs, error, match):
-    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+    from vrs_symbolic.campaign.plant_rate import choose_plant_rate
 
     with pytest.raises(error, match=match):
         choose_plant_rate("exp2", duration_s=1.0, **kwargs)
 
 
 def test_the_choice_needs_a_module_plant():
-    from vrs_symbolic.sim.plant_rate import choose_plant_rate
+    from vrs_symbolic.campaign.plant_rate import choose_plant_rate
 
     with pytest.raises(ValueError, match="no formation"):
         choose_plant_rate("fig6")
