@@ -45,6 +45,7 @@ import numpy as np
 
 from vrs_symbolic.interrupts import deferred_signals
 from vrs_symbolic.params import ParamError
+from vrs_symbolic.sampled_bound import analytic_straight_line_condition
 from vrs_symbolic.schedule.schedule import ScheduleWindow, SlotSchedule
 from vrs_symbolic.symbolic.deformation import connector_length_squared, lateral_offset, module_velocity_along_path
 
@@ -581,10 +582,8 @@ def certified_module_speed(gains, control_rate_hz: float, fraction: float = SPEE
     """``fraction`` of the reference speed below which the sampled kinematic loop is stable, m/s.
 
     The analytic straight-line condition of ``vrs verify`` (v_r T < min(2 K_th / K_y, 2 / K_th),
-    :func:`vrs_symbolic.verify.discrete.analytic_straight_line_condition`).
+    :func:`vrs_symbolic.sampled_bound.analytic_straight_line_condition`, below the verifier).
     """
-    from vrs_symbolic.verify.discrete import analytic_straight_line_condition
-
     if isinstance(fraction, bool) or not isinstance(fraction, (int, float)) or not (0 < fraction <= 1):
         raise ParamError(f"fraction: expected a number in (0, 1], got {fraction!r}")
     bound = analytic_straight_line_condition(gains.module, control_rate_hz)["vr_bound_mps"]

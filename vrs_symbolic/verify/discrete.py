@@ -31,6 +31,7 @@ import numpy as np
 
 from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import ModuleGains
+from vrs_symbolic.sampled_bound import analytic_straight_line_condition  # the closed form, re-exported
 from vrs_symbolic.symbolic.backstepping import lyapunov_W1
 from vrs_symbolic.symbolic.layouts import VELOCITY
 from vrs_symbolic.verify.evaluator import ColumnEvaluator
@@ -101,37 +102,6 @@ def spectral_radius(module: ModuleGains, rate_hz: float, vr, omega_r=0.0, law=No
                     substeps: int = DEFAULT_SUBSTEPS) -> np.ndarray:
     """Spectral radius of the linearised one-period map for each (v_r, omega_r) (broadcast)."""
     return _spectral_radii(discrete_transition_matrices(module, rate_hz, vr, omega_r, law, substeps))
-
-
-def analytic_straight_line_condition(module: ModuleGains, rate_hz: float) -> dict[str, Any]:
-    """The analytic stability condition of the sampled loop about straight motion (omega_r = 0).
-
-    Derivation (ZOH, ideal velocity tracking, linearised about e = 0, V = (v_r, 0)): the
-    continuous error dynamics are edot = A e + B dV with A = [[0,0,0],[0,0,v_r],[0,0,0]]
-    (nilpotent), B = -I on (v, omega); over one period e+ = (I + A T) e + (T I + A T^2/2) B V,
-    V = V_c(e). With a = v_r T this is e_x+ = (1 - K_x T) e_x and (e_y, e_th)+ = M (e_y, e_th),
-    M = [[1 - a^2 K_y/2, a - a^2 K_th/2], [-a K_y, 1 - a K_th]], characteristic polynomial
-    z^2 - (2 - a K_th - a^2 K_y/2) z + (1 - a K_th + a^2 K_y/2). Jury: 1 - tr + det = a^2 K_y > 0,
-    1 + tr + det = 4 - 2 a K_th > 0, det < 1 <=> a < 2 K_th / K_y; det > -1 can only fail for
-    a > 4/(K_th + sqrt(K_th^2 - 4 K_y)) > 2/K_th, i.e. never first.
-
-    Returns
-    -------
-    dict
-        ``vr_bound_mps`` = min(2 K_th/K_y, 2/K_th) / T (0 if K_x T is outside (0, 2)),
-        ``det_bound_mps`` (2 K_th/(K_y T)), ``trace_bound_mps`` (2/(K_th T)), ``K_x_T``,
-        ``e_x_stable`` and the limiting condition.
-    """
-    T = 1.0 / _positive_finite("rate_hz", rate_hz)
-    det_bound = 2 * module.K_th / (module.K_y * T)
-    trace_bound = 2 / (module.K_th * T)
-    ex_stable = 0.0 < module.K_x * T < 2.0
-    bound = min(det_bound, trace_bound) if ex_stable else 0.0
-    limiting = ("K_x T < 2 (e_x channel)" if not ex_stable else
-                ("det < 1: v_r T < 2 K_th / K_y" if det_bound <= trace_bound else "1 + tr + det > 0: v_r T < 2 / K_th"))
-    return dict(vr_bound_mps=bound, det_bound_mps=det_bound, trace_bound_mps=trace_bound, K_x_T=module.K_x * T,
-                e_x_stable=ex_stable, limiting_condition=limiting, T_s=T,
-                condition="0 < K_x T < 2 and 0 < v_r T < min(2 K_th / K_y, 2 / K_th)")
 
 
 def analytic_spectral_radius_straight(module: ModuleGains, rate_hz: float, vr) -> np.ndarray:

@@ -14,6 +14,7 @@ from typing import Callable, Mapping
 import numpy as np
 
 from vrs_symbolic.params import GainSet, ModuleGains, ParamError, load_gains
+from vrs_symbolic.sampled_bound import _positive_finite  # noqa: F401 (the verify modules import it from here)
 from vrs_symbolic.symbolic.backstepping import kinematic_law
 
 __all__ = [
@@ -119,19 +120,6 @@ def check_kinematic_gains(module: ModuleGains) -> None:
         if not (math.isfinite(value) and value > 0):
             raise ParamError(f"{name} must be > 0 for the Lyapunov conditions of eqs (19)-(21) "
                              f"(W1 needs K_y > 0, eq (20) needs K_x > 0 and K_th > 0); got {name} = {value!r}")
-
-
-def _positive_finite(name: str, value) -> float:
-    """``value`` as a float, or ValueError naming ``name`` unless it is finite and > 0."""
-    try:
-        value = float(value)
-    except OverflowError:  # an integer beyond a double
-        raise ValueError(f"{name}: expected a finite number > 0, got an integer of {len(str(value))} digits") from None
-    except (TypeError, ValueError):
-        raise ValueError(f"{name}: expected a number, got {value!r:.60}") from None
-    if not math.isfinite(value) or value <= 0:
-        raise ValueError(f"{name}: expected a finite number > 0, got {value!r}")
-    return value
 
 
 def _positive_int(name: str, value) -> int:
