@@ -25,7 +25,7 @@ def main() -> None:
     parser.add_argument("--scenario", default="passage-cross9")
     parser.add_argument("--repeats", type=int, default=3)
     args = parser.parse_args()
-    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+    from vrs_symbolic.sim.scenario_plan import plan_scenario
     from vrs_symbolic.sim import simulate
 
     walls, cpus = [], []

@@ -5,7 +5,9 @@
   parser ``_expr``; the set may only shrink);
 - no import cycle between modules, or between the subpackages, except the known ones below,
   which may only shrink (a cycle that is gone must be removed from the list, so the list stays
-  exact). A function-level import that closes a cycle counts: it only hides it.
+  exact). A function-level import that closes a cycle counts: it only hides it;
+- the subpackages (and top-level modules) sit in the layers of :data:`LAYERS`, and none imports
+  from a layer above its own (module-level or function-level).
 
 Imports under ``if TYPE_CHECKING:`` never run and are left out.
 """
@@ -29,15 +31,36 @@ SYMBOLIC_MAY_REACH = SYMBOLIC_MAY_IMPORT | {"vrs_symbolic.errors"}
 #: Module cycles still in the tree (issue 22): none. (Path's convenience constructors reach the
 #: reader and the builders through ``paths._hooks``, where those register.)
 KNOWN_MODULE_CYCLES: frozenset = frozenset()
-#: Subpackage cycles still in the tree (top-level modules count as their own package). The slot
-#: schedule of issue 21: the simulator runs a scenario's [formation_schedule] (schedule.run, which
-#: plans with plan = true), the planner bounds the module speeds by the verifier's certified speed
-#: at the control rate (verify.discrete), and the verifier's stability map simulates; the
-#: uncertainty check reads the campaign's --vary syntax (campaign.variations) and the campaign's
-#: metrics read the passage figures. To go: the simulator takes a planned schedule from its caller.
-_SCHEDULE = frozenset({"vrs_symbolic.campaign", "vrs_symbolic.metrics", "vrs_symbolic.schedule", "vrs_symbolic.sim",
-                       "vrs_symbolic.verify"})
-KNOWN_PACKAGE_CYCLES = frozenset({_SCHEDULE})
+#: Subpackage cycles still in the tree (top-level modules count as their own package): none. (The
+#: slot schedule of issue 21 closed the last: the simulator runs the planner, which bounded the
+#: module speeds through the verifier, which simulates. The planner now takes the closed-form bound
+#: from ``sampled_bound``, below both; the scenario-level planning that resolves a scenario as the
+#: simulator does is ``sim.scenario_plan``; ``vrs verify --schedule`` is ``verify.slot_schedule``;
+#: the --vary syntax the verifier reads is ``variation_spec``; ``choose_plant_rate``, which runs and
+#: measures simulations, is ``campaign.plant_rate``.)
+KNOWN_PACKAGE_CYCLES: frozenset = frozenset()
+
+#: The layers of the package, lowest first: a subpackage or top-level module may import its own
+#: layer and the ones below, never one above. Every one of them is in exactly one layer (a new one
+#: must be placed here). The three layers of the design (symbolic, numeric, export) in finer steps.
+_LAYERS = (
+    # the package itself holds ``__version__`` and a table of its public names, loaded on first use
+    # (by name, at run time): statically it imports nothing
+    ("base", ("", "errors", "files", "interrupts", "progress", "formations")),
+    # frozen parameter blocks, the number parser, the --vary syntax, the closed-form sampled bound
+    ("blocks", ("_expr", "catalog", "param_blocks", "gain_set", "variation_spec", "sampled_bound")),
+    ("symbolic", ("symbolic",)),
+    # TOML parameters, paths, formations, scenarios, the derivations writer
+    ("inputs", ("params", "limits", "plots", "paths", "formation", "scenarios", "derive")),
+    ("slot schedule", ("schedule",)),  # schedules and their planner: no simulation
+    ("simulator", ("sim",)),
+    ("on runs", ("metrics", "verify")),  # what a run measured; stability checks (which may simulate)
+    ("runs", ("campaign", "runner", "control_bridge", "codegen")),
+    ("tools", ("tune", "animate")),
+    ("report", ("report",)),
+    ("cli", ("cli", "cli_reference")),
+)
+LAYERS = tuple((name, frozenset(f"{PACKAGE}.{m}" if m else PACKAGE for m in members)) for name, members in _LAYERS)
 
 
 def _is_type_checking_block(node: ast.AST) -> bool:
@@ -201,6 +224,43 @@ def test_no_subpackage_import_cycle_but_the_known_ones(graph):
     assert not new, f"new subpackage cycle(s): {[sorted(c) for c in new]}"
     gone = KNOWN_PACKAGE_CYCLES - found
     assert not gone, f"cycle(s) gone, remove them from KNOWN_PACKAGE_CYCLES: {[sorted(c) for c in gone]}"
+
+
+def _top(name: str) -> str:
+    return ".".join(name.split(".")[:2])
+
+
+def test_every_subpackage_has_one_layer(graph):
+    placed = [m for _, members in LAYERS for m in members]
+    assert len(placed) == len(set(placed)), f"in two layers: {sorted({m for m in placed if placed.count(m) > 1})}"
+    tops = {_top(name) for name in graph}
+    assert not tops - set(placed), f"place these in LAYERS: {sorted(tops - set(placed))}"
+    assert not set(placed) - tops, f"gone, remove them from LAYERS: {sorted(set(placed) - tops)}"
+
+
+def upward_imports(graph, layers) -> list[str]:
+    """The imports of ``graph`` from a layer above the importer's (``layers`` as :data:`LAYERS`)."""
+    layer = {m: i for i, (_, members) in enumerate(layers) for m in members}
+    return [f"{importer} -> {target} (line, level: {where}): layer {layers[layer[_top(importer)]][0]!r} imports "
+            f"layer {layers[layer[_top(target)]][0]!r}"
+            for importer, targets in sorted(graph.items()) for target, where in sorted(targets.items())
+            if _top(target) in layer and _top(importer) in layer and layer[_top(target)] > layer[_top(importer)]]
+
+
+def test_no_import_from_a_higher_layer(graph):
+    upward = upward_imports(graph, LAYERS)
+    assert not upward, "imports from a higher layer:\n" + "\n".join(upward)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    # a function-level import of a higher layer is refused, one of a lower layer or of its own is not
+    layers = (("low", frozenset({"pkg.a", "pkg.c"})), ("high", frozenset({"pkg.b"})))
+    g = {"pkg.a": {"pkg.b.x": [(3, "function")], "pkg.c": [(1, "module")]}, "pkg.b.x": {"pkg.a": [(1, "module")]},
+         "pkg.c": {}}
+    assert upward_imports(g, layers) == ["pkg.a -> pkg.b.x (line, level: [(3, 'function')]): layer 'low' imports "
+                                         "layer 'high'"]
+    del g["pkg.a"]["pkg.b.x"]
+    assert upward_imports(g, layers) == []
 
 
 def test_the_walker_sees_function_level_and_relative_imports(tmp_path):

@@ -237,7 +237,7 @@ def test_joint_limit_key_is_read_and_checked(tmp_path):
 
 def test_verify_schedule_checks_the_module_references(tmp_path):
     from vrs_symbolic.params import load_gains
-    from vrs_symbolic.schedule.verify import check_schedule
+    from vrs_symbolic.verify.slot_schedule import check_schedule
 
     fm = load_formation("arrow3-compact")
     sched = plan_passage(fm, straight(), passage(1.6), v_vrs=1.0, v_module_max=4.0, settings=SET).schedule

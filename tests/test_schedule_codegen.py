@@ -123,7 +123,7 @@ def test_codegen_check_proves_the_schedule_parity(tmp_path, capsys, precision):
 
 def test_an_unknown_schedule_source_is_named_after_the_argument():
     from vrs_symbolic.params import ParamError
-    from vrs_symbolic.schedule.scenario_plan import schedule_for
+    from vrs_symbolic.sim.scenario_plan import schedule_for
 
     with pytest.raises(ParamError, match=r"--schedule: 'nosuch' is neither a schedule file .* nor a scenario"):
         schedule_for("nosuch", where="--schedule")

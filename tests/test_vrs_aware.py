@@ -84,7 +84,7 @@ def test_a_ctrl_c_inside_the_planners_ipopt_is_not_swallowed(monkeypatch):
 
     import casadi as ca
 
-    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+    from vrs_symbolic.sim.scenario_plan import plan_scenario
 
     real = ca.Opti.solve
     sent = []

@@ -107,7 +107,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--fuzz-calls: expected a positive integer, got {args.fuzz_calls}")
     schedule = None
     if args.schedule is not None:  # resolved (planned) before anything is written
-        from vrs_symbolic.schedule.scenario_plan import schedule_for
+        from vrs_symbolic.sim.scenario_plan import schedule_for
 
         schedule = schedule_for(args.schedule, where="--schedule")
     out = output_folder(args.out)

@@ -57,7 +57,7 @@ def run(args: argparse.Namespace) -> int:
     """Run ``vrs plan``: write the schedule (exit 0) or the reason it is infeasible (exit 1)."""
     from vrs_symbolic.params import atomic_write_text
     from vrs_symbolic.schedule.planner import PlannerSettings
-    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+    from vrs_symbolic.sim.scenario_plan import plan_scenario
 
     out = output_target(args.out, args.file, name=schedule_file_name(args.scenario), suffix=".toml",
                         default_folder=".", command="plan")

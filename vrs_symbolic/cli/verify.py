@@ -139,7 +139,7 @@ def _check_slot_schedule(args, gs, rate: float) -> int:
     import json
 
     from vrs_symbolic.schedule import load_schedule
-    from vrs_symbolic.schedule.verify import check_schedule
+    from vrs_symbolic.verify.slot_schedule import check_schedule
 
     from vrs_symbolic.params import ParamError
 

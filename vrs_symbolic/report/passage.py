@@ -74,7 +74,7 @@ def passage_cases(results=None) -> list[dict]:
 def refused_case() -> dict:
     """The planner's answer for :data:`REFUSED_CASE` (its passages at the width given)."""
     from vrs_symbolic.scenarios import load_scenario
-    from vrs_symbolic.schedule.scenario_plan import plan_scenario
+    from vrs_symbolic.sim.scenario_plan import plan_scenario
 
     name, width = REFUSED_CASE
     sc = load_scenario(name)

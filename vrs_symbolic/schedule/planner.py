@@ -127,7 +127,7 @@ class PlanResult:
         Per window: its span, stations, ipopt's status and iterations, the narrowest clearance.
     warning : str or None
         Feasible, but the scenario's VRS as it runs takes a module reference through a wall
-        (set by :func:`~vrs_symbolic.schedule.scenario_plan.plan_scenario`).
+        (set by :func:`~vrs_symbolic.sim.scenario_plan.plan_scenario`).
     """
 
     feasible: bool

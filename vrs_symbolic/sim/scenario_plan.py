@@ -2,8 +2,9 @@
 formation, gains and corridor resolved as the simulator resolves them, then
 :func:`~vrs_symbolic.schedule.planner.plan_passage`.
 
-Apart from the planner so that the planner does not import the simulator (which imports the
-planner to run a scenario's ``[formation_schedule]``).
+In the simulator's package, above the planner: the planner (``vrs_symbolic.schedule``) imports
+nothing of the simulator, which runs it for a scenario's ``[formation_schedule]``; here the
+scenario is resolved as the simulator resolves it, and its VRS run to plan again around it.
 """
 
 from __future__ import annotations
