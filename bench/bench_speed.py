@@ -195,13 +195,17 @@ def main(argv=None) -> None:
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.trials < 1:
         raise ValueError(f"--repeat and --trials: expected positive integers, got {args.repeat!r}, {args.trials!r}")
+    from vrs_symbolic.scenarios import load_scenario
     from vrs_symbolic.sim import simulate
 
     r = args.repeat
     t_np = median_time(numpy_fig10, r, warm=False)
     print(f"numpy yardstick fig10 (9 modules, 64 s, 10 Hz control, 1 kHz RK4 plant): {t_np:.3f} s (median of {r})")
     print("ratio = time / numpy time (smaller is faster); [issue 23 target]")
-    row('simulate("fig10") warm, linked', median_time(lambda: simulate("fig10"), r), t_np, "[<= 0.025]")
+    rate = load_scenario("fig10").plant_rate_hz
+    row(f'simulate("fig10") warm, linked ({rate:g} Hz plant)', median_time(lambda: simulate("fig10"), r), t_np,
+        "[<= 0.025]")
+    row('  the same in the 1 kHz reference mode', median_time(lambda: simulate("fig10", plant_rate_hz=1000.0), r), t_np)
     row('simulate("fig10", links=False) warm', median_time(lambda: simulate("fig10", links=False), r), t_np)
     t_pass = median_time(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True, env=fresh_env()), max(r, 5))
     print(f"light commands, ratio to python -c pass ({t_pass:.3f} s) [issue 23: < 0.3 s]:")

@@ -101,11 +101,13 @@ def test_fig11_is_fig10_with_the_baseline():
     s10, s11 = load_scenario("fig10"), load_scenario("fig11")
     assert s11.controller == "individual_pid" and s10.controller == "vrs_asmc"
     for attr in ("formation", "path", "initial_pose", "initial_speed", "module_initial_poses", "speed_noise_mps", "seed",
-                 "duration_s", "control_rate_hz", "plant_rate_hz", "gains", "overrides"):
+                 "duration_s", "control_rate_hz", "gains", "overrides"):
         v10, v11 = getattr(s10, attr), getattr(s11, attr)
         if attr == "path":
             v10, v11 = ({k: v for k, v in p.items() if k != "_base_dir"} for p in (v10, v11))
         assert v10 == v11, attr
+    # fig11 (chaotic: a coarser plant moves it by metres) runs in the 1 kHz reference mode, fig10 within 1e-6 m of it
+    assert s11.plant_rate_hz == 1000.0 and s10.plant_rate_hz < 1000.0 and s10.plant_tolerance_m <= 1e-6
     assert s11.baseline_pid == BaselinePidGains() and s11.bearing_blend_m == 0.1
     assert any(c.compare_to == "fig10" and c.op == "between" and c.band == (5.0, 20.0) for c in s11.claims)
 

@@ -111,8 +111,9 @@ def test_one_compiled_module_period_serves_every_formation_size(tmp_path, monkey
     monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
     modules.compiled_module_period.cache_clear()
     try:
-        a = simulate("fig10", duration_s=1.0, links=False)  # 9 independent modules
-        b = simulate("fig9", duration_s=1.0)  # 3 modules
+        # 9 independent modules, then 3 (the same plant rate: the substeps are structure of the period)
+        a = simulate("fig10", duration_s=1.0, links=False, plant_rate_hz=1000.0)
+        b = simulate("fig9", duration_s=1.0)
     finally:
         modules.compiled_module_period.cache_clear()
     assert a.formation.n_modules == 9 and b.formation.n_modules == 3

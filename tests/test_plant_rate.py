@@ -1,10 +1,11 @@
 """The plant integration rate (issue 23 item 1): ``simulate(plant_rate_hz=)`` and ``vrs simulate --plant-rate``.
 
-1000 Hz (100 RK4 substeps per 10 Hz period) is the reference mode and every shipped scenario's
-declared rate, so the default mode is the reference mode. A coarser plant is an option: on a
-smooth linked case it stays within the 1e-6 m position tolerance, measured here;
-``bench/bench_plant_rate.py`` prints the deviations of every shipped scenario (the closed loops
-with sensors, and those that diverge, amplify them past it: the reason the default stays).
+1000 Hz (100 RK4 substeps per 10 Hz period) is the reference mode. A scenario declares its plant
+rate with the position tolerance it keeps of the reference mode (``plant_tolerance_m``, default
+1e-6 m): the shipped scenarios declare the lowest rate that ``bench/bench_plant_rate.py``
+measured within it (fig10 200 Hz, exp1 250 Hz, ...), and the closed loops with sensors, and
+those that diverge, which amplify a coarser plant past it, the reference mode. The slow test
+below checks every shipped scenario against a run in the reference mode.
 """
 
 from __future__ import annotations
@@ -78,15 +79,33 @@ def test_the_cli_option(capsys, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("name", shipped("scenario"))
-def test_the_default_mode_is_the_reference_mode_on_every_shipped_scenario(name):
+def test_every_shipped_scenario_stays_within_its_tolerance_of_the_reference_mode(name):
     sc = load_scenario(name)
-    assert sc.plant_rate_hz == REFERENCE_HZ, f"{name} declares {sc.plant_rate_hz:g} Hz"
-    if not sc.is_formation:
-        return  # a VRS-only scenario has no module plant
-    m = _metres(compute_metrics(simulate(name)))
-    m_ref = _metres(compute_metrics(simulate(name, plant_rate_hz=REFERENCE_HZ)))
+    assert sc.plant_tolerance_m <= TOLERANCE_M, f"{name} declares a looser tolerance than 1e-6 m"
+    if not sc.is_formation or sc.plant_rate_hz == REFERENCE_HZ:
+        return  # a VRS-only scenario has no module plant; at 1000 Hz the run is the reference mode
+    run, ref = simulate(name), simulate(name, plant_rate_hz=REFERENCE_HZ)
+    assert run.modules.X.shape == ref.modules.X.shape  # neither diverged at another instant
+    position = float(np.max(np.abs(run.modules.X[..., :2] - ref.modules.X[..., :2])))
+    assert position <= sc.plant_tolerance_m, f"{name} at {sc.plant_rate_hz:g} Hz: modules {position:.3g} m off"
+    m, m_ref = _metres(compute_metrics(run)), _metres(compute_metrics(ref))
     assert m.keys() == m_ref.keys()
-    assert all(abs(m[k] - m_ref[k]) <= TOLERANCE_M for k in m_ref)
+    worst = max(m_ref, key=lambda k: abs(m[k] - m_ref[k]))
+    assert abs(m[worst] - m_ref[worst]) <= sc.plant_tolerance_m, (name, worst, m[worst], m_ref[worst])
+
+
+def test_some_shipped_scenarios_run_below_the_reference_rate_and_the_sensor_cases_do_not():
+    assert load_scenario("fig10").plant_rate_hz == 200.0
+    assert load_scenario("fig10").plant_substeps == 20
+    # with quantised sensors a coarser plant moves the positions past 1e-6 m; fig10-fast diverges elsewhere
+    for name in ("exp1-sensors", "exp2-sensors", "exp2-sensors-biased", "fig10-fast", "fig11", "fig9"):
+        assert load_scenario(name).plant_rate_hz == REFERENCE_HZ, name
+
+
+@pytest.mark.parametrize("value", [0.0, -1e-6, float("nan"), float("inf")])
+def test_a_bad_plant_tolerance_is_refused_naming_it(value):
+    with pytest.raises(ParamError, match="plant_tolerance_m"):
+        load_scenario("fig10").replace(plant_tolerance_m=value)
 
 
 def test_the_choice_picks_the_lowest_rate_within_the_tolerance():

@@ -102,7 +102,8 @@ def test_a_scenario_on_a_base_is_the_base_with_its_own_keys():
 
     base, derived = load_scenario("exp1"), load_scenario("exp1-sensors")
     assert derived.name == "exp1-sensors" and derived.sensors.latency_periods == 1 and derived.sensors.noisy
-    own = {"name", "title", "paper", "description", "sensors", "source"}
+    # exp1-sensors declares the 1 kHz reference mode: with quantised sensors exp1's 250 Hz moves it past 1e-6 m
+    own = {"name", "title", "paper", "description", "sensors", "source", "plant_rate_hz"}
     for f in dataclasses.fields(base):
         if f.name not in own:
             assert getattr(derived, f.name) == getattr(base, f.name), f.name

@@ -60,8 +60,9 @@ def test_exp2_declares_its_ground_and_exp2_biased_reproduces_the_older_exp2():
         variant, ground = load_scenario(f"{name}-biased"), {"ground_model": "biased", "stick_slip_amplitude": 0.5}
         assert variant.replace(name=name, title="", paper="", description="", source="") == \
             load_scenario(name).replace(**ground, title="", paper="", description="", source="")
-    m = compute_metrics(simulate(biased))
-    # exp2's figure before issue 20 (uniform [1, 1.5] ground), recorded then: the same run, bit for bit
+    # exp2's figure before issue 20 (uniform [1, 1.5] ground), recorded then in the 1 kHz reference mode: the
+    # same run, bit for bit (exp2-biased declares 500 Hz, within its 1e-6 m of it: tests/test_plant_rate.py)
+    m = compute_metrics(simulate(biased, plant_rate_hz=1000.0))
     assert m["mean_pos_err_after_5s_m"] == 0.5972036833580597
     assert m["config"]["ground"] == {"model": "biased", "mean": 1.0, "amplitude": 0.5, "hold_s": 0.5}
 

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="simulated time of each trial (default: the scenario's)")
     parser.add_argument("--plant-rate", type=float, default=default["--plant-rate"], metavar="HZ",
                         help="plant integration rate of every trial, a whole multiple of the control rate (default: "
-                             "the scenario's; every shipped scenario declares 1000, the reference mode)")
+                             "the scenario's; 1000 is the reference mode)")
     parser.add_argument("--law", choices=("vrs_asmc", "individual_pid", "nmpc"), default=default["--law"],
                         help="module controller of every trial instead of the scenario's (as vrs simulate --law)")
     parser.add_argument("--threshold", type=float, default=default["--threshold"], metavar="M",

@@ -40,7 +40,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="control rate (default: the scenario's)")
     parser.add_argument("--plant-rate", type=float, metavar="HZ", default=default["--plant-rate"],
                         help="plant integration rate, a whole multiple of the control rate (default: the scenario's "
-                             "plant_rate_hz; every shipped scenario declares 1000, the reference mode)")
+                             "plant_rate_hz; 1000 is the reference mode)")
     parser.add_argument("--duration", type=float, metavar="S", default=default["--duration"],
                         help="simulated time bound (default: the scenario's; with --path, until the end of the "
                              "path, one lap if --closed: 1.5 x length / speed + 20 s, at most 3600 s)")

@@ -47,7 +47,7 @@ from vrs_symbolic.symbolic.controllers import CONTROLLERS, IndividualPidControll
 
 SCENARIOS_DIR = shipped_folder("scenario")
 
-_TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz",
+_TOP_KEYS = {"name", "title", "paper", "description", "duration_s", "control_rate_hz", "plant_rate_hz", "plant_tolerance_m",
              "vrs_substeps", "gains", "formation", "omega_r", "resolution", "mapping", "divergence_bound_m",
              "path", "vrs", "modules", "noise", "ground", "overrides", "claims", "controller", "baseline", "links",
              "sensors", "base", "passage", "formation_schedule", "provenance"}
@@ -98,6 +98,12 @@ class Scenario:
         Bound on the simulated time, s.
     control_rate_hz, plant_rate_hz : float
         Control rate and plant integration rate, Hz (a whole multiple of it).
+    plant_tolerance_m : float
+        The position tolerance, m, within which a run at ``plant_rate_hz`` stays of the reference
+        mode (RK4 at 1000 Hz, :data:`vrs_symbolic.sim.plant_rate.REFERENCE_PLANT_RATE_HZ`): every
+        module position at every control instant and every metric in metres. A shipped scenario
+        below 1000 Hz declares the lowest rate that :func:`~vrs_symbolic.sim.plant_rate.choose_plant_rate`
+        measured within it, and a test checks that it holds (default 1e-6 m).
     gains : str
         Gain set name; ``overrides`` changes some of its values.
     formation : str or None
@@ -120,6 +126,7 @@ class Scenario:
     duration_s: float = 100.0
     control_rate_hz: float = 10.0
     plant_rate_hz: float = 1000.0
+    plant_tolerance_m: float = 1e-6  # how close a run at plant_rate_hz stays to the 1 kHz reference mode, m
     vrs_substeps: int = 10
     gains: str = "paper"
     formation: str | None = None
@@ -161,7 +168,7 @@ class Scenario:
             if not cond:
                 raise ParamError(f"scenario {self.name!r}: {msg}")
 
-        for attr in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
+        for attr in ("duration_s", "control_rate_hz", "plant_rate_hz", "plant_tolerance_m", "divergence_bound_m"):
             v = getattr(self, attr)
             need(isinstance(v, (int, float)) and math.isfinite(v) and v > 0, f"{attr} must be a positive number, got {v!r}")
         need(isinstance(self.vrs_substeps, int) and not isinstance(self.vrs_substeps, bool) and self.vrs_substeps >= 1,
@@ -338,7 +345,7 @@ class Scenario:
         kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
                                                      "resolution", "mapping", "controller") if k in data}
         kwargs.update(kwargs_baseline)
-        for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
+        for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "plant_tolerance_m", "divergence_bound_m"):
             if k in data:
                 kwargs[k] = number(data[k], where=f"{where} {k}")
         if "vrs_substeps" in data:

@@ -234,9 +234,9 @@ def simulate(scenario, *, gains=None, path=None, formation=None, seed: int | Non
         the scenario's ``[formation_schedule]`` (moving slots) or is refused (ParamError).
     plant_rate_hz : float, optional
         Plant integration rate instead of the scenario's ``plant_rate_hz``, Hz: RK4 substeps of
-        ``1 / plant_rate_hz`` s, a whole multiple of the control rate. Every shipped scenario
-        declares 1000 Hz, the reference mode; ``bench/bench_plant_rate.py`` prints how far a
-        coarser plant moves each scenario's metrics from it.
+        ``1 / plant_rate_hz`` s, a whole multiple of the control rate. 1000 Hz is the
+        reference mode; a scenario below it keeps within its ``plant_tolerance_m`` of it
+        (``bench/bench_plant_rate.py`` prints how far each rate moves each scenario).
     law : str, optional
         The module controller instead of the scenario's ``controller`` (a name of
         ``vrs_symbolic.symbolic.controllers.CONTROLLERS``: ``"vrs_asmc"``, ``"individual_pid"``,

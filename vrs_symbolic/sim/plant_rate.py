@@ -1,7 +1,9 @@
 """The plant rate a position tolerance allows, measured against the reference mode (issue 23 item 1).
 
 The reference mode is RK4 at :data:`REFERENCE_PLANT_RATE_HZ` (1 kHz: 100 substeps per 10 Hz
-period), every shipped scenario's ``plant_rate_hz`` and the default. :func:`choose_plant_rate`
+period). A scenario declares its ``plant_rate_hz`` with ``plant_tolerance_m``, the tolerance it
+keeps of the reference mode: the shipped ones below 1 kHz declare the rate :func:`choose_plant_rate`
+measured (tests/test_plant_rate.py checks each against a run in the reference mode). :func:`choose_plant_rate`
 picks the lowest rate of a ladder whose run stays within a position tolerance (default
 :data:`DEFAULT_TOLERANCE_M`, 1e-6 m) of the reference run: every module position at every
 control instant and every metric in metres. It measures (one reference run and one run per
