@@ -8,12 +8,14 @@ Usage::
   ``vrs_onboard_update`` (sensing + reference + admittance + tracking) and ``vrs_path_update``
   (path_search on fig10's figure eight, 1104 of 2000 table points) over N calls each, after a
   warm-up (clock_gettime, monotonic; the figure is the median of 5 rounds, ns per call);
-* Cortex-M4F (with arm-none-eabi-gcc and newlib, float bundle, -Os, --gc-sections): one linked
-  image holding vrs_onboard_update, vrs_path_update, vrs_pursuit_update and the generated
+* Cortex-M4F (with arm-none-eabi-gcc and newlib, float bundle, -Os -flto, --gc-sections; also
+  linked from make m4's objects without -flto): one linked image holding vrs_onboard_update, vrs_path_update, vrs_pursuit_update and the generated
   vrs_estimator_step and vrs_vrs_step (the whole on-board controller, leader's VRS included,
   :func:`vrs_symbolic.codegen.footprint.onboard_footprint`), its .text / .rodata / .data / .bss from
   the linker, its .text by part (nm), and the worst stack of each entry point from the
-  disassembly (``check.image_stack_report``), against the 16 KiB / 2 KiB targets. The path table itself (2 x 2000 floats, 16 KB) is
+  disassembly (``check.image_stack_report``), against the 16 KiB / 2 KiB targets, its largest
+  functions (nm), and the same image without vrs_path_update and vrs_estimator_step (what the rest
+  costs: the room left for those two). The path table itself (2 x 2000 floats, 16 KB) is
   the application's .rodata and not counted; path_search's work buffer is the caller's
   (``vrs_path_work``), its size is reported.
 """
@@ -138,6 +140,7 @@ def m4_footprint(work: FilePath) -> dict | None:
     subprocess.run(["make", "-s", "-C", str(out), "m4"], check=True, capture_output=True)
     build = out / "build-m4"
     fp = onboard_footprint(build)
+    rest = onboard_footprint(build, entry_points=("onboard_update", "pursuit_update", "vrs_step"))
     image, stacks = fp["image"], fp["stack_bytes"]
     objects = {o.name: _sections(size, o) for o in sorted(build.glob("*.o"))}
     sz = bundle.function("path_search").function
@@ -146,7 +149,10 @@ def m4_footprint(work: FilePath) -> dict | None:
     header = (out / "vrs_path_search.h").read_text()
     work_w = int(re.search(r"vrs_path_search_SZ_W (\d+)", header).group(1))
     return {"image": image, "stack_bytes": stacks, "text_by_part": fp["text_by_part"], "path_search_object": objects["vrs_path_search.o"],
-            "path_work_bytes": 4 * work_w, "objects": objects, "path_search_inputs": sz.nnz_in()}
+            "path_work_bytes": 4 * work_w, "objects": objects, "path_search_inputs": sz.nnz_in(),
+            "symbols": fp["symbols"], "without_lto": fp["objects"],
+            "without_path_and_estimator": {"image": rest["image"], "text_by_part": rest["text_by_part"],
+                                           "without_lto": rest["objects"]["image"]}}
 
 
 def main(argv=None) -> int:
@@ -165,10 +171,18 @@ def main(argv=None) -> int:
         print("m4: skipped (arm-none-eabi-gcc with newlib not found)")
     else:
         im, ps = m4["image"], m4["path_search_object"]
-        print(f"m4 float image (onboard + path + pursuit + estimator + vrs_step, libm): .text {im['text']} B, .rodata {im['rodata']} B, "
-              f".data {im['data']} B, .bss {im['bss']} B; path_search.o .text {ps['text']} B .rodata {ps['rodata']} B; "
-              f"path work buffer {m4['path_work_bytes']} B (caller's)")
-        print("m4 image .text by part (B): " + ", ".join(f"{k} {v}" for k, v in m4["text_by_part"].items()))
+        plain, rest = m4["without_lto"], m4["without_path_and_estimator"]
+        print(f"m4 float image (onboard + path + pursuit + estimator + vrs_step, libm; -Os -flto): .text {im['text']} B, "
+              f".rodata {im['rodata']} B, .data {im['data']} B, .bss {im['bss']} B; path_search.o .text {ps['text']} B "
+              f".rodata {ps['rodata']} B; path work buffer {m4['path_work_bytes']} B (caller's)")
+        print("m4 image .text by part (B, -flto: inlined code counts where it was inlined): "
+              + ", ".join(f"{k} {v}" for k, v in m4["text_by_part"].items()))
+        print(f"m4 image from make m4's objects (-Os, no -flto): .text {plain['image']['text']} B; by part (B): "
+              + ", ".join(f"{k} {v}" for k, v in plain["text_by_part"].items()))
+        print("m4 largest functions (B, no -flto): " + ", ".join(f"{n} {s}" for n, s in plain["symbols"][:16]))
+        print(f"m4 image without vrs_path_update and vrs_estimator_step: .text {rest['image']['text']} B with -flto "
+              f"({rest['without_lto']['text']} B without); left of the 16 KiB for those two: "
+              f"{ONBOARD_TEXT_TARGET - rest['image']['text']} B")
         print("m4 worst stack (B): " + ", ".join(f"{k} {v}" for k, v in m4["stack_bytes"].items()))
         worst = max(m4["stack_bytes"].values())
         print(f"targets: .text {im['text']} B <= {ONBOARD_TEXT_TARGET}: {'met' if im['text'] <= ONBOARD_TEXT_TARGET else 'MISSED'}; "

@@ -249,6 +249,22 @@ def test_a_copy_of_an_exported_function_calls_the_exported_symbol():
     assert out["vrs_k"] == other and out["vrs_g"] == exported
 
 
+def test_the_path_table_is_read_without_a_table_of_zeros():
+    # CasADi reads a NULL input as zeros from a static array as large as its largest input: for path_xy
+    # 2 x 2000 reals of flash. path_xy must not be NULL (the wrapper checks it): read directly; the other
+    # inputs keep the fallback, from an array the size of the largest of them (here of a mapped window)
+    from vrs_symbolic.codegen.bundle import render_bundle
+
+    bundle = render_bundle(BundleConfig(precision="float"))
+    c, h = bundle.files["vrs_path_search.c"], bundle.files["vrs_path_search.h"]
+    zeros = int(re.search(r"static const casadi_real casadi_zeros\[(\d+)\]", c).group(1))
+    assert 64 <= zeros < 2 * PATH_TABLE_POINTS // 4
+    main = c[c.index("/* vrs_path_search:("):]
+    assert re.search(r"= arg\[3\];", main) and "arg[3] ? arg[3] : casadi_zeros" not in main
+    assert "arg[0] ? arg[0] : casadi_zeros" in c  # the others keep it
+    assert "except path_xy: it must not be NULL" in h
+
+
 @pytest.fixture(scope="module")
 def onboard_m4(tmp_path_factory):
     """The float bundle's on-board image on a Cortex-M4F (footprint.onboard_footprint)."""
@@ -271,12 +287,21 @@ def test_onboard_image_stack_within_2_kib(onboard_m4):
     assert set(stacks) == {"vrs_onboard_update", "vrs_path_update", "vrs_pursuit_update", "vrs_estimator_step",
                            "vrs_vrs_step"}
     assert 0 < max(stacks.values()) <= ONBOARD_STACK_TARGET, stacks
-    # every function of the image is accounted for by an object or the library: the parts sum to the .text
-    assert 0 <= onboard_m4["image"]["text"] - sum(onboard_m4["text_by_part"].values()) < 64
+    # every function of the image is accounted for by an object or the library: the parts sum to the .text,
+    # in the -flto image and in the one linked from make m4's objects
+    assert onboard_m4["lto"]
+    for image in (onboard_m4, onboard_m4["objects"]):
+        assert 0 <= image["image"]["text"] - sum(image["text_by_part"].values()) < 64, image
+    # link-time optimisation drops code (cross-file inlining, identical functions merged), never adds it
+    assert onboard_m4["image"]["text"] < onboard_m4["objects"]["image"]["text"]
+    # no zeros for a NULL path table in flash (2 x 2000 floats = 16000 B): the image's constants are small
+    assert onboard_m4["image"]["rodata"] < 4 * PATH_TABLE_POINTS, onboard_m4["image"]
 
 
-@pytest.mark.xfail(strict=True, reason="the on-board image is 33972 B of .text (path_search 14.2 KB, libm 7.9 KB, "
-                                      "estimator 4.1 KB: docs/firmware.rst), over issue 24's 16 KiB")
+@pytest.mark.xfail(strict=True, reason="the on-board image is 31300 B of .text with -flto (33176 B from the objects: "
+                                      "path_search 13.4 KB, libm 7.9 KB, estimator 4.1 KB); without path_search and "
+                                      "the estimator it is already 12692 B, leaving 3.7 KB for 17.5 KB of them "
+                                      "(docs/firmware.rst): over issue 24's 16 KiB")
 def test_onboard_image_text_within_16_kib(onboard_m4):
     from vrs_symbolic.codegen.footprint import ONBOARD_TEXT_TARGET
 

@@ -59,11 +59,16 @@ def _work_sizes(header: str, c_name: str) -> dict[str, int]:
     return sizes
 
 
+def _required_note(exported: ExportedFunction) -> str:
+    names = exported.required_inputs
+    return f" (except {', '.join(names)}: {'it' if len(names) == 1 else 'they'} must not be NULL)" if names else ""
+
+
 def _header_doc(exported: ExportedFunction, c_name: str, config: BundleConfig, sizes: dict[str, int]) -> str:
     convention = (
         "Calling convention (CasADi's): arg[i] points to input i, res[j] to output j; every port is a "
         f"dense column vector of casadi_real ({config.real}). A NULL arg[i] reads as zeros, a NULL res[j] "
-        f"is skipped. Work: arg and res arrays of at least {c_name}_SZ_ARG = {sizes['ARG']} and "
+        f"is skipped{_required_note(exported)}. Work: arg and res arrays of at least {c_name}_SZ_ARG = {sizes['ARG']} and "
         f"{c_name}_SZ_RES = {sizes['RES']} pointers, iw of {c_name}_SZ_IW = {sizes['IW']} casadi_int and "
         f"w of {c_name}_SZ_W = {sizes['W']} casadi_real (NULL is fine when 0). mem: pass 0 (no memory "
         "objects, no global state: the function is reentrant). Returns 0."
@@ -92,6 +97,7 @@ def _postprocess_c(text: str, exported: ExportedFunction, c_name: str, config: B
     text = pp.silence_unused_parameters(text)
     text = pp.make_helpers_static(text)
     text = pp.typed_special_constants(text)
+    text = _without_zeros_fallback(text, exported, c_name)
     if config.precision == "float":
         text = pp.to_float_profile(text)
         left = pp.double_literals(text) + pp.double_math_calls(text)
@@ -108,6 +114,33 @@ def _postprocess_h(text: str, exported: ExportedFunction, c_name: str, config: B
         raise RuntimeError(f"codegen: cannot find the prototype of {c_name} in CasADi's header")
     text = text.replace(marker, doc + marker, 1)
     return pp.add_include_guard(text, f"{c_name.upper()}_H")
+
+
+_ZEROS_DEF = re.compile(r"^static const casadi_real casadi_zeros\[(\d+)\] =", re.M)
+
+
+def _without_zeros_fallback(text: str, exported: ExportedFunction, c_name: str) -> str:
+    """Read ``exported.required_inputs`` without CasADi's ``arg[i] ? arg[i] : casadi_zeros`` in the exported
+    function's body, and size ``casadi_zeros`` for the inputs that keep the fallback (its own and those of
+    every Function it calls): the same code for every non-NULL input, no zeros of a required input's size."""
+    f = exported.function
+    required = [f.index_in(name) for name in exported.required_inputs]
+    if not required:
+        return text
+    m = next((m for m in _SUB_DEF.finditer(text) if m.group("name") == c_name), None)
+    if m is None:  # pragma: no cover - CasADi changed its layout
+        raise RuntimeError(f"codegen: cannot find the body of {c_name} in CasADi's C")
+    start = m.end() - 1
+    end = pp._body_end(text, start)
+    body = text[start:end]
+    for i in required:
+        body, n = re.subn(r"\barg\[" + str(i) + r"\] \? arg\[" + str(i) + r"\] : casadi_zeros\b", f"arg[{i}]", body)
+        if n != 1:  # pragma: no cover - CasADi reads the input another way
+            raise RuntimeError(f"codegen: {c_name} reads input {f.name_in(i)} {n} times with a zeros fallback, expected 1")
+    text = text[:start] + body + text[end:]
+    keep = [f.nnz_in(j) for j in range(f.n_in()) if j not in required]
+    keep += [g.nnz_in(j) for g in f.find_functions() for j in range(g.n_in())]
+    return _ZEROS_DEF.sub(f"static const casadi_real casadi_zeros[{max(keep)}] =", text, count=1)
 
 
 # A CasADi sub-function definition: its signature comment and its header, up to the opening brace.

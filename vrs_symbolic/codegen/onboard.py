@@ -171,5 +171,7 @@ def _path_search_export(options):
              _el("lookahead_ok", "0/1", "1: the look-ahead horizon fitted")))),
         notes=("Call order per period: path_search -> ppc_pid_step (target, s_remaining) -> the VRS moves; "
                "keep projection[0] as the next s_prev.",
-               "path_xy and path_info must not be NULL (a NULL input reads as zeros: no path)."),
+               "path_xy and path_info must not be NULL: path_xy is read without the NULL-reads-as-zeros fallback "
+               f"(no {2 * n} zeros in flash for it), a NULL path_info reads as zeros (no path)."),
+        required_inputs=("path_xy",),
     )

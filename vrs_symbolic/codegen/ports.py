@@ -49,6 +49,9 @@ class ExportedFunction:
     inputs: tuple[Port, ...]
     outputs: tuple[Port, ...]
     notes: tuple[str, ...] = ()
+    #: Inputs the generated C reads without CasADi's NULL-reads-as-zeros fallback (the caller must pass
+    #: them): a large input then needs no array of zeros of its size in flash.
+    required_inputs: tuple[str, ...] = ()
 
     def c_name(self, prefix: str) -> str:
         return f"{prefix}{self.key}"

@@ -183,6 +183,12 @@ class _Table:
         x0, y0, x1, y1 = self.xy[i0], self.xy[i0 + 1], self.xy[i1], self.xy[i1 + 1]
         return x0 + u * (x1 - x0), y0 + u * (y1 - y0)
 
+    def xy_at_row(self, s_row):
+        """Path._xy at the arc lengths of a 1 x k row: one serial loop of the index Function, one gather."""
+        i0, i1, u = _xy_index_row(self.n_max, s_row.size2())(s_row, self.info)
+        x0, y0, x1, y1 = self.xy[i0], self.xy[i0 + 1], self.xy[i1], self.xy[i1 + 1]
+        return x0 + u * (x1 - x0), y0 + u * (y1 - y0)
+
     def window(self, g_first, W):
         """Segments g_first .. g_first + W - 1 as 1 x W rows (start point, end point, s0, dS): one serial
         loop over the index Function, then a gather of the points."""
@@ -194,6 +200,11 @@ class _Table:
 @functools.lru_cache(maxsize=None)
 def _segment_window(n_max: int, W: int) -> ca.Function:
     return _index_functions(n_max)["segment"].map("path_segment_window", "serial", W, [1], [])
+
+
+@functools.lru_cache(maxsize=None)
+def _xy_index_row(n_max: int, k: int) -> ca.Function:
+    return _index_functions(n_max)["xy"].map("path_xy_index_row", "serial", k, [1], [])
 
 
 def _pick(vector, index):
@@ -327,10 +338,16 @@ def _curvature_ahead(table, s):
     open_ = table.closed <= 0
     h = ca.if_else(ca.logic_and(open_, 2.0 * h > table.L), 0.5 * table.L, h)
     s = ca.if_else(open_, ca.fmin(ca.fmax(s, 0.0), table.L - 2.0 * h), s)
-    ax, ay = table.xy_at(s)
-    bx, by = table.xy_at(s + h)
-    cx, cy = table.xy_at(s + 2.0 * h)
-    return _menger(ax, ay, bx, by, cx, cy)
+    x, y = table.xy_at_row(ca.horzcat(s, s + h, s + 2.0 * h))  # the three points in one loop
+    return _menger_function()(x[0], y[0], x[1], y[1], x[2], y[2])
+
+
+@functools.lru_cache(maxsize=None)
+def _menger_function() -> ca.Function:
+    """:func:`_menger` as a scalar Function (its arithmetic emitted once, in scalar C)."""
+    args = _scalars("ax", "ay", "bx", "by", "cx", "cy")
+    return ca.Function("path_menger", args, [_menger(*args)], ["ax", "ay", "bx", "by", "cx", "cy"], ["kappa"],
+                       {"never_inline": True})
 
 
 @functools.lru_cache(maxsize=None)
@@ -420,33 +437,36 @@ def _lookahead_point(table, px, py, s_proj, L_d, W):
     exit_key, out_key, hit_key, v1, ulo = _lookahead_body(W)(
         _window_offsets(W), rows["ax"], rows["ay"], rows["bx"], rows["by"],
         ca.vertcat(px, py, L2, u_lo, j_hor - j_lo, j_max - j_lo, j_hi2 - j_lo))
-    # inside the circle: the last exit, else the first segment whose end point is outside (Path._first_outside)
+    inside = f0 < 0.0
+    # inside the circle: the last exit (k_e), else the first segment whose end point is outside (Path._first_outside);
+    # outside: the first entry (k_hit), else the point L_d ahead. The exit and the entry are never both needed:
+    # one root search on segment k_e (inside) or k_hit (outside), the arithmetic of one search per branch
     k_exit = ca.mmax(exit_key)
     k_e = ca.fmax(k_exit, 0)
-    *exit_point, found_e = _segment_target(table, rows, k_e, px, py, L2, _pick(ulo, k_e), 1, off)
-    found_e = ca.logic_and(k_exit >= 0, found_e)
+    k_hit = ca.mmin(hit_key)
+    k_hit_c = ca.fmin(k_hit, W - 1)
+    k_first = ca.if_else(inside, k_e, k_hit_c)
+    larger = ca.if_else(inside, 1, ca.if_else(_pick(v1, k_hit_c), 0, 1))
+    *first_point, found_first = _segment_target(table, rows, k_first, px, py, L2, _pick(ulo, k_first), larger, off)
+    found_e = ca.logic_and(k_exit >= 0, found_first)
     k_out = ca.mmin(out_key)
     *out_point, found_o = _segment_target(table, rows, ca.fmin(k_out, W - 1), px, py, L2,
                                           ca.if_else(k_out == 0, u_lo, 0.0), 1, off)
     found_o = ca.logic_and(k_out < W, found_o)
     end_point = (*table.point(table.n - 1), L)
-    inside_result = choose(found_e, exit_point,
-                           choose(found_o, out_point, choose(closed, fallback(s_proj + L_d), end_point)))
+    # the point L_d ahead: inside the circle it is used on a closed path only, where it is s_t (one interpolation)
+    s_t = s_proj + L_d
+    s_t = ca.if_else(closed, s_t, ca.fmin(s_t, L))
+    ahead = fallback(s_t)
+    inside_result = choose(found_e, first_point, choose(found_o, out_point, choose(closed, ahead, end_point)))
     # the exit search must see its whole horizon; the search for an end point outside only matters without an exit
     inside_fitted = ca.logic_and(j_hor - j_lo <= W - 1,
                                  ca.logic_or(found_e, ca.logic_or(k_out < W, j_max - j_lo <= W - 1)))
-    # outside the circle: the first entry, else the point L_d ahead
-    k_hit = ca.mmin(hit_key)
-    k_hit_c = ca.fmin(k_hit, W - 1)
-    *hit_point, found_h = _segment_target(table, rows, k_hit_c, px, py, L2, _pick(ulo, k_hit_c),
-                                          ca.if_else(_pick(v1, k_hit_c), 0, 1), off)
-    found_h = ca.logic_and(k_hit < W, found_h)
-    s_t = s_proj + L_d
-    s_t = ca.if_else(closed, s_t, ca.fmin(s_t, L))
-    outside_result = choose(found_h, hit_point, fallback(s_t))
+    found_h = ca.logic_and(k_hit < W, found_first)
+    outside_result = choose(found_h, first_point, ahead)
     outside_fitted = j_hi2 - j_lo <= W - 1
-    x_t, y_t, s_target = choose(f0 < 0.0, inside_result, outside_result)
-    return x_t, y_t, s_target, ca.if_else(f0 < 0.0, inside_fitted, outside_fitted)
+    x_t, y_t, s_target = choose(inside, inside_result, outside_result)
+    return x_t, y_t, s_target, ca.if_else(inside, inside_fitted, outside_fitted)
 
 
 def path_search_function(n_max: int = 2000, window_segments: int = 256, lookahead_segments: int = 256,
@@ -503,4 +523,5 @@ def path_search_function(n_max: int = 2000, window_segments: int = 256, lookahea
          ca.vertcat(fitted, look_fitted)],
         ["p", "v_F", "s_prev", "path_xy", "path_info", "window", "pursuit"],
         ["projection", "kappa", "L_d", "target", "s_target", "s_remaining", "status"],
+        {"cse": True},  # one node per distinct subexpression: the same arithmetic, emitted once in C
     )
