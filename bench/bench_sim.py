@@ -42,7 +42,7 @@ def median_time(fn, repeat):
 def vrs_iosys(name="fig6"):
     """fig6's loop as a discrete python-control system: state (x, y, th, v, pid[2], s_prev)."""
     sc, gs, path, _ = resolve_inputs(name)
-    look = FastFunction(_lookahead(sc.lookahead, sc.reading))
+    look = FastFunction(_lookahead(sc.law.lookahead, sc.law.reading))
     step = FastFunction(vrs_step_function(sc.vrs_substeps))
     p = gs.pursuit.to_vector()
     look.set("pursuit", p); step.set("pursuit", p); step.set("dt", sc.dt)
@@ -67,7 +67,7 @@ def formation_iosys(name="fig10"):
     res = simulate(name)
     sc, gs, fm = res.scenario, res.gains, res.formation
     N = fm.n_modules
-    opts = sc.law_options
+    opts = sc.law
     period = compiled_module_period(opts, sc.plant_substeps)
     f = FastFunction(formation_step_function(N, opts, sc.plant_substeps, period=period))
     fixed = dict(slots=fm.slots(), gains=gs.module.to_vector(), model=gs.model.to_vector(),
@@ -99,7 +99,7 @@ def module_loop_runner(name):
     X0 = res.modules.X[0]
     vel = np.column_stack([v["v"], v["omega"]])
     return lambda loop: simulate_modules(v.pose, vel, fm.slots(), X0, loop_parameters(sc, gs), dt=sc.dt,
-                                         substeps=sc.plant_substeps, options=sc.law_options, module_loop=loop)
+                                         substeps=sc.plant_substeps, options=sc.law, module_loop=loop)
 
 
 PEAK_RSS = """

@@ -124,7 +124,7 @@ def test_fig11_runs_without_nan_and_mapped_equals_python_loop():
     m = compute_metrics(a)
     assert m["config"]["readings"]["controller"] == "individual_pid"
     # and it is a different controller from fig10's on the same drive
-    p = simulate(sc.replace(controller="vrs_asmc"))
+    p = simulate(sc.with_law(controller="vrs_asmc"))
     assert np.max(np.abs(p.modules.logs["V_c"] - a.modules.logs["V_c"])) > 1e-3
 
 
@@ -132,7 +132,7 @@ def test_unknown_controller_is_refused_listing_the_known_ones():
     from vrs_symbolic.symbolic.controllers import LawOptions, controller_named
 
     with pytest.raises(ValueError) as exc:
-        _short11(controller="lqr")
+        _short11().with_law(controller="lqr")
     assert all(c in str(exc.value) for c in CONTROLLERS)
     data = {"name": "x", "path": {"kind": "figure_eight"}, "controller": "pid"}
     with pytest.raises(ParamError, match="individual_pid"):

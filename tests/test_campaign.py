@@ -148,7 +148,7 @@ def test_linked_trials_check_their_inputs():
     sc = sc.replace(duration_s=1.0)
     d = drive_inputs(sc, gs, path, fm)
     args = (d.vrs.pose, d.vrs_velocity, fm.slots(), np.stack([d.X0, d.X0]), loop_parameters(sc, gs))
-    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options)
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law)
     links = LinkedModules.of_formation(fm)
     with pytest.raises(ValueError, match=r"X0: expected shape \(T, 2, 5\)"):
         simulate_linked_trials(*args[:3], d.X0, args[4], links, **kw)
@@ -169,7 +169,7 @@ def test_per_column_plant_equal_to_the_shared_one_changes_nothing():
     sc, gs, path, fm = resolve_inputs("fig10")
     sc = sc.replace(duration_s=3.0)
     d = drive_inputs(sc, gs, path, fm)
-    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options, noise=d.noise)
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law, noise=d.noise)
     lp = loop_parameters(sc, gs)
     a = simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp, **kw)
     b = simulate_modules(d.vrs.pose, d.vrs_velocity, fm.slots(), d.X0, lp,

@@ -188,7 +188,7 @@ def test_i7_resume_refuses_a_changed_gain_file(tmp_path, capsys):
     argv = (*CAMPAIGN, "--no-plots", "--gains", gains, "--out", out)
     assert vrs(capsys, *argv)[0] == 0
     digests = json.loads((out / "campaign.json").read_text())["digests"]
-    assert set(digests) == {"gains", "scenario", "formation", "path"}
+    assert set(digests) == {"scheme", "gains", "scenario", "formation", "path"}
     assert vrs(capsys, *argv, "--resume")[0] == 0  # unchanged: resumes (nothing left to run)
     gains.write_text(PAPER_GAINS.read_text().replace("K_x = 0.6", "K_x = 0.7"))
     assert "K_x = 0.7" in gains.read_text()

@@ -356,7 +356,7 @@ def test_gain_file_switch_and_scenario_links_table():
     base = {"name": "x", "path": {"kind": "line", "start": [0, 0], "heading": 0.0, "length": 10.0}, "formation": "parallel2"}
     sc = Scenario.from_dict({**base, "links": {"enabled": False, "admittance": False, "eq9_reading": "compensation",
                                                "force_noise_n": 2.0}})
-    assert (sc.links_enabled, sc.admittance, sc.law_options.admittance, sc.link_force_noise_n) == (False, False, "compensation", 2.0)
+    assert (sc.links_enabled, sc.admittance, sc.law.admittance, sc.link_force_noise_n) == (False, False, "compensation", 2.0)
     with pytest.raises(ParamError, match=r"unknown \[links\] key\(s\) \['stiff'\]"):
         Scenario.from_dict({**base, "links": {"stiff": 1}})
 

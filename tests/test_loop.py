@@ -201,10 +201,10 @@ def test_scenario_builds_its_options_once():
     from vrs_symbolic.scenarios import load_scenario
 
     sc = load_scenario("fig11")
-    assert sc.law_options.controller == IndividualPidController() and sc.bearing_blend_m == sc.baseline_pid.bearing_blend_m
-    assert load_scenario("fig10").law_options == LawOptions()
+    assert sc.law.controller == IndividualPidController() and sc.bearing_blend_m == sc.baseline_pid.bearing_blend_m
+    assert load_scenario("fig10").law == LawOptions()
     with pytest.raises(ParamError, match="resolution"):
-        sc.replace(resolution="wrong")
+        sc.with_law(resolution="wrong")
 
 
 def test_controller_parameter_vectors():
@@ -227,7 +227,7 @@ def test_a_nan_reading_is_refused_and_a_nan_controller_state_ends_the_run():
     sc, gs, path, fm = resolve_inputs("exp1")
     sc = sc.replace(duration_s=1.0)
     d = drive_inputs(sc, gs, path, fm)
-    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law_options)
+    kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law)
     bad = d.noise.copy()
     bad[3, 0, 0] = np.nan
     with pytest.raises(ValueError, match="noise: expected finite values, got 1 NaN or infinite entries"):

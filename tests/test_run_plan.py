@@ -108,7 +108,7 @@ def test_run_plan_takes_a_plan_only():
 def test_readings_name_the_switches_that_ran():
     plain = plan_run("fig9")
     assert "rate_aware" not in plain.readings and "robust" not in plain.readings  # shipped runs: as before
-    assert plain.readings["controller"] == "vrs_asmc" and plain.readings["omega_r"] == plain.scenario.omega_r
+    assert plain.readings["controller"] == "vrs_asmc" and plain.readings["omega_r"] == plain.scenario.law.omega_r
     gs = load_gains("paper").with_rate_aware(RateAwareOptions(anti_windup=True, speed_cap=True))
     ran = plan_run("fig9", gains=gs).readings
     assert ran["rate_aware"] == ["anti_windup", "speed_cap"]

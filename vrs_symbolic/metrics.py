@@ -185,6 +185,7 @@ def compute_metrics(result) -> dict:
         ``run_warnings`` (:func:`run_warnings`, a list of one-line texts, empty for a good run).
     """
     from vrs_symbolic.sim import SimResult
+    from vrs_symbolic.sim.plan import law_readings
 
     if not isinstance(result, SimResult):
         raise TypeError(f"result: expected a SimResult (of vrs_symbolic.sim.simulate), got {type(result).__name__}: "
@@ -246,10 +247,7 @@ def compute_metrics(result) -> dict:
         "gains": {k: v for k, v in gs.to_dict().items() if k != "provenance"},
         "gains_overrides": {table: dict(values) for table, values in sc.overrides.items()},
         # the law that ran (the plan's options, switches merged); a result put together by hand: the scenario's
-        "readings": (result.plan.readings if getattr(result, "plan", None) is not None else
-                     {"lookahead": sc.lookahead, "eq5_reading": sc.reading, "omega_r": sc.omega_r,
-                      "eq25_resolution": sc.resolution, "eq26_mapping": sc.mapping,
-                      "controller": getattr(sc, "controller", "vrs_asmc")}),
+        "readings": result.plan.readings if getattr(result, "plan", None) is not None else law_readings(sc.law),
         "seed": int(result.seed) if getattr(result, "seed", None) is not None else sc.seed,
         "speed_noise_mps": sc.speed_noise_mps,
         "stick_slip_amplitude": sc.stick_slip_amplitude,

@@ -14,7 +14,6 @@ figures are always computed from ``trials.csv`` as written, never from numbers i
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import json
 import math
 import os
@@ -27,6 +26,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from vrs_symbolic import __version__
+from vrs_symbolic.campaign.digests import changed_inputs, input_digests
 from vrs_symbolic.campaign.executors import open_executor
 from vrs_symbolic.campaign.statistics import (Z95, bootstrap_quantile_intervals, bounded_mask, claim_holds_count,
                                               mean_interval, varied_columns, wilson_interval)
@@ -133,25 +133,6 @@ def _saved_digests(out: FsPath) -> dict:
     return digests if isinstance(digests, dict) else {}
 
 
-def _sha256(text: str | bytes) -> str:
-    return hashlib.sha256(text.encode("utf-8") if isinstance(text, str) else text).hexdigest()
-
-
-def input_digests(setup) -> dict:
-    """SHA-256 of what the trials are made of: the gain set, the scenario, the formation and the path.
-
-    Computed from the loaded objects (not the file names), so that a gain or path file edited
-    between a run and its ``--resume`` is caught.
-    """
-    sc = setup.scenario
-    path_spec = {k: v for k, v in dict(sc.path).items() if k != "_base_dir"}  # the file's place is not its content
-    points = np.ascontiguousarray(np.asarray(setup.path._points, float))
-    return {"gains": _sha256(json.dumps(setup.gains.to_dict(), sort_keys=True, default=repr)),
-            "scenario": _sha256(repr(sc.replace(path=path_spec))),
-            "formation": _sha256(repr(setup.formation)),
-            "path": _sha256(points.tobytes() + repr((bool(setup.path._closed), points.shape)).encode())}
-
-
 @contextlib.contextmanager
 def _folder_lock(out: FsPath):
     """Hold an exclusive lock on the folder ``out`` for the duration of the block.
@@ -215,15 +196,16 @@ def _write_manifest(out: FsPath, spec: CampaignSpec, digests: dict, files: list[
                                                    "digests": digests, "files": sorted(set(files))}, indent=2) + "\n")
 
 
-def _resume_point(spec: CampaignSpec, out: FsPath, columns: list[str], digests: dict) -> int:
-    """Trials already in ``trials.csv`` as whole chunks (the file is cut back to them)."""
+def _resume_point(spec: CampaignSpec, out: FsPath, columns: list[str], digests: dict, scenario) -> int:
+    """Trials already in ``trials.csv`` as whole chunks (the file is cut back to them); ``scenario``:
+    the campaign's (its legacy digest recognises a ``campaign.json`` of before, ``changed_inputs``)."""
     old = load_spec(out)
     if old.to_dict() != spec.to_dict():
         differ = sorted(k for k, v in spec.to_dict().items() if old.to_dict().get(k) != v)
         raise ParamError(f"resume: the campaign in {out} was run with other settings ({', '.join(differ)}); "
                          f"saved {({k: old.to_dict()[k] for k in differ})}")
     saved = _saved_digests(out)
-    differ = sorted(k for k, v in digests.items() if k in saved and saved[k] != v)
+    differ = changed_inputs(digests, saved, scenario)
     if not saved:
         import warnings
 
@@ -389,7 +371,7 @@ def _run_locked(spec, setup, out: FsPath, digests: dict, t0: float, *, workers, 
     prebuild_loop_functions([setup.plan])  # compiled once here, not in every worker
     columns = expected_columns(spec)
     path = out / TRIALS_FILE
-    done = _resume_point(spec, out, columns, digests) if resume else 0
+    done = _resume_point(spec, out, columns, digests, setup.scenario) if resume else 0
     n_chunks = -(-(spec.trials - done) // spec.chunk_size)
     chunk_iter = _chunks(done, spec.trials, spec.chunk_size)
 

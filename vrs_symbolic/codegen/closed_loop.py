@@ -54,12 +54,11 @@ def circle_closed_loop(module_step, *, gains: GainSet | None = None, radius: flo
             raise ValueError(f"{name}: expected a positive number, got {value!r}")
     if int(steps) != steps or steps < 1:
         raise ValueError(f"steps: expected a positive integer, got {steps!r}")
-    from vrs_symbolic.codegen.functions import with_rate_aware_switches
     from vrs_symbolic.symbolic.controllers import LawOptions
 
     gs = gains or GainSet()
-    if options is None:
-        options = with_rate_aware_switches(LawOptions(), gs.rate_aware_options).with_robust(gs.robust_options)
+    if options is None:  # the merge of the run plan (vrs_symbolic.sim.law_options), on the paper's law
+        options = LawOptions().with_gain_switches(gs.rate_aware_options, gs.robust_options, gs.nmpc_options)
     omega = speed / radius
     t = np.arange(int(steps)) * dt
     vrs_pose = np.column_stack([np.zeros_like(t), np.zeros_like(t), omega * t])  # turning on the spot

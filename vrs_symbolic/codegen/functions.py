@@ -35,7 +35,6 @@ __all__ = [
     "Port",
     "ExportedFunction",
     "ExportOptions",
-    "with_rate_aware_switches",
     "CTRL_STATE_LAYOUT",
     "PID_STATE_LAYOUT",
     "SHIPPABLE_MAPPINGS",
@@ -57,15 +56,6 @@ PID_STATE_LAYOUT = SPEED_PID_STATE.entries
 SHIPPABLE_MAPPINGS = ("model", "direct")
 
 
-def with_rate_aware_switches(options: LawOptions, rate_aware) -> LawOptions:
-    """``options`` with a gain set's rate-aware switches on the module controller.
-
-    Unchanged (the very object) when no switch acts on the module controller, so that the
-    paper's law keeps its options and compile-cache key; the speed cap is the VRS's, not set here.
-    """
-    return options.with_rate_aware(rate_aware) if rate_aware.kinematic else options
-
-
 @dataclass(frozen=True)
 class ExportOptions(LawOptions):
     """The law variants to export: the simulator's :class:`LawOptions`, restricted to what ships.
@@ -80,15 +70,16 @@ class ExportOptions(LawOptions):
     speed_cap: bool = False
 
     @classmethod
-    def with_switches(cls, rate_aware, **options) -> "ExportOptions":
-        """Export options with the rate-aware switches ``rate_aware`` (a RateAwareOptions):
-        the kinematic ones on the module controller, ``speed_cap`` on ``ppc_pid_step``."""
-        return dataclasses.replace(with_rate_aware_switches(cls(**options), rate_aware), speed_cap=rate_aware.speed_cap)
+    def with_switches(cls, rate_aware, robust=None, **options) -> "ExportOptions":
+        """Export options with the rate-aware switches ``rate_aware`` (a RateAwareOptions) and the robust
+        ones ``robust`` (a RobustOptions or None) merged as the run plan merges them
+        (:meth:`LawOptions.with_gain_switches`); ``speed_cap`` on ``ppc_pid_step``."""
+        return dataclasses.replace(cls(**options).with_gain_switches(rate_aware, robust), speed_cap=rate_aware.speed_cap)
 
     @classmethod
     def for_gain_set(cls, gains, **options) -> "ExportOptions":
         """Export options with a gain set's rate-aware and robust switches (all off: the paper's law)."""
-        return cls.with_switches(gains.rate_aware_options, **options).with_robust(gains.robust_options)
+        return cls.with_switches(gains.rate_aware_options, gains.robust_options, **options)
 
     @property
     def rate_aware(self):
@@ -127,8 +118,8 @@ class ExportOptions(LawOptions):
         items = dict(item.split("=") for item in text.split())
         on = set(items.pop("rate_aware", "").split(",")) - {""}
         robust = set(items.pop("robust", "").split(",")) - {""}
-        return cls.with_switches(RateAwareOptions(**{n: True for n in on}), **items).with_robust(
-            RobustOptions(**{n: True for n in robust}))
+        return cls.with_switches(RateAwareOptions(**{n: True for n in on}), RobustOptions(**{n: True for n in robust}),
+                                 **items)
 
 
 # --- element documentation -----------------------------------------------------------------

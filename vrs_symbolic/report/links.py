@@ -79,7 +79,7 @@ def links_markdown(results, computed: dict | None) -> str:
         + f" (not in the paper: a bushed coupling that deflects {1e3 * 100.0 / max(k.stiffness_n_per_m for k in links):.0f} mm "
         "or more under 100 N). The tracks slip sideways against the ground "
         "(mu_turn m g), see `symbolic/links.py`. Each module senses the sum of its link forces at the control rate; "
-        f"eq (9) runs on it (reading `{results[names[0]][0].scenario.admittance_reading}`) and eq (10) adds v_a to "
+        f"eq (9) runs on it (reading `{results[names[0]][0].scenario.law.admittance}`) and eq (10) adds v_a to "
         "eq (8). Forces are sampled at the control instants.",
         "",
         "| scenario | run | mean pos err >5 s (m) | link force RMS (N) | RMS >5 s (N) | max (N) | max elongation (mm) | diverged |",

@@ -102,8 +102,10 @@ class Scenario:
         Gain set name; ``overrides`` changes some of its values.
     formation : str or None
         Formation name; ``None`` for a VRS-only scenario.
-    controller : str
-        Module controller: ``"vrs_asmc"`` (the paper's) or ``"individual_pid"`` (Fig. 11).
+    law : LawOptions
+        The law's readings and module controller (``omega_r``, ``resolution``, ``mapping``,
+        ``controller``, ``[vrs] lookahead`` and ``reading``, ``[links] eq9_reading``: :data:`LAW_KEYS`),
+        validated once; the gain set's switches are merged by the run plan (:func:`vrs_symbolic.sim.law_options`).
     speed_noise_mps : float
         Half-width of the uniform noise on the measured module speed, m/s.
     seed : int
@@ -123,17 +125,14 @@ class Scenario:
     vrs_substeps: int = 10
     gains: str = "paper"
     formation: str | None = None
-    omega_r: str = "vrs"
-    resolution: str = "exact"
-    mapping: str = "model"
-    controller: str = "vrs_asmc"  # module controller: the paper's, or the Fig. 11 baseline "individual_pid"
+    # the law's readings and module controller, one validated object: the TOML keys omega_r, resolution,
+    # mapping, controller, [vrs] lookahead, reading and [links] eq9_reading (LawOptions.admittance)
+    law: LawOptions = field(default_factory=LawOptions)
     # [baseline]: k_p, k_i, k_d and the reconstruction's constants (bearing_blend_m = d_0, ...; symbolic/baseline.py)
     baseline_pid: BaselinePidGains = field(default_factory=BaselinePidGains)
     divergence_bound_m: float = 50.0
     initial_pose: tuple[float, float, float] = (0.0, 0.0, 0.0)
     initial_speed: float = 0.0
-    lookahead: str = "dynamic"
-    reading: str = "product"
     module_initial_poses: tuple[tuple[float, float, float], ...] | None = None
     speed_noise_mps: float = 0.0
     seed: int = 0
@@ -144,7 +143,6 @@ class Scenario:
     overrides: Mapping[str, Mapping[str, float]] = field(default_factory=dict)
     links_enabled: bool = True  # [links] enabled: simulate the formation's links (where it has some)
     admittance: bool | None = None  # [links] admittance: eqs (9)-(10) on/off; None: the gain set's switch
-    admittance_reading: str = "vector"  # [links] eq9_reading (frames.ADMITTANCE_READINGS)
     link_force_noise_n: float = 0.0  # [links] force_noise_n: sensed force noise, uniform +-this per component, N
     link_stiffness_scale: float = 1.0  # [links] stiffness_scale: multiplies every link's stiffness (campaigns vary it)
     sensors: SensorModel = SensorModel()  # [sensors]: what the controllers read of the state (Sec. 4.3)
@@ -180,7 +178,7 @@ class Scenario:
              f"got {self.plant_rate_hz:g} Hz / {self.control_rate_hz:g} Hz = {ratio:.3g}")
         need(abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1,
              f"plant_rate_hz ({self.plant_rate_hz}) must be a whole multiple of control_rate_hz ({self.control_rate_hz})")
-        need(self.controller in CONTROLLERS, f"controller must be one of {tuple(CONTROLLERS)}, got {self.controller!r}")
+        need(isinstance(self.law, LawOptions), f"law must be a LawOptions, got {type(self.law).__name__}")
         need(self.speed_noise_mps >= 0 and math.isfinite(self.speed_noise_mps),
              f"noise.speed_uniform_mps must be >= 0, got {self.speed_noise_mps!r}")
         need(math.isfinite(self.stick_slip_amplitude) and self.stick_slip_amplitude >= 0,
@@ -214,20 +212,17 @@ class Scenario:
         need(not isinstance(self.link_stiffness_scale, bool) and isinstance(self.link_stiffness_scale, (int, float))
              and math.isfinite(self.link_stiffness_scale) and self.link_stiffness_scale > 0,
              f"links.stiffness_scale must be a finite number > 0, got {self.link_stiffness_scale!r}")
-        # the law variants, validated once here: the rest of the toolkit takes the options object
-        strategy = controller_named(self.controller)
-        try:
-            options = LawOptions(resolution=self.resolution, mapping=self.mapping, omega_r=self.omega_r,
-                                 lookahead=self.lookahead, reading=self.reading, controller=strategy,
-                                 admittance=self.admittance_reading)
-        except ParamError as exc:
-            raise ParamError(f"scenario {self.name!r}: {exc}") from None
-        object.__setattr__(self, "_law_options", options)
 
     @property
-    def law_options(self) -> LawOptions:
-        """The scenario's law variants and module controller, as one validated options object."""
-        return self._law_options  # type: ignore[attr-defined]
+    def controller(self) -> str:
+        """The module controller's name (``controller`` of the TOML; ``law.controller.name``)."""
+        return self.law.controller.name
+
+    def with_law(self, **changes) -> "Scenario":
+        """A copy with some law options changed (``controller`` by name: a key of ``CONTROLLERS``)."""
+        if "controller" in changes and isinstance(changes["controller"], str):
+            changes["controller"] = controller_named(changes["controller"])
+        return self.replace(law=self.law.replace(**changes))
 
     @property
     def bearing_blend_m(self) -> float:
@@ -237,7 +232,7 @@ class Scenario:
     @property
     def controller_pid(self) -> BaselinePidGains | None:
         """The PID gains of the baseline controller (None for the paper's controller)."""
-        return self.baseline_pid if self.controller == IndividualPidController.name else None
+        return self.baseline_pid if isinstance(self.law.controller, IndividualPidController) else None
 
     @property
     def is_formation(self) -> bool:
@@ -303,7 +298,7 @@ class Scenario:
         if unknown_links:
             raise ParamError(f"scenario {name!r}: unknown [links] key(s) {unknown_links}; known: {sorted(_LINKS_KEYS)}")
         links_kwargs: dict[str, Any] = {}
-        for key, attr in (("enabled", "links_enabled"), ("admittance", "admittance"), ("eq9_reading", "admittance_reading")):
+        for key, attr in (("enabled", "links_enabled"), ("admittance", "admittance")):
             if key in links:
                 links_kwargs[attr] = links[key]
         if "force_noise_n" in links:
@@ -335,17 +330,17 @@ class Scenario:
             kwargs_baseline = {"baseline_pid": BaselinePidGains.from_dict(values, where=f"scenario {name!r} [baseline]")}
         else:
             kwargs_baseline = {}
-        kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation", "omega_r",
-                                                     "resolution", "mapping", "controller") if k in data}
+        kwargs: dict[str, Any] = {k: data[k] for k in ("title", "paper", "description", "gains", "formation") if k in data}
         kwargs.update(kwargs_baseline)
         for k in ("duration_s", "control_rate_hz", "plant_rate_hz", "divergence_bound_m"):
             if k in data:
                 kwargs[k] = number(data[k], where=f"{where} {k}")
         if "vrs_substeps" in data:
             kwargs["vrs_substeps"] = integer(data["vrs_substeps"], where=f"{where} vrs_substeps", minimum=1)
-        for k in ("title", "paper", "description", "gains", "formation", "omega_r", "resolution", "mapping", "controller"):
+        for k in ("title", "paper", "description", "gains", "formation"):
             if k in kwargs and not isinstance(kwargs[k], str):
                 raise ParamError(f"{where} {k}: expected a string, got {shown(kwargs[k])}")
+        kwargs["law"] = _law(data, vrs, links, name, where)
         if not isinstance(data["path"], Mapping):
             raise ParamError(f"{where}: [path] must be a table, got {shown(data['path'])}")
         overrides = data.get("overrides", {})
@@ -387,7 +382,6 @@ class Scenario:
             name=name, path=path_spec, provenance=dict(provenance),
             initial_pose=tuple(vector(vrs.get("initial_pose", [0, 0, 0]), 3, where=f"{where} vrs.initial_pose")),
             initial_speed=number(vrs.get("initial_speed", 0.0), where=f"{where} vrs.initial_speed"),
-            lookahead=vrs.get("lookahead", "dynamic"), reading=vrs.get("reading", "product"),
             module_initial_poses=poses,
             speed_noise_mps=number(noise.get("speed_uniform_mps", 0.0), where=f"{where} noise.speed_uniform_mps"),
             seed=integer(noise.get("seed", 0), where=f"{where} noise.seed", minimum=0),
@@ -399,6 +393,30 @@ class Scenario:
             claims=claims, source=source, sensors=sensors, passages=passages, formation_schedule=dict(schedule),
             **links_kwargs, **kwargs,
         )
+
+
+#: Where each :class:`LawOptions` field is read in a scenario's TOML: (table or None for the top level, key).
+LAW_KEYS = {"omega_r": (None, "omega_r"), "resolution": (None, "resolution"), "mapping": (None, "mapping"),
+            "controller": (None, "controller"), "lookahead": ("vrs", "lookahead"), "reading": ("vrs", "reading"),
+            "admittance": ("links", "eq9_reading")}
+
+
+def _law(data: Mapping[str, Any], vrs: Mapping, links: Mapping, name: str, where: str) -> LawOptions:
+    """The scenario's law options from its TOML keys (:data:`LAW_KEYS`; absent: the defaults), validated once."""
+    tables = {None: data, "vrs": vrs, "links": links}
+    values = {}
+    for attr, (table, key) in LAW_KEYS.items():
+        if key in tables[table]:
+            value = tables[table][key]
+            if not isinstance(value, str):
+                raise ParamError(f"{where} {key if table is None else f'{table}.{key}'}: expected a string, got {shown(value)}")
+            values[attr] = value
+    try:
+        if "controller" in values:
+            values["controller"] = controller_named(values["controller"])
+        return LawOptions(**values)
+    except ParamError as exc:
+        raise ParamError(f"scenario {name!r}: {exc}") from None
 
 
 def _ground_model(value, where: str) -> str:

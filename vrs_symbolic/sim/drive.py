@@ -141,7 +141,7 @@ def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, cus
         # eq (6) capped so that v_F + l_i |omega_F| <= v_module_max for the outermost slot
         speed_cap = (gs.rate_aware.v_module_max, float(np.max(np.abs(fm.slots()[0]))))
     vrs = simulate_vrs(path_obj, gs.pursuit, initial_pose=q_F0, initial_speed=v0, dt=sc.dt, duration=sc.duration_s,
-                       substeps=sc.vrs_substeps, lookahead=sc.lookahead, reading=sc.reading, stop_at_s=stop_at_s,
+                       substeps=sc.vrs_substeps, lookahead=sc.law.lookahead, reading=sc.law.reading, stop_at_s=stop_at_s,
                        speed_cap=speed_cap, v_max_at=v_max_at)
     return vrs, q_F0
 

@@ -26,7 +26,8 @@ from vrs_symbolic.sim.modules import LoopParameters
 from vrs_symbolic.symbolic.controllers import LawOptions
 
 __all__ = ["RunPlan", "plan_run", "resolve_inputs", "GainsOverriddenWarning", "check_seed", "duration_to_path_end",
-           "law_options", "with_law", "loop_parameters", "links_active", "admittance_active", "run_facts", "PATH_TIME_MARGIN",
+           "law_options", "law_readings", "with_law", "loop_parameters", "links_active", "admittance_active", "run_facts",
+           "PATH_TIME_MARGIN",
            "PATH_TIME_EXTRA_S", "PATH_TIME_CAP_S"]
 
 # A run on a path of one's own lasts long enough to reach its end (open) or close one lap (closed):
@@ -108,16 +109,33 @@ def with_law(sc: Scenario, law: str) -> Scenario:
 
     if not isinstance(law, str) or law not in CONTROLLERS:
         raise ValueError(f"law: expected one of {tuple(CONTROLLERS)}, got {law!r}")
-    return sc if sc.controller == law else sc.replace(controller=law)
+    return sc if sc.controller == law else sc.with_law(controller=law)
 
 
 def law_options(sc: Scenario, gs: GainSet):
     """The scenario's law options with the gain set's rate-aware and robust switches (all off: the scenario's own)
     and, for the NMPC controller, the gain set's ``[nmpc]`` structure."""
-    options = sc.law_options
-    if gs.rate_aware_options.kinematic:
-        options = options.with_rate_aware(gs.rate_aware_options)
-    return options.with_robust(gs.robust_options).with_nmpc(gs.nmpc_options)
+    return sc.law.with_gain_switches(gs.rate_aware_options, gs.robust_options, gs.nmpc_options)
+
+
+def law_readings(options: LawOptions, speed_cap: bool = False) -> dict:
+    """``metrics.json``'s ``config.readings`` of the law ``options``: its variants and module controller,
+    with the rate-aware and robust switches on (named, only when one is: a run with all off records
+    what it recorded before the switches existed); ``speed_cap``: the VRS speed cap ran (it acts on
+    the VRS, not on the module controller)."""
+    out = {"lookahead": options.lookahead, "eq5_reading": options.reading, "omega_r": options.omega_r,
+           "eq25_resolution": options.resolution, "eq26_mapping": options.mapping, "controller": options.controller.name}
+    rate_aware = getattr(options.controller, "rate_aware", None)
+    ran = [k for k, on in (rate_aware.to_dict() if rate_aware is not None else {}).items() if on]
+    if speed_cap:
+        ran = sorted(set(ran) | {"speed_cap"})
+    if ran:
+        out["rate_aware"] = ran
+    robust = getattr(options.controller, "robust", None)
+    ran = [k for k, on in (robust.to_dict() if robust is not None else {}).items() if on]
+    if ran:
+        out["robust"] = ran
+    return out
 
 
 def loop_parameters(sc: Scenario, gs: GainSet) -> LoopParameters:
@@ -158,7 +176,7 @@ def run_facts(sc: Scenario, *, linked: bool, admittance_on: bool, duration_sourc
     duration came from, its bound, and whether it ran linked (with the eq (9) switch and reading)."""
     return {"duration_source": duration_source, "duration_bound_s": sc.duration_s,
             "links": {"enabled": bool(linked), "admittance": bool(admittance_on) if linked else None,
-                      "eq9_reading": sc.admittance_reading if linked else None}}
+                      "eq9_reading": sc.law.admittance if linked else None}}
 
 
 
@@ -264,20 +282,8 @@ class RunPlan:
         """``metrics.json``'s ``config.readings``: the law variants and the module controller of
         the law that runs, with the rate-aware and robust switches that run (named, only when one
         is on: a run with all off records what it recorded before the switches existed)."""
-        opts = self.law_options if self.law_options is not None else self.scenario.law_options
-        out = {"lookahead": opts.lookahead, "eq5_reading": opts.reading, "omega_r": opts.omega_r,
-               "eq25_resolution": opts.resolution, "eq26_mapping": opts.mapping, "controller": opts.controller.name}
-        rate_aware = getattr(opts.controller, "rate_aware", None)
-        ran = [k for k, on in (rate_aware.to_dict() if rate_aware is not None else {}).items() if on]
-        if self.formation is not None and self.gains.rate_aware_options.speed_cap:  # it acts on the VRS
-            ran = sorted(set(ran) | {"speed_cap"})
-        if ran:
-            out["rate_aware"] = ran
-        robust = getattr(opts.controller, "robust", None)
-        ran = [k for k, on in (robust.to_dict() if robust is not None else {}).items() if on]
-        if ran:
-            out["robust"] = ran
-        return out
+        opts = self.law_options if self.law_options is not None else self.scenario.law
+        return law_readings(opts, speed_cap=self.formation is not None and self.gains.rate_aware_options.speed_cap)
 
     def loop_recipe(self, moving_slots: bool = False):
         """``(recipe, build)`` of the loop Function the run steps (``vrs_symbolic.sim.compiled.prepare_recipe``):

@@ -327,6 +327,21 @@ class LawOptions:
                              f"got {rate_aware.to_dict()}")
         return self
 
+    def with_gain_switches(self, rate_aware: RateAwareOptions, robust: RobustOptions | None = None,
+                           nmpc: NmpcOptions | None = None) -> "LawOptions":
+        """These options with a gain set's switches merged: the rate-aware ones that act on the module
+        controller (:meth:`with_rate_aware`; none: unchanged, so the paper's law keeps its options and
+        compile-cache key; the speed cap is the VRS's), the robust ones (:meth:`with_robust`) and, for
+        an NMPC controller, the ``[nmpc]`` structure (:meth:`with_nmpc`). The one merge of the toolkit:
+        the run plan (``vrs_symbolic.sim.law_options``), the export options and the codegen check use it.
+        """
+        if not isinstance(rate_aware, RateAwareOptions):
+            raise ParamError(f"rate_aware: expected a RateAwareOptions, got {type(rate_aware).__name__}")
+        options = self.with_rate_aware(rate_aware) if rate_aware.kinematic else self
+        if robust is not None:
+            options = options.with_robust(robust)
+        return options if nmpc is None else options.with_nmpc(nmpc)
+
     def with_robust(self, robust: RobustOptions) -> "LawOptions":
         """These options with the gain file's robust switches applied to the paper's controller.
 
