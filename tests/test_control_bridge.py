@@ -97,3 +97,21 @@ def test_speed_loop_with_derivative_term():
     m = cb.speed_loop_margins(p, 10.0)
     assert m["closed_loop_stable"] and m["phase_margin_deg"] > 60
     assert cb.speed_loop_margins(GainSet(), None)["closed_loop_stable"]
+
+
+def test_speed_loop_of_a_run_plan_is_its_gains_rate_and_vrs_substeps():
+    from vrs_symbolic.sim import plan_loop
+
+    plan = plan_loop("fig9-20hz")  # 20 Hz: the plan's rate, not the default 10 Hz
+    p, T = plan.gains.pursuit, plan.dt
+    assert T == pytest.approx(0.05)
+    L = cb.speed_loop_open_loop(plan=plan)
+    num, den = (np.squeeze(a) for a in control.tfdata(L))
+    # the closed form above at the plan's period (the VRS speed integrator is exact for any RK4 substeps)
+    assert np.allclose(num / den[0], [T * p.k_p, -T * (p.k_p - p.k_i * T)]) and np.allclose(den / den[0], [1, -2, 1])
+    m = cb.speed_loop_margins(plan=plan)
+    assert m["rate_hz"] == 20.0 and m["gain_margin"] == pytest.approx(2 / (T * (p.k_p - p.k_i * T / 2)))
+    with pytest.raises(TypeError, match="pursuit"):
+        cb.speed_loop_open_loop(p, plan=plan)
+    with pytest.raises(TypeError, match="plan"):
+        cb.speed_loop_open_loop(plan="fig9")

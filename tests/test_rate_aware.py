@@ -394,3 +394,18 @@ def test_verify_refuses_a_speed_cap_above_the_certified_range():
     assert any("v_module_max = 20 m/s" in w and "scenario 'fig9' reaches" in w for w in from_run.warnings)
     with pytest.raises(TypeError, match="region.speeds_from"):
         OperatingRegion(speeds_from=3)
+
+
+def test_the_sampled_map_takes_the_law_a_run_plan_runs():
+    from vrs_symbolic.sim import plan_loop
+    from vrs_symbolic.verify.sampled_map import law_linearised_function, law_step_function
+
+    plan = plan_loop("fig9", gains="paper-rate-aware")
+    opts = plan.gains.rate_aware_options
+    assert opts.schedule or opts.omega_limit  # a switch the map sees
+    # the plan's law (the gain set's switches merged into the scenario's) is the gain set's switches
+    assert law_step_function(plan) is law_step_function(opts)
+    assert law_linearised_function(plan.law_options, "asmc_lag") is law_linearised_function(opts, "asmc_lag")
+    assert law_step_function(plan_loop("fig9")) is law_step_function(None)  # the paper's gains: eq (21) as printed
+    with pytest.raises(ValueError, match="individual_pid"):
+        law_step_function(plan_loop("fig11"))

@@ -25,6 +25,8 @@ import numpy as np
 
 from vrs_symbolic.symbolic import derivations
 from vrs_symbolic.params import GainSet, PursuitGains
+from vrs_symbolic.scenarios import Scenario
+from vrs_symbolic.sim.plan import RunPlan
 from vrs_symbolic.symbolic._util import unpack
 from vrs_symbolic.symbolic.backstepping import kinematic_law
 from vrs_symbolic.symbolic.module import zoh_integrator_function
@@ -114,12 +116,12 @@ def error_statespace(gains, v_r: float, omega_r: float = 0.0, rate_hz: float | N
     module = _module(gains)
     V_r = [float(v_r), float(omega_r)]
     if rate_hz is None:
-        A, B, *_ = error_dynamics_jacobians_function(law)(V_r, module.kinematic)
-        dt = 0
+        jac = error_dynamics_jacobians_function(law)(V_r=V_r, gains=module.kinematic)
+        A, B, dt = jac["A"], jac["B"], 0
     else:
         T = 1.0 / _positive_finite("rate_hz", rate_hz)
-        A, B = linearised_step_function(law, substeps)(V_r, module.kinematic, T)
-        dt = T
+        jac = linearised_step_function(law, substeps)(V_r=V_r, gains=module.kinematic, T=T)
+        A, B, dt = jac["A_d"], jac["B_d"], T
     return control.ss(np.array(A), np.array(B), np.eye(3), np.zeros((3, 2)), dt,
                       states=_STATES, inputs=_INPUTS, outputs=_STATES,
                       name=f"error_{'continuous' if rate_hz is None else 'discrete'}")
@@ -133,15 +135,15 @@ def open_loop_error_plant(gains, v_r: float, omega_r: float = 0.0, law=None) -> 
     closed loop of :func:`error_statespace` independently.
     """
     module = _module(gains)
-    _, _, A_o, B_o, _, _ = error_dynamics_jacobians_function(law)([v_r, omega_r], module.kinematic)
-    return control.ss(np.array(A_o), np.array(B_o), np.eye(3), np.zeros((3, 2)), states=_STATES,
+    jac = error_dynamics_jacobians_function(law)(V_r=[v_r, omega_r], gains=module.kinematic)
+    return control.ss(np.array(jac["A_open"]), np.array(jac["B_open"]), np.eye(3), np.zeros((3, 2)), states=_STATES,
                       inputs=["v", "omega"], outputs=_STATES, name="error_plant")
 
 
 def kinematic_gain_matrix(gains, v_r: float, omega_r: float = 0.0, law=None) -> np.ndarray:
     """K = dV_c/de at e = 0 (2 x 3) of the kinematic law (eq (21) by default)."""
     module = _module(gains)
-    return np.array(error_dynamics_jacobians_function(law)([v_r, omega_r], module.kinematic)[4])
+    return np.array(error_dynamics_jacobians_function(law)(V_r=[v_r, omega_r], gains=module.kinematic)["K"])
 
 
 def poles_and_damping(sys: control.StateSpace) -> list[dict[str, Any]]:
@@ -183,8 +185,12 @@ def straight_and_turn_models(gains, v_r: float, omega_r_turn: float, rate_hz: fl
 # --------------------------------------------------------------------------------------------
 
 
-@functools.lru_cache(maxsize=1)
-def _speed_loop_jacobians() -> ca.Function:
+#: RK4 substeps of the VRS ODE per period where no run plan says (a scenario's default ``vrs_substeps``).
+DEFAULT_VRS_SUBSTEPS = Scenario.vrs_substeps
+
+
+@functools.lru_cache(maxsize=8)
+def _speed_loop_jacobians(substeps: int) -> ca.Function:
     e, integral, e_prev, dt = ca.SX.sym("e"), ca.SX.sym("integral"), ca.SX.sym("e_prev"), ca.SX.sym("dt")
     p = ca.SX.sym("pursuit", PursuitGains.size())
     g = unpack(p, PursuitGains)
@@ -199,7 +205,7 @@ def _speed_loop_jacobians() -> ca.Function:
     # plant: VRS unicycle, vdot = accel (vrs_ode), over one period with the acceleration held
     x, u = ca.SX.sym("x", 4), ca.SX.sym("u", 2)
     ode = vrs_ode_function()
-    zoh = zoh_integrator_function(ca.Function("vrs_ode_xu", [x, u], [ode(x, u)]), 4, "vrs_zoh")
+    zoh = zoh_integrator_function(ca.Function("vrs_ode_xu", [x, u], [ode(x, u)]), substeps, "vrs_zoh")
     x_next = zoh(x, u, dt)
     at_p = [ca.vertcat(x, u), ca.DM([0, 0, 0, 1.0, 0, 0])]  # moving at 1 m/s, straight, no acceleration
     Ap = ca.substitute(ca.jacobian(x_next[3], x[3]), *at_p)
@@ -211,11 +217,24 @@ def _speed_loop_jacobians() -> ca.Function:
     kp = Dc + ca.substitute(ca.jacobian(accel, e_prev), *at)
     ki = Cc[0]
     kd = -ca.substitute(ca.jacobian(accel, e_prev), *at) * dt
-    return ca.Function("speed_loop_jacobians", [p, dt], [Ac, Bc, Cc, Dc, Ap, Bp, Ap_c, Bp_c, kp, ki, kd])
+    return ca.Function("speed_loop_jacobians", [p, dt], [Ac, Bc, Cc, Dc, Ap, Bp, Ap_c, Bp_c, kp, ki, kd], ["pursuit", "dt"],
+                       ["Ac", "Bc", "Cc", "Dc", "Ap", "Bp", "Ap_c", "Bp_c", "kp", "ki", "kd"])
+
+
+def _of_plan(plan, pursuit, rate_hz):
+    """``(pursuit, rate_hz, substeps)`` of a run plan (its gains' pursuit, control rate and VRS substeps), or the
+    arguments as given (``plan`` None; the default VRS substeps)."""
+    if plan is None:
+        return pursuit, rate_hz, DEFAULT_VRS_SUBSTEPS
+    if not isinstance(plan, RunPlan):
+        raise TypeError(f"plan: expected a RunPlan (vrs_symbolic.sim.plan_run) or None, got {type(plan).__name__}")
+    if pursuit is not None:
+        raise TypeError("pursuit: the plan's gains give it; pass one of plan and pursuit")
+    return plan.gains.pursuit, plan.scenario.control_rate_hz, plan.scenario.vrs_substeps
 
 
 def speed_loop_open_loop(pursuit: PursuitGains | GainSet | None = None, rate_hz: float | None = 10.0,
-                         derivative_filter_hz: float = 20.0) -> control.TransferFunction:
+                         derivative_filter_hz: float = 20.0, *, plan=None) -> control.TransferFunction:
     """Open-loop transfer function L = C P of the VRS speed loop (speed error -> VRS speed).
 
     ``C`` is the PID of the toolkit's ``pid_speed_step`` (linearised exactly, unsaturated),
@@ -228,28 +247,35 @@ def speed_loop_open_loop(pursuit: PursuitGains | GainSet | None = None, rate_hz:
         Discrete loop at this rate (controller state-space and ZOH plant from the Jacobians of
         the one-period maps); None for the continuous loop C(s) = k_p + k_i/s + k_d s/(1 + s/N)
         (N = 2 pi derivative_filter_hz, only if k_d != 0), P(s) = 1/s.
+    plan : RunPlan, optional
+        A run's plan (:func:`vrs_symbolic.sim.plan_run`): its pursuit gains, control rate and
+        VRS substeps (``vrs_substeps``) instead of ``pursuit`` and ``rate_hz`` (discrete).
     """
+    pursuit, rate_hz, substeps = _of_plan(plan, pursuit, rate_hz)
     if pursuit is None:
         pursuit = resolve_gains(None).pursuit
     elif isinstance(pursuit, GainSet):
         pursuit = pursuit.pursuit
     T = 0.1 if rate_hz is None else 1.0 / _positive_finite("rate_hz", rate_hz)
-    Ac, Bc, Cc, Dc, Ap, Bp, Ap_c, Bp_c, kp, ki, kd = (np.array(m) for m in _speed_loop_jacobians()(pursuit.to_vector(), T))
+    J = {k: np.array(v) for k, v in _speed_loop_jacobians(substeps)(pursuit=pursuit.to_vector(), dt=T).items()}
     if rate_hz is None:
         s = control.tf("s")
-        C = kp.item() + ki.item() / s
-        if abs(kd.item()) > 0:
+        C = J["kp"].item() + J["ki"].item() / s
+        if abs(J["kd"].item()) > 0:
             N = 2 * np.pi * _positive_finite("derivative_filter_hz", derivative_filter_hz)
-            C = C + kd.item() * s / (1 + s / N)
-        P = control.ss(Ap_c, Bp_c, [[1.0]], [[0.0]])
+            C = C + J["kd"].item() * s / (1 + s / N)
+        P = control.ss(J["Ap_c"], J["Bp_c"], [[1.0]], [[0.0]])
         return control.minreal(control.tf(control.series(control.ss(C), P)), verbose=False)
-    C = control.ss(Ac, Bc, Cc, Dc, T)
-    P = control.ss(Ap, Bp, [[1.0]], [[0.0]], T)
+    C = control.ss(J["Ac"], J["Bc"], J["Cc"], J["Dc"], T)
+    P = control.ss(J["Ap"], J["Bp"], [[1.0]], [[0.0]], T)
     return control.minreal(control.tf(control.series(C, P)), verbose=False)
 
 
-def speed_loop_margins(pursuit: PursuitGains | GainSet | None = None, rate_hz: float | None = 10.0) -> dict[str, Any]:
+def speed_loop_margins(pursuit: PursuitGains | GainSet | None = None, rate_hz: float | None = 10.0, *,
+                       plan=None) -> dict[str, Any]:
     """Gain and phase margins of the VRS speed loop (``control.stability_margins``).
+
+    ``pursuit``, ``rate_hz`` and ``plan`` as for :func:`speed_loop_open_loop`.
 
     Returns
     -------
@@ -260,7 +286,8 @@ def speed_loop_margins(pursuit: PursuitGains | GainSet | None = None, rate_hz: f
         ``stability_margin``, ``phase_crossover_radps``, ``gain_crossover_radps``,
         ``closed_loop_poles`` and ``closed_loop_stable``, ``open_loop`` (the TransferFunction).
     """
-    L = speed_loop_open_loop(pursuit, rate_hz)
+    L = speed_loop_open_loop(pursuit, rate_hz, plan=plan)
+    rate_hz = rate_hz if plan is None else plan.scenario.control_rate_hz
     gm, pm, sm, wpc, wgc, _ = control.stability_margins(L)
     gms, pms, sms, wpcs, wgcs, wms = (np.atleast_1d(np.asarray(a, dtype=float)) for a in
                                       control.stability_margins(L, returnall=True))

@@ -28,7 +28,7 @@ from vrs_symbolic.campaign.variations import (VariationSpec, apply_draw, draw_tr
                                               parse_variations)
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import ParamError
-from vrs_symbolic.sim import RunPlan, SimResult, module_drive, plan_run, resolve_inputs, run_facts, vrs_motion
+from vrs_symbolic.sim import RunPlan, SimResult, module_drive, plan_loop, plan_run, run_facts, vrs_motion
 from vrs_symbolic.sim.modules import simulate_modules
 
 __all__ = ["CampaignSpec", "CampaignSetup", "campaign_setup", "trial_inputs", "trial_plan", "simulate_trials", "trial_rows",
@@ -182,7 +182,8 @@ class CampaignSetup:
 @functools.lru_cache(maxsize=4)
 def _setup(trial_key: str) -> CampaignSetup:
     spec = CampaignSpec.from_dict({**json.loads(trial_key), "trials": 1})
-    sc, gs, path_obj, fm = resolve_inputs(spec.scenario, gains=spec.gains)
+    head = plan_loop(spec.scenario, gains=spec.gains)  # the scenario, gains and formation resolved
+    sc, gs, fm = head.scenario, head.gains, head.formation
     if fm is None:
         raise ParamError(f"scenario: a campaign needs a scenario with a formation, got {sc.name!r} (VRS only)")
     if spec.duration_s is not None:
@@ -200,8 +201,9 @@ def _setup(trial_key: str) -> CampaignSetup:
         sc = with_law(sc, spec.law)
     from vrs_symbolic.sim import initial_module_states
 
-    base = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]
-    return CampaignSetup(spec, sc, gs, path_obj, fm, base, plan_run(sc, gains=gs))
+    plan = plan_run(sc, gains=gs)  # the campaign's scenario as its trials run it, before any draw
+    base = initial_module_states(plan.scenario, fm, np.asarray(plan.scenario.initial_pose, float))[:, :3]
+    return CampaignSetup(spec, plan.scenario, plan.gains, plan.path, plan.formation, base, plan)
 
 
 def campaign_setup(spec: CampaignSpec) -> CampaignSetup:

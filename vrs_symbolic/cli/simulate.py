@@ -126,11 +126,12 @@ def _refuse_no_op_switches(args: argparse.Namespace, switch: dict) -> None:
         return
     import warnings
 
-    from vrs_symbolic.sim import links_active, resolve_inputs
+    from vrs_symbolic.sim import links_active, plan_loop
 
     with warnings.catch_warnings():  # simulate() gives the same warnings once, below
         warnings.simplefilter("ignore")
-        sc, _, _, fm = resolve_inputs(args.scenario, gains=args.gains, formation=args.formation)
+        plan = plan_loop(args.scenario, gains=args.gains, formation=args.formation)
+    sc, fm = plan.scenario, plan.formation
     n_links = 0 if fm is None else fm.n_links
     where = "the scenario has no formation" if fm is None else f"formation {fm.name!r} has no links"
     if args.links == "on" and n_links == 0:

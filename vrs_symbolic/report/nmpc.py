@@ -60,13 +60,12 @@ def replay_step_times(result, repeat: int = 3):
     controller state from the run's log; the fastest of ``repeat`` calls is kept. Returns
     ``(times (K, N), worst |tau - logged tau|)``: the second shows the replay is the run's.
     """
-    from vrs_symbolic.sim import law_options, loop_parameters
     from vrs_symbolic.sim.compiled import FastFunction, prepare
 
-    sc, gs, m = result.scenario, result.gains, result.modules
-    options = law_options(sc, gs)
+    sc, gs, m, plan = result.scenario, result.gains, result.modules, result.plan
+    options = plan.law_options  # the law the run ran, with its numbers
     f = FastFunction(prepare(options.controller_function()))
-    f.set("gains", loop_parameters(sc, gs).controller_vector(options))
+    f.set("gains", plan.loop_parameters.controller_vector(options))
     f.set("model", gs.model.to_vector())
     f.set("dt", sc.dt)
     read = m.X[..., :5] + m.reading_error
@@ -114,7 +113,7 @@ def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = Fals
     import warnings
 
     from vrs_symbolic.scenarios import load_scenario
-    from vrs_symbolic.sim import law_options, resolve_inputs, simulate, with_law
+    from vrs_symbolic.sim import plan_loop, simulate, with_law
 
     t0 = time.perf_counter()
     runs: dict = {}
@@ -130,9 +129,9 @@ def nmpc_results(cases=NMPC_CASES, *, repeat: int = 3, instructions: bool = Fals
                 r = simulate(sc, gains=gains, duration_s=duration_s)
             times, worst = replay_step_times(r, repeat)
             runs[case][label] = {"metrics": compute_metrics(r), "times": _time_stats(times), "replay_mismatch": worst}
-            options_of.setdefault(label, law_options(r.scenario, r.gains))
-    sc, gs, _, _ = resolve_inputs(cases[0])
-    nmpc_options = law_options(with_law(sc, "nmpc"), gs).controller.options
+            options_of.setdefault(label, r.plan.law_options)  # the law that ran
+    nmpc_plan = plan_loop(cases[0], law="nmpc")
+    gs, nmpc_options = nmpc_plan.gains, nmpc_plan.law_options.controller.options
     footprint = {label: (_nmpc_footprint(nmpc_options) if label == NMPC_ROW else _paper_step_footprint(options))
                  for label, options in options_of.items()}
     counted = None

@@ -39,9 +39,10 @@ def plan_scenario(scenario, *, gains=None, path=None, formation=None, corridor=N
     ParamError
         No formation, or no corridor (the scenario names no passage and its path no widths).
     """
-    from vrs_symbolic.sim import resolve_inputs
+    from vrs_symbolic.sim import plan_loop
 
-    sc, gs, path_obj, fm = resolve_inputs(scenario, gains=gains, path=path, formation=formation)
+    run = plan_loop(scenario, gains=gains, path=path, formation=formation)  # the corridor is the planner's
+    sc, gs, path_obj, fm = run.scenario, run.gains, run.path, run.formation
     table = sc.formation_schedule
     if settings == PlannerSettings():  # the defaults: the scenario's [formation_schedule] settings, where it has some
         settings = PlannerSettings(**{k: table[k] for k in ("margin_m", "transition_m", "station_ds_m") if k in table})

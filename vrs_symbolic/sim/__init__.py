@@ -23,11 +23,12 @@ from vrs_symbolic.sim.drive import (DriveInputs, drive_inputs, initial_module_st
 from vrs_symbolic.sim.modules import LoopParameters, ModuleTrajectory, check_module_loop, simulate_modules
 from vrs_symbolic.sim.plan import (PATH_TIME_CAP_S, PATH_TIME_EXTRA_S, PATH_TIME_MARGIN, GainsOverriddenWarning,
                                    RunPlan, _plan, admittance_active, check_seed, duration_to_path_end, law_options,
-                                   links_active, loop_parameters, plan_run, resolve_inputs, run_facts, with_law)
+                                   links_active, loop_parameters, plan_loop, plan_run, resolve_inputs, run_facts,
+                                   with_law)
 from vrs_symbolic.sim.vrs import VrsTrajectory
 
 __all__ = ["SimResult", "DriveInputs", "GainsOverriddenWarning", "sensor_errors", "vrs_motion", "module_drive",
-           "LoopParameters", "simulate", "resolve_inputs", "initial_module_states", "drive_inputs", "loop_parameters",
+           "LoopParameters", "simulate", "plan_loop", "resolve_inputs", "initial_module_states", "drive_inputs", "loop_parameters",
            "law_options", "links_active", "admittance_active", "duration_to_path_end", "prebuild_loop_functions",
            "run_facts", "PATH_TIME_MARGIN", "PATH_TIME_EXTRA_S", "PATH_TIME_CAP_S", "RunPlan", "plan_run", "run_plan",
            "check_seed", "stick_slip_resistance", "with_law"]
@@ -106,7 +107,7 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
             plan = run
         else:
             scenario, gains = run if isinstance(run, tuple) else (run, None)
-            plan = _plan(scenario, gains=gains, loop_only=True)  # the loop's Function needs no corridor
+            plan = plan_loop(scenario, gains=gains)  # the loop's Function needs no corridor
         # a slot schedule (planned or read; a loop-only plan has not planned it) runs the moving-slot step
         recipe_build = plan.loop_recipe(plan.moving_schedule is not None or bool(plan.scenario.formation_schedule))
         if recipe_build is None:
@@ -143,8 +144,7 @@ def run_plan(plan: RunPlan, *, drive: DriveInputs | None = None, module_loop: st
     check_module_loop(module_loop, module_step)
     sc, gs, path_obj, fm = plan.scenario, plan.gains, plan.path, plan.formation
     if drive is None:
-        drive = drive_inputs(sc, gs, path_obj, fm, custom_path=plan.custom_path, custom_formation=plan.custom_formation,
-                             seed=plan.seed, stop_at_s=plan.stop_at_s, v_max_at=plan.v_max_at)
+        drive = plan.drive()
     schedule = plan.moving_schedule
     if fm is not None and plan.corridor is not None:  # the references through a wall: refused before the modules run
         from vrs_symbolic.schedule.run import check_references

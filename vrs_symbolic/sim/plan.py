@@ -21,11 +21,11 @@ from typing import Any
 from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.params import GainSet, load_gains
 from vrs_symbolic.scenarios import Scenario, load_scenario
-from vrs_symbolic.sim.drive import check_seed, vrs_motion  # noqa: F401 (check_seed: re-exported)
+from vrs_symbolic.sim.drive import check_seed, drive_inputs, vrs_motion  # noqa: F401 (check_seed: re-exported)
 from vrs_symbolic.sim.modules import LoopParameters
 from vrs_symbolic.symbolic.controllers import LawOptions
 
-__all__ = ["RunPlan", "plan_run", "resolve_inputs", "GainsOverriddenWarning", "check_seed", "duration_to_path_end",
+__all__ = ["RunPlan", "plan_run", "plan_loop", "resolve_inputs", "GainsOverriddenWarning", "check_seed", "duration_to_path_end",
            "law_options", "law_readings", "with_law", "loop_parameters", "links_active", "admittance_active", "run_facts",
            "PATH_TIME_MARGIN",
            "PATH_TIME_EXTRA_S", "PATH_TIME_CAP_S"]
@@ -285,6 +285,13 @@ class RunPlan:
         opts = self.law_options if self.law_options is not None else self.scenario.law
         return law_readings(opts, speed_cap=self.formation is not None and self.gains.rate_aware_options.speed_cap)
 
+    def drive(self, seed: int | None = None):
+        """The plan's :class:`~vrs_symbolic.sim.drive.DriveInputs` (``drive_inputs``): the VRS run, the module start
+        and the seeded draws; ``seed``: instead of the plan's."""
+        return drive_inputs(self.scenario, self.gains, self.path, self.formation, custom_path=self.custom_path,
+                            custom_formation=self.custom_formation, seed=self.seed if seed is None else seed,
+                            stop_at_s=self.stop_at_s, v_max_at=self.v_max_at)
+
     def loop_recipe(self, moving_slots: bool = False):
         """``(recipe, build)`` of the loop Function the run steps (``vrs_symbolic.sim.compiled.prepare_recipe``):
         the linked formation step, or the module period; None without a formation."""
@@ -325,6 +332,28 @@ def plan_run(scenario, *, gains=None, path=None, formation=None, seed: int | Non
     return _plan(scenario, gains=gains, path=path, formation=formation, seed=seed, control_rate_hz=control_rate_hz,
                  duration_s=duration_s, links=links, admittance=admittance, corridor=corridor,
                  plant_rate_hz=plant_rate_hz, law=law)
+
+
+def plan_loop(scenario, *, gains=None, path=None, formation=None, seed: int | None = None,
+              control_rate_hz: float | None = None, duration_s: float | None = None, links: bool | None = None,
+              admittance: bool | None = None, plant_rate_hz: float | None = None, law: str | None = None) -> RunPlan:
+    """:func:`plan_run` without the corridor, the slot schedule and the run's warnings: the resolved
+    scenario, gains, path, formation, links and law of a run, for those that set one up but do not
+    step it through a corridor (the prebuild, the tuners' and the verifier's cases, the planner, the CLI's checks).
+
+    Parameters
+    ----------
+    scenario, gains, path, formation, seed, control_rate_hz, duration_s, links, admittance, plant_rate_hz, law
+        As for :func:`plan_run`.
+
+    Returns
+    -------
+    RunPlan
+        With ``corridor`` and ``schedule`` None.
+    """
+    return _plan(scenario, gains=gains, path=path, formation=formation, seed=seed, control_rate_hz=control_rate_hz,
+                 duration_s=duration_s, links=links, admittance=admittance, plant_rate_hz=plant_rate_hz, law=law,
+                 loop_only=True)
 
 
 def _plan(scenario, *, gains=None, path=None, formation=None, seed=None, control_rate_hz=None, duration_s=None,

@@ -101,14 +101,14 @@ def choose_plant_rate(scenario, *, tolerance_m: float = DEFAULT_TOLERANCE_M, div
         Passed to every :func:`~vrs_symbolic.sim.simulate` call (gains, seed, duration_s, ...).
     """
     from vrs_symbolic.metrics import compute_metrics
-    from vrs_symbolic.sim import resolve_inputs, simulate
+    from vrs_symbolic.sim import plan_loop, simulate
 
     if isinstance(tolerance_m, bool) or not isinstance(tolerance_m, (int, float)) or not (
             math.isfinite(tolerance_m) and tolerance_m > 0):
         raise ValueError(f"tolerance_m: expected a finite number > 0, got {tolerance_m!r}")
     if "plant_rate_hz" in simulate_kwargs:
         raise TypeError("plant_rate_hz: choose_plant_rate sets it; pass reference_hz and divisors instead")
-    sc = resolve_inputs(scenario)[0]
+    sc = plan_loop(scenario).scenario
     control = float(simulate_kwargs.get("control_rate_hz") or sc.control_rate_hz)
     if not sc.is_formation:
         raise ValueError(f"scenario: {sc.name!r} has no formation, so no module plant to integrate")

@@ -83,17 +83,18 @@ def tune_admittance(scenarios: Sequence[str], *, gains=None, cost: AdmittanceCos
         No scenarios, a scenario without links, or bounds outside (0, inf).
     """
     from vrs_symbolic.scenarios import load_scenario
-    from vrs_symbolic.sim import links_active, resolve_inputs
+    from vrs_symbolic.sim import links_active, plan_loop
 
     names = list(scenarios or [])
     if not names:
         raise ParamError("scenarios: expected at least one linked scenario, got none")
     dts = []
     for name in names:
-        sc, gs0, _, fm = resolve_inputs(name)
+        plan = plan_loop(name)
+        sc, fm = plan.scenario, plan.formation
         if not links_active(sc, fm, True):
             raise ParamError(f"scenarios: {name!r} has no links (its formation {sc.formation!r} lists none)")
-        dts.append(sc.dt)
+        dts.append(plan.dt)
     gs = gains if isinstance(gains, GainSet) else load_gains(gains or load_scenario(names[0]).gains)
     box = dict(DEFAULT_BOUNDS, **(bounds or {}))
     for key, (lo, hi) in box.items():

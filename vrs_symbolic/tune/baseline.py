@@ -64,10 +64,10 @@ def baseline_costs(scenario, pid: BaselinePidGains, seeds: Sequence[int]) -> np.
     (inf where the run diverges); the runs are batched (``campaign.trials.simulate_trials``)."""
     from vrs_symbolic.campaign.trials import simulate_trials
     from vrs_symbolic.metrics import compute_metrics
-    from vrs_symbolic.sim import resolve_inputs
+    from vrs_symbolic.sim import plan_loop
 
     sc = _scenario(scenario).replace(baseline_pid=pid)
-    _, gs, _, _ = resolve_inputs(sc)
+    gs = plan_loop(sc).gains
     results = simulate_trials([(sc.replace(seed=int(s)), gs) for s in seeds])
     out = []
     for res in results:

@@ -331,18 +331,18 @@ def reference_region(case, gains=None, *, seed: int | None = None, speed_quantil
     speed_quantile, omega_r_max : float
         See :class:`ReferenceRegion`.
     """
-    from vrs_symbolic.sim import drive_inputs, law_options, resolve_inputs
+    from vrs_symbolic.sim import plan_loop
     from vrs_symbolic.tune.objective import module_references
 
     ec = resolve_case(case)
     sc, path, fm = ec.load()
-    sc, gs, path_obj, fm_r = resolve_inputs(sc, gains=gains, path=path, formation=fm)
-    if fm_r is None:
+    # the case's run as simulate sets it up, for its scenario's duration (a held-out path too)
+    plan = plan_loop(sc, gains=gains, path=path, formation=fm, seed=seed, duration_s=sc.duration_s)
+    sc = plan.scenario
+    if plan.formation is None:
         raise ValueError(f"scenario {sc.name!r} has no formation (VRS only): there is no module reference motion "
                          "to take the region from; pick a coordinated-motion scenario (e.g. fig9, fig10)")
-    drive = drive_inputs(sc, gs, path_obj, fm_r, custom_path=path is not None, custom_formation=fm is not None,
-                         seed=seed)
-    _, V_r = module_references(sc, gs, fm_r, drive, law_options(sc, gs))
+    _, V_r = module_references(sc, plan.gains, plan.formation, plan.drive(), plan.law_options)
     return region_from_speeds(ec.label, sc.dt, V_r[:, :, 0], V_r[:, :, 1], speed_quantile=speed_quantile,
                               omega_r_max=omega_r_max)
 

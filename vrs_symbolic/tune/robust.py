@@ -196,9 +196,10 @@ class RobustTrials:
     """
 
     def __init__(self, scenario, base_gains: GainSet, spec: RobustSpec):
-        from vrs_symbolic.sim import initial_module_states, resolve_inputs
+        from vrs_symbolic.sim import initial_module_states, plan_loop
 
-        sc, gs, _, fm = resolve_inputs(scenario, gains=base_gains)
+        plan = plan_loop(scenario, gains=base_gains)
+        sc, gs, fm = plan.scenario, plan.gains, plan.formation
         if fm is None:
             raise ParamError(f"scenario: robust tuning needs a scenario with a formation, got {sc.name!r} (VRS only)")
         self.spec = spec

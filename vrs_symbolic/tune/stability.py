@@ -145,7 +145,7 @@ def asmc_lag_margins(V_r, kin, T):
     from vrs_symbolic.params import RateAwareGains
     from vrs_symbolic.verify.sampled_map import law_linearised_function
 
-    A = law_linearised_function(None, "asmc_lag")(V_r, kin, ca.DM(RateAwareGains().to_vector()), T)[0]
+    A = law_linearised_function(None, "asmc_lag")(V_r=V_r, gains=kin, rate_aware=ca.DM(RateAwareGains().to_vector()), T=T)["A_d"]
     lon, lat = [0, 3], [1, 2, 4]
     return ca.vertcat(jury_margins_2x2(A[lon, lon]), jury_margins(A[lat, lat]))
 

@@ -22,6 +22,7 @@ from vrs_symbolic.symbolic._util import wrap_angle
 from vrs_symbolic.params import RateAwareGains, RateAwareOptions
 from vrs_symbolic.symbolic._util import unpack
 from vrs_symbolic.symbolic.backstepping import kinematic_law, rate_aware_kinematic_law
+from vrs_symbolic.symbolic.controllers import LawOptions, PaperController
 from vrs_symbolic.symbolic.module import zoh_integrator_function
 from vrs_symbolic.verify.inputs import _positive_int, resolve_law
 
@@ -158,10 +159,22 @@ def _law_step(options: RateAwareOptions, inner_loop: str, substeps: int) -> ca.F
                        ["z", "V_r", "gains", "rate_aware", "T", "dV"], ["z_next", "V_c"])
 
 
+def _rate_aware_of(options):
+    """The rate-aware switches of the law ``options`` names: a RateAwareOptions as given, those of a
+    :class:`LawOptions`' paper controller, or of the law a run plan runs (its ``law_options``)."""
+    law = getattr(options, "law_options", options)  # a RunPlan: the law that runs (switches merged)
+    if not isinstance(law, LawOptions):
+        return options
+    if not isinstance(law.controller, PaperController):
+        raise ValueError(f"options: the sampled map is of eq (21), the paper's kinematic law; the law runs the "
+                         f"{law.controller.name} controller")
+    return law.controller.rate_aware
+
+
 def _check_law_options(options, inner_loop) -> RateAwareOptions:
-    options = RateAwareOptions() if options is None else options
+    options = RateAwareOptions() if options is None else _rate_aware_of(options)
     if not isinstance(options, RateAwareOptions):
-        raise ValueError(f"options: expected a RateAwareOptions or None, got {options!r}")
+        raise ValueError(f"options: expected a RateAwareOptions, a LawOptions, a RunPlan or None, got {options!r}")
     if inner_loop not in INNER_LOOPS:
         raise ValueError(f"inner_loop: expected one of {INNER_LOOPS}, got {inner_loop!r}")
     # only the switches that act in the map are part of the key
@@ -180,8 +193,9 @@ def law_step_function(options: RateAwareOptions | None = None, inner_loop: str =
 
     Parameters
     ----------
-    options : RateAwareOptions or None
-        None or all off: eq (21) as printed.
+    options : RateAwareOptions, LawOptions, RunPlan or None
+        The rate-aware switches (of a law's paper controller, or of the law a run plan runs:
+        ``plan.law_options``, the gain set's switches merged); None or all off: eq (21) as printed.
     inner_loop : {"ideal", "asmc_lag"}
     substeps : int
         RK4 substeps per period (>= 1).
