@@ -70,6 +70,17 @@ def test_column_evaluator_sparse_input_and_output():
         assert np.allclose(b_cols[0], X[0] ** 2) and np.allclose(b_cols[1], np.fmax(X[1], 0.3))
 
 
+def test_column_evaluator_named_call():
+    x, y = ca.SX.sym("x", 2), ca.SX.sym("y")
+    f = ca.Function("named", [x, y], [x * y, ca.sum1(x) - y], ["x", "y"], ["scaled", "rest"])
+    X = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    out = V.ColumnEvaluator(f, backend="numpy").named(y=[2.0], x=X)  # by name, in any order
+    assert set(out) == {"scaled", "rest"}
+    assert np.allclose(out["scaled"], 2 * X) and np.allclose(out["rest"], X.sum(axis=0) - 2)
+    with pytest.raises(TypeError, match="missing \\['y'\\], unknown \\['z'\\]"):
+        V.ColumnEvaluator(f, backend="numpy").named(x=X, z=1.0)
+
+
 def test_column_evaluator_falls_back_to_numpy_without_a_compiler(monkeypatch):
     from vrs_symbolic.sim import compiled
 

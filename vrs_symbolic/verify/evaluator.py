@@ -152,6 +152,18 @@ class ColumnEvaluator:
             self._run(arrays, outs, start, stop)
         return outs
 
+    def named(self, **inputs) -> dict[str, np.ndarray]:
+        """The call by the Function's input names, answered by its output names (``name_out``):
+        ``ev.named(V=..., tau=...)["d"]``; every input named once (a TypeError naming the missing
+        or unknown ones)."""
+        names = [self.fun.name_in(i) for i in range(self.n_in)]
+        missing, unknown = [n for n in names if n not in inputs], sorted(set(inputs) - set(names))
+        if missing or unknown:
+            raise TypeError(f"{self.fun.name()}: expected the inputs {names}, got {sorted(inputs)} "
+                            f"(missing {missing}, unknown {unknown})")
+        outs = self(*(inputs[n] for n in names))
+        return {self.fun.name_out(i): out for i, out in enumerate(outs)}
+
     def _compiled_block(self, columns: int):
         """The function on dense vectors, mapped over ``columns`` columns, compiled (None: no compiler)."""
         if columns not in self._blocks:

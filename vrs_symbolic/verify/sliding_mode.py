@@ -41,7 +41,8 @@ def _plant_mismatch_function() -> ca.Function:
     V, tau = ca.SX.sym("V", 2), ca.SX.sym("tau", 2)
     nominal, plant = ca.SX.sym("nominal", ModelParams.size()), ca.SX.sym("plant", ModelParams.size())
     d = velocity_dynamics(V, tau, unpack(plant, ModelParams)) - velocity_dynamics(V, tau, unpack(nominal, ModelParams))
-    return ca.Function("plant_mismatch", [V, tau, nominal, plant], [d])  # eq (16), plant minus nominal
+    return ca.Function("plant_mismatch", [V, tau, nominal, plant], [d], ["V", "tau", "nominal", "plant"],
+                       ["d"])  # eq (16), plant minus nominal
 
 
 def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *, n_samples: int = 200_000,
@@ -75,8 +76,11 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
     Vdot_c = np.vstack([rng.uniform(-1, 1, n) * region.vdot_c_max, rng.uniform(-1, 1, n) * region.omegadot_c_max])
     z = rng.uniform(-1, 1, (2, n)) * region.z_max
     gv, mv = g.to_vector(), gains.model.to_vector()
-    zero = np.zeros(2)
-    s, s_dot, prod, dprod, D, tau = ev(V, V_c, Vdot_c, z, gv, mv, zero)
+    def rates(d):  # s, s_dot, their product, its derivative in d, D and tau at the samples with the mismatch d
+        return ev.named(V=V, V_c=V_c, Vdot_c=Vdot_c, z=z, gains=gv, model=mv, d=d)
+
+    nominal = rates(np.zeros(2))
+    s, prod, dprod, D, tau = (nominal[k] for k in ("s", "s_times_s_dot", "d_product_d_mismatch", "D", "tau"))
     eps = np.array([g.eps_v, g.eps_w])[:, None]
     outside = np.abs(s) > eps
     total = prod.sum(axis=0)
@@ -89,16 +93,16 @@ def smc_check(gains: GainSet, region: OperatingRegion, mapping: str = "model", *
     bounds = [max(b, 0.0) for b in bounds]
     # confirmation on a sampled mismatch set: |d_i| <= 0.98 bound, random signs, must keep s_i sdot_i < 0
     d_in = rng.uniform(-0.98, 0.98, (2, n)) * np.array(bounds)[:, None]
-    _, _, prod_in, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_in)
+    prod_in = rates(d_in)["s_times_s_dot"]
     ok = all(not outside[i].any() or float(prod_in[i][outside[i]].max()) < 0 for i in range(2))
     # and just above it with the worst sign the condition fails somewhere (the bound is tight)
     d_out = 1.02 * np.array(bounds)[:, None] * np.sign(s)
-    _, _, prod_out, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_out)
+    prod_out = rates(d_out)["s_times_s_dot"]
     over = [float(np.mean(prod_out[i][outside[i]] > 0)) if outside[i].any() else 0.0 for i in range(2)]
     # mismatch of the configured plant (mass, inertia, friction scales) for the same torques
     plant_ev = ColumnEvaluator(_plant_mismatch_function())
-    (d_plant,) = plant_ev(V, tau, mv, gains.plant_model.to_vector())
-    _, _, prod_plant, _, _, _ = ev(V, V_c, Vdot_c, z, gv, mv, d_plant)
+    d_plant = plant_ev.named(V=V, tau=tau, nominal=mv, plant=gains.plant_model.to_vector())["d"]
+    prod_plant = rates(d_plant)["s_times_s_dot"]
     plant_max = [float(np.max(np.abs(d_plant[i]))) for i in range(2)]
     plant_fail = [float(np.mean(prod_plant[i][outside[i]] >= 0)) if outside[i].any() else 0.0 for i in range(2)]
     saturated = float(np.mean(np.any(np.abs(tau) > gains.model.tau_max, axis=0)))
