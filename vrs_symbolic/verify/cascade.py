@@ -95,11 +95,14 @@ def cascade_sampled_check(gains: GainSet, region, rate_hz: float, *, rate_aware:
     out: dict[str, Any] = dict(law="rate-aware" if schedule else "paper", n_samples=int(n_samples), s_max=s_max,
                                z_max=region.z_max, per_lambda=[])
     # W1dot, the cross terms and the Young bound do not depend on lambda
-    _, W1dot, _, cross, iss = ev(x[:3], x[3:5], s, z, g, ra, [T], [0.0])
-    out["max_iss_bound_violation"] = float(np.max(W1dot[0] - iss[0]))
-    out["max_cross_term"] = float(np.max(cross[0]))
+    def rates(s, lam):  # the cascade's rates at the samples, by name (cascade_function)
+        return ev.named(e=x[:3], V_r=x[3:5], s=s, z=z, gains=g, rate_aware=ra, T=[T], lam=[lam])
+
+    at0 = rates(s, 0.0)
+    out["max_iss_bound_violation"] = float(np.max(at0["W1dot"][0] - at0["iss_rhs"][0]))
+    out["max_cross_term"] = float(np.max(at0["cross"][0]))
     for lam in lambdas:
-        Ldot, *_ = ev(x[:3], x[3:5], s, z, g, ra, [T], [lam])
+        Ldot = rates(s, lam)["Ldot"]
         pos = Ldot[0] > 1e-12
         i = int(np.argmax(Ldot[0]))
         out["per_lambda"].append(dict(
@@ -110,7 +113,7 @@ def cascade_sampled_check(gains: GainSet, region, rate_hz: float, *, rate_aware:
             where=named_point(x[:, i], s_v=s[0, i], s_omega=s[1, i], z_v=z[0, i], z_omega=z[1, i])))
     # on the sliding surface s = 0 (where the ASMC keeps it) L2dot = 0 but e_c = -K_s z is not 0:
     # Ldot = W1dot with the cross terms, for every lambda
-    Ldot, *_ = ev(x[:3], x[3:5], np.zeros_like(s), z, g, ra, [T], [1.0])
+    Ldot = rates(np.zeros_like(s), 1.0)["Ldot"]
     pos = Ldot[0] > 1e-12
     i = int(np.argmax(Ldot[0]))
     out["on_surface"] = dict(fraction_positive=float(np.mean(pos)), max_Ldot=float(Ldot[0, i]),

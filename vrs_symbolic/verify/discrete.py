@@ -72,7 +72,7 @@ def discrete_transition_matrices(module: ModuleGains, rate_hz: float, vr, omega_
     vr, omega_r = np.broadcast_arrays(np.atleast_1d(np.asarray(vr, float)), np.atleast_1d(np.asarray(omega_r, float)))
     fn, _ = resolve_law(law)
     ev = _lin_evaluator(derivations.law_key(fn), _positive_int("substeps", substeps))
-    A, _ = ev(np.vstack([vr.ravel(), omega_r.ravel()]), module.kinematic, [T])
+    A = ev.named(V_r=np.vstack([vr.ravel(), omega_r.ravel()]), gains=module.kinematic, T=[T])["A_d"]
     return _square_matrices(A)
 
 
@@ -344,7 +344,8 @@ def discrete_trajectory_check(module: ModuleGains, region: OperatingRegion, rate
     fn, _ = resolve_law(law)
     ev = _step_evaluator(derivations.law_key(fn), _positive_int("substeps", substeps))
     k, zero = module.kinematic, np.zeros(2)
-    return sampled_runs(lambda e, x, T: ev(e, x[3:5], k, [T], zero)[0], module.K_y, region, rate_hz,
+    return sampled_runs(lambda e, x, T: ev.named(e=e, V_r=x[3:5], gains=k, T=[T], dV=zero)["e_next"], module.K_y, region,
+                        rate_hz,
                         n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)
 
 

@@ -210,9 +210,9 @@ def _law_linearised(options: RateAwareOptions, inner_loop: str, substeps: int) -
     nz = step.size1_in(0)
     z, V_r, k = ca.SX.sym("z", nz), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3)
     ra, T, dV = ca.SX.sym("rate_aware", RateAwareGains.size()), ca.SX.sym("T"), ca.SX.sym("dV", 2)
-    z_next, _ = step(z, V_r, k, ra, T, dV)
+    z_next = step(z=z, V_r=V_r, gains=k, rate_aware=ra, T=T, dV=dV)["z_next"]
     # the equilibrium: e = 0 and (asmc_lag) the previous command equal to the command at e = 0
-    _, V_c0 = step(ca.DM.zeros(nz), V_r, k, ra, T, ca.DM.zeros(2))
+    V_c0 = step(z=ca.DM.zeros(nz), V_r=V_r, gains=k, rate_aware=ra, T=T, dV=ca.DM.zeros(2))["V_c"]
     at = ca.vertcat(ca.DM.zeros(3), V_c0) if nz > 3 else ca.DM.zeros(3)
     sub = [ca.vertcat(z, dV), ca.vertcat(at, ca.DM.zeros(2))]
     A = ca.substitute(ca.jacobian(z_next, z), *sub)

@@ -73,7 +73,8 @@ def law_spectral_radius(module: ModuleGains, rate_aware: RateAwareGains, options
     opts = _check_law_options(options, inner_loop)
     vr, omega_r = np.broadcast_arrays(np.atleast_1d(np.asarray(vr, float)), np.atleast_1d(np.asarray(omega_r, float)))
     ev = _evaluator(opts, inner_loop, _positive_int("substeps", substeps))
-    A, _ = ev(np.vstack([vr.ravel(), omega_r.ravel()]), module.kinematic, rate_aware.to_vector(), [T])
+    A = ev.named(V_r=np.vstack([vr.ravel(), omega_r.ravel()]), gains=module.kinematic, rate_aware=rate_aware.to_vector(),
+                 T=[T])["A_d"]
     return _spectral_radii(_square_matrices(A))
 
 
@@ -244,5 +245,5 @@ def rate_aware_trajectory_check(module: ModuleGains, rate_aware: RateAwareGains,
 
     ev = ColumnEvaluator(law_step_function(options, "ideal", substeps))
     k, ra, zero = module.kinematic, rate_aware.to_vector(), np.zeros(2)
-    return sampled_runs(lambda e, x, T: ev(e, x[3:5], k, ra, [T], zero)[0], module.K_y, region, rate_hz,
-                        n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)
+    return sampled_runs(lambda e, x, T: ev.named(z=e, V_r=x[3:5], gains=k, rate_aware=ra, T=[T], dV=zero)["z_next"],
+                        module.K_y, region, rate_hz, n_starts=n_starts, duration_s=duration_s, seed=seed, vr_floor=vr_floor)
