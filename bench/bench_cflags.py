@@ -25,11 +25,11 @@ ROOT = Path(__file__).resolve().parent.parent
 PROBE = """
 import json, statistics, sys, time
 import numpy as np
-from vrs_symbolic.sim import law_options, resolve_inputs, simulate
+from vrs_symbolic.sim import law_options, plan_loop, simulate
 from vrs_symbolic.sim.compiled import compile_function
 from vrs_symbolic.sim.linked import LinkedModules
 from vrs_symbolic.symbolic.loop import linked_formation_step_function
-sc, gs, _, fm = resolve_inputs("fig10")
+sc, gs, _, fm = plan_loop("fig10").inputs
 links = LinkedModules.of_formation(fm)
 f = linked_formation_step_function(fm.n_modules, links.pairs, law_options(sc, gs), sc.plant_substeps,
                                    zero_parameters=links.zero_parameters)

@@ -33,7 +33,7 @@ import numpy as np
 
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.report.nmpc import NMPC_CASES, nmpc_markdown, nmpc_results, replay_step_times
-from vrs_symbolic.sim import resolve_inputs, simulate, with_law
+from vrs_symbolic.sim import plan_loop, simulate, with_law
 
 
 def summary(label, times):
@@ -66,7 +66,7 @@ def timing(scenario: str, duration: float | None, repeat: int) -> None:
 
 
 def sweep(duration: float | None) -> None:
-    sc, gs, _, _ = resolve_inputs("fig10")
+    sc, gs, _, _ = plan_loop("fig10").inputs
     sc = with_law(sc, "nmpc")
     print("fig10, NMPC sweep (VM): N, w_pos -> mean err after 5 s, max err after 5 s, link force max, ms per period")
     for horizon in (5, 10, 20):

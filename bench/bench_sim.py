@@ -22,7 +22,7 @@ import time
 import control
 import numpy as np
 
-from vrs_symbolic.sim import loop_parameters, resolve_inputs, simulate
+from vrs_symbolic.sim import loop_parameters, plan_loop, simulate
 from vrs_symbolic.sim.compiled import FastFunction
 from vrs_symbolic.sim.modules import compiled_module_period
 from vrs_symbolic.sim.vrs import _lookahead
@@ -41,7 +41,7 @@ def median_time(fn, repeat):
 
 def vrs_iosys(name="fig6"):
     """fig6's loop as a discrete python-control system: state (x, y, th, v, pid[2], s_prev)."""
-    sc, gs, path, _ = resolve_inputs(name)
+    sc, gs, path, _ = plan_loop(name).inputs
     look = FastFunction(_lookahead(sc.law.lookahead, sc.law.reading))
     step = FastFunction(vrs_step_function(sc.vrs_substeps))
     p = gs.pursuit.to_vector()

@@ -32,9 +32,9 @@ def numpy_tracking_error(q_read, q_r):
 
 def drawn_noise(sc):
     """The (K, N, 5) measurement noise a run of scenario ``sc`` draws (speed noise, sensor errors)."""
-    from vrs_symbolic.sim import module_drive, resolve_inputs, vrs_motion
+    from vrs_symbolic.sim import module_drive, plan_loop, vrs_motion
 
-    sc_, gs, path, fm = resolve_inputs(sc)
+    sc_, gs, path, fm = plan_loop(sc).inputs
     vrs, q_F0 = vrs_motion(sc_, gs, path, fm)
     return module_drive(sc_, fm, vrs, q_F0).noise
 

@@ -141,10 +141,10 @@ def test_batched_trials_equal_single_runs_bit_for_bit_with_per_trial_divergence(
 
 
 def test_linked_trials_check_their_inputs():
-    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, plan_loop
     from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
 
-    sc, gs, path, fm = resolve_inputs("exp1")
+    sc, gs, path, fm = plan_loop("exp1").inputs
     sc = sc.replace(duration_s=1.0)
     d = drive_inputs(sc, gs, path, fm)
     args = (d.vrs.pose, d.vrs_velocity, fm.slots(), np.stack([d.X0, d.X0]), loop_parameters(sc, gs))
@@ -163,10 +163,10 @@ def test_linked_trials_check_their_inputs():
 
 
 def test_per_column_plant_equal_to_the_shared_one_changes_nothing():
-    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, plan_loop
     from vrs_symbolic.sim.modules import simulate_modules
 
-    sc, gs, path, fm = resolve_inputs("fig10")
+    sc, gs, path, fm = plan_loop("fig10").inputs
     sc = sc.replace(duration_s=3.0)
     d = drive_inputs(sc, gs, path, fm)
     kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law, noise=d.noise)

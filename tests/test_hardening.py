@@ -269,10 +269,10 @@ def _stiff_formation(tmp_path, stiffness: str) -> Path:
 def test_i9_the_stiffest_link_mode_matches_the_two_mass_spring():
     # reference: two 36 kg modules (mass_scale of the plant) on one pin of stiffness k, damping c: the relative mode
     # has lambda^2 + (2c/m) lambda + 2k/m = 0, |lambda| = sqrt(2k/m) when underdamped
-    from vrs_symbolic.sim import initial_module_states, loop_parameters, resolve_inputs
+    from vrs_symbolic.sim import initial_module_states, loop_parameters, plan_loop
     from vrs_symbolic.verify.links import linked_step_check
 
-    sc, gs, _, fm = resolve_inputs("exp1")
+    sc, gs, _, fm = plan_loop("exp1").inputs
     plant = loop_parameters(sc, gs).plant
     poses = initial_module_states(sc, fm, np.asarray(sc.initial_pose, float))[:, :3]
     stiff = fm.with_link_stiffness_scaled(1e4)

@@ -15,7 +15,7 @@ from vrs_symbolic.formation import Formation, load_formation
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import AdmittanceParams, ModelParams, ParamError, load_gains
 from vrs_symbolic.scenarios import SensorModel, load_scenario
-from vrs_symbolic.sim import drive_inputs, resolve_inputs, simulate
+from vrs_symbolic.sim import drive_inputs, plan_loop, simulate
 from vrs_symbolic.symbolic.frames import admitted_reference_function, module_reference_function
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
 from vrs_symbolic.symbolic.links import link_forces_function
@@ -274,7 +274,7 @@ def test_sensed_force_is_the_sum_of_the_link_forces_plus_seeded_noise():
     assert 0 < np.max(np.abs(diff))
     # admittance off, the noise does not move the modules: the reading is |net + the drawn noise|
     noisy = simulate(sc, admittance=False)
-    _, gs, path_obj, fm_noisy = resolve_inputs(sc)
+    _, gs, path_obj, fm_noisy = plan_loop(sc).inputs
     fn = drive_inputs(sc, gs, path_obj, fm_noisy).force_noise
     assert fn.shape == net.shape
     np.testing.assert_allclose(noisy.modules.links.force, L.force, rtol=0, atol=0)

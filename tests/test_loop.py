@@ -220,11 +220,11 @@ def test_controller_parameter_vectors():
 def test_a_nan_reading_is_refused_and_a_nan_controller_state_ends_the_run():
     """Non-finite sensor errors are refused by name; a controller state gone NaN (here from a
     foreign controller at step 3) ends the run as diverged there, instead of running on."""
-    from vrs_symbolic.sim import drive_inputs, loop_parameters, resolve_inputs, simulate
+    from vrs_symbolic.sim import drive_inputs, loop_parameters, plan_loop, simulate
     from vrs_symbolic.sim.linked import LinkedModules, simulate_linked_trials
     from vrs_symbolic.sim.modules import simulate_modules
 
-    sc, gs, path, fm = resolve_inputs("exp1")
+    sc, gs, path, fm = plan_loop("exp1").inputs
     sc = sc.replace(duration_s=1.0)
     d = drive_inputs(sc, gs, path, fm)
     kw = dict(dt=sc.dt, substeps=sc.plant_substeps, options=sc.law)

@@ -8,13 +8,14 @@ against independent references (test_sim, test_campaign).
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.params import RateAwareOptions, load_gains
-from vrs_symbolic.sim import RunPlan, plan_run, run_plan, simulate
+from vrs_symbolic.sim import RunPlan, law_options, plan_loop, plan_run, run_plan, simulate
 
 
 def _same_run(a, b) -> None:
@@ -127,3 +128,25 @@ def test_a_tuning_case_is_built_from_the_plan_of_its_run():
     res = run_plan(plan)
     assert np.array_equal(case.vrs_pose, res.vrs.pose) and np.array_equal(case.X0, res.modules.X[0])
     assert build_case("fig10", links=False).plan.links is None
+
+
+def test_only_the_plan_resolves_a_run():
+    # scenario + gains + path + formation are resolved in sim/plan.py alone: everyone else takes a plan
+    import vrs_symbolic
+
+    root = Path(vrs_symbolic.__file__).parent
+    callers = sorted(str(f.relative_to(root)) for f in root.rglob("*.py")
+                     if f.name != "plan.py" and "resolve_inputs(" in f.read_text(encoding="utf-8"))
+    assert callers == []
+    plan = plan_loop("fig10")
+    assert plan.inputs == (plan.scenario, plan.gains, plan.path, plan.formation)
+    assert plan.corridor is None and plan.schedule is None and plan.law_options == law_options(plan.scenario, plan.gains)
+
+
+def test_the_plans_drive_is_the_runs():
+    plan = plan_run("exp1", duration_s=6.0)
+    run = run_plan(plan)
+    drive = plan.drive()
+    np.testing.assert_array_equal(drive.vrs.pose, run.vrs.pose)
+    np.testing.assert_array_equal(drive.X0, run.modules.X[0])  # the modules start where the drive says
+    _same_run(run_plan(plan, drive=drive), run)  # the drive run_plan takes by default

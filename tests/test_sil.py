@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from vrs_symbolic.codegen.sil import c_module_step, controller_label
-from vrs_symbolic.sim import law_options, resolve_inputs, simulate
+from vrs_symbolic.sim import law_options, plan_loop, simulate
 
 needs_cc = pytest.mark.skipif(shutil.which("cc") is None or shutil.which("make") is None,
                               reason="no host C compiler (cc) and make on PATH")
@@ -25,7 +25,7 @@ def c_steps(tmp_path_factory):
     built = {}
 
     def get(scenario, precision):
-        sc, gs, _, _ = resolve_inputs(scenario)
+        sc, gs, _, _ = plan_loop(scenario).inputs
         key = (law_options(sc, gs), precision)
         if key not in built:
             built[key] = c_module_step(key[0], precision, cache=cache)

@@ -238,6 +238,11 @@ class RunPlan:
     duration_source: str = "scenario"
 
     @property
+    def inputs(self) -> tuple:
+        """``(scenario, gains, path, formation)`` of the run, resolved."""
+        return self.scenario, self.gains, self.path, self.formation
+
+    @property
     def dt(self) -> float:
         """float: the control period, s."""
         return self.scenario.dt
