@@ -107,11 +107,12 @@ def vrs_step_function(substeps: int, speed_cap: bool = False) -> ca.Function:
     xs = VRS_STATE.unpack(x)
     inputs, names = [x, target, s_rem, pid, p, dt], ["x", "target", "s_remaining", "pid_state", "pursuit", "dt"]
     cap = [ca.MX.sym("speed_cap", 2 + 2 * pursuit.N_PREVIEW)] if speed_cap else []
-    accel, delta, omega, v_set, pid_next, _ = ppc(xs.q, xs.v, target, s_rem, pid, p, dt, *cap)
-    x_next = zoh(x, ca.vertcat(accel, delta), dt)
+    o = ppc(q_F=xs.q, v_F=xs.v, target=target, s_remaining=s_rem, pid_state=pid, pursuit=p, dt=dt,
+            **({"speed_cap": cap[0]} if speed_cap else {}))
+    x_next = zoh(x=x, u=ca.vertcat(o["accel"], o["delta"]), dt=dt)["x_next"]
     return ca.Function(
         "vrs_closed_step_capped" if speed_cap else "vrs_closed_step", inputs + cap,
-        [x_next, pid_next, accel, delta, omega, v_set],
+        [x_next, o["pid_state_next"], o["accel"], o["delta"], o["omega_F"], o["v_set"]],
         names + (["speed_cap"] if speed_cap else []),
         ["x_next", "pid_state_next", "accel", "delta", "omega_F", "v_set"],
     )
@@ -220,8 +221,10 @@ def _build_module_period(options: LawOptions, substeps: int, tracking: ca.Functi
     force, noise, slot = FORCE.sym(ca.MX), MEASUREMENT_NOISE.sym(ca.MX), ca.MX.sym("slots", n_slot)
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     plant_p, adm, dt = ca.MX.sym("plant", ModelParams.size()), ca.MX.sym("admittance", AdmittanceParams.size()), ca.MX.sym("dt")
-    q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, adm, dt, V_HOLD)
-    X_next, C_next, V_c, e, s, tau, tau_cmd = tracking(X, C, q_r, V_r, noise, gains, model, plant_p, dt)
+    r = ref(q_F=q_F, V_F=V_F, slot=slot, force=force, ref_state=R, admittance=adm, dt=dt, v_hold=V_HOLD)
+    q_r, V_r, R_next = r["q_r"], r["V_r"], r["ref_state_next"]
+    t = tracking(X=X, C=C, q_r=q_r, V_r=V_r, noise=noise, gains=gains, model=model, plant=plant_p, dt=dt)
+    X_next, C_next, V_c, e, s, tau, tau_cmd = (t[k] for k in ("X_next", "C_next", "V_c", "e", "s", "tau", "tau_cmd"))
     return ca.Function(
         f"module_period_{options.tag()}" + ("_moving" if moving_slots else "") + f"_s{substeps}",
         [X, C, R, q_F, V_F, force, noise, slot, gains, model, plant_p, adm, dt],
@@ -303,7 +306,8 @@ def _build_controller_period(options: LawOptions, ctrl: ca.Function, moving_slot
     q_meas, V_meas = x.q + n.q, x.V + n.V  # what the controller measures: the state plus its error
     th_meas = q_meas[PLANT_STATE.index("th")]
     v_world = ca.vertcat(V_meas[0] * ca.cos(th_meas), V_meas[0] * ca.sin(th_meas))
-    q_r, V_r, R_next = ref(q_F, V_F, slot, force, R, v_world, adm, dt, V_HOLD)
+    r = ref(q_F=q_F, V_F=V_F, slot=slot, force=force, ref_state=R, V_module=v_world, admittance=adm, dt=dt, v_hold=V_HOLD)
+    q_r, V_r, R_next = r["q_r"], r["V_r"], r["ref_state_next"]
     tau, C_next, V_c, e, s, tau_cmd = ctrl(q_meas, V_meas, q_r, V_r, C, gains, model, dt)
     return ca.Function(
         f"controller_period_{options.tag()}_{options.admittance}" + ("_moving" if moving_slots else ""),

@@ -414,15 +414,22 @@ class CaseEvaluator:
     def _tuned(self, gains_vector) -> np.ndarray:
         return np.asarray(gains_vector, float)[list(self.tuned_index)]
 
+    def _outputs(self, fast, gains_vector) -> dict:
+        """The outputs of ``fast`` (the unrolled cost or its Gauss-Newton sensitivities) at the tuned
+        gains, by their names (``UNROLLED_COST_OUTPUTS``, ``UNROLLED_GN_OUTPUTS``)."""
+        outs = fast(self._tuned(gains_vector))
+        return {fast.function.name_out(i): out for i, out in enumerate(outs)}
+
     def cost(self, gains_vector) -> float:
-        return float(self._cost(self._tuned(gains_vector))[0][0])
+        return float(self._outputs(self._cost, gains_vector)["J"][0])
 
     def terms(self, gains_vector) -> np.ndarray:
-        return np.array(self._cost(self._tuned(gains_vector))[1], float)
+        return np.array(self._outputs(self._cost, gains_vector)["terms"], float)
 
     def trajectory(self, gains_vector) -> tuple[np.ndarray, np.ndarray]:
         """The unrolled loop's plant states at t_k (K, N, 5) and applied torques (K, N, 2)."""
-        _, _, X, tau = self._cost(self._tuned(gains_vector))
+        out = self._outputs(self._cost, gains_vector)
+        X, tau = out["X"], out["tau"]
         N, K = self.case.n_modules, self.K
         return (np.array(X, float).reshape(K, N, -1), np.array(tau, float).reshape(K, N, -1))
 
@@ -430,7 +437,8 @@ class CaseEvaluator:
         """(J, dJ/dg, Gauss-Newton Hessian) with respect to the tuned gains g."""
         if self._gn is None:
             raise RuntimeError("CaseEvaluator was built without derivatives")
-        J, grad, H = self._gn(self._tuned(gains_vector))
+        out = self._outputs(self._gn, gains_vector)
+        J, grad, H = out["J"], out["grad"], out["H"]
         n = len(self.tuned_index)
         return float(J[0]), np.array(grad, float), np.array(H, float).reshape(n, n, order="F")
 
