@@ -282,8 +282,9 @@ def scenario_speed_stability(result, *, max_points: int = 50_000) -> dict[str, A
 def _w1_step(law, substeps) -> ca.Function:
     step = sampled_step_function(law, substeps)
     e, V_r, k, T = ca.SX.sym("e", 3), ca.SX.sym("V_r", 2), ca.SX.sym("gains", 3), ca.SX.sym("T")
-    e_next = step(e, V_r, k, T, ca.DM.zeros(2))
-    return ca.Function("w1_step", [e, V_r, k, T], [lyapunov_W1(e, k[1]), lyapunov_W1(e_next, k[1])])  # eq (19)
+    e_next = step(e=e, V_r=V_r, gains=k, T=T, dV=ca.DM.zeros(2))["e_next"]
+    return ca.Function("w1_step", [e, V_r, k, T], [lyapunov_W1(e, k[1]), lyapunov_W1(e_next, k[1])],  # eq (19)
+                       ["e", "V_r", "gains", "T"], ["W1", "W1_next"])
 
 
 def discrete_w1_step_check(module: ModuleGains, region: OperatingRegion, rate_hz: float, law=None, *,
@@ -301,7 +302,8 @@ def discrete_w1_step_check(module: ModuleGains, region: OperatingRegion, rate_hz
     ev = ColumnEvaluator(_w1_step(derivations.law_key(fn), _positive_int("substeps", substeps)))
     rng = np.random.default_rng(seed + 3)
     x = region.sample(rng, int(n_samples))
-    w0, w1 = ev(x[:3], x[3:5], module.kinematic, [T])
+    w = ev.named(e=x[:3], V_r=x[3:5], gains=module.kinematic, T=[T])
+    w0, w1 = w["W1"], w["W1_next"]
     dW = (w1 - w0)[0]
     rel = dW / np.maximum(w0[0], 1e-12)
     i, j = int(np.argmax(dW)), int(np.argmax(rel))

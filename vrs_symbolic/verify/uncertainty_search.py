@@ -58,7 +58,8 @@ def _point_function(torques: str) -> ca.Function:
     else:
         raise ValueError(f"torques: expected one of {TORQUES}, got {torques!r}")
     d = mismatch_function()(V, tau, factors, nominal, scales, comp)
-    return ca.Function(f"uncertainty_mismatch_{torques}", [x, nominal, scales, comp, gv], [d, V, tau])
+    return ca.Function(f"uncertainty_mismatch_{torques}", [x, nominal, scales, comp, gv], [d, V, tau],
+                       ["x", "nominal", "plant_scales", "compensation", "gains"], ["d", "V", "tau"])
 
 
 @functools.lru_cache(maxsize=2)
@@ -73,7 +74,7 @@ def _adversarial_solver(torques: str):
     x = ca.SX.sym("x", fn.size1_in(0))
     n, ng = ModelParams.size(), ModuleGains.size()
     p = ca.SX.sym("p", n + 3 + 3 + ng + 2)
-    d = fn(x, p[:n], p[n:n + 3], p[n + 3:n + 6], p[n + 6:n + 6 + ng])[0]
+    d = fn(x=x, nominal=p[:n], plant_scales=p[n:n + 3], compensation=p[n + 3:n + 6], gains=p[n + 6:n + 6 + ng])["d"]
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": 200,
             "ipopt.tol": 1e-10, "ipopt.acceptable_tol": 1e-8}
     return ca.nlpsol(f"uncertainty_adversary_{torques}", "ipopt", {"x": x, "p": p, "f": -ca.dot(p[-2:], d)}, opts)
@@ -171,7 +172,7 @@ def _worst(torques, gs, lo, hi, blocks, comp_vec, rng, n_starts: int, n_refine: 
     n_points = 0
     for X in blocks:
         n_points += X.shape[1]
-        d = ev(X, nominal, scales, comp_vec, gv)[0]
+        d = ev.named(x=X, nominal=nominal, plant_scales=scales, compensation=comp_vec, gains=gv)["d"]
         for i, sign in directions:
             block = sign * d[i]
             mine = np.argpartition(block, -keep)[-keep:] if block.size > keep else np.arange(block.size)
@@ -198,11 +199,13 @@ def _worst(torques, gs, lo, hi, blocks, comp_vec, rng, n_starts: int, n_refine: 
                 n_solves += 1
                 n_converged += bool(solver.stats().get("success", False))
                 x = np.clip(np.array(sol["x"]).ravel(), lo, hi)
-                value = float(sign * ev(x, nominal, scales, comp_vec, gv)[0][i, 0])
+                value = float(sign * ev.named(x=x, nominal=nominal, plant_scales=scales, compensation=comp_vec,
+                                              gains=gv)["d"][i, 0])
                 if value > best["adversarial"]:
                     best["adversarial"], best["adversarial_at"] = value, x
         at = best["adversarial_at"] if best["adversarial"] >= best["sampled"] else best["sampled_at"]
-        _, V, tau = ev(at, nominal, scales, comp_vec, gv)
+        point = ev.named(x=at, nominal=nominal, plant_scales=scales, compensation=comp_vec, gains=gv)
+        V, tau = point["V"], point["tau"]
         where = {k: float(v) for k, v in zip(names, at)}
         where.update({"v": float(V[0, 0]), "omega": float(V[1, 0]), "tau_left": float(tau[0, 0]),
                       "tau_right": float(tau[1, 0])})
