@@ -104,8 +104,8 @@ class Scenario:
         Formation name; ``None`` for a VRS-only scenario.
     law : LawOptions
         The law's readings and module controller (``omega_r``, ``resolution``, ``mapping``,
-        ``controller``, ``[vrs] lookahead`` and ``reading``, ``[links] eq9_reading``: :data:`LAW_KEYS`),
-        validated once; the gain set's switches are merged by the run plan (:func:`vrs_symbolic.sim.law_options`).
+        ``controller``, ``[vrs] lookahead`` and ``reading``, ``[links] eq9_reading``: ``LAW_KEYS``),
+        validated once; the gain set's switches are merged by the run plan (``vrs_symbolic.sim.law_options``).
     speed_noise_mps : float
         Half-width of the uniform noise on the measured module speed, m/s.
     seed : int

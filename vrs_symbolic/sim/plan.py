@@ -291,7 +291,7 @@ class RunPlan:
         return law_readings(opts, speed_cap=self.formation is not None and self.gains.rate_aware_options.speed_cap)
 
     def drive(self, seed: int | None = None):
-        """The plan's :class:`~vrs_symbolic.sim.drive.DriveInputs` (``drive_inputs``): the VRS run, the module start
+        """The plan's ``DriveInputs`` (``drive_inputs``): the VRS run, the module start
         and the seeded draws; ``seed``: instead of the plan's."""
         return drive_inputs(self.scenario, self.gains, self.path, self.formation, custom_path=self.custom_path,
                             custom_formation=self.custom_formation, seed=self.seed if seed is None else seed,
