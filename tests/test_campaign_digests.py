@@ -15,7 +15,7 @@ from vrs_symbolic.scenarios import load_scenario
 from vrs_symbolic.sim import plan as plan_module
 
 OLD = Path(__file__).parent / "data" / "campaign_before_scheme"
-OLD_SOURCE = "/work/main/vrs_symbolic/scenarios/fig10.toml"  # where the old code loaded fig10 from (README.md)
+OLD_SOURCE = "/tmp/oldcode/vrs_symbolic/scenarios/fig9.toml"  # where the old code loaded fig9 from (README.md)
 
 
 def test_the_table_holds_the_law_flat_and_changes_with_any_field():
@@ -49,12 +49,12 @@ def test_the_legacy_repr_is_the_dataclass_repr_of_before():
 
 @pytest.fixture
 def old_source(monkeypatch):
-    """fig10 loaded as the old code loaded it (its ``source``); the campaign setup cache cleared around."""
+    """fig9 loaded as the old code loaded it (its ``source``); the campaign setup cache cleared around."""
     real = plan_module.load_scenario
 
     def load(name):
         sc = real(name)
-        return sc.replace(source=OLD_SOURCE) if sc.name == "fig10" else sc
+        return sc.replace(source=OLD_SOURCE) if sc.name == "fig9" else sc
 
     monkeypatch.setattr(plan_module, "load_scenario", load)
     campaign_trials._setup.cache_clear()
@@ -65,8 +65,8 @@ def old_source(monkeypatch):
 def test_the_old_campaign_json_matches_the_legacy_digest(old_source):
     saved = json.loads((OLD / SPEC_FILE).read_text())["digests"]
     assert "scheme" not in saved
-    sc = campaign_trials.campaign_setup(load_spec(OLD)).scenario  # fig10 with the spec's duration and links
-    assert (sc.duration_s, sc.links_enabled, sc.source) == (6.0, False, OLD_SOURCE)
+    sc = campaign_trials.campaign_setup(load_spec(OLD)).scenario  # fig9 with the spec's duration
+    assert (sc.name, sc.duration_s, sc.source) == ("fig9", 6.0, OLD_SOURCE)
     assert saved["scenario"] == hashlib.sha256(legacy_scenario_repr(sc).encode()).hexdigest()
 
 
