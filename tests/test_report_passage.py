@@ -69,8 +69,9 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
         assert f"{m['corridor_min_clearance_m']:.3g}" in row and (f"{1e3 * stretch:.3g}" if stretch is not None else " - |") in row
         assert f"{m['transition_mean_pos_err_m']:.3g}" in row
         cols = [c.strip() for c in row.strip("|").split("|")]
-        # the planner's time is that of the section's own run (it plans again): within the target of issue 21
-        assert 0 < float(cols[-1]) <= 10.0 and case["solve_time_s"] <= 10.0
+        # the planner's time is that of the section's own run (it plans again); how fast it is is measured
+        # by bench/bench_planner.py, not here (no timed assertions: the machines are shared and differ)
+        assert case["solve_time_s"] > 0 and cols[-1] == f"{case['solve_time_s']:.3g}"
         assert (cols[3] == "no") == (not case["vrs_slowed"])
     assert re.search(rf"lacks {refused['missing_width_m']:.3f} m", text)
     # the cases never tuned on: the two on the figure eight meet the targets, the point corner is refused
