@@ -27,6 +27,7 @@ from vrs_symbolic.report.passage import section_passage
 from vrs_symbolic.report.rate_aware import section_rate_aware
 from vrs_symbolic.report.robust_layer import section_robust_layer
 from vrs_symbolic.report.robustness import ROBUSTNESS_CAMPAIGNS, campaign_summary, section_robustness
+from vrs_symbolic.report.sil import SIL_CASES, section_sil
 from vrs_symbolic.report.tables import repeat_rows
 from vrs_symbolic.report.tuning import section_tuning
 from vrs_symbolic.report.verification import verification_markdown, verification_results
@@ -49,7 +50,7 @@ NMPC_DURATION_S = 30.0
 #: the phases of :func:`reproduce`, each announced on stderr as it starts (``vrs_symbolic.progress.Phases``)
 REPRODUCE_PHASES = ("scenarios", "figures", "seed repeats", "findings", "fair baseline", "NMPC baseline", "links",
                     "experiments", "verification", "robustness campaigns", "narrow passage", "rate-aware law",
-                    "robust torque layer", "tuned gains", "write report")
+                    "robust torque layer", "generated C in the loop", "tuned gains", "write report")
 
 
 def run_scenarios(names, out_dir: FsPath, *, plots: bool = True, log=print, executor=None, phases=None) -> dict:
@@ -178,6 +179,8 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         tuning = executor.submit(section_tuning, None)  # re-simulates on its own: needs none of the runs
         rate_aware = executor.submit(section_rate_aware)  # likewise
         robust = executor.submit(section_robust_layer)  # likewise
+        # the generated C in the closed loop (issue 24): fig10 and exp2, one row per precision
+        sil = executor.submit(section_sil) if set(SIL_CASES) <= set(names) else None
         # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
         wanted = [n for n in dict.fromkeys([*names, *EXPERIMENTS]) if has_random_inputs(load_scenario(n))]
         pending = {n: executor.submit(repeat_rows, n) for n in wanted}
@@ -216,6 +219,9 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         rate_aware_section = rate_aware.result()
         phases.start("robust torque layer")
         robust_section = robust.result()
+        phases.start("generated C in the loop", f"{', '.join(SIL_CASES)} with the C module controllers")
+        sil_section = (sil.result() if sil is not None else
+                       f"Not computed: this reproduce leaves out a scenario of {', '.join(SIL_CASES)}.")
         phases.start("tuned gains", "re-simulating the tuned gain files")
         tuning_section = tuning.result()
         sections = {
@@ -228,6 +234,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
             "Through a narrow passage: the formation changes shape, the links hold (issue 21)": passage_section,
             "What the simulation leaves out": section_left_out(),
             "Stability verification (`vrs verify`)": verification_markdown(verification),
+            "The generated C in the closed loop (`--controller c`, issue 24)": sil_section,
             "Deployable at 10 Hz: the rate-aware law (`gains/paper-rate-aware.toml`)": rate_aware_section,
             "Robust to the ground: the robust torque layer (`gains/paper-robust.toml`)": robust_section,
             "Tuned gains (`vrs tune`)": tuning_section,
