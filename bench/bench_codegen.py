@@ -34,96 +34,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from vrs_symbolic.codegen import BundleConfig, generate_bundle, run_check  # noqa: E402
 from vrs_symbolic.codegen import parity as par  # noqa: E402
+from vrs_symbolic.codegen.timing import N_DISTINCT, closed_loop_inputs, time_module_update  # noqa: E402
 
 HOST_TARGET_NS = 80.0
-N_DISTINCT = 1024
 
-TIMING_C = r"""
-#define _POSIX_C_SOURCE 199309L
-#include <stdio.h>
-#include <stdlib.h>
-#include <time.h>
-#include "vrs_module.h"
-
-#define NG %(NG)d  /* entries of the gains vector (8, or more with the rate-aware and robust layers) */
-#define NC %(NC)d  /* entries of the controller state (7, or more with the robust layer) */
-#define NM 13  /* entries of the model vector */
-#define OFF_G (10 + NC)  /* where the gains start in a record */
-#define OFF_M (OFF_G + NG)  /* where the model starts */
-#define N_IN (OFF_M + NM + 1)  /* q3 V2 q_r3 V_r2 ctrl NC gains NG model13 dt1 */
-
-static double now_ns(void)
-{
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return (double)ts.tv_sec * 1e9 + (double)ts.tv_nsec;
-}
-
-static int cmp(const void *a, const void *b)
-{
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
-
-int main(int argc, char **argv)
-{
-  static casadi_real rec[%(N)d][N_IN];
-  static vrs_module_config cfg[%(N)d];
-  static vrs_module_input inp[%(N)d];
-  static vrs_module_state st[%(N)d];
-  double buf[N_IN], times[101], t0;
-  long calls = atol(argv[2]), i;
-  int repeats = atoi(argv[3]), r, k, j, bad = 0;
-  const casadi_real *arg[vrs_module_step_SZ_ARG];
-  casadi_real *res[vrs_module_step_SZ_RES];
-  casadi_real tau[2], cs[NC], vc[2], e[3], s[2], tc[2];
-  vrs_module_output out;
-  vrs_module_state scratch;
-  volatile double sink = 0;
-  FILE *f = fopen(argv[1], "rb");
-  (void)argc;
-  if (f == 0 || repeats > 101) return 2;
-  for (k = 0; k < %(N)d; ++k) {
-    if (fread(buf, sizeof(double), N_IN, f) != N_IN) return 2;
-    for (j = 0; j < N_IN; ++j) rec[k][j] = (casadi_real)buf[j];
-    for (j = 0; j < 3; ++j) { inp[k].q[j] = rec[k][j]; inp[k].q_r[j] = rec[k][5 + j]; }
-    for (j = 0; j < 2; ++j) { inp[k].V[j] = rec[k][3 + j]; inp[k].V_r[j] = rec[k][8 + j]; }
-    for (j = 0; j < NC; ++j) st[k].ctrl[j] = rec[k][10 + j];
-    for (j = 0; j < NG; ++j) cfg[k].gains[j] = rec[k][OFF_G + j];
-    for (j = 0; j < NM; ++j) cfg[k].model[j] = rec[k][OFF_M + j];
-    cfg[k].dt = rec[k][OFF_M + NM];
-  }
-  fclose(f);
-  res[0] = tau; res[1] = cs; res[2] = vc; res[3] = e; res[4] = s; res[5] = tc;
-  for (r = 0; r < repeats; ++r) {
-    t0 = now_ns();
-    for (i = 0; i < calls; ++i) {
-      const casadi_real *x = rec[i & (%(N)d - 1)];
-      arg[0] = x; arg[1] = x + 3; arg[2] = x + 5; arg[3] = x + 8; arg[4] = x + 10;
-      arg[5] = x + OFF_G; arg[6] = x + OFF_M; arg[7] = x + OFF_M + NM;
-      vrs_module_step(arg, res, 0, 0, 0);
-      sink += (double)tau[0];
-    }
-    times[r] = (now_ns() - t0) / (double)calls;
-  }
-  qsort(times, (size_t)repeats, sizeof(double), cmp);
-  printf("module_step %%.3f %%.3f\n", times[repeats / 2], times[0]);
-  for (r = 0; r < repeats; ++r) {
-    t0 = now_ns();
-    for (i = 0; i < calls; ++i) {
-      long m = i & (%(N)d - 1);
-      scratch = st[m];
-      bad += vrs_module_update(&cfg[m], &inp[m], &scratch, &out) != VRS_OK;
-      sink += (double)out.tau[0];
-    }
-    times[r] = (now_ns() - t0) / (double)calls;
-  }
-  qsort(times, (size_t)repeats, sizeof(double), cmp);
-  printf("module_update %%.3f %%.3f\n", times[repeats / 2], times[0]);
-  printf("rejected %%d 0\n", bad);
-  return sink == 12345.678 ? 1 : 0;
-}
-"""
 
 
 def _median_seconds(fn, repeats: int) -> float:
@@ -145,25 +59,11 @@ def _config(precision: str, gains=None) -> BundleConfig:
 
 def time_c(precision: str, inputs: list[np.ndarray], calls: int, repeats: int, work: Path,
            gains=None) -> dict[str, float]:
-    """ns per call of vrs_module_step and vrs_module_update, C harness at -O2."""
+    """ns per call of vrs_module_step and vrs_module_update, the bundle's library with the C harness at -O2."""
     bundle_dir = work / f"bundle_{precision}"
     generate_bundle(bundle_dir, _config(precision, gains))
     subprocess.run(["make", "-C", str(bundle_dir), "lib"], check=True, capture_output=True)
-    source = bundle_dir / "bench_main.c"
-    source.write_text(TIMING_C % {"N": N_DISTINCT, "NG": inputs[5].shape[1], "NC": inputs[4].shape[1]})
-    exe = bundle_dir / "bench_main"
-    subprocess.run(["cc", "-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2", f"-I{bundle_dir}",
-                    str(source), str(bundle_dir / "build" / "libvrs_bundle.a"), "-lm", "-o", str(exe)],
-                   check=True, capture_output=True)
-    records = work / "bench_inputs.bin"
-    records.write_bytes(par.pack_records([a[:N_DISTINCT] for a in inputs]))
-    out = subprocess.run([str(exe), str(records), str(calls), str(repeats)], check=True, capture_output=True,
-                         text=True).stdout
-    values = {parts[0]: parts[1:] for parts in (line.split() for line in out.strip().splitlines())}
-    if int(values["rejected"][0]) != 0:
-        raise RuntimeError(f"the wrapper rejected {values['rejected'][0]} benchmark inputs")
-    return {"module_step": float(values["module_step"][0]), "module_step_min": float(values["module_step"][1]),
-            "module_update": float(values["module_update"][0]), "module_update_min": float(values["module_update"][1])}
+    return time_module_update(bundle_dir, bundle_dir / "build" / "libvrs_bundle.a", inputs, calls=calls, repeats=repeats)
 
 
 def time_casadi(f: ca.Function, inputs: list[np.ndarray], repeats: int) -> dict[str, float]:
@@ -206,21 +106,6 @@ def m4_figures(gains=None) -> dict:
                 "stack_image": (d["stack_image_module_update"] or {}).get("bytes"),
                 "undefined": sorted({s for o in ("vrs_module_step.o", "vrs_module.o")
                                      for s in d["symbols"]["undefined"][o] if not s.startswith("vrs_")})}
-
-
-def closed_loop_inputs(module_step: ca.Function, n: int, gains=None, options=None) -> list[np.ndarray]:
-    """The inputs module_step sees in a closed loop (one module on a circle, 10 Hz): a smooth
-    stream like the one on the vehicle, where consecutive calls take the same branches."""
-    from vrs_symbolic.codegen.closed_loop import circle_closed_loop
-
-    log: list[list[np.ndarray]] = []
-
-    def recording_step(*args):
-        log.append([np.asarray(a, float).ravel().copy() for a in args[:7]] + [np.array([args[7]], float)])
-        return module_step(*args)
-
-    circle_closed_loop(recording_step, steps=n, gains=gains, options=options)
-    return [np.vstack([row[i] for row in log]) for i in range(8)]
 
 
 def _time_against(args, work: Path, host: dict) -> dict:

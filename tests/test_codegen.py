@@ -615,3 +615,12 @@ def test_cli_check_end_to_end(tmp_path):
     assert _codegen_main(["--out", str(out), "--precision", "float", "--check"]) == 0
     report = json.loads((out / "check_report.json").read_text())
     assert report["passed"] and next(iter(report)) == "provenance"
+    # the bundle's README has the table of what the check measured, its numbers those of the report
+    timing = next(s for s in report["steps"] if s["name"] == "host-timing")
+    assert timing["status"] == "ok" and 0 < timing["ns"]["module_step_min"] <= timing["ns"]["module_step"]
+    readme = (out / "README.md").read_text()
+    assert readme.count("## Measured by `vrs codegen --check`") == 1
+    assert f"| host `vrs_module_update`, ns per call (median; fastest) | {timing['ns']['module_update']:.0f};" in readme
+    m4 = next(s for s in report["steps"] if s["name"] == "m4")
+    if m4["status"] == "ok":
+        assert f"| {m4['image']['text']} / {m4['image']['data']} / {m4['image']['bss']} |" in readme

@@ -143,4 +143,17 @@ def run(args: argparse.Namespace) -> int:
     for line in report.lines():
         print(line)
     atomic_write_text(out / "check_report.json", report.to_json())
+    _write_measurements(out / "README.md", report)
     return 0 if report.passed else 1
+
+
+def _write_measurements(readme, report) -> None:
+    """README.md gets the table of what the check measured (host ns per call, the M4F image), in place
+    of an older one; the rest of the file is kept."""
+    from vrs_symbolic.codegen.timing import measurements_markdown
+
+    heading = "## Measured by `vrs codegen --check`"
+    text = readme.read_text(encoding="utf-8") if readme.exists() else ""
+    if heading in text:
+        text = text[:text.index(heading)].rstrip("\n") + "\n"
+    atomic_write_text(readme, text.rstrip("\n") + "\n\n" + measurements_markdown(report.as_dict()))

@@ -11,6 +11,9 @@ Steps (each recorded as ok / FAIL / skipped with a reason, see :class:`CheckRepo
    (:mod:`vrs_symbolic.codegen.parity`).
 4. ``closed-loop``: one module on a circle with the compiled C controller (ctypes) vs the
    CasADi Function, trajectories within 1e-9 (double; float is reported, not held to it).
+   ``host-timing``: ns per call of ``module_update`` and ``module_step`` on the host, the C harness of
+   :mod:`vrs_symbolic.codegen.timing` against the bundle's library on a closed-loop input stream
+   (reported, not held to a figure: a shared host's load moves it).
 5. ``m4``: with ``arm-none-eabi-gcc`` and newlib: Cortex-M4F objects (-Os), .text / .rodata /
    .data / .bss, undefined symbols (float: no double math and no soft-double helper), a linked
    image of ``module_update`` (module_step + wrapper + newlib libm, ``--gc-sections``) whose
@@ -66,6 +69,9 @@ DOUBLE_SYMBOL = re.compile(
 M4_TEXT_TARGET = 8 * 1024
 M4_STACK_TARGET = 1024
 CLOSED_LOOP_TOLERANCE = 1e-9
+#: The host-timing step: calls per run and runs (median reported).
+TIMING_CALLS = 20_000
+TIMING_REPEATS = 9
 M4_FLAGS = "-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -Os"
 
 
@@ -286,6 +292,30 @@ def _closed_loop(bundle: Bundle, work: Path) -> CheckStep:
     return CheckStep("closed-loop", "ok" if ok else "FAIL", summary, {"max_state_deviation": deviation})
 
 
+def _host_timing(bundle: Bundle, work: Path, cc: str) -> CheckStep:
+    """ns per call of module_update and module_step on the host, on a closed-loop input stream
+    (:mod:`vrs_symbolic.codegen.timing`); reported, not held to a figure (a shared host's load moves it)."""
+    from vrs_symbolic.codegen.timing import N_DISTINCT, closed_loop_inputs, time_module_update
+
+    p = bundle.config.prefix
+    library = work / "build" / f"lib{p}bundle.a"
+    if not library.exists():
+        return CheckStep("host-timing", "skipped", f"{library.name} was not built")
+    step = bundle.function("module_step").function
+    inputs = closed_loop_inputs(step, N_DISTINCT, gains=bundle.config.gains, options=bundle.config.options)
+    if bundle.config.precision == "float":
+        inputs = par.round_to_float(inputs)
+    try:
+        ns = time_module_update(work, library, inputs, prefix=p, calls=TIMING_CALLS, repeats=TIMING_REPEATS, cc=cc)
+    except (subprocess.CalledProcessError, RuntimeError) as exc:
+        detail = getattr(exc, "stderr", None) or str(exc)
+        return CheckStep("host-timing", "FAIL", f"the timing harness failed: {str(detail).strip()[-400:]}")
+    return CheckStep("host-timing", "ok",
+                     f"host {p}module_update {ns['module_update']:.0f} ns per call, {p}module_step "
+                     f"{ns['module_step']:.0f} ns (median of {TIMING_REPEATS} runs of {TIMING_CALLS} calls, closed-loop "
+                     "inputs; this machine at its load)", {"ns": ns})
+
+
 def _m4(bundle: Bundle, work: Path, tools) -> CheckStep:
     _run([tools["make"], "-C", str(work), "m4"])
     build = work / "build-m4"
@@ -437,6 +467,7 @@ def run_check(bundle: Bundle, *, samples: int = 10_000, seed: int = 2024, cross:
             record(_closed_loop(bundle, work))
         except _StepFailed as exc:
             record(CheckStep("closed-loop", "FAIL", str(exc)))
+        record(_host_timing(bundle, work, tools["cc"]))
         if sanitize:
             record(sanitizer_step(bundle, work, tools["cc"], calls=fuzz_calls or DEFAULT_FUZZ_CALLS, seed=seed))
         if not cross:
