@@ -134,7 +134,7 @@ def test_replays_the_simulators_follower_on_fig10():
     # position, speed and previous projection, gives the logged projection, cross-track, curvature and L_d
     path = _figure_eight()
     gains = GainSet()
-    run = simulate_vrs(path, gains.pursuit, initial_pose=(2.0, 5.0, 0.0), dt=0.1, duration=40.0)
+    run = simulate_vrs(path, gains.pursuit, initial_pose=(2.0, 5.0, 0.0), dt=0.1, duration=40.0, search="python")
     log = run.data
     s = np.asarray(log["s"])
     p = np.column_stack([log["x"], log["y"]])[1:]
@@ -176,7 +176,7 @@ def test_path_search_and_vrs_step_reproduce_the_simulated_vrs():
     path, gains = _figure_eight(), GainSet()
     dt, steps = 0.1, 300
     run = simulate_vrs(path, gains.pursuit, initial_pose=(2.0, 5.0, 0.0), dt=dt, duration=steps * dt,
-                       substeps=VRS_STEP_SUBSTEPS)
+                       substeps=VRS_STEP_SUBSTEPS, search="python")
     search, step = _search(), vrs_step_function(VRS_STEP_SUBSTEPS)
     xy, info = path_table(path, N_MAX)
     pv, window = gains.pursuit.to_vector(), default_window(path)

@@ -1,5 +1,7 @@
-"""The VRS closed loop: path geometry (numpy) + ``vrs_lookahead`` + ``ppc_pid_step`` + VRS ODE.
+"""The VRS closed loop: path geometry + ``vrs_lookahead`` + ``ppc_pid_step`` + VRS ODE.
 
+Compiled in stretches of periods (:mod:`vrs_symbolic.sim.follower`) by default; the numpy path
+geometry of :class:`~vrs_symbolic.paths.Path` one period per call otherwise (see ``search``).
 Per control period: project the VRS on the path (monotone progress), Menger curvature of the
 three points ahead, look-ahead distance eq (5), look-ahead point on the path, pure pursuit and
 speed PID, then the VRS unicycle integrated over the period with the commands held (RK4
@@ -16,6 +18,7 @@ import numpy as np
 
 from vrs_symbolic.params import PursuitGains
 from vrs_symbolic.sim.compiled import FastFunction
+from vrs_symbolic.sim.follower import ROW, CompiledFollower
 from vrs_symbolic.symbolic import pursuit
 from vrs_symbolic.symbolic.loop import vrs_step_function
 
@@ -23,6 +26,7 @@ _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for th
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
 MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
 MAX_SUBSTEPS = 1_000  # RK4 substeps per period
+SEARCHES = ("compiled", "python")
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
 
 
@@ -54,7 +58,7 @@ class VrsTrajectory:
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
                  divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None,
-                 v_max_at=None) -> VrsTrajectory:
+                 v_max_at=None, search: str = "compiled") -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
@@ -80,7 +84,19 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     v_max_at : callable or None
         ``v_max_at(s)``: a lower speed limit (m/s) at arc length s, or None; eq (6)'s v_max (and
         v_min, if above) become it there (a slot schedule that slows the VRS through a passage).
+    search : "compiled" (default) or "python"
+        Where the periods after the first run. "compiled": in stretches of
+        :data:`~vrs_symbolic.sim.follower.STRETCH` periods, one call of the compiled follower
+        (:mod:`vrs_symbolic.symbolic.follower`: ``path_search`` then ``vrs_closed_step``) each,
+        the checks below between (and within) the calls. The first period (the global
+        projection: no previous one yet), runs with ``speed_cap`` or ``v_max_at``, paths that do
+        not fit a waypoint table (stations other than ``k ds``) and the rest of a run once a
+        search is cut by its window (``path_search``'s status) take "python": the numpy path
+        code of :class:`~vrs_symbolic.paths.Path` and one VRS step per call. The two agree to
+        rounding (the path arithmetic differs in the last bits, e.g. ``math.hypot``).
     """
+    if search not in SEARCHES:
+        raise ValueError(f"search: expected one of {SEARCHES}, got {search!r}")
     if not (np.isfinite(dt) and dt > 0):
         raise ValueError(f"dt: expected a positive control period, got {dt!r}")
     if not (np.isfinite(duration) and duration > 0):
@@ -119,7 +135,40 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     s_prev = None
     reached_end = diverged = False
     k_last = n_steps
-    for k in range(n_steps + 1):
+    follower = None
+    if search == "compiled" and speed_cap is None and v_max_at is None:
+        follower = CompiledFollower.for_path(path, pursuit_gains, substeps=int(substeps), lookahead=lookahead,
+                                             reading=reading, dt=dt, s_remaining_max=_S_REMAINING_CLOSED)
+    k = 0
+    while k <= n_steps:
+        if follower is not None and s_prev is not None:
+            # a stretch of periods in one compiled call; the checks below are the Python loop's, in its order
+            m = min(follower.n_periods, n_steps + 1 - k)
+            Z, rows = follower.stretch(np.concatenate([x, pid, [s_prev]]), p_vec)
+            Z, rows = Z[:m], rows[:m]
+            cut = np.flatnonzero((rows[:, ROW["window_ok"]] == 0) | (rows[:, ROW["lookahead_ok"]] == 0))
+            n_ok = int(cut[0]) if cut.size else m  # a search cut by its window: the Python follower from there
+            x_before = np.vstack([x, Z[:max(n_ok - 1, 0), :4]])[:n_ok]
+            cross, s_proj = rows[:n_ok, ROW["cross_track"]], rows[:n_ok, ROW["s"]]
+            div = ~np.all(np.isfinite(Z[:n_ok, :4]), axis=1) | (np.abs(cross) > divergence_bound_m)
+            end = ((rows[:n_ok, ROW["s_remaining"]] < END_TOLERANCE_M) & (np.abs(x_before[:, 3]) < 0.02)
+                   if not path.closed else np.zeros(n_ok, bool))
+            stop = s_proj >= stop_at_s if stop_at_s is not None else np.zeros(n_ok, bool)
+            hit = np.flatnonzero(div | end | stop)
+            n_log = int(hit[0]) + 1 if hit.size else n_ok
+            t = (k + np.arange(n_log)) * dt
+            log[k:k + n_log] = np.column_stack([t, x_before[:n_log], rows[:n_log, [ROW[c] for c in VRS_COLUMNS[5:]]]])
+            if hit.size:
+                j = int(hit[0])
+                diverged, reached_end = bool(div[j]), not bool(div[j])
+                k_last = k + j
+                break
+            if n_ok:
+                x, pid, s_prev = Z[n_ok - 1, :4].copy(), Z[n_ok - 1, 4:6].copy(), float(Z[n_ok - 1, 6])
+            k += n_ok
+            if n_ok < m:
+                follower = None
+            continue
         s_proj, _, cross = path.project(x[:2], s_prev)
         s_prev = s_proj
         kappa = path.curvature_ahead(s_proj)
@@ -153,6 +202,7 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
             break
         x = x_next.copy()
         pid = pid_next.copy()
+        k += 1
     log = log[: k_last + 1]
     lost = lost_path(log[:, VRS_COLUMNS.index("cross_track")], pursuit_gains.L_max)
     return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged, lost)
