@@ -109,3 +109,24 @@ def test_prepare_recipes_builds_only_the_missing_graphs(monkeypatch, tmp_path):
 
     a, b = compiled.prepare_recipes([("vrs_test_recipe(5)", must_not_build), ("vrs_test_recipe(6)", other)])
     assert built == [1] and float(a(0.5)) == float(_f()(0.5)) and float(b(0.5)) == float(other()(0.5))
+
+
+def test_build_missing_recipes_builds_the_missing_ones_and_leaves_the_cached_alone(monkeypatch, tmp_path):
+    if compiled.c_compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    compiled.prepare_recipe("vrs_test_recipe(7)", _f)
+    loads = []
+    real_external = ca.external
+    monkeypatch.setattr(compiled.ca, "external", lambda *a: loads.append(a) or real_external(*a))
+
+    def must_not_build():
+        raise AssertionError("the graph was built for a cached recipe")
+
+    assert compiled.build_missing_recipes([("vrs_test_recipe(7)", must_not_build)]) == 0
+    assert loads == []  # a cached recipe is neither built nor loaded
+    x = ca.SX.sym("x")
+    assert compiled.build_missing_recipes([("vrs_test_recipe(7)", must_not_build),
+                                           ("vrs_test_recipe(8)", lambda: ca.Function("vrs_test_cache_8", [x], [x * x]))]) == 1
+    g = compiled.prepare_recipe("vrs_test_recipe(8)", must_not_build)  # now cached
+    assert float(g(3.0)) == 9.0

@@ -167,3 +167,18 @@ def test_sizes_are_powers_of_two_that_hold_the_windows():
     assert w1 >= (back + ahead) / path.ds + 2
     assert w2 >= (3 * gains.L_max + 2 * path.ds) / path.ds + 2
     assert isinstance(_period(n_max, w1, w2), ca.Function)
+
+
+def test_a_plan_names_the_follower_it_runs_among_its_builds():
+    import dataclasses
+
+    from vrs_symbolic.sim import plan_run
+
+    plan = plan_run("fig10")
+    recipes = [r for r, _ in plan.run_recipes()]
+    assert recipes[0].startswith("follower_stretch_function(follower_period_function(")
+    assert len(recipes) == 2  # the follower and the linked step
+    # a rate-aware speed cap runs the Python follower: no follower build is asked for
+    capped = dataclasses.replace(plan, gains=dataclasses.replace(
+        plan.gains, rate_aware_options=dataclasses.replace(plan.gains.rate_aware_options, speed_cap=True)))
+    assert capped.vrs_recipe() is None

@@ -92,11 +92,10 @@ class SimResult:
 def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
     """Compile, side by side, the loop Functions that :func:`simulate` will run for ``runs``
     (:class:`~vrs_symbolic.sim.RunPlan` objects, scenario names, Scenarios, or (scenario, gains) pairs): the
-    linked formation step or the module period of each plan (:meth:`~vrs_symbolic.sim.RunPlan.loop_recipe`), and
-    the estimator step where the sensors have one. The builds are cached on disk, so worker
+    compiled VRS follower, the linked formation step or the module period of each plan and the estimator
+    step where the sensors have one (:meth:`~vrs_symbolic.sim.RunPlan.run_recipes`). The builds are cached on disk, so worker
     processes started afterwards load them instead of compiling the same code at the same time."""
     from vrs_symbolic.sim.compiled import prepare_recipes
-    from vrs_symbolic.symbolic.estimator import estimator_step_function
 
     if backend != "compiled":
         return
@@ -108,13 +107,7 @@ def prebuild_loop_functions(runs, backend: str = "compiled") -> None:
             scenario, gains = run if isinstance(run, tuple) else (run, None)
             plan = _plan(scenario, gains=gains, loop_only=True)  # the loop's Function needs no corridor
         # a slot schedule (planned or read; a loop-only plan has not planned it) runs the moving-slot step
-        recipe_build = plan.loop_recipe(plan.moving_schedule is not None or bool(plan.scenario.formation_schedule))
-        if recipe_build is None:
-            continue
-        recipe, build = recipe_build
-        wanted[recipe] = build
-        if plan.scenario.sensors.estimator_params is not None:
-            wanted["estimator_step_function()"] = estimator_step_function
+        wanted.update(plan.run_recipes())
     prepare_recipes([(recipe, wanted[recipe]) for recipe in sorted(wanted)])
 
 
@@ -143,6 +136,10 @@ def run_plan(plan: RunPlan, *, drive: DriveInputs | None = None, module_loop: st
     check_module_loop(module_loop, module_step)
     sc, gs, path_obj, fm = plan.scenario, plan.gains, plan.path, plan.formation
     if drive is None:
+        if backend == "compiled" and module_step is None:
+            from vrs_symbolic.sim.compiled import build_missing_recipes
+
+            build_missing_recipes(plan.run_recipes())  # a cold cache: the VRS follower and the loop built side by side
         drive = drive_inputs(sc, gs, path_obj, fm, custom_path=plan.custom_path, custom_formation=plan.custom_formation,
                              seed=plan.seed, stop_at_s=plan.stop_at_s, v_max_at=plan.v_max_at)
     schedule = plan.moving_schedule

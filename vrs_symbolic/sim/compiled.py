@@ -226,6 +226,28 @@ def prepare_recipes(recipes, max_workers: int | None = None) -> list[ca.Function
     return found
 
 
+def build_missing_recipes(recipes, max_workers: int | None = None) -> int:
+    """Build, side by side, those of the ``(recipe, build)`` pairs whose build is not cached; the cached ones are
+    neither loaded nor built (a file check each). Returns how many were built (0 without a C compiler)."""
+    recipes = list(recipes)
+    cc = c_compiler()
+    if cc is None:
+        return 0
+    missing = []
+    for recipe, build in recipes:
+        _check_recipe(recipe)
+        index = _recipe_index(recipe, cc)
+        try:
+            cached = (index.parent / index.read_text().split()[1]).is_file()
+        except (OSError, IndexError):
+            cached = False
+        if not cached:
+            missing.append((recipe, build))
+    if missing:
+        prepare_recipes(missing, max_workers)
+    return len(missing)
+
+
 def compile_functions(functions, max_workers: int | None = None) -> list[ca.Function]:
     """Compile independent Functions in parallel (each build is a C compiler process), cached.
 

@@ -146,6 +146,16 @@ def vrs_motion(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, cus
     return vrs, q_F0
 
 
+def vrs_recipe(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, v_max_at=None):
+    """``(recipe, build)`` of the compiled VRS follower that :func:`vrs_motion` runs for these inputs, or None
+    where it runs the Python follower (a speed cap, a speed limit along the path, a path without a table)."""
+    from vrs_symbolic.sim.follower import path_follower_recipe
+
+    if (gs.rate_aware_options.speed_cap and fm is not None) or v_max_at is not None:
+        return None
+    return path_follower_recipe(path_obj, gs.pursuit, sc.vrs_substeps, sc.lookahead, sc.reading)
+
+
 def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_listed: bool = True,
                  seed: int | None = None) -> DriveInputs:
     """The module start and the seeded draws (speed noise, stick-slip ground, link-force noise)

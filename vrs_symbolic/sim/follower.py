@@ -52,6 +52,17 @@ def follower_recipe(n_max: int, w1: int, w2: int, substeps: int, lookahead: str,
         follower_period_function(n_max, w1, w2, substeps, lookahead, reading), n_periods)
 
 
+def path_follower_recipe(path, pursuit_gains, substeps: int, lookahead: str, reading: str):
+    """``(recipe, build)`` of the follower stretch :class:`CompiledFollower` runs on ``path``, or None where
+    the path does not fit a waypoint table (the Python follower runs it)."""
+    n_max, w1, w2 = follower_sizes(path, pursuit_gains)
+    try:
+        path_table(path, n_max)
+    except PathError:
+        return None
+    return follower_recipe(n_max, w1, w2, int(substeps), lookahead, reading)
+
+
 @functools.lru_cache(maxsize=16)
 def compiled_follower(n_max: int, w1: int, w2: int, substeps: int, lookahead: str, reading: str,
                       backend: str = "compiled") -> ca.Function:

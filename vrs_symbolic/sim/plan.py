@@ -279,6 +279,23 @@ class RunPlan:
             out["robust"] = ran
         return out
 
+    def vrs_recipe(self):
+        """``(recipe, build)`` of the compiled VRS follower the run uses, or None (the Python follower)."""
+        from vrs_symbolic.sim.drive import vrs_recipe
+
+        return vrs_recipe(self.scenario, self.gains, self.path, self.formation, v_max_at=self.v_max_at)
+
+    def run_recipes(self) -> list:
+        """The ``(recipe, build)`` pairs of every compiled Function the run needs: the VRS follower, the loop
+        Function (:meth:`loop_recipe`) and the estimator step where the sensors have one."""
+        from vrs_symbolic.symbolic.estimator import estimator_step_function
+
+        moving = self.moving_schedule is not None or bool(self.scenario.formation_schedule)
+        found = [self.vrs_recipe(), self.loop_recipe(moving)]
+        if self.formation is not None and self.scenario.sensors.estimator_params is not None:
+            found.append(("estimator_step_function()", estimator_step_function))
+        return [r for r in found if r is not None]
+
     def loop_recipe(self, moving_slots: bool = False):
         """``(recipe, build)`` of the loop Function the run steps (``vrs_symbolic.sim.compiled.prepare_recipe``):
         the linked formation step, or the module period; None without a formation."""
