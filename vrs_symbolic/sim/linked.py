@@ -24,6 +24,7 @@ from vrs_symbolic.sim.modules import (DivergenceWatch, LinkLog, LoopParameters, 
                                       position_error)
 from vrs_symbolic.symbolic.controllers import LawOptions
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE, MEASUREMENT_NOISE, PLANT_STATE, ADMITTED_REFERENCE_STATE
+from vrs_symbolic.symbolic.follower import stretch_function
 from vrs_symbolic.symbolic.loop import LOG_FIELDS, linked_formation_step_function, linked_trials_step_function
 
 __all__ = ["LinkedModules", "Breakaway", "compiled_linked_step", "compiled_linked_trials_step", "simulate_linked_modules",
@@ -89,6 +90,18 @@ def compiled_linked_trials_step(n_modules: int, pairs, options: LawOptions, subs
     """The compiled linked step mapped over ``n_trials`` trials (the same machine code per trial)."""
     return linked_trials_step_function(
         compiled_linked_step(n_modules, pairs, options, substeps, backend, zero_parameters, moving_slots), n_trials)
+
+
+#: Control periods per call of the linked step in :func:`simulate_linked_trials` (``stretch_periods``).
+LINKED_STRETCH = 64
+_PER_PERIOD = ("q_F", "V_F", "force_noise", "noise", "slots", "plant")  # the stretch's inputs that change per period
+
+
+@functools.lru_cache(maxsize=8)
+def _linked_stretch(step: ca.Function, n_periods: int) -> ca.Function:
+    """The linked (trials) step accumulated over ``n_periods`` periods on (X, C, R), evaluated on the VM around the
+    compiled step (no build of its own)."""
+    return stretch_function(step, n_periods, 3, _PER_PERIOD, f"linked_stretch{n_periods}")
 
 
 class Breakaway:
@@ -174,7 +187,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
                            substeps: int, options: LawOptions = LawOptions(), noise=None, force_noise=None,
                            admittance_on: bool = True, resistance_scale=None, th_r0=None, latency_periods: int = 0,
                            divergence_bound_m: float = 50.0, backend: str = "compiled", module_step=None,
-                           plant=None, estimator=None) -> list[ModuleTrajectory]:
+                           plant=None, estimator=None, stretch_periods: int = LINKED_STRETCH) -> list[ModuleTrajectory]:
     """Simulate T independent runs of N linked modules on one VRS motion, side by side.
 
     The runs (a campaign's trials) share the VRS motion, the gains, the nominal model, the
@@ -212,6 +225,13 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     plant : (T, N, 13) or None
         Per-trial, per-module plant vectors (``ModelParams.layout()`` order); default
         ``parameters.plant`` everywhere.
+    stretch_periods : int, default LINKED_STRETCH
+        Periods per call: the step accumulated over that many periods (``mapaccum`` around the
+        same compiled step, so the numbers are those of one call per period), the divergence
+        checks run after each call for each of its periods in order (a run that ends inside a
+        stretch ends at that period, its later periods discarded). 1, and runs with filters
+        (``estimator``), a latency, links with a force limit, or fewer periods than one stretch,
+        step period by period; so does the tail of a run shorter than a whole stretch.
 
     Returns
     -------
@@ -222,6 +242,8 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
     if not isinstance(parameters, LoopParameters):
         raise TypeError(f"parameters: expected a LoopParameters, got {type(parameters).__name__}")
+    if isinstance(stretch_periods, bool) or not isinstance(stretch_periods, (int, np.integer)) or stretch_periods < 1:
+        raise ValueError(f"stretch_periods: expected an integer >= 1, got {stretch_periods!r}")
     if not isinstance(admittance_on, (bool, np.bool_)):
         raise TypeError(f"admittance_on: expected a bool, got {admittance_on!r}")
     vrs_pose, vrs_velocity = np.asarray(vrs_pose, float), np.asarray(vrs_velocity, float)
@@ -293,7 +315,54 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
     estimators = column_estimators(estimator, TN, dt=dt, backend=backend)
     watch = DivergenceWatch([np.arange(t * N, (t + 1) * N) for t in range(T)], K, TN, divergence_bound_m)
     k_end = K
-    for k in range(K):
+    S = int(stretch_periods)
+    if S > 1 and (estimators is not None or latency_periods > 0 or breakaway.break_step is not None or K < S):
+        S = 1  # filters, delayed readings and breaking links are stepped period by period (see stretch_periods)
+    sf = FastFunction(_linked_stretch(f.function, S)) if S > 1 else None
+    if sf is not None:
+        for name, value in fixed.items():
+            if name not in _PER_PERIOD:
+                sf.set(name, value)
+        slot_cols = None if moving else np.tile(fixed["slots"], (1, S))
+        plant_cols_S = None if plant_steps is not None else np.tile(fixed["plant"], (1, S))
+        names_out = [sf.function.name_out(j) for j in range(sf.function.n_out())]
+    k = 0
+    while k < K:
+        if sf is not None and K - k >= S:
+            # S periods in one call: the same compiled step on the same inputs (the numbers of period by period)
+            sl = slice(k, k + S)
+            blocks = lambda a: np.transpose(a, (2, 0, 1)).reshape(a.shape[2], -1)  # noqa: E731 (S, cols, r) -> (r, S cols)
+            sf.set("slots", np.concatenate([np.tile(slots[j], (1, T)) for j in range(k, k + S)], axis=1) if moving
+                   else slot_cols)
+            sf.set("plant", plant_cols_S if plant_steps is None else blocks(plant_steps[sl]))
+            out = sf(X, C, R, vrs_pose[sl].T, vrs_velocity[sl].T, blocks(force_noise[sl]), blocks(noise[sl]))
+            # output j is (rows, S cols), period-major blocks: as (rows, S, cols)
+            res = {name: out[j].reshape((sf.function.size1_out(j), -1, S), order="F").transpose(0, 2, 1)
+                   for j, name in enumerate(names_out)}
+            Xs = np.concatenate([X[:, None, :], res["X_next"][:, :-1]], axis=1)  # (6, S, TN): the state at each t_k
+            Cs = np.concatenate([C[:, None, :], res["C_next"][:, :-1]], axis=1)
+            X_log[sl], C_log[sl] = Xs[plant_rows].transpose(1, 2, 0), Cs.transpose(1, 2, 0)
+            lateral[sl] = Xs[LINKED_PLANT_STATE.index("v_lat")]
+            read_log[sl] = noise[sl]
+            for name in LOG_FIELDS:
+                logs[name][sl] = res[name].transpose(1, 2, 0)
+            sensed[sl] = res["force"].transpose(1, 2, 0)
+            link_force[sl] = res["link_force"].transpose(1, 2, 0)
+            link_sep[sl] = res["link_separation"].transpose(1, 2, 0)
+            pos_err = position_error(X_log[sl], logs["q_r"][sl])
+            finite = np.isfinite(res["X_next"]).all(axis=0) & np.isfinite(res["C_next"]).all(axis=0)  # (S, TN)
+            ended = None
+            for j in range(S):
+                if watch.step(k + j, finite[j], pos_err[j], res["X_next"][plant_rows, j]):
+                    ended = j
+                    break
+            last = S - 1 if ended is None else ended
+            X, C, R = (res[n][:, last].copy() for n in ("X_next", "C_next", "R_next"))
+            if ended is not None:
+                k_end = k + ended + 1
+                break
+            k += S
+            continue
         X_log[k], C_log[k], lateral[k] = X[plant_rows].T, C.T, X[LINKED_PLANT_STATE.index("v_lat")]
         if plant_steps is not None:
             f.set("plant", plant_steps[k].T)
@@ -327,6 +396,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
         if watch.step(k, finite, pos_err, X_next[plant_rows]):
             k_end = k + 1
             break
+        k += 1
     watch.finish(X[plant_rows])
     rest = np.concatenate([lk.parameters[LINK_PARAMETERS.index("L0")] for lk in links])
     labels = tuple(label for lk in links for label in lk.labels)

@@ -24,7 +24,8 @@ from vrs_symbolic.symbolic.layouts import SPEED_PID_STATE, VRS_STATE
 from vrs_symbolic.symbolic.loop import vrs_step_function
 from vrs_symbolic.symbolic.pathsearch import PATH_INFO, PATH_WINDOW, path_search_function
 
-__all__ = ["FOLLOWER_STATE", "FOLLOWER_ROW", "FOLLOWER_INPUTS", "follower_period_function", "follower_stretch_function"]
+__all__ = ["FOLLOWER_STATE", "FOLLOWER_ROW", "FOLLOWER_INPUTS", "follower_period_function", "follower_stretch_function",
+           "stretch_function"]
 
 #: The follower state: VRS state (x, y, th, v), speed PID state (integral, e_prev) and the previous projection.
 FOLLOWER_STATE = (*VRS_STATE.entries, *SPEED_PID_STATE.entries, "s_prev")
@@ -95,3 +96,28 @@ def follower_stretch_function(period: ca.Function, n_periods: int) -> ca.Functio
     shared = {name: ca.repmat(a, 1, K) for name, a in zip(FOLLOWER_INPUTS[1:], args[1:])}
     out = acc.call({"z": args[0], **shared})
     return ca.Function("vrs_follower_stretch", args, [out["z_next"], out["row"]], list(FOLLOWER_INPUTS), ["Z", "rows"])
+
+
+def stretch_function(step: ca.Function, n_periods: int, n_accum: int, per_period, name: str) -> ca.Function:
+    """``step`` accumulated over ``n_periods`` periods (``mapaccum``): the generic stretch of a loop step.
+
+    Inputs (the names and order of ``step``'s): the first ``n_accum`` are the state at the first
+    period; those named in ``per_period`` hold one block per period side by side (``size2 * K``
+    columns, block j the period j's); the others are given once and shared by every period.
+    Outputs (``step``'s names): each one block per period side by side (the accumulated ones:
+    the state after each period).
+    """
+    K = integer(n_periods, where="n_periods", minimum=1)
+    names = [step.name_in(i) for i in range(step.n_in())]
+    unknown = set(per_period) - set(names[n_accum:])
+    if unknown:
+        raise ValueError(f"per_period: {sorted(unknown)} are not non-accumulated inputs of {step.name()} ({names})")
+    acc = step.mapaccum(name + "_acc", K, n_accum)
+    args, mapped = [], []
+    for i, n in enumerate(names):
+        rows, cols = step.size1_in(i), step.size2_in(i)
+        a = ca.MX.sym(n, rows, cols * K if n in per_period else cols)
+        args.append(a)
+        mapped.append(a if i < n_accum or n in per_period else ca.repmat(a, 1, K))
+    out = acc(*mapped)
+    return ca.Function(name, args, list(out), names, [step.name_out(j) for j in range(step.n_out())])
