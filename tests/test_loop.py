@@ -116,7 +116,7 @@ def test_one_compiled_module_period_serves_every_formation_size(tmp_path, monkey
     finally:
         modules.compiled_module_period.cache_clear()
     assert a.formation.n_modules == 9 and b.formation.n_modules == 3
-    built = sorted(p.name for p in tmp_path.glob("*.so"))
+    built = sorted(p.name for p in tmp_path.glob("*.so") if not p.name.startswith("vrs_follower"))  # the VRS's own
     assert len(built) == 1 and built[0].startswith("module_period_vrs_asmc"), built
 
 
@@ -257,12 +257,12 @@ def test_prebuild_compiles_what_the_runs_then_load(tmp_path, monkeypatch):
     of a linked scenario (with the estimator step of its sensors), the module period of one run
     with its links off; the runs afterwards build nothing more."""
     from vrs_symbolic.sim import linked, modules, prebuild_loop_functions, simulate
-    from vrs_symbolic.sim import estimation
+    from vrs_symbolic.sim import estimation, follower
     from vrs_symbolic.scenarios import load_scenario
 
     monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
     caches = (modules.compiled_module_period, linked.compiled_linked_step, linked.compiled_linked_trials_step,
-              estimation.compiled_estimator_step, estimation._mapped)
+              estimation.compiled_estimator_step, estimation._mapped, follower.compiled_follower)
     for cache in caches:
         cache.cache_clear()
     try:
@@ -275,7 +275,8 @@ def test_prebuild_compiles_what_the_runs_then_load(tmp_path, monkeypatch):
         for cache in caches:
             cache.cache_clear()
     assert sorted(p.name for p in tmp_path.glob("*.so")) == built
-    assert [n.split("_")[0] for n in built] == ["estimator", "linked", "module"], built
+    # the VRS follower of exp1's path: one build for both runs
+    assert [n.split("_")[0] for n in built] == ["estimator", "linked", "module", "vrs"], built
 
 
 @pytest.mark.slow
@@ -292,5 +293,6 @@ def test_prebuild_compiles_the_moving_slot_period_of_an_unlinked_passage(tmp_pat
         simulate("passage-arrow3-unlinked", duration_s=1.0)
     finally:
         modules.compiled_module_period.cache_clear()
-    assert len(built) == 1 and built[0].startswith("module"), built
+    modules_built = [n for n in built if not n.startswith("vrs_follower")]  # and the VRS follower of the path
+    assert len(modules_built) == 1 and modules_built[0].startswith("module"), built
     assert sorted(p.name for p in tmp_path.glob("*.so")) == built

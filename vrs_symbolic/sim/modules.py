@@ -23,6 +23,7 @@ from vrs_symbolic.sim.compiled import FastFunction, prepare_recipe
 from vrs_symbolic.sim.estimation import column_estimators
 from vrs_symbolic.symbolic.baseline import BaselinePidGains
 from vrs_symbolic.symbolic.controllers import STEP_INPUTS, STEP_OUTPUTS, LawOptions
+from vrs_symbolic.symbolic.follower import stretch_function
 from vrs_symbolic.symbolic.layouts import FORCE, MEASUREMENT_NOISE, PLANT_STATE, REFERENCE_STATE, VELOCITY
 from vrs_symbolic.symbolic.loop import (LOG_FIELDS, MODULE_PERIOD_OUTPUTS, V_HOLD,
                                         formation_step_function, module_period_function)
@@ -334,11 +335,28 @@ class _ForeignController(ca.Callback):
         return [ca.DM(np.asarray(o, float).ravel()) for o in self._step(*args)]
 
 
+#: Control periods per call of the mapped module period in :func:`simulate_modules` (``stretch_periods``).
+MODULE_STRETCH = 64
+_PER_PERIOD = ("q_F", "V_F", "force", "noise", "slots", "plant")  # the stretch's inputs that change per period
+
+
+@functools.lru_cache(maxsize=8)
+def _module_stretch(step: ca.Function, n_periods: int) -> ca.Function:
+    """The mapped module period accumulated over ``n_periods`` periods on (X, C, R) (on the VM around it)."""
+    return stretch_function(step, n_periods, 3, _PER_PERIOD, f"module_stretch{n_periods}")
+
+
+def _blocks(a: np.ndarray) -> np.ndarray:
+    """(S, cols, rows) per-period arrays as one (rows, S cols) input, period-major blocks."""
+    return np.transpose(a, (2, 0, 1)).reshape(a.shape[2], -1)
+
+
 def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParameters, *, dt: float, substeps: int,
                      options: LawOptions = LawOptions(), noise=None, force=None, resistance_scale=None, th_r0=None,
                      latency_periods: int = 0,
                      divergence_bound_m: float = 50.0, module_loop: str = "map", backend: str = "compiled",
-                     module_step=None, plant=None, groups=None, estimator=None) -> ModuleTrajectory:
+                     module_step=None, plant=None, groups=None, estimator=None,
+                     stretch_periods: int = MODULE_STRETCH) -> ModuleTrajectory:
     """Simulate N modules tracking the VRS motion given at the control instants.
 
     Parameters
@@ -382,7 +400,14 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         Each module's controller reads the position of its Kalman filter
         (:class:`vrs_symbolic.sim.estimation.ColumnEstimators`) fed with the readings, instead
         of the raw reading; None: the raw reading.
+    stretch_periods : int, default MODULE_STRETCH
+        Periods per call with ``module_loop="map"``: the period accumulated over that many periods
+        (``mapaccum`` around the same Function: the numbers of one call per period), the divergence
+        checks after each call for each of its periods in order. 1, the Python loop, filters and a
+        latency step period by period, as does the tail shorter than a stretch.
     """
+    if isinstance(stretch_periods, bool) or not isinstance(stretch_periods, (int, np.integer)) or stretch_periods < 1:
+        raise ValueError(f"stretch_periods: expected an integer >= 1, got {stretch_periods!r}")
     check_module_loop(module_loop, module_step)
     if not isinstance(options, LawOptions):
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
@@ -472,7 +497,38 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
     step = period_map if module_loop == "map" else period_python
     estimators = column_estimators(estimator, N, dt=dt, backend=backend)
     k_end = K
-    for k in range(K):
+    S = int(stretch_periods) if module_loop == "map" and estimators is None and latency_periods == 0 else 1
+    sf = FastFunction(_module_stretch(f.function, S)) if 1 < S <= K else None
+    if sf is not None:
+        for name, value in fixed.items():
+            if name not in _PER_PERIOD:
+                sf.set(name, value)
+        names_out = [sf.function.name_out(j) for j in range(sf.function.n_out())]
+    k = 0
+    while k < K:
+        if sf is not None and K - k >= S:
+            # S periods in one call of the same period Function (the numbers of one call per period)
+            sl = slice(k, k + S)
+            sf.set("slots", np.concatenate(list(slots[sl]), axis=1) if moving else np.tile(fixed["slots"], (1, S)))
+            sf.set("plant", np.tile(plant_cols, (1, S)) if plant_steps is None else _blocks(plant_steps[sl]))
+            out = sf(X, C, R, vrs_pose[sl].T, vrs_velocity[sl].T, _blocks(force[sl]), _blocks(noise[sl]))
+            res = {name: out[j].reshape((sf.function.size1_out(j), -1, S), order="F").transpose(0, 2, 1)
+                   for j, name in enumerate(names_out)}  # (rows, S, N)
+            X_log[sl] = np.concatenate([X[:, None], res["X_next"][:, :-1]], axis=1).transpose(1, 2, 0)
+            C_log[sl] = np.concatenate([C[:, None], res["C_next"][:, :-1]], axis=1).transpose(1, 2, 0)
+            read_log[sl] = noise[sl]
+            for name in LOG_FIELDS:
+                logs[name][sl] = res[name].transpose(1, 2, 0)
+            pos_err = position_error(X_log[sl], logs["q_r"][sl])
+            finite = np.isfinite(res["X_next"]).all(axis=0) & np.isfinite(res["C_next"]).all(axis=0)
+            ended = next((j for j in range(S) if watch.step(k + j, finite[j], pos_err[j], res["X_next"][:, j])), None)
+            last = S - 1 if ended is None else ended
+            X, C, R = (res[n][:, last].copy() for n in ("X_next", "C_next", "R_next"))
+            if ended is not None:
+                k_end = k + ended + 1
+                break
+            k += S
+            continue
         X_log[k], C_log[k] = X.T, C.T
         error = measurement_error(noise[k], X_log, k, X, latency_periods)
         if estimators is not None:
@@ -486,6 +542,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
         if watch.step(k, np.isfinite(X_next).all(axis=0) & np.isfinite(C).all(axis=0), pos_err, X_next):
             k_end = k + 1
             break
+        k += 1
     watch.finish(X)
     logs = {k: v[:k_end] for k, v in logs.items()}
     out = ModuleTrajectory(X_log[:k_end], logs, bool(watch.diverged.all()), k_end, C_log[:k_end], X.T.copy(),

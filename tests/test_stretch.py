@@ -1,4 +1,4 @@
-"""The linked loop in stretches of periods (simulate_linked_trials' stretch_periods) against period by period.
+"""The loops in stretches of periods (stretch_periods of simulate_linked_trials and simulate_modules) against period by period.
 
 The reference is the same loop with ``stretch_periods=1`` (one call of the compiled step per
 period, the loop as it was): a stretch calls the same compiled step on the same inputs, so every
@@ -99,3 +99,44 @@ def test_stretch_function_maps_and_shares_its_inputs():
     np.testing.assert_array_equal(np.asarray(out["y"]).ravel(), [2.0, 6.0, 16.0])
     with pytest.raises(ValueError, match="per_period"):
         stretch_function(step, 3, 1, ("q",), "bad")
+
+
+def _capture_unlinked(monkeypatch, **run):
+    import vrs_symbolic.sim as sim
+
+    seen = {}
+    real = sim.simulate_modules
+
+    def spy(*args, **kwargs):
+        seen["args"], seen["kwargs"] = args, kwargs
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(sim, "simulate_modules", spy)
+    simulate("fig10", links=False, **run)
+    monkeypatch.setattr(sim, "simulate_modules", real)
+    return seen["args"], seen["kwargs"]
+
+
+def _assert_equal_module_runs(a, b):
+    assert a.k_end == b.k_end and a.diverged == b.diverged
+    for name in _FIELDS:
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for name in a.logs:
+        np.testing.assert_array_equal(a.logs[name], b.logs[name], err_msg=name)
+
+
+def test_unlinked_stretches_give_the_run_period_by_period(monkeypatch):
+    from vrs_symbolic.sim.modules import simulate_modules
+
+    args, kwargs = _capture_unlinked(monkeypatch, duration_s=13.0)
+    assert len(args[0]) == 131
+    ref = simulate_modules(*args, **{**kwargs, "stretch_periods": 1})
+    for S in (64, 7):
+        _assert_equal_module_runs(simulate_modules(*args, **{**kwargs, "stretch_periods": S}), ref)
+    # a divergence bound the run crosses mid-stretch: it ends at the same period
+    kw = {**kwargs, "divergence_bound_m": 0.1}
+    ref = simulate_modules(*args, **{**kw, "stretch_periods": 1})
+    assert ref.diverged and 0 < ref.k_end < 131 and ref.k_end % 16 != 0
+    _assert_equal_module_runs(simulate_modules(*args, **{**kw, "stretch_periods": 16}), ref)
+    with pytest.raises(ValueError, match="stretch_periods"):
+        simulate_modules(*args, **{**kwargs, "stretch_periods": 0})
