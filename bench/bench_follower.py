@@ -8,6 +8,8 @@ Prints, each a median of ``--repeat`` after one warm-up, interleaved where two a
 * ``simulate_vrs`` on fig10's path and start (64 s at 10 Hz) with ``search="python"`` (the numpy path
   code, one VRS step per call) and ``search="compiled"`` (one compiled call per 64 periods);
 * ``simulate("fig10")`` warm, linked, with the VRS on the Python follower and on the compiled one;
+* ``simulate("fig10")`` warm, linked and with ``links=False``, the modules stepped one call per
+  period (``stretch_periods=1``) and one call per stretch of 64 (the default);
 * where the time of the linked run goes: the share of the run inside the compiled calls (the linked
   step and the follower) and the rest (the Python around them, what stepping the formation in
   stretches of periods could at most save).
@@ -84,6 +86,28 @@ def main(argv=None) -> None:
     print('simulate("fig10") warm, linked, the VRS on:')
     for k, v in t.items():
         print(f"  the {k:<9} follower {v:7.4f} s   ratio {v / t_np:7.4f}   [issue 23 target <= 0.025]")
+
+    import vrs_symbolic.sim as sim
+    import vrs_symbolic.sim.linked as linked
+
+    real_linked, real_modules = linked.simulate_linked_trials, sim.simulate_modules
+
+    def stepped(S, **run):
+        def go():
+            linked.simulate_linked_trials = lambda *a, **k: real_linked(*a, **{**k, "stretch_periods": S})
+            sim.simulate_modules = lambda *a, **k: real_modules(*a, **{**k, "stretch_periods": S})
+            try:
+                simulate("fig10", **run)
+            finally:
+                linked.simulate_linked_trials, sim.simulate_modules = real_linked, real_modules
+        return go
+
+    for label, run in (("linked", {}), ("links=False", {"links": False})):
+        t = interleaved({1: stepped(1, **run), 64: stepped(64, **run)}, r)
+        print(f'simulate("fig10") warm, {label}, the modules stepped:')
+        for S, v in t.items():
+            print(f"  {S:3d} period(s) per call {v:7.4f} s   ratio {v / t_np:7.4f}")
+        print(f"  64 / 1: {t[64] / t[1]:.3f}")
 
     inside = [0.0]
     call = compiled.FastFunction.__call__

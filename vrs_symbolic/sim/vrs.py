@@ -27,6 +27,9 @@ END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to i
 MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
 MAX_SUBSTEPS = 1_000  # RK4 substeps per period
 SEARCHES = ("compiled", "python")
+#: The follower simulate_vrs runs by default (``search``): the compiled one agrees with the Python one to
+#: rounding (1e-15 m on the VRS), which a sensitive closed loop can grow (fig11's modules: 2.3e-7 m).
+DEFAULT_SEARCH = "compiled"
 VRS_COLUMNS = ("t", "x", "y", "th", "v", "omega", "delta", "v_set", "accel", "L_d", "kappa", "cross_track", "s")
 
 
@@ -58,7 +61,7 @@ class VrsTrajectory:
 def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_speed: float = 0.0, dt: float = 0.1,
                  duration: float = 100.0, substeps: int = 10, lookahead: str = "dynamic", reading: str = "product",
                  divergence_bound_m: float = 1e3, stop_at_s: float | None = None, speed_cap=None,
-                 v_max_at=None, search: str = "compiled") -> VrsTrajectory:
+                 v_max_at=None, search: str = DEFAULT_SEARCH) -> VrsTrajectory:
     """Simulate the VRS path follower.
 
     Parameters
