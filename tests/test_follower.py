@@ -18,7 +18,7 @@ from vrs_symbolic.params import GainSet, PursuitGains
 from vrs_symbolic.paths import Path
 from vrs_symbolic.paths.table import default_window, path_table
 from vrs_symbolic.sim import follower as follower_module
-from vrs_symbolic.sim.follower import STRETCH, follower_sizes
+from vrs_symbolic.sim.follower import LOOKAHEAD_SIZED_M, STRETCH, follower_sizes
 from vrs_symbolic.sim.vrs import END_TOLERANCE_M, VRS_COLUMNS, simulate_vrs
 from vrs_symbolic.symbolic.follower import (FOLLOWER_INPUTS, FOLLOWER_ROW, FOLLOWER_STATE, follower_period_function,
                                             follower_stretch_function)
@@ -94,20 +94,26 @@ def test_one_lap_stop_and_divergence_stop_at_the_python_followers_step():
     _assert_same_run(got, ref)
 
 
-def test_a_search_cut_by_its_window_hands_the_rest_to_the_python_follower(monkeypatch):
-    # windows of 2 segments cannot hold Path.project's window: the compiled follower reports it on its
-    # first period and the Python follower runs the rest, the same run as the Python follower alone
-    calls = []
-    real = follower_module.compiled_follower
+@pytest.mark.parametrize("w2, pattern", [(2, [0]), (24, [7, 0])])
+def test_a_search_cut_by_its_window_runs_on_the_python_follower(monkeypatch, w2, pattern):
+    # a look-ahead window too small: path_search says so and the cut period runs on the Python follower, then the
+    # compiled one again; a cut on a stretch's first period hands the rest of the run to the Python follower.
+    # fig10's L_d grows from 1.8 m: 24 segments of 0.25 m hold the look-ahead for 7 periods, 2 for none
+    monkeypatch.setattr(follower_module, "compiled_follower", lambda n, w1, _w2, *a, real=follower_module.compiled_follower:
+                        real(n, w1, w2, *a))
+    fitted = []
+    real_stretch = follower_module.CompiledFollower.stretch
 
-    def tiny(n_max, w1, w2, *args):
-        calls.append((w1, w2))
-        return real(n_max, 2, 2, *args)
+    def spy(self, z, p):
+        Z, rows = real_stretch(self, z, p)
+        ok = rows[:, follower_module.ROW["lookahead_ok"]] == 1
+        fitted.append(int(np.argmin(ok)) if not ok.all() else len(ok))
+        return Z, rows
 
-    monkeypatch.setattr(follower_module, "compiled_follower", tiny)
-    got, ref = _both(_figure_eight(), GainSet().pursuit, initial_pose=(2.0, 5.0, 0.0), dt=0.1, duration=10.0)
-    assert calls  # the compiled follower was asked
-    _assert_same_run(got, ref, tol=0.0)
+    monkeypatch.setattr(follower_module.CompiledFollower, "stretch", spy)
+    got, ref = _both(_figure_eight(), GainSet().pursuit, initial_pose=(2.0, 5.0, 0.0), dt=0.1, duration=30.0)
+    assert fitted == pattern  # the periods each compiled call served before its cut
+    _assert_same_run(got, ref)
 
 
 def test_speed_cap_runs_and_untabled_paths_take_the_python_follower(monkeypatch):
@@ -165,7 +171,8 @@ def test_sizes_are_powers_of_two_that_hold_the_windows():
     assert n_max >= path.n
     back, ahead = default_window(path)
     assert w1 >= (back + ahead) / path.ds + 2
-    assert w2 >= (3 * gains.L_max + 2 * path.ds) / path.ds + 2
+    L = min(gains.L_max, LOOKAHEAD_SIZED_M)
+    assert w2 >= (3 * L + 2 * path.ds) / path.ds + 2 and w2 < 2 * ((3 * L + 2 * path.ds) / path.ds + 3)
     assert isinstance(_period(n_max, w1, w2), ca.Function)
 
 

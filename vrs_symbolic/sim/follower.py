@@ -25,6 +25,8 @@ from vrs_symbolic.symbolic.follower import (FOLLOWER_ROW, FOLLOWER_STATE, follow
 #: Control periods per call of the compiled follower.
 STRETCH = 64
 _MIN_TABLE = 256  # smallest table (points) a build is made for
+#: The longest look-ahead distance the look-ahead window is sized for, m.
+LOOKAHEAD_SIZED_M = 8.0
 
 
 def _pow2(n: int, at_least: int = 2) -> int:
@@ -34,11 +36,14 @@ def _pow2(n: int, at_least: int = 2) -> int:
 def follower_sizes(path, pursuit_gains) -> tuple[int, int, int]:
     """(n_max, window_segments, lookahead_segments) of the compiled follower for ``path``: the table
     rounded up to a power of two, the windows wide enough for Path.project's default window and for
-    the longest look-ahead distance the gains allow (``max(L_max, L_static)``), also powers of two."""
+    a look-ahead distance of ``max(L_max, L_static)``, at most :data:`LOOKAHEAD_SIZED_M`, also powers of
+    two. (The look-ahead search is a serial loop over its window, every period: sized for the
+    20 m of L_max on a 5 cm path it would be 2048 segments; a longer look-ahead than the window
+    holds is reported by path_search, and that period runs on the Python follower.)"""
     ds = path.ds
     back, ahead = default_window(path)
     w1 = math.ceil((back + ahead) / ds) + 3
-    L = max(pursuit_gains.L_max, pursuit_gains.L_static)
+    L = min(max(pursuit_gains.L_max, pursuit_gains.L_static), LOOKAHEAD_SIZED_M)
     w2 = math.ceil((3.0 * L + 2.0 * ds) / ds) + 3
     return _pow2(path.n, _MIN_TABLE), _pow2(w1), _pow2(w2)
 

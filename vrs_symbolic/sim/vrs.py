@@ -26,6 +26,7 @@ _S_REMAINING_CLOSED = 1e9  # "infinite" path left on closed paths (finite for th
 END_TOLERANCE_M = 0.3  # an open path is done when the VRS rests this close to its end
 MAX_STEPS = 1_000_000  # control steps of one VRS run (the log is allocated up front)
 MAX_SUBSTEPS = 1_000  # RK4 substeps per period
+MAX_CUTS = 8  # searches cut by the compiled follower's windows before the rest of a run goes to the Python one
 SEARCHES = ("compiled", "python")
 #: The follower simulate_vrs runs by default (``search``): the compiled one agrees with the Python one to
 #: rounding (1e-15 m on the VRS), which a sensitive closed loop can grow (fig11's modules: 2.3e-7 m).
@@ -93,9 +94,11 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         (:mod:`vrs_symbolic.symbolic.follower`: ``path_search`` then ``vrs_closed_step``) each,
         the checks below between (and within) the calls. The first period (the global
         projection: no previous one yet), runs with ``speed_cap`` or ``v_max_at``, paths that do
-        not fit a waypoint table (stations other than ``k ds``) and the rest of a run once a
-        search is cut by its window (``path_search``'s status) take "python": the numpy path
-        code of :class:`~vrs_symbolic.paths.Path` and one VRS step per call. The two agree to
+        not fit a waypoint table (stations other than ``k ds``) and a period whose search is
+        cut by its window (``path_search``'s status: a look-ahead longer than the window was
+        sized for; the rest of the run after :data:`MAX_CUTS` of them, or a cut on the first
+        period of a stretch) take "python": the numpy path code of
+        :class:`~vrs_symbolic.paths.Path` and one VRS step per call. The two agree to
         rounding (the path arithmetic differs in the last bits, e.g. ``math.hypot``).
     """
     if search not in SEARCHES:
@@ -142,9 +145,9 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
     if search == "compiled" and speed_cap is None and v_max_at is None:
         follower = CompiledFollower.for_path(path, pursuit_gains, substeps=int(substeps), lookahead=lookahead,
                                              reading=reading, dt=dt, s_remaining_max=_S_REMAINING_CLOSED)
-    k = 0
+    k, cuts, python_next = 0, 0, False
     while k <= n_steps:
-        if follower is not None and s_prev is not None:
+        if follower is not None and s_prev is not None and not python_next:
             # a stretch of periods in one compiled call; the checks below are the Python loop's, in its order
             m = min(follower.n_periods, n_steps + 1 - k)
             Z, rows = follower.stretch(np.concatenate([x, pid, [s_prev]]), p_vec)
@@ -169,8 +172,11 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
             if n_ok:
                 x, pid, s_prev = Z[n_ok - 1, :4].copy(), Z[n_ok - 1, 4:6].copy(), float(Z[n_ok - 1, 6])
             k += n_ok
-            if n_ok < m:
-                follower = None
+            if n_ok < m:  # the cut period on the Python follower, then compiled again (unless it keeps cutting)
+                cuts += 1
+                python_next = True
+                if n_ok == 0 or cuts > MAX_CUTS:
+                    follower = None
             continue
         s_proj, _, cross = path.project(x[:2], s_prev)
         s_prev = s_proj
@@ -206,6 +212,7 @@ def simulate_vrs(path, pursuit_gains: PursuitGains, *, initial_pose, initial_spe
         x = x_next.copy()
         pid = pid_next.copy()
         k += 1
+        python_next = False
     log = log[: k_last + 1]
     lost = lost_path(log[:, VRS_COLUMNS.index("cross_track")], pursuit_gains.L_max)
     return VrsTrajectory({c: log[:, i].copy() for i, c in enumerate(VRS_COLUMNS)}, reached_end, diverged, lost)
