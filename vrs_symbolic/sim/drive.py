@@ -153,7 +153,7 @@ def vrs_recipe(sc: Scenario, gs: GainSet, path_obj, fm: Formation | None, *, v_m
 
     if (gs.rate_aware_options.speed_cap and fm is not None) or v_max_at is not None:
         return None
-    return path_follower_recipe(path_obj, gs.pursuit, sc.vrs_substeps, sc.lookahead, sc.reading)
+    return path_follower_recipe(path_obj, gs.pursuit, sc.vrs_substeps, sc.law.lookahead, sc.law.reading)
 
 
 def module_drive(sc: Scenario, fm: Formation, vrs: VrsTrajectory, q_F0, *, use_listed: bool = True,
