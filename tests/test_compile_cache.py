@@ -130,3 +130,28 @@ def test_build_missing_recipes_builds_the_missing_ones_and_leaves_the_cached_alo
                                            ("vrs_test_recipe(8)", lambda: ca.Function("vrs_test_cache_8", [x], [x * x]))]) == 1
     g = compiled.prepare_recipe("vrs_test_recipe(8)", must_not_build)  # now cached
     assert float(g(3.0)) == 9.0
+
+
+def test_a_serialized_recipe_is_built_once_then_loaded_and_a_bad_file_is_rebuilt(tmp_path, monkeypatch):
+    import numpy as np
+
+    from vrs_symbolic.sim.compiled import serialized_recipe
+
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path))
+    builds = []
+
+    def build():
+        builds.append(1)
+        x = ca.SX.sym("x", 2)
+        return ca.Function("square_sum", [x], [ca.sumsqr(x) + ca.sin(x[0])])
+
+    first = serialized_recipe("square_sum()", build)
+    again = serialized_recipe("square_sum()", build)
+    assert len(builds) == 1 and again.name() == "square_sum"
+    assert float(again([0.5, 2.0])) == float(first([0.5, 2.0])) == 0.25 + 4.0 + float(np.sin(0.5))
+    (saved,) = tmp_path.glob("graph_*.casadi")
+    saved.write_text("not a casadi file")
+    assert float(serialized_recipe("square_sum()", build)([1.0, 0.0])) == 1.0 + float(np.sin(1.0))
+    assert len(builds) == 2  # the bad file built again (and replaced)
+    with pytest.raises(TypeError, match="recipe"):
+        serialized_recipe("", build)

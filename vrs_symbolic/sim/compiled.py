@@ -208,6 +208,34 @@ def prepare_recipe(recipe: str, build, backend: str = "compiled") -> ca.Function
     return g
 
 
+def serialized_recipe(recipe: str, build) -> ca.Function:
+    """``build()``, or its graph loaded from the cache where an earlier process saved it (no compiler).
+
+    For Functions evaluated a few times per run on CasADi's VM, whose graph costs more to build
+    than to load (the linked plant's Jacobian of the before-run stiffness check: 55 ms to build, 6
+    ms to load for cross9). The key is :func:`recipe_digest` without a compiler: the recipe, the
+    package's source and casadi's version. A file that does not load is built again.
+    """
+    _check_recipe(recipe)
+    key = hashlib.sha256("\n".join([recipe, source_digest(), ca.__version__]).encode()).hexdigest()[:16]
+    path = cache_dir() / f"graph_{key}.casadi"
+    try:
+        if path.is_file():
+            return ca.Function.load(str(path))
+    except RuntimeError:
+        pass  # a truncated or foreign file: built again below
+    f = build()
+    part = path.with_suffix(f".{os.getpid()}.part")
+    try:
+        f.save(str(part))
+        os.replace(part, path)
+    except (OSError, RuntimeError):
+        pass  # a cache that cannot be written only costs the next process the graph
+    finally:
+        part.unlink(missing_ok=True)
+    return f
+
+
 def prepare_recipes(recipes, max_workers: int | None = None) -> list[ca.Function]:
     """:func:`prepare_recipe` for several ``(recipe, build)`` pairs, compiled: the cached ones loaded,
     the others built and compiled in parallel (:func:`compile_functions`)."""

@@ -20,6 +20,7 @@ import casadi as ca
 import numpy as np
 
 from vrs_symbolic.params import AdmittanceParams, ModelParams
+from vrs_symbolic.sim.compiled import serialized_recipe
 from vrs_symbolic.symbolic.frames import admittance_euler_pole
 from vrs_symbolic.symbolic.layouts import LINK_PARAMETERS, LINKED_PLANT_STATE
 from vrs_symbolic.symbolic.links import linked_plant_ode_function
@@ -56,11 +57,15 @@ RK4_STABILITY_LIMIT = 2.78
 
 @functools.lru_cache(maxsize=16)
 def _linked_plant_jacobian(n_modules: int, pairs) -> ca.Function:
-    """d xdot / dx of the linked plant ODE (the simulator's own Function), torques held at zero."""
-    f = linked_plant_ode_function(n_modules, pairs)
-    x = ca.SX.sym("x", f.size1_in(0))
-    p = ca.SX.sym("p", f.size1_in(2))
-    return ca.Function("linked_plant_jacobian", [x, p], [ca.jacobian(f(x, ca.DM.zeros(f.size1_in(1)), p), x)])
+    """d xdot / dx of the linked plant ODE (the simulator's own Function), torques held at zero
+    (its graph loaded from the cache where a process saved it: building it is most of the check)."""
+    def build() -> ca.Function:
+        f = linked_plant_ode_function(n_modules, pairs)
+        x = ca.SX.sym("x", f.size1_in(0))
+        p = ca.SX.sym("p", f.size1_in(2))
+        return ca.Function("linked_plant_jacobian", [x, p], [ca.jacobian(f(x, ca.DM.zeros(f.size1_in(1)), p), x)])
+
+    return serialized_recipe(f"linked_plant_jacobian({n_modules!r}, {tuple(pairs)!r})", build)
 
 
 @dataclass(frozen=True)
