@@ -29,6 +29,11 @@ def test_the_verdicts_follow_the_targets_of_issue_24():
 
 def test_without_runs_the_section_says_why():
     assert "Not computed: no C compiler" in sil_markdown({"rows": [], "skipped": "no C compiler"})
+    rows = {"rows": [_row("fig10", "c-double", 0.041, 0.0), _row("fig10", "c-float", 0.041, 1e-7)]}
+    assert "On the target architecture: not run (qemu-arm not found" in sil_markdown(
+        {**rows, "arm": {"rows": [], "skipped": "qemu-arm not found (Debian: qemu-user)"}})
+    text = sil_markdown({**rows, "arm": {"rows": [{"precision": "float", "calls": 909, "position_deviation_m": 0.0}]}})
+    assert "float: 909 calls, largest module position difference 0 m." in text
 
 
 @pytest.mark.slow

@@ -28,7 +28,7 @@ from vrs_symbolic.codegen.functions import ExportOptions
 from vrs_symbolic.codegen.native import NativeBundle, build_shared_library
 from vrs_symbolic.symbolic.controllers import LawOptions
 
-__all__ = ["CONTROLLERS", "c_module_step", "controller_label"]
+__all__ = ["CONTROLLERS", "c_module_step", "controller_label", "export_options_of"]
 
 #: ``vrs simulate --controller``: the CasADi Functions, or the generated C.
 CONTROLLERS = ("casadi", "c")
@@ -48,7 +48,7 @@ def controller_label(controller: str, precision: str | None) -> str:
     return f"c-{precision}"
 
 
-def _export_options(options: LawOptions) -> ExportOptions:
+def export_options_of(options: LawOptions) -> ExportOptions:
     if not isinstance(options, LawOptions):
         raise TypeError(f"options: expected a LawOptions, got {type(options).__name__}")
     fields = {f.name: getattr(options, f.name) for f in dataclasses.fields(LawOptions)}
@@ -77,7 +77,7 @@ def c_module_step(options: LawOptions, precision: str = "double", cache: str | o
     """
     if precision not in PRECISIONS:
         raise ValueError(f"precision: expected one of {PRECISIONS}, got {precision!r}")
-    bundle = render_bundle(BundleConfig(precision=precision, options=_export_options(options)))
+    bundle = render_bundle(BundleConfig(precision=precision, options=export_options_of(options)))
     if cache is None:
         from vrs_symbolic.sim.compiled import cache_dir
 

@@ -13,7 +13,7 @@ import numpy as np
 from vrs_symbolic.metrics import compute_metrics
 from vrs_symbolic.report.common import _fmt
 
-__all__ = ["SIL_CASES", "SIL_PRECISIONS", "sil_runs", "sil_markdown", "section_sil"]
+__all__ = ["SIL_CASES", "SIL_PRECISIONS", "ARM_CASE", "ARM_DURATION_S", "sil_runs", "arm_runs", "sil_markdown", "section_sil"]
 
 #: The scenarios of the section (issue 24: "a row per precision for fig10 and exp2").
 SIL_CASES = ("fig10", "exp2")
@@ -60,6 +60,34 @@ def sil_runs(cases=SIL_CASES) -> dict:
                          **{k: m[k] for k in ("mean_pos_err_after_5s_m", "max_pos_err_after_5s_m", "link_force_rms_n",
                                               "diverged")},
                          "position_deviation_m": deviation, "mean_err_relative": relative})
+    return {"rows": rows, "arm": arm_runs()}
+
+
+#: The ARM closed loop of the section: fig10's first 10 s (issue 24, "a short case").
+ARM_CASE, ARM_DURATION_S = "fig10", 10.0
+
+
+def arm_runs() -> dict:
+    """fig10's first 10 s with the module controllers built for 32-bit ARM under qemu against the same C
+    built for the host, per precision: ``{"rows": [{precision, calls, position_deviation_m}]}``, or
+    ``{"rows": [], "skipped": reason}`` without the cross tools."""
+    from vrs_symbolic.codegen.arm_loop import arm_toolchain_missing, qemu_module_step
+    from vrs_symbolic.codegen.sil import c_module_step
+    from vrs_symbolic.sim import plan_run, run_plan
+
+    missing = arm_toolchain_missing()
+    if missing:
+        return {"rows": [], "skipped": missing}
+    plan = plan_run(ARM_CASE, duration_s=ARM_DURATION_S)
+    rows = []
+    for precision in SIL_PRECISIONS:
+        host = run_plan(plan, module_loop="python", module_step=c_module_step(plan.law_options, precision))
+        with qemu_module_step(plan.law_options, precision) as step:
+            arm = run_plan(plan, module_loop="python", module_step=step)
+            calls = step.calls
+        same = arm.modules.X.shape == host.modules.X.shape
+        rows.append({"precision": precision, "calls": calls,
+                     "position_deviation_m": float(np.max(np.abs(_positions(arm) - _positions(host)))) if same else None})
     return {"rows": rows}
 
 
@@ -96,7 +124,19 @@ def sil_markdown(runs: dict) -> str:
                 and not (single["diverged"] and not double["diverged"]))
         verdicts.append(f"`{name}`: double {'within' if d_ok else '**not** within'} 1e-9 m of the CasADi loop; "
                         f"float {'within' if f_ok else '**not** within'} 1 % of double")
-    return "\n".join(lines + ["", "; ".join(verdicts) + "."])
+    lines += ["", "; ".join(verdicts) + "."]
+    arm = runs.get("arm", {"rows": [], "skipped": "not run"})
+    if arm["rows"]:
+        parts = [f"{r['precision']}: {r['calls']} calls, largest module position difference "
+                 f"{'-' if r['position_deviation_m'] is None else format(r['position_deviation_m'], '.2g')} m"
+                 for r in arm["rows"]]
+        lines += ["", f"On the target architecture: `{ARM_CASE}`'s first {ARM_DURATION_S:g} s with the module "
+                      "controllers cross-compiled for 32-bit ARM (`arm-linux-gnueabihf-gcc`, static) and stepped under "
+                      "`qemu-arm` (`vrs_symbolic.codegen.arm_loop`), against the same C built for the host: "
+                  + "; ".join(parts) + "."]
+    else:
+        lines += ["", f"On the target architecture: not run ({arm.get('skipped', 'not run')})."]
+    return "\n".join(lines)
 
 
 def section_sil(cases=SIL_CASES) -> str:
