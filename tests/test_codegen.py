@@ -624,3 +624,15 @@ def test_cli_check_end_to_end(tmp_path):
     m4 = next(s for s in report["steps"] if s["name"] == "m4")
     if m4["status"] == "ok":
         assert f"| {m4['image']['text']} / {m4['image']['data']} / {m4['image']['bss']} |" in readme
+
+
+def test_every_exported_function_has_a_sampler_and_an_unknown_key_is_named():
+    from vrs_symbolic.codegen import parity as par
+    from vrs_symbolic.codegen.functions import ExportOptions, exported_functions
+    from vrs_symbolic.params import load_gains
+
+    for name in ("paper", "paper-robust-rate-aware"):
+        keys = {e.key for e in exported_functions(ExportOptions.for_gain_set(load_gains(name)))}
+        assert keys <= set(par.SAMPLERS), keys - set(par.SAMPLERS)
+    with pytest.raises(KeyError, match="no sampler for 'warp_drive'"):
+        par.sample_inputs("warp_drive", None, 3, np.random.default_rng(0))

@@ -114,10 +114,34 @@ def _perturbed(vector: np.ndarray, n: int, rng: np.random.Generator, rel: float 
     return vector[None, :] * rng.uniform(1 - rel, 1 + rel, size=(n, vector.size))
 
 
-def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Generator,
-                  gains: GainSet | None = None) -> list[np.ndarray]:
-    """Random inputs of exported function ``key``: one (n, size) array per input, in order."""
-    gains = gains or GainSet()
+@dataclass
+class _Draws:
+    """The draws every sampler starts from, made in one order (so a seed gives the same inputs)."""
+
+    n: int
+    rng: np.random.Generator
+    gains: GainSet
+    dt: np.ndarray
+    pose: np.ndarray
+    pose_r: np.ndarray
+    V: np.ndarray
+    V_r: np.ndarray
+    module_gains: np.ndarray
+    model: np.ndarray
+    pursuit: np.ndarray
+
+    def ctrl_state(self, V_c: np.ndarray) -> np.ndarray:
+        n, rng, dt = self.n, self.rng, self.dt
+        z = rng.uniform(-0.5, 0.5, size=(n, 2))
+        accel = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
+        Vc_prev = V_c - dt * accel  # one plausible acceleration step before
+        e_c = self.V - V_c
+        ec_prev = e_c - dt * np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
+        started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
+        return np.column_stack([z, Vc_prev, ec_prev, started])
+
+
+def _draws(n: int, rng: np.random.Generator, gains: GainSet) -> _Draws:
     dt = rng.uniform(0.01, 0.1, size=(n, 1))
     pose = np.column_stack([rng.uniform(-50, 50, n), rng.uniform(-50, 50, n), rng.uniform(-np.pi, np.pi, n)])
     pose_r = np.column_stack([pose[:, 0] + rng.uniform(-2, 2, n), pose[:, 1] + rng.uniform(-2, 2, n),
@@ -128,119 +152,162 @@ def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Genera
     model = _perturbed(gains.model.to_vector(), n, rng)
     pursuit = _perturbed(gains.pursuit.to_vector(), n, rng)
     pursuit[:, PursuitGains.layout().index("k_d")] = rng.uniform(0, 0.1, n)  # the paper's 0 perturbed stays 0
+    return _Draws(n, rng, gains, dt, pose, pose_r, V, V_r, module_gains, model, pursuit)
 
-    def ctrl_state(V_c):
-        z = rng.uniform(-0.5, 0.5, size=(n, 2))
-        accel = np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
-        Vc_prev = V_c - dt * accel  # one plausible acceleration step before
-        e_c = V - V_c
-        ec_prev = e_c - dt * np.column_stack([rng.uniform(-3, 3, n), rng.uniform(-3, 3, n)])
-        started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
-        return np.column_stack([z, Vc_prev, ec_prev, started])
 
-    if key == "kinematic_law":
-        return [pose, pose_r, V_r, module_gains[:, :3]]
-    if key == "asmc_step":
-        V_c = V + np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)])
-        return [V, V_c, ctrl_state(V_c), module_gains, model, dt]
-    if key == "module_step":
-        V_c = reference_outputs(function_for_key("kinematic_law"), [pose, pose_r, V_r, module_gains[:, :3]])[0]
-        extra_gains = function.size1_in(5) - module_gains.shape[1]
-        if extra_gains in (RateAwareGains.size(), RateAwareGains.size() + RobustGains.size()):
-            # the rate-aware layer's numbers follow
-            module_gains = np.column_stack([module_gains, _perturbed(gains.rate_aware.to_vector(), n, rng)])
-        if function.size1_in(5) > module_gains.shape[1]:  # then the robust layer's
-            module_gains = np.column_stack([module_gains, _perturbed(gains.robust.to_vector(), n, rng)])
-        state = ctrl_state(V_c)
-        if function.size1_in(4) > state.shape[1]:  # the robust layer's state (its size tells which switches)
-            from vrs_symbolic.symbolic.layouts import ROBUST_OBSERVER_STATE, ROBUST_RESISTANCE_STATE
+def _kinematic_law(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    return [d.pose, d.pose_r, d.V_r, d.module_gains[:, :3]]
 
-            extra_state = function.size1_in(4) - state.shape[1]
-            names = ((ROBUST_RESISTANCE_STATE if extra_state != len(ROBUST_OBSERVER_STATE) else ())
-                     + (ROBUST_OBSERVER_STATE if extra_state != len(ROBUST_RESISTANCE_STATE) else ()))
-            ranges = {"theta_roll": (0.5, 2.0), "theta_turn": (0.5, 2.0), "d_v": (-3, 3), "d_omega": (-3, 3),
-                      "tau_prev_left": (-20, 20), "tau_prev_right": (-20, 20)}
-            state = np.column_stack([state] + [rng.uniform(*ranges[e], n) for e in names])
-        return [pose, V, pose_r, V_r, state, module_gains, model, dt]
-    if key == "ppc_pid_step":
-        distance = rng.uniform(0.5, 20, n)
-        behind = rng.uniform(size=n) < 0.1
-        bearing = pose[:, 2] + np.where(behind, rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi / 2, np.pi / 2, n))
-        target = pose[:, :2] + distance[:, None] * np.column_stack([np.cos(bearing), np.sin(bearing)])
-        v_F = rng.uniform(-1, 6, size=(n, 1))
-        s_remaining = np.where(rng.uniform(size=n) < 0.3, np.inf, rng.uniform(0, 200, n))[:, None]
-        pid_state = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)])
-        inputs = [pose, v_F, target, s_remaining, pid_state, pursuit, dt]
-        if function.n_in() > len(inputs):  # the formation-aware speed cap (v_module_max, l_max, kappa_j, d_j)
-            P = (function.size1_in(len(inputs)) - 2) // 2
-            inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n),
-                                           10 ** rng.uniform(-4, 0, (n, P)), np.sort(rng.uniform(0, 20, (n, P)), axis=1)]))
-        return inputs
-    if key == "vrs_step":
-        # ppc_pid_step's inputs (with the speed cap when vrs_step has it), the VRS state [q_F, v_F] in one vector
-        from vrs_symbolic.symbolic.pursuit import ppc_pid_step_function
 
-        q, v_F, *rest = sample_inputs("ppc_pid_step", ppc_pid_step_function(function.n_in() > 6), n, rng, gains)
-        return [np.column_stack([q, v_F]), *rest]
-    if key == "lookahead":
-        v_F = rng.uniform(-1, 6, size=(n, 1))
-        magnitude = 10 ** rng.uniform(-7, np.log10(2), n)
-        kappa = (np.where(rng.uniform(size=n) < 0.5, -1, 1) * magnitude)[:, None]
-        kappa[rng.uniform(size=n) < 0.02] = 0.0
-        return [v_F, kappa, pursuit]
-    if key == "admittance_step":
-        links = function.numel_in(1)
-        v_a = rng.uniform(-1, 1, size=(n, 2))
-        F = rng.uniform(0, 300, size=(n, links)) * (rng.uniform(size=(n, links)) < 0.8)  # some connectors unused
-        phi = rng.uniform(-np.pi, np.pi, size=(n, links))
-        adm = _perturbed(gains.admittance.to_vector(), n, rng)
-        return [v_a, F, phi, pose[:, 2:3], adm, dt]
-    if key == "estimator_step":
-        from vrs_symbolic.symbolic.estimator import EstimatorParams
+def _asmc_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    n, rng = d.n, d.rng
+    V_c = d.V + np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-1, 1, n)])
+    return [d.V, V_c, d.ctrl_state(V_c), d.module_gains, d.model, d.dt]
 
-        # a filter some periods in: the estimate within a few cm of the truth, its covariance that of a
-        # filter near its steady state (sigmas of cm and cm/s, correlations within +-0.5), readings
-        # that pass the gate and outliers that do not; started = 1 in 90 % of the samples
-        v = rng.uniform(-1, 6, size=(n, 1))
-        th = pose[:, 2:3]
-        s = np.column_stack([pose[:, :2], v * np.cos(th), v * np.sin(th)])
-        s += rng.normal(0, 1, size=(n, 4)) * np.array([0.03, 0.03, 0.05, 0.05])
-        sig = np.column_stack([10 ** rng.uniform(-2.5, -0.5, (n, 2)), 10 ** rng.uniform(-2.5, -0.5, (n, 2))])
-        rho = rng.uniform(-0.5, 0.5, size=(n, 4, 4))
-        rho = (rho + rho.transpose(0, 2, 1)) / 2
-        rho[:, np.arange(4), np.arange(4)] = 1.0
-        rho /= np.maximum(1.0, np.abs(rho).sum(axis=2, keepdims=True) - 1.0 + 1e-3)  # diagonally dominant: PD
-        rho[:, np.arange(4), np.arange(4)] = 1.0
-        P = sig[:, :, None] * rho * sig[:, None, :]
-        iu = np.triu_indices(4)
-        cov = P[:, iu[0], iu[1]]
-        started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
-        state = np.column_stack([s, started]) * np.where(started > 0, 1.0, rng.uniform(size=(n, 1)) < 0.5)
-        outlier = rng.uniform(size=(n, 1)) < 0.1
-        p_meas = pose[:, :2] + rng.normal(0, 1, size=(n, 2)) * np.where(outlier, 1.0, 0.05)
-        th_meas = _wrap(th + rng.normal(0, 0.02, size=(n, 1)))
-        v_meas = v + rng.normal(0, 0.02, size=(n, 1))
-        params = _perturbed(EstimatorParams(lead_periods=1.0).to_vector(), n, rng)
-        gate = EstimatorParams.layout().index("gate_probability")
-        params[:, gate] = rng.uniform(0.9, 0.999, n)
-        return [state, cov, p_meas, th_meas, v_meas, params, dt]
-    if key in ("module_reference", "admitted_reference"):
-        # the VRS anywhere, moving at up to 6 m/s and 1.5 rad/s; slots up to 6 m out; a force of up to 300 N;
-        # the previous th_r any heading; v_a of up to 1 m/s; the measured module velocity within 2 m/s of eq (8)'s
-        V_F = np.column_stack([rng.uniform(-1, 6, n), rng.uniform(-1.5, 1.5, n)])
-        slot = np.column_stack([rng.uniform(0, 6, n), rng.uniform(-np.pi, np.pi, n)])
-        force = np.column_stack([rng.uniform(0, 300, n) * (rng.uniform(size=n) < 0.8), rng.uniform(-np.pi, np.pi, n)])
-        adm = _perturbed(gains.admittance.to_vector(), n, rng)
-        v_hold = np.full((n, 1), 1e-3)
-        th_prev = rng.uniform(-np.pi, np.pi, size=(n, 1))
-        if key == "module_reference":
-            return [pose, V_F, slot, force, np.column_stack([th_prev, rng.uniform(-1, 1, n)]), adm, dt, v_hold]
-        ref_state = np.column_stack([th_prev, rng.uniform(0, 1, n), rng.uniform(-1, 1, (n, 2))])
-        V_module = rng.uniform(-6, 6, size=(n, 2))
-        return [pose, V_F, slot, force, ref_state, V_module, adm, dt, v_hold]
-    if key == "path_search":
-        return _path_search_inputs(function, n, rng, pursuit)
-    raise KeyError(f"parity: no sampler for {key!r}")
+
+def _module_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    n, rng, gains = d.n, d.rng, d.gains
+    V_c = reference_outputs(function_for_key("kinematic_law"), [d.pose, d.pose_r, d.V_r, d.module_gains[:, :3]])[0]
+    module_gains = d.module_gains
+    extra_gains = function.size1_in(5) - module_gains.shape[1]
+    if extra_gains in (RateAwareGains.size(), RateAwareGains.size() + RobustGains.size()):
+        # the rate-aware layer's numbers follow
+        module_gains = np.column_stack([module_gains, _perturbed(gains.rate_aware.to_vector(), n, rng)])
+    if function.size1_in(5) > module_gains.shape[1]:  # then the robust layer's
+        module_gains = np.column_stack([module_gains, _perturbed(gains.robust.to_vector(), n, rng)])
+    state = d.ctrl_state(V_c)
+    if function.size1_in(4) > state.shape[1]:  # the robust layer's state (its size tells which switches)
+        from vrs_symbolic.symbolic.layouts import ROBUST_OBSERVER_STATE, ROBUST_RESISTANCE_STATE
+
+        extra_state = function.size1_in(4) - state.shape[1]
+        names = ((ROBUST_RESISTANCE_STATE if extra_state != len(ROBUST_OBSERVER_STATE) else ())
+                 + (ROBUST_OBSERVER_STATE if extra_state != len(ROBUST_RESISTANCE_STATE) else ()))
+        ranges = {"theta_roll": (0.5, 2.0), "theta_turn": (0.5, 2.0), "d_v": (-3, 3), "d_omega": (-3, 3),
+                  "tau_prev_left": (-20, 20), "tau_prev_right": (-20, 20)}
+        state = np.column_stack([state] + [rng.uniform(*ranges[e], n) for e in names])
+    return [d.pose, d.V, d.pose_r, d.V_r, state, module_gains, d.model, d.dt]
+
+
+def _ppc_pid_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    n, rng, pose = d.n, d.rng, d.pose
+    distance = rng.uniform(0.5, 20, n)
+    behind = rng.uniform(size=n) < 0.1
+    bearing = pose[:, 2] + np.where(behind, rng.uniform(-np.pi, np.pi, n), rng.uniform(-np.pi / 2, np.pi / 2, n))
+    target = pose[:, :2] + distance[:, None] * np.column_stack([np.cos(bearing), np.sin(bearing)])
+    v_F = rng.uniform(-1, 6, size=(n, 1))
+    s_remaining = np.where(rng.uniform(size=n) < 0.3, np.inf, rng.uniform(0, 200, n))[:, None]
+    pid_state = np.column_stack([rng.uniform(-2, 2, n), rng.uniform(-3, 3, n)])
+    inputs = [pose, v_F, target, s_remaining, pid_state, d.pursuit, d.dt]
+    if function.n_in() > len(inputs):  # the formation-aware speed cap (v_module_max, l_max, kappa_j, d_j)
+        P = (function.size1_in(len(inputs)) - 2) // 2
+        inputs.append(np.column_stack([rng.uniform(2, 15, n), rng.uniform(0, 6, n),
+                                       10 ** rng.uniform(-4, 0, (n, P)), np.sort(rng.uniform(0, 20, (n, P)), axis=1)]))
+    return inputs
+
+
+def _vrs_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    # ppc_pid_step's inputs (with the speed cap when vrs_step has it), the VRS state [q_F, v_F] in one vector
+    from vrs_symbolic.symbolic.pursuit import ppc_pid_step_function
+
+    q, v_F, *rest = sample_inputs("ppc_pid_step", ppc_pid_step_function(function.n_in() > 6), d.n, d.rng, d.gains)
+    return [np.column_stack([q, v_F]), *rest]
+
+
+def _lookahead(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    n, rng = d.n, d.rng
+    v_F = rng.uniform(-1, 6, size=(n, 1))
+    magnitude = 10 ** rng.uniform(-7, np.log10(2), n)
+    kappa = (np.where(rng.uniform(size=n) < 0.5, -1, 1) * magnitude)[:, None]
+    kappa[rng.uniform(size=n) < 0.02] = 0.0
+    return [v_F, kappa, d.pursuit]
+
+
+def _admittance_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    n, rng = d.n, d.rng
+    links = function.numel_in(1)
+    v_a = rng.uniform(-1, 1, size=(n, 2))
+    F = rng.uniform(0, 300, size=(n, links)) * (rng.uniform(size=(n, links)) < 0.8)  # some connectors unused
+    phi = rng.uniform(-np.pi, np.pi, size=(n, links))
+    adm = _perturbed(d.gains.admittance.to_vector(), n, rng)
+    return [v_a, F, phi, d.pose[:, 2:3], adm, d.dt]
+
+
+def _estimator_step(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    from vrs_symbolic.symbolic.estimator import EstimatorParams
+
+    n, rng, pose = d.n, d.rng, d.pose
+    # a filter some periods in: the estimate within a few cm of the truth, its covariance that of a
+    # filter near its steady state (sigmas of cm and cm/s, correlations within +-0.5), readings
+    # that pass the gate and outliers that do not; started = 1 in 90 % of the samples
+    v = rng.uniform(-1, 6, size=(n, 1))
+    th = pose[:, 2:3]
+    s = np.column_stack([pose[:, :2], v * np.cos(th), v * np.sin(th)])
+    s += rng.normal(0, 1, size=(n, 4)) * np.array([0.03, 0.03, 0.05, 0.05])
+    sig = np.column_stack([10 ** rng.uniform(-2.5, -0.5, (n, 2)), 10 ** rng.uniform(-2.5, -0.5, (n, 2))])
+    rho = rng.uniform(-0.5, 0.5, size=(n, 4, 4))
+    rho = (rho + rho.transpose(0, 2, 1)) / 2
+    rho[:, np.arange(4), np.arange(4)] = 1.0
+    rho /= np.maximum(1.0, np.abs(rho).sum(axis=2, keepdims=True) - 1.0 + 1e-3)  # diagonally dominant: PD
+    rho[:, np.arange(4), np.arange(4)] = 1.0
+    P = sig[:, :, None] * rho * sig[:, None, :]
+    iu = np.triu_indices(4)
+    cov = P[:, iu[0], iu[1]]
+    started = (rng.uniform(size=(n, 1)) < 0.9).astype(float)
+    state = np.column_stack([s, started]) * np.where(started > 0, 1.0, rng.uniform(size=(n, 1)) < 0.5)
+    outlier = rng.uniform(size=(n, 1)) < 0.1
+    p_meas = pose[:, :2] + rng.normal(0, 1, size=(n, 2)) * np.where(outlier, 1.0, 0.05)
+    th_meas = _wrap(th + rng.normal(0, 0.02, size=(n, 1)))
+    v_meas = v + rng.normal(0, 0.02, size=(n, 1))
+    params = _perturbed(EstimatorParams(lead_periods=1.0).to_vector(), n, rng)
+    gate = EstimatorParams.layout().index("gate_probability")
+    params[:, gate] = rng.uniform(0.9, 0.999, n)
+    return [state, cov, p_meas, th_meas, v_meas, params, d.dt]
+
+
+def _reference_draws(d: _Draws):
+    # the VRS anywhere, moving at up to 6 m/s and 1.5 rad/s; slots up to 6 m out; a force of up to 300 N;
+    # the previous th_r any heading; v_a of up to 1 m/s; the measured module velocity within 2 m/s of eq (8)'s
+    n, rng = d.n, d.rng
+    V_F = np.column_stack([rng.uniform(-1, 6, n), rng.uniform(-1.5, 1.5, n)])
+    slot = np.column_stack([rng.uniform(0, 6, n), rng.uniform(-np.pi, np.pi, n)])
+    force = np.column_stack([rng.uniform(0, 300, n) * (rng.uniform(size=n) < 0.8), rng.uniform(-np.pi, np.pi, n)])
+    adm = _perturbed(d.gains.admittance.to_vector(), n, rng)
+    v_hold = np.full((n, 1), 1e-3)
+    th_prev = rng.uniform(-np.pi, np.pi, size=(n, 1))
+    return V_F, slot, force, adm, v_hold, th_prev
+
+
+def _module_reference(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    V_F, slot, force, adm, v_hold, th_prev = _reference_draws(d)
+    return [d.pose, V_F, slot, force, np.column_stack([th_prev, d.rng.uniform(-1, 1, d.n)]), adm, d.dt, v_hold]
+
+
+def _admitted_reference(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    V_F, slot, force, adm, v_hold, th_prev = _reference_draws(d)
+    ref_state = np.column_stack([th_prev, d.rng.uniform(0, 1, d.n), d.rng.uniform(-1, 1, (d.n, 2))])
+    V_module = d.rng.uniform(-6, 6, size=(d.n, 2))
+    return [d.pose, V_F, slot, force, ref_state, V_module, adm, d.dt, v_hold]
+
+
+def _path_search(d: _Draws, function: ca.Function) -> list[np.ndarray]:
+    return _path_search_inputs(function, d.n, d.rng, d.pursuit)
+
+
+#: The sampler of each exported function: its inputs drawn from the common draws (a physical region).
+SAMPLERS = {"kinematic_law": _kinematic_law, "asmc_step": _asmc_step, "module_step": _module_step,
+            "ppc_pid_step": _ppc_pid_step, "vrs_step": _vrs_step, "lookahead": _lookahead,
+            "admittance_step": _admittance_step, "estimator_step": _estimator_step,
+            "module_reference": _module_reference, "admitted_reference": _admitted_reference,
+            "path_search": _path_search}
+
+
+def sample_inputs(key: str, function: ca.Function, n: int, rng: np.random.Generator,
+                  gains: GainSet | None = None) -> list[np.ndarray]:
+    """Random inputs of exported function ``key``: one (n, size) array per input, in order (:data:`SAMPLERS`)."""
+    sampler = SAMPLERS.get(key)
+    if sampler is None:
+        raise KeyError(f"parity: no sampler for {key!r}")
+    return sampler(_draws(n, rng, gains or GainSet()), function)
 
 
 #: Samples of a function whose inputs are large (a path table per record) are capped at this many.
