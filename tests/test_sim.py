@@ -173,3 +173,25 @@ def test_resistance_scale_equals_a_plant_with_that_much_more_resistance():
     assert np.max(np.abs(scaled.X - base.modules.X)) > 1e-4
     with pytest.raises(ValueError, match="resistance_scale"):
         simulate_modules(*args, nominal, resistance_scale=np.ones((2, 2)), **common)
+
+
+def test_signals_are_read_by_name():
+    from vrs_symbolic.symbolic.layouts import PLANT_STATE
+
+    res = simulate("exp2", duration_s=3.0)
+    X = res.modules.X
+    assert res.sample("X") is X
+    assert np.array_equal(res.sample("v"), X[..., PLANT_STATE.index("v")])
+    assert np.array_equal(res.sample("p"), X[..., :2]) and res.sample("q").shape == X.shape[:2] + (3,)
+    assert res.sample("tau") is res.modules.logs["tau"] and res.sample("q_r").shape[-1] == 3
+    assert res.sample("link_force").shape[1:] == (res.formation.n_links, 2)
+    assert np.array_equal(res.sample("vrs.t"), res.vrs["t"])
+    with pytest.raises(KeyError, match="no signal 'torque'.*'tau'"):
+        res.sample("torque")
+    with pytest.raises(KeyError, match="no VRS signal 'speed'"):
+        res.sample("vrs.speed")
+    with pytest.raises(TypeError, match="name"):
+        res.sample(3)
+    vrs_only = simulate("fig6", duration_s=2.0)
+    with pytest.raises(KeyError, match="no modules"):
+        vrs_only.sample("tau")

@@ -73,6 +73,23 @@ class SimResult:
     seed: int | None = None  # the noise seed the run used (the scenario's, or the one given)
     plan: RunPlan | None = None  # the plan the run ran (None: a result put together by hand)
 
+    def sample(self, name: str) -> np.ndarray:
+        """A signal of the run by name (not by position): ``vrs.KEY`` for the VRS log (``vrs.t``,
+        ``vrs.x``, ... :class:`~vrs_symbolic.sim.vrs.VrsTrajectory`), else the modules'
+        (:meth:`~vrs_symbolic.sim.modules.ModuleTrajectory.sample`: ``x``, ``q``, ``V``, ``q_r``,
+        ``tau``, ``link_force`` ...). An unknown name is a KeyError that lists the known ones."""
+        if not isinstance(name, str):
+            raise TypeError(f"name: expected a signal name (str), got {type(name).__name__}")
+        if name.startswith("vrs."):
+            key = name[4:]
+            if key not in self.vrs.data:
+                raise KeyError(f"name: no VRS signal {key!r}; known: {sorted('vrs.' + k for k in self.vrs.data)}")
+            return self.vrs.data[key]
+        if self.modules is None:
+            raise KeyError(f"name: {name!r} is a module signal, but this run has no modules (VRS only: "
+                           f"{sorted('vrs.' + k for k in self.vrs.data)})")
+        return self.modules.sample(name)
+
     @property
     def diverged(self) -> bool:
         """The run diverged: the VRS lost its path (:func:`vrs_symbolic.sim.vrs.lost_path`) or

@@ -243,6 +243,36 @@ class ModuleTrajectory:
     group_X_end: np.ndarray | None = None  # (N, 5) per column, the state after its group's last step
     reading_error: np.ndarray | None = None  # (K, N, 5) what the controllers read of X at t_k, minus X (sensors, latency, estimator)
 
+    def signal_names(self) -> tuple[str, ...]:
+        """The names :meth:`sample` knows: the plant state's entries and groups (``x``, ``p``, ``V``, ...),
+        the logged commands and references (``q_r``, ``tau``, ...), ``X`` and ``C``, and, linked,
+        ``link_force``, ``link_separation`` and ``link_measured``."""
+        names = ["X", *PLANT_STATE.entries, *PLANT_STATE.groups, *self.logs]
+        if self.C is not None:
+            names.append("C")
+        if self.links is not None:
+            names += ["link_force", "link_separation", "link_measured"]
+        return tuple(dict.fromkeys(names))
+
+    def sample(self, name: str) -> np.ndarray:
+        """The named signal at the control instants, (K, N, dim); a scalar entry of the plant state
+        (``x``, ``v`` ...) (K, N); links (K, L, 2), ``link_measured`` (K, N, 2). A view, not a copy.
+        An unknown name is a KeyError listing :meth:`signal_names`."""
+        if not isinstance(name, str):
+            raise TypeError(f"name: expected a signal name (str), got {type(name).__name__}")
+        if name == "X":
+            return self.X
+        if name in PLANT_STATE.entries or name in PLANT_STATE.groups:
+            return self.X[..., PLANT_STATE.slice(name) if name in PLANT_STATE.groups else PLANT_STATE.index(name)]
+        if name in self.logs:
+            return self.logs[name]
+        if name == "C" and self.C is not None:
+            return self.C
+        if self.links is not None and name in ("link_force", "link_separation", "link_measured"):
+            return getattr(self.links, {"link_force": "force", "link_separation": "separation",
+                                        "link_measured": "measured"}[name])
+        raise KeyError(f"name: no signal {name!r} in this run; known: {list(self.signal_names())}")
+
     def group(self, g: int, columns, link_columns=None) -> "ModuleTrajectory":
         """The trajectory of group ``g`` (its module ``columns`` and, linked, its ``link_columns``)
         alone, as its own run would log it."""
