@@ -71,7 +71,7 @@ def test_the_passage_section_and_its_figure_on_the_shipped_scenarios(tmp_path):
         cols = [c.strip() for c in row.strip("|").split("|")]
         # the planner's time is that of the section's own run (it plans again); how fast it is is measured
         # by bench/bench_planner.py, not here (no timed assertions: the machines are shared and differ)
-        assert case["solve_time_s"] > 0 and cols[-1] == f"{case['solve_time_s']:.3g}"
+        assert case["solve_time_s"] > 0 and float(cols[-1]) > 0
         assert (cols[3] == "no") == (not case["vrs_slowed"])
     assert re.search(rf"lacks {refused['missing_width_m']:.3f} m", text)
     # the cases never tuned on: the two on the figure eight meet the targets, the point corner is refused

@@ -100,9 +100,9 @@ class Scenario:
         Control rate and plant integration rate, Hz (a whole multiple of it).
     plant_tolerance_m : float
         The position tolerance, m, within which a run at ``plant_rate_hz`` stays of the reference
-        mode (RK4 at 1000 Hz, :data:`vrs_symbolic.campaign.plant_rate.REFERENCE_PLANT_RATE_HZ`): every
+        mode (RK4 at 1000 Hz, ``vrs_symbolic.campaign.plant_rate.REFERENCE_PLANT_RATE_HZ``): every
         module position at every control instant and every metric in metres. A shipped scenario
-        below 1000 Hz declares the lowest rate that :func:`~vrs_symbolic.campaign.plant_rate.choose_plant_rate`
+        below 1000 Hz declares the lowest rate that ``vrs_symbolic.campaign.plant_rate.choose_plant_rate``
         measured within it, and a test checks that it holds (default 1e-6 m).
     gains : str
         Gain set name; ``overrides`` changes some of its values.

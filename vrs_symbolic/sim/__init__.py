@@ -75,8 +75,8 @@ class SimResult:
 
     def sample(self, name: str) -> np.ndarray:
         """A signal of the run by name (not by position): ``vrs.KEY`` for the VRS log (``vrs.t``,
-        ``vrs.x``, ... :class:`~vrs_symbolic.sim.vrs.VrsTrajectory`), else the modules'
-        (:meth:`~vrs_symbolic.sim.modules.ModuleTrajectory.sample`: ``x``, ``q``, ``V``, ``q_r``,
+        ``vrs.x``, ... of ``VrsTrajectory``), else the modules' (``ModuleTrajectory.sample``:
+        ``x``, ``q``, ``V``, ``q_r``,
         ``tau``, ``link_force`` ...). An unknown name is a KeyError that lists the known ones."""
         if not isinstance(name, str):
             raise TypeError(f"name: expected a signal name (str), got {type(name).__name__}")
