@@ -187,7 +187,7 @@ def against(rev: str, repeat: int) -> None:
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--trials", type=int, default=20, help="campaign trials (per-trial time = wall / trials)")
+    ap.add_argument("--trials", type=int, default=100, help="campaign trials (per-trial time = wall / trials)")
     ap.add_argument("--skip-cold", action="store_true")
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--plant-rates", default="1000,500,250", help="plant rates (Hz) of the ladder, the first the reference")
