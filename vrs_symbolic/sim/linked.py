@@ -351,11 +351,7 @@ def simulate_linked_trials(vrs_pose, vrs_velocity, slots, X0, parameters: LoopPa
             link_sep[sl] = res["link_separation"].transpose(1, 2, 0)
             pos_err = position_error(X_log[sl], logs["q_r"][sl])
             finite = np.isfinite(res["X_next"]).all(axis=0) & np.isfinite(res["C_next"]).all(axis=0)  # (S, TN)
-            ended = None
-            for j in range(S):
-                if watch.step(k + j, finite[j], pos_err[j], res["X_next"][plant_rows, j]):
-                    ended = j
-                    break
+            ended = watch.stretch(k, finite, pos_err, res["X_next"][plant_rows])
             last = S - 1 if ended is None else ended
             X, C, R = (res[n][:, last].copy() for n in ("X_next", "C_next", "R_next"))
             if ended is not None:

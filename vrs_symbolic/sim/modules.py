@@ -158,6 +158,13 @@ class DivergenceWatch:
                 self.X_end[cols] = X_next[:, cols].T
         return bool(self.diverged.all())
 
+    def stretch(self, k: int, finite_columns: np.ndarray, pos_err: np.ndarray, X_next: np.ndarray) -> int | None:
+        """:meth:`step` over the S periods of a stretch from step k, in order (``finite_columns``
+        (S, columns), ``pos_err`` (S, columns), ``X_next`` (5, S, columns)): the period at which
+        every group had ended, or None when some run on past it."""
+        return next((j for j in range(len(finite_columns))
+                     if self.step(k + j, finite_columns[j], pos_err[j], X_next[:, j])), None)
+
     def finish(self, X: np.ndarray) -> None:
         """The last state ``X`` (5, columns) of the groups that ran to the end."""
         for g in np.flatnonzero(~self.diverged):
@@ -551,7 +558,7 @@ def simulate_modules(vrs_pose, vrs_velocity, slots, X0, parameters: LoopParamete
                 logs[name][sl] = res[name].transpose(1, 2, 0)
             pos_err = position_error(X_log[sl], logs["q_r"][sl])
             finite = np.isfinite(res["X_next"]).all(axis=0) & np.isfinite(res["C_next"]).all(axis=0)
-            ended = next((j for j in range(S) if watch.step(k + j, finite[j], pos_err[j], res["X_next"][:, j])), None)
+            ended = watch.stretch(k, finite, pos_err, res["X_next"])
             last = S - 1 if ended is None else ended
             X, C, R = (res[n][:, last].copy() for n in ("X_next", "C_next", "R_next"))
             if ended is not None:
