@@ -185,6 +185,7 @@ def _fig10_path():
     return Path.from_spec({"kind": "figure_eight", "A": 50.0, "a": 0.05, "B": 20.0, "b": 0.1})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("precision", ["double", "float"])
 def test_path_update_follows_the_numpy_path_code(built, precision):
     path = _fig10_path()
@@ -280,6 +281,7 @@ def onboard_m4(tmp_path_factory):
     return onboard_footprint(out / "build-m4")
 
 
+@pytest.mark.slow
 def test_onboard_image_stack_within_2_kib(onboard_m4):
     from vrs_symbolic.codegen.footprint import ONBOARD_STACK_TARGET
 
@@ -298,6 +300,7 @@ def test_onboard_image_stack_within_2_kib(onboard_m4):
     assert onboard_m4["image"]["rodata"] < 4 * PATH_TABLE_POINTS, onboard_m4["image"]
 
 
+@pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason="the on-board image is 31300 B of .text with -flto (33176 B from the objects: "
                                       "path_search 13.4 KB, libm 7.9 KB, estimator 4.1 KB); without path_search and "
                                       "the estimator it is already 12692 B, leaving 3.7 KB for 17.5 KB of them "

@@ -69,6 +69,7 @@ def test_c_float_loop_tracks_the_double_one(c_steps):
     assert 0 < deviation <= 1e-3  # float: not bit-equal, and close (metres)
 
 
+@pytest.mark.slow
 @needs_cc
 def test_cli_records_the_controller(tmp_path, monkeypatch, capsys):
     from vrs_symbolic.cli import main
