@@ -138,3 +138,17 @@ def test_the_choice_needs_a_module_plant():
 
     with pytest.raises(ValueError, match="no formation"):
         choose_plant_rate("fig6")
+
+
+def test_the_report_names_the_runs_below_the_reference_plant_rate():
+    from types import SimpleNamespace
+
+    from vrs_symbolic.report.tables import plant_rate_note
+    from vrs_symbolic.scenarios import load_scenario
+
+    results = {n: (SimpleNamespace(scenario=load_scenario(n)), {}) for n in ("fig10", "exp1", "fig9", "fig6")}
+    text = plant_rate_note(results)
+    assert "`fig10` at 200 Hz (within 1e-06 m of the reference mode); `exp1` at 250 Hz" in text
+    assert "fig9" not in text and "fig6" not in text  # the reference mode, and a VRS-only scenario
+    only = plant_rate_note({"fig9": results["fig9"]})
+    assert only.endswith("every run here is in the reference mode.")

@@ -44,3 +44,4 @@ def test_exp2_in_the_loop_with_the_generated_c():
     assert rows["c-double"]["position_deviation_m"] <= 1e-9  # the same law, compiled from the same Function
     assert rows["c-float"]["mean_err_relative"] <= 0.01 and not rows["c-float"]["diverged"]
     assert 0 < rows["c-float"]["position_deviation_m"] < 0.01  # single precision does move it, a little
+

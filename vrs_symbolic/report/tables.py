@@ -8,7 +8,7 @@ import math
 from vrs_symbolic.report.common import _fmt, has_random_inputs
 from vrs_symbolic.scenarios import load_scenario
 
-__all__ = ["TABLE_KEYS", "CLAIM_REPEATS", "metrics_table", "claims_table", "repeat_rows"]
+__all__ = ["TABLE_KEYS", "CLAIM_REPEATS", "metrics_table", "claims_table", "repeat_rows", "plant_rate_note"]
 
 TABLE_KEYS = (
     ("mean_pos_err_after_5s_m", "mean pos err >5 s (m)"),
@@ -34,6 +34,24 @@ def metrics_table(results) -> str:
     for name, (result, m) in results.items():
         rows.append(f"| `{name}` | {result.scenario.paper} | " + " | ".join(_fmt(m[k]) for k, _ in TABLE_KEYS) + " |")
     return "\n".join(rows)
+
+
+def plant_rate_note(results) -> str:
+    """One sentence: the plant integration of the runs above, the rates below the 1 kHz reference mode
+    named with the tolerance each scenario declares (``plant_tolerance_m``)."""
+    coarse = {}
+    for name, (result, _) in results.items():
+        sc = result.scenario
+        if sc.is_formation and sc.plant_rate_hz < 1000.0:
+            coarse.setdefault((sc.plant_rate_hz, sc.plant_tolerance_m), []).append(f"`{name}`")
+    text = ("Plant: RK4 at each scenario's `plant_rate_hz`, 1 kHz (the reference mode) unless named here")
+    if not coarse:
+        return text + "; every run here is in the reference mode."
+    parts = [f"{', '.join(names)} at {rate:g} Hz (within {tol:g} m of the reference mode)"
+             for (rate, tol), names in sorted(coarse.items())]
+    return (text + ": " + "; ".join(parts) + ", the lowest rates `bench/bench_plant_rate.py` measured within the "
+            "declared tolerance (every module position at every control instant and every metric in metres; "
+            "`tests/test_plant_rate.py` checks each against a run at 1 kHz).")
 
 
 def _reference_text(claim, ref) -> str:

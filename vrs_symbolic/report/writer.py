@@ -12,7 +12,7 @@ import casadi as ca
 from vrs_symbolic import __version__
 from vrs_symbolic.params import atomic_write_text, load_gains
 from vrs_symbolic.report.findings import formation_findings, vrs_findings
-from vrs_symbolic.report.tables import CLAIM_REPEATS, TABLE_KEYS, claims_table, metrics_table
+from vrs_symbolic.report.tables import CLAIM_REPEATS, TABLE_KEYS, claims_table, metrics_table, plant_rate_note
 
 __all__ = ["READINGS", "write_report", "write_metrics_csv"]
 
@@ -88,6 +88,8 @@ def write_report(results, out_dir: FsPath, *, wall_s: float, sections: dict[str,
     w(metrics_table(results))
     w()
     w("XTE: cross-track error of the VRS. Position error: |p_i - p_i^d| of each module, averaged over modules and time.")
+    w()
+    w(plant_rate_note(results))
     w()
     w("## The paper's claims next to what was measured")
     w()
