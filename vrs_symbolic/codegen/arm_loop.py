@@ -111,6 +111,12 @@ class QemuModuleStep:
             shutil.rmtree(self._folder, ignore_errors=True)
             self._folder = None
 
+    def __del__(self):  # a step dropped without close(): end qemu and remove the executable's folder
+        try:
+            self.close()
+        except Exception:  # noqa: BLE001 - nothing to report to at interpreter exit
+            pass
+
     def __enter__(self):
         return self
 
@@ -156,10 +162,9 @@ def qemu_module_step(options, precision: str = "double", work: str | os.PathLike
     try:
         src = root / "src"
         write_bundle(bundle, src)
-        for cmd in ([tools["make"], "-C", str(src), "armhf-parity"],):
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            if proc.returncode != 0:
-                raise RuntimeError(f"the ARM build failed: {(proc.stderr or proc.stdout).strip()[-400:]}")
+        proc = subprocess.run([tools["make"], "-C", str(src), "armhf-parity"], capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"the ARM build failed: {(proc.stderr or proc.stdout).strip()[-400:]}")
         server = src / "step_server.c"
         server.write_text(STEP_SERVER_C % {"P": p, "N_IN": sum(in_sizes), "N_OUT": sum(out_sizes),
                                            "IN_SIZES": ", ".join(map(str, in_sizes)),
