@@ -20,7 +20,11 @@ Figures (ratio = toolkit wall time / numpy wall time, so smaller is faster; medi
 * ``vrs campaign fig10 --trials N --no-plots`` per trial (<= 0.012);
 * ``vrs --help`` and ``vrs list`` (fresh interpreters), as ratios to ``python -c pass`` (< 0.3 s);
 * ``simulate("fig10")`` at each ``--plant-rate`` of the ladder against the 1 kHz reference
-  mode (ratio of the two, and the largest module position deviation from the reference, m).
+  mode (ratio of the two, and the largest module position deviation from the reference, m);
+* with ``--reproduce`` (each run takes minutes): ``vrs reproduce`` cold (an empty
+  ``VRS_CACHE_DIR``: no compiled Function, no stored result), again with ``--no-cache`` (compile
+  cache filled, every computation run: what a change to the code or an input costs), and again
+  as it is (the result cache filled: nothing changed) (<= 4), with cold minus each warm (<= 1).
 
 With ``--against REV`` it then times the commands (``python -c pass``, ``vrs --help``, ``vrs list``,
 ``vrs simulate fig10 --no-plots`` linked, ``--links off`` and cold) of this checkout and of REV
@@ -192,6 +196,7 @@ def main(argv=None) -> None:
     ap.add_argument("--skip-campaign", action="store_true")
     ap.add_argument("--plant-rates", default="1000,500,250", help="plant rates (Hz) of the ladder, the first the reference")
     ap.add_argument("--against", metavar="REV", help="also time the commands against this git revision")
+    ap.add_argument("--reproduce", action="store_true", help="also time vrs reproduce cold, --no-cache and warm")
     args = ap.parse_args(argv)
     if args.repeat < 1 or args.trials < 1:
         raise ValueError(f"--repeat and --trials: expected positive integers, got {args.repeat!r}, {args.trials!r}")
@@ -244,8 +249,26 @@ def main(argv=None) -> None:
         t = median_time(lambda rate=rate: simulate("fig10", plant_rate_hz=rate), r)
         print(f"  {rate:6g} Hz: time ratio to {rates[0]:g} Hz {t / t_ref:6.3f} (speed-up {t_ref / t:5.2f}x), "
               f"ratio to numpy {t / t_np:7.4f}, largest module position deviation {dev:.3g} m", flush=True)
+    if args.reproduce:
+        reproduce_rows(t_np)
     if args.against:
         against(args.against, r)
+
+
+def reproduce_rows(t_np: float) -> None:
+    """``vrs reproduce`` cold, with ``--no-cache`` and warm, one run each (minutes apiece)."""
+    with tempfile.TemporaryDirectory(prefix="vrs_bench_reproduce_") as tmp:
+        env = {"VRS_CACHE_DIR": os.path.join(tmp, "cache")}
+        times = {}
+        for label, extra in (("cold", []), ("no-cache", ["--no-cache"]), ("warm", [])):
+            t0 = time.perf_counter()
+            command(["reproduce", "--out", os.path.join(tmp, f"out_{label}"), *extra], env)()
+            times[label] = time.perf_counter() - t0
+        row("vrs reproduce cold (empty VRS_CACHE_DIR)", times["cold"], t_np)
+        row("  --no-cache (compiled Functions kept)", times["no-cache"], t_np)
+        row("  warm (the result cache filled)", times["warm"], t_np, "[<= 4]")
+        row("  cold minus --no-cache (the builds)", times["cold"] - times["no-cache"], t_np, "[<= 1]")
+        row("  cold minus warm", times["cold"] - times["warm"], t_np, "[<= 1]")
 
 
 if __name__ == "__main__":

@@ -11,10 +11,13 @@ def pytest_configure(config):
     """The test run gets its own compile cache (never the user's ~/.cache/vrs-symbolic).
 
     ``VRS_TEST_CACHE_DIR`` names a folder to keep between runs (faster re-runs); otherwise a
-    fresh temporary folder is used and removed at the end.
+    fresh temporary folder is used and removed at the end. The pytest-xdist workers share the
+    controller's folder: a Function two workers need is built once (the cache's writes are atomic).
     """
     global _OWN_CACHE
     keep = os.environ.get("VRS_TEST_CACHE_DIR")
+    if hasattr(config, "workerinput") and os.environ.get("VRS_CACHE_DIR"):
+        return  # a pytest-xdist worker: the controller's folder (set before it started the workers), shared
     if keep:
         os.makedirs(keep, exist_ok=True)
         os.environ["VRS_CACHE_DIR"] = keep

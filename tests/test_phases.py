@@ -62,7 +62,7 @@ def test_reproduce_announces_every_phase(tmp_path, capsys, monkeypatch):
                         ("section_robustness", "robustness"), ("section_passage", "passage"),
                         ("section_left_out", "left out"), ("prebuild_loop_functions", None),
                         ("fair_baseline_markdown", "fair"), ("fair_baseline_runs", None),
-                        ("section_nmpc", "nmpc"),
+                        ("section_nmpc", "nmpc"), ("section_sil", "sil"),
                         ("write_metrics_csv", None)):
         monkeypatch.setattr(run, name, stand_in(name, value), raising=False)
     import vrs_symbolic.sim as sim
@@ -72,11 +72,17 @@ def test_reproduce_announces_every_phase(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(run, "compute_metrics", stand_in("compute_metrics", {"diverged": False}))
     monkeypatch.setattr(run, "rendered_figures", stand_in("rendered_figures", {"fig6_vrs.png": b"png"}))
     monkeypatch.setattr(run, "write_report", lambda results, out, **kw: out / "REPORT.md")
-    run.reproduce(tmp_path, ["fig6"], workers=1)
+    from vrs_symbolic.scenarios import known_scenarios
+
+    # every scenario (a subset leaves sections out), stand-ins: nothing for the result cache
+    run.reproduce(tmp_path, known_scenarios(), workers=1, cache=False)
     err = capsys.readouterr().err
     assert _phases(err, "vrs reproduce") == list(run.REPRODUCE_PHASES)
     assert re.search(r"^vrs reproduce: done in \d+\.\d s$", err, re.MULTILINE)
-    assert "simulate" in calls and "section_tuning" in calls and (tmp_path / "figures" / "fig6_vrs.png").is_file()
+    for section in ("section_tuning", "section_rate_aware", "section_robust_layer", "section_sil", "section_nmpc",
+                    "campaign_summary", "section_passage", "experiment_rows", "fair_baseline_runs"):
+        assert section in calls, section
+    assert "simulate" in calls and (tmp_path / "figures" / "fig6_vrs.png").is_file()
 
 
 @pytest.mark.slow

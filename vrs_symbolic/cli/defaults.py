@@ -132,6 +132,7 @@ OPTIONS: dict[str, tuple[LibraryArgument, ...]] = {
         _link("--scenario", _REPRODUCE, "scenarios"),
         _link("--no-plots", _REPRODUCE, "plots", negated=True),
         _link("--workers", _REPRODUCE, "workers"),
+        _link("--no-cache", _REPRODUCE, "cache", negated=True),
     ),
     "derive": (
         _link("--out", "vrs_symbolic.derive:write_derivations", "out_dir"),

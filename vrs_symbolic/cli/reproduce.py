@@ -27,6 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="worker processes for the figures and the report sections that need none of the "
                              "runs (tuned gains, rate-aware law); default: 2 on a multi-core machine; 1 = all in "
                              "this process")
+    parser.add_argument("--no-cache", action="store_true",
+                        help="compute everything, and store nothing, instead of reading what an earlier reproduce "
+                             "of the same code and inputs computed (the result cache, in the compile cache's "
+                             "folder: keyed by every file of the package, the libraries, the compiler, the VRS_* "
+                             "environment and the arguments)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -34,6 +39,7 @@ def run(args: argparse.Namespace) -> int:
     names = selected_scenarios(args.scenario)  # an unknown name fails here, before any output
     out = output_folder(args.out, files=("REPORT.md", "metrics.csv"))
     print(f"vrs reproduce: {len(names)} scenarios -> {out}")
-    path = reproduce(out, names, plots=not args.no_plots, log=print, workers=args.workers)
+    path = reproduce(out, names, plots=not args.no_plots, log=print, workers=args.workers,
+                     cache=not args.no_cache)
     print(f"vrs reproduce: wrote {path}")
     return 0
