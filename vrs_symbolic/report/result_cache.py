@@ -102,10 +102,11 @@ def context_digest(roots=None, environ=None) -> str:
     Parameters
     ----------
     roots : sequence of path, optional
-        The folders hashed file by file (names and bytes); default :func:`input_roots`.
+        The folders hashed file by file (names and bytes); default ``input_roots()`` (the
+        package and the shipped data folders).
     environ : mapping, optional
         The environment (default ``os.environ``): its ``VRS_*`` variables outside
-        :data:`PRESENTATION_VARIABLES`, and ``MPLBACKEND``.
+        ``PRESENTATION_VARIABLES``, and ``MPLBACKEND``.
     """
     environ = os.environ if environ is None else environ
     h = hashlib.sha256()

@@ -182,7 +182,7 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         are the same.
     cache : bool, default True
         Read what an earlier reproduction of the same code and inputs computed, and store
-        what this one computes (:mod:`vrs_symbolic.report.result_cache`; its key covers the
+        what this one computes (:class:`~vrs_symbolic.report.result_cache.ResultCache`; its key covers the
         package's files, the libraries, the compiler, the environment and the arguments).
         ``False`` computes everything and stores nothing. A scenario given by a path of its
         own (not a shipped name) turns it off. The first line of REPORT.md says what was read.

@@ -330,12 +330,27 @@ class FastFunction:
 
     def set(self, input: int | str, value) -> None:
         """Set an argument that stays the same across calls (gains, parameters), by name or position."""
+        if isinstance(input, str) and input not in self.function.name_in():
+            raise ValueError(f"input: expected an input of {self.function.name()} ({self.function.name_in()}), "
+                             f"got {input!r}")
         index = self.function.index_in(input) if isinstance(input, str) else input
         self._args[index][:] = np.asarray(value, dtype=float).ravel(order="F")
 
-    def __call__(self, *args):
+    def __call__(self, *args, **named):
+        """Evaluate with ``args`` by position and ``named`` by input name (``None``: keep the last
+        value); returns the result buffers (:meth:`result` reads one by name)."""
         for buf, value in zip(self._args, args):
             if value is not None:
                 buf[:] = np.asarray(value, dtype=float).ravel(order="F") if np.ndim(value) > 1 else value
+        for name, value in named.items():
+            if value is not None:
+                self.set(name, value)
         self._trigger()
         return self._res
+
+    def result(self, name: str) -> np.ndarray:
+        """The buffer of the output ``name`` from the last call (overwritten by the next)."""
+        if name not in self.function.name_out():
+            raise ValueError(f"name: expected an output of {self.function.name()} ({self.function.name_out()}), "
+                             f"got {name!r}")
+        return self._res[self.function.index_out(name)]

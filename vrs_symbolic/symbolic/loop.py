@@ -395,7 +395,8 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     gains, model = ctl.parameters.sym(ca.MX), ca.MX.sym("model", ModelParams.size())
     plant_p, adm = ca.MX.sym("plant", ModelParams.size(), N), ca.MX.sym("admittance", AdmittanceParams.size())
     adm_on, links, dt = ca.MX.sym("admittance_on"), LINK_PARAMETERS.sym(ca.MX, L), ca.MX.sym("dt")
-    link_force, link_sep, _, net = sensed(X, links)
+    sensed_links = sensed(X=X, links=links)
+    link_force, link_sep, net = sensed_links["force"], sensed_links["separation"], sensed_links["net"]
     measured = net + force_noise
     F_ext, phi = net_force_reading(measured)
     C_next, R_next, *log = mapped(X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
