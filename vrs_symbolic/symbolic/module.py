@@ -84,11 +84,17 @@ def velocity_hold_step_function(substeps: int = 20) -> ca.Function:
 
 
 def rk4_step_function(ode: ca.Function, name: str) -> ca.Function:
-    """One classical Runge-Kutta step ``(x, u, p, h) -> x_next`` of ``ode(x, u, p)``."""
-    x = sym("x", ode.size1_in(0))
-    u = sym("u", ode.size1_in(1))
-    p = sym("p", ode.size1_in(2)) if ode.n_in() > 2 else None
-    h = sym("h")
+    """One classical Runge-Kutta step ``(x, u, p, h) -> x_next`` of ``ode(x, u, p)``.
+
+    Over MX symbols: the four stages call ``ode``, whose code the generated C then holds once
+    instead of four times (fig10's linked step: 94 KB of C instead of 163 KB, gcc -O1 in 0.57 s
+    instead of 1.06 s, the same run time and bit-identical states; ``bench/bench_speed.py``).
+    Called with SX arguments (the verifier's Jacobians) it expands as before.
+    """
+    x = ca.MX.sym("x", ode.size1_in(0))
+    u = ca.MX.sym("u", ode.size1_in(1))
+    p = ca.MX.sym("p", ode.size1_in(2)) if ode.n_in() > 2 else None
+    h = ca.MX.sym("h")
     args = (lambda xx: [xx, u, p]) if p is not None else (lambda xx: [xx, u])
     k1 = ode(*args(x))
     k2 = ode(*args(x + h / 2 * k1))
