@@ -399,9 +399,12 @@ def _build_linked_formation_step(N: int, pairs, options: LawOptions, substeps: i
     link_force, link_sep, net = sensed_links["force"], sensed_links["separation"], sensed_links["net"]
     measured = net + force_noise
     F_ext, phi = net_force_reading(measured)
-    C_next, R_next, *log = mapped(X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
-                                  model, adm, dt)
-    tau = log[list(LOG_FIELDS).index("tau")]
+    period_out = mapped.call(dict(zip(CONTROLLER_PERIOD_INPUTS, (
+        X[LINKED_PLANT_STATE.slice("plant"), :], C, R, q_F, V_F, ca.vertcat(adm_on * F_ext, phi), noise, slots, gains,
+        model, adm, dt))))
+    C_next, R_next = period_out["C_next"], period_out["R_next"]
+    log = [period_out[name] for name in LOG_FIELDS]
+    tau = period_out["tau"]
     x_next = plant(ca.vec(X), ca.vec(tau), ca.vertcat(ca.vec(plant_p), ca.vec(links)), dt)
     X_next = ca.reshape(x_next, LINKED_PLANT_STATE.size, N)
     ins = [X, C, R, q_F, V_F, force_noise, noise, slots, gains, model, plant_p, adm, adm_on, links, dt]
