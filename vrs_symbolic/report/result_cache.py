@@ -37,6 +37,8 @@ from concurrent.futures import Future
 from importlib import metadata
 from pathlib import Path as FsPath
 
+from vrs_symbolic.campaign.executors import InlineExecutor
+
 __all__ = ["KEEP_CONTEXTS", "PRESENTATION_VARIABLES", "ResultCache", "canonical", "context_digest", "input_roots"]
 
 #: How many contexts (code + inputs) keep their entries: the current one and the one before it.
@@ -276,11 +278,5 @@ class ResultCache:
 
 def _run(executor, fn, args, kwargs) -> Future:
     if executor is None:
-        future: Future = Future()
-        try:
-            future.set_result(fn(*args, **kwargs))
-        except Exception as exc:  # noqa: BLE001 -- handed to the caller by result()
-            future.set_exception(exc)
-        return future
+        executor = InlineExecutor()  # at once, here; a failure is handed over by result()
     return executor.submit(fn, *args, **kwargs)
-
