@@ -159,6 +159,12 @@ def run_plan(plan: RunPlan, *, drive: DriveInputs | None = None, module_loop: st
 
             build_missing_recipes(plan.run_recipes())  # a cold cache: the VRS follower and the loop built side by side
         drive = plan.drive()
+    if plan.controller_alone and backend == "compiled" and module_step is None:
+        from vrs_symbolic.sim.compiled import prepare_recipe
+
+        # the step compiled by itself (built above with the follower), the loop stepped around it on the VM
+        moving = plan.moving_schedule is not None or bool(sc.formation_schedule)
+        module_step, module_loop = prepare_recipe(*plan.loop_recipe(moving)), "python"
     schedule = plan.moving_schedule
     if fm is not None and plan.corridor is not None:  # the references through a wall: refused before the modules run
         from vrs_symbolic.schedule.run import check_references

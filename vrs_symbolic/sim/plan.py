@@ -314,11 +314,21 @@ class RunPlan:
             found.append(("estimator_step_function()", estimator_step_function))
         return [r for r in found if r is not None]
 
+    @property
+    def controller_alone(self) -> bool:
+        """Whether the run compiles the module controller's step by itself and steps the loop around it on the
+        VM (a law whose ``compiled_alone`` says so: the NMPC)."""
+        return self.formation is not None and self.law_options.controller.compiled_alone
+
     def loop_recipe(self, moving_slots: bool = False):
         """``(recipe, build)`` of the loop Function the run steps (``vrs_symbolic.sim.compiled.prepare_recipe``):
-        the linked formation step, or the module period; None without a formation."""
+        the linked formation step, or the module period; the controller's step alone where
+        :attr:`controller_alone`; None without a formation."""
         if self.formation is None:
             return None
+        if self.controller_alone:
+            options = self.law_options
+            return f"{options!r}.controller_function()", options.controller_function
         if self.linked:
             from vrs_symbolic.sim.linked import linked_step_recipe
 

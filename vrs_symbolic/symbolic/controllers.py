@@ -61,6 +61,9 @@ class ModuleController:
     parameters: ClassVar[Layout]
     #: Whether the parameter vector carries the ref. [4] PID gains (``baseline_pid``).
     takes_pid_gains: ClassVar[bool] = False
+    #: the step is compiled by itself and the simulated loop runs around it on the VM (True where the step's
+    #: own work dominates a period: a loop compiled around it would build the step again per formation size)
+    compiled_alone: ClassVar[bool] = False
     #: Whether the parameter vector is the NMPC's weights (``nmpc``, :class:`NmpcGains`).
     takes_nmpc_gains: ClassVar[bool] = False
 
@@ -202,6 +205,9 @@ class NmpcController(ModuleController):
 
     name: ClassVar[str] = "nmpc"
     takes_nmpc_gains: ClassVar[bool] = True
+    # an SQP solve per period: the loop around it costs little on the VM, and the step's C (14 s of gcc)
+    # is then built once, not once per module count (fig10 on the VM around it: bit-identical, as fast)
+    compiled_alone: ClassVar[bool] = True
     parameters: ClassVar[Layout] = Layout.of_block(NmpcGains)
 
     def __post_init__(self) -> None:
