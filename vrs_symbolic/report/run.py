@@ -223,10 +223,9 @@ def reproduce(out_dir: str | os.PathLike = DEFAULT_REPORT_DIR, scenarios: Sequen
         robust = submit("robust_layer", section_robust_layer) if robust_cases <= selected else None  # likewise
         # the generated C in the closed loop (issue 24): fig10 and exp2, one row per precision
         sil = submit("sil", section_sil) if set(SIL_CASES) <= selected else None
-        # the seeds of every scenario with random inputs (the claims' intervals), and the experiments'
+        # the seeds of every scenario with random inputs (the claims' intervals, the experiments')
         experiments = set(EXPERIMENTS) <= selected
-        wanted = [n for n in dict.fromkeys([*names, *(EXPERIMENTS if experiments else ())])
-                  if has_random_inputs(load_scenario(n))]
+        wanted = [n for n in names if has_random_inputs(load_scenario(n))]
         pending = {n: submit("seed_repeats", repeat_rows, n) for n in wanted}
         # the ref. [4] baseline at the other d_0 of the sweep, over the claims' seeds (issue 27)
         fair = submit("fair_baseline", fair_baseline_runs) if {"fig10", "fig11", FAIR_SCENARIO} <= set(names) else None
