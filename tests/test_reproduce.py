@@ -12,7 +12,9 @@ from helpers import REPO, checkout_env
 
 
 @pytest.mark.slow
-def test_reproduce_writes_report_metrics_and_figures(tmp_path):
+def test_reproduce_writes_report_metrics_and_figures(tmp_path, monkeypatch):
+    # a result cache of its own: other tests (examples/read_the_report.py) reproduce parts of it
+    monkeypatch.setenv("VRS_RESULT_CACHE_DIR", str(tmp_path / "results"))
     out = tmp_path / "reports"
     assert main(["reproduce", "--out", str(out)]) == 0
     report = (out / "REPORT.md").read_text()
@@ -26,7 +28,7 @@ def test_reproduce_writes_report_metrics_and_figures(tmp_path):
     assert json.loads((out / "metrics" / "fig9.json").read_text())["diverged"] is True
     assert "diverges" in report
     assert "## Stability verification" in report
-    # nothing was read (no test before this one stores entries): then a rerun reads everything
+    # nothing was read (its cache starts empty): then a rerun reads everything
     computed = re.search(r"\(all (\d+) computations ran now\)", report)
     assert computed, report.splitlines()[2]
     again = tmp_path / "again"

@@ -250,3 +250,19 @@ def test_run_scenarios_reads_the_run_and_its_figures_then_reruns_them_under_anot
     report_run.run_scenarios(["fig6"], other, log=lambda line: None, plots=False,
                              cache=ResultCache(tmp_path / "c", context="b"))
     assert simulated == ["fig6", "fig6"]
+
+
+def test_the_folder_is_vrs_result_cache_dir_or_results_in_the_compile_cache(tmp_path, monkeypatch):
+    from vrs_symbolic.report.result_cache import default_folder
+
+    monkeypatch.setenv("VRS_CACHE_DIR", str(tmp_path / "compiled"))
+    monkeypatch.delenv("VRS_RESULT_CACHE_DIR", raising=False)
+    assert default_folder() == tmp_path / "compiled" / "results"
+    monkeypatch.setenv("VRS_RESULT_CACHE_DIR", str(tmp_path / "mine"))
+    cache = ResultCache(context="ctx")
+    cache.call("a", Counted(), 1)
+    assert list((tmp_path / "mine" / "ctx").glob("a-*.pkl"))
+    (tmp_path / "afile").write_text("")
+    monkeypatch.setenv("VRS_RESULT_CACHE_DIR", str(tmp_path / "afile"))
+    with pytest.raises(ValueError, match="VRS_RESULT_CACHE_DIR"):
+        ResultCache(context="ctx")

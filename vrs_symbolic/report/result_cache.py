@@ -16,9 +16,9 @@ of these recomputes it, and nothing in the report is read from an entry another 
 made. A reproduction that names a scenario by a path of its own (not a shipped one) reads and
 writes no entry: its files are outside what the key covers.
 
-Entries are pickles under ``<cache>/results/<context>/`` (``$VRS_CACHE_DIR``, the compile
-cache's folder), each written atomically; the folders of the :data:`KEEP_CONTEXTS` contexts used
-last are kept, older ones removed. An entry that does not load (truncated by a killed run) is
+Entries are pickles under ``<folder>/<context>/``, the folder ``$VRS_RESULT_CACHE_DIR`` or
+``results`` in the compile cache's folder (``$VRS_CACHE_DIR``), each written atomically; the
+folders of the ``KEEP_CONTEXTS`` contexts used last are kept, older ones removed. An entry that does not load (truncated by a killed run) is
 recomputed with a warning.
 """
 
@@ -39,13 +39,15 @@ from pathlib import Path as FsPath
 
 from vrs_symbolic.campaign.executors import InlineExecutor
 
-__all__ = ["KEEP_CONTEXTS", "PRESENTATION_VARIABLES", "ResultCache", "canonical", "context_digest", "input_roots"]
+__all__ = ["KEEP_CONTEXTS", "PRESENTATION_VARIABLES", "ResultCache", "canonical", "context_digest", "default_folder",
+           "input_roots"]
 
 #: How many contexts (code + inputs) keep their entries: the current one and the one before it.
 KEEP_CONTEXTS = 2
 
 #: ``VRS_*`` variables that change what a terminal shows or where files go, never a number.
-PRESENTATION_VARIABLES = frozenset({"VRS_CACHE_DIR", "VRS_COLUMNS", "VRS_NO_PROGRESS_BAR", "VRS_TRACEBACK"})
+PRESENTATION_VARIABLES = frozenset({"VRS_CACHE_DIR", "VRS_RESULT_CACHE_DIR", "VRS_COLUMNS", "VRS_NO_PROGRESS_BAR",
+                                    "VRS_TRACEBACK"})
 
 #: The libraries whose versions are part of the key (those that compute or draw a result).
 LIBRARIES = ("casadi", "numpy", "scipy", "matplotlib", "control")
@@ -181,13 +183,27 @@ def computed_and_stored(folder: str, entry: str, fn, args, kwargs):
     return value
 
 
+def default_folder() -> FsPath:
+    """Where the contexts' folders are: ``$VRS_RESULT_CACHE_DIR``, or ``results`` in the compile cache's folder."""
+    chosen = os.environ.get("VRS_RESULT_CACHE_DIR")
+    if not chosen:
+        from vrs_symbolic.sim.compiled import cache_dir
+
+        return cache_dir() / "results"
+    path = FsPath(chosen)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"VRS_RESULT_CACHE_DIR: {chosen!r} exists and is not a folder")
+    return path
+
+
 class ResultCache:
     """The entries of one context, and what this run read from them.
 
     Parameters
     ----------
     folder : path, optional
-        Where the contexts' folders are (default ``<compile cache>/results``).
+        Where the contexts' folders are (default :func:`default_folder`: ``$VRS_RESULT_CACHE_DIR``,
+        or ``results`` in the compile cache's folder).
     context : str, optional
         The context digest (default :func:`context_digest`).
     enabled : bool, default True
@@ -209,9 +225,7 @@ class ResultCache:
             self.context, self.folder = None, None
             return
         if folder is None:
-            from vrs_symbolic.sim.compiled import cache_dir
-
-            folder = cache_dir() / "results"
+            folder = default_folder()
         self.context = context_digest() if context is None else context
         if not isinstance(self.context, str) or not self.context or os.sep in self.context:
             raise ValueError(f"context: expected a digest (a non-empty name), got {self.context!r}")
