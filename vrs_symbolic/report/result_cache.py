@@ -202,7 +202,7 @@ class ResultCache:
     Parameters
     ----------
     folder : path, optional
-        Where the contexts' folders are (default :func:`default_folder`: ``$VRS_RESULT_CACHE_DIR``,
+        Where the contexts' folders are (default ``default_folder()``: ``$VRS_RESULT_CACHE_DIR``,
         or ``results`` in the compile cache's folder).
     context : str, optional
         The context digest (default :func:`context_digest`).
